@@ -1,0 +1,80 @@
+cmake_minimum_required(VERSION 3.25)
+project(tgpt VERSION 0.1.0 LANGUAGES CXX)
+
+# tgpt: temporal gradient-domain rendering. Data flows one way:
+#   render/ -> EXR frames -> io/ -> reconstruct/ (+ motion/) -> EXR frames and video.
+# One library target per module, one executable (apps/), GoogleTest under tests/.
+
+option(TGPT_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(TGPT_BUILD_BENCHMARKS "Build the Google Benchmark programs under bench/" ON)
+set(TGPT_SANITIZE "" CACHE STRING "Comma-separated sanitizers, e.g. address,undefined")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+
+add_compile_options(-Wall -Wextra)
+if(TGPT_SANITIZE)
+  add_compile_options(-fsanitize=${TGPT_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${TGPT_SANITIZE})
+  add_compile_definitions(TGPT_SANITIZED)
+endif()
+
+# Debian bookworm packages only (scripts/install-deps.sh), through their CMake configs.
+find_package(OpenEXR 3.1 CONFIG REQUIRED)
+find_package(OpenImageIO CONFIG REQUIRED)
+find_package(Eigen3 3.4 CONFIG REQUIRED)
+find_package(Ceres 2.1 CONFIG REQUIRED)
+find_package(OpenCV 4.6 CONFIG REQUIRED COMPONENTS core imgproc video)
+find_package(TBB CONFIG REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(fmt CONFIG REQUIRED)
+find_package(nlohmann_json 3 CONFIG REQUIRED)
+find_package(Threads REQUIRED)
+
+# Headers are included from the repository root: #include "io/frame.h".
+function(tgpt_add_library name)
+  add_library(${name} STATIC ${ARGN})
+  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR})
+endfunction()
+
+tgpt_add_library(tgpt_io
+  io/frame_buffers.cpp
+  io/exr_io.cpp
+  io/sequence.cpp
+  io/validate.cpp)
+target_link_libraries(tgpt_io PUBLIC OpenEXR::OpenEXR OpenEXR::OpenEXRCore fmt::fmt TBB::tbb)
+
+add_executable(tgpt
+  apps/tgpt.cpp
+  apps/cli_util.cpp
+  apps/info_command.cpp
+)
+target_link_libraries(tgpt PRIVATE tgpt_io CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+
+if(TGPT_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest CONFIG REQUIRED)
+  include(GoogleTest)
+  # tgpt_add_test(tests/io/sequence_test.cpp tgpt_io): one GoogleTest binary per source file.
+  function(tgpt_add_test source)
+    get_filename_component(name ${source} NAME_WE)
+    add_executable(${name} ${PROJECT_SOURCE_DIR}/${source} ${PROJECT_SOURCE_DIR}/tests/test_util.cpp)
+    target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest_main)
+    target_compile_definitions(${name} PRIVATE
+      TGPT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+      TGPT_BINARY="$<TARGET_FILE:tgpt>")
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+    add_dependencies(${name} tgpt)
+  endfunction()
+  add_subdirectory(tests)
+endif()
+
+if(TGPT_BUILD_BENCHMARKS)
+  find_package(benchmark CONFIG REQUIRED)
+endif()

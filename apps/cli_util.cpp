@@ -1,0 +1,91 @@
+#include "apps/cli_util.h"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+#include <fmt/format.h>
+
+namespace tgpt {
+
+int ReportError(const Status& status) {
+  std::string message = status.message();
+  for (char& c : message) {
+    if (c == '\n') c = ' ';
+  }
+  std::fprintf(stderr, "tgpt: error: %s\n", message.c_str());
+  return 1;
+}
+
+ProgressBar::ProgressBar(std::string label, int total, bool quiet)
+    : label_(std::move(label)),
+      total_(std::max(total, 1)),
+      enabled_(!quiet && ::isatty(STDERR_FILENO)),
+      start_(std::chrono::steady_clock::now()) {
+  Update(0);
+}
+
+ProgressBar::~ProgressBar() { Finish(); }
+
+void ProgressBar::Update(int done) {
+  if (!enabled_ || finished_) return;
+  constexpr int kWidth = 30;
+  const int filled = int(int64_t(kWidth) * std::min(done, total_) / total_);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  std::fprintf(stderr,
+               "\r%s [%s%s] %d/%d %.1fs",
+               label_.c_str(),
+               std::string(size_t(filled), '#').c_str(),
+               std::string(size_t(kWidth - filled), '.').c_str(),
+               done,
+               total_,
+               seconds);
+  std::fflush(stderr);
+}
+
+void ProgressBar::Finish() {
+  if (!enabled_ || finished_) return;
+  finished_ = true;
+  std::fprintf(stderr, "\r\033[K");
+  std::fflush(stderr);
+}
+
+Status WriteTextFile(const std::string& path, const std::string& text) {
+  namespace fs = std::filesystem;
+  const fs::path target(path);
+  const fs::path temp = target.parent_path() /
+                        fmt::format(".{}.tmp{}", target.filename().string(), ::getpid());
+  {
+    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
+    if (!out) return Errorf("{}: cannot open for writing", path);
+    out << text;
+    out.close();
+    if (!out) {
+      std::error_code ec;
+      fs::remove(temp, ec);
+      return Errorf("{}: write failed", path);
+    }
+  }
+  std::error_code ec;
+  fs::rename(temp, target, ec);
+  if (ec) {
+    fs::remove(temp, ec);
+    return Errorf("{}: cannot rename into place: {}", path, ec.message());
+  }
+  return Status::Ok();
+}
+
+Status WriteJson(const std::string& path, const nlohmann::json& json) {
+  const std::string text = json.dump(2) + "\n";
+  if (path == "-") {
+    std::cout << text;
+    return Status::Ok();
+  }
+  return WriteTextFile(path, text);
+}
+
+}  // namespace tgpt

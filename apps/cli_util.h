@@ -1,0 +1,40 @@
+// Shared pieces of the tgpt subcommands: errors, progress, JSON output.
+#pragma once
+
+#include <chrono>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "io/status.h"
+
+namespace tgpt {
+
+/// Prints "tgpt: error: <message>" as one line on stderr and returns exit code 1.
+int ReportError(const Status& status);
+
+/// A one-line progress bar on stderr. Silent unless stderr is a TTY and not quiet.
+class ProgressBar {
+ public:
+  ProgressBar(std::string label, int total, bool quiet);
+  ~ProgressBar();
+  /// Sets the number of finished items and redraws.
+  void Update(int done);
+  /// Clears the line.
+  void Finish();
+
+ private:
+  std::string label_;
+  int total_;
+  bool enabled_;
+  bool finished_ = false;
+  std::chrono::steady_clock::time_point start_;
+};
+
+/// Writes `text` to `path` atomically (temporary file, then rename).
+Status WriteTextFile(const std::string& path, const std::string& text);
+
+/// Writes `json` (pretty-printed) to `path` atomically; "-" means stdout.
+Status WriteJson(const std::string& path, const nlohmann::json& json);
+
+}  // namespace tgpt

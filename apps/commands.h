@@ -1,0 +1,19 @@
+// The tgpt subcommands. Each Add*Command registers its options on `app` and
+// sets `*run` to the function main() calls when that subcommand was chosen.
+#pragma once
+
+#include <functional>
+
+#include <CLI/CLI.hpp>
+
+namespace tgpt {
+
+using CommandRunner = std::function<int()>;
+
+/// tgpt info FILE...: size, layers, attributes, value ranges, non-finite counts.
+void AddInfoCommand(CLI::App& app, CommandRunner* run);
+
+/// tgpt reconstruct: screened Poisson reconstruction of a frame sequence.
+void AddReconstructCommand(CLI::App& app, CommandRunner* run);
+
+}  // namespace tgpt

@@ -1,0 +1,131 @@
+// tgpt info FILE...: what a frame file holds.
+#include <iostream>
+
+#include "apps/cli_util.h"
+#include "apps/commands.h"
+#include "io/exr_io.h"
+#include "io/validate.h"
+
+namespace tgpt {
+namespace {
+
+struct InfoArgs {
+  std::vector<std::string> files;
+  std::string json;
+  bool no_stats = false;
+};
+
+nlohmann::json MetadataJson(const FrameMetadata& m) {
+  nlohmann::json j = nlohmann::json::object();
+  if (m.format_version) j["tgpt:formatVersion"] = *m.format_version;
+  if (m.frame) j["tgpt:frame"] = *m.frame;
+  if (m.spp) j["tgpt:spp"] = *m.spp;
+  if (m.seed) j["tgpt:seed"] = *m.seed;
+  if (m.scene) j["tgpt:scene"] = *m.scene;
+  if (m.mode) j["tgpt:mode"] = *m.mode;
+  if (m.render_seconds) j["tgpt:renderSeconds"] = *m.render_seconds;
+  if (m.world_to_camera) j["worldToCamera"] = *m.world_to_camera;
+  if (m.world_to_ndc) j["worldToNDC"] = *m.world_to_ndc;
+  if (m.motion_convention) j["tgpt:motionConvention"] = *m.motion_convention;
+  return j;
+}
+
+std::string Describe(const nlohmann::json& j) {
+  std::string text = fmt::format("{}: {}x{}, {} channels, {} compression\n",
+                                 j["file"].get<std::string>(),
+                                 j["width"].get<int>(),
+                                 j["height"].get<int>(),
+                                 j["channels"].size(),
+                                 j["compression"].get<std::string>());
+  std::string layers;
+  for (const auto& l : j["layers"]) layers += " " + l.get<std::string>();
+  text += fmt::format("  layers:{}\n", layers.empty() ? " (none of the tgpt format)" : layers);
+  if (!j["other_channels"].empty()) {
+    std::string other;
+    for (const auto& c : j["other_channels"]) other += " " + c.get<std::string>();
+    text += fmt::format("  other channels:{}\n", other);
+  }
+  for (const auto& [name, value] : j["attributes"].items()) {
+    text += fmt::format("  {} = {}\n", name, value.is_string() ? value.get<std::string>() : value.dump());
+  }
+  if (j.contains("stats")) {
+    text += fmt::format("  {:<16} {:>14} {:>14} {:>14} {:>8} {:>8}\n", "channel", "min", "max", "mean", "NaN", "Inf");
+    for (const auto& s : j["stats"]) {
+      text += fmt::format("  {:<16} {:>14.6g} {:>14.6g} {:>14.6g} {:>8} {:>8}\n",
+                          s["channel"].get<std::string>(),
+                          s["min"].get<double>(),
+                          s["max"].get<double>(),
+                          s["mean"].get<double>(),
+                          s["nan"].get<int64_t>(),
+                          s["inf"].get<int64_t>());
+    }
+  }
+  return text;
+}
+
+int RunInfo(const InfoArgs& args) {
+  nlohmann::json all = nlohmann::json::array();
+  int failures = 0;
+  for (const std::string& file : args.files) {
+    FrameHeader header;
+    FrameBuffers frame;
+    Status status = ReadFrameHeader(file, &header);
+    if (status.ok() && !args.no_stats) status = ReadFrame(file, &frame);
+    if (!status.ok()) {
+      ReportError(status);
+      ++failures;
+      continue;
+    }
+    nlohmann::json j;
+    j["file"] = file;
+    j["width"] = header.width;
+    j["height"] = header.height;
+    j["compression"] = header.compression;
+    j["channels"] = header.channels;
+    j["layers"] = nlohmann::json::array();
+    std::vector<std::string> in_layers;
+    for (Layer layer : header.Layers()) {
+      j["layers"].push_back(std::string(LayerName(layer)));
+      for (std::string_view c : LayerChannels(layer)) in_layers.emplace_back(c);
+    }
+    j["other_channels"] = nlohmann::json::array();
+    for (const std::string& c : header.channels) {
+      if (std::find(in_layers.begin(), in_layers.end(), c) == in_layers.end()) {
+        j["other_channels"].push_back(c);
+      }
+    }
+    nlohmann::json attributes = MetadataJson(header.metadata);
+    for (const auto& [name, value] : header.other_attributes) attributes[name] = value;
+    j["attributes"] = attributes;
+    if (!args.no_stats) {
+      j["stats"] = nlohmann::json::array();
+      for (const ChannelStats& s : ComputeChannelStats(frame)) {
+        j["stats"].push_back({{"channel", s.channel},
+                              {"min", s.min},
+                              {"max", s.max},
+                              {"mean", s.mean},
+                              {"nan", s.nan_count},
+                              {"inf", s.inf_count}});
+      }
+    }
+    if (args.json.empty()) std::cout << Describe(j);
+    all.push_back(std::move(j));
+  }
+  if (!args.json.empty()) {
+    if (Status s = WriteJson(args.json, all); !s.ok()) return ReportError(s);
+  }
+  return failures > 0 ? 1 : 0;
+}
+
+}  // namespace
+
+void AddInfoCommand(CLI::App& app, CommandRunner* run) {
+  auto args = std::make_shared<InfoArgs>();
+  CLI::App* cmd = app.add_subcommand("info", "Print the size, layers, attributes and value ranges of frame files");
+  cmd->add_option("files", args->files, "EXR files")->required();
+  cmd->add_option("--json", args->json, "Write the report as JSON to this file ('-' for stdout) instead of text");
+  cmd->add_flag("--no-stats", args->no_stats, "Read headers only; skip value ranges and non-finite counts");
+  cmd->callback([args, run] { *run = [args] { return RunInfo(*args); }; });
+}
+
+}  // namespace tgpt

@@ -1,0 +1,38 @@
+// tgpt: temporal gradient-domain rendering toolkit, command-line entry point.
+//
+// Exit codes: 0 on success, 1 on bad input or any failure, with a single line
+// "tgpt: error: ..." on stderr. No exception escapes main().
+#include <cstdio>
+#include <exception>
+
+#include "apps/cli_util.h"
+#include "apps/commands.h"
+
+int main(int argc, char** argv) {
+  try {
+    CLI::App app{"tgpt: temporal gradient-domain rendering and reconstruction"};
+    app.require_subcommand(1);
+    tgpt::CommandRunner run;
+    tgpt::AddInfoCommand(app, &run);
+    //RECON tgpt::AddReconstructCommand(app, &run);
+    try {
+      app.parse(argc, argv);
+    } catch (const CLI::CallForHelp&) {
+      std::printf("%s", app.help().c_str());
+      return 0;
+    } catch (const CLI::CallForAllHelp&) {
+      std::printf("%s", app.help("", CLI::AppFormatMode::All).c_str());
+      return 0;
+    } catch (const CLI::ParseError& e) {
+      if (e.get_exit_code() == 0) return app.exit(e);
+      return tgpt::ReportError(tgpt::Status::Error(e.what()));
+    }
+    return run ? run() : 1;
+  } catch (const std::bad_alloc&) {
+    return tgpt::ReportError(tgpt::Status::Error("out of memory"));
+  } catch (const std::exception& e) {
+    return tgpt::ReportError(tgpt::Errorf("internal error: {}", e.what()));
+  } catch (...) {
+    return tgpt::ReportError(tgpt::Status::Error("internal error"));
+  }
+}

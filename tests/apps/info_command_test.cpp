@@ -1,0 +1,76 @@
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "io/exr_io.h"
+#include "tests/test_util.h"
+
+namespace tgpt {
+namespace {
+
+using testing::RunTgpt;
+
+TEST(InfoCommand, PrintsLayersOfALibraryFile) {
+  testing::ScratchDir dir;
+  const std::string path = dir.File("f.0001.exr");
+  ASSERT_TRUE(WriteFrame(path, testing::RandomFrame(8, 4, 3)).ok());
+  auto r = RunTgpt(fmt::format("info '{}'", path));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("8x4, 36 channels, zip"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("layers: color dx dy dt dt.valid forward backward albedo N depth Variance"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("tgpt:spp = 16"), std::string::npos) << r.out;
+
+  r = RunTgpt(fmt::format("info --json - '{}'", path));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j.size(), 1u);
+  EXPECT_EQ(j[0]["width"], 8);
+  EXPECT_EQ(j[0]["layers"].size(), 14u);
+  EXPECT_EQ(j[0]["attributes"]["tgpt:mode"], "gpt");
+  EXPECT_EQ(j[0]["stats"].size(), 36u);
+}
+
+TEST(InfoCommand, PrintsAFileWrittenByOiiotool) {
+  if (!testing::HaveProgram("oiiotool")) GTEST_SKIP() << "oiiotool is not installed";
+  testing::ScratchDir dir;
+  const std::string path = dir.File("o.exr");
+  auto made = testing::RunCommand(fmt::format(
+      "oiiotool --pattern constant:color=1,2,3 6x5 3 -d half --attrib tgpt:spp 4 -o '{}'", path));
+  ASSERT_EQ(made.exit_code, 0) << made.err;
+  auto r = RunTgpt(fmt::format("info '{}'", path));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("6x5, 3 channels"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("layers: color"), std::string::npos) << r.out;
+}
+
+TEST(InfoCommand, BadFilesGiveOneErrorLineEachAndExitOne) {
+  testing::ScratchDir dir;
+  const std::string good = dir.File("good.exr");
+  ASSERT_TRUE(WriteFrame(good, testing::RandomFrame(4, 4, 1)).ok());
+  auto r = RunTgpt(fmt::format("info '{}' '{}'", good, dir.File("missing.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.err, fmt::format("tgpt: error: {}: no such file\n", dir.File("missing.exr")));
+  EXPECT_NE(r.out.find("good.exr"), std::string::npos);
+}
+
+TEST(Cli, HelpAndBadArguments) {
+  auto r = RunTgpt("--help");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.out.find("info"), std::string::npos);
+  r = RunTgpt("info --help");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.out.find("--json"), std::string::npos) << r.out;
+  r = RunTgpt("frobnicate");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.err.rfind("tgpt: error: ", 0), 0u) << r.err;
+  r = RunTgpt("");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.err.rfind("tgpt: error: ", 0), 0u) << r.err;
+  r = RunTgpt("info");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+}  // namespace
+}  // namespace tgpt

@@ -1,0 +1,92 @@
+#include "tests/test_util.h"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include <fmt/format.h>
+
+namespace tgpt::testing {
+
+namespace fs = std::filesystem;
+
+ScratchDir::ScratchDir() {
+  static std::atomic<int> counter{0};
+  path_ = fs::temp_directory_path() /
+          fmt::format("tgpt-test-{}-{}-{}", ::getpid(), counter.fetch_add(1), std::rand());
+  fs::create_directories(path_);
+}
+
+ScratchDir::~ScratchDir() {
+  std::error_code ec;
+  fs::remove_all(path_, ec);
+}
+
+FrameBuffers RandomFrame(int width, int height, uint32_t seed) {
+  FrameBuffers frame(width, height);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> value(-2.0f, 5.0f);
+  for (Layer layer : AllLayers()) {
+    frame.AddLayer(layer);
+    for (std::span<float> plane : frame.LayerPlanes(layer)) {
+      for (float& v : plane) v = layer == Layer::kDtValid ? float(rng() % 2) : value(rng);
+    }
+  }
+  FrameMetadata& m = frame.metadata();
+  m.format_version = FrameMetadata::kCurrentFormatVersion;
+  m.frame = 7;
+  m.spp = 16;
+  m.seed = int(seed);
+  m.scene = "test.json";
+  m.mode = "gpt";
+  m.render_seconds = 1.25;
+  m.world_to_camera = std::array<float, 16>{1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, -5, 0, 0, 0, 1};
+  m.world_to_ndc = std::array<float, 16>{2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 1, 1, 0, 0, 1, 0};
+  m.motion_convention = std::string(kMotionConvention);
+  return frame;
+}
+
+namespace {
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+}  // namespace
+
+CommandResult RunCommand(const std::string& command) {
+  ScratchDir dir;
+  const std::string out = dir.File("out.txt");
+  const std::string err = dir.File("err.txt");
+  const std::string full = fmt::format("{} >'{}' 2>'{}' </dev/null", command, out, err);
+  const int status = std::system(full.c_str());
+  CommandResult result;
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  result.out = Slurp(out);
+  result.err = Slurp(err);
+  return result;
+}
+
+CommandResult RunTgpt(const std::string& arguments) {
+  return RunCommand(fmt::format("'{}' {}", TGPT_BINARY, arguments));
+}
+
+bool HaveProgram(const std::string& program) {
+  return RunCommand(fmt::format("command -v {}", program)).exit_code == 0;
+}
+
+fs::path SharedDataDir() {
+  const fs::path data = fs::path(TGPT_SOURCE_DIR).parent_path() / "shared" / "data";
+  std::error_code ec;
+  return fs::is_directory(data, ec) ? data : fs::path();
+}
+
+}  // namespace tgpt::testing

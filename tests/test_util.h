@@ -1,0 +1,46 @@
+// Helpers shared by the tests: scratch folders, random frames, running tgpt.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+#include "io/frame_buffers.h"
+
+namespace tgpt::testing {
+
+/// A fresh empty folder under the system temp folder, removed on destruction.
+class ScratchDir {
+ public:
+  ScratchDir();
+  ~ScratchDir();
+  const std::filesystem::path& path() const { return path_; }
+  std::string File(const std::string& name) const { return (path_ / name).string(); }
+
+ private:
+  std::filesystem::path path_;
+};
+
+/// A frame with every layer of the format filled with seeded random values.
+FrameBuffers RandomFrame(int width, int height, uint32_t seed);
+
+/// The result of running a command.
+struct CommandResult {
+  int exit_code = -1;
+  std::string out;  // stdout
+  std::string err;  // stderr
+};
+
+/// Runs `command` through the shell, capturing stdout and stderr.
+CommandResult RunCommand(const std::string& command);
+
+/// Runs the tgpt binary built with the tests, with `arguments` (shell syntax).
+CommandResult RunTgpt(const std::string& arguments);
+
+/// True when `program` is on the PATH.
+bool HaveProgram(const std::string& program);
+
+/// The shared folder beside the project (../shared), empty when absent.
+std::filesystem::path SharedDataDir();
+
+}  // namespace tgpt::testing
