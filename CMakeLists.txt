@@ -50,12 +50,25 @@ tgpt_add_library(tgpt_io
   io/validate.cpp)
 target_link_libraries(tgpt_io PUBLIC OpenEXR::OpenEXR OpenEXR::OpenEXRCore fmt::fmt TBB::tbb)
 
+tgpt_add_library(tgpt_reconstruct
+  reconstruct/problem.cpp
+  reconstruct/poisson_operator.cpp
+  reconstruct/solver_types.cpp
+  reconstruct/dct_solver.cpp
+  reconstruct/cg_solver.cpp
+  reconstruct/irls_solver.cpp
+  reconstruct/ceres_solver.cpp
+  reconstruct/reconstruct_frame.cpp)
+target_link_libraries(tgpt_reconstruct
+  PUBLIC tgpt_io Eigen3::Eigen TBB::tbb fmt::fmt opencv_core
+  PRIVATE Ceres::ceres)
+
 add_executable(tgpt
   apps/tgpt.cpp
   apps/cli_util.cpp
   apps/info_command.cpp
-)
-target_link_libraries(tgpt PRIVATE tgpt_io CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+  apps/reconstruct_command.cpp)
+target_link_libraries(tgpt PRIVATE tgpt_io tgpt_reconstruct CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 
 if(TGPT_BUILD_TESTS)
   enable_testing()
@@ -77,4 +90,5 @@ endif()
 
 if(TGPT_BUILD_BENCHMARKS)
   find_package(benchmark CONFIG REQUIRED)
+  add_subdirectory(bench)
 endif()

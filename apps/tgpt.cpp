@@ -14,7 +14,7 @@ int main(int argc, char** argv) {
     app.require_subcommand(1);
     tgpt::CommandRunner run;
     tgpt::AddInfoCommand(app, &run);
-    //RECON tgpt::AddReconstructCommand(app, &run);
+    tgpt::AddReconstructCommand(app, &run);
     try {
       app.parse(argc, argv);
     } catch (const CLI::CallForHelp&) {

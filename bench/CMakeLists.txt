@@ -1,0 +1,3 @@
+# Google Benchmark programs (make bench); not part of ctest.
+add_executable(solver_bench ${PROJECT_SOURCE_DIR}/bench/solver_bench.cpp)
+target_link_libraries(solver_bench PRIVATE tgpt_reconstruct benchmark::benchmark)

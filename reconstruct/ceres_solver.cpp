@@ -1,0 +1,202 @@
+#include "reconstruct/ceres_solver.h"
+
+#include <chrono>
+#include <cmath>
+#include <memory>
+
+#include <ceres/ceres.h>
+
+namespace tgpt {
+namespace {
+
+// One row of A as a residual: s (sum_j a_j x_j - b), with up to 5 unknowns.
+class LinearRowCost final : public ceres::CostFunction {
+ public:
+  LinearRowCost(int count, const std::array<float, 5>& coeffs, double scale, double target)
+      : count_(count), scale_(scale), target_(target) {
+    for (int j = 0; j < count; ++j) coeffs_[j] = coeffs[j];
+    set_num_residuals(1);
+    for (int j = 0; j < count; ++j) mutable_parameter_block_sizes()->push_back(1);
+  }
+
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    double v = -target_;
+    for (int j = 0; j < count_; ++j) v += coeffs_[j] * parameters[j][0];
+    residuals[0] = scale_ * v;
+    if (jacobians != nullptr) {
+      for (int j = 0; j < count_; ++j) {
+        if (jacobians[j] != nullptr) jacobians[j][0] = scale_ * coeffs_[j];
+      }
+    }
+    return true;
+  }
+
+ private:
+  int count_;
+  double coeffs_[5] = {0, 0, 0, 0, 0};
+  double scale_;
+  double target_;
+};
+
+std::unique_ptr<ceres::LossFunction> MakeLoss(const CeresOptions& o) {
+  const double a = o.loss_scale;
+  switch (o.loss) {
+    case CeresLoss::kSquared: return nullptr;
+    case CeresLoss::kHuber: return std::make_unique<ceres::HuberLoss>(a);
+    case CeresLoss::kCauchy: return std::make_unique<ceres::CauchyLoss>(a);
+    case CeresLoss::kSoftL1: return std::make_unique<ceres::SoftLOneLoss>(a);
+    case CeresLoss::kArctan: return std::make_unique<ceres::ArctanLoss>(a);
+    case CeresLoss::kTukey: return std::make_unique<ceres::TukeyLoss>(a);
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+const char* CeresLossName(CeresLoss loss) {
+  switch (loss) {
+    case CeresLoss::kSquared: return "squared";
+    case CeresLoss::kHuber: return "huber";
+    case CeresLoss::kCauchy: return "cauchy";
+    case CeresLoss::kSoftL1: return "soft_l1";
+    case CeresLoss::kArctan: return "arctan";
+    case CeresLoss::kTukey: return "tukey";
+  }
+  return "unknown";
+}
+
+const char* CeresLinearSolverName(CeresLinearSolver solver) {
+  return solver == CeresLinearSolver::kCgnr ? "cgnr" : "sparse_normal_cholesky";
+}
+
+Status ParseCeresLoss(const std::string& text, CeresOptions* options) {
+  const size_t colon = text.find(':');
+  const std::string name = text.substr(0, colon);
+  bool found = false;
+  for (CeresLoss l : {CeresLoss::kSquared, CeresLoss::kHuber, CeresLoss::kCauchy, CeresLoss::kSoftL1,
+                      CeresLoss::kArctan, CeresLoss::kTukey}) {
+    if (name == CeresLossName(l)) {
+      options->loss = l;
+      found = true;
+    }
+  }
+  if (!found) {
+    return Errorf("--loss '{}': unknown loss (use squared, huber, cauchy, soft_l1, arctan or tukey, "
+                  "with an optional :scale)",
+                  text);
+  }
+  if (colon != std::string::npos) {
+    const std::string scale = text.substr(colon + 1);
+    char* end = nullptr;
+    const double v = std::strtod(scale.c_str(), &end);
+    if (scale.empty() || end != scale.c_str() + scale.size() || !(v > 0) || !std::isfinite(v)) {
+      return Errorf("--loss '{}': the scale must be a positive number", text);
+    }
+    options->loss_scale = v;
+  }
+  return Status::Ok();
+}
+
+bool ParseCeresLinearSolver(const std::string& name, CeresLinearSolver* solver) {
+  for (CeresLinearSolver s : {CeresLinearSolver::kCgnr, CeresLinearSolver::kSparseNormalCholesky}) {
+    if (name == CeresLinearSolverName(s)) {
+      *solver = s;
+      return true;
+    }
+  }
+  return false;
+}
+
+bool CeresOptions::IsValid(std::string* error) const {
+  if (!(loss_scale > 0) || !std::isfinite(loss_scale)) {
+    *error = fmt::format("ceres loss scale {} is not > 0", loss_scale);
+    return false;
+  }
+  if (max_iterations < 1) {
+    *error = "ceres max_iterations must be >= 1";
+    return false;
+  }
+  return true;
+}
+
+Status CeresSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& system) {
+  std::string error;
+  if (!options_.IsValid(&error)) return Status::Error(error);
+  op_ = &op;
+  system_ = &system;
+  return Status::Ok();
+}
+
+SolverSummary CeresSolver::Solve(float* x_out) {
+  const auto start = std::chrono::steady_clock::now();
+  SolverSummary summary;
+  summary.solver = "ceres";
+  const int64_t n = op_->unknowns();
+  std::vector<double> x(x_out, x_out + n);
+
+  ceres::Problem::Options problem_options;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.enable_fast_removal = false;
+  ceres::Problem problem(problem_options);
+  std::unique_ptr<ceres::LossFunction> loss = MakeLoss(options_);
+  for (int64_t i = 0; i < n; ++i) problem.AddParameterBlock(&x[size_t(i)], 1);
+  std::array<int64_t, 5> cols;
+  std::array<float, 5> coeffs;
+  std::vector<double*> blocks;
+  blocks.reserve(5);
+  for (int64_t row = 0; row < op_->residuals(); ++row) {
+    const float w2 = system_->w2[size_t(row)];
+    if (!(w2 > 0)) continue;
+    const int count = op_->RowEntries(row, &cols, &coeffs);
+    if (count == 0) continue;
+    blocks.clear();
+    for (int j = 0; j < count; ++j) blocks.push_back(&x[size_t(cols[j])]);
+    problem.AddResidualBlock(
+        new LinearRowCost(count, coeffs, std::sqrt(double(w2)), system_->b[size_t(row)]), loss.get(), blocks);
+  }
+
+  ceres::Solver::Options options;
+  options.linear_solver_type = options_.linear_solver == CeresLinearSolver::kCgnr
+                                   ? ceres::CGNR
+                                   : ceres::SPARSE_NORMAL_CHOLESKY;
+  options.max_num_iterations = options_.max_iterations;
+  options.function_tolerance = options_.function_tolerance;
+  options.gradient_tolerance = options_.gradient_tolerance;
+  options.parameter_tolerance = options_.parameter_tolerance;
+  options.num_threads = 1;  // channels run in parallel; one thread keeps Ceres deterministic
+  options.logging_type = ceres::SILENT;
+  options.minimizer_progress_to_stdout = false;
+  std::string error;
+  if (!options.IsValid(&error)) {
+    summary.termination = Termination::kFailure;
+    summary.message = "Ceres options: " + error;
+    return summary;
+  }
+  ceres::Solver::Summary ceres_summary;
+  ceres::Solve(options, &problem, &ceres_summary);
+
+  summary.iterations = int(ceres_summary.iterations.size()) - 1;
+  summary.inner_iterations = ceres_summary.num_linear_solves;
+  summary.initial_objective = ceres_summary.initial_cost;
+  summary.objective = ceres_summary.final_cost;
+  summary.message = ceres_summary.message;
+  summary.full_report = ceres_summary.FullReport();
+  switch (ceres_summary.termination_type) {
+    case ceres::CONVERGENCE: summary.termination = Termination::kConverged; break;
+    case ceres::NO_CONVERGENCE: summary.termination = Termination::kMaxIterations; break;
+    default: summary.termination = Termination::kFailure; break;
+  }
+  bool finite = true;
+  for (int64_t i = 0; i < n; ++i) {
+    x_out[i] = float(x[size_t(i)]);
+    finite = finite && std::isfinite(x_out[i]);
+  }
+  if (!finite) {
+    summary.termination = Termination::kFailure;
+    summary.message = "Ceres produced non-finite values.";
+  }
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
+}
+
+}  // namespace tgpt

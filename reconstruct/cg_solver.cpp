@@ -1,0 +1,214 @@
+#include "reconstruct/cg_solver.h"
+
+#include <chrono>
+#include <cmath>
+
+#include "reconstruct/parallel.h"
+
+namespace tgpt {
+
+using internal::DeterministicSum;
+using internal::Dot;
+using internal::kChunk;
+using internal::ParallelFor;
+
+const char* PreconditionerName(Preconditioner p) {
+  switch (p) {
+    case Preconditioner::kNone: return "none";
+    case Preconditioner::kJacobi: return "jacobi";
+    case Preconditioner::kDct: return "dct";
+  }
+  return "unknown";
+}
+
+bool ParsePreconditioner(const std::string& name, Preconditioner* p) {
+  for (Preconditioner c : {Preconditioner::kNone, Preconditioner::kJacobi, Preconditioner::kDct}) {
+    if (name == PreconditionerName(c)) {
+      *p = c;
+      return true;
+    }
+  }
+  return false;
+}
+
+bool CgOptions::IsValid(std::string* error) const {
+  if (!(tolerance > 0 && tolerance < 1)) {
+    *error = fmt::format("cg tolerance {} is not in (0, 1)", tolerance);
+    return false;
+  }
+  if (max_iterations < 1) {
+    *error = fmt::format("cg max_iterations {} is not >= 1", max_iterations);
+    return false;
+  }
+  return true;
+}
+
+Status CgSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& system) {
+  std::string error;
+  if (!options_.IsValid(&error)) return Status::Error(error);
+  op_ = &op;
+  const size_t n = size_t(op.unknowns());
+  for (std::vector<float>* v : {&rhs_, &r_, &z_, &p_, &q_}) v->resize(n);
+  scratch_.resize(size_t(std::max<int64_t>(op.temporal_rows(), 1)));
+  residuals_.resize(size_t(op.residuals()));
+  if (options_.preconditioner == Preconditioner::kJacobi) {
+    inv_diag_.resize(n);
+    op.NormalDiagonal(system.w2.data(), inv_diag_.data());
+    for (float& d : inv_diag_) d = d > 0 ? 1.0f / d : 1.0f;
+  } else if (options_.preconditioner == Preconditioner::kDct) {
+    // The mean weight of each block over the rows that exist. Temporal rows
+    // act on x_k like extra data weight, about twice their mean per frame.
+    const int64_t kn = op.unknowns();
+    const int w = op.width(), h = op.height();
+    double sum[3] = {0, 0, 0};
+    int64_t count[3] = {0, 0, 0};
+    for (int64_t i = 0; i < kn; ++i) {
+      const int xx = int(i % w), yy = int((i / w) % h);
+      sum[0] += system.w2[size_t(i)], ++count[0];
+      if (xx + 1 < w) sum[1] += system.w2[size_t(kn + i)], ++count[1];
+      if (yy + 1 < h) sum[2] += system.w2[size_t(2 * kn + i)], ++count[2];
+    }
+    double mean[3];
+    for (int b = 0; b < 3; ++b) mean[b] = count[b] > 0 ? sum[b] / double(count[b]) : 0.0;
+    if (op.has_temporal()) {
+      double st = 0;
+      for (int64_t i = 0; i < op.temporal_rows(); ++i) st += system.w2[size_t(3 * kn + i)];
+      mean[0] += 2.0 * st / double(kn);
+    }
+    // A zero-weight Laplacian has no inverse; fall back to a scaled identity part.
+    if (mean[0] <= 0 && mean[1] <= 0 && mean[2] <= 0) mean[0] = 1.0;
+    TGPT_RETURN_IF_ERROR(dct_.Compute(op, mean[0], mean[1], mean[2]));
+  }
+  return Status::Ok();
+}
+
+void CgSolver::Precondition(const float* r, float* z) {
+  const int64_t n = op_->unknowns();
+  switch (options_.preconditioner) {
+    case Preconditioner::kNone:
+      ParallelFor(n, kChunk, [&](int64_t b, int64_t e) { std::copy(r + b, r + e, z + b); });
+      break;
+    case Preconditioner::kJacobi: {
+      const float* d = inv_diag_.data();
+      ParallelFor(n, kChunk, [&](int64_t b, int64_t e) {
+        for (int64_t i = b; i < e; ++i) z[i] = d[i] * r[i];
+      });
+      break;
+    }
+    case Preconditioner::kDct:
+      dct_.ApplyInverse(r, z);
+      break;
+  }
+}
+
+double CgSolver::TrueResidual(const LeastSquaresSystem& system, const float* x, double rhs_norm) {
+  const int64_t n = op_->unknowns();
+  op_->ApplyNormal(system.w2.data(), x, q_.data(), scratch_.data());
+  float* r = r_.data();
+  const float* q = q_.data();
+  const float* b = rhs_.data();
+  ParallelFor(n, kChunk, [&](int64_t s, int64_t e) {
+    for (int64_t i = s; i < e; ++i) r[i] = b[i] - q[i];
+  });
+  return std::sqrt(Dot(r, r, n)) / rhs_norm;
+}
+
+SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
+  const auto start = std::chrono::steady_clock::now();
+  SolverSummary summary;
+  summary.solver = "cg";
+  const int64_t n = op_->unknowns();
+  NormalRhs(*op_, system, rhs_.data(), residuals_.data());
+  const double rhs_norm_raw = std::sqrt(Dot(rhs_.data(), rhs_.data(), n));
+  if (!options_.warm_start) std::fill(x, x + n, 0.0f);
+  auto finish = [&](Termination t, std::string message) {
+    summary.termination = t;
+    summary.message = std::move(message);
+    summary.objective = L2Objective(*op_, system, x, residuals_.data());
+    summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return summary;
+  };
+  if (!std::isfinite(rhs_norm_raw)) {
+    summary.iterations = 0;
+    return finish(Termination::kFailure, "The right-hand side is not finite.");
+  }
+  if (rhs_norm_raw == 0) {
+    // N x = 0: x = 0 is the minimum-norm answer.
+    std::fill(x, x + n, 0.0f);
+    summary.iterations = 0;
+    summary.initial_residual = summary.final_residual = 0;
+    return finish(Termination::kConverged, "The right-hand side is 0, so x = 0.");
+  }
+  const double rhs_norm = rhs_norm_raw;
+  double rel = TrueResidual(system, x, rhs_norm);
+  summary.initial_residual = rel;
+  const double tol = options_.tolerance;
+  int iterations = 0;
+  float* r = r_.data();
+  float* z = z_.data();
+  float* p = p_.data();
+  float* q = q_.data();
+  // Float storage lets the recursive residual drift from the true one; when
+  // the recursion says "converged" but the true residual disagrees, CG
+  // restarts from the true residual (residual replacement), a few times at most.
+  constexpr int kMaxRestarts = 4;
+  for (int restart = 0; restart <= kMaxRestarts && rel > tol && iterations < options_.max_iterations;
+       ++restart) {
+    Precondition(r, z);
+    ParallelFor(n, kChunk, [&](int64_t s, int64_t e) { std::copy(z + s, z + e, p + s); });
+    double rz = Dot(r, z, n);
+    while (iterations < options_.max_iterations) {
+      op_->ApplyNormal(system.w2.data(), p, q, scratch_.data());
+      const double pq = Dot(p, q, n);
+      if (!(pq > 0) || !std::isfinite(pq) || !std::isfinite(rz)) {
+        if (rel <= tol) break;
+        summary.iterations = iterations;
+        summary.final_residual = rel;
+        return finish(Termination::kFailure,
+                      fmt::format("CG broke down at iteration {}: p^T N p = {}.", iterations, pq));
+      }
+      const float a = float(rz / pq);
+      const double rr = DeterministicSum(n, [&](int64_t s, int64_t e) {
+        double acc = 0;
+        for (int64_t i = s; i < e; ++i) {
+          x[i] += a * p[i];
+          r[i] -= a * q[i];
+          acc += double(r[i]) * r[i];
+        }
+        return acc;
+      });
+      ++iterations;
+      rel = std::sqrt(rr) / rhs_norm;
+      if (rel <= tol) break;
+      Precondition(r, z);
+      const double rz_new = Dot(r, z, n);
+      const float beta = float(rz_new / rz);
+      rz = rz_new;
+      ParallelFor(n, kChunk, [&](int64_t s, int64_t e) {
+        for (int64_t i = s; i < e; ++i) p[i] = z[i] + beta * p[i];
+      });
+    }
+    rel = TrueResidual(system, x, rhs_norm);
+  }
+  summary.iterations = iterations;
+  summary.final_residual = rel;
+  for (int64_t i = 0; i < n; ++i) {
+    if (!std::isfinite(x[i])) return finish(Termination::kFailure, "CG produced non-finite values.");
+  }
+  if (rel <= tol) {
+    return finish(Termination::kConverged,
+                  fmt::format("Relative residual {:.3g} <= tolerance {:.3g}.", rel, tol));
+  }
+  if (iterations >= options_.max_iterations) {
+    return finish(Termination::kMaxIterations,
+                  fmt::format("Reached {} iterations with relative residual {:.3g} > {:.3g}.",
+                              iterations, rel, tol));
+  }
+  // Restarts exhausted: float storage limits the residual.
+  return finish(Termination::kMaxIterations,
+                fmt::format("Stalled at relative residual {:.3g} > tolerance {:.3g}, the float "
+                            "precision floor of this problem.",
+                            rel, tol));
+}
+
+}  // namespace tgpt

@@ -1,0 +1,206 @@
+#include "reconstruct/dct_solver.h"
+
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <optional>
+
+#include <opencv2/core.hpp>
+
+#include "reconstruct/parallel.h"
+
+namespace tgpt {
+namespace {
+
+// The orthonormal DCT-II matrix: C[k][n] = s_k cos(pi (n + 1/2) k / N).
+cv::Mat DctMatrix(int n) {
+  cv::Mat c(n, n, CV_64F);
+  for (int k = 0; k < n; ++k) {
+    const double s = k == 0 ? std::sqrt(1.0 / n) : std::sqrt(2.0 / n);
+    for (int i = 0; i < n; ++i) c.at<double>(k, i) = s * std::cos(std::numbers::pi * (i + 0.5) * k / n);
+  }
+  return c;
+}
+
+double RelativeNormalResidual(const PoissonOperator& op,
+                              const LeastSquaresSystem& system,
+                              const float* x,
+                              std::vector<float>* rhs,
+                              std::vector<float>* r,
+                              std::vector<float>* scratch,
+                              std::vector<float>* residuals) {
+  NormalRhs(op, system, rhs->data(), residuals->data());
+  op.ApplyNormal(system.w2.data(), x, r->data(), scratch->data());
+  const int64_t n = op.unknowns();
+  double rr = 0, bb = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double d = double((*rhs)[i]) - (*r)[i];
+    rr += d * d;
+    bb += double((*rhs)[i]) * (*rhs)[i];
+  }
+  return bb > 0 ? std::sqrt(rr / bb) : std::sqrt(rr);
+}
+
+}  // namespace
+
+bool UniformWeights(const PoissonOperator& op,
+                    const LeastSquaresSystem& system,
+                    double* data_w2,
+                    double* dx_w2,
+                    double* dy_w2) {
+  if (op.has_temporal()) return false;
+  const int64_t kn = op.unknowns();
+  const int w = op.width(), h = op.height();
+  const float* w2 = system.w2.data();
+  std::optional<float> d, gx, gy;
+  auto same = [](std::optional<float>* ref, float v) {
+    if (!*ref) *ref = v;
+    return **ref == v;
+  };
+  for (int64_t i = 0; i < kn; ++i) {
+    const int xx = int(i % w), yy = int((i / w) % h);
+    if (!same(&d, w2[i])) return false;
+    if (xx + 1 < w && !same(&gx, w2[kn + i])) return false;
+    if (yy + 1 < h && !same(&gy, w2[2 * kn + i])) return false;
+  }
+  *data_w2 = d.value_or(0.0f);
+  *dx_w2 = gx.value_or(0.0f);
+  *dy_w2 = gy.value_or(0.0f);
+  return true;
+}
+
+Status DctSolver::Compute(const PoissonOperator& op, double data_w2, double dx_w2, double dy_w2) {
+  if (!(data_w2 >= 0 && dx_w2 >= 0 && dy_w2 >= 0) || !std::isfinite(data_w2 + dx_w2 + dy_w2)) {
+    return Errorf("dct: weights must be finite and >= 0 (data {}, dx {}, dy {})", data_w2, dx_w2, dy_w2);
+  }
+  op_ = &op;
+  data_w2_ = data_w2;
+  const int w = op.width(), h = op.height();
+  eigen_.create(h, w, CV_64F);
+  for (int v = 0; v < h; ++v) {
+    const double ly = 2.0 - 2.0 * std::cos(std::numbers::pi * v / h);
+    for (int u = 0; u < w; ++u) {
+      const double lx = 2.0 - 2.0 * std::cos(std::numbers::pi * u / w);
+      eigen_.at<double>(v, u) = data_w2 + dx_w2 * lx + dy_w2 * ly;
+    }
+  }
+  work_.create(h, w, CV_64F);
+  row_matrix_ = (w > 1 && w % 2 == 1) ? DctMatrix(w) : cv::Mat();
+  col_matrix_ = (h > 1 && h % 2 == 1) ? DctMatrix(h) : cv::Mat();
+  const int64_t n = op.unknowns();
+  rhs_.assign(size_t(n), 0.0f);
+  r_.assign(size_t(n), 0.0f);
+  scratch_.assign(size_t(std::max<int64_t>(op.temporal_rows(), 1)), 0.0f);
+  residuals_.assign(size_t(op.residuals()), 0.0f);
+  return Status::Ok();
+}
+
+Status DctSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& system) {
+  double d = 0, gx = 0, gy = 0;
+  if (op.has_temporal()) return Status::Error("dct: temporal terms need the cg, irls or ceres solver");
+  if (!UniformWeights(op, system, &d, &gx, &gy)) {
+    return Status::Error("dct: needs uniform weights; use --solver cg for --weights variance");
+  }
+  return Compute(op, d, gx, gy);
+}
+
+// The orthonormal 2D DCT-II (or its inverse, DCT-III) in place. cv::dct
+// handles even sizes only; an odd dimension is transformed by a product with
+// the DCT matrix, which costs O(n^2) per line instead of O(n log n).
+void DctSolver::Transform(cv::Mat& m, bool inverse) {
+  const int flags = inverse ? cv::DCT_INVERSE : 0;
+  const int h = m.rows, w = m.cols;
+  if (w % 2 == 0 && h % 2 == 0) {
+    cv::dct(m, m, flags);
+    return;
+  }
+  if (w > 1) {
+    if (w % 2 == 0) {
+      cv::dct(m, m, flags | cv::DCT_ROWS);
+    } else {
+      // rows: y = x C^T forward, x = y C inverse
+      cv::gemm(m, row_matrix_, 1.0, cv::noArray(), 0.0, gemm_out_, inverse ? 0 : cv::GEMM_2_T);
+      gemm_out_.copyTo(m);
+    }
+  }
+  if (h > 1) {
+    if (h % 2 == 0) {
+      cv::transpose(m, work_t_);
+      cv::dct(work_t_, work_t_, flags | cv::DCT_ROWS);
+      cv::transpose(work_t_, m);
+    } else {
+      // columns: Y = C X forward, X = C^T Y inverse
+      cv::gemm(col_matrix_, m, 1.0, cv::noArray(), 0.0, gemm_out_, inverse ? cv::GEMM_1_T : 0);
+      gemm_out_.copyTo(m);
+    }
+  }
+}
+
+void DctSolver::ApplyInverse(const float* rhs, float* x) {
+  const int w = op_->width(), h = op_->height();
+  const int64_t n = op_->pixels_per_frame();
+  for (int k = 0; k < op_->frames(); ++k) {
+    const float* in = rhs + k * n;
+    for (int y = 0; y < h; ++y) {
+      double* row = work_.ptr<double>(y);
+      for (int xx = 0; xx < w; ++xx) row[xx] = in[int64_t(y) * w + xx];
+    }
+    Transform(work_, false);
+    for (int y = 0; y < h; ++y) {
+      double* row = work_.ptr<double>(y);
+      const double* e = eigen_.ptr<double>(y);
+      for (int xx = 0; xx < w; ++xx) row[xx] = e[xx] > 0 ? row[xx] / e[xx] : 0.0;
+    }
+    Transform(work_, true);
+    float* out = x + k * n;
+    for (int y = 0; y < h; ++y) {
+      const double* row = work_.ptr<double>(y);
+      for (int xx = 0; xx < w; ++xx) out[int64_t(y) * w + xx] = float(row[xx]);
+    }
+  }
+}
+
+SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
+  const auto start = std::chrono::steady_clock::now();
+  SolverSummary summary;
+  summary.solver = "dct";
+  const int w = op_->width(), h = op_->height();
+  const int64_t n = op_->pixels_per_frame();
+  NormalRhs(*op_, system, rhs_.data(), residuals_.data());
+  for (int k = 0; k < op_->frames(); ++k) {
+    for (int y = 0; y < h; ++y) {
+      double* row = work_.ptr<double>(y);
+      for (int xx = 0; xx < w; ++xx) row[xx] = rhs_[size_t(k * n + int64_t(y) * w + xx)];
+    }
+    Transform(work_, false);
+    // The DC coefficient of the exact answer is sum(C) / sqrt(N) whatever the
+    // data weight: the gradient part of the rhs sums to 0, so dividing its
+    // rounding error by a tiny data weight would only add noise.
+    double sum_c = 0;
+    for (int64_t i = 0; i < n; ++i) sum_c += system.b[size_t(k * n + i)];
+    for (int y = 0; y < h; ++y) {
+      double* row = work_.ptr<double>(y);
+      const double* e = eigen_.ptr<double>(y);
+      for (int xx = 0; xx < w; ++xx) row[xx] = e[xx] > 0 ? row[xx] / e[xx] : 0.0;
+    }
+    work_.at<double>(0, 0) = sum_c / std::sqrt(double(n));
+    Transform(work_, true);
+    float* out = x + k * n;
+    for (int y = 0; y < h; ++y) {
+      const double* row = work_.ptr<double>(y);
+      for (int xx = 0; xx < w; ++xx) out[int64_t(y) * w + xx] = float(row[xx]);
+    }
+  }
+  summary.iterations = 0;
+  summary.initial_residual = 1.0;
+  summary.final_residual = RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_, &residuals_);
+  summary.objective = L2Objective(*op_, system, x, residuals_.data());
+  bool finite = true;
+  for (int64_t i = 0; i < op_->unknowns(); ++i) finite = finite && std::isfinite(x[i]);
+  summary.termination = finite ? Termination::kConverged : Termination::kFailure;
+  summary.message = finite ? "Exact DCT solve." : "The DCT solve produced non-finite values.";
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
+}
+
+}  // namespace tgpt

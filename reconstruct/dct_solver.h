@@ -1,0 +1,64 @@
+// The exact L2 solve for uniform weights, by DCT-II diagonalisation.
+//
+// With uniform squared weights a (data), g_x and g_y (gradients), the normal
+// matrix a I + g_x D_x^T D_x + g_y D_y^T D_y is diagonalised by the
+// orthonormal 2D DCT-II, because D^T D with no constraint across the border is
+// the Neumann Laplacian of a path, with eigenvalues 2 - 2 cos(pi u / W)
+// (Bhat et al. 2008, Fourier analysis of the 2D screened Poisson equation).
+// The solve costs two DCTs per frame and channel. It is the fastest exact
+// answer, the test oracle for the other solvers, and the DCT preconditioner
+// of the cg solver.
+#pragma once
+
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "reconstruct/poisson_operator.h"
+#include "reconstruct/solver_types.h"
+
+namespace tgpt {
+
+/// Solves the uniform-weight screened Poisson problem exactly.
+class DctSolver {
+ public:
+  /// Sets up for an operator with uniform squared weights: `data_w2` on the
+  /// data rows, `dx_w2` and `dy_w2` on the gradient rows. Frames are solved
+  /// independently and temporal rows are ignored (as in the cg preconditioner).
+  Status Compute(const PoissonOperator& op, double data_w2, double dx_w2, double dy_w2);
+
+  /// Reads the uniform weights from `system` and sets up; an error when the
+  /// weights vary (use cg) or when there are temporal rows.
+  Status Compute(const PoissonOperator& op, const LeastSquaresSystem& system);
+
+  /// x = N^+ rhs for the normal matrix N; on the constant null space (data
+  /// weight 0) the mean of x is set to 0.
+  void ApplyInverse(const float* rhs, float* x);
+
+  /// Solves `system` (set up with Compute): x minimises the weighted L2 energy.
+  /// The mean of each frame is taken from the data directly, since the exact
+  /// answer has mean(X) = mean(C): this keeps alpha -> 0 stable.
+  SolverSummary Solve(const LeastSquaresSystem& system, float* x);
+
+ private:
+  void Transform(cv::Mat& m, bool inverse);
+
+  const PoissonOperator* op_ = nullptr;
+  double data_w2_ = 0;
+  cv::Mat eigen_;           // H x W eigenvalues, double
+  cv::Mat work_, work_t_;   // scratch
+  cv::Mat row_matrix_;      // W x W DCT matrix, for odd widths
+  cv::Mat col_matrix_;      // H x H DCT matrix, for odd heights
+  cv::Mat gemm_out_;
+  std::vector<float> rhs_, r_, scratch_, residuals_;
+};
+
+/// True when the weights of `system` are uniform per block (what DctSolver needs);
+/// fills the three weights.
+bool UniformWeights(const PoissonOperator& op,
+                    const LeastSquaresSystem& system,
+                    double* data_w2,
+                    double* dx_w2,
+                    double* dy_w2);
+
+}  // namespace tgpt

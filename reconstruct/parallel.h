@@ -1,0 +1,49 @@
+// Deterministic parallel loops and reductions (oneTBB).
+//
+// Reductions use parallel_deterministic_reduce over fixed-size chunks, so a
+// sum is added in the same order whatever the thread count: the same input
+// gives bit-identical output on 1 or 64 threads.
+#pragma once
+
+#include <cstdint>
+
+#include <oneapi/tbb/blocked_range.h>
+#include <oneapi/tbb/parallel_for.h>
+#include <oneapi/tbb/parallel_reduce.h>
+
+namespace tgpt::internal {
+
+// Elements per chunk of a parallel loop over a vector.
+inline constexpr int64_t kChunk = 1 << 14;
+
+/// Calls f(begin, end) on chunks of [0, n) in parallel.
+template <typename F>
+void ParallelFor(int64_t n, int64_t grain, const F& f) {
+  tbb::parallel_for(
+      tbb::blocked_range<int64_t>(0, n, std::max<int64_t>(grain, 1)),
+      [&](const tbb::blocked_range<int64_t>& r) { f(r.begin(), r.end()); },
+      tbb::simple_partitioner());
+}
+
+/// Sum over [0, n) of f(begin, end) (a double partial sum per chunk), in a
+/// fixed order.
+template <typename F>
+double DeterministicSum(int64_t n, const F& f) {
+  return tbb::parallel_deterministic_reduce(
+      tbb::blocked_range<int64_t>(0, n, kChunk),
+      0.0,
+      [&](const tbb::blocked_range<int64_t>& r, double acc) { return acc + f(r.begin(), r.end()); },
+      [](double a, double b) { return a + b; },
+      tbb::simple_partitioner());
+}
+
+/// <a, b> with double accumulation.
+inline double Dot(const float* a, const float* b, int64_t n) {
+  return DeterministicSum(n, [&](int64_t begin, int64_t end) {
+    double s = 0;
+    for (int64_t i = begin; i < end; ++i) s += double(a[i]) * double(b[i]);
+    return s;
+  });
+}
+
+}  // namespace tgpt::internal

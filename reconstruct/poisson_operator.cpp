@@ -1,0 +1,325 @@
+#include "reconstruct/poisson_operator.h"
+
+#include <cmath>
+
+#include "io/check.h"
+#include "reconstruct/parallel.h"
+
+namespace tgpt {
+
+using internal::DeterministicSum;
+using internal::kChunk;
+using internal::ParallelFor;
+
+PoissonOperator::PoissonOperator(const ScreenedPoissonProblem& problem)
+    : width_(problem.width),
+      height_(problem.height),
+      frames_(problem.frames),
+      has_temporal_(problem.has_temporal() && problem.frames > 1) {
+  if (!has_temporal_) return;
+  const int64_t n = pixels_per_frame();
+  const int64_t rows = temporal_rows();
+  tap_index_.assign(size_t(4 * rows), 0);
+  tap_weight_.assign(size_t(4 * rows), 0.0f);
+  row_valid_.assign(size_t(rows), 0);
+  for (int64_t i = 0; i < rows; ++i) {
+    const int64_t k = i / n;
+    const int64_t p = i % n;
+    const int x = int(p % width_);
+    const int y = int(p / width_);
+    const int64_t next = (k + 1) * n;
+    for (int t = 0; t < 4; ++t) tap_index_[4 * i + t] = next + p;
+    if (!(problem.dt_valid[i] > 0.5f)) continue;
+    // Bilinear sample of X_{k+1} at p + forward_k(p); off screen means no row.
+    const double sx = x + double(problem.forward_u[i]);
+    const double sy = y + double(problem.forward_v[i]);
+    if (!(sx >= 0 && sy >= 0 && sx <= width_ - 1 && sy <= height_ - 1)) continue;
+    const int x0 = std::min(int(std::floor(sx)), width_ - 1);
+    const int y0 = std::min(int(std::floor(sy)), height_ - 1);
+    const double fx = sx - x0;
+    const double fy = sy - y0;
+    const int x1 = std::min(x0 + 1, width_ - 1);
+    const int y1 = std::min(y0 + 1, height_ - 1);
+    const int64_t taps[4] = {next + int64_t(y0) * width_ + x0,
+                             next + int64_t(y0) * width_ + x1,
+                             next + int64_t(y1) * width_ + x0,
+                             next + int64_t(y1) * width_ + x1};
+    const double weights[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+    for (int t = 0; t < 4; ++t) {
+      tap_index_[4 * i + t] = taps[t];
+      tap_weight_[4 * i + t] = float(weights[t]);
+    }
+    row_valid_[size_t(i)] = 1;
+  }
+  // Transpose, for a gather-only adjoint.
+  const int64_t targets = rows;  // unknowns of frames 1..K-1
+  t_begin_.assign(size_t(targets + 1), 0);
+  for (int64_t e = 0; e < 4 * rows; ++e) {
+    if (tap_weight_[e] != 0.0f) ++t_begin_[size_t(tap_index_[e] - n + 1)];
+  }
+  for (int64_t j = 0; j < targets; ++j) t_begin_[j + 1] += t_begin_[j];
+  t_row_.resize(size_t(t_begin_[targets]));
+  t_weight_.resize(size_t(t_begin_[targets]));
+  std::vector<int64_t> fill(t_begin_.begin(), t_begin_.end() - 1);
+  for (int64_t e = 0; e < 4 * rows; ++e) {
+    if (tap_weight_[e] == 0.0f) continue;
+    const int64_t j = tap_index_[e] - n;
+    t_row_[size_t(fill[j])] = e / 4;
+    t_weight_[size_t(fill[j])] = tap_weight_[e];
+    ++fill[j];
+  }
+}
+
+void PoissonOperator::Apply(const float* x, float* r) const {
+  const int64_t kn = unknowns();
+  const int w = width_, h = height_;
+  float* rd = r;
+  float* rx = r + kn;
+  float* ry = r + 2 * kn;
+  ParallelFor(int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
+    for (int64_t row = begin; row < end; ++row) {
+      const int yy = int(row % h);
+      const int64_t base = row * w;
+      for (int xx = 0; xx < w; ++xx) {
+        const int64_t i = base + xx;
+        rd[i] = x[i];
+        rx[i] = xx + 1 < w ? x[i + 1] - x[i] : 0.0f;
+        ry[i] = yy + 1 < h ? x[i + w] - x[i] : 0.0f;
+      }
+    }
+  });
+  if (!has_temporal_) return;
+  float* rt = r + 3 * kn;
+  ParallelFor(temporal_rows(), kChunk, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      const int64_t* ti = &tap_index_[4 * i];
+      const float* tw = &tap_weight_[4 * i];
+      rt[i] = tw[0] * x[ti[0]] + tw[1] * x[ti[1]] + tw[2] * x[ti[2]] + tw[3] * x[ti[3]] - x[i];
+    }
+  });
+}
+
+void PoissonOperator::ApplyTranspose(const float* r, float* y) const {
+  const int64_t kn = unknowns();
+  const int64_t n = pixels_per_frame();
+  const int w = width_, h = height_;
+  const float* rd = r;
+  const float* rx = r + kn;
+  const float* ry = r + 2 * kn;
+  const float* rt = r + 3 * kn;
+  const int64_t t_rows = temporal_rows();
+  ParallelFor(int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
+    for (int64_t row = begin; row < end; ++row) {
+      const int yy = int(row % h);
+      const int64_t base = row * w;
+      for (int xx = 0; xx < w; ++xx) {
+        const int64_t i = base + xx;
+        double v = rd[i];
+        if (xx > 0) v += rx[i - 1];
+        if (xx + 1 < w) v -= rx[i];
+        if (yy > 0) v += ry[i - w];
+        if (yy + 1 < h) v -= ry[i];
+        if (has_temporal_) {
+          if (i < t_rows) v -= rt[i];
+          if (i >= n) {
+            for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e) v += t_weight_[e] * rt[t_row_[e]];
+          }
+        }
+        y[i] = float(v);
+      }
+    }
+  });
+}
+
+void PoissonOperator::ApplyNormal(const float* w2, const float* x, float* y, float* scratch) const {
+  const int64_t kn = unknowns();
+  const int64_t n = pixels_per_frame();
+  const int w = width_, h = height_;
+  const float* wd = w2;
+  const float* wx = w2 + kn;
+  const float* wy = w2 + 2 * kn;
+  const float* wt = w2 + 3 * kn;
+  const int64_t t_rows = temporal_rows();
+  if (has_temporal_) {
+    // s = W_t A_t x, then gathered back through A_t^T below.
+    ParallelFor(t_rows, kChunk, [&](int64_t begin, int64_t end) {
+      for (int64_t i = begin; i < end; ++i) {
+        const int64_t* ti = &tap_index_[4 * i];
+        const float* tw = &tap_weight_[4 * i];
+        scratch[i] = wt[i] * (tw[0] * x[ti[0]] + tw[1] * x[ti[1]] + tw[2] * x[ti[2]] +
+                              tw[3] * x[ti[3]] - x[i]);
+      }
+    });
+  }
+  ParallelFor(int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
+    for (int64_t row = begin; row < end; ++row) {
+      const int yy = int(row % h);
+      const int64_t base = row * w;
+      for (int xx = 0; xx < w; ++xx) {
+        const int64_t i = base + xx;
+        const float xi = x[i];
+        float v = wd[i] * xi;
+        if (xx + 1 < w) v += wx[i] * (xi - x[i + 1]);
+        if (xx > 0) v += wx[i - 1] * (xi - x[i - 1]);
+        if (yy + 1 < h) v += wy[i] * (xi - x[i + w]);
+        if (yy > 0) v += wy[i - w] * (xi - x[i - w]);
+        if (has_temporal_) {
+          if (i < t_rows) v -= scratch[i];
+          if (i >= n) {
+            for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e) v += t_weight_[e] * scratch[t_row_[e]];
+          }
+        }
+        y[i] = v;
+      }
+    }
+  });
+}
+
+void PoissonOperator::NormalDiagonal(const float* w2, float* d) const {
+  const int64_t kn = unknowns();
+  const int64_t n = pixels_per_frame();
+  const int w = width_, h = height_;
+  const float* wd = w2;
+  const float* wx = w2 + kn;
+  const float* wy = w2 + 2 * kn;
+  const float* wt = w2 + 3 * kn;
+  const int64_t t_rows = temporal_rows();
+  ParallelFor(int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
+    for (int64_t row = begin; row < end; ++row) {
+      const int yy = int(row % h);
+      const int64_t base = row * w;
+      for (int xx = 0; xx < w; ++xx) {
+        const int64_t i = base + xx;
+        double v = wd[i];
+        if (xx + 1 < w) v += wx[i];
+        if (xx > 0) v += wx[i - 1];
+        if (yy + 1 < h) v += wy[i];
+        if (yy > 0) v += wy[i - w];
+        if (has_temporal_) {
+          if (i < t_rows) v += wt[i];
+          if (i >= n) {
+            for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e) {
+              v += double(wt[t_row_[e]]) * t_weight_[e] * t_weight_[e];
+            }
+          }
+        }
+        d[i] = float(v);
+      }
+    }
+  });
+}
+
+int PoissonOperator::RowEntries(int64_t row,
+                                std::array<int64_t, 5>* cols,
+                                std::array<float, 5>* coeffs) const {
+  const int64_t kn = unknowns();
+  TGPT_CHECK(row >= 0 && row < residuals()) << row;
+  const int block = int(std::min<int64_t>(row / kn, 3));
+  const int64_t i = row - block * kn;
+  const int xx = int(i % width_);
+  const int yy = int((i / width_) % height_);
+  switch (static_cast<Block>(block)) {
+    case Block::kData:
+      (*cols)[0] = i, (*coeffs)[0] = 1.0f;
+      return 1;
+    case Block::kDx:
+      if (xx + 1 >= width_) return 0;
+      (*cols)[0] = i, (*coeffs)[0] = -1.0f;
+      (*cols)[1] = i + 1, (*coeffs)[1] = 1.0f;
+      return 2;
+    case Block::kDy:
+      if (yy + 1 >= height_) return 0;
+      (*cols)[0] = i, (*coeffs)[0] = -1.0f;
+      (*cols)[1] = i + width_, (*coeffs)[1] = 1.0f;
+      return 2;
+    case Block::kDt: {
+      int count = 0;
+      (*cols)[count] = i, (*coeffs)[count] = -1.0f, ++count;
+      for (int t = 0; t < 4; ++t) {
+        if (tap_weight_[4 * i + t] == 0.0f) continue;
+        (*cols)[count] = tap_index_[4 * i + t], (*coeffs)[count] = tap_weight_[4 * i + t], ++count;
+      }
+      return count;
+    }
+  }
+  return 0;
+}
+
+void BuildSystem(const ScreenedPoissonProblem& problem,
+                 int channel,
+                 const PoissonOperator& op,
+                 LeastSquaresSystem* system) {
+  const ChannelTerms& c = problem.channels[size_t(channel)];
+  const int64_t kn = op.unknowns();
+  const int64_t rows = op.residuals();
+  const int w = op.width(), h = op.height();
+  system->b.assign(size_t(rows), 0.0f);
+  system->w2.assign(size_t(rows), 0.0f);
+  float* b = system->b.data();
+  float* w2 = system->w2.data();
+  const double a2 = problem.alpha * problem.alpha;
+  auto sq = [](const std::vector<float>& wv, int64_t i) {
+    return wv.empty() ? 1.0 : double(wv[size_t(i)]) * wv[size_t(i)];
+  };
+  for (int64_t i = 0; i < kn; ++i) {
+    const int xx = int(i % w);
+    const int yy = int((i / w) % h);
+    b[i] = c.color[size_t(i)];
+    w2[i] = float(a2 * sq(c.w_color, i));
+    if (xx + 1 < w) {
+      b[kn + i] = c.gx[size_t(i)];
+      w2[kn + i] = float(sq(c.w_gx, i));
+    }
+    if (yy + 1 < h) {
+      b[2 * kn + i] = c.gy[size_t(i)];
+      w2[2 * kn + i] = float(sq(c.w_gy, i));
+    }
+  }
+  if (op.has_temporal()) {
+    const double b2 = problem.beta * problem.beta;
+    for (int64_t i = 0; i < op.temporal_rows(); ++i) {
+      if (!op.temporal_row_valid(i)) continue;
+      b[3 * kn + i] = c.dt[size_t(i)];
+      w2[3 * kn + i] = float(b2 * sq(c.w_dt, i));
+    }
+  }
+}
+
+void NormalRhs(const PoissonOperator& op, const LeastSquaresSystem& system, float* rhs, float* scratch) {
+  const float* b = system.b.data();
+  const float* w2 = system.w2.data();
+  ParallelFor(op.residuals(), kChunk, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) scratch[i] = w2[i] * b[i];
+  });
+  op.ApplyTranspose(scratch, rhs);
+}
+
+void Residuals(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r) {
+  op.Apply(x, r);
+  const float* b = system.b.data();
+  ParallelFor(op.residuals(), kChunk, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) r[i] -= b[i];
+  });
+}
+
+double L2Objective(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r) {
+  Residuals(op, system, x, r);
+  const float* w2 = system.w2.data();
+  return DeterministicSum(op.residuals(), [&](int64_t begin, int64_t end) {
+    double s = 0;
+    for (int64_t i = begin; i < end; ++i) s += double(w2[i]) * double(r[i]) * double(r[i]);
+    return s;
+  });
+}
+
+double L1Objective(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r) {
+  Residuals(op, system, x, r);
+  const float* w2 = system.w2.data();
+  return DeterministicSum(op.residuals(), [&](int64_t begin, int64_t end) {
+    double s = 0;
+    for (int64_t i = begin; i < end; ++i) s += std::sqrt(double(w2[i])) * std::abs(double(r[i]));
+    return s;
+  });
+}
+
+}  // namespace tgpt

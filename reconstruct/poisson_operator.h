@@ -1,0 +1,98 @@
+// The matrix-free linear operator of the screened Poisson problem.
+//
+// The residual vector stacks four pixel-indexed blocks (K frames of N = W H
+// pixels each):
+//   data  [0, KN):          (A x)_i = x_i
+//   dx    [KN, 2KN):        (A x)_i = x_{i+1} - x_i          (0 in the last column)
+//   dy    [2KN, 3KN):       (A x)_i = x_{i+W} - x_i          (0 in the last row)
+//   dt    [3KN, 3KN+(K-1)N): (A x)_i = X_{k+1}(p + f_k(p)) - X_k(p), bilinear
+// A least-squares system is then: minimise sum_i w2_i ((A x)_i - b_i)^2, with
+// squared row weights w2 that also mask rows that do not exist (w2 = 0).
+// The operator holds geometry only (size, temporal bilinear taps and their
+// transpose), so one operator serves every channel and every IRLS reweight.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "reconstruct/problem.h"
+
+namespace tgpt {
+
+/// The residual blocks, in order.
+enum class Block { kData = 0, kDx = 1, kDy = 2, kDt = 3 };
+
+/// A x and its adjoint, matrix-free.
+class PoissonOperator {
+ public:
+  /// Sets up the operator of `problem` (its size and, when present, temporal links).
+  explicit PoissonOperator(const ScreenedPoissonProblem& problem);
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  int frames() const { return frames_; }
+  int64_t pixels_per_frame() const { return int64_t(width_) * height_; }
+  int64_t unknowns() const { return pixels_per_frame() * frames_; }
+  int64_t residuals() const { return block_offset(Block::kDt) + temporal_rows(); }
+  int64_t temporal_rows() const { return has_temporal_ ? pixels_per_frame() * (frames_ - 1) : 0; }
+  bool has_temporal() const { return has_temporal_; }
+  int64_t block_offset(Block b) const { return unknowns() * int(b); }
+  /// True when the temporal row i (0-based within the dt block) links to a
+  /// sample inside frame k + 1 and is marked valid.
+  bool temporal_row_valid(int64_t i) const { return row_valid_[size_t(i)] != 0; }
+
+  /// r = A x.
+  void Apply(const float* x, float* r) const;
+  /// y = A^T r.
+  void ApplyTranspose(const float* r, float* y) const;
+  /// y = A^T diag(w2) A x. `scratch` holds temporal_rows() floats.
+  void ApplyNormal(const float* w2, const float* x, float* y, float* scratch) const;
+  /// d = diag(A^T diag(w2) A).
+  void NormalDiagonal(const float* w2, float* d) const;
+
+  /// The non-zeros of row `row` of A: up to 5 (column, coefficient) pairs.
+  int RowEntries(int64_t row, std::array<int64_t, 5>* cols, std::array<float, 5>* coeffs) const;
+
+ private:
+  int width_, height_, frames_;
+  bool has_temporal_;
+  // Temporal row i: X_{k+1} at 4 bilinear taps (absolute unknown indices).
+  std::vector<int64_t> tap_index_;
+  std::vector<float> tap_weight_;
+  std::vector<uint8_t> row_valid_;
+  // Transpose of the tap matrix: for unknown j of frames 1..K-1 (offset by N),
+  // the temporal rows that sample it, CSR.
+  std::vector<int64_t> t_begin_;
+  std::vector<int64_t> t_row_;
+  std::vector<float> t_weight_;
+};
+
+/// One channel's weighted least-squares system on an operator.
+struct LeastSquaresSystem {
+  std::vector<float> b;   // targets, one per residual row
+  std::vector<float> w2;  // squared row weights; 0 removes a row
+};
+
+/// The system of channel `channel` of `problem`: b from C, G_x, G_y, T and
+/// w2 = (alpha w_c)^2, w_x^2, w_y^2, (beta w_t)^2 dt.valid, with border rows
+/// and rows without a temporal correspondence set to 0.
+void BuildSystem(const ScreenedPoissonProblem& problem,
+                 int channel,
+                 const PoissonOperator& op,
+                 LeastSquaresSystem* system);
+
+/// rhs = A^T diag(w2) b, the right-hand side of the normal equations.
+/// `scratch` holds residuals() floats.
+void NormalRhs(const PoissonOperator& op, const LeastSquaresSystem& system, float* rhs, float* scratch);
+
+/// r_i = (A x - b)_i (unweighted residuals).
+void Residuals(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r);
+
+/// sum_i w2_i ((A x - b)_i)^2, accumulated in double. `r` is scratch of residuals() floats.
+double L2Objective(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r);
+
+/// sum_i sqrt(w2_i) |(A x - b)_i|, the L1 objective. `r` is scratch.
+double L1Objective(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r);
+
+}  // namespace tgpt

@@ -1,0 +1,162 @@
+#include "reconstruct/poisson_operator.h"
+
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "tests/reconstruct/problem_factory.h"
+
+namespace tgpt {
+namespace {
+
+std::vector<float> RandomVector(int64_t n, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  std::vector<float> v(static_cast<size_t>(n));
+  for (float& x : v) x = g(rng);
+  return v;
+}
+
+double DotD(const std::vector<float>& a, const std::vector<float>& b) {
+  double s = 0;
+  for (size_t i = 0; i < a.size(); ++i) s += double(a[i]) * b[i];
+  return s;
+}
+
+struct Shape {
+  int w, h, frames;
+  bool temporal;
+};
+
+void PrintTo(const Shape& s, std::ostream* os) {
+  *os << s.w << "x" << s.h << "x" << s.frames << (s.temporal ? " temporal" : "");
+}
+
+class OperatorTest : public ::testing::TestWithParam<Shape> {
+ protected:
+  ScreenedPoissonProblem MakeProblem() const {
+    const Shape s = GetParam();
+    ScreenedPoissonProblem p = testing::RandomProblem(s.w, s.h, 3);
+    if (s.temporal) {
+      testing::AddTemporal(&p, s.frames, 11, 2.5);
+    }
+    return p;
+  }
+};
+
+TEST_P(OperatorTest, AdjointMatchesApply) {
+  const ScreenedPoissonProblem p = MakeProblem();
+  const PoissonOperator op(p);
+  const std::vector<float> x = RandomVector(op.unknowns(), 1);
+  const std::vector<float> y = RandomVector(op.residuals(), 2);
+  std::vector<float> ax(size_t(op.residuals())), aty(size_t(op.unknowns()));
+  op.Apply(x.data(), ax.data());
+  op.ApplyTranspose(y.data(), aty.data());
+  const double lhs = DotD(ax, y);
+  const double rhs = DotD(x, aty);
+  // <Ax, y> = <x, A^T y> up to float rounding of the stored products.
+  EXPECT_NEAR(lhs, rhs, 1e-5 * (std::abs(lhs) + std::abs(rhs) + 1.0)) << lhs << " vs " << rhs;
+}
+
+TEST_P(OperatorTest, NormalIsTransposeTimesWeightedApply) {
+  const ScreenedPoissonProblem p = MakeProblem();
+  const PoissonOperator op(p);
+  const std::vector<float> x = RandomVector(op.unknowns(), 3);
+  std::vector<float> w2 = RandomVector(op.residuals(), 4);
+  for (float& v : w2) v = v * v;
+  std::vector<float> ax(size_t(op.residuals())), expected(size_t(op.unknowns())), got(size_t(op.unknowns()));
+  std::vector<float> scratch(size_t(std::max<int64_t>(op.temporal_rows(), 1)));
+  op.Apply(x.data(), ax.data());
+  for (size_t i = 0; i < ax.size(); ++i) ax[i] *= w2[i];
+  op.ApplyTranspose(ax.data(), expected.data());
+  op.ApplyNormal(w2.data(), x.data(), got.data(), scratch.data());
+  EXPECT_LT(testing::RelativeMaxError(got, expected), 1e-5);
+}
+
+TEST_P(OperatorTest, DiagonalAndRowsMatchApply) {
+  const ScreenedPoissonProblem p = MakeProblem();
+  const PoissonOperator op(p);
+  if (op.unknowns() > 400) GTEST_SKIP() << "dense check on small shapes only";
+  std::vector<float> w2 = RandomVector(op.residuals(), 5);
+  for (float& v : w2) v = v * v;
+  std::vector<float> diag(size_t(op.unknowns()));
+  op.NormalDiagonal(w2.data(), diag.data());
+  std::vector<float> e(size_t(op.unknowns()), 0.0f), col(size_t(op.residuals())), ne(size_t(op.unknowns()));
+  std::vector<float> scratch(size_t(std::max<int64_t>(op.temporal_rows(), 1)));
+  // Dense A, column by column, against RowEntries.
+  std::vector<std::vector<float>> dense(size_t(op.residuals()), std::vector<float>(size_t(op.unknowns())));
+  for (int64_t j = 0; j < op.unknowns(); ++j) {
+    std::fill(e.begin(), e.end(), 0.0f);
+    e[size_t(j)] = 1.0f;
+    op.Apply(e.data(), col.data());
+    for (int64_t r = 0; r < op.residuals(); ++r) dense[size_t(r)][size_t(j)] = col[size_t(r)];
+    op.ApplyNormal(w2.data(), e.data(), ne.data(), scratch.data());
+    EXPECT_NEAR(ne[size_t(j)], diag[size_t(j)], 1e-4 * (1 + std::abs(diag[size_t(j)])));
+  }
+  std::array<int64_t, 5> cols;
+  std::array<float, 5> coeffs;
+  for (int64_t r = 0; r < op.residuals(); ++r) {
+    std::vector<float> row(size_t(op.unknowns()), 0.0f);
+    const int count = op.RowEntries(r, &cols, &coeffs);
+    for (int j = 0; j < count; ++j) row[size_t(cols[j])] += coeffs[j];
+    for (int64_t j = 0; j < op.unknowns(); ++j) {
+      ASSERT_NEAR(row[size_t(j)], dense[size_t(r)][size_t(j)], 1e-6) << "row " << r << " col " << j;
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Shapes,
+                         OperatorTest,
+                         ::testing::Values(Shape{1, 1, 1, false},
+                                           Shape{1, 7, 1, false},
+                                           Shape{7, 1, 1, false},
+                                           Shape{5, 4, 1, false},
+                                           Shape{64, 48, 1, false},
+                                           Shape{4, 3, 3, true},
+                                           Shape{33, 20, 4, true}));
+
+TEST(PoissonOperator, ZeroMotionGivesPlainTemporalDifferences) {
+  ScreenedPoissonProblem p = testing::RandomProblem(6, 5, 1);
+  testing::AddTemporal(&p, 3, 2, 0.0);
+  std::fill(p.dt_valid.begin(), p.dt_valid.end(), 1.0f);
+  std::fill(p.forward_u.begin(), p.forward_u.end(), 0.0f);
+  std::fill(p.forward_v.begin(), p.forward_v.end(), 0.0f);
+  const PoissonOperator op(p);
+  const std::vector<float> x = RandomVector(op.unknowns(), 9);
+  std::vector<float> r(size_t(op.residuals()));
+  op.Apply(x.data(), r.data());
+  const int64_t n = op.pixels_per_frame();
+  const int64_t dt = op.block_offset(Block::kDt);
+  for (int64_t i = 0; i < op.temporal_rows(); ++i) {
+    EXPECT_EQ(r[size_t(dt + i)], x[size_t(i + n)] - x[size_t(i)]) << i;
+  }
+}
+
+TEST(PoissonOperator, OffScreenAndInvalidRowsAreRemoved) {
+  ScreenedPoissonProblem p = testing::RandomProblem(4, 4, 1);
+  testing::AddTemporal(&p, 2, 2, 0.0);
+  std::fill(p.dt_valid.begin(), p.dt_valid.end(), 1.0f);
+  std::fill(p.forward_u.begin(), p.forward_u.end(), 0.0f);
+  std::fill(p.forward_v.begin(), p.forward_v.end(), 0.0f);
+  p.forward_u[3] = 0.5f;   // pixel (3,0) + 0.5 is off screen
+  p.dt_valid[5] = 0.0f;    // no correspondence
+  p.forward_v[6] = -0.25f; // pixel (2,1) - 0.25 in y: still inside
+  const PoissonOperator op(p);
+  LeastSquaresSystem system;
+  BuildSystem(p, 0, op, &system);
+  const int64_t dt = op.block_offset(Block::kDt);
+  EXPECT_EQ(system.w2[size_t(dt + 3)], 0.0f);
+  EXPECT_EQ(system.w2[size_t(dt + 5)], 0.0f);
+  EXPECT_EQ(system.w2[size_t(dt + 6)], 1.0f);
+  EXPECT_FALSE(op.temporal_row_valid(3));
+  EXPECT_TRUE(op.temporal_row_valid(6));
+  // Border rows of the gradients carry no weight.
+  const int64_t dx = op.block_offset(Block::kDx), dy = op.block_offset(Block::kDy);
+  EXPECT_EQ(system.w2[size_t(dx + 3)], 0.0f);
+  EXPECT_EQ(system.w2[size_t(dx + 2)], 1.0f);
+  EXPECT_EQ(system.w2[size_t(dy + 12)], 0.0f);
+  EXPECT_FLOAT_EQ(system.w2[0], float(0.2 * 0.2));
+}
+
+}  // namespace
+}  // namespace tgpt

@@ -1,0 +1,269 @@
+// The shared harness every solver passes (Eigen's test/sparse_solver.h
+// pattern): the same exactness, oracle and extreme problems for dct, cg with
+// each preconditioner, irls with p = 2 and ceres with a squared loss.
+#include <cmath>
+
+#include <gtest/gtest.h>
+#include <oneapi/tbb/global_control.h>
+
+#include "reconstruct/reconstruct_frame.h"
+#include "tests/reconstruct/problem_factory.h"
+
+namespace tgpt {
+namespace {
+
+struct SolverCase {
+  std::string name;
+  ReconstructOptions options;
+  bool handles_weights;   // dct needs uniform weights
+  bool handles_temporal;  // dct solves frames independently
+};
+
+void PrintTo(const SolverCase& c, std::ostream* os) { *os << c.name; }
+
+std::vector<SolverCase> Cases() {
+  std::vector<SolverCase> cases;
+  ReconstructOptions o;
+  o.solver = SolverKind::kDct;
+  cases.push_back({"dct", o, false, false});
+  for (Preconditioner pc : {Preconditioner::kNone, Preconditioner::kJacobi, Preconditioner::kDct}) {
+    ReconstructOptions c;
+    c.solver = SolverKind::kCg;
+    c.cg.tolerance = 1e-6;
+    c.cg.max_iterations = 5000;
+    c.cg.preconditioner = pc;
+    cases.push_back({std::string("cg_") + PreconditionerName(pc), c, true, true});
+  }
+  ReconstructOptions irls;
+  irls.solver = SolverKind::kIrls;
+  irls.irls.p = 2.0;
+  irls.irls.outer_iterations = 3;
+  irls.irls.inner_iterations = 2000;
+  irls.irls.inner_tolerance = 1e-6;
+  irls.cg.tolerance = 1e-6;
+  irls.cg.max_iterations = 5000;
+  cases.push_back({"irls_p2", irls, true, true});
+  for (CeresLinearSolver ls : {CeresLinearSolver::kSparseNormalCholesky, CeresLinearSolver::kCgnr}) {
+    ReconstructOptions c;
+    c.solver = SolverKind::kCeres;
+    c.ceres.loss = CeresLoss::kSquared;
+    c.ceres.linear_solver = ls;
+    c.ceres.function_tolerance = 1e-12;
+    c.ceres.gradient_tolerance = 1e-14;
+    c.ceres.parameter_tolerance = 1e-12;
+    c.ceres.max_iterations = 100;
+    cases.push_back({std::string("ceres_") + CeresLinearSolverName(ls), c, true, true});
+  }
+  return cases;
+}
+
+class SolverHarness : public ::testing::TestWithParam<SolverCase> {
+ protected:
+  ReconstructResult Solve(const ScreenedPoissonProblem& p) {
+    ReconstructResult r;
+    Status s = SolveProblem(p, GetParam().options, &r);
+    EXPECT_TRUE(s.ok()) << GetParam().name << ": " << s.message();
+    return r;
+  }
+  static void ExpectFinite(const ReconstructResult& r) {
+    for (const auto& ch : r.channels) {
+      for (float v : ch) ASSERT_TRUE(std::isfinite(v));
+    }
+  }
+};
+
+std::vector<float> DctAnswer(const ScreenedPoissonProblem& p, int channel) {
+  ReconstructOptions o;
+  o.solver = SolverKind::kDct;
+  ReconstructResult r;
+  EXPECT_TRUE(SolveProblem(p, o, &r).ok());
+  return r.channels[size_t(channel)];
+}
+
+TEST_P(SolverHarness, ConsistentDataIsReproduced) {
+  // C = I, G = grad I: I is the exact minimiser (zero energy).
+  for (auto [w, h] : {std::pair{32, 24}, std::pair{17, 9}}) {
+    const ScreenedPoissonProblem p = testing::ConsistentProblem(w, h, 7);
+    const ReconstructResult r = Solve(p);
+    ASSERT_EQ(r.channels.size(), 1u);
+    EXPECT_LT(testing::RelativeMaxError(r.channels[0], p.channels[0].color), 1e-4) << w << "x" << h;
+    EXPECT_NE(r.summaries[0].termination, Termination::kFailure);
+  }
+}
+
+TEST_P(SolverHarness, AgreesWithDctOnRandomData) {
+  const ScreenedPoissonProblem p = testing::RandomProblem(40, 30, 21, 3);
+  const ReconstructResult r = Solve(p);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_LT(testing::RelativeMaxError(r.channels[size_t(c)], DctAnswer(p, c)), 1e-4) << "channel " << c;
+  }
+}
+
+TEST_P(SolverHarness, MatchesSimplicialLdltOracle) {
+  for (auto [w, h] : {std::pair{12, 10}, std::pair{9, 5}, std::pair{1, 6}, std::pair{6, 1}}) {
+    const ScreenedPoissonProblem p = testing::RandomProblem(w, h, 5);
+    const ReconstructResult r = Solve(p);
+    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4) << w << "x" << h;
+  }
+}
+
+TEST_P(SolverHarness, WeightedProblemMatchesOracleOrIsRefused) {
+  ScreenedPoissonProblem p = testing::RandomProblem(14, 11, 8);
+  testing::AddRandomWeights(&p, 3);
+  ReconstructResult r;
+  Status s = SolveProblem(p, GetParam().options, &r);
+  if (!GetParam().handles_weights) {
+    ASSERT_FALSE(s.ok());
+    EXPECT_NE(s.message().find("uniform weights"), std::string::npos) << s.message();
+    return;
+  }
+  ASSERT_TRUE(s.ok()) << s.message();
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4);
+}
+
+TEST_P(SolverHarness, TemporalProblemMatchesOracleOrIsRefused) {
+  ScreenedPoissonProblem p = testing::RandomProblem(10, 8, 4);
+  testing::AddTemporal(&p, 3, 6, 1.5);
+  testing::AddRandomWeights(&p, 1);
+  ReconstructResult r;
+  Status s = SolveProblem(p, GetParam().options, &r);
+  if (!GetParam().handles_temporal) {
+    ASSERT_FALSE(s.ok());
+    return;
+  }
+  ASSERT_TRUE(s.ok()) << s.message();
+  EXPECT_EQ(r.terms.back(), "dt");
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4);
+}
+
+TEST_P(SolverHarness, LargeAlphaGivesTheColour) {
+  ScreenedPoissonProblem p = testing::RandomProblem(16, 12, 2);
+  p.alpha = 1e6;
+  const ReconstructResult r = Solve(p);
+  ExpectFinite(r);
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], p.channels[0].color), 1e-4);
+}
+
+TEST_P(SolverHarness, TinyAlphaIntegratesTheGradients) {
+  // alpha -> 0: X = I + const, with the level fixed by mean(C).
+  ScreenedPoissonProblem p = testing::ConsistentProblem(16, 12, 4);
+  std::vector<float> truth = p.channels[0].color;
+  for (float& c : p.channels[0].color) c += 0.75f;  // shifts the level only
+  p.alpha = 1e-6;
+  const ReconstructResult r = Solve(p);
+  ExpectFinite(r);
+  std::vector<float> expected = truth;
+  for (float& v : expected) v += 0.75f;
+  const double tolerance = GetParam().options.solver == SolverKind::kDct ? 1e-5 : 2e-3;
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], expected), tolerance);
+}
+
+TEST_P(SolverHarness, HugeAndTinyValues) {
+  for (double scale : {1e8, 1e-8}) {
+    const ScreenedPoissonProblem p = testing::RandomProblem(12, 10, 3, 1, scale);
+    const ReconstructResult r = Solve(p);
+    ExpectFinite(r);
+    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-3) << scale;
+  }
+}
+
+TEST_P(SolverHarness, ZeroInputAndZeroGradients) {
+  ScreenedPoissonProblem zero = testing::RandomProblem(8, 8, 1);
+  for (float* v : {zero.channels[0].color.data(), zero.channels[0].gx.data(), zero.channels[0].gy.data()}) {
+    std::fill(v, v + 64, 0.0f);
+  }
+  ReconstructResult r = Solve(zero);
+  ExpectFinite(r);
+  for (float v : r.channels[0]) EXPECT_EQ(v, 0.0f);
+
+  // Zero gradients: the answer is the smoothing of C, with the mean of C.
+  ScreenedPoissonProblem flat = testing::RandomProblem(8, 8, 2);
+  std::fill(flat.channels[0].gx.begin(), flat.channels[0].gx.end(), 0.0f);
+  std::fill(flat.channels[0].gy.begin(), flat.channels[0].gy.end(), 0.0f);
+  r = Solve(flat);
+  ExpectFinite(r);
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(flat, 0)), 1e-4);
+}
+
+TEST_P(SolverHarness, DegenerateShapes) {
+  for (auto [w, h] : {std::pair{1, 1}, std::pair{1, 13}, std::pair{13, 1}, std::pair{2, 1}}) {
+    const ScreenedPoissonProblem p = testing::RandomProblem(w, h, 9);
+    const ReconstructResult r = Solve(p);
+    ExpectFinite(r);
+    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4) << w << "x" << h;
+  }
+}
+
+TEST_P(SolverHarness, SameOutputWhateverTheThreadCount) {
+  const ScreenedPoissonProblem p = testing::RandomProblem(70, 50, 13, 3);
+  ReconstructResult one, two;
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+    one = Solve(p);
+  }
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+    two = Solve(p);
+  }
+  for (size_t c = 0; c < 3; ++c) {
+    ASSERT_EQ(0, std::memcmp(one.channels[c].data(), two.channels[c].data(), one.channels[c].size() * sizeof(float)))
+        << "channel " << c;
+  }
+}
+
+TEST_P(SolverHarness, SummaryReportsWhatItDid) {
+  const ScreenedPoissonProblem p = testing::RandomProblem(20, 16, 2);
+  const ReconstructResult r = Solve(p);
+  const SolverSummary& s = r.summaries[0];
+  EXPECT_EQ(s.solver, SolverName(GetParam().options.solver));
+  EXPECT_EQ(s.termination, Termination::kConverged) << s.message;
+  EXPECT_GE(s.iterations, 0);
+  EXPECT_GE(s.seconds, 0);
+  EXPECT_TRUE(std::isfinite(s.objective));
+  EXPECT_NE(s.BriefReport().find(s.solver), std::string::npos);
+}
+
+INSTANTIATE_TEST_SUITE_P(AllSolvers,
+                         SolverHarness,
+                         ::testing::ValuesIn(Cases()),
+                         [](const ::testing::TestParamInfo<SolverCase>& info) { return info.param.name; });
+
+TEST(DctSolver, OddAndEvenSizesMatchTheOracleClosely) {
+  for (auto [w, h] : {std::pair{7, 5}, std::pair{8, 6}, std::pair{8, 5}, std::pair{7, 6}, std::pair{3, 1}}) {
+    const ScreenedPoissonProblem p = testing::RandomProblem(w, h, 12);
+    EXPECT_LT(testing::RelativeMaxError(DctAnswer(p, 0), testing::OracleSolve(p, 0)), 1e-6) << w << "x" << h;
+  }
+}
+
+TEST(CgSolver, ReportsMaxIterationsHonestly) {
+  ScreenedPoissonProblem p = testing::RandomProblem(64, 64, 3);
+  testing::AddRandomWeights(&p, 2);
+  ReconstructOptions o;
+  o.solver = SolverKind::kCg;
+  o.cg.preconditioner = Preconditioner::kNone;
+  o.cg.max_iterations = 3;
+  o.cg.tolerance = 1e-8;
+  ReconstructResult r;
+  ASSERT_TRUE(SolveProblem(p, o, &r).ok());
+  EXPECT_EQ(r.summaries[0].termination, Termination::kMaxIterations);
+  EXPECT_EQ(r.summaries[0].iterations, 3);
+  EXPECT_GT(r.summaries[0].final_residual, 1e-8);
+  EXPECT_LT(r.summaries[0].final_residual, r.summaries[0].initial_residual);
+}
+
+TEST(CgSolver, FloatAgainstDoubleAccumulationAt4K) {
+  // A 3840 x 2160 frame: float storage with double inner products still
+  // reaches the default tolerance, and agrees with the double-precision dct.
+  const ScreenedPoissonProblem p = testing::RandomProblem(3840, 2160, 31);
+  ReconstructOptions o;
+  o.solver = SolverKind::kCg;
+  o.cg.tolerance = 1e-5;
+  ReconstructResult r;
+  ASSERT_TRUE(SolveProblem(p, o, &r).ok());
+  EXPECT_EQ(r.summaries[0].termination, Termination::kConverged) << r.summaries[0].message;
+  EXPECT_LE(r.summaries[0].final_residual, 1e-5);
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], DctAnswer(p, 0)), 1e-3);
+}
+
+}  // namespace
+}  // namespace tgpt
