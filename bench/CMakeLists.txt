@@ -1,3 +1,5 @@
 # Google Benchmark programs (make bench); not part of ctest.
 add_executable(solver_bench ${PROJECT_SOURCE_DIR}/bench/solver_bench.cpp)
 target_link_libraries(solver_bench PRIVATE tgpt_reconstruct benchmark::benchmark)
+add_executable(irls_sweep ${PROJECT_SOURCE_DIR}/bench/irls_sweep.cpp)
+target_link_libraries(irls_sweep PRIVATE tgpt_reconstruct)

@@ -1,2 +1,112 @@
+// Google Benchmark suite for the reconstruction kernels and solvers at 720p.
+//
+//   build/bench/solver_bench --benchmark_repetitions=3 --benchmark_report_aggregates_only
+//
+// Every solve benchmark reports its iterations and objective as counters, so
+// a row of the output says both what a solver cost and what it reached.
 #include <benchmark/benchmark.h>
+
+#include "bench/synthetic.h"
+#include "reconstruct/reconstruct_frame.h"
+
+namespace tgpt::bench {
+namespace {
+
+constexpr int kWidth = 1280;
+constexpr int kHeight = 720;
+
+const ScreenedPoissonProblem& Problem(bool variance) {
+  static const ScreenedPoissonProblem uniform = SyntheticProblem(kWidth, kHeight, 1, false);
+  static const ScreenedPoissonProblem weighted = SyntheticProblem(kWidth, kHeight, 1, true);
+  return variance ? weighted : uniform;
+}
+
+void BM_ApplyNormal(benchmark::State& state) {
+  const ScreenedPoissonProblem& p = Problem(false);
+  const PoissonOperator op(p);
+  LeastSquaresSystem s;
+  BuildSystem(p, 0, op, &s);
+  std::vector<float> y(size_t(op.unknowns())), scratch(1);
+  for (auto _ : state) {
+    op.ApplyNormal(s.w2.data(), p.channels[0].color.data(), y.data(), scratch.data());
+    benchmark::DoNotOptimize(y.data());
+  }
+  state.SetItemsProcessed(state.iterations() * op.unknowns());
+}
+BENCHMARK(BM_ApplyNormal)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// One CG iteration on one channel (no preconditioner): the per-iteration cost.
+void BM_CgIteration(benchmark::State& state) {
+  const ScreenedPoissonProblem& p = Problem(false);
+  const PoissonOperator op(p);
+  LeastSquaresSystem s;
+  BuildSystem(p, 0, op, &s);
+  CgOptions o;
+  o.preconditioner = static_cast<Preconditioner>(state.range(0));
+  o.max_iterations = 1;
+  o.tolerance = 1e-12;
+  CgSolver cg(o);
+  benchmark::DoNotOptimize(cg.Compute(op, s).ok());
+  std::vector<float> x = p.channels[0].color;
+  for (auto _ : state) {
+    SolverSummary summary = cg.Solve(s, x.data());
+    benchmark::DoNotOptimize(summary.objective);
+  }
+  state.SetLabel(PreconditionerName(o.preconditioner));
+}
+BENCHMARK(BM_CgIteration)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void RunSolve(benchmark::State& state, const ReconstructOptions& options, bool variance) {
+  const ScreenedPoissonProblem& p = Problem(variance);
+  ReconstructResult r;
+  for (auto _ : state) {
+    Status s = SolveProblem(p, options, &r);
+    if (!s.ok()) {
+      state.SkipWithError(s.message().c_str());
+      return;
+    }
+  }
+  state.counters["iterations"] = r.summaries[0].iterations;
+  state.counters["inner"] = r.summaries[0].inner_iterations;
+  state.counters["objective"] = r.summaries[0].objective;
+  state.counters["residual"] = r.summaries[0].final_residual;
+}
+
+void BM_Dct(benchmark::State& state) {
+  ReconstructOptions o;
+  o.solver = SolverKind::kDct;
+  RunSolve(state, o, false);
+}
+BENCHMARK(BM_Dct)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// Args: preconditioner, variance weights.
+void BM_Cg(benchmark::State& state) {
+  ReconstructOptions o;
+  o.solver = SolverKind::kCg;
+  o.cg.preconditioner = static_cast<Preconditioner>(state.range(0));
+  o.cg.tolerance = 1e-4;
+  o.cg.max_iterations = 5000;
+  state.SetLabel(fmt::format("{} {}", PreconditionerName(o.cg.preconditioner),
+                             state.range(1) ? "variance" : "uniform"));
+  RunSolve(state, o, state.range(1) != 0);
+}
+BENCHMARK(BM_Cg)
+    ->ArgsProduct({{0, 1, 2}, {0, 1}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(1);
+
+void BM_Irls(benchmark::State& state, const char* preset) {
+  ReconstructOptions o;
+  o.solver = SolverKind::kIrls;
+  IrlsPreset(preset, &o.irls);
+  RunSolve(state, o, false);
+}
+BENCHMARK_CAPTURE(BM_Irls, default, "default")->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK_CAPTURE(BM_Irls, L1D, "L1D")->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK_CAPTURE(BM_Irls, converged, "converged")->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+
+}  // namespace
+}  // namespace tgpt::bench
+
 BENCHMARK_MAIN();

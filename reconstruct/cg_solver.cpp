@@ -51,7 +51,9 @@ Status CgSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& sy
   for (std::vector<float>* v : {&rhs_, &r_, &z_, &p_, &q_}) v->resize(n);
   scratch_.resize(size_t(std::max<int64_t>(op.temporal_rows(), 1)));
   residuals_.resize(size_t(op.residuals()));
-  if (options_.preconditioner == Preconditioner::kJacobi) {
+  if (options_.preconditioner == Preconditioner::kNone) {
+    inv_diag_.assign(n, 1.0f);
+  } else if (options_.preconditioner == Preconditioner::kJacobi) {
     inv_diag_.resize(n);
     op.NormalDiagonal(system.w2.data(), inv_diag_.data());
     for (float& d : inv_diag_) d = d > 0 ? 1.0f / d : 1.0f;
@@ -124,7 +126,7 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
   auto finish = [&](Termination t, std::string message) {
     summary.termination = t;
     summary.message = std::move(message);
-    summary.objective = L2Objective(*op_, system, x, residuals_.data());
+    if (options_.compute_objective) summary.objective = L2Objective(*op_, system, x, residuals_.data());
     summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return summary;
   };
@@ -152,14 +154,30 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
   // the recursion says "converged" but the true residual disagrees, CG
   // restarts from the true residual (residual replacement), a few times at most.
   constexpr int kMaxRestarts = 4;
+  // With a diagonal preconditioner (none, jacobi) z = d r is never stored:
+  // each iteration is three passes, q = N p with <p, q>; x, r and the two
+  // inner products; p = d r + beta p.
+  const bool diagonal = options_.preconditioner != Preconditioner::kDct;
+  const float* d = inv_diag_.data();
   for (int restart = 0; restart <= kMaxRestarts && rel > tol && iterations < options_.max_iterations;
        ++restart) {
-    Precondition(r, z);
-    ParallelFor(n, kChunk, [&](int64_t s, int64_t e) { std::copy(z + s, z + e, p + s); });
-    double rz = Dot(r, z, n);
+    double rz = 0;
+    if (diagonal) {
+      rz = DeterministicSum(n, [&](int64_t s, int64_t e) {
+        double acc = 0;
+        for (int64_t i = s; i < e; ++i) {
+          p[i] = d[i] * r[i];
+          acc += double(r[i]) * p[i];
+        }
+        return acc;
+      });
+    } else {
+      Precondition(r, z);
+      ParallelFor(n, kChunk, [&](int64_t s, int64_t e) { std::copy(z + s, z + e, p + s); });
+      rz = Dot(r, z, n);
+    }
     while (iterations < options_.max_iterations) {
-      op_->ApplyNormal(system.w2.data(), p, q, scratch_.data());
-      const double pq = Dot(p, q, n);
+      const double pq = op_->ApplyNormal(system.w2.data(), p, q, scratch_.data());
       if (!(pq > 0) || !std::isfinite(pq) || !std::isfinite(rz)) {
         if (rel <= tol) break;
         summary.iterations = iterations;
@@ -168,27 +186,40 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
                       fmt::format("CG broke down at iteration {}: p^T N p = {}.", iterations, pq));
       }
       const float a = float(rz / pq);
-      const double rr = DeterministicSum(n, [&](int64_t s, int64_t e) {
-        double acc = 0;
+      const std::array<double, 2> sums = internal::DeterministicSum2(n, [&](int64_t s, int64_t e) {
+        double rr = 0, rdr = 0;
         for (int64_t i = s; i < e; ++i) {
           x[i] += a * p[i];
           r[i] -= a * q[i];
-          acc += double(r[i]) * r[i];
+          const double ri = r[i];
+          rr += ri * ri;
+          if (diagonal) rdr += ri * ri * d[i];
         }
-        return acc;
+        return std::array<double, 2>{rr, rdr};
       });
       ++iterations;
-      rel = std::sqrt(rr) / rhs_norm;
+      rel = std::sqrt(sums[0]) / rhs_norm;
       if (rel <= tol) break;
-      Precondition(r, z);
-      const double rz_new = Dot(r, z, n);
+      double rz_new = sums[1];
+      if (!diagonal) {
+        Precondition(r, z);
+        rz_new = Dot(r, z, n);
+      }
       const float beta = float(rz_new / rz);
       rz = rz_new;
-      ParallelFor(n, kChunk, [&](int64_t s, int64_t e) {
-        for (int64_t i = s; i < e; ++i) p[i] = z[i] + beta * p[i];
-      });
+      if (diagonal) {
+        ParallelFor(n, kChunk, [&](int64_t s, int64_t e) {
+          for (int64_t i = s; i < e; ++i) p[i] = d[i] * r[i] + beta * p[i];
+        });
+      } else {
+        ParallelFor(n, kChunk, [&](int64_t s, int64_t e) {
+          for (int64_t i = s; i < e; ++i) p[i] = z[i] + beta * p[i];
+        });
+      }
     }
-    rel = TrueResidual(system, x, rhs_norm);
+    // Verify a claimed convergence against the true residual; at the
+    // iteration limit the recursive residual is what is reported.
+    if (rel <= tol) rel = TrueResidual(system, x, rhs_norm);
   }
   summary.iterations = iterations;
   summary.final_residual = rel;

@@ -38,6 +38,9 @@ struct CgOptions {
   Preconditioner preconditioner = Preconditioner::kDct;
   // Start from the x passed to Solve (warm start) instead of from 0.
   bool warm_start = true;
+  // Compute SolverSummary::objective (one extra pass over the residuals).
+  // IRLS turns it off for its inner solves, which it scores itself.
+  bool compute_objective = true;
 
   bool IsValid(std::string* error) const;
 };

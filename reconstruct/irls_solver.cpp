@@ -33,12 +33,15 @@ bool IrlsOptions::IsValid(std::string* error) const {
 bool IrlsPreset(const std::string& name, IrlsOptions* o) {
   IrlsOptions preset;
   if (name == "default") {
-    // tgpt's L1 method: few, DCT-preconditioned inner iterations, warm started.
+    // tgpt's L1 method: 20 outer x 8 warm-started, Jacobi-preconditioned
+    // inner iterations with a slower reg decay than L1D; chosen with
+    // bench/irls_sweep (docs/benchmarks.md) to reach L1D's objective in a
+    // fraction of its time.
     preset.outer_iterations = 20;
-    preset.inner_iterations = 10;
+    preset.inner_iterations = 8;
     preset.reg_initial = 0.05;
-    preset.reg_decay = 0.5;
-    preset.preconditioner = Preconditioner::kDct;
+    preset.reg_decay = 0.6;
+    preset.preconditioner = Preconditioner::kJacobi;
   } else if (name == "L1D") {
     preset.outer_iterations = 20;
     preset.inner_iterations = 50;
@@ -68,7 +71,7 @@ bool IrlsPreset(const std::string& name, IrlsOptions* o) {
     preset.reg_initial = 0.05;
     preset.reg_decay = 0.7;
     preset.objective_tolerance = 1e-4;
-    preset.preconditioner = Preconditioner::kDct;
+    preset.preconditioner = Preconditioner::kJacobi;
   } else {
     return false;
   }
@@ -90,6 +93,7 @@ Status IrlsSolver::Compute(const PoissonOperator& op, const std::vector<LeastSqu
   cg.tolerance = options_.inner_tolerance;
   cg.preconditioner = options_.preconditioner;
   cg.warm_start = true;
+  cg.compute_objective = false;
   cg_.assign(systems.size(), CgSolver(cg));
   residuals_.assign(systems.size(), std::vector<float>(size_t(op.residuals())));
   group_.assign(size_t(op.residuals()), 0.0f);
@@ -115,7 +119,7 @@ double IrlsSolver::Reweight(const std::vector<std::vector<float>>& x, double reg
       }
       m2 /= double(channels);
       // u = (m^2 + reg^2)^((p - 2) / 2): finite where a residual is exactly 0.
-      const double u = std::pow(m2 + reg2, 0.5 * (p - 2.0));
+      const double u = p == 1.0 ? 1.0 / std::sqrt(m2 + reg2) : std::pow(m2 + reg2, 0.5 * (p - 2.0));
       for (size_t c = 0; c < channels; ++c) {
         weighted_[c].w2[size_t(i)] = float(double((*base_)[c].w2[size_t(i)]) * u);
       }

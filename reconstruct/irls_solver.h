@@ -21,20 +21,20 @@ struct IrlsOptions {
   // Outer (reweighting) iterations.
   int outer_iterations = 20;
   // CG iterations per outer iteration, and their tolerance.
-  int inner_iterations = 10;
+  int inner_iterations = 8;
   double inner_tolerance = 1e-6;
   // reg_k = reg_initial * reg_decay^k, in units of the weighted residual.
   double reg_initial = 0.05;
-  double reg_decay = 0.5;
+  double reg_decay = 0.6;
   // Stop early when the relative change of the objective between outer
   // iterations falls below this; 0 disables (run all outer iterations).
   double objective_tolerance = 0;
-  Preconditioner preconditioner = Preconditioner::kDct;
+  Preconditioner preconditioner = Preconditioner::kJacobi;
 
   bool IsValid(std::string* error) const;
 };
 
-/// The named presets: "default" (tgpt's L1 method, DCT-preconditioned),
+/// The named presets: "default" (tgpt's L1 method, Jacobi-preconditioned),
 /// the G-PT reference presets "L1D" (20 x 50, reg 0.05 0.5^k), "L1Q"
 /// (64 x 1000, reg 1.0 0.7^k) and "L1L" (7 outer, inner to 1e-20, reg 1e-4
 /// 0.1^k), and "converged" (stops on a 1e-4 relative change of the objective).

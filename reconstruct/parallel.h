@@ -5,6 +5,7 @@
 // gives bit-identical output on 1 or 64 threads.
 #pragma once
 
+#include <array>
 #include <cstdint>
 
 #include <oneapi/tbb/blocked_range.h>
@@ -25,15 +26,35 @@ void ParallelFor(int64_t n, int64_t grain, const F& f) {
       tbb::simple_partitioner());
 }
 
-/// Sum over [0, n) of f(begin, end) (a double partial sum per chunk), in a
-/// fixed order.
+/// Sum over [0, n) of f(begin, end) (a double partial sum per chunk of at
+/// most `grain` items), in a fixed order.
 template <typename F>
-double DeterministicSum(int64_t n, const F& f) {
+double DeterministicSum(int64_t n, int64_t grain, const F& f) {
   return tbb::parallel_deterministic_reduce(
-      tbb::blocked_range<int64_t>(0, n, kChunk),
+      tbb::blocked_range<int64_t>(0, n, std::max<int64_t>(grain, 1)),
       0.0,
       [&](const tbb::blocked_range<int64_t>& r, double acc) { return acc + f(r.begin(), r.end()); },
       [](double a, double b) { return a + b; },
+      tbb::simple_partitioner());
+}
+
+template <typename F>
+double DeterministicSum(int64_t n, const F& f) {
+  return DeterministicSum(n, kChunk, f);
+}
+
+/// Two sums at once: f(begin, end) returns a std::array<double, 2>.
+template <typename F>
+std::array<double, 2> DeterministicSum2(int64_t n, const F& f) {
+  using Pair = std::array<double, 2>;
+  return tbb::parallel_deterministic_reduce(
+      tbb::blocked_range<int64_t>(0, n, kChunk),
+      Pair{0.0, 0.0},
+      [&](const tbb::blocked_range<int64_t>& r, Pair acc) {
+        const Pair part = f(r.begin(), r.end());
+        return Pair{acc[0] + part[0], acc[1] + part[1]};
+      },
+      [](const Pair& a, const Pair& b) { return Pair{a[0] + b[0], a[1] + b[1]}; },
       tbb::simple_partitioner());
 }
 

@@ -131,7 +131,7 @@ void PoissonOperator::ApplyTranspose(const float* r, float* y) const {
   });
 }
 
-void PoissonOperator::ApplyNormal(const float* w2, const float* x, float* y, float* scratch) const {
+double PoissonOperator::ApplyNormal(const float* w2, const float* x, float* y, float* scratch) const {
   const int64_t kn = unknowns();
   const int64_t n = pixels_per_frame();
   const int w = width_, h = height_;
@@ -151,27 +151,47 @@ void PoissonOperator::ApplyNormal(const float* w2, const float* x, float* y, flo
       }
     });
   }
-  ParallelFor(int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
+  return DeterministicSum(int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
+    double xy = 0;
     for (int64_t row = begin; row < end; ++row) {
       const int yy = int(row % h);
       const int64_t base = row * w;
-      for (int xx = 0; xx < w; ++xx) {
-        const int64_t i = base + xx;
-        const float xi = x[i];
-        float v = wd[i] * xi;
-        if (xx + 1 < w) v += wx[i] * (xi - x[i + 1]);
-        if (xx > 0) v += wx[i - 1] * (xi - x[i - 1]);
-        if (yy + 1 < h) v += wy[i] * (xi - x[i + w]);
-        if (yy > 0) v += wy[i - w] * (xi - x[i - w]);
-        if (has_temporal_) {
+      const float* xr = x + base;
+      const float* wdr = wd + base;
+      const float* wxr = wx + base;
+      float* yr = y + base;
+      // Data and dx terms; w2 is 0 on the dx rows of the last column.
+      for (int xx = 0; xx < w; ++xx) yr[xx] = wdr[xx] * xr[xx];
+      for (int xx = 0; xx + 1 < w; ++xx) {
+        const float f = wxr[xx] * (xr[xx] - xr[xx + 1]);
+        yr[xx] += f;
+        yr[xx + 1] -= f;
+      }
+      // dy terms with the rows below and above.
+      if (yy + 1 < h) {
+        const float* wyr = wy + base;
+        const float* xd = xr + w;
+        for (int xx = 0; xx < w; ++xx) yr[xx] += wyr[xx] * (xr[xx] - xd[xx]);
+      }
+      if (yy > 0) {
+        const float* wyu = wy + base - w;
+        const float* xu = xr - w;
+        for (int xx = 0; xx < w; ++xx) yr[xx] += wyu[xx] * (xr[xx] - xu[xx]);
+      }
+      if (has_temporal_) {
+        for (int xx = 0; xx < w; ++xx) {
+          const int64_t i = base + xx;
+          float v = 0;
           if (i < t_rows) v -= scratch[i];
           if (i >= n) {
             for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e) v += t_weight_[e] * scratch[t_row_[e]];
           }
+          yr[xx] += v;
         }
-        y[i] = v;
       }
+      for (int xx = 0; xx < w; ++xx) xy += double(xr[xx]) * yr[xx];
     }
+    return xy;
   });
 }
 

@@ -46,8 +46,9 @@ class PoissonOperator {
   void Apply(const float* x, float* r) const;
   /// y = A^T r.
   void ApplyTranspose(const float* r, float* y) const;
-  /// y = A^T diag(w2) A x. `scratch` holds temporal_rows() floats.
-  void ApplyNormal(const float* w2, const float* x, float* y, float* scratch) const;
+  /// y = A^T diag(w2) A x, and returns <x, y> (double, fixed order).
+  /// `scratch` holds temporal_rows() floats.
+  double ApplyNormal(const float* w2, const float* x, float* y, float* scratch) const;
   /// d = diag(A^T diag(w2) A).
   void NormalDiagonal(const float* w2, float* d) const;
 

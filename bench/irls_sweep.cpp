@@ -1,0 +1,75 @@
+// Sweeps IRLS schedules on the synthetic 720p frame and prints, for each,
+// the L1 objective reached and the wall time, beside dct and the L1D preset
+// measured in the same run. This is how the "default" preset was chosen.
+//
+//   build/bench/irls_sweep [--quick]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+
+#include "bench/synthetic.h"
+#include "reconstruct/reconstruct_frame.h"
+
+namespace tgpt::bench {
+
+double Seconds(const ScreenedPoissonProblem& p, const ReconstructOptions& o, double* objective) {
+  ReconstructResult r;
+  const auto start = std::chrono::steady_clock::now();
+  Status s = SolveProblem(p, o, &r);
+  const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!s.ok()) {
+    std::fprintf(stderr, "%s\n", s.message().c_str());
+    return -1;
+  }
+  *objective = r.summaries[0].objective;
+  return t;
+}
+
+int Main(bool quick) {
+  const ScreenedPoissonProblem p = SyntheticProblem(1280, 720, 1, false);
+  ReconstructOptions dct;
+  dct.solver = SolverKind::kDct;
+  double obj = 0;
+  // Median of 3, after a warm-up run.
+  Seconds(p, dct, &obj);
+  std::vector<double> dct_times;
+  for (int i = 0; i < 3; ++i) dct_times.push_back(Seconds(p, dct, &obj));
+  std::sort(dct_times.begin(), dct_times.end());
+  const double t_dct = dct_times[1];
+  std::printf("%-40s %10s %12s %8s\n", "schedule", "seconds", "L1 objective", "x dct");
+  std::printf("%-40s %10.3f %12s %8.2f\n", "dct (L2)", t_dct, "-", 1.0);
+  ReconstructOptions l1d;
+  l1d.solver = SolverKind::kIrls;
+  IrlsPreset("L1D", &l1d.irls);
+  const double t_l1d = Seconds(p, l1d, &obj);
+  std::printf("%-40s %10.3f %12.1f %8.2f\n", "L1D (20 x 50, none)", t_l1d, obj, t_l1d / t_dct);
+  ReconstructOptions def;
+  def.solver = SolverKind::kIrls;
+  IrlsPreset("default", &def.irls);
+  const double t_def = Seconds(p, def, &obj);
+  std::printf("%-40s %10.3f %12.1f %8.2f\n", "default preset", t_def, obj, t_def / t_dct);
+  if (quick) return 0;
+  for (Preconditioner pc : {Preconditioner::kJacobi}) {
+    for (auto [outer, inner] : {std::pair{16, 10}, std::pair{20, 8}, std::pair{25, 6}, std::pair{20, 10},
+                                std::pair{30, 5}}) {
+      for (double decay : {0.4, 0.5, 0.6}) {
+        ReconstructOptions o;
+        o.solver = SolverKind::kIrls;
+        o.irls.preconditioner = pc;
+        o.irls.outer_iterations = outer;
+        o.irls.inner_iterations = inner;
+        o.irls.reg_decay = decay;
+        const double t = Seconds(p, o, &obj);
+        const std::string name =
+            fmt::format("{} {} x {}, reg 0.05 {}^k", PreconditionerName(pc), outer, inner, decay);
+        std::printf("%-40s %10.3f %12.1f %8.2f\n", name.c_str(), t, obj, t / t_dct);
+      }
+    }
+  }
+  return 0;
+}
+
+}  // namespace tgpt::bench
+
+int main(int argc, char** argv) { return tgpt::bench::Main(argc > 1 && std::strcmp(argv[1], "--quick") == 0); }
