@@ -55,6 +55,7 @@ tgpt_add_library(tgpt_reconstruct
   reconstruct/poisson_operator.cpp
   reconstruct/solver_types.cpp
   reconstruct/dct_solver.cpp
+  reconstruct/multigrid.cpp
   reconstruct/cg_solver.cpp
   reconstruct/irls_solver.cpp
   reconstruct/ceres_solver.cpp

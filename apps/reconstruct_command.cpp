@@ -82,7 +82,7 @@ Status ParseOptions(const ReconstructArgs& a, ReconstructOptions* o, ProblemOpti
   if (!a.preconditioner.empty()) {
     Preconditioner pc;
     if (!ParsePreconditioner(a.preconditioner, &pc)) {
-      return Errorf("--preconditioner '{}': use none, jacobi or dct", a.preconditioner);
+      return Errorf("--preconditioner '{}': use none, jacobi, dct or multigrid", a.preconditioner);
     }
     o->cg.preconditioner = pc;
     o->irls.preconditioner = pc;
@@ -229,7 +229,7 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--weights", a->weights, "uniform (default) or variance (inverse standard deviations)");
   cmd->add_option("--variance-floor", a->variance_floor,
                   "With --weights variance: variance floor as a fraction of the layer's mean (default 1e-3)");
-  cmd->add_option("--preconditioner", a->preconditioner, "cg and irls: none, jacobi or dct (default dct)");
+  cmd->add_option("--preconditioner", a->preconditioner, "cg and irls: none, jacobi, dct or multigrid (defaults: cg dct, irls jacobi)");
   cmd->add_option("--loss", a->loss, "ceres: squared, huber, cauchy, soft_l1, arctan or tukey, with :scale (default huber:0.1)");
   cmd->add_option("--linear-solver", a->linear_solver, "ceres: cgnr (default) or sparse_normal_cholesky");
   cmd->add_option("--p", a->p, "irls: the norm's exponent in [1, 2] (default 1)");

@@ -50,21 +50,27 @@ int Main(bool quick) {
   const double t_def = Seconds(p, def, &obj);
   std::printf("%-40s %10.3f %12.1f %8.2f\n", "default preset", t_def, obj, t_def / t_dct);
   if (quick) return 0;
-  for (Preconditioner pc : {Preconditioner::kJacobi}) {
-    for (auto [outer, inner] : {std::pair{16, 10}, std::pair{20, 8}, std::pair{25, 6}, std::pair{20, 10},
-                                std::pair{30, 5}}) {
-      for (double decay : {0.4, 0.5, 0.6}) {
-        ReconstructOptions o;
-        o.solver = SolverKind::kIrls;
-        o.irls.preconditioner = pc;
-        o.irls.outer_iterations = outer;
-        o.irls.inner_iterations = inner;
-        o.irls.reg_decay = decay;
-        const double t = Seconds(p, o, &obj);
-        const std::string name =
-            fmt::format("{} {} x {}, reg 0.05 {}^k", PreconditionerName(pc), outer, inner, decay);
-        std::printf("%-40s %10.3f %12.1f %8.2f\n", name.c_str(), t, obj, t / t_dct);
-      }
+  struct Schedule {
+    Preconditioner pc;
+    int outer, inner;
+  };
+  const std::vector<Schedule> schedules = {
+      {Preconditioner::kJacobi, 16, 10}, {Preconditioner::kJacobi, 20, 8}, {Preconditioner::kJacobi, 25, 6},
+      {Preconditioner::kJacobi, 20, 10}, {Preconditioner::kMultigrid, 10, 3}, {Preconditioner::kMultigrid, 15, 2},
+      {Preconditioner::kMultigrid, 20, 2}, {Preconditioner::kMultigrid, 12, 3}, {Preconditioner::kMultigrid, 20, 1},
+      {Preconditioner::kMultigrid, 30, 1}};
+  for (const Schedule& sc : schedules) {
+    for (double decay : {0.5, 0.6}) {
+      ReconstructOptions o;
+      o.solver = SolverKind::kIrls;
+      o.irls.preconditioner = sc.pc;
+      o.irls.outer_iterations = sc.outer;
+      o.irls.inner_iterations = sc.inner;
+      o.irls.reg_decay = decay;
+      const double t = Seconds(p, o, &obj);
+      const std::string name =
+          fmt::format("{} {} x {}, reg 0.05 {}^k", PreconditionerName(sc.pc), sc.outer, sc.inner, decay);
+      std::printf("%-40s %10.3f %12.1f %8.2f\n", name.c_str(), t, obj, t / t_dct);
     }
   }
   return 0;

@@ -54,7 +54,7 @@ void BM_CgIteration(benchmark::State& state) {
   }
   state.SetLabel(PreconditionerName(o.preconditioner));
 }
-BENCHMARK(BM_CgIteration)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_CgIteration)->Arg(0)->Arg(1)->Arg(2)->Arg(3)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void RunSolve(benchmark::State& state, const ReconstructOptions& options, bool variance) {
   const ScreenedPoissonProblem& p = Problem(variance);
@@ -91,7 +91,7 @@ void BM_Cg(benchmark::State& state) {
   RunSolve(state, o, state.range(1) != 0);
 }
 BENCHMARK(BM_Cg)
-    ->ArgsProduct({{0, 1, 2}, {0, 1}})
+    ->ArgsProduct({{0, 1, 2, 3}, {0, 1}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->Iterations(1);

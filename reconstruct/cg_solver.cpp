@@ -17,12 +17,14 @@ const char* PreconditionerName(Preconditioner p) {
     case Preconditioner::kNone: return "none";
     case Preconditioner::kJacobi: return "jacobi";
     case Preconditioner::kDct: return "dct";
+    case Preconditioner::kMultigrid: return "multigrid";
   }
   return "unknown";
 }
 
 bool ParsePreconditioner(const std::string& name, Preconditioner* p) {
-  for (Preconditioner c : {Preconditioner::kNone, Preconditioner::kJacobi, Preconditioner::kDct}) {
+  for (Preconditioner c :
+       {Preconditioner::kNone, Preconditioner::kJacobi, Preconditioner::kDct, Preconditioner::kMultigrid}) {
     if (name == PreconditionerName(c)) {
       *p = c;
       return true;
@@ -80,6 +82,8 @@ Status CgSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& sy
     // A zero-weight Laplacian has no inverse; fall back to a scaled identity part.
     if (mean[0] <= 0 && mean[1] <= 0 && mean[2] <= 0) mean[0] = 1.0;
     TGPT_RETURN_IF_ERROR(dct_.Compute(op, mean[0], mean[1], mean[2]));
+  } else if (options_.preconditioner == Preconditioner::kMultigrid) {
+    multigrid_.Compute(op, system.w2.data());
   }
   return Status::Ok();
 }
@@ -99,6 +103,9 @@ void CgSolver::Precondition(const float* r, float* z) {
     }
     case Preconditioner::kDct:
       dct_.ApplyInverse(r, z);
+      break;
+    case Preconditioner::kMultigrid:
+      multigrid_.Apply(r, z);
       break;
   }
 }
@@ -157,7 +164,8 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
   // With a diagonal preconditioner (none, jacobi) z = d r is never stored:
   // each iteration is three passes, q = N p with <p, q>; x, r and the two
   // inner products; p = d r + beta p.
-  const bool diagonal = options_.preconditioner != Preconditioner::kDct;
+  const bool diagonal =
+      options_.preconditioner == Preconditioner::kNone || options_.preconditioner == Preconditioner::kJacobi;
   const float* d = inv_diag_.data();
   for (int restart = 0; restart <= kMaxRestarts && rel > tol && iterations < options_.max_iterations;
        ++restart) {

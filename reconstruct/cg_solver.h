@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "reconstruct/dct_solver.h"
+#include "reconstruct/multigrid.h"
 #include "reconstruct/poisson_operator.h"
 #include "reconstruct/solver_types.h"
 
@@ -21,10 +22,11 @@ enum class Preconditioner {
   kNone,    // M = I
   kJacobi,  // M = diag(N)
   kDct,     // M = the uniform-weight N with each block's mean weight, solved exactly by DCT
+  kMultigrid,  // M^{-1} = one V(2,2) cycle of Galerkin aggregation multigrid (reconstruct/multigrid.h)
 };
 
 const char* PreconditionerName(Preconditioner p);
-/// Parses "none", "jacobi" or "dct".
+/// Parses "none", "jacobi", "dct" or "multigrid".
 bool ParsePreconditioner(const std::string& name, Preconditioner* p);
 
 struct CgOptions {
@@ -67,6 +69,7 @@ class CgSolver {
   CgOptions options_;
   const PoissonOperator* op_ = nullptr;
   DctSolver dct_;
+  MultigridPreconditioner multigrid_;
   std::vector<float> rhs_, r_, z_, p_, q_, inv_diag_, scratch_, residuals_;
 };
 

@@ -104,7 +104,8 @@ Status IrlsSolver::Compute(const PoissonOperator& op, const std::vector<LeastSqu
 // returns the objective sum_i sum_c |e_ic|^p at x.
 double IrlsSolver::Reweight(const std::vector<std::vector<float>>& x, double reg) {
   const size_t channels = weighted_.size();
-  for (size_t c = 0; c < channels; ++c) Residuals(*op_, (*base_)[c], x[c].data(), residuals_[c].data());
+  // r = A x here; b is subtracted in the loop below, saving a pass.
+  for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), residuals_[c].data());
   const double p = options_.p;
   const double reg2 = reg * reg;
   const int64_t rows = op_->residuals();
@@ -113,7 +114,8 @@ double IrlsSolver::Reweight(const std::vector<std::vector<float>>& x, double reg
     for (int64_t i = begin; i < end; ++i) {
       double m2 = 0;
       for (size_t c = 0; c < channels; ++c) {
-        const double e2 = double((*base_)[c].w2[size_t(i)]) * residuals_[c][size_t(i)] * residuals_[c][size_t(i)];
+        const double r = double(residuals_[c][size_t(i)]) - (*base_)[c].b[size_t(i)];
+        const double e2 = double((*base_)[c].w2[size_t(i)]) * r * r;
         m2 += e2;
         objective += p == 1.0 ? std::sqrt(e2) : std::pow(e2, 0.5 * p);
       }

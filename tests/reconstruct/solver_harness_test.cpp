@@ -26,7 +26,8 @@ std::vector<SolverCase> Cases() {
   ReconstructOptions o;
   o.solver = SolverKind::kDct;
   cases.push_back({"dct", o, false, false});
-  for (Preconditioner pc : {Preconditioner::kNone, Preconditioner::kJacobi, Preconditioner::kDct}) {
+  for (Preconditioner pc : {Preconditioner::kNone, Preconditioner::kJacobi, Preconditioner::kDct,
+                            Preconditioner::kMultigrid}) {
     ReconstructOptions c;
     c.solver = SolverKind::kCg;
     c.cg.tolerance = 1e-6;
