@@ -59,7 +59,8 @@ tgpt_add_library(tgpt_reconstruct
   reconstruct/cg_solver.cpp
   reconstruct/irls_solver.cpp
   reconstruct/ceres_solver.cpp
-  reconstruct/reconstruct_frame.cpp)
+  reconstruct/reconstruct_frame.cpp
+  reconstruct/temporal_window.cpp)
 target_link_libraries(tgpt_reconstruct
   PUBLIC tgpt_io Eigen3::Eigen TBB::tbb fmt::fmt opencv_core
   PRIVATE Ceres::ceres)

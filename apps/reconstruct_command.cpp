@@ -1,5 +1,6 @@
 // tgpt reconstruct: screened Poisson reconstruction of a frame sequence.
 #include <chrono>
+#include <map>
 #include <memory>
 
 #include <oneapi/tbb/global_control.h>
@@ -9,6 +10,7 @@
 #include "io/sequence.h"
 #include "io/validate.h"
 #include "reconstruct/reconstruct_frame.h"
+#include "reconstruct/temporal_window.h"
 
 namespace tgpt {
 namespace {
@@ -29,6 +31,10 @@ struct ReconstructArgs {
   double alpha = 0.2;
   double variance_floor = 1e-3;
   bool sanitize = false;
+  bool temporal = false;
+  double beta = 1.0;
+  int window = 10;
+  int step = 5;
   bool quiet = false;
   int threads = 0;
   std::string json;
@@ -69,6 +75,9 @@ Status ParseOptions(const ReconstructArgs& a, ReconstructOptions* o, ProblemOpti
   }
   if (!(a.variance_floor > 0)) return Errorf("--variance-floor {}: must be > 0", a.variance_floor);
   po->variance_floor = a.variance_floor;
+  if (!std::isfinite(a.beta) || a.beta < 0) return Errorf("--beta {}: must be >= 0", a.beta);
+  po->beta = a.beta;
+  po->temporal = a.temporal;
   if (!a.preset.empty()) {
     if (o->solver != SolverKind::kIrls) return Status::Error("--preset applies to --solver irls only");
     if (!IrlsPreset(a.preset, &o->irls)) {
@@ -115,6 +124,13 @@ Status ParseOptions(const ReconstructArgs& a, ReconstructOptions* o, ProblemOpti
   return Status::Ok();
 }
 
+// A frame's blended output while windows are still adding to it.
+struct PendingFrame {
+  std::vector<float> rgb[3];
+  double weight = 0;
+  FrameBuffers passthrough;  // aux and motion layers, and the metadata
+};
+
 int RunReconstruct(const ReconstructArgs& args) {
   const auto start = std::chrono::steady_clock::now();
   ReconstructOptions options;
@@ -135,10 +151,24 @@ int RunReconstruct(const ReconstructArgs& args) {
   if (frames.size() > 1 && out_pattern.is_single_file()) {
     return ReportError(Errorf("--out '{}': {} frames need a pattern with %04d or ####", args.out, frames.size()));
   }
+  if (args.temporal) {
+    for (size_t i = 1; i < frames.size(); ++i) {
+      if (frames[i] != frames[i - 1] + 1) {
+        return ReportError(Errorf("--temporal needs consecutive frames; {} follows {}", frames[i], frames[i - 1]));
+      }
+    }
+  }
+  std::vector<FrameWindow> windows;
+  if (Status s = PlanWindows(int(frames.size()), args.temporal ? args.window : 1, args.temporal ? args.step : 1,
+                             &windows);
+      !s.ok()) {
+    return ReportError(s);
+  }
   const std::vector<Layer> required = RequiredLayers(problem_options);
   FrameSequence sequence;
   if (Status s = FrameSequence::Open(in_pattern, frames, required, &sequence); !s.ok()) {
-    return ReportError(Errorf("{} (needed by --solver {})", s.message(), args.solver));
+    return ReportError(Errorf("{} (needed by --solver {}{})", s.message(), args.solver,
+                              args.temporal ? " --temporal" : ""));
   }
   std::vector<std::string> inputs, outputs;
   for (int i = 0; i < sequence.size(); ++i) {
@@ -156,54 +186,95 @@ int RunReconstruct(const ReconstructArgs& args) {
                            {"preset", args.preset.empty() && args.solver == "irls" ? "default" : args.preset},
                            {"alpha", problem_options.alpha},
                            {"weights", args.weights},
-                           {"frames", nlohmann::json::array()}};
-  ProgressBar progress("reconstruct", sequence.size(), args.quiet);
-  for (int i = 0; i < sequence.size(); ++i) {
-    FrameBuffers frame;
-    if (Status s = sequence.Read(i, &frame); !s.ok()) return ReportError(s);
+                           {"temporal", args.temporal},
+                           {"windows", nlohmann::json::array()},
+                           {"outputs", nlohmann::json::array()}};
+  if (args.temporal) {
+    report["beta"] = problem_options.beta;
+    report["window"] = args.window;
+    report["step"] = args.step;
+  }
+  const char* names[3] = {"R", "G", "B"};
+  std::map<int, PendingFrame> pending;
+  ProgressBar progress("reconstruct", int(windows.size()), args.quiet);
+  for (size_t wi = 0; wi < windows.size(); ++wi) {
+    const FrameWindow& window = windows[wi];
+    std::vector<FrameBuffers> buffers(size_t(window.size()));
+    std::vector<const FrameBuffers*> pointers;
     std::string sanitized;
-    if (Status s = CheckFinite(inputs[i], checked, args.sanitize, &frame, &sanitized); !s.ok()) {
-      return ReportError(s);
+    for (int j = window.begin; j < window.end; ++j) {
+      FrameBuffers& frame = buffers[size_t(j - window.begin)];
+      if (Status s = sequence.Read(j, &frame); !s.ok()) return ReportError(s);
+      if (Status s = CheckFinite(inputs[size_t(j)], checked, args.sanitize, &frame, &sanitized); !s.ok()) {
+        return ReportError(s);
+      }
+      pointers.push_back(&frame);
     }
     if (!sanitized.empty() && !args.quiet) std::fprintf(stderr, "tgpt: %s", sanitized.c_str());
     ScreenedPoissonProblem problem;
-    if (Status s = BuildProblem({&frame}, problem_options, &problem); !s.ok()) {
-      return ReportError(Errorf("{}: {}", inputs[i], s.message()));
+    if (Status s = BuildProblem(pointers, problem_options, &problem); !s.ok()) {
+      return ReportError(Errorf("{}: {}", inputs[size_t(window.begin)], s.message()));
     }
     ReconstructResult result;
     if (Status s = SolveProblem(problem, options, &result); !s.ok()) {
-      return ReportError(Errorf("{}: {}", inputs[i], s.message()));
+      return ReportError(Errorf("{}: {}", inputs[size_t(window.begin)], s.message()));
     }
-    FrameBuffers out(frame.width(), frame.height());
-    out.metadata() = frame.metadata();
-    out.metadata().format_version.reset();
-    const char* names[3] = {"R", "G", "B"};
-    for (int c = 0; c < 3; ++c) {
-      std::span<float> plane = out.AddChannel(names[c]);
-      std::copy(result.channels[c].begin(), result.channels[c].end(), plane.begin());
-    }
-    for (Layer layer : kPassThrough) {
-      if (!frame.HasLayer(layer)) continue;
-      for (std::string_view c : LayerChannels(layer)) {
-        std::span<const float> src = frame.Channel(c);
-        std::span<float> dst = out.AddChannel(std::string(c));
-        std::copy(src.begin(), src.end(), dst.begin());
+    const int64_t n = problem.pixels_per_frame();
+    for (int j = window.begin; j < window.end; ++j) {
+      const int t = j - window.begin;
+      const double weight = HannWeight(t, window.size());
+      auto [it, inserted] = pending.try_emplace(j);
+      PendingFrame& p = it->second;
+      const FrameBuffers& frame = buffers[size_t(t)];
+      if (inserted) {
+        for (auto& plane : p.rgb) plane.assign(size_t(n), 0.0f);
+        p.passthrough = FrameBuffers(frame.width(), frame.height());
+        p.passthrough.metadata() = frame.metadata();
+        p.passthrough.metadata().format_version.reset();
+        for (Layer layer : kPassThrough) {
+          if (!frame.HasLayer(layer)) continue;
+          for (std::string_view c : LayerChannels(layer)) {
+            std::span<const float> src = frame.Channel(c);
+            std::span<float> dst = p.passthrough.AddChannel(std::string(c));
+            std::copy(src.begin(), src.end(), dst.begin());
+          }
+        }
       }
+      for (int c = 0; c < 3; ++c) {
+        const float* x = result.channels[size_t(c)].data() + int64_t(t) * n;
+        for (int64_t i = 0; i < n; ++i) p.rgb[c][size_t(i)] += float(weight) * x[i];
+      }
+      p.weight += weight;
     }
-    if (Status s = WriteFrame(outputs[i], out); !s.ok()) return ReportError(s);
-    nlohmann::json fj = {{"frame", sequence.frame_number(i)},
-                         {"input", inputs[i]},
-                         {"output", outputs[i]},
+    nlohmann::json wj = {{"first_frame", sequence.frame_number(window.begin)},
+                         {"last_frame", sequence.frame_number(window.end - 1)},
                          {"terms", result.terms},
+                         {"temporal_rows", result.temporal_rows},
+                         {"motion_compensated_rows", result.moving_temporal_rows},
                          {"channels", nlohmann::json::array()}};
-    if (!sanitized.empty()) fj["sanitized"] = sanitized;
+    if (!sanitized.empty()) wj["sanitized"] = sanitized;
     for (int c = 0; c < 3; ++c) {
-      nlohmann::json cj = SummaryJson(result.summaries[c]);
+      nlohmann::json cj = SummaryJson(result.summaries[size_t(c)]);
       cj["channel"] = names[c];
-      fj["channels"].push_back(cj);
+      wj["channels"].push_back(cj);
     }
-    report["frames"].push_back(fj);
-    progress.Update(i + 1);
+    report["windows"].push_back(wj);
+    // Frames no later window touches are final: blend and write them.
+    const int next_begin = wi + 1 < windows.size() ? windows[wi + 1].begin : int(frames.size());
+    for (auto it = pending.begin(); it != pending.end() && it->first < next_begin;) {
+      PendingFrame& p = it->second;
+      FrameBuffers out = std::move(p.passthrough);
+      for (int c = 0; c < 3; ++c) {
+        std::span<float> plane = out.AddChannel(names[c]);
+        for (size_t i = 0; i < plane.size(); ++i) plane[i] = float(p.rgb[c][i] / p.weight);
+      }
+      if (Status s = WriteFrame(outputs[size_t(it->first)], out); !s.ok()) return ReportError(s);
+      report["outputs"].push_back({{"frame", sequence.frame_number(it->first)},
+                                   {"input", inputs[size_t(it->first)]},
+                                   {"output", outputs[size_t(it->first)]}});
+      it = pending.erase(it);
+    }
+    progress.Update(int(wi) + 1);
   }
   progress.Finish();
   report["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -235,6 +306,11 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--p", a->p, "irls: the norm's exponent in [1, 2] (default 1)");
   cmd->add_option("--tol", a->tol, "cg: relative residual (default 1e-4); irls: inner cg tolerance; ceres: function tolerance");
   cmd->add_option("--max-iter", a->max_iter, "cg: iterations (default 1000); irls: outer iterations; ceres: iterations");
+  cmd->add_flag("--temporal", a->temporal,
+                "Add motion-compensated temporal terms (needs dt, dt.valid, forward) and solve windows of frames");
+  cmd->add_option("--beta", a->beta, "With --temporal: weight of the temporal term (default 1)");
+  cmd->add_option("--window", a->window, "With --temporal: frames per window (default 10)");
+  cmd->add_option("--step", a->step, "With --temporal: first frames of consecutive windows are this far apart (default 5)");
   cmd->add_flag("--sanitize", a->sanitize, "Set NaN and Inf inputs to 0 (and report them) instead of failing");
   cmd->add_option("--threads", a->threads, "Worker threads (default: all cores); the output does not depend on it");
   cmd->add_option("--json", a->json, "Write a per-frame, per-channel solver summary as JSON ('-' for stdout)");

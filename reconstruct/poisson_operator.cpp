@@ -50,6 +50,16 @@ PoissonOperator::PoissonOperator(const ScreenedPoissonProblem& problem)
       tap_weight_[4 * i + t] = float(weights[t]);
     }
     row_valid_[size_t(i)] = 1;
+    ++valid_rows_;
+    if (problem.forward_u[i] != 0.0f || problem.forward_v[i] != 0.0f) ++moving_rows_;
+  }
+  if (valid_rows_ == 0) {
+    // Nothing links the frames: model no temporal term at all.
+    has_temporal_ = false;
+    tap_index_.clear();
+    tap_weight_.clear();
+    row_valid_.clear();
+    return;
   }
   // Transpose, for a gather-only adjoint.
   const int64_t targets = rows;  // unknowns of frames 1..K-1

@@ -42,6 +42,11 @@ class PoissonOperator {
   /// sample inside frame k + 1 and is marked valid.
   bool temporal_row_valid(int64_t i) const { return row_valid_[size_t(i)] != 0; }
 
+  /// Temporal rows with a correspondence, and those of them with non-zero
+  /// motion (bilinear motion compensation); the rest are plain differences.
+  int64_t valid_temporal_rows() const { return valid_rows_; }
+  int64_t moving_temporal_rows() const { return moving_rows_; }
+
   /// r = A x.
   void Apply(const float* x, float* r) const;
   /// y = A^T r.
@@ -62,6 +67,8 @@ class PoissonOperator {
   std::vector<int64_t> tap_index_;
   std::vector<float> tap_weight_;
   std::vector<uint8_t> row_valid_;
+  int64_t valid_rows_ = 0;
+  int64_t moving_rows_ = 0;
   // Transpose of the tap matrix: for unknown j of frames 1..K-1 (offset by N),
   // the temporal rows that sample it, CSR.
   std::vector<int64_t> t_begin_;

@@ -61,6 +61,8 @@ Status SolveProblem(const ScreenedPoissonProblem& problem,
   ReconstructResult r;
   r.terms = {"data", "dx", "dy"};
   if (op.has_temporal()) r.terms.push_back("dt");
+  r.temporal_rows = op.valid_temporal_rows();
+  r.moving_temporal_rows = op.moving_temporal_rows();
   r.channels.resize(channels);
   for (size_t c = 0; c < channels; ++c) r.channels[c] = problem.channels[c].color;
   r.summaries.resize(channels);

@@ -33,6 +33,9 @@ struct ReconstructResult {
   std::vector<SolverSummary> summaries;
   // The terms the problem had: "data", "dx", "dy", and "dt" with temporal terms.
   std::vector<std::string> terms;
+  // Temporal rows used, and those of them that are motion compensated.
+  int64_t temporal_rows = 0;
+  int64_t moving_temporal_rows = 0;
 };
 
 /// Solves `problem` with the chosen solver. The starting point is the colour

@@ -21,8 +21,8 @@ run() {
   python3 - "$out/$name.json" <<'PY'
 import json, sys
 j = json.load(open(sys.argv[1]))
-f = j["frames"][0]["channels"][0]
-print(f"demo: {sys.argv[1]}: {len(j['frames'])} frames in {j['seconds']:.2f} s; frame 0 R: {f['brief_report']}")
+f = j["windows"][0]["channels"][0]
+print(f"demo: {sys.argv[1]}: {len(j['outputs'])} frames in {j['seconds']:.2f} s; frame 0 R: {f['brief_report']}")
 PY
 }
 mkdir -p "$out/dct" "$out/cg" "$out/irls"

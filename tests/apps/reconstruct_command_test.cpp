@@ -1,4 +1,5 @@
 #include <cmath>
+#include <random>
 #include <filesystem>
 #include <fstream>
 
@@ -60,12 +61,15 @@ TEST(ReconstructCommand, EverySolverReproducesConsistentFrames) {
     }
     std::ifstream js(json);
     const nlohmann::json j = nlohmann::json::parse(js);
-    ASSERT_EQ(j["frames"].size(), 2u);
-    EXPECT_EQ(j["frames"][0]["channels"].size(), 3u);
-    EXPECT_EQ(j["frames"][1]["frame"], 2);
-    EXPECT_FALSE(j["frames"][0]["channels"][0]["termination"].get<std::string>().empty());
+    ASSERT_EQ(j["windows"].size(), 2u);
+    ASSERT_EQ(j["outputs"].size(), 2u);
+    EXPECT_EQ(j["windows"][0]["channels"].size(), 3u);
+    EXPECT_EQ(j["windows"][1]["first_frame"], 2);
+    EXPECT_EQ(j["outputs"][1]["frame"], 2);
+    EXPECT_EQ(j["windows"][0]["terms"], nlohmann::json({"data", "dx", "dy"}));
+    EXPECT_FALSE(j["windows"][0]["channels"][0]["termination"].get<std::string>().empty());
     if (solver.rfind("ceres", 0) == 0) {
-      EXPECT_NE(j["frames"][0]["channels"][0]["full_report"].get<std::string>().find("Solver Summary"),
+      EXPECT_NE(j["windows"][0]["channels"][0]["full_report"].get<std::string>().find("Solver Summary"),
                 std::string::npos);
     }
   }
@@ -147,7 +151,115 @@ TEST(ReconstructCommand, VarianceWeightsNeedCgAndRunWithIt) {
   EXPECT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["weights"], "variance");
-  EXPECT_EQ(j["frames"][0]["channels"][0]["termination"], "converged");
+  EXPECT_EQ(j["windows"][0]["channels"][0]["termination"], "converged");
+}
+
+}  // namespace
+}  // namespace tgpt
+
+namespace tgpt {
+namespace {
+
+// A static scene: every frame is the same image I with its own colour noise;
+// dt = 0 and valid everywhere, forward = 0, gradients exact.
+void WriteStaticNoisySequence(const testing::ScratchDir& dir, int count, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> noise(0.0f, 0.2f);
+  const int w = 16, h = 12;
+  for (int f = 0; f < count; ++f) {
+    FrameBuffers frame(w, h);
+    for (Layer l : {Layer::kColor, Layer::kDx, Layer::kDy, Layer::kDt, Layer::kDtValid, Layer::kForward}) {
+      frame.AddLayer(l);
+    }
+    for (int c = 0; c < 3; ++c) {
+      auto img = frame.LayerPlanes(Layer::kColor)[c];
+      auto gx = frame.LayerPlanes(Layer::kDx)[c];
+      auto gy = frame.LayerPlanes(Layer::kDy)[c];
+      for (int y = 0; y < h; ++y) {
+        for (int x = 0; x < w; ++x) {
+          const float truth = 0.5f + 0.02f * x * (c + 1) + 0.03f * y;
+          img[y * w + x] = truth + noise(rng);
+          gx[y * w + x] = x + 1 < w ? 0.02f * (c + 1) : 0.0f;
+          gy[y * w + x] = y + 1 < h ? 0.03f : 0.0f;
+        }
+      }
+    }
+    auto valid = frame.Channel("dt.valid");
+    std::fill(valid.begin(), valid.end(), f + 1 < count ? 1.0f : 0.0f);
+    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("s.{:04d}.exr", f)), frame).ok());
+  }
+}
+
+// Mean over pixels and channels of (X_{k+1} - X_k)^2.
+double Flicker(const testing::ScratchDir& dir, const std::string& prefix, int count) {
+  double sum = 0;
+  int64_t n = 0;
+  FrameBuffers prev, cur;
+  for (int f = 0; f < count; ++f) {
+    EXPECT_TRUE(ReadFrame(dir.File(fmt::format("{}.{:04d}.exr", prefix, f)), &cur).ok());
+    if (f > 0) {
+      for (const char* c : {"R", "G", "B"}) {
+        for (size_t i = 0; i < cur.Channel(c).size(); ++i) {
+          const double d = cur.Channel(c)[i] - prev.Channel(c)[i];
+          sum += d * d;
+          ++n;
+        }
+      }
+    }
+    prev = std::move(cur);
+    cur = FrameBuffers();
+  }
+  return sum / double(n);
+}
+
+TEST(ReconstructCommand, TemporalWindowsReduceFlickerOnAStaticScene) {
+  testing::ScratchDir dir;
+  WriteStaticNoisySequence(dir, 12, 3);
+  const std::string in = dir.File("s.%04d.exr");
+  auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --tol 1e-6", in, dir.File("p.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --tol 1e-6 --temporal --window 6 --step 3 "
+                          "--json -",
+                          in, dir.File("t.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  // 12 frames, windows of 6 every 3: [0,6) [3,9) [6,12).
+  ASSERT_EQ(j["windows"].size(), 3u);
+  EXPECT_EQ(j["windows"][2]["first_frame"], 6);
+  EXPECT_EQ(j["outputs"].size(), 12u);
+  EXPECT_EQ(j["windows"][0]["terms"].back(), "dt");
+  EXPECT_EQ(j["windows"][0]["temporal_rows"], 5 * 16 * 12);
+  EXPECT_EQ(j["windows"][0]["motion_compensated_rows"], 0);  // no motion, no warping
+  const double per_frame = Flicker(dir, "p", 12);
+  const double temporal = Flicker(dir, "t", 12);
+  // Temporal terms tie consecutive frames together: with beta = 1 and
+  // independent colour noise the frame-to-frame difference drops well below
+  // the per-frame solve's (measured about 20x here; 4x is the bound).
+  EXPECT_LT(temporal, per_frame / 4) << temporal << " vs " << per_frame;
+}
+
+TEST(ReconstructCommand, TemporalNeedsItsLayersAndConsecutiveFrames) {
+  testing::ScratchDir dir;
+  WriteConsistentFrames(dir, 3);
+  auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal", dir.File("in.%04d.exr"),
+                               dir.File("o.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 0) << r.err;  // RandomFrame has every layer
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal --frames 1,3",
+                          dir.File("in.%04d.exr"), dir.File("o.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("consecutive frames"), std::string::npos) << r.err;
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal --window 4 --step 5",
+                          dir.File("in.%04d.exr"), dir.File("o.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--step 5"), std::string::npos) << r.err;
+  FrameBuffers frame(4, 4);
+  for (Layer l : {Layer::kColor, Layer::kDx, Layer::kDy}) frame.AddLayer(l);
+  ASSERT_TRUE(WriteFrame(dir.File("pt.0001.exr"), frame).ok());
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal", dir.File("pt.%04d.exr"),
+                          dir.File("o.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("missing layer 'dt'"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--temporal"), std::string::npos) << r.err;
 }
 
 }  // namespace

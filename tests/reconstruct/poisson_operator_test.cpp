@@ -73,10 +73,12 @@ TEST_P(OperatorTest, NormalIsTransposeTimesWeightedApply) {
   EXPECT_LT(testing::RelativeMaxError(got, expected), 1e-5);
 }
 
-TEST_P(OperatorTest, DiagonalAndRowsMatchApply) {
+// The dense checks run on small shapes only.
+class DenseOperatorTest : public OperatorTest {};
+
+TEST_P(DenseOperatorTest, DiagonalAndRowsMatchApply) {
   const ScreenedPoissonProblem p = MakeProblem();
   const PoissonOperator op(p);
-  if (op.unknowns() > 400) GTEST_SKIP() << "dense check on small shapes only";
   std::vector<float> w2 = RandomVector(op.residuals(), 5);
   for (float& v : w2) v = v * v;
   std::vector<float> diag(size_t(op.unknowns()));
@@ -114,6 +116,15 @@ INSTANTIATE_TEST_SUITE_P(Shapes,
                                            Shape{64, 48, 1, false},
                                            Shape{4, 3, 3, true},
                                            Shape{33, 20, 4, true}));
+
+INSTANTIATE_TEST_SUITE_P(SmallShapes,
+                         DenseOperatorTest,
+                         ::testing::Values(Shape{1, 1, 1, false},
+                                           Shape{1, 7, 1, false},
+                                           Shape{7, 1, 1, false},
+                                           Shape{5, 4, 1, false},
+                                           Shape{4, 3, 3, true},
+                                           Shape{6, 5, 2, true}));
 
 TEST(PoissonOperator, ZeroMotionGivesPlainTemporalDifferences) {
   ScreenedPoissonProblem p = testing::RandomProblem(6, 5, 1);
