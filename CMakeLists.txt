@@ -65,12 +65,21 @@ target_link_libraries(tgpt_reconstruct
   PUBLIC tgpt_io Eigen3::Eigen TBB::tbb fmt::fmt opencv_core
   PRIVATE Ceres::ceres)
 
+tgpt_add_library(tgpt_motion
+  motion/warp.cpp)
+target_link_libraries(tgpt_motion PUBLIC tgpt_io PRIVATE opencv_core opencv_imgproc)
+
+tgpt_add_library(tgpt_metrics
+  metrics/metrics.cpp)
+target_link_libraries(tgpt_metrics PUBLIC tgpt_io PRIVATE opencv_core opencv_imgproc opencv_video)
+
 add_executable(tgpt
   apps/tgpt.cpp
   apps/cli_util.cpp
   apps/info_command.cpp
-  apps/reconstruct_command.cpp)
-target_link_libraries(tgpt PRIVATE tgpt_io tgpt_reconstruct CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+  apps/reconstruct_command.cpp
+  apps/metrics_command.cpp)
+target_link_libraries(tgpt PRIVATE tgpt_io tgpt_reconstruct tgpt_metrics CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 
 if(TGPT_BUILD_TESTS)
   enable_testing()

@@ -16,4 +16,7 @@ void AddInfoCommand(CLI::App& app, CommandRunner* run);
 /// tgpt reconstruct: screened Poisson reconstruction of a frame sequence.
 void AddReconstructCommand(CLI::App& app, CommandRunner* run);
 
+/// tgpt metrics: relMSE, MSE, SSIM, temporal error and tOF against a reference.
+void AddMetricsCommand(CLI::App& app, CommandRunner* run);
+
 }  // namespace tgpt

@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
     tgpt::CommandRunner run;
     tgpt::AddInfoCommand(app, &run);
     tgpt::AddReconstructCommand(app, &run);
+    tgpt::AddMetricsCommand(app, &run);
     try {
       app.parse(argc, argv);
     } catch (const CLI::CallForHelp&) {

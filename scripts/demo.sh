@@ -29,4 +29,9 @@ mkdir -p "$out/dct" "$out/cg" "$out/irls"
 run dct --solver dct
 run cg --solver cg --weights variance
 run irls --solver irls
+for name in input/noisy dct/rec cg/rec irls/rec; do
+  printf 'demo: metrics of %-12s ' "$name:"
+  "$tgpt" metrics --ref "$out/input/ref.%04d.exr" --test "$out/$name.%04d.exr" \
+    --json "$out/metrics-$(dirname "$name").json"
+done
 echo "demo: done; inspect with: $tgpt info $out/irls/rec.0000.exr"

@@ -10,3 +10,5 @@ tgpt_add_test(tests/reconstruct/solver_harness_test.cpp tgpt_reconstruct Eigen3:
 tgpt_add_test(tests/reconstruct/irls_solver_test.cpp tgpt_reconstruct Eigen3::Eigen)
 tgpt_add_test(tests/reconstruct/temporal_window_test.cpp tgpt_reconstruct)
 tgpt_add_test(tests/apps/reconstruct_command_test.cpp tgpt_io)
+tgpt_add_test(tests/motion/warp_test.cpp tgpt_motion)
+tgpt_add_test(tests/metrics/metrics_test.cpp tgpt_metrics)

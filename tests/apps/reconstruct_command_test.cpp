@@ -232,9 +232,10 @@ TEST(ReconstructCommand, TemporalWindowsReduceFlickerOnAStaticScene) {
   EXPECT_EQ(j["windows"][0]["motion_compensated_rows"], 0);  // no motion, no warping
   const double per_frame = Flicker(dir, "p", 12);
   const double temporal = Flicker(dir, "t", 12);
+  std::printf("flicker: per-frame %.3g, temporal %.3g, ratio %.1f\n", per_frame, temporal, per_frame / temporal);
   // Temporal terms tie consecutive frames together: with beta = 1 and
   // independent colour noise the frame-to-frame difference drops well below
-  // the per-frame solve's (measured about 20x here; 4x is the bound).
+  // the per-frame solve's (the ratio is printed; 4x is the bound).
   EXPECT_LT(temporal, per_frame / 4) << temporal << " vs " << per_frame;
 }
 
