@@ -47,8 +47,10 @@ tgpt_add_library(tgpt_io
   io/frame_buffers.cpp
   io/exr_io.cpp
   io/sequence.cpp
-  io/validate.cpp)
-target_link_libraries(tgpt_io PUBLIC OpenEXR::OpenEXR OpenEXR::OpenEXRCore fmt::fmt TBB::tbb)
+  io/validate.cpp
+  io/video.cpp)
+target_link_libraries(tgpt_io PUBLIC OpenEXR::OpenEXR OpenEXR::OpenEXRCore fmt::fmt TBB::tbb
+  PRIVATE opencv_core opencv_imgproc)
 
 tgpt_add_library(tgpt_reconstruct
   reconstruct/problem.cpp
@@ -78,7 +80,8 @@ add_executable(tgpt
   apps/cli_util.cpp
   apps/info_command.cpp
   apps/reconstruct_command.cpp
-  apps/metrics_command.cpp)
+  apps/metrics_command.cpp
+  apps/video_command.cpp)
 target_link_libraries(tgpt PRIVATE tgpt_io tgpt_reconstruct tgpt_metrics CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 
 if(TGPT_BUILD_TESTS)

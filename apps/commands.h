@@ -19,4 +19,7 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run);
 /// tgpt metrics: relMSE, MSE, SSIM, temporal error and tOF against a reference.
 void AddMetricsCommand(CLI::App& app, CommandRunner* run);
 
+/// tgpt video: tonemapped H.264 video, optionally side by side with labels.
+void AddVideoCommand(CLI::App& app, CommandRunner* run);
+
 }  // namespace tgpt

@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
     tgpt::AddInfoCommand(app, &run);
     tgpt::AddReconstructCommand(app, &run);
     tgpt::AddMetricsCommand(app, &run);
+    tgpt::AddVideoCommand(app, &run);
     try {
       app.parse(argc, argv);
     } catch (const CLI::CallForHelp&) {

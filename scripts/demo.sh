@@ -4,7 +4,8 @@
 # The renderer (render/) has not landed yet, so the input is a synthetic
 # noisy gradient-domain sequence (bench/make_synthetic) with a clean
 # reference. The demo reconstructs it with each solver and writes
-# out/demo/: the EXRs and one JSON summary per solver.
+# out/demo/: the EXRs, one JSON summary and one metrics JSON per solver, and
+# a side-by-side MP4.
 set -euo pipefail
 tgpt=${1:-build/tgpt}
 bin=$(dirname "$tgpt")
@@ -34,4 +35,7 @@ for name in input/noisy dct/rec cg/rec irls/rec; do
   "$tgpt" metrics --ref "$out/input/ref.%04d.exr" --test "$out/$name.%04d.exr" \
     --json "$out/metrics-$(dirname "$name").json"
 done
+"$tgpt" video --quiet --side-by-side "$out/input/noisy.%04d.exr,$out/dct/rec.%04d.exr,$out/irls/rec.%04d.exr,$out/input/ref.%04d.exr" \
+  --labels "noisy 16 spp,dct,irls,reference" --fps 8 --out "$out/side-by-side.mp4"
+echo "demo: wrote $out/side-by-side.mp4 (noisy | dct | irls | reference)"
 echo "demo: done; inspect with: $tgpt info $out/irls/rec.0000.exr"

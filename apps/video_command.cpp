@@ -1,0 +1,102 @@
+// tgpt video: tonemapped H.264 video of frame sequences, optionally side by side.
+#include "apps/cli_util.h"
+#include "apps/commands.h"
+#include "io/sequence.h"
+#include "io/video.h"
+
+namespace tgpt {
+namespace {
+
+struct VideoArgs {
+  std::string in, out, frames, side_by_side, labels;
+  std::string tonemap = "filmic";
+  double exposure = 0;
+  double fps = 24;
+  bool quiet = false;
+};
+
+std::vector<std::string> Split(const std::string& s) {
+  std::vector<std::string> parts;
+  size_t start = 0;
+  while (true) {
+    const size_t comma = s.find(',', start);
+    parts.push_back(s.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return parts;
+}
+
+int RunVideo(const VideoArgs& a) {
+  Tonemap tonemap;
+  if (!ParseTonemap(a.tonemap, &tonemap)) return ReportError(Errorf("--tonemap '{}': use filmic, reinhard or clamp", a.tonemap));
+  if (!std::isfinite(a.exposure)) return ReportError(Status::Error("--exposure must be finite"));
+  if (a.in.empty() == a.side_by_side.empty()) {
+    return ReportError(Status::Error("give exactly one of --in or --side-by-side"));
+  }
+  const std::vector<std::string> patterns = a.in.empty() ? Split(a.side_by_side) : std::vector<std::string>{a.in};
+  const std::vector<std::string> labels = a.labels.empty() ? std::vector<std::string>() : Split(a.labels);
+  if (!labels.empty() && labels.size() != patterns.size()) {
+    return ReportError(Errorf("--labels has {} labels for {} inputs", labels.size(), patterns.size()));
+  }
+  std::vector<FrameSequence> inputs(patterns.size());
+  std::vector<int> frames;
+  for (size_t i = 0; i < patterns.size(); ++i) {
+    SequencePattern p;
+    if (Status s = SequencePattern::Parse(patterns[i], &p); !s.ok()) return ReportError(s);
+    if (i == 0) {
+      if (Status s = ResolveFrames(p, a.frames, &frames); !s.ok()) return ReportError(s);
+    }
+    if (Status s = FrameSequence::Open(p, frames, {Layer::kColor}, &inputs[i]); !s.ok()) return ReportError(s);
+    if (inputs[i].width() != inputs[0].width() || inputs[i].height() != inputs[0].height()) {
+      return ReportError(Errorf("{}: size {}x{} differs from {}'s {}x{}", inputs[i].path(0), inputs[i].width(),
+                                inputs[i].height(), inputs[0].path(0), inputs[0].width(), inputs[0].height()));
+    }
+  }
+  const int panel_w = inputs[0].width(), h = inputs[0].height();
+  const int w = panel_w * int(patterns.size());
+  VideoWriter writer;
+  if (Status s = writer.Open(a.out, w, h, a.fps); !s.ok()) return ReportError(s);
+  Rgb8Image panel, image;
+  image.width = w;
+  image.height = h;
+  image.rgb.assign(size_t(w) * h * 3, 0);
+  ProgressBar progress("video", int(frames.size()), a.quiet);
+  const std::vector<std::string> rgb = {"R", "G", "B"};
+  for (size_t f = 0; f < frames.size(); ++f) {
+    for (size_t i = 0; i < inputs.size(); ++i) {
+      FrameBuffers frame;
+      if (Status s = inputs[i].Read(int(f), &frame, rgb); !s.ok()) return ReportError(s);
+      if (Status s = ToDisplay(frame, a.exposure, tonemap, &panel); !s.ok()) return ReportError(s);
+      if (!labels.empty()) BurnLabel(labels[i], &panel);
+      for (int y = 0; y < h; ++y) {
+        std::copy_n(panel.rgb.data() + size_t(y) * panel_w * 3, size_t(panel_w) * 3,
+                    image.rgb.data() + (size_t(y) * w + size_t(i) * panel_w) * 3);
+      }
+    }
+    if (Status s = writer.Write(image); !s.ok()) return ReportError(s);
+    progress.Update(int(f) + 1);
+  }
+  progress.Finish();
+  if (Status s = writer.Finish(); !s.ok()) return ReportError(s);
+  return 0;
+}
+
+}  // namespace
+
+void AddVideoCommand(CLI::App& app, CommandRunner* run) {
+  auto a = std::make_shared<VideoArgs>();
+  CLI::App* cmd = app.add_subcommand("video", "Tonemapped 8-bit H.264 MP4 of frame sequences (ffmpeg)");
+  cmd->add_option("--in", a->in, "Frames, e.g. 'rec.%04d.exr'");
+  cmd->add_option("--side-by-side", a->side_by_side, "Comma-separated patterns shown left to right, instead of --in");
+  cmd->add_option("--labels", a->labels, "Comma-separated labels burned into each panel");
+  cmd->add_option("--out", a->out, "Output .mp4")->required();
+  cmd->add_option("--frames", a->frames, "Frames: 1-10, 1-10x2, 3,5,7 (default: all on disk)");
+  cmd->add_option("--exposure", a->exposure, "Exposure in stops (default 0)");
+  cmd->add_option("--tonemap", a->tonemap, "filmic (default), reinhard or clamp; then the sRGB OETF");
+  cmd->add_option("--fps", a->fps, "Frames per second (default 24)");
+  cmd->add_flag("--quiet", a->quiet, "No progress bar");
+  cmd->callback([a, run] { *run = [a] { return RunVideo(*a); }; });
+}
+
+}  // namespace tgpt
