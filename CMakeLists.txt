@@ -36,6 +36,8 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(fmt CONFIG REQUIRED)
 find_package(nlohmann_json 3 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
+find_package(embree 3.13 CONFIG REQUIRED)
+find_package(tinyobjloader CONFIG REQUIRED)
 
 # Headers are included from the repository root: #include "io/frame.h".
 function(tgpt_add_library name)
@@ -67,6 +69,13 @@ target_link_libraries(tgpt_reconstruct
   PUBLIC tgpt_io Eigen3::Eigen TBB::tbb fmt::fmt opencv_core
   PRIVATE Ceres::ceres)
 
+tgpt_add_library(tgpt_render
+  render/scene.cpp
+  render/bsdf.cpp
+  render/embree_scene.cpp
+  render/path_tracer.cpp)
+target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb PRIVATE tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json)
+
 tgpt_add_library(tgpt_motion
   motion/warp.cpp)
 target_link_libraries(tgpt_motion PUBLIC tgpt_io PRIVATE opencv_core opencv_imgproc)
@@ -79,10 +88,11 @@ add_executable(tgpt
   apps/tgpt.cpp
   apps/cli_util.cpp
   apps/info_command.cpp
+  apps/render_command.cpp
   apps/reconstruct_command.cpp
   apps/metrics_command.cpp
   apps/video_command.cpp)
-target_link_libraries(tgpt PRIVATE tgpt_io tgpt_reconstruct tgpt_metrics CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+target_link_libraries(tgpt PRIVATE tgpt_io tgpt_render tgpt_reconstruct tgpt_metrics CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 
 if(TGPT_BUILD_TESTS)
   enable_testing()

@@ -22,4 +22,7 @@ void AddMetricsCommand(CLI::App& app, CommandRunner* run);
 /// tgpt video: tonemapped H.264 video, optionally side by side with labels.
 void AddVideoCommand(CLI::App& app, CommandRunner* run);
 
+/// tgpt render: path-trace frames of an animated scene.
+void AddRenderCommand(CLI::App& app, CommandRunner* run);
+
 }  // namespace tgpt

@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
     app.require_subcommand(1);
     tgpt::CommandRunner run;
     tgpt::AddInfoCommand(app, &run);
+    tgpt::AddRenderCommand(app, &run);
     tgpt::AddReconstructCommand(app, &run);
     tgpt::AddMetricsCommand(app, &run);
     tgpt::AddVideoCommand(app, &run);

@@ -1,0 +1,120 @@
+// tgpt render: path-trace frames of an animated scene into the frame format.
+#include <chrono>
+#include <memory>
+
+#include <oneapi/tbb/global_control.h>
+
+#include "apps/cli_util.h"
+#include "apps/commands.h"
+#include "io/exr_io.h"
+#include "io/sequence.h"
+#include "render/path_tracer.h"
+
+namespace tgpt {
+namespace {
+
+struct RenderArgs {
+  std::string scene, frames, out, mode = "pt", json;
+  int spp = 16;
+  int64_t seed = 1;
+  int threads = 0;
+  int max_depth = 8;
+  std::optional<int> width, height;
+  bool quiet = false;
+};
+
+int RunRender(const RenderArgs& a) {
+  const auto start = std::chrono::steady_clock::now();
+  if (a.mode == "gpt") {
+    return ReportError(Status::Error("--mode gpt: gradient-domain sampling is not implemented yet; use --mode pt"));
+  }
+  if (a.mode != "pt") return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
+  if (a.seed < 0 || a.seed > 0x7fffffff) return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
+  if (a.threads < 0) return ReportError(Errorf("--threads {}: must be >= 0", a.threads));
+  RenderOptions options;
+  options.spp = a.spp;
+  options.seed = uint32_t(a.seed);
+  options.max_depth = a.max_depth;
+  std::string error;
+  if (!options.IsValid(&error)) return ReportError(Status::Error(error));
+  SceneDescription scene;
+  if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
+  if (a.width) {
+    if (*a.width < 1 || *a.width > 16384) return ReportError(Errorf("--width {}: must be in 1..16384", *a.width));
+    scene.width = *a.width;
+  }
+  if (a.height) {
+    if (*a.height < 1 || *a.height > 16384) return ReportError(Errorf("--height {}: must be in 1..16384", *a.height));
+    scene.height = *a.height;
+  }
+  SequencePattern out;
+  if (Status s = SequencePattern::Parse(a.out, &out); !s.ok()) return ReportError(s);
+  std::vector<int> frames;
+  if (a.frames.empty()) {
+    for (int f = 0; f < scene.frames; ++f) frames.push_back(f);
+  } else if (Status s = ParseFrameList(a.frames, &frames); !s.ok()) {
+    return ReportError(s);
+  }
+  if (frames.size() > 1 && out.is_single_file()) {
+    return ReportError(Errorf("--out '{}': {} frames need a pattern with %04d or ####", a.out, frames.size()));
+  }
+  if (Status s = CheckOutputsAreNotInputs({a.scene}, {out.Path(frames.front())}); !s.ok()) return ReportError(s);
+  std::unique_ptr<tbb::global_control> threads;
+  if (a.threads > 0) {
+    threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, size_t(a.threads));
+  }
+  nlohmann::json report = {{"command", "render"}, {"scene", a.scene}, {"mode", a.mode}, {"spp", a.spp},
+                           {"seed", a.seed},      {"width", scene.width}, {"height", scene.height},
+                           {"frames", nlohmann::json::array()}};
+  ProgressBar progress("render", int(frames.size()), a.quiet);
+  double render_seconds = 0;
+  int64_t paths = 0;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    FrameBuffers frame;
+    RenderStats stats;
+    if (Status s = RenderFrame(scene, frames[i], options, &frame, &stats); !s.ok()) {
+      return ReportError(Errorf("{}: frame {}: {}", a.scene, frames[i], s.message()));
+    }
+    const std::string path = out.Path(frames[i]);
+    if (Status s = WriteFrame(path, frame); !s.ok()) return ReportError(s);
+    render_seconds += stats.seconds;
+    paths += stats.paths;
+    report["frames"].push_back({{"frame", frames[i]},
+                                {"output", path},
+                                {"seconds", stats.seconds},
+                                {"paths", stats.paths},
+                                {"paths_per_second", stats.paths / std::max(stats.seconds, 1e-9)}});
+    progress.Update(int(i) + 1);
+  }
+  progress.Finish();
+  report["render_seconds"] = render_seconds;
+  report["paths"] = paths;
+  report["paths_per_second"] = paths / std::max(render_seconds, 1e-9);
+  report["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!a.json.empty()) {
+    if (Status s = WriteJson(a.json, report); !s.ok()) return ReportError(s);
+  }
+  return 0;
+}
+
+}  // namespace
+
+void AddRenderCommand(CLI::App& app, CommandRunner* run) {
+  auto a = std::make_shared<RenderArgs>();
+  CLI::App* cmd = app.add_subcommand("render", "Path-trace frames of an animated scene (docs/scenes.md)");
+  cmd->add_option("scene", a->scene, "Scene file (data/scenes/*.json)")->required();
+  cmd->add_option("--out", a->out, "Output frames: 'DIR/name.%04d.exr'")->required();
+  cmd->add_option("--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: all frames of the scene)");
+  cmd->add_option("--spp", a->spp, "Samples per pixel (default 16)");
+  cmd->add_option("--mode", a->mode, "pt (path tracing; gpt is not implemented yet)");
+  cmd->add_option("--seed", a->seed, "Seed of the random streams (default 1)");
+  cmd->add_option("--threads", a->threads, "Worker threads (default: all cores); the output does not depend on it");
+  cmd->add_option("--max-depth", a->max_depth, "Longest path in bounces (default 8)");
+  cmd->add_option("--width", a->width, "Override the scene's width");
+  cmd->add_option("--height", a->height, "Override the scene's height");
+  cmd->add_option("--json", a->json, "Write time, paths and paths/s as JSON ('-' for stdout)");
+  cmd->add_flag("--quiet", a->quiet, "No progress bar");
+  cmd->callback([a, run] { *run = [a] { return RunRender(*a); }; });
+}
+
+}  // namespace tgpt

@@ -1,0 +1,41 @@
+// The materials of the shipped scenes: Lambertian diffuse, rough glossy
+// (GGX microfacet conductor with Schlick Fresnel, Walter et al. 2007), ideal
+// mirror, and ideal dielectric. Directions are in the local shading frame,
+// z along the shading normal.
+#pragma once
+
+#include "render/math.h"
+#include "render/scene.h"
+
+namespace tgpt {
+
+struct BsdfSample {
+  Vec3 wi;
+  Vec3 weight;      // f cos / pdf
+  double pdf = 0;   // solid angle; 0 for delta lobes
+  bool delta = false;
+  bool valid = false;
+};
+
+class Bsdf {
+ public:
+  explicit Bsdf(const Material& m) : m_(m) {}
+  bool is_delta() const { return m_.type == MaterialType::kMirror || m_.type == MaterialType::kGlass; }
+  /// f(wo, wi) for non-delta materials.
+  Vec3 Eval(const Vec3& wo, const Vec3& wi) const;
+  double Pdf(const Vec3& wo, const Vec3& wi) const;
+  /// Samples wi from (u1, u2) and u3 (the dielectric's lobe choice).
+  BsdfSample Sample(const Vec3& wo, double u1, double u2, double u3) const;
+  /// The albedo written to the aux layer.
+  Vec3 Albedo() const { return m_.type == MaterialType::kGlass ? Vec3(1, 1, 1) : m_.albedo; }
+
+ private:
+  const Material& m_;
+};
+
+/// The GGX normal distribution D(h) for alpha, with h.z = cos(theta_h).
+double GgxD(const Vec3& h, double alpha);
+/// Smith's masking G1 for GGX.
+double GgxG1(const Vec3& v, double alpha);
+
+}  // namespace tgpt

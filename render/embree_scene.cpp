@@ -1,0 +1,170 @@
+#include "render/embree_scene.h"
+
+#include <limits>
+
+namespace tgpt {
+
+EmbreeScene::~EmbreeScene() {
+  if (scene_ != nullptr) rtcReleaseScene(scene_);
+  if (device_ != nullptr) rtcReleaseDevice(device_);
+}
+
+Status EmbreeScene::Build(const SceneDescription& scene, double time) {
+  if (device_ == nullptr) {
+    device_ = rtcNewDevice(nullptr);
+    if (device_ == nullptr) return Status::Error("embree: cannot create a device");
+  }
+  if (scene_ != nullptr) rtcReleaseScene(scene_);
+  scene_ = rtcNewScene(device_);
+  description_ = &scene;
+  time_ = time;
+  meshes_.assign(scene.objects.size(), WorldMesh());
+  transforms_.resize(scene.objects.size());
+  lights_.clear();
+  light_cdf_.clear();
+  light_total_ = 0;
+  light_weight_of_.assign(scene.objects.size(), {});
+  for (size_t o = 0; o < scene.objects.size(); ++o) {
+    const Object& obj = scene.objects[o];
+    const Mat4 m = obj.TransformAt(time);
+    const Mat4 inv = m.AffineInverse();
+    transforms_[o] = m;
+    WorldMesh& wm = meshes_[o];
+    wm.mesh = &obj.mesh;
+    wm.positions.resize(obj.mesh.positions.size());
+    for (size_t v = 0; v < wm.positions.size(); ++v) wm.positions[v] = m.Point(obj.mesh.positions[v]);
+    wm.normals.resize(obj.mesh.normals.size());
+    for (size_t v = 0; v < wm.normals.size(); ++v) {
+      // Normals transform by the inverse transpose.
+      const Vec3& n = obj.mesh.normals[v];
+      wm.normals[v] = Normalize({inv(0, 0) * n.x + inv(1, 0) * n.y + inv(2, 0) * n.z,
+                                 inv(0, 1) * n.x + inv(1, 1) * n.y + inv(2, 1) * n.z,
+                                 inv(0, 2) * n.x + inv(1, 2) * n.y + inv(2, 2) * n.z});
+    }
+    RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
+    float* vb = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                            3 * sizeof(float), wm.positions.size()));
+    unsigned* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                                                  3 * sizeof(unsigned), obj.mesh.triangles.size()));
+    if (vb == nullptr || ib == nullptr) {
+      rtcReleaseGeometry(geom);
+      return Errorf("embree: out of memory for object '{}'", obj.name);
+    }
+    for (size_t v = 0; v < wm.positions.size(); ++v) {
+      vb[3 * v] = float(wm.positions[v].x), vb[3 * v + 1] = float(wm.positions[v].y), vb[3 * v + 2] = float(wm.positions[v].z);
+    }
+    for (size_t t = 0; t < obj.mesh.triangles.size(); ++t) {
+      for (int k = 0; k < 3; ++k) ib[3 * t + size_t(k)] = obj.mesh.triangles[t][size_t(k)];
+    }
+    rtcCommitGeometry(geom);
+    rtcAttachGeometryByID(scene_, geom, unsigned(o));
+    rtcReleaseGeometry(geom);
+    if (obj.is_emissive()) {
+      light_weight_of_[o].assign(obj.mesh.triangles.size(), 0.0);
+      for (size_t t = 0; t < obj.mesh.triangles.size(); ++t) {
+        const auto& tri = obj.mesh.triangles[t];
+        const double area =
+            0.5 * Length(Cross(wm.positions[tri[1]] - wm.positions[tri[0]], wm.positions[tri[2]] - wm.positions[tri[0]]));
+        if (!(area > 0)) continue;
+        const double weight = area * obj.emission.MaxComponent();
+        light_total_ += weight;
+        lights_.push_back({int(o), int(t)});
+        light_cdf_.push_back(light_total_);
+        light_weight_of_[o][t] = weight;
+      }
+    }
+  }
+  rtcCommitScene(scene_);
+  const RTCError error = rtcGetDeviceError(device_);
+  if (error != RTC_ERROR_NONE) return Errorf("embree: scene build failed (error {})", int(error));
+  return Status::Ok();
+}
+
+SurfaceHit EmbreeScene::Intersect(const Ray& ray, double t_max) const {
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  RTCRayHit rh;
+  rh.ray.org_x = float(ray.origin.x), rh.ray.org_y = float(ray.origin.y), rh.ray.org_z = float(ray.origin.z);
+  rh.ray.dir_x = float(ray.direction.x), rh.ray.dir_y = float(ray.direction.y), rh.ray.dir_z = float(ray.direction.z);
+  rh.ray.tnear = 0.0f;
+  rh.ray.tfar = float(std::min(t_max, 1e30));
+  rh.ray.mask = ~0u;
+  rh.ray.flags = 0;
+  rh.ray.time = 0.0f;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(scene_, &context, &rh);
+  SurfaceHit h;
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return h;
+  h.hit = true;
+  h.t = rh.ray.tfar;
+  h.object = int(rh.hit.geomID);
+  h.triangle = int(rh.hit.primID);
+  const WorldMesh& wm = meshes_[size_t(h.object)];
+  const auto& tri = wm.mesh->triangles[size_t(h.triangle)];
+  const Vec3& p0 = wm.positions[tri[0]];
+  const Vec3& p1 = wm.positions[tri[1]];
+  const Vec3& p2 = wm.positions[tri[2]];
+  const double u = rh.hit.u, v = rh.hit.v;
+  // The hit point from barycentrics (more precise than origin + t d).
+  h.point = p0 * (1 - u - v) + p1 * u + p2 * v;
+  h.geometric_normal = Normalize(Cross(p1 - p0, p2 - p0));
+  if (!wm.normals.empty()) {
+    h.shading_normal = Normalize(wm.normals[tri[0]] * (1 - u - v) + wm.normals[tri[1]] * u + wm.normals[tri[2]] * v);
+    if (Dot(h.shading_normal, h.geometric_normal) < 0) h.shading_normal = -h.shading_normal;
+  } else {
+    h.shading_normal = h.geometric_normal;
+  }
+  return h;
+}
+
+bool EmbreeScene::Visible(const Vec3& from, const Vec3& to) const {
+  const Vec3 d = to - from;
+  const double dist = Length(d);
+  if (!(dist > 0)) return true;
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  RTCRay r;
+  r.org_x = float(from.x), r.org_y = float(from.y), r.org_z = float(from.z);
+  r.dir_x = float(d.x / dist), r.dir_y = float(d.y / dist), r.dir_z = float(d.z / dist);
+  r.tnear = 0.0f;
+  r.tfar = float(dist * (1.0 - 1e-4));
+  r.mask = ~0u;
+  r.flags = 0;
+  r.time = 0.0f;
+  rtcOccluded1(scene_, &context, &r);
+  return r.tfar >= 0.0f;
+}
+
+LightSample EmbreeScene::SampleLight(double u0, double u1, double u2) const {
+  LightSample s;
+  if (lights_.empty()) return s;
+  const double target = u0 * light_total_;
+  const size_t i = size_t(std::lower_bound(light_cdf_.begin(), light_cdf_.end(), target) - light_cdf_.begin());
+  const size_t k = std::min(i, lights_.size() - 1);
+  const auto [o, t] = lights_[k];
+  const WorldMesh& wm = meshes_[size_t(o)];
+  const auto& tri = wm.mesh->triangles[size_t(t)];
+  // Uniform on the triangle.
+  const double su = std::sqrt(u1);
+  const double b0 = 1 - su, b1 = u2 * su;
+  s.point = wm.positions[tri[0]] * b0 + wm.positions[tri[1]] * b1 + wm.positions[tri[2]] * (1 - b0 - b1);
+  s.normal = Normalize(Cross(wm.positions[tri[1]] - wm.positions[tri[0]], wm.positions[tri[2]] - wm.positions[tri[0]]));
+  s.emission = description_->objects[size_t(o)].emission;
+  s.pdf_area = LightPdfArea(o, t);
+  return s;
+}
+
+double EmbreeScene::LightPdfArea(int object, int triangle) const {
+  if (light_total_ <= 0) return 0;
+  const auto& weights = light_weight_of_[size_t(object)];
+  if (weights.empty()) return 0;
+  const double w = weights[size_t(triangle)];
+  if (w <= 0) return 0;
+  const auto& tri = meshes_[size_t(object)].mesh->triangles[size_t(triangle)];
+  const auto& p = meshes_[size_t(object)].positions;
+  const double area = 0.5 * Length(Cross(p[tri[1]] - p[tri[0]], p[tri[2]] - p[tri[0]]));
+  return (w / light_total_) / area;
+}
+
+}  // namespace tgpt

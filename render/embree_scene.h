@@ -1,0 +1,74 @@
+// The scene at one time, built into an Embree BVH, with its emitters.
+//
+// Built once per frame (plus once for frame k+1 when temporal gradients need
+// it). Holds world-space copies of every mesh for shading, and an
+// area-weighted distribution over emissive triangles for light sampling.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include <embree3/rtcore.h>
+
+#include "io/status.h"
+#include "render/scene.h"
+
+namespace tgpt {
+
+struct SurfaceHit {
+  bool hit = false;
+  double t = 0;
+  Vec3 point;
+  Vec3 geometric_normal;  // unit, front-facing side per the triangle winding
+  Vec3 shading_normal;    // unit, on the same side as geometric_normal
+  int object = -1;
+  int triangle = -1;
+};
+
+struct LightSample {
+  Vec3 point, normal, emission;
+  double pdf_area = 0;  // per unit area, including the triangle choice
+};
+
+class EmbreeScene {
+ public:
+  EmbreeScene() = default;
+  ~EmbreeScene();
+  EmbreeScene(const EmbreeScene&) = delete;
+  EmbreeScene& operator=(const EmbreeScene&) = delete;
+
+  /// Builds the BVH of `scene` at `time`.
+  Status Build(const SceneDescription& scene, double time);
+
+  SurfaceHit Intersect(const Ray& ray, double t_max = 1e30) const;
+  /// True when the segment from `from` to `to` is unoccluded.
+  bool Visible(const Vec3& from, const Vec3& to) const;
+
+  bool has_lights() const { return light_total_ > 0; }
+  /// Samples a point on an emitter from three uniform numbers.
+  LightSample SampleLight(double u0, double u1, double u2) const;
+  /// The area density of sampling the point on (object, triangle).
+  double LightPdfArea(int object, int triangle) const;
+
+  const Mat4& transform(int object) const { return transforms_[size_t(object)]; }
+  double time() const { return time_; }
+
+ private:
+  struct WorldMesh {
+    std::vector<Vec3> positions, normals;
+    const Mesh* mesh = nullptr;
+  };
+  RTCDevice device_ = nullptr;
+  RTCScene scene_ = nullptr;
+  std::vector<WorldMesh> meshes_;
+  std::vector<Mat4> transforms_;
+  const SceneDescription* description_ = nullptr;
+  double time_ = 0;
+  // Emissive triangles: (object, triangle), cumulative weights (area x max emission).
+  std::vector<std::pair<int, int>> lights_;
+  std::vector<double> light_cdf_;
+  double light_total_ = 0;
+  std::vector<std::vector<double>> light_weight_of_;  // per object, per triangle (0 if not emissive)
+};
+
+}  // namespace tgpt

@@ -1,0 +1,383 @@
+#include "render/scene.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+#include <tiny_obj_loader.h>
+
+namespace tgpt {
+namespace {
+
+using nlohmann::json;
+
+// Errors while parsing carry the JSON path of the key at fault.
+struct ParseError {
+  std::string key;
+  std::string message;
+};
+
+Vec3 ReadVec3(const json& j, const std::string& key) {
+  if (!j.is_array() || j.size() != 3) throw ParseError{key, "expected an array of 3 numbers"};
+  Vec3 v;
+  for (int i = 0; i < 3; ++i) {
+    if (!j[size_t(i)].is_number()) throw ParseError{key, "expected an array of 3 numbers"};
+  }
+  v = {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
+  if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z)) throw ParseError{key, "non-finite value"};
+  return v;
+}
+
+double ReadNumber(const json& j, const std::string& key, double lo, double hi) {
+  if (!j.is_number()) throw ParseError{key, "expected a number"};
+  const double v = j.get<double>();
+  if (!(v >= lo && v <= hi)) throw ParseError{key, fmt::format("{} is outside [{}, {}]", v, lo, hi)};
+  return v;
+}
+
+int ReadInt(const json& j, const std::string& key, int lo, int hi) {
+  if (!j.is_number_integer()) throw ParseError{key, "expected an integer"};
+  const int64_t v = j.get<int64_t>();
+  if (v < lo || v > hi) throw ParseError{key, fmt::format("{} is outside [{}, {}]", v, lo, hi)};
+  return int(v);
+}
+
+void CheckKeys(const json& j, const std::string& where, std::initializer_list<const char*> allowed) {
+  if (!j.is_object()) throw ParseError{where, "expected an object"};
+  for (const auto& [k, v] : j.items()) {
+    bool ok = false;
+    for (const char* a : allowed) ok = ok || k == a;
+    if (!ok) throw ParseError{where.empty() ? k : where + "." + k, "unknown key"};
+  }
+}
+
+template <typename Key>
+void CheckTimes(const std::vector<Key>& keys, const std::string& where) {
+  for (size_t i = 1; i < keys.size(); ++i) {
+    if (!(keys[i].time > keys[i - 1].time)) {
+      throw ParseError{fmt::format("{}[{}].time", where, i), "keyframe times must increase"};
+    }
+  }
+}
+
+Material ReadMaterial(const std::string& name, const json& j, const std::string& where) {
+  CheckKeys(j, where, {"type", "albedo", "reflectance", "roughness", "ior"});
+  Material m;
+  m.name = name;
+  if (!j.contains("type") || !j["type"].is_string()) throw ParseError{where + ".type", "missing material type"};
+  const std::string type = j["type"];
+  if (type == "diffuse") {
+    m.type = MaterialType::kDiffuse;
+  } else if (type == "glossy") {
+    m.type = MaterialType::kGlossy;
+  } else if (type == "mirror") {
+    m.type = MaterialType::kMirror;
+  } else if (type == "glass") {
+    m.type = MaterialType::kGlass;
+  } else {
+    throw ParseError{where + ".type", fmt::format("unknown material type '{}' (diffuse, glossy, mirror, glass)", type)};
+  }
+  if (j.contains("albedo")) m.albedo = ReadVec3(j["albedo"], where + ".albedo");
+  if (j.contains("reflectance")) m.albedo = ReadVec3(j["reflectance"], where + ".reflectance");
+  if (m.albedo.x < 0 || m.albedo.y < 0 || m.albedo.z < 0 || m.albedo.MaxComponent() > 1) {
+    throw ParseError{where + ".albedo", "must be in [0, 1]"};
+  }
+  if (j.contains("roughness")) m.roughness = ReadNumber(j["roughness"], where + ".roughness", 1e-4, 1.0);
+  if (j.contains("ior")) m.ior = ReadNumber(j["ior"], where + ".ior", 1.0001, 4.0);
+  return m;
+}
+
+Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
+  tinyobj::ObjReader reader;
+  tinyobj::ObjReaderConfig config;
+  config.triangulate = true;
+  std::error_code ec;
+  if (!std::filesystem::exists(file, ec)) throw ParseError{key, fmt::format("mesh '{}' does not exist", file.string())};
+  if (!reader.ParseFromFile(file.string(), config)) {
+    std::string e = reader.Error();
+    if (auto nl = e.find('\n'); nl != std::string::npos) e.resize(nl);
+    throw ParseError{key, fmt::format("cannot read mesh '{}': {}", file.string(), e)};
+  }
+  const tinyobj::attrib_t& attrib = reader.GetAttrib();
+  Mesh mesh;
+  for (size_t i = 0; i + 2 < attrib.vertices.size(); i += 3) {
+    mesh.positions.push_back({attrib.vertices[i], attrib.vertices[i + 1], attrib.vertices[i + 2]});
+  }
+  for (const tinyobj::shape_t& shape : reader.GetShapes()) {
+    const auto& idx = shape.mesh.indices;
+    for (size_t f = 0; f + 2 < idx.size(); f += 3) {
+      std::array<uint32_t, 3> t;
+      for (int k = 0; k < 3; ++k) {
+        const int v = idx[f + size_t(k)].vertex_index;
+        if (v < 0 || size_t(v) >= mesh.positions.size()) {
+          throw ParseError{key, fmt::format("mesh '{}' has a bad vertex index", file.string())};
+        }
+        t[size_t(k)] = uint32_t(v);
+      }
+      mesh.triangles.push_back(t);
+    }
+  }
+  if (mesh.triangles.empty()) throw ParseError{key, fmt::format("mesh '{}' has no triangles", file.string())};
+  return mesh;
+}
+
+void Parse(const json& j, const std::filesystem::path& folder, SceneDescription* s) {
+  CheckKeys(j, "", {"name", "width", "height", "frames", "fps", "environment", "camera", "materials", "objects"});
+  if (j.contains("width")) s->width = ReadInt(j["width"], "width", 1, 16384);
+  if (j.contains("height")) s->height = ReadInt(j["height"], "height", 1, 16384);
+  if (j.contains("frames")) s->frames = ReadInt(j["frames"], "frames", 1, 100000);
+  if (j.contains("fps")) s->fps = ReadNumber(j["fps"], "fps", 1e-3, 1e4);
+  if (j.contains("environment")) s->environment = ReadVec3(j["environment"], "environment");
+  if (!j.contains("camera") || !j["camera"].is_array() || j["camera"].empty()) {
+    throw ParseError{"camera", "expected a non-empty array of camera keyframes"};
+  }
+  for (size_t i = 0; i < j["camera"].size(); ++i) {
+    const std::string where = fmt::format("camera[{}]", i);
+    const json& k = j["camera"][i];
+    CheckKeys(k, where, {"time", "position", "look_at", "up", "fov"});
+    CameraKey key;
+    if (k.contains("time")) key.time = ReadNumber(k["time"], where + ".time", -1e9, 1e9);
+    if (!k.contains("position")) throw ParseError{where + ".position", "missing"};
+    if (!k.contains("look_at")) throw ParseError{where + ".look_at", "missing"};
+    key.position = ReadVec3(k["position"], where + ".position");
+    key.look_at = ReadVec3(k["look_at"], where + ".look_at");
+    if (k.contains("up")) key.up = ReadVec3(k["up"], where + ".up");
+    if (k.contains("fov")) key.fov = ReadNumber(k["fov"], where + ".fov", 1, 170);
+    if (Length(key.look_at - key.position) == 0) throw ParseError{where + ".look_at", "equals the position"};
+    if (Length(Cross(key.look_at - key.position, key.up)) < 1e-9) throw ParseError{where + ".up", "is parallel to the view"};
+    s->camera.push_back(key);
+  }
+  CheckTimes(s->camera, "camera");
+  if (!j.contains("materials") || !j["materials"].is_object()) throw ParseError{"materials", "expected an object"};
+  for (const auto& [name, m] : j["materials"].items()) {
+    s->materials.push_back(ReadMaterial(name, m, "materials." + name));
+  }
+  if (!j.contains("objects") || !j["objects"].is_array() || j["objects"].empty()) {
+    throw ParseError{"objects", "expected a non-empty array"};
+  }
+  for (size_t i = 0; i < j["objects"].size(); ++i) {
+    const std::string where = fmt::format("objects[{}]", i);
+    const json& o = j["objects"][i];
+    CheckKeys(o, where, {"name", "shape", "file", "segments", "material", "emission", "transform"});
+    Object obj;
+    obj.name = o.contains("name") && o["name"].is_string() ? o["name"].get<std::string>() : fmt::format("object{}", i);
+    if (!o.contains("shape") || !o["shape"].is_string()) throw ParseError{where + ".shape", "missing shape"};
+    const std::string shape = o["shape"];
+    if (shape == "quad") {
+      obj.mesh = MakeQuad();
+    } else if (shape == "box") {
+      obj.mesh = MakeBox();
+    } else if (shape == "sphere") {
+      const int segments = o.contains("segments") ? ReadInt(o["segments"], where + ".segments", 4, 1024) : 64;
+      obj.mesh = MakeSphere(segments);
+    } else if (shape == "mesh") {
+      if (!o.contains("file") || !o["file"].is_string()) throw ParseError{where + ".file", "missing mesh file"};
+      obj.mesh = LoadObj(folder / o["file"].get<std::string>(), where + ".file");
+    } else {
+      throw ParseError{where + ".shape", fmt::format("unknown shape '{}' (quad, box, sphere, mesh)", shape)};
+    }
+    if (!o.contains("material") || !o["material"].is_string()) throw ParseError{where + ".material", "missing"};
+    const std::string material = o["material"];
+    obj.material = -1;
+    for (size_t m = 0; m < s->materials.size(); ++m) {
+      if (s->materials[m].name == material) obj.material = int(m);
+    }
+    if (obj.material < 0) throw ParseError{where + ".material", fmt::format("unknown material '{}'", material)};
+    if (o.contains("emission")) {
+      obj.emission = ReadVec3(o["emission"], where + ".emission");
+      if (obj.emission.x < 0 || obj.emission.y < 0 || obj.emission.z < 0) {
+        throw ParseError{where + ".emission", "must be >= 0"};
+      }
+    }
+    if (o.contains("transform")) {
+      const json& t = o["transform"];
+      if (!t.is_array() || t.empty()) throw ParseError{where + ".transform", "expected a non-empty array of keyframes"};
+      for (size_t k = 0; k < t.size(); ++k) {
+        const std::string kw = fmt::format("{}.transform[{}]", where, k);
+        CheckKeys(t[k], kw, {"time", "translate", "rotate", "scale"});
+        TransformKey key;
+        if (t[k].contains("time")) key.time = ReadNumber(t[k]["time"], kw + ".time", -1e9, 1e9);
+        if (t[k].contains("translate")) key.translate = ReadVec3(t[k]["translate"], kw + ".translate");
+        if (t[k].contains("rotate")) key.rotate = ReadVec3(t[k]["rotate"], kw + ".rotate");
+        if (t[k].contains("scale")) key.scale = ReadVec3(t[k]["scale"], kw + ".scale");
+        if (key.scale.x == 0 || key.scale.y == 0 || key.scale.z == 0) throw ParseError{kw + ".scale", "must not be 0"};
+        obj.keys.push_back(key);
+      }
+      CheckTimes(obj.keys, where + ".transform");
+    } else {
+      obj.keys.push_back(TransformKey());
+    }
+    s->objects.push_back(std::move(obj));
+  }
+}
+
+template <typename Key>
+void Bracket(const std::vector<Key>& keys, double time, size_t* a, size_t* b, double* t) {
+  if (time <= keys.front().time || keys.size() == 1) {
+    *a = *b = 0, *t = 0;
+    return;
+  }
+  if (time >= keys.back().time) {
+    *a = *b = keys.size() - 1, *t = 0;
+    return;
+  }
+  size_t i = 1;
+  while (keys[i].time < time) ++i;
+  *a = i - 1, *b = i;
+  *t = (time - keys[i - 1].time) / (keys[i].time - keys[i - 1].time);
+}
+
+}  // namespace
+
+Mat4 Object::TransformAt(double time) const {
+  size_t a, b;
+  double t;
+  Bracket(keys, time, &a, &b, &t);
+  const Vec3 tr = Lerp(t, keys[a].translate, keys[b].translate);
+  const Vec3 ro = Lerp(t, keys[a].rotate, keys[b].rotate);
+  const Vec3 sc = Lerp(t, keys[a].scale, keys[b].scale);
+  return Mat4::Translate(tr) * Mat4::RotateXyz(ro) * Mat4::Scale(sc);
+}
+
+Camera SceneDescription::CameraAt(double time) const {
+  size_t a, b;
+  double t;
+  Bracket(camera, time, &a, &b, &t);
+  CameraKey k;
+  k.position = Lerp(t, camera[a].position, camera[b].position);
+  k.look_at = Lerp(t, camera[a].look_at, camera[b].look_at);
+  k.up = Lerp(t, camera[a].up, camera[b].up);
+  k.fov = camera[a].fov * (1 - t) + camera[b].fov * t;
+  return Camera(k, width, height);
+}
+
+Camera::Camera(const CameraKey& key, int width, int height)
+    : position_(key.position),
+      tan_half_fov_(std::tan(0.5 * key.fov * std::numbers::pi / 180.0)),
+      aspect_(double(width) / height),
+      width_(width),
+      height_(height) {
+  forward_ = Normalize(key.look_at - key.position);
+  right_ = Normalize(Cross(forward_, key.up));
+  up_ = Cross(right_, forward_);
+}
+
+Ray Camera::GenerateRay(double px, double py) const {
+  const double x = (2.0 * px / width_ - 1.0) * aspect_ * tan_half_fov_;
+  const double y = (1.0 - 2.0 * py / height_) * tan_half_fov_;
+  return {position_, Normalize(forward_ + right_ * x + up_ * y)};
+}
+
+bool Camera::ProjectDirection(const Vec3& d, double* px, double* py) const {
+  const double z = Dot(d, forward_);
+  if (!(z > 1e-12)) return false;
+  const double x = Dot(d, right_) / z, y = Dot(d, up_) / z;
+  *px = (x / (aspect_ * tan_half_fov_) + 1.0) * 0.5 * width_;
+  *py = (1.0 - y / tan_half_fov_) * 0.5 * height_;
+  return true;
+}
+
+bool Camera::Project(const Vec3& world, double* px, double* py) const {
+  return ProjectDirection(world - position_, px, py);
+}
+
+Mat4 Camera::WorldToCamera() const {
+  // Camera space: x right, y up, z backwards (looking down -z), as OpenEXR's convention.
+  Mat4 m;
+  const Vec3 back = -forward_;
+  const Vec3 rows[3] = {right_, up_, back};
+  for (int r = 0; r < 3; ++r) {
+    m(r, 0) = rows[r].x, m(r, 1) = rows[r].y, m(r, 2) = rows[r].z;
+    m(r, 3) = -Dot(rows[r], position_);
+  }
+  return m;
+}
+
+Mat4 Camera::WorldToNdc() const {
+  // OpenGL-style projection with near 0.1 and far 1000.
+  const double n = 0.1, f = 1000.0;
+  Mat4 p;
+  p(0, 0) = 1.0 / (aspect_ * tan_half_fov_);
+  p(1, 1) = 1.0 / tan_half_fov_;
+  p(2, 2) = -(f + n) / (f - n);
+  p(2, 3) = -2.0 * f * n / (f - n);
+  p(3, 2) = -1.0;
+  p(3, 3) = 0.0;
+  return p * WorldToCamera();
+}
+
+Mesh MakeQuad() {
+  Mesh m;
+  m.positions = {{-0.5, 0, -0.5}, {0.5, 0, -0.5}, {0.5, 0, 0.5}, {-0.5, 0, 0.5}};
+  // Counter-clockwise seen from +Y.
+  m.triangles = {{0, 2, 1}, {0, 3, 2}};
+  return m;
+}
+
+Mesh MakeBox() {
+  Mesh m;
+  for (int face = 0; face < 6; ++face) {
+    const int axis = face / 2;
+    const double sign = face % 2 == 0 ? 1.0 : -1.0;
+    Vec3 n(0, 0, 0), u(0, 0, 0), v(0, 0, 0);
+    (axis == 0 ? n.x : axis == 1 ? n.y : n.z) = sign;
+    const int ua = (axis + 1) % 3, va = (axis + 2) % 3;
+    (ua == 0 ? u.x : ua == 1 ? u.y : u.z) = 1;
+    (va == 0 ? v.x : va == 1 ? v.y : v.z) = 1;
+    if (sign < 0) std::swap(u, v);  // keep (u, v, n) right-handed
+    const uint32_t base = uint32_t(m.positions.size());
+    for (const auto& [a, b] : {std::pair{-1, -1}, std::pair{1, -1}, std::pair{1, 1}, std::pair{-1, 1}}) {
+      m.positions.push_back(n * 0.5 + u * (0.5 * a) + v * (0.5 * b));
+    }
+    m.triangles.push_back({base, base + 1, base + 2});
+    m.triangles.push_back({base, base + 2, base + 3});
+  }
+  return m;
+}
+
+Mesh MakeSphere(int segments) {
+  Mesh m;
+  const int rings = std::max(2, segments / 2);
+  for (int r = 0; r <= rings; ++r) {
+    const double theta = std::numbers::pi * r / rings;
+    for (int s = 0; s <= segments; ++s) {
+      const double phi = 2 * std::numbers::pi * s / segments;
+      const Vec3 p(std::sin(theta) * std::cos(phi), std::cos(theta), std::sin(theta) * std::sin(phi));
+      m.positions.push_back(p);
+      m.normals.push_back(p);
+    }
+  }
+  const int row = segments + 1;
+  for (int r = 0; r < rings; ++r) {
+    for (int s = 0; s < segments; ++s) {
+      const uint32_t a = uint32_t(r * row + s), b = a + 1, c = a + uint32_t(row), d = c + 1;
+      if (r > 0) m.triangles.push_back({a, b, c});
+      if (r + 1 < rings) m.triangles.push_back({b, d, c});
+    }
+  }
+  return m;
+}
+
+Status LoadScene(const std::string& path, SceneDescription* scene) {
+  std::ifstream in(path);
+  if (!in) return Errorf("{}: cannot open the scene file", path);
+  json j;
+  try {
+    j = json::parse(in);
+  } catch (const json::parse_error& e) {
+    return Errorf("{}: not valid JSON (byte {})", path, e.byte);
+  }
+  SceneDescription s;
+  s.path = path;
+  try {
+    Parse(j, std::filesystem::path(path).parent_path(), &s);
+  } catch (const ParseError& e) {
+    return Errorf("{}: key '{}': {}", path, e.key, e.message);
+  } catch (const std::exception& e) {
+    return Errorf("{}: {}", path, e.what());
+  }
+  *scene = std::move(s);
+  return Status::Ok();
+}
+
+}  // namespace tgpt

@@ -1,0 +1,111 @@
+// Animated scene descriptions (docs/scenes.md): loading, keyframes, camera.
+//
+// A scene is a JSON file: image size, frame count and fps, a keyframed
+// pinhole camera, named materials, and objects (built-in quad, box and
+// sphere, or OBJ meshes) with keyframed transforms and optional emission.
+// Frame k is at time k / fps; keyframes interpolate linearly and hold their
+// first and last values outside their range.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "io/status.h"
+#include "render/math.h"
+
+namespace tgpt {
+
+/// A triangle mesh in object space.
+struct Mesh {
+  std::vector<Vec3> positions;
+  std::vector<Vec3> normals;  // per vertex, or empty for flat shading
+  std::vector<std::array<uint32_t, 3>> triangles;
+};
+
+enum class MaterialType { kDiffuse, kGlossy, kMirror, kGlass };
+
+struct Material {
+  std::string name;
+  MaterialType type = MaterialType::kDiffuse;
+  Vec3 albedo{0.7, 0.7, 0.7};  // diffuse albedo, or glossy and mirror reflectance (F0)
+  double roughness = 0.2;      // GGX alpha, glossy only
+  double ior = 1.5;            // glass only
+};
+
+struct TransformKey {
+  double time = 0;
+  Vec3 translate{0, 0, 0};
+  Vec3 rotate{0, 0, 0};  // Euler degrees, applied X, Y, Z
+  Vec3 scale{1, 1, 1};
+};
+
+struct Object {
+  std::string name;
+  Mesh mesh;
+  int material = 0;
+  Vec3 emission{0, 0, 0};  // radiance emitted from the front faces
+  std::vector<TransformKey> keys;
+  /// Object to world at `time`.
+  Mat4 TransformAt(double time) const;
+  bool is_emissive() const { return emission.MaxComponent() > 0; }
+};
+
+struct CameraKey {
+  double time = 0;
+  Vec3 position{0, 0, 5};
+  Vec3 look_at{0, 0, 0};
+  Vec3 up{0, 1, 0};
+  double fov = 40;  // vertical field of view, degrees
+};
+
+struct Ray {
+  Vec3 origin, direction;
+};
+
+/// A pinhole camera at one time. Film coordinates are pixels, x right and
+/// y down, (0, 0) the top-left corner of the top-left pixel.
+class Camera {
+ public:
+  Camera(const CameraKey& key, int width, int height);
+  Ray GenerateRay(double px, double py) const;
+  /// The film position of a world point; false when it is behind the camera.
+  bool Project(const Vec3& world, double* px, double* py) const;
+  /// The film position of a direction (a point at infinity).
+  bool ProjectDirection(const Vec3& direction, double* px, double* py) const;
+  const Vec3& position() const { return position_; }
+  Mat4 WorldToCamera() const;
+  Mat4 WorldToNdc() const;
+
+ private:
+  Vec3 position_, right_, up_, forward_;
+  double tan_half_fov_, aspect_;
+  int width_, height_;
+};
+
+struct SceneDescription {
+  std::string path;  // the scene file
+  int width = 256;
+  int height = 256;
+  int frames = 24;
+  double fps = 24;
+  Vec3 environment{0, 0, 0};  // constant environment radiance
+  std::vector<Material> materials;
+  std::vector<Object> objects;
+  std::vector<CameraKey> camera;
+
+  double Time(int frame) const { return frame / fps; }
+  Camera CameraAt(double time) const;
+};
+
+/// Loads a scene; an error names the file and the key at fault.
+Status LoadScene(const std::string& path, SceneDescription* scene);
+
+/// Built-in shapes in object space: a unit quad in the XZ plane facing +Y,
+/// a unit cube centred at the origin, a unit sphere.
+Mesh MakeQuad();
+Mesh MakeBox();
+Mesh MakeSphere(int segments);
+
+}  // namespace tgpt

@@ -1,0 +1,220 @@
+// Statistical and exact checks of the path tracer, on tiny images with fixed
+// seeds. Statistical bounds come from the variance layer the renderer
+// writes: the mean over pixels of (mean - expected) has standard deviation
+// sqrt(sum of variances) / pixels.
+#include "render/path_tracer.h"
+
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <oneapi/tbb/global_control.h>
+
+#include "tests/test_util.h"
+
+namespace tgpt {
+namespace {
+
+SceneDescription SceneFromJson(const testing::ScratchDir& dir, const std::string& json) {
+  const std::string path = dir.File("scene.json");
+  std::ofstream(path) << json;
+  SceneDescription scene;
+  Status s = LoadScene(path, &scene);
+  EXPECT_TRUE(s.ok()) << s.message();
+  return scene;
+}
+
+// Mean of channel c over the pixels where mask(i), and its standard error.
+void MeanAndError(const FrameBuffers& f, int c, const std::function<bool(size_t)>& mask, double* mean, double* error,
+                  int* count) {
+  double sum = 0, var = 0;
+  int n = 0;
+  for (size_t i = 0; i < size_t(f.pixel_count()); ++i) {
+    if (!mask(i)) continue;
+    sum += f.LayerPlanes(Layer::kColor)[c][i];
+    var += f.LayerPlanes(Layer::kVariance)[c][i];
+    ++n;
+  }
+  *mean = sum / n;
+  *error = std::sqrt(var) / n;
+  *count = n;
+}
+
+const char* kFurnace = R"({
+  "width": 24, "height": 24, "frames": 1, "environment": [1, 1, 1],
+  "camera": [{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 20}],
+  "materials": {"m": MATERIAL},
+  "objects": [{"shape": "sphere", "segments": 128, "material": "m"}]
+})";
+
+std::string Furnace(const std::string& material) {
+  std::string s = kFurnace;
+  s.replace(s.find("MATERIAL"), 8, material);
+  return s;
+}
+
+TEST(PathTracer, WhiteFurnaceDiffuseSphereIsExact) {
+  // A convex diffuse object of albedo 0.5 in a uniform environment of
+  // radiance 1 reflects exactly 0.5 everywhere.
+  testing::ScratchDir dir;
+  const SceneDescription scene = SceneFromJson(dir, Furnace(R"({"type": "diffuse", "albedo": [0.5, 0.25, 0.75]})"));
+  RenderOptions o;
+  o.spp = 64;
+  FrameBuffers f;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+  const auto depth = f.Channel("depth.Z");
+  const double expected[3] = {0.5, 0.25, 0.75};
+  for (int c = 0; c < 3; ++c) {
+    double mean, error;
+    int n;
+    MeanAndError(f, c, [&](size_t i) { return depth[i] < 1e9f; }, &mean, &error, &n);
+    ASSERT_GT(n, 100);
+    EXPECT_LT(std::abs(mean - expected[c]), 4 * error + 1e-6) << "channel " << c << ": " << mean << " +- " << error;
+    EXPECT_GT(error, 0);  // the estimate really is noisy
+  }
+  // Background pixels see the environment exactly, with zero variance.
+  for (size_t i = 0; i < size_t(f.pixel_count()); ++i) {
+    if (depth[i] < 1e9f) continue;
+    EXPECT_EQ(f.Channel("R")[i], 1.0f);
+    EXPECT_EQ(f.Channel("Variance.R")[i], 0.0f);
+  }
+}
+
+TEST(PathTracer, WhiteFurnaceMirrorAndGlass) {
+  testing::ScratchDir dir;
+  RenderOptions o;
+  o.spp = 64;
+  o.max_depth = 64;
+  o.rr_depth = 64;
+  for (const auto& [material, expected] :
+       {std::pair{std::string(R"({"type": "mirror", "reflectance": [0.8, 0.8, 0.8]})"), 0.8},
+        std::pair{std::string(R"({"type": "glass", "ior": 1.5})"), 1.0}}) {
+    const SceneDescription scene = SceneFromJson(dir, Furnace(material));
+    FrameBuffers f;
+    RenderStats stats;
+    ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+    const auto depth = f.Channel("depth.Z");
+    double mean, error;
+    int n;
+    MeanAndError(f, 0, [&](size_t i) { return depth[i] < 1e9f; }, &mean, &error, &n);
+    // A lossless dielectric conserves energy; paths still inside after 64
+    // bounces are lost, a bias far below 1e-3.
+    EXPECT_LT(std::abs(mean - expected), 4 * error + 1e-3) << material << ": " << mean << " +- " << error;
+  }
+}
+
+TEST(PathTracer, AreaLightOverDiffuseFloorMatchesTheFormFactor) {
+  // A square light of side 2a at height h over a diffuse floor of albedo rho:
+  // directly below its centre, L = rho * L_e * F with the form factor of a
+  // differential area to a parallel square, 4 corner terms of
+  // (1/2pi) [x/sqrt(1+x^2) atan(y/sqrt(1+x^2)) + y/sqrt(1+y^2) atan(x/sqrt(1+y^2))], x = y = a/h.
+  testing::ScratchDir dir;
+  const double a = 0.5, h = 1.0, rho = 0.6, le = 3.0;
+  const double x = a / h;
+  const double corner = (x / std::sqrt(1 + x * x) * std::atan(x / std::sqrt(1 + x * x))) * 2 / (2 * std::numbers::pi);
+  const double expected = rho * le * 4 * corner;
+  const SceneDescription scene = SceneFromJson(dir, R"({
+    "width": 16, "height": 16, "frames": 1,
+    "camera": [{"position": [0, 0.6, 1.0], "look_at": [0, 0, 0], "fov": 1}],
+    "materials": {"floor": {"type": "diffuse", "albedo": [0.6, 0.6, 0.6]}, "light": {"type": "diffuse", "albedo": [0, 0, 0]}},
+    "objects": [
+      {"shape": "quad", "material": "floor", "transform": [{"scale": [20, 1, 20]}]},
+      {"shape": "quad", "material": "light", "emission": [3, 3, 3], "transform": [{"translate": [0, 1, 0], "rotate": [180, 0, 0]}]}
+    ]})");
+  RenderOptions o;
+  o.spp = 256;
+  o.max_depth = 2;  // direct light only: the floor sees nothing else
+  FrameBuffers f;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+  double mean, error;
+  int n;
+  MeanAndError(f, 0, [](size_t) { return true; }, &mean, &error, &n);
+  // The view spans about 0.02 units, where the irradiance is flat to 1e-4.
+  EXPECT_LT(std::abs(mean - expected), 4 * error + 1e-3 * expected) << mean << " +- " << error << " vs " << expected;
+}
+
+TEST(PathTracer, SameImageWhateverTheThreadCount) {
+  testing::ScratchDir dir;
+  SceneDescription scene;
+  ASSERT_TRUE(LoadScene(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json", &scene).ok());
+  scene.width = 40;
+  scene.height = 32;
+  RenderOptions o;
+  o.spp = 4;
+  FrameBuffers one, two;
+  RenderStats stats;
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+    ASSERT_TRUE(RenderFrame(scene, 3, o, &one, &stats).ok());
+  }
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+    ASSERT_TRUE(RenderFrame(scene, 3, o, &two, &stats).ok());
+  }
+  for (const std::string& name : one.ChannelNames()) {
+    ASSERT_EQ(0, std::memcmp(one.Channel(name).data(), two.Channel(name).data(), one.Channel(name).size() * 4)) << name;
+  }
+  // Another seed gives another image.
+  o.seed = 2;
+  FrameBuffers other;
+  ASSERT_TRUE(RenderFrame(scene, 3, o, &other, &stats).ok());
+  EXPECT_NE(0, std::memcmp(one.Channel("R").data(), other.Channel("R").data(), one.Channel("R").size() * 4));
+}
+
+// Camera at z = D looking down -z at a plane z = 0 that fills the view;
+// fov 60 degrees, 32 x 32 pixels: focal length f = 16 / tan(30 deg) pixels.
+constexpr double kD = 4.0;
+const double kFocal = 16.0 / std::tan(std::numbers::pi / 6);
+
+TEST(PathTracer, MotionOfATranslatingQuadIsExact) {
+  testing::ScratchDir dir;
+  // 24 fps; the quad moves 0.24 units in x and 0.12 in y per second, so
+  // 0.01 and 0.005 per frame: (0.01 f / D, -0.005 f / D) pixels (y down).
+  const SceneDescription scene = SceneFromJson(dir, R"({
+    "width": 32, "height": 32, "frames": 3, "fps": 24,
+    "camera": [{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 60}],
+    "materials": {"m": {"type": "diffuse"}},
+    "objects": [{"shape": "quad", "material": "m",
+      "transform": [{"time": 0, "rotate": [90, 0, 0], "scale": [20, 1, 20]},
+                    {"time": 1, "translate": [0.24, 0.12, 0], "rotate": [90, 0, 0], "scale": [20, 1, 20]}]}]})");
+  RenderOptions o;
+  o.spp = 1;
+  FrameBuffers f;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 1, o, &f, &stats).ok());
+  for (size_t i = 0; i < size_t(f.pixel_count()); ++i) {
+    EXPECT_NEAR(f.Channel("forward.u")[i], 0.01 * kFocal / kD, 1e-4) << i;
+    EXPECT_NEAR(f.Channel("forward.v")[i], -0.005 * kFocal / kD, 1e-4) << i;
+    EXPECT_NEAR(f.Channel("backward.u")[i], -0.01 * kFocal / kD, 1e-4) << i;
+    EXPECT_NEAR(f.Channel("backward.v")[i], 0.005 * kFocal / kD, 1e-4) << i;
+    // Distance along the centre ray: D sqrt(1 + x^2 + y^2), x, y in focal units.
+    const double x = (double(i % 32) + 0.5 - 16) / kFocal, y = (double(i / 32) + 0.5 - 16) / kFocal;
+    EXPECT_NEAR(f.Channel("depth.Z")[i], kD * std::sqrt(1 + x * x + y * y), 1e-4) << i;
+  }
+}
+
+TEST(PathTracer, MotionOfAPanningCameraIsExact) {
+  testing::ScratchDir dir;
+  // The camera moves 0.48 units per second in +x (0.02 per frame): a static
+  // plane moves by -0.02 f / D pixels.
+  const SceneDescription scene = SceneFromJson(dir, R"({
+    "width": 32, "height": 32, "frames": 3, "fps": 24,
+    "camera": [{"time": 0, "position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 60},
+               {"time": 1, "position": [0.48, 0, 4], "look_at": [0.48, 0, 0], "fov": 60}],
+    "materials": {"m": {"type": "diffuse"}},
+    "objects": [{"shape": "quad", "material": "m", "transform": [{"rotate": [90, 0, 0], "scale": [20, 1, 20]}]}]})");
+  RenderOptions o;
+  o.spp = 1;
+  FrameBuffers f;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 1, o, &f, &stats).ok());
+  for (size_t i = 0; i < size_t(f.pixel_count()); ++i) {
+    EXPECT_NEAR(f.Channel("forward.u")[i], -0.02 * kFocal / kD, 1e-4) << i;
+    EXPECT_NEAR(f.Channel("forward.v")[i], 0.0, 1e-4) << i;
+    EXPECT_NEAR(f.Channel("backward.u")[i], 0.02 * kFocal / kD, 1e-4) << i;
+  }
+}
+
+}  // namespace
+}  // namespace tgpt

@@ -1,0 +1,113 @@
+#include "render/scene.h"
+
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "tests/test_util.h"
+
+namespace tgpt {
+namespace {
+
+TEST(Scene, ShippedScenesLoad) {
+  for (const char* name : {"cornell", "mirror_glass_pan", "thin_bars", "indirect_room"}) {
+    SceneDescription s;
+    Status st = LoadScene(fmt::format("{}/data/scenes/{}.json", TGPT_SOURCE_DIR, name), &s);
+    ASSERT_TRUE(st.ok()) << st.message();
+    EXPECT_EQ(s.width, 256);
+    EXPECT_GE(s.frames, 24);
+    bool light = false;
+    for (const Object& o : s.objects) light = light || o.is_emissive();
+    EXPECT_TRUE(light) << name;
+  }
+}
+
+TEST(Scene, KeyframesInterpolateAndHold) {
+  Object o;
+  o.keys = {{0.0, {0, 0, 0}, {0, 0, 0}, {1, 1, 1}}, {1.0, {2, 0, 0}, {0, 90, 0}, {1, 1, 1}}};
+  EXPECT_NEAR(o.TransformAt(0.5).Point({0, 0, 0}).x, 1.0, 1e-12);
+  EXPECT_NEAR(o.TransformAt(-1).Point({0, 0, 0}).x, 0.0, 1e-12);
+  EXPECT_NEAR(o.TransformAt(7).Point({0, 0, 0}).x, 2.0, 1e-12);
+  // 90 degrees about y maps +x to -z.
+  const Vec3 r = o.TransformAt(1).Vector({1, 0, 0});
+  EXPECT_NEAR(r.z, -1.0, 1e-12);
+  const Mat4 m = o.TransformAt(0.3);
+  const Vec3 p = m.AffineInverse().Point(m.Point({0.3, -2, 5}));
+  EXPECT_NEAR(p.y, -2, 1e-12);
+}
+
+TEST(Scene, CameraProjectsItsOwnRays) {
+  const Camera cam(CameraKey{0, {1, 2, 3}, {0, 0, 0}, {0, 1, 0}, 50}, 64, 48);
+  for (auto [px, py] : {std::pair{0.5, 0.5}, std::pair{32.0, 24.0}, std::pair{63.2, 10.7}}) {
+    const Ray r = cam.GenerateRay(px, py);
+    double qx, qy;
+    ASSERT_TRUE(cam.Project(r.origin + r.direction * 7.0, &qx, &qy));
+    EXPECT_NEAR(qx, px, 1e-9);
+    EXPECT_NEAR(qy, py, 1e-9);
+  }
+}
+
+TEST(Scene, BadScenesNameTheFileAndKey) {
+  testing::ScratchDir dir;
+  const std::string good_camera = R"("camera": [{"position": [0, 0, 4], "look_at": [0, 0, 0]}])";
+  const std::string materials = R"("materials": {"m": {"type": "diffuse"}})";
+  struct Case {
+    std::string json, message;
+  };
+  const std::vector<Case> cases = {
+      {"{", "not valid JSON"},
+      {"{" + good_camera + "," + materials + R"(, "objects": [{"shape": "mesh", "file": "nope.obj", "material": "m"}]})",
+       "key 'objects[0].file': mesh"},
+      {"{" + good_camera + "," + materials + R"(, "objects": [{"shape": "quad", "material": "wood"}]})",
+       "key 'objects[0].material': unknown material 'wood'"},
+      {"{" + good_camera + "," + materials +
+           R"(, "objects": [{"shape": "quad", "material": "m", "transform": [{"time": 1}, {"time": 0.5}]}]})",
+       "key 'objects[0].transform[1].time': keyframe times must increase"},
+      {"{" + good_camera + "," + materials +
+           R"(, "objects": [{"shape": "quad", "material": "m", "transform": [{"translate": [1, 2]}]}]})",
+       "key 'objects[0].transform[0].translate': expected an array of 3 numbers"},
+      {"{" + good_camera + R"(, "materials": {"m": {"type": "velvet"}}, "objects": [{"shape": "quad", "material": "m"}]})",
+       "key 'materials.m.type': unknown material type 'velvet'"},
+      {"{" + good_camera + "," + materials + R"(, "objects": [{"shape": "torus", "material": "m"}]})",
+       "key 'objects[0].shape': unknown shape 'torus'"},
+      {"{" + materials + R"(, "objects": [{"shape": "quad", "material": "m"}]})", "key 'camera'"},
+      {"{" + good_camera + "," + materials + R"(, "objects": [{"shape": "quad", "material": "m", "colour": 1}]})",
+       "key 'objects[0].colour': unknown key"},
+  };
+  for (const Case& c : cases) {
+    const std::string path = dir.File("bad.json");
+    std::ofstream(path) << c.json;
+    SceneDescription s;
+    Status st = LoadScene(path, &s);
+    ASSERT_FALSE(st.ok()) << c.json;
+    EXPECT_NE(st.message().find(path), std::string::npos) << st.message();
+    EXPECT_NE(st.message().find(c.message), std::string::npos) << st.message();
+  }
+  SceneDescription s;
+  EXPECT_FALSE(LoadScene(dir.File("missing.json"), &s).ok());
+}
+
+TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
+  testing::ScratchDir dir;
+  const std::string scene = std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json";
+  auto r = testing::RunTgpt(fmt::format("render '{}' --frames 0-1 --spp 2 --width 24 --height 16 --out '{}' --json -",
+                                        scene, dir.File("c.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("paths_per_second"), std::string::npos);
+  auto info = testing::RunTgpt(fmt::format("info '{}'", dir.File("c.0001.exr")));
+  EXPECT_NE(info.out.find("24x16"), std::string::npos) << info.out;
+  EXPECT_NE(info.out.find("layers: color forward backward albedo N depth Variance"), std::string::npos) << info.out;
+  EXPECT_NE(info.out.find("tgpt:mode = pt"), std::string::npos) << info.out;
+  for (const std::string& args : {fmt::format("render '{}' --spp 0 --out '{}'", scene, dir.File("x.%04d.exr")),
+                                  fmt::format("render '{}' --mode gpt --out '{}'", scene, dir.File("x.%04d.exr")),
+                                  fmt::format("render '{}' --frames 2-1 --out '{}'", scene, dir.File("x.%04d.exr")),
+                                  fmt::format("render '{}' --out '{}'", dir.File("none.json"), dir.File("x.%04d.exr"))}) {
+    auto bad = testing::RunTgpt(args);
+    EXPECT_EQ(bad.exit_code, 1) << args;
+    EXPECT_EQ(bad.err.rfind("tgpt: error: ", 0), 0u) << bad.err;
+    EXPECT_EQ(std::count(bad.err.begin(), bad.err.end(), '\n'), 1) << bad.err;
+  }
+}
+
+}  // namespace
+}  // namespace tgpt
