@@ -25,13 +25,11 @@ struct RenderArgs {
 
 int RunRender(const RenderArgs& a) {
   const auto start = std::chrono::steady_clock::now();
-  if (a.mode == "gpt") {
-    return ReportError(Status::Error("--mode gpt: gradient-domain sampling is not implemented yet; use --mode pt"));
-  }
-  if (a.mode != "pt") return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
+  if (a.mode != "pt" && a.mode != "gpt") return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
   if (a.seed < 0 || a.seed > 0x7fffffff) return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
   if (a.threads < 0) return ReportError(Errorf("--threads {}: must be >= 0", a.threads));
   RenderOptions options;
+  options.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
   options.spp = a.spp;
   options.seed = uint32_t(a.seed);
   options.max_depth = a.max_depth;
@@ -106,7 +104,7 @@ void AddRenderCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--out", a->out, "Output frames: 'DIR/name.%04d.exr'")->required();
   cmd->add_option("--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: all frames of the scene)");
   cmd->add_option("--spp", a->spp, "Samples per pixel (default 16)");
-  cmd->add_option("--mode", a->mode, "pt (path tracing; gpt is not implemented yet)");
+  cmd->add_option("--mode", a->mode, "pt (path tracing) or gpt (gradient-domain: adds dx, dy, dt and their variances)");
   cmd->add_option("--seed", a->seed, "Seed of the random streams (default 1)");
   cmd->add_option("--threads", a->threads, "Worker threads (default: all cores); the output does not depend on it");
   cmd->add_option("--max-depth", a->max_depth, "Longest path in bounces (default 8)");

@@ -125,6 +125,35 @@ PathResult TracePath(const EmbreeScene& scene,
   return result;
 }
 
+namespace {
+
+// Sums of per-sample values of one estimate, for the mean and the variance of the mean.
+struct Moments {
+  Vec3 sum, sum2;
+  int n = 0;
+  void Add(const Vec3& v) {
+    sum += v;
+    sum2 += v * v;
+    ++n;
+  }
+  Vec3 Mean() const { return n > 0 ? sum / double(n) : Vec3(); }
+  Vec3 VarianceOfMean() const {
+    if (n < 2) return {};
+    const Vec3 m = Mean();
+    const Vec3 v = (sum2 - m * m * double(n)) / double(n - 1) / double(n);
+    return {std::max(0.0, v.x), std::max(0.0, v.y), std::max(0.0, v.z)};
+  }
+};
+
+// The surface seen through a pixel centre and where it goes.
+struct PixelMotion {
+  double fu = 0, fv = 0, bu = 0, bv = 0;
+  float depth = 0;
+  bool dt_valid = false;
+};
+
+}  // namespace
+
 Status RenderFrame(const SceneDescription& scene,
                    int frame,
                    const RenderOptions& options,
@@ -133,9 +162,14 @@ Status RenderFrame(const SceneDescription& scene,
   std::string error;
   if (!options.IsValid(&error)) return Status::Error(error);
   const auto start = std::chrono::steady_clock::now();
+  const bool gpt = options.mode == RenderMode::kGpt;
   const double t = scene.Time(frame);
   EmbreeScene embree;
   TGPT_RETURN_IF_ERROR(embree.Build(scene, t));
+  // Frame k+1 for the temporal offset paths; the scene's last frame has none.
+  const bool has_next = gpt && frame + 1 < scene.frames;
+  EmbreeScene embree_next;
+  if (has_next) TGPT_RETURN_IF_ERROR(embree_next.Build(scene, scene.Time(frame + 1)));
   const Camera camera = scene.CameraAt(t);
   const Camera camera_next = scene.CameraAt(scene.Time(frame + 1));
   const Camera camera_prev = scene.CameraAt(scene.Time(frame - 1));
@@ -146,75 +180,159 @@ Status RenderFrame(const SceneDescription& scene,
     to_prev[o] = scene.objects[o].TransformAt(scene.Time(frame - 1)) * inv;
   }
   const int w = scene.width, h = scene.height;
+  const size_t n = size_t(w) * h;
   FrameBuffers f(w, h);
   for (Layer l : {Layer::kColor, Layer::kVariance, Layer::kAlbedo, Layer::kNormal, Layer::kDepth, Layer::kForward,
                   Layer::kBackward}) {
     f.AddLayer(l);
   }
-  auto color = f.LayerPlanes(Layer::kColor);
-  auto variance = f.LayerPlanes(Layer::kVariance);
+  if (gpt) {
+    for (Layer l : {Layer::kDx, Layer::kDy, Layer::kDt, Layer::kDtValid, Layer::kDxVariance, Layer::kDyVariance,
+                    Layer::kDtVariance}) {
+      f.AddLayer(l);
+    }
+  }
+  // Per-pixel moments: base; offsets +x, -x, +y, -y as (offset - base) or
+  // (base - offset) so each estimates a forward difference; temporal.
+  std::vector<Moments> base(n), plus_x, minus_x, plus_y, minus_y, temporal;
+  if (gpt) {
+    for (auto* v : {&plus_x, &minus_x, &plus_y, &minus_y, &temporal}) v->assign(n, Moments());
+  }
+  std::vector<PixelMotion> motion(n);
   auto albedo = f.LayerPlanes(Layer::kAlbedo);
   auto normal = f.LayerPlanes(Layer::kNormal);
-  auto depth = f.Channel("depth.Z");
-  auto fwd = f.LayerPlanes(Layer::kForward);
-  auto bwd = f.LayerPlanes(Layer::kBackward);
   const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
   tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {
     const int x0 = (tile % tiles_x) * kTile, y0 = (tile / tiles_x) * kTile;
     for (int y = y0; y < std::min(y0 + kTile, h); ++y) {
       for (int x = x0; x < std::min(x0 + kTile, w); ++x) {
         const size_t i = size_t(y) * w + x;
-        Vec3 sum, sum2, sum_albedo, sum_normal;
-        for (int s = 0; s < options.spp; ++s) {
-          const PathSampler sampler(options.seed, uint64_t(frame), i, uint64_t(s));
-          const PathResult r = TracePath(embree, scene, camera, x + sampler.Get(0), y + sampler.Get(1), sampler, options);
-          sum += r.radiance;
-          sum2 += r.radiance * r.radiance;
-          sum_albedo += r.albedo;
-          sum_normal += r.normal;
-        }
-        const double n = options.spp;
-        const Vec3 mean = sum / n;
-        // Variance of the mean: the sample variance over n.
-        const Vec3 var = n > 1 ? (sum2 - mean * mean * n) / (n - 1) / n : Vec3();
-        for (int c = 0; c < 3; ++c) {
-          color[c][i] = float(mean[c]);
-          variance[c][i] = float(std::max(0.0, var[c]));
-          albedo[c][i] = float(sum_albedo[c] / n);
-          normal[c][i] = float(sum_normal[c] / n);
-        }
         // Depth and motion of the surface seen through the pixel centre.
+        PixelMotion& pm = motion[i];
         const double cx = x + 0.5, cy = y + 0.5;
         const Ray ray = camera.GenerateRay(cx, cy);
         const SurfaceHit hit = embree.Intersect(ray);
-        double nx = cx, ny = cy, bx = cx, by = cy;
+        // Motion is the difference of two projections of the same point, so
+        // static content gets exactly 0 whatever the rounding of the hit point.
+        double px = cx, py = cy, nx = cx, ny = cy, bx = cx, by = cy;
+        bool next_ok = false;
+        Vec3 next_point;
         if (hit.hit) {
-          depth[i] = float(hit.t);
-          if (!camera_next.Project(to_next[size_t(hit.object)].Point(hit.point), &nx, &ny)) nx = cx, ny = cy;
-          if (!camera_prev.Project(to_prev[size_t(hit.object)].Point(hit.point), &bx, &by)) bx = cx, by = cy;
+          pm.depth = float(hit.t);
+          if (!camera.Project(hit.point, &px, &py)) px = cx, py = cy;
+          next_point = to_next[size_t(hit.object)].Point(hit.point);
+          next_ok = camera_next.Project(next_point, &nx, &ny);
+          if (!next_ok) nx = px, ny = py;
+          if (!camera_prev.Project(to_prev[size_t(hit.object)].Point(hit.point), &bx, &by)) bx = px, by = py;
         } else {
-          depth[i] = kMissDepth;
-          if (!camera_next.ProjectDirection(ray.direction, &nx, &ny)) nx = cx, ny = cy;
-          if (!camera_prev.ProjectDirection(ray.direction, &bx, &by)) bx = cx, by = cy;
+          pm.depth = kMissDepth;
+          if (!camera.ProjectDirection(ray.direction, &px, &py)) px = cx, py = cy;
+          next_ok = camera_next.ProjectDirection(ray.direction, &nx, &ny);
+          if (!next_ok) nx = px, ny = py;
+          if (!camera_prev.ProjectDirection(ray.direction, &bx, &by)) bx = px, by = py;
         }
-        fwd[0][i] = float(nx - cx), fwd[1][i] = float(ny - cy);
-        bwd[0][i] = float(bx - cx), bwd[1][i] = float(by - cy);
+        // Exactly 0 when the camera and the object are still.
+        pm.fu = nx - px, pm.fv = ny - py, pm.bu = bx - px, pm.bv = by - py;
+        nx = cx + pm.fu, ny = cy + pm.fv;
+        if (has_next && next_ok && nx >= 0 && ny >= 0 && nx <= w && ny <= h) {
+          // Visible in frame k+1: the ray through the new position sees the same surface.
+          const SurfaceHit again = embree_next.Intersect(camera_next.GenerateRay(nx, ny));
+          if (hit.hit) {
+            const double expected = Length(next_point - camera_next.position());
+            pm.dt_valid = again.hit && again.object == hit.object &&
+                          std::abs(again.t - expected) <= 1e-3 * expected + 1e-4;
+          } else {
+            pm.dt_valid = !again.hit;
+          }
+        }
+        Vec3 sum_albedo, sum_normal;
+        for (int s = 0; s < options.spp; ++s) {
+          const PathSampler sampler(options.seed, uint64_t(frame), i, uint64_t(s));
+          const double jx = sampler.Get(0), jy = sampler.Get(1);
+          const PathResult r = TracePath(embree, scene, camera, x + jx, y + jy, sampler, options);
+          base[i].Add(r.radiance);
+          sum_albedo += r.albedo;
+          sum_normal += r.normal;
+          if (!gpt) continue;
+          auto offset = [&](int dx, int dy) {
+            return TracePath(embree, scene, camera, x + dx + jx, y + dy + jy, sampler, options).radiance;
+          };
+          if (x + 1 < w) plus_x[i].Add(offset(1, 0) - r.radiance);
+          if (x > 0) minus_x[i].Add(r.radiance - offset(-1, 0));
+          if (y + 1 < h) plus_y[i].Add(offset(0, 1) - r.radiance);
+          if (y > 0) minus_y[i].Add(r.radiance - offset(0, -1));
+          if (pm.dt_valid) {
+            const PathResult rt =
+                TracePath(embree_next, scene, camera_next, x + jx + pm.fu, y + jy + pm.fv, sampler, options);
+            temporal[i].Add(rt.radiance - r.radiance);
+          }
+        }
+        for (int c = 0; c < 3; ++c) {
+          albedo[c][i] = float(sum_albedo[c] / options.spp);
+          normal[c][i] = float(sum_normal[c] / options.spp);
+        }
       }
     }
   });
+  auto color = f.LayerPlanes(Layer::kColor);
+  auto variance = f.LayerPlanes(Layer::kVariance);
+  auto depth = f.Channel("depth.Z");
+  auto fwd = f.LayerPlanes(Layer::kForward);
+  auto bwd = f.LayerPlanes(Layer::kBackward);
+  int64_t paths = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const Vec3 mean = base[i].Mean(), var = base[i].VarianceOfMean();
+    for (int c = 0; c < 3; ++c) {
+      color[c][i] = float(mean[c]);
+      variance[c][i] = float(var[c]);
+    }
+    depth[i] = motion[i].depth;
+    fwd[0][i] = float(motion[i].fu), fwd[1][i] = float(motion[i].fv);
+    bwd[0][i] = float(motion[i].bu), bwd[1][i] = float(motion[i].bv);
+    paths += base[i].n;
+  }
+  if (gpt) {
+    auto dx = f.LayerPlanes(Layer::kDx), dy = f.LayerPlanes(Layer::kDy), dt = f.LayerPlanes(Layer::kDt);
+    auto dxv = f.LayerPlanes(Layer::kDxVariance), dyv = f.LayerPlanes(Layer::kDyVariance);
+    auto dtv = f.LayerPlanes(Layer::kDtVariance);
+    auto valid = f.Channel("dt.valid");
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const size_t i = size_t(y) * w + x;
+        paths += plus_x[i].n + minus_x[i].n + plus_y[i].n + minus_y[i].n + temporal[i].n;
+        // The pair (p, p+1) is estimated from p's +x offsets and from p+1's
+        // -x offsets, each with MIS weight 1/2.
+        if (x + 1 < w) {
+          const Vec3 m = (plus_x[i].Mean() + minus_x[i + 1].Mean()) * 0.5;
+          const Vec3 v = (plus_x[i].VarianceOfMean() + minus_x[i + 1].VarianceOfMean()) * 0.25;
+          for (int c = 0; c < 3; ++c) dx[c][i] = float(m[c]), dxv[c][i] = float(v[c]);
+        }
+        if (y + 1 < h) {
+          const Vec3 m = (plus_y[i].Mean() + minus_y[i + size_t(w)].Mean()) * 0.5;
+          const Vec3 v = (plus_y[i].VarianceOfMean() + minus_y[i + size_t(w)].VarianceOfMean()) * 0.25;
+          for (int c = 0; c < 3; ++c) dy[c][i] = float(m[c]), dyv[c][i] = float(v[c]);
+        }
+        valid[i] = motion[i].dt_valid ? 1.0f : 0.0f;
+        if (motion[i].dt_valid) {
+          const Vec3 m = temporal[i].Mean(), v = temporal[i].VarianceOfMean();
+          for (int c = 0; c < 3; ++c) dt[c][i] = float(m[c]), dtv[c][i] = float(v[c]);
+        }
+      }
+    }
+  }
   FrameMetadata& m = f.metadata();
   m.frame = frame;
   m.spp = options.spp;
   m.seed = int(options.seed);
   m.scene = scene.path;
-  m.mode = "pt";
+  m.mode = gpt ? "gpt" : "pt";
   std::array<float, 16> wc, wn;
   const Mat4 world_to_camera = camera.WorldToCamera(), world_to_ndc = camera.WorldToNdc();
   for (int k = 0; k < 16; ++k) wc[size_t(k)] = float(world_to_camera.m[size_t(k)]), wn[size_t(k)] = float(world_to_ndc.m[size_t(k)]);
   m.world_to_camera = wc;
   m.world_to_ndc = wn;
   stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  stats->paths = int64_t(w) * h * options.spp;
+  stats->paths = paths;
   m.render_seconds = stats->seconds;
   *out = std::move(f);
   return Status::Ok();

@@ -4,7 +4,18 @@
 //
 // RenderFrame writes one frame in the format of docs/format.md: colour and
 // its variance, albedo, normal and depth, and forward and backward motion.
-// Gradient-domain sampling (--mode gpt) is not implemented yet.
+//
+// In gpt mode every base path also traces offset paths that share its
+// sub-pixel position and random numbers:
+// - four spatial offsets at pixels (x +- 1, y) and (x, y +- 1), with the
+//   random-replay shift (the identity in primary sample space, Jacobian 1).
+//   Each pixel pair is estimated from both of its pixels, with the balance
+//   heuristic weights 1/2 that an invertible unit-Jacobian shift gets
+//   (Kettunen et al. 2015, Gradient-Domain Path Tracing, section 4).
+//   The hybrid reconnection / half-vector shift of the paper is not
+//   implemented yet.
+// - one temporal offset in frame k+1 at the film position p + forward(p),
+//   replaying the same numbers in the scene at t_{k+1} (Manzi et al. 2016).
 #pragma once
 
 #include <cstdint>
@@ -16,7 +27,10 @@
 
 namespace tgpt {
 
+enum class RenderMode { kPt, kGpt };
+
 struct RenderOptions {
+  RenderMode mode = RenderMode::kPt;
   int spp = 16;
   uint32_t seed = 1;
   // Longest path, in bounces (a camera ray that hits a light is 1 bounce... of 0).
@@ -47,7 +61,7 @@ PathResult TracePath(const EmbreeScene& scene,
                      const PathSampler& sampler,
                      const RenderOptions& options);
 
-/// Renders frame `frame` in pt mode.
+/// Renders frame `frame` of `scene`.
 Status RenderFrame(const SceneDescription& scene,
                    int frame,
                    const RenderOptions& options,

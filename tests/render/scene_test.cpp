@@ -99,7 +99,7 @@ TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
   EXPECT_NE(info.out.find("layers: color forward backward albedo N depth Variance"), std::string::npos) << info.out;
   EXPECT_NE(info.out.find("tgpt:mode = pt"), std::string::npos) << info.out;
   for (const std::string& args : {fmt::format("render '{}' --spp 0 --out '{}'", scene, dir.File("x.%04d.exr")),
-                                  fmt::format("render '{}' --mode gpt --out '{}'", scene, dir.File("x.%04d.exr")),
+                                  fmt::format("render '{}' --mode bdpt --out '{}'", scene, dir.File("x.%04d.exr")),
                                   fmt::format("render '{}' --frames 2-1 --out '{}'", scene, dir.File("x.%04d.exr")),
                                   fmt::format("render '{}' --out '{}'", dir.File("none.json"), dir.File("x.%04d.exr"))}) {
     auto bad = testing::RunTgpt(args);

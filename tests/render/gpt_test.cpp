@@ -1,0 +1,188 @@
+// Unbiasedness of the gradient-domain estimates: gpt's dx, dy, dt and
+// primal against independent high-spp pt renders, with aggregate z-scores
+// bounded from the stored variances: z = sum(estimate - reference) /
+// sqrt(sum of the variances of both), |z| < 4.
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "render/path_tracer.h"
+#include "tests/test_util.h"
+
+namespace tgpt {
+namespace {
+
+constexpr int kSize = 20;
+
+SceneDescription Load(const testing::ScratchDir& dir, const std::string& json) {
+  const std::string path = dir.File("scene.json");
+  std::ofstream(path) << json;
+  SceneDescription scene;
+  Status s = LoadScene(path, &scene);
+  EXPECT_TRUE(s.ok()) << s.message();
+  return scene;
+}
+
+// A sphere of `material` on a diffuse floor under an area light.
+std::string SphereScene(const std::string& material, const std::string& extra = "") {
+  return fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 2, "fps": 24, "environment": [0.2, 0.2, 0.25],
+    "camera": [{{"position": [0, 1.0, 3.0], "look_at": [0, 0.5, 0], "fov": 35}}],
+    "materials": {{"floor": {{"type": "diffuse", "albedo": [0.6, 0.5, 0.4]}}, "m": {1},
+                   "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "floor", "transform": [{{"scale": [6, 1, 6]}}]}},
+      {{"shape": "sphere", "segments": 48, "material": "m", "transform": [{{"translate": [0, 0.5, 0], "scale": [0.5, 0.5, 0.5]}}]}},
+      {{"shape": "quad", "material": "light", "emission": [6, 6, 6],
+        "transform": [{{"time": 0, "translate": [0.6, 2.2, 0.6], "rotate": [180, 0, 0]}},
+                      {{"time": 1, "translate": [-0.6, 2.2, 0.6], "rotate": [180, 0, 0]}}]}}{2}
+    ]}})",
+                     kSize, material, extra);
+}
+
+struct Renders {
+  FrameBuffers gpt, ref0, ref1;
+};
+
+Renders Render(const SceneDescription& scene, int gpt_spp, int ref_spp) {
+  Renders r;
+  RenderOptions g;
+  g.mode = RenderMode::kGpt;
+  g.spp = gpt_spp;
+  g.seed = 11;
+  RenderOptions p;
+  p.spp = ref_spp;
+  p.seed = 12;  // independent of the gpt streams
+  RenderStats stats;
+  EXPECT_TRUE(RenderFrame(scene, 0, g, &r.gpt, &stats).ok());
+  EXPECT_TRUE(RenderFrame(scene, 0, p, &r.ref0, &stats).ok());
+  EXPECT_TRUE(RenderFrame(scene, 1, p, &r.ref1, &stats).ok());
+  return r;
+}
+
+// Aggregate z over pixels i where `use(i)`: estimate(i) against reference(i).
+double AggregateZ(const std::function<bool(size_t)>& use,
+                  const std::function<double(size_t)>& estimate,
+                  const std::function<double(size_t)>& reference,
+                  const std::function<double(size_t)>& variance,
+                  int* count) {
+  double diff = 0, var = 0;
+  *count = 0;
+  for (size_t i = 0; i < size_t(kSize * kSize); ++i) {
+    if (!use(i)) continue;
+    diff += estimate(i) - reference(i);
+    var += variance(i);
+    ++*count;
+  }
+  return var > 0 ? diff / std::sqrt(var) : (diff == 0 ? 0 : 1e9);
+}
+
+void CheckGradientsAndPrimal(const Renders& r, const std::string& what) {
+  for (int c = 0; c < 3; ++c) {
+    const auto ref = r.ref0.LayerPlanes(Layer::kColor)[c];
+    const auto ref_var = r.ref0.LayerPlanes(Layer::kVariance)[c];
+    const auto dx = r.gpt.LayerPlanes(Layer::kDx)[c], dxv = r.gpt.LayerPlanes(Layer::kDxVariance)[c];
+    const auto dy = r.gpt.LayerPlanes(Layer::kDy)[c], dyv = r.gpt.LayerPlanes(Layer::kDyVariance)[c];
+    const auto col = r.gpt.LayerPlanes(Layer::kColor)[c], colv = r.gpt.LayerPlanes(Layer::kVariance)[c];
+    int n = 0;
+    const double zx = AggregateZ([](size_t i) { return i % kSize + 1 < kSize; }, [&](size_t i) { return dx[i]; },
+                                 [&](size_t i) { return ref[i + 1] - ref[i]; },
+                                 [&](size_t i) { return dxv[i] + ref_var[i] + ref_var[i + 1]; }, &n);
+    EXPECT_LT(std::abs(zx), 4.0) << what << " dx channel " << c;
+    EXPECT_EQ(n, kSize * (kSize - 1));
+    const double zy = AggregateZ([](size_t i) { return i / kSize + 1 < kSize; }, [&](size_t i) { return dy[i]; },
+                                 [&](size_t i) { return ref[i + kSize] - ref[i]; },
+                                 [&](size_t i) { return dyv[i] + ref_var[i] + ref_var[i + kSize]; }, &n);
+    EXPECT_LT(std::abs(zy), 4.0) << what << " dy channel " << c;
+    const double zp = AggregateZ([](size_t) { return true; }, [&](size_t i) { return col[i]; },
+                                 [&](size_t i) { return ref[i]; }, [&](size_t i) { return colv[i] + ref_var[i]; }, &n);
+    EXPECT_LT(std::abs(zp), 4.0) << what << " primal channel " << c;
+  }
+  // The last column has no dx and the last row no dy.
+  for (int y = 0; y < kSize; ++y) EXPECT_EQ(r.gpt.Channel("dx.G")[size_t(y * kSize + kSize - 1)], 0.0f);
+}
+
+TEST(Gpt, GradientsAreUnbiasedForEachMaterial) {
+  testing::ScratchDir dir;
+  for (const std::string material : {R"({"type": "diffuse", "albedo": [0.7, 0.3, 0.2]})",
+                                     R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})",
+                                     R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})",
+                                     R"({"type": "glass", "ior": 1.5})"}) {
+    const Renders r = Render(Load(dir, SphereScene(material)), 32, 1024);
+    CheckGradientsAndPrimal(r, material);
+  }
+}
+
+TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {
+  // Static geometry and camera, moving light: forward = 0, so
+  // dt = I_1(p) - I_0(p), against the difference of two pt frames.
+  testing::ScratchDir dir;
+  const Renders r = Render(Load(dir, SphereScene(R"({"type": "diffuse", "albedo": [0.7, 0.7, 0.7]})")), 32, 1024);
+  for (size_t i = 0; i < size_t(kSize * kSize); ++i) {
+    ASSERT_EQ(r.gpt.Channel("forward.u")[i], 0.0f);
+    ASSERT_EQ(r.gpt.Channel("dt.valid")[i], 1.0f);
+  }
+  for (int c = 0; c < 3; ++c) {
+    const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c], dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
+    const auto a = r.ref0.LayerPlanes(Layer::kColor)[c], av = r.ref0.LayerPlanes(Layer::kVariance)[c];
+    const auto b = r.ref1.LayerPlanes(Layer::kColor)[c], bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
+    int n = 0;
+    const double z = AggregateZ([](size_t) { return true; }, [&](size_t i) { return dt[i]; },
+                                [&](size_t i) { return b[i] - a[i]; }, [&](size_t i) { return dtv[i] + av[i] + bv[i]; },
+                                &n);
+    EXPECT_LT(std::abs(z), 4.0) << "channel " << c;
+  }
+}
+
+TEST(Gpt, TemporalGradientFollowsMovingContent) {
+  // A fronto-parallel textured panel (two colours) slides right by exactly
+  // one pixel per frame under a fixed light: dt(p) = I_1(p + (1, 0)) - I_0(p)
+  // where the panel is, against pt frames shifted by one pixel.
+  testing::ScratchDir dir;
+  const double pixel = 4.0 * 2 * std::tan(20.0 * std::numbers::pi / 180) / kSize;  // world units per pixel at D = 4
+  const std::string scene = fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 2, "fps": 1, "environment": [0.1, 0.1, 0.1],
+    "camera": [{{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 40}}],
+    "materials": {{"a": {{"type": "diffuse", "albedo": [0.8, 0.2, 0.2]}}, "b": {{"type": "diffuse", "albedo": [0.2, 0.8, 0.3]}},
+                   "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "a", "transform": [{{"time": 0, "translate": [-0.5, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}},
+                                                     {{"time": 1, "translate": [{1}, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
+      {{"shape": "quad", "material": "b", "transform": [{{"time": 0, "translate": [0.5, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}},
+                                                     {{"time": 1, "translate": [{2}, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
+      {{"shape": "quad", "material": "light", "emission": [4, 4, 4], "transform": [{{"translate": [0.5, 0.5, 2], "rotate": [-90, 0, 0]}}]}}
+    ]}})",
+                                        kSize, -0.5 + pixel, 0.5 + pixel);
+  const Renders r = Render(Load(dir, scene), 32, 1024);
+  int moving = 0;
+  for (int c = 0; c < 3; ++c) {
+    const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c], dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
+    const auto a = r.ref0.LayerPlanes(Layer::kColor)[c], av = r.ref0.LayerPlanes(Layer::kVariance)[c];
+    const auto b = r.ref1.LayerPlanes(Layer::kColor)[c], bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
+    const auto valid = r.gpt.Channel("dt.valid");
+    const auto fu = r.gpt.Channel("forward.u");
+    auto use = [&](size_t i) { return valid[i] > 0.5f && std::abs(fu[i] - 1.0f) < 1e-3f && i % kSize + 1 < kSize; };
+    int n = 0;
+    const double z = AggregateZ(use, [&](size_t i) { return dt[i]; }, [&](size_t i) { return b[i + 1] - a[i]; },
+                                [&](size_t i) { return dtv[i] + av[i] + bv[i + 1]; }, &n);
+    EXPECT_LT(std::abs(z), 4.0) << "channel " << c;
+    moving = n;
+  }
+  EXPECT_GT(moving, kSize * kSize * 2 / 5);  // the panel covers most of the view and moves
+}
+
+TEST(Gpt, LastFrameHasNoTemporalGradient) {
+  testing::ScratchDir dir;
+  const SceneDescription scene = Load(dir, SphereScene(R"({"type": "diffuse"})"));
+  RenderOptions g;
+  g.mode = RenderMode::kGpt;
+  g.spp = 2;
+  FrameBuffers f;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 1, g, &f, &stats).ok());  // frames: 2, so 1 is the last
+  for (float v : f.Channel("dt.valid")) EXPECT_EQ(v, 0.0f);
+  for (float v : f.Channel("dt.R")) EXPECT_EQ(v, 0.0f);
+}
+
+}  // namespace
+}  // namespace tgpt
