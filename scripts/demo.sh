@@ -1,41 +1,62 @@
 #!/usr/bin/env bash
-# make demo: the main job on the default input, with the stages that exist.
+# make demo: the main job on the default scene (data/scenes/cornell.json).
 #
-# The renderer (render/) has not landed yet, so the input is a synthetic
-# noisy gradient-domain sequence (bench/make_synthetic) with a clean
-# reference. The demo reconstructs it with each solver and writes
-# out/demo/: the EXRs, one JSON summary and one metrics JSON per solver, and
-# a side-by-side MP4.
+# 1. Render 12 frames in gpt mode at 4 spp, a pt render at equal time, and a
+#    128-spp pt reference.
+# 2. Reconstruct the gpt frames per frame (irls) and with temporal terms
+#    (irls --temporal, windows of 10 frames every 5).
+# 3. Score everything against the reference (tgpt metrics) and write a
+#    side-by-side video: PT | G-PT per frame | T-GPT | reference.
+# Everything lands in out/demo/.
 set -euo pipefail
 tgpt=${1:-build/tgpt}
-bin=$(dirname "$tgpt")
+scene=${SCENE:-data/scenes/cornell.json}
+frames=${FRAMES:-0-11}
+gpt_spp=${GPT_SPP:-4}
+ref_spp=${REF_SPP:-128}
 out=out/demo
 rm -rf "$out"
 mkdir -p "$out"
-echo "demo: writing a synthetic 256x256 sequence of 8 frames to $out/input"
-"$bin/bench/make_synthetic" "$out/input" 256 256 8 16
-run() {
-  local name=$1
-  shift
-  "$tgpt" reconstruct --in "$out/input/noisy.%04d.exr" --out "$out/$name/rec.%04d.exr" \
-    --json "$out/$name.json" "$@"
-  python3 - "$out/$name.json" <<'PY'
-import json, sys
-j = json.load(open(sys.argv[1]))
-f = j["windows"][0]["channels"][0]
-print(f"demo: {sys.argv[1]}: {len(j['outputs'])} frames in {j['seconds']:.2f} s; frame 0 R: {f['brief_report']}")
-PY
-}
-mkdir -p "$out/dct" "$out/cg" "$out/irls"
-run dct --solver dct
-run cg --solver cg --weights variance
-run irls --solver irls
-for name in input/noisy dct/rec cg/rec irls/rec; do
-  printf 'demo: metrics of %-12s ' "$name:"
-  "$tgpt" metrics --ref "$out/input/ref.%04d.exr" --test "$out/$name.%04d.exr" \
-    --json "$out/metrics-$(dirname "$name").json"
+seconds() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['render_seconds'])" "$1"; }
+
+echo "demo: rendering $scene frames $frames in gpt mode at $gpt_spp spp"
+mkdir -p "$out/gpt"
+"$tgpt" render "$scene" --frames "$frames" --mode gpt --spp "$gpt_spp" --seed 1 --out "$out/gpt/f.%04d.exr" \
+  --json "$out/render-gpt.json"
+# Equal time: time pt on the same frames at 4 spp, then scale the spp.
+mkdir -p "$out/pt-probe" "$out/pt" "$out/ref"
+"$tgpt" render "$scene" --frames "$frames" --spp 4 --seed 2 --out "$out/pt-probe/f.%04d.exr" --json "$out/render-pt-probe.json" --quiet
+pt_spp=$(python3 -c "import sys; print(max(1, round(4 * float(sys.argv[1]) / float(sys.argv[2]))))" \
+  "$(seconds "$out/render-gpt.json")" "$(seconds "$out/render-pt-probe.json")")
+rm -rf "$out/pt-probe"
+echo "demo: pt at equal time: $pt_spp spp"
+"$tgpt" render "$scene" --frames "$frames" --spp "$pt_spp" --seed 3 --out "$out/pt/f.%04d.exr" --json "$out/render-pt.json"
+echo "demo: reference: pt at $ref_spp spp"
+"$tgpt" render "$scene" --frames "$frames" --spp "$ref_spp" --seed 4 --out "$out/ref/f.%04d.exr" --json "$out/render-ref.json"
+
+echo "demo: reconstructing per frame (irls) and with temporal terms (irls --temporal)"
+mkdir -p "$out/gpt-irls" "$out/tgpt-irls"
+"$tgpt" reconstruct --in "$out/gpt/f.%04d.exr" --out "$out/gpt-irls/f.%04d.exr" --solver irls --json "$out/reconstruct-gpt-irls.json"
+"$tgpt" reconstruct --in "$out/gpt/f.%04d.exr" --out "$out/tgpt-irls/f.%04d.exr" --solver irls --temporal \
+  --json "$out/reconstruct-tgpt-irls.json"
+
+for name in pt gpt-irls tgpt-irls; do
+  printf 'demo: %-10s ' "$name"
+  "$tgpt" metrics --ref "$out/ref/f.%04d.exr" --test "$out/$name/f.%04d.exr" --json "$out/metrics-$name.json" --quiet
 done
-"$tgpt" video --quiet --side-by-side "$out/input/noisy.%04d.exr,$out/dct/rec.%04d.exr,$out/irls/rec.%04d.exr,$out/input/ref.%04d.exr" \
-  --labels "noisy 16 spp,dct,irls,reference" --fps 8 --out "$out/side-by-side.mp4"
-echo "demo: wrote $out/side-by-side.mp4 (noisy | dct | irls | reference)"
-echo "demo: done; inspect with: $tgpt info $out/irls/rec.0000.exr"
+python3 - "$out" <<'PY'
+import json, sys
+out = sys.argv[1]
+m = {n: json.load(open(f"{out}/metrics-{n}.json"))["mean"] for n in ["pt", "gpt-irls", "tgpt-irls"]}
+summary = {
+    "metrics": m,
+    "flicker_ratio_per_frame_over_temporal": m["gpt-irls"]["temporal_relMSE"] / m["tgpt-irls"]["temporal_relMSE"],
+    "relMSE_change_temporal_vs_per_frame": m["tgpt-irls"]["relMSE"] / m["gpt-irls"]["relMSE"] - 1,
+}
+json.dump(summary, open(f"{out}/metrics.json", "w"), indent=2)
+print(f"demo: flicker (temporal relMSE) is {summary['flicker_ratio_per_frame_over_temporal']:.2f}x lower with temporal terms; "
+      f"relMSE changes by {100 * summary['relMSE_change_temporal_vs_per_frame']:+.1f}%")
+PY
+"$tgpt" video --side-by-side "$out/pt/f.%04d.exr,$out/gpt-irls/f.%04d.exr,$out/tgpt-irls/f.%04d.exr,$out/ref/f.%04d.exr" \
+  --labels "PT (equal time),G-PT per frame,T-GPT,reference" --fps 12 --out "$out/side-by-side.mp4" --quiet
+echo "demo: done: $out/side-by-side.mp4 and $out/metrics.json"
