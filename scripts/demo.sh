@@ -23,11 +23,21 @@ echo "demo: rendering $scene frames $frames in gpt mode at $gpt_spp spp"
 mkdir -p "$out/gpt"
 "$tgpt" render "$scene" --frames "$frames" --mode gpt --spp "$gpt_spp" --seed 1 --out "$out/gpt/f.%04d.exr" \
   --json "$out/render-gpt.json"
-# Equal time: time pt on the same frames at 4 spp, then scale the spp.
+# Equal time: time pt at 5x the gpt spp on the first two frames (the fixed
+# per-frame costs make a small-spp probe misleading), then scale the spp so
+# the pt render costs what the gpt render cost on those frames.
 mkdir -p "$out/pt-probe" "$out/pt" "$out/ref"
-"$tgpt" render "$scene" --frames "$frames" --spp 4 --seed 2 --out "$out/pt-probe/f.%04d.exr" --json "$out/render-pt-probe.json" --quiet
-pt_spp=$(python3 -c "import sys; print(max(1, round(4 * float(sys.argv[1]) / float(sys.argv[2]))))" \
-  "$(seconds "$out/render-gpt.json")" "$(seconds "$out/render-pt-probe.json")")
+probe_frames=$(python3 -c "import json,sys; f=[x['frame'] for x in json.load(open(sys.argv[1]))['frames']][:2]; print(','.join(map(str,f)))" "$out/render-gpt.json")
+probe_spp=$((5 * gpt_spp))
+"$tgpt" render "$scene" --frames "$probe_frames" --spp "$probe_spp" --seed 2 --out "$out/pt-probe/f.%04d.exr" \
+  --json "$out/render-pt-probe.json" --quiet
+pt_spp=$(python3 - "$out/render-gpt.json" "$out/render-pt-probe.json" "$probe_spp" <<'PY'
+import json, sys
+gpt = sum(f["seconds"] for f in json.load(open(sys.argv[1]))["frames"][:2])
+probe = json.load(open(sys.argv[2]))["render_seconds"]
+print(max(1, round(int(sys.argv[3]) * gpt / probe)))
+PY
+)
 rm -rf "$out/pt-probe"
 echo "demo: pt at equal time: $pt_spp spp"
 "$tgpt" render "$scene" --frames "$frames" --spp "$pt_spp" --seed 3 --out "$out/pt/f.%04d.exr" --json "$out/render-pt.json"
