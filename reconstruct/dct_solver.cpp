@@ -47,8 +47,17 @@ bool UniformWeights(const PoissonOperator& op,
                     const LeastSquaresSystem& system,
                     double* data_w2,
                     double* dx_w2,
-                    double* dy_w2) {
-  if (op.has_temporal()) return false;
+                    double* dy_w2,
+                    double* dt_w2) {
+  *dt_w2 = 0;
+  if (op.has_temporal()) {
+    if (op.moving_temporal_rows() != 0 || op.valid_temporal_rows() != op.temporal_rows()) return false;
+    const float* wt = system.w2.data() + op.block_offset(Block::kDt);
+    for (int64_t i = 0; i < op.temporal_rows(); ++i) {
+      if (wt[i] != wt[0]) return false;
+    }
+    *dt_w2 = wt[0];
+  }
   const int64_t kn = op.unknowns();
   const int w = op.width(), h = op.height();
   const float* w2 = system.w2.data();
@@ -75,6 +84,7 @@ Status DctSolver::Compute(const PoissonOperator& op, double data_w2, double dx_w
   }
   op_ = &op;
   data_w2_ = data_w2;
+  dt_w2_ = 0;
   const int w = op.width(), h = op.height();
   eigen_.create(h, w, CV_64F);
   for (int v = 0; v < h; ++v) {
@@ -96,12 +106,21 @@ Status DctSolver::Compute(const PoissonOperator& op, double data_w2, double dx_w
 }
 
 Status DctSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& system) {
-  double d = 0, gx = 0, gy = 0;
-  if (op.has_temporal()) return Status::Error("dct: temporal terms need the cg, irls or ceres solver");
-  if (!UniformWeights(op, system, &d, &gx, &gy)) {
+  double d = 0, gx = 0, gy = 0, gt = 0;
+  if (!UniformWeights(op, system, &d, &gx, &gy, &gt)) {
+    if (op.has_temporal()) {
+      return Status::Error("dct: temporal terms with motion, invalid rows or varying weights need the cg, "
+                           "irls or ceres solver");
+    }
     return Status::Error("dct: needs uniform weights; use --solver cg for --weights variance");
   }
-  return Compute(op, d, gx, gy);
+  TGPT_RETURN_IF_ERROR(Compute(op, d, gx, gy));
+  dt_w2_ = gt;
+  if (dt_w2_ > 0) {
+    frame_matrix_ = DctMatrix(op.frames());
+    volume_.assign(size_t(op.unknowns()), 0.0);
+  }
+  return Status::Ok();
 }
 
 // The orthonormal 2D DCT-II (or its inverse, DCT-III) in place. cv::dct
@@ -136,6 +155,24 @@ void DctSolver::Transform(cv::Mat& m, bool inverse) {
   }
 }
 
+void DctSolver::TransformFrames(std::vector<double>* volume, bool inverse) {
+  const int k = op_->frames();
+  const int64_t n = op_->pixels_per_frame();
+  std::vector<double> line(static_cast<size_t>(k)), out(static_cast<size_t>(k));
+  for (int64_t i = 0; i < n; ++i) {
+    for (int f = 0; f < k; ++f) line[size_t(f)] = (*volume)[size_t(f * n + i)];
+    // Forward: y = C x; inverse: x = C^T y.
+    for (int r = 0; r < k; ++r) {
+      double s = 0;
+      for (int c = 0; c < k; ++c) {
+        s += (inverse ? frame_matrix_.at<double>(c, r) : frame_matrix_.at<double>(r, c)) * line[size_t(c)];
+      }
+      out[size_t(r)] = s;
+    }
+    for (int f = 0; f < k; ++f) (*volume)[size_t(f * n + i)] = out[size_t(f)];
+  }
+}
+
 void DctSolver::ApplyInverse(const float* rhs, float* x) {
   const int w = op_->width(), h = op_->height();
   const int64_t n = op_->pixels_per_frame();
@@ -166,29 +203,74 @@ SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
   summary.solver = "dct";
   const int w = op_->width(), h = op_->height();
   const int64_t n = op_->pixels_per_frame();
+  const int frames = op_->frames();
   NormalRhs(*op_, system, rhs_.data(), residuals_.data());
-  for (int k = 0; k < op_->frames(); ++k) {
-    for (int y = 0; y < h; ++y) {
-      double* row = work_.ptr<double>(y);
-      for (int xx = 0; xx < w; ++xx) row[xx] = rhs_[size_t(k * n + int64_t(y) * w + xx)];
+  // The DC coefficient of the exact answer is sum(C) / sqrt(N) whatever the
+  // data weight: the gradient part of the rhs sums to 0, so dividing its
+  // rounding error by a tiny data weight would only add noise. With coupled
+  // frames the same holds over the whole volume.
+  auto sum_c = [&](int64_t begin, int64_t end) {
+    double s = 0;
+    for (int64_t i = begin; i < end; ++i) s += system.b[size_t(i)];
+    return s;
+  };
+  if (dt_w2_ > 0) {
+    for (int k = 0; k < frames; ++k) {
+      for (int y = 0; y < h; ++y) {
+        double* row = work_.ptr<double>(y);
+        for (int xx = 0; xx < w; ++xx) row[xx] = rhs_[size_t(k * n + int64_t(y) * w + xx)];
+      }
+      Transform(work_, false);
+      for (int y = 0; y < h; ++y) {
+        const double* row = work_.ptr<double>(y);
+        for (int xx = 0; xx < w; ++xx) volume_[size_t(k * n + int64_t(y) * w + xx)] = row[xx];
+      }
     }
-    Transform(work_, false);
-    // The DC coefficient of the exact answer is sum(C) / sqrt(N) whatever the
-    // data weight: the gradient part of the rhs sums to 0, so dividing its
-    // rounding error by a tiny data weight would only add noise.
-    double sum_c = 0;
-    for (int64_t i = 0; i < n; ++i) sum_c += system.b[size_t(k * n + i)];
-    for (int y = 0; y < h; ++y) {
-      double* row = work_.ptr<double>(y);
-      const double* e = eigen_.ptr<double>(y);
-      for (int xx = 0; xx < w; ++xx) row[xx] = e[xx] > 0 ? row[xx] / e[xx] : 0.0;
+    TransformFrames(&volume_, false);
+    for (int k = 0; k < frames; ++k) {
+      const double lt = dt_w2_ * (2.0 - 2.0 * std::cos(std::numbers::pi * k / frames));
+      for (int y = 0; y < h; ++y) {
+        const double* e = eigen_.ptr<double>(y);
+        for (int xx = 0; xx < w; ++xx) {
+          double& v = volume_[size_t(k * n + int64_t(y) * w + xx)];
+          const double ev = e[xx] + lt;
+          v = ev > 0 ? v / ev : 0.0;
+        }
+      }
     }
-    work_.at<double>(0, 0) = sum_c / std::sqrt(double(n));
-    Transform(work_, true);
-    float* out = x + k * n;
-    for (int y = 0; y < h; ++y) {
-      const double* row = work_.ptr<double>(y);
-      for (int xx = 0; xx < w; ++xx) out[int64_t(y) * w + xx] = float(row[xx]);
+    volume_[0] = sum_c(0, op_->unknowns()) / std::sqrt(double(op_->unknowns()));
+    TransformFrames(&volume_, true);
+    for (int k = 0; k < frames; ++k) {
+      for (int y = 0; y < h; ++y) {
+        double* row = work_.ptr<double>(y);
+        for (int xx = 0; xx < w; ++xx) row[xx] = volume_[size_t(k * n + int64_t(y) * w + xx)];
+      }
+      Transform(work_, true);
+      float* out = x + k * n;
+      for (int y = 0; y < h; ++y) {
+        const double* row = work_.ptr<double>(y);
+        for (int xx = 0; xx < w; ++xx) out[int64_t(y) * w + xx] = float(row[xx]);
+      }
+    }
+  } else {
+    for (int k = 0; k < frames; ++k) {
+      for (int y = 0; y < h; ++y) {
+        double* row = work_.ptr<double>(y);
+        for (int xx = 0; xx < w; ++xx) row[xx] = rhs_[size_t(k * n + int64_t(y) * w + xx)];
+      }
+      Transform(work_, false);
+      for (int y = 0; y < h; ++y) {
+        double* row = work_.ptr<double>(y);
+        const double* e = eigen_.ptr<double>(y);
+        for (int xx = 0; xx < w; ++xx) row[xx] = e[xx] > 0 ? row[xx] / e[xx] : 0.0;
+      }
+      work_.at<double>(0, 0) = sum_c(k * n, (k + 1) * n) / std::sqrt(double(n));
+      Transform(work_, true);
+      float* out = x + k * n;
+      for (int y = 0; y < h; ++y) {
+        const double* row = work_.ptr<double>(y);
+        for (int xx = 0; xx < w; ++xx) out[int64_t(y) * w + xx] = float(row[xx]);
+      }
     }
   }
   summary.iterations = 0;

@@ -8,6 +8,11 @@
 // The solve costs two DCTs per frame and channel. It is the fastest exact
 // answer, the test oracle for the other solvers, and the DCT preconditioner
 // of the cg solver.
+//
+// With temporal terms that are static (zero motion, every row valid) and
+// uniform (squared weight g_t), the normal matrix gains g_t D_t^T D_t along
+// the frame axis, a Neumann path Laplacian too: the 3D DCT diagonalises it,
+// with eigenvalues ... + g_t (2 - 2 cos(pi w / K)).
 #pragma once
 
 #include <vector>
@@ -28,7 +33,7 @@ class DctSolver {
   Status Compute(const PoissonOperator& op, double data_w2, double dx_w2, double dy_w2);
 
   /// Reads the uniform weights from `system` and sets up; an error when the
-  /// weights vary (use cg) or when there are temporal rows.
+  /// weights vary (use cg) or when temporal rows move or are not all valid.
   Status Compute(const PoissonOperator& op, const LeastSquaresSystem& system);
 
   /// x = N^+ rhs for the normal matrix N; on the constant null space (data
@@ -42,9 +47,14 @@ class DctSolver {
 
  private:
   void Transform(cv::Mat& m, bool inverse);
+  // The 1D DCT along the frame axis of K planes (in place), for the 3D solve.
+  void TransformFrames(std::vector<double>* volume, bool inverse);
 
   const PoissonOperator* op_ = nullptr;
   double data_w2_ = 0;
+  double dt_w2_ = 0;         // > 0: frames are coupled, solved by the 3D DCT
+  cv::Mat frame_matrix_;     // K x K DCT matrix
+  std::vector<double> volume_;
   cv::Mat eigen_;           // H x W eigenvalues, double
   cv::Mat work_, work_t_;   // scratch
   cv::Mat row_matrix_;      // W x W DCT matrix, for odd widths
@@ -55,10 +65,13 @@ class DctSolver {
 
 /// True when the weights of `system` are uniform per block (what DctSolver needs);
 /// fills the three weights.
+/// With temporal rows, also requires them static, all valid and uniform,
+/// and fills `dt_w2` (0 without temporal rows).
 bool UniformWeights(const PoissonOperator& op,
                     const LeastSquaresSystem& system,
                     double* data_w2,
                     double* dx_w2,
-                    double* dy_w2);
+                    double* dy_w2,
+                    double* dt_w2);
 
 }  // namespace tgpt

@@ -34,8 +34,8 @@ Status SolveL2(const PoissonOperator& op,
                const CgOptions& cg_options,
                float* x,
                SolverSummary* summary) {
-  double d = 0, gx = 0, gy = 0;
-  if (UniformWeights(op, system, &d, &gx, &gy)) {
+  double d = 0, gx = 0, gy = 0, gt = 0;
+  if (UniformWeights(op, system, &d, &gx, &gy, &gt)) {
     DctSolver dct;
     TGPT_RETURN_IF_ERROR(dct.Compute(op, system));
     *summary = dct.Solve(system, x);

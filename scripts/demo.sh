@@ -14,7 +14,7 @@ scene=${SCENE:-data/scenes/cornell.json}
 frames=${FRAMES:-0-11}
 gpt_spp=${GPT_SPP:-4}
 ref_spp=${REF_SPP:-128}
-out=out/demo
+out=${OUT:-out/demo}
 rm -rf "$out"
 mkdir -p "$out"
 seconds() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['render_seconds'])" "$1"; }

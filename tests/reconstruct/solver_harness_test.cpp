@@ -137,6 +137,20 @@ TEST_P(SolverHarness, TemporalProblemMatchesOracleOrIsRefused) {
   EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4);
 }
 
+TEST_P(SolverHarness, StaticTemporalProblemMatchesOracle) {
+  // Zero motion, every row valid, uniform weights: dct solves it by the 3D DCT.
+  for (auto [w, h, frames] : {std::tuple{9, 7, 4}, std::tuple{8, 6, 3}, std::tuple{1, 5, 2}}) {
+    ScreenedPoissonProblem p = testing::RandomProblem(w, h, 4);
+    testing::AddTemporal(&p, frames, 6, 0.0);
+    std::fill(p.dt_valid.begin(), p.dt_valid.end(), 1.0f);
+    p.beta = 0.7;
+    const ReconstructResult r = Solve(p);
+    ASSERT_EQ(r.terms.back(), "dt");
+    EXPECT_EQ(r.moving_temporal_rows, 0);
+    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4) << w << "x" << h << "x" << frames;
+  }
+}
+
 TEST_P(SolverHarness, LargeAlphaGivesTheColour) {
   ScreenedPoissonProblem p = testing::RandomProblem(16, 12, 2);
   p.alpha = 1e6;
@@ -228,6 +242,20 @@ INSTANTIATE_TEST_SUITE_P(AllSolvers,
                          SolverHarness,
                          ::testing::ValuesIn(Cases()),
                          [](const ::testing::TestParamInfo<SolverCase>& info) { return info.param.name; });
+
+TEST(DctSolver, StaticTemporalIsExactAndMovingTemporalIsRefused) {
+  ScreenedPoissonProblem p = testing::RandomProblem(12, 10, 8);
+  testing::AddTemporal(&p, 5, 3, 0.0);
+  std::fill(p.dt_valid.begin(), p.dt_valid.end(), 1.0f);
+  EXPECT_LT(testing::RelativeMaxError(DctAnswer(p, 0), testing::OracleSolve(p, 0)), 1e-6);
+  p.dt_valid[7] = 0.0f;  // one missing correspondence breaks the diagonalisation
+  ReconstructOptions o;
+  o.solver = SolverKind::kDct;
+  ReconstructResult r;
+  Status s = SolveProblem(p, o, &r);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("temporal terms with motion, invalid rows"), std::string::npos) << s.message();
+}
 
 TEST(DctSolver, OddAndEvenSizesMatchTheOracleClosely) {
   for (auto [w, h] : {std::pair{7, 5}, std::pair{8, 6}, std::pair{8, 5}, std::pair{7, 6}, std::pair{3, 1}}) {

@@ -218,3 +218,52 @@ TEST(PathTracer, MotionOfAPanningCameraIsExact) {
 
 }  // namespace
 }  // namespace tgpt
+
+namespace tgpt {
+namespace {
+
+TEST(PathTracer, ShippedScenesMotionAgreesWithTheAnalyticMotion) {
+  // Rebuild each pixel's centre point from its depth and the analytic
+  // camera, move it with the analytic object motion (the scene's keyframes,
+  // for the object the centre ray hits) and project it with the next frame's
+  // camera; the renderer's forward motion must agree.
+  for (const char* name : {"cornell", "mirror_glass_pan", "thin_bars", "indirect_room"}) {
+    SceneDescription scene;
+    ASSERT_TRUE(LoadScene(fmt::format("{}/data/scenes/{}.json", TGPT_SOURCE_DIR, name), &scene).ok());
+    scene.width = 40;
+    scene.height = 40;
+    const int frame = 5;
+    RenderOptions o;
+    o.spp = 1;
+    FrameBuffers f;
+    RenderStats stats;
+    ASSERT_TRUE(RenderFrame(scene, frame, o, &f, &stats).ok());
+    EmbreeScene embree;
+    ASSERT_TRUE(embree.Build(scene, scene.Time(frame)).ok());
+    const Camera cam = scene.CameraAt(scene.Time(frame)), next = scene.CameraAt(scene.Time(frame + 1));
+    int checked = 0;
+    for (int y = 0; y < 40; ++y) {
+      for (int x = 0; x < 40; ++x) {
+        const size_t i = size_t(y) * 40 + x;
+        const Ray ray = cam.GenerateRay(x + 0.5, y + 0.5);
+        const double depth = f.Channel("depth.Z")[i];
+        if (depth > 1e9) continue;
+        const SurfaceHit hit = embree.Intersect(ray);  // which object: motion is per object
+        ASSERT_TRUE(hit.hit);
+        const Vec3 p = ray.origin + ray.direction * depth;
+        const Object& obj = scene.objects[size_t(hit.object)];
+        const Vec3 moved = obj.TransformAt(scene.Time(frame + 1)).Point(obj.TransformAt(scene.Time(frame)).AffineInverse().Point(p));
+        double nx, ny;
+        ASSERT_TRUE(next.Project(moved, &nx, &ny));
+        // Depth is stored in float: 1e-7 relative, a few thousandths of a pixel here.
+        EXPECT_NEAR(f.Channel("forward.u")[i], nx - (x + 0.5), 5e-3) << name << " " << x << "," << y;
+        EXPECT_NEAR(f.Channel("forward.v")[i], ny - (y + 0.5), 5e-3) << name << " " << x << "," << y;
+        ++checked;
+      }
+    }
+    EXPECT_GT(checked, 800) << name;
+  }
+}
+
+}  // namespace
+}  // namespace tgpt
