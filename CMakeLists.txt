@@ -98,14 +98,18 @@ if(TGPT_BUILD_TESTS)
   enable_testing()
   find_package(GTest CONFIG REQUIRED)
   include(GoogleTest)
+  # Scratch folders, random frames and running tgpt, shared by every test.
+  add_library(tgpt_test_util STATIC tests/test_util.cpp)
+  target_link_libraries(tgpt_test_util PUBLIC tgpt_io)
+  target_include_directories(tgpt_test_util PUBLIC ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(tgpt_test_util PUBLIC
+    TGPT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    TGPT_BINARY="$<TARGET_FILE:tgpt>")
   # tgpt_add_test(tests/io/sequence_test.cpp tgpt_io): one GoogleTest binary per source file.
   function(tgpt_add_test source)
     get_filename_component(name ${source} NAME_WE)
-    add_executable(${name} ${PROJECT_SOURCE_DIR}/${source} ${PROJECT_SOURCE_DIR}/tests/test_util.cpp)
-    target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest_main)
-    target_compile_definitions(${name} PRIVATE
-      TGPT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-      TGPT_BINARY="$<TARGET_FILE:tgpt>")
+    add_executable(${name} ${PROJECT_SOURCE_DIR}/${source})
+    target_link_libraries(${name} PRIVATE ${ARGN} tgpt_test_util GTest::gtest_main)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
     add_dependencies(${name} tgpt)
   endfunction()

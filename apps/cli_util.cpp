@@ -1,13 +1,12 @@
 #include "apps/cli_util.h"
 
+#include <fmt/format.h>
 #include <unistd.h>
 
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
-
-#include <fmt/format.h>
 
 namespace tgpt {
 
@@ -57,8 +56,8 @@ void ProgressBar::Finish() {
 Status WriteTextFile(const std::string& path, const std::string& text) {
   namespace fs = std::filesystem;
   const fs::path target(path);
-  const fs::path temp = target.parent_path() /
-                        fmt::format(".{}.tmp{}", target.filename().string(), ::getpid());
+  const fs::path temp =
+      target.parent_path() / fmt::format(".{}.tmp{}", target.filename().string(), ::getpid());
   {
     std::ofstream out(temp, std::ios::binary | std::ios::trunc);
     if (!out) return Errorf("{}: cannot open for writing", path);

@@ -2,9 +2,8 @@
 // sets `*run` to the function main() calls when that subcommand was chosen.
 #pragma once
 
-#include <functional>
-
 #include <CLI/CLI.hpp>
+#include <functional>
 
 namespace tgpt {
 

@@ -46,10 +46,17 @@ std::string Describe(const nlohmann::json& j) {
     text += fmt::format("  other channels:{}\n", other);
   }
   for (const auto& [name, value] : j["attributes"].items()) {
-    text += fmt::format("  {} = {}\n", name, value.is_string() ? value.get<std::string>() : value.dump());
+    text += fmt::format(
+        "  {} = {}\n", name, value.is_string() ? value.get<std::string>() : value.dump());
   }
   if (j.contains("stats")) {
-    text += fmt::format("  {:<16} {:>14} {:>14} {:>14} {:>8} {:>8}\n", "channel", "min", "max", "mean", "NaN", "Inf");
+    text += fmt::format("  {:<16} {:>14} {:>14} {:>14} {:>8} {:>8}\n",
+                        "channel",
+                        "min",
+                        "max",
+                        "mean",
+                        "NaN",
+                        "Inf");
     for (const auto& s : j["stats"]) {
       text += fmt::format("  {:<16} {:>14.6g} {:>14.6g} {:>14.6g} {:>8} {:>8}\n",
                           s["channel"].get<std::string>(),
@@ -121,10 +128,14 @@ int RunInfo(const InfoArgs& args) {
 
 void AddInfoCommand(CLI::App& app, CommandRunner* run) {
   auto args = std::make_shared<InfoArgs>();
-  CLI::App* cmd = app.add_subcommand("info", "Print the size, layers, attributes and value ranges of frame files");
+  CLI::App* cmd = app.add_subcommand(
+      "info", "Print the size, layers, attributes and value ranges of frame files");
   cmd->add_option("files", args->files, "EXR files")->required();
-  cmd->add_option("--json", args->json, "Write the report as JSON to this file ('-' for stdout) instead of text");
-  cmd->add_flag("--no-stats", args->no_stats, "Read headers only; skip value ranges and non-finite counts");
+  cmd->add_option("--json",
+                  args->json,
+                  "Write the report as JSON to this file ('-' for stdout) instead of text");
+  cmd->add_flag(
+      "--no-stats", args->no_stats, "Read headers only; skip value ranges and non-finite counts");
   cmd->callback([args, run] { *run = [args] { return RunInfo(*args); }; });
 }
 

@@ -21,13 +21,22 @@ int RunMetrics(const MetricsArgs& a) {
   std::vector<int> frames;
   if (Status s = ResolveFrames(test_pattern, a.frames, &frames); !s.ok()) return ReportError(s);
   FrameSequence ref, test;
-  if (Status s = FrameSequence::Open(ref_pattern, frames, {Layer::kColor}, &ref); !s.ok()) return ReportError(s);
-  if (Status s = FrameSequence::Open(test_pattern, frames, {Layer::kColor}, &test); !s.ok()) return ReportError(s);
+  if (Status s = FrameSequence::Open(ref_pattern, frames, {Layer::kColor}, &ref); !s.ok())
+    return ReportError(s);
+  if (Status s = FrameSequence::Open(test_pattern, frames, {Layer::kColor}, &test); !s.ok())
+    return ReportError(s);
   if (ref.width() != test.width() || ref.height() != test.height()) {
-    return ReportError(Errorf("{}: size {}x{} differs from the reference's {}x{}", test.path(0), test.width(),
-                              test.height(), ref.width(), ref.height()));
+    return ReportError(Errorf("{}: size {}x{} differs from the reference's {}x{}",
+                              test.path(0),
+                              test.width(),
+                              test.height(),
+                              ref.width(),
+                              ref.height()));
   }
-  nlohmann::json report = {{"command", "metrics"}, {"ref", a.ref}, {"test", a.test}, {"frames", nlohmann::json::array()}};
+  nlohmann::json report = {{"command", "metrics"},
+                           {"ref", a.ref},
+                           {"test", a.test},
+                           {"frames", nlohmann::json::array()}};
   double sum_rel = 0, sum_mse = 0, sum_ssim = 0, sum_t = 0, sum_tof = 0;
   int pairs = 0;
   const std::vector<std::string> rgb = {"R", "G", "B"};
@@ -38,12 +47,15 @@ int RunMetrics(const MetricsArgs& a) {
     if (Status s = ref.Read(i, &r, rgb); !s.ok()) return ReportError(s);
     if (Status s = test.Read(i, &t, rgb); !s.ok()) return ReportError(s);
     FrameMetrics m;
-    if (Status s = CompareFrames(t, r, &m); !s.ok()) return ReportError(Errorf("{}: {}", test.path(i), s.message()));
-    nlohmann::json fj = {{"frame", test.frame_number(i)}, {"relMSE", m.rel_mse}, {"MSE", m.mse}, {"SSIM", m.ssim}};
+    if (Status s = CompareFrames(t, r, &m); !s.ok())
+      return ReportError(Errorf("{}: {}", test.path(i), s.message()));
+    nlohmann::json fj = {
+        {"frame", test.frame_number(i)}, {"relMSE", m.rel_mse}, {"MSE", m.mse}, {"SSIM", m.ssim}};
     const bool consecutive = i > 0 && test.frame_number(i) == test.frame_number(i - 1) + 1;
     if (consecutive) {
       PairMetrics p;
-      if (Status s = CompareFramePairs(prev_test, t, prev_ref, r, &p); !s.ok()) return ReportError(s);
+      if (Status s = CompareFramePairs(prev_test, t, prev_ref, r, &p); !s.ok())
+        return ReportError(s);
       fj["temporal_relMSE"] = p.temporal_rel_mse;
       fj["tOF"] = p.tof;
       sum_t += p.temporal_rel_mse;
@@ -64,9 +76,14 @@ int RunMetrics(const MetricsArgs& a) {
     mean["tOF"] = sum_tof / pairs;
   }
   report["mean"] = mean;
-  std::cout << fmt::format("{} frames: relMSE {:.6g}  MSE {:.6g}  SSIM {:.4f}", test.size(), sum_rel / n, sum_mse / n,
+  std::cout << fmt::format("{} frames: relMSE {:.6g}  MSE {:.6g}  SSIM {:.4f}",
+                           test.size(),
+                           sum_rel / n,
+                           sum_mse / n,
                            sum_ssim / n);
-  if (pairs > 0) std::cout << fmt::format("  temporal relMSE {:.6g}  tOF {:.4f}", sum_t / pairs, sum_tof / pairs);
+  if (pairs > 0)
+    std::cout << fmt::format(
+        "  temporal relMSE {:.6g}  tOF {:.4f}", sum_t / pairs, sum_tof / pairs);
   std::cout << "\n";
   if (!a.json.empty()) {
     if (Status s = WriteJson(a.json, report); !s.ok()) return ReportError(s);
@@ -78,10 +95,12 @@ int RunMetrics(const MetricsArgs& a) {
 
 void AddMetricsCommand(CLI::App& app, CommandRunner* run) {
   auto a = std::make_shared<MetricsArgs>();
-  CLI::App* cmd = app.add_subcommand("metrics", "relMSE, MSE, SSIM, the flicker metric and tOF against a reference");
+  CLI::App* cmd = app.add_subcommand(
+      "metrics", "relMSE, MSE, SSIM, the flicker metric and tOF against a reference");
   cmd->add_option("--ref", a->ref, "Reference frames, e.g. 'ref.%04d.exr'")->required();
   cmd->add_option("--test", a->test, "Frames to score, e.g. 'rec.%04d.exr'")->required();
-  cmd->add_option("--frames", a->frames, "Frames: 1-10, 1-10x2, 3,5,7 (default: all test frames on disk)");
+  cmd->add_option(
+      "--frames", a->frames, "Frames: 1-10, 1-10x2, 3,5,7 (default: all test frames on disk)");
   cmd->add_option("--json", a->json, "Write per-frame and mean metrics as JSON ('-' for stdout)");
   cmd->add_flag("--quiet", a->quiet, "No progress bar");
   cmd->callback([a, run] { *run = [a] { return RunMetrics(*a); }; });

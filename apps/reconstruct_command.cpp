@@ -1,9 +1,9 @@
 // tgpt reconstruct: screened Poisson reconstruction of a frame sequence.
+#include <oneapi/tbb/global_control.h>
+
 #include <chrono>
 #include <map>
 #include <memory>
-
-#include <oneapi/tbb/global_control.h>
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
@@ -41,8 +41,8 @@ struct ReconstructArgs {
 };
 
 // Layers copied from the input to the output unchanged.
-constexpr Layer kPassThrough[] = {Layer::kAlbedo, Layer::kNormal, Layer::kDepth, Layer::kForward,
-                                  Layer::kBackward};
+constexpr Layer kPassThrough[] = {
+    Layer::kAlbedo, Layer::kNormal, Layer::kDepth, Layer::kForward, Layer::kBackward};
 
 nlohmann::json SummaryJson(const SolverSummary& s) {
   nlohmann::json j = {{"solver", s.solver},
@@ -79,7 +79,8 @@ Status ParseOptions(const ReconstructArgs& a, ReconstructOptions* o, ProblemOpti
   po->beta = a.beta;
   po->temporal = a.temporal;
   if (!a.preset.empty()) {
-    if (o->solver != SolverKind::kIrls) return Status::Error("--preset applies to --solver irls only");
+    if (o->solver != SolverKind::kIrls)
+      return Status::Error("--preset applies to --solver irls only");
     if (!IrlsPreset(a.preset, &o->irls)) {
       std::string names;
       for (const std::string& n : IrlsPresetNames()) names += (names.empty() ? "" : ", ") + n;
@@ -97,10 +98,12 @@ Status ParseOptions(const ReconstructArgs& a, ReconstructOptions* o, ProblemOpti
     o->irls.preconditioner = pc;
   }
   if (!a.loss.empty()) {
-    if (o->solver != SolverKind::kCeres) return Status::Error("--loss applies to --solver ceres only");
+    if (o->solver != SolverKind::kCeres)
+      return Status::Error("--loss applies to --solver ceres only");
     TGPT_RETURN_IF_ERROR(ParseCeresLoss(a.loss, &o->ceres));
   }
-  if (!a.linear_solver.empty() && !ParseCeresLinearSolver(a.linear_solver, &o->ceres.linear_solver)) {
+  if (!a.linear_solver.empty() &&
+      !ParseCeresLinearSolver(a.linear_solver, &o->ceres.linear_solver)) {
     return Errorf("--linear-solver '{}': use cgnr or sparse_normal_cholesky", a.linear_solver);
   }
   if (a.p) {
@@ -149,17 +152,21 @@ int RunReconstruct(const ReconstructArgs& args) {
   std::vector<int> frames;
   if (Status s = ResolveFrames(in_pattern, args.frames, &frames); !s.ok()) return ReportError(s);
   if (frames.size() > 1 && out_pattern.is_single_file()) {
-    return ReportError(Errorf("--out '{}': {} frames need a pattern with %04d or ####", args.out, frames.size()));
+    return ReportError(
+        Errorf("--out '{}': {} frames need a pattern with %04d or ####", args.out, frames.size()));
   }
   if (args.temporal) {
     for (size_t i = 1; i < frames.size(); ++i) {
       if (frames[i] != frames[i - 1] + 1) {
-        return ReportError(Errorf("--temporal needs consecutive frames; {} follows {}", frames[i], frames[i - 1]));
+        return ReportError(
+            Errorf("--temporal needs consecutive frames; {} follows {}", frames[i], frames[i - 1]));
       }
     }
   }
   std::vector<FrameWindow> windows;
-  if (Status s = PlanWindows(int(frames.size()), args.temporal ? args.window : 1, args.temporal ? args.step : 1,
+  if (Status s = PlanWindows(int(frames.size()),
+                             args.temporal ? args.window : 1,
+                             args.temporal ? args.step : 1,
                              &windows);
       !s.ok()) {
     return ReportError(s);
@@ -167,7 +174,9 @@ int RunReconstruct(const ReconstructArgs& args) {
   const std::vector<Layer> required = RequiredLayers(problem_options);
   FrameSequence sequence;
   if (Status s = FrameSequence::Open(in_pattern, frames, required, &sequence); !s.ok()) {
-    return ReportError(Errorf("{} (needed by --solver {}{})", s.message(), args.solver,
+    return ReportError(Errorf("{} (needed by --solver {}{})",
+                              s.message(),
+                              args.solver,
                               args.temporal ? " --temporal" : ""));
   }
   std::vector<std::string> inputs, outputs;
@@ -181,14 +190,15 @@ int RunReconstruct(const ReconstructArgs& args) {
   for (Layer layer : required) {
     for (std::string_view c : LayerChannels(layer)) checked.emplace_back(c);
   }
-  nlohmann::json report = {{"command", "reconstruct"},
-                           {"solver", args.solver},
-                           {"preset", args.preset.empty() && args.solver == "irls" ? "default" : args.preset},
-                           {"alpha", problem_options.alpha},
-                           {"weights", args.weights},
-                           {"temporal", args.temporal},
-                           {"windows", nlohmann::json::array()},
-                           {"outputs", nlohmann::json::array()}};
+  nlohmann::json report = {
+      {"command", "reconstruct"},
+      {"solver", args.solver},
+      {"preset", args.preset.empty() && args.solver == "irls" ? "default" : args.preset},
+      {"alpha", problem_options.alpha},
+      {"weights", args.weights},
+      {"temporal", args.temporal},
+      {"windows", nlohmann::json::array()},
+      {"outputs", nlohmann::json::array()}};
   if (args.temporal) {
     report["beta"] = problem_options.beta;
     report["window"] = args.window;
@@ -205,7 +215,8 @@ int RunReconstruct(const ReconstructArgs& args) {
     for (int j = window.begin; j < window.end; ++j) {
       FrameBuffers& frame = buffers[size_t(j - window.begin)];
       if (Status s = sequence.Read(j, &frame); !s.ok()) return ReportError(s);
-      if (Status s = CheckFinite(inputs[size_t(j)], checked, args.sanitize, &frame, &sanitized); !s.ok()) {
+      if (Status s = CheckFinite(inputs[size_t(j)], checked, args.sanitize, &frame, &sanitized);
+          !s.ok()) {
         return ReportError(s);
       }
       pointers.push_back(&frame);
@@ -277,7 +288,8 @@ int RunReconstruct(const ReconstructArgs& args) {
     progress.Update(int(wi) + 1);
   }
   progress.Finish();
-  report["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  report["seconds"] =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!args.json.empty()) {
     if (Status s = WriteJson(args.json, report); !s.ok()) return ReportError(s);
   }
@@ -290,30 +302,60 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   auto a = std::make_shared<ReconstructArgs>();
   CLI::App* cmd = app.add_subcommand(
       "reconstruct", "Reconstruct frames from sampled colour and gradients (screened Poisson)");
-  cmd->add_option("--in", a->in, "Input frames: 'DIR/name.%04d.exr' or 'DIR/name.####.exr'")->required();
-  cmd->add_option("--out", a->out, "Output frames, same pattern syntax; never an input")->required();
-  cmd->add_option("--frames", a->frames, "Frames to process: 1-10, 1-10x2, 3,5,7 (default: all on disk)");
-  cmd->add_option("--solver", a->solver, "dct (exact L2, uniform weights), cg (weighted L2), irls (L1/Lp), ceres (robust)")
+  cmd->add_option("--in", a->in, "Input frames: 'DIR/name.%04d.exr' or 'DIR/name.####.exr'")
+      ->required();
+  cmd->add_option("--out", a->out, "Output frames, same pattern syntax; never an input")
+      ->required();
+  cmd->add_option(
+      "--frames", a->frames, "Frames to process: 1-10, 1-10x2, 3,5,7 (default: all on disk)");
+  cmd->add_option("--solver",
+                  a->solver,
+                  "dct (exact L2, uniform weights), cg (weighted L2), irls (L1/Lp), ceres (robust)")
       ->required();
   cmd->add_option("--preset", a->preset, "irls preset: default, L1D, L1Q, L1L, converged");
-  cmd->add_option("--alpha", a->alpha, "Weight of the colour term (default 0.2, the G-PT reference's)");
-  cmd->add_option("--weights", a->weights, "uniform (default) or variance (inverse standard deviations)");
-  cmd->add_option("--variance-floor", a->variance_floor,
-                  "With --weights variance: variance floor as a fraction of the layer's mean (default 1e-3)");
-  cmd->add_option("--preconditioner", a->preconditioner, "cg and irls: none, jacobi, dct or multigrid (defaults: cg dct, irls jacobi)");
-  cmd->add_option("--loss", a->loss, "ceres: squared, huber, cauchy, soft_l1, arctan or tukey, with :scale (default huber:0.1)");
-  cmd->add_option("--linear-solver", a->linear_solver, "ceres: cgnr (default) or sparse_normal_cholesky");
+  cmd->add_option(
+      "--alpha", a->alpha, "Weight of the colour term (default 0.2, the G-PT reference's)");
+  cmd->add_option(
+      "--weights", a->weights, "uniform (default) or variance (inverse standard deviations)");
+  cmd->add_option(
+      "--variance-floor",
+      a->variance_floor,
+      "With --weights variance: variance floor as a fraction of the layer's mean (default 1e-3)");
+  cmd->add_option("--preconditioner",
+                  a->preconditioner,
+                  "cg and irls: none, jacobi, dct or multigrid (defaults: cg dct, irls jacobi)");
+  cmd->add_option(
+      "--loss",
+      a->loss,
+      "ceres: squared, huber, cauchy, soft_l1, arctan or tukey, with :scale (default huber:0.1)");
+  cmd->add_option(
+      "--linear-solver", a->linear_solver, "ceres: cgnr (default) or sparse_normal_cholesky");
   cmd->add_option("--p", a->p, "irls: the norm's exponent in [1, 2] (default 1)");
-  cmd->add_option("--tol", a->tol, "cg: relative residual (default 1e-4); irls: inner cg tolerance; ceres: function tolerance");
-  cmd->add_option("--max-iter", a->max_iter, "cg: iterations (default 1000); irls: outer iterations; ceres: iterations");
-  cmd->add_flag("--temporal", a->temporal,
-                "Add motion-compensated temporal terms (needs dt, dt.valid, forward) and solve windows of frames");
+  cmd->add_option(
+      "--tol",
+      a->tol,
+      "cg: relative residual (default 1e-4); irls: inner cg tolerance; ceres: function tolerance");
+  cmd->add_option("--max-iter",
+                  a->max_iter,
+                  "cg: iterations (default 1000); irls: outer iterations; ceres: iterations");
+  cmd->add_flag("--temporal",
+                a->temporal,
+                "Add motion-compensated temporal terms (needs dt, dt.valid, forward) and solve "
+                "windows of frames");
   cmd->add_option("--beta", a->beta, "With --temporal: weight of the temporal term (default 1)");
   cmd->add_option("--window", a->window, "With --temporal: frames per window (default 10)");
-  cmd->add_option("--step", a->step, "With --temporal: first frames of consecutive windows are this far apart (default 5)");
-  cmd->add_flag("--sanitize", a->sanitize, "Set NaN and Inf inputs to 0 (and report them) instead of failing");
-  cmd->add_option("--threads", a->threads, "Worker threads (default: all cores); the output does not depend on it");
-  cmd->add_option("--json", a->json, "Write a per-frame, per-channel solver summary as JSON ('-' for stdout)");
+  cmd->add_option(
+      "--step",
+      a->step,
+      "With --temporal: first frames of consecutive windows are this far apart (default 5)");
+  cmd->add_flag("--sanitize",
+                a->sanitize,
+                "Set NaN and Inf inputs to 0 (and report them) instead of failing");
+  cmd->add_option("--threads",
+                  a->threads,
+                  "Worker threads (default: all cores); the output does not depend on it");
+  cmd->add_option(
+      "--json", a->json, "Write a per-frame, per-channel solver summary as JSON ('-' for stdout)");
   cmd->add_flag("--quiet", a->quiet, "No progress bar");
   cmd->callback([a, run] { *run = [a] { return RunReconstruct(*a); }; });
 }

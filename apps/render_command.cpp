@@ -1,8 +1,8 @@
 // tgpt render: path-trace frames of an animated scene into the frame format.
+#include <oneapi/tbb/global_control.h>
+
 #include <chrono>
 #include <memory>
-
-#include <oneapi/tbb/global_control.h>
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
@@ -25,8 +25,10 @@ struct RenderArgs {
 
 int RunRender(const RenderArgs& a) {
   const auto start = std::chrono::steady_clock::now();
-  if (a.mode != "pt" && a.mode != "gpt") return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
-  if (a.seed < 0 || a.seed > 0x7fffffff) return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
+  if (a.mode != "pt" && a.mode != "gpt")
+    return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
+  if (a.seed < 0 || a.seed > 0x7fffffff)
+    return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
   if (a.threads < 0) return ReportError(Errorf("--threads {}: must be >= 0", a.threads));
   RenderOptions options;
   options.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
@@ -38,11 +40,13 @@ int RunRender(const RenderArgs& a) {
   SceneDescription scene;
   if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
   if (a.width) {
-    if (*a.width < 1 || *a.width > 16384) return ReportError(Errorf("--width {}: must be in 1..16384", *a.width));
+    if (*a.width < 1 || *a.width > 16384)
+      return ReportError(Errorf("--width {}: must be in 1..16384", *a.width));
     scene.width = *a.width;
   }
   if (a.height) {
-    if (*a.height < 1 || *a.height > 16384) return ReportError(Errorf("--height {}: must be in 1..16384", *a.height));
+    if (*a.height < 1 || *a.height > 16384)
+      return ReportError(Errorf("--height {}: must be in 1..16384", *a.height));
     scene.height = *a.height;
   }
   SequencePattern out;
@@ -54,15 +58,23 @@ int RunRender(const RenderArgs& a) {
     return ReportError(s);
   }
   if (frames.size() > 1 && out.is_single_file()) {
-    return ReportError(Errorf("--out '{}': {} frames need a pattern with %04d or ####", a.out, frames.size()));
+    return ReportError(
+        Errorf("--out '{}': {} frames need a pattern with %04d or ####", a.out, frames.size()));
   }
-  if (Status s = CheckOutputsAreNotInputs({a.scene}, {out.Path(frames.front())}); !s.ok()) return ReportError(s);
+  if (Status s = CheckOutputsAreNotInputs({a.scene}, {out.Path(frames.front())}); !s.ok())
+    return ReportError(s);
   std::unique_ptr<tbb::global_control> threads;
   if (a.threads > 0) {
-    threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, size_t(a.threads));
+    threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                    size_t(a.threads));
   }
-  nlohmann::json report = {{"command", "render"}, {"scene", a.scene}, {"mode", a.mode}, {"spp", a.spp},
-                           {"seed", a.seed},      {"width", scene.width}, {"height", scene.height},
+  nlohmann::json report = {{"command", "render"},
+                           {"scene", a.scene},
+                           {"mode", a.mode},
+                           {"spp", a.spp},
+                           {"seed", a.seed},
+                           {"width", scene.width},
+                           {"height", scene.height},
                            {"frames", nlohmann::json::array()}};
   ProgressBar progress("render", int(frames.size()), a.quiet);
   double render_seconds = 0;
@@ -88,7 +100,8 @@ int RunRender(const RenderArgs& a) {
   report["render_seconds"] = render_seconds;
   report["paths"] = paths;
   report["paths_per_second"] = paths / std::max(render_seconds, 1e-9);
-  report["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  report["seconds"] =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!a.json.empty()) {
     if (Status s = WriteJson(a.json, report); !s.ok()) return ReportError(s);
   }
@@ -99,14 +112,21 @@ int RunRender(const RenderArgs& a) {
 
 void AddRenderCommand(CLI::App& app, CommandRunner* run) {
   auto a = std::make_shared<RenderArgs>();
-  CLI::App* cmd = app.add_subcommand("render", "Path-trace frames of an animated scene (docs/scenes.md)");
+  CLI::App* cmd =
+      app.add_subcommand("render", "Path-trace frames of an animated scene (docs/scenes.md)");
   cmd->add_option("scene", a->scene, "Scene file (data/scenes/*.json)")->required();
   cmd->add_option("--out", a->out, "Output frames: 'DIR/name.%04d.exr'")->required();
-  cmd->add_option("--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: all frames of the scene)");
+  cmd->add_option(
+      "--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: all frames of the scene)");
   cmd->add_option("--spp", a->spp, "Samples per pixel (default 16)");
-  cmd->add_option("--mode", a->mode, "pt (path tracing) or gpt (gradient-domain: adds dx, dy, dt and their variances)");
+  cmd->add_option(
+      "--mode",
+      a->mode,
+      "pt (path tracing) or gpt (gradient-domain: adds dx, dy, dt and their variances)");
   cmd->add_option("--seed", a->seed, "Seed of the random streams (default 1)");
-  cmd->add_option("--threads", a->threads, "Worker threads (default: all cores); the output does not depend on it");
+  cmd->add_option("--threads",
+                  a->threads,
+                  "Worker threads (default: all cores); the output does not depend on it");
   cmd->add_option("--max-depth", a->max_depth, "Longest path in bounces (default 8)");
   cmd->add_option("--width", a->width, "Override the scene's width");
   cmd->add_option("--height", a->height, "Override the scene's height");

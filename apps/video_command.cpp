@@ -20,7 +20,8 @@ std::vector<std::string> Split(const std::string& s) {
   size_t start = 0;
   while (true) {
     const size_t comma = s.find(',', start);
-    parts.push_back(s.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    parts.push_back(
+        s.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
     if (comma == std::string::npos) break;
     start = comma + 1;
   }
@@ -29,15 +30,19 @@ std::vector<std::string> Split(const std::string& s) {
 
 int RunVideo(const VideoArgs& a) {
   Tonemap tonemap;
-  if (!ParseTonemap(a.tonemap, &tonemap)) return ReportError(Errorf("--tonemap '{}': use filmic, reinhard or clamp", a.tonemap));
+  if (!ParseTonemap(a.tonemap, &tonemap))
+    return ReportError(Errorf("--tonemap '{}': use filmic, reinhard or clamp", a.tonemap));
   if (!std::isfinite(a.exposure)) return ReportError(Status::Error("--exposure must be finite"));
   if (a.in.empty() == a.side_by_side.empty()) {
     return ReportError(Status::Error("give exactly one of --in or --side-by-side"));
   }
-  const std::vector<std::string> patterns = a.in.empty() ? Split(a.side_by_side) : std::vector<std::string>{a.in};
-  const std::vector<std::string> labels = a.labels.empty() ? std::vector<std::string>() : Split(a.labels);
+  const std::vector<std::string> patterns =
+      a.in.empty() ? Split(a.side_by_side) : std::vector<std::string>{a.in};
+  const std::vector<std::string> labels =
+      a.labels.empty() ? std::vector<std::string>() : Split(a.labels);
   if (!labels.empty() && labels.size() != patterns.size()) {
-    return ReportError(Errorf("--labels has {} labels for {} inputs", labels.size(), patterns.size()));
+    return ReportError(
+        Errorf("--labels has {} labels for {} inputs", labels.size(), patterns.size()));
   }
   std::vector<FrameSequence> inputs(patterns.size());
   std::vector<int> frames;
@@ -47,10 +52,16 @@ int RunVideo(const VideoArgs& a) {
     if (i == 0) {
       if (Status s = ResolveFrames(p, a.frames, &frames); !s.ok()) return ReportError(s);
     }
-    if (Status s = FrameSequence::Open(p, frames, {Layer::kColor}, &inputs[i]); !s.ok()) return ReportError(s);
+    if (Status s = FrameSequence::Open(p, frames, {Layer::kColor}, &inputs[i]); !s.ok())
+      return ReportError(s);
     if (inputs[i].width() != inputs[0].width() || inputs[i].height() != inputs[0].height()) {
-      return ReportError(Errorf("{}: size {}x{} differs from {}'s {}x{}", inputs[i].path(0), inputs[i].width(),
-                                inputs[i].height(), inputs[0].path(0), inputs[0].width(), inputs[0].height()));
+      return ReportError(Errorf("{}: size {}x{} differs from {}'s {}x{}",
+                                inputs[i].path(0),
+                                inputs[i].width(),
+                                inputs[i].height(),
+                                inputs[0].path(0),
+                                inputs[0].width(),
+                                inputs[0].height()));
     }
   }
   const int panel_w = inputs[0].width(), h = inputs[0].height();
@@ -70,7 +81,8 @@ int RunVideo(const VideoArgs& a) {
       if (Status s = ToDisplay(frame, a.exposure, tonemap, &panel); !s.ok()) return ReportError(s);
       if (!labels.empty()) BurnLabel(labels[i], &panel);
       for (int y = 0; y < h; ++y) {
-        std::copy_n(panel.rgb.data() + size_t(y) * panel_w * 3, size_t(panel_w) * 3,
+        std::copy_n(panel.rgb.data() + size_t(y) * panel_w * 3,
+                    size_t(panel_w) * 3,
                     image.rgb.data() + (size_t(y) * w + size_t(i) * panel_w) * 3);
       }
     }
@@ -86,14 +98,18 @@ int RunVideo(const VideoArgs& a) {
 
 void AddVideoCommand(CLI::App& app, CommandRunner* run) {
   auto a = std::make_shared<VideoArgs>();
-  CLI::App* cmd = app.add_subcommand("video", "Tonemapped 8-bit H.264 MP4 of frame sequences (ffmpeg)");
+  CLI::App* cmd =
+      app.add_subcommand("video", "Tonemapped 8-bit H.264 MP4 of frame sequences (ffmpeg)");
   cmd->add_option("--in", a->in, "Frames, e.g. 'rec.%04d.exr'");
-  cmd->add_option("--side-by-side", a->side_by_side, "Comma-separated patterns shown left to right, instead of --in");
+  cmd->add_option("--side-by-side",
+                  a->side_by_side,
+                  "Comma-separated patterns shown left to right, instead of --in");
   cmd->add_option("--labels", a->labels, "Comma-separated labels burned into each panel");
   cmd->add_option("--out", a->out, "Output .mp4")->required();
   cmd->add_option("--frames", a->frames, "Frames: 1-10, 1-10x2, 3,5,7 (default: all on disk)");
   cmd->add_option("--exposure", a->exposure, "Exposure in stops (default 0)");
-  cmd->add_option("--tonemap", a->tonemap, "filmic (default), reinhard or clamp; then the sRGB OETF");
+  cmd->add_option(
+      "--tonemap", a->tonemap, "filmic (default), reinhard or clamp; then the sRGB OETF");
   cmd->add_option("--fps", a->fps, "Frames per second (default 24)");
   cmd->add_flag("--quiet", a->quiet, "No progress bar");
   cmd->callback([a, run] { *run = [a] { return RunVideo(*a); }; });

@@ -54,11 +54,16 @@ int Main(bool quick) {
     Preconditioner pc;
     int outer, inner;
   };
-  const std::vector<Schedule> schedules = {
-      {Preconditioner::kJacobi, 16, 10}, {Preconditioner::kJacobi, 20, 8}, {Preconditioner::kJacobi, 25, 6},
-      {Preconditioner::kJacobi, 20, 10}, {Preconditioner::kMultigrid, 10, 3}, {Preconditioner::kMultigrid, 15, 2},
-      {Preconditioner::kMultigrid, 20, 2}, {Preconditioner::kMultigrid, 12, 3}, {Preconditioner::kMultigrid, 20, 1},
-      {Preconditioner::kMultigrid, 30, 1}};
+  const std::vector<Schedule> schedules = {{Preconditioner::kJacobi, 16, 10},
+                                           {Preconditioner::kJacobi, 20, 8},
+                                           {Preconditioner::kJacobi, 25, 6},
+                                           {Preconditioner::kJacobi, 20, 10},
+                                           {Preconditioner::kMultigrid, 10, 3},
+                                           {Preconditioner::kMultigrid, 15, 2},
+                                           {Preconditioner::kMultigrid, 20, 2},
+                                           {Preconditioner::kMultigrid, 12, 3},
+                                           {Preconditioner::kMultigrid, 20, 1},
+                                           {Preconditioner::kMultigrid, 30, 1}};
   for (const Schedule& sc : schedules) {
     for (double decay : {0.5, 0.6}) {
       ReconstructOptions o;
@@ -68,8 +73,8 @@ int Main(bool quick) {
       o.irls.inner_iterations = sc.inner;
       o.irls.reg_decay = decay;
       const double t = Seconds(p, o, &obj);
-      const std::string name =
-          fmt::format("{} {} x {}, reg 0.05 {}^k", PreconditionerName(sc.pc), sc.outer, sc.inner, decay);
+      const std::string name = fmt::format(
+          "{} {} x {}, reg 0.05 {}^k", PreconditionerName(sc.pc), sc.outer, sc.inner, decay);
       std::printf("%-40s %10.3f %12.1f %8.2f\n", name.c_str(), t, obj, t / t_dct);
     }
   }
@@ -78,4 +83,6 @@ int Main(bool quick) {
 
 }  // namespace tgpt::bench
 
-int main(int argc, char** argv) { return tgpt::bench::Main(argc > 1 && std::strcmp(argv[1], "--quick") == 0); }
+int main(int argc, char** argv) {
+  return tgpt::bench::Main(argc > 1 && std::strcmp(argv[1], "--quick") == 0);
+}

@@ -42,8 +42,12 @@ int main(int argc, char** argv) {
   std::normal_distribution<float> g(0.0f, 1.0f);
   for (int k = 0; k < frames; ++k) {
     tgpt::FrameBuffers noisy(w, h), ref(w, h);
-    for (tgpt::Layer l : {tgpt::Layer::kColor, tgpt::Layer::kDx, tgpt::Layer::kDy, tgpt::Layer::kVariance,
-                          tgpt::Layer::kDxVariance, tgpt::Layer::kDyVariance}) {
+    for (tgpt::Layer l : {tgpt::Layer::kColor,
+                          tgpt::Layer::kDx,
+                          tgpt::Layer::kDy,
+                          tgpt::Layer::kVariance,
+                          tgpt::Layer::kDxVariance,
+                          tgpt::Layer::kDyVariance}) {
       noisy.AddLayer(l);
     }
     ref.AddLayer(tgpt::Layer::kColor);

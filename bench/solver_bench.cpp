@@ -54,7 +54,13 @@ void BM_CgIteration(benchmark::State& state) {
   }
   state.SetLabel(PreconditionerName(o.preconditioner));
 }
-BENCHMARK(BM_CgIteration)->Arg(0)->Arg(1)->Arg(2)->Arg(3)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_CgIteration)
+    ->Arg(0)
+    ->Arg(1)
+    ->Arg(2)
+    ->Arg(3)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 void RunSolve(benchmark::State& state, const ReconstructOptions& options, bool variance) {
   const ScreenedPoissonProblem& p = Problem(variance);
@@ -86,8 +92,8 @@ void BM_Cg(benchmark::State& state) {
   o.cg.preconditioner = static_cast<Preconditioner>(state.range(0));
   o.cg.tolerance = 1e-4;
   o.cg.max_iterations = 5000;
-  state.SetLabel(fmt::format("{} {}", PreconditionerName(o.cg.preconditioner),
-                             state.range(1) ? "variance" : "uniform"));
+  state.SetLabel(fmt::format(
+      "{} {}", PreconditionerName(o.cg.preconditioner), state.range(1) ? "variance" : "uniform"));
   RunSolve(state, o, state.range(1) != 0);
 }
 BENCHMARK(BM_Cg)
@@ -102,9 +108,15 @@ void BM_Irls(benchmark::State& state, const char* preset) {
   IrlsPreset(preset, &o.irls);
   RunSolve(state, o, false);
 }
-BENCHMARK_CAPTURE(BM_Irls, default, "default")->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK_CAPTURE(BM_Irls, default, "default")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(1);
 BENCHMARK_CAPTURE(BM_Irls, L1D, "L1D")->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
-BENCHMARK_CAPTURE(BM_Irls, converged, "converged")->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK_CAPTURE(BM_Irls, converged, "converged")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(1);
 
 }  // namespace
 }  // namespace tgpt::bench

@@ -10,7 +10,8 @@
 
 namespace tgpt::bench {
 
-inline ScreenedPoissonProblem SyntheticProblem(int w, int h, int frames, bool variance_weights, uint32_t seed = 1) {
+inline ScreenedPoissonProblem SyntheticProblem(
+    int w, int h, int frames, bool variance_weights, uint32_t seed = 1) {
   ScreenedPoissonProblem p;
   p.width = w;
   p.height = h;
@@ -41,8 +42,10 @@ inline ScreenedPoissonProblem SyntheticProblem(int w, int h, int frames, bool va
       const float sigma = 0.05f + 0.2f * truth[size_t(i)];
       const float firefly = u(rng) < 1e-4f ? 20.0f : 0.0f;
       t.color[size_t(i)] = truth[size_t(i)] + sigma * g(rng) + firefly;
-      if (x + 1 < w) t.gx[size_t(i)] = truth[size_t(i + 1)] - truth[size_t(i)] + 0.25f * sigma * g(rng);
-      if (y + 1 < h) t.gy[size_t(i)] = truth[size_t(i + w)] - truth[size_t(i)] + 0.25f * sigma * g(rng);
+      if (x + 1 < w)
+        t.gx[size_t(i)] = truth[size_t(i + 1)] - truth[size_t(i)] + 0.25f * sigma * g(rng);
+      if (y + 1 < h)
+        t.gy[size_t(i)] = truth[size_t(i + w)] - truth[size_t(i)] + 0.25f * sigma * g(rng);
       if (variance_weights) {
         t.w_color[size_t(i)] = 1.0f / sigma;
         t.w_gx[size_t(i)] = 4.0f / sigma;

@@ -1,14 +1,5 @@
 #include "io/exr_io.h"
 
-#include <unistd.h>
-
-#include <algorithm>
-#include <atomic>
-#include <cstdio>
-#include <filesystem>
-#include <fstream>
-#include <memory>
-
 #include <ImfChannelList.h>
 #include <ImfDoubleAttribute.h>
 #include <ImfFrameBuffer.h>
@@ -19,6 +10,14 @@
 #include <ImfOutputFile.h>
 #include <ImfStringAttribute.h>
 #include <openexr.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
 
 namespace tgpt {
 namespace {
@@ -39,17 +38,28 @@ constexpr const char* kAttrMotionConvention = "tgpt:motionConvention";
 
 const char* CompressionName(exr_compression_t c) {
   switch (c) {
-    case EXR_COMPRESSION_NONE: return "none";
-    case EXR_COMPRESSION_RLE: return "rle";
-    case EXR_COMPRESSION_ZIPS: return "zips";
-    case EXR_COMPRESSION_ZIP: return "zip";
-    case EXR_COMPRESSION_PIZ: return "piz";
-    case EXR_COMPRESSION_PXR24: return "pxr24";
-    case EXR_COMPRESSION_B44: return "b44";
-    case EXR_COMPRESSION_B44A: return "b44a";
-    case EXR_COMPRESSION_DWAA: return "dwaa";
-    case EXR_COMPRESSION_DWAB: return "dwab";
-    default: return "unknown";
+    case EXR_COMPRESSION_NONE:
+      return "none";
+    case EXR_COMPRESSION_RLE:
+      return "rle";
+    case EXR_COMPRESSION_ZIPS:
+      return "zips";
+    case EXR_COMPRESSION_ZIP:
+      return "zip";
+    case EXR_COMPRESSION_PIZ:
+      return "piz";
+    case EXR_COMPRESSION_PXR24:
+      return "pxr24";
+    case EXR_COMPRESSION_B44:
+      return "b44";
+    case EXR_COMPRESSION_B44A:
+      return "b44a";
+    case EXR_COMPRESSION_DWAA:
+      return "dwaa";
+    case EXR_COMPRESSION_DWAB:
+      return "dwab";
+    default:
+      return "unknown";
   }
 }
 
@@ -80,24 +90,29 @@ class CoreContext {
 
 std::string Printable(const exr_attribute_t& a) {
   switch (a.type) {
-    case EXR_ATTR_INT: return fmt::format("{}", a.i);
-    case EXR_ATTR_FLOAT: return fmt::format("{}", a.f);
-    case EXR_ATTR_DOUBLE: return fmt::format("{}", a.d);
+    case EXR_ATTR_INT:
+      return fmt::format("{}", a.i);
+    case EXR_ATTR_FLOAT:
+      return fmt::format("{}", a.f);
+    case EXR_ATTR_DOUBLE:
+      return fmt::format("{}", a.d);
     case EXR_ATTR_STRING:
       return a.string != nullptr && a.string->str != nullptr
                  ? std::string(a.string->str, size_t(std::max(0, a.string->length)))
                  : std::string();
-    case EXR_ATTR_V2I: return fmt::format("({}, {})", a.v2i->x, a.v2i->y);
-    case EXR_ATTR_V2F: return fmt::format("({}, {})", a.v2f->x, a.v2f->y);
-    case EXR_ATTR_V3F: return fmt::format("({}, {}, {})", a.v3f->x, a.v3f->y, a.v3f->z);
+    case EXR_ATTR_V2I:
+      return fmt::format("({}, {})", a.v2i->x, a.v2i->y);
+    case EXR_ATTR_V2F:
+      return fmt::format("({}, {})", a.v2f->x, a.v2f->y);
+    case EXR_ATTR_V3F:
+      return fmt::format("({}, {}, {})", a.v3f->x, a.v3f->y, a.v3f->z);
     case EXR_ATTR_BOX2I:
-      return fmt::format("({}, {}) - ({}, {})",
-                         a.box2i->min.x,
-                         a.box2i->min.y,
-                         a.box2i->max.x,
-                         a.box2i->max.y);
-    case EXR_ATTR_COMPRESSION: return CompressionName(exr_compression_t(a.uc));
-    case EXR_ATTR_LINEORDER: return fmt::format("{}", int(a.uc));
+      return fmt::format(
+          "({}, {}) - ({}, {})", a.box2i->min.x, a.box2i->min.y, a.box2i->max.x, a.box2i->max.y);
+    case EXR_ATTR_COMPRESSION:
+      return CompressionName(exr_compression_t(a.uc));
+    case EXR_ATTR_LINEORDER:
+      return fmt::format("{}", int(a.uc));
     case EXR_ATTR_M44F: {
       std::string s;
       for (int i = 0; i < 16; ++i) s += fmt::format("{}{}", i ? " " : "", a.m44f->m[i]);
@@ -108,8 +123,10 @@ std::string Printable(const exr_attribute_t& a) {
       for (int i = 0; i < 16; ++i) s += fmt::format("{}{}", i ? " " : "", a.m44d->m[i]);
       return s;
     }
-    case EXR_ATTR_CHLIST: return fmt::format("{} channels", a.chlist->num_channels);
-    default: return fmt::format("<{}>", a.type_name != nullptr ? a.type_name : "unknown");
+    case EXR_ATTR_CHLIST:
+      return fmt::format("{} channels", a.chlist->num_channels);
+    default:
+      return fmt::format("<{}>", a.type_name != nullptr ? a.type_name : "unknown");
   }
 }
 
@@ -228,14 +245,16 @@ Status ReadFrameHeader(const std::string& path, FrameHeader* header, const ReadL
   init.max_tile_height = limits.max_dimension;
   CoreContext context;
   if (exr_start_read(context.get(), path.c_str(), &init) != EXR_ERR_SUCCESS) {
-    return Errorf("{}: damaged OpenEXR header: {}", path, errors.last.empty() ? "unreadable" : errors.last);
+    return Errorf(
+        "{}: damaged OpenEXR header: {}", path, errors.last.empty() ? "unreadable" : errors.last);
   }
   exr_context_t ctxt = context.ctxt();
   int parts = 0;
   if (exr_get_count(ctxt, &parts) != EXR_ERR_SUCCESS || parts < 1) {
     return Errorf("{}: damaged OpenEXR header: no image part", path);
   }
-  if (parts != 1) return Errorf("{}: multi-part OpenEXR ({} parts); tgpt frames are single-part", path, parts);
+  if (parts != 1)
+    return Errorf("{}: multi-part OpenEXR ({} parts); tgpt frames are single-part", path, parts);
   exr_storage_t storage;
   if (exr_get_storage(ctxt, 0, &storage) != EXR_ERR_SUCCESS) {
     return Errorf("{}: damaged OpenEXR header: no storage type", path);
@@ -261,9 +280,8 @@ Status ReadFrameHeader(const std::string& path, FrameHeader* header, const ReadL
   for (int i = 0; i < chlist->num_channels; ++i) {
     const exr_attr_chlist_entry_t& c = chlist->entries[i];
     if (c.x_sampling != 1 || c.y_sampling != 1) {
-      return Errorf("{}: channel '{}' is subsampled; tgpt needs full-resolution channels",
-                    path,
-                    c.name.str);
+      return Errorf(
+          "{}: channel '{}' is subsampled; tgpt needs full-resolution channels", path, c.name.str);
     }
     raw_bytes += width * height * (c.pixel_type == EXR_PIXEL_HALF ? 2 : 4);
     header->channels.emplace_back(c.name.str, size_t(std::max(0, c.name.length)));
@@ -287,18 +305,20 @@ Status ReadFrameHeader(const std::string& path, FrameHeader* header, const ReadL
   // (or hostile); reject it before the decoder allocates for the claim.
   const double ratio = compression == EXR_COMPRESSION_NONE ? 1.0 : limits.max_compression_ratio;
   if (double(raw_bytes) > double(header->file_bytes) * ratio + double(limits.ratio_slack_bytes)) {
-    return Errorf("{}: truncated or damaged: the header claims {}x{} pixels in {} channels, "
-                  "more than {} bytes can hold",
-                  path,
-                  width,
-                  height,
-                  chlist->num_channels,
-                  header->file_bytes);
+    return Errorf(
+        "{}: truncated or damaged: the header claims {}x{} pixels in {} channels, "
+        "more than {} bytes can hold",
+        path,
+        width,
+        height,
+        chlist->num_channels,
+        header->file_bytes);
   }
   int32_t chunks = 0;
   if (exr_get_chunk_count(ctxt, 0, &chunks) != EXR_ERR_SUCCESS || chunks < 1 ||
       int64_t(chunks) * 8 > header->file_bytes) {
-    return Errorf("{}: truncated or damaged: the chunk offset table does not fit in the file", path);
+    return Errorf("{}: truncated or damaged: the chunk offset table does not fit in the file",
+                  path);
   }
   header->width = int(width);
   header->height = int(height);
@@ -337,12 +357,10 @@ Status ReadFrame(const std::string& path,
     Imf::FrameBuffer fb;
     for (const std::string& c : wanted) {
       std::span<float> plane = result.AddChannel(c);
-      fb.insert(c,
-                Imf::Slice::Make(Imf::FLOAT,
-                                 plane.data(),
-                                 dw,
-                                 sizeof(float),
-                                 size_t(header.width) * sizeof(float)));
+      fb.insert(
+          c,
+          Imf::Slice::Make(
+              Imf::FLOAT, plane.data(), dw, sizeof(float), size_t(header.width) * sizeof(float)));
     }
     file.setFrameBuffer(fb);
     file.readPixels(dw.min.y, dw.max.y);
@@ -368,39 +386,58 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
   const fs::path target(path);
   const fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
   std::error_code ec;
-  if (!fs::is_directory(folder, ec)) return Errorf("{}: folder '{}' does not exist", path, folder.string());
-  const fs::path temp = folder / fmt::format(".{}.tmp{}-{}",
-                                             target.filename().string(),
-                                             ::getpid(),
-                                             counter.fetch_add(1));
+  if (!fs::is_directory(folder, ec))
+    return Errorf("{}: folder '{}' does not exist", path, folder.string());
+  const fs::path temp =
+      folder /
+      fmt::format(".{}.tmp{}-{}", target.filename().string(), ::getpid(), counter.fetch_add(1));
   try {
     Imf::Header header(frame.width(), frame.height());
     header.compression() = Imf::ZIP_COMPRESSION;
     for (const std::string& name : names) header.channels().insert(name, Imf::Channel(Imf::FLOAT));
     const FrameMetadata& m = frame.metadata();
-    header.insert(kAttrFormatVersion,
-                  Imf::IntAttribute(m.format_version.value_or(FrameMetadata::kCurrentFormatVersion)));
+    header.insert(
+        kAttrFormatVersion,
+        Imf::IntAttribute(m.format_version.value_or(FrameMetadata::kCurrentFormatVersion)));
     if (m.frame) header.insert(kAttrFrame, Imf::IntAttribute(*m.frame));
     if (m.spp) header.insert(kAttrSpp, Imf::IntAttribute(*m.spp));
     if (m.seed) header.insert(kAttrSeed, Imf::IntAttribute(*m.seed));
     if (m.scene) header.insert(kAttrScene, Imf::StringAttribute(*m.scene));
     if (m.mode) header.insert(kAttrMode, Imf::StringAttribute(*m.mode));
-    if (m.render_seconds) header.insert(kAttrRenderSeconds, Imf::DoubleAttribute(*m.render_seconds));
+    if (m.render_seconds)
+      header.insert(kAttrRenderSeconds, Imf::DoubleAttribute(*m.render_seconds));
     auto matrix = [](const std::array<float, 16>& v) {
-      return Imf::M44fAttribute(Imath::M44f(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8],
-                                            v[9], v[10], v[11], v[12], v[13], v[14], v[15]));
+      return Imf::M44fAttribute(Imath::M44f(v[0],
+                                            v[1],
+                                            v[2],
+                                            v[3],
+                                            v[4],
+                                            v[5],
+                                            v[6],
+                                            v[7],
+                                            v[8],
+                                            v[9],
+                                            v[10],
+                                            v[11],
+                                            v[12],
+                                            v[13],
+                                            v[14],
+                                            v[15]));
     };
     if (m.world_to_camera) header.insert(kAttrWorldToCamera, matrix(*m.world_to_camera));
     if (m.world_to_ndc) header.insert(kAttrWorldToNdc, matrix(*m.world_to_ndc));
-    header.insert(kAttrMotionConvention,
-                  Imf::StringAttribute(m.motion_convention.value_or(std::string(kMotionConvention))));
+    header.insert(
+        kAttrMotionConvention,
+        Imf::StringAttribute(m.motion_convention.value_or(std::string(kMotionConvention))));
 
     Imf::FrameBuffer fb;
     for (const std::string& name : names) {
       // OpenEXR's Slice takes a non-const pointer even for writing.
       float* plane = const_cast<float*>(frame.Channel(name).data());
       fb.insert(name,
-                Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(plane), sizeof(float),
+                Imf::Slice(Imf::FLOAT,
+                           reinterpret_cast<char*>(plane),
+                           sizeof(float),
                            size_t(frame.width()) * sizeof(float)));
     }
     {

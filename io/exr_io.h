@@ -50,7 +50,8 @@ struct ReadLimits {
 };
 
 /// Reads the header of `path`.
-Status ReadFrameHeader(const std::string& path, FrameHeader* header,
+Status ReadFrameHeader(const std::string& path,
+                       FrameHeader* header,
                        const ReadLimits& limits = ReadLimits());
 
 /// Reads `path` into `frame`. When `channels` is non-empty, reads only those

@@ -54,13 +54,13 @@ struct FrameMetadata {
   // The format version this build writes.
   static constexpr int kCurrentFormatVersion = 1;
 
-  std::optional<int> format_version;         // tgpt:formatVersion
-  std::optional<int> frame;                  // tgpt:frame
-  std::optional<int> spp;                    // tgpt:spp
-  std::optional<int> seed;                   // tgpt:seed
-  std::optional<std::string> scene;          // tgpt:scene
-  std::optional<std::string> mode;           // tgpt:mode, "gpt" or "pt"
-  std::optional<double> render_seconds;      // tgpt:renderSeconds
+  std::optional<int> format_version;                     // tgpt:formatVersion
+  std::optional<int> frame;                              // tgpt:frame
+  std::optional<int> spp;                                // tgpt:spp
+  std::optional<int> seed;                               // tgpt:seed
+  std::optional<std::string> scene;                      // tgpt:scene
+  std::optional<std::string> mode;                       // tgpt:mode, "gpt" or "pt"
+  std::optional<double> render_seconds;                  // tgpt:renderSeconds
   std::optional<std::array<float, 16>> world_to_camera;  // worldToCamera, row-major
   std::optional<std::array<float, 16>> world_to_ndc;     // worldToNDC, row-major
   std::optional<std::string> motion_convention;          // tgpt:motionConvention

@@ -42,7 +42,8 @@ Status SequencePattern::Parse(const std::string& pattern, SequencePattern* out) 
       ++i;
       size_t start = i;
       while (i < pattern.size() && std::isdigit(static_cast<unsigned char>(pattern[i]))) ++i;
-      if (i == start || !ParseNonNegative(std::string_view(pattern).substr(start, i - start), &digits) ||
+      if (i == start ||
+          !ParseNonNegative(std::string_view(pattern).substr(start, i - start), &digits) ||
           digits < 1 || digits > 9) {
         return Errorf("{}: malformed placeholder; use %d or %0Nd with N in 1-9", pattern);
       }
@@ -117,8 +118,8 @@ Status ParseFrameList(std::string_view spec, std::vector<int>* frames) {
   size_t start = 0;
   while (true) {
     const size_t comma = spec.find(',', start);
-    const std::string_view item =
-        spec.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start);
+    const std::string_view item = spec.substr(
+        start, comma == std::string_view::npos ? std::string_view::npos : comma - start);
     auto bad = [&](std::string_view why) {
       return Errorf("frame list '{}': '{}' {}", spec, item, why);
     };
@@ -147,7 +148,8 @@ Status ParseFrameList(std::string_view spec, std::vector<int>* frames) {
       return Errorf("frame list '{}' has more than {} frames", spec, kMaxFrames);
     }
     for (int64_t f = first; f <= last; f += step) {
-      if (!seen.insert(int(f)).second) return Errorf("frame list '{}' names frame {} twice", spec, f);
+      if (!seen.insert(int(f)).second)
+        return Errorf("frame list '{}' names frame {} twice", spec, f);
       frames->push_back(int(f));
     }
     if (comma == std::string_view::npos) break;
@@ -212,7 +214,9 @@ Status FrameSequence::Open(const SequencePattern& pattern,
   return Status::Ok();
 }
 
-Status FrameSequence::Read(int index, FrameBuffers* frame, const std::vector<std::string>& channels) const {
+Status FrameSequence::Read(int index,
+                           FrameBuffers* frame,
+                           const std::vector<std::string>& channels) const {
   TGPT_RETURN_IF_ERROR(ReadFrame(paths_[index], frame, channels));
   if (frame->width() != width_ || frame->height() != height_) {
     return Errorf("{}: size changed while reading", paths_[index]);

@@ -5,10 +5,10 @@
 // the problem, and the CLI turns it into "tgpt: error: <message>" and exit 1.
 #pragma once
 
+#include <fmt/format.h>
+
 #include <string>
 #include <utility>
-
-#include <fmt/format.h>
 
 namespace tgpt {
 
@@ -39,8 +39,8 @@ Status Errorf(fmt::format_string<Args...> format, Args&&... args) {
 }  // namespace tgpt
 
 /// Returns the status from the enclosing function when it is an error.
-#define TGPT_RETURN_IF_ERROR(expr)          \
-  do {                                      \
-    ::tgpt::Status tgpt_status_ = (expr);   \
+#define TGPT_RETURN_IF_ERROR(expr)               \
+  do {                                           \
+    ::tgpt::Status tgpt_status_ = (expr);        \
     if (!tgpt_status_.ok()) return tgpt_status_; \
   } while (0)

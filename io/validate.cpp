@@ -1,9 +1,9 @@
 #include "io/validate.h"
 
+#include <oneapi/tbb/parallel_for.h>
+
 #include <cmath>
 #include <limits>
-
-#include <oneapi/tbb/parallel_for.h>
 
 namespace tgpt {
 namespace {
@@ -68,7 +68,8 @@ Status CheckFinite(const std::string& path,
   }
   if (total == 0) return Status::Ok();
   if (!sanitize) {
-    return Errorf("{}: {} non-finite values ({}); use --sanitize to set them to 0", path, total, counts);
+    return Errorf(
+        "{}: {} non-finite values ({}); use --sanitize to set them to 0", path, total, counts);
   }
   if (report != nullptr) {
     *report += fmt::format("{}: set {} non-finite values to 0 ({})\n", path, total, counts);

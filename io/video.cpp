@@ -9,7 +9,6 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-
 #include <opencv2/imgproc.hpp>
 
 extern char** environ;
@@ -38,8 +37,11 @@ uint8_t DisplayValue(double x, double exposure, Tonemap tonemap) {
   if (!std::isfinite(x)) x = 0;
   x = std::max(0.0, x * std::exp2(exposure));
   switch (tonemap) {
-    case Tonemap::kClamp: break;
-    case Tonemap::kReinhard: x = x / (1.0 + x); break;
+    case Tonemap::kClamp:
+      break;
+    case Tonemap::kReinhard:
+      x = x / (1.0 + x);
+      break;
     case Tonemap::kFilmic:
       // ACES filmic fit (Narkowicz 2015).
       x = (x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14);
@@ -55,7 +57,8 @@ Status ToDisplay(const FrameBuffers& frame, double exposure, Tonemap tonemap, Rg
   image->rgb.resize(size_t(frame.pixel_count()) * 3);
   const auto planes = frame.LayerPlanes(Layer::kColor);
   for (int64_t i = 0; i < frame.pixel_count(); ++i) {
-    for (int c = 0; c < 3; ++c) image->rgb[size_t(3 * i + c)] = DisplayValue(planes[c][size_t(i)], exposure, tonemap);
+    for (int c = 0; c < 3; ++c)
+      image->rgb[size_t(3 * i + c)] = DisplayValue(planes[c][size_t(i)], exposure, tonemap);
   }
   return Status::Ok();
 }
@@ -67,10 +70,19 @@ void BurnLabel(const std::string& label, Rgb8Image* image) {
   int baseline = 0;
   const cv::Size size = cv::getTextSize(label, cv::FONT_HERSHEY_SIMPLEX, scale, 1, &baseline);
   const int pad = 4;
-  cv::rectangle(m, cv::Point(0, 0), cv::Point(size.width + 2 * pad, size.height + baseline + 2 * pad),
-                cv::Scalar(0, 0, 0), cv::FILLED);
-  cv::putText(m, label, cv::Point(pad, pad + size.height), cv::FONT_HERSHEY_SIMPLEX, scale,
-              cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+  cv::rectangle(m,
+                cv::Point(0, 0),
+                cv::Point(size.width + 2 * pad, size.height + baseline + 2 * pad),
+                cv::Scalar(0, 0, 0),
+                cv::FILLED);
+  cv::putText(m,
+              label,
+              cv::Point(pad, pad + size.height),
+              cv::FONT_HERSHEY_SIMPLEX,
+              scale,
+              cv::Scalar(255, 255, 255),
+              1,
+              cv::LINE_AA);
 }
 
 VideoWriter::~VideoWriter() { Abort(); }
@@ -105,7 +117,8 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   const fs::path target(path);
   const fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
   std::error_code ec;
-  if (!fs::is_directory(folder, ec)) return Errorf("{}: folder '{}' does not exist", path, folder.string());
+  if (!fs::is_directory(folder, ec))
+    return Errorf("{}: folder '{}' does not exist", path, folder.string());
   path_ = path;
   temp_ = (folder / fmt::format(".{}.tmp{}.mp4", target.filename().string(), ::getpid())).string();
   width_ = width;
@@ -116,9 +129,10 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   if (::pipe(fds) != 0) return Errorf("{}: cannot create a pipe to ffmpeg", path);
   const std::string size = fmt::format("{}x{}", padded_width_, padded_height_);
   const std::string rate = fmt::format("{}", fps);
-  std::vector<std::string> args = {"ffmpeg", "-nostdin", "-y", "-loglevel", "error", "-f", "rawvideo",
-                                   "-pix_fmt", "rgb24", "-s", size, "-r", rate, "-i", "-", "-c:v", "libx264",
-                                   "-pix_fmt", "yuv420p", "-crf", "18", "-f", "mp4", temp_};
+  std::vector<std::string> args = {
+      "ffmpeg",  "-nostdin", "-y",      "-loglevel", "error", "-f", "rawvideo", "-pix_fmt",
+      "rgb24",   "-s",       size,      "-r",        rate,    "-i", "-",        "-c:v",
+      "libx264", "-pix_fmt", "yuv420p", "-crf",      "18",    "-f", "mp4",      temp_};
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -128,7 +142,8 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   posix_spawn_file_actions_addclose(&actions, fds[1]);
   // ffmpeg's messages go to a log beside the output; the first line is quoted in errors.
   log_ = temp_ + ".log";
-  posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_addopen(
+      &actions, STDERR_FILENO, log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   pid_t pid = -1;
   const int rc = posix_spawnp(&pid, "ffmpeg", &actions, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
@@ -148,10 +163,12 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
 Status VideoWriter::Write(const Rgb8Image& image) {
   if (pipe_ < 0) return Errorf("{}: video is not open", path_);
   if (image.width != width_ || image.height != height_) {
-    return Errorf("{}: frame is {}x{}, the video {}x{}", path_, image.width, image.height, width_, height_);
+    return Errorf(
+        "{}: frame is {}x{}, the video {}x{}", path_, image.width, image.height, width_, height_);
   }
   for (int y = 0; y < height_; ++y) {
-    std::copy_n(image.rgb.data() + size_t(y) * width_ * 3, size_t(width_) * 3,
+    std::copy_n(image.rgb.data() + size_t(y) * width_ * 3,
+                size_t(width_) * 3,
                 row_buffer_.data() + size_t(y) * padded_width_ * 3);
   }
   size_t done = 0;
@@ -177,7 +194,9 @@ Status VideoWriter::Finish() {
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
     const std::string message = FfmpegMessage();
     Abort();
-    return Errorf("{}: ffmpeg failed (exit status {}){}", path_, WIFEXITED(status) ? WEXITSTATUS(status) : -1,
+    return Errorf("{}: ffmpeg failed (exit status {}){}",
+                  path_,
+                  WIFEXITED(status) ? WEXITSTATUS(status) : -1,
                   message);
   }
   std::error_code ec;

@@ -1,7 +1,6 @@
 #include "metrics/metrics.h"
 
 #include <cmath>
-
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
@@ -11,9 +10,14 @@ namespace {
 constexpr const char* kRgb[3] = {"R", "G", "B"};
 
 Status CheckColour(const FrameBuffers& a, const FrameBuffers& b) {
-  if (!a.HasLayer(Layer::kColor) || !b.HasLayer(Layer::kColor)) return Status::Error("metrics: a frame lacks R, G, B");
+  if (!a.HasLayer(Layer::kColor) || !b.HasLayer(Layer::kColor))
+    return Status::Error("metrics: a frame lacks R, G, B");
   if (a.width() != b.width() || a.height() != b.height()) {
-    return Errorf("metrics: sizes differ ({}x{} against {}x{})", a.width(), a.height(), b.width(), b.height());
+    return Errorf("metrics: sizes differ ({}x{} against {}x{})",
+                  a.width(),
+                  a.height(),
+                  b.width(),
+                  b.height());
   }
   return Status::Ok();
 }
@@ -24,7 +28,8 @@ cv::Mat TonemappedChannel(const FrameBuffers& f, const char* c) {
   cv::Mat m(f.height(), f.width(), CV_32F);
   std::span<const float> p = f.Channel(c);
   for (int y = 0; y < f.height(); ++y) {
-    for (int x = 0; x < f.width(); ++x) m.at<float>(y, x) = float(Tonemap(p[size_t(y) * f.width() + x]));
+    for (int x = 0; x < f.width(); ++x)
+      m.at<float>(y, x) = float(Tonemap(p[size_t(y) * f.width() + x]));
   }
   return m;
 }
@@ -55,7 +60,8 @@ cv::Mat Luma8(const FrameBuffers& f) {
   for (int y = 0; y < f.height(); ++y) {
     for (int x = 0; x < f.width(); ++x) {
       const size_t i = size_t(y) * f.width() + x;
-      const double l = 0.2126 * f.Channel("R")[i] + 0.7152 * f.Channel("G")[i] + 0.0722 * f.Channel("B")[i];
+      const double l =
+          0.2126 * f.Channel("R")[i] + 0.7152 * f.Channel("G")[i] + 0.0722 * f.Channel("B")[i];
       m.at<uint8_t>(y, x) = uint8_t(std::lround(255.0 * Tonemap(l)));
     }
   }
@@ -103,7 +109,8 @@ Status CompareFramePairs(const FrameBuffers& test_k,
   for (const char* c : kRgb) {
     for (int64_t i = 0; i < n; ++i) {
       const double dx = double(test_next.Channel(c)[size_t(i)]) - test_k.Channel(c)[size_t(i)];
-      const double dr = double(reference_next.Channel(c)[size_t(i)]) - reference_k.Channel(c)[size_t(i)];
+      const double dr =
+          double(reference_next.Channel(c)[size_t(i)]) - reference_k.Channel(c)[size_t(i)];
       rel += (dx - dr) * (dx - dr) / (dr * dr + 0.01);
     }
   }

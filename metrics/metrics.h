@@ -29,7 +29,9 @@ struct PairMetrics {
 };
 
 /// relMSE, MSE and SSIM of `test`'s colour against `reference`'s.
-Status CompareFrames(const FrameBuffers& test, const FrameBuffers& reference, FrameMetrics* metrics);
+Status CompareFrames(const FrameBuffers& test,
+                     const FrameBuffers& reference,
+                     FrameMetrics* metrics);
 
 /// The flicker metrics of consecutive frames (k, k+1).
 Status CompareFramePairs(const FrameBuffers& test_k,

@@ -1,7 +1,6 @@
 #include "motion/warp.h"
 
 #include <cmath>
-
 #include <opencv2/imgproc.hpp>
 
 namespace tgpt {
@@ -10,7 +9,12 @@ namespace {
 Status CheckField(const MotionField& f, const char* what) {
   const size_t n = size_t(f.width) * size_t(f.height);
   if (f.width < 1 || f.height < 1 || f.u.size() != n || f.v.size() != n) {
-    return Errorf("motion: {} field is {}x{} with {} and {} values", what, f.width, f.height, f.u.size(), f.v.size());
+    return Errorf("motion: {} field is {}x{} with {} and {} values",
+                  what,
+                  f.width,
+                  f.height,
+                  f.u.size(),
+                  f.v.size());
   }
   return Status::Ok();
 }
@@ -21,7 +25,8 @@ float Bilinear(std::span<const float> plane, int w, int h, double x, double y) {
   const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
   const double fx = x - x0, fy = y - y0;
   auto at = [&](int xx, int yy) { return double(plane[size_t(yy) * w + xx]); };
-  return float((1 - fy) * ((1 - fx) * at(x0, y0) + fx * at(x1, y0)) + fy * ((1 - fx) * at(x0, y1) + fx * at(x1, y1)));
+  return float((1 - fy) * ((1 - fx) * at(x0, y0) + fx * at(x1, y0)) +
+               fy * ((1 - fx) * at(x0, y1) + fx * at(x1, y1)));
 }
 
 }  // namespace
@@ -90,7 +95,8 @@ Status CorrespondenceMask(const MotionField& forward_k,
       if (depth) {
         const double dk = depth_k[i];
         // Nearest sample: interpolating depth across an edge would invent a surface.
-        const int nx = std::min(int(std::lround(sx)), w - 1), ny = std::min(int(std::lround(sy)), h - 1);
+        const int nx = std::min(int(std::lround(sx)), w - 1),
+                  ny = std::min(int(std::lround(sy)), h - 1);
         const double dn = depth_next[size_t(ny) * w + nx];
         if (!(std::abs(dn - dk) <= options.depth_fraction * std::abs(dk))) continue;
       }

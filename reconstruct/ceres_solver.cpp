@@ -1,10 +1,10 @@
 #include "reconstruct/ceres_solver.h"
 
+#include <ceres/ceres.h>
+
 #include <chrono>
 #include <cmath>
 #include <memory>
-
-#include <ceres/ceres.h>
 
 namespace tgpt {
 namespace {
@@ -19,7 +19,9 @@ class LinearRowCost final : public ceres::CostFunction {
     for (int j = 0; j < count; ++j) mutable_parameter_block_sizes()->push_back(1);
   }
 
-  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+  bool Evaluate(double const* const* parameters,
+                double* residuals,
+                double** jacobians) const override {
     double v = -target_;
     for (int j = 0; j < count_; ++j) v += coeffs_[j] * parameters[j][0];
     residuals[0] = scale_ * v;
@@ -41,12 +43,18 @@ class LinearRowCost final : public ceres::CostFunction {
 std::unique_ptr<ceres::LossFunction> MakeLoss(const CeresOptions& o) {
   const double a = o.loss_scale;
   switch (o.loss) {
-    case CeresLoss::kSquared: return nullptr;
-    case CeresLoss::kHuber: return std::make_unique<ceres::HuberLoss>(a);
-    case CeresLoss::kCauchy: return std::make_unique<ceres::CauchyLoss>(a);
-    case CeresLoss::kSoftL1: return std::make_unique<ceres::SoftLOneLoss>(a);
-    case CeresLoss::kArctan: return std::make_unique<ceres::ArctanLoss>(a);
-    case CeresLoss::kTukey: return std::make_unique<ceres::TukeyLoss>(a);
+    case CeresLoss::kSquared:
+      return nullptr;
+    case CeresLoss::kHuber:
+      return std::make_unique<ceres::HuberLoss>(a);
+    case CeresLoss::kCauchy:
+      return std::make_unique<ceres::CauchyLoss>(a);
+    case CeresLoss::kSoftL1:
+      return std::make_unique<ceres::SoftLOneLoss>(a);
+    case CeresLoss::kArctan:
+      return std::make_unique<ceres::ArctanLoss>(a);
+    case CeresLoss::kTukey:
+      return std::make_unique<ceres::TukeyLoss>(a);
   }
   return nullptr;
 }
@@ -55,12 +63,18 @@ std::unique_ptr<ceres::LossFunction> MakeLoss(const CeresOptions& o) {
 
 const char* CeresLossName(CeresLoss loss) {
   switch (loss) {
-    case CeresLoss::kSquared: return "squared";
-    case CeresLoss::kHuber: return "huber";
-    case CeresLoss::kCauchy: return "cauchy";
-    case CeresLoss::kSoftL1: return "soft_l1";
-    case CeresLoss::kArctan: return "arctan";
-    case CeresLoss::kTukey: return "tukey";
+    case CeresLoss::kSquared:
+      return "squared";
+    case CeresLoss::kHuber:
+      return "huber";
+    case CeresLoss::kCauchy:
+      return "cauchy";
+    case CeresLoss::kSoftL1:
+      return "soft_l1";
+    case CeresLoss::kArctan:
+      return "arctan";
+    case CeresLoss::kTukey:
+      return "tukey";
   }
   return "unknown";
 }
@@ -73,17 +87,22 @@ Status ParseCeresLoss(const std::string& text, CeresOptions* options) {
   const size_t colon = text.find(':');
   const std::string name = text.substr(0, colon);
   bool found = false;
-  for (CeresLoss l : {CeresLoss::kSquared, CeresLoss::kHuber, CeresLoss::kCauchy, CeresLoss::kSoftL1,
-                      CeresLoss::kArctan, CeresLoss::kTukey}) {
+  for (CeresLoss l : {CeresLoss::kSquared,
+                      CeresLoss::kHuber,
+                      CeresLoss::kCauchy,
+                      CeresLoss::kSoftL1,
+                      CeresLoss::kArctan,
+                      CeresLoss::kTukey}) {
     if (name == CeresLossName(l)) {
       options->loss = l;
       found = true;
     }
   }
   if (!found) {
-    return Errorf("--loss '{}': unknown loss (use squared, huber, cauchy, soft_l1, arctan or tukey, "
-                  "with an optional :scale)",
-                  text);
+    return Errorf(
+        "--loss '{}': unknown loss (use squared, huber, cauchy, soft_l1, arctan or tukey, "
+        "with an optional :scale)",
+        text);
   }
   if (colon != std::string::npos) {
     const std::string scale = text.substr(colon + 1);
@@ -152,7 +171,9 @@ SolverSummary CeresSolver::Solve(float* x_out) {
     blocks.clear();
     for (int j = 0; j < count; ++j) blocks.push_back(&x[size_t(cols[j])]);
     problem.AddResidualBlock(
-        new LinearRowCost(count, coeffs, std::sqrt(double(w2)), system_->b[size_t(row)]), loss.get(), blocks);
+        new LinearRowCost(count, coeffs, std::sqrt(double(w2)), system_->b[size_t(row)]),
+        loss.get(),
+        blocks);
   }
 
   ceres::Solver::Options options;
@@ -182,9 +203,15 @@ SolverSummary CeresSolver::Solve(float* x_out) {
   summary.message = ceres_summary.message;
   summary.full_report = ceres_summary.FullReport();
   switch (ceres_summary.termination_type) {
-    case ceres::CONVERGENCE: summary.termination = Termination::kConverged; break;
-    case ceres::NO_CONVERGENCE: summary.termination = Termination::kMaxIterations; break;
-    default: summary.termination = Termination::kFailure; break;
+    case ceres::CONVERGENCE:
+      summary.termination = Termination::kConverged;
+      break;
+    case ceres::NO_CONVERGENCE:
+      summary.termination = Termination::kMaxIterations;
+      break;
+    default:
+      summary.termination = Termination::kFailure;
+      break;
   }
   bool finite = true;
   for (int64_t i = 0; i < n; ++i) {

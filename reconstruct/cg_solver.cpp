@@ -14,17 +14,23 @@ using internal::ParallelFor;
 
 const char* PreconditionerName(Preconditioner p) {
   switch (p) {
-    case Preconditioner::kNone: return "none";
-    case Preconditioner::kJacobi: return "jacobi";
-    case Preconditioner::kDct: return "dct";
-    case Preconditioner::kMultigrid: return "multigrid";
+    case Preconditioner::kNone:
+      return "none";
+    case Preconditioner::kJacobi:
+      return "jacobi";
+    case Preconditioner::kDct:
+      return "dct";
+    case Preconditioner::kMultigrid:
+      return "multigrid";
   }
   return "unknown";
 }
 
 bool ParsePreconditioner(const std::string& name, Preconditioner* p) {
-  for (Preconditioner c :
-       {Preconditioner::kNone, Preconditioner::kJacobi, Preconditioner::kDct, Preconditioner::kMultigrid}) {
+  for (Preconditioner c : {Preconditioner::kNone,
+                           Preconditioner::kJacobi,
+                           Preconditioner::kDct,
+                           Preconditioner::kMultigrid}) {
     if (name == PreconditionerName(c)) {
       *p = c;
       return true;
@@ -133,8 +139,10 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
   auto finish = [&](Termination t, std::string message) {
     summary.termination = t;
     summary.message = std::move(message);
-    if (options_.compute_objective) summary.objective = L2Objective(*op_, system, x, residuals_.data());
-    summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (options_.compute_objective)
+      summary.objective = L2Objective(*op_, system, x, residuals_.data());
+    summary.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return summary;
   };
   if (!std::isfinite(rhs_norm_raw)) {
@@ -164,10 +172,11 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
   // With a diagonal preconditioner (none, jacobi) z = d r is never stored:
   // each iteration is three passes, q = N p with <p, q>; x, r and the two
   // inner products; p = d r + beta p.
-  const bool diagonal =
-      options_.preconditioner == Preconditioner::kNone || options_.preconditioner == Preconditioner::kJacobi;
+  const bool diagonal = options_.preconditioner == Preconditioner::kNone ||
+                        options_.preconditioner == Preconditioner::kJacobi;
   const float* d = inv_diag_.data();
-  for (int restart = 0; restart <= kMaxRestarts && rel > tol && iterations < options_.max_iterations;
+  for (int restart = 0;
+       restart <= kMaxRestarts && rel > tol && iterations < options_.max_iterations;
        ++restart) {
     double rz = 0;
     if (diagonal) {
@@ -232,22 +241,25 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
   summary.iterations = iterations;
   summary.final_residual = rel;
   for (int64_t i = 0; i < n; ++i) {
-    if (!std::isfinite(x[i])) return finish(Termination::kFailure, "CG produced non-finite values.");
+    if (!std::isfinite(x[i]))
+      return finish(Termination::kFailure, "CG produced non-finite values.");
   }
   if (rel <= tol) {
     return finish(Termination::kConverged,
                   fmt::format("Relative residual {:.3g} <= tolerance {:.3g}.", rel, tol));
   }
   if (iterations >= options_.max_iterations) {
-    return finish(Termination::kMaxIterations,
-                  fmt::format("Reached {} iterations with relative residual {:.3g} > {:.3g}.",
-                              iterations, rel, tol));
+    return finish(
+        Termination::kMaxIterations,
+        fmt::format(
+            "Reached {} iterations with relative residual {:.3g} > {:.3g}.", iterations, rel, tol));
   }
   // Restarts exhausted: float storage limits the residual.
   return finish(Termination::kMaxIterations,
                 fmt::format("Stalled at relative residual {:.3g} > tolerance {:.3g}, the float "
                             "precision floor of this problem.",
-                            rel, tol));
+                            rel,
+                            tol));
 }
 
 }  // namespace tgpt

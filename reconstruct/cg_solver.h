@@ -19,10 +19,11 @@ namespace tgpt {
 
 /// The preconditioner M of the conjugate gradient.
 enum class Preconditioner {
-  kNone,    // M = I
-  kJacobi,  // M = diag(N)
-  kDct,     // M = the uniform-weight N with each block's mean weight, solved exactly by DCT
-  kMultigrid,  // M^{-1} = one V(2,2) cycle of Galerkin aggregation multigrid (reconstruct/multigrid.h)
+  kNone,       // M = I
+  kJacobi,     // M = diag(N)
+  kDct,        // M = the uniform-weight N with each block's mean weight, solved exactly by DCT
+  kMultigrid,  // M^{-1} = one V(2,2) cycle of Galerkin aggregation multigrid
+               // (reconstruct/multigrid.h)
 };
 
 const char* PreconditionerName(Preconditioner p);

@@ -3,9 +3,8 @@
 #include <chrono>
 #include <cmath>
 #include <numbers>
-#include <optional>
-
 #include <opencv2/core.hpp>
+#include <optional>
 
 #include "reconstruct/parallel.h"
 
@@ -17,7 +16,8 @@ cv::Mat DctMatrix(int n) {
   cv::Mat c(n, n, CV_64F);
   for (int k = 0; k < n; ++k) {
     const double s = k == 0 ? std::sqrt(1.0 / n) : std::sqrt(2.0 / n);
-    for (int i = 0; i < n; ++i) c.at<double>(k, i) = s * std::cos(std::numbers::pi * (i + 0.5) * k / n);
+    for (int i = 0; i < n; ++i)
+      c.at<double>(k, i) = s * std::cos(std::numbers::pi * (i + 0.5) * k / n);
   }
   return c;
 }
@@ -51,7 +51,8 @@ bool UniformWeights(const PoissonOperator& op,
                     double* dt_w2) {
   *dt_w2 = 0;
   if (op.has_temporal()) {
-    if (op.moving_temporal_rows() != 0 || op.valid_temporal_rows() != op.temporal_rows()) return false;
+    if (op.moving_temporal_rows() != 0 || op.valid_temporal_rows() != op.temporal_rows())
+      return false;
     const float* wt = system.w2.data() + op.block_offset(Block::kDt);
     for (int64_t i = 0; i < op.temporal_rows(); ++i) {
       if (wt[i] != wt[0]) return false;
@@ -80,7 +81,8 @@ bool UniformWeights(const PoissonOperator& op,
 
 Status DctSolver::Compute(const PoissonOperator& op, double data_w2, double dx_w2, double dy_w2) {
   if (!(data_w2 >= 0 && dx_w2 >= 0 && dy_w2 >= 0) || !std::isfinite(data_w2 + dx_w2 + dy_w2)) {
-    return Errorf("dct: weights must be finite and >= 0 (data {}, dx {}, dy {})", data_w2, dx_w2, dy_w2);
+    return Errorf(
+        "dct: weights must be finite and >= 0 (data {}, dx {}, dy {})", data_w2, dx_w2, dy_w2);
   }
   op_ = &op;
   data_w2_ = data_w2;
@@ -109,8 +111,9 @@ Status DctSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& s
   double d = 0, gx = 0, gy = 0, gt = 0;
   if (!UniformWeights(op, system, &d, &gx, &gy, &gt)) {
     if (op.has_temporal()) {
-      return Status::Error("dct: temporal terms with motion, invalid rows or varying weights need the cg, "
-                           "irls or ceres solver");
+      return Status::Error(
+          "dct: temporal terms with motion, invalid rows or varying weights need the cg, "
+          "irls or ceres solver");
     }
     return Status::Error("dct: needs uniform weights; use --solver cg for --weights variance");
   }
@@ -165,7 +168,8 @@ void DctSolver::TransformFrames(std::vector<double>* volume, bool inverse) {
     for (int r = 0; r < k; ++r) {
       double s = 0;
       for (int c = 0; c < k; ++c) {
-        s += (inverse ? frame_matrix_.at<double>(c, r) : frame_matrix_.at<double>(r, c)) * line[size_t(c)];
+        s += (inverse ? frame_matrix_.at<double>(c, r) : frame_matrix_.at<double>(r, c)) *
+             line[size_t(c)];
       }
       out[size_t(r)] = s;
     }
@@ -275,7 +279,8 @@ SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
   }
   summary.iterations = 0;
   summary.initial_residual = 1.0;
-  summary.final_residual = RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_, &residuals_);
+  summary.final_residual =
+      RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_, &residuals_);
   summary.objective = L2Objective(*op_, system, x, residuals_.data());
   bool finite = true;
   for (int64_t i = 0; i < op_->unknowns(); ++i) finite = finite && std::isfinite(x[i]);

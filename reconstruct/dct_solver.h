@@ -15,9 +15,8 @@
 // with eigenvalues ... + g_t (2 - 2 cos(pi w / K)).
 #pragma once
 
-#include <vector>
-
 #include <opencv2/core.hpp>
+#include <vector>
 
 #include "reconstruct/poisson_operator.h"
 #include "reconstruct/solver_types.h"
@@ -52,13 +51,13 @@ class DctSolver {
 
   const PoissonOperator* op_ = nullptr;
   double data_w2_ = 0;
-  double dt_w2_ = 0;         // > 0: frames are coupled, solved by the 3D DCT
-  cv::Mat frame_matrix_;     // K x K DCT matrix
+  double dt_w2_ = 0;      // > 0: frames are coupled, solved by the 3D DCT
+  cv::Mat frame_matrix_;  // K x K DCT matrix
   std::vector<double> volume_;
-  cv::Mat eigen_;           // H x W eigenvalues, double
-  cv::Mat work_, work_t_;   // scratch
-  cv::Mat row_matrix_;      // W x W DCT matrix, for odd widths
-  cv::Mat col_matrix_;      // H x H DCT matrix, for odd heights
+  cv::Mat eigen_;          // H x W eigenvalues, double
+  cv::Mat work_, work_t_;  // scratch
+  cv::Mat row_matrix_;     // W x W DCT matrix, for odd widths
+  cv::Mat col_matrix_;     // H x H DCT matrix, for odd heights
   cv::Mat gemm_out_;
   std::vector<float> rhs_, r_, scratch_, residuals_;
 };

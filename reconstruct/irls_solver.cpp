@@ -1,9 +1,9 @@
 #include "reconstruct/irls_solver.h"
 
+#include <oneapi/tbb/parallel_for.h>
+
 #include <chrono>
 #include <cmath>
-
-#include <oneapi/tbb/parallel_for.h>
 
 #include "reconstruct/parallel.h"
 
@@ -21,7 +21,8 @@ bool IrlsOptions::IsValid(std::string* error) const {
   } else if (!(inner_tolerance > 0 && inner_tolerance < 1)) {
     *error = fmt::format("irls inner tolerance {} is not in (0, 1)", inner_tolerance);
   } else if (!(reg_initial > 0) || !(reg_decay > 0 && reg_decay <= 1)) {
-    *error = fmt::format("irls reg {} x {}^k needs reg > 0 and decay in (0, 1]", reg_initial, reg_decay);
+    *error =
+        fmt::format("irls reg {} x {}^k needs reg > 0 and decay in (0, 1]", reg_initial, reg_decay);
   } else if (!(objective_tolerance >= 0)) {
     *error = "irls objective tolerance must be >= 0";
   } else {
@@ -81,7 +82,8 @@ bool IrlsPreset(const std::string& name, IrlsOptions* o) {
 
 std::vector<std::string> IrlsPresetNames() { return {"default", "L1D", "L1Q", "L1L", "converged"}; }
 
-Status IrlsSolver::Compute(const PoissonOperator& op, const std::vector<LeastSquaresSystem>& systems) {
+Status IrlsSolver::Compute(const PoissonOperator& op,
+                           const std::vector<LeastSquaresSystem>& systems) {
   std::string error;
   if (!options_.IsValid(&error)) return Status::Error(error);
   if (systems.empty()) return Status::Error("irls: no channels");
@@ -175,7 +177,8 @@ SolverSummary IrlsSolver::Solve(std::vector<std::vector<float>>* x) {
       break;
     }
     if (options_.objective_tolerance > 0 &&
-        std::abs(previous - objective) <= options_.objective_tolerance * std::max(previous, 1e-300)) {
+        std::abs(previous - objective) <=
+            options_.objective_tolerance * std::max(previous, 1e-300)) {
       converged = true;
       ++outer;
       break;
@@ -193,10 +196,12 @@ SolverSummary IrlsSolver::Solve(std::vector<std::vector<float>>* x) {
     summary.message = "Inner solve failed: " + failure;
   } else if (converged) {
     summary.termination = Termination::kConverged;
-    summary.message = fmt::format("Objective changed by less than {:.3g} (relative).", options_.objective_tolerance);
+    summary.message = fmt::format("Objective changed by less than {:.3g} (relative).",
+                                  options_.objective_tolerance);
   } else if (options_.objective_tolerance > 0) {
     summary.termination = Termination::kMaxIterations;
-    summary.message = fmt::format("Reached {} outer iterations before the objective settled.", outer);
+    summary.message =
+        fmt::format("Reached {} outer iterations before the objective settled.", outer);
   } else {
     // A fixed schedule: running all outer iterations is the method's end.
     summary.termination = Termination::kConverged;

@@ -5,12 +5,12 @@
 // gives bit-identical output on 1 or 64 threads.
 #pragma once
 
-#include <array>
-#include <cstdint>
-
 #include <oneapi/tbb/blocked_range.h>
 #include <oneapi/tbb/parallel_for.h>
 #include <oneapi/tbb/parallel_reduce.h>
+
+#include <array>
+#include <cstdint>
 
 namespace tgpt::internal {
 
@@ -54,7 +54,9 @@ std::array<double, 2> DeterministicSum2(int64_t n, const F& f) {
         const Pair part = f(r.begin(), r.end());
         return Pair{acc[0] + part[0], acc[1] + part[1]};
       },
-      [](const Pair& a, const Pair& b) { return Pair{a[0] + b[0], a[1] + b[1]}; },
+      [](const Pair& a, const Pair& b) {
+        return Pair{a[0] + b[0], a[1] + b[1]};
+      },
       tbb::simple_partitioner());
 }
 

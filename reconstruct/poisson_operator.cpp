@@ -86,18 +86,19 @@ void PoissonOperator::Apply(const float* x, float* r) const {
   float* rd = r;
   float* rx = r + kn;
   float* ry = r + 2 * kn;
-  ParallelFor(int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
-    for (int64_t row = begin; row < end; ++row) {
-      const int yy = int(row % h);
-      const int64_t base = row * w;
-      for (int xx = 0; xx < w; ++xx) {
-        const int64_t i = base + xx;
-        rd[i] = x[i];
-        rx[i] = xx + 1 < w ? x[i + 1] - x[i] : 0.0f;
-        ry[i] = yy + 1 < h ? x[i + w] - x[i] : 0.0f;
-      }
-    }
-  });
+  ParallelFor(
+      int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
+        for (int64_t row = begin; row < end; ++row) {
+          const int yy = int(row % h);
+          const int64_t base = row * w;
+          for (int xx = 0; xx < w; ++xx) {
+            const int64_t i = base + xx;
+            rd[i] = x[i];
+            rx[i] = xx + 1 < w ? x[i + 1] - x[i] : 0.0f;
+            ry[i] = yy + 1 < h ? x[i + w] - x[i] : 0.0f;
+          }
+        }
+      });
   if (!has_temporal_) return;
   float* rt = r + 3 * kn;
   ParallelFor(temporal_rows(), kChunk, [&](int64_t begin, int64_t end) {
@@ -118,30 +119,35 @@ void PoissonOperator::ApplyTranspose(const float* r, float* y) const {
   const float* ry = r + 2 * kn;
   const float* rt = r + 3 * kn;
   const int64_t t_rows = temporal_rows();
-  ParallelFor(int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
-    for (int64_t row = begin; row < end; ++row) {
-      const int yy = int(row % h);
-      const int64_t base = row * w;
-      for (int xx = 0; xx < w; ++xx) {
-        const int64_t i = base + xx;
-        double v = rd[i];
-        if (xx > 0) v += rx[i - 1];
-        if (xx + 1 < w) v -= rx[i];
-        if (yy > 0) v += ry[i - w];
-        if (yy + 1 < h) v -= ry[i];
-        if (has_temporal_) {
-          if (i < t_rows) v -= rt[i];
-          if (i >= n) {
-            for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e) v += t_weight_[e] * rt[t_row_[e]];
+  ParallelFor(
+      int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
+        for (int64_t row = begin; row < end; ++row) {
+          const int yy = int(row % h);
+          const int64_t base = row * w;
+          for (int xx = 0; xx < w; ++xx) {
+            const int64_t i = base + xx;
+            double v = rd[i];
+            if (xx > 0) v += rx[i - 1];
+            if (xx + 1 < w) v -= rx[i];
+            if (yy > 0) v += ry[i - w];
+            if (yy + 1 < h) v -= ry[i];
+            if (has_temporal_) {
+              if (i < t_rows) v -= rt[i];
+              if (i >= n) {
+                for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e)
+                  v += t_weight_[e] * rt[t_row_[e]];
+              }
+            }
+            y[i] = float(v);
           }
         }
-        y[i] = float(v);
-      }
-    }
-  });
+      });
 }
 
-double PoissonOperator::ApplyNormal(const float* w2, const float* x, float* y, float* scratch) const {
+double PoissonOperator::ApplyNormal(const float* w2,
+                                    const float* x,
+                                    float* y,
+                                    float* scratch) const {
   const int64_t kn = unknowns();
   const int64_t n = pixels_per_frame();
   const int w = width_, h = height_;
@@ -161,48 +167,50 @@ double PoissonOperator::ApplyNormal(const float* w2, const float* x, float* y, f
       }
     });
   }
-  return DeterministicSum(int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
-    double xy = 0;
-    for (int64_t row = begin; row < end; ++row) {
-      const int yy = int(row % h);
-      const int64_t base = row * w;
-      const float* xr = x + base;
-      const float* wdr = wd + base;
-      const float* wxr = wx + base;
-      float* yr = y + base;
-      // Data and dx terms; w2 is 0 on the dx rows of the last column.
-      for (int xx = 0; xx < w; ++xx) yr[xx] = wdr[xx] * xr[xx];
-      for (int xx = 0; xx + 1 < w; ++xx) {
-        const float f = wxr[xx] * (xr[xx] - xr[xx + 1]);
-        yr[xx] += f;
-        yr[xx + 1] -= f;
-      }
-      // dy terms with the rows below and above.
-      if (yy + 1 < h) {
-        const float* wyr = wy + base;
-        const float* xd = xr + w;
-        for (int xx = 0; xx < w; ++xx) yr[xx] += wyr[xx] * (xr[xx] - xd[xx]);
-      }
-      if (yy > 0) {
-        const float* wyu = wy + base - w;
-        const float* xu = xr - w;
-        for (int xx = 0; xx < w; ++xx) yr[xx] += wyu[xx] * (xr[xx] - xu[xx]);
-      }
-      if (has_temporal_) {
-        for (int xx = 0; xx < w; ++xx) {
-          const int64_t i = base + xx;
-          float v = 0;
-          if (i < t_rows) v -= scratch[i];
-          if (i >= n) {
-            for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e) v += t_weight_[e] * scratch[t_row_[e]];
+  return DeterministicSum(
+      int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
+        double xy = 0;
+        for (int64_t row = begin; row < end; ++row) {
+          const int yy = int(row % h);
+          const int64_t base = row * w;
+          const float* xr = x + base;
+          const float* wdr = wd + base;
+          const float* wxr = wx + base;
+          float* yr = y + base;
+          // Data and dx terms; w2 is 0 on the dx rows of the last column.
+          for (int xx = 0; xx < w; ++xx) yr[xx] = wdr[xx] * xr[xx];
+          for (int xx = 0; xx + 1 < w; ++xx) {
+            const float f = wxr[xx] * (xr[xx] - xr[xx + 1]);
+            yr[xx] += f;
+            yr[xx + 1] -= f;
           }
-          yr[xx] += v;
+          // dy terms with the rows below and above.
+          if (yy + 1 < h) {
+            const float* wyr = wy + base;
+            const float* xd = xr + w;
+            for (int xx = 0; xx < w; ++xx) yr[xx] += wyr[xx] * (xr[xx] - xd[xx]);
+          }
+          if (yy > 0) {
+            const float* wyu = wy + base - w;
+            const float* xu = xr - w;
+            for (int xx = 0; xx < w; ++xx) yr[xx] += wyu[xx] * (xr[xx] - xu[xx]);
+          }
+          if (has_temporal_) {
+            for (int xx = 0; xx < w; ++xx) {
+              const int64_t i = base + xx;
+              float v = 0;
+              if (i < t_rows) v -= scratch[i];
+              if (i >= n) {
+                for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e)
+                  v += t_weight_[e] * scratch[t_row_[e]];
+              }
+              yr[xx] += v;
+            }
+          }
+          for (int xx = 0; xx < w; ++xx) xy += double(xr[xx]) * yr[xx];
         }
-      }
-      for (int xx = 0; xx < w; ++xx) xy += double(xr[xx]) * yr[xx];
-    }
-    return xy;
-  });
+        return xy;
+      });
 }
 
 void PoissonOperator::NormalDiagonal(const float* w2, float* d) const {
@@ -214,29 +222,30 @@ void PoissonOperator::NormalDiagonal(const float* w2, float* d) const {
   const float* wy = w2 + 2 * kn;
   const float* wt = w2 + 3 * kn;
   const int64_t t_rows = temporal_rows();
-  ParallelFor(int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
-    for (int64_t row = begin; row < end; ++row) {
-      const int yy = int(row % h);
-      const int64_t base = row * w;
-      for (int xx = 0; xx < w; ++xx) {
-        const int64_t i = base + xx;
-        double v = wd[i];
-        if (xx + 1 < w) v += wx[i];
-        if (xx > 0) v += wx[i - 1];
-        if (yy + 1 < h) v += wy[i];
-        if (yy > 0) v += wy[i - w];
-        if (has_temporal_) {
-          if (i < t_rows) v += wt[i];
-          if (i >= n) {
-            for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e) {
-              v += double(wt[t_row_[e]]) * t_weight_[e] * t_weight_[e];
+  ParallelFor(
+      int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
+        for (int64_t row = begin; row < end; ++row) {
+          const int yy = int(row % h);
+          const int64_t base = row * w;
+          for (int xx = 0; xx < w; ++xx) {
+            const int64_t i = base + xx;
+            double v = wd[i];
+            if (xx + 1 < w) v += wx[i];
+            if (xx > 0) v += wx[i - 1];
+            if (yy + 1 < h) v += wy[i];
+            if (yy > 0) v += wy[i - w];
+            if (has_temporal_) {
+              if (i < t_rows) v += wt[i];
+              if (i >= n) {
+                for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e) {
+                  v += double(wt[t_row_[e]]) * t_weight_[e] * t_weight_[e];
+                }
+              }
             }
+            d[i] = float(v);
           }
         }
-        d[i] = float(v);
-      }
-    }
-  });
+      });
 }
 
 int PoissonOperator::RowEntries(int64_t row,
@@ -315,7 +324,10 @@ void BuildSystem(const ScreenedPoissonProblem& problem,
   }
 }
 
-void NormalRhs(const PoissonOperator& op, const LeastSquaresSystem& system, float* rhs, float* scratch) {
+void NormalRhs(const PoissonOperator& op,
+               const LeastSquaresSystem& system,
+               float* rhs,
+               float* scratch) {
   const float* b = system.b.data();
   const float* w2 = system.w2.data();
   ParallelFor(op.residuals(), kChunk, [&](int64_t begin, int64_t end) {
@@ -324,7 +336,10 @@ void NormalRhs(const PoissonOperator& op, const LeastSquaresSystem& system, floa
   op.ApplyTranspose(scratch, rhs);
 }
 
-void Residuals(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r) {
+void Residuals(const PoissonOperator& op,
+               const LeastSquaresSystem& system,
+               const float* x,
+               float* r) {
   op.Apply(x, r);
   const float* b = system.b.data();
   ParallelFor(op.residuals(), kChunk, [&](int64_t begin, int64_t end) {
@@ -332,7 +347,10 @@ void Residuals(const PoissonOperator& op, const LeastSquaresSystem& system, cons
   });
 }
 
-double L2Objective(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r) {
+double L2Objective(const PoissonOperator& op,
+                   const LeastSquaresSystem& system,
+                   const float* x,
+                   float* r) {
   Residuals(op, system, x, r);
   const float* w2 = system.w2.data();
   return DeterministicSum(op.residuals(), [&](int64_t begin, int64_t end) {
@@ -342,7 +360,10 @@ double L2Objective(const PoissonOperator& op, const LeastSquaresSystem& system, 
   });
 }
 
-double L1Objective(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r) {
+double L1Objective(const PoissonOperator& op,
+                   const LeastSquaresSystem& system,
+                   const float* x,
+                   float* r) {
   Residuals(op, system, x, r);
   const float* w2 = system.w2.data();
   return DeterministicSum(op.residuals(), [&](int64_t begin, int64_t end) {

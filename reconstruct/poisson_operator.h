@@ -92,15 +92,27 @@ void BuildSystem(const ScreenedPoissonProblem& problem,
 
 /// rhs = A^T diag(w2) b, the right-hand side of the normal equations.
 /// `scratch` holds residuals() floats.
-void NormalRhs(const PoissonOperator& op, const LeastSquaresSystem& system, float* rhs, float* scratch);
+void NormalRhs(const PoissonOperator& op,
+               const LeastSquaresSystem& system,
+               float* rhs,
+               float* scratch);
 
 /// r_i = (A x - b)_i (unweighted residuals).
-void Residuals(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r);
+void Residuals(const PoissonOperator& op,
+               const LeastSquaresSystem& system,
+               const float* x,
+               float* r);
 
 /// sum_i w2_i ((A x - b)_i)^2, accumulated in double. `r` is scratch of residuals() floats.
-double L2Objective(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r);
+double L2Objective(const PoissonOperator& op,
+                   const LeastSquaresSystem& system,
+                   const float* x,
+                   float* r);
 
 /// sum_i sqrt(w2_i) |(A x - b)_i|, the L1 objective. `r` is scratch.
-double L1Objective(const PoissonOperator& op, const LeastSquaresSystem& system, const float* x, float* r);
+double L1Objective(const PoissonOperator& op,
+                   const LeastSquaresSystem& system,
+                   const float* x,
+                   float* r);
 
 }  // namespace tgpt

@@ -107,10 +107,16 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
   for (size_t k = 0; k < frames.size(); ++k) {
     const FrameBuffers& f = *frames[k];
     if (f.width() != p.width || f.height() != p.height) {
-      return Errorf("problem: frame {} is {}x{}, expected {}x{}", k, f.width(), f.height(), p.width, p.height);
+      return Errorf("problem: frame {} is {}x{}, expected {}x{}",
+                    k,
+                    f.width(),
+                    f.height(),
+                    p.width,
+                    p.height);
     }
     for (Layer layer : RequiredLayers(options)) {
-      if (!f.HasLayer(layer)) return Errorf("problem: frame {} lacks layer '{}'", k, LayerName(layer));
+      if (!f.HasLayer(layer))
+        return Errorf("problem: frame {} lacks layer '{}'", k, LayerName(layer));
     }
     const bool links = temporal && k + 1 < frames.size();
     if (links) {

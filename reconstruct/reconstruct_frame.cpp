@@ -8,10 +8,14 @@ namespace tgpt {
 
 const char* SolverName(SolverKind kind) {
   switch (kind) {
-    case SolverKind::kDct: return "dct";
-    case SolverKind::kCg: return "cg";
-    case SolverKind::kIrls: return "irls";
-    case SolverKind::kCeres: return "ceres";
+    case SolverKind::kDct:
+      return "dct";
+    case SolverKind::kCg:
+      return "cg";
+    case SolverKind::kIrls:
+      return "irls";
+    case SolverKind::kCeres:
+      return "ceres";
   }
   return "unknown";
 }
@@ -56,7 +60,8 @@ Status SolveProblem(const ScreenedPoissonProblem& problem,
   const PoissonOperator op(problem);
   const size_t channels = problem.channels.size();
   std::vector<LeastSquaresSystem> systems(channels);
-  tbb::parallel_for(size_t(0), channels, [&](size_t c) { BuildSystem(problem, int(c), op, &systems[c]); });
+  tbb::parallel_for(
+      size_t(0), channels, [&](size_t c) { BuildSystem(problem, int(c), op, &systems[c]); });
 
   ReconstructResult r;
   r.terms = {"data", "dx", "dy"};

@@ -9,7 +9,8 @@ Status PlanWindows(int frames, int window, int step, std::vector<FrameWindow>* w
   windows->clear();
   if (frames < 1) return Status::Error("no frames to solve");
   if (window < 1) return Errorf("--window {}: must be >= 1", window);
-  if (step < 1 || step > window) return Errorf("--step {}: must be in 1..{} (the window)", step, window);
+  if (step < 1 || step > window)
+    return Errorf("--step {}: must be in 1..{} (the window)", step, window);
   if (frames <= window) {
     windows->push_back({0, frames});
     return Status::Ok();

@@ -40,26 +40,30 @@ double GgxG1(const Vec3& v, double alpha) {
 Vec3 Bsdf::Eval(const Vec3& wo, const Vec3& wi) const {
   if (wo.z <= 0 || wi.z <= 0) return {};
   switch (m_.type) {
-    case MaterialType::kDiffuse: return m_.albedo * kInvPi;
+    case MaterialType::kDiffuse:
+      return m_.albedo * kInvPi;
     case MaterialType::kGlossy: {
       const Vec3 h = Normalize(wo + wi);
       const double a = m_.roughness;
       const double g = GgxG1(wo, a) * GgxG1(wi, a);
       return Schlick(m_.albedo, Dot(wi, h)) * (GgxD(h, a) * g / (4.0 * wo.z * wi.z));
     }
-    default: return {};
+    default:
+      return {};
   }
 }
 
 double Bsdf::Pdf(const Vec3& wo, const Vec3& wi) const {
   if (wo.z <= 0 || wi.z <= 0) return 0;
   switch (m_.type) {
-    case MaterialType::kDiffuse: return wi.z * kInvPi;
+    case MaterialType::kDiffuse:
+      return wi.z * kInvPi;
     case MaterialType::kGlossy: {
       const Vec3 h = Normalize(wo + wi);
       return GgxD(h, m_.roughness) * h.z / (4.0 * Dot(wo, h));
     }
-    default: return 0;
+    default:
+      return 0;
   }
 }
 
@@ -81,7 +85,8 @@ BsdfSample Bsdf::Sample(const Vec3& wo, double u1, double u2, double u3) const {
       // h from D(h) cos(theta_h): tan^2 = alpha^2 u1 / (1 - u1).
       const double a = m_.roughness;
       const double tan2 = a * a * u1 / std::max(1e-300, 1.0 - u1);
-      const double cos_t = 1.0 / std::sqrt(1.0 + tan2), sin_t = std::sqrt(std::max(0.0, 1.0 - cos_t * cos_t));
+      const double cos_t = 1.0 / std::sqrt(1.0 + tan2),
+                   sin_t = std::sqrt(std::max(0.0, 1.0 - cos_t * cos_t));
       const double phi = 2 * std::numbers::pi * u2;
       const Vec3 h(sin_t * std::cos(phi), sin_t * std::sin(phi), cos_t);
       const double oh = Dot(wo, h);

@@ -11,8 +11,8 @@ namespace tgpt {
 
 struct BsdfSample {
   Vec3 wi;
-  Vec3 weight;      // f cos / pdf
-  double pdf = 0;   // solid angle; 0 for delta lobes
+  Vec3 weight;     // f cos / pdf
+  double pdf = 0;  // solid angle; 0 for delta lobes
   bool delta = false;
   bool valid = false;
 };
@@ -20,7 +20,9 @@ struct BsdfSample {
 class Bsdf {
  public:
   explicit Bsdf(const Material& m) : m_(m) {}
-  bool is_delta() const { return m_.type == MaterialType::kMirror || m_.type == MaterialType::kGlass; }
+  bool is_delta() const {
+    return m_.type == MaterialType::kMirror || m_.type == MaterialType::kGlass;
+  }
   /// f(wo, wi) for non-delta materials.
   Vec3 Eval(const Vec3& wo, const Vec3& wi) const;
   double Pdf(const Vec3& wo, const Vec3& wi) const;

@@ -32,7 +32,8 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
     WorldMesh& wm = meshes_[o];
     wm.mesh = &obj.mesh;
     wm.positions.resize(obj.mesh.positions.size());
-    for (size_t v = 0; v < wm.positions.size(); ++v) wm.positions[v] = m.Point(obj.mesh.positions[v]);
+    for (size_t v = 0; v < wm.positions.size(); ++v)
+      wm.positions[v] = m.Point(obj.mesh.positions[v]);
     wm.normals.resize(obj.mesh.normals.size());
     for (size_t v = 0; v < wm.normals.size(); ++v) {
       // Normals transform by the inverse transpose.
@@ -42,16 +43,25 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
                                  inv(0, 2) * n.x + inv(1, 2) * n.y + inv(2, 2) * n.z});
     }
     RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
-    float* vb = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                                            3 * sizeof(float), wm.positions.size()));
-    unsigned* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
-                                                                  3 * sizeof(unsigned), obj.mesh.triangles.size()));
+    float* vb = static_cast<float*>(rtcSetNewGeometryBuffer(geom,
+                                                            RTC_BUFFER_TYPE_VERTEX,
+                                                            0,
+                                                            RTC_FORMAT_FLOAT3,
+                                                            3 * sizeof(float),
+                                                            wm.positions.size()));
+    unsigned* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(geom,
+                                                                  RTC_BUFFER_TYPE_INDEX,
+                                                                  0,
+                                                                  RTC_FORMAT_UINT3,
+                                                                  3 * sizeof(unsigned),
+                                                                  obj.mesh.triangles.size()));
     if (vb == nullptr || ib == nullptr) {
       rtcReleaseGeometry(geom);
       return Errorf("embree: out of memory for object '{}'", obj.name);
     }
     for (size_t v = 0; v < wm.positions.size(); ++v) {
-      vb[3 * v] = float(wm.positions[v].x), vb[3 * v + 1] = float(wm.positions[v].y), vb[3 * v + 2] = float(wm.positions[v].z);
+      vb[3 * v] = float(wm.positions[v].x), vb[3 * v + 1] = float(wm.positions[v].y),
+             vb[3 * v + 2] = float(wm.positions[v].z);
     }
     for (size_t t = 0; t < obj.mesh.triangles.size(); ++t) {
       for (int k = 0; k < 3; ++k) ib[3 * t + size_t(k)] = obj.mesh.triangles[t][size_t(k)];
@@ -63,8 +73,8 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
       light_weight_of_[o].assign(obj.mesh.triangles.size(), 0.0);
       for (size_t t = 0; t < obj.mesh.triangles.size(); ++t) {
         const auto& tri = obj.mesh.triangles[t];
-        const double area =
-            0.5 * Length(Cross(wm.positions[tri[1]] - wm.positions[tri[0]], wm.positions[tri[2]] - wm.positions[tri[0]]));
+        const double area = 0.5 * Length(Cross(wm.positions[tri[1]] - wm.positions[tri[0]],
+                                               wm.positions[tri[2]] - wm.positions[tri[0]]));
         if (!(area > 0)) continue;
         const double weight = area * obj.emission.MaxComponent();
         light_total_ += weight;
@@ -84,8 +94,10 @@ SurfaceHit EmbreeScene::Intersect(const Ray& ray, double t_max) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   RTCRayHit rh;
-  rh.ray.org_x = float(ray.origin.x), rh.ray.org_y = float(ray.origin.y), rh.ray.org_z = float(ray.origin.z);
-  rh.ray.dir_x = float(ray.direction.x), rh.ray.dir_y = float(ray.direction.y), rh.ray.dir_z = float(ray.direction.z);
+  rh.ray.org_x = float(ray.origin.x), rh.ray.org_y = float(ray.origin.y),
+  rh.ray.org_z = float(ray.origin.z);
+  rh.ray.dir_x = float(ray.direction.x), rh.ray.dir_y = float(ray.direction.y),
+  rh.ray.dir_z = float(ray.direction.z);
   rh.ray.tnear = 0.0f;
   rh.ray.tfar = float(std::min(t_max, 1e30));
   rh.ray.mask = ~0u;
@@ -110,7 +122,8 @@ SurfaceHit EmbreeScene::Intersect(const Ray& ray, double t_max) const {
   h.point = p0 * (1 - u - v) + p1 * u + p2 * v;
   h.geometric_normal = Normalize(Cross(p1 - p0, p2 - p0));
   if (!wm.normals.empty()) {
-    h.shading_normal = Normalize(wm.normals[tri[0]] * (1 - u - v) + wm.normals[tri[1]] * u + wm.normals[tri[2]] * v);
+    h.shading_normal = Normalize(wm.normals[tri[0]] * (1 - u - v) + wm.normals[tri[1]] * u +
+                                 wm.normals[tri[2]] * v);
     if (Dot(h.shading_normal, h.geometric_normal) < 0) h.shading_normal = -h.shading_normal;
   } else {
     h.shading_normal = h.geometric_normal;
@@ -140,7 +153,8 @@ LightSample EmbreeScene::SampleLight(double u0, double u1, double u2) const {
   LightSample s;
   if (lights_.empty()) return s;
   const double target = u0 * light_total_;
-  const size_t i = size_t(std::lower_bound(light_cdf_.begin(), light_cdf_.end(), target) - light_cdf_.begin());
+  const size_t i =
+      size_t(std::lower_bound(light_cdf_.begin(), light_cdf_.end(), target) - light_cdf_.begin());
   const size_t k = std::min(i, lights_.size() - 1);
   const auto [o, t] = lights_[k];
   const WorldMesh& wm = meshes_[size_t(o)];
@@ -148,8 +162,10 @@ LightSample EmbreeScene::SampleLight(double u0, double u1, double u2) const {
   // Uniform on the triangle.
   const double su = std::sqrt(u1);
   const double b0 = 1 - su, b1 = u2 * su;
-  s.point = wm.positions[tri[0]] * b0 + wm.positions[tri[1]] * b1 + wm.positions[tri[2]] * (1 - b0 - b1);
-  s.normal = Normalize(Cross(wm.positions[tri[1]] - wm.positions[tri[0]], wm.positions[tri[2]] - wm.positions[tri[0]]));
+  s.point =
+      wm.positions[tri[0]] * b0 + wm.positions[tri[1]] * b1 + wm.positions[tri[2]] * (1 - b0 - b1);
+  s.normal = Normalize(Cross(wm.positions[tri[1]] - wm.positions[tri[0]],
+                             wm.positions[tri[2]] - wm.positions[tri[0]]));
   s.emission = description_->objects[size_t(o)].emission;
   s.pdf_area = LightPdfArea(o, t);
   return s;

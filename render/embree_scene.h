@@ -5,10 +5,10 @@
 // area-weighted distribution over emissive triangles for light sampling.
 #pragma once
 
+#include <embree3/rtcore.h>
+
 #include <memory>
 #include <vector>
-
-#include <embree3/rtcore.h>
 
 #include "io/status.h"
 #include "render/scene.h"
@@ -68,7 +68,8 @@ class EmbreeScene {
   std::vector<std::pair<int, int>> lights_;
   std::vector<double> light_cdf_;
   double light_total_ = 0;
-  std::vector<std::vector<double>> light_weight_of_;  // per object, per triangle (0 if not emissive)
+  std::vector<std::vector<double>>
+      light_weight_of_;  // per object, per triangle (0 if not emissive)
 };
 
 }  // namespace tgpt

@@ -43,7 +43,9 @@ struct Frame {
     const double sign = std::copysign(1.0, n.z);
     const double a = -1.0 / (sign + n.z);
     const double b = n.x * n.y * a;
-    return {Vec3(1 + sign * n.x * n.x * a, sign * b, -sign * n.x), Vec3(b, sign + n.y * n.y * a, -n.y), n};
+    return {Vec3(1 + sign * n.x * n.x * a, sign * b, -sign * n.x),
+            Vec3(b, sign + n.y * n.y * a, -n.y),
+            n};
   }
   Vec3 ToLocal(const Vec3& v) const { return {Dot(v, s), Dot(v, t), Dot(v, n)}; }
   Vec3 FromLocal(const Vec3& v) const { return s * v.x + t * v.y + n * v.z; }
@@ -66,7 +68,8 @@ struct Mat4 {
     return p;
   }
   Vec3 Point(const Vec3& p) const {
-    const double w = (*this)(3, 0) * p.x + (*this)(3, 1) * p.y + (*this)(3, 2) * p.z + (*this)(3, 3);
+    const double w =
+        (*this)(3, 0) * p.x + (*this)(3, 1) * p.y + (*this)(3, 2) * p.z + (*this)(3, 3);
     const Vec3 q{(*this)(0, 0) * p.x + (*this)(0, 1) * p.y + (*this)(0, 2) * p.z + (*this)(0, 3),
                  (*this)(1, 0) * p.x + (*this)(1, 1) * p.y + (*this)(1, 2) * p.z + (*this)(1, 3),
                  (*this)(2, 0) * p.x + (*this)(2, 1) * p.y + (*this)(2, 2) * p.z + (*this)(2, 3)};
@@ -106,9 +109,12 @@ struct Mat4 {
     const double g = (*this)(2, 0), h = (*this)(2, 1), i = (*this)(2, 2);
     const double det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g);
     Mat4 r;
-    r(0, 0) = (e * i - f * h) / det, r(0, 1) = (c * h - b * i) / det, r(0, 2) = (b * f - c * e) / det;
-    r(1, 0) = (f * g - d * i) / det, r(1, 1) = (a * i - c * g) / det, r(1, 2) = (c * d - a * f) / det;
-    r(2, 0) = (d * h - e * g) / det, r(2, 1) = (b * g - a * h) / det, r(2, 2) = (a * e - b * d) / det;
+    r(0, 0) = (e * i - f * h) / det, r(0, 1) = (c * h - b * i) / det,
+         r(0, 2) = (b * f - c * e) / det;
+    r(1, 0) = (f * g - d * i) / det, r(1, 1) = (a * i - c * g) / det,
+         r(1, 2) = (c * d - a * f) / det;
+    r(2, 0) = (d * h - e * g) / det, r(2, 1) = (b * g - a * h) / det,
+         r(2, 2) = (a * e - b * d) / det;
     const Vec3 t{(*this)(0, 3), (*this)(1, 3), (*this)(2, 3)};
     const Vec3 rt = r.Vector(t);
     r(0, 3) = -rt.x, r(1, 3) = -rt.y, r(2, 3) = -rt.z;

@@ -1,8 +1,8 @@
 #include "render/path_tracer.h"
 
-#include <chrono>
-
 #include <oneapi/tbb/parallel_for.h>
+
+#include <chrono>
 
 #include "render/bsdf.h"
 #include "render/sampler.h"
@@ -68,7 +68,8 @@ PathResult TracePath(const EmbreeScene& scene,
     if (object.is_emissive() && cos_light > 0) {
       double weight = 1;
       if (!delta_bounce) {
-        const double pdf_light = scene.LightPdfArea(hit.object, hit.triangle) * hit.t * hit.t / cos_light;
+        const double pdf_light =
+            scene.LightPdfArea(hit.object, hit.triangle) * hit.t * hit.t / cos_light;
         weight = PowerHeuristic(bsdf_pdf, pdf_light);
       }
       result.radiance += beta * object.emission * weight;
@@ -95,7 +96,8 @@ PathResult TracePath(const EmbreeScene& scene,
       if (cos_l > 0 && Dot(ng, wi_world) > 0 && ls.pdf_area > 0) {
         const Vec3 wi = frame.ToLocal(wi_world);
         const Vec3 f = bsdf.Eval(wo, wi);
-        if (f.MaxComponent() > 0 && scene.Visible(hit.point + ng * eps, ls.point + ls.normal * Epsilon(ls.point))) {
+        if (f.MaxComponent() > 0 &&
+            scene.Visible(hit.point + ng * eps, ls.point + ls.normal * Epsilon(ls.point))) {
           const double pdf_light = ls.pdf_area * dist2 / cos_l;
           const double weight = PowerHeuristic(pdf_light, bsdf.Pdf(wo, wi));
           result.radiance += beta * f * ls.emission * (std::abs(wi.z) * weight / pdf_light);
@@ -103,7 +105,8 @@ PathResult TracePath(const EmbreeScene& scene,
       }
     }
     // BSDF sampling.
-    const BsdfSample bs = bsdf.Sample(wo, sampler.Get(BounceDimension(bounce, 3)),
+    const BsdfSample bs = bsdf.Sample(wo,
+                                      sampler.Get(BounceDimension(bounce, 3)),
                                       sampler.Get(BounceDimension(bounce, 4)),
                                       sampler.Get(BounceDimension(bounce, 5)));
     if (!bs.valid) break;
@@ -161,6 +164,10 @@ Status RenderFrame(const SceneDescription& scene,
                    RenderStats* stats) {
   std::string error;
   if (!options.IsValid(&error)) return Status::Error(error);
+  // A default-constructed or failed-to-load description has no camera.
+  if (scene.camera.empty() || scene.objects.empty() || scene.width < 1 || scene.height < 1) {
+    return Status::Error("render: the scene has no camera, objects or pixels");
+  }
   const auto start = std::chrono::steady_clock::now();
   const bool gpt = options.mode == RenderMode::kGpt;
   const double t = scene.Time(frame);
@@ -182,12 +189,22 @@ Status RenderFrame(const SceneDescription& scene,
   const int w = scene.width, h = scene.height;
   const size_t n = size_t(w) * h;
   FrameBuffers f(w, h);
-  for (Layer l : {Layer::kColor, Layer::kVariance, Layer::kAlbedo, Layer::kNormal, Layer::kDepth, Layer::kForward,
+  for (Layer l : {Layer::kColor,
+                  Layer::kVariance,
+                  Layer::kAlbedo,
+                  Layer::kNormal,
+                  Layer::kDepth,
+                  Layer::kForward,
                   Layer::kBackward}) {
     f.AddLayer(l);
   }
   if (gpt) {
-    for (Layer l : {Layer::kDx, Layer::kDy, Layer::kDt, Layer::kDtValid, Layer::kDxVariance, Layer::kDyVariance,
+    for (Layer l : {Layer::kDx,
+                    Layer::kDy,
+                    Layer::kDt,
+                    Layer::kDtValid,
+                    Layer::kDxVariance,
+                    Layer::kDyVariance,
                     Layer::kDtVariance}) {
       f.AddLayer(l);
     }
@@ -223,7 +240,8 @@ Status RenderFrame(const SceneDescription& scene,
           next_point = to_next[size_t(hit.object)].Point(hit.point);
           next_ok = camera_next.Project(next_point, &nx, &ny);
           if (!next_ok) nx = px, ny = py;
-          if (!camera_prev.Project(to_prev[size_t(hit.object)].Point(hit.point), &bx, &by)) bx = px, by = py;
+          if (!camera_prev.Project(to_prev[size_t(hit.object)].Point(hit.point), &bx, &by))
+            bx = px, by = py;
         } else {
           pm.depth = kMissDepth;
           if (!camera.ProjectDirection(ray.direction, &px, &py)) px = cx, py = cy;
@@ -255,15 +273,16 @@ Status RenderFrame(const SceneDescription& scene,
           sum_normal += r.normal;
           if (!gpt) continue;
           auto offset = [&](int dx, int dy) {
-            return TracePath(embree, scene, camera, x + dx + jx, y + dy + jy, sampler, options).radiance;
+            return TracePath(embree, scene, camera, x + dx + jx, y + dy + jy, sampler, options)
+                .radiance;
           };
           if (x + 1 < w) plus_x[i].Add(offset(1, 0) - r.radiance);
           if (x > 0) minus_x[i].Add(r.radiance - offset(-1, 0));
           if (y + 1 < h) plus_y[i].Add(offset(0, 1) - r.radiance);
           if (y > 0) minus_y[i].Add(r.radiance - offset(0, -1));
           if (pm.dt_valid) {
-            const PathResult rt =
-                TracePath(embree_next, scene, camera_next, x + jx + pm.fu, y + jy + pm.fv, sampler, options);
+            const PathResult rt = TracePath(
+                embree_next, scene, camera_next, x + jx + pm.fu, y + jy + pm.fv, sampler, options);
             temporal[i].Add(rt.radiance - r.radiance);
           }
         }
@@ -292,7 +311,8 @@ Status RenderFrame(const SceneDescription& scene,
     paths += base[i].n;
   }
   if (gpt) {
-    auto dx = f.LayerPlanes(Layer::kDx), dy = f.LayerPlanes(Layer::kDy), dt = f.LayerPlanes(Layer::kDt);
+    auto dx = f.LayerPlanes(Layer::kDx), dy = f.LayerPlanes(Layer::kDy),
+         dt = f.LayerPlanes(Layer::kDt);
     auto dxv = f.LayerPlanes(Layer::kDxVariance), dyv = f.LayerPlanes(Layer::kDyVariance);
     auto dtv = f.LayerPlanes(Layer::kDtVariance);
     auto valid = f.Channel("dt.valid");
@@ -309,7 +329,8 @@ Status RenderFrame(const SceneDescription& scene,
         }
         if (y + 1 < h) {
           const Vec3 m = (plus_y[i].Mean() + minus_y[i + size_t(w)].Mean()) * 0.5;
-          const Vec3 v = (plus_y[i].VarianceOfMean() + minus_y[i + size_t(w)].VarianceOfMean()) * 0.25;
+          const Vec3 v =
+              (plus_y[i].VarianceOfMean() + minus_y[i + size_t(w)].VarianceOfMean()) * 0.25;
           for (int c = 0; c < 3; ++c) dy[c][i] = float(m[c]), dyv[c][i] = float(v[c]);
         }
         valid[i] = motion[i].dt_valid ? 1.0f : 0.0f;
@@ -328,7 +349,9 @@ Status RenderFrame(const SceneDescription& scene,
   m.mode = gpt ? "gpt" : "pt";
   std::array<float, 16> wc, wn;
   const Mat4 world_to_camera = camera.WorldToCamera(), world_to_ndc = camera.WorldToNdc();
-  for (int k = 0; k < 16; ++k) wc[size_t(k)] = float(world_to_camera.m[size_t(k)]), wn[size_t(k)] = float(world_to_ndc.m[size_t(k)]);
+  for (int k = 0; k < 16; ++k)
+    wc[size_t(k)] = float(world_to_camera.m[size_t(k)]),
+    wn[size_t(k)] = float(world_to_ndc.m[size_t(k)]);
   m.world_to_camera = wc;
   m.world_to_ndc = wn;
   stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

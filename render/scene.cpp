@@ -1,10 +1,10 @@
 #include "render/scene.h"
 
+#include <tiny_obj_loader.h>
+
 #include <filesystem>
 #include <fstream>
-
 #include <nlohmann/json.hpp>
-#include <tiny_obj_loader.h>
 
 namespace tgpt {
 namespace {
@@ -24,14 +24,16 @@ Vec3 ReadVec3(const json& j, const std::string& key) {
     if (!j[size_t(i)].is_number()) throw ParseError{key, "expected an array of 3 numbers"};
   }
   v = {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
-  if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z)) throw ParseError{key, "non-finite value"};
+  if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z))
+    throw ParseError{key, "non-finite value"};
   return v;
 }
 
 double ReadNumber(const json& j, const std::string& key, double lo, double hi) {
   if (!j.is_number()) throw ParseError{key, "expected a number"};
   const double v = j.get<double>();
-  if (!(v >= lo && v <= hi)) throw ParseError{key, fmt::format("{} is outside [{}, {}]", v, lo, hi)};
+  if (!(v >= lo && v <= hi))
+    throw ParseError{key, fmt::format("{} is outside [{}, {}]", v, lo, hi)};
   return v;
 }
 
@@ -42,7 +44,9 @@ int ReadInt(const json& j, const std::string& key, int lo, int hi) {
   return int(v);
 }
 
-void CheckKeys(const json& j, const std::string& where, std::initializer_list<const char*> allowed) {
+void CheckKeys(const json& j,
+               const std::string& where,
+               std::initializer_list<const char*> allowed) {
   if (!j.is_object()) throw ParseError{where, "expected an object"};
   for (const auto& [k, v] : j.items()) {
     bool ok = false;
@@ -64,7 +68,8 @@ Material ReadMaterial(const std::string& name, const json& j, const std::string&
   CheckKeys(j, where, {"type", "albedo", "reflectance", "roughness", "ior"});
   Material m;
   m.name = name;
-  if (!j.contains("type") || !j["type"].is_string()) throw ParseError{where + ".type", "missing material type"};
+  if (!j.contains("type") || !j["type"].is_string())
+    throw ParseError{where + ".type", "missing material type"};
   const std::string type = j["type"];
   if (type == "diffuse") {
     m.type = MaterialType::kDiffuse;
@@ -75,14 +80,17 @@ Material ReadMaterial(const std::string& name, const json& j, const std::string&
   } else if (type == "glass") {
     m.type = MaterialType::kGlass;
   } else {
-    throw ParseError{where + ".type", fmt::format("unknown material type '{}' (diffuse, glossy, mirror, glass)", type)};
+    throw ParseError{
+        where + ".type",
+        fmt::format("unknown material type '{}' (diffuse, glossy, mirror, glass)", type)};
   }
   if (j.contains("albedo")) m.albedo = ReadVec3(j["albedo"], where + ".albedo");
   if (j.contains("reflectance")) m.albedo = ReadVec3(j["reflectance"], where + ".reflectance");
   if (m.albedo.x < 0 || m.albedo.y < 0 || m.albedo.z < 0 || m.albedo.MaxComponent() > 1) {
     throw ParseError{where + ".albedo", "must be in [0, 1]"};
   }
-  if (j.contains("roughness")) m.roughness = ReadNumber(j["roughness"], where + ".roughness", 1e-4, 1.0);
+  if (j.contains("roughness"))
+    m.roughness = ReadNumber(j["roughness"], where + ".roughness", 1e-4, 1.0);
   if (j.contains("ior")) m.ior = ReadNumber(j["ior"], where + ".ior", 1.0001, 4.0);
   return m;
 }
@@ -92,7 +100,8 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
   tinyobj::ObjReaderConfig config;
   config.triangulate = true;
   std::error_code ec;
-  if (!std::filesystem::exists(file, ec)) throw ParseError{key, fmt::format("mesh '{}' does not exist", file.string())};
+  if (!std::filesystem::exists(file, ec))
+    throw ParseError{key, fmt::format("mesh '{}' does not exist", file.string())};
   if (!reader.ParseFromFile(file.string(), config)) {
     std::string e = reader.Error();
     if (auto nl = e.find('\n'); nl != std::string::npos) e.resize(nl);
@@ -117,12 +126,23 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
       mesh.triangles.push_back(t);
     }
   }
-  if (mesh.triangles.empty()) throw ParseError{key, fmt::format("mesh '{}' has no triangles", file.string())};
+  if (mesh.triangles.empty())
+    throw ParseError{key, fmt::format("mesh '{}' has no triangles", file.string())};
   return mesh;
 }
 
 void Parse(const json& j, const std::filesystem::path& folder, SceneDescription* s) {
-  CheckKeys(j, "", {"name", "width", "height", "frames", "fps", "environment", "camera", "materials", "objects"});
+  CheckKeys(j,
+            "",
+            {"name",
+             "width",
+             "height",
+             "frames",
+             "fps",
+             "environment",
+             "camera",
+             "materials",
+             "objects"});
   if (j.contains("width")) s->width = ReadInt(j["width"], "width", 1, 16384);
   if (j.contains("height")) s->height = ReadInt(j["height"], "height", 1, 16384);
   if (j.contains("frames")) s->frames = ReadInt(j["frames"], "frames", 1, 100000);
@@ -143,12 +163,15 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
     key.look_at = ReadVec3(k["look_at"], where + ".look_at");
     if (k.contains("up")) key.up = ReadVec3(k["up"], where + ".up");
     if (k.contains("fov")) key.fov = ReadNumber(k["fov"], where + ".fov", 1, 170);
-    if (Length(key.look_at - key.position) == 0) throw ParseError{where + ".look_at", "equals the position"};
-    if (Length(Cross(key.look_at - key.position, key.up)) < 1e-9) throw ParseError{where + ".up", "is parallel to the view"};
+    if (Length(key.look_at - key.position) == 0)
+      throw ParseError{where + ".look_at", "equals the position"};
+    if (Length(Cross(key.look_at - key.position, key.up)) < 1e-9)
+      throw ParseError{where + ".up", "is parallel to the view"};
     s->camera.push_back(key);
   }
   CheckTimes(s->camera, "camera");
-  if (!j.contains("materials") || !j["materials"].is_object()) throw ParseError{"materials", "expected an object"};
+  if (!j.contains("materials") || !j["materials"].is_object())
+    throw ParseError{"materials", "expected an object"};
   for (const auto& [name, m] : j["materials"].items()) {
     s->materials.push_back(ReadMaterial(name, m, "materials." + name));
   }
@@ -160,29 +183,36 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
     const json& o = j["objects"][i];
     CheckKeys(o, where, {"name", "shape", "file", "segments", "material", "emission", "transform"});
     Object obj;
-    obj.name = o.contains("name") && o["name"].is_string() ? o["name"].get<std::string>() : fmt::format("object{}", i);
-    if (!o.contains("shape") || !o["shape"].is_string()) throw ParseError{where + ".shape", "missing shape"};
+    obj.name = o.contains("name") && o["name"].is_string() ? o["name"].get<std::string>()
+                                                           : fmt::format("object{}", i);
+    if (!o.contains("shape") || !o["shape"].is_string())
+      throw ParseError{where + ".shape", "missing shape"};
     const std::string shape = o["shape"];
     if (shape == "quad") {
       obj.mesh = MakeQuad();
     } else if (shape == "box") {
       obj.mesh = MakeBox();
     } else if (shape == "sphere") {
-      const int segments = o.contains("segments") ? ReadInt(o["segments"], where + ".segments", 4, 1024) : 64;
+      const int segments =
+          o.contains("segments") ? ReadInt(o["segments"], where + ".segments", 4, 1024) : 64;
       obj.mesh = MakeSphere(segments);
     } else if (shape == "mesh") {
-      if (!o.contains("file") || !o["file"].is_string()) throw ParseError{where + ".file", "missing mesh file"};
+      if (!o.contains("file") || !o["file"].is_string())
+        throw ParseError{where + ".file", "missing mesh file"};
       obj.mesh = LoadObj(folder / o["file"].get<std::string>(), where + ".file");
     } else {
-      throw ParseError{where + ".shape", fmt::format("unknown shape '{}' (quad, box, sphere, mesh)", shape)};
+      throw ParseError{where + ".shape",
+                       fmt::format("unknown shape '{}' (quad, box, sphere, mesh)", shape)};
     }
-    if (!o.contains("material") || !o["material"].is_string()) throw ParseError{where + ".material", "missing"};
+    if (!o.contains("material") || !o["material"].is_string())
+      throw ParseError{where + ".material", "missing"};
     const std::string material = o["material"];
     obj.material = -1;
     for (size_t m = 0; m < s->materials.size(); ++m) {
       if (s->materials[m].name == material) obj.material = int(m);
     }
-    if (obj.material < 0) throw ParseError{where + ".material", fmt::format("unknown material '{}'", material)};
+    if (obj.material < 0)
+      throw ParseError{where + ".material", fmt::format("unknown material '{}'", material)};
     if (o.contains("emission")) {
       obj.emission = ReadVec3(o["emission"], where + ".emission");
       if (obj.emission.x < 0 || obj.emission.y < 0 || obj.emission.z < 0) {
@@ -191,16 +221,19 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
     }
     if (o.contains("transform")) {
       const json& t = o["transform"];
-      if (!t.is_array() || t.empty()) throw ParseError{where + ".transform", "expected a non-empty array of keyframes"};
+      if (!t.is_array() || t.empty())
+        throw ParseError{where + ".transform", "expected a non-empty array of keyframes"};
       for (size_t k = 0; k < t.size(); ++k) {
         const std::string kw = fmt::format("{}.transform[{}]", where, k);
         CheckKeys(t[k], kw, {"time", "translate", "rotate", "scale"});
         TransformKey key;
         if (t[k].contains("time")) key.time = ReadNumber(t[k]["time"], kw + ".time", -1e9, 1e9);
-        if (t[k].contains("translate")) key.translate = ReadVec3(t[k]["translate"], kw + ".translate");
+        if (t[k].contains("translate"))
+          key.translate = ReadVec3(t[k]["translate"], kw + ".translate");
         if (t[k].contains("rotate")) key.rotate = ReadVec3(t[k]["rotate"], kw + ".rotate");
         if (t[k].contains("scale")) key.scale = ReadVec3(t[k]["scale"], kw + ".scale");
-        if (key.scale.x == 0 || key.scale.y == 0 || key.scale.z == 0) throw ParseError{kw + ".scale", "must not be 0"};
+        if (key.scale.x == 0 || key.scale.y == 0 || key.scale.z == 0)
+          throw ParseError{kw + ".scale", "must not be 0"};
         obj.keys.push_back(key);
       }
       CheckTimes(obj.keys, where + ".transform");
@@ -326,7 +359,8 @@ Mesh MakeBox() {
     (va == 0 ? v.x : va == 1 ? v.y : v.z) = 1;
     if (sign < 0) std::swap(u, v);  // keep (u, v, n) right-handed
     const uint32_t base = uint32_t(m.positions.size());
-    for (const auto& [a, b] : {std::pair{-1, -1}, std::pair{1, -1}, std::pair{1, 1}, std::pair{-1, 1}}) {
+    for (const auto& [a, b] :
+         {std::pair{-1, -1}, std::pair{1, -1}, std::pair{1, 1}, std::pair{-1, 1}}) {
       m.positions.push_back(n * 0.5 + u * (0.5 * a) + v * (0.5 * b));
     }
     m.triangles.push_back({base, base + 1, base + 2});
@@ -342,7 +376,8 @@ Mesh MakeSphere(int segments) {
     const double theta = std::numbers::pi * r / rings;
     for (int s = 0; s <= segments; ++s) {
       const double phi = 2 * std::numbers::pi * s / segments;
-      const Vec3 p(std::sin(theta) * std::cos(phi), std::cos(theta), std::sin(theta) * std::sin(phi));
+      const Vec3 p(
+          std::sin(theta) * std::cos(phi), std::cos(theta), std::sin(theta) * std::sin(phi));
       m.positions.push_back(p);
       m.normals.push_back(p);
     }

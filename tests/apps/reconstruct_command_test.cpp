@@ -1,10 +1,10 @@
+#include <gtest/gtest.h>
+
 #include <cmath>
-#include <random>
 #include <filesystem>
 #include <fstream>
-
-#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <random>
 
 #include "io/exr_io.h"
 #include "tests/test_util.h"
@@ -39,8 +39,12 @@ TEST(ReconstructCommand, EverySolverReproducesConsistentFrames) {
   WriteConsistentFrames(dir, 2);
   for (const std::string solver : {"dct", "cg", "irls", "ceres --loss huber:0.5"}) {
     const std::string json = dir.File("summary.json");
-    auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver {} --json '{}' --tol 1e-6",
-                                 dir.File("in.%04d.exr"), dir.File("out.####.exr"), solver, json));
+    auto r =
+        RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver {} --json '{}' --tol 1e-6",
+                            dir.File("in.%04d.exr"),
+                            dir.File("out.####.exr"),
+                            solver,
+                            json));
     ASSERT_EQ(r.exit_code, 0) << solver << ": " << r.err;
     EXPECT_TRUE(r.err.empty()) << r.err;  // no progress bar without a TTY
     for (int f = 1; f <= 2; ++f) {
@@ -49,14 +53,17 @@ TEST(ReconstructCommand, EverySolverReproducesConsistentFrames) {
       ASSERT_TRUE(ReadFrame(dir.File(fmt::format("out.{:04d}.exr", f)), &out).ok());
       for (const char* c : {"R", "G", "B"}) {
         for (size_t i = 0; i < in.Channel(c).size(); ++i) {
-          ASSERT_NEAR(out.Channel(c)[i], in.Channel(c)[i], 1e-3 * (1 + std::abs(in.Channel(c)[i]))) << solver;
+          ASSERT_NEAR(out.Channel(c)[i], in.Channel(c)[i], 1e-3 * (1 + std::abs(in.Channel(c)[i])))
+              << solver;
         }
       }
       // Aux and motion layers pass through; the gradients do not.
       EXPECT_TRUE(out.HasLayer(Layer::kAlbedo));
       EXPECT_TRUE(out.HasLayer(Layer::kForward));
       EXPECT_FALSE(out.HasLayer(Layer::kDx));
-      EXPECT_EQ(0, std::memcmp(out.Channel("N.Y").data(), in.Channel("N.Y").data(), 12 * 9 * sizeof(float)));
+      EXPECT_EQ(
+          0,
+          std::memcmp(out.Channel("N.Y").data(), in.Channel("N.Y").data(), 12 * 9 * sizeof(float)));
       EXPECT_EQ(out.metadata().frame, in.metadata().frame);
     }
     std::ifstream js(json);
@@ -69,8 +76,9 @@ TEST(ReconstructCommand, EverySolverReproducesConsistentFrames) {
     EXPECT_EQ(j["windows"][0]["terms"], nlohmann::json({"data", "dx", "dy"}));
     EXPECT_FALSE(j["windows"][0]["channels"][0]["termination"].get<std::string>().empty());
     if (solver.rfind("ceres", 0) == 0) {
-      EXPECT_NE(j["windows"][0]["channels"][0]["full_report"].get<std::string>().find("Solver Summary"),
-                std::string::npos);
+      EXPECT_NE(
+          j["windows"][0]["channels"][0]["full_report"].get<std::string>().find("Solver Summary"),
+          std::string::npos);
     }
   }
 }
@@ -81,10 +89,12 @@ TEST(ReconstructCommand, MissingLayerIsNamed) {
   frame.AddLayer(Layer::kColor);
   frame.AddLayer(Layer::kDx);
   ASSERT_TRUE(WriteFrame(dir.File("pt.0001.exr"), frame).ok());
-  auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg", dir.File("pt.%04d.exr"),
+  auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg",
+                               dir.File("pt.%04d.exr"),
                                dir.File("o.%04d.exr")));
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.err.find("missing layer 'dy' (channels dy.R dy.G dy.B) (needed by --solver cg)"), std::string::npos)
+  EXPECT_NE(r.err.find("missing layer 'dy' (channels dy.R dy.G dy.B) (needed by --solver cg)"),
+            std::string::npos)
       << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1);
   EXPECT_FALSE(std::filesystem::exists(dir.File("o.0001.exr")));
@@ -97,11 +107,13 @@ TEST(ReconstructCommand, NonFiniteInputIsRejectedUnlessSanitized) {
   frame.Channel("dx.B")[4] = INFINITY;
   frame.Channel("dx.B")[5] = -INFINITY;
   ASSERT_TRUE(WriteFrame(dir.File("n.0001.exr"), frame).ok());
-  const std::string args = fmt::format("reconstruct --in '{}' --out '{}' --solver dct", dir.File("n.%04d.exr"),
+  const std::string args = fmt::format("reconstruct --in '{}' --out '{}' --solver dct",
+                                       dir.File("n.%04d.exr"),
                                        dir.File("o.%04d.exr"));
   auto r = RunTgpt(args);
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.err.find("3 non-finite values (G 1 NaN 0 Inf, dx.B 0 NaN 2 Inf)"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("3 non-finite values (G 1 NaN 0 Inf, dx.B 0 NaN 2 Inf)"), std::string::npos)
+      << r.err;
   r = RunTgpt(args + " --sanitize");
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("set 3 non-finite values to 0"), std::string::npos) << r.err;
@@ -119,15 +131,25 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
     std::string message;
   };
   const std::vector<Case> cases = {
-      {fmt::format("--in '{}' --out '{}' --solver fft", in, dir.File("o.%04d.exr")), "--solver 'fft'"},
+      {fmt::format("--in '{}' --out '{}' --solver fft", in, dir.File("o.%04d.exr")),
+       "--solver 'fft'"},
       {fmt::format("--in '{}' --out '{}' --solver cg", in, in), "refusing to overwrite an input"},
-      {fmt::format("--in '{}' --out '{}' --solver irls --preset L9", in, dir.File("o.%04d.exr")), "--preset 'L9'"},
-      {fmt::format("--in '{}' --out '{}' --solver ceres --loss hubber", in, dir.File("o.%04d.exr")), "--loss 'hubber'"},
-      {fmt::format("--in '{}' --out '{}' --solver cg --tol 2", in, dir.File("o.%04d.exr")), "tolerance"},
-      {fmt::format("--in '{}' --out '{}' --solver cg --alpha -1", in, dir.File("o.%04d.exr")), "--alpha"},
-      {fmt::format("--in '{}' --out '{}' --solver cg --frames 1-3", in, dir.File("o.%04d.exr")), "in.0002.exr: no such file"},
-      {fmt::format("--in '{}' --out '{}' --solver cg --frames 3-1", in, dir.File("o.%04d.exr")), "descending"},
-      {fmt::format("--in '{}' --out '{}' --solver dct --weights variance --variance-floor 0", in, dir.File("o.%04d.exr")), "--variance-floor"},
+      {fmt::format("--in '{}' --out '{}' --solver irls --preset L9", in, dir.File("o.%04d.exr")),
+       "--preset 'L9'"},
+      {fmt::format("--in '{}' --out '{}' --solver ceres --loss hubber", in, dir.File("o.%04d.exr")),
+       "--loss 'hubber'"},
+      {fmt::format("--in '{}' --out '{}' --solver cg --tol 2", in, dir.File("o.%04d.exr")),
+       "tolerance"},
+      {fmt::format("--in '{}' --out '{}' --solver cg --alpha -1", in, dir.File("o.%04d.exr")),
+       "--alpha"},
+      {fmt::format("--in '{}' --out '{}' --solver cg --frames 1-3", in, dir.File("o.%04d.exr")),
+       "in.0002.exr: no such file"},
+      {fmt::format("--in '{}' --out '{}' --solver cg --frames 3-1", in, dir.File("o.%04d.exr")),
+       "descending"},
+      {fmt::format("--in '{}' --out '{}' --solver dct --weights variance --variance-floor 0",
+                   in,
+                   dir.File("o.%04d.exr")),
+       "--variance-floor"},
       {fmt::format("--in '{}' --solver dct", in), "--out"},
   };
   for (const Case& c : cases) {
@@ -142,7 +164,8 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
 TEST(ReconstructCommand, VarianceWeightsNeedCgAndRunWithIt) {
   testing::ScratchDir dir;
   WriteConsistentFrames(dir, 1);
-  const std::string base = fmt::format("reconstruct --in '{}' --out '{}' --weights variance", dir.File("in.%04d.exr"),
+  const std::string base = fmt::format("reconstruct --in '{}' --out '{}' --weights variance",
+                                       dir.File("in.%04d.exr"),
                                        dir.File("o.%04d.exr"));
   auto r = RunTgpt(base + " --solver dct");
   EXPECT_EQ(r.exit_code, 1);
@@ -168,7 +191,8 @@ void WriteStaticNoisySequence(const testing::ScratchDir& dir, int count, uint32_
   const int w = 16, h = 12;
   for (int f = 0; f < count; ++f) {
     FrameBuffers frame(w, h);
-    for (Layer l : {Layer::kColor, Layer::kDx, Layer::kDy, Layer::kDt, Layer::kDtValid, Layer::kForward}) {
+    for (Layer l :
+         {Layer::kColor, Layer::kDx, Layer::kDy, Layer::kDt, Layer::kDtValid, Layer::kForward}) {
       frame.AddLayer(l);
     }
     for (int c = 0; c < 3; ++c) {
@@ -216,11 +240,14 @@ TEST(ReconstructCommand, TemporalWindowsReduceFlickerOnAStaticScene) {
   testing::ScratchDir dir;
   WriteStaticNoisySequence(dir, 12, 3);
   const std::string in = dir.File("s.%04d.exr");
-  auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --tol 1e-6", in, dir.File("p.%04d.exr")));
+  auto r = RunTgpt(fmt::format(
+      "reconstruct --in '{}' --out '{}' --solver cg --tol 1e-6", in, dir.File("p.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --tol 1e-6 --temporal --window 6 --step 3 "
-                          "--json -",
-                          in, dir.File("t.%04d.exr")));
+  r = RunTgpt(fmt::format(
+      "reconstruct --in '{}' --out '{}' --solver cg --tol 1e-6 --temporal --window 6 --step 3 "
+      "--json -",
+      in,
+      dir.File("t.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json j = nlohmann::json::parse(r.out);
   // 12 frames, windows of 6 every 3: [0,6) [3,9) [6,12).
@@ -232,7 +259,10 @@ TEST(ReconstructCommand, TemporalWindowsReduceFlickerOnAStaticScene) {
   EXPECT_EQ(j["windows"][0]["motion_compensated_rows"], 0);  // no motion, no warping
   const double per_frame = Flicker(dir, "p", 12);
   const double temporal = Flicker(dir, "t", 12);
-  std::printf("flicker: per-frame %.3g, temporal %.3g, ratio %.1f\n", per_frame, temporal, per_frame / temporal);
+  std::printf("flicker: per-frame %.3g, temporal %.3g, ratio %.1f\n",
+              per_frame,
+              temporal,
+              per_frame / temporal);
   // Temporal terms tie consecutive frames together: with beta = 1 and
   // independent colour noise the frame-to-frame difference drops well below
   // the per-frame solve's (the ratio is printed; 4x is the bound).
@@ -242,21 +272,26 @@ TEST(ReconstructCommand, TemporalWindowsReduceFlickerOnAStaticScene) {
 TEST(ReconstructCommand, TemporalNeedsItsLayersAndConsecutiveFrames) {
   testing::ScratchDir dir;
   WriteConsistentFrames(dir, 3);
-  auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal", dir.File("in.%04d.exr"),
+  auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal",
+                               dir.File("in.%04d.exr"),
                                dir.File("o.%04d.exr")));
   EXPECT_EQ(r.exit_code, 0) << r.err;  // RandomFrame has every layer
   r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal --frames 1,3",
-                          dir.File("in.%04d.exr"), dir.File("o.%04d.exr")));
+                          dir.File("in.%04d.exr"),
+                          dir.File("o.%04d.exr")));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("consecutive frames"), std::string::npos) << r.err;
-  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal --window 4 --step 5",
-                          dir.File("in.%04d.exr"), dir.File("o.%04d.exr")));
+  r = RunTgpt(
+      fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal --window 4 --step 5",
+                  dir.File("in.%04d.exr"),
+                  dir.File("o.%04d.exr")));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("--step 5"), std::string::npos) << r.err;
   FrameBuffers frame(4, 4);
   for (Layer l : {Layer::kColor, Layer::kDx, Layer::kDy}) frame.AddLayer(l);
   ASSERT_TRUE(WriteFrame(dir.File("pt.0001.exr"), frame).ok());
-  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal", dir.File("pt.%04d.exr"),
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal",
+                          dir.File("pt.%04d.exr"),
                           dir.File("o.%04d.exr")));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("missing layer 'dt'"), std::string::npos) << r.err;

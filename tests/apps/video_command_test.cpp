@@ -1,6 +1,6 @@
-#include <filesystem>
-
 #include <gtest/gtest.h>
+
+#include <filesystem>
 
 #include "io/exr_io.h"
 #include "io/video.h"
@@ -23,50 +23,67 @@ TEST(Display, TonemapsAndOetf) {
 }
 
 std::string Probe(const std::string& file, const std::string& entries) {
-  return testing::RunCommand(fmt::format("ffprobe -v error -count_frames -select_streams v:0 -show_entries "
-                                         "stream={} -of csv=p=0 '{}'",
-                                         entries, file))
+  return testing::RunCommand(
+             fmt::format("ffprobe -v error -count_frames -select_streams v:0 -show_entries "
+                         "stream={} -of csv=p=0 '{}'",
+                         entries,
+                         file))
       .out;
 }
 
 TEST(VideoCommand, FrameCountAndPaddedSizeAreRight) {
-  if (!testing::HaveProgram("ffmpeg") || !testing::HaveProgram("ffprobe")) GTEST_SKIP() << "no ffmpeg";
+  if (!testing::HaveProgram("ffmpeg") || !testing::HaveProgram("ffprobe"))
+    GTEST_SKIP() << "no ffmpeg";
   testing::ScratchDir dir;
   for (int f = 0; f < 5; ++f) {
-    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("a.{:04d}.exr", f)), testing::RandomFrame(33, 17, f)).ok());
-    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("b.{:04d}.exr", f)), testing::RandomFrame(33, 17, f + 9)).ok());
+    ASSERT_TRUE(
+        WriteFrame(dir.File(fmt::format("a.{:04d}.exr", f)), testing::RandomFrame(33, 17, f)).ok());
+    ASSERT_TRUE(
+        WriteFrame(dir.File(fmt::format("b.{:04d}.exr", f)), testing::RandomFrame(33, 17, f + 9))
+            .ok());
   }
   const std::string one = dir.File("one.mp4");
-  auto r = testing::RunTgpt(fmt::format("video --in '{}' --out '{}' --fps 12", dir.File("a.%04d.exr"), one));
+  auto r = testing::RunTgpt(
+      fmt::format("video --in '{}' --out '{}' --fps 12", dir.File("a.%04d.exr"), one));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(Probe(one, "nb_read_frames"), "5\n");
   EXPECT_EQ(Probe(one, "width,height"), "34,18\n");  // odd sizes padded
   EXPECT_EQ(Probe(one, "pix_fmt"), "yuv420p\n");
 
   const std::string both = dir.File("both.mp4");
-  r = testing::RunTgpt(fmt::format("video --side-by-side '{},{}' --labels 'PT,T-GPT' --out '{}' --frames 1-3 --tonemap reinhard",
-                                   dir.File("a.%04d.exr"), dir.File("b.%04d.exr"), both));
+  r = testing::RunTgpt(fmt::format(
+      "video --side-by-side '{},{}' --labels 'PT,T-GPT' --out '{}' --frames 1-3 --tonemap reinhard",
+      dir.File("a.%04d.exr"),
+      dir.File("b.%04d.exr"),
+      both));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(Probe(both, "nb_read_frames"), "3\n");
   EXPECT_EQ(Probe(both, "width,height"), "66,18\n");
   // No temporary or log files are left behind.
   int files = 0;
-  for (const auto& e : std::filesystem::directory_iterator(dir.path())) files += e.path().extension() == ".mp4" ? 1 : 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir.path()))
+    files += e.path().extension() == ".mp4" ? 1 : 0;
   EXPECT_EQ(files, 2);
 }
 
 TEST(VideoCommand, BadArguments) {
   testing::ScratchDir dir;
   ASSERT_TRUE(WriteFrame(dir.File("a.0000.exr"), testing::RandomFrame(8, 8, 1)).ok());
-  for (const std::string& args : {
-           fmt::format("video --in '{}' --out '{}' --tonemap aces", dir.File("a.%04d.exr"), dir.File("x.mp4")),
-           fmt::format("video --out '{}'", dir.File("x.mp4")),
-           fmt::format("video --in '{}' --side-by-side '{}' --out '{}'", dir.File("a.%04d.exr"), dir.File("a.%04d.exr"),
-                       dir.File("x.mp4")),
-           fmt::format("video --side-by-side '{},{}' --labels one --out '{}'", dir.File("a.%04d.exr"),
-                       dir.File("a.%04d.exr"), dir.File("x.mp4")),
-           fmt::format("video --in '{}' --out '{}'", dir.File("a.%04d.exr"), dir.File("missing/x.mp4")),
-           fmt::format("video --in '{}' --out '{}'", dir.File("none.%04d.exr"), dir.File("x.mp4"))}) {
+  for (const std::string& args :
+       {fmt::format(
+            "video --in '{}' --out '{}' --tonemap aces", dir.File("a.%04d.exr"), dir.File("x.mp4")),
+        fmt::format("video --out '{}'", dir.File("x.mp4")),
+        fmt::format("video --in '{}' --side-by-side '{}' --out '{}'",
+                    dir.File("a.%04d.exr"),
+                    dir.File("a.%04d.exr"),
+                    dir.File("x.mp4")),
+        fmt::format("video --side-by-side '{},{}' --labels one --out '{}'",
+                    dir.File("a.%04d.exr"),
+                    dir.File("a.%04d.exr"),
+                    dir.File("x.mp4")),
+        fmt::format(
+            "video --in '{}' --out '{}'", dir.File("a.%04d.exr"), dir.File("missing/x.mp4")),
+        fmt::format("video --in '{}' --out '{}'", dir.File("none.%04d.exr"), dir.File("x.mp4"))}) {
     auto r = testing::RunTgpt(args);
     EXPECT_EQ(r.exit_code, 1) << args;
     EXPECT_EQ(r.err.rfind("tgpt: error: ", 0), 0u) << r.err;

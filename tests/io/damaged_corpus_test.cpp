@@ -2,10 +2,10 @@
 // file gets a one-line error, quickly, with bounded memory; never a crash or
 // a hang. The corpus sits beside the project, not in it; without it the test
 // skips.
+#include <gtest/gtest.h>
+
 #include <chrono>
 #include <filesystem>
-
-#include <gtest/gtest.h>
 
 #include "io/exr_io.h"
 #include "tests/test_util.h"

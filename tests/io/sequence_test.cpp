@@ -28,8 +28,24 @@ TEST(FrameList, Ranges) {
 }
 
 TEST(FrameList, MalformedListsAreErrors) {
-  for (const char* bad : {"", ",", "1,", ",1", "a", "1-", "-3", "5-1", "1-10x0", "1-10x", "1-10xa",
-                          "1--3", "1-3-5", "1.5", "1 2", "3,3", "1-3,2", "99999999999",
+  for (const char* bad : {"",
+                          ",",
+                          "1,",
+                          ",1",
+                          "a",
+                          "1-",
+                          "-3",
+                          "5-1",
+                          "1-10x0",
+                          "1-10x",
+                          "1-10xa",
+                          "1--3",
+                          "1-3-5",
+                          "1.5",
+                          "1 2",
+                          "3,3",
+                          "1-3,2",
+                          "99999999999",
                           "0-2000000000"}) {
     std::vector<int> frames;
     Status s = ParseFrameList(bad, &frames);
@@ -53,8 +69,16 @@ TEST(SequencePattern, PrintfAndHashPlaceholders) {
 }
 
 TEST(SequencePattern, MalformedPatternsAreErrors) {
-  for (const char* bad : {"", "a.%s.exr", "a.%4d.exr", "a.%0d.exr", "a.%04.exr", "a.%04d.%04d.exr",
-                          "a.##.##.exr", "a.%04d.#.exr", "a.%010d.exr", "a.%"}) {
+  for (const char* bad : {"",
+                          "a.%s.exr",
+                          "a.%4d.exr",
+                          "a.%0d.exr",
+                          "a.%04.exr",
+                          "a.%04d.%04d.exr",
+                          "a.##.##.exr",
+                          "a.%04d.#.exr",
+                          "a.%010d.exr",
+                          "a.%"}) {
     SequencePattern p;
     EXPECT_FALSE(SequencePattern::Parse(bad, &p).ok()) << bad;
   }

@@ -1,9 +1,9 @@
 #include "io/validate.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
-
-#include <gtest/gtest.h>
 
 namespace tgpt {
 namespace {

@@ -1,9 +1,9 @@
 #include "metrics/metrics.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 namespace tgpt {
 namespace {
@@ -15,7 +15,8 @@ FrameBuffers Pattern(int w, int h, double shift, double offset) {
     auto p = f.LayerPlanes(Layer::kColor)[c];
     for (int y = 0; y < h; ++y) {
       for (int x = 0; x < w; ++x) {
-        p[size_t(y) * w + x] = float(0.45 + 0.3 * std::sin(0.3 * (x - shift)) * std::cos(0.25 * y) + 0.05 * c + offset);
+        p[size_t(y) * w + x] = float(0.45 + 0.3 * std::sin(0.3 * (x - shift)) * std::cos(0.25 * y) +
+                                     0.05 * c + offset);
       }
     }
   }
@@ -54,7 +55,8 @@ TEST(Metrics, IdenticalFramesAreExact) {
 TEST(Metrics, FlickerIgnoresAConstantBiasButNotNoise) {
   const FrameBuffers r0 = Pattern(48, 40, 0, 0), r1 = Pattern(48, 40, 1.5, 0);
   PairMetrics biased;
-  ASSERT_TRUE(CompareFramePairs(Pattern(48, 40, 0, 0.1), Pattern(48, 40, 1.5, 0.1), r0, r1, &biased).ok());
+  ASSERT_TRUE(
+      CompareFramePairs(Pattern(48, 40, 0, 0.1), Pattern(48, 40, 1.5, 0.1), r0, r1, &biased).ok());
   EXPECT_NEAR(biased.temporal_rel_mse, 0.0, 1e-10);
   FrameBuffers n1 = r1;
   std::mt19937 rng(1);

@@ -3,10 +3,10 @@
 // no correspondence.
 #include "motion/warp.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <functional>
-
-#include <gtest/gtest.h>
 
 namespace tgpt {
 namespace {
@@ -14,7 +14,9 @@ namespace {
 constexpr int kW = 64, kH = 48;
 
 // A smooth texture in object coordinates.
-double Texture(double x, double y) { return 0.5 + std::sin(0.15 * x) * std::cos(0.12 * y) + 0.002 * x; }
+double Texture(double x, double y) {
+  return 0.5 + std::sin(0.15 * x) * std::cos(0.12 * y) + 0.002 * x;
+}
 
 struct Similarity {  // p_image = s R(theta) (p_object - c) + c + t
   double scale = 1, theta = 0, tx = 0, ty = 0;
@@ -123,15 +125,23 @@ TEST(CorrespondenceMask, FlagsExactlyTheOccludedAndDisoccludedPixels) {
   layers(1, &fwd1, &bwd1, &depth1);
   for (bool use_depth : {false, true}) {
     std::vector<uint8_t> forward_valid, backward_valid;
-    ASSERT_TRUE(CorrespondenceMask(fwd0, bwd1, use_depth ? std::span<const float>(depth0) : std::span<const float>(),
-                                   use_depth ? std::span<const float>(depth1) : std::span<const float>(),
-                                   OcclusionOptions(), &forward_valid)
-                    .ok());
+    ASSERT_TRUE(
+        CorrespondenceMask(fwd0,
+                           bwd1,
+                           use_depth ? std::span<const float>(depth0) : std::span<const float>(),
+                           use_depth ? std::span<const float>(depth1) : std::span<const float>(),
+                           OcclusionOptions(),
+                           &forward_valid)
+            .ok());
     // From frame 1 back to frame 0: backward_1 is the "forward" field.
-    ASSERT_TRUE(CorrespondenceMask(bwd1, fwd0, use_depth ? std::span<const float>(depth1) : std::span<const float>(),
-                                   use_depth ? std::span<const float>(depth0) : std::span<const float>(),
-                                   OcclusionOptions(), &backward_valid)
-                    .ok());
+    ASSERT_TRUE(
+        CorrespondenceMask(bwd1,
+                           fwd0,
+                           use_depth ? std::span<const float>(depth1) : std::span<const float>(),
+                           use_depth ? std::span<const float>(depth0) : std::span<const float>(),
+                           OcclusionOptions(),
+                           &backward_valid)
+            .ok());
     for (int y = 0; y < kH; ++y) {
       for (int x = 0; x < kW; ++x) {
         // Frame 0 background covered by the square in frame 1: occluded.

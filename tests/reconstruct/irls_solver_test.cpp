@@ -21,7 +21,8 @@ double L1Of(const ScreenedPoissonProblem& p, const std::vector<std::vector<float
 }
 
 // Consistent data plus sparse firefly outliers in the gradients.
-ScreenedPoissonProblem FireflyProblem(std::vector<std::vector<float>>* truth, std::vector<int64_t>* spots) {
+ScreenedPoissonProblem FireflyProblem(std::vector<std::vector<float>>* truth,
+                                      std::vector<int64_t>* spots) {
   ScreenedPoissonProblem p;
   p.width = 48;
   p.height = 40;
@@ -34,7 +35,8 @@ ScreenedPoissonProblem FireflyProblem(std::vector<std::vector<float>>* truth, st
     truth->push_back(t.color);
   }
   for (int s = 0; s < 12; ++s) {
-    const int64_t i = int64_t(rng() % uint32_t(p.width - 2)) + 1 + int64_t(rng() % uint32_t(p.height - 2) + 1) * p.width;
+    const int64_t i = int64_t(rng() % uint32_t(p.width - 2)) + 1 +
+                      int64_t(rng() % uint32_t(p.height - 2) + 1) * p.width;
     spots->push_back(i);
     for (ChannelTerms& t : p.channels) {
       t.gx[size_t(i)] += 40.0f;  // a firefly's gradient pair
@@ -70,11 +72,16 @@ TEST(Irls, L1ObjectiveBeatsTheL2SolutionAndOutliersDoNotSpread) {
       for (int64_t i = 0; i < p.pixels_per_frame(); ++i) {
         bool near = false;
         for (int64_t spot : spots) {
-          near = near || (std::abs(i % p.width - spot % p.width) <= 2 && std::abs(i / p.width - spot / p.width) <= 2);
+          near = near || (std::abs(i % p.width - spot % p.width) <= 2 &&
+                          std::abs(i / p.width - spot / p.width) <= 2);
         }
         if (near) continue;
-        err_l1 = std::max(err_l1, double(std::abs(r.channels[size_t(c)][size_t(i)] - truth[size_t(c)][size_t(i)])));
-        err_l2 = std::max(err_l2, double(std::abs(l2_result.channels[size_t(c)][size_t(i)] - truth[size_t(c)][size_t(i)])));
+        err_l1 = std::max(
+            err_l1,
+            double(std::abs(r.channels[size_t(c)][size_t(i)] - truth[size_t(c)][size_t(i)])));
+        err_l2 = std::max(err_l2,
+                          double(std::abs(l2_result.channels[size_t(c)][size_t(i)] -
+                                          truth[size_t(c)][size_t(i)])));
       }
     }
     EXPECT_LT(err_l1, 0.05) << preset;

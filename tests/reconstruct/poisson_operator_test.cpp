@@ -1,8 +1,8 @@
 #include "reconstruct/poisson_operator.h"
 
-#include <random>
-
 #include <gtest/gtest.h>
+
+#include <random>
 
 #include "tests/reconstruct/problem_factory.h"
 
@@ -64,7 +64,8 @@ TEST_P(OperatorTest, NormalIsTransposeTimesWeightedApply) {
   const std::vector<float> x = RandomVector(op.unknowns(), 3);
   std::vector<float> w2 = RandomVector(op.residuals(), 4);
   for (float& v : w2) v = v * v;
-  std::vector<float> ax(size_t(op.residuals())), expected(size_t(op.unknowns())), got(size_t(op.unknowns()));
+  std::vector<float> ax(size_t(op.residuals())), expected(size_t(op.unknowns())),
+      got(size_t(op.unknowns()));
   std::vector<float> scratch(size_t(std::max<int64_t>(op.temporal_rows(), 1)));
   op.Apply(x.data(), ax.data());
   for (size_t i = 0; i < ax.size(); ++i) ax[i] *= w2[i];
@@ -83,10 +84,12 @@ TEST_P(DenseOperatorTest, DiagonalAndRowsMatchApply) {
   for (float& v : w2) v = v * v;
   std::vector<float> diag(size_t(op.unknowns()));
   op.NormalDiagonal(w2.data(), diag.data());
-  std::vector<float> e(size_t(op.unknowns()), 0.0f), col(size_t(op.residuals())), ne(size_t(op.unknowns()));
+  std::vector<float> e(size_t(op.unknowns()), 0.0f), col(size_t(op.residuals())),
+      ne(size_t(op.unknowns()));
   std::vector<float> scratch(size_t(std::max<int64_t>(op.temporal_rows(), 1)));
   // Dense A, column by column, against RowEntries.
-  std::vector<std::vector<float>> dense(size_t(op.residuals()), std::vector<float>(size_t(op.unknowns())));
+  std::vector<std::vector<float>> dense(size_t(op.residuals()),
+                                        std::vector<float>(size_t(op.unknowns())));
   for (int64_t j = 0; j < op.unknowns(); ++j) {
     std::fill(e.begin(), e.end(), 0.0f);
     e[size_t(j)] = 1.0f;
@@ -149,9 +152,9 @@ TEST(PoissonOperator, OffScreenAndInvalidRowsAreRemoved) {
   std::fill(p.dt_valid.begin(), p.dt_valid.end(), 1.0f);
   std::fill(p.forward_u.begin(), p.forward_u.end(), 0.0f);
   std::fill(p.forward_v.begin(), p.forward_v.end(), 0.0f);
-  p.forward_u[3] = 0.5f;   // pixel (3,0) + 0.5 is off screen
-  p.dt_valid[5] = 0.0f;    // no correspondence
-  p.forward_v[6] = -0.25f; // pixel (2,1) - 0.25 in y: still inside
+  p.forward_u[3] = 0.5f;    // pixel (3,0) + 0.5 is off screen
+  p.dt_valid[5] = 0.0f;     // no correspondence
+  p.forward_v[6] = -0.25f;  // pixel (2,1) - 0.25 in y: still inside
   const PoissonOperator op(p);
   LeastSquaresSystem system;
   BuildSystem(p, 0, op, &system);

@@ -4,12 +4,11 @@
 // SimplicialLDLT in double.
 #pragma once
 
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
 #include <cmath>
 #include <random>
 #include <vector>
-
-#include <Eigen/SparseCholesky>
-#include <Eigen/SparseCore>
 
 #include "reconstruct/problem.h"
 
@@ -28,7 +27,11 @@ inline std::vector<float> RandomImage(int w, int h, int frames, uint32_t seed, d
 }
 
 /// Forward differences of `img` as docs/format.md defines them.
-inline void Gradients(const std::vector<float>& img, int w, int h, int frames, std::vector<float>* gx,
+inline void Gradients(const std::vector<float>& img,
+                      int w,
+                      int h,
+                      int frames,
+                      std::vector<float>* gx,
                       std::vector<float>* gy) {
   gx->assign(img.size(), 0.0f);
   gy->assign(img.size(), 0.0f);
@@ -56,7 +59,8 @@ inline ScreenedPoissonProblem ConsistentProblem(int w, int h, uint32_t seed, dou
 }
 
 /// A one-channel problem with independent random C and G (inconsistent data).
-inline ScreenedPoissonProblem RandomProblem(int w, int h, uint32_t seed, int channels = 1, double scale = 1.0) {
+inline ScreenedPoissonProblem RandomProblem(
+    int w, int h, uint32_t seed, int channels = 1, double scale = 1.0) {
   ScreenedPoissonProblem p;
   p.width = w;
   p.height = h;
@@ -110,8 +114,12 @@ inline void AddTemporal(ScreenedPoissonProblem* p, int frames, uint32_t seed, do
   for (size_t ch = 0; ch < p->channels.size(); ++ch) {
     ChannelTerms& c = p->channels[ch];
     c.color = RandomImage(p->width, p->height, frames, seed + 5 + uint32_t(ch));
-    Gradients(RandomImage(p->width, p->height, frames, seed + 9 + uint32_t(ch)), p->width, p->height, frames,
-              &c.gx, &c.gy);
+    Gradients(RandomImage(p->width, p->height, frames, seed + 9 + uint32_t(ch)),
+              p->width,
+              p->height,
+              frames,
+              &c.gx,
+              &c.gy);
     c.dt.resize(size_t(nt));
     std::normal_distribution<double> g(0.0, 0.1);
     for (float& v : c.dt) v = float(g(rng));
@@ -128,12 +136,15 @@ inline std::vector<double> OracleSolve(const ScreenedPoissonProblem& p, int ch) 
   std::vector<Eigen::Triplet<double>> triplets;
   std::vector<double> b;
   int64_t row = 0;
-  auto weight = [](const std::vector<float>& wv, int64_t i) { return wv.empty() ? 1.0 : double(wv[size_t(i)]); };
-  auto add = [&](std::initializer_list<std::pair<int64_t, double>> entries, double s, double target) {
-    for (const auto& [col, a] : entries) triplets.emplace_back(row, col, s * a);
-    b.push_back(s * target);
-    ++row;
+  auto weight = [](const std::vector<float>& wv, int64_t i) {
+    return wv.empty() ? 1.0 : double(wv[size_t(i)]);
   };
+  auto add =
+      [&](std::initializer_list<std::pair<int64_t, double>> entries, double s, double target) {
+        for (const auto& [col, a] : entries) triplets.emplace_back(row, col, s * a);
+        b.push_back(s * target);
+        ++row;
+      };
   for (int k = 0; k < K; ++k) {
     for (int y = 0; y < h; ++y) {
       for (int x = 0; x < w; ++x) {
@@ -153,7 +164,8 @@ inline std::vector<double> OracleSolve(const ScreenedPoissonProblem& p, int ch) 
           const double sx = x + double(p.forward_u[size_t(i)]);
           const double sy = y + double(p.forward_v[size_t(i)]);
           if (sx < 0 || sy < 0 || sx > w - 1 || sy > h - 1) continue;
-          const int x0 = std::min(int(std::floor(sx)), w - 1), y0 = std::min(int(std::floor(sy)), h - 1);
+          const int x0 = std::min(int(std::floor(sx)), w - 1),
+                    y0 = std::min(int(std::floor(sy)), h - 1);
           const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
           const double fx = sx - x0, fy = sy - y0;
           const int64_t next = (k + 1) * n;

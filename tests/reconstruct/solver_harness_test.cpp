@@ -1,10 +1,10 @@
 // The shared harness every solver passes (Eigen's test/sparse_solver.h
 // pattern): the same exactness, oracle and extreme problems for dct, cg with
 // each preconditioner, irls with p = 2 and ceres with a squared loss.
-#include <cmath>
-
 #include <gtest/gtest.h>
 #include <oneapi/tbb/global_control.h>
+
+#include <cmath>
 
 #include "reconstruct/reconstruct_frame.h"
 #include "tests/reconstruct/problem_factory.h"
@@ -26,7 +26,9 @@ std::vector<SolverCase> Cases() {
   ReconstructOptions o;
   o.solver = SolverKind::kDct;
   cases.push_back({"dct", o, false, false});
-  for (Preconditioner pc : {Preconditioner::kNone, Preconditioner::kJacobi, Preconditioner::kDct,
+  for (Preconditioner pc : {Preconditioner::kNone,
+                            Preconditioner::kJacobi,
+                            Preconditioner::kDct,
                             Preconditioner::kMultigrid}) {
     ReconstructOptions c;
     c.solver = SolverKind::kCg;
@@ -44,7 +46,8 @@ std::vector<SolverCase> Cases() {
   irls.cg.tolerance = 1e-6;
   irls.cg.max_iterations = 5000;
   cases.push_back({"irls_p2", irls, true, true});
-  for (CeresLinearSolver ls : {CeresLinearSolver::kSparseNormalCholesky, CeresLinearSolver::kCgnr}) {
+  for (CeresLinearSolver ls :
+       {CeresLinearSolver::kSparseNormalCholesky, CeresLinearSolver::kCgnr}) {
     ReconstructOptions c;
     c.solver = SolverKind::kCeres;
     c.ceres.loss = CeresLoss::kSquared;
@@ -96,7 +99,8 @@ TEST_P(SolverHarness, AgreesWithDctOnRandomData) {
   const ScreenedPoissonProblem p = testing::RandomProblem(40, 30, 21, 3);
   const ReconstructResult r = Solve(p);
   for (int c = 0; c < 3; ++c) {
-    EXPECT_LT(testing::RelativeMaxError(r.channels[size_t(c)], DctAnswer(p, c)), 1e-4) << "channel " << c;
+    EXPECT_LT(testing::RelativeMaxError(r.channels[size_t(c)], DctAnswer(p, c)), 1e-4)
+        << "channel " << c;
   }
 }
 
@@ -104,7 +108,8 @@ TEST_P(SolverHarness, MatchesSimplicialLdltOracle) {
   for (auto [w, h] : {std::pair{12, 10}, std::pair{9, 5}, std::pair{1, 6}, std::pair{6, 1}}) {
     const ScreenedPoissonProblem p = testing::RandomProblem(w, h, 5);
     const ReconstructResult r = Solve(p);
-    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4) << w << "x" << h;
+    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4)
+        << w << "x" << h;
   }
 }
 
@@ -147,7 +152,8 @@ TEST_P(SolverHarness, StaticTemporalProblemMatchesOracle) {
     const ReconstructResult r = Solve(p);
     ASSERT_EQ(r.terms.back(), "dt");
     EXPECT_EQ(r.moving_temporal_rows, 0);
-    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4) << w << "x" << h << "x" << frames;
+    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4)
+        << w << "x" << h << "x" << frames;
   }
 }
 
@@ -184,7 +190,8 @@ TEST_P(SolverHarness, HugeAndTinyValues) {
 
 TEST_P(SolverHarness, ZeroInputAndZeroGradients) {
   ScreenedPoissonProblem zero = testing::RandomProblem(8, 8, 1);
-  for (float* v : {zero.channels[0].color.data(), zero.channels[0].gx.data(), zero.channels[0].gy.data()}) {
+  for (float* v :
+       {zero.channels[0].color.data(), zero.channels[0].gx.data(), zero.channels[0].gy.data()}) {
     std::fill(v, v + 64, 0.0f);
   }
   ReconstructResult r = Solve(zero);
@@ -205,7 +212,8 @@ TEST_P(SolverHarness, DegenerateShapes) {
     const ScreenedPoissonProblem p = testing::RandomProblem(w, h, 9);
     const ReconstructResult r = Solve(p);
     ExpectFinite(r);
-    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4) << w << "x" << h;
+    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4)
+        << w << "x" << h;
   }
 }
 
@@ -221,7 +229,10 @@ TEST_P(SolverHarness, SameOutputWhateverTheThreadCount) {
     two = Solve(p);
   }
   for (size_t c = 0; c < 3; ++c) {
-    ASSERT_EQ(0, std::memcmp(one.channels[c].data(), two.channels[c].data(), one.channels[c].size() * sizeof(float)))
+    ASSERT_EQ(
+        0,
+        std::memcmp(
+            one.channels[c].data(), two.channels[c].data(), one.channels[c].size() * sizeof(float)))
         << "channel " << c;
   }
 }
@@ -241,7 +252,9 @@ TEST_P(SolverHarness, SummaryReportsWhatItDid) {
 INSTANTIATE_TEST_SUITE_P(AllSolvers,
                          SolverHarness,
                          ::testing::ValuesIn(Cases()),
-                         [](const ::testing::TestParamInfo<SolverCase>& info) { return info.param.name; });
+                         [](const ::testing::TestParamInfo<SolverCase>& info) {
+                           return info.param.name;
+                         });
 
 TEST(DctSolver, StaticTemporalIsExactAndMovingTemporalIsRefused) {
   ScreenedPoissonProblem p = testing::RandomProblem(12, 10, 8);
@@ -254,13 +267,16 @@ TEST(DctSolver, StaticTemporalIsExactAndMovingTemporalIsRefused) {
   ReconstructResult r;
   Status s = SolveProblem(p, o, &r);
   ASSERT_FALSE(s.ok());
-  EXPECT_NE(s.message().find("temporal terms with motion, invalid rows"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("temporal terms with motion, invalid rows"), std::string::npos)
+      << s.message();
 }
 
 TEST(DctSolver, OddAndEvenSizesMatchTheOracleClosely) {
-  for (auto [w, h] : {std::pair{7, 5}, std::pair{8, 6}, std::pair{8, 5}, std::pair{7, 6}, std::pair{3, 1}}) {
+  for (auto [w, h] :
+       {std::pair{7, 5}, std::pair{8, 6}, std::pair{8, 5}, std::pair{7, 6}, std::pair{3, 1}}) {
     const ScreenedPoissonProblem p = testing::RandomProblem(w, h, 12);
-    EXPECT_LT(testing::RelativeMaxError(DctAnswer(p, 0), testing::OracleSolve(p, 0)), 1e-6) << w << "x" << h;
+    EXPECT_LT(testing::RelativeMaxError(DctAnswer(p, 0), testing::OracleSolve(p, 0)), 1e-6)
+        << w << "x" << h;
   }
 }
 

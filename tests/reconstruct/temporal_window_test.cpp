@@ -7,7 +7,8 @@ namespace {
 
 TEST(TemporalWindow, WindowsCoverEveryFrame) {
   for (int frames : {1, 5, 9, 10, 11, 24, 37}) {
-    for (auto [window, step] : {std::pair{10, 5}, std::pair{4, 2}, std::pair{3, 3}, std::pair{1, 1}}) {
+    for (auto [window, step] :
+         {std::pair{10, 5}, std::pair{4, 2}, std::pair{3, 3}, std::pair{1, 1}}) {
       std::vector<FrameWindow> windows;
       ASSERT_TRUE(PlanWindows(frames, window, step, &windows).ok());
       std::vector<int> cover(size_t(frames), 0);
@@ -17,7 +18,8 @@ TEST(TemporalWindow, WindowsCoverEveryFrame) {
         EXPECT_LE(w.end, frames);
         for (int j = w.begin; j < w.end; ++j) ++cover[size_t(j)];
       }
-      for (int j = 0; j < frames; ++j) EXPECT_GE(cover[size_t(j)], 1) << frames << " " << window << " " << j;
+      for (int j = 0; j < frames; ++j)
+        EXPECT_GE(cover[size_t(j)], 1) << frames << " " << window << " " << j;
       EXPECT_EQ(windows.back().end, frames);
     }
   }

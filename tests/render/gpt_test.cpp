@@ -2,26 +2,18 @@
 // primal against independent high-spp pt renders, with aggregate z-scores
 // bounded from the stored variances: z = sum(estimate - reference) /
 // sqrt(sum of the variances of both), |z| < 4.
-#include <fstream>
-
 #include <gtest/gtest.h>
 
+#include <fstream>
+
 #include "render/path_tracer.h"
+#include "tests/render/scene_util.h"
 #include "tests/test_util.h"
 
 namespace tgpt {
 namespace {
 
 constexpr int kSize = 20;
-
-SceneDescription Load(const testing::ScratchDir& dir, const std::string& json) {
-  const std::string path = dir.File("scene.json");
-  std::ofstream(path) << json;
-  SceneDescription scene;
-  Status s = LoadScene(path, &scene);
-  EXPECT_TRUE(s.ok()) << s.message();
-  return scene;
-}
 
 // A sphere of `material` on a diffuse floor under an area light.
 std::string SphereScene(const std::string& material, const std::string& extra = "") {
@@ -37,7 +29,9 @@ std::string SphereScene(const std::string& material, const std::string& extra = 
         "transform": [{{"time": 0, "translate": [0.6, 2.2, 0.6], "rotate": [180, 0, 0]}},
                       {{"time": 1, "translate": [-0.6, 2.2, 0.6], "rotate": [180, 0, 0]}}]}}{2}
     ]}})",
-                     kSize, material, extra);
+                     kSize,
+                     material,
+                     extra);
 }
 
 struct Renders {
@@ -81,34 +75,46 @@ void CheckGradientsAndPrimal(const Renders& r, const std::string& what) {
   for (int c = 0; c < 3; ++c) {
     const auto ref = r.ref0.LayerPlanes(Layer::kColor)[c];
     const auto ref_var = r.ref0.LayerPlanes(Layer::kVariance)[c];
-    const auto dx = r.gpt.LayerPlanes(Layer::kDx)[c], dxv = r.gpt.LayerPlanes(Layer::kDxVariance)[c];
-    const auto dy = r.gpt.LayerPlanes(Layer::kDy)[c], dyv = r.gpt.LayerPlanes(Layer::kDyVariance)[c];
-    const auto col = r.gpt.LayerPlanes(Layer::kColor)[c], colv = r.gpt.LayerPlanes(Layer::kVariance)[c];
+    const auto dx = r.gpt.LayerPlanes(Layer::kDx)[c],
+               dxv = r.gpt.LayerPlanes(Layer::kDxVariance)[c];
+    const auto dy = r.gpt.LayerPlanes(Layer::kDy)[c],
+               dyv = r.gpt.LayerPlanes(Layer::kDyVariance)[c];
+    const auto col = r.gpt.LayerPlanes(Layer::kColor)[c],
+               colv = r.gpt.LayerPlanes(Layer::kVariance)[c];
     int n = 0;
-    const double zx = AggregateZ([](size_t i) { return i % kSize + 1 < kSize; }, [&](size_t i) { return dx[i]; },
+    const double zx = AggregateZ([](size_t i) { return i % kSize + 1 < kSize; },
+                                 [&](size_t i) { return dx[i]; },
                                  [&](size_t i) { return ref[i + 1] - ref[i]; },
-                                 [&](size_t i) { return dxv[i] + ref_var[i] + ref_var[i + 1]; }, &n);
+                                 [&](size_t i) { return dxv[i] + ref_var[i] + ref_var[i + 1]; },
+                                 &n);
     EXPECT_LT(std::abs(zx), 4.0) << what << " dx channel " << c;
     EXPECT_EQ(n, kSize * (kSize - 1));
-    const double zy = AggregateZ([](size_t i) { return i / kSize + 1 < kSize; }, [&](size_t i) { return dy[i]; },
+    const double zy = AggregateZ([](size_t i) { return i / kSize + 1 < kSize; },
+                                 [&](size_t i) { return dy[i]; },
                                  [&](size_t i) { return ref[i + kSize] - ref[i]; },
-                                 [&](size_t i) { return dyv[i] + ref_var[i] + ref_var[i + kSize]; }, &n);
+                                 [&](size_t i) { return dyv[i] + ref_var[i] + ref_var[i + kSize]; },
+                                 &n);
     EXPECT_LT(std::abs(zy), 4.0) << what << " dy channel " << c;
-    const double zp = AggregateZ([](size_t) { return true; }, [&](size_t i) { return col[i]; },
-                                 [&](size_t i) { return ref[i]; }, [&](size_t i) { return colv[i] + ref_var[i]; }, &n);
+    const double zp = AggregateZ([](size_t) { return true; },
+                                 [&](size_t i) { return col[i]; },
+                                 [&](size_t i) { return ref[i]; },
+                                 [&](size_t i) { return colv[i] + ref_var[i]; },
+                                 &n);
     EXPECT_LT(std::abs(zp), 4.0) << what << " primal channel " << c;
   }
   // The last column has no dx and the last row no dy.
-  for (int y = 0; y < kSize; ++y) EXPECT_EQ(r.gpt.Channel("dx.G")[size_t(y * kSize + kSize - 1)], 0.0f);
+  for (int y = 0; y < kSize; ++y)
+    EXPECT_EQ(r.gpt.Channel("dx.G")[size_t(y * kSize + kSize - 1)], 0.0f);
 }
 
 TEST(Gpt, GradientsAreUnbiasedForEachMaterial) {
   testing::ScratchDir dir;
-  for (const std::string material : {R"({"type": "diffuse", "albedo": [0.7, 0.3, 0.2]})",
-                                     R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})",
-                                     R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})",
-                                     R"({"type": "glass", "ior": 1.5})"}) {
-    const Renders r = Render(Load(dir, SphereScene(material)), 32, 1024);
+  for (const std::string material :
+       {R"({"type": "diffuse", "albedo": [0.7, 0.3, 0.2]})",
+        R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})",
+        R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})",
+        R"({"type": "glass", "ior": 1.5})"}) {
+    const Renders r = Render(testing::LoadSceneText(dir, SphereScene(material)), 32, 1024);
     CheckGradientsAndPrimal(r, material);
   }
 }
@@ -117,18 +123,26 @@ TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {
   // Static geometry and camera, moving light: forward = 0, so
   // dt = I_1(p) - I_0(p), against the difference of two pt frames.
   testing::ScratchDir dir;
-  const Renders r = Render(Load(dir, SphereScene(R"({"type": "diffuse", "albedo": [0.7, 0.7, 0.7]})")), 32, 1024);
+  const Renders r = Render(
+      testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse", "albedo": [0.7, 0.7, 0.7]})")),
+      32,
+      1024);
   for (size_t i = 0; i < size_t(kSize * kSize); ++i) {
     ASSERT_EQ(r.gpt.Channel("forward.u")[i], 0.0f);
     ASSERT_EQ(r.gpt.Channel("dt.valid")[i], 1.0f);
   }
   for (int c = 0; c < 3; ++c) {
-    const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c], dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
-    const auto a = r.ref0.LayerPlanes(Layer::kColor)[c], av = r.ref0.LayerPlanes(Layer::kVariance)[c];
-    const auto b = r.ref1.LayerPlanes(Layer::kColor)[c], bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
+    const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
+               dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
+    const auto a = r.ref0.LayerPlanes(Layer::kColor)[c],
+               av = r.ref0.LayerPlanes(Layer::kVariance)[c];
+    const auto b = r.ref1.LayerPlanes(Layer::kColor)[c],
+               bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
     int n = 0;
-    const double z = AggregateZ([](size_t) { return true; }, [&](size_t i) { return dt[i]; },
-                                [&](size_t i) { return b[i] - a[i]; }, [&](size_t i) { return dtv[i] + av[i] + bv[i]; },
+    const double z = AggregateZ([](size_t) { return true; },
+                                [&](size_t i) { return dt[i]; },
+                                [&](size_t i) { return b[i] - a[i]; },
+                                [&](size_t i) { return dtv[i] + av[i] + bv[i]; },
                                 &n);
     EXPECT_LT(std::abs(z), 4.0) << "channel " << c;
   }
@@ -139,7 +153,8 @@ TEST(Gpt, TemporalGradientFollowsMovingContent) {
   // one pixel per frame under a fixed light: dt(p) = I_1(p + (1, 0)) - I_0(p)
   // where the panel is, against pt frames shifted by one pixel.
   testing::ScratchDir dir;
-  const double pixel = 4.0 * 2 * std::tan(20.0 * std::numbers::pi / 180) / kSize;  // world units per pixel at D = 4
+  const double pixel =
+      4.0 * 2 * std::tan(20.0 * std::numbers::pi / 180) / kSize;  // world units per pixel at D = 4
   const std::string scene = fmt::format(R"({{
     "width": {0}, "height": {0}, "frames": 2, "fps": 1, "environment": [0.1, 0.1, 0.1],
     "camera": [{{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 40}}],
@@ -152,19 +167,30 @@ TEST(Gpt, TemporalGradientFollowsMovingContent) {
                                                      {{"time": 1, "translate": [{2}, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
       {{"shape": "quad", "material": "light", "emission": [4, 4, 4], "transform": [{{"translate": [0.5, 0.5, 2], "rotate": [-90, 0, 0]}}]}}
     ]}})",
-                                        kSize, -0.5 + pixel, 0.5 + pixel);
-  const Renders r = Render(Load(dir, scene), 32, 1024);
+                                        kSize,
+                                        -0.5 + pixel,
+                                        0.5 + pixel);
+  const Renders r = Render(testing::LoadSceneText(dir, scene), 32, 1024);
   int moving = 0;
   for (int c = 0; c < 3; ++c) {
-    const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c], dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
-    const auto a = r.ref0.LayerPlanes(Layer::kColor)[c], av = r.ref0.LayerPlanes(Layer::kVariance)[c];
-    const auto b = r.ref1.LayerPlanes(Layer::kColor)[c], bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
+    const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
+               dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
+    const auto a = r.ref0.LayerPlanes(Layer::kColor)[c],
+               av = r.ref0.LayerPlanes(Layer::kVariance)[c];
+    const auto b = r.ref1.LayerPlanes(Layer::kColor)[c],
+               bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
     const auto valid = r.gpt.Channel("dt.valid");
     const auto fu = r.gpt.Channel("forward.u");
-    auto use = [&](size_t i) { return valid[i] > 0.5f && std::abs(fu[i] - 1.0f) < 1e-3f && i % kSize + 1 < kSize; };
+    auto use = [&](size_t i) {
+      return valid[i] > 0.5f && std::abs(fu[i] - 1.0f) < 1e-3f && i % kSize + 1 < kSize;
+    };
     int n = 0;
-    const double z = AggregateZ(use, [&](size_t i) { return dt[i]; }, [&](size_t i) { return b[i + 1] - a[i]; },
-                                [&](size_t i) { return dtv[i] + av[i] + bv[i + 1]; }, &n);
+    const double z = AggregateZ(
+        use,
+        [&](size_t i) { return dt[i]; },
+        [&](size_t i) { return b[i + 1] - a[i]; },
+        [&](size_t i) { return dtv[i] + av[i] + bv[i + 1]; },
+        &n);
     EXPECT_LT(std::abs(z), 4.0) << "channel " << c;
     moving = n;
   }
@@ -173,7 +199,7 @@ TEST(Gpt, TemporalGradientFollowsMovingContent) {
 
 TEST(Gpt, LastFrameHasNoTemporalGradient) {
   testing::ScratchDir dir;
-  const SceneDescription scene = Load(dir, SphereScene(R"({"type": "diffuse"})"));
+  const SceneDescription scene = testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})"));
   RenderOptions g;
   g.mode = RenderMode::kGpt;
   g.spp = 2;

@@ -4,27 +4,23 @@
 // sqrt(sum of variances) / pixels.
 #include "render/path_tracer.h"
 
-#include <fstream>
-
 #include <gtest/gtest.h>
 #include <oneapi/tbb/global_control.h>
 
+#include <fstream>
+
+#include "tests/render/scene_util.h"
 #include "tests/test_util.h"
 
 namespace tgpt {
 namespace {
 
-SceneDescription SceneFromJson(const testing::ScratchDir& dir, const std::string& json) {
-  const std::string path = dir.File("scene.json");
-  std::ofstream(path) << json;
-  SceneDescription scene;
-  Status s = LoadScene(path, &scene);
-  EXPECT_TRUE(s.ok()) << s.message();
-  return scene;
-}
-
 // Mean of channel c over the pixels where mask(i), and its standard error.
-void MeanAndError(const FrameBuffers& f, int c, const std::function<bool(size_t)>& mask, double* mean, double* error,
+void MeanAndError(const FrameBuffers& f,
+                  int c,
+                  const std::function<bool(size_t)>& mask,
+                  double* mean,
+                  double* error,
                   int* count) {
   double sum = 0, var = 0;
   int n = 0;
@@ -56,7 +52,8 @@ TEST(PathTracer, WhiteFurnaceDiffuseSphereIsExact) {
   // A convex diffuse object of albedo 0.5 in a uniform environment of
   // radiance 1 reflects exactly 0.5 everywhere.
   testing::ScratchDir dir;
-  const SceneDescription scene = SceneFromJson(dir, Furnace(R"({"type": "diffuse", "albedo": [0.5, 0.25, 0.75]})"));
+  const SceneDescription scene =
+      testing::LoadSceneText(dir, Furnace(R"({"type": "diffuse", "albedo": [0.5, 0.25, 0.75]})"));
   RenderOptions o;
   o.spp = 64;
   FrameBuffers f;
@@ -67,9 +64,11 @@ TEST(PathTracer, WhiteFurnaceDiffuseSphereIsExact) {
   for (int c = 0; c < 3; ++c) {
     double mean, error;
     int n;
-    MeanAndError(f, c, [&](size_t i) { return depth[i] < 1e9f; }, &mean, &error, &n);
+    MeanAndError(
+        f, c, [&](size_t i) { return depth[i] < 1e9f; }, &mean, &error, &n);
     ASSERT_GT(n, 100);
-    EXPECT_LT(std::abs(mean - expected[c]), 4 * error + 1e-6) << "channel " << c << ": " << mean << " +- " << error;
+    EXPECT_LT(std::abs(mean - expected[c]), 4 * error + 1e-6)
+        << "channel " << c << ": " << mean << " +- " << error;
     EXPECT_GT(error, 0);  // the estimate really is noisy
   }
   // Background pixels see the environment exactly, with zero variance.
@@ -89,17 +88,19 @@ TEST(PathTracer, WhiteFurnaceMirrorAndGlass) {
   for (const auto& [material, expected] :
        {std::pair{std::string(R"({"type": "mirror", "reflectance": [0.8, 0.8, 0.8]})"), 0.8},
         std::pair{std::string(R"({"type": "glass", "ior": 1.5})"), 1.0}}) {
-    const SceneDescription scene = SceneFromJson(dir, Furnace(material));
+    const SceneDescription scene = testing::LoadSceneText(dir, Furnace(material));
     FrameBuffers f;
     RenderStats stats;
     ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
     const auto depth = f.Channel("depth.Z");
     double mean, error;
     int n;
-    MeanAndError(f, 0, [&](size_t i) { return depth[i] < 1e9f; }, &mean, &error, &n);
+    MeanAndError(
+        f, 0, [&](size_t i) { return depth[i] < 1e9f; }, &mean, &error, &n);
     // A lossless dielectric conserves energy; paths still inside after 64
     // bounces are lost, a bias far below 1e-3.
-    EXPECT_LT(std::abs(mean - expected), 4 * error + 1e-3) << material << ": " << mean << " +- " << error;
+    EXPECT_LT(std::abs(mean - expected), 4 * error + 1e-3)
+        << material << ": " << mean << " +- " << error;
   }
 }
 
@@ -111,9 +112,10 @@ TEST(PathTracer, AreaLightOverDiffuseFloorMatchesTheFormFactor) {
   testing::ScratchDir dir;
   const double a = 0.5, h = 1.0, rho = 0.6, le = 3.0;
   const double x = a / h;
-  const double corner = (x / std::sqrt(1 + x * x) * std::atan(x / std::sqrt(1 + x * x))) * 2 / (2 * std::numbers::pi);
+  const double corner =
+      (x / std::sqrt(1 + x * x) * std::atan(x / std::sqrt(1 + x * x))) * 2 / (2 * std::numbers::pi);
   const double expected = rho * le * 4 * corner;
-  const SceneDescription scene = SceneFromJson(dir, R"({
+  const SceneDescription scene = testing::LoadSceneText(dir, R"({
     "width": 16, "height": 16, "frames": 1,
     "camera": [{"position": [0, 0.6, 1.0], "look_at": [0, 0, 0], "fov": 1}],
     "materials": {"floor": {"type": "diffuse", "albedo": [0.6, 0.6, 0.6]}, "light": {"type": "diffuse", "albedo": [0, 0, 0]}},
@@ -129,9 +131,11 @@ TEST(PathTracer, AreaLightOverDiffuseFloorMatchesTheFormFactor) {
   ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
   double mean, error;
   int n;
-  MeanAndError(f, 0, [](size_t) { return true; }, &mean, &error, &n);
+  MeanAndError(
+      f, 0, [](size_t) { return true; }, &mean, &error, &n);
   // The view spans about 0.02 units, where the irradiance is flat to 1e-4.
-  EXPECT_LT(std::abs(mean - expected), 4 * error + 1e-3 * expected) << mean << " +- " << error << " vs " << expected;
+  EXPECT_LT(std::abs(mean - expected), 4 * error + 1e-3 * expected)
+      << mean << " +- " << error << " vs " << expected;
 }
 
 TEST(PathTracer, SameImageWhateverTheThreadCount) {
@@ -153,13 +157,18 @@ TEST(PathTracer, SameImageWhateverTheThreadCount) {
     ASSERT_TRUE(RenderFrame(scene, 3, o, &two, &stats).ok());
   }
   for (const std::string& name : one.ChannelNames()) {
-    ASSERT_EQ(0, std::memcmp(one.Channel(name).data(), two.Channel(name).data(), one.Channel(name).size() * 4)) << name;
+    ASSERT_EQ(0,
+              std::memcmp(
+                  one.Channel(name).data(), two.Channel(name).data(), one.Channel(name).size() * 4))
+        << name;
   }
   // Another seed gives another image.
   o.seed = 2;
   FrameBuffers other;
   ASSERT_TRUE(RenderFrame(scene, 3, o, &other, &stats).ok());
-  EXPECT_NE(0, std::memcmp(one.Channel("R").data(), other.Channel("R").data(), one.Channel("R").size() * 4));
+  EXPECT_NE(
+      0,
+      std::memcmp(one.Channel("R").data(), other.Channel("R").data(), one.Channel("R").size() * 4));
 }
 
 // Camera at z = D looking down -z at a plane z = 0 that fills the view;
@@ -171,7 +180,7 @@ TEST(PathTracer, MotionOfATranslatingQuadIsExact) {
   testing::ScratchDir dir;
   // 24 fps; the quad moves 0.24 units in x and 0.12 in y per second, so
   // 0.01 and 0.005 per frame: (0.01 f / D, -0.005 f / D) pixels (y down).
-  const SceneDescription scene = SceneFromJson(dir, R"({
+  const SceneDescription scene = testing::LoadSceneText(dir, R"({
     "width": 32, "height": 32, "frames": 3, "fps": 24,
     "camera": [{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 60}],
     "materials": {"m": {"type": "diffuse"}},
@@ -198,7 +207,7 @@ TEST(PathTracer, MotionOfAPanningCameraIsExact) {
   testing::ScratchDir dir;
   // The camera moves 0.48 units per second in +x (0.02 per frame): a static
   // plane moves by -0.02 f / D pixels.
-  const SceneDescription scene = SceneFromJson(dir, R"({
+  const SceneDescription scene = testing::LoadSceneText(dir, R"({
     "width": 32, "height": 32, "frames": 3, "fps": 24,
     "camera": [{"time": 0, "position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 60},
                {"time": 1, "position": [0.48, 0, 4], "look_at": [0.48, 0, 0], "fov": 60}],
@@ -229,7 +238,8 @@ TEST(PathTracer, ShippedScenesMotionAgreesWithTheAnalyticMotion) {
   // camera; the renderer's forward motion must agree.
   for (const char* name : {"cornell", "mirror_glass_pan", "thin_bars", "indirect_room"}) {
     SceneDescription scene;
-    ASSERT_TRUE(LoadScene(fmt::format("{}/data/scenes/{}.json", TGPT_SOURCE_DIR, name), &scene).ok());
+    ASSERT_TRUE(
+        LoadScene(fmt::format("{}/data/scenes/{}.json", TGPT_SOURCE_DIR, name), &scene).ok());
     scene.width = 40;
     scene.height = 40;
     const int frame = 5;
@@ -240,7 +250,8 @@ TEST(PathTracer, ShippedScenesMotionAgreesWithTheAnalyticMotion) {
     ASSERT_TRUE(RenderFrame(scene, frame, o, &f, &stats).ok());
     EmbreeScene embree;
     ASSERT_TRUE(embree.Build(scene, scene.Time(frame)).ok());
-    const Camera cam = scene.CameraAt(scene.Time(frame)), next = scene.CameraAt(scene.Time(frame + 1));
+    const Camera cam = scene.CameraAt(scene.Time(frame)),
+                 next = scene.CameraAt(scene.Time(frame + 1));
     int checked = 0;
     for (int y = 0; y < 40; ++y) {
       for (int x = 0; x < 40; ++x) {
@@ -252,12 +263,15 @@ TEST(PathTracer, ShippedScenesMotionAgreesWithTheAnalyticMotion) {
         ASSERT_TRUE(hit.hit);
         const Vec3 p = ray.origin + ray.direction * depth;
         const Object& obj = scene.objects[size_t(hit.object)];
-        const Vec3 moved = obj.TransformAt(scene.Time(frame + 1)).Point(obj.TransformAt(scene.Time(frame)).AffineInverse().Point(p));
+        const Vec3 moved = obj.TransformAt(scene.Time(frame + 1))
+                               .Point(obj.TransformAt(scene.Time(frame)).AffineInverse().Point(p));
         double nx, ny;
         ASSERT_TRUE(next.Project(moved, &nx, &ny));
         // Depth is stored in float: 1e-7 relative, a few thousandths of a pixel here.
-        EXPECT_NEAR(f.Channel("forward.u")[i], nx - (x + 0.5), 5e-3) << name << " " << x << "," << y;
-        EXPECT_NEAR(f.Channel("forward.v")[i], ny - (y + 0.5), 5e-3) << name << " " << x << "," << y;
+        EXPECT_NEAR(f.Channel("forward.u")[i], nx - (x + 0.5), 5e-3)
+            << name << " " << x << "," << y;
+        EXPECT_NEAR(f.Channel("forward.v")[i], ny - (y + 0.5), 5e-3)
+            << name << " " << x << "," << y;
         ++checked;
       }
     }

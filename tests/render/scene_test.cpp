@@ -1,9 +1,10 @@
 #include "render/scene.h"
 
-#include <fstream>
-
 #include <gtest/gtest.h>
 
+#include <fstream>
+
+#include "render/path_tracer.h"
 #include "tests/test_util.h"
 
 namespace tgpt {
@@ -56,9 +57,11 @@ TEST(Scene, BadScenesNameTheFileAndKey) {
   };
   const std::vector<Case> cases = {
       {"{", "not valid JSON"},
-      {"{" + good_camera + "," + materials + R"(, "objects": [{"shape": "mesh", "file": "nope.obj", "material": "m"}]})",
+      {"{" + good_camera + "," + materials +
+           R"(, "objects": [{"shape": "mesh", "file": "nope.obj", "material": "m"}]})",
        "key 'objects[0].file': mesh"},
-      {"{" + good_camera + "," + materials + R"(, "objects": [{"shape": "quad", "material": "wood"}]})",
+      {"{" + good_camera + "," + materials +
+           R"(, "objects": [{"shape": "quad", "material": "wood"}]})",
        "key 'objects[0].material': unknown material 'wood'"},
       {"{" + good_camera + "," + materials +
            R"(, "objects": [{"shape": "quad", "material": "m", "transform": [{"time": 1}, {"time": 0.5}]}]})",
@@ -66,12 +69,15 @@ TEST(Scene, BadScenesNameTheFileAndKey) {
       {"{" + good_camera + "," + materials +
            R"(, "objects": [{"shape": "quad", "material": "m", "transform": [{"translate": [1, 2]}]}]})",
        "key 'objects[0].transform[0].translate': expected an array of 3 numbers"},
-      {"{" + good_camera + R"(, "materials": {"m": {"type": "velvet"}}, "objects": [{"shape": "quad", "material": "m"}]})",
+      {"{" + good_camera +
+           R"(, "materials": {"m": {"type": "velvet"}}, "objects": [{"shape": "quad", "material": "m"}]})",
        "key 'materials.m.type': unknown material type 'velvet'"},
-      {"{" + good_camera + "," + materials + R"(, "objects": [{"shape": "torus", "material": "m"}]})",
+      {"{" + good_camera + "," + materials +
+           R"(, "objects": [{"shape": "torus", "material": "m"}]})",
        "key 'objects[0].shape': unknown shape 'torus'"},
       {"{" + materials + R"(, "objects": [{"shape": "quad", "material": "m"}]})", "key 'camera'"},
-      {"{" + good_camera + "," + materials + R"(, "objects": [{"shape": "quad", "material": "m", "colour": 1}]})",
+      {"{" + good_camera + "," + materials +
+           R"(, "objects": [{"shape": "quad", "material": "m", "colour": 1}]})",
        "key 'objects[0].colour': unknown key"},
   };
   for (const Case& c : cases) {
@@ -87,21 +93,34 @@ TEST(Scene, BadScenesNameTheFileAndKey) {
   EXPECT_FALSE(LoadScene(dir.File("missing.json"), &s).ok());
 }
 
+TEST(Scene, RenderingAnEmptyDescriptionIsAnError) {
+  // Regression: a scene that failed to load crashed RenderFrame.
+  SceneDescription empty;
+  FrameBuffers f;
+  RenderStats stats;
+  EXPECT_FALSE(RenderFrame(empty, 0, RenderOptions(), &f, &stats).ok());
+}
+
 TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
   testing::ScratchDir dir;
   const std::string scene = std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json";
-  auto r = testing::RunTgpt(fmt::format("render '{}' --frames 0-1 --spp 2 --width 24 --height 16 --out '{}' --json -",
-                                        scene, dir.File("c.%04d.exr")));
+  auto r = testing::RunTgpt(
+      fmt::format("render '{}' --frames 0-1 --spp 2 --width 24 --height 16 --out '{}' --json -",
+                  scene,
+                  dir.File("c.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("paths_per_second"), std::string::npos);
   auto info = testing::RunTgpt(fmt::format("info '{}'", dir.File("c.0001.exr")));
   EXPECT_NE(info.out.find("24x16"), std::string::npos) << info.out;
-  EXPECT_NE(info.out.find("layers: color forward backward albedo N depth Variance"), std::string::npos) << info.out;
+  EXPECT_NE(info.out.find("layers: color forward backward albedo N depth Variance"),
+            std::string::npos)
+      << info.out;
   EXPECT_NE(info.out.find("tgpt:mode = pt"), std::string::npos) << info.out;
-  for (const std::string& args : {fmt::format("render '{}' --spp 0 --out '{}'", scene, dir.File("x.%04d.exr")),
-                                  fmt::format("render '{}' --mode bdpt --out '{}'", scene, dir.File("x.%04d.exr")),
-                                  fmt::format("render '{}' --frames 2-1 --out '{}'", scene, dir.File("x.%04d.exr")),
-                                  fmt::format("render '{}' --out '{}'", dir.File("none.json"), dir.File("x.%04d.exr"))}) {
+  for (const std::string& args :
+       {fmt::format("render '{}' --spp 0 --out '{}'", scene, dir.File("x.%04d.exr")),
+        fmt::format("render '{}' --mode bdpt --out '{}'", scene, dir.File("x.%04d.exr")),
+        fmt::format("render '{}' --frames 2-1 --out '{}'", scene, dir.File("x.%04d.exr")),
+        fmt::format("render '{}' --out '{}'", dir.File("none.json"), dir.File("x.%04d.exr"))}) {
     auto bad = testing::RunTgpt(args);
     EXPECT_EQ(bad.exit_code, 1) << args;
     EXPECT_EQ(bad.err.rfind("tgpt: error: ", 0), 0u) << bad.err;

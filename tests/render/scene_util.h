@@ -1,0 +1,24 @@
+// Scenes for the renderer tests: JSON text written to a scratch folder and loaded.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <string>
+
+#include "render/scene.h"
+#include "tests/test_util.h"
+
+namespace tgpt::testing {
+
+/// Writes `json` as scene.json in `dir` and loads it; a load error fails the test.
+inline SceneDescription LoadSceneText(const ScratchDir& dir, const std::string& json) {
+  const std::string path = dir.File("scene.json");
+  std::ofstream(path) << json;
+  SceneDescription scene;
+  Status s = LoadScene(path, &scene);
+  EXPECT_TRUE(s.ok()) << s.message();
+  return scene;
+}
+
+}  // namespace tgpt::testing
