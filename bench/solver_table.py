@@ -7,8 +7,8 @@ each solver reaches against the L1L answer, on a synthetic 1280x720 frame.
 Each configuration runs as its own `tgpt reconstruct` process under
 /usr/bin/time, so peak memory (max RSS) is per solver. Process times
 (including reading and writing the EXRs) are medians of 3 runs, except the
-slow literal presets (L1Q, L1L) and ceres, run once; solve times are the
-solver summaries' own seconds (slowest channel) of the last run.
+slow literal presets (L1Q, L1L) and ceres, run once. Solver-only times and
+ratios come from bench/solver_bench (Google Benchmark), measured in-process.
 """
 import json
 import os
@@ -57,10 +57,7 @@ for name, args, repeats in configs:
         rss = max(rss, int(kb))
     summary = json.load(open(os.path.join(out, tag + ".json")))
     channel = summary["windows"][0]["channels"][0]
-    # Channels solve in parallel: the slowest channel is the solve's wall time.
-    solve = max(c["seconds"] for c in summary["windows"][0]["channels"])
-    rows[name] = {"tag": tag, "seconds": statistics.median(times), "solve_seconds": solve, "runs": repeats,
-                  "peak_mb": rss / 1024,
+    rows[name] = {"tag": tag, "seconds": statistics.median(times), "runs": repeats, "peak_mb": rss / 1024,
                   "iterations": channel["iterations"], "inner": channel["inner_iterations"],
                   "objective": channel["objective"]}
     print(f"{name}: {rows[name]['seconds']:.2f} s, {rows[name]['peak_mb']:.0f} MB", flush=True)
@@ -72,13 +69,14 @@ for name, row in rows.items():
                        capture_output=True, text=True, check=True)
     row["relmse_vs_l1l"] = json.loads(m.stdout[m.stdout.index("{"):])["mean"]["relMSE"]
 
-dct_solve = rows["dct"]["solve_seconds"]
-lines = ["| solver | runs | process time (s, median) | solve time (s, last run) | solve × dct | peak memory (MB) "
-         "| iterations (inner) | relMSE vs L1L |",
-         "|---|---|---|---|---|---|---|---|"]
+# dct's process time is mostly reading and writing the frame: the time above
+# it is what a solver adds to a per-frame CLI run.
+base = rows["dct"]["seconds"]
+lines = ["| solver | runs | process time (s, median) | above dct (s) | peak memory (MB) | iterations (inner) "
+         "| relMSE vs L1L |",
+         "|---|---|---|---|---|---|---|"]
 for name, r in rows.items():
-    lines.append(f"| {name} | {r['runs']} | {r['seconds']:.2f} | {r['solve_seconds']:.3f} | "
-                 f"{r['solve_seconds'] / dct_solve:.1f} | {r['peak_mb']:.0f} | "
+    lines.append(f"| {name} | {r['runs']} | {r['seconds']:.2f} | {r['seconds'] - base:.2f} | {r['peak_mb']:.0f} | "
                  f"{r['iterations']} ({r['inner']}) | {r['relmse_vs_l1l']:.3g} |")
 table = "\n".join(lines) + "\n"
 open(os.path.join(out, "solver_table.md"), "w").write(table)
