@@ -116,6 +116,27 @@ void CgSolver::Precondition(const float* r, float* z) {
   }
 }
 
+bool CgSolver::CorrectLevel(const LeastSquaresSystem& system, float* x) {
+  const int64_t n = op_->unknowns();
+  const int64_t group = op_->has_temporal() ? n : op_->pixels_per_frame();
+  const float* wd = system.w2.data();
+  const float* c = system.b.data();
+  bool changed = false;
+  for (int64_t begin = 0; begin < n; begin += group) {
+    double num = 0, den = 0;
+    for (int64_t i = begin; i < begin + group; ++i) {
+      num += double(wd[i]) * (double(c[i]) - x[i]);
+      den += wd[i];
+    }
+    if (!(den > 0)) continue;
+    const double shift = num / den;
+    if (shift == 0 || !std::isfinite(shift)) continue;
+    for (int64_t i = begin; i < begin + group; ++i) x[i] = float(x[i] + shift);
+    changed = true;
+  }
+  return changed;
+}
+
 double CgSolver::TrueResidual(const LeastSquaresSystem& system, const float* x, double rhs_norm) {
   const int64_t n = op_->unknowns();
   op_->ApplyNormal(system.w2.data(), x, q_.data(), scratch_.data());
@@ -238,6 +259,11 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
     // iteration limit the recursive residual is what is reported.
     if (rel <= tol) rel = TrueResidual(system, x, rhs_norm);
   }
+  // The level: every exact answer satisfies sum_i w_d,i (x_i - C_i) = 0 per
+  // independent frame (the gradient and temporal rows of A annihilate
+  // constants). As alpha -> 0 this mode's eigenvalue, alpha^2 w_d, vanishes
+  // and CG in float cannot resolve it, so it is set directly, as dct does.
+  if (CorrectLevel(system, x)) rel = TrueResidual(system, x, rhs_norm);
   summary.iterations = iterations;
   summary.final_residual = rel;
   for (int64_t i = 0; i < n; ++i) {

@@ -66,6 +66,8 @@ class CgSolver {
  private:
   void Precondition(const float* r, float* z);
   double TrueResidual(const LeastSquaresSystem& system, const float* x, double rhs_norm);
+  // Sets the weighted mean of x to the data's, per independent frame.
+  bool CorrectLevel(const LeastSquaresSystem& system, float* x);
 
   CgOptions options_;
   const PoissonOperator* op_ = nullptr;

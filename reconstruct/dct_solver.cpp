@@ -89,13 +89,20 @@ Status DctSolver::Compute(const PoissonOperator& op, double data_w2, double dx_w
   dt_w2_ = 0;
   const int w = op.width(), h = op.height();
   eigen_.create(h, w, CV_64F);
+  double largest = 0;
   for (int v = 0; v < h; ++v) {
     const double ly = 2.0 - 2.0 * std::cos(std::numbers::pi * v / h);
     for (int u = 0; u < w; ++u) {
       const double lx = 2.0 - 2.0 * std::cos(std::numbers::pi * u / w);
       eigen_.at<double>(v, u) = data_w2 + dx_w2 * lx + dy_w2 * ly;
+      largest = std::max(largest, eigen_.at<double>(v, u));
     }
   }
+  // ApplyInverse (the cg preconditioner) divides by at least this: with a
+  // tiny data weight the constant mode's eigenvalue alpha^2 would amplify
+  // float rounding in the residual by 1/alpha^2. Solve sets that mode from
+  // the data instead, so the exact solve is unaffected.
+  smallest_inverse_eigen_ = 1e-6 * largest;
   work_.create(h, w, CV_64F);
   row_matrix_ = (w > 1 && w % 2 == 1) ? DctMatrix(w) : cv::Mat();
   col_matrix_ = (h > 1 && h % 2 == 1) ? DctMatrix(h) : cv::Mat();
@@ -190,7 +197,7 @@ void DctSolver::ApplyInverse(const float* rhs, float* x) {
     for (int y = 0; y < h; ++y) {
       double* row = work_.ptr<double>(y);
       const double* e = eigen_.ptr<double>(y);
-      for (int xx = 0; xx < w; ++xx) row[xx] = e[xx] > 0 ? row[xx] / e[xx] : 0.0;
+      for (int xx = 0; xx < w; ++xx) row[xx] = e[xx] > 0 ? row[xx] / std::max(e[xx], smallest_inverse_eigen_) : 0.0;
     }
     Transform(work_, true);
     float* out = x + k * n;

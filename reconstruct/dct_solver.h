@@ -51,6 +51,7 @@ class DctSolver {
 
   const PoissonOperator* op_ = nullptr;
   double data_w2_ = 0;
+  double smallest_inverse_eigen_ = 0;  // eigenvalue floor in ApplyInverse
   double dt_w2_ = 0;      // > 0: frames are coupled, solved by the 3D DCT
   cv::Mat frame_matrix_;  // K x K DCT matrix
   std::vector<double> volume_;

@@ -8,3 +8,4 @@ mkdir -p out/bench
   --benchmark_out=out/bench/solver_bench.json --benchmark_out_format=json | tee out/bench/solver_bench.txt
 "$build/bench/irls_sweep" | tee out/bench/irls_sweep.txt
 python3 bench/solver_table.py "$build" out/bench/table | tee out/bench/solver_table.txt
+"$build/bench/stability_sweep" | tee out/bench/stability.md

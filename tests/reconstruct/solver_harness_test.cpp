@@ -179,6 +179,19 @@ TEST_P(SolverHarness, TinyAlphaIntegratesTheGradients) {
   EXPECT_LT(testing::RelativeMaxError(r.channels[0], expected), tolerance);
 }
 
+TEST_P(SolverHarness, TinyAlphaOnInconsistentDataKeepsTheLevel) {
+  // Regression: with alpha = 1e-6 the DCT preconditioner amplified float
+  // rounding in the constant mode by 1/alpha^2 and cg returned an answer
+  // 1e3 times off; now the level is set from the data as in dct.
+  ScreenedPoissonProblem p = testing::RandomProblem(64, 64, 17);
+  p.alpha = 1e-6;
+  const ReconstructResult r = Solve(p);
+  ExpectFinite(r);
+  // The problem's condition number is ~1e13: iterative solvers stop on the
+  // residual, so they are compared with dct to 1e-2, not to their tolerance.
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], DctAnswer(p, 0)), 1e-2);
+}
+
 TEST_P(SolverHarness, HugeAndTinyValues) {
   for (double scale : {1e8, 1e-8}) {
     const ScreenedPoissonProblem p = testing::RandomProblem(12, 10, 3, 1, scale);

@@ -1,0 +1,85 @@
+// The stability sweep: every solver on alpha from 1e-6 to 1e6 and values
+// scaled from 1e-8 to 1e8. Each cell says whether the output is finite (or
+// the solver refused with an error) and how far it is from the dct answer
+// (max relative difference), on a synthetic 64 x 64 RGB frame.
+//
+//   build/bench/stability_sweep > out/bench/stability.md
+#include <cmath>
+#include <cstdio>
+
+#include "bench/synthetic.h"
+#include "reconstruct/reconstruct_frame.h"
+
+namespace tgpt::bench {
+
+int Main() {
+  struct Config {
+    std::string name;
+    ReconstructOptions options;
+  };
+  std::vector<Config> configs;
+  auto add = [&](const std::string& name, SolverKind kind, auto tweak) {
+    ReconstructOptions o;
+    o.solver = kind;
+    tweak(&o);
+    configs.push_back({name, o});
+  };
+  add("dct", SolverKind::kDct, [](ReconstructOptions*) {});
+  for (Preconditioner pc : {Preconditioner::kNone, Preconditioner::kJacobi, Preconditioner::kDct,
+                            Preconditioner::kMultigrid}) {
+    add(std::string("cg ") + PreconditionerName(pc), SolverKind::kCg, [pc](ReconstructOptions* o) {
+      o->cg.preconditioner = pc;
+      o->cg.max_iterations = 5000;
+    });
+  }
+  add("irls default", SolverKind::kIrls, [](ReconstructOptions*) {});
+  add("ceres huber", SolverKind::kCeres, [](ReconstructOptions* o) { o->ceres.loss = CeresLoss::kHuber; });
+  const double alphas[] = {1e-6, 1e-3, 0.2, 1e3, 1e6};
+  const double scales[] = {1e-8, 1.0, 1e8};
+  std::printf("| solver | alpha | values x1e-8 | values x1 | values x1e8 |\n|---|---|---|---|---|\n");
+  for (const Config& c : configs) {
+    for (double alpha : alphas) {
+      std::printf("| %s | %g |", c.name.c_str(), alpha);
+      for (double scale : scales) {
+        ScreenedPoissonProblem p = SyntheticProblem(64, 64, 1, false);
+        p.alpha = alpha;
+        for (ChannelTerms& t : p.channels) {
+          for (std::vector<float>* v : {&t.color, &t.gx, &t.gy}) {
+            for (float& x : *v) x = float(x * scale);
+          }
+        }
+        ReconstructOptions dct;
+        dct.solver = SolverKind::kDct;
+        ReconstructResult ref, r;
+        const bool ref_ok = SolveProblem(p, dct, &ref).ok();
+        Status s = SolveProblem(p, c.options, &r);
+        if (!s.ok()) {
+          std::printf(" error: %s |", s.message().c_str());
+          continue;
+        }
+        bool finite = true;
+        double err = 0, mag = 0;
+        for (size_t ch = 0; ch < r.channels.size(); ++ch) {
+          for (size_t i = 0; i < r.channels[ch].size(); ++i) {
+            finite = finite && std::isfinite(r.channels[ch][i]);
+            if (ref_ok) {
+              err = std::max(err, double(std::abs(r.channels[ch][i] - ref.channels[ch][i])));
+              mag = std::max(mag, double(std::abs(ref.channels[ch][i])));
+            }
+          }
+        }
+        if (!finite) {
+          std::printf(" NON-FINITE |");
+        } else {
+          std::printf(" finite, %s, %.1e |", TerminationName(r.summaries[0].termination), mag > 0 ? err / mag : err);
+        }
+      }
+      std::printf("\n");
+    }
+  }
+  return 0;
+}
+
+}  // namespace tgpt::bench
+
+int main() { return tgpt::bench::Main(); }
