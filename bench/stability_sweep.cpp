@@ -25,7 +25,9 @@ int Main() {
     configs.push_back({name, o});
   };
   add("dct", SolverKind::kDct, [](ReconstructOptions*) {});
-  for (Preconditioner pc : {Preconditioner::kNone, Preconditioner::kJacobi, Preconditioner::kDct,
+  for (Preconditioner pc : {Preconditioner::kNone,
+                            Preconditioner::kJacobi,
+                            Preconditioner::kDct,
                             Preconditioner::kMultigrid}) {
     add(std::string("cg ") + PreconditionerName(pc), SolverKind::kCg, [pc](ReconstructOptions* o) {
       o->cg.preconditioner = pc;
@@ -33,10 +35,13 @@ int Main() {
     });
   }
   add("irls default", SolverKind::kIrls, [](ReconstructOptions*) {});
-  add("ceres huber", SolverKind::kCeres, [](ReconstructOptions* o) { o->ceres.loss = CeresLoss::kHuber; });
+  add("ceres huber", SolverKind::kCeres, [](ReconstructOptions* o) {
+    o->ceres.loss = CeresLoss::kHuber;
+  });
   const double alphas[] = {1e-6, 1e-3, 0.2, 1e3, 1e6};
   const double scales[] = {1e-8, 1.0, 1e8};
-  std::printf("| solver | alpha | values x1e-8 | values x1 | values x1e8 |\n|---|---|---|---|---|\n");
+  std::printf(
+      "| solver | alpha | values x1e-8 | values x1 | values x1e8 |\n|---|---|---|---|---|\n");
   for (const Config& c : configs) {
     for (double alpha : alphas) {
       std::printf("| %s | %g |", c.name.c_str(), alpha);
@@ -71,7 +76,9 @@ int Main() {
         if (!finite) {
           std::printf(" NON-FINITE |");
         } else {
-          std::printf(" finite, %s, %.1e |", TerminationName(r.summaries[0].termination), mag > 0 ? err / mag : err);
+          std::printf(" finite, %s, %.1e |",
+                      TerminationName(r.summaries[0].termination),
+                      mag > 0 ? err / mag : err);
         }
       }
       std::printf("\n");

@@ -22,6 +22,23 @@ cv::Mat DctMatrix(int n) {
   return c;
 }
 
+// Copies a W x H plane into the double matrix `m` (W x H, already allocated), and back.
+template <typename T>
+void LoadPlane(const T* plane, cv::Mat* m) {
+  for (int y = 0; y < m->rows; ++y) {
+    double* row = m->ptr<double>(y);
+    for (int x = 0; x < m->cols; ++x) row[x] = double(plane[int64_t(y) * m->cols + x]);
+  }
+}
+
+template <typename T>
+void StorePlane(const cv::Mat& m, T* plane) {
+  for (int y = 0; y < m.rows; ++y) {
+    const double* row = m.ptr<double>(y);
+    for (int x = 0; x < m.cols; ++x) plane[int64_t(y) * m.cols + x] = T(row[x]);
+  }
+}
+
 double RelativeNormalResidual(const PoissonOperator& op,
                               const LeastSquaresSystem& system,
                               const float* x,
@@ -189,22 +206,17 @@ void DctSolver::ApplyInverse(const float* rhs, float* x) {
   const int64_t n = op_->pixels_per_frame();
   for (int k = 0; k < op_->frames(); ++k) {
     const float* in = rhs + k * n;
-    for (int y = 0; y < h; ++y) {
-      double* row = work_.ptr<double>(y);
-      for (int xx = 0; xx < w; ++xx) row[xx] = in[int64_t(y) * w + xx];
-    }
+    LoadPlane(in, &work_);
     Transform(work_, false);
     for (int y = 0; y < h; ++y) {
       double* row = work_.ptr<double>(y);
       const double* e = eigen_.ptr<double>(y);
-      for (int xx = 0; xx < w; ++xx) row[xx] = e[xx] > 0 ? row[xx] / std::max(e[xx], smallest_inverse_eigen_) : 0.0;
+      for (int xx = 0; xx < w; ++xx)
+        row[xx] = e[xx] > 0 ? row[xx] / std::max(e[xx], smallest_inverse_eigen_) : 0.0;
     }
     Transform(work_, true);
     float* out = x + k * n;
-    for (int y = 0; y < h; ++y) {
-      const double* row = work_.ptr<double>(y);
-      for (int xx = 0; xx < w; ++xx) out[int64_t(y) * w + xx] = float(row[xx]);
-    }
+    StorePlane(work_, out);
   }
 }
 
@@ -227,15 +239,9 @@ SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
   };
   if (dt_w2_ > 0) {
     for (int k = 0; k < frames; ++k) {
-      for (int y = 0; y < h; ++y) {
-        double* row = work_.ptr<double>(y);
-        for (int xx = 0; xx < w; ++xx) row[xx] = rhs_[size_t(k * n + int64_t(y) * w + xx)];
-      }
+      LoadPlane(rhs_.data() + k * n, &work_);
       Transform(work_, false);
-      for (int y = 0; y < h; ++y) {
-        const double* row = work_.ptr<double>(y);
-        for (int xx = 0; xx < w; ++xx) volume_[size_t(k * n + int64_t(y) * w + xx)] = row[xx];
-      }
+      StorePlane(work_, volume_.data() + k * n);
     }
     TransformFrames(&volume_, false);
     for (int k = 0; k < frames; ++k) {
@@ -252,23 +258,14 @@ SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
     volume_[0] = sum_c(0, op_->unknowns()) / std::sqrt(double(op_->unknowns()));
     TransformFrames(&volume_, true);
     for (int k = 0; k < frames; ++k) {
-      for (int y = 0; y < h; ++y) {
-        double* row = work_.ptr<double>(y);
-        for (int xx = 0; xx < w; ++xx) row[xx] = volume_[size_t(k * n + int64_t(y) * w + xx)];
-      }
+      LoadPlane(volume_.data() + k * n, &work_);
       Transform(work_, true);
       float* out = x + k * n;
-      for (int y = 0; y < h; ++y) {
-        const double* row = work_.ptr<double>(y);
-        for (int xx = 0; xx < w; ++xx) out[int64_t(y) * w + xx] = float(row[xx]);
-      }
+      StorePlane(work_, out);
     }
   } else {
     for (int k = 0; k < frames; ++k) {
-      for (int y = 0; y < h; ++y) {
-        double* row = work_.ptr<double>(y);
-        for (int xx = 0; xx < w; ++xx) row[xx] = rhs_[size_t(k * n + int64_t(y) * w + xx)];
-      }
+      LoadPlane(rhs_.data() + k * n, &work_);
       Transform(work_, false);
       for (int y = 0; y < h; ++y) {
         double* row = work_.ptr<double>(y);
@@ -278,10 +275,7 @@ SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
       work_.at<double>(0, 0) = sum_c(k * n, (k + 1) * n) / std::sqrt(double(n));
       Transform(work_, true);
       float* out = x + k * n;
-      for (int y = 0; y < h; ++y) {
-        const double* row = work_.ptr<double>(y);
-        for (int xx = 0; xx < w; ++xx) out[int64_t(y) * w + xx] = float(row[xx]);
-      }
+      StorePlane(work_, out);
     }
   }
   summary.iterations = 0;

@@ -52,8 +52,8 @@ class DctSolver {
   const PoissonOperator* op_ = nullptr;
   double data_w2_ = 0;
   double smallest_inverse_eigen_ = 0;  // eigenvalue floor in ApplyInverse
-  double dt_w2_ = 0;      // > 0: frames are coupled, solved by the 3D DCT
-  cv::Mat frame_matrix_;  // K x K DCT matrix
+  double dt_w2_ = 0;                   // > 0: frames are coupled, solved by the 3D DCT
+  cv::Mat frame_matrix_;               // K x K DCT matrix
   std::vector<double> volume_;
   cv::Mat eigen_;          // H x W eigenvalues, double
   cv::Mat work_, work_t_;  // scratch
