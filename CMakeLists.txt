@@ -73,6 +73,7 @@ tgpt_add_library(tgpt_render
   render/scene.cpp
   render/bsdf.cpp
   render/embree_scene.cpp
+  render/integrator.cpp
   render/path_tracer.cpp)
 target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb PRIVATE tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json)
 

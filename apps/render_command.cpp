@@ -19,6 +19,8 @@ struct RenderArgs {
   int64_t seed = 1;
   int threads = 0;
   int max_depth = 8;
+  double shift_roughness = 0.001;
+  bool no_dt = false;
   std::optional<int> width, height;
   bool quiet = false;
 };
@@ -34,7 +36,9 @@ int RunRender(const RenderArgs& a) {
   options.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
   options.spp = a.spp;
   options.seed = uint32_t(a.seed);
-  options.max_depth = a.max_depth;
+  options.path.max_depth = a.max_depth;
+  options.path.shift_roughness = a.shift_roughness;
+  options.temporal_gradients = !a.no_dt;
   std::string error;
   if (!options.IsValid(&error)) return ReportError(Status::Error(error));
   SceneDescription scene;
@@ -128,6 +132,13 @@ void AddRenderCommand(CLI::App& app, CommandRunner* run) {
                   a->threads,
                   "Worker threads (default: all cores); the output does not depend on it");
   cmd->add_option("--max-depth", a->max_depth, "Longest path in bounces (default 8)");
+  cmd->add_option("--shift-roughness",
+                  a->shift_roughness,
+                  "gpt: GGX alpha below which a glossy vertex is shifted by half-vector copy, "
+                  "not reconnection (default 0.001)");
+  cmd->add_flag("--no-dt",
+                a->no_dt,
+                "gpt: skip the temporal offset paths (no dt layers; for per-frame reconstruction)");
   cmd->add_option("--width", a->width, "Override the scene's width");
   cmd->add_option("--height", a->height, "Override the scene's height");
   cmd->add_option("--json", a->json, "Write time, paths and paths/s as JSON ('-' for stdout)");

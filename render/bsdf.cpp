@@ -99,34 +99,49 @@ BsdfSample Bsdf::Sample(const Vec3& wo, double u1, double u2, double u3) const {
       s.valid = true;
       return s;
     }
-    case MaterialType::kMirror: {
-      if (wo.z <= 0) return s;
-      s.wi = {-wo.x, -wo.y, wo.z};
-      s.weight = m_.albedo;
-      s.delta = s.valid = true;
-      return s;
-    }
+    case MaterialType::kMirror:
+      return DeltaLobe(wo, true);
     case MaterialType::kGlass: {
-      // The shading normal points outwards: wo.z > 0 means we are outside.
-      const bool entering = wo.z > 0;
-      const double eta = entering ? m_.ior : 1.0 / m_.ior;  // n_t / n_i
-      const double cos_i = std::abs(wo.z);
-      const double f = FresnelDielectric(cos_i, eta);
-      s.delta = s.valid = true;
-      if (u3 < f) {
-        s.wi = {-wo.x, -wo.y, wo.z};
-        s.weight = {1, 1, 1};
-        return s;
-      }
-      const double sin2_t = (1.0 - cos_i * cos_i) / (eta * eta);
-      const double cos_t = std::sqrt(std::max(0.0, 1.0 - sin2_t));
-      s.wi = Vec3(-wo.x / eta, -wo.y / eta, entering ? -cos_t : cos_t);
-      // Radiance is scaled by (n_i / n_t)^2 across the interface.
-      const double scale = 1.0 / (eta * eta);
-      s.weight = {scale, scale, scale};
-      return s;
+      const double eta = wo.z > 0 ? m_.ior : 1.0 / m_.ior;
+      return DeltaLobe(wo, u3 < FresnelDielectric(std::abs(wo.z), eta));
     }
   }
+  return s;
+}
+
+BsdfSample Bsdf::DeltaLobe(const Vec3& wo, bool reflect) const {
+  BsdfSample s;
+  if (m_.type == MaterialType::kMirror) {
+    if (!reflect || wo.z <= 0) return s;
+    s.wi = {-wo.x, -wo.y, wo.z};
+    s.weight = m_.albedo;
+    s.pdf = 1;
+    s.delta = s.valid = true;
+    return s;
+  }
+  if (m_.type != MaterialType::kGlass) return s;
+  // The shading normal points outwards: wo.z > 0 means we are outside.
+  const bool entering = wo.z > 0;
+  const double eta = entering ? m_.ior : 1.0 / m_.ior;  // n_t / n_i
+  const double cos_i = std::abs(wo.z);
+  const double f = FresnelDielectric(cos_i, eta);
+  s.delta = true;
+  if (reflect) {
+    s.wi = {-wo.x, -wo.y, wo.z};
+    s.weight = {1, 1, 1};
+    s.pdf = f;
+    s.valid = f > 0;
+    return s;
+  }
+  if (f >= 1) return s;  // total internal reflection
+  const double sin2_t = (1.0 - cos_i * cos_i) / (eta * eta);
+  const double cos_t = std::sqrt(std::max(0.0, 1.0 - sin2_t));
+  s.wi = Vec3(-wo.x / eta, -wo.y / eta, entering ? -cos_t : cos_t);
+  // Radiance is scaled by (n_i / n_t)^2 across the interface.
+  const double scale = 1.0 / (eta * eta);
+  s.weight = {scale, scale, scale};
+  s.pdf = 1 - f;
+  s.valid = true;
   return s;
 }
 

@@ -12,7 +12,7 @@ namespace tgpt {
 struct BsdfSample {
   Vec3 wi;
   Vec3 weight;     // f cos / pdf
-  double pdf = 0;  // solid angle; 0 for delta lobes
+  double pdf = 0;  // solid angle; for delta lobes the discrete probability of the lobe
   bool delta = false;
   bool valid = false;
 };
@@ -28,6 +28,10 @@ class Bsdf {
   double Pdf(const Vec3& wo, const Vec3& wi) const;
   /// Samples wi from (u1, u2) and u3 (the dielectric's lobe choice).
   BsdfSample Sample(const Vec3& wo, double u1, double u2, double u3) const;
+  /// For delta materials: the reflected (or refracted) lobe of wo, with the
+  /// probability Sample gives it. Invalid when the lobe does not exist (a
+  /// mirror's refraction, total internal reflection).
+  BsdfSample DeltaLobe(const Vec3& wo, bool reflect) const;
   /// The albedo written to the aux layer.
   Vec3 Albedo() const { return m_.type == MaterialType::kGlass ? Vec3(1, 1, 1) : m_.albedo; }
 

@@ -14,118 +14,21 @@ constexpr int kTile = 16;
 // Depth written where a ray escapes to the environment.
 constexpr float kMissDepth = 1e10f;
 
-double Epsilon(const Vec3& p) {
-  return 1e-4 * std::max(1.0, std::max(std::abs(p.x), std::max(std::abs(p.y), std::abs(p.z))));
-}
-
-double PowerHeuristic(double a, double b) { return a * a / (a * a + b * b); }
-
 }  // namespace
 
 bool RenderOptions::IsValid(std::string* error) const {
   if (spp < 1) {
     *error = fmt::format("--spp {}: must be >= 1", spp);
-  } else if (max_depth < 1 || max_depth > 1000) {
-    *error = fmt::format("--max-depth {}: must be in 1..1000", max_depth);
-  } else if (rr_depth < 1) {
+  } else if (path.max_depth < 1 || path.max_depth > 1000) {
+    *error = fmt::format("--max-depth {}: must be in 1..1000", path.max_depth);
+  } else if (path.rr_depth < 1) {
     *error = "Russian roulette depth must be >= 1";
+  } else if (!(path.shift_roughness >= 0 && path.shift_roughness <= 1)) {
+    *error = fmt::format("--shift-roughness {}: must be in [0, 1]", path.shift_roughness);
   } else {
     return true;
   }
   return false;
-}
-
-PathResult TracePath(const EmbreeScene& scene,
-                     const SceneDescription& description,
-                     const Camera& camera,
-                     double px,
-                     double py,
-                     const PathSampler& sampler,
-                     const RenderOptions& options) {
-  PathResult result;
-  Ray ray = camera.GenerateRay(px, py);
-  Vec3 beta(1, 1, 1);
-  bool delta_bounce = true;  // the camera ray counts as a delta "bounce"
-  double bsdf_pdf = 0;
-  for (int bounce = 0; bounce < options.max_depth; ++bounce) {
-    const SurfaceHit hit = scene.Intersect(ray);
-    if (!hit.hit) {
-      // The environment is reached by BSDF sampling only: weight 1.
-      result.radiance += beta * description.environment;
-      break;
-    }
-    const Object& object = description.objects[size_t(hit.object)];
-    const Material& material = description.materials[size_t(object.material)];
-    const Bsdf bsdf(material);
-    const Vec3 wo_world = -ray.direction;
-    if (bounce == 0) {
-      result.hit = true;
-      result.albedo = bsdf.Albedo();
-      result.normal = hit.shading_normal;
-    }
-    // Emission from the front face, MIS-weighted against light sampling.
-    const double cos_light = Dot(hit.geometric_normal, wo_world);
-    if (object.is_emissive() && cos_light > 0) {
-      double weight = 1;
-      if (!delta_bounce) {
-        const double pdf_light =
-            scene.LightPdfArea(hit.object, hit.triangle) * hit.t * hit.t / cos_light;
-        weight = PowerHeuristic(bsdf_pdf, pdf_light);
-      }
-      result.radiance += beta * object.emission * weight;
-    }
-    if (bounce + 1 >= options.max_depth) break;
-    // Shading frame. Opaque surfaces are two-sided: face the normals to wo.
-    Vec3 ng = hit.geometric_normal, ns = hit.shading_normal;
-    if (material.type != MaterialType::kGlass && Dot(ng, wo_world) < 0) {
-      ng = -ng;
-      ns = -ns;
-    }
-    const Frame frame = Frame::FromZ(ns);
-    const Vec3 wo = frame.ToLocal(wo_world);
-    const double eps = Epsilon(hit.point);
-    // Next-event estimation.
-    if (!bsdf.is_delta() && scene.has_lights()) {
-      const LightSample ls = scene.SampleLight(sampler.Get(BounceDimension(bounce, 0)),
-                                               sampler.Get(BounceDimension(bounce, 1)),
-                                               sampler.Get(BounceDimension(bounce, 2)));
-      const Vec3 to_light = ls.point - hit.point;
-      const double dist2 = Dot(to_light, to_light);
-      const Vec3 wi_world = to_light / std::sqrt(dist2);
-      const double cos_l = -Dot(ls.normal, wi_world);
-      if (cos_l > 0 && Dot(ng, wi_world) > 0 && ls.pdf_area > 0) {
-        const Vec3 wi = frame.ToLocal(wi_world);
-        const Vec3 f = bsdf.Eval(wo, wi);
-        if (f.MaxComponent() > 0 &&
-            scene.Visible(hit.point + ng * eps, ls.point + ls.normal * Epsilon(ls.point))) {
-          const double pdf_light = ls.pdf_area * dist2 / cos_l;
-          const double weight = PowerHeuristic(pdf_light, bsdf.Pdf(wo, wi));
-          result.radiance += beta * f * ls.emission * (std::abs(wi.z) * weight / pdf_light);
-        }
-      }
-    }
-    // BSDF sampling.
-    const BsdfSample bs = bsdf.Sample(wo,
-                                      sampler.Get(BounceDimension(bounce, 3)),
-                                      sampler.Get(BounceDimension(bounce, 4)),
-                                      sampler.Get(BounceDimension(bounce, 5)));
-    if (!bs.valid) break;
-    const Vec3 wi_world = frame.FromLocal(bs.wi);
-    // Shading normals must not send light through the geometric surface the wrong way.
-    const bool reflect = bs.wi.z * wo.z > 0;
-    const double side = Dot(ng, wi_world) * Dot(ng, wo_world);
-    if ((reflect && side <= 0) || (!reflect && side >= 0)) break;
-    beta *= bs.weight;
-    delta_bounce = bs.delta;
-    bsdf_pdf = bs.pdf;
-    ray = {hit.point + ng * (Dot(ng, wi_world) > 0 ? eps : -eps), wi_world};
-    if (bounce + 1 >= options.rr_depth) {
-      const double q = std::min(0.95, beta.MaxComponent());
-      if (!(sampler.Get(BounceDimension(bounce, 6)) < q)) break;
-      beta = beta / q;
-    }
-  }
-  return result;
 }
 
 namespace {
@@ -174,7 +77,7 @@ Status RenderFrame(const SceneDescription& scene,
   EmbreeScene embree;
   TGPT_RETURN_IF_ERROR(embree.Build(scene, t));
   // Frame k+1 for the temporal offset paths; the scene's last frame has none.
-  const bool has_next = gpt && frame + 1 < scene.frames;
+  const bool has_next = gpt && options.temporal_gradients && frame + 1 < scene.frames;
   EmbreeScene embree_next;
   if (has_next) TGPT_RETURN_IF_ERROR(embree_next.Build(scene, scene.Time(frame + 1)));
   const Camera camera = scene.CameraAt(t);
@@ -199,18 +102,13 @@ Status RenderFrame(const SceneDescription& scene,
     f.AddLayer(l);
   }
   if (gpt) {
-    for (Layer l : {Layer::kDx,
-                    Layer::kDy,
-                    Layer::kDt,
-                    Layer::kDtValid,
-                    Layer::kDxVariance,
-                    Layer::kDyVariance,
-                    Layer::kDtVariance}) {
-      f.AddLayer(l);
+    for (Layer l : {Layer::kDx, Layer::kDy, Layer::kDxVariance, Layer::kDyVariance}) f.AddLayer(l);
+    if (options.temporal_gradients) {
+      for (Layer l : {Layer::kDt, Layer::kDtValid, Layer::kDtVariance}) f.AddLayer(l);
     }
   }
-  // Per-pixel moments: base; offsets +x, -x, +y, -y as (offset - base) or
-  // (base - offset) so each estimates a forward difference; temporal.
+  // Per-pixel moments: base; offsets +x, -x, +y, -y, each as its share of
+  // a forward difference (the -1 offsets' estimates negated); temporal.
   std::vector<Moments> base(n), plus_x, minus_x, plus_y, minus_y, temporal;
   if (gpt) {
     for (auto* v : {&plus_x, &minus_x, &plus_y, &minus_y, &temporal}) v->assign(n, Moments());
@@ -263,26 +161,49 @@ Status RenderFrame(const SceneDescription& scene,
             pm.dt_valid = !again.hit;
           }
         }
+        // The offsets whose pixel exists, and the moments each feeds.
+        std::array<FilmOffset, kMaxOffsets> offsets;
+        std::array<Moments*, kMaxOffsets> moments;
+        std::array<double, kMaxOffsets> sign;
+        size_t n_offsets = 0;
+        auto add_offset = [&](bool exists, double dx, double dy, Moments* m, double s) {
+          if (!exists) return;
+          offsets[n_offsets] = {dx, dy};
+          moments[n_offsets] = m;
+          sign[n_offsets++] = s;
+        };
+        if (gpt) {
+          add_offset(x + 1 < w, 1, 0, &plus_x[i], 1);
+          add_offset(x > 0, -1, 0, &minus_x[i], -1);
+          add_offset(y + 1 < h, 0, 1, &plus_y[i], 1);
+          add_offset(y > 0, 0, -1, &minus_y[i], -1);
+        }
+        std::array<Vec3, kMaxOffsets> gradients;
         Vec3 sum_albedo, sum_normal;
         for (int s = 0; s < options.spp; ++s) {
           const PathSampler sampler(options.seed, uint64_t(frame), i, uint64_t(s));
           const double jx = sampler.Get(0), jy = sampler.Get(1);
-          const PathResult r = TracePath(embree, scene, camera, x + jx, y + jy, sampler, options);
+          const PathResult r = TraceGradientPaths(embree,
+                                                  scene,
+                                                  camera,
+                                                  x + jx,
+                                                  y + jy,
+                                                  std::span(offsets.data(), n_offsets),
+                                                  sampler,
+                                                  options.path,
+                                                  std::span(gradients.data(), n_offsets));
           base[i].Add(r.radiance);
           sum_albedo += r.albedo;
           sum_normal += r.normal;
-          if (!gpt) continue;
-          auto offset = [&](int dx, int dy) {
-            return TracePath(embree, scene, camera, x + dx + jx, y + dy + jy, sampler, options)
-                .radiance;
-          };
-          if (x + 1 < w) plus_x[i].Add(offset(1, 0) - r.radiance);
-          if (x > 0) minus_x[i].Add(r.radiance - offset(-1, 0));
-          if (y + 1 < h) plus_y[i].Add(offset(0, 1) - r.radiance);
-          if (y > 0) minus_y[i].Add(r.radiance - offset(0, -1));
+          for (size_t j = 0; j < n_offsets; ++j) moments[j]->Add(gradients[j] * sign[j]);
           if (pm.dt_valid) {
-            const PathResult rt = TracePath(
-                embree_next, scene, camera_next, x + jx + pm.fu, y + jy + pm.fv, sampler, options);
+            const PathResult rt = TracePath(embree_next,
+                                            scene,
+                                            camera_next,
+                                            x + jx + pm.fu,
+                                            y + jy + pm.fv,
+                                            sampler,
+                                            options.path);
             temporal[i].Add(rt.radiance - r.radiance);
           }
         }
@@ -311,33 +232,35 @@ Status RenderFrame(const SceneDescription& scene,
     paths += base[i].n;
   }
   if (gpt) {
-    auto dx = f.LayerPlanes(Layer::kDx), dy = f.LayerPlanes(Layer::kDy),
-         dt = f.LayerPlanes(Layer::kDt);
+    auto dx = f.LayerPlanes(Layer::kDx), dy = f.LayerPlanes(Layer::kDy);
     auto dxv = f.LayerPlanes(Layer::kDxVariance), dyv = f.LayerPlanes(Layer::kDyVariance);
-    auto dtv = f.LayerPlanes(Layer::kDtVariance);
-    auto valid = f.Channel("dt.valid");
     for (int y = 0; y < h; ++y) {
       for (int x = 0; x < w; ++x) {
         const size_t i = size_t(y) * w + x;
         paths += plus_x[i].n + minus_x[i].n + plus_y[i].n + minus_y[i].n + temporal[i].n;
         // The pair (p, p+1) is estimated from p's +x offsets and from p+1's
-        // -x offsets, each with MIS weight 1/2.
+        // -x offsets; their MIS weights sum to one over the pair.
         if (x + 1 < w) {
-          const Vec3 m = (plus_x[i].Mean() + minus_x[i + 1].Mean()) * 0.5;
-          const Vec3 v = (plus_x[i].VarianceOfMean() + minus_x[i + 1].VarianceOfMean()) * 0.25;
+          const Vec3 m = plus_x[i].Mean() + minus_x[i + 1].Mean();
+          const Vec3 v = plus_x[i].VarianceOfMean() + minus_x[i + 1].VarianceOfMean();
           for (int c = 0; c < 3; ++c) dx[c][i] = float(m[c]), dxv[c][i] = float(v[c]);
         }
         if (y + 1 < h) {
-          const Vec3 m = (plus_y[i].Mean() + minus_y[i + size_t(w)].Mean()) * 0.5;
-          const Vec3 v =
-              (plus_y[i].VarianceOfMean() + minus_y[i + size_t(w)].VarianceOfMean()) * 0.25;
+          const Vec3 m = plus_y[i].Mean() + minus_y[i + size_t(w)].Mean();
+          const Vec3 v = plus_y[i].VarianceOfMean() + minus_y[i + size_t(w)].VarianceOfMean();
           for (int c = 0; c < 3; ++c) dy[c][i] = float(m[c]), dyv[c][i] = float(v[c]);
         }
-        valid[i] = motion[i].dt_valid ? 1.0f : 0.0f;
-        if (motion[i].dt_valid) {
-          const Vec3 m = temporal[i].Mean(), v = temporal[i].VarianceOfMean();
-          for (int c = 0; c < 3; ++c) dt[c][i] = float(m[c]), dtv[c][i] = float(v[c]);
-        }
+      }
+    }
+  }
+  if (gpt && options.temporal_gradients) {
+    auto dt = f.LayerPlanes(Layer::kDt), dtv = f.LayerPlanes(Layer::kDtVariance);
+    auto valid = f.Channel("dt.valid");
+    for (size_t i = 0; i < n; ++i) {
+      valid[i] = motion[i].dt_valid ? 1.0f : 0.0f;
+      if (motion[i].dt_valid) {
+        const Vec3 m = temporal[i].Mean(), v = temporal[i].VarianceOfMean();
+        for (int c = 0; c < 3; ++c) dt[c][i] = float(m[c]), dtv[c][i] = float(v[c]);
       }
     }
   }

@@ -218,6 +218,11 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
       if (obj.emission.x < 0 || obj.emission.y < 0 || obj.emission.z < 0) {
         throw ParseError{where + ".emission", "must be >= 0"};
       }
+      // Emitters are rough vertices for the gradient shifts (render/integrator.h).
+      if (obj.is_emissive() && s->materials[size_t(obj.material)].type != MaterialType::kDiffuse) {
+        throw ParseError{where + ".emission",
+                         fmt::format("an emitter needs a diffuse material, not '{}'", material)};
+      }
     }
     if (o.contains("transform")) {
       const json& t = o["transform"];

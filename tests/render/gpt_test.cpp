@@ -38,10 +38,14 @@ struct Renders {
   FrameBuffers gpt, ref0, ref1;
 };
 
-Renders Render(const SceneDescription& scene, int gpt_spp, int ref_spp) {
+Renders Render(const SceneDescription& scene,
+               int gpt_spp,
+               int ref_spp,
+               double shift_roughness = PathOptions().shift_roughness) {
   Renders r;
   RenderOptions g;
   g.mode = RenderMode::kGpt;
+  g.path.shift_roughness = shift_roughness;
   g.spp = gpt_spp;
   g.seed = 11;
   RenderOptions p;
@@ -107,16 +111,87 @@ void CheckGradientsAndPrimal(const Renders& r, const std::string& what) {
     EXPECT_EQ(r.gpt.Channel("dx.G")[size_t(y * kSize + kSize - 1)], 0.0f);
 }
 
+// Each material exercises a different part of the hybrid shift: diffuse and
+// rough glossy reconnect (to the light, the floor or the environment); a
+// glossy sphere below the roughness threshold, the mirror and the glass copy
+// half vectors (delta lobes: the same reflection or refraction lobe); at the
+// silhouettes the two paths see vertices of different kinds and the shift is
+// refused.
 TEST(Gpt, GradientsAreUnbiasedForEachMaterial) {
   testing::ScratchDir dir;
   for (const std::string material :
        {R"({"type": "diffuse", "albedo": [0.7, 0.3, 0.2]})",
         R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})",
+        R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.0005})",
         R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})",
         R"({"type": "glass", "ior": 1.5})"}) {
     const Renders r = Render(testing::LoadSceneText(dir, SphereScene(material)), 32, 1024);
     CheckGradientsAndPrimal(r, material);
   }
+}
+
+TEST(Gpt, GradientsAreUnbiasedWhateverTheRoughnessThreshold) {
+  // With the threshold above the sphere's alpha, its vertices are shifted by
+  // half-vector copy and refused against the rough floor; with 0, even a
+  // near-mirror glossy sphere reconnects.
+  testing::ScratchDir dir;
+  const SceneDescription rough = testing::LoadSceneText(
+      dir, SphereScene(R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})"));
+  CheckGradientsAndPrimal(Render(rough, 32, 1024, 0.5), "alpha 0.2, threshold 0.5");
+  const SceneDescription sharp = testing::LoadSceneText(
+      dir, SphereScene(R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.02})"));
+  CheckGradientsAndPrimal(Render(sharp, 32, 1024, 0.0), "alpha 0.02, threshold 0");
+}
+
+TEST(Gpt, StoredVariancesMatchTheSpreadOverSeeds) {
+  // The bounds of the tests above rest on the stored variances: the spread of
+  // dx, dy and the primal over independent seeds must match their mean.
+  testing::ScratchDir dir;
+  const SceneDescription scene = testing::LoadSceneText(
+      dir, SphereScene(R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})"));
+  constexpr int kSeeds = 24;
+  const size_t n = size_t(kSize * kSize);
+  for (const std::string channel : {"dx.G", "dy.G", "G"}) {
+    const std::string var_channel =
+        channel == "G" ? "Variance.G" : (channel == "dx.G" ? "dxVariance.G" : "dyVariance.G");
+    std::vector<double> sum(n), sum2(n), stored(n);
+    for (int s = 0; s < kSeeds; ++s) {
+      RenderOptions g;
+      g.mode = RenderMode::kGpt;
+      g.spp = 16;
+      g.seed = uint32_t(1000 + s);
+      g.temporal_gradients = false;
+      FrameBuffers f;
+      RenderStats stats;
+      ASSERT_TRUE(RenderFrame(scene, 0, g, &f, &stats).ok());
+      const auto v = f.Channel(channel), var = f.Channel(var_channel);
+      for (size_t i = 0; i < n; ++i)
+        sum[i] += v[i], sum2[i] += double(v[i]) * v[i], stored[i] += var[i];
+    }
+    double empirical = 0, claimed = 0;
+    for (size_t i = 0; i < n; ++i) {
+      const double m = sum[i] / kSeeds;
+      empirical += (sum2[i] / kSeeds - m * m) * kSeeds / (kSeeds - 1);
+      claimed += stored[i] / kSeeds;
+    }
+    EXPECT_GT(empirical / claimed, 0.7) << channel;
+    EXPECT_LT(empirical / claimed, 1.4) << channel;
+  }
+}
+
+TEST(Gpt, NoDtSkipsTheTemporalLayers) {
+  testing::ScratchDir dir;
+  const SceneDescription scene = testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})"));
+  RenderOptions g;
+  g.mode = RenderMode::kGpt;
+  g.spp = 2;
+  g.temporal_gradients = false;
+  FrameBuffers f;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 0, g, &f, &stats).ok());
+  EXPECT_TRUE(f.HasLayer(Layer::kDx));
+  EXPECT_FALSE(f.HasLayer(Layer::kDt));
+  EXPECT_FALSE(f.HasLayer(Layer::kDtValid));
 }
 
 TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {

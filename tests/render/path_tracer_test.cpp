@@ -83,8 +83,8 @@ TEST(PathTracer, WhiteFurnaceMirrorAndGlass) {
   testing::ScratchDir dir;
   RenderOptions o;
   o.spp = 64;
-  o.max_depth = 64;
-  o.rr_depth = 64;
+  o.path.max_depth = 64;
+  o.path.rr_depth = 64;
   for (const auto& [material, expected] :
        {std::pair{std::string(R"({"type": "mirror", "reflectance": [0.8, 0.8, 0.8]})"), 0.8},
         std::pair{std::string(R"({"type": "glass", "ior": 1.5})"), 1.0}}) {
@@ -125,7 +125,7 @@ TEST(PathTracer, AreaLightOverDiffuseFloorMatchesTheFormFactor) {
     ]})");
   RenderOptions o;
   o.spp = 256;
-  o.max_depth = 2;  // direct light only: the floor sees nothing else
+  o.path.max_depth = 2;  // direct light only: the floor sees nothing else
   FrameBuffers f;
   RenderStats stats;
   ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());

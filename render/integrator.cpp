@@ -1,0 +1,457 @@
+#include "render/integrator.h"
+
+#include <array>
+
+#include "render/bsdf.h"
+
+namespace tgpt {
+namespace {
+
+double Epsilon(const Vec3& p) {
+  return 1e-4 * std::max(1.0, std::max(std::abs(p.x), std::max(std::abs(p.y), std::abs(p.z))));
+}
+
+double Sq(double x) { return x * x; }
+
+double PowerHeuristic(double a, double b) { return a > 0 ? a * a / (a * a + b * b) : 0; }
+
+enum class VertexKind { kRough, kSmooth, kDelta };
+
+VertexKind KindOf(const Object& object, const Material& material, double threshold) {
+  if (object.is_emissive()) return VertexKind::kRough;
+  switch (material.type) {
+    case MaterialType::kDiffuse:
+      return VertexKind::kRough;
+    case MaterialType::kGlossy:
+      return material.roughness >= threshold ? VertexKind::kRough : VertexKind::kSmooth;
+    default:
+      return VertexKind::kDelta;
+  }
+}
+
+VertexKind KindOf(const SurfaceHit& hit, const SceneDescription& d, double threshold) {
+  if (!hit.hit) return VertexKind::kRough;  // the environment, reached in a direction
+  const Object& object = d.objects[size_t(hit.object)];
+  return KindOf(object, d.materials[size_t(object.material)], threshold);
+}
+
+// A surface vertex seen from the unit direction wo_world. Opaque surfaces
+// are two-sided: their normals are flipped to face wo.
+struct Vertex {
+  SurfaceHit hit;
+  const Object* object = nullptr;
+  const Material* material = nullptr;
+  VertexKind kind = VertexKind::kRough;
+  Vec3 ng;            // geometric normal
+  Frame frame;        // shading frame
+  Vec3 wo, wo_world;  // wo in the shading frame, and in the world
+  double eps = 0;
+};
+
+Vertex MakeVertex(const SurfaceHit& hit,
+                  const Vec3& wo_world,
+                  const SceneDescription& d,
+                  double threshold) {
+  Vertex v;
+  v.hit = hit;
+  v.object = &d.objects[size_t(hit.object)];
+  v.material = &d.materials[size_t(v.object->material)];
+  v.kind = KindOf(*v.object, *v.material, threshold);
+  Vec3 ng = hit.geometric_normal, ns = hit.shading_normal;
+  if (v.material->type != MaterialType::kGlass && Dot(ng, wo_world) < 0) {
+    ng = -ng;
+    ns = -ns;
+  }
+  v.ng = ng;
+  v.frame = Frame::FromZ(ns);
+  v.wo_world = wo_world;
+  v.wo = v.frame.ToLocal(wo_world);
+  v.eps = Epsilon(hit.point);
+  return v;
+}
+
+// Radiance leaving the hit's front face (emitters are one-sided) towards the unit direction w.
+Vec3 Emitted(const SurfaceHit& hit, const SceneDescription& d, const Vec3& w) {
+  const Object& object = d.objects[size_t(hit.object)];
+  return object.is_emissive() && Dot(hit.geometric_normal, w) > 0 ? object.emission : Vec3();
+}
+
+// The origin of a ray leaving v along w, offset to w's side of the surface.
+Vec3 RayOrigin(const Vertex& v, const Vec3& w) {
+  return v.hit.point + v.ng * (Dot(v.ng, w) > 0 ? v.eps : -v.eps);
+}
+
+// Whether the segment between surface points a and b is unoccluded; each
+// end is offset along its normal towards the other.
+bool Unoccluded(
+    const EmbreeScene& scene, const Vec3& a, const Vec3& na, const Vec3& b, const Vec3& nb) {
+  const Vec3 d = b - a;
+  const Vec3 from = a + na * (Dot(na, d) > 0 ? Epsilon(a) : -Epsilon(a));
+  const Vec3 to = b + nb * (Dot(nb, d) < 0 ? Epsilon(b) : -Epsilon(b));
+  return scene.Visible(from, to);
+}
+
+// The base sampler's check that shading normals do not send light through
+// the geometric surface the wrong way: a reflection stays on wo's side, a
+// refraction crosses.
+bool SidesAgree(const Vertex& v, const Vec3& wi, const Vec3& wi_world) {
+  const double side = Dot(v.ng, wi_world) * Dot(v.ng, v.wo_world);
+  return wi.z * v.wo.z > 0 ? side > 0 : side < 0;
+}
+
+// How an offset path relates to its base path.
+enum class Link {
+  kDead,       // no offset path: the base's contributions are unpaired
+  kApart,      // at its own vertex (before reconnection)
+  kRecent,     // reconnected: shares the base's vertex, not its incoming direction
+  kConnected,  // shares the base's vertex and incoming direction
+};
+
+struct OffsetPath {
+  Link link = Link::kDead;
+  Ray ray;
+  SurfaceHit hit;  // while apart: the offset's vertex
+  Vertex vertex;   // while apart: the same, shaded
+  // f(offset prefix) |J| / p(base prefix), with the base's Russian roulette.
+  Vec3 beta{1, 1, 1};
+  // p(offset prefix) |J| / p(base prefix) up to the segment into the current vertex.
+  double ratio = 1;
+  // The offset's pdf of the segment into the current vertex, in the base's measure.
+  double seg_pdf = 1;
+  bool nee_before = false;  // whether next-event estimation ran at the offset's previous vertex
+  Vec3 previous;            // while recently connected: the offset's previous vertex
+  Vec3 gradient;
+};
+
+// Shifts an apart offset path across the base's bounce from v along bs to
+// `next` (the base's next vertex, or a miss).
+void ShiftApart(const EmbreeScene& scene,
+                const SceneDescription& d,
+                const PathOptions& options,
+                const Vertex& v,
+                const BsdfSample& bs,
+                const Vec3& wi_world,
+                const SurfaceHit& next,
+                OffsetPath* o) {
+  const Vertex& u = o->vertex;
+  const Bsdf bsdf(*u.material);
+  const VertexKind next_kind = KindOf(next, d, options.shift_roughness);
+  if (v.kind == VertexKind::kRough && u.kind == VertexKind::kRough &&
+      next_kind == VertexKind::kRough) {
+    // Reconnection to the base's next vertex. A blocked connection keeps its
+    // pair (with zero contribution and pdf) so that the light-sampling
+    // weights of both paths still see it; it dies at the next fold.
+    Vec3 wi_y_world;
+    double jacobian = 1;
+    bool ok;
+    if (next.hit) {
+      const Vec3 to = next.point - u.hit.point, edge = next.point - v.hit.point;
+      const double d2y = Dot(to, to), d2x = Dot(edge, edge);
+      if (!(d2y > 0)) {
+        o->link = Link::kDead;
+        return;
+      }
+      wi_y_world = to / std::sqrt(d2y);
+      const double cos_x = std::abs(Dot(next.geometric_normal, wi_world));
+      const double cos_y = std::abs(Dot(next.geometric_normal, wi_y_world));
+      jacobian = cos_x > 0 ? cos_y * d2x / (cos_x * d2y) : 0;
+      const Vec3 wi_y = u.frame.ToLocal(wi_y_world);
+      ok = jacobian > 0 && wi_y.z > 0 && Dot(u.ng, wi_y_world) > 0 &&
+           Unoccluded(scene, u.hit.point, u.ng, next.point, next.geometric_normal);
+      o->previous = u.hit.point;
+      o->link = Link::kRecent;
+    } else {
+      // The environment: the same direction, Jacobian 1.
+      wi_y_world = wi_world;
+      const Vec3 wi_y = u.frame.ToLocal(wi_y_world);
+      ok = wi_y.z > 0 && Dot(u.ng, wi_y_world) > 0 &&
+           !scene.Intersect(Ray{RayOrigin(u, wi_y_world), wi_y_world}).hit;
+      o->link = Link::kConnected;
+    }
+    const Vec3 wi_y = u.frame.ToLocal(wi_y_world);
+    const Vec3 f = ok ? bsdf.Eval(u.wo, wi_y) : Vec3();
+    const double pdf = ok ? bsdf.Pdf(u.wo, wi_y) : 0;
+    o->beta *= f * (wi_y.z * jacobian / bs.pdf);
+    o->seg_pdf = pdf * jacobian;
+    o->nee_before = true;
+    return;
+  }
+  if (v.kind != u.kind) {
+    o->link = Link::kDead;
+    return;
+  }
+  // Half-vector copy in tangent space.
+  Vec3 wi_y, value;
+  double pdf;
+  if (bs.delta) {
+    const BsdfSample lobe = bsdf.DeltaLobe(u.wo, bs.wi.z * v.wo.z > 0);
+    if (!lobe.valid) {
+      o->link = Link::kDead;
+      return;
+    }
+    wi_y = lobe.wi;
+    value = lobe.weight * lobe.pdf;
+    pdf = lobe.pdf;
+  } else {
+    const Vec3 h = Normalize(v.wo + bs.wi);
+    const double oh = Dot(u.wo, h), base_oh = std::abs(Dot(bs.wi, h));
+    wi_y = h * (2 * oh) - u.wo;
+    if (oh <= 0 || wi_y.z <= 0 || !(base_oh > 0)) {
+      o->link = Link::kDead;
+      return;
+    }
+    const double jacobian = oh / base_oh;
+    pdf = bsdf.Pdf(u.wo, wi_y) * jacobian;
+    value = bsdf.Eval(u.wo, wi_y) * (wi_y.z * jacobian);
+  }
+  const Vec3 wi_y_world = u.frame.FromLocal(wi_y);
+  if (!(pdf > 0) || !SidesAgree(u, wi_y, wi_y_world)) {
+    o->link = Link::kDead;
+    return;
+  }
+  o->ray = Ray{RayOrigin(u, wi_y_world), wi_y_world};
+  o->hit = scene.Intersect(o->ray);
+  // One path escaping and the other not has no reverse shift; nor has an
+  // offset vertex from which the reverse shift would reconnect.
+  if (o->hit.hit != next.hit ||
+      (o->hit.hit && v.kind == VertexKind::kRough &&
+       KindOf(o->hit, d, options.shift_roughness) == VertexKind::kRough)) {
+    o->link = Link::kDead;
+    return;
+  }
+  o->beta *= value / bs.pdf;
+  o->seg_pdf = pdf;
+  o->nee_before = u.kind == VertexKind::kRough;
+}
+
+PathResult Trace(const EmbreeScene& scene,
+                 const SceneDescription& d,
+                 const Camera& camera,
+                 double px,
+                 double py,
+                 std::span<const FilmOffset> offsets,
+                 const PathSampler& sampler,
+                 const PathOptions& options,
+                 std::span<Vec3> gradients) {
+  PathResult result;
+  const size_t n = std::min(offsets.size(), size_t(kMaxOffsets));
+  std::array<OffsetPath, kMaxOffsets> off;
+  Ray ray = camera.GenerateRay(px, py);
+  SurfaceHit hit = scene.Intersect(ray);
+  for (size_t j = 0; j < n; ++j) {
+    off[j].link = Link::kApart;
+    off[j].ray = camera.GenerateRay(px + offsets[j].dx, py + offsets[j].dy);
+    off[j].hit = scene.Intersect(off[j].ray);
+  }
+  const double threshold = options.shift_roughness;
+  Vec3 beta(1, 1, 1);
+  double seg_pdf = 1;  // the base's pdf of the segment into the current vertex (the camera's: 1)
+  bool nee_before = false;
+  Vec3 previous = ray.origin;
+  for (int bounce = 0; bounce < options.max_depth; ++bounce) {
+    // Emission at the vertex (or the environment), and the solid-angle pdf
+    // with which next-event estimation at the previous vertex finds it.
+    Vertex v;
+    Vec3 le;
+    double light_pdf = 0;
+    if (hit.hit) {
+      v = MakeVertex(hit, -ray.direction, d, threshold);
+      if (bounce == 0) {
+        result.hit = true;
+        result.albedo = Bsdf(*v.material).Albedo();
+        result.normal = hit.shading_normal;
+      }
+      le = Emitted(hit, d, v.wo_world);
+      if (v.object->is_emissive() && bounce > 0) {
+        const Vec3 e = hit.point - previous;
+        const double cos = std::abs(Dot(hit.geometric_normal, ray.direction));
+        light_pdf = cos > 0 ? scene.LightPdfArea(hit.object, hit.triangle) * Dot(e, e) / cos : 0;
+      }
+    } else {
+      le = d.environment;  // reached by BSDF sampling only
+    }
+    const double lx = nee_before ? light_pdf : 0;
+    const double alone = lx > 0 ? PowerHeuristic(seg_pdf, lx) : 1.0;
+    result.radiance += beta * le * alone;
+    for (size_t j = 0; j < n; ++j) {
+      OffsetPath& o = off[j];
+      if (o.link == Link::kDead) {
+        o.gradient += beta * le * -alone;
+        continue;
+      }
+      Vec3 le_y;
+      double ly = 0;
+      if (o.link == Link::kConnected) {
+        le_y = le;
+        ly = lx;
+      } else if (o.link == Link::kRecent) {
+        le_y = Emitted(hit, d, Normalize(o.previous - hit.point));
+        ly = o.nee_before ? light_pdf : 0;
+      } else {
+        le_y = o.hit.hit ? Emitted(o.hit, d, -o.ray.direction) : d.environment;
+      }
+      const double w =
+          Sq(seg_pdf) / (Sq(seg_pdf) + Sq(lx) + Sq(o.ratio) * (Sq(o.seg_pdf) + Sq(ly)));
+      o.gradient += (o.beta * le_y - beta * le) * w;
+    }
+    if (!hit.hit || bounce + 1 >= options.max_depth) break;
+    // Fold the segment into the current vertex into the offsets' pdf ratios.
+    bool any_offset = false;
+    for (size_t j = 0; j < n; ++j) {
+      OffsetPath& o = off[j];
+      if (o.link == Link::kDead) continue;
+      o.ratio *= o.seg_pdf / seg_pdf;
+      if (!(o.ratio > 0) || (o.link == Link::kApart && !o.hit.hit)) {
+        o.link = Link::kDead;
+        continue;
+      }
+      if (o.link == Link::kApart) o.vertex = MakeVertex(o.hit, -o.ray.direction, d, threshold);
+      any_offset = true;
+    }
+    const Bsdf bsdf(*v.material);
+    // Next-event estimation, at rough vertices. The weights are in area
+    // measure at the light point.
+    const bool nee = v.kind == VertexKind::kRough && scene.has_lights();
+    if (nee) {
+      const LightSample ls = scene.SampleLight(sampler.Get(BounceDimension(bounce, 0)),
+                                               sampler.Get(BounceDimension(bounce, 1)),
+                                               sampler.Get(BounceDimension(bounce, 2)));
+      const double l = ls.pdf_area;
+      if (l > 0) {
+        const Vec3 to = ls.point - hit.point;
+        const double d2 = Dot(to, to);
+        const Vec3 wi_world = to / std::sqrt(d2);
+        const double cos_z = -Dot(ls.normal, wi_world);
+        const Vec3 wi = v.frame.ToLocal(wi_world);
+        const bool above = wi.z > 0 && Dot(v.ng, wi_world) > 0;
+        const Vec3 f = above ? bsdf.Eval(v.wo, wi) : Vec3();
+        const bool visible = (above && (any_offset || (cos_z > 0 && f.MaxComponent() > 0))) &&
+                             Unoccluded(scene, hit.point, v.ng, ls.point, ls.normal);
+        // Radiance along the connection per unit area-pdf, for a BSDF value f.
+        const double g = visible && cos_z > 0 ? wi.z * cos_z / (d2 * l) : 0;
+        const Vec3 cx = beta * f * ls.emission * g;
+        const double bxa = visible ? bsdf.Pdf(v.wo, wi) * std::abs(cos_z) / d2 : 0;
+        const double alone_l = PowerHeuristic(l, bxa);
+        result.radiance += cx * alone_l;
+        for (size_t j = 0; j < n; ++j) {
+          OffsetPath& o = off[j];
+          if (o.link == Link::kDead) {
+            o.gradient += cx * -alone_l;
+            continue;
+          }
+          Vec3 cy;
+          double bya = 0, ly = 0;
+          if (o.link == Link::kConnected) {
+            cy = o.beta * f * ls.emission * g;
+            bya = bxa;
+            ly = l;
+          } else if (o.link == Link::kRecent) {
+            const Vec3 wo_y_world = Normalize(o.previous - hit.point);
+            const Vec3 wo_y = v.frame.ToLocal(wo_y_world);
+            if (wo_y.z > 0 && Dot(v.ng, wo_y_world) > 0 && visible) {
+              cy = o.beta * bsdf.Eval(wo_y, wi) * ls.emission * g;
+              bya = bsdf.Pdf(wo_y, wi) * std::abs(cos_z) / d2;
+            }
+            ly = l;
+          } else if (o.vertex.kind == VertexKind::kRough) {
+            // Reconnection to the light point.
+            const Vertex& u = o.vertex;
+            const Bsdf bsdf_y(*u.material);
+            const Vec3 to_y = ls.point - u.hit.point;
+            const double d2y = Dot(to_y, to_y);
+            const Vec3 wi_y_world = to_y / std::sqrt(d2y);
+            const double cos_zy = -Dot(ls.normal, wi_y_world);
+            const Vec3 wi_y = u.frame.ToLocal(wi_y_world);
+            if (wi_y.z > 0 && Dot(u.ng, wi_y_world) > 0 &&
+                Unoccluded(scene, u.hit.point, u.ng, ls.point, ls.normal)) {
+              const double g_y = cos_zy > 0 ? wi_y.z * cos_zy / (d2y * l) : 0;
+              cy = o.beta * bsdf_y.Eval(u.wo, wi_y) * ls.emission * g_y;
+              bya = bsdf_y.Pdf(u.wo, wi_y) * std::abs(cos_zy) / d2y;
+            }
+            ly = l;
+          }  // else the offset vertex is not rough: no pair for this strategy
+          const double w = Sq(l) / (Sq(l) + Sq(bxa) + Sq(o.ratio) * (Sq(ly) + Sq(bya)));
+          o.gradient += (cy - cx) * w;
+        }
+      }
+    }
+    // BSDF sampling.
+    const BsdfSample bs = bsdf.Sample(v.wo,
+                                      sampler.Get(BounceDimension(bounce, 3)),
+                                      sampler.Get(BounceDimension(bounce, 4)),
+                                      sampler.Get(BounceDimension(bounce, 5)));
+    if (!bs.valid) break;
+    const Vec3 wi_world = v.frame.FromLocal(bs.wi);
+    if (!SidesAgree(v, bs.wi, wi_world)) break;
+    const Ray next_ray{RayOrigin(v, wi_world), wi_world};
+    const SurfaceHit next = scene.Intersect(next_ray);
+    for (size_t j = 0; j < n; ++j) {
+      OffsetPath& o = off[j];
+      switch (o.link) {
+        case Link::kDead:
+          break;
+        case Link::kConnected:
+          o.beta *= bs.weight;
+          o.seg_pdf = bs.pdf;
+          o.nee_before = nee;
+          break;
+        case Link::kRecent: {
+          // The shared vertex is rough, so bs is not a delta lobe.
+          const Vec3 wo_y_world = Normalize(o.previous - hit.point);
+          const Vec3 wo_y = v.frame.ToLocal(wo_y_world);
+          const bool ok = wo_y.z > 0 && Dot(v.ng, wo_y_world) > 0;
+          o.beta *= (ok ? bsdf.Eval(wo_y, bs.wi) : Vec3()) * (bs.wi.z / bs.pdf);
+          o.seg_pdf = ok ? bsdf.Pdf(wo_y, bs.wi) : 0;
+          o.nee_before = nee;
+          o.link = Link::kConnected;
+          break;
+        }
+        case Link::kApart:
+          ShiftApart(scene, d, options, v, bs, wi_world, next, &o);
+          break;
+      }
+    }
+    beta *= bs.weight;
+    if (bounce + 1 >= options.rr_depth) {
+      // Russian roulette on the base's throughput; the offsets follow it.
+      // MIS weights may ignore it: they only need to sum to one over each pair.
+      const double q = std::min(0.95, beta.MaxComponent());
+      if (!(sampler.Get(BounceDimension(bounce, 6)) < q)) break;
+      beta = beta / q;
+      for (size_t j = 0; j < n; ++j) off[j].beta = off[j].beta / q;
+    }
+    previous = hit.point;
+    ray = next_ray;
+    hit = next;
+    seg_pdf = bs.pdf;
+    nee_before = nee;
+  }
+  for (size_t j = 0; j < n; ++j) gradients[j] = off[j].gradient;
+  return result;
+}
+
+}  // namespace
+
+PathResult TracePath(const EmbreeScene& scene,
+                     const SceneDescription& description,
+                     const Camera& camera,
+                     double px,
+                     double py,
+                     const PathSampler& sampler,
+                     const PathOptions& options) {
+  return Trace(scene, description, camera, px, py, {}, sampler, options, {});
+}
+
+PathResult TraceGradientPaths(const EmbreeScene& scene,
+                              const SceneDescription& description,
+                              const Camera& camera,
+                              double px,
+                              double py,
+                              std::span<const FilmOffset> offsets,
+                              const PathSampler& sampler,
+                              const PathOptions& options,
+                              std::span<Vec3> gradients) {
+  return Trace(scene, description, camera, px, py, offsets, sampler, options, gradients);
+}
+
+}  // namespace tgpt

@@ -1,0 +1,90 @@
+// The path integrators: a unidirectional path tracer, and the same tracer
+// with shifted offset paths for gradient-domain rendering.
+//
+// TracePath is unidirectional path tracing with next-event estimation,
+// multiple importance sampling (power heuristic) between BSDF and light
+// sampling, and Russian roulette (Veach 1997; pbrt-v4's PathIntegrator).
+//
+// TraceGradientPaths traces a base path and, in lockstep, one offset path per
+// film offset with the hybrid shift of Kettunen et al. 2015 (Gradient-Domain
+// Path Tracing, sections 4 and 5):
+// - the offset's camera ray goes through the base's film position plus the
+//   offset, so the film Jacobian is 1;
+// - at the first pair of consecutive rough vertices the offset reconnects
+//   to the base's next vertex, and from there on it shares the base's
+//   vertices (Jacobian cos / distance^2 of the moved edge);
+// - before that, at glossy and specular vertices, it copies the base's half
+//   vector in tangent space (Jacobian (wi' . h) / (wi . h); 1 for delta lobes,
+//   where the offset takes the same reflection or refraction lobe);
+// - a shift is refused (the offset dies) when the two vertices are of
+//   different kinds, when one path escapes and the other does not, or when
+//   the reverse shift from the offset would reconnect, so the mapping is
+//   invertible.
+// Every path length is weighted by the power heuristic over four
+// strategies: BSDF and light sampling of the base path, and of the offset
+// path seen as a base path of the neighbouring pixel. The weights of a pair
+// sum to one over the pixel pair, so the forward-difference estimate of a
+// pair is the sum of the estimate of the left pixel's +1 offset and that of
+// the right pixel's -1 offset (the sign of the latter reversed).
+//
+// A vertex is rough when its material is diffuse, glossy with a GGX alpha of
+// at least `shift_roughness`, or it is on an emitter (scenes give emitters
+// diffuse materials). Next-event estimation runs at rough vertices only.
+#pragma once
+
+#include <span>
+
+#include "render/embree_scene.h"
+#include "render/sampler.h"
+#include "render/scene.h"
+
+namespace tgpt {
+
+struct PathOptions {
+  // Longest path, in bounces.
+  int max_depth = 8;
+  // Russian roulette starts at this bounce.
+  int rr_depth = 3;
+  // GGX alpha below which a glossy vertex is not a reconnection vertex
+  // (Kettunen et al.'s reference implementation uses 0.001).
+  double shift_roughness = 0.001;
+};
+
+/// The radiance along one camera path, and what the first hit saw.
+struct PathResult {
+  Vec3 radiance;
+  Vec3 albedo, normal;
+  bool hit = false;
+};
+
+/// At most this many offset paths per base path.
+inline constexpr int kMaxOffsets = 4;
+
+struct FilmOffset {
+  double dx = 0, dy = 0;
+};
+
+/// Traces one path from the film position (px, py) with the numbers of `sampler`.
+PathResult TracePath(const EmbreeScene& scene,
+                     const SceneDescription& description,
+                     const Camera& camera,
+                     double px,
+                     double py,
+                     const PathSampler& sampler,
+                     const PathOptions& options);
+
+/// Traces the base path at (px, py) and an offset path at (px, py) +
+/// offsets[j] for each j (at most kMaxOffsets). Returns the base path as
+/// TracePath does, and sets gradients[j] to the MIS-weighted estimate of the
+/// pair: sum over path lengths of w (f(offset) |J| - f(base)) / p(base).
+PathResult TraceGradientPaths(const EmbreeScene& scene,
+                              const SceneDescription& description,
+                              const Camera& camera,
+                              double px,
+                              double py,
+                              std::span<const FilmOffset> offsets,
+                              const PathSampler& sampler,
+                              const PathOptions& options,
+                              std::span<Vec3> gradients);
+
+}  // namespace tgpt
