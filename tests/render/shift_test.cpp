@@ -1,0 +1,169 @@
+// The hybrid shift at large film offsets, where its Jacobians and MIS
+// weights are far from those of the identity.
+//
+// For film points a and b = a + delta, the estimate of the base at a with
+// offset +delta plus the (negated) estimate of the base at b with offset
+// -delta is an unbiased estimate of L(b) - L(a), the radiance difference of
+// the two film points. Checked against path-traced L(a) and L(b), with
+// bounds from the sample variances, for each kind of shift.
+#include <gtest/gtest.h>
+#include <oneapi/tbb/parallel_for.h>
+
+#include "render/integrator.h"
+#include "tests/render/scene_util.h"
+#include "tests/test_util.h"
+
+namespace tgpt {
+namespace {
+
+constexpr int kSize = 20;
+
+std::string Scene(const std::string& sphere, const std::string& floor) {
+  return fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 1, "environment": [0.2, 0.2, 0.25],
+    "camera": [{{"position": [0, 1.0, 3.0], "look_at": [0, 0.5, 0], "fov": 35}}],
+    "materials": {{"floor": {2}, "m": {1}, "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "floor", "transform": [{{"scale": [6, 1, 6]}}]}},
+      {{"shape": "sphere", "segments": 48, "material": "m", "transform": [{{"translate": [0, 0.5, 0], "scale": [0.5, 0.5, 0.5]}}]}},
+      {{"shape": "quad", "material": "light", "emission": [6, 6, 6],
+        "transform": [{{"translate": [0.6, 2.2, 0.6], "rotate": [180, 0, 0]}}]}}
+    ]}})",
+                     kSize,
+                     sphere,
+                     floor);
+}
+
+// A small light close above a floor, seen from above: reconnection
+// Jacobians of 5-pixel shifts are far from 1.
+std::string CloseLightScene(const std::string& sphere) {
+  return fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 1, "environment": [0.05, 0.05, 0.05],
+    "camera": [{{"position": [0, 1.0, 0.7], "look_at": [0, 0, 0], "fov": 60}}],
+    "materials": {{"floor": {{"type": "diffuse", "albedo": [0.7, 0.7, 0.7]}}, "m": {1},
+                   "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "floor", "transform": [{{"scale": [4, 1, 4]}}]}},
+      {{"shape": "sphere", "segments": 48, "material": "m", "transform": [{{"translate": [0.35, 0.15, 0.1], "scale": [0.15, 0.15, 0.15]}}]}},
+      {{"shape": "quad", "material": "light", "emission": [5, 5, 5],
+        "transform": [{{"translate": [-0.1, 0.25, -0.1], "rotate": [180, 0, 0], "scale": [0.25, 1, 0.25]}}]}}
+    ]}})",
+                     kSize,
+                     sphere);
+}
+
+struct Estimate {
+  double mean = 0, variance_of_mean = 0;
+};
+
+// Mean and variance of the mean of value(s) over s = 0..n-1 (green channel).
+Estimate Average(int n, const std::function<double(int)>& value) {
+  std::vector<double> v(static_cast<size_t>(n));
+  tbb::parallel_for(0, n, [&](int s) { v[size_t(s)] = value(s); });
+  double sum = 0, sum2 = 0;
+  for (double x : v) sum += x, sum2 += x * x;
+  Estimate e;
+  e.mean = sum / n;
+  e.variance_of_mean = std::max(0.0, (sum2 - sum * e.mean) / (n - 1) / n);
+  return e;
+}
+
+// z = (forward + reverse - reference) / sigma for 18 film-point pairs: their
+// aggregate, their largest magnitude, and their mean square are bounded.
+void CheckPairs(const std::string& json, double shift_roughness, const std::string& what) {
+  testing::ScratchDir dir;
+  const SceneDescription scene = testing::LoadSceneText(dir, json);
+  EmbreeScene embree;
+  ASSERT_TRUE(embree.Build(scene, 0).ok());
+  const Camera camera = scene.CameraAt(0);
+  PathOptions options;
+  options.shift_roughness = shift_roughness;
+  constexpr int kSamples = 20000;
+  constexpr double kDelta = 5;  // pixels
+  double z_sum = 0, z2_sum = 0, z_max = 0;
+  int pairs = 0;
+  for (const FilmOffset delta : {FilmOffset{kDelta, 0}, FilmOffset{0, kDelta}}) {
+    for (double ay : {2.3, 7.7, 12.1}) {
+      for (double ax : {2.6, 7.2, 12.4}) {
+        const double bx = ax + delta.dx, by = ay + delta.dy;
+        const uint64_t key = uint64_t(pairs) * 8;
+        auto gradient = [&](double px, double py, FilmOffset d, uint64_t k) {
+          return [&, px, py, d, k](int s) {
+            const PathSampler sampler(7, 0, k, uint64_t(s));
+            Vec3 g;
+            TraceGradientPaths(embree,
+                               scene,
+                               camera,
+                               px,
+                               py,
+                               std::span(&d, 1),
+                               sampler,
+                               options,
+                               std::span(&g, 1));
+            return g.y;
+          };
+        };
+        auto radiance = [&](double px, double py, uint64_t k) {
+          return [&, px, py, k](int s) {
+            const PathSampler sampler(7, 0, k, uint64_t(s));
+            return TracePath(embree, scene, camera, px, py, sampler, options).radiance.y;
+          };
+        };
+        const Estimate forward = Average(kSamples, gradient(ax, ay, delta, key));
+        const Estimate reverse =
+            Average(kSamples, gradient(bx, by, FilmOffset{-delta.dx, -delta.dy}, key + 1));
+        const Estimate la = Average(4 * kSamples, radiance(ax, ay, key + 2));
+        const Estimate lb = Average(4 * kSamples, radiance(bx, by, key + 3));
+        const double diff = forward.mean - reverse.mean - (lb.mean - la.mean);
+        const double sigma = std::sqrt(forward.variance_of_mean + reverse.variance_of_mean +
+                                       la.variance_of_mean + lb.variance_of_mean);
+        const double z = sigma > 0 ? diff / sigma : (diff == 0 ? 0 : 1e9);
+        z_sum += z;
+        z2_sum += z * z;
+        z_max = std::max(z_max, std::abs(z));
+        ++pairs;
+      }
+    }
+  }
+  const double z_aggregate = z_sum / std::sqrt(pairs);
+  // Fixed seeds: the bounds are p < 1e-3 events for an unbiased estimator
+  // (mean z^2 is a chi-square over 18 pairs, divided by 18), and a wrong
+  // Jacobian, weight or refusal breaks at least one of them.
+  EXPECT_LT(std::abs(z_aggregate), 4.0) << what;
+  EXPECT_LT(z_max, 4.5) << what;
+  EXPECT_LT(z2_sum / pairs, 2.2) << what;
+}
+
+const char* kDiffuse = R"({"type": "diffuse", "albedo": [0.6, 0.5, 0.4]})";
+
+TEST(Shift, ReconnectionIsUnbiased) {
+  CheckPairs(
+      CloseLightScene(R"({"type": "diffuse", "albedo": [0.7, 0.3, 0.2]})"), 0.001, "close light");
+  CheckPairs(Scene(R"({"type": "diffuse", "albedo": [0.7, 0.3, 0.2]})", kDiffuse),
+             0.001,
+             "diffuse sphere");
+  CheckPairs(
+      Scene(R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.3})", kDiffuse),
+      0.001,
+      "rough glossy sphere");
+}
+
+TEST(Shift, HalfVectorCopyIsUnbiased) {
+  // A threshold above the sphere's alpha makes its vertices glossy-smooth.
+  CheckPairs(
+      Scene(R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.3})", kDiffuse),
+      0.5,
+      "glossy sphere by half-vector copy");
+  CheckPairs(Scene(R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})", kDiffuse),
+             0.001,
+             "mirror sphere");
+  // Floor vertices whose next vertex is the mirror copy half vectors; offsets
+  // that then miss the sphere and reach the light or the floor are refused.
+  CheckPairs(CloseLightScene(R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})"),
+             0.001,
+             "mirror sphere near a light");
+  CheckPairs(Scene(R"({"type": "glass", "ior": 1.5})", kDiffuse), 0.001, "glass sphere");
+}
+
+}  // namespace
+}  // namespace tgpt
