@@ -90,6 +90,32 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   return Status::Ok();
 }
 
+SurfaceHit EmbreeScene::MakeHit(unsigned geom, unsigned prim, float uf, float vf, float t) const {
+  const double u = uf, v = vf;
+  SurfaceHit h;
+  if (geom == RTC_INVALID_GEOMETRY_ID) return h;
+  h.hit = true;
+  h.t = t;
+  h.object = int(geom);
+  h.triangle = int(prim);
+  const WorldMesh& wm = meshes_[size_t(h.object)];
+  const auto& tri = wm.mesh->triangles[size_t(h.triangle)];
+  const Vec3& p0 = wm.positions[tri[0]];
+  const Vec3& p1 = wm.positions[tri[1]];
+  const Vec3& p2 = wm.positions[tri[2]];
+  // The hit point from barycentrics (more precise than origin + t d).
+  h.point = p0 * (1 - u - v) + p1 * u + p2 * v;
+  h.geometric_normal = Normalize(Cross(p1 - p0, p2 - p0));
+  if (!wm.normals.empty()) {
+    h.shading_normal = Normalize(wm.normals[tri[0]] * (1 - u - v) + wm.normals[tri[1]] * u +
+                                 wm.normals[tri[2]] * v);
+    if (Dot(h.shading_normal, h.geometric_normal) < 0) h.shading_normal = -h.shading_normal;
+  } else {
+    h.shading_normal = h.geometric_normal;
+  }
+  return h;
+}
+
 SurfaceHit EmbreeScene::Intersect(const Ray& ray, double t_max) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
@@ -106,29 +132,7 @@ SurfaceHit EmbreeScene::Intersect(const Ray& ray, double t_max) const {
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
   rtcIntersect1(scene_, &context, &rh);
-  SurfaceHit h;
-  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return h;
-  h.hit = true;
-  h.t = rh.ray.tfar;
-  h.object = int(rh.hit.geomID);
-  h.triangle = int(rh.hit.primID);
-  const WorldMesh& wm = meshes_[size_t(h.object)];
-  const auto& tri = wm.mesh->triangles[size_t(h.triangle)];
-  const Vec3& p0 = wm.positions[tri[0]];
-  const Vec3& p1 = wm.positions[tri[1]];
-  const Vec3& p2 = wm.positions[tri[2]];
-  const double u = rh.hit.u, v = rh.hit.v;
-  // The hit point from barycentrics (more precise than origin + t d).
-  h.point = p0 * (1 - u - v) + p1 * u + p2 * v;
-  h.geometric_normal = Normalize(Cross(p1 - p0, p2 - p0));
-  if (!wm.normals.empty()) {
-    h.shading_normal = Normalize(wm.normals[tri[0]] * (1 - u - v) + wm.normals[tri[1]] * u +
-                                 wm.normals[tri[2]] * v);
-    if (Dot(h.shading_normal, h.geometric_normal) < 0) h.shading_normal = -h.shading_normal;
-  } else {
-    h.shading_normal = h.geometric_normal;
-  }
-  return h;
+  return MakeHit(rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v, rh.ray.tfar);
 }
 
 bool EmbreeScene::Visible(const Vec3& from, const Vec3& to) const {
@@ -147,6 +151,65 @@ bool EmbreeScene::Visible(const Vec3& from, const Vec3& to) const {
   r.time = 0.0f;
   rtcOccluded1(scene_, &context, &r);
   return r.tfar >= 0.0f;
+}
+
+void EmbreeScene::Intersect4(const std::array<Ray, 4>& rays,
+                             const std::array<bool, 4>& active,
+                             std::array<SurfaceHit, 4>* hits) const {
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  alignas(16) RTCRayHit4 rh;
+  alignas(16) int valid[4];
+  for (int k = 0; k < 4; ++k) {
+    const Ray& r = rays[size_t(k)];
+    valid[k] = active[size_t(k)] ? -1 : 0;
+    rh.ray.org_x[k] = float(r.origin.x), rh.ray.org_y[k] = float(r.origin.y),
+    rh.ray.org_z[k] = float(r.origin.z);
+    rh.ray.dir_x[k] = float(r.direction.x), rh.ray.dir_y[k] = float(r.direction.y),
+    rh.ray.dir_z[k] = float(r.direction.z);
+    rh.ray.tnear[k] = 0.0f;
+    rh.ray.tfar[k] = 1e30f;
+    rh.ray.mask[k] = ~0u;
+    rh.ray.flags[k] = 0;
+    rh.ray.time[k] = 0.0f;
+    rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
+  }
+  rtcIntersect4(valid, scene_, &context, &rh);
+  for (size_t k = 0; k < 4; ++k) {
+    (*hits)[k] =
+        active[k]
+            ? MakeHit(rh.hit.geomID[k], rh.hit.primID[k], rh.hit.u[k], rh.hit.v[k], rh.ray.tfar[k])
+            : SurfaceHit();
+  }
+}
+
+void EmbreeScene::Visible4(const std::array<Vec3, 4>& from,
+                           const std::array<Vec3, 4>& to,
+                           const std::array<bool, 4>& active,
+                           std::array<bool, 4>* visible) const {
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  alignas(16) RTCRay4 r;
+  alignas(16) int valid[4];
+  for (int k = 0; k < 4; ++k) {
+    const Vec3 d = to[size_t(k)] - from[size_t(k)];
+    const double dist = Length(d);
+    valid[k] = active[size_t(k)] && dist > 0 ? -1 : 0;
+    const double inv = dist > 0 ? 1.0 / dist : 0.0;
+    r.org_x[k] = float(from[size_t(k)].x), r.org_y[k] = float(from[size_t(k)].y),
+    r.org_z[k] = float(from[size_t(k)].z);
+    r.dir_x[k] = float(d.x * inv), r.dir_y[k] = float(d.y * inv), r.dir_z[k] = float(d.z * inv);
+    r.tnear[k] = 0.0f;
+    r.tfar[k] = float(dist * (1.0 - 1e-4));
+    r.mask[k] = ~0u;
+    r.flags[k] = 0;
+    r.time[k] = 0.0f;
+  }
+  rtcOccluded4(valid, scene_, &context, &r);
+  for (size_t k = 0; k < 4; ++k) (*visible)[k] = active[k] && (valid[k] == 0 || r.tfar[k] >= 0.0f);
 }
 
 LightSample EmbreeScene::SampleLight(double u0, double u1, double u2) const {

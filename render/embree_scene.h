@@ -7,6 +7,7 @@
 
 #include <embree3/rtcore.h>
 
+#include <array>
 #include <memory>
 #include <vector>
 
@@ -43,6 +44,16 @@ class EmbreeScene {
   SurfaceHit Intersect(const Ray& ray, double t_max = 1e30) const;
   /// True when the segment from `from` to `to` is unoccluded.
   bool Visible(const Vec3& from, const Vec3& to) const;
+  /// Packets of up to four coherent rays (the offsets of one base path):
+  /// Intersect and Visible for the active lanes; inactive lanes get a miss
+  /// and false.
+  void Intersect4(const std::array<Ray, 4>& rays,
+                  const std::array<bool, 4>& active,
+                  std::array<SurfaceHit, 4>* hits) const;
+  void Visible4(const std::array<Vec3, 4>& from,
+                const std::array<Vec3, 4>& to,
+                const std::array<bool, 4>& active,
+                std::array<bool, 4>* visible) const;
 
   bool has_lights() const { return light_total_ > 0; }
   /// Samples a point on an emitter from three uniform numbers.
@@ -54,6 +65,7 @@ class EmbreeScene {
   double time() const { return time_; }
 
  private:
+  SurfaceHit MakeHit(unsigned geom, unsigned prim, float u, float v, float t) const;
   struct WorldMesh {
     std::vector<Vec3> positions, normals;
     const Mesh* mesh = nullptr;

@@ -1,5 +1,6 @@
 #include "render/integrator.h"
 
+#include <algorithm>
 #include <array>
 
 #include "render/bsdf.h"
@@ -81,13 +82,18 @@ Vec3 RayOrigin(const Vertex& v, const Vec3& w) {
   return v.hit.point + v.ng * (Dot(v.ng, w) > 0 ? v.eps : -v.eps);
 }
 
-// Whether the segment between surface points a and b is unoccluded; each
-// end is offset along its normal towards the other.
+// The segment between surface points a and b for a visibility test, each
+// end offset along its normal towards the other.
+void Segment(const Vec3& a, const Vec3& na, const Vec3& b, const Vec3& nb, Vec3* from, Vec3* to) {
+  const Vec3 d = b - a;
+  *from = a + na * (Dot(na, d) > 0 ? Epsilon(a) : -Epsilon(a));
+  *to = b + nb * (Dot(nb, d) < 0 ? Epsilon(b) : -Epsilon(b));
+}
+
 bool Unoccluded(
     const EmbreeScene& scene, const Vec3& a, const Vec3& na, const Vec3& b, const Vec3& nb) {
-  const Vec3 d = b - a;
-  const Vec3 from = a + na * (Dot(na, d) > 0 ? Epsilon(a) : -Epsilon(a));
-  const Vec3 to = b + nb * (Dot(nb, d) < 0 ? Epsilon(b) : -Epsilon(b));
+  Vec3 from, to;
+  Segment(a, na, b, nb, &from, &to);
   return scene.Visible(from, to);
 }
 
@@ -123,105 +129,135 @@ struct OffsetPath {
   Vec3 gradient;
 };
 
-// Shifts an apart offset path across the base's bounce from v along bs to
-// `next` (the base's next vertex, or a miss).
-void ShiftApart(const EmbreeScene& scene,
-                const SceneDescription& d,
-                const PathOptions& options,
-                const Vertex& v,
-                const BsdfSample& bs,
-                const Vec3& wi_world,
-                const SurfaceHit& next,
-                OffsetPath* o) {
-  const Vertex& u = o->vertex;
-  const Bsdf bsdf(*u.material);
+// The shift of an apart offset path across one bounce of the base, in two
+// halves around the ray it needs, so that the rays of all offsets of a base
+// path are traced as one packet.
+struct ShiftPlan {
+  enum class Kind { kDie, kReconnect, kEnvironment, kHalfVector };
+  Kind kind = Kind::kDie;
+  Vec3 wi, wi_world;  // the offset's new direction, local and world
+  double jacobian = 1;
+  bool ok = false;  // reconnection: the edge is valid before its visibility test
+  Vec3 value;       // half-vector copy: f cos |J| of the new segment
+  double pdf = 0;   // half-vector copy: its pdf |J|
+  Vec3 from, to;    // reconnection: the visibility segment
+  Ray ray;          // environment reconnection and half-vector copy: the ray to trace
+};
+
+// Plans the shift of offset vertex u across the base's bounce from v along
+// bs (wi_world) to `next` (the base's next vertex, or a miss).
+ShiftPlan PlanShift(const SceneDescription& d,
+                    const PathOptions& options,
+                    const Vertex& v,
+                    const BsdfSample& bs,
+                    const Vec3& wi_world,
+                    const SurfaceHit& next,
+                    const Vertex& u) {
+  ShiftPlan plan;
   const VertexKind next_kind = KindOf(next, d, options.shift_roughness);
   if (v.kind == VertexKind::kRough && u.kind == VertexKind::kRough &&
       next_kind == VertexKind::kRough) {
-    // Reconnection to the base's next vertex. A blocked connection keeps its
-    // pair (with zero contribution and pdf) so that the light-sampling
-    // weights of both paths still see it; it dies at the next fold.
-    Vec3 wi_y_world;
-    double jacobian = 1;
-    bool ok;
     if (next.hit) {
+      // Reconnection to the base's next vertex.
       const Vec3 to = next.point - u.hit.point, edge = next.point - v.hit.point;
       const double d2y = Dot(to, to), d2x = Dot(edge, edge);
-      if (!(d2y > 0)) {
-        o->link = Link::kDead;
-        return;
-      }
-      wi_y_world = to / std::sqrt(d2y);
+      if (!(d2y > 0)) return plan;
+      plan.kind = ShiftPlan::Kind::kReconnect;
+      plan.wi_world = to / std::sqrt(d2y);
       const double cos_x = std::abs(Dot(next.geometric_normal, wi_world));
-      const double cos_y = std::abs(Dot(next.geometric_normal, wi_y_world));
-      jacobian = cos_x > 0 ? cos_y * d2x / (cos_x * d2y) : 0;
-      const Vec3 wi_y = u.frame.ToLocal(wi_y_world);
-      ok = jacobian > 0 && wi_y.z > 0 && Dot(u.ng, wi_y_world) > 0 &&
-           Unoccluded(scene, u.hit.point, u.ng, next.point, next.geometric_normal);
-      o->previous = u.hit.point;
-      o->link = Link::kRecent;
+      const double cos_y = std::abs(Dot(next.geometric_normal, plan.wi_world));
+      plan.jacobian = cos_x > 0 ? cos_y * d2x / (cos_x * d2y) : 0;
+      plan.wi = u.frame.ToLocal(plan.wi_world);
+      plan.ok = plan.jacobian > 0 && plan.wi.z > 0 && Dot(u.ng, plan.wi_world) > 0;
+      Segment(u.hit.point, u.ng, next.point, next.geometric_normal, &plan.from, &plan.to);
     } else {
-      // The environment: the same direction, Jacobian 1.
-      wi_y_world = wi_world;
-      const Vec3 wi_y = u.frame.ToLocal(wi_y_world);
-      ok = wi_y.z > 0 && Dot(u.ng, wi_y_world) > 0 &&
-           !scene.Intersect(Ray{RayOrigin(u, wi_y_world), wi_y_world}).hit;
-      o->link = Link::kConnected;
+      // The environment: the same direction, Jacobian 1, if the offset escapes too.
+      plan.kind = ShiftPlan::Kind::kEnvironment;
+      plan.wi_world = wi_world;
+      plan.wi = u.frame.ToLocal(wi_world);
+      plan.ok = plan.wi.z > 0 && Dot(u.ng, wi_world) > 0;
+      plan.ray = Ray{RayOrigin(u, wi_world), wi_world};
     }
-    const Vec3 wi_y = u.frame.ToLocal(wi_y_world);
-    const Vec3 f = ok ? bsdf.Eval(u.wo, wi_y) : Vec3();
-    const double pdf = ok ? bsdf.Pdf(u.wo, wi_y) : 0;
-    o->beta *= f * (wi_y.z * jacobian / bs.pdf);
-    o->seg_pdf = pdf * jacobian;
-    o->nee_before = true;
-    return;
+    return plan;
   }
-  if (v.kind != u.kind) {
-    o->link = Link::kDead;
-    return;
-  }
+  if (v.kind != u.kind) return plan;
   // Half-vector copy in tangent space.
-  Vec3 wi_y, value;
-  double pdf;
+  const Bsdf bsdf(*u.material);
   if (bs.delta) {
     const BsdfSample lobe = bsdf.DeltaLobe(u.wo, bs.wi.z * v.wo.z > 0);
-    if (!lobe.valid) {
-      o->link = Link::kDead;
-      return;
-    }
-    wi_y = lobe.wi;
-    value = lobe.weight * lobe.pdf;
-    pdf = lobe.pdf;
+    if (!lobe.valid) return plan;
+    plan.wi = lobe.wi;
+    plan.value = lobe.weight * lobe.pdf;
+    plan.pdf = lobe.pdf;
   } else {
     const Vec3 h = Normalize(v.wo + bs.wi);
     const double oh = Dot(u.wo, h), base_oh = std::abs(Dot(bs.wi, h));
-    wi_y = h * (2 * oh) - u.wo;
-    if (oh <= 0 || wi_y.z <= 0 || !(base_oh > 0)) {
+    plan.wi = h * (2 * oh) - u.wo;
+    if (oh <= 0 || plan.wi.z <= 0 || !(base_oh > 0)) return plan;
+    const double jacobian = oh / base_oh;
+    plan.pdf = bsdf.Pdf(u.wo, plan.wi) * jacobian;
+    plan.value = bsdf.Eval(u.wo, plan.wi) * (plan.wi.z * jacobian);
+  }
+  plan.wi_world = u.frame.FromLocal(plan.wi);
+  if (!(plan.pdf > 0) || !SidesAgree(u, plan.wi, plan.wi_world)) return plan;
+  plan.kind = ShiftPlan::Kind::kHalfVector;
+  plan.ray = Ray{RayOrigin(u, plan.wi_world), plan.wi_world};
+  return plan;
+}
+
+// Applies a planned shift, given the result of its ray: for a reconnection
+// whether the edge is unoccluded, for the others what the ray hit.
+void FinishShift(const SceneDescription& d,
+                 const PathOptions& options,
+                 const Vertex& v,
+                 const BsdfSample& bs,
+                 const SurfaceHit& next,
+                 const ShiftPlan& plan,
+                 bool unoccluded,
+                 const SurfaceHit& hit_y,
+                 OffsetPath* o) {
+  const Vertex& u = o->vertex;
+  switch (plan.kind) {
+    case ShiftPlan::Kind::kDie:
       o->link = Link::kDead;
       return;
+    case ShiftPlan::Kind::kReconnect:
+    case ShiftPlan::Kind::kEnvironment: {
+      // A blocked connection keeps its pair (with zero contribution and pdf)
+      // so that the light-sampling weights of both paths still see it; it
+      // dies at the next fold.
+      const bool ok =
+          plan.ok && (plan.kind == ShiftPlan::Kind::kReconnect ? unoccluded : !hit_y.hit);
+      const Bsdf bsdf(*u.material);
+      const Vec3 f = ok ? bsdf.Eval(u.wo, plan.wi) : Vec3();
+      const double pdf = ok ? bsdf.Pdf(u.wo, plan.wi) : 0;
+      o->beta *= f * (plan.wi.z * plan.jacobian / bs.pdf);
+      o->seg_pdf = pdf * plan.jacobian;
+      o->nee_before = true;
+      if (plan.kind == ShiftPlan::Kind::kReconnect) {
+        o->previous = u.hit.point;
+        o->link = Link::kRecent;
+      } else {
+        o->link = Link::kConnected;
+      }
+      return;
     }
-    const double jacobian = oh / base_oh;
-    pdf = bsdf.Pdf(u.wo, wi_y) * jacobian;
-    value = bsdf.Eval(u.wo, wi_y) * (wi_y.z * jacobian);
+    case ShiftPlan::Kind::kHalfVector:
+      // One path escaping and the other not has no reverse shift; nor has an
+      // offset vertex from which the reverse shift would reconnect.
+      if (hit_y.hit != next.hit ||
+          (hit_y.hit && v.kind == VertexKind::kRough &&
+           KindOf(hit_y, d, options.shift_roughness) == VertexKind::kRough)) {
+        o->link = Link::kDead;
+        return;
+      }
+      o->ray = plan.ray;
+      o->hit = hit_y;
+      o->beta *= plan.value / bs.pdf;
+      o->seg_pdf = plan.pdf;
+      o->nee_before = u.kind == VertexKind::kRough;
+      return;
   }
-  const Vec3 wi_y_world = u.frame.FromLocal(wi_y);
-  if (!(pdf > 0) || !SidesAgree(u, wi_y, wi_y_world)) {
-    o->link = Link::kDead;
-    return;
-  }
-  o->ray = Ray{RayOrigin(u, wi_y_world), wi_y_world};
-  o->hit = scene.Intersect(o->ray);
-  // One path escaping and the other not has no reverse shift; nor has an
-  // offset vertex from which the reverse shift would reconnect.
-  if (o->hit.hit != next.hit ||
-      (o->hit.hit && v.kind == VertexKind::kRough &&
-       KindOf(o->hit, d, options.shift_roughness) == VertexKind::kRough)) {
-    o->link = Link::kDead;
-    return;
-  }
-  o->beta *= value / bs.pdf;
-  o->seg_pdf = pdf;
-  o->nee_before = u.kind == VertexKind::kRough;
 }
 
 PathResult Trace(const EmbreeScene& scene,
@@ -238,10 +274,20 @@ PathResult Trace(const EmbreeScene& scene,
   std::array<OffsetPath, kMaxOffsets> off;
   Ray ray = camera.GenerateRay(px, py);
   SurfaceHit hit = scene.Intersect(ray);
+  // Packets of the offsets' rays.
+  static_assert(kMaxOffsets == 4);
+  std::array<bool, 4> active{}, unoccluded{};
+  std::array<Ray, 4> rays;
+  std::array<SurfaceHit, 4> hits;
+  std::array<Vec3, 4> seg_from, seg_to;
   for (size_t j = 0; j < n; ++j) {
     off[j].link = Link::kApart;
-    off[j].ray = camera.GenerateRay(px + offsets[j].dx, py + offsets[j].dy);
-    off[j].hit = scene.Intersect(off[j].ray);
+    off[j].ray = rays[j] = camera.GenerateRay(px + offsets[j].dx, py + offsets[j].dy);
+    active[j] = true;
+  }
+  if (n > 0) {
+    scene.Intersect4(rays, active, &hits);
+    for (size_t j = 0; j < n; ++j) off[j].hit = hits[j];
   }
   const double threshold = options.shift_roughness;
   Vec3 beta(1, 1, 1);
@@ -333,6 +379,21 @@ PathResult Trace(const EmbreeScene& scene,
         const double bxa = visible ? bsdf.Pdf(v.wo, wi) * std::abs(cos_z) / d2 : 0;
         const double alone_l = PowerHeuristic(l, bxa);
         result.radiance += cx * alone_l;
+        // The apart offsets at rough vertices reconnect to the light point:
+        // their shadow rays as one packet.
+        std::array<Vec3, 4> wi_y;
+        for (size_t j = 0; j < n; ++j) {
+          const OffsetPath& o = off[j];
+          active[j] = false;
+          if (o.link != Link::kApart || o.vertex.kind != VertexKind::kRough) continue;
+          const Vertex& u = o.vertex;
+          const Vec3 e = Normalize(ls.point - u.hit.point);
+          wi_y[j] = u.frame.ToLocal(e);
+          active[j] = wi_y[j].z > 0 && Dot(u.ng, e) > 0;
+          if (active[j]) Segment(u.hit.point, u.ng, ls.point, ls.normal, &seg_from[j], &seg_to[j]);
+        }
+        if (std::any_of(active.begin(), active.end(), [](bool a) { return a; }))
+          scene.Visible4(seg_from, seg_to, active, &unoccluded);
         for (size_t j = 0; j < n; ++j) {
           OffsetPath& o = off[j];
           if (o.link == Link::kDead) {
@@ -356,17 +417,14 @@ PathResult Trace(const EmbreeScene& scene,
           } else if (o.vertex.kind == VertexKind::kRough) {
             // Reconnection to the light point.
             const Vertex& u = o.vertex;
-            const Bsdf bsdf_y(*u.material);
-            const Vec3 to_y = ls.point - u.hit.point;
-            const double d2y = Dot(to_y, to_y);
-            const Vec3 wi_y_world = to_y / std::sqrt(d2y);
-            const double cos_zy = -Dot(ls.normal, wi_y_world);
-            const Vec3 wi_y = u.frame.ToLocal(wi_y_world);
-            if (wi_y.z > 0 && Dot(u.ng, wi_y_world) > 0 &&
-                Unoccluded(scene, u.hit.point, u.ng, ls.point, ls.normal)) {
-              const double g_y = cos_zy > 0 ? wi_y.z * cos_zy / (d2y * l) : 0;
-              cy = o.beta * bsdf_y.Eval(u.wo, wi_y) * ls.emission * g_y;
-              bya = bsdf_y.Pdf(u.wo, wi_y) * std::abs(cos_zy) / d2y;
+            if (active[j] && unoccluded[j]) {
+              const Bsdf bsdf_y(*u.material);
+              const Vec3 to_y = ls.point - u.hit.point;
+              const double d2y = Dot(to_y, to_y);
+              const double cos_zy = -Dot(ls.normal, to_y / std::sqrt(d2y));
+              const double g_y = cos_zy > 0 ? wi_y[j].z * cos_zy / (d2y * l) : 0;
+              cy = o.beta * bsdf_y.Eval(u.wo, wi_y[j]) * ls.emission * g_y;
+              bya = bsdf_y.Pdf(u.wo, wi_y[j]) * std::abs(cos_zy) / d2y;
             }
             ly = l;
           }  // else the offset vertex is not rough: no pair for this strategy
@@ -385,8 +443,11 @@ PathResult Trace(const EmbreeScene& scene,
     if (!SidesAgree(v, bs.wi, wi_world)) break;
     const Ray next_ray{RayOrigin(v, wi_world), wi_world};
     const SurfaceHit next = scene.Intersect(next_ray);
+    std::array<ShiftPlan, 4> plans;
+    std::array<bool, 4> trace{};
     for (size_t j = 0; j < n; ++j) {
       OffsetPath& o = off[j];
+      active[j] = false;
       switch (o.link) {
         case Link::kDead:
           break;
@@ -406,10 +467,29 @@ PathResult Trace(const EmbreeScene& scene,
           o.link = Link::kConnected;
           break;
         }
-        case Link::kApart:
-          ShiftApart(scene, d, options, v, bs, wi_world, next, &o);
+        case Link::kApart: {
+          const ShiftPlan& plan = plans[j] = PlanShift(d, options, v, bs, wi_world, next, o.vertex);
+          if (plan.kind == ShiftPlan::Kind::kReconnect && plan.ok) {
+            active[j] = true;
+            seg_from[j] = plan.from;
+            seg_to[j] = plan.to;
+          } else if (plan.kind == ShiftPlan::Kind::kHalfVector ||
+                     (plan.kind == ShiftPlan::Kind::kEnvironment && plan.ok)) {
+            trace[j] = true;
+            rays[j] = plan.ray;
+          }
           break;
+        }
       }
+    }
+    auto any = [](const std::array<bool, 4>& a) {
+      return std::any_of(a.begin(), a.end(), [](bool x) { return x; });
+    };
+    if (any(active)) scene.Visible4(seg_from, seg_to, active, &unoccluded);
+    if (any(trace)) scene.Intersect4(rays, trace, &hits);
+    for (size_t j = 0; j < n; ++j) {
+      if (off[j].link != Link::kApart) continue;
+      FinishShift(d, options, v, bs, next, plans[j], active[j] && unoccluded[j], hits[j], &off[j]);
     }
     beta *= bs.weight;
     if (bounce + 1 >= options.rr_depth) {

@@ -1,0 +1,76 @@
+#!/usr/bin/env python3
+"""The renderer's speed: paths per second of pt and gpt, and the cost of one
+gpt sample in pt samples, on the shipped scenes.
+
+    python3 bench/render_cost.py BUILD_DIR OUT_DIR [--quick]
+
+Each configuration renders one frame (frame 6, which has a next frame for
+dt) as its own `tgpt render` process; the time is the frame's render time
+from --json (BVH builds, the motion pass and tracing; not the EXR write),
+the median of 3 runs. The cost of a sample is marginal: the time difference
+between two spp levels divided by the spp difference, so the per-frame
+fixed cost (two BVH builds, the motion rays) is left out; the whole-frame
+ratio at the demo's 4 gpt spp is reported beside it.
+"""
+import json
+import os
+import statistics
+import subprocess
+import sys
+
+build, out = sys.argv[1], sys.argv[2]
+quick = "--quick" in sys.argv
+tgpt = os.path.join(build, "tgpt")
+os.makedirs(out, exist_ok=True)
+scenes = ["cornell", "mirror_glass_pan", "thin_bars", "indirect_room"]
+if quick:
+    scenes = scenes[:1]
+repetitions = 1 if quick else 3
+# (label, mode arguments, low spp, high spp)
+configs = [
+    ("pt", ["--mode", "pt"], 8, 40),
+    ("gpt", ["--mode", "gpt"], 4, 20),
+    ("gpt --no-dt", ["--mode", "gpt", "--no-dt"], 4, 20),
+]
+
+
+def render(scene, args, spp):
+    times, paths = [], 0
+    for _ in range(repetitions):
+        result = subprocess.run(
+            [tgpt, "render", f"data/scenes/{scene}.json", "--frames", "6", "--spp", str(spp),
+             "--out", os.path.join(out, "render_cost.%04d.exr"), "--quiet", "--json", "-"] + args,
+            check=True, capture_output=True, text=True)
+        frame = json.loads(result.stdout)["frames"][0]
+        times.append(frame["seconds"])
+        paths = frame["paths"]
+    return statistics.median(times), paths
+
+
+rows = []
+for scene in scenes:
+    per_sample = {}
+    for label, args, low, high in configs:
+        t_low, _ = render(scene, args, low)
+        t_high, paths = render(scene, args, high)
+        marginal = (t_high - t_low) / (high - low)
+        per_sample[label] = marginal
+        rows.append({"scene": scene, "config": label, "spp_low": low, "seconds_low": t_low,
+                     "spp_high": high, "seconds_high": t_high, "paths_high": paths,
+                     "paths_per_second_high": paths / t_high, "seconds_per_sample": marginal})
+    for row in rows:
+        if row["scene"] == scene:
+            row["pt_samples_per_sample"] = row["seconds_per_sample"] / per_sample["pt"]
+            pt_low = next(r for r in rows if r["scene"] == scene and r["config"] == "pt")
+            pt_per_sample_whole = pt_low["seconds_high"] / pt_low["spp_high"]
+            row["pt_samples_per_sample_whole_frame"] = (
+                row["seconds_low"] / row["spp_low"] / pt_per_sample_whole)
+
+with open(os.path.join(out, "render_cost.json"), "w") as f:
+    json.dump(rows, f, indent=1)
+print("| scene | render | s/frame at high spp | paths/s | marginal s/sample | pt samples per sample | whole frame at low spp |")
+print("|---|---|---|---|---|---|---|")
+for r in rows:
+    print(f"| {r['scene']} | {r['config']} ({r['spp_high']} spp) | {r['seconds_high']:.2f} | "
+          f"{r['paths_per_second_high'] / 1e6:.2f} M | {r['seconds_per_sample'] * 1e3:.1f} ms | "
+          f"{r['pt_samples_per_sample']:.2f} | {r['pt_samples_per_sample_whole_frame']:.2f} |")
