@@ -119,5 +119,7 @@ endif()
 
 if(TGPT_BUILD_BENCHMARKS)
   find_package(benchmark CONFIG REQUIRED)
+  # The denoiser baselines: non-local means (photo) and opencv-contrib's joint bilateral (ximgproc).
+  find_package(OpenCV 4.6 CONFIG REQUIRED COMPONENTS imgcodecs photo ximgproc)
   add_subdirectory(bench)
 endif()

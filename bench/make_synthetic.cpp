@@ -1,6 +1,7 @@
 // Writes a synthetic noisy frame sequence in the tgpt frame format, with a
-// clean reference beside it: colour, dx, dy (and their variances) of a
-// moving pattern, as a gradient-domain renderer would sample them. Used by
+// clean reference beside it: colour, dx, dy, dt (and their variances) of a
+// pattern that changes in place (forward motion 0, dt valid but in the last
+// frame), as a gradient-domain renderer would sample them. Used by
 // the benchmarks, and by `make demo` until the renderer lands.
 //
 //   make_synthetic OUT_DIR WIDTH HEIGHT FRAMES [SPP]
@@ -47,9 +48,15 @@ int main(int argc, char** argv) {
                           tgpt::Layer::kDy,
                           tgpt::Layer::kVariance,
                           tgpt::Layer::kDxVariance,
-                          tgpt::Layer::kDyVariance}) {
+                          tgpt::Layer::kDyVariance,
+                          tgpt::Layer::kDt,
+                          tgpt::Layer::kDtValid,
+                          tgpt::Layer::kDtVariance,
+                          tgpt::Layer::kForward}) {
       noisy.AddLayer(l);
     }
+    const bool has_next = k + 1 < frames;
+    for (float& v : noisy.Channel("dt.valid")) v = has_next ? 1.0f : 0.0f;
     ref.AddLayer(tgpt::Layer::kColor);
     const double t = 0.1 * k;
     for (int c = 0; c < 3; ++c) {
@@ -59,6 +66,8 @@ int main(int argc, char** argv) {
       auto var = noisy.LayerPlanes(tgpt::Layer::kVariance)[c];
       auto dxv = noisy.LayerPlanes(tgpt::Layer::kDxVariance)[c];
       auto dyv = noisy.LayerPlanes(tgpt::Layer::kDyVariance)[c];
+      auto dt = noisy.LayerPlanes(tgpt::Layer::kDt)[c];
+      auto dtv = noisy.LayerPlanes(tgpt::Layer::kDtVariance)[c];
       auto truth = ref.LayerPlanes(tgpt::Layer::kColor)[c];
       for (int y = 0; y < h; ++y) {
         for (int x = 0; x < w; ++x) {
@@ -78,6 +87,11 @@ int main(int argc, char** argv) {
           dxv[i] = dyv[i] = float(mean_var / 16);
           if (x + 1 < w) dx[i] = truth[i + 1] - truth[i] + float(std::sqrt(mean_var) / 4) * g(rng);
           if (y + 1 < h) dy[i] = truth[i + w] - truth[i] + float(std::sqrt(mean_var) / 4) * g(rng);
+          if (has_next) {
+            const double next = Radiance(c, (x + 0.5) / w, (y + 0.5) / h, t + 0.1);
+            dt[i] = float(next - truth[i]) + float(std::sqrt(mean_var) / 4) * g(rng);
+            dtv[i] = float(mean_var / 16);
+          }
         }
       }
     }

@@ -118,6 +118,27 @@ BENCHMARK_CAPTURE(BM_Irls, converged, "converged")
     ->UseRealTime()
     ->Iterations(1);
 
+// One IRLS reweighting pass over the three channels (residuals, shared
+// weights, reweighted systems): the per-outer-iteration cost besides cg.
+void BM_IrlsReweight(benchmark::State& state) {
+  const ScreenedPoissonProblem& p = Problem(false);
+  const PoissonOperator op(p);
+  std::vector<LeastSquaresSystem> systems(p.channels.size());
+  std::vector<std::vector<float>> x;
+  for (size_t c = 0; c < p.channels.size(); ++c) {
+    BuildSystem(p, int(c), op, &systems[c]);
+    x.push_back(p.channels[c].color);
+  }
+  IrlsSolver irls;
+  if (!irls.Compute(op, systems).ok()) {
+    state.SkipWithError("irls: Compute failed");
+    return;
+  }
+  for (auto _ : state) benchmark::DoNotOptimize(irls.Reweight(x, 0.05));
+  state.SetItemsProcessed(state.iterations() * op.unknowns() * int64_t(p.channels.size()));
+}
+BENCHMARK(BM_IrlsReweight)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 }  // namespace
 }  // namespace tgpt::bench
 

@@ -57,9 +57,13 @@ class IrlsSolver {
 
   const IrlsOptions& options() const { return options_; }
 
- private:
+  /// One reweighting pass at `x` with regulariser reg (the residuals of all
+  /// channels, the shared weights, the reweighted systems); returns the Lp
+  /// objective at x. Solve calls it once per outer iteration; it is public
+  /// for the benchmarks. Needs Compute first.
   double Reweight(const std::vector<std::vector<float>>& x, double reg);
 
+ private:
   IrlsOptions options_;
   const PoissonOperator* op_ = nullptr;
   const std::vector<LeastSquaresSystem>* base_ = nullptr;

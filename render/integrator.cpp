@@ -181,15 +181,23 @@ ShiftPlan PlanShift(const SceneDescription& d,
     return plan;
   }
   if (v.kind != u.kind) return plan;
-  // Half-vector copy in tangent space.
   const Bsdf bsdf(*u.material);
-  if (bs.delta) {
+  if (v.material->type == MaterialType::kDiffuse && u.material->type == MaterialType::kDiffuse) {
+    // Two Lambertian vertices before a non-rough one: copy the direction in
+    // tangent space (Jacobian 1). On a plane it is the same world direction,
+    // so caustic paths (a floor seen through glass) stay coherent, where a
+    // half-vector copy would turn the offset with the view direction.
+    plan.wi = bs.wi;
+    plan.pdf = bsdf.Pdf(u.wo, plan.wi);
+    plan.value = bsdf.Eval(u.wo, plan.wi) * plan.wi.z;
+  } else if (bs.delta) {
     const BsdfSample lobe = bsdf.DeltaLobe(u.wo, bs.wi.z * v.wo.z > 0);
     if (!lobe.valid) return plan;
     plan.wi = lobe.wi;
     plan.value = lobe.weight * lobe.pdf;
     plan.pdf = lobe.pdf;
   } else {
+    // Half-vector copy in tangent space.
     const Vec3 h = Normalize(v.wo + bs.wi);
     const double oh = Dot(u.wo, h), base_oh = std::abs(Dot(bs.wi, h));
     plan.wi = h * (2 * oh) - u.wo;

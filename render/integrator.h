@@ -15,7 +15,9 @@
 //   vertices (Jacobian cos / distance^2 of the moved edge);
 // - before that, at glossy and specular vertices, it copies the base's half
 //   vector in tangent space (Jacobian (wi' . h) / (wi . h); 1 for delta lobes,
-//   where the offset takes the same reflection or refraction lobe);
+//   where the offset takes the same reflection or refraction lobe); at two
+//   Lambertian vertices (whose next base vertex is not rough) it copies the
+//   direction in tangent space (Jacobian 1);
 // - a shift is refused (the offset dies) when the two vertices are of
 //   different kinds, when one path escapes and the other does not, or when
 //   the reverse shift from the offset would reconnect, so the mapping is

@@ -1,6 +1,11 @@
 #!/usr/bin/env bash
-# make bench: the solver benchmarks (medians of 3 repetitions) and the IRLS
-# schedule sweep, written to out/bench/.
+# make bench: everything in docs/benchmarks.md, written to out/bench/.
+# Google Benchmark kernels and solvers (medians of 3), the IRLS schedule
+# sweep, the 720p solver table, the stability sweep, the renderer's cost, the
+# scene benchmark (every solver against pt at equal time and denoisers), the
+# scaling runs, and the figures (out/bench/figures/, copied to docs/img/).
+# About 90 minutes on 2 cores, most of it the scene benchmark's renders and
+# the slow presets; BENCH_QUICK=1 runs a small subset in a few minutes.
 set -euo pipefail
 build=${1:-build}
 mkdir -p out/bench
@@ -9,3 +14,9 @@ mkdir -p out/bench
 "$build/bench/irls_sweep" | tee out/bench/irls_sweep.txt
 python3 bench/solver_table.py "$build" out/bench/table | tee out/bench/solver_table.txt
 "$build/bench/stability_sweep" | tee out/bench/stability.md
+quick=${BENCH_QUICK:+--quick}
+python3 bench/render_cost.py "$build" out/bench $quick | tee out/bench/render_cost.md
+python3 bench/scene_bench.py "$build" out/bench/scenes $quick ${REF_FROM:+--ref-from "$REF_FROM"} | tee out/bench/scene_bench.txt
+python3 bench/scaling.py "$build" out/bench/scaling $quick | tee out/bench/scaling.md
+python3 bench/plots.py out/bench/scenes out/bench/figures
+python3 bench/plots.py out/bench/scaling out/bench/figures

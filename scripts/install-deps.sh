@@ -7,7 +7,7 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build pkg-config
   libopenimageio-dev openimageio-tools libopenexr-dev
-  libeigen3-dev libceres-dev libopencv-dev libembree-dev libtbb-dev
+  libeigen3-dev libceres-dev libopencv-dev libopencv-contrib-dev libembree-dev libtbb-dev
   libcli11-dev libfmt-dev nlohmann-json3-dev libtinyobjloader-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   ffmpeg python3-matplotlib

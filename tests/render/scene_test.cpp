@@ -130,3 +130,58 @@ TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
 
 }  // namespace
 }  // namespace tgpt
+
+namespace tgpt {
+namespace {
+
+TEST(Scene, ObjMeshRendersLikeTheBuiltInShape) {
+  // The unit quad as an OBJ file, with the built-in quad's triangles.
+  testing::ScratchDir dir;
+  std::ofstream(dir.File("quad.obj")) << "v -0.5 0 -0.5\nv 0.5 0 -0.5\nv 0.5 0 0.5\nv -0.5 0 0.5\n"
+                                         "f 1 3 2\nf 1 4 3\n";
+  const std::string scene = R"({
+    "width": 16, "height": 16, "frames": 1, "environment": [0.3, 0.3, 0.3],
+    "camera": [{"position": [0, 2, 2], "look_at": [0, 0, 0], "fov": 40}],
+    "materials": {"m": {"type": "diffuse", "albedo": [0.7, 0.6, 0.5]}},
+    "objects": [{SHAPE, "material": "m", "transform": [{"rotate": [0, 30, 0]}]}]})";
+  auto load = [&](const std::string& shape, SceneDescription* s) {
+    std::string text = scene;
+    text.replace(text.find("SHAPE"), 5, shape);
+    std::ofstream(dir.File("scene.json")) << text;
+    return LoadScene(dir.File("scene.json"), s);
+  };
+  SceneDescription builtin, obj;
+  ASSERT_TRUE(load(R"("shape": "quad")", &builtin).ok());
+  ASSERT_TRUE(load(R"("shape": "mesh", "file": "quad.obj")", &obj).ok());
+  RenderOptions o;
+  o.spp = 8;
+  FrameBuffers a, b;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(builtin, 0, o, &a, &stats).ok());
+  ASSERT_TRUE(RenderFrame(obj, 0, o, &b, &stats).ok());
+  // The same triangles in the same order: the same paths, the same image.
+  int covered = 0;
+  for (size_t i = 0; i < a.Channel("R").size(); ++i) {
+    EXPECT_EQ(a.Channel("depth.Z")[i], b.Channel("depth.Z")[i]);
+    EXPECT_EQ(a.Channel("G")[i], b.Channel("G")[i]);
+    covered += a.Channel("depth.Z")[i] < 1e9f;
+  }
+  EXPECT_GT(covered, 30);
+}
+
+TEST(Scene, ObjWithABadVertexIndexIsAnError) {
+  testing::ScratchDir dir;
+  std::ofstream(dir.File("bad.obj")) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n";
+  std::ofstream(dir.File("scene.json")) << R"({"width": 4, "height": 4, "frames": 1,
+    "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}],
+    "materials": {"m": {"type": "diffuse"}},
+    "objects": [{"shape": "mesh", "file": "bad.obj", "material": "m"}]})";
+  SceneDescription s;
+  const Status status = LoadScene(dir.File("scene.json"), &s);
+  ASSERT_FALSE(status.ok());
+  EXPECT_NE(status.message().find("objects[0].file"), std::string::npos) << status.message();
+  EXPECT_NE(status.message().find("bad.obj"), std::string::npos) << status.message();
+}
+
+}  // namespace
+}  // namespace tgpt

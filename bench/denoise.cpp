@@ -1,0 +1,202 @@
+// The primal-domain baselines of the equal-time comparisons: denoisers a
+// user would run on path-traced frames instead of a gradient-domain solve.
+//
+//   denoise nlm|bilateral|deflicker IN.%04d.exr OUT.%04d.exr FRAMES
+//
+// - nlm: OpenCV's non-local means (fastNlMeansDenoisingColored) on the
+//   tonemapped image. The tonemap is Reinhard x / (1 + x) then the sRGB
+//   OETF, 8 bits; it is inverted afterwards, so nothing clips. The filter
+//   strength h is the frame's own noise: the mean standard deviation of the
+//   colour estimate (from the variance layer) carried through the tonemap,
+//   in 8-bit units. Nothing is tuned per scene.
+// - bilateral: opencv-contrib's joint bilateral filter (ximgproc) on the
+//   albedo-demodulated colour, guided by the camera-space normal (x, y) and
+//   log depth, then remodulated by the albedo; radius 4 pixels, sigma_space
+//   3, sigma of the guide 0.15. Fixed for every scene.
+// - deflicker: ffmpeg's deflicker filter (5-frame arithmetic mean of the
+//   frame luminance), the naive temporal baseline, on the same 8-bit
+//   tonemapped frames written as PNGs (FRAMES must be consecutive).
+//
+// Prints the seconds spent filtering (not reading or writing EXRs) as JSON.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/photo.hpp>
+#include <opencv2/ximgproc/edge_filter.hpp>
+#include <string>
+
+#include "io/exr_io.h"
+#include "io/sequence.h"
+
+namespace {
+
+using tgpt::FrameBuffers;
+using tgpt::Layer;
+
+float Encode(float x) {  // linear -> [0, 1): Reinhard, then the sRGB OETF
+  const float r = std::max(0.0f, x) / (1.0f + std::max(0.0f, x));
+  return r <= 0.0031308f ? 12.92f * r : 1.055f * std::pow(r, 1.0f / 2.4f) - 0.055f;
+}
+
+float Decode(float v) {
+  const float r = v <= 0.04045f ? v / 12.92f : std::pow((v + 0.055f) / 1.055f, 2.4f);
+  const float c = std::min(r, 0.999f);
+  return c / (1.0f - c);
+}
+
+cv::Mat ToneMapped(const FrameBuffers& f) {
+  const size_t n = size_t(f.width()) * f.height();
+  const auto color = f.LayerPlanes(Layer::kColor);
+  cv::Mat image(f.height(), f.width(), CV_8UC3);
+  for (size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) {
+      image.data[3 * i + size_t(c)] =
+          uint8_t(std::lround(255.0f * std::clamp(Encode(color[c][i]), 0.0f, 1.0f)));
+    }
+  }
+  return image;
+}
+
+void FromToneMapped(const cv::Mat& image, FrameBuffers* f) {
+  const size_t n = size_t(f->width()) * f->height();
+  auto color = f->LayerPlanes(Layer::kColor);
+  for (size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) color[c][i] = Decode(image.data[3 * i + size_t(c)] / 255.0f);
+  }
+}
+
+void Nlm(FrameBuffers* f) {
+  const int w = f->width(), h = f->height();
+  const size_t n = size_t(w) * h;
+  auto color = f->LayerPlanes(Layer::kColor);
+  // OpenCV takes BGR; the channel order does not matter to the filter.
+  const cv::Mat image = ToneMapped(*f);
+  double sigma = 0;
+  const bool has_variance = f->HasLayer(Layer::kVariance);
+  for (size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) {
+      if (has_variance) {
+        const float x = color[c][i], sd = std::sqrt(f->LayerPlanes(Layer::kVariance)[c][i]);
+        sigma += 255.0 * std::abs(Encode(x + sd) - Encode(x));
+      }
+    }
+  }
+  const float strength = float(std::max(1.0, sigma / (3.0 * double(n))));
+  cv::Mat out;
+  cv::fastNlMeansDenoisingColored(image, out, strength, strength, 7, 21);
+  FromToneMapped(out, f);
+}
+
+void Bilateral(FrameBuffers* f) {
+  const int w = f->width(), h = f->height();
+  const size_t n = size_t(w) * h;
+  auto color = f->LayerPlanes(Layer::kColor);
+  auto albedo = f->LayerPlanes(Layer::kAlbedo);
+  auto normal = f->LayerPlanes(Layer::kNormal);
+  const auto depth = f->Channel("depth.Z");
+  const std::array<float, 16> m = f->metadata().world_to_camera.value_or(
+      std::array<float, 16>{1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1});
+  cv::Mat src(h, w, CV_32FC3), guide(h, w, CV_32FC3), dst;
+  auto* s = reinterpret_cast<float*>(src.data);
+  auto* g = reinterpret_cast<float*>(guide.data);
+  for (size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) s[3 * i + size_t(c)] = color[c][i] / std::max(albedo[c][i], 0.01f);
+    const float nx = normal[0][i], ny = normal[1][i], nz = normal[2][i];
+    g[3 * i + 0] = m[0] * nx + m[1] * ny + m[2] * nz;
+    g[3 * i + 1] = m[4] * nx + m[5] * ny + m[6] * nz;
+    g[3 * i + 2] = 0.5f * std::log(std::max(depth[i], 1e-6f));
+  }
+  cv::ximgproc::jointBilateralFilter(guide, src, dst, 9, 0.15, 3.0);
+  const auto* d = reinterpret_cast<const float*>(dst.data);
+  for (size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) color[c][i] = d[3 * i + size_t(c)] * std::max(albedo[c][i], 0.01f);
+  }
+}
+
+int Fail(const tgpt::Status& s) {
+  std::fprintf(stderr, "tgpt: error: %s\n", s.message().c_str());
+  return 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc != 5) {
+    std::fprintf(stderr, "usage: denoise nlm|bilateral IN.%%04d.exr OUT.%%04d.exr FRAMES\n");
+    return 1;
+  }
+  const std::string method = argv[1];
+  if (method != "nlm" && method != "bilateral" && method != "deflicker") {
+    std::fprintf(
+        stderr, "tgpt: error: denoise: unknown method '%s' (nlm, bilateral, deflicker)\n", argv[1]);
+    return 1;
+  }
+  tgpt::SequencePattern in, out;
+  std::vector<int> frames;
+  if (tgpt::Status s = tgpt::SequencePattern::Parse(argv[2], &in); !s.ok()) return Fail(s);
+  if (tgpt::Status s = tgpt::SequencePattern::Parse(argv[3], &out); !s.ok()) return Fail(s);
+  if (tgpt::Status s = tgpt::ParseFrameList(argv[4], &frames); !s.ok()) return Fail(s);
+  if (frames.empty()) return Fail(tgpt::Status::Error("denoise: no frames"));
+  double seconds = 0;
+  if (method == "deflicker") {
+    for (size_t j = 1; j < frames.size(); ++j) {
+      if (frames[j] != frames[j - 1] + 1)
+        return Fail(tgpt::Status::Error("denoise: deflicker needs consecutive frames"));
+    }
+    const std::filesystem::path tmp =
+        std::filesystem::path(out.Path(frames[0])).parent_path() / ".deflicker";
+    std::filesystem::create_directories(tmp);
+    std::vector<FrameBuffers> f(frames.size());
+    for (size_t j = 0; j < frames.size(); ++j) {
+      if (tgpt::Status s = tgpt::ReadFrame(in.Path(frames[j]), &f[j]); !s.ok()) return Fail(s);
+    }
+    const auto start = std::chrono::steady_clock::now();
+    char name[32];
+    for (size_t j = 0; j < frames.size(); ++j) {
+      std::snprintf(name, sizeof(name), "in.%04zu.png", j);
+      cv::imwrite((tmp / name).string(), ToneMapped(f[j]));
+    }
+    const std::string command = "ffmpeg -y -loglevel error -i '" + (tmp / "in.%04d.png").string() +
+                                "' -vf deflicker=size=5:mode=am '" +
+                                (tmp / "out.%04d.png").string() + "'";
+    if (std::system(command.c_str()) != 0)
+      return Fail(tgpt::Status::Error("denoise: ffmpeg failed: " + command));
+    for (size_t j = 0; j < frames.size(); ++j) {
+      std::snprintf(name, sizeof(name), "out.%04zu.png", j + 1);  // ffmpeg numbers from 1
+      const cv::Mat image = cv::imread((tmp / name).string(), cv::IMREAD_COLOR);
+      if (image.empty() || image.cols != f[j].width() || image.rows != f[j].height())
+        return Fail(tgpt::Status::Error("denoise: ffmpeg wrote no " + (tmp / name).string()));
+      FromToneMapped(image, &f[j]);
+    }
+    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    for (size_t j = 0; j < frames.size(); ++j) {
+      if (tgpt::Status s = tgpt::WriteFrame(out.Path(frames[j]), f[j]); !s.ok()) return Fail(s);
+    }
+    std::filesystem::remove_all(tmp);
+    std::printf("{\"method\": \"deflicker\", \"frames\": %zu, \"filter_seconds\": %.6f}\n",
+                frames.size(),
+                seconds);
+    return 0;
+  }
+  for (int k : frames) {
+    FrameBuffers f;
+    if (tgpt::Status s = tgpt::ReadFrame(in.Path(k), &f); !s.ok()) return Fail(s);
+    if (method == "bilateral" &&
+        !(f.HasLayer(Layer::kAlbedo) && f.HasLayer(Layer::kNormal) && f.HasLayer(Layer::kDepth))) {
+      return Fail(tgpt::Status::Error(in.Path(k) + ": bilateral needs albedo, N and depth layers"));
+    }
+    const auto start = std::chrono::steady_clock::now();
+    method == "nlm" ? Nlm(&f) : Bilateral(&f);
+    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (tgpt::Status s = tgpt::WriteFrame(out.Path(k), f); !s.ok()) return Fail(s);
+  }
+  std::printf("{\"method\": \"%s\", \"frames\": %zu, \"filter_seconds\": %.6f}\n",
+              method.c_str(),
+              frames.size(),
+              seconds);
+  return 0;
+}

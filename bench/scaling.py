@@ -1,0 +1,124 @@
+#!/usr/bin/env python3
+"""Time and peak memory of each solver against pixel count and against
+frames per window, with fitted exponents (t ~ N^b by least squares in log-log),
+and against sequence length at a fixed window (memory must stay flat).
+
+    python3 bench/scaling.py BUILD_DIR OUT_DIR [--quick]
+
+Inputs are bench/make_synthetic sequences (colour, dx, dy, dt and variances;
+zero motion, so dct's 3D solve applies to the temporal case too). Each point
+is its own `tgpt reconstruct` process under /usr/bin/time: median wall time
+of 3 runs and the peak RSS. Pixel scaling: square frames 128^2 ... 2048^2,
+per frame and with --temporal on windows of 4 frames. Window scaling: 256^2,
+one window of W = 1 ... 32 frames. ceres stops at 1024^2 per frame, 512^2
+temporal and 16 frames (about 3.7 GB per megapixel-frame: 2048^2 would not
+fit the 24 GB machine with a margin). Results in
+OUT_DIR/scaling.json; bench/plots.py draws them.
+"""
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+
+build, out = sys.argv[1], sys.argv[2]
+quick = "--quick" in sys.argv
+tgpt = os.path.join(build, "tgpt")
+make = os.path.join(build, "bench", "make_synthetic")
+os.makedirs(out, exist_ok=True)
+repetitions = 1 if quick else 3
+SIZES = [128, 256] if quick else [128, 256, 512, 1024, 2048]
+WINDOWS = [1, 2, 4] if quick else [1, 2, 4, 8, 16, 32]
+SOLVERS = [
+    ("dct", ["--solver", "dct"], None),
+    ("cg jacobi", ["--solver", "cg", "--preconditioner", "jacobi"], None),
+    ("cg multigrid", ["--solver", "cg", "--preconditioner", "multigrid"], None),
+    ("irls default", ["--solver", "irls"], None),
+    ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], 1024),
+]
+
+
+def synthetic(size, frames):
+    folder = os.path.join(out, f"synthetic-{size}-{frames}")
+    if not os.path.exists(os.path.join(folder, f"noisy.{frames - 1:04d}.exr")):
+        subprocess.run([make, folder, str(size), str(size), str(frames), "16"], check=True)
+    return os.path.join(folder, "noisy.%04d.exr")
+
+
+def run(inputs, frames, extra):
+    walls, peak = [], 0
+    for _ in range(repetitions):
+        cmd = ["/usr/bin/time", "-f", "TIME %e %M", tgpt, "reconstruct", "--in", inputs, "--frames",
+               f"0-{frames - 1}", "--out", os.path.join(out, "scaling-out.%04d.exr"), "--quiet"] + extra
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            return None
+        line = [l for l in p.stderr.splitlines() if l.startswith("TIME ")][-1].split()
+        walls.append(float(line[1]))
+        peak = max(peak, int(line[2]) / 1024)
+    return statistics.median(walls), peak
+
+
+def fit(points):
+    """Exponent b of y ~ x^b by least squares on log-log points."""
+    pts = [(math.log(x), math.log(y)) for x, y in points if y > 0]
+    if len(pts) < 2:
+        return None
+    mx = sum(p[0] for p in pts) / len(pts)
+    my = sum(p[1] for p in pts) / len(pts)
+    sxx = sum((p[0] - mx) ** 2 for p in pts)
+    return sum((p[0] - mx) * (p[1] - my) for p in pts) / sxx if sxx > 0 else None
+
+
+results = {"pixels": [], "window": [], "sequence": []}
+for name, args, limit in SOLVERS:
+    for temporal in [False, True]:
+        label = ("T " if temporal else "") + name
+        series = []
+        for size in SIZES:
+            if limit and size > (limit // 2 if temporal else limit):
+                continue
+            frames = 4 if temporal else 1
+            extra = args + (["--temporal", "--window", "4", "--step", "4"] if temporal else [])
+            r = run(synthetic(size, frames), frames, extra)
+            if r:
+                series.append({"pixels": size * size, "seconds": r[0], "peak_mb": r[1]})
+                print(f"{label} {size}^2: {r[0]:.2f} s, {r[1]:.0f} MB", flush=True)
+        results["pixels"].append({"solver": label, "points": series,
+                                  "time_exponent": fit([(p["pixels"], p["seconds"]) for p in series]),
+                                  "memory_exponent": fit([(p["pixels"], p["peak_mb"]) for p in series])})
+for name, args, limit in SOLVERS:
+    label = "T " + name
+    series = []
+    for w in WINDOWS:
+        if limit and w > 16:
+            continue
+        r = run(synthetic(256, max(WINDOWS)), w, args + ["--temporal", "--window", str(w), "--step", str(w)])
+        if r:
+            series.append({"frames": w, "seconds": r[0], "peak_mb": r[1]})
+            print(f"{label} window {w}: {r[0]:.2f} s, {r[1]:.0f} MB", flush=True)
+    results["window"].append({"solver": label, "points": series,
+                              "time_exponent": fit([(p["frames"], p["seconds"]) for p in series]),
+                              "memory_exponent": fit([(p["frames"], p["peak_mb"]) for p in series])})
+# Sliding windows: peak memory must follow the window (10 frames, step 5),
+# not the sequence length.
+SEQUENCES = [10, 20] if quick else [10, 20, 40]
+for name, args, _ in [SOLVERS[2], SOLVERS[3]]:
+    series = []
+    for n in SEQUENCES:
+        r = run(synthetic(256, max(SEQUENCES)), n, args + ["--temporal", "--window", "10", "--step", "5"])
+        if r:
+            series.append({"frames": n, "seconds": r[0], "peak_mb": r[1]})
+            print(f"T {name} sequence of {n}: {r[0]:.2f} s, {r[1]:.0f} MB", flush=True)
+    results["sequence"].append({"solver": "T " + name, "points": series,
+                                "time_exponent": fit([(p["frames"], p["seconds"]) for p in series]),
+                                "memory_exponent": fit([(p["frames"], p["peak_mb"]) for p in series])})
+json.dump(results, open(os.path.join(out, "scaling.json"), "w"), indent=1)
+print("| scaling | solver | time exponent | memory exponent |")
+print("|---|---|---|---|")
+for kind in ["pixels", "window", "sequence"]:
+    for s in results[kind]:
+        te = f"{s['time_exponent']:.2f}" if s["time_exponent"] is not None else "-"
+        me = f"{s['memory_exponent']:.2f}" if s["memory_exponent"] is not None else "-"
+        print(f"| {kind} | {s['solver']} | {te} | {me} |")

@@ -1,0 +1,237 @@
+#!/usr/bin/env python3
+"""The speed-accuracy trade on the shipped scenes: every solver and preset,
+per frame and temporal, against path tracing at equal time and against
+primal-domain denoisers.
+
+    python3 bench/scene_bench.py BUILD_DIR OUT_DIR [--quick] [--scenes a,b]
+                                 [--frames 0-7] [--ref-spp 512] [--ref-from DIR]
+
+Inputs, rendered once and cached under OUT_DIR/<scene>/ (delete to redo):
+  ref/    pt at --ref-spp (seed 4): the reference; its render time is logged.
+          --ref-from DIR reuses DIR/<scene>/ref/f.%04d.exr when present (the
+          acceptance script's 512-spp references, same seed and settings).
+  gpt<N>/ gpt at N spp (seed 1) for N in GPT_SPP.
+  pt<N>/  pt at N spp (seed 3) for N in PT_SPP: the equal-time curve.
+Every configuration then runs as its own process under /usr/bin/time
+(median wall time of 3 runs, CPU time user+sys, peak RSS), and `tgpt
+metrics` scores it against the reference (relMSE, SSIM, flicker = temporal
+relMSE, tOF). Slow configurations (irls L1Q and L1L, ceres) run on the first
+SLOW_FRAMES frames only, marked in the table. Results: OUT_DIR/results.csv
+and results.json; bench/plots.py draws them.
+
+The total time of a method is its render time plus its reconstruction (or
+filter) time; "pt at equal time" interpolates pt's relMSE and flicker on
+the pt curve (log-log in spp) at that total time.
+"""
+import csv
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+args = sys.argv[1:]
+build, out = args[0], args[1]
+
+
+def option(name, default):
+    return args[args.index(name) + 1] if name in args else default
+
+
+quick = "--quick" in args
+tgpt = os.path.join(build, "tgpt")
+denoise = os.path.join(build, "bench", "denoise")
+scenes = option("--scenes", "cornell,mirror_glass_pan,thin_bars,indirect_room").split(",")
+frames = option("--frames", "0-3" if quick else "0-7")
+first, last = (int(x) for x in frames.split("-"))
+n_frames = last - first + 1
+slow_frames = f"{first}-{first + 1}"
+ref_spp = int(option("--ref-spp", "64" if quick else "512"))
+ref_from = option("--ref-from", None)
+GPT_SPP = [4] if quick else [2, 4, 8]
+PT_SPP = [4, 16] if quick else [4, 8, 16, 32, 64]
+FULL_SPP = 4  # every configuration runs on the gpt frames at this spp; the others get FAST
+repetitions = 1 if quick else 3
+
+# (name, arguments of tgpt reconstruct, slow)
+CONFIGS = [
+    ("dct", ["--solver", "dct"], False),
+    ("cg none", ["--solver", "cg", "--preconditioner", "none"], False),
+    ("cg jacobi", ["--solver", "cg", "--preconditioner", "jacobi"], False),
+    ("cg dct", ["--solver", "cg", "--preconditioner", "dct"], False),
+    ("cg multigrid", ["--solver", "cg", "--preconditioner", "multigrid"], False),
+    ("irls default", ["--solver", "irls"], False),
+    ("irls L1D", ["--solver", "irls", "--preset", "L1D"], False),
+    ("irls converged", ["--solver", "irls", "--preset", "converged"], False),
+    ("irls L1L", ["--solver", "irls", "--preset", "L1L"], True),
+    ("irls L1Q", ["--solver", "irls", "--preset", "L1Q"], True),
+]
+for loss in ["huber:0.1", "cauchy:0.1", "soft_l1:0.1"]:
+    for linear in ["cgnr", "sparse_normal_cholesky"]:
+        CONFIGS.append((f"ceres {loss} {linear}", ["--solver", "ceres", "--loss", loss, "--linear-solver", linear], True))
+TEMPORAL = [
+    ("T cg multigrid", ["--solver", "cg", "--preconditioner", "multigrid", "--temporal"], False),
+    ("T irls default", ["--solver", "irls", "--temporal"], False),
+    ("T irls L1D", ["--solver", "irls", "--preset", "L1D", "--temporal"], False),
+    ("T ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1", "--linear-solver", "cgnr", "--temporal"], True),
+]
+CONFIGS += TEMPORAL
+FAST = ["dct", "cg multigrid", "irls default", "T irls default"]
+if quick:
+    CONFIGS = [c for c in CONFIGS if c[0] in FAST + ["ceres huber:0.1 cgnr"]]
+
+
+def log(*a):
+    print(*a, flush=True)
+
+
+def timed(cmd):
+    """Runs cmd under /usr/bin/time: (wall seconds, cpu seconds, peak MB, stdout)."""
+    p = subprocess.run(["/usr/bin/time", "-f", "TIME %e %U %S %M"] + cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        return None, p.stderr.strip().splitlines()[-2:] if p.stderr else ["failed"]
+    line = [l for l in p.stderr.splitlines() if l.startswith("TIME ")][-1].split()
+    return (float(line[1]), float(line[2]) + float(line[3]), int(line[4]) / 1024, p.stdout), None
+
+
+def render(scene, folder, mode, spp, seed):
+    """Renders frames into OUT/<scene>/<folder>/ unless cached; returns the render seconds."""
+    path = os.path.join(out, scene, folder)
+    summary = os.path.join(path, "render.json")
+    if not os.path.exists(summary):
+        os.makedirs(path, exist_ok=True)
+        subprocess.run([tgpt, "render", f"data/scenes/{scene}.json", "--frames", frames, "--mode", mode,
+                        "--spp", str(spp), "--seed", str(seed), "--out", os.path.join(path, "f.%04d.exr"),
+                        "--json", summary, "--quiet"], check=True)
+    return json.load(open(summary))["render_seconds"]
+
+
+def metrics(scene, test, frame_list):
+    m = subprocess.run([tgpt, "metrics", "--ref", os.path.join(out, scene, "ref", "f.%04d.exr"),
+                        "--test", test, "--frames", frame_list, "--json", "-", "--quiet"],
+                       capture_output=True, text=True, check=True)
+    return json.loads(m.stdout[m.stdout.index("{"):])["mean"]
+
+
+def iterations(summary_path):
+    try:
+        s = json.load(open(summary_path))
+        return sum(c.get("iterations", 0) for w in s.get("windows", []) for c in w.get("channels", []))
+    except (OSError, ValueError):
+        return ""
+
+
+rows = []
+for scene in scenes:
+    log(f"== {scene}")
+    ref_dir = os.path.join(out, scene, "ref")
+    reused = ref_from and all(os.path.exists(os.path.join(ref_from, scene, "ref", f"f.{k:04d}.exr"))
+                              for k in range(first, last + 1))
+    if reused and not os.path.exists(os.path.join(ref_dir, "render.json")):
+        os.makedirs(ref_dir, exist_ok=True)
+        for k in range(first, last + 1):
+            dst = os.path.join(ref_dir, f"f.{k:04d}.exr")
+            if not os.path.exists(dst):
+                os.link(os.path.join(ref_from, scene, "ref", f"f.{k:04d}.exr"), dst)
+        src = json.load(open(os.path.join(ref_from, scene, "render-ref.json")))
+        seconds = sum(f["seconds"] for f in src["frames"] if first <= f["frame"] <= last)
+        json.dump({"render_seconds": seconds, "spp": src["spp"], "reused_from": ref_from},
+                  open(os.path.join(ref_dir, "render.json"), "w"))
+    ref_seconds = render(scene, "ref", "pt", ref_spp, 4)
+    log(f"reference: {ref_spp} spp, {ref_seconds:.1f} s for {n_frames} frames")
+    rows.append({"scene": scene, "method": "reference", "spp": ref_spp, "render_s": ref_seconds})
+    # The pt curve, and the denoisers on it.
+    for spp in PT_SPP:
+        seconds = render(scene, f"pt{spp}", "pt", spp, 3)
+        test = os.path.join(out, scene, f"pt{spp}", "f.%04d.exr")
+        rows.append({"scene": scene, "method": "pt", "spp": spp, "render_s": seconds, "total_s": seconds,
+                     "frames": frames, **metrics(scene, test, frames)})
+        for method in ["nlm", "bilateral", "deflicker"]:
+            folder = os.path.join(out, scene, f"pt{spp}-{method}")
+            os.makedirs(folder, exist_ok=True)
+            walls = []
+            for _ in range(repetitions):
+                result, error = timed([denoise, method, test, os.path.join(folder, "f.%04d.exr"), frames])
+                if result is None:
+                    sys.exit(f"{scene} pt{spp} {method}: {error}")
+                walls.append(json.loads(result[3])["filter_seconds"])
+            filt = statistics.median(walls)
+            rows.append({"scene": scene, "method": f"pt+{method}", "spp": spp, "render_s": seconds,
+                         "solve_wall_s": filt, "total_s": seconds + filt, "frames": frames,
+                         **metrics(scene, os.path.join(folder, "f.%04d.exr"), frames)})
+        log(f"pt {spp} spp: {seconds:.1f} s")
+    # gpt and the solvers.
+    for spp in GPT_SPP:
+        seconds = render(scene, f"gpt{spp}", "gpt", spp, 1)
+        log(f"gpt {spp} spp: {seconds:.1f} s")
+        inputs = os.path.join(out, scene, f"gpt{spp}", "f.%04d.exr")
+        for name, cmd, slow in CONFIGS:
+            if spp != FULL_SPP and name not in FAST:
+                continue
+            frame_list = slow_frames if slow else frames
+            tag = name.replace(" ", "_").replace(":", "")
+            folder = os.path.join(out, scene, f"gpt{spp}-{tag}")
+            os.makedirs(folder, exist_ok=True)
+            runs, error = [], None
+            for _ in range(repetitions):
+                result, error = timed([tgpt, "reconstruct", "--in", inputs, "--frames", frame_list,
+                                       "--out", os.path.join(folder, "f.%04d.exr"),
+                                       "--json", os.path.join(folder, "summary.json"), "--quiet"] + cmd)
+                if result is None:
+                    break
+                runs.append(result)
+            row = {"scene": scene, "method": f"gpt+{name}", "spp": spp, "render_s": seconds, "frames": frame_list}
+            if not runs:
+                row["error"] = " ".join(error)
+                log(f"  {name}: error: {row['error']}")
+                rows.append(row)
+                continue
+            wall = statistics.median(r[0] for r in runs)
+            frac = (int(frame_list.split("-")[1]) - int(frame_list.split("-")[0]) + 1) / n_frames
+            row.update({"solve_wall_s": wall, "solve_cpu_s": statistics.median(r[1] for r in runs),
+                        "peak_mb": max(r[2] for r in runs), "iterations": iterations(os.path.join(folder, "summary.json")),
+                        # the render time of the frames solved, plus the solve
+                        "total_s": seconds * frac + wall,
+                        **metrics(scene, os.path.join(folder, "f.%04d.exr"), frame_list)})
+            log(f"  {name}: {wall:.2f} s, relMSE {row['relMSE']:.4g}, flicker {row['temporal_relMSE']:.4g}")
+            rows.append(row)
+
+
+def pt_at(scene, seconds, key):
+    """pt's metric at equal total time: log-log interpolation on the pt curve."""
+    curve = sorted((r["total_s"], r[key]) for r in rows if r["scene"] == scene and r["method"] == "pt")
+    if not curve or seconds <= 0:
+        return None
+    xs = [math.log(t) for t, _ in curve]
+    ys = [math.log(max(v, 1e-30)) for _, v in curve]
+    x = math.log(seconds)
+    if x <= xs[0]:
+        j = 0
+    elif x >= xs[-1]:
+        j = len(xs) - 2
+    else:
+        j = max(i for i in range(len(xs) - 1) if xs[i] <= x)
+    if len(xs) == 1:
+        return math.exp(ys[0])
+    t = (x - xs[j]) / (xs[j + 1] - xs[j])
+    return math.exp(ys[j] + t * (ys[j + 1] - ys[j]))
+
+
+for r in rows:
+    if r["method"].startswith("gpt+") and "total_s" in r:
+        # equal time for the same frames: scale the pt curve's per-sequence time
+        frac = (int(r["frames"].split("-")[1]) - int(r["frames"].split("-")[0]) + 1) / n_frames
+        r["pt_equal_time_relMSE"] = pt_at(r["scene"], r["total_s"] / frac, "relMSE")
+        r["pt_equal_time_flicker"] = pt_at(r["scene"], r["total_s"] / frac, "temporal_relMSE")
+
+json.dump(rows, open(os.path.join(out, "results.json"), "w"), indent=1)
+keys = ["scene", "method", "spp", "frames", "render_s", "solve_wall_s", "solve_cpu_s", "total_s", "peak_mb",
+        "iterations", "relMSE", "SSIM", "temporal_relMSE", "tOF", "pt_equal_time_relMSE", "pt_equal_time_flicker",
+        "error"]
+with open(os.path.join(out, "results.csv"), "w", newline="") as f:
+    w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
+    w.writeheader()
+    w.writerows(rows)
+log(f"wrote {out}/results.csv and results.json ({len(rows)} rows)")

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The acceptance numbers of docs/reconstruction.md: scripts/demo.sh on every
+# shipped scene with a 512-spp reference, then one table of the results.
+# About 4 minutes per scene on 2 cores; results in out/accept/<scene>/.
+set -euo pipefail
+tgpt=${1:-build/tgpt}
+scenes=${SCENES:-cornell mirror_glass_pan thin_bars indirect_room}
+for scene in $scenes; do
+  SCENE=data/scenes/$scene.json OUT=out/accept/$scene REF_SPP=512 bash scripts/demo.sh "$tgpt" \
+    > "out/accept-$scene.log" 2>&1
+done
+python3 - $scenes <<'PY'
+import json, sys
+print("| scene | pt spp at equal time | relMSE: pt / G-PT irls / T-GPT irls "
+      "| flicker (temporal relMSE): pt / G-PT irls / T-GPT irls | flicker ratio G-PT / T-GPT | relMSE change |")
+print("|---|---|---|---|---|---|")
+for scene in sys.argv[1:]:
+    out = f"out/accept/{scene}"
+    s = json.load(open(f"{out}/metrics.json"))
+    m = s["metrics"]
+    spp = json.load(open(f"{out}/render-pt.json"))["spp"]
+    rel = " / ".join(f"{m[n]['relMSE']:.4g}" for n in ["pt", "gpt-irls", "tgpt-irls"])
+    flk = " / ".join(f"{m[n]['temporal_relMSE']:.4g}" for n in ["pt", "gpt-irls", "tgpt-irls"])
+    print(f"| {scene} | {spp} | {rel} | {flk} | **{s['flicker_ratio_per_frame_over_temporal']:.2f}×** "
+          f"| {100 * s['relMSE_change_temporal_vs_per_frame']:+.0f}% |")
+PY
