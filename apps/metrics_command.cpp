@@ -38,19 +38,34 @@ int RunMetrics(const MetricsArgs& a) {
                            {"test", a.test},
                            {"frames", nlohmann::json::array()}};
   double sum_rel = 0, sum_mse = 0, sum_ssim = 0, sum_t = 0, sum_tof = 0;
-  int pairs = 0;
+  double sum_floor = 0, sum_t_floor = 0;
+  int pairs = 0, floors = 0, t_floors = 0;
   const std::vector<std::string> rgb = {"R", "G", "B"};
+  // The reference's noise floor needs its Variance layer, where it has one.
+  std::vector<std::string> ref_channels = rgb;
+  bool ref_variance = true;
+  for (int i = 0; i < ref.size() && ref_variance; ++i) {
+    for (const char* v : {"Variance.R", "Variance.G", "Variance.B"})
+      ref_variance = ref_variance && ref.header(i).HasChannel(v);
+  }
+  if (ref_variance)
+    ref_channels.insert(ref_channels.end(), {"Variance.R", "Variance.G", "Variance.B"});
   FrameBuffers prev_ref, prev_test;
   ProgressBar progress("metrics", test.size(), a.quiet);
   for (int i = 0; i < test.size(); ++i) {
     FrameBuffers r, t;
-    if (Status s = ref.Read(i, &r, rgb); !s.ok()) return ReportError(s);
+    if (Status s = ref.Read(i, &r, ref_channels); !s.ok()) return ReportError(s);
     if (Status s = test.Read(i, &t, rgb); !s.ok()) return ReportError(s);
     FrameMetrics m;
     if (Status s = CompareFrames(t, r, &m); !s.ok())
       return ReportError(Errorf("{}: {}", test.path(i), s.message()));
     nlohmann::json fj = {
         {"frame", test.frame_number(i)}, {"relMSE", m.rel_mse}, {"MSE", m.mse}, {"SSIM", m.ssim}};
+    if (m.rel_mse_floor >= 0) {
+      fj["relMSE_reference_floor"] = m.rel_mse_floor;
+      sum_floor += m.rel_mse_floor;
+      ++floors;
+    }
     const bool consecutive = i > 0 && test.frame_number(i) == test.frame_number(i - 1) + 1;
     if (consecutive) {
       PairMetrics p;
@@ -58,6 +73,11 @@ int RunMetrics(const MetricsArgs& a) {
         return ReportError(s);
       fj["temporal_relMSE"] = p.temporal_rel_mse;
       fj["tOF"] = p.tof;
+      if (p.temporal_rel_mse_floor >= 0) {
+        fj["temporal_relMSE_reference_floor"] = p.temporal_rel_mse_floor;
+        sum_t_floor += p.temporal_rel_mse_floor;
+        ++t_floors;
+      }
       sum_t += p.temporal_rel_mse;
       sum_tof += p.tof;
       ++pairs;
@@ -75,6 +95,8 @@ int RunMetrics(const MetricsArgs& a) {
     mean["temporal_relMSE"] = sum_t / pairs;
     mean["tOF"] = sum_tof / pairs;
   }
+  if (floors > 0) mean["relMSE_reference_floor"] = sum_floor / floors;
+  if (t_floors > 0) mean["temporal_relMSE_reference_floor"] = sum_t_floor / t_floors;
   report["mean"] = mean;
   std::cout << fmt::format("{} frames: relMSE {:.6g}  MSE {:.6g}  SSIM {:.4f}",
                            test.size(),
@@ -84,6 +106,11 @@ int RunMetrics(const MetricsArgs& a) {
   if (pairs > 0)
     std::cout << fmt::format(
         "  temporal relMSE {:.6g}  tOF {:.4f}", sum_t / pairs, sum_tof / pairs);
+  if (floors > 0) {
+    std::cout << fmt::format("  (reference noise floor: relMSE {:.3g}", sum_floor / floors);
+    if (t_floors > 0) std::cout << fmt::format(", temporal {:.3g}", sum_t_floor / t_floors);
+    std::cout << ")";
+  }
   std::cout << "\n";
   if (!a.json.empty()) {
     if (Status s = WriteJson(a.json, report); !s.ok()) return ReportError(s);

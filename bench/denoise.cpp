@@ -10,9 +10,9 @@
 //   colour estimate (from the variance layer) carried through the tonemap,
 //   in 8-bit units. Nothing is tuned per scene.
 // - bilateral: opencv-contrib's joint bilateral filter (ximgproc) on the
-//   albedo-demodulated colour, guided by the camera-space normal (x, y) and
-//   log depth, then remodulated by the albedo; radius 4 pixels, sigma_space
-//   3, sigma of the guide 0.15. Fixed for every scene.
+//   albedo-demodulated colour, guided by albedo luminance, the camera-space
+//   normal and log depth, then remodulated by the albedo; radius 4 pixels,
+//   sigma_space 3. Fixed for every scene.
 // - deflicker: ffmpeg's deflicker filter (5-frame arithmetic mean of the
 //   frame luminance), the naive temporal baseline, on the same 8-bit
 //   tonemapped frames written as PNGs (FRAMES must be consecutive).
@@ -105,12 +105,17 @@ void Bilateral(FrameBuffers* f) {
   auto* g = reinterpret_cast<float*>(guide.data);
   for (size_t i = 0; i < n; ++i) {
     for (int c = 0; c < 3; ++c) s[3 * i + size_t(c)] = color[c][i] / std::max(albedo[c][i], 0.01f);
+    // The guide, in units of its tolerance (sigma 1): albedo luminance (0.1),
+    // the camera-space normal's y (0.3) and log depth (0.05). ximgproc's
+    // guide has at most three channels; the normal's x is left out, so
+    // walls facing left and right share it (their depth differs).
     const float nx = normal[0][i], ny = normal[1][i], nz = normal[2][i];
-    g[3 * i + 0] = m[0] * nx + m[1] * ny + m[2] * nz;
-    g[3 * i + 1] = m[4] * nx + m[5] * ny + m[6] * nz;
-    g[3 * i + 2] = 0.5f * std::log(std::max(depth[i], 1e-6f));
+    const float luma = 0.2126f * albedo[0][i] + 0.7152f * albedo[1][i] + 0.0722f * albedo[2][i];
+    g[3 * i + 0] = luma / 0.1f;
+    g[3 * i + 1] = (m[4] * nx + m[5] * ny + m[6] * nz) / 0.3f;
+    g[3 * i + 2] = std::log(std::max(depth[i], 1e-6f)) / 0.05f;
   }
-  cv::ximgproc::jointBilateralFilter(guide, src, dst, 9, 0.15, 3.0);
+  cv::ximgproc::jointBilateralFilter(guide, src, dst, 9, 1.0, 3.0);
   const auto* d = reinterpret_cast<const float*>(dst.data);
   for (size_t i = 0; i < n; ++i) {
     for (int c = 0; c < 3; ++c) color[c][i] = d[3 * i + size_t(c)] * std::max(albedo[c][i], 0.01f);

@@ -28,6 +28,8 @@ def family(method):
     if method.startswith("pt+"):
         return method, {"pt+nlm": "tab:brown", "pt+bilateral": "tab:olive", "pt+deflicker": "tab:gray"}[method]
     name = method[4:]
+    if name.endswith("+deflicker"):
+        return "irls + ffmpeg deflicker", "tab:gray"
     if name.startswith("T "):
         return "temporal", "tab:red"
     return {"dct": ("dct", "tab:blue"), "cg": ("cg", "tab:cyan"), "irls": ("irls", "tab:green"),
@@ -70,7 +72,7 @@ def time_plot(rows, key, ylabel, filename):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_title(scene)
-        ax.set_xlabel("total time, render + reconstruction (s, 8 frames at 256x256)")
+        ax.set_xlabel("total time, render + reconstruction or filter (s, 256x256 frames)")
         ax.set_ylabel(ylabel)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)

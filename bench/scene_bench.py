@@ -15,8 +15,8 @@ Inputs, rendered once and cached under OUT_DIR/<scene>/ (delete to redo):
 Every configuration then runs as its own process under /usr/bin/time
 (median wall time of 3 runs, CPU time user+sys, peak RSS), and `tgpt
 metrics` scores it against the reference (relMSE, SSIM, flicker = temporal
-relMSE, tOF). Slow configurations (irls L1Q and L1L, ceres) run on the first
-SLOW_FRAMES frames only, marked in the table. Results: OUT_DIR/results.csv
+relMSE, tOF). Slow configurations (irls L1Q and L1L, ceres) run on the first frame only
+(their flicker is then undefined), marked in the table. Results: OUT_DIR/results.csv
 and results.json; bench/plots.py draws them.
 
 The total time of a method is its render time plus its reconstruction (or
@@ -44,10 +44,10 @@ quick = "--quick" in args
 tgpt = os.path.join(build, "tgpt")
 denoise = os.path.join(build, "bench", "denoise")
 scenes = option("--scenes", "cornell,mirror_glass_pan,thin_bars,indirect_room").split(",")
-frames = option("--frames", "0-3" if quick else "0-7")
+frames = option("--frames", "0-3" if quick else "0-5")
 first, last = (int(x) for x in frames.split("-"))
 n_frames = last - first + 1
-slow_frames = f"{first}-{first + 1}"
+slow_frames = f"{first}-{first}"
 ref_spp = int(option("--ref-spp", "64" if quick else "512"))
 ref_from = option("--ref-from", None)
 GPT_SPP = [4] if quick else [2, 4, 8]
@@ -140,8 +140,9 @@ for scene in scenes:
         json.dump({"render_seconds": seconds, "spp": src["spp"], "reused_from": ref_from},
                   open(os.path.join(ref_dir, "render.json"), "w"))
     ref_seconds = render(scene, "ref", "pt", ref_spp, 4)
-    log(f"reference: {ref_spp} spp, {ref_seconds:.1f} s for {n_frames} frames")
-    rows.append({"scene": scene, "method": "reference", "spp": ref_spp, "render_s": ref_seconds})
+    spp_used = json.load(open(os.path.join(ref_dir, "render.json"))).get("spp", ref_spp)
+    log(f"reference: {spp_used} spp, {ref_seconds:.1f} s for {n_frames} frames")
+    rows.append({"scene": scene, "method": "reference", "spp": spp_used, "render_s": ref_seconds})
     # The pt curve, and the denoisers on it.
     for spp in PT_SPP:
         seconds = render(scene, f"pt{spp}", "pt", spp, 3)
@@ -195,7 +196,24 @@ for scene in scenes:
                         # the render time of the frames solved, plus the solve
                         "total_s": seconds * frac + wall,
                         **metrics(scene, os.path.join(folder, "f.%04d.exr"), frame_list)})
-            log(f"  {name}: {wall:.2f} s, relMSE {row['relMSE']:.4g}, flicker {row['temporal_relMSE']:.4g}")
+            if name == "irls default" and not slow:
+                # ffmpeg's deflicker on the per-frame G-PT output: the naive
+                # temporal post-process against the temporal solve.
+                folder_d = folder + "-deflicker"
+                os.makedirs(folder_d, exist_ok=True)
+                walls = []
+                for _ in range(repetitions):
+                    result, error = timed([denoise, "deflicker", os.path.join(folder, "f.%04d.exr"),
+                                           os.path.join(folder_d, "f.%04d.exr"), frame_list])
+                    if result is None:
+                        sys.exit(f"{scene} deflicker: {error}")
+                    walls.append(json.loads(result[3])["filter_seconds"])
+                filt = statistics.median(walls)
+                rows.append({"scene": scene, "method": "gpt+irls default+deflicker", "spp": spp,
+                             "render_s": seconds, "frames": frame_list, "solve_wall_s": wall + filt,
+                             "total_s": seconds + wall + filt,
+                             **metrics(scene, os.path.join(folder_d, "f.%04d.exr"), frame_list)})
+            log(f"  {name}: {wall:.2f} s, relMSE {row['relMSE']:.4g}, flicker {row.get('temporal_relMSE', float('nan')):.4g}")
             rows.append(row)
 
 
@@ -224,12 +242,13 @@ for r in rows:
         # equal time for the same frames: scale the pt curve's per-sequence time
         frac = (int(r["frames"].split("-")[1]) - int(r["frames"].split("-")[0]) + 1) / n_frames
         r["pt_equal_time_relMSE"] = pt_at(r["scene"], r["total_s"] / frac, "relMSE")
-        r["pt_equal_time_flicker"] = pt_at(r["scene"], r["total_s"] / frac, "temporal_relMSE")
+        if "temporal_relMSE" in r:
+            r["pt_equal_time_flicker"] = pt_at(r["scene"], r["total_s"] / frac, "temporal_relMSE")
 
 json.dump(rows, open(os.path.join(out, "results.json"), "w"), indent=1)
 keys = ["scene", "method", "spp", "frames", "render_s", "solve_wall_s", "solve_cpu_s", "total_s", "peak_mb",
-        "iterations", "relMSE", "SSIM", "temporal_relMSE", "tOF", "pt_equal_time_relMSE", "pt_equal_time_flicker",
-        "error"]
+        "iterations", "relMSE", "SSIM", "temporal_relMSE", "tOF", "relMSE_reference_floor",
+        "temporal_relMSE_reference_floor", "pt_equal_time_relMSE", "pt_equal_time_flicker", "error"]
 with open(os.path.join(out, "results.csv"), "w", newline="") as f:
     w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
     w.writeheader()

@@ -1,5 +1,7 @@
 #include "metrics/metrics.h"
 
+#include <array>
+
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
@@ -77,6 +79,32 @@ cv::Mat Farneback(const cv::Mat& a, const cv::Mat& b) {
 
 }  // namespace
 
+// E[n^2 / ((r + n)^2 + 0.01)] for n ~ N(0, variance): the share of a relMSE
+// term that is the reference's own noise, by quadrature over +-5 sigma. The
+// noisy r stands in for the true one.
+double NoiseShare(double r, double variance) {
+  if (!(variance > 0)) return 0;
+  constexpr int kNodes = 41;
+  static const std::array<double, kNodes> weights = [] {
+    std::array<double, kNodes> w;
+    for (int k = 0; k < kNodes; ++k) {
+      const double z = -5.0 + 10.0 * k / (kNodes - 1);
+      w[size_t(k)] = std::exp(-0.5 * z * z);
+    }
+    double sum = 0;
+    for (double x : w) sum += x;
+    for (double& x : w) x /= sum;
+    return w;
+  }();
+  const double sigma = std::sqrt(variance);
+  double share = 0;
+  for (int k = 0; k < kNodes; ++k) {
+    const double n = sigma * (-5.0 + 10.0 * k / (kNodes - 1));
+    share += weights[size_t(k)] * n * n / ((r + n) * (r + n) + 0.01);
+  }
+  return share;
+}
+
 Status CompareFrames(const FrameBuffers& test, const FrameBuffers& reference, FrameMetrics* m) {
   TGPT_RETURN_IF_ERROR(CheckColour(test, reference));
   double rel = 0, se = 0, ssim = 0;
@@ -93,6 +121,17 @@ Status CompareFrames(const FrameBuffers& test, const FrameBuffers& reference, Fr
   m->rel_mse = rel / double(3 * n);
   m->mse = se / double(3 * n);
   m->ssim = ssim / 3.0;
+  m->rel_mse_floor = -1;
+  if (reference.HasLayer(Layer::kVariance)) {
+    double floor = 0;
+    for (int c = 0; c < 3; ++c) {
+      const auto r = reference.LayerPlanes(Layer::kColor)[c];
+      const auto v = reference.LayerPlanes(Layer::kVariance)[c];
+      for (int64_t i = 0; i < n; ++i)
+        floor += NoiseShare(r[size_t(i)], v[size_t(i)]);
+    }
+    m->rel_mse_floor = floor / double(3 * n);
+  }
   return Status::Ok();
 }
 
@@ -115,6 +154,21 @@ Status CompareFramePairs(const FrameBuffers& test_k,
     }
   }
   m->temporal_rel_mse = rel / double(3 * n);
+  m->temporal_rel_mse_floor = -1;
+  if (reference_k.HasLayer(Layer::kVariance) && reference_next.HasLayer(Layer::kVariance)) {
+    double floor = 0;
+    for (int c = 0; c < 3; ++c) {
+      const auto rk = reference_k.LayerPlanes(Layer::kColor)[c];
+      const auto rn = reference_next.LayerPlanes(Layer::kColor)[c];
+      const auto vk = reference_k.LayerPlanes(Layer::kVariance)[c];
+      const auto vn = reference_next.LayerPlanes(Layer::kVariance)[c];
+      for (int64_t i = 0; i < n; ++i) {
+        const double dr = double(rn[size_t(i)]) - rk[size_t(i)];
+        floor += NoiseShare(dr, double(vk[size_t(i)]) + vn[size_t(i)]);
+      }
+    }
+    m->temporal_rel_mse_floor = floor / double(3 * n);
+  }
   const cv::Mat ft = Farneback(Luma8(test_k), Luma8(test_next));
   const cv::Mat fr = Farneback(Luma8(reference_k), Luma8(reference_next));
   double tof = 0;

@@ -10,6 +10,14 @@
 //   difference between the Farneback flow of consecutive test frames and of
 //   consecutive reference frames, on tonemapped luminance.
 // Tonemapping here is clamp(x, 0, 1)^(1/2.2).
+//
+// A path-traced reference is itself noisy. When it carries its Variance
+// layer, the expected relMSE of a perfect test image against it is reported
+// beside the measurement: the mean of E[n^2 / ((r + n)^2 + 0.01)] over
+// n ~ N(0, Var(r)), and for the flicker metric the same with the frame
+// difference and Var(r_k) + Var(r_k+1) (independent frames); the measured r
+// stands in for the true one. A measurement near its floor is limited by the
+// reference, not by the method.
 #pragma once
 
 #include "io/frame_buffers.h"
@@ -21,11 +29,13 @@ struct FrameMetrics {
   double rel_mse = 0;
   double mse = 0;
   double ssim = 0;
+  double rel_mse_floor = -1;  // the reference's noise share; -1 without its Variance layer
 };
 
 struct PairMetrics {
   double temporal_rel_mse = 0;  // the flicker metric
   double tof = 0;
+  double temporal_rel_mse_floor = -1;  // the reference's noise share; -1 without Variance
 };
 
 /// relMSE, MSE and SSIM of `test`'s colour against `reference`'s.

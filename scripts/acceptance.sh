@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # The acceptance numbers of docs/reconstruction.md: scripts/demo.sh on every
-# shipped scene with a 512-spp reference, then one table of the results.
+# shipped scene with a 512-spp reference (REF_SPP to change it), then one
+# table of the results.
 # About 4 minutes per scene on 2 cores; results in out/accept/<scene>/.
 set -euo pipefail
 tgpt=${1:-build/tgpt}
 scenes=${SCENES:-cornell mirror_glass_pan thin_bars indirect_room}
 for scene in $scenes; do
-  SCENE=data/scenes/$scene.json OUT=out/accept/$scene REF_SPP=512 bash scripts/demo.sh "$tgpt" \
+  SCENE=data/scenes/$scene.json OUT=out/accept/$scene REF_SPP=${REF_SPP:-512} bash scripts/demo.sh "$tgpt" \
     > "out/accept-$scene.log" 2>&1
 done
 python3 - $scenes <<'PY'

@@ -15,8 +15,11 @@ mkdir -p out/bench
 python3 bench/solver_table.py "$build" out/bench/table | tee out/bench/solver_table.txt
 "$build/bench/stability_sweep" | tee out/bench/stability.md
 quick=${BENCH_QUICK:+--quick}
+# matplotlib comes from Debian's python3-matplotlib: use Debian's python3.
+py=python3
+[ -x /usr/bin/python3 ] && py=/usr/bin/python3
 python3 bench/render_cost.py "$build" out/bench $quick | tee out/bench/render_cost.md
 python3 bench/scene_bench.py "$build" out/bench/scenes $quick ${REF_FROM:+--ref-from "$REF_FROM"} | tee out/bench/scene_bench.txt
 python3 bench/scaling.py "$build" out/bench/scaling $quick | tee out/bench/scaling.md
-python3 bench/plots.py out/bench/scenes out/bench/figures
-python3 bench/plots.py out/bench/scaling out/bench/figures
+$py bench/plots.py out/bench/scenes out/bench/figures
+$py bench/plots.py out/bench/scaling out/bench/figures

@@ -71,6 +71,41 @@ TEST(Metrics, FlickerIgnoresAConstantBiasButNotNoise) {
   EXPECT_GT(noisy.tof, biased.tof);
 }
 
+// A noisy reference with its Variance layer: a perfect test image is
+// measured at about the reported floor, frame and pair alike.
+TEST(Metrics, ReferenceNoiseFloorPredictsTheMeasuredErrorOfAPerfectImage) {
+  const FrameBuffers t0 = Pattern(96, 80, 0, 0), t1 = Pattern(96, 80, 1.5, 0);
+  std::mt19937 rng(3);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  auto noisy = [&](const FrameBuffers& truth) {
+    FrameBuffers r = truth;
+    r.AddLayer(Layer::kVariance);
+    for (int c = 0; c < 3; ++c) {
+      auto p = r.LayerPlanes(Layer::kColor)[c];
+      auto v = r.LayerPlanes(Layer::kVariance)[c];
+      for (size_t i = 0; i < p.size(); ++i) {
+        const float sigma = 0.02f + 0.05f * p[i];
+        v[i] = sigma * sigma;
+        p[i] += sigma * g(rng);
+      }
+    }
+    return r;
+  };
+  const FrameBuffers r0 = noisy(t0), r1 = noisy(t1);
+  FrameMetrics m;
+  ASSERT_TRUE(CompareFrames(t0, r0, &m).ok());
+  ASSERT_GT(m.rel_mse_floor, 0);
+  EXPECT_NEAR(m.rel_mse / m.rel_mse_floor, 1.0, 0.1);
+  PairMetrics p;
+  ASSERT_TRUE(CompareFramePairs(t0, t1, r0, r1, &p).ok());
+  ASSERT_GT(p.temporal_rel_mse_floor, 0);
+  EXPECT_NEAR(p.temporal_rel_mse / p.temporal_rel_mse_floor, 1.0, 0.15);
+  // Without the Variance layer there is no floor.
+  FrameMetrics plain;
+  ASSERT_TRUE(CompareFrames(t0, t0, &plain).ok());
+  EXPECT_EQ(plain.rel_mse_floor, -1);
+}
+
 TEST(Metrics, TofIsZeroForTheSameMotion) {
   const FrameBuffers r0 = Pattern(64, 48, 0, 0), r1 = Pattern(64, 48, 2.0, 0);
   PairMetrics same;
