@@ -8,7 +8,8 @@
 //   OETF, 8 bits; it is inverted afterwards, so nothing clips. The filter
 //   strength h is the frame's own noise: the mean standard deviation of the
 //   colour estimate (from the variance layer) carried through the tonemap,
-//   in 8-bit units. Nothing is tuned per scene.
+//   in 8-bit units. Highlights above 4 (where 8 bits are too coarse) keep
+//   their input. Nothing is tuned per scene.
 // - bilateral: opencv-contrib's joint bilateral filter (ximgproc) on the
 //   albedo-demodulated colour, guided by albedo luminance, the camera-space
 //   normal and log depth, then remodulated by the albedo; radius 4 pixels,
@@ -88,8 +89,21 @@ void Nlm(FrameBuffers* f) {
   const float strength = float(std::max(1.0, sigma / (3.0 * double(n))));
   cv::Mat out;
   cv::fastNlMeansDenoisingColored(image, out, strength, strength, 7, 21);
+  // 8 bits cannot hold highlights (at Reinhard 0.8, x ~ 4, one step is ~10%):
+  // they keep their input value, as a user would mask them.
+  const std::vector<float> before(color[0].begin(), color[0].end()),
+      before_g(color[1].begin(), color[1].end()), before_b(color[2].begin(), color[2].end());
   FromToneMapped(out, f);
+  for (size_t i = 0; i < n; ++i) {
+    if (std::max({before[i], before_g[i], before_b[i]}) > 4.0f) {
+      color[0][i] = before[i], color[1][i] = before_g[i], color[2][i] = before_b[i];
+    }
+  }
 }
+
+// Black albedo (emitters, the environment) is not demodulated: the guide's
+// albedo channel keeps those pixels among themselves.
+float Demodulation(float albedo) { return albedo < 0.02f ? 1.0f : albedo; }
 
 void Bilateral(FrameBuffers* f) {
   const int w = f->width(), h = f->height();
@@ -104,7 +118,7 @@ void Bilateral(FrameBuffers* f) {
   auto* s = reinterpret_cast<float*>(src.data);
   auto* g = reinterpret_cast<float*>(guide.data);
   for (size_t i = 0; i < n; ++i) {
-    for (int c = 0; c < 3; ++c) s[3 * i + size_t(c)] = color[c][i] / std::max(albedo[c][i], 0.01f);
+    for (int c = 0; c < 3; ++c) s[3 * i + size_t(c)] = color[c][i] / Demodulation(albedo[c][i]);
     // The guide, in units of its tolerance (sigma 1): albedo luminance (0.1),
     // the camera-space normal's y (0.3) and log depth (0.05). ximgproc's
     // guide has at most three channels; the normal's x is left out, so
@@ -118,7 +132,7 @@ void Bilateral(FrameBuffers* f) {
   cv::ximgproc::jointBilateralFilter(guide, src, dst, 9, 1.0, 3.0);
   const auto* d = reinterpret_cast<const float*>(dst.data);
   for (size_t i = 0; i < n; ++i) {
-    for (int c = 0; c < 3; ++c) color[c][i] = d[3 * i + size_t(c)] * std::max(albedo[c][i], 0.01f);
+    for (int c = 0; c < 3; ++c) color[c][i] = d[3 * i + size_t(c)] * Demodulation(albedo[c][i]);
   }
 }
 

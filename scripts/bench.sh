@@ -23,3 +23,4 @@ python3 bench/scene_bench.py "$build" out/bench/scenes $quick ${REF_FROM:+--ref-
 python3 bench/scaling.py "$build" out/bench/scaling $quick | tee out/bench/scaling.md
 $py bench/plots.py out/bench/scenes out/bench/figures
 $py bench/plots.py out/bench/scaling out/bench/figures
+python3 bench/tables.py out/bench/scenes/results.json > out/bench/scene_tables.md
