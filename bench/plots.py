@@ -50,8 +50,18 @@ def time_plot(rows, key, ylabel, filename):
     cols = 2
     fig, axes = plt.subplots((len(scenes) + 1) // cols, cols, figsize=(12, 4.5 * ((len(scenes) + 1) // cols)),
                              squeeze=False)
+    def count(r):
+        a, b = (int(x) for x in r.get("frames", "0-0").split("-"))
+        return b - a + 1
+
     for ax, scene in zip(axes.flat, scenes):
-        mine = [r for r in rows if r["scene"] == scene and r.get(key) is not None and "total_s" in r]
+        mine = [dict(r) for r in rows if r["scene"] == scene and r.get(key) is not None and "total_s" in r]
+        # Rows run on fewer frames (the slow configurations) are drawn at the
+        # time they would take for the whole sequence, hollow.
+        full = max(count(r) for r in mine) if mine else 1
+        for r in mine:
+            r["partial"] = count(r) < full
+            r["total_s"] = r["total_s"] * full / count(r)
         seen = set()
         for method in ["pt", "pt+nlm", "pt+bilateral", "pt+deflicker"]:
             curve = sorted((r["total_s"], r[key]) for r in mine if r["method"] == method)
@@ -64,6 +74,7 @@ def time_plot(rows, key, ylabel, filename):
             label, color = family(r["method"])
             marker = {2: "v", 4: "o", 8: "^"}.get(r["spp"], "s")
             ax.plot(r["total_s"], r[key], marker, color=color, ms=5,
+                    mfc="none" if r["partial"] else color,
                     label=None if label in seen else label + " (gpt)")
             seen.add(label)
         front = pareto([(r["total_s"], r[key]) for r in mine])
@@ -78,7 +89,7 @@ def time_plot(rows, key, ylabel, filename):
         ax.legend(fontsize=7)
     for ax in list(axes.flat)[len(scenes):]:
         ax.axis("off")
-    fig.suptitle("gpt markers: down = 2 spp, circle = 4 spp, up = 8 spp")
+    fig.suptitle("gpt markers: down = 2 spp, circle = 4 spp, up = 8 spp; hollow = scored on frame 0, time scaled to 6 frames")
     fig.tight_layout()
     fig.savefig(os.path.join(figures, filename), dpi=90)
     plt.close(fig)

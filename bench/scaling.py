@@ -8,8 +8,8 @@ and against sequence length at a fixed window (memory must stay flat).
 Inputs are bench/make_synthetic sequences (colour, dx, dy, dt and variances;
 zero motion, so dct's 3D solve applies to the temporal case too). Each point
 is its own `tgpt reconstruct` process under /usr/bin/time: median wall time
-of 3 runs and the peak RSS. Pixel scaling: square frames 128^2 ... 2048^2,
-per frame and with --temporal on windows of 4 frames. Window scaling: 256^2,
+of 3 runs and the peak RSS. Pixel scaling: square frames 128^2 ... 2048^2
+per frame, and 128^2 ... 1024^2 with --temporal on windows of 4 frames. Window scaling: 256^2,
 one window of W = 1 ... 32 frames. ceres stops at 1024^2 per frame, 512^2
 temporal and 16 frames (about 3.7 GB per megapixel-frame: 2048^2 would not
 fit the 24 GB machine with a margin). Results in
@@ -77,6 +77,8 @@ for name, args, limit in SOLVERS:
         label = ("T " if temporal else "") + name
         series = []
         for size in SIZES:
+            if temporal and size > 1024:
+                continue  # 4 frames of 2048^2 take minutes per run for the iterative solvers
             if limit and size > (limit // 2 if temporal else limit):
                 continue
             frames = 4 if temporal else 1
@@ -104,7 +106,7 @@ for name, args, limit in SOLVERS:
 # Sliding windows: peak memory must follow the window (10 frames, step 5),
 # not the sequence length.
 SEQUENCES = [10, 20] if quick else [10, 20, 40]
-for name, args, _ in [SOLVERS[2], SOLVERS[3]]:
+for name, args, _ in [SOLVERS[2]]:
     series = []
     for n in SEQUENCES:
         r = run(synthetic(256, max(SEQUENCES)), n, args + ["--temporal", "--window", "10", "--step", "5"])

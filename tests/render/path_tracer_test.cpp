@@ -148,19 +148,25 @@ TEST(PathTracer, SameImageWhateverTheThreadCount) {
   o.spp = 4;
   FrameBuffers one, two;
   RenderStats stats;
-  {
-    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
-    ASSERT_TRUE(RenderFrame(scene, 3, o, &one, &stats).ok());
-  }
-  {
-    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
-    ASSERT_TRUE(RenderFrame(scene, 3, o, &two, &stats).ok());
-  }
-  for (const std::string& name : one.ChannelNames()) {
-    ASSERT_EQ(0,
-              std::memcmp(
-                  one.Channel(name).data(), two.Channel(name).data(), one.Channel(name).size() * 4))
-        << name;
+  // gpt mode too: its offsets, packets and dt layers.
+  for (RenderMode mode : {RenderMode::kGpt, RenderMode::kPt}) {
+    o.mode = mode;
+    {
+      tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+      ASSERT_TRUE(RenderFrame(scene, 3, o, &one, &stats).ok());
+    }
+    {
+      tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+      ASSERT_TRUE(RenderFrame(scene, 3, o, &two, &stats).ok());
+    }
+    EXPECT_EQ(one.HasLayer(Layer::kDt), mode == RenderMode::kGpt);
+    for (const std::string& name : one.ChannelNames()) {
+      ASSERT_EQ(
+          0,
+          std::memcmp(
+              one.Channel(name).data(), two.Channel(name).data(), one.Channel(name).size() * 4))
+          << name;
+    }
   }
   // Another seed gives another image.
   o.seed = 2;
