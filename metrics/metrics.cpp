@@ -1,7 +1,6 @@
 #include "metrics/metrics.h"
 
 #include <array>
-
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
@@ -127,8 +126,7 @@ Status CompareFrames(const FrameBuffers& test, const FrameBuffers& reference, Fr
     for (int c = 0; c < 3; ++c) {
       const auto r = reference.LayerPlanes(Layer::kColor)[c];
       const auto v = reference.LayerPlanes(Layer::kVariance)[c];
-      for (int64_t i = 0; i < n; ++i)
-        floor += NoiseShare(r[size_t(i)], v[size_t(i)]);
+      for (int64_t i = 0; i < n; ++i) floor += NoiseShare(r[size_t(i)], v[size_t(i)]);
     }
     m->rel_mse_floor = floor / double(3 * n);
   }

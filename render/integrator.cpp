@@ -268,15 +268,17 @@ void FinishShift(const SceneDescription& d,
   }
 }
 
-PathResult Trace(const EmbreeScene& scene,
-                 const SceneDescription& d,
-                 const Camera& camera,
-                 double px,
-                 double py,
-                 std::span<const FilmOffset> offsets,
-                 const PathSampler& sampler,
-                 const PathOptions& options,
-                 std::span<Vec3> gradients) {
+}  // namespace
+
+PathResult TraceGradientPaths(const EmbreeScene& scene,
+                              const SceneDescription& d,
+                              const Camera& camera,
+                              double px,
+                              double py,
+                              std::span<const FilmOffset> offsets,
+                              const PathSampler& sampler,
+                              const PathOptions& options,
+                              std::span<Vec3> gradients) {
   PathResult result;
   const size_t n = std::min(offsets.size(), size_t(kMaxOffsets));
   std::array<OffsetPath, kMaxOffsets> off;
@@ -518,8 +520,6 @@ PathResult Trace(const EmbreeScene& scene,
   return result;
 }
 
-}  // namespace
-
 PathResult TracePath(const EmbreeScene& scene,
                      const SceneDescription& description,
                      const Camera& camera,
@@ -527,19 +527,7 @@ PathResult TracePath(const EmbreeScene& scene,
                      double py,
                      const PathSampler& sampler,
                      const PathOptions& options) {
-  return Trace(scene, description, camera, px, py, {}, sampler, options, {});
-}
-
-PathResult TraceGradientPaths(const EmbreeScene& scene,
-                              const SceneDescription& description,
-                              const Camera& camera,
-                              double px,
-                              double py,
-                              std::span<const FilmOffset> offsets,
-                              const PathSampler& sampler,
-                              const PathOptions& options,
-                              std::span<Vec3> gradients) {
-  return Trace(scene, description, camera, px, py, offsets, sampler, options, gradients);
+  return TraceGradientPaths(scene, description, camera, px, py, {}, sampler, options, {});
 }
 
 }  // namespace tgpt
