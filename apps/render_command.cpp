@@ -82,7 +82,7 @@ int RunRender(const RenderArgs& a) {
                            {"frames", nlohmann::json::array()}};
   ProgressBar progress("render", int(frames.size()), a.quiet);
   double render_seconds = 0;
-  int64_t paths = 0;
+  int64_t paths = 0, rays = 0;
   for (size_t i = 0; i < frames.size(); ++i) {
     FrameBuffers frame;
     RenderStats stats;
@@ -93,17 +93,22 @@ int RunRender(const RenderArgs& a) {
     if (Status s = WriteFrame(path, frame); !s.ok()) return ReportError(s);
     render_seconds += stats.seconds;
     paths += stats.paths;
+    rays += stats.rays;
     report["frames"].push_back({{"frame", frames[i]},
                                 {"output", path},
                                 {"seconds", stats.seconds},
                                 {"paths", stats.paths},
-                                {"paths_per_second", stats.paths / std::max(stats.seconds, 1e-9)}});
+                                {"paths_per_second", stats.paths / std::max(stats.seconds, 1e-9)},
+                                {"rays", stats.rays},
+                                {"rays_per_second", stats.rays / std::max(stats.seconds, 1e-9)}});
     progress.Update(int(i) + 1);
   }
   progress.Finish();
   report["render_seconds"] = render_seconds;
   report["paths"] = paths;
   report["paths_per_second"] = paths / std::max(render_seconds, 1e-9);
+  report["rays"] = rays;
+  report["rays_per_second"] = rays / std::max(render_seconds, 1e-9);
   report["seconds"] =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!a.json.empty()) {

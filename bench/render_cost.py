@@ -35,7 +35,7 @@ configs = [
 
 
 def render(scene, args, spp):
-    times, paths = [], 0
+    times, paths, rays = [], 0, 0
     for _ in range(repetitions):
         result = subprocess.run(
             [tgpt, "render", f"data/scenes/{scene}.json", "--frames", "6", "--spp", str(spp),
@@ -43,24 +43,33 @@ def render(scene, args, spp):
             check=True, capture_output=True, text=True)
         frame = json.loads(result.stdout)["frames"][0]
         times.append(frame["seconds"])
-        paths = frame["paths"]
-    return statistics.median(times), paths
+        paths, rays = frame["paths"], frame["rays"]
+    return statistics.median(times), paths, rays
+
+
+def pixels(scene):
+    with open(f"data/scenes/{scene}.json") as f:
+        s = json.load(f)
+    return s["width"] * s["height"]
 
 
 rows = []
 for scene in scenes:
     per_sample = {}
     for label, args, low, high in configs:
-        t_low, _ = render(scene, args, low)
-        t_high, paths = render(scene, args, high)
+        t_low, _, rays_low = render(scene, args, low)
+        t_high, paths, rays_high = render(scene, args, high)
         marginal = (t_high - t_low) / (high - low)
-        per_sample[label] = marginal
+        rays_per_sample = (rays_high - rays_low) / (high - low) / pixels(scene)
+        per_sample[label] = (marginal, rays_per_sample)
         rows.append({"scene": scene, "config": label, "spp_low": low, "seconds_low": t_low,
                      "spp_high": high, "seconds_high": t_high, "paths_high": paths,
-                     "paths_per_second_high": paths / t_high, "seconds_per_sample": marginal})
+                     "paths_per_second_high": paths / t_high, "seconds_per_sample": marginal,
+                     "rays_per_second_high": rays_high / t_high, "rays_per_pixel_sample": rays_per_sample})
     for row in rows:
         if row["scene"] == scene:
-            row["pt_samples_per_sample"] = row["seconds_per_sample"] / per_sample["pt"]
+            row["pt_samples_per_sample"] = row["seconds_per_sample"] / per_sample["pt"][0]
+            row["pt_rays_per_ray"] = row["rays_per_pixel_sample"] / per_sample["pt"][1]
             pt_low = next(r for r in rows if r["scene"] == scene and r["config"] == "pt")
             pt_per_sample_whole = pt_low["seconds_high"] / pt_low["spp_high"]
             row["pt_samples_per_sample_whole_frame"] = (
@@ -68,9 +77,11 @@ for scene in scenes:
 
 with open(os.path.join(out, "render_cost.json"), "w") as f:
     json.dump(rows, f, indent=1)
-print("| scene | render | s/frame at high spp | paths/s | marginal s/sample | pt samples per sample | whole frame at low spp |")
-print("|---|---|---|---|---|---|---|")
+print("| scene | render | s/frame at high spp | paths/s | rays/s | marginal s/sample | rays per pixel sample "
+      "| pt samples per sample: time | : rays | whole frame at low spp |")
+print("|---|---|---|---|---|---|---|---|---|---|")
 for r in rows:
     print(f"| {r['scene']} | {r['config']} ({r['spp_high']} spp) | {r['seconds_high']:.2f} | "
-          f"{r['paths_per_second_high'] / 1e6:.2f} M | {r['seconds_per_sample'] * 1e3:.1f} ms | "
-          f"{r['pt_samples_per_sample']:.2f} | {r['pt_samples_per_sample_whole_frame']:.2f} |")
+          f"{r['paths_per_second_high'] / 1e6:.2f} M | {r['rays_per_second_high'] / 1e6:.2f} M | "
+          f"{r['seconds_per_sample'] * 1e3:.1f} ms | {r['rays_per_pixel_sample']:.2f} | "
+          f"{r['pt_samples_per_sample']:.2f} | {r['pt_rays_per_ray']:.2f} | {r['pt_samples_per_sample_whole_frame']:.2f} |")

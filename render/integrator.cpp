@@ -284,6 +284,10 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
   std::array<OffsetPath, kMaxOffsets> off;
   Ray ray = camera.GenerateRay(px, py);
   SurfaceHit hit = scene.Intersect(ray);
+  result.rays = 1;
+  auto count = [](const std::array<bool, 4>& a) {
+    return int(std::count(a.begin(), a.end(), true));
+  };
   // Packets of the offsets' rays.
   static_assert(kMaxOffsets == 4);
   std::array<bool, 4> active{}, unoccluded{};
@@ -297,6 +301,7 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
   }
   if (n > 0) {
     scene.Intersect4(rays, active, &hits);
+    result.rays += count(active);
     for (size_t j = 0; j < n; ++j) off[j].hit = hits[j];
   }
   const double threshold = options.shift_roughness;
@@ -381,8 +386,9 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
         const Vec3 wi = v.frame.ToLocal(wi_world);
         const bool above = wi.z > 0 && Dot(v.ng, wi_world) > 0;
         const Vec3 f = above ? bsdf.Eval(v.wo, wi) : Vec3();
-        const bool visible = (above && (any_offset || (cos_z > 0 && f.MaxComponent() > 0))) &&
-                             Unoccluded(scene, hit.point, v.ng, ls.point, ls.normal);
+        const bool test = above && (any_offset || (cos_z > 0 && f.MaxComponent() > 0));
+        result.rays += test;
+        const bool visible = test && Unoccluded(scene, hit.point, v.ng, ls.point, ls.normal);
         // Radiance along the connection per unit area-pdf, for a BSDF value f.
         const double g = visible && cos_z > 0 ? wi.z * cos_z / (d2 * l) : 0;
         const Vec3 cx = beta * f * ls.emission * g;
@@ -402,8 +408,10 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
           active[j] = wi_y[j].z > 0 && Dot(u.ng, e) > 0;
           if (active[j]) Segment(u.hit.point, u.ng, ls.point, ls.normal, &seg_from[j], &seg_to[j]);
         }
-        if (std::any_of(active.begin(), active.end(), [](bool a) { return a; }))
+        if (const int k = count(active); k > 0) {
           scene.Visible4(seg_from, seg_to, active, &unoccluded);
+          result.rays += k;
+        }
         for (size_t j = 0; j < n; ++j) {
           OffsetPath& o = off[j];
           if (o.link == Link::kDead) {
@@ -453,6 +461,7 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     if (!SidesAgree(v, bs.wi, wi_world)) break;
     const Ray next_ray{RayOrigin(v, wi_world), wi_world};
     const SurfaceHit next = scene.Intersect(next_ray);
+    ++result.rays;
     std::array<ShiftPlan, 4> plans;
     std::array<bool, 4> trace{};
     for (size_t j = 0; j < n; ++j) {
@@ -492,11 +501,14 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
         }
       }
     }
-    auto any = [](const std::array<bool, 4>& a) {
-      return std::any_of(a.begin(), a.end(), [](bool x) { return x; });
-    };
-    if (any(active)) scene.Visible4(seg_from, seg_to, active, &unoccluded);
-    if (any(trace)) scene.Intersect4(rays, trace, &hits);
+    if (const int k = count(active); k > 0) {
+      scene.Visible4(seg_from, seg_to, active, &unoccluded);
+      result.rays += k;
+    }
+    if (const int k = count(trace); k > 0) {
+      scene.Intersect4(rays, trace, &hits);
+      result.rays += k;
+    }
     for (size_t j = 0; j < n; ++j) {
       if (off[j].link != Link::kApart) continue;
       FinishShift(d, options, v, bs, next, plans[j], active[j] && unoccluded[j], hits[j], &off[j]);

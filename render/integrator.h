@@ -57,6 +57,9 @@ struct PathResult {
   Vec3 radiance;
   Vec3 albedo, normal;
   bool hit = false;
+  // Embree queries traced for this path and its offsets (each lane of a
+  // packet counts as one): closest-hit and shadow rays.
+  int rays = 0;
 };
 
 /// At most this many offset paths per base path.

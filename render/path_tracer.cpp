@@ -114,6 +114,7 @@ Status RenderFrame(const SceneDescription& scene,
     for (auto* v : {&plus_x, &minus_x, &plus_y, &minus_y, &temporal}) v->assign(n, Moments());
   }
   std::vector<PixelMotion> motion(n);
+  std::vector<int64_t> pixel_rays(n);
   auto albedo = f.LayerPlanes(Layer::kAlbedo);
   auto normal = f.LayerPlanes(Layer::kNormal);
   const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
@@ -127,6 +128,7 @@ Status RenderFrame(const SceneDescription& scene,
         const double cx = x + 0.5, cy = y + 0.5;
         const Ray ray = camera.GenerateRay(cx, cy);
         const SurfaceHit hit = embree.Intersect(ray);
+        int64_t rays = 1;
         // Motion is the difference of two projections of the same point, so
         // static content gets exactly 0 whatever the rounding of the hit point.
         double px = cx, py = cy, nx = cx, ny = cy, bx = cx, by = cy;
@@ -153,6 +155,7 @@ Status RenderFrame(const SceneDescription& scene,
         if (has_next && next_ok && nx >= 0 && ny >= 0 && nx <= w && ny <= h) {
           // Visible in frame k+1: the ray through the new position sees the same surface.
           const SurfaceHit again = embree_next.Intersect(camera_next.GenerateRay(nx, ny));
+          ++rays;
           if (hit.hit) {
             const double expected = Length(next_point - camera_next.position());
             pm.dt_valid = again.hit && again.object == hit.object &&
@@ -193,6 +196,7 @@ Status RenderFrame(const SceneDescription& scene,
                                                   options.path,
                                                   std::span(gradients.data(), n_offsets));
           base[i].Add(r.radiance);
+          rays += r.rays;
           sum_albedo += r.albedo;
           sum_normal += r.normal;
           for (size_t j = 0; j < n_offsets; ++j) moments[j]->Add(gradients[j] * sign[j]);
@@ -205,8 +209,10 @@ Status RenderFrame(const SceneDescription& scene,
                                             sampler,
                                             options.path);
             temporal[i].Add(rt.radiance - r.radiance);
+            rays += rt.rays;
           }
         }
+        pixel_rays[i] = rays;
         for (int c = 0; c < 3; ++c) {
           albedo[c][i] = float(sum_albedo[c] / options.spp);
           normal[c][i] = float(sum_normal[c] / options.spp);
@@ -230,6 +236,7 @@ Status RenderFrame(const SceneDescription& scene,
     fwd[0][i] = float(motion[i].fu), fwd[1][i] = float(motion[i].fv);
     bwd[0][i] = float(motion[i].bu), bwd[1][i] = float(motion[i].bv);
     paths += base[i].n;
+    stats->rays += pixel_rays[i];
   }
   if (gpt) {
     auto dx = f.LayerPlanes(Layer::kDx), dy = f.LayerPlanes(Layer::kDy);

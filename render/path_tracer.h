@@ -37,6 +37,8 @@ struct RenderOptions {
 struct RenderStats {
   double seconds = 0;
   int64_t paths = 0;
+  // Embree queries (closest-hit and shadow rays), the motion pass included.
+  int64_t rays = 0;
 };
 
 /// Renders frame `frame` of `scene`.

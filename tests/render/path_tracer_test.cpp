@@ -182,6 +182,32 @@ TEST(PathTracer, SameImageWhateverTheThreadCount) {
 constexpr double kD = 4.0;
 const double kFocal = 16.0 / std::tan(std::numbers::pi / 6);
 
+TEST(PathTracer, RayCountIsExactOnAFloorUnderTheSky) {
+  // A diffuse wall filling the view under a constant sky, no emitters: a pt
+  // sample traces the camera ray and one bounce that escapes (2 rays); in
+  // gpt mode each offset adds its camera ray and its environment
+  // reconnection (2 more). Plus one motion ray per pixel. One frame, so no dt.
+  testing::ScratchDir dir;
+  const SceneDescription scene = testing::LoadSceneText(dir, R"({
+    "width": 8, "height": 6, "frames": 1, "environment": [1, 1, 1],
+    "camera": [{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 30}],
+    "materials": {"m": {"type": "diffuse"}},
+    "objects": [{"shape": "quad", "material": "m", "transform": [{"rotate": [90, 0, 0], "scale": [20, 1, 20]}]}]})");
+  const int64_t w = 8, h = 6, spp = 3;
+  const int64_t offsets = 2 * (w - 1) * h + 2 * w * (h - 1);
+  for (RenderMode mode : {RenderMode::kPt, RenderMode::kGpt}) {
+    RenderOptions o;
+    o.mode = mode;
+    o.spp = int(spp);
+    FrameBuffers f;
+    RenderStats stats;
+    ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+    const int64_t expected =
+        w * h + spp * (2 * w * h + (mode == RenderMode::kGpt ? 2 * offsets : 0));
+    EXPECT_EQ(stats.rays, expected) << (mode == RenderMode::kGpt ? "gpt" : "pt");
+  }
+}
+
 TEST(PathTracer, MotionOfATranslatingQuadIsExact) {
   testing::ScratchDir dir;
   // 24 fps; the quad moves 0.24 units in x and 0.12 in y per second, so
