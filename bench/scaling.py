@@ -9,10 +9,11 @@ Inputs are bench/make_synthetic sequences (colour, dx, dy, dt and variances;
 zero motion, so dct's 3D solve applies to the temporal case too). Each point
 is its own `tgpt reconstruct` process under /usr/bin/time: median wall time
 of 3 runs and the peak RSS. Pixel scaling: square frames 128^2 ... 2048^2
-per frame, and 128^2 ... 1024^2 with --temporal on windows of 4 frames. Window scaling: 256^2,
-one window of W = 1 ... 32 frames. ceres stops at 1024^2 per frame, 512^2
-temporal and 16 frames (about 3.7 GB per megapixel-frame: 2048^2 would not
-fit the 24 GB machine with a margin). Results in
+per frame and with --temporal on windows of 4 frames. Window scaling: 256^2,
+one window of W = 1 ... 32 frames. ceres needs about 3.7 GB per megapixel
+per frame, 4.6 GB per megapixel-frame with temporal terms, so its temporal
+pixel series stops at 512^2 (4 frames of 1024^2 would need about 19 GB of
+the 24 GB machine). Results in
 OUT_DIR/scaling.json; bench/plots.py draws them.
 """
 import json
@@ -30,12 +31,13 @@ os.makedirs(out, exist_ok=True)
 repetitions = 1 if quick else 3
 SIZES = [128, 256] if quick else [128, 256, 512, 1024, 2048]
 WINDOWS = [1, 2, 4] if quick else [1, 2, 4, 8, 16, 32]
+# (name, arguments, None or the largest frame size per frame and temporal)
 SOLVERS = [
     ("dct", ["--solver", "dct"], None),
     ("cg jacobi", ["--solver", "cg", "--preconditioner", "jacobi"], None),
     ("cg multigrid", ["--solver", "cg", "--preconditioner", "multigrid"], None),
     ("irls default", ["--solver", "irls"], None),
-    ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], 1024),
+    ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], (2048, 512)),
 ]
 
 
@@ -77,9 +79,7 @@ for name, args, limit in SOLVERS:
         label = ("T " if temporal else "") + name
         series = []
         for size in SIZES:
-            if temporal and size > 1024:
-                continue  # 4 frames of 2048^2 take minutes per run for the iterative solvers
-            if limit and size > (limit // 2 if temporal else limit):
+            if limit and size > limit[temporal]:
                 continue
             frames = 4 if temporal else 1
             extra = args + (["--temporal", "--window", "4", "--step", "4"] if temporal else [])
@@ -94,8 +94,6 @@ for name, args, limit in SOLVERS:
     label = "T " + name
     series = []
     for w in WINDOWS:
-        if limit and w > 16:
-            continue
         r = run(synthetic(256, max(WINDOWS)), w, args + ["--temporal", "--window", str(w), "--step", str(w)])
         if r:
             series.append({"frames": w, "seconds": r[0], "peak_mb": r[1]})

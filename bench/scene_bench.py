@@ -4,7 +4,8 @@ per frame and temporal, against path tracing at equal time and against
 primal-domain denoisers.
 
     python3 bench/scene_bench.py BUILD_DIR OUT_DIR [--quick] [--scenes a,b]
-                                 [--frames 0-7] [--ref-spp 512] [--ref-from DIR]
+                                 [--frames 0-7] [--slow-frames 2] [--ref-spp 512]
+                                 [--ref-from DIR]
 
 Inputs, rendered once and cached under OUT_DIR/<scene>/ (delete to redo):
   ref/    pt at --ref-spp (seed 4): the reference; its render time is logged.
@@ -15,8 +16,9 @@ Inputs, rendered once and cached under OUT_DIR/<scene>/ (delete to redo):
 Every configuration then runs as its own process under /usr/bin/time
 (median wall time of 3 runs, CPU time user+sys, peak RSS), and `tgpt
 metrics` scores it against the reference (relMSE, SSIM, flicker = temporal
-relMSE, tOF). Slow configurations (irls L1Q and L1L, ceres) run on the first frame only
-(their flicker is then undefined), marked in the table. Results: OUT_DIR/results.csv
+relMSE, tOF). Slow configurations (irls L1Q and L1L, ceres) run on the first
+--slow-frames frames only (2 by default: one frame pair for the flicker metric,
+and a two-frame window for the temporal ceres solve), marked in the table. Results: OUT_DIR/results.csv
 and results.json; bench/plots.py draws them.
 
 The total time of a method is its render time plus its reconstruction (or
@@ -47,7 +49,7 @@ scenes = option("--scenes", "cornell,mirror_glass_pan,thin_bars,indirect_room").
 frames = option("--frames", "0-3" if quick else "0-5")
 first, last = (int(x) for x in frames.split("-"))
 n_frames = last - first + 1
-slow_frames = f"{first}-{first}"
+slow_frames = f"{first}-{min(last, first + int(option('--slow-frames', '2')) - 1)}"
 ref_spp = int(option("--ref-spp", "64" if quick else "512"))
 ref_from = option("--ref-from", None)
 GPT_SPP = [4] if quick else [2, 4, 8]

@@ -6,8 +6,8 @@ each solver reaches against the L1L answer, on a synthetic 1280x720 frame.
 
 Each configuration runs as its own `tgpt reconstruct` process under
 /usr/bin/time, so peak memory (max RSS) is per solver. Process times
-(including reading and writing the EXRs) are medians of 3 runs, except the
-slow literal presets (L1Q, L1L) and ceres, run once. Solver-only times and
+(including reading and writing the EXRs) are medians of 3 runs (L1Q takes
+about 8 minutes a run, so the table takes about 35). Solver-only times and
 ratios come from bench/solver_bench (Google Benchmark), measured in-process.
 """
 import json
@@ -34,12 +34,12 @@ configs = [
     ("irls default", ["--solver", "irls"], 3),
     ("irls L1D", ["--solver", "irls", "--preset", "L1D"], 3),
     ("irls converged", ["--solver", "irls", "--preset", "converged"], 3),
-    ("irls L1L", ["--solver", "irls", "--preset", "L1L"], 1),
-    ("irls L1Q", ["--solver", "irls", "--preset", "L1Q"], 1),
-    ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], 1),
+    ("irls L1L", ["--solver", "irls", "--preset", "L1L"], 3),
+    ("irls L1Q", ["--solver", "irls", "--preset", "L1Q"], 3),
+    ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], 3),
 ]
 if quick:
-    configs = [c for c in configs if c[0] in ("dct", "irls default", "irls L1L")]
+    configs = [(n, a, 1) for n, a, _ in configs if n in ("dct", "irls default", "irls L1L")]
 
 rows = {}
 for name, args, repeats in configs:
