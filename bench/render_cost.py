@@ -7,7 +7,7 @@ gpt sample in pt samples, on the shipped scenes.
 Each configuration renders one frame (frame 6, which has a next frame for
 dt) as its own `tgpt render` process; the time is the frame's render time
 from --json (BVH builds, the motion pass and tracing; not the EXR write),
-the median of 3 runs. The cost of a sample is marginal: the time difference
+the median of 5 runs taken round robin. The cost of a sample is marginal: the time difference
 between two spp levels divided by the spp difference, so the per-frame
 fixed cost (two BVH builds, the motion rays) is left out; the whole-frame
 ratio at the demo's 4 gpt spp is reported beside it.
@@ -25,26 +25,21 @@ os.makedirs(out, exist_ok=True)
 scenes = ["cornell", "mirror_glass_pan", "thin_bars", "indirect_room"]
 if quick:
     scenes = scenes[:1]
-repetitions = 1 if quick else 3
+repetitions = 1 if quick else 5
 # (label, mode arguments, low spp, high spp)
 configs = [
-    ("pt", ["--mode", "pt"], 8, 40),
-    ("gpt", ["--mode", "gpt"], 4, 20),
-    ("gpt --no-dt", ["--mode", "gpt", "--no-dt"], 4, 20),
+    ("pt", ["--mode", "pt"], 8, 56),
+    ("gpt", ["--mode", "gpt"], 4, 28),
+    ("gpt --no-dt", ["--mode", "gpt", "--no-dt"], 4, 28),
 ]
 
 
-def render(scene, args, spp):
-    times, paths, rays = [], 0, 0
-    for _ in range(repetitions):
-        result = subprocess.run(
-            [tgpt, "render", f"data/scenes/{scene}.json", "--frames", "6", "--spp", str(spp),
-             "--out", os.path.join(out, "render_cost.%04d.exr"), "--quiet", "--json", "-"] + args,
-            check=True, capture_output=True, text=True)
-        frame = json.loads(result.stdout)["frames"][0]
-        times.append(frame["seconds"])
-        paths, rays = frame["paths"], frame["rays"]
-    return statistics.median(times), paths, rays
+def render_once(scene, args, spp):
+    result = subprocess.run(
+        [tgpt, "render", f"data/scenes/{scene}.json", "--frames", "6", "--spp", str(spp),
+         "--out", os.path.join(out, "render_cost.%04d.exr"), "--quiet", "--json", "-"] + args,
+        check=True, capture_output=True, text=True)
+    return json.loads(result.stdout)["frames"][0]
 
 
 def pixels(scene):
@@ -55,10 +50,19 @@ def pixels(scene):
 
 rows = []
 for scene in scenes:
+    # Round robin over the runs, so that a drift in the machine's speed (it is
+    # shared) falls on every configuration alike; medians over repetitions.
+    runs = {}
+    for _ in range(repetitions):
+        for label, args, low, high in configs:
+            for spp in (low, high):
+                runs.setdefault((label, spp), []).append(render_once(scene, args, spp))
     per_sample = {}
     for label, args, low, high in configs:
-        t_low, _, rays_low = render(scene, args, low)
-        t_high, paths, rays_high = render(scene, args, high)
+        t_low = statistics.median(f["seconds"] for f in runs[(label, low)])
+        t_high = statistics.median(f["seconds"] for f in runs[(label, high)])
+        paths, rays_low, rays_high = (runs[(label, high)][0]["paths"], runs[(label, low)][0]["rays"],
+                                      runs[(label, high)][0]["rays"])
         marginal = (t_high - t_low) / (high - low)
         rays_per_sample = (rays_high - rays_low) / (high - low) / pixels(scene)
         per_sample[label] = (marginal, rays_per_sample)
