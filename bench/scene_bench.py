@@ -125,6 +125,48 @@ def iterations(summary_path):
         return ""
 
 
+def pt_at(scene, seconds, key):
+    """pt's metric at equal total time: log-log interpolation on the pt curve."""
+    curve = sorted((r["total_s"], r[key]) for r in rows if r["scene"] == scene and r["method"] == "pt")
+    if not curve or seconds <= 0:
+        return None
+    xs = [math.log(t) for t, _ in curve]
+    ys = [math.log(max(v, 1e-30)) for _, v in curve]
+    x = math.log(seconds)
+    if x <= xs[0]:
+        j = 0
+    elif x >= xs[-1]:
+        j = len(xs) - 2
+    else:
+        j = max(i for i in range(len(xs) - 1) if xs[i] <= x)
+    if len(xs) == 1:
+        return math.exp(ys[0])
+    t = (x - xs[j]) / (xs[j + 1] - xs[j])
+    return math.exp(ys[j] + t * (ys[j + 1] - ys[j]))
+
+
+def write_results():
+    """Equal-time columns, then results.csv and results.json (after every scene, so a
+    stopped run keeps the scenes it finished)."""
+    for r in rows:
+        if r["method"].startswith("gpt+") and "total_s" in r:
+            # equal time for the same frames: scale the pt curve's per-sequence time
+            frac = (int(r["frames"].split("-")[1]) - int(r["frames"].split("-")[0]) + 1) / n_frames
+            r["pt_equal_time_relMSE"] = pt_at(r["scene"], r["total_s"] / frac, "relMSE")
+            if "temporal_relMSE" in r:
+                r["pt_equal_time_flicker"] = pt_at(r["scene"], r["total_s"] / frac, "temporal_relMSE")
+
+    json.dump(rows, open(os.path.join(out, "results.json"), "w"), indent=1)
+    keys = ["scene", "method", "spp", "frames", "render_s", "solve_wall_s", "solve_cpu_s", "total_s", "peak_mb",
+            "iterations", "relMSE", "SSIM", "temporal_relMSE", "tOF", "relMSE_reference_floor",
+            "temporal_relMSE_reference_floor", "pt_equal_time_relMSE", "pt_equal_time_flicker", "error"]
+    with open(os.path.join(out, "results.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    log(f"wrote {out}/results.csv and results.json ({len(rows)} rows)")
+
+
 rows = []
 for scene in scenes:
     log(f"== {scene}")
@@ -217,42 +259,4 @@ for scene in scenes:
                              **metrics(scene, os.path.join(folder_d, "f.%04d.exr"), frame_list)})
             log(f"  {name}: {wall:.2f} s, relMSE {row['relMSE']:.4g}, flicker {row.get('temporal_relMSE', float('nan')):.4g}")
             rows.append(row)
-
-
-def pt_at(scene, seconds, key):
-    """pt's metric at equal total time: log-log interpolation on the pt curve."""
-    curve = sorted((r["total_s"], r[key]) for r in rows if r["scene"] == scene and r["method"] == "pt")
-    if not curve or seconds <= 0:
-        return None
-    xs = [math.log(t) for t, _ in curve]
-    ys = [math.log(max(v, 1e-30)) for _, v in curve]
-    x = math.log(seconds)
-    if x <= xs[0]:
-        j = 0
-    elif x >= xs[-1]:
-        j = len(xs) - 2
-    else:
-        j = max(i for i in range(len(xs) - 1) if xs[i] <= x)
-    if len(xs) == 1:
-        return math.exp(ys[0])
-    t = (x - xs[j]) / (xs[j + 1] - xs[j])
-    return math.exp(ys[j] + t * (ys[j + 1] - ys[j]))
-
-
-for r in rows:
-    if r["method"].startswith("gpt+") and "total_s" in r:
-        # equal time for the same frames: scale the pt curve's per-sequence time
-        frac = (int(r["frames"].split("-")[1]) - int(r["frames"].split("-")[0]) + 1) / n_frames
-        r["pt_equal_time_relMSE"] = pt_at(r["scene"], r["total_s"] / frac, "relMSE")
-        if "temporal_relMSE" in r:
-            r["pt_equal_time_flicker"] = pt_at(r["scene"], r["total_s"] / frac, "temporal_relMSE")
-
-json.dump(rows, open(os.path.join(out, "results.json"), "w"), indent=1)
-keys = ["scene", "method", "spp", "frames", "render_s", "solve_wall_s", "solve_cpu_s", "total_s", "peak_mb",
-        "iterations", "relMSE", "SSIM", "temporal_relMSE", "tOF", "relMSE_reference_floor",
-        "temporal_relMSE_reference_floor", "pt_equal_time_relMSE", "pt_equal_time_flicker", "error"]
-with open(os.path.join(out, "results.csv"), "w", newline="") as f:
-    w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
-    w.writeheader()
-    w.writerows(rows)
-log(f"wrote {out}/results.csv and results.json ({len(rows)} rows)")
+    write_results()
