@@ -18,7 +18,8 @@ Every configuration then runs as its own process under /usr/bin/time
 metrics` scores it against the reference (relMSE, SSIM, flicker = temporal
 relMSE, tOF). Slow configurations (irls L1Q and L1L, ceres) run on the first
 --slow-frames frames only (2 by default: one frame pair for the flicker metric,
-and a two-frame window for the temporal ceres solve), marked in the table. Results: OUT_DIR/results.csv
+and a two-frame window for the temporal ceres solve), marked in the table,
+with the default irls's scores on the same frames beside them. Results: OUT_DIR/results.csv
 and results.json; bench/plots.py draws them.
 
 The total time of a method is its render time plus its reconstruction (or
@@ -159,7 +160,8 @@ def write_results():
     json.dump(rows, open(os.path.join(out, "results.json"), "w"), indent=1)
     keys = ["scene", "method", "spp", "frames", "render_s", "solve_wall_s", "solve_cpu_s", "total_s", "peak_mb",
             "iterations", "relMSE", "SSIM", "temporal_relMSE", "tOF", "relMSE_reference_floor",
-            "temporal_relMSE_reference_floor", "pt_equal_time_relMSE", "pt_equal_time_flicker", "error"]
+            "temporal_relMSE_reference_floor", "pt_equal_time_relMSE", "pt_equal_time_flicker",
+            "irls_default_same_frames_relMSE", "irls_default_same_frames_flicker", "error"]
     with open(os.path.join(out, "results.csv"), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
@@ -240,6 +242,11 @@ for scene in scenes:
                         # the render time of the frames solved, plus the solve
                         "total_s": seconds * frac + wall,
                         **metrics(scene, os.path.join(folder, "f.%04d.exr"), frame_list)})
+            if slow:
+                # The per-frame default on the same frames, for comparison.
+                same = metrics(scene, os.path.join(out, scene, f"gpt{spp}-irls_default", "f.%04d.exr"), frame_list)
+                row["irls_default_same_frames_relMSE"] = same["relMSE"]
+                row["irls_default_same_frames_flicker"] = same.get("temporal_relMSE")
             if name == "irls default" and not slow:
                 # ffmpeg's deflicker on the per-frame G-PT output: the naive
                 # temporal post-process against the temporal solve.

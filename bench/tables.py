@@ -28,13 +28,13 @@ for scene in dict.fromkeys(r["scene"] for r in rows):
               f"floors relMSE at about {f(floor.get('relMSE_reference_floor'))} and the flicker metric at "
               f"{f(floor.get('temporal_relMSE_reference_floor'))} (tgpt metrics' reference floor).\n")
     print("| method | spp | frames | total s | solve s (CPU s) | peak MB | iterations | relMSE | SSIM "
-          "| flicker | tOF | pt at equal time: relMSE / flicker |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| flicker | tOF | pt at equal time: relMSE / flicker | irls default on the same frames: relMSE / flicker |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in mine:
         if r["method"] == "reference":
             continue
         if "error" in r:
-            print(f"| {r['method']} | {r['spp']} | {r['frames']} | – | error: {r['error']} | | | | | | | |")
+            print(f"| {r['method']} | {r['spp']} | {r['frames']} | – | error: {r['error']} | | | | | | | | |")
             continue
         solve = ""
         if "solve_wall_s" in r:
@@ -42,7 +42,10 @@ for scene in dict.fromkeys(r["scene"] for r in rows):
         eq = ""
         if "pt_equal_time_relMSE" in r:
             eq = f"{f(r['pt_equal_time_relMSE'])} / {f(r.get('pt_equal_time_flicker'))}"
+        same = ""
+        if "irls_default_same_frames_relMSE" in r:
+            same = f"{f(r['irls_default_same_frames_relMSE'])} / {f(r.get('irls_default_same_frames_flicker'))}"
         print(f"| {r['method']} | {r['spp']} | {r.get('frames', '')} | {r['total_s']:.2f} | {solve} | "
               f"{f(r.get('peak_mb'), 4)} | {f(r.get('iterations'), 6)} | {f(r.get('relMSE'))} | "
-              f"{f(r.get('SSIM'))} | {f(r.get('temporal_relMSE'))} | {f(r.get('tOF'))} | {eq} |")
+              f"{f(r.get('SSIM'))} | {f(r.get('temporal_relMSE'))} | {f(r.get('tOF'))} | {eq} | {same} |")
     print()

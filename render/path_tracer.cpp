@@ -225,7 +225,7 @@ Status RenderFrame(const SceneDescription& scene,
   auto depth = f.Channel("depth.Z");
   auto fwd = f.LayerPlanes(Layer::kForward);
   auto bwd = f.LayerPlanes(Layer::kBackward);
-  int64_t paths = 0;
+  int64_t paths = 0, rays = 0;
   for (size_t i = 0; i < n; ++i) {
     const Vec3 mean = base[i].Mean(), var = base[i].VarianceOfMean();
     for (int c = 0; c < 3; ++c) {
@@ -236,7 +236,7 @@ Status RenderFrame(const SceneDescription& scene,
     fwd[0][i] = float(motion[i].fu), fwd[1][i] = float(motion[i].fv);
     bwd[0][i] = float(motion[i].bu), bwd[1][i] = float(motion[i].bv);
     paths += base[i].n;
-    stats->rays += pixel_rays[i];
+    rays += pixel_rays[i];
   }
   if (gpt) {
     auto dx = f.LayerPlanes(Layer::kDx), dy = f.LayerPlanes(Layer::kDy);
@@ -286,6 +286,7 @@ Status RenderFrame(const SceneDescription& scene,
   m.world_to_ndc = wn;
   stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   stats->paths = paths;
+  stats->rays = rays;
   m.render_seconds = stats->seconds;
   *out = std::move(f);
   return Status::Ok();
