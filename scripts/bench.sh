@@ -4,8 +4,10 @@
 # sweep, the 720p solver table, the stability sweep, the renderer's cost, the
 # scene benchmark (every solver against pt at equal time and denoisers), the
 # scaling runs, and the figures (out/bench/figures/, copied to docs/img/).
-# About 90 minutes on 2 cores, most of it the scene benchmark's renders and
-# the slow presets; BENCH_QUICK=1 runs a small subset in a few minutes.
+# About 2.5 hours on 2 cores: the scene benchmark about 65 minutes (its
+# renders and the slow presets), the 720p solver table about 35 (three runs
+# of L1Q at 8 minutes each), the scaling runs most of the rest;
+# BENCH_QUICK=1 runs a small subset in a few minutes.
 set -euo pipefail
 build=${1:-build}
 mkdir -p out/bench
