@@ -153,17 +153,50 @@ bool EmbreeScene::Visible(const Vec3& from, const Vec3& to) const {
   return r.tfar >= 0.0f;
 }
 
-void EmbreeScene::Intersect4(const std::array<Ray, 4>& rays,
-                             const std::array<bool, 4>& active,
-                             std::array<SurfaceHit, 4>* hits) const {
+namespace {
+
+// Embree's packet types and calls for a packet width.
+template <size_t N>
+struct PacketApi;
+template <>
+struct PacketApi<4> {
+  using RayHit = RTCRayHit4;
+  using Ray = RTCRay4;
+  static void Intersect(const int* valid, RTCScene s, RTCIntersectContext* c, RayHit* rh) {
+    rtcIntersect4(valid, s, c, rh);
+  }
+  static void Occluded(const int* valid, RTCScene s, RTCIntersectContext* c, Ray* r) {
+    rtcOccluded4(valid, s, c, r);
+  }
+};
+template <>
+struct PacketApi<8> {
+  using RayHit = RTCRayHit8;
+  using Ray = RTCRay8;
+  static void Intersect(const int* valid, RTCScene s, RTCIntersectContext* c, RayHit* rh) {
+    rtcIntersect8(valid, s, c, rh);
+  }
+  static void Occluded(const int* valid, RTCScene s, RTCIntersectContext* c, Ray* r) {
+    rtcOccluded8(valid, s, c, r);
+  }
+};
+
+}  // namespace
+
+// Traces the first N lanes as one packet; the callers ensure that no lane
+// beyond them is active.
+template <size_t N>
+void EmbreeScene::IntersectN(std::span<const Ray> rays,
+                             std::span<const bool> active,
+                             std::span<SurfaceHit> hits) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-  alignas(16) RTCRayHit4 rh;
-  alignas(16) int valid[4];
-  for (int k = 0; k < 4; ++k) {
-    const Ray& r = rays[size_t(k)];
-    valid[k] = active[size_t(k)] ? -1 : 0;
+  alignas(4 * N) typename PacketApi<N>::RayHit rh;
+  alignas(4 * N) int valid[N];
+  for (size_t k = 0; k < N; ++k) {
+    const Ray r = k < rays.size() ? rays[k] : Ray{};
+    valid[k] = k < rays.size() && active[k] ? -1 : 0;
     rh.ray.org_x[k] = float(r.origin.x), rh.ray.org_y[k] = float(r.origin.y),
     rh.ray.org_z[k] = float(r.origin.z);
     rh.ray.dir_x[k] = float(r.direction.x), rh.ray.dir_y[k] = float(r.direction.y),
@@ -176,31 +209,34 @@ void EmbreeScene::Intersect4(const std::array<Ray, 4>& rays,
     rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
     rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
   }
-  rtcIntersect4(valid, scene_, &context, &rh);
-  for (size_t k = 0; k < 4; ++k) {
-    (*hits)[k] =
-        active[k]
+  PacketApi<N>::Intersect(valid, scene_, &context, &rh);
+  for (size_t k = 0; k < rays.size(); ++k) {
+    hits[k] =
+        k < N && valid[k] != 0
             ? MakeHit(rh.hit.geomID[k], rh.hit.primID[k], rh.hit.u[k], rh.hit.v[k], rh.ray.tfar[k])
             : SurfaceHit();
   }
 }
 
-void EmbreeScene::Visible4(const std::array<Vec3, 4>& from,
-                           const std::array<Vec3, 4>& to,
-                           const std::array<bool, 4>& active,
-                           std::array<bool, 4>* visible) const {
+template <size_t N>
+void EmbreeScene::VisibleN(std::span<const Vec3> from,
+                           std::span<const Vec3> to,
+                           std::span<const bool> active,
+                           std::span<bool> visible) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-  alignas(16) RTCRay4 r;
-  alignas(16) int valid[4];
-  for (int k = 0; k < 4; ++k) {
-    const Vec3 d = to[size_t(k)] - from[size_t(k)];
+  alignas(4 * N) typename PacketApi<N>::Ray r;
+  alignas(4 * N) int valid[N];
+  std::array<bool, N> traced{};
+  for (size_t k = 0; k < N; ++k) {
+    const bool lane = k < from.size() && active[k];
+    const Vec3 a = lane ? from[k] : Vec3(), d = lane ? to[k] - a : Vec3();
     const double dist = Length(d);
-    valid[k] = active[size_t(k)] && dist > 0 ? -1 : 0;
+    traced[k] = lane && dist > 0;
+    valid[k] = traced[k] ? -1 : 0;
     const double inv = dist > 0 ? 1.0 / dist : 0.0;
-    r.org_x[k] = float(from[size_t(k)].x), r.org_y[k] = float(from[size_t(k)].y),
-    r.org_z[k] = float(from[size_t(k)].z);
+    r.org_x[k] = float(a.x), r.org_y[k] = float(a.y), r.org_z[k] = float(a.z);
     r.dir_x[k] = float(d.x * inv), r.dir_y[k] = float(d.y * inv), r.dir_z[k] = float(d.z * inv);
     r.tnear[k] = 0.0f;
     r.tfar[k] = float(dist * (1.0 - 1e-4));
@@ -208,8 +244,52 @@ void EmbreeScene::Visible4(const std::array<Vec3, 4>& from,
     r.flags[k] = 0;
     r.time[k] = 0.0f;
   }
-  rtcOccluded4(valid, scene_, &context, &r);
-  for (size_t k = 0; k < 4; ++k) (*visible)[k] = active[k] && (valid[k] == 0 || r.tfar[k] >= 0.0f);
+  PacketApi<N>::Occluded(valid, scene_, &context, &r);
+  // A zero-length segment is visible, as in Visible.
+  for (size_t k = 0; k < from.size(); ++k) {
+    visible[k] = k < N && active[k] && (!traced[k] || r.tfar[k] >= 0.0f);
+  }
+}
+
+namespace {
+
+// The number of active lanes, and one past the last of them.
+std::pair<size_t, size_t> ActiveLanes(std::span<const bool> active) {
+  size_t count = 0, end = 0;
+  for (size_t k = 0; k < active.size(); ++k) {
+    if (active[k]) ++count, end = k + 1;
+  }
+  return {count, end};
+}
+
+}  // namespace
+
+void EmbreeScene::IntersectPacket(std::span<const Ray> rays,
+                                  std::span<const bool> active,
+                                  std::span<SurfaceHit> hits) const {
+  const auto [count, end] = ActiveLanes(active);
+  if (count <= 1) {
+    for (size_t k = 0; k < rays.size(); ++k)
+      hits[k] = active[k] ? Intersect(rays[k]) : SurfaceHit();
+  } else if (end <= 4) {
+    IntersectN<4>(rays, active, hits);
+  } else {
+    IntersectN<8>(rays, active, hits);
+  }
+}
+
+void EmbreeScene::VisiblePacket(std::span<const Vec3> from,
+                                std::span<const Vec3> to,
+                                std::span<const bool> active,
+                                std::span<bool> visible) const {
+  const auto [count, end] = ActiveLanes(active);
+  if (count <= 1) {
+    for (size_t k = 0; k < from.size(); ++k) visible[k] = active[k] && Visible(from[k], to[k]);
+  } else if (end <= 4) {
+    VisibleN<4>(from, to, active, visible);
+  } else {
+    VisibleN<8>(from, to, active, visible);
+  }
 }
 
 LightSample EmbreeScene::SampleLight(double u0, double u1, double u2) const {

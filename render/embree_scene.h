@@ -9,6 +9,7 @@
 
 #include <array>
 #include <memory>
+#include <span>
 #include <vector>
 
 #include "io/status.h"
@@ -44,16 +45,18 @@ class EmbreeScene {
   SurfaceHit Intersect(const Ray& ray, double t_max = 1e30) const;
   /// True when the segment from `from` to `to` is unoccluded.
   bool Visible(const Vec3& from, const Vec3& to) const;
-  /// Packets of up to four coherent rays (the offsets of one base path):
-  /// Intersect and Visible for the active lanes; inactive lanes get a miss
-  /// and false.
-  void Intersect4(const std::array<Ray, 4>& rays,
-                  const std::array<bool, 4>& active,
-                  std::array<SurfaceHit, 4>* hits) const;
-  void Visible4(const std::array<Vec3, 4>& from,
-                const std::array<Vec3, 4>& to,
-                const std::array<bool, 4>& active,
-                std::array<bool, 4>* visible) const;
+  /// Up to kMaxPacket coherent rays (a base path and its offsets) traced
+  /// together: Intersect and Visible for the active lanes, as one 4- or
+  /// 8-wide Embree packet (a lone active ray as a single ray); inactive lanes
+  /// get a miss and false. The spans have equal sizes.
+  static constexpr size_t kMaxPacket = 8;
+  void IntersectPacket(std::span<const Ray> rays,
+                       std::span<const bool> active,
+                       std::span<SurfaceHit> hits) const;
+  void VisiblePacket(std::span<const Vec3> from,
+                     std::span<const Vec3> to,
+                     std::span<const bool> active,
+                     std::span<bool> visible) const;
 
   bool has_lights() const { return light_total_ > 0; }
   /// Samples a point on an emitter from three uniform numbers.
@@ -66,6 +69,15 @@ class EmbreeScene {
 
  private:
   SurfaceHit MakeHit(unsigned geom, unsigned prim, float u, float v, float t) const;
+  template <size_t N>
+  void IntersectN(std::span<const Ray> rays,
+                  std::span<const bool> active,
+                  std::span<SurfaceHit> hits) const;
+  template <size_t N>
+  void VisibleN(std::span<const Vec3> from,
+                std::span<const Vec3> to,
+                std::span<const bool> active,
+                std::span<bool> visible) const;
   struct WorldMesh {
     std::vector<Vec3> positions, normals;
     const Mesh* mesh = nullptr;

@@ -49,11 +49,14 @@ struct Vertex {
   double eps = 0;
 };
 
-Vertex MakeVertex(const SurfaceHit& hit,
-                  const Vec3& wo_world,
-                  const SceneDescription& d,
-                  double threshold) {
-  Vertex v;
+// Sets *out to the vertex at `hit` (in place: vertices are rebuilt at
+// every bounce of every path).
+void MakeVertex(const SurfaceHit& hit,
+                const Vec3& wo_world,
+                const SceneDescription& d,
+                double threshold,
+                Vertex* out) {
+  Vertex& v = *out;
   v.hit = hit;
   v.object = &d.objects[size_t(hit.object)];
   v.material = &d.materials[size_t(v.object->material)];
@@ -68,7 +71,6 @@ Vertex MakeVertex(const SurfaceHit& hit,
   v.wo_world = wo_world;
   v.wo = v.frame.ToLocal(wo_world);
   v.eps = Epsilon(hit.point);
-  return v;
 }
 
 // Radiance leaving the hit's front face (emitters are one-sided) towards the unit direction w.
@@ -88,13 +90,6 @@ void Segment(const Vec3& a, const Vec3& na, const Vec3& b, const Vec3& nb, Vec3*
   const Vec3 d = b - a;
   *from = a + na * (Dot(na, d) > 0 ? Epsilon(a) : -Epsilon(a));
   *to = b + nb * (Dot(nb, d) < 0 ? Epsilon(b) : -Epsilon(b));
-}
-
-bool Unoccluded(
-    const EmbreeScene& scene, const Vec3& a, const Vec3& na, const Vec3& b, const Vec3& nb) {
-  Vec3 from, to;
-  Segment(a, na, b, nb, &from, &to);
-  return scene.Visible(from, to);
 }
 
 // The base sampler's check that shading normals do not send light through
@@ -145,23 +140,26 @@ struct ShiftPlan {
 };
 
 // Plans the shift of offset vertex u across the base's bounce from v along
-// bs (wi_world) to `next` (the base's next vertex, or a miss).
-ShiftPlan PlanShift(const SceneDescription& d,
-                    const PathOptions& options,
-                    const Vertex& v,
-                    const BsdfSample& bs,
-                    const Vec3& wi_world,
-                    const SurfaceHit& next,
-                    const Vertex& u) {
-  ShiftPlan plan;
-  const VertexKind next_kind = KindOf(next, d, options.shift_roughness);
+// bs (wi_world) to `next` (the base's next vertex, or a miss). `next` is
+// read only when v is rough. Writes *out in place (it is hot): the fields
+// its kind does not use keep their old values.
+void PlanShift(const SceneDescription& d,
+               const PathOptions& options,
+               const Vertex& v,
+               const BsdfSample& bs,
+               const Vec3& wi_world,
+               const SurfaceHit& next,
+               const Vertex& u,
+               ShiftPlan* out) {
+  ShiftPlan& plan = *out;
+  plan.kind = ShiftPlan::Kind::kDie;
   if (v.kind == VertexKind::kRough && u.kind == VertexKind::kRough &&
-      next_kind == VertexKind::kRough) {
+      KindOf(next, d, options.shift_roughness) == VertexKind::kRough) {
     if (next.hit) {
       // Reconnection to the base's next vertex.
       const Vec3 to = next.point - u.hit.point, edge = next.point - v.hit.point;
       const double d2y = Dot(to, to), d2x = Dot(edge, edge);
-      if (!(d2y > 0)) return plan;
+      if (!(d2y > 0)) return;
       plan.kind = ShiftPlan::Kind::kReconnect;
       plan.wi_world = to / std::sqrt(d2y);
       const double cos_x = std::abs(Dot(next.geometric_normal, wi_world));
@@ -173,14 +171,15 @@ ShiftPlan PlanShift(const SceneDescription& d,
     } else {
       // The environment: the same direction, Jacobian 1, if the offset escapes too.
       plan.kind = ShiftPlan::Kind::kEnvironment;
+      plan.jacobian = 1;
       plan.wi_world = wi_world;
       plan.wi = u.frame.ToLocal(wi_world);
       plan.ok = plan.wi.z > 0 && Dot(u.ng, wi_world) > 0;
       plan.ray = Ray{RayOrigin(u, wi_world), wi_world};
     }
-    return plan;
+    return;
   }
-  if (v.kind != u.kind) return plan;
+  if (v.kind != u.kind) return;
   const Bsdf bsdf(*u.material);
   if (v.material->type == MaterialType::kDiffuse && u.material->type == MaterialType::kDiffuse) {
     // Two Lambertian vertices before a non-rough one: copy the direction in
@@ -192,7 +191,7 @@ ShiftPlan PlanShift(const SceneDescription& d,
     plan.value = bsdf.Eval(u.wo, plan.wi) * plan.wi.z;
   } else if (bs.delta) {
     const BsdfSample lobe = bsdf.DeltaLobe(u.wo, bs.wi.z * v.wo.z > 0);
-    if (!lobe.valid) return plan;
+    if (!lobe.valid) return;
     plan.wi = lobe.wi;
     plan.value = lobe.weight * lobe.pdf;
     plan.pdf = lobe.pdf;
@@ -201,16 +200,15 @@ ShiftPlan PlanShift(const SceneDescription& d,
     const Vec3 h = Normalize(v.wo + bs.wi);
     const double oh = Dot(u.wo, h), base_oh = std::abs(Dot(bs.wi, h));
     plan.wi = h * (2 * oh) - u.wo;
-    if (oh <= 0 || plan.wi.z <= 0 || !(base_oh > 0)) return plan;
+    if (oh <= 0 || plan.wi.z <= 0 || !(base_oh > 0)) return;
     const double jacobian = oh / base_oh;
     plan.pdf = bsdf.Pdf(u.wo, plan.wi) * jacobian;
     plan.value = bsdf.Eval(u.wo, plan.wi) * (plan.wi.z * jacobian);
   }
   plan.wi_world = u.frame.FromLocal(plan.wi);
-  if (!(plan.pdf > 0) || !SidesAgree(u, plan.wi, plan.wi_world)) return plan;
+  if (!(plan.pdf > 0) || !SidesAgree(u, plan.wi, plan.wi_world)) return;
   plan.kind = ShiftPlan::Kind::kHalfVector;
   plan.ray = Ray{RayOrigin(u, plan.wi_world), plan.wi_world};
-  return plan;
 }
 
 // Applies a planned shift, given the result of its ray: for a reconnection
@@ -282,41 +280,41 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
   PathResult result;
   const size_t n = std::min(offsets.size(), size_t(kMaxOffsets));
   std::array<OffsetPath, kMaxOffsets> off;
-  Ray ray = camera.GenerateRay(px, py);
-  SurfaceHit hit = scene.Intersect(ray);
-  result.rays = 1;
-  auto count = [](const std::array<bool, 4>& a) {
+  // Packets of rays: lane j < n for offset j, lane kBase for the base path.
+  constexpr size_t kBase = kMaxOffsets, kLanes = kMaxOffsets + 1;
+  static_assert(kLanes <= EmbreeScene::kMaxPacket);
+  std::array<bool, kLanes> active{}, unoccluded{};
+  std::array<Ray, kLanes> rays;
+  std::array<SurfaceHit, kLanes> hits;
+  std::array<Vec3, kLanes> seg_from, seg_to;
+  auto count = [](const std::array<bool, kLanes>& a) {
     return int(std::count(a.begin(), a.end(), true));
   };
-  // Packets of the offsets' rays.
-  static_assert(kMaxOffsets == 4);
-  std::array<bool, 4> active{}, unoccluded{};
-  std::array<Ray, 4> rays;
-  std::array<SurfaceHit, 4> hits;
-  std::array<Vec3, 4> seg_from, seg_to;
   for (size_t j = 0; j < n; ++j) {
     off[j].link = Link::kApart;
     off[j].ray = rays[j] = camera.GenerateRay(px + offsets[j].dx, py + offsets[j].dy);
     active[j] = true;
   }
-  if (n > 0) {
-    scene.Intersect4(rays, active, &hits);
-    result.rays += count(active);
-    for (size_t j = 0; j < n; ++j) off[j].hit = hits[j];
-  }
+  Ray ray = rays[kBase] = camera.GenerateRay(px, py);
+  active[kBase] = true;
+  scene.IntersectPacket(rays, active, hits);
+  result.rays = count(active);
+  SurfaceHit hit = hits[kBase];
+  for (size_t j = 0; j < n; ++j) off[j].hit = hits[j];
   const double threshold = options.shift_roughness;
   Vec3 beta(1, 1, 1);
   double seg_pdf = 1;  // the base's pdf of the segment into the current vertex (the camera's: 1)
   bool nee_before = false;
   Vec3 previous = ray.origin;
+  Vertex v;  // the base's vertex
+  std::array<ShiftPlan, kMaxOffsets> plans;
   for (int bounce = 0; bounce < options.max_depth; ++bounce) {
     // Emission at the vertex (or the environment), and the solid-angle pdf
     // with which next-event estimation at the previous vertex finds it.
-    Vertex v;
     Vec3 le;
     double light_pdf = 0;
     if (hit.hit) {
-      v = MakeVertex(hit, -ray.direction, d, threshold);
+      MakeVertex(hit, -ray.direction, d, threshold, &v);
       if (bounce == 0) {
         result.hit = true;
         result.albedo = Bsdf(*v.material).Albedo();
@@ -366,7 +364,7 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
         o.link = Link::kDead;
         continue;
       }
-      if (o.link == Link::kApart) o.vertex = MakeVertex(o.hit, -o.ray.direction, d, threshold);
+      if (o.link == Link::kApart) MakeVertex(o.hit, -o.ray.direction, d, threshold, &o.vertex);
       any_offset = true;
     }
     const Bsdf bsdf(*v.material);
@@ -386,18 +384,13 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
         const Vec3 wi = v.frame.ToLocal(wi_world);
         const bool above = wi.z > 0 && Dot(v.ng, wi_world) > 0;
         const Vec3 f = above ? bsdf.Eval(v.wo, wi) : Vec3();
-        const bool test = above && (any_offset || (cos_z > 0 && f.MaxComponent() > 0));
-        result.rays += test;
-        const bool visible = test && Unoccluded(scene, hit.point, v.ng, ls.point, ls.normal);
-        // Radiance along the connection per unit area-pdf, for a BSDF value f.
-        const double g = visible && cos_z > 0 ? wi.z * cos_z / (d2 * l) : 0;
-        const Vec3 cx = beta * f * ls.emission * g;
-        const double bxa = visible ? bsdf.Pdf(v.wo, wi) * std::abs(cos_z) / d2 : 0;
-        const double alone_l = PowerHeuristic(l, bxa);
-        result.radiance += cx * alone_l;
-        // The apart offsets at rough vertices reconnect to the light point:
-        // their shadow rays as one packet.
-        std::array<Vec3, 4> wi_y;
+        // The base's shadow ray, and those of the apart offsets at rough
+        // vertices (they reconnect to the light point), as one packet.
+        active[kBase] = above && (any_offset || (cos_z > 0 && f.MaxComponent() > 0));
+        if (active[kBase]) {
+          Segment(hit.point, v.ng, ls.point, ls.normal, &seg_from[kBase], &seg_to[kBase]);
+        }
+        std::array<Vec3, kMaxOffsets> wi_y;
         for (size_t j = 0; j < n; ++j) {
           const OffsetPath& o = off[j];
           active[j] = false;
@@ -408,10 +401,15 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
           active[j] = wi_y[j].z > 0 && Dot(u.ng, e) > 0;
           if (active[j]) Segment(u.hit.point, u.ng, ls.point, ls.normal, &seg_from[j], &seg_to[j]);
         }
-        if (const int k = count(active); k > 0) {
-          scene.Visible4(seg_from, seg_to, active, &unoccluded);
-          result.rays += k;
-        }
+        scene.VisiblePacket(seg_from, seg_to, active, unoccluded);
+        result.rays += count(active);
+        const bool visible = active[kBase] && unoccluded[kBase];
+        // Radiance along the connection per unit area-pdf, for a BSDF value f.
+        const double g = visible && cos_z > 0 ? wi.z * cos_z / (d2 * l) : 0;
+        const Vec3 cx = beta * f * ls.emission * g;
+        const double bxa = visible ? bsdf.Pdf(v.wo, wi) * std::abs(cos_z) / d2 : 0;
+        const double alone_l = PowerHeuristic(l, bxa);
+        result.radiance += cx * alone_l;
         for (size_t j = 0; j < n; ++j) {
           OffsetPath& o = off[j];
           if (o.link == Link::kDead) {
@@ -460,10 +458,17 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     const Vec3 wi_world = v.frame.FromLocal(bs.wi);
     if (!SidesAgree(v, bs.wi, wi_world)) break;
     const Ray next_ray{RayOrigin(v, wi_world), wi_world};
-    const SurfaceHit next = scene.Intersect(next_ray);
-    ++result.rays;
-    std::array<ShiftPlan, 4> plans;
-    std::array<bool, 4> trace{};
+    // From a rough base vertex the offsets may reconnect to the base's next
+    // vertex, so that is found first; from the others their shifts do not
+    // depend on it, and the base's ray joins the packet of theirs.
+    const bool next_first = v.kind == VertexKind::kRough;
+    SurfaceHit next;
+    if (next_first) {
+      next = scene.Intersect(next_ray);
+      ++result.rays;
+    }
+    std::array<bool, kLanes> trace{};
+    active[kBase] = false;
     for (size_t j = 0; j < n; ++j) {
       OffsetPath& o = off[j];
       active[j] = false;
@@ -487,7 +492,8 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
           break;
         }
         case Link::kApart: {
-          const ShiftPlan& plan = plans[j] = PlanShift(d, options, v, bs, wi_world, next, o.vertex);
+          ShiftPlan& plan = plans[j];
+          PlanShift(d, options, v, bs, wi_world, next, o.vertex, &plan);
           if (plan.kind == ShiftPlan::Kind::kReconnect && plan.ok) {
             active[j] = true;
             seg_from[j] = plan.from;
@@ -502,13 +508,18 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
       }
     }
     if (const int k = count(active); k > 0) {
-      scene.Visible4(seg_from, seg_to, active, &unoccluded);
+      scene.VisiblePacket(seg_from, seg_to, active, unoccluded);
       result.rays += k;
+    }
+    if (!next_first) {
+      rays[kBase] = next_ray;
+      trace[kBase] = true;
     }
     if (const int k = count(trace); k > 0) {
-      scene.Intersect4(rays, trace, &hits);
+      scene.IntersectPacket(rays, trace, hits);
       result.rays += k;
     }
+    if (!next_first) next = hits[kBase];
     for (size_t j = 0; j < n; ++j) {
       if (off[j].link != Link::kApart) continue;
       FinishShift(d, options, v, bs, next, plans[j], active[j] && unoccluded[j], hits[j], &off[j]);
