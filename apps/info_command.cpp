@@ -23,7 +23,6 @@ nlohmann::json MetadataJson(const FrameMetadata& m) {
   if (m.seed) j["tgpt:seed"] = *m.seed;
   if (m.scene) j["tgpt:scene"] = *m.scene;
   if (m.mode) j["tgpt:mode"] = *m.mode;
-  if (m.render_seconds) j["tgpt:renderSeconds"] = *m.render_seconds;
   if (m.world_to_camera) j["worldToCamera"] = *m.world_to_camera;
   if (m.world_to_ndc) j["worldToNDC"] = *m.world_to_ndc;
   if (m.motion_convention) j["tgpt:motionConvention"] = *m.motion_convention;

@@ -31,7 +31,6 @@ constexpr const char* kAttrSpp = "tgpt:spp";
 constexpr const char* kAttrSeed = "tgpt:seed";
 constexpr const char* kAttrScene = "tgpt:scene";
 constexpr const char* kAttrMode = "tgpt:mode";
-constexpr const char* kAttrRenderSeconds = "tgpt:renderSeconds";
 constexpr const char* kAttrWorldToCamera = "worldToCamera";
 constexpr const char* kAttrWorldToNdc = "worldToNDC";
 constexpr const char* kAttrMotionConvention = "tgpt:motionConvention";
@@ -174,10 +173,6 @@ void TakeAttribute(const exr_attribute_t& a, FrameHeader* header) {
     } else {
       typed = false;
     }
-  } else if ((a.type == EXR_ATTR_DOUBLE || a.type == EXR_ATTR_FLOAT) &&
-             name == kAttrRenderSeconds) {
-    typed = true;
-    m.render_seconds = a.type == EXR_ATTR_DOUBLE ? a.d : a.f;
   } else if (name == kAttrWorldToCamera) {
     typed = as_matrix(&m.world_to_camera);
   } else if (name == kAttrWorldToNdc) {
@@ -404,8 +399,6 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
     if (m.seed) header.insert(kAttrSeed, Imf::IntAttribute(*m.seed));
     if (m.scene) header.insert(kAttrScene, Imf::StringAttribute(*m.scene));
     if (m.mode) header.insert(kAttrMode, Imf::StringAttribute(*m.mode));
-    if (m.render_seconds)
-      header.insert(kAttrRenderSeconds, Imf::DoubleAttribute(*m.render_seconds));
     auto matrix = [](const std::array<float, 16>& v) {
       return Imf::M44fAttribute(Imath::M44f(v[0],
                                             v[1],

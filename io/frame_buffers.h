@@ -60,7 +60,6 @@ struct FrameMetadata {
   std::optional<int> seed;                               // tgpt:seed
   std::optional<std::string> scene;                      // tgpt:scene
   std::optional<std::string> mode;                       // tgpt:mode, "gpt" or "pt"
-  std::optional<double> render_seconds;                  // tgpt:renderSeconds
   std::optional<std::array<float, 16>> world_to_camera;  // worldToCamera, row-major
   std::optional<std::array<float, 16>> world_to_ndc;     // worldToNDC, row-major
   std::optional<std::string> motion_convention;          // tgpt:motionConvention

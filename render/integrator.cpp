@@ -266,6 +266,35 @@ void FinishShift(const SceneDescription& d,
   }
 }
 
+// Next-event estimation's light sample at the base's rough vertex v of a
+// bounce, and the base's connection to it, short of its shadow ray.
+struct LightConnection {
+  LightSample ls;
+  Vec3 wi_world, wi;  // towards the light point, world and local
+  Vec3 f;             // the BSDF value, 0 unless `above`
+  double d2 = 0, cos_z = 0;
+  bool above = false;  // on the side of wo's hemisphere, geometric and shading
+};
+
+LightConnection ConnectToLight(const EmbreeScene& scene,
+                               const PathSampler& sampler,
+                               int bounce,
+                               const Vertex& v) {
+  LightConnection c;
+  c.ls = scene.SampleLight(sampler.Get(BounceDimension(bounce, 0)),
+                           sampler.Get(BounceDimension(bounce, 1)),
+                           sampler.Get(BounceDimension(bounce, 2)));
+  if (!(c.ls.pdf_area > 0)) return c;
+  const Vec3 to = c.ls.point - v.hit.point;
+  c.d2 = Dot(to, to);
+  c.wi_world = to / std::sqrt(c.d2);
+  c.cos_z = -Dot(c.ls.normal, c.wi_world);
+  c.wi = v.frame.ToLocal(c.wi_world);
+  c.above = c.wi.z > 0 && Dot(v.ng, c.wi_world) > 0;
+  if (c.above) c.f = Bsdf(*v.material).Eval(v.wo, c.wi);
+  return c;
+}
+
 }  // namespace
 
 PathResult TraceGradientPaths(const EmbreeScene& scene,
@@ -308,6 +337,13 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
   Vec3 previous = ray.origin;
   Vertex v;  // the base's vertex
   std::array<ShiftPlan, kMaxOffsets> plans;
+  // The next bounce's light connection, when its shadow ray rode in this
+  // bounce's packet of reconnection rays (see below).
+  struct {
+    bool ready = false, traced = false, unoccluded = false;
+    LightConnection connection;
+    Vertex vertex;
+  } early;
   for (int bounce = 0; bounce < options.max_depth; ++bounce) {
     // Emission at the vertex (or the environment), and the solid-angle pdf
     // with which next-event estimation at the previous vertex finds it.
@@ -372,21 +408,22 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     // measure at the light point.
     const bool nee = v.kind == VertexKind::kRough && scene.has_lights();
     if (nee) {
-      const LightSample ls = scene.SampleLight(sampler.Get(BounceDimension(bounce, 0)),
-                                               sampler.Get(BounceDimension(bounce, 1)),
-                                               sampler.Get(BounceDimension(bounce, 2)));
+      const bool was_early = early.ready;
+      early.ready = false;
+      const LightConnection& c =
+          was_early ? early.connection
+                    : (early.connection = ConnectToLight(scene, sampler, bounce, v));
+      const LightSample& ls = c.ls;
       const double l = ls.pdf_area;
       if (l > 0) {
-        const Vec3 to = ls.point - hit.point;
-        const double d2 = Dot(to, to);
-        const Vec3 wi_world = to / std::sqrt(d2);
-        const double cos_z = -Dot(ls.normal, wi_world);
-        const Vec3 wi = v.frame.ToLocal(wi_world);
-        const bool above = wi.z > 0 && Dot(v.ng, wi_world) > 0;
-        const Vec3 f = above ? bsdf.Eval(v.wo, wi) : Vec3();
+        const double d2 = c.d2, cos_z = c.cos_z;
+        const Vec3 &wi = c.wi, &f = c.f;
         // The base's shadow ray, and those of the apart offsets at rough
-        // vertices (they reconnect to the light point), as one packet.
-        active[kBase] = above && (any_offset || (cos_z > 0 && f.MaxComponent() > 0));
+        // vertices (they reconnect to the light point), as one packet. (A
+        // shadow ray traced early did not know whether offsets survive; if
+        // none does and f cos_z is 0, its result multiplies 0.)
+        active[kBase] =
+            !was_early && c.above && (any_offset || (cos_z > 0 && f.MaxComponent() > 0));
         if (active[kBase]) {
           Segment(hit.point, v.ng, ls.point, ls.normal, &seg_from[kBase], &seg_to[kBase]);
         }
@@ -403,7 +440,8 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
         }
         scene.VisiblePacket(seg_from, seg_to, active, unoccluded);
         result.rays += count(active);
-        const bool visible = active[kBase] && unoccluded[kBase];
+        const bool visible =
+            was_early ? early.traced && early.unoccluded : active[kBase] && unoccluded[kBase];
         // Radiance along the connection per unit area-pdf, for a BSDF value f.
         const double g = visible && cos_z > 0 ? wi.z * cos_z / (d2 * l) : 0;
         const Vec3 cx = beta * f * ls.emission * g;
@@ -467,6 +505,11 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
       next = scene.Intersect(next_ray);
       ++result.rays;
     }
+    // Russian roulette's decision for this bounce, made before its rays.
+    const Vec3 beta_next = beta * bs.weight;
+    const bool roulette = bounce + 1 >= options.rr_depth;
+    const double q = roulette ? std::min(0.95, beta_next.MaxComponent()) : 1.0;
+    const bool survives = !roulette || sampler.Get(BounceDimension(bounce, 6)) < q;
     std::array<bool, kLanes> trace{};
     active[kBase] = false;
     for (size_t j = 0; j < n; ++j) {
@@ -507,9 +550,31 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
         }
       }
     }
-    if (const int k = count(active); k > 0) {
+    if (count(active) > 0) {
+      // The next bounce's shadow ray depends only on the base's next vertex:
+      // when the path will get there and do next-event estimation, it joins
+      // the packet of the reconnection rays.
+      if (next.hit && survives && bounce + 2 < options.max_depth && scene.has_lights()) {
+        MakeVertex(next, -next_ray.direction, d, threshold, &early.vertex);
+        if (early.vertex.kind == VertexKind::kRough) {
+          early.ready = true;
+          early.connection = ConnectToLight(scene, sampler, bounce + 1, early.vertex);
+          const LightConnection& c = early.connection;
+          early.traced = active[kBase] = c.ls.pdf_area > 0 && c.above;
+          if (early.traced) {
+            Segment(next.point,
+                    early.vertex.ng,
+                    c.ls.point,
+                    c.ls.normal,
+                    &seg_from[kBase],
+                    &seg_to[kBase]);
+          }
+        }
+      }
       scene.VisiblePacket(seg_from, seg_to, active, unoccluded);
-      result.rays += k;
+      result.rays += count(active);
+      early.unoccluded = unoccluded[kBase];
+      active[kBase] = false;
     }
     if (!next_first) {
       rays[kBase] = next_ray;
@@ -524,12 +589,11 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
       if (off[j].link != Link::kApart) continue;
       FinishShift(d, options, v, bs, next, plans[j], active[j] && unoccluded[j], hits[j], &off[j]);
     }
-    beta *= bs.weight;
-    if (bounce + 1 >= options.rr_depth) {
+    beta = beta_next;
+    if (roulette) {
       // Russian roulette on the base's throughput; the offsets follow it.
       // MIS weights may ignore it: they only need to sum to one over each pair.
-      const double q = std::min(0.95, beta.MaxComponent());
-      if (!(sampler.Get(BounceDimension(bounce, 6)) < q)) break;
+      if (!survives) break;
       beta = beta / q;
       for (size_t j = 0; j < n; ++j) off[j].beta = off[j].beta / q;
     }

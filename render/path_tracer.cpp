@@ -287,7 +287,6 @@ Status RenderFrame(const SceneDescription& scene,
   stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   stats->paths = paths;
   stats->rays = rays;
-  m.render_seconds = stats->seconds;
   *out = std::move(f);
   return Status::Ok();
 }

@@ -43,7 +43,6 @@ FrameBuffers RandomFrame(int width, int height, uint32_t seed) {
   m.seed = int(seed);
   m.scene = "test.json";
   m.mode = "gpt";
-  m.render_seconds = 1.25;
   m.world_to_camera = std::array<float, 16>{1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, -5, 0, 0, 0, 1};
   m.world_to_ndc = std::array<float, 16>{2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 1, 1, 0, 0, 1, 0};
   m.motion_convention = std::string(kMotionConvention);

@@ -44,7 +44,6 @@ TEST(ExrIo, EveryLayerRoundTripsBitExactly) {
   EXPECT_EQ(m.seed, 42);
   EXPECT_EQ(m.scene, "test.json");
   EXPECT_EQ(m.mode, "gpt");
-  EXPECT_EQ(m.render_seconds, 1.25);
   EXPECT_EQ(m.world_to_camera, frame.metadata().world_to_camera);
   EXPECT_EQ(m.world_to_ndc, frame.metadata().world_to_ndc);
   EXPECT_EQ(m.motion_convention, std::string(kMotionConvention));

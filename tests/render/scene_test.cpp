@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <iterator>
 
 #include "render/path_tracer.h"
 #include "tests/test_util.h"
@@ -125,6 +126,30 @@ TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
     EXPECT_EQ(bad.exit_code, 1) << args;
     EXPECT_EQ(bad.err.rfind("tgpt: error: ", 0), 0u) << bad.err;
     EXPECT_EQ(std::count(bad.err.begin(), bad.err.end(), '\n'), 1) << bad.err;
+  }
+}
+
+TEST(RenderCommand, SameFilesWhateverTheThreadCount) {
+  // Byte for byte: no timing or other run-dependent attribute in the files.
+  testing::ScratchDir dir;
+  const std::string scene = std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json";
+  for (int threads : {1, 2}) {
+    auto r = testing::RunTgpt(fmt::format(
+        "render '{}' --mode gpt --frames 0-1 --spp 2 --width 20 --height 12 --threads {} "
+        "--out '{}' --quiet",
+        scene,
+        threads,
+        dir.File(fmt::format("t{}.%04d.exr", threads))));
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+  }
+  auto bytes = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  for (const char* frame : {"0000", "0001"}) {
+    const std::string a = bytes(dir.File(fmt::format("t1.{}.exr", frame)));
+    EXPECT_GT(a.size(), 1000u);
+    EXPECT_TRUE(a == bytes(dir.File(fmt::format("t2.{}.exr", frame)))) << frame;
   }
 }
 
