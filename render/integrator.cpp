@@ -135,8 +135,8 @@ struct ShiftPlan {
   bool ok = false;  // reconnection: the edge is valid before its visibility test
   Vec3 value;       // half-vector copy: f cos |J| of the new segment
   double pdf = 0;   // half-vector copy: its pdf |J|
-  Vec3 from, to;    // reconnection: the visibility segment
-  Ray ray;          // environment reconnection and half-vector copy: the ray to trace
+  Vec3 from, to;    // reconnection and environment: the visibility segment
+  Ray ray;          // half-vector copy: the ray to trace
 };
 
 // Plans the shift of offset vertex u across the base's bounce from v along
@@ -169,13 +169,18 @@ void PlanShift(const SceneDescription& d,
       plan.ok = plan.jacobian > 0 && plan.wi.z > 0 && Dot(u.ng, plan.wi_world) > 0;
       Segment(u.hit.point, u.ng, next.point, next.geometric_normal, &plan.from, &plan.to);
     } else {
-      // The environment: the same direction, Jacobian 1, if the offset escapes too.
+      // The environment: the same direction, Jacobian 1, if the offset
+      // escapes too. Under a black environment the pair's last segment
+      // carries nothing whatever the offset meets, and the base path ends:
+      // no test.
+      if (!(d.environment.MaxComponent() > 0)) return;
       plan.kind = ShiftPlan::Kind::kEnvironment;
       plan.jacobian = 1;
       plan.wi_world = wi_world;
       plan.wi = u.frame.ToLocal(wi_world);
       plan.ok = plan.wi.z > 0 && Dot(u.ng, wi_world) > 0;
-      plan.ray = Ray{RayOrigin(u, wi_world), wi_world};
+      plan.from = RayOrigin(u, wi_world);
+      plan.to = plan.from + wi_world * 1e30;
     }
     return;
   }
@@ -212,7 +217,8 @@ void PlanShift(const SceneDescription& d,
 }
 
 // Applies a planned shift, given the result of its ray: for a reconnection
-// whether the edge is unoccluded, for the others what the ray hit.
+// or the environment whether the segment is unoccluded, for a half-vector
+// copy what the ray hit.
 void FinishShift(const SceneDescription& d,
                  const PathOptions& options,
                  const Vertex& v,
@@ -232,8 +238,7 @@ void FinishShift(const SceneDescription& d,
       // A blocked connection keeps its pair (with zero contribution and pdf)
       // so that the light-sampling weights of both paths still see it; it
       // dies at the next fold.
-      const bool ok =
-          plan.ok && (plan.kind == ShiftPlan::Kind::kReconnect ? unoccluded : !hit_y.hit);
+      const bool ok = plan.ok && unoccluded;
       const Bsdf bsdf(*u.material);
       const Vec3 f = ok ? bsdf.Eval(u.wo, plan.wi) : Vec3();
       const double pdf = ok ? bsdf.Pdf(u.wo, plan.wi) : 0;
@@ -537,12 +542,13 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
         case Link::kApart: {
           ShiftPlan& plan = plans[j];
           PlanShift(d, options, v, bs, wi_world, next, o.vertex, &plan);
-          if (plan.kind == ShiftPlan::Kind::kReconnect && plan.ok) {
+          if ((plan.kind == ShiftPlan::Kind::kReconnect ||
+               plan.kind == ShiftPlan::Kind::kEnvironment) &&
+              plan.ok) {
             active[j] = true;
             seg_from[j] = plan.from;
             seg_to[j] = plan.to;
-          } else if (plan.kind == ShiftPlan::Kind::kHalfVector ||
-                     (plan.kind == ShiftPlan::Kind::kEnvironment && plan.ok)) {
+          } else if (plan.kind == ShiftPlan::Kind::kHalfVector) {
             trace[j] = true;
             rays[j] = plan.ray;
           }
