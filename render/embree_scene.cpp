@@ -23,7 +23,8 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   lights_.clear();
   light_cdf_.clear();
   light_total_ = 0;
-  light_weight_of_.assign(scene.objects.size(), {});
+  light_pdf_of_.assign(scene.objects.size(), {});
+  std::vector<double> light_weights, light_areas;
   for (size_t o = 0; o < scene.objects.size(); ++o) {
     const Object& obj = scene.objects[o];
     const Mat4 m = obj.TransformAt(time);
@@ -41,6 +42,12 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
       wm.normals[v] = Normalize({inv(0, 0) * n.x + inv(1, 0) * n.y + inv(2, 0) * n.z,
                                  inv(0, 1) * n.x + inv(1, 1) * n.y + inv(2, 1) * n.z,
                                  inv(0, 2) * n.x + inv(1, 2) * n.y + inv(2, 2) * n.z});
+    }
+    wm.face_normals.resize(obj.mesh.triangles.size());
+    for (size_t t = 0; t < obj.mesh.triangles.size(); ++t) {
+      const auto& tri = obj.mesh.triangles[t];
+      const Vec3& p0 = wm.positions[tri[0]];
+      wm.face_normals[t] = Normalize(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
     }
     RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
     float* vb = static_cast<float*>(rtcSetNewGeometryBuffer(geom,
@@ -70,7 +77,7 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
     rtcAttachGeometryByID(scene_, geom, unsigned(o));
     rtcReleaseGeometry(geom);
     if (obj.is_emissive()) {
-      light_weight_of_[o].assign(obj.mesh.triangles.size(), 0.0);
+      light_pdf_of_[o].assign(obj.mesh.triangles.size(), 0.0);
       for (size_t t = 0; t < obj.mesh.triangles.size(); ++t) {
         const auto& tri = obj.mesh.triangles[t];
         const double area = 0.5 * Length(Cross(wm.positions[tri[1]] - wm.positions[tri[0]],
@@ -80,9 +87,14 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
         light_total_ += weight;
         lights_.push_back({int(o), int(t)});
         light_cdf_.push_back(light_total_);
-        light_weight_of_[o][t] = weight;
+        light_weights.push_back(weight);
+        light_areas.push_back(area);
       }
     }
+  }
+  for (size_t k = 0; k < lights_.size(); ++k) {
+    const auto [o, t] = lights_[k];
+    light_pdf_of_[size_t(o)][size_t(t)] = (light_weights[k] / light_total_) / light_areas[k];
   }
   rtcCommitScene(scene_);
   const RTCError error = rtcGetDeviceError(device_);
@@ -105,7 +117,7 @@ SurfaceHit EmbreeScene::MakeHit(unsigned geom, unsigned prim, float uf, float vf
   const Vec3& p2 = wm.positions[tri[2]];
   // The hit point from barycentrics (more precise than origin + t d).
   h.point = p0 * (1 - u - v) + p1 * u + p2 * v;
-  h.geometric_normal = Normalize(Cross(p1 - p0, p2 - p0));
+  h.geometric_normal = wm.face_normals[size_t(h.triangle)];
   if (!wm.normals.empty()) {
     h.shading_normal = Normalize(wm.normals[tri[0]] * (1 - u - v) + wm.normals[tri[1]] * u +
                                  wm.normals[tri[2]] * v);
@@ -307,23 +319,15 @@ LightSample EmbreeScene::SampleLight(double u0, double u1, double u2) const {
   const double b0 = 1 - su, b1 = u2 * su;
   s.point =
       wm.positions[tri[0]] * b0 + wm.positions[tri[1]] * b1 + wm.positions[tri[2]] * (1 - b0 - b1);
-  s.normal = Normalize(Cross(wm.positions[tri[1]] - wm.positions[tri[0]],
-                             wm.positions[tri[2]] - wm.positions[tri[0]]));
+  s.normal = wm.face_normals[size_t(t)];
   s.emission = description_->objects[size_t(o)].emission;
-  s.pdf_area = LightPdfArea(o, t);
+  s.pdf_area = light_pdf_of_[size_t(o)][size_t(t)];
   return s;
 }
 
 double EmbreeScene::LightPdfArea(int object, int triangle) const {
-  if (light_total_ <= 0) return 0;
-  const auto& weights = light_weight_of_[size_t(object)];
-  if (weights.empty()) return 0;
-  const double w = weights[size_t(triangle)];
-  if (w <= 0) return 0;
-  const auto& tri = meshes_[size_t(object)].mesh->triangles[size_t(triangle)];
-  const auto& p = meshes_[size_t(object)].positions;
-  const double area = 0.5 * Length(Cross(p[tri[1]] - p[tri[0]], p[tri[2]] - p[tri[0]]));
-  return (w / light_total_) / area;
+  const auto& pdfs = light_pdf_of_[size_t(object)];
+  return pdfs.empty() ? 0.0 : pdfs[size_t(triangle)];
 }
 
 }  // namespace tgpt

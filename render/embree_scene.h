@@ -80,6 +80,7 @@ class EmbreeScene {
                 std::span<bool> visible) const;
   struct WorldMesh {
     std::vector<Vec3> positions, normals;
+    std::vector<Vec3> face_normals;  // unit, per triangle, by the winding
     const Mesh* mesh = nullptr;
   };
   RTCDevice device_ = nullptr;
@@ -92,8 +93,9 @@ class EmbreeScene {
   std::vector<std::pair<int, int>> lights_;
   std::vector<double> light_cdf_;
   double light_total_ = 0;
-  std::vector<std::vector<double>>
-      light_weight_of_;  // per object, per triangle (0 if not emissive)
+  // Per object, per triangle: the area density of light sampling (empty for
+  // objects that do not emit).
+  std::vector<std::vector<double>> light_pdf_of_;
 };
 
 }  // namespace tgpt
