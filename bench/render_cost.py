@@ -7,7 +7,7 @@ gpt sample in pt samples, on the shipped scenes.
 Each configuration renders one frame (frame 6, which has a next frame for
 dt) as its own `tgpt render` process; the time is the frame's render time
 from --json (BVH builds, the motion pass and tracing; not the EXR write),
-the median of 5 runs taken round robin. The cost of a sample is marginal: the time difference
+the median of 7 runs taken round robin. The cost of a sample is marginal: the time difference
 between two spp levels divided by the spp difference, so the per-frame
 fixed cost (two BVH builds, the motion rays) is left out; the whole-frame
 ratio at the demo's 4 gpt spp is reported beside it.
@@ -25,12 +25,12 @@ os.makedirs(out, exist_ok=True)
 scenes = ["cornell", "mirror_glass_pan", "thin_bars", "indirect_room"]
 if quick:
     scenes = scenes[:1]
-repetitions = 1 if quick else 5
+repetitions = 1 if quick else 7
 # (label, mode arguments, low spp, high spp)
 configs = [
-    ("pt", ["--mode", "pt"], 8, 56),
-    ("gpt", ["--mode", "gpt"], 4, 28),
-    ("gpt --no-dt", ["--mode", "gpt", "--no-dt"], 4, 28),
+    ("pt", ["--mode", "pt"], 8, 88),
+    ("gpt", ["--mode", "gpt"], 4, 44),
+    ("gpt --no-dt", ["--mode", "gpt", "--no-dt"], 4, 44),
 ]
 
 

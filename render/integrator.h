@@ -29,6 +29,12 @@
 // pair is the sum of the estimate of the left pixel's +1 offset and that of
 // the right pixel's -1 offset (the sign of the latter reversed).
 //
+// The offsets' rays of a bounce go to Embree as one packet, joined by the
+// base's ray where it does not decide their shift: the camera rays, the
+// shadow rays of next-event estimation, the offsets' reconnection tests with
+// the base's next shadow ray, and at smooth and delta vertices the
+// half-vector copies with the base's continuation.
+//
 // A vertex is rough when its material is diffuse, glossy with a GGX alpha of
 // at least `shift_roughness`, or it is on an emitter (scenes give emitters
 // diffuse materials). Next-event estimation runs at rough vertices only.
