@@ -7,8 +7,10 @@ primal-domain denoisers.
                                  [--frames 0-7] [--slow-frames 2] [--ref-spp 512]
                                  [--ref-from DIR]
 
-Inputs, rendered once and cached under OUT_DIR/<scene>/ (delete to redo):
-  ref/    pt at --ref-spp (seed 4): the reference; its render time is logged.
+Inputs, rendered and cached under OUT_DIR/<scene>/ (delete to redo); the
+timed ones (gpt, pt) render 3 times and keep the median render time:
+  ref/    pt at --ref-spp (seed 4): the reference, rendered once; its render
+          time is logged.
           --ref-from DIR reuses DIR/<scene>/ref/f.%04d.exr when present (the
           acceptance script's 512-spp references, same seed and settings).
   gpt<N>/ gpt at N spp (seed 1) for N in GPT_SPP.
@@ -99,16 +101,26 @@ def timed(cmd):
     return (float(line[1]), float(line[2]) + float(line[3]), int(line[4]) / 1024, p.stdout), None
 
 
-def render(scene, folder, mode, spp, seed):
-    """Renders frames into OUT/<scene>/<folder>/ unless cached; returns the render seconds."""
+def render(scene, folder, mode, spp, seed, runs=1):
+    """Renders frames into OUT/<scene>/<folder>/ unless cached; returns the render
+    seconds, the median of `runs` renders (the frames are byte-identical every
+    time, so each run rewrites the same files)."""
     path = os.path.join(out, scene, folder)
     summary = os.path.join(path, "render.json")
-    if not os.path.exists(summary):
+    cached = json.load(open(summary)) if os.path.exists(summary) else None
+    if cached is None or len(cached.get("render_runs", [None])) < runs:
         os.makedirs(path, exist_ok=True)
-        subprocess.run([tgpt, "render", f"data/scenes/{scene}.json", "--frames", frames, "--mode", mode,
-                        "--spp", str(spp), "--seed", str(seed), "--out", os.path.join(path, "f.%04d.exr"),
-                        "--json", summary, "--quiet"], check=True)
-    return json.load(open(summary))["render_seconds"]
+        seconds = []
+        for _ in range(runs):
+            subprocess.run([tgpt, "render", f"data/scenes/{scene}.json", "--frames", frames, "--mode", mode,
+                            "--spp", str(spp), "--seed", str(seed), "--out", os.path.join(path, "f.%04d.exr"),
+                            "--json", summary, "--quiet"], check=True)
+            seconds.append(json.load(open(summary))["render_seconds"])
+        cached = json.load(open(summary))
+        cached["render_runs"] = seconds
+        cached["render_seconds"] = statistics.median(seconds)
+        json.dump(cached, open(summary, "w"), indent=1)
+    return cached["render_seconds"]
 
 
 def metrics(scene, test, frame_list):
@@ -191,7 +203,7 @@ for scene in scenes:
     rows.append({"scene": scene, "method": "reference", "spp": spp_used, "render_s": ref_seconds})
     # The pt curve, and the denoisers on it.
     for spp in PT_SPP:
-        seconds = render(scene, f"pt{spp}", "pt", spp, 3)
+        seconds = render(scene, f"pt{spp}", "pt", spp, 3, repetitions)
         test = os.path.join(out, scene, f"pt{spp}", "f.%04d.exr")
         rows.append({"scene": scene, "method": "pt", "spp": spp, "render_s": seconds, "total_s": seconds,
                      "frames": frames, **metrics(scene, test, frames)})
@@ -211,7 +223,7 @@ for scene in scenes:
         log(f"pt {spp} spp: {seconds:.1f} s")
     # gpt and the solvers.
     for spp in GPT_SPP:
-        seconds = render(scene, f"gpt{spp}", "gpt", spp, 1)
+        seconds = render(scene, f"gpt{spp}", "gpt", spp, 1, repetitions)
         log(f"gpt {spp} spp: {seconds:.1f} s")
         inputs = os.path.join(out, scene, f"gpt{spp}", "f.%04d.exr")
         for name, cmd, slow in CONFIGS:
