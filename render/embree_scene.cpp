@@ -2,6 +2,8 @@
 
 #include <limits>
 
+#include "io/check.h"
+
 namespace tgpt {
 
 EmbreeScene::~EmbreeScene() {
@@ -267,6 +269,7 @@ namespace {
 
 // The number of active lanes, and one past the last of them.
 std::pair<size_t, size_t> ActiveLanes(std::span<const bool> active) {
+  TGPT_CHECK(active.size() <= EmbreeScene::kMaxPacket) << "a packet of " << active.size();
   size_t count = 0, end = 0;
   for (size_t k = 0; k < active.size(); ++k) {
     if (active[k]) ++count, end = k + 1;

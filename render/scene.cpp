@@ -147,7 +147,12 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
   if (j.contains("height")) s->height = ReadInt(j["height"], "height", 1, 16384);
   if (j.contains("frames")) s->frames = ReadInt(j["frames"], "frames", 1, 100000);
   if (j.contains("fps")) s->fps = ReadNumber(j["fps"], "fps", 1e-3, 1e4);
-  if (j.contains("environment")) s->environment = ReadVec3(j["environment"], "environment");
+  if (j.contains("environment")) {
+    s->environment = ReadVec3(j["environment"], "environment");
+    if (s->environment.x < 0 || s->environment.y < 0 || s->environment.z < 0) {
+      throw ParseError{"environment", "must be >= 0"};
+    }
+  }
   if (!j.contains("camera") || !j["camera"].is_array() || j["camera"].empty()) {
     throw ParseError{"camera", "expected a non-empty array of camera keyframes"};
   }

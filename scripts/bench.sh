@@ -4,9 +4,10 @@
 # sweep, the 720p solver table, the stability sweep, the renderer's cost, the
 # scene benchmark (every solver against pt at equal time and denoisers), the
 # scaling runs, and the figures (out/bench/figures/, copied to docs/img/).
-# About 2.5 hours on 2 cores: the scene benchmark about 65 minutes (its
-# renders and the slow presets), the 720p solver table about 35 (three runs
-# of L1Q at 8 minutes each), the scaling runs most of the rest;
+# About 3 hours on 2 cores: the scene benchmark about 75 minutes (its
+# renders, each timed 3 times, and the slow presets), the scaling runs
+# about 60 (to 2048^2 and 32-frame windows), the 720p solver table about 35
+# (three runs of L1Q at 8 minutes each), the renderer's cost about 7;
 # BENCH_QUICK=1 runs a small subset in a few minutes.
 set -euo pipefail
 build=${1:-build}

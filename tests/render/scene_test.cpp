@@ -80,6 +80,9 @@ TEST(Scene, BadScenesNameTheFileAndKey) {
       {"{" + good_camera + "," + materials +
            R"(, "objects": [{"shape": "quad", "material": "m", "colour": 1}]})",
        "key 'objects[0].colour': unknown key"},
+      {"{" + good_camera + "," + materials +
+           R"(, "environment": [0.5, -0.1, 0], "objects": [{"shape": "quad", "material": "m"}]})",
+       "key 'environment': must be >= 0"},
   };
   for (const Case& c : cases) {
     const std::string path = dir.File("bad.json");
