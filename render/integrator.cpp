@@ -345,7 +345,8 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
   // The next bounce's light connection, when its shadow ray rode in this
   // bounce's packet of reconnection rays (see below).
   struct {
-    bool ready = false, traced = false, unoccluded = false;
+    bool ready = false;
+    bool unoccluded = false;  // false too when its ray was not traced
     LightConnection connection;
     Vertex vertex;
   } early;
@@ -445,8 +446,7 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
         }
         scene.VisiblePacket(seg_from, seg_to, active, unoccluded);
         result.rays += count(active);
-        const bool visible =
-            was_early ? early.traced && early.unoccluded : active[kBase] && unoccluded[kBase];
+        const bool visible = was_early ? early.unoccluded : active[kBase] && unoccluded[kBase];
         // Radiance along the connection per unit area-pdf, for a BSDF value f.
         const double g = visible && cos_z > 0 ? wi.z * cos_z / (d2 * l) : 0;
         const Vec3 cx = beta * f * ls.emission * g;
@@ -566,8 +566,8 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
           early.ready = true;
           early.connection = ConnectToLight(scene, sampler, bounce + 1, early.vertex);
           const LightConnection& c = early.connection;
-          early.traced = active[kBase] = c.ls.pdf_area > 0 && c.above;
-          if (early.traced) {
+          active[kBase] = c.ls.pdf_area > 0 && c.above;
+          if (active[kBase]) {
             Segment(next.point,
                     early.vertex.ng,
                     c.ls.point,
