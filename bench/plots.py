@@ -89,7 +89,7 @@ def time_plot(rows, key, ylabel, filename):
         ax.legend(fontsize=7)
     for ax in list(axes.flat)[len(scenes):]:
         ax.axis("off")
-    fig.suptitle("gpt markers: down = 2 spp, circle = 4 spp, up = 8 spp; hollow = scored on frame 0, time scaled to 6 frames")
+    fig.suptitle("gpt markers: down = 2 spp, circle = 4 spp, up = 8 spp; hollow = run on frames 0-1 only, time scaled to 6 frames")
     fig.tight_layout()
     fig.savefig(os.path.join(figures, filename), dpi=90)
     plt.close(fig)
