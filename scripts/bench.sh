@@ -4,7 +4,7 @@
 # sweep, the 720p solver table, the stability sweep, the renderer's cost, the
 # scene benchmark (every solver against pt at equal time and denoisers), the
 # scaling runs, and the figures (out/bench/figures/, copied to docs/img/).
-# About 3 hours on 2 cores: the scene benchmark about 75 minutes (its
+# About 3 hours on 2 cores: the scene benchmark about 70 minutes (its
 # renders, each timed 3 times, and the slow presets), the scaling runs
 # about 60 (to 2048^2 and 32-frame windows), the 720p solver table about 35
 # (three runs of L1Q at 8 minutes each), the renderer's cost about 7;
