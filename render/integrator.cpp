@@ -122,6 +122,18 @@ struct OffsetPath {
   bool nee_before = false;  // whether next-event estimation ran at the offset's previous vertex
   Vec3 previous;            // while recently connected: the offset's previous vertex
   Vec3 gradient;
+
+  // Starts the offset path along its camera ray. The fields not set here
+  // are written before they are read (hit by the camera packet).
+  void Begin(const Ray& camera_ray) {
+    link = Link::kApart;
+    ray = camera_ray;
+    beta = Vec3(1, 1, 1);
+    ratio = 1;
+    seg_pdf = 1;
+    nee_before = false;
+    gradient = Vec3();
+  }
 };
 
 // The shift of an apart offset path across one bounce of the base, in two
@@ -300,7 +312,33 @@ LightConnection ConnectToLight(const EmbreeScene& scene,
   return c;
 }
 
+// Packets of rays: lane j < kMaxOffsets for offset j, lane kBase for the base path.
+constexpr size_t kBase = kMaxOffsets, kLanes = kMaxOffsets + 1;
+static_assert(kLanes <= EmbreeScene::kMaxPacket);
+
+// The next bounce's light connection of the base path, when its shadow ray
+// rode in this bounce's packet of reconnection rays.
+struct EarlyLight {
+  bool ready = false;
+  bool unoccluded = false;  // false too when its ray was not traced
+  LightConnection connection;
+  Vertex vertex;
+};
+
 }  // namespace
+
+struct PathScratch::State {
+  std::array<OffsetPath, kMaxOffsets> off;
+  std::array<ShiftPlan, kMaxOffsets> plans;
+  std::array<Ray, kLanes> rays;
+  std::array<SurfaceHit, kLanes> hits;
+  std::array<Vec3, kLanes> seg_from, seg_to;
+  Vertex v;  // the base's vertex
+  EarlyLight early;
+};
+
+PathScratch::PathScratch() : state_(std::make_unique<State>()) {}
+PathScratch::~PathScratch() = default;
 
 PathResult TraceGradientPaths(const EmbreeScene& scene,
                               const SceneDescription& d,
@@ -310,23 +348,29 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
                               std::span<const FilmOffset> offsets,
                               const PathSampler& sampler,
                               const PathOptions& options,
-                              std::span<Vec3> gradients) {
+                              std::span<Vec3> gradients,
+                              PathScratch& scratch) {
   PathResult result;
   const size_t n = std::min(offsets.size(), size_t(kMaxOffsets));
-  std::array<OffsetPath, kMaxOffsets> off;
-  // Packets of rays: lane j < n for offset j, lane kBase for the base path.
-  constexpr size_t kBase = kMaxOffsets, kLanes = kMaxOffsets + 1;
-  static_assert(kLanes <= EmbreeScene::kMaxPacket);
+  // Every part of the scratch is written before it is read, except the
+  // offsets' accumulators and the early light connection, reset here.
+  PathScratch::State& s = scratch.state();
+  auto& off = s.off;
+  auto& rays = s.rays;
+  auto& hits = s.hits;
+  auto &seg_from = s.seg_from, &seg_to = s.seg_to;
+  auto& plans = s.plans;
+  Vertex& v = s.v;
+  EarlyLight& early = s.early;
+  early.ready = false;
+  early.unoccluded = false;
   std::array<bool, kLanes> active{}, unoccluded{};
-  std::array<Ray, kLanes> rays;
-  std::array<SurfaceHit, kLanes> hits;
-  std::array<Vec3, kLanes> seg_from, seg_to;
   auto count = [](const std::array<bool, kLanes>& a) {
     return int(std::count(a.begin(), a.end(), true));
   };
   for (size_t j = 0; j < n; ++j) {
-    off[j].link = Link::kApart;
-    off[j].ray = rays[j] = camera.GenerateRay(px + offsets[j].dx, py + offsets[j].dy);
+    rays[j] = camera.GenerateRay(px + offsets[j].dx, py + offsets[j].dy);
+    off[j].Begin(rays[j]);
     active[j] = true;
   }
   Ray ray = rays[kBase] = camera.GenerateRay(px, py);
@@ -340,16 +384,6 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
   double seg_pdf = 1;  // the base's pdf of the segment into the current vertex (the camera's: 1)
   bool nee_before = false;
   Vec3 previous = ray.origin;
-  Vertex v;  // the base's vertex
-  std::array<ShiftPlan, kMaxOffsets> plans;
-  // The next bounce's light connection, when its shadow ray rode in this
-  // bounce's packet of reconnection rays (see below).
-  struct {
-    bool ready = false;
-    bool unoccluded = false;  // false too when its ray was not traced
-    LightConnection connection;
-    Vertex vertex;
-  } early;
   for (int bounce = 0; bounce < options.max_depth; ++bounce) {
     // Emission at the vertex (or the environment), and the solid-angle pdf
     // with which next-event estimation at the previous vertex finds it.
@@ -619,8 +653,9 @@ PathResult TracePath(const EmbreeScene& scene,
                      double px,
                      double py,
                      const PathSampler& sampler,
-                     const PathOptions& options) {
-  return TraceGradientPaths(scene, description, camera, px, py, {}, sampler, options, {});
+                     const PathOptions& options,
+                     PathScratch& scratch) {
+  return TraceGradientPaths(scene, description, camera, px, py, {}, sampler, options, {}, scratch);
 }
 
 }  // namespace tgpt

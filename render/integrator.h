@@ -40,6 +40,7 @@
 // diffuse materials). Next-event estimation runs at rough vertices only.
 #pragma once
 
+#include <memory>
 #include <span>
 
 #include "render/embree_scene.h"
@@ -75,6 +76,25 @@ struct FilmOffset {
   double dx = 0, dy = 0;
 };
 
+/// The working state of one path and its offsets (about 4 KB): vertices,
+/// shift plans and the lanes of the ray packets. Tracing a path writes each
+/// part before reading it, so a renderer keeps one per thread (or tile) and
+/// passes it to every call rather than have each path set it up again.
+/// Not for concurrent use.
+class PathScratch {
+ public:
+  PathScratch();
+  ~PathScratch();
+  PathScratch(const PathScratch&) = delete;
+  PathScratch& operator=(const PathScratch&) = delete;
+
+  struct State;
+  State& state() { return *state_; }
+
+ private:
+  std::unique_ptr<State> state_;
+};
+
 /// Traces one path from the film position (px, py) with the numbers of `sampler`.
 PathResult TracePath(const EmbreeScene& scene,
                      const SceneDescription& description,
@@ -82,7 +102,8 @@ PathResult TracePath(const EmbreeScene& scene,
                      double px,
                      double py,
                      const PathSampler& sampler,
-                     const PathOptions& options);
+                     const PathOptions& options,
+                     PathScratch& scratch);
 
 /// Traces the base path at (px, py) and an offset path at (px, py) +
 /// offsets[j] for each j (at most kMaxOffsets). Returns the base path as
@@ -96,6 +117,7 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
                               std::span<const FilmOffset> offsets,
                               const PathSampler& sampler,
                               const PathOptions& options,
-                              std::span<Vec3> gradients);
+                              std::span<Vec3> gradients,
+                              PathScratch& scratch);
 
 }  // namespace tgpt

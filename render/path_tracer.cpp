@@ -119,6 +119,7 @@ Status RenderFrame(const SceneDescription& scene,
   auto normal = f.LayerPlanes(Layer::kNormal);
   const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
   tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {
+    PathScratch scratch;
     const int x0 = (tile % tiles_x) * kTile, y0 = (tile / tiles_x) * kTile;
     for (int y = y0; y < std::min(y0 + kTile, h); ++y) {
       for (int x = x0; x < std::min(x0 + kTile, w); ++x) {
@@ -194,7 +195,8 @@ Status RenderFrame(const SceneDescription& scene,
                                                   std::span(offsets.data(), n_offsets),
                                                   sampler,
                                                   options.path,
-                                                  std::span(gradients.data(), n_offsets));
+                                                  std::span(gradients.data(), n_offsets),
+                                                  scratch);
           base[i].Add(r.radiance);
           rays += r.rays;
           sum_albedo += r.albedo;
@@ -207,7 +209,8 @@ Status RenderFrame(const SceneDescription& scene,
                                             x + jx + pm.fu,
                                             y + jy + pm.fv,
                                             sampler,
-                                            options.path);
+                                            options.path,
+                                            scratch);
             temporal[i].Add(rt.radiance - r.radiance);
             rays += rt.rays;
           }

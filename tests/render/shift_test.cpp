@@ -90,6 +90,7 @@ void CheckPairs(const std::string& json, double shift_roughness, const std::stri
         auto gradient = [&](double px, double py, FilmOffset d, uint64_t k) {
           return [&, px, py, d, k](int s) {
             const PathSampler sampler(7, 0, k, uint64_t(s));
+            PathScratch scratch;  // the samples run in parallel
             Vec3 g;
             TraceGradientPaths(embree,
                                scene,
@@ -99,14 +100,16 @@ void CheckPairs(const std::string& json, double shift_roughness, const std::stri
                                std::span(&d, 1),
                                sampler,
                                options,
-                               std::span(&g, 1));
+                               std::span(&g, 1),
+                               scratch);
             return g.y;
           };
         };
         auto radiance = [&](double px, double py, uint64_t k) {
           return [&, px, py, k](int s) {
             const PathSampler sampler(7, 0, k, uint64_t(s));
-            return TracePath(embree, scene, camera, px, py, sampler, options).radiance.y;
+            PathScratch scratch;
+            return TracePath(embree, scene, camera, px, py, sampler, options, scratch).radiance.y;
           };
         };
         const Estimate forward = Average(kSamples, gradient(ax, ay, delta, key));
