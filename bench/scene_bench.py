@@ -5,7 +5,7 @@ primal-domain denoisers.
 
     python3 bench/scene_bench.py BUILD_DIR OUT_DIR [--quick] [--scenes a,b]
                                  [--frames 0-7] [--slow-frames 2] [--ref-spp 512]
-                                 [--ref-from DIR]
+                                 [--ref-from DIR] [--retime]
 
 Inputs, rendered and cached under OUT_DIR/<scene>/ (delete to redo); the
 timed ones (gpt, pt) render 3 times and keep the median render time:
@@ -24,11 +24,18 @@ and a two-frame window for the temporal ceres solve), marked in the table,
 with the default irls's scores on the same frames beside them. Results: OUT_DIR/results.csv
 and results.json; bench/plots.py draws them.
 
+--retime re-renders the cached gpt and pt inputs (3 times each, with the
+present build) and updates the render and total times in an existing
+results.json, without running the solvers again. It is for a renderer change
+that leaves the frames byte-identical, and it stops, naming the folder, if
+a frame changed.
+
 The total time of a method is its render time plus its reconstruction (or
 filter) time; "pt at equal time" interpolates pt's relMSE and flicker on
 the pt curve (log-log in spp) at that total time.
 """
 import csv
+import hashlib
 import json
 import math
 import os
@@ -101,14 +108,19 @@ def timed(cmd):
     return (float(line[1]), float(line[2]) + float(line[3]), int(line[4]) / 1024, p.stdout), None
 
 
-def render(scene, folder, mode, spp, seed, runs=1):
-    """Renders frames into OUT/<scene>/<folder>/ unless cached; returns the render
-    seconds, the median of `runs` renders (the frames are byte-identical every
-    time, so each run rewrites the same files)."""
+def frame_digests(path):
+    return {f: hashlib.sha256(open(os.path.join(path, f), "rb").read()).hexdigest()
+            for f in sorted(os.listdir(path)) if f.endswith(".exr")}
+
+
+def render(scene, folder, mode, spp, seed, runs=1, force=False):
+    """Renders frames into OUT/<scene>/<folder>/ unless cached (or `force`);
+    returns the render seconds, the median of `runs` renders (the frames are
+    byte-identical every time, so each run rewrites the same files)."""
     path = os.path.join(out, scene, folder)
     summary = os.path.join(path, "render.json")
     cached = json.load(open(summary)) if os.path.exists(summary) else None
-    if cached is None or len(cached.get("render_runs", [None])) < runs:
+    if force or cached is None or len(cached.get("render_runs", [None])) < runs:
         os.makedirs(path, exist_ok=True)
         seconds = []
         for _ in range(runs):
@@ -181,7 +193,40 @@ def write_results():
     log(f"wrote {out}/results.csv and results.json ({len(rows)} rows)")
 
 
+def retime():
+    """--retime: new render times for the cached inputs, the scores kept."""
+    rows.extend(json.load(open(os.path.join(out, "results.json"))))
+    for scene in scenes:
+        log(f"== {scene}")
+        seconds = {}
+        for mode, seed, levels in [("pt", 3, PT_SPP), ("gpt", 1, GPT_SPP)]:
+            for spp in levels:
+                folder = f"{mode}{spp}"
+                before = frame_digests(os.path.join(out, scene, folder))
+                seconds[folder] = render(scene, folder, mode, spp, seed, repetitions, force=True)
+                if frame_digests(os.path.join(out, scene, folder)) != before:
+                    sys.exit(f"{out}/{scene}/{folder}: the frames changed; run the whole benchmark again")
+                log(f"{mode} {spp} spp: {seconds[folder]:.1f} s")
+        for r in rows:
+            if r["scene"] != scene or r["method"] == "reference":
+                continue
+            mode = "pt" if r["method"].startswith("pt") else "gpt"
+            r["render_s"] = seconds[f"{mode}{r['spp']}"]
+            if "total_s" not in r:
+                continue
+            a, b = (int(x) for x in r["frames"].split("-"))
+            frac = (b - a + 1) / n_frames
+            # As the full run computes it: pt's filters and the deflicker row
+            # add to the whole render, the solvers to the frames they solved.
+            share = 1 if mode == "pt" or r["method"].endswith("+deflicker") else frac
+            r["total_s"] = r["render_s"] * share + r.get("solve_wall_s", 0)
+    write_results()
+
+
 rows = []
+if "--retime" in args:
+    retime()
+    sys.exit(0)
 for scene in scenes:
     log(f"== {scene}")
     ref_dir = os.path.join(out, scene, "ref")
