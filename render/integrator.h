@@ -76,7 +76,7 @@ struct FilmOffset {
   double dx = 0, dy = 0;
 };
 
-/// The working state of one path and its offsets (about 4 KB): vertices,
+/// The working state of one path and its offsets (about 4.5 KB): vertices,
 /// shift plans and the lanes of the ray packets. Tracing a path writes each
 /// part before reading it, so a renderer keeps one per thread (or tile) and
 /// passes it to every call rather than have each path set it up again.

@@ -9,6 +9,8 @@
 #include <gtest/gtest.h>
 #include <oneapi/tbb/parallel_for.h>
 
+#include <array>
+
 #include "render/integrator.h"
 #include "tests/render/scene_util.h"
 #include "tests/test_util.h"
@@ -166,6 +168,63 @@ TEST(Shift, HalfVectorCopyIsUnbiased) {
              0.001,
              "mirror sphere near a light");
   CheckPairs(Scene(R"({"type": "glass", "ior": 1.5})", kDiffuse), 0.001, "glass sphere");
+}
+
+// A scratch reused across paths of every kind (with and without offsets,
+// through glass, off a mirror, onto diffuse and glossy surfaces) gives
+// exactly what a fresh scratch gives: nothing of one path leaks into the next.
+TEST(Shift, ReusedScratchGivesTheSameAsAFreshOne) {
+  for (const char* sphere :
+       {R"({"type": "glass", "ior": 1.5})",
+        R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})",
+        R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.3})"}) {
+    testing::ScratchDir dir;
+    const SceneDescription scene = testing::LoadSceneText(dir, Scene(sphere, kDiffuse));
+    EmbreeScene embree;
+    ASSERT_TRUE(embree.Build(scene, 0).ok());
+    const Camera camera = scene.CameraAt(0);
+    const PathOptions options;
+    const std::array<FilmOffset, 4> offsets{{{1, 0}, {-1, 0}, {0, 1}, {0, -1}}};
+    PathScratch reused;
+    int checked = 0;
+    for (int i = 0; i < 400; ++i) {
+      const PathSampler sampler(3, 0, uint64_t(i), 0);
+      const double px = 0.5 + (i * 7) % kSize, py = 0.5 + (i * 11) % kSize;
+      // Alternate 4, 1 and 0 offsets, so that a path follows one with more.
+      const size_t n = i % 3 == 0 ? 4 : (i % 3 == 1 ? 1 : 0);
+      std::array<Vec3, 4> g_reused, g_fresh;
+      const PathResult a = TraceGradientPaths(embree,
+                                              scene,
+                                              camera,
+                                              px,
+                                              py,
+                                              std::span(offsets.data(), n),
+                                              sampler,
+                                              options,
+                                              std::span(g_reused.data(), n),
+                                              reused);
+      PathScratch fresh;
+      const PathResult b = TraceGradientPaths(embree,
+                                              scene,
+                                              camera,
+                                              px,
+                                              py,
+                                              std::span(offsets.data(), n),
+                                              sampler,
+                                              options,
+                                              std::span(g_fresh.data(), n),
+                                              fresh);
+      for (int c = 0; c < 3; ++c) {
+        ASSERT_EQ(a.radiance[c], b.radiance[c]) << sphere << " path " << i;
+        for (size_t j = 0; j < n; ++j) {
+          ASSERT_EQ(g_reused[j][c], g_fresh[j][c]) << sphere << " path " << i << " offset " << j;
+        }
+      }
+      ASSERT_EQ(a.rays, b.rays);
+      checked += a.radiance.MaxComponent() > 0;
+    }
+    EXPECT_GT(checked, 100) << sphere << ": too few paths carry light to test anything";
+  }
 }
 
 }  // namespace
