@@ -192,28 +192,22 @@ TEST(Shift, ReusedScratchGivesTheSameAsAFreshOne) {
       const double px = 0.5 + (i * 7) % kSize, py = 0.5 + (i * 11) % kSize;
       // Alternate 4, 1 and 0 offsets, so that a path follows one with more.
       const size_t n = i % 3 == 0 ? 4 : (i % 3 == 1 ? 1 : 0);
+      auto trace = [&](PathScratch& scratch, std::array<Vec3, 4>& g) {
+        return TraceGradientPaths(embree,
+                                  scene,
+                                  camera,
+                                  px,
+                                  py,
+                                  std::span(offsets.data(), n),
+                                  sampler,
+                                  options,
+                                  std::span(g.data(), n),
+                                  scratch);
+      };
       std::array<Vec3, 4> g_reused, g_fresh;
-      const PathResult a = TraceGradientPaths(embree,
-                                              scene,
-                                              camera,
-                                              px,
-                                              py,
-                                              std::span(offsets.data(), n),
-                                              sampler,
-                                              options,
-                                              std::span(g_reused.data(), n),
-                                              reused);
       PathScratch fresh;
-      const PathResult b = TraceGradientPaths(embree,
-                                              scene,
-                                              camera,
-                                              px,
-                                              py,
-                                              std::span(offsets.data(), n),
-                                              sampler,
-                                              options,
-                                              std::span(g_fresh.data(), n),
-                                              fresh);
+      const PathResult a = trace(reused, g_reused);
+      const PathResult b = trace(fresh, g_fresh);
       for (int c = 0; c < 3; ++c) {
         ASSERT_EQ(a.radiance[c], b.radiance[c]) << sphere << " path " << i;
         for (size_t j = 0; j < n; ++j) {
