@@ -170,13 +170,26 @@ def pt_at(scene, seconds, key):
     return math.exp(ys[j] + t * (ys[j + 1] - ys[j]))
 
 
+def fraction(frame_list):
+    """The share of the sequence's frames that `frame_list` ("a-b") covers."""
+    a, b = (int(x) for x in frame_list.split("-"))
+    return (b - a + 1) / n_frames
+
+
+def total_time(method, frame_list, render_s, solve_s=0.0):
+    """A method's total time: pt's filters and the deflicker row add to the
+    whole render, the solvers to the render of the frames they solved."""
+    share = 1 if method.startswith("pt") or method.endswith("+deflicker") else fraction(frame_list)
+    return render_s * share + solve_s
+
+
 def write_results():
     """Equal-time columns, then results.csv and results.json (after every scene, so a
     stopped run keeps the scenes it finished)."""
     for r in rows:
         if r["method"].startswith("gpt+") and "total_s" in r:
             # equal time for the same frames: scale the pt curve's per-sequence time
-            frac = (int(r["frames"].split("-")[1]) - int(r["frames"].split("-")[0]) + 1) / n_frames
+            frac = fraction(r["frames"])
             r["pt_equal_time_relMSE"] = pt_at(r["scene"], r["total_s"] / frac, "relMSE")
             if "temporal_relMSE" in r:
                 r["pt_equal_time_flicker"] = pt_at(r["scene"], r["total_s"] / frac, "temporal_relMSE")
@@ -214,12 +227,7 @@ def retime():
             r["render_s"] = seconds[f"{mode}{r['spp']}"]
             if "total_s" not in r:
                 continue
-            a, b = (int(x) for x in r["frames"].split("-"))
-            frac = (b - a + 1) / n_frames
-            # As the full run computes it: pt's filters and the deflicker row
-            # add to the whole render, the solvers to the frames they solved.
-            share = 1 if mode == "pt" or r["method"].endswith("+deflicker") else frac
-            r["total_s"] = r["render_s"] * share + r.get("solve_wall_s", 0)
+            r["total_s"] = total_time(r["method"], r["frames"], r["render_s"], r.get("solve_wall_s", 0))
     write_results()
 
 
@@ -250,8 +258,8 @@ for scene in scenes:
     for spp in PT_SPP:
         seconds = render(scene, f"pt{spp}", "pt", spp, 3, repetitions)
         test = os.path.join(out, scene, f"pt{spp}", "f.%04d.exr")
-        rows.append({"scene": scene, "method": "pt", "spp": spp, "render_s": seconds, "total_s": seconds,
-                     "frames": frames, **metrics(scene, test, frames)})
+        rows.append({"scene": scene, "method": "pt", "spp": spp, "render_s": seconds,
+                     "total_s": total_time("pt", frames, seconds), "frames": frames, **metrics(scene, test, frames)})
         for method in ["nlm", "bilateral", "deflicker"]:
             folder = os.path.join(out, scene, f"pt{spp}-{method}")
             os.makedirs(folder, exist_ok=True)
@@ -263,7 +271,7 @@ for scene in scenes:
                 walls.append(json.loads(result[3])["filter_seconds"])
             filt = statistics.median(walls)
             rows.append({"scene": scene, "method": f"pt+{method}", "spp": spp, "render_s": seconds,
-                         "solve_wall_s": filt, "total_s": seconds + filt, "frames": frames,
+                         "solve_wall_s": filt, "total_s": total_time("pt+" + method, frames, seconds, filt), "frames": frames,
                          **metrics(scene, os.path.join(folder, "f.%04d.exr"), frames)})
         log(f"pt {spp} spp: {seconds:.1f} s")
     # gpt and the solvers.
@@ -293,11 +301,10 @@ for scene in scenes:
                 rows.append(row)
                 continue
             wall = statistics.median(r[0] for r in runs)
-            frac = (int(frame_list.split("-")[1]) - int(frame_list.split("-")[0]) + 1) / n_frames
             row.update({"solve_wall_s": wall, "solve_cpu_s": statistics.median(r[1] for r in runs),
                         "peak_mb": max(r[2] for r in runs), "iterations": iterations(os.path.join(folder, "summary.json")),
                         # the render time of the frames solved, plus the solve
-                        "total_s": seconds * frac + wall,
+                        "total_s": total_time(f"gpt+{name}", frame_list, seconds, wall),
                         **metrics(scene, os.path.join(folder, "f.%04d.exr"), frame_list)})
             if slow:
                 # The per-frame default on the same frames, for comparison.
@@ -319,7 +326,7 @@ for scene in scenes:
                 filt = statistics.median(walls)
                 rows.append({"scene": scene, "method": "gpt+irls default+deflicker", "spp": spp,
                              "render_s": seconds, "frames": frame_list, "solve_wall_s": wall + filt,
-                             "total_s": seconds + wall + filt,
+                             "total_s": total_time("gpt+irls default+deflicker", frame_list, seconds, wall + filt),
                              **metrics(scene, os.path.join(folder_d, "f.%04d.exr"), frame_list)})
             log(f"  {name}: {wall:.2f} s, relMSE {row['relMSE']:.4g}, flicker {row.get('temporal_relMSE', float('nan')):.4g}")
             rows.append(row)

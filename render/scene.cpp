@@ -29,6 +29,13 @@ Vec3 ReadVec3(const json& j, const std::string& key) {
   return v;
 }
 
+// A radiance: three numbers, none negative.
+Vec3 ReadRadiance(const json& j, const std::string& key) {
+  const Vec3 v = ReadVec3(j, key);
+  if (v.x < 0 || v.y < 0 || v.z < 0) throw ParseError{key, "must be >= 0"};
+  return v;
+}
+
 double ReadNumber(const json& j, const std::string& key, double lo, double hi) {
   if (!j.is_number()) throw ParseError{key, "expected a number"};
   const double v = j.get<double>();
@@ -147,12 +154,7 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
   if (j.contains("height")) s->height = ReadInt(j["height"], "height", 1, 16384);
   if (j.contains("frames")) s->frames = ReadInt(j["frames"], "frames", 1, 100000);
   if (j.contains("fps")) s->fps = ReadNumber(j["fps"], "fps", 1e-3, 1e4);
-  if (j.contains("environment")) {
-    s->environment = ReadVec3(j["environment"], "environment");
-    if (s->environment.x < 0 || s->environment.y < 0 || s->environment.z < 0) {
-      throw ParseError{"environment", "must be >= 0"};
-    }
-  }
+  if (j.contains("environment")) s->environment = ReadRadiance(j["environment"], "environment");
   if (!j.contains("camera") || !j["camera"].is_array() || j["camera"].empty()) {
     throw ParseError{"camera", "expected a non-empty array of camera keyframes"};
   }
@@ -219,10 +221,7 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
     if (obj.material < 0)
       throw ParseError{where + ".material", fmt::format("unknown material '{}'", material)};
     if (o.contains("emission")) {
-      obj.emission = ReadVec3(o["emission"], where + ".emission");
-      if (obj.emission.x < 0 || obj.emission.y < 0 || obj.emission.z < 0) {
-        throw ParseError{where + ".emission", "must be >= 0"};
-      }
+      obj.emission = ReadRadiance(o["emission"], where + ".emission");
       // Emitters are rough vertices for the gradient shifts (render/integrator.h).
       if (obj.is_emissive() && s->materials[size_t(obj.material)].type != MaterialType::kDiffuse) {
         throw ParseError{where + ".emission",
