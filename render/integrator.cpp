@@ -535,6 +535,16 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     const Vec3 wi_world = v.frame.FromLocal(bs.wi);
     if (!SidesAgree(v, bs.wi, wi_world)) break;
     const Ray next_ray{RayOrigin(v, wi_world), wi_world};
+    // What the path carries on: the base's throughput, or where that is 0
+    // (at a black emitter, say) the live offsets', which still carry their
+    // pairs' contributions. Where nothing is carried, nothing further
+    // contributes.
+    const Vec3 beta_next = beta * bs.weight;
+    double carried = beta_next.MaxComponent();
+    for (size_t j = 0; j < n && !(carried > 0); ++j) {
+      if (off[j].link != Link::kDead) carried = std::max(carried, off[j].beta.MaxComponent());
+    }
+    if (!(carried > 0)) break;
     // From a rough base vertex the offsets may reconnect to the base's next
     // vertex, so that is found first; from the others their shifts do not
     // depend on it, and the base's ray joins the packet of theirs.
@@ -544,10 +554,11 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
       next = scene.Intersect(next_ray);
       ++result.rays;
     }
-    // Russian roulette's decision for this bounce, made before its rays.
-    const Vec3 beta_next = beta * bs.weight;
+    // Russian roulette's decision for this bounce, made before its rays. Its
+    // probability may be any function of the path so far that is positive
+    // wherever the continuation can contribute.
     const bool roulette = bounce + 1 >= options.rr_depth;
-    const double q = roulette ? std::min(0.95, beta_next.MaxComponent()) : 1.0;
+    const double q = roulette ? std::min(0.95, carried) : 1.0;
     const bool survives = !roulette || sampler.Get(BounceDimension(bounce, 6)) < q;
     std::array<bool, kLanes> trace{};
     active[kBase] = false;
@@ -631,8 +642,9 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     }
     beta = beta_next;
     if (roulette) {
-      // Russian roulette on the base's throughput; the offsets follow it.
-      // MIS weights may ignore it: they only need to sum to one over each pair.
+      // Russian roulette on what the path carries; the offsets follow the
+      // base. MIS weights may ignore it: they only need to sum to one over
+      // each pair.
       if (!survives) break;
       beta = beta / q;
       for (size_t j = 0; j < n; ++j) off[j].beta = off[j].beta / q;

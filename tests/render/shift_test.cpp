@@ -72,7 +72,10 @@ Estimate Average(int n, const std::function<double(int)>& value) {
 
 // z = (forward + reverse - reference) / sigma for 18 film-point pairs: their
 // aggregate, their largest magnitude, and their mean square are bounded.
-void CheckPairs(const std::string& json, double shift_roughness, const std::string& what) {
+void CheckPairs(const std::string& json,
+                double shift_roughness,
+                const std::string& what,
+                int rr_depth = PathOptions().rr_depth) {
   testing::ScratchDir dir;
   const SceneDescription scene = testing::LoadSceneText(dir, json);
   EmbreeScene embree;
@@ -80,6 +83,7 @@ void CheckPairs(const std::string& json, double shift_roughness, const std::stri
   const Camera camera = scene.CameraAt(0);
   PathOptions options;
   options.shift_roughness = shift_roughness;
+  options.rr_depth = rr_depth;
   constexpr int kSamples = 20000;
   constexpr double kDelta = 5;  // pixels
   double z_sum = 0, z2_sum = 0, z_max = 0;
@@ -168,6 +172,31 @@ TEST(Shift, HalfVectorCopyIsUnbiased) {
              0.001,
              "mirror sphere near a light");
   CheckPairs(Scene(R"({"type": "glass", "ior": 1.5})", kDiffuse), 0.001, "glass sphere");
+}
+
+// A wall under the sky behind a band of black emitter (the scenes' lights
+// have albedo 0), which covers film x from 5 to 10: of the pairs in
+// CheckPairs, those at x 2.6 -> 7.6 and 7.2 -> 12.2 straddle its edges.
+std::string BlackEmitterScene() {
+  return fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 1, "environment": [0.5, 0.5, 0.5],
+    "camera": [{{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}}],
+    "materials": {{"wall": {{"type": "diffuse", "albedo": [0.7, 0.7, 0.7]}},
+                   "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "wall", "transform": [{{"rotate": [90, 0, 0], "scale": [6, 1, 6]}}]}},
+      {{"shape": "quad", "material": "light", "emission": [4, 4, 4],
+        "transform": [{{"translate": [-0.246, 0, 0.3], "rotate": [90, 0, 0], "scale": [0.49, 1, 4]}}]}}
+    ]}})",
+                     kSize);
+}
+
+// A base path on a black emitter carries nothing on, but an offset beside it
+// on the wall does: Russian roulette must not end the pair there. Roulette
+// from the first bounce makes every such base path face it.
+TEST(Shift, RouletteKeepsOffsetsThatCarryWhatTheBaseDoesNot) {
+  CheckPairs(BlackEmitterScene(), 0.001, "black emitter, roulette from the first bounce", 1);
+  CheckPairs(BlackEmitterScene(), 0.001, "black emitter");
 }
 
 // A scratch reused across paths of every kind (with and without offsets,
