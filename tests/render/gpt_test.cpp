@@ -1,7 +1,9 @@
 // Unbiasedness of the gradient-domain estimates: gpt's dx, dy, dt and
 // primal against independent high-spp pt renders, with aggregate z-scores
 // bounded from the stored variances: z = sum(estimate - reference) /
-// sqrt(sum of the variances of both), |z| < 4.
+// sqrt(sum of the variances of both), |z| < 4. dx and dy are also summed
+// per line across their direction (columns for dx, rows for dy), where the
+// differences do not telescope.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -75,6 +77,42 @@ double AggregateZ(const std::function<bool(size_t)>& use,
   return var > 0 ? diff / std::sqrt(var) : (diff == 0 ? 0 : 1e9);
 }
 
+// z of the sums over each line of pixels: per column (`by_column`) or per
+// row, over the pixels where `use(i)`. Unlike the sum over the whole image,
+// a line across the direction of a difference does not telescope, so an
+// error in proportion to the gradient (a wrong scale, a missing share of a
+// pair) shows. Returns their largest magnitude and mean square.
+struct LineZ {
+  double max_z = 0, mean_z2 = 0;
+};
+
+LineZ LinesZ(bool by_column,
+             const std::function<bool(size_t)>& use,
+             const std::function<double(size_t)>& estimate,
+             const std::function<double(size_t)>& reference,
+             const std::function<double(size_t)>& variance) {
+  LineZ l;
+  int lines = 0;
+  for (int k = 0; k < kSize; ++k) {
+    double diff = 0, var = 0;
+    int count = 0;
+    for (int m = 0; m < kSize; ++m) {
+      const size_t i = by_column ? size_t(m * kSize + k) : size_t(k * kSize + m);
+      if (!use(i)) continue;
+      diff += estimate(i) - reference(i);
+      var += variance(i);
+      ++count;
+    }
+    if (count == 0) continue;
+    const double z = var > 0 ? diff / std::sqrt(var) : (diff == 0 ? 0 : 1e9);
+    l.max_z = std::max(l.max_z, std::abs(z));
+    l.mean_z2 += z * z;
+    ++lines;
+  }
+  if (lines > 0) l.mean_z2 /= lines;
+  return l;
+}
+
 void CheckGradientsAndPrimal(const Renders& r, const std::string& what) {
   for (int c = 0; c < 3; ++c) {
     const auto ref = r.ref0.LayerPlanes(Layer::kColor)[c];
@@ -93,6 +131,28 @@ void CheckGradientsAndPrimal(const Renders& r, const std::string& what) {
                                  &n);
     EXPECT_LT(std::abs(zx), 4.0) << what << " dx channel " << c;
     EXPECT_EQ(n, kSize * (kSize - 1));
+    // Lines across each difference: columns for dx, rows for dy. Fixed
+    // seeds; for Gaussian z over 19 or 20 lines the bounds are p < 1e-3
+    // events, and at 128 spp they leave room for the heavy tails of the
+    // glass's caustics, while a 20% error of scale breaks them in every
+    // scene but the glass, and a 50% error (a missing half of each pair) in
+    // every scene.
+    const LineZ lx = LinesZ(
+        true,
+        [](size_t i) { return i % kSize + 1 < kSize; },
+        [&](size_t i) { return dx[i]; },
+        [&](size_t i) { return ref[i + 1] - ref[i]; },
+        [&](size_t i) { return dxv[i] + ref_var[i] + ref_var[i + 1]; });
+    const LineZ ly = LinesZ(
+        false,
+        [](size_t i) { return i / kSize + 1 < kSize; },
+        [&](size_t i) { return dy[i]; },
+        [&](size_t i) { return ref[i + kSize] - ref[i]; },
+        [&](size_t i) { return dyv[i] + ref_var[i] + ref_var[i + kSize]; });
+    EXPECT_LT(lx.max_z, 4.5) << what << " dx by column, channel " << c;
+    EXPECT_LT(lx.mean_z2, 3.0) << what << " dx by column, channel " << c;
+    EXPECT_LT(ly.max_z, 4.5) << what << " dy by row, channel " << c;
+    EXPECT_LT(ly.mean_z2, 3.0) << what << " dy by row, channel " << c;
     const double zy = AggregateZ([](size_t i) { return i / kSize + 1 < kSize; },
                                  [&](size_t i) { return dy[i]; },
                                  [&](size_t i) { return ref[i + kSize] - ref[i]; },
@@ -125,7 +185,7 @@ TEST(Gpt, GradientsAreUnbiasedForEachMaterial) {
         R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.0005})",
         R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})",
         R"({"type": "glass", "ior": 1.5})"}) {
-    const Renders r = Render(testing::LoadSceneText(dir, SphereScene(material)), 32, 1024);
+    const Renders r = Render(testing::LoadSceneText(dir, SphereScene(material)), 128, 1024);
     CheckGradientsAndPrimal(r, material);
   }
 }
@@ -137,10 +197,10 @@ TEST(Gpt, GradientsAreUnbiasedWhateverTheRoughnessThreshold) {
   testing::ScratchDir dir;
   const SceneDescription rough = testing::LoadSceneText(
       dir, SphereScene(R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})"));
-  CheckGradientsAndPrimal(Render(rough, 32, 1024, 0.5), "alpha 0.2, threshold 0.5");
+  CheckGradientsAndPrimal(Render(rough, 128, 1024, 0.5), "alpha 0.2, threshold 0.5");
   const SceneDescription sharp = testing::LoadSceneText(
       dir, SphereScene(R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.02})"));
-  CheckGradientsAndPrimal(Render(sharp, 32, 1024, 0.0), "alpha 0.02, threshold 0");
+  CheckGradientsAndPrimal(Render(sharp, 128, 1024, 0.0), "alpha 0.02, threshold 0");
 }
 
 TEST(Gpt, StoredVariancesMatchTheSpreadOverSeeds) {
