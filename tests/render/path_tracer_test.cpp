@@ -104,6 +104,44 @@ TEST(PathTracer, WhiteFurnaceMirrorAndGlass) {
   }
 }
 
+TEST(PathTracer, ClosedEmissiveRoomIsExactWithRussianRoulette) {
+  // Inside a closed box whose walls all emit L_e and reflect with albedo a
+  // (the box mirrored, so that its faces face in), a path of at most D
+  // vertices sees L = L_e (1 + a + ... + a^(D-1)) whatever it hits: next-event
+  // estimation, MIS and, from the third bounce on, Russian roulette must add
+  // up to it. Long paths (D = 64) lean on the roulette most.
+  testing::ScratchDir dir;
+  const double a = 0.8, le = 1.0;
+  const SceneDescription scene = testing::LoadSceneText(dir, R"({
+    "width": 12, "height": 12, "frames": 1,
+    "camera": [{"position": [0.1, -0.2, 0.3], "look_at": [0.5, 0.3, -1], "fov": 70}],
+    "materials": {"wall": {"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}},
+    "objects": [{"shape": "box", "material": "wall", "emission": [1, 1, 1],
+                 "transform": [{"scale": [-2, 1.6, 2.4]}]}]
+  })");
+  for (const RenderMode mode : {RenderMode::kPt, RenderMode::kGpt}) {
+    for (const int depth : {8, 64}) {
+      RenderOptions o;
+      o.mode = mode;
+      o.spp = 64;
+      o.path.max_depth = depth;
+      ASSERT_EQ(o.path.rr_depth, 3);
+      FrameBuffers f;
+      RenderStats stats;
+      ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+      double mean, error;
+      int n;
+      MeanAndError(
+          f, 0, [](size_t) { return true; }, &mean, &error, &n);
+      const double expected = le * (1 - std::pow(a, depth)) / (1 - a);
+      EXPECT_LT(std::abs(mean - expected), 4 * error)
+          << (mode == RenderMode::kPt ? "pt" : "gpt") << ", max depth " << depth << ": " << mean
+          << " +- " << error << " vs " << expected;
+      EXPECT_GT(error, 0);
+    }
+  }
+}
+
 TEST(PathTracer, AreaLightOverDiffuseFloorMatchesTheFormFactor) {
   // A square light of side 2a at height h over a diffuse floor of albedo rho:
   // directly below its centre, L = rho * L_e * F with the form factor of a
