@@ -283,28 +283,10 @@ TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {
   }
 }
 
-TEST(Gpt, TemporalGradientFollowsMovingContent) {
-  // A fronto-parallel textured panel (two colours) slides right by exactly
-  // one pixel per frame under a fixed light: dt(p) = I_1(p + (1, 0)) - I_0(p)
-  // where the panel is, against pt frames shifted by one pixel.
+// dt against pt frames where the content moves exactly one pixel right
+// between frames: dt(p) = I_1(p + (1, 0)) - I_0(p) where forward is (1, 0).
+void CheckTemporalGradientOfContentMovingOnePixelRight(const std::string& scene) {
   testing::ScratchDir dir;
-  const double pixel =
-      4.0 * 2 * std::tan(20.0 * std::numbers::pi / 180) / kSize;  // world units per pixel at D = 4
-  const std::string scene = fmt::format(R"({{
-    "width": {0}, "height": {0}, "frames": 2, "fps": 1, "environment": [0.1, 0.1, 0.1],
-    "camera": [{{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 40}}],
-    "materials": {{"a": {{"type": "diffuse", "albedo": [0.8, 0.2, 0.2]}}, "b": {{"type": "diffuse", "albedo": [0.2, 0.8, 0.3]}},
-                   "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
-    "objects": [
-      {{"shape": "quad", "material": "a", "transform": [{{"time": 0, "translate": [-0.5, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}},
-                                                     {{"time": 1, "translate": [{1}, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
-      {{"shape": "quad", "material": "b", "transform": [{{"time": 0, "translate": [0.5, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}},
-                                                     {{"time": 1, "translate": [{2}, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
-      {{"shape": "quad", "material": "light", "emission": [4, 4, 4], "transform": [{{"translate": [0.5, 0.5, 2], "rotate": [-90, 0, 0]}}]}}
-    ]}})",
-                                        kSize,
-                                        -0.5 + pixel,
-                                        0.5 + pixel);
   const Renders r = Render(testing::LoadSceneText(dir, scene), 32, 1024);
   int moving = 0;
   for (int c = 0; c < 3; ++c) {
@@ -330,6 +312,95 @@ TEST(Gpt, TemporalGradientFollowsMovingContent) {
     moving = n;
   }
   EXPECT_GT(moving, kSize * kSize * 2 / 5);  // the panel covers most of the view and moves
+}
+
+// World units per pixel at depth 4 for the 40-degree camera.
+const double kPixelAt4 = 4.0 * 2 * std::tan(20.0 * std::numbers::pi / 180) / kSize;
+
+TEST(Gpt, TemporalGradientFollowsMovingContent) {
+  // A fronto-parallel textured panel (two colours) slides right by exactly
+  // one pixel per frame under a fixed light.
+  CheckTemporalGradientOfContentMovingOnePixelRight(fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 2, "fps": 1, "environment": [0.1, 0.1, 0.1],
+    "camera": [{{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 40}}],
+    "materials": {{"a": {{"type": "diffuse", "albedo": [0.8, 0.2, 0.2]}}, "b": {{"type": "diffuse", "albedo": [0.2, 0.8, 0.3]}},
+                   "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "a", "transform": [{{"time": 0, "translate": [-0.5, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}},
+                                                     {{"time": 1, "translate": [{1}, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
+      {{"shape": "quad", "material": "b", "transform": [{{"time": 0, "translate": [0.5, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}},
+                                                     {{"time": 1, "translate": [{2}, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
+      {{"shape": "quad", "material": "light", "emission": [4, 4, 4], "transform": [{{"translate": [0.5, 0.5, 2], "rotate": [-90, 0, 0]}}]}}
+    ]}})",
+                                                                kSize,
+                                                                -0.5 + kPixelAt4,
+                                                                0.5 + kPixelAt4));
+}
+
+TEST(Gpt, TemporalGradientFollowsACameraPan) {
+  // The same panel held still, and the camera moving left by one pixel per
+  // frame (the light stays): the panel moves one pixel right on the film,
+  // and the floor, at other depths, by other amounts (left out).
+  CheckTemporalGradientOfContentMovingOnePixelRight(fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 2, "fps": 1, "environment": [0.1, 0.1, 0.1],
+    "camera": [{{"time": 0, "position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 40}},
+               {{"time": 1, "position": [{1}, 0, 4], "look_at": [{1}, 0, 0], "fov": 40}}],
+    "materials": {{"a": {{"type": "diffuse", "albedo": [0.8, 0.2, 0.2]}}, "b": {{"type": "diffuse", "albedo": [0.2, 0.8, 0.3]}},
+                   "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "a", "transform": [{{"translate": [-0.5, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
+      {{"shape": "quad", "material": "b", "transform": [{{"translate": [0.5, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
+      {{"shape": "quad", "material": "b", "transform": [{{"translate": [0, -1.5, 0], "scale": [10, 1, 10]}}]}},
+      {{"shape": "quad", "material": "light", "emission": [4, 4, 4], "transform": [{{"translate": [0.5, 0.5, 2], "rotate": [-90, 0, 0]}}]}}
+    ]}})",
+                                                                kSize,
+                                                                -kPixelAt4));
+}
+
+// A fronto-parallel panel covering film x from 9 to 17 slides right by 4
+// pixels a frame in front of a static wall: dt.valid is 0 exactly where the
+// pixel has no correspondence in frame k+1 (the panel's pixels that leave
+// the film, the wall's pixels that the panel covers) and 1 elsewhere.
+TEST(Gpt, TemporalValidityFollowsOcclusionAndTheFilmEdge) {
+  testing::ScratchDir dir;
+  const double pixel = kPixelAt4;
+  const double left = (9 - kSize / 2) * pixel, width = 8 * pixel;
+  const std::string scene = fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 2, "fps": 1, "environment": [0.5, 0.5, 0.5],
+    "camera": [{{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 40}}],
+    "materials": {{"a": {{"type": "diffuse", "albedo": [0.8, 0.2, 0.2]}}, "b": {{"type": "diffuse", "albedo": [0.2, 0.8, 0.3]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "b", "transform": [{{"translate": [0, 0, -1], "rotate": [90, 0, 0], "scale": [20, 1, 20]}}]}},
+      {{"shape": "quad", "material": "a", "transform": [{{"time": 0, "translate": [{1}, 0, 0], "rotate": [90, 0, 0], "scale": [{3}, 1, 6]}},
+                                                     {{"time": 1, "translate": [{2}, 0, 0], "rotate": [90, 0, 0], "scale": [{3}, 1, 6]}}]}}
+    ]}})",
+                                        kSize,
+                                        left + width / 2,
+                                        left + width / 2 + 4 * pixel,
+                                        width);
+  RenderOptions g;
+  g.mode = RenderMode::kGpt;
+  g.spp = 1;
+  FrameBuffers f;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(testing::LoadSceneText(dir, scene), 0, g, &f, &stats).ok());
+  const auto valid = f.Channel("dt.valid");
+  const auto fu = f.Channel("forward.u");
+  int invalid = 0;
+  for (int y = 0; y < kSize; ++y) {
+    for (int x = 0; x < kSize; ++x) {
+      const size_t i = size_t(y * kSize + x);
+      const double cx = x + 0.5;
+      const bool on_panel = cx > 9 && cx < 17;
+      ASSERT_NEAR(fu[i], on_panel ? 4.0 : 0.0, 1e-3) << x << "," << y;
+      // On the panel: still on the film at cx + 4. On the wall: not covered
+      // by the panel's new extent, 13 to 21.
+      const bool expected = on_panel ? cx + 4 <= kSize : !(cx > 13 && cx < 21);
+      EXPECT_EQ(valid[i], expected ? 1.0f : 0.0f) << x << "," << y;
+      invalid += !expected;
+    }
+  }
+  EXPECT_EQ(invalid, 4 * kSize);  // columns 16 (the panel's last) and 17-19 (the wall's)
 }
 
 TEST(Gpt, LastFrameHasNoTemporalGradient) {
