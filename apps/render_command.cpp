@@ -61,6 +61,12 @@ int RunRender(const RenderArgs& a) {
   } else if (Status s = ParseFrameList(a.frames, &frames); !s.ok()) {
     return ReportError(s);
   }
+  for (const int f : frames) {
+    if (f < 0 || f >= scene.frames) {
+      return ReportError(
+          Errorf("--frames {}: {} has frames 0-{}", a.frames, a.scene, scene.frames - 1));
+    }
+  }
   if (frames.size() > 1 && out.is_single_file()) {
     return ReportError(
         Errorf("--out '{}': {} frames need a pattern with %04d or ####", a.out, frames.size()));
@@ -136,7 +142,10 @@ void AddRenderCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--threads",
                   a->threads,
                   "Worker threads (default: all cores); the output does not depend on it");
-  cmd->add_option("--max-depth", a->max_depth, "Longest path in bounces (default 8)");
+  cmd->add_option("--max-depth",
+                  a->max_depth,
+                  "Longest path, in segments from the camera: 1 sees emitters, 2 adds direct light "
+                  "(default 8)");
   cmd->add_option("--shift-roughness",
                   a->shift_roughness,
                   "gpt: GGX alpha below which a glossy vertex is shifted by half-vector copy, "

@@ -50,7 +50,8 @@
 namespace tgpt {
 
 struct PathOptions {
-  // Longest path, in bounces.
+  // Longest path, in segments from the camera: 1 sees emitters only, 2 adds
+  // direct lighting, and each further segment one bounce of indirect light.
   int max_depth = 8;
   // Russian roulette starts at this bounce.
   int rr_depth = 3;

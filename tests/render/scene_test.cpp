@@ -113,7 +113,10 @@ TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
                   scene,
                   dir.File("c.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.out.find("paths_per_second"), std::string::npos);
+  // Its stderr is not a terminal: no progress bar, and nothing else.
+  EXPECT_EQ(r.err, "");
+  for (const char* key : {"\"paths_per_second\"", "\"seconds\"", "\"spp\"", "\"rays\""})
+    EXPECT_NE(r.out.find(key), std::string::npos) << key << " in " << r.out;
   auto info = testing::RunTgpt(fmt::format("info '{}'", dir.File("c.0001.exr")));
   EXPECT_NE(info.out.find("24x16"), std::string::npos) << info.out;
   EXPECT_NE(info.out.find("layers: color forward backward albedo N depth Variance"),
@@ -124,6 +127,7 @@ TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
        {fmt::format("render '{}' --spp 0 --out '{}'", scene, dir.File("x.%04d.exr")),
         fmt::format("render '{}' --mode bdpt --out '{}'", scene, dir.File("x.%04d.exr")),
         fmt::format("render '{}' --frames 2-1 --out '{}'", scene, dir.File("x.%04d.exr")),
+        fmt::format("render '{}' --frames 23-24 --out '{}'", scene, dir.File("x.%04d.exr")),
         fmt::format("render '{}' --out '{}'", dir.File("none.json"), dir.File("x.%04d.exr"))}) {
     auto bad = testing::RunTgpt(args);
     EXPECT_EQ(bad.exit_code, 1) << args;
