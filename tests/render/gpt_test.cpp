@@ -254,17 +254,11 @@ TEST(Gpt, NoDtSkipsTheTemporalLayers) {
   EXPECT_FALSE(f.HasLayer(Layer::kDtValid));
 }
 
-TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {
-  // Static geometry and camera, moving light: forward = 0, so
-  // dt = I_1(p) - I_0(p), against the difference of two pt frames.
-  testing::ScratchDir dir;
-  const Renders r = Render(
-      testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse", "albedo": [0.7, 0.7, 0.7]})")),
-      32,
-      1024);
+// dt = I_1(p) - I_0(p) against two pt frames, where only the light moves.
+void CheckTemporalGradientUnderAMovingLight(const Renders& r, const std::string& what) {
   for (size_t i = 0; i < size_t(kSize * kSize); ++i) {
-    ASSERT_EQ(r.gpt.Channel("forward.u")[i], 0.0f);
-    ASSERT_EQ(r.gpt.Channel("dt.valid")[i], 1.0f);
+    ASSERT_EQ(r.gpt.Channel("forward.u")[i], 0.0f) << what;
+    ASSERT_EQ(r.gpt.Channel("dt.valid")[i], 1.0f) << what;
   }
   for (int c = 0; c < 3; ++c) {
     const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
@@ -279,7 +273,23 @@ TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {
                                 [&](size_t i) { return b[i] - a[i]; },
                                 [&](size_t i) { return dtv[i] + av[i] + bv[i]; },
                                 &n);
-    EXPECT_LT(std::abs(z), 4.0) << "channel " << c;
+    EXPECT_LT(std::abs(z), 4.0) << what << " channel " << c;
+  }
+}
+
+TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {
+  // Static geometry and camera, moving light: forward = 0, so
+  // dt = I_1(p) - I_0(p), against the difference of two pt frames, for
+  // diffuse, glossy and specular content (the light seen in the mirror and
+  // through the glass moves too).
+  testing::ScratchDir dir;
+  for (const std::string material :
+       {R"({"type": "diffuse", "albedo": [0.7, 0.7, 0.7]})",
+        R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})",
+        R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})",
+        R"({"type": "glass", "ior": 1.5})"}) {
+    CheckTemporalGradientUnderAMovingLight(
+        Render(testing::LoadSceneText(dir, SphereScene(material)), 32, 1024), material);
   }
 }
 
