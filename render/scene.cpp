@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 namespace tgpt {
@@ -115,20 +116,52 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
     throw ParseError{key, fmt::format("cannot read mesh '{}': {}", file.string(), e)};
   }
   const tinyobj::attrib_t& attrib = reader.GetAttrib();
-  Mesh mesh;
-  for (size_t i = 0; i + 2 < attrib.vertices.size(); i += 3) {
-    mesh.positions.push_back({attrib.vertices[i], attrib.vertices[i + 1], attrib.vertices[i + 2]});
+  const size_t n_positions = attrib.vertices.size() / 3, n_normals = attrib.normals.size() / 3;
+  // Vertex normals (vn) shade the mesh smoothly when every corner of every
+  // face has one; a vertex is then a (position, normal) pair. Otherwise the
+  // mesh is shaded flat, by its faces.
+  bool smooth = n_normals > 0;
+  for (const tinyobj::shape_t& shape : reader.GetShapes()) {
+    for (const tinyobj::index_t& i : shape.mesh.indices) smooth = smooth && i.normal_index >= 0;
   }
+  auto position = [&](int v) {
+    if (v < 0 || size_t(v) >= n_positions)
+      throw ParseError{key, fmt::format("mesh '{}' has a bad vertex index", file.string())};
+    const size_t k = 3 * size_t(v);
+    return Vec3(attrib.vertices[k], attrib.vertices[k + 1], attrib.vertices[k + 2]);
+  };
+  auto normal = [&](int n) {
+    if (size_t(n) >= n_normals)
+      throw ParseError{key, fmt::format("mesh '{}' has a bad normal index", file.string())};
+    const size_t k = 3 * size_t(n);
+    const Vec3 v(attrib.normals[k], attrib.normals[k + 1], attrib.normals[k + 2]);
+    if (!(Length(v) > 0))
+      throw ParseError{key, fmt::format("mesh '{}' has a zero normal", file.string())};
+    return v;
+  };
+  Mesh mesh;
+  if (!smooth) {
+    for (size_t v = 0; v < n_positions; ++v) mesh.positions.push_back(position(int(v)));
+  }
+  std::map<std::pair<int, int>, uint32_t> vertex_of;  // (position, normal) -> vertex
   for (const tinyobj::shape_t& shape : reader.GetShapes()) {
     const auto& idx = shape.mesh.indices;
     for (size_t f = 0; f + 2 < idx.size(); f += 3) {
       std::array<uint32_t, 3> t;
       for (int k = 0; k < 3; ++k) {
-        const int v = idx[f + size_t(k)].vertex_index;
-        if (v < 0 || size_t(v) >= mesh.positions.size()) {
-          throw ParseError{key, fmt::format("mesh '{}' has a bad vertex index", file.string())};
+        const tinyobj::index_t& i = idx[f + size_t(k)];
+        if (!smooth) {
+          position(i.vertex_index);  // checks the index
+          t[size_t(k)] = uint32_t(i.vertex_index);
+          continue;
         }
-        t[size_t(k)] = uint32_t(v);
+        const auto [it, added] = vertex_of.try_emplace({i.vertex_index, i.normal_index},
+                                                       uint32_t(mesh.positions.size()));
+        if (added) {
+          mesh.positions.push_back(position(i.vertex_index));
+          mesh.normals.push_back(Normalize(normal(i.normal_index)));
+        }
+        t[size_t(k)] = it->second;
       }
       mesh.triangles.push_back(t);
     }

@@ -201,18 +201,57 @@ TEST(Scene, ObjMeshRendersLikeTheBuiltInShape) {
   EXPECT_GT(covered, 30);
 }
 
-TEST(Scene, ObjWithABadVertexIndexIsAnError) {
+TEST(Scene, ObjVertexNormalsShadeTheMesh) {
+  // A quad facing +Y whose vertex normals all lean towards +X, turned by 90
+  // degrees about Y: the normal layer shows the turned normal, (0, 1, -0.5)
+  // normalised, over the whole quad. Without the "vn" lines it is flat.
   testing::ScratchDir dir;
-  std::ofstream(dir.File("bad.obj")) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n";
-  std::ofstream(dir.File("scene.json")) << R"({"width": 4, "height": 4, "frames": 1,
-    "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}],
-    "materials": {"m": {"type": "diffuse"}},
-    "objects": [{"shape": "mesh", "file": "bad.obj", "material": "m"}]})";
-  SceneDescription s;
-  const Status status = LoadScene(dir.File("scene.json"), &s);
-  ASSERT_FALSE(status.ok());
-  EXPECT_NE(status.message().find("objects[0].file"), std::string::npos) << status.message();
-  EXPECT_NE(status.message().find("bad.obj"), std::string::npos) << status.message();
+  const std::string vertices =
+      "v -0.5 0 -0.5\nv 0.5 0 -0.5\nv 0.5 0 0.5\nv -0.5 0 0.5\nvn 0.5 1 0\n";
+  std::ofstream(dir.File("smooth.obj")) << vertices << "f 1//1 3//1 2//1\nf 1//1 4//1 3//1\n";
+  std::ofstream(dir.File("flat.obj")) << vertices << "f 1 3 2\nf 1 4 3\n";
+  for (const std::string mesh : {"smooth.obj", "flat.obj"}) {
+    std::ofstream(dir.File("scene.json")) << fmt::format(R"({{
+      "width": 8, "height": 8, "frames": 1, "environment": [0.3, 0.3, 0.3],
+      "camera": [{{"position": [0, 2, 0.01], "look_at": [0, 0, 0], "fov": 20}}],
+      "materials": {{"m": {{"type": "diffuse"}}}},
+      "objects": [{{"shape": "mesh", "file": "{}", "material": "m", "transform": [{{"rotate": [0, 90, 0]}}]}}]}})",
+                                                         mesh);
+    SceneDescription s;
+    ASSERT_TRUE(LoadScene(dir.File("scene.json"), &s).ok()) << mesh;
+    RenderOptions o;
+    o.spp = 1;
+    FrameBuffers f;
+    RenderStats stats;
+    ASSERT_TRUE(RenderFrame(s, 0, o, &f, &stats).ok());
+    const Vec3 expected = mesh == "flat.obj" ? Vec3(0, 1, 0) : Normalize(Vec3(0, 1, -0.5));
+    for (size_t i = 0; i < f.Channel("N.X").size(); ++i) {
+      ASSERT_LT(f.Channel("depth.Z")[i], 1e9f) << mesh << ": the quad fills the view";
+      EXPECT_NEAR(f.Channel("N.X")[i], expected.x, 1e-5) << mesh;
+      EXPECT_NEAR(f.Channel("N.Y")[i], expected.y, 1e-5) << mesh;
+      EXPECT_NEAR(f.Channel("N.Z")[i], expected.z, 1e-5) << mesh;
+    }
+  }
+}
+
+TEST(Scene, ObjWithABadIndexIsAnError) {
+  testing::ScratchDir dir;
+  for (const auto& [text, what] :
+       {std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "bad vertex index"},
+        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//4\n", "bad normal index"},
+        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 0\nf 1//1 2//1 3//1\n", "zero normal"}}) {
+    std::ofstream(dir.File("bad.obj")) << text;
+    std::ofstream(dir.File("scene.json")) << R"({"width": 4, "height": 4, "frames": 1,
+      "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}],
+      "materials": {"m": {"type": "diffuse"}},
+      "objects": [{"shape": "mesh", "file": "bad.obj", "material": "m"}]})";
+    SceneDescription s;
+    const Status status = LoadScene(dir.File("scene.json"), &s);
+    ASSERT_FALSE(status.ok()) << what;
+    EXPECT_NE(status.message().find("objects[0].file"), std::string::npos) << status.message();
+    EXPECT_NE(status.message().find("bad.obj"), std::string::npos) << status.message();
+    EXPECT_NE(status.message().find(what), std::string::npos) << status.message();
+  }
 }
 
 }  // namespace
