@@ -295,6 +295,56 @@ TEST(PathTracer, MotionOfAPanningCameraIsExact) {
   }
 }
 
+TEST(PathTracer, MotionOfATurningAndZoomingCameraIsExact) {
+  // The camera stays at the origin, turns right by 10 degrees and narrows
+  // its fov from 40 to 30 degrees between frames 0 and 1. A pixel centre's
+  // direction D = (x, y, -1) in frame 0's camera space (x, y on the image
+  // plane at distance 1) lies in frame 1 at x1 = (D . r1) / (D . f1),
+  // y1 = (D . u1) / (D . f1), with f1 = (sin a, 0, -cos a),
+  // r1 = (cos a, 0, sin a), u1 = (0, 1, 0); whatever it hits, and whether
+  // it hits at all.
+  const double a = 10 * std::numbers::pi / 180;
+  const double t0 = std::tan(20 * std::numbers::pi / 180),
+               t1 = std::tan(15 * std::numbers::pi / 180);
+  constexpr int kW = 24, kH = 16;
+  for (const std::string& objects :
+       {std::string(R"([{"shape": "box", "material": "m", "transform": [{"scale": [8, 6, 10]}]}])"),
+        std::string(
+            R"([{"shape": "quad", "material": "m", "transform": [{"translate": [0, 0, 5]}]}])")}) {
+    testing::ScratchDir dir;
+    const SceneDescription scene = testing::LoadSceneText(dir,
+                                                          fmt::format(R"({{
+      "width": {}, "height": {}, "frames": 2, "fps": 1,
+      "camera": [{{"time": 0, "position": [0, 0, 0], "look_at": [0, 0, -1], "fov": 40}},
+                 {{"time": 1, "position": [0, 0, 0], "look_at": [{}, 0, {}], "fov": 30}}],
+      "materials": {{"m": {{"type": "diffuse"}}}},
+      "objects": {}}})",
+                                                                      kW,
+                                                                      kH,
+                                                                      std::sin(a),
+                                                                      -std::cos(a),
+                                                                      objects));
+    RenderOptions o;
+    o.spp = 1;
+    FrameBuffers f;
+    RenderStats stats;
+    ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+    const double aspect = double(kW) / kH;
+    for (int py = 0; py < kH; ++py) {
+      for (int px = 0; px < kW; ++px) {
+        const double x = (2 * (px + 0.5) / kW - 1) * aspect * t0,
+                     y = (1 - 2 * (py + 0.5) / kH) * t0;
+        const double z1 = x * std::sin(a) + std::cos(a);
+        const double x1 = (x * std::cos(a) - std::sin(a)) / z1, y1 = y / z1;
+        const double u1 = (x1 / (aspect * t1) + 1) * 0.5 * kW, v1 = (1 - y1 / t1) * 0.5 * kH;
+        const size_t i = size_t(py * kW + px);
+        EXPECT_NEAR(f.Channel("forward.u")[i], u1 - (px + 0.5), 1e-3) << px << "," << py;
+        EXPECT_NEAR(f.Channel("forward.v")[i], v1 - (py + 0.5), 1e-3) << px << "," << py;
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace tgpt
 
