@@ -535,16 +535,15 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     const Vec3 wi_world = v.frame.FromLocal(bs.wi);
     if (!SidesAgree(v, bs.wi, wi_world)) break;
     const Ray next_ray{RayOrigin(v, wi_world), wi_world};
-    // What the path carries on: the base's throughput, or where that is 0
-    // (at a black emitter, say) the live offsets', which still carry their
-    // pairs' contributions. Where nothing is carried, nothing further
-    // contributes.
+    // A path whose base carries nothing on (from a black emitter, say) and
+    // whose offsets are all dead ends here: nothing further contributes.
     const Vec3 beta_next = beta * bs.weight;
-    double carried = beta_next.MaxComponent();
-    for (size_t j = 0; j < n && !(carried > 0); ++j) {
-      if (off[j].link != Link::kDead) carried = std::max(carried, off[j].beta.MaxComponent());
+    if (!(beta_next.MaxComponent() > 0) &&
+        std::none_of(off.begin(), off.begin() + n, [](const OffsetPath& o) {
+          return o.link != Link::kDead;
+        })) {
+      break;
     }
-    if (!(carried > 0)) break;
     // From a rough base vertex the offsets may reconnect to the base's next
     // vertex, so that is found first; from the others their shifts do not
     // depend on it, and the base's ray joins the packet of theirs.
@@ -554,12 +553,6 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
       next = scene.Intersect(next_ray);
       ++result.rays;
     }
-    // Russian roulette's decision for this bounce, made before its rays. Its
-    // probability may be any function of the path so far that is positive
-    // wherever the continuation can contribute.
-    const bool roulette = bounce + 1 >= options.rr_depth;
-    const double q = roulette ? std::min(0.95, carried) : 1.0;
-    const bool survives = !roulette || sampler.Get(BounceDimension(bounce, 6)) < q;
     std::array<bool, kLanes> trace{};
     active[kBase] = false;
     for (size_t j = 0; j < n; ++j) {
@@ -601,6 +594,21 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
         }
       }
     }
+    // What the path carries on: the base's throughput, or where that is 0
+    // (at a black emitter, say) the live offsets', which still carry their
+    // pairs' contributions: through this bounce for the connected ones,
+    // before it for those apart (their shift is not finished). Russian
+    // roulette's decision, made before this bounce's rays, may take any
+    // probability that is a function of the path so far and positive
+    // wherever the continuation can contribute.
+    double carried = beta_next.MaxComponent();
+    for (size_t j = 0; j < n && !(carried > 0); ++j) {
+      if (off[j].link != Link::kDead) carried = std::max(carried, off[j].beta.MaxComponent());
+    }
+    if (!(carried > 0)) break;
+    const bool roulette = bounce + 1 >= options.rr_depth;
+    const double q = roulette ? std::min(0.95, carried) : 1.0;
+    const bool survives = !roulette || sampler.Get(BounceDimension(bounce, 6)) < q;
     if (count(active) > 0) {
       // The next bounce's shadow ray depends only on the base's next vertex:
       // when the path will get there and do next-event estimation, it joins
