@@ -124,10 +124,13 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
   for (const tinyobj::shape_t& shape : reader.GetShapes()) {
     for (const tinyobj::index_t& i : shape.mesh.indices) smooth = smooth && i.normal_index >= 0;
   }
-  auto position = [&](int v) {
+  auto vertex_index = [&](int v) {
     if (v < 0 || size_t(v) >= n_positions)
       throw ParseError{key, fmt::format("mesh '{}' has a bad vertex index", file.string())};
-    const size_t k = 3 * size_t(v);
+    return uint32_t(v);
+  };
+  auto position = [&](int v) {
+    const size_t k = 3 * size_t(vertex_index(v));
     return Vec3(attrib.vertices[k], attrib.vertices[k + 1], attrib.vertices[k + 2]);
   };
   auto normal = [&](int n) {
@@ -151,8 +154,7 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
       for (int k = 0; k < 3; ++k) {
         const tinyobj::index_t& i = idx[f + size_t(k)];
         if (!smooth) {
-          position(i.vertex_index);  // checks the index
-          t[size_t(k)] = uint32_t(i.vertex_index);
+          t[size_t(k)] = vertex_index(i.vertex_index);
           continue;
         }
         const auto [it, added] = vertex_of.try_emplace({i.vertex_index, i.normal_index},
