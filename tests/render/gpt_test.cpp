@@ -93,18 +93,11 @@ LineZ LinesZ(bool by_column,
              const std::function<double(size_t)>& variance) {
   LineZ l;
   int lines = 0;
-  for (int k = 0; k < kSize; ++k) {
-    double diff = 0, var = 0;
+  for (size_t k = 0; k < size_t(kSize); ++k) {
+    auto on_line = [&](size_t i) { return (by_column ? i % kSize : i / kSize) == k && use(i); };
     int count = 0;
-    for (int m = 0; m < kSize; ++m) {
-      const size_t i = by_column ? size_t(m * kSize + k) : size_t(k * kSize + m);
-      if (!use(i)) continue;
-      diff += estimate(i) - reference(i);
-      var += variance(i);
-      ++count;
-    }
+    const double z = AggregateZ(on_line, estimate, reference, variance, &count);
     if (count == 0) continue;
-    const double z = var > 0 ? diff / std::sqrt(var) : (diff == 0 ? 0 : 1e9);
     l.max_z = std::max(l.max_z, std::abs(z));
     l.mean_z2 += z * z;
     ++lines;
