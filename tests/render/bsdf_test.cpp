@@ -29,16 +29,24 @@ Vec3 Direction(double theta, double phi) {
   return {std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi), std::cos(theta)};
 }
 
-// The integral over the upper hemisphere of g(wi), by the midpoint rule in
-// (theta, phi), fine enough for the narrowest lobe below (alpha 0.1).
-template <typename G>
-double Hemisphere(const G& g, int n_theta = 1200, int n_phi = 480) {
+// Calls f(theta, phi, solid angle) at the midpoints of an n_theta x n_phi
+// grid over the upper hemisphere, phi in [0, 2 pi).
+template <typename F>
+void ForHemisphereGrid(int n_theta, int n_phi, const F& f) {
   const double dt = 0.5 * kPi / n_theta, dp = 2 * kPi / n_phi;
-  double sum = 0;
   for (int i = 0; i < n_theta; ++i) {
     const double theta = (i + 0.5) * dt, w = std::sin(theta) * dt * dp;
-    for (int j = 0; j < n_phi; ++j) sum += g(Direction(theta, (j + 0.5) * dp)) * w;
+    for (int j = 0; j < n_phi; ++j) f(theta, (j + 0.5) * dp, w);
   }
+}
+
+// The integral over the upper hemisphere of g(wi), by the midpoint rule,
+// fine enough for the narrowest lobe below (alpha 0.1).
+template <typename G>
+double Hemisphere(const G& g) {
+  double sum = 0;
+  ForHemisphereGrid(
+      1200, 480, [&](double theta, double phi, double w) { sum += g(Direction(theta, phi)) * w; });
   return sum;
 }
 
@@ -95,17 +103,14 @@ TEST(Bsdf, GlossySamplesAreDistributedAsPdf) {
       observed[size_t(i * kPhiBins + j)] += 1;
     }
     // Expected counts: Pdf integrated over each bin on a finer grid.
+    // (The bins' phi is atan2's plus pi.)
     std::vector<double> expected(observed.size(), 0.0);
     constexpr int kSub = 120;
-    const double dt = 0.5 * kPi / (kThetaBins * kSub), dp = 2 * kPi / (kPhiBins * kSub);
-    for (int i = 0; i < kThetaBins * kSub; ++i) {
-      const double theta = (i + 0.5) * dt, w = std::sin(theta) * dt * dp;
-      for (int j = 0; j < kPhiBins * kSub; ++j) {
-        const double phi = (j + 0.5) * dp;
-        const Vec3 wi = Direction(theta, phi - kPi);
-        expected[size_t((i / kSub) * kPhiBins + j / kSub)] += bsdf.Pdf(wo, wi) * w * kSamples;
-      }
-    }
+    ForHemisphereGrid(kThetaBins * kSub, kPhiBins * kSub, [&](double theta, double phi, double w) {
+      const int i = int(theta / (0.5 * kPi) * kThetaBins), j = int(phi / (2 * kPi) * kPhiBins);
+      expected[size_t(i * kPhiBins + j)] +=
+          bsdf.Pdf(wo, Direction(theta, phi - kPi)) * w * kSamples;
+    });
     double inside = 0;
     for (size_t k = 0; k + 1 < expected.size(); ++k) inside += expected[k];
     expected.back() = std::max(0.0, kSamples - inside);

@@ -35,6 +35,20 @@ void MeanAndError(const FrameBuffers& f,
   *count = n;
 }
 
+// Renders frame 0 and returns the mean of channel 0 over all pixels, with
+// its standard error.
+void RenderMean(const SceneDescription& scene,
+                const RenderOptions& o,
+                double* mean,
+                double* error) {
+  FrameBuffers f;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+  int n;
+  MeanAndError(
+      f, 0, [](size_t) { return true; }, mean, error, &n);
+}
+
 const char* kFurnace = R"({
   "width": 24, "height": 24, "frames": 1, "environment": [1, 1, 1],
   "camera": [{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 20}],
@@ -126,13 +140,8 @@ TEST(PathTracer, ClosedEmissiveRoomIsExactWithRussianRoulette) {
       o.spp = 64;
       o.path.max_depth = depth;
       ASSERT_EQ(o.path.rr_depth, 3);
-      FrameBuffers f;
-      RenderStats stats;
-      ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
-      double mean, error;
-      int n;
-      MeanAndError(
-          f, 0, [](size_t) { return true; }, &mean, &error, &n);
+      double mean = 0, error = 0;
+      RenderMean(scene, o, &mean, &error);
       const double expected = le * (1 - std::pow(a, depth)) / (1 - a);
       EXPECT_LT(std::abs(mean - expected), 4 * error)
           << (mode == RenderMode::kPt ? "pt" : "gpt") << ", max depth " << depth << ": " << mean
@@ -164,13 +173,8 @@ TEST(PathTracer, AreaLightOverDiffuseFloorMatchesTheFormFactor) {
   RenderOptions o;
   o.spp = 256;
   o.path.max_depth = 2;  // direct light only: the floor sees nothing else
-  FrameBuffers f;
-  RenderStats stats;
-  ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
-  double mean, error;
-  int n;
-  MeanAndError(
-      f, 0, [](size_t) { return true; }, &mean, &error, &n);
+  double mean = 0, error = 0;
+  RenderMean(scene, o, &mean, &error);
   // The view spans about 0.02 units, where the irradiance is flat to 1e-4.
   EXPECT_LT(std::abs(mean - expected), 4 * error + 1e-3 * expected)
       << mean << " +- " << error << " vs " << expected;

@@ -6,6 +6,7 @@
 #include <iterator>
 
 #include "render/path_tracer.h"
+#include "tests/render/scene_util.h"
 #include "tests/test_util.h"
 
 namespace tgpt {
@@ -211,14 +212,13 @@ TEST(Scene, ObjVertexNormalsShadeTheMesh) {
   std::ofstream(dir.File("smooth.obj")) << vertices << "f 1//1 3//1 2//1\nf 1//1 4//1 3//1\n";
   std::ofstream(dir.File("flat.obj")) << vertices << "f 1 3 2\nf 1 4 3\n";
   for (const std::string mesh : {"smooth.obj", "flat.obj"}) {
-    std::ofstream(dir.File("scene.json")) << fmt::format(R"({{
+    const SceneDescription s = testing::LoadSceneText(dir,
+                                                      fmt::format(R"({{
       "width": 8, "height": 8, "frames": 1, "environment": [0.3, 0.3, 0.3],
       "camera": [{{"position": [0, 2, 0.01], "look_at": [0, 0, 0], "fov": 20}}],
       "materials": {{"m": {{"type": "diffuse"}}}},
       "objects": [{{"shape": "mesh", "file": "{}", "material": "m", "transform": [{{"rotate": [0, 90, 0]}}]}}]}})",
-                                                         mesh);
-    SceneDescription s;
-    ASSERT_TRUE(LoadScene(dir.File("scene.json"), &s).ok()) << mesh;
+                                                                  mesh));
     RenderOptions o;
     o.spp = 1;
     FrameBuffers f;
