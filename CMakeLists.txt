@@ -46,6 +46,7 @@ function(tgpt_add_library name)
 endfunction()
 
 tgpt_add_library(tgpt_io
+  io/atomic_file.cpp
   io/frame_buffers.cpp
   io/exr_io.cpp
   io/sequence.cpp
@@ -58,13 +59,16 @@ tgpt_add_library(tgpt_reconstruct
   reconstruct/problem.cpp
   reconstruct/poisson_operator.cpp
   reconstruct/solver_types.cpp
+  reconstruct/solver.cpp
+  reconstruct/preconditioner.cpp
   reconstruct/dct_solver.cpp
   reconstruct/multigrid.cpp
   reconstruct/cg_solver.cpp
   reconstruct/irls_solver.cpp
   reconstruct/ceres_solver.cpp
   reconstruct/reconstruct_frame.cpp
-  reconstruct/temporal_window.cpp)
+  reconstruct/temporal_window.cpp
+  reconstruct/sequence_reconstructor.cpp)
 target_link_libraries(tgpt_reconstruct
   PUBLIC tgpt_io Eigen3::Eigen TBB::tbb fmt::fmt opencv_core
   PRIVATE Ceres::ceres)

@@ -1,5 +1,7 @@
 #include "apps/cli_util.h"
 
+#include "io/atomic_file.h"
+
 #include <fmt/format.h>
 #include <unistd.h>
 
@@ -54,28 +56,15 @@ void ProgressBar::Finish() {
 }
 
 Status WriteTextFile(const std::string& path, const std::string& text) {
-  namespace fs = std::filesystem;
-  const fs::path target(path);
-  const fs::path temp =
-      target.parent_path() / fmt::format(".{}.tmp{}", target.filename().string(), ::getpid());
+  AtomicFile file(path);
   {
-    std::ofstream out(temp, std::ios::binary | std::ios::trunc);
+    std::ofstream out(file.temp_path(), std::ios::binary | std::ios::trunc);
     if (!out) return Errorf("{}: cannot open for writing", path);
     out << text;
     out.close();
-    if (!out) {
-      std::error_code ec;
-      fs::remove(temp, ec);
-      return Errorf("{}: write failed", path);
-    }
+    if (!out) return Errorf("{}: write failed", path);
   }
-  std::error_code ec;
-  fs::rename(temp, target, ec);
-  if (ec) {
-    fs::remove(temp, ec);
-    return Errorf("{}: cannot rename into place: {}", path, ec.message());
-  }
-  return Status::Ok();
+  return file.Commit();
 }
 
 Status WriteJson(const std::string& path, const nlohmann::json& json) {

@@ -13,7 +13,7 @@
 
 namespace tgpt::bench {
 
-double Seconds(const ScreenedPoissonProblem& p, const ReconstructOptions& o, double* objective) {
+double Seconds(const ScreenedPoissonProblem& p, const SolverOptions& o, double* objective) {
   ReconstructResult r;
   const auto start = std::chrono::steady_clock::now();
   Status s = SolveProblem(p, o, &r);
@@ -28,8 +28,8 @@ double Seconds(const ScreenedPoissonProblem& p, const ReconstructOptions& o, dou
 
 int Main(bool quick) {
   const ScreenedPoissonProblem p = SyntheticProblem(1280, 720, 1, false);
-  ReconstructOptions dct;
-  dct.solver = SolverKind::kDct;
+  SolverOptions dct;
+  dct.solver = "dct";
   double obj = 0;
   // Median of 3, after a warm-up run.
   Seconds(p, dct, &obj);
@@ -39,35 +39,35 @@ int Main(bool quick) {
   const double t_dct = dct_times[1];
   std::printf("%-40s %10s %12s %8s\n", "schedule", "seconds", "L1 objective", "x dct");
   std::printf("%-40s %10.3f %12s %8.2f\n", "dct (L2)", t_dct, "-", 1.0);
-  ReconstructOptions l1d;
-  l1d.solver = SolverKind::kIrls;
+  SolverOptions l1d;
+  l1d.solver = "irls";
   IrlsPreset("L1D", &l1d.irls);
   const double t_l1d = Seconds(p, l1d, &obj);
   std::printf("%-40s %10.3f %12.1f %8.2f\n", "L1D (20 x 50, none)", t_l1d, obj, t_l1d / t_dct);
-  ReconstructOptions def;
-  def.solver = SolverKind::kIrls;
+  SolverOptions def;
+  def.solver = "irls";
   IrlsPreset("default", &def.irls);
   const double t_def = Seconds(p, def, &obj);
   std::printf("%-40s %10.3f %12.1f %8.2f\n", "default preset", t_def, obj, t_def / t_dct);
   if (quick) return 0;
   struct Schedule {
-    Preconditioner pc;
+    PreconditionerType pc;
     int outer, inner;
   };
-  const std::vector<Schedule> schedules = {{Preconditioner::kJacobi, 16, 10},
-                                           {Preconditioner::kJacobi, 20, 8},
-                                           {Preconditioner::kJacobi, 25, 6},
-                                           {Preconditioner::kJacobi, 20, 10},
-                                           {Preconditioner::kMultigrid, 10, 3},
-                                           {Preconditioner::kMultigrid, 15, 2},
-                                           {Preconditioner::kMultigrid, 20, 2},
-                                           {Preconditioner::kMultigrid, 12, 3},
-                                           {Preconditioner::kMultigrid, 20, 1},
-                                           {Preconditioner::kMultigrid, 30, 1}};
+  const std::vector<Schedule> schedules = {{PreconditionerType::kJacobi, 16, 10},
+                                           {PreconditionerType::kJacobi, 20, 8},
+                                           {PreconditionerType::kJacobi, 25, 6},
+                                           {PreconditionerType::kJacobi, 20, 10},
+                                           {PreconditionerType::kMultigrid, 10, 3},
+                                           {PreconditionerType::kMultigrid, 15, 2},
+                                           {PreconditionerType::kMultigrid, 20, 2},
+                                           {PreconditionerType::kMultigrid, 12, 3},
+                                           {PreconditionerType::kMultigrid, 20, 1},
+                                           {PreconditionerType::kMultigrid, 30, 1}};
   for (const Schedule& sc : schedules) {
     for (double decay : {0.5, 0.6}) {
-      ReconstructOptions o;
-      o.solver = SolverKind::kIrls;
+      SolverOptions o;
+      o.solver = "irls";
       o.irls.preconditioner = sc.pc;
       o.irls.outer_iterations = sc.outer;
       o.irls.inner_iterations = sc.inner;

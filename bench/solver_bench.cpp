@@ -42,7 +42,7 @@ void BM_CgIteration(benchmark::State& state) {
   LeastSquaresSystem s;
   BuildSystem(p, 0, op, &s);
   CgOptions o;
-  o.preconditioner = static_cast<Preconditioner>(state.range(0));
+  o.preconditioner = static_cast<PreconditionerType>(state.range(0));
   o.max_iterations = 1;
   o.tolerance = 1e-12;
   CgSolver cg(o);
@@ -62,7 +62,7 @@ BENCHMARK(BM_CgIteration)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
-void RunSolve(benchmark::State& state, const ReconstructOptions& options, bool variance) {
+void RunSolve(benchmark::State& state, const SolverOptions& options, bool variance) {
   const ScreenedPoissonProblem& p = Problem(variance);
   ReconstructResult r;
   for (auto _ : state) {
@@ -79,17 +79,17 @@ void RunSolve(benchmark::State& state, const ReconstructOptions& options, bool v
 }
 
 void BM_Dct(benchmark::State& state) {
-  ReconstructOptions o;
-  o.solver = SolverKind::kDct;
+  SolverOptions o;
+  o.solver = "dct";
   RunSolve(state, o, false);
 }
 BENCHMARK(BM_Dct)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // Args: preconditioner, variance weights.
 void BM_Cg(benchmark::State& state) {
-  ReconstructOptions o;
-  o.solver = SolverKind::kCg;
-  o.cg.preconditioner = static_cast<Preconditioner>(state.range(0));
+  SolverOptions o;
+  o.solver = "cg";
+  o.cg.preconditioner = static_cast<PreconditionerType>(state.range(0));
   o.cg.tolerance = 1e-4;
   o.cg.max_iterations = 5000;
   state.SetLabel(fmt::format(
@@ -103,8 +103,8 @@ BENCHMARK(BM_Cg)
     ->Iterations(1);
 
 void BM_Irls(benchmark::State& state, const char* preset) {
-  ReconstructOptions o;
-  o.solver = SolverKind::kIrls;
+  SolverOptions o;
+  o.solver = "irls";
   IrlsPreset(preset, &o.irls);
   RunSolve(state, o, false);
 }

@@ -15,27 +15,27 @@ namespace tgpt::bench {
 int Main() {
   struct Config {
     std::string name;
-    ReconstructOptions options;
+    SolverOptions options;
   };
   std::vector<Config> configs;
-  auto add = [&](const std::string& name, SolverKind kind, auto tweak) {
-    ReconstructOptions o;
+  auto add = [&](const std::string& name, const std::string& kind, auto tweak) {
+    SolverOptions o;
     o.solver = kind;
     tweak(&o);
     configs.push_back({name, o});
   };
-  add("dct", SolverKind::kDct, [](ReconstructOptions*) {});
-  for (Preconditioner pc : {Preconditioner::kNone,
-                            Preconditioner::kJacobi,
-                            Preconditioner::kDct,
-                            Preconditioner::kMultigrid}) {
-    add(std::string("cg ") + PreconditionerName(pc), SolverKind::kCg, [pc](ReconstructOptions* o) {
+  add("dct", "dct", [](SolverOptions*) {});
+  for (PreconditionerType pc : {PreconditionerType::kNone,
+                            PreconditionerType::kJacobi,
+                            PreconditionerType::kDct,
+                            PreconditionerType::kMultigrid}) {
+    add(std::string("cg ") + PreconditionerName(pc), "cg", [pc](SolverOptions* o) {
       o->cg.preconditioner = pc;
       o->cg.max_iterations = 5000;
     });
   }
-  add("irls default", SolverKind::kIrls, [](ReconstructOptions*) {});
-  add("ceres huber", SolverKind::kCeres, [](ReconstructOptions* o) {
+  add("irls default", "irls", [](SolverOptions*) {});
+  add("ceres huber", "ceres", [](SolverOptions* o) {
     o->ceres.loss = CeresLoss::kHuber;
   });
   const double alphas[] = {1e-6, 1e-3, 0.2, 1e3, 1e6};
@@ -53,8 +53,8 @@ int Main() {
             for (float& x : *v) x = float(x * scale);
           }
         }
-        ReconstructOptions dct;
-        dct.solver = SolverKind::kDct;
+        SolverOptions dct;
+        dct.solver = "dct";
         ReconstructResult ref, r;
         const bool ref_ok = SolveProblem(p, dct, &ref).ok();
         Status s = SolveProblem(p, c.options, &r);

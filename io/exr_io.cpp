@@ -1,5 +1,7 @@
 #include "io/exr_io.h"
 
+#include "io/atomic_file.h"
+
 #include <ImfChannelList.h>
 #include <ImfDoubleAttribute.h>
 #include <ImfFrameBuffer.h>
@@ -34,6 +36,8 @@ constexpr const char* kAttrMode = "tgpt:mode";
 constexpr const char* kAttrWorldToCamera = "worldToCamera";
 constexpr const char* kAttrWorldToNdc = "worldToNDC";
 constexpr const char* kAttrMotionConvention = "tgpt:motionConvention";
+constexpr const char* kAttrReconstruction = "tgpt:reconstruction";
+constexpr const char* kAttrWindow = "tgpt:window";
 
 const char* CompressionName(exr_compression_t c) {
   switch (c) {
@@ -159,6 +163,8 @@ void TakeAttribute(const exr_attribute_t& a, FrameHeader* header) {
       m.spp = a.i;
     } else if (name == kAttrSeed) {
       m.seed = a.i;
+    } else if (name == kAttrWindow) {
+      m.window = a.i;
     } else {
       typed = false;
     }
@@ -170,6 +176,8 @@ void TakeAttribute(const exr_attribute_t& a, FrameHeader* header) {
       m.mode = Printable(a);
     } else if (name == kAttrMotionConvention) {
       m.motion_convention = Printable(a);
+    } else if (name == kAttrReconstruction) {
+      m.reconstruction = Printable(a);
     } else {
       typed = false;
     }
@@ -377,15 +385,12 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
   const std::vector<std::string> names = frame.ChannelNames();
   if (names.empty()) return Errorf("{}: cannot write a frame with no channels", path);
 
-  static std::atomic<int> counter{0};
   const fs::path target(path);
   const fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
   std::error_code ec;
   if (!fs::is_directory(folder, ec))
     return Errorf("{}: folder '{}' does not exist", path, folder.string());
-  const fs::path temp =
-      folder /
-      fmt::format(".{}.tmp{}-{}", target.filename().string(), ::getpid(), counter.fetch_add(1));
+  AtomicFile file(path);
   try {
     Imf::Header header(frame.width(), frame.height());
     header.compression() = Imf::ZIP_COMPRESSION;
@@ -399,6 +404,10 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
     if (m.seed) header.insert(kAttrSeed, Imf::IntAttribute(*m.seed));
     if (m.scene) header.insert(kAttrScene, Imf::StringAttribute(*m.scene));
     if (m.mode) header.insert(kAttrMode, Imf::StringAttribute(*m.mode));
+    if (m.reconstruction) {
+      header.insert(kAttrReconstruction, Imf::StringAttribute(*m.reconstruction));
+    }
+    if (m.window) header.insert(kAttrWindow, Imf::IntAttribute(*m.window));
     auto matrix = [](const std::array<float, 16>& v) {
       return Imf::M44fAttribute(Imath::M44f(v[0],
                                             v[1],
@@ -434,22 +443,16 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
                            size_t(frame.width()) * sizeof(float)));
     }
     {
-      Imf::OutputFile file(temp.c_str(), header);
-      file.setFrameBuffer(fb);
-      file.writePixels(frame.height());
+      Imf::OutputFile out(file.temp_path().c_str(), header);
+      out.setFrameBuffer(fb);
+      out.writePixels(frame.height());
     }
   } catch (const std::exception& e) {
-    fs::remove(temp, ec);
     std::string what = e.what();
     if (auto nl = what.find('\n'); nl != std::string::npos) what.resize(nl);
     return Errorf("{}: cannot write: {}", path, what);
   }
-  fs::rename(temp, target, ec);
-  if (ec) {
-    fs::remove(temp, ec);
-    return Errorf("{}: cannot rename the temporary file into place: {}", path, ec.message());
-  }
-  return Status::Ok();
+  return file.Commit();
 }
 
 }  // namespace tgpt

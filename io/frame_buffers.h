@@ -63,6 +63,11 @@ struct FrameMetadata {
   std::optional<std::array<float, 16>> world_to_camera;  // worldToCamera, row-major
   std::optional<std::array<float, 16>> world_to_ndc;     // worldToNDC, row-major
   std::optional<std::string> motion_convention;          // tgpt:motionConvention
+  // What made a reconstructed frame: the configuration text of
+  // SequenceOptions::Fingerprint(), which a blend checks window files against.
+  std::optional<std::string> reconstruction;  // tgpt:reconstruction
+  // A window solution file: the window's number in the plan.
+  std::optional<int> window;  // tgpt:window
 };
 
 /// The motion convention string written in tgpt:motionConvention.

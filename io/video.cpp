@@ -96,10 +96,9 @@ void VideoWriter::Abort() {
     ::waitpid(pid_, &status, 0);
   }
   pid_ = -1;
+  file_.reset();  // removes the temporary MP4
   std::error_code ec;
-  if (!temp_.empty()) std::filesystem::remove(temp_, ec);
   if (!log_.empty()) std::filesystem::remove(log_, ec);
-  temp_.clear();
   log_.clear();
 }
 
@@ -120,7 +119,7 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   if (!fs::is_directory(folder, ec))
     return Errorf("{}: folder '{}' does not exist", path, folder.string());
   path_ = path;
-  temp_ = (folder / fmt::format(".{}.tmp{}.mp4", target.filename().string(), ::getpid())).string();
+  file_ = std::make_unique<AtomicFile>(path);
   width_ = width;
   height_ = height;
   padded_width_ = width + (width % 2);
@@ -132,7 +131,7 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   std::vector<std::string> args = {
       "ffmpeg",  "-nostdin", "-y",      "-loglevel", "error", "-f", "rawvideo", "-pix_fmt",
       "rgb24",   "-s",       size,      "-r",        rate,    "-i", "-",        "-c:v",
-      "libx264", "-pix_fmt", "yuv420p", "-crf",      "18",    "-f", "mp4",      temp_};
+      "libx264", "-pix_fmt", "yuv420p", "-crf",      "18",    "-f", "mp4",      file_->temp_path()};
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -141,7 +140,7 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   posix_spawn_file_actions_adddup2(&actions, fds[0], STDIN_FILENO);
   posix_spawn_file_actions_addclose(&actions, fds[1]);
   // ffmpeg's messages go to a log beside the output; the first line is quoted in errors.
-  log_ = temp_ + ".log";
+  log_ = file_->temp_path() + ".log";
   posix_spawn_file_actions_addopen(
       &actions, STDERR_FILENO, log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   pid_t pid = -1;
@@ -150,7 +149,7 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   ::close(fds[0]);
   if (rc != 0) {
     ::close(fds[1]);
-    temp_.clear();
+    file_.reset();
     return Errorf("{}: cannot run ffmpeg (is the Debian ffmpeg package installed?)", path);
   }
   ::signal(SIGPIPE, SIG_IGN);  // a dying ffmpeg gives a write error, not a signal
@@ -199,13 +198,12 @@ Status VideoWriter::Finish() {
                   WIFEXITED(status) ? WEXITSTATUS(status) : -1,
                   message);
   }
-  std::error_code ec;
-  std::filesystem::rename(temp_, path_, ec);
-  if (ec) {
+  if (Status s = file_->Commit(); !s.ok()) {
     Abort();
-    return Errorf("{}: cannot rename the video into place: {}", path_, ec.message());
+    return s;
   }
-  temp_.clear();
+  file_.reset();
+  std::error_code ec;
   std::filesystem::remove(log_, ec);
   log_.clear();
   return Status::Ok();

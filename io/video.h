@@ -8,9 +8,11 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "io/atomic_file.h"
 #include "io/frame_buffers.h"
 #include "io/status.h"
 
@@ -56,7 +58,8 @@ class VideoWriter {
  private:
   void Abort();
   std::string FfmpegMessage() const;
-  std::string path_, temp_, log_;
+  std::string path_, log_;
+  std::unique_ptr<AtomicFile> file_;  // the MP4 being written
   int width_ = 0, height_ = 0, padded_width_ = 0, padded_height_ = 0;
   int pipe_ = -1;
   int pid_ = -1;

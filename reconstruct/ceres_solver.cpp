@@ -1,8 +1,12 @@
 #include "reconstruct/ceres_solver.h"
 
+#include "reconstruct/solver.h"
+
+#include "io/stopwatch.h"
+#include "reconstruct/parallel.h"
+
 #include <ceres/ceres.h>
 
-#include <chrono>
 #include <cmath>
 #include <memory>
 
@@ -126,28 +130,22 @@ bool ParseCeresLinearSolver(const std::string& name, CeresLinearSolver* solver) 
   return false;
 }
 
-bool CeresOptions::IsValid(std::string* error) const {
+Status CeresOptions::Validate() const {
   if (!(loss_scale > 0) || !std::isfinite(loss_scale)) {
-    *error = fmt::format("ceres loss scale {} is not > 0", loss_scale);
-    return false;
+    return Errorf("ceres loss scale {} is not > 0", loss_scale);
   }
-  if (max_iterations < 1) {
-    *error = "ceres max_iterations must be >= 1";
-    return false;
-  }
-  return true;
-}
-
-Status CeresSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& system) {
-  std::string error;
-  if (!options_.IsValid(&error)) return Status::Error(error);
-  op_ = &op;
-  system_ = &system;
+  if (max_iterations < 1) return Status::Error("ceres max_iterations must be >= 1");
   return Status::Ok();
 }
 
-SolverSummary CeresSolver::Solve(float* x_out) {
-  const auto start = std::chrono::steady_clock::now();
+Status CeresSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem&) {
+  TGPT_RETURN_IF_ERROR(options_.Validate());
+  op_ = &op;
+  return Status::Ok();
+}
+
+SolverSummary CeresSolver::Solve(const LeastSquaresSystem& system, float* x_out) {
+  const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "ceres";
   const int64_t n = op_->unknowns();
@@ -164,14 +162,14 @@ SolverSummary CeresSolver::Solve(float* x_out) {
   std::vector<double*> blocks;
   blocks.reserve(5);
   for (int64_t row = 0; row < op_->residuals(); ++row) {
-    const float w2 = system_->w2[size_t(row)];
+    const float w2 = system.w2[size_t(row)];
     if (!(w2 > 0)) continue;
     const int count = op_->RowEntries(row, &cols, &coeffs);
     if (count == 0) continue;
     blocks.clear();
     for (int j = 0; j < count; ++j) blocks.push_back(&x[size_t(cols[j])]);
     problem.AddResidualBlock(
-        new LinearRowCost(count, coeffs, std::sqrt(double(w2)), system_->b[size_t(row)]),
+        new LinearRowCost(count, coeffs, std::sqrt(double(w2)), system.b[size_t(row)]),
         loss.get(),
         blocks);
   }
@@ -213,17 +211,22 @@ SolverSummary CeresSolver::Solve(float* x_out) {
       summary.termination = Termination::kFailure;
       break;
   }
-  bool finite = true;
-  for (int64_t i = 0; i < n; ++i) {
-    x_out[i] = float(x[size_t(i)]);
-    finite = finite && std::isfinite(x_out[i]);
-  }
-  if (!finite) {
+  for (int64_t i = 0; i < n; ++i) x_out[i] = float(x[size_t(i)]);
+  if (!internal::AllFinite(x_out, n)) {
     summary.termination = Termination::kFailure;
     summary.message = "Ceres produced non-finite values.";
   }
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = stopwatch.Seconds();
   return summary;
+}
+
+}  // namespace tgpt
+
+namespace tgpt {
+
+std::unique_ptr<Solver> NewCeresSolver(const SolverOptions& options) {
+  return std::make_unique<internal::PerChannelSolver<CeresSolver>>(
+      [ceres = options.ceres] { return CeresSolver(ceres); });
 }
 
 }  // namespace tgpt

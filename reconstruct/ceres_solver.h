@@ -34,7 +34,8 @@ struct CeresOptions {
   double gradient_tolerance = 1e-10;
   double parameter_tolerance = 1e-8;
 
-  bool IsValid(std::string* error) const;
+  /// An error names the option at fault.
+  Status Validate() const;
 };
 
 /// Parses "huber:0.1", "cauchy", "squared", ... into loss and scale.
@@ -48,13 +49,14 @@ class CeresSolver {
  public:
   explicit CeresSolver(const CeresOptions& options = CeresOptions()) : options_(options) {}
 
+  /// Checks the options and keeps `op`; Ceres' problem is built by Solve.
   Status Compute(const PoissonOperator& op, const LeastSquaresSystem& system);
-  SolverSummary Solve(float* x);
+  /// Solves `system` starting from `x`.
+  SolverSummary Solve(const LeastSquaresSystem& system, float* x);
 
  private:
   CeresOptions options_;
   const PoissonOperator* op_ = nullptr;
-  const LeastSquaresSystem* system_ = nullptr;
 };
 
 }  // namespace tgpt

@@ -1,8 +1,10 @@
 #include "reconstruct/cg_solver.h"
 
-#include <chrono>
+#include "reconstruct/solver.h"
+
 #include <cmath>
 
+#include "io/stopwatch.h"
 #include "reconstruct/parallel.h"
 
 namespace tgpt {
@@ -12,108 +14,25 @@ using internal::Dot;
 using internal::kChunk;
 using internal::ParallelFor;
 
-const char* PreconditionerName(Preconditioner p) {
-  switch (p) {
-    case Preconditioner::kNone:
-      return "none";
-    case Preconditioner::kJacobi:
-      return "jacobi";
-    case Preconditioner::kDct:
-      return "dct";
-    case Preconditioner::kMultigrid:
-      return "multigrid";
-  }
-  return "unknown";
-}
-
-bool ParsePreconditioner(const std::string& name, Preconditioner* p) {
-  for (Preconditioner c : {Preconditioner::kNone,
-                           Preconditioner::kJacobi,
-                           Preconditioner::kDct,
-                           Preconditioner::kMultigrid}) {
-    if (name == PreconditionerName(c)) {
-      *p = c;
-      return true;
-    }
-  }
-  return false;
-}
-
-bool CgOptions::IsValid(std::string* error) const {
+Status CgOptions::Validate() const {
   if (!(tolerance > 0 && tolerance < 1)) {
-    *error = fmt::format("cg tolerance {} is not in (0, 1)", tolerance);
-    return false;
+    return Errorf("cg tolerance {} is not in (0, 1)", tolerance);
   }
-  if (max_iterations < 1) {
-    *error = fmt::format("cg max_iterations {} is not >= 1", max_iterations);
-    return false;
-  }
-  return true;
+  if (max_iterations < 1) return Errorf("cg max_iterations {} is not >= 1", max_iterations);
+  return Status::Ok();
 }
 
 Status CgSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& system) {
-  std::string error;
-  if (!options_.IsValid(&error)) return Status::Error(error);
+  TGPT_RETURN_IF_ERROR(options_.Validate());
   op_ = &op;
   const size_t n = size_t(op.unknowns());
   for (std::vector<float>* v : {&rhs_, &r_, &z_, &p_, &q_}) v->resize(n);
   scratch_.resize(size_t(std::max<int64_t>(op.temporal_rows(), 1)));
   residuals_.resize(size_t(op.residuals()));
-  if (options_.preconditioner == Preconditioner::kNone) {
-    inv_diag_.assign(n, 1.0f);
-  } else if (options_.preconditioner == Preconditioner::kJacobi) {
-    inv_diag_.resize(n);
-    op.NormalDiagonal(system.w2.data(), inv_diag_.data());
-    for (float& d : inv_diag_) d = d > 0 ? 1.0f / d : 1.0f;
-  } else if (options_.preconditioner == Preconditioner::kDct) {
-    // The mean weight of each block over the rows that exist. Temporal rows
-    // act on x_k like extra data weight, about twice their mean per frame.
-    const int64_t kn = op.unknowns();
-    const int w = op.width(), h = op.height();
-    double sum[3] = {0, 0, 0};
-    int64_t count[3] = {0, 0, 0};
-    for (int64_t i = 0; i < kn; ++i) {
-      const int xx = int(i % w), yy = int((i / w) % h);
-      sum[0] += system.w2[size_t(i)], ++count[0];
-      if (xx + 1 < w) sum[1] += system.w2[size_t(kn + i)], ++count[1];
-      if (yy + 1 < h) sum[2] += system.w2[size_t(2 * kn + i)], ++count[2];
-    }
-    double mean[3];
-    for (int b = 0; b < 3; ++b) mean[b] = count[b] > 0 ? sum[b] / double(count[b]) : 0.0;
-    if (op.has_temporal()) {
-      double st = 0;
-      for (int64_t i = 0; i < op.temporal_rows(); ++i) st += system.w2[size_t(3 * kn + i)];
-      mean[0] += 2.0 * st / double(kn);
-    }
-    // A zero-weight Laplacian has no inverse; fall back to a scaled identity part.
-    if (mean[0] <= 0 && mean[1] <= 0 && mean[2] <= 0) mean[0] = 1.0;
-    TGPT_RETURN_IF_ERROR(dct_.Compute(op, mean[0], mean[1], mean[2]));
-  } else if (options_.preconditioner == Preconditioner::kMultigrid) {
-    multigrid_.Compute(op, system.w2.data());
+  if (!preconditioner_ || preconditioner_->type() != options_.preconditioner) {
+    preconditioner_ = Preconditioner::Create(options_.preconditioner);
   }
-  return Status::Ok();
-}
-
-void CgSolver::Precondition(const float* r, float* z) {
-  const int64_t n = op_->unknowns();
-  switch (options_.preconditioner) {
-    case Preconditioner::kNone:
-      ParallelFor(n, kChunk, [&](int64_t b, int64_t e) { std::copy(r + b, r + e, z + b); });
-      break;
-    case Preconditioner::kJacobi: {
-      const float* d = inv_diag_.data();
-      ParallelFor(n, kChunk, [&](int64_t b, int64_t e) {
-        for (int64_t i = b; i < e; ++i) z[i] = d[i] * r[i];
-      });
-      break;
-    }
-    case Preconditioner::kDct:
-      dct_.ApplyInverse(r, z);
-      break;
-    case Preconditioner::kMultigrid:
-      multigrid_.Apply(r, z);
-      break;
-  }
+  return preconditioner_->Compute(op, system);
 }
 
 bool CgSolver::CorrectLevel(const LeastSquaresSystem& system, float* x) {
@@ -150,7 +69,7 @@ double CgSolver::TrueResidual(const LeastSquaresSystem& system, const float* x, 
 }
 
 SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
-  const auto start = std::chrono::steady_clock::now();
+  const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "cg";
   const int64_t n = op_->unknowns();
@@ -162,8 +81,7 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
     summary.message = std::move(message);
     if (options_.compute_objective)
       summary.objective = L2Objective(*op_, system, x, residuals_.data());
-    summary.seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    summary.seconds = stopwatch.Seconds();
     return summary;
   };
   if (!std::isfinite(rhs_norm_raw)) {
@@ -193,9 +111,8 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
   // With a diagonal preconditioner (none, jacobi) z = d r is never stored:
   // each iteration is three passes, q = N p with <p, q>; x, r and the two
   // inner products; p = d r + beta p.
-  const bool diagonal = options_.preconditioner == Preconditioner::kNone ||
-                        options_.preconditioner == Preconditioner::kJacobi;
-  const float* d = inv_diag_.data();
+  const float* d = preconditioner_->inverse_diagonal();
+  const bool diagonal = d != nullptr;
   for (int restart = 0;
        restart <= kMaxRestarts && rel > tol && iterations < options_.max_iterations;
        ++restart) {
@@ -210,7 +127,7 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
         return acc;
       });
     } else {
-      Precondition(r, z);
+      preconditioner_->Apply(r, z);
       ParallelFor(n, kChunk, [&](int64_t s, int64_t e) { std::copy(z + s, z + e, p + s); });
       rz = Dot(r, z, n);
     }
@@ -240,7 +157,7 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
       if (rel <= tol) break;
       double rz_new = sums[1];
       if (!diagonal) {
-        Precondition(r, z);
+        preconditioner_->Apply(r, z);
         rz_new = Dot(r, z, n);
       }
       const float beta = float(rz_new / rz);
@@ -266,9 +183,8 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
   if (CorrectLevel(system, x)) rel = TrueResidual(system, x, rhs_norm);
   summary.iterations = iterations;
   summary.final_residual = rel;
-  for (int64_t i = 0; i < n; ++i) {
-    if (!std::isfinite(x[i]))
-      return finish(Termination::kFailure, "CG produced non-finite values.");
+  if (!internal::AllFinite(x, n)) {
+    return finish(Termination::kFailure, "CG produced non-finite values.");
   }
   if (rel <= tol) {
     return finish(Termination::kConverged,
@@ -286,6 +202,15 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
                             "precision floor of this problem.",
                             rel,
                             tol));
+}
+
+}  // namespace tgpt
+
+namespace tgpt {
+
+std::unique_ptr<Solver> NewCgSolver(const SolverOptions& options) {
+  return std::make_unique<internal::PerChannelSolver<CgSolver>>(
+      [cg = options.cg] { return CgSolver(cg); });
 }
 
 }  // namespace tgpt

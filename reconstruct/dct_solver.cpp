@@ -1,11 +1,13 @@
 #include "reconstruct/dct_solver.h"
 
-#include <chrono>
+#include "reconstruct/solver.h"
+
 #include <cmath>
 #include <numbers>
 #include <opencv2/core.hpp>
 #include <optional>
 
+#include "io/stopwatch.h"
 #include "reconstruct/parallel.h"
 
 namespace tgpt {
@@ -221,7 +223,7 @@ void DctSolver::ApplyInverse(const float* rhs, float* x) {
 }
 
 SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
-  const auto start = std::chrono::steady_clock::now();
+  const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "dct";
   const int w = op_->width(), h = op_->height();
@@ -283,12 +285,19 @@ SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
   summary.final_residual =
       RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_, &residuals_);
   summary.objective = L2Objective(*op_, system, x, residuals_.data());
-  bool finite = true;
-  for (int64_t i = 0; i < op_->unknowns(); ++i) finite = finite && std::isfinite(x[i]);
+  const bool finite = internal::AllFinite(x, op_->unknowns());
   summary.termination = finite ? Termination::kConverged : Termination::kFailure;
   summary.message = finite ? "Exact DCT solve." : "The DCT solve produced non-finite values.";
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = stopwatch.Seconds();
   return summary;
+}
+
+}  // namespace tgpt
+
+namespace tgpt {
+
+std::unique_ptr<Solver> NewDctSolver(const SolverOptions&) {
+  return std::make_unique<internal::PerChannelSolver<DctSolver>>([] { return DctSolver(); });
 }
 
 }  // namespace tgpt

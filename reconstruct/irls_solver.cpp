@@ -1,10 +1,13 @@
 #include "reconstruct/irls_solver.h"
 
+#include "reconstruct/dct_solver.h"
+#include "reconstruct/solver.h"
+
 #include <oneapi/tbb/parallel_for.h>
 
-#include <chrono>
 #include <cmath>
 
+#include "io/stopwatch.h"
 #include "reconstruct/parallel.h"
 
 namespace tgpt {
@@ -13,22 +16,19 @@ using internal::DeterministicSum;
 using internal::kChunk;
 using internal::ParallelFor;
 
-bool IrlsOptions::IsValid(std::string* error) const {
-  if (!(p >= 1 && p <= 2)) {
-    *error = fmt::format("irls p {} is not in [1, 2]", p);
-  } else if (outer_iterations < 1 || inner_iterations < 1) {
-    *error = "irls iteration counts must be >= 1";
-  } else if (!(inner_tolerance > 0 && inner_tolerance < 1)) {
-    *error = fmt::format("irls inner tolerance {} is not in (0, 1)", inner_tolerance);
-  } else if (!(reg_initial > 0) || !(reg_decay > 0 && reg_decay <= 1)) {
-    *error =
-        fmt::format("irls reg {} x {}^k needs reg > 0 and decay in (0, 1]", reg_initial, reg_decay);
-  } else if (!(objective_tolerance >= 0)) {
-    *error = "irls objective tolerance must be >= 0";
-  } else {
-    return true;
+Status IrlsOptions::Validate() const {
+  if (!(p >= 1 && p <= 2)) return Errorf("irls p {} is not in [1, 2]", p);
+  if (outer_iterations < 1 || inner_iterations < 1) {
+    return Status::Error("irls iteration counts must be >= 1");
   }
-  return false;
+  if (!(inner_tolerance > 0 && inner_tolerance < 1)) {
+    return Errorf("irls inner tolerance {} is not in (0, 1)", inner_tolerance);
+  }
+  if (!(reg_initial > 0) || !(reg_decay > 0 && reg_decay <= 1)) {
+    return Errorf("irls reg {} x {}^k needs reg > 0 and decay in (0, 1]", reg_initial, reg_decay);
+  }
+  if (!(objective_tolerance >= 0)) return Status::Error("irls objective tolerance must be >= 0");
+  return Status::Ok();
 }
 
 bool IrlsPreset(const std::string& name, IrlsOptions* o) {
@@ -42,21 +42,21 @@ bool IrlsPreset(const std::string& name, IrlsOptions* o) {
     preset.inner_iterations = 8;
     preset.reg_initial = 0.05;
     preset.reg_decay = 0.6;
-    preset.preconditioner = Preconditioner::kJacobi;
+    preset.preconditioner = PreconditionerType::kJacobi;
   } else if (name == "L1D") {
     preset.outer_iterations = 20;
     preset.inner_iterations = 50;
     preset.inner_tolerance = 1e-20;
     preset.reg_initial = 0.05;
     preset.reg_decay = 0.5;
-    preset.preconditioner = Preconditioner::kNone;
+    preset.preconditioner = PreconditionerType::kNone;
   } else if (name == "L1Q") {
     preset.outer_iterations = 64;
     preset.inner_iterations = 1000;
     preset.inner_tolerance = 1e-20;
     preset.reg_initial = 1.0;
     preset.reg_decay = 0.7;
-    preset.preconditioner = Preconditioner::kNone;
+    preset.preconditioner = PreconditionerType::kNone;
   } else if (name == "L1L") {
     // "Inner until 1e-20": float CG stalls long before, so the inner limit
     // (2000) is what ends each solve; see docs/reconstruction.md.
@@ -65,14 +65,14 @@ bool IrlsPreset(const std::string& name, IrlsOptions* o) {
     preset.inner_tolerance = 1e-20;
     preset.reg_initial = 1e-4;
     preset.reg_decay = 0.1;
-    preset.preconditioner = Preconditioner::kNone;
+    preset.preconditioner = PreconditionerType::kNone;
   } else if (name == "converged") {
     preset.outer_iterations = 200;
     preset.inner_iterations = 20;
     preset.reg_initial = 0.05;
     preset.reg_decay = 0.7;
     preset.objective_tolerance = 1e-4;
-    preset.preconditioner = Preconditioner::kJacobi;
+    preset.preconditioner = PreconditionerType::kJacobi;
   } else {
     return false;
   }
@@ -82,21 +82,20 @@ bool IrlsPreset(const std::string& name, IrlsOptions* o) {
 
 std::vector<std::string> IrlsPresetNames() { return {"default", "L1D", "L1Q", "L1L", "converged"}; }
 
-Status IrlsSolver::Compute(const PoissonOperator& op,
-                           const std::vector<LeastSquaresSystem>& systems) {
-  std::string error;
-  if (!options_.IsValid(&error)) return Status::Error(error);
+Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems) {
+  TGPT_RETURN_IF_ERROR(options_.Validate());
   if (systems.empty()) return Status::Error("irls: no channels");
   op_ = &op;
-  base_ = &systems;
-  weighted_ = systems;
+  base_ = systems;
+  weighted_.assign(systems.begin(), systems.end());
   CgOptions cg;
   cg.max_iterations = options_.inner_iterations;
   cg.tolerance = options_.inner_tolerance;
   cg.preconditioner = options_.preconditioner;
   cg.warm_start = true;
   cg.compute_objective = false;
-  cg_.assign(systems.size(), CgSolver(cg));
+  cg_.clear();
+  for (size_t c = 0; c < systems.size(); ++c) cg_.emplace_back(cg);
   residuals_.assign(systems.size(), std::vector<float>(size_t(op.residuals())));
   group_.assign(size_t(op.residuals()), 0.0f);
   return Status::Ok();
@@ -104,7 +103,7 @@ Status IrlsSolver::Compute(const PoissonOperator& op,
 
 // Computes the shared IRLS weights for reg and stores the reweighted systems;
 // returns the objective sum_i sum_c |e_ic|^p at x.
-double IrlsSolver::Reweight(const std::vector<std::vector<float>>& x, double reg) {
+double IrlsSolver::Reweight(std::span<const std::vector<float>> x, double reg) {
   const size_t channels = weighted_.size();
   // r = A x here; b is subtracted in the loop below, saving a pass.
   for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), residuals_[c].data());
@@ -116,8 +115,8 @@ double IrlsSolver::Reweight(const std::vector<std::vector<float>>& x, double reg
     for (int64_t i = begin; i < end; ++i) {
       double m2 = 0;
       for (size_t c = 0; c < channels; ++c) {
-        const double r = double(residuals_[c][size_t(i)]) - (*base_)[c].b[size_t(i)];
-        const double e2 = double((*base_)[c].w2[size_t(i)]) * r * r;
+        const double r = double(residuals_[c][size_t(i)]) - base_[c].b[size_t(i)];
+        const double e2 = double(base_[c].w2[size_t(i)]) * r * r;
         m2 += e2;
         objective += p == 1.0 ? std::sqrt(e2) : std::pow(e2, 0.5 * p);
       }
@@ -125,19 +124,19 @@ double IrlsSolver::Reweight(const std::vector<std::vector<float>>& x, double reg
       // u = (m^2 + reg^2)^((p - 2) / 2): finite where a residual is exactly 0.
       const double u = p == 1.0 ? 1.0 / std::sqrt(m2 + reg2) : std::pow(m2 + reg2, 0.5 * (p - 2.0));
       for (size_t c = 0; c < channels; ++c) {
-        weighted_[c].w2[size_t(i)] = float(double((*base_)[c].w2[size_t(i)]) * u);
+        weighted_[c].w2[size_t(i)] = float(double(base_[c].w2[size_t(i)]) * u);
       }
     }
     return objective;
   });
 }
 
-SolverSummary IrlsSolver::Solve(std::vector<std::vector<float>>* x) {
-  const auto start = std::chrono::steady_clock::now();
+SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
+  const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "irls";
   const size_t channels = weighted_.size();
-  double objective = Reweight(*x, options_.reg_initial);
+  double objective = Reweight(x, options_.reg_initial);
   double previous = objective;
   const double initial_objective = objective;
   int outer = 0;
@@ -156,7 +155,7 @@ SolverSummary IrlsSolver::Solve(std::vector<std::vector<float>>* x) {
         inner_summaries[c].message = s.message();
         return;
       }
-      inner_summaries[c] = cg_[c].Solve(weighted_[c], (*x)[c].data());
+      inner_summaries[c] = cg_[c].Solve(weighted_[c], x[c].data());
     });
     last_residual = 0;
     for (const SolverSummary& s : inner_summaries) {
@@ -170,7 +169,7 @@ SolverSummary IrlsSolver::Solve(std::vector<std::vector<float>>* x) {
     }
     if (failed) break;
     const double reg = options_.reg_initial * std::pow(options_.reg_decay, outer + 1);
-    objective = Reweight(*x, reg);
+    objective = Reweight(x, reg);
     if (!std::isfinite(objective)) {
       failed = true;
       failure = "The objective became non-finite.";
@@ -203,12 +202,71 @@ SolverSummary IrlsSolver::Solve(std::vector<std::vector<float>>* x) {
     summary.message =
         fmt::format("Reached {} outer iterations before the objective settled.", outer);
   } else {
-    // A fixed schedule: running all outer iterations is the method's end.
-    summary.termination = Termination::kConverged;
-    summary.message = fmt::format("Ran the {} outer iterations of the schedule.", outer);
+    // A fixed schedule ends on its iteration count, not on a tolerance: that
+    // is kMaxIterations, whatever the answer's quality (Ceres' NO_CONVERGENCE).
+    summary.termination = Termination::kMaxIterations;
+    summary.message = fmt::format(
+        "Ran the {} outer iterations of the schedule (no objective tolerance set).", outer);
   }
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = stopwatch.Seconds();
   return summary;
+}
+
+}  // namespace tgpt
+
+namespace tgpt {
+namespace {
+
+// IRLS as a Solver: the L2 answer of every channel (exact dct when its
+// weights are uniform, else DCT-preconditioned cg), then the shared IRLS.
+class IrlsMethod final : public Solver {
+ public:
+  explicit IrlsMethod(const SolverOptions& options) : options_(options), irls_(options.irls) {}
+
+  Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems) override {
+    op_ = &op;
+    systems_ = systems;
+    l2_.clear();
+    l2_.resize(systems.size());
+    std::vector<Status> statuses(systems.size());
+    internal::ForEachChannel(systems.size(), [&](size_t c) {
+      double d = 0, gx = 0, gy = 0, gt = 0;
+      SolverOptions l2 = options_;
+      l2.cg.preconditioner = PreconditionerType::kDct;
+      l2.solver = UniformWeights(op, systems[c], &d, &gx, &gy, &gt) ? "dct" : "cg";
+      statuses[c] = Solver::Create(l2, &l2_[c]);
+      if (statuses[c].ok()) statuses[c] = l2_[c]->Compute(op, systems.subspan(c, 1));
+    });
+    for (const Status& s : statuses) TGPT_RETURN_IF_ERROR(s);
+    return irls_.Compute(op, systems);
+  }
+
+  std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) override {
+    std::vector<SolverSummary> l2(x.size());
+    internal::ForEachChannel(x.size(), [&](size_t c) { l2[c] = l2_[c]->Solve(x.subspan(c, 1))[0]; });
+    double l2_seconds = 0;
+    for (const SolverSummary& s : l2) {
+      if (s.termination == Termination::kFailure) return std::vector<SolverSummary>(x.size(), s);
+      l2_seconds = std::max(l2_seconds, s.seconds);
+    }
+    SolverSummary summary = irls_.Solve(x);
+    summary.seconds += l2_seconds;
+    summary.message += fmt::format(" Started from the L2 answer ({}).", l2[0].solver);
+    return std::vector<SolverSummary>(x.size(), summary);
+  }
+
+ private:
+  SolverOptions options_;
+  IrlsSolver irls_;
+  const PoissonOperator* op_ = nullptr;
+  std::span<const LeastSquaresSystem> systems_;
+  std::vector<std::unique_ptr<Solver>> l2_;
+};
+
+}  // namespace
+
+std::unique_ptr<Solver> NewIrlsSolver(const SolverOptions& options) {
+  return std::make_unique<IrlsMethod>(options);
 }
 
 }  // namespace tgpt

@@ -8,6 +8,7 @@
 // residual is exactly 0. Each inner solve is a warm-started cg.
 #pragma once
 
+#include <span>
 #include <string>
 #include <vector>
 
@@ -29,9 +30,10 @@ struct IrlsOptions {
   // Stop early when the relative change of the objective between outer
   // iterations falls below this; 0 disables (run all outer iterations).
   double objective_tolerance = 0;
-  Preconditioner preconditioner = Preconditioner::kJacobi;
+  PreconditionerType preconditioner = PreconditionerType::kJacobi;
 
-  bool IsValid(std::string* error) const;
+  /// An error names the option at fault.
+  Status Validate() const;
 };
 
 /// The named presets: "default" (tgpt's L1 method, Jacobi-preconditioned),
@@ -50,10 +52,10 @@ class IrlsSolver {
 
   /// Sets up for `systems` (one per channel) on `op`. The systems' squared
   /// weights are the base weights; Solve reweights copies of them.
-  Status Compute(const PoissonOperator& op, const std::vector<LeastSquaresSystem>& systems);
+  Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems);
 
   /// Solves; `x` holds one vector per channel and is the starting point.
-  SolverSummary Solve(std::vector<std::vector<float>>* x);
+  SolverSummary Solve(std::span<std::vector<float>> x);
 
   const IrlsOptions& options() const { return options_; }
 
@@ -61,12 +63,12 @@ class IrlsSolver {
   /// channels, the shared weights, the reweighted systems); returns the Lp
   /// objective at x. Solve calls it once per outer iteration; it is public
   /// for the benchmarks. Needs Compute first.
-  double Reweight(const std::vector<std::vector<float>>& x, double reg);
+  double Reweight(std::span<const std::vector<float>> x, double reg);
 
  private:
   IrlsOptions options_;
   const PoissonOperator* op_ = nullptr;
-  const std::vector<LeastSquaresSystem>* base_ = nullptr;
+  std::span<const LeastSquaresSystem> base_;
   std::vector<LeastSquaresSystem> weighted_;
   std::vector<CgSolver> cg_;
   std::vector<std::vector<float>> residuals_;

@@ -10,6 +10,7 @@
 #include <oneapi/tbb/parallel_reduce.h>
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 
 namespace tgpt::internal {
@@ -67,6 +68,16 @@ inline double Dot(const float* a, const float* b, int64_t n) {
     for (int64_t i = begin; i < end; ++i) s += double(a[i]) * double(b[i]);
     return s;
   });
+}
+
+/// True when every x[i], i < n, is finite (the one finite check of a solver's answer).
+inline bool AllFinite(const float* x, int64_t n) {
+  return DeterministicSum(n, [&](int64_t begin, int64_t end) {
+           for (int64_t i = begin; i < end; ++i) {
+             if (!std::isfinite(x[i])) return 1.0;
+           }
+           return 0.0;
+         }) == 0.0;
 }
 
 }  // namespace tgpt::internal

@@ -1,30 +1,16 @@
-// One entry point for every solver: solve a ScreenedPoissonProblem.
+// Solve a ScreenedPoissonProblem with any registered solver (reconstruct/solver.h).
 //
-// Channels run in parallel (oneTBB); irls solves them together because its
-// weights are shared across RGB. The result does not depend on the thread count.
+// Builds the operator and each channel's system, creates the solver by name,
+// and solves from the colour C. The result does not depend on the thread count.
 #pragma once
 
 #include <string>
 #include <vector>
 
-#include "reconstruct/ceres_solver.h"
-#include "reconstruct/cg_solver.h"
-#include "reconstruct/irls_solver.h"
 #include "reconstruct/problem.h"
+#include "reconstruct/solver.h"
 
 namespace tgpt {
-
-enum class SolverKind { kDct, kCg, kIrls, kCeres };
-
-const char* SolverName(SolverKind kind);
-bool ParseSolverKind(const std::string& name, SolverKind* kind);
-
-struct ReconstructOptions {
-  SolverKind solver = SolverKind::kCg;
-  CgOptions cg;
-  IrlsOptions irls;
-  CeresOptions ceres;
-};
 
 struct ReconstructResult {
   // One vector of K W H values per channel, frame-major.
@@ -38,11 +24,11 @@ struct ReconstructResult {
   int64_t moving_temporal_rows = 0;
 };
 
-/// Solves `problem` with the chosen solver. The starting point is the colour
-/// C for cg and ceres, and the L2 answer (dct when the weights are uniform,
-/// cg otherwise) for irls. A solver that fails returns an error naming it.
+/// Solves `problem` with options.solver. The starting point is the colour C
+/// (irls starts from its own L2 answer). A solver that fails returns an error
+/// naming it.
 Status SolveProblem(const ScreenedPoissonProblem& problem,
-                    const ReconstructOptions& options,
+                    const SolverOptions& options,
                     ReconstructResult* result);
 
 }  // namespace tgpt

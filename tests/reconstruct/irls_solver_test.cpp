@@ -51,13 +51,13 @@ TEST(Irls, L1ObjectiveBeatsTheL2SolutionAndOutliersDoNotSpread) {
   std::vector<std::vector<float>> truth;
   std::vector<int64_t> spots;
   const ScreenedPoissonProblem p = FireflyProblem(&truth, &spots);
-  ReconstructOptions l2;
-  l2.solver = SolverKind::kDct;
+  SolverOptions l2;
+  l2.solver = "dct";
   ReconstructResult l2_result;
   ASSERT_TRUE(SolveProblem(p, l2, &l2_result).ok());
   for (const std::string preset : {"default", "L1D", "converged"}) {
-    ReconstructOptions o;
-    o.solver = SolverKind::kIrls;
+    SolverOptions o;
+    o.solver = "irls";
     ASSERT_TRUE(IrlsPreset(preset, &o.irls));
     ReconstructResult r;
     Status s = SolveProblem(p, o, &r);
@@ -93,8 +93,8 @@ TEST(Irls, ExactlyZeroResidualsKeepFiniteWeights) {
   // Consistent data: every residual is exactly 0 at the start, where an
   // unregularised 1/|r| weight would be infinite.
   const ScreenedPoissonProblem p = testing::ConsistentProblem(16, 16, 3);
-  ReconstructOptions o;
-  o.solver = SolverKind::kIrls;
+  SolverOptions o;
+  o.solver = "irls";
   ReconstructResult r;
   ASSERT_TRUE(SolveProblem(p, o, &r).ok());
   for (float v : r.channels[0]) ASSERT_TRUE(std::isfinite(v));
@@ -103,8 +103,8 @@ TEST(Irls, ExactlyZeroResidualsKeepFiniteWeights) {
 
 TEST(Irls, ConvergedPresetStopsOnTheObjective) {
   const ScreenedPoissonProblem p = testing::RandomProblem(24, 20, 3, 3);
-  ReconstructOptions o;
-  o.solver = SolverKind::kIrls;
+  SolverOptions o;
+  o.solver = "irls";
   ASSERT_TRUE(IrlsPreset("converged", &o.irls));
   ReconstructResult r;
   ASSERT_TRUE(SolveProblem(p, o, &r).ok());
@@ -121,10 +121,10 @@ TEST(Irls, PresetsAndBadOptions) {
   EXPECT_EQ(o.outer_iterations, 64);
   EXPECT_EQ(o.inner_iterations, 1000);
   EXPECT_EQ(o.reg_decay, 0.7);
-  std::string error;
   o.p = 0.5;
-  EXPECT_FALSE(o.IsValid(&error));
-  EXPECT_NE(error.find("[1, 2]"), std::string::npos);
+  const Status s = o.Validate();
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("[1, 2]"), std::string::npos) << s.message();
 }
 
 }  // namespace

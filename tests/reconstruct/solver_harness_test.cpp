@@ -14,7 +14,7 @@ namespace {
 
 struct SolverCase {
   std::string name;
-  ReconstructOptions options;
+  SolverOptions options;
   bool handles_weights;   // dct needs uniform weights
   bool handles_temporal;  // dct solves frames independently
 };
@@ -23,22 +23,22 @@ void PrintTo(const SolverCase& c, std::ostream* os) { *os << c.name; }
 
 std::vector<SolverCase> Cases() {
   std::vector<SolverCase> cases;
-  ReconstructOptions o;
-  o.solver = SolverKind::kDct;
+  SolverOptions o;
+  o.solver = "dct";
   cases.push_back({"dct", o, false, false});
-  for (Preconditioner pc : {Preconditioner::kNone,
-                            Preconditioner::kJacobi,
-                            Preconditioner::kDct,
-                            Preconditioner::kMultigrid}) {
-    ReconstructOptions c;
-    c.solver = SolverKind::kCg;
+  for (PreconditionerType pc : {PreconditionerType::kNone,
+                            PreconditionerType::kJacobi,
+                            PreconditionerType::kDct,
+                            PreconditionerType::kMultigrid}) {
+    SolverOptions c;
+    c.solver = "cg";
     c.cg.tolerance = 1e-6;
     c.cg.max_iterations = 5000;
     c.cg.preconditioner = pc;
     cases.push_back({std::string("cg_") + PreconditionerName(pc), c, true, true});
   }
-  ReconstructOptions irls;
-  irls.solver = SolverKind::kIrls;
+  SolverOptions irls;
+  irls.solver = "irls";
   irls.irls.p = 2.0;
   irls.irls.outer_iterations = 3;
   irls.irls.inner_iterations = 2000;
@@ -48,8 +48,8 @@ std::vector<SolverCase> Cases() {
   cases.push_back({"irls_p2", irls, true, true});
   for (CeresLinearSolver ls :
        {CeresLinearSolver::kSparseNormalCholesky, CeresLinearSolver::kCgnr}) {
-    ReconstructOptions c;
-    c.solver = SolverKind::kCeres;
+    SolverOptions c;
+    c.solver = "ceres";
     c.ceres.loss = CeresLoss::kSquared;
     c.ceres.linear_solver = ls;
     c.ceres.function_tolerance = 1e-12;
@@ -77,8 +77,8 @@ class SolverHarness : public ::testing::TestWithParam<SolverCase> {
 };
 
 std::vector<float> DctAnswer(const ScreenedPoissonProblem& p, int channel) {
-  ReconstructOptions o;
-  o.solver = SolverKind::kDct;
+  SolverOptions o;
+  o.solver = "dct";
   ReconstructResult r;
   EXPECT_TRUE(SolveProblem(p, o, &r).ok());
   return r.channels[size_t(channel)];
@@ -175,7 +175,7 @@ TEST_P(SolverHarness, TinyAlphaIntegratesTheGradients) {
   ExpectFinite(r);
   std::vector<float> expected = truth;
   for (float& v : expected) v += 0.75f;
-  const double tolerance = GetParam().options.solver == SolverKind::kDct ? 1e-5 : 2e-3;
+  const double tolerance = GetParam().options.solver == "dct" ? 1e-5 : 2e-3;
   EXPECT_LT(testing::RelativeMaxError(r.channels[0], expected), tolerance);
 }
 
@@ -254,8 +254,12 @@ TEST_P(SolverHarness, SummaryReportsWhatItDid) {
   const ScreenedPoissonProblem p = testing::RandomProblem(20, 16, 2);
   const ReconstructResult r = Solve(p);
   const SolverSummary& s = r.summaries[0];
-  EXPECT_EQ(s.solver, SolverName(GetParam().options.solver));
-  EXPECT_EQ(s.termination, Termination::kConverged) << s.message;
+  EXPECT_EQ(s.solver, GetParam().options.solver);
+  // irls runs a fixed schedule here (no objective tolerance): it ends on its
+  // iteration count, which is kMaxIterations, not a claim of convergence.
+  const Termination expected =
+      GetParam().options.solver == "irls" ? Termination::kMaxIterations : Termination::kConverged;
+  EXPECT_EQ(s.termination, expected) << s.message;
   EXPECT_GE(s.iterations, 0);
   EXPECT_GE(s.seconds, 0);
   EXPECT_TRUE(std::isfinite(s.objective));
@@ -275,8 +279,8 @@ TEST(DctSolver, StaticTemporalIsExactAndMovingTemporalIsRefused) {
   std::fill(p.dt_valid.begin(), p.dt_valid.end(), 1.0f);
   EXPECT_LT(testing::RelativeMaxError(DctAnswer(p, 0), testing::OracleSolve(p, 0)), 1e-6);
   p.dt_valid[7] = 0.0f;  // one missing correspondence breaks the diagonalisation
-  ReconstructOptions o;
-  o.solver = SolverKind::kDct;
+  SolverOptions o;
+  o.solver = "dct";
   ReconstructResult r;
   Status s = SolveProblem(p, o, &r);
   ASSERT_FALSE(s.ok());
@@ -296,9 +300,9 @@ TEST(DctSolver, OddAndEvenSizesMatchTheOracleClosely) {
 TEST(CgSolver, ReportsMaxIterationsHonestly) {
   ScreenedPoissonProblem p = testing::RandomProblem(64, 64, 3);
   testing::AddRandomWeights(&p, 2);
-  ReconstructOptions o;
-  o.solver = SolverKind::kCg;
-  o.cg.preconditioner = Preconditioner::kNone;
+  SolverOptions o;
+  o.solver = "cg";
+  o.cg.preconditioner = PreconditionerType::kNone;
   o.cg.max_iterations = 3;
   o.cg.tolerance = 1e-8;
   ReconstructResult r;
@@ -313,8 +317,8 @@ TEST(CgSolver, FloatAgainstDoubleAccumulationAt4K) {
   // A 3840 x 2160 frame: float storage with double inner products still
   // reaches the default tolerance, and agrees with the double-precision dct.
   const ScreenedPoissonProblem p = testing::RandomProblem(3840, 2160, 31);
-  ReconstructOptions o;
-  o.solver = SolverKind::kCg;
+  SolverOptions o;
+  o.solver = "cg";
   o.cg.tolerance = 1e-5;
   ReconstructResult r;
   ASSERT_TRUE(SolveProblem(p, o, &r).ok());

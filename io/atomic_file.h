@@ -1,0 +1,40 @@
+// AtomicFile: write a file in full or not at all (the one atomic-write idiom).
+//
+// The content is written to a temporary file beside the target (same folder,
+// so the rename never crosses a file system) and renamed over the target by
+// Commit(). A writer that fails, returns early or throws leaves no partial
+// file: the destructor removes the temporary file unless it was committed.
+#pragma once
+
+#include <string>
+
+#include "io/status.h"
+
+namespace tgpt {
+
+/// A temporary file that becomes `path` on Commit().
+class AtomicFile {
+ public:
+  /// Chooses the temporary name ".<name>.tmp<pid>-<n>" beside `path`; creates nothing.
+  explicit AtomicFile(std::string path);
+  ~AtomicFile();
+  AtomicFile(const AtomicFile&) = delete;
+  AtomicFile& operator=(const AtomicFile&) = delete;
+
+  /// The file to write to.
+  const std::string& temp_path() const { return temp_; }
+  /// The file it becomes.
+  const std::string& path() const { return path_; }
+
+  /// Renames the temporary file to path(); an error names path().
+  Status Commit();
+  /// Removes the temporary file (also done by the destructor when not committed).
+  void Discard();
+
+ private:
+  std::string path_;
+  std::string temp_;
+  bool done_ = false;
+};
+
+}  // namespace tgpt

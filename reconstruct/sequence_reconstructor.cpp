@@ -1,0 +1,305 @@
+#include "reconstruct/sequence_reconstructor.h"
+
+#include <cmath>
+#include <filesystem>
+
+#include "io/exr_io.h"
+#include "io/validate.h"
+
+namespace tgpt {
+namespace {
+
+constexpr const char* kRgb[3] = {"R", "G", "B"};
+
+std::string WindowChannel(int frame_number, int c) {
+  return fmt::format("{}.{}", frame_number, kRgb[c]);
+}
+
+const char* WeightName(WeightMode mode) {
+  return mode == WeightMode::kVariance ? "variance" : "uniform";
+}
+
+}  // namespace
+
+Status SequenceOptions::Validate() const {
+  if (!std::isfinite(problem.alpha) || problem.alpha < 0) {
+    return Errorf("alpha {}: must be >= 0", problem.alpha);
+  }
+  if (!std::isfinite(problem.beta) || problem.beta < 0) {
+    return Errorf("beta {}: must be >= 0", problem.beta);
+  }
+  if (!(problem.variance_floor > 0) || !std::isfinite(problem.variance_floor)) {
+    return Errorf("variance floor {}: must be > 0", problem.variance_floor);
+  }
+  if (problem.temporal && (window < 1 || step < 1)) {
+    return Errorf("window {} and step {}: both must be >= 1", window, step);
+  }
+  return solver.Validate();
+}
+
+std::string SequenceOptions::Fingerprint() const {
+  const SolverOptions& s = solver;
+  std::string text = fmt::format("solver={} alpha={} weights={}",
+                                 s.solver,
+                                 problem.alpha,
+                                 WeightName(problem.weights));
+  if (problem.weights == WeightMode::kVariance) {
+    text += fmt::format(" variance_floor={}", problem.variance_floor);
+  }
+  if (problem.temporal) {
+    text += fmt::format(" temporal beta={} window={} step={}", problem.beta, window, step);
+  }
+  if (s.solver == "cg" || s.solver == "irls") {
+    text += fmt::format(" cg.tolerance={} cg.max_iterations={} cg.preconditioner={}",
+                        s.cg.tolerance,
+                        s.cg.max_iterations,
+                        PreconditionerName(s.cg.preconditioner));
+  }
+  if (s.solver == "irls") {
+    const IrlsOptions& i = s.irls;
+    text += fmt::format(
+        " irls.p={} irls.outer={} irls.inner={} irls.inner_tolerance={} irls.reg={}x{}^k "
+        "irls.objective_tolerance={} irls.preconditioner={}",
+        i.p,
+        i.outer_iterations,
+        i.inner_iterations,
+        i.inner_tolerance,
+        i.reg_initial,
+        i.reg_decay,
+        i.objective_tolerance,
+        PreconditionerName(i.preconditioner));
+  }
+  if (s.solver == "ceres") {
+    const CeresOptions& c = s.ceres;
+    text += fmt::format(
+        " ceres.loss={}:{} ceres.linear_solver={} ceres.max_iterations={} "
+        "ceres.tolerances={},{},{}",
+        CeresLossName(c.loss),
+        c.loss_scale,
+        CeresLinearSolverName(c.linear_solver),
+        c.max_iterations,
+        c.function_tolerance,
+        c.gradient_tolerance,
+        c.parameter_tolerance);
+  }
+  if (sanitize) text += " sanitize";
+  return text;
+}
+
+std::vector<Layer> SequenceReconstructor::PassThroughLayers() {
+  return {Layer::kAlbedo, Layer::kNormal, Layer::kDepth, Layer::kForward, Layer::kBackward};
+}
+
+Status SequenceReconstructor::Open(const SequencePattern& pattern,
+                                   const std::vector<int>& frames,
+                                   const SequenceOptions& options,
+                                   SequenceReconstructor* out) {
+  TGPT_RETURN_IF_ERROR(options.Validate());
+  SequenceReconstructor r;
+  r.options_ = options;
+  if (options.problem.temporal) {
+    for (size_t i = 1; i < frames.size(); ++i) {
+      if (frames[i] != frames[i - 1] + 1) {
+        return Errorf(
+            "--temporal needs consecutive frames; {} follows {}", frames[i], frames[i - 1]);
+      }
+    }
+  }
+  const bool temporal = options.problem.temporal;
+  TGPT_RETURN_IF_ERROR(PlanWindows(int(frames.size()),
+                                   temporal ? options.window : 1,
+                                   temporal ? options.step : 1,
+                                   &r.windows_));
+  const std::vector<Layer> required = RequiredLayers(options.problem);
+  if (Status s = FrameSequence::Open(pattern, frames, required, &r.sequence_); !s.ok()) {
+    return Errorf("{} (needed by --solver {}{})",
+                  s.message(),
+                  options.solver.solver,
+                  temporal ? " --temporal" : "");
+  }
+  for (Layer layer : required) {
+    for (std::string_view c : LayerChannels(layer)) r.checked_channels_.emplace_back(c);
+  }
+  *out = std::move(r);
+  return Status::Ok();
+}
+
+Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) const {
+  TGPT_CHECK(index >= 0 && index < int(windows_.size())) << "window " << index;
+  const FrameWindow& window = windows_[size_t(index)];
+  WindowSolution w;
+  w.index = index;
+  w.frames = window;
+  std::vector<FrameBuffers> buffers(size_t(window.size()));
+  std::vector<const FrameBuffers*> pointers;
+  for (int j = window.begin; j < window.end; ++j) {
+    FrameBuffers& frame = buffers[size_t(j - window.begin)];
+    TGPT_RETURN_IF_ERROR(sequence_.Read(j, &frame, checked_channels_));
+    TGPT_RETURN_IF_ERROR(
+        CheckFinite(sequence_.path(j), checked_channels_, options_.sanitize, &frame, &w.sanitized));
+    pointers.push_back(&frame);
+  }
+  const std::string& first = sequence_.path(window.begin);
+  ScreenedPoissonProblem problem;
+  if (Status s = BuildProblem(pointers, options_.problem, &problem); !s.ok()) {
+    return Errorf("{}: {}", first, s.message());
+  }
+  buffers.clear();  // the problem holds what the solve needs
+  if (Status s = SolveProblem(problem, options_.solver, &w.result); !s.ok()) {
+    return Errorf("{}: {}", first, s.message());
+  }
+  *solution = std::move(w);
+  return Status::Ok();
+}
+
+Status SequenceReconstructor::Blend(const WindowSolution& solution, const FrameSink& sink) {
+  if (solution.index != next_window_) {
+    return Errorf("window {} blended out of order (expected window {})",
+                  solution.index,
+                  next_window_);
+  }
+  const FrameWindow& window = windows_[size_t(solution.index)];
+  const int64_t n = int64_t(sequence_.width()) * sequence_.height();
+  TGPT_CHECK(solution.result.channels.size() == 3) << "RGB";
+  for (int j = window.begin; j < window.end; ++j) {
+    const int t = j - window.begin;
+    const double weight = HannWeight(t, window.size());
+    auto [it, inserted] = pending_.try_emplace(j);
+    PendingFrame& p = it->second;
+    if (inserted) {
+      for (auto& plane : p.rgb) plane.assign(size_t(n), 0.0f);
+    }
+    for (int c = 0; c < 3; ++c) {
+      const float* x = solution.result.channels[size_t(c)].data() + int64_t(t) * n;
+      float* acc = p.rgb[c].data();
+      for (int64_t i = 0; i < n; ++i) acc[i] += float(weight) * x[i];
+    }
+    p.weight += weight;
+  }
+  ++next_window_;
+  // Frames no later window touches are final.
+  const int next_begin =
+      next_window_ < int(windows_.size()) ? windows_[size_t(next_window_)].begin : sequence_.size();
+  for (auto it = pending_.begin(); it != pending_.end() && it->first < next_begin;) {
+    TGPT_RETURN_IF_ERROR(Finish(it->first, &it->second, sink));
+    it = pending_.erase(it);
+  }
+  return Status::Ok();
+}
+
+Status SequenceReconstructor::Finish(int index, PendingFrame* p, const FrameSink& sink) const {
+  // The pass-through layers come from the input file, so a window's frames
+  // need not be held until they are final, and a separate blend sees the same.
+  std::vector<std::string> channels;
+  const FrameHeader& header = sequence_.header(index);
+  for (Layer layer : PassThroughLayers()) {
+    if (!header.HasLayer(layer)) continue;
+    for (std::string_view c : LayerChannels(layer)) channels.emplace_back(c);
+  }
+  FrameBuffers out(sequence_.width(), sequence_.height());
+  if (!channels.empty()) TGPT_RETURN_IF_ERROR(sequence_.Read(index, &out, channels));
+  out.metadata() = header.metadata;
+  out.metadata().format_version.reset();
+  out.metadata().window.reset();
+  out.metadata().reconstruction = options_.Fingerprint();
+  out.other_attributes().clear();
+  for (int c = 0; c < 3; ++c) {
+    std::span<float> plane = out.AddChannel(kRgb[c]);
+    for (size_t i = 0; i < plane.size(); ++i) plane[i] = float(p->rgb[c][i] / p->weight);
+  }
+  return sink(index, std::move(out));
+}
+
+Status SequenceReconstructor::Run(const FrameSink& sink,
+                                  const std::function<void(const WindowSolution&)>& on_window) {
+  for (int i = 0; i < int(windows_.size()); ++i) {
+    WindowSolution solution;
+    TGPT_RETURN_IF_ERROR(SolveWindow(i, &solution));
+    TGPT_RETURN_IF_ERROR(Blend(solution, sink));
+    if (on_window) on_window(solution);
+  }
+  return Status::Ok();
+}
+
+Status SequenceReconstructor::WriteWindow(const WindowSolution& solution,
+                                          const std::string& path) const {
+  const int64_t n = int64_t(sequence_.width()) * sequence_.height();
+  FrameBuffers out(sequence_.width(), sequence_.height());
+  for (int j = solution.frames.begin; j < solution.frames.end; ++j) {
+    const int t = j - solution.frames.begin;
+    for (int c = 0; c < 3; ++c) {
+      const float* x = solution.result.channels[size_t(c)].data() + int64_t(t) * n;
+      std::span<float> plane = out.AddChannel(WindowChannel(sequence_.frame_number(j), c));
+      std::copy(x, x + n, plane.begin());
+    }
+  }
+  out.metadata().window = solution.index;
+  out.metadata().reconstruction = options_.Fingerprint();
+  return WriteFrame(path, out);
+}
+
+Status SequenceReconstructor::ReadWindow(const std::string& path,
+                                         int index,
+                                         WindowSolution* solution) const {
+  TGPT_CHECK(index >= 0 && index < int(windows_.size())) << "window " << index;
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    return Errorf("{}: missing: window {} has not been solved", path, index);
+  }
+  FrameHeader header;
+  TGPT_RETURN_IF_ERROR(ReadFrameHeader(path, &header));
+  if (header.metadata.window != index) {
+    return Errorf("{}: holds window {}, not window {}",
+                  path,
+                  header.metadata.window ? std::to_string(*header.metadata.window) : "(none)",
+                  index);
+  }
+  const std::string fingerprint = options_.Fingerprint();
+  if (header.metadata.reconstruction != fingerprint) {
+    return Errorf("{}: solved with another configuration ('{}', this run is '{}')",
+                  path,
+                  header.metadata.reconstruction.value_or(""),
+                  fingerprint);
+  }
+  if (header.width != sequence_.width() || header.height != sequence_.height()) {
+    return Errorf("{}: {}x{}, the sequence is {}x{}",
+                  path,
+                  header.width,
+                  header.height,
+                  sequence_.width(),
+                  sequence_.height());
+  }
+  const FrameWindow& window = windows_[size_t(index)];
+  std::vector<std::string> channels;
+  for (int j = window.begin; j < window.end; ++j) {
+    for (int c = 0; c < 3; ++c) channels.push_back(WindowChannel(sequence_.frame_number(j), c));
+  }
+  if (header.channels.size() != channels.size()) {
+    return Errorf("{}: {} channels, window {} needs {} (frames {}-{})",
+                  path,
+                  header.channels.size(),
+                  index,
+                  channels.size(),
+                  sequence_.frame_number(window.begin),
+                  sequence_.frame_number(window.end - 1));
+  }
+  FrameBuffers frame;
+  TGPT_RETURN_IF_ERROR(ReadFrame(path, &frame, channels));
+  WindowSolution w;
+  w.index = index;
+  w.frames = window;
+  w.result.channels.assign(3, {});
+  const int64_t n = int64_t(sequence_.width()) * sequence_.height();
+  for (int c = 0; c < 3; ++c) {
+    std::vector<float>& x = w.result.channels[size_t(c)];
+    x.resize(size_t(n * window.size()));
+    for (int j = window.begin; j < window.end; ++j) {
+      std::span<const float> plane = frame.Channel(WindowChannel(sequence_.frame_number(j), c));
+      std::copy(plane.begin(), plane.end(), x.begin() + (j - window.begin) * n);
+    }
+  }
+  *solution = std::move(w);
+  return Status::Ok();
+}
+
+}  // namespace tgpt

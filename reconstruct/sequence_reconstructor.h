@@ -1,0 +1,114 @@
+// The sequence reconstructor: a frame sequence in, reconstructed frames out.
+//
+// It plans sliding windows (reconstruct/temporal_window.h: one frame per
+// window without temporal terms), reads and checks each window's frames,
+// builds and solves its problem with any registered solver, and blends the
+// frames that several windows solved with Hann weights:
+//
+//   X(k) = sum_w h_w(k) X_w(k) / sum_w h_w(k),
+//
+// accumulated in float, window by window in plan order. A frame is final once
+// no later window touches it; the pass-through layers (albedo, normal, depth,
+// motion) are then read back from its input file and added to it.
+//
+// The CLI, the benchmarks and a cluster backend all call this. A window can be
+// solved on its own, written with WriteWindow, and blended later in another
+// process: the blend reads the same floats and adds them in the same order,
+// so the frames are bit-identical to a single run.
+#pragma once
+
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "io/frame_buffers.h"
+#include "io/sequence.h"
+#include "io/status.h"
+#include "reconstruct/problem.h"
+#include "reconstruct/reconstruct_frame.h"
+#include "reconstruct/solver.h"
+#include "reconstruct/temporal_window.h"
+
+namespace tgpt {
+
+/// Everything that decides a reconstruction's pixels.
+struct SequenceOptions {
+  ProblemOptions problem;
+  SolverOptions solver;
+  // With problem.temporal: frames per window and the distance between the
+  // first frames of consecutive windows (10 and 5, as in the T-GPT reference).
+  int window = 10;
+  int step = 5;
+  // Set NaN and Inf inputs to 0 (and report them) instead of failing.
+  bool sanitize = false;
+
+  /// An error names the option at fault.
+  Status Validate() const;
+  /// A canonical one-line text of every option above (numbers printed to
+  /// round-trip), written to each output's tgpt:reconstruction attribute.
+  std::string Fingerprint() const;
+};
+
+/// One solved window.
+struct WindowSolution {
+  int index = -1;      // the window's number in the plan
+  FrameWindow frames;  // indices into the sequence
+  // channels: R, G, B, each K W H values, frame-major over the window.
+  ReconstructResult result;
+  std::string sanitized;  // what --sanitize set to 0, one line per frame; empty if nothing
+};
+
+class SequenceReconstructor {
+ public:
+  /// Opens `frames` of `pattern` (headers only) and plans the windows. An
+  /// error names the file and the missing layer, or the bad option.
+  static Status Open(const SequencePattern& pattern,
+                     const std::vector<int>& frames,
+                     const SequenceOptions& options,
+                     SequenceReconstructor* out);
+
+  const FrameSequence& sequence() const { return sequence_; }
+  const std::vector<FrameWindow>& windows() const { return windows_; }
+  const SequenceOptions& options() const { return options_; }
+  /// The layers copied from each input frame to its output.
+  static std::vector<Layer> PassThroughLayers();
+
+  /// Reads, checks and solves window `index`; the blend is not touched.
+  Status SolveWindow(int index, WindowSolution* solution) const;
+
+  /// Called with each final frame: its index in the sequence and its buffers.
+  using FrameSink = std::function<Status(int index, FrameBuffers&& frame)>;
+  /// Adds `solution` to the blend. Windows must come in plan order, each
+  /// once. Calls `sink`, in frame order, for every frame no later window
+  /// touches. After the last window every frame has been passed to `sink`.
+  Status Blend(const WindowSolution& solution, const FrameSink& sink);
+
+  /// Solves every window in plan order and blends it; calls `on_window` with
+  /// each solution after its blend.
+  Status Run(const FrameSink& sink, const std::function<void(const WindowSolution&)>& on_window);
+
+  /// Writes a window's answer (not its report) as a float EXR at `path`:
+  /// channels "<frame>.R/G/B" for each frame number, with tgpt:window and
+  /// tgpt:reconstruction. Atomic, like every frame write.
+  Status WriteWindow(const WindowSolution& solution, const std::string& path) const;
+  /// Reads what WriteWindow wrote for window `index`; an error names `path`
+  /// when it is missing, damaged, of another window or another configuration.
+  Status ReadWindow(const std::string& path, int index, WindowSolution* solution) const;
+
+ private:
+  struct PendingFrame {
+    std::vector<float> rgb[3];
+    double weight = 0;
+  };
+  Status Finish(int index, PendingFrame* pending, const FrameSink& sink) const;
+
+  SequenceOptions options_;
+  FrameSequence sequence_;
+  std::vector<FrameWindow> windows_;
+  std::vector<std::string> checked_channels_;  // the required layers' channels
+  int next_window_ = 0;                        // the blend's next expected window
+  std::map<int, PendingFrame> pending_;
+};
+
+}  // namespace tgpt

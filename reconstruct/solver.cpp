@@ -1,0 +1,109 @@
+#include "reconstruct/solver.h"
+
+#include <oneapi/tbb/parallel_for.h>
+
+namespace tgpt {
+namespace {
+
+// The one table of solvers: name, help line, capabilities, factory.
+constexpr SolverInfo kSolvers[] = {
+    {"dct", "exact L2 by DCT (uniform weights)", false, false, &NewDctSolver},
+    {"cg", "weighted L2 by preconditioned conjugate gradient", true, true, &NewCgSolver},
+    {"irls", "L1/Lp by iteratively reweighted least squares", true, true, &NewIrlsSolver},
+    {"ceres", "robust losses with Ceres Solver", true, true, &NewCeresSolver},
+};
+
+}  // namespace
+
+std::span<const SolverInfo> Solvers() { return kSolvers; }
+
+const SolverInfo* FindSolver(std::string_view name) {
+  for (const SolverInfo& info : kSolvers) {
+    if (info.name == name) return &info;
+  }
+  return nullptr;
+}
+
+std::string SolverNameList() {
+  std::string list;
+  const size_t n = std::size(kSolvers);
+  for (size_t i = 0; i < n; ++i) {
+    if (i > 0) list += i + 1 == n ? " or " : ", ";
+    list += kSolvers[i].name;
+  }
+  return list;
+}
+
+Status SolverOptions::Validate() const {
+  if (FindSolver(solver) == nullptr) {
+    return Errorf("solver '{}' is unknown: use {}", solver, SolverNameList());
+  }
+  TGPT_RETURN_IF_ERROR(cg.Validate());
+  TGPT_RETURN_IF_ERROR(irls.Validate());
+  return ceres.Validate();
+}
+
+Status Solver::Create(const SolverOptions& options, std::unique_ptr<Solver>* solver) {
+  TGPT_RETURN_IF_ERROR(options.Validate());
+  *solver = FindSolver(options.solver)->create(options);
+  return Status::Ok();
+}
+
+Status MakeSolverOptions(const SolverSettings& s, SolverOptions* out) {
+  SolverOptions o;
+  if (FindSolver(s.solver) == nullptr) {
+    return Errorf("--solver '{}': use {}", s.solver, SolverNameList());
+  }
+  o.solver = s.solver;
+  const bool irls = s.solver == "irls";
+  const bool ceres = s.solver == "ceres";
+  if (!s.preset.empty() && !irls) return Status::Error("--preset applies to --solver irls only");
+  const std::string preset = s.preset.empty() ? "default" : s.preset;
+  if (!IrlsPreset(preset, &o.irls)) {
+    std::string names;
+    for (const std::string& n : IrlsPresetNames()) names += (names.empty() ? "" : ", ") + n;
+    return Errorf("--preset '{}': unknown preset (use {})", s.preset, names);
+  }
+  if (!s.preconditioner.empty()) {
+    PreconditionerType pc;
+    if (!ParsePreconditioner(s.preconditioner, &pc)) {
+      return Errorf("--preconditioner '{}': use none, jacobi, dct or multigrid", s.preconditioner);
+    }
+    o.cg.preconditioner = pc;
+    o.irls.preconditioner = pc;
+  }
+  if (!s.loss.empty()) {
+    if (!ceres) return Status::Error("--loss applies to --solver ceres only");
+    TGPT_RETURN_IF_ERROR(ParseCeresLoss(s.loss, &o.ceres));
+  }
+  if (!s.linear_solver.empty() &&
+      !ParseCeresLinearSolver(s.linear_solver, &o.ceres.linear_solver)) {
+    return Errorf("--linear-solver '{}': use cgnr or sparse_normal_cholesky", s.linear_solver);
+  }
+  if (s.p) {
+    if (!irls) return Status::Error("--p applies to --solver irls only");
+    o.irls.p = *s.p;
+  }
+  if (s.tolerance) {
+    o.cg.tolerance = *s.tolerance;
+    o.irls.inner_tolerance = *s.tolerance;
+    o.ceres.function_tolerance = *s.tolerance;
+  }
+  if (s.max_iterations) {
+    o.cg.max_iterations = *s.max_iterations;
+    o.irls.outer_iterations = *s.max_iterations;
+    o.ceres.max_iterations = *s.max_iterations;
+  }
+  TGPT_RETURN_IF_ERROR(o.Validate());
+  *out = std::move(o);
+  return Status::Ok();
+}
+
+namespace internal {
+
+void ForEachChannel(size_t channels, const std::function<void(size_t)>& f) {
+  tbb::parallel_for(size_t(0), channels, [&](size_t c) { f(c); });
+}
+
+}  // namespace internal
+}  // namespace tgpt

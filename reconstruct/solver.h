@@ -1,0 +1,140 @@
+// One interface for every screened Poisson solver (Ceres' LinearSolver::Create,
+// Eigen's compute()/solve()).
+//
+// A Solver is made from SolverOptions by name through one table (Solvers()),
+// which also feeds the CLI's --solver choices and help text, the docs test
+// and the benchmarks. It is set up once for an operator and its channels'
+// systems (Compute: preconditioners, scratch, the L2 start's solvers) and then
+// solved (Solve), which overwrites each channel's x, whose input is the
+// starting point. Channels are solved in parallel where they are independent
+// (dct, cg, ceres) and together where they share weights (irls); either way
+// the answer does not depend on the thread count.
+//
+// A new solver is one header/source pair that defines a factory
+//   std::unique_ptr<Solver> NewFooSolver(const SolverOptions&);
+// and one line in the table of solver.cpp.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "io/check.h"
+#include "io/status.h"
+#include "reconstruct/ceres_solver.h"
+#include "reconstruct/cg_solver.h"
+#include "reconstruct/irls_solver.h"
+#include "reconstruct/poisson_operator.h"
+#include "reconstruct/solver_types.h"
+
+namespace tgpt {
+
+/// What to solve with: a solver name from Solvers() and each family's options.
+struct SolverOptions {
+  std::string solver = "cg";
+  CgOptions cg;        // cg, and the L2 start of irls when the weights vary
+  IrlsOptions irls;    // irls
+  CeresOptions ceres;  // ceres
+  /// An error names the unknown solver or the option at fault.
+  Status Validate() const;
+};
+
+/// Solves the weighted least-squares systems of one operator, one per channel.
+class Solver {
+ public:
+  /// The solver options.solver names, or an error naming the bad option.
+  static Status Create(const SolverOptions& options, std::unique_ptr<Solver>* solver);
+  virtual ~Solver() = default;
+
+  /// Sets up for `systems` (one per channel) on `op`. Both must outlive Solve.
+  virtual Status Compute(const PoissonOperator& op,
+                         std::span<const LeastSquaresSystem> systems) = 0;
+  /// Solves every channel; x[c] (op.unknowns() values) is the starting point
+  /// on input and the answer on output. One summary per channel.
+  virtual std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) = 0;
+};
+
+/// One registered solver.
+struct SolverInfo {
+  std::string_view name;         // --solver NAME
+  std::string_view description;  // one line, for --help and docs
+  bool handles_weights;          // false: needs uniform weights (dct)
+  bool handles_motion;           // false: temporal rows must be static (dct)
+  std::unique_ptr<Solver> (*create)(const SolverOptions& options);
+};
+
+/// Every solver, in the order help texts list them.
+std::span<const SolverInfo> Solvers();
+/// The solver called `name`, or nullptr.
+const SolverInfo* FindSolver(std::string_view name);
+/// "dct, cg, irls or ceres": the names for error messages.
+std::string SolverNameList();
+
+/// The user-level knobs of the CLI (and the Python module), by name, before
+/// they are turned into typed options. Unset knobs keep each solver's default.
+struct SolverSettings {
+  std::string solver = "cg";
+  std::string preset;          // irls: a name IrlsPreset() knows ("default" when empty)
+  std::string preconditioner;  // cg and irls: a name ParsePreconditioner() knows
+  std::string loss;            // ceres: "huber:0.1", ...
+  std::string linear_solver;   // ceres: "cgnr" or "sparse_normal_cholesky"
+  std::optional<double> tolerance;   // cg tolerance, irls inner tolerance, ceres function tolerance
+  std::optional<int> max_iterations;  // cg iterations, irls outer iterations, ceres iterations
+  std::optional<double> p;            // irls exponent
+};
+
+/// Turns settings into validated options; an error names the flag at fault.
+Status MakeSolverOptions(const SolverSettings& settings, SolverOptions* options);
+
+/// The factories of the registered solvers (each defined beside its solver).
+std::unique_ptr<Solver> NewDctSolver(const SolverOptions& options);
+std::unique_ptr<Solver> NewCgSolver(const SolverOptions& options);
+std::unique_ptr<Solver> NewIrlsSolver(const SolverOptions& options);
+std::unique_ptr<Solver> NewCeresSolver(const SolverOptions& options);
+
+namespace internal {
+
+/// Calls f(c) for c in [0, channels), in parallel (oneTBB).
+void ForEachChannel(size_t channels, const std::function<void(size_t)>& f);
+
+/// A Solver from one independent solver per channel. ChannelSolver has
+///   Status Compute(const PoissonOperator&, const LeastSquaresSystem&);
+///   SolverSummary Solve(const LeastSquaresSystem&, float* x);
+/// and `make` returns a fresh one. Channels are solved in parallel.
+template <typename ChannelSolver>
+class PerChannelSolver final : public Solver {
+ public:
+  explicit PerChannelSolver(std::function<ChannelSolver()> make) : make_(std::move(make)) {}
+
+  Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems) override {
+    systems_ = systems;
+    solvers_.clear();
+    for (size_t c = 0; c < systems.size(); ++c) solvers_.push_back(make_());
+    std::vector<Status> statuses(systems.size());
+    ForEachChannel(
+        systems.size(), [&](size_t c) { statuses[c] = solvers_[c].Compute(op, systems[c]); });
+    for (const Status& s : statuses) TGPT_RETURN_IF_ERROR(s);
+    return Status::Ok();
+  }
+
+  std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) override {
+    TGPT_CHECK(x.size() == systems_.size()) << "one x per channel";
+    std::vector<SolverSummary> summaries(systems_.size());
+    ForEachChannel(systems_.size(), [&](size_t c) {
+      summaries[c] = solvers_[c].Solve(systems_[c], x[c].data());
+    });
+    return summaries;
+  }
+
+ private:
+  std::function<ChannelSolver()> make_;
+  std::span<const LeastSquaresSystem> systems_;
+  std::vector<ChannelSolver> solvers_;
+};
+
+}  // namespace internal
+}  // namespace tgpt
