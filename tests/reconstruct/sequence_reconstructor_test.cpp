@@ -1,0 +1,184 @@
+// The sequence reconstructor: windows solved alone, written, read back and
+// blended give the very bytes of one run; window files of another window or
+// configuration are refused; pass-through layers come from the inputs.
+#include "reconstruct/sequence_reconstructor.h"
+
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <map>
+
+#include "io/exr_io.h"
+#include "tests/test_util.h"
+
+namespace tgpt {
+namespace {
+
+// Frames with every layer (random motion, validity and variances).
+void WriteSequence(const testing::ScratchDir& dir, int count) {
+  for (int f = 0; f < count; ++f) {
+    FrameBuffers frame = testing::RandomFrame(10, 8, uint32_t(40 + f));
+    frame.metadata().frame = f;
+    // Motion of at most a pixel or so, some of it off the film.
+    for (std::string_view c : LayerChannels(Layer::kForward)) {
+      for (float& v : frame.Channel(c)) v = 0.3f * (v - 1.5f);
+    }
+    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("in.{:04d}.exr", f)), frame).ok());
+  }
+}
+
+SequenceOptions TemporalOptions(const std::string& solver) {
+  SequenceOptions o;
+  o.solver.solver = solver;
+  o.solver.cg.tolerance = 1e-6;
+  o.problem.temporal = true;
+  o.problem.weights = WeightMode::kVariance;
+  o.window = 4;
+  o.step = 2;
+  return o;
+}
+
+Status OpenAll(const testing::ScratchDir& dir,
+               int count,
+               const SequenceOptions& options,
+               SequenceReconstructor* r) {
+  SequencePattern pattern;
+  TGPT_RETURN_IF_ERROR(SequencePattern::Parse(dir.File("in.%04d.exr"), &pattern));
+  std::vector<int> frames(static_cast<size_t>(count));
+  for (int i = 0; i < count; ++i) frames[size_t(i)] = i;
+  return SequenceReconstructor::Open(pattern, frames, options, r);
+}
+
+using Frames = std::map<int, FrameBuffers>;
+
+SequenceReconstructor::FrameSink Collect(Frames* frames) {
+  return [frames](int index, FrameBuffers&& frame) {
+    EXPECT_EQ(frames->count(index), 0u) << "frame " << index << " twice";
+    (*frames)[index] = std::move(frame);
+    return Status::Ok();
+  };
+}
+
+void ExpectSameFrames(const Frames& a, const Frames& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [index, fa] : a) {
+    const FrameBuffers& fb = b.at(index);
+    ASSERT_EQ(fa.ChannelNames(), fb.ChannelNames());
+    for (const std::string& c : fa.ChannelNames()) {
+      ASSERT_EQ(0,
+                std::memcmp(fa.Channel(c).data(),
+                            fb.Channel(c).data(),
+                            fa.Channel(c).size() * sizeof(float)))
+          << "frame " << index << " channel " << c;
+    }
+    EXPECT_EQ(fa.metadata().reconstruction, fb.metadata().reconstruction);
+  }
+}
+
+TEST(SequenceReconstructor, WindowsWrittenAndBlendedLaterAreBitIdentical) {
+  testing::ScratchDir dir;
+  const int count = 9;  // windows [0,4) [2,6) [4,8) [5,9)
+  WriteSequence(dir, count);
+  for (const std::string solver : {"cg", "irls"}) {
+    const SequenceOptions options = TemporalOptions(solver);
+    SequenceReconstructor one;
+    ASSERT_TRUE(OpenAll(dir, count, options, &one).ok());
+    ASSERT_EQ(one.windows().size(), 4u);
+    Frames whole;
+    int windows_seen = 0;
+    ASSERT_TRUE(one.Run(Collect(&whole), [&](const WindowSolution&) { ++windows_seen; }).ok());
+    EXPECT_EQ(windows_seen, 4);
+    ASSERT_EQ(whole.size(), size_t(count));
+
+    // Each window by its own reconstructor, as separate processes would, in
+    // reverse order; then one more reconstructor blends the files.
+    for (int w = 3; w >= 0; --w) {
+      SequenceReconstructor part;
+      ASSERT_TRUE(OpenAll(dir, count, options, &part).ok());
+      WindowSolution solution;
+      ASSERT_TRUE(part.SolveWindow(w, &solution).ok());
+      ASSERT_TRUE(part.WriteWindow(solution, dir.File(fmt::format("w{}.exr", w))).ok());
+    }
+    SequenceReconstructor blend;
+    ASSERT_TRUE(OpenAll(dir, count, options, &blend).ok());
+    Frames split;
+    for (int w = 0; w < 4; ++w) {
+      WindowSolution solution;
+      ASSERT_TRUE(blend.ReadWindow(dir.File(fmt::format("w{}.exr", w)), w, &solution).ok());
+      ASSERT_TRUE(blend.Blend(solution, Collect(&split)).ok());
+    }
+    ExpectSameFrames(whole, split);
+    // Pass-through layers are the inputs' own.
+    FrameBuffers in;
+    ASSERT_TRUE(ReadFrame(dir.File("in.0003.exr"), &in).ok());
+    EXPECT_EQ(0,
+              std::memcmp(whole[3].Channel("albedo.G").data(),
+                          in.Channel("albedo.G").data(),
+                          in.Channel("albedo.G").size() * sizeof(float)));
+    EXPECT_FALSE(whole[3].HasLayer(Layer::kDt));
+    EXPECT_EQ(whole[3].metadata().frame, 3);
+    EXPECT_EQ(whole[3].metadata().reconstruction, options.Fingerprint());
+  }
+}
+
+TEST(SequenceReconstructor, WrongWindowFilesAreRefusedByName) {
+  testing::ScratchDir dir;
+  WriteSequence(dir, 6);
+  const SequenceOptions options = TemporalOptions("cg");
+  SequenceReconstructor r;
+  ASSERT_TRUE(OpenAll(dir, 6, options, &r).ok());
+  WindowSolution w0;
+  ASSERT_TRUE(r.SolveWindow(0, &w0).ok());
+  ASSERT_TRUE(r.WriteWindow(w0, dir.File("w0.exr")).ok());
+
+  WindowSolution read;
+  Status s = r.ReadWindow(dir.File("nowhere.exr"), 0, &read);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("nowhere.exr: missing"), std::string::npos) << s.message();
+  s = r.ReadWindow(dir.File("w0.exr"), 1, &read);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("holds window 0, not window 1"), std::string::npos) << s.message();
+
+  SequenceOptions other = options;
+  other.problem.beta = 2;
+  SequenceReconstructor r2;
+  ASSERT_TRUE(OpenAll(dir, 6, other, &r2).ok());
+  s = r2.ReadWindow(dir.File("w0.exr"), 0, &read);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("another configuration"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("w0.exr"), std::string::npos) << s.message();
+
+  // The blend takes windows in plan order only.
+  Frames frames;
+  WindowSolution w1;
+  ASSERT_TRUE(r.SolveWindow(1, &w1).ok());
+  s = r.Blend(w1, Collect(&frames));
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("out of order"), std::string::npos) << s.message();
+}
+
+TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {
+  const SequenceOptions base = TemporalOptions("irls");
+  const std::string f = base.Fingerprint();
+  EXPECT_EQ(f, TemporalOptions("irls").Fingerprint());
+  std::vector<SequenceOptions> changed(8, base);
+  changed[0].problem.alpha = 0.25;
+  changed[1].problem.beta = 0.5;
+  changed[2].window = 6;
+  changed[3].step = 3;
+  changed[4].solver.irls.reg_decay = 0.61;
+  changed[5].solver.cg.preconditioner = PreconditionerType::kMultigrid;
+  changed[6].problem.variance_floor = 2e-3;
+  changed[7].sanitize = true;
+  for (size_t i = 0; i < changed.size(); ++i) {
+    EXPECT_NE(changed[i].Fingerprint(), f) << i;
+  }
+  // Numbers print to round-trip: 0.1 + 0.2 is not 0.3.
+  SequenceOptions a = base, b = base;
+  a.problem.alpha = 0.1 + 0.2;
+  b.problem.alpha = 0.3;
+  EXPECT_NE(a.Fingerprint(), b.Fingerprint());
+}
+
+}  // namespace
+}  // namespace tgpt

@@ -1,0 +1,111 @@
+// The solver table: every registered solver is made by name, solves, is
+// documented and offered by the CLI; settings become validated options.
+#include "reconstruct/solver.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "reconstruct/reconstruct_frame.h"
+#include "tests/reconstruct/problem_factory.h"
+#include "tests/test_util.h"
+
+namespace tgpt {
+namespace {
+
+TEST(Solver, EveryRegisteredSolverIsMadeByNameAndSolves) {
+  ASSERT_GE(Solvers().size(), 4u);
+  const ScreenedPoissonProblem p = testing::ConsistentProblem(11, 7, 3);
+  for (const SolverInfo& info : Solvers()) {
+    EXPECT_EQ(FindSolver(info.name), &info);
+    SolverOptions o;
+    o.solver = std::string(info.name);
+    std::unique_ptr<Solver> solver;
+    ASSERT_TRUE(Solver::Create(o, &solver).ok()) << info.name;
+    ASSERT_NE(solver, nullptr);
+    ReconstructResult r;
+    ASSERT_TRUE(SolveProblem(p, o, &r).ok()) << info.name;
+    EXPECT_EQ(r.summaries[0].solver, info.name);
+    EXPECT_LT(testing::RelativeMaxError(r.channels[0], p.channels[0].color), 1e-3) << info.name;
+  }
+}
+
+TEST(Solver, UnknownNamesAndBadOptionsAreErrors) {
+  SolverOptions o;
+  o.solver = "fft";
+  std::unique_ptr<Solver> solver;
+  Status s = Solver::Create(o, &solver);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("'fft'"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find(SolverNameList()), std::string::npos) << s.message();
+  EXPECT_EQ(solver, nullptr);
+  o.solver = "cg";
+  o.cg.tolerance = 2;
+  s = Solver::Create(o, &solver);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("cg tolerance 2"), std::string::npos) << s.message();
+  EXPECT_EQ(SolverNameList(), "dct, cg, irls or ceres");
+}
+
+TEST(Solver, SettingsBecomeOptionsOfTheChosenSolver) {
+  SolverSettings s;
+  s.solver = "irls";
+  s.preset = "L1D";
+  s.tolerance = 1e-5;
+  s.max_iterations = 7;
+  s.p = 1.5;
+  SolverOptions o;
+  ASSERT_TRUE(MakeSolverOptions(s, &o).ok());
+  EXPECT_EQ(o.solver, "irls");
+  EXPECT_EQ(o.irls.inner_iterations, 50);  // L1D
+  EXPECT_EQ(o.irls.outer_iterations, 7);
+  EXPECT_EQ(o.irls.inner_tolerance, 1e-5);
+  EXPECT_EQ(o.irls.p, 1.5);
+  EXPECT_EQ(o.cg.tolerance, 1e-5);
+
+  auto error = [](SolverSettings settings) {
+    SolverOptions out;
+    const Status st = MakeSolverOptions(settings, &out);
+    EXPECT_FALSE(st.ok());
+    return st.message();
+  };
+  SolverSettings bad;
+  bad.solver = "cg";
+  bad.preset = "L1D";
+  EXPECT_NE(error(bad).find("--preset applies to --solver irls only"), std::string::npos);
+  bad = SolverSettings();
+  bad.solver = "irls";
+  bad.loss = "huber";
+  EXPECT_NE(error(bad).find("--loss applies to --solver ceres only"), std::string::npos);
+  bad = SolverSettings();
+  bad.preconditioner = "ilu";
+  EXPECT_NE(error(bad).find("--preconditioner 'ilu'"), std::string::npos);
+  bad = SolverSettings();
+  bad.solver = "nope";
+  EXPECT_NE(error(bad).find("--solver 'nope': use dct, cg, irls or ceres"), std::string::npos);
+  bad = SolverSettings();
+  bad.max_iterations = 0;
+  EXPECT_NE(error(bad).find("max_iterations 0"), std::string::npos);
+}
+
+// The table feeds the docs and the CLI: a solver added to it without a docs
+// section or a help line fails here.
+TEST(Solver, EverySolverIsDocumentedAndOfferedByTheCli) {
+  std::ifstream in(std::string(TGPT_SOURCE_DIR) + "/docs/reconstruction.md");
+  std::stringstream docs;
+  docs << in.rdbuf();
+  ASSERT_FALSE(docs.str().empty());
+  const testing::CommandResult help = testing::RunTgpt("reconstruct --help");
+  ASSERT_EQ(help.exit_code, 0) << help.err;
+  for (const SolverInfo& info : Solvers()) {
+    EXPECT_NE(docs.str().find(fmt::format("\n### {}\n", info.name)), std::string::npos)
+        << info.name << " has no section in docs/reconstruction.md";
+    EXPECT_NE(help.out.find(std::string(info.description)), std::string::npos)
+        << info.name << " is not in tgpt reconstruct --help:\n"
+        << help.out;
+  }
+}
+
+}  // namespace
+}  // namespace tgpt
