@@ -1,7 +1,5 @@
 #include "apps/cli_util.h"
 
-#include "io/atomic_file.h"
-
 #include <fmt/format.h>
 #include <unistd.h>
 
@@ -9,6 +7,8 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+
+#include "io/atomic_file.h"
 
 namespace tgpt {
 

@@ -71,9 +71,11 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   o->step = a.step;
   o->sanitize = a.sanitize;
   if ((a.solve_window || a.blend) && a.parts.empty()) {
-    return Status::Error(a.blend ? "--blend needs --parts DIR" : "--solve-window needs --parts DIR");
+    return Status::Error(a.blend ? "--blend needs --parts DIR"
+                                 : "--solve-window needs --parts DIR");
   }
-  if (a.solve_window && a.blend) return Status::Error("--solve-window and --blend exclude each other");
+  if (a.solve_window && a.blend)
+    return Status::Error("--solve-window and --blend exclude each other");
   return Status::Ok();
 }
 
@@ -122,15 +124,15 @@ int RunReconstruct(const ReconstructArgs& args) {
         Errorf("--out '{}': {} frames need a pattern with %04d or ####", args.out, frames.size()));
   }
   SequenceReconstructor reconstructor;
-  if (Status s = SequenceReconstructor::Open(in_pattern, frames, options, &reconstructor); !s.ok()) {
+  if (Status s = SequenceReconstructor::Open(in_pattern, frames, options, &reconstructor);
+      !s.ok()) {
     return ReportError(s);
   }
   const FrameSequence& sequence = reconstructor.sequence();
   const int window_count = int(reconstructor.windows().size());
   if (args.solve_window && (*args.solve_window < 0 || *args.solve_window >= window_count)) {
-    return ReportError(Errorf("--solve-window {}: the plan has windows 0-{}",
-                              *args.solve_window,
-                              window_count - 1));
+    return ReportError(Errorf(
+        "--solve-window {}: the plan has windows 0-{}", *args.solve_window, window_count - 1));
   }
   if (!args.parts.empty()) {
     std::error_code ec;
@@ -150,17 +152,17 @@ int RunReconstruct(const ReconstructArgs& args) {
   }
   if (Status s = CheckOutputsAreNotInputs(inputs, written); !s.ok()) return ReportError(s);
 
-  nlohmann::json report = {{"command", "reconstruct"},
-                           {"solver", options.solver.solver},
-                           {"preset", args.solver.solver == "irls" && args.solver.preset.empty()
-                                          ? "default"
-                                          : args.solver.preset},
-                           {"alpha", options.problem.alpha},
-                           {"weights", args.weights},
-                           {"temporal", args.temporal},
-                           {"configuration", options.Fingerprint()},
-                           {"windows", nlohmann::json::array()},
-                           {"outputs", nlohmann::json::array()}};
+  nlohmann::json report = {
+      {"command", "reconstruct"},
+      {"solver", options.solver.solver},
+      {"preset",
+       args.solver.solver == "irls" && args.solver.preset.empty() ? "default" : args.solver.preset},
+      {"alpha", options.problem.alpha},
+      {"weights", args.weights},
+      {"temporal", args.temporal},
+      {"configuration", options.Fingerprint()},
+      {"windows", nlohmann::json::array()},
+      {"outputs", nlohmann::json::array()}};
   if (args.temporal) {
     report["beta"] = options.problem.beta;
     report["window"] = args.window;
@@ -239,8 +241,9 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
       "--loss",
       a->solver.loss,
       "ceres: squared, huber, cauchy, soft_l1, arctan or tukey, with :scale (default huber:0.1)");
-  cmd->add_option(
-      "--linear-solver", a->solver.linear_solver, "ceres: cgnr (default) or sparse_normal_cholesky");
+  cmd->add_option("--linear-solver",
+                  a->solver.linear_solver,
+                  "ceres: cgnr (default) or sparse_normal_cholesky");
   cmd->add_option("--p", a->solver.p, "irls: the norm's exponent in [1, 2] (default 1)");
   cmd->add_option(
       "--tol",

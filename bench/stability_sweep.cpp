@@ -26,18 +26,16 @@ int Main() {
   };
   add("dct", "dct", [](SolverOptions*) {});
   for (PreconditionerType pc : {PreconditionerType::kNone,
-                            PreconditionerType::kJacobi,
-                            PreconditionerType::kDct,
-                            PreconditionerType::kMultigrid}) {
+                                PreconditionerType::kJacobi,
+                                PreconditionerType::kDct,
+                                PreconditionerType::kMultigrid}) {
     add(std::string("cg ") + PreconditionerName(pc), "cg", [pc](SolverOptions* o) {
       o->cg.preconditioner = pc;
       o->cg.max_iterations = 5000;
     });
   }
   add("irls default", "irls", [](SolverOptions*) {});
-  add("ceres huber", "ceres", [](SolverOptions* o) {
-    o->ceres.loss = CeresLoss::kHuber;
-  });
+  add("ceres huber", "ceres", [](SolverOptions* o) { o->ceres.loss = CeresLoss::kHuber; });
   const double alphas[] = {1e-6, 1e-3, 0.2, 1e3, 1e6};
   const double scales[] = {1e-8, 1.0, 1e8};
   std::printf(

@@ -13,11 +13,10 @@ AtomicFile::AtomicFile(std::string path) : path_(std::move(path)) {
   // The pid and a counter keep concurrent writers (threads, processes) apart.
   static std::atomic<int> counter{0};
   const fs::path target(path_);
-  temp_ = (target.parent_path() / fmt::format(".{}.tmp{}-{}",
-                                              target.filename().string(),
-                                              ::getpid(),
-                                              counter.fetch_add(1)))
-              .string();
+  temp_ =
+      (target.parent_path() /
+       fmt::format(".{}.tmp{}-{}", target.filename().string(), ::getpid(), counter.fetch_add(1)))
+          .string();
 }
 
 AtomicFile::~AtomicFile() {

@@ -1,7 +1,5 @@
 #include "io/exr_io.h"
 
-#include "io/atomic_file.h"
-
 #include <ImfChannelList.h>
 #include <ImfDoubleAttribute.h>
 #include <ImfFrameBuffer.h>
@@ -20,6 +18,8 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+
+#include "io/atomic_file.h"
 
 namespace tgpt {
 namespace {

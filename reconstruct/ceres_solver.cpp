@@ -1,14 +1,13 @@
 #include "reconstruct/ceres_solver.h"
 
-#include "reconstruct/solver.h"
-
-#include "io/stopwatch.h"
-#include "reconstruct/parallel.h"
-
 #include <ceres/ceres.h>
 
 #include <cmath>
 #include <memory>
+
+#include "io/stopwatch.h"
+#include "reconstruct/parallel.h"
+#include "reconstruct/solver.h"
 
 namespace tgpt {
 namespace {

@@ -1,11 +1,10 @@
 #include "reconstruct/cg_solver.h"
 
-#include "reconstruct/solver.h"
-
 #include <cmath>
 
 #include "io/stopwatch.h"
 #include "reconstruct/parallel.h"
+#include "reconstruct/solver.h"
 
 namespace tgpt {
 

@@ -1,14 +1,14 @@
 #include "reconstruct/dct_solver.h"
 
-#include "reconstruct/solver.h"
+#include <opencv2/core.hpp>
 
 #include <cmath>
 #include <numbers>
-#include <opencv2/core.hpp>
 #include <optional>
 
 #include "io/stopwatch.h"
 #include "reconstruct/parallel.h"
+#include "reconstruct/solver.h"
 
 namespace tgpt {
 namespace {

@@ -1,14 +1,13 @@
 #include "reconstruct/irls_solver.h"
 
-#include "reconstruct/dct_solver.h"
-#include "reconstruct/solver.h"
-
 #include <oneapi/tbb/parallel_for.h>
 
 #include <cmath>
 
 #include "io/stopwatch.h"
+#include "reconstruct/dct_solver.h"
 #include "reconstruct/parallel.h"
+#include "reconstruct/solver.h"
 
 namespace tgpt {
 
@@ -243,7 +242,8 @@ class IrlsMethod final : public Solver {
 
   std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) override {
     std::vector<SolverSummary> l2(x.size());
-    internal::ForEachChannel(x.size(), [&](size_t c) { l2[c] = l2_[c]->Solve(x.subspan(c, 1))[0]; });
+    internal::ForEachChannel(x.size(),
+                             [&](size_t c) { l2[c] = l2_[c]->Solve(x.subspan(c, 1))[0]; });
     double l2_seconds = 0;
     for (const SolverSummary& s : l2) {
       if (s.termination == Termination::kFailure) return std::vector<SolverSummary>(x.size(), s);

@@ -39,10 +39,8 @@ Status SequenceOptions::Validate() const {
 
 std::string SequenceOptions::Fingerprint() const {
   const SolverOptions& s = solver;
-  std::string text = fmt::format("solver={} alpha={} weights={}",
-                                 s.solver,
-                                 problem.alpha,
-                                 WeightName(problem.weights));
+  std::string text = fmt::format(
+      "solver={} alpha={} weights={}", s.solver, problem.alpha, WeightName(problem.weights));
   if (problem.weights == WeightMode::kVariance) {
     text += fmt::format(" variance_floor={}", problem.variance_floor);
   }
@@ -106,10 +104,8 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
     }
   }
   const bool temporal = options.problem.temporal;
-  TGPT_RETURN_IF_ERROR(PlanWindows(int(frames.size()),
-                                   temporal ? options.window : 1,
-                                   temporal ? options.step : 1,
-                                   &r.windows_));
+  TGPT_RETURN_IF_ERROR(PlanWindows(
+      int(frames.size()), temporal ? options.window : 1, temporal ? options.step : 1, &r.windows_));
   const std::vector<Layer> required = RequiredLayers(options.problem);
   if (Status s = FrameSequence::Open(pattern, frames, required, &r.sequence_); !s.ok()) {
     return Errorf("{} (needed by --solver {}{})",
@@ -154,9 +150,8 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
 
 Status SequenceReconstructor::Blend(const WindowSolution& solution, const FrameSink& sink) {
   if (solution.index != next_window_) {
-    return Errorf("window {} blended out of order (expected window {})",
-                  solution.index,
-                  next_window_);
+    return Errorf(
+        "window {} blended out of order (expected window {})", solution.index, next_window_);
   }
   const FrameWindow& window = windows_[size_t(solution.index)];
   const int64_t n = int64_t(sequence_.width()) * sequence_.height();

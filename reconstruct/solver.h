@@ -78,11 +78,11 @@ std::string SolverNameList();
 /// they are turned into typed options. Unset knobs keep each solver's default.
 struct SolverSettings {
   std::string solver = "cg";
-  std::string preset;          // irls: a name IrlsPreset() knows ("default" when empty)
-  std::string preconditioner;  // cg and irls: a name ParsePreconditioner() knows
-  std::string loss;            // ceres: "huber:0.1", ...
-  std::string linear_solver;   // ceres: "cgnr" or "sparse_normal_cholesky"
-  std::optional<double> tolerance;   // cg tolerance, irls inner tolerance, ceres function tolerance
+  std::string preset;               // irls: a name IrlsPreset() knows ("default" when empty)
+  std::string preconditioner;       // cg and irls: a name ParsePreconditioner() knows
+  std::string loss;                 // ceres: "huber:0.1", ...
+  std::string linear_solver;        // ceres: "cgnr" or "sparse_normal_cholesky"
+  std::optional<double> tolerance;  // cg tolerance, irls inner tolerance, ceres function tolerance
   std::optional<int> max_iterations;  // cg iterations, irls outer iterations, ceres iterations
   std::optional<double> p;            // irls exponent
 };
@@ -115,8 +115,8 @@ class PerChannelSolver final : public Solver {
     solvers_.clear();
     for (size_t c = 0; c < systems.size(); ++c) solvers_.push_back(make_());
     std::vector<Status> statuses(systems.size());
-    ForEachChannel(
-        systems.size(), [&](size_t c) { statuses[c] = solvers_[c].Compute(op, systems[c]); });
+    ForEachChannel(systems.size(),
+                   [&](size_t c) { statuses[c] = solvers_[c].Compute(op, systems[c]); });
     for (const Status& s : statuses) TGPT_RETURN_IF_ERROR(s);
     return Status::Ok();
   }
@@ -124,9 +124,8 @@ class PerChannelSolver final : public Solver {
   std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) override {
     TGPT_CHECK(x.size() == systems_.size()) << "one x per channel";
     std::vector<SolverSummary> summaries(systems_.size());
-    ForEachChannel(systems_.size(), [&](size_t c) {
-      summaries[c] = solvers_[c].Solve(systems_[c], x[c].data());
-    });
+    ForEachChannel(systems_.size(),
+                   [&](size_t c) { summaries[c] = solvers_[c].Solve(systems_[c], x[c].data()); });
     return summaries;
   }
 

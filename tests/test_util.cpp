@@ -10,6 +10,9 @@
 #include <random>
 #include <sstream>
 
+#include "io/check.h"
+#include "io/exr_io.h"
+
 namespace tgpt::testing {
 
 namespace fs = std::filesystem;
@@ -47,6 +50,19 @@ FrameBuffers RandomFrame(int width, int height, uint32_t seed) {
   m.world_to_ndc = std::array<float, 16>{2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 1, 1, 0, 0, 1, 0};
   m.motion_convention = std::string(kMotionConvention);
   return frame;
+}
+
+void WriteMovingSequence(
+    const std::string& pattern, int count, int width, int height, uint32_t seed) {
+  for (int f = 0; f < count; ++f) {
+    FrameBuffers frame = RandomFrame(width, height, seed + uint32_t(f));
+    frame.metadata().frame = f;
+    for (std::string_view c : LayerChannels(Layer::kForward)) {
+      for (float& v : frame.Channel(c)) v = 0.4f * (v - 1.5f);
+    }
+    const Status s = WriteFrame(fmt::format(fmt::runtime(pattern), f), frame);
+    TGPT_CHECK(s.ok()) << s.message();
+  }
 }
 
 namespace {

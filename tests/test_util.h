@@ -24,6 +24,12 @@ class ScratchDir {
 /// A frame with every layer of the format filled with seeded random values.
 FrameBuffers RandomFrame(int width, int height, uint32_t seed);
 
+/// Writes frames 0..count-1 of RandomFrame(width, height, seed + f) to
+/// `pattern` (fmt syntax: "dir/m.{:04d}.exr"), each with tgpt:frame f and its forward motion
+/// scaled to about a pixel, some of it off the film.
+void WriteMovingSequence(
+    const std::string& pattern, int count, int width, int height, uint32_t seed);
+
 /// The result of running a command.
 struct CommandResult {
   int exit_code = -1;

@@ -309,16 +309,8 @@ std::string FileBytes(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
-// 12 frames with every layer and random sub-pixel motion.
 void WriteMovingSequence(const testing::ScratchDir& dir, int count) {
-  for (int f = 0; f < count; ++f) {
-    FrameBuffers frame = testing::RandomFrame(14, 10, uint32_t(90 + f));
-    frame.metadata().frame = f;
-    for (std::string_view c : LayerChannels(Layer::kForward)) {
-      for (float& v : frame.Channel(c)) v = 0.4f * (v - 1.5f);
-    }
-    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("m.{:04d}.exr", f)), frame).ok());
-  }
+  testing::WriteMovingSequence(dir.File("m.{:04d}.exr"), count, 14, 10, 90);
 }
 
 // What a cluster does: one process per window, then a blend.
@@ -328,29 +320,31 @@ TEST(ReconstructCommand, WindowsSolvedInSeparateProcessesBlendToTheSameBytes) {
   int run = 0;
   for (const std::string solver : {"cg --weights variance", "irls"}) {
     ++run;
-    const std::string common = fmt::format(
-        "reconstruct --in '{}' --solver {} --temporal --window 6 --step 3",
-        dir.File("m.%04d.exr"),
-        solver);
+    const std::string common =
+        fmt::format("reconstruct --in '{}' --solver {} --temporal --window 6 --step 3",
+                    dir.File("m.%04d.exr"),
+                    solver);
     const std::string one = fmt::format("one{}", run), split = fmt::format("split{}", run);
     auto r = RunTgpt(fmt::format("{} --out '{}'", common, dir.File(one + ".%04d.exr")));
     ASSERT_EQ(r.exit_code, 0) << r.err;
     const std::string parts = dir.File("parts");
     const std::string split_out = dir.File(split + ".%04d.exr");
     for (int w : {2, 0, 1}) {
-      r = RunTgpt(fmt::format(
-          "{} --out '{}' --parts '{}' --solve-window {}", common, split_out, parts, w));
+      r = RunTgpt(
+          fmt::format("{} --out '{}' --parts '{}' --solve-window {}", common, split_out, parts, w));
       ASSERT_EQ(r.exit_code, 0) << r.err;
     }
-    EXPECT_FALSE(std::filesystem::exists(dir.File(split + ".0000.exr")));  // windows write no frames
+    EXPECT_FALSE(
+        std::filesystem::exists(dir.File(split + ".0000.exr")));  // windows write no frames
     // A requeued task rewrites the same bytes.
     const std::string w1 = FileBytes(parts + "/window.0001.exr");
-    r = RunTgpt(fmt::format(
-        "{} --out '{}' --parts '{}' --solve-window 1", common, split_out, parts));
+    r = RunTgpt(
+        fmt::format("{} --out '{}' --parts '{}' --solve-window 1", common, split_out, parts));
     ASSERT_EQ(r.exit_code, 0) << r.err;
     EXPECT_EQ(FileBytes(parts + "/window.0001.exr"), w1);
 
-    r = RunTgpt(fmt::format("{} --out '{}' --parts '{}' --blend --json -", common, split_out, parts));
+    r = RunTgpt(
+        fmt::format("{} --out '{}' --parts '{}' --blend --json -", common, split_out, parts));
     ASSERT_EQ(r.exit_code, 0) << r.err;
     const nlohmann::json j = nlohmann::json::parse(r.out);
     EXPECT_EQ(j["windows"].size(), 3u);
@@ -370,8 +364,8 @@ TEST(ReconstructCommand, WindowsSolvedInSeparateProcessesBlendToTheSameBytes) {
         << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
     std::filesystem::remove(parts + "/window.0002.exr");
-    r = RunTgpt(fmt::format(
-        "{} --out '{}' --parts '{}' --blend", common, dir.File("y.%04d.exr"), parts));
+    r = RunTgpt(
+        fmt::format("{} --out '{}' --parts '{}' --blend", common, dir.File("y.%04d.exr"), parts));
     EXPECT_EQ(r.exit_code, 1);
     EXPECT_NE(r.err.find("window.0002.exr: missing"), std::string::npos) << r.err;
     std::filesystem::remove_all(parts);

@@ -12,32 +12,30 @@
 namespace tgpt {
 namespace {
 
-std::vector<float> RandomVector(int64_t n, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<float> g(0.0f, 1.0f);
-  std::vector<float> v(static_cast<size_t>(n));
-  for (float& x : v) x = g(rng);
-  return v;
-}
+using testing::DotD;
+using testing::RandomVector;
 
-double Dot(const std::vector<float>& a, const std::vector<float>& b) {
-  double s = 0;
-  for (size_t i = 0; i < a.size(); ++i) s += double(a[i]) * b[i];
-  return s;
-}
+// A weighted temporal problem with sub-pixel motion, its operator and the
+// system of its channel 0.
+class PreconditionerTest : public ::testing::Test {
+ protected:
+  PreconditionerTest() : problem_(Problem()), op_(problem_) {
+    BuildSystem(problem_, 0, op_, &system_);
+  }
+  static ScreenedPoissonProblem Problem() {
+    ScreenedPoissonProblem p = testing::RandomProblem(13, 9, 4);
+    testing::AddTemporal(&p, 3, 8, 1.5);
+    testing::AddRandomWeights(&p, 6);
+    return p;
+  }
+  const ScreenedPoissonProblem problem_;
+  const PoissonOperator op_;
+  LeastSquaresSystem system_;
+};
 
-ScreenedPoissonProblem WeightedTemporalProblem() {
-  ScreenedPoissonProblem p = testing::RandomProblem(13, 9, 4);
-  testing::AddTemporal(&p, 3, 8, 1.5);
-  testing::AddRandomWeights(&p, 6);
-  return p;
-}
-
-TEST(Preconditioner, EveryTypeIsSymmetricPositiveDefinite) {
-  const ScreenedPoissonProblem p = WeightedTemporalProblem();
-  const PoissonOperator op(p);
-  LeastSquaresSystem system;
-  BuildSystem(p, 0, op, &system);
+TEST_F(PreconditionerTest, EveryTypeIsSymmetricPositiveDefinite) {
+  const PoissonOperator& op = op_;
+  const LeastSquaresSystem& system = system_;
   const int64_t n = op.unknowns();
   for (PreconditionerType type : AllPreconditioners()) {
     std::unique_ptr<Preconditioner> m = Preconditioner::Create(type);
@@ -50,19 +48,17 @@ TEST(Preconditioner, EveryTypeIsSymmetricPositiveDefinite) {
       m->Apply(r.data(), mr.data());
       m->Apply(s.data(), ms.data());
       // <M^-1 r, s> = <r, M^-1 s>, to float rounding of the application.
-      const double a = Dot(mr, s), b = Dot(r, ms);
-      const double scale = std::sqrt(Dot(mr, mr) * Dot(s, s));
+      const double a = DotD(mr, s), b = DotD(r, ms);
+      const double scale = std::sqrt(DotD(mr, mr) * DotD(s, s));
       EXPECT_NEAR(a, b, 1e-5 * scale) << PreconditionerName(type) << " seed " << seed;
-      EXPECT_GT(Dot(mr, r), 0) << PreconditionerName(type);
+      EXPECT_GT(DotD(mr, r), 0) << PreconditionerName(type);
     }
   }
 }
 
-TEST(Preconditioner, DiagonalTypesAreTheInverseDiagonalOfTheRows) {
-  const ScreenedPoissonProblem p = WeightedTemporalProblem();
-  const PoissonOperator op(p);
-  LeastSquaresSystem system;
-  BuildSystem(p, 0, op, &system);
+TEST_F(PreconditionerTest, DiagonalTypesAreTheInverseDiagonalOfTheRows) {
+  const PoissonOperator& op = op_;
+  const LeastSquaresSystem& system = system_;
   const int64_t n = op.unknowns();
   // diag(N)_j = sum_i w2_i A_ij^2, from the rows directly.
   std::vector<double> diag(size_t(n), 0.0);
@@ -78,8 +74,7 @@ TEST(Preconditioner, DiagonalTypesAreTheInverseDiagonalOfTheRows) {
   for (PreconditionerType type : AllPreconditioners()) {
     std::unique_ptr<Preconditioner> m = Preconditioner::Create(type);
     ASSERT_TRUE(m->Compute(op, system).ok());
-    const bool diagonal =
-        type == PreconditionerType::kNone || type == PreconditionerType::kJacobi;
+    const bool diagonal = type == PreconditionerType::kNone || type == PreconditionerType::kJacobi;
     EXPECT_EQ(m->inverse_diagonal() != nullptr, diagonal) << PreconditionerName(type);
     if (!diagonal) continue;
     std::vector<float> z(static_cast<size_t>(n));

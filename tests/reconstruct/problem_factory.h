@@ -14,6 +14,22 @@
 
 namespace tgpt::testing {
 
+/// n standard normal values from `seed`.
+inline std::vector<float> RandomVector(int64_t n, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  std::vector<float> v(static_cast<size_t>(n));
+  for (float& x : v) x = g(rng);
+  return v;
+}
+
+/// <a, b> accumulated in double, in order.
+inline double DotD(const std::vector<float>& a, const std::vector<float>& b) {
+  double s = 0;
+  for (size_t i = 0; i < a.size(); ++i) s += double(a[i]) * b[i];
+  return s;
+}
+
 /// A smooth-plus-noise image, frame-major over `frames` frames.
 inline std::vector<float> RandomImage(int w, int h, int frames, uint32_t seed, double scale = 1.0) {
   std::mt19937 rng(seed);

@@ -14,17 +14,8 @@
 namespace tgpt {
 namespace {
 
-// Frames with every layer (random motion, validity and variances).
 void WriteSequence(const testing::ScratchDir& dir, int count) {
-  for (int f = 0; f < count; ++f) {
-    FrameBuffers frame = testing::RandomFrame(10, 8, uint32_t(40 + f));
-    frame.metadata().frame = f;
-    // Motion of at most a pixel or so, some of it off the film.
-    for (std::string_view c : LayerChannels(Layer::kForward)) {
-      for (float& v : frame.Channel(c)) v = 0.3f * (v - 1.5f);
-    }
-    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("in.{:04d}.exr", f)), frame).ok());
-  }
+  testing::WriteMovingSequence(dir.File("in.{:04d}.exr"), count, 10, 8, 40);
 }
 
 SequenceOptions TemporalOptions(const std::string& solver) {
@@ -65,10 +56,10 @@ void ExpectSameFrames(const Frames& a, const Frames& b) {
     const FrameBuffers& fb = b.at(index);
     ASSERT_EQ(fa.ChannelNames(), fb.ChannelNames());
     for (const std::string& c : fa.ChannelNames()) {
-      ASSERT_EQ(0,
-                std::memcmp(fa.Channel(c).data(),
-                            fb.Channel(c).data(),
-                            fa.Channel(c).size() * sizeof(float)))
+      ASSERT_EQ(
+          0,
+          std::memcmp(
+              fa.Channel(c).data(), fb.Channel(c).data(), fa.Channel(c).size() * sizeof(float)))
           << "frame " << index << " channel " << c;
     }
     EXPECT_EQ(fa.metadata().reconstruction, fb.metadata().reconstruction);

@@ -27,9 +27,9 @@ std::vector<SolverCase> Cases() {
   o.solver = "dct";
   cases.push_back({"dct", o, false, false});
   for (PreconditionerType pc : {PreconditionerType::kNone,
-                            PreconditionerType::kJacobi,
-                            PreconditionerType::kDct,
-                            PreconditionerType::kMultigrid}) {
+                                PreconditionerType::kJacobi,
+                                PreconditionerType::kDct,
+                                PreconditionerType::kMultigrid}) {
     SolverOptions c;
     c.solver = "cg";
     c.cg.tolerance = 1e-6;
