@@ -24,8 +24,7 @@ int ReportError(const Status& status) {
 ProgressBar::ProgressBar(std::string label, int total, bool quiet)
     : label_(std::move(label)),
       total_(std::max(total, 1)),
-      enabled_(!quiet && ::isatty(STDERR_FILENO)),
-      start_(std::chrono::steady_clock::now()) {
+      enabled_(!quiet && ::isatty(STDERR_FILENO)) {
   Update(0);
 }
 
@@ -35,8 +34,7 @@ void ProgressBar::Update(int done) {
   if (!enabled_ || finished_) return;
   constexpr int kWidth = 30;
   const int filled = int(int64_t(kWidth) * std::min(done, total_) / total_);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  const double seconds = stopwatch_.Seconds();
   std::fprintf(stderr,
                "\r%s [%s%s] %d/%d %.1fs",
                label_.c_str(),

@@ -1,11 +1,11 @@
 // Shared pieces of the tgpt subcommands: errors, progress, JSON output.
 #pragma once
 
-#include <chrono>
 #include <nlohmann/json.hpp>
 #include <string>
 
 #include "io/status.h"
+#include "io/stopwatch.h"
 
 namespace tgpt {
 
@@ -27,7 +27,7 @@ class ProgressBar {
   int total_;
   bool enabled_;
   bool finished_ = false;
-  std::chrono::steady_clock::time_point start_;
+  Stopwatch stopwatch_;
 };
 
 /// Writes `text` to `path` atomically (temporary file, then rename).

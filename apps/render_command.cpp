@@ -1,13 +1,13 @@
 // tgpt render: path-trace frames of an animated scene into the frame format.
 #include <oneapi/tbb/global_control.h>
 
-#include <chrono>
 #include <memory>
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
 #include "io/exr_io.h"
 #include "io/sequence.h"
+#include "io/stopwatch.h"
 #include "render/path_tracer.h"
 
 namespace tgpt {
@@ -26,7 +26,7 @@ struct RenderArgs {
 };
 
 int RunRender(const RenderArgs& a) {
-  const auto start = std::chrono::steady_clock::now();
+  const Stopwatch start;
   if (a.mode != "pt" && a.mode != "gpt")
     return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
   if (a.seed < 0 || a.seed > 0x7fffffff)
@@ -115,8 +115,7 @@ int RunRender(const RenderArgs& a) {
   report["paths_per_second"] = paths / std::max(render_seconds, 1e-9);
   report["rays"] = rays;
   report["rays_per_second"] = rays / std::max(render_seconds, 1e-9);
-  report["seconds"] =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  report["seconds"] = start.Seconds();
   if (!a.json.empty()) {
     if (Status s = WriteJson(a.json, report); !s.ok()) return ReportError(s);
   }

@@ -19,7 +19,6 @@
 //   tonemapped frames written as PNGs (FRAMES must be consecutive).
 //
 // Prints the seconds spent filtering (not reading or writing EXRs) as JSON.
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -32,6 +31,7 @@
 
 #include "io/exr_io.h"
 #include "io/sequence.h"
+#include "io/stopwatch.h"
 
 namespace {
 
@@ -173,7 +173,7 @@ int main(int argc, char** argv) {
     for (size_t j = 0; j < frames.size(); ++j) {
       if (tgpt::Status s = tgpt::ReadFrame(in.Path(frames[j]), &f[j]); !s.ok()) return Fail(s);
     }
-    const auto start = std::chrono::steady_clock::now();
+    const tgpt::Stopwatch start;
     char name[32];
     for (size_t j = 0; j < frames.size(); ++j) {
       std::snprintf(name, sizeof(name), "in.%04zu.png", j);
@@ -191,7 +191,7 @@ int main(int argc, char** argv) {
         return Fail(tgpt::Status::Error("denoise: ffmpeg wrote no " + (tmp / name).string()));
       FromToneMapped(image, &f[j]);
     }
-    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    seconds = start.Seconds();
     for (size_t j = 0; j < frames.size(); ++j) {
       if (tgpt::Status s = tgpt::WriteFrame(out.Path(frames[j]), f[j]); !s.ok()) return Fail(s);
     }
@@ -208,9 +208,9 @@ int main(int argc, char** argv) {
         !(f.HasLayer(Layer::kAlbedo) && f.HasLayer(Layer::kNormal) && f.HasLayer(Layer::kDepth))) {
       return Fail(tgpt::Status::Error(in.Path(k) + ": bilateral needs albedo, N and depth layers"));
     }
-    const auto start = std::chrono::steady_clock::now();
+    const tgpt::Stopwatch start;
     method == "nlm" ? Nlm(&f) : Bilateral(&f);
-    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    seconds += start.Seconds();
     if (tgpt::Status s = tgpt::WriteFrame(out.Path(k), f); !s.ok()) return Fail(s);
   }
   std::printf("{\"method\": \"%s\", \"frames\": %zu, \"filter_seconds\": %.6f}\n",

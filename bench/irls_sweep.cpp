@@ -4,20 +4,20 @@
 //
 //   build/bench/irls_sweep [--quick]
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <cstring>
 
 #include "bench/synthetic.h"
+#include "io/stopwatch.h"
 #include "reconstruct/reconstruct_frame.h"
 
 namespace tgpt::bench {
 
 double Seconds(const ScreenedPoissonProblem& p, const SolverOptions& o, double* objective) {
   ReconstructResult r;
-  const auto start = std::chrono::steady_clock::now();
+  const Stopwatch start;
   Status s = SolveProblem(p, o, &r);
-  const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double t = start.Seconds();
   if (!s.ok()) {
     std::fprintf(stderr, "%s\n", s.message().c_str());
     return -1;

@@ -1,9 +1,8 @@
 #include "reconstruct/dct_solver.h"
 
-#include <opencv2/core.hpp>
-
 #include <cmath>
 #include <numbers>
+#include <opencv2/core.hpp>
 #include <optional>
 
 #include "io/stopwatch.h"

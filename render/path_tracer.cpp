@@ -2,8 +2,8 @@
 
 #include <oneapi/tbb/parallel_for.h>
 
-#include <chrono>
 
+#include "io/stopwatch.h"
 #include "render/bsdf.h"
 #include "render/sampler.h"
 
@@ -71,7 +71,7 @@ Status RenderFrame(const SceneDescription& scene,
   if (scene.camera.empty() || scene.objects.empty() || scene.width < 1 || scene.height < 1) {
     return Status::Error("render: the scene has no camera, objects or pixels");
   }
-  const auto start = std::chrono::steady_clock::now();
+  const Stopwatch start;
   const bool gpt = options.mode == RenderMode::kGpt;
   const double t = scene.Time(frame);
   EmbreeScene embree;
@@ -287,7 +287,7 @@ Status RenderFrame(const SceneDescription& scene,
     wn[size_t(k)] = float(world_to_ndc.m[size_t(k)]);
   m.world_to_camera = wc;
   m.world_to_ndc = wn;
-  stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  stats->seconds = start.Seconds();
   stats->paths = paths;
   stats->rays = rays;
   *out = std::move(f);

@@ -4,10 +4,10 @@
 // skips.
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <filesystem>
 
 #include "io/exr_io.h"
+#include "io/stopwatch.h"
 #include "tests/test_util.h"
 
 namespace tgpt {
@@ -31,11 +31,10 @@ TEST(DamagedCorpus, EveryFileIsAnErrorInProcess) {
   if (files.empty()) GTEST_SKIP() << "../shared/data/openexr-damaged is absent";
   EXPECT_GE(files.size(), 185u);
   for (const fs::path& file : files) {
-    const auto start = std::chrono::steady_clock::now();
+    const Stopwatch start;
     FrameBuffers frame;
     Status s = ReadFrame(file.string(), &frame);
-    const double seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double seconds = start.Seconds();
     EXPECT_FALSE(s.ok()) << file << " was read";
     EXPECT_NE(s.message().find(file.string()), std::string::npos) << s.message();
     // Not a timing assertion: a hang guard, two orders above what any file takes.
