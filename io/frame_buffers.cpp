@@ -27,6 +27,7 @@ const std::vector<LayerSpec>& LayerSpecs() {
       {Layer::kDxVariance, "dxVariance", {"dxVariance.R", "dxVariance.G", "dxVariance.B"}},
       {Layer::kDyVariance, "dyVariance", {"dyVariance.R", "dyVariance.G", "dyVariance.B"}},
       {Layer::kDtVariance, "dtVariance", {"dtVariance.R", "dtVariance.G", "dtVariance.B"}},
+      {Layer::kEmitted, "emitted", {"emitted.R", "emitted.G", "emitted.B"}},
   };
   return specs;
 }

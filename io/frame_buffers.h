@@ -33,9 +33,10 @@ enum class Layer {
   kDxVariance,  // dxVariance.R/G/B
   kDyVariance,  // dyVariance.R/G/B
   kDtVariance,  // dtVariance.R/G/B
+  kEmitted,     // emitted.R/G/B: emitters seen directly through the pixel (part of R G B)
 };
 
-inline constexpr int kLayerCount = 14;
+inline constexpr int kLayerCount = 15;
 
 /// All layers, for iteration.
 std::span<const Layer> AllLayers();

@@ -91,6 +91,11 @@ std::vector<Layer> RequiredLayers(const ProblemOptions& options) {
   return layers;
 }
 
+std::vector<Layer> OptionalLayers(const ProblemOptions& options) {
+  if (options.split_emitted) return {Layer::kEmitted};
+  return {};
+}
+
 Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
                     const ProblemOptions& options,
                     ScreenedPoissonProblem* problem) {
@@ -124,9 +129,16 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
       Append(&p.forward_u, f.Channel("forward.u"));
       Append(&p.forward_v, f.Channel("forward.v"));
     }
+    const bool split = options.split_emitted && f.HasLayer(Layer::kEmitted);
     for (int c = 0; c < 3; ++c) {
       ChannelTerms& t = p.channels[c];
+      const size_t begin = t.color.size();
       Append(&t.color, f.LayerPlanes(Layer::kColor)[c]);
+      if (split) {
+        // C - E: the part of the colour the gradients describe.
+        std::span<const float> e = f.LayerPlanes(Layer::kEmitted)[c];
+        for (size_t i = 0; i < e.size(); ++i) t.color[begin + i] -= e[i];
+      }
       Append(&t.gx, f.LayerPlanes(Layer::kDx)[c]);
       Append(&t.gy, f.LayerPlanes(Layer::kDy)[c]);
       if (links) Append(&t.dt, f.LayerPlanes(Layer::kDt)[c]);

@@ -80,12 +80,18 @@ std::string SequenceOptions::Fingerprint() const {
         c.gradient_tolerance,
         c.parameter_tolerance);
   }
+  if (!problem.split_emitted) text += " no_emitted_split";
   if (sanitize) text += " sanitize";
   return text;
 }
 
 std::vector<Layer> SequenceReconstructor::PassThroughLayers() {
-  return {Layer::kAlbedo, Layer::kNormal, Layer::kDepth, Layer::kForward, Layer::kBackward};
+  return {Layer::kAlbedo,
+          Layer::kNormal,
+          Layer::kDepth,
+          Layer::kForward,
+          Layer::kBackward,
+          Layer::kEmitted};
 }
 
 Status SequenceReconstructor::Open(const SequencePattern& pattern,
@@ -120,6 +126,15 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
   return Status::Ok();
 }
 
+std::vector<std::string> SequenceReconstructor::ChannelsToRead(int index) const {
+  std::vector<std::string> channels = checked_channels_;
+  for (Layer layer : OptionalLayers(options_.problem)) {
+    if (!sequence_.header(index).HasLayer(layer)) continue;
+    for (std::string_view c : LayerChannels(layer)) channels.emplace_back(c);
+  }
+  return channels;
+}
+
 Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) const {
   TGPT_CHECK(index >= 0 && index < int(windows_.size())) << "window " << index;
   const FrameWindow& window = windows_[size_t(index)];
@@ -130,9 +145,10 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
   std::vector<const FrameBuffers*> pointers;
   for (int j = window.begin; j < window.end; ++j) {
     FrameBuffers& frame = buffers[size_t(j - window.begin)];
-    TGPT_RETURN_IF_ERROR(sequence_.Read(j, &frame, checked_channels_));
+    const std::vector<std::string> channels = ChannelsToRead(j);
+    TGPT_RETURN_IF_ERROR(sequence_.Read(j, &frame, channels));
     TGPT_RETURN_IF_ERROR(
-        CheckFinite(sequence_.path(j), checked_channels_, options_.sanitize, &frame, &w.sanitized));
+        CheckFinite(sequence_.path(j), channels, options_.sanitize, &frame, &w.sanitized));
     pointers.push_back(&frame);
   }
   const std::string& first = sequence_.path(window.begin);
@@ -198,9 +214,15 @@ Status SequenceReconstructor::Finish(int index, PendingFrame* p, const FrameSink
   out.metadata().window.reset();
   out.metadata().reconstruction = options_.Fingerprint();
   out.other_attributes().clear();
+  // The very-direct split: the solve was for C - E; E is added back here.
+  const bool split = options_.problem.split_emitted && out.HasLayer(Layer::kEmitted);
   for (int c = 0; c < 3; ++c) {
     std::span<float> plane = out.AddChannel(kRgb[c]);
-    for (size_t i = 0; i < plane.size(); ++i) plane[i] = float(p->rgb[c][i] / p->weight);
+    std::span<const float> e =
+        split ? out.LayerPlanes(Layer::kEmitted)[c] : std::span<const float>();
+    for (size_t i = 0; i < plane.size(); ++i) {
+      plane[i] = float(p->rgb[c][i] / p->weight + (split ? double(e[i]) : 0.0));
+    }
   }
   return sink(index, std::move(out));
 }

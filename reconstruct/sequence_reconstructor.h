@@ -9,7 +9,9 @@
 //
 // accumulated in float, window by window in plan order. A frame is final once
 // no later window touches it; the pass-through layers (albedo, normal, depth,
-// motion) are then read back from its input file and added to it.
+// motion, emitted) are then read back from its input file and added to it,
+// and so is the emitted light the solve left out (ProblemOptions::split_emitted):
+// the output colour is X + E.
 //
 // The CLI, the benchmarks and a cluster backend all call this. A window can be
 // solved on its own, written with WriteWindow, and blended later in another
@@ -102,6 +104,8 @@ class SequenceReconstructor {
     double weight = 0;
   };
   Status Finish(int index, PendingFrame* pending, const FrameSink& sink) const;
+  // The required layers' channels and those optional ones frame `index` has.
+  std::vector<std::string> ChannelsToRead(int index) const;
 
   SequenceOptions options_;
   FrameSequence sequence_;

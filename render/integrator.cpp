@@ -408,7 +408,10 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     const double lx = nee_before ? light_pdf : 0;
     const double alone = lx > 0 ? PowerHeuristic(seg_pdf, lx) : 1.0;
     result.radiance += beta * le * alone;
-    for (size_t j = 0; j < n; ++j) {
+    // Light seen directly is kept out of the gradients (the reconstruction
+    // solves for radiance - emitted and adds it back, keeping light edges sharp).
+    if (bounce == 0) result.emitted = le;
+    for (size_t j = 0; j < n && bounce > 0; ++j) {
       OffsetPath& o = off[j];
       if (o.link == Link::kDead) {
         o.gradient += beta * le * -alone;

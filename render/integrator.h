@@ -63,6 +63,10 @@ struct PathOptions {
 /// The radiance along one camera path, and what the first hit saw.
 struct PathResult {
   Vec3 radiance;
+  // The part of `radiance` that the camera ray sees directly: the emission
+  // of its first hit, or the environment where it escapes (the G-PT
+  // reference's "very direct" light). The gradients leave it out.
+  Vec3 emitted;
   Vec3 albedo, normal;
   bool hit = false;
   // Embree queries traced for this path and its offsets (each lane of a
@@ -109,7 +113,10 @@ PathResult TracePath(const EmbreeScene& scene,
 /// Traces the base path at (px, py) and an offset path at (px, py) +
 /// offsets[j] for each j (at most kMaxOffsets). Returns the base path as
 /// TracePath does, and sets gradients[j] to the MIS-weighted estimate of the
-/// pair: sum over path lengths of w (f(offset) |J| - f(base)) / p(base).
+/// pair: sum over path lengths of w (f(offset) |J| - f(base)) / p(base),
+/// for paths of two or more segments: the directly seen emission (length 1,
+/// PathResult::emitted) is left out, as in the G-PT reference, so the
+/// gradients are those of radiance - emitted.
 PathResult TraceGradientPaths(const EmbreeScene& scene,
                               const SceneDescription& description,
                               const Camera& camera,

@@ -94,6 +94,7 @@ Status RenderFrame(const SceneDescription& scene,
   FrameBuffers f(w, h);
   for (Layer l : {Layer::kColor,
                   Layer::kVariance,
+                  Layer::kEmitted,
                   Layer::kAlbedo,
                   Layer::kNormal,
                   Layer::kDepth,
@@ -114,6 +115,7 @@ Status RenderFrame(const SceneDescription& scene,
     for (auto* v : {&plus_x, &minus_x, &plus_y, &minus_y, &temporal}) v->assign(n, Moments());
   }
   std::vector<PixelMotion> motion(n);
+  auto emitted = f.LayerPlanes(Layer::kEmitted);
   std::vector<int64_t> pixel_rays(n);
   auto albedo = f.LayerPlanes(Layer::kAlbedo);
   auto normal = f.LayerPlanes(Layer::kNormal);
@@ -183,7 +185,7 @@ Status RenderFrame(const SceneDescription& scene,
           add_offset(y > 0, 0, -1, &minus_y[i], -1);
         }
         std::array<Vec3, kMaxOffsets> gradients;
-        Vec3 sum_albedo, sum_normal;
+        Vec3 sum_albedo, sum_normal, sum_emitted;
         for (int s = 0; s < options.spp; ++s) {
           const PathSampler sampler(options.seed, uint64_t(frame), i, uint64_t(s));
           const double jx = sampler.Get(0), jy = sampler.Get(1);
@@ -201,6 +203,7 @@ Status RenderFrame(const SceneDescription& scene,
           rays += r.rays;
           sum_albedo += r.albedo;
           sum_normal += r.normal;
+          sum_emitted += r.emitted;
           for (size_t j = 0; j < n_offsets; ++j) moments[j]->Add(gradients[j] * sign[j]);
           if (pm.dt_valid) {
             const PathResult rt = TracePath(embree_next,
@@ -211,7 +214,8 @@ Status RenderFrame(const SceneDescription& scene,
                                             sampler,
                                             options.path,
                                             scratch);
-            temporal[i].Add(rt.radiance - r.radiance);
+            // dt, like dx and dy, is the difference of radiance - emitted.
+            temporal[i].Add((rt.radiance - rt.emitted) - (r.radiance - r.emitted));
             rays += rt.rays;
           }
         }
@@ -219,6 +223,7 @@ Status RenderFrame(const SceneDescription& scene,
         for (int c = 0; c < 3; ++c) {
           albedo[c][i] = float(sum_albedo[c] / options.spp);
           normal[c][i] = float(sum_normal[c] / options.spp);
+          emitted[c][i] = float(sum_emitted[c] / options.spp);
         }
       }
     }

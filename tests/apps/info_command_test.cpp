@@ -16,7 +16,7 @@ TEST(InfoCommand, PrintsLayersOfALibraryFile) {
   ASSERT_TRUE(WriteFrame(path, testing::RandomFrame(8, 4, 3)).ok());
   auto r = RunTgpt(fmt::format("info '{}'", path));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.out.find("8x4, 36 channels, zip"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("8x4, 39 channels, zip"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("layers: color dx dy dt dt.valid forward backward albedo N depth Variance"),
             std::string::npos)
       << r.out;
@@ -27,9 +27,9 @@ TEST(InfoCommand, PrintsLayersOfALibraryFile) {
   const nlohmann::json j = nlohmann::json::parse(r.out);
   ASSERT_EQ(j.size(), 1u);
   EXPECT_EQ(j[0]["width"], 8);
-  EXPECT_EQ(j[0]["layers"].size(), 14u);
+  EXPECT_EQ(j[0]["layers"].size(), 15u);
   EXPECT_EQ(j[0]["attributes"]["tgpt:mode"], "gpt");
-  EXPECT_EQ(j[0]["stats"].size(), 36u);
+  EXPECT_EQ(j[0]["stats"].size(), 39u);
 }
 
 TEST(InfoCommand, PrintsAFileWrittenByOiiotool) {

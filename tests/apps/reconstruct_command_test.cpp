@@ -15,18 +15,21 @@ namespace {
 using testing::RunTgpt;
 
 // Frames whose colour and gradients are consistent: the reconstruction is C.
+// As the renderer writes them, the gradients are those of C - emitted.
 void WriteConsistentFrames(const testing::ScratchDir& dir, int count) {
   for (int f = 1; f <= count; ++f) {
     FrameBuffers frame = testing::RandomFrame(12, 9, uint32_t(f));
     for (int c = 0; c < 3; ++c) {
       std::span<float> img = frame.LayerPlanes(Layer::kColor)[c];
+      std::span<float> e = frame.LayerPlanes(Layer::kEmitted)[c];
       std::span<float> gx = frame.LayerPlanes(Layer::kDx)[c];
       std::span<float> gy = frame.LayerPlanes(Layer::kDy)[c];
+      auto g = [&](int i) { return img[i] - e[i]; };
       for (int y = 0; y < 9; ++y) {
         for (int x = 0; x < 12; ++x) {
           const int i = y * 12 + x;
-          gx[i] = x + 1 < 12 ? img[i + 1] - img[i] : 0.0f;
-          gy[i] = y + 1 < 9 ? img[i + 12] - img[i] : 0.0f;
+          gx[i] = x + 1 < 12 ? g(i + 1) - g(i) : 0.0f;
+          gy[i] = y + 1 < 9 ? g(i + 12) - g(i) : 0.0f;
         }
       }
     }

@@ -173,3 +173,60 @@ TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {
 
 }  // namespace
 }  // namespace tgpt
+
+namespace tgpt {
+namespace {
+
+// The very-direct split: a light's hard edge lives in the emitted layer, the
+// gradients describe only C - E (as the renderer samples them). Solving for
+// C - E and adding E back reproduces the edge exactly; solving for C with
+// those gradients spreads it.
+TEST(SequenceReconstructor, EmittedLightIsLeftOutOfTheSolveAndAddedBack) {
+  testing::ScratchDir dir;
+  const int w = 16, h = 12;
+  FrameBuffers frame(w, h);
+  for (Layer l : {Layer::kColor, Layer::kDx, Layer::kDy, Layer::kEmitted, Layer::kAlbedo}) {
+    frame.AddLayer(l);
+  }
+  for (int c = 0; c < 3; ++c) {
+    auto img = frame.LayerPlanes(Layer::kColor)[c], e = frame.LayerPlanes(Layer::kEmitted)[c];
+    auto gx = frame.LayerPlanes(Layer::kDx)[c], gy = frame.LayerPlanes(Layer::kDy)[c];
+    auto indirect = [&](int x, int y) { return 0.3f + 0.01f * x * (c + 1) + 0.02f * y; };
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const int i = y * w + x;
+        e[i] = (x >= 5 && x < 11 && y < 4) ? 8.0f : 0.0f;  // a light panel
+        img[i] = indirect(x, y) + e[i];
+        gx[i] = x + 1 < w ? indirect(x + 1, y) - indirect(x, y) : 0.0f;
+        gy[i] = y + 1 < h ? indirect(x, y + 1) - indirect(x, y) : 0.0f;
+      }
+    }
+  }
+  ASSERT_TRUE(WriteFrame(dir.File("in.0000.exr"), frame).ok());
+  auto solve = [&](bool split) {
+    SequenceOptions o;
+    o.solver.solver = "dct";
+    o.problem.split_emitted = split;
+    SequenceReconstructor r;
+    EXPECT_TRUE(OpenAll(dir, 1, o, &r).ok());
+    Frames out;
+    EXPECT_TRUE(r.Run(Collect(&out), nullptr).ok());
+    return std::move(out[0]);
+  };
+  const FrameBuffers with = solve(true), without = solve(false);
+  double err_with = 0, err_without = 0;
+  for (const char* c : {"R", "G", "B"}) {
+    for (size_t i = 0; i < size_t(w * h); ++i) {
+      err_with = std::max(err_with, double(std::abs(with.Channel(c)[i] - frame.Channel(c)[i])));
+      err_without =
+          std::max(err_without, double(std::abs(without.Channel(c)[i] - frame.Channel(c)[i])));
+    }
+  }
+  EXPECT_LT(err_with, 1e-4);
+  EXPECT_GT(err_without, 1.0);  // the edge of a light of 8 is smeared by whole units
+  EXPECT_TRUE(with.HasLayer(Layer::kEmitted));  // passed through for compositing
+  EXPECT_NE(with.metadata().reconstruction, without.metadata().reconstruction);
+}
+
+}  // namespace
+}  // namespace tgpt

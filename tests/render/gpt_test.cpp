@@ -60,6 +60,15 @@ Renders Render(const SceneDescription& scene,
   return r;
 }
 
+// What dx, dy and dt are differences of: the colour minus the light seen
+// directly (the emitted layer), channel c of a pt reference.
+std::vector<float> GradientTarget(const FrameBuffers& f, int c) {
+  const auto color = f.LayerPlanes(Layer::kColor)[c], e = f.LayerPlanes(Layer::kEmitted)[c];
+  std::vector<float> out(color.size());
+  for (size_t i = 0; i < out.size(); ++i) out[i] = color[i] - e[i];
+  return out;
+}
+
 // Aggregate z over pixels i where `use(i)`: estimate(i) against reference(i).
 double AggregateZ(const std::function<bool(size_t)>& use,
                   const std::function<double(size_t)>& estimate,
@@ -109,6 +118,8 @@ LineZ LinesZ(bool by_column,
 void CheckGradientsAndPrimal(const Renders& r, const std::string& what) {
   for (int c = 0; c < 3; ++c) {
     const auto ref = r.ref0.LayerPlanes(Layer::kColor)[c];
+    const std::vector<float> ref_g = GradientTarget(r.ref0, c);
+    // Var(C - E) <= Var(C) where E is a directly seen light of albedo 0.
     const auto ref_var = r.ref0.LayerPlanes(Layer::kVariance)[c];
     const auto dx = r.gpt.LayerPlanes(Layer::kDx)[c],
                dxv = r.gpt.LayerPlanes(Layer::kDxVariance)[c];
@@ -119,7 +130,7 @@ void CheckGradientsAndPrimal(const Renders& r, const std::string& what) {
     int n = 0;
     const double zx = AggregateZ([](size_t i) { return i % kSize + 1 < kSize; },
                                  [&](size_t i) { return dx[i]; },
-                                 [&](size_t i) { return ref[i + 1] - ref[i]; },
+                                 [&](size_t i) { return ref_g[i + 1] - ref_g[i]; },
                                  [&](size_t i) { return dxv[i] + ref_var[i] + ref_var[i + 1]; },
                                  &n);
     EXPECT_LT(std::abs(zx), 4.0) << what << " dx channel " << c;
@@ -134,13 +145,13 @@ void CheckGradientsAndPrimal(const Renders& r, const std::string& what) {
         true,
         [](size_t i) { return i % kSize + 1 < kSize; },
         [&](size_t i) { return dx[i]; },
-        [&](size_t i) { return ref[i + 1] - ref[i]; },
+        [&](size_t i) { return ref_g[i + 1] - ref_g[i]; },
         [&](size_t i) { return dxv[i] + ref_var[i] + ref_var[i + 1]; });
     const LineZ ly = LinesZ(
         false,
         [](size_t i) { return i / kSize + 1 < kSize; },
         [&](size_t i) { return dy[i]; },
-        [&](size_t i) { return ref[i + kSize] - ref[i]; },
+        [&](size_t i) { return ref_g[i + kSize] - ref_g[i]; },
         [&](size_t i) { return dyv[i] + ref_var[i] + ref_var[i + kSize]; });
     EXPECT_LT(lx.max_z, 4.5) << what << " dx by column, channel " << c;
     EXPECT_LT(lx.mean_z2, 3.0) << what << " dx by column, channel " << c;
@@ -148,7 +159,7 @@ void CheckGradientsAndPrimal(const Renders& r, const std::string& what) {
     EXPECT_LT(ly.mean_z2, 3.0) << what << " dy by row, channel " << c;
     const double zy = AggregateZ([](size_t i) { return i / kSize + 1 < kSize; },
                                  [&](size_t i) { return dy[i]; },
-                                 [&](size_t i) { return ref[i + kSize] - ref[i]; },
+                                 [&](size_t i) { return ref_g[i + kSize] - ref_g[i]; },
                                  [&](size_t i) { return dyv[i] + ref_var[i] + ref_var[i + kSize]; },
                                  &n);
     EXPECT_LT(std::abs(zy), 4.0) << what << " dy channel " << c;
@@ -256,9 +267,8 @@ void CheckTemporalGradientUnderAMovingLight(const Renders& r, const std::string&
   for (int c = 0; c < 3; ++c) {
     const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
                dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
-    const auto a = r.ref0.LayerPlanes(Layer::kColor)[c],
-               av = r.ref0.LayerPlanes(Layer::kVariance)[c];
-    const auto b = r.ref1.LayerPlanes(Layer::kColor)[c],
+    const std::vector<float> a = GradientTarget(r.ref0, c), b = GradientTarget(r.ref1, c);
+    const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
                bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
     int n = 0;
     const double z = AggregateZ([](size_t) { return true; },
@@ -295,9 +305,8 @@ void CheckTemporalGradientOfContentMovingOnePixelRight(const std::string& scene)
   for (int c = 0; c < 3; ++c) {
     const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
                dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
-    const auto a = r.ref0.LayerPlanes(Layer::kColor)[c],
-               av = r.ref0.LayerPlanes(Layer::kVariance)[c];
-    const auto b = r.ref1.LayerPlanes(Layer::kColor)[c],
+    const std::vector<float> a = GradientTarget(r.ref0, c), b = GradientTarget(r.ref1, c);
+    const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
                bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
     const auto valid = r.gpt.Channel("dt.valid");
     const auto fu = r.gpt.Channel("forward.u");

@@ -405,3 +405,56 @@ TEST(PathTracer, ShippedScenesMotionAgreesWithTheAnalyticMotion) {
 
 }  // namespace
 }  // namespace tgpt
+
+namespace tgpt {
+namespace {
+
+// A light quad facing the camera, partly in view, in front of a constant
+// environment: everything the camera sees, it sees directly.
+const char* kLightAndSky = R"({
+  "width": 16, "height": 16, "frames": 1, "environment": [0.2, 0.3, 0.4],
+  "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 30}],
+  "materials": {"light": {"type": "diffuse", "albedo": [0, 0, 0]}},
+  "objects": [{"shape": "quad", "material": "light", "emission": [5, 4, 3],
+               "transform": [{"rotate": [90, 0, 0], "translate": [-0.3, 0.1, 0]}]}]
+})";
+
+TEST(PathTracer, EmittedLayerIsTheLightSeenDirectlyAndGradientsLeaveItOut) {
+  testing::ScratchDir dir;
+  const SceneDescription scene = testing::LoadSceneText(dir, kLightAndSky);
+  const double le[3] = {5, 4, 3}, env[3] = {0.2, 0.3, 0.4};
+  FrameBuffers pt, gpt;
+  RenderStats stats;
+  RenderOptions o;
+  o.spp = 16;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &pt, &stats).ok());
+  o.mode = RenderMode::kGpt;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &gpt, &stats).ok());
+  int on_light = 0, on_sky = 0, edge = 0;
+  for (int c = 0; c < 3; ++c) {
+    const auto color = gpt.LayerPlanes(Layer::kColor)[c], e = gpt.LayerPlanes(Layer::kEmitted)[c];
+    const auto e_pt = pt.LayerPlanes(Layer::kEmitted)[c];
+    for (size_t i = 0; i < color.size(); ++i) {
+      // The light has albedo 0 and the sky is all there is: C = E exactly.
+      EXPECT_EQ(color[i], e[i]) << i;
+      // The camera rays use the same numbers in both modes.
+      EXPECT_EQ(e[i], e_pt[i]) << i;
+      if (c != 0) continue;
+      on_light += e[i] == float(le[c]);
+      on_sky += e[i] == float(env[c]);
+      edge += e[i] > float(env[c]) && e[i] < float(le[c]);
+    }
+    // Nothing but directly seen light: every gradient is exactly 0 (with
+    // the light in the gradients, the edge pixels' dx and dy would be ~5).
+    for (Layer layer : {Layer::kDx, Layer::kDy}) {
+      const std::span<const float> g = gpt.LayerPlanes(layer)[c];
+      for (float v : g) ASSERT_EQ(v, 0.0f) << LayerName(layer);
+    }
+  }
+  EXPECT_GT(on_light, 20);
+  EXPECT_GT(on_sky, 20);
+  EXPECT_GT(edge, 4);  // pixels the light's border crosses
+}
+
+}  // namespace
+}  // namespace tgpt

@@ -115,7 +115,9 @@ void CheckPairs(const std::string& json,
           return [&, px, py, k](int s) {
             const PathSampler sampler(7, 0, k, uint64_t(s));
             PathScratch scratch;
-            return TracePath(embree, scene, camera, px, py, sampler, options, scratch).radiance.y;
+            // The gradients are those of radiance - emitted (light seen directly is left out).
+            const PathResult r = TracePath(embree, scene, camera, px, py, sampler, options, scratch);
+            return r.radiance.y - r.emitted.y;
           };
         };
         const Estimate forward = Average(kSamples, gradient(ax, ay, delta, key));
