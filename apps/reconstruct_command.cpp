@@ -23,7 +23,6 @@ struct ReconstructArgs {
   double alpha = 0.2;
   double variance_floor = 1e-3;
   bool sanitize = false;
-  bool no_emitted_split = false;
   bool temporal = false;
   double beta = 1.0;
   int window = 10;
@@ -68,7 +67,6 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   if (!std::isfinite(a.beta) || a.beta < 0) return Errorf("--beta {}: must be >= 0", a.beta);
   o->problem.beta = a.beta;
   o->problem.temporal = a.temporal;
-  o->problem.split_emitted = !a.no_emitted_split;
   o->window = a.window;
   o->step = a.step;
   o->sanitize = a.sanitize;
@@ -275,10 +273,6 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
                 a->blend,
                 "With --parts: solve nothing; blend the window files (from the same options) "
                 "into the frames, bit-identical to a single run");
-  cmd->add_flag("--no-emitted-split",
-                a->no_emitted_split,
-                "Solve for the whole colour even where frames have the emitted layer (default: "
-                "solve for colour - emitted and add emitted back, as the G-PT reference does)");
   cmd->add_flag("--sanitize",
                 a->sanitize,
                 "Set NaN and Inf inputs to 0 (and report them) instead of failing");

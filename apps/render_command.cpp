@@ -21,6 +21,7 @@ struct RenderArgs {
   int max_depth = 8;
   double shift_roughness = 0.001;
   bool no_dt = false;
+  bool very_direct = false;
   std::optional<int> width, height;
   bool quiet = false;
 };
@@ -39,6 +40,7 @@ int RunRender(const RenderArgs& a) {
   options.path.max_depth = a.max_depth;
   options.path.shift_roughness = a.shift_roughness;
   options.temporal_gradients = !a.no_dt;
+  options.path.very_direct = a.very_direct;
   std::string error;
   if (!options.IsValid(&error)) return ReportError(Status::Error(error));
   SceneDescription scene;
@@ -152,6 +154,10 @@ void AddRenderCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_flag("--no-dt",
                 a->no_dt,
                 "gpt: skip the temporal offset paths (no dt layers; for per-frame reconstruction)");
+  cmd->add_flag("--very-direct",
+                a->very_direct,
+                "gpt: leave light seen directly (the emitted layer) out of dx, dy and dt, as the "
+                "G-PT reference does; reconstruction then solves for colour - emitted");
   cmd->add_option("--width", a->width, "Override the scene's width");
   cmd->add_option("--height", a->height, "Override the scene's height");
   cmd->add_option("--json", a->json, "Write time, paths and paths/s as JSON ('-' for stdout)");

@@ -38,6 +38,7 @@ constexpr const char* kAttrWorldToNdc = "worldToNDC";
 constexpr const char* kAttrMotionConvention = "tgpt:motionConvention";
 constexpr const char* kAttrReconstruction = "tgpt:reconstruction";
 constexpr const char* kAttrWindow = "tgpt:window";
+constexpr const char* kAttrGradients = "tgpt:gradients";
 
 const char* CompressionName(exr_compression_t c) {
   switch (c) {
@@ -178,6 +179,8 @@ void TakeAttribute(const exr_attribute_t& a, FrameHeader* header) {
       m.motion_convention = Printable(a);
     } else if (name == kAttrReconstruction) {
       m.reconstruction = Printable(a);
+    } else if (name == kAttrGradients) {
+      m.gradients = Printable(a);
     } else {
       typed = false;
     }
@@ -408,6 +411,7 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
       header.insert(kAttrReconstruction, Imf::StringAttribute(*m.reconstruction));
     }
     if (m.window) header.insert(kAttrWindow, Imf::IntAttribute(*m.window));
+    if (m.gradients) header.insert(kAttrGradients, Imf::StringAttribute(*m.gradients));
     auto matrix = [](const std::array<float, 16>& v) {
       return Imf::M44fAttribute(Imath::M44f(v[0],
                                             v[1],

@@ -69,7 +69,14 @@ struct FrameMetadata {
   std::optional<std::string> reconstruction;  // tgpt:reconstruction
   // A window solution file: the window's number in the plan.
   std::optional<int> window;  // tgpt:window
+  // What dx, dy and dt are differences of: kGradientsOfRadiance (the colour;
+  // also assumed when absent) or kGradientsOfIndirect (colour - emitted,
+  // the very-direct split of docs/format.md).
+  std::optional<std::string> gradients;  // tgpt:gradients
 };
+
+inline constexpr std::string_view kGradientsOfRadiance = "radiance";
+inline constexpr std::string_view kGradientsOfIndirect = "radiance - emitted";
 
 /// The motion convention string written in tgpt:motionConvention.
 inline constexpr std::string_view kMotionConvention =

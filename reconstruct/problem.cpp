@@ -91,9 +91,10 @@ std::vector<Layer> RequiredLayers(const ProblemOptions& options) {
   return layers;
 }
 
-std::vector<Layer> OptionalLayers(const ProblemOptions& options) {
-  if (options.split_emitted) return {Layer::kEmitted};
-  return {};
+std::vector<Layer> OptionalLayers() { return {Layer::kEmitted}; }
+
+bool SplitsEmitted(const FrameMetadata& metadata, bool has_emitted_layer) {
+  return has_emitted_layer && metadata.gradients == kGradientsOfIndirect;
 }
 
 Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
@@ -129,7 +130,7 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
       Append(&p.forward_u, f.Channel("forward.u"));
       Append(&p.forward_v, f.Channel("forward.v"));
     }
-    const bool split = options.split_emitted && f.HasLayer(Layer::kEmitted);
+    const bool split = SplitsEmitted(f.metadata(), f.HasLayer(Layer::kEmitted));
     for (int c = 0; c < 3; ++c) {
       ChannelTerms& t = p.channels[c];
       const size_t begin = t.color.size();

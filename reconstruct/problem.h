@@ -74,19 +74,19 @@ struct ProblemOptions {
   double variance_floor = 1e-3;
   // Add temporal terms from the dt layers (needs dt, dt.valid, forward).
   bool temporal = false;
-  // The very-direct split (the G-PT reference's): where a frame has the
-  // emitted layer, C is the colour minus emitted, whose gradients the
-  // renderer sampled; the caller adds emitted back to the answer
-  // (SequenceReconstructor does). A frame without the layer is solved as is.
-  bool split_emitted = true;
 };
 
 /// The layers a problem built with `options` needs in every frame.
 std::vector<Layer> RequiredLayers(const ProblemOptions& options);
 
-/// The layers a problem built with `options` uses where a frame has them
-/// (emitted, with split_emitted).
-std::vector<Layer> OptionalLayers(const ProblemOptions& options);
+/// The layers a problem uses where a frame has them: emitted.
+std::vector<Layer> OptionalLayers();
+
+/// True when the frame's gradients leave out its emitted layer E (the
+/// very-direct split of docs/format.md, tgpt:gradients = "radiance -
+/// emitted"): its problem's C is then the colour minus E, and the caller adds
+/// E back to the answer (SequenceReconstructor does).
+bool SplitsEmitted(const FrameMetadata& metadata, bool has_emitted_layer);
 
 /// Builds the problem of `frames` (consecutive frames of one sequence).
 /// Temporal terms link frame k to k + 1; the last frame's dt is unused.

@@ -80,7 +80,6 @@ std::string SequenceOptions::Fingerprint() const {
         c.gradient_tolerance,
         c.parameter_tolerance);
   }
-  if (!problem.split_emitted) text += " no_emitted_split";
   if (sanitize) text += " sanitize";
   return text;
 }
@@ -128,7 +127,7 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
 
 std::vector<std::string> SequenceReconstructor::ChannelsToRead(int index) const {
   std::vector<std::string> channels = checked_channels_;
-  for (Layer layer : OptionalLayers(options_.problem)) {
+  for (Layer layer : OptionalLayers()) {
     if (!sequence_.header(index).HasLayer(layer)) continue;
     for (std::string_view c : LayerChannels(layer)) channels.emplace_back(c);
   }
@@ -212,10 +211,11 @@ Status SequenceReconstructor::Finish(int index, PendingFrame* p, const FrameSink
   out.metadata() = header.metadata;
   out.metadata().format_version.reset();
   out.metadata().window.reset();
+  out.metadata().gradients.reset();  // the output has no gradient layers
   out.metadata().reconstruction = options_.Fingerprint();
   out.other_attributes().clear();
   // The very-direct split: the solve was for C - E; E is added back here.
-  const bool split = options_.problem.split_emitted && out.HasLayer(Layer::kEmitted);
+  const bool split = SplitsEmitted(header.metadata, out.HasLayer(Layer::kEmitted));
   for (int c = 0; c < 3; ++c) {
     std::span<float> plane = out.AddChannel(kRgb[c]);
     std::span<const float> e =

@@ -10,8 +10,8 @@
 // accumulated in float, window by window in plan order. A frame is final once
 // no later window touches it; the pass-through layers (albedo, normal, depth,
 // motion, emitted) are then read back from its input file and added to it,
-// and so is the emitted light the solve left out (ProblemOptions::split_emitted):
-// the output colour is X + E.
+// and so is the emitted light the solve left out (OptionalLayers() in
+// reconstruct/problem.h): the output colour is X + E.
 //
 // The CLI, the benchmarks and a cluster backend all call this. A window can be
 // solved on its own, written with WriteWindow, and blended later in another

@@ -408,10 +408,11 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     const double lx = nee_before ? light_pdf : 0;
     const double alone = lx > 0 ? PowerHeuristic(seg_pdf, lx) : 1.0;
     result.radiance += beta * le * alone;
-    // Light seen directly is kept out of the gradients (the reconstruction
-    // solves for radiance - emitted and adds it back, keeping light edges sharp).
     if (bounce == 0) result.emitted = le;
-    for (size_t j = 0; j < n && bounce > 0; ++j) {
+    // The very-direct split keeps light seen directly out of the gradients
+    // (the reconstruction then solves for radiance - emitted and adds it back).
+    const bool in_gradients = bounce > 0 || !options.very_direct;
+    for (size_t j = 0; j < n && in_gradients; ++j) {
       OffsetPath& o = off[j];
       if (o.link == Link::kDead) {
         o.gradient += beta * le * -alone;

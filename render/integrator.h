@@ -58,6 +58,11 @@ struct PathOptions {
   // GGX alpha below which a glossy vertex is not a reconnection vertex
   // (Kettunen et al.'s reference implementation uses 0.001).
   double shift_roughness = 0.001;
+  // The G-PT reference's very-direct split: leave the light the camera sees
+  // directly (PathResult::emitted) out of the gradients. Off by default: on
+  // the Cornell box at 4 spp it leaves the light's pixel-coverage noise
+  // unfiltered at its edges (bench/light_edges.py, docs/reconstruction.md).
+  bool very_direct = false;
 };
 
 /// The radiance along one camera path, and what the first hit saw.
@@ -65,7 +70,8 @@ struct PathResult {
   Vec3 radiance;
   // The part of `radiance` that the camera ray sees directly: the emission
   // of its first hit, or the environment where it escapes (the G-PT
-  // reference's "very direct" light). The gradients leave it out.
+  // reference's "very direct" light). PathOptions::very_direct leaves it
+  // out of the gradients.
   Vec3 emitted;
   Vec3 albedo, normal;
   bool hit = false;
@@ -113,10 +119,10 @@ PathResult TracePath(const EmbreeScene& scene,
 /// Traces the base path at (px, py) and an offset path at (px, py) +
 /// offsets[j] for each j (at most kMaxOffsets). Returns the base path as
 /// TracePath does, and sets gradients[j] to the MIS-weighted estimate of the
-/// pair: sum over path lengths of w (f(offset) |J| - f(base)) / p(base),
-/// for paths of two or more segments: the directly seen emission (length 1,
-/// PathResult::emitted) is left out, as in the G-PT reference, so the
-/// gradients are those of radiance - emitted.
+/// pair: sum over path lengths of w (f(offset) |J| - f(base)) / p(base).
+/// With options.very_direct the paths of one segment (the directly seen
+/// emission, PathResult::emitted) are left out, as in the G-PT reference, so
+/// the gradients are those of radiance - emitted.
 PathResult TraceGradientPaths(const EmbreeScene& scene,
                               const SceneDescription& description,
                               const Camera& camera,

@@ -214,8 +214,11 @@ Status RenderFrame(const SceneDescription& scene,
                                             sampler,
                                             options.path,
                                             scratch);
-            // dt, like dx and dy, is the difference of radiance - emitted.
-            temporal[i].Add((rt.radiance - rt.emitted) - (r.radiance - r.emitted));
+            // With the very-direct split dt, like dx and dy, is a difference
+            // of radiance - emitted.
+            temporal[i].Add(options.path.very_direct
+                                ? (rt.radiance - rt.emitted) - (r.radiance - r.emitted)
+                                : rt.radiance - r.radiance);
             rays += rt.rays;
           }
         }
@@ -285,6 +288,7 @@ Status RenderFrame(const SceneDescription& scene,
   m.seed = int(options.seed);
   m.scene = scene.path;
   m.mode = gpt ? "gpt" : "pt";
+  if (gpt) m.gradients = std::string(options.path.very_direct ? kGradientsOfIndirect : kGradientsOfRadiance);
   std::array<float, 16> wc, wn;
   const Mat4 world_to_camera = camera.WorldToCamera(), world_to_ndc = camera.WorldToNdc();
   for (int k = 0; k < 16; ++k)

@@ -15,10 +15,12 @@ namespace {
 using testing::RunTgpt;
 
 // Frames whose colour and gradients are consistent: the reconstruction is C.
-// As the renderer writes them, the gradients are those of C - emitted.
+// As the renderer writes them with --very-direct, the gradients are those of
+// C - emitted.
 void WriteConsistentFrames(const testing::ScratchDir& dir, int count) {
   for (int f = 1; f <= count; ++f) {
     FrameBuffers frame = testing::RandomFrame(12, 9, uint32_t(f));
+    frame.metadata().gradients = std::string(kGradientsOfIndirect);
     for (int c = 0; c < 3; ++c) {
       std::span<float> img = frame.LayerPlanes(Layer::kColor)[c];
       std::span<float> e = frame.LayerPlanes(Layer::kEmitted)[c];

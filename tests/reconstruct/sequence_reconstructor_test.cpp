@@ -179,12 +179,14 @@ namespace {
 
 // The very-direct split: a light's hard edge lives in the emitted layer, the
 // gradients describe only C - E (as the renderer samples them). Solving for
-// C - E and adding E back reproduces the edge exactly; solving for C with
-// those gradients spreads it.
+// C - E and adding E back reproduces the edge exactly; a file whose header
+// does not declare the split is solved for C, and with these gradients that
+// spreads the edge.
 TEST(SequenceReconstructor, EmittedLightIsLeftOutOfTheSolveAndAddedBack) {
   testing::ScratchDir dir;
   const int w = 16, h = 12;
   FrameBuffers frame(w, h);
+  frame.metadata().gradients = std::string(kGradientsOfIndirect);
   for (Layer l : {Layer::kColor, Layer::kDx, Layer::kDy, Layer::kEmitted, Layer::kAlbedo}) {
     frame.AddLayer(l);
   }
@@ -202,18 +204,21 @@ TEST(SequenceReconstructor, EmittedLightIsLeftOutOfTheSolveAndAddedBack) {
       }
     }
   }
-  ASSERT_TRUE(WriteFrame(dir.File("in.0000.exr"), frame).ok());
-  auto solve = [&](bool split) {
+  auto solve = [&](const FrameBuffers& input) {
+    EXPECT_TRUE(WriteFrame(dir.File("in.0000.exr"), input).ok());
     SequenceOptions o;
     o.solver.solver = "dct";
-    o.problem.split_emitted = split;
     SequenceReconstructor r;
     EXPECT_TRUE(OpenAll(dir, 1, o, &r).ok());
     Frames out;
     EXPECT_TRUE(r.Run(Collect(&out), nullptr).ok());
     return std::move(out[0]);
   };
-  const FrameBuffers with = solve(true), without = solve(false);
+  // The same frame whose header does not say its gradients leave E out is
+  // solved for C, with gradients that do not describe the light.
+  FrameBuffers no_split = frame;
+  no_split.metadata().gradients = std::string(kGradientsOfRadiance);
+  const FrameBuffers with = solve(frame), without = solve(no_split);
   double err_with = 0, err_without = 0;
   for (const char* c : {"R", "G", "B"}) {
     for (size_t i = 0; i < size_t(w * h); ++i) {
@@ -225,7 +230,7 @@ TEST(SequenceReconstructor, EmittedLightIsLeftOutOfTheSolveAndAddedBack) {
   EXPECT_LT(err_with, 1e-4);
   EXPECT_GT(err_without, 1.0);  // the edge of a light of 8 is smeared by whole units
   EXPECT_TRUE(with.HasLayer(Layer::kEmitted));  // passed through for compositing
-  EXPECT_NE(with.metadata().reconstruction, without.metadata().reconstruction);
+  EXPECT_FALSE(with.metadata().gradients.has_value());  // outputs have no gradients
 }
 
 }  // namespace

@@ -38,16 +38,20 @@ std::string SphereScene(const std::string& material, const std::string& extra = 
 
 struct Renders {
   FrameBuffers gpt, ref0, ref1;
+  bool very_direct = false;  // gpt was rendered with the very-direct split
 };
 
 Renders Render(const SceneDescription& scene,
                int gpt_spp,
                int ref_spp,
-               double shift_roughness = PathOptions().shift_roughness) {
+               double shift_roughness = PathOptions().shift_roughness,
+               bool very_direct = false) {
   Renders r;
+  r.very_direct = very_direct;
   RenderOptions g;
   g.mode = RenderMode::kGpt;
   g.path.shift_roughness = shift_roughness;
+  g.path.very_direct = very_direct;
   g.spp = gpt_spp;
   g.seed = 11;
   RenderOptions p;
@@ -60,12 +64,13 @@ Renders Render(const SceneDescription& scene,
   return r;
 }
 
-// What dx, dy and dt are differences of: the colour minus the light seen
-// directly (the emitted layer), channel c of a pt reference.
-std::vector<float> GradientTarget(const FrameBuffers& f, int c) {
+// What gpt's dx, dy and dt are differences of, channel c of a pt
+// reference: the colour, or with the very-direct split the colour minus the
+// light seen directly (the emitted layer).
+std::vector<float> GradientTarget(const FrameBuffers& f, int c, bool very_direct) {
   const auto color = f.LayerPlanes(Layer::kColor)[c], e = f.LayerPlanes(Layer::kEmitted)[c];
   std::vector<float> out(color.size());
-  for (size_t i = 0; i < out.size(); ++i) out[i] = color[i] - e[i];
+  for (size_t i = 0; i < out.size(); ++i) out[i] = very_direct ? color[i] - e[i] : color[i];
   return out;
 }
 
@@ -118,7 +123,7 @@ LineZ LinesZ(bool by_column,
 void CheckGradientsAndPrimal(const Renders& r, const std::string& what) {
   for (int c = 0; c < 3; ++c) {
     const auto ref = r.ref0.LayerPlanes(Layer::kColor)[c];
-    const std::vector<float> ref_g = GradientTarget(r.ref0, c);
+    const std::vector<float> ref_g = GradientTarget(r.ref0, c, r.very_direct);
     // Var(C - E) <= Var(C) where E is a directly seen light of albedo 0.
     const auto ref_var = r.ref0.LayerPlanes(Layer::kVariance)[c];
     const auto dx = r.gpt.LayerPlanes(Layer::kDx)[c],
@@ -191,6 +196,19 @@ TEST(Gpt, GradientsAreUnbiasedForEachMaterial) {
         R"({"type": "glass", "ior": 1.5})"}) {
     const Renders r = Render(testing::LoadSceneText(dir, SphereScene(material)), 128, 1024);
     CheckGradientsAndPrimal(r, material);
+  }
+}
+
+TEST(Gpt, GradientsOfTheVeryDirectSplitAreUnbiased) {
+  // With PathOptions::very_direct, dx and dy are differences of colour -
+  // emitted; checked where the light is seen directly and in the glass.
+  testing::ScratchDir dir;
+  for (const std::string material :
+       {R"({"type": "diffuse", "albedo": [0.7, 0.3, 0.2]})", R"({"type": "glass", "ior": 1.5})"}) {
+    const SceneDescription scene = testing::LoadSceneText(dir, SphereScene(material));
+    const Renders r = Render(scene, 128, 1024, PathOptions().shift_roughness, true);
+    EXPECT_EQ(r.gpt.metadata().gradients, std::string(kGradientsOfIndirect));
+    CheckGradientsAndPrimal(r, material + " (very direct)");
   }
 }
 
@@ -267,7 +285,8 @@ void CheckTemporalGradientUnderAMovingLight(const Renders& r, const std::string&
   for (int c = 0; c < 3; ++c) {
     const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
                dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
-    const std::vector<float> a = GradientTarget(r.ref0, c), b = GradientTarget(r.ref1, c);
+    const std::vector<float> a = GradientTarget(r.ref0, c, r.very_direct),
+                             b = GradientTarget(r.ref1, c, r.very_direct);
     const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
                bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
     int n = 0;
@@ -294,6 +313,14 @@ TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {
     CheckTemporalGradientUnderAMovingLight(
         Render(testing::LoadSceneText(dir, SphereScene(material)), 32, 1024), material);
   }
+  // dt of colour - emitted with the very-direct split (the moving light is in view).
+  CheckTemporalGradientUnderAMovingLight(
+      Render(testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})")),
+             32,
+             1024,
+             PathOptions().shift_roughness,
+             true),
+      "diffuse, very direct");
 }
 
 // dt against pt frames where the content moves exactly one pixel right
@@ -305,7 +332,8 @@ void CheckTemporalGradientOfContentMovingOnePixelRight(const std::string& scene)
   for (int c = 0; c < 3; ++c) {
     const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
                dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
-    const std::vector<float> a = GradientTarget(r.ref0, c), b = GradientTarget(r.ref1, c);
+    const std::vector<float> a = GradientTarget(r.ref0, c, r.very_direct),
+                             b = GradientTarget(r.ref1, c, r.very_direct);
     const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
                bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
     const auto valid = r.gpt.Channel("dt.valid");

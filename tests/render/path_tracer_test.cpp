@@ -419,17 +419,25 @@ const char* kLightAndSky = R"({
                "transform": [{"rotate": [90, 0, 0], "translate": [-0.3, 0.1, 0]}]}]
 })";
 
-TEST(PathTracer, EmittedLayerIsTheLightSeenDirectlyAndGradientsLeaveItOut) {
+TEST(PathTracer, EmittedLayerIsTheLightSeenDirectlyAndTheSplitLeavesItOut) {
   testing::ScratchDir dir;
   const SceneDescription scene = testing::LoadSceneText(dir, kLightAndSky);
   const double le[3] = {5, 4, 3}, env[3] = {0.2, 0.3, 0.4};
-  FrameBuffers pt, gpt;
+  FrameBuffers pt, gpt, full;
   RenderStats stats;
   RenderOptions o;
   o.spp = 16;
   ASSERT_TRUE(RenderFrame(scene, 0, o, &pt, &stats).ok());
   o.mode = RenderMode::kGpt;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &full, &stats).ok());
+  EXPECT_EQ(full.metadata().gradients, std::string(kGradientsOfRadiance));
+  o.path.very_direct = true;
   ASSERT_TRUE(RenderFrame(scene, 0, o, &gpt, &stats).ok());
+  EXPECT_EQ(gpt.metadata().gradients, std::string(kGradientsOfIndirect));
+  // Without the split the light's edges are in the gradients.
+  float largest = 0;
+  for (float v : full.Channel("dx.R")) largest = std::max(largest, std::abs(v));
+  EXPECT_GT(largest, 1.0f);
   int on_light = 0, on_sky = 0, edge = 0;
   for (int c = 0; c < 3; ++c) {
     const auto color = gpt.LayerPlanes(Layer::kColor)[c], e = gpt.LayerPlanes(Layer::kEmitted)[c];
@@ -444,8 +452,7 @@ TEST(PathTracer, EmittedLayerIsTheLightSeenDirectlyAndGradientsLeaveItOut) {
       on_sky += e[i] == float(env[c]);
       edge += e[i] > float(env[c]) && e[i] < float(le[c]);
     }
-    // Nothing but directly seen light: every gradient is exactly 0 (with
-    // the light in the gradients, the edge pixels' dx and dy would be ~5).
+    // Nothing but directly seen light: with the split every gradient is exactly 0.
     for (Layer layer : {Layer::kDx, Layer::kDy}) {
       const std::span<const float> g = gpt.LayerPlanes(layer)[c];
       for (float v : g) ASSERT_EQ(v, 0.0f) << LayerName(layer);

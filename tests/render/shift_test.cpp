@@ -75,7 +75,8 @@ Estimate Average(int n, const std::function<double(int)>& value) {
 void CheckPairs(const std::string& json,
                 double shift_roughness,
                 const std::string& what,
-                int rr_depth = PathOptions().rr_depth) {
+                int rr_depth = PathOptions().rr_depth,
+                bool very_direct = false) {
   testing::ScratchDir dir;
   const SceneDescription scene = testing::LoadSceneText(dir, json);
   EmbreeScene embree;
@@ -84,6 +85,7 @@ void CheckPairs(const std::string& json,
   PathOptions options;
   options.shift_roughness = shift_roughness;
   options.rr_depth = rr_depth;
+  options.very_direct = very_direct;
   constexpr int kSamples = 20000;
   constexpr double kDelta = 5;  // pixels
   double z_sum = 0, z2_sum = 0, z_max = 0;
@@ -115,9 +117,9 @@ void CheckPairs(const std::string& json,
           return [&, px, py, k](int s) {
             const PathSampler sampler(7, 0, k, uint64_t(s));
             PathScratch scratch;
-            // The gradients are those of radiance - emitted (light seen directly is left out).
+            // With the very-direct split the gradients are those of radiance - emitted.
             const PathResult r = TracePath(embree, scene, camera, px, py, sampler, options, scratch);
-            return r.radiance.y - r.emitted.y;
+            return options.very_direct ? r.radiance.y - r.emitted.y : r.radiance.y;
           };
         };
         const Estimate forward = Average(kSamples, gradient(ax, ay, delta, key));
@@ -198,6 +200,9 @@ std::string BlackEmitterScene() {
 // from the first bounce makes every such base path face it.
 TEST(Shift, RouletteKeepsOffsetsThatCarryWhatTheBaseDoesNot) {
   CheckPairs(BlackEmitterScene(), 0.001, "black emitter, roulette from the first bounce", 1);
+  // The same pairs with the very-direct split: the emitter band is seen
+  // directly, and the gradients of radiance - emitted are unbiased too.
+  CheckPairs(BlackEmitterScene(), 0.001, "black emitter, very-direct split", 1, true);
   CheckPairs(BlackEmitterScene(), 0.001, "black emitter");
 }
 
