@@ -225,7 +225,12 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option(
       "--frames", a->frames, "Frames to process: 1-10, 1-10x2, 3,5,7 (default: all on disk)");
   cmd->add_option("--solver", a->solver.solver, SolverHelp())->required();
-  cmd->add_option("--preset", a->solver.preset, "irls preset: default, L1D, L1Q, L1L, converged");
+  std::string presets;
+  for (const std::string& name : IrlsPresetNames()) presets += (presets.empty() ? "" : ", ") + name;
+  cmd->add_option("--preset",
+                  a->solver.preset,
+                  "irls preset: " + presets +
+                      " (default, converged: tgpt's; L1D, L1Q, L1L, L2D, L2Q: the G-PT reference's)");
   cmd->add_option(
       "--alpha", a->alpha, "Weight of the colour term (default 0.2, the G-PT reference's)");
   cmd->add_option(

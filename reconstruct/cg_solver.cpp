@@ -131,6 +131,7 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
       rz = Dot(r, z, n);
     }
     while (iterations < options_.max_iterations) {
+      if (rz == 0) break;  // r = 0: x is exact (a fixed-count run can get here)
       const double pq = op_->ApplyNormal(system.w2.data(), p, q, scratch_.data());
       if (!(pq > 0) || !std::isfinite(pq) || !std::isfinite(rz)) {
         if (rel <= tol) break;
@@ -179,7 +180,7 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
   // independent frame (the gradient and temporal rows of A annihilate
   // constants). As alpha -> 0 this mode's eigenvalue, alpha^2 w_d, vanishes
   // and CG in float cannot resolve it, so it is set directly, as dct does.
-  if (CorrectLevel(system, x)) rel = TrueResidual(system, x, rhs_norm);
+  if (options_.correct_level && CorrectLevel(system, x)) rel = TrueResidual(system, x, rhs_norm);
   summary.iterations = iterations;
   summary.final_residual = rel;
   if (!internal::AllFinite(x, n)) {

@@ -31,6 +31,10 @@ struct CgOptions {
   // Compute SolverSummary::objective (one extra pass over the residuals).
   // IRLS turns it off for its inner solves, which it scores itself.
   bool compute_objective = true;
+  // Set the weighted mean of x to the data's after the iterations (per
+  // independent frame; see Solve). The G-PT reference's presets run plain CG
+  // and turn it off.
+  bool correct_level = true;
 
   /// An error names the option at fault.
   Status Validate() const;

@@ -27,6 +27,9 @@ Status IrlsOptions::Validate() const {
     return Errorf("irls reg {} x {}^k needs reg > 0 and decay in (0, 1]", reg_initial, reg_decay);
   }
   if (!(objective_tolerance >= 0)) return Status::Error("irls objective tolerance must be >= 0");
+  if (weighting == IrlsWeighting::kReference && p != 1.0) {
+    return Errorf("irls p {}: the reference presets are L1 (p = 1)", p);
+  }
   return Status::Ok();
 }
 
@@ -42,29 +45,33 @@ bool IrlsPreset(const std::string& name, IrlsOptions* o) {
     preset.reg_initial = 0.05;
     preset.reg_decay = 0.6;
     preset.preconditioner = PreconditionerType::kJacobi;
-  } else if (name == "L1D") {
-    preset.outer_iterations = 20;
-    preset.inner_iterations = 50;
-    preset.inner_tolerance = 1e-20;
-    preset.reg_initial = 0.05;
-    preset.reg_decay = 0.5;
-    preset.preconditioner = PreconditionerType::kNone;
-  } else if (name == "L1Q") {
-    preset.outer_iterations = 64;
-    preset.inner_iterations = 1000;
-    preset.inner_tolerance = 1e-20;
-    preset.reg_initial = 1.0;
-    preset.reg_decay = 0.7;
-    preset.preconditioner = PreconditionerType::kNone;
-  } else if (name == "L1L") {
-    // "Inner until 1e-20": float CG stalls long before, so the inner limit
-    // (2000) is what ends each solve; see docs/reconstruction.md.
-    preset.outer_iterations = 7;
-    preset.inner_iterations = 2000;
-    preset.inner_tolerance = 1e-20;
-    preset.reg_initial = 1e-4;
-    preset.reg_decay = 0.1;
-    preset.preconditioner = PreconditionerType::kNone;
+  } else if (name == "L1D" || name == "L1Q" || name == "L1L" || name == "L2D" || name == "L2Q") {
+    // The G-PT reference's Solver::Params::setConfigPreset: IRLS iterations
+    // (the first one unweighted), CG iterations per IRLS iteration, reg
+    // schedule; plain CG with no tolerance (cgTolerance 0; L1L's 1e-20 is
+    // never reached in float either).
+    struct Reference {
+      const char* name;
+      int irls, cg;
+      double reg_init, reg_iter;
+    };
+    constexpr Reference kReference[] = {{"L1D", 20, 50, 0.05, 0.5},
+                                        {"L1Q", 64, 1000, 1.0, 0.7},
+                                        {"L1L", 7, 20000, 1e-4, 0.1},
+                                        {"L2D", 1, 50, 0, 0},
+                                        {"L2Q", 1, 500, 0, 0}};
+    for (const Reference& r : kReference) {
+      if (name != r.name) continue;
+      preset.weighting = IrlsWeighting::kReference;
+      preset.outer_iterations = r.irls;
+      preset.inner_iterations = r.cg;
+      preset.inner_tolerance = 1e-30;  // fixed CG iteration counts
+      // The L2 presets have one unweighted solve: reg is never used, but
+      // must validate.
+      preset.reg_initial = r.reg_init > 0 ? r.reg_init : 1.0;
+      preset.reg_decay = r.reg_iter > 0 ? r.reg_iter : 1.0;
+      preset.preconditioner = PreconditionerType::kNone;
+    }
   } else if (name == "converged") {
     preset.outer_iterations = 200;
     preset.inner_iterations = 20;
@@ -79,7 +86,9 @@ bool IrlsPreset(const std::string& name, IrlsOptions* o) {
   return true;
 }
 
-std::vector<std::string> IrlsPresetNames() { return {"default", "L1D", "L1Q", "L1L", "converged"}; }
+std::vector<std::string> IrlsPresetNames() {
+  return {"default", "converged", "L1D", "L1Q", "L1L", "L2D", "L2Q"};
+}
 
 Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems) {
   TGPT_RETURN_IF_ERROR(options_.Validate());
@@ -93,6 +102,8 @@ Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const LeastSquar
   cg.preconditioner = options_.preconditioner;
   cg.warm_start = true;
   cg.compute_objective = false;
+  // The reference's CG is plain CG; the level correction is tgpt's own.
+  cg.correct_level = options_.weighting == IrlsWeighting::kTgpt;
   cg_.clear();
   for (size_t c = 0; c < systems.size(); ++c) cg_.emplace_back(cg);
   residuals_.assign(systems.size(), std::vector<float>(size_t(op.residuals())));
@@ -102,22 +113,59 @@ Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const LeastSquar
 
 // Computes the shared IRLS weights for reg and stores the reweighted systems;
 // returns the objective sum_i sum_c |e_ic|^p at x.
-double IrlsSolver::Reweight(std::span<const std::vector<float>> x, double reg) {
+double IrlsSolver::Reweight(std::span<const std::vector<float>> x, double reg, bool unweighted) {
   const size_t channels = weighted_.size();
-  // r = A x here; b is subtracted in the loop below, saving a pass.
+  // r = A x here; b is subtracted in the loops below, saving a pass.
   for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), residuals_[c].data());
   const double p = options_.p;
   const double reg2 = reg * reg;
   const int64_t rows = op_->residuals();
+  // e_ic^2 of row i and channel c.
+  auto e2 = [&](size_t c, int64_t i) {
+    const double r = double(residuals_[c][size_t(i)]) - base_[c].b[size_t(i)];
+    return double(base_[c].w2[size_t(i)]) * r * r;
+  };
+  if (options_.weighting == IrlsWeighting::kReference) {
+    // u_i = 1 / (||e_i||_2 + reg), then rescaled to mean 1 over the rows
+    // that exist; the objective is sum_i ||e_i||_2.
+    std::array<double, 2> sums = internal::DeterministicSum2(rows, [&](int64_t begin, int64_t end) {
+      double objective = 0, u_sum = 0;
+      for (int64_t i = begin; i < end; ++i) {
+        double m2 = 0;
+        bool exists = false;
+        for (size_t c = 0; c < channels; ++c) {
+          m2 += e2(c, i);
+          exists = exists || base_[c].w2[size_t(i)] > 0;
+        }
+        const double norm = std::sqrt(m2);
+        objective += norm;
+        const double u = exists ? (unweighted ? 1.0 : 1.0 / (norm + reg)) : 0.0;
+        group_[size_t(i)] = float(u);
+        u_sum += u;
+      }
+      return std::array<double, 2>{objective, u_sum};
+    });
+    int64_t existing = 0;
+    for (int64_t i = 0; i < rows; ++i) existing += group_[size_t(i)] > 0;
+    const double scale = sums[1] > 0 ? double(existing) / sums[1] : 1.0;
+    ParallelFor(rows, kChunk, [&](int64_t begin, int64_t end) {
+      for (int64_t i = begin; i < end; ++i) {
+        const double u = double(group_[size_t(i)]) * scale;
+        for (size_t c = 0; c < channels; ++c) {
+          weighted_[c].w2[size_t(i)] = float(double(base_[c].w2[size_t(i)]) * u);
+        }
+      }
+    });
+    return sums[0];
+  }
   return DeterministicSum(rows, [&](int64_t begin, int64_t end) {
     double objective = 0;
     for (int64_t i = begin; i < end; ++i) {
       double m2 = 0;
       for (size_t c = 0; c < channels; ++c) {
-        const double r = double(residuals_[c][size_t(i)]) - base_[c].b[size_t(i)];
-        const double e2 = double(base_[c].w2[size_t(i)]) * r * r;
-        m2 += e2;
-        objective += p == 1.0 ? std::sqrt(e2) : std::pow(e2, 0.5 * p);
+        const double e = e2(c, i);
+        m2 += e;
+        objective += p == 1.0 ? std::sqrt(e) : std::pow(e, 0.5 * p);
       }
       m2 /= double(channels);
       // u = (m^2 + reg^2)^((p - 2) / 2): finite where a residual is exactly 0.
@@ -135,7 +183,9 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
   SolverSummary summary;
   summary.solver = "irls";
   const size_t channels = weighted_.size();
-  double objective = Reweight(x, options_.reg_initial);
+  const bool reference = options_.weighting == IrlsWeighting::kReference;
+  // The reference's first solve is unweighted; tgpt's starts at reg_initial.
+  double objective = Reweight(x, options_.reg_initial, reference);
   double previous = objective;
   const double initial_objective = objective;
   int outer = 0;
@@ -167,7 +217,10 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
       }
     }
     if (failed) break;
-    const double reg = options_.reg_initial * std::pow(options_.reg_decay, outer + 1);
+    // The next solve's reg: reg_initial decay^(k - 1) for the reference's
+    // solve k >= 1, reg_initial decay^k for tgpt's solve k.
+    const double reg =
+        options_.reg_initial * std::pow(options_.reg_decay, reference ? outer : outer + 1);
     objective = Reweight(x, reg);
     if (!std::isfinite(objective)) {
       failed = true;
@@ -226,6 +279,7 @@ class IrlsMethod final : public Solver {
     op_ = &op;
     systems_ = systems;
     l2_.clear();
+    if (options_.irls.weighting == IrlsWeighting::kReference) return irls_.Compute(op, systems);
     l2_.resize(systems.size());
     std::vector<Status> statuses(systems.size());
     internal::ForEachChannel(systems.size(), [&](size_t c) {
@@ -241,6 +295,12 @@ class IrlsMethod final : public Solver {
   }
 
   std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) override {
+    if (options_.irls.weighting == IrlsWeighting::kReference) {
+      // The reference starts from x = C, its first IRLS iteration being the L2 pass.
+      SolverSummary summary = irls_.Solve(x);
+      summary.message += " Started from the colour (the G-PT reference's schedule).";
+      return std::vector<SolverSummary>(x.size(), summary);
+    }
     std::vector<SolverSummary> l2(x.size());
     internal::ForEachChannel(x.size(),
                              [&](size_t c) { l2[c] = l2_[c]->Solve(x.subspan(c, 1))[0]; });

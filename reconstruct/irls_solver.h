@@ -1,11 +1,26 @@
 // L1 and Lp reconstruction by iteratively reweighted least squares (IRLS).
 //
-// Minimises sum_i sum_c |e_ic|^p, e_ic = sqrt(w2_i) ((A x_c)_i - b_ic), for p
-// in [1, 2], by repeated weighted L2 solves. The IRLS weight of row i is
-//   u_i = (m_i^2 + reg_k^2)^((p - 2) / 2),  m_i^2 = mean_c e_ic^2,
-// shared across the colour channels as in the G-PT reference implementation,
-// with reg_k = reg_initial * reg_decay^k. The reg term keeps u finite where a
-// residual is exactly 0. Each inner solve is a warm-started cg.
+// Minimises a robust norm of the weighted residuals e_ic = sqrt(w2_i)
+// ((A x_c)_i - b_ic) by repeated weighted L2 solves, each a warm-started cg,
+// with one IRLS weight u_i per row shared across the colour channels, in one
+// of two forms (docs/reconstruction.md has them side by side):
+//
+// - tgpt's (IrlsWeighting::kTgpt, the "default" and "converged" presets):
+//   minimises sum_i sum_c |e_ic|^p for p in [1, 2] with
+//     u_i = (m_i^2 + reg_k^2)^((p - 2) / 2),  m_i^2 = mean_c e_ic^2,
+//   reg_k = reg_initial reg_decay^k for solves k = 0, 1, ..., starting from
+//   the exact L2 answer.
+// - the G-PT reference's (IrlsWeighting::kReference, the presets L1D, L1Q,
+//   L1L, L2D, L2Q; mmanzi/gradientdomain-mitsuba poisson_solver, calc_w2):
+//   minimises sum_i ||e_i||_2 (the Euclidean norm over the channels) with
+//     u_i = c / (||e_i||_2 + reg_k),  c such that the mean u over the rows is 1,
+//   starting from x = C with an unweighted solve (u = 1) and then
+//   reg_k = reg_initial reg_decay^(k - 1) for solves k = 1, 2, ...; every
+//   solve is exactly inner_iterations unpreconditioned CG iterations. The
+//   rescaling c does not change a CG iterate (CG is invariant to scaling A
+//   and b together), so the mean is taken over the rows that exist.
+//
+// The reg term keeps u finite where a residual is exactly 0.
 #pragma once
 
 #include <span>
@@ -15,6 +30,9 @@
 #include "reconstruct/cg_solver.h"
 
 namespace tgpt {
+
+/// The form of the IRLS weights (see above).
+enum class IrlsWeighting { kTgpt, kReference };
 
 struct IrlsOptions {
   // The norm's exponent: 1 is L1, 2 is L2.
@@ -31,15 +49,18 @@ struct IrlsOptions {
   // iterations falls below this; 0 disables (run all outer iterations).
   double objective_tolerance = 0;
   PreconditionerType preconditioner = PreconditionerType::kJacobi;
+  IrlsWeighting weighting = IrlsWeighting::kTgpt;
 
   /// An error names the option at fault.
   Status Validate() const;
 };
 
-/// The named presets: "default" (tgpt's L1 method, Jacobi-preconditioned),
-/// the G-PT reference presets "L1D" (20 x 50, reg 0.05 0.5^k), "L1Q"
-/// (64 x 1000, reg 1.0 0.7^k) and "L1L" (7 outer, inner to 1e-20, reg 1e-4
-/// 0.1^k), and "converged" (stops on a 1e-4 relative change of the objective).
+/// The named presets: tgpt's "default" (its L1 method, Jacobi-preconditioned)
+/// and "converged" (stops on a 1e-4 relative change of the objective), and
+/// the G-PT reference's, with its weights and schedule (outer solves x CG
+/// iterations, the first solve unweighted): "L1D" (20 x 50, reg 0.05 0.5^k),
+/// "L1Q" (64 x 1000, reg 1.0 0.7^k), "L1L" (7 x 20000, reg 1e-4 0.1^k),
+/// "L2D" (1 x 50) and "L2Q" (1 x 500).
 bool IrlsPreset(const std::string& name, IrlsOptions* options);
 
 /// The names IrlsPreset accepts.
@@ -63,7 +84,8 @@ class IrlsSolver {
   /// channels, the shared weights, the reweighted systems); returns the Lp
   /// objective at x. Solve calls it once per outer iteration; it is public
   /// for the benchmarks. Needs Compute first.
-  double Reweight(std::span<const std::vector<float>> x, double reg);
+  /// With kReference weighting and `unweighted`, u = 1 (the first solve).
+  double Reweight(std::span<const std::vector<float>> x, double reg, bool unweighted = false);
 
  private:
   IrlsOptions options_;

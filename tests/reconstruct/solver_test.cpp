@@ -51,14 +51,14 @@ TEST(Solver, UnknownNamesAndBadOptionsAreErrors) {
 TEST(Solver, SettingsBecomeOptionsOfTheChosenSolver) {
   SolverSettings s;
   s.solver = "irls";
-  s.preset = "L1D";
+  s.preset = "converged";
   s.tolerance = 1e-5;
   s.max_iterations = 7;
   s.p = 1.5;
   SolverOptions o;
   ASSERT_TRUE(MakeSolverOptions(s, &o).ok());
   EXPECT_EQ(o.solver, "irls");
-  EXPECT_EQ(o.irls.inner_iterations, 50);  // L1D
+  EXPECT_EQ(o.irls.inner_iterations, 20);  // converged
   EXPECT_EQ(o.irls.outer_iterations, 7);
   EXPECT_EQ(o.irls.inner_tolerance, 1e-5);
   EXPECT_EQ(o.irls.p, 1.5);
@@ -81,6 +81,11 @@ TEST(Solver, SettingsBecomeOptionsOfTheChosenSolver) {
   bad = SolverSettings();
   bad.preconditioner = "ilu";
   EXPECT_NE(error(bad).find("--preconditioner 'ilu'"), std::string::npos);
+  bad = SolverSettings();
+  bad.solver = "irls";
+  bad.preset = "L1D";
+  bad.p = 1.5;
+  EXPECT_NE(error(bad).find("the reference presets are L1"), std::string::npos);
   bad = SolverSettings();
   bad.solver = "nope";
   EXPECT_NE(error(bad).find("--solver 'nope': use dct, cg, irls or ceres"), std::string::npos);
