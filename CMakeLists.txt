@@ -66,6 +66,7 @@ tgpt_add_library(tgpt_reconstruct
   reconstruct/cg_solver.cpp
   reconstruct/irls_solver.cpp
   reconstruct/ceres_solver.cpp
+  reconstruct/admm_solver.cpp
   reconstruct/reconstruct_frame.cpp
   reconstruct/temporal_window.cpp
   reconstruct/sequence_reconstructor.cpp)

@@ -44,6 +44,8 @@ nlohmann::json SummaryJson(const SolverSummary& s) {
                       {"final_residual", s.final_residual},
                       {"initial_objective", s.initial_objective},
                       {"objective", s.objective},
+                      {"primal_residual", s.primal_residual},
+                      {"dual_residual", s.dual_residual},
                       {"seconds", s.seconds},
                       {"message", s.message},
                       {"brief_report", s.BriefReport()}};
@@ -227,10 +229,11 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--solver", a->solver.solver, SolverHelp())->required();
   std::string presets;
   for (const std::string& name : IrlsPresetNames()) presets += (presets.empty() ? "" : ", ") + name;
-  cmd->add_option("--preset",
-                  a->solver.preset,
-                  "irls preset: " + presets +
-                      " (default, converged: tgpt's; L1D, L1Q, L1L, L2D, L2Q: the G-PT reference's)");
+  cmd->add_option(
+      "--preset",
+      a->solver.preset,
+      "irls preset: " + presets +
+          " (default, converged: tgpt's; L1D, L1Q, L1L, L2D, L2Q: the G-PT reference's)");
   cmd->add_option(
       "--alpha", a->alpha, "Weight of the colour term (default 0.2, the G-PT reference's)");
   cmd->add_option(

@@ -76,6 +76,12 @@ void RunSolve(benchmark::State& state, const SolverOptions& options, bool varian
   state.counters["inner"] = r.summaries[0].inner_iterations;
   state.counters["objective"] = r.summaries[0].objective;
   state.counters["residual"] = r.summaries[0].final_residual;
+  // One objective for every solver: the group L1 of the G-PT reference's L1
+  // presets (irls' own presets minimise the per-channel L1 instead).
+  const PoissonOperator op(p);
+  std::vector<LeastSquaresSystem> systems(p.channels.size());
+  for (size_t c = 0; c < systems.size(); ++c) BuildSystem(p, int(c), op, &systems[c]);
+  state.counters["group_l1"] = GroupL1Objective(op, systems, r.channels);
 }
 
 void BM_Dct(benchmark::State& state) {
@@ -113,6 +119,15 @@ BENCHMARK_CAPTURE(BM_Irls, default, "default")
     ->UseRealTime()
     ->Iterations(1);
 BENCHMARK_CAPTURE(BM_Irls, L1D, "L1D")->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+// Args: variance weights.
+void BM_Admm(benchmark::State& state) {
+  SolverOptions o;
+  o.solver = "admm";
+  state.SetLabel(state.range(0) ? "variance" : "uniform");
+  RunSolve(state, o, state.range(0) != 0);
+}
+BENCHMARK(BM_Admm)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+
 BENCHMARK_CAPTURE(BM_Irls, converged, "converged")
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()

@@ -35,6 +35,8 @@ int Main() {
     });
   }
   add("irls default", "irls", [](SolverOptions*) {});
+  add("irls L1D", "irls", [](SolverOptions* o) { IrlsPreset("L1D", &o->irls); });
+  add("admm", "admm", [](SolverOptions*) {});
   add("ceres huber", "ceres", [](SolverOptions* o) { o->ceres.loss = CeresLoss::kHuber; });
   const double alphas[] = {1e-6, 1e-3, 0.2, 1e3, 1e6};
   const double scales[] = {1e-8, 1.0, 1e8};

@@ -280,10 +280,12 @@ SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
     }
   }
   summary.iterations = 0;
-  summary.initial_residual = 1.0;
-  summary.final_residual =
-      RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_, &residuals_);
-  summary.objective = L2Objective(*op_, system, x, residuals_.data());
+  if (diagnostics_) {
+    summary.initial_residual = 1.0;
+    summary.final_residual =
+        RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_, &residuals_);
+    summary.objective = L2Objective(*op_, system, x, residuals_.data());
+  }
   const bool finite = internal::AllFinite(x, op_->unknowns());
   summary.termination = finite ? Termination::kConverged : Termination::kFailure;
   summary.message = finite ? "Exact DCT solve." : "The DCT solve produced non-finite values.";

@@ -44,6 +44,11 @@ class DctSolver {
   /// answer has mean(X) = mean(C): this keeps alpha -> 0 stable.
   SolverSummary Solve(const LeastSquaresSystem& system, float* x);
 
+  /// With false, Solve skips its diagnostics (the normal-equation residual
+  /// and the objective, two passes over the rows): for callers that solve
+  /// the same matrix many times and score the answer themselves (admm).
+  void set_diagnostics(bool on) { diagnostics_ = on; }
+
  private:
   void Transform(cv::Mat& m, bool inverse);
   // The 1D DCT along the frame axis of K planes (in place), for the 3D solve.
@@ -61,6 +66,7 @@ class DctSolver {
   cv::Mat col_matrix_;     // H x H DCT matrix, for odd heights
   cv::Mat gemm_out_;
   std::vector<float> rhs_, r_, scratch_, residuals_;
+  bool diagnostics_ = true;
 };
 
 /// True when the weights of `system` are uniform per block (what DctSolver needs);

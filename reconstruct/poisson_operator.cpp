@@ -373,4 +373,23 @@ double L1Objective(const PoissonOperator& op,
   });
 }
 
+double GroupL1Objective(const PoissonOperator& op,
+                        std::span<const LeastSquaresSystem> systems,
+                        std::span<const std::vector<float>> x) {
+  std::vector<std::vector<float>> r(systems.size(), std::vector<float>(size_t(op.residuals())));
+  for (size_t c = 0; c < systems.size(); ++c) Residuals(op, systems[c], x[c].data(), r[c].data());
+  return internal::DeterministicSum(op.residuals(), [&](int64_t begin, int64_t end) {
+    double acc = 0;
+    for (int64_t i = begin; i < end; ++i) {
+      double e2 = 0;
+      for (size_t c = 0; c < systems.size(); ++c) {
+        const double e = double(r[c][size_t(i)]);
+        e2 += double(systems[c].w2[size_t(i)]) * e * e;
+      }
+      acc += std::sqrt(e2);
+    }
+    return acc;
+  });
+}
+
 }  // namespace tgpt

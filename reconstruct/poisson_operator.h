@@ -14,6 +14,7 @@
 
 #include <array>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "reconstruct/problem.h"
@@ -108,6 +109,13 @@ double L2Objective(const PoissonOperator& op,
                    const LeastSquaresSystem& system,
                    const float* x,
                    float* r);
+
+/// sum_i ||e_i||_2, e_ic = sqrt(w2_ic) (A x_c - b_c)_i: the group L1 objective
+/// over the channels (the G-PT reference's L1, admm's objective). Allocates
+/// its scratch; for benchmarks and reports, not for iteration loops.
+double GroupL1Objective(const PoissonOperator& op,
+                        std::span<const LeastSquaresSystem> systems,
+                        std::span<const std::vector<float>> x);
 
 /// sum_i sqrt(w2_i) |(A x - b)_i|, the L1 objective. `r` is scratch.
 double L1Objective(const PoissonOperator& op,

@@ -80,6 +80,21 @@ std::string SequenceOptions::Fingerprint() const {
         c.gradient_tolerance,
         c.parameter_tolerance);
   }
+  if (s.solver == "admm") {
+    const AdmmOptions& a = s.admm;
+    text += fmt::format(
+        " admm.max_iterations={} admm.tolerances={},{} admm.relaxation={} admm.rho={} "
+        "admm.balancing={} admm.x_update={},{},{}",
+        a.max_iterations,
+        a.abs_tolerance,
+        a.rel_tolerance,
+        a.relaxation,
+        a.rho,
+        a.residual_balancing,
+        a.x_update.tolerance,
+        a.x_update.max_iterations,
+        PreconditionerName(a.x_update.preconditioner));
+  }
   if (sanitize) text += " sanitize";
   return text;
 }

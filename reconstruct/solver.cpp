@@ -11,6 +11,7 @@ constexpr SolverInfo kSolvers[] = {
     {"cg", "weighted L2 by preconditioned conjugate gradient", true, true, &NewCgSolver},
     {"irls", "L1/Lp by iteratively reweighted least squares", true, true, &NewIrlsSolver},
     {"ceres", "robust losses with Ceres Solver", true, true, &NewCeresSolver},
+    {"admm", "L1 by ADMM with exact DCT or fixed-matrix cg x-updates", true, true, &NewAdmmSolver},
 };
 
 }  // namespace
@@ -40,6 +41,7 @@ Status SolverOptions::Validate() const {
   }
   TGPT_RETURN_IF_ERROR(cg.Validate());
   TGPT_RETURN_IF_ERROR(irls.Validate());
+  TGPT_RETURN_IF_ERROR(admm.Validate());
   return ceres.Validate();
 }
 
@@ -69,6 +71,7 @@ Status MakeSolverOptions(const SolverSettings& s, SolverOptions* out) {
     if (!ParsePreconditioner(s.preconditioner, &pc)) {
       return Errorf("--preconditioner '{}': use none, jacobi, dct or multigrid", s.preconditioner);
     }
+    o.admm.x_update.preconditioner = pc;
     o.cg.preconditioner = pc;
     o.irls.preconditioner = pc;
   }
@@ -85,11 +88,13 @@ Status MakeSolverOptions(const SolverSettings& s, SolverOptions* out) {
     o.irls.p = *s.p;
   }
   if (s.tolerance) {
+    o.admm.rel_tolerance = *s.tolerance;
     o.cg.tolerance = *s.tolerance;
     o.irls.inner_tolerance = *s.tolerance;
     o.ceres.function_tolerance = *s.tolerance;
   }
   if (s.max_iterations) {
+    o.admm.max_iterations = *s.max_iterations;
     o.cg.max_iterations = *s.max_iterations;
     o.irls.outer_iterations = *s.max_iterations;
     o.ceres.max_iterations = *s.max_iterations;

@@ -25,6 +25,7 @@
 
 #include "io/check.h"
 #include "io/status.h"
+#include "reconstruct/admm_solver.h"
 #include "reconstruct/ceres_solver.h"
 #include "reconstruct/cg_solver.h"
 #include "reconstruct/irls_solver.h"
@@ -39,6 +40,7 @@ struct SolverOptions {
   CgOptions cg;        // cg, and the L2 start of irls when the weights vary
   IrlsOptions irls;    // irls
   CeresOptions ceres;  // ceres
+  AdmmOptions admm;    // admm
   /// An error names the unknown solver or the option at fault.
   Status Validate() const;
 };
@@ -95,6 +97,7 @@ std::unique_ptr<Solver> NewDctSolver(const SolverOptions& options);
 std::unique_ptr<Solver> NewCgSolver(const SolverOptions& options);
 std::unique_ptr<Solver> NewIrlsSolver(const SolverOptions& options);
 std::unique_ptr<Solver> NewCeresSolver(const SolverOptions& options);
+std::unique_ptr<Solver> NewAdmmSolver(const SolverOptions& options);
 
 namespace internal {
 

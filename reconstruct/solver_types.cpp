@@ -24,6 +24,10 @@ std::string SolverSummary::BriefReport() const {
   if (inner_iterations > 0) s += fmt::format(" ({} inner)", inner_iterations);
   if (final_residual >= 0)
     s += fmt::format(", residual {:.3g} -> {:.3g}", initial_residual, final_residual);
+  if (primal_residual >= 0) {
+    s += fmt::format(
+        ", primal/dual residual {:.3g}/{:.3g} of their bounds", primal_residual, dual_residual);
+  }
   s += fmt::format(", objective {:.6g}, {:.3f} s", objective, seconds);
   if (termination == Termination::kFailure) s += ": " + message;
   return s;

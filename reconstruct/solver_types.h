@@ -32,8 +32,13 @@ struct SolverSummary {
   // The objective the solver minimises at the result: the weighted L2 energy
   // for dct and cg, the L1 (or Lp) energy for irls, Ceres' cost for ceres.
   double objective = -1;
-  // The objective at the starting point (irls and ceres); -1 when not computed.
+  // The objective at the starting point (irls, admm and ceres); -1 when not computed.
   double initial_objective = -1;
+  // admm: the final primal residual ||v - z|| and dual residual
+  // ||rho A^T W (z - z_prev)||, each divided by its stopping bound (both
+  // <= 1 when converged); -1 for the other solvers.
+  double primal_residual = -1;
+  double dual_residual = -1;
   double seconds = -1;
   std::string message = "Solve was not called.";
   // Ceres' FullReport(), for the JSON summary; empty for other solvers.

@@ -2,7 +2,6 @@
 
 #include <oneapi/tbb/parallel_for.h>
 
-
 #include "io/stopwatch.h"
 #include "render/bsdf.h"
 #include "render/sampler.h"
@@ -288,7 +287,9 @@ Status RenderFrame(const SceneDescription& scene,
   m.seed = int(options.seed);
   m.scene = scene.path;
   m.mode = gpt ? "gpt" : "pt";
-  if (gpt) m.gradients = std::string(options.path.very_direct ? kGradientsOfIndirect : kGradientsOfRadiance);
+  if (gpt)
+    m.gradients =
+        std::string(options.path.very_direct ? kGradientsOfIndirect : kGradientsOfRadiance);
   std::array<float, 16> wc, wn;
   const Mat4 world_to_camera = camera.WorldToCamera(), world_to_ndc = camera.WorldToNdc();
   for (int k = 0; k < 16; ++k)

@@ -65,7 +65,8 @@ std::vector<std::vector<double>> Transcription(const ScreenedPoissonProblem& p,
       }
     }
   };
-  std::vector<std::vector<double>> x(static_cast<size_t>(channels)), b(static_cast<size_t>(channels));
+  std::vector<std::vector<double>> x(static_cast<size_t>(channels)),
+      b(static_cast<size_t>(channels));
   for (int c = 0; c < channels; ++c) {
     const ChannelTerms& t = p.channels[size_t(c)];
     x[size_t(c)].assign(t.color.begin(), t.color.end());
@@ -87,7 +88,8 @@ std::vector<std::vector<double>> Transcription(const ScreenedPoissonProblem& p,
     for (int c = 0; c < channels; ++c) {
       apply(x[size_t(c)], &px);
       e[size_t(c)].resize(size_t(3 * n));
-      for (int i = 0; i < 3 * n; ++i) e[size_t(c)][size_t(i)] = b[size_t(c)][size_t(i)] - px[size_t(i)];
+      for (int i = 0; i < 3 * n; ++i)
+        e[size_t(c)][size_t(i)] = b[size_t(c)][size_t(i)] - px[size_t(i)];
     }
     if (k == 0) {
       std::fill(w2.begin(), w2.end(), 1.0);
@@ -96,7 +98,8 @@ std::vector<std::vector<double>> Transcription(const ScreenedPoissonProblem& p,
       double sum = 0;
       for (int i = 0; i < 3 * n; ++i) {
         double len2 = 0;
-        for (int c = 0; c < channels; ++c) len2 += e[size_t(c)][size_t(i)] * e[size_t(c)][size_t(i)];
+        for (int c = 0; c < channels; ++c)
+          len2 += e[size_t(c)][size_t(i)] * e[size_t(c)][size_t(i)];
         w2[size_t(i)] = 1.0 / (std::sqrt(len2) + reg);
         sum += w2[size_t(i)];
       }

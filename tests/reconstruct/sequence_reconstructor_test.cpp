@@ -229,7 +229,7 @@ TEST(SequenceReconstructor, EmittedLightIsLeftOutOfTheSolveAndAddedBack) {
   }
   EXPECT_LT(err_with, 1e-4);
   EXPECT_GT(err_without, 1.0);  // the edge of a light of 8 is smeared by whole units
-  EXPECT_TRUE(with.HasLayer(Layer::kEmitted));  // passed through for compositing
+  EXPECT_TRUE(with.HasLayer(Layer::kEmitted));          // passed through for compositing
   EXPECT_FALSE(with.metadata().gradients.has_value());  // outputs have no gradients
 }
 

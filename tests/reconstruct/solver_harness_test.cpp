@@ -1,6 +1,10 @@
 // The shared harness every solver passes (Eigen's test/sparse_solver.h
 // pattern): the same exactness, oracle and extreme problems for dct, cg with
-// each preconditioner, irls with p = 2 and ceres with a squared loss.
+// each preconditioner, irls with p = 2 and ceres with a squared loss; and,
+// where no L2 oracle applies, for the L1 solvers (admm, irls L1D): exact
+// data, extreme alpha, scale equivariance, zeros, degenerate shapes, thread
+// counts and summaries (their optimality is tested in admm_solver_test.cpp
+// and irls_reference_test.cpp).
 #include <gtest/gtest.h>
 #include <oneapi/tbb/global_control.h>
 
@@ -17,6 +21,7 @@ struct SolverCase {
   SolverOptions options;
   bool handles_weights;   // dct needs uniform weights
   bool handles_temporal;  // dct solves frames independently
+  bool l2 = true;         // minimises the weighted L2 energy (the oracles' answer)
 };
 
 void PrintTo(const SolverCase& c, std::ostream* os) { *os << c.name; }
@@ -46,6 +51,15 @@ std::vector<SolverCase> Cases() {
   irls.cg.tolerance = 1e-6;
   irls.cg.max_iterations = 5000;
   cases.push_back({"irls_p2", irls, true, true});
+  SolverOptions admm;
+  admm.solver = "admm";
+  admm.admm.rel_tolerance = 1e-4;
+  admm.admm.max_iterations = 5000;
+  cases.push_back({"admm", admm, true, true, false});
+  SolverOptions l1d;
+  l1d.solver = "irls";
+  IrlsPreset("L1D", &l1d.irls);
+  cases.push_back({"irls_L1D", l1d, true, true, false});
   for (CeresLinearSolver ls :
        {CeresLinearSolver::kSparseNormalCholesky, CeresLinearSolver::kCgnr}) {
     SolverOptions c;
@@ -96,6 +110,7 @@ TEST_P(SolverHarness, ConsistentDataIsReproduced) {
 }
 
 TEST_P(SolverHarness, AgreesWithDctOnRandomData) {
+  if (!GetParam().l2) GTEST_SKIP() << "an L1 solver: the L2 oracle does not apply";
   const ScreenedPoissonProblem p = testing::RandomProblem(40, 30, 21, 3);
   const ReconstructResult r = Solve(p);
   for (int c = 0; c < 3; ++c) {
@@ -105,6 +120,7 @@ TEST_P(SolverHarness, AgreesWithDctOnRandomData) {
 }
 
 TEST_P(SolverHarness, MatchesSimplicialLdltOracle) {
+  if (!GetParam().l2) GTEST_SKIP() << "an L1 solver: the L2 oracle does not apply";
   for (auto [w, h] : {std::pair{12, 10}, std::pair{9, 5}, std::pair{1, 6}, std::pair{6, 1}}) {
     const ScreenedPoissonProblem p = testing::RandomProblem(w, h, 5);
     const ReconstructResult r = Solve(p);
@@ -114,6 +130,7 @@ TEST_P(SolverHarness, MatchesSimplicialLdltOracle) {
 }
 
 TEST_P(SolverHarness, WeightedProblemMatchesOracleOrIsRefused) {
+  if (!GetParam().l2) GTEST_SKIP() << "an L1 solver: the L2 oracle does not apply";
   ScreenedPoissonProblem p = testing::RandomProblem(14, 11, 8);
   testing::AddRandomWeights(&p, 3);
   ReconstructResult r;
@@ -128,6 +145,7 @@ TEST_P(SolverHarness, WeightedProblemMatchesOracleOrIsRefused) {
 }
 
 TEST_P(SolverHarness, TemporalProblemMatchesOracleOrIsRefused) {
+  if (!GetParam().l2) GTEST_SKIP() << "an L1 solver: the L2 oracle does not apply";
   ScreenedPoissonProblem p = testing::RandomProblem(10, 8, 4);
   testing::AddTemporal(&p, 3, 6, 1.5);
   testing::AddRandomWeights(&p, 1);
@@ -143,6 +161,7 @@ TEST_P(SolverHarness, TemporalProblemMatchesOracleOrIsRefused) {
 }
 
 TEST_P(SolverHarness, StaticTemporalProblemMatchesOracle) {
+  if (!GetParam().l2) GTEST_SKIP() << "an L1 solver: the L2 oracle does not apply";
   // Zero motion, every row valid, uniform weights: dct solves it by the 3D DCT.
   for (auto [w, h, frames] : {std::tuple{9, 7, 4}, std::tuple{8, 6, 3}, std::tuple{1, 5, 2}}) {
     ScreenedPoissonProblem p = testing::RandomProblem(w, h, 4);
@@ -180,6 +199,7 @@ TEST_P(SolverHarness, TinyAlphaIntegratesTheGradients) {
 }
 
 TEST_P(SolverHarness, TinyAlphaOnInconsistentDataKeepsTheLevel) {
+  if (!GetParam().l2) GTEST_SKIP() << "an L1 solver: the L2 oracle does not apply";
   // Regression: with alpha = 1e-6 the DCT preconditioner amplified float
   // rounding in the constant mode by 1/alpha^2 and cg returned an answer
   // 1e3 times off; now the level is set from the data as in dct.
@@ -193,11 +213,24 @@ TEST_P(SolverHarness, TinyAlphaOnInconsistentDataKeepsTheLevel) {
 }
 
 TEST_P(SolverHarness, HugeAndTinyValues) {
+  // L2: against the oracle. admm: its objective scales with the data (its
+  // tolerances and rho are relative; an L1 minimiser need not be unique, so
+  // the objective, not x, is compared). The reference's irls reg is
+  // absolute, so L1D is only required to stay finite.
+  const ReconstructResult unit = Solve(testing::RandomProblem(12, 10, 3, 1, 1.0));
   for (double scale : {1e8, 1e-8}) {
     const ScreenedPoissonProblem p = testing::RandomProblem(12, 10, 3, 1, scale);
     const ReconstructResult r = Solve(p);
     ExpectFinite(r);
-    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-3) << scale;
+    if (GetParam().l2) {
+      EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-3)
+          << scale;
+    } else if (GetParam().options.solver == "admm") {
+      EXPECT_NEAR(r.summaries[0].objective / scale,
+                  unit.summaries[0].objective,
+                  1e-3 * unit.summaries[0].objective)
+          << scale;
+    }
   }
 }
 
@@ -217,7 +250,9 @@ TEST_P(SolverHarness, ZeroInputAndZeroGradients) {
   std::fill(flat.channels[0].gy.begin(), flat.channels[0].gy.end(), 0.0f);
   r = Solve(flat);
   ExpectFinite(r);
-  EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(flat, 0)), 1e-4);
+  if (GetParam().l2) {
+    EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(flat, 0)), 1e-4);
+  }
 }
 
 TEST_P(SolverHarness, DegenerateShapes) {
@@ -225,6 +260,7 @@ TEST_P(SolverHarness, DegenerateShapes) {
     const ScreenedPoissonProblem p = testing::RandomProblem(w, h, 9);
     const ReconstructResult r = Solve(p);
     ExpectFinite(r);
+    if (!GetParam().l2) continue;  // finite, and see ConsistentDataIsReproduced
     EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-4)
         << w << "x" << h;
   }
@@ -259,6 +295,11 @@ TEST_P(SolverHarness, SummaryReportsWhatItDid) {
   // iteration count, which is kMaxIterations, not a claim of convergence.
   const Termination expected =
       GetParam().options.solver == "irls" ? Termination::kMaxIterations : Termination::kConverged;
+  if (GetParam().options.solver == "admm") {
+    EXPECT_GE(s.primal_residual, 0);
+    EXPECT_LE(s.primal_residual, 1.0);  // converged: within its bound
+    EXPECT_LE(s.dual_residual, 1.0);
+  }
   EXPECT_EQ(s.termination, expected) << s.message;
   EXPECT_GE(s.iterations, 0);
   EXPECT_GE(s.seconds, 0);

@@ -45,7 +45,7 @@ TEST(Solver, UnknownNamesAndBadOptionsAreErrors) {
   s = Solver::Create(o, &solver);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("cg tolerance 2"), std::string::npos) << s.message();
-  EXPECT_EQ(SolverNameList(), "dct, cg, irls or ceres");
+  EXPECT_EQ(SolverNameList(), "dct, cg, irls, ceres or admm");
 }
 
 TEST(Solver, SettingsBecomeOptionsOfTheChosenSolver) {
@@ -88,7 +88,8 @@ TEST(Solver, SettingsBecomeOptionsOfTheChosenSolver) {
   EXPECT_NE(error(bad).find("the reference presets are L1"), std::string::npos);
   bad = SolverSettings();
   bad.solver = "nope";
-  EXPECT_NE(error(bad).find("--solver 'nope': use dct, cg, irls or ceres"), std::string::npos);
+  EXPECT_NE(error(bad).find("--solver 'nope': use dct, cg, irls, ceres or admm"),
+            std::string::npos);
   bad = SolverSettings();
   bad.max_iterations = 0;
   EXPECT_NE(error(bad).find("max_iterations 0"), std::string::npos);

@@ -118,7 +118,8 @@ void CheckPairs(const std::string& json,
             const PathSampler sampler(7, 0, k, uint64_t(s));
             PathScratch scratch;
             // With the very-direct split the gradients are those of radiance - emitted.
-            const PathResult r = TracePath(embree, scene, camera, px, py, sampler, options, scratch);
+            const PathResult r =
+                TracePath(embree, scene, camera, px, py, sampler, options, scratch);
             return options.very_direct ? r.radiance.y - r.emitted.y : r.radiance.y;
           };
         };

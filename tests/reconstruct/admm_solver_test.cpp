@@ -1,0 +1,169 @@
+// ADMM: it reaches the group L1 optimum (against a long run of the
+// reference's L1Q IRLS and the minimum-over-a-line optimality check), keeps
+// fireflies from spreading, reproduces consistent data exactly, handles
+// variance weights and moving temporal terms by its cg x-update, and
+// reports its primal and dual residuals.
+#include "reconstruct/admm_solver.h"
+
+#include <gtest/gtest.h>
+
+#include "reconstruct/reconstruct_frame.h"
+#include "tests/reconstruct/problem_factory.h"
+
+namespace tgpt {
+namespace {
+
+// sum_i ||e_i||_2 over the channels: the objective admm minimises.
+double GroupL1(const ScreenedPoissonProblem& p, const std::vector<std::vector<float>>& x) {
+  const PoissonOperator op(p);
+  std::vector<LeastSquaresSystem> s(p.channels.size());
+  std::vector<std::vector<float>> r(p.channels.size(), std::vector<float>(size_t(op.residuals())));
+  for (size_t c = 0; c < p.channels.size(); ++c) {
+    BuildSystem(p, int(c), op, &s[c]);
+    Residuals(op, s[c], x[c].data(), r[c].data());
+  }
+  double total = 0;
+  for (int64_t i = 0; i < op.residuals(); ++i) {
+    double e2 = 0;
+    for (size_t c = 0; c < p.channels.size(); ++c) {
+      e2 += double(s[c].w2[size_t(i)]) * double(r[c][size_t(i)]) * r[c][size_t(i)];
+    }
+    total += std::sqrt(e2);
+  }
+  return total;
+}
+
+ReconstructResult SolveWith(const ScreenedPoissonProblem& p, const SolverOptions& o) {
+  ReconstructResult r;
+  const Status s = SolveProblem(p, o, &r);
+  EXPECT_TRUE(s.ok()) << s.message();
+  return r;
+}
+
+SolverOptions Admm() {
+  SolverOptions o;
+  o.solver = "admm";
+  return o;
+}
+
+// Consistent smooth data plus firefly outliers in the colour and gradients.
+ScreenedPoissonProblem FireflyProblem(std::vector<std::vector<float>>* truth) {
+  ScreenedPoissonProblem p;
+  p.width = 40;
+  p.height = 32;
+  p.channels.resize(3);
+  for (int c = 0; c < 3; ++c) {
+    ChannelTerms& t = p.channels[size_t(c)];
+    t.color = testing::RandomImage(p.width, p.height, 1, 70 + c);
+    testing::Gradients(t.color, p.width, p.height, 1, &t.gx, &t.gy);
+    truth->push_back(t.color);
+  }
+  for (int64_t i : {45, 300, 611, 900}) {
+    for (ChannelTerms& t : p.channels) {
+      t.gx[size_t(i)] += 30.0f;
+      t.gx[size_t(i - 1)] -= 30.0f;
+      t.color[size_t(i)] += 30.0f;
+    }
+  }
+  return p;
+}
+
+TEST(Admm, ReachesTheGroupL1OptimumOfALongReferenceRun) {
+  ScreenedPoissonProblem p = testing::RandomProblem(24, 18, 9, 3);
+  for (int i : {30, 77, 200}) p.channels[1].gx[size_t(i)] += 4.0f;
+  SolverOptions o = Admm();
+  o.admm.abs_tolerance = 0;
+  o.admm.rel_tolerance = 1e-5;
+  o.admm.max_iterations = 5000;
+  const ReconstructResult admm = SolveWith(p, o);
+  EXPECT_EQ(admm.summaries[0].termination, Termination::kConverged) << admm.summaries[0].message;
+  SolverOptions l1q;
+  l1q.solver = "irls";
+  ASSERT_TRUE(IrlsPreset("L1Q", &l1q.irls));
+  const ReconstructResult irls = SolveWith(p, l1q);
+  const double f_admm = GroupL1(p, admm.channels), f_irls = GroupL1(p, irls.channels);
+  std::printf("group L1: admm %.9g (%d iterations: %s), L1Q %.9g\n",
+              f_admm,
+              admm.summaries[0].iterations,
+              admm.summaries[0].message.c_str(),
+              f_irls);
+  EXPECT_LE(f_admm, f_irls * (1 + 1e-5));
+  EXPECT_NEAR(admm.summaries[0].objective, f_admm, 1e-4 * f_admm);
+  // Optimality: no step along a few random directions lowers the objective.
+  std::mt19937 rng(3);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  for (int trial = 0; trial < 6; ++trial) {
+    for (float step : {1e-3f, -1e-3f}) {
+      std::vector<std::vector<float>> y = admm.channels;
+      for (auto& ch : y) {
+        for (float& v : ch) v += step * g(rng);
+      }
+      EXPECT_GE(GroupL1(p, y), f_admm * (1 - 1e-6)) << trial;
+    }
+  }
+}
+
+TEST(Admm, FirefliesDoNotSpreadAndTheDefaultBeatsL1D) {
+  std::vector<std::vector<float>> truth;
+  const ScreenedPoissonProblem p = FireflyProblem(&truth);
+  const ReconstructResult admm = SolveWith(p, Admm());
+  SolverOptions l1d;
+  l1d.solver = "irls";
+  ASSERT_TRUE(IrlsPreset("L1D", &l1d.irls));
+  const ReconstructResult irls = SolveWith(p, l1d);
+  EXPECT_LE(GroupL1(p, admm.channels), GroupL1(p, irls.channels) * (1 + 1e-4));
+  double err = 0;
+  for (int c = 0; c < 3; ++c) {
+    for (int64_t i = 0; i < p.pixels_per_frame(); ++i) {
+      bool near = false;
+      for (int64_t s : {45, 300, 611, 900}) {
+        near = near || (std::abs(i % p.width - s % p.width) <= 2 &&
+                        std::abs(i / p.width - s / p.width) <= 2);
+      }
+      if (!near) {
+        err = std::max(
+            err,
+            double(std::abs(admm.channels[size_t(c)][size_t(i)] - truth[size_t(c)][size_t(i)])));
+      }
+    }
+  }
+  EXPECT_LT(err, 0.05);
+}
+
+TEST(Admm, ConsistentDataIsReproducedWhateverTheWeightsAndMotion) {
+  ScreenedPoissonProblem uniform = testing::ConsistentProblem(20, 14, 5);
+  const ReconstructResult r = SolveWith(uniform, Admm());
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], uniform.channels[0].color), 1e-4);
+  EXPECT_EQ(r.summaries[0].termination, Termination::kConverged);
+  // Variance weights and moving temporal terms: the cg x-update.
+  ScreenedPoissonProblem moving = testing::RandomProblem(14, 10, 6, 3);
+  testing::AddTemporal(&moving, 3, 4, 1.5);
+  testing::AddRandomWeights(&moving, 8);
+  SolverOptions o = Admm();
+  const ReconstructResult m = SolveWith(moving, o);
+  EXPECT_NE(m.summaries[0].message.find("warm-started cg"), std::string::npos)
+      << m.summaries[0].message;
+  EXPECT_GT(m.summaries[0].inner_iterations, 0);
+  EXPECT_LT(m.summaries[0].objective, m.summaries[0].initial_objective);
+  EXPECT_GE(m.summaries[0].primal_residual, 0);
+}
+
+TEST(Admm, SummaryReportsResidualsAndBadOptionsAreNamed) {
+  const ScreenedPoissonProblem p = testing::RandomProblem(16, 12, 2, 3);
+  SolverOptions o = Admm();
+  o.admm.max_iterations = 3;
+  const ReconstructResult r = SolveWith(p, o);
+  const SolverSummary& s = r.summaries[0];
+  EXPECT_EQ(s.termination, Termination::kMaxIterations);
+  EXPECT_EQ(s.iterations, 3);
+  EXPECT_GT(s.primal_residual + s.dual_residual, 1.0);  // not within both bounds
+  EXPECT_NE(s.BriefReport().find("primal/dual residual"), std::string::npos);
+  o.admm.relaxation = 2.5;
+  ReconstructResult bad;
+  const Status st = SolveProblem(p, o, &bad);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("admm relaxation 2.5"), std::string::npos) << st.message();
+}
+
+}  // namespace
+}  // namespace tgpt
