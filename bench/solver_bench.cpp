@@ -119,14 +119,27 @@ BENCHMARK_CAPTURE(BM_Irls, default, "default")
     ->UseRealTime()
     ->Iterations(1);
 BENCHMARK_CAPTURE(BM_Irls, L1D, "L1D")->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
-// Args: variance weights.
+// Args: variance weights; an iteration cap (0: run to the default tolerance),
+// for the objective-against-time trade.
 void BM_Admm(benchmark::State& state) {
   SolverOptions o;
   o.solver = "admm";
-  state.SetLabel(state.range(0) ? "variance" : "uniform");
+  if (state.range(1) > 0) o.admm.max_iterations = int(state.range(1));
+  state.SetLabel(fmt::format("{}{}",
+                             state.range(0) ? "variance" : "uniform",
+                             state.range(1) > 0 ? fmt::format(", at most {} iterations", state.range(1))
+                                                : std::string()));
   RunSolve(state, o, state.range(0) != 0);
 }
-BENCHMARK(BM_Admm)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK(BM_Admm)
+    ->Args({0, 0})
+    ->Args({0, 5})
+    ->Args({0, 10})
+    ->Args({0, 20})
+    ->Args({1, 0})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(1);
 
 BENCHMARK_CAPTURE(BM_Irls, converged, "converged")
     ->Unit(benchmark::kMillisecond)

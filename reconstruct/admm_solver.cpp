@@ -41,10 +41,18 @@ class AdmmMethod final : public Solver {
     base_ = systems;
     const size_t channels = systems.size(), rows = size_t(op.residuals());
     sub_.assign(systems.begin(), systems.end());  // targets change, weights do not
-    for (auto* v : {&w_, &v_, &z_, &u_, &d_}) v->assign(channels, std::vector<float>(rows));
-    back_.assign(channels, std::vector<float>(size_t(op.unknowns())));
+    for (auto* v : {&w_, &v_, &z_, &u_}) {
+      v->resize(channels);
+      for (std::vector<float>& plane : *v) plane.resize(rows);
+    }
+    back_.resize(channels);
+    for (std::vector<float>& plane : back_) plane.resize(size_t(op.unknowns()));
     for (size_t c = 0; c < channels; ++c) {
-      for (size_t i = 0; i < rows; ++i) w_[c][i] = std::sqrt(systems[c].w2[i]);
+      const float* w2 = systems[c].w2.data();
+      float* w = w_[c].data();
+      ParallelFor(int64_t(rows), kChunk, [&](int64_t b, int64_t e) {
+        for (int64_t i = b; i < e; ++i) w[i] = std::sqrt(w2[i]);
+      });
     }
     uniform_ = true;
     for (const LeastSquaresSystem& s : systems) {
@@ -123,8 +131,8 @@ class AdmmMethod final : public Solver {
       if (!XUpdate(x, &summary)) return done(Termination::kFailure, summary.message);
       Residuals(x);
       // h = alpha v + (1 - alpha) z; z' = shrink(h + u, 1 / rho); u += h - z';
-      // d = W-weighted z' - z for the dual residual. Sums: ||v - z'||^2,
-      // ||v||^2, ||z'||^2 and the objective sum_i ||v_i||.
+      // v is then overwritten by W (z' - z) for the dual residual. Sums:
+      // ||v - z'||^2, ||v||^2, ||z'||^2 and the objective sum_i ||v_i||.
       const double threshold = 1.0 / rho;
       const std::array<double, 4> sums = Sum4(rows, [&](int64_t b, int64_t e) {
         std::array<double, 4> acc{0, 0, 0, 0};
@@ -143,7 +151,7 @@ class AdmmMethod final : public Solver {
           for (size_t c = 0; c < channels; ++c) {
             const float z = scale * g[c];
             const float v = v_[c][size_t(i)];
-            d_[c][size_t(i)] = w_[c][size_t(i)] * (z - z_[c][size_t(i)]);
+            v_[c][size_t(i)] = w_[c][size_t(i)] * (z - z_[c][size_t(i)]);
             z_[c][size_t(i)] = z;
             u_[c][size_t(i)] += h[c] - z;
             acc[0] += double(v - z) * (v - z);
@@ -156,17 +164,17 @@ class AdmmMethod final : public Solver {
       });
       objective = sums[3];
       primal = std::sqrt(sums[0]);
-      dual = rho * std::sqrt(TransposeNorm2(d_));
+      dual = rho * std::sqrt(TransposeNorm2(v_));
       // ||rho A^T W z|| for the dual bound (see admm_solver.h).
       for (size_t c = 0; c < channels; ++c) {
         ParallelFor(rows, kChunk, [&](int64_t b, int64_t e) {
-          for (int64_t i = b; i < e; ++i) d_[c][size_t(i)] = w_[c][size_t(i)] * z_[c][size_t(i)];
+          for (int64_t i = b; i < e; ++i) v_[c][size_t(i)] = w_[c][size_t(i)] * z_[c][size_t(i)];
         });
       }
       eps_pri = sqrt_m * options_.abs_tolerance +
                 options_.rel_tolerance * std::sqrt(std::max(sums[1], sums[2]));
       eps_dual = sqrt_n * options_.abs_tolerance +
-                 options_.rel_tolerance * rho * std::sqrt(TransposeNorm2(d_));
+                 options_.rel_tolerance * rho * std::sqrt(TransposeNorm2(v_));
       if (!std::isfinite(objective) || !std::isfinite(primal) || !std::isfinite(dual)) {
         summary.iterations = k + 1;
         return done(Termination::kFailure, "ADMM produced non-finite values.");
@@ -308,7 +316,7 @@ class AdmmMethod final : public Solver {
   const PoissonOperator* op_ = nullptr;
   std::span<const LeastSquaresSystem> base_;
   std::vector<LeastSquaresSystem> sub_;
-  std::vector<std::vector<float>> w_, v_, z_, u_, d_, back_;
+  std::vector<std::vector<float>> w_, v_, z_, u_, back_;
   bool uniform_ = true;
   std::vector<DctSolver> dct_;
   std::vector<CgSolver> cg_;
