@@ -5,6 +5,10 @@
 // Every solve benchmark reports its iterations and objective as counters, so
 // a row of the output says both what a solver cost and what it reached.
 #include <benchmark/benchmark.h>
+#include <oneapi/tbb/parallel_for.h>
+
+#include <cmath>
+#include <opencv2/core.hpp>
 
 #include "bench/synthetic.h"
 #include "reconstruct/reconstruct_frame.h"
@@ -83,6 +87,42 @@ void RunSolve(benchmark::State& state, const SolverOptions& options, bool varian
   for (size_t c = 0; c < systems.size(); ++c) BuildSystem(p, int(c), op, &systems[c]);
   state.counters["group_l1"] = GroupL1Objective(op, systems, r.channels);
 }
+
+// The bare transform floor of an exact L2 solve: per channel (in parallel,
+// as the solvers run them), the forward 2D DCT of a float plane, a division
+// by the eigenvalues and the inverse DCT, with cv::dct on CV_32F (arg 0) or
+// CV_64F (arg 1). Nothing else: no right-hand side, no residuals.
+void BM_DctFloor(benchmark::State& state) {
+  const ScreenedPoissonProblem& p = Problem(false);
+  const int w = p.width, h = p.height;
+  const int type = state.range(0) ? CV_64F : CV_32F;
+  cv::Mat eigen(h, w, type);
+  for (int v = 0; v < h; ++v) {
+    for (int u = 0; u < w; ++u) {
+      const double e = 0.04 + (2 - 2 * std::cos(M_PI * u / w)) + (2 - 2 * std::cos(M_PI * v / h));
+      if (type == CV_32F) {
+        eigen.at<float>(v, u) = float(e);
+      } else {
+        eigen.at<double>(v, u) = e;
+      }
+    }
+  }
+  std::vector<cv::Mat> planes(p.channels.size());
+  for (size_t c = 0; c < planes.size(); ++c) {
+    cv::Mat(h, w, CV_32F, const_cast<float*>(p.channels[c].color.data())).convertTo(planes[c], type);
+  }
+  for (auto _ : state) {
+    tbb::parallel_for(size_t(0), planes.size(), [&](size_t c) {
+      cv::Mat& m = planes[c];
+      cv::dct(m, m);
+      cv::divide(m, eigen, m);
+      cv::dct(m, m, cv::DCT_INVERSE);
+    });
+    benchmark::DoNotOptimize(planes[0].data);
+  }
+  state.SetLabel(state.range(0) ? "double" : "float");
+}
+BENCHMARK(BM_DctFloor)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_Dct(benchmark::State& state) {
   SolverOptions o;
