@@ -41,8 +41,7 @@ int RunRender(const RenderArgs& a) {
   options.path.shift_roughness = a.shift_roughness;
   options.temporal_gradients = !a.no_dt;
   options.path.very_direct = a.very_direct;
-  std::string error;
-  if (!options.IsValid(&error)) return ReportError(Status::Error(error));
+  if (Status s = options.Validate(); !s.ok()) return ReportError(s);
   SceneDescription scene;
   if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
   if (a.width) {

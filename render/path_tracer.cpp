@@ -15,19 +15,16 @@ constexpr float kMissDepth = 1e10f;
 
 }  // namespace
 
-bool RenderOptions::IsValid(std::string* error) const {
-  if (spp < 1) {
-    *error = fmt::format("--spp {}: must be >= 1", spp);
-  } else if (path.max_depth < 1 || path.max_depth > 1000) {
-    *error = fmt::format("--max-depth {}: must be in 1..1000", path.max_depth);
-  } else if (path.rr_depth < 1) {
-    *error = "Russian roulette depth must be >= 1";
-  } else if (!(path.shift_roughness >= 0 && path.shift_roughness <= 1)) {
-    *error = fmt::format("--shift-roughness {}: must be in [0, 1]", path.shift_roughness);
-  } else {
-    return true;
+Status RenderOptions::Validate() const {
+  if (spp < 1) return Errorf("--spp {}: must be >= 1", spp);
+  if (path.max_depth < 1 || path.max_depth > 1000) {
+    return Errorf("--max-depth {}: must be in 1..1000", path.max_depth);
   }
-  return false;
+  if (path.rr_depth < 1) return Status::Error("Russian roulette depth must be >= 1");
+  if (!(path.shift_roughness >= 0 && path.shift_roughness <= 1)) {
+    return Errorf("--shift-roughness {}: must be in [0, 1]", path.shift_roughness);
+  }
+  return Status::Ok();
 }
 
 namespace {
@@ -64,8 +61,7 @@ Status RenderFrame(const SceneDescription& scene,
                    const RenderOptions& options,
                    FrameBuffers* out,
                    RenderStats* stats) {
-  std::string error;
-  if (!options.IsValid(&error)) return Status::Error(error);
+  TGPT_RETURN_IF_ERROR(options.Validate());
   // A default-constructed or failed-to-load description has no camera.
   if (scene.camera.empty() || scene.objects.empty() || scene.width < 1 || scene.height < 1) {
     return Status::Error("render: the scene has no camera, objects or pixels");

@@ -31,7 +31,8 @@ struct RenderOptions {
   PathOptions path;
   // gpt mode: trace the temporal offset paths (the dt layers).
   bool temporal_gradients = true;
-  bool IsValid(std::string* error) const;
+  /// An error names the option at fault, as the CLI spells it.
+  Status Validate() const;
 };
 
 struct RenderStats {
