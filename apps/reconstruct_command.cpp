@@ -148,11 +148,20 @@ int RunReconstruct(const ReconstructArgs& args) {
     inputs.push_back(sequence.path(i));
     outputs.push_back(out_pattern.Path(sequence.frame_number(i)));
   }
+  // The window files are outputs of a solve and inputs of a blend; either
+  // way no frame may land on one.
+  std::vector<std::string> windows;
+  if (!args.parts.empty()) {
+    for (int i = 0; i < window_count; ++i) windows.push_back(WindowPath(args.parts, i));
+  }
   std::vector<std::string> written = outputs;
-  if (!args.parts.empty() && !args.blend) {
-    for (int i = 0; i < window_count; ++i) written.push_back(WindowPath(args.parts, i));
+  if (args.blend) {
+    inputs.insert(inputs.end(), windows.begin(), windows.end());
+  } else {
+    written.insert(written.end(), windows.begin(), windows.end());
   }
   if (Status s = CheckOutputsAreNotInputs(inputs, written); !s.ok()) return ReportError(s);
+  if (Status s = CheckOutputsAreNotInputs(windows, outputs); !s.ok()) return ReportError(s);
 
   nlohmann::json report = {
       {"command", "reconstruct"},
@@ -242,9 +251,11 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
       "--variance-floor",
       a->variance_floor,
       "With --weights variance: variance floor as a fraction of the layer's mean (default 1e-3)");
-  cmd->add_option("--preconditioner",
-                  a->solver.preconditioner,
-                  "cg and irls: none, jacobi, dct or multigrid (defaults: cg dct, irls jacobi)");
+  cmd->add_option(
+      "--preconditioner",
+      a->solver.preconditioner,
+      "cg, irls and admm's cg x-update: none, jacobi, dct or multigrid (defaults: cg dct, irls "
+      "jacobi, admm multigrid)");
   cmd->add_option(
       "--loss",
       a->solver.loss,
@@ -256,10 +267,13 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option(
       "--tol",
       a->solver.tolerance,
-      "cg: relative residual (default 1e-4); irls: inner cg tolerance; ceres: function tolerance");
-  cmd->add_option("--max-iter",
-                  a->solver.max_iterations,
-                  "cg: iterations (default 1000); irls: outer iterations; ceres: iterations");
+      "cg: relative residual (default 1e-4); irls: inner cg tolerance; ceres: function tolerance; "
+      "admm: relative tolerance (default 1e-3)");
+  cmd->add_option(
+      "--max-iter",
+      a->solver.max_iterations,
+      "cg: iterations (default 1000); irls: outer iterations; ceres, admm: iterations (admm "
+      "default 200)");
   cmd->add_flag("--temporal",
                 a->temporal,
                 "Add motion-compensated temporal terms (needs dt, dt.valid, forward) and solve "

@@ -29,16 +29,24 @@ Status AdmmOptions::Validate() const {
 
 namespace {
 
+// The group shrinkage keeps one row's channels on the stack.
+constexpr size_t kMaxChannels = 8;
+
 // ADMM as a Solver (the formulas are in admm_solver.h). Every buffer is
-// allocated in Compute; an iteration allocates nothing.
+// allocated in Compute; an iteration allocates only its inner solvers'
+// summary messages.
 class AdmmMethod final : public Solver {
  public:
   explicit AdmmMethod(const AdmmOptions& options) : options_(options) {}
 
   Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems) override {
     TGPT_RETURN_IF_ERROR(options_.Validate());
+    if (systems.empty() || systems.size() > kMaxChannels) {
+      return Errorf("admm: {} channels (1 to {} are supported)", systems.size(), kMaxChannels);
+    }
     op_ = &op;
     base_ = systems;
+    inner_.resize(systems.size());
     const size_t channels = systems.size(), rows = size_t(op.residuals());
     sub_.assign(systems.begin(), systems.end());  // targets change, weights do not
     for (auto* v : {&w_, &v_, &z_, &u_}) {
@@ -137,7 +145,7 @@ class AdmmMethod final : public Solver {
       const std::array<double, 4> sums = Sum4(rows, [&](int64_t b, int64_t e) {
         std::array<double, 4> acc{0, 0, 0, 0};
         for (int64_t i = b; i < e; ++i) {
-          float g[8], h[8];
+          float g[kMaxChannels], h[kMaxChannels];
           double g2 = 0, v2 = 0;
           for (size_t c = 0; c < channels; ++c) {
             const float v = v_[c][size_t(i)];
@@ -193,8 +201,12 @@ class AdmmMethod final : public Solver {
         if (rel_dual > 10 * rel_primal) factor = 0.5;
         if (factor != 1) {
           rho *= factor;
+          const float scale = float(1 / factor);
           for (auto& u : u_) {
-            for (float& v : u) v = float(v / factor);
+            float* up = u.data();
+            ParallelFor(rows, kChunk, [&](int64_t b, int64_t e) {
+              for (int64_t i = b; i < e; ++i) up[i] *= scale;
+            });
           }
         }
       }
@@ -242,12 +254,11 @@ class AdmmMethod final : public Solver {
   // x = the L2 answer for targets sub_.b, each channel from its own solver.
   bool XUpdate(std::span<std::vector<float>> x, SolverSummary* summary) {
     const size_t channels = base_.size();
-    std::vector<SolverSummary> inner(channels);
     internal::ForEachChannel(channels, [&](size_t c) {
-      inner[c] =
+      inner_[c] =
           uniform_ ? dct_[c].Solve(sub_[c], x[c].data()) : cg_[c].Solve(sub_[c], x[c].data());
     });
-    for (const SolverSummary& s : inner) {
+    for (const SolverSummary& s : inner_) {
       summary->inner_iterations += std::max(s.iterations, 0);
       if (s.termination == Termination::kFailure) {
         summary->message = "x-update failed: " + s.message;
@@ -320,6 +331,7 @@ class AdmmMethod final : public Solver {
   bool uniform_ = true;
   std::vector<DctSolver> dct_;
   std::vector<CgSolver> cg_;
+  std::vector<SolverSummary> inner_;  // the x-updates' summaries
 };
 
 }  // namespace

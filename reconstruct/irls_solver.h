@@ -12,7 +12,8 @@
 //   the exact L2 answer.
 // - the G-PT reference's (IrlsWeighting::kReference, the presets L1D, L1Q,
 //   L1L, L2D, L2Q; mmanzi/gradientdomain-mitsuba poisson_solver, calc_w2):
-//   minimises sum_i ||e_i||_2 (the Euclidean norm over the channels) with
+//   minimises sum_i ||e_i||_2 (the Euclidean norm over the channels; L2D and
+//   L2Q stop after the unweighted solve, and all report that objective) with
 //     u_i = c / (||e_i||_2 + reg_k),  c such that the mean u over the rows is 1,
 //   starting from x = C with an unweighted solve (u = 1) and then
 //   reg_k = reg_initial reg_decay^(k - 1) for solves k = 1, 2, ...; every

@@ -48,16 +48,20 @@ std::string SequenceOptions::Fingerprint() const {
     text += fmt::format(" temporal beta={} window={} step={}", problem.beta, window, step);
   }
   if (s.solver == "cg" || s.solver == "irls") {
-    text += fmt::format(" cg.tolerance={} cg.max_iterations={} cg.preconditioner={}",
-                        s.cg.tolerance,
-                        s.cg.max_iterations,
-                        PreconditionerName(s.cg.preconditioner));
+    text += fmt::format(
+        " cg.tolerance={} cg.max_iterations={} cg.preconditioner={} cg.warm_start={} "
+        "cg.correct_level={}",
+        s.cg.tolerance,
+        s.cg.max_iterations,
+        PreconditionerName(s.cg.preconditioner),
+        s.cg.warm_start,
+        s.cg.correct_level);
   }
   if (s.solver == "irls") {
     const IrlsOptions& i = s.irls;
     text += fmt::format(
         " irls.p={} irls.outer={} irls.inner={} irls.inner_tolerance={} irls.reg={}x{}^k "
-        "irls.objective_tolerance={} irls.preconditioner={}",
+        "irls.objective_tolerance={} irls.preconditioner={} irls.weighting={}",
         i.p,
         i.outer_iterations,
         i.inner_iterations,
@@ -65,7 +69,8 @@ std::string SequenceOptions::Fingerprint() const {
         i.reg_initial,
         i.reg_decay,
         i.objective_tolerance,
-        PreconditionerName(i.preconditioner));
+        PreconditionerName(i.preconditioner),
+        i.weighting == IrlsWeighting::kReference ? "reference" : "tgpt");
   }
   if (s.solver == "ceres") {
     const CeresOptions& c = s.ceres;
@@ -84,7 +89,7 @@ std::string SequenceOptions::Fingerprint() const {
     const AdmmOptions& a = s.admm;
     text += fmt::format(
         " admm.max_iterations={} admm.tolerances={},{} admm.relaxation={} admm.rho={} "
-        "admm.balancing={} admm.x_update={},{},{}",
+        "admm.balancing={} admm.x_update={},{},{},{},{}",
         a.max_iterations,
         a.abs_tolerance,
         a.rel_tolerance,
@@ -93,7 +98,9 @@ std::string SequenceOptions::Fingerprint() const {
         a.residual_balancing,
         a.x_update.tolerance,
         a.x_update.max_iterations,
-        PreconditionerName(a.x_update.preconditioner));
+        PreconditionerName(a.x_update.preconditioner),
+        a.x_update.warm_start,
+        a.x_update.correct_level);
   }
   if (sanitize) text += " sanitize";
   return text;
@@ -199,7 +206,7 @@ Status SequenceReconstructor::Blend(const WindowSolution& solution, const FrameS
       float* acc = p.rgb[c].data();
       for (int64_t i = 0; i < n; ++i) acc[i] += float(weight) * x[i];
     }
-    p.weight += weight;
+    p.weight += double(float(weight));  // the weights the planes were scaled by
   }
   ++next_window_;
   // Frames no later window touches are final.
@@ -229,8 +236,16 @@ Status SequenceReconstructor::Finish(int index, PendingFrame* p, const FrameSink
   out.metadata().gradients.reset();  // the output has no gradient layers
   out.metadata().reconstruction = options_.Fingerprint();
   out.other_attributes().clear();
-  // The very-direct split: the solve was for C - E; E is added back here.
+  // The very-direct split: the solve was for C - E; E is added back here,
+  // checked (and with --sanitize cleaned) as the solve's copy was.
   const bool split = SplitsEmitted(header.metadata, out.HasLayer(Layer::kEmitted));
+  if (split) {
+    std::vector<std::string> emitted;
+    for (std::string_view c : LayerChannels(Layer::kEmitted)) emitted.emplace_back(c);
+    std::string report;  // SolveWindow reported what --sanitize set to 0
+    TGPT_RETURN_IF_ERROR(
+        CheckFinite(sequence_.path(index), emitted, options_.sanitize, &out, &report));
+  }
   for (int c = 0; c < 3; ++c) {
     std::span<float> plane = out.AddChannel(kRgb[c]);
     std::span<const float> e =

@@ -39,10 +39,12 @@ Status SolverOptions::Validate() const {
   if (FindSolver(solver) == nullptr) {
     return Errorf("solver '{}' is unknown: use {}", solver, SolverNameList());
   }
-  TGPT_RETURN_IF_ERROR(cg.Validate());
-  TGPT_RETURN_IF_ERROR(irls.Validate());
-  TGPT_RETURN_IF_ERROR(admm.Validate());
-  return ceres.Validate();
+  // The families the chosen solver uses (irls starts from a cg L2 answer).
+  if (solver == "cg" || solver == "irls") TGPT_RETURN_IF_ERROR(cg.Validate());
+  if (solver == "irls") TGPT_RETURN_IF_ERROR(irls.Validate());
+  if (solver == "admm") TGPT_RETURN_IF_ERROR(admm.Validate());
+  if (solver == "ceres") TGPT_RETURN_IF_ERROR(ceres.Validate());
+  return Status::Ok();
 }
 
 Status Solver::Create(const SolverOptions& options, std::unique_ptr<Solver>* solver) {
@@ -78,6 +80,9 @@ Status MakeSolverOptions(const SolverSettings& s, SolverOptions* out) {
   if (!s.loss.empty()) {
     if (!ceres) return Status::Error("--loss applies to --solver ceres only");
     TGPT_RETURN_IF_ERROR(ParseCeresLoss(s.loss, &o.ceres));
+  }
+  if (!s.linear_solver.empty() && !ceres) {
+    return Status::Error("--linear-solver applies to --solver ceres only");
   }
   if (!s.linear_solver.empty() &&
       !ParseCeresLinearSolver(s.linear_solver, &o.ceres.linear_solver)) {

@@ -7,7 +7,7 @@
 // systems (Compute: preconditioners, scratch, the L2 start's solvers) and then
 // solved (Solve), which overwrites each channel's x, whose input is the
 // starting point. Channels are solved in parallel where they are independent
-// (dct, cg, ceres) and together where they share weights (irls); either way
+// (dct, cg, ceres) and together where they share weights (irls, admm); either way
 // the answer does not depend on the thread count.
 //
 // A new solver is one header/source pair that defines a factory
@@ -73,7 +73,7 @@ struct SolverInfo {
 std::span<const SolverInfo> Solvers();
 /// The solver called `name`, or nullptr.
 const SolverInfo* FindSolver(std::string_view name);
-/// "dct, cg, irls or ceres": the names for error messages.
+/// "dct, cg, irls, ceres or admm": the names for error messages.
 std::string SolverNameList();
 
 /// The user-level knobs of the CLI (and the Python module), by name, before

@@ -30,7 +30,9 @@ struct SolverSummary {
   double initial_residual = -1;
   double final_residual = -1;
   // The objective the solver minimises at the result: the weighted L2 energy
-  // for dct and cg, the L1 (or Lp) energy for irls, Ceres' cost for ceres.
+  // for dct and cg, the per-channel L1 (or Lp) energy for tgpt's irls presets,
+  // the group L1 sum_i ||e_i||_2 for the reference's irls presets and admm,
+  // Ceres' cost for ceres.
   double objective = -1;
   // The objective at the starting point (irls, admm and ceres); -1 when not computed.
   double initial_objective = -1;

@@ -395,6 +395,18 @@ TEST(ReconstructCommand, WindowFlagsAreChecked) {
   r = RunTgpt(fmt::format("{} --parts '{}' --blend", common, dir.File("none")));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("--parts '"), std::string::npos) << r.err;
+  // Frames never land on window files, which a blend reads and a solve writes.
+  std::filesystem::create_directories(dir.File("w"));
+  const std::string onto_windows =
+      fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal --parts '{}'",
+                  dir.File("m.%04d.exr"),
+                  dir.File("w/window.%04d.exr"),
+                  dir.File("w"));
+  for (const std::string mode : {" --blend", " --solve-window 0", ""}) {
+    r = RunTgpt(onto_windows + mode);
+    EXPECT_EQ(r.exit_code, 1) << mode;
+    EXPECT_NE(r.err.find("refusing to overwrite"), std::string::npos) << mode << ": " << r.err;
+  }
 }
 
 }  // namespace

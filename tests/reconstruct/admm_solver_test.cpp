@@ -130,22 +130,33 @@ TEST(Admm, FirefliesDoNotSpreadAndTheDefaultBeatsL1D) {
   EXPECT_LT(err, 0.05);
 }
 
-TEST(Admm, ConsistentDataIsReproducedWhateverTheWeightsAndMotion) {
-  ScreenedPoissonProblem uniform = testing::ConsistentProblem(20, 14, 5);
-  const ReconstructResult r = SolveWith(uniform, Admm());
-  EXPECT_LT(testing::RelativeMaxError(r.channels[0], uniform.channels[0].color), 1e-4);
+TEST(Admm, ConsistentDataIsReproducedWithUniformAndVaryingWeights) {
+  // Uniform weights: exact DCT x-updates. Varying weights: the fixed-matrix
+  // cg x-update. Either way the data's own image is the answer (zero energy).
+  ScreenedPoissonProblem p = testing::ConsistentProblem(20, 14, 5);
+  ReconstructResult r = SolveWith(p, Admm());
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], p.channels[0].color), 1e-4);
   EXPECT_EQ(r.summaries[0].termination, Termination::kConverged);
-  // Variance weights and moving temporal terms: the cg x-update.
+  EXPECT_NE(r.summaries[0].message.find("L2 answer fits"), std::string::npos)
+      << r.summaries[0].message;
+  testing::AddRandomWeights(&p, 8);
+  r = SolveWith(p, Admm());
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], p.channels[0].color), 1e-4);
+  EXPECT_EQ(r.summaries[0].termination, Termination::kConverged) << r.summaries[0].message;
+}
+
+TEST(Admm, MovingTemporalTermsUseTheCgXUpdateAndLowerTheObjective) {
   ScreenedPoissonProblem moving = testing::RandomProblem(14, 10, 6, 3);
   testing::AddTemporal(&moving, 3, 4, 1.5);
   testing::AddRandomWeights(&moving, 8);
-  SolverOptions o = Admm();
-  const ReconstructResult m = SolveWith(moving, o);
-  EXPECT_NE(m.summaries[0].message.find("warm-started cg"), std::string::npos)
-      << m.summaries[0].message;
-  EXPECT_GT(m.summaries[0].inner_iterations, 0);
-  EXPECT_LT(m.summaries[0].objective, m.summaries[0].initial_objective);
-  EXPECT_GE(m.summaries[0].primal_residual, 0);
+  const ReconstructResult m = SolveWith(moving, Admm());
+  const SolverSummary& s = m.summaries[0];
+  EXPECT_NE(s.termination, Termination::kFailure) << s.message;
+  EXPECT_NE(s.message.find("warm-started cg"), std::string::npos) << s.message;
+  EXPECT_GT(s.inner_iterations, 0);
+  EXPECT_LT(s.objective, s.initial_objective);
+  EXPECT_EQ(m.terms.back(), "dt");
+  EXPECT_GT(m.moving_temporal_rows, 0);
 }
 
 TEST(Admm, SummaryReportsResidualsAndBadOptionsAreNamed) {

@@ -5,7 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
+#include <limits>
 #include <map>
 
 #include "io/exr_io.h"
@@ -152,7 +154,7 @@ TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {
   const SequenceOptions base = TemporalOptions("irls");
   const std::string f = base.Fingerprint();
   EXPECT_EQ(f, TemporalOptions("irls").Fingerprint());
-  std::vector<SequenceOptions> changed(8, base);
+  std::vector<SequenceOptions> changed(11, base);
   changed[0].problem.alpha = 0.25;
   changed[1].problem.beta = 0.5;
   changed[2].window = 6;
@@ -161,6 +163,9 @@ TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {
   changed[5].solver.cg.preconditioner = PreconditionerType::kMultigrid;
   changed[6].problem.variance_floor = 2e-3;
   changed[7].sanitize = true;
+  changed[8].solver.irls.weighting = IrlsWeighting::kReference;
+  changed[9].solver.cg.correct_level = false;
+  changed[10].solver.cg.warm_start = false;
   for (size_t i = 0; i < changed.size(); ++i) {
     EXPECT_NE(changed[i].Fingerprint(), f) << i;
   }
@@ -231,6 +236,40 @@ TEST(SequenceReconstructor, EmittedLightIsLeftOutOfTheSolveAndAddedBack) {
   EXPECT_GT(err_without, 1.0);  // the edge of a light of 8 is smeared by whole units
   EXPECT_TRUE(with.HasLayer(Layer::kEmitted));          // passed through for compositing
   EXPECT_FALSE(with.metadata().gradients.has_value());  // outputs have no gradients
+}
+
+}  // namespace
+}  // namespace tgpt
+
+namespace tgpt {
+namespace {
+
+// Regression: with the split, the emitted layer added back to the answer is
+// the one the solve used: --sanitize cleans it there too, and without it a
+// NaN is an error naming the file, never a NaN in the output.
+TEST(SequenceReconstructor, NonFiniteEmittedLightIsSanitizedOrRefused) {
+  testing::ScratchDir dir;
+  FrameBuffers frame = testing::RandomFrame(8, 6, 5);
+  frame.metadata().gradients = std::string(kGradientsOfIndirect);
+  frame.Channel("emitted.G")[10] = std::numeric_limits<float>::quiet_NaN();
+  ASSERT_TRUE(WriteFrame(dir.File("in.0000.exr"), frame).ok());
+  for (bool sanitize : {true, false}) {
+    SequenceOptions o;
+    o.sanitize = sanitize;
+    SequenceReconstructor r;
+    ASSERT_TRUE(OpenAll(dir, 1, o, &r).ok());
+    Frames out;
+    const Status s = r.Run(Collect(&out), nullptr);
+    if (!sanitize) {
+      ASSERT_FALSE(s.ok());
+      EXPECT_NE(s.message().find("in.0000.exr"), std::string::npos) << s.message();
+      continue;
+    }
+    ASSERT_TRUE(s.ok()) << s.message();
+    for (const char* c : {"R", "G", "B", "emitted.G"}) {
+      for (float v : out[0].Channel(c)) ASSERT_TRUE(std::isfinite(v)) << c;
+    }
+  }
 }
 
 }  // namespace

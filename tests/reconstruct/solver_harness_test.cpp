@@ -19,8 +19,8 @@ namespace {
 struct SolverCase {
   std::string name;
   SolverOptions options;
-  bool handles_weights;   // dct needs uniform weights
-  bool handles_temporal;  // dct solves frames independently
+  bool handles_weights;   // dct needs uniform weights (the solver table's flag)
+  bool handles_temporal;  // dct solves frames independently (the table's flag)
   bool l2 = true;         // minimises the weighted L2 energy (the oracles' answer)
 };
 
@@ -73,6 +73,16 @@ std::vector<SolverCase> Cases() {
     cases.push_back({std::string("ceres_") + CeresLinearSolverName(ls), c, true, true});
   }
   return cases;
+}
+
+// The table's capabilities are what the cases assume.
+TEST(SolverTable, CapabilitiesAreTheHarnessCases) {
+  for (const SolverCase& c : Cases()) {
+    const SolverInfo* info = FindSolver(c.options.solver);
+    ASSERT_NE(info, nullptr) << c.name;
+    EXPECT_EQ(info->handles_weights, c.handles_weights) << c.name;
+    EXPECT_EQ(info->handles_motion, c.handles_temporal) << c.name;
+  }
 }
 
 class SolverHarness : public ::testing::TestWithParam<SolverCase> {
