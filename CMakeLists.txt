@@ -97,7 +97,8 @@ add_executable(tgpt
   apps/render_command.cpp
   apps/reconstruct_command.cpp
   apps/metrics_command.cpp
-  apps/video_command.cpp)
+  apps/video_command.cpp
+  apps/farm_command.cpp)
 target_link_libraries(tgpt PRIVATE tgpt_io tgpt_render tgpt_reconstruct tgpt_metrics CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 
 if(TGPT_BUILD_TESTS)

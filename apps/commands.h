@@ -24,4 +24,7 @@ void AddVideoCommand(CLI::App& app, CommandRunner* run);
 /// tgpt render: path-trace frames of an animated scene.
 void AddRenderCommand(CLI::App& app, CommandRunner* run);
 
+/// tgpt farm: Slurm job scripts that render and reconstruct a sequence.
+void AddFarmCommand(CLI::App& app, CommandRunner* run);
+
 }  // namespace tgpt

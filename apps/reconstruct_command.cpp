@@ -88,8 +88,8 @@ std::string WindowPath(const std::string& dir, int index) {
 
 nlohmann::json WindowJson(const SequenceReconstructor& r, const WindowSolution& w) {
   nlohmann::json j = {{"window", w.index},
-                      {"first_frame", r.sequence().frame_number(w.frames.begin)},
-                      {"last_frame", r.sequence().frame_number(w.frames.end - 1)}};
+                      {"first_frame", r.frame_number(w.frames.begin)},
+                      {"last_frame", r.frame_number(w.frames.end - 1)}};
   if (w.result.summaries.empty()) return j;  // read from --parts: no report
   j["terms"] = w.result.terms;
   j["temporal_rows"] = w.result.temporal_rows;
@@ -125,17 +125,17 @@ int RunReconstruct(const ReconstructArgs& args) {
     return ReportError(
         Errorf("--out '{}': {} frames need a pattern with %04d or ####", args.out, frames.size()));
   }
+  if (args.solve_window && *args.solve_window < 0) {
+    return ReportError(Errorf("--solve-window {}: must be >= 0", *args.solve_window));
+  }
   SequenceReconstructor reconstructor;
-  if (Status s = SequenceReconstructor::Open(in_pattern, frames, options, &reconstructor);
+  if (Status s = SequenceReconstructor::Open(
+          in_pattern, frames, options, &reconstructor, args.solve_window.value_or(-1));
       !s.ok()) {
     return ReportError(s);
   }
   const FrameSequence& sequence = reconstructor.sequence();
   const int window_count = int(reconstructor.windows().size());
-  if (args.solve_window && (*args.solve_window < 0 || *args.solve_window >= window_count)) {
-    return ReportError(Errorf(
-        "--solve-window {}: the plan has windows 0-{}", *args.solve_window, window_count - 1));
-  }
   if (!args.parts.empty()) {
     std::error_code ec;
     if (!args.blend) std::filesystem::create_directories(args.parts, ec);

@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
     tgpt::AddReconstructCommand(app, &run);
     tgpt::AddMetricsCommand(app, &run);
     tgpt::AddVideoCommand(app, &run);
+    tgpt::AddFarmCommand(app, &run);
     try {
       app.parse(argc, argv);
     } catch (const CLI::CallForHelp&) {

@@ -118,7 +118,8 @@ std::vector<Layer> SequenceReconstructor::PassThroughLayers() {
 Status SequenceReconstructor::Open(const SequencePattern& pattern,
                                    const std::vector<int>& frames,
                                    const SequenceOptions& options,
-                                   SequenceReconstructor* out) {
+                                   SequenceReconstructor* out,
+                                   int only_window) {
   TGPT_RETURN_IF_ERROR(options.Validate());
   SequenceReconstructor r;
   r.options_ = options;
@@ -134,7 +135,20 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
   TGPT_RETURN_IF_ERROR(PlanWindows(
       int(frames.size()), temporal ? options.window : 1, temporal ? options.step : 1, &r.windows_));
   const std::vector<Layer> required = RequiredLayers(options.problem);
-  if (Status s = FrameSequence::Open(pattern, frames, required, &r.sequence_); !s.ok()) {
+  r.frames_ = frames;
+  std::vector<int> opened = frames;
+  if (only_window >= 0) {
+    if (only_window >= int(r.windows_.size())) {
+      return Errorf(
+          "--solve-window {}: the plan has windows 0-{}", only_window, int(r.windows_.size()) - 1);
+    }
+    // A window's task needs only its own frames on disk (a cluster's other
+    // render tasks may not have run yet).
+    const FrameWindow& w = r.windows_[size_t(only_window)];
+    r.offset_ = w.begin;
+    opened.assign(frames.begin() + w.begin, frames.begin() + w.end);
+  }
+  if (Status s = FrameSequence::Open(pattern, opened, required, &r.sequence_); !s.ok()) {
     return Errorf("{} (needed by --solver {}{})",
                   s.message(),
                   options.solver.solver,
@@ -150,7 +164,7 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
 std::vector<std::string> SequenceReconstructor::ChannelsToRead(int index) const {
   std::vector<std::string> channels = checked_channels_;
   for (Layer layer : OptionalLayers()) {
-    if (!sequence_.header(index).HasLayer(layer)) continue;
+    if (!sequence_.header(index - offset_).HasLayer(layer)) continue;
     for (std::string_view c : LayerChannels(layer)) channels.emplace_back(c);
   }
   return channels;
@@ -159,6 +173,8 @@ std::vector<std::string> SequenceReconstructor::ChannelsToRead(int index) const 
 Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) const {
   TGPT_CHECK(index >= 0 && index < int(windows_.size())) << "window " << index;
   const FrameWindow& window = windows_[size_t(index)];
+  TGPT_CHECK(window.begin >= offset_ && window.end - offset_ <= sequence_.size())
+      << "window " << index << " is not open";
   WindowSolution w;
   w.index = index;
   w.frames = window;
@@ -167,12 +183,12 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
   for (int j = window.begin; j < window.end; ++j) {
     FrameBuffers& frame = buffers[size_t(j - window.begin)];
     const std::vector<std::string> channels = ChannelsToRead(j);
-    TGPT_RETURN_IF_ERROR(sequence_.Read(j, &frame, channels));
-    TGPT_RETURN_IF_ERROR(
-        CheckFinite(sequence_.path(j), channels, options_.sanitize, &frame, &w.sanitized));
+    TGPT_RETURN_IF_ERROR(sequence_.Read(j - offset_, &frame, channels));
+    TGPT_RETURN_IF_ERROR(CheckFinite(
+        sequence_.path(j - offset_), channels, options_.sanitize, &frame, &w.sanitized));
     pointers.push_back(&frame);
   }
-  const std::string& first = sequence_.path(window.begin);
+  const std::string& first = sequence_.path(window.begin - offset_);
   ScreenedPoissonProblem problem;
   if (Status s = BuildProblem(pointers, options_.problem, &problem); !s.ok()) {
     return Errorf("{}: {}", first, s.message());
@@ -186,6 +202,8 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
 }
 
 Status SequenceReconstructor::Blend(const WindowSolution& solution, const FrameSink& sink) {
+  TGPT_CHECK(offset_ == 0 && sequence_.size() == int(frames_.size()))
+      << "a blend needs every frame open (Open without only_window)";
   if (solution.index != next_window_) {
     return Errorf(
         "window {} blended out of order (expected window {})", solution.index, next_window_);
@@ -210,8 +228,8 @@ Status SequenceReconstructor::Blend(const WindowSolution& solution, const FrameS
   }
   ++next_window_;
   // Frames no later window touches are final.
-  const int next_begin =
-      next_window_ < int(windows_.size()) ? windows_[size_t(next_window_)].begin : sequence_.size();
+  const int next_begin = next_window_ < int(windows_.size()) ? windows_[size_t(next_window_)].begin
+                                                             : int(frames_.size());
   for (auto it = pending_.begin(); it != pending_.end() && it->first < next_begin;) {
     TGPT_RETURN_IF_ERROR(Finish(it->first, &it->second, sink));
     it = pending_.erase(it);
@@ -276,7 +294,7 @@ Status SequenceReconstructor::WriteWindow(const WindowSolution& solution,
     const int t = j - solution.frames.begin;
     for (int c = 0; c < 3; ++c) {
       const float* x = solution.result.channels[size_t(c)].data() + int64_t(t) * n;
-      std::span<float> plane = out.AddChannel(WindowChannel(sequence_.frame_number(j), c));
+      std::span<float> plane = out.AddChannel(WindowChannel(frames_[size_t(j)], c));
       std::copy(x, x + n, plane.begin());
     }
   }
@@ -319,7 +337,7 @@ Status SequenceReconstructor::ReadWindow(const std::string& path,
   const FrameWindow& window = windows_[size_t(index)];
   std::vector<std::string> channels;
   for (int j = window.begin; j < window.end; ++j) {
-    for (int c = 0; c < 3; ++c) channels.push_back(WindowChannel(sequence_.frame_number(j), c));
+    for (int c = 0; c < 3; ++c) channels.push_back(WindowChannel(frames_[size_t(j)], c));
   }
   if (header.channels.size() != channels.size()) {
     return Errorf("{}: {} channels, window {} needs {} (frames {}-{})",
@@ -327,8 +345,8 @@ Status SequenceReconstructor::ReadWindow(const std::string& path,
                   header.channels.size(),
                   index,
                   channels.size(),
-                  sequence_.frame_number(window.begin),
-                  sequence_.frame_number(window.end - 1));
+                  frames_[size_t(window.begin)],
+                  frames_[size_t(window.end - 1)]);
   }
   FrameBuffers frame;
   TGPT_RETURN_IF_ERROR(ReadFrame(path, &frame, channels));
@@ -341,7 +359,7 @@ Status SequenceReconstructor::ReadWindow(const std::string& path,
     std::vector<float>& x = w.result.channels[size_t(c)];
     x.resize(size_t(n * window.size()));
     for (int j = window.begin; j < window.end; ++j) {
-      std::span<const float> plane = frame.Channel(WindowChannel(sequence_.frame_number(j), c));
+      std::span<const float> plane = frame.Channel(WindowChannel(frames_[size_t(j)], c));
       std::copy(plane.begin(), plane.end(), x.begin() + (j - window.begin) * n);
     }
   }

@@ -64,13 +64,19 @@ struct WindowSolution {
 class SequenceReconstructor {
  public:
   /// Opens `frames` of `pattern` (headers only) and plans the windows. An
-  /// error names the file and the missing layer, or the bad option.
+  /// error names the file and the missing layer, or the bad option. With
+  /// only_window >= 0 only that window's frames are opened (they are all it
+  /// reads): SolveWindow and WriteWindow work for it, Blend does not.
   static Status Open(const SequencePattern& pattern,
                      const std::vector<int>& frames,
                      const SequenceOptions& options,
-                     SequenceReconstructor* out);
+                     SequenceReconstructor* out,
+                     int only_window = -1);
 
+  /// The opened frames (all of them, or one window's).
   const FrameSequence& sequence() const { return sequence_; }
+  /// The frame number of index `index` of the whole frame list.
+  int frame_number(int index) const { return frames_[size_t(index)]; }
   const std::vector<FrameWindow>& windows() const { return windows_; }
   const SequenceOptions& options() const { return options_; }
   /// The layers copied from each input frame to its output.
@@ -108,6 +114,8 @@ class SequenceReconstructor {
   std::vector<std::string> ChannelsToRead(int index) const;
 
   SequenceOptions options_;
+  std::vector<int> frames_;  // every frame number of the plan
+  int offset_ = 0;           // sequence_ holds frames_[offset_ ...]
   FrameSequence sequence_;
   std::vector<FrameWindow> windows_;
   std::vector<std::string> checked_channels_;  // the required layers' channels

@@ -16,6 +16,7 @@ tgpt_add_test(tests/reconstruct/preconditioner_test.cpp tgpt_reconstruct Eigen3:
 tgpt_add_test(tests/reconstruct/solver_test.cpp tgpt_reconstruct Eigen3::Eigen)
 tgpt_add_test(tests/reconstruct/sequence_reconstructor_test.cpp tgpt_reconstruct)
 tgpt_add_test(tests/apps/reconstruct_command_test.cpp tgpt_io)
+tgpt_add_test(tests/apps/farm_command_test.cpp tgpt_io)
 tgpt_add_test(tests/motion/warp_test.cpp tgpt_motion)
 tgpt_add_test(tests/metrics/metrics_test.cpp tgpt_metrics)
 tgpt_add_test(tests/apps/video_command_test.cpp tgpt_io)

@@ -1,0 +1,312 @@
+// tgpt farm: a Slurm job directory that renders and reconstructs a sequence.
+//
+// The work splits where tgpt's results do not depend on each other: render
+// tasks of --chunk frames each (a frame's dt needs only the scene at t_k and
+// t_k+1, not another task's output), one reconstruction job per temporal
+// window (`tgpt reconstruct --solve-window K --parts`), each depending only
+// on the render tasks that make its frames, and a blend job (`--blend`) that
+// depends on every window. Every task writes atomically and deterministically,
+// so a requeued task rewrites the same bytes, and the blend's frames are
+// byte-identical to one machine's `tgpt render` + `tgpt reconstruct`. The
+// scheduling, retries and accounting are Slurm's: the directory holds
+// sbatch scripts and submit.sh, which `--submit` runs.
+#include <sys/stat.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+
+#include "apps/cli_util.h"
+#include "apps/commands.h"
+#include "io/sequence.h"
+#include "reconstruct/sequence_reconstructor.h"
+#include "render/path_tracer.h"
+#include "render/scene.h"
+
+namespace tgpt {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct FarmArgs {
+  std::string scene, job, frames;
+  int chunk = 4;
+  bool submit = false;
+  // tgpt render's options (passed to every render task).
+  std::string mode = "gpt";
+  int spp = 16;
+  int64_t seed = 1;
+  int max_depth = 8;
+  bool no_dt = false, very_direct = false;
+  // tgpt reconstruct's options (passed to every window and the blend).
+  SolverSettings solver;
+  std::string weights = "uniform";
+  double alpha = 0.2, beta = 1.0;
+  bool temporal = false, sanitize = false;
+  int window = 10, step = 5;
+  // Slurm's, passed through as #SBATCH lines.
+  std::string partition, account, time, mem;
+  std::optional<int> cpus_per_task;
+};
+
+// Single-quotes `s` for bash.
+std::string Quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// The script's #SBATCH lines (Slurm reads them up to the first command) and
+// its shell options; `extra` is one more directive ("--array=0-3").
+std::string SbatchHeader(const FarmArgs& a,
+                         const std::string& name,
+                         const std::string& log,
+                         const std::string& extra = "") {
+  std::string h = "#!/bin/bash\n";
+  h += fmt::format("#SBATCH --job-name={}\n#SBATCH --output={}\n", name, log);
+  if (!extra.empty()) h += fmt::format("#SBATCH {}\n", extra);
+  if (!a.partition.empty()) h += fmt::format("#SBATCH --partition={}\n", a.partition);
+  if (!a.account.empty()) h += fmt::format("#SBATCH --account={}\n", a.account);
+  if (!a.time.empty()) h += fmt::format("#SBATCH --time={}\n", a.time);
+  if (!a.mem.empty()) h += fmt::format("#SBATCH --mem={}\n", a.mem);
+  if (a.cpus_per_task) h += fmt::format("#SBATCH --cpus-per-task={}\n", *a.cpus_per_task);
+  // Requeued after a node failure, a task reruns from the start: its
+  // outputs are written atomically and are the same bytes.
+  h += "#SBATCH --requeue\nset -euo pipefail\n";
+  return h;
+}
+
+// The reconstruct options every window and the blend share (so that the
+// window files' tgpt:reconstruction matches).
+std::string ReconstructFlags(const FarmArgs& a) {
+  std::string f =
+      fmt::format(" --solver {} --alpha {} --weights {}", a.solver.solver, a.alpha, a.weights);
+  if (!a.solver.preset.empty()) f += " --preset " + a.solver.preset;
+  if (!a.solver.preconditioner.empty()) f += " --preconditioner " + a.solver.preconditioner;
+  if (!a.solver.loss.empty()) f += " --loss " + a.solver.loss;
+  if (a.solver.tolerance) f += fmt::format(" --tol {}", *a.solver.tolerance);
+  if (a.solver.max_iterations) f += fmt::format(" --max-iter {}", *a.solver.max_iterations);
+  if (a.solver.p) f += fmt::format(" --p {}", *a.solver.p);
+  if (a.temporal)
+    f += fmt::format(" --temporal --beta {} --window {} --step {}", a.beta, a.window, a.step);
+  if (a.sanitize) f += " --sanitize";
+  return f;
+}
+
+int RunFarm(const FarmArgs& a) {
+  // Check everything a task would refuse, here, before any job runs.
+  RenderOptions render;
+  render.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
+  if (a.mode != "pt" && a.mode != "gpt")
+    return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
+  render.spp = a.spp;
+  render.path.max_depth = a.max_depth;
+  if (Status s = render.Validate(); !s.ok()) return ReportError(s);
+  if (a.seed < 0 || a.seed > 0x7fffffff)
+    return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
+  if (a.chunk < 1) return ReportError(Errorf("--chunk {}: must be >= 1", a.chunk));
+  SequenceOptions seq;
+  if (Status s = MakeSolverOptions(a.solver, &seq.solver); !s.ok()) return ReportError(s);
+  if (a.weights != "uniform" && a.weights != "variance") {
+    return ReportError(Errorf("--weights '{}': use uniform or variance", a.weights));
+  }
+  seq.problem.alpha = a.alpha;
+  seq.problem.beta = a.beta;
+  seq.problem.temporal = a.temporal;
+  seq.window = a.window;
+  seq.step = a.step;
+  if (Status s = seq.Validate(); !s.ok()) return ReportError(s);
+  if (a.temporal && a.mode != "gpt")
+    return ReportError(Status::Error("--temporal needs --mode gpt (dt layers)"));
+  SceneDescription scene;
+  if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
+  std::vector<int> frames;
+  if (a.frames.empty()) {
+    for (int f = 0; f < scene.frames; ++f) frames.push_back(f);
+  } else if (Status s = ParseFrameList(a.frames, &frames); !s.ok()) {
+    return ReportError(s);
+  }
+  for (size_t i = 0; i < frames.size(); ++i) {
+    if (frames[i] < 0 || frames[i] >= scene.frames) {
+      return ReportError(
+          Errorf("--frames {}: {} has frames 0-{}", a.frames, a.scene, scene.frames - 1));
+    }
+    if (a.temporal && i > 0 && frames[i] != frames[i - 1] + 1) {
+      return ReportError(
+          Errorf("--temporal needs consecutive frames; {} follows {}", frames[i], frames[i - 1]));
+    }
+  }
+  if (a.temporal && a.window > int(frames.size())) {
+    return ReportError(
+        Errorf("--window {}: larger than the sequence's {} frames", a.window, frames.size()));
+  }
+  std::vector<FrameWindow> windows;
+  if (Status s = PlanWindows(
+          int(frames.size()), a.temporal ? a.window : 1, a.temporal ? a.step : 1, &windows);
+      !s.ok()) {
+    return ReportError(s);
+  }
+  std::error_code ec;
+  fs::create_directories(fs::path(a.job) / "logs", ec);
+  if (ec || !fs::is_directory(a.job))
+    return ReportError(Errorf("--job '{}': cannot create the folder: {}", a.job, ec.message()));
+  const fs::path job = fs::absolute(a.job);
+  const std::string tgpt = fs::canonical("/proc/self/exe", ec).string();
+  const std::string scene_path = fs::absolute(a.scene).string();
+  const std::string in = (job / "frames" / "f.%04d.exr").string();
+  const std::string out = (job / "reconstructed" / "f.%04d.exr").string();
+  fs::create_directories(job / "frames", ec);
+  fs::create_directories(job / "reconstructed", ec);
+  fs::create_directories(job / "parts", ec);
+
+  // Render chunks: consecutive runs of --chunk frames.
+  std::vector<std::pair<int, int>> chunks;  // indices into `frames`, [begin, end)
+  for (int i = 0; i < int(frames.size()); i += a.chunk)
+    chunks.push_back({i, std::min(i + a.chunk, int(frames.size()))});
+  std::string render_script = SbatchHeader(a,
+                                           "tgpt-render",
+                                           (job / "logs" / "render-%A_%a.log").string(),
+                                           fmt::format("--array=0-{}", chunks.size() - 1));
+  render_script += "chunks=(";
+  for (auto [b, e] : chunks) {
+    std::string list;
+    for (int i = b; i < e; ++i) list += fmt::format("{}{}", i > b ? "," : "", frames[size_t(i)]);
+    render_script += " " + list;
+  }
+  render_script += fmt::format(
+      " )\nexec {} render {} --out {} --frames \"${{chunks[$SLURM_ARRAY_TASK_ID]}}\" --mode {} "
+      "--spp {} --seed {} "
+      "--max-depth {}{}{} --quiet\n",
+      Quote(tgpt),
+      Quote(scene_path),
+      Quote(in),
+      a.mode,
+      a.spp,
+      a.seed,
+      a.max_depth,
+      a.no_dt ? " --no-dt" : "",
+      a.very_direct ? " --very-direct" : "");
+
+  std::string frame_list;
+  for (size_t i = 0; i < frames.size(); ++i)
+    frame_list += fmt::format("{}{}", i ? "," : "", frames[i]);
+  const std::string common =
+      fmt::format("{} reconstruct --in {} --out {} --frames {}{} --parts {} --quiet",
+                  Quote(tgpt),
+                  Quote(in),
+                  Quote(out),
+                  frame_list,
+                  ReconstructFlags(a),
+                  Quote((job / "parts").string()));
+  std::string window_script =
+      SbatchHeader(a, "tgpt-window", (job / "logs" / "window-%j.log").string());
+  window_script += "exec " + common + " --solve-window \"$1\"\n";
+  std::string blend_script =
+      SbatchHeader(a, "tgpt-blend", (job / "logs" / "blend-%j.log").string());
+  blend_script +=
+      "exec " + common + " --blend --json " + Quote((job / "reconstruct.json").string()) + "\n";
+
+  // submit.sh: the dependency graph. A window waits for exactly the render
+  // tasks of its frames; the blend for every window.
+  std::string submit =
+      "#!/bin/bash\n# Submits the job graph; prints the job ids.\nset -euo pipefail\ncd "
+      "\"$(dirname \"$0\")\"\n";
+  submit +=
+      "render=$(sbatch --parsable render.sbatch)\nrender=${render%%;*}\necho \"render "
+      "$render\"\nwindows=\"\"\n";
+  for (size_t w = 0; w < windows.size(); ++w) {
+    std::string deps;
+    for (size_t c = 0; c < chunks.size(); ++c) {
+      if (chunks[c].first < windows[w].end && windows[w].begin < chunks[c].second) {
+        deps += fmt::format(":${{render}}_{}", c);
+      }
+    }
+    submit += fmt::format(
+        "id=$(sbatch --parsable --dependency=afterok{} window.sbatch {})\nid=${{id%%;*}}\necho "
+        "\"window {} $id\"\nwindows=\"$windows:$id\"\n",
+        deps,
+        w,
+        w);
+  }
+  submit +=
+      "blend=$(sbatch --parsable --dependency=afterok$windows "
+      "blend.sbatch)\nblend=${blend%%;*}\necho \"blend $blend\"\n";
+
+  for (const auto& [name, text] :
+       std::vector<std::pair<std::string, std::string>>{{"render.sbatch", render_script},
+                                                        {"window.sbatch", window_script},
+                                                        {"blend.sbatch", blend_script},
+                                                        {"submit.sh", submit}}) {
+    const std::string path = (job / name).string();
+    if (Status s = WriteTextFile(path, text); !s.ok()) return ReportError(s);
+    ::chmod(path.c_str(), 0755);
+  }
+  std::printf(
+      "tgpt farm: %s: %zu render tasks of up to %d frames, %zu windows, 1 blend; outputs in %s\n",
+      job.c_str(),
+      chunks.size(),
+      a.chunk,
+      windows.size(),
+      out.c_str());
+  if (!a.submit) return 0;
+  if (std::system("command -v sbatch >/dev/null 2>&1") != 0) {
+    return ReportError(
+        Status::Error("--submit: sbatch is not on PATH (submit the job directory's submit.sh on a "
+                      "Slurm login node)"));
+  }
+  const int rc = std::system(Quote((job / "submit.sh").string()).c_str());
+  if (rc != 0)
+    return ReportError(
+        Errorf("{}: sbatch failed (exit status {})", (job / "submit.sh").string(), rc));
+  return 0;
+}
+
+}  // namespace
+
+void AddFarmCommand(CLI::App& app, CommandRunner* run) {
+  auto a = std::make_shared<FarmArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "farm",
+      "Write (and with --submit, submit) Slurm jobs that render and reconstruct a sequence");
+  cmd->add_option("scene", a->scene, "Scene file (JSON)")->required();
+  cmd->add_option("--job",
+                  a->job,
+                  "Job folder: sbatch scripts, submit.sh, frames/, parts/, reconstructed/, logs/")
+      ->required();
+  cmd->add_option("--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: the scene's)");
+  cmd->add_option("--chunk", a->chunk, "Frames per render task (default 4)");
+  cmd->add_flag("--submit", a->submit, "Run submit.sh (sbatch) and print the job ids");
+  cmd->add_option("--mode", a->mode, "render: pt or gpt (default gpt)");
+  cmd->add_option("--spp", a->spp, "render: samples per pixel (default 16)");
+  cmd->add_option("--seed", a->seed, "render: seed (default 1)");
+  cmd->add_option("--max-depth", a->max_depth, "render: longest path in segments (default 8)");
+  cmd->add_flag("--no-dt", a->no_dt, "render: no temporal gradients");
+  cmd->add_flag(
+      "--very-direct", a->very_direct, "render: leave light seen directly out of the gradients");
+  cmd->add_option(
+      "--solver", a->solver.solver, "reconstruct: " + SolverNameList() + " (default cg)");
+  cmd->add_option("--preset", a->solver.preset, "reconstruct: irls preset");
+  cmd->add_option(
+      "--preconditioner", a->solver.preconditioner, "reconstruct: cg/irls/admm preconditioner");
+  cmd->add_option("--loss", a->solver.loss, "reconstruct: ceres loss");
+  cmd->add_option("--tol", a->solver.tolerance, "reconstruct: tolerance");
+  cmd->add_option("--max-iter", a->solver.max_iterations, "reconstruct: iteration limit");
+  cmd->add_option("--p", a->solver.p, "reconstruct: irls exponent");
+  cmd->add_option("--weights", a->weights, "reconstruct: uniform or variance");
+  cmd->add_option("--alpha", a->alpha, "reconstruct: colour term weight (default 0.2)");
+  cmd->add_flag("--temporal",
+                a->temporal,
+                "reconstruct: temporal terms, windows of --window every --step frames");
+  cmd->add_option("--beta", a->beta, "reconstruct: temporal term weight (default 1)");
+  cmd->add_option("--window", a->window, "reconstruct: frames per window (default 10)");
+  cmd->add_option("--step", a->step, "reconstruct: window step (default 5)");
+  cmd->add_flag("--sanitize", a->sanitize, "reconstruct: set NaN and Inf inputs to 0");
+  cmd->add_option("--partition", a->partition, "Slurm: partition (#SBATCH --partition)");
+  cmd->add_option("--account", a->account, "Slurm: account");
+  cmd->add_option("--time", a->time, "Slurm: time limit per task");
+  cmd->add_option("--cpus-per-task", a->cpus_per_task, "Slurm: cores per task");
+  cmd->add_option("--mem", a->mem, "Slurm: memory per task (e.g. 8G)");
+  cmd->callback([a, run] { *run = [a] { return RunFarm(*a); }; });
+}
+
+}  // namespace tgpt

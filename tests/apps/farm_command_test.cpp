@@ -1,0 +1,169 @@
+// tgpt farm: the job graph it writes, run by a stand-in sbatch that executes
+// each job at once (arrays task by task), gives the very bytes of one
+// machine's tgpt render + tgpt reconstruct --temporal; windows wait for
+// exactly the render tasks of their frames; a rerun task rewrites the same
+// bytes; bad input is a one-line error. (A real Slurm cluster is the next
+// step: scripts/slurm-local.sh is not written yet.)
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+#include "tests/test_util.h"
+
+namespace tgpt {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::RunCommand;
+using testing::RunTgpt;
+
+std::string Slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// The Cornell box at 40 x 30 pixels.
+std::string SmallScene(const testing::ScratchDir& dir) {
+  std::string json = Slurp(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json");
+  json = std::regex_replace(
+      json, std::regex(R"("width": 256, "height": 256)"), R"("width": 40, "height": 30)");
+  const std::string path = dir.File("cornell_small.json");
+  std::ofstream(path) << json;
+  return path;
+}
+
+// A stand-in for sbatch: logs its arguments, runs the script now (an array
+// task by task, with SLURM_ARRAY_TASK_ID), prints a job id.
+void WriteFakeSbatch(const testing::ScratchDir& dir) {
+  fs::create_directories(dir.File("bin"));
+  const std::string path = dir.File("bin/sbatch");
+  std::ofstream(path) << R"(#!/bin/bash
+set -euo pipefail
+echo "$*" >> "$FAKE_SBATCH_LOG"
+args=()
+for a in "$@"; do case "$a" in --parsable|--dependency=*) ;; *) args+=("$a");; esac; done
+script="${args[0]}"
+n=$(cat "$FAKE_SBATCH_LOG" | wc -l); id=$((100 + n))
+array=$(sed -n '/^[^#]/q; s/^#SBATCH --array=//p' "$script")  # as Slurm: directives before the first command
+if [ -n "$array" ]; then
+  for t in $(seq "${array%-*}" "${array#*-}"); do SLURM_ARRAY_TASK_ID=$t bash "$script" "${args[@]:1}" >/dev/null; done
+else
+  bash "$script" "${args[@]:1}" >/dev/null
+fi
+echo "$id"
+)";
+  fs::permissions(path, fs::perms::owner_all);
+}
+
+TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
+  testing::ScratchDir dir;
+  const std::string scene = SmallScene(dir);
+  WriteFakeSbatch(dir);
+  const std::string recon = "--solver cg --temporal --window 4 --step 2";
+  // One machine.
+  fs::create_directories(dir.File("one"));
+  auto r =
+      RunTgpt(fmt::format("render '{}' --frames 0-5 --mode gpt --spp 2 --seed 1 --out '{}' --quiet",
+                          scene,
+                          dir.File("one/f.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' {} --quiet",
+                          dir.File("one/f.%04d.exr"),
+                          dir.File("one/r.%04d.exr"),
+                          recon));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  // The farm: 3 render tasks of 2 frames, windows [0,4) and [2,6), a blend.
+  const std::string log = dir.File("sbatch.log");
+  r = RunCommand(
+      fmt::format("PATH='{}':\"$PATH\" FAKE_SBATCH_LOG='{}' '{}' farm '{}' --job '{}' --frames 0-5 "
+                  "--chunk 2 --spp 2 --seed 1 {} --submit",
+                  dir.File("bin"),
+                  log,
+                  TGPT_BINARY,
+                  scene,
+                  dir.File("job"),
+                  recon));
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  EXPECT_NE(r.out.find("3 render tasks of up to 2 frames, 2 windows"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("blend "), std::string::npos) << r.out;
+  for (int f = 0; f < 6; ++f) {
+    const std::string one = Slurp(dir.File(fmt::format("one/f.{:04d}.exr", f)));
+    ASSERT_FALSE(one.empty());
+    EXPECT_TRUE(one == Slurp(dir.File(fmt::format("job/frames/f.{:04d}.exr", f))))
+        << "render " << f;
+    EXPECT_TRUE(Slurp(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
+                Slurp(dir.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
+        << "reconstruction " << f;
+  }
+  // Each window waits for exactly the render tasks of its frames.
+  const std::string calls = Slurp(log);
+  EXPECT_NE(calls.find("--dependency=afterok:101_0:101_1 window.sbatch 0"), std::string::npos)
+      << calls;
+  EXPECT_NE(calls.find("--dependency=afterok:101_1:101_2 window.sbatch 1"), std::string::npos)
+      << calls;
+  EXPECT_NE(calls.find("--dependency=afterok:102:103 blend.sbatch"), std::string::npos) << calls;
+  // A requeued window and blend rewrite the same bytes.
+  const std::string window1 = Slurp(dir.File("job/parts/window.0001.exr"));
+  const std::string frame3 = Slurp(dir.File("job/reconstructed/f.0003.exr"));
+  r = RunCommand(fmt::format(
+      "bash '{}' 1 && bash '{}'", dir.File("job/window.sbatch"), dir.File("job/blend.sbatch")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(window1 == Slurp(dir.File("job/parts/window.0001.exr")));
+  EXPECT_TRUE(frame3 == Slurp(dir.File("job/reconstructed/f.0003.exr")));
+  // Slurm's options reach every script.
+  r = RunTgpt(fmt::format(
+      "farm '{}' --job '{}' --frames 0-5 --partition gpu --account lab --time 1:00:00 --mem 8G "
+      "--cpus-per-task 4",
+      scene,
+      dir.File("job2")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const char* script : {"render.sbatch", "window.sbatch", "blend.sbatch"}) {
+    const std::string text = Slurp(dir.File(fmt::format("job2/{}", script)));
+    for (const char* line : {"#SBATCH --partition=gpu",
+                             "#SBATCH --account=lab",
+                             "#SBATCH --time=1:00:00",
+                             "#SBATCH --mem=8G",
+                             "#SBATCH --cpus-per-task=4",
+                             "#SBATCH --requeue"}) {
+      EXPECT_NE(text.find(line), std::string::npos) << script << ": " << line;
+    }
+  }
+}
+
+TEST(FarmCommand, BadInputIsAOneLineError) {
+  testing::ScratchDir dir;
+  const std::string scene = SmallScene(dir);
+  std::ofstream(dir.File("file")) << "x";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {fmt::format("farm '{}' --job '{}'", dir.File("none.json"), dir.File("j")), "none.json"},
+      {fmt::format("farm '{}' --job '{}' --frames 20-30", scene, dir.File("j")), "has frames 0-23"},
+      {fmt::format("farm '{}' --job '{}' --frames 0-5 --temporal --window 8", scene, dir.File("j")),
+       "--window 8: larger than the sequence's 6 frames"},
+      {fmt::format("farm '{}' --job '{}/sub'", scene, dir.File("file")), "--job"},
+      {fmt::format("farm '{}' --job '{}' --chunk 0", scene, dir.File("j")), "--chunk 0"},
+      {fmt::format("farm '{}' --job '{}' --solver fft", scene, dir.File("j")), "--solver 'fft'"},
+  };
+  for (const auto& [args, expected] : cases) {
+    const auto r = RunTgpt(args);
+    EXPECT_EQ(r.exit_code, 1) << args;
+    EXPECT_NE(r.err.find(expected), std::string::npos) << args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
+  // --submit without sbatch on PATH.
+  const auto r =
+      RunCommand(fmt::format("PATH=/nonexistent '{}' farm '{}' --job '{}' --frames 0-1 --submit",
+                             TGPT_BINARY,
+                             scene,
+                             dir.File("j")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("sbatch is not on PATH"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace tgpt
