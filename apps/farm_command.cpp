@@ -248,6 +248,7 @@ int RunFarm(const FarmArgs& a) {
       a.chunk,
       windows.size(),
       out.c_str());
+  std::fflush(stdout);  // before submit.sh's own output
   if (!a.submit) return 0;
   if (std::system("command -v sbatch >/dev/null 2>&1") != 0) {
     return ReportError(

@@ -6,7 +6,9 @@
 // step: scripts/slurm-local.sh is not written yet.)
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -163,6 +165,113 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
                              dir.File("j")));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("sbatch is not on PATH"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace tgpt
+
+namespace tgpt {
+namespace {
+
+// `scontrol show job ID`'s value of `key` ("JobState", "Restarts"), or "".
+std::string JobField(const std::string& id, const std::string& key) {
+  const auto r = testing::RunCommand("scontrol show job " + id);
+  const std::regex re(key + "=([^ \\n]+)");
+  std::smatch m;
+  return std::regex_search(r.out, m, re) ? m[1].str() : "";
+}
+
+// Polls until job `id` is in `state` (or a final state), for at most `seconds`.
+std::string WaitForState(const std::string& id, const std::string& state, int seconds) {
+  std::string s;
+  for (int i = 0; i < 10 * seconds; ++i) {
+    s = JobField(id, "JobState");
+    if (s == state || s == "FAILED" || s == "CANCELLED" || s == "TIMEOUT" || s == "NODE_FAIL") {
+      return s;
+    }
+    testing::RunCommand("sleep 0.1");
+  }
+  return s;
+}
+
+// A real one-node Slurm cluster (scripts/slurm-local.sh): the farm's job
+// graph gives the bytes of one machine, also when a window task is killed
+// mid-run and requeued.
+class LocalSlurm : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    // Ports of this process's own, so another cluster on the machine does not clash.
+    const int base = 20000 + 2 * int(::getpid() % 10000);
+    const auto r = RunCommand(fmt::format(
+        "TGPT_SLURMCTLD_PORT={} TGPT_SLURMD_PORT={} bash '{}/scripts/slurm-local.sh' start '{}'",
+        base,
+        base + 1,
+        TGPT_SOURCE_DIR,
+        dir_.File("slurm")));
+    ASSERT_EQ(r.exit_code, 0) << "the local Slurm cluster did not start (scripts/slurm-local.sh, "
+                                 "Debian's slurm-wlm and munge, run as root):\n"
+                              << r.out << r.err;
+    ::setenv("SLURM_CONF", dir_.File("slurm/slurm.conf").c_str(), 1);
+    started_ = true;
+  }
+  void TearDown() override {
+    if (started_)
+      RunCommand(fmt::format(
+          "bash '{}/scripts/slurm-local.sh' stop '{}'", TGPT_SOURCE_DIR, dir_.File("slurm")));
+    ::unsetenv("SLURM_CONF");
+  }
+  testing::ScratchDir dir_;
+  bool started_ = false;
+};
+
+TEST_F(LocalSlurm, FarmGivesTheBytesOfOneMachineWithAWindowKilledAndRequeued) {
+  const std::string scene = SmallScene(dir_);
+  // L1Q makes a window task run for seconds, long enough to kill it mid-run.
+  const std::string recon = "--solver irls --preset L1Q --temporal --window 6 --step 3";
+  fs::create_directories(dir_.File("one"));
+  auto r = RunTgpt(
+      fmt::format("render '{}' --frames 0-11 --mode gpt --spp 2 --seed 1 --out '{}' --quiet",
+                  scene,
+                  dir_.File("one/f.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' {} --quiet",
+                          dir_.File("one/f.%04d.exr"),
+                          dir_.File("one/r.%04d.exr"),
+                          recon));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+
+  r = RunTgpt(
+      fmt::format("farm '{}' --job '{}' --frames 0-11 --chunk 4 --spp 2 --seed 1 {} --submit",
+                  scene,
+                  dir_.File("job"),
+                  recon));
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(r.out, m, std::regex("window 1 ([0-9]+)"))) << r.out;
+  const std::string window = m[1].str();
+  ASSERT_TRUE(std::regex_search(r.out, m, std::regex("blend ([0-9]+)"))) << r.out;
+  const std::string blend = m[1].str();
+
+  // Kill window 1 while it runs; Slurm requeues it and the blend waits.
+  ASSERT_EQ(WaitForState(window, "RUNNING", 120), "RUNNING") << "window job " << window;
+  r = RunCommand("scontrol requeue " + window);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  // Slurm holds a requeued job back for about two minutes (its BeginTime,
+  // set once the killed run has ended); let it start again now.
+  EXPECT_EQ(WaitForState(window, "PENDING", 60), "PENDING");
+  r = RunCommand(fmt::format("scontrol update JobId={} StartTime=now", window));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  ASSERT_EQ(WaitForState(blend, "COMPLETED", 300), "COMPLETED")
+      << "blend job " << blend << "\n"
+      << RunCommand("squeue; cat " + dir_.File("job/logs/*.log")).out;
+  EXPECT_EQ(JobField(window, "Restarts"), "1");
+  EXPECT_EQ(JobField(window, "JobState"), "COMPLETED");
+  for (int f = 0; f < 12; ++f) {
+    const std::string one = Slurp(dir_.File(fmt::format("one/r.{:04d}.exr", f)));
+    ASSERT_FALSE(one.empty());
+    EXPECT_TRUE(one == Slurp(dir_.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
+        << "frame " << f;
+  }
 }
 
 }  // namespace
