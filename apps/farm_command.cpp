@@ -30,6 +30,8 @@ namespace fs = std::filesystem;
 
 struct FarmArgs {
   std::string scene, job, frames;
+  std::string in;     // an existing EXR sequence instead of a scene: no render jobs
+  std::string video;  // the blend job also writes this video
   int chunk = 4;
   bool submit = false;
   // tgpt render's options (passed to every render task).
@@ -116,21 +118,39 @@ int RunFarm(const FarmArgs& a) {
   seq.window = a.window;
   seq.step = a.step;
   if (Status s = seq.Validate(); !s.ok()) return ReportError(s);
-  if (a.temporal && a.mode != "gpt")
+  if (a.scene.empty() == a.in.empty()) {
+    return ReportError(Status::Error("give a scene to render, or --in with an EXR sequence"));
+  }
+  const bool render_jobs = a.in.empty();
+  if (render_jobs && a.temporal && a.mode != "gpt")
     return ReportError(Status::Error("--temporal needs --mode gpt (dt layers)"));
-  SceneDescription scene;
-  if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
   std::vector<int> frames;
-  if (a.frames.empty()) {
-    for (int f = 0; f < scene.frames; ++f) frames.push_back(f);
-  } else if (Status s = ParseFrameList(a.frames, &frames); !s.ok()) {
-    return ReportError(s);
+  SequencePattern in_pattern;
+  if (render_jobs) {
+    SceneDescription scene;
+    if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
+    if (a.frames.empty()) {
+      for (int f = 0; f < scene.frames; ++f) frames.push_back(f);
+    } else if (Status s = ParseFrameList(a.frames, &frames); !s.ok()) {
+      return ReportError(s);
+    }
+    for (int f : frames) {
+      if (f < 0 || f >= scene.frames) {
+        return ReportError(
+            Errorf("--frames {}: {} has frames 0-{}", a.frames, a.scene, scene.frames - 1));
+      }
+    }
+  } else {
+    // The sequence is checked now (every file, its layers), as a window would.
+    if (Status s = SequencePattern::Parse(a.in, &in_pattern); !s.ok()) return ReportError(s);
+    if (Status s = ResolveFrames(in_pattern, a.frames, &frames); !s.ok()) return ReportError(s);
+    FrameSequence sequence;
+    if (Status s = FrameSequence::Open(in_pattern, frames, RequiredLayers(seq.problem), &sequence);
+        !s.ok()) {
+      return ReportError(s);
+    }
   }
   for (size_t i = 0; i < frames.size(); ++i) {
-    if (frames[i] < 0 || frames[i] >= scene.frames) {
-      return ReportError(
-          Errorf("--frames {}: {} has frames 0-{}", a.frames, a.scene, scene.frames - 1));
-    }
     if (a.temporal && i > 0 && frames[i] != frames[i - 1] + 1) {
       return ReportError(
           Errorf("--temporal needs consecutive frames; {} follows {}", frames[i], frames[i - 1]));
@@ -152,10 +172,11 @@ int RunFarm(const FarmArgs& a) {
     return ReportError(Errorf("--job '{}': cannot create the folder: {}", a.job, ec.message()));
   const fs::path job = fs::absolute(a.job);
   const std::string tgpt = fs::canonical("/proc/self/exe", ec).string();
-  const std::string scene_path = fs::absolute(a.scene).string();
-  const std::string in = (job / "frames" / "f.%04d.exr").string();
+  const std::string scene_path = render_jobs ? fs::absolute(a.scene).string() : "";
+  const std::string in =
+      render_jobs ? (job / "frames" / "f.%04d.exr").string() : fs::absolute(a.in).string();
   const std::string out = (job / "reconstructed" / "f.%04d.exr").string();
-  fs::create_directories(job / "frames", ec);
+  if (render_jobs) fs::create_directories(job / "frames", ec);
   fs::create_directories(job / "reconstructed", ec);
   fs::create_directories(job / "parts", ec);
 
@@ -203,26 +224,35 @@ int RunFarm(const FarmArgs& a) {
   window_script += "exec " + common + " --solve-window \"$1\"\n";
   std::string blend_script =
       SbatchHeader(a, "tgpt-blend", (job / "logs" / "blend-%j.log").string());
-  blend_script +=
-      "exec " + common + " --blend --json " + Quote((job / "reconstruct.json").string()) + "\n";
+  blend_script += common + " --blend --json " + Quote((job / "reconstruct.json").string()) + "\n";
+  if (!a.video.empty()) {
+    blend_script += fmt::format("{} video --in {} --out {} --quiet\n",
+                                Quote(tgpt),
+                                Quote(out),
+                                Quote(fs::absolute(a.video).string()));
+  }
 
   // submit.sh: the dependency graph. A window waits for exactly the render
   // tasks of its frames; the blend for every window.
   std::string submit =
       "#!/bin/bash\n# Submits the job graph; prints the job ids.\nset -euo pipefail\ncd "
       "\"$(dirname \"$0\")\"\n";
-  submit +=
-      "render=$(sbatch --parsable render.sbatch)\nrender=${render%%;*}\necho \"render "
-      "$render\"\nwindows=\"\"\n";
+  if (render_jobs) {
+    submit +=
+        "render=$(sbatch --parsable render.sbatch)\nrender=${render%%;*}\necho \"render "
+        "$render\"\n";
+  }
+  submit += "windows=\"\"\n";
   for (size_t w = 0; w < windows.size(); ++w) {
     std::string deps;
-    for (size_t c = 0; c < chunks.size(); ++c) {
+    for (size_t c = 0; render_jobs && c < chunks.size(); ++c) {
       if (chunks[c].first < windows[w].end && windows[w].begin < chunks[c].second) {
         deps += fmt::format(":${{render}}_{}", c);
       }
     }
+    if (!deps.empty()) deps = " --dependency=afterok" + deps;
     submit += fmt::format(
-        "id=$(sbatch --parsable --dependency=afterok{} window.sbatch {})\nid=${{id%%;*}}\necho "
+        "id=$(sbatch --parsable{} window.sbatch {})\nid=${{id%%;*}}\necho "
         "\"window {} $id\"\nwindows=\"$windows:$id\"\n",
         deps,
         w,
@@ -237,6 +267,7 @@ int RunFarm(const FarmArgs& a) {
                                                         {"window.sbatch", window_script},
                                                         {"blend.sbatch", blend_script},
                                                         {"submit.sh", submit}}) {
+    if (name == "render.sbatch" && !render_jobs) continue;
     const std::string path = (job / name).string();
     if (Status s = WriteTextFile(path, text); !s.ok()) return ReportError(s);
     ::chmod(path.c_str(), 0755);
@@ -244,7 +275,7 @@ int RunFarm(const FarmArgs& a) {
   std::printf(
       "tgpt farm: %s: %zu render tasks of up to %d frames, %zu windows, 1 blend; outputs in %s\n",
       job.c_str(),
-      chunks.size(),
+      render_jobs ? chunks.size() : size_t(0),
       a.chunk,
       windows.size(),
       out.c_str());
@@ -269,7 +300,12 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   CLI::App* cmd = app.add_subcommand(
       "farm",
       "Write (and with --submit, submit) Slurm jobs that render and reconstruct a sequence");
-  cmd->add_option("scene", a->scene, "Scene file (JSON)")->required();
+  cmd->add_option("scene", a->scene, "Scene file (JSON) to render");
+  cmd->add_option(
+      "--in",
+      a->in,
+      "Instead of a scene: an existing EXR sequence, 'DIR/name.%04d.exr' (no render jobs)");
+  cmd->add_option("--video", a->video, "The blend job also writes this H.264 video (tgpt video)");
   cmd->add_option("--job",
                   a->job,
                   "Job folder: sbatch scripts, submit.sh, frames/, parts/, reconstructed/, logs/")

@@ -118,6 +118,28 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(window1 == Slurp(dir.File("job/parts/window.0001.exr")));
   EXPECT_TRUE(frame3 == Slurp(dir.File("job/reconstructed/f.0003.exr")));
+  // From the rendered sequence instead of the scene: no render jobs, the
+  // same frames, and the blend job also writes the video.
+  r = RunCommand(
+      fmt::format("PATH='{}':\"$PATH\" FAKE_SBATCH_LOG='{}' '{}' farm --in '{}' --job '{}' "
+                  "--frames 0-5 {} --video '{}' --submit",
+                  dir.File("bin"),
+                  dir.File("sbatch2.log"),
+                  TGPT_BINARY,
+                  dir.File("job/frames/f.%04d.exr"),
+                  dir.File("job3"),
+                  recon,
+                  dir.File("job3/out.mp4")));
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  EXPECT_NE(r.out.find("0 render tasks"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(dir.File("job3/render.sbatch")));
+  for (int f = 0; f < 6; ++f) {
+    EXPECT_TRUE(Slurp(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
+                Slurp(dir.File(fmt::format("job3/reconstructed/f.{:04d}.exr", f))))
+        << "reconstruction from --in, frame " << f;
+  }
+  if (testing::HaveProgram("ffmpeg")) EXPECT_GT(fs::file_size(dir.File("job3/out.mp4")), 0u);
+  EXPECT_EQ(Slurp(dir.File("sbatch2.log")).find("render.sbatch"), std::string::npos);
   // Slurm's options reach every script.
   r = RunTgpt(fmt::format(
       "farm '{}' --job '{}' --frames 0-5 --partition gpu --account lab --time 1:00:00 --mem 8G "
@@ -150,6 +172,9 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
       {fmt::format("farm '{}' --job '{}/sub'", scene, dir.File("file")), "--job"},
       {fmt::format("farm '{}' --job '{}' --chunk 0", scene, dir.File("j")), "--chunk 0"},
       {fmt::format("farm '{}' --job '{}' --solver fft", scene, dir.File("j")), "--solver 'fft'"},
+      {fmt::format("farm --job '{}'", dir.File("j")), "give a scene to render, or --in"},
+      {fmt::format("farm --in '{}' --job '{}'", dir.File("missing.%04d.exr"), dir.File("j")),
+       "missing"},
   };
   for (const auto& [args, expected] : cases) {
     const auto r = RunTgpt(args);
