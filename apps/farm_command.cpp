@@ -39,11 +39,13 @@ struct FarmArgs {
   int spp = 16;
   int64_t seed = 1;
   int max_depth = 8;
+  double shift_roughness = 0.001;
+  std::optional<int> width, height;
   bool no_dt = false, very_direct = false;
   // tgpt reconstruct's options (passed to every window and the blend).
   SolverSettings solver;
   std::string weights = "uniform";
-  double alpha = 0.2, beta = 1.0;
+  double alpha = 0.2, beta = 1.0, variance_floor = 1e-3;
   bool temporal = false, sanitize = false;
   int window = 10, step = 5;
   // Slurm's, passed through as #SBATCH lines.
@@ -89,6 +91,10 @@ std::string ReconstructFlags(const FarmArgs& a) {
   if (a.solver.tolerance) f += fmt::format(" --tol {}", *a.solver.tolerance);
   if (a.solver.max_iterations) f += fmt::format(" --max-iter {}", *a.solver.max_iterations);
   if (a.solver.p) f += fmt::format(" --p {}", *a.solver.p);
+  if (!a.solver.linear_solver.empty()) f += " --linear-solver " + a.solver.linear_solver;
+  if (a.weights == "variance") f += fmt::format(" --variance-floor {}", a.variance_floor);
+  // Without cgroups a task would use every core of its node: hold it to its share.
+  if (a.cpus_per_task) f += fmt::format(" --threads {}", *a.cpus_per_task);
   if (a.temporal)
     f += fmt::format(" --temporal --beta {} --window {} --step {}", a.beta, a.window, a.step);
   if (a.sanitize) f += " --sanitize";
@@ -103,6 +109,18 @@ int RunFarm(const FarmArgs& a) {
     return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
   render.spp = a.spp;
   render.path.max_depth = a.max_depth;
+  render.path.shift_roughness = a.shift_roughness;
+  for (const std::optional<int>* v : {&a.width, &a.height}) {
+    if (*v && (**v < 1 || **v > 16384)) {
+      return ReportError(
+          Errorf("--{} {}: must be in 1..16384", v == &a.width ? "width" : "height", **v));
+    }
+  }
+  if (!(a.variance_floor > 0))
+    return ReportError(Errorf("--variance-floor {}: must be > 0", a.variance_floor));
+  if (a.cpus_per_task && *a.cpus_per_task < 1) {
+    return ReportError(Errorf("--cpus-per-task {}: must be >= 1", *a.cpus_per_task));
+  }
   if (Status s = render.Validate(); !s.ok()) return ReportError(s);
   if (a.seed < 0 || a.seed > 0x7fffffff)
     return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
@@ -113,6 +131,8 @@ int RunFarm(const FarmArgs& a) {
     return ReportError(Errorf("--weights '{}': use uniform or variance", a.weights));
   }
   seq.problem.alpha = a.alpha;
+  seq.problem.weights = a.weights == "variance" ? WeightMode::kVariance : WeightMode::kUniform;
+  seq.problem.variance_floor = a.variance_floor;
   seq.problem.beta = a.beta;
   seq.problem.temporal = a.temporal;
   seq.window = a.window;
@@ -197,7 +217,7 @@ int RunFarm(const FarmArgs& a) {
   render_script += fmt::format(
       " )\nexec {} render {} --out {} --frames \"${{chunks[$SLURM_ARRAY_TASK_ID]}}\" --mode {} "
       "--spp {} --seed {} "
-      "--max-depth {}{}{} --quiet\n",
+      "--max-depth {} --shift-roughness {}{}{}{} --quiet\n",
       Quote(tgpt),
       Quote(scene_path),
       Quote(in),
@@ -205,8 +225,12 @@ int RunFarm(const FarmArgs& a) {
       a.spp,
       a.seed,
       a.max_depth,
+      a.shift_roughness,
       a.no_dt ? " --no-dt" : "",
-      a.very_direct ? " --very-direct" : "");
+      a.very_direct ? " --very-direct" : "",
+      (a.width ? fmt::format(" --width {}", *a.width) : std::string()) +
+          (a.height ? fmt::format(" --height {}", *a.height) : std::string()) +
+          (a.cpus_per_task ? fmt::format(" --threads {}", *a.cpus_per_task) : std::string()));
 
   std::string frame_list;
   for (size_t i = 0; i < frames.size(); ++i)
@@ -317,6 +341,15 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--spp", a->spp, "render: samples per pixel (default 16)");
   cmd->add_option("--seed", a->seed, "render: seed (default 1)");
   cmd->add_option("--max-depth", a->max_depth, "render: longest path in segments (default 8)");
+  cmd->add_option("--shift-roughness",
+                  a->shift_roughness,
+                  "render: GGX alpha below which a vertex is not rough (default 0.001)");
+  cmd->add_option("--width", a->width, "render: override the scene's width");
+  cmd->add_option("--height", a->height, "render: override the scene's height");
+  cmd->add_option("--variance-floor",
+                  a->variance_floor,
+                  "reconstruct: with --weights variance, the variance floor (default 1e-3)");
+  cmd->add_option("--linear-solver", a->solver.linear_solver, "reconstruct: ceres linear solver");
   cmd->add_flag("--no-dt", a->no_dt, "render: no temporal gradients");
   cmd->add_flag(
       "--very-direct", a->very_direct, "render: leave light seen directly out of the gradients");
@@ -341,7 +374,8 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--partition", a->partition, "Slurm: partition (#SBATCH --partition)");
   cmd->add_option("--account", a->account, "Slurm: account");
   cmd->add_option("--time", a->time, "Slurm: time limit per task");
-  cmd->add_option("--cpus-per-task", a->cpus_per_task, "Slurm: cores per task");
+  cmd->add_option(
+      "--cpus-per-task", a->cpus_per_task, "Slurm: cores per task (also every task's --threads)");
   cmd->add_option("--mem", a->mem, "Slurm: memory per task (e.g. 8G)");
   cmd->callback([a, run] { *run = [a] { return RunFarm(*a); }; });
 }

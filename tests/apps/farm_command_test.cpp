@@ -149,6 +149,7 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   for (const char* script : {"render.sbatch", "window.sbatch", "blend.sbatch"}) {
     const std::string text = Slurp(dir.File(fmt::format("job2/{}", script)));
+    EXPECT_NE(text.find("--threads 4"), std::string::npos) << script;  // the task's share of cores
     for (const char* line : {"#SBATCH --partition=gpu",
                              "#SBATCH --account=lab",
                              "#SBATCH --time=1:00:00",
