@@ -63,16 +63,17 @@ echo "$id"
   fs::permissions(path, fs::perms::owner_all);
 }
 
-TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
-  testing::ScratchDir dir;
-  const std::string scene = SmallScene(dir);
-  WriteFakeSbatch(dir);
-  const std::string recon = "--solver cg --temporal --window 4 --step 2";
-  // One machine.
+// One machine's tgpt render (gpt, 2 spp, seed 1) and tgpt reconstruct of
+// `frames` into DIR/one/f.%04d.exr and DIR/one/r.%04d.exr.
+void RenderAndReconstructOnOneMachine(const testing::ScratchDir& dir,
+                                      const std::string& scene,
+                                      const std::string& frames,
+                                      const std::string& recon) {
   fs::create_directories(dir.File("one"));
   auto r =
-      RunTgpt(fmt::format("render '{}' --frames 0-5 --mode gpt --spp 2 --seed 1 --out '{}' --quiet",
+      RunTgpt(fmt::format("render '{}' --frames {} --mode gpt --spp 2 --seed 1 --out '{}' --quiet",
                           scene,
+                          frames,
                           dir.File("one/f.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' {} --quiet",
@@ -80,6 +81,15 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
                           dir.File("one/r.%04d.exr"),
                           recon));
   ASSERT_EQ(r.exit_code, 0) << r.err;
+}
+
+TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
+  testing::ScratchDir dir;
+  const std::string scene = SmallScene(dir);
+  WriteFakeSbatch(dir);
+  const std::string recon = "--solver cg --temporal --window 4 --step 2";
+  RenderAndReconstructOnOneMachine(dir, scene, "0-5", recon);
+  testing::CommandResult r;
   // The farm: 3 render tasks of 2 frames, windows [0,4) and [2,6), a blend.
   const std::string log = dir.File("sbatch.log");
   r = RunCommand(
@@ -254,17 +264,8 @@ TEST_F(LocalSlurm, FarmGivesTheBytesOfOneMachineWithAWindowKilledAndRequeued) {
   const std::string scene = SmallScene(dir_);
   // L1Q makes a window task run for seconds, long enough to kill it mid-run.
   const std::string recon = "--solver irls --preset L1Q --temporal --window 6 --step 3";
-  fs::create_directories(dir_.File("one"));
-  auto r = RunTgpt(
-      fmt::format("render '{}' --frames 0-11 --mode gpt --spp 2 --seed 1 --out '{}' --quiet",
-                  scene,
-                  dir_.File("one/f.%04d.exr")));
-  ASSERT_EQ(r.exit_code, 0) << r.err;
-  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' {} --quiet",
-                          dir_.File("one/f.%04d.exr"),
-                          dir_.File("one/r.%04d.exr"),
-                          recon));
-  ASSERT_EQ(r.exit_code, 0) << r.err;
+  RenderAndReconstructOnOneMachine(dir_, scene, "0-11", recon);
+  testing::CommandResult r;
 
   r = RunTgpt(
       fmt::format("farm '{}' --job '{}' --frames 0-11 --chunk 4 --spp 2 --seed 1 {} --submit",
