@@ -149,17 +149,7 @@ int RunFarm(const FarmArgs& a) {
   if (render_jobs) {
     SceneDescription scene;
     if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
-    if (a.frames.empty()) {
-      for (int f = 0; f < scene.frames; ++f) frames.push_back(f);
-    } else if (Status s = ParseFrameList(a.frames, &frames); !s.ok()) {
-      return ReportError(s);
-    }
-    for (int f : frames) {
-      if (f < 0 || f >= scene.frames) {
-        return ReportError(
-            Errorf("--frames {}: {} has frames 0-{}", a.frames, a.scene, scene.frames - 1));
-      }
-    }
+    if (Status s = SceneFrames(scene, a.frames, &frames); !s.ok()) return ReportError(s);
   } else {
     // The sequence is checked now (every file, its layers), as a window would.
     if (Status s = SequencePattern::Parse(a.in, &in_pattern); !s.ok()) return ReportError(s);
@@ -170,22 +160,12 @@ int RunFarm(const FarmArgs& a) {
       return ReportError(s);
     }
   }
-  for (size_t i = 0; i < frames.size(); ++i) {
-    if (a.temporal && i > 0 && frames[i] != frames[i - 1] + 1) {
-      return ReportError(
-          Errorf("--temporal needs consecutive frames; {} follows {}", frames[i], frames[i - 1]));
-    }
-  }
   if (a.temporal && a.window > int(frames.size())) {
     return ReportError(
         Errorf("--window {}: larger than the sequence's {} frames", a.window, frames.size()));
   }
   std::vector<FrameWindow> windows;
-  if (Status s = PlanWindows(
-          int(frames.size()), a.temporal ? a.window : 1, a.temporal ? a.step : 1, &windows);
-      !s.ok()) {
-    return ReportError(s);
-  }
+  if (Status s = SequenceReconstructor::Plan(frames, seq, &windows); !s.ok()) return ReportError(s);
   std::error_code ec;
   fs::create_directories(fs::path(a.job) / "logs", ec);
   if (ec || !fs::is_directory(a.job))

@@ -57,17 +57,7 @@ int RunRender(const RenderArgs& a) {
   SequencePattern out;
   if (Status s = SequencePattern::Parse(a.out, &out); !s.ok()) return ReportError(s);
   std::vector<int> frames;
-  if (a.frames.empty()) {
-    for (int f = 0; f < scene.frames; ++f) frames.push_back(f);
-  } else if (Status s = ParseFrameList(a.frames, &frames); !s.ok()) {
-    return ReportError(s);
-  }
-  for (const int f : frames) {
-    if (f < 0 || f >= scene.frames) {
-      return ReportError(
-          Errorf("--frames {}: {} has frames 0-{}", a.frames, a.scene, scene.frames - 1));
-    }
-  }
+  if (Status s = SceneFrames(scene, a.frames, &frames); !s.ok()) return ReportError(s);
   if (frames.size() > 1 && out.is_single_file()) {
     return ReportError(
         Errorf("--out '{}': {} frames need a pattern with %04d or ####", a.out, frames.size()));

@@ -109,7 +109,8 @@ void BM_DctFloor(benchmark::State& state) {
   }
   std::vector<cv::Mat> planes(p.channels.size());
   for (size_t c = 0; c < planes.size(); ++c) {
-    cv::Mat(h, w, CV_32F, const_cast<float*>(p.channels[c].color.data())).convertTo(planes[c], type);
+    cv::Mat(h, w, CV_32F, const_cast<float*>(p.channels[c].color.data()))
+        .convertTo(planes[c], type);
   }
   for (auto _ : state) {
     tbb::parallel_for(size_t(0), planes.size(), [&](size_t c) {
@@ -165,10 +166,10 @@ void BM_Admm(benchmark::State& state) {
   SolverOptions o;
   o.solver = "admm";
   if (state.range(1) > 0) o.admm.max_iterations = int(state.range(1));
-  state.SetLabel(fmt::format("{}{}",
-                             state.range(0) ? "variance" : "uniform",
-                             state.range(1) > 0 ? fmt::format(", at most {} iterations", state.range(1))
-                                                : std::string()));
+  state.SetLabel(fmt::format(
+      "{}{}",
+      state.range(0) ? "variance" : "uniform",
+      state.range(1) > 0 ? fmt::format(", at most {} iterations", state.range(1)) : std::string()));
   RunSolve(state, o, state.range(0) != 0);
 }
 BENCHMARK(BM_Admm)

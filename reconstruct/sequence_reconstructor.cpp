@@ -115,6 +115,19 @@ std::vector<Layer> SequenceReconstructor::PassThroughLayers() {
           Layer::kEmitted};
 }
 
+Status SequenceReconstructor::Plan(const std::vector<int>& frames,
+                                   const SequenceOptions& options,
+                                   std::vector<FrameWindow>* windows) {
+  const bool temporal = options.problem.temporal;
+  for (size_t i = 1; temporal && i < frames.size(); ++i) {
+    if (frames[i] != frames[i - 1] + 1) {
+      return Errorf("--temporal needs consecutive frames; {} follows {}", frames[i], frames[i - 1]);
+    }
+  }
+  return PlanWindows(
+      int(frames.size()), temporal ? options.window : 1, temporal ? options.step : 1, windows);
+}
+
 Status SequenceReconstructor::Open(const SequencePattern& pattern,
                                    const std::vector<int>& frames,
                                    const SequenceOptions& options,
@@ -123,17 +136,8 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
   TGPT_RETURN_IF_ERROR(options.Validate());
   SequenceReconstructor r;
   r.options_ = options;
-  if (options.problem.temporal) {
-    for (size_t i = 1; i < frames.size(); ++i) {
-      if (frames[i] != frames[i - 1] + 1) {
-        return Errorf(
-            "--temporal needs consecutive frames; {} follows {}", frames[i], frames[i - 1]);
-      }
-    }
-  }
+  TGPT_RETURN_IF_ERROR(Plan(frames, options, &r.windows_));
   const bool temporal = options.problem.temporal;
-  TGPT_RETURN_IF_ERROR(PlanWindows(
-      int(frames.size()), temporal ? options.window : 1, temporal ? options.step : 1, &r.windows_));
   const std::vector<Layer> required = RequiredLayers(options.problem);
   r.frames_ = frames;
   std::vector<int> opened = frames;

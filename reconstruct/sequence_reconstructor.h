@@ -73,6 +73,12 @@ class SequenceReconstructor {
                      SequenceReconstructor* out,
                      int only_window = -1);
 
+  /// The windows of `frames` under `options` (one frame each without
+  /// temporal terms); an error when temporal frames are not consecutive.
+  static Status Plan(const std::vector<int>& frames,
+                     const SequenceOptions& options,
+                     std::vector<FrameWindow>* windows);
+
   /// The opened frames (all of them, or one window's).
   const FrameSequence& sequence() const { return sequence_; }
   /// The frame number of index `index` of the whole frame list.

@@ -7,6 +7,8 @@
 #include <map>
 #include <nlohmann/json.hpp>
 
+#include "io/sequence.h"
+
 namespace tgpt {
 namespace {
 
@@ -456,6 +458,24 @@ Status LoadScene(const std::string& path, SceneDescription* scene) {
     return Errorf("{}: {}", path, e.what());
   }
   *scene = std::move(s);
+  return Status::Ok();
+}
+
+Status SceneFrames(const SceneDescription& scene,
+                   const std::string& spec,
+                   std::vector<int>* frames) {
+  std::vector<int> list;
+  if (spec.empty()) {
+    for (int f = 0; f < scene.frames; ++f) list.push_back(f);
+  } else {
+    TGPT_RETURN_IF_ERROR(ParseFrameList(spec, &list));
+  }
+  for (const int f : list) {
+    if (f < 0 || f >= scene.frames) {
+      return Errorf("--frames {}: {} has frames 0-{}", spec, scene.path, scene.frames - 1);
+    }
+  }
+  *frames = std::move(list);
   return Status::Ok();
 }
 

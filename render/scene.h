@@ -102,6 +102,12 @@ struct SceneDescription {
 /// Loads a scene; an error names the file and the key at fault.
 Status LoadScene(const std::string& path, SceneDescription* scene);
 
+/// The frames of `scene` that `spec` names (an oiiotool frame list; empty:
+/// every frame of the scene); an error names --frames and the scene's range.
+Status SceneFrames(const SceneDescription& scene,
+                   const std::string& spec,
+                   std::vector<int>* frames);
+
 /// Built-in shapes in object space: a unit quad in the XZ plane facing +Y,
 /// a unit cube centred at the origin, a unit sphere.
 Mesh MakeQuad();
