@@ -67,6 +67,7 @@ tgpt_add_library(tgpt_reconstruct
   reconstruct/irls_solver.cpp
   reconstruct/ceres_solver.cpp
   reconstruct/admm_solver.cpp
+  reconstruct/feature_regression.cpp
   reconstruct/reconstruct_frame.cpp
   reconstruct/temporal_window.cpp
   reconstruct/sequence_reconstructor.cpp)

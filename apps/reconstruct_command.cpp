@@ -23,6 +23,7 @@ struct ReconstructArgs {
   double alpha = 0.2;
   double variance_floor = 1e-3;
   bool sanitize = false;
+  bool features = false;
   bool temporal = false;
   double beta = 1.0;
   int window = 10;
@@ -72,6 +73,7 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   o->window = a.window;
   o->step = a.step;
   o->sanitize = a.sanitize;
+  if (a.features) o->features = FeatureRegressionOptions{};
   if ((a.solve_window || a.blend) && a.parts.empty()) {
     return Status::Error(a.blend ? "--blend needs --parts DIR"
                                  : "--solve-window needs --parts DIR");
@@ -94,6 +96,14 @@ nlohmann::json WindowJson(const SequenceReconstructor& r, const WindowSolution& 
   j["terms"] = w.result.terms;
   j["temporal_rows"] = w.result.temporal_rows;
   j["motion_compensated_rows"] = w.result.moving_temporal_rows;
+  if (const auto& g = w.result.regression) {
+    j["features"] = {{"pixels", g->pixels},
+                     {"fallbacks", g->fallbacks},
+                     {"clamped", g->clamped},
+                     {"moved_energy", g->moved_energy},
+                     {"effective_neighbours", g->effective_neighbours},
+                     {"seconds", g->seconds}};
+  }
   j["channels"] = nlohmann::json::array();
   if (!w.sanitized.empty()) j["sanitized"] = w.sanitized;
   const char* names[3] = {"R", "G", "B"};
@@ -295,6 +305,10 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
                 a->blend,
                 "With --parts: solve nothing; blend the window files (from the same options) "
                 "into the frames, bit-identical to a single run");
+  cmd->add_flag("--features",
+                a->features,
+                "Guide the answer by albedo, normal and depth: a local first-order regression "
+                "of the colour on them and on the solve's answer (docs/reconstruction.md)");
   cmd->add_flag("--sanitize",
                 a->sanitize,
                 "Set NaN and Inf inputs to 0 (and report them) instead of failing");

@@ -91,6 +91,12 @@ std::vector<Layer> RequiredLayers(const ProblemOptions& options) {
   return layers;
 }
 
+std::vector<Layer> FeatureLayers(bool temporal) {
+  std::vector<Layer> layers = {Layer::kAlbedo, Layer::kNormal, Layer::kDepth};
+  if (temporal) layers.insert(layers.end(), {Layer::kForward, Layer::kBackward});
+  return layers;
+}
+
 std::vector<Layer> OptionalLayers() { return {Layer::kEmitted}; }
 
 bool SplitsEmitted(const FrameMetadata& metadata, bool has_emitted_layer) {

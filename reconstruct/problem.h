@@ -79,6 +79,10 @@ struct ProblemOptions {
 /// The layers a problem built with `options` needs in every frame.
 std::vector<Layer> RequiredLayers(const ProblemOptions& options);
 
+/// The layers feature guidance reads (reconstruct/feature_regression.h):
+/// albedo, normal, depth, and with temporal terms the motion both ways.
+std::vector<Layer> FeatureLayers(bool temporal);
+
 /// The layers a problem uses where a frame has them: emitted.
 std::vector<Layer> OptionalLayers();
 

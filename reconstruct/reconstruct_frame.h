@@ -7,6 +7,9 @@
 #include <string>
 #include <vector>
 
+#include <optional>
+
+#include "reconstruct/feature_regression.h"
 #include "reconstruct/problem.h"
 #include "reconstruct/solver.h"
 
@@ -22,6 +25,9 @@ struct ReconstructResult {
   // Temporal rows used, and those of them that are motion compensated.
   int64_t temporal_rows = 0;
   int64_t moving_temporal_rows = 0;
+  // With feature guidance (SequenceOptions::features): what the regression
+  // of the answer on the aux features did; "features" is then in `terms`.
+  std::optional<RegressionSummary> regression;
 };
 
 /// Solves `problem` with options.solver. The starting point is the colour C

@@ -34,6 +34,7 @@ Status SequenceOptions::Validate() const {
   if (problem.temporal && (window < 1 || step < 1)) {
     return Errorf("window {} and step {}: both must be >= 1", window, step);
   }
+  if (features) TGPT_RETURN_IF_ERROR(features->Validate());
   return solver.Validate();
 }
 
@@ -102,6 +103,20 @@ std::string SequenceOptions::Fingerprint() const {
         a.x_update.warm_start,
         a.x_update.correct_level);
   }
+  if (features) {
+    const FeatureRegressionOptions& f = *features;
+    text += fmt::format(
+        " features.radius={},{} features.sigmas={},{},{} features.ridge={} "
+        "features.outliers={},{}",
+        f.radius,
+        f.temporal_radius,
+        f.sigma_albedo,
+        f.sigma_normal,
+        f.sigma_depth,
+        f.ridge,
+        f.outlier_scale,
+        f.spread_radius);
+  }
   if (sanitize) text += " sanitize";
   return text;
 }
@@ -138,7 +153,14 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
   r.options_ = options;
   TGPT_RETURN_IF_ERROR(Plan(frames, options, &r.windows_));
   const bool temporal = options.problem.temporal;
-  const std::vector<Layer> required = RequiredLayers(options.problem);
+  std::vector<Layer> required = RequiredLayers(options.problem);
+  if (options.features) {
+    for (Layer layer : FeatureLayers(temporal)) {
+      if (std::find(required.begin(), required.end(), layer) == required.end()) {
+        required.push_back(layer);
+      }
+    }
+  }
   r.frames_ = frames;
   std::vector<int> opened = frames;
   if (only_window >= 0) {
@@ -153,10 +175,11 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
     opened.assign(frames.begin() + w.begin, frames.begin() + w.end);
   }
   if (Status s = FrameSequence::Open(pattern, opened, required, &r.sequence_); !s.ok()) {
-    return Errorf("{} (needed by --solver {}{})",
+    return Errorf("{} (needed by --solver {}{}{})",
                   s.message(),
                   options.solver.solver,
-                  temporal ? " --temporal" : "");
+                  temporal ? " --temporal" : "",
+                  options.features ? " --features" : "");
   }
   for (Layer layer : required) {
     for (std::string_view c : LayerChannels(layer)) r.checked_channels_.emplace_back(c);
@@ -197,11 +220,47 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
   if (Status s = BuildProblem(pointers, options_.problem, &problem); !s.ok()) {
     return Errorf("{}: {}", first, s.message());
   }
-  buffers.clear();  // the problem holds what the solve needs
+  if (!options_.features) buffers.clear();  // the problem holds what the solve needs
   if (Status s = SolveProblem(problem, options_.solver, &w.result); !s.ok()) {
     return Errorf("{}: {}", first, s.message());
   }
+  if (options_.features) {
+    TGPT_RETURN_IF_ERROR(Guide(problem, buffers, &w.result));
+  }
   *solution = std::move(w);
+  return Status::Ok();
+}
+
+Status SequenceReconstructor::Guide(const ScreenedPoissonProblem& problem,
+                                    const std::vector<FrameBuffers>& buffers,
+                                    ReconstructResult* result) const {
+  const int64_t n = problem.pixels_per_frame();
+  std::vector<FeatureFrame> frames(buffers.size());
+  for (size_t k = 0; k < buffers.size(); ++k) {
+    const FrameBuffers& b = buffers[k];
+    FeatureFrame& f = frames[k];
+    const auto albedo = b.LayerPlanes(Layer::kAlbedo);
+    const auto normal = b.LayerPlanes(Layer::kNormal);
+    for (int c = 0; c < 3; ++c) {
+      // C as the problem has it: the colour, minus emitted when split.
+      f.color[size_t(c)] = std::span<const float>(problem.channels[size_t(c)].color)
+                               .subspan(size_t(int64_t(k) * n), size_t(n));
+      f.albedo[size_t(c)] = albedo[size_t(c)];
+      f.normal[size_t(c)] = normal[size_t(c)];
+    }
+    f.depth = b.Channel("depth.Z");
+    if (problem.has_temporal()) {
+      f.forward_u = b.Channel("forward.u");
+      f.forward_v = b.Channel("forward.v");
+      f.backward_u = b.Channel("backward.u");
+      f.backward_v = b.Channel("backward.v");
+    }
+  }
+  RegressionSummary summary;
+  TGPT_RETURN_IF_ERROR(RegressOnFeatures(
+      *options_.features, problem.width, problem.height, frames, result->channels, &summary));
+  result->regression = summary;
+  result->terms.push_back("features");
   return Status::Ok();
 }
 

@@ -21,12 +21,14 @@
 
 #include <functional>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "io/frame_buffers.h"
 #include "io/sequence.h"
 #include "io/status.h"
+#include "reconstruct/feature_regression.h"
 #include "reconstruct/problem.h"
 #include "reconstruct/reconstruct_frame.h"
 #include "reconstruct/solver.h"
@@ -44,6 +46,10 @@ struct SequenceOptions {
   int step = 5;
   // Set NaN and Inf inputs to 0 (and report them) instead of failing.
   bool sanitize = false;
+  // Guide the answer by the aux features (reconstruct/feature_regression.h):
+  // each window's answer is regressed on albedo, normal and depth (and, with
+  // temporal terms, on its neighbouring frames along the motion).
+  std::optional<FeatureRegressionOptions> features;
 
   /// An error names the option at fault.
   Status Validate() const;
@@ -115,6 +121,10 @@ class SequenceReconstructor {
     std::vector<float> rgb[3];
     double weight = 0;
   };
+  // Regresses a window's answer on its frames' features (options_.features).
+  Status Guide(const ScreenedPoissonProblem& problem,
+               const std::vector<FrameBuffers>& buffers,
+               ReconstructResult* result) const;
   Status Finish(int index, PendingFrame* pending, const FrameSink& sink) const;
   // The required layers' channels and those optional ones frame `index` has.
   std::vector<std::string> ChannelsToRead(int index) const;

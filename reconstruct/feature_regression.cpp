@@ -1,0 +1,396 @@
+#include "reconstruct/feature_regression.h"
+
+#include <oneapi/tbb/blocked_range.h>
+#include <oneapi/tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "io/stopwatch.h"
+
+namespace tgpt {
+namespace {
+
+constexpr int kUnknowns = 4;  // beta_0 and one slope per channel of X'
+// Neighbours below this weight are skipped: exp(-d2 / 2) < 1e-4.
+constexpr float kMaxDistance2 = 18.42f;
+constexpr float kInfinity = std::numeric_limits<float>::infinity();
+
+// Calls f(y) for every row, in parallel.
+template <typename F>
+void ForEachRow(int height, const F& f) {
+  tbb::parallel_for(tbb::blocked_range<int>(0, height), [&](const tbb::blocked_range<int>& rows) {
+    for (int y = rows.begin(); y != rows.end(); ++y) f(y);
+  });
+}
+
+// out = in with each value clamped to the range of its 8 neighbours: an
+// isolated extreme (a firefly) goes, an edge or a one-pixel line stays.
+void Despeckle(int width, int height, const float* in, float* out) {
+  ForEachRow(height, [&](int y) {
+    for (int x = 0; x < width; ++x) {
+      float lo = kInfinity, hi = -kInfinity;
+      for (int yy = std::max(0, y - 1); yy <= std::min(height - 1, y + 1); ++yy) {
+        for (int xx = std::max(0, x - 1); xx <= std::min(width - 1, x + 1); ++xx) {
+          if (yy == y && xx == x) continue;
+          lo = std::min(lo, in[int64_t(yy) * width + xx]);
+          hi = std::max(hi, in[int64_t(yy) * width + xx]);
+        }
+      }
+      const float v = in[int64_t(y) * width + x];
+      out[int64_t(y) * width + x] = lo <= hi ? std::clamp(v, lo, hi) : v;  // 1x1: no neighbours
+    }
+  });
+}
+
+// spread = 1.4826 median over the 5x5 box of |c - x|: the colour's noise
+// about the answer, robust to the outliers it is used to find.
+void RobustSpread(int width, int height, const float* c, const float* x, float* spread) {
+  constexpr int m = 2;
+  ForEachRow(height, [&](int y) {
+    std::array<float, (2 * m + 1) * (2 * m + 1)> box;
+    for (int px = 0; px < width; ++px) {
+      size_t count = 0;
+      for (int yy = std::max(0, y - m); yy <= std::min(height - 1, y + m); ++yy) {
+        for (int xx = std::max(0, px - m); xx <= std::min(width - 1, px + m); ++xx) {
+          const int64_t j = int64_t(yy) * width + xx;
+          box[count++] = std::abs(c[j] - x[j]);
+        }
+      }
+      std::nth_element(box.begin(), box.begin() + count / 2, box.begin() + count);
+      spread[int64_t(y) * width + px] = 1.4826f * box[count / 2];
+    }
+  });
+}
+
+// Spreads r over the (2s+1)^2 box around each pixel, clipped to the image,
+// dividing by the box's size in the image: the sum of r is kept exactly.
+void SpreadEnergy(int width, int height, int s, std::vector<float>* r) {
+  const int64_t n = int64_t(width) * height;
+  std::vector<double> rows(static_cast<size_t>(n)), out(static_cast<size_t>(n));
+  auto extent = [s](int i, int size) { return std::min(size - 1, i + s) - std::max(0, i - s) + 1; };
+  for (int64_t i = 0; i < n; ++i) {
+    const int x = int(i % width), y = int(i / width);
+    rows[size_t(i)] = double((*r)[size_t(i)]) / (double(extent(x, width)) * extent(y, height));
+  }
+  // Box sums along x, then along y, by running sums (the box is symmetric,
+  // so the pixels a source reaches are those whose box holds it).
+  std::vector<double> line(size_t(std::max(width, height)) + 1);
+  for (int y = 0; y < height; ++y) {
+    double* row = rows.data() + int64_t(y) * width;
+    line[0] = 0;
+    for (int x = 0; x < width; ++x) line[size_t(x) + 1] = line[size_t(x)] + row[x];
+    for (int x = 0; x < width; ++x) {
+      out[size_t(int64_t(y) * width + x)] =
+          line[size_t(std::min(width - 1, x + s)) + 1] - line[size_t(std::max(0, x - s))];
+    }
+  }
+  for (int x = 0; x < width; ++x) {
+    line[0] = 0;
+    for (int y = 0; y < height; ++y) line[size_t(y) + 1] = line[size_t(y)] + out[size_t(int64_t(y) * width + x)];
+    for (int y = 0; y < height; ++y) {
+      (*r)[size_t(int64_t(y) * width + x)] =
+          float(line[size_t(std::min(height - 1, y + s)) + 1] - line[size_t(std::max(0, y - s))]);
+    }
+  }
+}
+
+// One frame's planes after the robust steps: X' and the target T.
+struct Prepared {
+  std::vector<float> x[3], t[3];
+  double moved = 0, energy = 0;  // sum |C - clipped C| and sum |C| over RGB
+};
+
+void Prepare(const FeatureRegressionOptions& o,
+             int width,
+             int height,
+             const FeatureFrame& f,
+             const std::vector<float>* x,
+             int64_t offset,
+             Prepared* p) {
+  const int64_t n = int64_t(width) * height;
+  std::vector<float> spread(static_cast<size_t>(n)), excess(static_cast<size_t>(n));
+  p->moved = p->energy = 0;
+  for (int c = 0; c < 3; ++c) {
+    const std::span<const float> color = f.color[size_t(c)];
+    p->x[c].resize(size_t(n));
+    p->t[c].resize(size_t(n));
+    Despeckle(width, height, x[c].data() + offset, p->x[c].data());
+    RobustSpread(width, height, color.data(), p->x[c].data(), spread.data());
+    for (int64_t i = 0; i < n; ++i) {
+      const float v = color[size_t(i)], xi = p->x[c][size_t(i)];
+      const float bound = float(o.outlier_scale) * spread[size_t(i)];
+      p->t[c][size_t(i)] = xi + std::clamp(v - xi, -bound, bound);
+      excess[size_t(i)] = v - p->t[c][size_t(i)];
+      p->moved += std::abs(double(excess[size_t(i)]));
+      p->energy += std::abs(double(v));
+    }
+    SpreadEnergy(width, height, o.spread_radius, &excess);
+    for (int64_t i = 0; i < n; ++i) p->t[c][size_t(i)] += excess[size_t(i)];
+  }
+}
+
+// One pixel's inputs, packed so that a neighbour is read from one place.
+struct Packed {
+  float reg[3];   // X' / s: the regression's features
+  float dist[7];  // albedo / s_a, normal / s_n, log depth / s_d: the weights' features
+  float t[3];     // T, the regression's target
+  float lo[3], hi[3];  // min and max of T and X'
+};
+
+float LogDepth(float d) { return std::log(std::max(d, 1e-20f)); }
+
+void Pack(const FeatureRegressionOptions& o, const FeatureFrame& f, const Prepared& p,
+          std::vector<Packed>* out) {
+  const size_t n = p.x[0].size();
+  out->resize(n);
+  float inv_spread[3];
+  for (int c = 0; c < 3; ++c) {
+    double sum = 0, sum2 = 0;
+    for (float v : p.x[c]) {
+      sum += v;
+      sum2 += double(v) * v;
+    }
+    const double mean = sum / double(n), var = std::max(0.0, sum2 / double(n) - mean * mean);
+    // A constant feature (or one whose spread is lost in rounding) is left unscaled.
+    inv_spread[c] = var > 1e-12 * std::max(1.0, mean * mean) ? float(1.0 / std::sqrt(var)) : 1.0f;
+  }
+  const float inv_a = float(1.0 / o.sigma_albedo), inv_n = float(1.0 / o.sigma_normal),
+              inv_d = float(1.0 / o.sigma_depth);
+  for (size_t i = 0; i < n; ++i) {
+    Packed& q = (*out)[i];
+    for (int c = 0; c < 3; ++c) {
+      q.reg[c] = p.x[c][i] * inv_spread[c];
+      q.dist[c] = f.albedo[size_t(c)][i] * inv_a;
+      q.dist[3 + c] = f.normal[size_t(c)][i] * inv_n;
+      q.t[c] = p.t[c][i];
+      q.lo[c] = std::min(p.t[c][i], p.x[c][i]);
+      q.hi[c] = std::max(p.t[c][i], p.x[c][i]);
+    }
+    q.dist[6] = LogDepth(f.depth[i]) * inv_d;
+  }
+}
+
+// The weighted normal equations of one pixel's fit, in double.
+struct Fit {
+  double a[kUnknowns][kUnknowns];  // upper triangle used
+  double b[kUnknowns][3];
+  double w, w2;
+  float lo[3], hi[3];
+
+  void Reset() {
+    std::fill(&a[0][0], &a[0][0] + kUnknowns * kUnknowns, 0.0);
+    std::fill(&b[0][0], &b[0][0] + kUnknowns * 3, 0.0);
+    w = w2 = 0;
+    std::fill(lo, lo + 3, kInfinity);
+    std::fill(hi, hi + 3, -kInfinity);
+  }
+
+  void Add(const Packed& p, const Packed& q) {
+    float d2 = 0;
+    for (int k = 0; k < 7; ++k) {
+      const float d = p.dist[k] - q.dist[k];
+      d2 += d * d;
+    }
+    if (!(d2 <= kMaxDistance2)) return;
+    const double weight = std::exp(-0.5 * double(d2));
+    const double z[kUnknowns] = {1.0, double(q.reg[0]) - p.reg[0], double(q.reg[1]) - p.reg[1],
+                                 double(q.reg[2]) - p.reg[2]};
+    for (int r = 0; r < kUnknowns; ++r) {
+      const double wz = weight * z[r];
+      for (int s = r; s < kUnknowns; ++s) a[r][s] += wz * z[s];
+      for (int c = 0; c < 3; ++c) b[r][c] += wz * double(q.t[c]);
+    }
+    w += weight;
+    w2 += weight * weight;
+    for (int c = 0; c < 3; ++c) {
+      lo[c] = std::min(lo[c], q.lo[c]);
+      hi[c] = std::max(hi[c], q.hi[c]);
+    }
+  }
+
+  // beta_0 of each channel by Cholesky with the ridge; false when singular.
+  bool Solve(double ridge, double out[3]) {
+    for (int r = 1; r < kUnknowns; ++r) a[r][r] += ridge * w;
+    for (int j = 0; j < kUnknowns; ++j) {  // a[j][i] becomes L(i, j)
+      double d = a[j][j];
+      for (int k = 0; k < j; ++k) d -= a[k][j] * a[k][j];
+      if (!(d > 1e-12 * a[j][j]) || !(d > 0)) return false;
+      a[j][j] = std::sqrt(d);
+      for (int i = j + 1; i < kUnknowns; ++i) {
+        double s = a[j][i];
+        for (int k = 0; k < j; ++k) s -= a[k][j] * a[k][i];
+        a[j][i] = s / a[j][j];
+      }
+    }
+    for (int c = 0; c < 3; ++c) {
+      double y[kUnknowns];
+      for (int i = 0; i < kUnknowns; ++i) {
+        double s = b[i][c];
+        for (int k = 0; k < i; ++k) s -= a[k][i] * y[k];
+        y[i] = s / a[i][i];
+      }
+      for (int i = kUnknowns - 1; i >= 0; --i) {
+        double s = y[i];
+        for (int k = i + 1; k < kUnknowns; ++k) s -= a[i][k] * y[k];
+        y[i] = s / a[i][i];
+      }
+      if (!std::isfinite(y[0])) return false;
+      out[c] = y[0];
+    }
+    return true;
+  }
+};
+
+// Adds the (2r+1)^2 box of `frame` around (cx, cy), clipped to the image.
+void AddBox(const std::vector<Packed>& frame, const Packed& centre, int width, int height, int cx,
+            int cy, int r, Fit* fit) {
+  const int y0 = std::max(0, cy - r), y1 = std::min(height - 1, cy + r);
+  const int x0 = std::max(0, cx - r), x1 = std::min(width - 1, cx + r);
+  for (int y = y0; y <= y1; ++y) {
+    const Packed* row = frame.data() + int64_t(y) * width;
+    for (int x = x0; x <= x1; ++x) fit->Add(centre, row[x]);
+  }
+}
+
+// Adds the box of a neighbouring frame around p + (u, v), if that is finite
+// and the box overlaps the image.
+void AddMovedBox(const std::vector<Packed>& frame, const Packed& centre, int width, int height,
+                 int px, int py, float u, float v, int r, Fit* fit) {
+  const float x = float(px) + u, y = float(py) + v;
+  if (!std::isfinite(x) || !std::isfinite(y)) return;
+  if (x < -float(r) - 0.5f || y < -float(r) - 0.5f || x > float(width + r) - 0.5f ||
+      y > float(height + r) - 0.5f) {
+    return;
+  }
+  AddBox(frame, centre, width, height, int(std::lround(x)), int(std::lround(y)), r, fit);
+}
+
+Status CheckSizes(int width, int height, std::span<const FeatureFrame> frames,
+                  std::span<std::vector<float>> x) {
+  const int64_t n = int64_t(width) * height;
+  const int64_t k = int64_t(frames.size());
+  if (width < 1 || height < 1 || k < 1 || x.size() != 3) {
+    return Errorf("feature regression: {}x{}, {} frames, {} channels", width, height, k, x.size());
+  }
+  for (size_t c = 0; c < 3; ++c) {
+    if (int64_t(x[c].size()) != n * k) {
+      return Errorf("feature regression: channel {} has {} values, not {}", c, x[c].size(), n * k);
+    }
+  }
+  auto fits = [n](std::span<const float> s, bool optional) {
+    return int64_t(s.size()) == n || (optional && s.empty());
+  };
+  for (const FeatureFrame& f : frames) {
+    bool ok = fits(f.depth, false);
+    for (size_t c = 0; c < 3; ++c) {
+      ok = ok && fits(f.color[c], false) && fits(f.albedo[c], false) &&
+           fits(f.normal[c], false);
+    }
+    for (std::span<const float> m : {f.forward_u, f.forward_v, f.backward_u, f.backward_v}) {
+      ok = ok && fits(m, true);
+    }
+    if (!ok) return Errorf("feature regression: a feature plane is not {}x{}", width, height);
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status FeatureRegressionOptions::Validate() const {
+  if (radius < 0 || radius > 64) return Errorf("feature radius {}: must be in 0..64", radius);
+  if (temporal_radius < 0 || temporal_radius > 64) {
+    return Errorf("feature temporal radius {}: must be in 0..64", temporal_radius);
+  }
+  const double sigmas[] = {sigma_albedo, sigma_normal, sigma_depth};
+  const char* names[] = {"albedo", "normal", "depth"};
+  for (int k = 0; k < 3; ++k) {
+    if (!(sigmas[k] > 0) || !std::isfinite(sigmas[k])) {
+      return Errorf("feature {} bandwidth {}: must be > 0", names[k], sigmas[k]);
+    }
+  }
+  if (!(ridge > 0) || !std::isfinite(ridge)) return Errorf("feature ridge {}: must be > 0", ridge);
+  if (!(outlier_scale > 0)) return Errorf("feature outlier scale {}: must be > 0", outlier_scale);
+  if (spread_radius < 0 || spread_radius > 4096) {
+    return Errorf("feature spread radius {}: must be in 0..4096", spread_radius);
+  }
+  return Status::Ok();
+}
+
+Status RegressOnFeatures(const FeatureRegressionOptions& options,
+                         int width,
+                         int height,
+                         std::span<const FeatureFrame> frames,
+                         std::span<std::vector<float>> x,
+                         RegressionSummary* summary) {
+  TGPT_RETURN_IF_ERROR(options.Validate());
+  TGPT_RETURN_IF_ERROR(CheckSizes(width, height, frames, x));
+  const Stopwatch clock;
+  const int64_t n = int64_t(width) * height;
+  const int frame_count = int(frames.size());
+  RegressionSummary s;
+  s.pixels = n * frame_count;
+  std::vector<std::vector<Packed>> packed(static_cast<size_t>(frame_count));
+  double moved = 0, energy = 0;
+  for (int k = 0; k < frame_count; ++k) {
+    Prepared p;
+    Prepare(options, width, height, frames[size_t(k)], x.data(), int64_t(k) * n, &p);
+    Pack(options, frames[size_t(k)], p, &packed[size_t(k)]);
+    moved += p.moved;
+    energy += p.energy;
+  }
+  s.moved_energy = energy > 0 ? moved / energy : 0;
+  // Per-row counts, summed in row order afterwards (the same for any thread count).
+  std::vector<int64_t> fallbacks(size_t(height) * frame_count), clamps(size_t(height) * frame_count);
+  std::vector<double> effective(size_t(height) * frame_count);
+  const int r = options.radius, rt = options.temporal_radius;
+  for (int k = 0; k < frame_count; ++k) {
+    const FeatureFrame& f = frames[size_t(k)];
+    const std::vector<Packed>& here = packed[size_t(k)];
+    const bool next = rt > 0 && k + 1 < frame_count && !f.forward_u.empty();
+    const bool prev = rt > 0 && k > 0 && !f.backward_u.empty();
+    ForEachRow(height, [&](int y) {
+      const size_t row = size_t(k) * size_t(height) + size_t(y);
+      Fit fit;
+      for (int px = 0; px < width; ++px) {
+        const size_t i = size_t(int64_t(y) * width + px);
+        const Packed& p = here[i];
+        fit.Reset();
+        AddBox(here, p, width, height, px, y, r, &fit);
+        if (next) {
+          AddMovedBox(packed[size_t(k + 1)], p, width, height, px, y, f.forward_u[i],
+                      f.forward_v[i], rt, &fit);
+        }
+        if (prev) {
+          AddMovedBox(packed[size_t(k - 1)], p, width, height, px, y, f.backward_u[i],
+                      f.backward_v[i], rt, &fit);
+        }
+        effective[row] += fit.w * fit.w / fit.w2;
+        double value[3];
+        if (!fit.Solve(options.ridge, value)) {
+          ++fallbacks[row];
+          for (int c = 0; c < 3; ++c) value[c] = fit.b[0][c] / fit.w;
+        }
+        bool clamped = false;
+        for (int c = 0; c < 3; ++c) {
+          const double v = std::clamp(value[c], double(fit.lo[c]), double(fit.hi[c]));
+          clamped = clamped || v != value[c];
+          x[size_t(c)][size_t(int64_t(k) * n) + i] = float(v);
+        }
+        clamps[row] += clamped;
+      }
+    });
+  }
+  for (size_t row = 0; row < fallbacks.size(); ++row) {
+    s.fallbacks += fallbacks[row];
+    s.clamped += clamps[row];
+    s.effective_neighbours += effective[row];
+  }
+  s.effective_neighbours /= double(s.pixels);
+  s.seconds = clock.Seconds();
+  *summary = s;
+  return Status::Ok();
+}
+
+}  // namespace tgpt

@@ -1,0 +1,104 @@
+// Feature-guided reconstruction: a local first-order regression of the
+// colour on the screened Poisson answer, weighted by the aux features
+// (docs/reconstruction.md, "Feature guidance", has the measurements that
+// chose this form).
+//
+// The solver's answer X has little pixel noise but low-frequency error (L1
+// drops energy, L2 keeps fireflies' halos); the colour C is unbiased but
+// noisy. For every pixel i of frame k the colour is fitted as an affine
+// function of the answer over a neighbourhood, and the fit's value at i is
+// the output (weighted local regression: Moon et al. 2014, NFOR by Bitterli
+// et al. 2016; the gradient-domain answer as the feature: Back, Yoon, Moon
+// 2018; with one feature it is He et al.'s guided filter):
+//
+//   beta_i = argmin_beta  sum_j w_ij (T_j - beta_0 - sum_c beta_c (X'_j,c - X'_i,c) / s_c)^2
+//                         + lambda W_i sum_c beta_c^2,        W_i = sum_j w_ij
+//   out_i  = beta_i,0, clamped to [min_j min(T_j, X'_j), max_j max(T_j, X'_j)]
+//
+// - X' is X with isolated extremes clamped to the range of their 8
+//   neighbours (a firefly the solve kept must not become a feature), s_c the
+//   spread of X'_c over the frame.
+// - T is C with its outliers moved, not dropped: C is clamped about X' to
+//   X' + clamp(C - X', -k s, k s), s = 1.4826 median over the 5x5 box of
+//   |C - X'| (the colour's noise about the answer, robust to the outliers it
+//   finds), and what the clamp took off is spread evenly over the
+//   (2S+1)^2 box around its pixel and added back. A firefly becomes a faint
+//   wide glow of the same energy; a caustic that the answer lacks is far
+//   from X' everywhere around it, so its spread is large and it is kept in
+//   place. Sum T = sum C exactly (up to rounding).
+// - Neighbours j are the (2R+1)^2 box around i in frame k and, when the
+//   window has motion, the (2R_t+1)^2 boxes around where i's surface is in
+//   frames k - 1 (i + backward_k(i)) and k + 1 (i + forward_k(i)).
+// - The weights compare the aux features, so that the fit does not mix
+//   surfaces (and, across frames, that a correspondence lands on the same
+//   surface):
+//     w_ij = exp(-1/2 [ |a_i - a_j|^2 / s_a^2 + |n_i - n_j|^2 / s_n^2
+//                     + (log d_i - log d_j)^2 / s_d^2 ])
+//   with albedo a, normal n and depth d.
+// Because the intercept is free, the weighted residuals of T sum to zero over
+// each neighbourhood: the fit averages energy rather than moving it. The
+// clamp keeps the output inside what its neighbourhood saw, so it is never
+// negative where C and X are not. Every pixel is independent; the answer
+// does not depend on the thread count.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "io/status.h"
+
+namespace tgpt {
+
+struct FeatureRegressionOptions {
+  int radius = 5;              // R: the box in frame k is (2R+1)^2
+  int temporal_radius = 3;     // R_t: the boxes in frames k -/+ 1 (with motion); 0: none
+  double sigma_albedo = 0.3;   // s_a
+  double sigma_normal = 0.7;   // s_n
+  double sigma_depth = 0.5;    // s_d, of log depth
+  double ridge = 1e-3;         // lambda
+  double outlier_scale = 4;    // k
+  int spread_radius = 16;      // S
+  /// An error names the option at fault.
+  Status Validate() const;
+};
+
+/// One frame's inputs; every plane has W H values.
+struct FeatureFrame {
+  std::array<std::span<const float>, 3> color;   // C (the problem's: minus emitted when split)
+  std::array<std::span<const float>, 3> albedo;  // albedo.R/G/B
+  std::array<std::span<const float>, 3> normal;  // N.X/Y/Z
+  std::span<const float> depth;                  // depth.Z (> 0; misses are far)
+  // Pixels to the surface's place in frames k + 1 and k - 1; empty without
+  // motion (then only frame k's box is used).
+  std::span<const float> forward_u, forward_v, backward_u, backward_v;
+};
+
+/// What the regression did.
+struct RegressionSummary {
+  int64_t pixels = 0;
+  // Pixels whose normal equations were singular: they got the weighted mean.
+  int64_t fallbacks = 0;
+  // Pixels whose fit left the neighbourhood's range and was clamped.
+  int64_t clamped = 0;
+  // sum |C - clamped C| / sum |C| over every frame and channel: the share of
+  // the energy that was spread out.
+  double moved_energy = 0;
+  // Mean over pixels of (sum_j w_ij)^2 / sum_j w_ij^2: how many neighbours
+  // the fit effectively averaged.
+  double effective_neighbours = 0;
+  double seconds = 0;
+};
+
+/// Replaces x (3 channels of K W H values, frame-major: the solver's answer)
+/// by the regression above, for the K frames of `frames`. An error names the
+/// option at fault or a size that does not match.
+Status RegressOnFeatures(const FeatureRegressionOptions& options,
+                         int width,
+                         int height,
+                         std::span<const FeatureFrame> frames,
+                         std::span<std::vector<float>> x,
+                         RegressionSummary* summary);
+
+}  // namespace tgpt
