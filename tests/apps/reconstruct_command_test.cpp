@@ -127,6 +127,65 @@ TEST(ReconstructCommand, NonFiniteInputIsRejectedUnlessSanitized) {
   for (float v : out.Channel("G")) EXPECT_TRUE(std::isfinite(v));
 }
 
+TEST(ReconstructCommand, FeaturesNeedTheAuxLayersAndRejectNaNInThem) {
+  testing::ScratchDir dir;
+  FrameBuffers frame = testing::RandomFrame(8, 6, 4);
+  frame.RemoveChannel("N.X");
+  frame.RemoveChannel("N.Y");
+  frame.RemoveChannel("N.Z");
+  ASSERT_TRUE(WriteFrame(dir.File("a.0001.exr"), frame).ok());
+  auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --features",
+                               dir.File("a.%04d.exr"),
+                               dir.File("o.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("missing layer 'N' (channels N.X N.Y N.Z) (needed by --solver cg "
+                       "--features)"),
+            std::string::npos)
+      << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1);
+  EXPECT_FALSE(std::filesystem::exists(dir.File("o.0001.exr")));
+
+  FrameBuffers nan = testing::RandomFrame(8, 6, 5);
+  nan.Channel("depth.Z")[7] = std::nanf("");
+  ASSERT_TRUE(WriteFrame(dir.File("b.0001.exr"), nan).ok());
+  const std::string args = fmt::format("reconstruct --in '{}' --out '{}' --solver cg --features",
+                                       dir.File("b.%04d.exr"),
+                                       dir.File("p.%04d.exr"));
+  r = RunTgpt(args);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("depth.Z 1 NaN"), std::string::npos) << r.err;
+  r = RunTgpt(args + " --sanitize");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+}
+
+TEST(ReconstructCommand, FeaturesReportTheirTermAndFingerprint) {
+  // (The regression's answers are tested in feature_regression_test.cpp;
+  // this is the CLI: the summary, the fingerprint, finite output.)
+  testing::ScratchDir dir;
+  WriteConsistentFrames(dir, 2);
+  const std::string json = dir.File("summary.json");
+  auto r = RunTgpt(fmt::format(
+      "reconstruct --in '{}' --out '{}' --solver cg --features --json '{}'",
+      dir.File("in.%04d.exr"),
+      dir.File("out.####.exr"),
+      json));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (int f = 1; f <= 2; ++f) {
+    FrameBuffers out;
+    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("out.{:04d}.exr", f)), &out).ok());
+    for (const char* c : {"R", "G", "B"}) {
+      for (float v : out.Channel(c)) EXPECT_TRUE(std::isfinite(v));
+    }
+    EXPECT_NE(out.metadata().reconstruction->find("features.radius=5,3"), std::string::npos);
+  }
+  std::ifstream file(json);
+  const nlohmann::json j = nlohmann::json::parse(file);
+  const nlohmann::json& w = j["windows"][0];
+  EXPECT_EQ(w["terms"].back(), "features");
+  EXPECT_EQ(w["features"]["pixels"], 12 * 9);
+  EXPECT_EQ(w["features"]["fallbacks"], 0);
+}
+
 TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
   testing::ScratchDir dir;
   WriteConsistentFrames(dir, 1);

@@ -1,0 +1,311 @@
+// The feature regression (reconstruct/feature_regression.h): exact recovery
+// where the answer is known, energy kept when fireflies are moved, no
+// negative output, scale equivariance, degenerate shapes, motion-compensated
+// neighbours, and the same bits for any thread count.
+#include "reconstruct/feature_regression.h"
+
+#include <gtest/gtest.h>
+#include <oneapi/tbb/global_control.h>
+
+#include <cmath>
+#include <numeric>
+#include <random>
+
+namespace tgpt {
+namespace {
+
+// Planes for K frames of W x H, and the FeatureFrames that view them.
+struct Scene {
+  int width, height, frames;
+  std::vector<float> color[3], albedo[3], normal[3], depth;
+  std::vector<float> forward_u, forward_v, backward_u, backward_v;  // empty: no motion
+  std::vector<float> x[3];  // the solver's answer, frame-major
+
+  Scene(int w, int h, int k) : width(w), height(h), frames(k) {
+    const size_t n = size_t(w) * h * k;
+    for (int c = 0; c < 3; ++c) {
+      color[c].assign(n, 0.0f);
+      albedo[c].assign(n, 0.5f);
+      normal[c].assign(n, c == 2 ? 1.0f : 0.0f);
+      x[c].assign(n, 0.0f);
+    }
+    depth.assign(n, 2.0f);
+  }
+  size_t Index(int k, int px, int py) const { return (size_t(k) * height + py) * width + px; }
+  std::vector<FeatureFrame> Frames() const {
+    const size_t n = size_t(width) * height;
+    std::vector<FeatureFrame> out(static_cast<size_t>(frames));
+    auto view = [&](const std::vector<float>& v, int k) {
+      return v.empty() ? std::span<const float>() : std::span<const float>(v).subspan(k * n, n);
+    };
+    for (int k = 0; k < frames; ++k) {
+      FeatureFrame& f = out[size_t(k)];
+      for (int c = 0; c < 3; ++c) {
+        f.color[c] = view(color[c], k);
+        f.albedo[c] = view(albedo[c], k);
+        f.normal[c] = view(normal[c], k);
+      }
+      f.depth = view(depth, k);
+      f.forward_u = view(forward_u, k);
+      f.forward_v = view(forward_v, k);
+      f.backward_u = view(backward_u, k);
+      f.backward_v = view(backward_v, k);
+    }
+    return out;
+  }
+  // Runs the regression on a copy of x; returns the output channels.
+  std::vector<std::vector<float>> Run(const FeatureRegressionOptions& o,
+                                      RegressionSummary* summary = nullptr) const {
+    std::vector<std::vector<float>> out = {x[0], x[1], x[2]};
+    RegressionSummary s;
+    const Status status = RegressOnFeatures(o, width, height, Frames(), out, &s);
+    EXPECT_TRUE(status.ok()) << status.message();
+    if (summary) *summary = s;
+    return out;
+  }
+};
+
+// Two surfaces split at column w/2: albedo 0.2 | 0.8, colour 1 | 3 (and
+// scaled per channel). The answer's edge is blurred and in the wrong place,
+// as a solve from noisy gradients leaves it.
+Scene TwoSurfaces(int w, int h, int k, float noise, uint32_t seed) {
+  Scene s(w, h, k);
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> n01;
+  for (int f = 0; f < k; ++f) {
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const size_t i = s.Index(f, x, y);
+        const bool right = x >= w / 2;
+        const float blurred = 1.0f + 2.0f / (1.0f + std::exp(-(float(x) - w / 2.0f + 2.5f) / 2.0f));
+        for (int c = 0; c < 3; ++c) {
+          const float scale = 1.0f + 0.5f * c;
+          s.albedo[c][i] = right ? 0.8f : 0.2f;
+          s.color[c][i] = scale * ((right ? 3.0f : 1.0f) + noise * n01(rng));
+          s.x[c][i] = scale * blurred;
+        }
+      }
+    }
+  }
+  return s;
+}
+
+float Truth(const Scene& s, int x, int c) { return (1.0f + 0.5f * c) * (x >= s.width / 2 ? 3.0f : 1.0f); }
+
+FeatureRegressionOptions SharpOptions() {
+  FeatureRegressionOptions o;
+  o.sigma_albedo = 0.01;  // the surfaces never mix
+  return o;
+}
+
+TEST(FeatureRegression, RecoversAPiecewiseConstantImageWhoseEdgesAreFeatureEdges) {
+  // Noise-free colour: each surface's fit sees only itself, so the output is
+  // the colour exactly, whatever the answer's blurred edge says.
+  const Scene s = TwoSurfaces(32, 12, 1, 0.0f, 1);
+  const auto out = s.Run(SharpOptions());
+  for (int c = 0; c < 3; ++c) {
+    for (int y = 0; y < s.height; ++y) {
+      for (int x = 0; x < s.width; ++x) {
+        EXPECT_NEAR(out[c][s.Index(0, x, y)], Truth(s, x, c), 1e-5f * Truth(s, x, c))
+            << "pixel " << x << "," << y << " channel " << c;
+      }
+    }
+  }
+}
+
+TEST(FeatureRegression, AveragesNoiseDownWithinEachSurface) {
+  // Colour noise sigma = 0.3; every pixel's fit averages at least the half
+  // box on its own surface (6 x 11 = 66 pixels), so its error is at most
+  // about sigma / sqrt(66) = 0.037; the bound is 3 times that, over all pixels
+  // of a fixed seed. The input's own error is sigma.
+  const float sigma = 0.3f;
+  const Scene s = TwoSurfaces(48, 24, 1, sigma, 7);
+  const auto out = s.Run(SharpOptions());
+  double in_err = 0, out_err = 0;
+  size_t count = 0;
+  for (int y = 0; y < s.height; ++y) {
+    for (int x = 0; x < s.width; ++x) {
+      const float t = Truth(s, x, 0);
+      const size_t i = s.Index(0, x, y);
+      in_err += std::pow(s.color[0][i] - t, 2);
+      out_err += std::pow(out[0][i] - t, 2);
+      ++count;
+    }
+  }
+  EXPECT_NEAR(std::sqrt(in_err / count), sigma, 0.05 * sigma);
+  EXPECT_LT(std::sqrt(out_err / count), 3.0 * sigma / std::sqrt(66.0));
+}
+
+TEST(FeatureRegression, MovesAFireflysEnergyInsteadOfDroppingIt) {
+  // A flat image with one firefly that the answer kept too (a solve whose
+  // gradients carried it): the firefly is spread out, the total is kept to
+  // 1% (the local fits' border effects), nothing goes negative.
+  Scene s(80, 80, 1);
+  for (int c = 0; c < 3; ++c) {
+    std::fill(s.color[c].begin(), s.color[c].end(), 1.0f);
+    std::fill(s.x[c].begin(), s.x[c].end(), 1.0f);
+  }
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(0.9f, 1.1f);
+  for (int c = 0; c < 3; ++c) {
+    for (float& v : s.color[c]) v = u(rng);
+    s.color[c][s.Index(0, 40, 40)] = 800.0f;
+    s.x[c][s.Index(0, 40, 40)] = 700.0f;
+  }
+  RegressionSummary summary;
+  const auto out = s.Run(FeatureRegressionOptions{}, &summary);
+  for (int c = 0; c < 3; ++c) {
+    const double in_sum = std::accumulate(s.color[c].begin(), s.color[c].end(), 0.0);
+    const double out_sum = std::accumulate(out[c].begin(), out[c].end(), 0.0);
+    EXPECT_NEAR(out_sum, in_sum, 0.01 * in_sum) << "channel " << c;
+    EXPECT_LT(*std::max_element(out[c].begin(), out[c].end()), 3.0f);
+    EXPECT_GE(*std::min_element(out[c].begin(), out[c].end()), 0.0f);
+  }
+  EXPECT_GT(summary.moved_energy, 0.08);  // the firefly is a ninth of the energy
+  EXPECT_EQ(summary.pixels, 6400);
+}
+
+TEST(FeatureRegression, NeverNegativeWhereColourAndAnswerAreNot) {
+  // Sparse bright samples on black (the light of a dim indirect scene),
+  // with an answer that is dark and blotchy, and random features.
+  Scene s(37, 29, 2);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  for (int c = 0; c < 3; ++c) {
+    for (size_t i = 0; i < s.color[c].size(); ++i) {
+      s.color[c][i] = u(rng) < 0.1f ? 50.0f * u(rng) : 0.0f;
+      s.x[c][i] = 0.3f * u(rng) * u(rng);
+      s.albedo[c][i] = u(rng);
+      s.normal[c][i] = 2.0f * u(rng) - 1.0f;
+    }
+  }
+  for (float& d : s.depth) d = 1.0f + 5.0f * u(rng);
+  const auto out = s.Run(FeatureRegressionOptions{});
+  for (int c = 0; c < 3; ++c) {
+    for (float v : out[c]) {
+      ASSERT_TRUE(std::isfinite(v));
+      ASSERT_GE(v, 0.0f);
+    }
+  }
+}
+
+TEST(FeatureRegression, IsScaleEquivariantFrom1e_8To1e8) {
+  const Scene base = TwoSurfaces(24, 10, 2, 0.2f, 5);
+  const auto reference = base.Run(FeatureRegressionOptions{});
+  for (float scale : {1e-8f, 1e-3f, 1e3f, 1e8f}) {
+    Scene s = base;
+    for (int c = 0; c < 3; ++c) {
+      for (float& v : s.color[c]) v *= scale;
+      for (float& v : s.x[c]) v *= scale;
+    }
+    const auto out = s.Run(FeatureRegressionOptions{});
+    for (int c = 0; c < 3; ++c) {
+      for (size_t i = 0; i < out[c].size(); ++i) {
+        ASSERT_NEAR(out[c][i] / scale, reference[c][i], 1e-4f * std::abs(reference[c][i]))
+            << "scale " << scale << " channel " << c << " pixel " << i;
+      }
+    }
+  }
+}
+
+TEST(FeatureRegression, DegenerateShapesAndConstantFeatures) {
+  // 1x1: the fit has one sample, so the output is the colour.
+  Scene one(1, 1, 1);
+  for (int c = 0; c < 3; ++c) {
+    one.color[c][0] = 0.25f * (c + 1);
+    one.x[c][0] = 0.1f;
+  }
+  const auto a = one.Run(FeatureRegressionOptions{});
+  for (int c = 0; c < 3; ++c) EXPECT_FLOAT_EQ(a[c][0], 0.25f * (c + 1));
+  // N x 1 and 1 x N, constant answer (a singular feature): finite, in range.
+  for (auto [w, h] : {std::pair{17, 1}, std::pair{1, 17}}) {
+    Scene s(w, h, 1);
+    for (int c = 0; c < 3; ++c) {
+      for (size_t i = 0; i < s.color[c].size(); ++i) s.color[c][i] = float(i % 3);
+      std::fill(s.x[c].begin(), s.x[c].end(), 1.0f);
+    }
+    RegressionSummary summary;
+    const auto out = s.Run(FeatureRegressionOptions{}, &summary);
+    for (int c = 0; c < 3; ++c) {
+      for (float v : out[c]) {
+        EXPECT_TRUE(std::isfinite(v));
+        EXPECT_GE(v, 0.0f);
+        EXPECT_LE(v, 2.0f);
+      }
+    }
+  }
+}
+
+TEST(FeatureRegression, MotionCompensatedNeighboursAverageOverTime) {
+  // A surface moving 3 pixels right per frame, with fresh colour noise in
+  // every frame: the temporal boxes find it where it moved and lower the
+  // error; with the motion left out they cannot.
+  const int w = 40, h = 20, k = 3;
+  Scene s(w, h, k);
+  std::mt19937 rng(9);
+  std::normal_distribution<float> n01;
+  s.forward_u.assign(size_t(w) * h * k, 3.0f);
+  s.forward_v.assign(size_t(w) * h * k, 0.0f);
+  s.backward_u.assign(size_t(w) * h * k, -3.0f);
+  s.backward_v.assign(size_t(w) * h * k, 0.0f);
+  auto truth = [](int x, int f) { return 1.0f + 0.05f * float(x - 3 * f); };  // moves with the surface
+  for (int f = 0; f < k; ++f) {
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const size_t i = s.Index(f, x, y);
+        for (int c = 0; c < 3; ++c) {
+          s.x[c][i] = truth(x, f);
+          s.color[c][i] = truth(x, f) + 0.2f * n01(rng);
+        }
+      }
+    }
+  }
+  auto error = [&](const std::vector<std::vector<float>>& out) {
+    double e = 0;
+    for (int y = 0; y < h; ++y) {
+      for (int x = 4; x < w - 4; ++x) e += std::pow(out[0][s.Index(1, x, y)] - truth(x, 1), 2);
+    }
+    return std::sqrt(e / (h * (w - 8)));
+  };
+  FeatureRegressionOptions spatial;
+  spatial.temporal_radius = 0;
+  const double with_time = error(s.Run(FeatureRegressionOptions{}));
+  const double without = error(s.Run(spatial));
+  // The middle frame gains two 7x7 boxes (98 samples) to its 11x11 (121).
+  EXPECT_LT(with_time, 0.85 * without);
+}
+
+TEST(FeatureRegression, SameBitsForAnyThreadCount) {
+  const Scene s = TwoSurfaces(64, 48, 2, 0.3f, 13);
+  std::vector<std::vector<float>> one, two;
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+    one = s.Run(FeatureRegressionOptions{});
+  }
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+    two = s.Run(FeatureRegressionOptions{});
+  }
+  for (int c = 0; c < 3; ++c) {
+    ASSERT_EQ(0, std::memcmp(one[c].data(), two[c].data(), one[c].size() * sizeof(float)));
+  }
+}
+
+TEST(FeatureRegression, BadOptionsAndSizesAreErrors) {
+  Scene s(4, 4, 1);
+  std::vector<std::vector<float>> x = {s.x[0], s.x[1], s.x[2]};
+  RegressionSummary summary;
+  FeatureRegressionOptions o;
+  o.sigma_normal = 0;
+  Status st = RegressOnFeatures(o, 4, 4, s.Frames(), x, &summary);
+  EXPECT_NE(st.message().find("normal bandwidth"), std::string::npos) << st.message();
+  o = FeatureRegressionOptions{};
+  o.radius = -1;
+  EXPECT_FALSE(RegressOnFeatures(o, 4, 4, s.Frames(), x, &summary).ok());
+  o = FeatureRegressionOptions{};
+  st = RegressOnFeatures(o, 5, 4, s.Frames(), x, &summary);
+  EXPECT_NE(st.message().find("values, not 20"), std::string::npos) << st.message();
+}
+
+}  // namespace
+}  // namespace tgpt
