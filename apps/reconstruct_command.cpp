@@ -118,7 +118,11 @@ nlohmann::json WindowJson(const SequenceReconstructor& r, const WindowSolution& 
 int RunReconstruct(const ReconstructArgs& args) {
   const Stopwatch stopwatch;
   SequenceOptions options;
-  if (Status s = ParseOptions(args, &options); !s.ok()) return ReportError(s);
+  // No --solver: the default configuration, chosen below from the frames' layers.
+  const bool by_default = args.solver.solver.empty() && !args.temporal && !args.features;
+  ReconstructArgs parsed = args;
+  if (parsed.solver.solver.empty()) parsed.solver.solver = "irls";
+  if (Status s = ParseOptions(parsed, &options); !s.ok()) return ReportError(s);
   std::unique_ptr<tbb::global_control> threads;
   if (args.threads < 0) return ReportError(Errorf("--threads {}: must be >= 0", args.threads));
   if (args.threads > 0) {
@@ -137,6 +141,16 @@ int RunReconstruct(const ReconstructArgs& args) {
   }
   if (args.solve_window && *args.solve_window < 0) {
     return ReportError(Errorf("--solve-window {}: must be >= 0", *args.solve_window));
+  }
+  std::string default_configuration;
+  if (by_default && !frames.empty()) {
+    FrameHeader header;
+    const std::string first = in_pattern.Path(frames.front());
+    if (Status s = ReadFrameHeader(first, &header); !s.ok()) return ReportError(s);
+    default_configuration = ApplyDefaultConfiguration(header, &options);
+    if (!args.quiet) {
+      std::fprintf(stderr, "tgpt: default configuration: %s\n", default_configuration.c_str());
+    }
   }
   SequenceReconstructor reconstructor;
   if (Status s = SequenceReconstructor::Open(
@@ -172,19 +186,29 @@ int RunReconstruct(const ReconstructArgs& args) {
   }
   if (Status s = CheckOutputsAreNotInputs(inputs, written); !s.ok()) return ReportError(s);
   if (Status s = CheckOutputsAreNotInputs(windows, outputs); !s.ok()) return ReportError(s);
+  if (!args.solve_window && !outputs.empty()) {  // before the solve, not after it
+    const std::filesystem::path folder = std::filesystem::path(outputs.front()).parent_path();
+    std::error_code ec;
+    if (!folder.empty() && !std::filesystem::is_directory(folder, ec)) {
+      return ReportError(Errorf("{}: folder '{}' does not exist", outputs.front(), folder.string()));
+    }
+  }
 
   nlohmann::json report = {
       {"command", "reconstruct"},
       {"solver", options.solver.solver},
       {"preset",
-       args.solver.solver == "irls" && args.solver.preset.empty() ? "default" : args.solver.preset},
+       options.solver.solver == "irls" && args.solver.preset.empty() ? "default"
+                                                                     : args.solver.preset},
       {"alpha", options.problem.alpha},
       {"weights", args.weights},
-      {"temporal", args.temporal},
+      {"temporal", options.problem.temporal},
+      {"features", options.features.has_value()},
       {"configuration", options.Fingerprint()},
       {"windows", nlohmann::json::array()},
       {"outputs", nlohmann::json::array()}};
-  if (args.temporal) {
+  if (!default_configuration.empty()) report["default_configuration"] = default_configuration;
+  if (options.problem.temporal) {
     report["beta"] = options.problem.beta;
     report["window"] = args.window;
     report["step"] = args.step;
@@ -237,6 +261,7 @@ std::string SolverHelp() {
 
 void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   auto a = std::make_shared<ReconstructArgs>();
+  a->solver.solver.clear();  // unset: the default configuration
   CLI::App* cmd = app.add_subcommand(
       "reconstruct", "Reconstruct frames from sampled colour and gradients (screened Poisson)");
   cmd->add_option("--in", a->in, "Input frames: 'DIR/name.%04d.exr' or 'DIR/name.####.exr'")
@@ -245,7 +270,12 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
       ->required();
   cmd->add_option(
       "--frames", a->frames, "Frames to process: 1-10, 1-10x2, 3,5,7 (default: all on disk)");
-  cmd->add_option("--solver", a->solver.solver, SolverHelp())->required();
+  cmd->add_option("--solver",
+                  a->solver.solver,
+                  SolverHelp() +
+                      ". Without --solver (nor --temporal or --features): irls, with --temporal "
+                      "and --features where the frames have their layers (the benchmark's best; "
+                      "the summary says which)");
   std::string presets;
   for (const std::string& name : IrlsPresetNames()) presets += (presets.empty() ? "" : ", ") + name;
   cmd->add_option(

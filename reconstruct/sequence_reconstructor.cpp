@@ -1,6 +1,7 @@
 #include "reconstruct/sequence_reconstructor.h"
 
 #include <cmath>
+#include <algorithm>
 #include <filesystem>
 
 #include "io/exr_io.h"
@@ -119,6 +120,23 @@ std::string SequenceOptions::Fingerprint() const {
   }
   if (sanitize) text += " sanitize";
   return text;
+}
+
+std::string ApplyDefaultConfiguration(const FrameHeader& header, SequenceOptions* options) {
+  auto has = [&](std::initializer_list<Layer> layers) {
+    return std::all_of(layers.begin(), layers.end(), [&](Layer l) { return header.HasLayer(l); });
+  };
+  options->solver.solver = "irls";
+  options->problem.temporal =
+      has({Layer::kDt, Layer::kDtValid, Layer::kForward, Layer::kBackward});
+  const bool features = has({Layer::kAlbedo, Layer::kNormal, Layer::kDepth});
+  options->features.reset();
+  if (features) options->features = FeatureRegressionOptions{};
+  return fmt::format("--solver irls{}{} (the frames {} dt and motion, {} albedo, N and depth)",
+                     options->problem.temporal ? " --temporal" : "",
+                     features ? " --features" : "",
+                     options->problem.temporal ? "have" : "lack",
+                     features ? "have" : "lack");
 }
 
 std::vector<Layer> SequenceReconstructor::PassThroughLayers() {

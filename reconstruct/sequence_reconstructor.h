@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "io/exr_io.h"
 #include "io/frame_buffers.h"
 #include "io/sequence.h"
 #include "io/status.h"
@@ -57,6 +58,14 @@ struct SequenceOptions {
   /// round-trip), written to each output's tgpt:reconstruction attribute.
   std::string Fingerprint() const;
 };
+
+/// The default configuration (tgpt reconstruct without --solver) for frames
+/// whose layers are those of `header`: irls (its default preset), with
+/// temporal terms when the frames carry dt, dt.valid, forward and backward,
+/// and with feature guidance when they carry albedo, N and depth; the other
+/// fields of `options` are kept. The scene benchmark chose it
+/// (docs/benchmarks.md). Returns one line saying what was chosen and why.
+std::string ApplyDefaultConfiguration(const FrameHeader& header, SequenceOptions* options);
 
 /// One solved window.
 struct WindowSolution {

@@ -186,6 +186,54 @@ TEST(ReconstructCommand, FeaturesReportTheirTermAndFingerprint) {
   EXPECT_EQ(w["features"]["fallbacks"], 0);
 }
 
+TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
+  testing::ScratchDir dir;
+  testing::WriteMovingSequence(dir.File("m.{:04d}.exr"), 3, 10, 8, 21);
+  const std::string json = dir.File("summary.json");
+  auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --json '{}'",
+                               dir.File("m.%04d.exr"),
+                               dir.File("o.%04d.exr"),
+                               json));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("tgpt: default configuration: --solver irls --temporal --features"),
+            std::string::npos)
+      << r.err;
+  {
+    std::ifstream file(json);
+    const nlohmann::json j = nlohmann::json::parse(file);
+    EXPECT_EQ(j["solver"], "irls");
+    EXPECT_EQ(j["temporal"], true);
+    EXPECT_EQ(j["features"], true);
+    EXPECT_EQ(j["windows"][0]["terms"].back(), "features");
+  }
+  // Without the aux layers and motion: plain irls, said so; --quiet silences it.
+  for (int f = 0; f < 3; ++f) {
+    FrameBuffers frame;
+    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("m.{:04d}.exr", f)), &frame).ok());
+    for (const char* c : {"albedo.R", "albedo.G", "albedo.B", "backward.u", "backward.v"}) {
+      frame.RemoveChannel(c);
+    }
+    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("p.{:04d}.exr", f)), frame).ok());
+  }
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --json '{}'",
+                          dir.File("p.%04d.exr"),
+                          dir.File("q.%04d.exr"),
+                          json));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("--solver irls (the frames lack dt and motion, lack albedo"),
+            std::string::npos)
+      << r.err;
+  std::ifstream file(json);
+  const nlohmann::json j = nlohmann::json::parse(file);
+  EXPECT_EQ(j["temporal"], false);
+  EXPECT_EQ(j["features"], false);
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --quiet",
+                          dir.File("p.%04d.exr"),
+                          dir.File("q.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(r.err.empty()) << r.err;
+}
+
 TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
   testing::ScratchDir dir;
   WriteConsistentFrames(dir, 1);
