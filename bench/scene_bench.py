@@ -5,7 +5,7 @@ primal-domain denoisers.
 
     python3 bench/scene_bench.py BUILD_DIR OUT_DIR [--quick] [--scenes a,b]
                                  [--frames 0-7] [--slow-frames 2] [--ref-spp 512]
-                                 [--ref-from DIR] [--retime]
+                                 [--ref-from DIR] [--retime] [--configs a,b]
 
 Inputs, rendered and cached under OUT_DIR/<scene>/ (delete to redo); the
 timed ones (gpt, pt) render 3 times and keep the median render time:
@@ -23,6 +23,10 @@ relMSE, tOF). Slow configurations (irls L1Q and L1L, ceres) run on the first
 and a two-frame window for the temporal ceres solve), marked in the table,
 with the default irls's scores on the same frames beside them. Results: OUT_DIR/results.csv
 and results.json; bench/plots.py draws them.
+
+--configs runs only the named solver configurations (as the table names
+them, e.g. "default,T irls default"); the pt curve, the denoisers and the
+reference always run.
 
 --retime re-renders the cached gpt and pt inputs (3 times each, with the
 present build) and updates the render and total times in an existing
@@ -83,6 +87,14 @@ CONFIGS = [
 for loss in ["huber:0.1", "cauchy:0.1", "soft_l1:0.1"]:
     for linear in ["cgnr", "sparse_normal_cholesky"]:
         CONFIGS.append((f"ceres {loss} {linear}", ["--solver", "ceres", "--loss", loss, "--linear-solver", linear], True))
+# The default configuration (no solver flags: irls with --temporal and
+# --features where the frames have the layers) and feature guidance per frame
+# and on the L2 temporal solve.
+CONFIGS += [
+    ("default", [], False),
+    ("irls features", ["--solver", "irls", "--features"], False),
+    ("T cg features", ["--solver", "cg", "--temporal", "--features"], False),
+]
 TEMPORAL = [
     ("T cg multigrid", ["--solver", "cg", "--preconditioner", "multigrid", "--temporal"], False),
     ("T irls default", ["--solver", "irls", "--temporal"], False),
@@ -90,9 +102,15 @@ TEMPORAL = [
     ("T ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1", "--linear-solver", "cgnr", "--temporal"], True),
 ]
 CONFIGS += TEMPORAL
-FAST = ["dct", "cg multigrid", "irls default", "T irls default"]
+FAST = ["dct", "cg multigrid", "irls default", "T irls default", "default"]
 if quick:
     CONFIGS = [c for c in CONFIGS if c[0] in FAST + ["ceres huber:0.1 cgnr"]]
+if "--configs" in args:
+    chosen = option("--configs", "").split(",")
+    unknown = [c for c in chosen if c not in [name for name, _, _ in CONFIGS]]
+    if unknown:
+        sys.exit(f"--configs: unknown {', '.join(unknown)}")
+    CONFIGS = [c for c in CONFIGS if c[0] in chosen]
 
 
 def log(*a):
