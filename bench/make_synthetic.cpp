@@ -1,8 +1,8 @@
 // Writes a synthetic noisy frame sequence in the tgpt frame format, with a
 // clean reference beside it: colour, dx, dy, dt (and their variances) of a
-// pattern that changes in place (forward motion 0, dt valid but in the last
-// frame), as a gradient-domain renderer would sample them. Used by
-// the benchmarks, and by `make demo` until the renderer lands.
+// pattern that changes in place (forward and backward motion 0, dt valid but
+// in the last frame), as a gradient-domain renderer would sample them, and
+// flat albedo, normal and depth. Used by the benchmarks.
 //
 //   make_synthetic OUT_DIR WIDTH HEIGHT FRAMES [SPP]
 //   -> OUT_DIR/noisy.%04d.exr and OUT_DIR/ref.%04d.exr
@@ -52,9 +52,19 @@ int main(int argc, char** argv) {
                           tgpt::Layer::kDt,
                           tgpt::Layer::kDtValid,
                           tgpt::Layer::kDtVariance,
-                          tgpt::Layer::kForward}) {
+                          tgpt::Layer::kForward,
+                          tgpt::Layer::kBackward,
+                          tgpt::Layer::kAlbedo,
+                          tgpt::Layer::kNormal,
+                          tgpt::Layer::kDepth}) {
       noisy.AddLayer(l);
     }
+    // Flat aux layers (one surface facing the camera), for --features.
+    for (const char* c : {"albedo.R", "albedo.G", "albedo.B"}) {
+      for (float& v : noisy.Channel(c)) v = 0.5f;
+    }
+    for (float& v : noisy.Channel("N.Z")) v = 1.0f;
+    for (float& v : noisy.Channel("depth.Z")) v = 1.0f;
     const bool has_next = k + 1 < frames;
     for (float& v : noisy.Channel("dt.valid")) v = has_next ? 1.0f : 0.0f;
     ref.AddLayer(tgpt::Layer::kColor);

@@ -37,6 +37,8 @@ SOLVERS = [
     ("cg jacobi", ["--solver", "cg", "--preconditioner", "jacobi"], None),
     ("cg multigrid", ["--solver", "cg", "--preconditioner", "multigrid"], None),
     ("irls default", ["--solver", "irls"], None),
+    # with --temporal: the default configuration
+    ("irls features", ["--solver", "irls", "--features"], None),
     ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], (2048, 512)),
 ]
 

@@ -1,21 +1,41 @@
 // The stability sweep: every solver on alpha from 1e-6 to 1e6 and values
 // scaled from 1e-8 to 1e8. Each cell says whether the output is finite (or
 // the solver refused with an error) and how far it is from the dct answer
-// (max relative difference), on a synthetic 64 x 64 RGB frame.
+// (max relative difference), on a synthetic 64 x 64 RGB frame. The
+// "+ features" row runs the feature regression on irls' answer, with flat
+// aux layers (the frame has none), so it is the answer-guided fit alone.
 //
 //   build/bench/stability_sweep > out/bench/stability.md
 #include <cmath>
 #include <cstdio>
 
 #include "bench/synthetic.h"
+#include "reconstruct/feature_regression.h"
 #include "reconstruct/reconstruct_frame.h"
 
 namespace tgpt::bench {
+
+// The feature regression on r's answer, with flat albedo, normal and depth.
+Status Guide(const ScreenedPoissonProblem& p, ReconstructResult* r) {
+  const size_t n = size_t(p.pixels_per_frame());
+  const std::vector<float> half(n, 0.5f), zero(n, 0.0f), one(n, 1.0f);
+  FeatureFrame f;
+  for (int c = 0; c < 3; ++c) {
+    f.color[size_t(c)] = p.channels[size_t(c)].color;
+    f.albedo[size_t(c)] = half;
+    f.normal[size_t(c)] = c == 2 ? one : zero;
+  }
+  f.depth = one;
+  RegressionSummary summary;
+  return RegressOnFeatures(
+      FeatureRegressionOptions{}, p.width, p.height, std::span(&f, 1), r->channels, &summary);
+}
 
 int Main() {
   struct Config {
     std::string name;
     SolverOptions options;
+    bool features = false;
   };
   std::vector<Config> configs;
   auto add = [&](const std::string& name, const std::string& kind, auto tweak) {
@@ -36,6 +56,8 @@ int Main() {
   }
   add("irls default", "irls", [](SolverOptions*) {});
   add("irls L1D", "irls", [](SolverOptions* o) { IrlsPreset("L1D", &o->irls); });
+  add("irls default + features", "irls", [](SolverOptions*) {});
+  configs.back().features = true;
   add("admm", "admm", [](SolverOptions*) {});
   add("ceres huber", "ceres", [](SolverOptions* o) { o->ceres.loss = CeresLoss::kHuber; });
   const double alphas[] = {1e-6, 1e-3, 0.2, 1e3, 1e6};
@@ -58,6 +80,7 @@ int Main() {
         ReconstructResult ref, r;
         const bool ref_ok = SolveProblem(p, dct, &ref).ok();
         Status s = SolveProblem(p, c.options, &r);
+        if (s.ok() && c.features) s = Guide(p, &r);
         if (!s.ok()) {
           std::printf(" error: %s |", s.message().c_str());
           continue;

@@ -141,6 +141,7 @@ struct Packed {
   float dist[7];  // albedo / s_a, normal / s_n, log depth / s_d: the weights' features
   float t[3];     // T, the regression's target
   float lo[3], hi[3];  // min and max of T and X'
+  float c_min;         // min over RGB of C: the clamp's floor is 0 where all C >= 0
 };
 
 float LogDepth(float d) { return std::log(std::max(d, 1e-20f)); }
@@ -173,6 +174,7 @@ void Pack(const FeatureRegressionOptions& o, const FeatureFrame& f, const Prepar
       q.hi[c] = std::max(p.t[c][i], p.x[c][i]);
     }
     q.dist[6] = LogDepth(f.depth[i]) * inv_d;
+    q.c_min = std::min({f.color[0][i], f.color[1][i], f.color[2][i]});
   }
 }
 
@@ -182,6 +184,7 @@ struct Fit {
   double b[kUnknowns][3];
   double w, w2;
   float lo[3], hi[3];
+  float c_min;  // the smallest colour among the samples
 
   void Reset() {
     std::fill(&a[0][0], &a[0][0] + kUnknowns * kUnknowns, 0.0);
@@ -189,6 +192,7 @@ struct Fit {
     w = w2 = 0;
     std::fill(lo, lo + 3, kInfinity);
     std::fill(hi, hi + 3, -kInfinity);
+    c_min = kInfinity;
   }
 
   void Add(const Packed& p, const Packed& q) {
@@ -212,6 +216,7 @@ struct Fit {
       lo[c] = std::min(lo[c], q.lo[c]);
       hi[c] = std::max(hi[c], q.hi[c]);
     }
+    c_min = std::min(c_min, q.c_min);
   }
 
   // beta_0 of each channel by Cholesky with the ridge; false when singular.
@@ -258,17 +263,34 @@ void AddBox(const std::vector<Packed>& frame, const Packed& centre, int width, i
   }
 }
 
-// Adds the box of a neighbouring frame around p + (u, v), if that is finite
-// and the box overlaps the image.
-void AddMovedBox(const std::vector<Packed>& frame, const Packed& centre, int width, int height,
-                 int px, int py, float u, float v, int r, Fit* fit) {
-  const float x = float(px) + u, y = float(py) + v;
-  if (!std::isfinite(x) || !std::isfinite(y)) return;
-  if (x < -float(r) - 0.5f || y < -float(r) - 0.5f || x > float(width + r) - 0.5f ||
-      y > float(height + r) - 0.5f) {
-    return;
+// Adds the boxes of frames k + s, k + 2s, ... (s = +1 or -1, `reach` frames
+// at most) around where pixel (px, py) of frame k is in them, following the
+// motion one frame at a time (forward for s = +1, backward for s = -1) from
+// the pixel nearest the surface's place; the track ends where the motion
+// is missing, not finite or leaves the image.
+void AddTrack(std::span<const FeatureFrame> frames, const std::vector<std::vector<Packed>>& packed,
+              const Packed& centre, int width, int height, int k, int s, int reach, int px, int py,
+              int r, Fit* fit) {
+  float x = float(px), y = float(py);
+  for (int step = 0, j = k; step < reach; ++step) {
+    const FeatureFrame& f = frames[size_t(j)];
+    const std::span<const float> u = s > 0 ? f.forward_u : f.backward_u;
+    const std::span<const float> v = s > 0 ? f.forward_v : f.backward_v;
+    const int ix = int(std::lround(x)), iy = int(std::lround(y));
+    j += s;
+    if (u.empty() || j < 0 || j >= int(frames.size()) || ix < 0 || iy < 0 || ix >= width ||
+        iy >= height) {
+      return;
+    }
+    x += u[size_t(iy) * width + ix];
+    y += v[size_t(iy) * width + ix];
+    if (!std::isfinite(x) || !std::isfinite(y) || x < -float(r) - 0.5f || y < -float(r) - 0.5f ||
+        x > float(width + r) - 0.5f || y > float(height + r) - 0.5f) {
+      return;
+    }
+    AddBox(packed[size_t(j)], centre, width, height, int(std::lround(x)), int(std::lround(y)), r,
+           fit);
   }
-  AddBox(frame, centre, width, height, int(std::lround(x)), int(std::lround(y)), r, fit);
 }
 
 Status CheckSizes(int width, int height, std::span<const FeatureFrame> frames,
@@ -306,6 +328,9 @@ Status FeatureRegressionOptions::Validate() const {
   if (radius < 0 || radius > 64) return Errorf("feature radius {}: must be in 0..64", radius);
   if (temporal_radius < 0 || temporal_radius > 64) {
     return Errorf("feature temporal radius {}: must be in 0..64", temporal_radius);
+  }
+  if (temporal_frames < 0 || temporal_frames > 64) {
+    return Errorf("feature temporal frames {}: must be in 0..64", temporal_frames);
   }
   const double sigmas[] = {sigma_albedo, sigma_normal, sigma_depth};
   const char* names[] = {"albedo", "normal", "depth"};
@@ -350,10 +375,7 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
   std::vector<double> effective(size_t(height) * frame_count);
   const int r = options.radius, rt = options.temporal_radius;
   for (int k = 0; k < frame_count; ++k) {
-    const FeatureFrame& f = frames[size_t(k)];
     const std::vector<Packed>& here = packed[size_t(k)];
-    const bool next = rt > 0 && k + 1 < frame_count && !f.forward_u.empty();
-    const bool prev = rt > 0 && k > 0 && !f.backward_u.empty();
     ForEachRow(height, [&](int y) {
       const size_t row = size_t(k) * size_t(height) + size_t(y);
       Fit fit;
@@ -362,13 +384,11 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
         const Packed& p = here[i];
         fit.Reset();
         AddBox(here, p, width, height, px, y, r, &fit);
-        if (next) {
-          AddMovedBox(packed[size_t(k + 1)], p, width, height, px, y, f.forward_u[i],
-                      f.forward_v[i], rt, &fit);
-        }
-        if (prev) {
-          AddMovedBox(packed[size_t(k - 1)], p, width, height, px, y, f.backward_u[i],
-                      f.backward_v[i], rt, &fit);
+        if (rt > 0) {
+          for (int s : {+1, -1}) {
+            AddTrack(frames, packed, p, width, height, k, s, options.temporal_frames, px, y, rt,
+                     &fit);
+          }
         }
         effective[row] += fit.w * fit.w / fit.w2;
         double value[3];
@@ -378,7 +398,10 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
         }
         bool clamped = false;
         for (int c = 0; c < 3; ++c) {
-          const double v = std::clamp(value[c], double(fit.lo[c]), double(fit.hi[c]));
+          // Where every sample's colour is non-negative so is the output,
+          // even if the answer went negative there (an L2 blotch).
+          const double lo = fit.c_min >= 0 ? std::max(0.0, double(fit.lo[c])) : double(fit.lo[c]);
+          const double v = std::clamp(value[c], lo, std::max(lo, double(fit.hi[c])));
           clamped = clamped || v != value[c];
           x[size_t(c)][size_t(int64_t(k) * n) + i] = float(v);
         }

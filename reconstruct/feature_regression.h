@@ -13,7 +13,8 @@
 //
 //   beta_i = argmin_beta  sum_j w_ij (T_j - beta_0 - sum_c beta_c (X'_j,c - X'_i,c) / s_c)^2
 //                         + lambda W_i sum_c beta_c^2,        W_i = sum_j w_ij
-//   out_i  = beta_i,0, clamped to [min_j min(T_j, X'_j), max_j max(T_j, X'_j)]
+//   out_i  = beta_i,0, clamped to [min_j min(T_j, X'_j), max_j max(T_j, X'_j)],
+//            and to >= 0 where every C_j is >= 0
 //
 // - X' is X with isolated extremes clamped to the range of their 8
 //   neighbours (a firefly the solve kept must not become a feature), s_c the
@@ -28,7 +29,8 @@
 //   place. Sum T = sum C exactly (up to rounding).
 // - Neighbours j are the (2R+1)^2 box around i in frame k and, when the
 //   window has motion, the (2R_t+1)^2 boxes around where i's surface is in
-//   frames k - 1 (i + backward_k(i)) and k + 1 (i + forward_k(i)).
+//   frames k -/+ 1 ... N_t (i + backward_k(i), i + forward_k(i), and on from
+//   there frame by frame).
 // - The weights compare the aux features, so that the fit does not mix
 //   surfaces (and, across frames, that a correspondence lands on the same
 //   surface):
@@ -37,8 +39,8 @@
 //   with albedo a, normal n and depth d.
 // Because the intercept is free, the weighted residuals of T sum to zero over
 // each neighbourhood: the fit averages energy rather than moving it. The
-// clamp keeps the output inside what its neighbourhood saw, so it is never
-// negative where C and X are not. Every pixel is independent; the answer
+// clamp keeps the output inside what its neighbourhood saw, and never
+// negative where the colour of its neighbourhood is not (whatever X did). Every pixel is independent; the answer
 // does not depend on the thread count.
 #pragma once
 
@@ -53,7 +55,8 @@ namespace tgpt {
 
 struct FeatureRegressionOptions {
   int radius = 5;              // R: the box in frame k is (2R+1)^2
-  int temporal_radius = 3;     // R_t: the boxes in frames k -/+ 1 (with motion); 0: none
+  int temporal_radius = 3;     // R_t: the boxes in the neighbouring frames (with motion); 0: none
+  int temporal_frames = 2;     // N_t: the frames k - N_t ... k + N_t of the window are used
   double sigma_albedo = 0.3;   // s_a
   double sigma_normal = 0.7;   // s_n
   double sigma_depth = 0.5;    // s_d, of log depth

@@ -107,10 +107,11 @@ std::string SequenceOptions::Fingerprint() const {
   if (features) {
     const FeatureRegressionOptions& f = *features;
     text += fmt::format(
-        " features.radius={},{} features.sigmas={},{},{} features.ridge={} "
+        " features.radius={},{} features.frames={} features.sigmas={},{},{} features.ridge={} "
         "features.outliers={},{}",
         f.radius,
         f.temporal_radius,
+        f.temporal_frames,
         f.sigma_albedo,
         f.sigma_normal,
         f.sigma_depth,

@@ -3,10 +3,11 @@
 #
 # 1. Render 12 frames in gpt mode at 4 spp, a pt render at equal time, and a
 #    128-spp pt reference.
-# 2. Reconstruct the gpt frames per frame (irls) and with temporal terms
-#    (irls --temporal, windows of 10 frames every 5).
+# 2. Reconstruct the gpt frames per frame (irls), with temporal terms
+#    (irls --temporal, windows of 10 frames every 5), and with the default
+#    configuration (no solver flags: irls --temporal --features).
 # 3. Score everything against the reference (tgpt metrics) and write a
-#    side-by-side video: PT | G-PT per frame | T-GPT | reference.
+#    side-by-side video: PT | G-PT per frame | T-GPT | tgpt default | reference.
 # Everything lands in out/demo/.
 set -euo pipefail
 tgpt=${1:-build/tgpt}
@@ -49,24 +50,29 @@ mkdir -p "$out/gpt-irls" "$out/tgpt-irls"
 "$tgpt" reconstruct --in "$out/gpt/f.%04d.exr" --out "$out/gpt-irls/f.%04d.exr" --solver irls --json "$out/reconstruct-gpt-irls.json"
 "$tgpt" reconstruct --in "$out/gpt/f.%04d.exr" --out "$out/tgpt-irls/f.%04d.exr" --solver irls --temporal \
   --json "$out/reconstruct-tgpt-irls.json"
+echo "demo: reconstructing with the default configuration (no solver flags)"
+mkdir -p "$out/default"
+"$tgpt" reconstruct --in "$out/gpt/f.%04d.exr" --out "$out/default/f.%04d.exr" --json "$out/reconstruct-default.json"
 
-for name in pt gpt-irls tgpt-irls; do
+for name in pt gpt-irls tgpt-irls default; do
   printf 'demo: %-10s ' "$name"
   "$tgpt" metrics --ref "$out/ref/f.%04d.exr" --test "$out/$name/f.%04d.exr" --json "$out/metrics-$name.json" --quiet
 done
 python3 - "$out" <<'PY'
 import json, sys
 out = sys.argv[1]
-m = {n: json.load(open(f"{out}/metrics-{n}.json"))["mean"] for n in ["pt", "gpt-irls", "tgpt-irls"]}
+m = {n: json.load(open(f"{out}/metrics-{n}.json"))["mean"] for n in ["pt", "gpt-irls", "tgpt-irls", "default"]}
 summary = {
     "metrics": m,
     "flicker_ratio_per_frame_over_temporal": m["gpt-irls"]["temporal_relMSE"] / m["tgpt-irls"]["temporal_relMSE"],
     "relMSE_change_temporal_vs_per_frame": m["tgpt-irls"]["relMSE"] / m["gpt-irls"]["relMSE"] - 1,
+    "relMSE_ratio_temporal_over_default": m["tgpt-irls"]["relMSE"] / m["default"]["relMSE"],
 }
 json.dump(summary, open(f"{out}/metrics.json", "w"), indent=2)
 print(f"demo: flicker (temporal relMSE) is {summary['flicker_ratio_per_frame_over_temporal']:.2f}x lower with temporal terms; "
-      f"relMSE changes by {100 * summary['relMSE_change_temporal_vs_per_frame']:+.1f}%")
+      f"relMSE changes by {100 * summary['relMSE_change_temporal_vs_per_frame']:+.1f}%; "
+      f"the default (--features) has {summary['relMSE_ratio_temporal_over_default']:.2f}x lower relMSE than T-GPT")
 PY
-"$tgpt" video --side-by-side "$out/pt/f.%04d.exr,$out/gpt-irls/f.%04d.exr,$out/tgpt-irls/f.%04d.exr,$out/ref/f.%04d.exr" \
-  --labels "PT (equal time),G-PT per frame,T-GPT,reference" --fps 12 --out "$out/side-by-side.mp4" --quiet
+"$tgpt" video --side-by-side "$out/pt/f.%04d.exr,$out/gpt-irls/f.%04d.exr,$out/tgpt-irls/f.%04d.exr,$out/default/f.%04d.exr,$out/ref/f.%04d.exr" \
+  --labels "PT (equal render time),G-PT per frame,T-GPT,tgpt default,reference" --fps 12 --out "$out/side-by-side.mp4" --quiet
 echo "demo: done: $out/side-by-side.mp4 and $out/metrics.json"

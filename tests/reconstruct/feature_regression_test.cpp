@@ -167,14 +167,15 @@ TEST(FeatureRegression, MovesAFireflysEnergyInsteadOfDroppingIt) {
 
 TEST(FeatureRegression, NeverNegativeWhereColourAndAnswerAreNot) {
   // Sparse bright samples on black (the light of a dim indirect scene),
-  // with an answer that is dark and blotchy, and random features.
+  // with an answer that is dark and has negative blotches (as temporal L2
+  // leaves around gradient outliers), and random features.
   Scene s(37, 29, 2);
   std::mt19937 rng(11);
   std::uniform_real_distribution<float> u(0.0f, 1.0f);
   for (int c = 0; c < 3; ++c) {
     for (size_t i = 0; i < s.color[c].size(); ++i) {
       s.color[c][i] = u(rng) < 0.1f ? 50.0f * u(rng) : 0.0f;
-      s.x[c][i] = 0.3f * u(rng) * u(rng);
+      s.x[c][i] = (i / 50) % 7 == 0 ? -1.6f : 0.3f * u(rng) * u(rng);
       s.albedo[c][i] = u(rng);
       s.normal[c][i] = 2.0f * u(rng) - 1.0f;
     }

@@ -114,6 +114,50 @@ TEST(SequenceReconstructor, WindowsWrittenAndBlendedLaterAreBitIdentical) {
   }
 }
 
+TEST(SequenceReconstructor, FeatureGuidanceSplitsIntoWindowsAndSurvivesExtremeAlpha) {
+  testing::ScratchDir dir;
+  const int count = 6;  // windows [0,4) [2,6)
+  WriteSequence(dir, count);
+  for (double alpha : {1e-6, 0.2, 1e6}) {
+    SequenceOptions options = TemporalOptions("cg");
+    options.problem.alpha = alpha;
+    options.features = FeatureRegressionOptions{};
+    SequenceReconstructor one;
+    ASSERT_TRUE(OpenAll(dir, count, options, &one).ok());
+    Frames whole;
+    std::vector<std::string> terms;
+    ASSERT_TRUE(one.Run(Collect(&whole),
+                        [&](const WindowSolution& w) {
+                          terms = w.result.terms;
+                          ASSERT_TRUE(w.result.regression.has_value());
+                          EXPECT_EQ(w.result.regression->pixels, 4 * 10 * 8);
+                        })
+                    .ok());
+    EXPECT_EQ(terms.back(), "features");
+    for (const auto& [index, frame] : whole) {
+      for (const char* c : {"R", "G", "B"}) {
+        for (float v : frame.Channel(c)) ASSERT_TRUE(std::isfinite(v)) << "alpha " << alpha;
+      }
+    }
+    // The regression runs inside each window's solve, so separate windows
+    // blend to the same bytes.
+    Frames split;
+    SequenceReconstructor blend;
+    ASSERT_TRUE(OpenAll(dir, count, options, &blend).ok());
+    for (int w = 0; w < 2; ++w) {
+      SequenceReconstructor part;
+      ASSERT_TRUE(OpenAll(dir, count, options, &part).ok());
+      WindowSolution solution;
+      ASSERT_TRUE(part.SolveWindow(w, &solution).ok());
+      ASSERT_TRUE(part.WriteWindow(solution, dir.File(fmt::format("f{}.exr", w))).ok());
+      WindowSolution read;
+      ASSERT_TRUE(blend.ReadWindow(dir.File(fmt::format("f{}.exr", w)), w, &read).ok());
+      ASSERT_TRUE(blend.Blend(read, Collect(&split)).ok());
+    }
+    ExpectSameFrames(whole, split);
+  }
+}
+
 TEST(SequenceReconstructor, WrongWindowFilesAreRefusedByName) {
   testing::ScratchDir dir;
   WriteSequence(dir, 6);
