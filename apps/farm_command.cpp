@@ -46,7 +46,7 @@ struct FarmArgs {
   SolverSettings solver;
   std::string weights = "uniform";
   double alpha = 0.2, beta = 1.0, variance_floor = 1e-3;
-  bool temporal = false, sanitize = false;
+  bool temporal = false, sanitize = false, features = false;
   int window = 10, step = 5;
   // Slurm's, passed through as #SBATCH lines.
   std::string partition, account, time, mem;
@@ -97,6 +97,7 @@ std::string ReconstructFlags(const FarmArgs& a) {
   if (a.cpus_per_task) f += fmt::format(" --threads {}", *a.cpus_per_task);
   if (a.temporal)
     f += fmt::format(" --temporal --beta {} --window {} --step {}", a.beta, a.window, a.step);
+  if (a.features) f += " --features";
   if (a.sanitize) f += " --sanitize";
   return f;
 }
@@ -350,6 +351,7 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--beta", a->beta, "reconstruct: temporal term weight (default 1)");
   cmd->add_option("--window", a->window, "reconstruct: frames per window (default 10)");
   cmd->add_option("--step", a->step, "reconstruct: window step (default 5)");
+  cmd->add_flag("--features", a->features, "reconstruct: feature guidance (albedo, N, depth)");
   cmd->add_flag("--sanitize", a->sanitize, "reconstruct: set NaN and Inf inputs to 0");
   cmd->add_option("--partition", a->partition, "Slurm: partition (#SBATCH --partition)");
   cmd->add_option("--account", a->account, "Slurm: account");

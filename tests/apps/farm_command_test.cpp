@@ -87,7 +87,7 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
   testing::ScratchDir dir;
   const std::string scene = SmallScene(dir);
   WriteFakeSbatch(dir);
-  const std::string recon = "--solver cg --temporal --window 4 --step 2";
+  const std::string recon = "--solver cg --temporal --features --window 4 --step 2";
   RenderAndReconstructOnOneMachine(dir, scene, "0-5", recon);
   testing::CommandResult r;
   // The farm: 3 render tasks of 2 frames, windows [0,4) and [2,6), a blend.
@@ -148,7 +148,9 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
                 Slurp(dir.File(fmt::format("job3/reconstructed/f.{:04d}.exr", f))))
         << "reconstruction from --in, frame " << f;
   }
-  if (testing::HaveProgram("ffmpeg")) EXPECT_GT(fs::file_size(dir.File("job3/out.mp4")), 0u);
+  if (testing::HaveProgram("ffmpeg")) {
+    EXPECT_GT(fs::file_size(dir.File("job3/out.mp4")), 0u);
+  }
   EXPECT_EQ(Slurp(dir.File("sbatch2.log")).find("render.sbatch"), std::string::npos);
   // Slurm's options reach every script.
   r = RunTgpt(fmt::format(
