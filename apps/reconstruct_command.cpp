@@ -190,7 +190,8 @@ int RunReconstruct(const ReconstructArgs& args) {
     const std::filesystem::path folder = std::filesystem::path(outputs.front()).parent_path();
     std::error_code ec;
     if (!folder.empty() && !std::filesystem::is_directory(folder, ec)) {
-      return ReportError(Errorf("{}: folder '{}' does not exist", outputs.front(), folder.string()));
+      return ReportError(
+          Errorf("{}: folder '{}' does not exist", outputs.front(), folder.string()));
     }
   }
 

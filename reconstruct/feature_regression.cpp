@@ -92,7 +92,8 @@ void SpreadEnergy(int width, int height, int s, std::vector<float>* r) {
   }
   for (int x = 0; x < width; ++x) {
     line[0] = 0;
-    for (int y = 0; y < height; ++y) line[size_t(y) + 1] = line[size_t(y)] + out[size_t(int64_t(y) * width + x)];
+    for (int y = 0; y < height; ++y)
+      line[size_t(y) + 1] = line[size_t(y)] + out[size_t(int64_t(y) * width + x)];
     for (int y = 0; y < height; ++y) {
       (*r)[size_t(int64_t(y) * width + x)] =
           float(line[size_t(std::min(height - 1, y + s)) + 1] - line[size_t(std::max(0, y - s))]);
@@ -137,16 +138,18 @@ void Prepare(const FeatureRegressionOptions& o,
 
 // One pixel's inputs, packed so that a neighbour is read from one place.
 struct Packed {
-  float reg[3];   // X' / s: the regression's features
-  float dist[7];  // albedo / s_a, normal / s_n, log depth / s_d: the weights' features
-  float t[3];     // T, the regression's target
+  float reg[3];        // X' / s: the regression's features
+  float dist[7];       // albedo / s_a, normal / s_n, log depth / s_d: the weights' features
+  float t[3];          // T, the regression's target
   float lo[3], hi[3];  // min and max of T and X'
   float c_min;         // min over RGB of C: the clamp's floor is 0 where all C >= 0
 };
 
 float LogDepth(float d) { return std::log(std::max(d, 1e-20f)); }
 
-void Pack(const FeatureRegressionOptions& o, const FeatureFrame& f, const Prepared& p,
+void Pack(const FeatureRegressionOptions& o,
+          const FeatureFrame& f,
+          const Prepared& p,
           std::vector<Packed>* out) {
   const size_t n = p.x[0].size();
   out->resize(n);
@@ -203,8 +206,8 @@ struct Fit {
     }
     if (!(d2 <= kMaxDistance2)) return;
     const double weight = std::exp(-0.5 * double(d2));
-    const double z[kUnknowns] = {1.0, double(q.reg[0]) - p.reg[0], double(q.reg[1]) - p.reg[1],
-                                 double(q.reg[2]) - p.reg[2]};
+    const double z[kUnknowns] = {
+        1.0, double(q.reg[0]) - p.reg[0], double(q.reg[1]) - p.reg[1], double(q.reg[2]) - p.reg[2]};
     for (int r = 0; r < kUnknowns; ++r) {
       const double wz = weight * z[r];
       for (int s = r; s < kUnknowns; ++s) a[r][s] += wz * z[s];
@@ -253,8 +256,14 @@ struct Fit {
 };
 
 // Adds the (2r+1)^2 box of `frame` around (cx, cy), clipped to the image.
-void AddBox(const std::vector<Packed>& frame, const Packed& centre, int width, int height, int cx,
-            int cy, int r, Fit* fit) {
+void AddBox(const std::vector<Packed>& frame,
+            const Packed& centre,
+            int width,
+            int height,
+            int cx,
+            int cy,
+            int r,
+            Fit* fit) {
   const int y0 = std::max(0, cy - r), y1 = std::min(height - 1, cy + r);
   const int x0 = std::max(0, cx - r), x1 = std::min(width - 1, cx + r);
   for (int y = y0; y <= y1; ++y) {
@@ -268,9 +277,18 @@ void AddBox(const std::vector<Packed>& frame, const Packed& centre, int width, i
 // motion one frame at a time (forward for s = +1, backward for s = -1) from
 // the pixel nearest the surface's place; the track ends where the motion
 // is missing, not finite or leaves the image.
-void AddTrack(std::span<const FeatureFrame> frames, const std::vector<std::vector<Packed>>& packed,
-              const Packed& centre, int width, int height, int k, int s, int reach, int px, int py,
-              int r, Fit* fit) {
+void AddTrack(std::span<const FeatureFrame> frames,
+              const std::vector<std::vector<Packed>>& packed,
+              const Packed& centre,
+              int width,
+              int height,
+              int k,
+              int s,
+              int reach,
+              int px,
+              int py,
+              int r,
+              Fit* fit) {
   float x = float(px), y = float(py);
   for (int step = 0, j = k; step < reach; ++step) {
     const FeatureFrame& f = frames[size_t(j)];
@@ -288,12 +306,14 @@ void AddTrack(std::span<const FeatureFrame> frames, const std::vector<std::vecto
         x > float(width + r) - 0.5f || y > float(height + r) - 0.5f) {
       return;
     }
-    AddBox(packed[size_t(j)], centre, width, height, int(std::lround(x)), int(std::lround(y)), r,
-           fit);
+    AddBox(
+        packed[size_t(j)], centre, width, height, int(std::lround(x)), int(std::lround(y)), r, fit);
   }
 }
 
-Status CheckSizes(int width, int height, std::span<const FeatureFrame> frames,
+Status CheckSizes(int width,
+                  int height,
+                  std::span<const FeatureFrame> frames,
                   std::span<std::vector<float>> x) {
   const int64_t n = int64_t(width) * height;
   const int64_t k = int64_t(frames.size());
@@ -311,8 +331,7 @@ Status CheckSizes(int width, int height, std::span<const FeatureFrame> frames,
   for (const FeatureFrame& f : frames) {
     bool ok = fits(f.depth, false);
     for (size_t c = 0; c < 3; ++c) {
-      ok = ok && fits(f.color[c], false) && fits(f.albedo[c], false) &&
-           fits(f.normal[c], false);
+      ok = ok && fits(f.color[c], false) && fits(f.albedo[c], false) && fits(f.normal[c], false);
     }
     for (std::span<const float> m : {f.forward_u, f.forward_v, f.backward_u, f.backward_v}) {
       ok = ok && fits(m, true);
@@ -371,7 +390,8 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
   }
   s.moved_energy = energy > 0 ? moved / energy : 0;
   // Per-row counts, summed in row order afterwards (the same for any thread count).
-  std::vector<int64_t> fallbacks(size_t(height) * frame_count), clamps(size_t(height) * frame_count);
+  std::vector<int64_t> fallbacks(size_t(height) * frame_count),
+      clamps(size_t(height) * frame_count);
   std::vector<double> effective(size_t(height) * frame_count);
   const int r = options.radius, rt = options.temporal_radius;
   for (int k = 0; k < frame_count; ++k) {
@@ -386,8 +406,8 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
         AddBox(here, p, width, height, px, y, r, &fit);
         if (rt > 0) {
           for (int s : {+1, -1}) {
-            AddTrack(frames, packed, p, width, height, k, s, options.temporal_frames, px, y, rt,
-                     &fit);
+            AddTrack(
+                frames, packed, p, width, height, k, s, options.temporal_frames, px, y, rt, &fit);
           }
         }
         effective[row] += fit.w * fit.w / fit.w2;

@@ -40,8 +40,8 @@
 // Because the intercept is free, the weighted residuals of T sum to zero over
 // each neighbourhood: the fit averages energy rather than moving it. The
 // clamp keeps the output inside what its neighbourhood saw, and never
-// negative where the colour of its neighbourhood is not (whatever X did). Every pixel is independent; the answer
-// does not depend on the thread count.
+// negative where the colour of its neighbourhood is not (whatever X did). Every pixel is
+// independent; the answer does not depend on the thread count.
 #pragma once
 
 #include <array>
@@ -54,15 +54,15 @@
 namespace tgpt {
 
 struct FeatureRegressionOptions {
-  int radius = 5;              // R: the box in frame k is (2R+1)^2
-  int temporal_radius = 3;     // R_t: the boxes in the neighbouring frames (with motion); 0: none
-  int temporal_frames = 2;     // N_t: the frames k - N_t ... k + N_t of the window are used
-  double sigma_albedo = 0.3;   // s_a
-  double sigma_normal = 0.7;   // s_n
-  double sigma_depth = 0.5;    // s_d, of log depth
-  double ridge = 1e-3;         // lambda
-  double outlier_scale = 4;    // k
-  int spread_radius = 16;      // S
+  int radius = 5;             // R: the box in frame k is (2R+1)^2
+  int temporal_radius = 3;    // R_t: the boxes in the neighbouring frames (with motion); 0: none
+  int temporal_frames = 2;    // N_t: the frames k - N_t ... k + N_t of the window are used
+  double sigma_albedo = 0.3;  // s_a
+  double sigma_normal = 0.7;  // s_n
+  double sigma_depth = 0.5;   // s_d, of log depth
+  double ridge = 1e-3;        // lambda
+  double outlier_scale = 4;   // k
+  int spread_radius = 16;     // S
   /// An error names the option at fault.
   Status Validate() const;
 };

@@ -4,10 +4,9 @@
 // and solves from the colour C. The result does not depend on the thread count.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
-
-#include <optional>
 
 #include "reconstruct/feature_regression.h"
 #include "reconstruct/problem.h"

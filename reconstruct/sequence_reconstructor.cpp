@@ -1,7 +1,7 @@
 #include "reconstruct/sequence_reconstructor.h"
 
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 
 #include "io/exr_io.h"
@@ -128,8 +128,7 @@ std::string ApplyDefaultConfiguration(const FrameHeader& header, SequenceOptions
     return std::all_of(layers.begin(), layers.end(), [&](Layer l) { return header.HasLayer(l); });
   };
   options->solver.solver = "irls";
-  options->problem.temporal =
-      has({Layer::kDt, Layer::kDtValid, Layer::kForward, Layer::kBackward});
+  options->problem.temporal = has({Layer::kDt, Layer::kDtValid, Layer::kForward, Layer::kBackward});
   const bool features = has({Layer::kAlbedo, Layer::kNormal, Layer::kDepth});
   options->features.reset();
   if (features) options->features = FeatureRegressionOptions{};

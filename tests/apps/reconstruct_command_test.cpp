@@ -164,11 +164,11 @@ TEST(ReconstructCommand, FeaturesReportTheirTermAndFingerprint) {
   testing::ScratchDir dir;
   WriteConsistentFrames(dir, 2);
   const std::string json = dir.File("summary.json");
-  auto r = RunTgpt(fmt::format(
-      "reconstruct --in '{}' --out '{}' --solver cg --features --json '{}'",
-      dir.File("in.%04d.exr"),
-      dir.File("out.####.exr"),
-      json));
+  auto r =
+      RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --features --json '{}'",
+                          dir.File("in.%04d.exr"),
+                          dir.File("out.####.exr"),
+                          json));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   for (int f = 1; f <= 2; ++f) {
     FrameBuffers out;
@@ -227,9 +227,8 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
   const nlohmann::json j = nlohmann::json::parse(file);
   EXPECT_EQ(j["temporal"], false);
   EXPECT_EQ(j["features"], false);
-  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --quiet",
-                          dir.File("p.%04d.exr"),
-                          dir.File("q.%04d.exr")));
+  r = RunTgpt(fmt::format(
+      "reconstruct --in '{}' --out '{}' --quiet", dir.File("p.%04d.exr"), dir.File("q.%04d.exr")));
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(r.err.empty()) << r.err;
 }

@@ -90,7 +90,9 @@ Scene TwoSurfaces(int w, int h, int k, float noise, uint32_t seed) {
   return s;
 }
 
-float Truth(const Scene& s, int x, int c) { return (1.0f + 0.5f * c) * (x >= s.width / 2 ? 3.0f : 1.0f); }
+float Truth(const Scene& s, int x, int c) {
+  return (1.0f + 0.5f * c) * (x >= s.width / 2 ? 3.0f : 1.0f);
+}
 
 FeatureRegressionOptions SharpOptions() {
   FeatureRegressionOptions o;
@@ -249,7 +251,9 @@ TEST(FeatureRegression, MotionCompensatedNeighboursAverageOverTime) {
   s.forward_v.assign(size_t(w) * h * k, 0.0f);
   s.backward_u.assign(size_t(w) * h * k, -3.0f);
   s.backward_v.assign(size_t(w) * h * k, 0.0f);
-  auto truth = [](int x, int f) { return 1.0f + 0.05f * float(x - 3 * f); };  // moves with the surface
+  auto truth = [](int x, int f) {
+    return 1.0f + 0.05f * float(x - 3 * f);
+  };  // moves with the surface
   for (int f = 0; f < k; ++f) {
     for (int y = 0; y < h; ++y) {
       for (int x = 0; x < w; ++x) {
