@@ -101,6 +101,7 @@ nlohmann::json WindowJson(const SequenceReconstructor& r, const WindowSolution& 
                      {"fallbacks", g->fallbacks},
                      {"clamped", g->clamped},
                      {"moved_energy", g->moved_energy},
+                     {"max_gain_change", g->max_gain_change},
                      {"effective_neighbours", g->effective_neighbours},
                      {"seconds", g->seconds}};
   }

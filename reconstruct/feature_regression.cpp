@@ -311,6 +311,29 @@ void AddTrack(std::span<const FeatureFrame> frames,
   }
 }
 
+// Scales frame k of each channel of x so that its sum is that of C: the fit
+// keeps the energy of each neighbourhood, but the temporal boxes of a
+// window's first and last frames reach one way only, which shifts those
+// frames' means by up to 2%. Skipped where a sum is not positive or the gain
+// would leave [1/2, 2] (signed or degenerate data). Returns |gain - 1|.
+double KeepEnergy(const FeatureFrame& f, int k, int64_t n, std::span<std::vector<float>> x) {
+  double change = 0;
+  for (size_t c = 0; c < 3; ++c) {
+    float* out = x[c].data() + int64_t(k) * n;
+    double sum_out = 0, sum_c = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      sum_out += out[i];
+      sum_c += f.color[c][size_t(i)];
+    }
+    if (!(sum_out > 0) || !(sum_c > 0)) continue;
+    const double gain = sum_c / sum_out;
+    if (!(gain >= 0.5 && gain <= 2.0)) continue;
+    for (int64_t i = 0; i < n; ++i) out[i] = float(out[i] * gain);
+    change = std::max(change, std::abs(gain - 1));
+  }
+  return change;
+}
+
 Status CheckSizes(int width,
                   int height,
                   std::span<const FeatureFrame> frames,
@@ -428,6 +451,7 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
         clamps[row] += clamped;
       }
     });
+    s.max_gain_change = std::max(s.max_gain_change, KeepEnergy(frames[size_t(k)], k, n, x));
   }
   for (size_t row = 0; row < fallbacks.size(); ++row) {
     s.fallbacks += fallbacks[row];

@@ -37,6 +37,10 @@
 //     w_ij = exp(-1/2 [ |a_i - a_j|^2 / s_a^2 + |n_i - n_j|^2 / s_n^2
 //                     + (log d_i - log d_j)^2 / s_d^2 ])
 //   with albedo a, normal n and depth d.
+// Last, each frame and channel of the output is scaled so that its sum is
+// sum C (when both sums are positive and the gain is within [1/2, 2]): the
+// boxes of a window's end frames reach one way in time only, and without
+// this their means drift by up to 2%.
 // Because the intercept is free, the weighted residuals of T sum to zero over
 // each neighbourhood: the fit averages energy rather than moving it. The
 // clamp keeps the output inside what its neighbourhood saw, and never
@@ -88,6 +92,8 @@ struct RegressionSummary {
   // sum |C - clamped C| / sum |C| over every frame and channel: the share of
   // the energy that was spread out.
   double moved_energy = 0;
+  // The largest |gain - 1| of the per-frame energy correction (below).
+  double max_gain_change = 0;
   // Mean over pixels of (sum_j w_ij)^2 / sum_j w_ij^2: how many neighbours
   // the fit effectively averaged.
   double effective_neighbours = 0;

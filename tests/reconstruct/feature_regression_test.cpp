@@ -140,8 +140,8 @@ TEST(FeatureRegression, AveragesNoiseDownWithinEachSurface) {
 
 TEST(FeatureRegression, MovesAFireflysEnergyInsteadOfDroppingIt) {
   // A flat image with one firefly that the answer kept too (a solve whose
-  // gradients carried it): the firefly is spread out, the total is kept to
-  // 1% (the local fits' border effects), nothing goes negative.
+  // gradients carried it): the firefly is spread out, the total is kept
+  // (exactly, by the final energy correction), nothing goes negative.
   Scene s(80, 80, 1);
   for (int c = 0; c < 3; ++c) {
     std::fill(s.color[c].begin(), s.color[c].end(), 1.0f);
@@ -159,7 +159,7 @@ TEST(FeatureRegression, MovesAFireflysEnergyInsteadOfDroppingIt) {
   for (int c = 0; c < 3; ++c) {
     const double in_sum = std::accumulate(s.color[c].begin(), s.color[c].end(), 0.0);
     const double out_sum = std::accumulate(out[c].begin(), out[c].end(), 0.0);
-    EXPECT_NEAR(out_sum, in_sum, 0.01 * in_sum) << "channel " << c;
+    EXPECT_NEAR(out_sum, in_sum, 1e-5 * in_sum) << "channel " << c;  // the energy correction
     EXPECT_LT(*std::max_element(out[c].begin(), out[c].end()), 3.0f);
     EXPECT_GE(*std::min_element(out[c].begin(), out[c].end()), 0.0f);
   }
@@ -278,6 +278,19 @@ TEST(FeatureRegression, MotionCompensatedNeighboursAverageOverTime) {
   const double without = error(s.Run(spatial));
   // The middle frame gains two 7x7 boxes (98 samples) to its 11x11 (121).
   EXPECT_LT(with_time, 0.85 * without);
+  // Every frame keeps its colour's total, the end frames too (their boxes
+  // reach one way in time only).
+  const auto out = s.Run(FeatureRegressionOptions{});
+  for (int f = 0; f < k; ++f) {
+    for (int c = 0; c < 3; ++c) {
+      double in_sum = 0, out_sum = 0;
+      for (size_t i = s.Index(f, 0, 0); i < s.Index(f, 0, 0) + size_t(w) * h; ++i) {
+        in_sum += s.color[c][i];
+        out_sum += out[c][i];
+      }
+      EXPECT_NEAR(out_sum, in_sum, 1e-5 * in_sum) << "frame " << f << " channel " << c;
+    }
+  }
 }
 
 TEST(FeatureRegression, SameBitsForAnyThreadCount) {
