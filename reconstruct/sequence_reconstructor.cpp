@@ -238,7 +238,20 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
   if (Status s = BuildProblem(pointers, options_.problem, &problem); !s.ok()) {
     return Errorf("{}: {}", first, s.message());
   }
-  if (!options_.features) buffers.clear();  // the problem holds what the solve needs
+  if (!options_.features) {
+    buffers.clear();  // the problem holds what the solve needs
+  } else {
+    // Keep only what the regression reads through the solve.
+    std::vector<std::string> keep;
+    for (Layer layer : FeatureLayers(options_.problem.temporal)) {
+      for (std::string_view c : LayerChannels(layer)) keep.emplace_back(c);
+    }
+    for (FrameBuffers& b : buffers) {
+      for (const std::string& name : b.ChannelNames()) {
+        if (std::find(keep.begin(), keep.end(), name) == keep.end()) b.RemoveChannel(name);
+      }
+    }
+  }
   if (Status s = SolveProblem(problem, options_.solver, &w.result); !s.ok()) {
     return Errorf("{}: {}", first, s.message());
   }
