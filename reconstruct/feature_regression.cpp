@@ -1,13 +1,11 @@
 #include "reconstruct/feature_regression.h"
 
-#include <oneapi/tbb/blocked_range.h>
-#include <oneapi/tbb/parallel_for.h>
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
 
 #include "io/stopwatch.h"
+#include "reconstruct/parallel.h"
 
 namespace tgpt {
 namespace {
@@ -17,11 +15,11 @@ constexpr int kUnknowns = 4;  // beta_0 and one slope per channel of X'
 constexpr float kMaxDistance2 = 18.42f;
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
 
-// Calls f(y) for every row, in parallel.
+// Calls f(y) for every row, in parallel (rows are independent).
 template <typename F>
 void ForEachRow(int height, const F& f) {
-  tbb::parallel_for(tbb::blocked_range<int>(0, height), [&](const tbb::blocked_range<int>& rows) {
-    for (int y = rows.begin(); y != rows.end(); ++y) f(y);
+  internal::ParallelFor(height, 1, [&](int64_t begin, int64_t end) {
+    for (int64_t y = begin; y < end; ++y) f(int(y));
   });
 }
 
