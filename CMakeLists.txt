@@ -49,11 +49,16 @@ tgpt_add_library(tgpt_io
   io/atomic_file.cpp
   io/frame_buffers.cpp
   io/exr_io.cpp
+  io/layer_map.cpp
   io/sequence.cpp
   io/validate.cpp
   io/video.cpp)
 target_link_libraries(tgpt_io PUBLIC OpenEXR::OpenEXR OpenEXR::OpenEXRCore fmt::fmt TBB::tbb
-  PRIVATE opencv_core opencv_imgproc)
+  PRIVATE opencv_core opencv_imgproc nlohmann_json::nlohmann_json)
+
+tgpt_add_library(tgpt_motion
+  motion/warp.cpp)
+target_link_libraries(tgpt_motion PUBLIC tgpt_io PRIVATE opencv_core opencv_imgproc)
 
 tgpt_add_library(tgpt_reconstruct
   reconstruct/problem.cpp
@@ -72,7 +77,7 @@ tgpt_add_library(tgpt_reconstruct
   reconstruct/temporal_window.cpp
   reconstruct/sequence_reconstructor.cpp)
 target_link_libraries(tgpt_reconstruct
-  PUBLIC tgpt_io Eigen3::Eigen TBB::tbb fmt::fmt opencv_core
+  PUBLIC tgpt_io tgpt_motion Eigen3::Eigen TBB::tbb fmt::fmt opencv_core
   PRIVATE Ceres::ceres)
 
 tgpt_add_library(tgpt_render
@@ -82,10 +87,6 @@ tgpt_add_library(tgpt_render
   render/integrator.cpp
   render/path_tracer.cpp)
 target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb PRIVATE tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json)
-
-tgpt_add_library(tgpt_motion
-  motion/warp.cpp)
-target_link_libraries(tgpt_motion PUBLIC tgpt_io PRIVATE opencv_core opencv_imgproc)
 
 tgpt_add_library(tgpt_metrics
   metrics/metrics.cpp)

@@ -25,6 +25,7 @@ struct ReconstructArgs {
   bool sanitize = false;
   bool features = false;
   bool temporal = false;
+  std::string layers = "auto";
   double beta = 1.0;
   int window = 10;
   int step = 5;
@@ -73,6 +74,7 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   o->window = a.window;
   o->step = a.step;
   o->sanitize = a.sanitize;
+  o->layers = a.layers;
   if (a.features) o->features = FeatureRegressionOptions{};
   if ((a.solve_window || a.blend) && a.parts.empty()) {
     return Status::Error(a.blend ? "--blend needs --parts DIR"
@@ -145,10 +147,12 @@ int RunReconstruct(const ReconstructArgs& args) {
   }
   std::string default_configuration;
   if (by_default && !frames.empty()) {
-    FrameHeader header;
-    const std::string first = in_pattern.Path(frames.front());
-    if (Status s = ReadFrameHeader(first, &header); !s.ok()) return ReportError(s);
-    default_configuration = ApplyDefaultConfiguration(header, &options);
+    FrameSequence first;  // its header with the layer map's names
+    if (Status s = FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, options.layers);
+        !s.ok()) {
+      return ReportError(s);
+    }
+    default_configuration = ApplyDefaultConfiguration(first.header(0), &options);
     if (!args.quiet) {
       std::fprintf(stderr, "tgpt: default configuration: %s\n", default_configuration.c_str());
     }
@@ -206,6 +210,7 @@ int RunReconstruct(const ReconstructArgs& args) {
       {"weights", args.weights},
       {"temporal", options.problem.temporal},
       {"features", options.features.has_value()},
+      {"layers", sequence.layer_map().description()},
       {"configuration", options.Fingerprint()},
       {"windows", nlohmann::json::array()},
       {"outputs", nlohmann::json::array()}};
@@ -318,8 +323,14 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
       "default 200)");
   cmd->add_flag("--temporal",
                 a->temporal,
-                "Add motion-compensated temporal terms (needs dt, dt.valid, forward) and solve "
+                "Add motion-compensated temporal terms (needs forward; dt and dt.valid where "
+                "present, else target 0 with a mask from backward motion and depth) and solve "
                 "windows of frames");
+  cmd->add_option("--layers",
+                  a->layers,
+                  "How the input's channels are named: auto (default: tgpt, Blender/Cycles "
+                  "multilayer or Nuke, from the header), tgpt, blender, blender:VIEWLAYER, nuke, "
+                  "or a JSON layer map (docs/format.md)");
   cmd->add_option("--beta", a->beta, "With --temporal: weight of the temporal term (default 1)");
   cmd->add_option("--window", a->window, "With --temporal: frames per window (default 10)");
   cmd->add_option(

@@ -175,8 +175,10 @@ Status ResolveFrames(const SequencePattern& pattern,
 Status FrameSequence::Open(const SequencePattern& pattern,
                            const std::vector<int>& frames,
                            const std::vector<Layer>& required_layers,
-                           FrameSequence* out) {
+                           FrameSequence* out,
+                           const std::string& layers) {
   FrameSequence seq;
+  if (layers.ends_with(".json")) TGPT_RETURN_IF_ERROR(LayerMap::FromJsonFile(layers, &seq.map_));
   if (frames.empty()) return Errorf("{}: no frames to read", pattern.text());
   for (int frame : frames) {
     const std::string path = pattern.Path(frame);
@@ -186,6 +188,10 @@ Status FrameSequence::Open(const SequencePattern& pattern,
     }
     FrameHeader header;
     TGPT_RETURN_IF_ERROR(ReadFrameHeader(path, &header));
+    if (seq.headers_.empty() && !layers.ends_with(".json")) {
+      TGPT_RETURN_IF_ERROR(LayerMap::Detect(path, header, layers, &seq.map_));
+    }
+    TGPT_RETURN_IF_ERROR(seq.map_.MapHeader(path, &header));
     for (Layer layer : required_layers) {
       if (!header.HasLayer(layer)) {
         std::string missing;
@@ -217,7 +223,7 @@ Status FrameSequence::Open(const SequencePattern& pattern,
 Status FrameSequence::Read(int index,
                            FrameBuffers* frame,
                            const std::vector<std::string>& channels) const {
-  TGPT_RETURN_IF_ERROR(ReadFrame(paths_[index], frame, channels));
+  TGPT_RETURN_IF_ERROR(ReadMappedFrame(paths_[index], map_, frame, channels));
   if (frame->width() != width_ || frame->height() != height_) {
     return Errorf("{}: size changed while reading", paths_[index]);
   }

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "io/exr_io.h"
+#include "io/layer_map.h"
 #include "io/status.h"
 
 namespace tgpt {
@@ -50,20 +51,28 @@ Status ResolveFrames(const SequencePattern& pattern,
 
 /// A sequence whose files were all checked up front: every file exists, is
 /// an EXR, has the required layers, and has the same size as the first.
+/// Files are read through one layer map (io/layer_map.h), so headers and
+/// frames carry tgpt channel names whatever tool wrote them.
 class FrameSequence {
  public:
-  /// Opens `frames` of `pattern`, reading only the headers.
+  /// Opens `frames` of `pattern`, reading only the headers. `layers` is a
+  /// LayerMap::Detect convention ("auto" detects it from the first file) or
+  /// the path of a JSON layer map (ending in .json); every file must have
+  /// the map's channels.
   static Status Open(const SequencePattern& pattern,
                      const std::vector<int>& frames,
                      const std::vector<Layer>& required_layers,
-                     FrameSequence* out);
+                     FrameSequence* out,
+                     const std::string& layers = "auto");
 
   int size() const { return int(frames_.size()); }
   int width() const { return width_; }
   int height() const { return height_; }
   int frame_number(int index) const { return frames_[index]; }
   const std::string& path(int index) const { return paths_[index]; }
+  /// The file's header, with the map's tgpt channel names.
   const FrameHeader& header(int index) const { return headers_[index]; }
+  const LayerMap& layer_map() const { return map_; }
 
   /// Reads the frame at `index` (all channels, or only `channels`).
   Status Read(int index, FrameBuffers* frame, const std::vector<std::string>& channels = {}) const;
@@ -72,6 +81,7 @@ class FrameSequence {
   std::vector<int> frames_;
   std::vector<std::string> paths_;
   std::vector<FrameHeader> headers_;
+  LayerMap map_;
   int width_ = 0;
   int height_ = 0;
 };

@@ -106,31 +106,4 @@ Status CorrespondenceMask(const MotionField& forward_k,
   return Status::Ok();
 }
 
-void MotionFromBlenderVector(std::span<const float> x,
-                             std::span<const float> y,
-                             std::span<const float> z,
-                             std::span<const float> w,
-                             MotionField* forward,
-                             MotionField* backward,
-                             int width,
-                             int height) {
-  const size_t n = size_t(width) * height;
-  forward->width = backward->width = width;
-  forward->height = backward->height = height;
-  forward->u.resize(n), forward->v.resize(n), backward->u.resize(n), backward->v.resize(n);
-  for (size_t i = 0; i < n; ++i) {
-    // XY = prev - cur (y up): backward with v flipped.
-    backward->u[i] = x[i];
-    backward->v[i] = -y[i];
-    // ZW = cur - next (y up): forward = next - cur = -(Z, W), then flip v.
-    forward->u[i] = -z[i];
-    forward->v[i] = w[i];
-  }
-}
-
-void MotionFromNuke(const MotionField& nuke, MotionField* out) {
-  *out = nuke;
-  for (float& v : out->v) v = -v;
-}
-
 }  // namespace tgpt

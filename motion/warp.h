@@ -3,7 +3,9 @@
 // Motion follows docs/format.md (OpenCV's flow convention): forward_k(p) is
 // where the surface seen at p is in frame k+1, as p_next - p_cur, in pixels,
 // x right and y down. Warping frame k+1 "back" by forward_k samples it at
-// p + forward_k(p), which reproduces frame k away from occlusions.
+// p + forward_k(p), which reproduces frame k away from occlusions. Other
+// tools' motion layers are converted to this convention when they are read
+// (io/layer_map.h).
 #pragma once
 
 #include <cstdint>
@@ -49,20 +51,5 @@ Status CorrespondenceMask(const MotionField& forward_k,
                           std::span<const float> depth_next,
                           const OcclusionOptions& options,
                           std::vector<uint8_t>* valid);
-
-/// Motion layers of other tools, converted to the tgpt convention.
-/// Blender's Vector pass: XY = prev - cur, ZW = cur - next, y up.
-void MotionFromBlenderVector(std::span<const float> x,
-                             std::span<const float> y,
-                             std::span<const float> z,
-                             std::span<const float> w,
-                             MotionField* forward,
-                             MotionField* backward,
-                             int width,
-                             int height);
-
-/// Nuke's forward/backward motion layers are next - cur and prev - cur in
-/// pixels with y up (Nuke's origin is bottom-left): v flips sign.
-void MotionFromNuke(const MotionField& nuke, MotionField* tgpt);
 
 }  // namespace tgpt

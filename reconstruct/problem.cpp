@@ -1,5 +1,6 @@
 #include "reconstruct/problem.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace tgpt {
@@ -80,15 +81,53 @@ Status ScreenedPoissonProblem::Validate() const {
 }
 
 std::vector<Layer> RequiredLayers(const ProblemOptions& options) {
-  std::vector<Layer> layers = {Layer::kColor, Layer::kDx, Layer::kDy};
-  if (options.weights == WeightMode::kVariance) {
-    layers.insert(layers.end(), {Layer::kVariance, Layer::kDxVariance, Layer::kDyVariance});
+  std::vector<Layer> layers = {Layer::kColor};
+  if (options.weights == WeightMode::kVariance) layers.push_back(Layer::kVariance);
+  if (options.temporal) layers.push_back(Layer::kForward);
+  return layers;
+}
+
+Status FrameLayers(const ProblemOptions& options,
+                   const std::vector<Layer>& present,
+                   std::vector<Layer>* layers) {
+  auto has = [&](Layer l) { return std::find(present.begin(), present.end(), l) != present.end(); };
+  const bool variance = options.weights == WeightMode::kVariance;
+  std::vector<Layer> out;
+  auto need = [&](Layer l, std::string_view why) -> Status {
+    if (!has(l)) return Errorf("missing layer '{}' ({})", LayerName(l), why);
+    out.push_back(l);
+    return Status::Ok();
+  };
+  for (Layer l : RequiredLayers(options)) {
+    TGPT_RETURN_IF_ERROR(need(l, variance && l == Layer::kVariance ? "variance weights"
+                                 : l == Layer::kForward          ? "temporal terms"
+                                                                 : "every reconstruction"));
+  }
+  if (has(Layer::kDx) || has(Layer::kDy)) {
+    TGPT_RETURN_IF_ERROR(need(Layer::kDx, "the frame has dy"));
+    TGPT_RETURN_IF_ERROR(need(Layer::kDy, "the frame has dx"));
+    if (variance) {
+      TGPT_RETURN_IF_ERROR(need(Layer::kDxVariance, "variance weights with dx"));
+      TGPT_RETURN_IF_ERROR(need(Layer::kDyVariance, "variance weights with dy"));
+    }
   }
   if (options.temporal) {
-    layers.insert(layers.end(), {Layer::kDt, Layer::kDtValid, Layer::kForward});
-    if (options.weights == WeightMode::kVariance) layers.push_back(Layer::kDtVariance);
+    if (has(Layer::kDt) || has(Layer::kDtValid)) {
+      TGPT_RETURN_IF_ERROR(need(Layer::kDt, "the frame has dt.valid"));
+      TGPT_RETURN_IF_ERROR(need(Layer::kDtValid, "the frame has dt"));
+      if (variance) TGPT_RETURN_IF_ERROR(need(Layer::kDtVariance, "variance weights with dt"));
+    } else {
+      TGPT_RETURN_IF_ERROR(
+          need(Layer::kBackward, "temporal terms without dt.valid take their mask from the motion"));
+    }
+    // Depth sharpens computed masks; a frame without dt.valid uses it.
+    if (has(Layer::kDepth) && !has(Layer::kDtValid)) out.push_back(Layer::kDepth);
   }
-  return layers;
+  for (Layer l : OptionalLayers()) {
+    if (has(l)) out.push_back(l);
+  }
+  *layers = std::move(out);
+  return Status::Ok();
 }
 
 std::vector<Layer> FeatureLayers(bool temporal) {
@@ -103,6 +142,35 @@ bool SplitsEmitted(const FrameMetadata& metadata, bool has_emitted_layer) {
   return has_emitted_layer && metadata.gradients == kGradientsOfIndirect;
 }
 
+namespace {
+
+// dt.valid of the link from frame k to k + 1 computed from the motion:
+// forward-backward consistency, and matching depth where both frames have it.
+Status MaskFromMotion(const FrameBuffers& k,
+                      const FrameBuffers& next,
+                      const OcclusionOptions& options,
+                      std::vector<float>* mask) {
+  const int w = k.width(), h = k.height();
+  auto field = [&](const FrameBuffers& f, const char* u, const char* v) {
+    MotionField m{w, h, {}, {}};
+    m.u.assign(f.Channel(u).begin(), f.Channel(u).end());
+    m.v.assign(f.Channel(v).begin(), f.Channel(v).end());
+    return m;
+  };
+  const bool depth = k.HasLayer(Layer::kDepth) && next.HasLayer(Layer::kDepth);
+  std::vector<uint8_t> valid;
+  TGPT_RETURN_IF_ERROR(CorrespondenceMask(field(k, "forward.u", "forward.v"),
+                                          field(next, "backward.u", "backward.v"),
+                                          depth ? k.Channel("depth.Z") : std::span<const float>(),
+                                          depth ? next.Channel("depth.Z") : std::span<const float>(),
+                                          options,
+                                          &valid));
+  mask->insert(mask->end(), valid.begin(), valid.end());
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
                     const ProblemOptions& options,
                     ScreenedPoissonProblem* problem) {
@@ -116,6 +184,12 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
   p.channels.resize(3);
   const bool temporal = options.temporal && p.frames > 1;
   const bool variance = options.weights == WeightMode::kVariance;
+  const size_t n = size_t(p.pixels_per_frame());
+  const std::vector<float> zeros(n, 0.0f), ones(n, 1.0f);
+  // Whether every gradient and temporal weight is 1 (then they stay empty,
+  // which the dct and the preconditioners take as uniform).
+  bool uniform_gradients = !variance, uniform_temporal = !variance;
+  int with_gradients = 0, with_dt = 0, target_zero = 0;
   for (size_t k = 0; k < frames.size(); ++k) {
     const FrameBuffers& f = *frames[k];
     if (f.width() != p.width || f.height() != p.height) {
@@ -126,13 +200,28 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
                     p.width,
                     p.height);
     }
-    for (Layer layer : RequiredLayers(options)) {
-      if (!f.HasLayer(layer))
-        return Errorf("problem: frame {} lacks layer '{}'", k, LayerName(layer));
+    std::vector<Layer> layers;
+    if (Status s = FrameLayers(options, f.Layers(), &layers); !s.ok()) {
+      return Errorf("problem: frame {}: {}", k, s.message());
     }
+    const bool gradients = f.HasLayer(Layer::kDx);
     const bool links = temporal && k + 1 < frames.size();
+    const bool dt = links && f.HasLayer(Layer::kDt);
+    with_gradients += gradients;
+    if (!gradients) uniform_gradients = false;
     if (links) {
-      Append(&p.dt_valid, f.Channel("dt.valid"));
+      if (dt) {
+        Append(&p.dt_valid, f.Channel("dt.valid"));
+        ++with_dt;
+      } else {
+        const FrameBuffers& next = *frames[k + 1];
+        if (!next.HasLayer(Layer::kBackward)) {
+          return Errorf("problem: frame {} has no dt.valid and frame {} no backward motion",
+                        k, k + 1);
+        }
+        TGPT_RETURN_IF_ERROR(MaskFromMotion(f, next, options.occlusion, &p.dt_valid));
+        ++target_zero;
+      }
       Append(&p.forward_u, f.Channel("forward.u"));
       Append(&p.forward_v, f.Channel("forward.v"));
     }
@@ -146,22 +235,46 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
         std::span<const float> e = f.LayerPlanes(Layer::kEmitted)[c];
         for (size_t i = 0; i < e.size(); ++i) t.color[begin + i] -= e[i];
       }
-      Append(&t.gx, f.LayerPlanes(Layer::kDx)[c]);
-      Append(&t.gy, f.LayerPlanes(Layer::kDy)[c]);
-      if (links) Append(&t.dt, f.LayerPlanes(Layer::kDt)[c]);
-      if (variance) {
-        auto weights = [&](Layer layer, std::vector<float>* w) {
-          std::vector<float> plane = InverseStdDev(f.LayerPlanes(layer)[c], options.variance_floor);
-          if (plane.empty()) plane.assign(size_t(p.pixels_per_frame()), 1.0f);
-          Append(w, plane);
-        };
-        weights(Layer::kVariance, &t.w_color);
+      Append(&t.gx, gradients ? f.LayerPlanes(Layer::kDx)[c] : zeros);
+      Append(&t.gy, gradients ? f.LayerPlanes(Layer::kDy)[c] : zeros);
+      if (links) Append(&t.dt, dt ? f.LayerPlanes(Layer::kDt)[c] : zeros);
+      // Weights, dense here and dropped below when all are 1.
+      auto weights = [&](Layer layer, std::vector<float>* w) {
+        std::vector<float> plane = InverseStdDev(f.LayerPlanes(layer)[c], options.variance_floor);
+        Append(w, plane.empty() ? ones : plane);
+      };
+      const size_t color_begin = t.w_color.size();
+      if (variance) weights(Layer::kVariance, &t.w_color);
+      if (!gradients) {
+        Append(&t.w_gx, zeros);
+        Append(&t.w_gy, zeros);
+      } else if (variance) {
         weights(Layer::kDxVariance, &t.w_gx);
         weights(Layer::kDyVariance, &t.w_gy);
-        if (links) weights(Layer::kDtVariance, &t.w_dt);
+      } else {
+        Append(&t.w_gx, ones);
+        Append(&t.w_gy, ones);
+      }
+      if (links) {
+        if (variance && dt) {
+          weights(Layer::kDtVariance, &t.w_dt);
+        } else if (variance) {
+          // A target-0 term keeps the data term's balance: the colour's weight.
+          t.w_dt.insert(t.w_dt.end(), t.w_color.begin() + long(color_begin), t.w_color.end());
+        } else {
+          Append(&t.w_dt, ones);
+        }
       }
     }
   }
+  for (ChannelTerms& t : p.channels) {
+    if (uniform_gradients) t.w_gx.clear(), t.w_gy.clear();
+    if (uniform_temporal) t.w_dt.clear();
+  }
+  p.terms = {"data"};
+  if (with_gradients > 0) p.terms.insert(p.terms.end(), {"dx", "dy"});
+  if (with_dt > 0) p.terms.push_back("dt");
+  if (target_zero > 0) p.terms.push_back("dt=0");
   TGPT_RETURN_IF_ERROR(p.Validate());
   *problem = std::move(p);
   return Status::Ok();

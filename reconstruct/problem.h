@@ -19,6 +19,7 @@
 
 #include "io/frame_buffers.h"
 #include "io/status.h"
+#include "motion/warp.h"
 
 namespace tgpt {
 
@@ -49,6 +50,10 @@ struct ScreenedPoissonProblem {
   std::vector<float> dt_valid;
   std::vector<float> forward_u;
   std::vector<float> forward_v;
+  // What the terms are, for the summary: "data", "dx", "dy" (when some frame
+  // has gradients), "dt" (targets from dt layers), "dt=0" (target 0, mask
+  // from motion). BuildProblem fills it; empty means data, dx, dy and dt.
+  std::vector<std::string> terms;
 
   int64_t pixels_per_frame() const { return int64_t(width) * height; }
   int64_t unknowns() const { return pixels_per_frame() * frames; }
@@ -72,12 +77,34 @@ struct ProblemOptions {
   // positive variance of the same layer, so a zero variance (a pixel that saw
   // only one value) never gives an infinite weight.
   double variance_floor = 1e-3;
-  // Add temporal terms from the dt layers (needs dt, dt.valid, forward).
+  // Add motion-compensated temporal terms (needs forward; dt and dt.valid
+  // where present, see FrameLayers).
   bool temporal = false;
+  // For temporal masks computed from motion (frames without dt.valid).
+  OcclusionOptions occlusion;
 };
 
-/// The layers a problem built with `options` needs in every frame.
+/// The layers a problem built with `options` needs in every frame: R G B,
+/// Variance with variance weights, forward with temporal terms. Everything
+/// else is used where a frame has it (FrameLayers).
 std::vector<Layer> RequiredLayers(const ProblemOptions& options);
+
+/// The layers a problem reads from a frame whose layers are `present`, or an
+/// error naming the first missing one and why it is needed:
+/// - RequiredLayers(options);
+/// - dx and dy where the frame has either: the spatial terms. A frame
+///   without them (another renderer's, a pt render) has no spatial terms;
+/// - with temporal terms, dt and dt.valid where the frame has either. A
+///   frame without them gets the target T = 0 (flicker reduction along the
+///   motion) and its mask from the motion: backward is then needed (in the
+///   next frame), and depth is read where present (motion/warp.h,
+///   CorrespondenceMask);
+/// - the variance layer of each term it has, with variance weights (a
+///   target-0 temporal term takes the colour's weight);
+/// - emitted where present (OptionalLayers()).
+Status FrameLayers(const ProblemOptions& options,
+                   const std::vector<Layer>& present,
+                   std::vector<Layer>* layers);
 
 /// The layers feature guidance reads (reconstruct/feature_regression.h):
 /// albedo, normal, depth, and with temporal terms the motion both ways.
@@ -92,8 +119,9 @@ std::vector<Layer> OptionalLayers();
 /// E back to the answer (SequenceReconstructor does).
 bool SplitsEmitted(const FrameMetadata& metadata, bool has_emitted_layer);
 
-/// Builds the problem of `frames` (consecutive frames of one sequence).
-/// Temporal terms link frame k to k + 1; the last frame's dt is unused.
+/// Builds the problem of `frames` (consecutive frames of one sequence), each
+/// with the layers FrameLayers asks of it. Temporal terms link frame k to
+/// k + 1; the last frame's dt is unused. Missing gradient terms have weight 0.
 Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
                     const ProblemOptions& options,
                     ScreenedPoissonProblem* problem);

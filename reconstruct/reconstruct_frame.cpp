@@ -17,8 +17,11 @@ Status SolveProblem(const ScreenedPoissonProblem& problem,
       size_t(0), channels, [&](size_t c) { BuildSystem(problem, int(c), op, &systems[c]); });
 
   ReconstructResult r;
-  r.terms = {"data", "dx", "dy"};
-  if (op.has_temporal()) r.terms.push_back("dt");
+  r.terms = problem.terms;
+  if (r.terms.empty()) {
+    r.terms = {"data", "dx", "dy"};
+    if (op.has_temporal()) r.terms.push_back("dt");
+  }
   r.temporal_rows = op.valid_temporal_rows();
   r.moving_temporal_rows = op.moving_temporal_rows();
   r.channels.resize(channels);

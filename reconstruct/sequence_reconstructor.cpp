@@ -1,5 +1,7 @@
 #include "reconstruct/sequence_reconstructor.h"
 
+#include <fmt/ranges.h>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -128,15 +130,26 @@ std::string ApplyDefaultConfiguration(const FrameHeader& header, SequenceOptions
     return std::all_of(layers.begin(), layers.end(), [&](Layer l) { return header.HasLayer(l); });
   };
   options->solver.solver = "irls";
-  options->problem.temporal = has({Layer::kDt, Layer::kDtValid, Layer::kForward, Layer::kBackward});
+  // Temporal terms with dt where the frames have it; target-0 terms (a
+  // flicker reducer, masked by the motion) only for frames with no
+  // gradients at all: a gpt --no-dt render keeps its spatial-only solve.
+  const bool dt = has({Layer::kDt, Layer::kDtValid});
+  const bool gradients = has({Layer::kDx}) || has({Layer::kDy});
+  options->problem.temporal =
+      has({Layer::kForward, Layer::kBackward}) && (dt || !gradients);
   const bool features = has({Layer::kAlbedo, Layer::kNormal, Layer::kDepth});
   options->features.reset();
   if (features) options->features = FeatureRegressionOptions{};
-  return fmt::format("--solver irls{}{} (the frames {} dt and motion, {} albedo, N and depth)",
+  std::vector<std::string> have, lack;
+  (gradients ? have : lack).push_back("gradients");
+  (dt ? have : lack).push_back("dt");
+  (has({Layer::kForward, Layer::kBackward}) ? have : lack).push_back("motion both ways");
+  (features ? have : lack).push_back("albedo/N/depth");
+  return fmt::format("--solver irls{}{} (the frames have: {}; lack: {})",
                      options->problem.temporal ? " --temporal" : "",
                      features ? " --features" : "",
-                     options->problem.temporal ? "have" : "lack",
-                     features ? "have" : "lack");
+                     have.empty() ? "-" : fmt::format("{}", fmt::join(have, ", ")),
+                     lack.empty() ? "-" : fmt::format("{}", fmt::join(lack, ", ")));
 }
 
 std::vector<Layer> SequenceReconstructor::PassThroughLayers() {
@@ -192,27 +205,46 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
     r.offset_ = w.begin;
     opened.assign(frames.begin() + w.begin, frames.begin() + w.end);
   }
-  if (Status s = FrameSequence::Open(pattern, opened, required, &r.sequence_); !s.ok()) {
-    return Errorf("{} (needed by --solver {}{}{})",
-                  s.message(),
-                  options.solver.solver,
-                  temporal ? " --temporal" : "",
-                  options.features ? " --features" : "");
+  const std::string needed_by = fmt::format("needed by --solver {}{}{}",
+                                            options.solver.solver,
+                                            temporal ? " --temporal" : "",
+                                            options.features ? " --features" : "");
+  if (Status s = FrameSequence::Open(pattern, opened, required, &r.sequence_, options.layers);
+      !s.ok()) {
+    return Errorf("{} ({})", s.message(), needed_by);
   }
-  for (Layer layer : required) {
-    for (std::string_view c : LayerChannels(layer)) r.checked_channels_.emplace_back(c);
+  // Each frame's own layers: gradients and dt where it has them.
+  for (int i = 0; i < r.sequence_.size(); ++i) {
+    const FrameHeader& header = r.sequence_.header(i);
+    std::vector<Layer> layers;
+    if (Status s = FrameLayers(options.problem, header.Layers(), &layers); !s.ok()) {
+      return Errorf("{}: {}, {}", r.sequence_.path(i), s.message(), needed_by);
+    }
+    if (!temporal && !options.features && !header.HasLayer(Layer::kDx)) {
+      // Nothing but the colour would constrain the answer: X = C.
+      return Errorf(
+          "{}: missing layer 'dx' (without gradients a reconstruction needs --temporal or "
+          "--features; {})",
+          r.sequence_.path(i),
+          needed_by);
+    }
+    if (options.features) {
+      for (Layer layer : FeatureLayers(temporal)) {
+        if (std::find(layers.begin(), layers.end(), layer) == layers.end()) layers.push_back(layer);
+      }
+    }
+    std::vector<std::string> channels;
+    for (Layer layer : layers) {
+      for (std::string_view c : LayerChannels(layer)) channels.emplace_back(c);
+    }
+    r.channels_.push_back(std::move(channels));
   }
   *out = std::move(r);
   return Status::Ok();
 }
 
-std::vector<std::string> SequenceReconstructor::ChannelsToRead(int index) const {
-  std::vector<std::string> channels = checked_channels_;
-  for (Layer layer : OptionalLayers()) {
-    if (!sequence_.header(index - offset_).HasLayer(layer)) continue;
-    for (std::string_view c : LayerChannels(layer)) channels.emplace_back(c);
-  }
-  return channels;
+const std::vector<std::string>& SequenceReconstructor::ChannelsToRead(int index) const {
+  return channels_[size_t(index - offset_)];
 }
 
 Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) const {
@@ -227,7 +259,7 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
   std::vector<const FrameBuffers*> pointers;
   for (int j = window.begin; j < window.end; ++j) {
     FrameBuffers& frame = buffers[size_t(j - window.begin)];
-    const std::vector<std::string> channels = ChannelsToRead(j);
+    const std::vector<std::string>& channels = ChannelsToRead(j);
     TGPT_RETURN_IF_ERROR(sequence_.Read(j - offset_, &frame, channels));
     TGPT_RETURN_IF_ERROR(CheckFinite(
         sequence_.path(j - offset_), channels, options_.sanitize, &frame, &w.sanitized));

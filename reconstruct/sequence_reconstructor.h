@@ -51,6 +51,11 @@ struct SequenceOptions {
   // each window's answer is regressed on albedo, normal and depth (and, with
   // temporal terms, on its neighbouring frames along the motion).
   std::optional<FeatureRegressionOptions> features;
+  // How the frames' channels are named: a LayerMap::Detect convention
+  // ("auto", "tgpt", "blender", "blender:<view layer>", "nuke") or a JSON
+  // layer map's path (io/layer_map.h). It decides which file channels are
+  // read, not what is done with them, so it is not in the fingerprint.
+  std::string layers = "auto";
 
   /// An error names the option at fault.
   Status Validate() const;
@@ -61,10 +66,12 @@ struct SequenceOptions {
 
 /// The default configuration (tgpt reconstruct without --solver) for frames
 /// whose layers are those of `header`: irls (its default preset), with
-/// temporal terms when the frames carry dt, dt.valid, forward and backward,
-/// and with feature guidance when they carry albedo, N and depth; the other
-/// fields of `options` are kept. The scene benchmark chose it
-/// (docs/benchmarks.md). Returns one line saying what was chosen and why.
+/// temporal terms when the frames carry forward and backward motion and
+/// either dt and dt.valid or no gradients at all (then the temporal target is
+/// 0: another renderer's frames), and with feature guidance when they carry
+/// albedo, N and depth; the other fields of `options` are kept. The scene
+/// benchmark chose it (docs/benchmarks.md). Returns one line saying what was
+/// chosen and why.
 std::string ApplyDefaultConfiguration(const FrameHeader& header, SequenceOptions* options);
 
 /// One solved window.
@@ -135,15 +142,16 @@ class SequenceReconstructor {
                const std::vector<FrameBuffers>& buffers,
                ReconstructResult* result) const;
   Status Finish(int index, PendingFrame* pending, const FrameSink& sink) const;
-  // The required layers' channels and those optional ones frame `index` has.
-  std::vector<std::string> ChannelsToRead(int index) const;
+  // The channels frame `index` of the plan is read with (FrameLayers, plus
+  // the feature layers with --features).
+  const std::vector<std::string>& ChannelsToRead(int index) const;
 
   SequenceOptions options_;
   std::vector<int> frames_;  // every frame number of the plan
   int offset_ = 0;           // sequence_ holds frames_[offset_ ...]
   FrameSequence sequence_;
   std::vector<FrameWindow> windows_;
-  std::vector<std::string> checked_channels_;  // the required layers' channels
+  std::vector<std::vector<std::string>> channels_;  // ChannelsToRead, per opened frame
   int next_window_ = 0;                        // the blend's next expected window
   std::map<int, PendingFrame> pending_;
 };

@@ -98,7 +98,7 @@ TEST(ReconstructCommand, MissingLayerIsNamed) {
                                dir.File("pt.%04d.exr"),
                                dir.File("o.%04d.exr")));
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.err.find("missing layer 'dy' (channels dy.R dy.G dy.B) (needed by --solver cg)"),
+  EXPECT_NE(r.err.find("pt.0001.exr: missing layer 'dy' (the frame has dx), needed by --solver cg"),
             std::string::npos)
       << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1);
@@ -220,7 +220,8 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
                           dir.File("q.%04d.exr"),
                           json));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.err.find("--solver irls (the frames lack dt and motion, lack albedo"),
+  EXPECT_NE(r.err.find("--solver irls (the frames have: gradients, dt; lack: motion both ways, "
+                       "albedo/N/depth)"),
             std::string::npos)
       << r.err;
   std::ifstream file(json);
@@ -405,8 +406,31 @@ TEST(ReconstructCommand, TemporalNeedsItsLayersAndConsecutiveFrames) {
                           dir.File("pt.%04d.exr"),
                           dir.File("o.%04d.exr")));
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.err.find("missing layer 'dt'"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("missing layer 'forward'"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("--temporal"), std::string::npos) << r.err;
+  // Motion but neither dt.valid nor backward: the mask cannot be computed.
+  frame.AddLayer(Layer::kForward);
+  ASSERT_TRUE(WriteFrame(dir.File("pt.0001.exr"), frame).ok());
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal",
+                          dir.File("pt.%04d.exr"),
+                          dir.File("o.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("missing layer 'backward' (temporal terms without dt.valid take their "
+                       "mask from the motion)"),
+            std::string::npos)
+      << r.err;
+  // Neither gradients nor temporal terms nor features: nothing to solve.
+  FrameBuffers color(4, 4);
+  color.AddLayer(Layer::kColor);
+  ASSERT_TRUE(WriteFrame(dir.File("c.0001.exr"), color).ok());
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver cg",
+                          dir.File("c.%04d.exr"),
+                          dir.File("o.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("c.0001.exr: missing layer 'dx' (without gradients a reconstruction needs "
+                       "--temporal or --features"),
+            std::string::npos)
+      << r.err;
 }
 
 }  // namespace
