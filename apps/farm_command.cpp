@@ -45,7 +45,8 @@ struct FarmArgs {
   // tgpt reconstruct's options (passed to every window and the blend).
   SolverSettings solver;
   std::string weights = "uniform";
-  double alpha = 0.2, beta = 1.0, variance_floor = 1e-3;
+  double alpha = 0.2, beta = 1.0, beta_zero = 0.15, variance_floor = 1e-3;
+  std::string layers = "auto";
   bool temporal = false, sanitize = false, features = false;
   int window = 10, step = 5;
   // Slurm's, passed through as #SBATCH lines.
@@ -96,7 +97,12 @@ std::string ReconstructFlags(const FarmArgs& a) {
   // Without cgroups a task would use every core of its node: hold it to its share.
   if (a.cpus_per_task) f += fmt::format(" --threads {}", *a.cpus_per_task);
   if (a.temporal)
-    f += fmt::format(" --temporal --beta {} --window {} --step {}", a.beta, a.window, a.step);
+    f += fmt::format(" --temporal --beta {} --beta-zero {} --window {} --step {}",
+                     a.beta,
+                     a.beta_zero,
+                     a.window,
+                     a.step);
+  if (a.layers != "auto") f += " --layers " + Quote(a.layers);
   if (a.features) f += " --features";
   if (a.sanitize) f += " --sanitize";
   return f;
@@ -135,6 +141,8 @@ int RunFarm(const FarmArgs& a) {
   seq.problem.weights = a.weights == "variance" ? WeightMode::kVariance : WeightMode::kUniform;
   seq.problem.variance_floor = a.variance_floor;
   seq.problem.beta = a.beta;
+  seq.problem.beta_zero = a.beta_zero;
+  seq.layers = a.layers;
   seq.problem.temporal = a.temporal;
   seq.window = a.window;
   seq.step = a.step;
@@ -156,7 +164,8 @@ int RunFarm(const FarmArgs& a) {
     if (Status s = SequencePattern::Parse(a.in, &in_pattern); !s.ok()) return ReportError(s);
     if (Status s = ResolveFrames(in_pattern, a.frames, &frames); !s.ok()) return ReportError(s);
     FrameSequence sequence;
-    if (Status s = FrameSequence::Open(in_pattern, frames, RequiredLayers(seq.problem), &sequence);
+    if (Status s = FrameSequence::Open(
+            in_pattern, frames, RequiredLayers(seq.problem), &sequence, seq.layers);
         !s.ok()) {
       return ReportError(s);
     }
@@ -349,6 +358,8 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
                 a->temporal,
                 "reconstruct: temporal terms, windows of --window every --step frames");
   cmd->add_option("--beta", a->beta, "reconstruct: temporal term weight (default 1)");
+  cmd->add_option("--beta-zero", a->beta_zero, "reconstruct: target-0 temporal weight (0.15)");
+  cmd->add_option("--layers", a->layers, "reconstruct: the input's channel names (default auto)");
   cmd->add_option("--window", a->window, "reconstruct: frames per window (default 10)");
   cmd->add_option("--step", a->step, "reconstruct: window step (default 5)");
   cmd->add_flag("--features", a->features, "reconstruct: feature guidance (albedo, N, depth)");

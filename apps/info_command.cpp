@@ -4,6 +4,7 @@
 #include "apps/cli_util.h"
 #include "apps/commands.h"
 #include "io/exr_io.h"
+#include "io/layer_map.h"
 #include "io/validate.h"
 
 namespace tgpt {
@@ -12,6 +13,7 @@ namespace {
 struct InfoArgs {
   std::vector<std::string> files;
   std::string json;
+  std::string layers = "auto";
   bool no_stats = false;
 };
 
@@ -39,6 +41,10 @@ std::string Describe(const nlohmann::json& j) {
   std::string layers;
   for (const auto& l : j["layers"]) layers += " " + l.get<std::string>();
   text += fmt::format("  layers:{}\n", layers.empty() ? " (none of the tgpt format)" : layers);
+  if (j.contains("read_as")) {
+    text += fmt::format("  read as: {}\n", j["read_as"].get<std::string>());
+    for (const auto& line : j["layer_map"]) text += fmt::format("    {}\n", line.get<std::string>());
+  }
   if (!j["other_channels"].empty()) {
     std::string other;
     for (const auto& c : j["other_channels"]) other += " " + c.get<std::string>();
@@ -77,6 +83,14 @@ int RunInfo(const InfoArgs& args) {
     FrameBuffers frame;
     Status status = ReadFrameHeader(file, &header);
     if (status.ok() && !args.no_stats) status = ReadFrame(file, &frame);
+    // How tgpt reads the file: its layers under the layer map's names.
+    LayerMap map;
+    if (status.ok()) {
+      status = args.layers.ends_with(".json") ? LayerMap::FromJsonFile(args.layers, &map)
+                                              : LayerMap::Detect(file, header, args.layers, &map);
+    }
+    FrameHeader mapped = header;
+    if (status.ok()) status = map.MapHeader(file, &mapped);
     if (!status.ok()) {
       ReportError(status);
       ++failures;
@@ -89,16 +103,21 @@ int RunInfo(const InfoArgs& args) {
     j["compression"] = header.compression;
     j["channels"] = header.channels;
     j["layers"] = nlohmann::json::array();
-    std::vector<std::string> in_layers;
-    for (Layer layer : header.Layers()) {
+    std::vector<std::string> used;  // the file's channels that the layers read
+    for (Layer layer : mapped.Layers()) {
       j["layers"].push_back(std::string(LayerName(layer)));
-      for (std::string_view c : LayerChannels(layer)) in_layers.emplace_back(c);
+      for (std::string_view c : LayerChannels(layer)) {
+        auto it = map.sources().find(c);
+        used.push_back(it == map.sources().end() ? std::string(c) : it->second.channel);
+      }
+    }
+    if (!map.is_identity()) {
+      j["read_as"] = map.description();
+      j["layer_map"] = map.DescribeLayers();
     }
     j["other_channels"] = nlohmann::json::array();
     for (const std::string& c : header.channels) {
-      if (std::find(in_layers.begin(), in_layers.end(), c) == in_layers.end()) {
-        j["other_channels"].push_back(c);
-      }
+      if (std::find(used.begin(), used.end(), c) == used.end()) j["other_channels"].push_back(c);
     }
     nlohmann::json attributes = MetadataJson(header.metadata);
     for (const auto& [name, value] : header.other_attributes) attributes[name] = value;
@@ -133,6 +152,10 @@ void AddInfoCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--json",
                   args->json,
                   "Write the report as JSON to this file ('-' for stdout) instead of text");
+  cmd->add_option("--layers",
+                  args->layers,
+                  "How the channels are named: auto (default), tgpt, blender, blender:VIEWLAYER, "
+                  "nuke, or a JSON layer map");
   cmd->add_flag(
       "--no-stats", args->no_stats, "Read headers only; skip value ranges and non-finite counts");
   cmd->callback([args, run] { *run = [args] { return RunInfo(*args); }; });

@@ -27,6 +27,7 @@ struct ReconstructArgs {
   bool temporal = false;
   std::string layers = "auto";
   double beta = 1.0;
+  double beta_zero = 0.15;
   int window = 10;
   int step = 5;
   std::string parts;
@@ -70,6 +71,10 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   o->problem.variance_floor = a.variance_floor;
   if (!std::isfinite(a.beta) || a.beta < 0) return Errorf("--beta {}: must be >= 0", a.beta);
   o->problem.beta = a.beta;
+  if (!std::isfinite(a.beta_zero) || a.beta_zero < 0) {
+    return Errorf("--beta-zero {}: must be >= 0", a.beta_zero);
+  }
+  o->problem.beta_zero = a.beta_zero;
   o->problem.temporal = a.temporal;
   o->window = a.window;
   o->step = a.step;
@@ -217,6 +222,7 @@ int RunReconstruct(const ReconstructArgs& args) {
   if (!default_configuration.empty()) report["default_configuration"] = default_configuration;
   if (options.problem.temporal) {
     report["beta"] = options.problem.beta;
+    report["beta_zero"] = options.problem.beta_zero;
     report["window"] = args.window;
     report["step"] = args.step;
   }
@@ -332,6 +338,10 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
                   "multilayer or Nuke, from the header), tgpt, blender, blender:VIEWLAYER, nuke, "
                   "or a JSON layer map (docs/format.md)");
   cmd->add_option("--beta", a->beta, "With --temporal: weight of the temporal term (default 1)");
+  cmd->add_option("--beta-zero",
+                  a->beta_zero,
+                  "With --temporal: weight of target-0 temporal terms, in frames without dt "
+                  "(default 0.15)");
   cmd->add_option("--window", a->window, "With --temporal: frames per window (default 10)");
   cmd->add_option(
       "--step",

@@ -208,6 +208,7 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
     const bool links = temporal && k + 1 < frames.size();
     const bool dt = links && f.HasLayer(Layer::kDt);
     with_gradients += gradients;
+    if (links && !dt) uniform_temporal = false;
     if (!gradients) uniform_gradients = false;
     if (links) {
       if (dt) {
@@ -258,11 +259,19 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
       if (links) {
         if (variance && dt) {
           weights(Layer::kDtVariance, &t.w_dt);
-        } else if (variance) {
-          // A target-0 term keeps the data term's balance: the colour's weight.
-          t.w_dt.insert(t.w_dt.end(), t.w_color.begin() + long(color_begin), t.w_color.end());
-        } else {
+        } else if (dt) {
           Append(&t.w_dt, ones);
+        } else {
+          // Target 0: weight beta_zero instead of beta, times the colour's
+          // weight with variance weights (the data term's balance is kept).
+          const float scale = p.beta > 0 ? float(options.beta_zero / p.beta) : 0.0f;
+          const size_t begin_dt = t.w_dt.size();
+          if (variance) {
+            t.w_dt.insert(t.w_dt.end(), t.w_color.begin() + long(color_begin), t.w_color.end());
+          } else {
+            Append(&t.w_dt, ones);
+          }
+          for (size_t i = begin_dt; i < t.w_dt.size(); ++i) t.w_dt[i] *= scale;
         }
       }
     }

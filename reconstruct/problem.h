@@ -72,6 +72,12 @@ enum class WeightMode {
 struct ProblemOptions {
   double alpha = 0.2;  // see ScreenedPoissonProblem::alpha
   double beta = 1.0;   // see ScreenedPoissonProblem::beta
+  // The weight of target-0 temporal terms (links without dt), used in place
+  // of beta: they ask a surface's colour to stay constant along the motion,
+  // which moving shadows and highlights break, so they weigh less than the
+  // data term (alpha). 0.15 is the best of a sweep on the Blender fixture
+  // (docs/reconstruction.md, "Frames without gradients").
+  double beta_zero = 0.15;
   WeightMode weights = WeightMode::kUniform;
   // With kVariance, variances are clamped below at this fraction of the mean
   // positive variance of the same layer, so a zero variance (a pixel that saw

@@ -31,6 +31,9 @@ Status SequenceOptions::Validate() const {
   if (!std::isfinite(problem.beta) || problem.beta < 0) {
     return Errorf("beta {}: must be >= 0", problem.beta);
   }
+  if (!std::isfinite(problem.beta_zero) || problem.beta_zero < 0) {
+    return Errorf("beta-zero {}: must be >= 0", problem.beta_zero);
+  }
   if (!(problem.variance_floor > 0) || !std::isfinite(problem.variance_floor)) {
     return Errorf("variance floor {}: must be > 0", problem.variance_floor);
   }
@@ -49,7 +52,8 @@ std::string SequenceOptions::Fingerprint() const {
     text += fmt::format(" variance_floor={}", problem.variance_floor);
   }
   if (problem.temporal) {
-    text += fmt::format(" temporal beta={} window={} step={}", problem.beta, window, step);
+    text += fmt::format(" temporal beta={} beta_zero={} window={} step={}",
+                        problem.beta, problem.beta_zero, window, step);
   }
   if (s.solver == "cg" || s.solver == "irls") {
     text += fmt::format(

@@ -1,0 +1,125 @@
+// BuildProblem on frames with and without gradient layers: which terms a
+// frame gets, the target-0 temporal terms and their motion-derived mask, and
+// the solve of such a problem against the SimplicialLDLT oracle.
+#include "reconstruct/problem.h"
+
+#include <gtest/gtest.h>
+
+#include "reconstruct/reconstruct_frame.h"
+#include "tests/reconstruct/problem_factory.h"
+#include "tests/test_util.h"
+
+namespace tgpt {
+namespace {
+
+constexpr int kW = 12, kH = 9;
+
+// Frame k of a sequence where everything moves one pixel right per frame:
+// colour, albedo/N/depth and the motion both ways, no gradients, no dt.
+FrameBuffers ColourAndMotion(int k) {
+  FrameBuffers f(kW, kH);
+  for (Layer l : {Layer::kColor, Layer::kForward, Layer::kBackward, Layer::kDepth}) f.AddLayer(l);
+  const std::vector<float> img = testing::RandomImage(kW, kH, 1, 40 + k);
+  for (int c = 0; c < 3; ++c) {
+    std::span<float> p = f.LayerPlanes(Layer::kColor)[size_t(c)];
+    std::copy(img.begin(), img.end(), p.begin());
+  }
+  for (float& u : f.Channel("forward.u")) u = 1.0f;
+  for (float& u : f.Channel("backward.u")) u = -1.0f;
+  for (float& d : f.Channel("depth.Z")) d = 2.0f;
+  return f;
+}
+
+TEST(BuildProblem, FramesWithoutGradientsGetTargetZeroTermsMaskedByTheMotion) {
+  std::vector<FrameBuffers> frames = {ColourAndMotion(0), ColourAndMotion(1), ColourAndMotion(2)};
+  // A depth jump in frame 1 at x = 4: the surface seen at x = 3 in frame 0
+  // lands on another depth there, so that link is masked.
+  for (int y = 0; y < kH; ++y) frames[1].Channel("depth.Z")[size_t(y) * kW + 4] = 5.0f;
+  ProblemOptions options;
+  options.temporal = true;
+  options.beta = 0.5;
+  options.beta_zero = 0.15;
+  ScreenedPoissonProblem p;
+  ASSERT_TRUE(BuildProblem({&frames[0], &frames[1], &frames[2]}, options, &p).ok());
+  EXPECT_EQ(p.terms, (std::vector<std::string>{"data", "dt=0"}));
+  const size_t n = size_t(kW) * kH;
+  for (const ChannelTerms& t : p.channels) {
+    ASSERT_EQ(t.w_gx.size(), 3 * n);
+    for (float w : t.w_gx) EXPECT_EQ(w, 0.0f);
+    for (float w : t.w_gy) EXPECT_EQ(w, 0.0f);
+    for (float v : t.dt) EXPECT_EQ(v, 0.0f);
+    ASSERT_EQ(t.w_dt.size(), 2 * n);
+    for (float w : t.w_dt) EXPECT_FLOAT_EQ(w, 0.15f / 0.5f);  // beta_zero in place of beta
+  }
+  // The mask, independently: on screen after the move and at the same depth.
+  for (int k = 0; k < 2; ++k) {
+    for (int y = 0; y < kH; ++y) {
+      for (int x = 0; x < kW; ++x) {
+        const bool on_screen = x + 1 < kW;
+        const bool depth_jump = (k == 0 && x + 1 == 4) || (k == 1 && x == 4);
+        EXPECT_EQ(p.dt_valid[size_t(k) * n + size_t(y) * kW + x], on_screen && !depth_jump ? 1 : 0)
+            << k << " " << x << "," << y;
+      }
+    }
+  }
+  // The solve of this problem (no spatial coupling at all) is the oracle's.
+  ReconstructResult r;
+  SolverOptions solver;
+  solver.solver = "cg";
+  solver.cg.tolerance = 1e-10;
+  ASSERT_TRUE(SolveProblem(p, solver, &r).ok());
+  EXPECT_EQ(r.terms, p.terms);
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-5);
+}
+
+TEST(BuildProblem, GradientsAndDtAreUsedWhereAFrameHasThem) {
+  FrameBuffers a = testing::RandomFrame(kW, kH, 3), b = ColourAndMotion(1), c = ColourAndMotion(2);
+  ProblemOptions options;
+  options.temporal = true;
+  ScreenedPoissonProblem p;
+  ASSERT_TRUE(BuildProblem({&a, &b, &c}, options, &p).ok());
+  EXPECT_EQ(p.terms, (std::vector<std::string>{"data", "dx", "dy", "dt", "dt=0"}));
+  const size_t n = size_t(kW) * kH;
+  const ChannelTerms& t = p.channels[1];
+  EXPECT_EQ(t.gx[5], a.Channel("dx.G")[5]);
+  EXPECT_EQ(t.w_gx[5], 1.0f);
+  EXPECT_EQ(t.w_gx[n + 5], 0.0f);
+  EXPECT_EQ(t.dt[5], a.Channel("dt.G")[5]);  // frame 0's link: its own dt and dt.valid
+  EXPECT_EQ(p.dt_valid[5], a.Channel("dt.valid")[5]);
+  EXPECT_EQ(t.w_dt[5], 1.0f);
+  EXPECT_FLOAT_EQ(t.w_dt[n + 5], 0.15f);  // frame 1's link: target 0
+  // tgpt's own gpt frames keep uniform weights empty (the dct's fast path).
+  FrameBuffers d = testing::RandomFrame(kW, kH, 4);
+  ASSERT_TRUE(BuildProblem({&a, &d}, options, &p).ok());
+  EXPECT_TRUE(p.channels[0].w_gx.empty() && p.channels[0].w_dt.empty());
+  EXPECT_EQ(p.terms, (std::vector<std::string>{"data", "dx", "dy", "dt"}));
+}
+
+TEST(FrameLayers, NamesWhatAFrameLacksAndWhy) {
+  ProblemOptions options;
+  std::vector<Layer> layers;
+  Status s = FrameLayers(options, {Layer::kColor, Layer::kDx}, &layers);
+  EXPECT_EQ(s.message(), "missing layer 'dy' (the frame has dx)");
+  options.weights = WeightMode::kVariance;
+  s = FrameLayers(options, {Layer::kColor, Layer::kVariance, Layer::kDx, Layer::kDy}, &layers);
+  EXPECT_EQ(s.message(), "missing layer 'dxVariance' (variance weights with dx)");
+  options.weights = WeightMode::kUniform;
+  options.temporal = true;
+  s = FrameLayers(options, {Layer::kColor, Layer::kForward}, &layers);
+  EXPECT_EQ(s.message(),
+            "missing layer 'backward' (temporal terms without dt.valid take their mask from the "
+            "motion)");
+  s = FrameLayers(options, {Layer::kColor, Layer::kForward, Layer::kDt}, &layers);
+  EXPECT_EQ(s.message(), "missing layer 'dt.valid' (the frame has dt)");
+  ASSERT_TRUE(FrameLayers(options,
+                          {Layer::kColor, Layer::kForward, Layer::kBackward, Layer::kDepth,
+                           Layer::kEmitted},
+                          &layers)
+                  .ok());
+  EXPECT_EQ(layers,
+            (std::vector<Layer>{Layer::kColor, Layer::kForward, Layer::kBackward, Layer::kDepth,
+                                Layer::kEmitted}));
+}
+
+}  // namespace
+}  // namespace tgpt
