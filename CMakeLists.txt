@@ -7,6 +7,11 @@ project(tgpt VERSION 0.1.0 LANGUAGES CXX)
 
 option(TGPT_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(TGPT_BUILD_BENCHMARKS "Build the Google Benchmark programs under bench/" ON)
+option(TGPT_BUILD_PYTHON "Build the tgpt Python module (pybind11) under python/" ON)
+# The Python module links the static libraries into a shared object.
+if(TGPT_BUILD_PYTHON)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+endif()
 set(TGPT_SANITIZE "" CACHE STRING "Comma-separated sanitizers, e.g. address,undefined")
 
 set(CMAKE_CXX_STANDARD 20)
@@ -74,10 +79,11 @@ tgpt_add_library(tgpt_reconstruct
   reconstruct/admm_solver.cpp
   reconstruct/feature_regression.cpp
   reconstruct/reconstruct_frame.cpp
+  reconstruct/report.cpp
   reconstruct/temporal_window.cpp
   reconstruct/sequence_reconstructor.cpp)
 target_link_libraries(tgpt_reconstruct
-  PUBLIC tgpt_io tgpt_motion Eigen3::Eigen TBB::tbb fmt::fmt opencv_core
+  PUBLIC tgpt_io tgpt_motion Eigen3::Eigen TBB::tbb fmt::fmt opencv_core nlohmann_json::nlohmann_json
   PRIVATE Ceres::ceres)
 
 tgpt_add_library(tgpt_render
@@ -123,6 +129,16 @@ if(TGPT_BUILD_TESTS)
     add_dependencies(${name} tgpt)
   endfunction()
   add_subdirectory(tests)
+endif()
+
+if(TGPT_BUILD_PYTHON)
+  # Debian's interpreter, the one python3-numpy and python3-pytest are for
+  # (not a python3 that happens to come first on the PATH).
+  if(NOT PYTHON_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(PYTHON_EXECUTABLE /usr/bin/python3)
+  endif()
+  find_package(pybind11 2.10 CONFIG REQUIRED)
+  add_subdirectory(python)
 endif()
 
 if(TGPT_BUILD_BENCHMARKS)

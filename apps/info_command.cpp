@@ -43,7 +43,8 @@ std::string Describe(const nlohmann::json& j) {
   text += fmt::format("  layers:{}\n", layers.empty() ? " (none of the tgpt format)" : layers);
   if (j.contains("read_as")) {
     text += fmt::format("  read as: {}\n", j["read_as"].get<std::string>());
-    for (const auto& line : j["layer_map"]) text += fmt::format("    {}\n", line.get<std::string>());
+    for (const auto& line : j["layer_map"])
+      text += fmt::format("    {}\n", line.get<std::string>());
   }
   if (!j["other_channels"].empty()) {
     std::string other;
@@ -85,10 +86,7 @@ int RunInfo(const InfoArgs& args) {
     if (status.ok() && !args.no_stats) status = ReadFrame(file, &frame);
     // How tgpt reads the file: its layers under the layer map's names.
     LayerMap map;
-    if (status.ok()) {
-      status = args.layers.ends_with(".json") ? LayerMap::FromJsonFile(args.layers, &map)
-                                              : LayerMap::Detect(file, header, args.layers, &map);
-    }
+    if (status.ok()) status = LayerMap::ForFile(file, header, args.layers, &map);
     FrameHeader mapped = header;
     if (status.ok()) status = map.MapHeader(file, &mapped);
     if (!status.ok()) {

@@ -101,13 +101,12 @@ int RunMetrics(const MetricsArgs& a) {
   // With --json - the JSON owns stdout; the one-line summary goes to stderr.
   std::ostream& text = a.json == "-" ? std::cerr : std::cout;
   text << fmt::format("{} frames: relMSE {:.6g}  MSE {:.6g}  SSIM {:.4f}",
-                           test.size(),
-                           sum_rel / n,
-                           sum_mse / n,
-                           sum_ssim / n);
+                      test.size(),
+                      sum_rel / n,
+                      sum_mse / n,
+                      sum_ssim / n);
   if (pairs > 0)
-    text << fmt::format(
-        "  temporal relMSE {:.6g}  tOF {:.4f}", sum_t / pairs, sum_tof / pairs);
+    text << fmt::format("  temporal relMSE {:.6g}  tOF {:.4f}", sum_t / pairs, sum_tof / pairs);
   if (floors > 0) {
     text << fmt::format("  (reference noise floor: relMSE {:.3g}", sum_floor / floors);
     if (t_floors > 0) text << fmt::format(", temporal {:.3g}", sum_t_floor / t_floors);

@@ -9,6 +9,7 @@
 #include "apps/commands.h"
 #include "io/sequence.h"
 #include "io/stopwatch.h"
+#include "reconstruct/report.h"
 #include "reconstruct/sequence_reconstructor.h"
 
 namespace tgpt {
@@ -37,24 +38,6 @@ struct ReconstructArgs {
   int threads = 0;
   std::string json;
 };
-
-nlohmann::json SummaryJson(const SolverSummary& s) {
-  nlohmann::json j = {{"solver", s.solver},
-                      {"termination", TerminationName(s.termination)},
-                      {"iterations", s.iterations},
-                      {"inner_iterations", s.inner_iterations},
-                      {"initial_residual", s.initial_residual},
-                      {"final_residual", s.final_residual},
-                      {"initial_objective", s.initial_objective},
-                      {"objective", s.objective},
-                      {"primal_residual", s.primal_residual},
-                      {"dual_residual", s.dual_residual},
-                      {"seconds", s.seconds},
-                      {"message", s.message},
-                      {"brief_report", s.BriefReport()}};
-  if (!s.full_report.empty()) j["full_report"] = s.full_report;
-  return j;
-}
 
 Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   TGPT_RETURN_IF_ERROR(MakeSolverOptions(a.solver, &o->solver));
@@ -100,26 +83,8 @@ nlohmann::json WindowJson(const SequenceReconstructor& r, const WindowSolution& 
                       {"first_frame", r.frame_number(w.frames.begin)},
                       {"last_frame", r.frame_number(w.frames.end - 1)}};
   if (w.result.summaries.empty()) return j;  // read from --parts: no report
-  j["terms"] = w.result.terms;
-  j["temporal_rows"] = w.result.temporal_rows;
-  j["motion_compensated_rows"] = w.result.moving_temporal_rows;
-  if (const auto& g = w.result.regression) {
-    j["features"] = {{"pixels", g->pixels},
-                     {"fallbacks", g->fallbacks},
-                     {"clamped", g->clamped},
-                     {"moved_energy", g->moved_energy},
-                     {"max_gain_change", g->max_gain_change},
-                     {"effective_neighbours", g->effective_neighbours},
-                     {"seconds", g->seconds}};
-  }
-  j["channels"] = nlohmann::json::array();
+  j.update(ResultJson(w.result));
   if (!w.sanitized.empty()) j["sanitized"] = w.sanitized;
-  const char* names[3] = {"R", "G", "B"};
-  for (int c = 0; c < 3; ++c) {
-    nlohmann::json cj = SummaryJson(w.result.summaries[size_t(c)]);
-    cj["channel"] = names[c];
-    j["channels"].push_back(cj);
-  }
   return j;
 }
 

@@ -110,8 +110,9 @@ Status LayerMap::Detect(const std::string& path,
       std::vector<std::string> channels(LayerChannels(layer).begin(), LayerChannels(layer).end());
       if (layer == Layer::kNormal && !Has(header, "N.X")) {
         // Nuke also writes normals as N.x N.y N.z or N.red N.green N.blue.
-        for (std::vector<std::string> alt : {std::vector<std::string>{"N.x", "N.y", "N.z"},
-                                             std::vector<std::string>{"N.red", "N.green", "N.blue"}}) {
+        for (std::vector<std::string> alt :
+             {std::vector<std::string>{"N.x", "N.y", "N.z"},
+              std::vector<std::string>{"N.red", "N.green", "N.blue"}}) {
           if (Has(header, alt[0])) channels = alt;
         }
       }
@@ -140,7 +141,8 @@ Status LayerMap::Detect(const std::string& path,
   const std::vector<std::string> view_layers = BlenderViewLayers(header);
   if (view_layer.empty()) {
     if (view_layers.empty()) {
-      return Errorf("{}: not a Blender multilayer file (no '<view layer>.Combined.R' channel)", path);
+      return Errorf("{}: not a Blender multilayer file (no '<view layer>.Combined.R' channel)",
+                    path);
     }
     if (view_layers.size() > 1) {
       return Errorf("{}: several view layers ({}); choose one with --layers blender:{}",
@@ -225,9 +227,8 @@ Status LayerMap::FromJsonFile(const std::string& path, LayerMap* map) {
     const bool vector = key == "vector";
     const std::optional<Layer> layer = LayerFromName(key);
     if (!vector && !layer) {
-      return Errorf("{}: unknown layer '{}' (layers are those of docs/format.md, or \"vector\")",
-                    path,
-                    key);
+      return Errorf(
+          "{}: unknown layer '{}' (layers are those of docs/format.md, or \"vector\")", path, key);
     }
     const size_t want = vector ? 4 : LayerChannels(*layer).size();
     if (!value.is_array() || value.size() != want ||
@@ -258,13 +259,21 @@ Status LayerMap::FromJsonFile(const std::string& path, LayerMap* map) {
   return Status::Ok();
 }
 
+Status LayerMap::ForFile(const std::string& path,
+                         const FrameHeader& header,
+                         const std::string& layers,
+                         LayerMap* map) {
+  if (layers.ends_with(".json")) return FromJsonFile(layers, map);
+  return Detect(path, header, layers, map);
+}
+
 Status LayerMap::MapHeader(const std::string& path, FrameHeader* header) const {
   if (is_identity()) return Status::Ok();
   std::vector<std::string> channels;
   for (const auto& [target, source] : sources_) {
     if (!header->HasChannel(source.channel)) {
-      return Errorf("{}: missing channel '{}' (tgpt {}, {})", path, source.channel, target,
-                    description_);
+      return Errorf(
+          "{}: missing channel '{}' (tgpt {}, {})", path, source.channel, target, description_);
     }
     channels.push_back(target);
   }
@@ -303,7 +312,8 @@ Status ReadMappedFrame(const std::string& path,
   for (const std::string& t : targets) {
     auto it = map.sources().find(t);
     if (it == map.sources().end()) {
-      return Errorf("{}: missing channel '{}' ({} does not provide it)", path, t, map.description());
+      return Errorf(
+          "{}: missing channel '{}' ({} does not provide it)", path, t, map.description());
     }
     sources.push_back(it->second.channel);
   }

@@ -57,6 +57,13 @@ class LayerMap {
   /// "motion_y": "down" (default) or "up". An error names `path` and the key.
   static Status FromJsonFile(const std::string& path, LayerMap* map);
 
+  /// The map `layers` names for the file `path` with this header: a JSON
+  /// map's path (ending in .json) or a Detect convention.
+  static Status ForFile(const std::string& path,
+                        const FrameHeader& header,
+                        const std::string& layers,
+                        LayerMap* map);
+
   /// True for the tgpt convention (no renaming, every channel passes).
   bool is_identity() const { return sources_.empty(); }
   /// "tgpt", "Blender/Cycles multilayer (view layer 'ViewLayer')", "Nuke", or the JSON file.
@@ -75,7 +82,9 @@ class LayerMap {
  private:
   // Adds tgpt channel `target` read from `source`; an error when `source`
   // is already used or `target` is already mapped.
-  Status Add(const std::string& where, const std::string& target, const std::string& source,
+  Status Add(const std::string& where,
+             const std::string& target,
+             const std::string& source,
              float scale);
 
   std::string description_ = "tgpt";

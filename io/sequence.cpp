@@ -178,7 +178,6 @@ Status FrameSequence::Open(const SequencePattern& pattern,
                            FrameSequence* out,
                            const std::string& layers) {
   FrameSequence seq;
-  if (layers.ends_with(".json")) TGPT_RETURN_IF_ERROR(LayerMap::FromJsonFile(layers, &seq.map_));
   if (frames.empty()) return Errorf("{}: no frames to read", pattern.text());
   for (int frame : frames) {
     const std::string path = pattern.Path(frame);
@@ -188,9 +187,8 @@ Status FrameSequence::Open(const SequencePattern& pattern,
     }
     FrameHeader header;
     TGPT_RETURN_IF_ERROR(ReadFrameHeader(path, &header));
-    if (seq.headers_.empty() && !layers.ends_with(".json")) {
-      TGPT_RETURN_IF_ERROR(LayerMap::Detect(path, header, layers, &seq.map_));
-    }
+    if (seq.headers_.empty())
+      TGPT_RETURN_IF_ERROR(LayerMap::ForFile(path, header, layers, &seq.map_));
     TGPT_RETURN_IF_ERROR(seq.map_.MapHeader(path, &header));
     for (Layer layer : required_layers) {
       if (!header.HasLayer(layer)) {

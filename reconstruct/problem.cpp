@@ -99,9 +99,10 @@ Status FrameLayers(const ProblemOptions& options,
     return Status::Ok();
   };
   for (Layer l : RequiredLayers(options)) {
-    TGPT_RETURN_IF_ERROR(need(l, variance && l == Layer::kVariance ? "variance weights"
-                                 : l == Layer::kForward          ? "temporal terms"
-                                                                 : "every reconstruction"));
+    TGPT_RETURN_IF_ERROR(need(l,
+                              variance && l == Layer::kVariance ? "variance weights"
+                              : l == Layer::kForward            ? "temporal terms"
+                                                                : "every reconstruction"));
   }
   if (has(Layer::kDx) || has(Layer::kDy)) {
     TGPT_RETURN_IF_ERROR(need(Layer::kDx, "the frame has dy"));
@@ -117,8 +118,8 @@ Status FrameLayers(const ProblemOptions& options,
       TGPT_RETURN_IF_ERROR(need(Layer::kDtValid, "the frame has dt"));
       if (variance) TGPT_RETURN_IF_ERROR(need(Layer::kDtVariance, "variance weights with dt"));
     } else {
-      TGPT_RETURN_IF_ERROR(
-          need(Layer::kBackward, "temporal terms without dt.valid take their mask from the motion"));
+      TGPT_RETURN_IF_ERROR(need(Layer::kBackward,
+                                "temporal terms without dt.valid take their mask from the motion"));
     }
     // Depth sharpens computed masks; a frame without dt.valid uses it.
     if (has(Layer::kDepth) && !has(Layer::kDtValid)) out.push_back(Layer::kDepth);
@@ -159,12 +160,13 @@ Status MaskFromMotion(const FrameBuffers& k,
   };
   const bool depth = k.HasLayer(Layer::kDepth) && next.HasLayer(Layer::kDepth);
   std::vector<uint8_t> valid;
-  TGPT_RETURN_IF_ERROR(CorrespondenceMask(field(k, "forward.u", "forward.v"),
-                                          field(next, "backward.u", "backward.v"),
-                                          depth ? k.Channel("depth.Z") : std::span<const float>(),
-                                          depth ? next.Channel("depth.Z") : std::span<const float>(),
-                                          options,
-                                          &valid));
+  TGPT_RETURN_IF_ERROR(
+      CorrespondenceMask(field(k, "forward.u", "forward.v"),
+                         field(next, "backward.u", "backward.v"),
+                         depth ? k.Channel("depth.Z") : std::span<const float>(),
+                         depth ? next.Channel("depth.Z") : std::span<const float>(),
+                         options,
+                         &valid));
   mask->insert(mask->end(), valid.begin(), valid.end());
   return Status::Ok();
 }
@@ -217,8 +219,8 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
       } else {
         const FrameBuffers& next = *frames[k + 1];
         if (!next.HasLayer(Layer::kBackward)) {
-          return Errorf("problem: frame {} has no dt.valid and frame {} no backward motion",
-                        k, k + 1);
+          return Errorf(
+              "problem: frame {} has no dt.valid and frame {} no backward motion", k, k + 1);
         }
         TGPT_RETURN_IF_ERROR(MaskFromMotion(f, next, options.occlusion, &p.dt_valid));
         ++target_zero;

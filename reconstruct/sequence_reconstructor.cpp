@@ -18,6 +18,12 @@ std::string WindowChannel(int frame_number, int c) {
   return fmt::format("{}.{}", frame_number, kRgb[c]);
 }
 
+// Regresses a window's answer on its frames' features (feature_regression.h).
+Status Guide(const FeatureRegressionOptions& options,
+             const ScreenedPoissonProblem& problem,
+             const std::vector<FrameBuffers>& buffers,
+             ReconstructResult* result);
+
 const char* WeightName(WeightMode mode) {
   return mode == WeightMode::kVariance ? "variance" : "uniform";
 }
@@ -53,7 +59,10 @@ std::string SequenceOptions::Fingerprint() const {
   }
   if (problem.temporal) {
     text += fmt::format(" temporal beta={} beta_zero={} window={} step={}",
-                        problem.beta, problem.beta_zero, window, step);
+                        problem.beta,
+                        problem.beta_zero,
+                        window,
+                        step);
   }
   if (s.solver == "cg" || s.solver == "irls") {
     text += fmt::format(
@@ -139,8 +148,7 @@ std::string ApplyDefaultConfiguration(const FrameHeader& header, SequenceOptions
   // gradients at all: a gpt --no-dt render keeps its spatial-only solve.
   const bool dt = has({Layer::kDt, Layer::kDtValid});
   const bool gradients = has({Layer::kDx}) || has({Layer::kDy});
-  options->problem.temporal =
-      has({Layer::kForward, Layer::kBackward}) && (dt || !gradients);
+  options->problem.temporal = has({Layer::kForward, Layer::kBackward}) && (dt || !gradients);
   const bool features = has({Layer::kAlbedo, Layer::kNormal, Layer::kDepth});
   options->features.reset();
   if (features) options->features = FeatureRegressionOptions{};
@@ -260,47 +268,58 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
   w.index = index;
   w.frames = window;
   std::vector<FrameBuffers> buffers(size_t(window.size()));
-  std::vector<const FrameBuffers*> pointers;
   for (int j = window.begin; j < window.end; ++j) {
     FrameBuffers& frame = buffers[size_t(j - window.begin)];
     const std::vector<std::string>& channels = ChannelsToRead(j);
     TGPT_RETURN_IF_ERROR(sequence_.Read(j - offset_, &frame, channels));
     TGPT_RETURN_IF_ERROR(CheckFinite(
         sequence_.path(j - offset_), channels, options_.sanitize, &frame, &w.sanitized));
-    pointers.push_back(&frame);
   }
   const std::string& first = sequence_.path(window.begin - offset_);
-  ScreenedPoissonProblem problem;
-  if (Status s = BuildProblem(pointers, options_.problem, &problem); !s.ok()) {
+  if (Status s = SolveFrames(options_, &buffers, &w.result); !s.ok()) {
     return Errorf("{}: {}", first, s.message());
-  }
-  if (!options_.features) {
-    buffers.clear();  // the problem holds what the solve needs
-  } else {
-    // Keep only what the regression reads through the solve.
-    std::vector<std::string> keep;
-    for (Layer layer : FeatureLayers(options_.problem.temporal)) {
-      for (std::string_view c : LayerChannels(layer)) keep.emplace_back(c);
-    }
-    for (FrameBuffers& b : buffers) {
-      for (const std::string& name : b.ChannelNames()) {
-        if (std::find(keep.begin(), keep.end(), name) == keep.end()) b.RemoveChannel(name);
-      }
-    }
-  }
-  if (Status s = SolveProblem(problem, options_.solver, &w.result); !s.ok()) {
-    return Errorf("{}: {}", first, s.message());
-  }
-  if (options_.features) {
-    TGPT_RETURN_IF_ERROR(Guide(problem, buffers, &w.result));
   }
   *solution = std::move(w);
   return Status::Ok();
 }
 
-Status SequenceReconstructor::Guide(const ScreenedPoissonProblem& problem,
-                                    const std::vector<FrameBuffers>& buffers,
-                                    ReconstructResult* result) const {
+Status SequenceReconstructor::SolveFrames(const SequenceOptions& options,
+                                          std::vector<FrameBuffers>* buffers,
+                                          ReconstructResult* result) {
+  TGPT_RETURN_IF_ERROR(options.Validate());
+  std::vector<const FrameBuffers*> pointers;
+  for (const FrameBuffers& b : *buffers) pointers.push_back(&b);
+  ScreenedPoissonProblem problem;
+  TGPT_RETURN_IF_ERROR(BuildProblem(pointers, options.problem, &problem));
+  if (!options.features) {
+    buffers->clear();  // the problem holds what the solve needs
+  } else {
+    // Keep only what the regression reads through the solve.
+    std::vector<std::string> keep;
+    for (Layer layer : FeatureLayers(options.problem.temporal)) {
+      for (std::string_view c : LayerChannels(layer)) keep.emplace_back(c);
+    }
+    for (FrameBuffers& b : *buffers) {
+      for (Layer layer : FeatureLayers(options.problem.temporal)) {
+        if (!b.HasLayer(layer))
+          return Errorf("--features: a frame lacks layer '{}'", LayerName(layer));
+      }
+      for (const std::string& name : b.ChannelNames()) {
+        if (std::find(keep.begin(), keep.end(), name) == keep.end()) b.RemoveChannel(name);
+      }
+    }
+  }
+  TGPT_RETURN_IF_ERROR(SolveProblem(problem, options.solver, result));
+  if (options.features) TGPT_RETURN_IF_ERROR(Guide(*options.features, problem, *buffers, result));
+  return Status::Ok();
+}
+
+namespace {
+
+Status Guide(const FeatureRegressionOptions& options,
+             const ScreenedPoissonProblem& problem,
+             const std::vector<FrameBuffers>& buffers,
+             ReconstructResult* result) {
   const int64_t n = problem.pixels_per_frame();
   std::vector<FeatureFrame> frames(buffers.size());
   for (size_t k = 0; k < buffers.size(); ++k) {
@@ -325,11 +344,13 @@ Status SequenceReconstructor::Guide(const ScreenedPoissonProblem& problem,
   }
   RegressionSummary summary;
   TGPT_RETURN_IF_ERROR(RegressOnFeatures(
-      *options_.features, problem.width, problem.height, frames, result->channels, &summary));
+      options, problem.width, problem.height, frames, result->channels, &summary));
   result->regression = summary;
   result->terms.push_back("features");
   return Status::Ok();
 }
+
+}  // namespace
 
 Status SequenceReconstructor::Blend(const WindowSolution& solution, const FrameSink& sink) {
   TGPT_CHECK(offset_ == 0 && sequence_.size() == int(frames_.size()))

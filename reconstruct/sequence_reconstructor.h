@@ -113,6 +113,16 @@ class SequenceReconstructor {
   /// Reads, checks and solves window `index`; the blend is not touched.
   Status SolveWindow(int index, WindowSolution* solution) const;
 
+  /// What SolveWindow does once the frames are read: builds the problem of
+  /// `frames` (consecutive, each with the layers FrameLayers asks for, and
+  /// with the feature layers under options.features), solves it, and guides
+  /// the answer by the features. `frames` is emptied, or trimmed to the
+  /// feature layers. For callers that hold frames in memory (the Python
+  /// module): one window, no blend.
+  static Status SolveFrames(const SequenceOptions& options,
+                            std::vector<FrameBuffers>* frames,
+                            ReconstructResult* result);
+
   /// Called with each final frame: its index in the sequence and its buffers.
   using FrameSink = std::function<Status(int index, FrameBuffers&& frame)>;
   /// Adds `solution` to the blend. Windows must come in plan order, each
@@ -137,10 +147,6 @@ class SequenceReconstructor {
     std::vector<float> rgb[3];
     double weight = 0;
   };
-  // Regresses a window's answer on its frames' features (options_.features).
-  Status Guide(const ScreenedPoissonProblem& problem,
-               const std::vector<FrameBuffers>& buffers,
-               ReconstructResult* result) const;
   Status Finish(int index, PendingFrame* pending, const FrameSink& sink) const;
   // The channels frame `index` of the plan is read with (FrameLayers, plus
   // the feature layers with --features).
@@ -152,7 +158,7 @@ class SequenceReconstructor {
   FrameSequence sequence_;
   std::vector<FrameWindow> windows_;
   std::vector<std::vector<std::string>> channels_;  // ChannelsToRead, per opened frame
-  int next_window_ = 0;                        // the blend's next expected window
+  int next_window_ = 0;                             // the blend's next expected window
   std::map<int, PendingFrame> pending_;
 };
 

@@ -11,6 +11,7 @@ packages=(
   libcli11-dev libfmt-dev nlohmann-json3-dev libtinyobjloader-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   ffmpeg python3-matplotlib
+  pybind11-dev python3-dev python3-numpy python3-pytest
   slurm-wlm munge
 )
 

@@ -2,9 +2,8 @@
 // another renderer's frames, with no gradients, reconstructed end to end by
 // the CLI, against the 4096-spp reference. The bounds are issue 18's; the
 // measured values are in docs/reconstruction.md ("Frames without gradients").
-#include <gtest/gtest.h>
-
 #include <fmt/format.h>
+#include <gtest/gtest.h>
 
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -20,11 +19,12 @@ const std::string kFixture = std::string(TGPT_SOURCE_DIR) + "/tests/data/blender
 
 nlohmann::json Metrics(const testing::ScratchDir& dir, const std::string& test) {
   const std::string json = dir.File("metrics.json");
-  auto r = RunTgpt(fmt::format("metrics --ref '{}/reference/frame_####.exr' --test '{}' --json "
-                               "'{}' --quiet",
-                               kFixture,
-                               test,
-                               json));
+  auto r =
+      RunTgpt(fmt::format("metrics --ref '{}/reference/frame_####.exr' --test '{}' --json "
+                          "'{}' --quiet",
+                          kFixture,
+                          test,
+                          json));
   EXPECT_EQ(r.exit_code, 0) << r.err;
   std::ifstream in(json);
   return nlohmann::json::parse(in)["mean"];
@@ -34,10 +34,8 @@ nlohmann::json Reconstruct(const testing::ScratchDir& dir,
                            const std::string& name,
                            const std::string& flags) {
   const std::string out = dir.File(name + ".####.exr");
-  auto r = RunTgpt(fmt::format("reconstruct --in '{}/noisy/frame_####.exr' --out '{}' {} --quiet",
-                               kFixture,
-                               out,
-                               flags));
+  auto r = RunTgpt(fmt::format(
+      "reconstruct --in '{}/noisy/frame_####.exr' --out '{}' {} --quiet", kFixture, out, flags));
   EXPECT_EQ(r.exit_code, 0) << r.err;
   return Metrics(dir, out);
 }

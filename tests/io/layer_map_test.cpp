@@ -1,13 +1,12 @@
 // Layer maps: other tools' channel names and motion conventions.
 #include "io/layer_map.h"
 
-#include <gtest/gtest.h>
-
 #include <OpenEXR/ImfChannelList.h>
 #include <OpenEXR/ImfFrameBuffer.h>
 #include <OpenEXR/ImfHeader.h>
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfStringAttribute.h>
+#include <gtest/gtest.h>
 
 #include <fstream>
 #include <map>
@@ -44,11 +43,20 @@ void WriteForeignExr(const std::string& path,
 // Vector pass stores it (y up): prev - cur = (-2, +1), cur - next = (-2, +1).
 std::map<std::string, float> BlenderPixel(const std::string& view_layer) {
   const std::string v = view_layer + ".";
-  return {{v + "Combined.R", 0.5f},  {v + "Combined.G", 0.25f}, {v + "Combined.B", 0.125f},
-          {v + "Combined.A", 1.0f},  {v + "Vector.X", -2.0f},   {v + "Vector.Y", 1.0f},
-          {v + "Vector.Z", -2.0f},   {v + "Vector.W", 1.0f},    {v + "Depth.Z", 3.0f},
-          {v + "Normal.X", 0.0f},    {v + "Normal.Y", 0.0f},    {v + "Normal.Z", 1.0f},
-          {v + "Denoising Albedo.R", 0.8f}, {v + "Denoising Albedo.G", 0.7f},
+  return {{v + "Combined.R", 0.5f},
+          {v + "Combined.G", 0.25f},
+          {v + "Combined.B", 0.125f},
+          {v + "Combined.A", 1.0f},
+          {v + "Vector.X", -2.0f},
+          {v + "Vector.Y", 1.0f},
+          {v + "Vector.Z", -2.0f},
+          {v + "Vector.W", 1.0f},
+          {v + "Depth.Z", 3.0f},
+          {v + "Normal.X", 0.0f},
+          {v + "Normal.Y", 0.0f},
+          {v + "Normal.Z", 1.0f},
+          {v + "Denoising Albedo.R", 0.8f},
+          {v + "Denoising Albedo.G", 0.7f},
           {v + "Denoising Albedo.B", 0.6f}};
 }
 
@@ -84,8 +92,16 @@ TEST(LayerMap, NukeMotionFlipsVAndReadsZAsDepth) {
   const std::string path = dir.File("n.exr");
   // next - cur = (2, 1) in y-down pixels is (2, -1) with Nuke's y up.
   WriteForeignExr(path,
-                  {{"R", 1}, {"G", 1}, {"B", 1}, {"forward.u", 2}, {"forward.v", -1},
-                   {"backward.u", -2}, {"backward.v", 1}, {"Z", 4}, {"N.x", 1}, {"N.y", 0},
+                  {{"R", 1},
+                   {"G", 1},
+                   {"B", 1},
+                   {"forward.u", 2},
+                   {"forward.v", -1},
+                   {"backward.u", -2},
+                   {"backward.v", 1},
+                   {"Z", 4},
+                   {"N.x", 1},
+                   {"N.y", 0},
                    {"N.z", 0}},
                   {{"nuke/node_hash", "abc"}});
   LayerMap map;
@@ -159,8 +175,15 @@ TEST(LayerMap, JsonMapsRenameAndConvert) {
   ScratchDir dir;
   const std::string exr = dir.File("f.exr");
   WriteForeignExr(exr,
-                  {{"beauty.r", 1}, {"beauty.g", 2}, {"beauty.b", 3}, {"mv.x", 2}, {"mv.y", -1},
-                   {"vec.x", -2}, {"vec.y", 1}, {"vec.z", -2}, {"vec.w", 1}});
+                  {{"beauty.r", 1},
+                   {"beauty.g", 2},
+                   {"beauty.b", 3},
+                   {"mv.x", 2},
+                   {"mv.y", -1},
+                   {"vec.x", -2},
+                   {"vec.y", 1},
+                   {"vec.z", -2},
+                   {"vec.w", 1}});
   const std::string json = dir.File("map.json");
   WriteText(json, R"({"color": ["beauty.r", "beauty.g", "beauty.b"],
                       "forward": ["mv.x", "mv.y"], "motion_y": "up"})");
@@ -246,8 +269,12 @@ TEST(LayerMap, ReadsTheCyclesFixture) {
   ASSERT_TRUE(ReadMappedFrame(path, map, &frame).ok());
   EXPECT_EQ(frame.width(), 96);
   EXPECT_EQ(frame.height(), 72);
-  for (Layer layer : {Layer::kColor, Layer::kForward, Layer::kBackward, Layer::kAlbedo,
-                      Layer::kNormal, Layer::kDepth}) {
+  for (Layer layer : {Layer::kColor,
+                      Layer::kForward,
+                      Layer::kBackward,
+                      Layer::kAlbedo,
+                      Layer::kNormal,
+                      Layer::kDepth}) {
     EXPECT_TRUE(frame.HasLayer(layer)) << LayerName(layer);
   }
   // Frame 1 is the first of the animation: nothing moved before it.

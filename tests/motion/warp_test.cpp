@@ -3,12 +3,12 @@
 // no correspondence.
 #include "motion/warp.h"
 
-#include "io/sequence.h"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <functional>
+
+#include "io/sequence.h"
 
 namespace tgpt {
 namespace {
@@ -162,12 +162,13 @@ TEST(CorrespondenceMask, FlagsExactlyTheOccludedAndDisoccludedPixels) {
 // and it does so better than with either component's sign flipped.
 TEST(MotionConventions, CyclesVectorPassAlignsTheFixtureFrames) {
   SequencePattern pattern;
-  ASSERT_TRUE(SequencePattern::Parse(std::string(TGPT_SOURCE_DIR) +
-                                         "/tests/data/blender/noisy/frame_####.exr",
-                                     &pattern)
-                  .ok());
+  ASSERT_TRUE(
+      SequencePattern::Parse(
+          std::string(TGPT_SOURCE_DIR) + "/tests/data/blender/noisy/frame_####.exr", &pattern)
+          .ok());
   FrameSequence seq;
-  ASSERT_TRUE(FrameSequence::Open(pattern, {4, 5, 6}, {Layer::kAlbedo, Layer::kForward}, &seq).ok());
+  ASSERT_TRUE(
+      FrameSequence::Open(pattern, {4, 5, 6}, {Layer::kAlbedo, Layer::kForward}, &seq).ok());
   for (int k = 0; k < 2; ++k) {
     FrameBuffers cur, next;
     ASSERT_TRUE(seq.Read(k, &cur).ok());

@@ -111,14 +111,15 @@ TEST(FrameLayers, NamesWhatAFrameLacksAndWhy) {
             "motion)");
   s = FrameLayers(options, {Layer::kColor, Layer::kForward, Layer::kDt}, &layers);
   EXPECT_EQ(s.message(), "missing layer 'dt.valid' (the frame has dt)");
-  ASSERT_TRUE(FrameLayers(options,
-                          {Layer::kColor, Layer::kForward, Layer::kBackward, Layer::kDepth,
-                           Layer::kEmitted},
-                          &layers)
-                  .ok());
+  ASSERT_TRUE(
+      FrameLayers(
+          options,
+          {Layer::kColor, Layer::kForward, Layer::kBackward, Layer::kDepth, Layer::kEmitted},
+          &layers)
+          .ok());
   EXPECT_EQ(layers,
-            (std::vector<Layer>{Layer::kColor, Layer::kForward, Layer::kBackward, Layer::kDepth,
-                                Layer::kEmitted}));
+            (std::vector<Layer>{
+                Layer::kColor, Layer::kForward, Layer::kBackward, Layer::kDepth, Layer::kEmitted}));
 }
 
 }  // namespace

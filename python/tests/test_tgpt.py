@@ -1,0 +1,168 @@
+"""The tgpt Python module against the CLI: same files, same pixels, same errors.
+
+Run by ctest (python_tests) with PYTHONPATH set to the build tree's python/
+folder, TGPT_BINARY to the CLI and TGPT_SOURCE_DIR to the project.
+"""
+import json
+import os
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import tgpt
+
+BINARY = os.environ.get("TGPT_BINARY", "tgpt")
+SOURCE = os.environ.get("TGPT_SOURCE_DIR", os.path.join(os.path.dirname(__file__), "..", ".."))
+BLENDER = os.path.join(SOURCE, "tests", "data", "blender")
+
+
+def cli(*args):
+    r = subprocess.run([BINARY, *args], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return r
+
+
+@pytest.fixture(scope="module")
+def gpt(tmp_path_factory):
+    """Four gpt frames of the Cornell box at 24x24, rendered by the CLI."""
+    d = tmp_path_factory.mktemp("gpt")
+    cli("render", os.path.join(SOURCE, "data", "scenes", "cornell.json"), "--out",
+        str(d / "g.%04d.exr"), "--frames", "0-3", "--spp", "2", "--mode", "gpt", "--width", "24",
+        "--height", "24", "--quiet")
+    return d
+
+
+def test_read_write_round_trip_is_byte_identical(gpt, tmp_path):
+    src = str(gpt / "g.0001.exr")
+    frame = tgpt.read_frame(src)
+    assert frame["dx.R"].shape == (24, 24) and frame["dx.R"].dtype == np.float32
+    assert {"R", "G", "B", "dt.valid", "forward.u", "Variance.G"} <= set(frame)
+    meta = tgpt.read_metadata(src)
+    assert meta["mode"] == "gpt" and meta["frame"] == 1 and meta["read_as"] == "tgpt"
+    out = str(tmp_path / "copy.exr")
+    tgpt.write_frame(out, frame, meta)
+    assert open(out, "rb").read() == open(src, "rb").read()
+    # Only some channels, and float64 arrays are accepted (cast to float32).
+    part = tgpt.read_frame(src, channels=["R", "dx.R"])
+    assert sorted(part) == ["R", "dx.R"]
+    tgpt.write_frame(str(tmp_path / "f64.exr"), {k: v.astype(np.float64) for k, v in part.items()})
+    back = tgpt.read_frame(str(tmp_path / "f64.exr"))
+    assert np.array_equal(back["dx.R"], part["dx.R"])
+
+
+@pytest.mark.parametrize("solver", tgpt.solvers())
+def test_every_solver_gives_the_cli_pixels(gpt, tmp_path, solver):
+    src = str(gpt / "g.0002.exr")
+    out = str(tmp_path / "o.exr")
+    cli("reconstruct", "--in", src, "--out", out, "--solver", solver, "--quiet")
+    expected = tgpt.read_frame(out)
+    result, summary = tgpt.solve([tgpt.read_frame(src)], solver=solver)
+    for c in "RGB":
+        assert np.array_equal(result[0][c], expected[c]), (solver, c)
+    assert summary["terms"] == ["data", "dx", "dy"]
+    assert [ch["channel"] for ch in summary["channels"]] == ["R", "G", "B"]
+    assert summary["channels"][0]["solver"].startswith(solver)
+    # The file-based call writes the CLI's file, byte for byte.
+    mine = str(tmp_path / "p.exr")
+    s = tgpt.reconstruct(src, mine, solver=solver)
+    assert open(mine, "rb").read() == open(out, "rb").read()
+    assert s["solver"] == solver and len(s["windows"]) == 1
+
+
+def test_a_temporal_window_with_features_matches_the_cli(gpt, tmp_path):
+    pattern = str(gpt / "g.%04d.exr")
+    out = str(tmp_path / "t.%04d.exr")
+    cli("reconstruct", "--in", pattern, "--out", out, "--solver", "cg", "--temporal", "--window",
+        "4", "--step", "4", "--features", "--quiet")
+    frames = [tgpt.read_frame(pattern % k) for k in range(4)]
+    result, summary = tgpt.solve(frames, solver="cg", temporal=True, window=4, step=4,
+                                 features=True)
+    assert summary["terms"] == ["data", "dx", "dy", "dt", "features"]
+    assert summary["temporal_rows"] > 0
+    for k in range(4):
+        expected = tgpt.read_frame(out % k)
+        for c in "RGB":
+            # One window: the CLI's blend divides its Hann-weighted sum by the weight.
+            np.testing.assert_allclose(result[k][c], expected[c], rtol=1e-6, atol=1e-7)
+    s = tgpt.reconstruct(pattern, str(tmp_path / "u.%04d.exr"), solver="cg", temporal=True,
+                         window=4, step=4, features=True)
+    for k in range(4):
+        assert (open(str(tmp_path / "u.%04d.exr") % k, "rb").read() ==
+                open(out % k, "rb").read())
+    assert s["temporal"] is True and s["windows"][0]["features"]["pixels"] == 4 * 24 * 24
+
+
+def test_blender_frames_and_metrics_match_the_cli(tmp_path):
+    noisy = os.path.join(BLENDER, "noisy", "frame_####.exr")
+    out = str(tmp_path / "b.####.exr")
+    s = tgpt.reconstruct(noisy, out, frames="1-6")
+    assert s["default_configuration"].startswith("--solver irls --temporal --features")
+    assert s["layers"] == "Blender/Cycles multilayer (view layer 'ViewLayer')"
+    assert s["windows"][0]["terms"] == ["data", "dt=0", "features"]
+    ref = [tgpt.read_frame(os.path.join(BLENDER, "reference", f"frame_{k:04d}.exr"))
+           for k in range(1, 7)]
+    test = [tgpt.read_frame(str(tmp_path / f"b.{k:04d}.exr")) for k in range(1, 7)]
+    mine = tgpt.metrics(ref, test)
+    j = str(tmp_path / "m.json")
+    cli("metrics", "--ref", os.path.join(BLENDER, "reference", "frame_####.exr"), "--test", out,
+        "--json", j, "--quiet")
+    theirs = json.load(open(j))["mean"]
+    for key in ("relMSE", "MSE", "SSIM", "temporal_relMSE", "tOF"):
+        assert mine[key] == pytest.approx(theirs[key], rel=1e-12), key
+    assert set(tgpt.metrics(ref[0], test[0])) == {"relMSE", "MSE", "SSIM"}
+
+
+def test_errors_are_tgpt_errors_with_the_cli_messages(gpt, tmp_path):
+    with pytest.raises(tgpt.Error, match=r"missing\.exr: no such file"):
+        tgpt.read_frame(str(tmp_path / "missing.exr"))
+    src = str(gpt / "g.0001.exr")
+    with pytest.raises(tgpt.Error, match=r"unknown solver 'magic'|solver 'magic'"):
+        tgpt.solve([tgpt.read_frame(src)], solver="magic")
+    with pytest.raises(tgpt.Error, match=r"unknown option 'colour'"):
+        tgpt.solve([tgpt.read_frame(src)], colour=1)
+    with pytest.raises(tgpt.Error, match=r"alpha -1: must be >= 0"):
+        tgpt.solve([tgpt.read_frame(src)], solver="cg", alpha=-1)
+    with pytest.raises(tgpt.Error, match=r"channel 'G' is 3x2, the others 4x4"):
+        tgpt.write_frame(str(tmp_path / "x.exr"),
+                         {"R": np.zeros((4, 4)), "G": np.zeros((2, 3))})
+    assert not os.path.exists(str(tmp_path / "x.exr"))
+    with pytest.raises(tgpt.Error, match=r"refusing to overwrite an input"):
+        tgpt.reconstruct(src, src, solver="cg")
+    bad = tmp_path / "map.json"
+    bad.write_text('{"color": ["R", "G", "R"]}')
+    with pytest.raises(tgpt.Error, match=r"map\.json: channel 'R' is mapped twice"):
+        tgpt.read_frame(src, layers=str(bad))
+    # The CLI says the same, on one line.
+    r = subprocess.run([BINARY, "info", src, "--layers", str(bad)], capture_output=True, text=True)
+    assert r.returncode == 1 and "channel 'R' is mapped twice" in r.stderr
+
+
+def test_solves_release_the_gil(gpt):
+    """While a solve runs, another Python thread keeps running (it could not
+    if the solve held the GIL)."""
+    frames = [tgpt.read_frame(str(gpt / f"g.{k:04d}.exr")) for k in range(4)]
+    ticks = []
+    done = threading.Event()
+
+    def tick():
+        while not done.is_set():
+            ticks.append(time.perf_counter())
+            time.sleep(0.001)
+
+    t = threading.Thread(target=tick)
+    t.start()
+    try:
+        time.sleep(0.01)
+        start = time.perf_counter()
+        tgpt.solve(frames, solver="ceres", temporal=True, window=4, step=4)
+        end = time.perf_counter()
+    finally:
+        done.set()
+        t.join()
+    during = [x for x in ticks if start + 0.01 < x < end - 0.01]
+    assert end - start > 0.05, "the solve is too short to tell"
+    # A tick every ~1 ms while the solve runs, allowing for a busy machine.
+    assert len(during) >= 0.2 * (end - start - 0.02) / 0.001, (len(during), end - start)

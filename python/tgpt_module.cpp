@@ -1,0 +1,500 @@
+// The `tgpt` Python module (pybind11): frames as dicts of numpy arrays, the
+// reconstruction with the CLI's solvers, options and summaries, and metrics.
+//
+//   frame = tgpt.read_frame("f.0001.exr")            # {"R": (H, W) float32, ...}
+//   tgpt.write_frame("g.0001.exr", frame, tgpt.read_metadata("f.0001.exr"))
+//   summary = tgpt.reconstruct("in.####.exr", "out.####.exr", solver="cg", temporal=True)
+//   out, summary = tgpt.solve([frame0, frame1], solver="irls", temporal=True)
+//   tgpt.metrics(reference, test)                    # {"relMSE": ..., "MSE": ..., "SSIM": ...}
+//
+// Every function that can fail on input raises tgpt.Error with the CLI's
+// message (one line naming the file or option). Solves release the GIL.
+// Summaries are the objects of the CLI's --json (reconstruct/report.h),
+// converted to Python dicts.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "io/exr_io.h"
+#include "io/layer_map.h"
+#include "io/sequence.h"
+#include "io/stopwatch.h"
+#include "metrics/metrics.h"
+#include "reconstruct/report.h"
+#include "reconstruct/sequence_reconstructor.h"
+
+namespace py = pybind11;
+
+namespace tgpt {
+namespace {
+
+// The Python exception every error becomes (registered in the module).
+PyObject* g_error = nullptr;
+
+struct PyError {
+  std::string message;
+};
+
+void ThrowIfError(const Status& status) {
+  if (!status.ok()) throw PyError{status.message()};
+}
+
+py::object ToPython(const nlohmann::json& j) {
+  return py::module_::import("json").attr("loads")(j.dump());
+}
+
+// A frame as a dict of (H, W) float32 arrays, one per channel (copies).
+py::dict FrameToDict(const FrameBuffers& frame) {
+  py::dict d;
+  for (const std::string& name : frame.ChannelNames()) {
+    py::array_t<float> a({frame.height(), frame.width()});
+    std::span<const float> plane = frame.Channel(name);
+    std::copy(plane.begin(), plane.end(), a.mutable_data());
+    d[py::str(name)] = a;
+  }
+  return d;
+}
+
+// A dict of 2-D arrays (any float dtype, cast to float32) as a frame.
+FrameBuffers DictToFrame(const py::dict& d, const std::string& what) {
+  int width = -1, height = -1;
+  std::vector<std::pair<std::string, py::array_t<float, py::array::c_style | py::array::forcecast>>>
+      planes;
+  for (auto item : d) {
+    const std::string name = py::cast<std::string>(item.first);
+    auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(item.second);
+    if (!a || a.ndim() != 2) {
+      throw PyError{fmt::format("{}: channel '{}' is not a 2-D array", what, name)};
+    }
+    if (width < 0) {
+      height = int(a.shape(0));
+      width = int(a.shape(1));
+    } else if (a.shape(0) != height || a.shape(1) != width) {
+      throw PyError{fmt::format("{}: channel '{}' is {}x{}, the others {}x{}",
+                                what,
+                                name,
+                                a.shape(1),
+                                a.shape(0),
+                                width,
+                                height)};
+    }
+    planes.emplace_back(name, std::move(a));
+  }
+  if (planes.empty()) throw PyError{fmt::format("{}: no channels", what)};
+  FrameBuffers frame(width, height);
+  for (auto& [name, a] : planes) {
+    std::span<float> plane = frame.AddChannel(name);
+    std::copy(a.data(), a.data() + plane.size(), plane.begin());
+  }
+  return frame;
+}
+
+py::dict MetadataToDict(const FrameHeader& header, const LayerMap& map) {
+  const FrameMetadata& m = header.metadata;
+  py::dict d;
+  d["width"] = header.width;
+  d["height"] = header.height;
+  d["channels"] = header.channels;
+  std::vector<std::string> layers;
+  for (Layer l : header.Layers()) layers.emplace_back(LayerName(l));
+  d["layers"] = layers;
+  d["read_as"] = map.description();
+  auto put = [&](const char* key, const auto& value) {
+    if (value) d[key] = *value;
+  };
+  put("format_version", m.format_version);
+  put("frame", m.frame);
+  put("spp", m.spp);
+  put("seed", m.seed);
+  put("scene", m.scene);
+  put("mode", m.mode);
+  put("world_to_camera", m.world_to_camera);
+  put("world_to_ndc", m.world_to_ndc);
+  put("motion_convention", m.motion_convention);
+  put("reconstruction", m.reconstruction);
+  put("window", m.window);
+  put("gradients", m.gradients);
+  return d;
+}
+
+template <typename T>
+void Get(const py::dict& d, const char* key, std::optional<T>* out) {
+  if (d.contains(key) && !d[key].is_none()) *out = py::cast<T>(d[key]);
+}
+
+FrameMetadata DictToMetadata(const py::dict& d) {
+  FrameMetadata m;
+  Get(d, "format_version", &m.format_version);
+  Get(d, "frame", &m.frame);
+  Get(d, "spp", &m.spp);
+  Get(d, "seed", &m.seed);
+  Get(d, "scene", &m.scene);
+  Get(d, "mode", &m.mode);
+  Get(d, "world_to_camera", &m.world_to_camera);
+  Get(d, "world_to_ndc", &m.world_to_ndc);
+  Get(d, "motion_convention", &m.motion_convention);
+  Get(d, "reconstruction", &m.reconstruction);
+  Get(d, "window", &m.window);
+  Get(d, "gradients", &m.gradients);
+  return m;
+}
+
+// The reconstruction options, as keyword arguments with the CLI's names.
+struct Options {
+  std::optional<std::string> solver;
+  std::string preset;
+  std::string weights = "uniform";
+  double alpha = 0.2;
+  double variance_floor = 1e-3;
+  bool temporal = false;
+  double beta = 1.0;
+  double beta_zero = 0.15;
+  int window = 10;
+  int step = 5;
+  bool features = false;
+  bool sanitize = false;
+  std::string layers = "auto";
+  std::string preconditioner, loss, linear_solver;
+  std::optional<double> tol;
+  std::optional<int> max_iter;
+  std::optional<double> p;
+
+  bool by_default() const { return !solver && !temporal && !features; }
+
+  SequenceOptions Make() const {
+    SequenceOptions o;
+    SolverSettings s;
+    s.solver = solver.value_or("irls");
+    s.preset = preset;
+    s.preconditioner = preconditioner;
+    s.loss = loss;
+    s.linear_solver = linear_solver;
+    s.tolerance = tol;
+    s.max_iterations = max_iter;
+    s.p = p;
+    ThrowIfError(MakeSolverOptions(s, &o.solver));
+    if (weights == "variance") {
+      o.problem.weights = WeightMode::kVariance;
+    } else if (weights != "uniform") {
+      throw PyError{fmt::format("weights '{}': use uniform or variance", weights)};
+    }
+    o.problem.alpha = alpha;
+    o.problem.variance_floor = variance_floor;
+    o.problem.temporal = temporal;
+    o.problem.beta = beta;
+    o.problem.beta_zero = beta_zero;
+    o.window = window;
+    o.step = step;
+    o.sanitize = sanitize;
+    o.layers = layers;
+    if (features) o.features = FeatureRegressionOptions{};
+    ThrowIfError(o.Validate());
+    return o;
+  }
+};
+
+Options ParseKwargs(const py::kwargs& kw, const std::vector<std::string>& own) {
+  Options o;
+  for (auto item : kw) {
+    const std::string key = py::cast<std::string>(item.first);
+    py::handle v = item.second;
+    if (std::find(own.begin(), own.end(), key) != own.end()) continue;
+    if (v.is_none()) continue;
+    if (key == "solver")
+      o.solver = py::cast<std::string>(v);
+    else if (key == "preset")
+      o.preset = py::cast<std::string>(v);
+    else if (key == "weights")
+      o.weights = py::cast<std::string>(v);
+    else if (key == "alpha")
+      o.alpha = py::cast<double>(v);
+    else if (key == "variance_floor")
+      o.variance_floor = py::cast<double>(v);
+    else if (key == "temporal")
+      o.temporal = py::cast<bool>(v);
+    else if (key == "beta")
+      o.beta = py::cast<double>(v);
+    else if (key == "beta_zero")
+      o.beta_zero = py::cast<double>(v);
+    else if (key == "window")
+      o.window = py::cast<int>(v);
+    else if (key == "step")
+      o.step = py::cast<int>(v);
+    else if (key == "features")
+      o.features = py::cast<bool>(v);
+    else if (key == "sanitize")
+      o.sanitize = py::cast<bool>(v);
+    else if (key == "layers")
+      o.layers = py::cast<std::string>(v);
+    else if (key == "preconditioner")
+      o.preconditioner = py::cast<std::string>(v);
+    else if (key == "loss")
+      o.loss = py::cast<std::string>(v);
+    else if (key == "linear_solver")
+      o.linear_solver = py::cast<std::string>(v);
+    else if (key == "tol")
+      o.tol = py::cast<double>(v);
+    else if (key == "max_iter")
+      o.max_iter = py::cast<int>(v);
+    else if (key == "p")
+      o.p = py::cast<double>(v);
+    else
+      throw PyError{fmt::format("unknown option '{}'", key)};
+  }
+  return o;
+}
+
+py::dict ReadFramePy(const std::string& path,
+                     std::optional<std::vector<std::string>> channels,
+                     const std::string& layers) {
+  FrameBuffers frame;
+  {
+    py::gil_scoped_release release;
+    FrameHeader header;
+    LayerMap map;
+    ThrowIfError(ReadFrameHeader(path, &header));
+    ThrowIfError(LayerMap::ForFile(path, header, layers, &map));
+    ThrowIfError(ReadMappedFrame(path, map, &frame, channels.value_or(std::vector<std::string>{})));
+  }
+  return FrameToDict(frame);
+}
+
+py::dict ReadMetadataPy(const std::string& path, const std::string& layers) {
+  FrameHeader header;
+  LayerMap map;
+  ThrowIfError(ReadFrameHeader(path, &header));
+  ThrowIfError(LayerMap::ForFile(path, header, layers, &map));
+  ThrowIfError(map.MapHeader(path, &header));
+  return MetadataToDict(header, map);
+}
+
+void WriteFramePy(const std::string& path, const py::dict& channels, std::optional<py::dict> meta) {
+  FrameBuffers frame = DictToFrame(channels, path);
+  if (meta) frame.metadata() = DictToMetadata(*meta);
+  py::gil_scoped_release release;
+  ThrowIfError(WriteFrame(path, frame));
+}
+
+py::object ReconstructPy(const std::string& in,
+                         const std::string& out,
+                         std::optional<std::string> frames_spec,
+                         const py::kwargs& kwargs) {
+  const Options opts = ParseKwargs(kwargs, {});
+  SequenceOptions options = opts.Make();
+  nlohmann::json report;
+  {
+    py::gil_scoped_release release;
+    const Stopwatch stopwatch;
+    SequencePattern in_pattern, out_pattern;
+    ThrowIfError(SequencePattern::Parse(in, &in_pattern));
+    ThrowIfError(SequencePattern::Parse(out, &out_pattern));
+    std::vector<int> frames;
+    ThrowIfError(ResolveFrames(in_pattern, frames_spec.value_or(""), &frames));
+    if (frames.size() > 1 && out_pattern.is_single_file()) {
+      throw PyError{
+          fmt::format("out '{}': {} frames need a pattern with %04d or ####", out, frames.size())};
+    }
+    if (opts.by_default()) {
+      FrameSequence first;
+      ThrowIfError(FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, options.layers));
+      report["default_configuration"] = ApplyDefaultConfiguration(first.header(0), &options);
+    }
+    SequenceReconstructor r;
+    ThrowIfError(SequenceReconstructor::Open(in_pattern, frames, options, &r));
+    std::vector<std::string> inputs, outputs;
+    for (int i = 0; i < r.sequence().size(); ++i) {
+      inputs.push_back(r.sequence().path(i));
+      outputs.push_back(out_pattern.Path(r.sequence().frame_number(i)));
+    }
+    ThrowIfError(CheckOutputsAreNotInputs(inputs, outputs));
+    const std::filesystem::path folder = std::filesystem::path(outputs.front()).parent_path();
+    std::error_code ec;
+    if (!folder.empty() && !std::filesystem::is_directory(folder, ec)) {
+      throw PyError{
+          fmt::format("{}: folder '{}' does not exist", outputs.front(), folder.string())};
+    }
+    report["solver"] = options.solver.solver;
+    report["temporal"] = options.problem.temporal;
+    report["features"] = options.features.has_value();
+    report["layers"] = r.sequence().layer_map().description();
+    report["configuration"] = options.Fingerprint();
+    report["windows"] = nlohmann::json::array();
+    report["outputs"] = nlohmann::json::array();
+    auto sink = [&](int index, FrameBuffers&& frame) {
+      TGPT_RETURN_IF_ERROR(WriteFrame(outputs[size_t(index)], frame));
+      report["outputs"].push_back({{"frame", r.sequence().frame_number(index)},
+                                   {"input", inputs[size_t(index)]},
+                                   {"output", outputs[size_t(index)]}});
+      return Status::Ok();
+    };
+    auto on_window = [&](const WindowSolution& w) {
+      nlohmann::json j = {{"window", w.index},
+                          {"first_frame", r.frame_number(w.frames.begin)},
+                          {"last_frame", r.frame_number(w.frames.end - 1)}};
+      j.update(ResultJson(w.result));
+      if (!w.sanitized.empty()) j["sanitized"] = w.sanitized;
+      report["windows"].push_back(j);
+    };
+    ThrowIfError(r.Run(sink, on_window));
+    report["seconds"] = stopwatch.Seconds();
+  }
+  return ToPython(report);
+}
+
+py::tuple SolvePy(const py::list& frames_in, const py::kwargs& kwargs) {
+  const Options opts = ParseKwargs(kwargs, {});
+  std::vector<FrameBuffers> frames;
+  for (size_t k = 0; k < frames_in.size(); ++k) {
+    frames.push_back(DictToFrame(py::cast<py::dict>(frames_in[k]), fmt::format("frame {}", k)));
+  }
+  if (frames.empty()) throw PyError{"solve: no frames"};
+  SequenceOptions options = opts.Make();
+  nlohmann::json report;
+  if (opts.by_default()) {
+    FrameHeader header;
+    header.channels = frames[0].ChannelNames();
+    report["default_configuration"] = ApplyDefaultConfiguration(header, &options);
+  }
+  if (frames.size() > 1 && !options.problem.temporal) {
+    throw PyError{
+        "solve: several frames need temporal=True (one window); solve frames one by one "
+        "otherwise"};
+  }
+  ReconstructResult result;
+  const int w = frames[0].width(), h = frames[0].height();
+  const size_t n = size_t(w) * h;
+  {
+    py::gil_scoped_release release;
+    ThrowIfError(SequenceReconstructor::SolveFrames(options, &frames, &result));
+  }
+  report.update(ResultJson(result));
+  report["configuration"] = options.Fingerprint();
+  py::list out;
+  const char* names[3] = {"R", "G", "B"};
+  for (size_t k = 0; k < frames_in.size(); ++k) {
+    py::dict d;
+    for (int c = 0; c < 3; ++c) {
+      py::array_t<float> a({h, w});
+      const float* src = result.channels[size_t(c)].data() + k * n;
+      std::copy(src, src + n, a.mutable_data());
+      d[names[c]] = a;
+    }
+    out.append(d);
+  }
+  return py::make_tuple(out, ToPython(report));
+}
+
+// metrics(reference, test): one frame each (dicts), or equal-length lists
+// of frames (then the flicker metrics of consecutive pairs too).
+py::object MetricsPy(const py::object& reference, const py::object& test) {
+  auto frames = [](const py::object& o, const char* what) {
+    std::vector<FrameBuffers> v;
+    if (py::isinstance<py::dict>(o)) {
+      v.push_back(DictToFrame(py::cast<py::dict>(o), what));
+    } else {
+      for (auto f : py::cast<py::list>(o)) v.push_back(DictToFrame(py::cast<py::dict>(f), what));
+    }
+    return v;
+  };
+  const std::vector<FrameBuffers> ref = frames(reference, "reference"), tst = frames(test, "test");
+  if (ref.size() != tst.size()) {
+    throw PyError{
+        fmt::format("metrics: {} reference frames, {} test frames", ref.size(), tst.size())};
+  }
+  nlohmann::json j;
+  double rel = 0, mse = 0, ssim = 0, t = 0, tof = 0;
+  {
+    py::gil_scoped_release release;
+    for (size_t k = 0; k < ref.size(); ++k) {
+      FrameMetrics m;
+      ThrowIfError(CompareFrames(tst[k], ref[k], &m));
+      rel += m.rel_mse, mse += m.mse, ssim += m.ssim;
+      if (k + 1 < ref.size()) {
+        PairMetrics p;
+        ThrowIfError(CompareFramePairs(tst[k], tst[k + 1], ref[k], ref[k + 1], &p));
+        t += p.temporal_rel_mse, tof += p.tof;
+      }
+    }
+  }
+  const double n = double(ref.size());
+  j = {{"relMSE", rel / n}, {"MSE", mse / n}, {"SSIM", ssim / n}};
+  if (ref.size() > 1) {
+    j["temporal_relMSE"] = t / (n - 1);
+    j["tOF"] = tof / (n - 1);
+  }
+  return ToPython(j);
+}
+
+}  // namespace
+}  // namespace tgpt
+
+PYBIND11_MODULE(tgpt, m) {
+  using namespace tgpt;
+  m.doc() =
+      "tgpt: temporal gradient-domain reconstruction. Frames are dicts of (H, W) float32 numpy "
+      "arrays keyed by channel name (docs/format.md); errors raise tgpt.Error.";
+  static py::exception<PyError> error(m, "Error", PyExc_RuntimeError);
+  g_error = error.ptr();
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const PyError& e) {
+      PyErr_SetString(g_error, e.message.c_str());
+    }
+  });
+  m.def("read_frame",
+        &ReadFramePy,
+        py::arg("path"),
+        py::arg("channels") = py::none(),
+        py::arg("layers") = "auto",
+        "Reads an EXR frame as {channel: (H, W) float32}, under tgpt's channel names (layers: "
+        "auto, tgpt, blender, blender:VIEWLAYER, nuke or a JSON layer map). channels: only "
+        "these.");
+  m.def("read_metadata",
+        &ReadMetadataPy,
+        py::arg("path"),
+        py::arg("layers") = "auto",
+        "The frame's size, channels, layers, how it is read (read_as) and its tgpt attributes.");
+  m.def("write_frame",
+        &WriteFramePy,
+        py::arg("path"),
+        py::arg("frame"),
+        py::arg("metadata") = py::none(),
+        "Writes {channel: 2-D array} as a tgpt frame (FLOAT, ZIP, atomically), with the tgpt "
+        "attributes of `metadata` (as read_metadata returns them).");
+  m.def("reconstruct",
+        &ReconstructPy,
+        py::arg("input"),
+        py::arg("output"),
+        py::arg("frames") = py::none(),
+        "Reconstructs the sequence `input` ('dir/f.####.exr') into `output`, as tgpt reconstruct "
+        "does, with its options as keywords (solver, preset, weights, alpha, variance_floor, "
+        "temporal, beta, beta_zero, window, step, features, sanitize, layers, preconditioner, "
+        "loss, linear_solver, tol, max_iter, p). Without solver, temporal and features: the "
+        "default configuration. Returns the summary of --json.");
+  m.def("solve",
+        &SolvePy,
+        py::arg("frames"),
+        "Solves frames held in memory (a list of frame dicts, consecutive; several need "
+        "temporal=True) as one window, with reconstruct's keywords. Returns ([{R, G, B}], "
+        "summary).");
+  m.def("metrics",
+        &MetricsPy,
+        py::arg("reference"),
+        py::arg("test"),
+        "relMSE, MSE and SSIM of test against reference (frame dicts), with the flicker metrics "
+        "(temporal_relMSE, tOF) when both are lists of frames.");
+  m.def(
+      "solvers",
+      [] {
+        std::vector<std::string> names;
+        for (const SolverInfo& info : Solvers()) names.emplace_back(info.name);
+        return names;
+      },
+      "The registered solver names.");
+}

@@ -1,0 +1,47 @@
+#include "reconstruct/report.h"
+
+namespace tgpt {
+
+nlohmann::json SolverSummaryJson(const SolverSummary& s) {
+  nlohmann::json j = {{"solver", s.solver},
+                      {"termination", TerminationName(s.termination)},
+                      {"iterations", s.iterations},
+                      {"inner_iterations", s.inner_iterations},
+                      {"initial_residual", s.initial_residual},
+                      {"final_residual", s.final_residual},
+                      {"initial_objective", s.initial_objective},
+                      {"objective", s.objective},
+                      {"primal_residual", s.primal_residual},
+                      {"dual_residual", s.dual_residual},
+                      {"seconds", s.seconds},
+                      {"message", s.message},
+                      {"brief_report", s.BriefReport()}};
+  if (!s.full_report.empty()) j["full_report"] = s.full_report;
+  return j;
+}
+
+nlohmann::json ResultJson(const ReconstructResult& result) {
+  nlohmann::json j;
+  j["terms"] = result.terms;
+  j["temporal_rows"] = result.temporal_rows;
+  j["motion_compensated_rows"] = result.moving_temporal_rows;
+  if (const auto& g = result.regression) {
+    j["features"] = {{"pixels", g->pixels},
+                     {"fallbacks", g->fallbacks},
+                     {"clamped", g->clamped},
+                     {"moved_energy", g->moved_energy},
+                     {"max_gain_change", g->max_gain_change},
+                     {"effective_neighbours", g->effective_neighbours},
+                     {"seconds", g->seconds}};
+  }
+  j["channels"] = nlohmann::json::array();
+  const char* names[3] = {"R", "G", "B"};
+  for (size_t c = 0; c < result.summaries.size(); ++c) {
+    nlohmann::json cj = SolverSummaryJson(result.summaries[c]);
+    cj["channel"] = c < 3 ? names[c] : "";
+    j["channels"].push_back(cj);
+  }
+  return j;
+}
+
+}  // namespace tgpt
