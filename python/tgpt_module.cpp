@@ -16,6 +16,8 @@
 #include <pybind11/stl.h>
 
 #include <filesystem>
+#include <functional>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -144,107 +146,69 @@ FrameMetadata DictToMetadata(const py::dict& d) {
   return m;
 }
 
-// The reconstruction options, as keyword arguments with the CLI's names.
+// The reconstruction options, as keyword arguments with the CLI's names
+// (the defaults are SequenceOptions' own).
 struct Options {
-  std::optional<std::string> solver;
-  std::string preset;
+  SolverSettings solver = {.solver = ""};  // solver.solver empty: not given
   std::string weights = "uniform";
-  double alpha = 0.2;
-  double variance_floor = 1e-3;
-  bool temporal = false;
-  double beta = 1.0;
-  double beta_zero = 0.15;
-  int window = 10;
-  int step = 5;
   bool features = false;
-  bool sanitize = false;
-  std::string layers = "auto";
-  std::string preconditioner, loss, linear_solver;
-  std::optional<double> tol;
-  std::optional<int> max_iter;
-  std::optional<double> p;
+  SequenceOptions sequence;
 
-  bool by_default() const { return !solver && !temporal && !features; }
+  bool by_default() const {
+    return solver.solver.empty() && !sequence.problem.temporal && !features;
+  }
 
   SequenceOptions Make() const {
-    SequenceOptions o;
-    SolverSettings s;
-    s.solver = solver.value_or("irls");
-    s.preset = preset;
-    s.preconditioner = preconditioner;
-    s.loss = loss;
-    s.linear_solver = linear_solver;
-    s.tolerance = tol;
-    s.max_iterations = max_iter;
-    s.p = p;
-    ThrowIfError(MakeSolverOptions(s, &o.solver));
+    SequenceOptions o = sequence;
+    SolverSettings settings = solver;
+    if (settings.solver.empty()) settings.solver = "irls";
+    ThrowIfError(MakeSolverOptions(settings, &o.solver));
     if (weights == "variance") {
       o.problem.weights = WeightMode::kVariance;
     } else if (weights != "uniform") {
       throw PyError{fmt::format("weights '{}': use uniform or variance", weights)};
     }
-    o.problem.alpha = alpha;
-    o.problem.variance_floor = variance_floor;
-    o.problem.temporal = temporal;
-    o.problem.beta = beta;
-    o.problem.beta_zero = beta_zero;
-    o.window = window;
-    o.step = step;
-    o.sanitize = sanitize;
-    o.layers = layers;
     if (features) o.features = FeatureRegressionOptions{};
     ThrowIfError(o.Validate());
     return o;
   }
 };
 
-Options ParseKwargs(const py::kwargs& kw, const std::vector<std::string>& own) {
+template <typename T>
+std::function<void(py::handle)> Set(T* field) {
+  return [field](py::handle value) { *field = py::cast<T>(value); };
+}
+
+Options ParseKwargs(const py::kwargs& kwargs) {
   Options o;
-  for (auto item : kw) {
+  SolverSettings& v = o.solver;
+  ProblemOptions& p = o.sequence.problem;
+  const std::map<std::string, std::function<void(py::handle)>> setters = {
+      {"solver", Set(&v.solver)},
+      {"preset", Set(&v.preset)},
+      {"preconditioner", Set(&v.preconditioner)},
+      {"loss", Set(&v.loss)},
+      {"linear_solver", Set(&v.linear_solver)},
+      {"tol", Set(&v.tolerance)},
+      {"max_iter", Set(&v.max_iterations)},
+      {"p", Set(&v.p)},
+      {"weights", Set(&o.weights)},
+      {"features", Set(&o.features)},
+      {"alpha", Set(&p.alpha)},
+      {"variance_floor", Set(&p.variance_floor)},
+      {"temporal", Set(&p.temporal)},
+      {"beta", Set(&p.beta)},
+      {"beta_zero", Set(&p.beta_zero)},
+      {"window", Set(&o.sequence.window)},
+      {"step", Set(&o.sequence.step)},
+      {"sanitize", Set(&o.sequence.sanitize)},
+      {"layers", Set(&o.sequence.layers)},
+  };
+  for (auto item : kwargs) {
     const std::string key = py::cast<std::string>(item.first);
-    py::handle v = item.second;
-    if (std::find(own.begin(), own.end(), key) != own.end()) continue;
-    if (v.is_none()) continue;
-    if (key == "solver")
-      o.solver = py::cast<std::string>(v);
-    else if (key == "preset")
-      o.preset = py::cast<std::string>(v);
-    else if (key == "weights")
-      o.weights = py::cast<std::string>(v);
-    else if (key == "alpha")
-      o.alpha = py::cast<double>(v);
-    else if (key == "variance_floor")
-      o.variance_floor = py::cast<double>(v);
-    else if (key == "temporal")
-      o.temporal = py::cast<bool>(v);
-    else if (key == "beta")
-      o.beta = py::cast<double>(v);
-    else if (key == "beta_zero")
-      o.beta_zero = py::cast<double>(v);
-    else if (key == "window")
-      o.window = py::cast<int>(v);
-    else if (key == "step")
-      o.step = py::cast<int>(v);
-    else if (key == "features")
-      o.features = py::cast<bool>(v);
-    else if (key == "sanitize")
-      o.sanitize = py::cast<bool>(v);
-    else if (key == "layers")
-      o.layers = py::cast<std::string>(v);
-    else if (key == "preconditioner")
-      o.preconditioner = py::cast<std::string>(v);
-    else if (key == "loss")
-      o.loss = py::cast<std::string>(v);
-    else if (key == "linear_solver")
-      o.linear_solver = py::cast<std::string>(v);
-    else if (key == "tol")
-      o.tol = py::cast<double>(v);
-    else if (key == "max_iter")
-      o.max_iter = py::cast<int>(v);
-    else if (key == "p")
-      o.p = py::cast<double>(v);
-    else
-      throw PyError{fmt::format("unknown option '{}'", key)};
+    auto it = setters.find(key);
+    if (it == setters.end()) throw PyError{fmt::format("unknown option '{}'", key)};
+    if (!item.second.is_none()) it->second(item.second);
   }
   return o;
 }
@@ -284,7 +248,7 @@ py::object ReconstructPy(const std::string& in,
                          const std::string& out,
                          std::optional<std::string> frames_spec,
                          const py::kwargs& kwargs) {
-  const Options opts = ParseKwargs(kwargs, {});
+  const Options opts = ParseKwargs(kwargs);
   SequenceOptions options = opts.Make();
   nlohmann::json report;
   {
@@ -347,7 +311,7 @@ py::object ReconstructPy(const std::string& in,
 }
 
 py::tuple SolvePy(const py::list& frames_in, const py::kwargs& kwargs) {
-  const Options opts = ParseKwargs(kwargs, {});
+  const Options opts = ParseKwargs(kwargs);
   std::vector<FrameBuffers> frames;
   for (size_t k = 0; k < frames_in.size(); ++k) {
     frames.push_back(DictToFrame(py::cast<py::dict>(frames_in[k]), fmt::format("frame {}", k)));

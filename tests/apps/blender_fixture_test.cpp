@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -64,6 +65,25 @@ TEST(BlenderFixture, InfoShowsHowTheFileIsRead) {
   EXPECT_NE(r.out.find("forward <- -ViewLayer.Vector.Z, ViewLayer.Vector.W"), std::string::npos)
       << r.out;
   EXPECT_NE(r.out.find("albedo <- ViewLayer.Denoising Albedo.R"), std::string::npos) << r.out;
+}
+
+TEST(BlenderFixture, VideoAndFarmReadTheFramesAsTheyAre) {
+  testing::ScratchDir dir;
+  if (testing::HaveProgram("ffmpeg")) {
+    auto r = RunTgpt(fmt::format(
+        "video --in '{}/noisy/frame_####.exr' --out '{}' --quiet", kFixture, dir.File("v.mp4")));
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_TRUE(std::filesystem::exists(dir.File("v.mp4")));
+  }
+  // A farm job over the Cycles frames: the window tasks read them the same way.
+  auto r = RunTgpt(fmt::format(
+      "farm --in '{}/noisy/frame_####.exr' --job '{}' --temporal --layers blender:ViewLayer",
+      kFixture,
+      dir.File("job")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream script(dir.File("job/window.sbatch"));
+  const std::string text((std::istreambuf_iterator<char>(script)), {});
+  EXPECT_NE(text.find("--layers 'blender:ViewLayer'"), std::string::npos) << text;
 }
 
 }  // namespace
