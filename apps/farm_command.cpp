@@ -45,7 +45,7 @@ struct FarmArgs {
   // tgpt reconstruct's options (passed to every window and the blend).
   SolverSettings solver;
   std::string weights = "uniform";
-  double alpha = 0.2, beta = 1.0, beta_zero = 0.15, variance_floor = 1e-3;
+  double alpha = 0.2, beta = 1.0, beta_zero = ProblemOptions{}.beta_zero, variance_floor = 1e-3;
   std::string layers = "auto";
   bool temporal = false, sanitize = false, features = false;
   int window = 10, step = 5;
@@ -102,7 +102,11 @@ std::string ReconstructFlags(const FarmArgs& a) {
                      a.beta_zero,
                      a.window,
                      a.step);
-  if (a.layers != "auto") f += " --layers " + Quote(a.layers);
+  // A JSON map is found from the job folder, where the tasks run.
+  if (a.layers != "auto") {
+    f += " --layers " +
+         Quote(a.layers.ends_with(".json") ? fs::absolute(a.layers).string() : a.layers);
+  }
   if (a.features) f += " --features";
   if (a.sanitize) f += " --sanitize";
   return f;
@@ -143,6 +147,7 @@ int RunFarm(const FarmArgs& a) {
   seq.problem.beta = a.beta;
   seq.problem.beta_zero = a.beta_zero;
   seq.layers = a.layers;
+  if (a.features) seq.features = FeatureRegressionOptions{};
   seq.problem.temporal = a.temporal;
   seq.window = a.window;
   seq.step = a.step;
@@ -163,10 +168,8 @@ int RunFarm(const FarmArgs& a) {
     // The sequence is checked now (every file, its layers), as a window would.
     if (Status s = SequencePattern::Parse(a.in, &in_pattern); !s.ok()) return ReportError(s);
     if (Status s = ResolveFrames(in_pattern, a.frames, &frames); !s.ok()) return ReportError(s);
-    FrameSequence sequence;
-    if (Status s = FrameSequence::Open(
-            in_pattern, frames, RequiredLayers(seq.problem), &sequence, seq.layers);
-        !s.ok()) {
+    SequenceReconstructor check;
+    if (Status s = SequenceReconstructor::Open(in_pattern, frames, seq, &check); !s.ok()) {
       return ReportError(s);
     }
   }
@@ -358,7 +361,9 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
                 a->temporal,
                 "reconstruct: temporal terms, windows of --window every --step frames");
   cmd->add_option("--beta", a->beta, "reconstruct: temporal term weight (default 1)");
-  cmd->add_option("--beta-zero", a->beta_zero, "reconstruct: target-0 temporal weight (0.15)");
+  cmd->add_option("--beta-zero",
+                  a->beta_zero,
+                  fmt::format("reconstruct: target-0 temporal weight (default {})", a->beta_zero));
   cmd->add_option("--layers", a->layers, "reconstruct: the input's channel names (default auto)");
   cmd->add_option("--window", a->window, "reconstruct: frames per window (default 10)");
   cmd->add_option("--step", a->step, "reconstruct: window step (default 5)");

@@ -28,7 +28,7 @@ struct ReconstructArgs {
   bool temporal = false;
   std::string layers = "auto";
   double beta = 1.0;
-  double beta_zero = 0.15;
+  double beta_zero = ProblemOptions{}.beta_zero;
   int window = 10;
   int step = 5;
   std::string parts;
@@ -305,8 +305,9 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--beta", a->beta, "With --temporal: weight of the temporal term (default 1)");
   cmd->add_option("--beta-zero",
                   a->beta_zero,
-                  "With --temporal: weight of target-0 temporal terms, in frames without dt "
-                  "(default 0.15)");
+                  fmt::format("With --temporal: weight of target-0 temporal terms, in frames "
+                              "without dt (default {})",
+                              a->beta_zero));
   cmd->add_option("--window", a->window, "With --temporal: frames per window (default 10)");
   cmd->add_option(
       "--step",

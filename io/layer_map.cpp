@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <set>
+#include <optional>
 
 namespace tgpt {
 namespace {

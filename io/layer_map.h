@@ -36,6 +36,8 @@ struct ChannelSource {
   float scale = 1.0f;   // tgpt value = scale * file value
 };
 
+/// How one file's channels become tgpt's: a tgpt channel -> ChannelSource
+/// table (empty for tgpt's own files), and its description.
 class LayerMap {
  public:
   /// The tgpt convention: every channel is read under its own name.

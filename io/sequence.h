@@ -72,6 +72,7 @@ class FrameSequence {
   const std::string& path(int index) const { return paths_[index]; }
   /// The file's header, with the map's tgpt channel names.
   const FrameHeader& header(int index) const { return headers_[index]; }
+  /// The map every file is read through (detected from the first file).
   const LayerMap& layer_map() const { return map_; }
 
   /// Reads the frame at `index` (all channels, or only `channels`).

@@ -20,6 +20,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "io/exr_io.h"
@@ -46,6 +47,23 @@ void ThrowIfError(const Status& status) {
   if (!status.ok()) throw PyError{status.message()};
 }
 
+// py::cast, with a failure as a tgpt.Error naming `what`.
+template <typename T>
+T Cast(py::handle value, const std::string& what) {
+  try {
+    if constexpr (std::is_base_of_v<py::object, T>) {
+      // py::dict and py::list convert anything they can iterate: check first.
+      if (!py::isinstance<T>(value)) throw py::cast_error();
+    }
+    return py::cast<T>(value);
+  } catch (const py::cast_error&) {
+    throw PyError{
+        fmt::format("{}: cannot use a {} here",
+                    what,
+                    py::cast<std::string>(py::str(py::type::of(value).attr("__name__"))))};
+  }
+}
+
 py::object ToPython(const nlohmann::json& j) {
   return py::module_::import("json").attr("loads")(j.dump());
 }
@@ -68,7 +86,7 @@ FrameBuffers DictToFrame(const py::dict& d, const std::string& what) {
   std::vector<std::pair<std::string, py::array_t<float, py::array::c_style | py::array::forcecast>>>
       planes;
   for (auto item : d) {
-    const std::string name = py::cast<std::string>(item.first);
+    const std::string name = Cast<std::string>(item.first, what + ": a channel name");
     auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(item.second);
     if (!a || a.ndim() != 2) {
       throw PyError{fmt::format("{}: channel '{}' is not a 2-D array", what, name)};
@@ -126,7 +144,8 @@ py::dict MetadataToDict(const FrameHeader& header, const LayerMap& map) {
 
 template <typename T>
 void Get(const py::dict& d, const char* key, std::optional<T>* out) {
-  if (d.contains(key) && !d[key].is_none()) *out = py::cast<T>(d[key]);
+  if (d.contains(key) && !d[key].is_none())
+    *out = Cast<T>(d[key], fmt::format("metadata '{}'", key));
 }
 
 FrameMetadata DictToMetadata(const py::dict& d) {
@@ -146,10 +165,16 @@ FrameMetadata DictToMetadata(const py::dict& d) {
   return m;
 }
 
+SolverSettings NoSolver() {
+  SolverSettings s;
+  s.solver.clear();
+  return s;
+}
+
 // The reconstruction options, as keyword arguments with the CLI's names
 // (the defaults are SequenceOptions' own).
 struct Options {
-  SolverSettings solver = {.solver = ""};  // solver.solver empty: not given
+  SolverSettings solver = NoSolver();  // solver.solver empty: not given
   std::string weights = "uniform";
   bool features = false;
   SequenceOptions sequence;
@@ -175,37 +200,44 @@ struct Options {
 };
 
 template <typename T>
-std::function<void(py::handle)> Set(T* field) {
-  return [field](py::handle value) { *field = py::cast<T>(value); };
+std::function<void(py::handle)> Set(T* field, std::string name) {
+  return [field, name](py::handle value) { *field = Cast<T>(value, "option '" + name + "'"); };
 }
 
-Options ParseKwargs(const py::kwargs& kwargs) {
+// `not_here`: options of reconstruct() that solve() has no use for.
+Options ParseKwargs(const py::kwargs& kwargs, const std::vector<std::string>& not_here = {}) {
   Options o;
   SolverSettings& v = o.solver;
   ProblemOptions& p = o.sequence.problem;
   const std::map<std::string, std::function<void(py::handle)>> setters = {
-      {"solver", Set(&v.solver)},
-      {"preset", Set(&v.preset)},
-      {"preconditioner", Set(&v.preconditioner)},
-      {"loss", Set(&v.loss)},
-      {"linear_solver", Set(&v.linear_solver)},
-      {"tol", Set(&v.tolerance)},
-      {"max_iter", Set(&v.max_iterations)},
-      {"p", Set(&v.p)},
-      {"weights", Set(&o.weights)},
-      {"features", Set(&o.features)},
-      {"alpha", Set(&p.alpha)},
-      {"variance_floor", Set(&p.variance_floor)},
-      {"temporal", Set(&p.temporal)},
-      {"beta", Set(&p.beta)},
-      {"beta_zero", Set(&p.beta_zero)},
-      {"window", Set(&o.sequence.window)},
-      {"step", Set(&o.sequence.step)},
-      {"sanitize", Set(&o.sequence.sanitize)},
-      {"layers", Set(&o.sequence.layers)},
+      {"solver", Set(&v.solver, "solver")},
+      {"preset", Set(&v.preset, "preset")},
+      {"preconditioner", Set(&v.preconditioner, "preconditioner")},
+      {"loss", Set(&v.loss, "loss")},
+      {"linear_solver", Set(&v.linear_solver, "linear_solver")},
+      {"tol", Set(&v.tolerance, "tol")},
+      {"max_iter", Set(&v.max_iterations, "max_iter")},
+      {"p", Set(&v.p, "p")},
+      {"weights", Set(&o.weights, "weights")},
+      {"features", Set(&o.features, "features")},
+      {"alpha", Set(&p.alpha, "alpha")},
+      {"variance_floor", Set(&p.variance_floor, "variance_floor")},
+      {"temporal", Set(&p.temporal, "temporal")},
+      {"beta", Set(&p.beta, "beta")},
+      {"beta_zero", Set(&p.beta_zero, "beta_zero")},
+      {"window", Set(&o.sequence.window, "window")},
+      {"step", Set(&o.sequence.step, "step")},
+      {"sanitize", Set(&o.sequence.sanitize, "sanitize")},
+      {"layers", Set(&o.sequence.layers, "layers")},
   };
   for (auto item : kwargs) {
-    const std::string key = py::cast<std::string>(item.first);
+    const std::string key = Cast<std::string>(item.first, "an option name");
+    if (std::find(not_here.begin(), not_here.end(), key) != not_here.end()) {
+      throw PyError{
+          fmt::format("option '{}' is reconstruct()'s: solve() solves its frames as one "
+                      "window, as given",
+                      key)};
+    }
     auto it = setters.find(key);
     if (it == setters.end()) throw PyError{fmt::format("unknown option '{}'", key)};
     if (!item.second.is_none()) it->second(item.second);
@@ -310,13 +342,22 @@ py::object ReconstructPy(const std::string& in,
   return ToPython(report);
 }
 
-py::tuple SolvePy(const py::list& frames_in, const py::kwargs& kwargs) {
-  const Options opts = ParseKwargs(kwargs);
+py::tuple SolvePy(const py::list& frames_in,
+                  std::optional<py::list> metadata,
+                  const py::kwargs& kwargs) {
+  const Options opts = ParseKwargs(kwargs, {"window", "step", "sanitize", "layers"});
   std::vector<FrameBuffers> frames;
   for (size_t k = 0; k < frames_in.size(); ++k) {
-    frames.push_back(DictToFrame(py::cast<py::dict>(frames_in[k]), fmt::format("frame {}", k)));
+    const std::string what = fmt::format("frame {}", k);
+    frames.push_back(DictToFrame(Cast<py::dict>(frames_in[k], what), what));
+    if (metadata && k < metadata->size()) {
+      frames.back().metadata() = DictToMetadata(Cast<py::dict>((*metadata)[k], "metadata " + what));
+    }
   }
   if (frames.empty()) throw PyError{"solve: no frames"};
+  if (metadata && metadata->size() != frames.size()) {
+    throw PyError{fmt::format("solve: {} frames, {} metadata", frames.size(), metadata->size())};
+  }
   SequenceOptions options = opts.Make();
   nlohmann::json report;
   if (opts.by_default()) {
@@ -328,6 +369,18 @@ py::tuple SolvePy(const py::list& frames_in, const py::kwargs& kwargs) {
     throw PyError{
         "solve: several frames need temporal=True (one window); solve frames one by one "
         "otherwise"};
+  }
+  // The very-direct split: the solve is for C - E; E is added back below,
+  // as the CLI does (tgpt:gradients = "radiance - emitted" in the metadata).
+  std::vector<FrameBuffers> kept_emitted(frames.size());
+  for (size_t k = 0; k < frames.size(); ++k) {
+    if (!SplitsEmitted(frames[k].metadata(), frames[k].HasLayer(Layer::kEmitted))) continue;
+    kept_emitted[k] = FrameBuffers(frames[k].width(), frames[k].height());
+    for (std::string_view c : LayerChannels(Layer::kEmitted)) {
+      std::span<const float> src = frames[k].Channel(c);
+      std::span<float> dst = kept_emitted[k].AddChannel(std::string(c));
+      std::copy(src.begin(), src.end(), dst.begin());
+    }
   }
   ReconstructResult result;
   const int w = frames[0].width(), h = frames[0].height();
@@ -346,6 +399,11 @@ py::tuple SolvePy(const py::list& frames_in, const py::kwargs& kwargs) {
       py::array_t<float> a({h, w});
       const float* src = result.channels[size_t(c)].data() + k * n;
       std::copy(src, src + n, a.mutable_data());
+      if (kept_emitted[k].HasLayer(Layer::kEmitted)) {
+        const float* e = kept_emitted[k].LayerPlanes(Layer::kEmitted)[size_t(c)].data();
+        float* x = a.mutable_data();
+        for (size_t i = 0; i < n; ++i) x[i] += e[i];
+      }
       d[names[c]] = a;
     }
     out.append(d);
@@ -361,8 +419,10 @@ py::object MetricsPy(const py::object& reference, const py::object& test) {
     if (py::isinstance<py::dict>(o)) {
       v.push_back(DictToFrame(py::cast<py::dict>(o), what));
     } else {
-      for (auto f : py::cast<py::list>(o)) v.push_back(DictToFrame(py::cast<py::dict>(f), what));
+      for (auto f : Cast<py::list>(o, what))
+        v.push_back(DictToFrame(Cast<py::dict>(f, what), what));
     }
+    if (v.empty()) throw PyError{fmt::format("metrics: no {} frames", what)};
     return v;
   };
   const std::vector<FrameBuffers> ref = frames(reference, "reference"), tst = frames(test, "test");
@@ -444,9 +504,11 @@ PYBIND11_MODULE(tgpt, m) {
   m.def("solve",
         &SolvePy,
         py::arg("frames"),
+        py::arg("metadata") = py::none(),
         "Solves frames held in memory (a list of frame dicts, consecutive; several need "
-        "temporal=True) as one window, with reconstruct's keywords. Returns ([{R, G, B}], "
-        "summary).");
+        "temporal=True) as one window, with reconstruct's keywords except window, step, "
+        "sanitize and layers. metadata: one read_metadata dict per frame (its 'gradients' says "
+        "whether the very-direct split applies). Returns ([{R, G, B}], summary).");
   m.def("metrics",
         &MetricsPy,
         py::arg("reference"),

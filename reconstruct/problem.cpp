@@ -192,6 +192,7 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
   // which the dct and the preconditioners take as uniform).
   bool uniform_gradients = !variance, uniform_temporal = !variance;
   int with_gradients = 0, with_dt = 0, target_zero = 0;
+  std::vector<bool> zero_links;  // per link: target 0 (no dt)
   for (size_t k = 0; k < frames.size(); ++k) {
     const FrameBuffers& f = *frames[k];
     if (f.width() != p.width || f.height() != p.height) {
@@ -264,17 +265,26 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
         } else if (dt) {
           Append(&t.w_dt, ones);
         } else {
-          // Target 0: weight beta_zero instead of beta, times the colour's
-          // weight with variance weights (the data term's balance is kept).
-          const float scale = p.beta > 0 ? float(options.beta_zero / p.beta) : 0.0f;
-          const size_t begin_dt = t.w_dt.size();
+          // Target 0: the colour's weight with variance weights (the data
+          // term's balance is kept), 1 otherwise; beta_zero is applied below.
           if (variance) {
             t.w_dt.insert(t.w_dt.end(), t.w_color.begin() + long(color_begin), t.w_color.end());
           } else {
             Append(&t.w_dt, ones);
           }
-          for (size_t i = begin_dt; i < t.w_dt.size(); ++i) t.w_dt[i] *= scale;
         }
+      }
+    }
+    if (links) zero_links.push_back(!dt);
+  }
+  if (target_zero > 0) {
+    // Each link carries its own weight, beta (dt) or beta_zero (target 0),
+    // so either may be 0 without the other.
+    p.beta = 1.0;
+    for (ChannelTerms& t : p.channels) {
+      for (size_t k = 0; k < zero_links.size(); ++k) {
+        const float scale = float(zero_links[k] ? options.beta_zero : options.beta);
+        for (size_t i = k * n; i < (k + 1) * n; ++i) t.w_dt[i] *= scale;
       }
     }
   }

@@ -24,6 +24,13 @@ Status Guide(const FeatureRegressionOptions& options,
              const std::vector<FrameBuffers>& buffers,
              ReconstructResult* result);
 
+// Without gradients, temporal terms or features the answer is the colour.
+Status CheckSomethingToSolve(const SequenceOptions& options, bool has_gradients) {
+  if (has_gradients || options.problem.temporal || options.features) return Status::Ok();
+  return Status::Error(
+      "missing layer 'dx' (without gradients a reconstruction needs --temporal or --features");
+}
+
 const char* WeightName(WeightMode mode) {
   return mode == WeightMode::kVariance ? "variance" : "uniform";
 }
@@ -228,22 +235,31 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
   // Each frame's own layers: gradients and dt where it has them.
   for (int i = 0; i < r.sequence_.size(); ++i) {
     const FrameHeader& header = r.sequence_.header(i);
+    const std::string& path = r.sequence_.path(i);
     std::vector<Layer> layers;
     if (Status s = FrameLayers(options.problem, header.Layers(), &layers); !s.ok()) {
-      return Errorf("{}: {}, {}", r.sequence_.path(i), s.message(), needed_by);
+      return Errorf("{}: {}, {}", path, s.message(), needed_by);
     }
-    if (!temporal && !options.features && !header.HasLayer(Layer::kDx)) {
-      // Nothing but the colour would constrain the answer: X = C.
-      return Errorf(
-          "{}: missing layer 'dx' (without gradients a reconstruction needs --temporal or "
-          "--features; {})",
-          r.sequence_.path(i),
-          needed_by);
+    if (Status s = CheckSomethingToSolve(options, header.HasLayer(Layer::kDx)); !s.ok()) {
+      return Errorf("{}: {}; {})", path, s.message(), needed_by);
     }
+    auto add = [&](Layer layer) {
+      if (std::find(layers.begin(), layers.end(), layer) == layers.end()) layers.push_back(layer);
+    };
     if (options.features) {
-      for (Layer layer : FeatureLayers(temporal)) {
-        if (std::find(layers.begin(), layers.end(), layer) == layers.end()) layers.push_back(layer);
+      for (Layer layer : FeatureLayers(temporal)) add(layer);
+    }
+    // The mask of a link without dt.valid reads the next frame's backward.
+    if (temporal && i > 0 && !r.sequence_.header(i - 1).HasLayer(Layer::kDtValid)) {
+      if (!header.HasLayer(Layer::kBackward)) {
+        return Errorf(
+            "{}: missing layer 'backward' ({} has no dt.valid, so its temporal mask "
+            "comes from this frame's backward motion), {}",
+            path,
+            r.sequence_.path(i - 1),
+            needed_by);
       }
+      add(Layer::kBackward);
     }
     std::vector<std::string> channels;
     for (Layer layer : layers) {
@@ -288,7 +304,13 @@ Status SequenceReconstructor::SolveFrames(const SequenceOptions& options,
                                           ReconstructResult* result) {
   TGPT_RETURN_IF_ERROR(options.Validate());
   std::vector<const FrameBuffers*> pointers;
-  for (const FrameBuffers& b : *buffers) pointers.push_back(&b);
+  for (size_t k = 0; k < buffers->size(); ++k) {
+    const FrameBuffers& b = (*buffers)[k];
+    if (Status s = CheckSomethingToSolve(options, b.HasLayer(Layer::kDx)); !s.ok()) {
+      return Errorf("frame {}: {})", k, s.message());
+    }
+    pointers.push_back(&b);
+  }
   ScreenedPoissonProblem problem;
   TGPT_RETURN_IF_ERROR(BuildProblem(pointers, options.problem, &problem));
   if (!options.features) {

@@ -2,7 +2,7 @@
 tgpt_add_test(tests/io/frame_buffers_test.cpp tgpt_io)
 tgpt_add_test(tests/io/exr_io_test.cpp tgpt_io)
 tgpt_add_test(tests/io/sequence_test.cpp tgpt_io)
-tgpt_add_test(tests/io/layer_map_test.cpp tgpt_io)
+tgpt_add_test(tests/io/layer_map_test.cpp tgpt_io tgpt_motion)
 tgpt_add_test(tests/io/validate_test.cpp tgpt_io)
 tgpt_add_test(tests/io/atomic_file_test.cpp tgpt_io)
 tgpt_add_test(tests/io/damaged_corpus_test.cpp tgpt_io)

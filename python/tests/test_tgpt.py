@@ -78,8 +78,7 @@ def test_a_temporal_window_with_features_matches_the_cli(gpt, tmp_path):
     cli("reconstruct", "--in", pattern, "--out", out, "--solver", "cg", "--temporal", "--window",
         "4", "--step", "4", "--features", "--quiet")
     frames = [tgpt.read_frame(pattern % k) for k in range(4)]
-    result, summary = tgpt.solve(frames, solver="cg", temporal=True, window=4, step=4,
-                                 features=True)
+    result, summary = tgpt.solve(frames, solver="cg", temporal=True, features=True)
     assert summary["terms"] == ["data", "dx", "dy", "dt", "features"]
     assert summary["temporal_rows"] > 0
     for k in range(4):
@@ -93,6 +92,26 @@ def test_a_temporal_window_with_features_matches_the_cli(gpt, tmp_path):
         assert (open(str(tmp_path / "u.%04d.exr") % k, "rb").read() ==
                 open(out % k, "rb").read())
     assert s["temporal"] is True and s["windows"][0]["features"]["pixels"] == 4 * 24 * 24
+
+
+def test_the_very_direct_split_is_added_back_as_the_cli_does(tmp_path):
+    d = tmp_path
+    cli("render", os.path.join(SOURCE, "data", "scenes", "cornell.json"), "--out",
+        str(d / "v.%04d.exr"), "--frames", "0", "--spp", "2", "--mode", "gpt", "--very-direct",
+        "--no-dt", "--width", "24", "--height", "24", "--quiet")
+    src = str(d / "v.0000.exr")
+    meta = tgpt.read_metadata(src)
+    assert meta["gradients"] == "radiance - emitted"
+    cli("reconstruct", "--in", src, "--out", str(d / "o.exr"), "--solver", "cg", "--quiet")
+    expected = tgpt.read_frame(str(d / "o.exr"))
+    frame = tgpt.read_frame(src)
+    assert frame["emitted.R"].max() > 0
+    result, _ = tgpt.solve([frame], [meta], solver="cg")
+    for c in "RGB":
+        assert np.array_equal(result[0][c], expected[c]), c
+    # Without the metadata the frame is taken as "radiance": another answer.
+    other, _ = tgpt.solve([frame], solver="cg")
+    assert not np.array_equal(other[0]["R"], expected["R"])
 
 
 def test_blender_frames_and_metrics_match_the_cli(tmp_path):
@@ -125,6 +144,17 @@ def test_errors_are_tgpt_errors_with_the_cli_messages(gpt, tmp_path):
         tgpt.solve([tgpt.read_frame(src)], colour=1)
     with pytest.raises(tgpt.Error, match=r"alpha -1: must be >= 0"):
         tgpt.solve([tgpt.read_frame(src)], solver="cg", alpha=-1)
+    with pytest.raises(tgpt.Error, match=r"option 'alpha': cannot use a str here"):
+        tgpt.solve([tgpt.read_frame(src)], solver="cg", alpha="big")
+    with pytest.raises(tgpt.Error, match=r"option 'window' is reconstruct\(\)'s"):
+        tgpt.solve([tgpt.read_frame(src)], solver="cg", window=4)
+    with pytest.raises(tgpt.Error, match=r"frame 0: cannot use a int here"):
+        tgpt.solve([3], solver="cg")
+    color = {c: tgpt.read_frame(src)[c] for c in "RGB"}
+    with pytest.raises(tgpt.Error, match=r"frame 0: missing layer 'dx' \(without gradients"):
+        tgpt.solve([color], solver="cg")
+    with pytest.raises(tgpt.Error, match=r"metrics: no reference frames"):
+        tgpt.metrics([], [])
     with pytest.raises(tgpt.Error, match=r"channel 'G' is 3x2, the others 4x4"):
         tgpt.write_frame(str(tmp_path / "x.exr"),
                          {"R": np.zeros((4, 4)), "G": np.zeros((2, 3))})
@@ -157,7 +187,7 @@ def test_solves_release_the_gil(gpt):
     try:
         time.sleep(0.01)
         start = time.perf_counter()
-        tgpt.solve(frames, solver="ceres", temporal=True, window=4, step=4)
+        tgpt.solve(frames, solver="ceres", temporal=True)
         end = time.perf_counter()
     finally:
         done.set()

@@ -84,6 +84,31 @@ TEST(BlenderFixture, VideoAndFarmReadTheFramesAsTheyAre) {
   std::ifstream script(dir.File("job/window.sbatch"));
   const std::string text((std::istreambuf_iterator<char>(script)), {});
   EXPECT_NE(text.find("--layers 'blender:ViewLayer'"), std::string::npos) << text;
+  // The farm checks each frame's layers as a window would, before any job:
+  // per-frame cg on frames without gradients has nothing to solve.
+  r = RunTgpt(fmt::format("farm --in '{}/noisy/frame_####.exr' --job '{}' --solver cg",
+                          kFixture,
+                          dir.File("job2")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("frame_0001.exr: missing layer 'dx' (without gradients"),
+            std::string::npos)
+      << r.err;
+  // A relative JSON layer map is passed to the tasks as an absolute path.
+  {
+    std::ofstream(dir.File("map.json")) << R"({"color": ["ViewLayer.Combined.R",
+        "ViewLayer.Combined.G", "ViewLayer.Combined.B"], "vector": ["ViewLayer.Vector.X",
+        "ViewLayer.Vector.Y", "ViewLayer.Vector.Z", "ViewLayer.Vector.W"]})";
+  }
+  r = testing::RunCommand(fmt::format(
+      "cd '{}' && '{}' farm --in '{}/noisy/frame_####.exr' --job job3 --temporal --layers map.json",
+      dir.path().string(),
+      TGPT_BINARY,
+      kFixture));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream script3(dir.File("job3/window.sbatch"));
+  const std::string text3((std::istreambuf_iterator<char>(script3)), {});
+  EXPECT_NE(text3.find(fmt::format("--layers '{}'", dir.File("map.json"))), std::string::npos)
+      << text3;
 }
 
 }  // namespace

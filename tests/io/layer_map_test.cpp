@@ -1,4 +1,5 @@
-// Layer maps: other tools' channel names and motion conventions.
+// Layer maps: other tools' channel names and motion conventions, on
+// synthetic pixels and on the committed Cycles fixture.
 #include "io/layer_map.h"
 
 #include <OpenEXR/ImfChannelList.h>
@@ -12,6 +13,7 @@
 #include <map>
 
 #include "io/sequence.h"
+#include "motion/warp.h"
 #include "tests/test_util.h"
 
 namespace tgpt {
@@ -283,6 +285,49 @@ TEST(LayerMap, ReadsTheCyclesFixture) {
   for (float v : frame.Channel("forward.u")) forward = std::max(forward, double(std::abs(v)));
   EXPECT_LT(backward, 1e-3);
   EXPECT_GT(forward, 1.0);
+}
+
+// The conventions of io/layer_map.h on real data: in the committed Cycles
+// fixture, warping frame k+1 by frame k's forward motion reproduces frame k,
+// and it does so better than with either component's sign flipped.
+TEST(MotionConventions, CyclesVectorPassAlignsTheFixtureFrames) {
+  SequencePattern pattern;
+  ASSERT_TRUE(
+      SequencePattern::Parse(
+          std::string(TGPT_SOURCE_DIR) + "/tests/data/blender/noisy/frame_####.exr", &pattern)
+          .ok());
+  FrameSequence seq;
+  ASSERT_TRUE(
+      FrameSequence::Open(pattern, {4, 5, 6}, {Layer::kAlbedo, Layer::kForward}, &seq).ok());
+  for (int k = 0; k < 2; ++k) {
+    FrameBuffers cur, next;
+    ASSERT_TRUE(seq.Read(k, &cur).ok());
+    ASSERT_TRUE(seq.Read(k + 1, &next).ok());
+    const int w = cur.width(), h = cur.height();
+    auto error = [&](float su, float sv) {
+      MotionField flow{w, h, {}, {}};
+      for (float u : cur.Channel("forward.u")) flow.u.push_back(su * u);
+      for (float v : cur.Channel("forward.v")) flow.v.push_back(sv * v);
+      double sum = 0;
+      int64_t count = 0;
+      for (int c = 0; c < 3; ++c) {
+        std::vector<float> warped(size_t(w) * h);
+        std::vector<uint8_t> inside(warped.size());
+        EXPECT_TRUE(WarpByFlow(next.LayerPlanes(Layer::kAlbedo)[c], flow, warped, inside).ok());
+        std::span<const float> a = cur.LayerPlanes(Layer::kAlbedo)[c];
+        for (size_t i = 0; i < warped.size(); ++i) {
+          if (!inside[i]) continue;
+          sum += (warped[i] - a[i]) * (warped[i] - a[i]);
+          ++count;
+        }
+      }
+      return sum / double(count);
+    };
+    const double right = error(1, 1);
+    EXPECT_LT(right, 0.5 * error(0, 0)) << "frame " << k;
+    EXPECT_LT(right, 0.5 * error(-1, 1)) << "frame " << k;
+    EXPECT_LT(right, error(1, -1)) << "frame " << k;
+  }
 }
 
 }  // namespace

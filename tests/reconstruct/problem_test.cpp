@@ -49,8 +49,9 @@ TEST(BuildProblem, FramesWithoutGradientsGetTargetZeroTermsMaskedByTheMotion) {
     for (float w : t.w_gy) EXPECT_EQ(w, 0.0f);
     for (float v : t.dt) EXPECT_EQ(v, 0.0f);
     ASSERT_EQ(t.w_dt.size(), 2 * n);
-    for (float w : t.w_dt) EXPECT_FLOAT_EQ(w, 0.15f / 0.5f);  // beta_zero in place of beta
+    for (float w : t.w_dt) EXPECT_FLOAT_EQ(w, 0.15f);  // beta_zero, whatever beta is
   }
+  EXPECT_EQ(p.beta, 1.0);  // the links carry their own weights
   // The mask, independently: on screen after the move and at the same depth.
   for (int k = 0; k < 2; ++k) {
     for (int y = 0; y < kH; ++y) {
@@ -70,6 +71,17 @@ TEST(BuildProblem, FramesWithoutGradientsGetTargetZeroTermsMaskedByTheMotion) {
   ASSERT_TRUE(SolveProblem(p, solver, &r).ok());
   EXPECT_EQ(r.terms, p.terms);
   EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-5);
+  // beta = 0 turns off dt terms only; variance weights give target-0 terms
+  // the colour's weight.
+  options.beta = 0;
+  options.weights = WeightMode::kVariance;
+  for (FrameBuffers& f : frames) {
+    f.AddLayer(Layer::kVariance);
+    for (float& v : f.Channel("Variance.G")) v = 0.04f;
+  }
+  ASSERT_TRUE(BuildProblem({&frames[0], &frames[1], &frames[2]}, options, &p).ok());
+  EXPECT_FLOAT_EQ(p.channels[1].w_color[7], 5.0f);
+  EXPECT_FLOAT_EQ(p.channels[1].w_dt[7], 0.15f * 5.0f);
 }
 
 TEST(BuildProblem, GradientsAndDtAreUsedWhereAFrameHasThem) {
