@@ -108,12 +108,16 @@ Status DctSolver::Compute(const PoissonOperator& op, double data_w2, double dx_w
   const int w = op.width(), h = op.height();
   eigen_.create(h, w, CV_64F);
   double largest = 0;
+  // The eigenvalues are separable: W + H cosines, not W H.
+  std::vector<double> lx(static_cast<size_t>(w));
+  for (int u = 0; u < w; ++u)
+    lx[size_t(u)] = dx_w2 * (2.0 - 2.0 * std::cos(std::numbers::pi * u / w));
   for (int v = 0; v < h; ++v) {
-    const double ly = 2.0 - 2.0 * std::cos(std::numbers::pi * v / h);
+    const double ly = data_w2 + dy_w2 * (2.0 - 2.0 * std::cos(std::numbers::pi * v / h));
+    double* row = eigen_.ptr<double>(v);
     for (int u = 0; u < w; ++u) {
-      const double lx = 2.0 - 2.0 * std::cos(std::numbers::pi * u / w);
-      eigen_.at<double>(v, u) = data_w2 + dx_w2 * lx + dy_w2 * ly;
-      largest = std::max(largest, eigen_.at<double>(v, u));
+      row[u] = ly + lx[size_t(u)];
+      largest = std::max(largest, row[u]);
     }
   }
   // ApplyInverse (the cg preconditioner) divides by at least this: with a
