@@ -8,10 +8,11 @@
 #   blender -b --factory-startup -P scripts/blender_fixture.py -- OUT_DIR
 #
 # writes OUT_DIR/noisy/frame_0001.exr ... frame_0012.exr (8 samples per
-# pixel, animated seed, half-float channels, every pass) and
+# pixel, animated seed, every pass; Combined and albedo in half float, while
+# Blender keeps Vector, Normal and Depth in float) and
 # OUT_DIR/reference/frame_0001.exr ... (4096 samples per pixel, Combined
-# only). Made with Debian 12's blender 3.4.1 (Cycles, CPU); about two
-# minutes on two cores. The committed frames are what this script wrote;
+# only). Made with Debian 12's blender 3.4.1 (Cycles, CPU); about six
+# minutes on two cores, nearly all of it the reference. The committed frames are what this script wrote;
 # tests read them and never need Blender.
 #
 # The scene: a floor and a back wall (diffuse), a glossy metal sphere moving
