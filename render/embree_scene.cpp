@@ -1,5 +1,6 @@
 #include "render/embree_scene.h"
 
+#include <algorithm>
 #include <limits>
 
 #include "io/check.h"
@@ -35,8 +36,23 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
     WorldMesh& wm = meshes_[o];
     wm.mesh = &obj.mesh;
     wm.positions.resize(obj.mesh.positions.size());
-    for (size_t v = 0; v < wm.positions.size(); ++v)
-      wm.positions[v] = m.Point(obj.mesh.positions[v]);
+    for (size_t v = 0; v < wm.positions.size(); ++v) {
+      const Vec3 p = m.Point(obj.mesh.positions[v]);
+      if (!(std::max({std::abs(p.x), std::abs(p.y), std::abs(p.z)}) <= kMaxWorldCoordinate)) {
+        return Errorf(
+            "{}: objects[{}] ('{}') has a vertex at ({}, {}, {}) at time {}, beyond ±{} "
+            "(too large to trace in float)",
+            scene.path,
+            o,
+            obj.name,
+            p.x,
+            p.y,
+            p.z,
+            time,
+            kMaxWorldCoordinate);
+      }
+      wm.positions[v] = p;
+    }
     wm.normals.resize(obj.mesh.normals.size());
     for (size_t v = 0; v < wm.normals.size(); ++v) {
       // Normals transform by the inverse transpose.

@@ -29,6 +29,12 @@ Vec3 ReadVec3(const json& j, const std::string& key) {
   v = {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
   if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z))
     throw ParseError{key, "non-finite value"};
+  for (double c : {v.x, v.y, v.z}) {
+    if (std::abs(c) > kMaxSceneValue) {
+      throw ParseError{
+          key, fmt::format("{:g} is outside [-{:g}, {:g}]", c, kMaxSceneValue, kMaxSceneValue)};
+    }
+  }
   return v;
 }
 

@@ -99,6 +99,16 @@ struct SceneDescription {
   Camera CameraAt(double time) const;
 };
 
+/// The largest magnitude a scene's vectors (positions, look-at points,
+/// translations, rotations, scales, colours, emission) may have. Rendering
+/// works in float and Embree refuses rays beyond about 1.8e18, so a camera at
+/// 1e20 or a scale of 1e300 is an error here rather than an abort later.
+inline constexpr double kMaxSceneValue = 1e12;
+
+/// The largest world-space coordinate a transformed vertex may have
+/// (EmbreeScene::Build): a mesh of large coordinates times a large scale.
+inline constexpr double kMaxWorldCoordinate = 1e15;
+
 /// Loads a scene; an error names the file and the key at fault.
 Status LoadScene(const std::string& path, SceneDescription* scene);
 

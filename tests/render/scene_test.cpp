@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <iterator>
 
@@ -84,6 +85,16 @@ TEST(Scene, BadScenesNameTheFileAndKey) {
       {"{" + good_camera + "," + materials +
            R"(, "environment": [0.5, -0.1, 0], "objects": [{"shape": "quad", "material": "m"}]})",
        "key 'environment': must be >= 0"},
+      // Values a float cannot trace: refused here, not an abort in Embree.
+      {R"({"camera": [{"position": [0, 1, 1e20], "look_at": [0, 0, 0]}],)" + materials +
+           R"(, "objects": [{"shape": "quad", "material": "m"}]})",
+       "key 'camera[0].position': 1e+20 is outside [-1e+12, 1e+12]"},
+      {"{" + good_camera + "," + materials +
+           R"(, "objects": [{"shape": "quad", "material": "m", "transform": [{"scale": [1e300, 1, 1]}]}]})",
+       "key 'objects[0].transform[0].scale': 1e+300 is outside"},
+      {"{" + good_camera + "," + materials +
+           R"(, "objects": [{"shape": "quad", "material": "m", "emission": [1e13, 0, 0]}]})",
+       "key 'objects[0].emission': 1e+13 is outside"},
   };
   for (const Case& c : cases) {
     const std::string path = dir.File("bad.json");
@@ -232,6 +243,25 @@ TEST(Scene, ObjVertexNormalsShadeTheMesh) {
       EXPECT_NEAR(f.Channel("N.Z")[i], expected.z, 1e-5) << mesh;
     }
   }
+}
+
+TEST(Scene, GeometryBeyondFloatRangeIsAnErrorNotAnAbort) {
+  // Each value is allowed, their product is not: a mesh at 1e10 scaled by 1e10.
+  testing::ScratchDir dir;
+  std::ofstream(dir.File("far.obj")) << "v 1e10 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+  std::ofstream(dir.File("scene.json")) << R"({"width": 4, "height": 4, "frames": 1,
+    "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}],
+    "materials": {"m": {"type": "diffuse"}},
+    "objects": [{"name": "far", "shape": "mesh", "file": "far.obj", "material": "m",
+                 "transform": [{"scale": [1e10, 1, 1]}]}]})";
+  SceneDescription s;
+  ASSERT_TRUE(LoadScene(dir.File("scene.json"), &s).ok());
+  auto r = testing::RunTgpt(fmt::format(
+      "render '{}' --out '{}' --spp 1 --quiet", dir.File("scene.json"), dir.File("f.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("scene.json: objects[0] ('far') has a vertex at (1e+20"), std::string::npos)
+      << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
 }
 
 TEST(Scene, ObjWithABadIndexIsAnError) {
