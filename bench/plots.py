@@ -30,10 +30,14 @@ def family(method):
     name = method[4:]
     if name.endswith("+deflicker"):
         return "irls + ffmpeg deflicker", "tab:gray"
+    if name == "default":
+        return "tgpt default", "tab:orange"
     if name.startswith("T "):
         return "temporal", "tab:red"
-    return {"dct": ("dct", "tab:blue"), "cg": ("cg", "tab:cyan"), "irls": ("irls", "tab:green"),
-            "ceres": ("ceres", "tab:purple")}[name.split()[0]]
+    families = {"dct": ("dct", "tab:blue"), "cg": ("cg", "tab:cyan"), "irls": ("irls", "tab:green"),
+                "ceres": ("ceres", "tab:purple"), "admm": ("admm", "tab:pink")}
+    # A configuration this table does not know yet is drawn, not dropped.
+    return families.get(name.split()[0], (name, "tab:gray"))
 
 
 def pareto(points):
