@@ -458,3 +458,90 @@ TEST(Gpt, LastFrameHasNoTemporalGradient) {
 
 }  // namespace
 }  // namespace tgpt
+
+namespace tgpt {
+namespace {
+
+// A furnace: a closed room of inward-facing quads and two moving boxes, every
+// surface the same diffuse albedo a and emission L_e, a black environment
+// that no ray reaches. The radiance leaving every point, and so every pixel,
+// is L_e (1 + a + ... + a^(d-1)) at max depth d, in every frame: E[dx] =
+// E[dy] = E[dt] = 0 at every pixel, and the primal is that constant. Unlike
+// the tests above this needs no reference render, so it checks each pixel.
+std::string FurnaceScene() {
+  const std::string wall = R"("material": "w", "emission": [1, 1, 1], "transform": )";
+  return fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 2, "fps": 24, "environment": [0, 0, 0],
+    "camera": [{{"time": 0, "position": [0, 1, 1.5], "look_at": [0, 0.8, -1], "fov": 70}},
+               {{"time": 1, "position": [0.2, 1.1, 1.4], "look_at": [0, 0.8, -1], "fov": 70}}],
+    "materials": {{"w": {{"type": "diffuse", "albedo": [0.5, 0.5, 0.5]}}}},
+    "objects": [
+      {{"shape": "quad", {1}[{{"scale": [4, 1, 4]}}]}},
+      {{"shape": "quad", {1}[{{"translate": [0, 2, 0], "rotate": [180, 0, 0], "scale": [4, 1, 4]}}]}},
+      {{"shape": "quad", {1}[{{"translate": [0, 1, -2], "rotate": [90, 0, 0], "scale": [4, 1, 2]}}]}},
+      {{"shape": "quad", {1}[{{"translate": [0, 1, 2], "rotate": [-90, 0, 0], "scale": [4, 1, 2]}}]}},
+      {{"shape": "quad", {1}[{{"translate": [-2, 1, 0], "rotate": [0, 0, -90], "scale": [2, 1, 4]}}]}},
+      {{"shape": "quad", {1}[{{"translate": [2, 1, 0], "rotate": [0, 0, 90], "scale": [2, 1, 4]}}]}},
+      {{"shape": "box", {1}[{{"time": 0, "translate": [-0.5, 0.3, -0.8], "scale": [0.6, 0.6, 0.6]}},
+                             {{"time": 1, "translate": [-0.3, 0.3, -0.8], "scale": [0.6, 0.6, 0.6]}}]}},
+      {{"shape": "box", {1}[{{"time": 0, "translate": [0.6, 0.8, -1.0], "rotate": [0, 20, 0], "scale": [0.5, 0.5, 0.5]}},
+                             {{"time": 1, "translate": [0.6, 0.9, -1.0], "rotate": [0, 35, 0], "scale": [0.5, 0.5, 0.5]}}]}}
+    ]}})",
+                     kSize,
+                     wall);
+}
+
+TEST(Gpt, FurnaceGradientsVanishAtEveryPixel) {
+  testing::ScratchDir dir;
+  const SceneDescription scene = testing::LoadSceneText(dir, FurnaceScene());
+  for (int depth : {1, 2, 3}) {
+    RenderOptions g;
+    g.mode = RenderMode::kGpt;
+    g.spp = 64;
+    g.seed = 5;
+    g.path.max_depth = depth;
+    FrameBuffers f;
+    RenderStats stats;
+    ASSERT_TRUE(RenderFrame(scene, 0, g, &f, &stats).ok());
+    double expected = 0;
+    for (int k = 0; k < depth; ++k) expected += std::pow(0.5, k);
+    const std::string what = fmt::format("max depth {}", depth);
+    // The primal: the constant, each pixel within 5 of its standard errors
+    // (exactly it at depth 1, where every camera ray sees L_e).
+    const auto col = f.Channel("G"), colv = f.Channel("Variance.G");
+    for (size_t i = 0; i < col.size(); ++i) {
+      EXPECT_LE(std::abs(col[i] - expected), 5 * std::sqrt(colv[i]) + 1e-5)
+          << what << " pixel " << i;
+    }
+    // Each gradient at each pixel: |mean| within 5 standard errors (a
+    // zero-variance pixel must be 0 exactly), and the z-scores' mean square
+    // near 1: the stored variances are the spread's (at depth 1 every
+    // gradient is exactly 0).
+    for (const char* layer : {"dx", "dy", "dt"}) {
+      const auto g_ = f.Channel(fmt::format("{}.G", layer));
+      const auto v = f.Channel(fmt::format("{}Variance.G", layer));
+      const auto valid = f.Channel("dt.valid");
+      double sum_z2 = 0;
+      int64_t n = 0;
+      for (size_t i = 0; i < g_.size(); ++i) {
+        if (std::string(layer) == "dt" && valid[i] == 0) continue;
+        if (v[i] <= 0) {
+          EXPECT_LE(std::abs(g_[i]), 1e-5) << what << " " << layer << " pixel " << i;
+          continue;
+        }
+        const double z = g_[i] / std::sqrt(double(v[i]));
+        EXPECT_LT(std::abs(z), 5.0) << what << " " << layer << " pixel " << i;
+        sum_z2 += z * z;
+        ++n;
+      }
+      // Measured 0.96-1.12 at depths 2 and 3 (about 380 pixels each).
+      if (n > 50) {
+        EXPECT_LT(sum_z2 / double(n), 1.5) << what << " " << layer << " (" << n << " px)";
+        EXPECT_GT(sum_z2 / double(n), 0.6) << what << " " << layer << " (" << n << " px)";
+      }
+    }
+  }
+}
+
+}  // namespace
+}  // namespace tgpt
