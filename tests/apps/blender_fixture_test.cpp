@@ -86,12 +86,10 @@ TEST(BlenderFixture, VideoAndFarmReadTheFramesAsTheyAre) {
   EXPECT_NE(text.find("--layers 'blender:ViewLayer'"), std::string::npos) << text;
   // The farm checks each frame's layers as a window would, before any job:
   // per-frame cg on frames without gradients has nothing to solve.
-  r = RunTgpt(fmt::format("farm --in '{}/noisy/frame_####.exr' --job '{}' --solver cg",
-                          kFixture,
-                          dir.File("job2")));
+  r = RunTgpt(fmt::format(
+      "farm --in '{}/noisy/frame_####.exr' --job '{}' --solver cg", kFixture, dir.File("job2")));
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.err.find("frame_0001.exr: missing layer 'dx' (without gradients"),
-            std::string::npos)
+  EXPECT_NE(r.err.find("frame_0001.exr: missing layer 'dx' (without gradients"), std::string::npos)
       << r.err;
   // A relative JSON layer map is passed to the tasks as an absolute path.
   {
