@@ -78,16 +78,6 @@ std::string WindowPath(const std::string& dir, int index) {
   return (std::filesystem::path(dir) / fmt::format("window.{:04d}.exr", index)).string();
 }
 
-nlohmann::json WindowJson(const SequenceReconstructor& r, const WindowSolution& w) {
-  nlohmann::json j = {{"window", w.index},
-                      {"first_frame", r.frame_number(w.frames.begin)},
-                      {"last_frame", r.frame_number(w.frames.end - 1)}};
-  if (w.result.summaries.empty()) return j;  // read from --parts: no report
-  j.update(ResultJson(w.result));
-  if (!w.sanitized.empty()) j["sanitized"] = w.sanitized;
-  return j;
-}
-
 int RunReconstruct(const ReconstructArgs& args) {
   const Stopwatch stopwatch;
   SequenceOptions options;

@@ -329,12 +329,7 @@ py::object ReconstructPy(const std::string& in,
       return Status::Ok();
     };
     auto on_window = [&](const WindowSolution& w) {
-      nlohmann::json j = {{"window", w.index},
-                          {"first_frame", r.frame_number(w.frames.begin)},
-                          {"last_frame", r.frame_number(w.frames.end - 1)}};
-      j.update(ResultJson(w.result));
-      if (!w.sanitized.empty()) j["sanitized"] = w.sanitized;
-      report["windows"].push_back(j);
+      report["windows"].push_back(WindowJson(r, w));
     };
     ThrowIfError(r.Run(sink, on_window));
     report["seconds"] = stopwatch.Seconds();

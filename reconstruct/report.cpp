@@ -44,4 +44,14 @@ nlohmann::json ResultJson(const ReconstructResult& result) {
   return j;
 }
 
+nlohmann::json WindowJson(const SequenceReconstructor& r, const WindowSolution& w) {
+  nlohmann::json j = {{"window", w.index},
+                      {"first_frame", r.frame_number(w.frames.begin)},
+                      {"last_frame", r.frame_number(w.frames.end - 1)}};
+  if (w.result.summaries.empty()) return j;  // read from --parts: no report
+  j.update(ResultJson(w.result));
+  if (!w.sanitized.empty()) j["sanitized"] = w.sanitized;
+  return j;
+}
+
 }  // namespace tgpt

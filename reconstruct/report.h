@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "reconstruct/reconstruct_frame.h"
+#include "reconstruct/sequence_reconstructor.h"
 #include "reconstruct/solver.h"
 
 namespace tgpt {
@@ -18,5 +19,10 @@ nlohmann::json SolverSummaryJson(const SolverSummary& summary);
 /// feature regression's summary ("features") when it ran, and "channels",
 /// one SolverSummaryJson per channel with its name (R, G, B).
 nlohmann::json ResultJson(const ReconstructResult& result);
+
+/// One window of `reconstructor`'s plan: window, first_frame, last_frame,
+/// and, when it was solved here (not read from --parts), ResultJson and
+/// what --sanitize set to 0.
+nlohmann::json WindowJson(const SequenceReconstructor& reconstructor, const WindowSolution& window);
 
 }  // namespace tgpt
