@@ -9,6 +9,7 @@
 #include <iostream>
 
 #include "io/atomic_file.h"
+#include "io/exr_io.h"
 
 namespace tgpt {
 
@@ -19,6 +20,16 @@ int ReportError(const Status& status) {
   }
   std::fprintf(stderr, "tgpt: error: %s\n", message.c_str());
   return 1;
+}
+
+Status ThreadLimit::Set(int threads) {
+  if (threads < 0) return Errorf("--threads {}: must be >= 0", threads);
+  if (threads > 0) {
+    control_ = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                     size_t(threads));
+  }
+  SetExrThreads(threads);
+  return Status::Ok();
 }
 
 ProgressBar::ProgressBar(std::string label, int total, bool quiet)

@@ -1,6 +1,9 @@
 // Shared pieces of the tgpt subcommands: errors, progress, JSON output.
 #pragma once
 
+#include <oneapi/tbb/global_control.h>
+
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -28,6 +31,17 @@ class ProgressBar {
   bool enabled_;
   bool finished_ = false;
   Stopwatch stopwatch_;
+};
+
+/// The --threads option: at most `threads` workers (0: one per core) for
+/// oneTBB and for OpenEXR's (de)compression while the object lives.
+class ThreadLimit {
+ public:
+  /// An error when `threads` < 0.
+  Status Set(int threads);
+
+ private:
+  std::unique_ptr<tbb::global_control> control_;
 };
 
 /// Writes `text` to `path` atomically (temporary file, then rename).

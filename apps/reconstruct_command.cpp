@@ -1,5 +1,4 @@
 // tgpt reconstruct: screened Poisson reconstruction of a frame sequence.
-#include <oneapi/tbb/global_control.h>
 
 #include <filesystem>
 #include <memory>
@@ -86,12 +85,8 @@ int RunReconstruct(const ReconstructArgs& args) {
   ReconstructArgs parsed = args;
   if (parsed.solver.solver.empty()) parsed.solver.solver = "irls";
   if (Status s = ParseOptions(parsed, &options); !s.ok()) return ReportError(s);
-  std::unique_ptr<tbb::global_control> threads;
-  if (args.threads < 0) return ReportError(Errorf("--threads {}: must be >= 0", args.threads));
-  if (args.threads > 0) {
-    threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
-                                                    size_t(args.threads));
-  }
+  ThreadLimit threads;
+  if (Status s = threads.Set(args.threads); !s.ok()) return ReportError(s);
 
   SequencePattern in_pattern, out_pattern;
   if (Status s = SequencePattern::Parse(args.in, &in_pattern); !s.ok()) return ReportError(s);

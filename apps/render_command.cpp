@@ -1,5 +1,4 @@
 // tgpt render: path-trace frames of an animated scene into the frame format.
-#include <oneapi/tbb/global_control.h>
 
 #include <memory>
 
@@ -32,7 +31,6 @@ int RunRender(const RenderArgs& a) {
     return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
   if (a.seed < 0 || a.seed > 0x7fffffff)
     return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
-  if (a.threads < 0) return ReportError(Errorf("--threads {}: must be >= 0", a.threads));
   RenderOptions options;
   options.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
   options.spp = a.spp;
@@ -64,11 +62,8 @@ int RunRender(const RenderArgs& a) {
   }
   if (Status s = CheckOutputsAreNotInputs({a.scene}, {out.Path(frames.front())}); !s.ok())
     return ReportError(s);
-  std::unique_ptr<tbb::global_control> threads;
-  if (a.threads > 0) {
-    threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
-                                                    size_t(a.threads));
-  }
+  ThreadLimit threads;
+  if (Status s = threads.Set(a.threads); !s.ok()) return ReportError(s);
   nlohmann::json report = {{"command", "render"},
                            {"scene", a.scene},
                            {"mode", a.mode},

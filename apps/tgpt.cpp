@@ -7,9 +7,11 @@
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
+#include "io/exr_io.h"
 
 int main(int argc, char** argv) {
   try {
+    tgpt::SetExrThreads(0);  // every command reads or writes EXRs; --threads lowers it
     CLI::App app{"tgpt: temporal gradient-domain rendering and reconstruction"};
     app.require_subcommand(1);
     tgpt::CommandRunner run;

@@ -9,6 +9,7 @@
 #include <ImfMatrixAttribute.h>
 #include <ImfOutputFile.h>
 #include <ImfStringAttribute.h>
+#include <ImfThreading.h>
 #include <openexr.h>
 #include <unistd.h>
 
@@ -18,6 +19,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <thread>
 
 #include "io/atomic_file.h"
 
@@ -457,6 +459,11 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
     return Errorf("{}: cannot write: {}", path, what);
   }
   return file.Commit();
+}
+
+void SetExrThreads(int threads) {
+  const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+  Imf::setGlobalThreadCount(threads > 0 ? threads : int(cores));
 }
 
 }  // namespace tgpt

@@ -66,4 +66,11 @@ Status ReadFrame(const std::string& path,
 /// renames it, so a failed write never leaves a partial file at `path`.
 Status WriteFrame(const std::string& path, const FrameBuffers& frame);
 
+/// Sets how many threads OpenEXR uses to decompress and compress a file's
+/// line blocks (0: one per core, which `tgpt` and the Python module set at
+/// start). The blocks are independent, so the bytes written and the values
+/// read do not depend on it; reading a 256x256 frame of 39 channels takes
+/// about half the time on two cores.
+void SetExrThreads(int threads);
+
 }  // namespace tgpt

@@ -548,6 +548,21 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
         })) {
       break;
     }
+    // Russian roulette on what the path carries on (below). When the base
+    // carries something that is all it looks at, so the decision comes before
+    // this bounce's rays: a path that ends here adds nothing further (every
+    // contribution of a vertex is added when the loop reaches it), and the
+    // rays it would discard are not traced. The numbers are drawn by
+    // dimension, so the frames do not change.
+    const bool roulette = bounce + 1 >= options.rr_depth;
+    const double u_roulette = roulette ? sampler.Get(BounceDimension(bounce, 6)) : 0.0;
+    double q = 1.0;
+    auto survives = [&](double carried) {
+      q = roulette ? std::min(0.95, carried) : 1.0;
+      return !roulette || u_roulette < q;
+    };
+    const bool base_carries = beta_next.MaxComponent() > 0;
+    if (base_carries && !survives(beta_next.MaxComponent())) break;
     // From a rough base vertex the offsets may reconnect to the base's next
     // vertex, so that is found first; from the others their shifts do not
     // depend on it, and the base's ray joins the packet of theirs.
@@ -559,6 +574,11 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     }
     std::array<bool, kLanes> trace{};
     active[kBase] = false;
+    // When the base's next vertex is the path's last and does not emit, a
+    // reconnection to it adds nothing whether it is visible or not (its
+    // emission is all the last vertex adds), so its test is not traced.
+    const bool last_dark = next_first && next.hit && bounce + 2 >= options.max_depth &&
+                           !d.objects[size_t(next.object)].is_emissive();
     for (size_t j = 0; j < n; ++j) {
       OffsetPath& o = off[j];
       active[j] = false;
@@ -586,7 +606,7 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
           PlanShift(d, options, v, bs, wi_world, next, o.vertex, &plan);
           if ((plan.kind == ShiftPlan::Kind::kReconnect ||
                plan.kind == ShiftPlan::Kind::kEnvironment) &&
-              plan.ok) {
+              plan.ok && !last_dark) {
             active[j] = true;
             seg_from[j] = plan.from;
             seg_to[j] = plan.to;
@@ -602,22 +622,21 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     // (at a black emitter, say) the live offsets', which still carry their
     // pairs' contributions: through this bounce for the connected ones,
     // before it for those apart (their shift is not finished). Russian
-    // roulette's decision, made before this bounce's rays, may take any
-    // probability that is a function of the path so far and positive
+    // roulette's decision, made before this bounce's packet rays, may take
+    // any probability that is a function of the path so far and positive
     // wherever the continuation can contribute.
-    double carried = beta_next.MaxComponent();
-    for (size_t j = 0; j < n && !(carried > 0); ++j) {
-      if (off[j].link != Link::kDead) carried = std::max(carried, off[j].beta.MaxComponent());
+    if (!base_carries) {
+      double carried = 0;
+      for (size_t j = 0; j < n && !(carried > 0); ++j) {
+        if (off[j].link != Link::kDead) carried = std::max(carried, off[j].beta.MaxComponent());
+      }
+      if (!(carried > 0) || !survives(carried)) break;
     }
-    if (!(carried > 0)) break;
-    const bool roulette = bounce + 1 >= options.rr_depth;
-    const double q = roulette ? std::min(0.95, carried) : 1.0;
-    const bool survives = !roulette || sampler.Get(BounceDimension(bounce, 6)) < q;
     if (count(active) > 0) {
       // The next bounce's shadow ray depends only on the base's next vertex:
       // when the path will get there and do next-event estimation, it joins
       // the packet of the reconnection rays.
-      if (next.hit && survives && bounce + 2 < options.max_depth && scene.has_lights()) {
+      if (next.hit && bounce + 2 < options.max_depth && scene.has_lights()) {
         MakeVertex(next, -next_ray.direction, d, threshold, &early.vertex);
         if (early.vertex.kind == VertexKind::kRough) {
           early.ready = true;
@@ -654,10 +673,9 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     }
     beta = beta_next;
     if (roulette) {
-      // Russian roulette on what the path carries; the offsets follow the
-      // base. MIS weights may ignore it: they only need to sum to one over
-      // each pair.
-      if (!survives) break;
+      // The path survived the roulette above; the offsets follow the base.
+      // MIS weights may ignore it: they only need to sum to one over each
+      // pair.
       beta = beta / q;
       for (size_t j = 0; j < n; ++j) off[j].beta = off[j].beta / q;
     }
