@@ -107,7 +107,8 @@ int RunReconstruct(const ReconstructArgs& args) {
         !s.ok()) {
       return ReportError(s);
     }
-    default_configuration = ApplyDefaultConfiguration(first.header(0), &options);
+    default_configuration =
+        ApplyDefaultConfiguration(first.header(0), args.solver.max_iterations, &options);
     if (!args.quiet) {
       std::fprintf(stderr, "tgpt: default configuration: %s\n", default_configuration.c_str());
     }

@@ -298,7 +298,8 @@ py::object ReconstructPy(const std::string& in,
     if (opts.by_default()) {
       FrameSequence first;
       ThrowIfError(FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, options.layers));
-      report["default_configuration"] = ApplyDefaultConfiguration(first.header(0), &options);
+      report["default_configuration"] =
+          ApplyDefaultConfiguration(first.header(0), opts.solver.max_iterations, &options);
     }
     SequenceReconstructor r;
     ThrowIfError(SequenceReconstructor::Open(in_pattern, frames, options, &r));
@@ -358,7 +359,8 @@ py::tuple SolvePy(const py::list& frames_in,
   if (opts.by_default()) {
     FrameHeader header;
     header.channels = frames[0].ChannelNames();
-    report["default_configuration"] = ApplyDefaultConfiguration(header, &options);
+    report["default_configuration"] =
+        ApplyDefaultConfiguration(header, opts.solver.max_iterations, &options);
   }
   if (frames.size() > 1 && !options.problem.temporal) {
     throw PyError{

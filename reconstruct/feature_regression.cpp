@@ -203,7 +203,7 @@ struct Fit {
       d2 += d * d;
     }
     if (!(d2 <= kMaxDistance2)) return;
-    const double weight = std::exp(-0.5 * double(d2));
+    const double weight = std::exp(-0.5f * d2);  // float exp: the weight needs no more
     const double z[kUnknowns] = {
         1.0, double(q.reg[0]) - p.reg[0], double(q.reg[1]) - p.reg[1], double(q.reg[2]) - p.reg[2]};
     for (int r = 0; r < kUnknowns; ++r) {

@@ -145,7 +145,9 @@ std::string SequenceOptions::Fingerprint() const {
   return text;
 }
 
-std::string ApplyDefaultConfiguration(const FrameHeader& header, SequenceOptions* options) {
+std::string ApplyDefaultConfiguration(const FrameHeader& header,
+                                      std::optional<int> max_iterations,
+                                      SequenceOptions* options) {
   auto has = [&](std::initializer_list<Layer> layers) {
     return std::all_of(layers.begin(), layers.end(), [&](Layer l) { return header.HasLayer(l); });
   };
@@ -159,14 +161,19 @@ std::string ApplyDefaultConfiguration(const FrameHeader& header, SequenceOptions
   const bool features = has({Layer::kAlbedo, Layer::kNormal, Layer::kDepth});
   options->features.reset();
   if (features) options->features = FeatureRegressionOptions{};
+  // As if --max-iter were given (the summary line below says so), unless it was.
+  if (features && !max_iterations) SetMaxIterations(kDefaultOuterWithFeatures, &options->solver);
   std::vector<std::string> have, lack;
   (gradients ? have : lack).push_back("gradients");
   (dt ? have : lack).push_back("dt");
   (has({Layer::kForward, Layer::kBackward}) ? have : lack).push_back("motion both ways");
   (features ? have : lack).push_back("albedo/N/depth");
-  return fmt::format("--solver irls{}{} (the frames have: {}; lack: {})",
+  const std::optional<int> iterations =
+      features && !max_iterations ? kDefaultOuterWithFeatures : max_iterations;
+  return fmt::format("--solver irls{}{}{} (the frames have: {}; lack: {})",
                      options->problem.temporal ? " --temporal" : "",
                      features ? " --features" : "",
+                     iterations ? fmt::format(" --max-iter {}", *iterations) : "",
                      have.empty() ? "-" : fmt::format("{}", fmt::join(have, ", ")),
                      lack.empty() ? "-" : fmt::format("{}", fmt::join(lack, ", ")));
 }

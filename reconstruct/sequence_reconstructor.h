@@ -69,10 +69,16 @@ struct SequenceOptions {
 /// temporal terms when the frames carry forward and backward motion and
 /// either dt and dt.valid or no gradients at all (then the temporal target is
 /// 0: another renderer's frames), and with feature guidance when they carry
-/// albedo, N and depth; the other fields of `options` are kept. The scene
-/// benchmark chose it (docs/benchmarks.md). Returns one line saying what was
-/// chosen and why.
-std::string ApplyDefaultConfiguration(const FrameHeader& header, SequenceOptions* options);
+/// albedo, N and depth; the other fields of `options` are kept. With
+/// feature guidance it adds --max-iter kDefaultOuterWithFeatures (irls's
+/// outer iterations, and the cg of its L2 start), unless the user gave
+/// `max_iterations`: the regression takes out what irls's later
+/// reweightings would, and the solve takes half the time. The scene benchmark chose it
+/// (docs/benchmarks.md). Returns one line saying what was chosen and why.
+inline constexpr int kDefaultOuterWithFeatures = 8;
+std::string ApplyDefaultConfiguration(const FrameHeader& header,
+                                      std::optional<int> max_iterations,
+                                      SequenceOptions* options);
 
 /// One solved window.
 struct WindowSolution {

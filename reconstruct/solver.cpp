@@ -98,15 +98,17 @@ Status MakeSolverOptions(const SolverSettings& s, SolverOptions* out) {
     o.irls.inner_tolerance = *s.tolerance;
     o.ceres.function_tolerance = *s.tolerance;
   }
-  if (s.max_iterations) {
-    o.admm.max_iterations = *s.max_iterations;
-    o.cg.max_iterations = *s.max_iterations;
-    o.irls.outer_iterations = *s.max_iterations;
-    o.ceres.max_iterations = *s.max_iterations;
-  }
+  if (s.max_iterations) SetMaxIterations(*s.max_iterations, &o);
   TGPT_RETURN_IF_ERROR(o.Validate());
   *out = std::move(o);
   return Status::Ok();
+}
+
+void SetMaxIterations(int n, SolverOptions* o) {
+  o->admm.max_iterations = n;
+  o->cg.max_iterations = n;
+  o->irls.outer_iterations = n;
+  o->ceres.max_iterations = n;
 }
 
 namespace internal {

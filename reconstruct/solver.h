@@ -92,6 +92,10 @@ struct SolverSettings {
 /// Turns settings into validated options; an error names the flag at fault.
 Status MakeSolverOptions(const SolverSettings& settings, SolverOptions* options);
 
+/// What --max-iter n sets: cg's iterations (also those of irls's L2 start),
+/// irls's outer iterations, and ceres's and admm's iterations.
+void SetMaxIterations(int n, SolverOptions* options);
+
 /// The factories of the registered solvers (each defined beside its solver).
 std::unique_ptr<Solver> NewDctSolver(const SolverOptions& options);
 std::unique_ptr<Solver> NewCgSolver(const SolverOptions& options);

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <fstream>
+#include <iterator>
 #include <random>
 #include <sstream>
 
@@ -91,6 +92,11 @@ CommandResult RunCommand(const std::string& command) {
 
 CommandResult RunTgpt(const std::string& arguments) {
   return RunCommand(fmt::format("'{}' {}", TGPT_BINARY, arguments));
+}
+
+std::string ReadFileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
 bool HaveProgram(const std::string& program) {

@@ -81,8 +81,7 @@ TEST(BlenderFixture, VideoAndFarmReadTheFramesAsTheyAre) {
       kFixture,
       dir.File("job")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  std::ifstream script(dir.File("job/window.sbatch"));
-  const std::string text((std::istreambuf_iterator<char>(script)), {});
+  const std::string text = testing::ReadFileBytes(dir.File("job/window.sbatch"));
   EXPECT_NE(text.find("--layers 'blender:ViewLayer'"), std::string::npos) << text;
   // The farm checks each frame's layers as a window would, before any job:
   // per-frame cg on frames without gradients has nothing to solve.
@@ -103,8 +102,7 @@ TEST(BlenderFixture, VideoAndFarmReadTheFramesAsTheyAre) {
       TGPT_BINARY,
       kFixture));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  std::ifstream script3(dir.File("job3/window.sbatch"));
-  const std::string text3((std::istreambuf_iterator<char>(script3)), {});
+  const std::string text3 = testing::ReadFileBytes(dir.File("job3/window.sbatch"));
   EXPECT_NE(text3.find(fmt::format("--layers '{}'", dir.File("map.json"))), std::string::npos)
       << text3;
 }

@@ -23,16 +23,10 @@ namespace fs = std::filesystem;
 using testing::RunCommand;
 using testing::RunTgpt;
 
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 // The Cornell box at 40 x 30 pixels.
 std::string SmallScene(const testing::ScratchDir& dir) {
-  std::string json = Slurp(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json");
+  std::string json =
+      testing::ReadFileBytes(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json");
   json = std::regex_replace(
       json, std::regex(R"("width": 256, "height": 256)"), R"("width": 40, "height": 30)");
   const std::string path = dir.File("cornell_small.json");
@@ -105,29 +99,29 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
   EXPECT_NE(r.out.find("3 render tasks of up to 2 frames, 2 windows"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("blend "), std::string::npos) << r.out;
   for (int f = 0; f < 6; ++f) {
-    const std::string one = Slurp(dir.File(fmt::format("one/f.{:04d}.exr", f)));
+    const std::string one = testing::ReadFileBytes(dir.File(fmt::format("one/f.{:04d}.exr", f)));
     ASSERT_FALSE(one.empty());
-    EXPECT_TRUE(one == Slurp(dir.File(fmt::format("job/frames/f.{:04d}.exr", f))))
+    EXPECT_TRUE(one == testing::ReadFileBytes(dir.File(fmt::format("job/frames/f.{:04d}.exr", f))))
         << "render " << f;
-    EXPECT_TRUE(Slurp(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
-                Slurp(dir.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
+    EXPECT_TRUE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
+                testing::ReadFileBytes(dir.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
         << "reconstruction " << f;
   }
   // Each window waits for exactly the render tasks of its frames.
-  const std::string calls = Slurp(log);
+  const std::string calls = testing::ReadFileBytes(log);
   EXPECT_NE(calls.find("--dependency=afterok:101_0:101_1 window.sbatch 0"), std::string::npos)
       << calls;
   EXPECT_NE(calls.find("--dependency=afterok:101_1:101_2 window.sbatch 1"), std::string::npos)
       << calls;
   EXPECT_NE(calls.find("--dependency=afterok:102:103 blend.sbatch"), std::string::npos) << calls;
   // A requeued window and blend rewrite the same bytes.
-  const std::string window1 = Slurp(dir.File("job/parts/window.0001.exr"));
-  const std::string frame3 = Slurp(dir.File("job/reconstructed/f.0003.exr"));
+  const std::string window1 = testing::ReadFileBytes(dir.File("job/parts/window.0001.exr"));
+  const std::string frame3 = testing::ReadFileBytes(dir.File("job/reconstructed/f.0003.exr"));
   r = RunCommand(fmt::format(
       "bash '{}' 1 && bash '{}'", dir.File("job/window.sbatch"), dir.File("job/blend.sbatch")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_TRUE(window1 == Slurp(dir.File("job/parts/window.0001.exr")));
-  EXPECT_TRUE(frame3 == Slurp(dir.File("job/reconstructed/f.0003.exr")));
+  EXPECT_TRUE(window1 == testing::ReadFileBytes(dir.File("job/parts/window.0001.exr")));
+  EXPECT_TRUE(frame3 == testing::ReadFileBytes(dir.File("job/reconstructed/f.0003.exr")));
   // From the rendered sequence instead of the scene: no render jobs, the
   // same frames, and the blend job also writes the video.
   r = RunCommand(
@@ -144,14 +138,15 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
   EXPECT_NE(r.out.find("0 render tasks"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(dir.File("job3/render.sbatch")));
   for (int f = 0; f < 6; ++f) {
-    EXPECT_TRUE(Slurp(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
-                Slurp(dir.File(fmt::format("job3/reconstructed/f.{:04d}.exr", f))))
+    EXPECT_TRUE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
+                testing::ReadFileBytes(dir.File(fmt::format("job3/reconstructed/f.{:04d}.exr", f))))
         << "reconstruction from --in, frame " << f;
   }
   if (testing::HaveProgram("ffmpeg")) {
     EXPECT_GT(fs::file_size(dir.File("job3/out.mp4")), 0u);
   }
-  EXPECT_EQ(Slurp(dir.File("sbatch2.log")).find("render.sbatch"), std::string::npos);
+  EXPECT_EQ(testing::ReadFileBytes(dir.File("sbatch2.log")).find("render.sbatch"),
+            std::string::npos);
   // Slurm's options reach every script.
   r = RunTgpt(fmt::format(
       "farm '{}' --job '{}' --frames 0-5 --partition gpu --account lab --time 1:00:00 --mem 8G "
@@ -160,7 +155,7 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
       dir.File("job2")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   for (const char* script : {"render.sbatch", "window.sbatch", "blend.sbatch"}) {
-    const std::string text = Slurp(dir.File(fmt::format("job2/{}", script)));
+    const std::string text = testing::ReadFileBytes(dir.File(fmt::format("job2/{}", script)));
     EXPECT_NE(text.find("--threads 4"), std::string::npos) << script;  // the task's share of cores
     for (const char* line : {"#SBATCH --partition=gpu",
                              "#SBATCH --account=lab",
@@ -296,9 +291,10 @@ TEST_F(LocalSlurm, FarmGivesTheBytesOfOneMachineWithAWindowKilledAndRequeued) {
   EXPECT_EQ(JobField(window, "Restarts"), "1");
   EXPECT_EQ(JobField(window, "JobState"), "COMPLETED");
   for (int f = 0; f < 12; ++f) {
-    const std::string one = Slurp(dir_.File(fmt::format("one/r.{:04d}.exr", f)));
+    const std::string one = testing::ReadFileBytes(dir_.File(fmt::format("one/r.{:04d}.exr", f)));
     ASSERT_FALSE(one.empty());
-    EXPECT_TRUE(one == Slurp(dir_.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
+    EXPECT_TRUE(one ==
+                testing::ReadFileBytes(dir_.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
         << "frame " << f;
   }
 }

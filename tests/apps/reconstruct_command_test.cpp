@@ -195,7 +195,8 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
                                dir.File("o.%04d.exr"),
                                json));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.err.find("tgpt: default configuration: --solver irls --temporal --features"),
+  EXPECT_NE(r.err.find("tgpt: default configuration: --solver irls --temporal --features "
+                       "--max-iter 8"),
             std::string::npos)
       << r.err;
   {
@@ -205,7 +206,24 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
     EXPECT_EQ(j["temporal"], true);
     EXPECT_EQ(j["features"], true);
     EXPECT_EQ(j["windows"][0]["terms"].back(), "features");
+    EXPECT_EQ(j["windows"][0]["channels"][0]["iterations"], 8);
   }
+  // It is exactly what it says: the same bytes as those flags given.
+  r = RunTgpt(fmt::format(
+      "reconstruct --in '{}' --out '{}' --quiet --solver irls --temporal --features --max-iter 8",
+      dir.File("m.%04d.exr"),
+      dir.File("e.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (int f = 0; f < 3; ++f) {
+    EXPECT_EQ(testing::ReadFileBytes(dir.File(fmt::format("o.{:04d}.exr", f))),
+              testing::ReadFileBytes(dir.File(fmt::format("e.{:04d}.exr", f))));
+  }
+  // A --max-iter of the user's is kept.
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --max-iter 3",
+                          dir.File("m.%04d.exr"),
+                          dir.File("e.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("--features --max-iter 3 (the frames have"), std::string::npos) << r.err;
   // Without the aux layers and motion: plain irls, said so; --quiet silences it.
   for (int f = 0; f < 3; ++f) {
     FrameBuffers frame;
@@ -439,11 +457,6 @@ TEST(ReconstructCommand, TemporalNeedsItsLayersAndConsecutiveFrames) {
 namespace tgpt {
 namespace {
 
-std::string FileBytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
 void WriteMovingSequence(const testing::ScratchDir& dir, int count) {
   testing::WriteMovingSequence(dir.File("m.{:04d}.exr"), count, 14, 10, 90);
 }
@@ -472,11 +485,11 @@ TEST(ReconstructCommand, WindowsSolvedInSeparateProcessesBlendToTheSameBytes) {
     EXPECT_FALSE(
         std::filesystem::exists(dir.File(split + ".0000.exr")));  // windows write no frames
     // A requeued task rewrites the same bytes.
-    const std::string w1 = FileBytes(parts + "/window.0001.exr");
+    const std::string w1 = testing::ReadFileBytes(parts + "/window.0001.exr");
     r = RunTgpt(
         fmt::format("{} --out '{}' --parts '{}' --solve-window 1", common, split_out, parts));
     ASSERT_EQ(r.exit_code, 0) << r.err;
-    EXPECT_EQ(FileBytes(parts + "/window.0001.exr"), w1);
+    EXPECT_EQ(testing::ReadFileBytes(parts + "/window.0001.exr"), w1);
 
     r = RunTgpt(
         fmt::format("{} --out '{}' --parts '{}' --blend --json -", common, split_out, parts));
@@ -485,9 +498,9 @@ TEST(ReconstructCommand, WindowsSolvedInSeparateProcessesBlendToTheSameBytes) {
     EXPECT_EQ(j["windows"].size(), 3u);
     EXPECT_EQ(j["outputs"].size(), 12u);
     for (int f = 0; f < 12; ++f) {
-      const std::string a = FileBytes(dir.File(fmt::format("{}.{:04d}.exr", one, f)));
+      const std::string a = testing::ReadFileBytes(dir.File(fmt::format("{}.{:04d}.exr", one, f)));
       ASSERT_FALSE(a.empty());
-      EXPECT_TRUE(a == FileBytes(dir.File(fmt::format("{}.{:04d}.exr", split, f))))
+      EXPECT_TRUE(a == testing::ReadFileBytes(dir.File(fmt::format("{}.{:04d}.exr", split, f))))
           << solver << ": frame " << f << " differs";
     }
 

@@ -98,14 +98,13 @@ TEST(Solver, SettingsBecomeOptionsOfTheChosenSolver) {
 // The table feeds the docs and the CLI: a solver added to it without a docs
 // section or a help line fails here.
 TEST(Solver, EverySolverIsDocumentedAndOfferedByTheCli) {
-  std::ifstream in(std::string(TGPT_SOURCE_DIR) + "/docs/reconstruction.md");
-  std::stringstream docs;
-  docs << in.rdbuf();
-  ASSERT_FALSE(docs.str().empty());
+  const std::string docs =
+      testing::ReadFileBytes(std::string(TGPT_SOURCE_DIR) + "/docs/reconstruction.md");
+  ASSERT_FALSE(docs.empty());
   const testing::CommandResult help = testing::RunTgpt("reconstruct --help");
   ASSERT_EQ(help.exit_code, 0) << help.err;
   for (const SolverInfo& info : Solvers()) {
-    EXPECT_NE(docs.str().find(fmt::format("\n### {}\n", info.name)), std::string::npos)
+    EXPECT_NE(docs.find(fmt::format("\n### {}\n", info.name)), std::string::npos)
         << info.name << " has no section in docs/reconstruction.md";
     EXPECT_NE(help.out.find(std::string(info.description)), std::string::npos)
         << info.name << " is not in tgpt reconstruct --help:\n"

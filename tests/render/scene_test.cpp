@@ -161,10 +161,7 @@ TEST(RenderCommand, SameFilesWhateverTheThreadCount) {
         dir.File(fmt::format("t{}.%04d.exr", threads))));
     ASSERT_EQ(r.exit_code, 0) << r.err;
   }
-  auto bytes = [](const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
-  };
+  auto bytes = testing::ReadFileBytes;
   for (const char* frame : {"0000", "0001"}) {
     const std::string a = bytes(dir.File(fmt::format("t1.{}.exr", frame)));
     EXPECT_GT(a.size(), 1000u);
