@@ -99,9 +99,11 @@ void SpreadEnergy(int width, int height, int s, std::vector<float>* r) {
   }
 }
 
-// One frame's planes after the robust steps: X' and the target T.
+// One frame's planes after the robust steps: X', the clipped colour, and
+// what the clip took off spread over its box (T is their sum, once the
+// spread energy has been averaged along the motion: SpreadOverTime).
 struct Prepared {
-  std::vector<float> x[3], t[3];
+  std::vector<float> x[3], t[3], excess[3];
   double moved = 0, energy = 0;  // sum |C - clipped C| and sum |C| over RGB
 };
 
@@ -113,12 +115,14 @@ void Prepare(const FeatureRegressionOptions& o,
              int64_t offset,
              Prepared* p) {
   const int64_t n = int64_t(width) * height;
-  std::vector<float> spread(static_cast<size_t>(n)), excess(static_cast<size_t>(n));
+  std::vector<float> spread(static_cast<size_t>(n));
   p->moved = p->energy = 0;
   for (int c = 0; c < 3; ++c) {
     const std::span<const float> color = f.color[size_t(c)];
+    std::vector<float>& excess = p->excess[c];
     p->x[c].resize(size_t(n));
     p->t[c].resize(size_t(n));
+    excess.resize(size_t(n));
     Despeckle(width, height, x[c].data() + offset, p->x[c].data());
     RobustSpread(width, height, color.data(), p->x[c].data(), spread.data());
     for (int64_t i = 0; i < n; ++i) {
@@ -130,17 +134,16 @@ void Prepare(const FeatureRegressionOptions& o,
       p->energy += std::abs(double(v));
     }
     SpreadEnergy(width, height, o.spread_radius, &excess);
-    for (int64_t i = 0; i < n; ++i) p->t[c][size_t(i)] += excess[size_t(i)];
   }
 }
 
 // One pixel's inputs, packed so that a neighbour is read from one place.
 struct Packed {
-  float reg[3];        // X' / s: the regression's features
-  float dist[7];       // albedo / s_a, normal / s_n, log depth / s_d: the weights' features
-  float t[3];          // T, the regression's target
-  float lo[3], hi[3];  // min and max of T and X'
-  float c_min;         // min over RGB of C: the clamp's floor is 0 where all C >= 0
+  float reg[3];   // X' / s: the regression's features
+  float dist[7];  // albedo / s_a, normal / s_n, log depth / s_d: the weights' features
+  float t[3];     // T, the regression's target
+  float x[3];     // X' (the clamp's range is that of T and X')
+  float c_min;    // min over RGB of C: the clamp's floor is 0 where all C >= 0
 };
 
 float LogDepth(float d) { return std::log(std::max(d, 1e-20f)); }
@@ -171,8 +174,7 @@ void Pack(const FeatureRegressionOptions& o,
       q.dist[c] = f.albedo[size_t(c)][i] * inv_a;
       q.dist[3 + c] = f.normal[size_t(c)][i] * inv_n;
       q.t[c] = p.t[c][i];
-      q.lo[c] = std::min(p.t[c][i], p.x[c][i]);
-      q.hi[c] = std::max(p.t[c][i], p.x[c][i]);
+      q.x[c] = p.x[c][i];
     }
     q.dist[6] = LogDepth(f.depth[i]) * inv_d;
     q.c_min = std::min({f.color[0][i], f.color[1][i], f.color[2][i]});
@@ -214,8 +216,8 @@ struct Fit {
     w += weight;
     w2 += weight * weight;
     for (int c = 0; c < 3; ++c) {
-      lo[c] = std::min(lo[c], q.lo[c]);
-      hi[c] = std::max(hi[c], q.hi[c]);
+      lo[c] = std::min({lo[c], q.t[c], q.x[c]});
+      hi[c] = std::max({hi[c], q.t[c], q.x[c]});
     }
     c_min = std::min(c_min, q.c_min);
   }
@@ -270,23 +272,24 @@ void AddBox(const std::vector<Packed>& frame,
   }
 }
 
-// Adds the boxes of frames k + s, k + 2s, ... (s = +1 or -1, `reach` frames
-// at most) around where pixel (px, py) of frame k is in them, following the
-// motion one frame at a time (forward for s = +1, backward for s = -1) from
-// the pixel nearest the surface's place; the track ends where the motion
-// is missing, not finite or leaves the image.
-void AddTrack(std::span<const FeatureFrame> frames,
-              const std::vector<std::vector<Packed>>& packed,
-              const Packed& centre,
-              int width,
-              int height,
-              int k,
-              int s,
-              int reach,
-              int px,
-              int py,
-              int r,
-              Fit* fit) {
+// Follows pixel (px, py) of frame k into frames k + s, k + 2s, ... (s = +1
+// or -1, `reach` frames at most) along the motion, one frame at a time
+// (forward for s = +1, backward for s = -1) from the pixel nearest the
+// surface's place, and calls visit(j, x, y) with each frame j and the pixel
+// (x, y) nearest the place there, which may lie up to `margin` pixels outside
+// the image. The track ends where the motion is missing, not finite or
+// leaves that margin.
+template <typename Visit>
+void FollowTrack(std::span<const FeatureFrame> frames,
+                 int width,
+                 int height,
+                 int k,
+                 int s,
+                 int reach,
+                 int px,
+                 int py,
+                 int margin,
+                 const Visit& visit) {
   float x = float(px), y = float(py);
   for (int step = 0, j = k; step < reach; ++step) {
     const FeatureFrame& f = frames[size_t(j)];
@@ -300,12 +303,65 @@ void AddTrack(std::span<const FeatureFrame> frames,
     }
     x += u[size_t(iy) * width + ix];
     y += v[size_t(iy) * width + ix];
-    if (!std::isfinite(x) || !std::isfinite(y) || x < -float(r) - 0.5f || y < -float(r) - 0.5f ||
-        x > float(width + r) - 0.5f || y > float(height + r) - 0.5f) {
+    const float m = float(margin) + 0.5f;
+    if (!std::isfinite(x) || !std::isfinite(y) || x < -m || y < -m || x > float(width - 1) + m ||
+        y > float(height - 1) + m) {
       return;
     }
-    AddBox(
-        packed[size_t(j)], centre, width, height, int(std::lround(x)), int(std::lround(y)), r, fit);
+    visit(j, int(std::lround(x)), int(std::lround(y)));
+  }
+}
+
+// Adds the (2r+1)^2 boxes around pixel (px, py)'s place in frames k -/+ 1 ...
+// `reach` (FollowTrack), clipped to the image.
+void AddTracks(std::span<const FeatureFrame> frames,
+               const std::vector<std::vector<Packed>>& packed,
+               const Packed& centre,
+               int width,
+               int height,
+               int k,
+               int reach,
+               int px,
+               int py,
+               int r,
+               Fit* fit) {
+  for (int s : {+1, -1}) {
+    FollowTrack(frames, width, height, k, s, reach, px, py, r, [&](int j, int x, int y) {
+      AddBox(packed[size_t(j)], centre, width, height, x, y, r, fit);
+    });
+  }
+}
+
+// T = the clipped colour + the clipped energy spread over its box, averaged
+// over the frames k - reach ... k + reach along the motion (FollowTrack;
+// reach 0: frame k's alone). A firefly's glow then has the same place and
+// brightness in consecutive frames, instead of appearing where that frame's
+// fireflies happened to fall: the flicker of caustics that the answer lacks
+// (measured on mirror_glass_pan: see docs/reconstruction.md).
+void SpreadOverTime(std::span<const FeatureFrame> frames,
+                    int width,
+                    int height,
+                    int reach,
+                    const std::vector<std::array<std::vector<float>, 3>>& excess,
+                    std::vector<std::vector<Packed>>* packed) {
+  for (int k = 0; k < int(frames.size()); ++k) {
+    ForEachRow(height, [&](int y) {
+      for (int px = 0; px < width; ++px) {
+        const size_t i = size_t(int64_t(y) * width + px);
+        double sum[3] = {excess[size_t(k)][0][i], excess[size_t(k)][1][i], excess[size_t(k)][2][i]};
+        int count = 1;
+        for (int s : {+1, -1}) {
+          FollowTrack(frames, width, height, k, s, reach, px, y, 0, [&](int j, int x, int yy) {
+            if (x < 0 || yy < 0 || x >= width || yy >= height) return;  // rounded from -0.5
+            const size_t at = size_t(int64_t(yy) * width + x);
+            for (int c = 0; c < 3; ++c) sum[c] += excess[size_t(j)][size_t(c)][at];
+            ++count;
+          });
+        }
+        Packed& q = (*packed)[size_t(k)][i];
+        for (int c = 0; c < 3; ++c) q.t[c] = float(q.t[c] + sum[c] / count);
+      }
+    });
   }
 }
 
@@ -401,20 +457,24 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
   RegressionSummary s;
   s.pixels = n * frame_count;
   std::vector<std::vector<Packed>> packed(static_cast<size_t>(frame_count));
+  std::vector<std::array<std::vector<float>, 3>> excess(static_cast<size_t>(frame_count));
   double moved = 0, energy = 0;
   for (int k = 0; k < frame_count; ++k) {
     Prepared p;
     Prepare(options, width, height, frames[size_t(k)], x.data(), int64_t(k) * n, &p);
     Pack(options, frames[size_t(k)], p, &packed[size_t(k)]);
+    for (int c = 0; c < 3; ++c) excess[size_t(k)][size_t(c)] = std::move(p.excess[c]);
     moved += p.moved;
     energy += p.energy;
   }
   s.moved_energy = energy > 0 ? moved / energy : 0;
+  const int r = options.radius, rt = options.temporal_radius;
+  SpreadOverTime(frames, width, height, rt > 0 ? options.temporal_frames : 0, excess, &packed);
+  excess.clear();
   // Per-row counts, summed in row order afterwards (the same for any thread count).
   std::vector<int64_t> fallbacks(size_t(height) * frame_count),
       clamps(size_t(height) * frame_count);
   std::vector<double> effective(size_t(height) * frame_count);
-  const int r = options.radius, rt = options.temporal_radius;
   for (int k = 0; k < frame_count; ++k) {
     const std::vector<Packed>& here = packed[size_t(k)];
     ForEachRow(height, [&](int y) {
@@ -426,10 +486,7 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
         fit.Reset();
         AddBox(here, p, width, height, px, y, r, &fit);
         if (rt > 0) {
-          for (int s : {+1, -1}) {
-            AddTrack(
-                frames, packed, p, width, height, k, s, options.temporal_frames, px, y, rt, &fit);
-          }
+          AddTracks(frames, packed, p, width, height, k, options.temporal_frames, px, y, rt, &fit);
         }
         effective[row] += fit.w * fit.w / fit.w2;
         double value[3];

@@ -167,6 +167,48 @@ TEST(FeatureRegression, MovesAFireflysEnergyInsteadOfDroppingIt) {
   EXPECT_EQ(summary.pixels, 6400);
 }
 
+TEST(FeatureRegression, AFireflysGlowIsSharedWithTheNeighbouringFrames) {
+  // A static flat scene (zero motion both ways) over 5 frames, with a
+  // firefly in frame 2 only that the answer lacks: its clipped energy is
+  // spread over its box in frame 2 and, along the motion, over frames 0-4,
+  // so the glow does not blink on and off. Without motion it stays in frame 2.
+  const int w = 60, h = 60, k = 5;
+  Scene s(w, h, k);
+  for (int c = 0; c < 3; ++c) {
+    std::fill(s.color[c].begin(), s.color[c].end(), 1.0f);
+    std::fill(s.x[c].begin(), s.x[c].end(), 1.0f);
+    s.color[c][s.Index(2, 30, 30)] = 3000.0f;
+  }
+  // Above the flat level near the firefly's place, per frame: the glow.
+  auto glow = [&](const std::vector<std::vector<float>>& out, int f) {
+    double g = 0;
+    for (int y = 22; y <= 38; ++y) {
+      for (int x = 22; x <= 38; ++x) g += out[0][s.Index(f, x, y)];
+    }
+    double far = 0;  // the level far away, which the energy correction scales
+    for (int y = 0; y < 5; ++y) {
+      for (int x = 0; x < 5; ++x) far += out[0][s.Index(f, x, y)];
+    }
+    return g - far / 25 * 17 * 17;
+  };
+  const auto alone = s.Run(FeatureRegressionOptions{});
+  EXPECT_NEAR(glow(alone, 1), 0.0, 1e-2);
+  EXPECT_GT(glow(alone, 2), 100.0);
+  const size_t n = size_t(w) * h * k;
+  s.forward_u.assign(n, 0.0f);
+  s.forward_v.assign(n, 0.0f);
+  s.backward_u.assign(n, 0.0f);
+  s.backward_v.assign(n, 0.0f);
+  const auto shared = s.Run(FeatureRegressionOptions{});
+  for (int f : {0, 1, 3, 4}) {
+    EXPECT_GT(glow(shared, f), 0.1 * glow(alone, 2)) << "frame " << f;
+  }
+  EXPECT_LT(glow(shared, 2), 0.5 * glow(alone, 2));
+  for (int c = 0; c < 3; ++c) {
+    for (float v : shared[size_t(c)]) ASSERT_GE(v, 0.0f);
+  }
+}
+
 TEST(FeatureRegression, NeverNegativeWhereColourAndAnswerAreNot) {
   // Sparse bright samples on black (the light of a dim indirect scene),
   // with an answer that is dark and has negative blotches (as temporal L2
