@@ -26,7 +26,7 @@ struct ReconstructArgs {
   bool features = false;
   bool temporal = false;
   std::string layers = "auto";
-  double beta = 1.0;
+  std::optional<double> beta;  // not given: ProblemOptions' (the default configuration may pick)
   double beta_zero = ProblemOptions{}.beta_zero;
   int window = 10;
   int step = 5;
@@ -51,8 +51,10 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   }
   if (!(a.variance_floor > 0)) return Errorf("--variance-floor {}: must be > 0", a.variance_floor);
   o->problem.variance_floor = a.variance_floor;
-  if (!std::isfinite(a.beta) || a.beta < 0) return Errorf("--beta {}: must be >= 0", a.beta);
-  o->problem.beta = a.beta;
+  if (a.beta && (!std::isfinite(*a.beta) || *a.beta < 0)) {
+    return Errorf("--beta {}: must be >= 0", *a.beta);
+  }
+  o->problem.beta = a.beta.value_or(ProblemOptions{}.beta);
   if (!std::isfinite(a.beta_zero) || a.beta_zero < 0) {
     return Errorf("--beta-zero {}: must be >= 0", a.beta_zero);
   }
@@ -107,8 +109,8 @@ int RunReconstruct(const ReconstructArgs& args) {
         !s.ok()) {
       return ReportError(s);
     }
-    default_configuration =
-        ApplyDefaultConfiguration(first.header(0), args.solver.max_iterations, &options);
+    default_configuration = ApplyDefaultConfiguration(
+        first.header(0), {args.solver.max_iterations, args.beta}, &options);
     if (!args.quiet) {
       std::fprintf(stderr, "tgpt: default configuration: %s\n", default_configuration.c_str());
     }
@@ -288,7 +290,11 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
                   "How the input's channels are named: auto (default: tgpt, Blender/Cycles "
                   "multilayer or Nuke, from the header), tgpt, blender, blender:VIEWLAYER, nuke, "
                   "or a JSON layer map (docs/format.md)");
-  cmd->add_option("--beta", a->beta, "With --temporal: weight of the temporal term (default 1)");
+  cmd->add_option(
+      "--beta",
+      a->beta,
+      "With --temporal: weight of the temporal term (default 1; the default configuration's: 2 "
+      "with --features on frames with dt)");
   cmd->add_option("--beta-zero",
                   a->beta_zero,
                   fmt::format("With --temporal: weight of target-0 temporal terms, in frames "

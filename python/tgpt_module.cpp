@@ -177,6 +177,7 @@ struct Options {
   SolverSettings solver = NoSolver();  // solver.solver empty: not given
   std::string weights = "uniform";
   bool features = false;
+  std::optional<double> beta;  // not given: SequenceOptions' (the default configuration may pick)
   SequenceOptions sequence;
 
   bool by_default() const {
@@ -194,6 +195,7 @@ struct Options {
       throw PyError{fmt::format("weights '{}': use uniform or variance", weights)};
     }
     if (features) o.features = FeatureRegressionOptions{};
+    if (beta) o.problem.beta = *beta;
     ThrowIfError(o.Validate());
     return o;
   }
@@ -223,7 +225,7 @@ Options ParseKwargs(const py::kwargs& kwargs, const std::vector<std::string>& no
       {"alpha", Set(&p.alpha, "alpha")},
       {"variance_floor", Set(&p.variance_floor, "variance_floor")},
       {"temporal", Set(&p.temporal, "temporal")},
-      {"beta", Set(&p.beta, "beta")},
+      {"beta", Set(&o.beta, "beta")},
       {"beta_zero", Set(&p.beta_zero, "beta_zero")},
       {"window", Set(&o.sequence.window, "window")},
       {"step", Set(&o.sequence.step, "step")},
@@ -298,8 +300,8 @@ py::object ReconstructPy(const std::string& in,
     if (opts.by_default()) {
       FrameSequence first;
       ThrowIfError(FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, options.layers));
-      report["default_configuration"] =
-          ApplyDefaultConfiguration(first.header(0), opts.solver.max_iterations, &options);
+      report["default_configuration"] = ApplyDefaultConfiguration(
+          first.header(0), {opts.solver.max_iterations, opts.beta}, &options);
     }
     SequenceReconstructor r;
     ThrowIfError(SequenceReconstructor::Open(in_pattern, frames, options, &r));
@@ -360,7 +362,7 @@ py::tuple SolvePy(const py::list& frames_in,
     FrameHeader header;
     header.channels = frames[0].ChannelNames();
     report["default_configuration"] =
-        ApplyDefaultConfiguration(header, opts.solver.max_iterations, &options);
+        ApplyDefaultConfiguration(header, {opts.solver.max_iterations, opts.beta}, &options);
   }
   if (frames.size() > 1 && !options.problem.temporal) {
     throw PyError{

@@ -146,7 +146,7 @@ std::string SequenceOptions::Fingerprint() const {
 }
 
 std::string ApplyDefaultConfiguration(const FrameHeader& header,
-                                      std::optional<int> max_iterations,
+                                      const UserChoices& given,
                                       SequenceOptions* options) {
   auto has = [&](std::initializer_list<Layer> layers) {
     return std::all_of(layers.begin(), layers.end(), [&](Layer l) { return header.HasLayer(l); });
@@ -161,19 +161,25 @@ std::string ApplyDefaultConfiguration(const FrameHeader& header,
   const bool features = has({Layer::kAlbedo, Layer::kNormal, Layer::kDepth});
   options->features.reset();
   if (features) options->features = FeatureRegressionOptions{};
-  // As if --max-iter were given (the summary line below says so), unless it was.
-  if (features && !max_iterations) SetMaxIterations(kDefaultOuterWithFeatures, &options->solver);
+  // As if --max-iter and --beta were given (the summary line below says
+  // so), unless they were.
+  const std::optional<int> iterations =
+      features && !given.max_iterations ? kDefaultOuterWithFeatures : given.max_iterations;
+  if (iterations && !given.max_iterations) SetMaxIterations(*iterations, &options->solver);
+  const std::optional<double> beta = features && dt && options->problem.temporal && !given.beta
+                                         ? kDefaultBetaWithFeatures
+                                         : given.beta;
+  if (beta && !given.beta) options->problem.beta = *beta;
   std::vector<std::string> have, lack;
   (gradients ? have : lack).push_back("gradients");
   (dt ? have : lack).push_back("dt");
   (has({Layer::kForward, Layer::kBackward}) ? have : lack).push_back("motion both ways");
   (features ? have : lack).push_back("albedo/N/depth");
-  const std::optional<int> iterations =
-      features && !max_iterations ? kDefaultOuterWithFeatures : max_iterations;
-  return fmt::format("--solver irls{}{}{} (the frames have: {}; lack: {})",
+  return fmt::format("--solver irls{}{}{}{} (the frames have: {}; lack: {})",
                      options->problem.temporal ? " --temporal" : "",
                      features ? " --features" : "",
                      iterations ? fmt::format(" --max-iter {}", *iterations) : "",
+                     beta ? fmt::format(" --beta {}", *beta) : "",
                      have.empty() ? "-" : fmt::format("{}", fmt::join(have, ", ")),
                      lack.empty() ? "-" : fmt::format("{}", fmt::join(lack, ", ")));
 }

@@ -71,13 +71,21 @@ struct SequenceOptions {
 /// 0: another renderer's frames), and with feature guidance when they carry
 /// albedo, N and depth; the other fields of `options` are kept. With
 /// feature guidance it adds --max-iter kDefaultOuterWithFeatures (irls's
-/// outer iterations, and the cg of its L2 start), unless the user gave
-/// `max_iterations`: the regression takes out what irls's later
-/// reweightings would, and the solve takes half the time. The scene benchmark chose it
-/// (docs/benchmarks.md). Returns one line saying what was chosen and why.
+/// outer iterations, and the cg of its L2 start) and, on frames with dt,
+/// --beta kDefaultBetaWithFeatures, each unless the user gave it (`given`):
+/// the regression takes out what irls's later reweightings would, in half
+/// the time, and a temporal term twice as strong halves the flicker of the
+/// Cornell box and cuts mirror_glass_pan's by a third. The scene benchmark
+/// chose them (docs/benchmarks.md, docs/reconstruction.md). Returns one line
+/// saying what was chosen and why.
 inline constexpr int kDefaultOuterWithFeatures = 8;
+inline constexpr double kDefaultBetaWithFeatures = 2.0;
+struct UserChoices {                  // what the user gave explicitly
+  std::optional<int> max_iterations;  // --max-iter
+  std::optional<double> beta;         // --beta
+};
 std::string ApplyDefaultConfiguration(const FrameHeader& header,
-                                      std::optional<int> max_iterations,
+                                      const UserChoices& given,
                                       SequenceOptions* options);
 
 /// One solved window.

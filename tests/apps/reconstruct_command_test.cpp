@@ -196,7 +196,7 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
                                json));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("tgpt: default configuration: --solver irls --temporal --features "
-                       "--max-iter 8"),
+                       "--max-iter 8 --beta 2"),
             std::string::npos)
       << r.err;
   {
@@ -210,7 +210,8 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
   }
   // It is exactly what it says: the same bytes as those flags given.
   r = RunTgpt(fmt::format(
-      "reconstruct --in '{}' --out '{}' --quiet --solver irls --temporal --features --max-iter 8",
+      "reconstruct --in '{}' --out '{}' --quiet --solver irls --temporal --features --max-iter 8 "
+      "--beta 2",
       dir.File("m.%04d.exr"),
       dir.File("e.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -218,12 +219,13 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
     EXPECT_EQ(testing::ReadFileBytes(dir.File(fmt::format("o.{:04d}.exr", f))),
               testing::ReadFileBytes(dir.File(fmt::format("e.{:04d}.exr", f))));
   }
-  // A --max-iter of the user's is kept.
-  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --max-iter 3",
+  // A --max-iter and a --beta of the user's are kept.
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --max-iter 3 --beta 0.5",
                           dir.File("m.%04d.exr"),
                           dir.File("e.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.err.find("--features --max-iter 3 (the frames have"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--features --max-iter 3 --beta 0.5 (the frames have"), std::string::npos)
+      << r.err;
   // Without the aux layers and motion: plain irls, said so; --quiet silences it.
   for (int f = 0; f < 3; ++f) {
     FrameBuffers frame;
