@@ -199,6 +199,35 @@ TEST(Gpt, GradientsAreUnbiasedForEachMaterial) {
   }
 }
 
+// A free-standing panel (one two-sided quad, no thickness) on a floor,
+// seen edge-on from above, so that the pixels on either side of its line
+// see the floor on its two sides along the contact line, lit by a light
+// above both. A base path from the floor on one side that bounces onto the
+// panel has offsets, in the pixels across the line, on the floor on the
+// other side: their reconnection reaches the panel's point from behind.
+std::string PanelScene() {
+  return fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 2, "fps": 24, "environment": [0, 0, 0],
+    "camera": [{{"position": [0, 2.2, 0.3], "look_at": [0, 0, 0], "fov": 30}}],
+    "materials": {{"floor": {{"type": "diffuse", "albedo": [0.6, 0.5, 0.4]}},
+                   "panel": {{"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}},
+                   "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "floor", "transform": [{{"scale": [6, 1, 6]}}]}},
+      {{"shape": "quad", "material": "panel",
+        "transform": [{{"translate": [0, 0.5, 0], "rotate": [0, 0, 90], "scale": [1, 1, 2]}}]}},
+      {{"shape": "quad", "material": "light", "emission": [4, 4, 4],
+        "transform": [{{"translate": [0, 3, 0], "rotate": [180, 0, 0], "scale": [3, 1, 3]}}]}}
+    ]}})",
+                     kSize);
+}
+
+TEST(Gpt, GradientsAreUnbiasedAcrossAFreeStandingPanel) {
+  testing::ScratchDir dir;
+  const Renders r = Render(testing::LoadSceneText(dir, PanelScene()), 128, 1024);
+  CheckGradientsAndPrimal(r, "panel");
+}
+
 TEST(Gpt, GradientsOfTheVeryDirectSplitAreUnbiased) {
   // With PathOptions::very_direct, dx and dy are differences of colour -
   // emitted; checked where the light is seen directly and in the glass.
