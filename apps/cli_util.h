@@ -34,7 +34,8 @@ class ProgressBar {
 };
 
 /// The --threads option: at most `threads` workers (0: one per core) for
-/// oneTBB and for OpenEXR's (de)compression while the object lives.
+/// oneTBB while the object lives, and for OpenEXR's (de)compression from
+/// then on.
 class ThreadLimit {
  public:
   /// An error when `threads` < 0.

@@ -40,6 +40,8 @@ int RunRender(const RenderArgs& a) {
   options.temporal_gradients = !a.no_dt;
   options.path.very_direct = a.very_direct;
   if (Status s = options.Validate(); !s.ok()) return ReportError(s);
+  ThreadLimit threads;
+  if (Status s = threads.Set(a.threads); !s.ok()) return ReportError(s);
   SceneDescription scene;
   if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
   if (a.width) {
@@ -62,8 +64,6 @@ int RunRender(const RenderArgs& a) {
   }
   if (Status s = CheckOutputsAreNotInputs({a.scene}, {out.Path(frames.front())}); !s.ok())
     return ReportError(s);
-  ThreadLimit threads;
-  if (Status s = threads.Set(a.threads); !s.ok()) return ReportError(s);
   nlohmann::json report = {{"command", "render"},
                            {"scene", a.scene},
                            {"mode", a.mode},

@@ -10,6 +10,7 @@
 #include <ImfOutputFile.h>
 #include <ImfStringAttribute.h>
 #include <ImfThreading.h>
+#include <oneapi/tbb/task_arena.h>
 #include <openexr.h>
 #include <unistd.h>
 
@@ -19,7 +20,6 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
-#include <thread>
 
 #include "io/atomic_file.h"
 
@@ -462,8 +462,8 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
 }
 
 void SetExrThreads(int threads) {
-  const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
-  Imf::setGlobalThreadCount(threads > 0 ? threads : int(cores));
+  Imf::setGlobalThreadCount(threads > 0 ? threads
+                                        : std::max(1, tbb::this_task_arena::max_concurrency()));
 }
 
 }  // namespace tgpt

@@ -67,10 +67,12 @@ Status ReadFrame(const std::string& path,
 Status WriteFrame(const std::string& path, const FrameBuffers& frame);
 
 /// Sets how many threads OpenEXR uses to decompress and compress a file's
-/// line blocks (0: one per core, which `tgpt` and the Python module set at
-/// start). The blocks are independent, so the bytes written and the values
-/// read do not depend on it; reading a 256x256 frame of 39 channels takes
-/// about half the time on two cores.
+/// line blocks (0: as many as oneTBB may use, which respects CPU affinity;
+/// `tgpt` sets that at start). The blocks are independent, so the bytes
+/// written and the values read do not depend on it; a six-frame 256x256 dct
+/// reconstruction takes 0.83 s instead of 1.30 s on two cores. OpenEXR's
+/// pool does not survive fork(), which is why the Python module leaves it
+/// at its default of none (the calling thread does the work).
 void SetExrThreads(int threads);
 
 }  // namespace tgpt

@@ -461,7 +461,6 @@ PYBIND11_MODULE(tgpt, m) {
   m.doc() =
       "tgpt: temporal gradient-domain reconstruction. Frames are dicts of (H, W) float32 numpy "
       "arrays keyed by channel name (docs/format.md); errors raise tgpt.Error.";
-  SetExrThreads(0);
   static py::exception<PyError> error(m, "Error", PyExc_RuntimeError);
   g_error = error.ptr();
   py::register_exception_translator([](std::exception_ptr p) {

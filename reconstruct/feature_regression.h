@@ -29,8 +29,10 @@
 //   place. Sum T = sum C exactly (up to rounding). With motion (and R_t > 0)
 //   the spread energy added to frame k is the mean of that of frames
 //   k - N_t ... k + N_t at the surface's places (the tracks below), so a
-//   glow does not blink with the frame its fireflies fell in; the window's
-//   total is kept, each frame's is restored by the correction at the end.
+//   glow does not blink with the frame its fireflies fell in (the window's
+//   total is kept only roughly: motion can map many pixels to one, and the
+//   end frames reach one way; each frame's is restored by the correction at
+//   the end).
 // - Neighbours j are the (2R+1)^2 box around i in frame k and, when the
 //   window has motion, the (2R_t+1)^2 boxes around where i's surface is in
 //   frames k -/+ 1 ... N_t (i + backward_k(i), i + forward_k(i), and on from

@@ -626,7 +626,7 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
     // any probability that is a function of the path so far and positive
     // wherever the continuation can contribute.
     if (!base_carries) {
-      double carried = 0;
+      double carried = beta_next.MaxComponent();  // NaN stays NaN: the path ends
       for (size_t j = 0; j < n && !(carried > 0); ++j) {
         if (off[j].link != Link::kDead) carried = std::max(carried, off[j].beta.MaxComponent());
       }
