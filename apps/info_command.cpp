@@ -22,6 +22,7 @@ nlohmann::json MetadataJson(const FrameMetadata& m) {
   if (m.format_version) j["tgpt:formatVersion"] = *m.format_version;
   if (m.frame) j["tgpt:frame"] = *m.frame;
   if (m.spp) j["tgpt:spp"] = *m.spp;
+  if (m.aux_spp) j["tgpt:auxSpp"] = *m.aux_spp;
   if (m.seed) j["tgpt:seed"] = *m.seed;
   if (m.scene) j["tgpt:scene"] = *m.scene;
   if (m.mode) j["tgpt:mode"] = *m.mode;

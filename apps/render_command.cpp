@@ -15,6 +15,7 @@ namespace {
 struct RenderArgs {
   std::string scene, frames, out, mode = "pt", json;
   int spp = 16;
+  int aux_spp = RenderOptions().aux_spp;
   int64_t seed = 1;
   int threads = 0;
   int max_depth = 8;
@@ -34,6 +35,7 @@ int RunRender(const RenderArgs& a) {
   RenderOptions options;
   options.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
   options.spp = a.spp;
+  options.aux_spp = a.aux_spp;
   options.seed = uint32_t(a.seed);
   options.path.max_depth = a.max_depth;
   options.path.shift_roughness = a.shift_roughness;
@@ -68,6 +70,7 @@ int RunRender(const RenderArgs& a) {
                            {"scene", a.scene},
                            {"mode", a.mode},
                            {"spp", a.spp},
+                           {"aux_spp", a.aux_spp},
                            {"seed", a.seed},
                            {"width", scene.width},
                            {"height", scene.height},
@@ -119,6 +122,11 @@ void AddRenderCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option(
       "--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: all frames of the scene)");
   cmd->add_option("--spp", a->spp, "Samples per pixel (default 16)");
+  cmd->add_option("--aux-spp",
+                  a->aux_spp,
+                  fmt::format("Camera samples per pixel of albedo and N, first hits only, when "
+                              "more than --spp (default {}; 0: the paths' own)",
+                              a->aux_spp));
   cmd->add_option(
       "--mode",
       a->mode,

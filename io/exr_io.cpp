@@ -32,6 +32,7 @@ namespace fs = std::filesystem;
 constexpr const char* kAttrFormatVersion = "tgpt:formatVersion";
 constexpr const char* kAttrFrame = "tgpt:frame";
 constexpr const char* kAttrSpp = "tgpt:spp";
+constexpr const char* kAttrAuxSpp = "tgpt:auxSpp";
 constexpr const char* kAttrSeed = "tgpt:seed";
 constexpr const char* kAttrScene = "tgpt:scene";
 constexpr const char* kAttrMode = "tgpt:mode";
@@ -164,6 +165,8 @@ void TakeAttribute(const exr_attribute_t& a, FrameHeader* header) {
       m.frame = a.i;
     } else if (name == kAttrSpp) {
       m.spp = a.i;
+    } else if (name == kAttrAuxSpp) {
+      m.aux_spp = a.i;
     } else if (name == kAttrSeed) {
       m.seed = a.i;
     } else if (name == kAttrWindow) {
@@ -406,6 +409,7 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
         Imf::IntAttribute(m.format_version.value_or(FrameMetadata::kCurrentFormatVersion)));
     if (m.frame) header.insert(kAttrFrame, Imf::IntAttribute(*m.frame));
     if (m.spp) header.insert(kAttrSpp, Imf::IntAttribute(*m.spp));
+    if (m.aux_spp) header.insert(kAttrAuxSpp, Imf::IntAttribute(*m.aux_spp));
     if (m.seed) header.insert(kAttrSeed, Imf::IntAttribute(*m.seed));
     if (m.scene) header.insert(kAttrScene, Imf::StringAttribute(*m.scene));
     if (m.mode) header.insert(kAttrMode, Imf::StringAttribute(*m.mode));

@@ -55,9 +55,11 @@ struct FrameMetadata {
   // The format version this build writes.
   static constexpr int kCurrentFormatVersion = 1;
 
-  std::optional<int> format_version;                     // tgpt:formatVersion
-  std::optional<int> frame;                              // tgpt:frame
-  std::optional<int> spp;                                // tgpt:spp
+  std::optional<int> format_version;  // tgpt:formatVersion
+  std::optional<int> frame;           // tgpt:frame
+  std::optional<int> spp;             // tgpt:spp
+  // Camera samples of albedo and N (apart from the paths); absent: spp.
+  std::optional<int> aux_spp;                            // tgpt:auxSpp
   std::optional<int> seed;                               // tgpt:seed
   std::optional<std::string> scene;                      // tgpt:scene
   std::optional<std::string> mode;                       // tgpt:mode, "gpt" or "pt"

@@ -130,6 +130,7 @@ py::dict MetadataToDict(const FrameHeader& header, const LayerMap& map) {
   put("format_version", m.format_version);
   put("frame", m.frame);
   put("spp", m.spp);
+  put("aux_spp", m.aux_spp);
   put("seed", m.seed);
   put("scene", m.scene);
   put("mode", m.mode);
@@ -153,6 +154,7 @@ FrameMetadata DictToMetadata(const py::dict& d) {
   Get(d, "format_version", &m.format_version);
   Get(d, "frame", &m.frame);
   Get(d, "spp", &m.spp);
+  Get(d, "aux_spp", &m.aux_spp);
   Get(d, "seed", &m.seed);
   Get(d, "scene", &m.scene);
   Get(d, "mode", &m.mode);
@@ -507,7 +509,8 @@ PYBIND11_MODULE(tgpt, m) {
         "Solves frames held in memory (a list of frame dicts, consecutive; several need "
         "temporal=True) as one window, with reconstruct's keywords except window, step, "
         "sanitize and layers. metadata: one read_metadata dict per frame (its 'gradients' says "
-        "whether the very-direct split applies). Returns ([{R, G, B}], summary).");
+        "whether the very-direct split applies, its 'spp' and 'aux_spp' whether feature "
+        "guidance regresses on the albedo too). Returns ([{R, G, B}], summary).");
   m.def("metrics",
         &MetricsPy,
         py::arg("reference"),

@@ -10,7 +10,9 @@
 namespace tgpt {
 namespace {
 
-constexpr int kUnknowns = 4;  // beta_0 and one slope per channel of X'
+// beta_0, one slope per channel of X' and, with albedo regressors, one per
+// channel of the albedo.
+constexpr int kUnknowns = 7;
 // Neighbours below this weight are skipped: exp(-d2 / 2) < 1e-4.
 constexpr float kMaxDistance2 = 18.42f;
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
@@ -181,17 +183,21 @@ void Pack(const FeatureRegressionOptions& o,
   }
 }
 
-// The weighted normal equations of one pixel's fit, in double.
+// The weighted normal equations of one pixel's fit, in double, with M
+// unknowns: 4, or 7 with albedo regressors (a compile-time count, so that the
+// accumulation loops unroll).
+template <int M>
 struct Fit {
-  double a[kUnknowns][kUnknowns];  // upper triangle used
-  double b[kUnknowns][3];
+  static constexpr int m = M;
+  double a[M][M];  // upper triangle used
+  double b[M][3];
   double w, w2;
   float lo[3], hi[3];
   float c_min;  // the smallest colour among the samples
 
   void Reset() {
-    std::fill(&a[0][0], &a[0][0] + kUnknowns * kUnknowns, 0.0);
-    std::fill(&b[0][0], &b[0][0] + kUnknowns * 3, 0.0);
+    std::fill(&a[0][0], &a[0][0] + M * M, 0.0);
+    std::fill(&b[0][0], &b[0][0] + M * 3, 0.0);
     w = w2 = 0;
     std::fill(lo, lo + 3, kInfinity);
     std::fill(hi, hi + 3, -kInfinity);
@@ -206,11 +212,16 @@ struct Fit {
     }
     if (!(d2 <= kMaxDistance2)) return;
     const double weight = std::exp(-0.5f * d2);  // float exp: the weight needs no more
-    const double z[kUnknowns] = {
-        1.0, double(q.reg[0]) - p.reg[0], double(q.reg[1]) - p.reg[1], double(q.reg[2]) - p.reg[2]};
-    for (int r = 0; r < kUnknowns; ++r) {
+    const double z[kUnknowns] = {1.0,
+                                 double(q.reg[0]) - p.reg[0],
+                                 double(q.reg[1]) - p.reg[1],
+                                 double(q.reg[2]) - p.reg[2],
+                                 double(q.dist[0]) - p.dist[0],
+                                 double(q.dist[1]) - p.dist[1],
+                                 double(q.dist[2]) - p.dist[2]};
+    for (int r = 0; r < m; ++r) {
       const double wz = weight * z[r];
-      for (int s = r; s < kUnknowns; ++s) a[r][s] += wz * z[s];
+      for (int s = r; s < m; ++s) a[r][s] += wz * z[s];
       for (int c = 0; c < 3; ++c) b[r][c] += wz * double(q.t[c]);
     }
     w += weight;
@@ -222,30 +233,31 @@ struct Fit {
     c_min = std::min(c_min, q.c_min);
   }
 
-  // beta_0 of each channel by Cholesky with the ridge; false when singular.
-  bool Solve(double ridge, double out[3]) {
-    for (int r = 1; r < kUnknowns; ++r) a[r][r] += ridge * w;
-    for (int j = 0; j < kUnknowns; ++j) {  // a[j][i] becomes L(i, j)
+  // beta_0 of each channel by Cholesky with the ridges (lambda_x on the
+  // slopes of X', lambda on the others); false when singular.
+  bool Solve(double ridge, double ridge_x, double out[3]) {
+    for (int r = 1; r < m; ++r) a[r][r] += (r <= 3 ? ridge_x : ridge) * w;
+    for (int j = 0; j < m; ++j) {  // a[j][i] becomes L(i, j)
       double d = a[j][j];
       for (int k = 0; k < j; ++k) d -= a[k][j] * a[k][j];
       if (!(d > 1e-12 * a[j][j]) || !(d > 0)) return false;
       a[j][j] = std::sqrt(d);
-      for (int i = j + 1; i < kUnknowns; ++i) {
+      for (int i = j + 1; i < m; ++i) {
         double s = a[j][i];
         for (int k = 0; k < j; ++k) s -= a[k][j] * a[k][i];
         a[j][i] = s / a[j][j];
       }
     }
     for (int c = 0; c < 3; ++c) {
-      double y[kUnknowns];
-      for (int i = 0; i < kUnknowns; ++i) {
+      double y[M];
+      for (int i = 0; i < m; ++i) {
         double s = b[i][c];
         for (int k = 0; k < i; ++k) s -= a[k][i] * y[k];
         y[i] = s / a[i][i];
       }
-      for (int i = kUnknowns - 1; i >= 0; --i) {
+      for (int i = m - 1; i >= 0; --i) {
         double s = y[i];
-        for (int k = i + 1; k < kUnknowns; ++k) s -= a[i][k] * y[k];
+        for (int k = i + 1; k < m; ++k) s -= a[i][k] * y[k];
         y[i] = s / a[i][i];
       }
       if (!std::isfinite(y[0])) return false;
@@ -255,7 +267,27 @@ struct Fit {
   }
 };
 
+// The largest squared albedo distance (in the weights' units, a / s_a) from
+// pixel (px, py) to its 8 neighbours: how much the surface changes within a
+// pixel's reach, which is where a few camera samples leave coverage noise in
+// C and in the answer X. (The normal is left out: with it the Cornell box's
+// relMSE and flicker are worse, docs/reconstruction.md.)
+float FeatureEdge(const std::vector<Packed>& frame, int width, int height, int px, int py) {
+  const Packed& p = frame[size_t(int64_t(py) * width + px)];
+  float edge = 0;
+  for (int y = std::max(0, py - 1); y <= std::min(height - 1, py + 1); ++y) {
+    for (int x = std::max(0, px - 1); x <= std::min(width - 1, px + 1); ++x) {
+      const Packed& q = frame[size_t(int64_t(y) * width + x)];
+      float d2 = 0;
+      for (int k = 0; k < 3; ++k) d2 += (q.dist[k] - p.dist[k]) * (q.dist[k] - p.dist[k]);
+      edge = std::max(edge, d2);
+    }
+  }
+  return edge;
+}
+
 // Adds the (2r+1)^2 box of `frame` around (cx, cy), clipped to the image.
+template <typename Fit>
 void AddBox(const std::vector<Packed>& frame,
             const Packed& centre,
             int width,
@@ -314,6 +346,7 @@ void FollowTrack(std::span<const FeatureFrame> frames,
 
 // Adds the (2r+1)^2 boxes around pixel (px, py)'s place in frames k -/+ 1 ...
 // `reach` (FollowTrack), clipped to the image.
+template <typename Fit>
 void AddTracks(std::span<const FeatureFrame> frames,
                const std::vector<std::vector<Packed>>& packed,
                const Packed& centre,
@@ -418,6 +451,57 @@ Status CheckSizes(int width,
   return Status::Ok();
 }
 
+// Fits every pixel of frame k (RegressOnFeatures' loop body), with M
+// unknowns, and adds the per-row counts.
+template <int M>
+void FitFrame(const FeatureRegressionOptions& options,
+              int width,
+              int height,
+              std::span<const FeatureFrame> frames,
+              const std::vector<std::vector<Packed>>& packed,
+              int k,
+              std::span<std::vector<float>> x,
+              std::vector<int64_t>* fallbacks,
+              std::vector<int64_t>* clamps,
+              std::vector<double>* effective) {
+  const int64_t n = int64_t(width) * height;
+  const int r = options.radius, rt = options.temporal_radius;
+  const std::vector<Packed>& here = packed[size_t(k)];
+  ForEachRow(height, [&](int y) {
+    const size_t row = size_t(k) * size_t(height) + size_t(y);
+    Fit<M> fit;
+    for (int px = 0; px < width; ++px) {
+      const size_t i = size_t(int64_t(y) * width + px);
+      const Packed& p = here[i];
+      fit.Reset();
+      AddBox(here, p, width, height, px, y, r, &fit);
+      if (rt > 0) {
+        AddTracks(frames, packed, p, width, height, k, options.temporal_frames, px, y, rt, &fit);
+      }
+      (*effective)[row] += fit.w * fit.w / fit.w2;
+      double value[3];
+      const double ridge_x =
+          M == 7
+              ? options.ridge * (1 + options.edge_ridge * FeatureEdge(here, width, height, px, y))
+              : options.ridge;
+      if (!fit.Solve(options.ridge, ridge_x, value)) {
+        ++(*fallbacks)[row];
+        for (int c = 0; c < 3; ++c) value[c] = fit.b[0][c] / fit.w;
+      }
+      bool clamped = false;
+      for (int c = 0; c < 3; ++c) {
+        // Where every sample's colour is non-negative so is the output,
+        // even if the answer went negative there (an L2 blotch).
+        const double lo = fit.c_min >= 0 ? std::max(0.0, double(fit.lo[c])) : double(fit.lo[c]);
+        const double v = std::clamp(value[c], lo, std::max(lo, double(fit.hi[c])));
+        clamped = clamped || v != value[c];
+        x[size_t(c)][size_t(int64_t(k) * n) + i] = float(v);
+      }
+      (*clamps)[row] += clamped;
+    }
+  });
+}
+
 }  // namespace
 
 Status FeatureRegressionOptions::Validate() const {
@@ -436,6 +520,9 @@ Status FeatureRegressionOptions::Validate() const {
     }
   }
   if (!(ridge > 0) || !std::isfinite(ridge)) return Errorf("feature ridge {}: must be > 0", ridge);
+  if (!(edge_ridge >= 0) || !std::isfinite(edge_ridge)) {
+    return Errorf("feature edge ridge {}: must be >= 0", edge_ridge);
+  }
   if (!(outlier_scale > 0)) return Errorf("feature outlier scale {}: must be > 0", outlier_scale);
   if (spread_radius < 0 || spread_radius > 4096) {
     return Errorf("feature spread radius {}: must be in 0..4096", spread_radius);
@@ -456,6 +543,7 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
   const int frame_count = int(frames.size());
   RegressionSummary s;
   s.pixels = n * frame_count;
+  s.albedo_regressors = options.albedo_regressors;
   std::vector<std::vector<Packed>> packed(static_cast<size_t>(frame_count));
   std::vector<std::array<std::vector<float>, 3>> excess(static_cast<size_t>(frame_count));
   double moved = 0, energy = 0;
@@ -468,7 +556,7 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
     energy += p.energy;
   }
   s.moved_energy = energy > 0 ? moved / energy : 0;
-  const int r = options.radius, rt = options.temporal_radius;
+  const int rt = options.temporal_radius;
   SpreadOverTime(frames, width, height, rt > 0 ? options.temporal_frames : 0, excess, &packed);
   excess.clear();
   // Per-row counts, summed in row order afterwards (the same for any thread count).
@@ -476,36 +564,11 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
       clamps(size_t(height) * frame_count);
   std::vector<double> effective(size_t(height) * frame_count);
   for (int k = 0; k < frame_count; ++k) {
-    const std::vector<Packed>& here = packed[size_t(k)];
-    ForEachRow(height, [&](int y) {
-      const size_t row = size_t(k) * size_t(height) + size_t(y);
-      Fit fit;
-      for (int px = 0; px < width; ++px) {
-        const size_t i = size_t(int64_t(y) * width + px);
-        const Packed& p = here[i];
-        fit.Reset();
-        AddBox(here, p, width, height, px, y, r, &fit);
-        if (rt > 0) {
-          AddTracks(frames, packed, p, width, height, k, options.temporal_frames, px, y, rt, &fit);
-        }
-        effective[row] += fit.w * fit.w / fit.w2;
-        double value[3];
-        if (!fit.Solve(options.ridge, value)) {
-          ++fallbacks[row];
-          for (int c = 0; c < 3; ++c) value[c] = fit.b[0][c] / fit.w;
-        }
-        bool clamped = false;
-        for (int c = 0; c < 3; ++c) {
-          // Where every sample's colour is non-negative so is the output,
-          // even if the answer went negative there (an L2 blotch).
-          const double lo = fit.c_min >= 0 ? std::max(0.0, double(fit.lo[c])) : double(fit.lo[c]);
-          const double v = std::clamp(value[c], lo, std::max(lo, double(fit.hi[c])));
-          clamped = clamped || v != value[c];
-          x[size_t(c)][size_t(int64_t(k) * n) + i] = float(v);
-        }
-        clamps[row] += clamped;
-      }
-    });
+    if (options.albedo_regressors) {
+      FitFrame<7>(options, width, height, frames, packed, k, x, &fallbacks, &clamps, &effective);
+    } else {
+      FitFrame<4>(options, width, height, frames, packed, k, x, &fallbacks, &clamps, &effective);
+    }
     s.max_gain_change = std::max(s.max_gain_change, KeepEnergy(frames[size_t(k)], k, n, x));
   }
   for (size_t row = 0; row < fallbacks.size(); ++row) {

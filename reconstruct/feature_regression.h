@@ -11,11 +11,21 @@
 // et al. 2016; the gradient-domain answer as the feature: Back, Yoon, Moon
 // 2018; with one feature it is He et al.'s guided filter):
 //
-//   beta_i = argmin_beta  sum_j w_ij (T_j - beta_0 - sum_c beta_c (X'_j,c - X'_i,c) / s_c)^2
-//                         + lambda W_i sum_c beta_c^2,        W_i = sum_j w_ij
+//   beta_i = argmin_beta  sum_j w_ij (T_j - beta_0 - sum_c beta_c (X'_j,c - X'_i,c) / s_c
+//                                          - sum_c gamma_c (a_j,c - a_i,c) / s_a)^2
+//                         + lambda_x,i W_i sum_c beta_c^2 + lambda W_i sum_c gamma_c^2,
+//   W_i = sum_j w_ij
 //   out_i  = beta_i,0, clamped to [min_j min(T_j, X'_j), max_j max(T_j, X'_j)],
 //            and to >= 0 where every C_j is >= 0
 //
+// - The albedo terms (gamma) are there only with albedo_regressors; then
+//   lambda_x,i = lambda (1 + kappa E_i), E_i = max over i's 8 neighbours j
+//   of |a_j - a_i|^2 / s_a^2. Where the albedo changes within a pixel's
+//   reach (a sub-pixel edge, thin geometry), a few
+//   camera samples give C, and so X, coverage noise; clean feature layers
+//   do not have it, and the larger ridge makes the fit explain the pixel by
+//   its albedo rather than by its noisy X'. Elsewhere X' carries the
+//   lighting (shadows, caustics) that the albedo cannot.
 // - X' is X with isolated extremes clamped to the range of their 8
 //   neighbours (a firefly the solve kept must not become a feature), s_c the
 //   spread of X'_c over the frame.
@@ -71,8 +81,14 @@ struct FeatureRegressionOptions {
   double sigma_normal = 0.7;  // s_n
   double sigma_depth = 0.5;   // s_d, of log depth
   double ridge = 1e-3;        // lambda
-  double outlier_scale = 4;   // k
-  int spread_radius = 16;     // S
+  // Regress on the albedo too (a_j - a_i below). Only for feature layers
+  // that are much less noisy than the colour (rendered with more camera
+  // samples than the paths, tgpt:auxSpp): a regressor as noisy as C copies
+  // C's noise into the output (docs/reconstruction.md has the measurement).
+  bool albedo_regressors = false;
+  double edge_ridge = 10;    // kappa, with albedo regressors
+  double outlier_scale = 4;  // k
+  int spread_radius = 16;    // S
   /// An error names the option at fault.
   Status Validate() const;
 };
@@ -103,6 +119,7 @@ struct RegressionSummary {
   // Mean over pixels of (sum_j w_ij)^2 / sum_j w_ij^2: how many neighbours
   // the fit effectively averaged.
   double effective_neighbours = 0;
+  bool albedo_regressors = false;  // FeatureRegressionOptions::albedo_regressors
   double seconds = 0;
 };
 

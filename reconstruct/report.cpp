@@ -32,6 +32,7 @@ nlohmann::json ResultJson(const ReconstructResult& result) {
                      {"moved_energy", g->moved_energy},
                      {"max_gain_change", g->max_gain_change},
                      {"effective_neighbours", g->effective_neighbours},
+                     {"albedo_regressors", g->albedo_regressors},
                      {"seconds", g->seconds}};
   }
   j["channels"] = nlohmann::json::array();

@@ -19,7 +19,7 @@ std::string WindowChannel(int frame_number, int c) {
 }
 
 // Regresses a window's answer on its frames' features (feature_regression.h).
-Status Guide(const FeatureRegressionOptions& options,
+Status Guide(FeatureRegressionOptions options,
              const ScreenedPoissonProblem& problem,
              const std::vector<FrameBuffers>& buffers,
              ReconstructResult* result);
@@ -130,7 +130,7 @@ std::string SequenceOptions::Fingerprint() const {
     const FeatureRegressionOptions& f = *features;
     text += fmt::format(
         " features.radius={},{} features.frames={} features.sigmas={},{},{} features.ridge={} "
-        "features.outliers={},{}",
+        "features.outliers={},{} features.edge_ridge={}",
         f.radius,
         f.temporal_radius,
         f.temporal_frames,
@@ -139,7 +139,8 @@ std::string SequenceOptions::Fingerprint() const {
         f.sigma_depth,
         f.ridge,
         f.outlier_scale,
-        f.spread_radius);
+        f.spread_radius,
+        f.edge_ridge);
   }
   if (sanitize) text += " sanitize";
   return text;
@@ -351,10 +352,24 @@ Status SequenceReconstructor::SolveFrames(const SequenceOptions& options,
 
 namespace {
 
-Status Guide(const FeatureRegressionOptions& options,
+// True when every frame's feature layers had at least twice as many camera
+// samples as its colour (tgpt:auxSpp against tgpt:spp), stratified (the
+// renderer's AuxFeatures): their coverage noise is then well below the
+// colour's, and the regression may use the albedo as a regressor. Frames that do not say
+// (other renderers', older tgpt files) are regressed on X' alone.
+bool CleanFeatures(const std::vector<FrameBuffers>& buffers) {
+  for (const FrameBuffers& b : buffers) {
+    const FrameMetadata& m = b.metadata();
+    if (!m.aux_spp || !m.spp || *m.spp < 1 || *m.aux_spp < 2 * int64_t(*m.spp)) return false;
+  }
+  return !buffers.empty();
+}
+
+Status Guide(FeatureRegressionOptions options,
              const ScreenedPoissonProblem& problem,
              const std::vector<FrameBuffers>& buffers,
              ReconstructResult* result) {
+  options.albedo_regressors = CleanFeatures(buffers);
   const int64_t n = problem.pixels_per_frame();
   std::vector<FeatureFrame> frames(buffers.size());
   for (size_t k = 0; k < buffers.size(); ++k) {

@@ -689,6 +689,17 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
   return result;
 }
 
+FirstHit TraceFirstHit(const EmbreeScene& scene,
+                       const SceneDescription& description,
+                       const Camera& camera,
+                       double px,
+                       double py) {
+  const SurfaceHit hit = scene.Intersect(camera.GenerateRay(px, py));
+  if (!hit.hit) return {};
+  const Object& object = description.objects[size_t(hit.object)];
+  return {Bsdf(description.materials[size_t(object.material)]).Albedo(), hit.shading_normal};
+}
+
 PathResult TracePath(const EmbreeScene& scene,
                      const SceneDescription& description,
                      const Camera& camera,

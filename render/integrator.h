@@ -106,6 +106,18 @@ class PathScratch {
   std::unique_ptr<State> state_;
 };
 
+/// The first surface seen through the film position (px, py): its albedo
+/// (Bsdf::Albedo) and shading normal, as PathResult has them, 0 where the
+/// ray escapes. One closest-hit ray; no path.
+struct FirstHit {
+  Vec3 albedo, normal;
+};
+FirstHit TraceFirstHit(const EmbreeScene& scene,
+                       const SceneDescription& description,
+                       const Camera& camera,
+                       double px,
+                       double py);
+
 /// Traces one path from the film position (px, py) with the numbers of `sampler`.
 PathResult TracePath(const EmbreeScene& scene,
                      const SceneDescription& description,

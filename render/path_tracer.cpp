@@ -2,6 +2,9 @@
 
 #include <oneapi/tbb/parallel_for.h>
 
+#include <cmath>
+#include <numeric>
+
 #include "io/stopwatch.h"
 #include "render/bsdf.h"
 #include "render/sampler.h"
@@ -12,6 +15,8 @@ namespace {
 constexpr int kTile = 16;
 // Depth written where a ray escapes to the environment.
 constexpr float kMissDepth = 1e10f;
+// The sample index of a pixel's aux-feature key (AuxFeatures): beyond any spp.
+constexpr uint64_t kAuxSampleKey = uint64_t(1) << 63;
 
 }  // namespace
 
@@ -20,6 +25,7 @@ Status RenderOptions::Validate() const {
   if (path.max_depth < 1 || path.max_depth > 1000) {
     return Errorf("--max-depth {}: must be in 1..1000", path.max_depth);
   }
+  if (aux_spp < 0 || aux_spp > 65536) return Errorf("--aux-spp {}: must be in 0..65536", aux_spp);
   if (path.rr_depth < 1) return Status::Error("Russian roulette depth must be >= 1");
   if (!(path.shift_roughness >= 0 && path.shift_roughness <= 1)) {
     return Errorf("--shift-roughness {}: must be in [0, 1]", path.shift_roughness);
@@ -53,6 +59,51 @@ struct PixelMotion {
   float depth = 0;
   bool dt_valid = false;
 };
+
+// The generator of AuxFeatures' lattice: the integer nearest n / golden
+// ratio that is coprime to n (1 for n <= 2).
+int LatticeGenerator(int n) {
+  if (n <= 2) return 1;
+  int g = int(std::lround(n * 0.6180339887498949));
+  while (std::gcd(g, n) != 1) ++g;
+  return g;
+}
+
+// Adds the albedo and normal of `options.aux_spp` first hits in pixel (x, y)
+// to the sums: the feature layers of docs/format.md, sampled apart from the
+// paths. A feature layer is a pixel's coverage of each surface, and feature
+// guidance takes that coverage from it (reconstruct/feature_regression.h);
+// at the path's few samples it is as noisy as the colour, and a regression
+// on it copies the noise. The film positions are a rank-1 lattice,
+// (s / N, s g / N) mod 1 for the N = aux_spp samples with g the integer
+// nearest N / golden ratio that is coprime to N (a Fibonacci lattice when N
+// is a Fibonacci number), shifted by one random offset per pixel (Cranley and
+// Patterson 1976). Both of its projections are N evenly spaced points, so an
+// edge along either axis gets its coverage within 1/N, and other edges
+// nearly so, where random positions are off by about 1/sqrt(N).
+void AuxFeatures(const EmbreeScene& embree,
+                 const SceneDescription& scene,
+                 const Camera& camera,
+                 const RenderOptions& options,
+                 int frame,
+                 size_t pixel,
+                 int x,
+                 int y,
+                 Vec3* sum_albedo,
+                 Vec3* sum_normal) {
+  const int n = options.aux_spp;
+  const int g = LatticeGenerator(n);
+  // Its own key: the aux samples share no numbers with the paths.
+  const PathSampler shift(options.seed, uint64_t(frame), pixel, kAuxSampleKey);
+  *sum_albedo = Vec3(), *sum_normal = Vec3();
+  for (int s = 0; s < n; ++s) {
+    double jx = shift.Get(0) + double(s) / n, jy = shift.Get(1) + double(int64_t(s) * g % n) / n;
+    jx -= std::floor(jx), jy -= std::floor(jy);
+    const FirstHit h = TraceFirstHit(embree, scene, camera, x + jx, y + jy);
+    *sum_albedo += h.albedo;
+    *sum_normal += h.normal;
+  }
+}
 
 }  // namespace
 
@@ -217,10 +268,16 @@ Status RenderFrame(const SceneDescription& scene,
             rays += rt.rays;
           }
         }
+        int feature_samples = options.spp;
+        if (options.aux_spp > options.spp) {
+          AuxFeatures(embree, scene, camera, options, frame, i, x, y, &sum_albedo, &sum_normal);
+          feature_samples = options.aux_spp;
+          rays += options.aux_spp;
+        }
         pixel_rays[i] = rays;
         for (int c = 0; c < 3; ++c) {
-          albedo[c][i] = float(sum_albedo[c] / options.spp);
-          normal[c][i] = float(sum_normal[c] / options.spp);
+          albedo[c][i] = float(sum_albedo[c] / feature_samples);
+          normal[c][i] = float(sum_normal[c] / feature_samples);
           emitted[c][i] = float(sum_emitted[c] / options.spp);
         }
       }
@@ -280,6 +337,7 @@ Status RenderFrame(const SceneDescription& scene,
   FrameMetadata& m = f.metadata();
   m.frame = frame;
   m.spp = options.spp;
+  if (options.aux_spp > options.spp) m.aux_spp = options.aux_spp;
   m.seed = int(options.seed);
   m.scene = scene.path;
   m.mode = gpt ? "gpt" : "pt";

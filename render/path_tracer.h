@@ -28,6 +28,11 @@ struct RenderOptions {
   RenderMode mode = RenderMode::kPt;
   int spp = 16;
   uint32_t seed = 1;
+  // Camera samples of the feature layers (albedo, N), first hits only, apart
+  // from the paths, when more than spp; otherwise (and with 0) the paths'
+  // first hits. tgpt:auxSpp records it. 16 costs 5-10% of a gpt 4-spp
+  // render (docs/scenes.md).
+  int aux_spp = 16;
   PathOptions path;
   // gpt mode: trace the temporal offset paths (the dt layers).
   bool temporal_gradients = true;

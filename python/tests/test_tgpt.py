@@ -78,8 +78,13 @@ def test_a_temporal_window_with_features_matches_the_cli(gpt, tmp_path):
     cli("reconstruct", "--in", pattern, "--out", out, "--solver", "cg", "--temporal", "--window",
         "4", "--step", "4", "--features", "--quiet")
     frames = [tgpt.read_frame(pattern % k) for k in range(4)]
-    result, summary = tgpt.solve(frames, solver="cg", temporal=True, features=True)
+    # The metadata says the feature layers had more camera samples than the
+    # colour (aux_spp), which turns on the albedo regressors, as in the CLI.
+    metadata = [tgpt.read_metadata(pattern % k) for k in range(4)]
+    assert metadata[0]["aux_spp"] > 2 * metadata[0]["spp"]
+    result, summary = tgpt.solve(frames, metadata, solver="cg", temporal=True, features=True)
     assert summary["terms"] == ["data", "dx", "dy", "dt", "features"]
+    assert summary["features"]["albedo_regressors"] is True
     assert summary["temporal_rows"] > 0
     for k in range(4):
         expected = tgpt.read_frame(out % k)

@@ -335,19 +335,132 @@ TEST(FeatureRegression, MotionCompensatedNeighboursAverageOverTime) {
   }
 }
 
+// Thin dark bars (albedo 0.05) on a wall (0.6) under smooth light L, each
+// bar covering a different fraction f of its pixel column. The colour saw 4
+// camera samples per pixel, so its coverage is f' ~ Binomial(4, f) / 4; the
+// answer X has coverage noise too (a solve cannot tell coverage noise from
+// an edge): the mean of f' and another draw f'' when `shared`, else f''
+// alone. The albedo layer had many samples and is exact.
+Scene ThinBars(uint32_t seed, bool shared, std::vector<float>* truth) {
+  Scene s(48, 24, 1);
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> shading(0.0f, 0.02f);
+  truth->assign(size_t(s.width) * s.height, 0.0f);
+  for (int y = 0; y < s.height; ++y) {
+    for (int x = 0; x < s.width; ++x) {
+      const float f = x % 4 == 1 ? 0.15f + 0.1f * float((x / 4) % 7) : 0.0f;  // 0.15 ... 0.75
+      std::binomial_distribution<int> hits(4, f);
+      const float seen = float(hits(rng)) / 4.0f, solved = float(hits(rng)) / 4.0f;
+      const size_t i = s.Index(0, x, y);
+      for (int c = 0; c < 3; ++c) {
+        const float light = (1.0f + 0.3f * c) * (2.0f + 0.02f * float(y));
+        auto shade = [&](float coverage) {
+          return light * (0.05f * coverage + 0.6f * (1 - coverage));
+        };
+        s.albedo[c][i] = 0.05f * f + 0.6f * (1 - f);
+        s.color[c][i] = shade(seen) + shading(rng);
+        s.x[c][i] = shade(shared ? 0.5f * (seen + solved) : solved);
+        if (c == 0) (*truth)[i] = shade(f);
+      }
+    }
+  }
+  return s;
+}
+
+// The RMS error of channel 0 over the bar columns of ThinBars.
+double RmsOnBars(const Scene& s,
+                 const std::vector<float>& truth,
+                 const std::vector<std::vector<float>>& out) {
+  double e = 0;
+  int count = 0;
+  for (int y = 0; y < s.height; ++y) {
+    for (int x = 1; x < s.width; x += 4) {
+      const size_t i = s.Index(0, x, y);
+      e += std::pow(out[0][i] - truth[i], 2);
+      ++count;
+    }
+  }
+  return std::sqrt(e / count);
+}
+
+FeatureRegressionOptions ThinBarsOptions() {
+  FeatureRegressionOptions o;
+  // Bars this dense make the 5x5 boxes' spread of C - X' that of the wall,
+  // and the outlier clamp would take the bars' coverage noise for fireflies:
+  // off here, these tests are about the fit.
+  o.outlier_scale = 1e6;
+  return o;
+}
+
+TEST(FeatureRegression, CleanAlbedoRegressorsTakeCoverageFromTheFeatures) {
+  // Regressed on X' alone, the fit follows X's coverage noise at the bars;
+  // with the exact albedo among the regressors it follows the albedo's
+  // coverage. Measured (seed 5): RMS error 0.19 without, 0.077 with.
+  std::vector<float> truth;
+  const Scene s = ThinBars(5, false, &truth);
+  FeatureRegressionOptions o = ThinBarsOptions();
+  RegressionSummary summary;
+  const double without = RmsOnBars(s, truth, s.Run(o, &summary));
+  EXPECT_FALSE(summary.albedo_regressors);
+  o.albedo_regressors = true;
+  const double with = RmsOnBars(s, truth, s.Run(o, &summary));
+  EXPECT_TRUE(summary.albedo_regressors);
+  EXPECT_LT(with, without / 2) << "without " << without << ", with " << with;
+}
+
+TEST(FeatureRegression, TheEdgeRidgeTurnsEdgePixelsIntoAlbedoFitsAndLeavesTheRest) {
+  // At pixels whose 8 neighbours differ in albedo (the bar columns and the
+  // columns beside them) a huge kappa zeroes the slopes on X': the fit is
+  // that of a constant answer (which has no X' regressor). Where the albedo
+  // is flat around a pixel (every fourth column, x % 4 == 3), E_i = 0 and
+  // kappa changes nothing.
+  std::vector<float> truth;
+  const Scene s = ThinBars(5, true, &truth);
+  FeatureRegressionOptions o = ThinBarsOptions();
+  o.albedo_regressors = true;
+  o.edge_ridge = 0;
+  const auto plain = s.Run(o);
+  o.edge_ridge = 1e9;
+  const auto edged = s.Run(o);
+  Scene constant = s;
+  for (auto& x : constant.x) x.assign(x.size(), 1.0f);
+  const auto albedo_fit = constant.Run(o);
+  // Each output frame is scaled by its own gain at the end (the energy
+  // correction), so the comparisons are of ratios, which must be one
+  // constant over each set of pixels.
+  double flat_ratio = 0, edge_ratio = 0;
+  for (int y = 0; y < s.height; ++y) {
+    for (int x = 0; x < s.width; ++x) {
+      const size_t i = s.Index(0, x, y);
+      const bool flat = x % 4 == 3;
+      const double r = double(edged[0][i]) / (flat ? plain[0][i] : albedo_fit[0][i]);
+      double& expected = flat ? flat_ratio : edge_ratio;
+      if (expected == 0) expected = r;
+      EXPECT_NEAR(r, expected, 1e-4) << (flat ? "flat" : "edge") << " pixel " << x << "," << y;
+    }
+  }
+  EXPECT_NEAR(flat_ratio, 1, 0.02);
+  EXPECT_NEAR(edge_ratio, 1, 0.02);
+}
+
 TEST(FeatureRegression, SameBitsForAnyThreadCount) {
   const Scene s = TwoSurfaces(64, 48, 2, 0.3f, 13);
-  std::vector<std::vector<float>> one, two;
-  {
-    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
-    one = s.Run(FeatureRegressionOptions{});
-  }
-  {
-    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
-    two = s.Run(FeatureRegressionOptions{});
-  }
-  for (int c = 0; c < 3; ++c) {
-    ASSERT_EQ(0, std::memcmp(one[c].data(), two[c].data(), one[c].size() * sizeof(float)));
+  for (bool albedo : {false, true}) {
+    FeatureRegressionOptions o;
+    o.albedo_regressors = albedo;
+    std::vector<std::vector<float>> one, two;
+    {
+      tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+      one = s.Run(o);
+    }
+    {
+      tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+      two = s.Run(o);
+    }
+    for (int c = 0; c < 3; ++c) {
+      ASSERT_EQ(0, std::memcmp(one[c].data(), two[c].data(), one[c].size() * sizeof(float)))
+          << "albedo regressors " << albedo;
+    }
   }
 }
 
@@ -362,6 +475,10 @@ TEST(FeatureRegression, BadOptionsAndSizesAreErrors) {
   o = FeatureRegressionOptions{};
   o.radius = -1;
   EXPECT_FALSE(RegressOnFeatures(o, 4, 4, s.Frames(), x, &summary).ok());
+  o = FeatureRegressionOptions{};
+  o.edge_ridge = -1;
+  st = RegressOnFeatures(o, 4, 4, s.Frames(), x, &summary);
+  EXPECT_NE(st.message().find("edge ridge"), std::string::npos) << st.message();
   o = FeatureRegressionOptions{};
   st = RegressOnFeatures(o, 5, 4, s.Frames(), x, &summary);
   EXPECT_NE(st.message().find("values, not 20"), std::string::npos) << st.message();

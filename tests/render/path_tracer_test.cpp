@@ -228,7 +228,8 @@ TEST(PathTracer, RayCountIsExactOnAFloorUnderTheSky) {
   // A diffuse wall filling the view under a constant sky, no emitters: a pt
   // sample traces the camera ray and one bounce that escapes (2 rays); in
   // gpt mode each offset adds its camera ray and its environment
-  // reconnection (2 more). Plus one motion ray per pixel. One frame, so no dt.
+  // reconnection (2 more). Plus one motion ray per pixel and, with more
+  // aux samples than spp, one ray per aux sample. One frame, so no dt.
   testing::ScratchDir dir;
   const SceneDescription scene = testing::LoadSceneText(dir, R"({
     "width": 8, "height": 6, "frames": 1, "environment": [1, 1, 1],
@@ -243,11 +244,69 @@ TEST(PathTracer, RayCountIsExactOnAFloorUnderTheSky) {
     o.spp = int(spp);
     FrameBuffers f;
     RenderStats stats;
-    ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
-    const int64_t expected =
-        w * h + spp * (2 * w * h + (mode == RenderMode::kGpt ? 2 * offsets : 0));
-    EXPECT_EQ(stats.rays, expected) << (mode == RenderMode::kGpt ? "gpt" : "pt");
+    for (int aux : {0, 2, 3, 16}) {
+      o.aux_spp = aux;
+      ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+      const int64_t expected = w * h +
+                               spp * (2 * w * h + (mode == RenderMode::kGpt ? 2 * offsets : 0)) +
+                               (aux > spp ? aux * w * h : 0);
+      EXPECT_EQ(stats.rays, expected)
+          << (mode == RenderMode::kGpt ? "gpt" : "pt") << " aux " << aux;
+    }
   }
+}
+
+TEST(PathTracer, AuxSamplesGiveTheCoverageOfASubPixelEdge) {
+  // A wall of albedo 0.8 under a black sky, its right edge at image column
+  // 10.37: pixel column 10 is 37% covered, so its exact albedo is 0.296.
+  // 64 aux samples on a lattice land within 0.8 / 64 = 0.0125 of it in every
+  // row; the 64
+  // random film positions of the paths have a standard error of
+  // 0.8 sqrt(0.37 0.63 / 64) = 0.048, so their RMS error over the column is
+  // about that (fixed seed). The aux samples change no other layer.
+  testing::ScratchDir dir;
+  const double edge = (10.37 - 16) * kD / kFocal;  // world x of the edge
+  const SceneDescription scene = testing::LoadSceneText(dir,
+                                                        fmt::format(R"({{
+    "width": 32, "height": 32, "frames": 1,
+    "camera": [{{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 60}}],
+    "materials": {{"m": {{"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}}}},
+    "objects": [{{"shape": "quad", "material": "m",
+      "transform": [{{"translate": [{}, 0, 0], "rotate": [90, 0, 0], "scale": [20, 1, 20]}}]}}]}})",
+                                                                    edge - 10));
+  RenderOptions o;
+  o.spp = 64;
+  o.aux_spp = 0;
+  FrameBuffers paths, aux;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &paths, &stats).ok());
+  EXPECT_FALSE(paths.metadata().aux_spp);
+  o.aux_spp = 64;  // not more than spp: the paths' own
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &aux, &stats).ok());
+  EXPECT_FALSE(aux.metadata().aux_spp);
+  o.spp = 4;
+  o.aux_spp = 64;
+  FrameBuffers few;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &aux, &stats).ok());
+  EXPECT_EQ(aux.metadata().aux_spp, 64);
+  o.aux_spp = 0;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &few, &stats).ok());
+  for (const char* c : {"R", "G", "B", "Variance.R", "depth.Z", "forward.u", "emitted.R"}) {
+    EXPECT_EQ(0,
+              std::memcmp(aux.Channel(c).data(), few.Channel(c).data(), few.Channel(c).size() * 4))
+        << c;
+  }
+  double aux_e2 = 0, path_e2 = 0;
+  for (int y = 0; y < 32; ++y) {
+    const size_t at = size_t(y) * 32;
+    EXPECT_NEAR(aux.Channel("albedo.R")[at + 9], 0.8f, 1e-6f);
+    EXPECT_NEAR(aux.Channel("albedo.R")[at + 11], 0.0f, 1e-6f);
+    EXPECT_NEAR(aux.Channel("albedo.R")[at + 10], 0.296, 0.0126) << "row " << y;
+    aux_e2 += std::pow(aux.Channel("albedo.R")[at + 10] - 0.296, 2);
+    path_e2 += std::pow(paths.Channel("albedo.R")[at + 10] - 0.296, 2);
+  }
+  EXPECT_LT(std::sqrt(aux_e2 / 32), 0.01);
+  EXPECT_GT(std::sqrt(path_e2 / 32), 0.025);
 }
 
 TEST(PathTracer, MotionOfATranslatingQuadIsExact) {
