@@ -19,65 +19,71 @@ PoissonOperator::PoissonOperator(const ScreenedPoissonProblem& problem)
   if (!has_temporal_) return;
   const int64_t n = pixels_per_frame();
   const int64_t rows = temporal_rows();
-  tap_index_.assign(size_t(4 * rows), 0);
-  tap_weight_.assign(size_t(4 * rows), 0.0f);
-  row_valid_.assign(size_t(rows), 0);
+  TGPT_CHECK(rows <= kMaxTemporalRows)
+      << rows << " temporal rows (ScreenedPoissonProblem::Validate)";
+  step_x_ = width_ > 1 ? 1 : 0;
+  step_y_ = height_ > 1 ? width_ : 0;
+  tap_delta_.assign(size_t(rows), 0);
+  tap_fx_.assign(size_t(rows), 0.0f);
+  tap_fy_.assign(size_t(rows), 0.0f);
+  // The top-left tap of sample coordinate s in [0, size - 1], and its
+  // fraction: at s = size - 1 the tap is size - 2 with fraction 1, so that
+  // the tap after it is still inside the frame.
+  auto split = [](double s, int size, int* tap, float* fraction) {
+    const int t = std::min(int(std::floor(s)), std::max(0, size - 2));
+    *tap = t;
+    *fraction = size > 1 ? float(s - t) : 0.0f;
+  };
   for (int64_t i = 0; i < rows; ++i) {
-    const int64_t k = i / n;
-    const int64_t p = i % n;
-    const int x = int(p % width_);
-    const int y = int(p / width_);
-    const int64_t next = (k + 1) * n;
-    for (int t = 0; t < 4; ++t) tap_index_[4 * i + t] = next + p;
     if (!(problem.dt_valid[i] > 0.5f)) continue;
+    const int64_t p = i % n;
     // Bilinear sample of X_{k+1} at p + forward_k(p); off screen means no row.
-    const double sx = x + double(problem.forward_u[i]);
-    const double sy = y + double(problem.forward_v[i]);
+    const double sx = int(p % width_) + double(problem.forward_u[i]);
+    const double sy = int(p / width_) + double(problem.forward_v[i]);
     if (!(sx >= 0 && sy >= 0 && sx <= width_ - 1 && sy <= height_ - 1)) continue;
-    const int x0 = std::min(int(std::floor(sx)), width_ - 1);
-    const int y0 = std::min(int(std::floor(sy)), height_ - 1);
-    const double fx = sx - x0;
-    const double fy = sy - y0;
-    const int x1 = std::min(x0 + 1, width_ - 1);
-    const int y1 = std::min(y0 + 1, height_ - 1);
-    const int64_t taps[4] = {next + int64_t(y0) * width_ + x0,
-                             next + int64_t(y0) * width_ + x1,
-                             next + int64_t(y1) * width_ + x0,
-                             next + int64_t(y1) * width_ + x1};
-    const double weights[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
-    for (int t = 0; t < 4; ++t) {
-      tap_index_[4 * i + t] = taps[t];
-      tap_weight_[4 * i + t] = float(weights[t]);
-    }
-    row_valid_[size_t(i)] = 1;
+    int x0, y0;
+    split(sx, width_, &x0, &tap_fx_[size_t(i)]);
+    split(sy, height_, &y0, &tap_fy_[size_t(i)]);
+    tap_delta_[size_t(i)] = int32_t(n + int64_t(y0) * width_ + x0 - p);
     ++valid_rows_;
     if (problem.forward_u[i] != 0.0f || problem.forward_v[i] != 0.0f) ++moving_rows_;
   }
   if (valid_rows_ == 0) {
     // Nothing links the frames: model no temporal term at all.
     has_temporal_ = false;
-    tap_index_.clear();
-    tap_weight_.clear();
-    row_valid_.clear();
+    tap_delta_ = {};
+    tap_fx_ = {};
+    tap_fy_ = {};
     return;
   }
   // Transpose, for a gather-only adjoint.
   const int64_t targets = rows;  // unknowns of frames 1..K-1
+  const int64_t offsets[4] = {0, step_x_, step_y_, step_x_ + step_y_};
+  auto for_each_tap = [&](auto&& visit) {
+    for (int64_t i = 0; i < rows; ++i) {
+      const int32_t delta = tap_delta_[size_t(i)];
+      if (delta == 0) continue;
+      for (int corner = 0; corner < 4; ++corner) {
+        if (TapWeight(tap_fx_[size_t(i)], tap_fy_[size_t(i)], corner) == 0.0f) continue;
+        visit(i + delta + offsets[corner] - n, uint32_t(4 * i + corner));
+      }
+    }
+  };
   t_begin_.assign(size_t(targets + 1), 0);
-  for (int64_t e = 0; e < 4 * rows; ++e) {
-    if (tap_weight_[e] != 0.0f) ++t_begin_[size_t(tap_index_[e] - n + 1)];
-  }
-  for (int64_t j = 0; j < targets; ++j) t_begin_[j + 1] += t_begin_[j];
-  t_row_.resize(size_t(t_begin_[targets]));
-  t_weight_.resize(size_t(t_begin_[targets]));
-  std::vector<int64_t> fill(t_begin_.begin(), t_begin_.end() - 1);
-  for (int64_t e = 0; e < 4 * rows; ++e) {
-    if (tap_weight_[e] == 0.0f) continue;
-    const int64_t j = tap_index_[e] - n;
-    t_row_[size_t(fill[j])] = e / 4;
-    t_weight_[size_t(fill[j])] = tap_weight_[e];
-    ++fill[j];
-  }
+  for_each_tap([&](int64_t j, uint32_t) { ++t_begin_[size_t(j + 1)]; });
+  for (int64_t j = 0; j < targets; ++j) t_begin_[size_t(j + 1)] += t_begin_[size_t(j)];
+  t_entry_.resize(t_begin_[size_t(targets)]);
+  std::vector<uint32_t> fill(t_begin_.begin(), t_begin_.end() - 1);
+  for_each_tap([&](int64_t j, uint32_t entry) { t_entry_[fill[size_t(j)]++] = entry; });
+}
+
+float PoissonOperator::Sample(int64_t i, const float* x) const {
+  const int32_t delta = tap_delta_[size_t(i)];
+  if (delta == 0) return 0.0f;
+  const float fx = tap_fx_[size_t(i)], fy = tap_fy_[size_t(i)];
+  const float* t = x + i + delta;
+  return TapWeight(fx, fy, 0) * t[0] + TapWeight(fx, fy, 1) * t[step_x_] +
+         TapWeight(fx, fy, 2) * t[step_y_] + TapWeight(fx, fy, 3) * t[step_x_ + step_y_];
 }
 
 void PoissonOperator::Apply(const float* x, float* r) const {
@@ -103,9 +109,7 @@ void PoissonOperator::Apply(const float* x, float* r) const {
   float* rt = r + 3 * kn;
   ParallelFor(temporal_rows(), kChunk, [&](int64_t begin, int64_t end) {
     for (int64_t i = begin; i < end; ++i) {
-      const int64_t* ti = &tap_index_[4 * i];
-      const float* tw = &tap_weight_[4 * i];
-      rt[i] = tw[0] * x[ti[0]] + tw[1] * x[ti[1]] + tw[2] * x[ti[2]] + tw[3] * x[ti[3]] - x[i];
+      rt[i] = Sample(i, x) - x[i];
     }
   });
 }
@@ -134,8 +138,10 @@ void PoissonOperator::ApplyTranspose(const float* r, float* y) const {
             if (has_temporal_) {
               if (i < t_rows) v -= rt[i];
               if (i >= n) {
-                for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e)
-                  v += t_weight_[e] * rt[t_row_[e]];
+                for (uint32_t e = t_begin_[size_t(i - n)]; e < t_begin_[size_t(i - n + 1)]; ++e) {
+                  const uint32_t row = t_entry_[e] / 4;
+                  v += TapWeight(tap_fx_[row], tap_fy_[row], int(t_entry_[e] % 4)) * rt[row];
+                }
               }
             }
             y[i] = float(v);
@@ -160,10 +166,7 @@ double PoissonOperator::ApplyNormal(const float* w2,
     // s = W_t A_t x, then gathered back through A_t^T below.
     ParallelFor(t_rows, kChunk, [&](int64_t begin, int64_t end) {
       for (int64_t i = begin; i < end; ++i) {
-        const int64_t* ti = &tap_index_[4 * i];
-        const float* tw = &tap_weight_[4 * i];
-        scratch[i] = wt[i] * (tw[0] * x[ti[0]] + tw[1] * x[ti[1]] + tw[2] * x[ti[2]] +
-                              tw[3] * x[ti[3]] - x[i]);
+        scratch[i] = wt[i] * (Sample(i, x) - x[i]);
       }
     });
   }
@@ -201,8 +204,10 @@ double PoissonOperator::ApplyNormal(const float* w2,
               float v = 0;
               if (i < t_rows) v -= scratch[i];
               if (i >= n) {
-                for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e)
-                  v += t_weight_[e] * scratch[t_row_[e]];
+                for (uint32_t e = t_begin_[size_t(i - n)]; e < t_begin_[size_t(i - n + 1)]; ++e) {
+                  const uint32_t row = t_entry_[e] / 4;
+                  v += TapWeight(tap_fx_[row], tap_fy_[row], int(t_entry_[e] % 4)) * scratch[row];
+                }
               }
               yr[xx] += v;
             }
@@ -237,8 +242,10 @@ void PoissonOperator::NormalDiagonal(const float* w2, float* d) const {
             if (has_temporal_) {
               if (i < t_rows) v += wt[i];
               if (i >= n) {
-                for (int64_t e = t_begin_[i - n]; e < t_begin_[i - n + 1]; ++e) {
-                  v += double(wt[t_row_[e]]) * t_weight_[e] * t_weight_[e];
+                for (uint32_t e = t_begin_[size_t(i - n)]; e < t_begin_[size_t(i - n + 1)]; ++e) {
+                  const uint32_t row = t_entry_[e] / 4;
+                  const float tw = TapWeight(tap_fx_[row], tap_fy_[row], int(t_entry_[e] % 4));
+                  v += double(wt[row]) * tw * tw;
                 }
               }
             }
@@ -274,9 +281,14 @@ int PoissonOperator::RowEntries(int64_t row,
     case Block::kDt: {
       int count = 0;
       (*cols)[count] = i, (*coeffs)[count] = -1.0f, ++count;
+      const int32_t delta = tap_delta_[size_t(i)];
+      if (delta == 0) return count;
+      const int64_t next = i + delta;
+      const int64_t offsets[4] = {0, step_x_, step_y_, step_x_ + step_y_};
       for (int t = 0; t < 4; ++t) {
-        if (tap_weight_[4 * i + t] == 0.0f) continue;
-        (*cols)[count] = tap_index_[4 * i + t], (*coeffs)[count] = tap_weight_[4 * i + t], ++count;
+        const float tw = TapWeight(tap_fx_[size_t(i)], tap_fy_[size_t(i)], t);
+        if (tw == 0.0f) continue;
+        (*cols)[count] = next + offsets[t], (*coeffs)[count] = tw, ++count;
       }
       return count;
     }

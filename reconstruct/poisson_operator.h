@@ -10,6 +10,10 @@
 // squared row weights w2 that also mask rows that do not exist (w2 = 0).
 // The operator holds geometry only (size, temporal bilinear taps and their
 // transpose), so one operator serves every channel and every IRLS reweight.
+// A temporal row is stored as its top-left tap and two bilinear fractions
+// (12 bytes; the four weights follow from them, TapWeight), and the
+// transpose as one 4-byte entry per non-zero tap: about 32 bytes per pixel
+// and frame in all (docs/benchmarks.md, memory).
 #pragma once
 
 #include <array>
@@ -41,7 +45,7 @@ class PoissonOperator {
   int64_t block_offset(Block b) const { return unknowns() * int(b); }
   /// True when the temporal row i (0-based within the dt block) links to a
   /// sample inside frame k + 1 and is marked valid.
-  bool temporal_row_valid(int64_t i) const { return row_valid_[size_t(i)] != 0; }
+  bool temporal_row_valid(int64_t i) const { return tap_delta_[size_t(i)] != 0; }
 
   /// Temporal rows with a correspondence, and those of them with non-zero
   /// motion (bilinear motion compensation); the rest are plain differences.
@@ -62,19 +66,31 @@ class PoissonOperator {
   int RowEntries(int64_t row, std::array<int64_t, 5>* cols, std::array<float, 5>* coeffs) const;
 
  private:
+  // The weight of tap `corner` (bit 0: the column x0 + 1, bit 1: the row
+  // y0 + 1) of bilinear fractions (fx, fy); the one formula of every use.
+  static float TapWeight(float fx, float fy, int corner) {
+    return (corner & 1 ? fx : 1.0f - fx) * (corner & 2 ? fy : 1.0f - fy);
+  }
+  // X_{k+1} at temporal row i's four taps, weighted; 0 for a row that does
+  // not exist.
+  float Sample(int64_t i, const float* x) const;
+
   int width_, height_, frames_;
   bool has_temporal_;
-  // Temporal row i: X_{k+1} at 4 bilinear taps (absolute unknown indices).
-  std::vector<int64_t> tap_index_;
-  std::vector<float> tap_weight_;
-  std::vector<uint8_t> row_valid_;
+  // The offsets from a tap to the one right of it and the one below it (0
+  // in a 1-pixel-wide or -high frame, where those weights are 0).
+  int64_t step_x_ = 1, step_y_ = 1;
+  // Temporal row i: the unknown of its top-left tap in frame k + 1, minus i
+  // (in (0, 2N); 0 for no row), and its fractions; the top-left tap is
+  // chosen so that all four taps are inside the frame.
+  std::vector<int32_t> tap_delta_;
+  std::vector<float> tap_fx_, tap_fy_;
   int64_t valid_rows_ = 0;
   int64_t moving_rows_ = 0;
-  // Transpose of the tap matrix: for unknown j of frames 1..K-1 (offset by N),
-  // the temporal rows that sample it, CSR.
-  std::vector<int64_t> t_begin_;
-  std::vector<int64_t> t_row_;
-  std::vector<float> t_weight_;
+  // Transpose of the tap matrix: for unknown j of frames 1..K-1 (offset by
+  // N), entries 4 row + corner of the non-zero taps that sample it, CSR.
+  std::vector<uint32_t> t_begin_;
+  std::vector<uint32_t> t_entry_;
 };
 
 /// One channel's weighted least-squares system on an operator.

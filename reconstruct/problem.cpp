@@ -61,6 +61,14 @@ Status ScreenedPoissonProblem::Validate() const {
   const int64_t n = unknowns();
   const int64_t nt = pixels_per_frame() * (frames - 1);
   if (has_temporal()) {
+    if (nt > kMaxTemporalRows) {
+      return Errorf("problem: {} temporal rows ({}x{}, {} frames) exceed the {} of one window",
+                    nt,
+                    width,
+                    height,
+                    frames,
+                    kMaxTemporalRows);
+    }
     TGPT_RETURN_IF_ERROR(CheckPlane(dt_valid, nt, "dt.valid", false));
     TGPT_RETURN_IF_ERROR(CheckPlane(forward_u, nt, "forward.u", false));
     TGPT_RETURN_IF_ERROR(CheckPlane(forward_v, nt, "forward.v", false));

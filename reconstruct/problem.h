@@ -23,6 +23,10 @@
 
 namespace tgpt {
 
+/// The most temporal rows (W H (K - 1)) of one problem: PoissonOperator
+/// indexes them in 4 bytes (about 8K frames over 17 frames).
+inline constexpr int64_t kMaxTemporalRows = (int64_t(1) << 30) - 1;
+
 /// The targets and weights of one colour channel over the problem's frames.
 /// Every plane is frame-major: index k * W * H + y * W + x.
 struct ChannelTerms {
