@@ -35,9 +35,12 @@ configs = [
 
 
 def render_once(scene, args, spp):
+    # --aux-spp 0: the feature layers' own camera samples are a cost per
+    # pixel, not per sample, and would be traced at the low spp only.
     result = subprocess.run(
         [tgpt, "render", f"data/scenes/{scene}.json", "--frames", "6", "--spp", str(spp),
-         "--out", os.path.join(out, "render_cost.%04d.exr"), "--quiet", "--json", "-"] + args,
+         "--aux-spp", "0", "--out", os.path.join(out, "render_cost.%04d.exr"), "--quiet",
+         "--json", "-"] + args,
         check=True, capture_output=True, text=True)
     return json.loads(result.stdout)["frames"][0]
 
