@@ -55,6 +55,7 @@ tgpt_add_library(tgpt_io
   io/frame_buffers.cpp
   io/exr_io.cpp
   io/layer_map.cpp
+  io/memory.cpp
   io/sequence.cpp
   io/validate.cpp
   io/video.cpp)

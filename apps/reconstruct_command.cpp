@@ -6,6 +6,7 @@
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
+#include "io/memory.h"
 #include "io/sequence.h"
 #include "io/stopwatch.h"
 #include "reconstruct/report.h"
@@ -35,6 +36,7 @@ struct ReconstructArgs {
   bool blend = false;
   bool quiet = false;
   int threads = 0;
+  std::string memory_limit;  // empty: the machine's available memory
   std::string json;
 };
 
@@ -65,6 +67,11 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   o->sanitize = a.sanitize;
   o->layers = a.layers;
   if (a.features) o->features = FeatureRegressionOptions{};
+  if (a.memory_limit.empty()) {
+    o->solver.memory_limit = AvailableMemoryBytes();
+  } else if (Status s = ParseByteSize(a.memory_limit, &o->solver.memory_limit); !s.ok()) {
+    return Errorf("--memory-limit {}", s.message());
+  }
   if ((a.solve_window || a.blend) && a.parts.empty()) {
     return Status::Error(a.blend ? "--blend needs --parts DIR"
                                  : "--solve-window needs --parts DIR");
@@ -323,6 +330,10 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_flag("--sanitize",
                 a->sanitize,
                 "Set NaN and Inf inputs to 0 (and report them) instead of failing");
+  cmd->add_option("--memory-limit",
+                  a->memory_limit,
+                  "Memory the solve may use, e.g. 8G (default: the machine's available memory); "
+                  "over it, cg, dct and ceres solve the channels one after another");
   cmd->add_option("--threads",
                   a->threads,
                   "Worker threads (default: all cores); the output does not depend on it");

@@ -27,7 +27,8 @@ Status CgSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& sy
   const size_t n = size_t(op.unknowns());
   for (std::vector<float>* v : {&rhs_, &r_, &z_, &p_, &q_}) v->resize(n);
   scratch_.resize(size_t(std::max<int64_t>(op.temporal_rows(), 1)));
-  residuals_.resize(size_t(op.residuals()));
+  // Only the objective needs a residual-sized scratch.
+  if (options_.compute_objective) residuals_.resize(size_t(op.residuals()));
   if (!preconditioner_ || preconditioner_->type() != options_.preconditioner) {
     preconditioner_ = Preconditioner::Create(options_.preconditioner);
   }
@@ -72,7 +73,7 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
   SolverSummary summary;
   summary.solver = "cg";
   const int64_t n = op_->unknowns();
-  NormalRhs(*op_, system, rhs_.data(), residuals_.data());
+  NormalRhs(*op_, system, rhs_.data());
   const double rhs_norm_raw = std::sqrt(Dot(rhs_.data(), rhs_.data(), n));
   if (!options_.warm_start) std::fill(x, x + n, 0.0f);
   auto finish = [&](Termination t, std::string message) {

@@ -45,9 +45,8 @@ double RelativeNormalResidual(const PoissonOperator& op,
                               const float* x,
                               std::vector<float>* rhs,
                               std::vector<float>* r,
-                              std::vector<float>* scratch,
-                              std::vector<float>* residuals) {
-  NormalRhs(op, system, rhs->data(), residuals->data());
+                              std::vector<float>* scratch) {
+  NormalRhs(op, system, rhs->data());
   op.ApplyNormal(system.w2.data(), x, r->data(), scratch->data());
   const int64_t n = op.unknowns();
   double rr = 0, bb = 0;
@@ -232,7 +231,7 @@ SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
   const int w = op_->width(), h = op_->height();
   const int64_t n = op_->pixels_per_frame();
   const int frames = op_->frames();
-  NormalRhs(*op_, system, rhs_.data(), residuals_.data());
+  NormalRhs(*op_, system, rhs_.data());
   // The DC coefficient of the exact answer is sum(C) / sqrt(N) whatever the
   // data weight: the gradient part of the rhs sums to 0, so dividing its
   // rounding error by a tiny data weight would only add noise. With coupled
@@ -286,8 +285,7 @@ SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
   summary.iterations = 0;
   if (diagnostics_) {
     summary.initial_residual = 1.0;
-    summary.final_residual =
-        RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_, &residuals_);
+    summary.final_residual = RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_);
     summary.objective = L2Objective(*op_, system, x, residuals_.data());
   }
   const bool finite = internal::AllFinite(x, op_->unknowns());

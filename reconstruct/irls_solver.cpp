@@ -278,37 +278,46 @@ class IrlsMethod final : public Solver {
   Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems) override {
     op_ = &op;
     systems_ = systems;
-    l2_.clear();
-    if (options_.irls.weighting == IrlsWeighting::kReference) return irls_.Compute(op, systems);
-    l2_.resize(systems.size());
-    std::vector<Status> statuses(systems.size());
-    internal::ForEachChannel(systems.size(), [&](size_t c) {
-      double d = 0, gx = 0, gy = 0, gt = 0;
-      SolverOptions l2 = options_;
-      l2.cg.preconditioner = PreconditionerType::kDct;
-      l2.solver = UniformWeights(op, systems[c], &d, &gx, &gy, &gt) ? "dct" : "cg";
-      statuses[c] = Solver::Create(l2, &l2_[c]);
-      if (statuses[c].ok()) statuses[c] = l2_[c]->Compute(op, systems.subspan(c, 1));
-    });
-    for (const Status& s : statuses) TGPT_RETURN_IF_ERROR(s);
-    return irls_.Compute(op, systems);
+    if (systems.empty()) return Status::Error("irls: no channels");
+    // The L2 start's solvers and IRLS's own scratch are made in Solve, one
+    // after the other, so that they never hold memory at the same time.
+    TGPT_RETURN_IF_ERROR(options_.irls.Validate());
+    return options_.cg.Validate();
   }
 
   std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) override {
     if (options_.irls.weighting == IrlsWeighting::kReference) {
       // The reference starts from x = C, its first IRLS iteration being the L2 pass.
+      if (Status s = irls_.Compute(*op_, systems_); !s.ok()) return Failed(s, x.size());
       SolverSummary summary = irls_.Solve(x);
       summary.message += " Started from the colour (the G-PT reference's schedule).";
       return std::vector<SolverSummary>(x.size(), summary);
     }
+    // The L2 answer of each channel in turn: exact dct when its weights are
+    // uniform, else DCT-preconditioned cg; each solver lives for its channel.
     std::vector<SolverSummary> l2(x.size());
-    internal::ForEachChannel(x.size(),
-                             [&](size_t c) { l2[c] = l2_[c]->Solve(x.subspan(c, 1))[0]; });
     double l2_seconds = 0;
-    for (const SolverSummary& s : l2) {
-      if (s.termination == Termination::kFailure) return std::vector<SolverSummary>(x.size(), s);
-      l2_seconds = std::max(l2_seconds, s.seconds);
+    for (size_t c = 0; c < x.size(); ++c) {
+      double d = 0, gx = 0, gy = 0, gt = 0;
+      SolverOptions options = options_;
+      options.cg.preconditioner = PreconditionerType::kDct;
+      options.solver = UniformWeights(*op_, systems_[c], &d, &gx, &gy, &gt) ? "dct" : "cg";
+      std::unique_ptr<Solver> solver;
+      Status s = Solver::Create(options, &solver);
+      if (s.ok()) s = solver->Compute(*op_, systems_.subspan(c, 1));
+      if (!s.ok()) {
+        l2[c].solver = options.solver;
+        l2[c].termination = Termination::kFailure;
+        l2[c].message = s.message();
+      } else {
+        l2[c] = solver->Solve(x.subspan(c, 1))[0];
+      }
+      if (l2[c].termination == Termination::kFailure) {
+        return std::vector<SolverSummary>(x.size(), l2[c]);
+      }
+      l2_seconds += l2[c].seconds;
     }
+    if (Status s = irls_.Compute(*op_, systems_); !s.ok()) return Failed(s, x.size());
     SolverSummary summary = irls_.Solve(x);
     summary.seconds += l2_seconds;
     summary.message += fmt::format(" Started from the L2 answer ({}).", l2[0].solver);
@@ -316,11 +325,18 @@ class IrlsMethod final : public Solver {
   }
 
  private:
+  static std::vector<SolverSummary> Failed(const Status& s, size_t channels) {
+    SolverSummary failure;
+    failure.solver = "irls";
+    failure.termination = Termination::kFailure;
+    failure.message = s.message();
+    return std::vector<SolverSummary>(channels, failure);
+  }
+
   SolverOptions options_;
   IrlsSolver irls_;
   const PoissonOperator* op_ = nullptr;
   std::span<const LeastSquaresSystem> systems_;
-  std::vector<std::unique_ptr<Solver>> l2_;
 };
 
 }  // namespace

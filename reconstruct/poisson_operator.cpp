@@ -114,14 +114,12 @@ void PoissonOperator::Apply(const float* x, float* r) const {
   });
 }
 
-void PoissonOperator::ApplyTranspose(const float* r, float* y) const {
+template <typename Residual>
+void PoissonOperator::Transpose(const Residual& r, float* y) const {
   const int64_t kn = unknowns();
   const int64_t n = pixels_per_frame();
   const int w = width_, h = height_;
-  const float* rd = r;
-  const float* rx = r + kn;
-  const float* ry = r + 2 * kn;
-  const float* rt = r + 3 * kn;
+  const int64_t x0 = kn, y0 = 2 * kn, t0 = 3 * kn;  // the blocks' first rows
   const int64_t t_rows = temporal_rows();
   ParallelFor(
       int64_t(frames_) * h, std::max<int64_t>(1, kChunk / w), [&](int64_t begin, int64_t end) {
@@ -130,17 +128,17 @@ void PoissonOperator::ApplyTranspose(const float* r, float* y) const {
           const int64_t base = row * w;
           for (int xx = 0; xx < w; ++xx) {
             const int64_t i = base + xx;
-            double v = rd[i];
-            if (xx > 0) v += rx[i - 1];
-            if (xx + 1 < w) v -= rx[i];
-            if (yy > 0) v += ry[i - w];
-            if (yy + 1 < h) v -= ry[i];
+            double v = r(i);
+            if (xx > 0) v += r(x0 + i - 1);
+            if (xx + 1 < w) v -= r(x0 + i);
+            if (yy > 0) v += r(y0 + i - w);
+            if (yy + 1 < h) v -= r(y0 + i);
             if (has_temporal_) {
-              if (i < t_rows) v -= rt[i];
+              if (i < t_rows) v -= r(t0 + i);
               if (i >= n) {
                 for (uint32_t e = t_begin_[size_t(i - n)]; e < t_begin_[size_t(i - n + 1)]; ++e) {
                   const uint32_t row = t_entry_[e] / 4;
-                  v += TapWeight(tap_fx_[row], tap_fy_[row], int(t_entry_[e] % 4)) * rt[row];
+                  v += TapWeight(tap_fx_[row], tap_fy_[row], int(t_entry_[e] % 4)) * r(t0 + row);
                 }
               }
             }
@@ -148,6 +146,14 @@ void PoissonOperator::ApplyTranspose(const float* r, float* y) const {
           }
         }
       });
+}
+
+void PoissonOperator::ApplyTranspose(const float* r, float* y) const {
+  Transpose([r](int64_t i) { return r[i]; }, y);
+}
+
+void PoissonOperator::ApplyWeightedTranspose(const float* w2, const float* b, float* y) const {
+  Transpose([w2, b](int64_t i) { return w2[i] * b[i]; }, y);
 }
 
 double PoissonOperator::ApplyNormal(const float* w2,
@@ -336,16 +342,8 @@ void BuildSystem(const ScreenedPoissonProblem& problem,
   }
 }
 
-void NormalRhs(const PoissonOperator& op,
-               const LeastSquaresSystem& system,
-               float* rhs,
-               float* scratch) {
-  const float* b = system.b.data();
-  const float* w2 = system.w2.data();
-  ParallelFor(op.residuals(), kChunk, [&](int64_t begin, int64_t end) {
-    for (int64_t i = begin; i < end; ++i) scratch[i] = w2[i] * b[i];
-  });
-  op.ApplyTranspose(scratch, rhs);
+void NormalRhs(const PoissonOperator& op, const LeastSquaresSystem& system, float* rhs) {
+  op.ApplyWeightedTranspose(system.w2.data(), system.b.data(), rhs);
 }
 
 void Residuals(const PoissonOperator& op,

@@ -56,6 +56,8 @@ class PoissonOperator {
   void Apply(const float* x, float* r) const;
   /// y = A^T r.
   void ApplyTranspose(const float* r, float* y) const;
+  /// y = A^T diag(w2) b, without a residual-sized product in between.
+  void ApplyWeightedTranspose(const float* w2, const float* b, float* y) const;
   /// y = A^T diag(w2) A x, and returns <x, y> (double, fixed order).
   /// `scratch` holds temporal_rows() floats.
   double ApplyNormal(const float* w2, const float* x, float* y, float* scratch) const;
@@ -74,6 +76,9 @@ class PoissonOperator {
   // X_{k+1} at temporal row i's four taps, weighted; 0 for a row that does
   // not exist.
   float Sample(int64_t i, const float* x) const;
+  // y = A^T r for the residual r(i) of row i (ApplyTranspose's one body).
+  template <typename Residual>
+  void Transpose(const Residual& r, float* y) const;
 
   int width_, height_, frames_;
   bool has_temporal_;
@@ -108,11 +113,7 @@ void BuildSystem(const ScreenedPoissonProblem& problem,
                  LeastSquaresSystem* system);
 
 /// rhs = A^T diag(w2) b, the right-hand side of the normal equations.
-/// `scratch` holds residuals() floats.
-void NormalRhs(const PoissonOperator& op,
-               const LeastSquaresSystem& system,
-               float* rhs,
-               float* scratch);
+void NormalRhs(const PoissonOperator& op, const LeastSquaresSystem& system, float* rhs);
 
 /// r_i = (A x - b)_i (unweighted residuals).
 void Residuals(const PoissonOperator& op,

@@ -24,6 +24,9 @@ struct ReconstructResult {
   // Temporal rows used, and those of them that are motion compensated.
   int64_t temporal_rows = 0;
   int64_t moving_temporal_rows = 0;
+  // The channels were solved one after another to stay within
+  // SolverOptions::memory_limit.
+  bool channels_in_sequence = false;
   // With feature guidance (SequenceOptions::features): what the regression
   // of the answer on the aux features did; "features" is then in `terms`.
   std::optional<RegressionSummary> regression;
@@ -35,5 +38,13 @@ struct ReconstructResult {
 Status SolveProblem(const ScreenedPoissonProblem& problem,
                     const SolverOptions& options,
                     ReconstructResult* result);
+
+/// As SolveProblem, but each channel's gradient, temporal and weight planes
+/// (and the problem's motion) are released once the solve has what it
+/// needs from them, which is most of the problem's memory; the colour planes
+/// stay (feature guidance reads them after).
+Status SolveProblemReleasing(ScreenedPoissonProblem* problem,
+                             const SolverOptions& options,
+                             ReconstructResult* result);
 
 }  // namespace tgpt

@@ -25,6 +25,7 @@ nlohmann::json ResultJson(const ReconstructResult& result) {
   j["terms"] = result.terms;
   j["temporal_rows"] = result.temporal_rows;
   j["motion_compensated_rows"] = result.moving_temporal_rows;
+  j["channels_in_sequence"] = result.channels_in_sequence;
   if (const auto& g = result.regression) {
     j["features"] = {{"pixels", g->pixels},
                      {"fallbacks", g->fallbacks},

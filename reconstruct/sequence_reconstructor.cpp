@@ -18,9 +18,12 @@ std::string WindowChannel(int frame_number, int c) {
   return fmt::format("{}.{}", frame_number, kRgb[c]);
 }
 
-// Regresses a window's answer on its frames' features (feature_regression.h).
+// Regresses a window's answer on its frames' features (feature_regression.h);
+// `temporal`: the problem had temporal terms (its colour planes are all
+// that is left of it).
 Status Guide(FeatureRegressionOptions options,
              const ScreenedPoissonProblem& problem,
+             bool temporal,
              const std::vector<FrameBuffers>& buffers,
              ReconstructResult* result);
 
@@ -345,8 +348,11 @@ Status SequenceReconstructor::SolveFrames(const SequenceOptions& options,
       }
     }
   }
-  TGPT_RETURN_IF_ERROR(SolveProblem(problem, options.solver, result));
-  if (options.features) TGPT_RETURN_IF_ERROR(Guide(*options.features, problem, *buffers, result));
+  const bool temporal = problem.has_temporal();  // the solve releases the motion
+  TGPT_RETURN_IF_ERROR(SolveProblemReleasing(&problem, options.solver, result));
+  if (options.features) {
+    TGPT_RETURN_IF_ERROR(Guide(*options.features, problem, temporal, *buffers, result));
+  }
   return Status::Ok();
 }
 
@@ -367,6 +373,7 @@ bool CleanFeatures(const std::vector<FrameBuffers>& buffers) {
 
 Status Guide(FeatureRegressionOptions options,
              const ScreenedPoissonProblem& problem,
+             bool temporal,
              const std::vector<FrameBuffers>& buffers,
              ReconstructResult* result) {
   options.albedo_regressors = CleanFeatures(buffers);
@@ -385,7 +392,7 @@ Status Guide(FeatureRegressionOptions options,
       f.normal[size_t(c)] = normal[size_t(c)];
     }
     f.depth = b.Channel("depth.Z");
-    if (problem.has_temporal()) {
+    if (temporal) {
       f.forward_u = b.Channel("forward.u");
       f.forward_v = b.Channel("forward.v");
       f.backward_u = b.Channel("backward.u");

@@ -41,6 +41,10 @@ struct SolverOptions {
   IrlsOptions irls;    // irls
   CeresOptions ceres;  // ceres
   AdmmOptions admm;    // admm
+  // Bytes the solve may use (with what the process holds already); 0: no
+  // limit. Channels that are independent are solved at once when that
+  // fits, else one after another (the same answer, a third of the memory).
+  int64_t memory_limit = 0;
   /// An error names the unknown solver or the option at fault.
   Status Validate() const;
 };
@@ -66,6 +70,13 @@ struct SolverInfo {
   std::string_view description;  // one line, for --help and docs
   bool handles_weights;          // false: needs uniform weights (dct)
   bool handles_motion;           // false: temporal rows must be static (dct)
+  // true: each channel is solved on its own (PerChannelSolver), so the
+  // channels can be solved one after another, each system built just before
+  // its solve (SolveProblem), with one channel's memory at a time.
+  bool independent_channels;
+  // About how many floats per unknown one channel's solve allocates besides
+  // its system (measured; SolveProblem's memory estimate).
+  int channel_scratch_floats;
   std::unique_ptr<Solver> (*create)(const SolverOptions& options);
 };
 

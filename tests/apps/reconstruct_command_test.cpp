@@ -282,6 +282,9 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
                    in,
                    dir.File("o.%04d.exr")),
        "--variance-floor"},
+      {fmt::format(
+           "--in '{}' --out '{}' --solver cg --memory-limit 8X", in, dir.File("o.%04d.exr")),
+       "--memory-limit '8X': not a size"},
       {fmt::format("--in '{}' --solver dct", in), "--out"},
   };
   for (const Case& c : cases) {
@@ -291,6 +294,21 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
     EXPECT_NE(r.err.find(c.message), std::string::npos) << c.args << "\n" << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
+}
+
+TEST(ReconstructCommand, AMemoryLimitSolvesTheChannelsInTurnWithTheSameBytes) {
+  testing::ScratchDir dir;
+  WriteConsistentFrames(dir, 1);
+  const std::string base =
+      fmt::format("reconstruct --in '{}' --solver cg --json -", dir.File("in.%04d.exr"));
+  auto r = RunTgpt(base + fmt::format(" --out '{}'", dir.File("a.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["windows"][0]["channels_in_sequence"], false);
+  r = RunTgpt(base + fmt::format(" --out '{}' --memory-limit 1K", dir.File("b.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["windows"][0]["channels_in_sequence"], true);
+  EXPECT_EQ(testing::ReadFileBytes(dir.File("a.0001.exr")),
+            testing::ReadFileBytes(dir.File("b.0001.exr")));
 }
 
 TEST(ReconstructCommand, VarianceWeightsNeedCgAndRunWithIt) {

@@ -31,6 +31,41 @@ TEST(Solver, EveryRegisteredSolverIsMadeByNameAndSolves) {
   }
 }
 
+TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
+  // A 3-channel temporal problem with motion and weights (for dct a frame
+  // with uniform weights): solved with no limit (channels at once) and with
+  // a limit of 1 byte (one channel after another), each independent solver
+  // gives the same bits; the releasing solve gives them too and keeps only
+  // the colour of its problem.
+  ScreenedPoissonProblem p = testing::RandomProblem(13, 9, 5, 3);
+  testing::AddTemporal(&p, 3, 6, 1.5);
+  for (const char* name : {"cg", "dct", "ceres"}) {
+    // dct: uniform weights and no motion; one frame here.
+    ScreenedPoissonProblem problem =
+        std::string(name) == "dct" ? testing::RandomProblem(13, 9, 5, 3) : p;
+    if (std::string(name) != "dct") testing::AddRandomWeights(&problem, 7);
+    SolverOptions o;
+    o.solver = name;
+    ReconstructResult together, apart, released;
+    ASSERT_TRUE(SolveProblem(problem, o, &together).ok()) << name;
+    EXPECT_FALSE(together.channels_in_sequence) << name;
+    o.memory_limit = 1;
+    ASSERT_TRUE(SolveProblem(problem, o, &apart).ok()) << name;
+    EXPECT_TRUE(apart.channels_in_sequence) << name;
+    ScreenedPoissonProblem consumed = problem;
+    ASSERT_TRUE(SolveProblemReleasing(&consumed, o, &released).ok()) << name;
+    for (size_t c = 0; c < 3; ++c) {
+      ASSERT_EQ(together.channels[c], apart.channels[c]) << name << " channel " << c;
+      ASSERT_EQ(together.channels[c], released.channels[c]) << name << " channel " << c;
+      EXPECT_EQ(consumed.channels[c].color, problem.channels[c].color);
+      EXPECT_TRUE(consumed.channels[c].gx.empty() && consumed.channels[c].dt.empty() &&
+                  consumed.channels[c].w_gx.empty());
+    }
+    EXPECT_TRUE(consumed.dt_valid.empty() && consumed.forward_u.empty());
+    EXPECT_EQ(consumed.has_temporal(), false);
+  }
+}
+
 TEST(Solver, UnknownNamesAndBadOptionsAreErrors) {
   SolverOptions o;
   o.solver = "fft";
