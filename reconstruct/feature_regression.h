@@ -81,7 +81,9 @@ struct FeatureRegressionOptions {
   double sigma_normal = 0.7;  // s_n
   double sigma_depth = 0.5;   // s_d, of log depth
   double ridge = 1e-3;        // lambda
-  // Regress on the albedo too (a_j - a_i below). Only for feature layers
+  // Regress on the albedo too (a_j - a_i below). SequenceReconstructor sets
+  // it from the frames' metadata (tgpt:auxSpp >= 2 tgpt:spp), whatever it
+  // was. Only for feature layers
   // that are much less noisy than the colour (rendered with more camera
   // samples than the paths, tgpt:auxSpp): a regressor as noisy as C copies
   // C's noise into the output (docs/reconstruction.md has the measurement).

@@ -137,8 +137,9 @@ void PoissonOperator::Transpose(const Residual& r, float* y) const {
               if (i < t_rows) v -= r(t0 + i);
               if (i >= n) {
                 for (uint32_t e = t_begin_[size_t(i - n)]; e < t_begin_[size_t(i - n + 1)]; ++e) {
-                  const uint32_t row = t_entry_[e] / 4;
-                  v += TapWeight(tap_fx_[row], tap_fy_[row], int(t_entry_[e] % 4)) * r(t0 + row);
+                  const uint32_t t_row = t_entry_[e] / 4;
+                  v += TapWeight(tap_fx_[t_row], tap_fy_[t_row], int(t_entry_[e] % 4)) *
+                       r(t0 + t_row);
                 }
               }
             }
@@ -211,8 +212,9 @@ double PoissonOperator::ApplyNormal(const float* w2,
               if (i < t_rows) v -= scratch[i];
               if (i >= n) {
                 for (uint32_t e = t_begin_[size_t(i - n)]; e < t_begin_[size_t(i - n + 1)]; ++e) {
-                  const uint32_t row = t_entry_[e] / 4;
-                  v += TapWeight(tap_fx_[row], tap_fy_[row], int(t_entry_[e] % 4)) * scratch[row];
+                  const uint32_t t_row = t_entry_[e] / 4;
+                  v += TapWeight(tap_fx_[t_row], tap_fy_[t_row], int(t_entry_[e] % 4)) *
+                       scratch[t_row];
                 }
               }
               yr[xx] += v;
@@ -249,9 +251,9 @@ void PoissonOperator::NormalDiagonal(const float* w2, float* d) const {
               if (i < t_rows) v += wt[i];
               if (i >= n) {
                 for (uint32_t e = t_begin_[size_t(i - n)]; e < t_begin_[size_t(i - n + 1)]; ++e) {
-                  const uint32_t row = t_entry_[e] / 4;
-                  const float tw = TapWeight(tap_fx_[row], tap_fy_[row], int(t_entry_[e] % 4));
-                  v += double(wt[row]) * tw * tw;
+                  const uint32_t t_row = t_entry_[e] / 4;
+                  const float tw = TapWeight(tap_fx_[t_row], tap_fy_[t_row], int(t_entry_[e] % 4));
+                  v += double(wt[t_row]) * tw * tw;
                 }
               }
             }

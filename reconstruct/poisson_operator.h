@@ -13,7 +13,7 @@
 // A temporal row is stored as its top-left tap and two bilinear fractions
 // (12 bytes; the four weights follow from them, TapWeight), and the
 // transpose as one 4-byte entry per non-zero tap: about 32 bytes per pixel
-// and frame in all (docs/benchmarks.md, memory).
+// and frame in all (docs/benchmarks.md, "Memory per pixel and frame").
 #pragma once
 
 #include <array>

@@ -24,7 +24,7 @@
 namespace tgpt {
 
 /// The most temporal rows (W H (K - 1)) of one problem: PoissonOperator
-/// indexes them in 4 bytes (about 8K frames over 17 frames).
+/// indexes them in 4 bytes (8192^2 frames over 17 frames, 7680x4320 over 33).
 inline constexpr int64_t kMaxTemporalRows = (int64_t(1) << 30) - 1;
 
 /// The targets and weights of one colour channel over the problem's frames.

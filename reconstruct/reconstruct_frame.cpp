@@ -52,9 +52,10 @@ Status Solve(const ScreenedPoissonProblem& problem,
       ResidentBytes() + int64_t(channels) * channel_bytes > options.memory_limit;
   if (r.channels_in_sequence) {
     // One channel at a time: its system and the solver's scratch exist for
-    // its own solve only (a third of the memory of all three at once; the
-    // solvers parallelise within a channel, so it is slower, 10-25% at
-    // 1280x720 x 10 frames on 2 cores).
+    // its own solve only (a third of the memory of all three at once). cg
+    // and dct parallelise within a channel, so they are 10-25% slower this
+    // way (1280x720 x 10 frames, 2 cores); ceres runs each channel on one
+    // thread, so it is up to 3 times slower.
     for (size_t c = 0; c < channels; ++c) {
       std::vector<LeastSquaresSystem> system(1);
       BuildSystem(problem, int(c), op, &system[0]);

@@ -8,9 +8,9 @@ namespace {
 // The one table of solvers: name, help line, capabilities, factory.
 constexpr SolverInfo kSolvers[] = {
     {"dct", "exact L2 by DCT (uniform weights)", false, false, true, 14, &NewDctSolver},
-    {"cg", "weighted L2 by preconditioned conjugate gradient", true, true, true, 8, &NewCgSolver},
+    {"cg", "weighted L2 by preconditioned conjugate gradient", true, true, true, 11, &NewCgSolver},
     {"irls", "L1/Lp by iteratively reweighted least squares", true, true, false, 0, &NewIrlsSolver},
-    {"ceres", "robust losses with Ceres Solver", true, true, true, 900, &NewCeresSolver},
+    {"ceres", "robust losses with Ceres Solver", true, true, true, 300, &NewCeresSolver},
     {"admm",
      "L1 by ADMM with exact DCT or fixed-matrix cg x-updates",
      true,

@@ -50,6 +50,9 @@ struct SolverOptions {
 };
 
 /// Solves the weighted least-squares systems of one operator, one per channel.
+/// Compute validates and may set up; a solver may also defer set-up to Solve
+/// so that its phases never hold memory at once (irls builds its L2 start's
+/// solvers there, one channel at a time, and its own scratch after them).
 class Solver {
  public:
   /// The solver options.solver names, or an error naming the bad option.
@@ -75,7 +78,8 @@ struct SolverInfo {
   // its solve (SolveProblem), with one channel's memory at a time.
   bool independent_channels;
   // About how many floats per unknown one channel's solve allocates besides
-  // its system (measured; SolveProblem's memory estimate).
+  // its system (SolveProblem's memory estimate; cg measured at 1280x720 x
+  // 10 frames, ceres from its 3.7 GB per megapixel-frame of RGB).
   int channel_scratch_floats;
   std::unique_ptr<Solver> (*create)(const SolverOptions& options);
 };

@@ -30,7 +30,7 @@ struct RenderOptions {
   uint32_t seed = 1;
   // Camera samples of the feature layers (albedo, N), first hits only, apart
   // from the paths, when more than spp; otherwise (and with 0) the paths'
-  // first hits. tgpt:auxSpp records it. 16 costs 5-10% of a gpt 4-spp
+  // first hits. tgpt:auxSpp records it. 16 add 10-20% to a gpt 4-spp
   // render (docs/scenes.md).
   int aux_spp = 16;
   PathOptions path;

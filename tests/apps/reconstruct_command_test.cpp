@@ -307,6 +307,7 @@ TEST(ReconstructCommand, AMemoryLimitSolvesTheChannelsInTurnWithTheSameBytes) {
   r = RunTgpt(base + fmt::format(" --out '{}' --memory-limit 1K", dir.File("b.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(nlohmann::json::parse(r.out)["windows"][0]["channels_in_sequence"], true);
+  ASSERT_FALSE(testing::ReadFileBytes(dir.File("a.0001.exr")).empty());
   EXPECT_EQ(testing::ReadFileBytes(dir.File("a.0001.exr")),
             testing::ReadFileBytes(dir.File("b.0001.exr")));
 }

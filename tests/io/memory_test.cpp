@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <string>
 #include <vector>
 
 namespace tgpt {
@@ -27,13 +29,36 @@ TEST(Memory, SizesParseWithBinaryUnits) {
   }
 }
 
+// A "Key:   N kB" line of a /proc file, in bytes; 0 when absent.
+int64_t ProcKilobytes(const char* file, const std::string& key) {
+  std::ifstream in(file);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind(key + ":", 0) == 0) return std::stoll(line.substr(key.size() + 1)) * 1024;
+  }
+  return 0;
+}
+
 TEST(Memory, ResidentBytesGrowWithTouchedMemory) {
   const int64_t before = ResidentBytes();
   ASSERT_GT(before, 0);
+  std::vector<char> reserved;
+  reserved.reserve(size_t(256) << 20);           // address space, not resident
   std::vector<char> block(size_t(64) << 20, 1);  // 64 MB, touched
-  EXPECT_GE(ResidentBytes(), before + (int64_t(48) << 20));
-  EXPECT_GT(AvailableMemoryBytes(), 0);
+  const int64_t after = ResidentBytes();
+  EXPECT_GE(after, before + (int64_t(48) << 20));
+  // Resident, not virtual: the untouched reservation is not counted.
+  EXPECT_LT(after, ProcKilobytes("/proc/self/status", "VmSize"));
+  EXPECT_NEAR(double(after), double(ProcKilobytes("/proc/self/status", "VmRSS")), 16e6);
   EXPECT_EQ(block[12345], 1);
+  EXPECT_EQ(reserved.capacity() >= (size_t(256) << 20), true);
+}
+
+TEST(Memory, AvailableMemoryIsMemAvailable) {
+  const int64_t available = AvailableMemoryBytes();
+  EXPECT_GT(available, 0);
+  EXPECT_LT(available, ProcKilobytes("/proc/meminfo", "MemTotal"));
+  EXPECT_NEAR(double(available), double(ProcKilobytes("/proc/meminfo", "MemAvailable")), 256e6);
 }
 
 }  // namespace

@@ -15,10 +15,31 @@ using testing::RandomVector;
 struct Shape {
   int w, h, frames;
   bool temporal;
+  // Motion to half-pixel places, a third of them on the last column or row
+  // (the compact block's fraction-1 taps), so that 1-pixel-wide or -high
+  // frames keep temporal rows.
+  bool on_grid = false;
 };
 
 void PrintTo(const Shape& s, std::ostream* os) {
-  *os << s.w << "x" << s.h << "x" << s.frames << (s.temporal ? " temporal" : "");
+  *os << s.w << "x" << s.h << "x" << s.frames << (s.temporal ? " temporal" : "")
+      << (s.on_grid ? " on grid" : "");
+}
+
+// Moves every temporal row's sample to a random half-pixel place in the
+// frame, a third of them on the last column and a third on the last row.
+void PutMotionOnGrid(ScreenedPoissonProblem* p, uint32_t seed) {
+  std::mt19937 rng(seed);
+  const int w = p->width, h = p->height;
+  std::uniform_int_distribution<int> hx(0, 2 * (w - 1)), hy(0, 2 * (h - 1)), third(0, 2);
+  for (size_t i = 0; i < p->forward_u.size(); ++i) {
+    const int64_t pixel = int64_t(i) % p->pixels_per_frame();
+    const int x = int(pixel % w), y = int(pixel / w);
+    const int pick = third(rng);
+    const double sx = pick == 0 ? w - 1 : hx(rng) / 2.0, sy = pick == 1 ? h - 1 : hy(rng) / 2.0;
+    p->forward_u[i] = float(sx - x);
+    p->forward_v[i] = float(sy - y);
+  }
 }
 
 class OperatorTest : public ::testing::TestWithParam<Shape> {
@@ -28,6 +49,7 @@ class OperatorTest : public ::testing::TestWithParam<Shape> {
     ScreenedPoissonProblem p = testing::RandomProblem(s.w, s.h, 3);
     if (s.temporal) {
       testing::AddTemporal(&p, s.frames, 11, 2.5);
+      if (s.on_grid) PutMotionOnGrid(&p, 12);
     }
     return p;
   }
@@ -45,6 +67,21 @@ TEST_P(OperatorTest, AdjointMatchesApply) {
   const double rhs = DotD(x, aty);
   // <Ax, y> = <x, A^T y> up to float rounding of the stored products.
   EXPECT_NEAR(lhs, rhs, 1e-5 * (std::abs(lhs) + std::abs(rhs) + 1.0)) << lhs << " vs " << rhs;
+}
+
+TEST_P(OperatorTest, WeightedTransposeIsTheTransposeOfTheProduct) {
+  const ScreenedPoissonProblem p = MakeProblem();
+  const PoissonOperator op(p);
+  if (GetParam().on_grid) {
+    EXPECT_GT(op.valid_temporal_rows(), 0);
+  }
+  const std::vector<float> w2 = RandomVector(op.residuals(), 21),
+                           b = RandomVector(op.residuals(), 22);
+  std::vector<float> product(w2.size()), a(size_t(op.unknowns())), fused(a.size());
+  for (size_t i = 0; i < w2.size(); ++i) product[i] = w2[i] * b[i];
+  op.ApplyTranspose(product.data(), a.data());
+  op.ApplyWeightedTranspose(w2.data(), b.data(), fused.data());
+  EXPECT_EQ(a, fused);
 }
 
 TEST_P(OperatorTest, NormalIsTransposeTimesWeightedApply) {
@@ -107,7 +144,11 @@ INSTANTIATE_TEST_SUITE_P(Shapes,
                                            Shape{5, 4, 1, false},
                                            Shape{64, 48, 1, false},
                                            Shape{4, 3, 3, true},
-                                           Shape{33, 20, 4, true}));
+                                           Shape{33, 20, 4, true},
+                                           Shape{1, 7, 3, true, true},
+                                           Shape{7, 1, 3, true, true},
+                                           Shape{1, 1, 2, true, true},
+                                           Shape{9, 6, 3, true, true}));
 
 INSTANTIATE_TEST_SUITE_P(SmallShapes,
                          DenseOperatorTest,
@@ -116,7 +157,11 @@ INSTANTIATE_TEST_SUITE_P(SmallShapes,
                                            Shape{7, 1, 1, false},
                                            Shape{5, 4, 1, false},
                                            Shape{4, 3, 3, true},
-                                           Shape{6, 5, 2, true}));
+                                           Shape{6, 5, 2, true},
+                                           Shape{1, 7, 3, true, true},
+                                           Shape{7, 1, 3, true, true},
+                                           Shape{1, 1, 2, true, true},
+                                           Shape{5, 4, 3, true, true}));
 
 TEST(PoissonOperator, ZeroMotionGivesPlainTemporalDifferences) {
   ScreenedPoissonProblem p = testing::RandomProblem(6, 5, 1);

@@ -52,17 +52,21 @@ TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
     o.memory_limit = 1;
     ASSERT_TRUE(SolveProblem(problem, o, &apart).ok()) << name;
     EXPECT_TRUE(apart.channels_in_sequence) << name;
-    ScreenedPoissonProblem consumed = problem;
-    ASSERT_TRUE(SolveProblemReleasing(&consumed, o, &released).ok()) << name;
-    for (size_t c = 0; c < 3; ++c) {
-      ASSERT_EQ(together.channels[c], apart.channels[c]) << name << " channel " << c;
-      ASSERT_EQ(together.channels[c], released.channels[c]) << name << " channel " << c;
-      EXPECT_EQ(consumed.channels[c].color, problem.channels[c].color);
-      EXPECT_TRUE(consumed.channels[c].gx.empty() && consumed.channels[c].dt.empty() &&
-                  consumed.channels[c].w_gx.empty());
+    for (int64_t limit : {int64_t(1), int64_t(0)}) {  // in turn, and at once
+      o.memory_limit = limit;
+      ScreenedPoissonProblem consumed = problem;
+      ASSERT_TRUE(SolveProblemReleasing(&consumed, o, &released).ok()) << name;
+      EXPECT_EQ(released.channels_in_sequence, limit == 1) << name;
+      for (size_t c = 0; c < 3; ++c) {
+        ASSERT_EQ(together.channels[c], apart.channels[c]) << name << " channel " << c;
+        ASSERT_EQ(together.channels[c], released.channels[c]) << name << " channel " << c;
+        EXPECT_EQ(consumed.channels[c].color, problem.channels[c].color);
+        EXPECT_TRUE(consumed.channels[c].gx.empty() && consumed.channels[c].dt.empty() &&
+                    consumed.channels[c].w_gx.empty());
+      }
+      EXPECT_TRUE(consumed.dt_valid.empty() && consumed.forward_u.empty());
+      EXPECT_EQ(consumed.has_temporal(), false);
     }
-    EXPECT_TRUE(consumed.dt_valid.empty() && consumed.forward_u.empty());
-    EXPECT_EQ(consumed.has_temporal(), false);
   }
 }
 

@@ -307,6 +307,25 @@ TEST(PathTracer, AuxSamplesGiveTheCoverageOfASubPixelEdge) {
   }
   EXPECT_LT(std::sqrt(aux_e2 / 32), 0.01);
   EXPECT_GT(std::sqrt(path_e2 / 32), 0.025);
+  // The lattice's other projection: the same wall with its lower edge at
+  // image row 10.37 (world y up, image y down), so row 10 is 37% covered.
+  const SceneDescription rows =
+      testing::LoadSceneText(dir,
+                             fmt::format(R"({{
+    "width": 32, "height": 32, "frames": 1,
+    "camera": [{{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 60}}],
+    "materials": {{"m": {{"type": "diffuse", "albedo": [0.8, 0.8, 0.8]}}}},
+    "objects": [{{"shape": "quad", "material": "m",
+      "transform": [{{"translate": [0, {}, 0], "rotate": [90, 0, 0], "scale": [20, 1, 20]}}]}}]}})",
+                                         (16 - 10.37) * kD / kFocal + 10));
+  o.spp = 4;
+  o.aux_spp = 64;
+  ASSERT_TRUE(RenderFrame(rows, 0, o, &aux, &stats).ok());
+  for (int x = 0; x < 32; ++x) {
+    EXPECT_NEAR(aux.Channel("albedo.R")[9 * 32 + x], 0.8f, 1e-6f);
+    EXPECT_NEAR(aux.Channel("albedo.R")[10 * 32 + x], 0.296, 0.0126) << "column " << x;
+    EXPECT_NEAR(aux.Channel("albedo.R")[11 * 32 + x], 0.0f, 1e-6f);
+  }
 }
 
 TEST(PathTracer, MotionOfATranslatingQuadIsExact) {
