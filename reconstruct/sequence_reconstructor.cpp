@@ -249,6 +249,23 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
       !s.ok()) {
     return Errorf("{} ({})", s.message(), needed_by);
   }
+  // The largest window's temporal rows, before any frame is read.
+  int longest = 0;
+  for (const FrameWindow& w : r.windows_) longest = std::max(longest, w.size());
+  const int64_t rows = int64_t(r.sequence_.width()) * r.sequence_.height() * (longest - 1);
+  if (temporal && rows > kMaxTemporalRows) {
+    const int64_t fits = kMaxTemporalRows / (int64_t(r.sequence_.width()) * r.sequence_.height());
+    return Errorf(
+        "{}: a window of {} frames of {}x{} has {} temporal rows, more than one window "
+        "holds ({}): use --window {} or less",
+        r.sequence_.path(0),
+        longest,
+        r.sequence_.width(),
+        r.sequence_.height(),
+        rows,
+        kMaxTemporalRows,
+        fits + 1);
+  }
   // Each frame's own layers: gradients and dt where it has them.
   for (int i = 0; i < r.sequence_.size(); ++i) {
     const FrameHeader& header = r.sequence_.header(i);

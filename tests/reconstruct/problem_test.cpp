@@ -134,5 +134,18 @@ TEST(FrameLayers, NamesWhatAFrameLacksAndWhy) {
                 Layer::kColor, Layer::kForward, Layer::kBackward, Layer::kDepth, Layer::kEmitted}));
 }
 
+TEST(ScreenedPoissonProblem, MoreTemporalRowsThanAnOperatorIndexesIsAnError) {
+  // 32768^2 pixels over 3 frames: 2^31 temporal rows; Validate says so
+  // before it looks at the planes (here one value each).
+  ScreenedPoissonProblem p;
+  p.width = p.height = 32768;
+  p.frames = 3;
+  p.channels.resize(1);
+  p.dt_valid = p.forward_u = p.forward_v = {1.0f};
+  const Status s = p.Validate();
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("temporal rows"), std::string::npos) << s.message();
+}
+
 }  // namespace
 }  // namespace tgpt
