@@ -58,14 +58,13 @@ PoissonOperator::PoissonOperator(const ScreenedPoissonProblem& problem)
   }
   // Transpose, for a gather-only adjoint.
   const int64_t targets = rows;  // unknowns of frames 1..K-1
-  const int64_t offsets[4] = {0, step_x_, step_y_, step_x_ + step_y_};
   auto for_each_tap = [&](auto&& visit) {
     for (int64_t i = 0; i < rows; ++i) {
       const int32_t delta = tap_delta_[size_t(i)];
       if (delta == 0) continue;
       for (int corner = 0; corner < 4; ++corner) {
         if (TapWeight(tap_fx_[size_t(i)], tap_fy_[size_t(i)], corner) == 0.0f) continue;
-        visit(i + delta + offsets[corner] - n, uint32_t(4 * i + corner));
+        visit(i + delta + TapOffset(corner) - n, uint32_t(4 * i + corner));
       }
     }
   };
@@ -82,8 +81,8 @@ float PoissonOperator::Sample(int64_t i, const float* x) const {
   if (delta == 0) return 0.0f;
   const float fx = tap_fx_[size_t(i)], fy = tap_fy_[size_t(i)];
   const float* t = x + i + delta;
-  return TapWeight(fx, fy, 0) * t[0] + TapWeight(fx, fy, 1) * t[step_x_] +
-         TapWeight(fx, fy, 2) * t[step_y_] + TapWeight(fx, fy, 3) * t[step_x_ + step_y_];
+  return TapWeight(fx, fy, 0) * t[TapOffset(0)] + TapWeight(fx, fy, 1) * t[TapOffset(1)] +
+         TapWeight(fx, fy, 2) * t[TapOffset(2)] + TapWeight(fx, fy, 3) * t[TapOffset(3)];
 }
 
 void PoissonOperator::Apply(const float* x, float* r) const {
@@ -136,11 +135,7 @@ void PoissonOperator::Transpose(const Residual& r, float* y) const {
             if (has_temporal_) {
               if (i < t_rows) v -= r(t0 + i);
               if (i >= n) {
-                for (uint32_t e = t_begin_[size_t(i - n)]; e < t_begin_[size_t(i - n + 1)]; ++e) {
-                  const uint32_t t_row = t_entry_[e] / 4;
-                  v += TapWeight(tap_fx_[t_row], tap_fy_[t_row], int(t_entry_[e] % 4)) *
-                       r(t0 + t_row);
-                }
+                ForEachTapOf(i - n, [&](uint32_t t_row, float tw) { v += tw * r(t0 + t_row); });
               }
             }
             y[i] = float(v);
@@ -211,11 +206,7 @@ double PoissonOperator::ApplyNormal(const float* w2,
               float v = 0;
               if (i < t_rows) v -= scratch[i];
               if (i >= n) {
-                for (uint32_t e = t_begin_[size_t(i - n)]; e < t_begin_[size_t(i - n + 1)]; ++e) {
-                  const uint32_t t_row = t_entry_[e] / 4;
-                  v += TapWeight(tap_fx_[t_row], tap_fy_[t_row], int(t_entry_[e] % 4)) *
-                       scratch[t_row];
-                }
+                ForEachTapOf(i - n, [&](uint32_t t_row, float tw) { v += tw * scratch[t_row]; });
               }
               yr[xx] += v;
             }
@@ -250,11 +241,8 @@ void PoissonOperator::NormalDiagonal(const float* w2, float* d) const {
             if (has_temporal_) {
               if (i < t_rows) v += wt[i];
               if (i >= n) {
-                for (uint32_t e = t_begin_[size_t(i - n)]; e < t_begin_[size_t(i - n + 1)]; ++e) {
-                  const uint32_t t_row = t_entry_[e] / 4;
-                  const float tw = TapWeight(tap_fx_[t_row], tap_fy_[t_row], int(t_entry_[e] % 4));
-                  v += double(wt[t_row]) * tw * tw;
-                }
+                ForEachTapOf(i - n,
+                             [&](uint32_t t_row, float tw) { v += double(wt[t_row]) * tw * tw; });
               }
             }
             d[i] = float(v);
@@ -292,11 +280,10 @@ int PoissonOperator::RowEntries(int64_t row,
       const int32_t delta = tap_delta_[size_t(i)];
       if (delta == 0) return count;
       const int64_t next = i + delta;
-      const int64_t offsets[4] = {0, step_x_, step_y_, step_x_ + step_y_};
       for (int t = 0; t < 4; ++t) {
         const float tw = TapWeight(tap_fx_[size_t(i)], tap_fy_[size_t(i)], t);
         if (tw == 0.0f) continue;
-        (*cols)[count] = next + offsets[t], (*coeffs)[count] = tw, ++count;
+        (*cols)[count] = next + TapOffset(t), (*coeffs)[count] = tw, ++count;
       }
       return count;
     }

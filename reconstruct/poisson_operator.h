@@ -73,6 +73,19 @@ class PoissonOperator {
   static float TapWeight(float fx, float fy, int corner) {
     return (corner & 1 ? fx : 1.0f - fx) * (corner & 2 ? fy : 1.0f - fy);
   }
+  // The offset of tap `corner` from the top-left one.
+  int64_t TapOffset(int corner) const {
+    return (corner & 1 ? step_x_ : 0) + (corner & 2 ? step_y_ : 0);
+  }
+  // Calls f(row, weight) for each temporal row that samples unknown N + j
+  // (j in frames 1..K-1), in the transpose's fixed order.
+  template <typename F>
+  void ForEachTapOf(int64_t j, const F& f) const {
+    for (uint32_t e = t_begin_[size_t(j)]; e < t_begin_[size_t(j + 1)]; ++e) {
+      const uint32_t row = t_entry_[e] / 4;
+      f(row, TapWeight(tap_fx_[row], tap_fy_[row], int(t_entry_[e] % 4)));
+    }
+  }
   // X_{k+1} at temporal row i's four taps, weighted; 0 for a row that does
   // not exist.
   float Sample(int64_t i, const float* x) const;

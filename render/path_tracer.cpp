@@ -70,6 +70,7 @@ int LatticeGenerator(int n) {
 }
 
 // Adds the albedo and normal of `options.aux_spp` first hits in pixel (x, y)
+// (`lattice`: LatticeGenerator(aux_spp))
 // to the sums: the feature layers of docs/format.md, sampled apart from the
 // paths. A feature layer is a pixel's coverage of each surface, and feature
 // guidance takes that coverage from it (reconstruct/feature_regression.h);
@@ -85,14 +86,14 @@ void AuxFeatures(const EmbreeScene& embree,
                  const SceneDescription& scene,
                  const Camera& camera,
                  const RenderOptions& options,
+                 int lattice,
                  int frame,
                  size_t pixel,
                  int x,
                  int y,
                  Vec3* sum_albedo,
                  Vec3* sum_normal) {
-  const int n = options.aux_spp;
-  const int g = LatticeGenerator(n);
+  const int n = options.aux_spp, g = lattice;
   // Its own key: the aux samples share no numbers with the paths.
   const PathSampler shift(options.seed, uint64_t(frame), pixel, kAuxSampleKey);
   *sum_albedo = Vec3(), *sum_normal = Vec3();
@@ -165,6 +166,7 @@ Status RenderFrame(const SceneDescription& scene,
   std::vector<int64_t> pixel_rays(n);
   auto albedo = f.LayerPlanes(Layer::kAlbedo);
   auto normal = f.LayerPlanes(Layer::kNormal);
+  const int lattice = LatticeGenerator(options.aux_spp);
   const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
   tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {
     PathScratch scratch;
@@ -269,8 +271,9 @@ Status RenderFrame(const SceneDescription& scene,
           }
         }
         int feature_samples = options.spp;
-        if (options.aux_spp > options.spp) {
-          AuxFeatures(embree, scene, camera, options, frame, i, x, y, &sum_albedo, &sum_normal);
+        if (options.UsesAuxSamples()) {
+          AuxFeatures(
+              embree, scene, camera, options, lattice, frame, i, x, y, &sum_albedo, &sum_normal);
           feature_samples = options.aux_spp;
           rays += options.aux_spp;
         }
@@ -337,7 +340,7 @@ Status RenderFrame(const SceneDescription& scene,
   FrameMetadata& m = f.metadata();
   m.frame = frame;
   m.spp = options.spp;
-  if (options.aux_spp > options.spp) m.aux_spp = options.aux_spp;
+  if (options.UsesAuxSamples()) m.aux_spp = options.aux_spp;
   m.seed = int(options.seed);
   m.scene = scene.path;
   m.mode = gpt ? "gpt" : "pt";

@@ -33,6 +33,8 @@ struct RenderOptions {
   // first hits. tgpt:auxSpp records it. 16 add 10-20% to a gpt 4-spp
   // render (docs/scenes.md).
   int aux_spp = 16;
+  /// True when albedo and N come from aux samples (aux_spp > spp).
+  bool UsesAuxSamples() const { return aux_spp > spp; }
   PathOptions path;
   // gpt mode: trace the temporal offset paths (the dt layers).
   bool temporal_gradients = true;
