@@ -21,7 +21,7 @@ Status CgOptions::Validate() const {
   return Status::Ok();
 }
 
-Status CgSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& system) {
+Status CgSolver::Compute(const PoissonOperator& op, SystemView system) {
   TGPT_RETURN_IF_ERROR(options_.Validate());
   op_ = &op;
   const size_t n = size_t(op.unknowns());
@@ -35,7 +35,7 @@ Status CgSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& sy
   return preconditioner_->Compute(op, system);
 }
 
-bool CgSolver::CorrectLevel(const LeastSquaresSystem& system, float* x) {
+bool CgSolver::CorrectLevel(SystemView system, float* x) {
   const int64_t n = op_->unknowns();
   const int64_t group = op_->has_temporal() ? n : op_->pixels_per_frame();
   const float* wd = system.w2.data();
@@ -56,7 +56,7 @@ bool CgSolver::CorrectLevel(const LeastSquaresSystem& system, float* x) {
   return changed;
 }
 
-double CgSolver::TrueResidual(const LeastSquaresSystem& system, const float* x, double rhs_norm) {
+double CgSolver::TrueResidual(SystemView system, const float* x, double rhs_norm) {
   const int64_t n = op_->unknowns();
   op_->ApplyNormal(system.w2.data(), x, q_.data(), scratch_.data());
   float* r = r_.data();
@@ -68,7 +68,7 @@ double CgSolver::TrueResidual(const LeastSquaresSystem& system, const float* x, 
   return std::sqrt(Dot(r, r, n)) / rhs_norm;
 }
 
-SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
+SolverSummary CgSolver::Solve(SystemView system, float* x) {
   const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "cg";
@@ -142,17 +142,18 @@ SolverSummary CgSolver::Solve(const LeastSquaresSystem& system, float* x) {
                       fmt::format("CG broke down at iteration {}: p^T N p = {}.", iterations, pq));
       }
       const float a = float(rz / pq);
-      const std::array<double, 2> sums = internal::DeterministicSum2(n, [&](int64_t s, int64_t e) {
-        double rr = 0, rdr = 0;
-        for (int64_t i = s; i < e; ++i) {
-          x[i] += a * p[i];
-          r[i] -= a * q[i];
-          const double ri = r[i];
-          rr += ri * ri;
-          if (diagonal) rdr += ri * ri * d[i];
-        }
-        return std::array<double, 2>{rr, rdr};
-      });
+      const std::array<double, 2> sums =
+          internal::DeterministicSums<2>(n, [&](int64_t s, int64_t e) {
+            double rr = 0, rdr = 0;
+            for (int64_t i = s; i < e; ++i) {
+              x[i] += a * p[i];
+              r[i] -= a * q[i];
+              const double ri = r[i];
+              rr += ri * ri;
+              if (diagonal) rdr += ri * ri * d[i];
+            }
+            return std::array<double, 2>{rr, rdr};
+          });
       ++iterations;
       rel = std::sqrt(sums[0]) / rhs_norm;
       if (rel <= tol) break;

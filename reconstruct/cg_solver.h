@@ -49,18 +49,18 @@ class CgSolver {
 
   /// Sets up for `system` on `op`: scratch vectors and the preconditioner.
   /// Call again after the weights change (IRLS); buffers are reused.
-  Status Compute(const PoissonOperator& op, const LeastSquaresSystem& system);
+  Status Compute(const PoissonOperator& op, SystemView system);
 
   /// Solves for `x` (its input is the warm start when options.warm_start).
-  SolverSummary Solve(const LeastSquaresSystem& system, float* x);
+  SolverSummary Solve(SystemView system, float* x);
 
   const CgOptions& options() const { return options_; }
   CgOptions& mutable_options() { return options_; }
 
  private:
-  double TrueResidual(const LeastSquaresSystem& system, const float* x, double rhs_norm);
+  double TrueResidual(SystemView system, const float* x, double rhs_norm);
   // Sets the weighted mean of x to the data's, per independent frame.
-  bool CorrectLevel(const LeastSquaresSystem& system, float* x);
+  bool CorrectLevel(SystemView system, float* x);
 
   CgOptions options_;
   const PoissonOperator* op_ = nullptr;

@@ -1,7 +1,6 @@
 #include "reconstruct/irls_solver.h"
 
-#include <oneapi/tbb/parallel_for.h>
-
+#include <array>
 #include <cmath>
 
 #include "io/stopwatch.h"
@@ -95,7 +94,6 @@ Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const LeastSquar
   if (systems.empty()) return Status::Error("irls: no channels");
   op_ = &op;
   base_ = systems;
-  weighted_.assign(systems.begin(), systems.end());
   CgOptions cg;
   cg.max_iterations = options_.inner_iterations;
   cg.tolerance = options_.inner_tolerance;
@@ -104,85 +102,89 @@ Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const LeastSquar
   cg.compute_objective = false;
   // The reference's CG is plain CG; the level correction is tgpt's own.
   cg.correct_level = options_.weighting == IrlsWeighting::kTgpt;
-  cg_.clear();
-  for (size_t c = 0; c < systems.size(); ++c) cg_.emplace_back(cg);
-  residuals_.assign(systems.size(), std::vector<float>(size_t(op.residuals())));
-  group_.assign(size_t(op.residuals()), 0.0f);
+  cg_ = CgSolver(cg);
+  const size_t rows = size_t(op.residuals());
+  residual_.assign(rows, 0.0f);
+  m2_.assign(rows, 0.0f);
+  w2_.assign(rows, 0.0f);
   return Status::Ok();
 }
 
-// Computes the shared IRLS weights for reg and stores the reweighted systems;
-// returns the objective sum_i sum_c |e_ic|^p at x.
-double IrlsSolver::Reweight(std::span<const std::vector<float>> x, double reg, bool unweighted) {
-  const size_t channels = weighted_.size();
-  // r = A x here; b is subtracted in the loops below, saving a pass.
-  for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), residuals_[c].data());
-  const double p = options_.p;
-  const double reg2 = reg * reg;
-  const int64_t rows = op_->residuals();
-  // e_ic^2 of row i and channel c.
-  auto e2 = [&](size_t c, int64_t i) {
-    const double r = double(residuals_[c][size_t(i)]) - base_[c].b[size_t(i)];
-    return double(base_[c].w2[size_t(i)]) * r * r;
-  };
+// u_i from m2_i = sum_c e_ic^2 under the last Reweight's reg (see the header).
+double IrlsSolver::RowWeight(double m2) const {
   if (options_.weighting == IrlsWeighting::kReference) {
-    // u_i = 1 / (||e_i||_2 + reg), then rescaled to mean 1 over the rows
-    // that exist; the objective is sum_i ||e_i||_2.
-    std::array<double, 2> sums = internal::DeterministicSum2(rows, [&](int64_t begin, int64_t end) {
-      double objective = 0, u_sum = 0;
-      for (int64_t i = begin; i < end; ++i) {
-        double m2 = 0;
-        bool exists = false;
-        for (size_t c = 0; c < channels; ++c) {
-          m2 += e2(c, i);
-          exists = exists || base_[c].w2[size_t(i)] > 0;
-        }
-        const double norm = std::sqrt(m2);
-        objective += norm;
-        const double u = exists ? (unweighted ? 1.0 : 1.0 / (norm + reg)) : 0.0;
-        group_[size_t(i)] = float(u);
-        u_sum += u;
-      }
-      return std::array<double, 2>{objective, u_sum};
-    });
-    int64_t existing = 0;
-    for (int64_t i = 0; i < rows; ++i) existing += group_[size_t(i)] > 0;
-    const double scale = sums[1] > 0 ? double(existing) / sums[1] : 1.0;
-    ParallelFor(rows, kChunk, [&](int64_t begin, int64_t end) {
-      for (int64_t i = begin; i < end; ++i) {
-        const double u = double(group_[size_t(i)]) * scale;
-        for (size_t c = 0; c < channels; ++c) {
-          weighted_[c].w2[size_t(i)] = float(double(base_[c].w2[size_t(i)]) * u);
-        }
-      }
-    });
-    return sums[0];
+    return unweighted_ ? scale_ : scale_ / (std::sqrt(m2) + reg_);
   }
-  return DeterministicSum(rows, [&](int64_t begin, int64_t end) {
-    double objective = 0;
+  // u = (m^2 + reg^2)^((p - 2) / 2) with m^2 the mean over the channels:
+  // finite where a residual is exactly 0.
+  const double mean = m2 / double(base_.size());
+  const double p = options_.p;
+  return p == 1.0 ? 1.0 / std::sqrt(mean + reg_ * reg_)
+                  : std::pow(mean + reg_ * reg_, 0.5 * (p - 2.0));
+}
+
+SystemView IrlsSolver::Weighted(size_t c) {
+  const std::vector<float>& base = base_[c].w2;
+  ParallelFor(op_->residuals(), kChunk, [&](int64_t begin, int64_t end) {
     for (int64_t i = begin; i < end; ++i) {
-      double m2 = 0;
-      for (size_t c = 0; c < channels; ++c) {
-        const double e = e2(c, i);
-        m2 += e;
-        objective += p == 1.0 ? std::sqrt(e) : std::pow(e, 0.5 * p);
-      }
-      m2 /= double(channels);
-      // u = (m^2 + reg^2)^((p - 2) / 2): finite where a residual is exactly 0.
-      const double u = p == 1.0 ? 1.0 / std::sqrt(m2 + reg2) : std::pow(m2 + reg2, 0.5 * (p - 2.0));
-      for (size_t c = 0; c < channels; ++c) {
-        weighted_[c].w2[size_t(i)] = float(double(base_[c].w2[size_t(i)]) * u);
-      }
+      w2_[size_t(i)] = float(double(base[size_t(i)]) * RowWeight(double(m2_[size_t(i)])));
     }
-    return objective;
   });
+  return SystemView(base_[c].b, w2_);
+}
+
+// Sums m2_i = sum_c e_ic^2 at x and sets the weights' reg (and the
+// reference's rescaling); returns the objective at x.
+double IrlsSolver::Reweight(std::span<const std::vector<float>> x, double reg, bool unweighted) {
+  const size_t channels = base_.size();
+  const double p = options_.p;
+  const int64_t rows = op_->residuals();
+  const bool reference = options_.weighting == IrlsWeighting::kReference;
+  reg_ = reg;
+  unweighted_ = unweighted;
+  scale_ = 1.0;
+  // One channel at a time, in a fixed order (the sums do not depend on the
+  // thread count); tgpt's objective sum_c |e_ic|^p is summed with them.
+  double objective = 0;
+  for (size_t c = 0; c < channels; ++c) {
+    op_->Apply(x[c].data(), residual_.data());
+    const LeastSquaresSystem& base = base_[c];
+    objective += DeterministicSum(rows, [&](int64_t begin, int64_t end) {
+      double sum = 0;
+      for (int64_t i = begin; i < end; ++i) {
+        const double r = double(residual_[size_t(i)]) - base.b[size_t(i)];
+        const double e2 = double(base.w2[size_t(i)]) * r * r;
+        m2_[size_t(i)] = float((c == 0 ? 0.0 : double(m2_[size_t(i)])) + e2);
+        if (!reference) sum += p == 1.0 ? std::sqrt(e2) : std::pow(e2, 0.5 * p);
+      }
+      return sum;
+    });
+  }
+  if (!reference) return objective;
+  // The reference: the objective is sum_i ||e_i||_2, and u is rescaled to
+  // mean 1 over the rows that exist (that some channel weights).
+  std::array<double, 3> sums =
+      internal::DeterministicSums<3>(rows, [&](int64_t begin, int64_t end) {
+        double norms = 0, u_sum = 0, existing = 0;
+        for (int64_t i = begin; i < end; ++i) {
+          norms += std::sqrt(double(m2_[size_t(i)]));
+          bool exists = false;
+          for (size_t c = 0; c < channels; ++c) exists = exists || base_[c].w2[size_t(i)] > 0;
+          if (!exists) continue;
+          u_sum += RowWeight(double(m2_[size_t(i)]));
+          existing += 1;
+        }
+        return std::array<double, 3>{norms, u_sum, existing};
+      });
+  scale_ = sums[1] > 0 ? sums[2] / sums[1] : 1.0;
+  return sums[0];
 }
 
 SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
   const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "irls";
-  const size_t channels = weighted_.size();
+  const size_t channels = base_.size();
   const bool reference = options_.weighting == IrlsWeighting::kReference;
   // The reference's first solve is unweighted; tgpt's starts at reg_initial.
   double objective = Reweight(x, options_.reg_initial, reference);
@@ -197,15 +199,18 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
   double first_residual = -1;
   std::vector<SolverSummary> inner_summaries(channels);
   for (outer = 0; outer < options_.outer_iterations; ++outer) {
-    tbb::parallel_for(size_t(0), channels, [&](size_t c) {
-      Status s = cg_[c].Compute(*op_, weighted_[c]);
+    // The channels in turn, through one cg and one weight buffer; each
+    // cg's loops are parallel.
+    for (size_t c = 0; c < channels; ++c) {
+      const SystemView weighted = Weighted(c);
+      Status s = cg_.Compute(*op_, weighted);
       if (!s.ok()) {
         inner_summaries[c].termination = Termination::kFailure;
         inner_summaries[c].message = s.message();
-        return;
+        continue;
       }
-      inner_summaries[c] = cg_[c].Solve(weighted_[c], x[c].data());
-    });
+      inner_summaries[c] = cg_.Solve(weighted, x[c].data());
+    }
     last_residual = 0;
     for (const SolverSummary& s : inner_summaries) {
       if (outer == 0) first_residual = std::max(first_residual, s.initial_residual);

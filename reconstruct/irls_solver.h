@@ -73,7 +73,11 @@ class IrlsSolver {
   explicit IrlsSolver(const IrlsOptions& options = IrlsOptions()) : options_(options) {}
 
   /// Sets up for `systems` (one per channel) on `op`. The systems' squared
-  /// weights are the base weights; Solve reweights copies of them.
+  /// weights are the base weights; Solve multiplies them by the shared
+  /// weights u_i into one buffer, for each channel's cg in turn. Memory
+  /// beyond the systems: three residual-sized float vectors (m^2, one
+  /// channel's weights, one channel's residuals) and one cg's scratch, not
+  /// one set per channel (issue 19).
   Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems);
 
   /// Solves; `x` holds one vector per channel and is the starting point.
@@ -81,8 +85,8 @@ class IrlsSolver {
 
   const IrlsOptions& options() const { return options_; }
 
-  /// One reweighting pass at `x` with regulariser reg (the residuals of all
-  /// channels, the shared weights, the reweighted systems); returns the Lp
+  /// One reweighting pass at `x` with regulariser reg (the residuals of
+  /// each channel in turn, then the shared weights u_i); returns the Lp
   /// objective at x. Solve calls it once per outer iteration; it is public
   /// for the benchmarks. Needs Compute first.
   /// With kReference weighting and `unweighted`, u = 1 (the first solve).
@@ -92,10 +96,16 @@ class IrlsSolver {
   IrlsOptions options_;
   const PoissonOperator* op_ = nullptr;
   std::span<const LeastSquaresSystem> base_;
-  std::vector<LeastSquaresSystem> weighted_;
-  std::vector<CgSolver> cg_;
-  std::vector<std::vector<float>> residuals_;
-  std::vector<float> group_;  // m_i^2
+  // Channel c's system as its cg sees it: base_[c].b and w2_ = base_[c].w2 u.
+  SystemView Weighted(size_t c);
+  double RowWeight(double m2) const;
+
+  CgSolver cg_;
+  std::vector<float> residual_;  // one channel's A x_c
+  std::vector<float> m2_;        // sum_c e_ic^2 at the last Reweight
+  std::vector<float> w2_;        // the channel in turn's reweighted w2
+  double reg_ = 0, scale_ = 1;   // the last Reweight's reg and rescaling
+  bool unweighted_ = false;
 };
 
 }  // namespace tgpt

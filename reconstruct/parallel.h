@@ -44,20 +44,21 @@ double DeterministicSum(int64_t n, const F& f) {
   return DeterministicSum(n, kChunk, f);
 }
 
-/// Two sums at once: f(begin, end) returns a std::array<double, 2>.
-template <typename F>
-std::array<double, 2> DeterministicSum2(int64_t n, const F& f) {
-  using Pair = std::array<double, 2>;
+/// K sums at once: f(begin, end) returns a std::array<double, K>.
+template <size_t K, typename F>
+std::array<double, K> DeterministicSums(int64_t n, const F& f) {
+  using Sums = std::array<double, K>;
+  auto add = [](Sums a, const Sums& b) {
+    for (size_t k = 0; k < K; ++k) a[k] += b[k];
+    return a;
+  };
   return tbb::parallel_deterministic_reduce(
       tbb::blocked_range<int64_t>(0, n, kChunk),
-      Pair{0.0, 0.0},
-      [&](const tbb::blocked_range<int64_t>& r, Pair acc) {
-        const Pair part = f(r.begin(), r.end());
-        return Pair{acc[0] + part[0], acc[1] + part[1]};
+      Sums{},
+      [&](const tbb::blocked_range<int64_t>& r, const Sums& acc) {
+        return add(acc, f(r.begin(), r.end()));
       },
-      [](const Pair& a, const Pair& b) {
-        return Pair{a[0] + b[0], a[1] + b[1]};
-      },
+      add,
       tbb::simple_partitioner());
 }
 

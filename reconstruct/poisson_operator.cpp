@@ -331,14 +331,11 @@ void BuildSystem(const ScreenedPoissonProblem& problem,
   }
 }
 
-void NormalRhs(const PoissonOperator& op, const LeastSquaresSystem& system, float* rhs) {
+void NormalRhs(const PoissonOperator& op, SystemView system, float* rhs) {
   op.ApplyWeightedTranspose(system.w2.data(), system.b.data(), rhs);
 }
 
-void Residuals(const PoissonOperator& op,
-               const LeastSquaresSystem& system,
-               const float* x,
-               float* r) {
+void Residuals(const PoissonOperator& op, SystemView system, const float* x, float* r) {
   op.Apply(x, r);
   const float* b = system.b.data();
   ParallelFor(op.residuals(), kChunk, [&](int64_t begin, int64_t end) {
@@ -346,10 +343,7 @@ void Residuals(const PoissonOperator& op,
   });
 }
 
-double L2Objective(const PoissonOperator& op,
-                   const LeastSquaresSystem& system,
-                   const float* x,
-                   float* r) {
+double L2Objective(const PoissonOperator& op, SystemView system, const float* x, float* r) {
   Residuals(op, system, x, r);
   const float* w2 = system.w2.data();
   return DeterministicSum(op.residuals(), [&](int64_t begin, int64_t end) {
@@ -359,10 +353,7 @@ double L2Objective(const PoissonOperator& op,
   });
 }
 
-double L1Objective(const PoissonOperator& op,
-                   const LeastSquaresSystem& system,
-                   const float* x,
-                   float* r) {
+double L1Objective(const PoissonOperator& op, SystemView system, const float* x, float* r) {
   Residuals(op, system, x, r);
   const float* w2 = system.w2.data();
   return DeterministicSum(op.residuals(), [&](int64_t begin, int64_t end) {

@@ -117,6 +117,19 @@ struct LeastSquaresSystem {
   std::vector<float> w2;  // squared row weights; 0 removes a row
 };
 
+/// A read-only view of a system's targets and weights. Why: IRLS pairs each
+/// channel's targets with its reweighted weights, and one weight buffer
+/// serves the channels in turn, without a copy of b per channel.
+struct SystemView {
+  std::span<const float> b;
+  std::span<const float> w2;
+
+  SystemView(const LeastSquaresSystem& system)  // NOLINT: a system is a view
+      : b(system.b), w2(system.w2) {}
+  SystemView(std::span<const float> targets, std::span<const float> weights)
+      : b(targets), w2(weights) {}
+};
+
 /// The system of channel `channel` of `problem`: b from C, G_x, G_y, T and
 /// w2 = (alpha w_c)^2, w_x^2, w_y^2, (beta w_t)^2 dt.valid, with border rows
 /// and rows without a temporal correspondence set to 0.
@@ -126,19 +139,13 @@ void BuildSystem(const ScreenedPoissonProblem& problem,
                  LeastSquaresSystem* system);
 
 /// rhs = A^T diag(w2) b, the right-hand side of the normal equations.
-void NormalRhs(const PoissonOperator& op, const LeastSquaresSystem& system, float* rhs);
+void NormalRhs(const PoissonOperator& op, SystemView system, float* rhs);
 
 /// r_i = (A x - b)_i (unweighted residuals).
-void Residuals(const PoissonOperator& op,
-               const LeastSquaresSystem& system,
-               const float* x,
-               float* r);
+void Residuals(const PoissonOperator& op, SystemView system, const float* x, float* r);
 
 /// sum_i w2_i ((A x - b)_i)^2, accumulated in double. `r` is scratch of residuals() floats.
-double L2Objective(const PoissonOperator& op,
-                   const LeastSquaresSystem& system,
-                   const float* x,
-                   float* r);
+double L2Objective(const PoissonOperator& op, SystemView system, const float* x, float* r);
 
 /// sum_i ||e_i||_2, e_ic = sqrt(w2_ic) (A x_c - b_c)_i: the group L1 objective
 /// over the channels (the G-PT reference's L1, admm's objective). Allocates
@@ -148,9 +155,6 @@ double GroupL1Objective(const PoissonOperator& op,
                         std::span<const std::vector<float>> x);
 
 /// sum_i sqrt(w2_i) |(A x - b)_i|, the L1 objective. `r` is scratch.
-double L1Objective(const PoissonOperator& op,
-                   const LeastSquaresSystem& system,
-                   const float* x,
-                   float* r);
+double L1Objective(const PoissonOperator& op, SystemView system, const float* x, float* r);
 
 }  // namespace tgpt

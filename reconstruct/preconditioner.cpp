@@ -46,7 +46,7 @@ class DiagonalPreconditioner final : public Preconditioner {
   PreconditionerType type() const override {
     return jacobi_ ? PreconditionerType::kJacobi : PreconditionerType::kNone;
   }
-  Status Compute(const PoissonOperator& op, const LeastSquaresSystem& system) override {
+  Status Compute(const PoissonOperator& op, SystemView system) override {
     const size_t n = size_t(op.unknowns());
     if (!jacobi_) {
       inv_diag_.assign(n, 1.0f);
@@ -76,7 +76,7 @@ class DiagonalPreconditioner final : public Preconditioner {
 class DctPreconditioner final : public Preconditioner {
  public:
   PreconditionerType type() const override { return PreconditionerType::kDct; }
-  Status Compute(const PoissonOperator& op, const LeastSquaresSystem& system) override {
+  Status Compute(const PoissonOperator& op, SystemView system) override {
     // The mean weight of each block over the rows that exist. Temporal rows
     // act on x_k like extra data weight, about twice their mean per frame.
     const int64_t kn = op.unknowns();
@@ -110,7 +110,7 @@ class DctPreconditioner final : public Preconditioner {
 class MultigridCycle final : public Preconditioner {
  public:
   PreconditionerType type() const override { return PreconditionerType::kMultigrid; }
-  Status Compute(const PoissonOperator& op, const LeastSquaresSystem& system) override {
+  Status Compute(const PoissonOperator& op, SystemView system) override {
     multigrid_.Compute(op, system.w2.data());
     return Status::Ok();
   }

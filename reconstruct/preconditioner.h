@@ -42,7 +42,7 @@ class Preconditioner {
 
   virtual PreconditionerType type() const = 0;
   /// Sets up for `system` on `op`; buffers are reused when called again (IRLS).
-  virtual Status Compute(const PoissonOperator& op, const LeastSquaresSystem& system) = 0;
+  virtual Status Compute(const PoissonOperator& op, SystemView system) = 0;
   /// z = M^{-1} r; r and z hold op.unknowns() values and do not alias.
   virtual void Apply(const float* r, float* z) = 0;
   /// For a diagonal M, the diagonal of M^{-1} (CG fuses it into its vector

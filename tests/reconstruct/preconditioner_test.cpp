@@ -35,7 +35,7 @@ class PreconditionerTest : public ::testing::Test {
 
 TEST_F(PreconditionerTest, EveryTypeIsSymmetricPositiveDefinite) {
   const PoissonOperator& op = op_;
-  const LeastSquaresSystem& system = system_;
+  SystemView system = system_;
   const int64_t n = op.unknowns();
   for (PreconditionerType type : AllPreconditioners()) {
     std::unique_ptr<Preconditioner> m = Preconditioner::Create(type);
@@ -58,7 +58,7 @@ TEST_F(PreconditionerTest, EveryTypeIsSymmetricPositiveDefinite) {
 
 TEST_F(PreconditionerTest, DiagonalTypesAreTheInverseDiagonalOfTheRows) {
   const PoissonOperator& op = op_;
-  const LeastSquaresSystem& system = system_;
+  SystemView system = system_;
   const int64_t n = op.unknowns();
   // diag(N)_j = sum_i w2_i A_ij^2, from the rows directly.
   std::vector<double> diag(size_t(n), 0.0);
