@@ -68,7 +68,7 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   o->layers = a.layers;
   if (a.features) o->features = FeatureRegressionOptions{};
   if (a.memory_limit.empty()) {
-    o->solver.memory_limit = AvailableMemoryBytes();
+    o->solver.memory_limit = DefaultMemoryBudget();
   } else if (Status s = ParseByteSize(a.memory_limit, &o->solver.memory_limit); !s.ok()) {
     return Errorf("--memory-limit {}", s.message());
   }
@@ -216,6 +216,11 @@ int RunReconstruct(const ReconstructArgs& args) {
   }
   progress.Finish();
   report["seconds"] = stopwatch.Seconds();
+  report["memory"] = {{"limit_bytes", options.solver.memory_limit},
+                      {"window_estimate_bytes", reconstructor.window_memory_estimate()},
+                      {"address_space_needed_bytes", reconstructor.address_space_needed()},
+                      {"resident_at_open_bytes", reconstructor.resident_at_open()},
+                      {"peak_resident_bytes", PeakResidentBytes()}};
   if (!args.json.empty()) {
     if (Status s = WriteJson(args.json, report); !s.ok()) return ReportError(s);
   }
@@ -333,7 +338,7 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--memory-limit",
                   a->memory_limit,
                   "Memory the solve may use, e.g. 8G (default: the machine's available memory); "
-                  "over it, cg, dct and ceres solve the channels one after another");
+                  "over it, dct, cg, irls and ceres solve the channels one after another");
   cmd->add_option("--threads",
                   a->threads,
                   "Worker threads (default: all cores); the output does not depend on it");

@@ -1,5 +1,8 @@
 #include "reconstruct/dct_solver.h"
 
+#include <oneapi/tbb/blocked_range.h>
+#include <oneapi/tbb/parallel_for.h>
+
 #include <cmath>
 #include <numbers>
 #include <opencv2/core.hpp>
@@ -23,21 +26,52 @@ cv::Mat DctMatrix(int n) {
   return c;
 }
 
+// Rows [begin, end) of matrix rows, in blocks on oneTBB's threads. Why: one
+// cv::dct call runs on one thread, and the preconditioner applies it at
+// every cg iteration; each row is the same arithmetic on any thread, so the
+// answer does not depend on the thread count.
+template <typename F>
+void ForRowBlocks(int rows, const F& f) {
+  tbb::parallel_for(tbb::blocked_range<int>(0, rows, 16),
+                    [&](const tbb::blocked_range<int>& r) { f(r.begin(), r.end()); });
+}
+
+// The 1D DCT of every row of `m` (DCT_ROWS), in row blocks.
+void DctRows(cv::Mat& m, int flags) {
+  ForRowBlocks(m.rows, [&](int begin, int end) {
+    cv::Mat block = m.rowRange(begin, end);
+    cv::dct(block, block, flags | cv::DCT_ROWS);
+  });
+}
+
+// t = m^T (allocated), in blocks of m's columns.
+void Transpose(const cv::Mat& m, cv::Mat* t) {
+  t->create(m.cols, m.rows, m.type());
+  ForRowBlocks(m.cols, [&](int begin, int end) {
+    cv::Mat out = t->rowRange(begin, end);
+    cv::transpose(m.colRange(begin, end), out);
+  });
+}
+
 // Copies a W x H plane into the double matrix `m` (W x H, already allocated), and back.
 template <typename T>
 void LoadPlane(const T* plane, cv::Mat* m) {
-  for (int y = 0; y < m->rows; ++y) {
-    double* row = m->ptr<double>(y);
-    for (int x = 0; x < m->cols; ++x) row[x] = double(plane[int64_t(y) * m->cols + x]);
-  }
+  ForRowBlocks(m->rows, [&](int begin, int end) {
+    for (int y = begin; y < end; ++y) {
+      double* row = m->ptr<double>(y);
+      for (int x = 0; x < m->cols; ++x) row[x] = double(plane[int64_t(y) * m->cols + x]);
+    }
+  });
 }
 
 template <typename T>
 void StorePlane(const cv::Mat& m, T* plane) {
-  for (int y = 0; y < m.rows; ++y) {
-    const double* row = m.ptr<double>(y);
-    for (int x = 0; x < m.cols; ++x) plane[int64_t(y) * m.cols + x] = T(row[x]);
-  }
+  ForRowBlocks(m.rows, [&](int begin, int end) {
+    for (int y = begin; y < end; ++y) {
+      const double* row = m.ptr<double>(y);
+      for (int x = 0; x < m.cols; ++x) plane[int64_t(y) * m.cols + x] = T(row[x]);
+    }
+  });
 }
 
 double RelativeNormalResidual(const PoissonOperator& op,
@@ -127,11 +161,6 @@ Status DctSolver::Compute(const PoissonOperator& op, double data_w2, double dx_w
   work_.create(h, w, CV_64F);
   row_matrix_ = (w > 1 && w % 2 == 1) ? DctMatrix(w) : cv::Mat();
   col_matrix_ = (h > 1 && h % 2 == 1) ? DctMatrix(h) : cv::Mat();
-  const int64_t n = op.unknowns();
-  rhs_.assign(size_t(n), 0.0f);
-  r_.assign(size_t(n), 0.0f);
-  scratch_.assign(size_t(std::max<int64_t>(op.temporal_rows(), 1)), 0.0f);
-  residuals_.assign(size_t(op.residuals()), 0.0f);
   return Status::Ok();
 }
 
@@ -146,6 +175,14 @@ Status DctSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& s
     return Status::Error("dct: needs uniform weights; use --solver cg for --weights variance");
   }
   TGPT_RETURN_IF_ERROR(Compute(op, d, gx, gy));
+  // Solve's buffers; the preconditioner (the other Compute) needs none.
+  const int64_t n = op.unknowns();
+  rhs_.assign(size_t(n), 0.0f);
+  if (diagnostics_) {
+    r_.assign(size_t(n), 0.0f);
+    scratch_.assign(size_t(std::max<int64_t>(op.temporal_rows(), 1)), 0.0f);
+    residuals_.assign(size_t(op.residuals()), 0.0f);
+  }
   dt_w2_ = gt;
   if (dt_w2_ > 0) {
     frame_matrix_ = DctMatrix(op.frames());
@@ -154,19 +191,17 @@ Status DctSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& s
   return Status::Ok();
 }
 
-// The orthonormal 2D DCT-II (or its inverse, DCT-III) in place. cv::dct
-// handles even sizes only; an odd dimension is transformed by a product with
-// the DCT matrix, which costs O(n^2) per line instead of O(n log n).
+// The orthonormal 2D DCT-II (or its inverse, DCT-III) in place, as a 1D DCT
+// of the rows and one of the columns (through a transpose), each in
+// parallel row blocks. cv::dct handles even sizes only; an odd dimension is
+// transformed by a product with the DCT matrix, which costs O(n^2) per line
+// instead of O(n log n).
 void DctSolver::Transform(cv::Mat& m, bool inverse) {
   const int flags = inverse ? cv::DCT_INVERSE : 0;
   const int h = m.rows, w = m.cols;
-  if (w % 2 == 0 && h % 2 == 0) {
-    cv::dct(m, m, flags);
-    return;
-  }
   if (w > 1) {
     if (w % 2 == 0) {
-      cv::dct(m, m, flags | cv::DCT_ROWS);
+      DctRows(m, flags);
     } else {
       // rows: y = x C^T forward, x = y C inverse
       cv::gemm(m, row_matrix_, 1.0, cv::noArray(), 0.0, gemm_out_, inverse ? 0 : cv::GEMM_2_T);
@@ -175,9 +210,9 @@ void DctSolver::Transform(cv::Mat& m, bool inverse) {
   }
   if (h > 1) {
     if (h % 2 == 0) {
-      cv::transpose(m, work_t_);
-      cv::dct(work_t_, work_t_, flags | cv::DCT_ROWS);
-      cv::transpose(work_t_, m);
+      Transpose(m, &work_t_);
+      DctRows(work_t_, flags);
+      Transpose(work_t_, &m);
     } else {
       // columns: Y = C X forward, X = C^T Y inverse
       cv::gemm(col_matrix_, m, 1.0, cv::noArray(), 0.0, gemm_out_, inverse ? cv::GEMM_1_T : 0);
@@ -212,12 +247,14 @@ void DctSolver::ApplyInverse(const float* rhs, float* x) {
     const float* in = rhs + k * n;
     LoadPlane(in, &work_);
     Transform(work_, false);
-    for (int y = 0; y < h; ++y) {
-      double* row = work_.ptr<double>(y);
-      const double* e = eigen_.ptr<double>(y);
-      for (int xx = 0; xx < w; ++xx)
-        row[xx] = e[xx] > 0 ? row[xx] / std::max(e[xx], smallest_inverse_eigen_) : 0.0;
-    }
+    ForRowBlocks(h, [&](int begin, int end) {
+      for (int y = begin; y < end; ++y) {
+        double* row = work_.ptr<double>(y);
+        const double* e = eigen_.ptr<double>(y);
+        for (int xx = 0; xx < w; ++xx)
+          row[xx] = e[xx] > 0 ? row[xx] / std::max(e[xx], smallest_inverse_eigen_) : 0.0;
+      }
+    });
     Transform(work_, true);
     float* out = x + k * n;
     StorePlane(work_, out);

@@ -44,9 +44,10 @@ class DctSolver {
   /// answer has mean(X) = mean(C): this keeps alpha -> 0 stable.
   SolverSummary Solve(const LeastSquaresSystem& system, float* x);
 
-  /// With false, Solve skips its diagnostics (the normal-equation residual
-  /// and the objective, two passes over the rows): for callers that solve
-  /// the same matrix many times and score the answer themselves (admm).
+  /// With false (before Compute), Solve skips its diagnostics (the
+  /// normal-equation residual and the objective, two passes over the rows)
+  /// and Compute allocates no scratch for them: for callers that solve the
+  /// same matrix many times and score the answer themselves (admm).
   void set_diagnostics(bool on) { diagnostics_ = on; }
 
  private:

@@ -1,5 +1,7 @@
 #include "reconstruct/irls_solver.h"
 
+#include <oneapi/tbb/parallel_for.h>
+
 #include <array>
 #include <cmath>
 
@@ -102,11 +104,13 @@ Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const LeastSquar
   cg.compute_objective = false;
   // The reference's CG is plain CG; the level correction is tgpt's own.
   cg.correct_level = options_.weighting == IrlsWeighting::kTgpt;
-  cg_ = CgSolver(cg);
+  const size_t slots = options_.channels_at_once ? systems.size() : 1;
   const size_t rows = size_t(op.residuals());
+  cg_.clear();
+  for (size_t k = 0; k < slots; ++k) cg_.emplace_back(cg);
+  w2_.assign(slots, std::vector<float>(rows, 0.0f));
   residual_.assign(rows, 0.0f);
   m2_.assign(rows, 0.0f);
-  w2_.assign(rows, 0.0f);
   return Status::Ok();
 }
 
@@ -123,14 +127,15 @@ double IrlsSolver::RowWeight(double m2) const {
                   : std::pow(mean + reg_ * reg_, 0.5 * (p - 2.0));
 }
 
-SystemView IrlsSolver::Weighted(size_t c) {
+SystemView IrlsSolver::Weighted(size_t c, size_t slot) {
   const std::vector<float>& base = base_[c].w2;
+  std::vector<float>& w2 = w2_[slot];
   ParallelFor(op_->residuals(), kChunk, [&](int64_t begin, int64_t end) {
     for (int64_t i = begin; i < end; ++i) {
-      w2_[size_t(i)] = float(double(base[size_t(i)]) * RowWeight(double(m2_[size_t(i)])));
+      w2[size_t(i)] = float(double(base[size_t(i)]) * RowWeight(double(m2_[size_t(i)])));
     }
   });
-  return SystemView(base_[c].b, w2_);
+  return SystemView(base_[c].b, w2);
 }
 
 // Sums m2_i = sum_c e_ic^2 at x and sets the weights' reg (and the
@@ -199,17 +204,21 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
   double first_residual = -1;
   std::vector<SolverSummary> inner_summaries(channels);
   for (outer = 0; outer < options_.outer_iterations; ++outer) {
-    // The channels in turn, through one cg and one weight buffer; each
-    // cg's loops are parallel.
-    for (size_t c = 0; c < channels; ++c) {
-      const SystemView weighted = Weighted(c);
-      Status s = cg_.Compute(*op_, weighted);
+    // Each channel's cg, in its own slot or through the one slot in turn.
+    auto solve = [&](size_t c, size_t slot) {
+      const SystemView weighted = Weighted(c, slot);
+      Status s = cg_[slot].Compute(*op_, weighted);
       if (!s.ok()) {
         inner_summaries[c].termination = Termination::kFailure;
         inner_summaries[c].message = s.message();
-        continue;
+        return;
       }
-      inner_summaries[c] = cg_.Solve(weighted, x[c].data());
+      inner_summaries[c] = cg_[slot].Solve(weighted, x[c].data());
+    };
+    if (cg_.size() == channels) {
+      tbb::parallel_for(size_t(0), channels, [&](size_t c) { solve(c, c); });
+    } else {
+      for (size_t c = 0; c < channels; ++c) solve(c, 0);
     }
     last_residual = 0;
     for (const SolverSummary& s : inner_summaries) {

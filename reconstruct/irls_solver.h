@@ -51,6 +51,12 @@ struct IrlsOptions {
   double objective_tolerance = 0;
   PreconditionerType preconditioner = PreconditionerType::kJacobi;
   IrlsWeighting weighting = IrlsWeighting::kTgpt;
+  // Run the channels' cg solves in parallel, each with its own reweighted
+  // weights and scratch (faster on few cores: no barrier between the
+  // channels' passes), or one after another through one set (a third of
+  // the scratch). The answer is bit-identical either way; SolveProblem
+  // chooses from the memory budget, so it is not part of the fingerprint.
+  bool channels_at_once = true;
 
   /// An error names the option at fault.
   Status Validate() const;
@@ -74,10 +80,10 @@ class IrlsSolver {
 
   /// Sets up for `systems` (one per channel) on `op`. The systems' squared
   /// weights are the base weights; Solve multiplies them by the shared
-  /// weights u_i into one buffer, for each channel's cg in turn. Memory
-  /// beyond the systems: three residual-sized float vectors (m^2, one
-  /// channel's weights, one channel's residuals) and one cg's scratch, not
-  /// one set per channel (issue 19).
+  /// weights u_i into a weight buffer for each channel's cg. Memory beyond
+  /// the systems: two residual-sized float vectors (m^2, one channel's
+  /// residuals), and a weight buffer and a cg's scratch for each channel
+  /// (channels_at_once) or one for all.
   Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems);
 
   /// Solves; `x` holds one vector per channel and is the starting point.
@@ -96,15 +102,16 @@ class IrlsSolver {
   IrlsOptions options_;
   const PoissonOperator* op_ = nullptr;
   std::span<const LeastSquaresSystem> base_;
-  // Channel c's system as its cg sees it: base_[c].b and w2_ = base_[c].w2 u.
-  SystemView Weighted(size_t c);
+  // Channel c's system as cg slot `slot` sees it: base_[c].b and
+  // w2_[slot] = base_[c].w2 u.
+  SystemView Weighted(size_t c, size_t slot);
   double RowWeight(double m2) const;
 
-  CgSolver cg_;
-  std::vector<float> residual_;  // one channel's A x_c
-  std::vector<float> m2_;        // sum_c e_ic^2 at the last Reweight
-  std::vector<float> w2_;        // the channel in turn's reweighted w2
-  double reg_ = 0, scale_ = 1;   // the last Reweight's reg and rescaling
+  std::vector<CgSolver> cg_;            // one per channel, or one
+  std::vector<std::vector<float>> w2_;  // reweighted w2, as many as cg_
+  std::vector<float> residual_;         // one channel's A x_c
+  std::vector<float> m2_;               // sum_c e_ic^2 at the last Reweight
+  double reg_ = 0, scale_ = 1;          // the last Reweight's reg and rescaling
   bool unweighted_ = false;
 };
 

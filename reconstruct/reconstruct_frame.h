@@ -32,6 +32,41 @@ struct ReconstructResult {
   std::optional<RegressionSummary> regression;
 };
 
+/// The size of a problem, for memory estimates before it exists.
+struct ProblemSize {
+  int64_t pixels = 0;  // per frame
+  int frames = 1;
+  int channels = 3;
+  bool temporal = false;
+
+  int64_t unknowns() const { return pixels * frames; }
+  int64_t temporal_rows() const { return temporal ? pixels * (frames - 1) : 0; }
+  int64_t residuals() const { return 3 * unknowns() + temporal_rows(); }
+};
+
+/// About the memory SolveProblemReleasing allocates for a problem of
+/// `size`, beyond the problem's own planes, in bytes, with `resident` bytes
+/// held when it starts (which, with options.memory_limit, decides whether
+/// the channels are solved at once or one after another):
+///   systems   8 (b, w2) x residuals x (channels, or 1 in turn when the
+///             solver's channels are independent)
+///   op        temporal rows x 28 (the compact block and its transpose)
+///             + 4 per unknown
+///   answer    4 x unknowns x channels
+///   scratch   4 x SolverInfo::shared_scratch_rows x residuals, and the
+///             per-channel scratch (channel_scratch_floats per unknown,
+///             channel_scratch_rows per row) for each channel or for one.
+/// Checked against measured peaks in docs/benchmarks.md.
+struct SolveMemory {
+  int64_t systems = 0, op = 0, answer = 0, scratch = 0;
+  bool in_sequence = false;
+
+  int64_t total() const { return systems + op + answer + scratch; }
+};
+SolveMemory EstimateSolveMemory(const SolverOptions& options,
+                                const ProblemSize& size,
+                                int64_t resident);
+
 /// Solves `problem` with options.solver. The starting point is the colour C
 /// (irls starts from its own L2 answer). A solver that fails returns an error
 /// naming it.

@@ -1,12 +1,14 @@
 #include "reconstruct/sequence_reconstructor.h"
 
 #include <fmt/ranges.h>
+#include <oneapi/tbb/global_control.h>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
 
 #include "io/exr_io.h"
+#include "io/memory.h"
 #include "io/validate.h"
 
 namespace tgpt {
@@ -210,6 +212,112 @@ Status SequenceReconstructor::Plan(const std::vector<int>& frames,
       int(frames.size()), temporal ? options.window : 1, temporal ? options.step : 1, windows);
 }
 
+int64_t EstimateWindowMemory(
+    const SequenceOptions& options, int64_t pixels, int frames, int floats_read, int64_t resident) {
+  const ProblemSize size{pixels, frames, 3, options.problem.temporal && frames > 1};
+  const int64_t n = size.unknowns();
+  const int64_t colour = 4 * int64_t(size.channels) * n;
+  const int64_t read = 4 * int64_t(floats_read) * n;
+  int64_t features = 0;
+  if (options.features) {
+    for (Layer layer : FeatureLayers(options.problem.temporal)) {
+      features += 4 * int64_t(LayerChannels(layer).size()) * n;
+    }
+  }
+  const SolveMemory solve = EstimateSolveMemory(options.solver, size, resident + read);
+  // Channels solved in turn keep the planes of the channels still to come
+  // (their systems are built just before their solves).
+  const int64_t waiting =
+      solve.in_sequence && FindSolver(options.solver.solver)->independent_channels
+          ? (read - colour - features) * (size.channels - 1) / size.channels
+          : 0;
+  const int64_t guidance = options.features ? features + colour + solve.answer + 68 * n : 0;
+  // What does not grow with the window: the EXR reader's buffers and the
+  // thread pools' working memory (measured on 160x120 frames).
+  constexpr int64_t kFixed = int64_t(16) << 20;
+  return kFixed + colour +
+         std::max({2 * read,
+                   read + solve.systems + solve.op,
+                   features + colour + waiting + solve.total(),
+                   guidance});
+}
+
+namespace {
+
+// The threads that may reserve a malloc arena (64 MiB of address space
+// each, glibc's default on 64-bit) and a stack: oneTBB's and OpenEXR's.
+int64_t ThreadAddressSpaceBytes() {
+  const int64_t threads =
+      2 * int64_t(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism)) +
+      1;
+  return threads * (int64_t(72) << 20);
+}
+
+// An error when the largest window of `longest` frames would not fit in the
+// memory limit or the address space, with the --window that would fit.
+Status CheckWindowMemory(const SequenceOptions& options,
+                         const std::string& path,
+                         int width,
+                         int height,
+                         int longest,
+                         int floats_read,
+                         int64_t resident,
+                         int64_t* estimate,
+                         int64_t* address_space) {
+  const int64_t pixels = int64_t(width) * height;
+  auto need = [&](int frames) {
+    return EstimateWindowMemory(options, pixels, frames, floats_read, resident);
+  };
+  *estimate = need(longest);
+  *address_space = VirtualBytes() + ThreadAddressSpaceBytes() + *estimate;
+  // The room each limit leaves: the memory limit counts what the process
+  // holds, the address-space limit what it has mapped and its threads may.
+  struct Limit {
+    int64_t room;
+    std::string name;
+  };
+  std::vector<Limit> limits;
+  if (options.solver.memory_limit > 0) {
+    limits.push_back({options.solver.memory_limit - resident,
+                      "the memory limit (--memory-limit; default: the memory available)"});
+  }
+  if (const int64_t as = AddressSpaceLimitBytes(); as > 0) {
+    limits.push_back({as - (*address_space - *estimate), "the address-space limit (ulimit -v)"});
+  }
+  for (const Limit& limit : limits) {
+    if (*estimate <= limit.room) continue;
+    const double gb = 1.0 / double(int64_t(1) << 30);
+    std::string advice = "raise the limit";
+    if (options.problem.temporal) {
+      int fits = longest - 1;
+      while (fits >= 2 && need(fits) > limit.room) --fits;
+      if (fits >= 2) {
+        advice = fmt::format("--window {}{} fits",
+                             fits,
+                             options.step > fits ? fmt::format(" --step {}", (fits + 1) / 2) : "");
+      } else if (need(1) <= limit.room) {
+        advice = "only frames solved one at a time fit: leave out --temporal, or raise the limit";
+      }
+    }
+    return Errorf(
+        "{}: a window of {} frame{} of {}x{} with --solver {} needs about {:.2f} GB, more than the "
+        "{:.2f} GB that {} leaves; {}",
+        path,
+        longest,
+        longest == 1 ? "" : "s",
+        width,
+        height,
+        options.solver.solver,
+        double(*estimate) * gb,
+        double(std::max<int64_t>(limit.room, 0)) * gb,
+        limit.name,
+        advice);
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status SequenceReconstructor::Open(const SequencePattern& pattern,
                                    const std::vector<int>& frames,
                                    const SequenceOptions& options,
@@ -301,6 +409,20 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
     }
     r.channels_.push_back(std::move(channels));
   }
+  size_t floats_read = 0;
+  for (const std::vector<std::string>& channels : r.channels_) {
+    floats_read = std::max(floats_read, channels.size());
+  }
+  r.resident_at_open_ = ResidentBytes();
+  TGPT_RETURN_IF_ERROR(CheckWindowMemory(options,
+                                         r.sequence_.path(0),
+                                         r.sequence_.width(),
+                                         r.sequence_.height(),
+                                         longest,
+                                         int(floats_read),
+                                         r.resident_at_open_,
+                                         &r.window_memory_,
+                                         &r.address_space_));
   *out = std::move(r);
   return Status::Ok();
 }

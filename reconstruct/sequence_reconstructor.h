@@ -97,10 +97,29 @@ struct WindowSolution {
   std::string sanitized;  // what --sanitize set to 0, one line per frame; empty if nothing
 };
 
+/// About the peak memory of solving one window of `frames` frames of
+/// `pixels` pixels, each read as `floats_read` float channels per pixel,
+/// beyond what the process holds before (`resident` bytes), with N = pixels
+/// x frames and C = 3 colour channels:
+///   blend     4 C N (the frames awaiting later windows)
+///   + the largest of
+///     reading   2 x 4 floats_read N (the frames and the problem built from them)
+///     systems   4 floats_read N + the solve's systems and operator
+///     solve     features + 4 C N (the colour) + EstimateSolveMemory's total
+///     guidance  features + 4 C N + the answer + 68 N (the regression's
+///               packed neighbourhoods)
+/// where features = 4 x (the feature layers' channels) x N with --features.
+/// SequenceReconstructor::Open refuses a plan whose largest window would
+/// pass options.solver.memory_limit, or the address-space limit (ulimit -v).
+int64_t EstimateWindowMemory(
+    const SequenceOptions& options, int64_t pixels, int frames, int floats_read, int64_t resident);
+
 class SequenceReconstructor {
  public:
   /// Opens `frames` of `pattern` (headers only) and plans the windows. An
-  /// error names the file and the missing layer, or the bad option. With
+  /// error names the file and the missing layer, or the bad option, or says
+  /// which --window would fit when the largest window would not fit in
+  /// options.solver.memory_limit or the address-space limit. With
   /// only_window >= 0 only that window's frames are opened (they are all it
   /// reads): SolveWindow and WriteWindow work for it, Blend does not.
   static Status Open(const SequencePattern& pattern,
@@ -121,6 +140,14 @@ class SequenceReconstructor {
   int frame_number(int index) const { return frames_[size_t(index)]; }
   const std::vector<FrameWindow>& windows() const { return windows_; }
   const SequenceOptions& options() const { return options_; }
+  /// EstimateWindowMemory of the plan's largest window, from Open.
+  int64_t window_memory_estimate() const { return window_memory_; }
+  /// The address space the run needs (what ulimit -v must allow): what the
+  /// process had mapped at Open, 72 MiB for each thread that may reserve a
+  /// malloc arena and a stack (oneTBB's and OpenEXR's), and the estimate.
+  int64_t address_space_needed() const { return address_space_; }
+  /// The process's resident size when Open estimated the memory.
+  int64_t resident_at_open() const { return resident_at_open_; }
   /// The layers copied from each input frame to its output.
   static std::vector<Layer> PassThroughLayers();
 
@@ -172,7 +199,10 @@ class SequenceReconstructor {
   FrameSequence sequence_;
   std::vector<FrameWindow> windows_;
   std::vector<std::vector<std::string>> channels_;  // ChannelsToRead, per opened frame
-  int next_window_ = 0;                             // the blend's next expected window
+  int64_t window_memory_ = 0;
+  int64_t address_space_ = 0;
+  int64_t resident_at_open_ = 0;
+  int next_window_ = 0;  // the blend's next expected window
   std::map<int, PendingFrame> pending_;
 };
 

@@ -42,8 +42,9 @@ struct SolverOptions {
   CeresOptions ceres;  // ceres
   AdmmOptions admm;    // admm
   // Bytes the solve may use (with what the process holds already); 0: no
-  // limit. Channels that are independent are solved at once when that
-  // fits, else one after another (the same answer, a third of the memory).
+  // limit. The channels are solved at once when that fits, else one after
+  // another (the same answer; a third of the scratch, and for independent
+  // channels of the systems too). admm has no such choice.
   int64_t memory_limit = 0;
   /// An error names the unknown solver or the option at fault.
   Status Validate() const;
@@ -77,10 +78,26 @@ struct SolverInfo {
   // channels can be solved one after another, each system built just before
   // its solve (SolveProblem), with one channel's memory at a time.
   bool independent_channels;
-  // About how many floats per unknown one channel's solve allocates besides
-  // its system (SolveProblem's memory estimate; cg measured at 1280x720 x
-  // 10 frames, ceres from its 3.7 GB per megapixel-frame of RGB).
+  // true: the solver can solve its channels one after another with one
+  // channel's scratch (the independent ones, and irls through
+  // IrlsOptions::channels_at_once); SolveProblem then chooses from
+  // SolverOptions::memory_limit.
+  bool channels_in_turn;
+  // true: one channel's solve runs on every thread (all but ceres), so
+  // large problems are solved one channel at a time even when all would fit
+  // (ChannelsInSequence in reconstruct_frame.cpp).
+  bool parallel_within_channel;
+  // The memory estimate (SolveMemoryBytes): about how many floats per
+  // unknown, and per residual row, one channel's solve allocates besides
+  // its system (cg measured at 1280x720 x 10 frames, ceres from its 3.7 GB
+  // per megapixel-frame of RGB; irls: its cg and the channel's reweighted
+  // w2), and the rows of scratch shared by all channels (irls: m^2 and a
+  // residual); and floats per pixel of one frame (the DCT's double
+  // planes: eigenvalues and two work planes).
   int channel_scratch_floats;
+  int channel_scratch_rows;
+  int channel_scratch_frame_floats;
+  int shared_scratch_rows;
   std::unique_ptr<Solver> (*create)(const SolverOptions& options);
 };
 

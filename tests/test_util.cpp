@@ -94,6 +94,11 @@ CommandResult RunTgpt(const std::string& arguments) {
   return RunCommand(fmt::format("'{}' {}", TGPT_BINARY, arguments));
 }
 
+CommandResult RunTgptWithAddressLimit(int64_t bytes, const std::string& arguments) {
+  return RunCommand(
+      fmt::format("ulimit -v {} && exec '{}' {}", (bytes + 1023) / 1024, TGPT_BINARY, arguments));
+}
+
 std::string ReadFileBytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   return std::string(std::istreambuf_iterator<char>(in), {});

@@ -43,6 +43,9 @@ CommandResult RunCommand(const std::string& command);
 /// Runs the tgpt binary built with the tests, with `arguments` (shell syntax).
 CommandResult RunTgpt(const std::string& arguments);
 
+/// As RunTgpt, under an address-space limit of `bytes` (ulimit -v).
+CommandResult RunTgptWithAddressLimit(int64_t bytes, const std::string& arguments);
+
 /// The bytes of the file at `path` (empty when it cannot be read).
 std::string ReadFileBytes(const std::string& path);
 

@@ -296,20 +296,65 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
   }
 }
 
-TEST(ReconstructCommand, AMemoryLimitSolvesTheChannelsInTurnWithTheSameBytes) {
+TEST(ReconstructCommand, AWindowOverTheMemoryLimitIsRefusedBeforeItStarts) {
+  // A small problem fits and solves its channels at once (the bit-identical
+  // in-turn path is tested in solver_test); a limit below what the process
+  // holds refuses the plan in one line, before any output is written.
   testing::ScratchDir dir;
   WriteConsistentFrames(dir, 1);
   const std::string base =
       fmt::format("reconstruct --in '{}' --solver cg --json -", dir.File("in.%04d.exr"));
   auto r = RunTgpt(base + fmt::format(" --out '{}'", dir.File("a.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_EQ(nlohmann::json::parse(r.out)["windows"][0]["channels_in_sequence"], false);
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["windows"][0]["channels_in_sequence"], false);
+  EXPECT_GT(j["memory"]["window_estimate_bytes"].get<int64_t>(), 0);
   r = RunTgpt(base + fmt::format(" --out '{}' --memory-limit 1K", dir.File("b.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.err.rfind("tgpt: error: ", 0), 0u) << r.err;
+  EXPECT_NE(r.err.find("--memory-limit"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir.File("b.0001.exr")));
+}
+
+TEST(ReconstructCommand, ATemporalWindowRunsJustAboveItsAddressSpaceBudgetAndNotBelow) {
+  // The default configuration (irls, temporal, features) on a 10-frame
+  // window. Unconstrained, its peak resident growth stays within the
+  // window's estimate (and is not far below it). Under ulimit -v just
+  // above the address space it reports needing, it gives the same bytes;
+  // below, the one-line error says which --window fits, and nothing is
+  // written.
+  testing::ScratchDir dir;
+  testing::WriteMovingSequence(dir.File("in.{:04d}.exr"), 10, 160, 120, 5);
+  const std::string base =
+      fmt::format("reconstruct --in '{}' --frames 0-9 --quiet --json -", dir.File("in.%04d.exr"));
+  auto r = RunTgpt(base + fmt::format(" --out '{}'", dir.File("a.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_EQ(nlohmann::json::parse(r.out)["windows"][0]["channels_in_sequence"], true);
-  ASSERT_FALSE(testing::ReadFileBytes(dir.File("a.0001.exr")).empty());
-  EXPECT_EQ(testing::ReadFileBytes(dir.File("a.0001.exr")),
-            testing::ReadFileBytes(dir.File("b.0001.exr")));
+  const nlohmann::json memory = nlohmann::json::parse(r.out)["memory"];
+  const int64_t estimate = memory["window_estimate_bytes"];
+  const int64_t needed = memory["address_space_needed_bytes"];
+  const int64_t growth = memory["peak_resident_bytes"].get<int64_t>() -
+                         memory["resident_at_open_bytes"].get<int64_t>();
+  EXPECT_LE(growth, estimate);
+  EXPECT_GE(growth, estimate / 2);
+
+  r = testing::RunTgptWithAddressLimit(needed + estimate / 20,
+                                       base + fmt::format(" --out '{}'", dir.File("b.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (int f = 0; f < 10; ++f) {
+    const std::string a = testing::ReadFileBytes(dir.File(fmt::format("a.{:04d}.exr", f)));
+    ASSERT_FALSE(a.empty());
+    EXPECT_EQ(a, testing::ReadFileBytes(dir.File(fmt::format("b.{:04d}.exr", f)))) << f;
+  }
+
+  r = testing::RunTgptWithAddressLimit(needed - estimate / 2,
+                                       base + fmt::format(" --out '{}'", dir.File("c.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.err.rfind("tgpt: error: ", 0), 0u) << r.err;
+  EXPECT_NE(r.err.find("ulimit -v"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--window "), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir.File("c.0000.exr")));
 }
 
 TEST(ReconstructCommand, VarianceWeightsNeedCgAndRunWithIt) {

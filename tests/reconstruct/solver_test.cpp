@@ -7,6 +7,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "reconstruct/irls_solver.h"
 #include "reconstruct/reconstruct_frame.h"
 #include "tests/reconstruct/problem_factory.h"
 #include "tests/test_util.h"
@@ -34,18 +35,20 @@ TEST(Solver, EveryRegisteredSolverIsMadeByNameAndSolves) {
 TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
   // A 3-channel temporal problem with motion and weights (for dct a frame
   // with uniform weights): solved with no limit (channels at once) and with
-  // a limit of 1 byte (one channel after another), each independent solver
-  // gives the same bits; the releasing solve gives them too and keeps only
-  // the colour of its problem.
+  // a limit of 1 byte (one channel after another), each solver whose
+  // channels can be apart gives the same bits (irls: its cg solves in turn
+  // through one weight buffer, with tgpt's weights and the reference's); the
+  // releasing solve gives them too and keeps only the colour of its problem.
   ScreenedPoissonProblem p = testing::RandomProblem(13, 9, 5, 3);
   testing::AddTemporal(&p, 3, 6, 1.5);
-  for (const char* name : {"cg", "dct", "ceres"}) {
+  for (const char* name : {"cg", "dct", "ceres", "irls", "irls L1D"}) {
     // dct: uniform weights and no motion; one frame here.
     ScreenedPoissonProblem problem =
         std::string(name) == "dct" ? testing::RandomProblem(13, 9, 5, 3) : p;
     if (std::string(name) != "dct") testing::AddRandomWeights(&problem, 7);
     SolverOptions o;
-    o.solver = name;
+    o.solver = std::string(name).substr(0, std::string(name).find(' '));
+    if (std::string(name) == "irls L1D") ASSERT_TRUE(IrlsPreset("L1D", &o.irls));
     ReconstructResult together, apart, released;
     ASSERT_TRUE(SolveProblem(problem, o, &together).ok()) << name;
     EXPECT_FALSE(together.channels_in_sequence) << name;
