@@ -10,9 +10,10 @@ namespace {
 // Frees a vector's memory (clear() keeps it).
 void Release(std::vector<float>* v) { std::vector<float>().swap(*v); }
 
-void ReleaseTerms(ChannelTerms* c) {
+void ReleaseTerms(ChannelTerms* c, bool keep_colour) {
   for (std::vector<float>* v : {&c->gx, &c->gy, &c->dt, &c->w_color, &c->w_gx, &c->w_gy, &c->w_dt})
     Release(v);
+  if (!keep_colour) Release(&c->color);
 }
 
 // One channel's solver scratch (irls: its cg and reweighted w2).
@@ -50,10 +51,12 @@ bool ChannelsInSequence(const SolverOptions& options, const ProblemSize& size, i
 }
 
 // SolveProblem's body; `release` (may be null) is the problem to release
-// planes of, the same object as `problem`.
+// planes of, the same object as `problem`, its colour too unless
+// `keep_colour`.
 Status Solve(const ScreenedPoissonProblem& problem,
              const SolverOptions& options,
              ScreenedPoissonProblem* release,
+             bool keep_colour,
              ReconstructResult* result) {
   TGPT_RETURN_IF_ERROR(problem.Validate());
   TGPT_RETURN_IF_ERROR(options.Validate());
@@ -92,7 +95,7 @@ Status Solve(const ScreenedPoissonProblem& problem,
     for (size_t c = 0; c < channels; ++c) {
       std::vector<LeastSquaresSystem> system(1);
       BuildSystem(problem, int(c), op, &system[0]);
-      if (release) ReleaseTerms(&release->channels[c]);
+      if (release) ReleaseTerms(&release->channels[c], keep_colour);
       TGPT_RETURN_IF_ERROR(solver->Compute(op, system));
       std::vector<SolverSummary> s = solver->Solve(std::span(&r.channels[c], 1));
       r.summaries.push_back(std::move(s.at(0)));
@@ -102,7 +105,7 @@ Status Solve(const ScreenedPoissonProblem& problem,
     tbb::parallel_for(
         size_t(0), channels, [&](size_t c) { BuildSystem(problem, int(c), op, &systems[c]); });
     if (release) {
-      for (ChannelTerms& c : release->channels) ReleaseTerms(&c);
+      for (ChannelTerms& c : release->channels) ReleaseTerms(&c, keep_colour);
     }
     TGPT_RETURN_IF_ERROR(solver->Compute(op, systems));
     r.summaries = solver->Solve(r.channels);
@@ -137,13 +140,14 @@ SolveMemory EstimateSolveMemory(const SolverOptions& options,
 Status SolveProblem(const ScreenedPoissonProblem& problem,
                     const SolverOptions& options,
                     ReconstructResult* result) {
-  return Solve(problem, options, nullptr, result);
+  return Solve(problem, options, nullptr, true, result);
 }
 
 Status SolveProblemReleasing(ScreenedPoissonProblem* problem,
                              const SolverOptions& options,
-                             ReconstructResult* result) {
-  return Solve(*problem, options, problem, result);
+                             ReconstructResult* result,
+                             bool keep_colour) {
+  return Solve(*problem, options, problem, keep_colour, result);
 }
 
 }  // namespace tgpt

@@ -76,10 +76,11 @@ Status SolveProblem(const ScreenedPoissonProblem& problem,
 
 /// As SolveProblem, but each channel's gradient, temporal and weight planes
 /// (and the problem's motion) are released once the solve has what it
-/// needs from them, which is most of the problem's memory; the colour planes
-/// stay (feature guidance reads them after).
+/// needs from them, which is most of the problem's memory; so are the
+/// colour planes, unless `keep_colour` (feature guidance reads them after).
 Status SolveProblemReleasing(ScreenedPoissonProblem* problem,
                              const SolverOptions& options,
-                             ReconstructResult* result);
+                             ReconstructResult* result,
+                             bool keep_colour = false);
 
 }  // namespace tgpt

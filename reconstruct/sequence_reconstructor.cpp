@@ -238,7 +238,7 @@ int64_t EstimateWindowMemory(
   return kFixed + colour +
          std::max({2 * read,
                    read + solve.systems + solve.op,
-                   features + colour + waiting + solve.total(),
+                   features + (options.features ? colour : 0) + waiting + solve.total(),
                    guidance});
 }
 
@@ -488,7 +488,8 @@ Status SequenceReconstructor::SolveFrames(const SequenceOptions& options,
     }
   }
   const bool temporal = problem.has_temporal();  // the solve releases the motion
-  TGPT_RETURN_IF_ERROR(SolveProblemReleasing(&problem, options.solver, result));
+  TGPT_RETURN_IF_ERROR(
+      SolveProblemReleasing(&problem, options.solver, result, options.features.has_value()));
   if (options.features) {
     TGPT_RETURN_IF_ERROR(Guide(*options.features, problem, temporal, *buffers, result));
   }

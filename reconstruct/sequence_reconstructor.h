@@ -105,7 +105,8 @@ struct WindowSolution {
 ///   + the largest of
 ///     reading   2 x 4 floats_read N (the frames and the problem built from them)
 ///     systems   4 floats_read N + the solve's systems and operator
-///     solve     features + 4 C N (the colour) + EstimateSolveMemory's total
+///     solve     features (and with them 4 C N, the colour) +
+///               EstimateSolveMemory's total
 ///     guidance  features + 4 C N + the answer + 68 N (the regression's
 ///               packed neighbourhoods)
 /// where features = 4 x (the feature layers' channels) x N with --features.

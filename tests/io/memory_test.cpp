@@ -2,6 +2,7 @@
 #include "io/memory.h"
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 
 #include <fstream>
 #include <string>
@@ -59,6 +60,43 @@ TEST(Memory, AvailableMemoryIsMemAvailable) {
   EXPECT_GT(available, 0);
   EXPECT_LT(available, ProcKilobytes("/proc/meminfo", "MemTotal"));
   EXPECT_NEAR(double(available), double(ProcKilobytes("/proc/meminfo", "MemAvailable")), 256e6);
+}
+
+TEST(Memory, VirtualSizeCountsAReservationAndPeakResidentATouchedBlock) {
+  const int64_t before = VirtualBytes();
+  EXPECT_NEAR(double(before), double(ProcKilobytes("/proc/self/status", "VmSize")), 16e6);
+  std::vector<char> reserved;
+  reserved.reserve(size_t(256) << 20);  // mapped, not touched
+  EXPECT_GE(VirtualBytes(), before + (int64_t(240) << 20));
+  {
+    std::vector<char> block(size_t(64) << 20, 1);
+    EXPECT_EQ(block[777], 1);
+  }
+  // The block is gone, its peak is not.
+  EXPECT_GE(PeakResidentBytes(), ResidentBytes());
+  EXPECT_GE(PeakResidentBytes(), int64_t(64) << 20);
+  EXPECT_NEAR(
+      double(PeakResidentBytes()), double(ProcKilobytes("/proc/self/status", "VmHWM")), 16e6);
+}
+
+TEST(Memory, TheAddressSpaceLimitIsRlimitAs) {
+  struct rlimit limit;
+  ASSERT_EQ(getrlimit(RLIMIT_AS, &limit), 0);
+  if (limit.rlim_cur == RLIM_INFINITY) {
+    EXPECT_EQ(AddressSpaceLimitBytes(), 0);
+  } else {
+    EXPECT_EQ(AddressSpaceLimitBytes(), int64_t(limit.rlim_cur));
+  }
+}
+
+TEST(Memory, TheDefaultBudgetIsWhatIsHeldPlusTheSmallerOfTheAvailableMemories) {
+  const int64_t budget = DefaultMemoryBudget();
+  const int64_t cgroup = CgroupAvailableBytes();
+  int64_t free = AvailableMemoryBytes();
+  if (cgroup > 0) free = std::min(free, cgroup);
+  EXPECT_GE(cgroup, 0);
+  EXPECT_GT(budget, ResidentBytes());
+  EXPECT_NEAR(double(budget), double(ResidentBytes() + free), 256e6);
 }
 
 }  // namespace

@@ -38,7 +38,8 @@ TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
   // a limit of 1 byte (one channel after another), each solver whose
   // channels can be apart gives the same bits (irls: its cg solves in turn
   // through one weight buffer, with tgpt's weights and the reference's); the
-  // releasing solve gives them too and keeps only the colour of its problem.
+  // releasing solve gives them too and keeps only the colour of its problem,
+  // or nothing.
   ScreenedPoissonProblem p = testing::RandomProblem(13, 9, 5, 3);
   testing::AddTemporal(&p, 3, 6, 1.5);
   for (const char* name : {"cg", "dct", "ceres", "irls", "irls L1D"}) {
@@ -55,15 +56,22 @@ TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
     o.memory_limit = 1;
     ASSERT_TRUE(SolveProblem(problem, o, &apart).ok()) << name;
     EXPECT_TRUE(apart.channels_in_sequence) << name;
-    for (int64_t limit : {int64_t(1), int64_t(0)}) {  // in turn, and at once
+    // In turn and at once, keeping the colour for feature guidance or not.
+    for (auto [limit, keep] : {std::pair{int64_t(1), true},
+                               std::pair{int64_t(0), false},
+                               std::pair{int64_t(1), false}}) {
       o.memory_limit = limit;
       ScreenedPoissonProblem consumed = problem;
-      ASSERT_TRUE(SolveProblemReleasing(&consumed, o, &released).ok()) << name;
+      ASSERT_TRUE(SolveProblemReleasing(&consumed, o, &released, keep).ok()) << name;
       EXPECT_EQ(released.channels_in_sequence, limit == 1) << name;
       for (size_t c = 0; c < 3; ++c) {
         ASSERT_EQ(together.channels[c], apart.channels[c]) << name << " channel " << c;
         ASSERT_EQ(together.channels[c], released.channels[c]) << name << " channel " << c;
-        EXPECT_EQ(consumed.channels[c].color, problem.channels[c].color);
+        if (keep) {
+          EXPECT_EQ(consumed.channels[c].color, problem.channels[c].color);
+        } else {
+          EXPECT_TRUE(consumed.channels[c].color.empty());
+        }
         EXPECT_TRUE(consumed.channels[c].gx.empty() && consumed.channels[c].dt.empty() &&
                     consumed.channels[c].w_gx.empty());
       }
