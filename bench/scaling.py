@@ -8,7 +8,9 @@ and against sequence length at a fixed window (memory must stay flat).
 Inputs are bench/make_synthetic sequences (colour, dx, dy, dt and variances;
 zero motion, so dct's 3D solve applies to the temporal case too). Each point
 is its own `tgpt reconstruct` process under /usr/bin/time: median wall time
-of 3 runs and the peak RSS. Pixel scaling: square frames 128^2 ... 2048^2
+of 3 runs and the peak RSS, with the peak per pixel and frame, and the
+growth over what the process held when the plan was opened against the
+window's memory estimate (tgpt reconstruct --json's "memory"). Pixel scaling: square frames 128^2 ... 2048^2
 per frame and with --temporal on windows of 4 frames. Window scaling: 256^2,
 one window of W = 1 ... 32 frames. ceres needs about 3.7 GB per megapixel
 per frame, 4.6 GB per megapixel-frame with temporal terms, so its temporal
@@ -34,9 +36,11 @@ WINDOWS = [1, 2, 4] if quick else [1, 2, 4, 8, 16, 32]
 # (name, arguments, None or the largest frame size per frame and temporal)
 SOLVERS = [
     ("dct", ["--solver", "dct"], None),
+    ("cg dct", ["--solver", "cg"], None),
     ("cg jacobi", ["--solver", "cg", "--preconditioner", "jacobi"], None),
     ("cg multigrid", ["--solver", "cg", "--preconditioner", "multigrid"], None),
     ("irls default", ["--solver", "irls"], None),
+    ("admm", ["--solver", "admm"], None),
     # with --temporal: the default configuration
     ("irls features", ["--solver", "irls", "--features"], None),
     ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], (2048, 512)),
@@ -51,17 +55,31 @@ def synthetic(size, frames):
 
 
 def run(inputs, frames, extra):
-    walls, peak = [], 0
+    """Median wall time, peak RSS (MB) and the JSON summary's memory."""
+    walls, peak, memory = [], 0, {}
+    summary = os.path.join(out, "scaling-summary.json")
     for _ in range(repetitions):
         cmd = ["/usr/bin/time", "-f", "TIME %e %M", tgpt, "reconstruct", "--in", inputs, "--frames",
-               f"0-{frames - 1}", "--out", os.path.join(out, "scaling-out.%04d.exr"), "--quiet"] + extra
+               f"0-{frames - 1}", "--out", os.path.join(out, "scaling-out.%04d.exr"), "--quiet",
+               "--json", summary] + extra
         p = subprocess.run(cmd, capture_output=True, text=True)
         if p.returncode != 0:
             return None
         line = [l for l in p.stderr.splitlines() if l.startswith("TIME ")][-1].split()
         walls.append(float(line[1]))
         peak = max(peak, int(line[2]) / 1024)
-    return statistics.median(walls), peak
+        memory = json.load(open(summary))["memory"]
+    return statistics.median(walls), peak, memory
+
+
+def point(key, value, r, pixel_frames):
+    """One result: time, peak, and bytes per pixel and frame of the window."""
+    seconds, peak, memory = r
+    growth = memory["peak_resident_bytes"] - memory["resident_at_open_bytes"]
+    return {key: value, "seconds": seconds, "peak_mb": peak,
+            "peak_bytes_per_pixel_frame": peak * 2**20 / pixel_frames,
+            "growth_bytes_per_pixel_frame": growth / pixel_frames,
+            "estimate_bytes_per_pixel_frame": memory["window_estimate_bytes"] / pixel_frames}
 
 
 def fit(points):
@@ -87,8 +105,9 @@ for name, args, limit in SOLVERS:
             extra = args + (["--temporal", "--window", "4", "--step", "4"] if temporal else [])
             r = run(synthetic(size, frames), frames, extra)
             if r:
-                series.append({"pixels": size * size, "seconds": r[0], "peak_mb": r[1]})
-                print(f"{label} {size}^2: {r[0]:.2f} s, {r[1]:.0f} MB", flush=True)
+                series.append(point("pixels", size * size, r, size * size * frames))
+                print(f"{label} {size}^2: {r[0]:.2f} s, {r[1]:.0f} MB, "
+                      f"{series[-1]['peak_bytes_per_pixel_frame']:.0f} B per pixel and frame", flush=True)
         results["pixels"].append({"solver": label, "points": series,
                                   "time_exponent": fit([(p["pixels"], p["seconds"]) for p in series]),
                                   "memory_exponent": fit([(p["pixels"], p["peak_mb"]) for p in series])})
@@ -98,7 +117,7 @@ for name, args, limit in SOLVERS:
     for w in WINDOWS:
         r = run(synthetic(256, max(WINDOWS)), w, args + ["--temporal", "--window", str(w), "--step", str(w)])
         if r:
-            series.append({"frames": w, "seconds": r[0], "peak_mb": r[1]})
+            series.append(point("frames", w, r, 256 * 256 * w))
             print(f"{label} window {w}: {r[0]:.2f} s, {r[1]:.0f} MB", flush=True)
     results["window"].append({"solver": label, "points": series,
                               "time_exponent": fit([(p["frames"], p["seconds"]) for p in series]),
@@ -111,7 +130,7 @@ for name, args, _ in [SOLVERS[2]]:
     for n in SEQUENCES:
         r = run(synthetic(256, max(SEQUENCES)), n, args + ["--temporal", "--window", "10", "--step", "5"])
         if r:
-            series.append({"frames": n, "seconds": r[0], "peak_mb": r[1]})
+            series.append(point("frames", n, r, 256 * 256 * 10))
             print(f"T {name} sequence of {n}: {r[0]:.2f} s, {r[1]:.0f} MB", flush=True)
     results["sequence"].append({"solver": "T " + name, "points": series,
                                 "time_exponent": fit([(p["frames"], p["seconds"]) for p in series]),
@@ -124,3 +143,14 @@ for kind in ["pixels", "window", "sequence"]:
         te = f"{s['time_exponent']:.2f}" if s["time_exponent"] is not None else "-"
         me = f"{s['memory_exponent']:.2f}" if s["memory_exponent"] is not None else "-"
         print(f"| {kind} | {s['solver']} | {te} | {me} |")
+# The largest point of each pixel series: bytes per pixel and frame of its
+# window (peak RSS; growth over the process at open; the estimate).
+print()
+print("| solver | largest frames | peak B per pixel·frame | growth | estimate |")
+print("|---|---|---|---|---|")
+for s in results["pixels"]:
+    if s["points"]:
+        p = s["points"][-1]
+        side = int(math.sqrt(p["pixels"]))
+        print(f"| {s['solver']} | {side}^2 | {p['peak_bytes_per_pixel_frame']:.0f} | "
+              f"{p['growth_bytes_per_pixel_frame']:.0f} | {p['estimate_bytes_per_pixel_frame']:.0f} |")

@@ -109,7 +109,6 @@ Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const LeastSquar
   cg_.clear();
   for (size_t k = 0; k < slots; ++k) cg_.emplace_back(cg);
   w2_.assign(slots, std::vector<float>(rows, 0.0f));
-  residual_.assign(rows, 0.0f);
   m2_.assign(rows, 0.0f);
   return Status::Ok();
 }
@@ -152,17 +151,13 @@ double IrlsSolver::Reweight(std::span<const std::vector<float>> x, double reg, b
   // thread count); tgpt's objective sum_c |e_ic|^p is summed with them.
   double objective = 0;
   for (size_t c = 0; c < channels; ++c) {
-    op_->Apply(x[c].data(), residual_.data());
     const LeastSquaresSystem& base = base_[c];
-    objective += DeterministicSum(rows, [&](int64_t begin, int64_t end) {
-      double sum = 0;
-      for (int64_t i = begin; i < end; ++i) {
-        const double r = double(residual_[size_t(i)]) - base.b[size_t(i)];
-        const double e2 = double(base.w2[size_t(i)]) * r * r;
-        m2_[size_t(i)] = float((c == 0 ? 0.0 : double(m2_[size_t(i)])) + e2);
-        if (!reference) sum += p == 1.0 ? std::sqrt(e2) : std::pow(e2, 0.5 * p);
-      }
-      return sum;
+    objective += op_->ReduceResiduals(x[c].data(), [&](int64_t i, float ax) {
+      const double r = double(ax) - base.b[size_t(i)];
+      const double e2 = double(base.w2[size_t(i)]) * r * r;
+      m2_[size_t(i)] = float((c == 0 ? 0.0 : double(m2_[size_t(i)])) + e2);
+      if (reference) return 0.0;
+      return p == 1.0 ? std::sqrt(e2) : std::pow(e2, 0.5 * p);
     });
   }
   if (!reference) return objective;

@@ -81,9 +81,9 @@ class IrlsSolver {
   /// Sets up for `systems` (one per channel) on `op`. The systems' squared
   /// weights are the base weights; Solve multiplies them by the shared
   /// weights u_i into a weight buffer for each channel's cg. Memory beyond
-  /// the systems: two residual-sized float vectors (m^2, one channel's
-  /// residuals), and a weight buffer and a cg's scratch for each channel
-  /// (channels_at_once) or one for all.
+  /// the systems: one residual-sized float vector (m^2), and a weight
+  /// buffer and a cg's scratch for each channel (channels_at_once) or one
+  /// for all.
   Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems);
 
   /// Solves; `x` holds one vector per channel and is the starting point.
@@ -92,8 +92,8 @@ class IrlsSolver {
   const IrlsOptions& options() const { return options_; }
 
   /// One reweighting pass at `x` with regulariser reg (the residuals of
-  /// each channel in turn, then the shared weights u_i); returns the Lp
-  /// objective at x. Solve calls it once per outer iteration; it is public
+  /// each channel in turn, summed into m^2 without being stored); returns
+  /// the Lp objective at x. Solve calls it once per outer iteration; it is public
   /// for the benchmarks. Needs Compute first.
   /// With kReference weighting and `unweighted`, u = 1 (the first solve).
   double Reweight(std::span<const std::vector<float>> x, double reg, bool unweighted = false);
@@ -109,7 +109,6 @@ class IrlsSolver {
 
   std::vector<CgSolver> cg_;            // one per channel, or one
   std::vector<std::vector<float>> w2_;  // reweighted w2, as many as cg_
-  std::vector<float> residual_;         // one channel's A x_c
   std::vector<float> m2_;               // sum_c e_ic^2 at the last Reweight
   double reg_ = 0, scale_ = 1;          // the last Reweight's reg and rescaling
   bool unweighted_ = false;

@@ -21,6 +21,7 @@
 #include <span>
 #include <vector>
 
+#include "reconstruct/parallel.h"
 #include "reconstruct/problem.h"
 
 namespace tgpt {
@@ -54,6 +55,12 @@ class PoissonOperator {
 
   /// r = A x.
   void Apply(const float* x, float* r) const;
+  /// Calls f(i, (A x)_i) once for every residual row i, in parallel (f may
+  /// write entry i of other vectors), and returns the sum of f's double
+  /// results in a fixed order. Why: IRLS scores and reweights from the
+  /// residuals without a residual-sized vector.
+  template <typename F>
+  double ReduceResiduals(const float* x, const F& f) const;
   /// y = A^T r.
   void ApplyTranspose(const float* r, float* y) const;
   /// y = A^T diag(w2) b, without a residual-sized product in between.
@@ -110,6 +117,38 @@ class PoissonOperator {
   std::vector<uint32_t> t_begin_;
   std::vector<uint32_t> t_entry_;
 };
+
+template <typename F>
+double PoissonOperator::ReduceResiduals(const float* x, const F& f) const {
+  const int64_t kn = unknowns();
+  const int w = width_, h = height_;
+  // The three spatial rows of each unknown together (the rows of Apply).
+  double sum =
+      internal::DeterministicSum(int64_t(frames_) * h,
+                                 std::max<int64_t>(1, internal::kChunk / w),
+                                 [&](int64_t begin, int64_t end) {
+                                   double s = 0;
+                                   for (int64_t row = begin; row < end; ++row) {
+                                     const int yy = int(row % h);
+                                     const int64_t base = row * w;
+                                     for (int xx = 0; xx < w; ++xx) {
+                                       const int64_t i = base + xx;
+                                       s += f(i, x[i]);
+                                       s += f(kn + i, xx + 1 < w ? x[i + 1] - x[i] : 0.0f);
+                                       s += f(2 * kn + i, yy + 1 < h ? x[i + w] - x[i] : 0.0f);
+                                     }
+                                   }
+                                   return s;
+                                 });
+  if (has_temporal_) {
+    sum += internal::DeterministicSum(temporal_rows(), internal::kChunk, [&](int64_t b, int64_t e) {
+      double s = 0;
+      for (int64_t i = b; i < e; ++i) s += f(3 * kn + i, Sample(i, x) - x[i]);
+      return s;
+    });
+  }
+  return sum;
+}
 
 /// One channel's weighted least-squares system on an operator.
 struct LeastSquaresSystem {

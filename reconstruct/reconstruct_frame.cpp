@@ -2,6 +2,9 @@
 
 #include <oneapi/tbb/parallel_for.h>
 
+#include <algorithm>
+
+#include "io/check.h"
 #include "io/memory.h"
 
 namespace tgpt {
@@ -50,16 +53,39 @@ bool ChannelsInSequence(const SolverOptions& options, const ProblemSize& size, i
   return !fit || (info.parallel_within_channel && size.unknowns() > kChannelsInTurnUnknowns);
 }
 
+Status SolveTiles(const ScreenedPoissonProblem& problem,
+                  const SolverOptions& options,
+                  int tile,
+                  ReconstructResult* result);
+
 // SolveProblem's body; `release` (may be null) is the problem to release
 // planes of, the same object as `problem`, its colour too unless
-// `keep_colour`.
+// `keep_colour`; `tile` > 0 solves in tiles of that size.
 Status Solve(const ScreenedPoissonProblem& problem,
              const SolverOptions& options,
              ScreenedPoissonProblem* release,
              bool keep_colour,
+             int tile,
              ReconstructResult* result) {
   TGPT_RETURN_IF_ERROR(problem.Validate());
   TGPT_RETURN_IF_ERROR(options.Validate());
+  if (tile == 0) {
+    const ProblemSize whole{problem.pixels_per_frame(),
+                            problem.frames,
+                            int(problem.channels.size()),
+                            problem.has_temporal()};
+    tile = EstimateSolveMemory(options, whole, ResidentBytes()).tile;
+  }
+  if (tile > 0 && (tile < problem.width || tile < problem.height)) {
+    TGPT_RETURN_IF_ERROR(SolveTiles(problem, options, tile, result));
+    if (release) {
+      for (ChannelTerms& c : release->channels) ReleaseTerms(&c, keep_colour);
+      Release(&release->dt_valid);
+      Release(&release->forward_u);
+      Release(&release->forward_v);
+    }
+    return Status::Ok();
+  }
   const PoissonOperator op(problem);
   const size_t channels = problem.channels.size();
   if (release) {  // the operator has the motion
@@ -119,11 +145,128 @@ Status Solve(const ScreenedPoissonProblem& problem,
   return Status::Ok();
 }
 
+// Rows [y0, y0 + h) and columns [x0, x0 + w) of each of the planes of
+// `from` (W x H each); empty stays empty.
+std::vector<float> CropPlanes(
+    const std::vector<float>& from, int width, int height, int x0, int y0, int w, int h) {
+  if (from.empty()) return {};
+  const int64_t n = int64_t(width) * height;
+  const int64_t planes = int64_t(from.size()) / n;
+  std::vector<float> to(size_t(planes * w * h));
+  for (int64_t k = 0; k < planes; ++k) {
+    for (int y = 0; y < h; ++y) {
+      const float* row = from.data() + k * n + int64_t(y0 + y) * width + x0;
+      std::copy(row, row + w, to.data() + (k * h + y) * w);
+    }
+  }
+  return to;
+}
+
+// Solves `problem` in tiles of tile^2 pixels, each with kTileMargin pixels
+// of context, keeping each tile's answer inside the tile.
+Status SolveTiles(const ScreenedPoissonProblem& problem,
+                  const SolverOptions& options,
+                  int tile,
+                  ReconstructResult* result) {
+  const int w = problem.width, h = problem.height;
+  const int64_t n = problem.pixels_per_frame();
+  const size_t channels = problem.channels.size();
+  ReconstructResult r;
+  r.channels.assign(channels, std::vector<float>(size_t(problem.unknowns())));
+  r.summaries.resize(channels);
+  r.tile_size = tile;
+  SolverOptions one = options;
+  one.memory_limit = 0;  // each tile was sized to fit
+  for (int ty = 0; ty < h; ty += tile) {
+    for (int tx = 0; tx < w; tx += tile) {
+      const int x0 = std::max(0, tx - kTileMargin), y0 = std::max(0, ty - kTileMargin);
+      const int x1 = std::min(w, tx + tile + kTileMargin),
+                y1 = std::min(h, ty + tile + kTileMargin);
+      ReconstructResult part;
+      TGPT_RETURN_IF_ERROR(
+          Solve(CropProblem(problem, x0, y0, x1 - x0, y1 - y0), one, nullptr, true, 0, &part));
+      const int cw = x1 - x0, ch = y1 - y0;
+      const int64_t cn = int64_t(cw) * ch;
+      for (size_t c = 0; c < channels; ++c) {
+        for (int k = 0; k < problem.frames; ++k) {
+          for (int y = ty; y < std::min(h, ty + tile); ++y) {
+            const float* from = part.channels[c].data() + k * cn + int64_t(y - y0) * cw + (tx - x0);
+            std::copy(from,
+                      from + (std::min(w, tx + tile) - tx),
+                      r.channels[c].data() + k * n + int64_t(y) * w + tx);
+          }
+        }
+        SolverSummary& s = r.summaries[c];
+        const SolverSummary& p = part.summaries[c];
+        if (r.tiles == 0) {
+          s = p;
+          s.iterations = 0;
+          s.seconds = 0;
+        }
+        s.iterations += std::max(p.iterations, 0);
+        s.seconds += p.seconds;
+        // The worst tile's termination: not converged when one is not.
+        if (p.termination != Termination::kConverged) s.termination = p.termination;
+      }
+      r.terms = part.terms;
+      r.temporal_rows += part.temporal_rows;
+      r.moving_temporal_rows += part.moving_temporal_rows;
+      ++r.tiles;
+    }
+  }
+  for (SolverSummary& s : r.summaries) {
+    // Per-tile objectives and residuals overlap in the margins: not reported.
+    s.objective = s.initial_objective = -1;
+    s.initial_residual = s.final_residual = -1;
+    s.full_report.clear();
+    s.message = fmt::format("Solved in {} tiles of {}x{} pixels with {} pixels of context; {}",
+                            r.tiles,
+                            tile,
+                            tile,
+                            kTileMargin,
+                            s.termination == Termination::kConverged ? "every tile converged."
+                                                                     : "not every tile converged.");
+  }
+  *result = std::move(r);
+  return Status::Ok();
+}
+
 }  // namespace
 
-SolveMemory EstimateSolveMemory(const SolverOptions& options,
-                                const ProblemSize& size,
-                                int64_t resident) {
+ScreenedPoissonProblem CropProblem(
+    const ScreenedPoissonProblem& problem, int x0, int y0, int w, int h) {
+  TGPT_CHECK(x0 >= 0 && y0 >= 0 && w >= 1 && h >= 1 && x0 + w <= problem.width &&
+             y0 + h <= problem.height)
+      << "crop " << x0 << "," << y0 << " " << w << "x" << h;
+  ScreenedPoissonProblem out;
+  out.width = w;
+  out.height = h;
+  out.frames = problem.frames;
+  out.alpha = problem.alpha;
+  out.beta = problem.beta;
+  out.terms = problem.terms;
+  auto crop = [&](const std::vector<float>& v) {
+    return CropPlanes(v, problem.width, problem.height, x0, y0, w, h);
+  };
+  for (const ChannelTerms& c : problem.channels) {
+    out.channels.push_back({crop(c.color),
+                            crop(c.gx),
+                            crop(c.gy),
+                            crop(c.dt),
+                            crop(c.w_color),
+                            crop(c.w_gx),
+                            crop(c.w_gy),
+                            crop(c.w_dt)});
+  }
+  out.dt_valid = crop(problem.dt_valid);
+  out.forward_u = crop(problem.forward_u);
+  out.forward_v = crop(problem.forward_v);
+  return out;
+}
+
+namespace {
+
+SolveMemory EstimateWhole(const SolverOptions& options, const ProblemSize& size, int64_t resident) {
   const SolverInfo& info = *FindSolver(options.solver);
   SolveMemory m;
   m.in_sequence = ChannelsInSequence(options, size, resident);
@@ -137,17 +280,45 @@ SolveMemory EstimateSolveMemory(const SolverOptions& options,
   return m;
 }
 
+}  // namespace
+
+SolveMemory EstimateSolveMemory(const SolverOptions& options,
+                                const ProblemSize& size,
+                                int64_t resident) {
+  SolveMemory whole = EstimateWhole(options, size, resident);
+  if (!FindSolver(options.solver)->tiles || options.memory_limit <= 0 ||
+      resident + whole.total() <= options.memory_limit) {
+    return whole;
+  }
+  // The largest tile whose solve fits, with its own cropped problem (about
+  // 8 planes per frame and channel) beside the whole answer.
+  constexpr int kSizes[] = {1024, 768, 512, 384, 256, 128};
+  SolveMemory tiled;
+  for (int tile : kSizes) {
+    const int64_t side = tile + 2 * kTileMargin;
+    ProblemSize part = size;
+    part.pixels = std::min(size.pixels, side * side);
+    tiled = EstimateWhole(options, part, resident);
+    tiled.scratch += 32 * part.unknowns() * part.channels;
+    tiled.answer += whole.answer;
+    tiled.tile = tile;
+    if (resident + tiled.total() <= options.memory_limit) break;
+  }
+  return tiled;
+}
+
 Status SolveProblem(const ScreenedPoissonProblem& problem,
                     const SolverOptions& options,
-                    ReconstructResult* result) {
-  return Solve(problem, options, nullptr, true, result);
+                    ReconstructResult* result,
+                    int tile_size) {
+  return Solve(problem, options, nullptr, true, tile_size, result);
 }
 
 Status SolveProblemReleasing(ScreenedPoissonProblem* problem,
                              const SolverOptions& options,
                              ReconstructResult* result,
                              bool keep_colour) {
-  return Solve(*problem, options, problem, keep_colour, result);
+  return Solve(*problem, options, problem, keep_colour, 0, result);
 }
 
 }  // namespace tgpt

@@ -27,6 +27,10 @@ struct ReconstructResult {
   // The channels were solved one after another to stay within
   // SolverOptions::memory_limit.
   bool channels_in_sequence = false;
+  // ceres over the limit: the frame was solved in `tiles` overlapping tiles
+  // of tile_size^2 pixels plus kTileMargin on each side (0: in one piece).
+  int tiles = 0;
+  int tile_size = 0;
   // With feature guidance (SequenceOptions::features): what the regression
   // of the answer on the aux features did; "features" is then in `terms`.
   std::optional<RegressionSummary> regression;
@@ -57,9 +61,13 @@ struct ProblemSize {
 ///             per-channel scratch (channel_scratch_floats per unknown,
 ///             channel_scratch_rows per row) for each channel or for one.
 /// Checked against measured peaks in docs/benchmarks.md.
+/// A solver that tiles (ceres) and does not fit in one piece is estimated
+/// for its tile (`tile`, the side SolveProblem will use), its cropped
+/// problem and the whole answer.
 struct SolveMemory {
   int64_t systems = 0, op = 0, answer = 0, scratch = 0;
   bool in_sequence = false;
+  int tile = 0;  // > 0: solved in tiles of this side
 
   int64_t total() const { return systems + op + answer + scratch; }
 };
@@ -67,12 +75,31 @@ SolveMemory EstimateSolveMemory(const SolverOptions& options,
                                 const ProblemSize& size,
                                 int64_t resident);
 
+/// The part of `problem` inside [x0, x0 + w) x [y0, y0 + h) of every frame:
+/// every plane cropped; a temporal link whose motion leaves the rectangle
+/// has no row (as one leaving the frame).
+ScreenedPoissonProblem CropProblem(
+    const ScreenedPoissonProblem& problem, int x0, int y0, int w, int h);
+
+/// The pixels a tile solve adds on each side of its tile. Why 64: with
+/// data weight alpha^2 and unit gradient weights the screened Poisson
+/// answer's response to a change at distance d decays like
+/// exp(-alpha d) (5 pixels at alpha 0.2), so beyond 64 pixels the border
+/// moves the answer by about 3e-6 of the change, below ceres's tolerances.
+inline constexpr int kTileMargin = 64;
+
 /// Solves `problem` with options.solver. The starting point is the colour C
 /// (irls starts from its own L2 answer). A solver that fails returns an error
-/// naming it.
+/// naming it. When the solver tiles (ceres) and the whole problem would pass
+/// options.memory_limit, the frames are solved in square tiles, the largest
+/// of 1024, 768, 512, 384, 256 and 128 pixels whose problem fits (the
+/// smallest if none does), each with kTileMargin pixels of context, and
+/// each tile's answer is kept inside the tile only (`tile_size` > 0 forces
+/// that size).
 Status SolveProblem(const ScreenedPoissonProblem& problem,
                     const SolverOptions& options,
-                    ReconstructResult* result);
+                    ReconstructResult* result,
+                    int tile_size = 0);
 
 /// As SolveProblem, but each channel's gradient, temporal and weight planes
 /// (and the problem's motion) are released once the solve has what it

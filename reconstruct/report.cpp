@@ -26,6 +26,7 @@ nlohmann::json ResultJson(const ReconstructResult& result) {
   j["temporal_rows"] = result.temporal_rows;
   j["motion_compensated_rows"] = result.moving_temporal_rows;
   j["channels_in_sequence"] = result.channels_in_sequence;
+  if (result.tiles > 0) j["tiles"] = {{"count", result.tiles}, {"size", result.tile_size}};
   if (const auto& g = result.regression) {
     j["features"] = {{"pixels", g->pixels},
                      {"fallbacks", g->fallbacks},

@@ -87,13 +87,15 @@ struct SolverInfo {
   // large problems are solved one channel at a time even when all would fit
   // (ChannelsInSequence in reconstruct_frame.cpp).
   bool parallel_within_channel;
+  // true: over the memory limit the frames are solved in overlapping tiles
+  // (ceres, whose memory per pixel is 25 times the others'; SolveProblem).
+  bool tiles;
   // The memory estimate (SolveMemoryBytes): about how many floats per
   // unknown, and per residual row, one channel's solve allocates besides
   // its system (cg measured at 1280x720 x 10 frames, ceres from its 3.7 GB
   // per megapixel-frame of RGB; irls: its cg and the channel's reweighted
-  // w2), and the rows of scratch shared by all channels (irls: m^2 and a
-  // residual); and floats per pixel of one frame (the DCT's double
-  // planes: eigenvalues and two work planes).
+  // w2), and the rows of scratch shared by all channels (irls: m^2); and floats per pixel of one
+  // frame (the DCT's double planes: eigenvalues and two work planes).
   int channel_scratch_floats;
   int channel_scratch_rows;
   int channel_scratch_frame_floats;

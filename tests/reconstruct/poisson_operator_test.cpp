@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <random>
 
 #include "tests/reconstruct/problem_factory.h"
@@ -82,6 +83,28 @@ TEST_P(OperatorTest, WeightedTransposeIsTheTransposeOfTheProduct) {
   op.ApplyTranspose(product.data(), a.data());
   op.ApplyWeightedTranspose(w2.data(), b.data(), fused.data());
   EXPECT_EQ(a, fused);
+}
+
+TEST_P(OperatorTest, ReduceResidualsVisitsEveryRowOnceWithApplysValue) {
+  // Every row once, with the bits of Apply's row, and the sum of f's
+  // results equal to a plain double sum of them (to rounding of the order).
+  const ScreenedPoissonProblem p = MakeProblem();
+  const PoissonOperator op(p);
+  const std::vector<float> x = RandomVector(op.unknowns(), 31);
+  std::vector<float> ax(size_t(op.residuals()));
+  op.Apply(x.data(), ax.data());
+  std::vector<float> seen(ax.size(), 0.0f);
+  std::vector<int> visits(ax.size(), 0);
+  const double sum = op.ReduceResiduals(x.data(), [&](int64_t i, float v) {
+    seen[size_t(i)] = v;
+    ++visits[size_t(i)];
+    return double(v) * double(i % 7);
+  });
+  EXPECT_EQ(seen, ax);
+  EXPECT_EQ(std::count(visits.begin(), visits.end(), 1), int64_t(visits.size()));
+  double expected = 0;
+  for (size_t i = 0; i < ax.size(); ++i) expected += double(ax[i]) * double(i % 7);
+  EXPECT_NEAR(sum, expected, 1e-9 * (1 + std::abs(expected)));
 }
 
 TEST_P(OperatorTest, NormalIsTransposeTimesWeightedApply) {

@@ -81,6 +81,51 @@ TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
   }
 }
 
+TEST(Solver, CeresInTilesAgreesWithOneSolveEverywhereSeamsIncluded) {
+  // A frame of 224x48 in tiles of 64 (four tiles, each with 64 pixels of
+  // context), per frame and over 3 frames with motion: the tiled answer is
+  // the one-piece answer to within how far ceres's own tolerances leave its
+  // answer from a tighter solve's, on every pixel, the tile seams
+  // (columns 63/64, 127/128, 191/192) included.
+  for (const int frames : {1, 3}) {
+    ScreenedPoissonProblem p = testing::RandomProblem(224, 48, 21, 3);
+    if (frames > 1) testing::AddTemporal(&p, frames, 22, 1.5);
+    SolverOptions o;
+    o.solver = "ceres";
+    ReconstructResult whole, tight, tiled;
+    ASSERT_TRUE(SolveProblem(p, o, &whole).ok());
+    EXPECT_EQ(whole.tiles, 0);
+    ASSERT_TRUE(SolveProblem(p, o, &tiled, 64).ok());
+    EXPECT_EQ(tiled.tiles, 4);
+    EXPECT_EQ(tiled.tile_size, 64);
+    SolverOptions t = o;
+    t.ceres.function_tolerance = 1e-12;
+    t.ceres.gradient_tolerance = 1e-14;
+    t.ceres.parameter_tolerance = 1e-12;
+    t.ceres.max_iterations = 100;
+    ASSERT_TRUE(SolveProblem(p, t, &tight).ok());
+    for (size_t c = 0; c < 3; ++c) {
+      double tolerance = 0, seam = 0, worst = 0;
+      for (size_t i = 0; i < whole.channels[c].size(); ++i) {
+        tolerance =
+            std::max(tolerance, double(std::abs(whole.channels[c][i] - tight.channels[c][i])));
+        const double d = std::abs(double(whole.channels[c][i]) - tiled.channels[c][i]);
+        worst = std::max(worst, d);
+        const int x = int(i % 224);
+        if (x % 64 == 63 || (x % 64 == 0 && x > 0)) seam = std::max(seam, d);
+      }
+      EXPECT_GT(tolerance, 0) << frames << " frames, channel " << c;
+      EXPECT_LE(worst, tolerance) << frames << " frames, channel " << c << ": seams " << seam;
+      std::printf("frames %d channel %zu: tolerance %.3g, tiled %.3g (seams %.3g)\n",
+                  frames,
+                  c,
+                  tolerance,
+                  worst,
+                  seam);
+    }
+  }
+}
+
 TEST(Solver, UnknownNamesAndBadOptionsAreErrors) {
   SolverOptions o;
   o.solver = "fft";
