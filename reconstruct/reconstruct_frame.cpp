@@ -60,7 +60,9 @@ Status SolveTiles(const ScreenedPoissonProblem& problem,
 
 // SolveProblem's body; `release` (may be null) is the problem to release
 // planes of, the same object as `problem`, its colour too unless
-// `keep_colour`; `tile` > 0 solves in tiles of that size.
+// `keep_colour`; `tile` > 0 solves in tiles of that size, 0 in tiles when
+// the memory limit asks for them, -1 in one piece (a tile's own solve,
+// which decides on its channels under the same limit).
 Status Solve(const ScreenedPoissonProblem& problem,
              const SolverOptions& options,
              ScreenedPoissonProblem* release,
@@ -175,8 +177,6 @@ Status SolveTiles(const ScreenedPoissonProblem& problem,
   r.channels.assign(channels, std::vector<float>(size_t(problem.unknowns())));
   r.summaries.resize(channels);
   r.tile_size = tile;
-  SolverOptions one = options;
-  one.memory_limit = 0;  // each tile was sized to fit
   for (int ty = 0; ty < h; ty += tile) {
     for (int tx = 0; tx < w; tx += tile) {
       const int x0 = std::max(0, tx - kTileMargin), y0 = std::max(0, ty - kTileMargin);
@@ -184,7 +184,7 @@ Status SolveTiles(const ScreenedPoissonProblem& problem,
                 y1 = std::min(h, ty + tile + kTileMargin);
       ReconstructResult part;
       TGPT_RETURN_IF_ERROR(
-          Solve(CropProblem(problem, x0, y0, x1 - x0, y1 - y0), one, nullptr, true, 0, &part));
+          Solve(CropProblem(problem, x0, y0, x1 - x0, y1 - y0), options, nullptr, true, -1, &part));
       const int cw = x1 - x0, ch = y1 - y0;
       const int64_t cn = int64_t(cw) * ch;
       for (size_t c = 0; c < channels; ++c) {
@@ -209,6 +209,7 @@ Status SolveTiles(const ScreenedPoissonProblem& problem,
         if (p.termination != Termination::kConverged) s.termination = p.termination;
       }
       r.terms = part.terms;
+      r.channels_in_sequence = r.channels_in_sequence || part.channels_in_sequence;
       r.temporal_rows += part.temporal_rows;
       r.moving_temporal_rows += part.moving_temporal_rows;
       ++r.tiles;

@@ -90,12 +90,13 @@ struct SolverInfo {
   // true: over the memory limit the frames are solved in overlapping tiles
   // (ceres, whose memory per pixel is 25 times the others'; SolveProblem).
   bool tiles;
-  // The memory estimate (SolveMemoryBytes): about how many floats per
+  // The memory estimate (EstimateSolveMemory): about how many floats per
   // unknown, and per residual row, one channel's solve allocates besides
-  // its system (cg measured at 1280x720 x 10 frames, ceres from its 3.7 GB
-  // per megapixel-frame of RGB; irls: its cg and the channel's reweighted
-  // w2), and the rows of scratch shared by all channels (irls: m^2); and floats per pixel of one
-  // frame (the DCT's double planes: eigenvalues and two work planes).
+  // its system (measured at 1280x720: cg over 10 frames; ceres 1.7 GB for
+  // one channel of one frame, with two channels at once on 2 cores; irls:
+  // its cg and the channel's reweighted w2), the rows of scratch shared by
+  // all channels (irls: m^2), and floats per pixel of one frame (the DCT's
+  // double planes: eigenvalues and two work planes).
   int channel_scratch_floats;
   int channel_scratch_rows;
   int channel_scratch_frame_floats;
