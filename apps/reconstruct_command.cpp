@@ -337,8 +337,9 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
                 "Set NaN and Inf inputs to 0 (and report them) instead of failing");
   cmd->add_option("--memory-limit",
                   a->memory_limit,
-                  "Memory the solve may use, e.g. 8G (default: the machine's available memory); "
-                  "over it, dct, cg, irls and ceres solve the channels one after another");
+                  "Memory the solve may use, e.g. 8G (default: the machine's or the cgroup's "
+                  "available memory): a window that would not fit is refused, naming the --window "
+                  "that does; to fit, channels are solved one after another and ceres in tiles");
   cmd->add_option("--threads",
                   a->threads,
                   "Worker threads (default: all cores); the output does not depend on it");

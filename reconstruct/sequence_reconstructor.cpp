@@ -300,8 +300,9 @@ Status CheckWindowMemory(const SequenceOptions& options,
       }
     }
     return Errorf(
-        "{}: a window of {} frame{} of {}x{} with --solver {} needs about {:.2f} GB, more than the "
-        "{:.2f} GB that {} leaves; {}",
+        "{}: a window of {} frame{} of {}x{} with --solver {} needs about {:.2f} GiB, more than "
+        "the "
+        "{:.2f} GiB that {} leaves; {}",
         path,
         longest,
         longest == 1 ? "" : "s",
