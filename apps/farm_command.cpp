@@ -18,6 +18,7 @@
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
+#include "io/memory.h"
 #include "io/sequence.h"
 #include "reconstruct/sequence_reconstructor.h"
 #include "render/path_tracer.h"
@@ -96,6 +97,13 @@ std::string ReconstructFlags(const FarmArgs& a) {
   if (a.weights == "variance") f += fmt::format(" --variance-floor {}", a.variance_floor);
   // Without cgroups a task would use every core of its node: hold it to its share.
   if (a.cpus_per_task) f += fmt::format(" --threads {}", *a.cpus_per_task);
+  // And to its memory, so that a window that would not fit fails at once
+  // with the --window that does (Slurm's --mem is in megabytes without a
+  // unit; 0 means the whole node).
+  if (!a.mem.empty() && a.mem != "0") {
+    const bool unitless = a.mem.find_first_not_of("0123456789") == std::string::npos;
+    f += " --memory-limit " + a.mem + (unitless ? "M" : "");
+  }
   if (a.temporal)
     f += fmt::format(" --temporal --beta {} --beta-zero {} --window {} --step {}",
                      a.beta,
@@ -131,6 +139,12 @@ int RunFarm(const FarmArgs& a) {
     return ReportError(Errorf("--variance-floor {}: must be > 0", a.variance_floor));
   if (a.cpus_per_task && *a.cpus_per_task < 1) {
     return ReportError(Errorf("--cpus-per-task {}: must be >= 1", *a.cpus_per_task));
+  }
+  if (int64_t bytes = 0; !a.mem.empty() && a.mem != "0") {
+    const bool unitless = a.mem.find_first_not_of("0123456789") == std::string::npos;
+    if (Status s = ParseByteSize(a.mem + (unitless ? "M" : ""), &bytes); !s.ok()) {
+      return ReportError(Errorf("--mem {}", s.message()));
+    }
   }
   if (Status s = render.Validate(); !s.ok()) return ReportError(s);
   if (a.seed < 0 || a.seed > 0x7fffffff)
@@ -374,7 +388,8 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--time", a->time, "Slurm: time limit per task");
   cmd->add_option(
       "--cpus-per-task", a->cpus_per_task, "Slurm: cores per task (also every task's --threads)");
-  cmd->add_option("--mem", a->mem, "Slurm: memory per task (e.g. 8G)");
+  cmd->add_option(
+      "--mem", a->mem, "Slurm: memory per task (e.g. 8G); the reconstruction's --memory-limit too");
   cmd->callback([a, run] { *run = [a] { return RunFarm(*a); }; });
 }
 

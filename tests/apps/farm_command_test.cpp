@@ -157,6 +157,9 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
   for (const char* script : {"render.sbatch", "window.sbatch", "blend.sbatch"}) {
     const std::string text = testing::ReadFileBytes(dir.File(fmt::format("job2/{}", script)));
     EXPECT_NE(text.find("--threads 4"), std::string::npos) << script;  // the task's share of cores
+    if (std::string(script) != "render.sbatch") {                      // and of memory
+      EXPECT_NE(text.find("--memory-limit 8G"), std::string::npos) << script;
+    }
     for (const char* line : {"#SBATCH --partition=gpu",
                              "#SBATCH --account=lab",
                              "#SBATCH --time=1:00:00",
@@ -166,6 +169,11 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
       EXPECT_NE(text.find(line), std::string::npos) << script << ": " << line;
     }
   }
+  // Slurm's --mem without a unit is in megabytes.
+  r = RunTgpt(fmt::format("farm '{}' --job '{}' --frames 0-5 --mem 8000", scene, dir.File("job4")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(testing::ReadFileBytes(dir.File("job4/window.sbatch")).find("--memory-limit 8000M"),
+            std::string::npos);
 }
 
 TEST(FarmCommand, BadInputIsAOneLineError) {
@@ -179,6 +187,7 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
        "--window 8: larger than the sequence's 6 frames"},
       {fmt::format("farm '{}' --job '{}/sub'", scene, dir.File("file")), "--job"},
       {fmt::format("farm '{}' --job '{}' --chunk 0", scene, dir.File("j")), "--chunk 0"},
+      {fmt::format("farm '{}' --job '{}' --mem lots", scene, dir.File("j")), "--mem 'lots'"},
       {fmt::format("farm '{}' --job '{}' --solver fft", scene, dir.File("j")), "--solver 'fft'"},
       {fmt::format("farm --job '{}'", dir.File("j")), "give a scene to render, or --in"},
       {fmt::format("farm --in '{}' --job '{}'", dir.File("missing.%04d.exr"), dir.File("j")),
