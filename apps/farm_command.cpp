@@ -82,6 +82,23 @@ std::string SbatchHeader(const FarmArgs& a,
   return h;
 }
 
+// Slurm's --mem as tgpt's --memory-limit: a whole number with an optional
+// unit K, M, G or T, megabytes without one (as Slurm reads it); empty for
+// no --mem or 0 (the whole node). An error for anything Slurm would refuse.
+Status MemoryLimitOfMem(const std::string& mem, std::string* limit) {
+  limit->clear();
+  if (mem.empty() || mem == "0") return Status::Ok();
+  const size_t digits = mem.find_first_not_of("0123456789");
+  const std::string unit = digits == std::string::npos ? "" : mem.substr(digits);
+  if (digits == 0 || !(unit.empty() ||
+                       (unit.size() == 1 && std::string("KMGT").find(unit) != std::string::npos))) {
+    return Errorf("--mem '{}': not a Slurm memory size (a whole number, then K, M, G or T)", mem);
+  }
+  *limit = unit.empty() ? mem + "M" : mem;
+  int64_t bytes = 0;
+  return ParseByteSize(*limit, &bytes);
+}
+
 // The reconstruct options every window and the blend share (so that the
 // window files' tgpt:reconstruction matches).
 std::string ReconstructFlags(const FarmArgs& a) {
@@ -98,11 +115,9 @@ std::string ReconstructFlags(const FarmArgs& a) {
   // Without cgroups a task would use every core of its node: hold it to its share.
   if (a.cpus_per_task) f += fmt::format(" --threads {}", *a.cpus_per_task);
   // And to its memory, so that a window that would not fit fails at once
-  // with the --window that does (Slurm's --mem is in megabytes without a
-  // unit; 0 means the whole node).
-  if (!a.mem.empty() && a.mem != "0") {
-    const bool unitless = a.mem.find_first_not_of("0123456789") == std::string::npos;
-    f += " --memory-limit " + a.mem + (unitless ? "M" : "");
+  // with the --window that does.
+  if (std::string limit; MemoryLimitOfMem(a.mem, &limit).ok() && !limit.empty()) {
+    f += " --memory-limit " + limit;
   }
   if (a.temporal)
     f += fmt::format(" --temporal --beta {} --beta-zero {} --window {} --step {}",
@@ -140,12 +155,8 @@ int RunFarm(const FarmArgs& a) {
   if (a.cpus_per_task && *a.cpus_per_task < 1) {
     return ReportError(Errorf("--cpus-per-task {}: must be >= 1", *a.cpus_per_task));
   }
-  if (int64_t bytes = 0; !a.mem.empty() && a.mem != "0") {
-    const bool unitless = a.mem.find_first_not_of("0123456789") == std::string::npos;
-    if (Status s = ParseByteSize(a.mem + (unitless ? "M" : ""), &bytes); !s.ok()) {
-      return ReportError(Errorf("--mem {}", s.message()));
-    }
-  }
+  std::string memory_limit;
+  if (Status s = MemoryLimitOfMem(a.mem, &memory_limit); !s.ok()) return ReportError(s);
   if (Status s = render.Validate(); !s.ok()) return ReportError(s);
   if (a.seed < 0 || a.seed > 0x7fffffff)
     return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));

@@ -71,6 +71,8 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
     o->solver.memory_limit = DefaultMemoryBudget();
   } else if (Status s = ParseByteSize(a.memory_limit, &o->solver.memory_limit); !s.ok()) {
     return Errorf("--memory-limit {}", s.message());
+  } else {
+    o->solver.tile_memory = o->solver.memory_limit;
   }
   if ((a.solve_window || a.blend) && a.parts.empty()) {
     return Status::Error(a.blend ? "--blend needs --parts DIR"

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <fstream>
 #include <string>
 
 namespace tgpt {
@@ -48,24 +49,50 @@ int64_t StatmBytes(int index) {
 
 }  // namespace
 
-int64_t CgroupAvailableBytes() {
-  // v2 (one hierarchy; the process's own cgroup is mounted at the root in
-  // a container or under Slurm's cgroup/v2 plugin), then v1.
-  struct Files {
-    const char* limit;
-    const char* usage;
+int64_t CgroupAvailableBytes(const std::string& self_cgroup, const std::string& mount) {
+  // The process's cgroup: v2's "0::/path" line, or v1's memory controller
+  // ("N:...memory...:/path"), whose files live under mount/memory.
+  std::ifstream in(self_cgroup);
+  std::string line, v2_path, v1_path;
+  while (std::getline(in, line)) {
+    const size_t first = line.find(':'), second = line.find(':', first + 1);
+    if (first == std::string::npos || second == std::string::npos) continue;
+    const std::string controllers = line.substr(first + 1, second - first - 1);
+    const std::string path = line.substr(second + 1);
+    if (line.compare(0, first, "0") == 0 && controllers.empty()) v2_path = path;
+    if (("," + controllers + ",").find(",memory,") != std::string::npos) v1_path = path;
+  }
+  struct Layout {
+    std::string base, path, limit, usage;
   };
-  constexpr Files kFiles[] = {{"/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"},
-                              {"/sys/fs/cgroup/memory/memory.limit_in_bytes",
-                               "/sys/fs/cgroup/memory/memory.usage_in_bytes"}};
-  for (const Files& f : kFiles) {
-    const int64_t limit = ReadNumber(f.limit);
-    const int64_t usage = ReadNumber(f.usage);
-    // v1 writes "no limit" as a huge number (PAGE_COUNTER_MAX pages).
-    if (limit <= 0 || usage < 0 || limit >= (int64_t(1) << 60)) continue;
-    return std::max<int64_t>(limit - usage, 1);
+  const Layout layouts[] = {
+      {mount, v2_path, "memory.max", "memory.current"},
+      {mount + "/memory", v1_path, "memory.limit_in_bytes", "memory.usage_in_bytes"}};
+  for (const Layout& l : layouts) {
+    if (l.path.empty() || l.path[0] != '/') continue;
+    // The tightest room of the cgroup and its parents (a parent's limit
+    // binds its children too).
+    int64_t room = 0;
+    for (std::string path = l.path;;) {
+      const std::string dir = l.base + (path == "/" ? "" : path);
+      const int64_t limit = ReadNumber((dir + "/" + l.limit).c_str());
+      const int64_t usage = ReadNumber((dir + "/" + l.usage).c_str());
+      // "max" reads as -1; v1 writes "no limit" as a huge number.
+      if (limit > 0 && usage >= 0 && limit < (int64_t(1) << 60)) {
+        const int64_t here = std::max<int64_t>(limit - usage, 1);
+        room = room > 0 ? std::min(room, here) : here;
+      }
+      if (path == "/") break;
+      const size_t slash = path.find_last_of('/');
+      path = slash == 0 ? "/" : path.substr(0, slash);
+    }
+    if (room > 0) return room;
   }
   return 0;
+}
+
+int64_t CgroupAvailableBytes() {
+  return CgroupAvailableBytes("/proc/self/cgroup", "/sys/fs/cgroup");
 }
 
 int64_t DefaultMemoryBudget() {

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <string_view>
 
 #include "io/status.h"
@@ -13,11 +14,15 @@ namespace tgpt {
 /// 0 when it cannot be read.
 int64_t AvailableMemoryBytes();
 
-/// What this process may still allocate under its memory cgroup (v2
-/// memory.max - memory.current, or v1 memory.limit_in_bytes -
+/// What this process may still allocate under its memory cgroup and its
+/// parents (v2 memory.max - memory.current, or v1 memory.limit_in_bytes -
 /// memory.usage_in_bytes, as a Slurm job's cgroup or a container sets
-/// them); 0 when there is no limit or it cannot be read.
+/// them; the cgroup from /proc/self/cgroup); 0 when there is no limit or it
+/// cannot be read.
 int64_t CgroupAvailableBytes();
+/// The same from a /proc/self/cgroup file and the cgroup mount point (for
+/// tests): the process's cgroup and its parents, the tightest room left.
+int64_t CgroupAvailableBytes(const std::string& self_cgroup, const std::string& mount);
 
 /// The default memory budget: what this process holds now plus what it may
 /// still allocate, the smaller of the machine's available memory and the

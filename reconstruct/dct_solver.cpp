@@ -176,13 +176,8 @@ Status DctSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& s
   }
   TGPT_RETURN_IF_ERROR(Compute(op, d, gx, gy));
   // Solve's buffers; the preconditioner (the other Compute) needs none.
-  const int64_t n = op.unknowns();
-  rhs_.assign(size_t(n), 0.0f);
-  if (diagnostics_) {
-    r_.assign(size_t(n), 0.0f);
-    scratch_.assign(size_t(std::max<int64_t>(op.temporal_rows(), 1)), 0.0f);
-    residuals_.assign(size_t(op.residuals()), 0.0f);
-  }
+  rhs_.assign(size_t(op.unknowns()), 0.0f);
+  if (diagnostics_) AllocateDiagnostics();
   dt_w2_ = gt;
   if (dt_w2_ > 0) {
     frame_matrix_ = DctMatrix(op.frames());
@@ -219,6 +214,12 @@ void DctSolver::Transform(cv::Mat& m, bool inverse) {
       gemm_out_.copyTo(m);
     }
   }
+}
+
+void DctSolver::AllocateDiagnostics() {
+  r_.assign(size_t(op_->unknowns()), 0.0f);
+  scratch_.assign(size_t(std::max<int64_t>(op_->temporal_rows(), 1)), 0.0f);
+  residuals_.assign(size_t(op_->residuals()), 0.0f);
 }
 
 void DctSolver::TransformFrames(std::vector<double>* volume, bool inverse) {
@@ -321,6 +322,7 @@ SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
   }
   summary.iterations = 0;
   if (diagnostics_) {
+    if (residuals_.empty()) AllocateDiagnostics();  // turned on after Compute
     summary.initial_residual = 1.0;
     summary.final_residual = RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_);
     summary.objective = L2Objective(*op_, system, x, residuals_.data());

@@ -52,6 +52,8 @@ class DctSolver {
 
  private:
   void Transform(cv::Mat& m, bool inverse);
+  // The diagnostics' scratch (Solve's normal-equation residual and objective).
+  void AllocateDiagnostics();
   // The 1D DCT along the frame axis of K planes (in place), for the 3D solve.
   void TransformFrames(std::vector<double>* volume, bool inverse);
 

@@ -37,19 +37,30 @@ int64_t ChannelBytes(const SolverInfo& info, const ProblemSize& size) {
 // solves the channels one after another even when all would fit: on 2 cores
 // at 1280x720 x 10 frames (9.2M unknowns) that takes about the same time
 // (cg 27 s against 31 at once, irls 67.8 against 66.2) with a third of the
-// scratch, while
-// a single 720p frame (0.9M) is faster at once (irls L1D 7.6 s against 9.3:
-// its short passes wait less on each other's barriers).
+// scratch, while a single 720p frame (0.9M) is faster at once (irls L1D
+// 7.6 s against 9.3: its short passes wait less on each other's barriers).
 constexpr int64_t kChannelsInTurnUnknowns = int64_t(1) << 21;
 
+ProblemSize SizeOf(const ScreenedPoissonProblem& problem) {
+  return {problem.pixels_per_frame(),
+          problem.frames,
+          int(problem.channels.size()),
+          problem.has_temporal() && problem.frames > 1};
+}
+
 // The channels go one after another when all at once would pass the limit,
-// or when the problem is large and each channel's solve is parallel.
+// or when the problem is large and each channel's solve is parallel. All at
+// once is every channel's share (ChannelBytes) and, for coupled channels,
+// their systems and the shared scratch, built after this choice.
 bool ChannelsInSequence(const SolverOptions& options, const ProblemSize& size, int64_t resident) {
   const SolverInfo& info = *FindSolver(options.solver);
   if (!info.channels_in_turn || size.channels < 2) return false;
-  const bool fit =
-      options.memory_limit <= 0 ||
-      resident + int64_t(size.channels) * ChannelBytes(info, size) <= options.memory_limit;
+  int64_t at_once = int64_t(size.channels) * ChannelBytes(info, size);
+  if (!info.independent_channels) {
+    at_once +=
+        (8 * int64_t(size.channels) + 4 * int64_t(info.shared_scratch_rows)) * size.residuals();
+  }
+  const bool fit = options.memory_limit <= 0 || resident + at_once <= options.memory_limit;
   return !fit || (info.parallel_within_channel && size.unknowns() > kChannelsInTurnUnknowns);
 }
 
@@ -71,13 +82,7 @@ Status Solve(const ScreenedPoissonProblem& problem,
              ReconstructResult* result) {
   TGPT_RETURN_IF_ERROR(problem.Validate());
   TGPT_RETURN_IF_ERROR(options.Validate());
-  if (tile == 0) {
-    const ProblemSize whole{problem.pixels_per_frame(),
-                            problem.frames,
-                            int(problem.channels.size()),
-                            problem.has_temporal()};
-    tile = EstimateSolveMemory(options, whole, ResidentBytes()).tile;
-  }
+  if (tile == 0) tile = EstimateSolveMemory(options, SizeOf(problem), 0).tile;
   if (tile > 0 && (tile < problem.width || tile < problem.height)) {
     TGPT_RETURN_IF_ERROR(SolveTiles(problem, options, tile, result));
     if (release) {
@@ -108,8 +113,7 @@ Status Solve(const ScreenedPoissonProblem& problem,
   for (size_t c = 0; c < channels; ++c) r.channels[c] = problem.channels[c].color;
 
   const SolverInfo& info = *FindSolver(options.solver);
-  const ProblemSize size{op.pixels_per_frame(), op.frames(), int(channels), op.has_temporal()};
-  r.channels_in_sequence = ChannelsInSequence(options, size, ResidentBytes());
+  r.channels_in_sequence = ChannelsInSequence(options, SizeOf(problem), ResidentBytes());
   std::unique_ptr<Solver> solver;
   SolverOptions chosen = options;
   chosen.irls.channels_at_once = !r.channels_in_sequence;
@@ -117,9 +121,9 @@ Status Solve(const ScreenedPoissonProblem& problem,
   if (r.channels_in_sequence && info.independent_channels) {
     // One channel at a time: its system and the solver's scratch exist for
     // its own solve only (a third of the memory of all three at once). cg
-    // and dct parallelise within a channel, so they are 10-25% slower this
-    // way (1280x720 x 10 frames, 2 cores); ceres runs each channel on one
-    // thread, so it is up to 3 times slower.
+    // and dct parallelise within a channel (see kChannelsInTurnUnknowns for
+    // the cost); ceres runs each channel on one thread, so it is up to 3
+    // times slower.
     for (size_t c = 0; c < channels; ++c) {
       std::vector<LeastSquaresSystem> system(1);
       BuildSystem(problem, int(c), op, &system[0]);
@@ -208,12 +212,21 @@ Status SolveTiles(const ScreenedPoissonProblem& problem,
         // The worst tile's termination: not converged when one is not.
         if (p.termination != Termination::kConverged) s.termination = p.termination;
       }
-      r.terms = part.terms;
       r.channels_in_sequence = r.channels_in_sequence || part.channels_in_sequence;
-      r.temporal_rows += part.temporal_rows;
-      r.moving_temporal_rows += part.moving_temporal_rows;
       ++r.tiles;
     }
+  }
+  // The terms and temporal rows of the whole problem, not of the tiles'
+  // overlapping crops.
+  if (problem.has_temporal()) {
+    const PoissonOperator op(problem);
+    r.temporal_rows = op.valid_temporal_rows();
+    r.moving_temporal_rows = op.moving_temporal_rows();
+  }
+  r.terms = problem.terms;
+  if (r.terms.empty()) {
+    r.terms = {"data", "dx", "dy"};
+    if (r.temporal_rows > 0) r.terms.push_back("dt");
   }
   for (SolverSummary& s : r.summaries) {
     // Per-tile objectives and residuals overlap in the margins: not reported.
@@ -287,8 +300,10 @@ SolveMemory EstimateSolveMemory(const SolverOptions& options,
                                 const ProblemSize& size,
                                 int64_t resident) {
   SolveMemory whole = EstimateWhole(options, size, resident);
-  if (!FindSolver(options.solver)->tiles || options.memory_limit <= 0 ||
-      resident + whole.total() <= options.memory_limit) {
+  // Tiles follow from tile_memory and the size alone (see SolverOptions).
+  const int64_t limit = options.tile_memory;
+  if (!FindSolver(options.solver)->tiles || limit <= 0 ||
+      EstimateWhole(options, size, 0).total() <= limit) {
     return whole;
   }
   // The largest tile whose solve fits, with its own cropped problem (about
@@ -299,11 +314,12 @@ SolveMemory EstimateSolveMemory(const SolverOptions& options,
     const int64_t side = tile + 2 * kTileMargin;
     ProblemSize part = size;
     part.pixels = std::min(size.pixels, side * side);
-    tiled = EstimateWhole(options, part, resident);
-    tiled.scratch += 32 * part.unknowns() * part.channels;
+    // The whole problem's planes stay while its tiles are solved.
+    tiled = EstimateWhole(options, part, 0);
+    tiled.scratch += 32 * (part.unknowns() + size.unknowns()) * part.channels;
     tiled.answer += whole.answer;
     tiled.tile = tile;
-    if (resident + tiled.total() <= options.memory_limit) break;
+    if (tiled.total() <= limit) break;
   }
   return tiled;
 }

@@ -24,8 +24,9 @@ struct ReconstructResult {
   // Temporal rows used, and those of them that are motion compensated.
   int64_t temporal_rows = 0;
   int64_t moving_temporal_rows = 0;
-  // The channels were solved one after another to stay within
-  // SolverOptions::memory_limit.
+  // The channels were solved one after another: to stay within
+  // SolverOptions::memory_limit, or because the problem is large
+  // (ChannelsInSequence in reconstruct_frame.cpp).
   bool channels_in_sequence = false;
   // ceres over the limit: the frame was solved in `tiles` overlapping tiles
   // of tile_size^2 pixels plus kTileMargin on each side (0: in one piece).
@@ -59,7 +60,8 @@ struct ProblemSize {
 ///   answer    4 x unknowns x channels
 ///   scratch   4 x SolverInfo::shared_scratch_rows x residuals, and the
 ///             per-channel scratch (channel_scratch_floats per unknown,
-///             channel_scratch_rows per row) for each channel or for one.
+///             channel_scratch_rows per row, channel_scratch_frame_floats
+///             per pixel of a frame) for each channel or for one.
 /// Checked against measured peaks in docs/benchmarks.md.
 /// A solver that tiles (ceres) and does not fit in one piece is estimated
 /// for its tile (`tile`, the side SolveProblem will use), its cropped
@@ -91,7 +93,7 @@ inline constexpr int kTileMargin = 64;
 /// Solves `problem` with options.solver. The starting point is the colour C
 /// (irls starts from its own L2 answer). A solver that fails returns an error
 /// naming it. When the solver tiles (ceres) and the whole problem would pass
-/// options.memory_limit, the frames are solved in square tiles, the largest
+/// options.tile_memory, the frames are solved in square tiles, the largest
 /// of 1024, 768, 512, 384, 256 and 128 pixels whose problem fits (the
 /// smallest if none does), each with kTileMargin pixels of context, and
 /// each tile's answer is kept inside the tile only (`tile_size` > 0 forces

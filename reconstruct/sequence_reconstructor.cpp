@@ -113,6 +113,7 @@ std::string SequenceOptions::Fingerprint() const {
         c.function_tolerance,
         c.gradient_tolerance,
         c.parameter_tolerance);
+    if (s.tile_memory > 0) text += fmt::format(" ceres.tile_memory={}", s.tile_memory);
   }
   if (s.solver == "admm") {
     const AdmmOptions& a = s.admm;
@@ -300,9 +301,8 @@ Status CheckWindowMemory(const SequenceOptions& options,
       }
     }
     return Errorf(
-        "{}: a window of {} frame{} of {}x{} with --solver {} needs about {:.2f} GiB, more than "
-        "the "
-        "{:.2f} GiB that {} leaves; {}",
+        "{}: a window of {} frame{} of {}x{} with --solver {} needs about {:.2f} GiB, "
+        "more than the {:.2f} GiB that {} leaves; {}",
         path,
         longest,
         longest == 1 ? "" : "s",

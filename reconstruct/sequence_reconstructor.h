@@ -101,12 +101,16 @@ struct WindowSolution {
 /// `pixels` pixels, each read as `floats_read` float channels per pixel,
 /// beyond what the process holds before (`resident` bytes), with N = pixels
 /// x frames and C = 3 colour channels:
-///   blend     4 C N (the frames awaiting later windows)
+///   fixed     16 MiB (the EXR reader's buffers, the thread pools; measured
+///             on 160x120 frames with 2 threads)
+///   + blend   4 C N (the frames awaiting later windows)
 ///   + the largest of
 ///     reading   2 x 4 floats_read N (the frames and the problem built from them)
 ///     systems   4 floats_read N + the solve's systems and operator
 ///     solve     features (and with them 4 C N, the colour) +
-///               EstimateSolveMemory's total
+///               EstimateSolveMemory's total + waiting, the planes of the
+///               channels still to come when an independent solver takes
+///               them in turn: (4 floats_read N - colour - features) (C-1)/C
 ///     guidance  features + 4 C N + the answer + 68 N (the regression's
 ///               packed neighbourhoods)
 /// where features = 4 x (the feature layers' channels) x N with --features.

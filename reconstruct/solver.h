@@ -42,10 +42,18 @@ struct SolverOptions {
   CeresOptions ceres;  // ceres
   AdmmOptions admm;    // admm
   // Bytes the solve may use (with what the process holds already); 0: no
-  // limit. The channels are solved at once when that fits, else one after
-  // another (the same answer; a third of the scratch, and for independent
-  // channels of the systems too). admm has no such choice.
+  // limit. The channels are solved at once when that fits and the problem
+  // is small (2^21 unknowns or fewer), else one after another (the same
+  // answer; a third of the scratch, and for independent channels of the
+  // systems too). admm has no such choice. It does not make ceres tile
+  // (tile_memory does).
   int64_t memory_limit = 0;
+  // ceres: the memory its tiles are sized for (0: one piece). Why apart
+  // from memory_limit: tiles change the answer (within ceres's tolerance),
+  // so they follow only from this number and the problem's size, never from
+  // the free memory of the moment, and it is part of the fingerprint. The
+  // CLI sets it from an explicit --memory-limit.
+  int64_t tile_memory = 0;
   /// An error names the unknown solver or the option at fault.
   Status Validate() const;
 };

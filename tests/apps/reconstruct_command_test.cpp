@@ -326,8 +326,8 @@ TEST(ReconstructCommand, ATemporalWindowRunsJustAboveItsAddressSpaceBudgetAndNot
   // written.
   testing::ScratchDir dir;
   testing::WriteMovingSequence(dir.File("in.{:04d}.exr"), 10, 160, 120, 5);
-  const std::string base =
-      fmt::format("reconstruct --in '{}' --frames 0-9 --quiet --json -", dir.File("in.%04d.exr"));
+  const std::string base = fmt::format(
+      "reconstruct --in '{}' --frames 0-9 --threads 2 --quiet --json -", dir.File("in.%04d.exr"));
   auto r = RunTgpt(base + fmt::format(" --out '{}'", dir.File("a.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json memory = nlohmann::json::parse(r.out)["memory"];

@@ -3,7 +3,9 @@
 
 #include <gtest/gtest.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
+#include <filesystem>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -89,12 +91,43 @@ TEST(Memory, TheAddressSpaceLimitIsRlimitAs) {
   }
 }
 
+TEST(Memory, TheCgroupRoomIsTheTightestOfTheProcessCgroupAndItsParents) {
+  // A cgroup v2 tree under a temporary mount: the job's own limit leaves
+  // 3000 bytes, its parent's 1000 ("max" and missing files set none); a v1
+  // memory controller line is read when there is no v2 line.
+  const std::filesystem::path root =
+      std::filesystem::temp_directory_path() / ("tgpt-cgroup-" + std::to_string(getpid()));
+  std::filesystem::remove_all(root);
+  auto write = [&](const std::filesystem::path& file, const std::string& text) {
+    std::filesystem::create_directories(file.parent_path());
+    std::ofstream(file) << text << "\n";
+  };
+  write(root / "self", "0::/slurm/job7/step0");
+  write(root / "fs/memory.max", "max");
+  write(root / "fs/memory.current", "123");
+  write(root / "fs/slurm/memory.max", "5000");
+  write(root / "fs/slurm/memory.current", "4000");
+  write(root / "fs/slurm/job7/memory.max", "8000");
+  write(root / "fs/slurm/job7/memory.current", "5000");
+  write(root / "fs/slurm/job7/step0/memory.max", "max");
+  EXPECT_EQ(CgroupAvailableBytes((root / "self").string(), (root / "fs").string()), 1000);
+  write(root / "fs/slurm/memory.max", "max");
+  EXPECT_EQ(CgroupAvailableBytes((root / "self").string(), (root / "fs").string()), 3000);
+  write(root / "self", "12:cpu,cpuacct:/x\n4:memory:/job9");
+  write(root / "fs/memory/job9/memory.limit_in_bytes", "9223372036854771712");  // v1's none
+  write(root / "fs/memory/job9/memory.usage_in_bytes", "10");
+  EXPECT_EQ(CgroupAvailableBytes((root / "self").string(), (root / "fs").string()), 0);
+  write(root / "fs/memory/job9/memory.limit_in_bytes", "2000");
+  EXPECT_EQ(CgroupAvailableBytes((root / "self").string(), (root / "fs").string()), 1990);
+  EXPECT_EQ(CgroupAvailableBytes((root / "missing").string(), (root / "fs").string()), 0);
+  std::filesystem::remove_all(root);
+}
+
 TEST(Memory, TheDefaultBudgetIsWhatIsHeldPlusTheSmallerOfTheAvailableMemories) {
   const int64_t budget = DefaultMemoryBudget();
   const int64_t cgroup = CgroupAvailableBytes();
   int64_t free = AvailableMemoryBytes();
   if (cgroup > 0) free = std::min(free, cgroup);
-  EXPECT_GE(cgroup, 0);
   EXPECT_GT(budget, ResidentBytes());
   EXPECT_NEAR(double(budget), double(ResidentBytes() + free), 256e6);
 }

@@ -82,46 +82,60 @@ TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
 }
 
 TEST(Solver, CeresInTilesAgreesWithOneSolveEverywhereSeamsIncluded) {
-  // A frame of 224x48 in tiles of 64 (four tiles, each with 64 pixels of
-  // context), per frame and over 3 frames with motion: the tiled answer is
-  // the one-piece answer to within how far ceres's own tolerances leave its
-  // answer from a tighter solve's, on every pixel, the tile seams
-  // (columns 63/64, 127/128, 191/192) included.
+  // 224x160 frames in tiles of 64 (4 x 3 tiles, each with 64 pixels of
+  // context, cut at the frame's edges).
+  // - With the squared loss ceres solves the L2 problem to its tolerance, so
+  //   the tiled answer differs from the one-piece answer only by what the
+  //   margin leaves of the tiles' borders: 1e-4 on every pixel, the seams
+  //   (columns and rows 63/64 and 127/128) included.
+  // - With the default Huber loss, per frame and over 3 frames with motion,
+  //   it is within how far ceres's default tolerances leave the one-piece
+  //   answer from a tighter solve's.
+  auto compare = [](const ReconstructResult& a, const ReconstructResult& b, double* seam) {
+    double worst = 0;
+    *seam = 0;
+    for (size_t c = 0; c < a.channels.size(); ++c) {
+      for (size_t i = 0; i < a.channels[c].size(); ++i) {
+        const double d = std::abs(double(a.channels[c][i]) - b.channels[c][i]);
+        worst = std::max(worst, d);
+        const int x = int(i % 224), y = int((i / 224) % 160);
+        const bool on_seam =
+            x % 64 == 63 || (x % 64 == 0 && x > 0) || y % 64 == 63 || (y % 64 == 0 && y > 0);
+        if (on_seam) *seam = std::max(*seam, d);
+      }
+    }
+    return worst;
+  };
+  SolverOptions o;
+  o.solver = "ceres";
+  SolverOptions tight = o;
+  tight.ceres.function_tolerance = 1e-12;
+  tight.ceres.gradient_tolerance = 1e-14;
+  tight.ceres.parameter_tolerance = 1e-12;
+  tight.ceres.max_iterations = 60;
   for (const int frames : {1, 3}) {
-    ScreenedPoissonProblem p = testing::RandomProblem(224, 48, 21, 3);
+    ScreenedPoissonProblem p = testing::RandomProblem(224, 160, 21, 3);
     if (frames > 1) testing::AddTemporal(&p, frames, 22, 1.5);
-    SolverOptions o;
-    o.solver = "ceres";
-    ReconstructResult whole, tight, tiled;
+    ReconstructResult whole, tiled, whole_tight;
     ASSERT_TRUE(SolveProblem(p, o, &whole).ok());
     EXPECT_EQ(whole.tiles, 0);
     ASSERT_TRUE(SolveProblem(p, o, &tiled, 64).ok());
-    EXPECT_EQ(tiled.tiles, 4);
+    EXPECT_EQ(tiled.tiles, 12);
     EXPECT_EQ(tiled.tile_size, 64);
-    SolverOptions t = o;
-    t.ceres.function_tolerance = 1e-12;
-    t.ceres.gradient_tolerance = 1e-14;
-    t.ceres.parameter_tolerance = 1e-12;
-    t.ceres.max_iterations = 100;
-    ASSERT_TRUE(SolveProblem(p, t, &tight).ok());
-    for (size_t c = 0; c < 3; ++c) {
-      double tolerance = 0, seam = 0, worst = 0;
-      for (size_t i = 0; i < whole.channels[c].size(); ++i) {
-        tolerance =
-            std::max(tolerance, double(std::abs(whole.channels[c][i] - tight.channels[c][i])));
-        const double d = std::abs(double(whole.channels[c][i]) - tiled.channels[c][i]);
-        worst = std::max(worst, d);
-        const int x = int(i % 224);
-        if (x % 64 == 63 || (x % 64 == 0 && x > 0)) seam = std::max(seam, d);
-      }
-      EXPECT_GT(tolerance, 0) << frames << " frames, channel " << c;
-      EXPECT_LE(worst, tolerance) << frames << " frames, channel " << c << ": seams " << seam;
-      std::printf("frames %d channel %zu: tolerance %.3g, tiled %.3g (seams %.3g)\n",
-                  frames,
-                  c,
-                  tolerance,
-                  worst,
-                  seam);
+    EXPECT_EQ(tiled.temporal_rows, whole.temporal_rows);
+    ASSERT_TRUE(SolveProblem(p, tight, &whole_tight).ok());
+    double seam = 0;
+    const double tolerance = compare(whole, whole_tight, &seam);
+    EXPECT_GT(tolerance, 0) << frames;
+    EXPECT_LE(compare(whole, tiled, &seam), tolerance) << frames << " frames; seams " << seam;
+    if (frames == 1) {
+      SolverOptions l2 = tight;
+      ASSERT_TRUE(ParseCeresLoss("squared", &l2.ceres).ok());
+      ReconstructResult whole_l2, tiled_l2;
+      ASSERT_TRUE(SolveProblem(p, l2, &whole_l2).ok());
+      ASSERT_TRUE(SolveProblem(p, l2, &tiled_l2, 64).ok());
+      EXPECT_LE(compare(whole_l2, tiled_l2, &seam), 1e-4) << "seams " << seam;
+      EXPECT_GT(seam, 0);  // the seams were looked at
     }
   }
 }
