@@ -19,6 +19,20 @@ void ReleaseTerms(ChannelTerms* c, bool keep_colour) {
   if (!keep_colour) Release(&c->color);
 }
 
+// The motion, once the operator has it.
+void ReleaseMotion(ScreenedPoissonProblem* p) {
+  for (std::vector<float>* v : {&p->dt_valid, &p->forward_u, &p->forward_v}) Release(v);
+}
+
+// The terms for the summary: the problem's, or data, dx, dy and (with
+// temporal rows) dt.
+std::vector<std::string> SummaryTerms(const ScreenedPoissonProblem& problem, bool temporal) {
+  if (!problem.terms.empty()) return problem.terms;
+  std::vector<std::string> terms = {"data", "dx", "dy"};
+  if (temporal) terms.push_back("dt");
+  return terms;
+}
+
 // One channel's solver scratch (irls: its cg and reweighted w2).
 int64_t ScratchBytes(const SolverInfo& info, const ProblemSize& size) {
   return 4 * (int64_t(info.channel_scratch_rows) * size.residuals() +
@@ -87,26 +101,16 @@ Status Solve(const ScreenedPoissonProblem& problem,
     TGPT_RETURN_IF_ERROR(SolveTiles(problem, options, tile, result));
     if (release) {
       for (ChannelTerms& c : release->channels) ReleaseTerms(&c, keep_colour);
-      Release(&release->dt_valid);
-      Release(&release->forward_u);
-      Release(&release->forward_v);
+      ReleaseMotion(release);
     }
     return Status::Ok();
   }
   const PoissonOperator op(problem);
   const size_t channels = problem.channels.size();
-  if (release) {  // the operator has the motion
-    Release(&release->dt_valid);
-    Release(&release->forward_u);
-    Release(&release->forward_v);
-  }
+  if (release) ReleaseMotion(release);  // the operator has the motion
 
   ReconstructResult r;
-  r.terms = problem.terms;
-  if (r.terms.empty()) {
-    r.terms = {"data", "dx", "dy"};
-    if (op.has_temporal()) r.terms.push_back("dt");
-  }
+  r.terms = SummaryTerms(problem, op.has_temporal());
   r.temporal_rows = op.valid_temporal_rows();
   r.moving_temporal_rows = op.moving_temporal_rows();
   r.channels.resize(channels);
@@ -223,11 +227,7 @@ Status SolveTiles(const ScreenedPoissonProblem& problem,
     r.temporal_rows = op.valid_temporal_rows();
     r.moving_temporal_rows = op.moving_temporal_rows();
   }
-  r.terms = problem.terms;
-  if (r.terms.empty()) {
-    r.terms = {"data", "dx", "dy"};
-    if (r.temporal_rows > 0) r.terms.push_back("dt");
-  }
+  r.terms = SummaryTerms(problem, r.temporal_rows > 0);
   for (SolverSummary& s : r.summaries) {
     // Per-tile objectives and residuals overlap in the margins: not reported.
     s.objective = s.initial_objective = -1;
