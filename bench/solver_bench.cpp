@@ -85,7 +85,7 @@ void RunSolve(benchmark::State& state, const SolverOptions& options, bool varian
   const PoissonOperator op(p);
   std::vector<LeastSquaresSystem> systems(p.channels.size());
   for (size_t c = 0; c < systems.size(); ++c) BuildSystem(p, int(c), op, &systems[c]);
-  state.counters["group_l1"] = GroupL1Objective(op, systems, r.channels);
+  state.counters["group_l1"] = GroupL1Objective(op, Views(systems), r.channels);
 }
 
 // The bare transform floor of an exact L2 solve: per channel (in parallel,
@@ -199,7 +199,7 @@ void BM_IrlsReweight(benchmark::State& state) {
     x.push_back(p.channels[c].color);
   }
   IrlsSolver irls;
-  if (!irls.Compute(op, systems).ok()) {
+  if (!irls.Compute(op, Views(systems)).ok()) {
     state.SkipWithError("irls: Compute failed");
     return;
   }

@@ -39,16 +39,17 @@ class AdmmMethod final : public Solver {
  public:
   explicit AdmmMethod(const AdmmOptions& options) : options_(options) {}
 
-  Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems) override {
+  Status Compute(const PoissonOperator& op, std::span<const SystemView> systems) override {
     TGPT_RETURN_IF_ERROR(options_.Validate());
     if (systems.empty() || systems.size() > kMaxChannels) {
       return Errorf("admm: {} channels (1 to {} are supported)", systems.size(), kMaxChannels);
     }
     op_ = &op;
-    base_ = systems;
+    base_.assign(systems.begin(), systems.end());
     inner_.resize(systems.size());
     const size_t channels = systems.size(), rows = size_t(op.residuals());
-    sub_.assign(systems.begin(), systems.end());  // targets change, weights do not
+    targets_.resize(channels);  // the targets change, the weights do not
+    for (std::vector<float>& t : targets_) t.resize(rows);
     for (auto* v : {&w_, &v_, &z_, &u_}) {
       v->resize(channels);
       for (std::vector<float>& plane : *v) plane.resize(rows);
@@ -63,7 +64,7 @@ class AdmmMethod final : public Solver {
       });
     }
     uniform_ = true;
-    for (const LeastSquaresSystem& s : systems) {
+    for (const SystemView& s : systems) {
       double d = 0, gx = 0, gy = 0, gt = 0;
       uniform_ = uniform_ && UniformWeights(op, s, &d, &gx, &gy, &gt);
     }
@@ -99,7 +100,9 @@ class AdmmMethod final : public Solver {
       return std::vector<SolverSummary>(channels, summary);
     };
     // The exact L2 answer (targets b), then z = W (A x - b), u = 0.
-    for (size_t c = 0; c < channels; ++c) sub_[c].b = base_[c].b;
+    for (size_t c = 0; c < channels; ++c) {
+      std::copy(base_[c].b.begin(), base_[c].b.end(), targets_[c].begin());
+    }
     if (!XUpdate(x, &summary)) return done(Termination::kFailure, summary.message);
     Residuals(x);
     double objective = GroupNorm(v_);
@@ -236,7 +239,7 @@ class AdmmMethod final : public Solver {
   }
 
  private:
-  // sub_.b = b + (z - u) / w on the rows that exist.
+  // targets_ = b + (z - u) / w on the rows that exist.
   void SetTargets() {
     const int64_t rows = op_->residuals();
     for (size_t c = 0; c < base_.size(); ++c) {
@@ -244,19 +247,19 @@ class AdmmMethod final : public Solver {
       const float* w = w_[c].data();
       const float* z = z_[c].data();
       const float* u = u_[c].data();
-      float* t = sub_[c].b.data();
+      float* t = targets_[c].data();
       ParallelFor(rows, kChunk, [&](int64_t s, int64_t e) {
         for (int64_t i = s; i < e; ++i) t[i] = w[i] > 0 ? b[i] + (z[i] - u[i]) / w[i] : b[i];
       });
     }
   }
 
-  // x = the L2 answer for targets sub_.b, each channel from its own solver.
+  // x = the L2 answer for targets_, each channel from its own solver.
   bool XUpdate(std::span<std::vector<float>> x, SolverSummary* summary) {
     const size_t channels = base_.size();
     internal::ForEachChannel(channels, [&](size_t c) {
-      inner_[c] =
-          uniform_ ? dct_[c].Solve(sub_[c], x[c].data()) : cg_[c].Solve(sub_[c], x[c].data());
+      const SystemView sub(targets_[c], base_[c].w2);
+      inner_[c] = uniform_ ? dct_[c].Solve(sub, x[c].data()) : cg_[c].Solve(sub, x[c].data());
     });
     for (const SolverSummary& s : inner_) {
       summary->inner_iterations += std::max(s.iterations, 0);
@@ -325,8 +328,8 @@ class AdmmMethod final : public Solver {
 
   AdmmOptions options_;
   const PoissonOperator* op_ = nullptr;
-  std::span<const LeastSquaresSystem> base_;
-  std::vector<LeastSquaresSystem> sub_;
+  std::vector<SystemView> base_;
+  std::vector<std::vector<float>> targets_;  // the x-update's b, one per channel
   std::vector<std::vector<float>> w_, v_, z_, u_, back_;
   bool uniform_ = true;
   std::vector<DctSolver> dct_;

@@ -137,13 +137,13 @@ Status CeresOptions::Validate() const {
   return Status::Ok();
 }
 
-Status CeresSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem&) {
+Status CeresSolver::Compute(const PoissonOperator& op, SystemView) {
   TGPT_RETURN_IF_ERROR(options_.Validate());
   op_ = &op;
   return Status::Ok();
 }
 
-SolverSummary CeresSolver::Solve(const LeastSquaresSystem& system, float* x_out) {
+SolverSummary CeresSolver::Solve(SystemView system, float* x_out) {
   const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "ceres";

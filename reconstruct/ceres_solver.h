@@ -50,9 +50,9 @@ class CeresSolver {
   explicit CeresSolver(const CeresOptions& options = CeresOptions()) : options_(options) {}
 
   /// Checks the options and keeps `op`; Ceres' problem is built by Solve.
-  Status Compute(const PoissonOperator& op, const LeastSquaresSystem& system);
+  Status Compute(const PoissonOperator& op, SystemView system);
   /// Solves `system` starting from `x`.
-  SolverSummary Solve(const LeastSquaresSystem& system, float* x);
+  SolverSummary Solve(SystemView system, float* x);
 
  private:
   CeresOptions options_;

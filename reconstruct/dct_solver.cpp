@@ -75,7 +75,7 @@ void StorePlane(const cv::Mat& m, T* plane) {
 }
 
 double RelativeNormalResidual(const PoissonOperator& op,
-                              const LeastSquaresSystem& system,
+                              SystemView system,
                               const float* x,
                               std::vector<float>* rhs,
                               std::vector<float>* r,
@@ -95,7 +95,7 @@ double RelativeNormalResidual(const PoissonOperator& op,
 }  // namespace
 
 bool UniformWeights(const PoissonOperator& op,
-                    const LeastSquaresSystem& system,
+                    SystemView system,
                     double* data_w2,
                     double* dx_w2,
                     double* dy_w2,
@@ -164,7 +164,7 @@ Status DctSolver::Compute(const PoissonOperator& op, double data_w2, double dx_w
   return Status::Ok();
 }
 
-Status DctSolver::Compute(const PoissonOperator& op, const LeastSquaresSystem& system) {
+Status DctSolver::Compute(const PoissonOperator& op, SystemView system) {
   double d = 0, gx = 0, gy = 0, gt = 0;
   if (!UniformWeights(op, system, &d, &gx, &gy, &gt)) {
     if (op.has_temporal()) {
@@ -262,7 +262,7 @@ void DctSolver::ApplyInverse(const float* rhs, float* x) {
   }
 }
 
-SolverSummary DctSolver::Solve(const LeastSquaresSystem& system, float* x) {
+SolverSummary DctSolver::Solve(SystemView system, float* x) {
   const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "dct";

@@ -33,7 +33,7 @@ class DctSolver {
 
   /// Reads the uniform weights from `system` and sets up; an error when the
   /// weights vary (use cg) or when temporal rows move or are not all valid.
-  Status Compute(const PoissonOperator& op, const LeastSquaresSystem& system);
+  Status Compute(const PoissonOperator& op, SystemView system);
 
   /// x = N^+ rhs for the normal matrix N; on the constant null space (data
   /// weight 0) the mean of x is set to 0.
@@ -42,7 +42,7 @@ class DctSolver {
   /// Solves `system` (set up with Compute): x minimises the weighted L2 energy.
   /// The mean of each frame is taken from the data directly, since the exact
   /// answer has mean(X) = mean(C): this keeps alpha -> 0 stable.
-  SolverSummary Solve(const LeastSquaresSystem& system, float* x);
+  SolverSummary Solve(SystemView system, float* x);
 
   /// With false (before Compute), Solve skips its diagnostics (the
   /// normal-equation residual and the objective, two passes over the rows)
@@ -77,7 +77,7 @@ class DctSolver {
 /// With temporal rows, also requires them static, all valid and uniform,
 /// and fills `dt_w2` (0 without temporal rows).
 bool UniformWeights(const PoissonOperator& op,
-                    const LeastSquaresSystem& system,
+                    SystemView system,
                     double* data_w2,
                     double* dx_w2,
                     double* dy_w2,

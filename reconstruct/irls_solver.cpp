@@ -91,11 +91,11 @@ std::vector<std::string> IrlsPresetNames() {
   return {"default", "converged", "L1D", "L1Q", "L1L", "L2D", "L2Q"};
 }
 
-Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems) {
+Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const SystemView> systems) {
   TGPT_RETURN_IF_ERROR(options_.Validate());
   if (systems.empty()) return Status::Error("irls: no channels");
   op_ = &op;
-  base_ = systems;
+  base_.assign(systems.begin(), systems.end());
   CgOptions cg;
   cg.max_iterations = options_.inner_iterations;
   cg.tolerance = options_.inner_tolerance;
@@ -127,7 +127,7 @@ double IrlsSolver::RowWeight(double m2) const {
 }
 
 SystemView IrlsSolver::Weighted(size_t c, size_t slot) {
-  const std::vector<float>& base = base_[c].w2;
+  const std::span<const float> base = base_[c].w2;
   std::vector<float>& w2 = w2_[slot];
   ParallelFor(op_->residuals(), kChunk, [&](int64_t begin, int64_t end) {
     for (int64_t i = begin; i < end; ++i) {
@@ -151,7 +151,7 @@ double IrlsSolver::Reweight(std::span<const std::vector<float>> x, double reg, b
   // thread count); tgpt's objective sum_c |e_ic|^p is summed with them.
   double objective = 0;
   for (size_t c = 0; c < channels; ++c) {
-    const LeastSquaresSystem& base = base_[c];
+    const SystemView& base = base_[c];
     objective += op_->ReduceResiduals(x[c].data(), [&](int64_t i, float ax) {
       const double r = double(ax) - base.b[size_t(i)];
       const double e2 = double(base.w2[size_t(i)]) * r * r;
@@ -284,9 +284,9 @@ class IrlsMethod final : public Solver {
  public:
   explicit IrlsMethod(const SolverOptions& options) : options_(options), irls_(options.irls) {}
 
-  Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems) override {
+  Status Compute(const PoissonOperator& op, std::span<const SystemView> systems) override {
     op_ = &op;
-    systems_ = systems;
+    systems_.assign(systems.begin(), systems.end());
     if (systems.empty()) return Status::Error("irls: no channels");
     // The L2 start's solvers and IRLS's own scratch are made in Solve, one
     // after the other, so that they never hold memory at the same time.
@@ -313,7 +313,7 @@ class IrlsMethod final : public Solver {
       options.solver = UniformWeights(*op_, systems_[c], &d, &gx, &gy, &gt) ? "dct" : "cg";
       std::unique_ptr<Solver> solver;
       Status s = Solver::Create(options, &solver);
-      if (s.ok()) s = solver->Compute(*op_, systems_.subspan(c, 1));
+      if (s.ok()) s = solver->Compute(*op_, std::span(systems_).subspan(c, 1));
       if (!s.ok()) {
         l2[c].solver = options.solver;
         l2[c].termination = Termination::kFailure;
@@ -345,7 +345,7 @@ class IrlsMethod final : public Solver {
   SolverOptions options_;
   IrlsSolver irls_;
   const PoissonOperator* op_ = nullptr;
-  std::span<const LeastSquaresSystem> systems_;
+  std::vector<SystemView> systems_;
 };
 
 }  // namespace

@@ -84,7 +84,7 @@ class IrlsSolver {
   /// the systems: one residual-sized float vector (m^2), and a weight
   /// buffer and a cg's scratch for each channel (channels_at_once) or one
   /// for all.
-  Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems);
+  Status Compute(const PoissonOperator& op, std::span<const SystemView> systems);
 
   /// Solves; `x` holds one vector per channel and is the starting point.
   SolverSummary Solve(std::span<std::vector<float>> x);
@@ -101,7 +101,7 @@ class IrlsSolver {
  private:
   IrlsOptions options_;
   const PoissonOperator* op_ = nullptr;
-  std::span<const LeastSquaresSystem> base_;
+  std::vector<SystemView> base_;
   // Channel c's system as cg slot `slot` sees it: base_[c].b and
   // w2_[slot] = base_[c].w2 u.
   SystemView Weighted(size_t c, size_t slot);

@@ -291,18 +291,18 @@ int PoissonOperator::RowEntries(int64_t row,
   return 0;
 }
 
-void BuildSystem(const ScreenedPoissonProblem& problem,
-                 int channel,
-                 const PoissonOperator& op,
-                 LeastSquaresSystem* system) {
+namespace {
+
+// b and, unless w2 is null, w2 of channel `channel` (see BuildSystem); both
+// hold op.residuals() zeros on entry.
+void FillSystem(const ScreenedPoissonProblem& problem,
+                int channel,
+                const PoissonOperator& op,
+                float* b,
+                float* w2) {
   const ChannelTerms& c = problem.channels[size_t(channel)];
   const int64_t kn = op.unknowns();
-  const int64_t rows = op.residuals();
   const int w = op.width(), h = op.height();
-  system->b.assign(size_t(rows), 0.0f);
-  system->w2.assign(size_t(rows), 0.0f);
-  float* b = system->b.data();
-  float* w2 = system->w2.data();
   const double a2 = problem.alpha * problem.alpha;
   auto sq = [](const std::vector<float>& wv, int64_t i) {
     return wv.empty() ? 1.0 : double(wv[size_t(i)]) * wv[size_t(i)];
@@ -311,14 +311,14 @@ void BuildSystem(const ScreenedPoissonProblem& problem,
     const int xx = int(i % w);
     const int yy = int((i / w) % h);
     b[i] = c.color[size_t(i)];
-    w2[i] = float(a2 * sq(c.w_color, i));
+    if (w2) w2[i] = float(a2 * sq(c.w_color, i));
     if (xx + 1 < w) {
       b[kn + i] = c.gx[size_t(i)];
-      w2[kn + i] = float(sq(c.w_gx, i));
+      if (w2) w2[kn + i] = float(sq(c.w_gx, i));
     }
     if (yy + 1 < h) {
       b[2 * kn + i] = c.gy[size_t(i)];
-      w2[2 * kn + i] = float(sq(c.w_gy, i));
+      if (w2) w2[2 * kn + i] = float(sq(c.w_gy, i));
     }
   }
   if (op.has_temporal()) {
@@ -326,9 +326,43 @@ void BuildSystem(const ScreenedPoissonProblem& problem,
     for (int64_t i = 0; i < op.temporal_rows(); ++i) {
       if (!op.temporal_row_valid(i)) continue;
       b[3 * kn + i] = c.dt[size_t(i)];
-      w2[3 * kn + i] = float(b2 * sq(c.w_dt, i));
+      if (w2) w2[3 * kn + i] = float(b2 * sq(c.w_dt, i));
     }
   }
+}
+
+}  // namespace
+
+void BuildSystem(const ScreenedPoissonProblem& problem,
+                 int channel,
+                 const PoissonOperator& op,
+                 LeastSquaresSystem* system) {
+  system->b.assign(size_t(op.residuals()), 0.0f);
+  system->w2.assign(size_t(op.residuals()), 0.0f);
+  FillSystem(problem, channel, op, system->b.data(), system->w2.data());
+}
+
+void BuildTargets(const ScreenedPoissonProblem& problem,
+                  int channel,
+                  const PoissonOperator& op,
+                  std::vector<float>* b) {
+  b->assign(size_t(op.residuals()), 0.0f);
+  FillSystem(problem, channel, op, b->data(), nullptr);
+}
+
+std::vector<SystemView> Views(std::span<const LeastSquaresSystem> systems) {
+  return {systems.begin(), systems.end()};
+}
+
+bool ChannelsShareWeights(const ScreenedPoissonProblem& problem) {
+  const std::vector<ChannelTerms>& ch = problem.channels;
+  for (size_t c = 1; c < ch.size(); ++c) {
+    if (ch[c].w_color != ch[0].w_color || ch[c].w_gx != ch[0].w_gx || ch[c].w_gy != ch[0].w_gy ||
+        ch[c].w_dt != ch[0].w_dt) {
+      return false;
+    }
+  }
+  return true;
 }
 
 void NormalRhs(const PoissonOperator& op, SystemView system, float* rhs) {
@@ -364,7 +398,7 @@ double L1Objective(const PoissonOperator& op, SystemView system, const float* x,
 }
 
 double GroupL1Objective(const PoissonOperator& op,
-                        std::span<const LeastSquaresSystem> systems,
+                        std::span<const SystemView> systems,
                         std::span<const std::vector<float>> x) {
   std::vector<std::vector<float>> r(systems.size(), std::vector<float>(size_t(op.residuals())));
   for (size_t c = 0; c < systems.size(); ++c) Residuals(op, systems[c], x[c].data(), r[c].data());

@@ -169,6 +169,9 @@ struct SystemView {
       : b(targets), w2(weights) {}
 };
 
+/// Views of `systems`, which must outlive them.
+std::vector<SystemView> Views(std::span<const LeastSquaresSystem> systems);
+
 /// The system of channel `channel` of `problem`: b from C, G_x, G_y, T and
 /// w2 = (alpha w_c)^2, w_x^2, w_y^2, (beta w_t)^2 dt.valid, with border rows
 /// and rows without a temporal correspondence set to 0.
@@ -176,6 +179,19 @@ void BuildSystem(const ScreenedPoissonProblem& problem,
                  int channel,
                  const PoissonOperator& op,
                  LeastSquaresSystem* system);
+
+/// BuildSystem's targets b alone (w2 is left empty): for a channel whose
+/// weights equal another's (ChannelsShareWeights), whose w2 serves both.
+void BuildTargets(const ScreenedPoissonProblem& problem,
+                  int channel,
+                  const PoissonOperator& op,
+                  std::vector<float>* b);
+
+/// True when every channel's weight planes equal the first channel's
+/// (uniform weights, --weights uniform, always do), so that their systems'
+/// w2 are equal. Why: one w2 for all channels saves 4 bytes per row and
+/// channel where the channels are solved together (irls, admm).
+bool ChannelsShareWeights(const ScreenedPoissonProblem& problem);
 
 /// rhs = A^T diag(w2) b, the right-hand side of the normal equations.
 void NormalRhs(const PoissonOperator& op, SystemView system, float* rhs);
@@ -190,7 +206,7 @@ double L2Objective(const PoissonOperator& op, SystemView system, const float* x,
 /// over the channels (the G-PT reference's L1, admm's objective). Allocates
 /// its scratch; for benchmarks and reports, not for iteration loops.
 double GroupL1Objective(const PoissonOperator& op,
-                        std::span<const LeastSquaresSystem> systems,
+                        std::span<const SystemView> systems,
                         std::span<const std::vector<float>> x);
 
 /// sum_i sqrt(w2_i) |(A x - b)_i|, the L1 objective. `r` is scratch.

@@ -40,6 +40,12 @@ int64_t ScratchBytes(const SolverInfo& info, const ProblemSize& size) {
               int64_t(info.channel_scratch_frame_floats) * size.pixels);
 }
 
+// The systems of `built` channels: b for each, and w2 for each or one
+// shared by all (ChannelsShareWeights).
+int64_t SystemsBytes(const ProblemSize& size, int64_t built) {
+  return 4 * size.residuals() * (built + (size.shared_weights ? 1 : built));
+}
+
 // What solving the channels one after another saves per channel: its
 // scratch, and the system of an independent channel (built just before its
 // solve).
@@ -55,13 +61,6 @@ int64_t ChannelBytes(const SolverInfo& info, const ProblemSize& size) {
 // 7.6 s against 9.3: its short passes wait less on each other's barriers).
 constexpr int64_t kChannelsInTurnUnknowns = int64_t(1) << 21;
 
-ProblemSize SizeOf(const ScreenedPoissonProblem& problem) {
-  return {problem.pixels_per_frame(),
-          problem.frames,
-          int(problem.channels.size()),
-          problem.has_temporal() && problem.frames > 1};
-}
-
 // The channels go one after another when all at once would pass the limit,
 // or when the problem is large and each channel's solve is parallel. All at
 // once is every channel's share (ChannelBytes) and, for coupled channels,
@@ -71,8 +70,8 @@ bool ChannelsInSequence(const SolverOptions& options, const ProblemSize& size, i
   if (!info.channels_in_turn || size.channels < 2) return false;
   int64_t at_once = int64_t(size.channels) * ChannelBytes(info, size);
   if (!info.independent_channels) {
-    at_once +=
-        (8 * int64_t(size.channels) + 4 * int64_t(info.shared_scratch_rows)) * size.residuals();
+    at_once += SystemsBytes(size, size.channels) +
+               4 * int64_t(info.shared_scratch_rows) * size.residuals();
   }
   const bool fit = options.memory_limit <= 0 || resident + at_once <= options.memory_limit;
   return !fit || (info.parallel_within_channel && size.unknowns() > kChannelsInTurnUnknowns);
@@ -129,21 +128,33 @@ Status Solve(const ScreenedPoissonProblem& problem,
     // the cost); ceres runs each channel on one thread, so it is up to 3
     // times slower.
     for (size_t c = 0; c < channels; ++c) {
-      std::vector<LeastSquaresSystem> system(1);
-      BuildSystem(problem, int(c), op, &system[0]);
+      LeastSquaresSystem system;
+      BuildSystem(problem, int(c), op, &system);
       if (release) ReleaseTerms(&release->channels[c], keep_colour);
-      TGPT_RETURN_IF_ERROR(solver->Compute(op, system));
+      const SystemView view(system);
+      TGPT_RETURN_IF_ERROR(solver->Compute(op, std::span(&view, 1)));
       std::vector<SolverSummary> s = solver->Solve(std::span(&r.channels[c], 1));
       r.summaries.push_back(std::move(s.at(0)));
     }
   } else {
+    // Channels with equal weights share the first one's w2.
+    const bool shared = ChannelsShareWeights(problem);
     std::vector<LeastSquaresSystem> systems(channels);
-    tbb::parallel_for(
-        size_t(0), channels, [&](size_t c) { BuildSystem(problem, int(c), op, &systems[c]); });
+    tbb::parallel_for(size_t(0), channels, [&](size_t c) {
+      if (shared && c > 0) {
+        BuildTargets(problem, int(c), op, &systems[c].b);
+      } else {
+        BuildSystem(problem, int(c), op, &systems[c]);
+      }
+    });
     if (release) {
       for (ChannelTerms& c : release->channels) ReleaseTerms(&c, keep_colour);
     }
-    TGPT_RETURN_IF_ERROR(solver->Compute(op, systems));
+    std::vector<SystemView> views;
+    for (size_t c = 0; c < channels; ++c) {
+      views.emplace_back(systems[c].b, systems[shared ? 0 : c].w2);
+    }
+    TGPT_RETURN_IF_ERROR(solver->Compute(op, views));
     r.summaries = solver->Solve(r.channels);
   }
   for (const SolverSummary& s : r.summaries) {
@@ -247,6 +258,14 @@ Status SolveTiles(const ScreenedPoissonProblem& problem,
 
 }  // namespace
 
+ProblemSize SizeOf(const ScreenedPoissonProblem& problem) {
+  return {problem.pixels_per_frame(),
+          problem.frames,
+          int(problem.channels.size()),
+          problem.has_temporal() && problem.frames > 1,
+          ChannelsShareWeights(problem)};
+}
+
 ScreenedPoissonProblem CropProblem(
     const ScreenedPoissonProblem& problem, int x0, int y0, int w, int h) {
   TGPT_CHECK(x0 >= 0 && y0 >= 0 && w >= 1 && h >= 1 && x0 + w <= problem.width &&
@@ -286,7 +305,7 @@ SolveMemory EstimateWhole(const SolverOptions& options, const ProblemSize& size,
   m.in_sequence = ChannelsInSequence(options, size, resident);
   const int64_t channels = size.channels;
   const int64_t rows = size.residuals(), n = size.unknowns();
-  m.systems = 8 * rows * (m.in_sequence && info.independent_channels ? 1 : channels);
+  m.systems = SystemsBytes(size, m.in_sequence && info.independent_channels ? 1 : channels);
   m.op = size.temporal ? 28 * size.temporal_rows() + 4 * n : 0;
   m.answer = 4 * n * channels;
   m.scratch = 4 * int64_t(info.shared_scratch_rows) * rows +

@@ -43,18 +43,24 @@ struct ProblemSize {
   int frames = 1;
   int channels = 3;
   bool temporal = false;
+  // Every channel's weights equal (uniform weights): one w2 serves all.
+  bool shared_weights = false;
 
   int64_t unknowns() const { return pixels * frames; }
   int64_t temporal_rows() const { return temporal ? pixels * (frames - 1) : 0; }
   int64_t residuals() const { return 3 * unknowns() + temporal_rows(); }
 };
 
+/// The size of `problem` (shared_weights: ChannelsShareWeights).
+ProblemSize SizeOf(const ScreenedPoissonProblem& problem);
+
 /// About the memory SolveProblemReleasing allocates for a problem of
 /// `size`, beyond the problem's own planes, in bytes, with `resident` bytes
 /// held when it starts (which, with options.memory_limit, decides whether
 /// the channels are solved at once or one after another):
-///   systems   8 (b, w2) x residuals x (channels, or 1 in turn when the
-///             solver's channels are independent)
+///   systems   4 x residuals x (b: channels, or 1 in turn when the
+///             solver's channels are independent; w2: as many, or 1 when
+///             the channels share their weights)
 ///   op        temporal rows x 28 (the compact block and its transpose)
 ///             + 4 per unknown
 ///   answer    4 x unknowns x channels

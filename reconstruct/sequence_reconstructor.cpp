@@ -215,7 +215,12 @@ Status SequenceReconstructor::Plan(const std::vector<int>& frames,
 
 int64_t EstimateWindowMemory(
     const SequenceOptions& options, int64_t pixels, int frames, int floats_read, int64_t resident) {
-  const ProblemSize size{pixels, frames, 3, options.problem.temporal && frames > 1};
+  // Uniform weights are the same for every channel (ChannelsShareWeights).
+  const ProblemSize size{pixels,
+                         frames,
+                         3,
+                         options.problem.temporal && frames > 1,
+                         options.problem.weights == WeightMode::kUniform};
   const int64_t n = size.unknowns();
   const int64_t colour = 4 * int64_t(size.channels) * n;
   const int64_t read = 4 * int64_t(floats_read) * n;

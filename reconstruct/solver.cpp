@@ -59,7 +59,7 @@ constexpr SolverInfo kSolvers[] = {
      .channel_scratch_frame_floats = 0,
      .shared_scratch_rows = 0,
      .create = &NewCeresSolver},
-    // Per channel: the z, u, v, w planes and a copy of the system (6 rows),
+    // Per channel: the z, u, v, w planes and the x-update's targets (5 rows),
     // the back-projection and the x-update's cg (12 floats).
     {.name = "admm",
      .description = "L1 by ADMM with exact DCT or fixed-matrix cg x-updates",
@@ -70,7 +70,7 @@ constexpr SolverInfo kSolvers[] = {
      .parallel_within_channel = true,
      .tiles = false,
      .channel_scratch_floats = 12,
-     .channel_scratch_rows = 6,
+     .channel_scratch_rows = 5,
      .channel_scratch_frame_floats = 6,
      .shared_scratch_rows = 0,
      .create = &NewAdmmSolver},

@@ -68,9 +68,11 @@ class Solver {
   static Status Create(const SolverOptions& options, std::unique_ptr<Solver>* solver);
   virtual ~Solver() = default;
 
-  /// Sets up for `systems` (one per channel) on `op`. Both must outlive Solve.
-  virtual Status Compute(const PoissonOperator& op,
-                         std::span<const LeastSquaresSystem> systems) = 0;
+  /// Sets up for `systems` (one per channel) on `op`. The operator and the
+  /// systems' data must outlive Solve (the views themselves are copied, so
+  /// channels may share one weight buffer: SolveProblem does so when their
+  /// weights are equal).
+  virtual Status Compute(const PoissonOperator& op, std::span<const SystemView> systems) = 0;
   /// Solves every channel; x[c] (op.unknowns() values) is the starting point
   /// on input and the answer on output. One summary per channel.
   virtual std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) = 0;
@@ -152,16 +154,16 @@ namespace internal {
 void ForEachChannel(size_t channels, const std::function<void(size_t)>& f);
 
 /// A Solver from one independent solver per channel. ChannelSolver has
-///   Status Compute(const PoissonOperator&, const LeastSquaresSystem&);
-///   SolverSummary Solve(const LeastSquaresSystem&, float* x);
+///   Status Compute(const PoissonOperator&, SystemView);
+///   SolverSummary Solve(SystemView, float* x);
 /// and `make` returns a fresh one. Channels are solved in parallel.
 template <typename ChannelSolver>
 class PerChannelSolver final : public Solver {
  public:
   explicit PerChannelSolver(std::function<ChannelSolver()> make) : make_(std::move(make)) {}
 
-  Status Compute(const PoissonOperator& op, std::span<const LeastSquaresSystem> systems) override {
-    systems_ = systems;
+  Status Compute(const PoissonOperator& op, std::span<const SystemView> systems) override {
+    systems_.assign(systems.begin(), systems.end());
     solvers_.clear();
     for (size_t c = 0; c < systems.size(); ++c) solvers_.push_back(make_());
     std::vector<Status> statuses(systems.size());
@@ -181,7 +183,7 @@ class PerChannelSolver final : public Solver {
 
  private:
   std::function<ChannelSolver()> make_;
-  std::span<const LeastSquaresSystem> systems_;
+  std::vector<SystemView> systems_;
   std::vector<ChannelSolver> solvers_;
 };
 

@@ -49,7 +49,9 @@ TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
     if (std::string(name) != "dct") testing::AddRandomWeights(&problem, 7);
     SolverOptions o;
     o.solver = std::string(name).substr(0, std::string(name).find(' '));
-    if (std::string(name) == "irls L1D") ASSERT_TRUE(IrlsPreset("L1D", &o.irls));
+    if (std::string(name) == "irls L1D") {
+      ASSERT_TRUE(IrlsPreset("L1D", &o.irls));
+    }
     ReconstructResult together, apart, released;
     ASSERT_TRUE(SolveProblem(problem, o, &together).ok()) << name;
     EXPECT_FALSE(together.channels_in_sequence) << name;
@@ -78,6 +80,61 @@ TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
       EXPECT_TRUE(consumed.dt_valid.empty() && consumed.forward_u.empty());
       EXPECT_EQ(consumed.has_temporal(), false);
     }
+  }
+}
+
+TEST(Solver, ChannelsWithEqualWeightsShareOneW2AndGiveTheSameBits) {
+  // Equal weight planes in every channel: SolveProblem builds one w2 for
+  // all. A copy whose channel 1 differs only on the last column of its dx
+  // weights (rows that do not exist) has the same systems but is not shared;
+  // both give the same bits, at once and in turn, for the solvers that see
+  // the channels together (irls, admm) and the independent ones.
+  ScreenedPoissonProblem shared = testing::RandomProblem(13, 9, 5, 3);
+  testing::AddTemporal(&shared, 3, 6, 1.5);
+  testing::AddRandomWeights(&shared, 7);
+  for (size_t c = 1; c < 3; ++c) {
+    ChannelTerms& t = shared.channels[c];
+    const ChannelTerms& first = shared.channels[0];
+    t.w_color = first.w_color;
+    t.w_gx = first.w_gx;
+    t.w_gy = first.w_gy;
+    t.w_dt = first.w_dt;
+  }
+  ScreenedPoissonProblem apart = shared;
+  for (size_t i = size_t(shared.width) - 1; i < apart.channels[1].w_gx.size();
+       i += size_t(shared.width)) {
+    apart.channels[1].w_gx[i] *= 2.0f;
+  }
+  EXPECT_TRUE(ChannelsShareWeights(shared));
+  EXPECT_FALSE(ChannelsShareWeights(apart));
+  EXPECT_TRUE(ChannelsShareWeights(testing::RandomProblem(13, 9, 5, 3)));  // uniform
+
+  for (const char* name : {"irls", "irls L1D", "admm", "cg"}) {
+    SolverOptions o;
+    o.solver = std::string(name).substr(0, std::string(name).find(' '));
+    if (std::string(name) == "irls L1D") {
+      ASSERT_TRUE(IrlsPreset("L1D", &o.irls));
+    }
+    for (int64_t limit : {int64_t(0), int64_t(1)}) {
+      o.memory_limit = limit;
+      ReconstructResult a, b;
+      ASSERT_TRUE(SolveProblem(shared, o, &a).ok()) << name;
+      ASSERT_TRUE(SolveProblem(apart, o, &b).ok()) << name;
+      for (size_t c = 0; c < 3; ++c) {
+        ASSERT_EQ(a.channels[c], b.channels[c]) << name << " limit " << limit << " channel " << c;
+      }
+    }
+    // The estimate counts one w2 for the shared channels solved together.
+    const ProblemSize size = SizeOf(shared);
+    ProblemSize unshared = size;
+    unshared.shared_weights = false;
+    o.memory_limit = 0;
+    const int64_t rows = size.residuals();
+    const SolveMemory one = EstimateSolveMemory(o, size, 0);
+    const SolveMemory each = EstimateSolveMemory(o, unshared, 0);
+    EXPECT_TRUE(size.shared_weights);
+    EXPECT_EQ(each.systems - one.systems, one.in_sequence && o.solver == "cg" ? 0 : 4 * rows * 2)
+        << name;
   }
 }
 
