@@ -3,7 +3,7 @@
 frames per window, with fitted exponents (t ~ N^b by least squares in log-log),
 and against sequence length at a fixed window (memory must stay flat).
 
-    python3 bench/scaling.py BUILD_DIR OUT_DIR [--quick]
+    python3 bench/scaling.py BUILD_DIR OUT_DIR [--quick] [--repetitions N]
 
 Inputs are bench/make_synthetic sequences (colour, dx, dy, dt and variances;
 zero motion, so dct's 3D solve applies to the temporal case too). Each point
@@ -30,7 +30,10 @@ quick = "--quick" in sys.argv
 tgpt = os.path.join(build, "tgpt")
 make = os.path.join(build, "bench", "make_synthetic")
 os.makedirs(out, exist_ok=True)
-repetitions = 1 if quick else 3
+# --repetitions 1 for the memory table alone (peak RSS does not need a
+# median; the times are then single runs).
+repetitions = int(sys.argv[sys.argv.index("--repetitions") + 1]) if "--repetitions" in sys.argv \
+    else 1 if quick else 3
 SIZES = [128, 256] if quick else [128, 256, 512, 1024, 2048]
 WINDOWS = [1, 2, 4] if quick else [1, 2, 4, 8, 16, 32]
 # (name, arguments, None or the largest frame size per frame and temporal)

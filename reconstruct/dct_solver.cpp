@@ -3,6 +3,7 @@
 #include <oneapi/tbb/blocked_range.h>
 #include <oneapi/tbb/parallel_for.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <opencv2/core.hpp>
@@ -137,30 +138,30 @@ Status DctSolver::Compute(const PoissonOperator& op, double data_w2, double dx_w
   }
   op_ = &op;
   data_w2_ = data_w2;
+  dx_w2_ = dx_w2;
+  dy_w2_ = dy_w2;
   dt_w2_ = 0;
   const int w = op.width(), h = op.height();
-  eigen_.create(h, w, CV_64F);
-  double largest = 0;
   // The eigenvalues are separable: W + H cosines, not W H.
-  std::vector<double> lx(static_cast<size_t>(w));
-  for (int u = 0; u < w; ++u)
-    lx[size_t(u)] = dx_w2 * (2.0 - 2.0 * std::cos(std::numbers::pi * u / w));
-  for (int v = 0; v < h; ++v) {
-    const double ly = data_w2 + dy_w2 * (2.0 - 2.0 * std::cos(std::numbers::pi * v / h));
-    double* row = eigen_.ptr<double>(v);
-    for (int u = 0; u < w; ++u) {
-      row[u] = ly + lx[size_t(u)];
-      largest = std::max(largest, row[u]);
-    }
+  lx_.resize(size_t(w));
+  ly_.resize(size_t(h));
+  for (int u = 0; u < w; ++u) {
+    lx_[size_t(u)] = dx_w2 * (2.0 - 2.0 * std::cos(std::numbers::pi * u / w));
   }
+  for (int v = 0; v < h; ++v) {
+    ly_[size_t(v)] = data_w2 + dy_w2 * (2.0 - 2.0 * std::cos(std::numbers::pi * v / h));
+  }
+  const double largest =
+      *std::max_element(lx_.begin(), lx_.end()) + *std::max_element(ly_.begin(), ly_.end());
   // ApplyInverse (the cg preconditioner) divides by at least this: with a
   // tiny data weight the constant mode's eigenvalue alpha^2 would amplify
   // float rounding in the residual by 1/alpha^2. Solve sets that mode from
   // the data instead, so the exact solve is unaffected.
   smallest_inverse_eigen_ = 1e-6 * largest;
-  work_.create(h, w, CV_64F);
   row_matrix_ = (w > 1 && w % 2 == 1) ? DctMatrix(w) : cv::Mat();
   col_matrix_ = (h > 1 && h % 2 == 1) ? DctMatrix(h) : cv::Mat();
+  row_matrix_f_.release();
+  col_matrix_f_.release();
   return Status::Ok();
 }
 
@@ -194,23 +195,43 @@ Status DctSolver::Compute(const PoissonOperator& op, SystemView system) {
 void DctSolver::Transform(cv::Mat& m, bool inverse) {
   const int flags = inverse ? cv::DCT_INVERSE : 0;
   const int h = m.rows, w = m.cols;
+  // The DCT matrices in m's precision (float copies made once).
+  const bool single = m.type() == CV_32F;
+  auto matrix = [&](const cv::Mat& double_matrix, cv::Mat* float_matrix) -> const cv::Mat& {
+    if (!single) return double_matrix;
+    if (float_matrix->empty()) double_matrix.convertTo(*float_matrix, CV_32F);
+    return *float_matrix;
+  };
+  cv::Mat& transposed = single ? work_t_f_ : work_t_;
   if (w > 1) {
     if (w % 2 == 0) {
       DctRows(m, flags);
     } else {
       // rows: y = x C^T forward, x = y C inverse
-      cv::gemm(m, row_matrix_, 1.0, cv::noArray(), 0.0, gemm_out_, inverse ? 0 : cv::GEMM_2_T);
+      cv::gemm(m,
+               matrix(row_matrix_, &row_matrix_f_),
+               1.0,
+               cv::noArray(),
+               0.0,
+               gemm_out_,
+               inverse ? 0 : cv::GEMM_2_T);
       gemm_out_.copyTo(m);
     }
   }
   if (h > 1) {
     if (h % 2 == 0) {
-      Transpose(m, &work_t_);
-      DctRows(work_t_, flags);
-      Transpose(work_t_, &m);
+      Transpose(m, &transposed);
+      DctRows(transposed, flags);
+      Transpose(transposed, &m);
     } else {
       // columns: Y = C X forward, X = C^T Y inverse
-      cv::gemm(col_matrix_, m, 1.0, cv::noArray(), 0.0, gemm_out_, inverse ? cv::GEMM_1_T : 0);
+      cv::gemm(matrix(col_matrix_, &col_matrix_f_),
+               m,
+               1.0,
+               cv::noArray(),
+               0.0,
+               gemm_out_,
+               inverse ? cv::GEMM_1_T : 0);
       gemm_out_.copyTo(m);
     }
   }
@@ -242,23 +263,25 @@ void DctSolver::TransformFrames(std::vector<double>* volume, bool inverse) {
 }
 
 void DctSolver::ApplyInverse(const float* rhs, float* x) {
+  // In float, in place in x: a preconditioner need not be exact, and cg
+  // stores its vectors in float.
   const int w = op_->width(), h = op_->height();
   const int64_t n = op_->pixels_per_frame();
   for (int k = 0; k < op_->frames(); ++k) {
-    const float* in = rhs + k * n;
-    LoadPlane(in, &work_);
-    Transform(work_, false);
+    float* out = x + k * n;
+    if (out != rhs + k * n) std::copy(rhs + k * n, rhs + (k + 1) * n, out);
+    cv::Mat m(h, w, CV_32F, out);
+    Transform(m, false);
     ForRowBlocks(h, [&](int begin, int end) {
       for (int y = begin; y < end; ++y) {
-        double* row = work_.ptr<double>(y);
-        const double* e = eigen_.ptr<double>(y);
-        for (int xx = 0; xx < w; ++xx)
-          row[xx] = e[xx] > 0 ? row[xx] / std::max(e[xx], smallest_inverse_eigen_) : 0.0;
+        float* row = m.ptr<float>(y);
+        for (int xx = 0; xx < w; ++xx) {
+          const double e = Eigen(xx, y);
+          row[xx] = e > 0 ? float(row[xx] / std::max(e, smallest_inverse_eigen_)) : 0.0f;
+        }
       }
     });
-    Transform(work_, true);
-    float* out = x + k * n;
-    StorePlane(work_, out);
+    Transform(m, true);
   }
 }
 
@@ -269,6 +292,7 @@ SolverSummary DctSolver::Solve(SystemView system, float* x) {
   const int w = op_->width(), h = op_->height();
   const int64_t n = op_->pixels_per_frame();
   const int frames = op_->frames();
+  work_.create(h, w, CV_64F);
   NormalRhs(*op_, system, rhs_.data());
   // The DC coefficient of the exact answer is sum(C) / sqrt(N) whatever the
   // data weight: the gradient part of the rhs sums to 0, so dividing its
@@ -289,10 +313,9 @@ SolverSummary DctSolver::Solve(SystemView system, float* x) {
     for (int k = 0; k < frames; ++k) {
       const double lt = dt_w2_ * (2.0 - 2.0 * std::cos(std::numbers::pi * k / frames));
       for (int y = 0; y < h; ++y) {
-        const double* e = eigen_.ptr<double>(y);
         for (int xx = 0; xx < w; ++xx) {
           double& v = volume_[size_t(k * n + int64_t(y) * w + xx)];
-          const double ev = e[xx] + lt;
+          const double ev = Eigen(xx, y) + lt;
           v = ev > 0 ? v / ev : 0.0;
         }
       }
@@ -311,8 +334,10 @@ SolverSummary DctSolver::Solve(SystemView system, float* x) {
       Transform(work_, false);
       for (int y = 0; y < h; ++y) {
         double* row = work_.ptr<double>(y);
-        const double* e = eigen_.ptr<double>(y);
-        for (int xx = 0; xx < w; ++xx) row[xx] = e[xx] > 0 ? row[xx] / e[xx] : 0.0;
+        for (int xx = 0; xx < w; ++xx) {
+          const double e = Eigen(xx, y);
+          row[xx] = e > 0 ? row[xx] / e : 0.0;
+        }
       }
       work_.at<double>(0, 0) = sum_c(k * n, (k + 1) * n) / std::sqrt(double(n));
       Transform(work_, true);
@@ -326,6 +351,115 @@ SolverSummary DctSolver::Solve(SystemView system, float* x) {
     summary.initial_residual = 1.0;
     summary.final_residual = RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_);
     summary.objective = L2Objective(*op_, system, x, residuals_.data());
+  }
+  const bool finite = internal::AllFinite(x, op_->unknowns());
+  summary.termination = finite ? Termination::kConverged : Termination::kFailure;
+  summary.message = finite ? "Exact DCT solve." : "The DCT solve produced non-finite values.";
+  summary.seconds = stopwatch.Seconds();
+  return summary;
+}
+
+bool DctSolver::ComputePlanes(const ScreenedPoissonProblem& problem, const PoissonOperator& op) {
+  if (op.has_temporal()) return false;
+  for (const ChannelTerms& c : problem.channels) {
+    if (!c.w_color.empty() || !c.w_gx.empty() || !c.w_gy.empty()) return false;
+  }
+  return Compute(op, problem.alpha * problem.alpha, 1.0, 1.0).ok();
+}
+
+SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
+  const Stopwatch stopwatch;
+  SolverSummary summary;
+  summary.solver = "dct";
+  const int w = op_->width(), h = op_->height();
+  const int64_t n = op_->pixels_per_frame();
+  const double a = data_w2_, gx_w2 = dx_w2_, gy_w2 = dy_w2_;
+  std::array<double, 3> diagnostics{};  // objective, |rhs - N x|^2, |rhs|^2
+  for (int k = 0; k < op_->frames(); ++k) {
+    const float* c = terms.color.data() + k * n;
+    const float* gx = terms.gx.data() + k * n;
+    const float* gy = terms.gy.data() + k * n;
+    float* xk = x + k * n;
+    // rhs_i = a C_i + g_x (G_x,i-1 - G_x,i) + g_y (G_y,i-W - G_y,i), the
+    // gradient rows existing inside the frame only.
+    ForRowBlocks(h, [&](int begin, int end) {
+      for (int y = begin; y < end; ++y) {
+        for (int u = 0; u < w; ++u) {
+          const int64_t i = int64_t(y) * w + u;
+          double v = a * c[i];
+          if (u > 0) v += gx_w2 * gx[i - 1];
+          if (u + 1 < w) v -= gx_w2 * gx[i];
+          if (y > 0) v += gy_w2 * gy[i - w];
+          if (y + 1 < h) v -= gy_w2 * gy[i];
+          xk[i] = float(v);
+        }
+      }
+    });
+    cv::Mat m(h, w, CV_32F, xk);
+    Transform(m, false);
+    ForRowBlocks(h, [&](int begin, int end) {
+      for (int y = begin; y < end; ++y) {
+        float* row = m.ptr<float>(y);
+        for (int u = 0; u < w; ++u) {
+          const double e = Eigen(u, y);
+          row[u] = e > 0 ? float(row[u] / e) : 0.0f;
+        }
+      }
+    });
+    // The mean from the data, as Solve.
+    const double sum_c = internal::DeterministicSum(n, [&](int64_t begin, int64_t end) {
+      double s = 0;
+      for (int64_t i = begin; i < end; ++i) s += c[i];
+      return s;
+    });
+    m.at<float>(0, 0) = float(sum_c / std::sqrt(double(n)));
+    Transform(m, true);
+    if (!diagnostics_) continue;
+    // e_x = G_x - D_x x and e_y likewise on the rows that exist; then
+    // rhs - N x = a (C - x) + g_x (e_x,i-1 - e_x,i) + g_y (e_y,i-W - e_y,i).
+    auto ex = [&](int64_t i) { return double(gx[i]) - (double(xk[i + 1]) - xk[i]); };
+    auto ey = [&](int64_t i) { return double(gy[i]) - (double(xk[i + w]) - xk[i]); };
+    const std::array<double, 3> d =
+        internal::DeterministicSums<3>(n, [&](int64_t begin, int64_t end) {
+          std::array<double, 3> acc{};
+          for (int64_t i = begin; i < end; ++i) {
+            const int u = int(i % w), y = int(i / w);
+            const double r_c = double(c[i]) - xk[i];
+            double rhs = a * c[i], normal = a * r_c;
+            acc[0] += a * r_c * r_c;
+            if (u + 1 < w) {
+              const double e = ex(i);
+              acc[0] += gx_w2 * e * e;
+              normal -= gx_w2 * e;
+              rhs -= gx_w2 * gx[i];
+            }
+            if (u > 0) {
+              normal += gx_w2 * ex(i - 1);
+              rhs += gx_w2 * gx[i - 1];
+            }
+            if (y + 1 < h) {
+              const double e = ey(i);
+              acc[0] += gy_w2 * e * e;
+              normal -= gy_w2 * e;
+              rhs -= gy_w2 * gy[i];
+            }
+            if (y > 0) {
+              normal += gy_w2 * ey(i - w);
+              rhs += gy_w2 * gy[i - w];
+            }
+            acc[1] += normal * normal;
+            acc[2] += rhs * rhs;
+          }
+          return acc;
+        });
+    for (size_t j = 0; j < 3; ++j) diagnostics[j] += d[j];
+  }
+  summary.iterations = 0;
+  if (diagnostics_) {
+    summary.initial_residual = 1.0;
+    summary.final_residual =
+        diagnostics[2] > 0 ? std::sqrt(diagnostics[1] / diagnostics[2]) : std::sqrt(diagnostics[1]);
+    summary.objective = diagnostics[0];
   }
   const bool finite = internal::AllFinite(x, op_->unknowns());
   summary.termination = finite ? Termination::kConverged : Termination::kFailure;

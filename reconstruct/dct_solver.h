@@ -44,6 +44,22 @@ class DctSolver {
   /// answer has mean(X) = mean(C): this keeps alpha -> 0 stable.
   SolverSummary Solve(SystemView system, float* x);
 
+  /// Sets up the plane path (SolvePlanes) and returns true when `problem`
+  /// has uniform weights (no weight planes) and `op` no temporal rows;
+  /// false, with nothing set up, otherwise.
+  bool ComputePlanes(const ScreenedPoissonProblem& problem, const PoissonOperator& op);
+
+  /// Solves one channel straight from its planes, without a least-squares
+  /// system. Why: at the transform floor the per-row systems (targets and
+  /// weights for 3 rows per pixel) cost more than the transforms. The
+  /// right-hand side
+  ///   rhs = a C + g_x D_x^T G_x + g_y D_y^T G_y
+  /// is formed in x in one pass, transformed in float in place, divided by
+  /// the eigenvalues (with the mean from C, as Solve), transformed back; the
+  /// diagnostics (the objective and the relative normal-equation residual,
+  /// in double) are one more pass over the planes.
+  SolverSummary SolvePlanes(const ChannelTerms& terms, float* x);
+
   /// With false (before Compute), Solve skips its diagnostics (the
   /// normal-equation residual and the objective, two passes over the rows)
   /// and Compute allocates no scratch for them: for callers that solve the
@@ -57,16 +73,21 @@ class DctSolver {
   // The 1D DCT along the frame axis of K planes (in place), for the 3D solve.
   void TransformFrames(std::vector<double>* volume, bool inverse);
 
+  // The eigenvalue of DCT mode (u, v): ly_[v] + lx_[u] (ly_ has the data weight).
+  double Eigen(int u, int v) const { return ly_[size_t(v)] + lx_[size_t(u)]; }
+
   const PoissonOperator* op_ = nullptr;
-  double data_w2_ = 0;
+  double data_w2_ = 0, dx_w2_ = 0, dy_w2_ = 0;
   double smallest_inverse_eigen_ = 0;  // eigenvalue floor in ApplyInverse
   double dt_w2_ = 0;                   // > 0: frames are coupled, solved by the 3D DCT
   cv::Mat frame_matrix_;               // K x K DCT matrix
   std::vector<double> volume_;
-  cv::Mat eigen_;          // H x W eigenvalues, double
-  cv::Mat work_, work_t_;  // scratch
-  cv::Mat row_matrix_;     // W x W DCT matrix, for odd widths
-  cv::Mat col_matrix_;     // H x H DCT matrix, for odd heights
+  std::vector<double> lx_, ly_;          // the separable eigenvalues (Eigen)
+  cv::Mat work_, work_t_;                // scratch, double (Solve)
+  cv::Mat work_t_f_;                     // scratch, float (ApplyInverse, SolvePlanes)
+  cv::Mat row_matrix_;                   // W x W DCT matrix, for odd widths
+  cv::Mat col_matrix_;                   // H x H DCT matrix, for odd heights
+  cv::Mat row_matrix_f_, col_matrix_f_;  // their float copies, made when needed
   cv::Mat gemm_out_;
   std::vector<float> rhs_, r_, scratch_, residuals_;
   bool diagnostics_ = true;

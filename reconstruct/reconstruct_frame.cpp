@@ -121,7 +121,13 @@ Status Solve(const ScreenedPoissonProblem& problem,
   SolverOptions chosen = options;
   chosen.irls.channels_at_once = !r.channels_in_sequence;
   TGPT_RETURN_IF_ERROR(Solver::Create(chosen, &solver));
-  if (r.channels_in_sequence && info.independent_channels) {
+  if (solver->SolvePlanes(problem, op, r.channels, &r.summaries)) {
+    // No systems: the channels were solved at once, straight from the planes.
+    r.channels_in_sequence = false;
+    if (release) {
+      for (ChannelTerms& c : release->channels) ReleaseTerms(&c, keep_colour);
+    }
+  } else if (r.channels_in_sequence && info.independent_channels) {
     // One channel at a time: its system and the solver's scratch exist for
     // its own solve only (a third of the memory of all three at once). cg
     // and dct parallelise within a channel (see kChannelsInTurnUnknowns for

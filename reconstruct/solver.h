@@ -76,6 +76,19 @@ class Solver {
   /// Solves every channel; x[c] (op.unknowns() values) is the starting point
   /// on input and the answer on output. One summary per channel.
   virtual std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) = 0;
+
+  /// Solves `problem` on `op` straight from its planes, without building
+  /// its systems, when the solver can (dct: uniform weights, no temporal
+  /// rows); x and summaries as Solve. Returns false, having done nothing,
+  /// when it cannot: then SolveProblem builds the systems and calls Compute
+  /// and Solve.
+  virtual bool SolvePlanes(const ScreenedPoissonProblem& problem,
+                           const PoissonOperator& op,
+                           std::span<std::vector<float>> x,
+                           std::vector<SolverSummary>* summaries) {
+    (void)problem, (void)op, (void)x, (void)summaries;
+    return false;
+  }
 };
 
 /// One registered solver.
@@ -156,6 +169,9 @@ void ForEachChannel(size_t channels, const std::function<void(size_t)>& f);
 /// A Solver from one independent solver per channel. ChannelSolver has
 ///   Status Compute(const PoissonOperator&, SystemView);
 ///   SolverSummary Solve(SystemView, float* x);
+/// and optionally the plane path (Solver::SolvePlanes)
+///   bool ComputePlanes(const ScreenedPoissonProblem&, const PoissonOperator&);
+///   SolverSummary SolvePlanes(const ChannelTerms&, float* x);
 /// and `make` returns a fresh one. Channels are solved in parallel.
 template <typename ChannelSolver>
 class PerChannelSolver final : public Solver {
@@ -171,6 +187,31 @@ class PerChannelSolver final : public Solver {
                    [&](size_t c) { statuses[c] = solvers_[c].Compute(op, systems[c]); });
     for (const Status& s : statuses) TGPT_RETURN_IF_ERROR(s);
     return Status::Ok();
+  }
+
+  bool SolvePlanes(const ScreenedPoissonProblem& problem,
+                   const PoissonOperator& op,
+                   std::span<std::vector<float>> x,
+                   std::vector<SolverSummary>* summaries) override {
+    if constexpr (requires(ChannelSolver & s, const ChannelTerms& t, float* v) {
+                    s.ComputePlanes(problem, op);
+                    s.SolvePlanes(t, v);
+                  }) {
+      const size_t channels = problem.channels.size();
+      TGPT_CHECK(x.size() == channels) << "one x per channel";
+      solvers_.clear();
+      for (size_t c = 0; c < channels; ++c) {
+        solvers_.push_back(make_());
+        if (!solvers_[c].ComputePlanes(problem, op)) return false;
+      }
+      summaries->assign(channels, SolverSummary());
+      ForEachChannel(channels, [&](size_t c) {
+        (*summaries)[c] = solvers_[c].SolvePlanes(problem.channels[c], x[c].data());
+      });
+      return true;
+    } else {
+      return Solver::SolvePlanes(problem, op, x, summaries);
+    }
   }
 
   std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) override {

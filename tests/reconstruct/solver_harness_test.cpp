@@ -5,11 +5,14 @@
 // data, extreme alpha, scale equivariance, zeros, degenerate shapes, thread
 // counts and summaries (their optimality is tested in admm_solver_test.cpp
 // and irls_reference_test.cpp).
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <oneapi/tbb/global_control.h>
 
 #include <cmath>
+#include <tuple>
 
+#include "reconstruct/dct_solver.h"
 #include "reconstruct/reconstruct_frame.h"
 #include "tests/reconstruct/problem_factory.h"
 
@@ -337,6 +340,47 @@ TEST(DctSolver, StaticTemporalIsExactAndMovingTemporalIsRefused) {
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("temporal terms with motion, invalid rows"), std::string::npos)
       << s.message();
+}
+
+TEST(DctSolver, ThePlanePathAgreesWithTheSystemPathAndReportsTheSameDiagnostics) {
+  // SolveProblem's dct on uniform weights goes by the plane path (float
+  // transforms, no systems); DctSolver::Solve on the built system is the
+  // double path. Odd and even sizes (an odd side transforms by a matrix
+  // product), several frames, and a large alpha and a tiny one.
+  for (auto [w, h, frames, alpha] : {std::tuple{16, 12, 1, 0.2},
+                                     std::tuple{15, 9, 2, 0.2},
+                                     std::tuple{1, 7, 1, 0.2},
+                                     std::tuple{64, 48, 1, 1e-6},
+                                     std::tuple{33, 20, 1, 1e3}}) {
+    ScreenedPoissonProblem p = testing::RandomProblem(w, h * frames, 9);
+    p.height = h;
+    p.frames = frames;
+    p.alpha = alpha;
+    SolverOptions o;
+    o.solver = "dct";
+    ReconstructResult planes;
+    ASSERT_TRUE(SolveProblem(p, o, &planes).ok());
+    EXPECT_EQ(planes.summaries[0].termination, Termination::kConverged);
+
+    const PoissonOperator op(p);
+    LeastSquaresSystem system;
+    BuildSystem(p, 0, op, &system);
+    DctSolver dct;
+    ASSERT_TRUE(dct.Compute(op, system).ok());
+    std::vector<float> x(size_t(op.unknowns()));
+    const SolverSummary s = dct.Solve(system, x.data());
+    const std::string at = fmt::format("{}x{}x{} alpha {}", w, h, frames, alpha);
+    EXPECT_LT(testing::RelativeMaxError(planes.channels[0], x), 2e-6) << at;
+    EXPECT_NEAR(planes.summaries[0].objective, s.objective, 1e-5 * s.objective + 1e-12) << at;
+    EXPECT_LT(planes.summaries[0].final_residual, 1e-5) << at;
+    // The objective of the answer itself (L2Objective forms its residuals in
+    // float, the plane path in double: a few float roundings apart).
+    std::vector<float> r(size_t(op.residuals()));
+    EXPECT_NEAR(planes.summaries[0].objective,
+                L2Objective(op, system, planes.channels[0].data(), r.data()),
+                1e-7 * s.objective + 1e-12)
+        << at;
+  }
 }
 
 TEST(DctSolver, OddAndEvenSizesMatchTheOracleClosely) {

@@ -33,8 +33,10 @@ TEST(Solver, EveryRegisteredSolverIsMadeByNameAndSolves) {
 }
 
 TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
-  // A 3-channel temporal problem with motion and weights (for dct a frame
-  // with uniform weights): solved with no limit (channels at once) and with
+  // A 3-channel temporal problem with motion and weights (for dct static
+  // temporal rows with uniform weights, which it solves from systems by the
+  // 3D DCT; a frame alone goes by the plane path, which builds no systems):
+  // solved with no limit (channels at once) and with
   // a limit of 1 byte (one channel after another), each solver whose
   // channels can be apart gives the same bits (irls: its cg solves in turn
   // through one weight buffer, with tgpt's weights and the reference's); the
@@ -43,10 +45,14 @@ TEST(Solver, ChannelsSolvedInSequenceUnderAMemoryLimitGiveTheSameBits) {
   ScreenedPoissonProblem p = testing::RandomProblem(13, 9, 5, 3);
   testing::AddTemporal(&p, 3, 6, 1.5);
   for (const char* name : {"cg", "dct", "ceres", "irls", "irls L1D"}) {
-    // dct: uniform weights and no motion; one frame here.
-    ScreenedPoissonProblem problem =
-        std::string(name) == "dct" ? testing::RandomProblem(13, 9, 5, 3) : p;
-    if (std::string(name) != "dct") testing::AddRandomWeights(&problem, 7);
+    ScreenedPoissonProblem problem = p;
+    if (std::string(name) == "dct") {
+      problem = testing::RandomProblem(13, 9, 5, 3);
+      testing::AddTemporal(&problem, 3, 6, 0.0);
+      std::fill(problem.dt_valid.begin(), problem.dt_valid.end(), 1.0f);
+    } else {
+      testing::AddRandomWeights(&problem, 7);
+    }
     SolverOptions o;
     o.solver = std::string(name).substr(0, std::string(name).find(' '));
     if (std::string(name) == "irls L1D") {
