@@ -38,6 +38,7 @@ struct FarmArgs {
   // tgpt render's options (passed to every render task).
   std::string mode = "gpt";
   int spp = 16;
+  int aux_spp = RenderOptions().aux_spp;
   int64_t seed = 1;
   int max_depth = 8;
   double shift_roughness = 0.001;
@@ -142,6 +143,7 @@ int RunFarm(const FarmArgs& a) {
   if (a.mode != "pt" && a.mode != "gpt")
     return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
   render.spp = a.spp;
+  render.aux_spp = a.aux_spp;
   render.path.max_depth = a.max_depth;
   render.path.shift_roughness = a.shift_roughness;
   for (const std::optional<int>* v : {&a.width, &a.height}) {
@@ -234,13 +236,14 @@ int RunFarm(const FarmArgs& a) {
   }
   render_script += fmt::format(
       " )\nexec {} render {} --out {} --frames \"${{chunks[$SLURM_ARRAY_TASK_ID]}}\" --mode {} "
-      "--spp {} --seed {} "
+      "--spp {} --aux-spp {} --seed {} "
       "--max-depth {} --shift-roughness {}{}{}{} --quiet\n",
       Quote(tgpt),
       Quote(scene_path),
       Quote(in),
       a.mode,
       a.spp,
+      a.aux_spp,
       a.seed,
       a.max_depth,
       a.shift_roughness,
@@ -357,6 +360,10 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_flag("--submit", a->submit, "Run submit.sh (sbatch) and print the job ids");
   cmd->add_option("--mode", a->mode, "render: pt or gpt (default gpt)");
   cmd->add_option("--spp", a->spp, "render: samples per pixel (default 16)");
+  cmd->add_option(
+      "--aux-spp",
+      a->aux_spp,
+      fmt::format("render: camera samples per pixel of albedo and N (default {})", a->aux_spp));
   cmd->add_option("--seed", a->seed, "render: seed (default 1)");
   cmd->add_option("--max-depth", a->max_depth, "render: longest path in segments (default 8)");
   cmd->add_option("--shift-roughness",

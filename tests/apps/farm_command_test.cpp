@@ -57,7 +57,7 @@ echo "$id"
   fs::permissions(path, fs::perms::owner_all);
 }
 
-// One machine's tgpt render (gpt, 2 spp, seed 1) and tgpt reconstruct of
+// One machine's tgpt render (gpt, 2 spp, 8 aux spp, seed 1) and tgpt reconstruct of
 // `frames` into DIR/one/f.%04d.exr and DIR/one/r.%04d.exr.
 void RenderAndReconstructOnOneMachine(const testing::ScratchDir& dir,
                                       const std::string& scene,
@@ -65,7 +65,8 @@ void RenderAndReconstructOnOneMachine(const testing::ScratchDir& dir,
                                       const std::string& recon) {
   fs::create_directories(dir.File("one"));
   auto r =
-      RunTgpt(fmt::format("render '{}' --frames {} --mode gpt --spp 2 --seed 1 --out '{}' --quiet",
+      RunTgpt(fmt::format("render '{}' --frames {} --mode gpt --spp 2 --aux-spp 8 --seed 1 "
+                          "--out '{}' --quiet",
                           scene,
                           frames,
                           dir.File("one/f.%04d.exr")));
@@ -88,7 +89,7 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
   const std::string log = dir.File("sbatch.log");
   r = RunCommand(
       fmt::format("PATH='{}':\"$PATH\" FAKE_SBATCH_LOG='{}' '{}' farm '{}' --job '{}' --frames 0-5 "
-                  "--chunk 2 --spp 2 --seed 1 {} --submit",
+                  "--chunk 2 --spp 2 --aux-spp 8 --seed 1 {} --submit",
                   dir.File("bin"),
                   log,
                   TGPT_BINARY,
@@ -276,7 +277,8 @@ TEST_F(LocalSlurm, FarmGivesTheBytesOfOneMachineWithAWindowKilledAndRequeued) {
   testing::CommandResult r;
 
   r = RunTgpt(
-      fmt::format("farm '{}' --job '{}' --frames 0-11 --chunk 4 --spp 2 --seed 1 {} --submit",
+      fmt::format("farm '{}' --job '{}' --frames 0-11 --chunk 4 --spp 2 --aux-spp 8 --seed 1 {} "
+                  "--submit",
                   scene,
                   dir_.File("job"),
                   recon));
