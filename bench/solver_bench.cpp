@@ -11,6 +11,7 @@
 #include <opencv2/core.hpp>
 
 #include "bench/synthetic.h"
+#include "reconstruct/dct_solver.h"
 #include "reconstruct/reconstruct_frame.h"
 
 namespace tgpt::bench {
@@ -124,6 +125,33 @@ void BM_DctFloor(benchmark::State& state) {
   state.SetLabel(state.range(0) ? "double" : "float");
 }
 BENCHMARK(BM_DctFloor)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The same floor with tgpt's own transform: DctSolver::ApplyInverse (float,
+// in place, each 1D pass in parallel row blocks) per channel, in parallel.
+// Why beside cv::dct's: three whole-plane cv::dct calls on two threads leave
+// one thread idle for a third of the time, so the dct solver can beat that
+// floor; this one is what its transforms alone cost.
+void BM_DctFloorRowBlocks(benchmark::State& state) {
+  const ScreenedPoissonProblem& p = Problem(false);
+  const PoissonOperator op(p);
+  std::vector<DctSolver> dct(p.channels.size());
+  std::vector<std::vector<float>> x(p.channels.size());
+  for (size_t c = 0; c < dct.size(); ++c) {
+    if (!dct[c].Compute(op, p.alpha * p.alpha, 1.0, 1.0).ok()) {
+      state.SkipWithError("dct: Compute failed");
+      return;
+    }
+    x[c] = p.channels[c].color;
+  }
+  for (auto _ : state) {
+    tbb::parallel_for(size_t(0), dct.size(), [&](size_t c) {
+      dct[c].ApplyInverse(p.channels[c].color.data(), x[c].data());
+    });
+    benchmark::DoNotOptimize(x[0].data());
+  }
+  state.SetLabel("float, row blocks");
+}
+BENCHMARK(BM_DctFloorRowBlocks)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_Dct(benchmark::State& state) {
   SolverOptions o;

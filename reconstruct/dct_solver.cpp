@@ -419,36 +419,40 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
     // rhs - N x = a (C - x) + g_x (e_x,i-1 - e_x,i) + g_y (e_y,i-W - e_y,i).
     auto ex = [&](int64_t i) { return double(gx[i]) - (double(xk[i + 1]) - xk[i]); };
     auto ey = [&](int64_t i) { return double(gy[i]) - (double(xk[i + w]) - xk[i]); };
+    // In blocks of 8 rows (a fixed split: the sums do not depend on the
+    // thread count).
     const std::array<double, 3> d =
-        internal::DeterministicSums<3>(n, [&](int64_t begin, int64_t end) {
+        internal::DeterministicSums<3>(h, 8, [&](int64_t y0, int64_t y1) {
           std::array<double, 3> acc{};
-          for (int64_t i = begin; i < end; ++i) {
-            const int u = int(i % w), y = int(i / w);
-            const double r_c = double(c[i]) - xk[i];
-            double rhs = a * c[i], normal = a * r_c;
-            acc[0] += a * r_c * r_c;
-            if (u + 1 < w) {
-              const double e = ex(i);
-              acc[0] += gx_w2 * e * e;
-              normal -= gx_w2 * e;
-              rhs -= gx_w2 * gx[i];
+          for (int y = int(y0); y < int(y1); ++y) {
+            for (int u = 0; u < w; ++u) {
+              const int64_t i = int64_t(y) * w + u;
+              const double r_c = double(c[i]) - xk[i];
+              double rhs = a * c[i], normal = a * r_c;
+              acc[0] += a * r_c * r_c;
+              if (u + 1 < w) {
+                const double e = ex(i);
+                acc[0] += gx_w2 * e * e;
+                normal -= gx_w2 * e;
+                rhs -= gx_w2 * gx[i];
+              }
+              if (u > 0) {
+                normal += gx_w2 * ex(i - 1);
+                rhs += gx_w2 * gx[i - 1];
+              }
+              if (y + 1 < h) {
+                const double e = ey(i);
+                acc[0] += gy_w2 * e * e;
+                normal -= gy_w2 * e;
+                rhs -= gy_w2 * gy[i];
+              }
+              if (y > 0) {
+                normal += gy_w2 * ey(i - w);
+                rhs += gy_w2 * gy[i - w];
+              }
+              acc[1] += normal * normal;
+              acc[2] += rhs * rhs;
             }
-            if (u > 0) {
-              normal += gx_w2 * ex(i - 1);
-              rhs += gx_w2 * gx[i - 1];
-            }
-            if (y + 1 < h) {
-              const double e = ey(i);
-              acc[0] += gy_w2 * e * e;
-              normal -= gy_w2 * e;
-              rhs -= gy_w2 * gy[i];
-            }
-            if (y > 0) {
-              normal += gy_w2 * ey(i - w);
-              rhs += gy_w2 * gy[i - w];
-            }
-            acc[1] += normal * normal;
-            acc[2] += rhs * rhs;
           }
           return acc;
         });

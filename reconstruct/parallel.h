@@ -44,22 +44,28 @@ double DeterministicSum(int64_t n, const F& f) {
   return DeterministicSum(n, kChunk, f);
 }
 
-/// K sums at once: f(begin, end) returns a std::array<double, K>.
+/// K sums at once: f(begin, end) returns a std::array<double, K>; chunks
+/// of at most `grain` items.
 template <size_t K, typename F>
-std::array<double, K> DeterministicSums(int64_t n, const F& f) {
+std::array<double, K> DeterministicSums(int64_t n, int64_t grain, const F& f) {
   using Sums = std::array<double, K>;
   auto add = [](Sums a, const Sums& b) {
     for (size_t k = 0; k < K; ++k) a[k] += b[k];
     return a;
   };
   return tbb::parallel_deterministic_reduce(
-      tbb::blocked_range<int64_t>(0, n, kChunk),
+      tbb::blocked_range<int64_t>(0, n, std::max<int64_t>(grain, 1)),
       Sums{},
       [&](const tbb::blocked_range<int64_t>& r, const Sums& acc) {
         return add(acc, f(r.begin(), r.end()));
       },
       add,
       tbb::simple_partitioner());
+}
+
+template <size_t K, typename F>
+std::array<double, K> DeterministicSums(int64_t n, const F& f) {
+  return DeterministicSums<K>(n, kChunk, f);
 }
 
 /// <a, b> with double accumulation.
