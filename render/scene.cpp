@@ -453,6 +453,11 @@ Status LoadScene(const std::string& path, SceneDescription* scene) {
     j = json::parse(in);
   } catch (const json::parse_error& e) {
     return Errorf("{}: not valid JSON (byte {})", path, e.byte);
+  } catch (const json::out_of_range&) {
+    // A literal such as 1e999: the parser refuses it rather than give inf.
+    return Errorf("{}: not valid JSON (a number beyond a double's range)", path);
+  } catch (const json::exception& e) {
+    return Errorf("{}: not valid JSON ({})", path, e.what());
   }
   SceneDescription s;
   s.path = path;
