@@ -130,7 +130,8 @@ BENCHMARK(BM_DctFloor)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTi
 // in place, each 1D pass in parallel row blocks) per channel, in parallel.
 // Why beside cv::dct's: three whole-plane cv::dct calls on two threads leave
 // one thread idle for a third of the time, so the dct solver can beat that
-// floor; this one is what its transforms alone cost.
+// floor; this one is what its transforms cost, with the copy of the input
+// and the division by the eigenvalues that any solve needs.
 void BM_DctFloorRowBlocks(benchmark::State& state) {
   const ScreenedPoissonProblem& p = Problem(false);
   const PoissonOperator op(p);

@@ -5,9 +5,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <opencv2/core.hpp>
 #include <optional>
+#include <type_traits>
 
 #include "io/stopwatch.h"
 #include "reconstruct/parallel.h"
@@ -15,6 +17,8 @@
 
 namespace tgpt {
 namespace {
+
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
 
 // The orthonormal DCT-II matrix: C[k][n] = s_k cos(pi (n + 1/2) k / N).
 cv::Mat DctMatrix(int n) {
@@ -364,7 +368,19 @@ bool DctSolver::ComputePlanes(const ScreenedPoissonProblem& problem, const Poiss
   for (const ChannelTerms& c : problem.channels) {
     if (!c.w_color.empty() || !c.w_gx.empty() || !c.w_gy.empty()) return false;
   }
-  return Compute(op, problem.alpha * problem.alpha, 1.0, 1.0).ok();
+  if (!Compute(op, problem.alpha * problem.alpha, 1.0, 1.0).ok()) return false;
+  // Float transforms carry a relative rounding of about 1e-7 of the largest
+  // mode into every mode; the division by the eigenvalues multiplies it by
+  // up to largest / smallest. Past 1e3 (alpha below about 0.09 on large
+  // frames) the transforms are done in double, so that the answer stays
+  // within about 1e-5 of exact whatever alpha is (measured: 1.6e-5 in float
+  // at 641 x 359, alpha 1e-6).
+  const int w = op.width(), h = op.height();
+  const double smallest =
+      data_w2_ + std::min(w > 1 ? lx_[1] : kInfinity, h > 1 ? ly_[1] - data_w2_ : kInfinity);
+  const double largest = lx_.back() + ly_.back();
+  planes_in_double_ = !(largest <= 1e3 * smallest);
+  return true;
 }
 
 SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
@@ -380,40 +396,52 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
     const float* gx = terms.gx.data() + k * n;
     const float* gy = terms.gy.data() + k * n;
     float* xk = x + k * n;
-    // rhs_i = a C_i + g_x (G_x,i-1 - G_x,i) + g_y (G_y,i-W - G_y,i), the
-    // gradient rows existing inside the frame only.
-    ForRowBlocks(h, [&](int begin, int end) {
-      for (int y = begin; y < end; ++y) {
-        for (int u = 0; u < w; ++u) {
-          const int64_t i = int64_t(y) * w + u;
-          double v = a * c[i];
-          if (u > 0) v += gx_w2 * gx[i - 1];
-          if (u + 1 < w) v -= gx_w2 * gx[i];
-          if (y > 0) v += gy_w2 * gy[i - w];
-          if (y + 1 < h) v -= gy_w2 * gy[i];
-          xk[i] = float(v);
+    // In float, in place in x; in double (work_) when the problem is so
+    // ill-conditioned that float rounding, divided by the smallest
+    // eigenvalues, would show (see ComputePlanes).
+    auto solve = [&](auto* plane, cv::Mat m) {
+      using T = std::remove_pointer_t<decltype(plane)>;
+      // rhs_i = a C_i + g_x (G_x,i-1 - G_x,i) + g_y (G_y,i-W - G_y,i), the
+      // gradient rows existing inside the frame only.
+      ForRowBlocks(h, [&](int begin, int end) {
+        for (int y = begin; y < end; ++y) {
+          for (int u = 0; u < w; ++u) {
+            const int64_t i = int64_t(y) * w + u;
+            double v = a * c[i];
+            if (u > 0) v += gx_w2 * gx[i - 1];
+            if (u + 1 < w) v -= gx_w2 * gx[i];
+            if (y > 0) v += gy_w2 * gy[i - w];
+            if (y + 1 < h) v -= gy_w2 * gy[i];
+            plane[i] = T(v);
+          }
         }
-      }
-    });
-    cv::Mat m(h, w, CV_32F, xk);
-    Transform(m, false);
-    ForRowBlocks(h, [&](int begin, int end) {
-      for (int y = begin; y < end; ++y) {
-        float* row = m.ptr<float>(y);
-        for (int u = 0; u < w; ++u) {
-          const double e = Eigen(u, y);
-          row[u] = e > 0 ? float(row[u] / e) : 0.0f;
+      });
+      Transform(m, false);
+      ForRowBlocks(h, [&](int begin, int end) {
+        for (int y = begin; y < end; ++y) {
+          T* row = m.ptr<T>(y);
+          for (int u = 0; u < w; ++u) {
+            const double e = Eigen(u, y);
+            row[u] = e > 0 ? T(row[u] / e) : T(0);
+          }
         }
-      }
-    });
-    // The mean from the data, as Solve.
-    const double sum_c = internal::DeterministicSum(n, [&](int64_t begin, int64_t end) {
-      double s = 0;
-      for (int64_t i = begin; i < end; ++i) s += c[i];
-      return s;
-    });
-    m.at<float>(0, 0) = float(sum_c / std::sqrt(double(n)));
-    Transform(m, true);
+      });
+      // The mean from the data, as Solve.
+      const double sum_c = internal::DeterministicSum(n, [&](int64_t begin, int64_t end) {
+        double s = 0;
+        for (int64_t i = begin; i < end; ++i) s += c[i];
+        return s;
+      });
+      m.at<T>(0, 0) = T(sum_c / std::sqrt(double(n)));
+      Transform(m, true);
+    };
+    if (planes_in_double_) {
+      work_.create(h, w, CV_64F);
+      solve(work_.ptr<double>(0), work_);
+      StorePlane(work_, xk);
+    } else {
+      solve(xk, cv::Mat(h, w, CV_32F, xk));
+    }
     if (!diagnostics_) continue;
     // e_x = G_x - D_x x and e_y likewise on the rows that exist; then
     // rhs - N x = a (C - x) + g_x (e_x,i-1 - e_x,i) + g_y (e_y,i-W - e_y,i).

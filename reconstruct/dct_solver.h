@@ -91,6 +91,7 @@ class DctSolver {
   cv::Mat gemm_out_;
   std::vector<float> rhs_, r_, scratch_, residuals_;
   bool diagnostics_ = true;
+  bool planes_in_double_ = false;  // SolvePlanes transforms in double (ComputePlanes)
 };
 
 /// True when the weights of `system` are uniform per block (what DctSolver needs);

@@ -106,7 +106,8 @@ Status Solve(const ScreenedPoissonProblem& problem,
   }
   const PoissonOperator op(problem);
   const size_t channels = problem.channels.size();
-  if (release) ReleaseMotion(release);  // the operator has the motion
+  const ProblemSize size = SizeOf(problem);  // before the motion goes
+  if (release) ReleaseMotion(release);       // the operator has the motion
 
   ReconstructResult r;
   r.terms = SummaryTerms(problem, op.has_temporal());
@@ -116,7 +117,7 @@ Status Solve(const ScreenedPoissonProblem& problem,
   for (size_t c = 0; c < channels; ++c) r.channels[c] = problem.channels[c].color;
 
   const SolverInfo& info = *FindSolver(options.solver);
-  r.channels_in_sequence = ChannelsInSequence(options, SizeOf(problem), ResidentBytes());
+  r.channels_in_sequence = ChannelsInSequence(options, size, ResidentBytes());
   std::unique_ptr<Solver> solver;
   SolverOptions chosen = options;
   chosen.irls.channels_at_once = !r.channels_in_sequence;

@@ -199,11 +199,13 @@ class PerChannelSolver final : public Solver {
                   }) {
       const size_t channels = problem.channels.size();
       TGPT_CHECK(x.size() == channels) << "one x per channel";
-      solvers_.clear();
+      std::vector<ChannelSolver> solvers;  // this solver's state is left alone until they all fit
       for (size_t c = 0; c < channels; ++c) {
-        solvers_.push_back(make_());
-        if (!solvers_[c].ComputePlanes(problem, op)) return false;
+        solvers.push_back(make_());
+        if (!solvers[c].ComputePlanes(problem, op)) return false;
       }
+      solvers_ = std::move(solvers);
+      systems_.clear();
       summaries->assign(channels, SolverSummary());
       ForEachChannel(channels, [&](size_t c) {
         (*summaries)[c] = solvers_[c].SolvePlanes(problem.channels[c], x[c].data());

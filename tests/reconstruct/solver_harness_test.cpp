@@ -351,7 +351,8 @@ TEST(DctSolver, ThePlanePathAgreesWithTheSystemPathAndReportsTheSameDiagnostics)
                                      std::tuple{15, 9, 2, 0.2},
                                      std::tuple{1, 7, 1, 0.2},
                                      std::tuple{64, 48, 1, 1e-6},
-                                     std::tuple{33, 20, 1, 1e3}}) {
+                                     std::tuple{33, 20, 1, 1e3},
+                                     std::tuple{641, 359, 1, 1e-6}}) {
     ScreenedPoissonProblem p = testing::RandomProblem(w, h * frames, 9);
     p.height = h;
     p.frames = frames;
@@ -370,6 +371,12 @@ TEST(DctSolver, ThePlanePathAgreesWithTheSystemPathAndReportsTheSameDiagnostics)
     std::vector<float> x(size_t(op.unknowns()));
     const SolverSummary s = dct.Solve(system, x.data());
     const std::string at = fmt::format("{}x{}x{} alpha {}", w, h, frames, alpha);
+    // SolveProblem took the plane path: its bits are those of DctSolver's.
+    DctSolver direct;
+    ASSERT_TRUE(direct.ComputePlanes(p, op)) << at;
+    std::vector<float> xp(size_t(op.unknowns()));
+    direct.SolvePlanes(p.channels[0], xp.data());
+    EXPECT_EQ(planes.channels[0], xp) << at;
     EXPECT_LT(testing::RelativeMaxError(planes.channels[0], x), 2e-6) << at;
     EXPECT_NEAR(planes.summaries[0].objective, s.objective, 1e-5 * s.objective + 1e-12) << at;
     EXPECT_LT(planes.summaries[0].final_residual, 1e-5) << at;
@@ -410,7 +417,7 @@ TEST(CgSolver, ReportsMaxIterationsHonestly) {
 
 TEST(CgSolver, FloatAgainstDoubleAccumulationAt4K) {
   // A 3840 x 2160 frame: float storage with double inner products still
-  // reaches the default tolerance, and agrees with the double-precision dct.
+  // reaches the default tolerance, and agrees with the dct (float transforms).
   const ScreenedPoissonProblem p = testing::RandomProblem(3840, 2160, 31);
   SolverOptions o;
   o.solver = "cg";
