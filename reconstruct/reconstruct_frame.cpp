@@ -33,10 +33,23 @@ std::vector<std::string> SummaryTerms(const ScreenedPoissonProblem& problem, boo
   return terms;
 }
 
-// One channel's solver scratch (irls: its cg and reweighted w2).
-int64_t ScratchBytes(const SolverInfo& info, const ProblemSize& size) {
+// Floats per unknown of a multigrid preconditioner's hierarchy (coarse
+// operators and vectors), beyond the solver's own scratch: measured by
+// bench/scaling.py at 2048^2 (cg multigrid 28 bytes per pixel and frame
+// above cg jacobi, per frame and temporal).
+constexpr int kMultigridFloats = 7;
+
+// One channel's solver scratch (irls: its cg and reweighted w2), with a
+// multigrid hierarchy when cg's or irls's preconditioner is one.
+int64_t ScratchBytes(const SolverOptions& options,
+                     const SolverInfo& info,
+                     const ProblemSize& size) {
+  const bool multigrid =
+      (options.solver == "cg" && options.cg.preconditioner == PreconditionerType::kMultigrid) ||
+      (options.solver == "irls" && options.irls.preconditioner == PreconditionerType::kMultigrid);
   return 4 * (int64_t(info.channel_scratch_rows) * size.residuals() +
-              int64_t(info.channel_scratch_floats) * size.unknowns() +
+              int64_t(info.channel_scratch_floats + (multigrid ? kMultigridFloats : 0)) *
+                  size.unknowns() +
               int64_t(info.channel_scratch_frame_floats) * size.pixels);
 }
 
@@ -49,8 +62,10 @@ int64_t SystemsBytes(const ProblemSize& size, int64_t built) {
 // What solving the channels one after another saves per channel: its
 // scratch, and the system of an independent channel (built just before its
 // solve).
-int64_t ChannelBytes(const SolverInfo& info, const ProblemSize& size) {
-  return ScratchBytes(info, size) + (info.independent_channels ? 8 * size.residuals() : 0);
+int64_t ChannelBytes(const SolverOptions& options,
+                     const SolverInfo& info,
+                     const ProblemSize& size) {
+  return ScratchBytes(options, info, size) + (info.independent_channels ? 8 * size.residuals() : 0);
 }
 
 // Above this many unknowns, a solver that runs each channel on every thread
@@ -68,7 +83,7 @@ constexpr int64_t kChannelsInTurnUnknowns = int64_t(1) << 21;
 bool ChannelsInSequence(const SolverOptions& options, const ProblemSize& size, int64_t resident) {
   const SolverInfo& info = *FindSolver(options.solver);
   if (!info.channels_in_turn || size.channels < 2) return false;
-  int64_t at_once = int64_t(size.channels) * ChannelBytes(info, size);
+  int64_t at_once = int64_t(size.channels) * ChannelBytes(options, info, size);
   if (!info.independent_channels) {
     at_once += SystemsBytes(size, size.channels) +
                4 * int64_t(info.shared_scratch_rows) * size.residuals();
@@ -316,7 +331,7 @@ SolveMemory EstimateWhole(const SolverOptions& options, const ProblemSize& size,
   m.op = size.temporal ? 28 * size.temporal_rows() + 4 * n : 0;
   m.answer = 4 * n * channels;
   m.scratch = 4 * int64_t(info.shared_scratch_rows) * rows +
-              (m.in_sequence ? 1 : channels) * ScratchBytes(info, size);
+              (m.in_sequence ? 1 : channels) * ScratchBytes(options, info, size);
   return m;
 }
 

@@ -66,8 +66,9 @@ ProblemSize SizeOf(const ScreenedPoissonProblem& problem);
 ///   answer    4 x unknowns x channels
 ///   scratch   4 x SolverInfo::shared_scratch_rows x residuals, and the
 ///             per-channel scratch (channel_scratch_floats per unknown,
-///             channel_scratch_rows per row, channel_scratch_frame_floats
-///             per pixel of a frame) for each channel or for one.
+///             7 more with a multigrid preconditioner, channel_scratch_rows
+///             per row, channel_scratch_frame_floats per pixel of a frame)
+///             for each channel or for one.
 /// Checked against measured peaks in docs/benchmarks.md.
 /// A solver that tiles (ceres) and does not fit in one piece is estimated
 /// for its tile (`tile`, the side SolveProblem will use), its cropped
