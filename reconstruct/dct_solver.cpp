@@ -396,24 +396,25 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
     const float* gx = terms.gx.data() + k * n;
     const float* gy = terms.gy.data() + k * n;
     float* xk = x + k * n;
+    // rhs_i = a C_i + g_x (G_x,i-1 - G_x,i) + g_y (G_y,i-W - G_y,i), the
+    // gradient rows existing inside the frame only.
+    auto rhs_at = [&](int64_t i, int u, int y) {
+      double v = a * c[i];
+      if (u > 0) v += gx_w2 * gx[i - 1];
+      if (u + 1 < w) v -= gx_w2 * gx[i];
+      if (y > 0) v += gy_w2 * gy[i - w];
+      if (y + 1 < h) v -= gy_w2 * gy[i];
+      return v;
+    };
     // In float, in place in x; in double (work_) when the problem is so
     // ill-conditioned that float rounding, divided by the smallest
     // eigenvalues, would show (see ComputePlanes).
     auto solve = [&](auto* plane, cv::Mat m) {
       using T = std::remove_pointer_t<decltype(plane)>;
-      // rhs_i = a C_i + g_x (G_x,i-1 - G_x,i) + g_y (G_y,i-W - G_y,i), the
-      // gradient rows existing inside the frame only.
       ForRowBlocks(h, [&](int begin, int end) {
         for (int y = begin; y < end; ++y) {
-          for (int u = 0; u < w; ++u) {
-            const int64_t i = int64_t(y) * w + u;
-            double v = a * c[i];
-            if (u > 0) v += gx_w2 * gx[i - 1];
-            if (u + 1 < w) v -= gx_w2 * gx[i];
-            if (y > 0) v += gy_w2 * gy[i - w];
-            if (y + 1 < h) v -= gy_w2 * gy[i];
-            plane[i] = T(v);
-          }
+          for (int u = 0; u < w; ++u)
+            plane[int64_t(y) * w + u] = T(rhs_at(int64_t(y) * w + u, u, y));
         }
       });
       Transform(m, false);
@@ -456,27 +457,24 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
             for (int u = 0; u < w; ++u) {
               const int64_t i = int64_t(y) * w + u;
               const double r_c = double(c[i]) - xk[i];
-              double rhs = a * c[i], normal = a * r_c;
+              const double rhs = rhs_at(i, u, y);
+              double normal = a * r_c;
               acc[0] += a * r_c * r_c;
               if (u + 1 < w) {
                 const double e = ex(i);
                 acc[0] += gx_w2 * e * e;
                 normal -= gx_w2 * e;
-                rhs -= gx_w2 * gx[i];
               }
               if (u > 0) {
                 normal += gx_w2 * ex(i - 1);
-                rhs += gx_w2 * gx[i - 1];
               }
               if (y + 1 < h) {
                 const double e = ey(i);
                 acc[0] += gy_w2 * e * e;
                 normal -= gy_w2 * e;
-                rhs -= gy_w2 * gy[i];
               }
               if (y > 0) {
                 normal += gy_w2 * ey(i - w);
-                rhs += gy_w2 * gy[i - w];
               }
               acc[1] += normal * normal;
               acc[2] += rhs * rhs;
