@@ -99,6 +99,21 @@ double RelativeNormalResidual(const PoissonOperator& op,
 
 }  // namespace
 
+// The transforms' matrices and scratch.
+struct DctScratch {
+  cv::Mat frame_matrix;                        // K x K DCT matrix
+  cv::Mat work, transposed;                    // double (Solve)
+  cv::Mat transposed_float;                    // float (ApplyInverse, SolvePlanes)
+  cv::Mat row_matrix, col_matrix;              // W x W and H x H DCT matrices, for odd sizes
+  cv::Mat row_matrix_float, col_matrix_float;  // their float copies, made when needed
+  cv::Mat gemm_out;
+};
+
+DctSolver::DctSolver() : scratch_planes_(std::make_unique<DctScratch>()) {}
+DctSolver::~DctSolver() = default;
+DctSolver::DctSolver(DctSolver&&) noexcept = default;
+DctSolver& DctSolver::operator=(DctSolver&&) noexcept = default;
+
 bool UniformWeights(const PoissonOperator& op,
                     SystemView system,
                     double* data_w2,
@@ -162,10 +177,10 @@ Status DctSolver::Compute(const PoissonOperator& op, double data_w2, double dx_w
   // float rounding in the residual by 1/alpha^2. Solve sets that mode from
   // the data instead, so the exact solve is unaffected.
   smallest_inverse_eigen_ = 1e-6 * largest;
-  row_matrix_ = (w > 1 && w % 2 == 1) ? DctMatrix(w) : cv::Mat();
-  col_matrix_ = (h > 1 && h % 2 == 1) ? DctMatrix(h) : cv::Mat();
-  row_matrix_f_.release();
-  col_matrix_f_.release();
+  scratch_planes_->row_matrix = (w > 1 && w % 2 == 1) ? DctMatrix(w) : cv::Mat();
+  scratch_planes_->col_matrix = (h > 1 && h % 2 == 1) ? DctMatrix(h) : cv::Mat();
+  scratch_planes_->row_matrix_float.release();
+  scratch_planes_->col_matrix_float.release();
   return Status::Ok();
 }
 
@@ -185,18 +200,20 @@ Status DctSolver::Compute(const PoissonOperator& op, SystemView system) {
   if (diagnostics_) AllocateDiagnostics();
   dt_w2_ = gt;
   if (dt_w2_ > 0) {
-    frame_matrix_ = DctMatrix(op.frames());
+    scratch_planes_->frame_matrix = DctMatrix(op.frames());
     volume_.assign(size_t(op.unknowns()), 0.0);
   }
   return Status::Ok();
 }
+
+namespace {
 
 // The orthonormal 2D DCT-II (or its inverse, DCT-III) in place, as a 1D DCT
 // of the rows and one of the columns (through a transpose), each in
 // parallel row blocks. cv::dct handles even sizes only; an odd dimension is
 // transformed by a product with the DCT matrix, which costs O(n^2) per line
 // instead of O(n log n).
-void DctSolver::Transform(cv::Mat& m, bool inverse) {
+void Transform(DctScratch& s, cv::Mat& m, bool inverse) {
   const int flags = inverse ? cv::DCT_INVERSE : 0;
   const int h = m.rows, w = m.cols;
   // The DCT matrices in m's precision (float copies made once).
@@ -206,20 +223,20 @@ void DctSolver::Transform(cv::Mat& m, bool inverse) {
     if (float_matrix->empty()) double_matrix.convertTo(*float_matrix, CV_32F);
     return *float_matrix;
   };
-  cv::Mat& transposed = single ? work_t_f_ : work_t_;
+  cv::Mat& transposed = single ? s.transposed_float : s.transposed;
   if (w > 1) {
     if (w % 2 == 0) {
       DctRows(m, flags);
     } else {
       // rows: y = x C^T forward, x = y C inverse
       cv::gemm(m,
-               matrix(row_matrix_, &row_matrix_f_),
+               matrix(s.row_matrix, &s.row_matrix_float),
                1.0,
                cv::noArray(),
                0.0,
-               gemm_out_,
+               s.gemm_out,
                inverse ? 0 : cv::GEMM_2_T);
-      gemm_out_.copyTo(m);
+      s.gemm_out.copyTo(m);
     }
   }
   if (h > 1) {
@@ -229,17 +246,19 @@ void DctSolver::Transform(cv::Mat& m, bool inverse) {
       Transpose(transposed, &m);
     } else {
       // columns: Y = C X forward, X = C^T Y inverse
-      cv::gemm(matrix(col_matrix_, &col_matrix_f_),
+      cv::gemm(matrix(s.col_matrix, &s.col_matrix_float),
                m,
                1.0,
                cv::noArray(),
                0.0,
-               gemm_out_,
+               s.gemm_out,
                inverse ? cv::GEMM_1_T : 0);
-      gemm_out_.copyTo(m);
+      s.gemm_out.copyTo(m);
     }
   }
 }
+
+}  // namespace
 
 void DctSolver::AllocateDiagnostics() {
   r_.assign(size_t(op_->unknowns()), 0.0f);
@@ -257,7 +276,8 @@ void DctSolver::TransformFrames(std::vector<double>* volume, bool inverse) {
     for (int r = 0; r < k; ++r) {
       double s = 0;
       for (int c = 0; c < k; ++c) {
-        s += (inverse ? frame_matrix_.at<double>(c, r) : frame_matrix_.at<double>(r, c)) *
+        s += (inverse ? scratch_planes_->frame_matrix.at<double>(c, r)
+                      : scratch_planes_->frame_matrix.at<double>(r, c)) *
              line[size_t(c)];
       }
       out[size_t(r)] = s;
@@ -275,7 +295,7 @@ void DctSolver::ApplyInverse(const float* rhs, float* x) {
     float* out = x + k * n;
     if (out != rhs + k * n) std::copy(rhs + k * n, rhs + (k + 1) * n, out);
     cv::Mat m(h, w, CV_32F, out);
-    Transform(m, false);
+    Transform(*scratch_planes_, m, false);
     ForRowBlocks(h, [&](int begin, int end) {
       for (int y = begin; y < end; ++y) {
         float* row = m.ptr<float>(y);
@@ -285,7 +305,7 @@ void DctSolver::ApplyInverse(const float* rhs, float* x) {
         }
       }
     });
-    Transform(m, true);
+    Transform(*scratch_planes_, m, true);
   }
 }
 
@@ -296,7 +316,7 @@ SolverSummary DctSolver::Solve(SystemView system, float* x) {
   const int w = op_->width(), h = op_->height();
   const int64_t n = op_->pixels_per_frame();
   const int frames = op_->frames();
-  work_.create(h, w, CV_64F);
+  scratch_planes_->work.create(h, w, CV_64F);
   NormalRhs(*op_, system, rhs_.data());
   // The DC coefficient of the exact answer is sum(C) / sqrt(N) whatever the
   // data weight: the gradient part of the rhs sums to 0, so dividing its
@@ -309,9 +329,9 @@ SolverSummary DctSolver::Solve(SystemView system, float* x) {
   };
   if (dt_w2_ > 0) {
     for (int k = 0; k < frames; ++k) {
-      LoadPlane(rhs_.data() + k * n, &work_);
-      Transform(work_, false);
-      StorePlane(work_, volume_.data() + k * n);
+      LoadPlane(rhs_.data() + k * n, &scratch_planes_->work);
+      Transform(*scratch_planes_, scratch_planes_->work, false);
+      StorePlane(scratch_planes_->work, volume_.data() + k * n);
     }
     TransformFrames(&volume_, false);
     for (int k = 0; k < frames; ++k) {
@@ -327,26 +347,26 @@ SolverSummary DctSolver::Solve(SystemView system, float* x) {
     volume_[0] = sum_c(0, op_->unknowns()) / std::sqrt(double(op_->unknowns()));
     TransformFrames(&volume_, true);
     for (int k = 0; k < frames; ++k) {
-      LoadPlane(volume_.data() + k * n, &work_);
-      Transform(work_, true);
+      LoadPlane(volume_.data() + k * n, &scratch_planes_->work);
+      Transform(*scratch_planes_, scratch_planes_->work, true);
       float* out = x + k * n;
-      StorePlane(work_, out);
+      StorePlane(scratch_planes_->work, out);
     }
   } else {
     for (int k = 0; k < frames; ++k) {
-      LoadPlane(rhs_.data() + k * n, &work_);
-      Transform(work_, false);
+      LoadPlane(rhs_.data() + k * n, &scratch_planes_->work);
+      Transform(*scratch_planes_, scratch_planes_->work, false);
       for (int y = 0; y < h; ++y) {
-        double* row = work_.ptr<double>(y);
+        double* row = scratch_planes_->work.ptr<double>(y);
         for (int xx = 0; xx < w; ++xx) {
           const double e = Eigen(xx, y);
           row[xx] = e > 0 ? row[xx] / e : 0.0;
         }
       }
-      work_.at<double>(0, 0) = sum_c(k * n, (k + 1) * n) / std::sqrt(double(n));
-      Transform(work_, true);
+      scratch_planes_->work.at<double>(0, 0) = sum_c(k * n, (k + 1) * n) / std::sqrt(double(n));
+      Transform(*scratch_planes_, scratch_planes_->work, true);
       float* out = x + k * n;
-      StorePlane(work_, out);
+      StorePlane(scratch_planes_->work, out);
     }
   }
   summary.iterations = 0;
@@ -406,7 +426,7 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
       if (y + 1 < h) v -= gy_w2 * gy[i];
       return v;
     };
-    // In float, in place in x; in double (work_) when the problem is so
+    // In float, in place in x; in double (the work plane) when the problem is so
     // ill-conditioned that float rounding, divided by the smallest
     // eigenvalues, would show (see ComputePlanes).
     auto solve = [&](auto* plane, cv::Mat m) {
@@ -417,7 +437,7 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
             plane[int64_t(y) * w + u] = T(rhs_at(int64_t(y) * w + u, u, y));
         }
       });
-      Transform(m, false);
+      Transform(*scratch_planes_, m, false);
       ForRowBlocks(h, [&](int begin, int end) {
         for (int y = begin; y < end; ++y) {
           T* row = m.ptr<T>(y);
@@ -434,12 +454,12 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
         return s;
       });
       m.at<T>(0, 0) = T(sum_c / std::sqrt(double(n)));
-      Transform(m, true);
+      Transform(*scratch_planes_, m, true);
     };
     if (planes_in_double_) {
-      work_.create(h, w, CV_64F);
-      solve(work_.ptr<double>(0), work_);
-      StorePlane(work_, xk);
+      scratch_planes_->work.create(h, w, CV_64F);
+      solve(scratch_planes_->work.ptr<double>(0), scratch_planes_->work);
+      StorePlane(scratch_planes_->work, xk);
     } else {
       solve(xk, cv::Mat(h, w, CV_32F, xk));
     }

@@ -15,7 +15,7 @@
 // with eigenvalues ... + g_t (2 - 2 cos(pi w / K)).
 #pragma once
 
-#include <opencv2/core.hpp>
+#include <memory>
 #include <vector>
 
 #include "reconstruct/poisson_operator.h"
@@ -23,9 +23,16 @@
 
 namespace tgpt {
 
+struct DctScratch;
+
 /// Solves the uniform-weight screened Poisson problem exactly.
 class DctSolver {
  public:
+  DctSolver();
+  ~DctSolver();
+  DctSolver(DctSolver&&) noexcept;
+  DctSolver& operator=(DctSolver&&) noexcept;
+
   /// Sets up for an operator with uniform squared weights: `data_w2` on the
   /// data rows, `dx_w2` and `dy_w2` on the gradient rows. Frames are solved
   /// independently and temporal rows are ignored (as in the cg preconditioner).
@@ -67,7 +74,6 @@ class DctSolver {
   void set_diagnostics(bool on) { diagnostics_ = on; }
 
  private:
-  void Transform(cv::Mat& m, bool inverse);
   // The diagnostics' scratch (Solve's normal-equation residual and objective).
   void AllocateDiagnostics();
   // The 1D DCT along the frame axis of K planes (in place), for the 3D solve.
@@ -80,15 +86,11 @@ class DctSolver {
   double data_w2_ = 0, dx_w2_ = 0, dy_w2_ = 0;
   double smallest_inverse_eigen_ = 0;  // eigenvalue floor in ApplyInverse
   double dt_w2_ = 0;                   // > 0: frames are coupled, solved by the 3D DCT
-  cv::Mat frame_matrix_;               // K x K DCT matrix
   std::vector<double> volume_;
-  std::vector<double> lx_, ly_;          // the separable eigenvalues (Eigen)
-  cv::Mat work_, work_t_;                // scratch, double (Solve)
-  cv::Mat work_t_f_;                     // scratch, float (ApplyInverse, SolvePlanes)
-  cv::Mat row_matrix_;                   // W x W DCT matrix, for odd widths
-  cv::Mat col_matrix_;                   // H x H DCT matrix, for odd heights
-  cv::Mat row_matrix_f_, col_matrix_f_;  // their float copies, made when needed
-  cv::Mat gemm_out_;
+  std::vector<double> lx_, ly_;  // the separable eigenvalues (Eigen)
+  // The transforms' matrices and scratch (OpenCV's, kept out of this
+  // header): reconstruct/dct_solver.cpp.
+  std::unique_ptr<DctScratch> scratch_planes_;
   std::vector<float> rhs_, r_, scratch_, residuals_;
   bool diagnostics_ = true;
   bool planes_in_double_ = false;  // SolvePlanes transforms in double (ComputePlanes)
