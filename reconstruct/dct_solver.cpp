@@ -258,6 +258,24 @@ void Transform(DctScratch& s, cv::Mat& m, bool inverse) {
   }
 }
 
+// Divides DCT mode (u, v) of m (float or double) by its eigenvalue
+// ly[v] + lx[u], at least `floor`; modes with eigenvalue 0 become 0.
+template <typename T>
+void DivideByEigenvalues(const std::vector<double>& lx,
+                         const std::vector<double>& ly,
+                         double floor,
+                         cv::Mat* m) {
+  ForRowBlocks(m->rows, [&](int begin, int end) {
+    for (int y = begin; y < end; ++y) {
+      T* row = m->ptr<T>(y);
+      for (int u = 0; u < m->cols; ++u) {
+        const double e = ly[size_t(y)] + lx[size_t(u)];
+        row[u] = e > 0 ? T(row[u] / std::max(e, floor)) : T(0);
+      }
+    }
+  });
+}
+
 }  // namespace
 
 void DctSolver::AllocateDiagnostics() {
@@ -296,15 +314,7 @@ void DctSolver::ApplyInverse(const float* rhs, float* x) {
     if (out != rhs + k * n) std::copy(rhs + k * n, rhs + (k + 1) * n, out);
     cv::Mat m(h, w, CV_32F, out);
     Transform(*scratch_planes_, m, false);
-    ForRowBlocks(h, [&](int begin, int end) {
-      for (int y = begin; y < end; ++y) {
-        float* row = m.ptr<float>(y);
-        for (int xx = 0; xx < w; ++xx) {
-          const double e = Eigen(xx, y);
-          row[xx] = e > 0 ? float(row[xx] / std::max(e, smallest_inverse_eigen_)) : 0.0f;
-        }
-      }
-    });
+    DivideByEigenvalues<float>(lx_, ly_, smallest_inverse_eigen_, &m);
     Transform(*scratch_planes_, m, true);
   }
 }
@@ -356,13 +366,7 @@ SolverSummary DctSolver::Solve(SystemView system, float* x) {
     for (int k = 0; k < frames; ++k) {
       LoadPlane(rhs_.data() + k * n, &scratch_planes_->work);
       Transform(*scratch_planes_, scratch_planes_->work, false);
-      for (int y = 0; y < h; ++y) {
-        double* row = scratch_planes_->work.ptr<double>(y);
-        for (int xx = 0; xx < w; ++xx) {
-          const double e = Eigen(xx, y);
-          row[xx] = e > 0 ? row[xx] / e : 0.0;
-        }
-      }
+      DivideByEigenvalues<double>(lx_, ly_, 0.0, &scratch_planes_->work);
       scratch_planes_->work.at<double>(0, 0) = sum_c(k * n, (k + 1) * n) / std::sqrt(double(n));
       Transform(*scratch_planes_, scratch_planes_->work, true);
       float* out = x + k * n;
@@ -438,15 +442,7 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
         }
       });
       Transform(*scratch_planes_, m, false);
-      ForRowBlocks(h, [&](int begin, int end) {
-        for (int y = begin; y < end; ++y) {
-          T* row = m.ptr<T>(y);
-          for (int u = 0; u < w; ++u) {
-            const double e = Eigen(u, y);
-            row[u] = e > 0 ? T(row[u] / e) : T(0);
-          }
-        }
-      });
+      DivideByEigenvalues<T>(lx_, ly_, 0.0, &m);
       // The mean from the data, as Solve.
       const double sum_c = internal::DeterministicSum(n, [&](int64_t begin, int64_t end) {
         double s = 0;
