@@ -172,10 +172,19 @@ void PlanShift(const SceneDescription& d,
       const Vec3 to = next.point - u.hit.point, edge = next.point - v.hit.point;
       const double d2y = Dot(to, to), d2x = Dot(edge, edge);
       if (!(d2y > 0)) return;
-      plan.kind = ShiftPlan::Kind::kReconnect;
       plan.wi_world = to / std::sqrt(d2y);
-      const double cos_x = std::abs(Dot(next.geometric_normal, wi_world));
-      const double cos_y = std::abs(Dot(next.geometric_normal, plan.wi_world));
+      // Both paths must reach the vertex on the same face. An offset that
+      // reaches a two-sided surface from behind (across the contact line of
+      // a panel and a floor, say) is another path from there on, but the
+      // shared vertex is shaded in the base's frame, where the offset
+      // would carry nothing while keeping its light pdf, so the pair's
+      // weights would sum to less than one. The refusal is symmetric: the
+      // offset's own shift back to the base's pixel is refused too.
+      const double side_x = Dot(next.geometric_normal, wi_world);
+      const double side_y = Dot(next.geometric_normal, plan.wi_world);
+      if (!(side_x * side_y > 0)) return;
+      plan.kind = ShiftPlan::Kind::kReconnect;
+      const double cos_x = std::abs(side_x), cos_y = std::abs(side_y);
       plan.jacobian = cos_x > 0 ? cos_y * d2x / (cos_x * d2y) : 0;
       plan.wi = u.frame.ToLocal(plan.wi_world);
       plan.ok = plan.jacobian > 0 && plan.wi.z > 0 && Dot(u.ng, plan.wi_world) > 0;

@@ -205,7 +205,9 @@ TEST(Gpt, GradientsAreUnbiasedForEachMaterial) {
 // above both. A base path from the floor on one side that bounces onto the
 // panel has offsets, in the pixels across the line, on the floor on the
 // other side: their reconnection reaches the panel's point from behind.
-std::string PanelScene() {
+// The light, at height 3, is 3 deep along z and light_width wide along x,
+// centred on x = light_x.
+std::string PanelScene(double light_x = 0, double light_width = 3) {
   return fmt::format(R"({{
     "width": {0}, "height": {0}, "frames": 2, "fps": 24, "environment": [0, 0, 0],
     "camera": [{{"position": [0, 2.2, 0.3], "look_at": [0, 0, 0], "fov": 30}}],
@@ -217,15 +219,63 @@ std::string PanelScene() {
       {{"shape": "quad", "material": "panel",
         "transform": [{{"translate": [0, 0.5, 0], "rotate": [0, 0, 90], "scale": [1, 1, 2]}}]}},
       {{"shape": "quad", "material": "light", "emission": [4, 4, 4],
-        "transform": [{{"translate": [0, 3, 0], "rotate": [180, 0, 0], "scale": [3, 1, 3]}}]}}
+        "transform": [{{"translate": [{1}, 3, 0], "rotate": [180, 0, 0], "scale": [{2}, 1, 3]}}]}}
     ]}})",
-                     kSize);
+                     kSize,
+                     light_x,
+                     light_width);
+}
+
+// Per-pixel z of dx (`dx`) or dy against the reference's differences of
+// channel c: their largest magnitude and mean square.
+LineZ PixelsZ(const Renders& r, int c, bool dx) {
+  const std::vector<float> ref = GradientTarget(r.ref0, c, r.very_direct);
+  const auto ref_var = r.ref0.LayerPlanes(Layer::kVariance)[c];
+  const auto g = r.gpt.LayerPlanes(dx ? Layer::kDx : Layer::kDy)[c];
+  const auto v = r.gpt.LayerPlanes(dx ? Layer::kDxVariance : Layer::kDyVariance)[c];
+  const size_t step = dx ? 1 : size_t(kSize);
+  LineZ l;
+  int n = 0;
+  for (size_t i = 0; i < size_t(kSize * kSize); ++i) {
+    if (dx ? i % kSize + 1 >= kSize : i / kSize + 1 >= kSize) continue;
+    const double var = v[i] + ref_var[i] + ref_var[i + step];
+    const double diff = g[i] - (ref[i + step] - ref[i]);
+    if (!(var > 0)) {
+      if (diff != 0) l.max_z = 1e9;
+      continue;
+    }
+    const double z = diff / std::sqrt(var);
+    l.max_z = std::max(l.max_z, std::abs(z));
+    l.mean_z2 += z * z;
+    ++n;
+  }
+  if (n > 0) l.mean_z2 /= n;
+  return l;
 }
 
 TEST(Gpt, GradientsAreUnbiasedAcrossAFreeStandingPanel) {
+  // Lit from above both sides, the pairs that reach the panel from behind
+  // lose as much on one side as on the other; lit from one side only (the
+  // light over x > 0.2, which the panel's -x face cannot see), they lose
+  // the lit side's share. Before the same-face check of PlanShift, the
+  // one-sided panel's dx failed the per-column bound in all of 6 seeds
+  // (largest column z 5.4-7.3), while the per-pixel z stayed below 4.4.
   testing::ScratchDir dir;
-  const Renders r = Render(testing::LoadSceneText(dir, PanelScene()), 128, 1024);
-  CheckGradientsAndPrimal(r, "panel");
+  for (const auto& [light_x, width, what] :
+       {std::tuple{0.0, 3.0, "panel lit from above"}, {1.2, 2.0, "panel lit from one side"}}) {
+    const Renders r = Render(testing::LoadSceneText(dir, PanelScene(light_x, width)), 128, 1024);
+    CheckGradientsAndPrimal(r, what);
+    for (int c = 0; c < 3; ++c) {
+      for (const bool dx : {true, false}) {
+        // Measured with the fix: largest 2.4-3.5, mean square 0.85-1.11
+        // over four seeds.
+        const LineZ z = PixelsZ(r, c, dx);
+        EXPECT_LT(z.max_z, 5.0) << what << (dx ? " dx" : " dy") << " channel " << c;
+        EXPECT_LT(z.mean_z2, 1.5) << what << (dx ? " dx" : " dy") << " channel " << c;
+        EXPECT_GT(z.mean_z2, 0.6) << what << (dx ? " dx" : " dy") << " channel " << c;
+      }
+    }
+  }
 }
 
 TEST(Gpt, GradientsOfTheVeryDirectSplitAreUnbiased) {
