@@ -92,6 +92,7 @@ tgpt_add_library(tgpt_render
   render/bsdf.cpp
   render/embree_scene.cpp
   render/integrator.cpp
+  render/shift.cpp
   render/path_tracer.cpp)
 target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb PRIVATE tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json)
 

@@ -22,6 +22,11 @@
 //   different kinds, when one path escapes and the other does not, or when
 //   the reverse shift from the offset would reconnect, so the mapping is
 //   invertible.
+// The shift across one bounce, with its Jacobians, is render/shift.h; the
+// vertices are render/vertex.h. TraceGradientPaths walks a path in named
+// steps: the emission a vertex reaches, next-event estimation, the BSDF
+// sample and Russian roulette, the offsets' shifts, and their packets.
+//
 // Every path length is weighted by the power heuristic over four
 // strategies: BSDF and light sampling of the base path, and of the offset
 // path seen as a base path of the neighbouring pixel. The weights of a pair
