@@ -106,6 +106,343 @@ void AuxFeatures(const EmbreeScene& embree,
   }
 }
 
+// What a frame's pixels are traced with: the scene at t_k (and at t_{k+1}
+// for the temporal offset paths), the cameras of frames k-1, k and k+1, and
+// each object's motion from t_k to the neighbouring frames' times.
+struct FrameSetup {
+  FrameSetup(const SceneDescription& scene, int frame)
+      : camera(scene.CameraAt(scene.Time(frame))),
+        camera_next(scene.CameraAt(scene.Time(frame + 1))),
+        camera_prev(scene.CameraAt(scene.Time(frame - 1))) {}
+
+  // Builds the scenes and the objects' motion.
+  Status Build(const SceneDescription& scene, int frame, const RenderOptions& options) {
+    TGPT_RETURN_IF_ERROR(embree.Build(scene, scene.Time(frame)));
+    // The scene's last frame has no next one.
+    has_next =
+        options.mode == RenderMode::kGpt && options.temporal_gradients && frame + 1 < scene.frames;
+    if (has_next) TGPT_RETURN_IF_ERROR(embree_next.Build(scene, scene.Time(frame + 1)));
+    to_next.resize(scene.objects.size());
+    to_prev.resize(scene.objects.size());
+    for (size_t o = 0; o < scene.objects.size(); ++o) {
+      const Mat4 inv = embree.transform(int(o)).AffineInverse();
+      to_next[o] = scene.objects[o].TransformAt(scene.Time(frame + 1)) * inv;
+      to_prev[o] = scene.objects[o].TransformAt(scene.Time(frame - 1)) * inv;
+    }
+    return Status::Ok();
+  }
+
+  Camera camera, camera_next, camera_prev;
+  EmbreeScene embree, embree_next;
+  bool has_next = false;  // frame k+1 is traced (gpt with dt, not the last frame)
+  std::vector<Mat4> to_next, to_prev;
+};
+
+// Depth and motion of the surface seen through the centre of pixel (x, y)
+// of a w x h film, and whether frame k+1 sees it at its new position (one
+// more ray, counted in *rays).
+PixelMotion TraceMotion(const FrameSetup& s, int x, int y, int w, int h, int64_t* rays) {
+  PixelMotion pm;
+  const double cx = x + 0.5, cy = y + 0.5;
+  const Ray ray = s.camera.GenerateRay(cx, cy);
+  const SurfaceHit hit = s.embree.Intersect(ray);
+  ++*rays;
+  // Motion is the difference of two projections of the same point, so
+  // static content gets exactly 0 whatever the rounding of the hit point.
+  double px = cx, py = cy, nx = cx, ny = cy, bx = cx, by = cy;
+  bool next_ok = false;
+  Vec3 next_point;
+  if (hit.hit) {
+    pm.depth = float(hit.t);
+    if (!s.camera.Project(hit.point, &px, &py)) px = cx, py = cy;
+    next_point = s.to_next[size_t(hit.object)].Point(hit.point);
+    next_ok = s.camera_next.Project(next_point, &nx, &ny);
+    if (!next_ok) nx = px, ny = py;
+    if (!s.camera_prev.Project(s.to_prev[size_t(hit.object)].Point(hit.point), &bx, &by))
+      bx = px, by = py;
+  } else {
+    pm.depth = kMissDepth;
+    if (!s.camera.ProjectDirection(ray.direction, &px, &py)) px = cx, py = cy;
+    next_ok = s.camera_next.ProjectDirection(ray.direction, &nx, &ny);
+    if (!next_ok) nx = px, ny = py;
+    if (!s.camera_prev.ProjectDirection(ray.direction, &bx, &by)) bx = px, by = py;
+  }
+  // Exactly 0 when the camera and the object are still.
+  pm.fu = nx - px, pm.fv = ny - py, pm.bu = bx - px, pm.bv = by - py;
+  nx = cx + pm.fu, ny = cy + pm.fv;
+  if (s.has_next && next_ok && nx >= 0 && ny >= 0 && nx <= w && ny <= h) {
+    // Visible in frame k+1: the ray through the new position sees the same surface.
+    const SurfaceHit again = s.embree_next.Intersect(s.camera_next.GenerateRay(nx, ny));
+    ++*rays;
+    if (hit.hit) {
+      const double expected = Length(next_point - s.camera_next.position());
+      pm.dt_valid = again.hit && again.object == hit.object &&
+                    std::abs(again.t - expected) <= 1e-3 * expected + 1e-4;
+    } else {
+      pm.dt_valid = !again.hit;
+    }
+  }
+  return pm;
+}
+
+// The film: each pixel's accumulators of every estimate, resolved into the
+// layers of docs/format.md. Pixels are written by one thread each.
+class Film {
+ public:
+  Film(int w, int h, bool gpt, bool temporal)
+      : w_(w), h_(h), gpt_(gpt), temporal_(gpt && temporal), layers_(w, h) {
+    const size_t n = size_t(w) * h;
+    base_.assign(n, Moments());
+    if (gpt) {
+      for (auto* v : {&plus_x_, &minus_x_, &plus_y_, &minus_y_, &temporal_moments_}) {
+        v->assign(n, Moments());
+      }
+    }
+    motion_.assign(n, PixelMotion());
+    rays_.assign(n, 0);
+    for (Layer l : {Layer::kColor,
+                    Layer::kVariance,
+                    Layer::kEmitted,
+                    Layer::kAlbedo,
+                    Layer::kNormal,
+                    Layer::kDepth,
+                    Layer::kForward,
+                    Layer::kBackward}) {
+      layers_.AddLayer(l);
+    }
+    if (gpt) {
+      for (Layer l : {Layer::kDx, Layer::kDy, Layer::kDxVariance, Layer::kDyVariance}) {
+        layers_.AddLayer(l);
+      }
+      if (temporal_) {
+        for (Layer l : {Layer::kDt, Layer::kDtValid, Layer::kDtVariance}) layers_.AddLayer(l);
+      }
+    }
+    emitted_ = layers_.LayerPlanes(Layer::kEmitted);
+    albedo_ = layers_.LayerPlanes(Layer::kAlbedo);
+    normal_ = layers_.LayerPlanes(Layer::kNormal);
+  }
+
+  // The accumulators of pixel i: the base paths; the offsets +x, -x, +y,
+  // -y, each as its share of a forward difference (the -1 offsets'
+  // estimates negated); the temporal offsets.
+  Moments& base(size_t i) { return base_[i]; }
+  Moments& plus_x(size_t i) { return plus_x_[i]; }
+  Moments& minus_x(size_t i) { return minus_x_[i]; }
+  Moments& plus_y(size_t i) { return plus_y_[i]; }
+  Moments& minus_y(size_t i) { return minus_y_[i]; }
+  Moments& temporal(size_t i) { return temporal_moments_[i]; }
+  PixelMotion& motion(size_t i) { return motion_[i]; }
+
+  // Pixel i's means of the feature layers and the directly seen emission,
+  // and the rays traced for it.
+  void SetFeatures(
+      size_t i, const Vec3& albedo, const Vec3& normal, const Vec3& emitted, int64_t rays) {
+    for (int c = 0; c < 3; ++c) {
+      albedo_[c][i] = float(albedo[c]);
+      normal_[c][i] = float(normal[c]);
+      emitted_[c][i] = float(emitted[c]);
+    }
+    rays_[i] = rays;
+  }
+
+  // Writes the estimates into the layers, counts the paths and rays, and
+  // hands the layers over (the film is spent).
+  FrameBuffers Resolve(int64_t* paths, int64_t* rays);
+
+ private:
+  void ResolveGradients(int64_t* paths);
+
+  int w_, h_;
+  bool gpt_, temporal_;
+  FrameBuffers layers_;
+  std::vector<Moments> base_, plus_x_, minus_x_, plus_y_, minus_y_, temporal_moments_;
+  std::vector<PixelMotion> motion_;
+  std::vector<int64_t> rays_;
+  std::vector<std::span<float>> emitted_, albedo_, normal_;
+};
+
+FrameBuffers Film::Resolve(int64_t* paths, int64_t* rays) {
+  const size_t n = size_t(w_) * h_;
+  auto color = layers_.LayerPlanes(Layer::kColor);
+  auto variance = layers_.LayerPlanes(Layer::kVariance);
+  auto depth = layers_.Channel("depth.Z");
+  auto fwd = layers_.LayerPlanes(Layer::kForward);
+  auto bwd = layers_.LayerPlanes(Layer::kBackward);
+  *paths = 0, *rays = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const Vec3 mean = base_[i].Mean(), var = base_[i].VarianceOfMean();
+    for (int c = 0; c < 3; ++c) {
+      color[c][i] = float(mean[c]);
+      variance[c][i] = float(var[c]);
+    }
+    depth[i] = motion_[i].depth;
+    fwd[0][i] = float(motion_[i].fu), fwd[1][i] = float(motion_[i].fv);
+    bwd[0][i] = float(motion_[i].bu), bwd[1][i] = float(motion_[i].bv);
+    *paths += base_[i].n;
+    *rays += rays_[i];
+  }
+  if (gpt_) ResolveGradients(paths);
+  return std::move(layers_);
+}
+
+void Film::ResolveGradients(int64_t* paths) {
+  const size_t n = size_t(w_) * h_;
+  auto dx = layers_.LayerPlanes(Layer::kDx), dy = layers_.LayerPlanes(Layer::kDy);
+  auto dxv = layers_.LayerPlanes(Layer::kDxVariance), dyv = layers_.LayerPlanes(Layer::kDyVariance);
+  for (int y = 0; y < h_; ++y) {
+    for (int x = 0; x < w_; ++x) {
+      const size_t i = size_t(y) * w_ + x;
+      *paths +=
+          plus_x_[i].n + minus_x_[i].n + plus_y_[i].n + minus_y_[i].n + temporal_moments_[i].n;
+      // The pair (p, p+1) is estimated from p's +x offsets and from p+1's
+      // -x offsets; their MIS weights sum to one over the pair.
+      if (x + 1 < w_) {
+        const Vec3 m = plus_x_[i].Mean() + minus_x_[i + 1].Mean();
+        const Vec3 v = plus_x_[i].VarianceOfMean() + minus_x_[i + 1].VarianceOfMean();
+        for (int c = 0; c < 3; ++c) dx[c][i] = float(m[c]), dxv[c][i] = float(v[c]);
+      }
+      if (y + 1 < h_) {
+        const Vec3 m = plus_y_[i].Mean() + minus_y_[i + size_t(w_)].Mean();
+        const Vec3 v = plus_y_[i].VarianceOfMean() + minus_y_[i + size_t(w_)].VarianceOfMean();
+        for (int c = 0; c < 3; ++c) dy[c][i] = float(m[c]), dyv[c][i] = float(v[c]);
+      }
+    }
+  }
+  if (!temporal_) return;
+  auto dt = layers_.LayerPlanes(Layer::kDt), dtv = layers_.LayerPlanes(Layer::kDtVariance);
+  auto valid = layers_.Channel("dt.valid");
+  for (size_t i = 0; i < n; ++i) {
+    valid[i] = motion_[i].dt_valid ? 1.0f : 0.0f;
+    if (motion_[i].dt_valid) {
+      const Vec3 m = temporal_moments_[i].Mean(), v = temporal_moments_[i].VarianceOfMean();
+      for (int c = 0; c < 3; ++c) dt[c][i] = float(m[c]), dtv[c][i] = float(v[c]);
+    }
+  }
+}
+
+// The spatial offsets of pixel i = (x, y) whose pixels exist, and the
+// film's accumulator each feeds, with the sign that makes its estimate a
+// share of a forward difference.
+struct SpatialOffsets {
+  std::array<FilmOffset, kMaxOffsets> offsets;
+  std::array<Moments*, kMaxOffsets> moments;
+  std::array<double, kMaxOffsets> sign;
+  size_t n = 0;
+};
+
+SpatialOffsets SpatialOffsetsOf(int x, int y, int w, int h, size_t i, Film* film) {
+  SpatialOffsets so;
+  auto add = [&](bool exists, double dx, double dy, Moments* m, double sign) {
+    if (!exists) return;
+    so.offsets[so.n] = {dx, dy};
+    so.moments[so.n] = m;
+    so.sign[so.n++] = sign;
+  };
+  add(x + 1 < w, 1, 0, &film->plus_x(i), 1);
+  add(x > 0, -1, 0, &film->minus_x(i), -1);
+  add(y + 1 < h, 0, 1, &film->plus_y(i), 1);
+  add(y > 0, 0, -1, &film->minus_y(i), -1);
+  return so;
+}
+
+// Renders pixel (x, y) of frame `frame` into the film: its motion, its
+// spp base paths with their spatial and temporal offsets, and its features.
+void RenderPixel(const FrameSetup& s,
+                 const SceneDescription& scene,
+                 const RenderOptions& options,
+                 int frame,
+                 int lattice,
+                 int x,
+                 int y,
+                 PathScratch& scratch,
+                 Film* film) {
+  const int w = scene.width, h = scene.height;
+  const bool gpt = options.mode == RenderMode::kGpt;
+  const size_t i = size_t(y) * w + x;
+  int64_t rays = 0;
+  PixelMotion& pm = film->motion(i);
+  pm = TraceMotion(s, x, y, w, h, &rays);
+  const SpatialOffsets so = gpt ? SpatialOffsetsOf(x, y, w, h, i, film) : SpatialOffsets{};
+  std::array<Vec3, kMaxOffsets> gradients;
+  Vec3 sum_albedo, sum_normal, sum_emitted;
+  for (int k = 0; k < options.spp; ++k) {
+    const PathSampler sampler(options.seed, uint64_t(frame), i, uint64_t(k));
+    const double jx = sampler.Get(0), jy = sampler.Get(1);
+    const PathResult r = TraceGradientPaths(s.embree,
+                                            scene,
+                                            s.camera,
+                                            x + jx,
+                                            y + jy,
+                                            std::span(so.offsets.data(), so.n),
+                                            sampler,
+                                            options.path,
+                                            std::span(gradients.data(), so.n),
+                                            scratch);
+    film->base(i).Add(r.radiance);
+    rays += r.rays;
+    sum_albedo += r.albedo;
+    sum_normal += r.normal;
+    sum_emitted += r.emitted;
+    for (size_t j = 0; j < so.n; ++j) so.moments[j]->Add(gradients[j] * so.sign[j]);
+    if (pm.dt_valid) {
+      const PathResult rt = TracePath(s.embree_next,
+                                      scene,
+                                      s.camera_next,
+                                      x + jx + pm.fu,
+                                      y + jy + pm.fv,
+                                      sampler,
+                                      options.path,
+                                      scratch);
+      // With the very-direct split dt, like dx and dy, is a difference
+      // of radiance - emitted.
+      film->temporal(i).Add(options.path.very_direct
+                                ? (rt.radiance - rt.emitted) - (r.radiance - r.emitted)
+                                : rt.radiance - r.radiance);
+      rays += rt.rays;
+    }
+  }
+  int feature_samples = options.spp;
+  if (options.UsesAuxSamples()) {
+    AuxFeatures(
+        s.embree, scene, s.camera, options, lattice, frame, i, x, y, &sum_albedo, &sum_normal);
+    feature_samples = options.aux_spp;
+    rays += options.aux_spp;
+  }
+  film->SetFeatures(i,
+                    sum_albedo / double(feature_samples),
+                    sum_normal / double(feature_samples),
+                    sum_emitted / double(options.spp),
+                    rays);
+}
+
+// The header's record of how the frame was made (docs/format.md).
+void SetMetadata(const SceneDescription& scene,
+                 const RenderOptions& options,
+                 int frame,
+                 const Camera& camera,
+                 FrameMetadata* m) {
+  const bool gpt = options.mode == RenderMode::kGpt;
+  m->frame = frame;
+  m->spp = options.spp;
+  if (options.UsesAuxSamples()) m->aux_spp = options.aux_spp;
+  m->seed = int(options.seed);
+  m->scene = scene.path;
+  m->mode = gpt ? "gpt" : "pt";
+  if (gpt) {
+    m->gradients =
+        std::string(options.path.very_direct ? kGradientsOfIndirect : kGradientsOfRadiance);
+  }
+  std::array<float, 16> wc, wn;
+  const Mat4 world_to_camera = camera.WorldToCamera(), world_to_ndc = camera.WorldToNdc();
+  for (int k = 0; k < 16; ++k) {
+    wc[size_t(k)] = float(world_to_camera.m[size_t(k)]);
+    wn[size_t(k)] = float(world_to_ndc.m[size_t(k)]);
+  }
+  m->world_to_camera = wc;
+  m->world_to_ndc = wn;
+}
+
 }  // namespace
 
 Status RenderFrame(const SceneDescription& scene,
@@ -119,53 +456,10 @@ Status RenderFrame(const SceneDescription& scene,
     return Status::Error("render: the scene has no camera, objects or pixels");
   }
   const Stopwatch start;
-  const bool gpt = options.mode == RenderMode::kGpt;
-  const double t = scene.Time(frame);
-  EmbreeScene embree;
-  TGPT_RETURN_IF_ERROR(embree.Build(scene, t));
-  // Frame k+1 for the temporal offset paths; the scene's last frame has none.
-  const bool has_next = gpt && options.temporal_gradients && frame + 1 < scene.frames;
-  EmbreeScene embree_next;
-  if (has_next) TGPT_RETURN_IF_ERROR(embree_next.Build(scene, scene.Time(frame + 1)));
-  const Camera camera = scene.CameraAt(t);
-  const Camera camera_next = scene.CameraAt(scene.Time(frame + 1));
-  const Camera camera_prev = scene.CameraAt(scene.Time(frame - 1));
-  std::vector<Mat4> to_next(scene.objects.size()), to_prev(scene.objects.size());
-  for (size_t o = 0; o < scene.objects.size(); ++o) {
-    const Mat4 inv = embree.transform(int(o)).AffineInverse();
-    to_next[o] = scene.objects[o].TransformAt(scene.Time(frame + 1)) * inv;
-    to_prev[o] = scene.objects[o].TransformAt(scene.Time(frame - 1)) * inv;
-  }
+  FrameSetup setup(scene, frame);
+  TGPT_RETURN_IF_ERROR(setup.Build(scene, frame, options));
   const int w = scene.width, h = scene.height;
-  const size_t n = size_t(w) * h;
-  FrameBuffers f(w, h);
-  for (Layer l : {Layer::kColor,
-                  Layer::kVariance,
-                  Layer::kEmitted,
-                  Layer::kAlbedo,
-                  Layer::kNormal,
-                  Layer::kDepth,
-                  Layer::kForward,
-                  Layer::kBackward}) {
-    f.AddLayer(l);
-  }
-  if (gpt) {
-    for (Layer l : {Layer::kDx, Layer::kDy, Layer::kDxVariance, Layer::kDyVariance}) f.AddLayer(l);
-    if (options.temporal_gradients) {
-      for (Layer l : {Layer::kDt, Layer::kDtValid, Layer::kDtVariance}) f.AddLayer(l);
-    }
-  }
-  // Per-pixel moments: base; offsets +x, -x, +y, -y, each as its share of
-  // a forward difference (the -1 offsets' estimates negated); temporal.
-  std::vector<Moments> base(n), plus_x, minus_x, plus_y, minus_y, temporal;
-  if (gpt) {
-    for (auto* v : {&plus_x, &minus_x, &plus_y, &minus_y, &temporal}) v->assign(n, Moments());
-  }
-  std::vector<PixelMotion> motion(n);
-  auto emitted = f.LayerPlanes(Layer::kEmitted);
-  std::vector<int64_t> pixel_rays(n);
-  auto albedo = f.LayerPlanes(Layer::kAlbedo);
-  auto normal = f.LayerPlanes(Layer::kNormal);
+  Film film(w, h, options.mode == RenderMode::kGpt, options.temporal_gradients);
   const int lattice = LatticeGenerator(options.aux_spp);
   const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
   tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {
@@ -173,190 +467,13 @@ Status RenderFrame(const SceneDescription& scene,
     const int x0 = (tile % tiles_x) * kTile, y0 = (tile / tiles_x) * kTile;
     for (int y = y0; y < std::min(y0 + kTile, h); ++y) {
       for (int x = x0; x < std::min(x0 + kTile, w); ++x) {
-        const size_t i = size_t(y) * w + x;
-        // Depth and motion of the surface seen through the pixel centre.
-        PixelMotion& pm = motion[i];
-        const double cx = x + 0.5, cy = y + 0.5;
-        const Ray ray = camera.GenerateRay(cx, cy);
-        const SurfaceHit hit = embree.Intersect(ray);
-        int64_t rays = 1;
-        // Motion is the difference of two projections of the same point, so
-        // static content gets exactly 0 whatever the rounding of the hit point.
-        double px = cx, py = cy, nx = cx, ny = cy, bx = cx, by = cy;
-        bool next_ok = false;
-        Vec3 next_point;
-        if (hit.hit) {
-          pm.depth = float(hit.t);
-          if (!camera.Project(hit.point, &px, &py)) px = cx, py = cy;
-          next_point = to_next[size_t(hit.object)].Point(hit.point);
-          next_ok = camera_next.Project(next_point, &nx, &ny);
-          if (!next_ok) nx = px, ny = py;
-          if (!camera_prev.Project(to_prev[size_t(hit.object)].Point(hit.point), &bx, &by))
-            bx = px, by = py;
-        } else {
-          pm.depth = kMissDepth;
-          if (!camera.ProjectDirection(ray.direction, &px, &py)) px = cx, py = cy;
-          next_ok = camera_next.ProjectDirection(ray.direction, &nx, &ny);
-          if (!next_ok) nx = px, ny = py;
-          if (!camera_prev.ProjectDirection(ray.direction, &bx, &by)) bx = px, by = py;
-        }
-        // Exactly 0 when the camera and the object are still.
-        pm.fu = nx - px, pm.fv = ny - py, pm.bu = bx - px, pm.bv = by - py;
-        nx = cx + pm.fu, ny = cy + pm.fv;
-        if (has_next && next_ok && nx >= 0 && ny >= 0 && nx <= w && ny <= h) {
-          // Visible in frame k+1: the ray through the new position sees the same surface.
-          const SurfaceHit again = embree_next.Intersect(camera_next.GenerateRay(nx, ny));
-          ++rays;
-          if (hit.hit) {
-            const double expected = Length(next_point - camera_next.position());
-            pm.dt_valid = again.hit && again.object == hit.object &&
-                          std::abs(again.t - expected) <= 1e-3 * expected + 1e-4;
-          } else {
-            pm.dt_valid = !again.hit;
-          }
-        }
-        // The offsets whose pixel exists, and the moments each feeds.
-        std::array<FilmOffset, kMaxOffsets> offsets;
-        std::array<Moments*, kMaxOffsets> moments;
-        std::array<double, kMaxOffsets> sign;
-        size_t n_offsets = 0;
-        auto add_offset = [&](bool exists, double dx, double dy, Moments* m, double s) {
-          if (!exists) return;
-          offsets[n_offsets] = {dx, dy};
-          moments[n_offsets] = m;
-          sign[n_offsets++] = s;
-        };
-        if (gpt) {
-          add_offset(x + 1 < w, 1, 0, &plus_x[i], 1);
-          add_offset(x > 0, -1, 0, &minus_x[i], -1);
-          add_offset(y + 1 < h, 0, 1, &plus_y[i], 1);
-          add_offset(y > 0, 0, -1, &minus_y[i], -1);
-        }
-        std::array<Vec3, kMaxOffsets> gradients;
-        Vec3 sum_albedo, sum_normal, sum_emitted;
-        for (int s = 0; s < options.spp; ++s) {
-          const PathSampler sampler(options.seed, uint64_t(frame), i, uint64_t(s));
-          const double jx = sampler.Get(0), jy = sampler.Get(1);
-          const PathResult r = TraceGradientPaths(embree,
-                                                  scene,
-                                                  camera,
-                                                  x + jx,
-                                                  y + jy,
-                                                  std::span(offsets.data(), n_offsets),
-                                                  sampler,
-                                                  options.path,
-                                                  std::span(gradients.data(), n_offsets),
-                                                  scratch);
-          base[i].Add(r.radiance);
-          rays += r.rays;
-          sum_albedo += r.albedo;
-          sum_normal += r.normal;
-          sum_emitted += r.emitted;
-          for (size_t j = 0; j < n_offsets; ++j) moments[j]->Add(gradients[j] * sign[j]);
-          if (pm.dt_valid) {
-            const PathResult rt = TracePath(embree_next,
-                                            scene,
-                                            camera_next,
-                                            x + jx + pm.fu,
-                                            y + jy + pm.fv,
-                                            sampler,
-                                            options.path,
-                                            scratch);
-            // With the very-direct split dt, like dx and dy, is a difference
-            // of radiance - emitted.
-            temporal[i].Add(options.path.very_direct
-                                ? (rt.radiance - rt.emitted) - (r.radiance - r.emitted)
-                                : rt.radiance - r.radiance);
-            rays += rt.rays;
-          }
-        }
-        int feature_samples = options.spp;
-        if (options.UsesAuxSamples()) {
-          AuxFeatures(
-              embree, scene, camera, options, lattice, frame, i, x, y, &sum_albedo, &sum_normal);
-          feature_samples = options.aux_spp;
-          rays += options.aux_spp;
-        }
-        pixel_rays[i] = rays;
-        for (int c = 0; c < 3; ++c) {
-          albedo[c][i] = float(sum_albedo[c] / feature_samples);
-          normal[c][i] = float(sum_normal[c] / feature_samples);
-          emitted[c][i] = float(sum_emitted[c] / options.spp);
-        }
+        RenderPixel(setup, scene, options, frame, lattice, x, y, scratch, &film);
       }
     }
   });
-  auto color = f.LayerPlanes(Layer::kColor);
-  auto variance = f.LayerPlanes(Layer::kVariance);
-  auto depth = f.Channel("depth.Z");
-  auto fwd = f.LayerPlanes(Layer::kForward);
-  auto bwd = f.LayerPlanes(Layer::kBackward);
-  int64_t paths = 0, rays = 0;
-  for (size_t i = 0; i < n; ++i) {
-    const Vec3 mean = base[i].Mean(), var = base[i].VarianceOfMean();
-    for (int c = 0; c < 3; ++c) {
-      color[c][i] = float(mean[c]);
-      variance[c][i] = float(var[c]);
-    }
-    depth[i] = motion[i].depth;
-    fwd[0][i] = float(motion[i].fu), fwd[1][i] = float(motion[i].fv);
-    bwd[0][i] = float(motion[i].bu), bwd[1][i] = float(motion[i].bv);
-    paths += base[i].n;
-    rays += pixel_rays[i];
-  }
-  if (gpt) {
-    auto dx = f.LayerPlanes(Layer::kDx), dy = f.LayerPlanes(Layer::kDy);
-    auto dxv = f.LayerPlanes(Layer::kDxVariance), dyv = f.LayerPlanes(Layer::kDyVariance);
-    for (int y = 0; y < h; ++y) {
-      for (int x = 0; x < w; ++x) {
-        const size_t i = size_t(y) * w + x;
-        paths += plus_x[i].n + minus_x[i].n + plus_y[i].n + minus_y[i].n + temporal[i].n;
-        // The pair (p, p+1) is estimated from p's +x offsets and from p+1's
-        // -x offsets; their MIS weights sum to one over the pair.
-        if (x + 1 < w) {
-          const Vec3 m = plus_x[i].Mean() + minus_x[i + 1].Mean();
-          const Vec3 v = plus_x[i].VarianceOfMean() + minus_x[i + 1].VarianceOfMean();
-          for (int c = 0; c < 3; ++c) dx[c][i] = float(m[c]), dxv[c][i] = float(v[c]);
-        }
-        if (y + 1 < h) {
-          const Vec3 m = plus_y[i].Mean() + minus_y[i + size_t(w)].Mean();
-          const Vec3 v = plus_y[i].VarianceOfMean() + minus_y[i + size_t(w)].VarianceOfMean();
-          for (int c = 0; c < 3; ++c) dy[c][i] = float(m[c]), dyv[c][i] = float(v[c]);
-        }
-      }
-    }
-  }
-  if (gpt && options.temporal_gradients) {
-    auto dt = f.LayerPlanes(Layer::kDt), dtv = f.LayerPlanes(Layer::kDtVariance);
-    auto valid = f.Channel("dt.valid");
-    for (size_t i = 0; i < n; ++i) {
-      valid[i] = motion[i].dt_valid ? 1.0f : 0.0f;
-      if (motion[i].dt_valid) {
-        const Vec3 m = temporal[i].Mean(), v = temporal[i].VarianceOfMean();
-        for (int c = 0; c < 3; ++c) dt[c][i] = float(m[c]), dtv[c][i] = float(v[c]);
-      }
-    }
-  }
-  FrameMetadata& m = f.metadata();
-  m.frame = frame;
-  m.spp = options.spp;
-  if (options.UsesAuxSamples()) m.aux_spp = options.aux_spp;
-  m.seed = int(options.seed);
-  m.scene = scene.path;
-  m.mode = gpt ? "gpt" : "pt";
-  if (gpt)
-    m.gradients =
-        std::string(options.path.very_direct ? kGradientsOfIndirect : kGradientsOfRadiance);
-  std::array<float, 16> wc, wn;
-  const Mat4 world_to_camera = camera.WorldToCamera(), world_to_ndc = camera.WorldToNdc();
-  for (int k = 0; k < 16; ++k)
-    wc[size_t(k)] = float(world_to_camera.m[size_t(k)]),
-    wn[size_t(k)] = float(world_to_ndc.m[size_t(k)]);
-  m.world_to_camera = wc;
-  m.world_to_ndc = wn;
+  FrameBuffers f = film.Resolve(&stats->paths, &stats->rays);
+  SetMetadata(scene, options, frame, setup.camera, &f.metadata());
   stats->seconds = start.Seconds();
-  stats->paths = paths;
-  stats->rays = rays;
   *out = std::move(f);
   return Status::Ok();
 }
