@@ -64,7 +64,7 @@ target_link_libraries(tgpt_io PUBLIC OpenEXR::OpenEXR OpenEXR::OpenEXRCore fmt::
 
 tgpt_add_library(tgpt_motion
   motion/warp.cpp)
-target_link_libraries(tgpt_motion PUBLIC tgpt_io PRIVATE opencv_core opencv_imgproc)
+target_link_libraries(tgpt_motion PUBLIC tgpt_io)
 
 tgpt_add_library(tgpt_reconstruct
   reconstruct/problem.cpp

@@ -1,7 +1,6 @@
 #include "motion/warp.h"
 
 #include <cmath>
-#include <opencv2/imgproc.hpp>
 
 namespace tgpt {
 namespace {
@@ -19,16 +18,6 @@ Status CheckField(const MotionField& f, const char* what) {
   return Status::Ok();
 }
 
-// Bilinear sample of a plane at (x, y), which must be inside [0, w-1] x [0, h-1].
-float Bilinear(std::span<const float> plane, int w, int h, double x, double y) {
-  const int x0 = std::min(int(std::floor(x)), w - 1), y0 = std::min(int(std::floor(y)), h - 1);
-  const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
-  const double fx = x - x0, fy = y - y0;
-  auto at = [&](int xx, int yy) { return double(plane[size_t(yy) * w + xx]); };
-  return float((1 - fy) * ((1 - fx) * at(x0, y0) + fx * at(x1, y0)) +
-               fy * ((1 - fx) * at(x0, y1) + fx * at(x1, y1)));
-}
-
 }  // namespace
 
 Status WarpByFlow(std::span<const float> image,
@@ -41,24 +30,13 @@ Status WarpByFlow(std::span<const float> image,
   if (image.size() != n || out.size() != n || (!inside.empty() && inside.size() != n)) {
     return Errorf("motion: warp of a {}-pixel image by a {}x{} field", image.size(), w, h);
   }
-  cv::Mat map_x(h, w, CV_32F), map_y(h, w, CV_32F);
   for (int y = 0; y < h; ++y) {
     for (int x = 0; x < w; ++x) {
       const size_t i = size_t(y) * w + x;
-      map_x.at<float>(y, x) = float(x + double(flow.u[i]));
-      map_y.at<float>(y, x) = float(y + double(flow.v[i]));
-    }
-  }
-  const cv::Mat src(h, w, CV_32F, const_cast<float*>(image.data()));
-  cv::Mat dst(h, w, CV_32F, out.data());
-  cv::remap(src, dst, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(0));
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      const size_t i = size_t(y) * w + x;
-      const float sx = map_x.at<float>(y, x), sy = map_y.at<float>(y, x);
-      const bool in = sx >= 0 && sy >= 0 && sx <= w - 1 && sy <= h - 1;
+      BilinearTap tap;
+      const bool in = BilinearTapAt(x + double(flow.u[i]), y + double(flow.v[i]), w, h, &tap);
       if (!inside.empty()) inside[i] = in ? 1 : 0;
-      if (!in) out[i] = 0.0f;
+      out[i] = in ? SampleBilinear(image, w, h, tap) : 0.0f;
     }
   }
   return Status::Ok();
@@ -87,9 +65,10 @@ Status CorrespondenceMask(const MotionField& forward_k,
     for (int x = 0; x < w; ++x) {
       const size_t i = size_t(y) * w + x;
       const double sx = x + double(forward_k.u[i]), sy = y + double(forward_k.v[i]);
-      if (!(sx >= 0 && sy >= 0 && sx <= w - 1 && sy <= h - 1)) continue;
-      const double bu = Bilinear(backward_next.u, w, h, sx, sy);
-      const double bv = Bilinear(backward_next.v, w, h, sx, sy);
+      BilinearTap tap;
+      if (!BilinearTapAt(sx, sy, w, h, &tap)) continue;
+      const double bu = SampleBilinear(backward_next.u, w, h, tap);
+      const double bv = SampleBilinear(backward_next.v, w, h, tap);
       const double eu = forward_k.u[i] + bu, ev = forward_k.v[i] + bv;
       if (eu * eu + ev * ev > tol2) continue;
       if (depth) {

@@ -8,6 +8,8 @@
 // (io/layer_map.h).
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -23,9 +25,50 @@ struct MotionField {
   std::vector<float> u, v;
 };
 
-/// out(p) = image(p + flow(p)), bilinear (cv::remap). `inside`, when not
-/// empty, is set to 1 where p + flow(p) lies inside the image and 0 elsewhere
-/// (there out is 0).
+/// A bilinear sample of a W x H plane: its top-left tap (x0, y0) and the
+/// fractions (fx, fy) towards the column x0 + 1 and the row y0 + 1. The tap
+/// is chosen so that all four are inside the plane: at the last column the
+/// tap is W - 2 with fraction 1; in a plane one pixel wide it is 0 with
+/// fraction 0 (the column after it has weight 0). The one bilinear rule of
+/// the project: the warps here and the temporal rows of the reconstruction
+/// (reconstruct/poisson_operator.h) sample through it.
+struct BilinearTap {
+  int x0 = 0, y0 = 0;
+  float fx = 0, fy = 0;
+
+  /// The weight of corner `corner` (bit 0: the column x0 + 1, bit 1: the
+  /// row y0 + 1) of fractions (fx, fy).
+  static float Weight(float fx, float fy, int corner) {
+    return (corner & 1 ? fx : 1.0f - fx) * (corner & 2 ? fy : 1.0f - fy);
+  }
+};
+
+/// The tap of the sample at (x, y) of a W x H plane; false (and *tap
+/// untouched) when (x, y) lies outside [0, W-1] x [0, H-1] or is NaN.
+inline bool BilinearTapAt(double x, double y, int w, int h, BilinearTap* tap) {
+  if (!(x >= 0 && y >= 0 && x <= w - 1 && y <= h - 1)) return false;
+  auto split = [](double s, int size, int* t, float* fraction) {
+    *t = std::min(int(std::floor(s)), std::max(0, size - 2));
+    *fraction = size > 1 ? float(s - *t) : 0.0f;
+  };
+  split(x, w, &tap->x0, &tap->fx);
+  split(y, h, &tap->y0, &tap->fy);
+  return true;
+}
+
+/// The W x H plane at the tap: sum over corners of Weight * value.
+inline float SampleBilinear(std::span<const float> plane, int w, int h, const BilinearTap& tap) {
+  const size_t i = size_t(tap.y0) * size_t(w) + size_t(tap.x0);
+  const size_t sx = w > 1 ? 1 : 0, sy = h > 1 ? size_t(w) : 0;
+  return BilinearTap::Weight(tap.fx, tap.fy, 0) * plane[i] +
+         BilinearTap::Weight(tap.fx, tap.fy, 1) * plane[i + sx] +
+         BilinearTap::Weight(tap.fx, tap.fy, 2) * plane[i + sy] +
+         BilinearTap::Weight(tap.fx, tap.fy, 3) * plane[i + sx + sy];
+}
+
+/// out(p) = image(p + flow(p)), bilinear (BilinearTapAt). `inside`, when
+/// not empty, is set to 1 where p + flow(p) lies inside the image and 0
+/// elsewhere (there out is 0).
 Status WarpByFlow(std::span<const float> image,
                   const MotionField& flow,
                   std::span<float> out,

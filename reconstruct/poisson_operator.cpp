@@ -26,24 +26,21 @@ PoissonOperator::PoissonOperator(const ScreenedPoissonProblem& problem)
   tap_delta_.assign(size_t(rows), 0);
   tap_fx_.assign(size_t(rows), 0.0f);
   tap_fy_.assign(size_t(rows), 0.0f);
-  // The top-left tap of sample coordinate s in [0, size - 1], and its
-  // fraction: at s = size - 1 the tap is size - 2 with fraction 1, so that
-  // the tap after it is still inside the frame.
-  auto split = [](double s, int size, int* tap, float* fraction) {
-    const int t = std::min(int(std::floor(s)), std::max(0, size - 2));
-    *tap = t;
-    *fraction = size > 1 ? float(s - t) : 0.0f;
-  };
   for (int64_t i = 0; i < rows; ++i) {
     if (!(problem.dt_valid[i] > 0.5f)) continue;
     const int64_t p = i % n;
     // Bilinear sample of X_{k+1} at p + forward_k(p); off screen means no row.
-    const double sx = int(p % width_) + double(problem.forward_u[i]);
-    const double sy = int(p / width_) + double(problem.forward_v[i]);
-    if (!(sx >= 0 && sy >= 0 && sx <= width_ - 1 && sy <= height_ - 1)) continue;
-    int x0, y0;
-    split(sx, width_, &x0, &tap_fx_[size_t(i)]);
-    split(sy, height_, &y0, &tap_fy_[size_t(i)]);
+    BilinearTap tap;
+    if (!BilinearTapAt(int(p % width_) + double(problem.forward_u[i]),
+                       int(p / width_) + double(problem.forward_v[i]),
+                       width_,
+                       height_,
+                       &tap)) {
+      continue;
+    }
+    const int x0 = tap.x0, y0 = tap.y0;
+    tap_fx_[size_t(i)] = tap.fx;
+    tap_fy_[size_t(i)] = tap.fy;
     tap_delta_[size_t(i)] = int32_t(n + int64_t(y0) * width_ + x0 - p);
     ++valid_rows_;
     if (problem.forward_u[i] != 0.0f || problem.forward_v[i] != 0.0f) ++moving_rows_;

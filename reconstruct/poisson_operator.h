@@ -21,6 +21,7 @@
 #include <span>
 #include <vector>
 
+#include "motion/warp.h"
 #include "reconstruct/parallel.h"
 #include "reconstruct/problem.h"
 
@@ -76,9 +77,9 @@ class PoissonOperator {
 
  private:
   // The weight of tap `corner` (bit 0: the column x0 + 1, bit 1: the row
-  // y0 + 1) of bilinear fractions (fx, fy); the one formula of every use.
+  // y0 + 1) of bilinear fractions (fx, fy): motion/warp.h's rule.
   static float TapWeight(float fx, float fy, int corner) {
-    return (corner & 1 ? fx : 1.0f - fx) * (corner & 2 ? fy : 1.0f - fy);
+    return BilinearTap::Weight(fx, fy, corner);
   }
   // The offset of tap `corner` from the top-left one.
   int64_t TapOffset(int corner) const {

@@ -229,5 +229,67 @@ TEST(PoissonOperator, OffScreenAndInvalidRowsAreRemoved) {
   EXPECT_FLOAT_EQ(system.w2[0], float(0.2 * 0.2));
 }
 
+TEST(PoissonOperator, TemporalRowsSampleAsMotionsWarpDoes) {
+  // One bilinear rule (motion/warp.h): the dt row at p is
+  // WarpByFlow(X_{k+1}, forward_k)(p) - X_k(p), on the rows that exist,
+  // including 1-pixel-wide and -high frames and samples on the last column
+  // and row.
+  for (const auto& [w, h] : {std::pair{9, 7}, std::pair{1, 6}, std::pair{5, 1}}) {
+    ScreenedPoissonProblem p = testing::RandomProblem(w, h, 3);
+    testing::AddTemporal(&p, 2, 4, 2.5);
+    // A thin frame's motion along its one pixel is 0; some samples lie
+    // exactly on the last column and row.
+    if (w == 1) std::fill(p.forward_u.begin(), p.forward_u.end(), 0.0f);
+    if (h == 1) std::fill(p.forward_v.begin(), p.forward_v.end(), 0.0f);
+    for (int64_t i = 0; i < int64_t(w) * h; i += 3) {
+      p.forward_u[size_t(i)] = float(w - 1 - int(i % w));
+      p.forward_v[size_t(i)] = float(h - 1 - int(i / w));
+    }
+    const PoissonOperator op(p);
+    const std::vector<float> x = RandomVector(op.unknowns(), 5);
+    std::vector<float> r(size_t(op.residuals()));
+    op.Apply(x.data(), r.data());
+    const int64_t n = op.pixels_per_frame();
+    MotionField flow{w, h, p.forward_u, p.forward_v};
+    std::vector<float> warped(static_cast<size_t>(n));
+    std::vector<uint8_t> inside(static_cast<size_t>(n));
+    ASSERT_TRUE(WarpByFlow(std::span(x).subspan(size_t(n)), flow, warped, inside).ok());
+    const int64_t dt = op.block_offset(Block::kDt);
+    int rows = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      const bool exists = p.dt_valid[size_t(i)] > 0.5f && inside[size_t(i)];
+      EXPECT_EQ(op.temporal_row_valid(i), exists) << w << "x" << h << " row " << i;
+      if (!exists) continue;
+      EXPECT_NEAR(r[size_t(dt + i)], warped[size_t(i)] - x[size_t(i)], 1e-6)
+          << w << "x" << h << " row " << i;
+      ++rows;
+    }
+    EXPECT_GT(rows, n / 4) << w << "x" << h;
+  }
+}
+
+TEST(BilinearTap, TapsStayInsideAndReproduceLinearFunctions) {
+  BilinearTap tap;
+  ASSERT_TRUE(BilinearTapAt(4.0, 2.0, 5, 3, &tap));  // the last column and row
+  EXPECT_EQ(tap.x0, 3);
+  EXPECT_EQ(tap.y0, 1);
+  EXPECT_EQ(tap.fx, 1.0f);
+  EXPECT_EQ(tap.fy, 1.0f);
+  ASSERT_TRUE(BilinearTapAt(0.0, 0.5, 1, 3, &tap));  // one pixel wide
+  EXPECT_EQ(tap.x0, 0);
+  EXPECT_EQ(tap.fx, 0.0f);
+  EXPECT_FALSE(BilinearTapAt(4.01, 1.0, 5, 3, &tap));
+  EXPECT_FALSE(BilinearTapAt(-0.01, 1.0, 5, 3, &tap));
+  EXPECT_FALSE(BilinearTapAt(std::nan(""), 1.0, 5, 3, &tap));
+  // f(x, y) = 2 + 3 x - y is reproduced anywhere inside.
+  std::vector<float> plane(15);
+  for (int y = 0; y < 3; ++y)
+    for (int x = 0; x < 5; ++x) plane[size_t(y * 5 + x)] = float(2 + 3 * x - y);
+  for (const auto& [x, y] : {std::pair{0.25, 0.5}, std::pair{3.75, 1.9}, std::pair{4.0, 2.0}}) {
+    ASSERT_TRUE(BilinearTapAt(x, y, 5, 3, &tap));
+    EXPECT_NEAR(SampleBilinear(plane, 5, 3, tap), 2 + 3 * x - y, 1e-5) << x << ", " << y;
+  }
+}
+
 }  // namespace
 }  // namespace tgpt
