@@ -44,6 +44,7 @@ struct FarmArgs {
   double shift_roughness = 0.001;
   std::optional<int> width, height;
   bool no_dt = false, very_direct = false;
+  std::string primal = "mis";
   // tgpt reconstruct's options (passed to every window and the blend).
   SolverSettings solver;
   std::string weights = "uniform";
@@ -142,6 +143,8 @@ int RunFarm(const FarmArgs& a) {
   render.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
   if (a.mode != "pt" && a.mode != "gpt")
     return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
+  if (a.primal != kPrimalMis && a.primal != kPrimalBase)
+    return ReportError(Errorf("--primal '{}': use mis or base", a.primal));
   render.spp = a.spp;
   render.aux_spp = a.aux_spp;
   render.path.max_depth = a.max_depth;
@@ -248,7 +251,7 @@ int RunFarm(const FarmArgs& a) {
       a.max_depth,
       a.shift_roughness,
       a.no_dt ? " --no-dt" : "",
-      a.very_direct ? " --very-direct" : "",
+      (a.very_direct ? std::string(" --very-direct") : std::string()) + " --primal " + a.primal,
       (a.width ? fmt::format(" --width {}", *a.width) : std::string()) +
           (a.height ? fmt::format(" --height {}", *a.height) : std::string()) +
           (a.cpus_per_task ? fmt::format(" --threads {}", *a.cpus_per_task) : std::string()));
@@ -378,6 +381,7 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_flag("--no-dt", a->no_dt, "render: no temporal gradients");
   cmd->add_flag(
       "--very-direct", a->very_direct, "render: leave light seen directly out of the gradients");
+  cmd->add_option("--primal", a->primal, "render: mis (default) or base");
   cmd->add_option(
       "--solver", a->solver.solver, "reconstruct: " + SolverNameList() + " (default cg)");
   cmd->add_option("--preset", a->solver.preset, "reconstruct: irls preset");

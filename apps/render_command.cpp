@@ -22,6 +22,7 @@ struct RenderArgs {
   double shift_roughness = 0.001;
   bool no_dt = false;
   bool very_direct = false;
+  std::string primal = "mis";
   std::optional<int> width, height;
   bool quiet = false;
 };
@@ -41,6 +42,10 @@ int RunRender(const RenderArgs& a) {
   options.path.shift_roughness = a.shift_roughness;
   options.temporal_gradients = !a.no_dt;
   options.path.very_direct = a.very_direct;
+  if (a.primal != kPrimalMis && a.primal != kPrimalBase) {
+    return ReportError(Errorf("--primal '{}': use mis or base", a.primal));
+  }
+  options.mis_primal = a.primal == kPrimalMis;
   if (Status s = options.Validate(); !s.ok()) return ReportError(s);
   ThreadLimit threads;
   if (Status s = threads.Set(a.threads); !s.ok()) return ReportError(s);
@@ -150,6 +155,11 @@ void AddRenderCommand(CLI::App& app, CommandRunner* run) {
                 a->very_direct,
                 "gpt: leave light seen directly (the emitted layer) out of dx, dy and dt, as the "
                 "G-PT reference does; reconstruction then solves for colour - emitted");
+  cmd->add_option("--primal",
+                  a->primal,
+                  "gpt: the colour from the base paths and their neighbours' offsets, MIS-weighted "
+                  "(mis, the default, as the G-PT reference does), or from the base paths alone "
+                  "(base)");
   cmd->add_option("--width", a->width, "Override the scene's width");
   cmd->add_option("--height", a->height, "Override the scene's height");
   cmd->add_option("--json", a->json, "Write time, paths and paths/s as JSON ('-' for stdout)");

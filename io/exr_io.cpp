@@ -42,6 +42,7 @@ constexpr const char* kAttrMotionConvention = "tgpt:motionConvention";
 constexpr const char* kAttrReconstruction = "tgpt:reconstruction";
 constexpr const char* kAttrWindow = "tgpt:window";
 constexpr const char* kAttrGradients = "tgpt:gradients";
+constexpr const char* kAttrPrimal = "tgpt:primal";
 
 const char* CompressionName(exr_compression_t c) {
   switch (c) {
@@ -186,6 +187,8 @@ void TakeAttribute(const exr_attribute_t& a, FrameHeader* header) {
       m.reconstruction = Printable(a);
     } else if (name == kAttrGradients) {
       m.gradients = Printable(a);
+    } else if (name == kAttrPrimal) {
+      m.primal = Printable(a);
     } else {
       typed = false;
     }
@@ -418,6 +421,7 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
     }
     if (m.window) header.insert(kAttrWindow, Imf::IntAttribute(*m.window));
     if (m.gradients) header.insert(kAttrGradients, Imf::StringAttribute(*m.gradients));
+    if (m.primal) header.insert(kAttrPrimal, Imf::StringAttribute(*m.primal));
     auto matrix = [](const std::array<float, 16>& v) {
       return Imf::M44fAttribute(Imath::M44f(v[0],
                                             v[1],

@@ -75,7 +75,14 @@ struct FrameMetadata {
   // also assumed when absent) or kGradientsOfIndirect (colour - emitted,
   // the very-direct split of docs/format.md).
   std::optional<std::string> gradients;  // tgpt:gradients
+  // gpt frames: what the colour estimates, kPrimalMis (the MIS-combined
+  // primal of the base paths and their neighbours' offsets; also assumed
+  // for gpt frames without it) or kPrimalBase (the base paths alone).
+  std::optional<std::string> primal;  // tgpt:primal
 };
+
+inline constexpr std::string_view kPrimalMis = "mis";
+inline constexpr std::string_view kPrimalBase = "base";
 
 inline constexpr std::string_view kGradientsOfRadiance = "radiance";
 inline constexpr std::string_view kGradientsOfIndirect = "radiance - emitted";

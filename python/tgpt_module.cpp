@@ -140,6 +140,7 @@ py::dict MetadataToDict(const FrameHeader& header, const LayerMap& map) {
   put("reconstruction", m.reconstruction);
   put("window", m.window);
   put("gradients", m.gradients);
+  put("primal", m.primal);
   return d;
 }
 
@@ -164,6 +165,7 @@ FrameMetadata DictToMetadata(const py::dict& d) {
   Get(d, "reconstruction", &m.reconstruction);
   Get(d, "window", &m.window);
   Get(d, "gradients", &m.gradients);
+  Get(d, "primal", &m.primal);
   return m;
 }
 

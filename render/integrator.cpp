@@ -121,7 +121,7 @@ class GradientWalk {
   void Start(const Camera& camera, double px, double py, std::span<const FilmOffset> offsets);
   // Runs the bounces until the path ends.
   void Run();
-  Vec3 gradient(size_t j) const { return off_[j].gradient; }
+  const PairEstimate& estimate(size_t j) const { return off_[j].estimate; }
 
  private:
   int Count(const std::array<bool, kLanes>& a) const {
@@ -302,11 +302,17 @@ void GradientWalk::AddEmission(int bounce) {
   if (bounce == 0) result_.emitted = le;
   // The very-direct split keeps light seen directly out of the gradients
   // (the reconstruction then solves for radiance - emitted and adds it back).
-  if (bounce == 0 && options_.very_direct) return;
+  // Its pairs then see it unpaired.
+  const bool unpaired = bounce == 0 && options_.very_direct;
   for (size_t j = 0; j < n_; ++j) {
     OffsetPath& o = off_[j];
+    if (unpaired) {
+      o.estimate.base += beta_ * le * alone;
+      continue;
+    }
     if (o.link == Link::kDead) {
-      o.gradient += beta_ * le * -alone;
+      o.estimate.gradient += beta_ * le * -alone;
+      o.estimate.base += beta_ * le * alone;
       continue;
     }
     Vec3 le_y;
@@ -322,7 +328,9 @@ void GradientWalk::AddEmission(int bounce) {
     }
     const double w =
         Sq(seg_pdf_) / (Sq(seg_pdf_) + Sq(lx) + Sq(o.ratio) * (Sq(o.seg_pdf) + Sq(ly)));
-    o.gradient += (o.beta * le_y - beta_ * le) * w;
+    o.estimate.gradient += (o.beta * le_y - beta_ * le) * w;
+    o.estimate.base += beta_ * le * w;
+    o.estimate.offset += o.beta * le_y * w;
   }
 }
 
@@ -404,7 +412,8 @@ void GradientWalk::AddLightToOffsets(const LightConnection& c,
   for (size_t j = 0; j < n_; ++j) {
     OffsetPath& o = off_[j];
     if (o.link == Link::kDead) {
-      o.gradient += cx * -alone_l;
+      o.estimate.gradient += cx * -alone_l;
+      o.estimate.base += cx * alone_l;
       continue;
     }
     Vec3 cy;
@@ -436,7 +445,9 @@ void GradientWalk::AddLightToOffsets(const LightConnection& c,
       ly = l;
     }  // else the offset vertex is not rough: no pair for this strategy
     const double w = Sq(l) / (Sq(l) + Sq(bxa) + Sq(o.ratio) * (Sq(ly) + Sq(bya)));
-    o.gradient += (cy - cx) * w;
+    o.estimate.gradient += (cy - cx) * w;
+    o.estimate.base += cx * w;
+    o.estimate.offset += cy * w;
   }
 }
 
@@ -563,14 +574,14 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
                               std::span<const FilmOffset> offsets,
                               const PathSampler& sampler,
                               const PathOptions& options,
-                              std::span<Vec3> gradients,
+                              std::span<PairEstimate> pairs,
                               PathScratch& scratch) {
   PathResult result;
   const size_t n = std::min(offsets.size(), size_t(kMaxOffsets));
   GradientWalk walk(scene, d, sampler, options, n, scratch.state(), &result);
   walk.Start(camera, px, py, offsets);
   walk.Run();
-  for (size_t j = 0; j < n; ++j) gradients[j] = walk.gradient(j);
+  for (size_t j = 0; j < n; ++j) pairs[j] = walk.estimate(j);
   return result;
 }
 

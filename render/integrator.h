@@ -92,6 +92,19 @@ struct FilmOffset {
   double dx = 0, dy = 0;
 };
 
+/// What one offset path gives its pair (sums over path lengths, per unit
+/// of the base's pdf p): the MIS-weighted difference, and its two halves,
+/// the base's share and the offset's, whose difference it is:
+///   gradient = sum w (f(offset) |J| - f(base)) / p,
+///   base     = sum w f(base) / p         (w is 1 where the pair is unpaired),
+///   offset   = sum w f(offset) |J| / p.
+/// With the pair's reverse estimate from the other pixel, `base` and
+/// `offset` estimate the two pixels' radiance (the MIS-combined primal of
+/// render/path_tracer.h).
+struct PairEstimate {
+  Vec3 gradient, base, offset;
+};
+
 /// The working state of one path and its offsets (about 4.5 KB): vertices,
 /// shift plans and the lanes of the ray packets. Tracing a path writes each
 /// part before reading it, so a renderer keeps one per thread (or tile) and
@@ -135,8 +148,7 @@ PathResult TracePath(const EmbreeScene& scene,
 
 /// Traces the base path at (px, py) and an offset path at (px, py) +
 /// offsets[j] for each j (at most kMaxOffsets). Returns the base path as
-/// TracePath does, and sets gradients[j] to the MIS-weighted estimate of the
-/// pair: sum over path lengths of w (f(offset) |J| - f(base)) / p(base).
+/// TracePath does, and sets pairs[j] to the estimates of the pair.
 /// With options.very_direct the paths of one segment (the directly seen
 /// emission, PathResult::emitted) are left out, as in the G-PT reference, so
 /// the gradients are those of radiance - emitted.
@@ -148,7 +160,7 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
                               std::span<const FilmOffset> offsets,
                               const PathSampler& sampler,
                               const PathOptions& options,
-                              std::span<Vec3> gradients,
+                              std::span<PairEstimate> pairs,
                               PathScratch& scratch);
 
 }  // namespace tgpt

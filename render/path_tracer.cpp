@@ -185,18 +185,35 @@ PixelMotion TraceMotion(const FrameSetup& s, int x, int y, int w, int h, int64_t
   return pm;
 }
 
+// The four spatial offsets of a pixel.
+enum class Direction { kPlusX, kMinusX, kPlusY, kMinusY };
+
+// The number of a pixel's neighbours in a w x h film: the pairs its
+// MIS-combined primal averages.
+int Neighbours(int x, int y, int w, int h) {
+  return int(x > 0) + int(x + 1 < w) + int(y > 0) + int(y + 1 < h);
+}
+
 // The film: each pixel's accumulators of every estimate, resolved into the
 // layers of docs/format.md. Pixels are written by one thread each.
 class Film {
  public:
-  Film(int w, int h, bool gpt, bool temporal)
-      : w_(w), h_(h), gpt_(gpt), temporal_(gpt && temporal), layers_(w, h) {
+  Film(int w, int h, bool gpt, bool temporal, bool mis_primal)
+      : w_(w),
+        h_(h),
+        gpt_(gpt),
+        temporal_(gpt && temporal),
+        mis_primal_(gpt && mis_primal),
+        layers_(w, h) {
     const size_t n = size_t(w) * h;
     base_.assign(n, Moments());
     if (gpt) {
       for (auto* v : {&plus_x_, &minus_x_, &plus_y_, &minus_y_, &temporal_moments_}) {
         v->assign(n, Moments());
       }
+    }
+    if (mis_primal_) {
+      for (auto& v : shares_) v.assign(n, Moments());
     }
     motion_.assign(n, PixelMotion());
     rays_.assign(n, 0);
@@ -223,10 +240,14 @@ class Film {
     normal_ = layers_.LayerPlanes(Layer::kNormal);
   }
 
-  // The accumulators of pixel i: the base paths; the offsets +x, -x, +y,
+  // The accumulators of pixel i: the primal (the base paths, or with the
+  // MIS-combined primal their pairs' base shares); the offsets +x, -x, +y,
   // -y, each as its share of a forward difference (the -1 offsets'
-  // estimates negated); the temporal offsets.
+  // estimates negated), and (MIS-combined primal) as its share of the
+  // radiance of the pixel it lands in; the temporal offsets.
+  bool mis_primal() const { return mis_primal_; }
   Moments& base(size_t i) { return base_[i]; }
+  Moments& share(Direction d, size_t i) { return shares_[size_t(d)][i]; }
   Moments& plus_x(size_t i) { return plus_x_[i]; }
   Moments& minus_x(size_t i) { return minus_x_[i]; }
   Moments& plus_y(size_t i) { return plus_y_[i]; }
@@ -252,15 +273,33 @@ class Film {
 
  private:
   void ResolveGradients(int64_t* paths);
+  void AddShares(size_t i, Vec3* mean, Vec3* var) const;
 
   int w_, h_;
-  bool gpt_, temporal_;
+  bool gpt_, temporal_, mis_primal_;
   FrameBuffers layers_;
   std::vector<Moments> base_, plus_x_, minus_x_, plus_y_, minus_y_, temporal_moments_;
+  std::array<std::vector<Moments>, 4> shares_;  // by Direction
   std::vector<PixelMotion> motion_;
   std::vector<int64_t> rays_;
   std::vector<std::span<float>> emitted_, albedo_, normal_;
 };
+
+// The MIS-combined primal of pixel i adds the offsets' shares that land in
+// it from its neighbours (independent of its own paths, so the variances
+// add).
+void Film::AddShares(size_t i, Vec3* mean, Vec3* var) const {
+  const int x = int(i % size_t(w_)), y = int(i / size_t(w_));
+  auto add = [&](bool exists, Direction d, size_t from) {
+    if (!exists) return;
+    *mean += shares_[size_t(d)][from].Mean();
+    *var += shares_[size_t(d)][from].VarianceOfMean();
+  };
+  add(x > 0, Direction::kPlusX, i - 1);
+  add(x + 1 < w_, Direction::kMinusX, i + 1);
+  add(y > 0, Direction::kPlusY, i - size_t(w_));
+  add(y + 1 < h_, Direction::kMinusY, i + size_t(w_));
+}
 
 FrameBuffers Film::Resolve(int64_t* paths, int64_t* rays) {
   const size_t n = size_t(w_) * h_;
@@ -271,7 +310,8 @@ FrameBuffers Film::Resolve(int64_t* paths, int64_t* rays) {
   auto bwd = layers_.LayerPlanes(Layer::kBackward);
   *paths = 0, *rays = 0;
   for (size_t i = 0; i < n; ++i) {
-    const Vec3 mean = base_[i].Mean(), var = base_[i].VarianceOfMean();
+    Vec3 mean = base_[i].Mean(), var = base_[i].VarianceOfMean();
+    if (mis_primal_) AddShares(i, &mean, &var);
     for (int c = 0; c < 3; ++c) {
       color[c][i] = float(mean[c]);
       variance[c][i] = float(var[c]);
@@ -324,26 +364,40 @@ void Film::ResolveGradients(int64_t* paths) {
 // The spatial offsets of pixel i = (x, y) whose pixels exist, and the
 // film's accumulator each feeds, with the sign that makes its estimate a
 // share of a forward difference.
+// With the MIS-combined primal, each also feeds the radiance of the pixel
+// it lands in: its `share` accumulator, divided by that pixel's number of
+// pairs (`landing_pairs`).
 struct SpatialOffsets {
   std::array<FilmOffset, kMaxOffsets> offsets;
-  std::array<Moments*, kMaxOffsets> moments;
-  std::array<double, kMaxOffsets> sign;
+  std::array<Moments*, kMaxOffsets> moments, shares;
+  std::array<double, kMaxOffsets> sign, landing_pairs;
   size_t n = 0;
 };
 
 SpatialOffsets SpatialOffsetsOf(int x, int y, int w, int h, size_t i, Film* film) {
   SpatialOffsets so;
-  auto add = [&](bool exists, double dx, double dy, Moments* m, double sign) {
+  auto add = [&](bool exists, int dx, int dy, Moments* m, double sign, Direction d) {
     if (!exists) return;
-    so.offsets[so.n] = {dx, dy};
+    so.offsets[so.n] = {double(dx), double(dy)};
     so.moments[so.n] = m;
+    so.shares[so.n] = film->mis_primal() ? &film->share(d, i) : nullptr;
+    so.landing_pairs[so.n] = Neighbours(x + dx, y + dy, w, h);
     so.sign[so.n++] = sign;
   };
-  add(x + 1 < w, 1, 0, &film->plus_x(i), 1);
-  add(x > 0, -1, 0, &film->minus_x(i), -1);
-  add(y + 1 < h, 0, 1, &film->plus_y(i), 1);
-  add(y > 0, 0, -1, &film->minus_y(i), -1);
+  add(x + 1 < w, 1, 0, &film->plus_x(i), 1, Direction::kPlusX);
+  add(x > 0, -1, 0, &film->minus_x(i), -1, Direction::kMinusX);
+  add(y + 1 < h, 0, 1, &film->plus_y(i), 1, Direction::kPlusY);
+  add(y > 0, 0, -1, &film->minus_y(i), -1, Direction::kMinusY);
   return so;
+}
+
+// A base path's part of its pixel's MIS-combined primal: the mean of its
+// pairs' base shares (each pair's estimate of the pixel's radiance, with the
+// neighbour's reverse estimate; render/path_tracer.h).
+Vec3 OwnShare(const std::array<PairEstimate, kMaxOffsets>& pairs, size_t n) {
+  Vec3 sum;
+  for (size_t j = 0; j < n; ++j) sum += pairs[j].base;
+  return sum / double(n);
 }
 
 // Renders pixel (x, y) of frame `frame` into the film: its motion, its
@@ -364,7 +418,7 @@ void RenderPixel(const FrameSetup& s,
   PixelMotion& pm = film->motion(i);
   pm = TraceMotion(s, x, y, w, h, &rays);
   const SpatialOffsets so = gpt ? SpatialOffsetsOf(x, y, w, h, i, film) : SpatialOffsets{};
-  std::array<Vec3, kMaxOffsets> gradients;
+  std::array<PairEstimate, kMaxOffsets> pairs;
   Vec3 sum_albedo, sum_normal, sum_emitted;
   for (int k = 0; k < options.spp; ++k) {
     const PathSampler sampler(options.seed, uint64_t(frame), i, uint64_t(k));
@@ -377,14 +431,17 @@ void RenderPixel(const FrameSetup& s,
                                             std::span(so.offsets.data(), so.n),
                                             sampler,
                                             options.path,
-                                            std::span(gradients.data(), so.n),
+                                            std::span(pairs.data(), so.n),
                                             scratch);
-    film->base(i).Add(r.radiance);
+    film->base(i).Add(film->mis_primal() && so.n > 0 ? OwnShare(pairs, so.n) : r.radiance);
     rays += r.rays;
     sum_albedo += r.albedo;
     sum_normal += r.normal;
     sum_emitted += r.emitted;
-    for (size_t j = 0; j < so.n; ++j) so.moments[j]->Add(gradients[j] * so.sign[j]);
+    for (size_t j = 0; j < so.n; ++j) {
+      so.moments[j]->Add(pairs[j].gradient * so.sign[j]);
+      if (so.shares[j]) so.shares[j]->Add(pairs[j].offset / so.landing_pairs[j]);
+    }
     if (pm.dt_valid) {
       const PathResult rt = TracePath(s.embree_next,
                                       scene,
@@ -432,6 +489,7 @@ void SetMetadata(const SceneDescription& scene,
   if (gpt) {
     m->gradients =
         std::string(options.path.very_direct ? kGradientsOfIndirect : kGradientsOfRadiance);
+    m->primal = std::string(options.mis_primal ? kPrimalMis : kPrimalBase);
   }
   std::array<float, 16> wc, wn;
   const Mat4 world_to_camera = camera.WorldToCamera(), world_to_ndc = camera.WorldToNdc();
@@ -459,7 +517,7 @@ Status RenderFrame(const SceneDescription& scene,
   FrameSetup setup(scene, frame);
   TGPT_RETURN_IF_ERROR(setup.Build(scene, frame, options));
   const int w = scene.width, h = scene.height;
-  Film film(w, h, options.mode == RenderMode::kGpt, options.temporal_gradients);
+  Film film(w, h, options.mode == RenderMode::kGpt, options.temporal_gradients, options.mis_primal);
   const int lattice = LatticeGenerator(options.aux_spp);
   const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
   tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {

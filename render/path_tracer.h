@@ -11,7 +11,21 @@
 // - one temporal offset in frame k+1 at the film position p + forward(p),
 //   replaying the same numbers in the scene at t_{k+1} (Manzi et al. 2016):
 //   dt = f(offset) - f(base), valid where the surface seen through the pixel
-//   centre is visible at p + forward(p) in frame k+1.
+//   centre is visible at p + forward(p) in frame k+1 (the renderer's own
+//   visibility test, one ray; motion/warp.h's CorrespondenceMask estimates
+//   the same from the layers of frames that lack dt.valid).
+// - the colour is the MIS-combined primal of the G-PT reference: each pair
+//   (p, q) of neighbours, its two estimates taken together (p's base paths
+//   with offsets into q, q's with offsets into p), estimates L(p) from the
+//   MIS-weighted shares PairEstimate::base of p's paths and
+//   PairEstimate::offset of q's; the colour of p is the mean of these
+//   estimates over its k_p pairs:
+//     C(p) = (1/k_p) sum_q [ E_p(base share towards q) + E_q(offset share into p) ].
+//   The shares from different pixels are independent, so the variance layer
+//   is the sum of their variances of the mean. On smooth content, where
+//   w is about 1/2, this is about a third of the base paths' variance, at
+//   no extra rays. RenderOptions::mis_primal = false (--primal base) keeps
+//   the base paths alone, which is pt's colour bit for bit.
 #pragma once
 
 #include <cstdint>
@@ -38,6 +52,9 @@ struct RenderOptions {
   PathOptions path;
   // gpt mode: trace the temporal offset paths (the dt layers).
   bool temporal_gradients = true;
+  // gpt mode: the colour is the MIS-combined primal (below), not the base
+  // paths alone. tgpt:primal records which.
+  bool mis_primal = true;
   /// An error names the option at fault, as the CLI spells it.
   Status Validate() const;
 };

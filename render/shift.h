@@ -53,7 +53,7 @@ struct OffsetPath {
   double seg_pdf = 1;
   bool nee_before = false;  // whether next-event estimation ran at the offset's previous vertex
   Vec3 previous;            // while recently connected: the offset's previous vertex
-  Vec3 gradient;
+  PairEstimate estimate;
 
   /// Starts the offset path along its camera ray. The fields not set here
   /// are written before they are read (hit by the camera packet).
@@ -64,7 +64,7 @@ struct OffsetPath {
     ratio = 1;
     seg_pdf = 1;
     nee_before = false;
-    gradient = Vec3();
+    estimate = PairEstimate();
   }
 };
 

@@ -45,11 +45,13 @@ Renders Render(const SceneDescription& scene,
                int gpt_spp,
                int ref_spp,
                double shift_roughness = PathOptions().shift_roughness,
-               bool very_direct = false) {
+               bool very_direct = false,
+               bool mis_primal = true) {
   Renders r;
   r.very_direct = very_direct;
   RenderOptions g;
   g.mode = RenderMode::kGpt;
+  g.mis_primal = mis_primal;
   g.path.shift_roughness = shift_roughness;
   g.path.very_direct = very_direct;
   g.spp = gpt_spp;
@@ -302,6 +304,61 @@ TEST(Gpt, GradientsAreUnbiasedWhateverTheRoughnessThreshold) {
   const SceneDescription sharp = testing::LoadSceneText(
       dir, SphereScene(R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.02})"));
   CheckGradientsAndPrimal(Render(sharp, 128, 1024, 0.0), "alpha 0.02, threshold 0");
+}
+
+// Per-pixel z of the primal (green) against the reference: its largest
+// magnitude and mean square. Unlike the aggregate, it sees shares of the
+// MIS-combined primal added to the wrong pixel.
+LineZ PrimalPixelsZ(const Renders& r) {
+  const auto col = r.gpt.Channel("G"), colv = r.gpt.Channel("Variance.G");
+  const auto ref = r.ref0.Channel("G"), refv = r.ref0.Channel("Variance.G");
+  LineZ l;
+  for (size_t i = 0; i < col.size(); ++i) {
+    const double z = (col[i] - ref[i]) / std::sqrt(double(colv[i]) + refv[i] + 1e-30);
+    l.max_z = std::max(l.max_z, std::abs(z));
+    l.mean_z2 += z * z / double(col.size());
+  }
+  return l;
+}
+
+TEST(Gpt, MisPrimalIsUnbiasedAndLessNoisyThanTheBasePaths) {
+  // The colour of gpt frames combines each pixel's base paths with its
+  // neighbours' offsets that land in it (MIS over the pairs); with
+  // --primal base it is the base paths alone, bit for bit pt's colour.
+  testing::ScratchDir dir;
+  const SceneDescription scene = testing::LoadSceneText(
+      dir, SphereScene(R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})"));
+  const Renders mis = Render(scene, 128, 1024);
+  const Renders base = Render(scene, 128, 1024, PathOptions().shift_roughness, false, false);
+  EXPECT_EQ(mis.gpt.metadata().primal, std::string(kPrimalMis));
+  EXPECT_EQ(base.gpt.metadata().primal, std::string(kPrimalBase));
+  CheckGradientsAndPrimal(base, "base primal");
+  double var_mis = 0, var_base = 0;
+  for (const float v : mis.gpt.Channel("Variance.G")) var_mis += v;
+  for (const float v : base.gpt.Channel("Variance.G")) var_base += v;
+  // Measured 2.2x lower here (3x on the Cornell box's colour relMSE).
+  EXPECT_LT(var_mis, var_base / 1.5);
+  for (const Renders* r : {&mis, &base}) {
+    const LineZ z = PrimalPixelsZ(*r);
+    const char* what = r == &mis ? "mis" : "base";
+    EXPECT_LT(z.max_z, 5.0) << what;
+    EXPECT_LT(z.mean_z2, 1.5) << what;
+    EXPECT_GT(z.mean_z2, 0.6) << what;
+  }
+  // The base primal is pt's colour for the same seed and samples.
+  RenderOptions g, p;
+  g.mode = RenderMode::kGpt;
+  g.mis_primal = false;
+  g.spp = p.spp = 4;
+  g.seed = p.seed = 3;
+  FrameBuffers fg, fp;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 0, g, &fg, &stats).ok());
+  ASSERT_TRUE(RenderFrame(scene, 0, p, &fp, &stats).ok());
+  for (const char* c : {"R", "G", "B", "Variance.G"}) {
+    const auto a = fg.Channel(c), b = fp.Channel(c);
+    EXPECT_TRUE(std::equal(a.begin(), a.end(), b.begin())) << c;
+  }
 }
 
 TEST(Gpt, StoredVariancesMatchTheSpreadOverSeeds) {

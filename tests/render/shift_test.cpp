@@ -99,7 +99,7 @@ void CheckPairs(const std::string& json,
           return [&, px, py, d, k](int s) {
             const PathSampler sampler(7, 0, k, uint64_t(s));
             PathScratch scratch;  // the samples run in parallel
-            Vec3 g;
+            PairEstimate g;
             TraceGradientPaths(embree,
                                scene,
                                camera,
@@ -110,7 +110,7 @@ void CheckPairs(const std::string& json,
                                options,
                                std::span(&g, 1),
                                scratch);
-            return g.y;
+            return g.gradient.y;
           };
         };
         auto radiance = [&](double px, double py, uint64_t k) {
@@ -229,7 +229,7 @@ TEST(Shift, ReusedScratchGivesTheSameAsAFreshOne) {
       const double px = 0.5 + (i * 7) % kSize, py = 0.5 + (i * 11) % kSize;
       // Alternate 4, 1 and 0 offsets, so that a path follows one with more.
       const size_t n = i % 3 == 0 ? 4 : (i % 3 == 1 ? 1 : 0);
-      auto trace = [&](PathScratch& scratch, std::array<Vec3, 4>& g) {
+      auto trace = [&](PathScratch& scratch, std::array<PairEstimate, 4>& g) {
         return TraceGradientPaths(embree,
                                   scene,
                                   camera,
@@ -241,14 +241,17 @@ TEST(Shift, ReusedScratchGivesTheSameAsAFreshOne) {
                                   std::span(g.data(), n),
                                   scratch);
       };
-      std::array<Vec3, 4> g_reused, g_fresh;
+      std::array<PairEstimate, 4> g_reused, g_fresh;
       PathScratch fresh;
       const PathResult a = trace(reused, g_reused);
       const PathResult b = trace(fresh, g_fresh);
       for (int c = 0; c < 3; ++c) {
         ASSERT_EQ(a.radiance[c], b.radiance[c]) << sphere << " path " << i;
         for (size_t j = 0; j < n; ++j) {
-          ASSERT_EQ(g_reused[j][c], g_fresh[j][c]) << sphere << " path " << i << " offset " << j;
+          ASSERT_EQ(g_reused[j].gradient[c], g_fresh[j].gradient[c])
+              << sphere << " path " << i << " offset " << j;
+          ASSERT_EQ(g_reused[j].base[c], g_fresh[j].base[c]) << sphere << " path " << i;
+          ASSERT_EQ(g_reused[j].offset[c], g_fresh[j].offset[c]) << sphere << " path " << i;
         }
       }
       ASSERT_EQ(a.rays, b.rays);
