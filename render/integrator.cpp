@@ -431,18 +431,23 @@ void GradientWalk::AddLightToOffsets(const LightConnection& c,
       }
       ly = l;
     } else if (o.vertex.kind == VertexKind::kRough) {
-      // Reconnection to the light point.
+      // Reconnection to the light point, refused (no pair for this
+      // strategy) where the offset would reach it on the other face, as a
+      // BSDF-sampled reconnection to the same point is (render/shift.h):
+      // the two strategies of one pair must agree on whether it exists.
       const Vertex& u = o.vertex;
-      if (active_[j] && unoccluded_[j]) {
-        const Bsdf bsdf_y(*u.material);
-        const Vec3 to_y = ls.point - u.hit.point;
-        const double d2y = Dot(to_y, to_y);
-        const double cos_zy = -Dot(ls.normal, to_y / std::sqrt(d2y));
-        const double g_y = cos_zy > 0 ? wi_y[j].z * cos_zy / (d2y * l) : 0;
-        cy = o.beta * bsdf_y.Eval(u.wo, wi_y[j]) * ls.emission * g_y;
-        bya = bsdf_y.Pdf(u.wo, wi_y[j]) * std::abs(cos_zy) / d2y;
+      const Vec3 to_y = ls.point - u.hit.point;
+      const double d2y = Dot(to_y, to_y);
+      const double cos_zy = -Dot(ls.normal, to_y / std::sqrt(d2y));
+      if (cos_z * cos_zy > 0) {
+        if (active_[j] && unoccluded_[j]) {
+          const Bsdf bsdf_y(*u.material);
+          const double g_y = cos_zy > 0 ? wi_y[j].z * cos_zy / (d2y * l) : 0;
+          cy = o.beta * bsdf_y.Eval(u.wo, wi_y[j]) * ls.emission * g_y;
+          bya = bsdf_y.Pdf(u.wo, wi_y[j]) * std::abs(cos_zy) / d2y;
+        }
+        ly = l;
       }
-      ly = l;
     }  // else the offset vertex is not rough: no pair for this strategy
     const double w = Sq(l) / (Sq(l) + Sq(bxa) + Sq(o.ratio) * (Sq(ly) + Sq(bya)));
     o.estimate.gradient += (cy - cx) * w;
@@ -506,10 +511,10 @@ void GradientWalk::PlanOffsets(const Bsdf& bsdf,
 }
 
 // What the path carries on where the base carries nothing: beta_next's
-// largest component (NaN stays NaN, and ends the path), or the largest of
-// the live offsets', which still carry their pairs' contributions: through
-// this bounce for the connected ones, before it for those apart (their
-// shift is not finished).
+// largest component (NaN stays NaN, and ends the path), or else that of the
+// first live offset that carries something (their pairs' contributions:
+// through this bounce for the connected ones, before it for those apart,
+// whose shift is not finished).
 double GradientWalk::OffsetsCarry(const Vec3& beta_next) const {
   double carried = beta_next.MaxComponent();
   for (size_t j = 0; j < n_ && !(carried > 0); ++j) {

@@ -19,9 +19,10 @@
 //   Lambertian vertices (whose next base vertex is not rough) it copies the
 //   direction in tangent space (Jacobian 1);
 // - a shift is refused (the offset dies) when the two vertices are of
-//   different kinds, when one path escapes and the other does not, or when
+//   different kinds, when one path escapes and the other does not, when
 //   the reverse shift from the offset would reconnect, so the mapping is
-//   invertible.
+//   invertible, or when a reconnection (to the base's next vertex or to
+//   next-event estimation's light point) would reach it on the other face.
 // The shift across one bounce, with its Jacobians, is render/shift.h; the
 // vertices are render/vertex.h. TraceGradientPaths walks a path in named
 // steps: the emission a vertex reaches, next-event estimation, the BSDF
@@ -96,7 +97,8 @@ struct FilmOffset {
 /// of the base's pdf p): the MIS-weighted difference, and its two halves,
 /// the base's share and the offset's, whose difference it is:
 ///   gradient = sum w (f(offset) |J| - f(base)) / p,
-///   base     = sum w f(base) / p         (w is 1 where the pair is unpaired),
+///   base     = sum w f(base) / p   (where the pair is unpaired, w is the
+///                                   base's own MIS weight),
 ///   offset   = sum w f(offset) |J| / p.
 /// With the pair's reverse estimate from the other pixel, `base` and
 /// `offset` estimate the two pixels' radiance (the MIS-combined primal of

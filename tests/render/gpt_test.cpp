@@ -209,7 +209,7 @@ TEST(Gpt, GradientsAreUnbiasedForEachMaterial) {
 // other side: their reconnection reaches the panel's point from behind.
 // The light, at height 3, is 3 deep along z and light_width wide along x,
 // centred on x = light_x.
-std::string PanelScene(double light_x = 0, double light_width = 3) {
+std::string PanelScene(double light_x = 0, double light_width = 3, double panel_emission = 0) {
   return fmt::format(R"({{
     "width": {0}, "height": {0}, "frames": 2, "fps": 24, "environment": [0, 0, 0],
     "camera": [{{"position": [0, 2.2, 0.3], "look_at": [0, 0, 0], "fov": 30}}],
@@ -218,14 +218,15 @@ std::string PanelScene(double light_x = 0, double light_width = 3) {
                    "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
     "objects": [
       {{"shape": "quad", "material": "floor", "transform": [{{"scale": [6, 1, 6]}}]}},
-      {{"shape": "quad", "material": "panel",
+      {{"shape": "quad", "material": "panel", "emission": [{3}, {3}, {3}],
         "transform": [{{"translate": [0, 0.5, 0], "rotate": [0, 0, 90], "scale": [1, 1, 2]}}]}},
       {{"shape": "quad", "material": "light", "emission": [4, 4, 4],
         "transform": [{{"translate": [{1}, 3, 0], "rotate": [180, 0, 0], "scale": [{2}, 1, 3]}}]}}
     ]}})",
                      kSize,
                      light_x,
-                     light_width);
+                     light_width,
+                     panel_emission);
 }
 
 // Per-pixel z of dx (`dx`) or dy against the reference's differences of
@@ -263,9 +264,15 @@ TEST(Gpt, GradientsAreUnbiasedAcrossAFreeStandingPanel) {
   // one-sided panel's dx failed the per-column bound in all of 6 seeds
   // (largest column z 5.4-7.3), while the per-pixel z stayed below 4.4.
   testing::ScratchDir dir;
-  for (const auto& [light_x, width, what] :
-       {std::tuple{0.0, 3.0, "panel lit from above"}, {1.2, 2.0, "panel lit from one side"}}) {
-    const Renders r = Render(testing::LoadSceneText(dir, PanelScene(light_x, width)), 128, 1024);
+  // The panel that is itself a light (one-sided) is the same case for
+  // next-event estimation: an offset across the line reaches the light
+  // point from behind.
+  for (const auto& [light_x, width, emission, what] :
+       {std::tuple{0.0, 3.0, 0.0, "panel lit from above"},
+        {1.2, 2.0, 0.0, "panel lit from one side"},
+        {1.2, 2.0, 3.0, "panel that emits from one face"}}) {
+    const Renders r =
+        Render(testing::LoadSceneText(dir, PanelScene(light_x, width, emission)), 128, 1024);
     CheckGradientsAndPrimal(r, what);
     for (int c = 0; c < 3; ++c) {
       for (const bool dx : {true, false}) {

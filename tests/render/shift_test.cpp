@@ -207,6 +207,32 @@ TEST(Shift, RouletteKeepsOffsetsThatCarryWhatTheBaseDoesNot) {
   CheckPairs(BlackEmitterScene(), 0.001, "black emitter");
 }
 
+// A one-sided light standing on a floor, seen from above: its plane
+// (world x = 0.17) is film x 11.9, so the pairs at x 7.2 -> 12.2 have the
+// base on one side, the offset just beyond it, and reconnections to the
+// light's points that reach them from behind. Where a BSDF-sampled
+// reconnection to a light point was refused on the other face and next-event
+// estimation's to the same point was not, the pairs' weights did not sum
+// to one: z_max 11 here (centred on film x 10, the pairs' geometry is
+// nearly symmetric and the error cancels).
+std::string StandingLightScene() {
+  return fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 1, "environment": [0.05, 0.05, 0.05],
+    "camera": [{{"position": [0, 2.5, 0.01], "look_at": [0, 0, 0], "fov": 40}}],
+    "materials": {{"floor": {{"type": "diffuse", "albedo": [0.7, 0.7, 0.7]}},
+                   "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "floor", "transform": [{{"scale": [6, 1, 6]}}]}},
+      {{"shape": "quad", "material": "light", "emission": [5, 5, 5],
+        "transform": [{{"translate": [0.17, 0.3, 0], "rotate": [0, 0, 90], "scale": [0.6, 1, 3]}}]}}
+    ]}})",
+                     kSize);
+}
+
+TEST(Shift, ReconnectionsToALightFromBehindAreRefusedByBothStrategies) {
+  CheckPairs(StandingLightScene(), 0.001, "standing one-sided light");
+}
+
 // A scratch reused across paths of every kind (with and without offsets,
 // through glass, off a mirror, onto diffuse and glossy surfaces) gives
 // exactly what a fresh scratch gives: nothing of one path leaks into the next.
