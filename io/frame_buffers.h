@@ -75,9 +75,10 @@ struct FrameMetadata {
   // also assumed when absent) or kGradientsOfIndirect (colour - emitted,
   // the very-direct split of docs/format.md).
   std::optional<std::string> gradients;  // tgpt:gradients
-  // gpt frames: what the colour estimates, kPrimalMis (the MIS-combined
-  // primal of the base paths and their neighbours' offsets; also assumed
-  // for gpt frames without it) or kPrimalBase (the base paths alone).
+  // gpt frames: what the colour is, kPrimalMis (the MIS-combined primal of
+  // the base paths and their neighbours' offsets) or kPrimalBase (the base
+  // paths alone, as in gpt frames written before the attribute). Not on
+  // reconstructed frames.
   std::optional<std::string> primal;  // tgpt:primal
 };
 

@@ -70,7 +70,7 @@ Status CorrespondenceMask(const MotionField& forward_k,
       const double bu = SampleBilinear(backward_next.u, w, h, tap);
       const double bv = SampleBilinear(backward_next.v, w, h, tap);
       const double eu = forward_k.u[i] + bu, ev = forward_k.v[i] + bv;
-      if (eu * eu + ev * ev > tol2) continue;
+      if (!(eu * eu + ev * ev <= tol2)) continue;  // NaN motion is no correspondence
       if (depth) {
         const double dk = depth_k[i];
         // Nearest sample: interpolating depth across an edge would invent a surface.
