@@ -49,6 +49,21 @@ Vertex At(const SceneDescription& d,
   return v;
 }
 
+// The materials and options of every test, and the pair of floor vertices
+// most of them shift between: the base's at the origin, the offset's
+// beside it, seen from different directions.
+class ShiftUnit : public ::testing::Test {
+ protected:
+  Vertex FloorBase() const { return At(d_, options_, Hit(0, {0, 0, 0}, {0, 1, 0}), {0.3, 1, 0.4}); }
+  Vertex FloorOffset() const {
+    return At(d_, options_, Hit(0, {0.35, 0, -0.2}, {0, 1, 0}), {0.1, 1, 0.5});
+  }
+
+  testing::ScratchDir dir_;
+  const SceneDescription d_ = Materials(dir_);
+  PathOptions options_;
+};
+
 // A base bounce at v along the local direction wi (its pdf is v's BSDF's).
 BsdfSample Bounce(const Vertex& v, const Vec3& wi) {
   BsdfSample bs;
@@ -81,14 +96,12 @@ double SolidAngleRatio(const Vec3& w, const F& map) {
   return Length(Cross(da, db)) / Length(Cross(ea, eb));
 }
 
-TEST(ShiftUnit, ReconnectionJacobianIsTheRatioOfSolidAngles) {
-  testing::ScratchDir dir;
-  const SceneDescription d = Materials(dir);
-  const PathOptions options;
-  // Base at v and offset at u on the floor; the base's next vertex y on a
-  // tilted panel above them, facing down.
-  const Vertex v = At(d, options, Hit(0, {0, 0, 0}, {0, 1, 0}), {0.3, 1, 0.4});
-  const Vertex u = At(d, options, Hit(0, {0.35, 0, -0.2}, {0, 1, 0}), {0.1, 1, 0.5});
+TEST_F(ShiftUnit, ReconnectionJacobianIsTheRatioOfSolidAngles) {
+  const SceneDescription& d = d_;
+  const PathOptions& options = options_;
+  // The base's next vertex y on a tilted panel above the floor pair,
+  // facing down.
+  const Vertex v = FloorBase(), u = FloorOffset();
   const Vec3 y(0.2, 1.0, 0.5), ny = Normalize(Vec3(0.3, -1, 0.2));
   const SurfaceHit next = Hit(1, y, ny);
   const Vec3 wi_world = Normalize(y - v.hit.point);
@@ -116,13 +129,12 @@ TEST(ShiftUnit, ReconnectionJacobianIsTheRatioOfSolidAngles) {
   EXPECT_NEAR(Length(back.wi_world - wi_world), 0, 1e-12);
 }
 
-TEST(ShiftUnit, ReconnectionOntoTheOtherFaceIsRefusedBothWays) {
+TEST_F(ShiftUnit, ReconnectionOntoTheOtherFaceIsRefusedBothWays) {
   // A panel in the plane x = 0.5; the base reaches y from x < 0.5. An
   // offset on the same side reconnects; one beyond the panel would reach
   // y from behind and is refused, and so is the reverse shift.
-  testing::ScratchDir dir;
-  const SceneDescription d = Materials(dir);
-  const PathOptions options;
+  const SceneDescription& d = d_;
+  const PathOptions& options = options_;
   const Vec3 y(0.5, 0.4, 0), ny(1, 0, 0);
   const SurfaceHit next = Hit(1, y, ny);
   const Vertex v = At(d, options, Hit(0, {0.2, 0, 0}, {0, 1, 0}), {0, 1, 0.3});
@@ -147,12 +159,10 @@ TEST(ShiftUnit, ReconnectionOntoTheOtherFaceIsRefusedBothWays) {
   EXPECT_EQ(plan.kind, ShiftPlan::Kind::kDie);
 }
 
-TEST(ShiftUnit, EnvironmentKeepsTheDirection) {
-  testing::ScratchDir dir;
-  const SceneDescription d = Materials(dir);
-  const PathOptions options;
-  const Vertex v = At(d, options, Hit(0, {0, 0, 0}, {0, 1, 0}), {0.3, 1, 0.4});
-  const Vertex u = At(d, options, Hit(0, {0.35, 0, -0.2}, {0, 1, 0}), {0.1, 1, 0.5});
+TEST_F(ShiftUnit, EnvironmentKeepsTheDirection) {
+  const SceneDescription& d = d_;
+  const PathOptions& options = options_;
+  const Vertex v = FloorBase(), u = FloorOffset();
   const Vec3 wi_world = Normalize(Vec3(0.2, 1, -0.3));
   ShiftPlan plan;
   PlanShift(d, options, v, Bounce(v, v.frame.ToLocal(wi_world)), wi_world, SurfaceHit{}, u, &plan);
@@ -161,11 +171,10 @@ TEST(ShiftUnit, EnvironmentKeepsTheDirection) {
   EXPECT_NEAR(Length(plan.wi_world - wi_world), 0, 1e-15);
 }
 
-TEST(ShiftUnit, HalfVectorJacobianIsTheRatioOfSolidAnglesAndTheShiftInvertsItself) {
-  testing::ScratchDir dir;
-  const SceneDescription d = Materials(dir);
-  PathOptions options;
-  options.shift_roughness = 0.5;  // the glossy sphere (alpha 0.2) is smooth
+TEST_F(ShiftUnit, HalfVectorJacobianIsTheRatioOfSolidAnglesAndTheShiftInvertsItself) {
+  const SceneDescription& d = d_;
+  options_.shift_roughness = 0.5;  // the glossy sphere (alpha 0.2) is smooth
+  const PathOptions& options = options_;
   const Vertex v = At(d, options, Hit(2, {2, 1, 0}, {0.1, 1, 0.2}), {0.5, 1, 0.6});
   const Vertex u = At(d, options, Hit(2, {2.1, 0.98, 0.1}, {0.3, 1, 0.1}), {0.2, 0.7, 0.9});
   ASSERT_EQ(v.kind, VertexKind::kSmooth);
@@ -191,10 +200,9 @@ TEST(ShiftUnit, HalfVectorJacobianIsTheRatioOfSolidAnglesAndTheShiftInvertsItsel
   EXPECT_NEAR(back.jacobian * plan.jacobian, 1, 1e-12);
 }
 
-TEST(ShiftUnit, DeltaAndLambertianCopiesHaveJacobianOne) {
-  testing::ScratchDir dir;
-  const SceneDescription d = Materials(dir);
-  const PathOptions options;
+TEST_F(ShiftUnit, DeltaAndLambertianCopiesHaveJacobianOne) {
+  const SceneDescription& d = d_;
+  const PathOptions& options = options_;
   // Mirror: the offset takes its own reflection.
   const Vertex v = At(d, options, Hit(3, {0, 2, 0}, {0, 1, 0}), {0.5, 1, 0.6});
   const Vertex u = At(d, options, Hit(3, {0.1, 2, 0.1}, {0, 1, 0}), {-0.2, 0.7, 0.9});
@@ -209,8 +217,7 @@ TEST(ShiftUnit, DeltaAndLambertianCopiesHaveJacobianOne) {
   EXPECT_NEAR(Length(plan.wi - Vec3(-u.wo.x, -u.wo.y, u.wo.z)), 0, 1e-12);
   // Two Lambertian vertices before a mirror: the same tangent-space
   // direction.
-  const Vertex a = At(d, options, Hit(0, {0, 0, 0}, {0, 1, 0}), {0.3, 1, 0.4});
-  const Vertex b = At(d, options, Hit(0, {0.35, 0, -0.2}, {0, 1, 0}), {0.1, 1, 0.5});
+  const Vertex a = FloorBase(), b = FloorOffset();
   const Vec3 wi_world = Normalize(Vec3(0.1, 1, 0.1));
   const SurfaceHit mirror = Hit(3, {0.2, 2, 0.2}, {0, -1, 0});
   PlanShift(d, options, a, Bounce(a, a.frame.ToLocal(wi_world)), wi_world, mirror, b, &plan);
@@ -219,11 +226,10 @@ TEST(ShiftUnit, DeltaAndLambertianCopiesHaveJacobianOne) {
   EXPECT_NEAR(Length(plan.wi - a.frame.ToLocal(wi_world)), 0, 1e-12);
 }
 
-TEST(ShiftUnit, ShiftsBetweenKindsAreRefused) {
-  testing::ScratchDir dir;
-  const SceneDescription d = Materials(dir);
-  const PathOptions options;
-  const Vertex diffuse = At(d, options, Hit(0, {0, 0, 0}, {0, 1, 0}), {0.3, 1, 0.4});
+TEST_F(ShiftUnit, ShiftsBetweenKindsAreRefused) {
+  const SceneDescription& d = d_;
+  const PathOptions& options = options_;
+  const Vertex diffuse = FloorBase();
   const Vertex mirror = At(d, options, Hit(3, {0.1, 2, 0.1}, {0, 1, 0}), {-0.2, 0.7, 0.9});
   const BsdfSample bs = Bsdf(*mirror.material).DeltaLobe(mirror.wo, true);
   ShiftPlan plan;
