@@ -192,6 +192,8 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
        "--mem 'lots': not a Slurm memory size"},
       {fmt::format("farm '{}' --job '{}' --mem 1.5G", scene, dir.File("j")), "--mem '1.5G'"},
       {fmt::format("farm '{}' --job '{}' --solver fft", scene, dir.File("j")), "--solver 'fft'"},
+      {fmt::format("farm '{}' --job '{}' --primal 'mis; rm -rf x'", scene, dir.File("j")),
+       "--primal 'mis; rm -rf x': use mis or base"},
       {fmt::format("farm --job '{}'", dir.File("j")), "give a scene to render, or --in"},
       {fmt::format("farm --in '{}' --job '{}'", dir.File("missing.%04d.exr"), dir.File("j")),
        "missing"},

@@ -138,6 +138,8 @@ TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
   for (const std::string& args :
        {fmt::format("render '{}' --spp 0 --out '{}'", scene, dir.File("x.%04d.exr")),
         fmt::format("render '{}' --mode bdpt --out '{}'", scene, dir.File("x.%04d.exr")),
+        fmt::format(
+            "render '{}' --mode gpt --primal both --out '{}'", scene, dir.File("x.%04d.exr")),
         fmt::format("render '{}' --frames 2-1 --out '{}'", scene, dir.File("x.%04d.exr")),
         fmt::format("render '{}' --frames 23-24 --out '{}'", scene, dir.File("x.%04d.exr")),
         fmt::format("render '{}' --out '{}'", dir.File("none.json"), dir.File("x.%04d.exr"))}) {
