@@ -229,20 +229,18 @@ std::string PanelScene(double light_x = 0, double light_width = 3, double panel_
                      panel_emission);
 }
 
-// Per-pixel z of dx (`dx`) or dy against the reference's differences of
-// channel c: their largest magnitude and mean square.
-LineZ PixelsZ(const Renders& r, int c, bool dx) {
-  const std::vector<float> ref = GradientTarget(r.ref0, c, r.very_direct);
-  const auto ref_var = r.ref0.LayerPlanes(Layer::kVariance)[c];
-  const auto g = r.gpt.LayerPlanes(dx ? Layer::kDx : Layer::kDy)[c];
-  const auto v = r.gpt.LayerPlanes(dx ? Layer::kDxVariance : Layer::kDyVariance)[c];
-  const size_t step = dx ? 1 : size_t(kSize);
+// Per-pixel z over the pixels i where `use(i)`, with AggregateZ's
+// arguments: their largest magnitude and mean square. A pixel whose
+// variances are 0 must match exactly; it does not count in the mean.
+LineZ PixelZs(const std::function<bool(size_t)>& use,
+              const std::function<double(size_t)>& estimate,
+              const std::function<double(size_t)>& reference,
+              const std::function<double(size_t)>& variance) {
   LineZ l;
   int n = 0;
   for (size_t i = 0; i < size_t(kSize * kSize); ++i) {
-    if (dx ? i % kSize + 1 >= kSize : i / kSize + 1 >= kSize) continue;
-    const double var = v[i] + ref_var[i] + ref_var[i + step];
-    const double diff = g[i] - (ref[i + step] - ref[i]);
+    if (!use(i)) continue;
+    const double var = variance(i), diff = estimate(i) - reference(i);
     if (!(var > 0)) {
       if (diff != 0) l.max_z = 1e9;
       continue;
@@ -254,6 +252,19 @@ LineZ PixelsZ(const Renders& r, int c, bool dx) {
   }
   if (n > 0) l.mean_z2 /= n;
   return l;
+}
+
+// PixelZs of dx (`dx`) or dy against the reference's differences of channel c.
+LineZ PixelsZ(const Renders& r, int c, bool dx) {
+  const std::vector<float> ref = GradientTarget(r.ref0, c, r.very_direct);
+  const auto ref_var = r.ref0.LayerPlanes(Layer::kVariance)[c];
+  const auto g = r.gpt.LayerPlanes(dx ? Layer::kDx : Layer::kDy)[c];
+  const auto v = r.gpt.LayerPlanes(dx ? Layer::kDxVariance : Layer::kDyVariance)[c];
+  const size_t step = dx ? 1 : size_t(kSize);
+  return PixelZs([&](size_t i) { return dx ? i % kSize + 1 < kSize : i / kSize + 1 < kSize; },
+                 [&](size_t i) { return g[i]; },
+                 [&](size_t i) { return ref[i + step] - ref[i]; },
+                 [&](size_t i) { return v[i] + ref_var[i] + ref_var[i + step]; });
 }
 
 TEST(Gpt, GradientsAreUnbiasedAcrossAFreeStandingPanel) {
@@ -313,19 +324,16 @@ TEST(Gpt, GradientsAreUnbiasedWhateverTheRoughnessThreshold) {
   CheckGradientsAndPrimal(Render(sharp, 128, 1024, 0.0), "alpha 0.02, threshold 0");
 }
 
-// Per-pixel z of the primal (green) against the reference: its largest
-// magnitude and mean square. Unlike the aggregate, it sees shares of the
-// MIS-combined primal added to the wrong pixel.
+// PixelZs of the primal (green) against the reference. Unlike the
+// aggregate, it sees shares of the MIS-combined primal added to the wrong
+// pixel.
 LineZ PrimalPixelsZ(const Renders& r) {
   const auto col = r.gpt.Channel("G"), colv = r.gpt.Channel("Variance.G");
   const auto ref = r.ref0.Channel("G"), refv = r.ref0.Channel("Variance.G");
-  LineZ l;
-  for (size_t i = 0; i < col.size(); ++i) {
-    const double z = (col[i] - ref[i]) / std::sqrt(double(colv[i]) + refv[i] + 1e-30);
-    l.max_z = std::max(l.max_z, std::abs(z));
-    l.mean_z2 += z * z / double(col.size());
-  }
-  return l;
+  return PixelZs([](size_t) { return true; },
+                 [&](size_t i) { return col[i]; },
+                 [&](size_t i) { return ref[i]; },
+                 [&](size_t i) { return double(colv[i]) + refv[i]; });
 }
 
 TEST(Gpt, MisPrimalIsUnbiasedAndLessNoisyThanTheBasePaths) {

@@ -97,8 +97,6 @@ double SolidAngleRatio(const Vec3& w, const F& map) {
 }
 
 TEST_F(ShiftUnit, ReconnectionJacobianIsTheRatioOfSolidAngles) {
-  const SceneDescription& d = d_;
-  const PathOptions& options = options_;
   // The base's next vertex y on a tilted panel above the floor pair,
   // facing down.
   const Vertex v = FloorBase(), u = FloorOffset();
@@ -107,7 +105,7 @@ TEST_F(ShiftUnit, ReconnectionJacobianIsTheRatioOfSolidAngles) {
   const Vec3 wi_world = Normalize(y - v.hit.point);
   const BsdfSample bs = Bounce(v, v.frame.ToLocal(wi_world));
   ShiftPlan plan;
-  PlanShift(d, options, v, bs, wi_world, next, u, &plan);
+  PlanShift(d_, options_, v, bs, wi_world, next, u, &plan);
   ASSERT_EQ(plan.kind, ShiftPlan::Kind::kReconnect);
   EXPECT_TRUE(plan.ok);
   EXPECT_NEAR(Length(plan.wi_world - Normalize(y - u.hit.point)), 0, 1e-12);
@@ -123,7 +121,7 @@ TEST_F(ShiftUnit, ReconnectionJacobianIsTheRatioOfSolidAngles) {
   // The reverse shift (u's path shifted to v) has the inverse Jacobian.
   const Vec3 wi_u = Normalize(y - u.hit.point);
   ShiftPlan back;
-  PlanShift(d, options, u, Bounce(u, u.frame.ToLocal(wi_u)), wi_u, next, v, &back);
+  PlanShift(d_, options_, u, Bounce(u, u.frame.ToLocal(wi_u)), wi_u, next, v, &back);
   ASSERT_EQ(back.kind, ShiftPlan::Kind::kReconnect);
   EXPECT_NEAR(back.jacobian * plan.jacobian, 1, 1e-12);
   EXPECT_NEAR(Length(back.wi_world - wi_world), 0, 1e-12);
@@ -133,23 +131,21 @@ TEST_F(ShiftUnit, ReconnectionOntoTheOtherFaceIsRefusedBothWays) {
   // A panel in the plane x = 0.5; the base reaches y from x < 0.5. An
   // offset on the same side reconnects; one beyond the panel would reach
   // y from behind and is refused, and so is the reverse shift.
-  const SceneDescription& d = d_;
-  const PathOptions& options = options_;
   const Vec3 y(0.5, 0.4, 0), ny(1, 0, 0);
   const SurfaceHit next = Hit(1, y, ny);
-  const Vertex v = At(d, options, Hit(0, {0.2, 0, 0}, {0, 1, 0}), {0, 1, 0.3});
-  const Vertex same = At(d, options, Hit(0, {0.3, 0, 0.1}, {0, 1, 0}), {0, 1, 0.3});
-  const Vertex behind = At(d, options, Hit(0, {0.8, 0, 0.1}, {0, 1, 0}), {0, 1, 0.3});
+  const Vertex v = At(d_, options_, Hit(0, {0.2, 0, 0}, {0, 1, 0}), {0, 1, 0.3});
+  const Vertex same = At(d_, options_, Hit(0, {0.3, 0, 0.1}, {0, 1, 0}), {0, 1, 0.3});
+  const Vertex behind = At(d_, options_, Hit(0, {0.8, 0, 0.1}, {0, 1, 0}), {0, 1, 0.3});
   const Vec3 wi_world = Normalize(y - v.hit.point);
   const BsdfSample bs = Bounce(v, v.frame.ToLocal(wi_world));
   ShiftPlan plan;
-  PlanShift(d, options, v, bs, wi_world, next, same, &plan);
+  PlanShift(d_, options_, v, bs, wi_world, next, same, &plan);
   EXPECT_EQ(plan.kind, ShiftPlan::Kind::kReconnect);
-  PlanShift(d, options, v, bs, wi_world, next, behind, &plan);
+  PlanShift(d_, options_, v, bs, wi_world, next, behind, &plan);
   EXPECT_EQ(plan.kind, ShiftPlan::Kind::kDie);
   const Vec3 wi_behind = Normalize(y - behind.hit.point);
-  PlanShift(d,
-            options,
+  PlanShift(d_,
+            options_,
             behind,
             Bounce(behind, behind.frame.ToLocal(wi_behind)),
             wi_behind,
@@ -160,28 +156,25 @@ TEST_F(ShiftUnit, ReconnectionOntoTheOtherFaceIsRefusedBothWays) {
 }
 
 TEST_F(ShiftUnit, EnvironmentKeepsTheDirection) {
-  const SceneDescription& d = d_;
-  const PathOptions& options = options_;
   const Vertex v = FloorBase(), u = FloorOffset();
   const Vec3 wi_world = Normalize(Vec3(0.2, 1, -0.3));
   ShiftPlan plan;
-  PlanShift(d, options, v, Bounce(v, v.frame.ToLocal(wi_world)), wi_world, SurfaceHit{}, u, &plan);
+  PlanShift(
+      d_, options_, v, Bounce(v, v.frame.ToLocal(wi_world)), wi_world, SurfaceHit{}, u, &plan);
   ASSERT_EQ(plan.kind, ShiftPlan::Kind::kEnvironment);
   EXPECT_EQ(plan.jacobian, 1);
   EXPECT_NEAR(Length(plan.wi_world - wi_world), 0, 1e-15);
 }
 
 TEST_F(ShiftUnit, HalfVectorJacobianIsTheRatioOfSolidAnglesAndTheShiftInvertsItself) {
-  const SceneDescription& d = d_;
   options_.shift_roughness = 0.5;  // the glossy sphere (alpha 0.2) is smooth
-  const PathOptions& options = options_;
-  const Vertex v = At(d, options, Hit(2, {2, 1, 0}, {0.1, 1, 0.2}), {0.5, 1, 0.6});
-  const Vertex u = At(d, options, Hit(2, {2.1, 0.98, 0.1}, {0.3, 1, 0.1}), {0.2, 0.7, 0.9});
+  const Vertex v = At(d_, options_, Hit(2, {2, 1, 0}, {0.1, 1, 0.2}), {0.5, 1, 0.6});
+  const Vertex u = At(d_, options_, Hit(2, {2.1, 0.98, 0.1}, {0.3, 1, 0.1}), {0.2, 0.7, 0.9});
   ASSERT_EQ(v.kind, VertexKind::kSmooth);
   const Vec3 wi = Normalize(Vec3(-0.3, -0.2, 1));
   auto shift = [&](const Vertex& from, const Vertex& to, const Vec3& w) {
     ShiftPlan p;
-    PlanShift(d, options, from, Bounce(from, w), from.frame.FromLocal(w), SurfaceHit{}, to, &p);
+    PlanShift(d_, options_, from, Bounce(from, w), from.frame.FromLocal(w), SurfaceHit{}, to, &p);
     return p;
   };
   const ShiftPlan plan = shift(v, u, wi);
@@ -201,17 +194,15 @@ TEST_F(ShiftUnit, HalfVectorJacobianIsTheRatioOfSolidAnglesAndTheShiftInvertsIts
 }
 
 TEST_F(ShiftUnit, DeltaAndLambertianCopiesHaveJacobianOne) {
-  const SceneDescription& d = d_;
-  const PathOptions& options = options_;
   // Mirror: the offset takes its own reflection.
-  const Vertex v = At(d, options, Hit(3, {0, 2, 0}, {0, 1, 0}), {0.5, 1, 0.6});
-  const Vertex u = At(d, options, Hit(3, {0.1, 2, 0.1}, {0, 1, 0}), {-0.2, 0.7, 0.9});
+  const Vertex v = At(d_, options_, Hit(3, {0, 2, 0}, {0, 1, 0}), {0.5, 1, 0.6});
+  const Vertex u = At(d_, options_, Hit(3, {0.1, 2, 0.1}, {0, 1, 0}), {-0.2, 0.7, 0.9});
   const Vec3 reflected(-v.wo.x, -v.wo.y, v.wo.z);
   BsdfSample bs = Bsdf(*v.material).DeltaLobe(v.wo, true);
   ASSERT_TRUE(bs.valid && bs.delta);
   ASSERT_NEAR(Length(bs.wi - reflected), 0, 1e-12);
   ShiftPlan plan;
-  PlanShift(d, options, v, bs, v.frame.FromLocal(bs.wi), SurfaceHit{}, u, &plan);
+  PlanShift(d_, options_, v, bs, v.frame.FromLocal(bs.wi), SurfaceHit{}, u, &plan);
   ASSERT_EQ(plan.kind, ShiftPlan::Kind::kHalfVector);
   EXPECT_EQ(plan.jacobian, 1);
   EXPECT_NEAR(Length(plan.wi - Vec3(-u.wo.x, -u.wo.y, u.wo.z)), 0, 1e-12);
@@ -220,25 +211,23 @@ TEST_F(ShiftUnit, DeltaAndLambertianCopiesHaveJacobianOne) {
   const Vertex a = FloorBase(), b = FloorOffset();
   const Vec3 wi_world = Normalize(Vec3(0.1, 1, 0.1));
   const SurfaceHit mirror = Hit(3, {0.2, 2, 0.2}, {0, -1, 0});
-  PlanShift(d, options, a, Bounce(a, a.frame.ToLocal(wi_world)), wi_world, mirror, b, &plan);
+  PlanShift(d_, options_, a, Bounce(a, a.frame.ToLocal(wi_world)), wi_world, mirror, b, &plan);
   ASSERT_EQ(plan.kind, ShiftPlan::Kind::kHalfVector);
   EXPECT_EQ(plan.jacobian, 1);
   EXPECT_NEAR(Length(plan.wi - a.frame.ToLocal(wi_world)), 0, 1e-12);
 }
 
 TEST_F(ShiftUnit, ShiftsBetweenKindsAreRefused) {
-  const SceneDescription& d = d_;
-  const PathOptions& options = options_;
   const Vertex diffuse = FloorBase();
-  const Vertex mirror = At(d, options, Hit(3, {0.1, 2, 0.1}, {0, 1, 0}), {-0.2, 0.7, 0.9});
+  const Vertex mirror = At(d_, options_, Hit(3, {0.1, 2, 0.1}, {0, 1, 0}), {-0.2, 0.7, 0.9});
   const BsdfSample bs = Bsdf(*mirror.material).DeltaLobe(mirror.wo, true);
   ShiftPlan plan;
-  PlanShift(d, options, mirror, bs, mirror.frame.FromLocal(bs.wi), SurfaceHit{}, diffuse, &plan);
+  PlanShift(d_, options_, mirror, bs, mirror.frame.FromLocal(bs.wi), SurfaceHit{}, diffuse, &plan);
   EXPECT_EQ(plan.kind, ShiftPlan::Kind::kDie);
   // A rough base vertex whose next vertex is a mirror, with a mirror offset.
   const Vec3 wi_world = Normalize(Vec3(0.1, 1, 0.1));
-  PlanShift(d,
-            options,
+  PlanShift(d_,
+            options_,
             diffuse,
             Bounce(diffuse, diffuse.frame.ToLocal(wi_world)),
             wi_world,
