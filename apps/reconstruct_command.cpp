@@ -20,9 +20,9 @@ struct ReconstructArgs {
   std::string out;
   std::string frames;
   SolverSettings solver;
-  std::string weights = "uniform";
+  std::optional<std::string> weights;  // not given: uniform (the default configuration may pick)
   double alpha = 0.2;
-  double variance_floor = 1e-3;
+  std::optional<double> variance_floor;  // not given: ProblemOptions' (likewise)
   bool sanitize = false;
   bool features = false;
   bool temporal = false;
@@ -44,15 +44,18 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   TGPT_RETURN_IF_ERROR(MakeSolverOptions(a.solver, &o->solver));
   if (!std::isfinite(a.alpha) || a.alpha < 0) return Errorf("--alpha {}: must be >= 0", a.alpha);
   o->problem.alpha = a.alpha;
-  if (a.weights == "uniform") {
+  const std::string weights = a.weights.value_or("uniform");
+  if (weights == "uniform") {
     o->problem.weights = WeightMode::kUniform;
-  } else if (a.weights == "variance") {
+  } else if (weights == "variance") {
     o->problem.weights = WeightMode::kVariance;
   } else {
-    return Errorf("--weights '{}': use uniform or variance", a.weights);
+    return Errorf("--weights '{}': use uniform or variance", weights);
   }
-  if (!(a.variance_floor > 0)) return Errorf("--variance-floor {}: must be > 0", a.variance_floor);
-  o->problem.variance_floor = a.variance_floor;
+  o->problem.variance_floor = a.variance_floor.value_or(ProblemOptions{}.variance_floor);
+  if (!(o->problem.variance_floor > 0) || !std::isfinite(o->problem.variance_floor)) {
+    return Errorf("--variance-floor {}: must be > 0", o->problem.variance_floor);
+  }
   if (a.beta && (!std::isfinite(*a.beta) || *a.beta < 0)) {
     return Errorf("--beta {}: must be >= 0", *a.beta);
   }
@@ -118,8 +121,12 @@ int RunReconstruct(const ReconstructArgs& args) {
         !s.ok()) {
       return ReportError(s);
     }
+    const std::optional<WeightMode> weights =
+        args.weights ? std::optional(options.problem.weights) : std::nullopt;
     default_configuration = ApplyDefaultConfiguration(
-        first.header(0), {args.solver.max_iterations, args.beta}, &options);
+        first.header(0),
+        {args.solver.max_iterations, args.beta, weights, args.variance_floor},
+        &options);
     if (!args.quiet) {
       std::fprintf(stderr, "tgpt: default configuration: %s\n", default_configuration.c_str());
     }
@@ -174,7 +181,7 @@ int RunReconstruct(const ReconstructArgs& args) {
        options.solver.solver == "irls" && args.solver.preset.empty() ? "default"
                                                                      : args.solver.preset},
       {"alpha", options.problem.alpha},
-      {"weights", args.weights},
+      {"weights", options.problem.weights == WeightMode::kVariance ? "variance" : "uniform"},
       {"temporal", options.problem.temporal},
       {"features", options.features.has_value()},
       {"layers", sequence.layer_map().description()},
@@ -266,11 +273,15 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option(
       "--alpha", a->alpha, "Weight of the colour term (default 0.2, the G-PT reference's)");
   cmd->add_option(
-      "--weights", a->weights, "uniform (default) or variance (inverse standard deviations)");
+      "--weights",
+      a->weights,
+      "uniform (default) or variance (inverse standard deviations; the default configuration's "
+      "where the frames have every variance layer)");
   cmd->add_option(
       "--variance-floor",
       a->variance_floor,
-      "With --weights variance: variance floor as a fraction of the layer's mean (default 1e-3)");
+      "With --weights variance: variance floor as a fraction of the layer's mean positive variance "
+      "(default 1e-3; the default configuration's: 3)");
   cmd->add_option(
       "--preconditioner",
       a->solver.preconditioner,

@@ -178,11 +178,22 @@ SolverSettings NoSolver() {
 // The reconstruction options, as keyword arguments with the CLI's names
 // (the defaults are SequenceOptions' own).
 struct Options {
-  SolverSettings solver = NoSolver();  // solver.solver empty: not given
-  std::string weights = "uniform";
+  SolverSettings solver = NoSolver();    // solver.solver empty: not given
+  std::optional<std::string> weights;    // not given: uniform (the default configuration may pick)
+  std::optional<double> variance_floor;  // not given: SequenceOptions' (likewise)
   bool features = false;
   std::optional<double> beta;  // not given: SequenceOptions' (the default configuration may pick)
   SequenceOptions sequence;
+
+  // What the user gave that the default configuration would otherwise pick.
+  UserChoices Given() const {
+    return {solver.max_iterations,
+            beta,
+            weights ? std::optional(*weights == "variance" ? WeightMode::kVariance
+                                                           : WeightMode::kUniform)
+                    : std::nullopt,
+            variance_floor};
+  }
 
   bool by_default() const {
     return solver.solver.empty() && !sequence.problem.temporal && !features;
@@ -195,9 +206,10 @@ struct Options {
     ThrowIfError(MakeSolverOptions(settings, &o.solver));
     if (weights == "variance") {
       o.problem.weights = WeightMode::kVariance;
-    } else if (weights != "uniform") {
-      throw PyError{fmt::format("weights '{}': use uniform or variance", weights)};
+    } else if (weights && *weights != "uniform") {
+      throw PyError{fmt::format("weights '{}': use uniform or variance", *weights)};
     }
+    if (variance_floor) o.problem.variance_floor = *variance_floor;
     if (features) o.features = FeatureRegressionOptions{};
     if (beta) o.problem.beta = *beta;
     ThrowIfError(o.Validate());
@@ -227,7 +239,7 @@ Options ParseKwargs(const py::kwargs& kwargs, const std::vector<std::string>& no
       {"weights", Set(&o.weights, "weights")},
       {"features", Set(&o.features, "features")},
       {"alpha", Set(&p.alpha, "alpha")},
-      {"variance_floor", Set(&p.variance_floor, "variance_floor")},
+      {"variance_floor", Set(&o.variance_floor, "variance_floor")},
       {"temporal", Set(&p.temporal, "temporal")},
       {"beta", Set(&o.beta, "beta")},
       {"beta_zero", Set(&p.beta_zero, "beta_zero")},
@@ -304,8 +316,8 @@ py::object ReconstructPy(const std::string& in,
     if (opts.by_default()) {
       FrameSequence first;
       ThrowIfError(FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, options.layers));
-      report["default_configuration"] = ApplyDefaultConfiguration(
-          first.header(0), {opts.solver.max_iterations, opts.beta}, &options);
+      report["default_configuration"] =
+          ApplyDefaultConfiguration(first.header(0), opts.Given(), &options);
     }
     SequenceReconstructor r;
     ThrowIfError(SequenceReconstructor::Open(in_pattern, frames, options, &r));
@@ -365,8 +377,7 @@ py::tuple SolvePy(const py::list& frames_in,
   if (opts.by_default()) {
     FrameHeader header;
     header.channels = frames[0].ChannelNames();
-    report["default_configuration"] =
-        ApplyDefaultConfiguration(header, {opts.solver.max_iterations, opts.beta}, &options);
+    report["default_configuration"] = ApplyDefaultConfiguration(header, opts.Given(), &options);
   }
   if (frames.size() > 1 && !options.problem.temporal) {
     throw PyError{

@@ -89,7 +89,7 @@ struct FeatureRegressionOptions {
   // C's noise into the output (docs/reconstruction.md has the measurement).
   bool albedo_regressors = false;
   double edge_ridge = 10;    // kappa, with albedo regressors
-  double outlier_scale = 4;  // k
+  double outlier_scale = 2;  // k
   int spread_radius = 16;    // S
   /// An error names the option at fault.
   Status Validate() const;

@@ -177,16 +177,31 @@ std::string ApplyDefaultConfiguration(const FrameHeader& header,
                                          ? kDefaultBetaWithFeatures
                                          : given.beta;
   if (beta && !given.beta) options->problem.beta = *beta;
+  const bool variances = has({Layer::kVariance}) &&
+                         (!has({Layer::kDx}) || has({Layer::kDxVariance})) &&
+                         (!has({Layer::kDy}) || has({Layer::kDyVariance})) &&
+                         (!(dt && options->problem.temporal) || has({Layer::kDtVariance}));
+  // Measured on gpt frames only (the colour's variance alone, another
+  // renderer's, is not: frames without gradients keep uniform weights).
+  const bool robust = features && gradients && variances && !given.weights;
+  if (robust) {
+    options->problem.weights = WeightMode::kVariance;
+    if (!given.variance_floor) options->problem.variance_floor = kDefaultVarianceFloor;
+  }
   std::vector<std::string> have, lack;
   (gradients ? have : lack).push_back("gradients");
   (dt ? have : lack).push_back("dt");
   (has({Layer::kForward, Layer::kBackward}) ? have : lack).push_back("motion both ways");
   (features ? have : lack).push_back("albedo/N/depth");
-  return fmt::format("--solver irls{}{}{}{} (the frames have: {}; lack: {})",
+  (variances ? have : lack).push_back("variances");
+  return fmt::format("--solver irls{}{}{}{}{} (the frames have: {}; lack: {})",
                      options->problem.temporal ? " --temporal" : "",
                      features ? " --features" : "",
                      iterations ? fmt::format(" --max-iter {}", *iterations) : "",
                      beta ? fmt::format(" --beta {}", *beta) : "",
+                     robust ? fmt::format(" --weights variance --variance-floor {}",
+                                          options->problem.variance_floor)
+                            : "",
                      have.empty() ? "-" : fmt::format("{}", fmt::join(have, ", ")),
                      lack.empty() ? "-" : fmt::format("{}", fmt::join(lack, ", ")));
 }

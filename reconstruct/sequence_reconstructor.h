@@ -70,19 +70,33 @@ struct SequenceOptions {
 /// either dt and dt.valid or no gradients at all (then the temporal target is
 /// 0: another renderer's frames), and with feature guidance when they carry
 /// albedo, N and depth; the other fields of `options` are kept. With
-/// feature guidance it adds --max-iter kDefaultOuterWithFeatures (irls's
-/// outer iterations, and the cg of its L2 start) and, on frames with dt,
-/// --beta kDefaultBetaWithFeatures, each unless the user gave it (`given`):
-/// the regression takes out what irls's later reweightings would, in half
-/// the time, and a temporal term twice as strong halves the flicker of the
-/// Cornell box and cuts mirror_glass_pan's by a third. The scene benchmark
-/// chose them (docs/benchmarks.md, docs/reconstruction.md). Returns one line
-/// saying what was chosen and why.
+/// feature guidance it adds, each unless the user gave it (`given`):
+/// - --max-iter kDefaultOuterWithFeatures (irls's outer iterations, and the
+///   cg of its L2 start): the regression takes out what irls's later
+///   reweightings would, in half the time;
+/// - on frames with dt, --beta kDefaultBetaWithFeatures: a temporal term
+///   twice as strong halves the flicker of the Cornell box and cuts
+///   mirror_glass_pan's by a third;
+/// - on frames with gradients and the variance layers of every term they
+///   have (Variance, dxVariance, dyVariance, and dtVariance with dt), --weights
+///   variance --variance-floor kDefaultVarianceFloor: each term weighted by
+///   its layer's noise level, 1/sqrt(3 m) with m the layer's mean variance,
+///   and a sample whose variance is above 3 m by its own, 1/sqrt(v). So the
+///   colour and the gradients are balanced by their noise, and a gradient
+///   firefly (a caustic found by one sample, which the offset path cannot
+///   follow) no longer pins the answer; a floor at the mean rather than at
+///   zero keeps the 4-sample estimates of dim pixels (often 0) from
+///   weighting the answer towards black.
+/// The scene benchmark chose them (docs/benchmarks.md, docs/reconstruction.md).
+/// Returns one line saying what was chosen and why.
 inline constexpr int kDefaultOuterWithFeatures = 8;
 inline constexpr double kDefaultBetaWithFeatures = 2.0;
-struct UserChoices {                  // what the user gave explicitly
-  std::optional<int> max_iterations;  // --max-iter
-  std::optional<double> beta;         // --beta
+inline constexpr double kDefaultVarianceFloor = 3.0;
+struct UserChoices {                     // what the user gave explicitly
+  std::optional<int> max_iterations;     // --max-iter
+  std::optional<double> beta;            // --beta
+  std::optional<WeightMode> weights;     // --weights
+  std::optional<double> variance_floor;  // --variance-floor
 };
 std::string ApplyDefaultConfiguration(const FrameHeader& header,
                                       const UserChoices& given,

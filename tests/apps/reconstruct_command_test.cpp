@@ -195,9 +195,11 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
                                dir.File("o.%04d.exr"),
                                json));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.err.find("tgpt: default configuration: --solver irls --temporal --features "
-                       "--max-iter 8 --beta 2"),
-            std::string::npos)
+  EXPECT_NE(
+      r.err.find("tgpt: default configuration: --solver irls --temporal --features "
+                 "--max-iter 8 --beta 2 --weights variance --variance-floor 3 (the frames "
+                 "have: gradients, dt, motion both ways, albedo/N/depth, variances; lack: -)"),
+      std::string::npos)
       << r.err;
   {
     std::ifstream file(json);
@@ -207,11 +209,12 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
     EXPECT_EQ(j["features"], true);
     EXPECT_EQ(j["windows"][0]["terms"].back(), "features");
     EXPECT_EQ(j["windows"][0]["channels"][0]["iterations"], 8);
+    EXPECT_EQ(j["weights"], "variance");
   }
   // It is exactly what it says: the same bytes as those flags given.
   r = RunTgpt(fmt::format(
       "reconstruct --in '{}' --out '{}' --quiet --solver irls --temporal --features --max-iter 8 "
-      "--beta 2",
+      "--beta 2 --weights variance --variance-floor 3",
       dir.File("m.%04d.exr"),
       dir.File("e.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -224,7 +227,39 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
                           dir.File("m.%04d.exr"),
                           dir.File("e.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.err.find("--features --max-iter 3 --beta 0.5 (the frames have"), std::string::npos)
+  EXPECT_NE(r.err.find("--features --max-iter 3 --beta 0.5 --weights variance --variance-floor 3 "
+                       "(the frames have"),
+            std::string::npos)
+      << r.err;
+  // So are a --weights and a --variance-floor of the user's.
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --weights uniform --json '{}'",
+                          dir.File("m.%04d.exr"),
+                          dir.File("e.%04d.exr"),
+                          json));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("--features --max-iter 8 --beta 2 (the frames have"), std::string::npos)
+      << r.err;
+  EXPECT_EQ(nlohmann::json::parse(std::ifstream(json))["weights"], "uniform");
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --variance-floor 0.5",
+                          dir.File("m.%04d.exr"),
+                          dir.File("e.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("--beta 2 --weights variance --variance-floor 0.5 (the frames have"),
+            std::string::npos)
+      << r.err;
+  // Frames that lack a variance layer of one of their terms keep uniform weights.
+  for (int f = 0; f < 3; ++f) {
+    FrameBuffers frame;
+    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("m.{:04d}.exr", f)), &frame).ok());
+    for (const char* c : {"dtVariance.R", "dtVariance.G", "dtVariance.B"}) frame.RemoveChannel(c);
+    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("v.{:04d}.exr", f)), frame).ok());
+  }
+  r = RunTgpt(fmt::format(
+      "reconstruct --in '{}' --out '{}'", dir.File("v.%04d.exr"), dir.File("e.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("--features --max-iter 8 --beta 2 (the frames have: gradients, dt, motion "
+                       "both ways, albedo/N/depth; lack: variances)"),
+            std::string::npos)
       << r.err;
   // Without the aux layers and motion: plain irls, said so; --quiet silences it.
   for (int f = 0; f < 3; ++f) {
@@ -240,8 +275,8 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
                           dir.File("q.%04d.exr"),
                           json));
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.err.find("--solver irls (the frames have: gradients, dt; lack: motion both ways, "
-                       "albedo/N/depth)"),
+  EXPECT_NE(r.err.find("--solver irls (the frames have: gradients, dt, variances; lack: motion "
+                       "both ways, albedo/N/depth)"),
             std::string::npos)
       << r.err;
   std::ifstream file(json);
