@@ -146,11 +146,28 @@ struct Packed {
   float t[3];     // T, the regression's target
   float x[3];     // X' (the clamp's range is that of T and X')
   float c_min;    // min over RGB of C: the clamp's floor is 0 where all C >= 0
+  float noise;    // nu: the regressors' noise variance (0 without the colour's variance)
 };
 
 float LogDepth(float d) { return std::log(std::max(d, 1e-20f)); }
 
+// sum |L a|^2 over the frame's interior, L the 4-neighbour Laplacian.
+double LaplacianEnergy(int width, int height, std::span<const float> a) {
+  double e = 0;
+  for (int y = 1; y + 1 < height; ++y) {
+    for (int x = 1; x + 1 < width; ++x) {
+      const int64_t i = int64_t(y) * width + x;
+      const double l = 4.0 * a[size_t(i)] - a[size_t(i - 1)] - a[size_t(i + 1)] -
+                       a[size_t(i - width)] - a[size_t(i + width)];
+      e += l * l;
+    }
+  }
+  return e;
+}
+
 void Pack(const FeatureRegressionOptions& o,
+          int width,
+          int height,
           const FeatureFrame& f,
           const Prepared& p,
           std::vector<Packed>* out) {
@@ -167,6 +184,15 @@ void Pack(const FeatureRegressionOptions& o,
     // A constant feature (or one whose spread is lost in rounding) is left unscaled.
     inv_spread[c] = var > 1e-10 * mean * mean && var > 0 ? float(1.0 / std::sqrt(var)) : 1.0f;
   }
+  // nu_j's per-channel factors rho_c / s_c^2 / 3 (the header's formula).
+  float noise_scale[3] = {0, 0, 0};
+  if (!f.variance[0].empty()) {
+    for (int c = 0; c < 3; ++c) {
+      const double ec = LaplacianEnergy(width, height, f.color[size_t(c)]);
+      const double rho = ec > 0 ? LaplacianEnergy(width, height, p.x[c]) / ec : 0.0;
+      noise_scale[c] = float(std::min(rho, 1.0) * inv_spread[c] * inv_spread[c] / 3);
+    }
+  }
   const float inv_a = float(1.0 / o.sigma_albedo), inv_n = float(1.0 / o.sigma_normal),
               inv_d = float(1.0 / o.sigma_depth);
   for (size_t i = 0; i < n; ++i) {
@@ -180,6 +206,11 @@ void Pack(const FeatureRegressionOptions& o,
     }
     q.dist[6] = LogDepth(f.depth[i]) * inv_d;
     q.c_min = std::min({f.color[0][i], f.color[1][i], f.color[2][i]});
+    q.noise = 0;
+    for (int c = 0; c < 3 && noise_scale[c] > 0; ++c) {
+      const float v = f.variance[size_t(c)][i];
+      q.noise += std::isfinite(v) && v > 0 ? noise_scale[c] * v : 0.0f;
+    }
   }
 }
 
@@ -192,13 +223,14 @@ struct Fit {
   double a[M][M];  // upper triangle used
   double b[M][3];
   double w, w2;
+  double noise;  // sum_j w_ij nu_j
   float lo[3], hi[3];
   float c_min;  // the smallest colour among the samples
 
   void Reset() {
     std::fill(&a[0][0], &a[0][0] + M * M, 0.0);
     std::fill(&b[0][0], &b[0][0] + M * 3, 0.0);
-    w = w2 = 0;
+    w = w2 = noise = 0;
     std::fill(lo, lo + 3, kInfinity);
     std::fill(hi, hi + 3, -kInfinity);
     c_min = kInfinity;
@@ -226,6 +258,7 @@ struct Fit {
     }
     w += weight;
     w2 += weight * weight;
+    noise += weight * q.noise;
     for (int c = 0; c < 3; ++c) {
       lo[c] = std::min({lo[c], q.t[c], q.x[c]});
       hi[c] = std::max({hi[c], q.t[c], q.x[c]});
@@ -441,7 +474,8 @@ Status CheckSizes(int width,
   for (const FeatureFrame& f : frames) {
     bool ok = fits(f.depth, false);
     for (size_t c = 0; c < 3; ++c) {
-      ok = ok && fits(f.color[c], false) && fits(f.albedo[c], false) && fits(f.normal[c], false);
+      ok = ok && fits(f.color[c], false) && fits(f.albedo[c], false) && fits(f.normal[c], false) &&
+           fits(f.variance[c], true) && f.variance[c].empty() == f.variance[0].empty();
     }
     for (std::span<const float> m : {f.forward_u, f.forward_v, f.backward_u, f.backward_v}) {
       ok = ok && fits(m, true);
@@ -481,9 +515,10 @@ void FitFrame(const FeatureRegressionOptions& options,
       (*effective)[row] += fit.w * fit.w / fit.w2;
       double value[3];
       const double ridge_x =
-          M == 7
-              ? options.ridge * (1 + options.edge_ridge * FeatureEdge(here, width, height, px, y))
-              : options.ridge;
+          (M == 7
+               ? options.ridge * (1 + options.edge_ridge * FeatureEdge(here, width, height, px, y))
+               : options.ridge) +
+          options.noise_ridge * fit.noise / fit.w;
       if (!fit.Solve(options.ridge, ridge_x, value)) {
         ++(*fallbacks)[row];
         for (int c = 0; c < 3; ++c) value[c] = fit.b[0][c] / fit.w;
@@ -523,6 +558,9 @@ Status FeatureRegressionOptions::Validate() const {
   if (!(edge_ridge >= 0) || !std::isfinite(edge_ridge)) {
     return Errorf("feature edge ridge {}: must be >= 0", edge_ridge);
   }
+  if (!(noise_ridge >= 0) || !std::isfinite(noise_ridge)) {
+    return Errorf("feature noise ridge {}: must be >= 0", noise_ridge);
+  }
   if (!(outlier_scale > 0)) return Errorf("feature outlier scale {}: must be > 0", outlier_scale);
   if (spread_radius < 0 || spread_radius > 4096) {
     return Errorf("feature spread radius {}: must be in 0..4096", spread_radius);
@@ -550,7 +588,7 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
   for (int k = 0; k < frame_count; ++k) {
     Prepared p;
     Prepare(options, width, height, frames[size_t(k)], x.data(), int64_t(k) * n, &p);
-    Pack(options, frames[size_t(k)], p, &packed[size_t(k)]);
+    Pack(options, width, height, frames[size_t(k)], p, &packed[size_t(k)]);
     for (int c = 0; c < 3; ++c) excess[size_t(k)][size_t(c)] = std::move(p.excess[c]);
     moved += p.moved;
     energy += p.energy;

@@ -14,12 +14,24 @@
 //   beta_i = argmin_beta  sum_j w_ij (T_j - beta_0 - sum_c beta_c (X'_j,c - X'_i,c) / s_c
 //                                          - sum_c gamma_c (a_j,c - a_i,c) / s_a)^2
 //                         + lambda_x,i W_i sum_c beta_c^2 + lambda W_i sum_c gamma_c^2,
-//   W_i = sum_j w_ij
+//   W_i = sum_j w_ij,   lambda_x,i = lambda (1 + kappa E_i) + eta N_i
 //   out_i  = beta_i,0, clamped to [min_j min(T_j, X'_j), max_j max(T_j, X'_j)],
 //            and to >= 0 where every C_j is >= 0
 //
-// - The albedo terms (gamma) are there only with albedo_regressors; then
-//   lambda_x,i = lambda (1 + kappa E_i), E_i = max over i's 8 neighbours j
+// - N_i is the noise of the regressors X'/s_c in i's neighbourhood, when the
+//   frames carry the colour's variance v (of the pixel's mean):
+//     N_i = sum_j w_ij nu_j / W_i,   nu_j = 1/3 sum_c rho_c v_j,c / s_c^2,
+//     rho_c = sum |L X'_c|^2 / sum |L C_c|^2 over the frame
+//   (L the 4-neighbour Laplacian: rho is the share of C's pixel noise that
+//   the solve kept). A regressor whose spread over the neighbourhood is at
+//   its noise level explains nothing but its own noise, which the fit would
+//   copy into the output (X' comes from C, so their noise is correlated); the
+//   ridge shrinks such slopes towards 0, and the fit towards the weighted
+//   mean of T (the errors-in-variables attenuation, as a ridge). Where X'
+//   has structure well above its noise (an edge, a shadow, a caustic the
+//   gradients carry) the slopes stay. Without the variance, N_i = 0.
+// - The albedo terms (gamma), and kappa's, are there only with
+//   albedo_regressors (else lambda_x,i = lambda + eta N_i); E_i = max over i's 8 neighbours j
 //   of |a_j - a_i|^2 / s_a^2. Where the albedo changes within a pixel's
 //   reach (a sub-pixel edge, thin geometry), a few
 //   camera samples give C, and so X, coverage noise; clean feature layers
@@ -89,6 +101,7 @@ struct FeatureRegressionOptions {
   // C's noise into the output (docs/reconstruction.md has the measurement).
   bool albedo_regressors = false;
   double edge_ridge = 10;    // kappa, with albedo regressors
+  double noise_ridge = 4;    // eta (with the colour's variance)
   double outlier_scale = 2;  // k
   int spread_radius = 16;    // S
   /// An error names the option at fault.
@@ -101,6 +114,8 @@ struct FeatureFrame {
   std::array<std::span<const float>, 3> albedo;  // albedo.R/G/B
   std::array<std::span<const float>, 3> normal;  // N.X/Y/Z
   std::span<const float> depth;                  // depth.Z (> 0; misses are far)
+  // Variance.R/G/B (of C's pixel mean): the noise ridge; empty: none.
+  std::array<std::span<const float>, 3> variance;
   // Pixels to the surface's place in frames k + 1 and k - 1; empty without
   // motion (then only frame k's box is used).
   std::span<const float> forward_u, forward_v, backward_u, backward_v;

@@ -136,7 +136,7 @@ std::string SequenceOptions::Fingerprint() const {
     const FeatureRegressionOptions& f = *features;
     text += fmt::format(
         " features.radius={},{} features.frames={} features.sigmas={},{},{} features.ridge={} "
-        "features.outliers={},{} features.edge_ridge={}",
+        "features.outliers={},{} features.edge_ridge={} features.noise_ridge={}",
         f.radius,
         f.temporal_radius,
         f.temporal_frames,
@@ -146,7 +146,8 @@ std::string SequenceOptions::Fingerprint() const {
         f.ridge,
         f.outlier_scale,
         f.spread_radius,
-        f.edge_ridge);
+        f.edge_ridge,
+        f.noise_ridge);
   }
   if (sanitize) text += " sanitize";
   return text;
@@ -244,6 +245,7 @@ int64_t EstimateWindowMemory(
     for (Layer layer : FeatureLayers(options.problem.temporal)) {
       features += 4 * int64_t(LayerChannels(layer).size()) * n;
     }
+    features += 4 * int64_t(LayerChannels(Layer::kVariance).size()) * n;  // where present
   }
   const SolveMemory solve = EstimateSolveMemory(options.solver, size, resident + read);
   // Channels solved in turn keep the planes of the channels still to come
@@ -411,6 +413,9 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
     };
     if (options.features) {
       for (Layer layer : FeatureLayers(temporal)) add(layer);
+      // The regression's noise ridge reads the colour's variance where the
+      // frame has it (FeatureFrame::variance).
+      if (header.HasLayer(Layer::kVariance)) add(Layer::kVariance);
     }
     // The mask of a link without dt.valid reads the next frame's backward.
     if (temporal && i > 0 && !r.sequence_.header(i - 1).HasLayer(Layer::kDtValid)) {
@@ -498,6 +503,7 @@ Status SequenceReconstructor::SolveFrames(const SequenceOptions& options,
     for (Layer layer : FeatureLayers(options.problem.temporal)) {
       for (std::string_view c : LayerChannels(layer)) keep.emplace_back(c);
     }
+    for (std::string_view c : LayerChannels(Layer::kVariance)) keep.emplace_back(c);
     for (FrameBuffers& b : *buffers) {
       for (Layer layer : FeatureLayers(options.problem.temporal)) {
         if (!b.HasLayer(layer))
@@ -553,6 +559,10 @@ Status Guide(FeatureRegressionOptions options,
       f.normal[size_t(c)] = normal[size_t(c)];
     }
     f.depth = b.Channel("depth.Z");
+    if (b.HasLayer(Layer::kVariance)) {
+      const auto variance = b.LayerPlanes(Layer::kVariance);
+      for (int c = 0; c < 3; ++c) f.variance[size_t(c)] = variance[size_t(c)];
+    }
     if (temporal) {
       f.forward_u = b.Channel("forward.u");
       f.forward_v = b.Channel("forward.v");

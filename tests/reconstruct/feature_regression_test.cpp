@@ -19,7 +19,8 @@ struct Scene {
   int width, height, frames;
   std::vector<float> color[3], albedo[3], normal[3], depth;
   std::vector<float> forward_u, forward_v, backward_u, backward_v;  // empty: no motion
-  std::vector<float> x[3];  // the solver's answer, frame-major
+  std::vector<float> x[3];         // the solver's answer, frame-major
+  std::vector<float> variance[3];  // the colour's; empty: none
 
   Scene(int w, int h, int k) : width(w), height(h), frames(k) {
     const size_t n = size_t(w) * h * k;
@@ -44,6 +45,7 @@ struct Scene {
         f.color[c] = view(color[c], k);
         f.albedo[c] = view(albedo[c], k);
         f.normal[c] = view(normal[c], k);
+        f.variance[c] = view(variance[c], k);
       }
       f.depth = view(depth, k);
       f.forward_u = view(forward_u, k);
@@ -443,8 +445,68 @@ TEST(FeatureRegression, TheEdgeRidgeTurnsEdgePixelsIntoAlbedoFitsAndLeavesTheRes
   EXPECT_NEAR(edge_ratio, 1, 0.02);
 }
 
+TEST(FeatureRegression, TheNoiseRidgeStopsTheFitCopyingTheAnswersNoise) {
+  // One surface lit 1 | 3 (a shadow edge at column 24: the albedo is the
+  // same on both sides, so only X' can carry it). C has noise sigma; the
+  // answer X kept 60% of that same noise (a solve from noisy gradients), so
+  // X' and T share it and the fit, free to follow X', copies it. With the
+  // colour's variance the noise ridge shrinks the slopes where X' is flat
+  // up to its noise, and keeps them across the edge, whose step (2) is far
+  // above it.
+  const int w = 48, h = 32, edge = 24;
+  const float sigma = 0.3f;
+  Scene s(w, h, 1);
+  std::mt19937 rng(11);
+  std::normal_distribution<float> n01;
+  auto truth = [&](int x) { return x >= edge ? 3.0f : 1.0f; };
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const size_t i = s.Index(0, x, y);
+      for (int c = 0; c < 3; ++c) {
+        const float e = sigma * n01(rng);
+        s.color[c][i] = truth(x) + e;
+        s.x[c][i] = truth(x) + 0.6f * e;
+      }
+    }
+  }
+  FeatureRegressionOptions o;
+  const auto without = s.Run(o);
+  Scene with_variance = s;
+  for (auto& v : with_variance.variance) v.assign(size_t(w) * h, sigma * sigma);
+  const auto with = with_variance.Run(o);
+  double flat_without = 0, flat_with = 0, edge_with = 0;
+  int flat = 0, at_edge = 0;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const size_t i = s.Index(0, x, y);
+      const double e0 = without[0][i] - truth(x), e1 = with[0][i] - truth(x);
+      if (std::abs(x - edge) >= 6) {
+        flat_without += e0 * e0;
+        flat_with += e1 * e1;
+        ++flat;
+      } else if (x == edge - 1 || x == edge) {
+        edge_with += e1 * e1;
+        ++at_edge;
+      }
+    }
+  }
+  flat_without = std::sqrt(flat_without / flat);
+  flat_with = std::sqrt(flat_with / flat);
+  edge_with = std::sqrt(edge_with / at_edge);
+  EXPECT_GT(flat_without, 0.3 * sigma);  // the copied noise
+  EXPECT_LT(flat_with, flat_without / 2) << "without " << flat_without;
+  EXPECT_LT(edge_with, 0.25) << "the edge's two columns";
+  // eta = 0: the variance changes nothing, to the bit.
+  o.noise_ridge = 0;
+  const auto off = with_variance.Run(o);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_EQ(0, std::memcmp(off[c].data(), without[c].data(), off[c].size() * sizeof(float)));
+  }
+}
+
 TEST(FeatureRegression, SameBitsForAnyThreadCount) {
-  const Scene s = TwoSurfaces(64, 48, 2, 0.3f, 13);
+  Scene s = TwoSurfaces(64, 48, 2, 0.3f, 13);
+  for (auto& v : s.variance) v.assign(s.color[0].size(), 0.09f);  // the noise ridge too
   for (bool albedo : {false, true}) {
     FeatureRegressionOptions o;
     o.albedo_regressors = albedo;
@@ -480,6 +542,14 @@ TEST(FeatureRegression, BadOptionsAndSizesAreErrors) {
   st = RegressOnFeatures(o, 4, 4, s.Frames(), x, &summary);
   EXPECT_NE(st.message().find("edge ridge"), std::string::npos) << st.message();
   o = FeatureRegressionOptions{};
+  o.noise_ridge = std::nan("");
+  st = RegressOnFeatures(o, 4, 4, s.Frames(), x, &summary);
+  EXPECT_NE(st.message().find("noise ridge"), std::string::npos) << st.message();
+  o = FeatureRegressionOptions{};
+  Scene partial = s;
+  partial.variance[0].assign(16, 0.1f);  // R only
+  st = RegressOnFeatures(o, 4, 4, partial.Frames(), x, &summary);
+  EXPECT_FALSE(st.ok());
   st = RegressOnFeatures(o, 5, 4, s.Frames(), x, &summary);
   EXPECT_NE(st.message().find("values, not 20"), std::string::npos) << st.message();
 }
