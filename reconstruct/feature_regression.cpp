@@ -207,7 +207,8 @@ void Pack(const FeatureRegressionOptions& o,
     q.dist[6] = LogDepth(f.depth[i]) * inv_d;
     q.c_min = std::min({f.color[0][i], f.color[1][i], f.color[2][i]});
     q.noise = 0;
-    for (int c = 0; c < 3 && noise_scale[c] > 0; ++c) {
+    for (int c = 0; c < 3; ++c) {
+      if (!(noise_scale[c] > 0)) continue;
       const float v = f.variance[size_t(c)][i];
       q.noise += std::isfinite(v) && v > 0 ? noise_scale[c] * v : 0.0f;
     }

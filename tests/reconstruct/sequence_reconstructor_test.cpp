@@ -213,6 +213,18 @@ TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {
   for (size_t i = 0; i < changed.size(); ++i) {
     EXPECT_NE(changed[i].Fingerprint(), f) << i;
   }
+  // And every option of the feature regression.
+  SequenceOptions guided = base;
+  guided.features = FeatureRegressionOptions{};
+  EXPECT_NE(guided.Fingerprint(), f);
+  std::vector<SequenceOptions> regression(4, guided);
+  regression[0].features->noise_ridge = 2;
+  regression[1].features->edge_ridge = 30;
+  regression[2].features->outlier_scale = 4;
+  regression[3].features->ridge = 2e-3;
+  for (size_t i = 0; i < regression.size(); ++i) {
+    EXPECT_NE(regression[i].Fingerprint(), guided.Fingerprint()) << "regression " << i;
+  }
   // Numbers print to round-trip: 0.1 + 0.2 is not 0.3.
   SequenceOptions a = base, b = base;
   a.problem.alpha = 0.1 + 0.2;
