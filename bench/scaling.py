@@ -3,7 +3,7 @@
 frames per window, with fitted exponents (t ~ N^b by least squares in log-log),
 and against sequence length at a fixed window (memory must stay flat).
 
-    python3 bench/scaling.py BUILD_DIR OUT_DIR [--quick] [--repetitions N]
+    python3 bench/scaling.py BUILD_DIR OUT_DIR [--quick] [--repetitions N] [--solvers A,B]
 
 Inputs are bench/make_synthetic sequences (colour, dx, dy, dt and variances;
 zero motion, so dct's 3D solve applies to the temporal case too). Each point
@@ -16,7 +16,8 @@ one window of W = 1 ... 32 frames. ceres needs about 3.7 GB per megapixel
 per frame, 4.6 GB per megapixel-frame with temporal terms, so its temporal
 pixel series stops at 512^2 (4 frames of 1024^2 would need about 19 GB of
 the 24 GB machine). Results in
-OUT_DIR/scaling.json; bench/plots.py draws them.
+OUT_DIR/scaling.json; bench/plots.py draws them. --solvers runs only the
+named rows of SOLVERS (e.g. "default,irls default"), into a separate OUT_DIR.
 """
 import json
 import math
@@ -44,10 +45,26 @@ SOLVERS = [
     ("cg multigrid", ["--solver", "cg", "--preconditioner", "multigrid"], None),
     ("irls default", ["--solver", "irls"], None),
     ("admm", ["--solver", "admm"], None),
-    # with --temporal: the default configuration
-    ("irls features", ["--solver", "irls", "--features"], None),
+    # no solver flags: the default configuration, which turns on temporal
+    # terms itself (so its temporal series gets only --window and --step)
+    ("default", [], None),
     ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], (2048, 512)),
 ]
+
+
+if "--solvers" in sys.argv:
+    wanted = sys.argv[sys.argv.index("--solvers") + 1].split(",")
+    unknown = [w for w in wanted if w not in [s[0] for s in SOLVERS]]
+    if unknown:
+        sys.exit(f"scaling.py: unknown --solvers {unknown}; known: {[s[0] for s in SOLVERS]}")
+    SOLVERS = [s for s in SOLVERS if s[0] in wanted]
+
+
+def temporal_flags(name, window, step):
+    """The flags of a temporal run: the default configuration chooses
+    --temporal itself (given, it would not be the default)."""
+    flags = ["--window", str(window), "--step", str(step)]
+    return flags if name == "default" else ["--temporal"] + flags
 
 
 def synthetic(size, frames):
@@ -105,7 +122,7 @@ for name, args, limit in SOLVERS:
             if limit and size > limit[temporal]:
                 continue
             frames = 4 if temporal else 1
-            extra = args + (["--temporal", "--window", "4", "--step", "4"] if temporal else [])
+            extra = args + (temporal_flags(name, 4, 4) if temporal else [])
             r = run(synthetic(size, frames), frames, extra)
             if r:
                 series.append(point("pixels", size * size, r, size * size * frames))
@@ -118,7 +135,7 @@ for name, args, limit in SOLVERS:
     label = "T " + name
     series = []
     for w in WINDOWS:
-        r = run(synthetic(256, max(WINDOWS)), w, args + ["--temporal", "--window", str(w), "--step", str(w)])
+        r = run(synthetic(256, max(WINDOWS)), w, args + temporal_flags(name, w, w))
         if r:
             series.append(point("frames", w, r, 256 * 256 * w))
             print(f"{label} window {w}: {r[0]:.2f} s, {r[1]:.0f} MB", flush=True)
@@ -128,7 +145,7 @@ for name, args, limit in SOLVERS:
 # Sliding windows: peak memory must follow the window (10 frames, step 5),
 # not the sequence length.
 SEQUENCES = [10, 20] if quick else [10, 20, 40]
-for name, args, _ in [SOLVERS[2]]:
+for name, args, _ in [s for s in SOLVERS if s[0] == "cg jacobi"]:
     series = []
     for n in SEQUENCES:
         r = run(synthetic(256, max(SEQUENCES)), n, args + ["--temporal", "--window", "10", "--step", "5"])
