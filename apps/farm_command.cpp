@@ -168,11 +168,8 @@ int RunFarm(const FarmArgs& a) {
   if (a.chunk < 1) return ReportError(Errorf("--chunk {}: must be >= 1", a.chunk));
   SequenceOptions seq;
   if (Status s = MakeSolverOptions(a.solver, &seq.solver); !s.ok()) return ReportError(s);
-  if (a.weights != "uniform" && a.weights != "variance") {
-    return ReportError(Errorf("--weights '{}': use uniform or variance", a.weights));
-  }
+  if (Status s = ParseWeightMode(a.weights, &seq.problem.weights); !s.ok()) return ReportError(s);
   seq.problem.alpha = a.alpha;
-  seq.problem.weights = a.weights == "variance" ? WeightMode::kVariance : WeightMode::kUniform;
   seq.problem.variance_floor = a.variance_floor;
   seq.problem.beta = a.beta;
   seq.problem.beta_zero = a.beta_zero;

@@ -44,14 +44,7 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   TGPT_RETURN_IF_ERROR(MakeSolverOptions(a.solver, &o->solver));
   if (!std::isfinite(a.alpha) || a.alpha < 0) return Errorf("--alpha {}: must be >= 0", a.alpha);
   o->problem.alpha = a.alpha;
-  const std::string weights = a.weights.value_or("uniform");
-  if (weights == "uniform") {
-    o->problem.weights = WeightMode::kUniform;
-  } else if (weights == "variance") {
-    o->problem.weights = WeightMode::kVariance;
-  } else {
-    return Errorf("--weights '{}': use uniform or variance", weights);
-  }
+  TGPT_RETURN_IF_ERROR(ParseWeightMode(a.weights.value_or("uniform"), &o->problem.weights));
   o->problem.variance_floor = a.variance_floor.value_or(ProblemOptions{}.variance_floor);
   if (!(o->problem.variance_floor > 0) || !std::isfinite(o->problem.variance_floor)) {
     return Errorf("--variance-floor {}: must be > 0", o->problem.variance_floor);
@@ -181,7 +174,7 @@ int RunReconstruct(const ReconstructArgs& args) {
        options.solver.solver == "irls" && args.solver.preset.empty() ? "default"
                                                                      : args.solver.preset},
       {"alpha", options.problem.alpha},
-      {"weights", options.problem.weights == WeightMode::kVariance ? "variance" : "uniform"},
+      {"weights", WeightModeName(options.problem.weights)},
       {"temporal", options.problem.temporal},
       {"features", options.features.has_value()},
       {"layers", sequence.layer_map().description()},
@@ -276,7 +269,7 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
       "--weights",
       a->weights,
       "uniform (default) or variance (inverse standard deviations; the default configuration's "
-      "where the frames have every variance layer)");
+      "on gpt frames with gradients, aux layers and every variance layer)");
   cmd->add_option(
       "--variance-floor",
       a->variance_floor,

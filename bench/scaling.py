@@ -53,7 +53,10 @@ SOLVERS = [
 
 
 if "--solvers" in sys.argv:
-    wanted = sys.argv[sys.argv.index("--solvers") + 1].split(",")
+    at = sys.argv.index("--solvers") + 1
+    if at >= len(sys.argv):
+        sys.exit("scaling.py: --solvers needs a list, e.g. --solvers 'default,irls default'")
+    wanted = sys.argv[at].split(",")
     unknown = [w for w in wanted if w not in [s[0] for s in SOLVERS]]
     if unknown:
         sys.exit(f"scaling.py: unknown --solvers {unknown}; known: {[s[0] for s in SOLVERS]}")

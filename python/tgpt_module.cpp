@@ -185,14 +185,15 @@ struct Options {
   std::optional<double> beta;  // not given: SequenceOptions' (the default configuration may pick)
   SequenceOptions sequence;
 
-  // What the user gave that the default configuration would otherwise pick.
+  // What the user gave that the default configuration would otherwise pick
+  // (weights already checked by Make).
   UserChoices Given() const {
-    return {solver.max_iterations,
-            beta,
-            weights ? std::optional(*weights == "variance" ? WeightMode::kVariance
-                                                           : WeightMode::kUniform)
-                    : std::nullopt,
-            variance_floor};
+    std::optional<WeightMode> mode;
+    if (weights) {
+      mode.emplace();
+      ThrowIfError(ParseWeightMode(*weights, &*mode));
+    }
+    return {solver.max_iterations, beta, mode, variance_floor};
   }
 
   bool by_default() const {
@@ -204,11 +205,7 @@ struct Options {
     SolverSettings settings = solver;
     if (settings.solver.empty()) settings.solver = "irls";
     ThrowIfError(MakeSolverOptions(settings, &o.solver));
-    if (weights == "variance") {
-      o.problem.weights = WeightMode::kVariance;
-    } else if (weights && *weights != "uniform") {
-      throw PyError{fmt::format("weights '{}': use uniform or variance", *weights)};
-    }
+    if (weights) ThrowIfError(ParseWeightMode(*weights, &o.problem.weights));
     if (variance_floor) o.problem.variance_floor = *variance_floor;
     if (features) o.features = FeatureRegressionOptions{};
     if (beta) o.problem.beta = *beta;

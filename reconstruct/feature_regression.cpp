@@ -149,6 +149,8 @@ struct Packed {
   float noise;    // nu: the regressors' noise variance (0 without the colour's variance)
 };
 
+static_assert(sizeof(Packed) == kRegressionBytesPerPixel, "the memory estimate's share");
+
 float LogDepth(float d) { return std::log(std::max(d, 1e-20f)); }
 
 // sum |L a|^2 over the frame's interior, L the 4-neighbour Laplacian.
@@ -476,12 +478,15 @@ Status CheckSizes(int width,
     bool ok = fits(f.depth, false);
     for (size_t c = 0; c < 3; ++c) {
       ok = ok && fits(f.color[c], false) && fits(f.albedo[c], false) && fits(f.normal[c], false) &&
-           fits(f.variance[c], true) && f.variance[c].empty() == f.variance[0].empty();
+           fits(f.variance[c], true);
     }
     for (std::span<const float> m : {f.forward_u, f.forward_v, f.backward_u, f.backward_v}) {
       ok = ok && fits(m, true);
     }
     if (!ok) return Errorf("feature regression: a feature plane is not {}x{}", width, height);
+    if (!f.variance[0].empty() && (f.variance[1].empty() || f.variance[2].empty())) {
+      return Status::Error("feature regression: the colour's variance needs R, G and B, or none");
+    }
   }
   return Status::Ok();
 }

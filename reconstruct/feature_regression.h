@@ -21,7 +21,7 @@
 // - N_i is the noise of the regressors X'/s_c in i's neighbourhood, when the
 //   frames carry the colour's variance v (of the pixel's mean):
 //     N_i = sum_j w_ij nu_j / W_i,   nu_j = 1/3 sum_c rho_c v_j,c / s_c^2,
-//     rho_c = sum |L X'_c|^2 / sum |L C_c|^2 over the frame
+//     rho_c = min(1, sum |L X'_c|^2 / sum |L C_c|^2) over the frame's interior
 //   (L the 4-neighbour Laplacian: rho is the share of C's pixel noise that
 //   the solve kept). A regressor whose spread over the neighbourhood is at
 //   its noise level explains nothing but its own noise, which the fit would
@@ -29,7 +29,9 @@
 //   ridge shrinks such slopes towards 0, and the fit towards the weighted
 //   mean of T (the errors-in-variables attenuation, as a ridge). Where X'
 //   has structure well above its noise (an edge, a shadow, a caustic the
-//   gradients carry) the slopes stay. Without the variance, N_i = 0.
+//   gradients carry) the slopes stay. Without the variance (or where C's
+//   Laplacian is 0 everywhere, as in frames under 3 pixels wide), N_i = 0;
+//   non-finite and negative variances count as 0.
 // - The albedo terms (gamma), and kappa's, are there only with
 //   albedo_regressors (else lambda_x,i = lambda + eta N_i); E_i = max over i's 8 neighbours j
 //   of |a_j - a_i|^2 / s_a^2. Where the albedo changes within a pixel's
@@ -120,6 +122,10 @@ struct FeatureFrame {
   // motion (then only frame k's box is used).
   std::span<const float> forward_u, forward_v, backward_u, backward_v;
 };
+
+/// The bytes per pixel and frame the regression packs its inputs into (the
+/// memory estimate's share; feature_regression.cpp checks it).
+inline constexpr int kRegressionBytesPerPixel = 72;
 
 /// What the regression did.
 struct RegressionSummary {

@@ -147,6 +147,23 @@ std::vector<Layer> FeatureLayers(bool temporal) {
 
 std::vector<Layer> OptionalLayers() { return {Layer::kEmitted}; }
 
+std::vector<Layer> OptionalFeatureLayers() { return {Layer::kVariance}; }
+
+Status ParseWeightMode(std::string_view name, WeightMode* mode) {
+  if (name == "uniform") {
+    *mode = WeightMode::kUniform;
+  } else if (name == "variance") {
+    *mode = WeightMode::kVariance;
+  } else {
+    return Errorf("--weights '{}': use uniform or variance", name);
+  }
+  return Status::Ok();
+}
+
+const char* WeightModeName(WeightMode mode) {
+  return mode == WeightMode::kVariance ? "variance" : "uniform";
+}
+
 bool SplitsEmitted(const FrameMetadata& metadata, bool has_emitted_layer) {
   return has_emitted_layer && metadata.gradients == kGradientsOfIndirect;
 }

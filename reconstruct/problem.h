@@ -72,6 +72,11 @@ enum class WeightMode {
   kVariance,  // w = 1 / sqrt(max(variance, floor)), from the variance layers
 };
 
+/// "uniform" or "variance" (the CLI's and Python's --weights), and back; an
+/// error names the unknown value.
+Status ParseWeightMode(std::string_view name, WeightMode* mode);
+const char* WeightModeName(WeightMode mode);
+
 /// Options for building a problem from frame buffers.
 struct ProblemOptions {
   double alpha = 0.2;  // see ScreenedPoissonProblem::alpha
@@ -122,6 +127,10 @@ std::vector<Layer> FeatureLayers(bool temporal);
 
 /// The layers a problem uses where a frame has them: emitted.
 std::vector<Layer> OptionalLayers();
+
+/// The layers feature guidance reads where a frame has them: the colour's
+/// variance (the regression's noise ridge).
+std::vector<Layer> OptionalFeatureLayers();
 
 /// True when the frame's gradients leave out its emitted layer E (the
 /// very-direct split of docs/format.md, tgpt:gradients = "radiance -

@@ -36,10 +36,6 @@ Status CheckSomethingToSolve(const SequenceOptions& options, bool has_gradients)
       "missing layer 'dx' (without gradients a reconstruction needs --temporal or --features");
 }
 
-const char* WeightName(WeightMode mode) {
-  return mode == WeightMode::kVariance ? "variance" : "uniform";
-}
-
 }  // namespace
 
 Status SequenceOptions::Validate() const {
@@ -65,7 +61,7 @@ Status SequenceOptions::Validate() const {
 std::string SequenceOptions::Fingerprint() const {
   const SolverOptions& s = solver;
   std::string text = fmt::format(
-      "solver={} alpha={} weights={}", s.solver, problem.alpha, WeightName(problem.weights));
+      "solver={} alpha={} weights={}", s.solver, problem.alpha, WeightModeName(problem.weights));
   if (problem.weights == WeightMode::kVariance) {
     text += fmt::format(" variance_floor={}", problem.variance_floor);
   }
@@ -184,7 +180,9 @@ std::string ApplyDefaultConfiguration(const FrameHeader& header,
                          (!(dt && options->problem.temporal) || has({Layer::kDtVariance}));
   // Measured on gpt frames only (the colour's variance alone, another
   // renderer's, is not: frames without gradients keep uniform weights).
-  const bool robust = features && gradients && variances && !given.weights;
+  // A --weights variance of the user's gets the default's floor too.
+  const bool robust = features && gradients && variances &&
+                      given.weights.value_or(WeightMode::kVariance) == WeightMode::kVariance;
   if (robust) {
     options->problem.weights = WeightMode::kVariance;
     if (!given.variance_floor) options->problem.variance_floor = kDefaultVarianceFloor;
@@ -242,19 +240,20 @@ int64_t EstimateWindowMemory(
   const int64_t read = 4 * int64_t(floats_read) * n;
   int64_t features = 0;
   if (options.features) {
-    for (Layer layer : FeatureLayers(options.problem.temporal)) {
-      features += 4 * int64_t(LayerChannels(layer).size()) * n;
-    }
-    features += 4 * int64_t(LayerChannels(Layer::kVariance).size()) * n;  // where present
+    // The optional ones are counted whether or not the frames have them.
+    std::vector<Layer> layers = FeatureLayers(options.problem.temporal);
+    for (Layer layer : OptionalFeatureLayers()) layers.push_back(layer);
+    for (Layer layer : layers) features += 4 * int64_t(LayerChannels(layer).size()) * n;
   }
   const SolveMemory solve = EstimateSolveMemory(options.solver, size, resident + read);
   // Channels solved in turn keep the planes of the channels still to come
   // (their systems are built just before their solves).
   const int64_t waiting =
       solve.in_sequence && FindSolver(options.solver.solver)->independent_channels
-          ? (read - colour - features) * (size.channels - 1) / size.channels
+          ? std::max<int64_t>(0, read - colour - features) * (size.channels - 1) / size.channels
           : 0;
-  const int64_t guidance = options.features ? features + colour + solve.answer + 68 * n : 0;
+  const int64_t guidance =
+      options.features ? features + colour + solve.answer + kRegressionBytesPerPixel * n : 0;
   // What does not grow with the window: the EXR reader's buffers and the
   // thread pools' working memory (measured on 160x120 frames).
   constexpr int64_t kFixed = int64_t(16) << 20;
@@ -413,9 +412,9 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
     };
     if (options.features) {
       for (Layer layer : FeatureLayers(temporal)) add(layer);
-      // The regression's noise ridge reads the colour's variance where the
-      // frame has it (FeatureFrame::variance).
-      if (header.HasLayer(Layer::kVariance)) add(Layer::kVariance);
+      for (Layer layer : OptionalFeatureLayers()) {
+        if (header.HasLayer(layer)) add(layer);
+      }
     }
     // The mask of a link without dt.valid reads the next frame's backward.
     if (temporal && i > 0 && !r.sequence_.header(i - 1).HasLayer(Layer::kDtValid)) {
@@ -457,6 +456,19 @@ const std::vector<std::string>& SequenceReconstructor::ChannelsToRead(int index)
   return channels_[size_t(index - offset_)];
 }
 
+std::vector<std::string> SequenceReconstructor::Checked(
+    const std::vector<std::string>& channels) const {
+  // The colour's variance read only for the regression's noise ridge, which
+  // skips non-finite values, need not be finite (with uniform weights).
+  if (options_.problem.weights != WeightMode::kUniform) return channels;
+  const auto variance = LayerChannels(Layer::kVariance);
+  std::vector<std::string> out;
+  for (const std::string& c : channels) {
+    if (std::find(variance.begin(), variance.end(), c) == variance.end()) out.push_back(c);
+  }
+  return out;
+}
+
 Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) const {
   TGPT_CHECK(index >= 0 && index < int(windows_.size())) << "window " << index;
   const FrameWindow& window = windows_[size_t(index)];
@@ -471,7 +483,7 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
     const std::vector<std::string>& channels = ChannelsToRead(j);
     TGPT_RETURN_IF_ERROR(sequence_.Read(j - offset_, &frame, channels));
     TGPT_RETURN_IF_ERROR(CheckFinite(
-        sequence_.path(j - offset_), channels, options_.sanitize, &frame, &w.sanitized));
+        sequence_.path(j - offset_), Checked(channels), options_.sanitize, &frame, &w.sanitized));
   }
   const std::string& first = sequence_.path(window.begin - offset_);
   if (Status s = SolveFrames(options_, &buffers, &w.result); !s.ok()) {
@@ -503,7 +515,9 @@ Status SequenceReconstructor::SolveFrames(const SequenceOptions& options,
     for (Layer layer : FeatureLayers(options.problem.temporal)) {
       for (std::string_view c : LayerChannels(layer)) keep.emplace_back(c);
     }
-    for (std::string_view c : LayerChannels(Layer::kVariance)) keep.emplace_back(c);
+    for (Layer layer : OptionalFeatureLayers()) {
+      for (std::string_view c : LayerChannels(layer)) keep.emplace_back(c);
+    }
     for (FrameBuffers& b : *buffers) {
       for (Layer layer : FeatureLayers(options.problem.temporal)) {
         if (!b.HasLayer(layer))

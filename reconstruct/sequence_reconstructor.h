@@ -79,8 +79,10 @@ struct SequenceOptions {
 ///   mirror_glass_pan's by a third;
 /// - on frames with gradients and the variance layers of every term they
 ///   have (Variance, dxVariance, dyVariance, and dtVariance with dt), --weights
-///   variance --variance-floor kDefaultVarianceFloor: each term weighted by
-///   its layer's noise level, 1/sqrt(3 m) with m the layer's mean variance,
+///   variance --variance-floor kDefaultVarianceFloor (the floor also when the
+///   user gave --weights variance alone): each term weighted by its layer's
+///   noise level, 1/sqrt(3 m) with m the mean of the layer's positive finite
+///   variances (per frame and channel),
 ///   and a sample whose variance is above 3 m by its own, 1/sqrt(v). So the
 ///   colour and the gradients are balanced by their noise, and a gradient
 ///   firefly (a caustic found by one sample, which the offset path cannot
@@ -125,9 +127,10 @@ struct WindowSolution {
 ///               EstimateSolveMemory's total + waiting, the planes of the
 ///               channels still to come when an independent solver takes
 ///               them in turn: (4 floats_read N - colour - features) (C-1)/C
-///     guidance  features + 4 C N + the answer + 68 N (the regression's
-///               packed neighbourhoods)
-/// where features = 4 x (the feature layers' channels) x N with --features.
+///     guidance  features + 4 C N + the answer + kRegressionBytesPerPixel N
+///               (the regression's packed neighbourhoods)
+/// where features = 4 x (the feature layers' channels, the optional ones
+/// included) x N with --features.
 /// SequenceReconstructor::Open refuses a plan whose largest window would
 /// pass options.solver.memory_limit, or the address-space limit (ulimit -v).
 int64_t EstimateWindowMemory(
@@ -211,6 +214,8 @@ class SequenceReconstructor {
   // The channels frame `index` of the plan is read with (FrameLayers, plus
   // the feature layers with --features).
   const std::vector<std::string>& ChannelsToRead(int index) const;
+  // Those of `channels` that must be finite (CheckFinite).
+  std::vector<std::string> Checked(const std::vector<std::string>& channels) const;
 
   SequenceOptions options_;
   std::vector<int> frames_;  // every frame number of the plan

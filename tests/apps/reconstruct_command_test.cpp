@@ -247,6 +247,53 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
   EXPECT_NE(r.err.find("--beta 2 --weights variance --variance-floor 0.5 (the frames have"),
             std::string::npos)
       << r.err;
+  // The colour's variance reaches the regression (its noise ridge) with
+  // uniform weights too: the same frames without it give other pixels.
+  for (int f = 0; f < 3; ++f) {
+    FrameBuffers frame;
+    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("m.{:04d}.exr", f)), &frame).ok());
+    for (const char* c : {"Variance.R", "Variance.G", "Variance.B"}) frame.RemoveChannel(c);
+    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("n.{:04d}.exr", f)), frame).ok());
+  }
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --quiet --weights uniform",
+                          dir.File("m.%04d.exr"),
+                          dir.File("u.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --quiet --weights uniform",
+                          dir.File("n.%04d.exr"),
+                          dir.File("w.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (int f = 0; f < 3; ++f) {
+    FrameBuffers with, without;
+    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("u.{:04d}.exr", f)), &with).ok());
+    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("w.{:04d}.exr", f)), &without).ok());
+    const auto a = with.Channel("G"), b = without.Channel("G");
+    EXPECT_FALSE(std::equal(a.begin(), a.end(), b.begin())) << "frame " << f;
+  }
+  // A --weights variance alone gets the default's floor.
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --weights variance",
+                          dir.File("m.%04d.exr"),
+                          dir.File("e.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("--beta 2 --weights variance --variance-floor 3 (the frames have"),
+            std::string::npos)
+      << r.err;
+  // A NaN in the colour's variance, read only for the noise ridge (which
+  // skips it), is no error with uniform weights; with variance weights it is.
+  for (int f = 0; f < 3; ++f) {
+    FrameBuffers frame;
+    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("m.{:04d}.exr", f)), &frame).ok());
+    frame.Channel("Variance.R")[5] = std::nanf("");
+    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("x.{:04d}.exr", f)), frame).ok());
+  }
+  r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --quiet --weights uniform",
+                          dir.File("x.%04d.exr"),
+                          dir.File("e.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  r = RunTgpt(fmt::format(
+      "reconstruct --in '{}' --out '{}' --quiet", dir.File("x.%04d.exr"), dir.File("e.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("Variance.R 1 NaN"), std::string::npos) << r.err;
   // Frames that lack a variance layer of one of their terms keep uniform weights.
   for (int f = 0; f < 3; ++f) {
     FrameBuffers frame;

@@ -549,7 +549,7 @@ TEST(FeatureRegression, BadOptionsAndSizesAreErrors) {
   Scene partial = s;
   partial.variance[0].assign(16, 0.1f);  // R only
   st = RegressOnFeatures(o, 4, 4, partial.Frames(), x, &summary);
-  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("needs R, G and B"), std::string::npos) << st.message();
   st = RegressOnFeatures(o, 5, 4, s.Frames(), x, &summary);
   EXPECT_NE(st.message().find("values, not 20"), std::string::npos) << st.message();
 }
