@@ -41,12 +41,12 @@ Vec3 Bsdf::Eval(const Vec3& wo, const Vec3& wi) const {
   if (wo.z <= 0 || wi.z <= 0) return {};
   switch (m_.type) {
     case MaterialType::kDiffuse:
-      return m_.albedo * kInvPi;
+      return albedo_ * kInvPi;
     case MaterialType::kGlossy: {
       const Vec3 h = Normalize(wo + wi);
       const double a = m_.roughness;
       const double g = GgxG1(wo, a) * GgxG1(wi, a);
-      return Schlick(m_.albedo, Dot(wi, h)) * (GgxD(h, a) * g / (4.0 * wo.z * wi.z));
+      return Schlick(albedo_, Dot(wi, h)) * (GgxD(h, a) * g / (4.0 * wo.z * wi.z));
     }
     default:
       return {};
@@ -76,7 +76,7 @@ BsdfSample Bsdf::Sample(const Vec3& wo, double u1, double u2, double u3) const {
       const double r = std::sqrt(u1), phi = 2 * std::numbers::pi * u2;
       s.wi = {r * std::cos(phi), r * std::sin(phi), std::sqrt(std::max(0.0, 1.0 - u1))};
       s.pdf = s.wi.z * kInvPi;
-      s.weight = m_.albedo;
+      s.weight = albedo_;
       s.valid = s.pdf > 0;
       return s;
     }
@@ -114,7 +114,7 @@ BsdfSample Bsdf::DeltaLobe(const Vec3& wo, bool reflect) const {
   if (m_.type == MaterialType::kMirror) {
     if (!reflect || wo.z <= 0) return s;
     s.wi = {-wo.x, -wo.y, wo.z};
-    s.weight = m_.albedo;
+    s.weight = albedo_;
     s.pdf = 1;
     s.delta = s.valid = true;
     return s;

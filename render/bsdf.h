@@ -19,7 +19,10 @@ struct BsdfSample {
 
 class Bsdf {
  public:
-  explicit Bsdf(const Material& m) : m_(m) {}
+  explicit Bsdf(const Material& m) : m_(m), albedo_(m.albedo) {}
+  /// With the albedo (or reflectance) at the point: the material's times
+  /// its texture (SurfaceAlbedo).
+  Bsdf(const Material& m, const Vec3& albedo) : m_(m), albedo_(albedo) {}
   bool is_delta() const {
     return m_.type == MaterialType::kMirror || m_.type == MaterialType::kGlass;
   }
@@ -33,11 +36,20 @@ class Bsdf {
   /// mirror's refraction, total internal reflection).
   BsdfSample DeltaLobe(const Vec3& wo, bool reflect) const;
   /// The albedo written to the aux layer.
-  Vec3 Albedo() const { return m_.type == MaterialType::kGlass ? Vec3(1, 1, 1) : m_.albedo; }
+  Vec3 Albedo() const { return m_.type == MaterialType::kGlass ? Vec3(1, 1, 1) : albedo_; }
 
  private:
   const Material& m_;
+  Vec3 albedo_;
 };
+
+/// The material's albedo (or reflectance) at a hit: times its texture at
+/// the hit's uv, filtered over the hit's footprint.
+inline Vec3 SurfaceAlbedo(const Material& m, double u, double v, double uv_footprint) {
+  if (!m.texture) return m.albedo;
+  const double s = m.texture_scale;
+  return m.albedo * m.texture->Lookup(u * s, v * s, uv_footprint * s);
+}
 
 /// The GGX normal distribution D(h) for alpha, with h.z = cos(theta_h).
 double GgxD(const Vec3& h, double alpha);

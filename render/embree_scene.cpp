@@ -21,6 +21,7 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   scene_ = rtcNewScene(device_);
   description_ = &scene;
   time_ = time;
+  pixel_angle_ = scene.CameraAt(time).PixelAngle();
   meshes_.assign(scene.objects.size(), WorldMesh());
   transforms_.resize(scene.objects.size());
   lights_.clear();
@@ -66,6 +67,19 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
       const auto& tri = obj.mesh.triangles[t];
       const Vec3& p0 = wm.positions[tri[0]];
       wm.face_normals[t] = Normalize(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
+    }
+    wm.uv_scale.assign(obj.mesh.uvs.empty() ? 0 : obj.mesh.triangles.size(), 0.0);
+    for (size_t t = 0; t < wm.uv_scale.size(); ++t) {
+      const auto& tri = obj.mesh.triangles[t];
+      const auto& a = obj.mesh.uvs[tri[0]];
+      const auto& b = obj.mesh.uvs[tri[1]];
+      const auto& c = obj.mesh.uvs[tri[2]];
+      const double uv_area =
+          0.5 * std::abs((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]));
+      const Vec3& p0 = wm.positions[tri[0]];
+      const double area =
+          0.5 * Length(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
+      wm.uv_scale[t] = area > 0 ? std::sqrt(uv_area / area) : 0.0;
     }
     RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
     float* vb = static_cast<float*>(rtcSetNewGeometryBuffer(geom,
@@ -120,7 +134,8 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   return Status::Ok();
 }
 
-SurfaceHit EmbreeScene::MakeHit(unsigned geom, unsigned prim, float uf, float vf, float t) const {
+SurfaceHit EmbreeScene::MakeHit(
+    unsigned geom, unsigned prim, float uf, float vf, float t, const Vec3& direction) const {
   const double u = uf, v = vf;
   SurfaceHit h;
   if (geom == RTC_INVALID_GEOMETRY_ID) return h;
@@ -143,6 +158,15 @@ SurfaceHit EmbreeScene::MakeHit(unsigned geom, unsigned prim, float uf, float vf
   } else {
     h.shading_normal = h.geometric_normal;
   }
+  if (!wm.uv_scale.empty()) {
+    const auto& uvs = wm.mesh->uvs;
+    h.u = uvs[tri[0]][0] * (1 - u - v) + uvs[tri[1]][0] * u + uvs[tri[2]][0] * v;
+    h.v = uvs[tri[0]][1] * (1 - u - v) + uvs[tri[1]][1] * u + uvs[tri[2]][1] * v;
+    // At grazing incidence the cone's trace stretches as 1 / |cos|; held at
+    // 20 times the width, past which the top levels are a flat mean anyway.
+    const double cosine = std::max(0.05, std::abs(Dot(h.geometric_normal, direction)));
+    h.uv_footprint = h.t * pixel_angle_ / cosine * wm.uv_scale[size_t(h.triangle)];
+  }
   return h;
 }
 
@@ -162,7 +186,7 @@ SurfaceHit EmbreeScene::Intersect(const Ray& ray, double t_max) const {
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
   rtcIntersect1(scene_, &context, &rh);
-  return MakeHit(rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v, rh.ray.tfar);
+  return MakeHit(rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v, rh.ray.tfar, ray.direction);
 }
 
 bool EmbreeScene::Visible(const Vec3& from, const Vec3& to) const {
@@ -243,7 +267,12 @@ void EmbreeScene::IntersectN(std::span<const Ray> rays,
   for (size_t k = 0; k < rays.size(); ++k) {
     hits[k] =
         k < N && valid[k] != 0
-            ? MakeHit(rh.hit.geomID[k], rh.hit.primID[k], rh.hit.u[k], rh.hit.v[k], rh.ray.tfar[k])
+            ? MakeHit(rh.hit.geomID[k],
+                      rh.hit.primID[k],
+                      rh.hit.u[k],
+                      rh.hit.v[k],
+                      rh.ray.tfar[k],
+                      rays[k].direction)
             : SurfaceHit();
   }
 }

@@ -25,6 +25,13 @@ struct SurfaceHit {
   Vec3 shading_normal;    // unit, on the same side as geometric_normal
   int object = -1;
   int triangle = -1;
+  // Texture coordinates at the point (0 without the mesh's uvs), and the
+  // width of the pixel's cone of rays there in uv units: the segment's
+  // length times the camera's pixel angle over |cos| of the incidence, times
+  // the triangle's uv per world unit (the ray-cone footprint of the last
+  // segment only; earlier bounces are not accumulated).
+  double u = 0, v = 0;
+  double uv_footprint = 0;
 };
 
 struct LightSample {
@@ -68,7 +75,8 @@ class EmbreeScene {
   double time() const { return time_; }
 
  private:
-  SurfaceHit MakeHit(unsigned geom, unsigned prim, float u, float v, float t) const;
+  SurfaceHit MakeHit(
+      unsigned geom, unsigned prim, float u, float v, float t, const Vec3& direction) const;
   template <size_t N>
   void IntersectN(std::span<const Ray> rays,
                   std::span<const bool> active,
@@ -81,6 +89,7 @@ class EmbreeScene {
   struct WorldMesh {
     std::vector<Vec3> positions, normals;
     std::vector<Vec3> face_normals;  // unit, per triangle, by the winding
+    std::vector<double> uv_scale;    // per triangle: sqrt(uv area / world area), or empty
     const Mesh* mesh = nullptr;
   };
   RTCDevice device_ = nullptr;
@@ -89,6 +98,7 @@ class EmbreeScene {
   std::vector<Mat4> transforms_;
   const SceneDescription* description_ = nullptr;
   double time_ = 0;
+  double pixel_angle_ = 0;  // the camera's at time_ (Camera::PixelAngle)
   // Emissive triangles: (object, triangle), cumulative weights (area x max emission).
   std::vector<std::pair<int, int>> lights_;
   std::vector<double> light_cdf_;

@@ -39,7 +39,7 @@ LightConnection ConnectToLight(const EmbreeScene& scene,
   c.cos_z = -Dot(c.ls.normal, c.wi_world);
   c.wi = v.frame.ToLocal(c.wi_world);
   c.above = c.wi.z > 0 && Dot(v.ng, c.wi_world) > 0;
-  if (c.above) c.f = Bsdf(*v.material).Eval(v.wo, c.wi);
+  if (c.above) c.f = Bsdf(*v.material, v.albedo).Eval(v.wo, c.wi);
   return c;
 }
 
@@ -200,14 +200,14 @@ void GradientWalk::Run() {
       MakeVertex(hit_, -ray_.direction, d_, threshold, &v_);
       if (bounce == 0) {
         result_.hit = true;
-        result_.albedo = Bsdf(*v_.material).Albedo();
+        result_.albedo = Bsdf(*v_.material, v_.albedo).Albedo();
         result_.normal = hit_.shading_normal;
       }
     }
     AddEmission(bounce);
     if (!hit_.hit || bounce + 1 >= options_.max_depth) break;
     const bool any_offset = FoldOffsets();
-    const Bsdf bsdf(*v_.material);
+    const Bsdf bsdf(*v_.material, v_.albedo);
     // Next-event estimation, at rough vertices.
     const bool nee = v_.kind == VertexKind::kRough && scene_.has_lights();
     if (nee) NextEventEstimation(bounce, bsdf, any_offset);
@@ -441,7 +441,7 @@ void GradientWalk::AddLightToOffsets(const LightConnection& c,
       const double cos_zy = -Dot(ls.normal, to_y / std::sqrt(d2y));
       if (cos_z * cos_zy > 0) {
         if (active_[j] && unoccluded_[j]) {
-          const Bsdf bsdf_y(*u.material);
+          const Bsdf bsdf_y(*u.material, u.albedo);
           const double g_y = cos_zy > 0 ? wi_y[j].z * cos_zy / (d2y * l) : 0;
           cy = o.beta * bsdf_y.Eval(u.wo, wi_y[j]) * ls.emission * g_y;
           bya = bsdf_y.Pdf(u.wo, wi_y[j]) * std::abs(cos_zy) / d2y;
@@ -598,7 +598,9 @@ FirstHit TraceFirstHit(const EmbreeScene& scene,
   const SurfaceHit hit = scene.Intersect(camera.GenerateRay(px, py));
   if (!hit.hit) return {};
   const Object& object = description.objects[size_t(hit.object)];
-  return {Bsdf(description.materials[size_t(object.material)]).Albedo(), hit.shading_normal};
+  const Material& material = description.materials[size_t(object.material)];
+  return {Bsdf(material, SurfaceAlbedo(material, hit.u, hit.v, hit.uv_footprint)).Albedo(),
+          hit.shading_normal};
 }
 
 PathResult TracePath(const EmbreeScene& scene,

@@ -80,8 +80,16 @@ void CheckTimes(const std::vector<Key>& keys, const std::string& where) {
   }
 }
 
-Material ReadMaterial(const std::string& name, const json& j, const std::string& where) {
-  CheckKeys(j, where, {"type", "albedo", "reflectance", "roughness", "ior"});
+// The textures of a scene by file, so that materials sharing one read it once.
+using TextureCache = std::map<std::string, std::shared_ptr<const Texture>>;
+
+Material ReadMaterial(const std::string& name,
+                      const json& j,
+                      const std::string& where,
+                      const std::filesystem::path& folder,
+                      TextureCache* textures) {
+  CheckKeys(
+      j, where, {"type", "albedo", "reflectance", "roughness", "ior", "texture", "texture_scale"});
   Material m;
   m.name = name;
   if (!j.contains("type") || !j["type"].is_string())
@@ -99,6 +107,24 @@ Material ReadMaterial(const std::string& name, const json& j, const std::string&
     throw ParseError{
         where + ".type",
         fmt::format("unknown material type '{}' (diffuse, glossy, mirror, glass)", type)};
+  }
+  if (j.contains("texture")) {
+    if (!j["texture"].is_string()) throw ParseError{where + ".texture", "expected a file name"};
+    const std::string file = (folder / j["texture"].get<std::string>()).string();
+    auto [it, added] = textures->try_emplace(file);
+    if (added) {
+      if (Status s = Texture::Load(file, &it->second); !s.ok()) {
+        textures->erase(it);
+        throw ParseError{where + ".texture", s.message()};
+      }
+    }
+    m.texture = it->second;
+    m.albedo = Vec3(1, 1, 1);  // the texture alone, unless albedo scales it
+    if (j.contains("texture_scale")) {
+      m.texture_scale = ReadNumber(j["texture_scale"], where + ".texture_scale", 1e-6, 1e6);
+    }
+  } else if (j.contains("texture_scale")) {
+    throw ParseError{where + ".texture_scale", "needs a texture"};
   }
   if (j.contains("albedo")) m.albedo = ReadVec3(j["albedo"], where + ".albedo");
   if (j.contains("reflectance")) m.albedo = ReadVec3(j["reflectance"], where + ".reflectance");
@@ -124,14 +150,29 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
     throw ParseError{key, fmt::format("cannot read mesh '{}': {}", file.string(), e)};
   }
   const tinyobj::attrib_t& attrib = reader.GetAttrib();
-  const size_t n_positions = attrib.vertices.size() / 3, n_normals = attrib.normals.size() / 3;
+  const size_t n_positions = attrib.vertices.size() / 3, n_normals = attrib.normals.size() / 3,
+               n_texcoords = attrib.texcoords.size() / 2;
   // Vertex normals (vn) shade the mesh smoothly when every corner of every
   // face has one; a vertex is then a (position, normal) pair. Otherwise the
   // mesh is shaded flat, by its faces.
-  bool smooth = n_normals > 0;
+  // Texture coordinates (vt) likewise: when every corner has one, a vertex
+  // is a (position, normal, uv) triple. OBJ's v grows up the image; the
+  // mesh's grows down (render/texture.h), so v is flipped.
+  bool smooth = n_normals > 0, textured = n_texcoords > 0;
   for (const tinyobj::shape_t& shape : reader.GetShapes()) {
-    for (const tinyobj::index_t& i : shape.mesh.indices) smooth = smooth && i.normal_index >= 0;
+    for (const tinyobj::index_t& i : shape.mesh.indices) {
+      smooth = smooth && i.normal_index >= 0;
+      textured = textured && i.texcoord_index >= 0;
+    }
   }
+  auto uv = [&](int t) {
+    if (size_t(t) >= n_texcoords)
+      throw ParseError{key, fmt::format("mesh '{}' has a bad texture coordinate index", file.string())};
+    const double u = attrib.texcoords[2 * size_t(t)], v = attrib.texcoords[2 * size_t(t) + 1];
+    if (!std::isfinite(u) || !std::isfinite(v) || std::abs(u) > 1e6 || std::abs(v) > 1e6)
+      throw ParseError{key, fmt::format("mesh '{}' has a texture coordinate beyond ±1e6", file.string())};
+    return std::array<double, 2>{u, 1 - v};
+  };
   auto vertex_index = [&](int v) {
     if (v < 0 || size_t(v) >= n_positions)
       throw ParseError{key, fmt::format("mesh '{}' has a bad vertex index", file.string())};
@@ -151,25 +192,28 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
     return v;
   };
   Mesh mesh;
-  if (!smooth) {
+  const bool shared = !smooth && !textured;  // a vertex per position
+  if (shared) {
     for (size_t v = 0; v < n_positions; ++v) mesh.positions.push_back(position(int(v)));
   }
-  std::map<std::pair<int, int>, uint32_t> vertex_of;  // (position, normal) -> vertex
+  std::map<std::array<int, 3>, uint32_t> vertex_of;  // (position, normal, uv) -> vertex
   for (const tinyobj::shape_t& shape : reader.GetShapes()) {
     const auto& idx = shape.mesh.indices;
     for (size_t f = 0; f + 2 < idx.size(); f += 3) {
       std::array<uint32_t, 3> t;
       for (int k = 0; k < 3; ++k) {
         const tinyobj::index_t& i = idx[f + size_t(k)];
-        if (!smooth) {
+        if (shared) {
           t[size_t(k)] = vertex_index(i.vertex_index);
           continue;
         }
-        const auto [it, added] = vertex_of.try_emplace({i.vertex_index, i.normal_index},
-                                                       uint32_t(mesh.positions.size()));
+        const auto [it, added] = vertex_of.try_emplace(
+            {i.vertex_index, smooth ? i.normal_index : -1, textured ? i.texcoord_index : -1},
+            uint32_t(mesh.positions.size()));
         if (added) {
           mesh.positions.push_back(position(i.vertex_index));
-          mesh.normals.push_back(Normalize(normal(i.normal_index)));
+          if (smooth) mesh.normals.push_back(Normalize(normal(i.normal_index)));
+          if (textured) mesh.uvs.push_back(uv(i.texcoord_index));
         }
         t[size_t(k)] = it->second;
       }
@@ -222,8 +266,9 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
   CheckTimes(s->camera, "camera");
   if (!j.contains("materials") || !j["materials"].is_object())
     throw ParseError{"materials", "expected an object"};
+  TextureCache textures;
   for (const auto& [name, m] : j["materials"].items()) {
-    s->materials.push_back(ReadMaterial(name, m, "materials." + name));
+    s->materials.push_back(ReadMaterial(name, m, "materials." + name, folder, &textures));
   }
   if (!j.contains("objects") || !j["objects"].is_array() || j["objects"].empty()) {
     throw ParseError{"objects", "expected a non-empty array"};
@@ -394,6 +439,7 @@ Mat4 Camera::WorldToNdc() const {
 Mesh MakeQuad() {
   Mesh m;
   m.positions = {{-0.5, 0, -0.5}, {0.5, 0, -0.5}, {0.5, 0, 0.5}, {-0.5, 0, 0.5}};
+  m.uvs = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};  // u along x, v along z
   // Counter-clockwise seen from +Y.
   m.triangles = {{0, 2, 1}, {0, 3, 2}};
   return m;
@@ -414,6 +460,7 @@ Mesh MakeBox() {
     for (const auto& [a, b] :
          {std::pair{-1, -1}, std::pair{1, -1}, std::pair{1, 1}, std::pair{-1, 1}}) {
       m.positions.push_back(n * 0.5 + u * (0.5 * a) + v * (0.5 * b));
+      m.uvs.push_back({0.5 * (a + 1), 0.5 * (b + 1)});  // each face the whole image
     }
     m.triangles.push_back({base, base + 1, base + 2});
     m.triangles.push_back({base, base + 2, base + 3});
@@ -432,6 +479,7 @@ Mesh MakeSphere(int segments) {
           std::sin(theta) * std::cos(phi), std::cos(theta), std::sin(theta) * std::sin(phi));
       m.positions.push_back(p);
       m.normals.push_back(p);
+      m.uvs.push_back({double(s) / segments, double(r) / rings});  // longitude, colatitude
     }
   }
   const int row = segments + 1;

@@ -9,11 +9,13 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "io/status.h"
 #include "render/math.h"
+#include "render/texture.h"
 
 namespace tgpt {
 
@@ -21,6 +23,9 @@ namespace tgpt {
 struct Mesh {
   std::vector<Vec3> positions;
   std::vector<Vec3> normals;  // per vertex, or empty for flat shading
+  // Texture coordinates (u, v) per vertex, or empty: then every point has
+  // uv (0, 0). v grows down the texture image (render/texture.h).
+  std::vector<std::array<double, 2>> uvs;
   std::vector<std::array<uint32_t, 3>> triangles;
 };
 
@@ -30,6 +35,10 @@ struct Material {
   std::string name;
   MaterialType type = MaterialType::kDiffuse;
   Vec3 albedo{0.7, 0.7, 0.7};  // diffuse albedo, or glossy and mirror reflectance (F0)
+  // An image that multiplies albedo at each point (at uv times
+  // texture_scale), or null.
+  std::shared_ptr<const Texture> texture;
+  double texture_scale = 1;
   double roughness = 0.2;      // GGX alpha, glossy only
   double ior = 1.5;            // glass only
 };
@@ -70,6 +79,9 @@ class Camera {
  public:
   Camera(const CameraKey& key, int width, int height);
   Ray GenerateRay(double px, double py) const;
+  /// The angle a pixel subtends at the centre of the image (radians, small
+  /// angles): the spread of a pixel's cone of rays for texture filtering.
+  double PixelAngle() const { return 2 * tan_half_fov_ / height_; }
   /// The film position of a world point; false when it is behind the camera.
   bool Project(const Vec3& world, double* px, double* py) const;
   /// The film position of a direction (a point at infinity).

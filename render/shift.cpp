@@ -55,7 +55,7 @@ void PlanShift(const SceneDescription& d,
     return;
   }
   if (v.kind != u.kind) return;
-  const Bsdf bsdf(*u.material);
+  const Bsdf bsdf(*u.material, u.albedo);
   if (v.material->type == MaterialType::kDiffuse && u.material->type == MaterialType::kDiffuse) {
     // Two Lambertian vertices before a non-rough one: copy the direction in
     // tangent space (Jacobian 1). On a plane it is the same world direction,
@@ -108,7 +108,7 @@ void FinishShift(const SceneDescription& d,
       // so that the light-sampling weights of both paths still see it; it
       // dies at the next fold.
       const bool ok = plan.ok && unoccluded;
-      const Bsdf bsdf(*u.material);
+      const Bsdf bsdf(*u.material, u.albedo);
       const Vec3 f = ok ? bsdf.Eval(u.wo, plan.wi) : Vec3();
       const double pdf = ok ? bsdf.Pdf(u.wo, plan.wi) : 0;
       o->beta *= f * (plan.wi.z * plan.jacobian / bs.pdf);

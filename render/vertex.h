@@ -55,6 +55,7 @@ struct Vertex {
   const Object* object = nullptr;
   const Material* material = nullptr;
   VertexKind kind = VertexKind::kRough;
+  Vec3 albedo;        // the material's at the hit (SurfaceAlbedo)
   Vec3 ng;            // geometric normal, towards wo unless glass
   Frame frame;        // shading frame, its z turned as ng is
   Vec3 wo, wo_world;  // wo in the shading frame, and in the world
@@ -73,6 +74,7 @@ inline void MakeVertex(const SurfaceHit& hit,
   v.object = &d.objects[size_t(hit.object)];
   v.material = &d.materials[size_t(v.object->material)];
   v.kind = KindOf(*v.object, *v.material, threshold);
+  v.albedo = SurfaceAlbedo(*v.material, hit.u, hit.v, hit.uv_footprint);
   Vec3 ng = hit.geometric_normal, ns = hit.shading_normal;
   if (v.material->type != MaterialType::kGlass && Dot(ng, wo_world) < 0) {
     ng = -ng;

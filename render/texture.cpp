@@ -1,0 +1,137 @@
+#include "render/texture.h"
+
+#include <OpenImageIO/imageio.h>
+
+#include <algorithm>
+#include <cmath>
+#include <strings.h>
+
+namespace tgpt {
+namespace {
+
+// The sRGB curve's inverse (IEC 61966-2-1).
+float SrgbToLinear(float c) {
+  return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
+}
+
+// Whether an integer image's values are sRGB-encoded: its colour space says
+// so, or it says nothing (PNG and JPEG files usually do not).
+bool IsSrgb(const OIIO::ImageSpec& spec) {
+  if (spec.format.is_floating_point()) return false;
+  const std::string space = spec.get_string_attribute("oiio:ColorSpace");
+  return space.empty() || strcasecmp(space.c_str(), "srgb") == 0;
+}
+
+int Wrap(int i, int n) { return ((i % n) + n) % n; }
+
+}  // namespace
+
+Status Texture::FromPixels(int width,
+                           int height,
+                           std::vector<float> rgb,
+                           std::shared_ptr<const Texture>* out) {
+  if (width < 1 || height < 1 || width > kMaxTextureSide || height > kMaxTextureSide) {
+    return Errorf("{}x{} texels: each side must be in 1..{}", width, height, kMaxTextureSide);
+  }
+  if (rgb.size() != size_t(width) * size_t(height) * 3) {
+    return Errorf("{} values for {}x{} RGB texels", rgb.size(), width, height);
+  }
+  for (float v : rgb) {
+    if (!std::isfinite(v) || v < 0 || v > 1) {
+      return Errorf("a texel value {} is not in [0, 1] (an albedo)", v);
+    }
+  }
+  auto t = std::make_shared<Texture>();
+  t->levels_.push_back({width, height, std::move(rgb)});
+  // Box-filtered levels down to 1x1; an odd side's last texel averages itself.
+  while (t->levels_.back().width > 1 || t->levels_.back().height > 1) {
+    const Level& fine = t->levels_.back();
+    Level coarse{std::max(1, (fine.width + 1) / 2), std::max(1, (fine.height + 1) / 2), {}};
+    coarse.rgb.resize(size_t(coarse.width) * coarse.height * 3);
+    for (int y = 0; y < coarse.height; ++y) {
+      for (int x = 0; x < coarse.width; ++x) {
+        const int x0 = std::min(2 * x, fine.width - 1), x1 = std::min(2 * x + 1, fine.width - 1);
+        const int y0 = std::min(2 * y, fine.height - 1), y1 = std::min(2 * y + 1, fine.height - 1);
+        for (int c = 0; c < 3; ++c) {
+          auto at = [&](int xx, int yy) { return fine.rgb[(size_t(yy) * fine.width + xx) * 3 + c]; };
+          coarse.rgb[(size_t(y) * coarse.width + x) * 3 + c] =
+              0.25f * (at(x0, y0) + at(x1, y0) + at(x0, y1) + at(x1, y1));
+        }
+      }
+    }
+    t->levels_.push_back(std::move(coarse));
+  }
+  *out = std::move(t);
+  return Status::Ok();
+}
+
+Status Texture::Load(const std::string& path, std::shared_ptr<const Texture>* out) {
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) {
+    std::string e = OIIO::geterror();
+    if (auto nl = e.find('\n'); nl != std::string::npos) e.resize(nl);
+    return Errorf("texture '{}': cannot read it ({})", path, e);
+  }
+  const OIIO::ImageSpec spec = in->spec();
+  if (spec.width < 1 || spec.height < 1 || spec.width > kMaxTextureSide ||
+      spec.height > kMaxTextureSide || spec.nchannels < 1) {
+    return Errorf("texture '{}': {}x{} with {} channels (each side must be in 1..{})",
+                  path,
+                  spec.width,
+                  spec.height,
+                  spec.nchannels,
+                  kMaxTextureSide);
+  }
+  std::vector<float> pixels(size_t(spec.width) * spec.height * size_t(spec.nchannels));
+  if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data())) {
+    std::string e = in->geterror();
+    if (auto nl = e.find('\n'); nl != std::string::npos) e.resize(nl);
+    return Errorf("texture '{}': cannot read its pixels ({})", path, e);
+  }
+  in->close();
+  const bool srgb = IsSrgb(spec);
+  const int nc = spec.nchannels;
+  std::vector<float> rgb(size_t(spec.width) * spec.height * 3);
+  for (size_t i = 0; i < size_t(spec.width) * spec.height; ++i) {
+    for (int c = 0; c < 3; ++c) {
+      // Grey (and grey + alpha) replicate their first channel.
+      const float v = pixels[i * size_t(nc) + size_t(nc >= 3 ? c : 0)];
+      rgb[i * 3 + size_t(c)] = srgb ? SrgbToLinear(v) : v;
+    }
+  }
+  if (Status s = FromPixels(spec.width, spec.height, std::move(rgb), out); !s.ok()) {
+    return Errorf("texture '{}': {}", path, s.message());
+  }
+  return Status::Ok();
+}
+
+Vec3 Texture::Bilinear(const Level& level, double u, double v) const {
+  const double x = u * level.width - 0.5, y = v * level.height - 0.5;
+  const double fx = std::floor(x), fy = std::floor(y);
+  const double tx = x - fx, ty = y - fy;
+  // floor of a finite uv far outside [0, 1) stays exact enough in double;
+  // fmod keeps the int conversion in range.
+  const int ix = int(std::fmod(fx, double(level.width))), iy = int(std::fmod(fy, double(level.height)));
+  const int x0 = Wrap(ix, level.width), x1 = Wrap(ix + 1, level.width);
+  const int y0 = Wrap(iy, level.height), y1 = Wrap(iy + 1, level.height);
+  auto at = [&](int xx, int yy) {
+    const float* p = &level.rgb[(size_t(yy) * level.width + xx) * 3];
+    return Vec3(p[0], p[1], p[2]);
+  };
+  return (at(x0, y0) * (1 - tx) + at(x1, y0) * tx) * (1 - ty) +
+         (at(x0, y1) * (1 - tx) + at(x1, y1) * tx) * ty;
+}
+
+Vec3 Texture::Lookup(double u, double v, double width) const {
+  if (!std::isfinite(u) || !std::isfinite(v)) return Bilinear(levels_.back(), 0, 0);
+  const double texels = width * std::max(levels_[0].width, levels_[0].height);
+  const double l = texels > 1 ? std::log2(texels) : 0.0;
+  const int top = int(levels_.size()) - 1;
+  if (!(l < top)) return Bilinear(levels_[size_t(top)], u, v);
+  const int k = int(l);
+  const double t = l - k;
+  const Vec3 fine = Bilinear(levels_[size_t(k)], u, v);
+  return t > 0 ? fine * (1 - t) + Bilinear(levels_[size_t(k) + 1], u, v) * t : fine;
+}
+
+}  // namespace tgpt

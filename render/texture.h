@@ -1,0 +1,57 @@
+// Image textures for albedo and reflectance: read with OpenImageIO, kept as
+// linear RGB in a box-filtered mip pyramid, looked up trilinearly with
+// repeat wrapping.
+//
+// Lookup(u, v, w) filters over a footprint of w texture periods (uv units):
+// the level is l = log2(w N), N the larger side of the finest level, and
+// the answer is the linear blend of bilinear lookups at floor(l) and
+// floor(l) + 1 (level 0 for l <= 0, the 1x1 top for l beyond it). A texel
+// (i, j) of level k covers uv [i, i + 1) x [j, j + 1) / (W_k, H_k); v = 0 is
+// the image's top row, v = 1 its bottom (the OBJ and pbrt convention turned
+// to image rows: v grows down the image).
+//
+// Files: any format OpenImageIO reads (PNG, JPEG, EXR, TIFF, ...); 1
+// channel is grey, 2 grey and alpha, 3 or more RGB (alpha ignored). 8- and
+// 16-bit images whose colour space is sRGB (OpenImageIO's
+// oiio:ColorSpace, or no colour space at all) are decoded from the sRGB
+// curve; float images are taken as linear. Every value must be finite and
+// in [0, 1] (an albedo), sides at most kMaxTextureSide.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "io/status.h"
+#include "render/math.h"
+
+namespace tgpt {
+
+inline constexpr int kMaxTextureSide = 16384;
+
+class Texture {
+ public:
+  /// Reads `path`; an error names the file and what is wrong with it.
+  static Status Load(const std::string& path, std::shared_ptr<const Texture>* out);
+  /// A texture from linear RGB texels, row-major from the top row (tests).
+  static Status FromPixels(int width,
+                           int height,
+                           std::vector<float> rgb,
+                           std::shared_ptr<const Texture>* out);
+
+  /// The filtered colour at (u, v) over a footprint of `width` uv units.
+  Vec3 Lookup(double u, double v, double width) const;
+  int width() const { return levels_[0].width; }
+  int height() const { return levels_[0].height; }
+  int levels() const { return int(levels_.size()); }
+
+ private:
+  struct Level {
+    int width = 0, height = 0;
+    std::vector<float> rgb;  // 3 per texel, row-major from the top
+  };
+  Vec3 Bilinear(const Level& level, double u, double v) const;
+  std::vector<Level> levels_;
+};
+
+}  // namespace tgpt

@@ -1,0 +1,257 @@
+// Image textures (render/texture.h): exact bilinear values at texel centres,
+// repeat wrapping, the mip pyramid's means and level choice, sRGB decoding
+// of 8-bit files, and one-line errors for files that are not albedos; then
+// a textured quad rendered under a uniform environment (each pixel is the
+// texture times the radiance) and a fine checkerboard seen from afar (the
+// mip levels average it rather than alias).
+#include "render/texture.h"
+
+#include <gtest/gtest.h>
+
+#include <OpenImageIO/imageio.h>
+
+#include <cmath>
+
+#include "render/path_tracer.h"
+#include "tests/render/scene_util.h"
+#include "tests/test_util.h"
+
+namespace tgpt {
+namespace {
+
+std::shared_ptr<const Texture> Make(int w, int h, std::vector<float> rgb) {
+  std::shared_ptr<const Texture> t;
+  const Status s = Texture::FromPixels(w, h, std::move(rgb), &t);
+  EXPECT_TRUE(s.ok()) << s.message();
+  return t;
+}
+
+// A w x h checkerboard of 0 and 1 texels (grey).
+std::vector<float> Checker(int w, int h) {
+  std::vector<float> rgb;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      for (int c = 0; c < 3; ++c) rgb.push_back(float((x + y) % 2));
+    }
+  }
+  return rgb;
+}
+
+TEST(Texture, BilinearIsExactAtTexelCentresAndWraps) {
+  // 2 x 1 texels: red | blue.
+  const auto t = Make(2, 1, {1, 0, 0, 0, 0, 1});
+  EXPECT_EQ(t->levels(), 2);
+  const Vec3 red = t->Lookup(0.25, 0.5, 0), blue = t->Lookup(0.75, 0.5, 0);
+  EXPECT_DOUBLE_EQ(red.x, 1);
+  EXPECT_DOUBLE_EQ(red.z, 0);
+  EXPECT_DOUBLE_EQ(blue.z, 1);
+  // Halfway between the centres, and across the wrap at u = 0 / 1.
+  EXPECT_DOUBLE_EQ(t->Lookup(0.5, 0.5, 0).x, 0.5);
+  EXPECT_DOUBLE_EQ(t->Lookup(0.0, 0.5, 0).x, 0.5);
+  EXPECT_DOUBLE_EQ(t->Lookup(1.25, 0.5, 0).x, 1);
+  EXPECT_DOUBLE_EQ(t->Lookup(-0.75, 0.5, 0).x, 1);
+  EXPECT_DOUBLE_EQ(t->Lookup(1e5 + 0.75, 0.5, 0).z, 1);
+}
+
+TEST(Texture, WideFootprintsReadTheMipMeans) {
+  const auto t = Make(64, 32, Checker(64, 32));
+  EXPECT_EQ(t->levels(), 7);  // 64x32 ... 1x1
+  // A footprint of one texel reads level 0: a 0 or 1 texel at its centre.
+  EXPECT_DOUBLE_EQ(t->Lookup(0.5 / 64, 0.5 / 32, 1.0 / 64).x, 0);
+  EXPECT_DOUBLE_EQ(t->Lookup(1.5 / 64, 0.5 / 32, 1.0 / 64).x, 1);
+  // Two texels or more: level >= 1, where every texel is a 2x2 mean.
+  for (double u : {0.1, 0.37, 0.9}) {
+    EXPECT_NEAR(t->Lookup(u, 0.3, 2.0 / 64).x, 0.5, 1e-6) << u;
+    EXPECT_NEAR(t->Lookup(u, 0.3, 1.0).x, 0.5, 1e-6) << u;
+    EXPECT_NEAR(t->Lookup(u, 0.3, 1e9).x, 0.5, 1e-6) << u;
+  }
+  // Between one and two texels the two levels blend linearly in log2.
+  const double v = t->Lookup(1.5 / 64, 0.5 / 32, std::sqrt(2.0) / 64).x;
+  EXPECT_NEAR(v, 0.5 * 1 + 0.5 * 0.5, 1e-6);
+}
+
+TEST(Texture, ValuesOutsideAnAlbedosRangeAreErrors) {
+  std::shared_ptr<const Texture> t;
+  EXPECT_FALSE(Texture::FromPixels(1, 1, {0.5f, 1.5f, 0.5f}, &t).ok());
+  EXPECT_FALSE(Texture::FromPixels(1, 1, {0.5f, std::nanf(""), 0.5f}, &t).ok());
+  EXPECT_FALSE(Texture::FromPixels(1, 1, {0.5f, -0.1f, 0.5f}, &t).ok());
+  EXPECT_FALSE(Texture::FromPixels(0, 1, {}, &t).ok());
+  EXPECT_FALSE(Texture::FromPixels(2, 1, {0.5f, 0.5f, 0.5f}, &t).ok());
+}
+
+void WriteImage(const std::string& path, int w, int h, int channels, OIIO::TypeDesc type,
+                const std::vector<float>& values) {
+  auto out = OIIO::ImageOutput::create(path);
+  ASSERT_TRUE(out) << OIIO::geterror();
+  OIIO::ImageSpec spec(w, h, channels, type);
+  ASSERT_TRUE(out->open(path, spec));
+  ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, values.data()));
+  out->close();
+}
+
+TEST(Texture, EightBitFilesAreDecodedFromSrgbAndFloatFilesAreLinear) {
+  testing::ScratchDir dir;
+  // 128 / 255 in sRGB is 0.2158605 linear.
+  const float code = 128.0f / 255.0f;
+  WriteImage(dir.File("grey.png"), 1, 1, 1, OIIO::TypeDesc::UINT8, {code});
+  std::shared_ptr<const Texture> t;
+  ASSERT_TRUE(Texture::Load(dir.File("grey.png"), &t).ok());
+  EXPECT_NEAR(t->Lookup(0.5, 0.5, 0).y, 0.2158605, 1e-5);
+  WriteImage(dir.File("rgb.exr"), 1, 1, 3, OIIO::TypeDesc::HALF, {0.25f, 0.5f, 0.75f});
+  ASSERT_TRUE(Texture::Load(dir.File("rgb.exr"), &t).ok());
+  EXPECT_DOUBLE_EQ(t->Lookup(0.5, 0.5, 0).x, 0.25);
+  EXPECT_DOUBLE_EQ(t->Lookup(0.5, 0.5, 0).z, 0.75);
+  // Errors name the file.
+  WriteImage(dir.File("bright.exr"), 1, 1, 3, OIIO::TypeDesc::HALF, {0.25f, 2.0f, 0.75f});
+  Status s = Texture::Load(dir.File("bright.exr"), &t);
+  EXPECT_NE(s.message().find("bright.exr"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("[0, 1]"), std::string::npos) << s.message();
+  s = Texture::Load(dir.File("missing.png"), &t);
+  EXPECT_NE(s.message().find("missing.png"), std::string::npos) << s.message();
+  std::ofstream(dir.File("junk.png")) << "not a png";
+  s = Texture::Load(dir.File("junk.png"), &t);
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("junk.png"), std::string::npos) << s.message();
+}
+
+// A quad facing the camera and filling its view, under a uniform
+// environment of radiance 1: a diffuse point reflects exactly its albedo
+// (one bounce, cosine-weighted sampling), so each pixel is the texture at
+// the points it covers.
+std::string TexturedQuad(const std::string& texture, double scale, double distance) {
+  return fmt::format(R"({{
+  "width": 32, "height": 32, "frames": 1, "environment": [1, 1, 1],
+  "camera": [{{"position": [0, {}, 0], "look_at": [0, 0, 0], "up": [0, 0, -1], "fov": 30}}],
+  "materials": {{"t": {{"type": "diffuse", "texture": "{}", "texture_scale": {}}}}},
+  "objects": [{{"shape": "quad", "material": "t", "transform": [{{"scale": [1000, 1, 1000]}}]}}]
+}})",
+                     distance,
+                     texture,
+                     scale);
+}
+
+TEST(Texture, ATexturedQuadUnderTheSkyShowsItsTexture) {
+  testing::ScratchDir dir;
+  // 64 x 1 texels: 32 of 0.8/0.2/0.1, then 32 of 0.1/0.3/0.9. The quad is
+  // 1000 wide (u = x / 1000 + 1/2), the scale 2000 makes one period 0.5
+  // world units, and the camera at 0.933 with a 30-degree view sees
+  // x in [-0.25, 0.25]: one half on each side of the image, their edges at
+  // its middle and borders.
+  std::vector<float> halves;
+  for (int x = 0; x < 64; ++x) {
+    const bool first = x < 32;
+    for (float v : {first ? 0.8f : 0.1f, first ? 0.2f : 0.3f, first ? 0.1f : 0.9f}) {
+      halves.push_back(v);
+    }
+  }
+  WriteImage(dir.File("halves.exr"), 64, 1, 3, OIIO::TypeDesc::FLOAT, halves);
+  const SceneDescription scene =
+      testing::LoadSceneText(dir, TexturedQuad("halves.exr", 2000, 0.9330127018922193));
+  RenderOptions o;
+  o.spp = 4;
+  FrameBuffers f;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+  const auto r = f.Channel("R"), b = f.Channel("B"), ar = f.Channel("albedo.R");
+  // Which half lands on the image's left depends on the camera's handedness.
+  const bool first_left = r[16 * 32 + 8] > 0.5f;
+  for (int y = 2; y < 30; ++y) {
+    for (int x : {4, 8, 12, 20, 24, 28}) {  // away from the halves' edges
+      const size_t i = size_t(y) * 32 + x;
+      const bool first = (x < 16) == first_left;
+      EXPECT_NEAR(r[i], first ? 0.8 : 0.1, 1e-3) << x << "," << y;
+      EXPECT_NEAR(b[i], first ? 0.1 : 0.9, 1e-3) << x << "," << y;
+      EXPECT_NEAR(ar[i], first ? 0.8 : 0.1, 1e-3) << x << "," << y;
+    }
+  }
+}
+
+TEST(Texture, AFineCheckerboardFarAwayIsFilteredNotAliased) {
+  // 256 x 256 texels of 0 and 1, repeated 400 times across a quad seen from
+  // 1000 units: each pixel covers thousands of texels. One sample per pixel
+  // reads one lookup, so without the mip levels every pixel would be a
+  // random 0 or 1 (or a blend of neighbours); with them, the mean 0.5.
+  testing::ScratchDir dir;
+  const std::vector<float> checker = Checker(256, 256);
+  WriteImage(dir.File("checker.exr"), 256, 256, 3, OIIO::TypeDesc::HALF, checker);
+  const SceneDescription scene = testing::LoadSceneText(dir, TexturedQuad("checker.exr", 400, 1000));
+  RenderOptions o;
+  o.spp = 1;
+  FrameBuffers f;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+  double sum = 0, sum2 = 0;
+  const auto g = f.Channel("G");
+  for (float v : g) {
+    sum += v;
+    sum2 += double(v) * v;
+  }
+  const double mean = sum / double(g.size());
+  const double sd = std::sqrt(std::max(0.0, sum2 / double(g.size()) - mean * mean));
+  EXPECT_NEAR(mean, 0.5, 0.01);
+  EXPECT_LT(sd, 0.02);
+}
+
+TEST(Texture, ObjTextureCoordinatesMapLikeTheBuiltInQuads) {
+  // The unit quad as an OBJ file with the built-in quad's uvs (OBJ's v grows
+  // up the image, so it is written flipped): the same textured image.
+  testing::ScratchDir dir;
+  std::vector<float> ramp;
+  for (int y = 0; y < 16; ++y) {
+    for (int x = 0; x < 16; ++x) {
+      for (float v : {x / 15.0f, y / 15.0f, 0.5f}) ramp.push_back(v);
+    }
+  }
+  WriteImage(dir.File("ramp.exr"), 16, 16, 3, OIIO::TypeDesc::FLOAT, ramp);
+  std::ofstream(dir.File("quad.obj"))
+      << "v -0.5 0 -0.5\nv 0.5 0 -0.5\nv 0.5 0 0.5\nv -0.5 0 0.5\n"
+         "vt 0 1\nvt 1 1\nvt 1 0\nvt 0 0\n"
+         "f 1/1 3/3 2/2\nf 1/1 4/4 3/3\n";
+  const std::string scene = R"({
+    "width": 16, "height": 16, "frames": 1, "environment": [1, 1, 1],
+    "camera": [{"position": [0, 1.5, 0.01], "look_at": [0, 0, 0], "fov": 30}],
+    "materials": {"m": {"type": "diffuse", "texture": "ramp.exr"}},
+    "objects": [{SHAPE, "material": "m", "transform": [{"rotate": [0, 30, 0]}]}]})";
+  auto load = [&](const std::string& shape) {
+    std::string text = scene;
+    text.replace(text.find("SHAPE"), 5, shape);
+    return testing::LoadSceneText(dir, text);
+  };
+  const SceneDescription builtin = load(R"("shape": "quad")");
+  const SceneDescription obj = load(R"("shape": "mesh", "file": "quad.obj")");
+  ASSERT_EQ(obj.objects[0].mesh.uvs.size(), 4u);
+  RenderOptions o;
+  o.spp = 2;
+  FrameBuffers a, b;
+  RenderStats stats;
+  ASSERT_TRUE(RenderFrame(builtin, 0, o, &a, &stats).ok());
+  ASSERT_TRUE(RenderFrame(obj, 0, o, &b, &stats).ok());
+  double spread = 0;
+  for (size_t i = 0; i < a.Channel("R").size(); ++i) {
+    EXPECT_EQ(a.Channel("R")[i], b.Channel("R")[i]) << i;
+    EXPECT_EQ(a.Channel("G")[i], b.Channel("G")[i]) << i;
+    spread = std::max(spread, double(std::abs(a.Channel("R")[i] - a.Channel("R")[0])));
+  }
+  EXPECT_GT(spread, 0.3);  // the ramp is there
+}
+
+TEST(Texture, SceneErrorsNameTheMaterialsKey) {
+  testing::ScratchDir dir;
+  const std::string path = dir.File("scene.json");
+  std::ofstream(path) << TexturedQuad("nothing.png", 1, 1);
+  SceneDescription scene;
+  Status s = LoadScene(path, &scene);
+  EXPECT_NE(s.message().find("materials.t.texture"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("nothing.png"), std::string::npos) << s.message();
+  std::ofstream(path) << R"({
+  "width": 8, "height": 8, "frames": 1,
+  "camera": [{"position": [0, 1, 3], "look_at": [0, 0, 0]}],
+  "materials": {"t": {"type": "diffuse", "texture_scale": 2}},
+  "objects": [{"shape": "quad", "material": "t"}]
+})";
+  s = LoadScene(path, &scene);
+  EXPECT_NE(s.message().find("materials.t.texture_scale"), std::string::npos) << s.message();
+}
+
+}  // namespace
+}  // namespace tgpt
