@@ -77,8 +77,7 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
       const double uv_area =
           0.5 * std::abs((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]));
       const Vec3& p0 = wm.positions[tri[0]];
-      const double area =
-          0.5 * Length(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
+      const double area = 0.5 * Length(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
       wm.uv_scale[t] = area > 0 ? std::sqrt(uv_area / area) : 0.0;
     }
     RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
@@ -265,15 +264,13 @@ void EmbreeScene::IntersectN(std::span<const Ray> rays,
   }
   PacketApi<N>::Intersect(valid, scene_, &context, &rh);
   for (size_t k = 0; k < rays.size(); ++k) {
-    hits[k] =
-        k < N && valid[k] != 0
-            ? MakeHit(rh.hit.geomID[k],
-                      rh.hit.primID[k],
-                      rh.hit.u[k],
-                      rh.hit.v[k],
-                      rh.ray.tfar[k],
-                      rays[k].direction)
-            : SurfaceHit();
+    hits[k] = k < N && valid[k] != 0 ? MakeHit(rh.hit.geomID[k],
+                                               rh.hit.primID[k],
+                                               rh.hit.u[k],
+                                               rh.hit.v[k],
+                                               rh.ray.tfar[k],
+                                               rays[k].direction)
+                                     : SurfaceHit();
   }
 }
 

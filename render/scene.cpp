@@ -167,10 +167,12 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
   }
   auto uv = [&](int t) {
     if (size_t(t) >= n_texcoords)
-      throw ParseError{key, fmt::format("mesh '{}' has a bad texture coordinate index", file.string())};
+      throw ParseError{key,
+                       fmt::format("mesh '{}' has a bad texture coordinate index", file.string())};
     const double u = attrib.texcoords[2 * size_t(t)], v = attrib.texcoords[2 * size_t(t) + 1];
     if (!std::isfinite(u) || !std::isfinite(v) || std::abs(u) > 1e6 || std::abs(v) > 1e6)
-      throw ParseError{key, fmt::format("mesh '{}' has a texture coordinate beyond ±1e6", file.string())};
+      throw ParseError{
+          key, fmt::format("mesh '{}' has a texture coordinate beyond ±1e6", file.string())};
     return std::array<double, 2>{u, 1 - v};
   };
   auto vertex_index = [&](int v) {

@@ -39,8 +39,8 @@ struct Material {
   // texture_scale), or null.
   std::shared_ptr<const Texture> texture;
   double texture_scale = 1;
-  double roughness = 0.2;      // GGX alpha, glossy only
-  double ior = 1.5;            // glass only
+  double roughness = 0.2;  // GGX alpha, glossy only
+  double ior = 1.5;        // glass only
 };
 
 struct TransformKey {

@@ -1,10 +1,10 @@
 #include "render/texture.h"
 
 #include <OpenImageIO/imageio.h>
+#include <strings.h>
 
 #include <algorithm>
 #include <cmath>
-#include <strings.h>
 
 namespace tgpt {
 namespace {
@@ -53,7 +53,9 @@ Status Texture::FromPixels(int width,
         const int x0 = std::min(2 * x, fine.width - 1), x1 = std::min(2 * x + 1, fine.width - 1);
         const int y0 = std::min(2 * y, fine.height - 1), y1 = std::min(2 * y + 1, fine.height - 1);
         for (int c = 0; c < 3; ++c) {
-          auto at = [&](int xx, int yy) { return fine.rgb[(size_t(yy) * fine.width + xx) * 3 + c]; };
+          auto at = [&](int xx, int yy) {
+            return fine.rgb[(size_t(yy) * fine.width + xx) * 3 + c];
+          };
           coarse.rgb[(size_t(y) * coarse.width + x) * 3 + c] =
               0.25f * (at(x0, y0) + at(x1, y0) + at(x0, y1) + at(x1, y1));
         }
@@ -111,7 +113,8 @@ Vec3 Texture::Bilinear(const Level& level, double u, double v) const {
   const double tx = x - fx, ty = y - fy;
   // floor of a finite uv far outside [0, 1) stays exact enough in double;
   // fmod keeps the int conversion in range.
-  const int ix = int(std::fmod(fx, double(level.width))), iy = int(std::fmod(fy, double(level.height)));
+  const int ix = int(std::fmod(fx, double(level.width))),
+            iy = int(std::fmod(fy, double(level.height)));
   const int x0 = Wrap(ix, level.width), x1 = Wrap(ix + 1, level.width);
   const int y0 = Wrap(iy, level.height), y1 = Wrap(iy + 1, level.height);
   auto at = [&](int xx, int yy) {

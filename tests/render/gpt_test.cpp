@@ -201,6 +201,37 @@ TEST(Gpt, GradientsAreUnbiasedForEachMaterial) {
   }
 }
 
+// Textures change a vertex's albedo, not its kind: offsets read the texture
+// at their own points, so a texture's edges are gradients like any other. A
+// sphere with an 8x8 checkerboard of two colours (about two pixels a check
+// here), diffuse and rough glossy, as an 8-bit PPM (decoded from sRGB).
+TEST(Gpt, GradientsAreUnbiasedOnTexturedSurfaces) {
+  testing::ScratchDir dir;
+  {
+    std::ofstream ppm(dir.File("checker.ppm"), std::ios::binary);
+    ppm << "P6\n8 8\n255\n";
+    for (int y = 0; y < 8; ++y) {
+      for (int x = 0; x < 8; ++x) {
+        const bool odd = (x + y) % 2 == 1;
+        const unsigned char rgb[3] = {odd ? (unsigned char)230 : (unsigned char)40,
+                                      (unsigned char)120,
+                                      odd ? (unsigned char)30 : (unsigned char)200};
+        ppm.write(reinterpret_cast<const char*>(rgb), 3);
+      }
+    }
+  }
+  for (
+      const std::string material :
+      {R"({"type": "diffuse", "texture": "checker.ppm"})",
+       R"({"type": "glossy", "texture": "checker.ppm", "reflectance": [0.9, 0.9, 0.9], "roughness": 0.2})"}) {
+    const SceneDescription scene = testing::LoadSceneText(dir, SphereScene(material));
+    ASSERT_TRUE(scene.materials[1].texture || scene.materials[0].texture ||
+                scene.materials[2].texture);
+    const Renders r = Render(scene, 128, 1024);
+    CheckGradientsAndPrimal(r, material);
+  }
+}
+
 // A free-standing panel (one two-sided quad, no thickness) on a floor,
 // seen edge-on from above, so that the pixels on either side of its line
 // see the floor on its two sides along the contact line, lit by a light

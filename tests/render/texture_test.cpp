@@ -6,9 +6,8 @@
 // mip levels average it rather than alias).
 #include "render/texture.h"
 
-#include <gtest/gtest.h>
-
 #include <OpenImageIO/imageio.h>
+#include <gtest/gtest.h>
 
 #include <cmath>
 
@@ -79,7 +78,11 @@ TEST(Texture, ValuesOutsideAnAlbedosRangeAreErrors) {
   EXPECT_FALSE(Texture::FromPixels(2, 1, {0.5f, 0.5f, 0.5f}, &t).ok());
 }
 
-void WriteImage(const std::string& path, int w, int h, int channels, OIIO::TypeDesc type,
+void WriteImage(const std::string& path,
+                int w,
+                int h,
+                int channels,
+                OIIO::TypeDesc type,
                 const std::vector<float>& values) {
   auto out = OIIO::ImageOutput::create(path);
   ASSERT_TRUE(out) << OIIO::geterror();
@@ -174,7 +177,8 @@ TEST(Texture, AFineCheckerboardFarAwayIsFilteredNotAliased) {
   testing::ScratchDir dir;
   const std::vector<float> checker = Checker(256, 256);
   WriteImage(dir.File("checker.exr"), 256, 256, 3, OIIO::TypeDesc::HALF, checker);
-  const SceneDescription scene = testing::LoadSceneText(dir, TexturedQuad("checker.exr", 400, 1000));
+  const SceneDescription scene =
+      testing::LoadSceneText(dir, TexturedQuad("checker.exr", 400, 1000));
   RenderOptions o;
   o.spp = 1;
   FrameBuffers f;
@@ -203,10 +207,9 @@ TEST(Texture, ObjTextureCoordinatesMapLikeTheBuiltInQuads) {
     }
   }
   WriteImage(dir.File("ramp.exr"), 16, 16, 3, OIIO::TypeDesc::FLOAT, ramp);
-  std::ofstream(dir.File("quad.obj"))
-      << "v -0.5 0 -0.5\nv 0.5 0 -0.5\nv 0.5 0 0.5\nv -0.5 0 0.5\n"
-         "vt 0 1\nvt 1 1\nvt 1 0\nvt 0 0\n"
-         "f 1/1 3/3 2/2\nf 1/1 4/4 3/3\n";
+  std::ofstream(dir.File("quad.obj")) << "v -0.5 0 -0.5\nv 0.5 0 -0.5\nv 0.5 0 0.5\nv -0.5 0 0.5\n"
+                                         "vt 0 1\nvt 1 1\nvt 1 0\nvt 0 0\n"
+                                         "f 1/1 3/3 2/2\nf 1/1 4/4 3/3\n";
   const std::string scene = R"({
     "width": 16, "height": 16, "frames": 1, "environment": [1, 1, 1],
     "camera": [{"position": [0, 1.5, 0.01], "look_at": [0, 0, 0], "fov": 30}],
