@@ -22,7 +22,7 @@ build, out = sys.argv[1], sys.argv[2]
 quick = "--quick" in sys.argv
 tgpt = os.path.join(build, "tgpt")
 os.makedirs(out, exist_ok=True)
-scenes = ["cornell", "mirror_glass_pan", "thin_bars", "indirect_room"]
+scenes = ["cornell", "mirror_glass_pan", "thin_bars", "indirect_room", "textured"]
 if quick:
     scenes = scenes[:1]
 repetitions = 1 if quick else 7

@@ -59,7 +59,7 @@ def option(name, default):
 quick = "--quick" in args
 tgpt = os.path.join(build, "tgpt")
 denoise = os.path.join(build, "bench", "denoise")
-scenes = option("--scenes", "cornell,mirror_glass_pan,thin_bars,indirect_room").split(",")
+scenes = option("--scenes", "cornell,mirror_glass_pan,thin_bars,indirect_room,textured").split(",")
 frames = option("--frames", "0-3" if quick else "0-5")
 first, last = (int(x) for x in frames.split("-"))
 n_frames = last - first + 1

@@ -438,7 +438,8 @@ TEST(PathTracer, ShippedScenesMotionAgreesWithTheAnalyticMotion) {
   // camera, move it with the analytic object motion (the scene's keyframes,
   // for the object the centre ray hits) and project it with the next frame's
   // camera; the renderer's forward motion must agree.
-  for (const char* name : {"cornell", "mirror_glass_pan", "thin_bars", "indirect_room"}) {
+  for (const char* name :
+       {"cornell", "mirror_glass_pan", "thin_bars", "indirect_room", "textured"}) {
     SceneDescription scene;
     ASSERT_TRUE(
         LoadScene(fmt::format("{}/data/scenes/{}.json", TGPT_SOURCE_DIR, name), &scene).ok());

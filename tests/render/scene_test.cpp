@@ -14,7 +14,8 @@ namespace tgpt {
 namespace {
 
 TEST(Scene, ShippedScenesLoad) {
-  for (const char* name : {"cornell", "mirror_glass_pan", "thin_bars", "indirect_room"}) {
+  for (const char* name :
+       {"cornell", "mirror_glass_pan", "thin_bars", "indirect_room", "textured"}) {
     SceneDescription s;
     Status st = LoadScene(fmt::format("{}/data/scenes/{}.json", TGPT_SOURCE_DIR, name), &s);
     ASSERT_TRUE(st.ok()) << st.message();
@@ -23,6 +24,15 @@ TEST(Scene, ShippedScenesLoad) {
     bool light = false;
     for (const Object& o : s.objects) light = light || o.is_emissive();
     EXPECT_TRUE(light) << name;
+    if (std::string(name) == "textured") {
+      int textured = 0;
+      for (const Material& m : s.materials) textured += m.texture != nullptr;
+      EXPECT_EQ(textured, 3);
+      bool mesh_uvs = false;
+      for (const Object& o : s.objects)
+        mesh_uvs = mesh_uvs || (o.name == "torus" && !o.mesh.uvs.empty());
+      EXPECT_TRUE(mesh_uvs) << "the torus OBJ's texture coordinates";
+    }
   }
 }
 
