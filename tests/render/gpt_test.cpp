@@ -298,6 +298,25 @@ LineZ PixelsZ(const Renders& r, int c, bool dx) {
                  [&](size_t i) { return v[i] + ref_var[i] + ref_var[i + step]; });
 }
 
+TEST(Gpt, TheShippedTexturedSceneHasUnbiasedGradientsPerPixelAndPerLine) {
+  // data/scenes/textured.json at 20 x 20: texture edges on the floor, the
+  // OBJ torus and the glossy ball. Measured: per-pixel largest z 2.8-3.4,
+  // mean square 0.92-1.22.
+  SceneDescription scene;
+  ASSERT_TRUE(LoadScene(fmt::format("{}/data/scenes/textured.json", TGPT_SOURCE_DIR), &scene).ok());
+  scene.width = scene.height = kSize;
+  const Renders r = Render(scene, 128, 1024);
+  CheckGradientsAndPrimal(r, "textured.json");
+  for (int c = 0; c < 3; ++c) {
+    for (const bool dx : {true, false}) {
+      const LineZ z = PixelsZ(r, c, dx);
+      EXPECT_LT(z.max_z, 5.0) << (dx ? "dx" : "dy") << " channel " << c;
+      EXPECT_LT(z.mean_z2, 1.5) << (dx ? "dx" : "dy") << " channel " << c;
+      EXPECT_GT(z.mean_z2, 0.6) << (dx ? "dx" : "dy") << " channel " << c;
+    }
+  }
+}
+
 TEST(Gpt, GradientsAreUnbiasedAcrossAFreeStandingPanel) {
   // Lit from above both sides, the pairs that reach the panel from behind
   // lose as much on one side as on the other; lit from one side only (the
