@@ -21,7 +21,9 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   scene_ = rtcNewScene(device_);
   description_ = &scene;
   time_ = time;
-  pixel_angle_ = scene.CameraAt(time).PixelAngle();
+  const Camera camera = scene.CameraAt(time);
+  pixel_angle_ = camera.PixelAngle();
+  camera_position_ = camera.position();
   meshes_.assign(scene.objects.size(), WorldMesh());
   transforms_.resize(scene.objects.size());
   lights_.clear();
@@ -133,8 +135,7 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   return Status::Ok();
 }
 
-SurfaceHit EmbreeScene::MakeHit(
-    unsigned geom, unsigned prim, float uf, float vf, float t, const Vec3& direction) const {
+SurfaceHit EmbreeScene::MakeHit(unsigned geom, unsigned prim, float uf, float vf, float t) const {
   const double u = uf, v = vf;
   SurfaceHit h;
   if (geom == RTC_INVALID_GEOMETRY_ID) return h;
@@ -163,8 +164,11 @@ SurfaceHit EmbreeScene::MakeHit(
     h.v = uvs[tri[0]][1] * (1 - u - v) + uvs[tri[1]][1] * u + uvs[tri[2]][1] * v;
     // At grazing incidence the cone's trace stretches as 1 / |cos|; held at
     // 20 times the width, past which the top levels are a flat mean anyway.
-    const double cosine = std::max(0.05, std::abs(Dot(h.geometric_normal, direction)));
-    h.uv_footprint = h.t * pixel_angle_ / cosine * wm.uv_scale[size_t(h.triangle)];
+    const Vec3 view = h.point - camera_position_;
+    const double distance = Length(view);
+    const double cosine =
+        distance > 0 ? std::max(0.05, std::abs(Dot(h.geometric_normal, view)) / distance) : 1.0;
+    h.uv_footprint = distance * pixel_angle_ / cosine * wm.uv_scale[size_t(h.triangle)];
   }
   return h;
 }
@@ -185,7 +189,7 @@ SurfaceHit EmbreeScene::Intersect(const Ray& ray, double t_max) const {
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
   rtcIntersect1(scene_, &context, &rh);
-  return MakeHit(rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v, rh.ray.tfar, ray.direction);
+  return MakeHit(rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v, rh.ray.tfar);
 }
 
 bool EmbreeScene::Visible(const Vec3& from, const Vec3& to) const {
@@ -264,13 +268,10 @@ void EmbreeScene::IntersectN(std::span<const Ray> rays,
   }
   PacketApi<N>::Intersect(valid, scene_, &context, &rh);
   for (size_t k = 0; k < rays.size(); ++k) {
-    hits[k] = k < N && valid[k] != 0 ? MakeHit(rh.hit.geomID[k],
-                                               rh.hit.primID[k],
-                                               rh.hit.u[k],
-                                               rh.hit.v[k],
-                                               rh.ray.tfar[k],
-                                               rays[k].direction)
-                                     : SurfaceHit();
+    hits[k] =
+        k < N && valid[k] != 0
+            ? MakeHit(rh.hit.geomID[k], rh.hit.primID[k], rh.hit.u[k], rh.hit.v[k], rh.ray.tfar[k])
+            : SurfaceHit();
   }
 }
 

@@ -26,10 +26,13 @@ struct SurfaceHit {
   int object = -1;
   int triangle = -1;
   // Texture coordinates at the point (0 without the mesh's uvs), and the
-  // width of the pixel's cone of rays there in uv units: the segment's
-  // length times the camera's pixel angle over |cos| of the incidence, times
-  // the triangle's uv per world unit (the ray-cone footprint of the last
-  // segment only; earlier bounces are not accumulated).
+  // width there, in uv units, of the camera's pixel cone as if the point
+  // were seen from the camera: its distance to the camera times the pixel
+  // angle over |cos| of the camera's view of the surface (at least 0.05),
+  // times the triangle's uv per world unit. It depends on the point alone,
+  // not on the ray that found it, so a base path and an offset reconnected
+  // to the same point read the same filtered value (and pt the same again);
+  // for camera rays it is the ray cone's footprint.
   double u = 0, v = 0;
   double uv_footprint = 0;
 };
@@ -75,8 +78,7 @@ class EmbreeScene {
   double time() const { return time_; }
 
  private:
-  SurfaceHit MakeHit(
-      unsigned geom, unsigned prim, float u, float v, float t, const Vec3& direction) const;
+  SurfaceHit MakeHit(unsigned geom, unsigned prim, float u, float v, float t) const;
   template <size_t N>
   void IntersectN(std::span<const Ray> rays,
                   std::span<const bool> active,
@@ -99,6 +101,7 @@ class EmbreeScene {
   const SceneDescription* description_ = nullptr;
   double time_ = 0;
   double pixel_angle_ = 0;  // the camera's at time_ (Camera::PixelAngle)
+  Vec3 camera_position_;    // and its position
   // Emissive triangles: (object, triangle), cumulative weights (area x max emission).
   std::vector<std::pair<int, int>> lights_;
   std::vector<double> light_cdf_;

@@ -126,6 +126,9 @@ Material ReadMaterial(const std::string& name,
   } else if (j.contains("texture_scale")) {
     throw ParseError{where + ".texture_scale", "needs a texture"};
   }
+  if (m.texture && m.type == MaterialType::kGlass) {
+    throw ParseError{where + ".texture", "glass takes no texture"};
+  }
   if (j.contains("albedo")) m.albedo = ReadVec3(j["albedo"], where + ".albedo");
   if (j.contains("reflectance")) m.albedo = ReadVec3(j["reflectance"], where + ".reflectance");
   if (m.albedo.x < 0 || m.albedo.y < 0 || m.albedo.z < 0 || m.albedo.MaxComponent() > 1) {
@@ -310,6 +313,12 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
     }
     if (obj.material < 0)
       throw ParseError{where + ".material", fmt::format("unknown material '{}'", material)};
+    if (s->materials[size_t(obj.material)].texture && obj.mesh.uvs.empty()) {
+      throw ParseError{where + ".material",
+                       fmt::format("material '{}' has a texture and the mesh has no texture "
+                                   "coordinates (vt on every face corner)",
+                                   material)};
+    }
     if (o.contains("emission")) {
       obj.emission = ReadRadiance(o["emission"], where + ".emission");
       // Emitters are rough vertices for the gradient shifts (render/integrator.h).
@@ -462,7 +471,9 @@ Mesh MakeBox() {
     for (const auto& [a, b] :
          {std::pair{-1, -1}, std::pair{1, -1}, std::pair{1, 1}, std::pair{-1, 1}}) {
       m.positions.push_back(n * 0.5 + u * (0.5 * a) + v * (0.5 * b));
-      m.uvs.push_back({0.5 * (a + 1), 0.5 * (b + 1)});  // each face the whole image
+      // Each face the whole image, unmirrored seen from outside (u x v = -n,
+      // v growing down the image).
+      m.uvs.push_back({0.5 * (a + 1), 0.5 * (1 - b)});
     }
     m.triangles.push_back({base, base + 1, base + 2});
     m.triangles.push_back({base, base + 2, base + 3});
@@ -481,7 +492,9 @@ Mesh MakeSphere(int segments) {
           std::sin(theta) * std::cos(phi), std::cos(theta), std::sin(theta) * std::sin(phi));
       m.positions.push_back(p);
       m.normals.push_back(p);
-      m.uvs.push_back({double(s) / segments, double(r) / rings});  // longitude, colatitude
+      // Longitude (decreasing, so that the image is unmirrored seen from
+      // outside) and colatitude.
+      m.uvs.push_back({1 - double(s) / segments, double(r) / rings});
     }
   }
   const int row = segments + 1;

@@ -1,7 +1,7 @@
 #include "render/texture.h"
 
 #include <OpenImageIO/imageio.h>
-#include <strings.h>
+#include <OpenImageIO/strutil.h>
 
 #include <algorithm>
 #include <cmath>
@@ -14,12 +14,21 @@ float SrgbToLinear(float c) {
   return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
 }
 
-// Whether an integer image's values are sRGB-encoded: its colour space says
-// so, or it says nothing (PNG and JPEG files usually do not).
-bool IsSrgb(const OIIO::ImageSpec& spec) {
-  if (spec.format.is_floating_point()) return false;
+// How an image's values decode to linear: float images and those whose
+// colour space says linear are linear; integer images tagged with a gamma
+// (OpenImageIO's "GammaX.Y", a PNG's gAMA chunk) decode by that power; the
+// rest (sRGB, or untagged) by the sRGB curve.
+enum class Encoding { kLinear, kGamma, kSrgb };
+Encoding EncodingOf(const OIIO::ImageSpec& spec, float* gamma) {
   const std::string space = spec.get_string_attribute("oiio:ColorSpace");
-  return space.empty() || strcasecmp(space.c_str(), "srgb") == 0;
+  if (spec.format.is_floating_point() || OIIO::Strutil::iequals(space, "linear")) {
+    return Encoding::kLinear;
+  }
+  if (OIIO::Strutil::istarts_with(space, "gamma")) {
+    *gamma = spec.get_float_attribute("oiio:Gamma", 2.2f);
+    return *gamma > 0 ? Encoding::kGamma : Encoding::kSrgb;
+  }
+  return Encoding::kSrgb;
 }
 
 int Wrap(int i, int n) { return ((i % n) + n) % n; }
@@ -41,10 +50,14 @@ Status Texture::FromPixels(int width,
       return Errorf("a texel value {} is not in [0, 1] (an albedo)", v);
     }
   }
-  auto t = std::make_shared<Texture>();
+  std::shared_ptr<Texture> t(new Texture());
   t->levels_.push_back({width, height, std::move(rgb)});
-  // Box-filtered levels down to 1x1; an odd side's last texel averages itself.
-  while (t->levels_.back().width > 1 || t->levels_.back().height > 1) {
+  // Box-filtered 2x2 levels while each side halves exactly (or is 1), so
+  // that every level covers [0, 1) as the first does; then, if that did
+  // not reach 1x1 (a side not a power of two), the exact mean as the top.
+  auto halves = [](int side) { return side == 1 || side % 2 == 0; };
+  while ((t->levels_.back().width > 1 || t->levels_.back().height > 1) &&
+         halves(t->levels_.back().width) && halves(t->levels_.back().height)) {
     const Level& fine = t->levels_.back();
     Level coarse{std::max(1, (fine.width + 1) / 2), std::max(1, (fine.height + 1) / 2), {}};
     coarse.rgb.resize(size_t(coarse.width) * coarse.height * 3);
@@ -63,18 +76,30 @@ Status Texture::FromPixels(int width,
     }
     t->levels_.push_back(std::move(coarse));
   }
+  if (t->levels_.back().width > 1 || t->levels_.back().height > 1) {
+    const Level& last = t->levels_.back();
+    double mean[3] = {0, 0, 0};
+    for (size_t i = 0; i < last.rgb.size(); ++i) mean[i % 3] += last.rgb[i];
+    const double texels = double(last.width) * last.height;
+    t->levels_.push_back(
+        {1, 1, {float(mean[0] / texels), float(mean[1] / texels), float(mean[2] / texels)}});
+  }
   *out = std::move(t);
   return Status::Ok();
 }
 
 Status Texture::Load(const std::string& path, std::shared_ptr<const Texture>* out) {
-  auto in = OIIO::ImageInput::open(path);
+  // Alpha is ignored, and must not be multiplied into the colour.
+  OIIO::ImageSpec config;
+  config.attribute("oiio:UnassociatedAlpha", 1);
+  auto in = OIIO::ImageInput::open(path, &config);
   if (!in) {
     std::string e = OIIO::geterror();
     if (auto nl = e.find('\n'); nl != std::string::npos) e.resize(nl);
     return Errorf("texture '{}': cannot read it ({})", path, e);
   }
   const OIIO::ImageSpec spec = in->spec();
+  if (spec.depth > 1) return Errorf("texture '{}': a volume image (depth {})", path, spec.depth);
   if (spec.width < 1 || spec.height < 1 || spec.width > kMaxTextureSide ||
       spec.height > kMaxTextureSide || spec.nchannels < 1) {
     return Errorf("texture '{}': {}x{} with {} channels (each side must be in 1..{})",
@@ -91,14 +116,17 @@ Status Texture::Load(const std::string& path, std::shared_ptr<const Texture>* ou
     return Errorf("texture '{}': cannot read its pixels ({})", path, e);
   }
   in->close();
-  const bool srgb = IsSrgb(spec);
+  float gamma = 1;
+  const Encoding encoding = EncodingOf(spec, &gamma);
   const int nc = spec.nchannels;
   std::vector<float> rgb(size_t(spec.width) * spec.height * 3);
   for (size_t i = 0; i < size_t(spec.width) * spec.height; ++i) {
     for (int c = 0; c < 3; ++c) {
       // Grey (and grey + alpha) replicate their first channel.
       const float v = pixels[i * size_t(nc) + size_t(nc >= 3 ? c : 0)];
-      rgb[i * 3 + size_t(c)] = srgb ? SrgbToLinear(v) : v;
+      rgb[i * 3 + size_t(c)] = encoding == Encoding::kSrgb    ? SrgbToLinear(v)
+                               : encoding == Encoding::kGamma ? std::pow(v, gamma)
+                                                              : v;
     }
   }
   if (Status s = FromPixels(spec.width, spec.height, std::move(rgb), out); !s.ok()) {

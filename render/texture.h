@@ -6,16 +6,19 @@
 // the level is l = log2(w N), N the larger side of the finest level, and
 // the answer is the linear blend of bilinear lookups at floor(l) and
 // floor(l) + 1 (level 0 for l <= 0, the 1x1 top for l beyond it). A texel
-// (i, j) of level k covers uv [i, i + 1) x [j, j + 1) / (W_k, H_k); v = 0 is
+// (i, j) of level k covers uv [i, i + 1) x [j, j + 1) / (W_k, H_k) (levels
+// halve while both sides are even; a side that is not a power of two ends
+// the pyramid with a 1x1 level of the exact mean); v = 0 is
 // the image's top row, v = 1 its bottom (the OBJ and pbrt convention turned
 // to image rows: v grows down the image).
 //
-// Files: any format OpenImageIO reads (PNG, JPEG, EXR, TIFF, ...); 1
-// channel is grey, 2 grey and alpha, 3 or more RGB (alpha ignored). 8- and
-// 16-bit images whose colour space is sRGB (OpenImageIO's
-// oiio:ColorSpace, or no colour space at all) are decoded from the sRGB
-// curve; float images are taken as linear. Every value must be finite and
-// in [0, 1] (an albedo), sides at most kMaxTextureSide.
+// Files: any format OpenImageIO reads (PNG, JPEG, EXR, TIFF, PPM, ...); 1
+// channel is grey, 2 grey and alpha, 3 or more RGB (alpha ignored, not
+// multiplied in). Integer images are decoded from the sRGB curve unless
+// their colour space (OpenImageIO's oiio:ColorSpace) says linear, or a
+// gamma (then v^gamma); float images are taken as linear. Every value must
+// be finite and in [0, 1] (an albedo), sides at most kMaxTextureSide, no
+// volume images.
 #pragma once
 
 #include <memory>
@@ -46,6 +49,7 @@ class Texture {
   int levels() const { return int(levels_.size()); }
 
  private:
+  Texture() = default;  // through Load or FromPixels only: never empty
   struct Level {
     int width = 0, height = 0;
     std::vector<float> rgb;  // 3 per texel, row-major from the top

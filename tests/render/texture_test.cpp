@@ -69,6 +69,33 @@ TEST(Texture, WideFootprintsReadTheMipMeans) {
   EXPECT_NEAR(v, 0.5 * 1 + 0.5 * 0.5, 1e-6);
 }
 
+TEST(Texture, ASideNotAPowerOfTwoEndsThePyramidWithTheExactMean) {
+  // 3 x 2 texels: the 2x2 box levels would misalign; level 0, then the mean.
+  const auto t = Make(3,
+                      2,
+                      {0,
+                       0,
+                       0,
+                       0.3f,
+                       0.3f,
+                       0.3f,
+                       0.6f,
+                       0.6f,
+                       0.6f,
+                       0.9f,
+                       0.9f,
+                       0.9f,
+                       0.3f,
+                       0.3f,
+                       0.3f,
+                       0.9f,
+                       0.9f,
+                       0.9f});
+  EXPECT_EQ(t->levels(), 2);
+  EXPECT_NEAR(t->Lookup(0.3, 0.6, 1.0).x, 0.5, 1e-6);  // (0 + .3 + .6 + .9 + .3 + .9) / 6
+  EXPECT_NEAR(t->Lookup(0.5 / 3, 0.25, 0).x, 0, 1e-6);
+}
+
 TEST(Texture, ValuesOutsideAnAlbedosRangeAreErrors) {
   std::shared_ptr<const Texture> t;
   EXPECT_FALSE(Texture::FromPixels(1, 1, {0.5f, 1.5f, 0.5f}, &t).ok());
@@ -117,6 +144,17 @@ TEST(Texture, EightBitFilesAreDecodedFromSrgbAndFloatFilesAreLinear) {
   EXPECT_NE(s.message().find("junk.png"), std::string::npos) << s.message();
 }
 
+// Renders frame 0 of `scene` in pt mode at `spp` samples per pixel.
+FrameBuffers RenderPt(const SceneDescription& scene, int spp) {
+  RenderOptions o;
+  o.spp = spp;
+  FrameBuffers f;
+  RenderStats stats;
+  const Status s = RenderFrame(scene, 0, o, &f, &stats);
+  EXPECT_TRUE(s.ok()) << s.message();
+  return f;
+}
+
 // A quad facing the camera and filling its view, under a uniform
 // environment of radiance 1: a diffuse point reflects exactly its albedo
 // (one bounce, cosine-weighted sampling), so each pixel is the texture at
@@ -150,11 +188,7 @@ TEST(Texture, ATexturedQuadUnderTheSkyShowsItsTexture) {
   WriteImage(dir.File("halves.exr"), 64, 1, 3, OIIO::TypeDesc::FLOAT, halves);
   const SceneDescription scene =
       testing::LoadSceneText(dir, TexturedQuad("halves.exr", 2000, 0.9330127018922193));
-  RenderOptions o;
-  o.spp = 4;
-  FrameBuffers f;
-  RenderStats stats;
-  ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+  const FrameBuffers f = RenderPt(scene, 4);
   const auto r = f.Channel("R"), b = f.Channel("B"), ar = f.Channel("albedo.R");
   // Which half lands on the image's left depends on the camera's handedness.
   const bool first_left = r[16 * 32 + 8] > 0.5f;
@@ -179,11 +213,7 @@ TEST(Texture, AFineCheckerboardFarAwayIsFilteredNotAliased) {
   WriteImage(dir.File("checker.exr"), 256, 256, 3, OIIO::TypeDesc::HALF, checker);
   const SceneDescription scene =
       testing::LoadSceneText(dir, TexturedQuad("checker.exr", 400, 1000));
-  RenderOptions o;
-  o.spp = 1;
-  FrameBuffers f;
-  RenderStats stats;
-  ASSERT_TRUE(RenderFrame(scene, 0, o, &f, &stats).ok());
+  const FrameBuffers f = RenderPt(scene, 1);
   double sum = 0, sum2 = 0;
   const auto g = f.Channel("G");
   for (float v : g) {
@@ -223,12 +253,7 @@ TEST(Texture, ObjTextureCoordinatesMapLikeTheBuiltInQuads) {
   const SceneDescription builtin = load(R"("shape": "quad")");
   const SceneDescription obj = load(R"("shape": "mesh", "file": "quad.obj")");
   ASSERT_EQ(obj.objects[0].mesh.uvs.size(), 4u);
-  RenderOptions o;
-  o.spp = 2;
-  FrameBuffers a, b;
-  RenderStats stats;
-  ASSERT_TRUE(RenderFrame(builtin, 0, o, &a, &stats).ok());
-  ASSERT_TRUE(RenderFrame(obj, 0, o, &b, &stats).ok());
+  const FrameBuffers a = RenderPt(builtin, 2), b = RenderPt(obj, 2);
   double spread = 0;
   for (size_t i = 0; i < a.Channel("R").size(); ++i) {
     EXPECT_EQ(a.Channel("R")[i], b.Channel("R")[i]) << i;
@@ -254,6 +279,27 @@ TEST(Texture, SceneErrorsNameTheMaterialsKey) {
 })";
   s = LoadScene(path, &scene);
   EXPECT_NE(s.message().find("materials.t.texture_scale"), std::string::npos) << s.message();
+  // Glass takes no texture; a textured material needs the mesh's uvs.
+  WriteImage(dir.File("grey.exr"), 1, 1, 3, OIIO::TypeDesc::HALF, {0.5f, 0.5f, 0.5f});
+  std::ofstream(dir.File("flat.obj")) << "v 0 0 0\nv 1 0 0\nv 0 0 1\nf 1 3 2\n";
+  for (const auto& [material, shape, key] :
+       {std::tuple{R"({"type": "glass", "texture": "grey.exr"})",
+                   R"("shape": "quad")",
+                   "materials.t.texture"},
+        {R"({"type": "diffuse", "texture": "grey.exr"})",
+         R"("shape": "mesh", "file": "flat.obj")",
+         "objects[0].material"}}) {
+    std::ofstream(path) << fmt::format(R"({{
+  "width": 8, "height": 8, "frames": 1,
+  "camera": [{{"position": [0, 1, 3], "look_at": [0, 0, 0]}}],
+  "materials": {{"t": {}}},
+  "objects": [{{{}, "material": "t"}}]
+}})",
+                                       material,
+                                       shape);
+    s = LoadScene(path, &scene);
+    EXPECT_NE(s.message().find(key), std::string::npos) << s.message();
+  }
 }
 
 }  // namespace
