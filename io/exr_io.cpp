@@ -381,8 +381,7 @@ Status ReadFrame(const std::string& path,
   } catch (const std::bad_alloc&) {
     return Errorf("{}: damaged OpenEXR file: out of memory while decoding", path);
   } catch (const std::exception& e) {
-    std::string what = e.what();
-    if (auto nl = what.find('\n'); nl != std::string::npos) what.resize(nl);
+    const std::string what = FirstLine(e.what());
     return Errorf("{}: truncated or damaged OpenEXR file: {}", path, what);
   }
   *frame = std::move(result);
@@ -462,8 +461,7 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
       out.writePixels(frame.height());
     }
   } catch (const std::exception& e) {
-    std::string what = e.what();
-    if (auto nl = what.find('\n'); nl != std::string::npos) what.resize(nl);
+    const std::string what = FirstLine(e.what());
     return Errorf("{}: cannot write: {}", path, what);
   }
   return file.Commit();

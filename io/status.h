@@ -30,6 +30,13 @@ class [[nodiscard]] Status {
   std::string message_;
 };
 
+/// The first line of a library's error text (OpenEXR, OpenImageIO and
+/// tinyobjloader add more lines), for a one-line message.
+inline std::string FirstLine(std::string text) {
+  if (auto nl = text.find('\n'); nl != std::string::npos) text.resize(nl);
+  return text;
+}
+
 /// Formats an error Status: Errorf("{}: not an OpenEXR file", path).
 template <typename... Args>
 Status Errorf(fmt::format_string<Args...> format, Args&&... args) {

@@ -148,8 +148,7 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
   if (!std::filesystem::exists(file, ec))
     throw ParseError{key, fmt::format("mesh '{}' does not exist", file.string())};
   if (!reader.ParseFromFile(file.string(), config)) {
-    std::string e = reader.Error();
-    if (auto nl = e.find('\n'); nl != std::string::npos) e.resize(nl);
+    const std::string e = FirstLine(reader.Error());
     throw ParseError{key, fmt::format("cannot read mesh '{}': {}", file.string(), e)};
   }
   const tinyobj::attrib_t& attrib = reader.GetAttrib();

@@ -94,8 +94,7 @@ Status Texture::Load(const std::string& path, std::shared_ptr<const Texture>* ou
   config.attribute("oiio:UnassociatedAlpha", 1);
   auto in = OIIO::ImageInput::open(path, &config);
   if (!in) {
-    std::string e = OIIO::geterror();
-    if (auto nl = e.find('\n'); nl != std::string::npos) e.resize(nl);
+    const std::string e = FirstLine(OIIO::geterror());
     return Errorf("texture '{}': cannot read it ({})", path, e);
   }
   const OIIO::ImageSpec spec = in->spec();
@@ -111,8 +110,7 @@ Status Texture::Load(const std::string& path, std::shared_ptr<const Texture>* ou
   }
   std::vector<float> pixels(size_t(spec.width) * spec.height * size_t(spec.nchannels));
   if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data())) {
-    std::string e = in->geterror();
-    if (auto nl = e.find('\n'); nl != std::string::npos) e.resize(nl);
+    const std::string e = FirstLine(in->geterror());
     return Errorf("texture '{}': cannot read its pixels ({})", path, e);
   }
   in->close();

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <random>
 
@@ -186,6 +187,21 @@ TEST(ReconstructCommand, FeaturesReportTheirTermAndFingerprint) {
   EXPECT_EQ(w["features"]["fallbacks"], 0);
 }
 
+// Writes DIR/to.NNNN.exr for frames 0 .. count-1: DIR/from.NNNN.exr with
+// `edit` applied.
+void EditedCopy(const testing::ScratchDir& dir,
+                const std::string& from,
+                const std::string& to,
+                int count,
+                const std::function<void(FrameBuffers*)>& edit) {
+  for (int f = 0; f < count; ++f) {
+    FrameBuffers frame;
+    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("{}.{:04d}.exr", from, f)), &frame).ok());
+    edit(&frame);
+    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("{}.{:04d}.exr", to, f)), frame).ok());
+  }
+}
+
 TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
   testing::ScratchDir dir;
   testing::WriteMovingSequence(dir.File("m.{:04d}.exr"), 3, 10, 8, 21);
@@ -249,12 +265,9 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
       << r.err;
   // The colour's variance reaches the regression (its noise ridge) with
   // uniform weights too: the same frames without it give other pixels.
-  for (int f = 0; f < 3; ++f) {
-    FrameBuffers frame;
-    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("m.{:04d}.exr", f)), &frame).ok());
-    for (const char* c : {"Variance.R", "Variance.G", "Variance.B"}) frame.RemoveChannel(c);
-    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("n.{:04d}.exr", f)), frame).ok());
-  }
+  EditedCopy(dir, "m", "n", 3, [](FrameBuffers* frame) {
+    for (const char* c : {"Variance.R", "Variance.G", "Variance.B"}) frame->RemoveChannel(c);
+  });
   r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --quiet --weights uniform",
                           dir.File("m.%04d.exr"),
                           dir.File("u.%04d.exr")));
@@ -280,12 +293,9 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
       << r.err;
   // A NaN in the colour's variance, read only for the noise ridge (which
   // skips it), is no error with uniform weights; with variance weights it is.
-  for (int f = 0; f < 3; ++f) {
-    FrameBuffers frame;
-    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("m.{:04d}.exr", f)), &frame).ok());
-    frame.Channel("Variance.R")[5] = std::nanf("");
-    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("x.{:04d}.exr", f)), frame).ok());
-  }
+  EditedCopy(dir, "m", "x", 3, [](FrameBuffers* frame) {
+    frame->Channel("Variance.R")[5] = std::nanf("");
+  });
   r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --quiet --weights uniform",
                           dir.File("x.%04d.exr"),
                           dir.File("e.%04d.exr")));
@@ -295,12 +305,9 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
   EXPECT_EQ(r.exit_code, 1) << r.err;
   EXPECT_NE(r.err.find("Variance.R 1 NaN"), std::string::npos) << r.err;
   // Frames that lack a variance layer of one of their terms keep uniform weights.
-  for (int f = 0; f < 3; ++f) {
-    FrameBuffers frame;
-    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("m.{:04d}.exr", f)), &frame).ok());
-    for (const char* c : {"dtVariance.R", "dtVariance.G", "dtVariance.B"}) frame.RemoveChannel(c);
-    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("v.{:04d}.exr", f)), frame).ok());
-  }
+  EditedCopy(dir, "m", "v", 3, [](FrameBuffers* frame) {
+    for (const char* c : {"dtVariance.R", "dtVariance.G", "dtVariance.B"}) frame->RemoveChannel(c);
+  });
   r = RunTgpt(fmt::format(
       "reconstruct --in '{}' --out '{}'", dir.File("v.%04d.exr"), dir.File("e.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -309,14 +316,11 @@ TEST(ReconstructCommand, WithoutSolverFlagsTheDefaultFollowsTheLayers) {
             std::string::npos)
       << r.err;
   // Without the aux layers and motion: plain irls, said so; --quiet silences it.
-  for (int f = 0; f < 3; ++f) {
-    FrameBuffers frame;
-    ASSERT_TRUE(ReadFrame(dir.File(fmt::format("m.{:04d}.exr", f)), &frame).ok());
+  EditedCopy(dir, "m", "p", 3, [](FrameBuffers* frame) {
     for (const char* c : {"albedo.R", "albedo.G", "albedo.B", "backward.u", "backward.v"}) {
-      frame.RemoveChannel(c);
+      frame->RemoveChannel(c);
     }
-    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("p.{:04d}.exr", f)), frame).ok());
-  }
+  });
   r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --json '{}'",
                           dir.File("p.%04d.exr"),
                           dir.File("q.%04d.exr"),
