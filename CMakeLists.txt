@@ -91,6 +91,7 @@ tgpt_add_library(tgpt_render
   render/scene.cpp
   render/bsdf.cpp
   render/embree_scene.cpp
+  render/environment.cpp
   render/integrator.cpp
   render/shift.cpp
   render/texture.cpp

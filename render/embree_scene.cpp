@@ -125,6 +125,20 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
       }
     }
   }
+  // The environment map joins the lights by its power into the scene, as
+  // pbrt-v4 counts it: the flux 4π² R² L̄ through the bounding sphere of
+  // radius R, against an area light's π A L (the common π dropped, as
+  // above), L̄ its mean largest channel.
+  environment_probability_ = 0;
+  if (scene.environment.is_sampled()) {
+    const double r = BoundingRadius();
+    const double weight = 4 * std::numbers::pi * r * r * scene.environment.MeanMaxRadiance();
+    if (weight > 0 && std::isfinite(weight)) {
+      light_total_ += weight;
+      light_cdf_.push_back(light_total_);
+      environment_probability_ = weight / light_total_;
+    }
+  }
   for (size_t k = 0; k < lights_.size(); ++k) {
     const auto [o, t] = lights_[k];
     light_pdf_of_[size_t(o)][size_t(t)] = (light_weights[k] / light_total_) / light_areas[k];
@@ -350,12 +364,36 @@ void EmbreeScene::VisiblePacket(std::span<const Vec3> from,
   }
 }
 
+// The radius of a sphere about the centre of the world meshes' bounds that
+// holds them all (1 for an empty scene).
+double EmbreeScene::BoundingRadius() const {
+  Vec3 lo(1e300, 1e300, 1e300), hi(-1e300, -1e300, -1e300);
+  for (const WorldMesh& wm : meshes_) {
+    for (const Vec3& p : wm.positions) {
+      lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)};
+      hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+    }
+  }
+  return hi.x >= lo.x ? std::max(0.5 * Length(hi - lo), 1e-6) : 1.0;
+}
+
 LightSample EmbreeScene::SampleLight(double u0, double u1, double u2) const {
   LightSample s;
-  if (lights_.empty()) return s;
+  if (light_cdf_.empty()) return s;
   const double target = u0 * light_total_;
   const size_t i =
       size_t(std::lower_bound(light_cdf_.begin(), light_cdf_.end(), target) - light_cdf_.begin());
+  if (environment_probability_ > 0 && i + 1 >= light_cdf_.size()) {
+    // The environment, the last entry: a direction, its density per unit
+    // solid angle, the "normal" facing back along it (so cos at the light is 1).
+    const EnvironmentSample e = description_->environment.Sample(u1, u2);
+    s.at_infinity = true;
+    s.normal = -e.direction;
+    s.point = e.direction;
+    s.emission = e.radiance;
+    s.pdf_area = e.pdf * environment_probability_;
+    return s;
+  }
   const size_t k = std::min(i, lights_.size() - 1);
   const auto [o, t] = lights_[k];
   const WorldMesh& wm = meshes_[size_t(o)];
@@ -369,6 +407,12 @@ LightSample EmbreeScene::SampleLight(double u0, double u1, double u2) const {
   s.emission = description_->objects[size_t(o)].emission;
   s.pdf_area = light_pdf_of_[size_t(o)][size_t(t)];
   return s;
+}
+
+double EmbreeScene::EnvironmentPdf(const Vec3& direction) const {
+  return environment_probability_ > 0
+             ? description_->environment.Pdf(direction) * environment_probability_
+             : 0.0;
 }
 
 double EmbreeScene::LightPdfArea(int object, int triangle) const {

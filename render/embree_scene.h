@@ -2,7 +2,8 @@
 //
 // Built once per frame (plus once for frame k+1 when temporal gradients need
 // it). Holds world-space copies of every mesh for shading, and an
-// area-weighted distribution over emissive triangles for light sampling.
+// power-weighted distribution over emissive triangles (and the environment
+// map) for light sampling.
 #pragma once
 
 #include <embree3/rtcore.h>
@@ -37,9 +38,13 @@ struct SurfaceHit {
   double uv_footprint = 0;
 };
 
+/// A point on an emitter, or a direction towards the environment map
+/// (at_infinity: then `point` is the unit direction, `normal` its opposite
+/// and pdf_area a density per unit solid angle).
 struct LightSample {
   Vec3 point, normal, emission;
-  double pdf_area = 0;  // per unit area, including the triangle choice
+  double pdf_area = 0;  // per unit area, including the light's choice
+  bool at_infinity = false;
 };
 
 class EmbreeScene {
@@ -68,9 +73,16 @@ class EmbreeScene {
                      std::span<const bool> active,
                      std::span<bool> visible) const;
 
+  /// Whether there is anything for next-event estimation: emitters, or an
+  /// environment map.
   bool has_lights() const { return light_total_ > 0; }
-  /// Samples a point on an emitter from three uniform numbers.
+  /// Samples a light from three uniform numbers: u0 chooses an emissive
+  /// triangle or the environment map by power, (u1, u2) a point on the
+  /// triangle or a direction (Environment::Sample).
   LightSample SampleLight(double u0, double u1, double u2) const;
+  /// The solid-angle density of sampling `direction` towards the
+  /// environment, including its choice (0 without an environment map).
+  double EnvironmentPdf(const Vec3& direction) const;
   /// The area density of sampling the point on (object, triangle).
   double LightPdfArea(int object, int triangle) const;
 
@@ -109,6 +121,10 @@ class EmbreeScene {
   // Per object, per triangle: the area density of light sampling (empty for
   // objects that do not emit).
   std::vector<std::vector<double>> light_pdf_of_;
+  // The probability of choosing the environment map (the last entry of
+  // light_cdf_, past lights_), 0 without one.
+  double environment_probability_ = 0;
+  double BoundingRadius() const;
 };
 
 }  // namespace tgpt

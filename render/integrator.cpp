@@ -24,6 +24,34 @@ struct LightConnection {
   bool above = false;  // on the side of wo's hemisphere, geometric and shading
 };
 
+// The way from point p to a light sample: the unit direction, the squared
+// distance and the cosine at the light. Towards the environment they are
+// the sample's direction, 1 and 1, so the area-measure formulas below read
+// in solid angle there (a directional shift's Jacobian is 1).
+struct TowardsLight {
+  Vec3 w;
+  double d2 = 1, cos = 1;
+};
+TowardsLight Towards(const LightSample& ls, const Vec3& p) {
+  if (ls.at_infinity) return {ls.point, 1, 1};
+  const Vec3 to = ls.point - p;
+  TowardsLight t;
+  t.d2 = Dot(to, to);
+  t.w = to / std::sqrt(t.d2);
+  t.cos = -Dot(ls.normal, t.w);
+  return t;
+}
+
+// The shadow ray's segment from point a (normal na) to the light sample.
+void LightSegment(const Vec3& a, const Vec3& na, const LightSample& ls, Vec3* from, Vec3* to) {
+  if (ls.at_infinity) {
+    *from = a + na * (Dot(na, ls.point) > 0 ? Epsilon(a) : -Epsilon(a));
+    *to = *from + ls.point * 1e30;
+    return;
+  }
+  Segment(a, na, ls.point, ls.normal, from, to);
+}
+
 LightConnection ConnectToLight(const EmbreeScene& scene,
                                const PathSampler& sampler,
                                int bounce,
@@ -33,10 +61,10 @@ LightConnection ConnectToLight(const EmbreeScene& scene,
                            sampler.Get(BounceDimension(bounce, 1)),
                            sampler.Get(BounceDimension(bounce, 2)));
   if (!(c.ls.pdf_area > 0)) return c;
-  const Vec3 to = c.ls.point - v.hit.point;
-  c.d2 = Dot(to, to);
-  c.wi_world = to / std::sqrt(c.d2);
-  c.cos_z = -Dot(c.ls.normal, c.wi_world);
+  const TowardsLight t = Towards(c.ls, v.hit.point);
+  c.d2 = t.d2;
+  c.wi_world = t.w;
+  c.cos_z = t.cos;
   c.wi = v.frame.ToLocal(c.wi_world);
   c.above = c.wi.z > 0 && Dot(v.ng, c.wi_world) > 0;
   if (c.above) c.f = Bsdf(*v.material, v.albedo).Eval(v.wo, c.wi);
@@ -294,7 +322,8 @@ void GradientWalk::AddEmission(int bounce) {
       light_pdf = cos > 0 ? scene_.LightPdfArea(hit_.object, hit_.triangle) * Dot(e, e) / cos : 0;
     }
   } else {
-    le = d_.environment;  // reached by BSDF sampling only
+    le = d_.environment.Radiance(ray_.direction);
+    light_pdf = scene_.EnvironmentPdf(ray_.direction);
   }
   const double lx = nee_before_ ? light_pdf : 0;
   const double alone = lx > 0 ? PowerHeuristic(seg_pdf_, lx) : 1.0;
@@ -324,7 +353,11 @@ void GradientWalk::AddEmission(int bounce) {
       le_y = Emitted(hit_, d_, Normalize(o.previous - hit_.point));
       ly = o.nee_before ? light_pdf : 0;
     } else {
-      le_y = o.hit.hit ? Emitted(o.hit, d_, -o.ray.direction) : d_.environment;
+      // Apart, the offset arrived by its camera ray or by a half-vector copy
+      // from a vertex that is not rough, as the base did: no light was
+      // sampled before either (ly = lx = 0).
+      le_y = o.hit.hit ? Emitted(o.hit, d_, -o.ray.direction)
+                       : d_.environment.Radiance(o.ray.direction);
     }
     const double w =
         Sq(seg_pdf_) / (Sq(seg_pdf_) + Sq(lx) + Sq(o.ratio) * (Sq(o.seg_pdf) + Sq(ly)));
@@ -372,7 +405,7 @@ void GradientWalk::NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_of
   // f cos_z is 0, its result multiplies 0.)
   active_[kBase] = !was_early && c.above && (any_offset || (c.cos_z > 0 && c.f.MaxComponent() > 0));
   if (active_[kBase]) {
-    Segment(hit_.point, v_.ng, ls.point, ls.normal, &s_.seg_from[kBase], &s_.seg_to[kBase]);
+    LightSegment(hit_.point, v_.ng, ls, &s_.seg_from[kBase], &s_.seg_to[kBase]);
   }
   std::array<Vec3, kMaxOffsets> wi_y;
   for (size_t j = 0; j < n_; ++j) {
@@ -380,12 +413,10 @@ void GradientWalk::NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_of
     active_[j] = false;
     if (o.link != Link::kApart || o.vertex.kind != VertexKind::kRough) continue;
     const Vertex& u = o.vertex;
-    const Vec3 e = Normalize(ls.point - u.hit.point);
+    const Vec3 e = Towards(ls, u.hit.point).w;
     wi_y[j] = u.frame.ToLocal(e);
     active_[j] = wi_y[j].z > 0 && Dot(u.ng, e) > 0;
-    if (active_[j]) {
-      Segment(u.hit.point, u.ng, ls.point, ls.normal, &s_.seg_from[j], &s_.seg_to[j]);
-    }
+    if (active_[j]) LightSegment(u.hit.point, u.ng, ls, &s_.seg_from[j], &s_.seg_to[j]);
   }
   scene_.VisiblePacket(s_.seg_from, s_.seg_to, active_, unoccluded_);
   result_.rays += Count(active_);
@@ -436,9 +467,8 @@ void GradientWalk::AddLightToOffsets(const LightConnection& c,
       // BSDF-sampled reconnection to the same point is (render/shift.h):
       // the two strategies of one pair must agree on whether it exists.
       const Vertex& u = o.vertex;
-      const Vec3 to_y = ls.point - u.hit.point;
-      const double d2y = Dot(to_y, to_y);
-      const double cos_zy = -Dot(ls.normal, to_y / std::sqrt(d2y));
+      const TowardsLight t_y = Towards(ls, u.hit.point);
+      const double d2y = t_y.d2, cos_zy = t_y.cos;
       if (cos_z * cos_zy > 0) {
         if (active_[j] && unoccluded_[j]) {
           const Bsdf bsdf_y(*u.material, u.albedo);
@@ -544,12 +574,7 @@ void GradientWalk::TraceShiftRays(int bounce,
         const LightConnection& c = early.connection;
         active_[kBase] = c.ls.pdf_area > 0 && c.above;
         if (active_[kBase]) {
-          Segment(next->point,
-                  early.vertex.ng,
-                  c.ls.point,
-                  c.ls.normal,
-                  &s_.seg_from[kBase],
-                  &s_.seg_to[kBase]);
+          LightSegment(next->point, early.vertex.ng, c.ls, &s_.seg_from[kBase], &s_.seg_to[kBase]);
         }
       }
     }

@@ -229,6 +229,30 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
   return mesh;
 }
 
+// "environment": a constant radiance [r, g, b], or a lat-long map
+// {"map": file, "scale": s or [r, g, b], "rotate": degrees about +y}.
+Environment ReadEnvironment(const json& j, const std::filesystem::path& folder) {
+  if (!j.is_object()) return Environment(ReadRadiance(j, "environment"));
+  CheckKeys(j, "environment", {"map", "scale", "rotate"});
+  if (!j.contains("map") || !j["map"].is_string()) {
+    throw ParseError{"environment.map", "expected a file name"};
+  }
+  Vec3 scale(1, 1, 1);
+  if (j.contains("scale")) {
+    scale = j["scale"].is_number()
+                ? Vec3(1, 1, 1) * ReadNumber(j["scale"], "environment.scale", 0, kMaxSceneValue)
+                : ReadRadiance(j["scale"], "environment.scale");
+  }
+  const double rotate =
+      j.contains("rotate") ? ReadNumber(j["rotate"], "environment.rotate", -3600, 3600) : 0.0;
+  Environment e;
+  const std::string file = (folder / j["map"].get<std::string>()).string();
+  if (Status s = Environment::Load(file, scale, rotate, &e); !s.ok()) {
+    throw ParseError{"environment.map", s.message()};
+  }
+  return e;
+}
+
 void Parse(const json& j, const std::filesystem::path& folder, SceneDescription* s) {
   CheckKeys(j,
             "",
@@ -245,7 +269,7 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
   if (j.contains("height")) s->height = ReadInt(j["height"], "height", 1, 16384);
   if (j.contains("frames")) s->frames = ReadInt(j["frames"], "frames", 1, 100000);
   if (j.contains("fps")) s->fps = ReadNumber(j["fps"], "fps", 1e-3, 1e4);
-  if (j.contains("environment")) s->environment = ReadRadiance(j["environment"], "environment");
+  if (j.contains("environment")) s->environment = ReadEnvironment(j["environment"], folder);
   if (!j.contains("camera") || !j["camera"].is_array() || j["camera"].empty()) {
     throw ParseError{"camera", "expected a non-empty array of camera keyframes"};
   }

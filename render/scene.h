@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "io/status.h"
+#include "render/environment.h"
 #include "render/math.h"
 #include "render/texture.h"
 
@@ -102,7 +103,7 @@ struct SceneDescription {
   int height = 256;
   int frames = 24;
   double fps = 24;
-  Vec3 environment{0, 0, 0};  // constant environment radiance
+  Environment environment;  // black unless the scene gives one
   std::vector<Material> materials;
   std::vector<Object> objects;
   std::vector<CameraKey> camera;

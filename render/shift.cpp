@@ -43,7 +43,7 @@ void PlanShift(const SceneDescription& d,
       // escapes too. Under a black environment the pair's last segment
       // carries nothing whatever the offset meets, and the base path ends:
       // no test.
-      if (!(d.environment.MaxComponent() > 0)) return;
+      if (d.environment.is_black()) return;
       plan.kind = ShiftPlan::Kind::kEnvironment;
       plan.jacobian = 1;
       plan.wi_world = wi_world;

@@ -88,46 +88,63 @@ Status Texture::FromPixels(int width,
   return Status::Ok();
 }
 
-Status Texture::Load(const std::string& path, std::shared_ptr<const Texture>* out) {
+Status ReadLinearRgb(const std::string& path,
+                     const char* what,
+                     int max_side,
+                     int* width,
+                     int* height,
+                     std::vector<float>* rgb) {
   // Alpha is ignored, and must not be multiplied into the colour.
   OIIO::ImageSpec config;
   config.attribute("oiio:UnassociatedAlpha", 1);
   auto in = OIIO::ImageInput::open(path, &config);
   if (!in) {
     const std::string e = FirstLine(OIIO::geterror());
-    return Errorf("texture '{}': cannot read it ({})", path, e);
+    return Errorf("{} '{}': cannot read it ({})", what, path, e);
   }
   const OIIO::ImageSpec spec = in->spec();
-  if (spec.depth > 1) return Errorf("texture '{}': a volume image (depth {})", path, spec.depth);
-  if (spec.width < 1 || spec.height < 1 || spec.width > kMaxTextureSide ||
-      spec.height > kMaxTextureSide || spec.nchannels < 1) {
-    return Errorf("texture '{}': {}x{} with {} channels (each side must be in 1..{})",
+  if (spec.depth > 1) return Errorf("{} '{}': a volume image (depth {})", what, path, spec.depth);
+  if (spec.width < 1 || spec.height < 1 || spec.width > max_side || spec.height > max_side ||
+      spec.nchannels < 1) {
+    return Errorf("{} '{}': {}x{} with {} channels (each side must be in 1..{})",
+                  what,
                   path,
                   spec.width,
                   spec.height,
                   spec.nchannels,
-                  kMaxTextureSide);
+                  max_side);
   }
   std::vector<float> pixels(size_t(spec.width) * spec.height * size_t(spec.nchannels));
   if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data())) {
     const std::string e = FirstLine(in->geterror());
-    return Errorf("texture '{}': cannot read its pixels ({})", path, e);
+    return Errorf("{} '{}': cannot read its pixels ({})", what, path, e);
   }
   in->close();
   float gamma = 1;
   const Encoding encoding = EncodingOf(spec, &gamma);
   const int nc = spec.nchannels;
-  std::vector<float> rgb(size_t(spec.width) * spec.height * 3);
+  rgb->assign(size_t(spec.width) * spec.height * 3, 0.0f);
   for (size_t i = 0; i < size_t(spec.width) * spec.height; ++i) {
     for (int c = 0; c < 3; ++c) {
       // Grey (and grey + alpha) replicate their first channel.
       const float v = pixels[i * size_t(nc) + size_t(nc >= 3 ? c : 0)];
-      rgb[i * 3 + size_t(c)] = encoding == Encoding::kSrgb    ? SrgbToLinear(v)
-                               : encoding == Encoding::kGamma ? std::pow(v, gamma)
-                                                              : v;
+      (*rgb)[i * 3 + size_t(c)] = encoding == Encoding::kSrgb    ? SrgbToLinear(v)
+                                  : encoding == Encoding::kGamma ? std::pow(v, gamma)
+                                                                 : v;
     }
   }
-  if (Status s = FromPixels(spec.width, spec.height, std::move(rgb), out); !s.ok()) {
+  *width = spec.width;
+  *height = spec.height;
+  return Status::Ok();
+}
+
+Status Texture::Load(const std::string& path, std::shared_ptr<const Texture>* out) {
+  int width = 0, height = 0;
+  std::vector<float> rgb;
+  if (Status s = ReadLinearRgb(path, "texture", kMaxTextureSide, &width, &height, &rgb); !s.ok()) {
+    return s;
+  }
+  if (Status s = FromPixels(width, height, std::move(rgb), out); !s.ok()) {
     return Errorf("texture '{}': {}", path, s.message());
   }
   return Status::Ok();

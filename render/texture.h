@@ -32,6 +32,17 @@ namespace tgpt {
 
 inline constexpr int kMaxTextureSide = 16384;
 
+/// Reads an image file as linear RGB (the decoding above: grey replicated,
+/// alpha ignored, integer images from sRGB or their tagged gamma), row-major
+/// from the top row; `what` ("texture", "environment map") and the path
+/// begin every error. Values are not range-checked here.
+Status ReadLinearRgb(const std::string& path,
+                     const char* what,
+                     int max_side,
+                     int* width,
+                     int* height,
+                     std::vector<float>* rgb);
+
 class Texture {
  public:
   /// Reads `path`; an error names the file and what is wrong with it.

@@ -1,9 +1,9 @@
 // A corpus of mutated scene files against `tgpt render`: each of the shipped
-// scenes, with one of its values deleted, retyped, set to an extreme
-// (NaN, +-1e308, 2^63, ...) or the file truncated, must render (exit 0) or
-// give a one-line `tgpt: error:` naming the file (exit 1): never a signal,
-// an uncaught exception or a hang. The mutations are drawn with a fixed seed,
-// so a failure names a file that the next run makes again.
+// scenes (the textured one under an environment map), with one of its values deleted, retyped, set
+// to an extreme (NaN, +-1e308, 2^63, ...) or the file truncated, must render (exit 0) or give a
+// one-line `tgpt: error:` naming the file (exit 1): never a signal, an uncaught exception or a
+// hang. The mutations are drawn with a fixed seed, so a failure names a file that the next run
+// makes again.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <oneapi/tbb/parallel_for.h>
@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <random>
 
+#include "tests/render/image_util.h"
 #include "tests/test_util.h"
 
 namespace tgpt {
@@ -100,11 +101,30 @@ std::string Mutate(const json& scene, std::mt19937& rng) {
 TEST(SceneCorpus, MutatedScenesRenderOrGiveOneLineErrors) {
   testing::ScratchDir dir;
   std::vector<json> scenes;
+  const fs::path data = fs::path(TGPT_SOURCE_DIR) / "data" / "scenes";
   for (const char* name : {"cornell", "indirect_room", "mirror_glass_pan", "thin_bars"}) {
-    std::ifstream in(fs::path(TGPT_SOURCE_DIR) / "data" / "scenes" / (std::string(name) + ".json"));
+    std::ifstream in(data / (std::string(name) + ".json"));
     scenes.push_back(json::parse(in));
   }
-  constexpr int kFiles = 320;
+  // The textured scene (its textures and OBJ mesh beside the mutated files)
+  // under an environment map, so that the texture, mesh and map keys are
+  // mutated too.
+  {
+    std::ifstream in(data / "textured.json");
+    json textured = json::parse(in);
+    fs::copy(data / "textured", dir.path() / "textured");
+    std::vector<float> sky;
+    for (int j = 0; j < 4; ++j) {
+      for (int i = 0; i < 8; ++i) {
+        for (float v : {0.2f + 0.1f * float(i == 5), 0.3f, 0.4f - 0.1f * float(j)})
+          sky.push_back(v);
+      }
+    }
+    testing::WriteImage(dir.File("sky.exr"), 8, 4, 3, OIIO::TypeDesc::HALF, sky);
+    textured["environment"] = {{"map", "sky.exr"}, {"scale", {1, 0.9, 0.8}}, {"rotate", 20}};
+    scenes.push_back(textured);
+  }
+  constexpr int kFiles = 360;
   std::mt19937 rng(20261220);
   std::vector<std::string> files;
   for (int k = 0; k < kFiles; ++k) {

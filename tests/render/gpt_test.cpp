@@ -9,6 +9,7 @@
 #include <fstream>
 
 #include "render/path_tracer.h"
+#include "tests/render/image_util.h"
 #include "tests/render/scene_util.h"
 #include "tests/test_util.h"
 
@@ -17,23 +18,29 @@ namespace {
 
 constexpr int kSize = 20;
 
-// A sphere of `material` on a diffuse floor under an area light.
-std::string SphereScene(const std::string& material, const std::string& extra = "") {
+// A sphere of `material` on a diffuse floor under an area light of
+// `light_emission`, in `environment`.
+std::string SphereScene(const std::string& material,
+                        const std::string& extra = "",
+                        const std::string& environment = "[0.2, 0.2, 0.25]",
+                        const std::string& light_emission = "[6, 6, 6]") {
   return fmt::format(R"({{
-    "width": {0}, "height": {0}, "frames": 2, "fps": 24, "environment": [0.2, 0.2, 0.25],
+    "width": {0}, "height": {0}, "frames": 2, "fps": 24, "environment": {3},
     "camera": [{{"position": [0, 1.0, 3.0], "look_at": [0, 0.5, 0], "fov": 35}}],
     "materials": {{"floor": {{"type": "diffuse", "albedo": [0.6, 0.5, 0.4]}}, "m": {1},
                    "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
     "objects": [
       {{"shape": "quad", "material": "floor", "transform": [{{"scale": [6, 1, 6]}}]}},
       {{"shape": "sphere", "segments": 48, "material": "m", "transform": [{{"translate": [0, 0.5, 0], "scale": [0.5, 0.5, 0.5]}}]}},
-      {{"shape": "quad", "material": "light", "emission": [6, 6, 6],
+      {{"shape": "quad", "material": "light", "emission": {4},
         "transform": [{{"time": 0, "translate": [0.6, 2.2, 0.6], "rotate": [180, 0, 0]}},
                       {{"time": 1, "translate": [-0.6, 2.2, 0.6], "rotate": [180, 0, 0]}}]}}{2}
     ]}})",
                      kSize,
                      material,
-                     extra);
+                     extra,
+                     environment,
+                     light_emission);
 }
 
 struct Renders {
@@ -317,6 +324,54 @@ TEST(Gpt, TheShippedTexturedSceneHasUnbiasedGradientsPerPixelAndPerLine) {
   }
 }
 
+// Environment maps: next-event estimation towards the map (chosen by power
+// against the area light, or alone), its MIS weights against BSDF sampling,
+// offsets reconnecting to the sampled direction (Jacobian 1) or escaping
+// with the base (the same pixel of the map), and offsets of the camera rays
+// seeing their own pixels of it. A 32 x 16 sky brighter towards the zenith
+// and the -x side, a dim ground, and a 2 x 1 pixel sun up to the right,
+// 200 times the sky: shadows with sharp edges on the floor, and the sun in
+// the mirror.
+void WriteSky(const testing::ScratchDir& dir) {
+  constexpr int kW = 32, kH = 16;
+  std::vector<float> rgb;
+  for (int j = 0; j < kH; ++j) {
+    for (int i = 0; i < kW; ++i) {
+      const double c = std::cos(std::numbers::pi * (j + 0.5) / kH);
+      const bool sun = j == 4 && (i == 22 || i == 23);
+      for (double v : {0.15 + 0.3 * c + 0.2 * (i < kW / 2), 0.2 + 0.3 * c, 0.4 + 0.4 * c}) {
+        rgb.push_back(sun ? 60.0f : c > 0 ? float(v) : 0.05f);
+      }
+    }
+  }
+  testing::WriteImage(dir.File("sky.exr"), kW, kH, 3, OIIO::TypeDesc::HALF, rgb);
+}
+
+TEST(Gpt, GradientsAreUnbiasedUnderAnEnvironmentMap) {
+  testing::ScratchDir dir;
+  WriteSky(dir);
+  const std::string sky = R"({"map": "sky.exr"})";
+  for (const auto& [material, light] :
+       {std::pair{R"({"type": "diffuse", "albedo": [0.7, 0.3, 0.2]})", "[6, 6, 6]"},
+        {R"({"type": "diffuse", "albedo": [0.7, 0.3, 0.2]})", "[0, 0, 0]"},
+        {R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})", "[0, 0, 0]"},
+        {R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})", "[0, 0, 0]"}}) {
+    const SceneDescription scene =
+        testing::LoadSceneText(dir, SphereScene(material, "", sky, light));
+    ASSERT_TRUE(scene.environment.is_sampled());
+    const Renders r = Render(scene, 128, 1024);
+    const std::string what = fmt::format("{} under the sky, light {}", material, light);
+    CheckGradientsAndPrimal(r, what);
+    for (int c = 0; c < 3; ++c) {
+      for (const bool dx : {true, false}) {
+        const LineZ z = PixelsZ(r, c, dx);
+        EXPECT_LT(z.max_z, 5.0) << what << (dx ? " dx" : " dy") << " channel " << c;
+        EXPECT_LT(z.mean_z2, 1.5) << what << (dx ? " dx" : " dy") << " channel " << c;
+      }
+    }
+  }
+}
+
 TEST(Gpt, GradientsAreUnbiasedAcrossAFreeStandingPanel) {
   // Lit from above both sides, the pairs that reach the panel from behind
   // lose as much on one side as on the other; lit from one side only (the
@@ -514,6 +569,14 @@ TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {
     CheckTemporalGradientUnderAMovingLight(
         Render(testing::LoadSceneText(dir, SphereScene(material)), 32, 1024), material);
   }
+  // Under an environment map with a sun (the light moves; the map does not).
+  WriteSky(dir);
+  CheckTemporalGradientUnderAMovingLight(
+      Render(testing::LoadSceneText(
+                 dir, SphereScene(R"({"type": "diffuse"})", "", R"({"map": "sky.exr"})")),
+             32,
+             1024),
+      "diffuse under the sky");
   // dt of colour - emitted with the very-direct split (the moving light is in view).
   CheckTemporalGradientUnderAMovingLight(
       Render(testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})")),

@@ -12,6 +12,7 @@
 #include <cmath>
 
 #include "render/path_tracer.h"
+#include "tests/render/image_util.h"
 #include "tests/render/scene_util.h"
 #include "tests/test_util.h"
 
@@ -105,19 +106,7 @@ TEST(Texture, ValuesOutsideAnAlbedosRangeAreErrors) {
   EXPECT_FALSE(Texture::FromPixels(2, 1, {0.5f, 0.5f, 0.5f}, &t).ok());
 }
 
-void WriteImage(const std::string& path,
-                int w,
-                int h,
-                int channels,
-                OIIO::TypeDesc type,
-                const std::vector<float>& values) {
-  auto out = OIIO::ImageOutput::create(path);
-  ASSERT_TRUE(out) << OIIO::geterror();
-  OIIO::ImageSpec spec(w, h, channels, type);
-  ASSERT_TRUE(out->open(path, spec));
-  ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, values.data()));
-  out->close();
-}
+using testing::WriteImage;
 
 TEST(Texture, EightBitFilesAreDecodedFromSrgbAndFloatFilesAreLinear) {
   testing::ScratchDir dir;
