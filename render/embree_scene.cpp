@@ -126,17 +126,20 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
     }
   }
   // The environment map joins the lights by its power into the scene, as
-  // pbrt-v4 counts it: the flux 4π² R² L̄ through the bounding sphere of
-  // radius R, against an area light's π A L (the common π dropped, as
-  // above), L̄ its mean largest channel.
+  // pbrt-v4 counts it: the flux 4π² R² L̄ through a sphere of radius R
+  // about the scene (SceneDescription::BoundingRadius, the same in every
+  // frame), against an area light's π A L (the common π dropped, as above),
+  // L̄ its mean largest channel. Its probability is what the cumulative sum
+  // gives it, so that a weight below the sum's rounding is never chosen.
   environment_probability_ = 0;
   if (scene.environment.is_sampled()) {
-    const double r = BoundingRadius();
+    const double r = scene.BoundingRadius();
     const double weight = 4 * std::numbers::pi * r * r * scene.environment.MeanMaxRadiance();
     if (weight > 0 && std::isfinite(weight)) {
+      const double before = light_total_;
       light_total_ += weight;
       light_cdf_.push_back(light_total_);
-      environment_probability_ = weight / light_total_;
+      environment_probability_ = (light_total_ - before) / light_total_;
     }
   }
   for (size_t k = 0; k < lights_.size(); ++k) {
@@ -362,19 +365,6 @@ void EmbreeScene::VisiblePacket(std::span<const Vec3> from,
   } else {
     VisibleN<8>(from, to, active, visible);
   }
-}
-
-// The radius of a sphere about the centre of the world meshes' bounds that
-// holds them all (1 for an empty scene).
-double EmbreeScene::BoundingRadius() const {
-  Vec3 lo(1e300, 1e300, 1e300), hi(-1e300, -1e300, -1e300);
-  for (const WorldMesh& wm : meshes_) {
-    for (const Vec3& p : wm.positions) {
-      lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)};
-      hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
-    }
-  }
-  return hi.x >= lo.x ? std::max(0.5 * Length(hi - lo), 1e-6) : 1.0;
 }
 
 LightSample EmbreeScene::SampleLight(double u0, double u1, double u2) const {

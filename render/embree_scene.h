@@ -124,7 +124,6 @@ class EmbreeScene {
   // The probability of choosing the environment map (the last entry of
   // light_cdf_, past lights_), 0 without one.
   double environment_probability_ = 0;
-  double BoundingRadius() const;
 };
 
 }  // namespace tgpt

@@ -127,6 +127,7 @@ Vec3 Environment::DirectionOf(double column, double row) const {
 
 Vec3 Environment::Radiance(const Vec3& d) const {
   if (!map_) return constant_;
+  if (!std::isfinite(d.x + d.y + d.z)) return {};
   int i = 0, j = 0;
   PixelOf(d, &i, &j);
   const float* p = &map_->rgb[(size_t(j) * map_->width + i) * 3];
@@ -134,7 +135,7 @@ Vec3 Environment::Radiance(const Vec3& d) const {
 }
 
 double Environment::Pdf(const Vec3& d) const {
-  if (!map_) return 0;
+  if (!map_ || !std::isfinite(d.x + d.y + d.z)) return 0;
   const Map& m = *map_;
   int i = 0, j = 0;
   PixelOf(d, &i, &j);

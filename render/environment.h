@@ -71,7 +71,8 @@ class Environment {
   bool is_sampled() const { return map_ != nullptr; }
   bool is_map() const { return map_ != nullptr; }
 
-  /// The radiance arriving from unit direction d (travelling along -d).
+  /// The radiance arriving from unit direction d (travelling along -d);
+  /// black for a direction that is not finite.
   Vec3 Radiance(const Vec3& d) const;
   /// A direction from two uniform numbers (maps only; pdf 0 otherwise).
   EnvironmentSample Sample(double u0, double u1) const;
@@ -96,7 +97,6 @@ class Environment {
     // Sampling: the marginal over rows and each row's conditional over
     // columns, as cumulative sums ending at 1.
     std::vector<double> row_cdf, column_cdf;
-    std::vector<double> pixel_probability;
     double mean_max = 0;
   };
   Vec3 constant_{0, 0, 0};

@@ -323,7 +323,7 @@ void GradientWalk::AddEmission(int bounce) {
     }
   } else {
     le = d_.environment.Radiance(ray_.direction);
-    light_pdf = scene_.EnvironmentPdf(ray_.direction);
+    if (nee_before_) light_pdf = scene_.EnvironmentPdf(ray_.direction);
   }
   const double lx = nee_before_ ? light_pdf : 0;
   const double alone = lx > 0 ? PowerHeuristic(seg_pdf_, lx) : 1.0;

@@ -403,6 +403,22 @@ Mat4 Object::TransformAt(double time) const {
   return Mat4::Translate(tr) * Mat4::RotateXyz(ro) * Mat4::Scale(sc);
 }
 
+double SceneDescription::BoundingRadius() const {
+  double radius = 0;
+  for (const Object& o : objects) {
+    double extent = 0;
+    for (const Vec3& p : o.mesh.positions) extent = std::max(extent, Length(p));
+    double translate = 0, scale = 0;
+    for (const TransformKey& k : o.keys) {
+      translate = std::max(translate, Length(k.translate));
+      scale = std::max({scale, std::abs(k.scale.x), std::abs(k.scale.y), std::abs(k.scale.z)});
+    }
+    if (o.keys.empty()) scale = 1;
+    radius = std::max(radius, translate + scale * extent);
+  }
+  return radius > 0 ? radius : 1.0;
+}
+
 Camera SceneDescription::CameraAt(double time) const {
   size_t a, b;
   double t;

@@ -71,6 +71,10 @@ TEST(Environment, PixelsAndDirectionsMapBothWays) {
   EXPECT_TRUE(near(e.DirectionOf(3, 0), Vec3(0, 1, 0)));
   const Environment turned = Make(16, 8, RandomMap(16, 8, false), 90);
   EXPECT_TRUE(near(turned.DirectionOf(8, 4), Vec3(1, 0, 0)));
+  // A direction that is not finite sees nothing and is never sampled.
+  const Vec3 nan(std::nan(""), 0, 1);
+  EXPECT_EQ(e.Radiance(nan).MaxComponent(), 0);
+  EXPECT_EQ(e.Pdf(nan), 0);
 }
 
 TEST(Environment, TheDensityIsExactNormalisedAndWhatSampleDraws) {
@@ -94,8 +98,8 @@ TEST(Environment, TheDensityIsExactNormalisedAndWhatSampleDraws) {
   }
   EXPECT_NEAR(total, 1, 1e-12);
   // Samples carry the density and radiance of their direction, and fall in
-  // each pixel as often as its probability says (chi-square over 72 pixels,
-  // fixed seed; the 99.9% point of 71 degrees of freedom is 112).
+  // each pixel as often as its probability says (chi-square over the
+  // pixels that are not black, fixed seed, at its 99.9% point).
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   constexpr int kSamples = 200000;
@@ -122,7 +126,10 @@ TEST(Environment, TheDensityIsExactNormalisedAndWhatSampleDraws) {
     ++cells;
   }
   EXPECT_GT(cells, 50);
-  EXPECT_LT(chi2, 112) << cells << " pixels";
+  // The 99.9% point of chi-square with k = cells - 1 degrees of freedom
+  // (Wilson-Hilferty): k (1 - 2/9k + 3.09 sqrt(2/9k))^3.
+  const double k = cells - 1, a = 2 / (9 * k);
+  EXPECT_LT(chi2, k * std::pow(1 - a + 3.09 * std::sqrt(a), 3)) << cells << " pixels";
   // Uniform directions see the density average 1 / 4π (MC, 4 sigma).
   double sum = 0, sum2 = 0;
   std::normal_distribution<double> g;
@@ -240,7 +247,10 @@ TEST(Environment, ADiffusePlaneReflectsTheMapsExactIrradiance) {
   // with E = Σ L_ij ∫ cos θ dω = Σ L_ij (2π / W) (cos² θ_top - cos² θ_bottom) / 2.
   // The sun makes next-event estimation and its MIS weights carry most of
   // the answer; a wrong density or weight moves the mean by far more than
-  // the bound.
+  // the bound. An emitter under the plane, facing down, adds nothing to its
+  // top but, with about the map's power, takes about half the light
+  // samples, so the map's share of the choice is checked too (leaving it
+  // out of the density moves the mean by a third).
   constexpr int kW = 32, kH = 16;
   std::vector<float> rgb(size_t(kW) * kH * 3);
   for (int j = 0; j < kH; ++j) {
@@ -265,7 +275,9 @@ TEST(Environment, ADiffusePlaneReflectsTheMapsExactIrradiance) {
   "width": 16, "height": 16, "frames": 1, "environment": {"map": "sky.exr"},
   "camera": [{"position": [0, 3, 0.01], "look_at": [0, 0, 0], "fov": 30}],
   "materials": {"m": {"type": "diffuse", "albedo": [0.8, 0.6, 0.4]}},
-  "objects": [{"shape": "quad", "material": "m", "transform": [{"scale": [1000, 1, 1000]}]}]
+  "objects": [{"shape": "quad", "material": "m", "transform": [{"scale": [1000, 1, 1000]}]},
+              {"shape": "quad", "material": "m", "emission": [40, 40, 40],
+               "transform": [{"translate": [0, -1, 0], "rotate": [180, 0, 0], "scale": [400, 1, 400]}]}]
 })");
   double e[3] = {0, 0, 0};
   for (int j = 0; j < kH / 2; ++j) {

@@ -330,7 +330,7 @@ TEST(Gpt, TheShippedTexturedSceneHasUnbiasedGradientsPerPixelAndPerLine) {
 // with the base (the same pixel of the map), and offsets of the camera rays
 // seeing their own pixels of it. A 32 x 16 sky brighter towards the zenith
 // and the -x side, a dim ground, and a 2 x 1 pixel sun up to the right,
-// 200 times the sky: shadows with sharp edges on the floor, and the sun in
+// 60, about 100 times the sky near it: shadows with sharp edges on the floor, and the sun in
 // the mirror.
 void WriteSky(const testing::ScratchDir& dir) {
   constexpr int kW = 32, kH = 16;
