@@ -252,16 +252,20 @@ void GradientWalk::Run() {
     // whose offsets are all dead ends here: nothing further contributes.
     const Vec3 beta_next = beta_ * bs.weight;
     if (!(beta_next.MaxComponent() > 0) && !AnyOffsetAlive()) break;
-    // Russian roulette on what the path carries on. When the base carries
-    // something that is all it looks at, so the decision comes before this
-    // bounce's rays: a path that ends here adds nothing further (every
+    // Russian roulette on the largest of what the base and its live offsets
+    // carry on (OffsetsAhead), so that an offset much brighter than its base
+    // is not cut at the base's small probability and then scaled up by it
+    // (a gradient firefly). When that is positive the decision comes before
+    // this bounce's rays: a path that ends here adds nothing further (every
     // contribution of a vertex is added when the loop reaches it), and the
-    // rays it would discard are not traced. The numbers are drawn by
-    // dimension, so the frames do not change.
+    // rays it would discard are not traced. In pt mode it is the base's
+    // throughput alone.
     const bool on = bounce + 1 >= options_.rr_depth;
     Roulette roulette(on, on ? sampler_.Get(BounceDimension(bounce, 6)) : 0.0);
-    const bool base_carries = beta_next.MaxComponent() > 0;
-    if (base_carries && !roulette.Survives(beta_next.MaxComponent())) break;
+    const double ahead =
+        std::max(beta_next.MaxComponent(), OffsetsAhead(std::span(off_.data(), n_), bs.weight));
+    const bool carries = ahead > 0;
+    if (carries && !roulette.Survives(ahead)) break;
     // From a rough base vertex the offsets may reconnect to the base's next
     // vertex, so that is found first; from the others their shifts do not
     // depend on it, and the base's ray joins the packet of theirs.
@@ -277,9 +281,10 @@ void GradientWalk::Run() {
     const bool last_dark = next_first && next.hit && bounce + 2 >= options_.max_depth &&
                            !d_.objects[size_t(next.object)].is_emissive();
     PlanOffsets(bsdf, bs, wi_world, next, nee, last_dark);
-    // Where the base carries nothing (at a black emitter, say) the live
-    // offsets still carry their pairs' contributions.
-    if (!base_carries) {
+    // Where nothing carries on through the base's bounce weight (the base
+    // at a black emitter, say) the live offsets may still carry their pairs'
+    // contributions through their own shifts.
+    if (!carries) {
       const double carried = OffsetsCarry(beta_next);
       if (!(carried > 0) || !roulette.Survives(carried)) break;
     }

@@ -25,7 +25,9 @@
 //   is the sum of their variances of the mean. On smooth content, where
 //   w is about 1/2, this is about a third of the base paths' variance, at
 //   no extra rays. RenderOptions::mis_primal = false (--primal base) keeps
-//   the base paths alone, which is pt's colour bit for bit.
+//   the base paths alone: pt's estimator (bit for bit pt's colour where no
+//   Russian roulette runs; the roulette of gpt paths follows the brightest
+//   path of each pair).
 #pragma once
 
 #include <cstdint>

@@ -1,8 +1,17 @@
 #include "render/shift.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace tgpt {
+
+double OffsetsAhead(std::span<const OffsetPath> offsets, const Vec3& weight) {
+  double ahead = 0;
+  for (const OffsetPath& o : offsets) {
+    if (o.link != Link::kDead) ahead = std::max(ahead, (o.beta * weight).MaxComponent());
+  }
+  return ahead;
+}
 
 void PlanShift(const SceneDescription& d,
                const PathOptions& options,

@@ -25,6 +25,8 @@
 // v (tests/render/shift_unit_test.cpp checks them by finite differences).
 #pragma once
 
+#include <span>
+
 #include "render/bsdf.h"
 #include "render/integrator.h"
 #include "render/vertex.h"
@@ -67,6 +69,16 @@ struct OffsetPath {
     estimate = PairEstimate();
   }
 };
+
+/// The largest component of what the live offsets carry on through the
+/// base's bounce weight, before their shifts: exact for the connected ones
+/// (they take the base's bounce), and for the others their throughput so far
+/// times the base's weight; 0 when every offset is dead. The path's Russian
+/// roulette follows the largest of this and the base's throughput, so that
+/// an offset much brighter than its base is not cut at the base's small
+/// probability and then scaled up by it (a gradient firefly). Any function
+/// of the paths so far is a valid roulette probability.
+double OffsetsAhead(std::span<const OffsetPath> offsets, const Vec3& weight);
 
 /// The shift of an apart offset path across one bounce of the base, in two
 /// halves around the ray it needs.

@@ -444,7 +444,7 @@ LineZ PrimalPixelsZ(const Renders& r) {
 TEST(Gpt, MisPrimalIsUnbiasedAndLessNoisyThanTheBasePaths) {
   // The colour of gpt frames combines each pixel's base paths with its
   // neighbours' offsets that land in it (MIS over the pairs); with
-  // --primal base it is the base paths alone, bit for bit pt's colour.
+  // --primal base it is the base paths alone, pt's estimator.
   testing::ScratchDir dir;
   const SceneDescription scene = testing::LoadSceneText(
       dir, SphereScene(R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})"));
@@ -465,12 +465,16 @@ TEST(Gpt, MisPrimalIsUnbiasedAndLessNoisyThanTheBasePaths) {
     EXPECT_LT(z.mean_z2, 1.5) << what;
     EXPECT_GT(z.mean_z2, 0.6) << what;
   }
-  // The base primal is pt's colour for the same seed and samples.
+  // The base primal is pt's colour for the same seed and samples when no
+  // roulette runs (in gpt mode the roulette follows the brightest path of
+  // each pair, so with it the base paths end elsewhere: the same estimator,
+  // another draw).
   RenderOptions g, p;
   g.mode = RenderMode::kGpt;
   g.mis_primal = false;
   g.spp = p.spp = 4;
   g.seed = p.seed = 3;
+  g.path.rr_depth = p.path.rr_depth = g.path.max_depth + 1;
   FrameBuffers fg, fp;
   RenderStats stats;
   ASSERT_TRUE(RenderFrame(scene, 0, g, &fg, &stats).ok());

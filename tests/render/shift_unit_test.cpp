@@ -96,6 +96,23 @@ double SolidAngleRatio(const Vec3& w, const F& map) {
   return Length(Cross(da, db)) / Length(Cross(ea, eb));
 }
 
+TEST(Roulette, FollowsTheBrightestLiveOffset) {
+  // Three offsets: dead (brightest, ignored), connected and apart.
+  std::array<OffsetPath, 3> o;
+  o[0].link = Link::kDead;
+  o[0].beta = Vec3(50, 50, 50);
+  o[1].link = Link::kConnected;
+  o[1].beta = Vec3(0.1, 4, 0.2);
+  o[2].link = Link::kApart;
+  o[2].beta = Vec3(3, 0.5, 0.5);
+  // Through a weight of (1, 0.5, 2): (0.1, 2, 0.4) and (3, 0.25, 1).
+  EXPECT_DOUBLE_EQ(OffsetsAhead(o, Vec3(1, 0.5, 2)), 3.0);
+  EXPECT_DOUBLE_EQ(OffsetsAhead(o, Vec3(0.1, 1, 0.1)), 4.0);
+  o[1].link = o[2].link = Link::kDead;
+  EXPECT_EQ(OffsetsAhead(o, Vec3(1, 1, 1)), 0.0);
+  EXPECT_EQ(OffsetsAhead({}, Vec3(1, 1, 1)), 0.0);
+}
+
 TEST_F(ShiftUnit, ReconnectionJacobianIsTheRatioOfSolidAngles) {
   // The base's next vertex y on a tilted panel above the floor pair,
   // facing down.
