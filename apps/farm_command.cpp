@@ -12,6 +12,7 @@
 // sbatch scripts and submit.sh, which `--submit` runs.
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -45,10 +46,14 @@ struct FarmArgs {
   std::optional<int> width, height;
   bool no_dt = false, very_direct = false;
   std::string primal = "mis";
-  // tgpt reconstruct's options (passed to every window and the blend).
+  // tgpt reconstruct's options (passed to every window and the blend). No
+  // --solver, --temporal or --features: tgpt reconstruct's default
+  // configuration, and then --weights, --beta and --variance-floor are
+  // passed only when given, as tgpt reconstruct reads them.
   SolverSettings solver;
-  std::string weights = "uniform";
-  double alpha = 0.2, beta = 1.0, beta_zero = ProblemOptions{}.beta_zero, variance_floor = 1e-3;
+  std::optional<std::string> weights;
+  std::optional<double> beta, variance_floor;
+  double alpha = 0.2, beta_zero = ProblemOptions{}.beta_zero;
   std::string layers = "auto";
   bool temporal = false, sanitize = false, features = false;
   int window = 10, step = 5;
@@ -101,11 +106,16 @@ Status MemoryLimitOfMem(const std::string& mem, std::string* limit) {
   return ParseByteSize(*limit, &bytes);
 }
 
+// Whether the reconstruction is tgpt reconstruct's default configuration
+// (no --solver, --temporal or --features), chosen from the frames' layers.
+bool ByDefault(const FarmArgs& a) { return a.solver.solver.empty() && !a.temporal && !a.features; }
+
 // The reconstruct options every window and the blend share (so that the
 // window files' tgpt:reconstruction matches).
 std::string ReconstructFlags(const FarmArgs& a) {
-  std::string f =
-      fmt::format(" --solver {} --alpha {} --weights {}", a.solver.solver, a.alpha, a.weights);
+  std::string f = fmt::format(" --alpha {}", a.alpha);
+  if (!a.solver.solver.empty()) f += " --solver " + a.solver.solver;
+  if (a.weights) f += " --weights " + *a.weights;
   if (!a.solver.preset.empty()) f += " --preset " + a.solver.preset;
   if (!a.solver.preconditioner.empty()) f += " --preconditioner " + a.solver.preconditioner;
   if (!a.solver.loss.empty()) f += " --loss " + a.solver.loss;
@@ -113,7 +123,8 @@ std::string ReconstructFlags(const FarmArgs& a) {
   if (a.solver.max_iterations) f += fmt::format(" --max-iter {}", *a.solver.max_iterations);
   if (a.solver.p) f += fmt::format(" --p {}", *a.solver.p);
   if (!a.solver.linear_solver.empty()) f += " --linear-solver " + a.solver.linear_solver;
-  if (a.weights == "variance") f += fmt::format(" --variance-floor {}", a.variance_floor);
+  if (a.variance_floor) f += fmt::format(" --variance-floor {}", *a.variance_floor);
+  if (a.beta) f += fmt::format(" --beta {}", *a.beta);
   // Without cgroups a task would use every core of its node: hold it to its share.
   if (a.cpus_per_task) f += fmt::format(" --threads {}", *a.cpus_per_task);
   // And to its memory, so that a window that would not fit fails at once
@@ -121,12 +132,10 @@ std::string ReconstructFlags(const FarmArgs& a) {
   if (std::string limit; MemoryLimitOfMem(a.mem, &limit).ok() && !limit.empty()) {
     f += " --memory-limit " + limit;
   }
-  if (a.temporal)
-    f += fmt::format(" --temporal --beta {} --beta-zero {} --window {} --step {}",
-                     a.beta,
-                     a.beta_zero,
-                     a.window,
-                     a.step);
+  if (a.temporal) f += " --temporal";
+  if (a.temporal || ByDefault(a)) {
+    f += fmt::format(" --beta-zero {} --window {} --step {}", a.beta_zero, a.window, a.step);
+  }
   // A JSON map is found from the job folder, where the tasks run.
   if (a.layers != "auto") {
     f += " --layers " +
@@ -155,8 +164,12 @@ int RunFarm(const FarmArgs& a) {
           Errorf("--{} {}: must be in 1..16384", v == &a.width ? "width" : "height", **v));
     }
   }
-  if (!(a.variance_floor > 0))
-    return ReportError(Errorf("--variance-floor {}: must be > 0", a.variance_floor));
+  if (a.variance_floor && !(*a.variance_floor > 0 && std::isfinite(*a.variance_floor))) {
+    return ReportError(Errorf("--variance-floor {}: must be > 0", *a.variance_floor));
+  }
+  if (a.beta && !(*a.beta >= 0 && std::isfinite(*a.beta))) {
+    return ReportError(Errorf("--beta {}: must be >= 0", *a.beta));
+  }
   if (a.cpus_per_task && *a.cpus_per_task < 1) {
     return ReportError(Errorf("--cpus-per-task {}: must be >= 1", *a.cpus_per_task));
   }
@@ -167,11 +180,14 @@ int RunFarm(const FarmArgs& a) {
     return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
   if (a.chunk < 1) return ReportError(Errorf("--chunk {}: must be >= 1", a.chunk));
   SequenceOptions seq;
-  if (Status s = MakeSolverOptions(a.solver, &seq.solver); !s.ok()) return ReportError(s);
-  if (Status s = ParseWeightMode(a.weights, &seq.problem.weights); !s.ok()) return ReportError(s);
+  SolverSettings solver = a.solver;
+  if (solver.solver.empty()) solver.solver = "irls";  // the default configuration's
+  if (Status s = MakeSolverOptions(solver, &seq.solver); !s.ok()) return ReportError(s);
+  if (Status s = ParseWeightMode(a.weights.value_or("uniform"), &seq.problem.weights); !s.ok())
+    return ReportError(s);
   seq.problem.alpha = a.alpha;
-  seq.problem.variance_floor = a.variance_floor;
-  seq.problem.beta = a.beta;
+  seq.problem.variance_floor = a.variance_floor.value_or(ProblemOptions{}.variance_floor);
+  seq.problem.beta = a.beta.value_or(ProblemOptions{}.beta);
   seq.problem.beta_zero = a.beta_zero;
   seq.layers = a.layers;
   if (a.features) seq.features = FeatureRegressionOptions{};
@@ -192,9 +208,37 @@ int RunFarm(const FarmArgs& a) {
     if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
     if (Status s = SceneFrames(scene, a.frames, &frames); !s.ok()) return ReportError(s);
   } else {
-    // The sequence is checked now (every file, its layers), as a window would.
     if (Status s = SequencePattern::Parse(a.in, &in_pattern); !s.ok()) return ReportError(s);
     if (Status s = ResolveFrames(in_pattern, a.frames, &frames); !s.ok()) return ReportError(s);
+  }
+  // The default configuration, chosen as tgpt reconstruct chooses it from
+  // the first frame's layers: those the render tasks will write, or the
+  // input's. Every window and the blend then choose the same.
+  std::string default_configuration;
+  if (ByDefault(a) && !frames.empty()) {
+    FrameHeader header;
+    if (render_jobs) {
+      RenderOptions written = render;
+      written.temporal_gradients = !a.no_dt;
+      for (Layer l : RenderedLayers(written)) {
+        for (std::string_view c : LayerChannels(l)) header.channels.emplace_back(c);
+      }
+      std::sort(header.channels.begin(), header.channels.end());
+    } else {
+      FrameSequence first;
+      if (Status s = FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, seq.layers);
+          !s.ok()) {
+        return ReportError(s);
+      }
+      header = first.header(0);
+    }
+    std::optional<WeightMode> weights;
+    if (a.weights) weights = seq.problem.weights;
+    default_configuration = ApplyDefaultConfiguration(
+        header, {a.solver.max_iterations, a.beta, weights, a.variance_floor}, &seq);
+  }
+  if (!render_jobs) {
+    // The sequence is checked now (every file, its layers), as a window would.
     SequenceReconstructor check;
     if (Status s = SequenceReconstructor::Open(in_pattern, frames, seq, &check); !s.ok()) {
       return ReportError(s);
@@ -324,6 +368,9 @@ int RunFarm(const FarmArgs& a) {
       a.chunk,
       windows.size(),
       out.c_str());
+  if (!default_configuration.empty()) {
+    std::printf("tgpt farm: default configuration: %s\n", default_configuration.c_str());
+  }
   std::fflush(stdout);  // before submit.sh's own output
   if (!a.submit) return 0;
   if (std::system("command -v sbatch >/dev/null 2>&1") != 0) {
@@ -342,6 +389,7 @@ int RunFarm(const FarmArgs& a) {
 
 void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   auto a = std::make_shared<FarmArgs>();
+  a->solver.solver.clear();  // unset: the default configuration
   CLI::App* cmd = app.add_subcommand(
       "farm",
       "Write (and with --submit, submit) Slurm jobs that render and reconstruct a sequence");
@@ -373,14 +421,18 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--height", a->height, "render: override the scene's height");
   cmd->add_option("--variance-floor",
                   a->variance_floor,
-                  "reconstruct: with --weights variance, the variance floor (default 1e-3)");
+                  "reconstruct: with --weights variance, the variance floor (default 1e-3; the "
+                  "default configuration's: 3)");
   cmd->add_option("--linear-solver", a->solver.linear_solver, "reconstruct: ceres linear solver");
   cmd->add_flag("--no-dt", a->no_dt, "render: no temporal gradients");
   cmd->add_flag(
       "--very-direct", a->very_direct, "render: leave light seen directly out of the gradients");
   cmd->add_option("--primal", a->primal, "render: mis (default) or base");
   cmd->add_option(
-      "--solver", a->solver.solver, "reconstruct: " + SolverNameList() + " (default cg)");
+      "--solver",
+      a->solver.solver,
+      "reconstruct: " + SolverNameList() +
+          " (default: none, tgpt reconstruct's default configuration from the frames' layers)");
   cmd->add_option("--preset", a->solver.preset, "reconstruct: irls preset");
   cmd->add_option(
       "--preconditioner", a->solver.preconditioner, "reconstruct: cg/irls/admm preconditioner");
@@ -393,7 +445,9 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_flag("--temporal",
                 a->temporal,
                 "reconstruct: temporal terms, windows of --window every --step frames");
-  cmd->add_option("--beta", a->beta, "reconstruct: temporal term weight (default 1)");
+  cmd->add_option("--beta",
+                  a->beta,
+                  "reconstruct: temporal term weight (default 1; the default configuration's: 2)");
   cmd->add_option("--beta-zero",
                   a->beta_zero,
                   fmt::format("reconstruct: target-0 temporal weight (default {})", a->beta_zero));

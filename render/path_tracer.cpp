@@ -217,24 +217,10 @@ class Film {
     }
     motion_.assign(n, PixelMotion());
     rays_.assign(n, 0);
-    for (Layer l : {Layer::kColor,
-                    Layer::kVariance,
-                    Layer::kEmitted,
-                    Layer::kAlbedo,
-                    Layer::kNormal,
-                    Layer::kDepth,
-                    Layer::kForward,
-                    Layer::kBackward}) {
-      layers_.AddLayer(l);
-    }
-    if (gpt) {
-      for (Layer l : {Layer::kDx, Layer::kDy, Layer::kDxVariance, Layer::kDyVariance}) {
-        layers_.AddLayer(l);
-      }
-      if (temporal_) {
-        for (Layer l : {Layer::kDt, Layer::kDtValid, Layer::kDtVariance}) layers_.AddLayer(l);
-      }
-    }
+    RenderOptions o;
+    o.mode = gpt ? RenderMode::kGpt : RenderMode::kPt;
+    o.temporal_gradients = temporal;
+    for (Layer l : RenderedLayers(o)) layers_.AddLayer(l);
     emitted_ = layers_.LayerPlanes(Layer::kEmitted);
     albedo_ = layers_.LayerPlanes(Layer::kAlbedo);
     normal_ = layers_.LayerPlanes(Layer::kNormal);
@@ -502,6 +488,24 @@ void SetMetadata(const SceneDescription& scene,
 }
 
 }  // namespace
+
+std::vector<Layer> RenderedLayers(const RenderOptions& options) {
+  std::vector<Layer> layers = {Layer::kColor,
+                               Layer::kVariance,
+                               Layer::kEmitted,
+                               Layer::kAlbedo,
+                               Layer::kNormal,
+                               Layer::kDepth,
+                               Layer::kForward,
+                               Layer::kBackward};
+  if (options.mode == RenderMode::kGpt) {
+    layers.insert(layers.end(), {Layer::kDx, Layer::kDy, Layer::kDxVariance, Layer::kDyVariance});
+    if (options.temporal_gradients) {
+      layers.insert(layers.end(), {Layer::kDt, Layer::kDtValid, Layer::kDtVariance});
+    }
+  }
+  return layers;
+}
 
 Status RenderFrame(const SceneDescription& scene,
                    int frame,

@@ -31,6 +31,7 @@
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
 #include "io/frame_buffers.h"
 #include "render/integrator.h"
@@ -67,6 +68,12 @@ struct RenderStats {
   // Embree queries (closest-hit and shadow rays), the motion pass included.
   int64_t rays = 0;
 };
+
+/// The layers RenderFrame writes with `options` (docs/format.md): colour,
+/// variance, emitted, albedo, N, depth and motion; in gpt mode dx, dy and
+/// their variances, and dt, dt.valid and dt's variance with temporal
+/// gradients (in every frame; the last one's dt.valid is 0).
+std::vector<Layer> RenderedLayers(const RenderOptions& options);
 
 /// Renders frame `frame` of `scene`.
 Status RenderFrame(const SceneDescription& scene,

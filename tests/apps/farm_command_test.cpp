@@ -177,6 +177,51 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
             std::string::npos);
 }
 
+TEST(FarmCommand, WithoutSolverFlagsItRunsTheDefaultConfigurationOfOneMachine) {
+  // No --solver, --temporal or --features: every window and the blend run
+  // tgpt reconstruct's default configuration (irls, temporal, features,
+  // variance weights on these gpt frames), chosen from the layers the render
+  // tasks will write, and the frames are those of one machine's tgpt
+  // reconstruct without flags. 12 frames: windows [0, 10) and [2, 12).
+  testing::ScratchDir dir;
+  const std::string scene = SmallScene(dir);
+  WriteFakeSbatch(dir);
+  RenderAndReconstructOnOneMachine(dir, scene, "0-11", "");
+  auto r = RunCommand(fmt::format(
+      "PATH='{}':\"$PATH\" FAKE_SBATCH_LOG='{}' '{}' farm '{}' --job '{}' --frames 0-11 "
+      "--chunk 4 --spp 2 --aux-spp 8 --seed 1 --submit",
+      dir.File("bin"),
+      dir.File("sbatch.log"),
+      TGPT_BINARY,
+      scene,
+      dir.File("job")));
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  EXPECT_NE(r.out.find("3 render tasks of up to 4 frames, 2 windows"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("default configuration: "), std::string::npos) << r.out;
+  EXPECT_EQ(testing::ReadFileBytes(dir.File("job/window.sbatch")).find("--solver"),
+            std::string::npos);
+  for (int f = 0; f < 12; ++f) {
+    EXPECT_TRUE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
+                testing::ReadFileBytes(dir.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
+        << "reconstruction " << f;
+  }
+  // From the rendered frames (--in): the configuration from the first frame's header.
+  r = RunCommand(
+      fmt::format("PATH='{}':\"$PATH\" FAKE_SBATCH_LOG='{}' '{}' farm --in '{}' --job '{}' "
+                  "--frames 0-11 --submit",
+                  dir.File("bin"),
+                  dir.File("sbatch2.log"),
+                  TGPT_BINARY,
+                  dir.File("one/f.%04d.exr"),
+                  dir.File("job2")));
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  for (int f = 0; f < 12; ++f) {
+    EXPECT_TRUE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
+                testing::ReadFileBytes(dir.File(fmt::format("job2/reconstructed/f.{:04d}.exr", f))))
+        << "reconstruction from --in, frame " << f;
+  }
+}
+
 TEST(FarmCommand, BadInputIsAOneLineError) {
   testing::ScratchDir dir;
   const std::string scene = SmallScene(dir);
