@@ -506,13 +506,19 @@ Mesh MakeBox() {
     (ua == 0 ? u.x : ua == 1 ? u.y : u.z) = 1;
     (va == 0 ? v.x : va == 1 ? v.y : v.z) = 1;
     if (sign < 0) std::swap(u, v);  // keep (u, v, n) right-handed
+    // Each face shows the whole image upright and unmirrored seen from
+    // outside: `right` and `down` are the image's directions on the face
+    // (right x down = -n). The four sides stand up (down is -y); the top
+    // reads as the quad does seen from above (down is +z, towards a camera
+    // on +z), and the bottom as the box tipped forward shows it (down -z).
+    const Vec3 right = axis == 1 ? Vec3(1, 0, 0) : Cross(Vec3(0, 1, 0), n);
+    const Vec3 down = axis == 1 ? Vec3(0, 0, sign) : Vec3(0, -1, 0);
     const uint32_t base = uint32_t(m.positions.size());
     for (const auto& [a, b] :
          {std::pair{-1, -1}, std::pair{1, -1}, std::pair{1, 1}, std::pair{-1, 1}}) {
-      m.positions.push_back(n * 0.5 + u * (0.5 * a) + v * (0.5 * b));
-      // Each face the whole image, unmirrored seen from outside (u x v = -n,
-      // v growing down the image).
-      m.uvs.push_back({0.5 * (a + 1), 0.5 * (1 - b)});
+      const Vec3 p = n * 0.5 + u * (0.5 * a) + v * (0.5 * b);
+      m.positions.push_back(p);
+      m.uvs.push_back({Dot(p, right) + 0.5, Dot(p, down) + 0.5});
     }
     m.triangles.push_back({base, base + 1, base + 2});
     m.triangles.push_back({base, base + 2, base + 3});

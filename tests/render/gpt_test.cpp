@@ -211,7 +211,8 @@ TEST(Gpt, GradientsAreUnbiasedForEachMaterial) {
 // Textures change a vertex's albedo, not its kind: offsets read the texture
 // at their own points, so a texture's edges are gradients like any other. A
 // sphere with an 8x8 checkerboard of two colours (about two pixels a check
-// here), diffuse and rough glossy, as an 8-bit PPM (decoded from sRGB).
+// here), diffuse, rough and smooth glossy, and mirror, as an 8-bit PPM
+// (decoded from sRGB).
 TEST(Gpt, GradientsAreUnbiasedOnTexturedSurfaces) {
   testing::ScratchDir dir;
   {
@@ -227,10 +228,15 @@ TEST(Gpt, GradientsAreUnbiasedOnTexturedSurfaces) {
       }
     }
   }
+  // Rough vertices reconnect; a smooth glossy and a mirror sphere copy half
+  // vectors and take the same delta lobe, their offsets reading the
+  // texture at their own points.
   for (
       const std::string material :
       {R"({"type": "diffuse", "texture": "checker.ppm"})",
-       R"({"type": "glossy", "texture": "checker.ppm", "reflectance": [0.9, 0.9, 0.9], "roughness": 0.2})"}) {
+       R"({"type": "glossy", "texture": "checker.ppm", "reflectance": [0.9, 0.9, 0.9], "roughness": 0.2})",
+       R"({"type": "glossy", "texture": "checker.ppm", "reflectance": [0.9, 0.9, 0.9], "roughness": 0.0005})",
+       R"({"type": "mirror", "texture": "checker.ppm"})"}) {
     const SceneDescription scene = testing::LoadSceneText(dir, SphereScene(material));
     ASSERT_TRUE(scene.materials[1].texture || scene.materials[0].texture ||
                 scene.materials[2].texture);

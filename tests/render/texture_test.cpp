@@ -252,6 +252,81 @@ TEST(Texture, ObjTextureCoordinatesMapLikeTheBuiltInQuads) {
   EXPECT_GT(spread, 0.3);  // the ramp is there
 }
 
+// A w x h image of cols x rows solid blocks, block k (row-major from the
+// top left) of colour Block(k).
+Vec3 Block(int k) { return {0.1 + 0.1 * k, k % 2 ? 0.9 : 0.2, 0.8 - 0.1 * k}; }
+std::vector<float> Blocks(int w, int h, int cols, int rows) {
+  std::vector<float> rgb;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const Vec3 c = Block(y * rows / h * cols + x * cols / w);
+      for (double v : {c.x, c.y, c.z}) rgb.push_back(float(v));
+    }
+  }
+  return rgb;
+}
+
+// The colour at film pixel (x, y) of a 32 x 32 frame.
+Vec3 PixelAt(const FrameBuffers& f, int x, int y) {
+  const size_t i = size_t(y) * 32 + x;
+  return {f.Channel("R")[i], f.Channel("G")[i], f.Channel("B")[i]};
+}
+
+TEST(Texture, BoxFacesAndTheSphereShowTheImageUprightAndUnmirrored) {
+  // A 2 x 2 block image on a box under a uniform sky of 1 (a convex diffuse
+  // object reflects exactly its albedo): seen from outside each side face
+  // shows block 0 top left, 1 top right, 2 bottom left, 3 bottom right,
+  // upright; the top face reads so from above with -z up the image, the
+  // bottom from below with +z up. A sphere seen from +z shows the image's
+  // right half (u from 1/2 at its left limb to 1 at its right), upright:
+  // with 4 x 2 blocks, block 2 left of its centre and 3 right, above the
+  // equator, and 6 and 7 below.
+  testing::ScratchDir dir;
+  WriteImage(dir.File("blocks.exr"), 64, 64, 3, OIIO::TypeDesc::FLOAT, Blocks(64, 64, 2, 2));
+  WriteImage(dir.File("stripes.exr"), 64, 32, 3, OIIO::TypeDesc::FLOAT, Blocks(64, 32, 4, 2));
+  auto render = [&](const std::string& shape,
+                    const std::string& texture,
+                    const std::string& position,
+                    const std::string& up) {
+    return RenderPt(testing::LoadSceneText(dir,
+                                           fmt::format(R"({{
+  "width": 32, "height": 32, "frames": 1, "environment": [1, 1, 1],
+  "camera": [{{"position": {}, "look_at": [0, 0, 0], "up": {}, "fov": 30}}],
+  "materials": {{"t": {{"type": "diffuse", "texture": "{}"}}}},
+  "objects": [{{"shape": "{}", "material": "t"}}]
+}})",
+                                                       position,
+                                                       up,
+                                                       texture,
+                                                       shape)),
+                    4);
+  };
+  auto expect = [](const Vec3& got, const Vec3& want, const std::string& what) {
+    EXPECT_NEAR(got.x, want.x, 2e-3) << what;
+    EXPECT_NEAR(got.y, want.y, 2e-3) << what;
+    EXPECT_NEAR(got.z, want.z, 2e-3) << what;
+  };
+  for (const auto& [position, up] : {std::pair{"[0, 0, 3]", "[0, 1, 0]"},
+                                     {"[0, 0, -3]", "[0, 1, 0]"},
+                                     {"[3, 0, 0]", "[0, 1, 0]"},
+                                     {"[-3, 0, 0]", "[0, 1, 0]"},
+                                     {"[0, 3, 0]", "[0, 0, -1]"},
+                                     {"[0, -3, 0]", "[0, 0, 1]"}}) {
+    const FrameBuffers f = render("box", "blocks.exr", position, up);
+    // The face spans about +-12 pixels about the centre.
+    const std::string what = std::string("box seen from ") + position;
+    expect(PixelAt(f, 10, 10), Block(0), what + ", top left");
+    expect(PixelAt(f, 21, 10), Block(1), what + ", top right");
+    expect(PixelAt(f, 10, 21), Block(2), what + ", bottom left");
+    expect(PixelAt(f, 21, 21), Block(3), what + ", bottom right");
+  }
+  const FrameBuffers f = render("sphere", "stripes.exr", "[0, 0, 3]", "[0, 1, 0]");
+  expect(PixelAt(f, 13, 12), Block(2), "sphere, left of centre, above");
+  expect(PixelAt(f, 19, 12), Block(3), "sphere, right of centre, above");
+  expect(PixelAt(f, 13, 20), Block(6), "sphere, left of centre, below");
+  expect(PixelAt(f, 19, 20), Block(7), "sphere, right of centre, below");
+}
+
 TEST(Texture, SceneErrorsNameTheMaterialsKey) {
   testing::ScratchDir dir;
   const std::string path = dir.File("scene.json");
