@@ -132,9 +132,9 @@ std::string ReconstructFlags(const FarmArgs& a) {
   if (std::string limit; MemoryLimitOfMem(a.mem, &limit).ok() && !limit.empty()) {
     f += " --memory-limit " + limit;
   }
-  if (a.temporal) f += " --temporal";
-  if (a.temporal || ByDefault(a)) {
-    f += fmt::format(" --beta-zero {} --window {} --step {}", a.beta_zero, a.window, a.step);
+  if (a.temporal) {
+    f += fmt::format(
+        " --temporal --beta-zero {} --window {} --step {}", a.beta_zero, a.window, a.step);
   }
   // A JSON map is found from the job folder, where the tasks run.
   if (a.layers != "auto") {
@@ -146,7 +146,13 @@ std::string ReconstructFlags(const FarmArgs& a) {
   return f;
 }
 
-int RunFarm(const FarmArgs& a) {
+int RunFarm(const FarmArgs& given) {
+  // What the jobs run: the user's options, and with none of --solver,
+  // --temporal, --features the default configuration's choices, written
+  // into the scripts as explicit flags (below), so that no window job has to
+  // read a frame outside its own to choose them.
+  FarmArgs a = given;
+  const bool by_default = ByDefault(given);
   // Check everything a task would refuse, here, before any job runs.
   RenderOptions render;
   render.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
@@ -215,9 +221,15 @@ int RunFarm(const FarmArgs& a) {
   // the first frame's layers: those the render tasks will write, or the
   // input's. Every window and the blend then choose the same.
   std::string default_configuration;
-  if (ByDefault(a) && !frames.empty()) {
+  if (by_default && !frames.empty()) {
     FrameHeader header;
     if (render_jobs) {
+      if (a.layers != "auto") {
+        return ReportError(
+            Errorf("--layers {}: the render tasks write tgpt's own layers; give --layers with "
+                   "--in, or --solver with a scene",
+                   a.layers));
+      }
       RenderOptions written = render;
       written.temporal_gradients = !a.no_dt;
       for (Layer l : RenderedLayers(written)) {
@@ -234,8 +246,20 @@ int RunFarm(const FarmArgs& a) {
     }
     std::optional<WeightMode> weights;
     if (a.weights) weights = seq.problem.weights;
-    default_configuration = ApplyDefaultConfiguration(
-        header, {a.solver.max_iterations, a.beta, weights, a.variance_floor}, &seq);
+    default_configuration =
+        ApplyDefaultConfiguration(header,
+                                  {a.solver.max_iterations, a.beta, weights, a.variance_floor},
+                                  &seq,
+                                  ConsecutiveFrames(frames));
+    // The choices as flags: the same options, so the same fingerprint and
+    // bytes as one machine's tgpt reconstruct without flags.
+    a.solver.solver = "irls";
+    a.temporal = seq.problem.temporal;
+    a.features = seq.features.has_value();
+    if (a.features && !a.solver.max_iterations) a.solver.max_iterations = kDefaultOuterWithFeatures;
+    if (a.temporal) a.beta = seq.problem.beta;
+    a.weights = WeightModeName(seq.problem.weights);
+    if (seq.problem.weights == WeightMode::kVariance) a.variance_floor = seq.problem.variance_floor;
   }
   if (!render_jobs) {
     // The sequence is checked now (every file, its layers), as a window would.
@@ -244,7 +268,7 @@ int RunFarm(const FarmArgs& a) {
       return ReportError(s);
     }
   }
-  if (a.temporal && a.window > int(frames.size())) {
+  if (given.temporal && a.window > int(frames.size())) {
     return ReportError(
         Errorf("--window {}: larger than the sequence's {} frames", a.window, frames.size()));
   }
@@ -432,7 +456,8 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
       "--solver",
       a->solver.solver,
       "reconstruct: " + SolverNameList() +
-          " (default: none, tgpt reconstruct's default configuration from the frames' layers)");
+          " (default irls; with none of --solver, --temporal and --features, tgpt reconstruct's "
+          "default configuration, chosen from the frames' layers)");
   cmd->add_option("--preset", a->solver.preset, "reconstruct: irls preset");
   cmd->add_option(
       "--preconditioner", a->solver.preconditioner, "reconstruct: cg/irls/admm preconditioner");

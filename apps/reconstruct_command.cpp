@@ -119,7 +119,8 @@ int RunReconstruct(const ReconstructArgs& args) {
     default_configuration = ApplyDefaultConfiguration(
         first.header(0),
         {args.solver.max_iterations, args.beta, weights, args.variance_floor},
-        &options);
+        &options,
+        ConsecutiveFrames(frames));
     if (!args.quiet) {
       std::fprintf(stderr, "tgpt: default configuration: %s\n", default_configuration.c_str());
     }

@@ -149,9 +149,17 @@ std::string SequenceOptions::Fingerprint() const {
   return text;
 }
 
+bool ConsecutiveFrames(const std::vector<int>& frames) {
+  for (size_t i = 1; i < frames.size(); ++i) {
+    if (frames[i] != frames[i - 1] + 1) return false;
+  }
+  return true;
+}
+
 std::string ApplyDefaultConfiguration(const FrameHeader& header,
                                       const UserChoices& given,
-                                      SequenceOptions* options) {
+                                      SequenceOptions* options,
+                                      bool consecutive_frames) {
   auto has = [&](std::initializer_list<Layer> layers) {
     return std::all_of(layers.begin(), layers.end(), [&](Layer l) { return header.HasLayer(l); });
   };
@@ -161,7 +169,8 @@ std::string ApplyDefaultConfiguration(const FrameHeader& header,
   // gradients at all: a gpt --no-dt render keeps its spatial-only solve.
   const bool dt = has({Layer::kDt, Layer::kDtValid});
   const bool gradients = has({Layer::kDx}) || has({Layer::kDy});
-  options->problem.temporal = has({Layer::kForward, Layer::kBackward}) && (dt || !gradients);
+  options->problem.temporal =
+      consecutive_frames && has({Layer::kForward, Layer::kBackward}) && (dt || !gradients);
   const bool features = has({Layer::kAlbedo, Layer::kNormal, Layer::kDepth});
   options->features.reset();
   if (features) options->features = FeatureRegressionOptions{};
@@ -193,6 +202,7 @@ std::string ApplyDefaultConfiguration(const FrameHeader& header,
   (has({Layer::kForward, Layer::kBackward}) ? have : lack).push_back("motion both ways");
   (features ? have : lack).push_back("albedo/N/depth");
   (variances ? have : lack).push_back("variances");
+  if (!consecutive_frames) lack.push_back("consecutive frames");
   return fmt::format("--solver irls{}{}{}{}{} (the frames have: {}; lack: {})",
                      options->problem.temporal ? " --temporal" : "",
                      features ? " --features" : "",

@@ -100,9 +100,15 @@ struct UserChoices {                     // what the user gave explicitly
   std::optional<WeightMode> weights;     // --weights
   std::optional<double> variance_floor;  // --variance-floor
 };
+/// Frames that are not consecutive (`consecutive_frames` false: a strided
+/// --frames list) get no temporal terms, which need neighbouring frames.
 std::string ApplyDefaultConfiguration(const FrameHeader& header,
                                       const UserChoices& given,
-                                      SequenceOptions* options);
+                                      SequenceOptions* options,
+                                      bool consecutive_frames = true);
+
+/// Whether each frame number follows the one before it.
+bool ConsecutiveFrames(const std::vector<int>& frames);
 
 /// One solved window.
 struct WindowSolution {

@@ -404,18 +404,26 @@ Mat4 Object::TransformAt(double time) const {
 }
 
 double SceneDescription::BoundingRadius() const {
-  double radius = 0;
+  // A box holding every object at every time: per object, its keyframes'
+  // translations (the translation stays in their hull) widened by the
+  // largest scale times the mesh's largest |p| (rotation keeps lengths).
+  Vec3 lo(1e300, 1e300, 1e300), hi(-1e300, -1e300, -1e300);
   for (const Object& o : objects) {
     double extent = 0;
     for (const Vec3& p : o.mesh.positions) extent = std::max(extent, Length(p));
-    double translate = 0, scale = 0;
+    double scale = o.keys.empty() ? 1.0 : 0.0;
     for (const TransformKey& k : o.keys) {
-      translate = std::max(translate, Length(k.translate));
       scale = std::max({scale, std::abs(k.scale.x), std::abs(k.scale.y), std::abs(k.scale.z)});
     }
-    if (o.keys.empty()) scale = 1;
-    radius = std::max(radius, translate + scale * extent);
+    const double r = scale * extent;
+    const std::vector<TransformKey> identity(1);
+    for (const TransformKey& k : o.keys.empty() ? identity : o.keys) {
+      const Vec3& t = k.translate;
+      lo = {std::min(lo.x, t.x - r), std::min(lo.y, t.y - r), std::min(lo.z, t.z - r)};
+      hi = {std::max(hi.x, t.x + r), std::max(hi.y, t.y + r), std::max(hi.z, t.z + r)};
+    }
   }
+  const double radius = hi.x >= lo.x ? 0.5 * Length(hi - lo) : 0.0;
   return radius > 0 ? radius : 1.0;
 }
 

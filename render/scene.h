@@ -110,12 +110,13 @@ struct SceneDescription {
 
   double Time(int frame) const { return frame / fps; }
   Camera CameraAt(double time) const;
-  /// The radius of a sphere about the origin that holds every object at
-  /// every time: max over objects of max_k |translate_k| + max_k |scale_k|
-  /// times the mesh's largest |p| (rotation keeps lengths, and keyframes
-  /// interpolate linearly, so the bound holds between them). The same for
-  /// every frame, so that what depends on it (the environment map's share
-  /// of light samples) does not change from frame to frame.
+  /// The radius of a sphere about the centre of a box that holds every
+  /// object at every time: per object its keyframes' translations widened
+  /// by max_k |scale_k| times the mesh's largest |p| (rotation keeps
+  /// lengths, and keyframes interpolate linearly, so the bound holds between
+  /// them); 1 for an empty scene. The same for every frame, so that what
+  /// depends on it (the environment map's share of light samples) does not
+  /// change from frame to frame.
   double BoundingRadius() const;
 };
 

@@ -72,8 +72,9 @@ struct OffsetPath {
 
 /// The largest component of what the live offsets carry on through the
 /// base's bounce weight, before their shifts: exact for the connected ones
-/// (they take the base's bounce), and for the others their throughput so far
-/// times the base's weight; 0 when every offset is dead. The path's Russian
+/// (they take the base's bounce), and for the others (recently reconnected,
+/// whose bounce is f(wo', wi) cos / pdf, or apart) an estimate, their
+/// throughput so far times the base's weight; 0 when every offset is dead. The path's Russian
 /// roulette follows the largest of this and the base's throughput, so that
 /// an offset much brighter than its base is not cut at the base's small
 /// probability and then scaled up by it (a gradient firefly). Any function

@@ -197,9 +197,19 @@ TEST(FarmCommand, WithoutSolverFlagsItRunsTheDefaultConfigurationOfOneMachine) {
       dir.File("job")));
   ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
   EXPECT_NE(r.out.find("3 render tasks of up to 4 frames, 2 windows"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("default configuration: "), std::string::npos) << r.out;
-  EXPECT_EQ(testing::ReadFileBytes(dir.File("job/window.sbatch")).find("--solver"),
-            std::string::npos);
+  // The line tgpt reconstruct prints for the same frames.
+  const auto one = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --frames 0-11",
+                                       dir.File("one/f.%04d.exr"),
+                                       dir.File("one/again.%04d.exr")));
+  ASSERT_EQ(one.exit_code, 0) << one.err;
+  const std::string line = one.err.substr(0, one.err.find('\n'));
+  ASSERT_EQ(line.rfind("tgpt: default configuration: ", 0), 0u) << one.err;
+  EXPECT_NE(r.out.find("tgpt farm: " + line.substr(6)), std::string::npos) << r.out << "\n" << line;
+  // The windows get the choices as flags: none reads a frame outside its own.
+  const std::string window = testing::ReadFileBytes(dir.File("job/window.sbatch"));
+  EXPECT_NE(window.find("--solver irls"), std::string::npos) << window;
+  EXPECT_NE(window.find("--temporal"), std::string::npos) << window;
+  EXPECT_NE(window.find("--features"), std::string::npos) << window;
   for (int f = 0; f < 12; ++f) {
     EXPECT_TRUE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
                 testing::ReadFileBytes(dir.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
@@ -220,6 +230,16 @@ TEST(FarmCommand, WithoutSolverFlagsItRunsTheDefaultConfigurationOfOneMachine) {
                 testing::ReadFileBytes(dir.File(fmt::format("job2/reconstructed/f.{:04d}.exr", f))))
         << "reconstruction from --in, frame " << f;
   }
+  // Strided frames get no temporal terms (one window per frame), as in
+  // tgpt reconstruct, rather than an error about a --temporal nobody gave;
+  // a layer map with a scene needs --solver.
+  r = RunTgpt(fmt::format("farm '{}' --job '{}' --frames 0-10x2", scene, dir.File("job3")));
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  EXPECT_NE(r.out.find("6 windows"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("lack: consecutive frames"), std::string::npos) << r.out;
+  r = RunTgpt(fmt::format("farm '{}' --job '{}' --layers nuke", scene, dir.File("job4")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--layers nuke"), std::string::npos) << r.err;
 }
 
 TEST(FarmCommand, BadInputIsAOneLineError) {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <iterator>
 
@@ -48,6 +49,32 @@ TEST(Scene, KeyframesInterpolateAndHold) {
   const Mat4 m = o.TransformAt(0.3);
   const Vec3 p = m.AffineInverse().Point(m.Point({0.3, -2, 5}));
   EXPECT_NEAR(p.y, -2, 1e-12);
+}
+
+TEST(Scene, TheBoundingRadiusHoldsTheObjectsAtEveryTimeAboutTheirCentre) {
+  // A unit box far from the origin: the sphere is about its centre (the
+  // cube's half-diagonal, from the mesh's largest |p| = sqrt(3)/2), not the
+  // origin. Sliding 10 along x between two keys: half the swept length
+  // plus that, the same whatever the frame.
+  testing::ScratchDir dir;
+  auto scene = [&](const std::string& transform) {
+    return testing::LoadSceneText(dir,
+                                  fmt::format(R"({{
+  "width": 8, "height": 8, "frames": 4,
+  "camera": [{{"position": [0, 1, 3], "look_at": [0, 0, 0]}}],
+  "materials": {{"m": {{"type": "diffuse"}}}},
+  "objects": [{{"shape": "box", "material": "m", "transform": {}}}]
+}})",
+                                              transform));
+  };
+  const double half_diagonal = std::sqrt(3.0) / 2;
+  EXPECT_NEAR(scene(R"([{"translate": [500, 500, 500]}])").BoundingRadius(),
+              std::sqrt(3.0) * half_diagonal,
+              1e-9);
+  const SceneDescription moving = scene(
+      R"([{"time": 0, "translate": [0, 0, 0]}, {"time": 1, "translate": [10, 0, 0], "scale": [2, 2, 2]}])");
+  const double x = 5 + 2 * half_diagonal, yz = 2 * half_diagonal;
+  EXPECT_NEAR(moving.BoundingRadius(), std::sqrt(x * x + 2 * yz * yz), 1e-9);
 }
 
 TEST(Scene, CameraProjectsItsOwnRays) {
