@@ -229,16 +229,7 @@ TEST(Environment, SceneKeysLoadAndErrorsNameThem) {
   }
 }
 
-FrameBuffers RenderPt(const SceneDescription& scene, int spp, uint32_t seed = 1) {
-  RenderOptions o;
-  o.spp = spp;
-  o.seed = seed;
-  FrameBuffers f;
-  RenderStats stats;
-  const Status s = RenderFrame(scene, 0, o, &f, &stats);
-  EXPECT_TRUE(s.ok()) << s.message();
-  return f;
-}
+using testing::RenderPt;
 
 TEST(Environment, ADiffusePlaneReflectsTheMapsExactIrradiance) {
   // A 32 x 16 sky brightening towards the zenith, varying with azimuth, a

@@ -311,6 +311,20 @@ LineZ PixelsZ(const Renders& r, int c, bool dx) {
                  [&](size_t i) { return v[i] + ref_var[i] + ref_var[i + step]; });
 }
 
+// Per-pixel z of dx and dy in every channel: no pixel beyond 5, and a
+// mean square near 1 (0.6-1.5: the stored variances are neither too small
+// nor too large).
+void CheckGradientsPerPixel(const Renders& r, const std::string& what) {
+  for (int c = 0; c < 3; ++c) {
+    for (const bool dx : {true, false}) {
+      const LineZ z = PixelsZ(r, c, dx);
+      EXPECT_LT(z.max_z, 5.0) << what << (dx ? " dx" : " dy") << " channel " << c;
+      EXPECT_LT(z.mean_z2, 1.5) << what << (dx ? " dx" : " dy") << " channel " << c;
+      EXPECT_GT(z.mean_z2, 0.6) << what << (dx ? " dx" : " dy") << " channel " << c;
+    }
+  }
+}
+
 TEST(Gpt, TheShippedTexturedSceneHasUnbiasedGradientsPerPixelAndPerLine) {
   // data/scenes/textured.json at 20 x 20: texture edges on the floor, the
   // OBJ torus and the glossy ball. Measured: per-pixel largest z 2.8-3.4,
@@ -320,14 +334,7 @@ TEST(Gpt, TheShippedTexturedSceneHasUnbiasedGradientsPerPixelAndPerLine) {
   scene.width = scene.height = kSize;
   const Renders r = Render(scene, 128, 1024);
   CheckGradientsAndPrimal(r, "textured.json");
-  for (int c = 0; c < 3; ++c) {
-    for (const bool dx : {true, false}) {
-      const LineZ z = PixelsZ(r, c, dx);
-      EXPECT_LT(z.max_z, 5.0) << (dx ? "dx" : "dy") << " channel " << c;
-      EXPECT_LT(z.mean_z2, 1.5) << (dx ? "dx" : "dy") << " channel " << c;
-      EXPECT_GT(z.mean_z2, 0.6) << (dx ? "dx" : "dy") << " channel " << c;
-    }
-  }
+  CheckGradientsPerPixel(r, "textured.json");
 }
 
 // Environment maps: next-event estimation towards the map (chosen by power
@@ -368,13 +375,7 @@ TEST(Gpt, GradientsAreUnbiasedUnderAnEnvironmentMap) {
     const Renders r = Render(scene, 128, 1024);
     const std::string what = fmt::format("{} under the sky, light {}", material, light);
     CheckGradientsAndPrimal(r, what);
-    for (int c = 0; c < 3; ++c) {
-      for (const bool dx : {true, false}) {
-        const LineZ z = PixelsZ(r, c, dx);
-        EXPECT_LT(z.max_z, 5.0) << what << (dx ? " dx" : " dy") << " channel " << c;
-        EXPECT_LT(z.mean_z2, 1.5) << what << (dx ? " dx" : " dy") << " channel " << c;
-      }
-    }
+    CheckGradientsPerPixel(r, what);
   }
 }
 
@@ -396,16 +397,9 @@ TEST(Gpt, GradientsAreUnbiasedAcrossAFreeStandingPanel) {
     const Renders r =
         Render(testing::LoadSceneText(dir, PanelScene(light_x, width, emission)), 128, 1024);
     CheckGradientsAndPrimal(r, what);
-    for (int c = 0; c < 3; ++c) {
-      for (const bool dx : {true, false}) {
-        // Measured with the fix: largest 2.4-3.5, mean square 0.85-1.11
-        // over four seeds.
-        const LineZ z = PixelsZ(r, c, dx);
-        EXPECT_LT(z.max_z, 5.0) << what << (dx ? " dx" : " dy") << " channel " << c;
-        EXPECT_LT(z.mean_z2, 1.5) << what << (dx ? " dx" : " dy") << " channel " << c;
-        EXPECT_GT(z.mean_z2, 0.6) << what << (dx ? " dx" : " dy") << " channel " << c;
-      }
-    }
+    // Measured with the fix: largest 2.4-3.5, mean square 0.85-1.11 over
+    // four seeds.
+    CheckGradientsPerPixel(r, what);
   }
 }
 

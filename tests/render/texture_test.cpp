@@ -133,16 +133,7 @@ TEST(Texture, EightBitFilesAreDecodedFromSrgbAndFloatFilesAreLinear) {
   EXPECT_NE(s.message().find("junk.png"), std::string::npos) << s.message();
 }
 
-// Renders frame 0 of `scene` in pt mode at `spp` samples per pixel.
-FrameBuffers RenderPt(const SceneDescription& scene, int spp) {
-  RenderOptions o;
-  o.spp = spp;
-  FrameBuffers f;
-  RenderStats stats;
-  const Status s = RenderFrame(scene, 0, o, &f, &stats);
-  EXPECT_TRUE(s.ok()) << s.message();
-  return f;
-}
+using testing::RenderPt;
 
 // A quad facing the camera and filling its view, under a uniform
 // environment of radiance 1: a diffuse point reflects exactly its albedo
