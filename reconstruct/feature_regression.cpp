@@ -195,6 +195,19 @@ void Pack(const FeatureRegressionOptions& o,
       noise_scale[c] = float(std::min(rho, 1.0) * inv_spread[c] * inv_spread[c] / 3);
     }
   }
+  // Each pixel's variance, as nu_j reads it, at most noise_clamp times the
+  // channel's mean positive variance over the frame (the header's v-bar).
+  float v_max[3] = {0, 0, 0};
+  for (int c = 0; c < 3; ++c) {
+    if (!(noise_scale[c] > 0)) continue;
+    double sum = 0;
+    size_t count = 0;
+    for (float v : f.variance[size_t(c)]) {
+      if (std::isfinite(v) && v > 0) sum += v, ++count;
+    }
+    const double bound = count > 0 ? o.noise_clamp * sum / double(count) : 0.0;
+    v_max[c] = float(std::min(bound, double(std::numeric_limits<float>::max())));
+  }
   const float inv_a = float(1.0 / o.sigma_albedo), inv_n = float(1.0 / o.sigma_normal),
               inv_d = float(1.0 / o.sigma_depth);
   for (size_t i = 0; i < n; ++i) {
@@ -212,7 +225,7 @@ void Pack(const FeatureRegressionOptions& o,
     for (int c = 0; c < 3; ++c) {
       if (!(noise_scale[c] > 0)) continue;
       const float v = f.variance[size_t(c)][i];
-      q.noise += std::isfinite(v) && v > 0 ? noise_scale[c] * v : 0.0f;
+      q.noise += std::isfinite(v) && v > 0 ? noise_scale[c] * std::min(v, v_max[c]) : 0.0f;
     }
   }
 }
@@ -567,6 +580,7 @@ Status FeatureRegressionOptions::Validate() const {
   if (!(noise_ridge >= 0) || !std::isfinite(noise_ridge)) {
     return Errorf("feature noise ridge {}: must be >= 0", noise_ridge);
   }
+  if (!(noise_clamp > 0)) return Errorf("feature noise clamp {}: must be > 0", noise_clamp);
   if (!(outlier_scale > 0)) return Errorf("feature outlier scale {}: must be > 0", outlier_scale);
   if (spread_radius < 0 || spread_radius > 4096) {
     return Errorf("feature spread radius {}: must be in 0..4096", spread_radius);

@@ -20,7 +20,8 @@
 //
 // - N_i is the noise of the regressors X'/s_c in i's neighbourhood, when the
 //   frames carry the colour's variance v (of the pixel's mean):
-//     N_i = sum_j w_ij nu_j / W_i,   nu_j = 1/3 sum_c rho_c v_j,c / s_c^2,
+//     N_i = sum_j w_ij nu_j / W_i,
+//     nu_j = 1/3 sum_c rho_c min(v_j,c, noise_clamp vbar_c) / s_c^2,
 //     rho_c = min(1, sum |L X'_c|^2 / sum |L C_c|^2) over the frame's interior
 //   (L the 4-neighbour Laplacian: rho is the share of C's pixel noise that
 //   the solve kept). A regressor whose spread over the neighbourhood is at
@@ -31,7 +32,13 @@
 //   has structure well above its noise (an edge, a shadow, a caustic the
 //   gradients carry) the slopes stay. Without the variance (or where C's
 //   Laplacian is 0 everywhere, as in frames under 3 pixels wide), N_i = 0;
-//   non-finite and negative variances count as 0.
+//   non-finite and negative variances count as 0. vbar_c is the channel's
+//   mean positive variance over the frame: a few pixels whose estimate is
+//   far noisier than the rest (a light's edge, where coverage noise makes
+//   v hundreds of times the mean; a caustic found by one sample) would
+//   otherwise flatten every slope in their reach, differently in every
+//   frame. With noise_clamp 30 the Cornell box's flicker falls by a third
+//   or more (docs/reconstruction.md).
 // - The albedo terms (gamma), and kappa's, are there only with
 //   albedo_regressors (else lambda_x,i = lambda + eta N_i); E_i = max over i's 8 neighbours j
 //   of |a_j - a_i|^2 / s_a^2. Where the albedo changes within a pixel's
@@ -102,8 +109,11 @@ struct FeatureRegressionOptions {
   // samples than the paths, tgpt:auxSpp): a regressor as noisy as C copies
   // C's noise into the output (docs/reconstruction.md has the measurement).
   bool albedo_regressors = false;
-  double edge_ridge = 10;    // kappa, with albedo regressors
-  double noise_ridge = 4;    // eta (with the colour's variance)
+  double edge_ridge = 10;  // kappa, with albedo regressors
+  double noise_ridge = 4;  // eta (with the colour's variance)
+  // nu_j reads v_j,c at most noise_clamp times the channel's mean positive
+  // variance over the frame (infinity: unclamped).
+  double noise_clamp = 30;
   double outlier_scale = 2;  // k
   int spread_radius = 16;    // S
   /// An error names the option at fault.

@@ -132,7 +132,8 @@ std::string SequenceOptions::Fingerprint() const {
     const FeatureRegressionOptions& f = *features;
     text += fmt::format(
         " features.radius={},{} features.frames={} features.sigmas={},{},{} features.ridge={} "
-        "features.outliers={},{} features.edge_ridge={} features.noise_ridge={}",
+        "features.outliers={},{} features.edge_ridge={} features.noise_ridge={} "
+        "features.noise_clamp={}",
         f.radius,
         f.temporal_radius,
         f.temporal_frames,
@@ -143,7 +144,8 @@ std::string SequenceOptions::Fingerprint() const {
         f.outlier_scale,
         f.spread_radius,
         f.edge_ridge,
-        f.noise_ridge);
+        f.noise_ridge,
+        f.noise_clamp);
   }
   if (sanitize) text += " sanitize";
   return text;

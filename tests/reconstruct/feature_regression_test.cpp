@@ -8,6 +8,7 @@
 #include <oneapi/tbb/global_control.h>
 
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <random>
 
@@ -502,6 +503,59 @@ TEST(FeatureRegression, TheNoiseRidgeStopsTheFitCopyingTheAnswersNoise) {
   for (int c = 0; c < 3; ++c) {
     EXPECT_EQ(0, std::memcmp(off[c].data(), without[c].data(), off[c].size() * sizeof(float)));
   }
+}
+
+TEST(FeatureRegression, AFewHugeVariancesDoNotFlattenTheirNeighbourhood) {
+  // The shadow edge of the test above, with the colour's variance sigma^2
+  // everywhere but at four pixels beside the edge, whose variance is 10^3
+  // times that (a light's edge, a caustic found by one sample). Unclamped,
+  // their nu_j dominates N_i over the neighbourhood and the ridge flattens
+  // the slopes that carry the edge; clamped at 30 times the frame's mean,
+  // the edge stays about as it is with uniform variances. Measured: RMS
+  // error at the edge's two columns 0.119 uniform, 0.131 clamped, 0.307
+  // unclamped.
+  const int w = 48, h = 32, edge = 24;
+  const float sigma = 0.3f;
+  Scene s(w, h, 1);
+  std::mt19937 rng(11);
+  std::normal_distribution<float> n01;
+  auto truth = [&](int x) { return x >= edge ? 3.0f : 1.0f; };
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const size_t i = s.Index(0, x, y);
+      for (int c = 0; c < 3; ++c) {
+        const float e = sigma * n01(rng);
+        s.color[c][i] = truth(x) + e;
+        s.x[c][i] = truth(x) + 0.6f * e;
+      }
+    }
+  }
+  for (auto& v : s.variance) v.assign(size_t(w) * h, sigma * sigma);
+  FeatureRegressionOptions o;
+  const auto uniform = s.Run(o);
+  for (int y = 4; y < h; y += 8) {
+    for (auto& v : s.variance) v[s.Index(0, edge - 3, y)] = 1e3f * sigma * sigma;
+  }
+  auto edge_error = [&](const std::vector<std::vector<float>>& out) {
+    double e2 = 0;
+    int n = 0;
+    for (int y = 0; y < h; ++y) {
+      for (int x : {edge - 1, edge}) {
+        const double e = out[0][s.Index(0, x, y)] - truth(x);
+        e2 += e * e;
+        ++n;
+      }
+    }
+    return std::sqrt(e2 / n);
+  };
+  const double with_uniform = edge_error(uniform), clamped = edge_error(s.Run(o));
+  o.noise_clamp = std::numeric_limits<double>::infinity();
+  const double unclamped = edge_error(s.Run(o));
+  EXPECT_LT(clamped, 1.2 * with_uniform)
+      << "uniform " << with_uniform << ", unclamped " << unclamped;
+  EXPECT_GT(unclamped, 2 * clamped) << "clamped " << clamped << ", unclamped " << unclamped;
+  o.noise_clamp = 0;
+  EXPECT_FALSE(o.Validate().ok());
 }
 
 TEST(FeatureRegression, SameBitsForAnyThreadCount) {
