@@ -446,30 +446,38 @@ TEST(FeatureRegression, TheEdgeRidgeTurnsEdgePixelsIntoAlbedoFitsAndLeavesTheRes
   EXPECT_NEAR(edge_ratio, 1, 0.02);
 }
 
-TEST(FeatureRegression, TheNoiseRidgeStopsTheFitCopyingTheAnswersNoise) {
-  // One surface lit 1 | 3 (a shadow edge at column 24: the albedo is the
-  // same on both sides, so only X' can carry it). C has noise sigma; the
-  // answer X kept 60% of that same noise (a solve from noisy gradients), so
-  // X' and T share it and the fit, free to follow X', copies it. With the
-  // colour's variance the noise ridge shrinks the slopes where X' is flat
-  // up to its noise, and keeps them across the edge, whose step (2) is far
-  // above it.
-  const int w = 48, h = 32, edge = 24;
-  const float sigma = 0.3f;
-  Scene s(w, h, 1);
+// One 48 x 32 surface lit 1 | 3 (a shadow edge at column kShadowEdge: the
+// albedo is the same on both sides, so only X' can carry it). C has noise
+// sigma; the answer X kept 60% of that same noise (a solve from noisy
+// gradients), so X' and T share it.
+constexpr int kShadowW = 48, kShadowH = 32, kShadowEdge = 24;
+float ShadowTruth(int x) { return x >= kShadowEdge ? 3.0f : 1.0f; }
+Scene ShadowEdgeScene(float sigma) {
+  Scene s(kShadowW, kShadowH, 1);
   std::mt19937 rng(11);
   std::normal_distribution<float> n01;
-  auto truth = [&](int x) { return x >= edge ? 3.0f : 1.0f; };
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
+  for (int y = 0; y < kShadowH; ++y) {
+    for (int x = 0; x < kShadowW; ++x) {
       const size_t i = s.Index(0, x, y);
       for (int c = 0; c < 3; ++c) {
         const float e = sigma * n01(rng);
-        s.color[c][i] = truth(x) + e;
-        s.x[c][i] = truth(x) + 0.6f * e;
+        s.color[c][i] = ShadowTruth(x) + e;
+        s.x[c][i] = ShadowTruth(x) + 0.6f * e;
       }
     }
   }
+  return s;
+}
+
+TEST(FeatureRegression, TheNoiseRidgeStopsTheFitCopyingTheAnswersNoise) {
+  // ShadowEdgeScene: the fit, free to follow X', copies the noise X' and T
+  // share. With the colour's variance the noise ridge shrinks the slopes
+  // where X' is flat up to its noise, and keeps them across the edge, whose
+  // step (2) is far above it.
+  const int w = kShadowW, h = kShadowH, edge = kShadowEdge;
+  const float sigma = 0.3f;
+  Scene s = ShadowEdgeScene(sigma);
+  auto truth = ShadowTruth;
   FeatureRegressionOptions o;
   const auto without = s.Run(o);
   Scene with_variance = s;
@@ -514,22 +522,10 @@ TEST(FeatureRegression, AFewHugeVariancesDoNotFlattenTheirNeighbourhood) {
   // the edge stays about as it is with uniform variances. Measured: RMS
   // error at the edge's two columns 0.119 uniform, 0.131 clamped, 0.307
   // unclamped.
-  const int w = 48, h = 32, edge = 24;
+  const int w = kShadowW, h = kShadowH, edge = kShadowEdge;
   const float sigma = 0.3f;
-  Scene s(w, h, 1);
-  std::mt19937 rng(11);
-  std::normal_distribution<float> n01;
-  auto truth = [&](int x) { return x >= edge ? 3.0f : 1.0f; };
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      const size_t i = s.Index(0, x, y);
-      for (int c = 0; c < 3; ++c) {
-        const float e = sigma * n01(rng);
-        s.color[c][i] = truth(x) + e;
-        s.x[c][i] = truth(x) + 0.6f * e;
-      }
-    }
-  }
+  Scene s = ShadowEdgeScene(sigma);
+  auto truth = ShadowTruth;
   for (auto& v : s.variance) v.assign(size_t(w) * h, sigma * sigma);
   FeatureRegressionOptions o;
   const auto uniform = s.Run(o);
