@@ -196,16 +196,25 @@ void Pack(const FeatureRegressionOptions& o,
     }
   }
   // Each pixel's variance, as nu_j reads it, at most noise_clamp times the
-  // channel's mean positive variance over the frame (the header's v-bar).
+  // channel's mean positive variance over the frame (the header's v-bar):
+  // the mean of the variances so clamped, found by iterating from the
+  // plain mean (each pass lowers it; a few reach the fixed point), so that
+  // one firefly's variance (millions of times the rest) does not lift the
+  // bound past every other pixel.
   float v_max[3] = {0, 0, 0};
   for (int c = 0; c < 3; ++c) {
     if (!(noise_scale[c] > 0)) continue;
-    double sum = 0;
-    size_t count = 0;
-    for (float v : f.variance[size_t(c)]) {
-      if (std::isfinite(v) && v > 0) sum += v, ++count;
+    double bound = std::numeric_limits<double>::infinity();
+    for (int pass = 0; pass < 32; ++pass) {
+      const double before = bound;
+      double sum = 0;
+      size_t count = 0;
+      for (float v : f.variance[size_t(c)]) {
+        if (std::isfinite(v) && v > 0) sum += std::min(double(v), bound), ++count;
+      }
+      bound = count > 0 ? o.noise_clamp * sum / double(count) : 0.0;
+      if (!(bound < before * (1 - 1e-4))) break;
     }
-    const double bound = count > 0 ? o.noise_clamp * sum / double(count) : 0.0;
     v_max[c] = float(std::min(bound, double(std::numeric_limits<float>::max())));
   }
   const float inv_a = float(1.0 / o.sigma_albedo), inv_n = float(1.0 / o.sigma_normal),
@@ -580,7 +589,7 @@ Status FeatureRegressionOptions::Validate() const {
   if (!(noise_ridge >= 0) || !std::isfinite(noise_ridge)) {
     return Errorf("feature noise ridge {}: must be >= 0", noise_ridge);
   }
-  if (!(noise_clamp > 0)) return Errorf("feature noise clamp {}: must be > 0", noise_clamp);
+  if (!(noise_clamp >= 1)) return Errorf("feature noise clamp {}: must be >= 1", noise_clamp);
   if (!(outlier_scale > 0)) return Errorf("feature outlier scale {}: must be > 0", outlier_scale);
   if (spread_radius < 0 || spread_radius > 4096) {
     return Errorf("feature spread radius {}: must be in 0..4096", spread_radius);

@@ -33,11 +33,13 @@
 //   gradients carry) the slopes stay. Without the variance (or where C's
 //   Laplacian is 0 everywhere, as in frames under 3 pixels wide), N_i = 0;
 //   non-finite and negative variances count as 0. vbar_c is the channel's
-//   mean positive variance over the frame: a few pixels whose estimate is
+//   mean positive variance over the frame, each taken at most noise_clamp
+//   vbar_c (the fixed point of that winsorised mean, so that one firefly's
+//   variance does not lift the bound past every pixel): a few pixels whose estimate is
 //   far noisier than the rest (a light's edge, where coverage noise makes
 //   v hundreds of times the mean; a caustic found by one sample) would
 //   otherwise flatten every slope in their reach, differently in every
-//   frame. With noise_clamp 30 the Cornell box's flicker falls by a third
+//   frame. With noise_clamp 30 the Cornell box's flicker falls by about half
 //   or more (docs/reconstruction.md).
 // - The albedo terms (gamma), and kappa's, are there only with
 //   albedo_regressors (else lambda_x,i = lambda + eta N_i); E_i = max over i's 8 neighbours j
@@ -112,7 +114,7 @@ struct FeatureRegressionOptions {
   double edge_ridge = 10;  // kappa, with albedo regressors
   double noise_ridge = 4;  // eta (with the colour's variance)
   // nu_j reads v_j,c at most noise_clamp times the channel's mean positive
-  // variance over the frame (infinity: unclamped).
+  // variance over the frame (vbar above; at least 1, infinity: unclamped).
   double noise_clamp = 30;
   double outlier_scale = 2;  // k
   int spread_radius = 16;    // S

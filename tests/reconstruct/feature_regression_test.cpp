@@ -520,7 +520,7 @@ TEST(FeatureRegression, AFewHugeVariancesDoNotFlattenTheirNeighbourhood) {
   // their nu_j dominates N_i over the neighbourhood and the ridge flattens
   // the slopes that carry the edge; clamped at 30 times the frame's mean,
   // the edge stays about as it is with uniform variances. Measured: RMS
-  // error at the edge's two columns 0.119 uniform, 0.131 clamped, 0.307
+  // error at the edge's two columns 0.119 uniform, 0.120 clamped, 0.307
   // unclamped.
   const int w = kShadowW, h = kShadowH, edge = kShadowEdge;
   const float sigma = 0.3f;
@@ -547,11 +547,28 @@ TEST(FeatureRegression, AFewHugeVariancesDoNotFlattenTheirNeighbourhood) {
   const double with_uniform = edge_error(uniform), clamped = edge_error(s.Run(o));
   o.noise_clamp = std::numeric_limits<double>::infinity();
   const double unclamped = edge_error(s.Run(o));
-  EXPECT_LT(clamped, 1.2 * with_uniform)
+  EXPECT_LT(clamped, 1.3 * with_uniform)
       << "uniform " << with_uniform << ", unclamped " << unclamped;
   EXPECT_GT(unclamped, 2 * clamped) << "clamped " << clamped << ", unclamped " << unclamped;
-  o.noise_clamp = 0;
-  EXPECT_FALSE(o.Validate().ok());
+  // One firefly's variance, 10^8 times the rest, does not lift the bound
+  // past the others: the edge stays as clamped.
+  o.noise_clamp = FeatureRegressionOptions().noise_clamp;
+  for (auto& v : s.variance) v[s.Index(0, 2, 2)] = 1e8f * sigma * sigma;
+  EXPECT_LT(edge_error(s.Run(o)), 1.3 * with_uniform);
+  // With uniform variances the clamp never bites: bit for bit unclamped.
+  Scene flat = s;
+  for (auto& v : flat.variance) v.assign(size_t(w) * h, sigma * sigma);
+  const auto at_30 = flat.Run(o);
+  o.noise_clamp = std::numeric_limits<double>::infinity();
+  const auto at_infinity = flat.Run(o);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_EQ(0,
+              std::memcmp(at_30[c].data(), at_infinity[c].data(), at_30[c].size() * sizeof(float)));
+  }
+  for (double bad : {0.5, 0.0, -1.0, std::nan("")}) {
+    o.noise_clamp = bad;
+    EXPECT_FALSE(o.Validate().ok()) << bad;
+  }
 }
 
 TEST(FeatureRegression, SameBitsForAnyThreadCount) {

@@ -217,11 +217,12 @@ TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {
   SequenceOptions guided = base;
   guided.features = FeatureRegressionOptions{};
   EXPECT_NE(guided.Fingerprint(), f);
-  std::vector<SequenceOptions> regression(4, guided);
+  std::vector<SequenceOptions> regression(5, guided);
   regression[0].features->noise_ridge = 2;
   regression[1].features->edge_ridge = 30;
   regression[2].features->outlier_scale = 4;
   regression[3].features->ridge = 2e-3;
+  regression[4].features->noise_clamp = 10;
   for (size_t i = 0; i < regression.size(); ++i) {
     EXPECT_NE(regression[i].Fingerprint(), guided.Fingerprint()) << "regression " << i;
   }
