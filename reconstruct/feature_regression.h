@@ -40,7 +40,7 @@
 //   v hundreds of times the mean; a caustic found by one sample) would
 //   otherwise flatten every slope in their reach, differently in every
 //   frame. With noise_clamp 30 the Cornell box's flicker falls by about half
-//   or more (docs/reconstruction.md).
+//   (docs/reconstruction.md).
 // - The albedo terms (gamma), and kappa's, are there only with
 //   albedo_regressors (else lambda_x,i = lambda + eta N_i); E_i = max over i's 8 neighbours j
 //   of |a_j - a_i|^2 / s_a^2. Where the albedo changes within a pixel's
