@@ -106,10 +106,6 @@ Status MemoryLimitOfMem(const std::string& mem, std::string* limit) {
   return ParseByteSize(*limit, &bytes);
 }
 
-// Whether the reconstruction is tgpt reconstruct's default configuration
-// (no --solver, --temporal or --features), chosen from the frames' layers.
-bool ByDefault(const FarmArgs& a) { return a.solver.solver.empty() && !a.temporal && !a.features; }
-
 // The reconstruct options every window and the blend share (so that the
 // window files' tgpt:reconstruction matches).
 std::string ReconstructFlags(const FarmArgs& a) {
@@ -152,7 +148,9 @@ int RunFarm(const FarmArgs& given) {
   // into the scripts as explicit flags (below), so that no window job has to
   // read a frame outside its own to choose them.
   FarmArgs a = given;
-  const bool by_default = ByDefault(given);
+  // tgpt reconstruct's default configuration: no --solver, --temporal or
+  // --features.
+  const bool by_default = given.solver.solver.empty() && !given.temporal && !given.features;
   // Check everything a task would refuse, here, before any job runs.
   RenderOptions render;
   render.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;

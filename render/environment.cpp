@@ -125,25 +125,32 @@ Vec3 Environment::DirectionOf(double column, double row) const {
   return {s * std::sin(phi), std::cos(theta), -s * std::cos(phi)};
 }
 
+Vec3 Environment::Map::RadianceAt(int i, int j) const {
+  const float* p = &rgb[(size_t(j) * width + i) * 3];
+  return {p[0], p[1], p[2]};
+}
+
+double Environment::Map::PdfAt(int i, int j) const {
+  const double* row = &column_cdf[size_t(j) * width];
+  const double p_row = row_cdf[size_t(j)] - (j > 0 ? row_cdf[size_t(j) - 1] : 0.0);
+  const double p_column = row[i] - (i > 0 ? row[i - 1] : 0.0);
+  const double omega = 2 * kPi / width * (CosTop(j, height) - CosTop(j + 1, height));
+  return omega > 0 ? p_row * p_column / omega : 0.0;
+}
+
 Vec3 Environment::Radiance(const Vec3& d) const {
   if (!map_) return constant_;
   if (!std::isfinite(d.x + d.y + d.z)) return {};
   int i = 0, j = 0;
   PixelOf(d, &i, &j);
-  const float* p = &map_->rgb[(size_t(j) * map_->width + i) * 3];
-  return {p[0], p[1], p[2]};
+  return map_->RadianceAt(i, j);
 }
 
 double Environment::Pdf(const Vec3& d) const {
   if (!map_ || !std::isfinite(d.x + d.y + d.z)) return 0;
-  const Map& m = *map_;
   int i = 0, j = 0;
   PixelOf(d, &i, &j);
-  const double* row = &m.column_cdf[size_t(j) * m.width];
-  const double p_row = m.row_cdf[size_t(j)] - (j > 0 ? m.row_cdf[size_t(j) - 1] : 0.0);
-  const double p_column = row[i] - (i > 0 ? row[i - 1] : 0.0);
-  const double omega = 2 * kPi / m.width * (CosTop(j, m.height) - CosTop(j + 1, m.height));
-  return omega > 0 ? p_row * p_column / omega : 0.0;
+  return map_->PdfAt(i, j);
 }
 
 EnvironmentSample Environment::Sample(double u0, double u1) const {
@@ -161,8 +168,10 @@ EnvironmentSample Environment::Sample(double u0, double u1) const {
   s.direction = {sin_theta * std::sin(phi), cos_theta, -sin_theta * std::cos(phi)};
   // The pixel the direction maps back to is (i, j) up to rounding at its
   // edges; reading it back keeps the radiance and pdf those of one pixel.
-  s.radiance = Radiance(s.direction);
-  s.pdf = Pdf(s.direction);
+  int ri = 0, rj = 0;
+  PixelOf(s.direction, &ri, &rj);
+  s.radiance = m.RadianceAt(ri, rj);
+  s.pdf = m.PdfAt(ri, rj);
   return s;
 }
 

@@ -68,8 +68,7 @@ class Environment {
                            Environment* out);
 
   bool is_black() const { return map_ == nullptr && !(constant_.MaxComponent() > 0); }
-  bool is_sampled() const { return map_ != nullptr; }
-  bool is_map() const { return map_ != nullptr; }
+  bool is_sampled() const { return map_ != nullptr; }  // a map
 
   /// The radiance arriving from unit direction d (travelling along -d);
   /// black for a direction that is not finite.
@@ -97,6 +96,8 @@ class Environment {
     // Sampling: the marginal over rows and each row's conditional over
     // columns, as cumulative sums ending at 1.
     std::vector<double> row_cdf, column_cdf;
+    Vec3 RadianceAt(int column, int row) const;
+    double PdfAt(int column, int row) const;  // per unit solid angle
     double mean_max = 0;
   };
   Vec3 constant_{0, 0, 0};

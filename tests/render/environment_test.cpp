@@ -167,7 +167,7 @@ TEST(Environment, FilesAreReadScaledAndCheckedWithOneLineErrors) {
   Environment e;
   Status s = Environment::Load(dir.File("sky.exr"), Vec3(2, 1, 0.5), 0, &e);
   ASSERT_TRUE(s.ok()) << s.message();
-  EXPECT_TRUE(e.is_map() && e.is_sampled() && !e.is_black());
+  EXPECT_TRUE(e.is_sampled() && !e.is_black());
   const Vec3 left = e.Radiance(e.DirectionOf(0.5, 0.5)),
              right = e.Radiance(e.DirectionOf(1.5, 0.5));
   EXPECT_EQ(left.x, 2);
@@ -209,7 +209,7 @@ TEST(Environment, SceneKeysLoadAndErrorsNameThem) {
   WriteImage(dir.File("sky.exr"), 4, 2, 3, OIIO::TypeDesc::HALF, std::vector<float>(24, 0.5f));
   const SceneDescription scene = testing::LoadSceneText(
       dir, MapScene(R"({"map": "sky.exr", "scale": [2, 2, 4], "rotate": 30})"));
-  EXPECT_TRUE(scene.environment.is_map());
+  EXPECT_TRUE(scene.environment.is_sampled());
   EXPECT_EQ(scene.environment.Radiance(Vec3(0, 1, 0)).z, 2);
   const std::string path = dir.File("scene.json");
   for (const auto& [environment, key] :
