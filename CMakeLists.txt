@@ -96,7 +96,7 @@ tgpt_add_library(tgpt_render
   render/shift.cpp
   render/texture.cpp
   render/path_tracer.cpp)
-target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb PRIVATE tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json OpenImageIO::OpenImageIO)
+target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb PRIVATE tgpt_motion tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json OpenImageIO::OpenImageIO)
 
 tgpt_add_library(tgpt_metrics
   metrics/metrics.cpp)

@@ -83,10 +83,12 @@ int RunRender(const RenderArgs& a) {
   ProgressBar progress("render", int(frames.size()), a.quiet);
   double render_seconds = 0;
   int64_t paths = 0, rays = 0;
+  // Consecutive frames share their dt replays (render/path_tracer.h).
+  SequenceRenderer renderer(scene, options);
   for (size_t i = 0; i < frames.size(); ++i) {
     FrameBuffers frame;
     RenderStats stats;
-    if (Status s = RenderFrame(scene, frames[i], options, &frame, &stats); !s.ok()) {
+    if (Status s = renderer.Render(frames[i], &frame, &stats); !s.ok()) {
       return ReportError(Errorf("{}: frame {}: {}", a.scene, frames[i], s.message()));
     }
     const std::string path = out.Path(frames[i]);

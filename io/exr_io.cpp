@@ -43,6 +43,7 @@ constexpr const char* kAttrReconstruction = "tgpt:reconstruction";
 constexpr const char* kAttrWindow = "tgpt:window";
 constexpr const char* kAttrGradients = "tgpt:gradients";
 constexpr const char* kAttrPrimal = "tgpt:primal";
+constexpr const char* kAttrDtMotion = "tgpt:dtMotion";
 
 const char* CompressionName(exr_compression_t c) {
   switch (c) {
@@ -189,6 +190,8 @@ void TakeAttribute(const exr_attribute_t& a, FrameHeader* header) {
       m.gradients = Printable(a);
     } else if (name == kAttrPrimal) {
       m.primal = Printable(a);
+    } else if (name == kAttrDtMotion) {
+      m.dt_motion = Printable(a);
     } else {
       typed = false;
     }
@@ -421,6 +424,7 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
     if (m.window) header.insert(kAttrWindow, Imf::IntAttribute(*m.window));
     if (m.gradients) header.insert(kAttrGradients, Imf::StringAttribute(*m.gradients));
     if (m.primal) header.insert(kAttrPrimal, Imf::StringAttribute(*m.primal));
+    if (m.dt_motion) header.insert(kAttrDtMotion, Imf::StringAttribute(*m.dt_motion));
     auto matrix = [](const std::array<float, 16>& v) {
       return Imf::M44fAttribute(Imath::M44f(v[0],
                                             v[1],

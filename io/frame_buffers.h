@@ -80,7 +80,14 @@ struct FrameMetadata {
   // paths alone, as in gpt frames written before the attribute). Not on
   // reconstructed frames.
   std::optional<std::string> primal;  // tgpt:primal
+  // gpt frames with dt: which pixel of frame k+1 dt pairs with p.
+  // kDtMotionWholePixels: p + round(forward_k(p)), rounding halves away
+  // from zero (motion/warp.h's WholePixelMotion), as tgpt's renderer pairs
+  // them; absent: p + forward_k(p), sampled bilinearly.
+  std::optional<std::string> dt_motion;  // tgpt:dtMotion
 };
+
+inline constexpr std::string_view kDtMotionWholePixels = "whole pixels";
 
 inline constexpr std::string_view kPrimalMis = "mis";
 inline constexpr std::string_view kPrimalBase = "base";

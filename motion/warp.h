@@ -66,6 +66,13 @@ inline float SampleBilinear(std::span<const float> plane, int w, int h, const Bi
          BilinearTap::Weight(tap.fx, tap.fy, 3) * plane[i + sx + sy];
 }
 
+/// The whole-pixel motion of a dt pair (tgpt:dtMotion = "whole pixels",
+/// docs/format.md): the renderer pairs pixel p of frame k with pixel
+/// p + WholePixelMotion(forward_k(p)) of frame k+1, and the reconstruction's
+/// temporal rows of such frames tap that pixel alone. Rounds halves away
+/// from zero; a non-finite motion stays as it is (no pixel).
+inline float WholePixelMotion(float m) { return std::isfinite(m) ? std::round(m) : m; }
+
 /// out(p) = image(p + flow(p)), bilinear (BilinearTapAt). `inside`, when
 /// not empty, is set to 1 where p + flow(p) lies inside the image and 0
 /// elsewhere (there out is 0).

@@ -141,6 +141,7 @@ py::dict MetadataToDict(const FrameHeader& header, const LayerMap& map) {
   put("window", m.window);
   put("gradients", m.gradients);
   put("primal", m.primal);
+  put("dt_motion", m.dt_motion);
   return d;
 }
 
@@ -166,6 +167,7 @@ FrameMetadata DictToMetadata(const py::dict& d) {
   Get(d, "window", &m.window);
   Get(d, "gradients", &m.gradients);
   Get(d, "primal", &m.primal);
+  Get(d, "dt_motion", &m.dt_motion);
   return m;
 }
 

@@ -253,6 +253,13 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
       }
       Append(&p.forward_u, f.Channel("forward.u"));
       Append(&p.forward_v, f.Channel("forward.v"));
+      if (dt && f.metadata().dt_motion == kDtMotionWholePixels) {
+        // dt pairs whole pixels: the rows tap the pixel the renderer paired.
+        for (size_t i = p.forward_u.size() - n; i < p.forward_u.size(); ++i) {
+          p.forward_u[i] = WholePixelMotion(p.forward_u[i]);
+          p.forward_v[i] = WholePixelMotion(p.forward_v[i]);
+        }
+      }
     }
     const bool split = SplitsEmitted(f.metadata(), f.HasLayer(Layer::kEmitted));
     for (int c = 0; c < 3; ++c) {

@@ -658,6 +658,7 @@ Status SequenceReconstructor::Finish(int index, PendingFrame* p, const FrameSink
   out.metadata().window.reset();
   out.metadata().gradients.reset();  // the output has no gradient layers
   out.metadata().primal.reset();     // nor a primal estimate
+  out.metadata().dt_motion.reset();  // nor dt
   out.metadata().reconstruction = options_.Fingerprint();
   out.other_attributes().clear();
   // The very-direct split: the solve was for C - E; E is added back here,

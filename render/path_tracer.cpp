@@ -6,6 +6,7 @@
 #include <numeric>
 
 #include "io/stopwatch.h"
+#include "motion/warp.h"
 #include "render/bsdf.h"
 #include "render/sampler.h"
 
@@ -27,6 +28,10 @@ Status RenderOptions::Validate() const {
   }
   if (aux_spp < 0 || aux_spp > 65536) return Errorf("--aux-spp {}: must be in 0..65536", aux_spp);
   if (path.rr_depth < 1) return Status::Error("Russian roulette depth must be >= 1");
+  if (mode == RenderMode::kGpt && temporal_gradients && spp < 2) {
+    // Half of a frame's samples replay the previous frame's (Buckets).
+    return Errorf("--spp {}: gpt with temporal gradients needs >= 2 (or --no-dt)", spp);
+  }
   if (!(path.shift_roughness >= 0 && path.shift_roughness <= 1)) {
     return Errorf("--shift-roughness {}: must be in [0, 1]", path.shift_roughness);
   }
@@ -57,6 +62,11 @@ struct Moments {
 struct PixelMotion {
   double fu = 0, fv = 0, bu = 0, bv = 0;
   float depth = 0;
+  // The surface (-1: the environment), its point at t_{k+1} and whether the
+  // camera of frame k+1 sees that point in front of it.
+  int object = -1;
+  Vec3 next_point;
+  bool next_ok = false;
   bool dt_valid = false;
 };
 
@@ -106,22 +116,18 @@ void AuxFeatures(const EmbreeScene& embree,
   }
 }
 
-// What a frame's pixels are traced with: the scene at t_k (and at t_{k+1}
-// for the temporal offset paths), the cameras of frames k-1, k and k+1, and
-// each object's motion from t_k to the neighbouring frames' times.
-struct FrameSetup {
-  FrameSetup(const SceneDescription& scene, int frame)
-      : camera(scene.CameraAt(scene.Time(frame))),
-        camera_next(scene.CameraAt(scene.Time(frame + 1))),
-        camera_prev(scene.CameraAt(scene.Time(frame - 1))) {}
+// The scene at the time of one frame, as its pixels are traced: the BVH at
+// t_k, the cameras of frames k-1, k and k+1, and each object's motion from
+// t_k to the neighbouring frames' times.
+struct FrameScene {
+  FrameScene(const SceneDescription& scene, int k)
+      : frame(k),
+        camera(scene.CameraAt(scene.Time(k))),
+        camera_next(scene.CameraAt(scene.Time(k + 1))),
+        camera_prev(scene.CameraAt(scene.Time(k - 1))) {}
 
-  // Builds the scenes and the objects' motion.
-  Status Build(const SceneDescription& scene, int frame, const RenderOptions& options) {
+  Status Build(const SceneDescription& scene) {
     TGPT_RETURN_IF_ERROR(embree.Build(scene, scene.Time(frame)));
-    // The scene's last frame has no next one.
-    has_next =
-        options.mode == RenderMode::kGpt && options.temporal_gradients && frame + 1 < scene.frames;
-    if (has_next) TGPT_RETURN_IF_ERROR(embree_next.Build(scene, scene.Time(frame + 1)));
     to_next.resize(scene.objects.size());
     to_prev.resize(scene.objects.size());
     for (size_t o = 0; o < scene.objects.size(); ++o) {
@@ -132,16 +138,23 @@ struct FrameSetup {
     return Status::Ok();
   }
 
+  int frame;
   Camera camera, camera_next, camera_prev;
-  EmbreeScene embree, embree_next;
-  bool has_next = false;  // frame k+1 is traced (gpt with dt, not the last frame)
+  EmbreeScene embree;
   std::vector<Mat4> to_next, to_prev;
 };
 
+// Builds the scene of frame k.
+Status BuildFrameScene(const SceneDescription& scene, int k, std::unique_ptr<FrameScene>* out) {
+  auto s = std::make_unique<FrameScene>(scene, k);
+  TGPT_RETURN_IF_ERROR(s->Build(scene));
+  *out = std::move(s);
+  return Status::Ok();
+}
+
 // Depth and motion of the surface seen through the centre of pixel (x, y)
-// of a w x h film, and whether frame k+1 sees it at its new position (one
-// more ray, counted in *rays).
-PixelMotion TraceMotion(const FrameSetup& s, int x, int y, int w, int h, int64_t* rays) {
+// (one ray, counted in *rays), and what VisibleInNext needs of it.
+PixelMotion TraceMotion(const FrameScene& s, int x, int y, int64_t* rays) {
   PixelMotion pm;
   const double cx = x + 0.5, cy = y + 0.5;
   const Ray ray = s.camera.GenerateRay(cx, cy);
@@ -150,39 +163,99 @@ PixelMotion TraceMotion(const FrameSetup& s, int x, int y, int w, int h, int64_t
   // Motion is the difference of two projections of the same point, so
   // static content gets exactly 0 whatever the rounding of the hit point.
   double px = cx, py = cy, nx = cx, ny = cy, bx = cx, by = cy;
-  bool next_ok = false;
-  Vec3 next_point;
   if (hit.hit) {
     pm.depth = float(hit.t);
+    pm.object = hit.object;
     if (!s.camera.Project(hit.point, &px, &py)) px = cx, py = cy;
-    next_point = s.to_next[size_t(hit.object)].Point(hit.point);
-    next_ok = s.camera_next.Project(next_point, &nx, &ny);
-    if (!next_ok) nx = px, ny = py;
+    pm.next_point = s.to_next[size_t(hit.object)].Point(hit.point);
+    pm.next_ok = s.camera_next.Project(pm.next_point, &nx, &ny);
+    if (!pm.next_ok) nx = px, ny = py;
     if (!s.camera_prev.Project(s.to_prev[size_t(hit.object)].Point(hit.point), &bx, &by))
       bx = px, by = py;
   } else {
     pm.depth = kMissDepth;
     if (!s.camera.ProjectDirection(ray.direction, &px, &py)) px = cx, py = cy;
-    next_ok = s.camera_next.ProjectDirection(ray.direction, &nx, &ny);
-    if (!next_ok) nx = px, ny = py;
+    pm.next_ok = s.camera_next.ProjectDirection(ray.direction, &nx, &ny);
+    if (!pm.next_ok) nx = px, ny = py;
     if (!s.camera_prev.ProjectDirection(ray.direction, &bx, &by)) bx = px, by = py;
   }
   // Exactly 0 when the camera and the object are still.
   pm.fu = nx - px, pm.fv = ny - py, pm.bu = bx - px, pm.bv = by - py;
-  nx = cx + pm.fu, ny = cy + pm.fv;
-  if (s.has_next && next_ok && nx >= 0 && ny >= 0 && nx <= w && ny <= h) {
-    // Visible in frame k+1: the ray through the new position sees the same surface.
-    const SurfaceHit again = s.embree_next.Intersect(s.camera_next.GenerateRay(nx, ny));
-    ++*rays;
-    if (hit.hit) {
-      const double expected = Length(next_point - s.camera_next.position());
-      pm.dt_valid = again.hit && again.object == hit.object &&
-                    std::abs(again.t - expected) <= 1e-3 * expected + 1e-4;
-    } else {
-      pm.dt_valid = !again.hit;
-    }
-  }
   return pm;
+}
+
+// Whether frame k+1 (`next`) sees the surface of pixel (x, y) of a w x h
+// film, whose motion is `pm`, at its new position: the ray through it sees
+// the same surface (one more ray, counted in *rays).
+bool VisibleInNext(const FrameScene& s,
+                   const FrameScene& next,
+                   const PixelMotion& pm,
+                   int x,
+                   int y,
+                   int w,
+                   int h,
+                   int64_t* rays) {
+  const double nx = x + 0.5 + pm.fu, ny = y + 0.5 + pm.fv;
+  if (!(pm.next_ok && nx >= 0 && ny >= 0 && nx <= w && ny <= h)) return false;
+  const SurfaceHit again = next.embree.Intersect(s.camera_next.GenerateRay(nx, ny));
+  ++*rays;
+  if (pm.object < 0) return !again.hit;
+  const double expected = Length(pm.next_point - s.camera_next.position());
+  return again.hit && again.object == pm.object &&
+         std::abs(again.t - expected) <= 1e-3 * expected + 1e-4;
+}
+
+// The pixel of a w x h film at whole-pixel motion (u, v) from (x, y)
+// (motion/warp.h's WholePixelMotion of the motion as the layers store it),
+// or -1 off the film.
+int64_t WholePixelStep(int x, int y, double u, double v, int w, int h) {
+  const float tx = float(x) + WholePixelMotion(float(u)),
+              ty = float(y) + WholePixelMotion(float(v));
+  if (!(tx >= 0 && ty >= 0 && tx < float(w) && ty < float(h))) return -1;
+  return int64_t(ty) * w + int64_t(tx);
+}
+
+// The dt pairs of frames k and k+1 (docs/format.md, tgpt:dtMotion): pixel p
+// of frame k and p' = p + WholePixelMotion(forward_k(p)) of frame k+1,
+// where also p = p' + WholePixelMotion(backward_{k+1}(p')). The pairing is
+// one to one, so each pixel of frame k+1 replays the numbers of at most one
+// pixel of frame k, and one thread writes it. Sets (*target)[p] = p' and
+// (*source)[p'] = p, -1 where a pixel has no pair.
+void DtPairs(const std::vector<PixelMotion>& k,
+             const std::vector<PixelMotion>& next,
+             int w,
+             int h,
+             std::vector<int64_t>* target,
+             std::vector<int64_t>* source) {
+  const size_t n = size_t(w) * h;
+  target->assign(n, -1);
+  source->assign(n, -1);
+  for (size_t i = 0; i < n; ++i) {
+    const int x = int(i % size_t(w)), y = int(i / size_t(w));
+    const int64_t t = WholePixelStep(x, y, k[i].fu, k[i].fv, w, h);
+    if (t < 0) continue;
+    const int tx = int(t % w), ty = int(t / w);
+    if (WholePixelStep(tx, ty, next[size_t(t)].bu, next[size_t(t)].bv, w, h) != int64_t(i))
+      continue;
+    (*target)[i] = t;
+    (*source)[size_t(t)] = int64_t(i);
+  }
+}
+
+// The motion of every pixel of frame `s` (without VisibleInNext), with
+// the rays each traced added to rays[i].
+std::vector<PixelMotion> TraceMotionField(const FrameScene& s,
+                                          int w,
+                                          int h,
+                                          std::span<int64_t> rays) {
+  std::vector<PixelMotion> m(size_t(w) * h);
+  tbb::parallel_for(0, h, [&](int y) {
+    for (int x = 0; x < w; ++x) {
+      const size_t i = size_t(y) * w + x;
+      m[i] = TraceMotion(s, x, y, &rays[i]);
+    }
+  });
+  return m;
 }
 
 // The four spatial offsets of a pixel.
@@ -194,8 +267,15 @@ int Neighbours(int x, int y, int w, int h) {
   return int(x > 0) + int(x + 1 < w) + int(y > 0) + int(y + 1 < h);
 }
 
+// Sums over a pixel's paths of what their first hits saw.
+struct FirstHitSums {
+  Vec3 albedo, normal, emitted;
+  int n = 0;
+};
+
 // The film: each pixel's accumulators of every estimate, resolved into the
-// layers of docs/format.md. Pixels are written by one thread each.
+// layers of docs/format.md. Each pixel is written by one thread: its own,
+// or for a frame's replays (RenderPixel) the thread of its one source pixel.
 class Film {
  public:
   Film(int w, int h, bool gpt, bool temporal, bool mis_primal)
@@ -216,12 +296,14 @@ class Film {
       for (auto& v : shares_) v.assign(n, Moments());
     }
     motion_.assign(n, PixelMotion());
+    hits_.assign(n, FirstHitSums());
+    aux_.assign(n, 0);
+    paths_.assign(n, 0);
     rays_.assign(n, 0);
     RenderOptions o;
     o.mode = gpt ? RenderMode::kGpt : RenderMode::kPt;
     o.temporal_gradients = temporal;
     for (Layer l : RenderedLayers(o)) layers_.AddLayer(l);
-    emitted_ = layers_.LayerPlanes(Layer::kEmitted);
     albedo_ = layers_.LayerPlanes(Layer::kAlbedo);
     normal_ = layers_.LayerPlanes(Layer::kNormal);
   }
@@ -230,7 +312,7 @@ class Film {
   // MIS-combined primal their pairs' base shares); the offsets +x, -x, +y,
   // -y, each as its share of a forward difference (the -1 offsets'
   // estimates negated), and (MIS-combined primal) as its share of the
-  // radiance of the pixel it lands in; the temporal offsets.
+  // radiance of the pixel it lands in; dt's pairs.
   bool mis_primal() const { return mis_primal_; }
   Moments& base(size_t i) { return base_[i]; }
   Moments& share(Direction d, size_t i) { return shares_[size_t(d)][i]; }
@@ -240,17 +322,25 @@ class Film {
   Moments& minus_y(size_t i) { return minus_y_[i]; }
   Moments& temporal(size_t i) { return temporal_moments_[i]; }
   PixelMotion& motion(size_t i) { return motion_[i]; }
+  std::vector<PixelMotion>& motions() { return motion_; }
+  std::span<int64_t> rays() { return rays_; }
 
-  // Pixel i's means of the feature layers and the directly seen emission,
-  // and the rays traced for it.
-  void SetFeatures(
-      size_t i, const Vec3& albedo, const Vec3& normal, const Vec3& emitted, int64_t rays) {
-    for (int c = 0; c < 3; ++c) {
-      albedo_[c][i] = float(albedo[c]);
-      normal_[c][i] = float(normal[c]);
-      emitted_[c][i] = float(emitted[c]);
-    }
-    rays_[i] = rays;
+  // Adds what the first hit of one of pixel i's paths saw.
+  void AddFirstHit(size_t i, const PathResult& r) {
+    hits_[i].albedo += r.albedo;
+    hits_[i].normal += r.normal;
+    hits_[i].emitted += r.emitted;
+    ++hits_[i].n;
+  }
+  // Pixel i's albedo and N from aux samples (in place of its paths' first hits).
+  void SetAuxFeatures(size_t i, const Vec3& albedo, const Vec3& normal) {
+    for (int c = 0; c < 3; ++c) albedo_[c][i] = float(albedo[c]), normal_[c][i] = float(normal[c]);
+    aux_[i] = 1;
+  }
+  // Counts paths and rays that pixel i's thread traced (for any film).
+  void AddCost(size_t i, int64_t paths, int64_t rays) {
+    paths_[i] += paths;
+    rays_[i] += rays;
   }
 
   // Writes the estimates into the layers, counts the paths and rays, and
@@ -258,7 +348,7 @@ class Film {
   FrameBuffers Resolve(int64_t* paths, int64_t* rays);
 
  private:
-  void ResolveGradients(int64_t* paths);
+  void ResolveGradients();
   void AddShares(size_t i, Vec3* mean, Vec3* var) const;
 
   int w_, h_;
@@ -267,8 +357,10 @@ class Film {
   std::vector<Moments> base_, plus_x_, minus_x_, plus_y_, minus_y_, temporal_moments_;
   std::array<std::vector<Moments>, 4> shares_;  // by Direction
   std::vector<PixelMotion> motion_;
-  std::vector<int64_t> rays_;
-  std::vector<std::span<float>> emitted_, albedo_, normal_;
+  std::vector<FirstHitSums> hits_;
+  std::vector<uint8_t> aux_;
+  std::vector<int64_t> paths_, rays_;
+  std::vector<std::span<float>> albedo_, normal_;
 };
 
 // The MIS-combined primal of pixel i adds the offsets' shares that land in
@@ -291,6 +383,7 @@ FrameBuffers Film::Resolve(int64_t* paths, int64_t* rays) {
   const size_t n = size_t(w_) * h_;
   auto color = layers_.LayerPlanes(Layer::kColor);
   auto variance = layers_.LayerPlanes(Layer::kVariance);
+  auto emitted = layers_.LayerPlanes(Layer::kEmitted);
   auto depth = layers_.Channel("depth.Z");
   auto fwd = layers_.LayerPlanes(Layer::kForward);
   auto bwd = layers_.LayerPlanes(Layer::kBackward);
@@ -298,29 +391,32 @@ FrameBuffers Film::Resolve(int64_t* paths, int64_t* rays) {
   for (size_t i = 0; i < n; ++i) {
     Vec3 mean = base_[i].Mean(), var = base_[i].VarianceOfMean();
     if (mis_primal_) AddShares(i, &mean, &var);
+    const FirstHitSums& h = hits_[i];
+    const double per_hit = h.n > 0 ? 1.0 / h.n : 0.0;
     for (int c = 0; c < 3; ++c) {
       color[c][i] = float(mean[c]);
       variance[c][i] = float(var[c]);
+      emitted[c][i] = float(h.emitted[c] * per_hit);
+      if (!aux_[i])
+        albedo_[c][i] = float(h.albedo[c] * per_hit), normal_[c][i] = float(h.normal[c] * per_hit);
     }
     depth[i] = motion_[i].depth;
     fwd[0][i] = float(motion_[i].fu), fwd[1][i] = float(motion_[i].fv);
     bwd[0][i] = float(motion_[i].bu), bwd[1][i] = float(motion_[i].bv);
-    *paths += base_[i].n;
+    *paths += paths_[i];
     *rays += rays_[i];
   }
-  if (gpt_) ResolveGradients(paths);
+  if (gpt_) ResolveGradients();
   return std::move(layers_);
 }
 
-void Film::ResolveGradients(int64_t* paths) {
+void Film::ResolveGradients() {
   const size_t n = size_t(w_) * h_;
   auto dx = layers_.LayerPlanes(Layer::kDx), dy = layers_.LayerPlanes(Layer::kDy);
   auto dxv = layers_.LayerPlanes(Layer::kDxVariance), dyv = layers_.LayerPlanes(Layer::kDyVariance);
   for (int y = 0; y < h_; ++y) {
     for (int x = 0; x < w_; ++x) {
       const size_t i = size_t(y) * w_ + x;
-      *paths +=
-          plus_x_[i].n + minus_x_[i].n + plus_y_[i].n + minus_y_[i].n + temporal_moments_[i].n;
       // The pair (p, p+1) is estimated from p's +x offsets and from p+1's
       // -x offsets; their MIS weights sum to one over the pair.
       if (x + 1 < w_) {
@@ -386,77 +482,131 @@ Vec3 OwnShare(const std::array<PairEstimate, kMaxOffsets>& pairs, size_t n) {
   return sum / double(n);
 }
 
-// Renders pixel (x, y) of frame `frame` into the film: its motion, its
-// spp base paths with their spatial and temporal offsets, and its features.
-void RenderPixel(const FrameSetup& s,
-                 const SceneDescription& scene,
-                 const RenderOptions& options,
-                 int frame,
-                 int lattice,
-                 int x,
-                 int y,
-                 PathScratch& scratch,
-                 Film* film) {
+// One sample of pixel (x, y) of `film`, traced in `s` with the numbers of
+// `sampler` at the film position (x, y) plus the sampler's jitter: the base
+// path (and in gpt mode its spatial offsets) into the film's accumulators.
+// Returns the base path; adds the paths traced to *paths.
+PathResult TraceSample(const FrameScene& s,
+                       const SceneDescription& scene,
+                       const RenderOptions& options,
+                       int x,
+                       int y,
+                       const PathSampler& sampler,
+                       PathScratch& scratch,
+                       Film* film,
+                       int64_t* paths) {
   const int w = scene.width, h = scene.height;
-  const bool gpt = options.mode == RenderMode::kGpt;
   const size_t i = size_t(y) * w + x;
-  int64_t rays = 0;
-  PixelMotion& pm = film->motion(i);
-  pm = TraceMotion(s, x, y, w, h, &rays);
-  const SpatialOffsets so = gpt ? SpatialOffsetsOf(x, y, w, h, i, film) : SpatialOffsets{};
+  const SpatialOffsets so =
+      options.mode == RenderMode::kGpt ? SpatialOffsetsOf(x, y, w, h, i, film) : SpatialOffsets{};
   std::array<PairEstimate, kMaxOffsets> pairs;
-  Vec3 sum_albedo, sum_normal, sum_emitted;
-  for (int k = 0; k < options.spp; ++k) {
-    const PathSampler sampler(options.seed, uint64_t(frame), i, uint64_t(k));
-    const double jx = sampler.Get(0), jy = sampler.Get(1);
-    const PathResult r = TraceGradientPaths(s.embree,
-                                            scene,
-                                            s.camera,
-                                            x + jx,
-                                            y + jy,
-                                            std::span(so.offsets.data(), so.n),
-                                            sampler,
-                                            options.path,
-                                            std::span(pairs.data(), so.n),
-                                            scratch);
-    film->base(i).Add(film->mis_primal() && so.n > 0 ? OwnShare(pairs, so.n) : r.radiance);
+  const PathResult r = TraceGradientPaths(s.embree,
+                                          scene,
+                                          s.camera,
+                                          x + sampler.Get(0),
+                                          y + sampler.Get(1),
+                                          std::span(so.offsets.data(), so.n),
+                                          sampler,
+                                          options.path,
+                                          std::span(pairs.data(), so.n),
+                                          scratch);
+  film->base(i).Add(film->mis_primal() && so.n > 0 ? OwnShare(pairs, so.n) : r.radiance);
+  for (size_t j = 0; j < so.n; ++j) {
+    so.moments[j]->Add(pairs[j].gradient * so.sign[j]);
+    if (so.shares[j]) so.shares[j]->Add(pairs[j].offset / so.landing_pairs[j]);
+  }
+  film->AddFirstHit(i, r);
+  *paths += 1 + int64_t(so.n);
+  return r;
+}
+
+// A frame's two buckets of samples (render/path_tracer.h): with temporal
+// gradients, `replayed` = spp / 2 samples that replay the previous frame's
+// numbers (bucket A), and `own` = spp - replayed fresh ones (bucket B), the
+// first `replayed` of which frame k+1 replays; otherwise spp own samples.
+struct Buckets {
+  explicit Buckets(const RenderOptions& o)
+      : replayed(o.mode == RenderMode::kGpt && o.temporal_gradients ? o.spp / 2 : 0),
+        own(o.spp - replayed) {}
+  int replayed, own;
+};
+
+// What one call of SequenceRenderer::Render traces: frame k, and the
+// replays of its numbers into frame k+1.
+struct Pass {
+  const SceneDescription& scene;
+  const RenderOptions& options;
+  Buckets buckets;
+  int lattice;
+  const FrameScene& cur;
+  Film* film;
+  // Frame k's pixels' dt pairs in frame k-1 (empty without; -1: none), and
+  // whether their replays are still to be traced (they were not traced by
+  // the call for frame k-1).
+  const std::vector<int64_t>& source;
+  bool trace_replays;
+  // Frame k+1, and frame k's pixels' dt pairs in it (null and empty without).
+  const FrameScene* next;
+  Film* next_film;
+  const std::vector<int64_t>& target;
+};
+
+// The value dt differences: the radiance, or with the very-direct split
+// radiance - emitted.
+Vec3 DtValue(const PathResult& r, const PathOptions& o) {
+  return o.very_direct ? r.radiance - r.emitted : r.radiance;
+}
+
+// Traces the samples of pixel (x, y) of frame k: its bucket A where this
+// call traces it (replays of its pair's numbers in frame k-1, at this
+// pixel's own jitter, or fresh numbers where it has no pair), its bucket B,
+// and in lockstep with B's first samples their replays at the pixel's pair
+// in frame k+1, whose differences are dt. Then its aux features.
+void RenderPixel(const Pass& pass, int x, int y, PathScratch& scratch) {
+  const SceneDescription& scene = pass.scene;
+  const RenderOptions& o = pass.options;
+  const int k = pass.cur.frame;
+  const size_t i = size_t(y) * scene.width + x;
+  int64_t paths = 0, rays = 0;
+  auto trace = [&](const FrameScene& s, Film* film, int px, int py, const PathSampler& sampler) {
+    const PathResult r = TraceSample(s, scene, o, px, py, sampler, scratch, film, &paths);
     rays += r.rays;
-    sum_albedo += r.albedo;
-    sum_normal += r.normal;
-    sum_emitted += r.emitted;
-    for (size_t j = 0; j < so.n; ++j) {
-      so.moments[j]->Add(pairs[j].gradient * so.sign[j]);
-      if (so.shares[j]) so.shares[j]->Add(pairs[j].offset / so.landing_pairs[j]);
-    }
-    if (pm.dt_valid) {
-      const PathResult rt = TracePath(s.embree_next,
-                                      scene,
-                                      s.camera_next,
-                                      x + jx + pm.fu,
-                                      y + jy + pm.fv,
-                                      sampler,
-                                      options.path,
-                                      scratch);
-      // With the very-direct split dt, like dx and dy, is a difference
-      // of radiance - emitted.
-      film->temporal(i).Add(options.path.very_direct
-                                ? (rt.radiance - rt.emitted) - (r.radiance - r.emitted)
-                                : rt.radiance - r.radiance);
-      rays += rt.rays;
+    return r;
+  };
+  const int64_t src = pass.source.empty() ? -1 : pass.source[i];
+  for (int s = 0; s < pass.buckets.replayed; ++s) {
+    if (src >= 0 && pass.trace_replays) {
+      trace(pass.cur,
+            pass.film,
+            x,
+            y,
+            PathSampler(o.seed, uint64_t(k - 1), uint64_t(src), uint64_t(s)));
+    } else if (src < 0) {
+      trace(pass.cur,
+            pass.film,
+            x,
+            y,
+            PathSampler(o.seed, uint64_t(k), i, uint64_t(pass.buckets.own + s)));
     }
   }
-  int feature_samples = options.spp;
-  if (options.UsesAuxSamples()) {
+  const int64_t t = pass.target.empty() ? -1 : pass.target[i];
+  for (int s = 0; s < pass.buckets.own; ++s) {
+    const PathSampler sampler(o.seed, uint64_t(k), i, uint64_t(s));
+    const PathResult b = trace(pass.cur, pass.film, x, y, sampler);
+    if (t >= 0 && s < pass.buckets.replayed) {
+      const int w = scene.width;
+      const PathResult a = trace(*pass.next, pass.next_film, int(t % w), int(t / w), sampler);
+      pass.film->temporal(i).Add(DtValue(a, o.path) - DtValue(b, o.path));
+    }
+  }
+  if (o.UsesAuxSamples()) {
+    Vec3 albedo, normal;
     AuxFeatures(
-        s.embree, scene, s.camera, options, lattice, frame, i, x, y, &sum_albedo, &sum_normal);
-    feature_samples = options.aux_spp;
-    rays += options.aux_spp;
+        pass.cur.embree, scene, pass.cur.camera, o, pass.lattice, k, i, x, y, &albedo, &normal);
+    pass.film->SetAuxFeatures(i, albedo / double(o.aux_spp), normal / double(o.aux_spp));
+    rays += o.aux_spp;
   }
-  film->SetFeatures(i,
-                    sum_albedo / double(feature_samples),
-                    sum_normal / double(feature_samples),
-                    sum_emitted / double(options.spp),
-                    rays);
+  pass.film->AddCost(i, paths, rays);
 }
 
 // The header's record of how the frame was made (docs/format.md).
@@ -476,6 +626,7 @@ void SetMetadata(const SceneDescription& scene,
     m->gradients =
         std::string(options.path.very_direct ? kGradientsOfIndirect : kGradientsOfRadiance);
     m->primal = std::string(options.mis_primal ? kPrimalMis : kPrimalBase);
+    if (options.temporal_gradients) m->dt_motion = std::string(kDtMotionWholePixels);
   }
   std::array<float, 16> wc, wn;
   const Mat4 world_to_camera = camera.WorldToCamera(), world_to_ndc = camera.WorldToNdc();
@@ -507,37 +658,104 @@ std::vector<Layer> RenderedLayers(const RenderOptions& options) {
   return layers;
 }
 
-Status RenderFrame(const SceneDescription& scene,
-                   int frame,
-                   const RenderOptions& options,
-                   FrameBuffers* out,
-                   RenderStats* stats) {
-  TGPT_RETURN_IF_ERROR(options.Validate());
+struct SequenceRenderer::Next {
+  std::unique_ptr<FrameScene> scene;
+  std::unique_ptr<Film> film;
+  std::vector<int64_t> source;
+};
+
+SequenceRenderer::SequenceRenderer(const SceneDescription& scene, const RenderOptions& options)
+    : scene_(scene), options_(options) {}
+
+SequenceRenderer::~SequenceRenderer() = default;
+
+Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats) {
+  TGPT_RETURN_IF_ERROR(options_.Validate());
+  const SceneDescription& scene = scene_;
   // A default-constructed or failed-to-load description has no camera.
   if (scene.camera.empty() || scene.objects.empty() || scene.width < 1 || scene.height < 1) {
     return Status::Error("render: the scene has no camera, objects or pixels");
   }
   const Stopwatch start;
-  FrameSetup setup(scene, frame);
-  TGPT_RETURN_IF_ERROR(setup.Build(scene, frame, options));
   const int w = scene.width, h = scene.height;
-  Film film(w, h, options.mode == RenderMode::kGpt, options.temporal_gradients, options.mis_primal);
-  const int lattice = LatticeGenerator(options.aux_spp);
+  const bool gpt = options_.mode == RenderMode::kGpt;
+  const bool temporal = gpt && options_.temporal_gradients;
+  auto new_film = [&] {
+    return std::make_unique<Film>(w, h, gpt, options_.temporal_gradients, options_.mis_primal);
+  };
+  // Frame k: carried over from the call for frame k-1 (with its replays
+  // traced), or set up here.
+  std::unique_ptr<Next> cur;
+  const bool carried = next_ && next_->scene->frame == frame;
+  if (carried) {
+    cur = std::move(next_);
+  } else {
+    cur = std::make_unique<Next>();
+    TGPT_RETURN_IF_ERROR(BuildFrameScene(scene, frame, &cur->scene));
+    cur->film = new_film();
+    cur->film->motions() = TraceMotionField(*cur->scene, w, h, cur->film->rays());
+    if (temporal && frame > 0) {
+      // The pairs with frame k-1, whose numbers bucket A replays.
+      std::unique_ptr<FrameScene> prev;
+      TGPT_RETURN_IF_ERROR(BuildFrameScene(scene, frame - 1, &prev));
+      const std::vector<PixelMotion> prev_motion = TraceMotionField(*prev, w, h, cur->film->rays());
+      std::vector<int64_t> prev_target;
+      DtPairs(prev_motion, cur->film->motions(), w, h, &prev_target, &cur->source);
+    }
+  }
+  next_.reset();
+  Film* film = cur->film.get();
+  // Frame k+1, its pairs with frame k, and where frame k's dt is valid.
+  auto next = std::make_unique<Next>();
+  std::vector<int64_t> target;
+  if (temporal && frame + 1 < scene.frames) {
+    TGPT_RETURN_IF_ERROR(BuildFrameScene(scene, frame + 1, &next->scene));
+    next->film = new_film();
+    next->film->motions() = TraceMotionField(*next->scene, w, h, film->rays());
+    DtPairs(film->motions(), next->film->motions(), w, h, &target, &next->source);
+    tbb::parallel_for(0, h, [&](int y) {
+      for (int x = 0; x < w; ++x) {
+        const size_t i = size_t(y) * w + x;
+        PixelMotion& pm = film->motion(i);
+        pm.dt_valid = target[i] >= 0 &&
+                      VisibleInNext(*cur->scene, *next->scene, pm, x, y, w, h, &film->rays()[i]);
+      }
+    });
+  }
+  const Pass pass{scene,
+                  options_,
+                  Buckets(options_),
+                  LatticeGenerator(options_.aux_spp),
+                  *cur->scene,
+                  film,
+                  cur->source,
+                  !carried,
+                  next->scene.get(),
+                  next->film.get(),
+                  target};
   const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
   tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {
     PathScratch scratch;
     const int x0 = (tile % tiles_x) * kTile, y0 = (tile / tiles_x) * kTile;
     for (int y = y0; y < std::min(y0 + kTile, h); ++y) {
-      for (int x = x0; x < std::min(x0 + kTile, w); ++x) {
-        RenderPixel(setup, scene, options, frame, lattice, x, y, scratch, &film);
-      }
+      for (int x = x0; x < std::min(x0 + kTile, w); ++x) RenderPixel(pass, x, y, scratch);
     }
   });
-  FrameBuffers f = film.Resolve(&stats->paths, &stats->rays);
-  SetMetadata(scene, options, frame, setup.camera, &f.metadata());
+  FrameBuffers f = film->Resolve(&stats->paths, &stats->rays);
+  SetMetadata(scene, options_, frame, cur->scene->camera, &f.metadata());
+  if (next->scene) next_ = std::move(next);
   stats->seconds = start.Seconds();
   *out = std::move(f);
   return Status::Ok();
+}
+
+Status RenderFrame(const SceneDescription& scene,
+                   int frame,
+                   const RenderOptions& options,
+                   FrameBuffers* out,
+                   RenderStats* stats) {
+  SequenceRenderer renderer(scene, options);
+  return renderer.Render(frame, out, stats);
 }
 
 }  // namespace tgpt

@@ -8,12 +8,25 @@
 //   hybrid shift (TraceGradientPaths). The pair (p, p + 1) is estimated from
 //   p's +1 offsets and from p + 1's -1 offsets; their MIS weights sum to one,
 //   so dx is the sum of the two estimates (Kettunen et al. 2015, section 4).
-// - one temporal offset in frame k+1 at the film position p + forward(p),
-//   replaying the same numbers in the scene at t_{k+1} (Manzi et al. 2016):
-//   dt = f(offset) - f(base), valid where the surface seen through the pixel
-//   centre is visible at p + forward(p) in frame k+1 (the renderer's own
-//   visibility test, one ray; motion/warp.h's CorrespondenceMask estimates
-//   the same from the layers of frames that lack dt.valid).
+// - temporal gradients at no extra paths, from two buckets of samples per
+//   frame (Manzi et al. 2016, section 5; the reference implementation's
+//   two half-spp passes): bucket B, spp - spp/2 samples with fresh numbers,
+//   and bucket A, spp/2 samples that replay the numbers of frame k-1's
+//   bucket B. Pixel p of frame k and p' = p + round(forward_k(p)) of frame
+//   k+1 are a pair when also p = p' + round(backward_{k+1}(p')) (one to
+//   one; motion/warp.h's WholePixelMotion rounds). Sample s of p's bucket B
+//   and sample s of p''s bucket A use the same numbers, each at its own
+//   pixel's jitter, so dt(p) = mean_s [f(A_{k+1}(p', s)) - f(B_k(p, s))]
+//   estimates I_{k+1}(p') - I_k(p) over spp/2 correlated pairs, and every
+//   path is a primal (and dx, dy) sample of its own frame. A pixel without
+//   a pair in frame k-1 traces its bucket A with fresh numbers. The header
+//   says dt pairs whole pixels (tgpt:dtMotion). dt is valid where p has a
+//   pair and the surface seen through p's centre is visible at p +
+//   forward(p) in frame k+1 (the renderer's own visibility test, one ray;
+//   motion/warp.h's CorrespondenceMask estimates the same from the layers
+//   of frames that lack dt.valid). SequenceRenderer traces frame k's B
+//   and, in lockstep, frame k+1's replays of it; a frame rendered on its
+//   own traces its replays of frame k-1 itself, bit for bit the same.
 // - the colour is the MIS-combined primal of the G-PT reference: each pair
 //   (p, q) of neighbours, its two estimates taken together (p's base paths
 //   with offsets into q, q's with offsets into p), estimates L(p) from the
@@ -31,6 +44,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "io/frame_buffers.h"
@@ -53,7 +67,7 @@ struct RenderOptions {
   /// True when albedo and N come from aux samples (aux_spp > spp).
   bool UsesAuxSamples() const { return aux_spp > spp; }
   PathOptions path;
-  // gpt mode: trace the temporal offset paths (the dt layers).
+  // gpt mode: the dt layers, from the two buckets of samples above (spp >= 2).
   bool temporal_gradients = true;
   // gpt mode: the colour is the MIS-combined primal (below), not the base
   // paths alone. tgpt:primal records which.
@@ -64,6 +78,7 @@ struct RenderOptions {
 
 struct RenderStats {
   double seconds = 0;
+  // Base and offset paths traced (the replays into the next frame included).
   int64_t paths = 0;
   // Embree queries (closest-hit and shadow rays), the motion pass included.
   int64_t rays = 0;
@@ -75,7 +90,31 @@ struct RenderStats {
 /// gradients (in every frame; the last one's dt.valid is 0).
 std::vector<Layer> RenderedLayers(const RenderOptions& options);
 
-/// Renders frame `frame` of `scene`.
+/// Renders the frames of one scene. Each call renders one frame, whatever
+/// the order; a call for frame k right after the call for frame k-1 reuses
+/// the replays of frame k-1's numbers that it traced into frame k, where a
+/// call for any other frame traces them itself, so a frame's bits do not
+/// depend on what was rendered before it (nor on the thread count).
+/// Not for concurrent use.
+class SequenceRenderer {
+ public:
+  /// `scene` must outlive the renderer.
+  SequenceRenderer(const SceneDescription& scene, const RenderOptions& options);
+  ~SequenceRenderer();
+  SequenceRenderer(const SequenceRenderer&) = delete;
+  SequenceRenderer& operator=(const SequenceRenderer&) = delete;
+
+  /// Renders frame `frame`; stats count what this call traced.
+  Status Render(int frame, FrameBuffers* out, RenderStats* stats);
+
+ private:
+  struct Next;
+  const SceneDescription& scene_;
+  RenderOptions options_;
+  std::unique_ptr<Next> next_;  // frame k+1's replays of the last call's frame k
+};
+
+/// Renders frame `frame` of `scene` on its own (a SequenceRenderer's one call).
 Status RenderFrame(const SceneDescription& scene,
                    int frame,
                    const RenderOptions& options,

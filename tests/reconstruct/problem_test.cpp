@@ -107,6 +107,30 @@ TEST(BuildProblem, GradientsAndDtAreUsedWhereAFrameHasThem) {
   EXPECT_EQ(p.terms, (std::vector<std::string>{"data", "dx", "dy", "dt"}));
 }
 
+// A frame whose header says dt pairs whole pixels (tgpt:dtMotion, tgpt's
+// renderer) gets temporal rows at p + round(forward), halves away from zero;
+// without the attribute the rows keep the sub-pixel motion (bilinear).
+TEST(BuildProblem, DtOnWholePixelsRoundsTheMotionOfItsRows) {
+  FrameBuffers a = testing::RandomFrame(kW, kH, 3), b = testing::RandomFrame(kW, kH, 4);
+  const std::vector<float> u = {0.4f, 0.5f, -0.5f, -0.6f, 1.49f, 2.5f};
+  for (size_t i = 0; i < u.size(); ++i) {
+    a.Channel("forward.u")[i] = u[i];
+    a.Channel("forward.v")[i] = -u[i];
+  }
+  ProblemOptions options;
+  options.temporal = true;
+  ScreenedPoissonProblem p;
+  ASSERT_TRUE(BuildProblem({&a, &b}, options, &p).ok());
+  for (size_t i = 0; i < u.size(); ++i) EXPECT_EQ(p.forward_u[i], u[i]);
+  a.metadata().dt_motion = std::string(kDtMotionWholePixels);
+  ASSERT_TRUE(BuildProblem({&a, &b}, options, &p).ok());
+  const std::vector<float> rounded = {0, 1, -1, -1, 1, 3};
+  for (size_t i = 0; i < u.size(); ++i) {
+    EXPECT_EQ(p.forward_u[i], rounded[i]) << u[i];
+    EXPECT_EQ(p.forward_v[i], -rounded[i]) << u[i];
+  }
+}
+
 TEST(FrameLayers, NamesWhatAFrameLacksAndWhy) {
   ProblemOptions options;
   std::vector<Layer> layers;

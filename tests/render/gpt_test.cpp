@@ -8,6 +8,7 @@
 
 #include <fstream>
 
+#include "motion/warp.h"
 #include "render/path_tracer.h"
 #include "tests/render/image_util.h"
 #include "tests/render/scene_util.h"
@@ -688,7 +689,7 @@ TEST(Gpt, TemporalValidityFollowsOcclusionAndTheFilmEdge) {
                                         width);
   RenderOptions g;
   g.mode = RenderMode::kGpt;
-  g.spp = 1;
+  g.spp = 2;
   FrameBuffers f;
   RenderStats stats;
   ASSERT_TRUE(RenderFrame(testing::LoadSceneText(dir, scene), 0, g, &f, &stats).ok());
@@ -709,6 +710,179 @@ TEST(Gpt, TemporalValidityFollowsOcclusionAndTheFilmEdge) {
     }
   }
   EXPECT_EQ(invalid, 4 * kSize);  // columns 16 (the panel's last) and 17-19 (the wall's)
+}
+
+// dt(p) against I_1(p') - I_0(p) at its pair p' = p + WholePixelMotion(
+// forward(p)) (tgpt:dtMotion), over the pixels where dt is valid: the
+// aggregate z per channel, and the mean square of the per-pixel z, which a
+// wrong pair at a few pixels (a motion edge, a rounding) breaks. Returns
+// the number of valid pixels whose motion is not a whole number of pixels.
+int CheckDtAtWholePixelPairs(const Renders& r, const std::string& what) {
+  EXPECT_EQ(r.gpt.metadata().dt_motion, std::string(kDtMotionWholePixels)) << what;
+  const auto valid = r.gpt.Channel("dt.valid");
+  const auto fu = r.gpt.Channel("forward.u"), fv = r.gpt.Channel("forward.v");
+  std::vector<int64_t> pair(valid.size(), -1);
+  int fractional = 0, n_valid = 0;
+  for (size_t i = 0; i < valid.size(); ++i) {
+    if (valid[i] == 0) continue;
+    const int tx = int(i % kSize) + int(WholePixelMotion(fu[i])),
+              ty = int(i / kSize) + int(WholePixelMotion(fv[i]));
+    EXPECT_TRUE(tx >= 0 && ty >= 0 && tx < kSize && ty < kSize) << what << " pixel " << i;
+    pair[i] = int64_t(ty) * kSize + tx;
+    fractional += fu[i] != std::round(fu[i]) || fv[i] != std::round(fv[i]);
+    ++n_valid;
+  }
+  EXPECT_GT(n_valid, kSize * kSize / 2) << what;
+  for (int c = 0; c < 3; ++c) {
+    const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
+               dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
+    const std::vector<float> a = GradientTarget(r.ref0, c, r.very_direct),
+                             b = GradientTarget(r.ref1, c, r.very_direct);
+    const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
+               bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
+    auto use = [&](size_t i) { return pair[i] >= 0; };
+    auto expected = [&](size_t i) { return b[size_t(pair[i])] - a[i]; };
+    auto variance = [&](size_t i) { return dtv[i] + av[i] + bv[size_t(pair[i])]; };
+    int n = 0;
+    const double z = AggregateZ(
+        use, [&](size_t i) { return dt[i]; }, expected, variance, &n);
+    EXPECT_LT(std::abs(z), 4.0) << what << " channel " << c;
+    double sum_z2 = 0;
+    for (size_t i = 0; i < dt.size(); ++i) {
+      if (!use(i) || variance(i) <= 0) continue;
+      sum_z2 += std::pow(dt[i] - expected(i), 2) / variance(i);
+    }
+    EXPECT_LT(sum_z2 / n, 1.3) << what << " channel " << c << ": per-pixel mean z^2";
+  }
+  return fractional;
+}
+
+// Two-coloured panels, a box turning about its vertical axis in front of
+// them and a floor, under an area light: `panels` and `box` are the
+// transforms' keyframes, `camera` the camera's.
+std::string MovingContentScene(const std::string& camera,
+                               const std::string& panel_shift,
+                               const std::string& box_turn) {
+  return fmt::format(R"({{
+    "width": {0}, "height": {0}, "frames": 2, "fps": 1, "environment": [0.1, 0.1, 0.12],
+    "camera": {1},
+    "materials": {{"a": {{"type": "diffuse", "albedo": [0.8, 0.2, 0.2]}}, "b": {{"type": "diffuse", "albedo": [0.2, 0.8, 0.3]}},
+                   "c": {{"type": "diffuse", "albedo": [0.3, 0.3, 0.9]}}, "light": {{"type": "diffuse", "albedo": [0, 0, 0]}}}},
+    "objects": [
+      {{"shape": "quad", "material": "a", "transform": [{{"time": 0, "translate": [-0.5, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}},
+                                                     {{"time": 1, "translate": [{2}, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
+      {{"shape": "quad", "material": "b", "transform": [{{"time": 0, "translate": [0.5, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}},
+                                                     {{"time": 1, "translate": [{3}, 0, 0], "rotate": [90, 0, 0], "scale": [1, 1, 3]}}]}},
+      {{"shape": "box", "material": "c", "transform": [{{"time": 0, "translate": [0.1, -0.3, 1], "rotate": [0, 10, 0], "scale": [0.6, 0.6, 0.6]}},
+                                                    {{"time": 1, "translate": [0.1, -0.3, 1], "rotate": [0, {4}, 0], "scale": [0.6, 0.6, 0.6]}}]}},
+      {{"shape": "quad", "material": "b", "transform": [{{"translate": [0, -1.5, 0], "scale": [10, 1, 10]}}]}},
+      {{"shape": "quad", "material": "light", "emission": [4, 4, 4], "transform": [{{"translate": [0.5, 0.5, 2.5], "rotate": [-90, 0, 0]}}]}}
+    ]}})",
+                     kSize,
+                     camera,
+                     fmt::format("{}", -0.5 + std::stod(panel_shift) * kPixelAt4),
+                     fmt::format("{}", 0.5 + std::stod(panel_shift) * kPixelAt4),
+                     box_turn);
+}
+
+constexpr const char* kStillCamera =
+    R"([{"position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 40}])";
+
+TEST(Gpt, TemporalGradientPairsWholePixelsUnderSubPixelTurningAndZoomingMotion) {
+  testing::ScratchDir dir;
+  struct Case {
+    std::string what, camera, panel_shift, box_turn;
+  };
+  for (const Case& c :
+       std::vector<Case>{{"panels 0.3 px right", kStillCamera, "0.3", "10"},
+                         {"panels 0.7 px right", kStillCamera, "0.7", "10"},
+                         {"box turning 12 degrees", kStillCamera, "0", "22"},
+                         {"camera zooming in",
+                          R"([{"time": 0, "position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 40},
+                {"time": 1, "position": [0, 0, 3.8], "look_at": [0, 0, 0], "fov": 38}])",
+                          "0",
+                          "10"}}) {
+    const Renders r =
+        Render(testing::LoadSceneText(dir, MovingContentScene(c.camera, c.panel_shift, c.box_turn)),
+               128,
+               1024);
+    EXPECT_GT(CheckDtAtWholePixelPairs(r, c.what), kSize * kSize / 10) << c.what;
+  }
+}
+
+// Frame 1 rendered after frame 0 holds bucket A's replays of frame 0's
+// numbers at its pairs' pixels and fresh numbers elsewhere: its colour, dx
+// and dy are unbiased samples of frame 1 all the same.
+TEST(Gpt, ReplayedSamplesAreUnbiasedSamplesOfTheirOwnFrame) {
+  testing::ScratchDir dir;
+  const SceneDescription scene = testing::LoadSceneText(
+      dir,
+      MovingContentScene(R"([{"time": 0, "position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 40},
+                             {"time": 1, "position": [0.1, 0, 3.8], "look_at": [0, 0, 0], "fov": 38}])",
+                         "0.7",
+                         "25"));
+  RenderOptions g;
+  g.mode = RenderMode::kGpt;
+  g.spp = 128;
+  g.seed = 11;
+  RenderOptions p;
+  p.spp = 1024;
+  p.seed = 12;
+  Renders r;
+  RenderStats stats;
+  SequenceRenderer renderer(scene, g);
+  FrameBuffers frame0;
+  ASSERT_TRUE(renderer.Render(0, &frame0, &stats).ok());
+  ASSERT_TRUE(renderer.Render(1, &r.gpt, &stats).ok());
+  ASSERT_TRUE(RenderFrame(scene, 1, p, &r.ref0, &stats).ok());
+  int paired = 0;
+  for (float v : frame0.Channel("dt.valid")) paired += v > 0;
+  EXPECT_GT(paired, kSize * kSize / 2);
+  CheckGradientsAndPrimal(r, "frame 1 after frame 0");
+}
+
+// dt's variance layer against the spread of dt over renders with other
+// seeds: the mean over pixels of the stored variances against that of the
+// sample variances over the renders (both unbiased for the variance of dt).
+TEST(Gpt, DtVarianceLayerIsTheSpreadOfRepeatedRenders) {
+  testing::ScratchDir dir;
+  const SceneDescription scene =
+      testing::LoadSceneText(dir, MovingContentScene(kStillCamera, "0.7", "22"));
+  constexpr int kRenders = 24;
+  RenderOptions g;
+  g.mode = RenderMode::kGpt;
+  g.spp = 8;
+  const size_t n = size_t(kSize) * kSize;
+  std::vector<double> sum(3 * n), sum2(3 * n), stored(3 * n);
+  std::vector<float> valid;
+  for (int k = 0; k < kRenders; ++k) {
+    g.seed = uint32_t(100 + k);
+    FrameBuffers f;
+    RenderStats stats;
+    ASSERT_TRUE(RenderFrame(scene, 0, g, &f, &stats).ok());
+    const auto v = f.Channel("dt.valid");
+    if (k == 0) valid.assign(v.begin(), v.end());
+    ASSERT_TRUE(std::equal(v.begin(), v.end(), valid.begin()));  // from motion alone
+    for (int c = 0; c < 3; ++c) {
+      const auto dt = f.LayerPlanes(Layer::kDt)[c], dtv = f.LayerPlanes(Layer::kDtVariance)[c];
+      for (size_t i = 0; i < n; ++i) {
+        sum[c * n + i] += dt[i];
+        sum2[c * n + i] += double(dt[i]) * dt[i];
+        stored[c * n + i] += dtv[i];
+      }
+    }
+  }
+  for (int c = 0; c < 3; ++c) {
+    double spread = 0, layer = 0;
+    for (size_t i = 0; i < n; ++i) {
+      if (valid[i] == 0) continue;
+      const double m = sum[c * n + i] / kRenders;
+      spread += (sum2[c * n + i] - kRenders * m * m) / (kRenders - 1);
+      layer += stored[c * n + i] / kRenders;
+    }
+    EXPECT_GT(layer, 0) << "channel " << c;
+    EXPECT_NEAR(layer / spread, 1.0, 0.2) << "channel " << c;
+  }
 }
 
 TEST(Gpt, LastFrameHasNoTemporalGradient) {

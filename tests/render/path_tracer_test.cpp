@@ -219,6 +219,84 @@ TEST(PathTracer, SameImageWhateverTheThreadCount) {
       std::memcmp(one.Channel("R").data(), other.Channel("R").data(), one.Channel("R").size() * 4));
 }
 
+// Whether two frames have the same channels, bit for bit.
+void ExpectSameBits(const FrameBuffers& a, const FrameBuffers& b, const std::string& what) {
+  ASSERT_EQ(a.ChannelNames(), b.ChannelNames()) << what;
+  for (const std::string& name : a.ChannelNames()) {
+    ASSERT_EQ(
+        0, std::memcmp(a.Channel(name).data(), b.Channel(name).data(), a.Channel(name).size() * 4))
+        << what << ": " << name;
+  }
+}
+
+// A frame's bits do not depend on what the renderer rendered before it: in
+// a sequence, frame k reuses the replays into it that the call for frame
+// k-1 traced; on its own (or after another frame) it traces them itself.
+TEST(PathTracer, FramesOfASequenceAreTheFramesRenderedAlone) {
+  SceneDescription scene;
+  ASSERT_TRUE(LoadScene(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json", &scene).ok());
+  scene.width = 40;
+  scene.height = 32;
+  RenderOptions o;
+  o.mode = RenderMode::kGpt;
+  o.spp = 5;  // odd: 2 replayed, 3 own
+  RenderStats stats;
+  std::vector<FrameBuffers> alone(4);
+  for (int k = 0; k < 4; ++k) {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+    ASSERT_TRUE(RenderFrame(scene, 2 + k, o, &alone[size_t(k)], &stats).ok());
+  }
+  SequenceRenderer renderer(scene, o);
+  for (int k = 0; k < 4; ++k) {
+    FrameBuffers f;
+    ASSERT_TRUE(renderer.Render(2 + k, &f, &stats).ok());
+    ExpectSameBits(f, alone[size_t(k)], fmt::format("frame {} in sequence", 2 + k));
+  }
+  // Out of order: frame 3 after frame 5.
+  FrameBuffers f;
+  ASSERT_TRUE(renderer.Render(3, &f, &stats).ok());
+  ExpectSameBits(f, alone[1], "frame 3 after frame 5");
+}
+
+// dt costs no paths in a sequence: a frame rendered after its predecessor
+// traces its spp samples' paths (its bucket B, and bucket A's replays into
+// the next frame in place of its own, which the call before traced), about
+// what a render without dt traces. A frame rendered on its own traces its
+// own bucket A as well.
+TEST(PathTracer, InASequenceTemporalGradientsCostNoPaths) {
+  SceneDescription scene;
+  ASSERT_TRUE(LoadScene(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json", &scene).ok());
+  scene.width = 40;
+  scene.height = 32;
+  RenderOptions o;
+  o.mode = RenderMode::kGpt;
+  o.spp = 4;
+  RenderStats stats, no_dt, alone;
+  FrameBuffers f;
+  SequenceRenderer renderer(scene, o);
+  ASSERT_TRUE(renderer.Render(2, &f, &stats).ok());
+  ASSERT_TRUE(renderer.Render(3, &f, &stats).ok());
+  ASSERT_TRUE(RenderFrame(scene, 3, o, &f, &alone).ok());
+  o.temporal_gradients = false;
+  ASSERT_TRUE(RenderFrame(scene, 3, o, &f, &no_dt).ok());
+  EXPECT_NEAR(double(stats.paths) / double(no_dt.paths), 1.0, 0.02);
+  EXPECT_NEAR(double(alone.paths) / double(no_dt.paths), 1.5, 0.05);
+}
+
+TEST(PathTracer, TemporalGradientsNeedTwoSamples) {
+  RenderOptions o;
+  o.mode = RenderMode::kGpt;
+  o.spp = 1;
+  const Status s = o.Validate();
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.message(), "--spp 1: gpt with temporal gradients needs >= 2 (or --no-dt)");
+  o.temporal_gradients = false;
+  EXPECT_TRUE(o.Validate().ok());
+  o.mode = RenderMode::kPt;
+  o.temporal_gradients = true;
+  EXPECT_TRUE(o.Validate().ok());
+}
+
 // Camera at z = D looking down -z at a plane z = 0 that fills the view;
 // fov 60 degrees, 32 x 32 pixels: focal length f = 16 / tan(30 deg) pixels.
 constexpr double kD = 4.0;
