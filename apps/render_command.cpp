@@ -152,7 +152,7 @@ void AddRenderCommand(CLI::App& app, CommandRunner* run) {
                   "not reconnection (default 0.001)");
   cmd->add_flag("--no-dt",
                 a->no_dt,
-                "gpt: skip the temporal offset paths (no dt layers; for per-frame reconstruction)");
+                "gpt: no dt layers (for per-frame reconstruction)");
   cmd->add_flag("--very-direct",
                 a->very_direct,
                 "gpt: leave light seen directly (the emitted layer) out of dx, dy and dt, as the "

@@ -4,10 +4,12 @@ gpt sample in pt samples, on the shipped scenes.
 
     python3 bench/render_cost.py BUILD_DIR OUT_DIR [--quick]
 
-Each configuration renders one frame (frame 6, which has a next frame for
-dt) as its own `tgpt render` process; the time is the frame's render time
-from --json (BVH builds, the motion pass and tracing; not the EXR write),
-the median of 7 runs taken round robin. The cost of a sample is marginal: the time difference
+Each configuration renders frames 5 and 6 as one `tgpt render` process
+and times frame 6 (which has a next frame for dt), as a frame of a
+sequence is rendered: after its predecessor, whose call traced frame 6's
+replays, while frame 6's call traces frame 7's (render/path_tracer.h). The
+time is the frame's render time from --json (BVH builds, the motion pass
+and tracing; not the EXR write), the median of 5 runs taken round robin. The cost of a sample is marginal: the time difference
 between two spp levels divided by the spp difference, so the per-frame
 fixed cost (two BVH builds, the motion rays) is left out; the whole-frame
 ratio at the demo's 4 gpt spp is reported beside it.
@@ -25,7 +27,7 @@ os.makedirs(out, exist_ok=True)
 scenes = ["cornell", "mirror_glass_pan", "thin_bars", "indirect_room", "textured"]
 if quick:
     scenes = scenes[:1]
-repetitions = 1 if quick else 7
+repetitions = 1 if quick else 5
 # (label, mode arguments, low spp, high spp)
 configs = [
     ("pt", ["--mode", "pt"], 8, 88),
@@ -38,11 +40,11 @@ def render_once(scene, args, spp):
     # --aux-spp 0: the feature layers' own camera samples are a cost per
     # pixel, not per sample, and would be traced at the low spp only.
     result = subprocess.run(
-        [tgpt, "render", f"data/scenes/{scene}.json", "--frames", "6", "--spp", str(spp),
+        [tgpt, "render", f"data/scenes/{scene}.json", "--frames", "5-6", "--spp", str(spp),
          "--aux-spp", "0", "--out", os.path.join(out, "render_cost.%04d.exr"), "--quiet",
          "--json", "-"] + args,
         check=True, capture_output=True, text=True)
-    return json.loads(result.stdout)["frames"][0]
+    return json.loads(result.stdout)["frames"][1]
 
 
 def pixels(scene):
