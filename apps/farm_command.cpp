@@ -1,8 +1,9 @@
 // tgpt farm: a Slurm job directory that renders and reconstructs a sequence.
 //
 // The work splits where tgpt's results do not depend on each other: render
-// tasks of --chunk frames each (a frame's dt needs only the scene at t_k and
-// t_k+1, not another task's output), one reconstruction job per temporal
+// tasks of --chunk frames each (a frame's dt needs only the scene at t_k-1,
+// t_k and t_k+1, not another task's output: a chunk's first frame traces
+// its own replays of frame k-1, render/path_tracer.h), one reconstruction job per temporal
 // window (`tgpt reconstruct --solve-window K --parts`), each depending only
 // on the render tasks that make its frames, and a blend job (`--blend`) that
 // depends on every window. Every task writes atomically and deterministically,
@@ -162,6 +163,7 @@ int RunFarm(const FarmArgs& given) {
   render.aux_spp = a.aux_spp;
   render.path.max_depth = a.max_depth;
   render.path.shift_roughness = a.shift_roughness;
+  render.temporal_gradients = !a.no_dt;
   for (const std::optional<int>* v : {&a.width, &a.height}) {
     if (*v && (**v < 1 || **v > 16384)) {
       return ReportError(
@@ -179,7 +181,8 @@ int RunFarm(const FarmArgs& given) {
   }
   std::string memory_limit;
   if (Status s = MemoryLimitOfMem(a.mem, &memory_limit); !s.ok()) return ReportError(s);
-  if (Status s = render.Validate(); !s.ok()) return ReportError(s);
+  // The render options matter only where the farm renders (not with --in).
+  if (Status s = render.Validate(); !s.ok() && a.in.empty()) return ReportError(s);
   if (a.seed < 0 || a.seed > 0x7fffffff)
     return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
   if (a.chunk < 1) return ReportError(Errorf("--chunk {}: must be >= 1", a.chunk));
@@ -228,9 +231,7 @@ int RunFarm(const FarmArgs& given) {
                    "--in, or --solver with a scene",
                    a.layers));
       }
-      RenderOptions written = render;
-      written.temporal_gradients = !a.no_dt;
-      for (Layer l : RenderedLayers(written)) {
+      for (Layer l : RenderedLayers(render)) {
         for (std::string_view c : LayerChannels(l)) header.channels.emplace_back(c);
       }
       std::sort(header.channels.begin(), header.channels.end());

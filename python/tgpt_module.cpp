@@ -522,7 +522,9 @@ PYBIND11_MODULE(tgpt, m) {
         "temporal=True) as one window, with reconstruct's keywords except window, step, "
         "sanitize and layers. metadata: one read_metadata dict per frame (its 'gradients' says "
         "whether the very-direct split applies, its 'spp' and 'aux_spp' whether feature "
-        "guidance regresses on the albedo too). Returns ([{R, G, B}], summary).");
+        "guidance regresses on the albedo too, its 'dt_motion' whether the temporal rows tap "
+        "the whole pixel dt pairs, as tgpt's renderer writes it). Returns ([{R, G, B}], "
+        "summary).");
   m.def("metrics",
         &MetricsPy,
         py::arg("reference"),

@@ -219,27 +219,40 @@ int64_t WholePixelStep(int x, int y, double u, double v, int w, int h) {
 // of frame k and p' = p + WholePixelMotion(forward_k(p)) of frame k+1,
 // where also p = p' + WholePixelMotion(backward_{k+1}(p')). The pairing is
 // one to one, so each pixel of frame k+1 replays the numbers of at most one
-// pixel of frame k, and one thread writes it. Sets (*target)[p] = p' and
-// (*source)[p'] = p, -1 where a pixel has no pair.
-void DtPairs(const std::vector<PixelMotion>& k,
-             const std::vector<PixelMotion>& next,
-             int w,
-             int h,
-             std::vector<int64_t>* target,
-             std::vector<int64_t>* source) {
+// pixel of frame k, and one thread writes it.
+struct DtPairing {
+  std::vector<int64_t> target;  // per pixel p of frame k: p', or -1
+  std::vector<int64_t> source;  // per pixel p' of frame k+1: p, or -1
+  // Per pixel p' with a pair: forward_k(p) - WholePixelMotion(forward_k(p)),
+  // the shift of its replays' jitter (modulo the pixel). A replay of the
+  // film position p + j then lands at p + j + forward_k(p), where the base
+  // path's surface point went, unless the shift wraps it round the pixel;
+  // the jitter stays uniform over p', so the replay is a sample of p' all
+  // the same.
+  std::vector<std::array<double, 2>> shift;
+};
+
+DtPairing PairFrames(const std::vector<PixelMotion>& motion,
+                     const std::vector<PixelMotion>& next_motion,
+                     int w,
+                     int h) {
   const size_t n = size_t(w) * h;
-  target->assign(n, -1);
-  source->assign(n, -1);
+  DtPairing p;
+  p.target.assign(n, -1);
+  p.source.assign(n, -1);
+  p.shift.assign(n, {0.0, 0.0});
   for (size_t i = 0; i < n; ++i) {
     const int x = int(i % size_t(w)), y = int(i / size_t(w));
-    const int64_t t = WholePixelStep(x, y, k[i].fu, k[i].fv, w, h);
+    const int64_t t = WholePixelStep(x, y, motion[i].fu, motion[i].fv, w, h);
     if (t < 0) continue;
-    const int tx = int(t % w), ty = int(t / w);
-    if (WholePixelStep(tx, ty, next[size_t(t)].bu, next[size_t(t)].bv, w, h) != int64_t(i))
-      continue;
-    (*target)[i] = t;
-    (*source)[size_t(t)] = int64_t(i);
+    const PixelMotion& back = next_motion[size_t(t)];
+    if (WholePixelStep(int(t % w), int(t / w), back.bu, back.bv, w, h) != int64_t(i)) continue;
+    p.target[i] = t;
+    p.source[size_t(t)] = int64_t(i);
+    const float u = float(motion[i].fu), v = float(motion[i].fv);
+    p.shift[size_t(t)] = {double(u - WholePixelMotion(u)), double(v - WholePixelMotion(v))};
   }
+  return p;
 }
 
 // The motion of every pixel of frame `s` (without VisibleInNext), with
@@ -288,7 +301,7 @@ class Film {
     const size_t n = size_t(w) * h;
     base_.assign(n, Moments());
     if (gpt) {
-      for (auto* v : {&plus_x_, &minus_x_, &plus_y_, &minus_y_, &temporal_moments_}) {
+      for (auto* v : {&plus_x_, &minus_x_, &plus_y_, &minus_y_, &temporal_moments_, &dt_values_}) {
         v->assign(n, Moments());
       }
     }
@@ -312,7 +325,8 @@ class Film {
   // MIS-combined primal their pairs' base shares); the offsets +x, -x, +y,
   // -y, each as its share of a forward difference (the -1 offsets'
   // estimates negated), and (MIS-combined primal) as its share of the
-  // radiance of the pixel it lands in; dt's pairs.
+  // radiance of the pixel it lands in; dt's pairs, and (gpt) the values dt
+  // differences (DtValue) of all the pixel's base paths.
   bool mis_primal() const { return mis_primal_; }
   Moments& base(size_t i) { return base_[i]; }
   Moments& share(Direction d, size_t i) { return shares_[size_t(d)][i]; }
@@ -321,8 +335,10 @@ class Film {
   Moments& plus_y(size_t i) { return plus_y_[i]; }
   Moments& minus_y(size_t i) { return minus_y_[i]; }
   Moments& temporal(size_t i) { return temporal_moments_[i]; }
+  Moments& dt_value(size_t i) { return dt_values_[i]; }
   PixelMotion& motion(size_t i) { return motion_[i]; }
-  std::vector<PixelMotion>& motions() { return motion_; }
+  const std::vector<PixelMotion>& motions() const { return motion_; }
+  void SetMotions(std::vector<PixelMotion> m) { motion_ = std::move(m); }
   std::span<int64_t> rays() { return rays_; }
 
   // Adds what the first hit of one of pixel i's paths saw.
@@ -354,7 +370,7 @@ class Film {
   int w_, h_;
   bool gpt_, temporal_, mis_primal_;
   FrameBuffers layers_;
-  std::vector<Moments> base_, plus_x_, minus_x_, plus_y_, minus_y_, temporal_moments_;
+  std::vector<Moments> base_, plus_x_, minus_x_, plus_y_, minus_y_, temporal_moments_, dt_values_;
   std::array<std::vector<Moments>, 4> shares_;  // by Direction
   std::vector<PixelMotion> motion_;
   std::vector<FirstHitSums> hits_;
@@ -392,13 +408,13 @@ FrameBuffers Film::Resolve(int64_t* paths, int64_t* rays) {
     Vec3 mean = base_[i].Mean(), var = base_[i].VarianceOfMean();
     if (mis_primal_) AddShares(i, &mean, &var);
     const FirstHitSums& h = hits_[i];
-    const double per_hit = h.n > 0 ? 1.0 / h.n : 0.0;
+    const double hits = std::max(h.n, 1);
     for (int c = 0; c < 3; ++c) {
       color[c][i] = float(mean[c]);
       variance[c][i] = float(var[c]);
-      emitted[c][i] = float(h.emitted[c] * per_hit);
+      emitted[c][i] = float(h.emitted[c] / hits);
       if (!aux_[i])
-        albedo_[c][i] = float(h.albedo[c] * per_hit), normal_[c][i] = float(h.normal[c] * per_hit);
+        albedo_[c][i] = float(h.albedo[c] / hits), normal_[c][i] = float(h.normal[c] / hits);
     }
     depth[i] = motion_[i].depth;
     fwd[0][i] = float(motion_[i].fu), fwd[1][i] = float(motion_[i].fv);
@@ -437,7 +453,13 @@ void Film::ResolveGradients() {
   for (size_t i = 0; i < n; ++i) {
     valid[i] = motion_[i].dt_valid ? 1.0f : 0.0f;
     if (motion_[i].dt_valid) {
-      const Vec3 m = temporal_moments_[i].Mean(), v = temporal_moments_[i].VarianceOfMean();
+      const Moments& pairs = temporal_moments_[i];
+      // One pair (spp 2 or 3) has no spread of its own: its variance is
+      // taken as that of the difference of two independent samples of the
+      // pixel, 2 s^2 (what the pair's correlation saves is not counted).
+      const Vec3 v = pairs.n >= 2 ? pairs.VarianceOfMean()
+                                  : dt_values_[i].VarianceOfMean() * (2.0 * dt_values_[i].n);
+      const Vec3 m = pairs.Mean();
       for (int c = 0; c < 3; ++c) dt[c][i] = float(m[c]), dtv[c][i] = float(v[c]);
     }
   }
@@ -482,16 +504,30 @@ Vec3 OwnShare(const std::array<PairEstimate, kMaxOffsets>& pairs, size_t n) {
   return sum / double(n);
 }
 
+// The value dt differences: the radiance, or with the very-direct split
+// radiance - emitted.
+Vec3 DtValue(const PathResult& r, const PathOptions& o) {
+  return o.very_direct ? r.radiance - r.emitted : r.radiance;
+}
+
+// The jitter of a sample: the sampler's first two numbers plus `shift`
+// (DtPairing::shift; 0 but for replays), modulo the pixel.
+double Jitter(double u, double shift) {
+  const double j = u + shift;
+  return j - std::floor(j);
+}
+
 // One sample of pixel (x, y) of `film`, traced in `s` with the numbers of
-// `sampler` at the film position (x, y) plus the sampler's jitter: the base
-// path (and in gpt mode its spatial offsets) into the film's accumulators.
-// Returns the base path; adds the paths traced to *paths.
+// `sampler` at the film position (x, y) plus its jitter: the base path (and
+// in gpt mode its spatial offsets) into the film's accumulators. Returns the
+// base path; adds the paths traced to *paths.
 PathResult TraceSample(const FrameScene& s,
                        const SceneDescription& scene,
                        const RenderOptions& options,
                        int x,
                        int y,
                        const PathSampler& sampler,
+                       const std::array<double, 2>& shift,
                        PathScratch& scratch,
                        Film* film,
                        int64_t* paths) {
@@ -503,8 +539,8 @@ PathResult TraceSample(const FrameScene& s,
   const PathResult r = TraceGradientPaths(s.embree,
                                           scene,
                                           s.camera,
-                                          x + sampler.Get(0),
-                                          y + sampler.Get(1),
+                                          x + Jitter(sampler.Get(0), shift[0]),
+                                          y + Jitter(sampler.Get(1), shift[1]),
                                           std::span(so.offsets.data(), so.n),
                                           sampler,
                                           options.path,
@@ -516,6 +552,7 @@ PathResult TraceSample(const FrameScene& s,
     if (so.shares[j]) so.shares[j]->Add(pairs[j].offset / so.landing_pairs[j]);
   }
   film->AddFirstHit(i, r);
+  if (options.mode == RenderMode::kGpt) film->dt_value(i).Add(DtValue(r, options.path));
   *paths += 1 + int64_t(so.n);
   return r;
 }
@@ -540,62 +577,56 @@ struct Pass {
   int lattice;
   const FrameScene& cur;
   Film* film;
-  // Frame k's pixels' dt pairs in frame k-1 (empty without; -1: none), and
-  // whether their replays are still to be traced (they were not traced by
-  // the call for frame k-1).
-  const std::vector<int64_t>& source;
+  // Frame k's pairs with frame k-1 (empty source: none), and whether the
+  // replays are still to be traced (they were not by the call for frame k-1).
+  const DtPairing& from_previous;
   bool trace_replays;
-  // Frame k+1, and frame k's pixels' dt pairs in it (null and empty without).
+  // Frame k+1 and frame k's pairs with it (null and empty without).
   const FrameScene* next;
   Film* next_film;
-  const std::vector<int64_t>& target;
+  const DtPairing& to_next;
 };
 
-// The value dt differences: the radiance, or with the very-direct split
-// radiance - emitted.
-Vec3 DtValue(const PathResult& r, const PathOptions& o) {
-  return o.very_direct ? r.radiance - r.emitted : r.radiance;
-}
-
 // Traces the samples of pixel (x, y) of frame k: its bucket A where this
-// call traces it (replays of its pair's numbers in frame k-1, at this
-// pixel's own jitter, or fresh numbers where it has no pair), its bucket B,
-// and in lockstep with B's first samples their replays at the pixel's pair
-// in frame k+1, whose differences are dt. Then its aux features.
+// call traces it (replays of its pair's numbers in frame k-1, or fresh
+// numbers where it has no pair), its bucket B, and in lockstep with B's
+// first samples their replays at the pixel's pair in frame k+1, whose
+// differences are dt. Then its aux features.
 void RenderPixel(const Pass& pass, int x, int y, PathScratch& scratch) {
   const SceneDescription& scene = pass.scene;
   const RenderOptions& o = pass.options;
-  const int k = pass.cur.frame;
-  const size_t i = size_t(y) * scene.width + x;
+  const int k = pass.cur.frame, w = scene.width;
+  const size_t i = size_t(y) * w + x;
   int64_t paths = 0, rays = 0;
-  auto trace = [&](const FrameScene& s, Film* film, int px, int py, const PathSampler& sampler) {
-    const PathResult r = TraceSample(s, scene, o, px, py, sampler, scratch, film, &paths);
+  auto trace = [&](const FrameScene& s,
+                   Film* film,
+                   size_t pixel,
+                   const PathSampler& sampler,
+                   const std::array<double, 2>& shift) {
+    const PathResult r = TraceSample(
+        s, scene, o, int(pixel % w), int(pixel / w), sampler, shift, scratch, film, &paths);
     rays += r.rays;
     return r;
   };
-  const int64_t src = pass.source.empty() ? -1 : pass.source[i];
-  for (int s = 0; s < pass.buckets.replayed; ++s) {
-    if (src >= 0 && pass.trace_replays) {
-      trace(pass.cur,
-            pass.film,
-            x,
-            y,
-            PathSampler(o.seed, uint64_t(k - 1), uint64_t(src), uint64_t(s)));
-    } else if (src < 0) {
-      trace(pass.cur,
-            pass.film,
-            x,
-            y,
-            PathSampler(o.seed, uint64_t(k), i, uint64_t(pass.buckets.own + s)));
+  const int64_t src = pass.from_previous.source.empty() ? -1 : pass.from_previous.source[i];
+  if (src < 0 || pass.trace_replays) {
+    for (int s = 0; s < pass.buckets.replayed; ++s) {
+      if (src >= 0) {
+        const PathSampler replay(o.seed, uint64_t(k - 1), uint64_t(src), uint64_t(s));
+        trace(pass.cur, pass.film, i, replay, pass.from_previous.shift[i]);
+      } else {
+        const PathSampler fresh(o.seed, uint64_t(k), i, uint64_t(pass.buckets.own + s));
+        trace(pass.cur, pass.film, i, fresh, {0.0, 0.0});
+      }
     }
   }
-  const int64_t t = pass.target.empty() ? -1 : pass.target[i];
+  const int64_t t = pass.to_next.target.empty() ? -1 : pass.to_next.target[i];
   for (int s = 0; s < pass.buckets.own; ++s) {
     const PathSampler sampler(o.seed, uint64_t(k), i, uint64_t(s));
-    const PathResult b = trace(pass.cur, pass.film, x, y, sampler);
+    const PathResult b = trace(pass.cur, pass.film, i, sampler, {0.0, 0.0});
     if (t >= 0 && s < pass.buckets.replayed) {
-      const int w = scene.width;
-      const PathResult a = trace(*pass.next, pass.next_film, int(t % w), int(t / w), sampler);
+      const PathResult a =
+          trace(*pass.next, pass.next_film, size_t(t), sampler, pass.to_next.shift[size_t(t)]);
       pass.film->temporal(i).Add(DtValue(a, o.path) - DtValue(b, o.path));
     }
   }
@@ -658,16 +689,38 @@ std::vector<Layer> RenderedLayers(const RenderOptions& options) {
   return layers;
 }
 
-struct SequenceRenderer::Next {
+// A frame being rendered: its scene, its film, and its pairs with the
+// frame before it (whose numbers its bucket A replays).
+struct SequenceRenderer::FrameState {
   std::unique_ptr<FrameScene> scene;
   std::unique_ptr<Film> film;
-  std::vector<int64_t> source;
+  DtPairing from_previous;
 };
 
 SequenceRenderer::SequenceRenderer(const SceneDescription& scene, const RenderOptions& options)
     : scene_(scene), options_(options) {}
 
 SequenceRenderer::~SequenceRenderer() = default;
+
+Status SequenceRenderer::SetUp(int frame,
+                               bool pair_with_previous,
+                               std::span<int64_t> rays,
+                               std::unique_ptr<FrameState>* out) const {
+  const int w = scene_.width, h = scene_.height;
+  auto f = std::make_unique<FrameState>();
+  TGPT_RETURN_IF_ERROR(BuildFrameScene(scene_, frame, &f->scene));
+  f->film = std::make_unique<Film>(
+      w, h, options_.mode == RenderMode::kGpt, options_.temporal_gradients, options_.mis_primal);
+  if (rays.empty()) rays = f->film->rays();
+  f->film->SetMotions(TraceMotionField(*f->scene, w, h, rays));
+  if (pair_with_previous) {
+    std::unique_ptr<FrameScene> prev;
+    TGPT_RETURN_IF_ERROR(BuildFrameScene(scene_, frame - 1, &prev));
+    f->from_previous = PairFrames(TraceMotionField(*prev, w, h, rays), f->film->motions(), w, h);
+  }
+  *out = std::move(f);
+  return Status::Ok();
+}
 
 Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats) {
   TGPT_RETURN_IF_ERROR(options_.Validate());
@@ -676,63 +729,44 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
   if (scene.camera.empty() || scene.objects.empty() || scene.width < 1 || scene.height < 1) {
     return Status::Error("render: the scene has no camera, objects or pixels");
   }
+  if (frame < 0 || frame >= scene.frames) {
+    return Errorf("render: frame {} is outside the scene's 0..{}", frame, scene.frames - 1);
+  }
   const Stopwatch start;
   const int w = scene.width, h = scene.height;
-  const bool gpt = options_.mode == RenderMode::kGpt;
-  const bool temporal = gpt && options_.temporal_gradients;
-  auto new_film = [&] {
-    return std::make_unique<Film>(w, h, gpt, options_.temporal_gradients, options_.mis_primal);
-  };
-  // Frame k: carried over from the call for frame k-1 (with its replays
-  // traced), or set up here.
-  std::unique_ptr<Next> cur;
+  const bool temporal = options_.mode == RenderMode::kGpt && options_.temporal_gradients;
+  // Frame k: carried over from the call for frame k-1, its replays traced,
+  // or set up here.
   const bool carried = next_ && next_->scene->frame == frame;
-  if (carried) {
-    cur = std::move(next_);
-  } else {
-    cur = std::make_unique<Next>();
-    TGPT_RETURN_IF_ERROR(BuildFrameScene(scene, frame, &cur->scene));
-    cur->film = new_film();
-    cur->film->motions() = TraceMotionField(*cur->scene, w, h, cur->film->rays());
-    if (temporal && frame > 0) {
-      // The pairs with frame k-1, whose numbers bucket A replays.
-      std::unique_ptr<FrameScene> prev;
-      TGPT_RETURN_IF_ERROR(BuildFrameScene(scene, frame - 1, &prev));
-      const std::vector<PixelMotion> prev_motion = TraceMotionField(*prev, w, h, cur->film->rays());
-      std::vector<int64_t> prev_target;
-      DtPairs(prev_motion, cur->film->motions(), w, h, &prev_target, &cur->source);
-    }
-  }
-  next_.reset();
+  std::unique_ptr<FrameState> cur = std::move(next_);
+  if (!carried) TGPT_RETURN_IF_ERROR(SetUp(frame, temporal && frame > 0, {}, &cur));
   Film* film = cur->film.get();
   // Frame k+1, its pairs with frame k, and where frame k's dt is valid.
-  auto next = std::make_unique<Next>();
-  std::vector<int64_t> target;
+  std::unique_ptr<FrameState> next;
   if (temporal && frame + 1 < scene.frames) {
-    TGPT_RETURN_IF_ERROR(BuildFrameScene(scene, frame + 1, &next->scene));
-    next->film = new_film();
-    next->film->motions() = TraceMotionField(*next->scene, w, h, film->rays());
-    DtPairs(film->motions(), next->film->motions(), w, h, &target, &next->source);
+    TGPT_RETURN_IF_ERROR(SetUp(frame + 1, false, film->rays(), &next));
+    next->from_previous = PairFrames(film->motions(), next->film->motions(), w, h);
     tbb::parallel_for(0, h, [&](int y) {
       for (int x = 0; x < w; ++x) {
         const size_t i = size_t(y) * w + x;
         PixelMotion& pm = film->motion(i);
-        pm.dt_valid = target[i] >= 0 &&
+        pm.dt_valid = next->from_previous.target[i] >= 0 &&
                       VisibleInNext(*cur->scene, *next->scene, pm, x, y, w, h, &film->rays()[i]);
       }
     });
   }
+  const DtPairing none;
   const Pass pass{scene,
                   options_,
                   Buckets(options_),
                   LatticeGenerator(options_.aux_spp),
                   *cur->scene,
                   film,
-                  cur->source,
+                  cur->from_previous,
                   !carried,
-                  next->scene.get(),
-                  next->film.get(),
-                  target};
+                  next ? next->scene.get() : nullptr,
+                  next ? next->film.get() : nullptr,
+                  next ? next->from_previous : none};
   const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
   tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {
     PathScratch scratch;
@@ -743,7 +777,7 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
   });
   FrameBuffers f = film->Resolve(&stats->paths, &stats->rays);
   SetMetadata(scene, options_, frame, cur->scene->camera, &f.metadata());
-  if (next->scene) next_ = std::move(next);
+  next_ = std::move(next);
   stats->seconds = start.Seconds();
   *out = std::move(f);
   return Status::Ok();

@@ -15,10 +15,14 @@
 //   bucket B. Pixel p of frame k and p' = p + round(forward_k(p)) of frame
 //   k+1 are a pair when also p = p' + round(backward_{k+1}(p')) (one to
 //   one; motion/warp.h's WholePixelMotion rounds). Sample s of p's bucket B
-//   and sample s of p''s bucket A use the same numbers, each at its own
-//   pixel's jitter, so dt(p) = mean_s [f(A_{k+1}(p', s)) - f(B_k(p, s))]
-//   estimates I_{k+1}(p') - I_k(p) over spp/2 correlated pairs, and every
-//   path is a primal (and dx, dy) sample of its own frame. A pixel without
+//   and sample s of p''s bucket A use the same numbers; the replay's jitter
+//   j is shifted by forward_k(p) - round(forward_k(p)) modulo the pixel, so
+//   it lands at p + j + forward_k(p), on the base path's moved point, unless
+//   the shift wraps it. The jitter stays uniform over p', so dt(p) =
+//   mean_s [f(A_{k+1}(p', s)) - f(B_k(p, s))] estimates I_{k+1}(p') - I_k(p)
+//   over spp/2 correlated pairs, and every path is a primal (and dx, dy)
+//   sample of its own frame. With one pair (spp 2 or 3), dt's variance
+//   layer is that of two independent samples' difference. A pixel without
 //   a pair in frame k-1 traces its bucket A with fresh numbers. The header
 //   says dt pairs whole pixels (tgpt:dtMotion). dt is valid where p has a
 //   pair and the surface seen through p's centre is visible at p +
@@ -45,6 +49,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <vector>
 
 #include "io/frame_buffers.h"
@@ -98,20 +103,29 @@ std::vector<Layer> RenderedLayers(const RenderOptions& options);
 /// Not for concurrent use.
 class SequenceRenderer {
  public:
-  /// `scene` must outlive the renderer.
+  /// `scene` must outlive the renderer and not change while it renders.
   SequenceRenderer(const SceneDescription& scene, const RenderOptions& options);
   ~SequenceRenderer();
   SequenceRenderer(const SequenceRenderer&) = delete;
   SequenceRenderer& operator=(const SequenceRenderer&) = delete;
 
-  /// Renders frame `frame`; stats count what this call traced.
+  /// Renders frame `frame` (0 <= frame < scene.frames); stats count what
+  /// this call traced.
   Status Render(int frame, FrameBuffers* out, RenderStats* stats);
 
  private:
-  struct Next;
-  const SceneDescription& scene_;
+  struct FrameState;
+  // Sets up frame `frame`: its scene, film and motion, and its pairs with
+  // the frame before it when `pair_with_previous`. The motion rays are
+  // counted in `rays` (empty: the new film's own counts).
+  Status SetUp(int frame,
+               bool pair_with_previous,
+               std::span<int64_t> rays,
+               std::unique_ptr<FrameState>* out) const;
+
+  const SceneDescription& scene_;  // unchanged between calls
   RenderOptions options_;
-  std::unique_ptr<Next> next_;  // frame k+1's replays of the last call's frame k
+  std::unique_ptr<FrameState> next_;  // frame k+1, with its replays of the last call's frame k
 };
 
 /// Renders frame `frame` of `scene` on its own (a SequenceRenderer's one call).

@@ -119,6 +119,27 @@ def test_the_very_direct_split_is_added_back_as_the_cli_does(tmp_path):
     assert not np.array_equal(other[0]["R"], expected["R"])
 
 
+def test_whole_pixel_dt_rows_follow_the_metadata_as_the_cli_does(tmp_path):
+    d = tmp_path
+    cli("render", os.path.join(SOURCE, "data", "scenes", "mirror_glass_pan.json"), "--out",
+        str(d / "w.%04d.exr"), "--frames", "0-2", "--spp", "2", "--mode", "gpt",
+        "--width", "24", "--height", "24", "--quiet")
+    paths = [str(d / "w.%04d.exr") % k for k in range(3)]
+    meta = [tgpt.read_metadata(p) for p in paths]
+    assert meta[0]["dt_motion"] == "whole pixels"
+    cli("reconstruct", "--in", str(d / "w.%04d.exr"), "--out", str(d / "o.%04d.exr"),
+        "--solver", "cg", "--temporal", "--quiet")
+    frames = [tgpt.read_frame(p) for p in paths]
+    result, _ = tgpt.solve(frames, meta, solver="cg", temporal=True)
+    for k in range(3):
+        expected = tgpt.read_frame(str(d / "o.%04d.exr") % k)
+        for c in "RGB":
+            assert np.array_equal(result[k][c], expected[c]), (k, c)
+    # Without the metadata the rows sample p + forward bilinearly: another answer.
+    other, _ = tgpt.solve(frames, solver="cg", temporal=True)
+    assert not np.array_equal(other[0]["R"], result[0]["R"])
+
+
 def test_blender_frames_and_metrics_match_the_cli(tmp_path):
     noisy = os.path.join(BLENDER, "noisy", "frame_####.exr")
     out = str(tmp_path / "b.####.exr")

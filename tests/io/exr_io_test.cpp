@@ -47,6 +47,13 @@ TEST(ExrIo, EveryLayerRoundTripsBitExactly) {
   EXPECT_EQ(m.world_to_camera, frame.metadata().world_to_camera);
   EXPECT_EQ(m.world_to_ndc, frame.metadata().world_to_ndc);
   EXPECT_EQ(m.motion_convention, std::string(kMotionConvention));
+  EXPECT_FALSE(m.dt_motion);
+  // tgpt:dtMotion (the renderer's whole-pixel dt pairs) round-trips too.
+  FrameBuffers whole = RandomFrame(4, 3, 1);
+  whole.metadata().dt_motion = std::string(kDtMotionWholePixels);
+  ASSERT_TRUE(WriteFrame(path, whole).ok());
+  ASSERT_TRUE(ReadFrame(path, &back).ok());
+  EXPECT_EQ(back.metadata().dt_motion, std::string(kDtMotionWholePixels));
 }
 
 TEST(ExrIo, HeaderReportsLayersAndZip) {

@@ -844,44 +844,54 @@ TEST(Gpt, ReplayedSamplesAreUnbiasedSamplesOfTheirOwnFrame) {
 // dt's variance layer against the spread of dt over renders with other
 // seeds: the mean over pixels of the stored variances against that of the
 // sample variances over the renders (both unbiased for the variance of dt).
+// At spp 2 dt has one pair, and the layer is the variance of the
+// difference of two independent samples, which the pair's correlation only
+// lowers: at least the spread.
 TEST(Gpt, DtVarianceLayerIsTheSpreadOfRepeatedRenders) {
   testing::ScratchDir dir;
   const SceneDescription scene =
       testing::LoadSceneText(dir, MovingContentScene(kStillCamera, "0.7", "22"));
   constexpr int kRenders = 24;
-  RenderOptions g;
-  g.mode = RenderMode::kGpt;
-  g.spp = 8;
   const size_t n = size_t(kSize) * kSize;
-  std::vector<double> sum(3 * n), sum2(3 * n), stored(3 * n);
-  std::vector<float> valid;
-  for (int k = 0; k < kRenders; ++k) {
-    g.seed = uint32_t(100 + k);
-    FrameBuffers f;
-    RenderStats stats;
-    ASSERT_TRUE(RenderFrame(scene, 0, g, &f, &stats).ok());
-    const auto v = f.Channel("dt.valid");
-    if (k == 0) valid.assign(v.begin(), v.end());
-    ASSERT_TRUE(std::equal(v.begin(), v.end(), valid.begin()));  // from motion alone
-    for (int c = 0; c < 3; ++c) {
-      const auto dt = f.LayerPlanes(Layer::kDt)[c], dtv = f.LayerPlanes(Layer::kDtVariance)[c];
-      for (size_t i = 0; i < n; ++i) {
-        sum[c * n + i] += dt[i];
-        sum2[c * n + i] += double(dt[i]) * dt[i];
-        stored[c * n + i] += dtv[i];
+  for (int spp : {8, 2}) {
+    RenderOptions g;
+    g.mode = RenderMode::kGpt;
+    g.spp = spp;
+    std::vector<double> sum(3 * n), sum2(3 * n), stored(3 * n);
+    std::vector<float> valid;
+    for (int k = 0; k < kRenders; ++k) {
+      g.seed = uint32_t(100 + k);
+      FrameBuffers f;
+      RenderStats stats;
+      ASSERT_TRUE(RenderFrame(scene, 0, g, &f, &stats).ok());
+      const auto v = f.Channel("dt.valid");
+      if (k == 0) valid.assign(v.begin(), v.end());
+      ASSERT_TRUE(std::equal(v.begin(), v.end(), valid.begin()));  // from motion alone
+      for (int c = 0; c < 3; ++c) {
+        const auto dt = f.LayerPlanes(Layer::kDt)[c], dtv = f.LayerPlanes(Layer::kDtVariance)[c];
+        for (size_t i = 0; i < n; ++i) {
+          sum[c * n + i] += dt[i];
+          sum2[c * n + i] += double(dt[i]) * dt[i];
+          stored[c * n + i] += dtv[i];
+        }
       }
     }
-  }
-  for (int c = 0; c < 3; ++c) {
-    double spread = 0, layer = 0;
-    for (size_t i = 0; i < n; ++i) {
-      if (valid[i] == 0) continue;
-      const double m = sum[c * n + i] / kRenders;
-      spread += (sum2[c * n + i] - kRenders * m * m) / (kRenders - 1);
-      layer += stored[c * n + i] / kRenders;
+    for (int c = 0; c < 3; ++c) {
+      double spread = 0, layer = 0;
+      for (size_t i = 0; i < n; ++i) {
+        if (valid[i] == 0) continue;
+        const double m = sum[c * n + i] / kRenders;
+        spread += (sum2[c * n + i] - kRenders * m * m) / (kRenders - 1);
+        layer += stored[c * n + i] / kRenders;
+      }
+      const std::string what = fmt::format("spp {} channel {}", spp, c);
+      EXPECT_GT(layer, 0) << what;
+      if (spp > 3) {
+        EXPECT_NEAR(layer / spread, 1.0, 0.2) << what;
+      } else {
+        EXPECT_GT(layer / spread, 0.9) << what;
+      }
     }
-    EXPECT_GT(layer, 0) << "channel " << c;
-    EXPECT_NEAR(layer / spread, 1.0, 0.2) << "channel " << c;
   }
 }
 

@@ -232,30 +232,48 @@ void ExpectSameBits(const FrameBuffers& a, const FrameBuffers& b, const std::str
 // A frame's bits do not depend on what the renderer rendered before it: in
 // a sequence, frame k reuses the replays into it that the call for frame
 // k-1 traced; on its own (or after another frame) it traces them itself.
+// The first and last frames, odd spp, one pair (spp 2), aux features, the
+// very-direct split, --no-dt and pt.
 TEST(PathTracer, FramesOfASequenceAreTheFramesRenderedAlone) {
   SceneDescription scene;
   ASSERT_TRUE(LoadScene(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json", &scene).ok());
-  scene.width = 40;
-  scene.height = 32;
-  RenderOptions o;
-  o.mode = RenderMode::kGpt;
-  o.spp = 5;  // odd: 2 replayed, 3 own
-  RenderStats stats;
-  std::vector<FrameBuffers> alone(4);
-  for (int k = 0; k < 4; ++k) {
-    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
-    ASSERT_TRUE(RenderFrame(scene, 2 + k, o, &alone[size_t(k)], &stats).ok());
-  }
-  SequenceRenderer renderer(scene, o);
-  for (int k = 0; k < 4; ++k) {
+  scene.width = 24;
+  scene.height = 20;
+  const int last = scene.frames - 1;
+  RenderOptions gpt;
+  gpt.mode = RenderMode::kGpt;
+  gpt.spp = 5;  // odd: 2 replayed, 3 own
+  gpt.aux_spp = 0;
+  RenderOptions direct = gpt;
+  direct.spp = 2;
+  direct.aux_spp = 8;
+  direct.path.very_direct = true;
+  RenderOptions no_dt = gpt;
+  no_dt.temporal_gradients = false;
+  RenderOptions pt;
+  pt.spp = 3;
+  for (const auto& [what, o] : std::vector<std::pair<std::string, RenderOptions>>{
+           {"gpt", gpt}, {"very direct, aux", direct}, {"no dt", no_dt}, {"pt", pt}}) {
+    const std::vector<int> frames = {0, 1, 2, last - 1, last};
+    std::vector<FrameBuffers> alone(frames.size());
+    RenderStats stats;
+    for (size_t k = 0; k < frames.size(); ++k) {
+      tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+      ASSERT_TRUE(RenderFrame(scene, frames[k], o, &alone[k], &stats).ok());
+    }
+    SequenceRenderer renderer(scene, o);
+    for (size_t k = 0; k < frames.size(); ++k) {
+      FrameBuffers f;
+      ASSERT_TRUE(renderer.Render(frames[k], &f, &stats).ok());
+      ExpectSameBits(f, alone[k], fmt::format("{}: frame {} in sequence", what, frames[k]));
+    }
+    // Out of order: frame 1 after the last.
     FrameBuffers f;
-    ASSERT_TRUE(renderer.Render(2 + k, &f, &stats).ok());
-    ExpectSameBits(f, alone[size_t(k)], fmt::format("frame {} in sequence", 2 + k));
+    ASSERT_TRUE(renderer.Render(1, &f, &stats).ok());
+    ExpectSameBits(f, alone[1], what + ": frame 1 after the last");
+    EXPECT_FALSE(renderer.Render(last + 1, &f, &stats).ok());
+    EXPECT_FALSE(renderer.Render(-1, &f, &stats).ok());
   }
-  // Out of order: frame 3 after frame 5.
-  FrameBuffers f;
-  ASSERT_TRUE(renderer.Render(3, &f, &stats).ok());
-  ExpectSameBits(f, alone[1], "frame 3 after frame 5");
 }
 
 // dt costs no paths in a sequence: a frame rendered after its predecessor
