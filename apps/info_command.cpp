@@ -29,6 +29,11 @@ nlohmann::json MetadataJson(const FrameMetadata& m) {
   if (m.world_to_camera) j["worldToCamera"] = *m.world_to_camera;
   if (m.world_to_ndc) j["worldToNDC"] = *m.world_to_ndc;
   if (m.motion_convention) j["tgpt:motionConvention"] = *m.motion_convention;
+  if (m.reconstruction) j["tgpt:reconstruction"] = *m.reconstruction;
+  if (m.window) j["tgpt:window"] = *m.window;
+  if (m.gradients) j["tgpt:gradients"] = *m.gradients;
+  if (m.primal) j["tgpt:primal"] = *m.primal;
+  if (m.dt_motion) j["tgpt:dtMotion"] = *m.dt_motion;
   return j;
 }
 

@@ -11,7 +11,7 @@ replays, while frame 6's call traces frame 7's (render/path_tracer.h). The
 time is the frame's render time from --json (BVH builds, the motion pass
 and tracing; not the EXR write), the median of 5 runs taken round robin. The cost of a sample is marginal: the time difference
 between two spp levels divided by the spp difference, so the per-frame
-fixed cost (two BVH builds, the motion rays) is left out; the whole-frame
+fixed cost (the next frame's BVH build, the motion rays) is left out; the whole-frame
 ratio at the demo's 4 gpt spp is reported beside it.
 """
 import json

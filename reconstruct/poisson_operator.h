@@ -6,6 +6,8 @@
 //   dx    [KN, 2KN):        (A x)_i = x_{i+1} - x_i          (0 in the last column)
 //   dy    [2KN, 3KN):       (A x)_i = x_{i+W} - x_i          (0 in the last row)
 //   dt    [3KN, 3KN+(K-1)N): (A x)_i = X_{k+1}(p + f_k(p)) - X_k(p), bilinear
+//                            (one tap where f_k is whole, as BuildProblem makes it for dt
+//                            on whole pixels)
 // A least-squares system is then: minimise sum_i w2_i ((A x)_i - b_i)^2, with
 // squared row weights w2 that also mask rows that do not exist (w2 = 0).
 // The operator holds geometry only (size, temporal bilinear taps and their

@@ -9,7 +9,9 @@
 // D_x, D_y are the forward differences of docs/format.md, with no constraint
 // across the image border (the last column has no D_x row, the last row no
 // D_y row). X_{k+1} is sampled bilinearly at p + forward_k(p) (Manzi et al.
-// 2016, Temporal Gradient-Domain Path Tracing). alpha = 0.2 is the default of
+// 2016, Temporal Gradient-Domain Path Tracing); where frame k's dt pairs
+// whole pixels (tgpt:dtMotion), BuildProblem rounds forward_k
+// (motion/warp.h's WholePixelMotion), so the row taps that one pixel. alpha = 0.2 is the default of
 // the G-PT reference implementation (Kettunen et al. 2015); beta = 1.
 #pragma once
 
@@ -50,7 +52,8 @@ struct ScreenedPoissonProblem {
   double beta = 1.0;
   std::vector<ChannelTerms> channels;
   // Temporal correspondences shared by all channels, K - 1 planes each:
-  // dt.valid and the forward motion of frame k. Empty without temporal terms.
+  // dt.valid and the forward motion of frame k (rounded where frame k's dt
+  // pairs whole pixels). Empty without temporal terms.
   std::vector<float> dt_valid;
   std::vector<float> forward_u;
   std::vector<float> forward_v;

@@ -301,7 +301,7 @@ class Film {
     const size_t n = size_t(w) * h;
     base_.assign(n, Moments());
     if (gpt) {
-      for (auto* v : {&plus_x_, &minus_x_, &plus_y_, &minus_y_, &temporal_moments_, &dt_values_}) {
+      for (auto* v : {&plus_x_, &minus_x_, &plus_y_, &minus_y_, &temporal_moments_}) {
         v->assign(n, Moments());
       }
     }
@@ -325,8 +325,7 @@ class Film {
   // MIS-combined primal their pairs' base shares); the offsets +x, -x, +y,
   // -y, each as its share of a forward difference (the -1 offsets'
   // estimates negated), and (MIS-combined primal) as its share of the
-  // radiance of the pixel it lands in; dt's pairs, and (gpt) the values dt
-  // differences (DtValue) of all the pixel's base paths.
+  // radiance of the pixel it lands in; dt's pairs.
   bool mis_primal() const { return mis_primal_; }
   Moments& base(size_t i) { return base_[i]; }
   Moments& share(Direction d, size_t i) { return shares_[size_t(d)][i]; }
@@ -335,7 +334,6 @@ class Film {
   Moments& plus_y(size_t i) { return plus_y_[i]; }
   Moments& minus_y(size_t i) { return minus_y_[i]; }
   Moments& temporal(size_t i) { return temporal_moments_[i]; }
-  Moments& dt_value(size_t i) { return dt_values_[i]; }
   PixelMotion& motion(size_t i) { return motion_[i]; }
   const std::vector<PixelMotion>& motions() const { return motion_; }
   void SetMotions(std::vector<PixelMotion> m) { motion_ = std::move(m); }
@@ -370,7 +368,7 @@ class Film {
   int w_, h_;
   bool gpt_, temporal_, mis_primal_;
   FrameBuffers layers_;
-  std::vector<Moments> base_, plus_x_, minus_x_, plus_y_, minus_y_, temporal_moments_, dt_values_;
+  std::vector<Moments> base_, plus_x_, minus_x_, plus_y_, minus_y_, temporal_moments_;
   std::array<std::vector<Moments>, 4> shares_;  // by Direction
   std::vector<PixelMotion> motion_;
   std::vector<FirstHitSums> hits_;
@@ -455,10 +453,13 @@ void Film::ResolveGradients() {
     if (motion_[i].dt_valid) {
       const Moments& pairs = temporal_moments_[i];
       // One pair (spp 2 or 3) has no spread of its own: its variance is
-      // taken as that of the difference of two independent samples of the
-      // pixel, 2 s^2 (what the pair's correlation saves is not counted).
-      const Vec3 v = pairs.n >= 2 ? pairs.VarianceOfMean()
-                                  : dt_values_[i].VarianceOfMean() * (2.0 * dt_values_[i].n);
+      // taken as its square, d^2, whose mean is the variance plus the
+      // squared mean, so no less than the variance. Where the pair's two
+      // paths agree (static content) it is 0, as the pairs' spread is at
+      // higher spp; the variance of two independent samples' difference
+      // would hide that (on the Cornell box at 2 spp it left the default
+      // reconstruction's flicker 5x higher).
+      const Vec3 v = pairs.n >= 2 ? pairs.VarianceOfMean() : pairs.sum2;
       const Vec3 m = pairs.Mean();
       for (int c = 0; c < 3; ++c) dt[c][i] = float(m[c]), dtv[c][i] = float(v[c]);
     }
@@ -552,7 +553,6 @@ PathResult TraceSample(const FrameScene& s,
     if (so.shares[j]) so.shares[j]->Add(pairs[j].offset / so.landing_pairs[j]);
   }
   film->AddFirstHit(i, r);
-  if (options.mode == RenderMode::kGpt) film->dt_value(i).Add(DtValue(r, options.path));
   *paths += 1 + int64_t(so.n);
   return r;
 }

@@ -22,7 +22,7 @@
 //   mean_s [f(A_{k+1}(p', s)) - f(B_k(p, s))] estimates I_{k+1}(p') - I_k(p)
 //   over spp/2 correlated pairs, and every path is a primal (and dx, dy)
 //   sample of its own frame. With one pair (spp 2 or 3), dt's variance
-//   layer is that of two independent samples' difference. A pixel without
+//   layer is the pair's square (no less than its variance). A pixel without
 //   a pair in frame k-1 traces its bucket A with fresh numbers. The header
 //   says dt pairs whole pixels (tgpt:dtMotion). dt is valid where p has a
 //   pair and the surface seen through p's centre is visible at p +

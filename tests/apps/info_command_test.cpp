@@ -13,7 +13,10 @@ using testing::RunTgpt;
 TEST(InfoCommand, PrintsLayersOfALibraryFile) {
   testing::ScratchDir dir;
   const std::string path = dir.File("f.0001.exr");
-  ASSERT_TRUE(WriteFrame(path, testing::RandomFrame(8, 4, 3)).ok());
+  FrameBuffers frame = testing::RandomFrame(8, 4, 3);
+  frame.metadata().dt_motion = std::string(kDtMotionWholePixels);
+  frame.metadata().primal = std::string(kPrimalMis);
+  ASSERT_TRUE(WriteFrame(path, frame).ok());
   auto r = RunTgpt(fmt::format("info '{}'", path));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("8x4, 39 channels, zip"), std::string::npos) << r.out;
@@ -21,6 +24,8 @@ TEST(InfoCommand, PrintsLayersOfALibraryFile) {
             std::string::npos)
       << r.out;
   EXPECT_NE(r.out.find("tgpt:spp = 16"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("tgpt:dtMotion = whole pixels"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("tgpt:primal = mis"), std::string::npos) << r.out;
 
   r = RunTgpt(fmt::format("info --json - '{}'", path));
   ASSERT_EQ(r.exit_code, 0) << r.err;

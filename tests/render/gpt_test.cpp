@@ -844,9 +844,8 @@ TEST(Gpt, ReplayedSamplesAreUnbiasedSamplesOfTheirOwnFrame) {
 // dt's variance layer against the spread of dt over renders with other
 // seeds: the mean over pixels of the stored variances against that of the
 // sample variances over the renders (both unbiased for the variance of dt).
-// At spp 2 dt has one pair, and the layer is the variance of the
-// difference of two independent samples, which the pair's correlation only
-// lowers: at least the spread.
+// At spp 2 dt has one pair, and the layer is its square, whose mean is the
+// variance plus the squared mean: at least the spread.
 TEST(Gpt, DtVarianceLayerIsTheSpreadOfRepeatedRenders) {
   testing::ScratchDir dir;
   const SceneDescription scene =
