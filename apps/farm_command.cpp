@@ -46,6 +46,7 @@ struct FarmArgs {
   double shift_roughness = 0.001;
   std::optional<int> width, height;
   bool no_dt = false, very_direct = false;
+  std::string dt = "offsets";
   std::string primal = "mis";
   // tgpt reconstruct's options (passed to every window and the blend). No
   // --solver, --temporal or --features: tgpt reconstruct's default
@@ -164,6 +165,7 @@ int RunFarm(const FarmArgs& given) {
   render.path.max_depth = a.max_depth;
   render.path.shift_roughness = a.shift_roughness;
   render.temporal_gradients = !a.no_dt;
+  if (Status s = ParseDtMode(a.dt, &render.dt); !s.ok()) return ReportError(s);
   for (const std::optional<int>* v : {&a.width, &a.height}) {
     if (*v && (**v < 1 || **v > 16384)) {
       return ReportError(
@@ -314,7 +316,7 @@ int RunFarm(const FarmArgs& given) {
       a.seed,
       a.max_depth,
       a.shift_roughness,
-      a.no_dt ? " --no-dt" : "",
+      a.no_dt ? std::string(" --no-dt") : " --dt " + a.dt,
       (a.very_direct ? std::string(" --very-direct") : std::string()) + " --primal " + a.primal,
       (a.width ? fmt::format(" --width {}", *a.width) : std::string()) +
           (a.height ? fmt::format(" --height {}", *a.height) : std::string()) +
@@ -448,6 +450,7 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
                   "default configuration's: 3)");
   cmd->add_option("--linear-solver", a->solver.linear_solver, "reconstruct: ceres linear solver");
   cmd->add_flag("--no-dt", a->no_dt, "render: no temporal gradients");
+  cmd->add_option("--dt", a->dt, "render: offsets (default) or replay (tgpt render --dt)");
   cmd->add_flag(
       "--very-direct", a->very_direct, "render: leave light seen directly out of the gradients");
   cmd->add_option("--primal", a->primal, "render: mis (default) or base");

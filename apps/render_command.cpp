@@ -21,6 +21,7 @@ struct RenderArgs {
   int max_depth = 8;
   double shift_roughness = 0.001;
   bool no_dt = false;
+  std::string dt = "offsets";
   bool very_direct = false;
   std::string primal = "mis";
   std::optional<int> width, height;
@@ -41,6 +42,7 @@ int RunRender(const RenderArgs& a) {
   options.path.max_depth = a.max_depth;
   options.path.shift_roughness = a.shift_roughness;
   options.temporal_gradients = !a.no_dt;
+  if (Status s = ParseDtMode(a.dt, &options.dt); !s.ok()) return ReportError(s);
   options.path.very_direct = a.very_direct;
   if (a.primal != kPrimalMis && a.primal != kPrimalBase) {
     return ReportError(Errorf("--primal '{}': use mis or base", a.primal));
@@ -150,9 +152,12 @@ void AddRenderCommand(CLI::App& app, CommandRunner* run) {
                   a->shift_roughness,
                   "gpt: GGX alpha below which a glossy vertex is shifted by half-vector copy, "
                   "not reconnection (default 0.001)");
-  cmd->add_flag("--no-dt",
-                a->no_dt,
-                "gpt: no dt layers (for per-frame reconstruction)");
+  cmd->add_flag("--no-dt", a->no_dt, "gpt: no dt layers (for per-frame reconstruction)");
+  cmd->add_option("--dt",
+                  a->dt,
+                  "gpt: dt from a temporal offset path per sample (offsets, the default) or "
+                  "from replays of the previous frame's numbers, at no extra paths (replay; "
+                  "--spp >= 2; docs/scenes.md)");
   cmd->add_flag("--very-direct",
                 a->very_direct,
                 "gpt: leave light seen directly (the emitted layer) out of dx, dy and dt, as the "

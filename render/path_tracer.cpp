@@ -21,6 +21,19 @@ constexpr uint64_t kAuxSampleKey = uint64_t(1) << 63;
 
 }  // namespace
 
+Status ParseDtMode(const std::string& name, DtMode* mode) {
+  if (name == "offsets") {
+    *mode = DtMode::kOffsetPaths;
+  } else if (name == "replay") {
+    *mode = DtMode::kReplay;
+  } else {
+    return Errorf("--dt '{}': use offsets or replay", name);
+  }
+  return Status::Ok();
+}
+
+std::string_view DtModeName(DtMode mode) { return mode == DtMode::kReplay ? "replay" : "offsets"; }
+
 Status RenderOptions::Validate() const {
   if (spp < 1) return Errorf("--spp {}: must be >= 1", spp);
   if (path.max_depth < 1 || path.max_depth > 1000) {
@@ -28,9 +41,9 @@ Status RenderOptions::Validate() const {
   }
   if (aux_spp < 0 || aux_spp > 65536) return Errorf("--aux-spp {}: must be in 0..65536", aux_spp);
   if (path.rr_depth < 1) return Status::Error("Russian roulette depth must be >= 1");
-  if (mode == RenderMode::kGpt && temporal_gradients && spp < 2) {
+  if (Replays() && spp < 2) {
     // Half of a frame's samples replay the previous frame's (Buckets).
-    return Errorf("--spp {}: gpt with temporal gradients needs >= 2 (or --no-dt)", spp);
+    return Errorf("--spp {}: --dt replay needs >= 2", spp);
   }
   if (!(path.shift_roughness >= 0 && path.shift_roughness <= 1)) {
     return Errorf("--shift-roughness {}: must be in [0, 1]", path.shift_roughness);
@@ -563,8 +576,7 @@ PathResult TraceSample(const FrameScene& s,
 // first `replayed` of which frame k+1 replays; otherwise spp own samples.
 struct Buckets {
   explicit Buckets(const RenderOptions& o)
-      : replayed(o.mode == RenderMode::kGpt && o.temporal_gradients ? o.spp / 2 : 0),
-        own(o.spp - replayed) {}
+      : replayed(o.Replays() ? o.spp / 2 : 0), own(o.spp - replayed) {}
   int replayed, own;
 };
 
@@ -581,11 +593,39 @@ struct Pass {
   // replays are still to be traced (they were not by the call for frame k-1).
   const DtPairing& from_previous;
   bool trace_replays;
-  // Frame k+1 and frame k's pairs with it (null and empty without).
+  // Frame k+1 (null without dt), and with --dt replay its film and frame
+  // k's pairs with it (null and empty otherwise).
   const FrameScene* next;
   Film* next_film;
   const DtPairing& to_next;
 };
+
+// --dt offsets: sample s's temporal offset path, its numbers replayed at the
+// film position (x, y) + jitter + forward(p) in frame k+1, and dt's sample
+// f(offset) - f(base), where dt is valid.
+void TraceTemporalOffset(const Pass& pass,
+                         int x,
+                         int y,
+                         const PathSampler& sampler,
+                         const PathResult& base,
+                         PathScratch& scratch,
+                         int64_t* paths,
+                         int64_t* rays) {
+  const size_t i = size_t(y) * pass.scene.width + x;
+  const PixelMotion& pm = pass.film->motion(i);
+  if (!pm.dt_valid) return;
+  const PathResult r = TracePath(pass.next->embree,
+                                 pass.scene,
+                                 pass.next->camera,
+                                 x + sampler.Get(0) + pm.fu,
+                                 y + sampler.Get(1) + pm.fv,
+                                 sampler,
+                                 pass.options.path,
+                                 scratch);
+  pass.film->temporal(i).Add(DtValue(r, pass.options.path) - DtValue(base, pass.options.path));
+  *paths += 1;
+  *rays += r.rays;
+}
 
 // Traces the samples of pixel (x, y) of frame k: its bucket A where this
 // call traces it (replays of its pair's numbers in frame k-1, or fresh
@@ -624,7 +664,9 @@ void RenderPixel(const Pass& pass, int x, int y, PathScratch& scratch) {
   for (int s = 0; s < pass.buckets.own; ++s) {
     const PathSampler sampler(o.seed, uint64_t(k), i, uint64_t(s));
     const PathResult b = trace(pass.cur, pass.film, i, sampler, {0.0, 0.0});
-    if (t >= 0 && s < pass.buckets.replayed) {
+    if (pass.next && !pass.next_film) {
+      TraceTemporalOffset(pass, x, y, sampler, b, scratch, &paths, &rays);
+    } else if (t >= 0 && s < pass.buckets.replayed) {
       const PathResult a =
           trace(*pass.next, pass.next_film, size_t(t), sampler, pass.to_next.shift[size_t(t)]);
       pass.film->temporal(i).Add(DtValue(a, o.path) - DtValue(b, o.path));
@@ -657,7 +699,7 @@ void SetMetadata(const SceneDescription& scene,
     m->gradients =
         std::string(options.path.very_direct ? kGradientsOfIndirect : kGradientsOfRadiance);
     m->primal = std::string(options.mis_primal ? kPrimalMis : kPrimalBase);
-    if (options.temporal_gradients) m->dt_motion = std::string(kDtMotionWholePixels);
+    if (options.Replays()) m->dt_motion = std::string(kDtMotionWholePixels);
   }
   std::array<float, 16> wc, wn;
   const Mat4 world_to_camera = camera.WorldToCamera(), world_to_ndc = camera.WorldToNdc();
@@ -704,11 +746,16 @@ SequenceRenderer::~SequenceRenderer() = default;
 
 Status SequenceRenderer::SetUp(int frame,
                                bool pair_with_previous,
+                               bool with_film,
                                std::span<int64_t> rays,
                                std::unique_ptr<FrameState>* out) const {
   const int w = scene_.width, h = scene_.height;
   auto f = std::make_unique<FrameState>();
   TGPT_RETURN_IF_ERROR(BuildFrameScene(scene_, frame, &f->scene));
+  if (!with_film) {
+    *out = std::move(f);
+    return Status::Ok();
+  }
   f->film = std::make_unique<Film>(
       w, h, options_.mode == RenderMode::kGpt, options_.temporal_gradients, options_.mis_primal);
   if (rays.empty()) rays = f->film->rays();
@@ -734,23 +781,25 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
   }
   const Stopwatch start;
   const int w = scene.width, h = scene.height;
-  const bool temporal = options_.mode == RenderMode::kGpt && options_.temporal_gradients;
+  const bool replays = options_.Replays();
   // Frame k: carried over from the call for frame k-1, its replays traced,
   // or set up here.
   const bool carried = next_ && next_->scene->frame == frame;
   std::unique_ptr<FrameState> cur = std::move(next_);
-  if (!carried) TGPT_RETURN_IF_ERROR(SetUp(frame, temporal && frame > 0, {}, &cur));
+  if (!carried) TGPT_RETURN_IF_ERROR(SetUp(frame, replays && frame > 0, true, {}, &cur));
   Film* film = cur->film.get();
-  // Frame k+1, its pairs with frame k, and where frame k's dt is valid.
+  // Frame k+1 (with --dt replay its film and its pairs with frame k), and
+  // where frame k's dt is valid.
   std::unique_ptr<FrameState> next;
-  if (temporal && frame + 1 < scene.frames) {
-    TGPT_RETURN_IF_ERROR(SetUp(frame + 1, false, film->rays(), &next));
-    next->from_previous = PairFrames(film->motions(), next->film->motions(), w, h);
+  if (options_.mode == RenderMode::kGpt && options_.temporal_gradients &&
+      frame + 1 < scene.frames) {
+    TGPT_RETURN_IF_ERROR(SetUp(frame + 1, false, replays, film->rays(), &next));
+    if (replays) next->from_previous = PairFrames(film->motions(), next->film->motions(), w, h);
     tbb::parallel_for(0, h, [&](int y) {
       for (int x = 0; x < w; ++x) {
         const size_t i = size_t(y) * w + x;
         PixelMotion& pm = film->motion(i);
-        pm.dt_valid = next->from_previous.target[i] >= 0 &&
+        pm.dt_valid = (!replays || next->from_previous.target[i] >= 0) &&
                       VisibleInNext(*cur->scene, *next->scene, pm, x, y, w, h, &film->rays()[i]);
       }
     });
@@ -765,8 +814,8 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
                   cur->from_previous,
                   !carried,
                   next ? next->scene.get() : nullptr,
-                  next ? next->film.get() : nullptr,
-                  next ? next->from_previous : none};
+                  next && replays ? next->film.get() : nullptr,
+                  next && replays ? next->from_previous : none};
   const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
   tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {
     PathScratch scratch;
@@ -777,7 +826,7 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
   });
   FrameBuffers f = film->Resolve(&stats->paths, &stats->rays);
   SetMetadata(scene, options_, frame, cur->scene->camera, &f.metadata());
-  next_ = std::move(next);
+  if (replays) next_ = std::move(next);
   stats->seconds = start.Seconds();
   *out = std::move(f);
   return Status::Ok();

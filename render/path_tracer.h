@@ -8,7 +8,11 @@
 //   hybrid shift (TraceGradientPaths). The pair (p, p + 1) is estimated from
 //   p's +1 offsets and from p + 1's -1 offsets; their MIS weights sum to one,
 //   so dx is the sum of the two estimates (Kettunen et al. 2015, section 4).
-// - temporal gradients at no extra paths, from two buckets of samples per
+// - temporal gradients, by default (--dt offsets) from one temporal offset
+//   per sample in frame k+1 at the film position p + forward(p), replaying
+//   the same numbers in the scene at t_{k+1} (Manzi et al. 2016): dt =
+//   f(offset) - f(base), about one more path per sample.
+// - or (--dt replay) at no extra paths, from two buckets of samples per
 //   frame (Manzi et al. 2016, section 5; the reference implementation's
 //   two half-spp passes): bucket B, spp - spp/2 samples with fresh numbers,
 //   and bucket A, spp/2 samples that replay the numbers of frame k-1's
@@ -24,13 +28,15 @@
 //   sample of its own frame. With one pair (spp 2 or 3), dt's variance
 //   layer is the pair's square (no less than its variance). A pixel without
 //   a pair in frame k-1 traces its bucket A with fresh numbers. The header
-//   says dt pairs whole pixels (tgpt:dtMotion). dt is valid where p has a
-//   pair and the surface seen through p's centre is visible at p +
-//   forward(p) in frame k+1 (the renderer's own visibility test, one ray;
-//   motion/warp.h's CorrespondenceMask estimates the same from the layers
-//   of frames that lack dt.valid). SequenceRenderer traces frame k's B
-//   and, in lockstep, frame k+1's replays of it; a frame rendered on its
-//   own traces its replays of frame k-1 itself, bit for bit the same.
+//   says dt pairs whole pixels (tgpt:dtMotion).
+// - dt is valid where (--dt replay) p has a pair and the surface seen
+//   through p's centre is visible at p + forward(p) in frame k+1 (the
+//   renderer's own visibility test, one ray; motion/warp.h's
+//   CorrespondenceMask estimates the same from the layers of frames that
+//   lack dt.valid).
+// - With --dt replay, SequenceRenderer traces frame k's B and, in
+//   lockstep, frame k+1's replays of it; a frame rendered on its own traces
+//   its replays of frame k-1 itself, bit for bit the same.
 // - the colour is the MIS-combined primal of the G-PT reference: each pair
 //   (p, q) of neighbours, its two estimates taken together (p's base paths
 //   with offsets into q, q's with offsets into p), estimates L(p) from the
@@ -60,6 +66,11 @@ namespace tgpt {
 
 enum class RenderMode { kPt, kGpt };
 
+// Where gpt's dt comes from (the top of this file): one temporal offset path
+// per sample (--dt offsets, the default), or the two buckets of samples,
+// half of which replay the previous frame's numbers (--dt replay).
+enum class DtMode { kOffsetPaths, kReplay };
+
 struct RenderOptions {
   RenderMode mode = RenderMode::kPt;
   int spp = 16;
@@ -72,8 +83,13 @@ struct RenderOptions {
   /// True when albedo and N come from aux samples (aux_spp > spp).
   bool UsesAuxSamples() const { return aux_spp > spp; }
   PathOptions path;
-  // gpt mode: the dt layers, from the two buckets of samples above (spp >= 2).
+  // gpt mode: the dt layers, from temporal offset paths or from replays (below).
   bool temporal_gradients = true;
+  DtMode dt = DtMode::kOffsetPaths;
+  /// True when dt comes from the two buckets (--dt replay).
+  bool Replays() const {
+    return mode == RenderMode::kGpt && temporal_gradients && dt == DtMode::kReplay;
+  }
   // gpt mode: the colour is the MIS-combined primal (below), not the base
   // paths alone. tgpt:primal records which.
   bool mis_primal = true;
@@ -88,6 +104,11 @@ struct RenderStats {
   // Embree queries (closest-hit and shadow rays), the motion pass included.
   int64_t rays = 0;
 };
+
+/// "offsets" or "replay" (the --dt option), and back; an error names the
+/// option.
+Status ParseDtMode(const std::string& name, DtMode* mode);
+std::string_view DtModeName(DtMode mode);
 
 /// The layers RenderFrame writes with `options` (docs/format.md): colour,
 /// variance, emitted, albedo, N, depth and motion; in gpt mode dx, dy and
@@ -109,17 +130,20 @@ class SequenceRenderer {
   SequenceRenderer(const SequenceRenderer&) = delete;
   SequenceRenderer& operator=(const SequenceRenderer&) = delete;
 
-  /// Renders frame `frame` (0 <= frame < scene.frames); stats count what
-  /// this call traced.
+  /// Renders frame `frame`; an error outside 0 <= frame < scene.frames.
+  /// Stats count what this call traced. A failed call drops the carried
+  /// frame (the next call sets it up itself).
   Status Render(int frame, FrameBuffers* out, RenderStats* stats);
 
  private:
   struct FrameState;
-  // Sets up frame `frame`: its scene, film and motion, and its pairs with
-  // the frame before it when `pair_with_previous`. The motion rays are
+  // Sets up frame `frame`: its scene, and `with_film` its film and motion,
+  // and its pairs with the frame before it when `pair_with_previous`
+  // (frame >= 1). The motion rays are
   // counted in `rays` (empty: the new film's own counts).
   Status SetUp(int frame,
                bool pair_with_previous,
+               bool with_film,
                std::span<int64_t> rays,
                std::unique_ptr<FrameState>* out) const;
 

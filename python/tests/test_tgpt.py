@@ -123,7 +123,7 @@ def test_whole_pixel_dt_rows_follow_the_metadata_as_the_cli_does(tmp_path):
     d = tmp_path
     cli("render", os.path.join(SOURCE, "data", "scenes", "mirror_glass_pan.json"), "--out",
         str(d / "w.%04d.exr"), "--frames", "0-2", "--spp", "2", "--mode", "gpt",
-        "--width", "24", "--height", "24", "--quiet")
+        "--dt", "replay", "--width", "24", "--height", "24", "--quiet")
     paths = [str(d / "w.%04d.exr") % k for k in range(3)]
     meta = [tgpt.read_metadata(p) for p in paths]
     assert meta[0]["dt_motion"] == "whole pixels"

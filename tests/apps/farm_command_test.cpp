@@ -262,8 +262,10 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
       {fmt::format("farm --job '{}'", dir.File("j")), "give a scene to render, or --in"},
       {fmt::format("farm --in '{}' --job '{}'", dir.File("missing.%04d.exr"), dir.File("j")),
        "missing"},
-      {fmt::format("farm '{}' --job '{}' --spp 1", scene, dir.File("j")),
-       "--spp 1: gpt with temporal gradients needs >= 2 (or --no-dt)"},
+      {fmt::format("farm '{}' --job '{}' --spp 1 --dt replay", scene, dir.File("j")),
+       "--spp 1: --dt replay needs >= 2"},
+      {fmt::format("farm '{}' --job '{}' --dt 'replay; rm -rf x'", scene, dir.File("j")),
+       "--dt 'replay; rm -rf x': use offsets or replay"},
   };
   for (const auto& [args, expected] : cases) {
     const auto r = RunTgpt(args);
@@ -271,9 +273,9 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
     EXPECT_NE(r.err.find(expected), std::string::npos) << args << ": " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
-  // --no-dt renders one sample per pixel, as tgpt render does.
-  const auto one = RunTgpt(
-      fmt::format("farm '{}' --job '{}' --frames 0-1 --spp 1 --no-dt", scene, dir.File("j1")));
+  // --dt replay with --no-dt renders one sample per pixel, as tgpt render does.
+  const auto one = RunTgpt(fmt::format(
+      "farm '{}' --job '{}' --frames 0-1 --spp 1 --dt replay --no-dt", scene, dir.File("j1")));
   EXPECT_EQ(one.exit_code, 0) << one.err;
   // --submit without sbatch on PATH.
   const auto r =

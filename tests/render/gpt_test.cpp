@@ -54,11 +54,13 @@ Renders Render(const SceneDescription& scene,
                int ref_spp,
                double shift_roughness = PathOptions().shift_roughness,
                bool very_direct = false,
-               bool mis_primal = true) {
+               bool mis_primal = true,
+               DtMode dt = DtMode::kOffsetPaths) {
   Renders r;
   r.very_direct = very_direct;
   RenderOptions g;
   g.mode = RenderMode::kGpt;
+  g.dt = dt;
   g.mis_primal = mis_primal;
   g.path.shift_roughness = shift_roughness;
   g.path.very_direct = very_direct;
@@ -560,67 +562,95 @@ void CheckTemporalGradientUnderAMovingLight(const Renders& r, const std::string&
   }
 }
 
+// Both sources of dt (--dt offsets and replay).
+const std::vector<DtMode> kDtModes = {DtMode::kOffsetPaths, DtMode::kReplay};
+
 TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {
   // Static geometry and camera, moving light: forward = 0, so
   // dt = I_1(p) - I_0(p), against the difference of two pt frames, for
   // diffuse, glossy and specular content (the light seen in the mirror and
   // through the glass moves too).
   testing::ScratchDir dir;
-  for (const std::string material :
-       {R"({"type": "diffuse", "albedo": [0.7, 0.7, 0.7]})",
-        R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})",
-        R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})",
-        R"({"type": "glass", "ior": 1.5})"}) {
+  for (DtMode dt : kDtModes) {
+    const std::string mode(DtModeName(dt));
+    for (const std::string material :
+         {R"({"type": "diffuse", "albedo": [0.7, 0.7, 0.7]})",
+          R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})",
+          R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})",
+          R"({"type": "glass", "ior": 1.5})"}) {
+      CheckTemporalGradientUnderAMovingLight(
+          Render(testing::LoadSceneText(dir, SphereScene(material)),
+                 32,
+                 1024,
+                 PathOptions().shift_roughness,
+                 false,
+                 true,
+                 dt),
+          material + ", " + mode);
+    }
+    // Under an environment map with a sun (the light moves; the map does not).
+    WriteSky(dir);
     CheckTemporalGradientUnderAMovingLight(
-        Render(testing::LoadSceneText(dir, SphereScene(material)), 32, 1024), material);
+        Render(testing::LoadSceneText(
+                   dir, SphereScene(R"({"type": "diffuse"})", "", R"({"map": "sky.exr"})")),
+               32,
+               1024,
+               PathOptions().shift_roughness,
+               false,
+               true,
+               dt),
+        "diffuse under the sky, " + mode);
+    // dt of colour - emitted with the very-direct split (the moving light is in view).
+    CheckTemporalGradientUnderAMovingLight(
+        Render(testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})")),
+               32,
+               1024,
+               PathOptions().shift_roughness,
+               true,
+               true,
+               dt),
+        "diffuse, very direct, " + mode);
   }
-  // Under an environment map with a sun (the light moves; the map does not).
-  WriteSky(dir);
-  CheckTemporalGradientUnderAMovingLight(
-      Render(testing::LoadSceneText(
-                 dir, SphereScene(R"({"type": "diffuse"})", "", R"({"map": "sky.exr"})")),
-             32,
-             1024),
-      "diffuse under the sky");
-  // dt of colour - emitted with the very-direct split (the moving light is in view).
-  CheckTemporalGradientUnderAMovingLight(
-      Render(testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})")),
-             32,
-             1024,
-             PathOptions().shift_roughness,
-             true),
-      "diffuse, very direct");
 }
 
 // dt against pt frames where the content moves exactly one pixel right
 // between frames: dt(p) = I_1(p + (1, 0)) - I_0(p) where forward is (1, 0).
 void CheckTemporalGradientOfContentMovingOnePixelRight(const std::string& scene) {
   testing::ScratchDir dir;
-  const Renders r = Render(testing::LoadSceneText(dir, scene), 32, 1024);
-  int moving = 0;
-  for (int c = 0; c < 3; ++c) {
-    const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
-               dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
-    const std::vector<float> a = GradientTarget(r.ref0, c, r.very_direct),
-                             b = GradientTarget(r.ref1, c, r.very_direct);
-    const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
-               bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
-    const auto valid = r.gpt.Channel("dt.valid");
-    const auto fu = r.gpt.Channel("forward.u");
-    auto use = [&](size_t i) {
-      return valid[i] > 0.5f && std::abs(fu[i] - 1.0f) < 1e-3f && i % kSize + 1 < kSize;
-    };
-    int n = 0;
-    const double z = AggregateZ(
-        use,
-        [&](size_t i) { return dt[i]; },
-        [&](size_t i) { return b[i + 1] - a[i]; },
-        [&](size_t i) { return dtv[i] + av[i] + bv[i + 1]; },
-        &n);
-    EXPECT_LT(std::abs(z), 4.0) << "channel " << c;
-    moving = n;
+  for (DtMode dt : kDtModes) {
+    SCOPED_TRACE(std::string(DtModeName(dt)));
+    const Renders r = Render(testing::LoadSceneText(dir, scene),
+                             32,
+                             1024,
+                             PathOptions().shift_roughness,
+                             false,
+                             true,
+                             dt);
+    int moving = 0;
+    for (int c = 0; c < 3; ++c) {
+      const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
+                 dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
+      const std::vector<float> a = GradientTarget(r.ref0, c, r.very_direct),
+                               b = GradientTarget(r.ref1, c, r.very_direct);
+      const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
+                 bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
+      const auto valid = r.gpt.Channel("dt.valid");
+      const auto fu = r.gpt.Channel("forward.u");
+      auto use = [&](size_t i) {
+        return valid[i] > 0.5f && std::abs(fu[i] - 1.0f) < 1e-3f && i % kSize + 1 < kSize;
+      };
+      int n = 0;
+      const double z = AggregateZ(
+          use,
+          [&](size_t i) { return dt[i]; },
+          [&](size_t i) { return b[i + 1] - a[i]; },
+          [&](size_t i) { return dtv[i] + av[i] + bv[i + 1]; },
+          &n);
+      EXPECT_LT(std::abs(z), 4.0) << "channel " << c;
+      moving = n;
+    }
+    EXPECT_GT(moving, kSize * kSize * 2 / 5);  // the panel covers most of the view and moves
   }
-  EXPECT_GT(moving, kSize * kSize * 2 / 5);  // the panel covers most of the view and moves
 }
 
 // World units per pixel at depth 4 for the 40-degree camera.
@@ -687,29 +717,33 @@ TEST(Gpt, TemporalValidityFollowsOcclusionAndTheFilmEdge) {
                                         left + width / 2,
                                         left + width / 2 + 4 * pixel,
                                         width);
-  RenderOptions g;
-  g.mode = RenderMode::kGpt;
-  g.spp = 2;
-  FrameBuffers f;
-  RenderStats stats;
-  ASSERT_TRUE(RenderFrame(testing::LoadSceneText(dir, scene), 0, g, &f, &stats).ok());
-  const auto valid = f.Channel("dt.valid");
-  const auto fu = f.Channel("forward.u");
-  int invalid = 0;
-  for (int y = 0; y < kSize; ++y) {
-    for (int x = 0; x < kSize; ++x) {
-      const size_t i = size_t(y * kSize + x);
-      const double cx = x + 0.5;
-      const bool on_panel = cx > 9 && cx < 17;
-      ASSERT_NEAR(fu[i], on_panel ? 4.0 : 0.0, 1e-3) << x << "," << y;
-      // On the panel: still on the film at cx + 4. On the wall: not covered
-      // by the panel's new extent, 13 to 21.
-      const bool expected = on_panel ? cx + 4 <= kSize : !(cx > 13 && cx < 21);
-      EXPECT_EQ(valid[i], expected ? 1.0f : 0.0f) << x << "," << y;
-      invalid += !expected;
+  for (DtMode dt : kDtModes) {
+    SCOPED_TRACE(std::string(DtModeName(dt)));
+    RenderOptions g;
+    g.mode = RenderMode::kGpt;
+    g.spp = 2;
+    g.dt = dt;
+    FrameBuffers f;
+    RenderStats stats;
+    ASSERT_TRUE(RenderFrame(testing::LoadSceneText(dir, scene), 0, g, &f, &stats).ok());
+    const auto valid = f.Channel("dt.valid");
+    const auto fu = f.Channel("forward.u");
+    int invalid = 0;
+    for (int y = 0; y < kSize; ++y) {
+      for (int x = 0; x < kSize; ++x) {
+        const size_t i = size_t(y * kSize + x);
+        const double cx = x + 0.5;
+        const bool on_panel = cx > 9 && cx < 17;
+        ASSERT_NEAR(fu[i], on_panel ? 4.0 : 0.0, 1e-3) << x << "," << y;
+        // On the panel: still on the film at cx + 4. On the wall: not covered
+        // by the panel's new extent, 13 to 21.
+        const bool expected = on_panel ? cx + 4 <= kSize : !(cx > 13 && cx < 21);
+        EXPECT_EQ(valid[i], expected ? 1.0f : 0.0f) << x << "," << y;
+        invalid += !expected;
+      }
     }
+    EXPECT_EQ(invalid, 4 * kSize);  // columns 16 (the panel's last) and 17-19 (the wall's)
   }
-  EXPECT_EQ(invalid, 4 * kSize);  // columns 16 (the panel's last) and 17-19 (the wall's)
 }
 
 // dt(p) against I_1(p') - I_0(p) at its pair p' = p + WholePixelMotion(
@@ -805,7 +839,11 @@ TEST(Gpt, TemporalGradientPairsWholePixelsUnderSubPixelTurningAndZoomingMotion) 
     const Renders r =
         Render(testing::LoadSceneText(dir, MovingContentScene(c.camera, c.panel_shift, c.box_turn)),
                128,
-               1024);
+               1024,
+               PathOptions().shift_roughness,
+               false,
+               true,
+               DtMode::kReplay);
     EXPECT_GT(CheckDtAtWholePixelPairs(r, c.what), kSize * kSize / 10) << c.what;
   }
 }
@@ -825,6 +863,7 @@ TEST(Gpt, ReplayedSamplesAreUnbiasedSamplesOfTheirOwnFrame) {
   g.mode = RenderMode::kGpt;
   g.spp = 128;
   g.seed = 11;
+  g.dt = DtMode::kReplay;
   RenderOptions p;
   p.spp = 1024;
   p.seed = 12;
@@ -852,10 +891,12 @@ TEST(Gpt, DtVarianceLayerIsTheSpreadOfRepeatedRenders) {
       testing::LoadSceneText(dir, MovingContentScene(kStillCamera, "0.7", "22"));
   constexpr int kRenders = 24;
   const size_t n = size_t(kSize) * kSize;
-  for (int spp : {8, 2}) {
+  for (const auto& [dt, spp] : std::vector<std::pair<DtMode, int>>{
+           {DtMode::kOffsetPaths, 8}, {DtMode::kReplay, 8}, {DtMode::kReplay, 2}}) {
     RenderOptions g;
     g.mode = RenderMode::kGpt;
     g.spp = spp;
+    g.dt = dt;
     std::vector<double> sum(3 * n), sum2(3 * n), stored(3 * n);
     std::vector<float> valid;
     for (int k = 0; k < kRenders; ++k) {
@@ -883,7 +924,7 @@ TEST(Gpt, DtVarianceLayerIsTheSpreadOfRepeatedRenders) {
         spread += (sum2[c * n + i] - kRenders * m * m) / (kRenders - 1);
         layer += stored[c * n + i] / kRenders;
       }
-      const std::string what = fmt::format("spp {} channel {}", spp, c);
+      const std::string what = fmt::format("{}, spp {} channel {}", DtModeName(dt), spp, c);
       EXPECT_GT(layer, 0) << what;
       if (spp > 3) {
         EXPECT_NEAR(layer / spread, 1.0, 0.2) << what;
@@ -897,14 +938,17 @@ TEST(Gpt, DtVarianceLayerIsTheSpreadOfRepeatedRenders) {
 TEST(Gpt, LastFrameHasNoTemporalGradient) {
   testing::ScratchDir dir;
   const SceneDescription scene = testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})"));
-  RenderOptions g;
-  g.mode = RenderMode::kGpt;
-  g.spp = 2;
-  FrameBuffers f;
-  RenderStats stats;
-  ASSERT_TRUE(RenderFrame(scene, 1, g, &f, &stats).ok());  // frames: 2, so 1 is the last
-  for (float v : f.Channel("dt.valid")) EXPECT_EQ(v, 0.0f);
-  for (float v : f.Channel("dt.R")) EXPECT_EQ(v, 0.0f);
+  for (DtMode dt : kDtModes) {
+    RenderOptions g;
+    g.mode = RenderMode::kGpt;
+    g.spp = 2;
+    g.dt = dt;
+    FrameBuffers f;
+    RenderStats stats;
+    ASSERT_TRUE(RenderFrame(scene, 1, g, &f, &stats).ok());  // frames: 2, so 1 is the last
+    for (float v : f.Channel("dt.valid")) EXPECT_EQ(v, 0.0f);
+    for (float v : f.Channel("dt.R")) EXPECT_EQ(v, 0.0f);
+  }
 }
 
 }  // namespace
@@ -945,18 +989,23 @@ std::string FurnaceScene() {
 TEST(Gpt, FurnaceGradientsVanishAtEveryPixel) {
   testing::ScratchDir dir;
   const SceneDescription scene = testing::LoadSceneText(dir, FurnaceScene());
-  for (int depth : {1, 2, 3}) {
+  for (const auto& [depth, dt] : std::vector<std::pair<int, DtMode>>{{1, DtMode::kOffsetPaths},
+                                                                     {2, DtMode::kOffsetPaths},
+                                                                     {3, DtMode::kOffsetPaths},
+                                                                     {2, DtMode::kReplay},
+                                                                     {3, DtMode::kReplay}}) {
     RenderOptions g;
     g.mode = RenderMode::kGpt;
     g.spp = 64;
     g.seed = 5;
     g.path.max_depth = depth;
+    g.dt = dt;
     FrameBuffers f;
     RenderStats stats;
     ASSERT_TRUE(RenderFrame(scene, 0, g, &f, &stats).ok());
     double expected = 0;
     for (int k = 0; k < depth; ++k) expected += std::pow(0.5, k);
-    const std::string what = fmt::format("max depth {}", depth);
+    const std::string what = fmt::format("max depth {}, {}", depth, DtModeName(dt));
     // The primal: the constant, each pixel within 5 of its standard errors
     // (exactly it at depth 1, where every camera ray sees L_e).
     const auto col = f.Channel("G"), colv = f.Channel("Variance.G");

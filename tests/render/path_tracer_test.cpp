@@ -244,7 +244,9 @@ TEST(PathTracer, FramesOfASequenceAreTheFramesRenderedAlone) {
   gpt.mode = RenderMode::kGpt;
   gpt.spp = 5;  // odd: 2 replayed, 3 own
   gpt.aux_spp = 0;
-  RenderOptions direct = gpt;
+  RenderOptions replay = gpt;
+  replay.dt = DtMode::kReplay;
+  RenderOptions direct = replay;
   direct.spp = 2;
   direct.aux_spp = 8;
   direct.path.very_direct = true;
@@ -252,8 +254,12 @@ TEST(PathTracer, FramesOfASequenceAreTheFramesRenderedAlone) {
   no_dt.temporal_gradients = false;
   RenderOptions pt;
   pt.spp = 3;
-  for (const auto& [what, o] : std::vector<std::pair<std::string, RenderOptions>>{
-           {"gpt", gpt}, {"very direct, aux", direct}, {"no dt", no_dt}, {"pt", pt}}) {
+  for (const auto& [what, o] :
+       std::vector<std::pair<std::string, RenderOptions>>{{"gpt", gpt},
+                                                          {"replay", replay},
+                                                          {"replay, very direct, aux", direct},
+                                                          {"no dt", no_dt},
+                                                          {"pt", pt}}) {
     const std::vector<int> frames = {0, 1, 2, last - 1, last};
     std::vector<FrameBuffers> alone(frames.size());
     RenderStats stats;
@@ -289,6 +295,7 @@ TEST(PathTracer, InASequenceTemporalGradientsCostNoPaths) {
   RenderOptions o;
   o.mode = RenderMode::kGpt;
   o.spp = 4;
+  o.dt = DtMode::kReplay;
   RenderStats stats, no_dt, alone;
   FrameBuffers f;
   SequenceRenderer renderer(scene, o);
@@ -305,9 +312,11 @@ TEST(PathTracer, TemporalGradientsNeedTwoSamples) {
   RenderOptions o;
   o.mode = RenderMode::kGpt;
   o.spp = 1;
+  EXPECT_TRUE(o.Validate().ok());  // --dt offsets
+  o.dt = DtMode::kReplay;
   const Status s = o.Validate();
   ASSERT_FALSE(s.ok());
-  EXPECT_EQ(s.message(), "--spp 1: gpt with temporal gradients needs >= 2 (or --no-dt)");
+  EXPECT_EQ(s.message(), "--spp 1: --dt replay needs >= 2");
   o.temporal_gradients = false;
   EXPECT_TRUE(o.Validate().ok());
   o.mode = RenderMode::kPt;
