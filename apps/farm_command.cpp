@@ -1,9 +1,9 @@
 // tgpt farm: a Slurm job directory that renders and reconstructs a sequence.
 //
 // The work splits where tgpt's results do not depend on each other: render
-// tasks of --chunk frames each (a frame's dt needs only the scene at t_k-1,
-// t_k and t_k+1, not another task's output: a chunk's first frame traces
-// its own replays of frame k-1, render/path_tracer.h), one reconstruction job per temporal
+// tasks of --chunk frames each (a frame's dt needs only the scene at t_k and
+// t_k+1, and with --dt replay t_k-1, not another task's output: a chunk's
+// first frame traces its own replays of frame k-1, render/path_tracer.h), one reconstruction job per temporal
 // window (`tgpt reconstruct --solve-window K --parts`), each depending only
 // on the render tasks that make its frames, and a blend job (`--blend`) that
 // depends on every window. Every task writes atomically and deterministically,

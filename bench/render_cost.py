@@ -6,8 +6,9 @@ gpt sample in pt samples, on the shipped scenes.
 
 Each configuration renders frames 5 and 6 as one `tgpt render` process
 and times frame 6 (which has a next frame for dt), as a frame of a
-sequence is rendered: after its predecessor, whose call traced frame 6's
-replays, while frame 6's call traces frame 7's (render/path_tracer.h). The
+sequence is rendered: after its predecessor (with --dt replay that call
+traced frame 6's replays, and frame 6's call traces frame 7's;
+render/path_tracer.h). The
 time is the frame's render time from --json (BVH builds, the motion pass
 and tracing; not the EXR write), the median of 5 runs taken round robin. The cost of a sample is marginal: the time difference
 between two spp levels divided by the spp difference, so the per-frame
@@ -32,6 +33,7 @@ repetitions = 1 if quick else 5
 configs = [
     ("pt", ["--mode", "pt"], 8, 88),
     ("gpt", ["--mode", "gpt"], 4, 44),
+    ("gpt --dt replay", ["--mode", "gpt", "--dt", "replay"], 4, 44),
     ("gpt --no-dt", ["--mode", "gpt", "--no-dt"], 4, 44),
 ]
 

@@ -528,7 +528,8 @@ Vec3 DtValue(const PathResult& r, const PathOptions& o) {
 // (DtPairing::shift; 0 but for replays), modulo the pixel.
 double Jitter(double u, double shift) {
   const double j = u + shift;
-  return j - std::floor(j);
+  const double r = j - std::floor(j);
+  return r < 1.0 ? r : 0.0;  // j a hair below 0 rounds j - floor(j) up to 1
 }
 
 // One sample of pixel (x, y) of `film`, traced in `s` with the numbers of
@@ -627,11 +628,13 @@ void TraceTemporalOffset(const Pass& pass,
   *rays += r.rays;
 }
 
-// Traces the samples of pixel (x, y) of frame k: its bucket A where this
-// call traces it (replays of its pair's numbers in frame k-1, or fresh
-// numbers where it has no pair), its bucket B, and in lockstep with B's
-// first samples their replays at the pixel's pair in frame k+1, whose
-// differences are dt. Then its aux features.
+// Traces the samples of pixel (x, y) of frame k. With --dt replay: its
+// bucket A where this call traces it (replays of its pair's numbers in frame
+// k-1, their jitter shifted by DtPairing::shift, or fresh numbers where it
+// has no pair), its bucket B, and in lockstep with B's first samples their
+// replays at the pixel's pair in frame k+1, whose differences are dt. With
+// --dt offsets: its samples, each with its temporal offset. Then its aux
+// features.
 void RenderPixel(const Pass& pass, int x, int y, PathScratch& scratch) {
   const SceneDescription& scene = pass.scene;
   const RenderOptions& o = pass.options;
@@ -786,7 +789,10 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
   // or set up here.
   const bool carried = next_ && next_->scene->frame == frame;
   std::unique_ptr<FrameState> cur = std::move(next_);
-  if (!carried) TGPT_RETURN_IF_ERROR(SetUp(frame, replays && frame > 0, true, {}, &cur));
+  if (!carried) {
+    cur.reset();  // a stale carried frame: not alive beside the new one
+    TGPT_RETURN_IF_ERROR(SetUp(frame, replays && frame > 0, true, {}, &cur));
+  }
   Film* film = cur->film.get();
   // Frame k+1 (with --dt replay its film and its pairs with frame k), and
   // where frame k's dt is valid.
