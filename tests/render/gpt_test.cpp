@@ -539,6 +539,35 @@ TEST(Gpt, NoDtSkipsTheTemporalLayers) {
   EXPECT_FALSE(f.HasLayer(Layer::kDtValid));
 }
 
+// dt in channel c against the pt references' I_1(pair(i)) - I_0(i) over
+// the pixels where use(i): the aggregate z (*n pixels), and the mean square
+// of the per-pixel z, which a wrong pair at a few pixels breaks.
+struct DtZ {
+  double z = 0, mean_z2 = 0;
+  int n = 0;
+};
+
+DtZ DtAgainstReferences(const Renders& r,
+                        int c,
+                        const std::function<bool(size_t)>& use,
+                        const std::function<size_t(size_t)>& pair) {
+  const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c], dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
+  const std::vector<float> a = GradientTarget(r.ref0, c, r.very_direct),
+                           b = GradientTarget(r.ref1, c, r.very_direct);
+  const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
+             bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
+  auto expected = [&](size_t i) { return b[pair(i)] - a[i]; };
+  auto variance = [&](size_t i) { return dtv[i] + av[i] + bv[pair(i)]; };
+  DtZ d;
+  d.z = AggregateZ(
+      use, [&](size_t i) { return dt[i]; }, expected, variance, &d.n);
+  for (size_t i = 0; i < dt.size(); ++i) {
+    if (use(i) && variance(i) > 0) d.mean_z2 += std::pow(dt[i] - expected(i), 2) / variance(i);
+  }
+  if (d.n > 0) d.mean_z2 /= d.n;
+  return d;
+}
+
 // dt = I_1(p) - I_0(p) against two pt frames, where only the light moves.
 void CheckTemporalGradientUnderAMovingLight(const Renders& r, const std::string& what) {
   for (size_t i = 0; i < size_t(kSize * kSize); ++i) {
@@ -546,19 +575,9 @@ void CheckTemporalGradientUnderAMovingLight(const Renders& r, const std::string&
     ASSERT_EQ(r.gpt.Channel("dt.valid")[i], 1.0f) << what;
   }
   for (int c = 0; c < 3; ++c) {
-    const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
-               dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
-    const std::vector<float> a = GradientTarget(r.ref0, c, r.very_direct),
-                             b = GradientTarget(r.ref1, c, r.very_direct);
-    const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
-               bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
-    int n = 0;
-    const double z = AggregateZ([](size_t) { return true; },
-                                [&](size_t i) { return dt[i]; },
-                                [&](size_t i) { return b[i] - a[i]; },
-                                [&](size_t i) { return dtv[i] + av[i] + bv[i]; },
-                                &n);
-    EXPECT_LT(std::abs(z), 4.0) << what << " channel " << c;
+    const DtZ d = DtAgainstReferences(
+        r, c, [](size_t) { return true; }, [](size_t i) { return i; });
+    EXPECT_LT(std::abs(d.z), 4.0) << what << " channel " << c;
   }
 }
 
@@ -627,27 +646,15 @@ void CheckTemporalGradientOfContentMovingOnePixelRight(const std::string& scene)
                              true,
                              dt);
     int moving = 0;
+    const auto valid = r.gpt.Channel("dt.valid");
+    const auto fu = r.gpt.Channel("forward.u");
+    auto use = [&](size_t i) {
+      return valid[i] > 0.5f && std::abs(fu[i] - 1.0f) < 1e-3f && i % kSize + 1 < kSize;
+    };
     for (int c = 0; c < 3; ++c) {
-      const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
-                 dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
-      const std::vector<float> a = GradientTarget(r.ref0, c, r.very_direct),
-                               b = GradientTarget(r.ref1, c, r.very_direct);
-      const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
-                 bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
-      const auto valid = r.gpt.Channel("dt.valid");
-      const auto fu = r.gpt.Channel("forward.u");
-      auto use = [&](size_t i) {
-        return valid[i] > 0.5f && std::abs(fu[i] - 1.0f) < 1e-3f && i % kSize + 1 < kSize;
-      };
-      int n = 0;
-      const double z = AggregateZ(
-          use,
-          [&](size_t i) { return dt[i]; },
-          [&](size_t i) { return b[i + 1] - a[i]; },
-          [&](size_t i) { return dtv[i] + av[i] + bv[i + 1]; },
-          &n);
-      EXPECT_LT(std::abs(z), 4.0) << "channel " << c;
-      moving = n;
+      const DtZ d = DtAgainstReferences(r, c, use, [](size_t i) { return i + 1; });
+      EXPECT_LT(std::abs(d.z), 4.0) << "channel " << c;
+      moving = d.n;
     }
     EXPECT_GT(moving, kSize * kSize * 2 / 5);  // the panel covers most of the view and moves
   }
@@ -768,25 +775,10 @@ int CheckDtAtWholePixelPairs(const Renders& r, const std::string& what) {
   }
   EXPECT_GT(n_valid, kSize * kSize / 2) << what;
   for (int c = 0; c < 3; ++c) {
-    const auto dt = r.gpt.LayerPlanes(Layer::kDt)[c],
-               dtv = r.gpt.LayerPlanes(Layer::kDtVariance)[c];
-    const std::vector<float> a = GradientTarget(r.ref0, c, r.very_direct),
-                             b = GradientTarget(r.ref1, c, r.very_direct);
-    const auto av = r.ref0.LayerPlanes(Layer::kVariance)[c],
-               bv = r.ref1.LayerPlanes(Layer::kVariance)[c];
-    auto use = [&](size_t i) { return pair[i] >= 0; };
-    auto expected = [&](size_t i) { return b[size_t(pair[i])] - a[i]; };
-    auto variance = [&](size_t i) { return dtv[i] + av[i] + bv[size_t(pair[i])]; };
-    int n = 0;
-    const double z = AggregateZ(
-        use, [&](size_t i) { return dt[i]; }, expected, variance, &n);
-    EXPECT_LT(std::abs(z), 4.0) << what << " channel " << c;
-    double sum_z2 = 0;
-    for (size_t i = 0; i < dt.size(); ++i) {
-      if (!use(i) || variance(i) <= 0) continue;
-      sum_z2 += std::pow(dt[i] - expected(i), 2) / variance(i);
-    }
-    EXPECT_LT(sum_z2 / n, 1.3) << what << " channel " << c << ": per-pixel mean z^2";
+    const DtZ d = DtAgainstReferences(
+        r, c, [&](size_t i) { return pair[i] >= 0; }, [&](size_t i) { return size_t(pair[i]); });
+    EXPECT_LT(std::abs(d.z), 4.0) << what << " channel " << c;
+    EXPECT_LT(d.mean_z2, 1.3) << what << " channel " << c << ": per-pixel mean z^2";
   }
   return fractional;
 }
