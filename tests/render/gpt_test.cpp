@@ -524,16 +524,24 @@ TEST(Gpt, StoredVariancesMatchTheSpreadOverSeeds) {
   }
 }
 
-TEST(Gpt, NoDtSkipsTheTemporalLayers) {
-  testing::ScratchDir dir;
-  const SceneDescription scene = testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})"));
+// Frame `frame` of `scene` in gpt mode at 2 spp, dt from `dt` (none when
+// `temporal` is false).
+FrameBuffers RenderGpt2(const SceneDescription& scene, int frame, DtMode dt, bool temporal = true) {
   RenderOptions g;
   g.mode = RenderMode::kGpt;
   g.spp = 2;
-  g.temporal_gradients = false;
+  g.dt = dt;
+  g.temporal_gradients = temporal;
   FrameBuffers f;
   RenderStats stats;
-  ASSERT_TRUE(RenderFrame(scene, 0, g, &f, &stats).ok());
+  EXPECT_TRUE(RenderFrame(scene, frame, g, &f, &stats).ok());
+  return f;
+}
+
+TEST(Gpt, NoDtSkipsTheTemporalLayers) {
+  testing::ScratchDir dir;
+  const SceneDescription scene = testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})"));
+  const FrameBuffers f = RenderGpt2(scene, 0, DtMode::kOffsetPaths, false);
   EXPECT_TRUE(f.HasLayer(Layer::kDx));
   EXPECT_FALSE(f.HasLayer(Layer::kDt));
   EXPECT_FALSE(f.HasLayer(Layer::kDtValid));
@@ -592,43 +600,32 @@ TEST(Gpt, TemporalGradientIsUnbiasedUnderAMovingLight) {
   testing::ScratchDir dir;
   for (DtMode dt : kDtModes) {
     const std::string mode(DtModeName(dt));
+    // 32 gpt spp against 1024-spp pt, in this dt mode.
+    auto render = [&](const std::string& text, bool very_direct) {
+      return Render(testing::LoadSceneText(dir, text),
+                    32,
+                    1024,
+                    PathOptions().shift_roughness,
+                    very_direct,
+                    true,
+                    dt);
+    };
     for (const std::string material :
          {R"({"type": "diffuse", "albedo": [0.7, 0.7, 0.7]})",
           R"({"type": "glossy", "reflectance": [0.9, 0.8, 0.6], "roughness": 0.2})",
           R"({"type": "mirror", "reflectance": [0.9, 0.9, 0.9]})",
           R"({"type": "glass", "ior": 1.5})"}) {
-      CheckTemporalGradientUnderAMovingLight(
-          Render(testing::LoadSceneText(dir, SphereScene(material)),
-                 32,
-                 1024,
-                 PathOptions().shift_roughness,
-                 false,
-                 true,
-                 dt),
-          material + ", " + mode);
+      CheckTemporalGradientUnderAMovingLight(render(SphereScene(material), false),
+                                             material + ", " + mode);
     }
     // Under an environment map with a sun (the light moves; the map does not).
     WriteSky(dir);
     CheckTemporalGradientUnderAMovingLight(
-        Render(testing::LoadSceneText(
-                   dir, SphereScene(R"({"type": "diffuse"})", "", R"({"map": "sky.exr"})")),
-               32,
-               1024,
-               PathOptions().shift_roughness,
-               false,
-               true,
-               dt),
+        render(SphereScene(R"({"type": "diffuse"})", "", R"({"map": "sky.exr"})"), false),
         "diffuse under the sky, " + mode);
     // dt of colour - emitted with the very-direct split (the moving light is in view).
-    CheckTemporalGradientUnderAMovingLight(
-        Render(testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})")),
-               32,
-               1024,
-               PathOptions().shift_roughness,
-               true,
-               true,
-               dt),
-        "diffuse, very direct, " + mode);
+    CheckTemporalGradientUnderAMovingLight(render(SphereScene(R"({"type": "diffuse"})"), true),
+                                           "diffuse, very direct, " + mode);
   }
 }
 
@@ -726,13 +723,7 @@ TEST(Gpt, TemporalValidityFollowsOcclusionAndTheFilmEdge) {
                                         width);
   for (DtMode dt : kDtModes) {
     SCOPED_TRACE(std::string(DtModeName(dt)));
-    RenderOptions g;
-    g.mode = RenderMode::kGpt;
-    g.spp = 2;
-    g.dt = dt;
-    FrameBuffers f;
-    RenderStats stats;
-    ASSERT_TRUE(RenderFrame(testing::LoadSceneText(dir, scene), 0, g, &f, &stats).ok());
+    const FrameBuffers f = RenderGpt2(testing::LoadSceneText(dir, scene), 0, dt);
     const auto valid = f.Channel("dt.valid");
     const auto fu = f.Channel("forward.u");
     int invalid = 0;
@@ -934,13 +925,7 @@ TEST(Gpt, LastFrameHasNoTemporalGradient) {
   testing::ScratchDir dir;
   const SceneDescription scene = testing::LoadSceneText(dir, SphereScene(R"({"type": "diffuse"})"));
   for (DtMode dt : kDtModes) {
-    RenderOptions g;
-    g.mode = RenderMode::kGpt;
-    g.spp = 2;
-    g.dt = dt;
-    FrameBuffers f;
-    RenderStats stats;
-    ASSERT_TRUE(RenderFrame(scene, 1, g, &f, &stats).ok());  // frames: 2, so 1 is the last
+    const FrameBuffers f = RenderGpt2(scene, 1, dt);  // frames: 2, so 1 is the last
     for (float v : f.Channel("dt.valid")) EXPECT_EQ(v, 0.0f);
     for (float v : f.Channel("dt.R")) EXPECT_EQ(v, 0.0f);
   }
