@@ -85,7 +85,7 @@ int RunRender(const RenderArgs& a) {
   ProgressBar progress("render", int(frames.size()), a.quiet);
   double render_seconds = 0;
   int64_t paths = 0, rays = 0;
-  // Consecutive frames share their dt replays (render/path_tracer.h).
+  // With --dt replay consecutive frames share their replays (render/path_tracer.h).
   SequenceRenderer renderer(scene, options);
   for (size_t i = 0; i < frames.size(); ++i) {
     FrameBuffers frame;

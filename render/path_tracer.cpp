@@ -304,12 +304,14 @@ struct FirstHitSums {
 // or for a frame's replays (RenderPixel) the thread of its one source pixel.
 class Film {
  public:
-  Film(int w, int h, bool gpt, bool temporal, bool mis_primal)
+  // `replays`: dt from --dt replay's pairs (one pair's variance, below).
+  Film(int w, int h, bool gpt, bool temporal, bool mis_primal, bool replays)
       : w_(w),
         h_(h),
         gpt_(gpt),
         temporal_(gpt && temporal),
         mis_primal_(gpt && mis_primal),
+        replays_(replays),
         layers_(w, h) {
     const size_t n = size_t(w) * h;
     base_.assign(n, Moments());
@@ -379,7 +381,7 @@ class Film {
   void AddShares(size_t i, Vec3* mean, Vec3* var) const;
 
   int w_, h_;
-  bool gpt_, temporal_, mis_primal_;
+  bool gpt_, temporal_, mis_primal_, replays_;
   FrameBuffers layers_;
   std::vector<Moments> base_, plus_x_, minus_x_, plus_y_, minus_y_, temporal_moments_;
   std::array<std::vector<Moments>, 4> shares_;  // by Direction
@@ -465,14 +467,14 @@ void Film::ResolveGradients() {
     valid[i] = motion_[i].dt_valid ? 1.0f : 0.0f;
     if (motion_[i].dt_valid) {
       const Moments& pairs = temporal_moments_[i];
-      // One pair (spp 2 or 3) has no spread of its own: its variance is
+      // With --dt replay one pair (spp 2 or 3) has no spread of its own: its variance is
       // taken as its square, d^2, whose mean is the variance plus the
       // squared mean, so no less than the variance. Where the pair's two
       // paths agree (static content) it is 0, as the pairs' spread is at
       // higher spp; the variance of two independent samples' difference
       // would hide that (on the Cornell box at 2 spp it left the default
       // reconstruction's flicker 5x higher).
-      const Vec3 v = pairs.n >= 2 ? pairs.VarianceOfMean() : pairs.sum2;
+      const Vec3 v = pairs.n >= 2 || !replays_ ? pairs.VarianceOfMean() : pairs.sum2;
       const Vec3 m = pairs.Mean();
       for (int c = 0; c < 3; ++c) dt[c][i] = float(m[c]), dtv[c][i] = float(v[c]);
     }
@@ -571,8 +573,8 @@ PathResult TraceSample(const FrameScene& s,
   return r;
 }
 
-// A frame's two buckets of samples (render/path_tracer.h): with temporal
-// gradients, `replayed` = spp / 2 samples that replay the previous frame's
+// A frame's two buckets of samples (render/path_tracer.h): with --dt
+// replay, `replayed` = spp / 2 samples that replay the previous frame's
 // numbers (bucket A), and `own` = spp - replayed fresh ones (bucket B), the
 // first `replayed` of which frame k+1 replays; otherwise spp own samples.
 struct Buckets {
@@ -667,7 +669,7 @@ void RenderPixel(const Pass& pass, int x, int y, PathScratch& scratch) {
   for (int s = 0; s < pass.buckets.own; ++s) {
     const PathSampler sampler(o.seed, uint64_t(k), i, uint64_t(s));
     const PathResult b = trace(pass.cur, pass.film, i, sampler, {0.0, 0.0});
-    if (pass.next && !pass.next_film) {
+    if (pass.next && !o.Replays()) {
       TraceTemporalOffset(pass, x, y, sampler, b, scratch, &paths, &rays);
     } else if (t >= 0 && s < pass.buckets.replayed) {
       const PathResult a =
@@ -759,8 +761,12 @@ Status SequenceRenderer::SetUp(int frame,
     *out = std::move(f);
     return Status::Ok();
   }
-  f->film = std::make_unique<Film>(
-      w, h, options_.mode == RenderMode::kGpt, options_.temporal_gradients, options_.mis_primal);
+  f->film = std::make_unique<Film>(w,
+                                   h,
+                                   options_.mode == RenderMode::kGpt,
+                                   options_.temporal_gradients,
+                                   options_.mis_primal,
+                                   options_.Replays());
   if (rays.empty()) rays = f->film->rays();
   f->film->SetMotions(TraceMotionField(*f->scene, w, h, rays));
   if (pair_with_previous) {

@@ -3,7 +3,8 @@
 // Every path draws its numbers by dimension: Get(d) hashes the path's key
 // with d. No state is shared between paths, so the same command writes the
 // same images whatever the thread count, and a path can be replayed exactly
-// (a frame's bucket A replays the previous frame's bucket B,
+// (a temporal offset path replays its base path's numbers in frame k+1, and
+// with --dt replay a frame's bucket A the previous frame's bucket B;
 // render/path_tracer.h).
 #pragma once
 

@@ -242,7 +242,7 @@ TEST(PathTracer, FramesOfASequenceAreTheFramesRenderedAlone) {
   const int last = scene.frames - 1;
   RenderOptions gpt;
   gpt.mode = RenderMode::kGpt;
-  gpt.spp = 5;  // odd: 2 replayed, 3 own
+  gpt.spp = 5;  // odd: with --dt replay 2 replayed, 3 own
   gpt.aux_spp = 0;
   RenderOptions replay = gpt;
   replay.dt = DtMode::kReplay;
@@ -306,9 +306,39 @@ TEST(PathTracer, InASequenceTemporalGradientsCostNoPaths) {
   ASSERT_TRUE(RenderFrame(scene, 3, o, &f, &no_dt).ok());
   EXPECT_NEAR(double(stats.paths) / double(no_dt.paths), 1.0, 0.02);
   EXPECT_NEAR(double(alone.paths) / double(no_dt.paths), 1.5, 0.05);
+  // --dt offsets traces one temporal offset per sample where dt is valid.
+  o.temporal_gradients = true;
+  o.dt = DtMode::kOffsetPaths;
+  RenderStats offsets;
+  ASSERT_TRUE(RenderFrame(scene, 3, o, &f, &offsets).ok());
+  int64_t valid = 0;
+  for (float v : f.Channel("dt.valid")) valid += v > 0;
+  EXPECT_EQ(offsets.paths, no_dt.paths + valid * o.spp);
 }
 
-TEST(PathTracer, TemporalGradientsNeedTwoSamples) {
+// The header says how dt pairs pixels only for --dt replay; with --dt
+// offsets one sample per pixel has no spread, so dt's variance is 0 there
+// as the other layers' is (with --dt replay one pair's is its square).
+TEST(PathTracer, OffsetsFramesKeepTheirDtMotionAndOneSampleVariance) {
+  SceneDescription scene;
+  ASSERT_TRUE(LoadScene(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json", &scene).ok());
+  scene.width = 16;
+  scene.height = 12;
+  RenderOptions o;
+  o.mode = RenderMode::kGpt;
+  o.spp = 1;
+  RenderStats stats;
+  FrameBuffers f;
+  ASSERT_TRUE(RenderFrame(scene, 2, o, &f, &stats).ok());
+  EXPECT_FALSE(f.metadata().dt_motion);
+  for (float v : f.Channel("dtVariance.G")) EXPECT_EQ(v, 0.0f);
+  o.spp = 2;
+  o.dt = DtMode::kReplay;
+  ASSERT_TRUE(RenderFrame(scene, 2, o, &f, &stats).ok());
+  EXPECT_EQ(f.metadata().dt_motion, std::string(kDtMotionWholePixels));
+}
+
+TEST(PathTracer, ReplaysNeedTwoSamples) {
   RenderOptions o;
   o.mode = RenderMode::kGpt;
   o.spp = 1;
