@@ -3,14 +3,15 @@
 // The work splits where tgpt's results do not depend on each other: render
 // tasks of --chunk frames each (a frame's dt needs only the scene at t_k and
 // t_k+1, and with --dt replay t_k-1, not another task's output: a chunk's
-// first frame traces its own replays of frame k-1, render/path_tracer.h), one reconstruction job per temporal
-// window (`tgpt reconstruct --solve-window K --parts`), each depending only
-// on the render tasks that make its frames, and a blend job (`--blend`) that
-// depends on every window. Every task writes atomically and deterministically,
-// so a requeued task rewrites the same bytes, and the blend's frames are
-// byte-identical to one machine's `tgpt render` + `tgpt reconstruct`. The
-// scheduling, retries and accounting are Slurm's: the directory holds
-// sbatch scripts and submit.sh, which `--submit` runs.
+// first frame traces its own replays of frame k-1, render/path_tracer.h),
+// one reconstruction job per temporal window (`tgpt reconstruct
+// --solve-window K --parts`), each depending only on the render tasks that
+// make its frames, and a blend job (`--blend`) that depends on every window.
+// Every task writes atomically and deterministically, so a requeued task
+// rewrites the same bytes, and the blend's frames are byte-identical to one
+// machine's `tgpt render` + `tgpt reconstruct`. The scheduling, retries and
+// accounting are Slurm's: the directory holds sbatch scripts and submit.sh,
+// which `--submit` runs.
 #include <sys/stat.h>
 
 #include <algorithm>

@@ -180,12 +180,18 @@ TEST(PathTracer, AreaLightOverDiffuseFloorMatchesTheFormFactor) {
       << mean << " +- " << error << " vs " << expected;
 }
 
+// The shipped Cornell box at w x h pixels.
+SceneDescription SmallCornell(int w, int h) {
+  SceneDescription scene;
+  EXPECT_TRUE(LoadScene(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json", &scene).ok());
+  scene.width = w;
+  scene.height = h;
+  return scene;
+}
+
 TEST(PathTracer, SameImageWhateverTheThreadCount) {
   testing::ScratchDir dir;
-  SceneDescription scene;
-  ASSERT_TRUE(LoadScene(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json", &scene).ok());
-  scene.width = 40;
-  scene.height = 32;
+  const SceneDescription scene = SmallCornell(40, 32);
   RenderOptions o;
   o.spp = 4;
   FrameBuffers one, two;
@@ -235,10 +241,7 @@ void ExpectSameBits(const FrameBuffers& a, const FrameBuffers& b, const std::str
 // The first and last frames, odd spp, one pair (spp 2), aux features, the
 // very-direct split, --no-dt and pt.
 TEST(PathTracer, FramesOfASequenceAreTheFramesRenderedAlone) {
-  SceneDescription scene;
-  ASSERT_TRUE(LoadScene(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json", &scene).ok());
-  scene.width = 24;
-  scene.height = 20;
+  const SceneDescription scene = SmallCornell(24, 20);
   const int last = scene.frames - 1;
   RenderOptions gpt;
   gpt.mode = RenderMode::kGpt;
@@ -288,10 +291,7 @@ TEST(PathTracer, FramesOfASequenceAreTheFramesRenderedAlone) {
 // what a render without dt traces. A frame rendered on its own traces its
 // own bucket A as well.
 TEST(PathTracer, InASequenceTemporalGradientsCostNoPaths) {
-  SceneDescription scene;
-  ASSERT_TRUE(LoadScene(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json", &scene).ok());
-  scene.width = 40;
-  scene.height = 32;
+  const SceneDescription scene = SmallCornell(40, 32);
   RenderOptions o;
   o.mode = RenderMode::kGpt;
   o.spp = 4;
@@ -320,10 +320,7 @@ TEST(PathTracer, InASequenceTemporalGradientsCostNoPaths) {
 // offsets one sample per pixel has no spread, so dt's variance is 0 there
 // as the other layers' is (with --dt replay one pair's is its square).
 TEST(PathTracer, OffsetsFramesKeepTheirDtMotionAndOneSampleVariance) {
-  SceneDescription scene;
-  ASSERT_TRUE(LoadScene(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json", &scene).ok());
-  scene.width = 16;
-  scene.height = 12;
+  const SceneDescription scene = SmallCornell(16, 12);
   RenderOptions o;
   o.mode = RenderMode::kGpt;
   o.spp = 1;
