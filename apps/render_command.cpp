@@ -79,6 +79,13 @@ int RunRender(const RenderArgs& a) {
                            {"spp", a.spp},
                            {"aux_spp", a.aux_spp},
                            {"seed", a.seed},
+                           // What the layers hold, as the frames' header says it
+                           // (tgpt:dtMotion, tgpt:primal): "none" without dt.
+                           {"dt",
+                            options.mode == RenderMode::kGpt && options.temporal_gradients
+                                ? std::string(DtModeName(options.dt))
+                                : std::string("none")},
+                           {"primal", options.mode == RenderMode::kGpt ? a.primal : std::string()},
                            {"width", scene.width},
                            {"height", scene.height},
                            {"frames", nlohmann::json::array()}};

@@ -41,6 +41,11 @@ Status RenderOptions::Validate() const {
   }
   if (aux_spp < 0 || aux_spp > 65536) return Errorf("--aux-spp {}: must be in 0..65536", aux_spp);
   if (path.rr_depth < 1) return Status::Error("Russian roulette depth must be >= 1");
+  if (dt == DtMode::kReplay && !Replays()) {
+    // The two buckets exist for dt alone: without dt layers (pt, --no-dt)
+    // the option would be silently ignored.
+    return Status::Error("--dt replay: needs --mode gpt with dt layers (not --no-dt)");
+  }
   if (Replays() && spp < 2) {
     // Half of a frame's samples replay the previous frame's (Buckets).
     return Errorf("--spp {}: --dt replay needs >= 2", spp);

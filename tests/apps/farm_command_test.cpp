@@ -57,18 +57,20 @@ echo "$id"
   fs::permissions(path, fs::perms::owner_all);
 }
 
-// One machine's tgpt render (gpt, 2 spp, 8 aux spp, seed 1) and tgpt reconstruct of
-// `frames` into DIR/one/f.%04d.exr and DIR/one/r.%04d.exr.
+// One machine's tgpt render (gpt, 2 spp, 8 aux spp, seed 1, and `render`)
+// and tgpt reconstruct of `frames` into DIR/one/f.%04d.exr and DIR/one/r.%04d.exr.
 void RenderAndReconstructOnOneMachine(const testing::ScratchDir& dir,
                                       const std::string& scene,
                                       const std::string& frames,
-                                      const std::string& recon) {
+                                      const std::string& recon,
+                                      const std::string& render = "") {
   fs::create_directories(dir.File("one"));
   auto r =
-      RunTgpt(fmt::format("render '{}' --frames {} --mode gpt --spp 2 --aux-spp 8 --seed 1 "
+      RunTgpt(fmt::format("render '{}' --frames {} --mode gpt --spp 2 --aux-spp 8 --seed 1 {} "
                           "--out '{}' --quiet",
                           scene,
                           frames,
+                          render,
                           dir.File("one/f.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' {} --quiet",
@@ -177,6 +179,39 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
             std::string::npos);
 }
 
+// With --dt replay a frame's samples replay the previous frame's: the first
+// frame of each render task, whose predecessor another task renders, traces
+// those replays itself (render/path_tracer.h). The farm's frames are still
+// one machine's, bit for bit, and so are their reconstructions.
+TEST(FarmCommand, ReplayedDtGivesTheBytesOfOneMachine) {
+  testing::ScratchDir dir;
+  const std::string scene = SmallScene(dir);
+  WriteFakeSbatch(dir);
+  const std::string recon = "--solver cg --temporal --window 4 --step 2";
+  RenderAndReconstructOnOneMachine(dir, scene, "0-5", recon, "--dt replay");
+  const auto r = RunCommand(
+      fmt::format("PATH='{}':\"$PATH\" FAKE_SBATCH_LOG='{}' '{}' farm '{}' --job '{}' --frames 0-5 "
+                  "--chunk 2 --spp 2 --aux-spp 8 --seed 1 --dt replay {} --submit",
+                  dir.File("bin"),
+                  dir.File("sbatch.log"),
+                  TGPT_BINARY,
+                  scene,
+                  dir.File("job"),
+                  recon));
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  EXPECT_NE(testing::ReadFileBytes(dir.File("job/render.sbatch")).find("--dt replay"),
+            std::string::npos);
+  for (int f = 0; f < 6; ++f) {
+    const std::string one = testing::ReadFileBytes(dir.File(fmt::format("one/f.{:04d}.exr", f)));
+    ASSERT_FALSE(one.empty());
+    EXPECT_TRUE(one == testing::ReadFileBytes(dir.File(fmt::format("job/frames/f.{:04d}.exr", f))))
+        << "render " << f;
+    EXPECT_TRUE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
+                testing::ReadFileBytes(dir.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
+        << "reconstruction " << f;
+  }
+}
+
 TEST(FarmCommand, WithoutSolverFlagsItRunsTheDefaultConfigurationOfOneMachine) {
   // No --solver, --temporal or --features: every window and the blend run
   // tgpt reconstruct's default configuration (irls, temporal, features,
@@ -266,6 +301,8 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
        "--spp 1: --dt replay needs >= 2"},
       {fmt::format("farm '{}' --job '{}' --dt 'replay; rm -rf x'", scene, dir.File("j")),
        "--dt 'replay; rm -rf x': use offsets or replay"},
+      {fmt::format("farm '{}' --job '{}' --spp 2 --dt replay --no-dt", scene, dir.File("j")),
+       "--dt replay: needs --mode gpt with dt layers (not --no-dt)"},
   };
   for (const auto& [args, expected] : cases) {
     const auto r = RunTgpt(args);
@@ -273,9 +310,9 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
     EXPECT_NE(r.err.find(expected), std::string::npos) << args << ": " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
-  // --dt replay with --no-dt renders one sample per pixel, as tgpt render does.
-  const auto one = RunTgpt(fmt::format(
-      "farm '{}' --job '{}' --frames 0-1 --spp 1 --dt replay --no-dt", scene, dir.File("j1")));
+  // Without dt one sample per pixel is enough, as for tgpt render.
+  const auto one = RunTgpt(
+      fmt::format("farm '{}' --job '{}' --frames 0-1 --spp 1 --no-dt", scene, dir.File("j1")));
   EXPECT_EQ(one.exit_code, 0) << one.err;
   // --submit without sbatch on PATH.
   const auto r =

@@ -303,12 +303,12 @@ TEST(PathTracer, InASequenceTemporalGradientsCostNoPaths) {
   ASSERT_TRUE(renderer.Render(3, &f, &stats).ok());
   ASSERT_TRUE(RenderFrame(scene, 3, o, &f, &alone).ok());
   o.temporal_gradients = false;
+  o.dt = DtMode::kOffsetPaths;
   ASSERT_TRUE(RenderFrame(scene, 3, o, &f, &no_dt).ok());
   EXPECT_NEAR(double(stats.paths) / double(no_dt.paths), 1.0, 0.02);
   EXPECT_NEAR(double(alone.paths) / double(no_dt.paths), 1.5, 0.05);
   // --dt offsets traces one temporal offset per sample where dt is valid.
   o.temporal_gradients = true;
-  o.dt = DtMode::kOffsetPaths;
   RenderStats offsets;
   ASSERT_TRUE(RenderFrame(scene, 3, o, &f, &offsets).ok());
   int64_t valid = 0;
@@ -335,7 +335,9 @@ TEST(PathTracer, OffsetsFramesKeepTheirDtMotionAndOneSampleVariance) {
   EXPECT_EQ(f.metadata().dt_motion, std::string(kDtMotionWholePixels));
 }
 
-TEST(PathTracer, ReplaysNeedTwoSamples) {
+// --dt replay needs two samples, and dt layers to be for: with pt or
+// --no-dt it would be ignored, so it is refused rather than dropped.
+TEST(PathTracer, ReplaysNeedTwoSamplesAndDtLayers) {
   RenderOptions o;
   o.mode = RenderMode::kGpt;
   o.spp = 1;
@@ -344,10 +346,17 @@ TEST(PathTracer, ReplaysNeedTwoSamples) {
   const Status s = o.Validate();
   ASSERT_FALSE(s.ok());
   EXPECT_EQ(s.message(), "--spp 1: --dt replay needs >= 2");
-  o.temporal_gradients = false;
+  o.spp = 2;
   EXPECT_TRUE(o.Validate().ok());
+  const std::string ignored = "--dt replay: needs --mode gpt with dt layers (not --no-dt)";
+  o.temporal_gradients = false;
+  EXPECT_EQ(o.Validate().message(), ignored);
   o.mode = RenderMode::kPt;
   o.temporal_gradients = true;
+  EXPECT_EQ(o.Validate().message(), ignored);
+  o.dt = DtMode::kOffsetPaths;  // the default, whatever the mode
+  EXPECT_TRUE(o.Validate().ok());
+  o.temporal_gradients = false;
   EXPECT_TRUE(o.Validate().ok());
 }
 

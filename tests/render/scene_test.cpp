@@ -166,6 +166,20 @@ TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
   EXPECT_EQ(r.err, "");
   for (const char* key : {"\"paths_per_second\"", "\"seconds\"", "\"spp\"", "\"rays\""})
     EXPECT_NE(r.out.find(key), std::string::npos) << key << " in " << r.out;
+  EXPECT_NE(r.out.find("\"dt\": \"none\""), std::string::npos) << r.out;  // pt
+  // The summary names where dt came from.
+  for (const auto& [flags, dt] : {std::pair{"", "offsets"},
+                                  std::pair{"--dt replay", "replay"},
+                                  std::pair{"--no-dt", "none"}}) {
+    const auto g = testing::RunTgpt(fmt::format(
+        "render '{}' --mode gpt {} --frames 0 --spp 2 --width 8 --height 8 --out '{}' --json -",
+        scene,
+        flags,
+        dir.File("g.%04d.exr")));
+    ASSERT_EQ(g.exit_code, 0) << g.err;
+    EXPECT_NE(g.out.find(fmt::format("\"dt\": \"{}\"", dt)), std::string::npos) << g.out;
+    EXPECT_NE(g.out.find("\"primal\": \"mis\""), std::string::npos) << g.out;
+  }
   auto info = testing::RunTgpt(fmt::format("info '{}'", dir.File("c.0001.exr")));
   EXPECT_NE(info.out.find("24x16"), std::string::npos) << info.out;
   EXPECT_NE(info.out.find("layers: color forward backward albedo N depth Variance"),
