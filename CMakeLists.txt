@@ -24,6 +24,21 @@ endif()
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 add_compile_options(-Wall -Wextra)
+# Link-time optimisation: the renderer's inner loop calls across its files
+# (bsdf, shift, vertex, the Embree wrapper) on every bounce of every offset
+# path; inlining across them makes a gpt sample about 8% faster (a pt sample
+# about the same; docs/benchmarks.md). IEEE semantics are kept (no
+# -ffast-math, ISO C++ so no FMA contraction), so the output is bit-identical.
+option(TGPT_LTO "Build with link-time optimisation when the compiler supports it" ON)
+if(TGPT_LTO AND NOT TGPT_SANITIZE)
+  include(CheckIPOSupported)
+  check_ipo_supported(RESULT tgpt_ipo_supported OUTPUT tgpt_ipo_output LANGUAGES CXX)
+  if(tgpt_ipo_supported)
+    set(CMAKE_INTERPROCEDURAL_OPTIMIZATION ON)
+  else()
+    message(STATUS "tgpt: link-time optimisation not supported: ${tgpt_ipo_output}")
+  endif()
+endif()
 if(TGPT_SANITIZE)
   add_compile_options(-fsanitize=${TGPT_SANITIZE} -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${TGPT_SANITIZE})
