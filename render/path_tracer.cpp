@@ -1,5 +1,6 @@
 #include "render/path_tracer.h"
 
+#include <oneapi/tbb/blocked_range.h>
 #include <oneapi/tbb/parallel_for.h>
 
 #include <cmath>
@@ -275,18 +276,14 @@ DtPairing PairFrames(const std::vector<PixelMotion>& motion,
 
 // The motion of every pixel of frame `s` (without VisibleInNext), with
 // the rays each traced added to rays[i].
-std::vector<PixelMotion> TraceMotionField(const FrameScene& s,
-                                          int w,
-                                          int h,
-                                          std::span<int64_t> rays) {
-  std::vector<PixelMotion> m(size_t(w) * h);
+void TraceMotionField(
+    const FrameScene& s, int w, int h, std::span<int64_t> rays, std::span<PixelMotion> m) {
   tbb::parallel_for(0, h, [&](int y) {
     for (int x = 0; x < w; ++x) {
       const size_t i = size_t(y) * w + x;
       m[i] = TraceMotion(s, x, y, &rays[i]);
     }
   });
-  return m;
 }
 
 // The four spatial offsets of a pixel.
@@ -316,8 +313,7 @@ class Film {
         gpt_(gpt),
         temporal_(gpt && temporal),
         mis_primal_(gpt && mis_primal),
-        replays_(replays),
-        layers_(w, h) {
+        replays_(replays) {
     const size_t n = size_t(w) * h;
     base_.assign(n, Moments());
     if (gpt) {
@@ -333,12 +329,36 @@ class Film {
     aux_.assign(n, 0);
     paths_.assign(n, 0);
     rays_.assign(n, 0);
-    RenderOptions o;
-    o.mode = gpt ? RenderMode::kGpt : RenderMode::kPt;
-    o.temporal_gradients = temporal;
-    for (Layer l : RenderedLayers(o)) layers_.AddLayer(l);
-    albedo_ = layers_.LayerPlanes(Layer::kAlbedo);
-    normal_ = layers_.LayerPlanes(Layer::kNormal);
+    AddLayers();
+  }
+
+  // Makes a spent film (Resolve handed its layers over) as new, for another
+  // frame: its accumulators zeroed in place, new layers. A gpt film holds
+  // about 0.9 KB per pixel; first touching it anew in every frame cost more
+  // than 2 spp of paths (a profile of 256x256 frames), zeroing it in place
+  // a few milliseconds. The motion is not zeroed: SetUp traces every pixel's.
+  void Reset() {
+    const size_t n = size_t(w_) * h_;
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n), [&](const tbb::blocked_range<size_t>& r) {
+      const auto b = std::ptrdiff_t(r.begin()), e = std::ptrdiff_t(r.end());
+      for (auto* v : {&base_,
+                      &plus_x_,
+                      &minus_x_,
+                      &plus_y_,
+                      &minus_y_,
+                      &temporal_moments_,
+                      &shares_[0],
+                      &shares_[1],
+                      &shares_[2],
+                      &shares_[3]}) {
+        if (!v->empty()) std::fill(v->begin() + b, v->begin() + e, Moments());
+      }
+      std::fill(hits_.begin() + b, hits_.begin() + e, FirstHitSums());
+      std::fill(aux_.begin() + b, aux_.begin() + e, 0);
+      std::fill(paths_.begin() + b, paths_.begin() + e, 0);
+      std::fill(rays_.begin() + b, rays_.begin() + e, 0);
+    });
+    AddLayers();
   }
 
   // The accumulators of pixel i: the primal (the base paths, or with the
@@ -356,8 +376,8 @@ class Film {
   Moments& temporal(size_t i) { return temporal_moments_[i]; }
   PixelMotion& motion(size_t i) { return motion_[i]; }
   const std::vector<PixelMotion>& motions() const { return motion_; }
-  void SetMotions(std::vector<PixelMotion> m) { motion_ = std::move(m); }
   std::span<int64_t> rays() { return rays_; }
+  std::span<PixelMotion> mutable_motions() { return motion_; }
 
   // Adds what the first hit of one of pixel i's paths saw.
   void AddFirstHit(size_t i, const PathResult& r) {
@@ -382,6 +402,16 @@ class Film {
   FrameBuffers Resolve(int64_t* paths, int64_t* rays);
 
  private:
+  // New, zeroed layers of the frame (docs/format.md).
+  void AddLayers() {
+    layers_ = FrameBuffers(w_, h_);
+    RenderOptions o;
+    o.mode = gpt_ ? RenderMode::kGpt : RenderMode::kPt;
+    o.temporal_gradients = temporal_;
+    for (Layer l : RenderedLayers(o)) layers_.AddLayer(l);
+    albedo_ = layers_.LayerPlanes(Layer::kAlbedo);
+    normal_ = layers_.LayerPlanes(Layer::kNormal);
+  }
   void ResolveGradients();
   void AddShares(size_t i, Vec3* mean, Vec3* var) const;
 
@@ -758,7 +788,7 @@ Status SequenceRenderer::SetUp(int frame,
                                bool pair_with_previous,
                                bool with_film,
                                std::span<int64_t> rays,
-                               std::unique_ptr<FrameState>* out) const {
+                               std::unique_ptr<FrameState>* out) {
   const int w = scene_.width, h = scene_.height;
   auto f = std::make_unique<FrameState>();
   TGPT_RETURN_IF_ERROR(BuildFrameScene(scene_, frame, &f->scene));
@@ -766,18 +796,26 @@ Status SequenceRenderer::SetUp(int frame,
     *out = std::move(f);
     return Status::Ok();
   }
-  f->film = std::make_unique<Film>(w,
-                                   h,
-                                   options_.mode == RenderMode::kGpt,
-                                   options_.temporal_gradients,
-                                   options_.mis_primal,
-                                   options_.Replays());
+  if (spare_) {
+    f->film = std::move(spare_->film);
+    spare_.reset();
+    f->film->Reset();
+  } else {
+    f->film = std::make_unique<Film>(w,
+                                     h,
+                                     options_.mode == RenderMode::kGpt,
+                                     options_.temporal_gradients,
+                                     options_.mis_primal,
+                                     options_.Replays());
+  }
   if (rays.empty()) rays = f->film->rays();
-  f->film->SetMotions(TraceMotionField(*f->scene, w, h, rays));
+  TraceMotionField(*f->scene, w, h, rays, f->film->mutable_motions());
   if (pair_with_previous) {
     std::unique_ptr<FrameScene> prev;
     TGPT_RETURN_IF_ERROR(BuildFrameScene(scene_, frame - 1, &prev));
-    f->from_previous = PairFrames(TraceMotionField(*prev, w, h, rays), f->film->motions(), w, h);
+    std::vector<PixelMotion> previous(size_t(w) * h);
+    TraceMotionField(*prev, w, h, rays, previous);
+    f->from_previous = PairFrames(previous, f->film->motions(), w, h);
   }
   *out = std::move(f);
   return Status::Ok();
@@ -843,6 +881,10 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
   });
   FrameBuffers f = film->Resolve(&stats->paths, &stats->rays);
   SetMetadata(scene, options_, frame, cur->scene->camera, &f.metadata());
+  // The spent film, for the next frame's SetUp (Film::Reset); its scene is freed.
+  cur->scene.reset();
+  cur->from_previous = {};
+  spare_ = std::move(cur);
   if (replays) next_ = std::move(next);
   stats->seconds = start.Seconds();
   *out = std::move(f);

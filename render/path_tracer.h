@@ -140,16 +140,20 @@ class SequenceRenderer {
   // Sets up frame `frame`: its scene, and `with_film` its film and motion,
   // and its pairs with the frame before it when `pair_with_previous`
   // (frame >= 1). The motion rays are
-  // counted in `rays` (empty: the new film's own counts).
+  // counted in `rays` (empty: the new film's own counts). The film is the
+  // spare one when there is one.
   Status SetUp(int frame,
                bool pair_with_previous,
                bool with_film,
                std::span<int64_t> rays,
-               std::unique_ptr<FrameState>* out) const;
+               std::unique_ptr<FrameState>* out);
 
   const SceneDescription& scene_;  // unchanged between calls
   RenderOptions options_;
   std::unique_ptr<FrameState> next_;  // frame k+1, with its replays of the last call's frame k
+  // The last call's spent film alone (no scene), zeroed and reused by the
+  // next SetUp rather than allocated and first touched anew.
+  std::unique_ptr<FrameState> spare_;
 };
 
 /// Renders frame `frame` of `scene` on its own (a SequenceRenderer's one call).

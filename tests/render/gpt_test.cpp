@@ -898,7 +898,9 @@ TEST(Gpt, DtVarianceLayerIsTheSpreadOfRepeatedRenders) {
           stored[c * n + i] += dtv[i];
           // One pair: the layer is the pair's square (0 where its paths agree).
           const double d2 = double(dt[i]) * dt[i];
-          if (spp < 4 && v[i] > 0) ASSERT_NEAR(dtv[i], d2, 1e-6 * d2) << i;
+          if (spp < 4 && v[i] > 0) {
+            ASSERT_NEAR(dtv[i], d2, 1e-6 * d2) << i;
+          }
         }
       }
     }
