@@ -24,17 +24,19 @@ endif()
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 add_compile_options(-Wall -Wextra)
-# Link-time optimisation: the renderer's inner loop calls across its files
-# (bsdf, shift, vertex, the Embree wrapper) on every bounce of every offset
-# path; inlining across them makes a gpt sample about 8% faster (a pt sample
-# about the same; docs/benchmarks.md). IEEE semantics are kept (no
-# -ffast-math, ISO C++ so no FMA contraction), so the output is bit-identical.
-option(TGPT_LTO "Build with link-time optimisation when the compiler supports it" ON)
+# Link-time optimisation of Release builds: the renderer's inner loop calls
+# across its files (bsdf, shift, vertex, the Embree wrapper) on every bounce
+# of every offset path; inlining across them makes a gpt sample 2-5% faster
+# and a pt sample 0-2.5% (docs/scenes.md, Performance). The tests link the
+# same optimised libraries, so they test the code that ships. IEEE semantics
+# are kept (no -ffast-math; GCC in ISO C++ mode contracts no FMAs), so the
+# output is bit-identical to a build without it.
+option(TGPT_LTO "Build Release with link-time optimisation when the compiler supports it" ON)
 if(TGPT_LTO AND NOT TGPT_SANITIZE)
   include(CheckIPOSupported)
   check_ipo_supported(RESULT tgpt_ipo_supported OUTPUT tgpt_ipo_output LANGUAGES CXX)
   if(tgpt_ipo_supported)
-    set(CMAKE_INTERPROCEDURAL_OPTIMIZATION ON)
+    set(CMAKE_INTERPROCEDURAL_OPTIMIZATION_RELEASE ON)
   else()
     message(STATUS "tgpt: link-time optimisation not supported: ${tgpt_ipo_output}")
   endif()

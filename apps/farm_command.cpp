@@ -451,7 +451,10 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
                   "default configuration's: 3)");
   cmd->add_option("--linear-solver", a->solver.linear_solver, "reconstruct: ceres linear solver");
   cmd->add_flag("--no-dt", a->no_dt, "render: no temporal gradients");
-  cmd->add_option("--dt", a->dt, "render: offsets (default) or replay (tgpt render --dt)");
+  cmd->add_option(
+      "--dt",
+      a->dt,
+      "render: offsets (default) or replay (tgpt render --dt; --mode gpt, not --no-dt)");
   cmd->add_flag(
       "--very-direct", a->very_direct, "render: leave light seen directly out of the gradients");
   cmd->add_option("--primal", a->primal, "render: mis (default) or base");

@@ -79,16 +79,16 @@ int RunRender(const RenderArgs& a) {
                            {"spp", a.spp},
                            {"aux_spp", a.aux_spp},
                            {"seed", a.seed},
-                           // What the layers hold, as the frames' header says it
-                           // (tgpt:dtMotion, tgpt:primal): "none" without dt.
+                           // Where dt came from: offsets, replay, or none
+                           // (pt, --no-dt).
                            {"dt",
                             options.mode == RenderMode::kGpt && options.temporal_gradients
                                 ? std::string(DtModeName(options.dt))
                                 : std::string("none")},
-                           {"primal", options.mode == RenderMode::kGpt ? a.primal : std::string()},
                            {"width", scene.width},
                            {"height", scene.height},
                            {"frames", nlohmann::json::array()}};
+  if (options.mode == RenderMode::kGpt) report["primal"] = a.primal;
   ProgressBar progress("render", int(frames.size()), a.quiet);
   double render_seconds = 0;
   int64_t paths = 0, rays = 0;
@@ -164,7 +164,7 @@ void AddRenderCommand(CLI::App& app, CommandRunner* run) {
                   a->dt,
                   "gpt: dt from a temporal offset path per sample (offsets, the default) or "
                   "from replays of the previous frame's numbers, at no extra paths (replay; "
-                  "--spp >= 2; docs/scenes.md)");
+                  "--spp >= 2, not with --no-dt; docs/scenes.md)");
   cmd->add_flag("--very-direct",
                 a->very_direct,
                 "gpt: leave light seen directly (the emitted layer) out of dx, dy and dt, as the "

@@ -3,9 +3,12 @@
 #include <oneapi/tbb/blocked_range.h>
 #include <oneapi/tbb/parallel_for.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <numeric>
 
+#include "io/check.h"
 #include "io/stopwatch.h"
 #include "motion/warp.h"
 #include "render/bsdf.h"
@@ -278,6 +281,8 @@ DtPairing PairFrames(const std::vector<PixelMotion>& motion,
 // the rays each traced added to rays[i].
 void TraceMotionField(
     const FrameScene& s, int w, int h, std::span<int64_t> rays, std::span<PixelMotion> m) {
+  TGPT_CHECK(m.size() == size_t(w) * h && rays.size() == m.size())
+      << "a motion field of " << m.size() << " for " << w << "x" << h;
   tbb::parallel_for(0, h, [&](int y) {
     for (int x = 0; x < w; ++x) {
       const size_t i = size_t(y) * w + x;
@@ -378,6 +383,8 @@ class Film {
   const std::vector<PixelMotion>& motions() const { return motion_; }
   std::span<int64_t> rays() { return rays_; }
   std::span<PixelMotion> mutable_motions() { return motion_; }
+  int width() const { return w_; }
+  int height() const { return h_; }
 
   // Adds what the first hit of one of pixel i's paths saw.
   void AddFirstHit(size_t i, const PathResult& r) {
@@ -471,6 +478,7 @@ FrameBuffers Film::Resolve(int64_t* paths, int64_t* rays) {
     *rays += rays_[i];
   }
   if (gpt_) ResolveGradients();
+  albedo_.clear(), normal_.clear();  // into the layers handed over
   return std::move(layers_);
 }
 
@@ -796,9 +804,10 @@ Status SequenceRenderer::SetUp(int frame,
     *out = std::move(f);
     return Status::Ok();
   }
-  if (spare_) {
+  // The spare film, when it is of this size (the options are the renderer's
+  // own, so the same).
+  if (spare_ && spare_->film->width() == w && spare_->film->height() == h) {
     f->film = std::move(spare_->film);
-    spare_.reset();
     f->film->Reset();
   } else {
     f->film = std::make_unique<Film>(w,
@@ -808,6 +817,7 @@ Status SequenceRenderer::SetUp(int frame,
                                      options_.mis_primal,
                                      options_.Replays());
   }
+  spare_.reset();
   if (rays.empty()) rays = f->film->rays();
   TraceMotionField(*f->scene, w, h, rays, f->film->mutable_motions());
   if (pair_with_previous) {

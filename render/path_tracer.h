@@ -124,7 +124,8 @@ std::vector<Layer> RenderedLayers(const RenderOptions& options);
 /// Not for concurrent use.
 class SequenceRenderer {
  public:
-  /// `scene` must outlive the renderer and not change while it renders.
+  /// `scene` must outlive the renderer and not change during its life (a
+  /// call reuses the last call's film and may carry its next frame).
   SequenceRenderer(const SceneDescription& scene, const RenderOptions& options);
   ~SequenceRenderer();
   SequenceRenderer(const SequenceRenderer&) = delete;

@@ -201,9 +201,12 @@ TEST(FarmCommand, ReplayedDtGivesTheBytesOfOneMachine) {
   ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
   EXPECT_NE(testing::ReadFileBytes(dir.File("job/render.sbatch")).find("--dt replay"),
             std::string::npos);
+  const auto info = RunTgpt(fmt::format("info '{}'", dir.File("job/frames/f.0002.exr")));
+  EXPECT_NE(info.out.find("whole pixels"), std::string::npos) << info.out;  // tgpt:dtMotion
   for (int f = 0; f < 6; ++f) {
     const std::string one = testing::ReadFileBytes(dir.File(fmt::format("one/f.{:04d}.exr", f)));
     ASSERT_FALSE(one.empty());
+    ASSERT_FALSE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))).empty());
     EXPECT_TRUE(one == testing::ReadFileBytes(dir.File(fmt::format("job/frames/f.{:04d}.exr", f))))
         << "render " << f;
     EXPECT_TRUE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==

@@ -282,6 +282,9 @@ TEST(PathTracer, FramesOfASequenceAreTheFramesRenderedAlone) {
     ExpectSameBits(f, alone[1], what + ": frame 1 after the last");
     EXPECT_FALSE(renderer.Render(last + 1, &f, &stats).ok());
     EXPECT_FALSE(renderer.Render(-1, &f, &stats).ok());
+    // And after the refused calls, with the films of the calls before.
+    ASSERT_TRUE(renderer.Render(2, &f, &stats).ok());
+    ExpectSameBits(f, alone[2], what + ": frame 2 after refused calls");
   }
 }
 

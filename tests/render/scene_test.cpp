@@ -167,6 +167,7 @@ TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
   for (const char* key : {"\"paths_per_second\"", "\"seconds\"", "\"spp\"", "\"rays\""})
     EXPECT_NE(r.out.find(key), std::string::npos) << key << " in " << r.out;
   EXPECT_NE(r.out.find("\"dt\": \"none\""), std::string::npos) << r.out;  // pt
+  EXPECT_EQ(r.out.find("\"primal\""), std::string::npos) << r.out;
   // The summary names where dt came from.
   for (const auto& [flags, dt] : {std::pair{"", "offsets"},
                                   std::pair{"--dt replay", "replay"},
