@@ -339,9 +339,10 @@ class Film {
 
   // Makes a spent film (Resolve handed its layers over) as new, for another
   // frame: its accumulators zeroed in place, new layers. A gpt film holds
-  // about 0.9 KB per pixel; first touching it anew in every frame cost more
-  // than 2 spp of paths (a profile of 256x256 frames), zeroing it in place
-  // a few milliseconds. The motion is not zeroed: SetUp traces every pixel's.
+  // about 0.9 KB per pixel, and first touching it anew was most of a
+  // frame's fixed cost: with the film reused, a 256x256 gpt frame's fell
+  // from about 145 to 41 ms (docs/scenes.md, Performance), more than 2 spp
+  // of paths. The motion is not zeroed: SetUp traces every pixel's.
   void Reset() {
     const size_t n = size_t(w_) * h_;
     tbb::parallel_for(tbb::blocked_range<size_t>(0, n), [&](const tbb::blocked_range<size_t>& r) {
