@@ -1,34 +1,53 @@
 #include "render/texture.h"
 
-#include <OpenImageIO/imageio.h>
-#include <OpenImageIO/strutil.h>
+#include <dlfcn.h>
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <mutex>
+
+#include "render/image_file.h"
 
 namespace tgpt {
 namespace {
 
-// The sRGB curve's inverse (IEC 61966-2-1).
-float SrgbToLinear(float c) {
-  return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
-}
-
-// How an image's values decode to linear: float images and those whose
-// colour space says linear are linear; integer images tagged with a gamma
-// (OpenImageIO's "GammaX.Y", a PNG's gAMA chunk) decode by that power; the
-// rest (sRGB, or untagged) by the sRGB curve.
-enum class Encoding { kLinear, kGamma, kSrgb };
-Encoding EncodingOf(const OIIO::ImageSpec& spec, float* gamma) {
-  const std::string space = spec.get_string_attribute("oiio:ColorSpace");
-  if (spec.format.is_floating_point() || OIIO::Strutil::iequals(space, "linear")) {
-    return Encoding::kLinear;
-  }
-  if (OIIO::Strutil::istarts_with(space, "gamma")) {
-    *gamma = spec.get_float_attribute("oiio:Gamma", 2.2f);
-    return *gamma > 0 ? Encoding::kGamma : Encoding::kSrgb;
-  }
-  return Encoding::kSrgb;
+// The image reader module, loaded once (render/image_file.h); nullptr with
+// *error set when it cannot be loaded. It is looked for beside the binary
+// or shared object that holds this code (tgpt, a test, the Python module),
+// in that folder's parent, and in the build tree it was built in.
+ReadImageFn LoadImageModule(std::string* error) {
+  static std::once_flag once;
+  static ReadImageFn read = nullptr;
+  static std::string failure;
+  std::call_once(once, [] {
+    std::vector<std::filesystem::path> folders;
+    std::error_code ec;
+    const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+    if (!ec) folders.push_back(exe.parent_path());
+    Dl_info info;
+    if (dladdr(reinterpret_cast<void*>(&LoadImageModule), &info) && info.dli_fname &&
+        info.dli_fname[0] == '/') {
+      folders.push_back(std::filesystem::path(info.dli_fname).parent_path());
+    }
+    for (size_t k = 0, n = folders.size(); k < n; ++k) folders.push_back(folders[k].parent_path());
+    folders.push_back(TGPT_IMAGE_MODULE_DIR);
+    for (const auto& folder : folders) {
+      const std::string path = (folder / kImageModuleName).string();
+      if (!std::filesystem::exists(path, ec)) continue;
+      void* module = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
+      if (!module) {
+        failure = fmt::format("cannot load {}: {}", path, FirstLine(dlerror()));
+        return;
+      }
+      read = reinterpret_cast<ReadImageFn>(dlsym(module, kReadImageSymbol));
+      if (!read) failure = fmt::format("{} has no {}", path, kReadImageSymbol);
+      return;
+    }
+    failure = fmt::format("the image reader {} is not installed beside tgpt", kImageModuleName);
+  });
+  if (!read) *error = failure;
+  return read;
 }
 
 int Wrap(int i, int n) { return ((i % n) + n) % n; }
@@ -94,47 +113,12 @@ Status ReadLinearRgb(const std::string& path,
                      int* width,
                      int* height,
                      std::vector<float>* rgb) {
-  // Alpha is ignored, and must not be multiplied into the colour.
-  OIIO::ImageSpec config;
-  config.attribute("oiio:UnassociatedAlpha", 1);
-  auto in = OIIO::ImageInput::open(path, &config);
-  if (!in) {
-    const std::string e = FirstLine(OIIO::geterror());
-    return Errorf("{} '{}': cannot read it ({})", what, path, e);
+  std::string error;
+  const ReadImageFn read = LoadImageModule(&error);
+  if (!read) return Errorf("{} '{}': cannot read it ({})", what, path, error);
+  if (!read(path.c_str(), max_side, width, height, rgb, &error)) {
+    return Errorf("{} '{}': {}", what, path, error);
   }
-  const OIIO::ImageSpec spec = in->spec();
-  if (spec.depth > 1) return Errorf("{} '{}': a volume image (depth {})", what, path, spec.depth);
-  if (spec.width < 1 || spec.height < 1 || spec.width > max_side || spec.height > max_side ||
-      spec.nchannels < 1) {
-    return Errorf("{} '{}': {}x{} with {} channels (each side must be in 1..{})",
-                  what,
-                  path,
-                  spec.width,
-                  spec.height,
-                  spec.nchannels,
-                  max_side);
-  }
-  std::vector<float> pixels(size_t(spec.width) * spec.height * size_t(spec.nchannels));
-  if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, pixels.data())) {
-    const std::string e = FirstLine(in->geterror());
-    return Errorf("{} '{}': cannot read its pixels ({})", what, path, e);
-  }
-  in->close();
-  float gamma = 1;
-  const Encoding encoding = EncodingOf(spec, &gamma);
-  const int nc = spec.nchannels;
-  rgb->assign(size_t(spec.width) * spec.height * 3, 0.0f);
-  for (size_t i = 0; i < size_t(spec.width) * spec.height; ++i) {
-    for (int c = 0; c < 3; ++c) {
-      // Grey (and grey + alpha) replicate their first channel.
-      const float v = pixels[i * size_t(nc) + size_t(nc >= 3 ? c : 0)];
-      (*rgb)[i * 3 + size_t(c)] = encoding == Encoding::kSrgb    ? SrgbToLinear(v)
-                                  : encoding == Encoding::kGamma ? std::pow(v, gamma)
-                                                                 : v;
-    }
-  }
-  *width = spec.width;
-  *height = spec.height;
   return Status::Ok();
 }
 

@@ -1,4 +1,5 @@
-// Image textures for albedo and reflectance: read with OpenImageIO, kept as
+// Image textures for albedo and reflectance: read with OpenImageIO (through
+// the module of render/image_file.h, loaded on the first read), kept as
 // linear RGB in a box-filtered mip pyramid, looked up trilinearly with
 // repeat wrapping.
 //

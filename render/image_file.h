@@ -1,0 +1,35 @@
+// The one entry point of the image reader module (libtgpt_image_oiio.so,
+// render/image_file_oiio.cpp), which reads texture and environment-map
+// files with OpenImageIO.
+//
+// Why a module: OpenImageIO's shared library pulls in some 260 others
+// (codecs, DICOM, video, ...), and loading them took about 0.3 s at every
+// start of every tgpt process, most of `tgpt --version`'s 0.34 s, whether or
+// not it read an image (docs/scenes.md, Performance). ReadLinearRgb
+// (render/texture.h) loads the module with dlopen the first time a scene
+// has a texture or an environment map; other processes never load it.
+//
+// The module and its callers are built together from one tree, so the
+// signature may use C++ types; extern "C" only fixes the symbol's name.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace tgpt {
+
+/// Reads `path` as linear RGB with the decoding of render/texture.h, row-major
+/// from the top row, each side at most `max_side`. On failure returns false and
+/// sets *error to what went wrong, without the path ("cannot read it (...)").
+using ReadImageFn = bool (*)(const char* path,
+                             int max_side,
+                             int* width,
+                             int* height,
+                             std::vector<float>* rgb,
+                             std::string* error);
+
+/// The module's file name, and the name of its ReadImageFn.
+inline constexpr const char* kImageModuleName = "libtgpt_image_oiio.so";
+inline constexpr const char* kReadImageSymbol = "TgptReadLinearRgb";
+
+}  // namespace tgpt
