@@ -113,17 +113,20 @@ tgpt_add_library(tgpt_render
   render/shift.cpp
   render/texture.cpp
   render/path_tracer.cpp)
-target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb ${CMAKE_DL_LIBS} PRIVATE tgpt_motion tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json)
+target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb PRIVATE ${CMAKE_DL_LIBS} tgpt_motion tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json)
 # Image files (textures, environment maps) are read by a module that links
 # OpenImageIO, loaded on demand, so that a process reading none does not load
 # OpenImageIO's ~260 libraries (0.3 s at every start; render/image_file.h).
+# It is looked for beside the running binary, then where it was built: an
+# install of tgpt would put it beside the binary.
 add_library(tgpt_image_oiio MODULE render/image_file_oiio.cpp)
 set_target_properties(tgpt_image_oiio PROPERTIES
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR} CXX_VISIBILITY_PRESET hidden)
 target_include_directories(tgpt_image_oiio PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(tgpt_image_oiio PRIVATE OpenImageIO::OpenImageIO fmt::fmt)
 add_dependencies(tgpt_render tgpt_image_oiio)
-target_compile_definitions(tgpt_render PRIVATE TGPT_IMAGE_MODULE_DIR="${CMAKE_BINARY_DIR}")
+set_source_files_properties(render/texture.cpp PROPERTIES
+  COMPILE_DEFINITIONS "TGPT_IMAGE_MODULE_DIR=\"$<TARGET_FILE_DIR:tgpt_image_oiio>\"")
 
 tgpt_add_library(tgpt_metrics
   metrics/metrics.cpp)

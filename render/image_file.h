@@ -4,15 +4,18 @@
 //
 // Why a module: OpenImageIO's shared library pulls in some 260 others
 // (codecs, DICOM, video, ...), and loading them took about 0.3 s at every
-// start of every tgpt process, most of `tgpt --version`'s 0.34 s, whether or
-// not it read an image (docs/scenes.md, Performance). ReadLinearRgb
-// (render/texture.h) loads the module with dlopen the first time a scene
-// has a texture or an environment map; other processes never load it.
+// start of every tgpt process, whether or not it read an image
+// (docs/scenes.md, Performance). ReadLinearRgb (render/texture.h) loads the
+// module with dlopen the first time a scene has a texture or an environment
+// map; other processes never load it.
 //
 // The module and its callers are built together from one tree, so the
-// signature may use C++ types; extern "C" only fixes the symbol's name.
+// signature may use C++ types; extern "C" only fixes the symbol's name. The
+// module also exports its kImageModuleAbi, and a module of another ABI is
+// refused rather than called.
 #pragma once
 
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -28,8 +31,30 @@ using ReadImageFn = bool (*)(const char* path,
                              std::vector<float>* rgb,
                              std::string* error);
 
-/// The module's file name, and the name of its ReadImageFn.
+/// The module's file name, the names of its ReadImageFn and of its ABI
+/// function, and the ABI (raised whenever ReadImageFn changes).
 inline constexpr const char* kImageModuleName = "libtgpt_image_oiio.so";
 inline constexpr const char* kReadImageSymbol = "TgptReadLinearRgb";
+inline constexpr const char* kImageModuleAbiSymbol = "TgptImageModuleAbi";
+inline constexpr int kImageModuleAbi = 1;
+using ImageModuleAbiFn = int (*)();
+
+namespace internal {
+/// Loads the module from the first of `folders` that holds one (dlopen,
+/// RTLD_LOCAL): its ReadImageFn, or nullptr with *error set to one line.
+/// ReadLinearRgb calls it once, with the folder of the running binary and
+/// the folder the module was built into.
+ReadImageFn LoadImageModuleFrom(const std::vector<std::filesystem::path>& folders,
+                                std::string* error);
+}  // namespace internal
 
 }  // namespace tgpt
+
+/// The module's exports (render/image_file_oiio.cpp).
+extern "C" __attribute__((visibility("default"))) bool TgptReadLinearRgb(const char* path,
+                                                                         int max_side,
+                                                                         int* width,
+                                                                         int* height,
+                                                                         std::vector<float>* rgb,
+                                                                         std::string* error);
+extern "C" __attribute__((visibility("default"))) int TgptImageModuleAbi();

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "io/status.h"
@@ -37,12 +38,19 @@ Encoding EncodingOf(const OIIO::ImageSpec& spec, float* gamma) {
 
 }  // namespace
 
-extern "C" __attribute__((visibility("default"))) bool TgptReadLinearRgb(const char* path,
-                                                                         int max_side,
-                                                                         int* width,
-                                                                         int* height,
-                                                                         std::vector<float>* rgb,
-                                                                         std::string* error) {
+// The declarations of render/image_file.h, and the pointer types the loader
+// casts them to, must agree.
+static_assert(std::is_same_v<decltype(&TgptReadLinearRgb), tgpt::ReadImageFn>);
+static_assert(std::is_same_v<decltype(&TgptImageModuleAbi), tgpt::ImageModuleAbiFn>);
+
+extern "C" int TgptImageModuleAbi() { return tgpt::kImageModuleAbi; }
+
+extern "C" bool TgptReadLinearRgb(const char* path,
+                                  int max_side,
+                                  int* width,
+                                  int* height,
+                                  std::vector<float>* rgb,
+                                  std::string* error) {
   // Alpha is ignored, and must not be multiplied into the colour.
   OIIO::ImageSpec config;
   config.attribute("oiio:UnassociatedAlpha", 1);

@@ -12,10 +12,9 @@
 namespace tgpt {
 namespace {
 
-// The image reader module, loaded once (render/image_file.h); nullptr with
-// *error set when it cannot be loaded. It is looked for beside the binary
-// or shared object that holds this code (tgpt, a test, the Python module),
-// in that folder's parent, and in the build tree it was built in.
+// The image reader module, loaded once (render/image_file.h), from the
+// folder of the running binary (tgpt, a test) or else the one it was built
+// into; nullptr with *error set when it cannot be loaded.
 ReadImageFn LoadImageModule(std::string* error) {
   static std::once_flag once;
   static ReadImageFn read = nullptr;
@@ -25,26 +24,8 @@ ReadImageFn LoadImageModule(std::string* error) {
     std::error_code ec;
     const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
     if (!ec) folders.push_back(exe.parent_path());
-    Dl_info info;
-    if (dladdr(reinterpret_cast<void*>(&LoadImageModule), &info) && info.dli_fname &&
-        info.dli_fname[0] == '/') {
-      folders.push_back(std::filesystem::path(info.dli_fname).parent_path());
-    }
-    for (size_t k = 0, n = folders.size(); k < n; ++k) folders.push_back(folders[k].parent_path());
     folders.push_back(TGPT_IMAGE_MODULE_DIR);
-    for (const auto& folder : folders) {
-      const std::string path = (folder / kImageModuleName).string();
-      if (!std::filesystem::exists(path, ec)) continue;
-      void* module = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
-      if (!module) {
-        failure = fmt::format("cannot load {}: {}", path, FirstLine(dlerror()));
-        return;
-      }
-      read = reinterpret_cast<ReadImageFn>(dlsym(module, kReadImageSymbol));
-      if (!read) failure = fmt::format("{} has no {}", path, kReadImageSymbol);
-      return;
-    }
-    failure = fmt::format("the image reader {} is not installed beside tgpt", kImageModuleName);
+    read = internal::LoadImageModuleFrom(folders, &failure);
   });
   if (!read) *error = failure;
   return read;
@@ -53,6 +34,34 @@ ReadImageFn LoadImageModule(std::string* error) {
 int Wrap(int i, int n) { return ((i % n) + n) % n; }
 
 }  // namespace
+
+namespace internal {
+
+ReadImageFn LoadImageModuleFrom(const std::vector<std::filesystem::path>& folders,
+                                std::string* error) {
+  for (const auto& folder : folders) {
+    const std::string path = (folder / kImageModuleName).string();
+    std::error_code ec;
+    if (!std::filesystem::exists(path, ec)) continue;
+    void* module = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
+    if (!module) {
+      *error = fmt::format("cannot load {}: {}", path, FirstLine(dlerror()));
+      return nullptr;
+    }
+    const auto abi = reinterpret_cast<ImageModuleAbiFn>(dlsym(module, kImageModuleAbiSymbol));
+    const auto read = reinterpret_cast<ReadImageFn>(dlsym(module, kReadImageSymbol));
+    if (!abi || !read || abi() != kImageModuleAbi) {
+      *error = fmt::format(
+          "{} is not this tgpt's image reader (ABI {} expected)", path, kImageModuleAbi);
+      return nullptr;
+    }
+    return read;
+  }
+  *error = fmt::format("the image reader {} is not installed beside tgpt", kImageModuleName);
+  return nullptr;
+}
+
+}  // namespace internal
 
 Status Texture::FromPixels(int width,
                            int height,

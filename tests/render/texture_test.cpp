@@ -10,7 +10,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
 
+#include "render/image_file.h"
 #include "render/path_tracer.h"
 #include "tests/render/image_util.h"
 #include "tests/render/scene_util.h"
@@ -357,17 +359,11 @@ TEST(Texture, SceneErrorsNameTheMaterialsKey) {
   }
 }
 
-}  // namespace
-}  // namespace tgpt
-
-namespace tgpt {
-namespace {
-
 // OpenImageIO is loaded by the image module (render/image_file.h), and only
-// by a process that reads an image: one that reads none starts without it
-// (it cost 0.3 s at every start: tgpt --help took 0.34 s, now 0.02 s), and one that renders a
-// texture loads the module and, through it, OpenImageIO. The loader's own log (LD_DEBUG=libs) names
-// every library a process loads.
+// by a process that reads an image: one that reads none starts without it,
+// and one that renders a texture loads the module and, through it,
+// OpenImageIO. The loader's own log (LD_DEBUG=libs) names every library a
+// process loads.
 TEST(ImageModule, OnlyAProcessThatReadsAnImageLoadsOpenImageIO) {
   testing::ScratchDir dir;
   const auto plain = testing::RunCommand(fmt::format("LD_DEBUG=libs '{}' --help", TGPT_BINARY));
@@ -381,9 +377,36 @@ TEST(ImageModule, OnlyAProcessThatReadsAnImageLoadsOpenImageIO) {
                   TGPT_BINARY,
                   TGPT_SOURCE_DIR,
                   dir.File("t.%04d.exr")));
-  ASSERT_EQ(textured.exit_code, 0) << textured.err.substr(textured.err.size() - 2000);
+  ASSERT_EQ(textured.exit_code, 0)
+      << textured.err.substr(textured.err.size() > 2000 ? textured.err.size() - 2000 : 0);
   EXPECT_NE(textured.err.find("libtgpt_image_oiio"), std::string::npos);
   EXPECT_NE(textured.err.find("libOpenImageIO"), std::string::npos);
+}
+
+// The module's loader: a folder without it, and a file of that name that is
+// not a library, give one-line errors naming what is wrong; the build's own
+// folder gives the reader, which reads as ReadLinearRgb does.
+TEST(ImageModule, TheLoaderNamesWhatIsWrongInOneLine) {
+  testing::ScratchDir dir;
+  std::string error;
+  EXPECT_EQ(internal::LoadImageModuleFrom({dir.path()}, &error), nullptr);
+  EXPECT_NE(error.find("is not installed"), std::string::npos) << error;
+  std::ofstream(dir.File(kImageModuleName)) << "not a library";
+  error.clear();
+  EXPECT_EQ(internal::LoadImageModuleFrom({dir.path()}, &error), nullptr);
+  EXPECT_NE(error.find("cannot load " + dir.File(kImageModuleName)), std::string::npos) << error;
+  EXPECT_EQ(error.find('\n'), std::string::npos) << error;
+  const ReadImageFn read = internal::LoadImageModuleFrom({TGPT_IMAGE_MODULE_DIR}, &error);
+  ASSERT_NE(read, nullptr) << error;
+  int w = 0, h = 0;
+  std::vector<float> rgb;
+  EXPECT_FALSE(read(dir.File("missing.png").c_str(), 64, &w, &h, &rgb, &error));
+  EXPECT_EQ(error.rfind("cannot read it (", 0), 0u) << error;
+  // The old texts, through ReadLinearRgb.
+  const Status s = ReadLinearRgb(dir.File("missing.png"), "texture", 64, &w, &h, &rgb);
+  EXPECT_EQ(s.message().rfind("texture '" + dir.File("missing.png") + "': cannot read it (", 0), 0u)
+      << s.message();
+  EXPECT_EQ(s.message().find("image reader"), std::string::npos) << s.message();
 }
 
 }  // namespace
