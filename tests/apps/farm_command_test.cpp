@@ -80,6 +80,20 @@ void RenderAndReconstructOnOneMachine(const testing::ScratchDir& dir,
   ASSERT_EQ(r.exit_code, 0) << r.err;
 }
 
+// Frames 0..n-1 of DIR/one/ (RenderAndReconstructOnOneMachine) against the
+// farm job DIR/job's rendered and reconstructed frames, byte for byte.
+void ExpectTheBytesOfOneMachine(const testing::ScratchDir& dir, int n) {
+  for (int f = 0; f < n; ++f) {
+    const std::string one = testing::ReadFileBytes(dir.File(fmt::format("one/f.{:04d}.exr", f)));
+    ASSERT_FALSE(one.empty());
+    EXPECT_TRUE(one == testing::ReadFileBytes(dir.File(fmt::format("job/frames/f.{:04d}.exr", f))))
+        << "render " << f;
+    EXPECT_TRUE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
+                testing::ReadFileBytes(dir.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
+        << "reconstruction " << f;
+  }
+}
+
 TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
   testing::ScratchDir dir;
   const std::string scene = SmallScene(dir);
@@ -101,15 +115,7 @@ TEST(FarmCommand, TheJobGraphGivesTheBytesOfOneMachine) {
   ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
   EXPECT_NE(r.out.find("3 render tasks of up to 2 frames, 2 windows"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("blend "), std::string::npos) << r.out;
-  for (int f = 0; f < 6; ++f) {
-    const std::string one = testing::ReadFileBytes(dir.File(fmt::format("one/f.{:04d}.exr", f)));
-    ASSERT_FALSE(one.empty());
-    EXPECT_TRUE(one == testing::ReadFileBytes(dir.File(fmt::format("job/frames/f.{:04d}.exr", f))))
-        << "render " << f;
-    EXPECT_TRUE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
-                testing::ReadFileBytes(dir.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
-        << "reconstruction " << f;
-  }
+  ExpectTheBytesOfOneMachine(dir, 6);
   // Each window waits for exactly the render tasks of its frames.
   const std::string calls = testing::ReadFileBytes(log);
   EXPECT_NE(calls.find("--dependency=afterok:101_0:101_1 window.sbatch 0"), std::string::npos)
@@ -204,15 +210,9 @@ TEST(FarmCommand, ReplayedDtGivesTheBytesOfOneMachine) {
   const auto info = RunTgpt(fmt::format("info '{}'", dir.File("job/frames/f.0002.exr")));
   EXPECT_NE(info.out.find("whole pixels"), std::string::npos) << info.out;  // tgpt:dtMotion
   for (int f = 0; f < 6; ++f) {
-    const std::string one = testing::ReadFileBytes(dir.File(fmt::format("one/f.{:04d}.exr", f)));
-    ASSERT_FALSE(one.empty());
     ASSERT_FALSE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))).empty());
-    EXPECT_TRUE(one == testing::ReadFileBytes(dir.File(fmt::format("job/frames/f.{:04d}.exr", f))))
-        << "render " << f;
-    EXPECT_TRUE(testing::ReadFileBytes(dir.File(fmt::format("one/r.{:04d}.exr", f))) ==
-                testing::ReadFileBytes(dir.File(fmt::format("job/reconstructed/f.{:04d}.exr", f))))
-        << "reconstruction " << f;
   }
+  ExpectTheBytesOfOneMachine(dir, 6);
 }
 
 TEST(FarmCommand, WithoutSolverFlagsItRunsTheDefaultConfigurationOfOneMachine) {
