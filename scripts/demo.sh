@@ -15,6 +15,8 @@ scene=${SCENE:-data/scenes/cornell.json}
 frames=${FRAMES:-0-11}
 gpt_spp=${GPT_SPP:-4}
 ref_spp=${REF_SPP:-128}
+# GPT_ARGS: more render flags for the gpt frames, e.g. "--dt replay".
+read -r -a gpt_args <<< "${GPT_ARGS:-}"
 out=${OUT:-out/demo}
 rm -rf "$out"
 mkdir -p "$out"
@@ -23,7 +25,7 @@ seconds() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['ren
 echo "demo: rendering $scene frames $frames in gpt mode at $gpt_spp spp"
 mkdir -p "$out/gpt"
 "$tgpt" render "$scene" --frames "$frames" --mode gpt --spp "$gpt_spp" --seed 1 --out "$out/gpt/f.%04d.exr" \
-  --json "$out/render-gpt.json"
+  ${gpt_args[@]+"${gpt_args[@]}"} --json "$out/render-gpt.json"
 # Equal time: time pt at 5x the gpt spp on the first two frames (the fixed
 # per-frame costs make a small-spp probe misleading), then scale the spp so
 # the pt render costs what the gpt render cost on those frames.
@@ -42,8 +44,15 @@ PY
 rm -rf "$out/pt-probe"
 echo "demo: pt at equal time: $pt_spp spp"
 "$tgpt" render "$scene" --frames "$frames" --spp "$pt_spp" --seed 3 --out "$out/pt/f.%04d.exr" --json "$out/render-pt.json"
-echo "demo: reference: pt at $ref_spp spp"
-"$tgpt" render "$scene" --frames "$frames" --spp "$ref_spp" --seed 4 --out "$out/ref/f.%04d.exr" --json "$out/render-ref.json"
+if [[ -n "${REF_FROM:-}" ]]; then
+  # REF_FROM: the ref/ folder of an earlier run of the same scene and frames,
+  # reused instead of rendering the reference again.
+  echo "demo: reference: $REF_FROM"
+  rmdir "$out/ref" && ln -s "$(realpath "$REF_FROM")" "$out/ref"
+else
+  echo "demo: reference: pt at $ref_spp spp"
+  "$tgpt" render "$scene" --frames "$frames" --spp "$ref_spp" --seed 4 --out "$out/ref/f.%04d.exr" --json "$out/render-ref.json"
+fi
 
 echo "demo: reconstructing per frame (irls) and with temporal terms (irls --temporal)"
 mkdir -p "$out/gpt-irls" "$out/tgpt-irls"
