@@ -70,7 +70,11 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
       const Vec3& p0 = wm.positions[tri[0]];
       wm.face_normals[t] = Normalize(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
     }
-    wm.uv_scale.assign(obj.mesh.uvs.empty() ? 0 : obj.mesh.triangles.size(), 0.0);
+    // Texture coordinates are read by textures alone (SurfaceAlbedo), so
+    // hits on an untextured object skip them and their footprint (a square
+    // root and a division per hit).
+    const bool textured = scene.materials[size_t(obj.material)].texture != nullptr;
+    wm.uv_scale.assign(textured && !obj.mesh.uvs.empty() ? obj.mesh.triangles.size() : 0, 0.0);
     for (size_t t = 0; t < wm.uv_scale.size(); ++t) {
       const auto& tri = obj.mesh.triangles[t];
       const auto& a = obj.mesh.uvs[tri[0]];

@@ -26,14 +26,15 @@ struct SurfaceHit {
   Vec3 shading_normal;    // unit, on the same side as geometric_normal
   int object = -1;
   int triangle = -1;
-  // Texture coordinates at the point (0 without the mesh's uvs), and the
-  // width there, in uv units, of the camera's pixel cone as if the point
-  // were seen from the camera: its distance to the camera times the pixel
-  // angle over |cos| of the camera's view of the surface (at least 0.05),
-  // times the triangle's uv per world unit. It depends on the point alone,
-  // not on the ray that found it, so a base path and an offset reconnected
-  // to the same point read the same filtered value (and pt the same again);
-  // for camera rays it is the ray cone's footprint.
+  // Texture coordinates at the point (0 on an object without a texture or
+  // without the mesh's uvs), and the width there, in uv units, of the
+  // camera's pixel cone as if the point were seen from the camera: its
+  // distance to the camera times the pixel angle over |cos| of the camera's
+  // view of the surface (at least 0.05), times the triangle's uv per world
+  // unit. It depends on the point alone, not on the ray that found it, so a
+  // base path and an offset reconnected to the same point read the same
+  // filtered value (and pt the same again); for camera rays it is the ray
+  // cone's footprint.
   double u = 0, v = 0;
   double uv_footprint = 0;
 };
