@@ -117,8 +117,13 @@ target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb PRIVATE ${CMAKE
 # Image files (textures, environment maps) are read by a module that links
 # OpenImageIO, loaded on demand, so that a process reading none does not load
 # OpenImageIO's ~260 libraries (0.3 s at every start; render/image_file.h).
-# It is looked for beside the running binary, then where it was built: an
-# install of tgpt would put it beside the binary.
+# It is looked for beside the running binary, then in the install layout's
+# <bindir>/../<libdir>/tgpt (TGPT_IMAGE_MODULE_FROM_BIN, relative to the
+# binary's folder, so an install under any --prefix finds it), then where it
+# was built.
+include(GNUInstallDirs)
+file(RELATIVE_PATH TGPT_IMAGE_MODULE_FROM_BIN
+  ${CMAKE_INSTALL_FULL_BINDIR} ${CMAKE_INSTALL_FULL_LIBDIR}/tgpt)
 add_library(tgpt_image_oiio MODULE render/image_file_oiio.cpp)
 set_target_properties(tgpt_image_oiio PROPERTIES
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR} CXX_VISIBILITY_PRESET hidden)
@@ -126,7 +131,7 @@ target_include_directories(tgpt_image_oiio PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(tgpt_image_oiio PRIVATE OpenImageIO::OpenImageIO fmt::fmt)
 add_dependencies(tgpt_render tgpt_image_oiio)
 set_source_files_properties(render/texture.cpp PROPERTIES
-  COMPILE_DEFINITIONS "TGPT_IMAGE_MODULE_DIR=\"$<TARGET_FILE_DIR:tgpt_image_oiio>\"")
+  COMPILE_DEFINITIONS "TGPT_IMAGE_MODULE_DIR=\"$<TARGET_FILE_DIR:tgpt_image_oiio>\";TGPT_IMAGE_MODULE_FROM_BIN=\"${TGPT_IMAGE_MODULE_FROM_BIN}\"")
 
 tgpt_add_library(tgpt_metrics
   metrics/metrics.cpp)
@@ -142,6 +147,10 @@ add_executable(tgpt
   apps/video_command.cpp
   apps/farm_command.cpp)
 target_link_libraries(tgpt PRIVATE tgpt_io tgpt_render tgpt_reconstruct tgpt_metrics CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+# `cmake --install build [--prefix P]`: the binary and its image reader (the
+# component "tgpt"; the Python module, python/, is the component "python").
+install(TARGETS tgpt RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT tgpt)
+install(TARGETS tgpt_image_oiio LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/tgpt COMPONENT tgpt)
 
 if(TGPT_BUILD_TESTS)
   enable_testing()

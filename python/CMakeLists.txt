@@ -13,7 +13,7 @@ target_include_directories(tgpt_python PRIVATE ${PROJECT_SOURCE_DIR})
 execute_process(
   COMMAND ${PYTHON_EXECUTABLE} -c "import sysconfig; p = sysconfig.get_path('platlib', vars={'platbase': '', 'base': ''}).lstrip('/'); print(p[6:] if p.startswith('local/') else p)"
   OUTPUT_VARIABLE TGPT_PYTHON_SITE OUTPUT_STRIP_TRAILING_WHITESPACE)
-install(TARGETS tgpt_python LIBRARY DESTINATION ${TGPT_PYTHON_SITE})
+install(TARGETS tgpt_python LIBRARY DESTINATION ${TGPT_PYTHON_SITE} COMPONENT python)
 
 if(TGPT_BUILD_TESTS)
   # pytest from Debian's python3-pytest, on the module in the build tree.

@@ -42,8 +42,10 @@ using ImageModuleAbiFn = int (*)();
 namespace internal {
 /// Loads the module from the first of `folders` that holds one (dlopen,
 /// RTLD_LOCAL): its ReadImageFn, or nullptr with *error set to one line.
-/// ReadLinearRgb calls it once, with the folder of the running binary and
-/// the folder the module was built into.
+/// ReadLinearRgb calls it once, with the folder of the running binary, the
+/// install layout's folder relative to it (`cmake --install` puts the
+/// binary in <prefix>/bin and the module in <prefix>/lib/tgpt, with the
+/// platform's libdir), and the folder the module was built into.
 ReadImageFn LoadImageModuleFrom(const std::vector<std::filesystem::path>& folders,
                                 std::string* error);
 }  // namespace internal

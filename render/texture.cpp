@@ -13,8 +13,10 @@ namespace tgpt {
 namespace {
 
 // The image reader module, loaded once (render/image_file.h), from the
-// folder of the running binary (tgpt, a test) or else the one it was built
-// into; nullptr with *error set when it cannot be loaded.
+// folder of the running binary (tgpt, a test), else the install layout's
+// folder relative to it (<prefix>/bin/../lib/tgpt: `cmake --install`), else
+// the one it was built into; nullptr with *error set when it cannot be
+// loaded.
 ReadImageFn LoadImageModule(std::string* error) {
   static std::once_flag once;
   static ReadImageFn read = nullptr;
@@ -23,7 +25,10 @@ ReadImageFn LoadImageModule(std::string* error) {
     std::vector<std::filesystem::path> folders;
     std::error_code ec;
     const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
-    if (!ec) folders.push_back(exe.parent_path());
+    if (!ec) {
+      folders.push_back(exe.parent_path());
+      folders.push_back((exe.parent_path() / TGPT_IMAGE_MODULE_FROM_BIN).lexically_normal());
+    }
     folders.push_back(TGPT_IMAGE_MODULE_DIR);
     read = internal::LoadImageModuleFrom(folders, &failure);
   });
@@ -57,7 +62,13 @@ ReadImageFn LoadImageModuleFrom(const std::vector<std::filesystem::path>& folder
     }
     return read;
   }
-  *error = fmt::format("the image reader {} is not installed beside tgpt", kImageModuleName);
+  std::string looked;
+  for (const auto& folder : folders) {
+    if (!looked.empty()) looked += ", ";
+    looked += folder.string();
+  }
+  *error =
+      fmt::format("the image reader {} is not installed (looked in {})", kImageModuleName, looked);
   return nullptr;
 }
 

@@ -29,7 +29,11 @@ tgpt_add_test(tests/apps/video_command_test.cpp tgpt_io)
 tgpt_add_test(tests/render/scene_test.cpp tgpt_render)
 tgpt_add_test(tests/render/path_tracer_test.cpp tgpt_render)
 tgpt_add_test(tests/render/texture_test.cpp tgpt_render OpenImageIO::OpenImageIO)
-target_compile_definitions(texture_test PRIVATE TGPT_IMAGE_MODULE_DIR="$<TARGET_FILE_DIR:tgpt_image_oiio>")
+target_compile_definitions(texture_test PRIVATE
+  TGPT_IMAGE_MODULE_DIR="$<TARGET_FILE_DIR:tgpt_image_oiio>"
+  TGPT_IMAGE_MODULE_FROM_BIN="${TGPT_IMAGE_MODULE_FROM_BIN}"
+  TGPT_CMAKE_COMMAND="${CMAKE_COMMAND}"
+  TGPT_BUILD_DIR="${CMAKE_BINARY_DIR}")
 tgpt_add_test(tests/render/environment_test.cpp tgpt_render OpenImageIO::OpenImageIO)
 tgpt_add_test(tests/render/gpt_test.cpp tgpt_render OpenImageIO::OpenImageIO)
 tgpt_add_test(tests/render/shift_test.cpp tgpt_render)

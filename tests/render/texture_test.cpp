@@ -383,6 +383,36 @@ TEST(ImageModule, OnlyAProcessThatReadsAnImageLoadsOpenImageIO) {
   EXPECT_NE(textured.err.find("libOpenImageIO"), std::string::npos);
 }
 
+// An installed tgpt (`cmake --install --component tgpt` into a scratch
+// prefix) finds the installed module, relative to its own folder, and not
+// the build tree's.
+TEST(ImageModule, AnInstalledTgptLoadsTheInstalledModule) {
+  testing::ScratchDir prefix;
+  const auto install =
+      testing::RunCommand(fmt::format("'{}' --install '{}' --prefix '{}' --component tgpt",
+                                      TGPT_CMAKE_COMMAND,
+                                      TGPT_BUILD_DIR,
+                                      prefix.path().string()));
+  ASSERT_EQ(install.exit_code, 0) << install.out << install.err;
+  const std::filesystem::path bin = prefix.path() / "bin";
+  const std::string module =
+      (bin / TGPT_IMAGE_MODULE_FROM_BIN / kImageModuleName).lexically_normal().string();
+  ASSERT_TRUE(std::filesystem::exists(module)) << module;
+  testing::ScratchDir out;
+  const auto textured = testing::RunCommand(
+      fmt::format("LD_DEBUG=libs '{}' render '{}/data/scenes/textured.json' --frames 0 --spp 1 "
+                  "--width 8 --height 8 --out '{}' --quiet",
+                  (bin / "tgpt").string(),
+                  TGPT_SOURCE_DIR,
+                  out.File("t.%04d.exr")));
+  ASSERT_EQ(textured.exit_code, 0)
+      << textured.err.substr(textured.err.size() > 2000 ? textured.err.size() - 2000 : 0);
+  EXPECT_NE(textured.err.find(module), std::string::npos);
+  EXPECT_EQ(textured.err.find(std::string(TGPT_IMAGE_MODULE_DIR) + "/" + kImageModuleName),
+            std::string::npos);
+  EXPECT_TRUE(std::filesystem::exists(out.File("t.0000.exr")));
+}
+
 // The module's loader: a folder without it, and a file of that name that is
 // not a library, give one-line errors naming what is wrong; the build's own
 // folder gives the reader, which reads as ReadLinearRgb does.
@@ -390,7 +420,9 @@ TEST(ImageModule, TheLoaderNamesWhatIsWrongInOneLine) {
   testing::ScratchDir dir;
   std::string error;
   EXPECT_EQ(internal::LoadImageModuleFrom({dir.path()}, &error), nullptr);
-  EXPECT_NE(error.find("is not installed"), std::string::npos) << error;
+  EXPECT_NE(error.find(fmt::format("is not installed (looked in {})", dir.path().string())),
+            std::string::npos)
+      << error;
   std::ofstream(dir.File(kImageModuleName)) << "not a library";
   error.clear();
   EXPECT_EQ(internal::LoadImageModuleFrom({dir.path()}, &error), nullptr);
