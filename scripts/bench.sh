@@ -2,7 +2,8 @@
 # make bench: everything in docs/benchmarks.md, written to out/bench/.
 # Google Benchmark kernels and solvers (medians of 3), the IRLS schedule
 # sweep, the 720p solver table, the stability sweep, the renderer's cost, the
-# scene benchmark (every solver against pt at equal time and denoisers), the
+# scene benchmark (every solver against pt at equal time and denoisers) and
+# the temporal L1 aim on its inputs (about 3 minutes), the
 # scaling runs, and the figures (out/bench/figures/, copied to docs/img/).
 # About 3 hours on 2 cores: the scene benchmark about 70 minutes (its
 # renders, each timed 3 times, and the slow presets), the scaling runs
@@ -23,6 +24,7 @@ py=python3
 [ -x /usr/bin/python3 ] && py=/usr/bin/python3
 python3 bench/render_cost.py "$build" out/bench $quick | tee out/bench/render_cost.md
 python3 bench/scene_bench.py "$build" out/bench/scenes $quick ${REF_FROM:+--ref-from "$REF_FROM"} | tee out/bench/scene_bench.txt
+python3 bench/temporal_l1.py "$build" out/bench/scenes $quick | tee out/bench/temporal_l1.md
 python3 bench/scaling.py "$build" out/bench/scaling $quick | tee out/bench/scaling.md
 $py bench/plots.py out/bench/scenes out/bench/figures
 $py bench/plots.py out/bench/scaling out/bench/figures
