@@ -36,6 +36,10 @@ configs = [
     ("irls converged", ["--solver", "irls", "--preset", "converged"], 3),
     ("irls L1L", ["--solver", "irls", "--preset", "L1L"], 3),
     ("irls L1Q", ["--solver", "irls", "--preset", "L1Q"], 3),
+    ("irls L2D", ["--solver", "irls", "--preset", "L2D"], 3),
+    ("irls L2Q", ["--solver", "irls", "--preset", "L2Q"], 3),
+    ("admm, 20 iterations", ["--solver", "admm", "--max-iter", "20"], 3),
+    ("admm default", ["--solver", "admm"], 3),
     ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], 3),
 ]
 if quick:
