@@ -18,6 +18,23 @@ ref_spp=${REF_SPP:-128}
 # GPT_ARGS: more render flags for the gpt frames, e.g. "--dt replay".
 read -r -a gpt_args <<< "${GPT_ARGS:-}"
 out=${OUT:-out/demo}
+# REF_DIR: the out/<run>/ folder of an earlier run of the same scene and
+# frames whose ref/ (and render-ref.json) to reuse instead of rendering the
+# reference again; checked before anything is removed or rendered.
+ref_dir=
+if [[ -n "${REF_DIR:-}" ]]; then
+  ref_dir=$(realpath -e "$REF_DIR" 2> /dev/null) || { echo "demo: REF_DIR $REF_DIR: no such folder" >&2; exit 1; }
+  if ! compgen -G "$ref_dir/ref/f.*.exr" > /dev/null; then
+    echo "demo: REF_DIR $REF_DIR: no ref/f.*.exr frames" >&2
+    exit 1
+  fi
+  case "$ref_dir/" in
+    "$(realpath -m "$out")"/*)
+      echo "demo: REF_DIR $REF_DIR is inside OUT $out, which this run clears" >&2
+      exit 1
+      ;;
+  esac
+fi
 rm -rf "$out"
 mkdir -p "$out"
 seconds() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['render_seconds'])" "$1"; }
@@ -29,7 +46,7 @@ mkdir -p "$out/gpt"
 # Equal time: time pt at 5x the gpt spp on the first two frames (the fixed
 # per-frame costs make a small-spp probe misleading), then scale the spp so
 # the pt render costs what the gpt render cost on those frames.
-mkdir -p "$out/pt-probe" "$out/pt" "$out/ref"
+mkdir -p "$out/pt-probe" "$out/pt"
 probe_frames=$(python3 -c "import json,sys; f=[x['frame'] for x in json.load(open(sys.argv[1]))['frames']][:2]; print(','.join(map(str,f)))" "$out/render-gpt.json")
 probe_spp=$((5 * gpt_spp))
 "$tgpt" render "$scene" --frames "$probe_frames" --spp "$probe_spp" --seed 2 --out "$out/pt-probe/f.%04d.exr" \
@@ -44,13 +61,15 @@ PY
 rm -rf "$out/pt-probe"
 echo "demo: pt at equal time: $pt_spp spp"
 "$tgpt" render "$scene" --frames "$frames" --spp "$pt_spp" --seed 3 --out "$out/pt/f.%04d.exr" --json "$out/render-pt.json"
-if [[ -n "${REF_FROM:-}" ]]; then
-  # REF_FROM: the ref/ folder of an earlier run of the same scene and frames,
-  # reused instead of rendering the reference again.
-  echo "demo: reference: $REF_FROM"
-  rmdir "$out/ref" && ln -s "$(realpath "$REF_FROM")" "$out/ref"
+if [[ -n "$ref_dir" ]]; then
+  echo "demo: reference: $ref_dir/ref"
+  ln -s "$ref_dir/ref" "$out/ref"
+  if [[ -e "$ref_dir/render-ref.json" ]]; then
+    ln -s "$ref_dir/render-ref.json" "$out/render-ref.json"
+  fi
 else
   echo "demo: reference: pt at $ref_spp spp"
+  mkdir -p "$out/ref"
   "$tgpt" render "$scene" --frames "$frames" --spp "$ref_spp" --seed 4 --out "$out/ref/f.%04d.exr" --json "$out/render-ref.json"
 fi
 
