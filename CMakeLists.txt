@@ -117,13 +117,16 @@ target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb PRIVATE ${CMAKE
 # Image files (textures, environment maps) are read by a module that links
 # OpenImageIO, loaded on demand, so that a process reading none does not load
 # OpenImageIO's ~260 libraries (0.3 s at every start; render/image_file.h).
-# It is looked for beside the running binary, then in the install layout's
-# <bindir>/../<libdir>/tgpt (TGPT_IMAGE_MODULE_FROM_BIN, relative to the
-# binary's folder, so an install under any --prefix finds it), then where it
-# was built.
+# It is looked for beside the running binary, then (for a binary in a
+# folder named as the bindir) in the install layout's <bindir>/../<libdir>/tgpt
+# (TGPT_IMAGE_MODULE_FROM_BIN, relative to the binary's folder, so an install
+# under any --prefix finds it, as long as the install dirs are relative), then
+# (for a binary inside the build tree) where it was built
+# (internal::ImageModuleFolders, render/image_file.h).
 include(GNUInstallDirs)
 file(RELATIVE_PATH TGPT_IMAGE_MODULE_FROM_BIN
-  ${CMAKE_INSTALL_FULL_BINDIR} ${CMAKE_INSTALL_FULL_LIBDIR}/tgpt)
+  "${CMAKE_INSTALL_FULL_BINDIR}" "${CMAKE_INSTALL_FULL_LIBDIR}/tgpt")
+get_filename_component(TGPT_INSTALL_BINDIR_NAME "${CMAKE_INSTALL_FULL_BINDIR}" NAME)
 add_library(tgpt_image_oiio MODULE render/image_file_oiio.cpp)
 set_target_properties(tgpt_image_oiio PROPERTIES
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR} CXX_VISIBILITY_PRESET hidden)
@@ -131,7 +134,7 @@ target_include_directories(tgpt_image_oiio PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(tgpt_image_oiio PRIVATE OpenImageIO::OpenImageIO fmt::fmt)
 add_dependencies(tgpt_render tgpt_image_oiio)
 set_source_files_properties(render/texture.cpp PROPERTIES
-  COMPILE_DEFINITIONS "TGPT_IMAGE_MODULE_DIR=\"$<TARGET_FILE_DIR:tgpt_image_oiio>\";TGPT_IMAGE_MODULE_FROM_BIN=\"${TGPT_IMAGE_MODULE_FROM_BIN}\"")
+  COMPILE_DEFINITIONS "TGPT_IMAGE_MODULE_DIR=\"$<TARGET_FILE_DIR:tgpt_image_oiio>\";TGPT_IMAGE_MODULE_FROM_BIN=\"${TGPT_IMAGE_MODULE_FROM_BIN}\";TGPT_INSTALL_BINDIR_NAME=\"${TGPT_INSTALL_BINDIR_NAME}\"")
 
 tgpt_add_library(tgpt_metrics
   metrics/metrics.cpp)

@@ -6,8 +6,9 @@ each solver reaches against the L1L answer, on a synthetic 1280x720 frame.
 
 Each configuration runs as its own `tgpt reconstruct` process under
 /usr/bin/time, so peak memory (max RSS) is per solver. Process times
-(including reading and writing the EXRs) are medians of 3 runs (L1Q takes
-about 8 minutes a run, so the table takes about 35). Solver-only times and
+(including reading and writing the EXRs) are medians of 3 runs, except
+for L1L and L1Q, which take about 8 minutes a run and run once (the table
+takes about 25 minutes). Solver-only times and
 ratios come from bench/solver_bench (Google Benchmark), measured in-process.
 """
 import json
@@ -34,8 +35,8 @@ configs = [
     ("irls default", ["--solver", "irls"], 3),
     ("irls L1D", ["--solver", "irls", "--preset", "L1D"], 3),
     ("irls converged", ["--solver", "irls", "--preset", "converged"], 3),
-    ("irls L1L", ["--solver", "irls", "--preset", "L1L"], 3),
-    ("irls L1Q", ["--solver", "irls", "--preset", "L1Q"], 3),
+    ("irls L1L", ["--solver", "irls", "--preset", "L1L"], 1),
+    ("irls L1Q", ["--solver", "irls", "--preset", "L1Q"], 1),
     ("irls L2D", ["--solver", "irls", "--preset", "L2D"], 3),
     ("irls L2Q", ["--solver", "irls", "--preset", "L2Q"], 3),
     ("admm, 20 iterations", ["--solver", "admm", "--max-iter", "20"], 3),

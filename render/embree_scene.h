@@ -105,6 +105,7 @@ class EmbreeScene {
     std::vector<Vec3> positions, normals;
     std::vector<Vec3> face_normals;  // unit, per triangle, by the winding
     std::vector<double> uv_scale;    // per triangle: sqrt(uv area / world area), or empty
+                                     // (no uvs, or an untextured material)
     const Mesh* mesh = nullptr;
   };
   RTCDevice device_ = nullptr;

@@ -40,12 +40,17 @@ inline constexpr int kImageModuleAbi = 1;
 using ImageModuleAbiFn = int (*)();
 
 namespace internal {
+/// Where the binary `exe` (/proc/self/exe) looks for the module, in order:
+/// its own folder; for a binary in a folder named as the install's bindir
+/// (`bin`), the install layout's <bindir>/../<libdir>/tgpt (where `cmake
+/// --install` puts it); for a binary inside the build tree, the folder the
+/// module was built into. Nowhere else: a copied or installed binary never
+/// loads a module from /tmp or from the build machine's tree.
+std::vector<std::filesystem::path> ImageModuleFolders(const std::filesystem::path& exe);
 /// Loads the module from the first of `folders` that holds one (dlopen,
 /// RTLD_LOCAL): its ReadImageFn, or nullptr with *error set to one line.
-/// ReadLinearRgb calls it once, with the folder of the running binary, the
-/// install layout's folder relative to it (`cmake --install` puts the
-/// binary in <prefix>/bin and the module in <prefix>/lib/tgpt, with the
-/// platform's libdir), and the folder the module was built into.
+/// ReadLinearRgb calls it once, with ImageModuleFolders of the running
+/// binary.
 ReadImageFn LoadImageModuleFrom(const std::vector<std::filesystem::path>& folders,
                                 std::string* error);
 }  // namespace internal

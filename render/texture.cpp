@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <iterator>
 #include <mutex>
 
 #include "render/image_file.h"
@@ -13,27 +14,26 @@ namespace tgpt {
 namespace {
 
 // The image reader module, loaded once (render/image_file.h), from the
-// folder of the running binary (tgpt, a test), else the install layout's
-// folder relative to it (<prefix>/bin/../lib/tgpt: `cmake --install`), else
-// the one it was built into; nullptr with *error set when it cannot be
-// loaded.
+// folders internal::ImageModuleFolders gives for the running binary;
+// nullptr with *error set when it cannot be loaded.
 ReadImageFn LoadImageModule(std::string* error) {
   static std::once_flag once;
   static ReadImageFn read = nullptr;
   static std::string failure;
   std::call_once(once, [] {
-    std::vector<std::filesystem::path> folders;
     std::error_code ec;
     const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
-    if (!ec) {
-      folders.push_back(exe.parent_path());
-      folders.push_back((exe.parent_path() / TGPT_IMAGE_MODULE_FROM_BIN).lexically_normal());
-    }
-    folders.push_back(TGPT_IMAGE_MODULE_DIR);
-    read = internal::LoadImageModuleFrom(folders, &failure);
+    read = internal::LoadImageModuleFrom(
+        ec ? std::vector<std::filesystem::path>{} : internal::ImageModuleFolders(exe), &failure);
   });
   if (!read) *error = failure;
   return read;
+}
+
+// Whether path lies inside folder (both absolute and normal).
+bool IsWithin(const std::filesystem::path& path, const std::filesystem::path& folder) {
+  const auto [f, p] = std::mismatch(folder.begin(), folder.end(), path.begin(), path.end());
+  return f == folder.end() || (f->empty() && std::next(f) == folder.end());
 }
 
 int Wrap(int i, int n) { return ((i % n) + n) % n; }
@@ -41,6 +41,23 @@ int Wrap(int i, int n) { return ((i % n) + n) % n; }
 }  // namespace
 
 namespace internal {
+
+std::vector<std::filesystem::path> ImageModuleFolders(const std::filesystem::path& exe) {
+  const std::filesystem::path folder = exe.parent_path();
+  std::vector<std::filesystem::path> folders = {folder};
+  // The install layout, only for a binary in a folder named as the
+  // install's bindir is (`bin`): a tgpt copied to /tmp/x must not load
+  // /tmp/lib/tgpt/..., which another user may have put there.
+  const std::filesystem::path from_bin = TGPT_IMAGE_MODULE_FROM_BIN;
+  if (folder.filename() == TGPT_INSTALL_BINDIR_NAME) {
+    folders.push_back((folder / from_bin).lexically_normal());
+  }
+  // The build tree, only for a binary inside it (tgpt and the tests there).
+  const std::filesystem::path build =
+      std::filesystem::path(TGPT_IMAGE_MODULE_DIR).lexically_normal();
+  if (IsWithin(exe.lexically_normal(), build)) folders.push_back(build);
+  return folders;
+}
 
 ReadImageFn LoadImageModuleFrom(const std::vector<std::filesystem::path>& folders,
                                 std::string* error) {

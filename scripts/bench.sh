@@ -7,8 +7,8 @@
 # scaling runs, and the figures (out/bench/figures/, copied to docs/img/).
 # About 3 hours on 2 cores: the scene benchmark about 70 minutes (its
 # renders, each timed 3 times, and the slow presets), the scaling runs
-# about 60 (to 2048^2 and 32-frame windows), the 720p solver table about 35
-# (three runs of L1Q at 8 minutes each), the renderer's cost about 7;
+# about 60 (to 2048^2 and 32-frame windows), the 720p solver table about 25
+# (one run each of L1L and L1Q at 8 minutes), the renderer's cost about 7;
 # BENCH_QUICK=1 runs a small subset in a few minutes.
 set -euo pipefail
 build=${1:-build}

@@ -32,6 +32,7 @@ tgpt_add_test(tests/render/texture_test.cpp tgpt_render OpenImageIO::OpenImageIO
 target_compile_definitions(texture_test PRIVATE
   TGPT_IMAGE_MODULE_DIR="$<TARGET_FILE_DIR:tgpt_image_oiio>"
   TGPT_IMAGE_MODULE_FROM_BIN="${TGPT_IMAGE_MODULE_FROM_BIN}"
+  TGPT_INSTALL_BINDIR_NAME="${TGPT_INSTALL_BINDIR_NAME}"
   TGPT_CMAKE_COMMAND="${CMAKE_COMMAND}"
   TGPT_BUILD_DIR="${CMAKE_BINARY_DIR}")
 tgpt_add_test(tests/render/environment_test.cpp tgpt_render OpenImageIO::OpenImageIO)

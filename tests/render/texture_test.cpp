@@ -383,34 +383,61 @@ TEST(ImageModule, OnlyAProcessThatReadsAnImageLoadsOpenImageIO) {
   EXPECT_NE(textured.err.find("libOpenImageIO"), std::string::npos);
 }
 
+// Where a binary looks for the module: beside itself; in the install
+// layout only from a folder named as the bindir; in the build tree only from
+// inside it. A copy in another folder looks nowhere else.
+TEST(ImageModule, ABinaryLooksBesideItselfAndWhereItsLayoutSays) {
+  namespace fs = std::filesystem;
+  const fs::path build = fs::path(TGPT_IMAGE_MODULE_DIR).lexically_normal();
+  const fs::path bin = fs::path("/opt/p") / TGPT_INSTALL_BINDIR_NAME;
+  EXPECT_EQ(internal::ImageModuleFolders("/tmp/x/tgpt"), std::vector<fs::path>{"/tmp/x"});
+  EXPECT_EQ(internal::ImageModuleFolders(bin / "tgpt"),
+            (std::vector<fs::path>{bin, (bin / TGPT_IMAGE_MODULE_FROM_BIN).lexically_normal()}));
+  EXPECT_EQ(internal::ImageModuleFolders(build / "tgpt"), (std::vector<fs::path>{build, build}));
+  EXPECT_EQ(internal::ImageModuleFolders(build / "tests" / "texture_test"),
+            (std::vector<fs::path>{build / "tests", build}));
+  // A sibling whose name starts with the build folder's is not inside it.
+  const fs::path sibling = build.string() + "-other";
+  EXPECT_EQ(internal::ImageModuleFolders(sibling / "tgpt"), std::vector<fs::path>{sibling});
+}
+
 // An installed tgpt (`cmake --install --component tgpt` into a scratch
-// prefix) finds the installed module, relative to its own folder, and not
-// the build tree's.
-TEST(ImageModule, AnInstalledTgptLoadsTheInstalledModule) {
-  testing::ScratchDir prefix;
-  const auto install =
-      testing::RunCommand(fmt::format("'{}' --install '{}' --prefix '{}' --component tgpt",
-                                      TGPT_CMAKE_COMMAND,
-                                      TGPT_BUILD_DIR,
-                                      prefix.path().string()));
+// prefix) loads the installed module, not the build tree's, and without it
+// says so rather than falling back to the build tree.
+TEST(ImageModule, AnInstalledTgptLoadsTheInstalledModuleOnly) {
+  testing::ScratchDir scratch;
+  // /proc/self/exe, which the loader's log names, is canonical.
+  const std::filesystem::path prefix = std::filesystem::canonical(scratch.path());
+  const auto install = testing::RunCommand(
+      fmt::format("env -u DESTDIR '{}' --install '{}' --prefix '{}' --component tgpt",
+                  TGPT_CMAKE_COMMAND,
+                  TGPT_BUILD_DIR,
+                  prefix.string()));
   ASSERT_EQ(install.exit_code, 0) << install.out << install.err;
-  const std::filesystem::path bin = prefix.path() / "bin";
+  const std::filesystem::path bin = prefix / "bin";
   const std::string module =
       (bin / TGPT_IMAGE_MODULE_FROM_BIN / kImageModuleName).lexically_normal().string();
   ASSERT_TRUE(std::filesystem::exists(module)) << module;
   testing::ScratchDir out;
-  const auto textured = testing::RunCommand(
-      fmt::format("LD_DEBUG=libs '{}' render '{}/data/scenes/textured.json' --frames 0 --spp 1 "
-                  "--width 8 --height 8 --out '{}' --quiet",
-                  (bin / "tgpt").string(),
-                  TGPT_SOURCE_DIR,
-                  out.File("t.%04d.exr")));
+  const std::string render = fmt::format(
+      "LD_DEBUG=libs '{}' render '{}/data/scenes/textured.json' --frames 0 --spp 1 "
+      "--width 8 --height 8 --out '{}' --quiet",
+      (bin / "tgpt").string(),
+      TGPT_SOURCE_DIR,
+      out.File("t.%04d.exr"));
+  const auto textured = testing::RunCommand(render);
   ASSERT_EQ(textured.exit_code, 0)
       << textured.err.substr(textured.err.size() > 2000 ? textured.err.size() - 2000 : 0);
+  const std::string built = std::string(TGPT_IMAGE_MODULE_DIR) + "/" + kImageModuleName;
   EXPECT_NE(textured.err.find(module), std::string::npos);
-  EXPECT_EQ(textured.err.find(std::string(TGPT_IMAGE_MODULE_DIR) + "/" + kImageModuleName),
-            std::string::npos);
+  EXPECT_EQ(textured.err.find(built), std::string::npos);
   EXPECT_TRUE(std::filesystem::exists(out.File("t.0000.exr")));
+
+  std::filesystem::remove(module);
+  const auto missing = testing::RunCommand(render);
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.err.find("is not installed"), std::string::npos) << missing.err;
+  EXPECT_EQ(missing.err.find(built), std::string::npos);
 }
 
 // The module's loader: a folder without it, and a file of that name that is
