@@ -126,15 +126,16 @@ target_link_libraries(tgpt_render PUBLIC tgpt_io embree TBB::tbb PRIVATE ${CMAKE
 include(GNUInstallDirs)
 file(RELATIVE_PATH TGPT_IMAGE_MODULE_FROM_BIN
   "${CMAKE_INSTALL_FULL_BINDIR}" "${CMAKE_INSTALL_FULL_LIBDIR}/tgpt")
-get_filename_component(TGPT_INSTALL_BINDIR_NAME "${CMAKE_INSTALL_FULL_BINDIR}" NAME)
+string(REGEX REPLACE "/+$" "" tgpt_bindir "${CMAKE_INSTALL_FULL_BINDIR}")
+get_filename_component(TGPT_INSTALL_BINDIR_NAME "${tgpt_bindir}" NAME)
 add_library(tgpt_image_oiio MODULE render/image_file_oiio.cpp)
 set_target_properties(tgpt_image_oiio PROPERTIES
-  LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR} CXX_VISIBILITY_PRESET hidden)
+  LIBRARY_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}" CXX_VISIBILITY_PRESET hidden)
 target_include_directories(tgpt_image_oiio PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(tgpt_image_oiio PRIVATE OpenImageIO::OpenImageIO fmt::fmt)
 add_dependencies(tgpt_render tgpt_image_oiio)
 set_source_files_properties(render/texture.cpp PROPERTIES
-  COMPILE_DEFINITIONS "TGPT_IMAGE_MODULE_DIR=\"$<TARGET_FILE_DIR:tgpt_image_oiio>\";TGPT_IMAGE_MODULE_FROM_BIN=\"${TGPT_IMAGE_MODULE_FROM_BIN}\";TGPT_INSTALL_BINDIR_NAME=\"${TGPT_INSTALL_BINDIR_NAME}\"")
+  COMPILE_DEFINITIONS "TGPT_IMAGE_MODULE_DIR=\"$<TARGET_FILE_DIR:tgpt_image_oiio>\";TGPT_IMAGE_MODULE_FROM_BIN=\"${TGPT_IMAGE_MODULE_FROM_BIN}\";TGPT_INSTALL_BINDIR_NAME=\"${TGPT_INSTALL_BINDIR_NAME}\";TGPT_BUILD_ROOT=\"${CMAKE_BINARY_DIR}\"")
 
 tgpt_add_library(tgpt_metrics
   metrics/metrics.cpp)
@@ -152,8 +153,8 @@ add_executable(tgpt
 target_link_libraries(tgpt PRIVATE tgpt_io tgpt_render tgpt_reconstruct tgpt_metrics CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 # `cmake --install build [--prefix P]`: the binary and its image reader (the
 # component "tgpt"; the Python module, python/, is the component "python").
-install(TARGETS tgpt RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT tgpt)
-install(TARGETS tgpt_image_oiio LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/tgpt COMPONENT tgpt)
+install(TARGETS tgpt RUNTIME DESTINATION "${CMAKE_INSTALL_BINDIR}" COMPONENT tgpt)
+install(TARGETS tgpt_image_oiio LIBRARY DESTINATION "${CMAKE_INSTALL_LIBDIR}/tgpt" COMPONENT tgpt)
 
 if(TGPT_BUILD_TESTS)
   enable_testing()

@@ -43,8 +43,11 @@ configs = [
     ("admm default", ["--solver", "admm"], 3),
     ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], 3),
 ]
+# The answer every row is scored against: L1L (8 minutes a run), or in the
+# quick mode tgpt's converged preset.
+reference_name = "irls converged" if quick else "irls L1L"
 if quick:
-    configs = [(n, a, 1) for n, a, _ in configs if n in ("dct", "irls default", "irls L1L")]
+    configs = [(n, a, 1) for n, a, _ in configs if n in ("dct", "irls default", reference_name)]
 
 rows = {}
 for name, args, repeats in configs:
@@ -67,22 +70,22 @@ for name, args, repeats in configs:
                   "objective": channel["objective"]}
     print(f"{name}: {rows[name]['seconds']:.2f} s, {rows[name]['peak_mb']:.0f} MB", flush=True)
 
-reference = rows["irls L1L"]["tag"]
+reference = rows[reference_name]["tag"]
 for name, row in rows.items():
     m = subprocess.run([tgpt, "metrics", "--ref", os.path.join(out, reference + ".%04d.exr"),
                         "--test", os.path.join(out, row["tag"] + ".%04d.exr"), "--json", "-", "--quiet"],
                        capture_output=True, text=True, check=True)
-    row["relmse_vs_l1l"] = json.loads(m.stdout[m.stdout.index("{"):])["mean"]["relMSE"]
+    row["relmse_vs_reference"] = json.loads(m.stdout[m.stdout.index("{"):])["mean"]["relMSE"]
 
 # dct's process time is mostly reading and writing the frame: the time above
 # it is what a solver adds to a per-frame CLI run.
 base = rows["dct"]["seconds"]
 lines = ["| solver | runs | process time (s, median) | above dct (s) | peak memory (MB) | iterations (inner) "
-         "| relMSE vs L1L |",
+         f"| relMSE vs {reference_name.split()[1]} |",
          "|---|---|---|---|---|---|---|"]
 for name, r in rows.items():
     lines.append(f"| {name} | {r['runs']} | {r['seconds']:.2f} | {r['seconds'] - base:.2f} | {r['peak_mb']:.0f} | "
-                 f"{r['iterations']} ({r['inner']}) | {r['relmse_vs_l1l']:.3g} |")
+                 f"{r['iterations']} ({r['inner']}) | {r['relmse_vs_reference']:.3g} |")
 table = "\n".join(lines) + "\n"
 open(os.path.join(out, "solver_table.md"), "w").write(table)
 json.dump(rows, open(os.path.join(out, "solver_table.json"), "w"), indent=2)

@@ -40,13 +40,17 @@ inline constexpr int kImageModuleAbi = 1;
 using ImageModuleAbiFn = int (*)();
 
 namespace internal {
-/// Where the binary `exe` (/proc/self/exe) looks for the module, in order:
-/// its own folder; for a binary in a folder named as the install's bindir
-/// (`bin`), the install layout's <bindir>/../<libdir>/tgpt (where `cmake
-/// --install` puts it); for a binary inside the build tree, the folder the
-/// module was built into. Nowhere else: a copied or installed binary never
-/// loads a module from /tmp or from the build machine's tree.
-std::vector<std::filesystem::path> ImageModuleFolders(const std::filesystem::path& exe);
+/// Where the binary `exe` (/proc/self/exe, symlinks resolved) looks for the
+/// module, in order, each folder once: its own folder; for a binary in a
+/// folder named as the install's bindir (`bin`), the install layout's
+/// <bindir>/../<libdir>/tgpt (where `cmake --install` puts it); for a
+/// binary inside the build tree `build_root`, the folder the module was
+/// built into, `built_into` (both resolved as exe is). So a copy in /tmp/x
+/// looks in /tmp/x alone, and an installed tgpt in <prefix>/bin and
+/// <prefix>/<libdir>/tgpt.
+std::vector<std::filesystem::path> ImageModuleFolders(const std::filesystem::path& exe,
+                                                      const std::filesystem::path& build_root,
+                                                      const std::filesystem::path& built_into);
 /// Loads the module from the first of `folders` that holds one (dlopen,
 /// RTLD_LOCAL): its ReadImageFn, or nullptr with *error set to one line.
 /// ReadLinearRgb calls it once, with ImageModuleFolders of the running

@@ -14,8 +14,8 @@ namespace tgpt {
 namespace {
 
 // The image reader module, loaded once (render/image_file.h), from the
-// folders internal::ImageModuleFolders gives for the running binary;
-// nullptr with *error set when it cannot be loaded.
+// folders internal::ImageModuleFolders gives for the running binary and
+// this build; nullptr with *error set when it cannot be loaded.
 ReadImageFn LoadImageModule(std::string* error) {
   static std::once_flag once;
   static ReadImageFn read = nullptr;
@@ -23,8 +23,15 @@ ReadImageFn LoadImageModule(std::string* error) {
   std::call_once(once, [] {
     std::error_code ec;
     const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+    if (ec) {
+      failure = fmt::format(
+          "cannot find the running binary (/proc/self/exe: {}), so not the "
+          "image reader beside it",
+          ec.message());
+      return;
+    }
     read = internal::LoadImageModuleFrom(
-        ec ? std::vector<std::filesystem::path>{} : internal::ImageModuleFolders(exe), &failure);
+        internal::ImageModuleFolders(exe, TGPT_BUILD_ROOT, TGPT_IMAGE_MODULE_DIR), &failure);
   });
   if (!read) *error = failure;
   return read;
@@ -36,26 +43,36 @@ bool IsWithin(const std::filesystem::path& path, const std::filesystem::path& fo
   return f == folder.end() || (f->empty() && std::next(f) == folder.end());
 }
 
+// The folder with its symlinks resolved (as /proc/self/exe has them), or
+// as given where it does not exist.
+std::filesystem::path Resolved(const std::filesystem::path& folder) {
+  std::error_code ec;
+  const auto resolved = std::filesystem::weakly_canonical(folder, ec);
+  return ec ? folder.lexically_normal() : resolved;
+}
+
 int Wrap(int i, int n) { return ((i % n) + n) % n; }
 
 }  // namespace
 
 namespace internal {
 
-std::vector<std::filesystem::path> ImageModuleFolders(const std::filesystem::path& exe) {
+std::vector<std::filesystem::path> ImageModuleFolders(const std::filesystem::path& exe,
+                                                      const std::filesystem::path& build_root,
+                                                      const std::filesystem::path& built_into) {
   const std::filesystem::path folder = exe.parent_path();
   std::vector<std::filesystem::path> folders = {folder};
+  auto add = [&](const std::filesystem::path& f) {
+    if (std::find(folders.begin(), folders.end(), f) == folders.end()) folders.push_back(f);
+  };
   // The install layout, only for a binary in a folder named as the
   // install's bindir is (`bin`): a tgpt copied to /tmp/x must not load
   // /tmp/lib/tgpt/..., which another user may have put there.
-  const std::filesystem::path from_bin = TGPT_IMAGE_MODULE_FROM_BIN;
   if (folder.filename() == TGPT_INSTALL_BINDIR_NAME) {
-    folders.push_back((folder / from_bin).lexically_normal());
+    add((folder / TGPT_IMAGE_MODULE_FROM_BIN).lexically_normal());
   }
   // The build tree, only for a binary inside it (tgpt and the tests there).
-  const std::filesystem::path build =
-      std::filesystem::path(TGPT_IMAGE_MODULE_DIR).lexically_normal();
-  if (IsWithin(exe.lexically_normal(), build)) folders.push_back(build);
+  if (IsWithin(exe.lexically_normal(), Resolved(build_root))) add(Resolved(built_into));
   return folders;
 }
 

@@ -16,9 +16,9 @@ mkdir -p out/bench
 "$build/bench/solver_bench" --benchmark_repetitions=3 --benchmark_report_aggregates_only=true \
   --benchmark_out=out/bench/solver_bench.json --benchmark_out_format=json | tee out/bench/solver_bench.txt
 "$build/bench/irls_sweep" | tee out/bench/irls_sweep.txt
-python3 bench/solver_table.py "$build" out/bench/table | tee out/bench/solver_table.txt
-"$build/bench/stability_sweep" | tee out/bench/stability.md
 quick=${BENCH_QUICK:+--quick}
+python3 bench/solver_table.py "$build" out/bench/table $quick | tee out/bench/solver_table.txt
+"$build/bench/stability_sweep" | tee out/bench/stability.md
 # matplotlib comes from Debian's python3-matplotlib: use Debian's python3.
 py=python3
 [ -x /usr/bin/python3 ] && py=/usr/bin/python3

@@ -385,59 +385,82 @@ TEST(ImageModule, OnlyAProcessThatReadsAnImageLoadsOpenImageIO) {
 
 // Where a binary looks for the module: beside itself; in the install
 // layout only from a folder named as the bindir; in the build tree only from
-// inside it. A copy in another folder looks nowhere else.
+// inside it, symlinks resolved (as /proc/self/exe has them). A copy in
+// another folder looks nowhere else.
 TEST(ImageModule, ABinaryLooksBesideItselfAndWhereItsLayoutSays) {
   namespace fs = std::filesystem;
-  const fs::path build = fs::path(TGPT_IMAGE_MODULE_DIR).lexically_normal();
-  const fs::path bin = fs::path("/opt/p") / TGPT_INSTALL_BINDIR_NAME;
-  EXPECT_EQ(internal::ImageModuleFolders("/tmp/x/tgpt"), std::vector<fs::path>{"/tmp/x"});
-  EXPECT_EQ(internal::ImageModuleFolders(bin / "tgpt"),
-            (std::vector<fs::path>{bin, (bin / TGPT_IMAGE_MODULE_FROM_BIN).lexically_normal()}));
-  EXPECT_EQ(internal::ImageModuleFolders(build / "tgpt"), (std::vector<fs::path>{build, build}));
-  EXPECT_EQ(internal::ImageModuleFolders(build / "tests" / "texture_test"),
-            (std::vector<fs::path>{build / "tests", build}));
+  testing::ScratchDir dir;
+  const fs::path root = fs::canonical(dir.path());
+  const fs::path build = root / "build", built = build / "out";
+  fs::create_directories(built);
+  fs::create_directory_symlink(build, root / "link");
+  const fs::path bin = root / "p" / TGPT_INSTALL_BINDIR_NAME;
+  auto folders = [&](const fs::path& exe, const fs::path& build_root, const fs::path& into) {
+    return internal::ImageModuleFolders(exe, build_root, into);
+  };
+  using Folders = std::vector<fs::path>;
+  EXPECT_EQ(folders(root / "x" / "tgpt", build, built), Folders{root / "x"});
+  EXPECT_EQ(folders(bin / "tgpt", build, built),
+            (Folders{bin, (bin / TGPT_IMAGE_MODULE_FROM_BIN).lexically_normal()}));
+  EXPECT_EQ(folders(build / "tgpt", build, built), (Folders{build, built}));
+  EXPECT_EQ(folders(built / "tgpt", build, built), Folders{built});  // each folder once
+  EXPECT_EQ(folders(build / "tests" / "t", build, built), (Folders{build / "tests", built}));
+  // A build tree named through a symlink is the same tree.
+  EXPECT_EQ(folders(build / "tests" / "t", root / "link", root / "link" / "out"),
+            (Folders{build / "tests", built}));
   // A sibling whose name starts with the build folder's is not inside it.
-  const fs::path sibling = build.string() + "-other";
-  EXPECT_EQ(internal::ImageModuleFolders(sibling / "tgpt"), std::vector<fs::path>{sibling});
+  const fs::path sibling = root / "build-other";
+  EXPECT_EQ(folders(sibling / "tgpt", build, built), Folders{sibling});
 }
 
 // An installed tgpt (`cmake --install --component tgpt` into a scratch
 // prefix) loads the installed module, not the build tree's, and without it
-// says so rather than falling back to the build tree.
+// fails in one line rather than falling back to the build tree.
 TEST(ImageModule, AnInstalledTgptLoadsTheInstalledModuleOnly) {
+  namespace fs = std::filesystem;
   testing::ScratchDir scratch;
   // /proc/self/exe, which the loader's log names, is canonical.
-  const std::filesystem::path prefix = std::filesystem::canonical(scratch.path());
+  const fs::path prefix = fs::canonical(scratch.path());
+  const fs::path build = fs::weakly_canonical(TGPT_BUILD_DIR);
+  if (std::mismatch(build.begin(), build.end(), prefix.begin(), prefix.end()).first ==
+      build.end()) {
+    GTEST_SKIP() << "the scratch folder " << prefix << " is inside the build tree";
+  }
   const auto install = testing::RunCommand(
-      fmt::format("env -u DESTDIR '{}' --install '{}' --prefix '{}' --component tgpt",
+      fmt::format("env -u DESTDIR -u CMAKE_INSTALL_MODE '{}' --install '{}' --prefix '{}' "
+                  "--component tgpt",
                   TGPT_CMAKE_COMMAND,
                   TGPT_BUILD_DIR,
                   prefix.string()));
   ASSERT_EQ(install.exit_code, 0) << install.out << install.err;
-  const std::filesystem::path bin = prefix / "bin";
-  const std::string module =
-      (bin / TGPT_IMAGE_MODULE_FROM_BIN / kImageModuleName).lexically_normal().string();
-  ASSERT_TRUE(std::filesystem::exists(module)) << module;
+  const fs::path bin = prefix / "bin";
+  const fs::path lib = (bin / TGPT_IMAGE_MODULE_FROM_BIN).lexically_normal();
+  const std::string module = (lib / kImageModuleName).string();
+  ASSERT_TRUE(fs::exists(module)) << module;
   testing::ScratchDir out;
   const std::string render = fmt::format(
-      "LD_DEBUG=libs '{}' render '{}/data/scenes/textured.json' --frames 0 --spp 1 "
+      "'{}' render '{}/data/scenes/textured.json' --frames 0 --spp 1 "
       "--width 8 --height 8 --out '{}' --quiet",
       (bin / "tgpt").string(),
       TGPT_SOURCE_DIR,
       out.File("t.%04d.exr"));
-  const auto textured = testing::RunCommand(render);
+  const auto textured = testing::RunCommand("LD_DEBUG=libs " + render);
   ASSERT_EQ(textured.exit_code, 0)
       << textured.err.substr(textured.err.size() > 2000 ? textured.err.size() - 2000 : 0);
   const std::string built = std::string(TGPT_IMAGE_MODULE_DIR) + "/" + kImageModuleName;
   EXPECT_NE(textured.err.find(module), std::string::npos);
   EXPECT_EQ(textured.err.find(built), std::string::npos);
-  EXPECT_TRUE(std::filesystem::exists(out.File("t.0000.exr")));
+  EXPECT_TRUE(fs::exists(out.File("t.0000.exr")));
 
-  std::filesystem::remove(module);
+  fs::remove(module);
   const auto missing = testing::RunCommand(render);
   EXPECT_EQ(missing.exit_code, 1);
-  EXPECT_NE(missing.err.find("is not installed"), std::string::npos) << missing.err;
-  EXPECT_EQ(missing.err.find(built), std::string::npos);
+  EXPECT_EQ(missing.err.rfind("tgpt: error: ", 0), 0u) << missing.err;
+  EXPECT_EQ(missing.err.find('\n'), missing.err.size() - 1) << missing.err;
+  EXPECT_NE(missing.err.find(
+                fmt::format("is not installed (looked in {}, {})", bin.string(), lib.string())),
+            std::string::npos)
+      << missing.err;
 }
 
 // The module's loader: a folder without it, and a file of that name that is
