@@ -6,7 +6,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <new>
 #include <numeric>
+#include <type_traits>
+#include <utility>
 
 #include "io/check.h"
 #include "io/stopwatch.h"
@@ -254,8 +257,8 @@ struct DtPairing {
   std::vector<std::array<double, 2>> shift;
 };
 
-DtPairing PairFrames(const std::vector<PixelMotion>& motion,
-                     const std::vector<PixelMotion>& next_motion,
+DtPairing PairFrames(std::span<const PixelMotion> motion,
+                     std::span<const PixelMotion> next_motion,
                      int w,
                      int h) {
   const size_t n = size_t(w) * h;
@@ -306,6 +309,31 @@ struct FirstHitSums {
   int n = 0;
 };
 
+// An allocator whose elements are not value-initialised on resize, for the
+// film's accumulators: Film zeroes them itself, in parallel, so that their
+// pages are first touched by the threads of the zeroing (a 256x256 gpt film
+// is about 60 MB) rather than by one thread in the constructor. For
+// implicit-lifetime types (trivially copyable, trivially destructible).
+template <typename T>
+struct UninitialisedAllocator : std::allocator<T> {
+  static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
+  template <typename U>
+  struct rebind {
+    using other = UninitialisedAllocator<U>;
+  };
+  UninitialisedAllocator() = default;
+  template <typename U>
+  UninitialisedAllocator(const UninitialisedAllocator<U>&) {}
+  template <typename U>
+  void construct(U*) noexcept {}  // resize(n): left for Film::Zero
+  template <typename U, typename... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+template <typename T>
+using FilmVector = std::vector<T, UninitialisedAllocator<T>>;
+
 // The film: each pixel's accumulators of every estimate, resolved into the
 // layers of docs/format.md. Each pixel is written by one thread: its own,
 // or for a frame's replays (RenderPixel) the thread of its one source pixel.
@@ -320,20 +348,19 @@ class Film {
         mis_primal_(gpt && mis_primal),
         replays_(replays) {
     const size_t n = size_t(w) * h;
-    base_.assign(n, Moments());
+    base_.resize(n);
     if (gpt) {
-      for (auto* v : {&plus_x_, &minus_x_, &plus_y_, &minus_y_, &temporal_moments_}) {
-        v->assign(n, Moments());
-      }
+      for (auto* v : {&plus_x_, &minus_x_, &plus_y_, &minus_y_, &temporal_moments_}) v->resize(n);
     }
     if (mis_primal_) {
-      for (auto& v : shares_) v.assign(n, Moments());
+      for (auto& v : shares_) v.resize(n);
     }
-    motion_.assign(n, PixelMotion());
-    hits_.assign(n, FirstHitSums());
-    aux_.assign(n, 0);
-    paths_.assign(n, 0);
-    rays_.assign(n, 0);
+    motion_.resize(n);
+    hits_.resize(n);
+    aux_.resize(n);
+    paths_.resize(n);
+    rays_.resize(n);
+    Zero(/*motion=*/true);
     AddLayers();
   }
 
@@ -344,26 +371,7 @@ class Film {
   // from about 145 to 41 ms (docs/scenes.md, Performance), more than 2 spp
   // of paths. The motion is not zeroed: SetUp traces every pixel's.
   void Reset() {
-    const size_t n = size_t(w_) * h_;
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, n), [&](const tbb::blocked_range<size_t>& r) {
-      const auto b = std::ptrdiff_t(r.begin()), e = std::ptrdiff_t(r.end());
-      for (auto* v : {&base_,
-                      &plus_x_,
-                      &minus_x_,
-                      &plus_y_,
-                      &minus_y_,
-                      &temporal_moments_,
-                      &shares_[0],
-                      &shares_[1],
-                      &shares_[2],
-                      &shares_[3]}) {
-        if (!v->empty()) std::fill(v->begin() + b, v->begin() + e, Moments());
-      }
-      std::fill(hits_.begin() + b, hits_.begin() + e, FirstHitSums());
-      std::fill(aux_.begin() + b, aux_.begin() + e, 0);
-      std::fill(paths_.begin() + b, paths_.begin() + e, 0);
-      std::fill(rays_.begin() + b, rays_.begin() + e, 0);
-    });
+    Zero(/*motion=*/false);
     AddLayers();
   }
 
@@ -381,7 +389,7 @@ class Film {
   Moments& minus_y(size_t i) { return minus_y_[i]; }
   Moments& temporal(size_t i) { return temporal_moments_[i]; }
   PixelMotion& motion(size_t i) { return motion_[i]; }
-  const std::vector<PixelMotion>& motions() const { return motion_; }
+  std::span<const PixelMotion> motions() const { return motion_; }
   std::span<int64_t> rays() { return rays_; }
   std::span<PixelMotion> mutable_motions() { return motion_; }
   int width() const { return w_; }
@@ -410,6 +418,31 @@ class Film {
   FrameBuffers Resolve(int64_t* paths, int64_t* rays);
 
  private:
+  // Zeroes the accumulators (and the motion, when `motion`) in parallel.
+  void Zero(bool motion) {
+    const size_t n = size_t(w_) * h_;
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n), [&](const tbb::blocked_range<size_t>& r) {
+      const auto b = std::ptrdiff_t(r.begin()), e = std::ptrdiff_t(r.end());
+      for (auto* v : {&base_,
+                      &plus_x_,
+                      &minus_x_,
+                      &plus_y_,
+                      &minus_y_,
+                      &temporal_moments_,
+                      &shares_[0],
+                      &shares_[1],
+                      &shares_[2],
+                      &shares_[3]}) {
+        if (!v->empty()) std::fill(v->begin() + b, v->begin() + e, Moments());
+      }
+      std::fill(hits_.begin() + b, hits_.begin() + e, FirstHitSums());
+      std::fill(aux_.begin() + b, aux_.begin() + e, 0);
+      std::fill(paths_.begin() + b, paths_.begin() + e, 0);
+      std::fill(rays_.begin() + b, rays_.begin() + e, 0);
+      if (motion) std::fill(motion_.begin() + b, motion_.begin() + e, PixelMotion());
+    });
+  }
+
   // New, zeroed layers of the frame (docs/format.md).
   void AddLayers() {
     layers_ = FrameBuffers(w_, h_);
@@ -426,12 +459,12 @@ class Film {
   int w_, h_;
   bool gpt_, temporal_, mis_primal_, replays_;
   FrameBuffers layers_;
-  std::vector<Moments> base_, plus_x_, minus_x_, plus_y_, minus_y_, temporal_moments_;
-  std::array<std::vector<Moments>, 4> shares_;  // by Direction
-  std::vector<PixelMotion> motion_;
-  std::vector<FirstHitSums> hits_;
-  std::vector<uint8_t> aux_;
-  std::vector<int64_t> paths_, rays_;
+  FilmVector<Moments> base_, plus_x_, minus_x_, plus_y_, minus_y_, temporal_moments_;
+  std::array<FilmVector<Moments>, 4> shares_;  // by Direction
+  FilmVector<PixelMotion> motion_;
+  FilmVector<FirstHitSums> hits_;
+  FilmVector<uint8_t> aux_;
+  FilmVector<int64_t> paths_, rays_;
   std::vector<std::span<float>> albedo_, normal_;
 };
 
