@@ -359,6 +359,20 @@ TEST(Texture, SceneErrorsNameTheMaterialsKey) {
   }
 }
 
+// The command that renders one 8x8 frame of the textured scene with `binary`
+// into `out` (a %04d pattern), and the end of a loader log to show on failure.
+std::string TexturedRender(const std::string& binary, const std::string& out) {
+  return fmt::format(
+      "'{}' render '{}/data/scenes/textured.json' --frames 0 --spp 1 --width 8 --height 8 "
+      "--out '{}' --quiet",
+      binary,
+      TGPT_SOURCE_DIR,
+      out);
+}
+std::string Tail(const std::string& log) {
+  return log.substr(log.size() > 2000 ? log.size() - 2000 : 0);
+}
+
 // OpenImageIO is loaded by the image module (render/image_file.h), and only
 // by a process that reads an image: one that reads none starts without it,
 // and one that renders a texture loads the module and, through it,
@@ -371,14 +385,9 @@ TEST(ImageModule, OnlyAProcessThatReadsAnImageLoadsOpenImageIO) {
   EXPECT_NE(plain.err.find("libtbb"), std::string::npos) << "no loader log";
   EXPECT_EQ(plain.err.find("libOpenImageIO"), std::string::npos);
   EXPECT_EQ(plain.err.find("libtgpt_image_oiio"), std::string::npos);
-  const auto textured = testing::RunCommand(
-      fmt::format("LD_DEBUG=libs '{}' render '{}/data/scenes/textured.json' --frames 0 --spp 1 "
-                  "--width 8 --height 8 --out '{}' --quiet",
-                  TGPT_BINARY,
-                  TGPT_SOURCE_DIR,
-                  dir.File("t.%04d.exr")));
-  ASSERT_EQ(textured.exit_code, 0)
-      << textured.err.substr(textured.err.size() > 2000 ? textured.err.size() - 2000 : 0);
+  const auto textured =
+      testing::RunCommand("LD_DEBUG=libs " + TexturedRender(TGPT_BINARY, dir.File("t.%04d.exr")));
+  ASSERT_EQ(textured.exit_code, 0) << Tail(textured.err);
   EXPECT_NE(textured.err.find("libtgpt_image_oiio"), std::string::npos);
   EXPECT_NE(textured.err.find("libOpenImageIO"), std::string::npos);
 }
@@ -395,9 +404,7 @@ TEST(ImageModule, ABinaryLooksBesideItselfAndWhereItsLayoutSays) {
   fs::create_directories(built);
   fs::create_directory_symlink(build, root / "link");
   const fs::path bin = root / "p" / TGPT_INSTALL_BINDIR_NAME;
-  auto folders = [&](const fs::path& exe, const fs::path& build_root, const fs::path& into) {
-    return internal::ImageModuleFolders(exe, build_root, into);
-  };
+  const auto folders = internal::ImageModuleFolders;
   using Folders = std::vector<fs::path>;
   EXPECT_EQ(folders(root / "x" / "tgpt", build, built), Folders{root / "x"});
   EXPECT_EQ(folders(bin / "tgpt", build, built),
@@ -438,15 +445,9 @@ TEST(ImageModule, AnInstalledTgptLoadsTheInstalledModuleOnly) {
   const std::string module = (lib / kImageModuleName).string();
   ASSERT_TRUE(fs::exists(module)) << module;
   testing::ScratchDir out;
-  const std::string render = fmt::format(
-      "'{}' render '{}/data/scenes/textured.json' --frames 0 --spp 1 "
-      "--width 8 --height 8 --out '{}' --quiet",
-      (bin / "tgpt").string(),
-      TGPT_SOURCE_DIR,
-      out.File("t.%04d.exr"));
+  const std::string render = TexturedRender((bin / "tgpt").string(), out.File("t.%04d.exr"));
   const auto textured = testing::RunCommand("LD_DEBUG=libs " + render);
-  ASSERT_EQ(textured.exit_code, 0)
-      << textured.err.substr(textured.err.size() > 2000 ? textured.err.size() - 2000 : 0);
+  ASSERT_EQ(textured.exit_code, 0) << Tail(textured.err);
   const std::string built = std::string(TGPT_IMAGE_MODULE_DIR) + "/" + kImageModuleName;
   EXPECT_NE(textured.err.find(module), std::string::npos);
   EXPECT_EQ(textured.err.find(built), std::string::npos);
