@@ -71,6 +71,7 @@ tgpt_add_library(tgpt_io
   io/atomic_file.cpp
   io/frame_buffers.cpp
   io/exr_io.cpp
+  io/large_pages.cpp
   io/layer_map.cpp
   io/memory.cpp
   io/sequence.cpp
