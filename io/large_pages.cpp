@@ -12,19 +12,20 @@ namespace {
 
 std::atomic<int64_t> large_blocks{0};
 
-// A large block: huge-page aligned, with its whole huge pages advised
-// before their first touch. The last, partial page is advised too (and the
-// block padded to it) when that costs at most an eighth of the block;
-// otherwise it stays on 4 KiB pages, so no block's resident size grows by
-// more than an eighth. The advice can fail (a kernel without THP): the
-// block is then ordinary memory, which is still correct.
+// A large block: std::malloc's, so that glibc reuses freed blocks as it
+// always has, with the 4 KiB pages inside it advised before the first
+// touch. The kernel backs each 2 MiB-aligned stretch of an advised range
+// that it has not populated yet with one huge page; the block's partial
+// stretches at either end, and memory glibc hands out again, keep their
+// 4 KiB pages. The advice can fail (a kernel without THP): the block is
+// then ordinary memory, which is still correct.
 void* AllocateLarge(std::size_t bytes) {
-  if (bytes > SIZE_MAX - kHugePageBytes) return nullptr;  // no rounding up past the end
-  const std::size_t whole = (bytes + kHugePageBytes - 1) / kHugePageBytes * kHugePageBytes;
-  const bool pad = whole - bytes <= bytes / 8;
-  void* p = std::aligned_alloc(kHugePageBytes, pad ? whole : bytes);
+  void* p = std::malloc(bytes);
   if (p) {
-    madvise(p, pad ? whole : bytes / kHugePageBytes * kHugePageBytes, MADV_HUGEPAGE);
+    constexpr uintptr_t kPage = 4096;
+    const uintptr_t begin = (reinterpret_cast<uintptr_t>(p) + kPage - 1) & ~(kPage - 1);
+    const uintptr_t end = (reinterpret_cast<uintptr_t>(p) + bytes) & ~(kPage - 1);
+    if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
     large_blocks.fetch_add(1, std::memory_order_relaxed);
   }
   return p;

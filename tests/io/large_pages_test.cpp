@@ -1,5 +1,5 @@
-// The global operator new's large blocks: aligned to a huge page, advised
-// before their first touch, counted; its failure path.
+// The global operator new's large blocks: advised before their first
+// touch, counted; its failure path.
 #include "io/large_pages.h"
 
 #include <gtest/gtest.h>
@@ -21,18 +21,17 @@ namespace {
 #define TGPT_SKIP_UNDER_ASAN() (void)0
 #endif
 
-TEST(LargePages, ABigBlockIsHugePageAlignedAndCountedASmallOneIsNot) {
+TEST(LargePages, ABigBlockIsCountedASmallOneIsNot) {
   TGPT_SKIP_UNDER_ASAN();
   const int64_t before = LargeBlocksAllocated();
   std::vector<float> small((kLargeBlockBytes - 64) / sizeof(float));
   EXPECT_EQ(LargeBlocksAllocated(), before);
   std::vector<float> big(kLargeBlockBytes / sizeof(float));
   EXPECT_EQ(LargeBlocksAllocated(), before + 1);
-  EXPECT_EQ(reinterpret_cast<uintptr_t>(big.data()) % kHugePageBytes, 0u);
   // new[] goes through the replaced operator new too.
   auto* array = new float[kLargeBlockBytes];
+  asm volatile("" : : "g"(array) : "memory");  // the allocation may not be elided
   EXPECT_EQ(LargeBlocksAllocated(), before + 2);
-  EXPECT_EQ(reinterpret_cast<uintptr_t>(array) % kHugePageBytes, 0u);
   delete[] array;
 }
 
@@ -44,6 +43,12 @@ std::string ThpMode() {
   const size_t open = text.find('['), close = text.find(']');
   if (open == std::string::npos || close == std::string::npos) return "";
   return text.substr(open + 1, close - open - 1);
+}
+
+// The first address at or after `p` that is a multiple of `alignment`.
+const char* AlignUp(const char* p, size_t alignment) {
+  const auto a = reinterpret_cast<uintptr_t>(p);
+  return reinterpret_cast<const char*>((a + alignment - 1) / alignment * alignment);
 }
 
 // Field `key` ("AnonHugePages", "THPeligible") of the /proc/self/smaps
@@ -80,26 +85,26 @@ TEST(LargePages, ABigBlockIsOnHugePagesWhereTheKernelGivesThem) {
   TGPT_REQUIRE_THP(mode);
   // 32 MiB, written by the value-initialisation: sixteen huge pages.
   std::vector<char> big(size_t(32) << 20);
-  const int64_t huge_kb = SmapsField(big.data(), "AnonHugePages");
+  const int64_t huge_kb = SmapsField(AlignUp(big.data(), kHugePageBytes), "AnonHugePages");
   ASSERT_GE(huge_kb, 0) << "no mapping holds the block";
   EXPECT_GT(huge_kb, 0) << "the block is on 4 KiB pages (mode " << mode << ")";
 }
 
 // THPeligible says whether the kernel may back a mapping with huge pages,
-// whether or not it found free ones.
-TEST(LargePages, ALastPartialHugePageIsAdvisedOnlyWhenItsPaddingIsSmall) {
+// whether or not it finds free ones: the pages inside a large block are
+// advised, a small block's are not (in "always" mode every mapping is).
+TEST(LargePages, APageInsideABigBlockIsAdvisedOneInASmallBlockIsNot) {
   TGPT_SKIP_UNDER_ASAN();
   TGPT_REQUIRE_THP(mode);
-  // A 1080p plane of floats, 7.9 MiB: padded to 8, all of it advised.
-  std::vector<float> plane_1080(size_t(1920) * 1080);
-  EXPECT_EQ(SmapsField(plane_1080.data(), "THPeligible"), 1);
-  EXPECT_EQ(SmapsField(&plane_1080.back(), "THPeligible"), 1);
-  // A 720p plane, 3.5 MiB: padding to 4 would be a seventh, so only its
-  // first 2 MiB are advised.
-  std::vector<float> plane_720(size_t(1280) * 720);
-  EXPECT_EQ(SmapsField(plane_720.data(), "THPeligible"), 1);
+  std::vector<char> big(size_t(8) << 20);
+  const char* inside = AlignUp(big.data(), kHugePageBytes);
+  EXPECT_EQ(SmapsField(inside, "THPeligible"), 1);
+  EXPECT_EQ(SmapsField(&big.back() - 4096, "THPeligible"), 1);
   if (mode == "madvise") {
-    EXPECT_EQ(SmapsField(&plane_720.back(), "THPeligible"), 0);
+    // 1 MiB: malloc maps it on its own (above glibc's first mmap
+    // threshold, 128 KiB, below any block freed so far), unadvised.
+    std::vector<char> small(size_t(1) << 20);
+    EXPECT_EQ(SmapsField(AlignUp(small.data(), 4096), "THPeligible"), 0);
   }
 }
 
@@ -116,7 +121,7 @@ TEST(LargePages, AFailedAllocationCallsTheNewHandlerThenThrows) {
   EXPECT_EQ(calls, 1);
   EXPECT_THROW(static_cast<void>(::operator new(size_t(1) << 62)), std::bad_alloc);
   EXPECT_EQ(calls, 1);
-  // Sizes that rounding up to a huge page would wrap past zero.
+  // Sizes near the end of the address space.
   for (size_t bytes : {SIZE_MAX, SIZE_MAX - 4096, SIZE_MAX - kHugePageBytes + 1}) {
     EXPECT_THROW(static_cast<void>(::operator new(bytes)), std::bad_alloc) << bytes;
   }
