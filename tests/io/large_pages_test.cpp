@@ -91,21 +91,15 @@ TEST(LargePages, ABigBlockIsOnHugePagesWhereTheKernelGivesThem) {
 }
 
 // THPeligible says whether the kernel may back a mapping with huge pages,
-// whether or not it finds free ones: the pages inside a large block are
-// advised, a small block's are not (in "always" mode every mapping is).
-TEST(LargePages, APageInsideABigBlockIsAdvisedOneInASmallBlockIsNot) {
+// whether or not it finds free ones. (Whether a small block's pages are
+// advised depends on what glibc did with the memory before, so only the
+// count test above speaks for small blocks.)
+TEST(LargePages, ThePagesInsideABigBlockAreAdvised) {
   TGPT_SKIP_UNDER_ASAN();
   TGPT_REQUIRE_THP(mode);
   std::vector<char> big(size_t(8) << 20);
-  const char* inside = AlignUp(big.data(), kHugePageBytes);
-  EXPECT_EQ(SmapsField(inside, "THPeligible"), 1);
-  EXPECT_EQ(SmapsField(&big.back() - 4096, "THPeligible"), 1);
-  if (mode == "madvise") {
-    // 1 MiB: malloc maps it on its own (above glibc's first mmap
-    // threshold, 128 KiB, below any block freed so far), unadvised.
-    std::vector<char> small(size_t(1) << 20);
-    EXPECT_EQ(SmapsField(AlignUp(small.data(), 4096), "THPeligible"), 0);
-  }
+  EXPECT_EQ(SmapsField(AlignUp(big.data(), kHugePageBytes), "THPeligible"), 1) << mode;
+  EXPECT_EQ(SmapsField(&big.back() - 4096, "THPeligible"), 1) << mode;
 }
 
 TEST(LargePages, AFailedAllocationCallsTheNewHandlerThenThrows) {
