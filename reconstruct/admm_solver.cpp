@@ -10,6 +10,7 @@
 namespace tgpt {
 
 using internal::DeterministicSum;
+using internal::DeterministicSums;
 using internal::kChunk;
 using internal::ParallelFor;
 
@@ -31,6 +32,41 @@ namespace {
 
 // The group shrinkage keeps one row's channels on the stack.
 constexpr size_t kMaxChannels = 8;
+// Rows per block of AdmmMethod::Step.
+constexpr int kBlock = 256;
+
+// The second half of AdmmMethod::Step for n rows of one channel: with the
+// shrinkage's h, g = h + u and scale, z' = scale g, u' = u + h - z', the
+// targets b + (z' - u') / w (b where w = 0), and v = W z' (v = A x on
+// entry); r2 += (v - z')^2 and z2 += z'^2, with v = W (A x - b). A function
+// of its own so that the planes can be declared unaliased and the loop
+// vectorises (GCC gives up on more than ten run-time alias checks).
+void UpdateChannel(int n,
+                   const float* __restrict b,
+                   const float* __restrict w,
+                   const float* __restrict g,
+                   const float* __restrict h,
+                   const float* __restrict scale,
+                   float* __restrict v,
+                   float* __restrict z,
+                   float* __restrict u,
+                   float* __restrict t,
+                   double* __restrict r2,
+                   double* __restrict z2) {
+  for (int j = 0; j < n; ++j) {
+    const float vj = w[j] * (v[j] - b[j]);
+    const float zc = scale[j] * g[j];
+    const float uc = u[j] + (h[j] - zc);
+    z[j] = zc;
+    u[j] = uc;
+    // A product by 1 or 0 rather than a branch, and a division by w or 1.
+    const float exists = float(w[j] > 0);
+    t[j] = b[j] + (zc - uc) / (w[j] + (1 - exists)) * exists;
+    v[j] = w[j] * zc;
+    r2[j] += double(vj - zc) * (vj - zc);
+    z2[j] += double(zc) * zc;
+  }
+}
 
 // ADMM as a Solver (the formulas are in admm_solver.h). Every buffer is
 // allocated in Compute; an iteration allocates only its inner solvers'
@@ -54,8 +90,10 @@ class AdmmMethod final : public Solver {
       v->resize(channels);
       for (std::vector<float>& plane : *v) plane.resize(rows);
     }
-    back_.resize(channels);
-    for (std::vector<float>& plane : back_) plane.resize(size_t(op.unknowns()));
+    for (auto* v : {&back_, &q_}) {
+      v->resize(channels);
+      for (std::vector<float>& plane : *v) plane.resize(size_t(op.unknowns()));
+    }
     for (size_t c = 0; c < channels; ++c) {
       const float* w2 = systems[c].w2.data();
       float* w = w_[c].data();
@@ -109,8 +147,13 @@ class AdmmMethod final : public Solver {
     summary.initial_objective = objective;
     for (size_t c = 0; c < channels; ++c) std::copy(v_[c].begin(), v_[c].end(), z_[c].begin());
     for (auto& u : u_) std::fill(u.begin(), u.end(), 0.0f);
-    int64_t existing = 0;
-    for (int64_t i = 0; i < rows; ++i) existing += w_[0][size_t(i)] > 0;
+    // The rows that exist (weight > 0; the channels share the rows).
+    const float* w0 = w_[0].data();
+    const auto existing = int64_t(DeterministicSum(rows, [&](int64_t b, int64_t e) {
+      int64_t n = 0;
+      for (int64_t i = b; i < e; ++i) n += w0[i] > 0;
+      return double(n);
+    }));
     // The weighted data's own size: an L2 answer that fits it to float
     // rounding (consistent data) is the L1 answer too.
     const double data_norm = DeterministicSum(rows, [&](int64_t b, int64_t e) {
@@ -132,60 +175,27 @@ class AdmmMethod final : public Solver {
       return done(Termination::kConverged, "The L2 answer fits every row: it is the L1 answer.");
     }
     double rho = options_.rho > 0 ? options_.rho : double(existing) / objective;
-    const double alpha = options_.relaxation;
     const double sqrt_m = std::sqrt(double(existing) * double(channels));
     const double sqrt_n = std::sqrt(double(op_->unknowns()) * double(channels));
     double primal = 0, dual = 0, eps_pri = 0, eps_dual = 0;
+    // The first x-update's targets (z = v, u = 0), and q = A^T W z.
+    SetTargets();
+    WeightedZ();
+    TransposeNorms();
     int k = 0;
     for (; k < options_.max_iterations; ++k) {
-      SetTargets();
       if (!XUpdate(x, &summary)) return done(Termination::kFailure, summary.message);
-      Residuals(x);
-      // h = alpha v + (1 - alpha) z; z' = shrink(h + u, 1 / rho); u += h - z';
-      // v is then overwritten by W (z' - z) for the dual residual. Sums:
-      // ||v - z'||^2, ||v||^2, ||z'||^2 and the objective sum_i ||v_i||.
-      const double threshold = 1.0 / rho;
-      const std::array<double, 4> sums = Sum4(rows, [&](int64_t b, int64_t e) {
-        std::array<double, 4> acc{0, 0, 0, 0};
-        for (int64_t i = b; i < e; ++i) {
-          float g[kMaxChannels], h[kMaxChannels];
-          double g2 = 0, v2 = 0;
-          for (size_t c = 0; c < channels; ++c) {
-            const float v = v_[c][size_t(i)];
-            h[c] = float(alpha) * v + float(1 - alpha) * z_[c][size_t(i)];
-            g[c] = h[c] + u_[c][size_t(i)];
-            g2 += double(g[c]) * g[c];
-            v2 += double(v) * v;
-          }
-          const double norm = std::sqrt(g2);
-          const float scale = norm > threshold ? float(1 - threshold / norm) : 0.0f;
-          for (size_t c = 0; c < channels; ++c) {
-            const float z = scale * g[c];
-            const float v = v_[c][size_t(i)];
-            v_[c][size_t(i)] = w_[c][size_t(i)] * (z - z_[c][size_t(i)]);
-            z_[c][size_t(i)] = z;
-            u_[c][size_t(i)] += h[c] - z;
-            acc[0] += double(v - z) * (v - z);
-            acc[2] += double(z) * z;
-          }
-          acc[1] += v2;
-          acc[3] += std::sqrt(v2);
-        }
-        return acc;
-      });
+      for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), v_[c].data());
+      const std::array<double, 4> sums = Step(rho);
       objective = sums[3];
       primal = std::sqrt(sums[0]);
-      dual = rho * std::sqrt(TransposeNorm2(v_));
-      // ||rho A^T W z|| for the dual bound (see admm_solver.h).
-      for (size_t c = 0; c < channels; ++c) {
-        ParallelFor(rows, kChunk, [&](int64_t b, int64_t e) {
-          for (int64_t i = b; i < e; ++i) v_[c][size_t(i)] = w_[c][size_t(i)] * z_[c][size_t(i)];
-        });
-      }
+      // s = rho A^T W (z' - z) = rho (q' - q), and ||rho A^T W z'|| for the
+      // dual bound (see admm_solver.h); v holds W z' now.
+      const std::array<double, 2> q = TransposeNorms();
+      dual = rho * std::sqrt(q[0]);
       eps_pri = sqrt_m * options_.abs_tolerance +
                 options_.rel_tolerance * std::sqrt(std::max(sums[1], sums[2]));
-      eps_dual = sqrt_n * options_.abs_tolerance +
-                 options_.rel_tolerance * rho * std::sqrt(TransposeNorm2(v_));
+      eps_dual = sqrt_n * options_.abs_tolerance + options_.rel_tolerance * rho * std::sqrt(q[1]);
       if (!std::isfinite(objective) || !std::isfinite(primal) || !std::isfinite(dual)) {
         summary.iterations = k + 1;
         return done(Termination::kFailure, "ADMM produced non-finite values.");
@@ -196,7 +206,8 @@ class AdmmMethod final : public Solver {
       }
       // Residual balancing (Boyd et al. 3.4.1) on the residuals relative to
       // their bounds, which, unlike ||r|| against ||s||, does not depend on
-      // the data's scale (s carries a factor rho); u is scaled by 1 / rho.
+      // the data's scale (s carries a factor rho); u is scaled by 1 / rho,
+      // and the targets that Step made from it are made again.
       if (options_.residual_balancing) {
         const double rel_primal = primal / eps_pri, rel_dual = dual / eps_dual;
         double factor = 1;
@@ -211,6 +222,7 @@ class AdmmMethod final : public Solver {
               for (int64_t i = b; i < e; ++i) up[i] *= scale;
             });
           }
+          SetTargets();
         }
       }
     }
@@ -298,39 +310,119 @@ class AdmmMethod final : public Solver {
     });
   }
 
-  // sum_c ||A^T r_c||^2.
-  double TransposeNorm2(const std::vector<std::vector<float>>& r) {
-    double total = 0;
-    for (size_t c = 0; c < r.size(); ++c) {
-      op_->ApplyTranspose(r[c].data(), back_[c].data());
-      total += internal::Dot(back_[c].data(), back_[c].data(), op_->unknowns());
-    }
-    return total;
+  // One pass over the rows after the x-update, with v = A x on entry
+  // (admm_solver.h, fused): v = W (A x - b); h = alpha v + (1 - alpha) z;
+  // z' = shrink(h + u, 1 / rho); u += h - z'; the next x-update's targets
+  // from z' and u; and v = W z' on exit, for the dual residual. Returns
+  // ||v - z'||^2, ||v||^2, ||z'||^2 and the objective sum_i ||v_i||, for
+  // the v = W (A x - b) of this x-update.
+  //
+  // Why in blocks of kBlock rows, a channel at a time: done row by row the
+  // pass reads and writes 18 planes at once (six per channel), which glibc
+  // maps at the same offset within a page, so they compete for the same
+  // cache sets: on the 720p frame of docs/benchmarks.md a row-by-row pass
+  // took 60 ms on freshly allocated planes (26 ms on reused ones, at other
+  // offsets); in blocks it takes 26 ms, and 20 with UpdateChannel's loop
+  // vectorised.
+  std::array<double, 4> Step(double rho) {
+    const size_t channels = base_.size();
+    const float alpha = float(options_.relaxation), beta = float(1 - options_.relaxation);
+    const double threshold = 1.0 / rho;
+    return DeterministicSums<4>(op_->residuals(), [&](int64_t begin, int64_t end) {
+      std::array<double, 4> sums{0, 0, 0, 0};
+      for (int64_t start = begin; start < end; start += kBlock) {
+        const int n = int(std::min<int64_t>(kBlock, end - start));
+        float h[kMaxChannels][kBlock], g[kMaxChannels][kBlock], scale[kBlock];
+        double g2[kBlock] = {}, v2[kBlock] = {}, r2[kBlock] = {}, z2[kBlock] = {};
+        for (size_t c = 0; c < channels; ++c) {
+          const float* b = base_[c].b.data() + start;
+          const float* w = w_[c].data() + start;
+          const float* v = v_[c].data() + start;
+          const float* z = z_[c].data() + start;
+          const float* u = u_[c].data() + start;
+          for (int j = 0; j < n; ++j) {
+            const float vj = w[j] * (v[j] - b[j]);
+            h[c][j] = alpha * vj + beta * z[j];
+            g[c][j] = h[c][j] + u[j];
+            g2[j] += double(g[c][j]) * g[c][j];
+            v2[j] += double(vj) * vj;
+          }
+        }
+        for (int j = 0; j < n; ++j) {
+          // The divisions are by positive numbers only, so that the loops
+          // vectorise (a division that could trap is not evaluated early).
+          const double norm = std::sqrt(g2[j]);
+          scale[j] = norm > threshold ? float(1 - threshold / std::max(norm, threshold)) : 0.0f;
+        }
+        for (size_t c = 0; c < channels; ++c) {
+          UpdateChannel(n,
+                        base_[c].b.data() + start,
+                        w_[c].data() + start,
+                        g[c],
+                        h[c],
+                        scale,
+                        v_[c].data() + start,
+                        z_[c].data() + start,
+                        u_[c].data() + start,
+                        targets_[c].data() + start,
+                        r2,
+                        z2);
+        }
+        for (int j = 0; j < n; ++j) {
+          sums[0] += r2[j];
+          sums[1] += v2[j];
+          sums[2] += z2[j];
+          sums[3] += std::sqrt(v2[j]);
+        }
+      }
+      return sums;
+    });
   }
 
-  template <typename F>
-  static std::array<double, 4> Sum4(int64_t n, const F& f) {
-    using Quad = std::array<double, 4>;
-    return tbb::parallel_deterministic_reduce(
-        tbb::blocked_range<int64_t>(0, n, kChunk),
-        Quad{0, 0, 0, 0},
-        [&](const tbb::blocked_range<int64_t>& r, Quad acc) {
-          const Quad part = f(r.begin(), r.end());
-          for (int j = 0; j < 4; ++j) acc[size_t(j)] += part[size_t(j)];
-          return acc;
-        },
-        [](Quad a, const Quad& b) {
-          for (int j = 0; j < 4; ++j) a[size_t(j)] += b[size_t(j)];
-          return a;
-        },
-        tbb::simple_partitioner());
+  // v = W z.
+  void WeightedZ() {
+    for (size_t c = 0; c < base_.size(); ++c) {
+      const float* w = w_[c].data();
+      const float* z = z_[c].data();
+      float* v = v_[c].data();
+      ParallelFor(op_->residuals(), kChunk, [&](int64_t b, int64_t e) {
+        for (int64_t i = b; i < e; ++i) v[i] = w[i] * z[i];
+      });
+    }
+  }
+
+  // q' = A^T v per channel, with v = W z': returns sum_c ||q' - q||^2 and
+  // sum_c ||q'||^2, and keeps q' as q.
+  std::array<double, 2> TransposeNorms() {
+    std::array<double, 2> total{0, 0};
+    for (size_t c = 0; c < base_.size(); ++c) {
+      op_->ApplyTranspose(v_[c].data(), back_[c].data());
+      const float* next = back_[c].data();
+      const float* prev = q_[c].data();
+      const std::array<double, 2> part =
+          DeterministicSums<2>(op_->unknowns(), [&](int64_t b, int64_t e) {
+            double d2 = 0, n2 = 0;
+            for (int64_t i = b; i < e; ++i) {
+              const double d = double(next[i]) - prev[i];
+              d2 += d * d;
+              n2 += double(next[i]) * next[i];
+            }
+            return std::array<double, 2>{d2, n2};
+          });
+      total[0] += part[0];
+      total[1] += part[1];
+    }
+    std::swap(back_, q_);
+    return total;
   }
 
   AdmmOptions options_;
   const PoissonOperator* op_ = nullptr;
   std::vector<SystemView> base_;
   std::vector<std::vector<float>> targets_;  // the x-update's b, one per channel
-  std::vector<std::vector<float>> w_, v_, z_, u_, back_;
+  // w = sqrt(w2); v, z, u as in admm_solver.h; q = A^T W z of the last
+  // iteration and back its successor (per channel, unknowns long).
+  std::vector<std::vector<float>> w_, v_, z_, u_, back_, q_;
   bool uniform_ = true;
   std::vector<DctSolver> dct_;
   std::vector<CgSolver> cg_;
