@@ -71,7 +71,6 @@ tgpt_add_library(tgpt_io
   io/atomic_file.cpp
   io/frame_buffers.cpp
   io/exr_io.cpp
-  io/large_pages.cpp
   io/layer_map.cpp
   io/memory.cpp
   io/sequence.cpp
@@ -79,6 +78,12 @@ tgpt_add_library(tgpt_io
   io/video.cpp)
 target_link_libraries(tgpt_io PUBLIC OpenEXR::OpenEXR OpenEXR::OpenEXRCore fmt::fmt TBB::tbb
   PRIVATE opencv_core opencv_imgproc nlohmann_json::nlohmann_json)
+
+# The global operator new of io/large_pages.h, linked into tgpt, the tests
+# and the benchmarks (the executables) and not into the Python module, whose
+# host process keeps its own.
+add_library(tgpt_large_pages OBJECT io/large_pages.cpp)
+target_include_directories(tgpt_large_pages PUBLIC ${PROJECT_SOURCE_DIR})
 
 tgpt_add_library(tgpt_motion
   motion/warp.cpp)
@@ -151,7 +156,7 @@ add_executable(tgpt
   apps/metrics_command.cpp
   apps/video_command.cpp
   apps/farm_command.cpp)
-target_link_libraries(tgpt PRIVATE tgpt_io tgpt_render tgpt_reconstruct tgpt_metrics CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+target_link_libraries(tgpt PRIVATE tgpt_large_pages tgpt_io tgpt_render tgpt_reconstruct tgpt_metrics CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 # `cmake --install build [--prefix P]`: the binary and its image reader (the
 # component "tgpt"; the Python module, python/, is the component "python").
 install(TARGETS tgpt RUNTIME DESTINATION "${CMAKE_INSTALL_BINDIR}" COMPONENT tgpt)
@@ -172,7 +177,7 @@ if(TGPT_BUILD_TESTS)
   function(tgpt_add_test source)
     get_filename_component(name ${source} NAME_WE)
     add_executable(${name} ${PROJECT_SOURCE_DIR}/${source})
-    target_link_libraries(${name} PRIVATE ${ARGN} tgpt_test_util GTest::gtest_main)
+    target_link_libraries(${name} PRIVATE ${ARGN} tgpt_large_pages tgpt_test_util GTest::gtest_main)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
     add_dependencies(${name} tgpt)
   endfunction()
