@@ -37,10 +37,11 @@ constexpr int kBlock = 256;
 
 // The second half of AdmmMethod::Step for n rows of one channel: with the
 // shrinkage's h, g = h + u and scale, z' = scale g, u' = u + h - z', the
-// targets b + (z' - u') / w (b where w = 0), and v = W z' (v = A x on
-// entry); r2 += (v - z')^2 and z2 += z'^2, with v = W (A x - b). A function
-// of its own so that the planes can be declared unaliased and the loop
-// vectorises (GCC gives up on more than ten run-time alias checks).
+// targets b + (z' - u') / w (b where w = 0), and v = W (z' - z) (v = A x on
+// entry), for the dual residual; r2 = (v - z')^2 and z2 = z'^2 per row,
+// with v = W (A x - b). A function of its own so that the planes can be
+// declared unaliased and the loop vectorises (GCC gives up on more than ten
+// run-time alias checks).
 void UpdateChannel(int n,
                    const float* __restrict b,
                    const float* __restrict w,
@@ -57,14 +58,16 @@ void UpdateChannel(int n,
     const float vj = w[j] * (v[j] - b[j]);
     const float zc = scale[j] * g[j];
     const float uc = u[j] + (h[j] - zc);
+    v[j] = w[j] * (zc - z[j]);
     z[j] = zc;
     u[j] = uc;
-    // A product by 1 or 0 rather than a branch, and a division by w or 1.
-    const float exists = float(w[j] > 0);
-    t[j] = b[j] + (zc - uc) / (w[j] + (1 - exists)) * exists;
-    v[j] = w[j] * zc;
-    r2[j] += double(vj - zc) * (vj - zc);
-    z2[j] += double(zc) * zc;
+    // The division by w, or by 1 where w = 0, is made on every row so that
+    // the select vectorises (a division that could trap is not evaluated
+    // early); w >= 0 (a square root).
+    const float step = (zc - uc) / (w[j] > 0 ? w[j] : 1.0f);
+    t[j] = w[j] > 0 ? b[j] + step : b[j];
+    r2[j] = double(vj - zc) * (vj - zc);
+    z2[j] = double(zc) * zc;
   }
 }
 
@@ -180,8 +183,7 @@ class AdmmMethod final : public Solver {
     double primal = 0, dual = 0, eps_pri = 0, eps_dual = 0;
     // The first x-update's targets (z = v, u = 0), and q = A^T W z.
     SetTargets();
-    WeightedZ();
-    TransposeNorms();
+    InitialQ();
     int k = 0;
     for (; k < options_.max_iterations; ++k) {
       if (!XUpdate(x, &summary)) return done(Termination::kFailure, summary.message);
@@ -189,8 +191,8 @@ class AdmmMethod final : public Solver {
       const std::array<double, 4> sums = Step(rho);
       objective = sums[3];
       primal = std::sqrt(sums[0]);
-      // s = rho A^T W (z' - z) = rho (q' - q), and ||rho A^T W z'|| for the
-      // dual bound (see admm_solver.h); v holds W z' now.
+      // s = rho A^T W (z' - z), and ||rho A^T W z'|| for the dual bound
+      // (see admm_solver.h); v holds W (z' - z) now.
       const std::array<double, 2> q = TransposeNorms();
       dual = rho * std::sqrt(q[0]);
       eps_pri = sqrt_m * options_.abs_tolerance +
@@ -313,17 +315,18 @@ class AdmmMethod final : public Solver {
   // One pass over the rows after the x-update, with v = A x on entry
   // (admm_solver.h, fused): v = W (A x - b); h = alpha v + (1 - alpha) z;
   // z' = shrink(h + u, 1 / rho); u += h - z'; the next x-update's targets
-  // from z' and u; and v = W z' on exit, for the dual residual. Returns
-  // ||v - z'||^2, ||v||^2, ||z'||^2 and the objective sum_i ||v_i||, for
-  // the v = W (A x - b) of this x-update.
+  // from z' and u; and v = W (z' - z) on exit, for the dual residual.
+  // Returns ||v - z'||^2, ||v||^2, ||z'||^2 and the objective sum_i ||v_i||
+  // for the v = W (A x - b) of this x-update, summed in the order of a
+  // row-by-row pass.
   //
   // Why in blocks of kBlock rows, a channel at a time: done row by row the
   // pass reads and writes 18 planes at once (six per channel), which glibc
-  // maps at the same offset within a page, so they compete for the same
-  // cache sets: on the 720p frame of docs/benchmarks.md a row-by-row pass
-  // took 60 ms on freshly allocated planes (26 ms on reused ones, at other
-  // offsets); in blocks it takes 26 ms, and 20 with UpdateChannel's loop
-  // vectorised.
+  // maps at the same offset within a page; on the 720p frame of
+  // docs/benchmarks.md such a pass took 60 ms on freshly allocated planes
+  // and 26 ms on reused ones at other offsets (likely cache-set conflicts
+  // or 4K aliasing between the streams; not confirmed with counters). In
+  // blocks it takes 26 ms, and 20 with UpdateChannel's loop vectorised.
   std::array<double, 4> Step(double rho) {
     const size_t channels = base_.size();
     const float alpha = float(options_.relaxation), beta = float(1 - options_.relaxation);
@@ -333,7 +336,7 @@ class AdmmMethod final : public Solver {
       for (int64_t start = begin; start < end; start += kBlock) {
         const int n = int(std::min<int64_t>(kBlock, end - start));
         float h[kMaxChannels][kBlock], g[kMaxChannels][kBlock], scale[kBlock];
-        double g2[kBlock] = {}, v2[kBlock] = {}, r2[kBlock] = {}, z2[kBlock] = {};
+        double g2[kBlock] = {}, v2[kBlock] = {}, r2[kMaxChannels][kBlock], z2[kMaxChannels][kBlock];
         for (size_t c = 0; c < channels; ++c) {
           const float* b = base_[c].b.data() + start;
           const float* w = w_[c].data() + start;
@@ -365,13 +368,16 @@ class AdmmMethod final : public Solver {
                         z_[c].data() + start,
                         u_[c].data() + start,
                         targets_[c].data() + start,
-                        r2,
-                        z2);
+                        r2[c],
+                        z2[c]);
         }
+        // In the order of a row-by-row pass: row by row, channel by channel.
         for (int j = 0; j < n; ++j) {
-          sums[0] += r2[j];
+          for (size_t c = 0; c < channels; ++c) {
+            sums[0] += r2[c][j];
+            sums[2] += z2[c][j];
+          }
           sums[1] += v2[j];
-          sums[2] += z2[j];
           sums[3] += std::sqrt(v2[j]);
         }
       }
@@ -391,28 +397,37 @@ class AdmmMethod final : public Solver {
     }
   }
 
-  // q' = A^T v per channel, with v = W z': returns sum_c ||q' - q||^2 and
-  // sum_c ||q'||^2, and keeps q' as q.
+  // q = A^T W z from z (before the first iteration; v is scratch).
+  void InitialQ() {
+    WeightedZ();
+    for (size_t c = 0; c < base_.size(); ++c) op_->ApplyTranspose(v_[c].data(), q_[c].data());
+  }
+
+  // With v = W (z' - z): d = A^T v per channel; returns sum_c ||d||^2 (the
+  // dual residual over rho, squared) and sum_c ||q + d||^2, and keeps
+  // q + d as q = A^T W z' for the dual bound. Updating q by the transposed
+  // difference keeps one transpose an iteration and the dual residual the
+  // transpose of the difference itself (A^T W z' - A^T W z in float would
+  // floor it at the rounding of A^T W z).
   std::array<double, 2> TransposeNorms() {
     std::array<double, 2> total{0, 0};
     for (size_t c = 0; c < base_.size(); ++c) {
       op_->ApplyTranspose(v_[c].data(), back_[c].data());
-      const float* next = back_[c].data();
-      const float* prev = q_[c].data();
+      const float* d = back_[c].data();
+      float* q = q_[c].data();
       const std::array<double, 2> part =
           DeterministicSums<2>(op_->unknowns(), [&](int64_t b, int64_t e) {
-            double d2 = 0, n2 = 0;
+            double d2 = 0, q2 = 0;
             for (int64_t i = b; i < e; ++i) {
-              const double d = double(next[i]) - prev[i];
-              d2 += d * d;
-              n2 += double(next[i]) * next[i];
+              d2 += double(d[i]) * d[i];
+              q[i] += d[i];
+              q2 += double(q[i]) * q[i];
             }
-            return std::array<double, 2>{d2, n2};
+            return std::array<double, 2>{d2, q2};
           });
       total[0] += part[0];
       total[1] += part[1];
     }
-    std::swap(back_, q_);
     return total;
   }
 
@@ -420,8 +435,8 @@ class AdmmMethod final : public Solver {
   const PoissonOperator* op_ = nullptr;
   std::vector<SystemView> base_;
   std::vector<std::vector<float>> targets_;  // the x-update's b, one per channel
-  // w = sqrt(w2); v, z, u as in admm_solver.h; q = A^T W z of the last
-  // iteration and back its successor (per channel, unknowns long).
+  // w = sqrt(w2); v, z, u as in admm_solver.h; q = A^T W z, kept up to
+  // date, and back = A^T W (z' - z) (per channel, unknowns long).
   std::vector<std::vector<float>> w_, v_, z_, u_, back_, q_;
   bool uniform_ = true;
   std::vector<DctSolver> dct_;

@@ -60,7 +60,7 @@ constexpr SolverInfo kSolvers[] = {
      .shared_scratch_rows = 0,
      .create = &NewCeresSolver},
     // Per channel: the z, u, v, w planes and the x-update's targets (5 rows),
-    // the back-projection and the x-update's cg (12 floats).
+    // q = A^T W z, its update and the x-update's cg (13 floats).
     {.name = "admm",
      .description = "L1 by ADMM with exact DCT or fixed-matrix cg x-updates",
      .handles_weights = true,
@@ -69,7 +69,7 @@ constexpr SolverInfo kSolvers[] = {
      .channels_in_turn = false,
      .parallel_within_channel = true,
      .tiles = false,
-     .channel_scratch_floats = 12,
+     .channel_scratch_floats = 13,
      .channel_scratch_rows = 5,
      .channel_scratch_frame_floats = 6,
      .shared_scratch_rows = 0,

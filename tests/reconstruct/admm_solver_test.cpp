@@ -7,6 +7,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
+
 #include "reconstruct/reconstruct_frame.h"
 #include "tests/reconstruct/problem_factory.h"
 
@@ -66,6 +68,131 @@ ScreenedPoissonProblem FireflyProblem(std::vector<std::vector<float>>* truth) {
     }
   }
   return p;
+}
+
+// ADMM transcribed from admm_solver.h, unfused and in double: each
+// iteration sets the targets, solves the x-update with a dense LDLT of the
+// assembled normal matrix, and forms W (A x - b), the relaxed shrinkage, u,
+// and the residuals and bounds with their own transposes, then balances
+// rho. Returns x per channel after `iterations` (or at convergence) and
+// the iterations run.
+std::vector<Eigen::VectorXd> TranscribedAdmm(const ScreenedPoissonProblem& p,
+                                             const AdmmOptions& o,
+                                             int* iterations) {
+  const PoissonOperator op(p);
+  const size_t channels = p.channels.size();
+  const int64_t n = op.unknowns(), m = op.residuals();
+  Eigen::MatrixXd a(m, n);
+  std::vector<float> e(size_t(n), 0.0f);
+  std::vector<float> col(static_cast<size_t>(m));
+  for (int64_t j = 0; j < n; ++j) {
+    e[size_t(j)] = 1;
+    op.Apply(e.data(), col.data());
+    for (int64_t i = 0; i < m; ++i) a(i, j) = col[size_t(i)];
+    e[size_t(j)] = 0;
+  }
+  std::vector<LeastSquaresSystem> s(channels);
+  for (size_t c = 0; c < channels; ++c) BuildSystem(p, int(c), op, &s[c]);
+  Eigen::VectorXd w(m), b[8];
+  for (int64_t i = 0; i < m; ++i) w(i) = std::sqrt(double(s[0].w2[size_t(i)]));
+  for (size_t c = 0; c < channels; ++c) {
+    b[c] = Eigen::Map<const Eigen::VectorXf>(s[c].b.data(), m).cast<double>();
+  }
+  const Eigen::MatrixXd wa = w.asDiagonal() * a;
+  const Eigen::LDLT<Eigen::MatrixXd> normal(wa.transpose() * wa);
+  auto solve = [&](const Eigen::VectorXd& t) -> Eigen::VectorXd {
+    return normal.solve(wa.transpose() * (w.asDiagonal() * t));
+  };
+  std::vector<Eigen::VectorXd> x(channels), v(channels), z(channels), u(channels);
+  for (size_t c = 0; c < channels; ++c) {
+    x[c] = solve(b[c]);
+    v[c] = w.asDiagonal() * (a * x[c] - b[c]);
+    z[c] = v[c];
+    u[c] = Eigen::VectorXd::Zero(m);
+  }
+  double objective = 0;
+  int64_t existing = 0;
+  for (int64_t i = 0; i < m; ++i) {
+    double s2 = 0;
+    for (size_t c = 0; c < channels; ++c) s2 += v[c](i) * v[c](i);
+    objective += std::sqrt(s2);
+    existing += w(i) > 0;
+  }
+  double rho = o.rho > 0 ? o.rho : double(existing) / objective;
+  int k = 0;
+  for (; k < o.max_iterations; ++k) {
+    double r2 = 0, v2 = 0, z2 = 0, s2 = 0, q2 = 0;
+    std::vector<Eigen::VectorXd> h(channels), zn(channels);
+    for (size_t c = 0; c < channels; ++c) {
+      Eigen::VectorXd t = b[c];
+      for (int64_t i = 0; i < m; ++i) {
+        if (w(i) > 0) t(i) += (z[c](i) - u[c](i)) / w(i);
+      }
+      x[c] = solve(t);
+      v[c] = w.asDiagonal() * (a * x[c] - b[c]);
+      h[c] = o.relaxation * v[c] + (1 - o.relaxation) * z[c];
+    }
+    for (int64_t i = 0; i < m; ++i) {
+      double g2 = 0;
+      for (size_t c = 0; c < channels; ++c) g2 += std::pow(h[c](i) + u[c](i), 2);
+      const double norm = std::sqrt(g2);
+      const double scale = norm > 1 / rho ? 1 - 1 / (rho * norm) : 0;
+      for (size_t c = 0; c < channels; ++c) {
+        if (zn[c].size() == 0) zn[c] = Eigen::VectorXd::Zero(m);
+        zn[c](i) = scale * (h[c](i) + u[c](i));
+      }
+    }
+    for (size_t c = 0; c < channels; ++c) {
+      u[c] += h[c] - zn[c];
+      r2 += (v[c] - zn[c]).squaredNorm();
+      v2 += v[c].squaredNorm();
+      z2 += zn[c].squaredNorm();
+      s2 += (wa.transpose() * (zn[c] - z[c])).squaredNorm();
+      q2 += (wa.transpose() * zn[c]).squaredNorm();
+      z[c] = zn[c];
+    }
+    const double primal = std::sqrt(r2), dual = rho * std::sqrt(s2);
+    const double eps_pri = o.rel_tolerance * std::sqrt(std::max(v2, z2));
+    const double eps_dual = o.rel_tolerance * rho * std::sqrt(q2);
+    if (primal <= eps_pri && dual <= eps_dual) {
+      ++k;
+      break;
+    }
+    double factor = 1;
+    if (primal / eps_pri > 10 * (dual / eps_dual)) factor = 2;
+    if (dual / eps_dual > 10 * (primal / eps_pri)) factor = 0.5;
+    rho *= factor;
+    for (size_t c = 0; c < channels; ++c) u[c] /= factor;
+  }
+  *iterations = k;
+  return x;
+}
+
+// The fused, float iteration of admm_solver.cpp against the transcription,
+// with rho a hundred times too large, so that residual balancing rescales
+// u (and the targets made from it) within the first iterations.
+TEST(Admm, EveryIterationIsTheTranscribedOneWithBalancing) {
+  const ScreenedPoissonProblem p = testing::RandomProblem(12, 10, 41, 3);
+  AdmmOptions o;
+  o.max_iterations = 40;
+  int runs_to = 0;
+  SolverOptions so = Admm();
+  so.admm = o;
+  so.admm.rho = 100;
+  ReconstructResult r = SolveWith(p, so);
+  o.rho = 100;
+  const std::vector<Eigen::VectorXd> x = TranscribedAdmm(p, o, &runs_to);
+  ASSERT_EQ(r.summaries[0].iterations, runs_to) << r.summaries[0].message;
+  EXPECT_EQ(r.summaries[0].message.find("rho 100;"), std::string::npos)
+      << "balancing never changed rho: " << r.summaries[0].message;
+  double worst = 0, size = 0;
+  for (size_t c = 0; c < x.size(); ++c) {
+    for (int64_t i = 0; i < x[c].size(); ++i) {
+      worst = std::max(worst, std::abs(double(r.channels[c][size_t(i)]) - x[c](i)));
+      size = std::max(size, std::abs(x[c](i)));
+    }
+  }
+  EXPECT_LT(worst, 1e-4 * size) << "largest difference " << worst << " of " << size;
 }
 
 TEST(Admm, ReachesTheGroupL1OptimumOfALongReferenceRun) {
