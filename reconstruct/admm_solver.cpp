@@ -61,11 +61,13 @@ void UpdateChannel(int n,
     v[j] = w[j] * (zc - z[j]);
     z[j] = zc;
     u[j] = uc;
-    // The division by w, or by 1 where w = 0, is made on every row so that
-    // the select vectorises (a division that could trap is not evaluated
-    // early); w >= 0 (a square root).
-    const float step = (zc - uc) / (w[j] > 0 ? w[j] : 1.0f);
-    t[j] = w[j] > 0 ? b[j] + step : b[j];
+    // b + (z' - u') / w, and b where w = 0 (w >= 0, a square root), by a
+    // division by w or 1 and a product by 1 or 0 rather than a branch, so
+    // that the loop vectorises. Where w = 0 the result may differ from b in
+    // the sign of a zero; the x-update weights those rows by w^2 = 0, so
+    // there it only has to be finite.
+    const float exists = float(w[j] > 0);
+    t[j] = b[j] + (zc - uc) / (w[j] + (1 - exists)) * exists;
     r2[j] = double(vj - zc) * (vj - zc);
     z2[j] = double(zc) * zc;
   }
