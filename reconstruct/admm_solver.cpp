@@ -354,8 +354,8 @@ class AdmmMethod final : public Solver {
           }
         }
         for (int j = 0; j < n; ++j) {
-          // The divisions are by positive numbers only, so that the loops
-          // vectorise (a division that could trap is not evaluated early).
+          // std::max keeps the division, evaluated on every row, away from
+          // zero. (This loop stays scalar: std::sqrt may set errno.)
           const double norm = std::sqrt(g2[j]);
           scale[j] = norm > threshold ? float(1 - threshold / std::max(norm, threshold)) : 0.0f;
         }
