@@ -387,8 +387,8 @@ class AdmmMethod final : public Solver {
     });
   }
 
-  // v = W z.
-  void WeightedZ() {
+  // q = A^T W z from z (before the first iteration; v is scratch).
+  void InitialQ() {
     for (size_t c = 0; c < base_.size(); ++c) {
       const float* w = w_[c].data();
       const float* z = z_[c].data();
@@ -396,13 +396,8 @@ class AdmmMethod final : public Solver {
       ParallelFor(op_->residuals(), kChunk, [&](int64_t b, int64_t e) {
         for (int64_t i = b; i < e; ++i) v[i] = w[i] * z[i];
       });
+      op_->ApplyTranspose(v, q_[c].data());
     }
-  }
-
-  // q = A^T W z from z (before the first iteration; v is scratch).
-  void InitialQ() {
-    WeightedZ();
-    for (size_t c = 0; c < base_.size(); ++c) op_->ApplyTranspose(v_[c].data(), q_[c].data());
   }
 
   // With v = W (z' - z): d = A^T v per channel; returns sum_c ||d||^2 (the

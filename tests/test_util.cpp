@@ -104,6 +104,18 @@ std::string ReadFileBytes(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
+int64_t ProcField(const std::string& file, const std::string& key) {
+  std::ifstream in(file);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind(key, 0) == 0 && line.size() > key.size() &&
+        (line[key.size()] == ':' || line[key.size()] == ' ')) {
+      return std::stoll(line.substr(key.size() + 1));
+    }
+  }
+  return -1;
+}
+
 bool HaveProgram(const std::string& program) {
   return RunCommand(fmt::format("command -v {}", program)).exit_code == 0;
 }

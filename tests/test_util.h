@@ -52,6 +52,11 @@ std::string ReadFileBytes(const std::string& path);
 /// True when `program` is on the PATH.
 bool HaveProgram(const std::string& program);
 
+/// The first number of the line of a /proc-style file (`/proc/meminfo`,
+/// `/proc/self/status` "Key:   N kB", `/proc/vmstat` "key N") that starts
+/// with `key` followed by ':' or ' ', unit not applied; -1 when absent.
+int64_t ProcField(const std::string& file, const std::string& key);
+
 /// The shared folder beside the project (../shared), empty when absent.
 std::filesystem::path SharedDataDir();
 

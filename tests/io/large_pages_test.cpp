@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "tests/test_util.h"
+
 namespace tgpt {
 namespace {
 
@@ -55,20 +57,6 @@ std::string ThpMode() {
   return text.substr(open + 1, close - open - 1);
 }
 
-// The first number after "key:" (or "key ") on a line of `file` that starts
-// with it; -1 when there is none.
-int64_t FileField(const char* file, const std::string& key) {
-  std::ifstream in(file);
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind(key, 0) == 0 && line.size() > key.size() &&
-        (line[key.size()] == ':' || line[key.size()] == ' ')) {
-      return std::stoll(line.substr(key.size() + 1));
-    }
-  }
-  return -1;
-}
-
 // Field `key` ("AnonHugePages", "THPeligible") of the /proc/self/smaps
 // mapping that holds `address`: the number before any unit (kB for sizes);
 // -1 when no mapping holds it or it has no such field.
@@ -101,7 +89,7 @@ int64_t SmapsField(const void* address, const std::string& key) {
       GTEST_SKIP() << "transparent huge pages are '" << mode                               \
                    << "' here (/sys/kernel/mm/transparent_hugepage/enabled), not madvise"; \
     }                                                                                      \
-    if (FileField("/proc/self/status", "THP_enabled") == 0) {                              \
+    if (testing::ProcField("/proc/self/status", "THP_enabled") == 0) {                     \
       GTEST_SKIP() << "THP is disabled for this process (/proc/self/status)";              \
     }                                                                                      \
     if (const char* v = std::getenv("TGPT_HUGE_PAGES"); v && std::string(v) == "0") {      \
@@ -132,12 +120,12 @@ TEST(LargePages, ABigBlocksPagesAreAdvisedAndNoPageOutsideIt) {
 // where it had none (thp_fault_fallback rose), the test cannot tell.
 TEST(LargePages, ABigBlockIsOnHugePagesWhereTheKernelHasThem) {
   TGPT_REQUIRE_MADVISE_THP();
-  const int64_t fallbacks = FileField("/proc/vmstat", "thp_fault_fallback");
+  const int64_t fallbacks = testing::ProcField("/proc/vmstat", "thp_fault_fallback");
   // 32 MiB, written by the value-initialisation: at least fifteen whole
   // huge pages inside it.
   std::vector<char> big(size_t(32) << 20);
   const int64_t huge_kb = SmapsField(AlignUp(big.data(), kHugePageBytes), "AnonHugePages");
-  if (FileField("/proc/vmstat", "thp_fault_fallback") > fallbacks) {
+  if (testing::ProcField("/proc/vmstat", "thp_fault_fallback") > fallbacks) {
     GTEST_SKIP() << "the kernel had no free huge pages (thp_fault_fallback rose)";
   }
   ASSERT_GE(huge_kb, 0) << "no mapping holds the block";

@@ -5,10 +5,13 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
 #include <vector>
+
+#include "tests/test_util.h"
 
 namespace tgpt {
 namespace {
@@ -34,12 +37,7 @@ TEST(Memory, SizesParseWithBinaryUnits) {
 
 // A "Key:   N kB" line of a /proc file, in bytes; 0 when absent.
 int64_t ProcKilobytes(const char* file, const std::string& key) {
-  std::ifstream in(file);
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind(key + ":", 0) == 0) return std::stoll(line.substr(key.size() + 1)) * 1024;
-  }
-  return 0;
+  return std::max<int64_t>(testing::ProcField(file, key), 0) * 1024;
 }
 
 TEST(Memory, ResidentBytesGrowWithTouchedMemory) {

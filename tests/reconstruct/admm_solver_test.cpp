@@ -122,7 +122,7 @@ std::vector<Eigen::VectorXd> TranscribedAdmm(const ScreenedPoissonProblem& p,
   int k = 0;
   for (; k < o.max_iterations; ++k) {
     double r2 = 0, v2 = 0, z2 = 0, s2 = 0, q2 = 0;
-    std::vector<Eigen::VectorXd> h(channels), zn(channels);
+    std::vector<Eigen::VectorXd> h(channels), zn(channels, Eigen::VectorXd::Zero(m));
     for (size_t c = 0; c < channels; ++c) {
       Eigen::VectorXd t = b[c];
       for (int64_t i = 0; i < m; ++i) {
@@ -138,7 +138,6 @@ std::vector<Eigen::VectorXd> TranscribedAdmm(const ScreenedPoissonProblem& p,
       const double norm = std::sqrt(g2);
       const double scale = norm > 1 / rho ? 1 - 1 / (rho * norm) : 0;
       for (size_t c = 0; c < channels; ++c) {
-        if (zn[c].size() == 0) zn[c] = Eigen::VectorXd::Zero(m);
         zn[c](i) = scale * (h[c](i) + u[c](i));
       }
     }
