@@ -21,7 +21,11 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
-set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+# -fno-math-errno: nothing in tgpt reads errno after a math function, and
+# without it GCC keeps a branch to libm beside every square root, which stops
+# the solvers' row loops (irls' weights, admm's shrinkage) from vectorising.
+# Results are unchanged: the square root is IEEE-exact either way.
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG -fno-math-errno")
 
 add_compile_options(-Wall -Wextra)
 # Link-time optimisation of Release builds: the renderer's inner loop calls
