@@ -16,6 +16,16 @@ using internal::DeterministicSum;
 using internal::kChunk;
 using internal::ParallelFor;
 
+namespace {
+
+// Whether two systems' weights are one buffer (as ChannelsShareWeights
+// makes them), so that their reweighted w2 are equal too.
+bool SameWeights(const SystemView& a, const SystemView& b) {
+  return a.w2.data() == b.w2.data() && a.w2.size() == b.w2.size();
+}
+
+}  // namespace
+
 Status IrlsOptions::Validate() const {
   if (!(p >= 1 && p <= 2)) return Errorf("irls p {} is not in [1, 2]", p);
   if (outer_iterations < 1 || inner_iterations < 1) {
@@ -104,36 +114,60 @@ Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const SystemView
   cg.compute_objective = false;
   // The reference's CG is plain CG; the level correction is tgpt's own.
   cg.correct_level = options_.weighting == IrlsWeighting::kTgpt;
-  const size_t slots = options_.channels_at_once ? systems.size() : 1;
+  const size_t channels = systems.size();
+  const size_t slots = options_.channels_at_once ? channels : 1;
   const size_t rows = size_t(op.residuals());
   cg_.clear();
   for (size_t k = 0; k < slots; ++k) cg_.emplace_back(cg);
-  w2_.assign(slots, std::vector<float>(rows, 0.0f));
+  // A weight buffer for each distinct base w2 (channels_at_once), or one
+  // that the channels take in turn.
+  buffer_of_.assign(channels, 0);
+  holds_base_of_.assign(1, 0);
+  for (size_t c = 1; c < channels && options_.channels_at_once; ++c) {
+    buffer_of_[c] = holds_base_of_.size();
+    for (size_t k = 0; k < holds_base_of_.size(); ++k) {
+      if (SameWeights(base_[holds_base_of_[k]], base_[c])) buffer_of_[c] = k;
+    }
+    if (buffer_of_[c] == holds_base_of_.size()) holds_base_of_.push_back(c);
+  }
+  holds_epoch_.assign(holds_base_of_.size(), -1);
+  w2_.assign(holds_base_of_.size(), std::vector<float>(rows, 0.0f));
   m2_.assign(rows, 0.0f);
   return Status::Ok();
 }
 
-// u_i from m2_i = sum_c e_ic^2 under the last Reweight's reg (see the header).
-double IrlsSolver::RowWeight(double m2) const {
+// Calls f(u) with u(m2_i) = u_i, the weight of a row under the last
+// Reweight's reg (see the header), and returns what f returns. u is picked
+// once, outside f's loops, so that they have no branch and vectorise.
+template <class F>
+auto IrlsSolver::WithRowWeight(F&& f) const {
   if (options_.weighting == IrlsWeighting::kReference) {
-    return unweighted_ ? scale_ : scale_ / (std::sqrt(m2) + reg_);
+    if (unweighted_) return f([s = scale_](double) { return s; });
+    return f([s = scale_, reg = reg_](double m2) { return s / (std::sqrt(m2) + reg); });
   }
   // u = (m^2 + reg^2)^((p - 2) / 2) with m^2 the mean over the channels:
   // finite where a residual is exactly 0.
-  const double mean = m2 / double(base_.size());
-  const double p = options_.p;
-  return p == 1.0 ? 1.0 / std::sqrt(mean + reg_ * reg_)
-                  : std::pow(mean + reg_ * reg_, 0.5 * (p - 2.0));
+  const double n = double(base_.size()), reg2 = reg_ * reg_, p = options_.p;
+  if (p == 1.0) return f([=](double m2) { return 1.0 / std::sqrt(m2 / n + reg2); });
+  return f([=](double m2) { return std::pow(m2 / n + reg2, 0.5 * (p - 2.0)); });
 }
 
-SystemView IrlsSolver::Weighted(size_t c, size_t slot) {
-  const std::span<const float> base = base_[c].w2;
-  std::vector<float>& w2 = w2_[slot];
-  ParallelFor(op_->residuals(), kChunk, [&](int64_t begin, int64_t end) {
-    for (int64_t i = begin; i < end; ++i) {
-      w2[size_t(i)] = float(double(base[size_t(i)]) * RowWeight(double(m2_[size_t(i)])));
-    }
-  });
+SystemView IrlsSolver::Weighted(size_t c) {
+  const size_t k = buffer_of_[c];
+  std::vector<float>& w2 = w2_[k];
+  if (holds_epoch_[k] != epoch_ || !SameWeights(base_[holds_base_of_[k]], base_[c])) {
+    const float* base = base_[c].w2.data();
+    const float* m2 = m2_.data();
+    float* out = w2.data();
+    WithRowWeight([&](auto u) {
+      ParallelFor(op_->residuals(), kChunk, [&](int64_t begin, int64_t end) {
+        for (int64_t i = begin; i < end; ++i) out[i] = float(double(base[i]) * u(double(m2[i])));
+      });
+      return 0;
+    });
+    holds_base_of_[k] = c;
+    holds_epoch_[k] = epoch_;
+  }
   return SystemView(base_[c].b, w2);
 }
 
@@ -147,6 +181,7 @@ double IrlsSolver::Reweight(std::span<const std::vector<float>> x, double reg, b
   reg_ = reg;
   unweighted_ = unweighted;
   scale_ = 1.0;
+  ++epoch_;
   // One channel at a time, in a fixed order (the sums do not depend on the
   // thread count); tgpt's objective sum_c |e_ic|^p is summed with them.
   double objective = 0;
@@ -163,19 +198,20 @@ double IrlsSolver::Reweight(std::span<const std::vector<float>> x, double reg, b
   if (!reference) return objective;
   // The reference: the objective is sum_i ||e_i||_2, and u is rescaled to
   // mean 1 over the rows that exist (that some channel weights).
-  std::array<double, 3> sums =
-      internal::DeterministicSums<3>(rows, [&](int64_t begin, int64_t end) {
-        double norms = 0, u_sum = 0, existing = 0;
-        for (int64_t i = begin; i < end; ++i) {
-          norms += std::sqrt(double(m2_[size_t(i)]));
-          bool exists = false;
-          for (size_t c = 0; c < channels; ++c) exists = exists || base_[c].w2[size_t(i)] > 0;
-          if (!exists) continue;
-          u_sum += RowWeight(double(m2_[size_t(i)]));
-          existing += 1;
-        }
-        return std::array<double, 3>{norms, u_sum, existing};
-      });
+  const std::array<double, 3> sums = WithRowWeight([&](auto u) {
+    return internal::DeterministicSums<3>(rows, [&](int64_t begin, int64_t end) {
+      double norms = 0, u_sum = 0, existing = 0;
+      for (int64_t i = begin; i < end; ++i) {
+        norms += std::sqrt(double(m2_[size_t(i)]));
+        bool exists = false;
+        for (size_t c = 0; c < channels; ++c) exists = exists || base_[c].w2[size_t(i)] > 0;
+        if (!exists) continue;
+        u_sum += u(double(m2_[size_t(i)]));
+        existing += 1;
+      }
+      return std::array<double, 3>{norms, u_sum, existing};
+    });
+  });
   scale_ = sums[1] > 0 ? sums[2] / sums[1] : 1.0;
   return sums[0];
 }
@@ -198,10 +234,11 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
   double last_residual = -1;
   double first_residual = -1;
   std::vector<SolverSummary> inner_summaries(channels);
+  std::vector<SystemView> weighted;
+  weighted.reserve(channels);
   for (outer = 0; outer < options_.outer_iterations; ++outer) {
     // Each channel's cg, in its own slot or through the one slot in turn.
-    auto solve = [&](size_t c, size_t slot) {
-      const SystemView weighted = Weighted(c, slot);
+    auto solve = [&](size_t c, size_t slot, const SystemView& weighted) {
       Status s = cg_[slot].Compute(*op_, weighted);
       if (!s.ok()) {
         inner_summaries[c].termination = Termination::kFailure;
@@ -211,9 +248,12 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
       inner_summaries[c] = cg_[slot].Solve(weighted, x[c].data());
     };
     if (cg_.size() == channels) {
-      tbb::parallel_for(size_t(0), channels, [&](size_t c) { solve(c, c); });
+      // The weights first, so that channels sharing a buffer make it once.
+      weighted.clear();
+      for (size_t c = 0; c < channels; ++c) weighted.push_back(Weighted(c));
+      tbb::parallel_for(size_t(0), channels, [&](size_t c) { solve(c, c, weighted[c]); });
     } else {
-      for (size_t c = 0; c < channels; ++c) solve(c, 0);
+      for (size_t c = 0; c < channels; ++c) solve(c, 0, Weighted(c));
     }
     last_residual = 0;
     for (const SolverSummary& s : inner_summaries) {

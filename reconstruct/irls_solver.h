@@ -81,9 +81,10 @@ class IrlsSolver {
   /// Sets up for `systems` (one per channel) on `op`. The systems' squared
   /// weights are the base weights; Solve multiplies them by the shared
   /// weights u_i into a weight buffer for each channel's cg. Memory beyond
-  /// the systems: one residual-sized float vector (m^2), and a weight
-  /// buffer and a cg's scratch for each channel (channels_at_once) or one
-  /// for all.
+  /// the systems: one residual-sized float vector (m^2), a cg's scratch for
+  /// each channel (channels_at_once) or one for all, and a weight buffer
+  /// for each distinct base weight (channels whose systems share one w2
+  /// share one buffer, made once an outer iteration) or one for all.
   Status Compute(const PoissonOperator& op, std::span<const SystemView> systems);
 
   /// Solves; `x` holds one vector per channel and is the starting point.
@@ -102,15 +103,22 @@ class IrlsSolver {
   IrlsOptions options_;
   const PoissonOperator* op_ = nullptr;
   std::vector<SystemView> base_;
-  // Channel c's system as cg slot `slot` sees it: base_[c].b and
-  // w2_[slot] = base_[c].w2 u.
-  SystemView Weighted(size_t c, size_t slot);
-  double RowWeight(double m2) const;
+  // Channel c's system under the last Reweight's weights: base_[c].b and
+  // a buffer holding base_[c].w2 u, made unless it holds them already.
+  SystemView Weighted(size_t c);
+  template <class F>
+  auto WithRowWeight(F&& f) const;
 
   std::vector<CgSolver> cg_;            // one per channel, or one
-  std::vector<std::vector<float>> w2_;  // reweighted w2, as many as cg_
-  std::vector<float> m2_;               // sum_c e_ic^2 at the last Reweight
-  double reg_ = 0, scale_ = 1;          // the last Reweight's reg and rescaling
+  std::vector<std::vector<float>> w2_;  // reweighted w2 buffers
+  std::vector<size_t> buffer_of_;       // channel c's buffer in w2_
+  // Which channel's base weights each buffer holds, and under which
+  // Reweight (its count), so that a shared buffer is made once.
+  std::vector<size_t> holds_base_of_;
+  std::vector<int64_t> holds_epoch_;
+  int64_t epoch_ = 0;           // Reweight calls so far
+  std::vector<float> m2_;       // sum_c e_ic^2 at the last Reweight
+  double reg_ = 0, scale_ = 1;  // the last Reweight's reg and rescaling
   bool unweighted_ = false;
 };
 
