@@ -38,8 +38,8 @@ constexpr int kBlock = 256;
 // The second half of AdmmMethod::Step for n rows of one channel: with the
 // shrinkage's h, g = h + u and scale, z' = scale g, u' = u + h - z', the
 // targets b + (z' - u') / w (b where w = 0), and v = W (z' - z) (v = A x on
-// entry), for the dual residual; r2 = (v - z')^2 and z2 = z'^2 per row,
-// with v = W (A x - b). A function of its own so that the planes can be
+// entry), for the dual residual; adds (v - z')^2 to r2 and z'^2 to z2 per
+// row, with v = W (A x - b). A function of its own so that the planes can be
 // declared unaliased and the loop vectorises (GCC gives up on more than ten
 // run-time alias checks).
 void UpdateChannel(int n,
@@ -68,9 +68,40 @@ void UpdateChannel(int n,
     // there it only has to be finite.
     const float exists = float(w[j] > 0);
     t[j] = b[j] + (zc - uc) / (w[j] + (1 - exists)) * exists;
-    r2[j] = double(vj - zc) * (vj - zc);
-    z2[j] = double(zc) * zc;
+    r2[j] += double(vj - zc) * (vj - zc);
+    z2[j] += double(zc) * zc;
   }
+}
+
+// The group shrinkage's scale = max(1 - t / ||g||, 0) per row from g2 =
+// ||g||^2, and norm = sqrt(v2). 1 - t / max(||g||, t) is exactly 0 where
+// ||g|| <= t (t / t = 1), so the loop needs no select and vectorises (with
+// -fno-math-errno for the square roots); std::max also keeps the division
+// away from zero. Out of line because GCC 12 does not vectorise the loop
+// once inlined into Step's lambda ("control flow in loop").
+[[gnu::noinline]] void ShrinkScales(int n,
+                                    const double* __restrict g2,
+                                    const double* __restrict v2,
+                                    double t,
+                                    float* __restrict scale,
+                                    double* __restrict norm) {
+  for (int j = 0; j < n; ++j) {
+    scale[j] = float(1 - t / std::max(std::sqrt(g2[j]), t));
+    norm[j] = std::sqrt(v2[j]);
+  }
+}
+
+// sum_j a[j] over n values as four interleaved partial sums (j mod 4),
+// added at the end: a fixed order, and four dependency chains instead of
+// one, which bounded AdmmMethod::Step's speed when it summed row by row.
+double Sum4(const double* a, int n) {
+  double s[4] = {0, 0, 0, 0};
+  int j = 0;
+  for (; j + 4 <= n; j += 4) {
+    for (int k = 0; k < 4; ++k) s[k] += a[j + k];
+  }
+  for (; j < n; ++j) s[j & 3] += a[j];
+  return (s[0] + s[1]) + (s[2] + s[3]);
 }
 
 // ADMM as a Solver (the formulas are in admm_solver.h). Every buffer is
@@ -319,8 +350,8 @@ class AdmmMethod final : public Solver {
   // z' = shrink(h + u, 1 / rho); u += h - z'; the next x-update's targets
   // from z' and u; and v = W (z' - z) on exit, for the dual residual.
   // Returns ||v - z'||^2, ||v||^2, ||z'||^2 and the objective sum_i ||v_i||
-  // for the v = W (A x - b) of this x-update, summed in the order of a
-  // row-by-row pass.
+  // for the v = W (A x - b) of this x-update, each summed over a block's
+  // rows by Sum4 and then block by block (an order fixed by the rows alone).
   //
   // Why in blocks of kBlock rows, a channel at a time: done row by row the
   // pass reads and writes 18 planes at once (six per channel), which glibc
@@ -338,7 +369,7 @@ class AdmmMethod final : public Solver {
       for (int64_t start = begin; start < end; start += kBlock) {
         const int n = int(std::min<int64_t>(kBlock, end - start));
         float h[kMaxChannels][kBlock], g[kMaxChannels][kBlock], scale[kBlock];
-        double g2[kBlock] = {}, v2[kBlock] = {}, r2[kMaxChannels][kBlock], z2[kMaxChannels][kBlock];
+        double g2[kBlock] = {}, v2[kBlock] = {}, r2[kBlock] = {}, z2[kBlock] = {}, norm[kBlock];
         for (size_t c = 0; c < channels; ++c) {
           const float* b = base_[c].b.data() + start;
           const float* w = w_[c].data() + start;
@@ -353,12 +384,7 @@ class AdmmMethod final : public Solver {
             v2[j] += double(vj) * vj;
           }
         }
-        for (int j = 0; j < n; ++j) {
-          // std::max keeps the division, evaluated on every row, away from
-          // zero. (This loop stays scalar: std::sqrt may set errno.)
-          const double norm = std::sqrt(g2[j]);
-          scale[j] = norm > threshold ? float(1 - threshold / std::max(norm, threshold)) : 0.0f;
-        }
+        ShrinkScales(n, g2, v2, threshold, scale, norm);
         for (size_t c = 0; c < channels; ++c) {
           UpdateChannel(n,
                         base_[c].b.data() + start,
@@ -370,18 +396,13 @@ class AdmmMethod final : public Solver {
                         z_[c].data() + start,
                         u_[c].data() + start,
                         targets_[c].data() + start,
-                        r2[c],
-                        z2[c]);
+                        r2,
+                        z2);
         }
-        // In the order of a row-by-row pass: row by row, channel by channel.
-        for (int j = 0; j < n; ++j) {
-          for (size_t c = 0; c < channels; ++c) {
-            sums[0] += r2[c][j];
-            sums[2] += z2[c][j];
-          }
-          sums[1] += v2[j];
-          sums[3] += std::sqrt(v2[j]);
-        }
+        sums[0] += Sum4(r2, n);
+        sums[1] += Sum4(v2, n);
+        sums[2] += Sum4(z2, n);
+        sums[3] += Sum4(norm, n);
       }
       return sums;
     });
