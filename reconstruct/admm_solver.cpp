@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "io/stopwatch.h"
+#include "io/uninitialised.h"
 #include "reconstruct/dct_solver.h"
 #include "reconstruct/parallel.h"
 #include "reconstruct/solver.h"
@@ -120,27 +121,33 @@ class AdmmMethod final : public Solver {
     base_.assign(systems.begin(), systems.end());
     inner_.resize(systems.size());
     const size_t channels = systems.size(), rows = size_t(op.residuals());
-    targets_.resize(channels);  // the targets change, the weights do not
-    for (std::vector<float>& t : targets_) t.resize(rows);
-    for (auto* v : {&w_, &v_, &z_, &u_}) {
-      v->resize(channels);
-      for (std::vector<float>& plane : *v) plane.resize(rows);
+    // Every plane is written in full by Solve before it is read, so none is
+    // zeroed here (UninitialisedVector). Channels whose systems share one w2
+    // (ChannelsShareWeights) share one W.
+    w_of_.assign(channels, 0);
+    size_t planes_of_w = 1;
+    for (size_t c = 1; c < channels; ++c) {
+      w_of_[c] = SameWeights(systems[c], systems[0]) ? 0 : planes_of_w++;
+    }
+    w_.resize(planes_of_w);
+    for (auto* v : {&w_, &targets_, &v_, &z_, &u_}) {
+      v->resize(v == &w_ ? planes_of_w : channels);
+      for (UninitialisedVector<float>& plane : *v) plane.resize(rows);
     }
     for (auto* v : {&back_, &q_}) {
       v->resize(channels);
-      for (std::vector<float>& plane : *v) plane.resize(size_t(op.unknowns()));
+      for (UninitialisedVector<float>& plane : *v) plane.resize(size_t(op.unknowns()));
     }
+    uniform_ = true;
     for (size_t c = 0; c < channels; ++c) {
+      if (c > 0 && w_of_[c] == 0) continue;  // systems[0]'s weights: done
       const float* w2 = systems[c].w2.data();
-      float* w = w_[c].data();
+      float* w = w_[w_of_[c]].data();
       ParallelFor(int64_t(rows), kChunk, [&](int64_t b, int64_t e) {
         for (int64_t i = b; i < e; ++i) w[i] = std::sqrt(w2[i]);
       });
-    }
-    uniform_ = true;
-    for (const SystemView& s : systems) {
       double d = 0, gx = 0, gy = 0, gt = 0;
-      uniform_ = uniform_ && UniformWeights(op, s, &d, &gx, &gy, &gt);
+      uniform_ = uniform_ && UniformWeights(op, systems[c], &d, &gx, &gy, &gt);
     }
     dct_.clear();
     cg_.clear();
@@ -174,36 +181,17 @@ class AdmmMethod final : public Solver {
       return std::vector<SolverSummary>(channels, summary);
     };
     // The exact L2 answer (targets b), then z = W (A x - b), u = 0.
-    for (size_t c = 0; c < channels; ++c) {
-      std::copy(base_[c].b.begin(), base_[c].b.end(), targets_[c].begin());
+    if (!XUpdate(x, /*from_b=*/true, &summary)) {
+      return done(Termination::kFailure, summary.message);
     }
-    if (!XUpdate(x, &summary)) return done(Termination::kFailure, summary.message);
-    Residuals(x);
-    double objective = GroupNorm(v_);
+    for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), v_[c].data());
+    const std::array<double, 3> start = Start();
+    double objective = start[0];
+    const auto existing = int64_t(start[1]);
+    const double data_norm = start[2];
     summary.initial_objective = objective;
-    for (size_t c = 0; c < channels; ++c) std::copy(v_[c].begin(), v_[c].end(), z_[c].begin());
-    for (auto& u : u_) std::fill(u.begin(), u.end(), 0.0f);
-    // The rows that exist (weight > 0; the channels share the rows).
-    const float* w0 = w_[0].data();
-    const auto existing = int64_t(DeterministicSum(rows, [&](int64_t b, int64_t e) {
-      int64_t n = 0;
-      for (int64_t i = b; i < e; ++i) n += w0[i] > 0;
-      return double(n);
-    }));
-    // The weighted data's own size: an L2 answer that fits it to float
-    // rounding (consistent data) is the L1 answer too.
-    const double data_norm = DeterministicSum(rows, [&](int64_t b, int64_t e) {
-      double acc = 0;
-      for (int64_t i = b; i < e; ++i) {
-        double s2 = 0;
-        for (size_t c = 0; c < channels; ++c) {
-          const double wb = double(w_[c][size_t(i)]) * base_[c].b[size_t(i)];
-          s2 += wb * wb;
-        }
-        acc += std::sqrt(s2);
-      }
-      return acc;
-    });
+    // An L2 answer that fits the weighted data to float rounding (consistent
+    // data) is the L1 answer too.
     if (!(objective > 1e-6 * data_norm) || existing == 0) {
       summary.iterations = 0;
       summary.objective = objective;
@@ -219,7 +207,9 @@ class AdmmMethod final : public Solver {
     InitialQ();
     int k = 0;
     for (; k < options_.max_iterations; ++k) {
-      if (!XUpdate(x, &summary)) return done(Termination::kFailure, summary.message);
+      if (!XUpdate(x, /*from_b=*/false, &summary)) {
+        return done(Termination::kFailure, summary.message);
+      }
       for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), v_[c].data());
       const std::array<double, 4> sums = Step(rho);
       objective = sums[3];
@@ -286,12 +276,15 @@ class AdmmMethod final : public Solver {
   }
 
  private:
+  // Channel c's w = sqrt(w2).
+  const float* W(size_t c) const { return w_[w_of_[c]].data(); }
+
   // targets_ = b + (z - u) / w on the rows that exist.
   void SetTargets() {
     const int64_t rows = op_->residuals();
     for (size_t c = 0; c < base_.size(); ++c) {
       const float* b = base_[c].b.data();
-      const float* w = w_[c].data();
+      const float* w = W(c);
       const float* z = z_[c].data();
       const float* u = u_[c].data();
       float* t = targets_[c].data();
@@ -301,11 +294,12 @@ class AdmmMethod final : public Solver {
     }
   }
 
-  // x = the L2 answer for targets_, each channel from its own solver.
-  bool XUpdate(std::span<std::vector<float>> x, SolverSummary* summary) {
+  // x = the L2 answer for targets_ (for b with from_b), each channel from
+  // its own solver.
+  bool XUpdate(std::span<std::vector<float>> x, bool from_b, SolverSummary* summary) {
     const size_t channels = base_.size();
     internal::ForEachChannel(channels, [&](size_t c) {
-      const SystemView sub(targets_[c], base_[c].w2);
+      const SystemView sub = from_b ? base_[c] : SystemView(targets_[c], base_[c].w2);
       inner_[c] = uniform_ ? dct_[c].Solve(sub, x[c].data()) : cg_[c].Solve(sub, x[c].data());
     });
     for (const SolverSummary& s : inner_) {
@@ -318,30 +312,41 @@ class AdmmMethod final : public Solver {
     return true;
   }
 
-  // v = W (A x - b).
-  void Residuals(std::span<std::vector<float>> x) {
-    const int64_t rows = op_->residuals();
-    for (size_t c = 0; c < base_.size(); ++c) {
-      op_->Apply(x[c].data(), v_[c].data());
-      const float* b = base_[c].b.data();
-      const float* w = w_[c].data();
-      float* v = v_[c].data();
-      ParallelFor(rows, kChunk, [&](int64_t s, int64_t e) {
-        for (int64_t i = s; i < e; ++i) v[i] = w[i] * (v[i] - b[i]);
-      });
-    }
-  }
-
-  // sum_i ||v_i||_2 over the channels.
-  double GroupNorm(const std::vector<std::vector<float>>& v) const {
-    return DeterministicSum(op_->residuals(), [&](int64_t b, int64_t e) {
-      double acc = 0;
-      for (int64_t i = b; i < e; ++i) {
-        double s = 0;
-        for (const auto& vc : v) s += double(vc[size_t(i)]) * vc[size_t(i)];
-        acc += std::sqrt(s);
+  // Solve's start, one pass over the rows with v = A x (the L2 answer's)
+  // on entry: v = W (A x - b), z = v and u = 0. Returns the objective
+  // sum_i ||v_i||_2, the rows that exist (w > 0; the channels share the
+  // rows) and the weighted data's own size sum_i ||W b_i||_2. In blocks, a
+  // channel at a time, as in Step.
+  std::array<double, 3> Start() {
+    const size_t channels = base_.size();
+    return DeterministicSums<3>(op_->residuals(), [&](int64_t begin, int64_t end) {
+      double objective = 0, existing = 0, data_norm = 0;
+      for (int64_t start = begin; start < end; start += kBlock) {
+        const int n = int(std::min<int64_t>(kBlock, end - start));
+        double v2[kBlock] = {}, b2[kBlock] = {};
+        for (size_t c = 0; c < channels; ++c) {
+          const float* b = base_[c].b.data() + start;
+          const float* w = W(c) + start;
+          float* v = v_[c].data() + start;
+          float* z = z_[c].data() + start;
+          float* u = u_[c].data() + start;
+          for (int j = 0; j < n; ++j) {
+            const float vj = w[j] * (v[j] - b[j]);
+            v[j] = z[j] = vj;
+            u[j] = 0;
+            v2[j] += double(vj) * vj;
+            const double wb = double(w[j]) * b[j];
+            b2[j] += wb * wb;
+          }
+        }
+        const float* w0 = W(0) + start;
+        for (int j = 0; j < n; ++j) {
+          objective += std::sqrt(v2[j]);
+          existing += w0[j] > 0;
+          data_norm += std::sqrt(b2[j]);
+        }
       }
-      return acc;
+      return std::array<double, 3>{objective, existing, data_norm};
     });
   }
 
@@ -372,7 +377,7 @@ class AdmmMethod final : public Solver {
         double g2[kBlock] = {}, v2[kBlock] = {}, r2[kBlock] = {}, z2[kBlock] = {}, norm[kBlock];
         for (size_t c = 0; c < channels; ++c) {
           const float* b = base_[c].b.data() + start;
-          const float* w = w_[c].data() + start;
+          const float* w = W(c) + start;
           const float* v = v_[c].data() + start;
           const float* z = z_[c].data() + start;
           const float* u = u_[c].data() + start;
@@ -388,7 +393,7 @@ class AdmmMethod final : public Solver {
         for (size_t c = 0; c < channels; ++c) {
           UpdateChannel(n,
                         base_[c].b.data() + start,
-                        w_[c].data() + start,
+                        W(c) + start,
                         g[c],
                         h[c],
                         scale,
@@ -411,7 +416,7 @@ class AdmmMethod final : public Solver {
   // q = A^T W z from z (before the first iteration; v is scratch).
   void InitialQ() {
     for (size_t c = 0; c < base_.size(); ++c) {
-      const float* w = w_[c].data();
+      const float* w = W(c);
       const float* z = z_[c].data();
       float* v = v_[c].data();
       ParallelFor(op_->residuals(), kChunk, [&](int64_t b, int64_t e) {
@@ -452,10 +457,12 @@ class AdmmMethod final : public Solver {
   AdmmOptions options_;
   const PoissonOperator* op_ = nullptr;
   std::vector<SystemView> base_;
-  std::vector<std::vector<float>> targets_;  // the x-update's b, one per channel
-  // w = sqrt(w2); v, z, u as in admm_solver.h; q = A^T W z, kept up to
-  // date, and back = A^T W (z' - z) (per channel, unknowns long).
-  std::vector<std::vector<float>> w_, v_, z_, u_, back_, q_;
+  std::vector<UninitialisedVector<float>> targets_;  // the x-update's b, one per channel
+  // w = sqrt(w2), one per distinct w2 (w_of_: channel c's); v, z, u as in
+  // admm_solver.h; q = A^T W z, kept up to date, and back = A^T W (z' - z)
+  // (per channel, unknowns long).
+  std::vector<UninitialisedVector<float>> w_, v_, z_, u_, back_, q_;
+  std::vector<size_t> w_of_;
   bool uniform_ = true;
   std::vector<DctSolver> dct_;
   std::vector<CgSolver> cg_;

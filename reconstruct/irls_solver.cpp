@@ -16,16 +16,6 @@ using internal::DeterministicSum;
 using internal::kChunk;
 using internal::ParallelFor;
 
-namespace {
-
-// Whether two systems' weights are one buffer (as ChannelsShareWeights
-// makes them), so that their reweighted w2 are equal too.
-bool SameWeights(const SystemView& a, const SystemView& b) {
-  return a.w2.data() == b.w2.data() && a.w2.size() == b.w2.size();
-}
-
-}  // namespace
-
 Status IrlsOptions::Validate() const {
   if (!(p >= 1 && p <= 2)) return Errorf("irls p {} is not in [1, 2]", p);
   if (outer_iterations < 1 || inner_iterations < 1) {

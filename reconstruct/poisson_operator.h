@@ -172,6 +172,12 @@ struct SystemView {
       : b(targets), w2(weights) {}
 };
 
+/// Whether two systems' weights are one buffer, as ChannelsShareWeights
+/// makes them, so that whatever is computed from one w2 serves both.
+inline bool SameWeights(const SystemView& a, const SystemView& b) {
+  return a.w2.data() == b.w2.data() && a.w2.size() == b.w2.size();
+}
+
 /// Views of `systems`, which must outlive them.
 std::vector<SystemView> Views(std::span<const LeastSquaresSystem> systems);
 

@@ -53,6 +53,14 @@ int64_t ScratchBytes(const SolverOptions& options,
               int64_t(info.channel_scratch_frame_floats) * size.pixels);
 }
 
+// The scratch made from the channels' w2 (SolverInfo::weight_scratch_rows)
+// when `together` channels are solved at once: one set when they share
+// their weights.
+int64_t WeightScratchBytes(const SolverInfo& info, const ProblemSize& size, int64_t together) {
+  return 4 * int64_t(info.weight_scratch_rows) * size.residuals() *
+         (size.shared_weights ? 1 : together);
+}
+
 // The systems of `built` channels: b for each, and w2 for each or one
 // shared by all (ChannelsShareWeights).
 int64_t SystemsBytes(const ProblemSize& size, int64_t built) {
@@ -83,7 +91,8 @@ constexpr int64_t kChannelsInTurnUnknowns = int64_t(1) << 21;
 bool ChannelsInSequence(const SolverOptions& options, const ProblemSize& size, int64_t resident) {
   const SolverInfo& info = *FindSolver(options.solver);
   if (!info.channels_in_turn || size.channels < 2) return false;
-  int64_t at_once = int64_t(size.channels) * ChannelBytes(options, info, size);
+  int64_t at_once = int64_t(size.channels) * ChannelBytes(options, info, size) +
+                    WeightScratchBytes(info, size, size.channels);
   if (!info.independent_channels) {
     at_once += SystemsBytes(size, size.channels) +
                4 * int64_t(info.shared_scratch_rows) * size.residuals();
@@ -331,7 +340,8 @@ SolveMemory EstimateWhole(const SolverOptions& options, const ProblemSize& size,
   m.op = size.temporal ? 28 * size.temporal_rows() + 4 * n : 0;
   m.answer = 4 * n * channels;
   m.scratch = 4 * int64_t(info.shared_scratch_rows) * rows +
-              (m.in_sequence ? 1 : channels) * ScratchBytes(options, info, size);
+              (m.in_sequence ? 1 : channels) * ScratchBytes(options, info, size) +
+              WeightScratchBytes(info, size, m.in_sequence ? 1 : channels);
   return m;
 }
 

@@ -68,7 +68,9 @@ ProblemSize SizeOf(const ScreenedPoissonProblem& problem);
 ///             per-channel scratch (channel_scratch_floats per unknown,
 ///             7 more with a multigrid preconditioner, channel_scratch_rows
 ///             per row, channel_scratch_frame_floats per pixel of a frame)
-///             for each channel or for one.
+///             for each channel or for one, and weight_scratch_rows per row
+///             for each channel solved at once, or once when they share
+///             their weights.
 /// Checked against measured peaks in docs/benchmarks.md.
 /// A solver that tiles (ceres) and does not fit in one piece is estimated
 /// for its tile (`tile`, the side SolveProblem will use), its cropped

@@ -19,6 +19,7 @@ constexpr SolverInfo kSolvers[] = {
      .channel_scratch_rows = 0,
      .channel_scratch_frame_floats = 6,
      .shared_scratch_rows = 0,
+     .weight_scratch_rows = 0,
      .create = &NewDctSolver},
     {.name = "cg",
      .description = "weighted L2 by preconditioned conjugate gradient",
@@ -32,6 +33,7 @@ constexpr SolverInfo kSolvers[] = {
      .channel_scratch_rows = 0,
      .channel_scratch_frame_floats = 6,
      .shared_scratch_rows = 0,
+     .weight_scratch_rows = 0,
      .create = &NewCgSolver},
     {.name = "irls",
      .description = "L1/Lp by iteratively reweighted least squares",
@@ -42,9 +44,10 @@ constexpr SolverInfo kSolvers[] = {
      .parallel_within_channel = true,
      .tiles = false,
      .channel_scratch_floats = 7,
-     .channel_scratch_rows = 1,
+     .channel_scratch_rows = 0,
      .channel_scratch_frame_floats = 6,
      .shared_scratch_rows = 1,
+     .weight_scratch_rows = 1,
      .create = &NewIrlsSolver},
     {.name = "ceres",
      .description = "robust losses with Ceres Solver",
@@ -58,9 +61,11 @@ constexpr SolverInfo kSolvers[] = {
      .channel_scratch_rows = 0,
      .channel_scratch_frame_floats = 0,
      .shared_scratch_rows = 0,
+     .weight_scratch_rows = 0,
      .create = &NewCeresSolver},
-    // Per channel: the z, u, v, w planes and the x-update's targets (5 rows),
-    // q = A^T W z, its update and the x-update's cg (13 floats).
+    // Per channel: the z, u, v planes and the x-update's targets (4 rows),
+    // q = A^T W z, its update and the x-update's cg (13 floats); W is one
+    // row for channels that share their weights.
     {.name = "admm",
      .description = "L1 by ADMM with exact DCT or fixed-matrix cg x-updates",
      .handles_weights = true,
@@ -70,9 +75,10 @@ constexpr SolverInfo kSolvers[] = {
      .parallel_within_channel = true,
      .tiles = false,
      .channel_scratch_floats = 13,
-     .channel_scratch_rows = 5,
+     .channel_scratch_rows = 4,
      .channel_scratch_frame_floats = 6,
      .shared_scratch_rows = 0,
+     .weight_scratch_rows = 1,
      .create = &NewAdmmSolver},
 };
 

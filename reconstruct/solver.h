@@ -119,11 +119,15 @@ struct SolverInfo {
   // one channel of one frame, with two channels at once on 2 cores; irls:
   // its cg and the channel's reweighted w2), the rows of scratch shared by
   // all channels (irls: m^2), and floats per pixel of one frame (the DCT's
-  // double planes: eigenvalues and two work planes).
+  // double planes: eigenvalues and two work planes). weight_scratch_rows:
+  // rows of scratch made from a channel's w2 (irls: its reweighted w2;
+  // admm: W), one set for all channels solved together when they share
+  // their weights (ChannelsShareWeights), else one per channel at once.
   int channel_scratch_floats;
   int channel_scratch_rows;
   int channel_scratch_frame_floats;
   int shared_scratch_rows;
+  int weight_scratch_rows;
   std::unique_ptr<Solver> (*create)(const SolverOptions& options);
 };
 

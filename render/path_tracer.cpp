@@ -13,6 +13,7 @@
 
 #include "io/check.h"
 #include "io/stopwatch.h"
+#include "io/uninitialised.h"
 #include "motion/warp.h"
 #include "render/bsdf.h"
 #include "render/sampler.h"
@@ -309,30 +310,12 @@ struct FirstHitSums {
   int n = 0;
 };
 
-// An allocator whose elements are not value-initialised on resize, for the
-// film's accumulators: Film zeroes them itself, in parallel, so that their
-// pages are first touched by the threads of the zeroing (a 256x256 gpt film
-// is about 60 MB) rather than by one thread in the constructor. For
-// implicit-lifetime types (trivially copyable, trivially destructible).
+// The film's accumulators are left uninitialised by their allocation and
+// zeroed by Film::Zero, in parallel, so that their pages are first touched
+// by the threads of the zeroing (a 256x256 gpt film is about 60 MB) rather
+// than by one thread in the constructor.
 template <typename T>
-struct UninitialisedAllocator : std::allocator<T> {
-  static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
-  template <typename U>
-  struct rebind {
-    using other = UninitialisedAllocator<U>;
-  };
-  UninitialisedAllocator() = default;
-  template <typename U>
-  UninitialisedAllocator(const UninitialisedAllocator<U>&) {}
-  template <typename U>
-  void construct(U*) noexcept {}  // resize(n): left for Film::Zero
-  template <typename U, typename... Args>
-  void construct(U* p, Args&&... args) {
-    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
-  }
-};
-template <typename T>
-using FilmVector = std::vector<T, UninitialisedAllocator<T>>;
+using FilmVector = UninitialisedVector<T>;
 
 // The film: each pixel's accumulators of every estimate, resolved into the
 // layers of docs/format.md. Each pixel is written by one thread: its own,

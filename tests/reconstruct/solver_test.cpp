@@ -141,6 +141,61 @@ TEST(Solver, ChannelsWithEqualWeightsShareOneW2AndGiveTheSameBits) {
     EXPECT_TRUE(size.shared_weights);
     EXPECT_EQ(each.systems - one.systems, one.in_sequence && o.solver == "cg" ? 0 : 4 * rows * 2)
         << name;
+    // irls' reweighted w2 and admm's W: one for the shared channels too.
+    const bool weight_scratch = o.solver == "irls" || o.solver == "admm";
+    EXPECT_EQ(each.scratch - one.scratch, weight_scratch && !one.in_sequence ? 4 * rows * 2 : 0)
+        << name;
+  }
+}
+
+// Solver::Compute and Solve on `p`'s systems (w2 shared by the channels
+// when `shared`), from x = C; the answer per channel.
+std::vector<std::vector<float>> ComputeAndSolve(Solver* solver,
+                                                const ScreenedPoissonProblem& p,
+                                                bool shared) {
+  const PoissonOperator op(p);
+  std::vector<LeastSquaresSystem> systems(p.channels.size());
+  std::vector<SystemView> views;
+  std::vector<std::vector<float>> x;
+  for (size_t c = 0; c < p.channels.size(); ++c) {
+    BuildSystem(p, int(c), op, &systems[c]);
+    x.push_back(p.channels[c].color);
+  }
+  for (size_t c = 0; c < p.channels.size(); ++c) {
+    views.emplace_back(systems[c].b, systems[shared ? 0 : c].w2);
+  }
+  const Status s = solver->Compute(op, views);
+  EXPECT_TRUE(s.ok()) << s.message();
+  solver->Solve(x);
+  return x;
+}
+
+TEST(Solver, ASolverComputedAgainGivesAFreshOnesBits) {
+  // A solver keeps its buffers from one Compute to the next, and some are
+  // not zeroed when made (admm's planes, io/uninitialised.h): computed again
+  // for another problem of the same size, with per-channel weights or
+  // shared uniform ones, in either order, every solver must give the bits
+  // of a fresh one (dct, which takes uniform weights only: two uniform
+  // problems).
+  ScreenedPoissonProblem weighted = testing::RandomProblem(14, 11, 21, 3, 3.0);
+  testing::AddRandomWeights(&weighted, 22);
+  const ScreenedPoissonProblem uniform = testing::RandomProblem(14, 11, 23, 3);
+  const ScreenedPoissonProblem other = testing::RandomProblem(14, 11, 24, 3, 3.0);
+  for (const SolverInfo& info : Solvers()) {
+    SolverOptions o;
+    o.solver = std::string(info.name);
+    const ScreenedPoissonProblem& second = info.handles_weights ? weighted : other;
+    for (auto [a, b] : {std::pair{&uniform, &second}, std::pair{&second, &uniform}}) {
+      std::unique_ptr<Solver> reused, fresh;
+      ASSERT_TRUE(Solver::Create(o, &reused).ok());
+      ASSERT_TRUE(Solver::Create(o, &fresh).ok());
+      const bool a_shared = a == &uniform || !info.handles_weights;
+      const bool b_shared = b == &uniform || !info.handles_weights;
+      ComputeAndSolve(reused.get(), *a, a_shared);
+      EXPECT_EQ(ComputeAndSolve(reused.get(), *b, b_shared),
+                ComputeAndSolve(fresh.get(), *b, b_shared))
+          << info.name << (a == &uniform ? ", uniform first" : ", uniform second");
+    }
   }
 }
 
