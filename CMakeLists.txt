@@ -24,7 +24,10 @@ endif()
 # -fno-math-errno: nothing in tgpt reads errno after a math function, and
 # without it GCC keeps a branch to libm beside every square root, which stops
 # the solvers' row loops (irls' weights, admm's shrinkage) from vectorising.
-# Results are unchanged: the square root is IEEE-exact either way.
+# The square root is IEEE-exact either way. The flag also lets GCC treat libm
+# calls as pure, e.g. merge sin and cos of one angle into sincos (the
+# renderer's BSDF and environment sampling), which glibc computes with the
+# same code; frames and reconstructions were cmp-identical with and without it.
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG -fno-math-errno")
 
 add_compile_options(-Wall -Wextra)

@@ -6,7 +6,7 @@
 // every page fault of its first touch. Left alone, the buffer's pages are
 // first touched by the threads of the pass that fills it, in parallel. The
 // film's accumulators (render/path_tracer.cpp, zeroed by Film::Zero) and
-// admm's residual planes (reconstruct/admm_solver.cpp) use it.
+// admm's planes (reconstruct/admm_solver.cpp, filled by its passes) use it.
 //
 // Contract: only for implicit-lifetime types (trivially copyable and
 // destructible); resize(n) and the size constructor leave the new elements
@@ -41,6 +41,7 @@ struct UninitialisedAllocator : std::allocator<T> {
   }
 };
 
+/// A std::vector whose resize(n) leaves the new elements indeterminate.
 template <typename T>
 using UninitialisedVector = std::vector<T, UninitialisedAllocator<T>>;
 

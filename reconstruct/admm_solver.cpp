@@ -1,6 +1,7 @@
 #include "reconstruct/admm_solver.h"
 
 #include <cmath>
+#include <limits>
 
 #include "io/stopwatch.h"
 #include "io/uninitialised.h"
@@ -76,7 +77,7 @@ void UpdateChannel(int n,
 
 // The group shrinkage's scale = max(1 - t / ||g||, 0) per row from g2 =
 // ||g||^2, and norm = sqrt(v2). 1 - t / max(||g||, t) is exactly 0 where
-// ||g|| <= t (t / t = 1), so the loop needs no select and vectorises (with
+// ||g|| <= t (t / t = 1, for t > 0), so the loop needs no select and vectorises (with
 // -fno-math-errno for the square roots); std::max also keeps the division
 // away from zero. Out of line because GCC 12 does not vectorise the loop
 // once inlined into Step's lambda ("control flow in loop").
@@ -122,14 +123,14 @@ class AdmmMethod final : public Solver {
     inner_.resize(systems.size());
     const size_t channels = systems.size(), rows = size_t(op.residuals());
     // Every plane is written in full by Solve before it is read, so none is
-    // zeroed here (UninitialisedVector). Channels whose systems share one w2
-    // (ChannelsShareWeights) share one W.
+    // zeroed here (UninitialisedVector). Channels whose systems share
+    // channel 0's w2 (ChannelsShareWeights) share its W; any other has its
+    // own.
     w_of_.assign(channels, 0);
     size_t planes_of_w = 1;
     for (size_t c = 1; c < channels; ++c) {
       w_of_[c] = SameWeights(systems[c], systems[0]) ? 0 : planes_of_w++;
     }
-    w_.resize(planes_of_w);
     for (auto* v : {&w_, &targets_, &v_, &z_, &u_}) {
       v->resize(v == &w_ ? planes_of_w : channels);
       for (UninitialisedVector<float>& plane : *v) plane.resize(rows);
@@ -368,7 +369,9 @@ class AdmmMethod final : public Solver {
   std::array<double, 4> Step(double rho) {
     const size_t channels = base_.size();
     const float alpha = float(options_.relaxation), beta = float(1 - options_.relaxation);
-    const double threshold = 1.0 / rho;
+    // Kept > 0, as ShrinkScales needs, should balancing ever drive rho to
+    // infinity (1 / rho is a positive double for any finite rho).
+    const double threshold = std::max(1.0 / rho, std::numeric_limits<double>::min());
     return DeterministicSums<4>(op_->residuals(), [&](int64_t begin, int64_t end) {
       std::array<double, 4> sums{0, 0, 0, 0};
       for (int64_t start = begin; start < end; start += kBlock) {

@@ -228,14 +228,14 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
   weighted.reserve(channels);
   for (outer = 0; outer < options_.outer_iterations; ++outer) {
     // Each channel's cg, in its own slot or through the one slot in turn.
-    auto solve = [&](size_t c, size_t slot, const SystemView& weighted) {
-      Status s = cg_[slot].Compute(*op_, weighted);
+    auto solve = [&](size_t c, size_t slot, const SystemView& system) {
+      Status s = cg_[slot].Compute(*op_, system);
       if (!s.ok()) {
         inner_summaries[c].termination = Termination::kFailure;
         inner_summaries[c].message = s.message();
         return;
       }
-      inner_summaries[c] = cg_[slot].Solve(weighted, x[c].data());
+      inner_summaries[c] = cg_[slot].Solve(system, x[c].data());
     };
     if (cg_.size() == channels) {
       // The weights first, so that channels sharing a buffer make it once.

@@ -39,7 +39,7 @@ std::vector<std::string> SummaryTerms(const ScreenedPoissonProblem& problem, boo
 // above cg jacobi, per frame and temporal).
 constexpr int kMultigridFloats = 7;
 
-// One channel's solver scratch (irls: its cg and reweighted w2), with a
+// One channel's solver scratch (irls: its cg), with a
 // multigrid hierarchy when cg's or irls's preconditioner is one.
 int64_t ScratchBytes(const SolverOptions& options,
                      const SolverInfo& info,

@@ -117,7 +117,7 @@ struct SolverInfo {
   // unknown, and per residual row, one channel's solve allocates besides
   // its system (measured at 1280x720: cg over 10 frames; ceres 1.7 GB for
   // one channel of one frame, with two channels at once on 2 cores; irls:
-  // its cg and the channel's reweighted w2), the rows of scratch shared by
+  // its cg), the rows of scratch shared by
   // all channels (irls: m^2), and floats per pixel of one frame (the DCT's
   // double planes: eigenvalues and two work planes). weight_scratch_rows:
   // rows of scratch made from a channel's w2 (irls: its reweighted w2;

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -149,10 +150,10 @@ TEST(Solver, ChannelsWithEqualWeightsShareOneW2AndGiveTheSameBits) {
 }
 
 // Solver::Compute and Solve on `p`'s systems (w2 shared by the channels
-// when `shared`), from x = C; the answer per channel.
-std::vector<std::vector<float>> ComputeAndSolve(Solver* solver,
-                                                const ScreenedPoissonProblem& p,
-                                                bool shared) {
+// when `shared`), from x = C; the answer's bits per channel.
+std::vector<std::vector<uint32_t>> ComputeAndSolve(Solver* solver,
+                                                   const ScreenedPoissonProblem& p,
+                                                   bool shared) {
   const PoissonOperator op(p);
   std::vector<LeastSquaresSystem> systems(p.channels.size());
   std::vector<SystemView> views;
@@ -166,31 +167,45 @@ std::vector<std::vector<float>> ComputeAndSolve(Solver* solver,
   }
   const Status s = solver->Compute(op, views);
   EXPECT_TRUE(s.ok()) << s.message();
-  solver->Solve(x);
-  return x;
+  for (const SolverSummary& summary : solver->Solve(x)) {
+    EXPECT_NE(summary.termination, Termination::kFailure) << summary.message;
+  }
+  std::vector<std::vector<uint32_t>> bits(x.size());
+  for (size_t c = 0; c < x.size(); ++c) {
+    bits[c].resize(x[c].size());
+    std::memcpy(bits[c].data(), x[c].data(), 4 * x[c].size());
+  }
+  return bits;
 }
 
 TEST(Solver, ASolverComputedAgainGivesAFreshOnesBits) {
   // A solver keeps its buffers from one Compute to the next, and some are
   // not zeroed when made (admm's planes, io/uninitialised.h): computed again
-  // for another problem of the same size, with per-channel weights or
-  // shared uniform ones, in either order, every solver must give the bits
-  // of a fresh one (dct, which takes uniform weights only: two uniform
-  // problems).
+  // for another problem, of the same size with per-channel weights or
+  // shared uniform ones in either order, or after a smaller one (its
+  // buffers grow), every solver must give the bits of a fresh one (dct,
+  // which takes uniform weights only: uniform problems).
   ScreenedPoissonProblem weighted = testing::RandomProblem(14, 11, 21, 3, 3.0);
   testing::AddRandomWeights(&weighted, 22);
+  ScreenedPoissonProblem small = testing::RandomProblem(9, 7, 25, 3, 2.0);
+  testing::AddRandomWeights(&small, 26);
   const ScreenedPoissonProblem uniform = testing::RandomProblem(14, 11, 23, 3);
   const ScreenedPoissonProblem other = testing::RandomProblem(14, 11, 24, 3, 3.0);
+  const ScreenedPoissonProblem small_uniform = testing::RandomProblem(9, 7, 27, 3, 2.0);
   for (const SolverInfo& info : Solvers()) {
     SolverOptions o;
     o.solver = std::string(info.name);
-    const ScreenedPoissonProblem& second = info.handles_weights ? weighted : other;
-    for (auto [a, b] : {std::pair{&uniform, &second}, std::pair{&second, &uniform}}) {
+    const bool weights = info.handles_weights;
+    const ScreenedPoissonProblem& second = weights ? weighted : other;
+    const ScreenedPoissonProblem& before = weights ? small : small_uniform;
+    for (auto [a, b] : {std::pair{&uniform, &second},
+                        std::pair{&second, &uniform},
+                        std::pair{&before, &uniform}}) {
       std::unique_ptr<Solver> reused, fresh;
       ASSERT_TRUE(Solver::Create(o, &reused).ok());
       ASSERT_TRUE(Solver::Create(o, &fresh).ok());
-      const bool a_shared = a == &uniform || !info.handles_weights;
-      const bool b_shared = b == &uniform || !info.handles_weights;
+      const bool a_shared = a == &uniform || !weights;
+      const bool b_shared = b == &uniform || !weights;
       ComputeAndSolve(reused.get(), *a, a_shared);
       EXPECT_EQ(ComputeAndSolve(reused.get(), *b, b_shared),
                 ComputeAndSolve(fresh.get(), *b, b_shared))
