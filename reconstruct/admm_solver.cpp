@@ -14,6 +14,7 @@ namespace tgpt {
 using internal::DeterministicSum;
 using internal::DeterministicSums;
 using internal::kChunk;
+using internal::LaneSum;
 using internal::ParallelFor;
 
 Status AdmmOptions::Validate() const {
@@ -91,19 +92,6 @@ void UpdateChannel(int n,
     scale[j] = float(1 - t / std::max(std::sqrt(g2[j]), t));
     norm[j] = std::sqrt(v2[j]);
   }
-}
-
-// sum_j a[j] over n values as four interleaved partial sums (j mod 4),
-// added at the end: a fixed order, and four dependency chains instead of
-// one, which bounded AdmmMethod::Step's speed when it summed row by row.
-double Sum4(const double* a, int n) {
-  double s[4] = {0, 0, 0, 0};
-  int j = 0;
-  for (; j + 4 <= n; j += 4) {
-    for (int k = 0; k < 4; ++k) s[k] += a[j + k];
-  }
-  for (; j < n; ++j) s[j & 3] += a[j];
-  return (s[0] + s[1]) + (s[2] + s[3]);
 }
 
 // ADMM as a Solver (the formulas are in admm_solver.h). Every buffer is
@@ -357,7 +345,7 @@ class AdmmMethod final : public Solver {
   // from z' and u; and v = W (z' - z) on exit, for the dual residual.
   // Returns ||v - z'||^2, ||v||^2, ||z'||^2 and the objective sum_i ||v_i||
   // for the v = W (A x - b) of this x-update, each summed over a block's
-  // rows by Sum4 and then block by block (an order fixed by the rows alone).
+  // rows by LaneSum and then block by block (an order fixed by the rows alone).
   //
   // Why in blocks of kBlock rows, a channel at a time: done row by row the
   // pass reads and writes 18 planes at once (six per channel), which glibc
@@ -407,10 +395,10 @@ class AdmmMethod final : public Solver {
                         r2,
                         z2);
         }
-        sums[0] += Sum4(r2, n);
-        sums[1] += Sum4(v2, n);
-        sums[2] += Sum4(z2, n);
-        sums[3] += Sum4(norm, n);
+        sums[0] += LaneSum(0, n, [&](int64_t j) { return r2[j]; });
+        sums[1] += LaneSum(0, n, [&](int64_t j) { return v2[j]; });
+        sums[2] += LaneSum(0, n, [&](int64_t j) { return z2[j]; });
+        sums[3] += LaneSum(0, n, [&](int64_t j) { return norm[j]; });
       }
       return sums;
     });

@@ -119,12 +119,10 @@ SolverSummary CgSolver::Solve(SystemView system, float* x) {
     double rz = 0;
     if (diagonal) {
       rz = DeterministicSum(n, [&](int64_t s, int64_t e) {
-        double acc = 0;
-        for (int64_t i = s; i < e; ++i) {
+        return internal::LaneSum(s, e, [&](int64_t i) {
           p[i] = d[i] * r[i];
-          acc += double(r[i]) * p[i];
-        }
-        return acc;
+          return double(r[i]) * p[i];
+        });
       });
     } else {
       preconditioner_->Apply(r, z);
@@ -144,15 +142,12 @@ SolverSummary CgSolver::Solve(SystemView system, float* x) {
       const float a = float(rz / pq);
       const std::array<double, 2> sums =
           internal::DeterministicSums<2>(n, [&](int64_t s, int64_t e) {
-            double rr = 0, rdr = 0;
-            for (int64_t i = s; i < e; ++i) {
+            return internal::LaneSums<2>(s, e, [&](int64_t i) {
               x[i] += a * p[i];
               r[i] -= a * q[i];
               const double ri = r[i];
-              rr += ri * ri;
-              if (diagonal) rdr += ri * ri * d[i];
-            }
-            return std::array<double, 2>{rr, rdr};
+              return std::array<double, 2>{ri * ri, diagonal ? ri * ri * d[i] : 0.0};
+            });
           });
       ++iterations;
       rel = std::sqrt(sums[0]) / rhs_norm;

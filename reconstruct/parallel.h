@@ -68,12 +68,44 @@ std::array<double, K> DeterministicSums(int64_t n, const F& f) {
   return DeterministicSums<K>(n, kChunk, f);
 }
 
+/// The K sums over i in [begin, end) of term(i) (a std::array<double, K>),
+/// each in four interleaved partial sums (lane (i - begin) mod 4) added as
+/// (s0 + s1) + (s2 + s3) at the end: a fixed order, and four chains of
+/// dependent additions instead of one. With one double accumulator a row
+/// loop waits an addition's latency (about 4 cycles) per element, which
+/// bounded the solvers' fused passes (cg's update, A^T W^2 A p with
+/// <p, A^T W^2 A p>). term(i) is called once per i, in order, and may write.
+template <size_t K, typename F>
+std::array<double, K> LaneSums(int64_t begin, int64_t end, const F& term) {
+  std::array<std::array<double, K>, 4> lanes{};
+  int64_t i = begin;
+  for (; i + 4 <= end; i += 4) {
+    for (int l = 0; l < 4; ++l) {
+      const std::array<double, K> t = term(i + l);
+      for (size_t k = 0; k < K; ++k) lanes[size_t(l)][k] += t[k];
+    }
+  }
+  for (size_t l = 0; i < end; ++i, ++l) {
+    const std::array<double, K> t = term(i);
+    for (size_t k = 0; k < K; ++k) lanes[l][k] += t[k];
+  }
+  std::array<double, K> sums;
+  for (size_t k = 0; k < K; ++k) {
+    sums[k] = (lanes[0][k] + lanes[1][k]) + (lanes[2][k] + lanes[3][k]);
+  }
+  return sums;
+}
+
+/// LaneSums for one sum: term(i) returns a double.
+template <typename F>
+double LaneSum(int64_t begin, int64_t end, const F& term) {
+  return LaneSums<1>(begin, end, [&](int64_t i) { return std::array<double, 1>{term(i)}; })[0];
+}
+
 /// <a, b> with double accumulation.
 inline double Dot(const float* a, const float* b, int64_t n) {
   return DeterministicSum(n, [&](int64_t begin, int64_t end) {
-    double s = 0;
-    for (int64_t i = begin; i < end; ++i) s += double(a[i]) * double(b[i]);
-    return s;
+    return LaneSum(begin, end, [&](int64_t i) { return double(a[i]) * double(b[i]); });
   });
 }
 

@@ -208,7 +208,7 @@ double PoissonOperator::ApplyNormal(const float* w2,
               yr[xx] += v;
             }
           }
-          for (int xx = 0; xx < w; ++xx) xy += double(xr[xx]) * yr[xx];
+          xy += internal::LaneSum(0, w, [&](int64_t xx) { return double(xr[xx]) * yr[xx]; });
         }
         return xy;
       });

@@ -126,28 +126,27 @@ double PoissonOperator::ReduceResiduals(const float* x, const F& f) const {
   const int64_t kn = unknowns();
   const int w = width_, h = height_;
   // The three spatial rows of each unknown together (the rows of Apply).
-  double sum =
-      internal::DeterministicSum(int64_t(frames_) * h,
-                                 std::max<int64_t>(1, internal::kChunk / w),
-                                 [&](int64_t begin, int64_t end) {
-                                   double s = 0;
-                                   for (int64_t row = begin; row < end; ++row) {
-                                     const int yy = int(row % h);
-                                     const int64_t base = row * w;
-                                     for (int xx = 0; xx < w; ++xx) {
-                                       const int64_t i = base + xx;
-                                       s += f(i, x[i]);
-                                       s += f(kn + i, xx + 1 < w ? x[i + 1] - x[i] : 0.0f);
-                                       s += f(2 * kn + i, yy + 1 < h ? x[i + w] - x[i] : 0.0f);
-                                     }
-                                   }
-                                   return s;
-                                 });
+  double sum = internal::DeterministicSum(
+      int64_t(frames_) * h,
+      std::max<int64_t>(1, internal::kChunk / w),
+      [&](int64_t begin, int64_t end) {
+        double s = 0;
+        for (int64_t row = begin; row < end; ++row) {
+          const int yy = int(row % h);
+          const int64_t base = row * w;
+          s += internal::LaneSum(0, w, [&](int64_t xx) {
+            const int64_t i = base + xx;
+            const double d = f(i, x[i]);
+            const double gx = f(kn + i, xx + 1 < w ? x[i + 1] - x[i] : 0.0f);
+            const double gy = f(2 * kn + i, yy + 1 < h ? x[i + w] - x[i] : 0.0f);
+            return (d + gx) + gy;
+          });
+        }
+        return s;
+      });
   if (has_temporal_) {
     sum += internal::DeterministicSum(temporal_rows(), internal::kChunk, [&](int64_t b, int64_t e) {
-      double s = 0;
-      for (int64_t i = b; i < e; ++i) s += f(3 * kn + i, Sample(i, x) - x[i]);
-      return s;
+      return internal::LaneSum(b, e, [&](int64_t i) { return f(3 * kn + i, Sample(i, x) - x[i]); });
     });
   }
   return sum;
