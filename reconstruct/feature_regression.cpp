@@ -1,8 +1,11 @@
 #include "reconstruct/feature_regression.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <utility>
 
 #include "io/stopwatch.h"
 #include "reconstruct/parallel.h"
@@ -48,25 +51,77 @@ void Despeckle(int width, int height, const float* in, float* out) {
   });
 }
 
-// spread = 1.4826 median over the 5x5 box of |c - x|: the colour's noise
-// about the answer, robust to the outliers it is used to find.
-void RobustSpread(int width, int height, const float* c, const float* x, float* spread) {
-  constexpr int m = 2;
-  ForEachRow(height, [&](int y) {
-    std::array<float, (2 * m + 1) * (2 * m + 1)> box;
-    for (int px = 0; px < width; ++px) {
-      size_t count = 0;
-      for (int yy = std::max(0, y - m); yy <= std::min(height - 1, y + m); ++yy) {
-        for (int xx = std::max(0, px - m); xx <= std::min(width - 1, px + m); ++xx) {
-          const int64_t j = int64_t(yy) * width + xx;
-          box[count++] = std::abs(c[j] - x[j]);
+// Batcher's odd-even merge sort of kSortLanes values as compare-exchange
+// pairs (i, j), i < j: after all of them, in order, the values ascend.
+constexpr int kSortLanes = 32;
+struct SortNetwork {
+  int size = 0;
+  std::array<std::pair<uint8_t, uint8_t>, 191> pairs;  // 191 for 32 values
+  constexpr SortNetwork() : pairs() {
+    for (int p = 1; p < kSortLanes; p *= 2) {
+      for (int k = p; k >= 1; k /= 2) {
+        for (int j = k % p; j + k < kSortLanes; j += 2 * k) {
+          for (int i = 0; i < k && i + j + k < kSortLanes; ++i) {
+            if ((i + j) / (2 * p) == (i + j + k) / (2 * p)) {
+              pairs[size_t(size++)] = {uint8_t(i + j), uint8_t(i + j + k)};
+            }
+          }
         }
       }
-      std::nth_element(box.begin(), box.begin() + count / 2, box.begin() + count);
-      spread[int64_t(y) * width + px] = 1.4826f * box[count / 2];
+    }
+  }
+};
+constexpr SortNetwork kSortNetwork;
+static_assert(kSortNetwork.size == 191);
+
+}  // namespace
+
+namespace internal {
+
+void RobustSpread(int width, int height, const float* c, const float* x, float* spread) {
+  constexpr int m = 2;  // the 5x5 box
+  static_assert((2 * m + 1) * (2 * m + 1) <= kSortLanes);
+  // Four pixels at a time, one per lane: each lane's box padded with +inf
+  // and sorted by the network (min and max per lane, which vectorise), then
+  // its median read at its own count's middle. The median is a selection,
+  // so this gives the value std::nth_element gives, bit for bit, on any
+  // finite input (the solver's answers and the colour are finite here).
+  constexpr int kPixels = 4;
+  ForEachRow(height, [&](int y) {
+    for (int px0 = 0; px0 < width; px0 += kPixels) {
+      float v[kSortLanes][kPixels];
+      int count[kPixels];
+      for (int l = 0; l < kPixels; ++l) {
+        const int px = std::min(px0 + l, width - 1);  // a short last block repeats
+        int n = 0;
+        for (int yy = std::max(0, y - m); yy <= std::min(height - 1, y + m); ++yy) {
+          for (int xx = std::max(0, px - m); xx <= std::min(width - 1, px + m); ++xx) {
+            const int64_t j = int64_t(yy) * width + xx;
+            v[n++][l] = std::abs(c[j] - x[j]);
+          }
+        }
+        count[l] = n;
+        for (; n < kSortLanes; ++n) v[n][l] = kInfinity;
+      }
+      for (int e = 0; e < kSortNetwork.size; ++e) {
+        float* a = v[kSortNetwork.pairs[size_t(e)].first];
+        float* b = v[kSortNetwork.pairs[size_t(e)].second];
+        for (int l = 0; l < kPixels; ++l) {
+          const float lo = std::min(a[l], b[l]), hi = std::max(a[l], b[l]);
+          a[l] = lo;
+          b[l] = hi;
+        }
+      }
+      for (int l = 0; l < kPixels && px0 + l < width; ++l) {
+        spread[int64_t(y) * width + px0 + l] = 1.4826f * v[count[l] / 2][l];
+      }
     }
   });
 }
+
+}  // namespace internal
+
+namespace {
 
 // Spreads r over the (2s+1)^2 box around each pixel, clipped to the image,
 // dividing by the box's size in the image: the sum of r is kept exactly.
@@ -126,7 +181,7 @@ void Prepare(const FeatureRegressionOptions& o,
     p->t[c].resize(size_t(n));
     excess.resize(size_t(n));
     Despeckle(width, height, x[c].data() + offset, p->x[c].data());
-    RobustSpread(width, height, color.data(), p->x[c].data(), spread.data());
+    internal::RobustSpread(width, height, color.data(), p->x[c].data(), spread.data());
     for (int64_t i = 0; i < n; ++i) {
       const float v = color[size_t(i)], xi = p->x[c][size_t(i)];
       const float bound = float(o.outlier_scale) * spread[size_t(i)];

@@ -168,4 +168,14 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
                          std::span<std::vector<float>> x,
                          RegressionSummary* summary);
 
+namespace internal {
+
+/// spread = 1.4826 median over the 5x5 box of |c - x| (clipped to the
+/// image; of an even count, the upper middle value): the colour's noise
+/// about the answer, robust to the outliers it is used to find. W x H
+/// planes; c and x finite. Exposed for its test.
+void RobustSpread(int width, int height, const float* c, const float* x, float* spread);
+
+}  // namespace internal
+
 }  // namespace tgpt

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <oneapi/tbb/global_control.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -101,6 +102,39 @@ FeatureRegressionOptions SharpOptions() {
   FeatureRegressionOptions o;
   o.sigma_albedo = 0.01;  // the surfaces never mix
   return o;
+}
+
+// RobustSpread's box medians (a sorting network, four pixels at a time)
+// against std::nth_element on each pixel's clipped box: the same bits, on
+// sizes that are and are not multiples of four, thin and one-pixel images,
+// and values with many ties (quantised) as well as distinct ones.
+TEST(FeatureRegression, RobustSpreadIsTheBoxMedianOfEveryPixel) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-3.0f, 3.0f);
+  for (auto [w, h] : {std::pair{13, 9}, {16, 8}, {1, 1}, {2, 3}, {7, 1}, {1, 6}, {5, 5}}) {
+    for (bool ties : {false, true}) {
+      const size_t n = size_t(w) * h;
+      std::vector<float> c(n), x(n), spread(n, -1.0f);
+      for (size_t i = 0; i < n; ++i) {
+        c[i] = ties ? std::round(2 * u(rng)) / 2 : u(rng);
+        x[i] = ties ? std::round(u(rng)) : u(rng);
+      }
+      internal::RobustSpread(w, h, c.data(), x.data(), spread.data());
+      for (int y = 0; y < h; ++y) {
+        for (int px = 0; px < w; ++px) {
+          std::vector<float> box;
+          for (int yy = std::max(0, y - 2); yy <= std::min(h - 1, y + 2); ++yy) {
+            for (int xx = std::max(0, px - 2); xx <= std::min(w - 1, px + 2); ++xx) {
+              box.push_back(std::abs(c[size_t(yy * w + xx)] - x[size_t(yy * w + xx)]));
+            }
+          }
+          std::nth_element(box.begin(), box.begin() + box.size() / 2, box.end());
+          ASSERT_EQ(spread[size_t(y * w + px)], 1.4826f * box[box.size() / 2])
+              << w << "x" << h << (ties ? " with ties" : "") << " at " << px << "," << y;
+        }
+      }
+    }
+  }
 }
 
 TEST(FeatureRegression, RecoversAPiecewiseConstantImageWhoseEdgesAreFeatureEdges) {
