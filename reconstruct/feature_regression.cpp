@@ -51,28 +51,38 @@ void Despeckle(int width, int height, const float* in, float* out) {
   });
 }
 
-// Batcher's odd-even merge sort of kSortLanes values as compare-exchange
-// pairs (i, j), i < j: after all of them, in order, the values ascend.
-constexpr int kSortLanes = 32;
-struct SortNetwork {
-  int size = 0;
-  std::array<std::pair<uint8_t, uint8_t>, 191> pairs;  // 191 for 32 values
-  constexpr SortNetwork() : pairs() {
-    for (int p = 1; p < kSortLanes; p *= 2) {
-      for (int k = p; k >= 1; k /= 2) {
-        for (int j = k % p; j + k < kSortLanes; j += 2 * k) {
-          for (int i = 0; i < k && i + j + k < kSortLanes; ++i) {
-            if ((i + j) / (2 * p) == (i + j + k) / (2 * p)) {
-              pairs[size_t(size++)] = {uint8_t(i + j), uint8_t(i + j + k)};
-            }
-          }
+// Calls f(i, j), i < j, for each compare-exchange of Batcher's odd-even
+// merge sort of n values (n a power of two), in order: after all of them the
+// values ascend.
+template <typename F>
+constexpr void ForEachBatcherPair(int n, const F& f) {
+  for (int p = 1; p < n; p *= 2) {
+    for (int k = p; k >= 1; k /= 2) {
+      for (int j = k % p; j + k < n; j += 2 * k) {
+        for (int i = 0; i < k && i + j + k < n; ++i) {
+          if ((i + j) / (2 * p) == (i + j + k) / (2 * p)) f(i + j, i + j + k);
         }
       }
     }
   }
+}
+constexpr int BatcherPairCount(int n) {
+  int count = 0;
+  ForEachBatcherPair(n, [&](int, int) { ++count; });
+  return count;
+}
+
+// RobustSpread's network: 32 values, enough for a 5x5 box.
+constexpr int kSortLanes = 32;
+struct SortNetwork {
+  std::array<std::pair<uint8_t, uint8_t>, BatcherPairCount(kSortLanes)> pairs;
+  constexpr SortNetwork() : pairs() {
+    size_t e = 0;
+    ForEachBatcherPair(kSortLanes, [&](int i, int j) { pairs[e++] = {uint8_t(i), uint8_t(j)}; });
+  }
 };
 constexpr SortNetwork kSortNetwork;
-static_assert(kSortNetwork.size == 191);
+static_assert(kSortNetwork.pairs.size() == 191);  // Batcher's count for 32
 
 }  // namespace
 
@@ -85,7 +95,9 @@ void RobustSpread(int width, int height, const float* c, const float* x, float* 
   // and sorted by the network (min and max per lane, which vectorise), then
   // its median read at its own count's middle. The median is a selection,
   // so this gives the value std::nth_element gives, bit for bit, on any
-  // finite input (the solver's answers and the colour are finite here).
+  // input without NaN (the colour is checked finite, and solvers fail on a
+  // non-finite answer): std::abs makes every zero +0, so min and max only
+  // choose between values with the same bits.
   constexpr int kPixels = 4;
   ForEachRow(height, [&](int y) {
     for (int px0 = 0; px0 < width; px0 += kPixels) {
@@ -103,9 +115,9 @@ void RobustSpread(int width, int height, const float* c, const float* x, float* 
         count[l] = n;
         for (; n < kSortLanes; ++n) v[n][l] = kInfinity;
       }
-      for (int e = 0; e < kSortNetwork.size; ++e) {
-        float* a = v[kSortNetwork.pairs[size_t(e)].first];
-        float* b = v[kSortNetwork.pairs[size_t(e)].second];
+      for (const auto& [i, j] : kSortNetwork.pairs) {
+        float* a = v[i];
+        float* b = v[j];
         for (int l = 0; l < kPixels; ++l) {
           const float lo = std::min(a[l], b[l]), hi = std::max(a[l], b[l]);
           a[l] = lo;

@@ -12,6 +12,7 @@
 #include <limits>
 #include <numeric>
 #include <random>
+#include <utility>
 
 namespace tgpt {
 namespace {
@@ -114,7 +115,7 @@ TEST(FeatureRegression, RobustSpreadIsTheBoxMedianOfEveryPixel) {
   for (auto [w, h] : {std::pair{13, 9}, {16, 8}, {1, 1}, {2, 3}, {7, 1}, {1, 6}, {5, 5}}) {
     for (bool ties : {false, true}) {
       const size_t n = size_t(w) * h;
-      std::vector<float> c(n), x(n), spread(n, -1.0f);
+      std::vector<float> c(n), x(n), spread(n + 4, -1.0f);  // 4 sentinels past the end
       for (size_t i = 0; i < n; ++i) {
         c[i] = ties ? std::round(2 * u(rng)) / 2 : u(rng);
         x[i] = ties ? std::round(u(rng)) : u(rng);
@@ -133,6 +134,7 @@ TEST(FeatureRegression, RobustSpreadIsTheBoxMedianOfEveryPixel) {
               << w << "x" << h << (ties ? " with ties" : "") << " at " << px << "," << y;
         }
       }
+      for (size_t i = n; i < n + 4; ++i) ASSERT_EQ(spread[i], -1.0f) << "written past the image";
     }
   }
 }
