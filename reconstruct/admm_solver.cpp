@@ -11,7 +11,6 @@
 
 namespace tgpt {
 
-using internal::DeterministicSum;
 using internal::DeterministicSums;
 using internal::kChunk;
 using internal::LaneSum;
