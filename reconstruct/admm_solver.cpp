@@ -1,5 +1,6 @@
 #include "reconstruct/admm_solver.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -110,14 +111,9 @@ class AdmmMethod final : public Solver {
     inner_.resize(systems.size());
     const size_t channels = systems.size(), rows = size_t(op.residuals());
     // Every plane is written in full by Solve before it is read, so none is
-    // zeroed here (UninitialisedVector). Channels whose systems share
-    // channel 0's w2 (ChannelsShareWeights) share its W; any other has its
-    // own.
-    w_of_.assign(channels, 0);
-    size_t planes_of_w = 1;
-    for (size_t c = 1; c < channels; ++c) {
-      w_of_[c] = SameWeights(systems[c], systems[0]) ? 0 : planes_of_w++;
-    }
+    // zeroed here (UninitialisedVector). One W per weight group.
+    w_of_ = WeightGroups(systems);
+    const size_t planes_of_w = *std::max_element(w_of_.begin(), w_of_.end()) + 1;
     for (auto* v : {&w_, &targets_, &v_, &z_, &u_}) {
       v->resize(v == &w_ ? planes_of_w : channels);
       for (UninitialisedVector<float>& plane : *v) plane.resize(rows);
@@ -127,8 +123,10 @@ class AdmmMethod final : public Solver {
       for (UninitialisedVector<float>& plane : *v) plane.resize(size_t(op.unknowns()));
     }
     uniform_ = true;
+    size_t made = 0;
     for (size_t c = 0; c < channels; ++c) {
-      if (c > 0 && w_of_[c] == 0) continue;  // systems[0]'s weights: done
+      if (w_of_[c] < made) continue;  // its group's W is made (groups go in order)
+      ++made;
       const float* w2 = systems[c].w2.data();
       float* w = w_[w_of_[c]].data();
       ParallelFor(int64_t(rows), kChunk, [&](int64_t b, int64_t e) {
@@ -448,7 +446,7 @@ class AdmmMethod final : public Solver {
   const PoissonOperator* op_ = nullptr;
   std::vector<SystemView> base_;
   std::vector<UninitialisedVector<float>> targets_;  // the x-update's b, one per channel
-  // w = sqrt(w2), one per distinct w2 (w_of_: channel c's); v, z, u as in
+  // w = sqrt(w2), one per weight group (w_of_: channel c's); v, z, u as in
   // admm_solver.h; q = A^T W z, kept up to date, and back = A^T W (z' - z)
   // (per channel, unknowns long).
   std::vector<UninitialisedVector<float>> w_, v_, z_, u_, back_, q_;

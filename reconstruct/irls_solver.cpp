@@ -2,6 +2,7 @@
 
 #include <oneapi/tbb/parallel_for.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 
@@ -109,19 +110,14 @@ Status IrlsSolver::Compute(const PoissonOperator& op, std::span<const SystemView
   const size_t rows = size_t(op.residuals());
   cg_.clear();
   for (size_t k = 0; k < slots; ++k) cg_.emplace_back(cg);
-  // A weight buffer for each distinct base w2 (channels_at_once), or one
-  // that the channels take in turn.
-  buffer_of_.assign(channels, 0);
-  holds_base_of_.assign(1, 0);
-  for (size_t c = 1; c < channels && options_.channels_at_once; ++c) {
-    buffer_of_[c] = holds_base_of_.size();
-    for (size_t k = 0; k < holds_base_of_.size(); ++k) {
-      if (SameWeights(base_[holds_base_of_[k]], base_[c])) buffer_of_[c] = k;
-    }
-    if (buffer_of_[c] == holds_base_of_.size()) holds_base_of_.push_back(c);
-  }
-  holds_epoch_.assign(holds_base_of_.size(), -1);
-  w2_.assign(holds_base_of_.size(), std::vector<float>(rows, 0.0f));
+  // A weight buffer for each weight group (channels_at_once), or one that
+  // the channels take in turn.
+  group_ = WeightGroups(systems);
+  const size_t buffers =
+      options_.channels_at_once ? *std::max_element(group_.begin(), group_.end()) + 1 : 1;
+  held_group_.assign(buffers, 0);
+  held_epoch_.assign(buffers, -1);
+  w2_.assign(buffers, std::vector<float>(rows, 0.0f));
   m2_.assign(rows, 0.0f);
   return Status::Ok();
 }
@@ -143,9 +139,9 @@ auto IrlsSolver::WithRowWeight(F&& f) const {
 }
 
 SystemView IrlsSolver::Weighted(size_t c) {
-  const size_t k = buffer_of_[c];
+  const size_t k = w2_.size() > 1 ? group_[c] : 0;
   std::vector<float>& w2 = w2_[k];
-  if (holds_epoch_[k] != epoch_ || !SameWeights(base_[holds_base_of_[k]], base_[c])) {
+  if (held_epoch_[k] != epoch_ || held_group_[k] != group_[c]) {
     const float* base = base_[c].w2.data();
     const float* m2 = m2_.data();
     float* out = w2.data();
@@ -155,8 +151,8 @@ SystemView IrlsSolver::Weighted(size_t c) {
       });
       return 0;
     });
-    holds_base_of_[k] = c;
-    holds_epoch_[k] = epoch_;
+    held_group_[k] = group_[c];
+    held_epoch_[k] = epoch_;
   }
   return SystemView(base_[c].b, w2);
 }

@@ -110,12 +110,12 @@ class IrlsSolver {
   auto WithRowWeight(F&& f) const;
 
   std::vector<CgSolver> cg_;            // one per channel, or one
-  std::vector<std::vector<float>> w2_;  // reweighted w2 buffers
-  std::vector<size_t> buffer_of_;       // channel c's buffer in w2_
-  // Which channel's base weights each buffer holds, and under which
-  // Reweight (its count), so that a shared buffer is made once.
-  std::vector<size_t> holds_base_of_;
-  std::vector<int64_t> holds_epoch_;
+  std::vector<std::vector<float>> w2_;  // reweighted w2: one per group, or one
+  std::vector<size_t> group_;           // channel c's weight group (WeightGroups)
+  // The group whose weights each buffer holds, and under which Reweight
+  // (its count), so that a buffer is made once for its group.
+  std::vector<size_t> held_group_;
+  std::vector<int64_t> held_epoch_;
   int64_t epoch_ = 0;           // Reweight calls so far
   std::vector<float> m2_;       // sum_c e_ic^2 at the last Reweight
   double reg_ = 0, scale_ = 1;  // the last Reweight's reg and rescaling

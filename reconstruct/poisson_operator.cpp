@@ -347,6 +347,22 @@ void BuildTargets(const ScreenedPoissonProblem& problem,
   FillSystem(problem, channel, op, b->data(), nullptr);
 }
 
+std::vector<size_t> WeightGroups(std::span<const SystemView> systems) {
+  std::vector<size_t> group(systems.size());
+  size_t groups = 0;
+  for (size_t c = 0; c < systems.size(); ++c) {
+    group[c] = groups;
+    for (size_t e = 0; e < c; ++e) {
+      if (SameWeights(systems[e], systems[c])) {
+        group[c] = group[e];
+        break;
+      }
+    }
+    if (group[c] == groups) ++groups;
+  }
+  return group;
+}
+
 std::vector<SystemView> Views(std::span<const LeastSquaresSystem> systems) {
   return {systems.begin(), systems.end()};
 }

@@ -177,6 +177,12 @@ inline bool SameWeights(const SystemView& a, const SystemView& b) {
   return a.w2.data() == b.w2.data() && a.w2.size() == b.w2.size();
 }
 
+/// The weight group of each system: systems whose weights are one buffer
+/// (SameWeights) share a group, numbered 0, 1, ... in order of their first
+/// system. What a solver makes from w2 (irls' reweighted w2, admm's W) it
+/// makes once per group.
+std::vector<size_t> WeightGroups(std::span<const SystemView> systems);
+
 /// Views of `systems`, which must outlive them.
 std::vector<SystemView> Views(std::span<const LeastSquaresSystem> systems);
 
