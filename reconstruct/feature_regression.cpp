@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <utility>
 
@@ -13,9 +14,6 @@
 namespace tgpt {
 namespace {
 
-// beta_0, one slope per channel of X' and, with albedo regressors, one per
-// channel of the albedo.
-constexpr int kUnknowns = 7;
 // Neighbours below this weight are skipped: exp(-d2 / 2) < 1e-4.
 constexpr float kMaxDistance2 = 18.42f;
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
@@ -309,26 +307,43 @@ void Pack(const FeatureRegressionOptions& o,
 // The weighted normal equations of one pixel's fit, in double, with M
 // unknowns: 4, or 7 with albedo regressors (a compile-time count, so that the
 // accumulation loops unroll).
+//
+// Row r holds A's row r (its upper triangle is used) padded to P = M rounded
+// up to 4, then the row's three right-hand sides and a pad. With AVX2 each
+// neighbour adds (w z_r) (z, 0..., t, 0) to every row, in whole vectors of
+// 4 doubles; without it, only A's upper triangle and b get their products.
+// The entries read get the same products, added in the same order, either
+// way (and no FMA: AddBoxAvx2), so the fit's bits do not depend on the CPU;
+// the lower triangle and the pads are computed and never read.
 template <int M>
 struct Fit {
   static constexpr int m = M;
-  double a[M][M];  // upper triangle used
-  double b[M][3];
+  static constexpr int kPadded = (M + 3) / 4 * 4;  // P
+  static constexpr int kRow = kPadded + 4;         // L
+  static constexpr int kVectors = kRow / 4;
+  using Lanes = double __attribute__((vector_size(32)));  // GCC's vector extension
+  alignas(32) double row[M][kRow];
   double w, w2;
   double noise;  // sum_j w_ij nu_j
   float lo[3], hi[3];
   float c_min;  // the smallest colour among the samples
+  internal::FitKernel kernel = internal::FitKernel::kBaseline;  // AddBox's instruction set
+
+  double& a(int r, int s) { return row[r][s]; }
+  double& b(int r, int c) { return row[r][kPadded + c]; }
 
   void Reset() {
-    std::fill(&a[0][0], &a[0][0] + M * M, 0.0);
-    std::fill(&b[0][0], &b[0][0] + M * 3, 0.0);
+    std::fill(&row[0][0], &row[0][0] + M * kRow, 0.0);
     w = w2 = noise = 0;
     std::fill(lo, lo + 3, kInfinity);
     std::fill(hi, hi + 3, -kInfinity);
     c_min = kInfinity;
   }
 
-  void Add(const Packed& p, const Packed& q) {
+  // Adds neighbour q of centre p. The two forms give the same bits (see
+  // the struct's comment); kAvx2 is for code compiled for AVX2 (AddBoxAvx2).
+  template <bool kAvx2>
+  [[gnu::always_inline]] void Add(const Packed& p, const Packed& q) {
     float d2 = 0;
     for (int k = 0; k < 7; ++k) {
       const float d = p.dist[k] - q.dist[k];
@@ -336,17 +351,44 @@ struct Fit {
     }
     if (!(d2 <= kMaxDistance2)) return;
     const double weight = std::exp(-0.5f * d2);  // float exp: the weight needs no more
-    const double z[kUnknowns] = {1.0,
-                                 double(q.reg[0]) - p.reg[0],
-                                 double(q.reg[1]) - p.reg[1],
-                                 double(q.reg[2]) - p.reg[2],
-                                 double(q.dist[0]) - p.dist[0],
-                                 double(q.dist[1]) - p.dist[1],
-                                 double(q.dist[2]) - p.dist[2]};
-    for (int r = 0; r < m; ++r) {
-      const double wz = weight * z[r];
-      for (int s = r; s < m; ++s) a[r][s] += wz * z[s];
-      for (int c = 0; c < 3; ++c) b[r][c] += wz * double(q.t[c]);
+    if constexpr (!kAvx2) {
+      // SSE2: A's upper triangle and b alone (on two-lane vectors the
+      // lower triangle and the pads would cost more than they save).
+      double z[M] = {1.0,
+                     double(q.reg[0]) - p.reg[0],
+                     double(q.reg[1]) - p.reg[1],
+                     double(q.reg[2]) - p.reg[2]};
+      if constexpr (M > 4) {
+        for (int c = 0; c < 3; ++c) z[4 + c] = double(q.dist[c]) - p.dist[c];
+      }
+      for (int r = 0; r < m; ++r) {
+        const double wz = weight * z[r];
+        for (int s = r; s < m; ++s) a(r, s) += wz * z[s];
+        for (int c = 0; c < 3; ++c) b(r, c) += wz * double(q.t[c]);
+      }
+    } else {
+      // AVX2: whole rows, (w z_r) (z, 0..., t, 0), in vectors of 4.
+      Lanes v[kVectors];
+      v[0] = Lanes{1.0,
+                   double(q.reg[0]) - p.reg[0],
+                   double(q.reg[1]) - p.reg[1],
+                   double(q.reg[2]) - p.reg[2]};
+      if constexpr (M > 4) {
+        v[1] = Lanes{double(q.dist[0]) - p.dist[0],
+                     double(q.dist[1]) - p.dist[1],
+                     double(q.dist[2]) - p.dist[2],
+                     0.0};
+      }
+      v[kVectors - 1] = Lanes{double(q.t[0]), double(q.t[1]), double(q.t[2]), 0.0};
+      for (int r = 0; r < m; ++r) {
+        const double wz = weight * v[r / 4][r % 4];
+        for (int k = 0; k < kVectors; ++k) {
+          Lanes sum;  // memcpy: row is doubles, read and written as vectors
+          std::memcpy(&sum, &row[r][4 * k], sizeof(sum));
+          sum += wz * v[k];
+          std::memcpy(&row[r][4 * k], &sum, sizeof(sum));
+        }
+      }
     }
     w += weight;
     w2 += weight * weight;
@@ -361,29 +403,29 @@ struct Fit {
   // beta_0 of each channel by Cholesky with the ridges (lambda_x on the
   // slopes of X', lambda on the others); false when singular.
   bool Solve(double ridge, double ridge_x, double out[3]) {
-    for (int r = 1; r < m; ++r) a[r][r] += (r <= 3 ? ridge_x : ridge) * w;
-    for (int j = 0; j < m; ++j) {  // a[j][i] becomes L(i, j)
-      double d = a[j][j];
-      for (int k = 0; k < j; ++k) d -= a[k][j] * a[k][j];
-      if (!(d > 1e-12 * a[j][j]) || !(d > 0)) return false;
-      a[j][j] = std::sqrt(d);
+    for (int r = 1; r < m; ++r) a(r, r) += (r <= 3 ? ridge_x : ridge) * w;
+    for (int j = 0; j < m; ++j) {  // a(j, i) becomes L(i, j)
+      double d = a(j, j);
+      for (int k = 0; k < j; ++k) d -= a(k, j) * a(k, j);
+      if (!(d > 1e-12 * a(j, j)) || !(d > 0)) return false;
+      a(j, j) = std::sqrt(d);
       for (int i = j + 1; i < m; ++i) {
-        double s = a[j][i];
-        for (int k = 0; k < j; ++k) s -= a[k][j] * a[k][i];
-        a[j][i] = s / a[j][j];
+        double s = a(j, i);
+        for (int k = 0; k < j; ++k) s -= a(k, j) * a(k, i);
+        a(j, i) = s / a(j, j);
       }
     }
     for (int c = 0; c < 3; ++c) {
       double y[M];
       for (int i = 0; i < m; ++i) {
-        double s = b[i][c];
-        for (int k = 0; k < i; ++k) s -= a[k][i] * y[k];
-        y[i] = s / a[i][i];
+        double s = b(i, c);
+        for (int k = 0; k < i; ++k) s -= a(k, i) * y[k];
+        y[i] = s / a(i, i);
       }
       for (int i = m - 1; i >= 0; --i) {
         double s = y[i];
-        for (int k = i + 1; k < m; ++k) s -= a[i][k] * y[k];
-        y[i] = s / a[i][i];
+        for (int k = i + 1; k < m; ++k) s -= a(i, k) * y[k];
+        y[i] = s / a(i, i);
       }
       if (!std::isfinite(y[0])) return false;
       out[c] = y[0];
@@ -412,6 +454,51 @@ float FeatureEdge(const std::vector<Packed>& frame, int width, int height, int p
 }
 
 // Adds the (2r+1)^2 box of `frame` around (cx, cy), clipped to the image.
+// Inlined into one function per instruction set (below).
+template <bool kAvx2, typename Fit>
+[[gnu::always_inline]] inline void AddBoxRows(const std::vector<Packed>& frame,
+                                              const Packed& centre,
+                                              int width,
+                                              int height,
+                                              int cx,
+                                              int cy,
+                                              int r,
+                                              Fit* fit) {
+  const int y0 = std::max(0, cy - r), y1 = std::min(height - 1, cy + r);
+  const int x0 = std::max(0, cx - r), x1 = std::min(width - 1, cx + r);
+  for (int y = y0; y <= y1; ++y) {
+    const Packed* row = frame.data() + int64_t(y) * width;
+    for (int x = x0; x <= x1; ++x) fit->template Add<kAvx2>(centre, row[x]);
+  }
+}
+
+template <typename Fit>
+void AddBoxBaseline(const std::vector<Packed>& frame,
+                    const Packed& centre,
+                    int width,
+                    int height,
+                    int cx,
+                    int cy,
+                    int r,
+                    Fit* fit) {
+  AddBoxRows<false>(frame, centre, width, height, cx, cy, r, fit);
+}
+
+// The same code for AVX2 (4 doubles a vector, against SSE2's 2), without
+// FMA: contracting a product and a sum would round once where the baseline
+// rounds twice, and the two would no longer give the same bits.
+template <typename Fit>
+[[gnu::target("avx2")]] void AddBoxAvx2(const std::vector<Packed>& frame,
+                                        const Packed& centre,
+                                        int width,
+                                        int height,
+                                        int cx,
+                                        int cy,
+                                        int r,
+                                        Fit* fit) {
+  AddBoxRows<true>(frame, centre, width, height, cx, cy, r, fit);
+}
+
 template <typename Fit>
 void AddBox(const std::vector<Packed>& frame,
             const Packed& centre,
@@ -421,11 +508,10 @@ void AddBox(const std::vector<Packed>& frame,
             int cy,
             int r,
             Fit* fit) {
-  const int y0 = std::max(0, cy - r), y1 = std::min(height - 1, cy + r);
-  const int x0 = std::max(0, cx - r), x1 = std::min(width - 1, cx + r);
-  for (int y = y0; y <= y1; ++y) {
-    const Packed* row = frame.data() + int64_t(y) * width;
-    for (int x = x0; x <= x1; ++x) fit->Add(centre, row[x]);
+  if (fit->kernel == internal::FitKernel::kAvx2) {
+    AddBoxAvx2(frame, centre, width, height, cx, cy, r, fit);
+  } else {
+    AddBoxBaseline(frame, centre, width, height, cx, cy, r, fit);
   }
 }
 
@@ -592,13 +678,15 @@ void FitFrame(const FeatureRegressionOptions& options,
               std::span<std::vector<float>> x,
               std::vector<int64_t>* fallbacks,
               std::vector<int64_t>* clamps,
-              std::vector<double>* effective) {
+              std::vector<double>* effective,
+              internal::FitKernel kernel) {
   const int64_t n = int64_t(width) * height;
   const int r = options.radius, rt = options.temporal_radius;
   const std::vector<Packed>& here = packed[size_t(k)];
   ForEachRow(height, [&](int y) {
     const size_t row = size_t(k) * size_t(height) + size_t(y);
     Fit<M> fit;
+    fit.kernel = kernel;
     for (int px = 0; px < width; ++px) {
       const size_t i = size_t(int64_t(y) * width + px);
       const Packed& p = here[i];
@@ -616,7 +704,7 @@ void FitFrame(const FeatureRegressionOptions& options,
           options.noise_ridge * fit.noise / fit.w;
       if (!fit.Solve(options.ridge, ridge_x, value)) {
         ++(*fallbacks)[row];
-        for (int c = 0; c < 3; ++c) value[c] = fit.b[0][c] / fit.w;
+        for (int c = 0; c < 3; ++c) value[c] = fit.b(0, c) / fit.w;
       }
       bool clamped = false;
       for (int c = 0; c < 3; ++c) {
@@ -670,6 +758,28 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
                          std::span<const FeatureFrame> frames,
                          std::span<std::vector<float>> x,
                          RegressionSummary* summary) {
+  return internal::RegressOnFeatures(
+      options, width, height, frames, x, summary, internal::BestFitKernel());
+}
+
+namespace internal {
+
+FitKernel BestFitKernel() {
+  static const FitKernel best =
+      __builtin_cpu_supports("avx2") ? FitKernel::kAvx2 : FitKernel::kBaseline;
+  return best;
+}
+
+Status RegressOnFeatures(const FeatureRegressionOptions& options,
+                         int width,
+                         int height,
+                         std::span<const FeatureFrame> frames,
+                         std::span<std::vector<float>> x,
+                         RegressionSummary* summary,
+                         FitKernel kernel) {
+  if (kernel == FitKernel::kAvx2 && BestFitKernel() != FitKernel::kAvx2) {
+    return Status::Error("feature regression: this CPU has no AVX2");
+  }
   TGPT_RETURN_IF_ERROR(options.Validate());
   TGPT_RETURN_IF_ERROR(CheckSizes(width, height, frames, x));
   const Stopwatch clock;
@@ -699,9 +809,11 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
   std::vector<double> effective(size_t(height) * frame_count);
   for (int k = 0; k < frame_count; ++k) {
     if (options.albedo_regressors) {
-      FitFrame<7>(options, width, height, frames, packed, k, x, &fallbacks, &clamps, &effective);
+      FitFrame<7>(
+          options, width, height, frames, packed, k, x, &fallbacks, &clamps, &effective, kernel);
     } else {
-      FitFrame<4>(options, width, height, frames, packed, k, x, &fallbacks, &clamps, &effective);
+      FitFrame<4>(
+          options, width, height, frames, packed, k, x, &fallbacks, &clamps, &effective, kernel);
     }
     s.max_gain_change = std::max(s.max_gain_change, KeepEnergy(frames[size_t(k)], k, n, x));
   }
@@ -715,5 +827,7 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
   *summary = s;
   return Status::Ok();
 }
+
+}  // namespace internal
 
 }  // namespace tgpt

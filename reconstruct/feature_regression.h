@@ -170,6 +170,24 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
 
 namespace internal {
 
+/// The instruction set of the fits' accumulation loop. Both give the same
+/// bits (the same products and sums in the same order, no FMA; a test
+/// compares them), so an output does not depend on the CPU it was made on.
+enum class FitKernel { kBaseline, kAvx2 };
+
+/// kAvx2 where the CPU has it, else kBaseline.
+FitKernel BestFitKernel();
+
+/// RegressOnFeatures with the fits' instruction set chosen (an error when
+/// the CPU lacks it). Exposed for the test above.
+Status RegressOnFeatures(const FeatureRegressionOptions& options,
+                         int width,
+                         int height,
+                         std::span<const FeatureFrame> frames,
+                         std::span<std::vector<float>> x,
+                         RegressionSummary* summary,
+                         FitKernel kernel);
+
 /// spread = 1.4826 median over the 5x5 box of |c - x| (clipped to the
 /// image; of an even count, the upper middle value): the colour's noise
 /// about the answer, robust to the outliers it is used to find. W x H

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <random>
@@ -59,11 +60,13 @@ struct Scene {
     return out;
   }
   // Runs the regression on a copy of x; returns the output channels.
-  std::vector<std::vector<float>> Run(const FeatureRegressionOptions& o,
-                                      RegressionSummary* summary = nullptr) const {
+  std::vector<std::vector<float>> Run(
+      const FeatureRegressionOptions& o,
+      RegressionSummary* summary = nullptr,
+      internal::FitKernel kernel = internal::BestFitKernel()) const {
     std::vector<std::vector<float>> out = {x[0], x[1], x[2]};
     RegressionSummary s;
-    const Status status = RegressOnFeatures(o, width, height, Frames(), out, &s);
+    const Status status = internal::RegressOnFeatures(o, width, height, Frames(), out, &s, kernel);
     EXPECT_TRUE(status.ok()) << status.message();
     if (summary) *summary = s;
     return out;
@@ -626,6 +629,38 @@ TEST(FeatureRegression, SameBitsForAnyThreadCount) {
       ASSERT_EQ(0, std::memcmp(one[c].data(), two[c].data(), one[c].size() * sizeof(float)))
           << "albedo regressors " << albedo;
     }
+  }
+}
+
+TEST(FeatureRegression, SameBitsOnEveryInstructionSet) {
+  // The AVX2 loop must give the baseline's bits (no FMA, the same sums in
+  // the same order), or an output would depend on the CPU it was made on.
+  if (internal::BestFitKernel() != internal::FitKernel::kAvx2) {
+    GTEST_SKIP() << "this CPU has no AVX2: there is one instruction set to compare";
+  }
+  Scene s = TwoSurfaces(64, 48, 3, 0.3f, 21);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-0.3f, 0.3f), shade(0.2f, 0.9f);
+  for (auto& v : s.variance) v.assign(s.color[0].size(), 0.09f);  // the noise ridge too
+  for (auto* m : {&s.forward_u, &s.forward_v, &s.backward_u, &s.backward_v}) {
+    m->resize(s.color[0].size());
+    for (float& v : *m) v = 1.5f + u(rng);  // fractional motion: temporal boxes too
+  }
+  for (auto& a : s.albedo) {
+    for (float& v : a) v = shade(rng);  // weights that differ from neighbour to neighbour
+  }
+  for (bool albedo : {false, true}) {
+    FeatureRegressionOptions o;
+    o.albedo_regressors = albedo;
+    RegressionSummary base_summary, wide_summary;
+    const auto base = s.Run(o, &base_summary, internal::FitKernel::kBaseline);
+    const auto wide = s.Run(o, &wide_summary, internal::FitKernel::kAvx2);
+    for (int c = 0; c < 3; ++c) {
+      ASSERT_EQ(0, std::memcmp(base[c].data(), wide[c].data(), base[c].size() * sizeof(float)))
+          << "albedo regressors " << albedo << ", channel " << c;
+    }
+    EXPECT_EQ(base_summary.effective_neighbours, wide_summary.effective_neighbours);
+    EXPECT_GT(base_summary.effective_neighbours, 10) << "the weights must mix many neighbours";
   }
 }
 
