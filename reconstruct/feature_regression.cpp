@@ -310,8 +310,9 @@ void Pack(const FeatureRegressionOptions& o,
 //
 // Row r holds A's row r (its upper triangle is used) padded to P = M rounded
 // up to 4, then the row's three right-hand sides and a pad. With AVX2 each
-// neighbour adds (w z_r) (z, 0..., t, 0) to every row, in whole vectors of
-// 4 doubles; without it, only A's upper triangle and b get their products.
+// neighbour adds (w z_r) (z, 0..., t, 0) to row r in whole vectors of 4
+// doubles, from the vector holding column r on; without it, only A's upper
+// triangle and b get their products.
 // The entries read get the same products, added in the same order, either
 // way (and no FMA: AddBoxAvx2), so the fit's bits do not depend on the CPU;
 // the lower triangle and the pads are computed and never read.
@@ -382,7 +383,10 @@ struct Fit {
       v[kVectors - 1] = Lanes{double(q.t[0]), double(q.t[1]), double(q.t[2]), 0.0};
       for (int r = 0; r < m; ++r) {
         const double wz = weight * v[r / 4][r % 4];
-        for (int k = 0; k < kVectors; ++k) {
+        // From the vector holding column r on: those before it are all in
+        // the lower triangle (rows 4-6 of the 7 unknowns skip A's first 4
+        // columns).
+        for (int k = r / 4; k < kVectors; ++k) {
           Lanes sum;  // memcpy: row is doubles, read and written as vectors
           std::memcpy(&sum, &row[r][4 * k], sizeof(sum));
           sum += wz * v[k];
