@@ -30,14 +30,20 @@ endif()
 # same code; frames and reconstructions were cmp-identical with and without it.
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG -fno-math-errno")
 
-add_compile_options(-Wall -Wextra)
+# -ffp-contract=off: GCC contracts a * b + c into one fused multiply-add by
+# default in C++ too, wherever the target has FMA (-march=native, x86-64-v3,
+# a function's target attribute). Off, a product and a sum round as written
+# whatever the CPU flags, so a build for a newer CPU gives the same bits, and
+# code written for two instruction sets to give the same bits (the feature
+# regression's AVX2 loop) does. Plain x86-64 has no FMA: its code is unchanged.
+add_compile_options(-Wall -Wextra -ffp-contract=off)
 # Link-time optimisation of Release builds: the renderer's inner loop calls
 # across its files (bsdf, shift, vertex, the Embree wrapper) on every bounce
 # of every offset path; inlining across them makes a gpt sample 2-5% faster
 # and a pt sample 0-2.5% (docs/scenes.md, Performance). The tests link the
 # same optimised libraries, so they test the code that ships. IEEE semantics
-# are kept (no -ffast-math; GCC in ISO C++ mode contracts no FMAs), so the
-# output is bit-identical to a build without it.
+# are kept (no -ffast-math, no FMA contraction: above), so the output is
+# bit-identical to a build without it.
 option(TGPT_LTO "Build Release with link-time optimisation when the compiler supports it" ON)
 if(TGPT_LTO AND NOT TGPT_SANITIZE)
   include(CheckIPOSupported)

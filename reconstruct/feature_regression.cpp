@@ -314,8 +314,9 @@ void Pack(const FeatureRegressionOptions& o,
 // doubles, from the vector holding column r on; without it, only A's upper
 // triangle and b get their products.
 // The entries read get the same products, added in the same order, either
-// way (and no FMA: AddBoxAvx2), so the fit's bits do not depend on the CPU;
-// the lower triangle and the pads are computed and never read.
+// way (and no FMA: AddBoxAvx2), so the kernel chosen does not change the
+// fit's bits; the rest the vectors cover (part of the lower triangle, the
+// pads) is computed and never read.
 template <int M>
 struct Fit {
   static constexpr int m = M;
@@ -323,12 +324,13 @@ struct Fit {
   static constexpr int kRow = kPadded + 4;         // L
   static constexpr int kVectors = kRow / 4;
   using Lanes = double __attribute__((vector_size(32)));  // GCC's vector extension
+  static_assert(kRow % 4 == 0 && kVectors == kPadded / 4 + 1 &&
+                sizeof(Lanes) == 4 * sizeof(double));
   alignas(32) double row[M][kRow];
   double w, w2;
   double noise;  // sum_j w_ij nu_j
   float lo[3], hi[3];
   float c_min;  // the smallest colour among the samples
-  internal::FitKernel kernel = internal::FitKernel::kBaseline;  // AddBox's instruction set
 
   double& a(int r, int s) { return row[r][s]; }
   double& b(int r, int c) { return row[r][kPadded + c]; }
@@ -476,20 +478,10 @@ template <bool kAvx2, typename Fit>
   }
 }
 
-template <typename Fit>
-void AddBoxBaseline(const std::vector<Packed>& frame,
-                    const Packed& centre,
-                    int width,
-                    int height,
-                    int cx,
-                    int cy,
-                    int r,
-                    Fit* fit) {
-  AddBoxRows<false>(frame, centre, width, height, cx, cy, r, fit);
-}
-
+#if defined(__x86_64__)
 // The same code for AVX2 (4 doubles a vector, against SSE2's 2), without
-// FMA: contracting a product and a sum would round once where the baseline
+// FMA (target "avx2" does not enable it, and -ffp-contract=off, CMakeLists.txt):
+// contracting a product and a sum would round once where the baseline
 // rounds twice, and the two would no longer give the same bits.
 template <typename Fit>
 [[gnu::target("avx2")]] void AddBoxAvx2(const std::vector<Packed>& frame,
@@ -502,6 +494,7 @@ template <typename Fit>
                                         Fit* fit) {
   AddBoxRows<true>(frame, centre, width, height, cx, cy, r, fit);
 }
+#endif
 
 template <typename Fit>
 void AddBox(const std::vector<Packed>& frame,
@@ -511,12 +504,15 @@ void AddBox(const std::vector<Packed>& frame,
             int cx,
             int cy,
             int r,
+            internal::FitKernel kernel,
             Fit* fit) {
-  if (fit->kernel == internal::FitKernel::kAvx2) {
+#if defined(__x86_64__)
+  if (kernel == internal::FitKernel::kAvx2) {
     AddBoxAvx2(frame, centre, width, height, cx, cy, r, fit);
-  } else {
-    AddBoxBaseline(frame, centre, width, height, cx, cy, r, fit);
+    return;
   }
+#endif
+  AddBoxRows<false>(frame, centre, width, height, cx, cy, r, fit);
 }
 
 // Follows pixel (px, py) of frame k into frames k + s, k + 2s, ... (s = +1
@@ -572,10 +568,11 @@ void AddTracks(std::span<const FeatureFrame> frames,
                int px,
                int py,
                int r,
+               internal::FitKernel kernel,
                Fit* fit) {
   for (int s : {+1, -1}) {
     FollowTrack(frames, width, height, k, s, reach, px, py, r, [&](int j, int x, int y) {
-      AddBox(packed[size_t(j)], centre, width, height, x, y, r, fit);
+      AddBox(packed[size_t(j)], centre, width, height, x, y, r, kernel, fit);
     });
   }
 }
@@ -690,14 +687,14 @@ void FitFrame(const FeatureRegressionOptions& options,
   ForEachRow(height, [&](int y) {
     const size_t row = size_t(k) * size_t(height) + size_t(y);
     Fit<M> fit;
-    fit.kernel = kernel;
     for (int px = 0; px < width; ++px) {
       const size_t i = size_t(int64_t(y) * width + px);
       const Packed& p = here[i];
       fit.Reset();
-      AddBox(here, p, width, height, px, y, r, &fit);
+      AddBox(here, p, width, height, px, y, r, kernel, &fit);
       if (rt > 0) {
-        AddTracks(frames, packed, p, width, height, k, options.temporal_frames, px, y, rt, &fit);
+        AddTracks(
+            frames, packed, p, width, height, k, options.temporal_frames, px, y, rt, kernel, &fit);
       }
       (*effective)[row] += fit.w * fit.w / fit.w2;
       double value[3];
@@ -768,10 +765,17 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
 
 namespace internal {
 
+bool Supported(FitKernel kernel) {
+#if defined(__x86_64__)
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  return kernel == FitKernel::kBaseline || avx2;
+#else
+  return kernel == FitKernel::kBaseline;
+#endif
+}
+
 FitKernel BestFitKernel() {
-  static const FitKernel best =
-      __builtin_cpu_supports("avx2") ? FitKernel::kAvx2 : FitKernel::kBaseline;
-  return best;
+  return Supported(FitKernel::kAvx2) ? FitKernel::kAvx2 : FitKernel::kBaseline;
 }
 
 Status RegressOnFeatures(const FeatureRegressionOptions& options,
@@ -781,9 +785,7 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
                          std::span<std::vector<float>> x,
                          RegressionSummary* summary,
                          FitKernel kernel) {
-  if (kernel == FitKernel::kAvx2 && BestFitKernel() != FitKernel::kAvx2) {
-    return Status::Error("feature regression: this CPU has no AVX2");
-  }
+  if (!Supported(kernel)) return Status::Error("feature regression: this CPU has no AVX2");
   TGPT_RETURN_IF_ERROR(options.Validate());
   TGPT_RETURN_IF_ERROR(CheckSizes(width, height, frames, x));
   const Stopwatch clock;

@@ -170,16 +170,21 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
 
 namespace internal {
 
-/// The instruction set of the fits' accumulation loop. Both give the same
-/// bits (the same products and sums in the same order, no FMA; a test
-/// compares them), so an output does not depend on the CPU it was made on.
+/// The instruction set of the fits' accumulation loop (AVX2: x86-64 only).
+/// The kernel does not change the bits (the same products and sums in the
+/// same order, no FMA; a test compares them). The weights' expf and the
+/// depth's logf are glibc's, which picks its code by CPU, so an output is
+/// not promised to be the same bits on every CPU.
 enum class FitKernel { kBaseline, kAvx2 };
 
-/// kAvx2 where the CPU has it, else kBaseline.
+/// Whether this CPU can run the kernel (kBaseline: always).
+bool Supported(FitKernel kernel);
+
+/// kAvx2 where Supported, else kBaseline.
 FitKernel BestFitKernel();
 
 /// RegressOnFeatures with the fits' instruction set chosen (an error when
-/// the CPU lacks it). Exposed for the test above.
+/// the CPU cannot run it). Exposed for its test (SameBitsOnEveryInstructionSet).
 Status RegressOnFeatures(const FeatureRegressionOptions& options,
                          int width,
                          int height,

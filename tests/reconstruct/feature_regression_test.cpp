@@ -1,7 +1,8 @@
 // The feature regression (reconstruct/feature_regression.h): exact recovery
 // where the answer is known, energy kept when fireflies are moved, no
 // negative output, scale equivariance, degenerate shapes, motion-compensated
-// neighbours, and the same bits for any thread count.
+// neighbours, and the same bits for any thread count and either instruction
+// set of the fits.
 #include "reconstruct/feature_regression.h"
 
 #include <gtest/gtest.h>
@@ -635,7 +636,7 @@ TEST(FeatureRegression, SameBitsForAnyThreadCount) {
 TEST(FeatureRegression, SameBitsOnEveryInstructionSet) {
   // The AVX2 loop must give the baseline's bits (no FMA, the same sums in
   // the same order), or an output would depend on the CPU it was made on.
-  if (internal::BestFitKernel() != internal::FitKernel::kAvx2) {
+  if (!internal::Supported(internal::FitKernel::kAvx2)) {
     GTEST_SKIP() << "this CPU has no AVX2: there is one instruction set to compare";
   }
   Scene s = TwoSurfaces(64, 48, 3, 0.3f, 21);
@@ -659,8 +660,12 @@ TEST(FeatureRegression, SameBitsOnEveryInstructionSet) {
       ASSERT_EQ(0, std::memcmp(base[c].data(), wide[c].data(), base[c].size() * sizeof(float)))
           << "albedo regressors " << albedo << ", channel " << c;
     }
+    EXPECT_EQ(base_summary.fallbacks, wide_summary.fallbacks);
+    EXPECT_EQ(base_summary.clamped, wide_summary.clamped);
     EXPECT_EQ(base_summary.effective_neighbours, wide_summary.effective_neighbours);
     EXPECT_GT(base_summary.effective_neighbours, 10) << "the weights must mix many neighbours";
+    // Most pixels must be the fit's own value, not a clamp to the range.
+    EXPECT_LT(base_summary.clamped, base_summary.pixels / 4);
   }
 }
 
