@@ -459,21 +459,21 @@ float FeatureEdge(const std::vector<Packed>& frame, int width, int height, int p
   return edge;
 }
 
-// Adds the (2r+1)^2 box of `frame` around (cx, cy), clipped to the image.
-// Inlined into one function per instruction set (below).
+// The (2r+1)^2 box of a frame's packed pixels around (cx, cy), clipped to
+// the image.
+struct Box {
+  const std::vector<Packed>& frame;
+  int width, height, cx, cy, r;
+};
+
+// Adds the box's pixels to the fit of `centre`. Inlined into one function
+// per instruction set (below).
 template <bool kAvx2, typename Fit>
-[[gnu::always_inline]] inline void AddBoxRows(const std::vector<Packed>& frame,
-                                              const Packed& centre,
-                                              int width,
-                                              int height,
-                                              int cx,
-                                              int cy,
-                                              int r,
-                                              Fit* fit) {
-  const int y0 = std::max(0, cy - r), y1 = std::min(height - 1, cy + r);
-  const int x0 = std::max(0, cx - r), x1 = std::min(width - 1, cx + r);
+[[gnu::always_inline]] inline void AddBoxRows(const Box& box, const Packed& centre, Fit* fit) {
+  const int y0 = std::max(0, box.cy - box.r), y1 = std::min(box.height - 1, box.cy + box.r);
+  const int x0 = std::max(0, box.cx - box.r), x1 = std::min(box.width - 1, box.cx + box.r);
   for (int y = y0; y <= y1; ++y) {
-    const Packed* row = frame.data() + int64_t(y) * width;
+    const Packed* row = box.frame.data() + int64_t(y) * box.width;
     for (int x = x0; x <= x1; ++x) fit->template Add<kAvx2>(centre, row[x]);
   }
 }
@@ -484,35 +484,20 @@ template <bool kAvx2, typename Fit>
 // contracting a product and a sum would round once where the baseline
 // rounds twice, and the two would no longer give the same bits.
 template <typename Fit>
-[[gnu::target("avx2")]] void AddBoxAvx2(const std::vector<Packed>& frame,
-                                        const Packed& centre,
-                                        int width,
-                                        int height,
-                                        int cx,
-                                        int cy,
-                                        int r,
-                                        Fit* fit) {
-  AddBoxRows<true>(frame, centre, width, height, cx, cy, r, fit);
+[[gnu::target("avx2")]] void AddBoxAvx2(const Box& box, const Packed& centre, Fit* fit) {
+  AddBoxRows<true>(box, centre, fit);
 }
 #endif
 
 template <typename Fit>
-void AddBox(const std::vector<Packed>& frame,
-            const Packed& centre,
-            int width,
-            int height,
-            int cx,
-            int cy,
-            int r,
-            internal::FitKernel kernel,
-            Fit* fit) {
+void AddBox(const Box& box, const Packed& centre, internal::FitKernel kernel, Fit* fit) {
 #if defined(__x86_64__)
   if (kernel == internal::FitKernel::kAvx2) {
-    AddBoxAvx2(frame, centre, width, height, cx, cy, r, fit);
+    AddBoxAvx2(box, centre, fit);
     return;
   }
 #endif
-  AddBoxRows<false>(frame, centre, width, height, cx, cy, r, fit);
+  AddBoxRows<false>(box, centre, fit);
 }
 
 // Follows pixel (px, py) of frame k into frames k + s, k + 2s, ... (s = +1
@@ -572,7 +557,7 @@ void AddTracks(std::span<const FeatureFrame> frames,
                Fit* fit) {
   for (int s : {+1, -1}) {
     FollowTrack(frames, width, height, k, s, reach, px, py, r, [&](int j, int x, int y) {
-      AddBox(packed[size_t(j)], centre, width, height, x, y, r, kernel, fit);
+      AddBox(Box{packed[size_t(j)], width, height, x, y, r}, centre, kernel, fit);
     });
   }
 }
@@ -691,7 +676,7 @@ void FitFrame(const FeatureRegressionOptions& options,
       const size_t i = size_t(int64_t(y) * width + px);
       const Packed& p = here[i];
       fit.Reset();
-      AddBox(here, p, width, height, px, y, r, kernel, &fit);
+      AddBox(Box{here, width, height, px, y, r}, p, kernel, &fit);
       if (rt > 0) {
         AddTracks(
             frames, packed, p, width, height, k, options.temporal_frames, px, y, rt, kernel, &fit);
