@@ -621,7 +621,7 @@ double KeepEnergy(const FeatureFrame& f, int k, int64_t n, std::span<std::vector
 Status CheckSizes(int width,
                   int height,
                   std::span<const FeatureFrame> frames,
-                  std::span<std::vector<float>> x) {
+                  std::span<const std::vector<float>> x) {
   const int64_t n = int64_t(width) * height;
   const int64_t k = int64_t(frames.size());
   if (width < 1 || height < 1 || k < 1 || x.size() != 3) {
@@ -652,6 +652,39 @@ Status CheckSizes(int width,
   return Status::Ok();
 }
 
+// A window's packed frames, with what the fits read besides.
+struct PackedWindow {
+  const FeatureRegressionOptions& options;
+  int width, height;
+  std::span<const FeatureFrame> frames;
+  const std::vector<std::vector<Packed>>& packed;
+  internal::FitKernel kernel;
+};
+
+// Fills `fit` with pixel (px, py) of frame k's neighbourhood: its box in
+// frame k and, with a temporal radius, the boxes along its tracks.
+template <int M>
+void AccumulatePixel(const PackedWindow& w, int k, int px, int py, Fit<M>* fit) {
+  const std::vector<Packed>& here = w.packed[size_t(k)];
+  const Packed& p = here[size_t(int64_t(py) * w.width + px)];
+  fit->Reset();
+  AddBox(Box{here, w.width, w.height, px, py, w.options.radius}, p, w.kernel, fit);
+  if (w.options.temporal_radius > 0) {
+    AddTracks(w.frames,
+              w.packed,
+              p,
+              w.width,
+              w.height,
+              k,
+              w.options.temporal_frames,
+              px,
+              py,
+              w.options.temporal_radius,
+              w.kernel,
+              fit);
+  }
+}
+
 // Fits every pixel of frame k (RegressOnFeatures' loop body), with M
 // unknowns, and adds the per-row counts.
 template <int M>
@@ -667,20 +700,14 @@ void FitFrame(const FeatureRegressionOptions& options,
               std::vector<double>* effective,
               internal::FitKernel kernel) {
   const int64_t n = int64_t(width) * height;
-  const int r = options.radius, rt = options.temporal_radius;
   const std::vector<Packed>& here = packed[size_t(k)];
+  const PackedWindow window{options, width, height, frames, packed, kernel};
   ForEachRow(height, [&](int y) {
     const size_t row = size_t(k) * size_t(height) + size_t(y);
     Fit<M> fit;
     for (int px = 0; px < width; ++px) {
       const size_t i = size_t(int64_t(y) * width + px);
-      const Packed& p = here[i];
-      fit.Reset();
-      AddBox(Box{here, width, height, px, y, r}, p, kernel, &fit);
-      if (rt > 0) {
-        AddTracks(
-            frames, packed, p, width, height, k, options.temporal_frames, px, y, rt, kernel, &fit);
-      }
+      AccumulatePixel(window, k, px, y, &fit);
       (*effective)[row] += fit.w * fit.w / fit.w2;
       double value[3];
       const double ridge_x =
@@ -704,6 +731,47 @@ void FitFrame(const FeatureRegressionOptions& options,
       (*clamps)[row] += clamped;
     }
   });
+}
+
+// Packs every frame of the window (Prepare, Pack, SpreadOverTime) and
+// returns sum |C - clamped C| / sum |C| (RegressionSummary::moved_energy).
+double PackFrames(const FeatureRegressionOptions& options,
+                  int width,
+                  int height,
+                  std::span<const FeatureFrame> frames,
+                  std::span<const std::vector<float>> x,
+                  std::vector<std::vector<Packed>>* packed) {
+  const int64_t n = int64_t(width) * height;
+  const int frame_count = int(frames.size());
+  packed->assign(static_cast<size_t>(frame_count), {});
+  std::vector<std::array<std::vector<float>, 3>> excess(static_cast<size_t>(frame_count));
+  double moved = 0, energy = 0;
+  for (int k = 0; k < frame_count; ++k) {
+    Prepared p;
+    Prepare(options, width, height, frames[size_t(k)], x.data(), int64_t(k) * n, &p);
+    Pack(options, width, height, frames[size_t(k)], p, &(*packed)[size_t(k)]);
+    for (int c = 0; c < 3; ++c) excess[size_t(k)][size_t(c)] = std::move(p.excess[c]);
+    moved += p.moved;
+    energy += p.energy;
+  }
+  const int rt = options.temporal_radius;
+  SpreadOverTime(frames, width, height, rt > 0 ? options.temporal_frames : 0, excess, packed);
+  return energy > 0 ? moved / energy : 0;
+}
+
+// Appends pixel (px, py) of frame k's normal equations as Fit<M> holds them
+// before the solve: A's upper triangle row by row, b, then w, w2 and noise.
+template <int M>
+void AppendEquations(const PackedWindow& w, int k, int px, int py, std::vector<double>* out) {
+  Fit<M> fit;
+  AccumulatePixel(w, k, px, py, &fit);
+  for (int r = 0; r < M; ++r) {
+    for (int s = r; s < M; ++s) out->push_back(fit.a(r, s));
+  }
+  for (int r = 0; r < M; ++r) {
+    for (int c = 0; c < 3; ++c) out->push_back(fit.b(r, c));
+  }
+  out->insert(out->end(), {fit.w, fit.w2, fit.noise});
 }
 
 }  // namespace
@@ -779,21 +847,8 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
   RegressionSummary s;
   s.pixels = n * frame_count;
   s.albedo_regressors = options.albedo_regressors;
-  std::vector<std::vector<Packed>> packed(static_cast<size_t>(frame_count));
-  std::vector<std::array<std::vector<float>, 3>> excess(static_cast<size_t>(frame_count));
-  double moved = 0, energy = 0;
-  for (int k = 0; k < frame_count; ++k) {
-    Prepared p;
-    Prepare(options, width, height, frames[size_t(k)], x.data(), int64_t(k) * n, &p);
-    Pack(options, width, height, frames[size_t(k)], p, &packed[size_t(k)]);
-    for (int c = 0; c < 3; ++c) excess[size_t(k)][size_t(c)] = std::move(p.excess[c]);
-    moved += p.moved;
-    energy += p.energy;
-  }
-  s.moved_energy = energy > 0 ? moved / energy : 0;
-  const int rt = options.temporal_radius;
-  SpreadOverTime(frames, width, height, rt > 0 ? options.temporal_frames : 0, excess, &packed);
-  excess.clear();
+  std::vector<std::vector<Packed>> packed;
+  s.moved_energy = PackFrames(options, width, height, frames, x, &packed);
   // Per-row counts, summed in row order afterwards (the same for any thread count).
   std::vector<int64_t> fallbacks(size_t(height) * frame_count),
       clamps(size_t(height) * frame_count);
@@ -816,6 +871,34 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
   s.effective_neighbours /= double(s.pixels);
   s.seconds = clock.Seconds();
   *summary = s;
+  return Status::Ok();
+}
+
+Status FitEquations(const FeatureRegressionOptions& options,
+                    int width,
+                    int height,
+                    std::span<const FeatureFrame> frames,
+                    std::span<const std::vector<float>> x,
+                    FitKernel kernel,
+                    std::vector<double>* equations) {
+  if (!Supported(kernel)) return Status::Error("feature regression: this CPU has no AVX2");
+  TGPT_RETURN_IF_ERROR(options.Validate());
+  TGPT_RETURN_IF_ERROR(CheckSizes(width, height, frames, x));
+  std::vector<std::vector<Packed>> packed;
+  PackFrames(options, width, height, frames, x, &packed);
+  equations->clear();
+  const PackedWindow window{options, width, height, frames, packed, kernel};
+  for (int k = 0; k < int(frames.size()); ++k) {
+    for (int py = 0; py < height; ++py) {
+      for (int px = 0; px < width; ++px) {
+        if (options.albedo_regressors) {
+          AppendEquations<7>(window, k, px, py, equations);
+        } else {
+          AppendEquations<4>(window, k, px, py, equations);
+        }
+      }
+    }
+  }
   return Status::Ok();
 }
 

@@ -193,6 +193,19 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
                          RegressionSummary* summary,
                          FitKernel kernel);
 
+/// Every pixel's normal equations as its fit accumulates them before the
+/// solve, frame by frame and row by row: A's upper triangle row by row, b
+/// (M x 3), then sum w, sum w^2 and sum w nu, M = 4, or 7 with albedo
+/// regressors. Exposed so that a test can compare the kernels' doubles bit
+/// for bit, which the float output would round away.
+Status FitEquations(const FeatureRegressionOptions& options,
+                    int width,
+                    int height,
+                    std::span<const FeatureFrame> frames,
+                    std::span<const std::vector<float>> x,
+                    FitKernel kernel,
+                    std::vector<double>* equations);
+
 /// spread = 1.4826 median over the 5x5 box of |c - x| (clipped to the
 /// image; of an even count, the upper middle value): the colour's noise
 /// about the answer, robust to the outliers it is used to find. W x H

@@ -660,6 +660,28 @@ TEST(FeatureRegression, SameBitsOnEveryInstructionSet) {
       ASSERT_EQ(0, std::memcmp(base[c].data(), wide[c].data(), base[c].size() * sizeof(float)))
           << "albedo regressors " << albedo << ", channel " << c;
     }
+    // The normal equations themselves, in double: a product associated
+    // otherwise, or one addition out of order, shows here even where the
+    // float output rounds it away.
+    std::vector<double> base_equations, wide_equations;
+    const std::vector<std::vector<float>> x = {s.x[0], s.x[1], s.x[2]};
+    ASSERT_TRUE(
+        internal::FitEquations(
+            o, s.width, s.height, s.Frames(), x, internal::FitKernel::kBaseline, &base_equations)
+            .ok());
+    ASSERT_TRUE(
+        internal::FitEquations(
+            o, s.width, s.height, s.Frames(), x, internal::FitKernel::kAvx2, &wide_equations)
+            .ok());
+    const size_t per_pixel = albedo ? 28 + 21 + 3 : 10 + 12 + 3;
+    ASSERT_EQ(base_equations.size(), per_pixel * s.x[0].size());
+    ASSERT_EQ(base_equations.size(), wide_equations.size());
+    size_t differ = 0;
+    for (size_t i = 0; i < base_equations.size(); ++i) {
+      differ += std::memcmp(&base_equations[i], &wide_equations[i], sizeof(double)) != 0;
+    }
+    EXPECT_EQ(differ, 0u) << "of " << base_equations.size() << " doubles, albedo regressors "
+                          << albedo;
     EXPECT_EQ(base_summary.fallbacks, wide_summary.fallbacks);
     EXPECT_EQ(base_summary.clamped, wide_summary.clamped);
     EXPECT_EQ(base_summary.effective_neighbours, wide_summary.effective_neighbours);
