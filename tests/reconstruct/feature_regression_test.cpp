@@ -660,9 +660,11 @@ TEST(FeatureRegression, SameBitsOnEveryInstructionSet) {
       ASSERT_EQ(0, std::memcmp(base[c].data(), wide[c].data(), base[c].size() * sizeof(float)))
           << "albedo regressors " << albedo << ", channel " << c;
     }
-    // The normal equations themselves, in double: a product associated
-    // otherwise, or one addition out of order, shows here even where the
-    // float output rounds it away.
+    // The normal equations themselves, in double: an addition out of order,
+    // or a product left out, shows here even where the float output rounds
+    // it away. ((w z_s) z_r for (w z_r) z_s would not: w z is exact in
+    // double, w a float and z a difference of floats, so both orders round
+    // the same exact product once.)
     std::vector<double> base_equations, wide_equations;
     const std::vector<std::vector<float>> x = {s.x[0], s.x[1], s.x[2]};
     ASSERT_TRUE(
