@@ -831,6 +831,22 @@ FitKernel BestFitKernel() {
   return Supported(FitKernel::kAvx2) ? FitKernel::kAvx2 : FitKernel::kBaseline;
 }
 
+namespace {
+
+// What RegressOnFeatures and FitEquations check before they start.
+Status CheckInputs(const FeatureRegressionOptions& options,
+                   int width,
+                   int height,
+                   std::span<const FeatureFrame> frames,
+                   std::span<const std::vector<float>> x,
+                   FitKernel kernel) {
+  if (!Supported(kernel)) return Status::Error("feature regression: this CPU has no AVX2");
+  TGPT_RETURN_IF_ERROR(options.Validate());
+  return CheckSizes(width, height, frames, x);
+}
+
+}  // namespace
+
 Status RegressOnFeatures(const FeatureRegressionOptions& options,
                          int width,
                          int height,
@@ -838,9 +854,7 @@ Status RegressOnFeatures(const FeatureRegressionOptions& options,
                          std::span<std::vector<float>> x,
                          RegressionSummary* summary,
                          FitKernel kernel) {
-  if (!Supported(kernel)) return Status::Error("feature regression: this CPU has no AVX2");
-  TGPT_RETURN_IF_ERROR(options.Validate());
-  TGPT_RETURN_IF_ERROR(CheckSizes(width, height, frames, x));
+  TGPT_RETURN_IF_ERROR(CheckInputs(options, width, height, frames, x, kernel));
   const Stopwatch clock;
   const int64_t n = int64_t(width) * height;
   const int frame_count = int(frames.size());
@@ -881,9 +895,7 @@ Status FitEquations(const FeatureRegressionOptions& options,
                     std::span<const std::vector<float>> x,
                     FitKernel kernel,
                     std::vector<double>* equations) {
-  if (!Supported(kernel)) return Status::Error("feature regression: this CPU has no AVX2");
-  TGPT_RETURN_IF_ERROR(options.Validate());
-  TGPT_RETURN_IF_ERROR(CheckSizes(width, height, frames, x));
+  TGPT_RETURN_IF_ERROR(CheckInputs(options, width, height, frames, x, kernel));
   std::vector<std::vector<Packed>> packed;
   PackFrames(options, width, height, frames, x, &packed);
   equations->clear();
