@@ -55,6 +55,36 @@ TEST(Texture, BilinearIsExactAtTexelCentresAndWraps) {
   EXPECT_DOUBLE_EQ(t->Lookup(1e5 + 0.75, 0.5, 0).z, 1);
 }
 
+TEST(Texture, BilinearWrapsLikeTheRepeatedImageEverywhere) {
+  // Odd sides, distinct texels, and uv on a grid of eighths from
+  // -3 to 3 (exact in double, like u * w - 0.5), so that every lookup must
+  // equal, bit for bit, an independent bilinear blend of texels taken
+  // modulo the sides: inside [0, 1), at the seams and many periods away.
+  const int w = 5, h = 3;
+  std::vector<float> rgb;
+  for (int i = 0; i < w * h * 3; ++i) rgb.push_back(float((i * 37) % 101) / 100.0f);
+  const auto t = Make(w, h, rgb);
+  auto texel = [&](int x, int y, int c) {
+    x = ((x % w) + w) % w;
+    y = ((y % h) + h) % h;
+    return double(rgb[size_t((y * w + x) * 3 + c)]);
+  };
+  for (int a = -24; a <= 24; ++a) {
+    for (int b = -24; b <= 24; ++b) {
+      const double u = a / 8.0, v = b / 8.0;
+      const double x = u * w - 0.5, y = v * h - 0.5;
+      const int ix = int(std::floor(x)), iy = int(std::floor(y));
+      const double tx = x - ix, ty = y - iy;
+      const Vec3 got = t->Lookup(u, v, 0);
+      for (int c = 0; c < 3; ++c) {
+        const double want = (texel(ix, iy, c) * (1 - tx) + texel(ix + 1, iy, c) * tx) * (1 - ty) +
+                            (texel(ix, iy + 1, c) * (1 - tx) + texel(ix + 1, iy + 1, c) * tx) * ty;
+        ASSERT_EQ(got[c], want) << "u " << u << " v " << v << " channel " << c;
+      }
+    }
+  }
+}
+
 TEST(Texture, WideFootprintsReadTheMipMeans) {
   const auto t = Make(64, 32, Checker(64, 32));
   EXPECT_EQ(t->levels(), 7);  // 64x32 ... 1x1
