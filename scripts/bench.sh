@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # make bench: everything in docs/benchmarks.md, written to out/bench/.
 # Google Benchmark kernels and solvers (medians of 3), the IRLS schedule
-# sweep, the 720p solver table, the stability sweep, the renderer's cost, the
+# sweep, the 720p solver table, the stability sweep, a solve-free L1 method's
+# iteration count (about a minute), the renderer's cost, the
 # scene benchmark (every solver against pt at equal time and denoisers) and
 # the temporal L1 aim on its inputs (about 3 minutes), the
 # scaling runs, and the figures (out/bench/figures/, copied to docs/img/).
@@ -22,6 +23,8 @@ python3 bench/solver_table.py "$build" out/bench/table $quick | tee out/bench/so
 # matplotlib comes from Debian's python3-matplotlib: use Debian's python3.
 py=python3
 [ -x /usr/bin/python3 ] && py=/usr/bin/python3
+# The PDHG iteration count of the L1 aim (numpy, through the Python module).
+$py bench/l1_first_order.py "$build" out/bench/l1_first_order | tee out/bench/l1_first_order.txt
 python3 bench/render_cost.py "$build" out/bench $quick | tee out/bench/render_cost.md
 python3 bench/scene_bench.py "$build" out/bench/scenes $quick ${REF_FROM:+--ref-from "$REF_FROM"} | tee out/bench/scene_bench.txt
 python3 bench/temporal_l1.py "$build" out/bench/scenes $quick | tee out/bench/temporal_l1.md
