@@ -2,8 +2,10 @@
 
 #include <unistd.h>
 
+#include <array>
 #include <atomic>
 #include <filesystem>
+#include <fstream>
 
 namespace tgpt {
 
@@ -23,8 +25,35 @@ AtomicFile::~AtomicFile() {
   if (!done_) Discard();
 }
 
+namespace {
+
+// Copies the file `from` into the existing file `to`, in full.
+Status CopyInto(const std::string& from, const std::string& to) {
+  std::ifstream in(from, std::ios::binary);
+  std::ofstream out(to, std::ios::binary);
+  if (!in || !out) return Errorf("{}: cannot open for writing", to);
+  std::array<char, 1 << 16> buffer;
+  while (in.read(buffer.data(), buffer.size()) || in.gcount() > 0) {
+    if (!out.write(buffer.data(), in.gcount())) break;
+  }
+  out.flush();
+  if (!out || in.bad()) return Errorf("{}: cannot write", to);
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status AtomicFile::Commit() {
   std::error_code ec;
+  // A device or FIFO (/dev/null, /dev/stdout, a pipe) takes the bytes: a
+  // rename would replace it with a regular file (and, for root, replace
+  // /dev/null for every process on the machine).
+  const fs::file_status target = fs::status(path_, ec);
+  if (!ec && fs::exists(target) && !fs::is_regular_file(target) && !fs::is_directory(target)) {
+    const Status s = CopyInto(temp_, path_);
+    Discard();
+    return s;
+  }
   fs::rename(temp_, path_, ec);
   if (ec) {
     Discard();

@@ -4,6 +4,9 @@
 // so the rename never crosses a file system) and renamed over the target by
 // Commit(). A writer that fails, returns early or throws leaves no partial
 // file: the destructor removes the temporary file unless it was committed.
+// A target that exists and is neither a regular file nor a folder (a device
+// such as /dev/null or /dev/stdout, a FIFO) is written into instead, since a
+// rename would replace it with a regular file.
 #pragma once
 
 #include <string>
@@ -26,7 +29,8 @@ class AtomicFile {
   /// The file it becomes.
   const std::string& path() const { return path_; }
 
-  /// Renames the temporary file to path(); an error names path().
+  /// Renames the temporary file to path() (or copies it into a device or
+  /// FIFO there, then removes it); an error names path().
   Status Commit();
   /// Removes the temporary file (also done by the destructor when not committed).
   void Discard();

@@ -1,7 +1,10 @@
 // AtomicFile: a file appears whole at Commit() or not at all.
 #include "io/atomic_file.h"
 
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -60,6 +63,36 @@ TEST(AtomicFile, ACommitThatCannotRenameNamesThePath) {
   const Status s = file.Commit();  // nothing was written
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("missing/out.txt"), std::string::npos) << s.message();
+}
+
+TEST(AtomicFile, AFifoTargetReceivesTheBytesAndStaysAFifo) {
+  // A device or FIFO (`--json /dev/null`, `--out /dev/stdout`, a pipe) is
+  // written into, not replaced: a rename would put a regular file in its
+  // place, and for root that means /dev/null for every process. A FIFO
+  // stands in for the devices, which a test must not risk replacing. Its
+  // reader is opened first and does not block, so the writer's open does
+  // not either, and a rename in place of the write fails the test instead
+  // of hanging it.
+  testing::ScratchDir dir;
+  const std::string fifo = dir.File("pipe");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const int reader = ::open(fifo.c_str(), O_RDONLY | O_NONBLOCK);
+  ASSERT_GE(reader, 0);
+  Status s;
+  {
+    AtomicFile file(fifo);
+    std::ofstream(file.temp_path()) << "through the pipe";
+    s = file.Commit();
+  }
+  std::string received;
+  char buffer[64];
+  for (ssize_t n; (n = ::read(reader, buffer, sizeof buffer)) > 0;)
+    received.append(buffer, size_t(n));
+  ::close(reader);
+  ASSERT_TRUE(s.ok()) << s.message();
+  EXPECT_EQ(received, "through the pipe");
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  EXPECT_EQ(FilesIn(dir.path()), 1);  // the FIFO; no temporary file left
 }
 
 }  // namespace
