@@ -6,6 +6,7 @@
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
+#include "io/layer_map.h"
 #include "io/memory.h"
 #include "io/sequence.h"
 #include "io/stopwatch.h"
@@ -157,6 +158,7 @@ int RunReconstruct(const ReconstructArgs& args) {
   } else {
     written.insert(written.end(), windows.begin(), windows.end());
   }
+  if (IsLayerMapFile(options.layers)) inputs.push_back(options.layers);
   if (Status s = CheckOutputsAreNotInputs(inputs, written); !s.ok()) return ReportError(s);
   if (Status s = CheckOutputsAreNotInputs(windows, outputs); !s.ok()) return ReportError(s);
   if (!args.solve_window && !outputs.empty()) {  // before the solve, not after it

@@ -263,9 +263,11 @@ Status LayerMap::ForFile(const std::string& path,
                          const FrameHeader& header,
                          const std::string& layers,
                          LayerMap* map) {
-  if (layers.ends_with(".json")) return FromJsonFile(layers, map);
+  if (IsLayerMapFile(layers)) return FromJsonFile(layers, map);
   return Detect(path, header, layers, map);
 }
+
+bool IsLayerMapFile(std::string_view layers) { return layers.ends_with(".json"); }
 
 Status LayerMap::MapHeader(const std::string& path, FrameHeader* header) const {
   if (is_identity()) return Status::Ok();

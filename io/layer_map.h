@@ -101,4 +101,9 @@ Status ReadMappedFrame(const std::string& path,
                        FrameBuffers* frame,
                        const std::vector<std::string>& channels = {});
 
+/// True when `layers` (the --layers value) is a JSON map's path (ending in
+/// .json) rather than a convention name: a file the run reads, which no
+/// output may overwrite.
+bool IsLayerMapFile(std::string_view layers);
+
 }  // namespace tgpt

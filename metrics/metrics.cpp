@@ -20,6 +20,10 @@ Status CheckColour(const FrameBuffers& a, const FrameBuffers& b) {
                   b.width(),
                   b.height());
   }
+  // Files always have a pixel; frames from memory (Python) may not, and
+  // OpenCV's blur for SSIM asserts on an empty image.
+  if (a.pixel_count() == 0)
+    return Errorf("metrics: the frames are empty ({}x{})", a.width(), a.height());
   return Status::Ok();
 }
 

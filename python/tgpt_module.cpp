@@ -92,6 +92,16 @@ FrameBuffers DictToFrame(const py::dict& d, const std::string& what) {
       throw PyError{fmt::format("{}: channel '{}' is not a 2-D array", what, name)};
     }
     if (width < 0) {
+      // The sides a file may have (ReadLimits), which also keeps them in int.
+      const int max_side = ReadLimits{}.max_dimension;
+      if (a.shape(0) > max_side || a.shape(1) > max_side) {
+        throw PyError{fmt::format("{}: channel '{}' is {}x{}; a side may be at most {}",
+                                  what,
+                                  name,
+                                  a.shape(1),
+                                  a.shape(0),
+                                  max_side)};
+      }
       height = int(a.shape(0));
       width = int(a.shape(1));
     } else if (a.shape(0) != height || a.shape(1) != width) {
@@ -325,6 +335,7 @@ py::object ReconstructPy(const std::string& in,
       inputs.push_back(r.sequence().path(i));
       outputs.push_back(out_pattern.Path(r.sequence().frame_number(i)));
     }
+    if (IsLayerMapFile(options.layers)) inputs.push_back(options.layers);
     ThrowIfError(CheckOutputsAreNotInputs(inputs, outputs));
     const std::filesystem::path folder = std::filesystem::path(outputs.front()).parent_path();
     std::error_code ec;
@@ -398,6 +409,9 @@ py::tuple SolvePy(const py::list& frames_in,
   ReconstructResult result;
   const int w = frames[0].width(), h = frames[0].height();
   const size_t n = size_t(w) * h;
+  // The solve releases the GIL and may empty `frames`, and another thread
+  // may grow `frames_in` meanwhile: the answer has count frames.
+  const size_t count = frames.size();
   {
     py::gil_scoped_release release;
     ThrowIfError(SequenceReconstructor::SolveFrames(options, &frames, &result));
@@ -406,7 +420,7 @@ py::tuple SolvePy(const py::list& frames_in,
   report["configuration"] = options.Fingerprint();
   py::list out;
   const char* names[3] = {"R", "G", "B"};
-  for (size_t k = 0; k < frames_in.size(); ++k) {
+  for (size_t k = 0; k < count; ++k) {
     py::dict d;
     for (int c = 0; c < 3; ++c) {
       py::array_t<float> a({h, w});

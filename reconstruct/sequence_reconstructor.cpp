@@ -539,6 +539,24 @@ Status SequenceReconstructor::SolveFrames(const SequenceOptions& options,
         if (std::find(keep.begin(), keep.end(), name) == keep.end()) b.RemoveChannel(name);
       }
     }
+    // BuildProblem validated the problem's own layers; frames read from
+    // files passed CheckFinite, but frames handed in from memory (Python's
+    // solve) reach here unchecked, and one NaN feature would spread over
+    // its boxes in the regression. The colour's variance may be
+    // non-finite: the noise ridge skips such values (Checked, above).
+    const auto variance = LayerChannels(Layer::kVariance);
+    for (size_t k = 0; k < buffers->size(); ++k) {
+      for (const std::string& name : (*buffers)[k].ChannelNames()) {
+        if (std::find(variance.begin(), variance.end(), name) != variance.end()) continue;
+        const std::span<const float> v = (*buffers)[k].Channel(name);
+        const auto bad =
+            std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
+        if (bad > 0) {
+          return Errorf(
+              "--features: frame {}: channel '{}' has {} non-finite values", k, name, bad);
+        }
+      }
+    }
   }
   const bool temporal = problem.has_temporal();  // the solve releases the motion
   TGPT_RETURN_IF_ERROR(

@@ -222,3 +222,33 @@ def test_solves_release_the_gil(gpt):
     assert end - start > 0.05, "the solve is too short to tell"
     # A tick every ~1 ms while the solve runs, allowing for a busy machine.
     assert len(during) >= 0.2 * (end - start - 0.02) / 0.001, (len(during), end - start)
+
+
+def test_bad_inputs_from_memory_are_refused_in_one_line(gpt, tmp_path):
+    """Inputs that only Python can hand in (no file could hold them), and a
+    layer map named as the output."""
+    src = str(gpt / "g.0001.exr")
+    frame = tgpt.read_frame(src)
+    # A NaN in a feature layer would spread over the regression's boxes.
+    bad = dict(frame)
+    bad["depth.Z"] = frame["depth.Z"].copy()
+    bad["depth.Z"][3, 3] = np.nan
+    with pytest.raises(tgpt.Error, match=r"channel 'depth\.Z' has 1 non-finite values"):
+        tgpt.solve([bad], solver="cg", features=True)
+    # Sides beyond what a file may have (and beyond int).
+    wide = np.broadcast_to(np.float32(0), (1, 70000))
+    with pytest.raises(tgpt.Error, match=r"channel 'R' is 70000x1; a side may be at most 65536"):
+        tgpt.write_frame(str(tmp_path / "w.exr"), {"R": wide, "G": wide, "B": wide})
+    assert not os.path.exists(str(tmp_path / "w.exr"))
+    # No pixels: a one-line error, not OpenCV's assertion.
+    empty = {c: np.zeros((0, 8), np.float32) for c in "RGB"}
+    with pytest.raises(tgpt.Error, match=r"metrics: the frames are empty \(8x0\)"):
+        tgpt.metrics(empty, empty)
+    # The layer map is an input too: an output of the same name is refused
+    # and the map is left as it was.
+    layer_map = tmp_path / "map.json"
+    text = '{"color": ["R", "G", "B"], "dx": ["dx.R", "dx.G", "dx.B"], "dy": ["dy.R", "dy.G", "dy.B"]}'
+    layer_map.write_text(text)
+    with pytest.raises(tgpt.Error, match=r"map\.json.*refusing to overwrite an input"):
+        tgpt.reconstruct(src, str(layer_map), solver="cg", layers=str(layer_map))
+    assert layer_map.read_text() == text

@@ -344,6 +344,11 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
   testing::ScratchDir dir;
   WriteConsistentFrames(dir, 1);
   const std::string in = dir.File("in.%04d.exr");
+  // A layer map is read by the run, so no output may land on it either.
+  const std::string map = dir.File("map.json");
+  const std::string map_text =
+      R"({"color": ["R", "G", "B"], "dx": ["dx.R", "dx.G", "dx.B"], "dy": ["dy.R", "dy.G", "dy.B"]})";
+  std::ofstream(map) << map_text;
   struct Case {
     std::string args;
     std::string message;
@@ -352,6 +357,8 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
       {fmt::format("--in '{}' --out '{}' --solver fft", in, dir.File("o.%04d.exr")),
        "--solver 'fft'"},
       {fmt::format("--in '{}' --out '{}' --solver cg", in, in), "refusing to overwrite an input"},
+      {fmt::format("--in '{}' --out '{}' --solver cg --layers '{}'", in, map, map),
+       "map.json: refusing to overwrite an input"},
       {fmt::format("--in '{}' --out '{}' --solver irls --preset L9", in, dir.File("o.%04d.exr")),
        "--preset 'L9'"},
       {fmt::format("--in '{}' --out '{}' --solver ceres --loss hubber", in, dir.File("o.%04d.exr")),
@@ -380,6 +387,8 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
     EXPECT_NE(r.err.find(c.message), std::string::npos) << c.args << "\n" << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
+  std::ifstream kept(map);
+  EXPECT_EQ(std::string(std::istreambuf_iterator<char>(kept), {}), map_text);
 }
 
 TEST(ReconstructCommand, AWindowOverTheMemoryLimitIsRefusedBeforeItStarts) {
