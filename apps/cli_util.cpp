@@ -10,6 +10,7 @@
 
 #include "io/atomic_file.h"
 #include "io/exr_io.h"
+#include "io/sequence.h"
 
 namespace tgpt {
 
@@ -83,6 +84,17 @@ Status WriteJson(const std::string& path, const nlohmann::json& json) {
     return Status::Ok();
   }
   return WriteTextFile(path, text);
+}
+
+Status CheckJsonPath(const std::string& json,
+                     const std::vector<std::string>& inputs,
+                     const std::vector<std::string>& outputs) {
+  if (json.empty() || json == "-") return Status::Ok();
+  TGPT_RETURN_IF_ERROR(CheckOutputsAreNotInputs(inputs, {json}));
+  if (!CheckOutputsAreNotInputs(outputs, {json}).ok()) {
+    return Errorf("--json '{}': also one of the command's outputs", json);
+  }
+  return Status::Ok();
 }
 
 }  // namespace tgpt

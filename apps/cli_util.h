@@ -6,6 +6,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "io/status.h"
 #include "io/stopwatch.h"
@@ -50,5 +51,11 @@ Status WriteTextFile(const std::string& path, const std::string& text);
 
 /// Writes `json` (pretty-printed) to `path` atomically; "-" means stdout.
 Status WriteJson(const std::string& path, const nlohmann::json& json);
+
+/// The --json path `json` (empty: none; "-": stdout) may be neither one of
+/// the command's `inputs` nor one of its other `outputs`; an error names it.
+Status CheckJsonPath(const std::string& json,
+                     const std::vector<std::string>& inputs,
+                     const std::vector<std::string>& outputs);
 
 }  // namespace tgpt

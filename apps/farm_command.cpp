@@ -21,6 +21,7 @@
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
+#include "io/layer_map.h"
 #include "io/memory.h"
 #include "io/sequence.h"
 #include "reconstruct/sequence_reconstructor.h"
@@ -137,8 +138,8 @@ std::string ReconstructFlags(const FarmArgs& a) {
   }
   // A JSON map is found from the job folder, where the tasks run.
   if (a.layers != "auto") {
-    f += " --layers " +
-         Quote(a.layers.ends_with(".json") ? fs::absolute(a.layers).string() : a.layers);
+    f +=
+        " --layers " + Quote(IsLayerMapFile(a.layers) ? fs::absolute(a.layers).string() : a.layers);
   }
   if (a.features) f += " --features";
   if (a.sanitize) f += " --sanitize";

@@ -83,6 +83,7 @@ std::string Describe(const nlohmann::json& j) {
 }
 
 int RunInfo(const InfoArgs& args) {
+  if (Status s = CheckJsonPath(args.json, args.files, {}); !s.ok()) return ReportError(s);
   nlohmann::json all = nlohmann::json::array();
   int failures = 0;
   for (const std::string& file : args.files) {

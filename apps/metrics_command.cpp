@@ -33,6 +33,11 @@ int RunMetrics(const MetricsArgs& a) {
                               ref.width(),
                               ref.height()));
   }
+  std::vector<std::string> read;
+  for (const FrameSequence* s : {&ref, &test}) {
+    for (int i = 0; i < s->size(); ++i) read.push_back(s->path(i));
+  }
+  if (Status s = CheckJsonPath(a.json, read, {}); !s.ok()) return ReportError(s);
   nlohmann::json report = {{"command", "metrics"},
                            {"ref", a.ref},
                            {"test", a.test},

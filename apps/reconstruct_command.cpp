@@ -161,6 +161,7 @@ int RunReconstruct(const ReconstructArgs& args) {
   if (IsLayerMapFile(options.layers)) inputs.push_back(options.layers);
   if (Status s = CheckOutputsAreNotInputs(inputs, written); !s.ok()) return ReportError(s);
   if (Status s = CheckOutputsAreNotInputs(windows, outputs); !s.ok()) return ReportError(s);
+  if (Status s = CheckJsonPath(args.json, inputs, written); !s.ok()) return ReportError(s);
   if (!args.solve_window && !outputs.empty()) {  // before the solve, not after it
     const std::filesystem::path folder = std::filesystem::path(outputs.front()).parent_path();
     std::error_code ec;

@@ -71,8 +71,10 @@ int RunRender(const RenderArgs& a) {
     return ReportError(
         Errorf("--out '{}': {} frames need a pattern with %04d or ####", a.out, frames.size()));
   }
-  if (Status s = CheckOutputsAreNotInputs({a.scene}, {out.Path(frames.front())}); !s.ok())
-    return ReportError(s);
+  std::vector<std::string> outputs;
+  for (int f : frames) outputs.push_back(out.Path(f));
+  if (Status s = CheckOutputsAreNotInputs({a.scene}, outputs); !s.ok()) return ReportError(s);
+  if (Status s = CheckJsonPath(a.json, {a.scene}, outputs); !s.ok()) return ReportError(s);
   nlohmann::json report = {{"command", "render"},
                            {"scene", a.scene},
                            {"mode", a.mode},

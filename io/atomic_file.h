@@ -6,7 +6,10 @@
 // file: the destructor removes the temporary file unless it was committed.
 // A target that exists and is neither a regular file nor a folder (a device
 // such as /dev/null or /dev/stdout, a FIFO) is written into instead, since a
-// rename would replace it with a regular file.
+// rename would replace it with a regular file; its temporary file is made in
+// the system's temporary folder, and a failure mid-copy can leave part of
+// the bytes with the reader. A symbolic link to a regular file (/dev/stdout
+// redirected to a file) is followed: the file it names is replaced.
 #pragma once
 
 #include <string>
@@ -18,7 +21,8 @@ namespace tgpt {
 /// A temporary file that becomes `path` on Commit().
 class AtomicFile {
  public:
-  /// Chooses the temporary name ".<name>.tmp<pid>-<n>" beside `path`; creates nothing.
+  /// Chooses the temporary name ".<name>.tmp<pid>-<n>" beside `path` (see
+  /// above for devices and links); creates nothing.
   explicit AtomicFile(std::string path);
   ~AtomicFile();
   AtomicFile(const AtomicFile&) = delete;
@@ -37,7 +41,9 @@ class AtomicFile {
 
  private:
   std::string path_;
+  std::string target_;  // what the rename replaces: path_, or the file a link names
   std::string temp_;
+  bool device_ = false;  // path_ is a device or FIFO: Commit() copies into it
   bool done_ = false;
 };
 

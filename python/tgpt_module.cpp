@@ -83,36 +83,49 @@ py::dict FrameToDict(const FrameBuffers& frame) {
 // A dict of 2-D arrays (any float dtype, cast to float32) as a frame.
 FrameBuffers DictToFrame(const py::dict& d, const std::string& what) {
   int width = -1, height = -1;
+  // What a file may hold (ReadLimits), checked on each array's shape before
+  // it is converted (a copy): this also keeps the sides in int.
+  const ReadLimits limits;
+  int64_t bytes = 0;
   std::vector<std::pair<std::string, py::array_t<float, py::array::c_style | py::array::forcecast>>>
       planes;
   for (auto item : d) {
     const std::string name = Cast<std::string>(item.first, what + ": a channel name");
-    auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(item.second);
-    if (!a || a.ndim() != 2) {
+    const py::array raw = py::array::ensure(item.second);
+    if (!raw || raw.ndim() != 2) {
       throw PyError{fmt::format("{}: channel '{}' is not a 2-D array", what, name)};
     }
     if (width < 0) {
-      // The sides a file may have (ReadLimits), which also keeps them in int.
-      const int max_side = ReadLimits{}.max_dimension;
-      if (a.shape(0) > max_side || a.shape(1) > max_side) {
+      if (raw.shape(0) > limits.max_dimension || raw.shape(1) > limits.max_dimension) {
         throw PyError{fmt::format("{}: channel '{}' is {}x{}; a side may be at most {}",
                                   what,
                                   name,
-                                  a.shape(1),
-                                  a.shape(0),
-                                  max_side)};
+                                  raw.shape(1),
+                                  raw.shape(0),
+                                  limits.max_dimension)};
       }
-      height = int(a.shape(0));
-      width = int(a.shape(1));
-    } else if (a.shape(0) != height || a.shape(1) != width) {
+      height = int(raw.shape(0));
+      width = int(raw.shape(1));
+    } else if (raw.shape(0) != height || raw.shape(1) != width) {
       throw PyError{fmt::format("{}: channel '{}' is {}x{}, the others {}x{}",
                                 what,
                                 name,
-                                a.shape(1),
-                                a.shape(0),
+                                raw.shape(1),
+                                raw.shape(0),
                                 width,
                                 height)};
     }
+    bytes += int64_t(width) * height * int64_t(sizeof(float));
+    if (bytes > limits.max_decoded_bytes) {
+      throw PyError{fmt::format("{}: {} channels of {}x{} exceed the {} GiB a frame may hold",
+                                what,
+                                planes.size() + 1,
+                                width,
+                                height,
+                                limits.max_decoded_bytes >> 30)};
+    }
+    auto a = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(raw);
+    if (!a) throw PyError{fmt::format("{}: channel '{}' cannot be read as float32", what, name)};
     planes.emplace_back(name, std::move(a));
   }
   if (planes.empty()) throw PyError{fmt::format("{}: no channels", what)};

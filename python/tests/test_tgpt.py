@@ -236,8 +236,10 @@ def test_bad_inputs_from_memory_are_refused_in_one_line(gpt, tmp_path):
     with pytest.raises(tgpt.Error, match=r"channel 'depth\.Z' has 1 non-finite values"):
         tgpt.solve([bad], solver="cg", features=True)
     # Sides beyond what a file may have (and beyond int).
-    wide = np.broadcast_to(np.float32(0), (1, 70000))
-    with pytest.raises(tgpt.Error, match=r"channel 'R' is 70000x1; a side may be at most 65536"):
+    # The shape is checked before the (copying) conversion: 2^32 + 8 would
+    # be truncated to 8 in int, and would take 16 GiB to convert.
+    wide = np.broadcast_to(np.float32(0), (1, 2**32 + 8))
+    with pytest.raises(tgpt.Error, match=r"channel 'R' is 4294967304x1; a side may be at most 65536"):
         tgpt.write_frame(str(tmp_path / "w.exr"), {"R": wide, "G": wide, "B": wide})
     assert not os.path.exists(str(tmp_path / "w.exr"))
     # No pixels: a one-line error, not OpenCV's assertion.
@@ -252,3 +254,29 @@ def test_bad_inputs_from_memory_are_refused_in_one_line(gpt, tmp_path):
     with pytest.raises(tgpt.Error, match=r"map\.json.*refusing to overwrite an input"):
         tgpt.reconstruct(src, str(layer_map), solver="cg", layers=str(layer_map))
     assert layer_map.read_text() == text
+
+
+def test_solve_answers_the_frames_it_was_given_while_the_list_grows(gpt):
+    """solve() releases the GIL; a thread that appends to the frame list
+    meanwhile must not change how many frames come back (it read past the
+    answer, and crashed, when the list's new length was used)."""
+    frames = [tgpt.read_frame(str(gpt / f"g.{k:04d}.exr")) for k in range(4)]
+    given = list(frames)
+    done = threading.Event()
+
+    def grow():
+        while not done.is_set():
+            frames.append(given[0])
+            time.sleep(0.0005)
+
+    t = threading.Thread(target=grow)
+    t.start()
+    try:
+        out, _ = tgpt.solve(frames, solver="ceres", temporal=True)
+        after = len(frames)
+    finally:
+        done.set()
+        t.join()
+    # The thread may append before solve() has read the list; what comes
+    # back is what it read, not what the list held when the solve ended.
+    assert len(given) <= len(out) < after, (len(given), len(out), after)

@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "io/exr_io.h"
@@ -58,6 +60,54 @@ TEST(InfoCommand, BadFilesGiveOneErrorLineEachAndExitOne) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.err, fmt::format("tgpt: error: {}: no such file\n", dir.File("missing.exr")));
   EXPECT_NE(r.out.find("good.exr"), std::string::npos);
+}
+
+TEST(Cli, NoCommandWritesItsJsonOrOutputsOverAnInput) {
+  // --json is an output like --out: over an input it is refused, in one
+  // line, before anything is written, and the input keeps its bytes.
+  testing::ScratchDir dir;
+  const std::string frame = dir.File("f.0000.exr");
+  ASSERT_TRUE(WriteFrame(frame, testing::RandomFrame(8, 4, 1)).ok());
+  const std::string frame_bytes = testing::ReadFileBytes(frame);
+  const std::string scene = dir.File("s.0001.json");
+  const std::string scene_bytes =
+      testing::ReadFileBytes(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json");
+  std::ofstream(scene, std::ios::binary) << scene_bytes;
+  const std::string pattern = dir.File("f.%04d.exr");
+  const std::vector<std::string> commands = {
+      fmt::format("info '{}' --json '{}'", frame, frame),
+      fmt::format("metrics --ref '{}' --test '{}' --json '{}'", frame, frame, frame),
+      fmt::format("video --in '{}' --out '{}'", pattern, frame),
+      fmt::format("reconstruct --in '{}' --out '{}' --solver dct --json '{}'",
+                  pattern,
+                  dir.File("o.%04d.exr"),
+                  frame),
+      // Every frame's output, not just the first one's.
+      fmt::format("render '{}' --frames 0-1 --spp 1 --width 8 --height 8 --out '{}'",
+                  scene,
+                  dir.File("s.%04d.json")),
+      fmt::format("render '{}' --frames 0 --spp 1 --width 8 --height 8 --out '{}' --json '{}'",
+                  scene,
+                  dir.File("r.%04d.exr"),
+                  scene),
+  };
+  for (const std::string& c : commands) {
+    auto r = RunTgpt(c);
+    EXPECT_EQ(r.exit_code, 1) << c;
+    EXPECT_EQ(r.err.rfind("tgpt: error: ", 0), 0u) << c << "\n" << r.err;
+    EXPECT_NE(r.err.find("refusing to overwrite an input"), std::string::npos) << c << "\n"
+                                                                               << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
+  EXPECT_EQ(testing::ReadFileBytes(frame), frame_bytes);
+  EXPECT_EQ(testing::ReadFileBytes(scene), scene_bytes);
+  // --json on one of the command's own outputs is refused too.
+  auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver dct --json '{}'",
+                               pattern,
+                               dir.File("o.%04d.exr"),
+                               dir.File("o.0000.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("also one of the command's outputs"), std::string::npos) << r.err;
 }
 
 TEST(Cli, HelpAndBadArguments) {

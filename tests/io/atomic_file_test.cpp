@@ -8,6 +8,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 
 #include "tests/test_util.h"
 
@@ -93,6 +94,27 @@ TEST(AtomicFile, AFifoTargetReceivesTheBytesAndStaysAFifo) {
   EXPECT_EQ(received, "through the pipe");
   EXPECT_TRUE(fs::is_fifo(fifo));
   EXPECT_EQ(FilesIn(dir.path()), 1);  // the FIFO; no temporary file left
+}
+
+TEST(AtomicFile, ALinkToAFileIsFollowedAndStaysALink) {
+  // /dev/stdout with stdout redirected to a file is such a link: replacing
+  // the link would leave the file empty (and, for root, break /dev/stdout).
+  testing::ScratchDir dir;
+  fs::create_directory(dir.path() / "real");
+  const std::string file = (dir.path() / "real" / "out.txt").string();
+  const std::string link = dir.File("link.txt");
+  std::ofstream(file) << "old";
+  fs::create_symlink(file, link);
+  {
+    AtomicFile atomic(link);
+    EXPECT_EQ(fs::path(atomic.temp_path()).parent_path(), dir.path() / "real");
+    std::ofstream(atomic.temp_path()) << "new";
+    ASSERT_TRUE(atomic.Commit().ok());
+  }
+  EXPECT_TRUE(fs::is_symlink(link));
+  std::ifstream after(file);
+  EXPECT_EQ(std::string(std::istreambuf_iterator<char>(after), {}), "new");
+  EXPECT_EQ(FilesIn(dir.path() / "real"), 1);
 }
 
 }  // namespace
