@@ -33,8 +33,9 @@ class AtomicFile {
   /// The file it becomes.
   const std::string& path() const { return path_; }
 
-  /// Renames the temporary file to path() (or copies it into a device or
-  /// FIFO there, then removes it); an error names path().
+  /// Renames the temporary file to path() (or, for a device or FIFO there,
+  /// removes it and copies its bytes in from the still-open file); an error
+  /// names path().
   Status Commit();
   /// Removes the temporary file (also done by the destructor when not committed).
   void Discard();
