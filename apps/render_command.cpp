@@ -73,8 +73,8 @@ int RunRender(const RenderArgs& a) {
   }
   std::vector<std::string> outputs;
   for (int f : frames) outputs.push_back(out.Path(f));
-  if (Status s = CheckOutputsAreNotInputs({a.scene}, outputs); !s.ok()) return ReportError(s);
-  if (Status s = CheckJsonPath(a.json, {a.scene}, outputs); !s.ok()) return ReportError(s);
+  if (Status s = CheckOutputsAreNotInputs(scene.files, outputs); !s.ok()) return ReportError(s);
+  if (Status s = CheckJsonPath(a.json, scene.files, outputs); !s.ok()) return ReportError(s);
   nlohmann::json report = {{"command", "render"},
                            {"scene", a.scene},
                            {"mode", a.mode},

@@ -269,7 +269,13 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
   if (j.contains("height")) s->height = ReadInt(j["height"], "height", 1, 16384);
   if (j.contains("frames")) s->frames = ReadInt(j["frames"], "frames", 1, 100000);
   if (j.contains("fps")) s->fps = ReadNumber(j["fps"], "fps", 1e-3, 1e4);
-  if (j.contains("environment")) s->environment = ReadEnvironment(j["environment"], folder);
+  if (j.contains("environment")) {
+    s->environment = ReadEnvironment(j["environment"], folder);
+    const json& e = j["environment"];  // a colour, or an object with its map
+    if (e.is_object() && e.contains("map")) {
+      s->files.push_back((folder / e["map"].get<std::string>()).string());
+    }
+  }
   if (!j.contains("camera") || !j["camera"].is_array() || j["camera"].empty()) {
     throw ParseError{"camera", "expected a non-empty array of camera keyframes"};
   }
@@ -298,6 +304,7 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
   for (const auto& [name, m] : j["materials"].items()) {
     s->materials.push_back(ReadMaterial(name, m, "materials." + name, folder, &textures));
   }
+  for (const auto& [file, texture] : textures) s->files.push_back(file);
   if (!j.contains("objects") || !j["objects"].is_array() || j["objects"].empty()) {
     throw ParseError{"objects", "expected a non-empty array"};
   }
@@ -323,6 +330,7 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
       if (!o.contains("file") || !o["file"].is_string())
         throw ParseError{where + ".file", "missing mesh file"};
       obj.mesh = LoadObj(folder / o["file"].get<std::string>(), where + ".file");
+      s->files.push_back((folder / o["file"].get<std::string>()).string());
     } else {
       throw ParseError{where + ".shape",
                        fmt::format("unknown shape '{}' (quad, box, sphere, mesh)", shape)};
@@ -577,6 +585,7 @@ Status LoadScene(const std::string& path, SceneDescription* scene) {
   }
   SceneDescription s;
   s.path = path;
+  s.files = {path};
   try {
     Parse(j, std::filesystem::path(path).parent_path(), &s);
   } catch (const ParseError& e) {

@@ -99,6 +99,9 @@ class Camera {
 
 struct SceneDescription {
   std::string path;  // the scene file
+  // The scene file and every file it reads (textures, meshes, the
+  // environment map): the inputs no output of a render may overwrite.
+  std::vector<std::string> files;
   int width = 256;
   int height = 256;
   int frames = 24;

@@ -73,6 +73,15 @@ TEST(Cli, NoCommandWritesItsJsonOrOutputsOverAnInput) {
   const std::string scene_bytes =
       testing::ReadFileBytes(std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json");
   std::ofstream(scene, std::ios::binary) << scene_bytes;
+  // A scene with a mesh: the files it reads are inputs too.
+  nlohmann::json with_mesh = nlohmann::json::parse(scene_bytes);
+  with_mesh["objects"].push_back({{"shape", "mesh"},
+                                  {"file", "m.0000.obj"},
+                                  {"material", with_mesh["materials"].begin().key()}});
+  std::ofstream(dir.File("mesh.json")) << with_mesh.dump();
+  const std::string mesh = dir.File("m.0000.obj");
+  const std::string mesh_bytes = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+  std::ofstream(mesh, std::ios::binary) << mesh_bytes;
   const std::string pattern = dir.File("f.%04d.exr");
   const std::vector<std::string> commands = {
       fmt::format("info '{}' --json '{}'", frame, frame),
@@ -90,6 +99,9 @@ TEST(Cli, NoCommandWritesItsJsonOrOutputsOverAnInput) {
                   scene,
                   dir.File("r.%04d.exr"),
                   scene),
+      fmt::format("render '{}' --frames 0 --spp 1 --width 8 --height 8 --out '{}'",
+                  dir.File("mesh.json"),
+                  dir.File("m.%04d.obj")),
   };
   for (const std::string& c : commands) {
     auto r = RunTgpt(c);
@@ -101,6 +113,7 @@ TEST(Cli, NoCommandWritesItsJsonOrOutputsOverAnInput) {
   }
   EXPECT_EQ(testing::ReadFileBytes(frame), frame_bytes);
   EXPECT_EQ(testing::ReadFileBytes(scene), scene_bytes);
+  EXPECT_EQ(testing::ReadFileBytes(mesh), mesh_bytes);
   // --json on one of the command's own outputs is refused too.
   auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver dct --json '{}'",
                                pattern,
