@@ -33,10 +33,8 @@ int RunMetrics(const MetricsArgs& a) {
                               ref.width(),
                               ref.height()));
   }
-  std::vector<std::string> read;
-  for (const FrameSequence* s : {&ref, &test}) {
-    for (int i = 0; i < s->size(); ++i) read.push_back(s->path(i));
-  }
+  std::vector<std::string> read = ref.paths();
+  read.insert(read.end(), test.paths().begin(), test.paths().end());
   if (Status s = CheckJsonPath(a.json, read, {}); !s.ok()) return ReportError(s);
   nlohmann::json report = {{"command", "metrics"},
                            {"ref", a.ref},

@@ -70,6 +70,7 @@ class FrameSequence {
   int height() const { return height_; }
   int frame_number(int index) const { return frames_[index]; }
   const std::string& path(int index) const { return paths_[index]; }
+  const std::vector<std::string>& paths() const { return paths_; }
   /// The file's header, with the map's tgpt channel names.
   const FrameHeader& header(int index) const { return headers_[index]; }
   /// The map every file is read through (detected from the first file).
