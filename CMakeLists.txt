@@ -114,6 +114,7 @@ tgpt_add_library(tgpt_reconstruct
   reconstruct/irls_solver.cpp
   reconstruct/ceres_solver.cpp
   reconstruct/admm_solver.cpp
+  reconstruct/pdhg_solver.cpp
   reconstruct/feature_regression.cpp
   reconstruct/reconstruct_frame.cpp
   reconstruct/report.cpp

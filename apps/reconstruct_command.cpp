@@ -282,8 +282,8 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option(
       "--preconditioner",
       a->solver.preconditioner,
-      "cg, irls and admm's cg x-update: none, jacobi, dct or multigrid (defaults: cg dct, irls "
-      "jacobi, admm multigrid)");
+      "cg, irls, admm's cg x-update and pdhg's cg L2 start: none, jacobi, dct or multigrid "
+      "(defaults: cg dct, irls jacobi, admm and pdhg multigrid)");
   cmd->add_option(
       "--loss",
       a->solver.loss,
@@ -296,12 +296,13 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
       "--tol",
       a->solver.tolerance,
       "cg: relative residual (default 1e-4); irls: inner cg tolerance; ceres: function tolerance; "
-      "admm: relative tolerance (default 1e-3)");
+      "admm: relative tolerance (default 1e-3); pdhg: relative objective decrease per 10 "
+      "iterations (default 1e-4)");
   cmd->add_option(
       "--max-iter",
       a->solver.max_iterations,
-      "cg: iterations (default 1000); irls: outer iterations; ceres, admm: iterations (admm "
-      "default 200)");
+      "cg: iterations (default 1000); irls: outer iterations; ceres, admm, pdhg: iterations (admm "
+      "default 200, pdhg 30)");
   cmd->add_flag("--temporal",
                 a->temporal,
                 "Add motion-compensated temporal terms (needs forward; dt and dt.valid where "

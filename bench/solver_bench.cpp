@@ -211,6 +211,31 @@ BENCHMARK(BM_Admm)
     ->UseRealTime()
     ->Iterations(1);
 
+// Args: variance weights; iterations (tolerance 0: exactly that many, for
+// the objective-against-time trade); 0 runs the defaults.
+void BM_Pdhg(benchmark::State& state) {
+  SolverOptions o;
+  o.solver = "pdhg";
+  if (state.range(1) > 0) {
+    o.pdhg.max_iterations = int(state.range(1));
+    o.pdhg.tolerance = 0;
+  }
+  state.SetLabel(fmt::format(
+      "{}{}",
+      state.range(0) ? "variance" : "uniform",
+      state.range(1) > 0 ? fmt::format(", {} iterations", state.range(1)) : std::string()));
+  RunSolve(state, o, state.range(0) != 0);
+}
+BENCHMARK(BM_Pdhg)
+    ->Args({0, 0})
+    ->Args({0, 10})
+    ->Args({0, 20})
+    ->Args({0, 30})
+    ->Args({0, 40})
+    ->Args({1, 0})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
 BENCHMARK_CAPTURE(BM_Irls, converged, "converged")
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()

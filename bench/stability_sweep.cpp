@@ -59,6 +59,7 @@ int Main() {
   add("irls default + features", "irls", [](SolverOptions*) {});
   configs.back().features = true;
   add("admm", "admm", [](SolverOptions*) {});
+  add("pdhg", "pdhg", [](SolverOptions*) {});
   add("ceres huber", "ceres", [](SolverOptions* o) { o->ceres.loss = CeresLoss::kHuber; });
   const double alphas[] = {1e-6, 1e-3, 0.2, 1e3, 1e6};
   const double scales[] = {1e-8, 1.0, 1e8};

@@ -80,6 +80,22 @@ constexpr SolverInfo kSolvers[] = {
      .shared_scratch_rows = 0,
      .weight_scratch_rows = 1,
      .create = &NewAdmmSolver},
+    // Per channel: w, y and scratch rows (3 rows); T, the column sums and
+    // xb, and the L2 start's cg (14 floats); S is one row for all channels.
+    {.name = "pdhg",
+     .description = "L1 by primal-dual hybrid gradient (no solve per iteration)",
+     .handles_weights = true,
+     .handles_motion = true,
+     .independent_channels = false,
+     .channels_in_turn = false,
+     .parallel_within_channel = true,
+     .tiles = false,
+     .channel_scratch_floats = 14,
+     .channel_scratch_rows = 3,
+     .channel_scratch_frame_floats = 6,
+     .shared_scratch_rows = 1,
+     .weight_scratch_rows = 0,
+     .create = &NewPdhgSolver},
 };
 
 }  // namespace
@@ -111,6 +127,7 @@ Status SolverOptions::Validate() const {
   if (solver == "cg" || solver == "irls") TGPT_RETURN_IF_ERROR(cg.Validate());
   if (solver == "irls") TGPT_RETURN_IF_ERROR(irls.Validate());
   if (solver == "admm") TGPT_RETURN_IF_ERROR(admm.Validate());
+  if (solver == "pdhg") TGPT_RETURN_IF_ERROR(pdhg.Validate());
   if (solver == "ceres") TGPT_RETURN_IF_ERROR(ceres.Validate());
   return Status::Ok();
 }
@@ -142,6 +159,7 @@ Status MakeSolverOptions(const SolverSettings& s, SolverOptions* out) {
       return Errorf("--preconditioner '{}': use none, jacobi, dct or multigrid", s.preconditioner);
     }
     o.admm.x_update.preconditioner = pc;
+    o.pdhg.l2_start.preconditioner = pc;
     o.cg.preconditioner = pc;
     o.irls.preconditioner = pc;
   }
@@ -162,6 +180,7 @@ Status MakeSolverOptions(const SolverSettings& s, SolverOptions* out) {
   }
   if (s.tolerance) {
     o.admm.rel_tolerance = *s.tolerance;
+    o.pdhg.tolerance = *s.tolerance;
     o.cg.tolerance = *s.tolerance;
     o.irls.inner_tolerance = *s.tolerance;
     o.ceres.function_tolerance = *s.tolerance;
@@ -174,6 +193,7 @@ Status MakeSolverOptions(const SolverSettings& s, SolverOptions* out) {
 
 void SetMaxIterations(int n, SolverOptions* o) {
   o->admm.max_iterations = n;
+  o->pdhg.max_iterations = n;
   o->cg.max_iterations = n;
   o->irls.outer_iterations = n;
   o->ceres.max_iterations = n;

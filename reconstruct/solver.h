@@ -29,6 +29,7 @@
 #include "reconstruct/ceres_solver.h"
 #include "reconstruct/cg_solver.h"
 #include "reconstruct/irls_solver.h"
+#include "reconstruct/pdhg_solver.h"
 #include "reconstruct/poisson_operator.h"
 #include "reconstruct/solver_types.h"
 
@@ -41,6 +42,7 @@ struct SolverOptions {
   IrlsOptions irls;    // irls
   CeresOptions ceres;  // ceres
   AdmmOptions admm;    // admm
+  PdhgOptions pdhg;    // pdhg
   // Bytes the solve may use (with what the process holds already); 0: no
   // limit. The channels are solved at once when that fits and the problem
   // is small (2^21 unknowns or fewer), else one after another (the same
@@ -135,7 +137,7 @@ struct SolverInfo {
 std::span<const SolverInfo> Solvers();
 /// The solver called `name`, or nullptr.
 const SolverInfo* FindSolver(std::string_view name);
-/// "dct, cg, irls, ceres or admm": the names for error messages.
+/// "dct, cg, irls, ceres, admm or pdhg": the names for error messages.
 std::string SolverNameList();
 
 /// The user-level knobs of the CLI (and the Python module), by name, before
@@ -155,7 +157,7 @@ struct SolverSettings {
 Status MakeSolverOptions(const SolverSettings& settings, SolverOptions* options);
 
 /// What --max-iter n sets: cg's iterations (also those of irls's L2 start),
-/// irls's outer iterations, and ceres's and admm's iterations.
+/// irls's outer iterations, and ceres's, admm's and pdhg's iterations.
 void SetMaxIterations(int n, SolverOptions* options);
 
 /// The factories of the registered solvers (each defined beside its solver).
@@ -164,6 +166,7 @@ std::unique_ptr<Solver> NewCgSolver(const SolverOptions& options);
 std::unique_ptr<Solver> NewIrlsSolver(const SolverOptions& options);
 std::unique_ptr<Solver> NewCeresSolver(const SolverOptions& options);
 std::unique_ptr<Solver> NewAdmmSolver(const SolverOptions& options);
+std::unique_ptr<Solver> NewPdhgSolver(const SolverOptions& options);
 
 namespace internal {
 

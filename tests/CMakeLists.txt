@@ -18,6 +18,7 @@ tgpt_add_test(tests/reconstruct/solver_harness_test.cpp tgpt_reconstruct Eigen3:
 tgpt_add_test(tests/reconstruct/irls_solver_test.cpp tgpt_reconstruct Eigen3::Eigen)
 tgpt_add_test(tests/reconstruct/irls_reference_test.cpp tgpt_reconstruct Eigen3::Eigen)
 tgpt_add_test(tests/reconstruct/admm_solver_test.cpp tgpt_reconstruct Eigen3::Eigen)
+tgpt_add_test(tests/reconstruct/pdhg_solver_test.cpp tgpt_reconstruct Eigen3::Eigen)
 tgpt_add_test(tests/reconstruct/feature_regression_test.cpp tgpt_reconstruct)
 tgpt_add_test(tests/reconstruct/parallel_test.cpp tgpt_reconstruct)
 tgpt_add_test(tests/reconstruct/temporal_window_test.cpp tgpt_reconstruct)

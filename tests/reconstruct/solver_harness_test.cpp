@@ -1,10 +1,10 @@
 // The shared harness every solver passes (Eigen's test/sparse_solver.h
 // pattern): the same exactness, oracle and extreme problems for dct, cg with
 // each preconditioner, irls with p = 2 and ceres with a squared loss; and,
-// where no L2 oracle applies, for the L1 solvers (admm, irls L1D): exact
+// where no L2 oracle applies, for the L1 solvers (admm, pdhg, irls L1D): exact
 // data, extreme alpha, scale equivariance, zeros, degenerate shapes, thread
-// counts and summaries (their optimality is tested in admm_solver_test.cpp
-// and irls_reference_test.cpp).
+// counts and summaries (their optimality is tested in admm_solver_test.cpp,
+// pdhg_solver_test.cpp and irls_reference_test.cpp).
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <oneapi/tbb/global_control.h>
@@ -59,6 +59,11 @@ std::vector<SolverCase> Cases() {
   admm.admm.rel_tolerance = 1e-4;
   admm.admm.max_iterations = 5000;
   cases.push_back({"admm", admm, true, true, false});
+  SolverOptions pdhg;
+  pdhg.solver = "pdhg";
+  pdhg.pdhg.tolerance = 1e-7;
+  pdhg.pdhg.max_iterations = 20000;
+  cases.push_back({"pdhg", pdhg, true, true, false});
   SolverOptions l1d;
   l1d.solver = "irls";
   IrlsPreset("L1D", &l1d.irls);
@@ -226,8 +231,8 @@ TEST_P(SolverHarness, TinyAlphaOnInconsistentDataKeepsTheLevel) {
 }
 
 TEST_P(SolverHarness, HugeAndTinyValues) {
-  // L2: against the oracle. admm: its objective scales with the data (its
-  // tolerances and rho are relative; an L1 minimiser need not be unique, so
+  // L2: against the oracle. admm and pdhg: the objective scales with the
+  // data (their tolerances, rho and steps are relative; an L1 minimiser need not be unique, so
   // the objective, not x, is compared). The reference's irls reg is
   // absolute, so L1D is only required to stay finite.
   const ReconstructResult unit = Solve(testing::RandomProblem(12, 10, 3, 1, 1.0));
@@ -238,7 +243,7 @@ TEST_P(SolverHarness, HugeAndTinyValues) {
     if (GetParam().l2) {
       EXPECT_LT(testing::RelativeMaxError(r.channels[0], testing::OracleSolve(p, 0)), 1e-3)
           << scale;
-    } else if (GetParam().options.solver == "admm") {
+    } else if (GetParam().options.solver == "admm" || GetParam().options.solver == "pdhg") {
       EXPECT_NEAR(r.summaries[0].objective / scale,
                   unit.summaries[0].objective,
                   1e-3 * unit.summaries[0].objective)

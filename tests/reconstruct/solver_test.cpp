@@ -287,7 +287,7 @@ TEST(Solver, UnknownNamesAndBadOptionsAreErrors) {
   s = Solver::Create(o, &solver);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("cg tolerance 2"), std::string::npos) << s.message();
-  EXPECT_EQ(SolverNameList(), "dct, cg, irls, ceres or admm");
+  EXPECT_EQ(SolverNameList(), "dct, cg, irls, ceres, admm or pdhg");
 }
 
 TEST(Solver, SettingsBecomeOptionsOfTheChosenSolver) {
@@ -330,7 +330,7 @@ TEST(Solver, SettingsBecomeOptionsOfTheChosenSolver) {
   EXPECT_NE(error(bad).find("the reference presets are L1"), std::string::npos);
   bad = SolverSettings();
   bad.solver = "nope";
-  EXPECT_NE(error(bad).find("--solver 'nope': use dct, cg, irls, ceres or admm"),
+  EXPECT_NE(error(bad).find("--solver 'nope': use dct, cg, irls, ceres, admm or pdhg"),
             std::string::npos);
   bad = SolverSettings();
   bad.max_iterations = 0;

@@ -1,0 +1,948 @@
+#include "reconstruct/pdhg_solver.h"
+
+#include <fmt/format.h>
+#include <oneapi/tbb/parallel_for.h>
+#include <oneapi/tbb/partitioner.h>
+#include <oneapi/tbb/task_arena.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "io/stopwatch.h"
+#include "io/uninitialised.h"
+#include "reconstruct/dct_solver.h"
+#include "reconstruct/parallel.h"
+#include "reconstruct/solver.h"
+
+namespace tgpt {
+
+using internal::DeterministicSum;
+using internal::DeterministicSums;
+using internal::kChunk;
+using internal::kPdhgMaxChannels;
+using internal::LaneSum;
+using internal::ParallelFor;
+using internal::PdhgPlanes;
+
+Status PdhgOptions::Validate() const {
+  if (max_iterations < 1) return Errorf("pdhg max_iterations {} is not >= 1", max_iterations);
+  if (!(tolerance >= 0) || !std::isfinite(tolerance)) {
+    return Errorf("pdhg tolerance {} is not >= 0", tolerance);
+  }
+  if (check_interval < 1) return Errorf("pdhg check_interval {} is not >= 1", check_interval);
+  if (!(relaxation > 0 && relaxation < 2)) {
+    return Errorf("pdhg relaxation {} is not in (0, 2)", relaxation);
+  }
+  if (!(step_balance > 0) || !std::isfinite(step_balance)) {
+    return Errorf("pdhg step_balance {} is not > 0", step_balance);
+  }
+  return l2_start.Validate();
+}
+
+namespace {
+
+// ---------------------------------------------------------------------------
+// The plane path's kernel (internal::PdhgIterations). Its loops are functions
+// of unaliased pointers so that GCC vectorises them; a row of y is done in
+// blocks of kBlock columns, whose scratch stays in the L1 cache.
+
+constexpr int kBlock = 256;
+// Rows of a band's neighbours it iterates on privately, beyond the sweep's.
+constexpr int kGhostMargin = 2;
+
+// The rows of one band: pointers into the planes for the rows it owns and
+// into its private copies for its neighbours' (PdhgIterations).
+struct BandRows {
+  int width = 0, height = 0, channels = 0;
+  float alpha = 0;
+  std::vector<float*> x[kPdhgMaxChannels], xb[kPdhgMaxChannels], yd[kPdhgMaxChannels],
+      yh[kPdhgMaxChannels], yv[kPdhgMaxChannels];
+  std::vector<const float*> color[kPdhgMaxChannels], gx[kPdhgMaxChannels], gy[kPdhgMaxChannels];
+  // A row of zeros: the duals that do not exist (left of the first column,
+  // above the first row).
+  std::vector<float> zeros;
+};
+
+// x' = x - t (K^T y) on n pixels of a row, with K^T y = alpha yd - yh + yh_left
+// - yv + yv_up; xb = 2 x' - x, x <- x + rho (x' - x).
+[[gnu::noinline]] void PrimalLoop(int n,
+                                  float alpha,
+                                  float t,
+                                  float rho,
+                                  float* __restrict x,
+                                  float* __restrict xb,
+                                  const float* __restrict yd,
+                                  const float* __restrict yh,
+                                  const float* __restrict yh_left,
+                                  const float* __restrict yv,
+                                  const float* __restrict yv_up) {
+  const float keep = 1 - rho;
+  for (int i = 0; i < n; ++i) {
+    const float kty = alpha * yd[i] - yh[i] + yh_left[i] - yv[i] + yv_up[i];
+    const float xn = x[i] - t * kty;
+    xb[i] = 2 * xn - x[i];
+    x[i] = keep * x[i] + rho * xn;
+  }
+}
+
+// The x-update of row r; reads the duals of rows r and r - 1.
+void PrimalRow(const BandRows& rows, float s, float rho, int r) {
+  const int w = rows.width;
+  const float vertical = float(r > 0) + float(r + 1 < rows.height);
+  // T = 1 / (s sum_i |K_ij|): alpha, plus 1 per gradient row through j.
+  const float inner = 1 / ((rows.alpha + 2 + vertical) * s);
+  const float edge = 1 / ((rows.alpha + 1 + vertical) * s);
+  const float* zeros = rows.zeros.data();
+  for (int c = 0; c < rows.channels; ++c) {
+    float* x = rows.x[c][size_t(r)];
+    float* xb = rows.xb[c][size_t(r)];
+    const float* yd = rows.yd[c][size_t(r)];
+    const float* yh = rows.yh[c][size_t(r)];
+    const float* yv = rows.yv[c][size_t(r)];
+    const float* up = r > 0 ? rows.yv[c][size_t(r - 1)] : zeros;
+    if (w == 1) {
+      PrimalLoop(
+          1, rows.alpha, 1 / ((rows.alpha + vertical) * s), rho, x, xb, yd, yh, zeros, yv, up);
+      continue;
+    }
+    PrimalLoop(1, rows.alpha, edge, rho, x, xb, yd, yh, zeros, yv, up);
+    PrimalLoop(w - 2, rows.alpha, inner, rho, x + 1, xb + 1, yd + 1, yh + 1, yh, yv + 1, up + 1);
+    const int l = w - 1;
+    PrimalLoop(1, rows.alpha, edge, rho, x + l, xb + l, yd + l, yh + l, yh + l - 1, yv + l, up + l);
+  }
+}
+
+// g = y + S (K xb - W b) for one channel's n pixels of a row: the data row
+// (S = s / alpha, K xb - W b = alpha (xb - C)), the dy row (S = s / 2;
+// `below` = 0 in the last row, where it does not exist) and, for the first
+// nh of them, the dx row; their squares are added to the group norms.
+[[gnu::noinline]] void DualLoop(int n,
+                                int nh,
+                                float alpha,
+                                float sd,
+                                float sg,
+                                float below,
+                                const float* __restrict xb,
+                                const float* __restrict xb_down,
+                                const float* __restrict color,
+                                const float* __restrict gx,
+                                const float* __restrict gy,
+                                const float* __restrict yd,
+                                const float* __restrict yh,
+                                const float* __restrict yv,
+                                float* __restrict gd,
+                                float* __restrict gh,
+                                float* __restrict gv,
+                                float* __restrict nd,
+                                float* __restrict nh2,
+                                float* __restrict nv) {
+  const float sv = below * sg;
+  for (int i = 0; i < n; ++i) {
+    const float d = yd[i] + sd * (alpha * xb[i] - alpha * color[i]);
+    const float v = below * yv[i] + sv * (xb_down[i] - xb[i] - gy[i]);
+    gd[i] = d;
+    gv[i] = v;
+    nd[i] += d * d;
+    nv[i] += v * v;
+  }
+  for (int i = 0; i < nh; ++i) {
+    const float h = yh[i] + sg * (xb[i + 1] - xb[i] - gx[i]);
+    gh[i] = h;
+    nh2[i] += h * h;
+  }
+  for (int i = nh; i < n; ++i) gh[i] = 0;
+}
+
+// The group norms' projection factors rho / max(1, ||g||), in two loops:
+// GCC 12 does not vectorise a division by a std::max.
+[[gnu::noinline]] void ProjectionFactors(
+    int n, float rho, float* __restrict nd, float* __restrict nh, float* __restrict nv) {
+  for (int i = 0; i < n; ++i) {
+    nd[i] = std::max(std::sqrt(nd[i]), 1.0f);
+    nh[i] = std::max(std::sqrt(nh[i]), 1.0f);
+    nv[i] = std::max(std::sqrt(nv[i]), 1.0f);
+  }
+  for (int i = 0; i < n; ++i) {
+    nd[i] = rho / nd[i];
+    nh[i] = rho / nh[i];
+    nv[i] = rho / nv[i];
+  }
+}
+
+// y <- (1 - rho) y + rho proj(g), with f = rho / max(1, ||g||).
+[[gnu::noinline]] void RelaxDuals(int n,
+                                  float keep,
+                                  float* __restrict yd,
+                                  float* __restrict yh,
+                                  float* __restrict yv,
+                                  const float* __restrict gd,
+                                  const float* __restrict gh,
+                                  const float* __restrict gv,
+                                  const float* __restrict fd,
+                                  const float* __restrict fh,
+                                  const float* __restrict fv) {
+  for (int i = 0; i < n; ++i) {
+    yd[i] = keep * yd[i] + fd[i] * gd[i];
+    yh[i] = keep * yh[i] + fh[i] * gh[i];
+    yv[i] = keep * yv[i] + fv[i] * gv[i];
+  }
+}
+
+// The y-update of row r; reads xb of rows r and r + 1. `scratch` holds
+// (3 + 3 channels) kBlock floats.
+void DualRow(const BandRows& rows, float s, float rho, int r, float* scratch) {
+  const int w = rows.width;
+  const float sd = s / rows.alpha, sg = 0.5f * s;
+  const bool has_below = r + 1 < rows.height;
+  float* nd = scratch;
+  float* nh = scratch + kBlock;
+  float* nv = scratch + 2 * kBlock;
+  float* g = scratch + 3 * kBlock;  // per channel: gd, gh, gv
+  const size_t row = size_t(r);
+  for (int b = 0; b < w; b += kBlock) {
+    const int n = std::min(kBlock, w - b);
+    const int nh_count = b + n == w ? n - 1 : n;  // the last column has no dx row
+    std::fill(nd, nd + 3 * kBlock, 0.0f);
+    for (int c = 0; c < rows.channels; ++c) {
+      const float* xb = rows.xb[c][row] + b;
+      const float* down = has_below ? rows.xb[c][row + 1] + b : xb;
+      float* gc = g + size_t(3 * c) * kBlock;
+      DualLoop(n,
+               nh_count,
+               rows.alpha,
+               sd,
+               sg,
+               float(has_below),
+               xb,
+               down,
+               rows.color[c][row] + b,
+               rows.gx[c][row] + b,
+               rows.gy[c][row] + b,
+               rows.yd[c][row] + b,
+               rows.yh[c][row] + b,
+               rows.yv[c][row] + b,
+               gc,
+               gc + kBlock,
+               gc + 2 * kBlock,
+               nd,
+               nh,
+               nv);
+    }
+    ProjectionFactors(n, rho, nd, nh, nv);
+    for (int c = 0; c < rows.channels; ++c) {
+      const float* gc = g + size_t(3 * c) * kBlock;
+      RelaxDuals(n,
+                 1 - rho,
+                 rows.yd[c][row] + b,
+                 rows.yh[c][row] + b,
+                 rows.yv[c][row] + b,
+                 gc,
+                 gc + kBlock,
+                 gc + 2 * kBlock,
+                 nd,
+                 nh,
+                 nv);
+    }
+  }
+}
+
+// `sweep` iterations over rows [begin, end) of `rows`: at step k, iteration
+// t updates x in row k - t, then y in row k - t - 1. Row r's x in iteration
+// t reads y of rows r and r - 1 from iteration t - 1, which that iteration
+// wrote at this step and the one before, and which iteration t overwrites
+// only later; row r's y reads xb of rows r and r + 1 from iteration t,
+// written at this step and the one before, and overwritten by iteration
+// t + 1 only after. So each row sees what the plain order (all x, then all
+// y, iteration by iteration) gives it.
+void Sweep(
+    const BandRows& rows, float s, float rho, int sweep, int begin, int end, float* scratch) {
+  for (int k = begin; k < end + sweep; ++k) {
+    for (int t = 0; t < sweep; ++t) {
+      const int rx = k - t, ry = rx - 1;
+      if (rx >= begin && rx < end) PrimalRow(rows, s, rho, rx);
+      if (ry >= begin && ry < end) DualRow(rows, s, rho, ry, scratch);
+    }
+  }
+}
+
+}  // namespace
+
+namespace internal {
+
+void PdhgIterations(
+    const PdhgPlanes& planes, float s, float rho, int iterations, int sweep, int bands) {
+  const int w = planes.width, h = planes.height, channels = planes.channels;
+  TGPT_CHECK(channels >= 1 && channels <= kPdhgMaxChannels) << channels << " channels";
+  sweep = std::max(1, std::min(sweep, iterations));
+  bands = std::max(1, std::min(bands, h));
+  // Band b owns rows [own_b, own_{b+1}) and iterates rows [lo, hi), sweep +
+  // kGhostMargin more on each side: row errors from the band's cut (its
+  // first row reads no y above, its last no xb below) travel a row per
+  // iteration, so they stay in the extra rows. It also reads, never writes,
+  // the rows just outside [lo, hi). Its neighbours' rows are private copies.
+  const int margin = sweep + kGhostMargin;
+  struct Band {
+    int own_begin, own_end, lo, hi, read_lo, read_hi;
+    BandRows rows;
+    UninitialisedVector<float> copies;
+    std::vector<float> scratch;
+  };
+  std::vector<Band> band(static_cast<size_t>(bands));
+  for (int b = 0; b < bands; ++b) {
+    Band& d = band[size_t(b)];
+    d.own_begin = int(int64_t(h) * b / bands);
+    d.own_end = int(int64_t(h) * (b + 1) / bands);
+    d.lo = std::max(0, d.own_begin - margin);
+    d.hi = std::min(h, d.own_end + margin);
+    d.read_lo = std::max(0, d.lo - 1);
+    d.read_hi = std::min(h, d.hi + 1);
+    BandRows& rows = d.rows;
+    rows.width = w, rows.height = h, rows.channels = channels, rows.alpha = planes.alpha;
+    rows.zeros.assign(size_t(w), 0.0f);
+    const int foreign = (d.own_begin - d.read_lo) + (d.read_hi - d.own_end);
+    d.copies.resize(size_t(foreign) * size_t(w) * 5 * size_t(channels));
+    d.scratch.assign(size_t(3 + 3 * channels) * kBlock, 0.0f);
+    size_t next = 0;
+    for (int c = 0; c < channels; ++c) {
+      auto bind = [&](std::vector<float*>* v, float* plane) {
+        v->resize(size_t(h));
+        for (int r = 0; r < h; ++r) (*v)[size_t(r)] = plane + size_t(r) * size_t(w);
+      };
+      auto bind_const = [&](std::vector<const float*>* v, const float* plane) {
+        v->resize(size_t(h));
+        for (int r = 0; r < h; ++r) (*v)[size_t(r)] = plane + size_t(r) * size_t(w);
+      };
+      bind(&rows.x[c], planes.x[c]);
+      bind(&rows.xb[c], planes.xb[c]);
+      bind(&rows.yd[c], planes.yd[c]);
+      bind(&rows.yh[c], planes.yh[c]);
+      bind(&rows.yv[c], planes.yv[c]);
+      bind_const(&rows.color[c], planes.color[c]);
+      bind_const(&rows.gx[c], planes.gx[c]);
+      bind_const(&rows.gy[c], planes.gy[c]);
+      for (int r = d.read_lo; r < d.read_hi; ++r) {
+        if (r >= d.own_begin && r < d.own_end) continue;
+        for (std::vector<float*>* v :
+             {&rows.x[c], &rows.xb[c], &rows.yd[c], &rows.yh[c], &rows.yv[c]}) {
+          (*v)[size_t(r)] = d.copies.data() + next;
+          next += size_t(w);
+        }
+      }
+    }
+  }
+  for (int done = 0; done < iterations; done += sweep) {
+    const int now = std::min(sweep, iterations - done);
+    // The copies are taken before any band writes its rows of this sweep.
+    tbb::parallel_for(0, bands, [&](int b) {
+      Band& d = band[size_t(b)];
+      for (int c = 0; c < channels; ++c) {
+        for (int r = d.read_lo; r < d.read_hi; ++r) {
+          if (r >= d.own_begin && r < d.own_end) continue;
+          const size_t at = size_t(r) * size_t(w);
+          std::memcpy(d.rows.x[c][size_t(r)], planes.x[c] + at, size_t(w) * sizeof(float));
+          std::memcpy(d.rows.xb[c][size_t(r)], planes.xb[c] + at, size_t(w) * sizeof(float));
+          std::memcpy(d.rows.yd[c][size_t(r)], planes.yd[c] + at, size_t(w) * sizeof(float));
+          std::memcpy(d.rows.yh[c][size_t(r)], planes.yh[c] + at, size_t(w) * sizeof(float));
+          std::memcpy(d.rows.yv[c][size_t(r)], planes.yv[c] + at, size_t(w) * sizeof(float));
+        }
+      }
+    });
+    tbb::parallel_for(
+        0,
+        bands,
+        [&](int b) {
+          Band& d = band[size_t(b)];
+          Sweep(d.rows, s, rho, now, d.lo, d.hi, d.scratch.data());
+        },
+        tbb::static_partitioner());
+  }
+}
+
+}  // namespace internal
+
+namespace {
+
+// Iterations per pass over the rows on the plane path (PdhgIterations): 3
+// already makes an iteration compute bound at 720p (docs/benchmarks.md);
+// more only add extra rows per band.
+constexpr int kSweep = 10;
+
+// One channel's residuals K x - W b of n pixels of a row (data; dy, 0 in the
+// last row; dx for the first nh, 0 after) and their squares added to the
+// group norms'.
+[[gnu::noinline]] void ResidualLoop(int n,
+                                    int nh,
+                                    float alpha,
+                                    float below,
+                                    const float* __restrict x,
+                                    const float* __restrict x_down,
+                                    const float* __restrict color,
+                                    const float* __restrict gx,
+                                    const float* __restrict gy,
+                                    float* __restrict rd,
+                                    float* __restrict rh,
+                                    float* __restrict rv,
+                                    float* __restrict nd,
+                                    float* __restrict nh2,
+                                    float* __restrict nv) {
+  for (int i = 0; i < n; ++i) {
+    const float d = alpha * x[i] - alpha * color[i];
+    const float v = below * (x_down[i] - x[i] - gy[i]);
+    rd[i] = d;
+    rv[i] = v;
+    nd[i] += d * d;
+    nv[i] += v * v;
+  }
+  for (int i = 0; i < nh; ++i) {
+    const float h = x[i + 1] - x[i] - gx[i];
+    rh[i] = h;
+    nh2[i] += h * h;
+  }
+  for (int i = nh; i < n; ++i) rh[i] = 0;
+}
+
+// Square roots of the group norms' squares, in place.
+[[gnu::noinline]] void Roots(int n,
+                             float* __restrict nd,
+                             float* __restrict nh,
+                             float* __restrict nv) {
+  for (int i = 0; i < n; ++i) {
+    nd[i] = std::sqrt(nd[i]);
+    nh[i] = std::sqrt(nh[i]);
+    nv[i] = std::sqrt(nv[i]);
+  }
+}
+
+// f = scale / max(1, scale ||r||) from the group norms, in place (in two
+// loops, as ProjectionFactors).
+[[gnu::noinline]] void StartFactors(
+    int n, float scale, float* __restrict nd, float* __restrict nh, float* __restrict nv) {
+  for (int i = 0; i < n; ++i) {
+    nd[i] = std::max(scale * nd[i], 1.0f);
+    nh[i] = std::max(scale * nh[i], 1.0f);
+    nv[i] = std::max(scale * nv[i], 1.0f);
+  }
+  for (int i = 0; i < n; ++i) {
+    nd[i] = scale / nd[i];
+    nh[i] = scale / nh[i];
+    nv[i] = scale / nv[i];
+  }
+}
+
+// y = f r for one channel: proj(scale r) with StartFactors' f.
+[[gnu::noinline]] void DualStart(int n,
+                                 const float* __restrict rd,
+                                 const float* __restrict rh,
+                                 const float* __restrict rv,
+                                 const float* __restrict fd,
+                                 const float* __restrict fh,
+                                 const float* __restrict fv,
+                                 float* __restrict yd,
+                                 float* __restrict yh,
+                                 float* __restrict yv) {
+  for (int i = 0; i < n; ++i) {
+    yd[i] = fd[i] * rd[i];
+    yh[i] = fh[i] * rh[i];
+    yv[i] = fv[i] * rv[i];
+  }
+}
+
+// The objective's terms of row r at x, ||.|| over the channels of the
+// data, dx and dy residuals, summed over the row in a fixed order (float
+// residuals and norms, double sums); with `scale` > 0 also y = proj(scale r).
+double RowResidualNorms(const PdhgPlanes& p, int r, float scale) {
+  const int w = p.width;
+  const bool below = r + 1 < p.height;
+  float norms[3][kBlock], residuals[kPdhgMaxChannels][3][kBlock];
+  double sum = 0;
+  const size_t row = size_t(r) * size_t(w);
+  for (int b = 0; b < w; b += kBlock) {
+    const int n = std::min(kBlock, w - b);
+    const int nh = b + n == w ? n - 1 : n;
+    std::fill(&norms[0][0], &norms[0][0] + 3 * kBlock, 0.0f);
+    for (int c = 0; c < p.channels; ++c) {
+      const size_t at = row + size_t(b);
+      const float* x = p.x[c] + at;
+      ResidualLoop(n,
+                   nh,
+                   p.alpha,
+                   float(below),
+                   x,
+                   below ? x + w : x,
+                   p.color[c] + at,
+                   p.gx[c] + at,
+                   p.gy[c] + at,
+                   residuals[c][0],
+                   residuals[c][1],
+                   residuals[c][2],
+                   norms[0],
+                   norms[1],
+                   norms[2]);
+    }
+    Roots(n, norms[0], norms[1], norms[2]);
+    sum += LaneSum(0, n, [&](int64_t i) {
+      return double(norms[0][i]) + double(norms[1][i]) + double(norms[2][i]);
+    });
+    if (scale > 0) {
+      StartFactors(n, scale, norms[0], norms[1], norms[2]);
+      for (int c = 0; c < p.channels; ++c) {
+        const size_t at = row + size_t(b);
+        DualStart(n,
+                  residuals[c][0],
+                  residuals[c][1],
+                  residuals[c][2],
+                  norms[0],
+                  norms[1],
+                  norms[2],
+                  p.yd[c] + at,
+                  p.yh[c] + at,
+                  p.yv[c] + at);
+      }
+    }
+  }
+  return sum;
+}
+
+// sum_i ||(W b)_i|| over one frame's rows: the weighted data's own size.
+double PlaneDataNorm(const PdhgPlanes& p) {
+  const int w = p.width;
+  return DeterministicSum(p.height, 1, [&](int64_t b, int64_t e) {
+    double sum = 0;
+    for (int64_t r = b; r < e; ++r) {
+      for (int i = 0; i < w; ++i) {
+        const size_t at = size_t(r) * size_t(w) + size_t(i);
+        double d2 = 0, h2 = 0, v2 = 0;
+        for (int c = 0; c < p.channels; ++c) {
+          const double d = double(p.alpha) * p.color[c][at];
+          const double h = i + 1 < w ? double(p.gx[c][at]) : 0.0;
+          const double v = r + 1 < p.height ? double(p.gy[c][at]) : 0.0;
+          d2 += d * d, h2 += h * h, v2 += v * v;
+        }
+        sum += std::sqrt(d2) + std::sqrt(h2) + std::sqrt(v2);
+      }
+    }
+    return sum;
+  });
+}
+
+// An L2 answer whose objective is below this fraction of the data's own
+// size fits the data to float rounding (consistent data): it is the L1
+// answer too, and iterating would only move the rounding (admm's rule).
+constexpr double kFits = 1e-6;
+
+// The objective at x (and with scale > 0 the dual start), rows in parallel,
+// summed row by row in a fixed order.
+double PlaneObjective(const PdhgPlanes& p, float scale) {
+  return DeterministicSum(p.height, 1, [&](int64_t b, int64_t e) {
+    double sum = 0;
+    for (int64_t r = b; r < e; ++r) sum += RowResidualNorms(p, int(r), scale);
+    return sum;
+  });
+}
+
+// The stopping rule and summary both paths share (pdhg_solver.h).
+class Checks {
+ public:
+  explicit Checks(const PdhgOptions& options) : options_(options) {}
+  // Iterations to run before the next check.
+  int Next(int done) const {
+    return std::min(options_.check_interval, options_.max_iterations - done);
+  }
+  // After a check with objective o at `done` iterations: true to stop.
+  bool Stop(double o, int done) {
+    // A rise (PDHG's objective is not monotone) is not convergence.
+    converged_ =
+        options_.tolerance > 0 && o <= previous_ && previous_ - o <= options_.tolerance * o;
+    previous_ = o;
+    return converged_ || done >= options_.max_iterations || !std::isfinite(o);
+  }
+  void Start(double o) { previous_ = o; }
+  bool converged() const { return converged_; }
+
+ private:
+  const PdhgOptions& options_;
+  double previous_ = 0;
+  bool converged_ = false;
+};
+
+// PDHG as a Solver (pdhg_solver.h). Compute sets up the operator path;
+// SolvePlanes runs the plane path when the problem allows it.
+class PdhgMethod final : public Solver {
+ public:
+  explicit PdhgMethod(const PdhgOptions& options) : options_(options) {}
+
+  bool SolvePlanes(const ScreenedPoissonProblem& problem,
+                   const PoissonOperator& op,
+                   std::span<std::vector<float>> x,
+                   std::vector<SolverSummary>* summaries) override {
+    const size_t channels = problem.channels.size();
+    if (!options_.Validate().ok() || channels < 1 || channels > size_t(kPdhgMaxChannels)) {
+      return false;
+    }
+    std::vector<DctSolver> dct(channels);
+    for (DctSolver& d : dct) {
+      d.set_diagnostics(false);  // pdhg scores its start itself
+      if (!d.ComputePlanes(problem, op)) return false;
+    }
+    const Stopwatch stopwatch;
+    std::vector<SolverSummary> start(channels);
+    internal::ForEachChannel(channels, [&](size_t c) {
+      start[c] = dct[c].SolvePlanes(problem.channels[c], x[c].data());
+    });
+    dct.clear();
+    SolverSummary summary;
+    summary.solver = "pdhg";
+    for (const SolverSummary& s : start) {
+      if (s.termination == Termination::kFailure) {
+        summary.termination = Termination::kFailure;
+        summary.message = "L2 start failed: " + s.message;
+        summaries->assign(channels, summary);
+        return true;
+      }
+    }
+    const int64_t n = problem.pixels_per_frame();
+    std::vector<UninitialisedVector<float>> xb(channels), yd(channels), yh(channels), yv(channels);
+    for (size_t c = 0; c < channels; ++c) {
+      for (auto* v : {&xb[c], &yd[c], &yh[c], &yv[c]}) v->resize(size_t(n));
+    }
+    const int bands = std::max(1, tbb::this_task_arena::max_concurrency());
+    double objective = 0, initial = 0;
+    int iterations = 0;
+    bool converged = true, iterated = false;
+    for (int f = 0; f < problem.frames; ++f) {
+      PdhgPlanes p;
+      p.width = problem.width, p.height = problem.height, p.channels = int(channels);
+      p.alpha = float(problem.alpha);
+      for (size_t c = 0; c < channels; ++c) {
+        const ChannelTerms& t = problem.channels[c];
+        const size_t at = size_t(f) * size_t(n);
+        p.color[c] = t.color.data() + at;
+        p.gx[c] = t.gx.data() + at;
+        p.gy[c] = t.gy.data() + at;
+        p.x[c] = x[c].data() + at;
+        p.xb[c] = xb[c].data(), p.yd[c] = yd[c].data(), p.yh[c] = yh[c].data();
+        p.yv[c] = yv[c].data();
+      }
+      const int w = problem.width, h = problem.height;
+      const double rows = double(n) + double(w - 1) * h + double(w) * (h - 1);
+      const double o0 = PlaneObjective(p, 0);
+      initial += o0;
+      const double m = o0 / rows;
+      if (!(o0 > kFits * PlaneDataNorm(p)) || !std::isfinite(m)) {  // fits, or failed
+        objective += o0;
+        converged = converged && std::isfinite(m);
+        continue;
+      }
+      iterated = true;
+      PlaneObjective(p, float(1 / m));  // y = proj(r / m)
+      const float s = float(options_.step_balance / m), rho = float(options_.relaxation);
+      Checks checks(options_);
+      checks.Start(o0);
+      int done = 0;
+      double o = o0;
+      for (;;) {
+        const int now = checks.Next(done);
+        internal::PdhgIterations(p, s, rho, now, kSweep, bands);
+        done += now;
+        o = PlaneObjective(p, 0);
+        if (checks.Stop(o, done)) break;
+      }
+      objective += o;
+      iterations = std::max(iterations, done);
+      converged = converged && checks.converged();
+    }
+    summary.iterations = iterations;
+    summary.initial_objective = initial;
+    summary.objective = objective;
+    Finish(converged, "plane path", x, op.unknowns(), &summary);
+    if (!iterated && summary.termination == Termination::kConverged) {
+      summary.message = "The L2 answer fits every row: it is the L1 answer.";
+    }
+    summary.seconds = stopwatch.Seconds();
+    summaries->assign(channels, summary);
+    return true;
+  }
+
+  Status Compute(const PoissonOperator& op, std::span<const SystemView> systems) override {
+    TGPT_RETURN_IF_ERROR(options_.Validate());
+    if (systems.empty() || systems.size() > size_t(kPdhgMaxChannels)) {
+      return Errorf("pdhg: {} channels (1 to {} are supported)", systems.size(), kPdhgMaxChannels);
+    }
+    op_ = &op;
+    base_.assign(systems.begin(), systems.end());
+    const size_t channels = systems.size();
+    const int64_t rows = op.residuals(), unknowns = op.unknowns();
+    for (auto* v : {&w_, &y_, &r_}) {
+      v->resize(channels);
+      for (UninitialisedVector<float>& plane : *v) plane.resize(size_t(rows));
+    }
+    for (auto* v : {&colsum_, &tau_, &xb_}) {
+      v->resize(channels);
+      for (UninitialisedVector<float>& plane : *v) plane.resize(size_t(unknowns));
+    }
+    q_.resize(size_t(unknowns));
+    sigma_.resize(size_t(rows));
+    for (size_t c = 0; c < channels; ++c) {
+      const float* w2 = systems[c].w2.data();
+      float* w = w_[c].data();
+      ParallelFor(rows, kChunk, [&](int64_t b, int64_t e) {
+        for (int64_t i = b; i < e; ++i) w[i] = std::sqrt(w2[i]);
+      });
+    }
+    // sum_j |A_ij| per row and sum_i w_ic |A_ij| per column, from the
+    // operator's own rows; serial, since columns gather from several rows.
+    for (auto& t : colsum_) std::fill(t.begin(), t.end(), 0.0f);
+    std::array<int64_t, 5> cols;
+    std::array<float, 5> coeffs;
+    for (int64_t i = 0; i < rows; ++i) {
+      const int entries = op.RowEntries(i, &cols, &coeffs);
+      float row_abs = 0, w_max = 0;
+      for (int e = 0; e < entries; ++e) row_abs += std::abs(coeffs[size_t(e)]);
+      for (size_t c = 0; c < channels; ++c) {
+        const float w = w_[c][size_t(i)];
+        w_max = std::max(w_max, w);
+        for (int e = 0; e < entries; ++e) {
+          colsum_[c][size_t(cols[size_t(e)])] += w * std::abs(coeffs[size_t(e)]);
+        }
+      }
+      // S_i / s; 0 removes a row that does not exist.
+      sigma_[size_t(i)] = w_max > 0 && row_abs > 0 ? 1 / (w_max * row_abs) : 0.0f;
+    }
+    uniform_ = true;
+    for (size_t c = 0; c < channels; ++c) {
+      double d = 0, gx = 0, gy = 0, gt = 0;
+      uniform_ = uniform_ && UniformWeights(op, systems[c], &d, &gx, &gy, &gt);
+    }
+    return Status::Ok();
+  }
+
+  std::vector<SolverSummary> Solve(std::span<std::vector<float>> x) override {
+    const Stopwatch stopwatch;
+    SolverSummary summary;
+    summary.solver = "pdhg";
+    const size_t channels = base_.size();
+    auto done = [&](Termination t, std::string message) {
+      summary.termination = t;
+      summary.message = std::move(message);
+      summary.seconds = stopwatch.Seconds();
+      return std::vector<SolverSummary>(channels, summary);
+    };
+    if (std::string failure; !L2Start(x, &failure)) {
+      return done(Termination::kFailure, "L2 start failed: " + failure);
+    }
+    // r = W (A x - b) at the start; its mean norm m over the rows that exist.
+    for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), r_[c].data());
+    const std::array<double, 3> start = GroupNorms(/*weigh=*/true, 0);
+    const double o0 = start[0], m = start[1] > 0 ? o0 / start[1] : 0;
+    summary.initial_objective = o0;
+    summary.iterations = 0;
+    if (!(o0 > kFits * start[2]) || !std::isfinite(m)) {
+      summary.objective = o0;
+      if (!std::isfinite(m)) return done(Termination::kFailure, "The L2 start is not finite.");
+      return done(Termination::kConverged, "The L2 answer fits every row: it is the L1 answer.");
+    }
+    GroupNorms(/*weigh=*/false, float(1 / m));  // y = proj(r / m); r holds W (A x - b)
+    const double s = options_.step_balance / m;
+    x_.clear();
+    for (size_t c = 0; c < channels; ++c) {
+      x_.push_back(x[c].data());
+      const float* sum = colsum_[c].data();
+      float* t = tau_[c].data();
+      ParallelFor(op_->unknowns(), kChunk, [&](int64_t b, int64_t e) {
+        for (int64_t j = b; j < e; ++j) t[j] = sum[j] > 0 ? float(1 / (s * sum[j])) : 0.0f;
+      });
+    }
+    Checks checks(options_);
+    checks.Start(o0);
+    int k = 0;
+    double o = o0;
+    for (;;) {
+      const int now = checks.Next(k);
+      for (int i = 0; i < now; ++i) Iterate(float(s));
+      k += now;
+      for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), r_[c].data());
+      o = GroupNorms(/*weigh=*/true, 0)[0];
+      if (checks.Stop(o, k)) break;
+    }
+    summary.iterations = k;
+    summary.objective = o;
+    Finish(checks.converged(), "operator path", x, op_->unknowns(), &summary);
+    summary.seconds = stopwatch.Seconds();
+    return std::vector<SolverSummary>(channels, summary);
+  }
+
+ private:
+  // The termination and message of both paths, once x is final.
+  void Finish(bool converged,
+              const char* path,
+              std::span<std::vector<float>> x,
+              int64_t unknowns,
+              SolverSummary* summary) const {
+    for (const std::vector<float>& xc : x) {
+      if (!std::isfinite(summary->objective) || !internal::AllFinite(xc.data(), unknowns)) {
+        summary->termination = Termination::kFailure;
+        summary->message = "PDHG produced non-finite values.";
+        return;
+      }
+    }
+    const std::string state = fmt::format("group L1 {:.6g} (L2 start {:.6g}), {}, relaxation {}",
+                                          summary->objective,
+                                          summary->initial_objective,
+                                          path,
+                                          options_.relaxation);
+    if (converged) {
+      summary->termination = Termination::kConverged;
+      summary->message = fmt::format(
+          "Converged: the objective fell by <= {} of itself in {} "
+          "iterations; {}.",
+          options_.tolerance,
+          options_.check_interval,
+          state);
+    } else {
+      summary->termination = Termination::kMaxIterations;
+      summary->message = fmt::format("Reached {} iterations: {}.", summary->iterations, state);
+    }
+  }
+
+  // x = the L2 answer: dct for uniform weights, cg otherwise.
+  bool L2Start(std::span<std::vector<float>> x, std::string* failure) {
+    const size_t channels = base_.size();
+    std::vector<SolverSummary> s(channels);
+    std::vector<Status> statuses(channels);
+    internal::ForEachChannel(channels, [&](size_t c) {
+      if (uniform_) {
+        DctSolver dct;
+        dct.set_diagnostics(false);
+        statuses[c] = dct.Compute(*op_, base_[c]);
+        if (statuses[c].ok()) s[c] = dct.Solve(base_[c], x[c].data());
+      } else {
+        CgSolver cg(options_.l2_start);
+        statuses[c] = cg.Compute(*op_, base_[c]);
+        if (statuses[c].ok()) s[c] = cg.Solve(base_[c], x[c].data());
+      }
+    });
+    for (size_t c = 0; c < channels; ++c) {
+      if (!statuses[c].ok()) {
+        *failure = statuses[c].message();
+        return false;
+      }
+      if (s[c].termination == Termination::kFailure) {
+        *failure = s[c].message;
+        return false;
+      }
+    }
+    return true;
+  }
+
+  // With r = A x on entry and weigh: r = W (A x - b), and returns the
+  // objective sum_i ||r_i||, the rows that exist (w > 0 in some channel)
+  // and the data's size sum_i ||(W b)_i||. With scale > 0 (and r weighted
+  // already): y = proj(scale r).
+  std::array<double, 3> GroupNorms(bool weigh, float scale) {
+    const size_t channels = base_.size();
+    return DeterministicSums<3>(op_->residuals(), [&](int64_t begin, int64_t end) {
+      double objective = 0, existing = 0, data = 0;
+      for (int64_t start = begin; start < end; start += kBlock) {
+        const int n = int(std::min<int64_t>(kBlock, end - start));
+        double n2[kBlock] = {}, b2[kBlock] = {};
+        float exists[kBlock] = {};
+        for (size_t c = 0; c < channels; ++c) {
+          const float* b = base_[c].b.data() + start;
+          const float* w = w_[c].data() + start;
+          float* r = r_[c].data() + start;
+          for (int j = 0; j < n; ++j) {
+            if (weigh) r[j] = w[j] * (r[j] - b[j]);
+            n2[j] += double(r[j]) * r[j];
+            const double wb = double(w[j]) * b[j];
+            b2[j] += wb * wb;
+            exists[j] = std::max(exists[j], w[j]);
+          }
+        }
+        objective += LaneSum(0, n, [&](int64_t j) { return std::sqrt(n2[j]); });
+        existing += LaneSum(0, n, [&](int64_t j) { return double(exists[j] > 0); });
+        data += LaneSum(0, n, [&](int64_t j) { return std::sqrt(b2[j]); });
+        if (scale > 0) {
+          for (size_t c = 0; c < channels; ++c) {
+            const float* r = r_[c].data() + start;
+            float* y = y_[c].data() + start;
+            for (int j = 0; j < n; ++j) {
+              y[j] = scale * r[j] / std::max(1.0f, scale * float(std::sqrt(n2[j])));
+            }
+          }
+        }
+      }
+      return std::array<double, 3>{objective, existing, data};
+    });
+  }
+
+  // One iteration of the operator path (pdhg_solver.h); x is base_'s caller's.
+  void Iterate(float s) {
+    const size_t channels = base_.size();
+    const float rho = float(options_.relaxation), keep = 1 - rho;
+    for (size_t c = 0; c < channels; ++c) {
+      // q = K^T y = A^T (W y); then x', xb = 2 x' - x, x <- x + rho (x' - x).
+      const float* w = w_[c].data();
+      const float* y = y_[c].data();
+      float* r = r_[c].data();
+      ParallelFor(op_->residuals(), kChunk, [&](int64_t b, int64_t e) {
+        for (int64_t i = b; i < e; ++i) r[i] = w[i] * y[i];
+      });
+      op_->ApplyTranspose(r, q_.data());
+      float* x = x_[c];
+      float* xb = xb_[c].data();
+      const float* t = tau_[c].data();
+      const float* q = q_.data();
+      ParallelFor(op_->unknowns(), kChunk, [&](int64_t b, int64_t e) {
+        for (int64_t j = b; j < e; ++j) {
+          const float xn = x[j] - t[j] * q[j];
+          xb[j] = 2 * xn - x[j];
+          x[j] = keep * x[j] + rho * xn;
+        }
+      });
+      op_->Apply(xb, r);
+    }
+    // g = y + S (W (A xb - b)), y <- (1 - rho) y + rho proj(g).
+    ParallelFor(op_->residuals(), kChunk, [&](int64_t begin, int64_t end) {
+      for (int64_t start = begin; start < end; start += kBlock) {
+        const int n = int(std::min<int64_t>(kBlock, end - start));
+        float n2[kBlock] = {};
+        const float* sigma = sigma_.data() + start;
+        for (size_t c = 0; c < channels; ++c) {
+          const float* b = base_[c].b.data() + start;
+          const float* w = w_[c].data() + start;
+          const float* y = y_[c].data() + start;
+          float* r = r_[c].data() + start;
+          for (int j = 0; j < n; ++j) {
+            r[j] = y[j] + s * sigma[j] * (w[j] * (r[j] - b[j]));
+            n2[j] += r[j] * r[j];
+          }
+        }
+        for (int j = 0; j < n; ++j) n2[j] = rho / std::max(std::sqrt(n2[j]), 1.0f);
+        for (size_t c = 0; c < channels; ++c) {
+          const float* r = r_[c].data() + start;
+          float* y = y_[c].data() + start;
+          for (int j = 0; j < n; ++j) y[j] = keep * y[j] + n2[j] * r[j];
+        }
+      }
+    });
+  }
+
+  PdhgOptions options_;
+  const PoissonOperator* op_ = nullptr;
+  std::vector<SystemView> base_;
+  // Per channel: w = sqrt(w2), y and scratch r (rows); the column sums
+  // sum_i w |A_ij|, T and xb (columns).
+  std::vector<UninitialisedVector<float>> w_, y_, r_, colsum_, tau_, xb_;
+  UninitialisedVector<float> q_, sigma_;  // K^T y of one channel; S_i / s
+  std::vector<float*> x_;                 // Solve's x, for Iterate
+  bool uniform_ = true;
+};
+
+}  // namespace
+
+std::unique_ptr<Solver> NewPdhgSolver(const SolverOptions& options) {
+  return std::make_unique<PdhgMethod>(options.pdhg);
+}
+
+}  // namespace tgpt

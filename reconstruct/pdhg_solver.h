@@ -1,0 +1,113 @@
+// L1 reconstruction by the primal-dual hybrid gradient method (PDHG;
+// Chambolle & Pock 2011, with the diagonal steps of Pock & Chambolle 2011).
+//
+// Minimises admm's objective (reconstruct/admm_solver.h), the group L1 norm
+// of the weighted residuals,
+//
+//   F(K x) = sum_i ||(K x - W b)_i||_2,   K = W A,  W = diag(sqrt(w2)),
+//
+// with the norm over the colour channels of row i, through its saddle point
+// form max_{||y_i|| <= 1} <y, K x - W b>. An iteration solves nothing: it
+// applies K and K^T once (admm pays an exact L2 solve per iteration):
+//
+//   x' = x - T K^T y
+//   y' = proj(y + S (K (2 x' - x) - W b)),  proj(g)_i = g_i / max(1, ||g_i||)
+//   x <- x + rho (x' - x),  y <- y + rho (y' - y)   (over-relaxation, rho in (0, 2))
+//
+// with the steps of Pock & Chambolle's lemma 2 (alpha = 1), balanced by s:
+//
+//   S_i = s / (max_c w_ic sum_j |A_ij|),   T_jc = 1 / (s sum_i w_ic |A_ij|).
+//
+// One step per row for all channels, so that proj stays the projection onto
+// the unit ball; the largest weight keeps ||S^1/2 K T^1/2|| <= 1 and so the
+// convergence (their lemma 2). The iterate, like admm's, starts from the
+// exact L2 answer (dct for uniform weights, cg otherwise), with
+// s = step_balance / m and y = proj(r / m) for the start's weighted residual
+// r and its mean norm per existing row m: both make the iteration equivariant
+// under a scale of the data (x and b in the same units, y in none).
+//
+// Every check_interval iterations the objective is computed; the solve stops
+// (converged) when it fell by at most tolerance times itself since the last
+// check, and otherwise ends after max_iterations (kMaxIterations).
+//
+// Uniform weights on frames without temporal rows take the plane path
+// (Solver::SolvePlanes): the iterations run straight on the planes C, G_x, G_y,
+// several iterations per pass over the rows (internal::PdhgIterations). The
+// other problems take the operator path, one K and one K^T (PoissonOperator)
+// per iteration and channel.
+#pragma once
+
+#include <memory>
+
+#include "io/status.h"
+#include "reconstruct/cg_solver.h"
+
+namespace tgpt {
+
+struct PdhgOptions {
+  // PDHG iterations (each one K and one K^T per channel).
+  int max_iterations = 30;
+  // Converged when the objective fell by at most this fraction of itself
+  // over the last check_interval iterations; 0 runs max_iterations.
+  double tolerance = 1e-4;
+  int check_interval = 10;
+  // Over-relaxation rho in (0, 2); 1.8 took the fewest iterations to L1D's
+  // objective on the 720p benchmark frame (docs/benchmarks.md).
+  double relaxation = 1.8;
+  // s times the mean residual norm of the L2 start; 1 is the best of 0.7,
+  // 1 and 1.4 on that frame.
+  double step_balance = 1;
+  // The L2 start when the weights vary or temporal rows move.
+  CgOptions l2_start = [] {
+    CgOptions o;
+    o.tolerance = 1e-4;
+    o.max_iterations = 200;
+    o.preconditioner = PreconditionerType::kMultigrid;
+    o.compute_objective = false;
+    return o;
+  }();
+
+  /// An error names the option at fault.
+  Status Validate() const;
+};
+
+namespace internal {
+
+/// The most channels the plane path's kernel takes (a row's group norm is
+/// kept on the stack).
+inline constexpr int kPdhgMaxChannels = 8;
+
+/// One frame's planes for the plane path (uniform weights, no temporal
+/// rows), width x height, row-major, one of each per channel: the targets
+/// C, G_x, G_y (read), the iterate x, the extrapolated 2 x' - x, and the
+/// duals of the data, dx and dy rows (read and written). The dual of a row
+/// that does not exist (dx in the last column, dy in the last row) must be
+/// 0 and stays 0.
+struct PdhgPlanes {
+  int width = 0, height = 0, channels = 0;
+  float alpha = 0.2f;
+  const float* color[kPdhgMaxChannels] = {};
+  const float* gx[kPdhgMaxChannels] = {};
+  const float* gy[kPdhgMaxChannels] = {};
+  float* x[kPdhgMaxChannels] = {};
+  float* xb[kPdhgMaxChannels] = {};
+  float* yd[kPdhgMaxChannels] = {};
+  float* yh[kPdhgMaxChannels] = {};
+  float* yv[kPdhgMaxChannels] = {};
+};
+
+/// `iterations` PDHG iterations (pdhg_solver.h, uniform weights w = alpha
+/// on the data rows and 1 on the gradient rows) with balance s and
+/// relaxation rho. Why in sweeps: an iteration of x depends on y one row
+/// up and y on x one row down, so `sweep` iterations go over the rows
+/// together, each lagging the previous one by a row, while the rows are in
+/// cache (the planes of an iteration are about 130 MB at 720p RGB: memory
+/// bound, one at a time). `bands` bands of rows run in parallel, each with
+/// sweep + 2 rows of its neighbours' that it iterates on a private copy.
+/// Every row's arithmetic is the same in every schedule: the result does
+/// not depend on sweep or bands, bit for bit. Allocates its band buffers.
+void PdhgIterations(
+    const PdhgPlanes& planes, float s, float rho, int iterations, int sweep, int bands);
+
+}  // namespace internal
+}  // namespace tgpt

@@ -1,0 +1,269 @@
+// PDHG: both paths (the plane kernel and the operator path) are, iteration
+// for iteration, an independent dense transcription of pdhg_solver.h; the
+// plane kernel's sweeps and bands give the same bits as the plain order;
+// a long run reaches admm's group L1 optimum; the summary says what ran.
+#include "reconstruct/pdhg_solver.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cstring>
+#include <random>
+
+#include "reconstruct/reconstruct_frame.h"
+#include "tests/reconstruct/problem_factory.h"
+
+namespace tgpt {
+namespace {
+
+ReconstructResult SolveWith(const ScreenedPoissonProblem& p, const SolverOptions& o) {
+  ReconstructResult r;
+  const Status s = SolveProblem(p, o, &r);
+  EXPECT_TRUE(s.ok()) << s.message();
+  return r;
+}
+
+SolverOptions Pdhg(int iterations, double tolerance) {
+  SolverOptions o;
+  o.solver = "pdhg";
+  o.pdhg.max_iterations = iterations;
+  o.pdhg.tolerance = tolerance;
+  return o;
+}
+
+// PDHG transcribed from pdhg_solver.h in double, on the dense W A: the
+// exact L2 start (LDLT of the assembled normal matrix, one per channel),
+// the steps from |W A| itself, y = proj(r / m), then `iterations` relaxed
+// iterations, each with its own products.
+std::vector<Eigen::VectorXd> TranscribedPdhg(const ScreenedPoissonProblem& p,
+                                             const PdhgOptions& o,
+                                             int iterations) {
+  const PoissonOperator op(p);
+  const size_t channels = p.channels.size();
+  const int64_t n = op.unknowns(), m = op.residuals();
+  Eigen::MatrixXd a(m, n);
+  std::vector<float> e(size_t(n), 0.0f), col(static_cast<size_t>(m));
+  for (int64_t j = 0; j < n; ++j) {
+    e[size_t(j)] = 1;
+    op.Apply(e.data(), col.data());
+    for (int64_t i = 0; i < m; ++i) a(i, j) = col[size_t(i)];
+    e[size_t(j)] = 0;
+  }
+  std::vector<Eigen::MatrixXd> k(channels);
+  std::vector<Eigen::VectorXd> wb(channels), x(channels), y(channels);
+  Eigen::VectorXd wmax = Eigen::VectorXd::Zero(m);
+  for (size_t c = 0; c < channels; ++c) {
+    LeastSquaresSystem s;
+    BuildSystem(p, int(c), op, &s);
+    Eigen::VectorXd w(m);
+    for (int64_t i = 0; i < m; ++i) w(i) = std::sqrt(double(s.w2[size_t(i)]));
+    wmax = wmax.cwiseMax(w);
+    k[c] = w.asDiagonal() * a;
+    wb[c] = w.cwiseProduct(Eigen::Map<const Eigen::VectorXf>(s.b.data(), m).cast<double>());
+    x[c] = (k[c].transpose() * k[c]).ldlt().solve(k[c].transpose() * wb[c]);
+  }
+  auto norms = [&](const std::vector<Eigen::VectorXd>& r) {
+    Eigen::VectorXd out = Eigen::VectorXd::Zero(m);
+    for (const Eigen::VectorXd& rc : r) out += rc.cwiseAbs2();
+    return Eigen::VectorXd(out.cwiseSqrt());
+  };
+  std::vector<Eigen::VectorXd> r(channels);
+  for (size_t c = 0; c < channels; ++c) r[c] = k[c] * x[c] - wb[c];
+  const Eigen::VectorXd r_norm = norms(r);
+  const double mean = r_norm.sum() / double((wmax.array() > 0).count());
+  const double s = o.step_balance / mean, rho = o.relaxation;
+  for (size_t c = 0; c < channels; ++c) {
+    y[c] = (r[c] / mean).cwiseQuotient((r_norm / mean).cwiseMax(1.0));
+  }
+  const Eigen::VectorXd row_abs = a.cwiseAbs().rowwise().sum();
+  Eigen::VectorXd sigma(m);
+  for (int64_t i = 0; i < m; ++i) {
+    sigma(i) = wmax(i) > 0 && row_abs(i) > 0 ? s / (wmax(i) * row_abs(i)) : 0;
+  }
+  std::vector<Eigen::VectorXd> tau(channels);
+  for (size_t c = 0; c < channels; ++c) {
+    const Eigen::VectorXd sums = k[c].cwiseAbs().colwise().sum().transpose();
+    tau[c] = Eigen::VectorXd(n);
+    for (int64_t j = 0; j < n; ++j) tau[c](j) = sums(j) > 0 ? 1 / (s * sums(j)) : 0;
+  }
+  for (int it = 0; it < iterations; ++it) {
+    std::vector<Eigen::VectorXd> xn(channels), g(channels);
+    for (size_t c = 0; c < channels; ++c) {
+      xn[c] = x[c] - tau[c].cwiseProduct(k[c].transpose() * y[c]);
+      g[c] = y[c] + sigma.cwiseProduct(k[c] * (2 * xn[c] - x[c]) - wb[c]);
+    }
+    const Eigen::VectorXd g_norm = norms(g).cwiseMax(1.0);
+    for (size_t c = 0; c < channels; ++c) {
+      x[c] += rho * (xn[c] - x[c]);
+      y[c] += rho * (g[c].cwiseQuotient(g_norm) - y[c]);
+    }
+  }
+  return x;
+}
+
+double LargestDifference(const ReconstructResult& r, const std::vector<Eigen::VectorXd>& x) {
+  double worst = 0, size = 0;
+  for (size_t c = 0; c < x.size(); ++c) {
+    for (int64_t i = 0; i < x[c].size(); ++i) {
+      worst = std::max(worst, std::abs(double(r.channels[c][size_t(i)]) - x[c](i)));
+      size = std::max(size, std::abs(x[c](i)));
+    }
+  }
+  return worst / size;
+}
+
+TEST(Pdhg, ThePlanePathIsTheTranscribedIteration) {
+  // Uniform weights, one frame: the plane kernel. 15 x 11 has a partial
+  // block of the kernel (256 columns); 260 x 3 has a full one and a partial one.
+  for (auto [w, h] : {std::pair{15, 11}, std::pair{260, 3}, std::pair{1, 7}, std::pair{9, 1}}) {
+    ScreenedPoissonProblem p = testing::RandomProblem(w, h, 31, 3);
+    for (ChannelTerms& t : p.channels) t.gx[size_t(w * h / 2)] += 3.0f;  // an outlier
+    const SolverOptions o = Pdhg(25, 0);
+    const ReconstructResult r = SolveWith(p, o);
+    ASSERT_NE(r.summaries[0].message.find("plane path"), std::string::npos)
+        << r.summaries[0].message;
+    EXPECT_EQ(r.summaries[0].iterations, 25);
+    EXPECT_LT(LargestDifference(r, TranscribedPdhg(p, o.pdhg, 25)), 2e-5) << w << "x" << h;
+  }
+}
+
+TEST(Pdhg, TheOperatorPathIsTheTranscribedIteration) {
+  // Varying weights, and moving temporal rows with them: the operator path.
+  ScreenedPoissonProblem weighted = testing::RandomProblem(13, 9, 32, 3);
+  testing::AddRandomWeights(&weighted, 5);
+  ScreenedPoissonProblem moving = testing::RandomProblem(8, 6, 33, 3);
+  testing::AddTemporal(&moving, 3, 7, 1.5);
+  testing::AddRandomWeights(&moving, 6);
+  for (const ScreenedPoissonProblem* p : {&weighted, &moving}) {
+    SolverOptions o = Pdhg(25, 0);
+    o.pdhg.l2_start.tolerance = 1e-7;  // the transcription starts from the exact L2 answer
+    o.pdhg.l2_start.max_iterations = 2000;
+    const ReconstructResult r = SolveWith(*p, o);
+    ASSERT_NE(r.summaries[0].message.find("operator path"), std::string::npos)
+        << r.summaries[0].message;
+    EXPECT_LT(LargestDifference(r, TranscribedPdhg(*p, o.pdhg, 25)), 2e-5) << p->frames;
+  }
+}
+
+// The kernel on random planes, with every schedule of sweeps and bands,
+// against the plain order (sweep 1, one band), bit for bit.
+TEST(Pdhg, ThePlaneKernelGivesTheSameBitsWhateverTheSweepAndBands) {
+  const int w = 37, h = 29, channels = 3;
+  const size_t n = size_t(w) * h;
+  std::mt19937 rng(4);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  std::vector<std::vector<float>> c(channels), gx(channels), gy(channels), start(channels);
+  for (int k = 0; k < channels; ++k) {
+    for (auto* v : {&c[size_t(k)], &gx[size_t(k)], &gy[size_t(k)], &start[size_t(k)]}) {
+      v->resize(n);
+      for (float& e : *v) e = g(rng);
+    }
+  }
+  auto run = [&](int sweep, int bands) {
+    std::vector<std::vector<float>> state(5 * channels);
+    internal::PdhgPlanes p;
+    p.width = w, p.height = h, p.channels = channels, p.alpha = 0.2f;
+    for (int k = 0; k < channels; ++k) {
+      p.color[k] = c[size_t(k)].data(), p.gx[k] = gx[size_t(k)].data();
+      p.gy[k] = gy[size_t(k)].data();
+      float** planes[5] = {&p.x[k], &p.xb[k], &p.yd[k], &p.yh[k], &p.yv[k]};
+      for (int f = 0; f < 5; ++f) {
+        std::vector<float>& v = state[size_t(5 * k + f)];
+        v = f == 1 ? std::vector<float>(n, 0.0f) : start[size_t(k)];
+        for (float& e : v) e *= f >= 2 ? 0.5f : 1.0f;  // duals inside the unit ball
+        for (int r = 0; r < h && f == 3; ++r) v[size_t(r * w + w - 1)] = 0;    // no dx row
+        for (int i = 0; i < w && f == 4; ++i) v[size_t((h - 1) * w + i)] = 0;  // no dy row
+        *planes[f] = v.data();
+      }
+    }
+    internal::PdhgIterations(p, 3.0f, 1.8f, 23, sweep, bands);
+    return state;
+  };
+  const auto plain = run(1, 1);
+  for (auto [sweep, bands] : {std::pair{10, 1},
+                              std::pair{3, 2},
+                              std::pair{10, 4},
+                              std::pair{23, 3},
+                              std::pair{5, 29},
+                              std::pair{40, 7}}) {
+    const auto other = run(sweep, bands);
+    for (size_t f = 0; f < plain.size(); ++f) {
+      if (f % 5 == 1) continue;  // xb is scratch
+      ASSERT_EQ(0, std::memcmp(plain[f].data(), other[f].data(), n * sizeof(float)))
+          << "sweep " << sweep << ", bands " << bands << ", plane " << f;
+    }
+  }
+}
+
+TEST(Pdhg, ALongRunReachesAdmmsOptimumOnBothPaths) {
+  ScreenedPoissonProblem p = testing::RandomProblem(24, 18, 9, 3);
+  for (int i : {30, 77, 200}) p.channels[1].gx[size_t(i)] += 4.0f;
+  ScreenedPoissonProblem weighted = p;
+  testing::AddRandomWeights(&weighted, 4);
+  for (const ScreenedPoissonProblem* q : {&p, &weighted}) {
+    SolverOptions admm;
+    admm.solver = "admm";
+    admm.admm.rel_tolerance = 1e-6;
+    admm.admm.max_iterations = 20000;
+    const double best = SolveWith(*q, admm).summaries[0].objective;
+    SolverOptions o = Pdhg(20000, 1e-9);
+    o.pdhg.check_interval = 100;
+    const ReconstructResult r = SolveWith(*q, o);
+    EXPECT_EQ(r.summaries[0].termination, Termination::kConverged) << r.summaries[0].message;
+    EXPECT_LT(r.summaries[0].objective, r.summaries[0].initial_objective);
+    EXPECT_LE(r.summaries[0].objective, best * (1 + 1e-6)) << r.summaries[0].message;
+    // Optimality: no step along a few random directions lowers the objective.
+    const PoissonOperator op(*q);
+    std::vector<LeastSquaresSystem> systems(3);
+    for (int c = 0; c < 3; ++c) BuildSystem(*q, c, op, &systems[size_t(c)]);
+    const std::vector<SystemView> views = Views(systems);
+    const double f = GroupL1Objective(op, views, r.channels);
+    EXPECT_NEAR(f, r.summaries[0].objective, 1e-6 * f);
+    std::mt19937 rng(3);
+    std::normal_distribution<float> g(0.0f, 1.0f);
+    for (int trial = 0; trial < 6; ++trial) {
+      for (float step : {1e-3f, -1e-3f}) {
+        std::vector<std::vector<float>> y = r.channels;
+        for (auto& ch : y) {
+          for (float& v : ch) v += step * g(rng);
+        }
+        EXPECT_GE(GroupL1Objective(op, views, y), f * (1 - 1e-7)) << trial;
+      }
+    }
+  }
+}
+
+TEST(Pdhg, SummaryReportsWhatRanAndBadOptionsAreNamed) {
+  const ScreenedPoissonProblem p = testing::RandomProblem(16, 12, 2, 3);
+  ReconstructResult r = SolveWith(p, Pdhg(7, 0));
+  const SolverSummary& s = r.summaries[0];
+  EXPECT_EQ(s.solver, "pdhg");
+  EXPECT_EQ(s.termination, Termination::kMaxIterations) << s.message;
+  EXPECT_EQ(s.iterations, 7);
+  EXPECT_LT(s.objective, s.initial_objective);
+  EXPECT_NE(s.message.find("Reached 7 iterations"), std::string::npos) << s.message;
+  // Consistent data: the L2 start is the answer, and no iteration runs.
+  const ScreenedPoissonProblem consistent = testing::ConsistentProblem(12, 9, 3);
+  r = SolveWith(consistent, Pdhg(30, 1e-4));
+  EXPECT_EQ(r.summaries[0].termination, Termination::kConverged) << r.summaries[0].message;
+  EXPECT_EQ(r.summaries[0].iterations, 0);
+  EXPECT_NE(r.summaries[0].message.find("L2 answer fits"), std::string::npos);
+  EXPECT_LT(testing::RelativeMaxError(r.channels[0], consistent.channels[0].color), 1e-4);
+  for (auto [field, value, name] : {std::tuple{0, 2.0, "pdhg relaxation 2"},
+                                    std::tuple{1, 0.0, "pdhg step_balance 0"},
+                                    std::tuple{2, -1.0, "pdhg tolerance -1"},
+                                    std::tuple{3, 0.0, "pdhg max_iterations 0"}}) {
+    SolverOptions o = Pdhg(5, 0);
+    if (field == 0) o.pdhg.relaxation = value;
+    if (field == 1) o.pdhg.step_balance = value;
+    if (field == 2) o.pdhg.tolerance = value;
+    if (field == 3) o.pdhg.max_iterations = int(value);
+    ReconstructResult bad;
+    const Status st = SolveProblem(p, o, &bad);
+    ASSERT_FALSE(st.ok()) << name;
+    EXPECT_NE(st.message().find(name), std::string::npos) << st.message();
+  }
+}
+
+}  // namespace
+}  // namespace tgpt
