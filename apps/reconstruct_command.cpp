@@ -302,7 +302,7 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
       "--max-iter",
       a->solver.max_iterations,
       "cg: iterations (default 1000); irls: outer iterations; ceres, admm, pdhg: iterations (admm "
-      "default 200, pdhg 30)");
+      "default 200, pdhg 500)");
   cmd->add_flag("--temporal",
                 a->temporal,
                 "Add motion-compensated temporal terms (needs forward; dt and dt.valid where "

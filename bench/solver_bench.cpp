@@ -212,7 +212,10 @@ BENCHMARK(BM_Admm)
     ->Iterations(1);
 
 // Args: variance weights; iterations (tolerance 0: exactly that many, for
-// the objective-against-time trade); 0 runs the defaults.
+// the objective-against-time trade; 0 runs to the default tolerance); the
+// step balance in tenths (0: the default). 34 iterations at balance 0.7 and
+// 42 at the default are the fewest that reach L1D's objective on this frame
+// (docs/benchmarks.md).
 void BM_Pdhg(benchmark::State& state) {
   SolverOptions o;
   o.solver = "pdhg";
@@ -220,19 +223,21 @@ void BM_Pdhg(benchmark::State& state) {
     o.pdhg.max_iterations = int(state.range(1));
     o.pdhg.tolerance = 0;
   }
+  if (state.range(2) > 0) o.pdhg.step_balance = double(state.range(2)) / 10;
   state.SetLabel(fmt::format(
-      "{}{}",
+      "{}{}, balance {}",
       state.range(0) ? "variance" : "uniform",
-      state.range(1) > 0 ? fmt::format(", {} iterations", state.range(1)) : std::string()));
+      state.range(1) > 0 ? fmt::format(", {} iterations", state.range(1)) : std::string(),
+      o.pdhg.step_balance));
   RunSolve(state, o, state.range(0) != 0);
 }
 BENCHMARK(BM_Pdhg)
-    ->Args({0, 0})
-    ->Args({0, 10})
-    ->Args({0, 20})
-    ->Args({0, 30})
-    ->Args({0, 40})
-    ->Args({1, 0})
+    ->Args({0, 0, 0})
+    ->Args({0, 10, 0})
+    ->Args({0, 20, 0})
+    ->Args({0, 42, 0})
+    ->Args({0, 34, 7})
+    ->Args({1, 0, 0})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

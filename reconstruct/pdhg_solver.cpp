@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "io/stopwatch.h"
 #include "io/uninitialised.h"
@@ -66,17 +67,18 @@ struct BandRows {
 
 // x' = x - t (K^T y) on n pixels of a row, with K^T y = alpha yd - yh + yh_left
 // - yv + yv_up; xb = 2 x' - x, x <- x + rho (x' - x).
-[[gnu::noinline]] void PrimalLoop(int n,
-                                  float alpha,
-                                  float t,
-                                  float rho,
-                                  float* __restrict x,
-                                  float* __restrict xb,
-                                  const float* __restrict yd,
-                                  const float* __restrict yh,
-                                  const float* __restrict yh_left,
-                                  const float* __restrict yv,
-                                  const float* __restrict yv_up) {
+[[gnu::noinline, gnu::target_clones("avx2", "default")]] void PrimalLoop(
+    int n,
+    float alpha,
+    float t,
+    float rho,
+    float* __restrict x,
+    float* __restrict xb,
+    const float* __restrict yd,
+    const float* __restrict yh,
+    const float* __restrict yh_left,
+    const float* __restrict yv,
+    const float* __restrict yv_up) {
   const float keep = 1 - rho;
   for (int i = 0; i < n; ++i) {
     const float kty = alpha * yd[i] - yh[i] + yh_left[i] - yv[i] + yv_up[i];
@@ -117,46 +119,55 @@ void PrimalRow(const BandRows& rows, float s, float rho, int r) {
 // (S = s / alpha, K xb - W b = alpha (xb - C)), the dy row (S = s / 2;
 // `below` = 0 in the last row, where it does not exist) and, for the first
 // nh of them, the dx row; their squares are added to the group norms.
-[[gnu::noinline]] void DualLoop(int n,
-                                int nh,
-                                float alpha,
-                                float sd,
-                                float sg,
-                                float below,
-                                const float* __restrict xb,
-                                const float* __restrict xb_down,
-                                const float* __restrict color,
-                                const float* __restrict gx,
-                                const float* __restrict gy,
-                                const float* __restrict yd,
-                                const float* __restrict yh,
-                                const float* __restrict yv,
-                                float* __restrict gd,
-                                float* __restrict gh,
-                                float* __restrict gv,
-                                float* __restrict nd,
-                                float* __restrict nh2,
-                                float* __restrict nv) {
+[[gnu::noinline, gnu::target_clones("avx2", "default")]] void DualLoop(
+    int n,
+    int nh,
+    float alpha,
+    float sd,
+    float sg,
+    float below,
+    const float* __restrict xb,
+    const float* __restrict xb_down,
+    const float* __restrict color,
+    const float* __restrict gx,
+    const float* __restrict gy,
+    const float* __restrict yd,
+    const float* __restrict yh,
+    const float* __restrict yv,
+    float* __restrict gd,
+    float* __restrict gh,
+    float* __restrict gv,
+    float* __restrict nd,
+    float* __restrict nh2,
+    float* __restrict nv) {
   const float sv = below * sg;
-  for (int i = 0; i < n; ++i) {
+  // One loop over the pixels with a dx row, so that xb is read once for all
+  // three rows; then the last column's data and dy rows.
+  for (int i = 0; i < nh; ++i) {
+    const float d = yd[i] + sd * (alpha * xb[i] - alpha * color[i]);
+    const float v = below * yv[i] + sv * (xb_down[i] - xb[i] - gy[i]);
+    const float h = yh[i] + sg * (xb[i + 1] - xb[i] - gx[i]);
+    gd[i] = d;
+    gv[i] = v;
+    gh[i] = h;
+    nd[i] += d * d;
+    nv[i] += v * v;
+    nh2[i] += h * h;
+  }
+  for (int i = nh; i < n; ++i) {
     const float d = yd[i] + sd * (alpha * xb[i] - alpha * color[i]);
     const float v = below * yv[i] + sv * (xb_down[i] - xb[i] - gy[i]);
     gd[i] = d;
     gv[i] = v;
+    gh[i] = 0;
     nd[i] += d * d;
     nv[i] += v * v;
   }
-  for (int i = 0; i < nh; ++i) {
-    const float h = yh[i] + sg * (xb[i + 1] - xb[i] - gx[i]);
-    gh[i] = h;
-    nh2[i] += h * h;
-  }
-  for (int i = nh; i < n; ++i) gh[i] = 0;
 }
 
 // The group norms' projection factors rho / max(1, ||g||), in two loops:
 // GCC 12 does not vectorise a division by a std::max.
-[[gnu::noinline]] void ProjectionFactors(
+[[gnu::noinline, gnu::target_clones("avx2", "default")]] void ProjectionFactors(
     int n, float rho, float* __restrict nd, float* __restrict nh, float* __restrict nv) {
   for (int i = 0; i < n; ++i) {
     nd[i] = std::max(std::sqrt(nd[i]), 1.0f);
@@ -171,17 +182,18 @@ void PrimalRow(const BandRows& rows, float s, float rho, int r) {
 }
 
 // y <- (1 - rho) y + rho proj(g), with f = rho / max(1, ||g||).
-[[gnu::noinline]] void RelaxDuals(int n,
-                                  float keep,
-                                  float* __restrict yd,
-                                  float* __restrict yh,
-                                  float* __restrict yv,
-                                  const float* __restrict gd,
-                                  const float* __restrict gh,
-                                  const float* __restrict gv,
-                                  const float* __restrict fd,
-                                  const float* __restrict fh,
-                                  const float* __restrict fv) {
+[[gnu::noinline, gnu::target_clones("avx2", "default")]] void RelaxDuals(
+    int n,
+    float keep,
+    float* __restrict yd,
+    float* __restrict yh,
+    float* __restrict yv,
+    const float* __restrict gd,
+    const float* __restrict gh,
+    const float* __restrict gv,
+    const float* __restrict fd,
+    const float* __restrict fh,
+    const float* __restrict fv) {
   for (int i = 0; i < n; ++i) {
     yd[i] = keep * yd[i] + fd[i] * gd[i];
     yh[i] = keep * yh[i] + fh[i] * gh[i];
@@ -414,23 +426,45 @@ constexpr int kSweep = 10;
   }
 }
 
-// f = scale / max(1, scale ||r||) from the group norms, in place (in two
+// The squares of one channel's W b on n pixels of a row, added to the
+// group norms' (the data rows alpha C, dx G_x for the first nh, dy G_y
+// unless it is the last row).
+[[gnu::noinline]] void DataLoop(int n,
+                                int nh,
+                                float alpha,
+                                float below,
+                                const float* __restrict color,
+                                const float* __restrict gx,
+                                const float* __restrict gy,
+                                float* __restrict nd,
+                                float* __restrict nh2,
+                                float* __restrict nv) {
+  for (int i = 0; i < n; ++i) {
+    const float d = alpha * color[i], v = below * gy[i];
+    nd[i] += d * d;
+    nv[i] += v * v;
+  }
+  for (int i = 0; i < nh; ++i) nh2[i] += gx[i] * gx[i];
+}
+
+// f = 1 / ||r|| from the group norms, 0 where ||r|| = 0, in place (in two
 // loops, as ProjectionFactors).
 [[gnu::noinline]] void StartFactors(
-    int n, float scale, float* __restrict nd, float* __restrict nh, float* __restrict nv) {
+    int n, float* __restrict nd, float* __restrict nh, float* __restrict nv, float* __restrict m) {
+  constexpr float kTiny = std::numeric_limits<float>::min();
   for (int i = 0; i < n; ++i) {
-    nd[i] = std::max(scale * nd[i], 1.0f);
-    nh[i] = std::max(scale * nh[i], 1.0f);
-    nv[i] = std::max(scale * nv[i], 1.0f);
+    m[3 * i] = std::max(nd[i], kTiny);
+    m[3 * i + 1] = std::max(nh[i], kTiny);
+    m[3 * i + 2] = std::max(nv[i], kTiny);
   }
   for (int i = 0; i < n; ++i) {
-    nd[i] = scale / nd[i];
-    nh[i] = scale / nh[i];
-    nv[i] = scale / nv[i];
+    nd[i] = float(nd[i] > 0) / m[3 * i];
+    nh[i] = float(nh[i] > 0) / m[3 * i + 1];
+    nv[i] = float(nv[i] > 0) / m[3 * i + 2];
   }
 }
 
-// y = f r for one channel: proj(scale r) with StartFactors' f.
+// y = f r for one channel, with StartFactors' f: r's direction per row.
 [[gnu::noinline]] void DualStart(int n,
                                  const float* __restrict rd,
                                  const float* __restrict rh,
@@ -448,21 +482,25 @@ constexpr int kSweep = 10;
   }
 }
 
-// The objective's terms of row r at x, ||.|| over the channels of the
-// data, dx and dy residuals, summed over the row in a fixed order (float
-// residuals and norms, double sums); with `scale` > 0 also y = proj(scale r).
-double RowResidualNorms(const PdhgPlanes& p, int r, float scale) {
+// Row r's terms at x: the objective's, sum ||.|| over the channels of the
+// data, dx and dy residuals, and with `start` the data's own size
+// sum ||(W b)_i|| (else 0) and the dual start y = r / ||r|| (0 where r is),
+// each summed over the row in a fixed order (float residuals and norms,
+// double sums).
+std::array<double, 2> RowTerms(const PdhgPlanes& p, int r, bool start) {
   const int w = p.width;
   const bool below = r + 1 < p.height;
-  float norms[3][kBlock], residuals[kPdhgMaxChannels][3][kBlock];
-  double sum = 0;
+  float norms[3][kBlock], data[3][kBlock], scratch[3 * kBlock];
+  float residuals[kPdhgMaxChannels][3][kBlock];
+  std::array<double, 2> sums{0, 0};
   const size_t row = size_t(r) * size_t(w);
   for (int b = 0; b < w; b += kBlock) {
     const int n = std::min(kBlock, w - b);
     const int nh = b + n == w ? n - 1 : n;
+    const size_t at = row + size_t(b);
     std::fill(&norms[0][0], &norms[0][0] + 3 * kBlock, 0.0f);
+    std::fill(&data[0][0], &data[0][0] + 3 * kBlock, 0.0f);
     for (int c = 0; c < p.channels; ++c) {
-      const size_t at = row + size_t(b);
       const float* x = p.x[c] + at;
       ResidualLoop(n,
                    nh,
@@ -479,51 +517,43 @@ double RowResidualNorms(const PdhgPlanes& p, int r, float scale) {
                    norms[0],
                    norms[1],
                    norms[2]);
+      if (start) {
+        DataLoop(n,
+                 nh,
+                 p.alpha,
+                 float(below),
+                 p.color[c] + at,
+                 p.gx[c] + at,
+                 p.gy[c] + at,
+                 data[0],
+                 data[1],
+                 data[2]);
+      }
     }
     Roots(n, norms[0], norms[1], norms[2]);
-    sum += LaneSum(0, n, [&](int64_t i) {
+    sums[0] += LaneSum(0, n, [&](int64_t i) {
       return double(norms[0][i]) + double(norms[1][i]) + double(norms[2][i]);
     });
-    if (scale > 0) {
-      StartFactors(n, scale, norms[0], norms[1], norms[2]);
-      for (int c = 0; c < p.channels; ++c) {
-        const size_t at = row + size_t(b);
-        DualStart(n,
-                  residuals[c][0],
-                  residuals[c][1],
-                  residuals[c][2],
-                  norms[0],
-                  norms[1],
-                  norms[2],
-                  p.yd[c] + at,
-                  p.yh[c] + at,
-                  p.yv[c] + at);
-      }
+    if (!start) continue;
+    Roots(n, data[0], data[1], data[2]);
+    sums[1] += LaneSum(0, n, [&](int64_t i) {
+      return double(data[0][i]) + double(data[1][i]) + double(data[2][i]);
+    });
+    StartFactors(n, norms[0], norms[1], norms[2], scratch);
+    for (int c = 0; c < p.channels; ++c) {
+      DualStart(n,
+                residuals[c][0],
+                residuals[c][1],
+                residuals[c][2],
+                norms[0],
+                norms[1],
+                norms[2],
+                p.yd[c] + at,
+                p.yh[c] + at,
+                p.yv[c] + at);
     }
   }
-  return sum;
-}
-
-// sum_i ||(W b)_i|| over one frame's rows: the weighted data's own size.
-double PlaneDataNorm(const PdhgPlanes& p) {
-  const int w = p.width;
-  return DeterministicSum(p.height, 1, [&](int64_t b, int64_t e) {
-    double sum = 0;
-    for (int64_t r = b; r < e; ++r) {
-      for (int i = 0; i < w; ++i) {
-        const size_t at = size_t(r) * size_t(w) + size_t(i);
-        double d2 = 0, h2 = 0, v2 = 0;
-        for (int c = 0; c < p.channels; ++c) {
-          const double d = double(p.alpha) * p.color[c][at];
-          const double h = i + 1 < w ? double(p.gx[c][at]) : 0.0;
-          const double v = r + 1 < p.height ? double(p.gy[c][at]) : 0.0;
-          d2 += d * d, h2 += h * h, v2 += v * v;
-        }
-        sum += std::sqrt(d2) + std::sqrt(h2) + std::sqrt(v2);
-      }
-    }
-    return sum;
-  });
+  return sums;
 }
 
 // An L2 answer whose objective is below this fraction of the data's own
@@ -531,13 +561,16 @@ double PlaneDataNorm(const PdhgPlanes& p) {
 // answer too, and iterating would only move the rounding (admm's rule).
 constexpr double kFits = 1e-6;
 
-// The objective at x (and with scale > 0 the dual start), rows in parallel,
-// summed row by row in a fixed order.
-double PlaneObjective(const PdhgPlanes& p, float scale) {
-  return DeterministicSum(p.height, 1, [&](int64_t b, int64_t e) {
-    double sum = 0;
-    for (int64_t r = b; r < e; ++r) sum += RowResidualNorms(p, int(r), scale);
-    return sum;
+// RowTerms summed over the frame, rows in parallel, row by row in a fixed order.
+std::array<double, 2> PlaneTerms(const PdhgPlanes& p, bool start) {
+  return DeterministicSums<2>(p.height, 1, [&](int64_t b, int64_t e) {
+    std::array<double, 2> sums{0, 0};
+    for (int64_t r = b; r < e; ++r) {
+      const std::array<double, 2> t = RowTerms(p, int(r), start);
+      sums[0] += t[0];
+      sums[1] += t[1];
+    }
+    return sums;
   });
 }
 
@@ -545,9 +578,11 @@ double PlaneObjective(const PdhgPlanes& p, float scale) {
 class Checks {
  public:
   explicit Checks(const PdhgOptions& options) : options_(options) {}
-  // Iterations to run before the next check.
+  // Iterations to run before the next check: all that are left when the
+  // tolerance is 0 (there is nothing to check).
   int Next(int done) const {
-    return std::min(options_.check_interval, options_.max_iterations - done);
+    const int left = options_.max_iterations - done;
+    return options_.tolerance > 0 ? std::min(options_.check_interval, left) : left;
   }
   // After a check with objective o at `done` iterations: true to stop.
   bool Stop(double o, int done) {
@@ -602,10 +637,15 @@ class PdhgMethod final : public Solver {
       }
     }
     const int64_t n = problem.pixels_per_frame();
-    std::vector<UninitialisedVector<float>> xb(channels), yd(channels), yh(channels), yv(channels);
-    for (size_t c = 0; c < channels; ++c) {
-      for (auto* v : {&xb[c], &yd[c], &yh[c], &yv[c]}) v->resize(size_t(n));
-    }
+    // xb, yd, yh, yv per channel in one block. Why: a block is advised onto
+    // huge pages (io/large_pages.h) only where it spans whole 2 MiB stretches,
+    // and the first touch of these planes (4 KiB faults for the rest) cost a
+    // fifth of a 10-iteration solve at 720p with one block per plane. Planes
+    // are 64 bytes apart modulo 4 KiB, so that the streams of a row do not
+    // alias in the cache.
+    const size_t stride = (size_t(n) + 15) / 16 * 16 + 16;
+    UninitialisedVector<float> planes(4 * channels * stride);
+    auto plane = [&](size_t c, size_t k) { return planes.data() + (4 * c + k) * stride; };
     const int bands = std::max(1, tbb::this_task_arena::max_concurrency());
     double objective = 0, initial = 0;
     int iterations = 0;
@@ -621,21 +661,23 @@ class PdhgMethod final : public Solver {
         p.gx[c] = t.gx.data() + at;
         p.gy[c] = t.gy.data() + at;
         p.x[c] = x[c].data() + at;
-        p.xb[c] = xb[c].data(), p.yd[c] = yd[c].data(), p.yh[c] = yh[c].data();
-        p.yv[c] = yv[c].data();
+        p.xb[c] = plane(c, 0), p.yd[c] = plane(c, 1), p.yh[c] = plane(c, 2);
+        p.yv[c] = plane(c, 3);
       }
       const int w = problem.width, h = problem.height;
       const double rows = double(n) + double(w - 1) * h + double(w) * (h - 1);
-      const double o0 = PlaneObjective(p, 0);
+      // The start's objective and y = r / ||r||, the dual start (s is set from
+      // the objective, so that one pass gives both; the dual start's scale
+      // does not matter much, docs/benchmarks.md).
+      const std::array<double, 2> terms = PlaneTerms(p, /*start=*/true);
+      const double o0 = terms[0], m = o0 / rows;
       initial += o0;
-      const double m = o0 / rows;
-      if (!(o0 > kFits * PlaneDataNorm(p)) || !std::isfinite(m)) {  // fits, or failed
+      if (!(o0 > kFits * terms[1]) || !std::isfinite(m)) {  // fits, or failed
         objective += o0;
         converged = converged && std::isfinite(m);
         continue;
       }
       iterated = true;
-      PlaneObjective(p, float(1 / m));  // y = proj(r / m)
       const float s = float(options_.step_balance / m), rho = float(options_.relaxation);
       Checks checks(options_);
       checks.Start(o0);
@@ -645,7 +687,7 @@ class PdhgMethod final : public Solver {
         const int now = checks.Next(done);
         internal::PdhgIterations(p, s, rho, now, kSweep, bands);
         done += now;
-        o = PlaneObjective(p, 0);
+        o = PlaneTerms(p, /*start=*/false)[0];
         if (checks.Stop(o, done)) break;
       }
       objective += o;
@@ -733,7 +775,8 @@ class PdhgMethod final : public Solver {
     }
     // r = W (A x - b) at the start; its mean norm m over the rows that exist.
     for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), r_[c].data());
-    const std::array<double, 3> start = GroupNorms(/*weigh=*/true, 0);
+    // y = r / ||r|| in the same pass (see SolvePlanes).
+    const std::array<double, 3> start = GroupNorms(/*weigh=*/true, /*start=*/true);
     const double o0 = start[0], m = start[1] > 0 ? o0 / start[1] : 0;
     summary.initial_objective = o0;
     summary.iterations = 0;
@@ -742,7 +785,6 @@ class PdhgMethod final : public Solver {
       if (!std::isfinite(m)) return done(Termination::kFailure, "The L2 start is not finite.");
       return done(Termination::kConverged, "The L2 answer fits every row: it is the L1 answer.");
     }
-    GroupNorms(/*weigh=*/false, float(1 / m));  // y = proj(r / m); r holds W (A x - b)
     const double s = options_.step_balance / m;
     x_.clear();
     for (size_t c = 0; c < channels; ++c) {
@@ -762,7 +804,7 @@ class PdhgMethod final : public Solver {
       for (int i = 0; i < now; ++i) Iterate(float(s));
       k += now;
       for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), r_[c].data());
-      o = GroupNorms(/*weigh=*/true, 0)[0];
+      o = GroupNorms(/*weigh=*/true, /*start=*/false)[0];
       if (checks.Stop(o, k)) break;
     }
     summary.iterations = k;
@@ -837,20 +879,20 @@ class PdhgMethod final : public Solver {
 
   // With r = A x on entry and weigh: r = W (A x - b), and returns the
   // objective sum_i ||r_i||, the rows that exist (w > 0 in some channel)
-  // and the data's size sum_i ||(W b)_i||. With scale > 0 (and r weighted
-  // already): y = proj(scale r).
-  std::array<double, 3> GroupNorms(bool weigh, float scale) {
+  // and the data's size sum_i ||(W b)_i||. With start: y = r / ||r|| (0
+  // where r is).
+  std::array<double, 3> GroupNorms(bool weigh, bool start) {
     const size_t channels = base_.size();
     return DeterministicSums<3>(op_->residuals(), [&](int64_t begin, int64_t end) {
       double objective = 0, existing = 0, data = 0;
-      for (int64_t start = begin; start < end; start += kBlock) {
-        const int n = int(std::min<int64_t>(kBlock, end - start));
+      for (int64_t first = begin; first < end; first += kBlock) {
+        const int n = int(std::min<int64_t>(kBlock, end - first));
         double n2[kBlock] = {}, b2[kBlock] = {};
         float exists[kBlock] = {};
         for (size_t c = 0; c < channels; ++c) {
-          const float* b = base_[c].b.data() + start;
-          const float* w = w_[c].data() + start;
-          float* r = r_[c].data() + start;
+          const float* b = base_[c].b.data() + first;
+          const float* w = w_[c].data() + first;
+          float* r = r_[c].data() + first;
           for (int j = 0; j < n; ++j) {
             if (weigh) r[j] = w[j] * (r[j] - b[j]);
             n2[j] += double(r[j]) * r[j];
@@ -862,13 +904,12 @@ class PdhgMethod final : public Solver {
         objective += LaneSum(0, n, [&](int64_t j) { return std::sqrt(n2[j]); });
         existing += LaneSum(0, n, [&](int64_t j) { return double(exists[j] > 0); });
         data += LaneSum(0, n, [&](int64_t j) { return std::sqrt(b2[j]); });
-        if (scale > 0) {
+        if (start) {
+          for (int j = 0; j < n; ++j) n2[j] = n2[j] > 0 ? 1 / std::sqrt(n2[j]) : 0.0;
           for (size_t c = 0; c < channels; ++c) {
-            const float* r = r_[c].data() + start;
-            float* y = y_[c].data() + start;
-            for (int j = 0; j < n; ++j) {
-              y[j] = scale * r[j] / std::max(1.0f, scale * float(std::sqrt(n2[j])));
-            }
+            const float* r = r_[c].data() + first;
+            float* y = y_[c].data() + first;
+            for (int j = 0; j < n; ++j) y[j] = float(n2[j] * r[j]);
           }
         }
       }

@@ -22,9 +22,10 @@
 // the unit ball; the largest weight keeps ||S^1/2 K T^1/2|| <= 1 and so the
 // convergence (their lemma 2). The iterate, like admm's, starts from the
 // exact L2 answer (dct for uniform weights, cg otherwise), with
-// s = step_balance / m and y = proj(r / m) for the start's weighted residual
-// r and its mean norm per existing row m: both make the iteration equivariant
-// under a scale of the data (x and b in the same units, y in none).
+// s = step_balance / m for the start's weighted residual r and its mean norm
+// per existing row m, and y_i = r_i / ||r_i|| (0 where r_i = 0): both make the
+// iteration equivariant under a scale of the data (x and b in the same units,
+// y in none).
 //
 // Every check_interval iterations the objective is computed; the solve stops
 // (converged) when it fell by at most tolerance times itself since the last
@@ -45,18 +46,22 @@
 namespace tgpt {
 
 struct PdhgOptions {
-  // PDHG iterations (each one K and one K^T per channel).
-  int max_iterations = 30;
+  // PDHG iterations (each one K and one K^T per channel). Rendered frames
+  // need 100-200 to reach L1D's objective, the synthetic benchmark frame
+  // about 40 (docs/benchmarks.md).
+  int max_iterations = 500;
   // Converged when the objective fell by at most this fraction of itself
   // over the last check_interval iterations; 0 runs max_iterations.
   double tolerance = 1e-4;
   int check_interval = 10;
   // Over-relaxation rho in (0, 2); 1.8 took the fewest iterations to L1D's
-  // objective on the 720p benchmark frame (docs/benchmarks.md).
+  // objective on the 720p synthetic frames of docs/benchmarks.md.
   double relaxation = 1.8;
-  // s times the mean residual norm of the L2 start; 1 is the best of 0.7,
-  // 1 and 1.4 on that frame.
-  double step_balance = 1;
+  // s times the mean residual norm of the L2 start. The best value varies
+  // from 0.1 to 0.7 over four rendered frames and two synthetic ones; 0.3
+  // needs at most 1.3 times the fewest iterations on the rendered ones
+  // (docs/benchmarks.md).
+  double step_balance = 0.3;
   // The L2 start when the weights vary or temporal rows move.
   CgOptions l2_start = [] {
     CgOptions o;
