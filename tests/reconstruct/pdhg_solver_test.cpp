@@ -33,7 +33,7 @@ SolverOptions Pdhg(int iterations, double tolerance) {
 
 // PDHG transcribed from pdhg_solver.h in double, on the dense W A: the
 // exact L2 start (LDLT of the assembled normal matrix, one per channel),
-// the steps from |W A| itself, y = proj(r / m), then `iterations` relaxed
+// the steps from |W A| itself, y = r / ||r|| per row, then `iterations` relaxed
 // iterations, each with its own products.
 std::vector<Eigen::VectorXd> TranscribedPdhg(const ScreenedPoissonProblem& p,
                                              const PdhgOptions& o,
@@ -73,7 +73,10 @@ std::vector<Eigen::VectorXd> TranscribedPdhg(const ScreenedPoissonProblem& p,
   const double mean = r_norm.sum() / double((wmax.array() > 0).count());
   const double s = o.step_balance / mean, rho = o.relaxation;
   for (size_t c = 0; c < channels; ++c) {
-    y[c] = (r[c] / mean).cwiseQuotient((r_norm / mean).cwiseMax(1.0));
+    y[c] = Eigen::VectorXd::Zero(m);
+    for (int64_t i = 0; i < m; ++i) {
+      if (r_norm(i) > 0) y[c](i) = r[c](i) / r_norm(i);
+    }
   }
   const Eigen::VectorXd row_abs = a.cwiseAbs().rowwise().sum();
   Eigen::VectorXd sigma(m);
@@ -231,6 +234,23 @@ TEST(Pdhg, ALongRunReachesAdmmsOptimumOnBothPaths) {
       }
     }
   }
+}
+
+TEST(Pdhg, ARiseOfTheObjectiveIsNotConvergence) {
+  // With small steps for x the first iterations raise the objective above
+  // the L2 start's (the dual moves first). A check that sees a rise must
+  // not stop, however loose the tolerance.
+  ScreenedPoissonProblem p = testing::RandomProblem(24, 18, 9, 3);
+  for (int i : {30, 77, 200}) p.channels[1].gx[size_t(i)] += 4.0f;
+  SolverOptions o = Pdhg(2, 0);
+  o.pdhg.step_balance = 0.01;
+  const SolverSummary two = SolveWith(p, o).summaries[0];
+  ASSERT_GT(two.objective, two.initial_objective) << "no rise to test with";
+  o.pdhg.max_iterations = 40;
+  o.pdhg.tolerance = 0.5;
+  o.pdhg.check_interval = 2;
+  const SolverSummary r = SolveWith(p, o).summaries[0];
+  EXPECT_GT(r.iterations, 2) << r.message;
 }
 
 TEST(Pdhg, SummaryReportsWhatRanAndBadOptionsAreNamed) {
