@@ -26,7 +26,9 @@ Chambolle 2011, steps 1/sum|K_ij| along rows and columns; the dual steps
 times s and the primal ones divided by s, relaxation rho) from the L2
 answer, its dual started at the clipped scaled residual, and prints the
 iteration at which its objective first falls to L1D's. numpy, float64:
-slow, but it counts iterations, not milliseconds.
+slow, but it counts iterations, not milliseconds. Last, tgpt's own pdhg
+(reconstruct/pdhg_solver.h, built from these counts) is scored by the
+same objective.
 """
 import os
 import subprocess
@@ -127,3 +129,44 @@ for scale, rho in [(30, 1.0), (10, 1.8), (30, 1.8), (100, 1.8)]:
             trace.append(f"{it}: {value:.0f}")
     print(f"pdhg s={scale} rho={rho}: reaches L1D's objective at iteration "
           f"{passed if passed else '> 80'}; " + ", ".join(trace), flush=True)
+
+# tgpt's pdhg (reconstruct/pdhg_solver.h: steps s = 0.3 / mean residual norm,
+# dual start r / ||r||, relaxation 1.8), by the same objective: at fixed
+# iteration counts, and with its default stopping rule.
+for iterations in (20, 30, 42):
+    x, seconds = solve("pdhg", max_iter=iterations, tol=0)
+    print(f"tgpt pdhg, {iterations} iterations: group L1 {objective(x):.0f}")
+x, _ = solve("pdhg")
+print(f"tgpt pdhg default: group L1 {objective(x):.0f}")
+
+# Rendered frames: the L1 answer is much farther from the L2 one (fireflies),
+# so every L1 method needs more iterations. Frame 3 of each acceptance scene
+# at 4 gpt spp without dt (as scripts/demo.sh renders them, 256^2), scored as
+# above: L1D, admm, and the fewest pdhg iterations whose answer reaches
+# L1D's objective (a scan in steps of 10, then of 1; PDHG's objective is not
+# monotone, so the count is the first that reaches it).
+print("\n| rendered frame | L2 | L1D | admm 20 / 50 iterations | pdhg iterations to L1D | pdhg default (iterations) |")
+print("|---|---|---|---|---|---|")
+for scene in ("cornell", "indirect_room", "mirror_glass_pan", "thin_bars"):
+    path = os.path.join(out, f"{scene}.0003.exr")
+    if not os.path.exists(path):
+        subprocess.run([os.path.join(build, "tgpt"), "render", f"data/scenes/{scene}.json", "--frames", "3",
+                        "--mode", "gpt", "--spp", "4", "--seed", "1", "--no-dt", "--quiet",
+                        "--out", os.path.join(out, f"{scene}.%04d.exr")], check=True)
+    frame = {k: v for k, v in tgpt.read_frame(path).items()
+             if k in ("R", "G", "B") or k[:3] in ("dx.", "dy.")}
+    c = np.stack([frame[ch] for ch in "RGB"]).astype(np.float64)
+    targets = (ALPHA * c, np.stack([frame["dx." + ch] for ch in "RGB"]).astype(np.float64)[:, :, :-1],
+               np.stack([frame["dy." + ch] for ch in "RGB"]).astype(np.float64)[:, :-1, :])
+    l2, l1d = objective(solve("dct")[0]), objective(solve("irls", preset="L1D")[0])
+    admm = [objective(solve("admm", max_iter=n)[0]) for n in (20, 50)]
+
+    def reaches(n):
+        return objective(solve("pdhg", max_iter=n, tol=0)[0]) <= l1d
+
+    coarse = next((n for n in range(10, 1001, 10) if reaches(n)), None)
+    fewest = next(n for n in range(coarse - 9, coarse + 1) if reaches(n)) if coarse else "> 1000"
+    x, summary = tgpt.solve([frame], solver="pdhg")
+    default = objective(np.stack([x[0][ch] for ch in "RGB"]).astype(np.float64))
+    print(f"| {scene} | {l2:.1f} | {l1d:.1f} | {admm[0]:.1f} / {admm[1]:.1f} | {fewest} "
+          f"| {default:.1f} ({summary['channels'][0]['iterations']}) |", flush=True)
