@@ -143,8 +143,9 @@ print(f"tgpt pdhg default: group L1 {objective(x):.0f}")
 # so every L1 method needs more iterations. Frame 3 of each acceptance scene
 # at 4 gpt spp without dt (as scripts/demo.sh renders them, 256^2), scored as
 # above: L1D, admm, and the fewest pdhg iterations whose answer reaches
-# L1D's objective (a scan in steps of 10, then of 1; PDHG's objective is not
-# monotone, so the count is the first that reaches it).
+# L1D's objective (a scan in steps of 10, then of 1 below the first ten
+# that reaches it; PDHG's objective is not monotone, so an earlier count
+# outside that last ten could reach it too).
 print("\n| rendered frame | L2 | L1D | admm 20 / 50 iterations | pdhg iterations to L1D | pdhg default (iterations) |")
 print("|---|---|---|---|---|---|")
 for scene in ("cornell", "indirect_room", "mirror_glass_pan", "thin_bars"):

@@ -44,7 +44,7 @@ Status PdhgOptions::Validate() const {
 namespace {
 
 // ---------------------------------------------------------------------------
-// The plane path's kernel (internal::PdhgIterations). Its loops are functions
+// The plane path's kernel (internal::PdhgKernel). Its loops are functions
 // of unaliased pointers so that GCC vectorises them; a row of y is done in
 // blocks of kBlock columns, whose scratch stays in the L1 cache.
 
@@ -53,7 +53,7 @@ constexpr int kBlock = 256;
 constexpr int kGhostMargin = 2;
 
 // The rows of one band: pointers into the planes for the rows it owns and
-// into its private copies for its neighbours' (PdhgIterations).
+// into its private copies for its neighbours' (PdhgKernel).
 struct BandRows {
   int width = 0, height = 0, channels = 0;
   float alpha = 0;
@@ -92,9 +92,11 @@ struct BandRows {
 void PrimalRow(const BandRows& rows, float s, float rho, int r) {
   const int w = rows.width;
   const float vertical = float(r > 0) + float(r + 1 < rows.height);
-  // T = 1 / (s sum_i |K_ij|): alpha, plus 1 per gradient row through j.
-  const float inner = 1 / ((rows.alpha + 2 + vertical) * s);
-  const float edge = 1 / ((rows.alpha + 1 + vertical) * s);
+  // T = 1 / (s sum_i |K_ij|): alpha, plus 1 per gradient row through j (0
+  // for a pixel no row touches: a kernel on a 1 x 1 frame with alpha = 0,
+  // which SolvePlanes returns without iterating).
+  auto step = [&](float sum) { return sum > 0 ? 1 / (sum * s) : 0.0f; };
+  const float inner = step(rows.alpha + 2 + vertical), edge = step(rows.alpha + 1 + vertical);
   const float* zeros = rows.zeros.data();
   for (int c = 0; c < rows.channels; ++c) {
     float* x = rows.x[c][size_t(r)];
@@ -104,8 +106,7 @@ void PrimalRow(const BandRows& rows, float s, float rho, int r) {
     const float* yv = rows.yv[c][size_t(r)];
     const float* up = r > 0 ? rows.yv[c][size_t(r - 1)] : zeros;
     if (w == 1) {
-      PrimalLoop(
-          1, rows.alpha, 1 / ((rows.alpha + vertical) * s), rho, x, xb, yd, yh, zeros, yv, up);
+      PrimalLoop(1, rows.alpha, step(rows.alpha + vertical), rho, x, xb, yd, yh, zeros, yv, up);
       continue;
     }
     PrimalLoop(1, rows.alpha, edge, rho, x, xb, yd, yh, zeros, yv, up);
@@ -205,7 +206,8 @@ void PrimalRow(const BandRows& rows, float s, float rho, int r) {
 // (3 + 3 channels) kBlock floats.
 void DualRow(const BandRows& rows, float s, float rho, int r, float* scratch) {
   const int w = rows.width;
-  const float sd = s / rows.alpha, sg = 0.5f * s;
+  // No data rows with alpha = 0: their step is 0, and their duals stay 0.
+  const float sd = rows.alpha > 0 ? s / rows.alpha : 0.0f, sg = 0.5f * s;
   const bool has_below = r + 1 < rows.height;
   float* nd = scratch;
   float* nh = scratch + kBlock;
@@ -282,27 +284,28 @@ void Sweep(
 
 namespace internal {
 
-void PdhgIterations(
-    const PdhgPlanes& planes, float s, float rho, int iterations, int sweep, int bands) {
+// Band b owns rows [own_begin, own_end) and iterates rows [lo, hi), the
+// longest sweep + kGhostMargin more on each side: row errors from the band's
+// cut (its first row reads no y above, its last no xb below) travel a row per
+// iteration, so they stay in the extra rows. It also reads, never writes,
+// the rows just outside [lo, hi) (read_lo, read_hi). Its neighbours' rows
+// are private copies.
+struct PdhgKernel::Band {
+  int own_begin = 0, own_end = 0, lo = 0, hi = 0, read_lo = 0, read_hi = 0;
+  BandRows rows;
+  UninitialisedVector<float> copies;
+  std::vector<float> scratch;
+};
+
+PdhgKernel::PdhgKernel(const PdhgPlanes& planes, int sweep, int bands)
+    : planes_(planes), sweep_(std::max(1, sweep)) {
   const int w = planes.width, h = planes.height, channels = planes.channels;
   TGPT_CHECK(channels >= 1 && channels <= kPdhgMaxChannels) << channels << " channels";
-  sweep = std::max(1, std::min(sweep, iterations));
   bands = std::max(1, std::min(bands, h));
-  // Band b owns rows [own_b, own_{b+1}) and iterates rows [lo, hi), sweep +
-  // kGhostMargin more on each side: row errors from the band's cut (its
-  // first row reads no y above, its last no xb below) travel a row per
-  // iteration, so they stay in the extra rows. It also reads, never writes,
-  // the rows just outside [lo, hi). Its neighbours' rows are private copies.
-  const int margin = sweep + kGhostMargin;
-  struct Band {
-    int own_begin, own_end, lo, hi, read_lo, read_hi;
-    BandRows rows;
-    UninitialisedVector<float> copies;
-    std::vector<float> scratch;
-  };
-  std::vector<Band> band(static_cast<size_t>(bands));
+  const int margin = sweep_ + kGhostMargin;
+  bands_.resize(static_cast<size_t>(bands));
   for (int b = 0; b < bands; ++b) {
-    Band& d = band[size_t(b)];
+    Band& d = bands_[size_t(b)];
     d.own_begin = int(int64_t(h) * b / bands);
     d.own_end = int(int64_t(h) * (b + 1) / bands);
     d.lo = std::max(0, d.own_begin - margin);
@@ -317,11 +320,7 @@ void PdhgIterations(
     d.scratch.assign(size_t(3 + 3 * channels) * kBlock, 0.0f);
     size_t next = 0;
     for (int c = 0; c < channels; ++c) {
-      auto bind = [&](std::vector<float*>* v, float* plane) {
-        v->resize(size_t(h));
-        for (int r = 0; r < h; ++r) (*v)[size_t(r)] = plane + size_t(r) * size_t(w);
-      };
-      auto bind_const = [&](std::vector<const float*>* v, const float* plane) {
+      auto bind = [&](auto* v, auto* plane) {
         v->resize(size_t(h));
         for (int r = 0; r < h; ++r) (*v)[size_t(r)] = plane + size_t(r) * size_t(w);
       };
@@ -330,9 +329,9 @@ void PdhgIterations(
       bind(&rows.yd[c], planes.yd[c]);
       bind(&rows.yh[c], planes.yh[c]);
       bind(&rows.yv[c], planes.yv[c]);
-      bind_const(&rows.color[c], planes.color[c]);
-      bind_const(&rows.gx[c], planes.gx[c]);
-      bind_const(&rows.gy[c], planes.gy[c]);
+      bind(&rows.color[c], planes.color[c]);
+      bind(&rows.gx[c], planes.gx[c]);
+      bind(&rows.gy[c], planes.gy[c]);
       for (int r = d.read_lo; r < d.read_hi; ++r) {
         if (r >= d.own_begin && r < d.own_end) continue;
         for (std::vector<float*>* v :
@@ -343,20 +342,29 @@ void PdhgIterations(
       }
     }
   }
-  for (int done = 0; done < iterations; done += sweep) {
-    const int now = std::min(sweep, iterations - done);
+}
+
+PdhgKernel::~PdhgKernel() = default;
+
+void PdhgKernel::Iterate(float s, float rho, int iterations) {
+  const int w = planes_.width, channels = planes_.channels;
+  const int bands = int(bands_.size());
+  for (int done = 0; done < iterations; done += sweep_) {
+    const int now = std::min(sweep_, iterations - done);
     // The copies are taken before any band writes its rows of this sweep.
     tbb::parallel_for(0, bands, [&](int b) {
-      Band& d = band[size_t(b)];
+      Band& d = bands_[size_t(b)];
       for (int c = 0; c < channels; ++c) {
         for (int r = d.read_lo; r < d.read_hi; ++r) {
           if (r >= d.own_begin && r < d.own_end) continue;
           const size_t at = size_t(r) * size_t(w);
-          std::memcpy(d.rows.x[c][size_t(r)], planes.x[c] + at, size_t(w) * sizeof(float));
-          std::memcpy(d.rows.xb[c][size_t(r)], planes.xb[c] + at, size_t(w) * sizeof(float));
-          std::memcpy(d.rows.yd[c][size_t(r)], planes.yd[c] + at, size_t(w) * sizeof(float));
-          std::memcpy(d.rows.yh[c][size_t(r)], planes.yh[c] + at, size_t(w) * sizeof(float));
-          std::memcpy(d.rows.yv[c][size_t(r)], planes.yv[c] + at, size_t(w) * sizeof(float));
+          for (auto [copy, plane] : {std::pair{d.rows.x[c][size_t(r)], planes_.x[c]},
+                                     std::pair{d.rows.xb[c][size_t(r)], planes_.xb[c]},
+                                     std::pair{d.rows.yd[c][size_t(r)], planes_.yd[c]},
+                                     std::pair{d.rows.yh[c][size_t(r)], planes_.yh[c]},
+                                     std::pair{d.rows.yv[c][size_t(r)], planes_.yv[c]}}) {
+            std::memcpy(copy, plane + at, size_t(w) * sizeof(float));
+          }
         }
       }
     });
@@ -364,7 +372,7 @@ void PdhgIterations(
         0,
         bands,
         [&](int b) {
-          Band& d = band[size_t(b)];
+          Band& d = bands_[size_t(b)];
           Sweep(d.rows, s, rho, now, d.lo, d.hi, d.scratch.data());
         },
         tbb::static_partitioner());
@@ -375,7 +383,7 @@ void PdhgIterations(
 
 namespace {
 
-// Iterations per pass over the rows on the plane path (PdhgIterations): 3
+// Iterations per pass over the rows on the plane path (PdhgKernel): 3
 // already makes an iteration compute bound at 720p (docs/benchmarks.md);
 // more only add extra rows per band.
 constexpr int kSweep = 10;
@@ -484,7 +492,7 @@ constexpr int kSweep = 10;
 
 // Row r's terms at x: the objective's, sum ||.|| over the channels of the
 // data, dx and dy residuals, and with `start` the data's own size
-// sum ||(W b)_i|| (else 0) and the dual start y = r / ||r|| (0 where r is),
+// sum ||(W b)_i|| (else 0), the dual start y = r / ||r|| (0 where r is) and xb = 0,
 // each summed over the row in a fixed order (float residuals and norms,
 // double sums).
 std::array<double, 2> RowTerms(const PdhgPlanes& p, int r, bool start) {
@@ -551,6 +559,7 @@ std::array<double, 2> RowTerms(const PdhgPlanes& p, int r, bool start) {
                 p.yd[c] + at,
                 p.yh[c] + at,
                 p.yv[c] + at);
+      std::fill(p.xb[c] + at, p.xb[c] + at + n, 0.0f);
     }
   }
   return sums;
@@ -640,10 +649,10 @@ class PdhgMethod final : public Solver {
     // xb, yd, yh, yv per channel in one block. Why: a block is advised onto
     // huge pages (io/large_pages.h) only where it spans whole 2 MiB stretches,
     // and the first touch of these planes (4 KiB faults for the rest) cost a
-    // fifth of a 10-iteration solve at 720p with one block per plane. Planes
-    // are 64 bytes apart modulo 4 KiB, so that the streams of a row do not
-    // alias in the cache.
-    const size_t stride = (size_t(n) + 15) / 16 * 16 + 16;
+    // fifth of a 10-iteration solve at 720p with one block per plane. The
+    // planes start 64 bytes apart modulo 4 KiB, so that the streams of a row
+    // do not alias in the cache.
+    const size_t stride = (size_t(n) + 1023) / 1024 * 1024 + 16;
     UninitialisedVector<float> planes(4 * channels * stride);
     auto plane = [&](size_t c, size_t k) { return planes.data() + (4 * c + k) * stride; };
     const int bands = std::max(1, tbb::this_task_arena::max_concurrency());
@@ -664,28 +673,39 @@ class PdhgMethod final : public Solver {
         p.xb[c] = plane(c, 0), p.yd[c] = plane(c, 1), p.yh[c] = plane(c, 2);
         p.yv[c] = plane(c, 3);
       }
+      // Each frame is its own problem (no temporal rows): its own s, checks
+      // and stop; the summary sums the objectives and reports the most
+      // iterations.
       const int w = problem.width, h = problem.height;
-      const double rows = double(n) + double(w - 1) * h + double(w) * (h - 1);
+      const double rows = (p.alpha > 0 ? double(n) : 0.0) + double(w - 1) * h + double(w) * (h - 1);
       // The start's objective and y = r / ||r||, the dual start (s is set from
       // the objective, so that one pass gives both; the dual start's scale
-      // does not matter much, docs/benchmarks.md).
+      // does not matter much, docs/benchmarks.md). It also zeroes xb, which
+      // the iterations write before they read it, but which the rows past
+      // a band's cut read before (their errors stay in the band's extra rows).
       const std::array<double, 2> terms = PlaneTerms(p, /*start=*/true);
-      const double o0 = terms[0], m = o0 / rows;
+      const double o0 = terms[0];
       initial += o0;
-      if (!(o0 > kFits * terms[1]) || !std::isfinite(m)) {  // fits, or failed
+      if (!std::isfinite(o0)) {
         objective += o0;
-        converged = converged && std::isfinite(m);
+        converged = false;
         continue;
       }
+      if (!(o0 > kFits * terms[1]) || rows == 0) {  // the L2 answer fits
+        objective += o0;
+        continue;
+      }
+      const double m = o0 / rows;
       iterated = true;
       const float s = float(options_.step_balance / m), rho = float(options_.relaxation);
       Checks checks(options_);
       checks.Start(o0);
+      internal::PdhgKernel kernel(p, kSweep, bands);
       int done = 0;
       double o = o0;
       for (;;) {
         const int now = checks.Next(done);
-        internal::PdhgIterations(p, s, rho, now, kSweep, bands);
+        kernel.Iterate(s, rho, now);
         done += now;
         o = PlaneTerms(p, /*start=*/false)[0];
         if (checks.Stop(o, done)) break;

@@ -28,17 +28,20 @@
 // y in none).
 //
 // Every check_interval iterations the objective is computed; the solve stops
-// (converged) when it fell by at most tolerance times itself since the last
-// check, and otherwise ends after max_iterations (kMaxIterations).
+// (converged) when it fell, by at most tolerance times itself, since the
+// last check (a rise is not convergence), and otherwise ends after
+// max_iterations (kMaxIterations). On the plane path each frame is solved on
+// its own (its own m, s and checks).
 //
 // Uniform weights on frames without temporal rows take the plane path
 // (Solver::SolvePlanes): the iterations run straight on the planes C, G_x, G_y,
-// several iterations per pass over the rows (internal::PdhgIterations). The
+// several iterations per pass over the rows (internal::PdhgKernel). The
 // other problems take the operator path, one K and one K^T (PoissonOperator)
 // per iteration and channel.
 #pragma once
 
 #include <memory>
+#include <vector>
 
 #include "io/status.h"
 #include "reconstruct/cg_solver.h"
@@ -58,7 +61,7 @@ struct PdhgOptions {
   // objective on the 720p synthetic frames of docs/benchmarks.md.
   double relaxation = 1.8;
   // s times the mean residual norm of the L2 start. The best value varies
-  // from 0.1 to 0.7 over four rendered frames and two synthetic ones; 0.3
+  // from 0.1 to 1 over four rendered frames and two synthetic ones; 0.3
   // needs at most 1.3 times the fewest iterations on the rendered ones
   // (docs/benchmarks.md).
   double step_balance = 0.3;
@@ -101,18 +104,34 @@ struct PdhgPlanes {
   float* yv[kPdhgMaxChannels] = {};
 };
 
-/// `iterations` PDHG iterations (pdhg_solver.h, uniform weights w = alpha
-/// on the data rows and 1 on the gradient rows) with balance s and
-/// relaxation rho. Why in sweeps: an iteration of x depends on y one row
-/// up and y on x one row down, so `sweep` iterations go over the rows
-/// together, each lagging the previous one by a row, while the rows are in
-/// cache (the planes of an iteration are about 130 MB at 720p RGB: memory
-/// bound, one at a time). `bands` bands of rows run in parallel, each with
-/// sweep + 2 rows of its neighbours' that it iterates on a private copy.
-/// Every row's arithmetic is the same in every schedule: the result does
-/// not depend on sweep or bands, bit for bit. Allocates its band buffers.
-void PdhgIterations(
-    const PdhgPlanes& planes, float s, float rho, int iterations, int sweep, int bands);
+/// PDHG iterations on PdhgPlanes (pdhg_solver.h, uniform weights w = alpha
+/// on the data rows, none with alpha = 0, and 1 on the gradient rows). Why
+/// in sweeps: an iteration of x depends on y one row up and y on x one row
+/// down, so up to `sweep` iterations go over the rows together, each
+/// lagging the previous one by a row, while the rows are in cache (the
+/// planes of an iteration are about 130 MB at 720p RGB: memory bound, one
+/// at a time). `bands` bands of rows run in parallel, each with sweep + 2
+/// rows of its neighbours' that it iterates on a private copy. Every row's
+/// arithmetic is the same in every schedule: the result does not depend on
+/// sweep or bands, bit for bit, nor on xb's contents before the first
+/// iteration. The planes must outlive the kernel.
+class PdhgKernel {
+ public:
+  /// Sets up the bands (allocates; Iterate does not).
+  PdhgKernel(const PdhgPlanes& planes, int sweep, int bands);
+  ~PdhgKernel();
+  PdhgKernel(const PdhgKernel&) = delete;
+  PdhgKernel& operator=(const PdhgKernel&) = delete;
+
+  /// `iterations` iterations with balance s and relaxation rho.
+  void Iterate(float s, float rho, int iterations);
+
+ private:
+  struct Band;
+  PdhgPlanes planes_;
+  int sweep_;
+  std::vector<Band> bands_;
+};
 
 }  // namespace internal
 }  // namespace tgpt

@@ -8,6 +8,7 @@
 
 #include <Eigen/Dense>
 #include <cstring>
+#include <limits>
 #include <random>
 
 #include "reconstruct/reconstruct_frame.h"
@@ -137,7 +138,11 @@ TEST(Pdhg, TheOperatorPathIsTheTranscribedIteration) {
   ScreenedPoissonProblem moving = testing::RandomProblem(8, 6, 33, 3);
   testing::AddTemporal(&moving, 3, 7, 1.5);
   testing::AddRandomWeights(&moving, 6);
-  for (const ScreenedPoissonProblem* p : {&weighted, &moving}) {
+  // Uniform weights with static temporal rows: the 3D DCT start.
+  ScreenedPoissonProblem still = testing::RandomProblem(7, 5, 34, 3);
+  testing::AddTemporal(&still, 3, 8, 0.0);
+  std::fill(still.dt_valid.begin(), still.dt_valid.end(), 1.0f);
+  for (const ScreenedPoissonProblem* p : {&weighted, &moving, &still}) {
     SolverOptions o = Pdhg(25, 0);
     o.pdhg.l2_start.tolerance = 1e-7;  // the transcription starts from the exact L2 answer
     o.pdhg.l2_start.max_iterations = 2000;
@@ -162,7 +167,7 @@ TEST(Pdhg, ThePlaneKernelGivesTheSameBitsWhateverTheSweepAndBands) {
       for (float& e : *v) e = g(rng);
     }
   }
-  auto run = [&](int sweep, int bands) {
+  auto run = [&](int sweep, int bands, float xb_start) {
     std::vector<std::vector<float>> state(5 * channels);
     internal::PdhgPlanes p;
     p.width = w, p.height = h, p.channels = channels, p.alpha = 0.2f;
@@ -172,24 +177,28 @@ TEST(Pdhg, ThePlaneKernelGivesTheSameBitsWhateverTheSweepAndBands) {
       float** planes[5] = {&p.x[k], &p.xb[k], &p.yd[k], &p.yh[k], &p.yv[k]};
       for (int f = 0; f < 5; ++f) {
         std::vector<float>& v = state[size_t(5 * k + f)];
-        v = f == 1 ? std::vector<float>(n, 0.0f) : start[size_t(k)];
+        v = f == 1 ? std::vector<float>(n, xb_start) : start[size_t(k)];
         for (float& e : v) e *= f >= 2 ? 0.5f : 1.0f;  // duals inside the unit ball
         for (int r = 0; r < h && f == 3; ++r) v[size_t(r * w + w - 1)] = 0;    // no dx row
         for (int i = 0; i < w && f == 4; ++i) v[size_t((h - 1) * w + i)] = 0;  // no dy row
         *planes[f] = v.data();
       }
     }
-    internal::PdhgIterations(p, 3.0f, 1.8f, 23, sweep, bands);
+    internal::PdhgKernel kernel(p, sweep, bands);
+    kernel.Iterate(3.0f, 1.8f, 9);  // in two calls: the second reuses the bands
+    kernel.Iterate(3.0f, 1.8f, 14);
     return state;
   };
-  const auto plain = run(1, 1);
-  for (auto [sweep, bands] : {std::pair{10, 1},
-                              std::pair{3, 2},
-                              std::pair{10, 4},
-                              std::pair{23, 3},
-                              std::pair{5, 29},
-                              std::pair{40, 7}}) {
-    const auto other = run(sweep, bands);
+  const auto plain = run(1, 1, 0.0f);
+  // xb's contents before the first iteration do not matter (NaN included).
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (auto [sweep, bands, xb] : {std::tuple{10, 1, 0.0f},
+                                  std::tuple{3, 2, nan},
+                                  std::tuple{10, 4, 0.0f},
+                                  std::tuple{23, 3, nan},
+                                  std::tuple{5, 29, 0.0f},
+                                  std::tuple{40, 7, nan}}) {
+    const auto other = run(sweep, bands, xb);
     for (size_t f = 0; f < plain.size(); ++f) {
       if (f % 5 == 1) continue;  // xb is scratch
       ASSERT_EQ(0, std::memcmp(plain[f].data(), other[f].data(), n * sizeof(float)))
@@ -236,6 +245,53 @@ TEST(Pdhg, ALongRunReachesAdmmsOptimumOnBothPaths) {
   }
 }
 
+TEST(Pdhg, NoDataRowsAndFramesOfTheirOwn) {
+  // alpha = 0: the data rows do not exist (their steps are 0; a 1 x 1 frame
+  // has no row at all). The answer stays finite and is the start's level
+  // (mean C, from the dct start) plus what the gradients say.
+  for (auto [w, h] : {std::pair{9, 7}, std::pair{1, 1}, std::pair{1, 5}}) {
+    ScreenedPoissonProblem p = testing::RandomProblem(w, h, 35, 3);
+    p.alpha = 0;
+    const ReconstructResult r = SolveWith(p, Pdhg(30, 0));
+    ASSERT_EQ(r.summaries.size(), 3u) << w << "x" << h;
+    ASSERT_NE(r.summaries[0].termination, Termination::kFailure) << r.summaries[0].message;
+    for (const std::vector<float>& c : r.channels) {
+      for (float v : c) ASSERT_TRUE(std::isfinite(v)) << w << "x" << h;
+    }
+    EXPECT_LE(r.summaries[0].objective, r.summaries[0].initial_objective) << w << "x" << h;
+  }
+  // Frames without temporal rows are independent problems: two solved
+  // together give each one's bits alone.
+  ScreenedPoissonProblem both = testing::RandomProblem(11, 8, 36, 3);
+  testing::AddTemporal(&both, 2, 9, 0.0);
+  both.dt_valid.clear(), both.forward_u.clear(), both.forward_v.clear();
+  for (ChannelTerms& t : both.channels) t.dt.clear();
+  ASSERT_FALSE(both.has_temporal());
+  const ReconstructResult together = SolveWith(both, Pdhg(20, 1e-4));
+  ASSERT_NE(together.summaries[0].message.find("plane path"), std::string::npos);
+  double objective = 0;
+  for (int f = 0; f < 2; ++f) {
+    ScreenedPoissonProblem one = both;
+    one.frames = 1;
+    const size_t n = size_t(one.pixels_per_frame());
+    for (ChannelTerms& t : one.channels) {
+      for (std::vector<float>* v : {&t.color, &t.gx, &t.gy}) {
+        *v = std::vector<float>(v->begin() + f * n, v->begin() + (f + 1) * n);
+      }
+    }
+    const ReconstructResult alone = SolveWith(one, Pdhg(20, 1e-4));
+    objective += alone.summaries[0].objective;
+    for (size_t c = 0; c < 3; ++c) {
+      ASSERT_EQ(
+          0,
+          std::memcmp(
+              together.channels[c].data() + f * n, alone.channels[c].data(), n * sizeof(float)))
+          << "frame " << f << ", channel " << c;
+    }
+  }
+  EXPECT_NEAR(together.summaries[0].objective, objective, 1e-9 * objective);
+}
+
 TEST(Pdhg, ARiseOfTheObjectiveIsNotConvergence) {
   // With small steps for x the first iterations raise the objective above
   // the L2 start's (the dual moves first). A check that sees a rise must
@@ -270,14 +326,17 @@ TEST(Pdhg, SummaryReportsWhatRanAndBadOptionsAreNamed) {
   EXPECT_NE(r.summaries[0].message.find("L2 answer fits"), std::string::npos);
   EXPECT_LT(testing::RelativeMaxError(r.channels[0], consistent.channels[0].color), 1e-4);
   for (auto [field, value, name] : {std::tuple{0, 2.0, "pdhg relaxation 2"},
+                                    std::tuple{0, 0.0, "pdhg relaxation 0"},
                                     std::tuple{1, 0.0, "pdhg step_balance 0"},
                                     std::tuple{2, -1.0, "pdhg tolerance -1"},
-                                    std::tuple{3, 0.0, "pdhg max_iterations 0"}}) {
+                                    std::tuple{3, 0.0, "pdhg max_iterations 0"},
+                                    std::tuple{4, 0.0, "pdhg check_interval 0"}}) {
     SolverOptions o = Pdhg(5, 0);
     if (field == 0) o.pdhg.relaxation = value;
     if (field == 1) o.pdhg.step_balance = value;
     if (field == 2) o.pdhg.tolerance = value;
     if (field == 3) o.pdhg.max_iterations = int(value);
+    if (field == 4) o.pdhg.check_interval = int(value);
     ReconstructResult bad;
     const Status st = SolveProblem(p, o, &bad);
     ASSERT_FALSE(st.ok()) << name;
