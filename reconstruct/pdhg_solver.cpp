@@ -388,40 +388,6 @@ namespace {
 // more only add extra rows per band.
 constexpr int kSweep = 10;
 
-// One channel's residuals K x - W b of n pixels of a row (data; dy, 0 in the
-// last row; dx for the first nh, 0 after) and their squares added to the
-// group norms'.
-[[gnu::noinline]] void ResidualLoop(int n,
-                                    int nh,
-                                    float alpha,
-                                    float below,
-                                    const float* __restrict x,
-                                    const float* __restrict x_down,
-                                    const float* __restrict color,
-                                    const float* __restrict gx,
-                                    const float* __restrict gy,
-                                    float* __restrict rd,
-                                    float* __restrict rh,
-                                    float* __restrict rv,
-                                    float* __restrict nd,
-                                    float* __restrict nh2,
-                                    float* __restrict nv) {
-  for (int i = 0; i < n; ++i) {
-    const float d = alpha * x[i] - alpha * color[i];
-    const float v = below * (x_down[i] - x[i] - gy[i]);
-    rd[i] = d;
-    rv[i] = v;
-    nd[i] += d * d;
-    nv[i] += v * v;
-  }
-  for (int i = 0; i < nh; ++i) {
-    const float h = x[i + 1] - x[i] - gx[i];
-    rh[i] = h;
-    nh2[i] += h * h;
-  }
-  for (int i = nh; i < n; ++i) rh[i] = 0;
-}
-
 // Square roots of the group norms' squares, in place.
 [[gnu::noinline]] void Roots(int n,
                              float* __restrict nd,
@@ -496,6 +462,7 @@ constexpr int kSweep = 10;
 // each summed over the row in a fixed order (float residuals and norms,
 // double sums).
 std::array<double, 2> RowTerms(const PdhgPlanes& p, int r, bool start) {
+  static constexpr float kZeros[kBlock] = {};
   const int w = p.width;
   const bool below = r + 1 < p.height;
   float norms[3][kBlock], data[3][kBlock], scratch[3 * kBlock];
@@ -510,21 +477,28 @@ std::array<double, 2> RowTerms(const PdhgPlanes& p, int r, bool start) {
     std::fill(&data[0][0], &data[0][0] + 3 * kBlock, 0.0f);
     for (int c = 0; c < p.channels; ++c) {
       const float* x = p.x[c] + at;
-      ResidualLoop(n,
-                   nh,
-                   p.alpha,
-                   float(below),
-                   x,
-                   below ? x + w : x,
-                   p.color[c] + at,
-                   p.gx[c] + at,
-                   p.gy[c] + at,
-                   residuals[c][0],
-                   residuals[c][1],
-                   residuals[c][2],
-                   norms[0],
-                   norms[1],
-                   norms[2]);
+      // DualLoop with y = 0 and unit steps: g = K x - W b, the same
+      // arithmetic (0 + a and 1 a are a).
+      DualLoop(n,
+               nh,
+               p.alpha,
+               1.0f,
+               1.0f,
+               float(below),
+               x,
+               below ? x + w : x,
+               p.color[c] + at,
+               p.gx[c] + at,
+               p.gy[c] + at,
+               kZeros,
+               kZeros,
+               kZeros,
+               residuals[c][0],
+               residuals[c][1],
+               residuals[c][2],
+               norms[0],
+               norms[1],
+               norms[2]);
       if (start) {
         DataLoop(n,
                  nh,
