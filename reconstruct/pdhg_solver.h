@@ -108,8 +108,8 @@ struct PdhgPlanes {
 /// on the data rows, none with alpha = 0, and 1 on the gradient rows). Why
 /// in sweeps: an iteration of x depends on y one row up and y on x one row
 /// down, so up to `sweep` iterations go over the rows together, each
-/// lagging the previous one by a row, while the rows are in cache (the
-/// planes of an iteration are about 130 MB at 720p RGB: memory bound, one
+/// lagging the previous one by a row, while the rows are in cache (an
+/// iteration reads and writes about 130 MB at 720p RGB: memory bound, one
 /// at a time). `bands` bands of rows run in parallel, each with sweep + 2
 /// rows of its neighbours' that it iterates on a private copy. Every row's
 /// arithmetic is the same in every schedule: the result does not depend on
