@@ -466,8 +466,9 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
           " (default irls; with none of --solver, --temporal and --features, tgpt reconstruct's "
           "default configuration, chosen from the frames' layers)");
   cmd->add_option("--preset", a->solver.preset, "reconstruct: irls preset");
-  cmd->add_option(
-      "--preconditioner", a->solver.preconditioner, "reconstruct: cg/irls/admm/pdhg preconditioner");
+  cmd->add_option("--preconditioner",
+                  a->solver.preconditioner,
+                  "reconstruct: cg/irls/admm/pdhg preconditioner");
   cmd->add_option("--loss", a->solver.loss, "reconstruct: ceres loss");
   cmd->add_option("--tol", a->solver.tolerance, "reconstruct: tolerance");
   cmd->add_option("--max-iter", a->solver.max_iterations, "reconstruct: iteration limit");

@@ -61,14 +61,7 @@ struct AdmmOptions {
   bool residual_balancing = true;
   // The x-update when the weights vary or temporal rows move: cg on the
   // fixed matrix, warm-started from the previous iterate.
-  CgOptions x_update = [] {
-    CgOptions o;
-    o.tolerance = 1e-4;
-    o.max_iterations = 100;
-    o.preconditioner = PreconditionerType::kMultigrid;
-    o.compute_objective = false;
-    return o;
-  }();
+  CgOptions x_update = InnerCgOptions(100);
 
   /// An error names the option at fault.
   Status Validate() const;

@@ -40,6 +40,18 @@ struct CgOptions {
   Status Validate() const;
 };
 
+/// The cg of another solver's inner L2 solves (admm's x-update, pdhg's
+/// start): multigrid, relative residual 1e-4, at most `max_iterations`, no
+/// objective (the outer solver scores its own).
+inline CgOptions InnerCgOptions(int max_iterations) {
+  CgOptions o;
+  o.tolerance = 1e-4;
+  o.max_iterations = max_iterations;
+  o.preconditioner = PreconditionerType::kMultigrid;
+  o.compute_objective = false;
+  return o;
+}
+
 /// Preconditioned CG on one channel's system.
 class CgSolver {
  public:

@@ -66,14 +66,7 @@ struct PdhgOptions {
   // (docs/benchmarks.md).
   double step_balance = 0.3;
   // The L2 start when the weights vary or temporal rows move.
-  CgOptions l2_start = [] {
-    CgOptions o;
-    o.tolerance = 1e-4;
-    o.max_iterations = 200;
-    o.preconditioner = PreconditionerType::kMultigrid;
-    o.compute_objective = false;
-    return o;
-  }();
+  CgOptions l2_start = InnerCgOptions(200);
 
   /// An error names the option at fault.
   Status Validate() const;

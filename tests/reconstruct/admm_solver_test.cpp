@@ -216,16 +216,8 @@ TEST(Admm, ReachesTheGroupL1OptimumOfALongReferenceRun) {
   EXPECT_LE(f_admm, f_irls * (1 + 1e-5));
   EXPECT_NEAR(admm.summaries[0].objective, f_admm, 1e-4 * f_admm);
   // Optimality: no step along a few random directions lowers the objective.
-  std::mt19937 rng(3);
-  std::normal_distribution<float> g(0.0f, 1.0f);
-  for (int trial = 0; trial < 6; ++trial) {
-    for (float step : {1e-3f, -1e-3f}) {
-      std::vector<std::vector<float>> y = admm.channels;
-      for (auto& ch : y) {
-        for (float& v : ch) v += step * g(rng);
-      }
-      EXPECT_GE(GroupL1(p, y), f_admm * (1 - 1e-6)) << trial;
-    }
+  for (const auto& y : testing::RandomSteps(admm.channels, 6, 1e-3f, 3)) {
+    EXPECT_GE(GroupL1(p, y), f_admm * (1 - 1e-6));
   }
 }
 

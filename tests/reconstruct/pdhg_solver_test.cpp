@@ -231,16 +231,8 @@ TEST(Pdhg, ALongRunReachesAdmmsOptimumOnBothPaths) {
     const std::vector<SystemView> views = Views(systems);
     const double f = GroupL1Objective(op, views, r.channels);
     EXPECT_NEAR(f, r.summaries[0].objective, 1e-6 * f);
-    std::mt19937 rng(3);
-    std::normal_distribution<float> g(0.0f, 1.0f);
-    for (int trial = 0; trial < 6; ++trial) {
-      for (float step : {1e-3f, -1e-3f}) {
-        std::vector<std::vector<float>> y = r.channels;
-        for (auto& ch : y) {
-          for (float& v : ch) v += step * g(rng);
-        }
-        EXPECT_GE(GroupL1Objective(op, views, y), f * (1 - 1e-7)) << trial;
-      }
+    for (const auto& y : testing::RandomSteps(r.channels, 6, 1e-3f, 3)) {
+      EXPECT_GE(GroupL1Objective(op, views, y), f * (1 - 1e-7));
     }
   }
 }

@@ -63,6 +63,26 @@ inline void Gradients(const std::vector<float>& img,
 }
 
 /// A one-channel problem whose data is consistent: C = I and G = grad I.
+/// Copies of x, each moved by +step and then -step along `trials` random
+/// directions (normal entries, seed `seed`): an L1 solver's optimality check
+/// asks that none of them lowers its objective.
+inline std::vector<std::vector<std::vector<float>>> RandomSteps(
+    const std::vector<std::vector<float>>& x, int trials, float step, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  std::vector<std::vector<std::vector<float>>> steps;
+  for (int trial = 0; trial < trials; ++trial) {
+    for (float s : {step, -step}) {
+      std::vector<std::vector<float>> y = x;
+      for (auto& ch : y) {
+        for (float& v : ch) v += s * g(rng);
+      }
+      steps.push_back(std::move(y));
+    }
+  }
+  return steps;
+}
+
 inline ScreenedPoissonProblem ConsistentProblem(int w, int h, uint32_t seed, double scale = 1.0) {
   ScreenedPoissonProblem p;
   p.width = w;
