@@ -213,9 +213,8 @@ BENCHMARK(BM_Admm)
 
 // Args: variance weights; iterations (tolerance 0: exactly that many, for
 // the objective-against-time trade; 0 runs to the default tolerance); the
-// step balance in tenths (0: the default). 34 iterations at balance 0.7 and
-// 42 at the default are the fewest that reach L1D's objective on this frame
-// (docs/benchmarks.md).
+// step balance in tenths (0: the default). 33 iterations at the default are
+// the fewest that reach L1D's objective on this frame (docs/benchmarks.md).
 void BM_Pdhg(benchmark::State& state) {
   SolverOptions o;
   o.solver = "pdhg";
@@ -235,8 +234,7 @@ BENCHMARK(BM_Pdhg)
     ->Args({0, 0, 0})
     ->Args({0, 10, 0})
     ->Args({0, 20, 0})
-    ->Args({0, 42, 0})
-    ->Args({0, 34, 7})
+    ->Args({0, 33, 0})
     ->Args({1, 0, 0})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();

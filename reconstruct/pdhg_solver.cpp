@@ -57,111 +57,140 @@ constexpr int kGhostMargin = 2;
 struct BandRows {
   int width = 0, height = 0, channels = 0;
   float alpha = 0;
-  std::vector<float*> x[kPdhgMaxChannels], xb[kPdhgMaxChannels], yd[kPdhgMaxChannels],
-      yh[kPdhgMaxChannels], yv[kPdhgMaxChannels];
+  std::vector<float*> x[kPdhgMaxChannels], xb[kPdhgMaxChannels], yh[kPdhgMaxChannels],
+      yv[kPdhgMaxChannels];
   std::vector<const float*> color[kPdhgMaxChannels], gx[kPdhgMaxChannels], gy[kPdhgMaxChannels];
   // A row of zeros: the duals that do not exist (left of the first column,
   // above the first row).
   std::vector<float> zeros;
+  // T of a row's pixels, for rows with 0, 1 and 2 dy rows through them
+  // (PdhgKernel::Iterate sets them from s).
+  std::array<std::vector<float>, 3> steps;
 };
 
-// x' = x - t (K^T y) on n pixels of a row, with K^T y = alpha yd - yh + yh_left
-// - yv + yv_up; xb = 2 x' - x, x <- x + rho (x' - x).
+// v = x - t K^T y on n pixels of one channel's row, with K^T y = -yh +
+// yh_left - yv + yv_up (the gradient rows'), and e = v - C's squares added
+// to the pixels' group norms ne; t is the pixels' T.
 [[gnu::noinline, gnu::target_clones("avx2", "default")]] void PrimalLoop(
     int n,
-    float alpha,
-    float t,
-    float rho,
-    float* __restrict x,
-    float* __restrict xb,
-    const float* __restrict yd,
+    const float* __restrict t,
+    const float* __restrict x,
+    const float* __restrict color,
     const float* __restrict yh,
     const float* __restrict yh_left,
     const float* __restrict yv,
-    const float* __restrict yv_up) {
+    const float* __restrict yv_up,
+    float* __restrict v,
+    float* __restrict ne) {
+  for (int i = 0; i < n; ++i) {
+    const float kty = -yh[i] + yh_left[i] - yv[i] + yv_up[i];
+    const float vi = x[i] - t[i] * kty;
+    const float e = vi - color[i];
+    v[i] = vi;
+    ne[i] += e * e;
+  }
+}
+
+// The data term's shrink min(1, alpha t / ||e||) from the group norms'
+// squares, in place: 0 with alpha = 0 or t = 0, 1 where ||e|| = 0 < alpha
+// t. In two loops, as ProjectionFactors.
+[[gnu::noinline, gnu::target_clones("avx2", "default")]] void ShrinkFactors(
+    int n, float alpha, const float* __restrict t, float* __restrict ne) {
+  constexpr float kTiny = std::numeric_limits<float>::min();
+  for (int i = 0; i < n; ++i) ne[i] = std::max(std::sqrt(ne[i]), kTiny);
+  for (int i = 0; i < n; ++i) ne[i] = std::min(alpha * t[i] / ne[i], 1.0f);
+}
+
+// x' = v - f (v - C) with the shrink f, xb = 2 x' - x, x <- x + rho (x' - x),
+// on one channel's n pixels.
+[[gnu::noinline, gnu::target_clones("avx2", "default")]] void PrimalUpdate(
+    int n,
+    float rho,
+    const float* __restrict v,
+    const float* __restrict color,
+    const float* __restrict f,
+    float* __restrict x,
+    float* __restrict xb) {
   const float keep = 1 - rho;
   for (int i = 0; i < n; ++i) {
-    const float kty = alpha * yd[i] - yh[i] + yh_left[i] - yv[i] + yv_up[i];
-    const float xn = x[i] - t * kty;
+    const float xn = v[i] - f[i] * (v[i] - color[i]);
     xb[i] = 2 * xn - x[i];
     x[i] = keep * x[i] + rho * xn;
   }
 }
 
-// The x-update of row r; reads the duals of rows r and r - 1.
-void PrimalRow(const BandRows& rows, float s, float rho, int r) {
+// The x-update of row r; reads the duals of rows r and r - 1. `scratch`
+// holds (1 + channels) kBlock floats.
+void PrimalRow(const BandRows& rows, float rho, int r, float* scratch) {
   const int w = rows.width;
-  const float vertical = float(r > 0) + float(r + 1 < rows.height);
-  // T = 1 / (s sum_i |K_ij|): alpha, plus 1 per gradient row through j (0
-  // for a pixel no row touches: a kernel on a 1 x 1 frame with alpha = 0,
-  // which SolvePlanes returns without iterating).
-  auto step = [&](float sum) { return sum > 0 ? 1 / (sum * s) : 0.0f; };
-  const float inner = step(rows.alpha + 2 + vertical), edge = step(rows.alpha + 1 + vertical);
+  const size_t row = size_t(r);
+  const float* t = rows.steps[size_t(int(r > 0) + int(r + 1 < rows.height))].data();
   const float* zeros = rows.zeros.data();
-  for (int c = 0; c < rows.channels; ++c) {
-    float* x = rows.x[c][size_t(r)];
-    float* xb = rows.xb[c][size_t(r)];
-    const float* yd = rows.yd[c][size_t(r)];
-    const float* yh = rows.yh[c][size_t(r)];
-    const float* yv = rows.yv[c][size_t(r)];
-    const float* up = r > 0 ? rows.yv[c][size_t(r - 1)] : zeros;
-    if (w == 1) {
-      PrimalLoop(1, rows.alpha, step(rows.alpha + vertical), rho, x, xb, yd, yh, zeros, yv, up);
-      continue;
+  float* ne = scratch;
+  for (int b = 0; b < w; b += kBlock) {
+    const int n = std::min(kBlock, w - b);
+    std::fill(ne, ne + n, 0.0f);
+    for (int c = 0; c < rows.channels; ++c) {
+      const float* x = rows.x[c][row] + b;
+      const float* color = rows.color[c][row] + b;
+      const float* yh = rows.yh[c][row] + b;
+      const float* yv = rows.yv[c][row] + b;
+      const float* up = r > 0 ? rows.yv[c][row - 1] + b : zeros;
+      float* v = scratch + size_t(1 + c) * kBlock;
+      if (b > 0) {
+        PrimalLoop(n, t + b, x, color, yh, yh - 1, yv, up, v, ne);
+      } else {  // the first column has no dx row on its left
+        PrimalLoop(1, t, x, color, yh, zeros, yv, up, v, ne);
+        PrimalLoop(n - 1, t + 1, x + 1, color + 1, yh + 1, yh, yv + 1, up + 1, v + 1, ne + 1);
+      }
     }
-    PrimalLoop(1, rows.alpha, edge, rho, x, xb, yd, yh, zeros, yv, up);
-    PrimalLoop(w - 2, rows.alpha, inner, rho, x + 1, xb + 1, yd + 1, yh + 1, yh, yv + 1, up + 1);
-    const int l = w - 1;
-    PrimalLoop(1, rows.alpha, edge, rho, x + l, xb + l, yd + l, yh + l, yh + l - 1, yv + l, up + l);
+    ShrinkFactors(n, rows.alpha, t + b, ne);
+    for (int c = 0; c < rows.channels; ++c) {
+      PrimalUpdate(n,
+                   rho,
+                   scratch + size_t(1 + c) * kBlock,
+                   rows.color[c][row] + b,
+                   ne,
+                   rows.x[c][row] + b,
+                   rows.xb[c][row] + b);
+    }
   }
 }
 
-// g = y + S (K xb - W b) for one channel's n pixels of a row: the data row
-// (S = s / alpha, K xb - W b = alpha (xb - C)), the dy row (S = s / 2;
-// `below` = 0 in the last row, where it does not exist) and, for the first
-// nh of them, the dx row; their squares are added to the group norms.
+// g = y + S (K xb - G) for one channel's n pixels of a row, S = s / 2: the
+// dy row (`below` = 0 in the last row, where it does not exist) and, for
+// the first nh of them, the dx row; their squares are added to the group
+// norms.
 [[gnu::noinline, gnu::target_clones("avx2", "default")]] void DualLoop(
     int n,
     int nh,
-    float alpha,
-    float sd,
     float sg,
     float below,
     const float* __restrict xb,
     const float* __restrict xb_down,
-    const float* __restrict color,
     const float* __restrict gx,
     const float* __restrict gy,
-    const float* __restrict yd,
     const float* __restrict yh,
     const float* __restrict yv,
-    float* __restrict gd,
     float* __restrict gh,
     float* __restrict gv,
-    float* __restrict nd,
     float* __restrict nh2,
     float* __restrict nv) {
   const float sv = below * sg;
-  // One loop over the pixels with a dx row, so that xb is read once for all
-  // three rows; then the last column's data and dy rows.
+  // One loop over the pixels with a dx row, so that xb is read once for
+  // both rows; then the last column's dy row.
   for (int i = 0; i < nh; ++i) {
-    const float d = yd[i] + sd * (alpha * xb[i] - alpha * color[i]);
     const float v = below * yv[i] + sv * (xb_down[i] - xb[i] - gy[i]);
     const float h = yh[i] + sg * (xb[i + 1] - xb[i] - gx[i]);
-    gd[i] = d;
     gv[i] = v;
     gh[i] = h;
-    nd[i] += d * d;
     nv[i] += v * v;
     nh2[i] += h * h;
   }
   for (int i = nh; i < n; ++i) {
-    const float d = yd[i] + sd * (alpha * xb[i] - alpha * color[i]);
     const float v = below * yv[i] + sv * (xb_down[i] - xb[i] - gy[i]);
-    gd[i] = d;
     gv[i] = v;
     gh[i] = 0;
-    nd[i] += d * d;
     nv[i] += v * v;
   }
 }
@@ -169,14 +198,12 @@ void PrimalRow(const BandRows& rows, float s, float rho, int r) {
 // The group norms' projection factors rho / max(1, ||g||), in two loops:
 // GCC 12 does not vectorise a division by a std::max.
 [[gnu::noinline, gnu::target_clones("avx2", "default")]] void ProjectionFactors(
-    int n, float rho, float* __restrict nd, float* __restrict nh, float* __restrict nv) {
+    int n, float rho, float* __restrict nh, float* __restrict nv) {
   for (int i = 0; i < n; ++i) {
-    nd[i] = std::max(std::sqrt(nd[i]), 1.0f);
     nh[i] = std::max(std::sqrt(nh[i]), 1.0f);
     nv[i] = std::max(std::sqrt(nv[i]), 1.0f);
   }
   for (int i = 0; i < n; ++i) {
-    nd[i] = rho / nd[i];
     nh[i] = rho / nh[i];
     nv[i] = rho / nv[i];
   }
@@ -186,77 +213,55 @@ void PrimalRow(const BandRows& rows, float s, float rho, int r) {
 [[gnu::noinline, gnu::target_clones("avx2", "default")]] void RelaxDuals(
     int n,
     float keep,
-    float* __restrict yd,
     float* __restrict yh,
     float* __restrict yv,
-    const float* __restrict gd,
     const float* __restrict gh,
     const float* __restrict gv,
-    const float* __restrict fd,
     const float* __restrict fh,
     const float* __restrict fv) {
   for (int i = 0; i < n; ++i) {
-    yd[i] = keep * yd[i] + fd[i] * gd[i];
     yh[i] = keep * yh[i] + fh[i] * gh[i];
     yv[i] = keep * yv[i] + fv[i] * gv[i];
   }
 }
 
 // The y-update of row r; reads xb of rows r and r + 1. `scratch` holds
-// (3 + 3 channels) kBlock floats.
+// (2 + 2 channels) kBlock floats.
 void DualRow(const BandRows& rows, float s, float rho, int r, float* scratch) {
   const int w = rows.width;
-  // No data rows with alpha = 0: their step is 0, and their duals stay 0.
-  const float sd = rows.alpha > 0 ? s / rows.alpha : 0.0f, sg = 0.5f * s;
+  const float sg = 0.5f * s;
   const bool has_below = r + 1 < rows.height;
-  float* nd = scratch;
-  float* nh = scratch + kBlock;
-  float* nv = scratch + 2 * kBlock;
-  float* g = scratch + 3 * kBlock;  // per channel: gd, gh, gv
+  float* nh = scratch;
+  float* nv = scratch + kBlock;
+  float* g = scratch + 2 * kBlock;  // per channel: gh, gv
   const size_t row = size_t(r);
   for (int b = 0; b < w; b += kBlock) {
     const int n = std::min(kBlock, w - b);
     const int nh_count = b + n == w ? n - 1 : n;  // the last column has no dx row
-    std::fill(nd, nd + 3 * kBlock, 0.0f);
+    std::fill(nh, nh + 2 * kBlock, 0.0f);
     for (int c = 0; c < rows.channels; ++c) {
       const float* xb = rows.xb[c][row] + b;
       const float* down = has_below ? rows.xb[c][row + 1] + b : xb;
-      float* gc = g + size_t(3 * c) * kBlock;
+      float* gc = g + size_t(2 * c) * kBlock;
       DualLoop(n,
                nh_count,
-               rows.alpha,
-               sd,
                sg,
                float(has_below),
                xb,
                down,
-               rows.color[c][row] + b,
                rows.gx[c][row] + b,
                rows.gy[c][row] + b,
-               rows.yd[c][row] + b,
                rows.yh[c][row] + b,
                rows.yv[c][row] + b,
                gc,
                gc + kBlock,
-               gc + 2 * kBlock,
-               nd,
                nh,
                nv);
     }
-    ProjectionFactors(n, rho, nd, nh, nv);
+    ProjectionFactors(n, rho, nh, nv);
     for (int c = 0; c < rows.channels; ++c) {
-      const float* gc = g + size_t(3 * c) * kBlock;
-      RelaxDuals(n,
-                 1 - rho,
-                 rows.yd[c][row] + b,
-                 rows.yh[c][row] + b,
-                 rows.yv[c][row] + b,
-                 gc,
-                 gc + kBlock,
-                 gc + 2 * kBlock,
-                 nd,
-                 nh,
-                 nv);
+      const float* gc = g + size_t(2 * c) * kBlock;
+      RelaxDuals(n, 1 - rho, rows.yh[c][row] + b, rows.yv[c][row] + b, gc, gc + kBlock, nh, nv);
     }
   }
 }
@@ -274,7 +279,7 @@ void Sweep(
   for (int k = begin; k < end + sweep; ++k) {
     for (int t = 0; t < sweep; ++t) {
       const int rx = k - t, ry = rx - 1;
-      if (rx >= begin && rx < end) PrimalRow(rows, s, rho, rx);
+      if (rx >= begin && rx < end) PrimalRow(rows, rho, rx, scratch);
       if (ry >= begin && ry < end) DualRow(rows, s, rho, ry, scratch);
     }
   }
@@ -316,8 +321,9 @@ PdhgKernel::PdhgKernel(const PdhgPlanes& planes, int sweep, int bands)
     rows.width = w, rows.height = h, rows.channels = channels, rows.alpha = planes.alpha;
     rows.zeros.assign(size_t(w), 0.0f);
     const int foreign = (d.own_begin - d.read_lo) + (d.read_hi - d.own_end);
-    d.copies.resize(size_t(foreign) * size_t(w) * 5 * size_t(channels));
-    d.scratch.assign(size_t(3 + 3 * channels) * kBlock, 0.0f);
+    d.copies.resize(size_t(foreign) * size_t(w) * 4 * size_t(channels));
+    d.scratch.assign(size_t(2 + 2 * channels) * kBlock, 0.0f);
+    for (std::vector<float>& t : rows.steps) t.resize(size_t(w));
     size_t next = 0;
     for (int c = 0; c < channels; ++c) {
       auto bind = [&](auto* v, auto* plane) {
@@ -326,7 +332,6 @@ PdhgKernel::PdhgKernel(const PdhgPlanes& planes, int sweep, int bands)
       };
       bind(&rows.x[c], planes.x[c]);
       bind(&rows.xb[c], planes.xb[c]);
-      bind(&rows.yd[c], planes.yd[c]);
       bind(&rows.yh[c], planes.yh[c]);
       bind(&rows.yv[c], planes.yv[c]);
       bind(&rows.color[c], planes.color[c]);
@@ -334,8 +339,7 @@ PdhgKernel::PdhgKernel(const PdhgPlanes& planes, int sweep, int bands)
       bind(&rows.gy[c], planes.gy[c]);
       for (int r = d.read_lo; r < d.read_hi; ++r) {
         if (r >= d.own_begin && r < d.own_end) continue;
-        for (std::vector<float*>* v :
-             {&rows.x[c], &rows.xb[c], &rows.yd[c], &rows.yh[c], &rows.yv[c]}) {
+        for (std::vector<float*>* v : {&rows.x[c], &rows.xb[c], &rows.yh[c], &rows.yv[c]}) {
           (*v)[size_t(r)] = d.copies.data() + next;
           next += size_t(w);
         }
@@ -349,6 +353,17 @@ PdhgKernel::~PdhgKernel() = default;
 void PdhgKernel::Iterate(float s, float rho, int iterations) {
   const int w = planes_.width, channels = planes_.channels;
   const int bands = int(bands_.size());
+  // T = 1 / (s sum_i |K_ij|): 1 per gradient row through pixel j (0 for a
+  // pixel no row touches: a 1 x 1 frame, which SolvePlanes returns without
+  // iterating).
+  for (Band& d : bands_) {
+    for (int vertical = 0; vertical < 3; ++vertical) {
+      for (int i = 0; i < w; ++i) {
+        const float sum = float(vertical) + float(i > 0) + float(i + 1 < w);
+        d.rows.steps[size_t(vertical)][size_t(i)] = sum > 0 ? 1 / (sum * s) : 0.0f;
+      }
+    }
+  }
   for (int done = 0; done < iterations; done += sweep_) {
     const int now = std::min(sweep_, iterations - done);
     // The copies are taken before any band writes its rows of this sweep.
@@ -360,7 +375,6 @@ void PdhgKernel::Iterate(float s, float rho, int iterations) {
           const size_t at = size_t(r) * size_t(w);
           for (auto [copy, plane] : {std::pair{d.rows.x[c][size_t(r)], planes_.x[c]},
                                      std::pair{d.rows.xb[c][size_t(r)], planes_.xb[c]},
-                                     std::pair{d.rows.yd[c][size_t(r)], planes_.yd[c]},
                                      std::pair{d.rows.yh[c][size_t(r)], planes_.yh[c]},
                                      std::pair{d.rows.yv[c][size_t(r)], planes_.yv[c]}}) {
             std::memcpy(copy, plane + at, size_t(w) * sizeof(float));
@@ -400,6 +414,19 @@ constexpr int kSweep = 10;
   }
 }
 
+// The data rows' residuals alpha x - alpha C for one channel's n pixels of
+// a row: their squares added to the group norms nd.
+[[gnu::noinline]] void DataResiduals(int n,
+                                     float alpha,
+                                     const float* __restrict x,
+                                     const float* __restrict color,
+                                     float* __restrict nd) {
+  for (int i = 0; i < n; ++i) {
+    const float d = alpha * x[i] - alpha * color[i];
+    nd[i] += d * d;
+  }
+}
+
 // The squares of one channel's W b on n pixels of a row, added to the
 // group norms' (the data rows alpha C, dx G_x for the first nh, dy G_y
 // unless it is the last row).
@@ -421,53 +448,49 @@ constexpr int kSweep = 10;
   for (int i = 0; i < nh; ++i) nh2[i] += gx[i] * gx[i];
 }
 
-// f = 1 / ||r|| from the group norms, 0 where ||r|| = 0, in place (in two
-// loops, as ProjectionFactors).
-[[gnu::noinline]] void StartFactors(
-    int n, float* __restrict nd, float* __restrict nh, float* __restrict nv, float* __restrict m) {
+// f = 1 / ||r|| from the dx and dy rows' group norms, 0 where ||r|| = 0,
+// in place (in two loops, as ProjectionFactors).
+[[gnu::noinline]] void StartFactors(int n,
+                                    float* __restrict nh,
+                                    float* __restrict nv,
+                                    float* __restrict m) {
   constexpr float kTiny = std::numeric_limits<float>::min();
   for (int i = 0; i < n; ++i) {
-    m[3 * i] = std::max(nd[i], kTiny);
-    m[3 * i + 1] = std::max(nh[i], kTiny);
-    m[3 * i + 2] = std::max(nv[i], kTiny);
+    m[2 * i] = std::max(nh[i], kTiny);
+    m[2 * i + 1] = std::max(nv[i], kTiny);
   }
   for (int i = 0; i < n; ++i) {
-    nd[i] = float(nd[i] > 0) / m[3 * i];
-    nh[i] = float(nh[i] > 0) / m[3 * i + 1];
-    nv[i] = float(nv[i] > 0) / m[3 * i + 2];
+    nh[i] = float(nh[i] > 0) / m[2 * i];
+    nv[i] = float(nv[i] > 0) / m[2 * i + 1];
   }
 }
 
 // y = f r for one channel, with StartFactors' f: r's direction per row.
 [[gnu::noinline]] void DualStart(int n,
-                                 const float* __restrict rd,
                                  const float* __restrict rh,
                                  const float* __restrict rv,
-                                 const float* __restrict fd,
                                  const float* __restrict fh,
                                  const float* __restrict fv,
-                                 float* __restrict yd,
                                  float* __restrict yh,
                                  float* __restrict yv) {
   for (int i = 0; i < n; ++i) {
-    yd[i] = fd[i] * rd[i];
     yh[i] = fh[i] * rh[i];
     yv[i] = fv[i] * rv[i];
   }
 }
 
-// Row r's terms at x: the objective's, sum ||.|| over the channels of the
-// data, dx and dy residuals, and with `start` the data's own size
-// sum ||(W b)_i|| (else 0), the dual start y = r / ||r|| (0 where r is) and xb = 0,
-// each summed over the row in a fixed order (float residuals and norms,
-// double sums).
-std::array<double, 2> RowTerms(const PdhgPlanes& p, int r, bool start) {
+// Row r's terms at x, each summed over the row in a fixed order (float
+// residuals and norms, double sums): the objective's, sum ||.|| over the
+// channels of the data, dx and dy residuals r; with `start` also the data's
+// own size sum ||(W b)_i|| and the dx and dy rows' sum ||r_i||^2 (else 0),
+// and it sets the dual start y = r / ||r|| (0 where r is) and xb = 0.
+std::array<double, 3> RowTerms(const PdhgPlanes& p, int r, bool start) {
   static constexpr float kZeros[kBlock] = {};
   const int w = p.width;
   const bool below = r + 1 < p.height;
-  float norms[3][kBlock], data[3][kBlock], scratch[3 * kBlock];
-  float residuals[kPdhgMaxChannels][3][kBlock];
-  std::array<double, 2> sums{0, 0};
+  float norms[3][kBlock], data[3][kBlock], scratch[2 * kBlock];
+  float residuals[kPdhgMaxChannels][2][kBlock];
+  std::array<double, 3> sums{0, 0, 0};
   const size_t row = size_t(r) * size_t(w);
   for (int b = 0; b < w; b += kBlock) {
     const int n = std::min(kBlock, w - b);
@@ -477,26 +500,21 @@ std::array<double, 2> RowTerms(const PdhgPlanes& p, int r, bool start) {
     std::fill(&data[0][0], &data[0][0] + 3 * kBlock, 0.0f);
     for (int c = 0; c < p.channels; ++c) {
       const float* x = p.x[c] + at;
-      // DualLoop with y = 0 and unit steps: g = K x - W b, the same
+      DataResiduals(n, p.alpha, x, p.color[c] + at, norms[0]);
+      // DualLoop with y = 0 and a unit step: g = K x - G, the same
       // arithmetic (0 + a and 1 a are a).
       DualLoop(n,
                nh,
-               p.alpha,
-               1.0f,
                1.0f,
                float(below),
                x,
                below ? x + w : x,
-               p.color[c] + at,
                p.gx[c] + at,
                p.gy[c] + at,
                kZeros,
                kZeros,
-               kZeros,
                residuals[c][0],
                residuals[c][1],
-               residuals[c][2],
-               norms[0],
                norms[1],
                norms[2]);
       if (start) {
@@ -512,6 +530,10 @@ std::array<double, 2> RowTerms(const PdhgPlanes& p, int r, bool start) {
                  data[2]);
       }
     }
+    if (start) {
+      sums[2] +=
+          LaneSum(0, n, [&](int64_t i) { return double(norms[1][i]) + double(norms[2][i]); });
+    }
     Roots(n, norms[0], norms[1], norms[2]);
     sums[0] += LaneSum(0, n, [&](int64_t i) {
       return double(norms[0][i]) + double(norms[1][i]) + double(norms[2][i]);
@@ -521,18 +543,10 @@ std::array<double, 2> RowTerms(const PdhgPlanes& p, int r, bool start) {
     sums[1] += LaneSum(0, n, [&](int64_t i) {
       return double(data[0][i]) + double(data[1][i]) + double(data[2][i]);
     });
-    StartFactors(n, norms[0], norms[1], norms[2], scratch);
+    StartFactors(n, norms[1], norms[2], scratch);
     for (int c = 0; c < p.channels; ++c) {
-      DualStart(n,
-                residuals[c][0],
-                residuals[c][1],
-                residuals[c][2],
-                norms[0],
-                norms[1],
-                norms[2],
-                p.yd[c] + at,
-                p.yh[c] + at,
-                p.yv[c] + at);
+      DualStart(
+          n, residuals[c][0], residuals[c][1], norms[1], norms[2], p.yh[c] + at, p.yv[c] + at);
       std::fill(p.xb[c] + at, p.xb[c] + at + n, 0.0f);
     }
   }
@@ -545,13 +559,12 @@ std::array<double, 2> RowTerms(const PdhgPlanes& p, int r, bool start) {
 constexpr double kFits = 1e-6;
 
 // RowTerms summed over the frame, rows in parallel, row by row in a fixed order.
-std::array<double, 2> PlaneTerms(const PdhgPlanes& p, bool start) {
-  return DeterministicSums<2>(p.height, 1, [&](int64_t b, int64_t e) {
-    std::array<double, 2> sums{0, 0};
+std::array<double, 3> PlaneTerms(const PdhgPlanes& p, bool start) {
+  return DeterministicSums<3>(p.height, 1, [&](int64_t b, int64_t e) {
+    std::array<double, 3> sums{0, 0, 0};
     for (int64_t r = b; r < e; ++r) {
-      const std::array<double, 2> t = RowTerms(p, int(r), start);
-      sums[0] += t[0];
-      sums[1] += t[1];
+      const std::array<double, 3> t = RowTerms(p, int(r), start);
+      for (size_t k = 0; k < 3; ++k) sums[k] += t[k];
     }
     return sums;
   });
@@ -620,15 +633,15 @@ class PdhgMethod final : public Solver {
       }
     }
     const int64_t n = problem.pixels_per_frame();
-    // xb, yd, yh, yv per channel in one block. Why: a block is advised onto
+    // xb, yh, yv per channel in one block. Why: a block is advised onto
     // huge pages (io/large_pages.h) only where it spans whole 2 MiB stretches,
     // and the first touch of these planes (4 KiB faults for the rest) cost a
     // fifth of a 10-iteration solve at 720p with one block per plane. The
     // planes start 64 bytes apart modulo 4 KiB, so that the streams of a row
     // do not alias in the cache.
     const size_t stride = (size_t(n) + 1023) / 1024 * 1024 + 16;
-    UninitialisedVector<float> planes(4 * channels * stride);
-    auto plane = [&](size_t c, size_t k) { return planes.data() + (4 * c + k) * stride; };
+    UninitialisedVector<float> planes(3 * channels * stride);
+    auto plane = [&](size_t c, size_t k) { return planes.data() + (3 * c + k) * stride; };
     const int bands = std::max(1, tbb::this_task_arena::max_concurrency());
     double objective = 0, initial = 0;
     int iterations = 0;
@@ -644,20 +657,19 @@ class PdhgMethod final : public Solver {
         p.gx[c] = t.gx.data() + at;
         p.gy[c] = t.gy.data() + at;
         p.x[c] = x[c].data() + at;
-        p.xb[c] = plane(c, 0), p.yd[c] = plane(c, 1), p.yh[c] = plane(c, 2);
-        p.yv[c] = plane(c, 3);
+        p.xb[c] = plane(c, 0), p.yh[c] = plane(c, 1), p.yv[c] = plane(c, 2);
       }
       // Each frame is its own problem (no temporal rows): its own s, checks
       // and stop; the summary sums the objectives and reports the most
       // iterations.
       const int w = problem.width, h = problem.height;
-      const double rows = (p.alpha > 0 ? double(n) : 0.0) + double(w - 1) * h + double(w) * (h - 1);
-      // The start's objective and y = r / ||r||, the dual start (s is set from
-      // the objective, so that one pass gives both; the dual start's scale
-      // does not matter much, docs/benchmarks.md). It also zeroes xb, which
-      // the iterations write before they read it, but which the rows past
-      // a band's cut read before (their errors stay in the band's extra rows).
-      const std::array<double, 2> terms = PlaneTerms(p, /*start=*/true);
+      const double rows = double(w - 1) * h + double(w) * (h - 1);  // dx and dy
+      // The start's objective and y = r / ||r||, the dual start, in one pass
+      // with the sums that set s (the dual start's scale does not matter
+      // much, docs/benchmarks.md). It also zeroes xb, which the iterations
+      // write before they read it, but which the rows past a band's cut read
+      // before (their errors stay in the band's extra rows).
+      const std::array<double, 3> terms = PlaneTerms(p, /*start=*/true);
       const double o0 = terms[0];
       initial += o0;
       if (!std::isfinite(o0)) {
@@ -665,11 +677,16 @@ class PdhgMethod final : public Solver {
         converged = false;
         continue;
       }
-      if (!(o0 > kFits * terms[1]) || rows == 0) {  // the L2 answer fits
+      // The L2 answer fits, or there are no gradient rows: on a 1 x 1 frame
+      // the L2 answer is C, the L1 answer too.
+      if (!(o0 > kFits * terms[1]) || rows == 0) {
         objective += o0;
         continue;
       }
-      const double m = o0 / rows;
+      // The dx and dy rows' root mean square residual norm; if they all fit
+      // (to rounding), the data rows' mean.
+      double m = std::sqrt(terms[2] / rows);
+      if (!(m > 0)) m = o0 / double(n);
       iterated = true;
       const float s = float(options_.step_balance / m), rho = float(options_.relaxation);
       Checks checks(options_);
@@ -767,11 +784,14 @@ class PdhgMethod final : public Solver {
     if (std::string failure; !L2Start(x, &failure)) {
       return done(Termination::kFailure, "L2 start failed: " + failure);
     }
-    // r = W (A x - b) at the start; its mean norm m over the rows that exist.
+    // r = W (A x - b) at the start, and m^2 = sum_i ||r_i||^2 / sum_i w_i^2
+    // with w_i = max_c w_ic: the residuals' root mean square norm in b's
+    // units, whatever the weights' scale (the iteration does not depend on
+    // it).
     for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), r_[c].data());
     // y = r / ||r|| in the same pass (see SolvePlanes).
-    const std::array<double, 3> start = GroupNorms(/*weigh=*/true, /*start=*/true);
-    const double o0 = start[0], m = start[1] > 0 ? o0 / start[1] : 0;
+    const std::array<double, 5> start = GroupNorms(/*weigh=*/true, /*start=*/true);
+    const double o0 = start[0], m = start[4] > 0 ? std::sqrt(start[3] / start[4]) : 0;
     summary.initial_objective = o0;
     summary.iterations = 0;
     if (!(o0 > kFits * start[2]) || !std::isfinite(m)) {
@@ -873,12 +893,12 @@ class PdhgMethod final : public Solver {
 
   // With r = A x on entry and weigh: r = W (A x - b), and returns the
   // objective sum_i ||r_i||, the rows that exist (w > 0 in some channel)
-  // and the data's size sum_i ||(W b)_i||. With start: y = r / ||r|| (0
-  // where r is).
-  std::array<double, 3> GroupNorms(bool weigh, bool start) {
+  // the data's size sum_i ||(W b)_i|| and sum_i ||r_i||^2. With start:
+  // y = r / ||r|| (0 where r is).
+  std::array<double, 5> GroupNorms(bool weigh, bool start) {
     const size_t channels = base_.size();
-    return DeterministicSums<3>(op_->residuals(), [&](int64_t begin, int64_t end) {
-      double objective = 0, existing = 0, data = 0;
+    return DeterministicSums<5>(op_->residuals(), [&](int64_t begin, int64_t end) {
+      double objective = 0, existing = 0, data = 0, squares = 0, weights = 0;
       for (int64_t first = begin; first < end; first += kBlock) {
         const int n = int(std::min<int64_t>(kBlock, end - first));
         double n2[kBlock] = {}, b2[kBlock] = {};
@@ -898,6 +918,8 @@ class PdhgMethod final : public Solver {
         objective += LaneSum(0, n, [&](int64_t j) { return std::sqrt(n2[j]); });
         existing += LaneSum(0, n, [&](int64_t j) { return double(exists[j] > 0); });
         data += LaneSum(0, n, [&](int64_t j) { return std::sqrt(b2[j]); });
+        squares += LaneSum(0, n, [&](int64_t j) { return n2[j]; });
+        weights += LaneSum(0, n, [&](int64_t j) { return double(exists[j]) * exists[j]; });
         if (start) {
           for (int j = 0; j < n; ++j) n2[j] = n2[j] > 0 ? 1 / std::sqrt(n2[j]) : 0.0;
           for (size_t c = 0; c < channels; ++c) {
@@ -907,7 +929,7 @@ class PdhgMethod final : public Solver {
           }
         }
       }
-      return std::array<double, 3>{objective, existing, data};
+      return std::array<double, 5>{objective, existing, data, squares, weights};
     });
   }
 

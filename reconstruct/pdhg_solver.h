@@ -4,11 +4,14 @@
 // Minimises admm's objective (reconstruct/admm_solver.h), the group L1 norm
 // of the weighted residuals,
 //
-//   F(K x) = sum_i ||(K x - W b)_i||_2,   K = W A,  W = diag(sqrt(w2)),
+//   sum_i ||(K x - W b)_i||_2,   K = W A,  W = diag(sqrt(w2)),
 //
-// with the norm over the colour channels of row i, through its saddle point
-// form max_{||y_i|| <= 1} <y, K x - W b>. An iteration solves nothing: it
-// applies K and K^T once (admm pays an exact L2 solve per iteration):
+// with the norm over the colour channels of row i. An iteration solves
+// nothing: it applies K and K^T once (admm pays an exact L2 solve per
+// iteration). The two paths split the objective differently.
+//
+// The operator path (varying weights, temporal rows) takes every row into
+// the saddle point form max_{||y_i|| <= 1} <y, K x - W b>:
 //
 //   x' = x - T K^T y
 //   y' = proj(y + S (K (2 x' - x) - W b)),  proj(g)_i = g_i / max(1, ||g_i||)
@@ -20,12 +23,31 @@
 //
 // One step per row for all channels, so that proj stays the projection onto
 // the unit ball; the largest weight keeps ||S^1/2 K T^1/2|| <= 1 and so the
-// convergence (their lemma 2). The iterate, like admm's, starts from the
-// exact L2 answer (dct for uniform weights, cg otherwise), with
-// s = step_balance / m for the start's weighted residual r and its mean norm
-// per existing row m, and y_i = r_i / ||r_i|| (0 where r_i = 0): both make the
-// iteration equivariant under a scale of the data (x and b in the same units,
-// y in none).
+// convergence (their lemma 2).
+//
+// The plane path (uniform weights: alpha on the data rows, 1 on the
+// gradient rows; no temporal rows) dualises the dx and dy rows only, K_g x =
+// grad x against the targets G. The data term alpha sum_p ||x_p - C_p||
+// stays in the primal, where its proximal step is a shrink toward C per
+// pixel p (Chambolle & Pock 2011, section 6.2.2, TV-L1):
+//
+//   v = x - T K_g^T y,   x'_p = v_p - min(1, alpha T_p / ||v_p - C_p||) (v_p - C_p)
+//   y' = proj(y + S (K_g (2 x' - x) - G)),   relaxed as above,
+//
+// with S = s / 2 and T_p = 1 / (s n_p) for the n_p gradient rows through p.
+// Why: the exact step takes fewer iterations than a dual for the data rows
+// (docs/benchmarks.md), and an iteration keeps two duals per pixel, not three.
+//
+// Both paths start from the exact L2 answer (dct for uniform weights, cg
+// otherwise), with y_i = r_i / ||r_i|| (0 where r_i = 0) for the start's
+// residuals r = K x - W b on the dualised rows, and s = step_balance / m,
+//
+//   m^2 = sum_i ||r_i||^2 / sum_i (max_c w_ic)^2,
+//
+// the root mean square norm of r in b's units (on the plane path, whose
+// gradient rows have w = 1, the plain one). Both make the iteration
+// equivariant under a scale of the data (x and b in the same units, y in
+// none) and invariant under one of the weights, as its minimiser is.
 //
 // Every check_interval iterations the objective is computed; the solve stops
 // (converged) when it fell, by at most tolerance times itself, since the
@@ -33,11 +55,10 @@
 // max_iterations (kMaxIterations). On the plane path each frame is solved on
 // its own (its own m, s and checks).
 //
-// Uniform weights on frames without temporal rows take the plane path
-// (Solver::SolvePlanes): the iterations run straight on the planes C, G_x, G_y,
-// several iterations per pass over the rows (internal::PdhgKernel). The
-// other problems take the operator path, one K and one K^T (PoissonOperator)
-// per iteration and channel.
+// The plane path runs straight on the planes C, G_x, G_y, several
+// iterations per pass over the rows (internal::PdhgKernel); the operator
+// path applies K and K^T through PoissonOperator, once per iteration and
+// channel.
 #pragma once
 
 #include <memory>
@@ -60,11 +81,11 @@ struct PdhgOptions {
   // Over-relaxation rho in (0, 2); 1.8 took the fewest iterations to L1D's
   // objective on the 720p synthetic frames of docs/benchmarks.md.
   double relaxation = 1.8;
-  // s times the mean residual norm of the L2 start. The best value varies
-  // from 0.1 to 1 over four rendered frames and two synthetic ones; 0.3
-  // needs at most 1.3 times the fewest iterations on the rendered ones
-  // (docs/benchmarks.md).
-  double step_balance = 0.3;
+  // s times m, the L2 start's root mean square residual norm (above). 1
+  // needs at most 1.2 times the fewest iterations over a scan of 0.2 to 1.3
+  // on four rendered frames, two synthetic ones and the synthetic frame
+  // with variance weights (docs/benchmarks.md).
+  double step_balance = 1.0;
   // The L2 start when the weights vary or temporal rows move.
   CgOptions l2_start = InnerCgOptions(200);
 
@@ -81,7 +102,7 @@ inline constexpr int kPdhgMaxChannels = 8;
 /// One frame's planes for the plane path (uniform weights, no temporal
 /// rows), width x height, row-major, one of each per channel: the targets
 /// C, G_x, G_y (read), the iterate x, the extrapolated 2 x' - x, and the
-/// duals of the data, dx and dy rows (read and written). The dual of a row
+/// duals of the dx and dy rows (read and written). The dual of a row
 /// that does not exist (dx in the last column, dy in the last row) must be
 /// 0 and stays 0.
 struct PdhgPlanes {
@@ -92,17 +113,16 @@ struct PdhgPlanes {
   const float* gy[kPdhgMaxChannels] = {};
   float* x[kPdhgMaxChannels] = {};
   float* xb[kPdhgMaxChannels] = {};
-  float* yd[kPdhgMaxChannels] = {};
   float* yh[kPdhgMaxChannels] = {};
   float* yv[kPdhgMaxChannels] = {};
 };
 
-/// PDHG iterations on PdhgPlanes (pdhg_solver.h, uniform weights w = alpha
-/// on the data rows, none with alpha = 0, and 1 on the gradient rows). Why
+/// The plane path's PDHG iterations on PdhgPlanes (pdhg_solver.h; no data
+/// term with alpha = 0). Why
 /// in sweeps: an iteration of x depends on y one row up and y on x one row
 /// down, so up to `sweep` iterations go over the rows together, each
 /// lagging the previous one by a row, while the rows are in cache (an
-/// iteration reads and writes about 130 MB at 720p RGB: memory bound, one
+/// iteration reads and writes about 120 MB at 720p RGB: memory bound, one
 /// at a time). `bands` bands of rows run in parallel, each with sweep + 2
 /// rows of its neighbours' that it iterates on a private copy. Every row's
 /// arithmetic is the same in every schedule: the result does not depend on

@@ -32,57 +32,86 @@ SolverOptions Pdhg(int iterations, double tolerance) {
   return o;
 }
 
-// PDHG transcribed from pdhg_solver.h in double, on the dense W A: the
-// exact L2 start (LDLT of the assembled normal matrix, one per channel),
-// the steps from |W A| itself, y = r / ||r|| per row, then `iterations` relaxed
-// iterations, each with its own products.
-std::vector<Eigen::VectorXd> TranscribedPdhg(const ScreenedPoissonProblem& p,
-                                             const PdhgOptions& o,
-                                             int iterations) {
+// The dense W A of a problem, column by column from PoissonOperator, and
+// per channel W, W b and the exact L2 answer (LDLT of the assembled normal
+// matrix).
+struct DenseProblem {
+  Eigen::MatrixXd a;
+  std::vector<Eigen::VectorXd> w, wb, x;
+  Eigen::VectorXd wmax;  // max_c w_ic
+};
+
+DenseProblem Densify(const ScreenedPoissonProblem& p) {
   const PoissonOperator op(p);
-  const size_t channels = p.channels.size();
   const int64_t n = op.unknowns(), m = op.residuals();
-  Eigen::MatrixXd a(m, n);
+  DenseProblem d;
+  d.a.resize(m, n);
   std::vector<float> e(size_t(n), 0.0f), col(static_cast<size_t>(m));
   for (int64_t j = 0; j < n; ++j) {
     e[size_t(j)] = 1;
     op.Apply(e.data(), col.data());
-    for (int64_t i = 0; i < m; ++i) a(i, j) = col[size_t(i)];
+    for (int64_t i = 0; i < m; ++i) d.a(i, j) = col[size_t(i)];
     e[size_t(j)] = 0;
   }
-  std::vector<Eigen::MatrixXd> k(channels);
-  std::vector<Eigen::VectorXd> wb(channels), x(channels), y(channels);
-  Eigen::VectorXd wmax = Eigen::VectorXd::Zero(m);
-  for (size_t c = 0; c < channels; ++c) {
+  d.wmax = Eigen::VectorXd::Zero(m);
+  for (size_t c = 0; c < p.channels.size(); ++c) {
     LeastSquaresSystem s;
     BuildSystem(p, int(c), op, &s);
     Eigen::VectorXd w(m);
     for (int64_t i = 0; i < m; ++i) w(i) = std::sqrt(double(s.w2[size_t(i)]));
-    wmax = wmax.cwiseMax(w);
-    k[c] = w.asDiagonal() * a;
-    wb[c] = w.cwiseProduct(Eigen::Map<const Eigen::VectorXf>(s.b.data(), m).cast<double>());
-    x[c] = (k[c].transpose() * k[c]).ldlt().solve(k[c].transpose() * wb[c]);
+    d.wmax = d.wmax.cwiseMax(w);
+    const Eigen::MatrixXd k = w.asDiagonal() * d.a;
+    d.wb.push_back(w.cwiseProduct(Eigen::Map<const Eigen::VectorXf>(s.b.data(), m).cast<double>()));
+    d.x.push_back((k.transpose() * k).ldlt().solve(k.transpose() * d.wb.back()));
+    d.w.push_back(w);
   }
-  auto norms = [&](const std::vector<Eigen::VectorXd>& r) {
-    Eigen::VectorXd out = Eigen::VectorXd::Zero(m);
-    for (const Eigen::VectorXd& rc : r) out += rc.cwiseAbs2();
-    return Eigen::VectorXd(out.cwiseSqrt());
-  };
-  std::vector<Eigen::VectorXd> r(channels);
-  for (size_t c = 0; c < channels; ++c) r[c] = k[c] * x[c] - wb[c];
-  const Eigen::VectorXd r_norm = norms(r);
-  const double mean = r_norm.sum() / double((wmax.array() > 0).count());
-  const double s = o.step_balance / mean, rho = o.relaxation;
-  for (size_t c = 0; c < channels; ++c) {
-    y[c] = Eigen::VectorXd::Zero(m);
-    for (int64_t i = 0; i < m; ++i) {
-      if (r_norm(i) > 0) y[c](i) = r[c](i) / r_norm(i);
+  return d;
+}
+
+// ||v_i|| over the channels, per row.
+Eigen::VectorXd GroupNorms(const std::vector<Eigen::VectorXd>& v) {
+  Eigen::VectorXd out = Eigen::VectorXd::Zero(v[0].size());
+  for (const Eigen::VectorXd& vc : v) out += vc.cwiseAbs2();
+  return out.cwiseSqrt();
+}
+
+// y = r / ||r|| per row (0 where r is), and s = balance / m with m^2 =
+// sum ||r_i||^2 / sum wmax_i^2.
+double DualStart(const std::vector<Eigen::VectorXd>& r,
+                 const Eigen::VectorXd& wmax,
+                 double balance,
+                 std::vector<Eigen::VectorXd>* y) {
+  const Eigen::VectorXd norm = GroupNorms(r);
+  y->clear();
+  for (const Eigen::VectorXd& rc : r) {
+    y->push_back(Eigen::VectorXd::Zero(rc.size()));
+    for (int64_t i = 0; i < rc.size(); ++i) {
+      if (norm(i) > 0) y->back()(i) = rc(i) / norm(i);
     }
   }
-  const Eigen::VectorXd row_abs = a.cwiseAbs().rowwise().sum();
+  return balance / std::sqrt(norm.squaredNorm() / wmax.squaredNorm());
+}
+
+// The operator path transcribed from pdhg_solver.h in double, on the dense
+// W A: the exact L2 start, the steps from |W A| itself, then `iterations`
+// relaxed iterations, each with its own products.
+std::vector<Eigen::VectorXd> TranscribedPdhg(const ScreenedPoissonProblem& p,
+                                             const PdhgOptions& o,
+                                             int iterations) {
+  DenseProblem d = Densify(p);
+  const size_t channels = p.channels.size();
+  const int64_t m = d.a.rows(), n = d.a.cols();
+  std::vector<Eigen::MatrixXd> k(channels);
+  std::vector<Eigen::VectorXd> r(channels), y;
+  for (size_t c = 0; c < channels; ++c) {
+    k[c] = d.w[c].asDiagonal() * d.a;
+    r[c] = k[c] * d.x[c] - d.wb[c];
+  }
+  const double s = DualStart(r, d.wmax, o.step_balance, &y), rho = o.relaxation;
+  const Eigen::VectorXd row_abs = d.a.cwiseAbs().rowwise().sum();
   Eigen::VectorXd sigma(m);
   for (int64_t i = 0; i < m; ++i) {
-    sigma(i) = wmax(i) > 0 && row_abs(i) > 0 ? s / (wmax(i) * row_abs(i)) : 0;
+    sigma(i) = d.wmax(i) > 0 && row_abs(i) > 0 ? s / (d.wmax(i) * row_abs(i)) : 0;
   }
   std::vector<Eigen::VectorXd> tau(channels);
   for (size_t c = 0; c < channels; ++c) {
@@ -90,13 +119,74 @@ std::vector<Eigen::VectorXd> TranscribedPdhg(const ScreenedPoissonProblem& p,
     tau[c] = Eigen::VectorXd(n);
     for (int64_t j = 0; j < n; ++j) tau[c](j) = sums(j) > 0 ? 1 / (s * sums(j)) : 0;
   }
+  std::vector<Eigen::VectorXd>& x = d.x;
   for (int it = 0; it < iterations; ++it) {
     std::vector<Eigen::VectorXd> xn(channels), g(channels);
     for (size_t c = 0; c < channels; ++c) {
       xn[c] = x[c] - tau[c].cwiseProduct(k[c].transpose() * y[c]);
-      g[c] = y[c] + sigma.cwiseProduct(k[c] * (2 * xn[c] - x[c]) - wb[c]);
+      g[c] = y[c] + sigma.cwiseProduct(k[c] * (2 * xn[c] - x[c]) - d.wb[c]);
     }
-    const Eigen::VectorXd g_norm = norms(g).cwiseMax(1.0);
+    const Eigen::VectorXd g_norm = GroupNorms(g).cwiseMax(1.0);
+    for (size_t c = 0; c < channels; ++c) {
+      x[c] += rho * (xn[c] - x[c]);
+      y[c] += rho * (g[c].cwiseQuotient(g_norm) - y[c]);
+    }
+  }
+  return x;
+}
+
+// The plane path transcribed the same way: the rows of A with one entry
+// that exist (w > 0) are the data rows (pixel j, target C_j = b_i, weight
+// alpha), those with two the gradient rows (K_g, targets G), whose duals
+// alone iterate; the data term's prox is the shrink toward C.
+std::vector<Eigen::VectorXd> TranscribedPlanePdhg(const ScreenedPoissonProblem& p,
+                                                  const PdhgOptions& o,
+                                                  int iterations) {
+  DenseProblem d = Densify(p);
+  const size_t channels = p.channels.size();
+  const int64_t n = d.a.cols();
+  std::vector<int64_t> gradient_rows;
+  std::vector<Eigen::VectorXd> color(channels, Eigen::VectorXd::Zero(n)), targets(channels);
+  for (int64_t i = 0; i < d.a.rows(); ++i) {
+    const int64_t entries = d.wmax(i) > 0 ? (d.a.row(i).array() != 0).count() : 0;
+    if (entries == 2) gradient_rows.push_back(i);
+    if (entries != 1) continue;
+    int64_t j = 0;
+    d.a.row(i).cwiseAbs().maxCoeff(&j);
+    for (size_t c = 0; c < channels; ++c) color[c](j) = d.wb[c](i) / d.w[c](i);
+  }
+  const int64_t m = int64_t(gradient_rows.size());
+  Eigen::MatrixXd k(m, n);
+  for (int64_t i = 0; i < m; ++i) k.row(i) = d.a.row(gradient_rows[size_t(i)]);
+  std::vector<Eigen::VectorXd> r(channels), y;
+  for (size_t c = 0; c < channels; ++c) {
+    targets[c] = Eigen::VectorXd(m);
+    for (int64_t i = 0; i < m; ++i) targets[c](i) = d.wb[c](gradient_rows[size_t(i)]);
+    r[c] = k * d.x[c] - targets[c];
+  }
+  const double s = DualStart(r, Eigen::VectorXd::Ones(m), o.step_balance, &y);
+  const double rho = o.relaxation, alpha = p.alpha;
+  const Eigen::VectorXd sigma = s * k.cwiseAbs().rowwise().sum().cwiseInverse();
+  const Eigen::VectorXd sums = k.cwiseAbs().colwise().sum().transpose();
+  Eigen::VectorXd tau(n);
+  for (int64_t j = 0; j < n; ++j) tau(j) = sums(j) > 0 ? 1 / (s * sums(j)) : 0;
+  std::vector<Eigen::VectorXd>& x = d.x;
+  for (int it = 0; it < iterations; ++it) {
+    std::vector<Eigen::VectorXd> v(channels), e(channels), xn(channels), g(channels);
+    for (size_t c = 0; c < channels; ++c) {
+      v[c] = x[c] - tau.cwiseProduct(k.transpose() * y[c]);
+      e[c] = v[c] - color[c];
+    }
+    const Eigen::VectorXd e_norm = GroupNorms(e);
+    Eigen::VectorXd shrink(n);
+    for (int64_t j = 0; j < n; ++j) {
+      shrink(j) = alpha * tau(j) == 0 ? 0 : std::min(1.0, alpha * tau(j) / e_norm(j));
+    }
+    for (size_t c = 0; c < channels; ++c) {
+      xn[c] = v[c] - shrink.cwiseProduct(e[c]);
+      g[c] = y[c] + sigma.cwiseProduct(k * (2 * xn[c] - x[c]) - targets[c]);
+    }
+    const Eigen::VectorXd g_norm = GroupNorms(g).cwiseMax(1.0);
     for (size_t c = 0; c < channels; ++c) {
       x[c] += rho * (xn[c] - x[c]);
       y[c] += rho * (g[c].cwiseQuotient(g_norm) - y[c]);
@@ -127,7 +217,7 @@ TEST(Pdhg, ThePlanePathIsTheTranscribedIteration) {
     ASSERT_NE(r.summaries[0].message.find("plane path"), std::string::npos)
         << r.summaries[0].message;
     EXPECT_EQ(r.summaries[0].iterations, 25);
-    EXPECT_LT(LargestDifference(r, TranscribedPdhg(p, o.pdhg, 25)), 2e-5) << w << "x" << h;
+    EXPECT_LT(LargestDifference(r, TranscribedPlanePdhg(p, o.pdhg, 25)), 2e-5) << w << "x" << h;
   }
 }
 
@@ -168,19 +258,19 @@ TEST(Pdhg, ThePlaneKernelGivesTheSameBitsWhateverTheSweepAndBands) {
     }
   }
   auto run = [&](int sweep, int bands, float xb_start) {
-    std::vector<std::vector<float>> state(5 * channels);
+    std::vector<std::vector<float>> state(4 * channels);
     internal::PdhgPlanes p;
     p.width = w, p.height = h, p.channels = channels, p.alpha = 0.2f;
     for (int k = 0; k < channels; ++k) {
       p.color[k] = c[size_t(k)].data(), p.gx[k] = gx[size_t(k)].data();
       p.gy[k] = gy[size_t(k)].data();
-      float** planes[5] = {&p.x[k], &p.xb[k], &p.yd[k], &p.yh[k], &p.yv[k]};
-      for (int f = 0; f < 5; ++f) {
-        std::vector<float>& v = state[size_t(5 * k + f)];
+      float** planes[4] = {&p.x[k], &p.xb[k], &p.yh[k], &p.yv[k]};
+      for (int f = 0; f < 4; ++f) {
+        std::vector<float>& v = state[size_t(4 * k + f)];
         v = f == 1 ? std::vector<float>(n, xb_start) : start[size_t(k)];
         for (float& e : v) e *= f >= 2 ? 0.5f : 1.0f;  // duals inside the unit ball
-        for (int r = 0; r < h && f == 3; ++r) v[size_t(r * w + w - 1)] = 0;    // no dx row
-        for (int i = 0; i < w && f == 4; ++i) v[size_t((h - 1) * w + i)] = 0;  // no dy row
+        for (int r = 0; r < h && f == 2; ++r) v[size_t(r * w + w - 1)] = 0;    // no dx row
+        for (int i = 0; i < w && f == 3; ++i) v[size_t((h - 1) * w + i)] = 0;  // no dy row
         *planes[f] = v.data();
       }
     }
@@ -200,7 +290,7 @@ TEST(Pdhg, ThePlaneKernelGivesTheSameBitsWhateverTheSweepAndBands) {
                                   std::tuple{40, 7, nan}}) {
     const auto other = run(sweep, bands, xb);
     for (size_t f = 0; f < plain.size(); ++f) {
-      if (f % 5 == 1) continue;  // xb is scratch
+      if (f % 4 == 1) continue;  // xb is scratch
       ASSERT_EQ(0, std::memcmp(plain[f].data(), other[f].data(), n * sizeof(float)))
           << "sweep " << sweep << ", bands " << bands << ", plane " << f;
     }
