@@ -130,10 +130,12 @@ for scale, rho in [(30, 1.0), (10, 1.8), (30, 1.8), (100, 1.8)]:
     print(f"pdhg s={scale} rho={rho}: reaches L1D's objective at iteration "
           f"{passed if passed else '> 80'}; " + ", ".join(trace), flush=True)
 
-# tgpt's pdhg (reconstruct/pdhg_solver.h: steps s = 0.3 / mean residual norm,
-# dual start r / ||r||, relaxation 1.8), by the same objective: at fixed
-# iteration counts, and with its default stopping rule.
-for iterations in (20, 30, 42):
+# tgpt's pdhg (reconstruct/pdhg_solver.h: on this frame the plane path, which
+# dualises the gradient rows only and takes the data term's exact prox;
+# s = 1 / the rms residual norm, dual start r / ||r||, relaxation 1.8), by
+# the same objective: at fixed iteration counts, and with its default
+# stopping rule.
+for iterations in (20, 30, 33):
     x, seconds = solve("pdhg", max_iter=iterations, tol=0)
     print(f"tgpt pdhg, {iterations} iterations: group L1 {objective(x):.0f}")
 x, _ = solve("pdhg")

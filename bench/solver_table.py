@@ -42,7 +42,7 @@ configs = [
     ("admm, 20 iterations", ["--solver", "admm", "--max-iter", "20"], 3),
     ("admm default", ["--solver", "admm"], 3),
     ("pdhg default", ["--solver", "pdhg"], 3),
-    ("pdhg, 42 iterations", ["--solver", "pdhg", "--max-iter", "42", "--tol", "0"], 3),
+    ("pdhg, 33 iterations", ["--solver", "pdhg", "--max-iter", "33", "--tol", "0"], 3),
     ("ceres huber:0.1 cgnr", ["--solver", "ceres", "--loss", "huber:0.1"], 3),
 ]
 # The answer every row is scored against: L1L (8 minutes a run), or in the

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Temporal L1 with motion, faster: the solver issue's aim, measured.
 
-    python3 bench/temporal_l1.py BUILD_DIR SCENES_DIR [--quick] [--admm]
+    python3 bench/temporal_l1.py BUILD_DIR SCENES_DIR [--quick] [--admm] [--pdhg]
 
 SCENES_DIR is the scene benchmark's output (bench/scene_bench.py), whose
 cached gpt frames (SCENES_DIR/<scene>/gpt<spp>/, frames 0-5 at 256^2, one
@@ -36,6 +36,8 @@ configs = [
 ]
 if "--admm" in args:
     configs.append(("T admm, 30 iterations", ["--solver", "admm", "--temporal", "--max-iter", "30"]))
+if "--pdhg" in args:
+    configs.append(("T pdhg", ["--solver", "pdhg", "--temporal"]))
 
 inputs = []
 for scene in sorted(os.listdir(scenes_dir)):

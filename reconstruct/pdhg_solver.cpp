@@ -45,8 +45,8 @@ namespace {
 
 // ---------------------------------------------------------------------------
 // The plane path's kernel (internal::PdhgKernel). Its loops are functions
-// of unaliased pointers so that GCC vectorises them; a row of y is done in
-// blocks of kBlock columns, whose scratch stays in the L1 cache.
+// of unaliased pointers so that GCC vectorises them; the rows of x and of y
+// are done in blocks of kBlock columns, whose scratch stays in the L1 cache.
 
 constexpr int kBlock = 256;
 // Rows of a band's neighbours it iterates on privately, beyond the sweep's.
@@ -135,7 +135,7 @@ void PrimalRow(const BandRows& rows, float rho, int r, float* scratch) {
       const float* color = rows.color[c][row] + b;
       const float* yh = rows.yh[c][row] + b;
       const float* yv = rows.yv[c][row] + b;
-      const float* up = r > 0 ? rows.yv[c][row - 1] + b : zeros;
+      const float* up = r > 0 ? rows.yv[c][row - 1] + b : zeros + b;
       float* v = scratch + size_t(1 + c) * kBlock;
       if (b > 0) {
         PrimalLoop(n, t + b, x, color, yh, yh - 1, yv, up, v, ne);
@@ -662,48 +662,12 @@ class PdhgMethod final : public Solver {
       // Each frame is its own problem (no temporal rows): its own s, checks
       // and stop; the summary sums the objectives and reports the most
       // iterations.
-      const int w = problem.width, h = problem.height;
-      const double rows = double(w - 1) * h + double(w) * (h - 1);  // dx and dy
-      // The start's objective and y = r / ||r||, the dual start, in one pass
-      // with the sums that set s (the dual start's scale does not matter
-      // much, docs/benchmarks.md). It also zeroes xb, which the iterations
-      // write before they read it, but which the rows past a band's cut read
-      // before (their errors stay in the band's extra rows).
-      const std::array<double, 3> terms = PlaneTerms(p, /*start=*/true);
-      const double o0 = terms[0];
-      initial += o0;
-      if (!std::isfinite(o0)) {
-        objective += o0;
-        converged = false;
-        continue;
-      }
-      // The L2 answer fits, or there are no gradient rows: on a 1 x 1 frame
-      // the L2 answer is C, the L1 answer too.
-      if (!(o0 > kFits * terms[1]) || rows == 0) {
-        objective += o0;
-        continue;
-      }
-      // The dx and dy rows' root mean square residual norm; if they all fit
-      // (to rounding), the data rows' mean.
-      double m = std::sqrt(terms[2] / rows);
-      if (!(m > 0)) m = o0 / double(n);
-      iterated = true;
-      const float s = float(options_.step_balance / m), rho = float(options_.relaxation);
-      Checks checks(options_);
-      checks.Start(o0);
-      internal::PdhgKernel kernel(p, kSweep, bands);
-      int done = 0;
-      double o = o0;
-      for (;;) {
-        const int now = checks.Next(done);
-        kernel.Iterate(s, rho, now);
-        done += now;
-        o = PlaneTerms(p, /*start=*/false)[0];
-        if (checks.Stop(o, done)) break;
-      }
-      objective += o;
-      iterations = std::max(iterations, done);
-      converged = converged && checks.converged();
+      const FrameSolve one = SolveFrame(p, bands);
+      initial += one.initial;
+      objective += one.objective;
+      iterations = std::max(iterations, one.iterations);
+      converged = converged && one.converged;
+      iterated = iterated || one.iterations > 0;
     }
     summary.iterations = iterations;
     summary.initial_objective = initial;
@@ -829,6 +793,50 @@ class PdhgMethod final : public Solver {
   }
 
  private:
+  struct FrameSolve {
+    double initial = 0, objective = 0;
+    int iterations = 0;
+    bool converged = true;
+  };
+
+  // The plane path on one frame's planes, from the L2 answer in p.x.
+  FrameSolve SolveFrame(const PdhgPlanes& p, int bands) const {
+    const int w = p.width, h = p.height;
+    const double rows = double(w - 1) * h + double(w) * (h - 1);  // dx and dy
+    // The start's objective and y = r / ||r||, the dual start, in one pass
+    // with the sums that set s (the dual start's scale does not matter
+    // much, docs/benchmarks.md). It also zeroes xb, which the iterations
+    // write before they read it, but which the rows past a band's cut read
+    // before (their errors stay in the band's extra rows).
+    const std::array<double, 3> terms = PlaneTerms(p, /*start=*/true);
+    FrameSolve r;
+    r.initial = r.objective = terms[0];
+    if (!std::isfinite(r.initial)) {
+      r.converged = false;
+      return r;
+    }
+    // The dx and dy rows' root mean square residual norm.
+    const double m = std::sqrt(terms[2] / rows);
+    // The L2 answer fits (to rounding), or there are no gradient rows (a 1 x
+    // 1 frame: the L2 answer is C, the L1 answer too). m = 0 is a fit as
+    // well: at the L2 optimum, alpha^2 (x - C) = grad^T (G - grad x), so
+    // gradient rows that all fit force x = C.
+    if (!(r.initial > kFits * terms[1]) || rows == 0 || !(m > 0)) return r;
+    const float s = float(options_.step_balance / m), rho = float(options_.relaxation);
+    Checks checks(options_);
+    checks.Start(r.initial);
+    internal::PdhgKernel kernel(p, kSweep, bands);
+    for (;;) {
+      const int now = checks.Next(r.iterations);
+      kernel.Iterate(s, rho, now);
+      r.iterations += now;
+      r.objective = PlaneTerms(p, /*start=*/false)[0];
+      if (checks.Stop(r.objective, r.iterations)) break;
+    }
+    r.converged = checks.converged();
+    return r;
+  }
+
   // The termination and message of both paths, once x is final.
   void Finish(bool converged,
               const char* path,

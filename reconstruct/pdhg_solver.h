@@ -71,8 +71,8 @@ namespace tgpt {
 
 struct PdhgOptions {
   // PDHG iterations (each one K and one K^T per channel). Rendered frames
-  // need 100-200 to reach L1D's objective, the synthetic benchmark frame
-  // about 40 (docs/benchmarks.md).
+  // need 70-150 to reach L1D's objective, the synthetic benchmark frame 33
+  // (docs/benchmarks.md).
   int max_iterations = 500;
   // Converged when the objective fell by at most this fraction of itself
   // over the last check_interval iterations; 0 runs max_iterations.
@@ -82,9 +82,10 @@ struct PdhgOptions {
   // objective on the 720p synthetic frames of docs/benchmarks.md.
   double relaxation = 1.8;
   // s times m, the L2 start's root mean square residual norm (above). 1
-  // needs at most 1.2 times the fewest iterations over a scan of 0.2 to 1.3
-  // on four rendered frames, two synthetic ones and the synthetic frame
-  // with variance weights (docs/benchmarks.md).
+  // needs at most 1.06 times the fewest iterations of 0.7, 1 and 1.3 to
+  // L1D's objective on four rendered frames and two synthetic ones, and
+  // ties with 0.5 on the synthetic frame with variance weights
+  // (docs/benchmarks.md).
   double step_balance = 1.0;
   // The L2 start when the weights vary or temporal rows move.
   CgOptions l2_start = InnerCgOptions(200);
@@ -118,12 +119,11 @@ struct PdhgPlanes {
 };
 
 /// The plane path's PDHG iterations on PdhgPlanes (pdhg_solver.h; no data
-/// term with alpha = 0). Why
-/// in sweeps: an iteration of x depends on y one row up and y on x one row
-/// down, so up to `sweep` iterations go over the rows together, each
-/// lagging the previous one by a row, while the rows are in cache (an
-/// iteration reads and writes about 120 MB at 720p RGB: memory bound, one
-/// at a time). `bands` bands of rows run in parallel, each with sweep + 2
+/// term with alpha = 0). Why in sweeps: an iteration of x depends on y one
+/// row up and y on x one row down, so up to `sweep` iterations go over the
+/// rows together, each lagging the previous one by a row, while the rows
+/// are in cache (an iteration reads and writes about 110 MB at 720p RGB:
+/// memory bound, one at a time). `bands` bands of rows run in parallel, each with sweep + 2
 /// rows of its neighbours' that it iterates on a private copy. Every row's
 /// arithmetic is the same in every schedule: the result does not depend on
 /// sweep or bands, bit for bit, nor on xb's contents before the first

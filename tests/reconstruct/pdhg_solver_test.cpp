@@ -245,8 +245,9 @@ TEST(Pdhg, TheOperatorPathIsTheTranscribedIteration) {
 
 // The kernel on random planes, with every schedule of sweeps and bands,
 // against the plain order (sweep 1, one band), bit for bit.
-TEST(Pdhg, ThePlaneKernelGivesTheSameBitsWhateverTheSweepAndBands) {
-  const int w = 37, h = 29, channels = 3;
+// 37 columns fit in one of the kernel's blocks (256), 300 need two.
+void ExpectTheSameBitsWhateverTheSweepAndBands(int w) {
+  const int h = 29, channels = 3;
   const size_t n = size_t(w) * h;
   std::mt19937 rng(4);
   std::normal_distribution<float> g(0.0f, 1.0f);
@@ -292,9 +293,38 @@ TEST(Pdhg, ThePlaneKernelGivesTheSameBitsWhateverTheSweepAndBands) {
     for (size_t f = 0; f < plain.size(); ++f) {
       if (f % 4 == 1) continue;  // xb is scratch
       ASSERT_EQ(0, std::memcmp(plain[f].data(), other[f].data(), n * sizeof(float)))
-          << "sweep " << sweep << ", bands " << bands << ", plane " << f;
+          << w << " columns, sweep " << sweep << ", bands " << bands << ", plane " << f;
     }
   }
+}
+
+TEST(Pdhg, ThePlaneKernelGivesTheSameBitsWhateverTheSweepAndBands) {
+  ExpectTheSameBitsWhateverTheSweepAndBands(37);
+  ExpectTheSameBitsWhateverTheSweepAndBands(300);
+}
+
+TEST(Pdhg, AScaleOfTheWeightsChangesNothing) {
+  // The minimiser does not depend on the weights' scale, nor does the
+  // iteration (s included), so the answers agree (a power of two keeps the
+  // arithmetic exact but for the L2 start's cg).
+  ScreenedPoissonProblem p = testing::RandomProblem(13, 9, 32, 3);
+  testing::AddRandomWeights(&p, 5);
+  ScreenedPoissonProblem scaled = p;
+  for (ChannelTerms& t : scaled.channels) {
+    for (std::vector<float>* w : {&t.w_color, &t.w_gx, &t.w_gy}) {
+      for (float& v : *w) v *= 16.0f;
+    }
+  }
+  SolverOptions o = Pdhg(25, 0);
+  o.pdhg.l2_start.tolerance = 1e-7;
+  o.pdhg.l2_start.max_iterations = 2000;
+  const ReconstructResult a = SolveWith(p, o), b = SolveWith(scaled, o);
+  ASSERT_NE(b.summaries[0].message.find("operator path"), std::string::npos);
+  std::vector<Eigen::VectorXd> x;
+  for (const std::vector<float>& c : a.channels) {
+    x.push_back(Eigen::Map<const Eigen::VectorXf>(c.data(), int64_t(c.size())).cast<double>());
+  }
+  EXPECT_LT(LargestDifference(b, x), 1e-5);
 }
 
 TEST(Pdhg, ALongRunReachesAdmmsOptimumOnBothPaths) {
@@ -328,8 +358,9 @@ TEST(Pdhg, ALongRunReachesAdmmsOptimumOnBothPaths) {
 }
 
 TEST(Pdhg, NoDataRowsAndFramesOfTheirOwn) {
-  // alpha = 0: the data rows do not exist (their steps are 0; a 1 x 1 frame
-  // has no row at all). The answer stays finite and is the start's level
+  // alpha = 0: there is no data term (on the plane path its shrink is 0,
+  // on the operator path its rows' steps are; a 1 x 1 frame has no row at
+  // all). The answer stays finite and is the start's level
   // (mean C, from the dct start) plus what the gradients say.
   for (auto [w, h] : {std::pair{9, 7}, std::pair{1, 1}, std::pair{1, 5}}) {
     ScreenedPoissonProblem p = testing::RandomProblem(w, h, 35, 3);
@@ -375,8 +406,8 @@ TEST(Pdhg, NoDataRowsAndFramesOfTheirOwn) {
 }
 
 TEST(Pdhg, ARiseOfTheObjectiveIsNotConvergence) {
-  // With small steps for x the first iterations raise the objective above
-  // the L2 start's (the dual moves first). A check that sees a rise must
+  // With a small balance (small dual steps, large primal ones) the first
+  // iterations raise the objective above the L2 start's. A check that sees a rise must
   // not stop, however loose the tolerance.
   ScreenedPoissonProblem p = testing::RandomProblem(24, 18, 9, 3);
   for (int i : {30, 77, 200}) p.channels[1].gx[size_t(i)] += 4.0f;
