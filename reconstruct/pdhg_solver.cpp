@@ -754,11 +754,11 @@ class PdhgMethod final : public Solver {
     // it).
     for (size_t c = 0; c < channels; ++c) op_->Apply(x[c].data(), r_[c].data());
     // y = r / ||r|| in the same pass (see SolvePlanes).
-    const std::array<double, 5> start = GroupNorms(/*weigh=*/true, /*start=*/true);
-    const double o0 = start[0], m = start[4] > 0 ? std::sqrt(start[3] / start[4]) : 0;
+    const std::array<double, 4> start = GroupNorms(/*weigh=*/true, /*start=*/true);
+    const double o0 = start[0], m = start[3] > 0 ? std::sqrt(start[2] / start[3]) : 0;
     summary.initial_objective = o0;
     summary.iterations = 0;
-    if (!(o0 > kFits * start[2]) || !std::isfinite(m)) {
+    if (!(o0 > kFits * start[1]) || !std::isfinite(m)) {
       summary.objective = o0;
       if (!std::isfinite(m)) return done(Termination::kFailure, "The L2 start is not finite.");
       return done(Termination::kConverged, "The L2 answer fits every row: it is the L1 answer.");
@@ -900,17 +900,16 @@ class PdhgMethod final : public Solver {
   }
 
   // With r = A x on entry and weigh: r = W (A x - b), and returns the
-  // objective sum_i ||r_i||, the rows that exist (w > 0 in some channel)
-  // the data's size sum_i ||(W b)_i|| and sum_i ||r_i||^2. With start:
-  // y = r / ||r|| (0 where r is).
-  std::array<double, 5> GroupNorms(bool weigh, bool start) {
+  // objective sum_i ||r_i||, the data's size sum_i ||(W b)_i||, sum_i
+  // ||r_i||^2 and sum_i w_i^2 (w_i = max_c w_ic). With start: y = r / ||r|| (0 where r is).
+  std::array<double, 4> GroupNorms(bool weigh, bool start) {
     const size_t channels = base_.size();
-    return DeterministicSums<5>(op_->residuals(), [&](int64_t begin, int64_t end) {
-      double objective = 0, existing = 0, data = 0, squares = 0, weights = 0;
+    return DeterministicSums<4>(op_->residuals(), [&](int64_t begin, int64_t end) {
+      double objective = 0, data = 0, squares = 0, weights = 0;
       for (int64_t first = begin; first < end; first += kBlock) {
         const int n = int(std::min<int64_t>(kBlock, end - first));
         double n2[kBlock] = {}, b2[kBlock] = {};
-        float exists[kBlock] = {};
+        float wmax[kBlock] = {};  // max_c w_ic
         for (size_t c = 0; c < channels; ++c) {
           const float* b = base_[c].b.data() + first;
           const float* w = w_[c].data() + first;
@@ -920,14 +919,13 @@ class PdhgMethod final : public Solver {
             n2[j] += double(r[j]) * r[j];
             const double wb = double(w[j]) * b[j];
             b2[j] += wb * wb;
-            exists[j] = std::max(exists[j], w[j]);
+            wmax[j] = std::max(wmax[j], w[j]);
           }
         }
         objective += LaneSum(0, n, [&](int64_t j) { return std::sqrt(n2[j]); });
-        existing += LaneSum(0, n, [&](int64_t j) { return double(exists[j] > 0); });
         data += LaneSum(0, n, [&](int64_t j) { return std::sqrt(b2[j]); });
         squares += LaneSum(0, n, [&](int64_t j) { return n2[j]; });
-        weights += LaneSum(0, n, [&](int64_t j) { return double(exists[j]) * exists[j]; });
+        weights += LaneSum(0, n, [&](int64_t j) { return double(wmax[j]) * wmax[j]; });
         if (start) {
           for (int j = 0; j < n; ++j) n2[j] = n2[j] > 0 ? 1 / std::sqrt(n2[j]) : 0.0;
           for (size_t c = 0; c < channels; ++c) {
@@ -937,7 +935,7 @@ class PdhgMethod final : public Solver {
           }
         }
       }
-      return std::array<double, 5>{objective, existing, data, squares, weights};
+      return std::array<double, 4>{objective, data, squares, weights};
     });
   }
 
