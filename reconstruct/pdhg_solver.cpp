@@ -60,12 +60,12 @@ struct BandRows {
   std::vector<float*> x[kPdhgMaxChannels], xb[kPdhgMaxChannels], yh[kPdhgMaxChannels],
       yv[kPdhgMaxChannels];
   std::vector<const float*> color[kPdhgMaxChannels], gx[kPdhgMaxChannels], gy[kPdhgMaxChannels];
-  // A row of zeros: the duals that do not exist (left of the first column,
-  // above the first row).
-  std::vector<float> zeros;
-  // T of a row's pixels, for rows with 0, 1 and 2 dy rows through them
-  // (PdhgKernel::Iterate sets them from s).
-  std::array<std::vector<float>, 3> steps;
+  // Shared by the bands, read only in a sweep (PdhgKernel's): a row of
+  // zeros, the duals that do not exist (left of the first column, above the
+  // first row); and T of a row's pixels, `width` floats each for rows with
+  // 0, 1 and 2 dy rows through them (Iterate sets them from s).
+  const float* zeros = nullptr;
+  const float* steps = nullptr;
 };
 
 // v = x - t K^T y on n pixels of one channel's row, with K^T y = -yh +
@@ -124,8 +124,8 @@ struct BandRows {
 void PrimalRow(const BandRows& rows, float rho, int r, float* scratch) {
   const int w = rows.width;
   const size_t row = size_t(r);
-  const float* t = rows.steps[size_t(int(r > 0) + int(r + 1 < rows.height))].data();
-  const float* zeros = rows.zeros.data();
+  const float* t = rows.steps + size_t(int(r > 0) + int(r + 1 < rows.height)) * size_t(w);
+  const float* zeros = rows.zeros;
   float* ne = scratch;
   for (int b = 0; b < w; b += kBlock) {
     const int n = std::min(kBlock, w - b);
@@ -308,6 +308,8 @@ PdhgKernel::PdhgKernel(const PdhgPlanes& planes, int sweep, int bands)
   TGPT_CHECK(channels >= 1 && channels <= kPdhgMaxChannels) << channels << " channels";
   bands = std::max(1, std::min(bands, h));
   const int margin = sweep_ + kGhostMargin;
+  zeros_.assign(size_t(w), 0.0f);
+  steps_.resize(3 * size_t(w));
   bands_.resize(static_cast<size_t>(bands));
   for (int b = 0; b < bands; ++b) {
     Band& d = bands_[size_t(b)];
@@ -319,11 +321,10 @@ PdhgKernel::PdhgKernel(const PdhgPlanes& planes, int sweep, int bands)
     d.read_hi = std::min(h, d.hi + 1);
     BandRows& rows = d.rows;
     rows.width = w, rows.height = h, rows.channels = channels, rows.alpha = planes.alpha;
-    rows.zeros.assign(size_t(w), 0.0f);
+    rows.zeros = zeros_.data(), rows.steps = steps_.data();
     const int foreign = (d.own_begin - d.read_lo) + (d.read_hi - d.own_end);
     d.copies.resize(size_t(foreign) * size_t(w) * 4 * size_t(channels));
     d.scratch.assign(size_t(2 + 2 * channels) * kBlock, 0.0f);
-    for (std::vector<float>& t : rows.steps) t.resize(size_t(w));
     size_t next = 0;
     for (int c = 0; c < channels; ++c) {
       auto bind = [&](auto* v, auto* plane) {
@@ -356,12 +357,10 @@ void PdhgKernel::Iterate(float s, float rho, int iterations) {
   // T = 1 / (s sum_i |K_ij|): 1 per gradient row through pixel j (0 for a
   // pixel no row touches: a 1 x 1 frame, which SolvePlanes returns without
   // iterating).
-  for (Band& d : bands_) {
-    for (int vertical = 0; vertical < 3; ++vertical) {
-      for (int i = 0; i < w; ++i) {
-        const float sum = float(vertical) + float(i > 0) + float(i + 1 < w);
-        d.rows.steps[size_t(vertical)][size_t(i)] = sum > 0 ? 1 / (sum * s) : 0.0f;
-      }
+  for (int vertical = 0; vertical < 3; ++vertical) {
+    for (int i = 0; i < w; ++i) {
+      const float sum = float(vertical) + float(i > 0) + float(i + 1 < w);
+      steps_[size_t(vertical) * size_t(w) + size_t(i)] = sum > 0 ? 1 / (sum * s) : 0.0f;
     }
   }
   for (int done = 0; done < iterations; done += sweep_) {
@@ -645,7 +644,7 @@ class PdhgMethod final : public Solver {
     const int bands = std::max(1, tbb::this_task_arena::max_concurrency());
     double objective = 0, initial = 0;
     int iterations = 0;
-    bool converged = true, iterated = false;
+    bool converged = true;
     for (int f = 0; f < problem.frames; ++f) {
       PdhgPlanes p;
       p.width = problem.width, p.height = problem.height, p.channels = int(channels);
@@ -667,13 +666,12 @@ class PdhgMethod final : public Solver {
       objective += one.objective;
       iterations = std::max(iterations, one.iterations);
       converged = converged && one.converged;
-      iterated = iterated || one.iterations > 0;
     }
     summary.iterations = iterations;
     summary.initial_objective = initial;
     summary.objective = objective;
     Finish(converged, "plane path", x, op.unknowns(), &summary);
-    if (!iterated && summary.termination == Termination::kConverged) {
+    if (iterations == 0 && summary.termination == Termination::kConverged) {
       summary.message = "The L2 answer fits every row: it is the L1 answer.";
     }
     summary.seconds = stopwatch.Seconds();

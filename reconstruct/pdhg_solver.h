@@ -143,6 +143,7 @@ class PdhgKernel {
   struct Band;
   PdhgPlanes planes_;
   int sweep_;
+  std::vector<float> zeros_, steps_;  // BandRows' zeros and steps
   std::vector<Band> bands_;
 };
 

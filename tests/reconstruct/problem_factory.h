@@ -62,10 +62,9 @@ inline void Gradients(const std::vector<float>& img,
   }
 }
 
-/// A one-channel problem whose data is consistent: C = I and G = grad I.
-/// Copies of x, each moved by +step and then -step along `trials` random
-/// directions (normal entries, seed `seed`): an L1 solver's optimality check
-/// asks that none of them lowers its objective.
+/// 2 trials copies of x, moved by +step and -step in turn, each along a
+/// direction of its own (normal entries, seed `seed`): an L1 solver's
+/// optimality check asks that none of them lowers its objective.
 inline std::vector<std::vector<std::vector<float>>> RandomSteps(
     const std::vector<std::vector<float>>& x, int trials, float step, uint32_t seed) {
   std::mt19937 rng(seed);
@@ -83,6 +82,7 @@ inline std::vector<std::vector<std::vector<float>>> RandomSteps(
   return steps;
 }
 
+/// A one-channel problem whose data is consistent: C = I and G = grad I.
 inline ScreenedPoissonProblem ConsistentProblem(int w, int h, uint32_t seed, double scale = 1.0) {
   ScreenedPoissonProblem p;
   p.width = w;
