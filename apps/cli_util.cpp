@@ -78,7 +78,10 @@ Status WriteTextFile(const std::string& path, const std::string& text) {
 }
 
 Status WriteJson(const std::string& path, const nlohmann::json& json) {
-  const std::string text = json.dump(2) + "\n";
+  // JSON text is UTF-8, and a path or an EXR attribute need not be: such
+  // bytes become U+FFFD rather than failing the command after its work.
+  const std::string text =
+      json.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
   if (path == "-") {
     std::cout << text;
     return Status::Ok();

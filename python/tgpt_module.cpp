@@ -10,7 +10,13 @@
 // Every function that can fail on input raises tgpt.Error with the CLI's
 // message (one line naming the file or option). Solves release the GIL.
 // Summaries are the objects of the CLI's --json (reconstruct/report.h),
-// converted to Python dicts.
+// converted to Python dicts (NaN stays a float).
+//
+// Paths are what os.fspath gives (str, bytes or os.PathLike), taken to the
+// byte as os.fsencode makes them. Text from files (channel names,
+// attributes, paths in summaries) that is not UTF-8 comes back as
+// os.fsdecode makes it (surrogateescape), and goes back in unchanged. A NUL
+// in a path or a name is refused: C would cut the string there.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -47,25 +53,123 @@ void ThrowIfError(const Status& status) {
   if (!status.ok()) throw PyError{status.message()};
 }
 
-// py::cast, with a failure as a tgpt.Error naming `what`.
+// C++ text as a str: UTF-8, with the bytes that are not decoded as
+// os.fsdecode does.
+py::str Text(std::string_view s) {
+  PyObject* o = PyUnicode_DecodeUTF8(s.data(), Py_ssize_t(s.size()), "surrogateescape");
+  if (!o) throw py::error_already_set();
+  return py::reinterpret_steal<py::str>(o);
+}
+
+std::string TypeName(py::handle value) {
+  return py::cast<std::string>(py::str(py::type::of(value).attr("__name__")));
+}
+
+PyError CannotUse(py::handle value, const std::string& what) {
+  return PyError{fmt::format("{}: cannot use a {} here", what, TypeName(value))};
+}
+
+// A str (or, where `bytes_too`, bytes) as C++ text: os.fsencode's bytes.
+std::string TextArg(py::handle value, const std::string& what, bool bytes_too = false) {
+  std::string s;
+  if (PyUnicode_Check(value.ptr())) {
+    PyObject* b = PyUnicode_AsEncodedString(value.ptr(), "utf-8", "surrogateescape");
+    if (!b) {
+      PyErr_Clear();  // a surrogate that no undecodable byte escapes
+      throw PyError{fmt::format("{}: cannot be encoded as UTF-8", what)};
+    }
+    s = std::string(py::reinterpret_steal<py::bytes>(b));
+  } else if (bytes_too && PyBytes_Check(value.ptr())) {
+    s = std::string(py::reinterpret_borrow<py::bytes>(value));
+  } else {
+    throw CannotUse(value, what);
+  }
+  if (s.find('\0') != std::string::npos) {
+    throw PyError{fmt::format("{}: contains a NUL byte", what)};
+  }
+  return s;
+}
+
+// A path: str, bytes or os.PathLike (os.fspath), as C++ text.
+std::string PathArg(py::handle value, const std::string& what) {
+  py::object path;
+  try {
+    path = py::module_::import("os").attr("fspath")(value);
+  } catch (const py::error_already_set&) {
+    throw CannotUse(value, what);
+  }
+  return TextArg(path, what, true);
+}
+
+bool IsNumpyBool(py::handle value) {
+  return py::isinstance(value, py::module_::import("numpy").attr("bool_"));
+}
+
+template <typename T>
+struct IsOptional : std::false_type {};
+template <typename T>
+struct IsOptional<std::optional<T>> : std::true_type {};
+
+// py::cast, with a failure as a tgpt.Error naming `what`. Stricter than
+// Python's truth: a flag is True or False (2 and "no" are not flags), and
+// a number is not True.
 template <typename T>
 T Cast(py::handle value, const std::string& what) {
-  try {
-    if constexpr (std::is_base_of_v<py::object, T>) {
+  if constexpr (IsOptional<T>::value) {
+    return Cast<typename T::value_type>(value, what);
+  } else if constexpr (std::is_same_v<T, std::string>) {
+    return TextArg(value, what);
+  } else {
+    const bool is_bool = PyBool_Check(value.ptr()) || IsNumpyBool(value);
+    if constexpr (std::is_same_v<T, bool>) {
+      if (!is_bool) throw CannotUse(value, what);
+    } else if constexpr (std::is_arithmetic_v<T>) {
+      if (is_bool) throw CannotUse(value, what);
+    } else if constexpr (std::is_base_of_v<py::object, T>) {
       // py::dict and py::list convert anything they can iterate: check first.
-      if (!py::isinstance<T>(value)) throw py::cast_error();
+      if (!py::isinstance<T>(value)) throw CannotUse(value, what);
     }
-    return py::cast<T>(value);
-  } catch (const py::cast_error&) {
-    throw PyError{
-        fmt::format("{}: cannot use a {} here",
-                    what,
-                    py::cast<std::string>(py::str(py::type::of(value).attr("__name__"))))};
+    try {
+      return py::cast<T>(value);
+    } catch (const py::cast_error&) {
+      if constexpr (std::is_integral_v<T>) {
+        if (PyLong_Check(value.ptr()) || PyIndex_Check(value.ptr())) {
+          throw PyError{fmt::format("{}: {} is out of range", what, std::string(py::str(value)))};
+        }
+      }
+      throw CannotUse(value, what);
+    }
   }
 }
 
+// A summary as Python objects. Directly rather than through json.loads of
+// its text: JSON has no NaN, and its text must be UTF-8.
 py::object ToPython(const nlohmann::json& j) {
-  return py::module_::import("json").attr("loads")(j.dump());
+  using Type = nlohmann::json::value_t;
+  switch (j.type()) {
+    case Type::boolean:
+      return py::bool_(j.get<bool>());
+    case Type::number_integer:
+      return py::int_(j.get<int64_t>());
+    case Type::number_unsigned:
+      return py::int_(j.get<uint64_t>());
+    case Type::number_float:
+      return py::float_(j.get<double>());
+    case Type::string:
+      return Text(j.get_ref<const std::string&>());
+    case Type::array: {
+      py::list list;
+      for (const nlohmann::json& e : j) list.append(ToPython(e));
+      return list;
+    }
+    case Type::object: {
+      py::dict dict;
+      for (const auto& [key, value] : j.items()) dict[Text(key)] = ToPython(value);
+      return dict;
+    }
+    default:  // null (and nlohmann's binary and discarded, which no summary holds)
+      return py::none();
+  }
 }
 
 // A frame as a dict of (H, W) float32 arrays, one per channel (copies).
@@ -75,7 +179,7 @@ py::dict FrameToDict(const FrameBuffers& frame) {
     py::array_t<float> a({frame.height(), frame.width()});
     std::span<const float> plane = frame.Channel(name);
     std::copy(plane.begin(), plane.end(), a.mutable_data());
-    d[py::str(name)] = a;
+    d[Text(name)] = a;
   }
   return d;
 }
@@ -94,6 +198,10 @@ FrameBuffers DictToFrame(const py::dict& d, const std::string& what) {
     const py::array raw = py::array::ensure(item.second);
     if (!raw || raw.ndim() != 2) {
       throw PyError{fmt::format("{}: channel '{}' is not a 2-D array", what, name)};
+    }
+    if (raw.dtype().kind() == 'c') {
+      // float32 would keep the real part alone, silently.
+      throw PyError{fmt::format("{}: channel '{}' is complex", what, name)};
     }
     if (width < 0) {
       if (raw.shape(0) > limits.max_dimension || raw.shape(1) > limits.max_dimension) {
@@ -142,13 +250,20 @@ py::dict MetadataToDict(const FrameHeader& header, const LayerMap& map) {
   py::dict d;
   d["width"] = header.width;
   d["height"] = header.height;
-  d["channels"] = header.channels;
+  py::list channels;
+  for (const std::string& c : header.channels) channels.append(Text(c));
+  d["channels"] = channels;
   std::vector<std::string> layers;
   for (Layer l : header.Layers()) layers.emplace_back(LayerName(l));
   d["layers"] = layers;
-  d["read_as"] = map.description();
+  d["read_as"] = Text(map.description());
   auto put = [&](const char* key, const auto& value) {
-    if (value) d[key] = *value;
+    if (!value) return;
+    if constexpr (std::is_same_v<std::decay_t<decltype(*value)>, std::string>) {
+      d[key] = Text(*value);
+    } else {
+      d[key] = *value;
+    }
   };
   put("format_version", m.format_version);
   put("frame", m.frame);
@@ -268,7 +383,7 @@ Options ParseKwargs(const py::kwargs& kwargs, const std::vector<std::string>& no
       {"window", Set(&o.sequence.window, "window")},
       {"step", Set(&o.sequence.step, "step")},
       {"sanitize", Set(&o.sequence.sanitize, "sanitize")},
-      {"layers", Set(&o.sequence.layers, "layers")},
+      {"layers", [&o](py::handle value) { o.sequence.layers = PathArg(value, "option 'layers'"); }},
   };
   for (auto item : kwargs) {
     const std::string key = Cast<std::string>(item.first, "an option name");
@@ -285,9 +400,21 @@ Options ParseKwargs(const py::kwargs& kwargs, const std::vector<std::string>& no
   return o;
 }
 
-py::dict ReadFramePy(const std::string& path,
-                     std::optional<std::vector<std::string>> channels,
-                     const std::string& layers) {
+// A list or tuple of channel names (None: empty).
+std::vector<std::string> NamesArg(py::handle value, const std::string& what) {
+  std::vector<std::string> names;
+  if (value.is_none()) return names;
+  if (!py::isinstance<py::list>(value) && !py::isinstance<py::tuple>(value)) {
+    throw CannotUse(value, what);
+  }
+  for (py::handle name : value) names.push_back(TextArg(name, what + ": a channel name"));
+  return names;
+}
+
+py::dict ReadFramePy(py::handle path_arg, py::handle channels_arg, py::handle layers_arg) {
+  const std::string path = PathArg(path_arg, "path");
+  const std::vector<std::string> channels = NamesArg(channels_arg, "channels");
+  const std::string layers = PathArg(layers_arg, "layers");
   FrameBuffers frame;
   {
     py::gil_scoped_release release;
@@ -295,12 +422,14 @@ py::dict ReadFramePy(const std::string& path,
     LayerMap map;
     ThrowIfError(ReadFrameHeader(path, &header));
     ThrowIfError(LayerMap::ForFile(path, header, layers, &map));
-    ThrowIfError(ReadMappedFrame(path, map, &frame, channels.value_or(std::vector<std::string>{})));
+    ThrowIfError(ReadMappedFrame(path, map, &frame, channels));
   }
   return FrameToDict(frame);
 }
 
-py::dict ReadMetadataPy(const std::string& path, const std::string& layers) {
+py::dict ReadMetadataPy(py::handle path_arg, py::handle layers_arg) {
+  const std::string path = PathArg(path_arg, "path");
+  const std::string layers = PathArg(layers_arg, "layers");
   FrameHeader header;
   LayerMap map;
   ThrowIfError(ReadFrameHeader(path, &header));
@@ -309,17 +438,19 @@ py::dict ReadMetadataPy(const std::string& path, const std::string& layers) {
   return MetadataToDict(header, map);
 }
 
-void WriteFramePy(const std::string& path, const py::dict& channels, std::optional<py::dict> meta) {
-  FrameBuffers frame = DictToFrame(channels, path);
-  if (meta) frame.metadata() = DictToMetadata(*meta);
+void WriteFramePy(py::handle path_arg, py::handle channels, py::handle meta) {
+  const std::string path = PathArg(path_arg, "path");
+  FrameBuffers frame = DictToFrame(Cast<py::dict>(channels, path), path);
+  if (!meta.is_none()) frame.metadata() = DictToMetadata(Cast<py::dict>(meta, "metadata"));
   py::gil_scoped_release release;
   ThrowIfError(WriteFrame(path, frame));
 }
 
-py::object ReconstructPy(const std::string& in,
-                         const std::string& out,
+py::object ReconstructPy(py::handle in_arg,
+                         py::handle out_arg,
                          std::optional<std::string> frames_spec,
                          const py::kwargs& kwargs) {
+  const std::string in = PathArg(in_arg, "input"), out = PathArg(out_arg, "output");
   const Options opts = ParseKwargs(kwargs);
   SequenceOptions options = opts.Make();
   nlohmann::json report;
@@ -508,7 +639,13 @@ PYBIND11_MODULE(tgpt, m) {
     try {
       if (p) std::rethrow_exception(p);
     } catch (const PyError& e) {
-      PyErr_SetString(g_error, e.message.c_str());
+      // A message may name a path that is not UTF-8: its bytes as \\xNN.
+      const std::string& m = e.message;
+      PyObject* text = PyUnicode_DecodeUTF8(m.data(), Py_ssize_t(m.size()), "backslashreplace");
+      if (text) {
+        PyErr_SetObject(g_error, text);
+        Py_DECREF(text);
+      }
     }
   });
   m.def("read_frame",
@@ -518,7 +655,7 @@ PYBIND11_MODULE(tgpt, m) {
         py::arg("layers") = "auto",
         "Reads an EXR frame as {channel: (H, W) float32}, under tgpt's channel names (layers: "
         "auto, tgpt, blender, blender:VIEWLAYER, nuke or a JSON layer map). channels: only "
-        "these.");
+        "these. Paths here and below: str, bytes or os.PathLike.");
   m.def("read_metadata",
         &ReadMetadataPy,
         py::arg("path"),

@@ -280,3 +280,85 @@ def test_solve_answers_the_frames_it_was_given_while_the_list_grows(gpt):
     # The thread may append before solve() has read the list; what comes
     # back is what it read, not what the list held when the solve ended.
     assert len(given) <= len(out) < after, (len(given), len(out), after)
+
+
+def test_paths_may_be_pathlike_or_bytes_and_a_nul_is_refused(gpt, tmp_path):
+    """Paths are what os.fspath gives (str, bytes, pathlib), to the byte, as
+    open() takes them; a NUL, which C would cut the path at, is refused."""
+    import pathlib
+    import shutil
+    src = gpt / "g.0001.exr"
+    frame = tgpt.read_frame(pathlib.Path(src))
+    assert np.array_equal(frame["R"], tgpt.read_frame(str(src))["R"])
+    assert tgpt.read_metadata(os.fsencode(src))["frame"] == 1
+    tgpt.write_frame(tmp_path / "p.exr", frame, tgpt.read_metadata(src))
+    assert (tmp_path / "p.exr").read_bytes() == src.read_bytes()
+    # A folder whose name is not UTF-8 (Latin-1 "é"): the summary names it as
+    # os.fsdecode does, so that os.fsencode gives back the bytes.
+    folder = os.path.join(os.fsencode(tmp_path), b"caf\xe9")
+    os.mkdir(folder)
+    shutil.copy(src, os.path.join(folder, b"g.0001.exr"))
+    s = tgpt.reconstruct(os.path.join(folder, b"g.####.exr"), pathlib.Path(os.fsdecode(folder)) / "o.####.exr",
+                         solver="cg")
+    assert os.fsencode(s["outputs"][0]["output"]) == os.path.join(folder, b"o.0001.exr")
+    assert os.path.exists(os.path.join(folder, b"o.0001.exr"))
+    with pytest.raises(tgpt.Error, match=r"caf\\xe9.*missing\.exr: no such file"):
+        tgpt.read_frame(os.path.join(folder, b"missing.exr"))
+    # The file before the NUL exists: it must not be read in its place.
+    with pytest.raises(tgpt.Error, match=r"path: contains a NUL byte"):
+        tgpt.read_frame(str(src) + "\0.other")
+    with pytest.raises(tgpt.Error, match=r"output: contains a NUL byte"):
+        tgpt.reconstruct(str(src), str(tmp_path / "q.exr\0x"), solver="cg")
+    assert not os.path.exists(tmp_path / "q.exr")
+    with pytest.raises(tgpt.Error, match=r"path: cannot use a int here"):
+        tgpt.read_frame(3)
+
+
+def test_names_that_are_not_utf8_round_trip(gpt, tmp_path):
+    """EXR channel names and attributes are bytes. Those that are not UTF-8
+    come back as os.fsdecode would make them, and go back into a file
+    unchanged; a NUL in a name is refused."""
+    src = str(gpt / "g.0001.exr")
+    frame = tgpt.read_frame(src, channels=["R", "G", "B"])
+    name = os.fsdecode(b"caf\xe9.R")  # Latin-1, as another tool may write it
+    frame[name] = frame["R"]
+    meta = tgpt.read_metadata(src)
+    meta["scene"] = os.fsdecode(b"sc\xe8ne.json")
+    out = str(tmp_path / "l.exr")
+    tgpt.write_frame(out, frame, meta)
+    back = tgpt.read_frame(out)
+    assert name in back and np.array_equal(back[name], frame["R"])
+    again = tgpt.read_metadata(out)
+    assert again["scene"] == meta["scene"] and name in again["channels"]
+    with pytest.raises(tgpt.Error, match=r"a channel name: contains a NUL byte"):
+        tgpt.write_frame(str(tmp_path / "n.exr"), {"R\0x": frame["R"]})
+    assert not os.path.exists(tmp_path / "n.exr")
+
+
+def test_options_and_arrays_are_taken_as_they_are_meant(gpt):
+    """A flag is True or False (2 is not a flag), a count is not True, and a
+    complex array is not silently cut to its real part. Non-finite metrics
+    stay floats."""
+    src = str(gpt / "g.0001.exr")
+    frame = tgpt.read_frame(src)
+    with pytest.raises(tgpt.Error, match=r"option 'temporal': cannot use a int here"):
+        tgpt.solve([frame], solver="cg", temporal=2)
+    with pytest.raises(tgpt.Error, match=r"option 'max_iter': cannot use a bool here"):
+        tgpt.solve([frame], solver="cg", max_iter=True)
+    with pytest.raises(tgpt.Error, match=r"option 'alpha': cannot use a bool here"):
+        tgpt.solve([frame], solver="cg", alpha=True)
+    with pytest.raises(tgpt.Error, match=r"option 'max_iter': 8589934592 is out of range"):
+        tgpt.solve([frame], solver="cg", max_iter=2**33)
+    # numpy's scalars are what arrays hand out: they are taken.
+    a, _ = tgpt.solve([frame], solver="cg", alpha=np.float32(0.5), max_iter=np.int64(20),
+                      features=np.bool_(False))
+    b, _ = tgpt.solve([frame], solver="cg", alpha=0.5, max_iter=20)
+    assert np.array_equal(a[0]["R"], b[0]["R"])
+    bad = dict(frame)
+    bad["R"] = frame["R"] + 1j
+    with pytest.raises(tgpt.Error, match=r"channel 'R' is complex"):
+        tgpt.solve([bad], solver="cg")
+    ref = {c: np.zeros((4, 4), np.float32) for c in "RGB"}
+    test = {c: np.full((4, 4), np.inf, np.float32) for c in "RGB"}
+    m = tgpt.metrics(ref, test)
+    assert isinstance(m["MSE"], float) and np.isinf(m["MSE"]), m

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -60,6 +61,29 @@ TEST(InfoCommand, BadFilesGiveOneErrorLineEachAndExitOne) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.err, fmt::format("tgpt: error: {}: no such file\n", dir.File("missing.exr")));
   EXPECT_NE(r.out.find("good.exr"), std::string::npos);
+}
+
+TEST(Cli, JsonSummariesAreUtf8WhereAPathOrAnAttributeIsNot) {
+  // Paths are bytes, and another tool may write Latin-1 attributes. The
+  // --json text is UTF-8 with such bytes replaced by U+FFFD; it used to fail
+  // the command, after its work, as an internal error.
+  testing::ScratchDir dir;
+  const std::string folder = dir.File("caf\xe9");
+  ASSERT_TRUE(std::filesystem::create_directory(folder));
+  const std::string path = folder + "/f.0000.exr";
+  FrameBuffers frame = testing::RandomFrame(8, 4, 1);
+  frame.metadata().scene = std::string("sc\xe8ne.json");
+  ASSERT_TRUE(WriteFrame(path, frame).ok());
+  auto r = RunTgpt(fmt::format("info --json - '{}'", path));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j[0]["attributes"]["tgpt:scene"], "sc\xef\xbf\xbdne.json");
+  EXPECT_EQ(j[0]["file"], dir.File("caf\xef\xbf\xbd") + "/f.0000.exr");
+  const std::string summary = dir.File("m.json");
+  r = RunTgpt(fmt::format("metrics --ref '{0}' --test '{0}' --json '{1}' --quiet", path, summary));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = nlohmann::json::parse(testing::ReadFileBytes(summary));
+  EXPECT_EQ(j["mean"]["relMSE"], 0.0);
 }
 
 TEST(Cli, NoCommandWritesItsJsonOrOutputsOverAnInput) {
