@@ -26,6 +26,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <vector>
 
@@ -69,8 +70,8 @@ PyError CannotUse(py::handle value, const std::string& what) {
   return PyError{fmt::format("{}: cannot use a {} here", what, TypeName(value))};
 }
 
-// A str (or, where `bytes_too`, bytes) as C++ text: os.fsencode's bytes.
-std::string TextArg(py::handle value, const std::string& what, bool bytes_too = false) {
+// A str or bytes as C++ text (a str as os.fsencode encodes it).
+std::string TextArg(py::handle value, const std::string& what) {
   std::string s;
   if (PyUnicode_Check(value.ptr())) {
     PyObject* b = PyUnicode_AsEncodedString(value.ptr(), "utf-8", "surrogateescape");
@@ -79,7 +80,7 @@ std::string TextArg(py::handle value, const std::string& what, bool bytes_too = 
       throw PyError{fmt::format("{}: cannot be encoded as UTF-8", what)};
     }
     s = std::string(py::reinterpret_steal<py::bytes>(b));
-  } else if (bytes_too && PyBytes_Check(value.ptr())) {
+  } else if (PyBytes_Check(value.ptr())) {
     s = std::string(py::reinterpret_borrow<py::bytes>(value));
   } else {
     throw CannotUse(value, what);
@@ -95,10 +96,11 @@ std::string PathArg(py::handle value, const std::string& what) {
   py::object path;
   try {
     path = py::module_::import("os").attr("fspath")(value);
-  } catch (const py::error_already_set&) {
+  } catch (py::error_already_set& e) {
+    if (!e.matches(PyExc_TypeError)) throw;  // KeyboardInterrupt, an __fspath__'s own error
     throw CannotUse(value, what);
   }
-  return TextArg(path, what, true);
+  return TextArg(path, what);
 }
 
 bool IsNumpyBool(py::handle value) {
@@ -111,8 +113,8 @@ template <typename T>
 struct IsOptional<std::optional<T>> : std::true_type {};
 
 // py::cast, with a failure as a tgpt.Error naming `what`. Stricter than
-// Python's truth: a flag is True or False (2 and "no" are not flags), and
-// a number is not True.
+// Python's truth: a flag is True or False (2 and "no" are not flags), a
+// number is not True, and a count is an integer (not 5.7 or Decimal("5.7")).
 template <typename T>
 T Cast(py::handle value, const std::string& what) {
   if constexpr (IsOptional<T>::value) {
@@ -120,11 +122,12 @@ T Cast(py::handle value, const std::string& what) {
   } else if constexpr (std::is_same_v<T, std::string>) {
     return TextArg(value, what);
   } else {
-    const bool is_bool = PyBool_Check(value.ptr()) || IsNumpyBool(value);
-    if constexpr (std::is_same_v<T, bool>) {
-      if (!is_bool) throw CannotUse(value, what);
-    } else if constexpr (std::is_arithmetic_v<T>) {
-      if (is_bool) throw CannotUse(value, what);
+    if constexpr (std::is_arithmetic_v<T>) {
+      const bool is_bool = PyBool_Check(value.ptr()) || IsNumpyBool(value);
+      if (is_bool != std::is_same_v<T, bool>) throw CannotUse(value, what);
+      if (std::is_integral_v<T> && !is_bool && !PyIndex_Check(value.ptr())) {
+        throw CannotUse(value, what);
+      }
     } else if constexpr (std::is_base_of_v<py::object, T>) {
       // py::dict and py::list convert anything they can iterate: check first.
       if (!py::isinstance<T>(value)) throw CannotUse(value, what);
@@ -132,10 +135,9 @@ T Cast(py::handle value, const std::string& what) {
     try {
       return py::cast<T>(value);
     } catch (const py::cast_error&) {
-      if constexpr (std::is_integral_v<T>) {
-        if (PyLong_Check(value.ptr()) || PyIndex_Check(value.ptr())) {
-          throw PyError{fmt::format("{}: {} is out of range", what, std::string(py::str(value)))};
-        }
+      // An int too large for the option (pybind11 says only that it failed).
+      if (std::is_arithmetic_v<T> && PyIndex_Check(value.ptr())) {
+        throw PyError{fmt::format("{}: out of range", what)};
       }
       throw CannotUse(value, what);
     }
@@ -400,13 +402,18 @@ Options ParseKwargs(const py::kwargs& kwargs, const std::vector<std::string>& no
   return o;
 }
 
-// A list or tuple of channel names (None: empty).
+// Whether `value` is a sequence of things (a list, a tuple, a numpy
+// array), and not a text, which Python would iterate letter by letter.
+bool IsSequence(py::handle value) {
+  return py::isinstance<py::iterable>(value) && !PyUnicode_Check(value.ptr()) &&
+         !PyBytes_Check(value.ptr()) && !py::isinstance<py::dict>(value);
+}
+
+// A sequence of channel names (None: empty).
 std::vector<std::string> NamesArg(py::handle value, const std::string& what) {
   std::vector<std::string> names;
   if (value.is_none()) return names;
-  if (!py::isinstance<py::list>(value) && !py::isinstance<py::tuple>(value)) {
-    throw CannotUse(value, what);
-  }
+  if (!IsSequence(value)) throw CannotUse(value, what);
   for (py::handle name : value) names.push_back(TextArg(name, what + ": a channel name"));
   return names;
 }
@@ -448,9 +455,11 @@ void WriteFramePy(py::handle path_arg, py::handle channels, py::handle meta) {
 
 py::object ReconstructPy(py::handle in_arg,
                          py::handle out_arg,
-                         std::optional<std::string> frames_spec,
+                         py::handle frames_arg,
                          const py::kwargs& kwargs) {
   const std::string in = PathArg(in_arg, "input"), out = PathArg(out_arg, "output");
+  const std::string frames_spec =
+      frames_arg.is_none() ? "" : Cast<std::string>(frames_arg, "frames");
   const Options opts = ParseKwargs(kwargs);
   SequenceOptions options = opts.Make();
   nlohmann::json report;
@@ -461,7 +470,7 @@ py::object ReconstructPy(py::handle in_arg,
     ThrowIfError(SequencePattern::Parse(in, &in_pattern));
     ThrowIfError(SequencePattern::Parse(out, &out_pattern));
     std::vector<int> frames;
-    ThrowIfError(ResolveFrames(in_pattern, frames_spec.value_or(""), &frames));
+    ThrowIfError(ResolveFrames(in_pattern, frames_spec, &frames));
     if (frames.size() > 1 && out_pattern.is_single_file()) {
       throw PyError{
           fmt::format("out '{}': {} frames need a pattern with %04d or ####", out, frames.size())};
@@ -510,9 +519,16 @@ py::object ReconstructPy(py::handle in_arg,
   return ToPython(report);
 }
 
-py::tuple SolvePy(const py::list& frames_in,
-                  std::optional<py::list> metadata,
-                  const py::kwargs& kwargs) {
+// A sequence (IsSequence) as a list of its own.
+py::list ListArg(py::handle value, const std::string& what) {
+  if (!IsSequence(value)) throw CannotUse(value, what);
+  return py::list(py::reinterpret_borrow<py::iterable>(value));
+}
+
+py::tuple SolvePy(py::handle frames_arg, py::handle metadata_arg, const py::kwargs& kwargs) {
+  const py::list frames_in = ListArg(frames_arg, "frames");
+  const std::optional<py::list> metadata =
+      metadata_arg.is_none() ? std::nullopt : std::optional(ListArg(metadata_arg, "metadata"));
   const Options opts = ParseKwargs(kwargs, {"window", "step", "sanitize", "layers"});
   std::vector<FrameBuffers> frames;
   for (size_t k = 0; k < frames_in.size(); ++k) {
@@ -553,8 +569,9 @@ py::tuple SolvePy(const py::list& frames_in,
   ReconstructResult result;
   const int w = frames[0].width(), h = frames[0].height();
   const size_t n = size_t(w) * h;
-  // The solve releases the GIL and may empty `frames`, and another thread
-  // may grow `frames_in` meanwhile: the answer has count frames.
+  // The solve releases the GIL and may empty `frames` (another thread may
+  // grow the caller's list meanwhile, but frames_in is a copy): the answer
+  // has count frames.
   const size_t count = frames.size();
   {
     py::gil_scoped_release release;
@@ -590,8 +607,7 @@ py::object MetricsPy(const py::object& reference, const py::object& test) {
     if (py::isinstance<py::dict>(o)) {
       v.push_back(DictToFrame(py::cast<py::dict>(o), what));
     } else {
-      for (auto f : Cast<py::list>(o, what))
-        v.push_back(DictToFrame(Cast<py::dict>(f, what), what));
+      for (auto f : ListArg(o, what)) v.push_back(DictToFrame(Cast<py::dict>(f, what), what));
     }
     if (v.empty()) throw PyError{fmt::format("metrics: no {} frames", what)};
     return v;

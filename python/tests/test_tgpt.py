@@ -298,8 +298,8 @@ def test_paths_may_be_pathlike_or_bytes_and_a_nul_is_refused(gpt, tmp_path):
     folder = os.path.join(os.fsencode(tmp_path), b"caf\xe9")
     os.mkdir(folder)
     shutil.copy(src, os.path.join(folder, b"g.0001.exr"))
-    s = tgpt.reconstruct(os.path.join(folder, b"g.####.exr"), pathlib.Path(os.fsdecode(folder)) / "o.####.exr",
-                         solver="cg")
+    out = pathlib.Path(os.fsdecode(folder)) / "o.####.exr"
+    s = tgpt.reconstruct(os.path.join(folder, b"g.####.exr"), out, solver="cg")
     assert os.fsencode(s["outputs"][0]["output"]) == os.path.join(folder, b"o.0001.exr")
     assert os.path.exists(os.path.join(folder, b"o.0001.exr"))
     with pytest.raises(tgpt.Error, match=r"caf\\xe9.*missing\.exr: no such file"):
@@ -312,6 +312,14 @@ def test_paths_may_be_pathlike_or_bytes_and_a_nul_is_refused(gpt, tmp_path):
     assert not os.path.exists(tmp_path / "q.exr")
     with pytest.raises(tgpt.Error, match=r"path: cannot use a int here"):
         tgpt.read_frame(3)
+    with pytest.raises(tgpt.Error, match=r"frames: cannot use a int here"):
+        tgpt.reconstruct(str(src), str(tmp_path / "r.exr"), frames=1, solver="cg")
+
+    class Interrupting:
+        def __fspath__(self):
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):  # not made a tgpt.Error
+        tgpt.read_frame(Interrupting())
 
 
 def test_names_that_are_not_utf8_round_trip(gpt, tmp_path):
@@ -347,13 +355,26 @@ def test_options_and_arrays_are_taken_as_they_are_meant(gpt):
         tgpt.solve([frame], solver="cg", max_iter=True)
     with pytest.raises(tgpt.Error, match=r"option 'alpha': cannot use a bool here"):
         tgpt.solve([frame], solver="cg", alpha=True)
-    with pytest.raises(tgpt.Error, match=r"option 'max_iter': 8589934592 is out of range"):
-        tgpt.solve([frame], solver="cg", max_iter=2**33)
-    # numpy's scalars are what arrays hand out: they are taken.
-    a, _ = tgpt.solve([frame], solver="cg", alpha=np.float32(0.5), max_iter=np.int64(20),
-                      features=np.bool_(False))
-    b, _ = tgpt.solve([frame], solver="cg", alpha=0.5, max_iter=20)
+    import decimal
+    for count in (5.0, decimal.Decimal("5.7")):  # int() would cut the second to 5
+        with pytest.raises(tgpt.Error, match=r"option 'max_iter': cannot use a (float|Decimal) here"):
+            tgpt.solve([frame], solver="cg", max_iter=count)
+    for big in (2**33, 10**5000):  # the second has too many digits to print
+        with pytest.raises(tgpt.Error, match=r"option 'max_iter': out of range"):
+            tgpt.solve([frame], solver="cg", max_iter=big)
+    with pytest.raises(tgpt.Error, match=r"option 'alpha': out of range"):
+        tgpt.solve([frame], solver="cg", alpha=10**400)
+    # numpy's scalars are what arrays hand out, and an int is a number: they
+    # are taken, as are tuples for lists and bytes for names.
+    a, sa = tgpt.solve((frame,), solver=b"cg", alpha=np.float32(0.5), max_iter=np.int64(20),
+                       features=np.bool_(True))
+    b, sb = tgpt.solve([frame], solver="cg", alpha=0.5, max_iter=20, features=True)
     assert np.array_equal(a[0]["R"], b[0]["R"])
+    assert "features" in sa["terms"] and sa["terms"] == sb["terms"]
+    c, _ = tgpt.solve([frame], solver="cg", alpha=1, max_iter=20)
+    d, _ = tgpt.solve([frame], solver="cg", alpha=1.0, max_iter=20)
+    assert np.array_equal(c[0]["R"], d[0]["R"])
+    assert sorted(tgpt.read_frame(src, channels=np.array(["R", "G"]))) == ["G", "R"]
     bad = dict(frame)
     bad["R"] = frame["R"] + 1j
     with pytest.raises(tgpt.Error, match=r"channel 'R' is complex"):
@@ -362,3 +383,6 @@ def test_options_and_arrays_are_taken_as_they_are_meant(gpt):
     test = {c: np.full((4, 4), np.inf, np.float32) for c in "RGB"}
     m = tgpt.metrics(ref, test)
     assert isinstance(m["MSE"], float) and np.isinf(m["MSE"]), m
+    nan = {c: np.full((4, 4), np.nan, np.float32) for c in "RGB"}
+    m = tgpt.metrics(ref, nan)
+    assert isinstance(m["MSE"], float) and np.isnan(m["MSE"]), m

@@ -84,6 +84,7 @@ TEST(Cli, JsonSummariesAreUtf8WhereAPathOrAnAttributeIsNot) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   j = nlohmann::json::parse(testing::ReadFileBytes(summary));
   EXPECT_EQ(j["mean"]["relMSE"], 0.0);
+  EXPECT_EQ(j["test"], dir.File("caf\xef\xbf\xbd") + "/f.0000.exr");
 }
 
 TEST(Cli, NoCommandWritesItsJsonOrOutputsOverAnInput) {
