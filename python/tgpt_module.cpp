@@ -107,10 +107,21 @@ bool IsNumpyBool(py::handle value) {
   return py::isinstance(value, py::module_::import("numpy").attr("bool_"));
 }
 
+// Whether `value` is a sequence of things (a list, a tuple, a numpy
+// array), and not a text, which Python would iterate letter by letter.
+bool IsSequence(py::handle value) {
+  return py::isinstance<py::iterable>(value) && !PyUnicode_Check(value.ptr()) &&
+         !PyBytes_Check(value.ptr()) && !py::isinstance<py::dict>(value);
+}
+
 template <typename T>
 struct IsOptional : std::false_type {};
 template <typename T>
 struct IsOptional<std::optional<T>> : std::true_type {};
+template <typename T>
+struct IsFloatArray : std::false_type {};
+template <size_t N>
+struct IsFloatArray<std::array<float, N>> : std::true_type {};
 
 // py::cast, with a failure as a tgpt.Error naming `what`. Stricter than
 // Python's truth: a flag is True or False (2 and "no" are not flags), a
@@ -119,6 +130,24 @@ template <typename T>
 T Cast(py::handle value, const std::string& what) {
   if constexpr (IsOptional<T>::value) {
     return Cast<typename T::value_type>(value, what);
+  } else if constexpr (IsFloatArray<T>::value) {
+    // A matrix: N numbers in row order, flat or nested (a 4x4 list or array).
+    if (!IsSequence(value)) throw CannotUse(value, what);
+    py::object flat;
+    try {
+      flat = py::module_::import("numpy").attr("ravel")(value);
+    } catch (py::error_already_set& e) {
+      if (!e.matches(PyExc_ValueError) && !e.matches(PyExc_TypeError)) throw;
+      throw PyError{fmt::format("{}: not a matrix of numbers", what)};  // a ragged list
+    }
+    T out;
+    if (py::len(flat) != out.size()) {
+      throw PyError{fmt::format("{}: {} numbers, not {}", what, py::len(flat), out.size())};
+    }
+    for (size_t i = 0; i < out.size(); ++i) {
+      out[i] = Cast<float>(flat[py::int_(i)], fmt::format("{}[{}]", what, i));
+    }
+    return out;
   } else if constexpr (std::is_same_v<T, std::string>) {
     return TextArg(value, what);
   } else {
@@ -402,13 +431,6 @@ Options ParseKwargs(const py::kwargs& kwargs, const std::vector<std::string>& no
   return o;
 }
 
-// Whether `value` is a sequence of things (a list, a tuple, a numpy
-// array), and not a text, which Python would iterate letter by letter.
-bool IsSequence(py::handle value) {
-  return py::isinstance<py::iterable>(value) && !PyUnicode_Check(value.ptr()) &&
-         !PyBytes_Check(value.ptr()) && !py::isinstance<py::dict>(value);
-}
-
 // A sequence of channel names (None: empty).
 std::vector<std::string> NamesArg(py::handle value, const std::string& what) {
   std::vector<std::string> names;
@@ -683,7 +705,8 @@ PYBIND11_MODULE(tgpt, m) {
         py::arg("frame"),
         py::arg("metadata") = py::none(),
         "Writes {channel: 2-D array} as a tgpt frame (FLOAT, ZIP, atomically), with the tgpt "
-        "attributes of `metadata` (as read_metadata returns them).");
+        "attributes of `metadata` (as read_metadata returns them; world_to_camera and world_to_ndc "
+        "may also be 4x4 arrays).");
   m.def("reconstruct",
         &ReconstructPy,
         py::arg("input"),

@@ -338,6 +338,18 @@ def test_names_that_are_not_utf8_round_trip(gpt, tmp_path):
     assert name in back and np.array_equal(back[name], frame["R"])
     again = tgpt.read_metadata(out)
     assert again["scene"] == meta["scene"] and name in again["channels"]
+    # A matrix may be a 4x4 array or list, as well as read_metadata's 16 floats.
+    m = np.arange(16, dtype=np.float64).reshape(4, 4)
+    tgpt.write_frame(out, frame, {"world_to_camera": m, "world_to_ndc": m.tolist()})
+    again = tgpt.read_metadata(out)
+    assert again["world_to_camera"] == again["world_to_ndc"] == list(range(16))
+    for bad, message in [([True] * 16, r"'world_to_camera'\[0\]: cannot use a bool_? here"),
+                         (list(range(15)), r"'world_to_camera': 15 numbers, not 16"),
+                         ([[1, 2], [3]], r"'world_to_camera': not a matrix of numbers"),
+                         ("0" * 16, r"'world_to_camera': cannot use a str here")]:
+        with pytest.raises(tgpt.Error, match=message):
+            tgpt.write_frame(str(tmp_path / "m.exr"), frame, {"world_to_camera": bad})
+    assert not os.path.exists(tmp_path / "m.exr")
     with pytest.raises(tgpt.Error, match=r"a channel name: contains a NUL byte"):
         tgpt.write_frame(str(tmp_path / "n.exr"), {"R\0x": frame["R"]})
     assert not os.path.exists(tmp_path / "n.exr")
