@@ -176,7 +176,8 @@ Status FrameSequence::Open(const SequencePattern& pattern,
                            const std::vector<int>& frames,
                            const std::vector<Layer>& required_layers,
                            FrameSequence* out,
-                           const std::string& layers) {
+                           const std::string& layers,
+                           std::string_view needed_by) {
   FrameSequence seq;
   if (frames.empty()) return Errorf("{}: no frames to read", pattern.text());
   for (int frame : frames) {
@@ -196,7 +197,11 @@ Status FrameSequence::Open(const SequencePattern& pattern,
         for (std::string_view c : LayerChannels(layer)) {
           if (!header.HasChannel(c)) missing += fmt::format("{}{}", missing.empty() ? "" : " ", c);
         }
-        return Errorf("{}: missing layer '{}' (channels {})", path, LayerName(layer), missing);
+        return Errorf("{}: missing layer '{}' (channels {}){}",
+                      path,
+                      LayerName(layer),
+                      missing,
+                      needed_by.empty() ? "" : fmt::format(" ({})", needed_by));
       }
     }
     if (!seq.headers_.empty() && (header.width != seq.width_ || header.height != seq.height_)) {

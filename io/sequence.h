@@ -58,12 +58,14 @@ class FrameSequence {
   /// Opens `frames` of `pattern`, reading only the headers. `layers` is a
   /// LayerMap::Detect convention ("auto" detects it from the first file) or
   /// the path of a JSON layer map (ending in .json); every file must have
-  /// the map's channels.
+  /// the map's channels. `needed_by` ("needed by --solver cg", say) ends
+  /// the error for a missing required layer, in parentheses, and no other.
   static Status Open(const SequencePattern& pattern,
                      const std::vector<int>& frames,
                      const std::vector<Layer>& required_layers,
                      FrameSequence* out,
-                     const std::string& layers = "auto");
+                     const std::string& layers = "auto",
+                     std::string_view needed_by = {});
 
   int size() const { return int(frames_.size()); }
   int width() const { return width_; }

@@ -387,10 +387,8 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
                                             options.solver.solver,
                                             temporal ? " --temporal" : "",
                                             options.features ? " --features" : "");
-  if (Status s = FrameSequence::Open(pattern, opened, required, &r.sequence_, options.layers);
-      !s.ok()) {
-    return Errorf("{} ({})", s.message(), needed_by);
-  }
+  TGPT_RETURN_IF_ERROR(
+      FrameSequence::Open(pattern, opened, required, &r.sequence_, options.layers, needed_by));
   // The largest window's temporal rows, before any frame is read.
   int longest = 0;
   for (const FrameWindow& w : r.windows_) longest = std::max(longest, w.size());

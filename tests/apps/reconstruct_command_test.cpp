@@ -368,7 +368,9 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
       {fmt::format("--in '{}' --out '{}' --solver cg --alpha -1", in, dir.File("o.%04d.exr")),
        "--alpha"},
       {fmt::format("--in '{}' --out '{}' --solver cg --frames 1-3", in, dir.File("o.%04d.exr")),
-       "in.0002.exr: no such file"},
+       // The whole line: "(needed by --solver cg)" ends a missing layer's
+       // error, not a missing file's.
+       fmt::format("in.0002.exr: no such file (frame 2 of sequence {})\n", in)},
       {fmt::format("--in '{}' --out '{}' --solver cg --frames 3-1", in, dir.File("o.%04d.exr")),
        "descending"},
       {fmt::format("--in '{}' --out '{}' --solver dct --weights variance --variance-floor 0",
