@@ -15,6 +15,7 @@ constexpr SolverInfo kSolvers[] = {
      .channels_in_turn = true,
      .parallel_within_channel = true,
      .tiles = false,
+     .preconditioned = false,
      .channel_scratch_floats = 14,
      .channel_scratch_rows = 0,
      .channel_scratch_frame_floats = 6,
@@ -29,6 +30,7 @@ constexpr SolverInfo kSolvers[] = {
      .channels_in_turn = true,
      .parallel_within_channel = true,
      .tiles = false,
+     .preconditioned = true,
      .channel_scratch_floats = 11,
      .channel_scratch_rows = 0,
      .channel_scratch_frame_floats = 6,
@@ -43,6 +45,7 @@ constexpr SolverInfo kSolvers[] = {
      .channels_in_turn = true,
      .parallel_within_channel = true,
      .tiles = false,
+     .preconditioned = true,
      .channel_scratch_floats = 7,
      .channel_scratch_rows = 0,
      .channel_scratch_frame_floats = 6,
@@ -57,6 +60,7 @@ constexpr SolverInfo kSolvers[] = {
      .channels_in_turn = true,
      .parallel_within_channel = false,
      .tiles = true,
+     .preconditioned = false,
      .channel_scratch_floats = 460,
      .channel_scratch_rows = 0,
      .channel_scratch_frame_floats = 0,
@@ -74,6 +78,7 @@ constexpr SolverInfo kSolvers[] = {
      .channels_in_turn = false,
      .parallel_within_channel = true,
      .tiles = false,
+     .preconditioned = true,
      .channel_scratch_floats = 13,
      .channel_scratch_rows = 4,
      .channel_scratch_frame_floats = 6,
@@ -90,6 +95,7 @@ constexpr SolverInfo kSolvers[] = {
      .channels_in_turn = false,
      .parallel_within_channel = true,
      .tiles = false,
+     .preconditioned = true,
      .channel_scratch_floats = 14,
      .channel_scratch_rows = 3,
      .channel_scratch_frame_floats = 6,
@@ -109,12 +115,15 @@ const SolverInfo* FindSolver(std::string_view name) {
   return nullptr;
 }
 
-std::string SolverNameList() {
+std::string SolverNameList(bool SolverInfo::*only) {
+  std::vector<std::string_view> names;
+  for (const SolverInfo& info : kSolvers) {
+    if (only == nullptr || info.*only) names.push_back(info.name);
+  }
   std::string list;
-  const size_t n = std::size(kSolvers);
-  for (size_t i = 0; i < n; ++i) {
-    if (i > 0) list += i + 1 == n ? " or " : ", ";
-    list += kSolvers[i].name;
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (i > 0) list += i + 1 == names.size() ? " or " : ", ";
+    list += names[i];
   }
   return list;
 }
@@ -140,8 +149,12 @@ Status Solver::Create(const SolverOptions& options, std::unique_ptr<Solver>* sol
 
 Status MakeSolverOptions(const SolverSettings& s, SolverOptions* out) {
   SolverOptions o;
-  if (FindSolver(s.solver) == nullptr) {
-    return Errorf("--solver '{}': use {}", s.solver, SolverNameList());
+  const SolverInfo* info = FindSolver(s.solver);
+  if (info == nullptr) return Errorf("--solver '{}': use {}", s.solver, SolverNameList());
+  // A solver-specific option the chosen solver would ignore is refused.
+  if (!s.preconditioner.empty() && !info->preconditioned) {
+    return Errorf("--preconditioner applies to --solver {} only",
+                  SolverNameList(&SolverInfo::preconditioned));
   }
   o.solver = s.solver;
   const bool irls = s.solver == "irls";

@@ -115,6 +115,11 @@ struct SolverInfo {
   // true: over the memory limit the frames are solved in overlapping tiles
   // (ceres, whose memory per pixel is 25 times the others'; SolveProblem).
   bool tiles;
+  // Whether --preconditioner applies: the solver runs cg, its own or its L2
+  // start's and x-updates' (dct and ceres do not). (--tol and --max-iter
+  // apply to every solver but dct, which ignores them, so that one command
+  // line can run every solver.)
+  bool preconditioned;
   // The memory estimate (EstimateSolveMemory): about how many floats per
   // unknown, and per residual row, one channel's solve allocates besides
   // its system (measured at 1280x720: cg over 10 frames; ceres 1.7 GB for
@@ -137,8 +142,9 @@ struct SolverInfo {
 std::span<const SolverInfo> Solvers();
 /// The solver called `name`, or nullptr.
 const SolverInfo* FindSolver(std::string_view name);
-/// "dct, cg, irls, ceres, admm or pdhg": the names for error messages.
-std::string SolverNameList();
+/// "dct, cg, irls, ceres, admm or pdhg": the names for error messages (with
+/// `only`, of the solvers where that flag is true).
+std::string SolverNameList(bool SolverInfo::*only = nullptr);
 
 /// The user-level knobs of the CLI (and the Python module), by name, before
 /// they are turned into typed options. Unset knobs keep each solver's default.

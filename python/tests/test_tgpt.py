@@ -387,6 +387,9 @@ def test_options_and_arrays_are_taken_as_they_are_meant(gpt):
     d, _ = tgpt.solve([frame], solver="cg", alpha=1.0, max_iter=20)
     assert np.array_equal(c[0]["R"], d[0]["R"])
     assert sorted(tgpt.read_frame(src, channels=np.array(["R", "G"]))) == ["G", "R"]
+    # As in the CLI, a solver-specific option the solver would ignore.
+    with pytest.raises(tgpt.Error, match=r"--preconditioner applies to --solver cg, irls, admm or pdhg"):
+        tgpt.solve([frame], solver="dct", preconditioner="jacobi")
     bad = dict(frame)
     bad["R"] = frame["R"] + 1j
     with pytest.raises(tgpt.Error, match=r"channel 'R' is complex"):

@@ -335,6 +335,28 @@ TEST(Solver, SettingsBecomeOptionsOfTheChosenSolver) {
   bad = SolverSettings();
   bad.max_iterations = 0;
   EXPECT_NE(error(bad).find("max_iterations 0"), std::string::npos);
+  // A preconditioner for a solver that runs no cg.
+  for (const char* solver : {"dct", "ceres"}) {
+    bad = SolverSettings();
+    bad.solver = solver;
+    bad.preconditioner = "jacobi";
+    EXPECT_NE(error(bad).find("--preconditioner applies to --solver cg, irls, admm or pdhg only"),
+              std::string::npos)
+        << solver;
+  }
+  for (const char* solver : {"cg", "irls", "admm", "pdhg"}) {
+    SolverSettings good;
+    good.solver = solver;
+    good.preconditioner = "jacobi";
+    good.tolerance = 1e-4;
+    good.max_iterations = 9;
+    EXPECT_TRUE(MakeSolverOptions(good, &o).ok()) << solver;
+  }
+  SolverSettings with_ceres;
+  with_ceres.solver = "ceres";
+  with_ceres.tolerance = 1e-4;
+  with_ceres.max_iterations = 9;
+  EXPECT_TRUE(MakeSolverOptions(with_ceres, &o).ok());
 }
 
 // The table feeds the docs and the CLI: a solver added to it without a docs
