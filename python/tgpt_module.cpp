@@ -22,6 +22,7 @@
 #include <pybind11/stl.h>
 
 #include <filesystem>
+#include <array>
 #include <functional>
 #include <map>
 #include <optional>
@@ -123,6 +124,30 @@ struct IsFloatArray : std::false_type {};
 template <size_t N>
 struct IsFloatArray<std::array<float, N>> : std::true_type {};
 
+template <typename T>
+T Cast(py::handle value, const std::string& what);
+
+// A matrix: N numbers in row order, flat or nested (a 4x4 list or array).
+template <size_t N>
+std::array<float, N> MatrixArg(py::handle value, const std::string& what) {
+  if (!IsSequence(value)) throw CannotUse(value, what);
+  py::object flat;
+  try {
+    flat = py::module_::import("numpy").attr("ravel")(value);
+  } catch (py::error_already_set& e) {
+    if (!e.matches(PyExc_ValueError) && !e.matches(PyExc_TypeError)) throw;
+    throw PyError{fmt::format("{}: not a matrix of numbers", what)};  // a ragged list
+  }
+  std::array<float, N> out;
+  if (py::len(flat) != N) {
+    throw PyError{fmt::format("{}: {} numbers, not {}", what, py::len(flat), N)};
+  }
+  for (size_t i = 0; i < N; ++i) {
+    out[i] = Cast<float>(flat[py::int_(i)], fmt::format("{}[{}]", what, i));
+  }
+  return out;
+}
+
 // py::cast, with a failure as a tgpt.Error naming `what`. Stricter than
 // Python's truth: a flag is True or False (2 and "no" are not flags), a
 // number is not True, and a count is an integer (not 5.7 or Decimal("5.7")).
@@ -131,23 +156,7 @@ T Cast(py::handle value, const std::string& what) {
   if constexpr (IsOptional<T>::value) {
     return Cast<typename T::value_type>(value, what);
   } else if constexpr (IsFloatArray<T>::value) {
-    // A matrix: N numbers in row order, flat or nested (a 4x4 list or array).
-    if (!IsSequence(value)) throw CannotUse(value, what);
-    py::object flat;
-    try {
-      flat = py::module_::import("numpy").attr("ravel")(value);
-    } catch (py::error_already_set& e) {
-      if (!e.matches(PyExc_ValueError) && !e.matches(PyExc_TypeError)) throw;
-      throw PyError{fmt::format("{}: not a matrix of numbers", what)};  // a ragged list
-    }
-    T out;
-    if (py::len(flat) != out.size()) {
-      throw PyError{fmt::format("{}: {} numbers, not {}", what, py::len(flat), out.size())};
-    }
-    for (size_t i = 0; i < out.size(); ++i) {
-      out[i] = Cast<float>(flat[py::int_(i)], fmt::format("{}[{}]", what, i));
-    }
-    return out;
+    return MatrixArg<std::tuple_size_v<T>>(value, what);
   } else if constexpr (std::is_same_v<T, std::string>) {
     return TextArg(value, what);
   } else {
@@ -677,7 +686,7 @@ PYBIND11_MODULE(tgpt, m) {
     try {
       if (p) std::rethrow_exception(p);
     } catch (const PyError& e) {
-      // A message may name a path that is not UTF-8: its bytes as \\xNN.
+      // A message may name a path that is not UTF-8: its bytes as \xNN.
       const std::string& m = e.message;
       PyObject* text = PyUnicode_DecodeUTF8(m.data(), Py_ssize_t(m.size()), "backslashreplace");
       if (text) {
