@@ -282,7 +282,8 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option(
       "--preconditioner",
       a->solver.preconditioner,
-      "cg, irls, admm's cg x-update and pdhg's cg L2 start: none, jacobi, dct or multigrid "
+      "cg, irls, and with non-uniform weights admm's cg x-update and pdhg's cg L2 start: none, "
+      "jacobi, dct or multigrid "
       "(defaults: cg dct, irls jacobi, admm and pdhg multigrid)");
   cmd->add_option(
       "--loss",

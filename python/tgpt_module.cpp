@@ -21,8 +21,8 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
-#include <filesystem>
 #include <array>
+#include <filesystem>
 #include <functional>
 #include <map>
 #include <optional>
@@ -127,23 +127,49 @@ struct IsFloatArray<std::array<float, N>> : std::true_type {};
 template <typename T>
 T Cast(py::handle value, const std::string& what);
 
-// A matrix: N numbers in row order, flat or nested (a 4x4 list or array).
+// A 4x4 matrix in row order: 16 numbers, 4 rows of 4, or a numpy array of
+// ints or floats of shape (16,) or (4, 4). Each number is a Cast<float>, so
+// a bool or a complex among them is refused (numpy would make it 1 or drop
+// its imaginary part).
 template <size_t N>
 std::array<float, N> MatrixArg(py::handle value, const std::string& what) {
-  if (!IsSequence(value)) throw CannotUse(value, what);
-  py::object flat;
-  try {
-    flat = py::module_::import("numpy").attr("ravel")(value);
-  } catch (py::error_already_set& e) {
-    if (!e.matches(PyExc_ValueError) && !e.matches(PyExc_TypeError)) throw;
-    throw PyError{fmt::format("{}: not a matrix of numbers", what)};  // a ragged list
-  }
+  constexpr size_t kSide = 4;
+  static_assert(N == kSide * kSide);
   std::array<float, N> out;
-  if (py::len(flat) != N) {
-    throw PyError{fmt::format("{}: {} numbers, not {}", what, py::len(flat), N)};
+  if (py::isinstance<py::array>(value)) {
+    const auto a = py::reinterpret_borrow<py::array>(value);
+    const char kind = a.dtype().kind();
+    const bool flat = a.ndim() == 1 && size_t(a.shape(0)) == N;
+    const bool square = a.ndim() == 2 && size_t(a.shape(0)) == kSide && size_t(a.shape(1)) == kSide;
+    if (!flat && !square) throw PyError{fmt::format("{}: an array of shape (16,) or (4, 4)", what)};
+    if (kind != 'i' && kind != 'u' && kind != 'f') {
+      throw PyError{
+          fmt::format("{}: an array of {}, not of numbers", what, std::string(py::str(a.dtype())))};
+    }
+    const auto f = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(a);
+    std::copy(f.data(), f.data() + N, out.begin());
+    return out;
   }
-  for (size_t i = 0; i < N; ++i) {
-    out[i] = Cast<float>(flat[py::int_(i)], fmt::format("{}[{}]", what, i));
+  if (!py::isinstance<py::list>(value) && !py::isinstance<py::tuple>(value)) {
+    throw CannotUse(value, what);
+  }
+  const size_t n = py::len(value);
+  if (n == N) {
+    for (size_t i = 0; i < N; ++i) {
+      out[i] = Cast<float>(value[py::int_(i)], fmt::format("{}[{}]", what, i));
+    }
+  } else if (n == kSide) {
+    for (size_t r = 0; r < kSide; ++r) {
+      const py::object row = value[py::int_(r)];
+      if (!IsSequence(row) || py::len(row) != kSide) {
+        throw PyError{fmt::format("{}[{}]: not a row of {} numbers", what, r, kSide)};
+      }
+      for (size_t c = 0; c < kSide; ++c) {
+        out[r * kSide + c] = Cast<float>(row[py::int_(c)], fmt::format("{}[{}][{}]", what, r, c));
+      }
+    }
+  } else {
+    throw PyError{fmt::format("{}: 16 numbers or 4 rows of 4, not {} entries", what, n)};
   }
   return out;
 }
@@ -715,7 +741,7 @@ PYBIND11_MODULE(tgpt, m) {
         py::arg("metadata") = py::none(),
         "Writes {channel: 2-D array} as a tgpt frame (FLOAT, ZIP, atomically), with the tgpt "
         "attributes of `metadata` (as read_metadata returns them; world_to_camera and world_to_ndc "
-        "may also be 4x4 arrays).");
+        "may also be 4 rows of 4, or a numpy array of shape (4, 4), in row order).");
   m.def("reconstruct",
         &ReconstructPy,
         py::arg("input"),

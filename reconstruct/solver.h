@@ -115,8 +115,10 @@ struct SolverInfo {
   // true: over the memory limit the frames are solved in overlapping tiles
   // (ceres, whose memory per pixel is 25 times the others'; SolveProblem).
   bool tiles;
-  // Whether --preconditioner applies: the solver runs cg, its own or its L2
-  // start's and x-updates' (dct and ceres do not). (--tol and --max-iter
+  // Whether --preconditioner applies: the solver runs cg, its own, irls'
+  // inner one, or admm's x-updates' and pdhg's L2 start's, which run with
+  // non-uniform weights (with uniform weights those two solve by DCT and
+  // use none). dct and ceres run no cg. (--tol and --max-iter
   // apply to every solver but dct, which ignores them, so that one command
   // line can run every solver.)
   bool preconditioned;
@@ -150,11 +152,13 @@ std::string SolverNameList(bool SolverInfo::*only = nullptr);
 /// they are turned into typed options. Unset knobs keep each solver's default.
 struct SolverSettings {
   std::string solver = "cg";
-  std::string preset;               // irls: a name IrlsPreset() knows ("default" when empty)
-  std::string preconditioner;       // cg and irls: a name ParsePreconditioner() knows
-  std::string loss;                 // ceres: "huber:0.1", ...
-  std::string linear_solver;        // ceres: "cgnr" or "sparse_normal_cholesky"
-  std::optional<double> tolerance;  // cg tolerance, irls inner tolerance, ceres function tolerance
+  std::string preset;          // irls: a name IrlsPreset() knows ("default" when empty)
+  std::string preconditioner;  // cg, irls, admm, pdhg: a name ParsePreconditioner() knows
+  std::string loss;            // ceres: "huber:0.1", ...
+  std::string linear_solver;   // ceres: "cgnr" or "sparse_normal_cholesky"
+  // cg tolerance, irls inner tolerance, admm relative and pdhg tolerance,
+  // ceres function tolerance
+  std::optional<double> tolerance;
   std::optional<int> max_iterations;  // cg iterations, irls outer iterations, ceres iterations
   std::optional<double> p;            // irls exponent
 };

@@ -343,9 +343,13 @@ def test_names_that_are_not_utf8_round_trip(gpt, tmp_path):
     tgpt.write_frame(out, frame, {"world_to_camera": m, "world_to_ndc": m.tolist()})
     again = tgpt.read_metadata(out)
     assert again["world_to_camera"] == again["world_to_ndc"] == list(range(16))
-    for bad, message in [([True] * 16, r"'world_to_camera'\[0\]: cannot use a bool_? here"),
-                         (list(range(15)), r"'world_to_camera': 15 numbers, not 16"),
-                         ([[1, 2], [3]], r"'world_to_camera': not a matrix of numbers"),
+    for bad, message in [([True] * 16, r"'world_to_camera'\[0\]: cannot use a bool here"),
+                         ([0.5] * 15 + [True], r"'world_to_camera'\[15\]: cannot use a bool here"),
+                         ([1j] * 16, r"'world_to_camera'\[0\]: cannot use a complex here"),
+                         (np.full(16, 1j), r"'world_to_camera': an array of complex128, not of"),
+                         (np.zeros((2, 8)), r"'world_to_camera': an array of shape \(16,\) or \(4, 4\)"),
+                         (list(range(15)), r"'world_to_camera': 16 numbers or 4 rows of 4, not 15"),
+                         ([[1, 2], [3], [4], [5]], r"'world_to_camera'\[0\]: not a row of 4 numbers"),
                          ("0" * 16, r"'world_to_camera': cannot use a str here")]:
         with pytest.raises(tgpt.Error, match=message):
             tgpt.write_frame(str(tmp_path / "m.exr"), frame, {"world_to_camera": bad})

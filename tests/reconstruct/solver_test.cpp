@@ -347,10 +347,14 @@ TEST(Solver, SettingsBecomeOptionsOfTheChosenSolver) {
   for (const char* solver : {"cg", "irls", "admm", "pdhg"}) {
     SolverSettings good;
     good.solver = solver;
-    good.preconditioner = "jacobi";
+    good.preconditioner = "none";  // no solver's default
     good.tolerance = 1e-4;
     good.max_iterations = 9;
-    EXPECT_TRUE(MakeSolverOptions(good, &o).ok()) << solver;
+    ASSERT_TRUE(MakeSolverOptions(good, &o).ok()) << solver;
+    EXPECT_EQ(o.cg.preconditioner, PreconditionerType::kNone);
+    EXPECT_EQ(o.irls.preconditioner, PreconditionerType::kNone);
+    EXPECT_EQ(o.admm.x_update.preconditioner, PreconditionerType::kNone);
+    EXPECT_EQ(o.pdhg.l2_start.preconditioner, PreconditionerType::kNone);
   }
   SolverSettings with_ceres;
   with_ceres.solver = "ceres";
