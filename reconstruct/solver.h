@@ -118,9 +118,9 @@ struct SolverInfo {
   // Whether --preconditioner applies: the solver runs cg, its own, irls'
   // inner one, or admm's x-updates' and pdhg's L2 start's, which run with
   // non-uniform weights (with uniform weights those two solve by DCT and
-  // use none). dct and ceres run no cg. (--tol and --max-iter
-  // apply to every solver but dct, which ignores them, so that one command
-  // line can run every solver.)
+  // use none). dct and ceres run no cg. (--tol and --max-iter apply to
+  // every solver but dct, which ignores them, so that one command line can
+  // run every solver.)
   bool preconditioned;
   // The memory estimate (EstimateSolveMemory): about how many floats per
   // unknown, and per residual row, one channel's solve allocates besides
@@ -159,8 +159,9 @@ struct SolverSettings {
   // cg tolerance, irls inner tolerance, admm relative and pdhg tolerance,
   // ceres function tolerance
   std::optional<double> tolerance;
-  std::optional<int> max_iterations;  // cg iterations, irls outer iterations, ceres iterations
-  std::optional<double> p;            // irls exponent
+  // cg iterations, irls outer iterations, admm, pdhg and ceres iterations
+  std::optional<int> max_iterations;
+  std::optional<double> p;  // irls exponent
 };
 
 /// Turns settings into validated options; an error names the flag at fault.
