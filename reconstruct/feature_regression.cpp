@@ -3,9 +3,11 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <type_traits>
 #include <utility>
 
 #include "io/stopwatch.h"
@@ -17,6 +19,59 @@ namespace {
 // Neighbours below this weight are skipped: exp(-d2 / 2) < 1e-4.
 constexpr float kMaxDistance2 = 18.42f;
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
+
+// exp(-d2 / 2) to about 2 float ulps, for d2 a float or a vector of them
+// (GCC's vector extension: the same operations lane by lane, so the same
+// bits either way). Ours rather than expf, which was a sixth of the default
+// reconstruction's time as one call per neighbour, and whose code glibc
+// picks by CPU: x = -d2 / 2 = n ln 2 + r, |r| <= ln 2 / 2, n rounded by
+// the 1.5 * 2^23 shifter (-ffp-contract=off keeps every step rounded as
+// written), e^r by its Taylor series to r^6 (error r^7 / 7! < 2^-24), and
+// 2^n from the exponent's bits. x is clamped to [-87, 0], so 2^n is a
+// normal float: a NaN d2 gives a finite weight, but such a neighbour is
+// beyond kMaxDistance2 and never added.
+template <typename F, typename I>
+[[gnu::always_inline]] inline void ExpMinusHalf(const F& d2, F* out) {
+  const F zero{}, lowest = zero - 87.0f, shifter = zero + 12582912.0f;
+  F x = -0.5f * d2;
+  x = x > lowest ? x : lowest;  // a NaN too
+  x = x < zero ? x : zero;
+  const F n = (x * 1.44269504f + shifter) - shifter;
+  const F r = (x - n * 0.693359375f) - n * -2.12194440e-4f;
+  F e = r * (1.0f / 720) + (1.0f / 120);
+  e = e * r + (1.0f / 24);
+  e = e * r + (1.0f / 6);
+  e = e * r + 0.5f;
+  e = e * r + 1.0f;
+  e = e * r + 1.0f;
+  I bits;
+  if constexpr (std::is_same_v<F, float>) {
+    bits = (I(n) + 127) << 23;
+  } else {
+    bits = (__builtin_convertvector(n, I) + 127) << 23;
+  }
+  F scale;
+  static_assert(sizeof(bits) == sizeof(scale));
+  std::memcpy(&scale, &bits, sizeof(scale));
+  *out = e * scale;
+}
+
+// The weights of kWeightLanes neighbours from their squared distances.
+constexpr int kWeightLanes = 8;
+template <bool kAvx2>
+[[gnu::always_inline]] inline void NeighbourWeights(const float* d2, float* weight) {
+  if constexpr (kAvx2) {
+    using Floats = float __attribute__((vector_size(32)));
+    using Ints = int32_t __attribute__((vector_size(32)));
+    static_assert(sizeof(Floats) == kWeightLanes * sizeof(float));
+    Floats v, w;
+    std::memcpy(&v, d2, sizeof(v));
+    ExpMinusHalf<Floats, Ints>(v, &w);
+    std::memcpy(weight, &w, sizeof(w));
+  } else {
+    for (int j = 0; j < kWeightLanes; ++j) ExpMinusHalf<float, int32_t>(d2[j], &weight[j]);
+  }
+}
 
 // Calls f(y) for every row, in parallel (rows are independent).
 template <typename F>
@@ -215,6 +270,7 @@ struct Packed {
 };
 
 static_assert(sizeof(Packed) == kRegressionBytesPerPixel, "the memory estimate's share");
+static_assert(offsetof(Packed, t) + 4 * sizeof(float) <= sizeof(Packed), "Fit::Widen reads 4");
 
 float LogDepth(float d) { return std::log(std::max(d, 1e-20f)); }
 
@@ -343,17 +399,22 @@ struct Fit {
     c_min = kInfinity;
   }
 
-  // Adds neighbour q of centre p. The two forms give the same bits (see
+  // The 4 floats of `q` from byte `offset` on, as doubles (exact). Packed's
+  // arrays of 3 are read with the float after them, a lane the caller
+  // replaces. (An out parameter: a returned 32-byte vector would change the
+  // ABI of code compiled without AVX, -Wpsabi.)
+  [[gnu::always_inline]] static void Widen(const Packed& q, size_t offset, Lanes* out) {
+    using Floats = float __attribute__((vector_size(16)));
+    Floats f;
+    std::memcpy(&f, reinterpret_cast<const char*>(&q) + offset, sizeof(f));
+    *out = __builtin_convertvector(f, Lanes);
+  }
+
+  // Adds neighbour q of centre p with its weight (NeighbourWeights). The
+  // two forms give the same bits (see
   // the struct's comment); kAvx2 is for code compiled for AVX2 (AddBoxAvx2).
   template <bool kAvx2>
-  [[gnu::always_inline]] void Add(const Packed& p, const Packed& q) {
-    float d2 = 0;
-    for (int k = 0; k < 7; ++k) {
-      const float d = p.dist[k] - q.dist[k];
-      d2 += d * d;
-    }
-    if (!(d2 <= kMaxDistance2)) return;
-    const double weight = std::exp(-0.5f * d2);  // float exp: the weight needs no more
+  [[gnu::always_inline]] void Add(const Packed& p, const Packed& q, double weight) {
     if constexpr (!kAvx2) {
       // SSE2: A's upper triangle and b alone (on two-lane vectors the
       // lower triangle and the pads would cost more than they save).
@@ -370,19 +431,24 @@ struct Fit {
         for (int c = 0; c < 3; ++c) b(r, c) += wz * double(q.t[c]);
       }
     } else {
-      // AVX2: whole rows, (w z_r) (z, 0..., t, 0), in vectors of 4.
-      Lanes v[kVectors];
-      v[0] = Lanes{1.0,
-                   double(q.reg[0]) - p.reg[0],
-                   double(q.reg[1]) - p.reg[1],
-                   double(q.reg[2]) - p.reg[2]};
+      // AVX2: whole rows, (w z_r) (z, 0..., t, 0), in vectors of 4. Each
+      // vector is made from 4 floats of Packed converted at once, not from
+      // scalars: built lane by lane, it went through the stack, and reading
+      // it back as a whole waited on four stores (store forwarding fails),
+      // which was most of this loop's time. The lanes' values, and so the
+      // bits, are those of the scalar form.
+      const Lanes one{1.0, 1.0, 1.0, 1.0}, zero{};
+      Lanes qv, pv, v[kVectors];
+      Widen(q, offsetof(Packed, reg), &qv);
+      Widen(p, offsetof(Packed, reg), &pv);
+      v[0] = __builtin_shufflevector(qv - pv, one, 4, 0, 1, 2);  // (1, z_1, z_2, z_3)
       if constexpr (M > 4) {
-        v[1] = Lanes{double(q.dist[0]) - p.dist[0],
-                     double(q.dist[1]) - p.dist[1],
-                     double(q.dist[2]) - p.dist[2],
-                     0.0};
+        Widen(q, offsetof(Packed, dist), &qv);
+        Widen(p, offsetof(Packed, dist), &pv);
+        v[1] = __builtin_shufflevector(qv - pv, zero, 0, 1, 2, 4);  // (z_4, z_5, z_6, 0)
       }
-      v[kVectors - 1] = Lanes{double(q.t[0]), double(q.t[1]), double(q.t[2]), 0.0};
+      Widen(q, offsetof(Packed, t), &qv);
+      v[kVectors - 1] = __builtin_shufflevector(qv, zero, 0, 1, 2, 4);  // (t, 0)
       for (int r = 0; r < m; ++r) {
         const double wz = weight * v[r / 4][r % 4];
         // From the vector holding column r on: those before it are all in
@@ -466,15 +532,35 @@ struct Box {
   int width, height, cx, cy, r;
 };
 
-// Adds the box's pixels to the fit of `centre`. Inlined into one function
-// per instruction set (below).
+// The squared distance between two pixels' weight features.
+[[gnu::always_inline]] inline float Distance2(const Packed& p, const Packed& q) {
+  float d2 = 0;
+  for (int k = 0; k < 7; ++k) {
+    const float d = p.dist[k] - q.dist[k];
+    d2 += d * d;
+  }
+  return d2;
+}
+
+// Adds the box's pixels to the fit of `centre`, 8 neighbours of a row at a
+// time: their distances, their weights (NeighbourWeights, in vectors with
+// AVX2), then those within kMaxDistance2. Inlined into one function per
+// instruction set (below).
 template <bool kAvx2, typename Fit>
 [[gnu::always_inline]] inline void AddBoxRows(const Box& box, const Packed& centre, Fit* fit) {
   const int y0 = std::max(0, box.cy - box.r), y1 = std::min(box.height - 1, box.cy + box.r);
   const int x0 = std::max(0, box.cx - box.r), x1 = std::min(box.width - 1, box.cx + box.r);
   for (int y = y0; y <= y1; ++y) {
     const Packed* row = box.frame.data() + int64_t(y) * box.width;
-    for (int x = x0; x <= x1; ++x) fit->template Add<kAvx2>(centre, row[x]);
+    for (int x = x0; x <= x1; x += kWeightLanes) {
+      const int n = std::min(kWeightLanes, x1 + 1 - x);
+      alignas(32) float d2[kWeightLanes] = {}, weight[kWeightLanes];
+      for (int j = 0; j < n; ++j) d2[j] = Distance2(centre, row[x + j]);
+      NeighbourWeights<kAvx2>(d2, weight);
+      for (int j = 0; j < n; ++j) {
+        if (d2[j] <= kMaxDistance2) fit->template Add<kAvx2>(centre, row[x + j], weight[j]);
+      }
+    }
   }
 }
 
@@ -825,6 +911,12 @@ bool Supported(FitKernel kernel) {
 #else
   return kernel == FitKernel::kBaseline;
 #endif
+}
+
+float NeighbourWeight(float d2) {
+  float w;
+  ExpMinusHalf<float, int32_t>(d2, &w);
+  return w;
 }
 
 FitKernel BestFitKernel() {

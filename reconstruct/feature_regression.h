@@ -172,9 +172,10 @@ namespace internal {
 
 /// The instruction set of the fits' accumulation loop (AVX2: x86-64 only).
 /// The kernel does not change the bits (the same products and sums in the
-/// same order, no FMA; a test compares them). The weights' expf and the
-/// depth's logf are glibc's, which picks its code by CPU, so an output is
-/// not promised to be the same bits on every CPU.
+/// same order, no FMA; a test compares them). The weights' exponential is
+/// ours (NeighbourWeight), but the depth's logf is glibc's, which picks its
+/// code by CPU, so an output is not promised to be the same bits on every
+/// CPU.
 enum class FitKernel { kBaseline, kAvx2 };
 
 /// Whether this CPU can run the kernel (kBaseline: always).
@@ -205,6 +206,12 @@ Status FitEquations(const FeatureRegressionOptions& options,
                     std::span<const std::vector<float>> x,
                     FitKernel kernel,
                     std::vector<double>* equations);
+
+/// A neighbour's weight exp(-d2 / 2) from its squared feature distance d2,
+/// as the fits compute it in every kernel: a polynomial within 3e-7 of the
+/// exponential over the weights' range, exactly 1 at d2 = 0 (the same bits
+/// on every CPU, unlike expf). Exposed for its test.
+float NeighbourWeight(float d2);
 
 /// spread = 1.4826 median over the 5x5 box of |c - x| (clipped to the
 /// image; of an even count, the upper middle value): the colour's noise

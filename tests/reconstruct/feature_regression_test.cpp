@@ -143,6 +143,32 @@ TEST(FeatureRegression, RobustSpreadIsTheBoxMedianOfEveryPixel) {
   }
 }
 
+TEST(FeatureRegression, TheWeightIsTheExponentialToAFewUlps) {
+  // exp(-d2 / 2) over the weights' range, d2 in [0, 18.42] (beyond it a
+  // neighbour is skipped), against the double exponential; 1 at 0; never
+  // rising with the distance; finite for any input, NaN and infinities too
+  // (a distance is never negative, but no input may overflow 2^n).
+  EXPECT_EQ(internal::NeighbourWeight(0.0f), 1.0f);
+  double worst = 0;
+  float previous = 1.0f;
+  for (int i = 0; i <= 200000; ++i) {
+    const float d2 = 18.42f * float(i) / 200000;
+    const float w = internal::NeighbourWeight(d2);
+    const double exact = std::exp(-0.5 * double(d2));
+    worst = std::max(worst, std::abs(double(w) - exact) / exact);
+    ASSERT_LE(w, previous) << "d2 " << d2;
+    previous = w;
+  }
+  EXPECT_LT(worst, 3e-7) << "largest relative error";
+  for (float d2 : {std::numeric_limits<float>::quiet_NaN(),
+                   std::numeric_limits<float>::infinity(),
+                   -std::numeric_limits<float>::infinity(),
+                   1e30f,
+                   -1e30f}) {
+    EXPECT_TRUE(std::isfinite(internal::NeighbourWeight(d2))) << d2;
+  }
+}
+
 TEST(FeatureRegression, RecoversAPiecewiseConstantImageWhoseEdgesAreFeatureEdges) {
   // Noise-free colour: each surface's fit sees only itself, so the output is
   // the colour exactly, whatever the answer's blurred edge says.
