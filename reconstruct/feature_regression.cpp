@@ -20,16 +20,21 @@ namespace {
 constexpr float kMaxDistance2 = 18.42f;
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
 
-// exp(-d2 / 2) to about 2 float ulps, for d2 a float or a vector of them
-// (GCC's vector extension: the same operations lane by lane, so the same
-// bits either way). Ours rather than expf, which was a sixth of the default
-// reconstruction's time as one call per neighbour, and whose code glibc
-// picks by CPU: x = -d2 / 2 = n ln 2 + r, |r| <= ln 2 / 2, n rounded by
-// the 1.5 * 2^23 shifter (-ffp-contract=off keeps every step rounded as
-// written), e^r by its Taylor series to r^6 (error r^7 / 7! < 2^-24), and
-// 2^n from the exponent's bits. x is clamped to [-87, 0], so 2^n is a
-// normal float: a NaN d2 gives a finite weight, but such a neighbour is
-// beyond kMaxDistance2 and never added.
+// GCC's vector extension: 4 and 8 floats (16 and 32 bytes), 8 ints.
+using Floats4 = float __attribute__((vector_size(16)));
+using Floats8 = float __attribute__((vector_size(32)));
+using Ints8 = int32_t __attribute__((vector_size(32)));
+
+// exp(-d2 / 2) to about 1 float ulp, for d2 a float or a Floats8 (the same
+// operations lane by lane, so the same bits either way). Ours rather than
+// expf, which the default reconstruction called once per neighbour, and
+// whose code glibc picks by CPU: x = -d2 / 2 = n ln 2 + r, |r| <= ln 2 / 2,
+// n rounded by the 1.5 * 2^23 shifter (-ffp-contract=off keeps every step
+// rounded as written), e^r by its Taylor series to r^7 (error r^8 / 8! <
+// 2^-26), and 2^n from the exponent's bits. x is clamped to [-87, 0], so
+// 2^n is a normal float and the conversion to int is defined: a NaN d2
+// gives a finite weight, but such a neighbour is beyond kMaxDistance2 and
+// never added.
 template <typename F, typename I>
 [[gnu::always_inline]] inline void ExpMinusHalf(const F& d2, F* out) {
   const F zero{}, lowest = zero - 87.0f, shifter = zero + 12582912.0f;
@@ -38,7 +43,8 @@ template <typename F, typename I>
   x = x < zero ? x : zero;
   const F n = (x * 1.44269504f + shifter) - shifter;
   const F r = (x - n * 0.693359375f) - n * -2.12194440e-4f;
-  F e = r * (1.0f / 720) + (1.0f / 120);
+  F e = r * (1.0f / 5040) + (1.0f / 720);
+  e = e * r + (1.0f / 120);
   e = e * r + (1.0f / 24);
   e = e * r + (1.0f / 6);
   e = e * r + 0.5f;
@@ -61,12 +67,10 @@ constexpr int kWeightLanes = 8;
 template <bool kAvx2>
 [[gnu::always_inline]] inline void NeighbourWeights(const float* d2, float* weight) {
   if constexpr (kAvx2) {
-    using Floats = float __attribute__((vector_size(32)));
-    using Ints = int32_t __attribute__((vector_size(32)));
-    static_assert(sizeof(Floats) == kWeightLanes * sizeof(float));
-    Floats v, w;
+    static_assert(sizeof(Floats8) == kWeightLanes * sizeof(float));
+    Floats8 v, w;
     std::memcpy(&v, d2, sizeof(v));
-    ExpMinusHalf<Floats, Ints>(v, &w);
+    ExpMinusHalf<Floats8, Ints8>(v, &w);
     std::memcpy(weight, &w, sizeof(w));
   } else {
     for (int j = 0; j < kWeightLanes; ++j) ExpMinusHalf<float, int32_t>(d2[j], &weight[j]);
@@ -270,7 +274,6 @@ struct Packed {
 };
 
 static_assert(sizeof(Packed) == kRegressionBytesPerPixel, "the memory estimate's share");
-static_assert(offsetof(Packed, t) + 4 * sizeof(float) <= sizeof(Packed), "Fit::Widen reads 4");
 
 float LogDepth(float d) { return std::log(std::max(d, 1e-20f)); }
 
@@ -399,20 +402,21 @@ struct Fit {
     c_min = kInfinity;
   }
 
-  // The 4 floats of `q` from byte `offset` on, as doubles (exact). Packed's
+  // The 4 floats of `q` from byte kOffset on, as doubles (exact). Packed's
   // arrays of 3 are read with the float after them, a lane the caller
   // replaces. (An out parameter: a returned 32-byte vector would change the
   // ABI of code compiled without AVX, -Wpsabi.)
-  [[gnu::always_inline]] static void Widen(const Packed& q, size_t offset, Lanes* out) {
-    using Floats = float __attribute__((vector_size(16)));
-    Floats f;
-    std::memcpy(&f, reinterpret_cast<const char*>(&q) + offset, sizeof(f));
+  template <size_t kOffset>
+  [[gnu::always_inline]] static void Widen(const Packed& q, Lanes* out) {
+    static_assert(kOffset + sizeof(Floats4) <= sizeof(Packed), "inside the pixel");
+    Floats4 f;
+    std::memcpy(&f, reinterpret_cast<const char*>(&q) + kOffset, sizeof(f));
     *out = __builtin_convertvector(f, Lanes);
   }
 
   // Adds neighbour q of centre p with its weight (NeighbourWeights). The
-  // two forms give the same bits (see
-  // the struct's comment); kAvx2 is for code compiled for AVX2 (AddBoxAvx2).
+  // two forms give the same bits (see the struct's comment); kAvx2 is for
+  // code compiled for AVX2 (AddBoxAvx2).
   template <bool kAvx2>
   [[gnu::always_inline]] void Add(const Packed& p, const Packed& q, double weight) {
     if constexpr (!kAvx2) {
@@ -434,20 +438,22 @@ struct Fit {
       // AVX2: whole rows, (w z_r) (z, 0..., t, 0), in vectors of 4. Each
       // vector is made from 4 floats of Packed converted at once, not from
       // scalars: built lane by lane, it went through the stack, and reading
-      // it back as a whole waited on four stores (store forwarding fails),
-      // which was most of this loop's time. The lanes' values, and so the
-      // bits, are those of the scalar form.
+      // it back as a whole waited on four stores (store forwarding fails).
+      // A profile put most of the loop's samples on those reads, mostly
+      // the latency of the expf behind them (docs/benchmarks.md, session
+      // 27). The lanes' values, and so the bits, are those of the scalar
+      // form.
       const Lanes one{1.0, 1.0, 1.0, 1.0}, zero{};
       Lanes qv, pv, v[kVectors];
-      Widen(q, offsetof(Packed, reg), &qv);
-      Widen(p, offsetof(Packed, reg), &pv);
+      Widen<offsetof(Packed, reg)>(q, &qv);
+      Widen<offsetof(Packed, reg)>(p, &pv);
       v[0] = __builtin_shufflevector(qv - pv, one, 4, 0, 1, 2);  // (1, z_1, z_2, z_3)
       if constexpr (M > 4) {
-        Widen(q, offsetof(Packed, dist), &qv);
-        Widen(p, offsetof(Packed, dist), &pv);
+        Widen<offsetof(Packed, dist)>(q, &qv);
+        Widen<offsetof(Packed, dist)>(p, &pv);
         v[1] = __builtin_shufflevector(qv - pv, zero, 0, 1, 2, 4);  // (z_4, z_5, z_6, 0)
       }
-      Widen(q, offsetof(Packed, t), &qv);
+      Widen<offsetof(Packed, t)>(q, &qv);
       v[kVectors - 1] = __builtin_shufflevector(qv, zero, 0, 1, 2, 4);  // (t, 0)
       for (int r = 0; r < m; ++r) {
         const double wz = weight * v[r / 4][r % 4];
@@ -913,14 +919,14 @@ bool Supported(FitKernel kernel) {
 #endif
 }
 
+FitKernel BestFitKernel() {
+  return Supported(FitKernel::kAvx2) ? FitKernel::kAvx2 : FitKernel::kBaseline;
+}
+
 float NeighbourWeight(float d2) {
   float w;
   ExpMinusHalf<float, int32_t>(d2, &w);
   return w;
-}
-
-FitKernel BestFitKernel() {
-  return Supported(FitKernel::kAvx2) ? FitKernel::kAvx2 : FitKernel::kBaseline;
 }
 
 namespace {

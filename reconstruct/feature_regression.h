@@ -208,9 +208,9 @@ Status FitEquations(const FeatureRegressionOptions& options,
                     std::vector<double>* equations);
 
 /// A neighbour's weight exp(-d2 / 2) from its squared feature distance d2,
-/// as the fits compute it in every kernel: a polynomial within 3e-7 of the
-/// exponential over the weights' range, exactly 1 at d2 = 0 (the same bits
-/// on every CPU, unlike expf). Exposed for its test.
+/// as the fits compute it in every kernel: a polynomial whose relative error
+/// is below 1.5e-7 over the weights' range, exactly 1 at d2 = 0 (the same
+/// bits on every CPU, unlike expf). Exposed for its test.
 float NeighbourWeight(float d2);
 
 /// spread = 1.4826 median over the 5x5 box of |c - x| (clipped to the

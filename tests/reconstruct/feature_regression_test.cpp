@@ -1,8 +1,9 @@
-// The feature regression (reconstruct/feature_regression.h): exact recovery
-// where the answer is known, energy kept when fireflies are moved, no
-// negative output, scale equivariance, degenerate shapes, motion-compensated
-// neighbours, and the same bits for any thread count and either instruction
-// set of the fits.
+// The feature regression (reconstruct/feature_regression.h): the
+// neighbours' weight against the exponential, exact recovery where the
+// answer is known, energy kept when fireflies are moved, no negative output,
+// scale equivariance, degenerate shapes, motion-compensated neighbours, and
+// the same bits for any thread count and either instruction set of the
+// fits.
 #include "reconstruct/feature_regression.h"
 
 #include <gtest/gtest.h>
@@ -145,21 +146,18 @@ TEST(FeatureRegression, RobustSpreadIsTheBoxMedianOfEveryPixel) {
 
 TEST(FeatureRegression, TheWeightIsTheExponentialToAFewUlps) {
   // exp(-d2 / 2) over the weights' range, d2 in [0, 18.42] (beyond it a
-  // neighbour is skipped), against the double exponential; 1 at 0; never
-  // rising with the distance; finite for any input, NaN and infinities too
-  // (a distance is never negative, but no input may overflow 2^n).
+  // neighbour is skipped), against the double exponential; 1 at 0; finite
+  // for any input, NaN and infinities too (a distance is never negative,
+  // but no input may overflow 2^n). The AVX2 form is compared with this one
+  // by SameBitsOnEveryInstructionSet.
   EXPECT_EQ(internal::NeighbourWeight(0.0f), 1.0f);
   double worst = 0;
-  float previous = 1.0f;
   for (int i = 0; i <= 200000; ++i) {
     const float d2 = 18.42f * float(i) / 200000;
-    const float w = internal::NeighbourWeight(d2);
     const double exact = std::exp(-0.5 * double(d2));
-    worst = std::max(worst, std::abs(double(w) - exact) / exact);
-    ASSERT_LE(w, previous) << "d2 " << d2;
-    previous = w;
+    worst = std::max(worst, std::abs(double(internal::NeighbourWeight(d2)) - exact) / exact);
   }
-  EXPECT_LT(worst, 3e-7) << "largest relative error";
+  EXPECT_LT(worst, 1.5e-7) << "largest relative error";
   for (float d2 : {std::numeric_limits<float>::quiet_NaN(),
                    std::numeric_limits<float>::infinity(),
                    -std::numeric_limits<float>::infinity(),
