@@ -62,10 +62,12 @@ template <typename F, typename I>
   *out = e * scale;
 }
 
-// The weights of kWeightLanes neighbours from their squared distances.
+// The weights of the first n <= kWeightLanes neighbours from their squared
+// distances: all kWeightLanes lanes in one vector with AVX2 (the padding
+// lanes' weights are never read), the n alone one at a time without.
 constexpr int kWeightLanes = 8;
 template <bool kAvx2>
-[[gnu::always_inline]] inline void NeighbourWeights(const float* d2, float* weight) {
+[[gnu::always_inline]] inline void NeighbourWeights(const float* d2, int n, float* weight) {
   if constexpr (kAvx2) {
     static_assert(sizeof(Floats8) == kWeightLanes * sizeof(float));
     Floats8 v, w;
@@ -73,7 +75,7 @@ template <bool kAvx2>
     ExpMinusHalf<Floats8, Ints8>(v, &w);
     std::memcpy(weight, &w, sizeof(w));
   } else {
-    for (int j = 0; j < kWeightLanes; ++j) ExpMinusHalf<float, int32_t>(d2[j], &weight[j]);
+    for (int j = 0; j < n; ++j) ExpMinusHalf<float, int32_t>(d2[j], &weight[j]);
   }
 }
 
@@ -562,7 +564,7 @@ template <bool kAvx2, typename Fit>
       const int n = std::min(kWeightLanes, x1 + 1 - x);
       alignas(32) float d2[kWeightLanes] = {}, weight[kWeightLanes];
       for (int j = 0; j < n; ++j) d2[j] = Distance2(centre, row[x + j]);
-      NeighbourWeights<kAvx2>(d2, weight);
+      NeighbourWeights<kAvx2>(d2, n, weight);
       for (int j = 0; j < n; ++j) {
         if (d2[j] <= kMaxDistance2) fit->template Add<kAvx2>(centre, row[x + j], weight[j]);
       }
