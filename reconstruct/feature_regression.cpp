@@ -404,10 +404,9 @@ struct Fit {
     c_min = kInfinity;
   }
 
-  // The 4 floats of `q` from byte kOffset on, as doubles (exact). Packed's
-  // arrays of 3 are read with the float after them, a lane the caller
-  // replaces. (An out parameter: a returned 32-byte vector would change the
-  // ABI of code compiled without AVX, -Wpsabi.)
+  // The 4 floats of `q` from byte kOffset on, as doubles (exact). The
+  // caller uses 3 of them and replaces the 4th lane. (An out parameter: a returned 32-byte vector
+  // would change the ABI of code compiled without AVX, -Wpsabi.)
   template <size_t kOffset>
   [[gnu::always_inline]] static void Widen(const Packed& q, Lanes* out) {
     static_assert(kOffset + sizeof(Floats4) <= sizeof(Packed), "inside the pixel");
@@ -441,10 +440,11 @@ struct Fit {
       // vector is made from 4 floats of Packed converted at once, not from
       // scalars: built lane by lane, it went through the stack, and reading
       // it back as a whole waited on four stores (store forwarding fails).
-      // A profile put most of the loop's samples on those reads, mostly
-      // the latency of the expf behind them (docs/benchmarks.md, session
-      // 27). The lanes' values, and so the bits, are those of the scalar
-      // form.
+      // Before 90f4249 a profile put most of the loop's samples on those
+      // reads; widening alone gained 3%, so most of it was the latency of
+      // the per-neighbour expf then behind them (docs/benchmarks.md,
+      // session 27). The lanes' values, and so the bits, are those of the
+      // scalar form.
       const Lanes one{1.0, 1.0, 1.0, 1.0}, zero{};
       Lanes qv, pv, v[kVectors];
       Widen<offsetof(Packed, reg)>(q, &qv);
