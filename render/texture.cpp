@@ -53,6 +53,18 @@ std::filesystem::path Resolved(const std::filesystem::path& folder) {
 
 int Wrap(int i, int n) { return ((i % n) + n) % n; }
 
+// floor(f) mod n, in [0, n), for f the integer-valued floor of a texel
+// coordinate. Within a period or so of [0, n), where nearly every lookup
+// falls, without a division: fmod and the two remainders of Wrap cost
+// about as much as the rest of a bilinear lookup. Elsewhere fmod keeps the
+// int conversion in range (f may be any finite double).
+int WrapFloor(double f, int n) {
+  if (f >= 0 && f < n) return int(f);
+  if (f >= -n && f < 0) return int(f) + n;
+  if (f >= 0 && f < 2.0 * n) return int(f) - n;
+  return Wrap(int(std::fmod(f, double(n))), n);
+}
+
 }  // namespace
 
 namespace internal {
@@ -192,12 +204,9 @@ Vec3 Texture::Bilinear(const Level& level, double u, double v) const {
   const double x = u * level.width - 0.5, y = v * level.height - 0.5;
   const double fx = std::floor(x), fy = std::floor(y);
   const double tx = x - fx, ty = y - fy;
-  // floor of a finite uv far outside [0, 1) stays exact enough in double;
-  // fmod keeps the int conversion in range.
-  const int ix = int(std::fmod(fx, double(level.width))),
-            iy = int(std::fmod(fy, double(level.height)));
-  const int x0 = Wrap(ix, level.width), x1 = Wrap(ix + 1, level.width);
-  const int y0 = Wrap(iy, level.height), y1 = Wrap(iy + 1, level.height);
+  // floor of a finite uv far outside [0, 1) stays exact enough in double.
+  const int x0 = WrapFloor(fx, level.width), y0 = WrapFloor(fy, level.height);
+  const int x1 = x0 + 1 < level.width ? x0 + 1 : 0, y1 = y0 + 1 < level.height ? y0 + 1 : 0;
   auto at = [&](int xx, int yy) {
     const float* p = &level.rgb[(size_t(yy) * level.width + xx) * 3];
     return Vec3(p[0], p[1], p[2]);
