@@ -30,105 +30,122 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   light_cdf_.clear();
   light_total_ = 0;
   light_pdf_of_.assign(scene.objects.size(), {});
-  std::vector<double> light_weights, light_areas;
+  EmitterTriangles emitters;
   for (size_t o = 0; o < scene.objects.size(); ++o) {
-    const Object& obj = scene.objects[o];
-    const Mat4 m = obj.TransformAt(time);
-    const Mat4 inv = m.AffineInverse();
-    transforms_[o] = m;
-    WorldMesh& wm = meshes_[o];
-    wm.mesh = &obj.mesh;
-    wm.positions.resize(obj.mesh.positions.size());
-    for (size_t v = 0; v < wm.positions.size(); ++v) {
-      const Vec3 p = m.Point(obj.mesh.positions[v]);
-      if (!(std::max({std::abs(p.x), std::abs(p.y), std::abs(p.z)}) <= kMaxWorldCoordinate)) {
-        return Errorf(
-            "{}: objects[{}] ('{}') has a vertex at ({}, {}, {}) at time {}, beyond ±{} "
-            "(too large to trace in float)",
-            scene.path,
-            o,
-            obj.name,
-            p.x,
-            p.y,
-            p.z,
-            time,
-            kMaxWorldCoordinate);
-      }
-      wm.positions[v] = p;
-    }
-    wm.normals.resize(obj.mesh.normals.size());
-    for (size_t v = 0; v < wm.normals.size(); ++v) {
-      // Normals transform by the inverse transpose.
-      const Vec3& n = obj.mesh.normals[v];
-      wm.normals[v] = Normalize({inv(0, 0) * n.x + inv(1, 0) * n.y + inv(2, 0) * n.z,
-                                 inv(0, 1) * n.x + inv(1, 1) * n.y + inv(2, 1) * n.z,
-                                 inv(0, 2) * n.x + inv(1, 2) * n.y + inv(2, 2) * n.z});
-    }
-    wm.face_normals.resize(obj.mesh.triangles.size());
-    for (size_t t = 0; t < obj.mesh.triangles.size(); ++t) {
-      const auto& tri = obj.mesh.triangles[t];
-      const Vec3& p0 = wm.positions[tri[0]];
-      wm.face_normals[t] = Normalize(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
-    }
-    // Texture coordinates are read by textures alone (SurfaceAlbedo), so
-    // hits on an untextured object skip them and their footprint (a square
-    // root and a division per hit).
-    const bool textured = scene.materials[size_t(obj.material)].texture != nullptr;
-    wm.uv_scale.assign(textured && !obj.mesh.uvs.empty() ? obj.mesh.triangles.size() : 0, 0.0);
-    for (size_t t = 0; t < wm.uv_scale.size(); ++t) {
-      const auto& tri = obj.mesh.triangles[t];
-      const auto& a = obj.mesh.uvs[tri[0]];
-      const auto& b = obj.mesh.uvs[tri[1]];
-      const auto& c = obj.mesh.uvs[tri[2]];
-      const double uv_area =
-          0.5 * std::abs((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]));
-      const Vec3& p0 = wm.positions[tri[0]];
-      const double area = 0.5 * Length(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
-      wm.uv_scale[t] = area > 0 ? std::sqrt(uv_area / area) : 0.0;
-    }
-    RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
-    float* vb = static_cast<float*>(rtcSetNewGeometryBuffer(geom,
-                                                            RTC_BUFFER_TYPE_VERTEX,
-                                                            0,
-                                                            RTC_FORMAT_FLOAT3,
-                                                            3 * sizeof(float),
-                                                            wm.positions.size()));
-    unsigned* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(geom,
-                                                                  RTC_BUFFER_TYPE_INDEX,
-                                                                  0,
-                                                                  RTC_FORMAT_UINT3,
-                                                                  3 * sizeof(unsigned),
-                                                                  obj.mesh.triangles.size()));
-    if (vb == nullptr || ib == nullptr) {
-      rtcReleaseGeometry(geom);
-      return Errorf("embree: out of memory for object '{}'", obj.name);
-    }
-    for (size_t v = 0; v < wm.positions.size(); ++v) {
-      vb[3 * v] = float(wm.positions[v].x), vb[3 * v + 1] = float(wm.positions[v].y),
-             vb[3 * v + 2] = float(wm.positions[v].z);
-    }
-    for (size_t t = 0; t < obj.mesh.triangles.size(); ++t) {
-      for (int k = 0; k < 3; ++k) ib[3 * t + size_t(k)] = obj.mesh.triangles[t][size_t(k)];
-    }
-    rtcCommitGeometry(geom);
-    rtcAttachGeometryByID(scene_, geom, unsigned(o));
-    rtcReleaseGeometry(geom);
-    if (obj.is_emissive()) {
-      light_pdf_of_[o].assign(obj.mesh.triangles.size(), 0.0);
-      for (size_t t = 0; t < obj.mesh.triangles.size(); ++t) {
-        const auto& tri = obj.mesh.triangles[t];
-        const double area = 0.5 * Length(Cross(wm.positions[tri[1]] - wm.positions[tri[0]],
-                                               wm.positions[tri[2]] - wm.positions[tri[0]]));
-        if (!(area > 0)) continue;
-        const double weight = area * obj.emission.MaxComponent();
-        light_total_ += weight;
-        lights_.push_back({int(o), int(t)});
-        light_cdf_.push_back(light_total_);
-        light_weights.push_back(weight);
-        light_areas.push_back(area);
-      }
-    }
+    if (Status s = PlaceObject(scene, o); !s.ok()) return s;
+    if (Status s = AttachObject(o); !s.ok()) return s;
+    if (scene.objects[o].is_emissive()) AddEmitter(o, &emitters);
   }
+  AddEnvironment(scene);
+  for (size_t k = 0; k < lights_.size(); ++k) {
+    const auto [o, t] = lights_[k];
+    light_pdf_of_[size_t(o)][size_t(t)] = (emitters.weights[k] / light_total_) / emitters.areas[k];
+  }
+  rtcCommitScene(scene_);
+  const RTCError error = rtcGetDeviceError(device_);
+  if (error != RTC_ERROR_NONE) return Errorf("embree: scene build failed (error {})", int(error));
+  return Status::Ok();
+}
+
+Status EmbreeScene::PlaceObject(const SceneDescription& scene, size_t o) {
+  const Object& obj = scene.objects[o];
+  const Mat4 m = obj.TransformAt(time_);
+  const Mat4 inv = m.AffineInverse();
+  transforms_[o] = m;
+  WorldMesh& wm = meshes_[o];
+  wm.mesh = &obj.mesh;
+  wm.positions.resize(obj.mesh.positions.size());
+  for (size_t v = 0; v < wm.positions.size(); ++v) {
+    const Vec3 p = m.Point(obj.mesh.positions[v]);
+    if (!(std::max({std::abs(p.x), std::abs(p.y), std::abs(p.z)}) <= kMaxWorldCoordinate)) {
+      return Errorf(
+          "{}: objects[{}] ('{}') has a vertex at ({}, {}, {}) at time {}, beyond ±{} "
+          "(too large to trace in float)",
+          scene.path,
+          o,
+          obj.name,
+          p.x,
+          p.y,
+          p.z,
+          time_,
+          kMaxWorldCoordinate);
+    }
+    wm.positions[v] = p;
+  }
+  wm.normals.resize(obj.mesh.normals.size());
+  for (size_t v = 0; v < wm.normals.size(); ++v) {
+    // Normals transform by the inverse transpose.
+    const Vec3& n = obj.mesh.normals[v];
+    wm.normals[v] = Normalize({inv(0, 0) * n.x + inv(1, 0) * n.y + inv(2, 0) * n.z,
+                               inv(0, 1) * n.x + inv(1, 1) * n.y + inv(2, 1) * n.z,
+                               inv(0, 2) * n.x + inv(1, 2) * n.y + inv(2, 2) * n.z});
+  }
+  wm.face_normals.resize(obj.mesh.triangles.size());
+  for (size_t t = 0; t < obj.mesh.triangles.size(); ++t) {
+    const auto& tri = obj.mesh.triangles[t];
+    const Vec3& p0 = wm.positions[tri[0]];
+    wm.face_normals[t] = Normalize(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
+  }
+  // Texture coordinates are read by textures alone (SurfaceAlbedo), so
+  // hits on an untextured object skip them and their footprint (a square
+  // root and a division per hit).
+  const bool textured = scene.materials[size_t(obj.material)].texture != nullptr;
+  wm.uv_scale.assign(textured && !obj.mesh.uvs.empty() ? obj.mesh.triangles.size() : 0, 0.0);
+  for (size_t t = 0; t < wm.uv_scale.size(); ++t) {
+    const auto& tri = obj.mesh.triangles[t];
+    const auto& a = obj.mesh.uvs[tri[0]];
+    const auto& b = obj.mesh.uvs[tri[1]];
+    const auto& c = obj.mesh.uvs[tri[2]];
+    const double uv_area =
+        0.5 * std::abs((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]));
+    const double area = TriangleArea(wm, t);
+    wm.uv_scale[t] = area > 0 ? std::sqrt(uv_area / area) : 0.0;
+  }
+  return Status::Ok();
+}
+
+Status EmbreeScene::AttachObject(size_t o) {
+  const WorldMesh& wm = meshes_[o];
+  const auto& triangles = wm.mesh->triangles;
+  RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
+  float* vb = static_cast<float*>(rtcSetNewGeometryBuffer(
+      geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), wm.positions.size()));
+  unsigned* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
+      geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), triangles.size()));
+  if (vb == nullptr || ib == nullptr) {
+    rtcReleaseGeometry(geom);
+    return Errorf("embree: out of memory for object '{}'", description_->objects[o].name);
+  }
+  for (size_t v = 0; v < wm.positions.size(); ++v) {
+    vb[3 * v] = float(wm.positions[v].x), vb[3 * v + 1] = float(wm.positions[v].y),
+           vb[3 * v + 2] = float(wm.positions[v].z);
+  }
+  for (size_t t = 0; t < triangles.size(); ++t) {
+    for (int k = 0; k < 3; ++k) ib[3 * t + size_t(k)] = triangles[t][size_t(k)];
+  }
+  rtcCommitGeometry(geom);
+  rtcAttachGeometryByID(scene_, geom, unsigned(o));
+  rtcReleaseGeometry(geom);
+  return Status::Ok();
+}
+
+void EmbreeScene::AddEmitter(size_t o, EmitterTriangles* emitters) {
+  const WorldMesh& wm = meshes_[o];
+  const double max_emission = description_->objects[o].emission.MaxComponent();
+  light_pdf_of_[o].assign(wm.mesh->triangles.size(), 0.0);
+  for (size_t t = 0; t < wm.mesh->triangles.size(); ++t) {
+    const double area = TriangleArea(wm, t);
+    if (!(area > 0)) continue;
+    const double weight = area * max_emission;
+    light_total_ += weight;
+    lights_.push_back({int(o), int(t)});
+    light_cdf_.push_back(light_total_);
+    emitters->weights.push_back(weight);
+    emitters->areas.push_back(area);
+  }
+}
+
+void EmbreeScene::AddEnvironment(const SceneDescription& scene) {
   // The environment map joins the lights by its power into the scene, as
   // pbrt-v4 counts it: the flux 4π² R² L̄ through a sphere of radius R
   // about the scene (SceneDescription::BoundingRadius, the same in every
@@ -136,24 +153,21 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   // L̄ its mean largest channel. Its probability is what the cumulative sum
   // gives it, so that a weight below the sum's rounding is never chosen.
   environment_probability_ = 0;
-  if (scene.environment.is_sampled()) {
-    const double r = scene.BoundingRadius();
-    const double weight = 4 * std::numbers::pi * r * r * scene.environment.MeanMaxRadiance();
-    if (weight > 0 && std::isfinite(weight)) {
-      const double before = light_total_;
-      light_total_ += weight;
-      light_cdf_.push_back(light_total_);
-      environment_probability_ = (light_total_ - before) / light_total_;
-    }
+  if (!scene.environment.is_sampled()) return;
+  const double r = scene.BoundingRadius();
+  const double weight = 4 * std::numbers::pi * r * r * scene.environment.MeanMaxRadiance();
+  if (weight > 0 && std::isfinite(weight)) {
+    const double before = light_total_;
+    light_total_ += weight;
+    light_cdf_.push_back(light_total_);
+    environment_probability_ = (light_total_ - before) / light_total_;
   }
-  for (size_t k = 0; k < lights_.size(); ++k) {
-    const auto [o, t] = lights_[k];
-    light_pdf_of_[size_t(o)][size_t(t)] = (light_weights[k] / light_total_) / light_areas[k];
-  }
-  rtcCommitScene(scene_);
-  const RTCError error = rtcGetDeviceError(device_);
-  if (error != RTC_ERROR_NONE) return Errorf("embree: scene build failed (error {})", int(error));
-  return Status::Ok();
+}
+
+double EmbreeScene::TriangleArea(const WorldMesh& wm, size_t t) {
+  const auto& tri = wm.mesh->triangles[t];
+  const Vec3& p0 = wm.positions[tri[0]];
+  return 0.5 * Length(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
 }
 
 SurfaceHit EmbreeScene::MakeHit(unsigned geom, unsigned prim, float uf, float vf, float t) const {

@@ -108,6 +108,20 @@ class EmbreeScene {
                                      // (no uvs, or an untextured material)
     const Mesh* mesh = nullptr;
   };
+  // The emissive triangles' weights (area x max emission) and areas, in
+  // the order of lights_, while Build normalises them.
+  struct EmitterTriangles {
+    std::vector<double> weights, areas;
+  };
+  // Build's steps for object o: its world mesh at time_ (an error for a
+  // vertex beyond kMaxWorldCoordinate), its Embree geometry, and its
+  // emissive triangles; then the environment map's share of the lights.
+  Status PlaceObject(const SceneDescription& scene, size_t o);
+  Status AttachObject(size_t o);
+  void AddEmitter(size_t o, EmitterTriangles* emitters);
+  void AddEnvironment(const SceneDescription& scene);
+  static double TriangleArea(const WorldMesh& wm, size_t t);
+
   RTCDevice device_ = nullptr;
   RTCScene scene_ = nullptr;
   std::vector<WorldMesh> meshes_;
