@@ -68,13 +68,74 @@ double CgSolver::TrueResidual(SystemView system, const float* x, double rhs_norm
   return std::sqrt(Dot(r, r, n)) / rhs_norm;
 }
 
+bool CgSolver::Iterate(
+    SystemView system, float* x, double rhs_norm, double* rel, int* iterations, double* pq) {
+  const int64_t n = op_->unknowns();
+  float* r = r_.data();
+  float* z = z_.data();
+  float* p = p_.data();
+  float* q = q_.data();
+  // With a diagonal preconditioner (none, jacobi) z = d r is never stored:
+  // each iteration is three passes, q = N p with <p, q>; x, r and the two
+  // inner products; p = d r + beta p.
+  const float* d = preconditioner_->inverse_diagonal();
+  const bool diagonal = d != nullptr;
+  double rz = 0;
+  if (diagonal) {
+    rz = DeterministicSum(n, [&](int64_t s, int64_t e) {
+      return internal::LaneSum(s, e, [&](int64_t i) {
+        p[i] = d[i] * r[i];
+        return double(r[i]) * p[i];
+      });
+    });
+  } else {
+    preconditioner_->Apply(r, z);
+    ParallelFor(n, kChunk, [&](int64_t s, int64_t e) { std::copy(z + s, z + e, p + s); });
+    rz = Dot(r, z, n);
+  }
+  while (*iterations < options_.max_iterations) {
+    if (rz == 0) break;  // r = 0: x is exact (a fixed-count run can get here)
+    *pq = op_->ApplyNormal(system.w2.data(), p, q, scratch_.data());
+    if (!(*pq > 0) || !std::isfinite(*pq) || !std::isfinite(rz)) return *rel <= options_.tolerance;
+    const float a = float(rz / *pq);
+    const std::array<double, 2> sums = internal::DeterministicSums<2>(n, [&](int64_t s, int64_t e) {
+      return internal::LaneSums<2>(s, e, [&](int64_t i) {
+        x[i] += a * p[i];
+        r[i] -= a * q[i];
+        const double ri = r[i];
+        return std::array<double, 2>{ri * ri, diagonal ? ri * ri * d[i] : 0.0};
+      });
+    });
+    ++*iterations;
+    *rel = std::sqrt(sums[0]) / rhs_norm;
+    if (*rel <= options_.tolerance) break;
+    double rz_new = sums[1];
+    if (!diagonal) {
+      preconditioner_->Apply(r, z);
+      rz_new = Dot(r, z, n);
+    }
+    const float beta = float(rz_new / rz);
+    rz = rz_new;
+    if (diagonal) {
+      ParallelFor(n, kChunk, [&](int64_t s, int64_t e) {
+        for (int64_t i = s; i < e; ++i) p[i] = d[i] * r[i] + beta * p[i];
+      });
+    } else {
+      ParallelFor(n, kChunk, [&](int64_t s, int64_t e) {
+        for (int64_t i = s; i < e; ++i) p[i] = z[i] + beta * p[i];
+      });
+    }
+  }
+  return true;
+}
+
 SolverSummary CgSolver::Solve(SystemView system, float* x) {
   const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "cg";
   const int64_t n = op_->unknowns();
   NormalRhs(*op_, system, rhs_.data());
-  const double rhs_norm_raw = std::sqrt(Dot(rhs_.data(), rhs_.data(), n));
+  const double rhs_norm = std::sqrt(Dot(rhs_.data(), rhs_.data(), n));
   if (!options_.warm_start) std::fill(x, x + n, 0.0f);
   auto finish = [&](Termination t, std::string message) {
     summary.termination = t;
@@ -84,90 +145,33 @@ SolverSummary CgSolver::Solve(SystemView system, float* x) {
     summary.seconds = stopwatch.Seconds();
     return summary;
   };
-  if (!std::isfinite(rhs_norm_raw)) {
+  if (!std::isfinite(rhs_norm)) {
     summary.iterations = 0;
     return finish(Termination::kFailure, "The right-hand side is not finite.");
   }
-  if (rhs_norm_raw == 0) {
+  if (rhs_norm == 0) {
     // N x = 0: x = 0 is the minimum-norm answer.
     std::fill(x, x + n, 0.0f);
     summary.iterations = 0;
     summary.initial_residual = summary.final_residual = 0;
     return finish(Termination::kConverged, "The right-hand side is 0, so x = 0.");
   }
-  const double rhs_norm = rhs_norm_raw;
   double rel = TrueResidual(system, x, rhs_norm);
   summary.initial_residual = rel;
   const double tol = options_.tolerance;
   int iterations = 0;
-  float* r = r_.data();
-  float* z = z_.data();
-  float* p = p_.data();
-  float* q = q_.data();
   // Float storage lets the recursive residual drift from the true one; when
   // the recursion says "converged" but the true residual disagrees, CG
   // restarts from the true residual (residual replacement), a few times at most.
   constexpr int kMaxRestarts = 4;
-  // With a diagonal preconditioner (none, jacobi) z = d r is never stored:
-  // each iteration is three passes, q = N p with <p, q>; x, r and the two
-  // inner products; p = d r + beta p.
-  const float* d = preconditioner_->inverse_diagonal();
-  const bool diagonal = d != nullptr;
   for (int restart = 0;
        restart <= kMaxRestarts && rel > tol && iterations < options_.max_iterations;
        ++restart) {
-    double rz = 0;
-    if (diagonal) {
-      rz = DeterministicSum(n, [&](int64_t s, int64_t e) {
-        return internal::LaneSum(s, e, [&](int64_t i) {
-          p[i] = d[i] * r[i];
-          return double(r[i]) * p[i];
-        });
-      });
-    } else {
-      preconditioner_->Apply(r, z);
-      ParallelFor(n, kChunk, [&](int64_t s, int64_t e) { std::copy(z + s, z + e, p + s); });
-      rz = Dot(r, z, n);
-    }
-    while (iterations < options_.max_iterations) {
-      if (rz == 0) break;  // r = 0: x is exact (a fixed-count run can get here)
-      const double pq = op_->ApplyNormal(system.w2.data(), p, q, scratch_.data());
-      if (!(pq > 0) || !std::isfinite(pq) || !std::isfinite(rz)) {
-        if (rel <= tol) break;
-        summary.iterations = iterations;
-        summary.final_residual = rel;
-        return finish(Termination::kFailure,
-                      fmt::format("CG broke down at iteration {}: p^T N p = {}.", iterations, pq));
-      }
-      const float a = float(rz / pq);
-      const std::array<double, 2> sums =
-          internal::DeterministicSums<2>(n, [&](int64_t s, int64_t e) {
-            return internal::LaneSums<2>(s, e, [&](int64_t i) {
-              x[i] += a * p[i];
-              r[i] -= a * q[i];
-              const double ri = r[i];
-              return std::array<double, 2>{ri * ri, diagonal ? ri * ri * d[i] : 0.0};
-            });
-          });
-      ++iterations;
-      rel = std::sqrt(sums[0]) / rhs_norm;
-      if (rel <= tol) break;
-      double rz_new = sums[1];
-      if (!diagonal) {
-        preconditioner_->Apply(r, z);
-        rz_new = Dot(r, z, n);
-      }
-      const float beta = float(rz_new / rz);
-      rz = rz_new;
-      if (diagonal) {
-        ParallelFor(n, kChunk, [&](int64_t s, int64_t e) {
-          for (int64_t i = s; i < e; ++i) p[i] = d[i] * r[i] + beta * p[i];
-        });
-      } else {
-        ParallelFor(n, kChunk, [&](int64_t s, int64_t e) {
-          for (int64_t i = s; i < e; ++i) p[i] = z[i] + beta * p[i];
-        });
-      }
+    if (double pq = 0; !Iterate(system, x, rhs_norm, &rel, &iterations, &pq)) {
+      summary.iterations = iterations;
+      summary.final_residual = rel;
+      return finish(Termination::kFailure,
+                    fmt::format("CG broke down at iteration {}: p^T N p = {}.", iterations, pq));
     }
     // Verify a claimed convergence against the true residual; at the
     // iteration limit the recursive residual is what is reported.
@@ -200,10 +204,6 @@ SolverSummary CgSolver::Solve(SystemView system, float* x) {
                             rel,
                             tol));
 }
-
-}  // namespace tgpt
-
-namespace tgpt {
 
 std::unique_ptr<Solver> NewCgSolver(const SolverOptions& options) {
   return std::make_unique<internal::PerChannelSolver<CgSolver>>(
