@@ -196,6 +196,92 @@ Status MaskFromMotion(const FrameBuffers& k,
   return Status::Ok();
 }
 
+// What one frame of a problem brings: gradients, a link to the next frame
+// (temporal terms), dt for that link (else its target is 0), and an emitted
+// layer the colour leaves out.
+struct FrameTerms {
+  bool gradients = false, links = false, dt = false, split = false;
+};
+
+// Frame k's link to frame `next`: its dt.valid (the renderer's, or from the
+// motion of frames without dt) and the forward motion the temporal rows
+// follow.
+Status AppendLink(const FrameBuffers& f,
+                  const FrameBuffers& next,
+                  size_t k,
+                  const FrameTerms& has,
+                  const ProblemOptions& options,
+                  ScreenedPoissonProblem* p) {
+  if (has.dt) {
+    Append(&p->dt_valid, f.Channel("dt.valid"));
+  } else {
+    if (!next.HasLayer(Layer::kBackward)) {
+      return Errorf("problem: frame {} has no dt.valid and frame {} no backward motion", k, k + 1);
+    }
+    TGPT_RETURN_IF_ERROR(MaskFromMotion(f, next, options.occlusion, &p->dt_valid));
+  }
+  const size_t begin = p->forward_u.size();
+  Append(&p->forward_u, f.Channel("forward.u"));
+  Append(&p->forward_v, f.Channel("forward.v"));
+  if (has.dt && f.metadata().dt_motion == kDtMotionWholePixels) {
+    // dt pairs whole pixels: the rows tap the pixel the renderer paired.
+    for (size_t i = begin; i < p->forward_u.size(); ++i) {
+      p->forward_u[i] = WholePixelMotion(p->forward_u[i]);
+      p->forward_v[i] = WholePixelMotion(p->forward_v[i]);
+    }
+  }
+  return Status::Ok();
+}
+
+// Channel c of frame f's terms, appended to t: the colour (less the emitted
+// light where the gradients leave it out), the gradients, the link's dt,
+// and their weights, dense here (BuildProblem drops them when all are 1).
+void AppendChannelTerms(const FrameBuffers& f,
+                        int c,
+                        const FrameTerms& has,
+                        const ProblemOptions& options,
+                        std::span<const float> zeros,
+                        std::span<const float> ones,
+                        ChannelTerms* t) {
+  const bool variance = options.weights == WeightMode::kVariance;
+  const size_t begin = t->color.size();
+  Append(&t->color, f.LayerPlanes(Layer::kColor)[c]);
+  if (has.split) {
+    // C - E: the part of the colour the gradients describe.
+    std::span<const float> e = f.LayerPlanes(Layer::kEmitted)[c];
+    for (size_t i = 0; i < e.size(); ++i) t->color[begin + i] -= e[i];
+  }
+  Append(&t->gx, has.gradients ? f.LayerPlanes(Layer::kDx)[c] : zeros);
+  Append(&t->gy, has.gradients ? f.LayerPlanes(Layer::kDy)[c] : zeros);
+  if (has.links) Append(&t->dt, has.dt ? f.LayerPlanes(Layer::kDt)[c] : zeros);
+  auto weights = [&](Layer layer, std::vector<float>* w) {
+    std::vector<float> plane = InverseStdDev(f.LayerPlanes(layer)[c], options.variance_floor);
+    Append(w, plane.empty() ? ones : plane);
+  };
+  const size_t color_begin = t->w_color.size();
+  if (variance) weights(Layer::kVariance, &t->w_color);
+  if (!has.gradients) {
+    Append(&t->w_gx, zeros);
+    Append(&t->w_gy, zeros);
+  } else if (variance) {
+    weights(Layer::kDxVariance, &t->w_gx);
+    weights(Layer::kDyVariance, &t->w_gy);
+  } else {
+    Append(&t->w_gx, ones);
+    Append(&t->w_gy, ones);
+  }
+  if (!has.links) return;
+  if (variance && has.dt) {
+    weights(Layer::kDtVariance, &t->w_dt);
+  } else if (variance && !has.dt) {
+    // Target 0: the colour's weight (the data term's balance is kept);
+    // beta_zero is applied by BuildProblem.
+    t->w_dt.insert(t->w_dt.end(), t->w_color.begin() + long(color_begin), t->w_color.end());
+  } else {
+    Append(&t->w_dt, ones);
+  }
+}
+
 }  // namespace
 
 Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
@@ -232,82 +318,21 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
     if (Status s = FrameLayers(options, f.Layers(), &layers); !s.ok()) {
       return Errorf("problem: frame {}: {}", k, s.message());
     }
-    const bool gradients = f.HasLayer(Layer::kDx);
-    const bool links = temporal && k + 1 < frames.size();
-    const bool dt = links && f.HasLayer(Layer::kDt);
-    with_gradients += gradients;
-    if (links && !dt) uniform_temporal = false;
-    if (!gradients) uniform_gradients = false;
-    if (links) {
-      if (dt) {
-        Append(&p.dt_valid, f.Channel("dt.valid"));
-        ++with_dt;
-      } else {
-        const FrameBuffers& next = *frames[k + 1];
-        if (!next.HasLayer(Layer::kBackward)) {
-          return Errorf(
-              "problem: frame {} has no dt.valid and frame {} no backward motion", k, k + 1);
-        }
-        TGPT_RETURN_IF_ERROR(MaskFromMotion(f, next, options.occlusion, &p.dt_valid));
-        ++target_zero;
-      }
-      Append(&p.forward_u, f.Channel("forward.u"));
-      Append(&p.forward_v, f.Channel("forward.v"));
-      if (dt && f.metadata().dt_motion == kDtMotionWholePixels) {
-        // dt pairs whole pixels: the rows tap the pixel the renderer paired.
-        for (size_t i = p.forward_u.size() - n; i < p.forward_u.size(); ++i) {
-          p.forward_u[i] = WholePixelMotion(p.forward_u[i]);
-          p.forward_v[i] = WholePixelMotion(p.forward_v[i]);
-        }
-      }
+    FrameTerms has;
+    has.gradients = f.HasLayer(Layer::kDx);
+    has.links = temporal && k + 1 < frames.size();
+    has.dt = has.links && f.HasLayer(Layer::kDt);
+    has.split = SplitsEmitted(f.metadata(), f.HasLayer(Layer::kEmitted));
+    with_gradients += has.gradients;
+    if (has.links && !has.dt) uniform_temporal = false;
+    if (!has.gradients) uniform_gradients = false;
+    if (has.links) {
+      TGPT_RETURN_IF_ERROR(AppendLink(f, *frames[k + 1], k, has, options, &p));
+      with_dt += has.dt;
+      target_zero += !has.dt;
+      zero_links.push_back(!has.dt);
     }
-    const bool split = SplitsEmitted(f.metadata(), f.HasLayer(Layer::kEmitted));
-    for (int c = 0; c < 3; ++c) {
-      ChannelTerms& t = p.channels[c];
-      const size_t begin = t.color.size();
-      Append(&t.color, f.LayerPlanes(Layer::kColor)[c]);
-      if (split) {
-        // C - E: the part of the colour the gradients describe.
-        std::span<const float> e = f.LayerPlanes(Layer::kEmitted)[c];
-        for (size_t i = 0; i < e.size(); ++i) t.color[begin + i] -= e[i];
-      }
-      Append(&t.gx, gradients ? f.LayerPlanes(Layer::kDx)[c] : zeros);
-      Append(&t.gy, gradients ? f.LayerPlanes(Layer::kDy)[c] : zeros);
-      if (links) Append(&t.dt, dt ? f.LayerPlanes(Layer::kDt)[c] : zeros);
-      // Weights, dense here and dropped below when all are 1.
-      auto weights = [&](Layer layer, std::vector<float>* w) {
-        std::vector<float> plane = InverseStdDev(f.LayerPlanes(layer)[c], options.variance_floor);
-        Append(w, plane.empty() ? ones : plane);
-      };
-      const size_t color_begin = t.w_color.size();
-      if (variance) weights(Layer::kVariance, &t.w_color);
-      if (!gradients) {
-        Append(&t.w_gx, zeros);
-        Append(&t.w_gy, zeros);
-      } else if (variance) {
-        weights(Layer::kDxVariance, &t.w_gx);
-        weights(Layer::kDyVariance, &t.w_gy);
-      } else {
-        Append(&t.w_gx, ones);
-        Append(&t.w_gy, ones);
-      }
-      if (links) {
-        if (variance && dt) {
-          weights(Layer::kDtVariance, &t.w_dt);
-        } else if (dt) {
-          Append(&t.w_dt, ones);
-        } else {
-          // Target 0: the colour's weight with variance weights (the data
-          // term's balance is kept), 1 otherwise; beta_zero is applied below.
-          if (variance) {
-            t.w_dt.insert(t.w_dt.end(), t.w_color.begin() + long(color_begin), t.w_color.end());
-          } else {
-            Append(&t.w_dt, ones);
-          }
-        }
-      }
-    }
-    if (links) zero_links.push_back(!dt);
+    for (int c = 0; c < 3; ++c) AppendChannelTerms(f, c, has, options, zeros, ones, &p.channels[c]);
   }
   if (target_zero > 0) {
     // Each link carries its own weight, beta (dt) or beta_zero (target 0),
