@@ -407,29 +407,88 @@ bool DctSolver::ComputePlanes(const ScreenedPoissonProblem& problem, const Poiss
   return true;
 }
 
+namespace {
+
+// One frame's terms for SolvePlanes: colour C and gradients G_x, G_y, each
+// W x H, with uniform weights a, g_x and g_y (squared).
+struct PlaneTerms {
+  const float *c, *gx, *gy;
+  int w, h;
+  double a, gx_w2, gy_w2;
+  // rhs_i = a C_i + g_x (G_x,i-1 - G_x,i) + g_y (G_y,i-W - G_y,i), the
+  // gradient rows existing inside the frame only; i = y W + u.
+  double Rhs(int64_t i, int u, int y) const {
+    double v = a * c[i];
+    if (u > 0) v += gx_w2 * gx[i - 1];
+    if (u + 1 < w) v -= gx_w2 * gx[i];
+    if (y > 0) v += gy_w2 * gy[i - w];
+    if (y + 1 < h) v -= gy_w2 * gy[i];
+    return v;
+  }
+};
+
+// The solve's diagnostics for the answer x of one frame: its objective,
+// |rhs - N x|^2 and |rhs|^2. With e_x = G_x - D_x x and e_y likewise on the
+// rows that exist, rhs - N x = a (C - x) + g_x (e_x,i-1 - e_x,i) +
+// g_y (e_y,i-W - e_y,i).
+std::array<double, 3> PlaneDiagnostics(const PlaneTerms& t, const float* x) {
+  const int w = t.w, h = t.h;
+  auto ex = [&](int64_t i) { return double(t.gx[i]) - (double(x[i + 1]) - x[i]); };
+  auto ey = [&](int64_t i) { return double(t.gy[i]) - (double(x[i + w]) - x[i]); };
+  // In blocks of 8 rows (a fixed split: the sums do not depend on the
+  // thread count).
+  return internal::DeterministicSums<3>(h, 8, [&](int64_t y0, int64_t y1) {
+    std::array<double, 3> acc{};
+    for (int y = int(y0); y < int(y1); ++y) {
+      for (int u = 0; u < w; ++u) {
+        const int64_t i = int64_t(y) * w + u;
+        const double r_c = double(t.c[i]) - x[i];
+        const double rhs = t.Rhs(i, u, y);
+        double normal = t.a * r_c;
+        acc[0] += t.a * r_c * r_c;
+        if (u + 1 < w) {
+          const double e = ex(i);
+          acc[0] += t.gx_w2 * e * e;
+          normal -= t.gx_w2 * e;
+        }
+        if (u > 0) {
+          normal += t.gx_w2 * ex(i - 1);
+        }
+        if (y + 1 < h) {
+          const double e = ey(i);
+          acc[0] += t.gy_w2 * e * e;
+          normal -= t.gy_w2 * e;
+        }
+        if (y > 0) {
+          normal += t.gy_w2 * ey(i - w);
+        }
+        acc[1] += normal * normal;
+        acc[2] += rhs * rhs;
+      }
+    }
+    return acc;
+  });
+}
+
+}  // namespace
+
 SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
   const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "dct";
   const int w = op_->width(), h = op_->height();
   const int64_t n = op_->pixels_per_frame();
-  const double a = data_w2_, gx_w2 = dx_w2_, gy_w2 = dy_w2_;
   std::array<double, 3> diagnostics{};  // objective, |rhs - N x|^2, |rhs|^2
   for (int k = 0; k < op_->frames(); ++k) {
-    const float* c = terms.color.data() + k * n;
-    const float* gx = terms.gx.data() + k * n;
-    const float* gy = terms.gy.data() + k * n;
+    const PlaneTerms t{terms.color.data() + k * n,
+                       terms.gx.data() + k * n,
+                       terms.gy.data() + k * n,
+                       w,
+                       h,
+                       data_w2_,
+                       dx_w2_,
+                       dy_w2_};
     float* xk = x + k * n;
-    // rhs_i = a C_i + g_x (G_x,i-1 - G_x,i) + g_y (G_y,i-W - G_y,i), the
-    // gradient rows existing inside the frame only.
-    auto rhs_at = [&](int64_t i, int u, int y) {
-      double v = a * c[i];
-      if (u > 0) v += gx_w2 * gx[i - 1];
-      if (u + 1 < w) v -= gx_w2 * gx[i];
-      if (y > 0) v += gy_w2 * gy[i - w];
-      if (y + 1 < h) v -= gy_w2 * gy[i];
-      return v;
-    };
     // In float, in place in x; in double (the work plane) when the problem is so
     // ill-conditioned that float rounding, divided by the smallest
     // eigenvalues, would show (see ComputePlanes).
@@ -438,7 +497,7 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
       ForRowBlocks(h, [&](int begin, int end) {
         for (int y = begin; y < end; ++y) {
           for (int u = 0; u < w; ++u)
-            plane[int64_t(y) * w + u] = T(rhs_at(int64_t(y) * w + u, u, y));
+            plane[int64_t(y) * w + u] = T(t.Rhs(int64_t(y) * w + u, u, y));
         }
       });
       Transform(*scratch_planes_, m, false);
@@ -446,7 +505,7 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
       // The mean from the data, as Solve.
       const double sum_c = internal::DeterministicSum(n, [&](int64_t begin, int64_t end) {
         double s = 0;
-        for (int64_t i = begin; i < end; ++i) s += c[i];
+        for (int64_t i = begin; i < end; ++i) s += t.c[i];
         return s;
       });
       m.at<T>(0, 0) = T(sum_c / std::sqrt(double(n)));
@@ -460,44 +519,7 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
       solve(xk, cv::Mat(h, w, CV_32F, xk));
     }
     if (!diagnostics_) continue;
-    // e_x = G_x - D_x x and e_y likewise on the rows that exist; then
-    // rhs - N x = a (C - x) + g_x (e_x,i-1 - e_x,i) + g_y (e_y,i-W - e_y,i).
-    auto ex = [&](int64_t i) { return double(gx[i]) - (double(xk[i + 1]) - xk[i]); };
-    auto ey = [&](int64_t i) { return double(gy[i]) - (double(xk[i + w]) - xk[i]); };
-    // In blocks of 8 rows (a fixed split: the sums do not depend on the
-    // thread count).
-    const std::array<double, 3> d =
-        internal::DeterministicSums<3>(h, 8, [&](int64_t y0, int64_t y1) {
-          std::array<double, 3> acc{};
-          for (int y = int(y0); y < int(y1); ++y) {
-            for (int u = 0; u < w; ++u) {
-              const int64_t i = int64_t(y) * w + u;
-              const double r_c = double(c[i]) - xk[i];
-              const double rhs = rhs_at(i, u, y);
-              double normal = a * r_c;
-              acc[0] += a * r_c * r_c;
-              if (u + 1 < w) {
-                const double e = ex(i);
-                acc[0] += gx_w2 * e * e;
-                normal -= gx_w2 * e;
-              }
-              if (u > 0) {
-                normal += gx_w2 * ex(i - 1);
-              }
-              if (y + 1 < h) {
-                const double e = ey(i);
-                acc[0] += gy_w2 * e * e;
-                normal -= gy_w2 * e;
-              }
-              if (y > 0) {
-                normal += gy_w2 * ey(i - w);
-              }
-              acc[1] += normal * normal;
-              acc[2] += rhs * rhs;
-            }
-          }
-          return acc;
-        });
+    const std::array<double, 3> d = PlaneDiagnostics(t, xk);
     for (size_t j = 0; j < 3; ++j) diagnostics[j] += d[j];
   }
   summary.iterations = 0;

@@ -350,6 +350,70 @@ Status CheckWindowMemory(const SequenceOptions& options,
   return Status::Ok();
 }
 
+// An error when a window of `longest` frames would have more temporal rows
+// than one window holds (kMaxTemporalRows), checked before any frame is read.
+Status CheckTemporalRows(const FrameSequence& sequence, int longest) {
+  const int64_t pixels = int64_t(sequence.width()) * sequence.height();
+  const int64_t rows = pixels * (longest - 1);
+  if (rows <= kMaxTemporalRows) return Status::Ok();
+  return Errorf(
+      "{}: a window of {} frames of {}x{} has {} temporal rows, more than one window "
+      "holds ({}): use --window {} or less",
+      sequence.path(0),
+      longest,
+      sequence.width(),
+      sequence.height(),
+      rows,
+      kMaxTemporalRows,
+      kMaxTemporalRows / pixels + 1);
+}
+
+// The channels to read of frame i: its own terms' layers (gradients and dt
+// where it has them), the feature layers under --features, and the backward
+// motion that the mask of a link without dt.valid reads. An error names the
+// file, what is missing and the options that need it (`needed_by`).
+Status FrameChannels(const SequenceOptions& options,
+                     const FrameSequence& sequence,
+                     int i,
+                     const std::string& needed_by,
+                     std::vector<std::string>* channels) {
+  const bool temporal = options.problem.temporal;
+  const FrameHeader& header = sequence.header(i);
+  const std::string& path = sequence.path(i);
+  std::vector<Layer> layers;
+  if (Status s = FrameLayers(options.problem, header.Layers(), &layers); !s.ok()) {
+    return Errorf("{}: {}, {}", path, s.message(), needed_by);
+  }
+  if (Status s = CheckSomethingToSolve(options, header.HasLayer(Layer::kDx)); !s.ok()) {
+    return Errorf("{}: {}; {})", path, s.message(), needed_by);
+  }
+  auto add = [&](Layer layer) {
+    if (std::find(layers.begin(), layers.end(), layer) == layers.end()) layers.push_back(layer);
+  };
+  if (options.features) {
+    for (Layer layer : FeatureLayers(temporal)) add(layer);
+    for (Layer layer : OptionalFeatureLayers()) {
+      if (header.HasLayer(layer)) add(layer);
+    }
+  }
+  if (temporal && i > 0 && !sequence.header(i - 1).HasLayer(Layer::kDtValid)) {
+    if (!header.HasLayer(Layer::kBackward)) {
+      return Errorf(
+          "{}: missing layer 'backward' ({} has no dt.valid, so its temporal mask "
+          "comes from this frame's backward motion), {}",
+          path,
+          sequence.path(i - 1),
+          needed_by);
+    }
+    add(Layer::kBackward);
+  }
+  channels->clear();
+  for (Layer layer : layers) {
+    for (std::string_view c : LayerChannels(layer)) channels->emplace_back(c);
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 Status SequenceReconstructor::Open(const SequencePattern& pattern,
@@ -389,60 +453,13 @@ Status SequenceReconstructor::Open(const SequencePattern& pattern,
                                             options.features ? " --features" : "");
   TGPT_RETURN_IF_ERROR(
       FrameSequence::Open(pattern, opened, required, &r.sequence_, options.layers, needed_by));
-  // The largest window's temporal rows, before any frame is read.
   int longest = 0;
   for (const FrameWindow& w : r.windows_) longest = std::max(longest, w.size());
-  const int64_t rows = int64_t(r.sequence_.width()) * r.sequence_.height() * (longest - 1);
-  if (temporal && rows > kMaxTemporalRows) {
-    const int64_t fits = kMaxTemporalRows / (int64_t(r.sequence_.width()) * r.sequence_.height());
-    return Errorf(
-        "{}: a window of {} frames of {}x{} has {} temporal rows, more than one window "
-        "holds ({}): use --window {} or less",
-        r.sequence_.path(0),
-        longest,
-        r.sequence_.width(),
-        r.sequence_.height(),
-        rows,
-        kMaxTemporalRows,
-        fits + 1);
-  }
-  // Each frame's own layers: gradients and dt where it has them.
+  if (temporal) TGPT_RETURN_IF_ERROR(CheckTemporalRows(r.sequence_, longest));
+  r.channels_.resize(size_t(r.sequence_.size()));
   for (int i = 0; i < r.sequence_.size(); ++i) {
-    const FrameHeader& header = r.sequence_.header(i);
-    const std::string& path = r.sequence_.path(i);
-    std::vector<Layer> layers;
-    if (Status s = FrameLayers(options.problem, header.Layers(), &layers); !s.ok()) {
-      return Errorf("{}: {}, {}", path, s.message(), needed_by);
-    }
-    if (Status s = CheckSomethingToSolve(options, header.HasLayer(Layer::kDx)); !s.ok()) {
-      return Errorf("{}: {}; {})", path, s.message(), needed_by);
-    }
-    auto add = [&](Layer layer) {
-      if (std::find(layers.begin(), layers.end(), layer) == layers.end()) layers.push_back(layer);
-    };
-    if (options.features) {
-      for (Layer layer : FeatureLayers(temporal)) add(layer);
-      for (Layer layer : OptionalFeatureLayers()) {
-        if (header.HasLayer(layer)) add(layer);
-      }
-    }
-    // The mask of a link without dt.valid reads the next frame's backward.
-    if (temporal && i > 0 && !r.sequence_.header(i - 1).HasLayer(Layer::kDtValid)) {
-      if (!header.HasLayer(Layer::kBackward)) {
-        return Errorf(
-            "{}: missing layer 'backward' ({} has no dt.valid, so its temporal mask "
-            "comes from this frame's backward motion), {}",
-            path,
-            r.sequence_.path(i - 1),
-            needed_by);
-      }
-      add(Layer::kBackward);
-    }
-    std::vector<std::string> channels;
-    for (Layer layer : layers) {
-      for (std::string_view c : LayerChannels(layer)) channels.emplace_back(c);
-    }
-    r.channels_.push_back(std::move(channels));
+    TGPT_RETURN_IF_ERROR(
+        FrameChannels(options, r.sequence_, i, needed_by, &r.channels_[size_t(i)]));
   }
   size_t floats_read = 0;
   for (const std::vector<std::string>& channels : r.channels_) {
