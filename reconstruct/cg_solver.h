@@ -72,10 +72,11 @@ class CgSolver {
  private:
   double TrueResidual(SystemView system, const float* x, double rhs_norm);
   // CG from the residual in r_ (the start, or a restart from the true
-  // residual): iterations, counted in *iterations, until the recursive
-  // residual *rel = ||r|| / rhs_norm reaches the tolerance or the count
-  // options_.max_iterations. False when it broke down, p^T N p (in *pq) not
-  // positive and finite, before the tolerance was reached.
+  // residual, *rel on entry): iterations, added to *iterations, until the
+  // recursive residual *rel = ||r|| / rhs_norm reaches the tolerance, the
+  // count reaches options_.max_iterations, or r^T z is 0 (x exact). False
+  // when it broke down, p^T N p (in *pq) not positive and finite or r^T z
+  // not finite, while *rel was above the tolerance.
   bool Iterate(
       SystemView system, float* x, double rhs_norm, double* rel, int* iterations, double* pq);
   // Sets the weighted mean of x to the data's, per independent frame.

@@ -199,17 +199,18 @@ Status MaskFromMotion(const FrameBuffers& k,
 // What one frame of a problem brings: gradients, a link to the next frame
 // (temporal terms), dt for that link (else its target is 0), and an emitted
 // layer the colour leaves out.
-struct FrameTerms {
+struct FrameContents {
   bool gradients = false, links = false, dt = false, split = false;
 };
 
 // Frame k's link to frame `next`: its dt.valid (the renderer's, or from the
-// motion of frames without dt) and the forward motion the temporal rows
-// follow.
+// motion of frames without dt, an error when `next` has no backward motion)
+// and the forward motion the temporal rows follow (rounded to whole pixels
+// where the renderer paired whole pixels for dt).
 Status AppendLink(const FrameBuffers& f,
                   const FrameBuffers& next,
                   size_t k,
-                  const FrameTerms& has,
+                  const FrameContents& has,
                   const ProblemOptions& options,
                   ScreenedPoissonProblem* p) {
   if (has.dt) {
@@ -238,7 +239,7 @@ Status AppendLink(const FrameBuffers& f,
 // and their weights, dense here (BuildProblem drops them when all are 1).
 void AppendChannelTerms(const FrameBuffers& f,
                         int c,
-                        const FrameTerms& has,
+                        const FrameContents& has,
                         const ProblemOptions& options,
                         std::span<const float> zeros,
                         std::span<const float> ones,
@@ -273,12 +274,12 @@ void AppendChannelTerms(const FrameBuffers& f,
   if (!has.links) return;
   if (variance && has.dt) {
     weights(Layer::kDtVariance, &t->w_dt);
-  } else if (variance && !has.dt) {
+  } else if (variance) {
     // Target 0: the colour's weight (the data term's balance is kept);
     // beta_zero is applied by BuildProblem.
     t->w_dt.insert(t->w_dt.end(), t->w_color.begin() + long(color_begin), t->w_color.end());
   } else {
-    Append(&t->w_dt, ones);
+    Append(&t->w_dt, ones);  // without variance weights, dt or target 0
   }
 }
 
@@ -318,7 +319,7 @@ Status BuildProblem(const std::vector<const FrameBuffers*>& frames,
     if (Status s = FrameLayers(options, f.Layers(), &layers); !s.ok()) {
       return Errorf("problem: frame {}: {}", k, s.message());
     }
-    FrameTerms has;
+    FrameContents has;
     has.gradients = f.HasLayer(Layer::kDx);
     has.links = temporal && k + 1 < frames.size();
     has.dt = has.links && f.HasLayer(Layer::kDt);

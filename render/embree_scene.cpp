@@ -6,6 +6,17 @@
 #include "io/check.h"
 
 namespace tgpt {
+namespace {
+
+// Half |(p1 - p0) x (p2 - p0)|: the world area of triangle t of a mesh whose
+// world positions are `positions`.
+double TriangleArea(const Mesh& mesh, const std::vector<Vec3>& positions, size_t t) {
+  const auto& tri = mesh.triangles[t];
+  const Vec3& p0 = positions[tri[0]];
+  return 0.5 * Length(Cross(positions[tri[1]] - p0, positions[tri[2]] - p0));
+}
+
+}  // namespace
 
 EmbreeScene::~EmbreeScene() {
   if (scene_ != nullptr) rtcReleaseScene(scene_);
@@ -32,11 +43,11 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   light_pdf_of_.assign(scene.objects.size(), {});
   EmitterTriangles emitters;
   for (size_t o = 0; o < scene.objects.size(); ++o) {
-    if (Status s = PlaceObject(scene, o); !s.ok()) return s;
+    if (Status s = PlaceObject(o); !s.ok()) return s;
     if (Status s = AttachObject(o); !s.ok()) return s;
     if (scene.objects[o].is_emissive()) AddEmitter(o, &emitters);
   }
-  AddEnvironment(scene);
+  AddEnvironment();
   for (size_t k = 0; k < lights_.size(); ++k) {
     const auto [o, t] = lights_[k];
     light_pdf_of_[size_t(o)][size_t(t)] = (emitters.weights[k] / light_total_) / emitters.areas[k];
@@ -47,7 +58,8 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   return Status::Ok();
 }
 
-Status EmbreeScene::PlaceObject(const SceneDescription& scene, size_t o) {
+Status EmbreeScene::PlaceObject(size_t o) {
+  const SceneDescription& scene = *description_;
   const Object& obj = scene.objects[o];
   const Mat4 m = obj.TransformAt(time_);
   const Mat4 inv = m.AffineInverse();
@@ -98,7 +110,7 @@ Status EmbreeScene::PlaceObject(const SceneDescription& scene, size_t o) {
     const auto& c = obj.mesh.uvs[tri[2]];
     const double uv_area =
         0.5 * std::abs((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]));
-    const double area = TriangleArea(wm, t);
+    const double area = TriangleArea(*wm.mesh, wm.positions, t);
     wm.uv_scale[t] = area > 0 ? std::sqrt(uv_area / area) : 0.0;
   }
   return Status::Ok();
@@ -134,7 +146,7 @@ void EmbreeScene::AddEmitter(size_t o, EmitterTriangles* emitters) {
   const double max_emission = description_->objects[o].emission.MaxComponent();
   light_pdf_of_[o].assign(wm.mesh->triangles.size(), 0.0);
   for (size_t t = 0; t < wm.mesh->triangles.size(); ++t) {
-    const double area = TriangleArea(wm, t);
+    const double area = TriangleArea(*wm.mesh, wm.positions, t);
     if (!(area > 0)) continue;
     const double weight = area * max_emission;
     light_total_ += weight;
@@ -145,11 +157,12 @@ void EmbreeScene::AddEmitter(size_t o, EmitterTriangles* emitters) {
   }
 }
 
-void EmbreeScene::AddEnvironment(const SceneDescription& scene) {
+void EmbreeScene::AddEnvironment() {
+  const SceneDescription& scene = *description_;
   // The environment map joins the lights by its power into the scene, as
   // pbrt-v4 counts it: the flux 4π² R² L̄ through a sphere of radius R
   // about the scene (SceneDescription::BoundingRadius, the same in every
-  // frame), against an area light's π A L (the common π dropped, as above),
+  // frame), against an area light's π A L (the common π dropped, as in AddEmitter),
   // L̄ its mean largest channel. Its probability is what the cumulative sum
   // gives it, so that a weight below the sum's rounding is never chosen.
   environment_probability_ = 0;
@@ -162,12 +175,6 @@ void EmbreeScene::AddEnvironment(const SceneDescription& scene) {
     light_cdf_.push_back(light_total_);
     environment_probability_ = (light_total_ - before) / light_total_;
   }
-}
-
-double EmbreeScene::TriangleArea(const WorldMesh& wm, size_t t) {
-  const auto& tri = wm.mesh->triangles[t];
-  const Vec3& p0 = wm.positions[tri[0]];
-  return 0.5 * Length(Cross(wm.positions[tri[1]] - p0, wm.positions[tri[2]] - p0));
 }
 
 SurfaceHit EmbreeScene::MakeHit(unsigned geom, unsigned prim, float uf, float vf, float t) const {

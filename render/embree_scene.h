@@ -113,14 +113,17 @@ class EmbreeScene {
   struct EmitterTriangles {
     std::vector<double> weights, areas;
   };
-  // Build's steps for object o: its world mesh at time_ (an error for a
-  // vertex beyond kMaxWorldCoordinate), its Embree geometry, and its
-  // emissive triangles; then the environment map's share of the lights.
-  Status PlaceObject(const SceneDescription& scene, size_t o);
+  // Build's steps, in this order, for each object o of description_:
+  // PlaceObject makes its world mesh and transform at time_ (an error for a
+  // vertex beyond kMaxWorldCoordinate); AttachObject gives that mesh to
+  // Embree (an error when Embree is out of memory); AddEmitter, for an
+  // emissive object, appends its triangles of positive area to the lights
+  // and sizes light_pdf_of_[o]. Then AddEnvironment gives the environment
+  // map its share of the lights.
+  Status PlaceObject(size_t o);
   Status AttachObject(size_t o);
   void AddEmitter(size_t o, EmitterTriangles* emitters);
-  void AddEnvironment(const SceneDescription& scene);
-  static double TriangleArea(const WorldMesh& wm, size_t t);
+  void AddEnvironment();
 
   RTCDevice device_ = nullptr;
   RTCScene scene_ = nullptr;

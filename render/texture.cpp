@@ -51,18 +51,19 @@ std::filesystem::path Resolved(const std::filesystem::path& folder) {
   return ec ? folder.lexically_normal() : resolved;
 }
 
-int Wrap(int i, int n) { return ((i % n) + n) % n; }
-
-// floor(f) mod n, in [0, n), for f the integer-valued floor of a texel
-// coordinate. Within a period or so of [0, n), where nearly every lookup
-// falls, without a division: fmod and the two remainders of Wrap cost
-// about as much as the rest of a bilinear lookup. Elsewhere fmod keeps the
-// int conversion in range (f may be any finite double).
+// f mod n, in [0, n), for f an integer-valued double (a floored texel
+// coordinate). For f in [-n, 2n), where nearly every lookup falls, without
+// a division: fmod and two integer remainders cost about as much as the
+// rest of a bilinear lookup. Elsewhere fmod keeps the int conversion in
+// range for any finite f; an infinite f (a finite uv times a side can
+// overflow only past the scene's validated ranges) reads texel 0.
 int WrapFloor(double f, int n) {
   if (f >= 0 && f < n) return int(f);
   if (f >= -n && f < 0) return int(f) + n;
-  if (f >= 0 && f < 2.0 * n) return int(f) - n;
-  return Wrap(int(std::fmod(f, double(n))), n);
+  if (f >= n && f < 2.0 * n) return int(f) - n;
+  if (!std::isfinite(f)) return 0;
+  const int i = int(std::fmod(f, double(n)));  // in (-n, n)
+  return i < 0 ? i + n : i;
 }
 
 }  // namespace
@@ -202,9 +203,9 @@ Status Texture::Load(const std::string& path, std::shared_ptr<const Texture>* ou
 
 Vec3 Texture::Bilinear(const Level& level, double u, double v) const {
   const double x = u * level.width - 0.5, y = v * level.height - 0.5;
+  // floor of a finite uv far outside [0, 1) stays exact enough in double.
   const double fx = std::floor(x), fy = std::floor(y);
   const double tx = x - fx, ty = y - fy;
-  // floor of a finite uv far outside [0, 1) stays exact enough in double.
   const int x0 = WrapFloor(fx, level.width), y0 = WrapFloor(fy, level.height);
   const int x1 = x0 + 1 < level.width ? x0 + 1 : 0, y1 = y0 + 1 < level.height ? y0 + 1 : 0;
   auto at = [&](int xx, int yy) {

@@ -57,34 +57,36 @@ TEST(Texture, BilinearIsExactAtTexelCentresAndWraps) {
 }
 
 TEST(Texture, BilinearWrapsLikeTheRepeatedImageEverywhere) {
-  // Odd sides, distinct texels, and uv on a grid of eighths from
-  // -3 to 3, then around 2^28 and 2^40 periods away on either side (exact
-  // in double, like u * w - 0.5, and past int's range in texels), so that
-  // every lookup must equal, bit for bit, an independent bilinear blend of
-  // texels taken modulo the sides: inside [0, 1), at the seams, a few
-  // periods away and far away.
-  const int w = 5, h = 3;
-  std::vector<float> rgb;
-  for (int i = 0; i < w * h * 3; ++i) rgb.push_back(float((i * 37) % 101) / 100.0f);
-  const auto t = Make(w, h, rgb);
-  auto texel = [&](int64_t x, int64_t y, int c) {
-    x = ((x % w) + w) % w;
-    y = ((y % h) + h) % h;
-    return double(rgb[size_t((y * w + x) * 3 + c)]);
-  };
-  for (const double far : {0.0, 0x1p28, -0x1p28, 0x1p40, -0x1p40}) {
-    for (int a = -24; a <= 24; ++a) {
-      for (int b = -24; b <= 24; ++b) {
-        const double u = far + a / 8.0, v = -far + b / 8.0;
-        const double x = u * w - 0.5, y = v * h - 0.5;
-        const int64_t ix = int64_t(std::floor(x)), iy = int64_t(std::floor(y));
-        const double tx = x - double(ix), ty = y - double(iy);
-        const Vec3 got = t->Lookup(u, v, 0);
-        for (int c = 0; c < 3; ++c) {
-          const double want =
-              (texel(ix, iy, c) * (1 - tx) + texel(ix + 1, iy, c) * tx) * (1 - ty) +
-              (texel(ix, iy + 1, c) * (1 - tx) + texel(ix + 1, iy + 1, c) * tx) * ty;
-          ASSERT_EQ(got[c], want) << "u " << u << " v " << v << " channel " << c;
+  // Odd sides (and a side of one texel), distinct texels, and uv on a grid
+  // of eighths from -3 to 3, then around 2^28 and 2^40 periods away on
+  // either side (exact in double, like u * w - 0.5; at 2^40 past int's
+  // range in texels), so that every lookup must equal, bit for bit, an
+  // independent bilinear blend of texels taken modulo the sides: inside
+  // [0, 1), at the seams, a few periods away and far away.
+  for (const auto& [w, h] : {std::pair{5, 3}, std::pair{1, 4}}) {
+    std::vector<float> rgb;
+    for (int i = 0; i < w * h * 3; ++i) rgb.push_back(float((i * 37) % 101) / 100.0f);
+    const auto t = Make(w, h, rgb);
+    auto texel = [&](int64_t x, int64_t y, int c) {
+      x = ((x % w) + w) % w;
+      y = ((y % h) + h) % h;
+      return double(rgb[size_t((y * w + x) * 3 + c)]);
+    };
+    for (const double far : {0.0, 0x1p28, -0x1p28, 0x1p40, -0x1p40}) {
+      for (int a = -24; a <= 24; ++a) {
+        for (int b = -24; b <= 24; ++b) {
+          const double u = far + a / 8.0, v = -far + b / 8.0;
+          const double x = u * w - 0.5, y = v * h - 0.5;
+          const int64_t ix = int64_t(std::floor(x)), iy = int64_t(std::floor(y));
+          const double tx = x - double(ix), ty = y - double(iy);
+          const Vec3 got = t->Lookup(u, v, 0);
+          for (int c = 0; c < 3; ++c) {
+            const double want =
+                (texel(ix, iy, c) * (1 - tx) + texel(ix + 1, iy, c) * tx) * (1 - ty) +
+                (texel(ix, iy + 1, c) * (1 - tx) + texel(ix + 1, iy + 1, c) * tx) * ty;
+            ASSERT_EQ(got[c], want)
+                << w << "x" << h << " u " << u << " v " << v << " channel " << c;
+          }
         }
       }
     }
