@@ -103,41 +103,52 @@ Status LayerMap::Detect(const std::string& path,
     return Status::Ok();
   }
   if (kind == "nuke") {
-    m.description_ = "Nuke (motion y up, Z as depth)";
-    for (Layer layer : AllLayers()) {
-      if (layer == Layer::kDepth) continue;
-      const bool motion = layer == Layer::kForward || layer == Layer::kBackward;
-      std::vector<std::string> channels(LayerChannels(layer).begin(), LayerChannels(layer).end());
-      if (layer == Layer::kNormal && !Has(header, "N.X")) {
-        // Nuke also writes normals as N.x N.y N.z or N.red N.green N.blue.
-        for (std::vector<std::string> alt :
-             {std::vector<std::string>{"N.x", "N.y", "N.z"},
-              std::vector<std::string>{"N.red", "N.green", "N.blue"}}) {
-          if (Has(header, alt[0])) channels = alt;
-        }
-      }
-      bool present = false;
-      TGPT_RETURN_IF_ERROR(GroupPresent(path, header, channels, LayerName(layer), &present));
-      if (!present) continue;
-      const auto targets = LayerChannels(layer);
-      for (size_t i = 0; i < channels.size(); ++i) {
-        const float scale = motion && i == 1 ? -1.0f : 1.0f;
-        TGPT_RETURN_IF_ERROR(m.Add(path, std::string(targets[i]), channels[i], scale));
-      }
-    }
-    if (Has(header, "depth.Z")) {
-      TGPT_RETURN_IF_ERROR(m.Add(path, "depth.Z", "depth.Z", 1.0f));
-    } else if (Has(header, "Z")) {
-      TGPT_RETURN_IF_ERROR(m.Add(path, "depth.Z", "Z", 1.0f));
-    }
-    if (!m.sources_.count("R")) return Errorf("{}: a Nuke file needs channels R G B", path);
-    *map = std::move(m);
-    return Status::Ok();
-  }
-  if (kind != "blender") {
+    TGPT_RETURN_IF_ERROR(m.AddNukeChannels(path, header));
+  } else if (kind == "blender") {
+    TGPT_RETURN_IF_ERROR(m.AddBlenderChannels(path, header, view_layer));
+  } else {
     return Errorf("layer convention '{}' is not auto, tgpt, nuke, blender or blender:<view layer>",
                   convention);
   }
+  *map = std::move(m);
+  return Status::Ok();
+}
+
+Status LayerMap::AddNukeChannels(const std::string& path, const FrameHeader& header) {
+  description_ = "Nuke (motion y up, Z as depth)";
+  for (Layer layer : AllLayers()) {
+    if (layer == Layer::kDepth) continue;
+    const bool motion = layer == Layer::kForward || layer == Layer::kBackward;
+    std::vector<std::string> channels(LayerChannels(layer).begin(), LayerChannels(layer).end());
+    if (layer == Layer::kNormal && !Has(header, "N.X")) {
+      // Nuke also writes normals as N.x N.y N.z or N.red N.green N.blue.
+      for (std::vector<std::string> alt :
+           {std::vector<std::string>{"N.x", "N.y", "N.z"},
+            std::vector<std::string>{"N.red", "N.green", "N.blue"}}) {
+        if (Has(header, alt[0])) channels = alt;
+      }
+    }
+    bool present = false;
+    TGPT_RETURN_IF_ERROR(GroupPresent(path, header, channels, LayerName(layer), &present));
+    if (!present) continue;
+    const auto targets = LayerChannels(layer);
+    for (size_t i = 0; i < channels.size(); ++i) {
+      const float scale = motion && i == 1 ? -1.0f : 1.0f;
+      TGPT_RETURN_IF_ERROR(Add(path, std::string(targets[i]), channels[i], scale));
+    }
+  }
+  if (Has(header, "depth.Z")) {
+    TGPT_RETURN_IF_ERROR(Add(path, "depth.Z", "depth.Z", 1.0f));
+  } else if (Has(header, "Z")) {
+    TGPT_RETURN_IF_ERROR(Add(path, "depth.Z", "Z", 1.0f));
+  }
+  if (!sources_.count("R")) return Errorf("{}: a Nuke file needs channels R G B", path);
+  return Status::Ok();
+}
+
+Status LayerMap::AddBlenderChannels(const std::string& path,
+                                    const FrameHeader& header,
+                                    std::string view_layer) {
   const std::vector<std::string> view_layers = BlenderViewLayers(header);
   if (view_layer.empty()) {
     if (view_layers.empty()) {
@@ -152,7 +163,7 @@ Status LayerMap::Detect(const std::string& path,
     }
     view_layer = view_layers.front();
   }
-  m.description_ = fmt::format("Blender/Cycles multilayer (view layer '{}')", view_layer);
+  description_ = fmt::format("Blender/Cycles multilayer (view layer '{}')", view_layer);
   const std::string v = view_layer + ".";
   // Each tgpt layer from the first pass of its list that the file has.
   struct Rule {
@@ -176,12 +187,12 @@ Status LayerMap::Detect(const std::string& path,
       if (!present) continue;
       const auto targets = LayerChannels(rule.layer);
       for (size_t i = 0; i < channels.size(); ++i) {
-        TGPT_RETURN_IF_ERROR(m.Add(path, std::string(targets[i]), channels[i], 1.0f));
+        TGPT_RETURN_IF_ERROR(Add(path, std::string(targets[i]), channels[i], 1.0f));
       }
       break;
     }
   }
-  if (!m.sources_.count("R")) {
+  if (!sources_.count("R")) {
     return Errorf("{}: no '{}Combined.R/G/B' channels (view layer '{}')", path, v, view_layer);
   }
   // The Vector pass: exactly X Y Z W, or none.
@@ -197,12 +208,11 @@ Status LayerMap::Detect(const std::string& path,
                     fmt::join(vector_channels, " "),
                     v);
     }
-    TGPT_RETURN_IF_ERROR(m.Add(path, "backward.u", v + "Vector.X", 1.0f));
-    TGPT_RETURN_IF_ERROR(m.Add(path, "backward.v", v + "Vector.Y", -1.0f));
-    TGPT_RETURN_IF_ERROR(m.Add(path, "forward.u", v + "Vector.Z", -1.0f));
-    TGPT_RETURN_IF_ERROR(m.Add(path, "forward.v", v + "Vector.W", 1.0f));
+    TGPT_RETURN_IF_ERROR(Add(path, "backward.u", v + "Vector.X", 1.0f));
+    TGPT_RETURN_IF_ERROR(Add(path, "backward.v", v + "Vector.Y", -1.0f));
+    TGPT_RETURN_IF_ERROR(Add(path, "forward.u", v + "Vector.Z", -1.0f));
+    TGPT_RETURN_IF_ERROR(Add(path, "forward.v", v + "Vector.W", 1.0f));
   }
-  *map = std::move(m);
   return Status::Ok();
 }
 

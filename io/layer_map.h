@@ -89,6 +89,15 @@ class LayerMap {
              const std::string& source,
              float scale);
 
+  // Detect's conventions: the channels of a Nuke file (motion y up, Z as
+  // depth), and those of a Blender multilayer file's view layer (the file's
+  // only one when `view_layer` is empty); an error names the file and what
+  // it lacks.
+  Status AddNukeChannels(const std::string& path, const FrameHeader& header);
+  Status AddBlenderChannels(const std::string& path,
+                            const FrameHeader& header,
+                            std::string view_layer);
+
   std::string description_ = "tgpt";
   std::map<std::string, ChannelSource, std::less<>> sources_;
 };
