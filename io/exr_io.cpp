@@ -246,6 +246,117 @@ std::vector<Layer> FrameHeader::Layers() const {
   return layers;
 }
 
+namespace {
+
+// ReadFrameHeader's checks of an opened header, in order. The image: one
+// part, not deep, a data window within the limits (its size out).
+Status CheckImagePart(const std::string& path,
+                      exr_context_t ctxt,
+                      const ReadLimits& limits,
+                      int64_t* width,
+                      int64_t* height) {
+  int parts = 0;
+  if (exr_get_count(ctxt, &parts) != EXR_ERR_SUCCESS || parts < 1) {
+    return Errorf("{}: damaged OpenEXR header: no image part", path);
+  }
+  if (parts != 1)
+    return Errorf("{}: multi-part OpenEXR ({} parts); tgpt frames are single-part", path, parts);
+  exr_storage_t storage;
+  if (exr_get_storage(ctxt, 0, &storage) != EXR_ERR_SUCCESS) {
+    return Errorf("{}: damaged OpenEXR header: no storage type", path);
+  }
+  if (storage == EXR_STORAGE_DEEP_SCANLINE || storage == EXR_STORAGE_DEEP_TILED) {
+    return Errorf("{}: deep OpenEXR images are not supported", path);
+  }
+  exr_attr_box2i_t dw;
+  if (exr_get_data_window(ctxt, 0, &dw) != EXR_ERR_SUCCESS) {
+    return Errorf("{}: damaged OpenEXR header: no data window", path);
+  }
+  *width = int64_t(dw.max.x) - dw.min.x + 1;
+  *height = int64_t(dw.max.y) - dw.min.y + 1;
+  if (*width < 1 || *height < 1 || *width > limits.max_dimension ||
+      *height > limits.max_dimension) {
+    return Errorf("{}: unsupported data window {}x{}", path, *width, *height);
+  }
+  return Status::Ok();
+}
+
+// The channel list: full-resolution channels, their names (sorted) into
+// header->channels, decoded within the read limit; *raw_bytes is what their
+// pixels take in the file's own types, uncompressed.
+Status ReadChannelList(const std::string& path,
+                       exr_context_t ctxt,
+                       int64_t width,
+                       int64_t height,
+                       const ReadLimits& limits,
+                       FrameHeader* header,
+                       int64_t* raw_bytes) {
+  const exr_attr_chlist_t* chlist = nullptr;
+  if (exr_get_channels(ctxt, 0, &chlist) != EXR_ERR_SUCCESS || chlist == nullptr ||
+      chlist->num_channels < 1) {
+    return Errorf("{}: damaged OpenEXR header: no channels", path);
+  }
+  *raw_bytes = 0;
+  for (int i = 0; i < chlist->num_channels; ++i) {
+    const exr_attr_chlist_entry_t& c = chlist->entries[i];
+    if (c.x_sampling != 1 || c.y_sampling != 1) {
+      return Errorf(
+          "{}: channel '{}' is subsampled; tgpt needs full-resolution channels", path, c.name.str);
+    }
+    *raw_bytes += width * height * (c.pixel_type == EXR_PIXEL_HALF ? 2 : 4);
+    header->channels.emplace_back(c.name.str, size_t(std::max(0, c.name.length)));
+  }
+  std::sort(header->channels.begin(), header->channels.end());
+  const int64_t decoded_bytes = width * height * chlist->num_channels * int64_t(sizeof(float));
+  if (decoded_bytes > limits.max_decoded_bytes) {
+    return Errorf("{}: image of {}x{} with {} channels exceeds the {} GiB read limit",
+                  path,
+                  width,
+                  height,
+                  chlist->num_channels,
+                  limits.max_decoded_bytes >> 30);
+  }
+  return Status::Ok();
+}
+
+// The compression (into header->compression), and a file large enough for
+// the pixels the header claims and for its chunk offset table.
+Status CheckPayloadFits(const std::string& path,
+                        exr_context_t ctxt,
+                        int64_t width,
+                        int64_t height,
+                        int64_t raw_bytes,
+                        const ReadLimits& limits,
+                        FrameHeader* header) {
+  exr_compression_t compression;
+  if (exr_get_compression(ctxt, 0, &compression) != EXR_ERR_SUCCESS) {
+    return Errorf("{}: damaged OpenEXR header: no compression", path);
+  }
+  header->compression = CompressionName(compression);
+  // A header that claims far more pixels than the file can hold is damaged
+  // (or hostile); reject it before the decoder allocates for the claim.
+  const double ratio = compression == EXR_COMPRESSION_NONE ? 1.0 : limits.max_compression_ratio;
+  if (double(raw_bytes) > double(header->file_bytes) * ratio + double(limits.ratio_slack_bytes)) {
+    return Errorf(
+        "{}: truncated or damaged: the header claims {}x{} pixels in {} channels, "
+        "more than {} bytes can hold",
+        path,
+        width,
+        height,
+        header->channels.size(),
+        header->file_bytes);
+  }
+  int32_t chunks = 0;
+  if (exr_get_chunk_count(ctxt, 0, &chunks) != EXR_ERR_SUCCESS || chunks < 1 ||
+      int64_t(chunks) * 8 > header->file_bytes) {
+    return Errorf("{}: truncated or damaged: the chunk offset table does not fit in the file",
+                  path);
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status ReadFrameHeader(const std::string& path, FrameHeader* header, const ReadLimits& limits) {
   *header = FrameHeader();
   TGPT_RETURN_IF_ERROR(CheckMagic(path, &header->file_bytes));
@@ -266,77 +377,10 @@ Status ReadFrameHeader(const std::string& path, FrameHeader* header, const ReadL
         "{}: damaged OpenEXR header: {}", path, errors.last.empty() ? "unreadable" : errors.last);
   }
   exr_context_t ctxt = context.ctxt();
-  int parts = 0;
-  if (exr_get_count(ctxt, &parts) != EXR_ERR_SUCCESS || parts < 1) {
-    return Errorf("{}: damaged OpenEXR header: no image part", path);
-  }
-  if (parts != 1)
-    return Errorf("{}: multi-part OpenEXR ({} parts); tgpt frames are single-part", path, parts);
-  exr_storage_t storage;
-  if (exr_get_storage(ctxt, 0, &storage) != EXR_ERR_SUCCESS) {
-    return Errorf("{}: damaged OpenEXR header: no storage type", path);
-  }
-  if (storage == EXR_STORAGE_DEEP_SCANLINE || storage == EXR_STORAGE_DEEP_TILED) {
-    return Errorf("{}: deep OpenEXR images are not supported", path);
-  }
-  exr_attr_box2i_t dw;
-  if (exr_get_data_window(ctxt, 0, &dw) != EXR_ERR_SUCCESS) {
-    return Errorf("{}: damaged OpenEXR header: no data window", path);
-  }
-  const int64_t width = int64_t(dw.max.x) - dw.min.x + 1;
-  const int64_t height = int64_t(dw.max.y) - dw.min.y + 1;
-  if (width < 1 || height < 1 || width > limits.max_dimension || height > limits.max_dimension) {
-    return Errorf("{}: unsupported data window {}x{}", path, width, height);
-  }
-  const exr_attr_chlist_t* chlist = nullptr;
-  if (exr_get_channels(ctxt, 0, &chlist) != EXR_ERR_SUCCESS || chlist == nullptr ||
-      chlist->num_channels < 1) {
-    return Errorf("{}: damaged OpenEXR header: no channels", path);
-  }
-  int64_t raw_bytes = 0;
-  for (int i = 0; i < chlist->num_channels; ++i) {
-    const exr_attr_chlist_entry_t& c = chlist->entries[i];
-    if (c.x_sampling != 1 || c.y_sampling != 1) {
-      return Errorf(
-          "{}: channel '{}' is subsampled; tgpt needs full-resolution channels", path, c.name.str);
-    }
-    raw_bytes += width * height * (c.pixel_type == EXR_PIXEL_HALF ? 2 : 4);
-    header->channels.emplace_back(c.name.str, size_t(std::max(0, c.name.length)));
-  }
-  std::sort(header->channels.begin(), header->channels.end());
-  const int64_t decoded_bytes = width * height * chlist->num_channels * int64_t(sizeof(float));
-  if (decoded_bytes > limits.max_decoded_bytes) {
-    return Errorf("{}: image of {}x{} with {} channels exceeds the {} GiB read limit",
-                  path,
-                  width,
-                  height,
-                  chlist->num_channels,
-                  limits.max_decoded_bytes >> 30);
-  }
-  exr_compression_t compression;
-  if (exr_get_compression(ctxt, 0, &compression) != EXR_ERR_SUCCESS) {
-    return Errorf("{}: damaged OpenEXR header: no compression", path);
-  }
-  header->compression = CompressionName(compression);
-  // A header that claims far more pixels than the file can hold is damaged
-  // (or hostile); reject it before the decoder allocates for the claim.
-  const double ratio = compression == EXR_COMPRESSION_NONE ? 1.0 : limits.max_compression_ratio;
-  if (double(raw_bytes) > double(header->file_bytes) * ratio + double(limits.ratio_slack_bytes)) {
-    return Errorf(
-        "{}: truncated or damaged: the header claims {}x{} pixels in {} channels, "
-        "more than {} bytes can hold",
-        path,
-        width,
-        height,
-        chlist->num_channels,
-        header->file_bytes);
-  }
-  int32_t chunks = 0;
-  if (exr_get_chunk_count(ctxt, 0, &chunks) != EXR_ERR_SUCCESS || chunks < 1 ||
-      int64_t(chunks) * 8 > header->file_bytes) {
-    return Errorf("{}: truncated or damaged: the chunk offset table does not fit in the file",
-                  path);
-  }
+  int64_t width = 0, height = 0, raw_bytes = 0;
+  TGPT_RETURN_IF_ERROR(CheckImagePart(path, ctxt, limits, &width, &height));
+  TGPT_RETURN_IF_ERROR(ReadChannelList(path, ctxt, width, height, limits, header, &raw_bytes));
+  TGPT_RETURN_IF_ERROR(CheckPayloadFits(path, ctxt, width, height, raw_bytes, limits, header));
   header->width = int(width);
   header->height = int(height);
 
