@@ -202,6 +202,61 @@ double IrlsSolver::Reweight(std::span<const std::vector<float>> x, double reg, b
   return sums[0];
 }
 
+void IrlsSolver::SolveChannels(std::span<std::vector<float>> x,
+                               std::vector<SystemView>* weighted,
+                               std::span<SolverSummary> summaries) {
+  const size_t channels = base_.size();
+  // Each channel's cg, in its own slot or through the one slot in turn.
+  auto solve = [&](size_t c, size_t slot, const SystemView& system) {
+    Status s = cg_[slot].Compute(*op_, system);
+    if (!s.ok()) {
+      summaries[c].termination = Termination::kFailure;
+      summaries[c].message = s.message();
+      return;
+    }
+    summaries[c] = cg_[slot].Solve(system, x[c].data());
+  };
+  if (cg_.size() == channels) {
+    // The weights first, so that channels sharing a buffer make it once.
+    weighted->clear();
+    for (size_t c = 0; c < channels; ++c) weighted->push_back(Weighted(c));
+    tbb::parallel_for(size_t(0), channels, [&](size_t c) { solve(c, c, (*weighted)[c]); });
+  } else {
+    for (size_t c = 0; c < channels; ++c) solve(c, 0, Weighted(c));
+  }
+}
+
+namespace {
+
+// Why the outer iterations stopped, into summary's termination and message.
+void SetTermination(const IrlsOptions& options,
+                    bool failed,
+                    const std::string& failure,
+                    bool converged,
+                    int outer,
+                    SolverSummary* summary) {
+  if (failed) {
+    summary->termination = Termination::kFailure;
+    summary->message = "Inner solve failed: " + failure;
+  } else if (converged) {
+    summary->termination = Termination::kConverged;
+    summary->message = fmt::format("Objective changed by less than {:.3g} (relative).",
+                                   options.objective_tolerance);
+  } else if (options.objective_tolerance > 0) {
+    summary->termination = Termination::kMaxIterations;
+    summary->message =
+        fmt::format("Reached {} outer iterations before the objective settled.", outer);
+  } else {
+    // A fixed schedule ends on its iteration count, not on a tolerance: that
+    // is kMaxIterations, whatever the answer's quality (Ceres' NO_CONVERGENCE).
+    summary->termination = Termination::kMaxIterations;
+    summary->message = fmt::format(
+        "Ran the {} outer iterations of the schedule (no objective tolerance set).", outer);
+  }
+}
+
+}  // namespace
+
 SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
   const Stopwatch stopwatch;
   SolverSummary summary;
@@ -223,24 +278,7 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
   std::vector<SystemView> weighted;
   weighted.reserve(channels);
   for (outer = 0; outer < options_.outer_iterations; ++outer) {
-    // Each channel's cg, in its own slot or through the one slot in turn.
-    auto solve = [&](size_t c, size_t slot, const SystemView& system) {
-      Status s = cg_[slot].Compute(*op_, system);
-      if (!s.ok()) {
-        inner_summaries[c].termination = Termination::kFailure;
-        inner_summaries[c].message = s.message();
-        return;
-      }
-      inner_summaries[c] = cg_[slot].Solve(system, x[c].data());
-    };
-    if (cg_.size() == channels) {
-      // The weights first, so that channels sharing a buffer make it once.
-      weighted.clear();
-      for (size_t c = 0; c < channels; ++c) weighted.push_back(Weighted(c));
-      tbb::parallel_for(size_t(0), channels, [&](size_t c) { solve(c, c, weighted[c]); });
-    } else {
-      for (size_t c = 0; c < channels; ++c) solve(c, 0, Weighted(c));
-    }
+    SolveChannels(x, &weighted, inner_summaries);
     last_residual = 0;
     for (const SolverSummary& s : inner_summaries) {
       if (outer == 0) first_residual = std::max(first_residual, s.initial_residual);
@@ -277,24 +315,7 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
   summary.initial_residual = first_residual;
   summary.final_residual = last_residual;
   summary.objective = objective;
-  if (failed) {
-    summary.termination = Termination::kFailure;
-    summary.message = "Inner solve failed: " + failure;
-  } else if (converged) {
-    summary.termination = Termination::kConverged;
-    summary.message = fmt::format("Objective changed by less than {:.3g} (relative).",
-                                  options_.objective_tolerance);
-  } else if (options_.objective_tolerance > 0) {
-    summary.termination = Termination::kMaxIterations;
-    summary.message =
-        fmt::format("Reached {} outer iterations before the objective settled.", outer);
-  } else {
-    // A fixed schedule ends on its iteration count, not on a tolerance: that
-    // is kMaxIterations, whatever the answer's quality (Ceres' NO_CONVERGENCE).
-    summary.termination = Termination::kMaxIterations;
-    summary.message = fmt::format(
-        "Ran the {} outer iterations of the schedule (no objective tolerance set).", outer);
-  }
+  SetTermination(options_, failed, failure, converged, outer, &summary);
   summary.seconds = stopwatch.Seconds();
   return summary;
 }

@@ -108,6 +108,12 @@ class IrlsSolver {
   SystemView Weighted(size_t c);
   template <class F>
   auto WithRowWeight(F&& f) const;
+  // One outer iteration's solves: each channel's weighted system by cg
+  // (the channels in parallel when each has its own cg), from and into x;
+  // their summaries into `summaries`. `weighted` is scratch.
+  void SolveChannels(std::span<std::vector<float>> x,
+                     std::vector<SystemView>* weighted,
+                     std::span<SolverSummary> summaries);
 
   std::vector<CgSolver> cg_;            // one per channel, or one
   std::vector<std::vector<float>> w2_;  // reweighted w2: one per group, or one
