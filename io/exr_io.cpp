@@ -435,6 +435,53 @@ Status ReadFrame(const std::string& path,
   return Status::Ok();
 }
 
+namespace {
+
+// The tgpt attributes of `m` (docs/format.md), into an output header; the
+// format version and the motion convention always, the rest where set.
+void InsertMetadata(const FrameMetadata& m, Imf::Header* out) {
+  Imf::Header& header = *out;
+  header.insert(kAttrFormatVersion,
+                Imf::IntAttribute(m.format_version.value_or(FrameMetadata::kCurrentFormatVersion)));
+  if (m.frame) header.insert(kAttrFrame, Imf::IntAttribute(*m.frame));
+  if (m.spp) header.insert(kAttrSpp, Imf::IntAttribute(*m.spp));
+  if (m.aux_spp) header.insert(kAttrAuxSpp, Imf::IntAttribute(*m.aux_spp));
+  if (m.seed) header.insert(kAttrSeed, Imf::IntAttribute(*m.seed));
+  if (m.scene) header.insert(kAttrScene, Imf::StringAttribute(*m.scene));
+  if (m.mode) header.insert(kAttrMode, Imf::StringAttribute(*m.mode));
+  if (m.reconstruction) {
+    header.insert(kAttrReconstruction, Imf::StringAttribute(*m.reconstruction));
+  }
+  if (m.window) header.insert(kAttrWindow, Imf::IntAttribute(*m.window));
+  if (m.gradients) header.insert(kAttrGradients, Imf::StringAttribute(*m.gradients));
+  if (m.primal) header.insert(kAttrPrimal, Imf::StringAttribute(*m.primal));
+  if (m.dt_motion) header.insert(kAttrDtMotion, Imf::StringAttribute(*m.dt_motion));
+  auto matrix = [](const std::array<float, 16>& v) {
+    return Imf::M44fAttribute(Imath::M44f(v[0],
+                                          v[1],
+                                          v[2],
+                                          v[3],
+                                          v[4],
+                                          v[5],
+                                          v[6],
+                                          v[7],
+                                          v[8],
+                                          v[9],
+                                          v[10],
+                                          v[11],
+                                          v[12],
+                                          v[13],
+                                          v[14],
+                                          v[15]));
+  };
+  if (m.world_to_camera) header.insert(kAttrWorldToCamera, matrix(*m.world_to_camera));
+  if (m.world_to_ndc) header.insert(kAttrWorldToNdc, matrix(*m.world_to_ndc));
+  header.insert(kAttrMotionConvention,
+                Imf::StringAttribute(m.motion_convention.value_or(std::string(kMotionConvention))));
+}
+
+}  // namespace
+
 Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
   if (frame.width() < 1 || frame.height() < 1) {
     return Errorf("{}: cannot write an empty {}x{} frame", path, frame.width(), frame.height());
@@ -452,46 +499,7 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
     Imf::Header header(frame.width(), frame.height());
     header.compression() = Imf::ZIP_COMPRESSION;
     for (const std::string& name : names) header.channels().insert(name, Imf::Channel(Imf::FLOAT));
-    const FrameMetadata& m = frame.metadata();
-    header.insert(
-        kAttrFormatVersion,
-        Imf::IntAttribute(m.format_version.value_or(FrameMetadata::kCurrentFormatVersion)));
-    if (m.frame) header.insert(kAttrFrame, Imf::IntAttribute(*m.frame));
-    if (m.spp) header.insert(kAttrSpp, Imf::IntAttribute(*m.spp));
-    if (m.aux_spp) header.insert(kAttrAuxSpp, Imf::IntAttribute(*m.aux_spp));
-    if (m.seed) header.insert(kAttrSeed, Imf::IntAttribute(*m.seed));
-    if (m.scene) header.insert(kAttrScene, Imf::StringAttribute(*m.scene));
-    if (m.mode) header.insert(kAttrMode, Imf::StringAttribute(*m.mode));
-    if (m.reconstruction) {
-      header.insert(kAttrReconstruction, Imf::StringAttribute(*m.reconstruction));
-    }
-    if (m.window) header.insert(kAttrWindow, Imf::IntAttribute(*m.window));
-    if (m.gradients) header.insert(kAttrGradients, Imf::StringAttribute(*m.gradients));
-    if (m.primal) header.insert(kAttrPrimal, Imf::StringAttribute(*m.primal));
-    if (m.dt_motion) header.insert(kAttrDtMotion, Imf::StringAttribute(*m.dt_motion));
-    auto matrix = [](const std::array<float, 16>& v) {
-      return Imf::M44fAttribute(Imath::M44f(v[0],
-                                            v[1],
-                                            v[2],
-                                            v[3],
-                                            v[4],
-                                            v[5],
-                                            v[6],
-                                            v[7],
-                                            v[8],
-                                            v[9],
-                                            v[10],
-                                            v[11],
-                                            v[12],
-                                            v[13],
-                                            v[14],
-                                            v[15]));
-    };
-    if (m.world_to_camera) header.insert(kAttrWorldToCamera, matrix(*m.world_to_camera));
-    if (m.world_to_ndc) header.insert(kAttrWorldToNdc, matrix(*m.world_to_ndc));
-    header.insert(
-        kAttrMotionConvention,
-        Imf::StringAttribute(m.motion_convention.value_or(std::string(kMotionConvention))));
+    InsertMetadata(frame.metadata(), &header);
 
     Imf::FrameBuffer fb;
     for (const std::string& name : names) {
