@@ -248,8 +248,11 @@ std::vector<Layer> FrameHeader::Layers() const {
 
 namespace {
 
-// ReadFrameHeader's checks of an opened header, in order. The image: one
-// part, not deep, a data window within the limits (its size out).
+// ReadFrameHeader's checks of an opened header, called in this order; each
+// error names `path`.
+
+// The image: one part, not deep, a data window within the limits (its
+// size out).
 Status CheckImagePart(const std::string& path,
                       exr_context_t ctxt,
                       const ReadLimits& limits,
@@ -282,8 +285,9 @@ Status CheckImagePart(const std::string& path,
 }
 
 // The channel list: full-resolution channels, their names (sorted) into
-// header->channels, decoded within the read limit; *raw_bytes is what their
-// pixels take in the file's own types, uncompressed.
+// header->channels (empty before: one name per channel), decoded within
+// the read limit; *raw_bytes is what their pixels take in the file's own
+// types, uncompressed.
 Status ReadChannelList(const std::string& path,
                        exr_context_t ctxt,
                        int64_t width,
@@ -320,7 +324,8 @@ Status ReadChannelList(const std::string& path,
 }
 
 // The compression (into header->compression), and a file large enough for
-// the pixels the header claims and for its chunk offset table.
+// the pixels the header claims and for its chunk offset table. Needs
+// header->file_bytes (CheckMagic) and header->channels (ReadChannelList).
 Status CheckPayloadFits(const std::string& path,
                         exr_context_t ctxt,
                         int64_t width,

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <utility>
 
 namespace tgpt {
 namespace {
@@ -105,7 +106,7 @@ Status LayerMap::Detect(const std::string& path,
   if (kind == "nuke") {
     TGPT_RETURN_IF_ERROR(m.AddNukeChannels(path, header));
   } else if (kind == "blender") {
-    TGPT_RETURN_IF_ERROR(m.AddBlenderChannels(path, header, view_layer));
+    TGPT_RETURN_IF_ERROR(m.AddBlenderChannels(path, header, std::move(view_layer)));
   } else {
     return Errorf("layer convention '{}' is not auto, tgpt, nuke, blender or blender:<view layer>",
                   convention);

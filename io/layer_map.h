@@ -89,11 +89,13 @@ class LayerMap {
              const std::string& source,
              float scale);
 
-  // Detect's conventions: the channels of a Nuke file (motion y up, Z as
-  // depth), and those of a Blender multilayer file's view layer (the file's
-  // only one when `view_layer` is empty); an error names the file and what
-  // it lacks.
+  // Detect's conventions, each adding to this map, which must be empty
+  // (Detect's own). An error names `path` and the channel, pass or view
+  // layer at fault.
+  // A Nuke file's channels: motion y up, Z as depth.
   Status AddNukeChannels(const std::string& path, const FrameHeader& header);
+  // A Blender multilayer file's view layer (the file's only one when
+  // `view_layer` is empty).
   Status AddBlenderChannels(const std::string& path,
                             const FrameHeader& header,
                             std::string view_layer);

@@ -412,7 +412,9 @@ namespace {
 // One frame's terms for SolvePlanes: colour C and gradients G_x, G_y, each
 // W x H, with uniform weights a, g_x and g_y (squared).
 struct PlaneTerms {
-  const float *c, *gx, *gy;
+  const float* c;
+  const float* gx;
+  const float* gy;
   int w, h;
   double a, gx_w2, gy_w2;
   // rhs_i = a C_i + g_x (G_x,i-1 - G_x,i) + g_y (G_y,i-W - G_y,i), the
@@ -431,7 +433,7 @@ struct PlaneTerms {
 // |rhs - N x|^2 and |rhs|^2. With e_x = G_x - D_x x and e_y likewise on the
 // rows that exist, rhs - N x = a (C - x) + g_x (e_x,i-1 - e_x,i) +
 // g_y (e_y,i-W - e_y,i).
-std::array<double, 3> PlaneDiagnostics(const PlaneTerms& t, const float* x) {
+std::array<double, 3> SumPlaneDiagnostics(const PlaneTerms& t, const float* x) {
   const int w = t.w, h = t.h;
   auto ex = [&](int64_t i) { return double(t.gx[i]) - (double(x[i + 1]) - x[i]); };
   auto ey = [&](int64_t i) { return double(t.gy[i]) - (double(x[i + w]) - x[i]); };
@@ -519,7 +521,7 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
       solve(xk, cv::Mat(h, w, CV_32F, xk));
     }
     if (!diagnostics_) continue;
-    const std::array<double, 3> d = PlaneDiagnostics(t, xk);
+    const std::array<double, 3> d = SumPlaneDiagnostics(t, xk);
     for (size_t j = 0; j < 3; ++j) diagnostics[j] += d[j];
   }
   summary.iterations = 0;

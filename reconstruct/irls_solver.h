@@ -109,8 +109,10 @@ class IrlsSolver {
   template <class F>
   auto WithRowWeight(F&& f) const;
   // One outer iteration's solves: each channel's weighted system by cg
-  // (the channels in parallel when each has its own cg), from and into x;
-  // their summaries into `summaries`. `weighted` is scratch.
+  // (the channels in parallel when each has its own cg), from and into x,
+  // and its summary into summaries[c] (where Compute fails, only its
+  // termination and message). x and summaries have a channel each;
+  // `weighted` is scratch, reserved for them by the caller.
   void SolveChannels(std::span<std::vector<float>> x,
                      std::vector<SystemView>* weighted,
                      std::span<SolverSummary> summaries);

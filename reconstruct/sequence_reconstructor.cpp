@@ -350,8 +350,9 @@ Status CheckWindowMemory(const SequenceOptions& options,
   return Status::Ok();
 }
 
-// An error when a window of `longest` frames would have more temporal rows
-// than one window holds (kMaxTemporalRows), checked before any frame is read.
+// An error when a temporal window of `longest` frames would have more
+// temporal rows than one window holds (kMaxTemporalRows). Open calls it
+// before any frame's pixels are read.
 Status CheckTemporalRows(const FrameSequence& sequence, int longest) {
   const int64_t pixels = int64_t(sequence.width()) * sequence.height();
   const int64_t rows = pixels * (longest - 1);
@@ -370,8 +371,9 @@ Status CheckTemporalRows(const FrameSequence& sequence, int longest) {
 
 // The channels to read of frame i: its own terms' layers (gradients and dt
 // where it has them), the feature layers under --features, and the backward
-// motion that the mask of a link without dt.valid reads. An error names the
-// file, what is missing and the options that need it (`needed_by`).
+// motion that the mask of a link without dt.valid reads, in place of
+// *channels. An error names the file, what is missing and the options that
+// need it (`needed_by`).
 Status FrameChannels(const SequenceOptions& options,
                      const FrameSequence& sequence,
                      int i,
