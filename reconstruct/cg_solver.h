@@ -67,7 +67,6 @@ class CgSolver {
   SolverSummary Solve(SystemView system, float* x);
 
   const CgOptions& options() const { return options_; }
-  CgOptions& mutable_options() { return options_; }
 
  private:
   double TrueResidual(SystemView system, const float* x, double rhs_norm);

@@ -26,7 +26,6 @@ class MultigridPreconditioner {
   void Compute(const PoissonOperator& op, const float* w2);
   /// z = M^{-1} r: one V-cycle from zero.
   void Apply(const float* r, float* z);
-  int levels() const { return int(levels_.size()); }
 
  private:
   struct Level {

@@ -48,9 +48,6 @@ struct SolverSummary {
 
   /// One line: solver, termination, iterations, residuals, objective, time.
   std::string BriefReport() const;
-  bool IsSolutionUsable() const {
-    return termination == Termination::kConverged || termination == Termination::kMaxIterations;
-  }
 };
 
 }  // namespace tgpt

@@ -23,9 +23,6 @@ class Bsdf {
   /// With the albedo (or reflectance) at the point: the material's times
   /// its texture (SurfaceAlbedo).
   Bsdf(const Material& m, const Vec3& albedo) : m_(m), albedo_(albedo) {}
-  bool is_delta() const {
-    return m_.type == MaterialType::kMirror || m_.type == MaterialType::kGlass;
-  }
   /// f(wo, wi) for non-delta materials.
   Vec3 Eval(const Vec3& wo, const Vec3& wi) const;
   double Pdf(const Vec3& wo, const Vec3& wi) const;
