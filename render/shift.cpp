@@ -13,57 +13,63 @@ double OffsetsAhead(std::span<const OffsetPath> offsets, const Vec3& weight) {
   return ahead;
 }
 
-void PlanShift(const SceneDescription& d,
-               const PathOptions& options,
-               const Vertex& v,
-               const BsdfSample& bs,
-               const Vec3& wi_world,
-               const SurfaceHit& next,
-               const Vertex& u,
-               ShiftPlan* out) {
+namespace {
+
+// PlanShift's three rules; each leaves plan->kind kDie where the shift fails.
+
+// Reconnection of the offset's vertex u to the base's next vertex.
+void PlanReconnection(const Vertex& v,
+                      const Vec3& wi_world,
+                      const SurfaceHit& next,
+                      const Vertex& u,
+                      ShiftPlan* out) {
   ShiftPlan& plan = *out;
-  plan.kind = ShiftPlan::Kind::kDie;
-  if (v.kind == VertexKind::kRough && u.kind == VertexKind::kRough &&
-      KindOf(next, d, options.shift_roughness) == VertexKind::kRough) {
-    if (next.hit) {
-      // Reconnection to the base's next vertex.
-      const Vec3 to = next.point - u.hit.point, edge = next.point - v.hit.point;
-      const double d2y = Dot(to, to), d2x = Dot(edge, edge);
-      if (!(d2y > 0)) return;
-      plan.wi_world = to / std::sqrt(d2y);
-      // Both paths must reach the vertex on the same face. An offset that
-      // reaches a two-sided surface from behind (across the contact line of
-      // a panel and a floor, say) is another path from there on, but the
-      // shared vertex is shaded in the base's frame, where the offset
-      // would carry nothing while keeping its light pdf, so the pair's
-      // weights would sum to less than one. The refusal is symmetric: the
-      // offset's own shift back to the base's pixel is refused too.
-      const double side_x = Dot(next.geometric_normal, wi_world);
-      const double side_y = Dot(next.geometric_normal, plan.wi_world);
-      if (!(side_x * side_y > 0)) return;
-      plan.kind = ShiftPlan::Kind::kReconnect;
-      const double cos_x = std::abs(side_x), cos_y = std::abs(side_y);
-      plan.jacobian = cos_x > 0 ? cos_y * d2x / (cos_x * d2y) : 0;
-      plan.wi = u.frame.ToLocal(plan.wi_world);
-      plan.ok = plan.jacobian > 0 && plan.wi.z > 0 && Dot(u.ng, plan.wi_world) > 0;
-      Segment(u.hit.point, u.ng, next.point, next.geometric_normal, &plan.from, &plan.to);
-    } else {
-      // The environment: the same direction, Jacobian 1, if the offset
-      // escapes too. Under a black environment the pair's last segment
-      // carries nothing whatever the offset meets, and the base path ends:
-      // no test.
-      if (d.environment.is_black()) return;
-      plan.kind = ShiftPlan::Kind::kEnvironment;
-      plan.jacobian = 1;
-      plan.wi_world = wi_world;
-      plan.wi = u.frame.ToLocal(wi_world);
-      plan.ok = plan.wi.z > 0 && Dot(u.ng, wi_world) > 0;
-      plan.from = RayOrigin(u, wi_world);
-      plan.to = plan.from + wi_world * 1e30;
-    }
-    return;
-  }
-  if (v.kind != u.kind) return;
+  const Vec3 to = next.point - u.hit.point, edge = next.point - v.hit.point;
+  const double d2y = Dot(to, to), d2x = Dot(edge, edge);
+  if (!(d2y > 0)) return;
+  plan.wi_world = to / std::sqrt(d2y);
+  // Both paths must reach the vertex on the same face. An offset that
+  // reaches a two-sided surface from behind (across the contact line of
+  // a panel and a floor, say) is another path from there on, but the
+  // shared vertex is shaded in the base's frame, where the offset
+  // would carry nothing while keeping its light pdf, so the pair's
+  // weights would sum to less than one. The refusal is symmetric: the
+  // offset's own shift back to the base's pixel is refused too.
+  const double side_x = Dot(next.geometric_normal, wi_world);
+  const double side_y = Dot(next.geometric_normal, plan.wi_world);
+  if (!(side_x * side_y > 0)) return;
+  plan.kind = ShiftPlan::Kind::kReconnect;
+  const double cos_x = std::abs(side_x), cos_y = std::abs(side_y);
+  plan.jacobian = cos_x > 0 ? cos_y * d2x / (cos_x * d2y) : 0;
+  plan.wi = u.frame.ToLocal(plan.wi_world);
+  plan.ok = plan.jacobian > 0 && plan.wi.z > 0 && Dot(u.ng, plan.wi_world) > 0;
+  Segment(u.hit.point, u.ng, next.point, next.geometric_normal, &plan.from, &plan.to);
+}
+
+// The base escaped: the offset takes the same direction, Jacobian 1, and
+// must escape too. Under a black environment the pair's last segment
+// carries nothing whatever the offset meets, and the base path ends: no
+// test.
+void PlanEnvironment(const SceneDescription& d,
+                     const Vec3& wi_world,
+                     const Vertex& u,
+                     ShiftPlan* out) {
+  ShiftPlan& plan = *out;
+  if (d.environment.is_black()) return;
+  plan.kind = ShiftPlan::Kind::kEnvironment;
+  plan.jacobian = 1;
+  plan.wi_world = wi_world;
+  plan.wi = u.frame.ToLocal(wi_world);
+  plan.ok = plan.wi.z > 0 && Dot(u.ng, wi_world) > 0;
+  plan.from = RayOrigin(u, wi_world);
+  plan.to = plan.from + wi_world * 1e30;
+}
+
+// A copy of the base's direction at u, of the same kind as v: in tangent
+// space between two Lambertian vertices, the same delta lobe, or the
+// half-vector copy; u's own ray follows it.
+void PlanCopy(const Vertex& v, const BsdfSample& bs, const Vertex& u, ShiftPlan* out) {
+  ShiftPlan& plan = *out;
   const Bsdf bsdf(*u.material, u.albedo);
   if (v.material->type == MaterialType::kDiffuse && u.material->type == MaterialType::kDiffuse) {
     // Two Lambertian vertices before a non-rough one: copy the direction in
@@ -95,6 +101,29 @@ void PlanShift(const SceneDescription& d,
   if (!(plan.pdf > 0) || !SidesAgree(u, plan.wi, plan.wi_world)) return;
   plan.kind = ShiftPlan::Kind::kHalfVector;
   plan.ray = Ray{RayOrigin(u, plan.wi_world), plan.wi_world};
+}
+
+}  // namespace
+
+void PlanShift(const SceneDescription& d,
+               const PathOptions& options,
+               const Vertex& v,
+               const BsdfSample& bs,
+               const Vec3& wi_world,
+               const SurfaceHit& next,
+               const Vertex& u,
+               ShiftPlan* out) {
+  out->kind = ShiftPlan::Kind::kDie;
+  if (v.kind == VertexKind::kRough && u.kind == VertexKind::kRough &&
+      KindOf(next, d, options.shift_roughness) == VertexKind::kRough) {
+    if (next.hit) {
+      PlanReconnection(v, wi_world, next, u, out);
+    } else {
+      PlanEnvironment(d, wi_world, u, out);
+    }
+  } else if (v.kind == u.kind) {
+    PlanCopy(v, bs, u, out);
+  }
 }
 
 void FinishShift(const SceneDescription& d,
