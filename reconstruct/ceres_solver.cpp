@@ -143,6 +143,62 @@ Status CeresSolver::Compute(const PoissonOperator& op, SystemView) {
   return Status::Ok();
 }
 
+namespace {
+
+// One residual block per row of A with a positive weight, on the
+// parameters x (one block of size 1 per unknown, added first):
+// r = sqrt(w2) (a . x - b) under `loss`.
+void AddRows(const PoissonOperator& op,
+             SystemView system,
+             ceres::LossFunction* loss,
+             std::vector<double>* x,
+             ceres::Problem* problem) {
+  for (double& xi : *x) problem->AddParameterBlock(&xi, 1);
+  std::array<int64_t, 5> cols;
+  std::array<float, 5> coeffs;
+  std::vector<double*> blocks;
+  blocks.reserve(5);
+  for (int64_t row = 0; row < op.residuals(); ++row) {
+    const float w2 = system.w2[size_t(row)];
+    if (!(w2 > 0)) continue;
+    const int count = op.RowEntries(row, &cols, &coeffs);
+    if (count == 0) continue;
+    blocks.clear();
+    for (int j = 0; j < count; ++j) blocks.push_back(&(*x)[size_t(cols[j])]);
+    problem->AddResidualBlock(
+        new LinearRowCost(count, coeffs, std::sqrt(double(w2)), system.b[size_t(row)]),
+        loss,
+        blocks);
+  }
+}
+
+ceres::Solver::Options SolverOptionsOf(const CeresOptions& o) {
+  ceres::Solver::Options options;
+  options.linear_solver_type =
+      o.linear_solver == CeresLinearSolver::kCgnr ? ceres::CGNR : ceres::SPARSE_NORMAL_CHOLESKY;
+  options.max_num_iterations = o.max_iterations;
+  options.function_tolerance = o.function_tolerance;
+  options.gradient_tolerance = o.gradient_tolerance;
+  options.parameter_tolerance = o.parameter_tolerance;
+  options.num_threads = 1;  // channels run in parallel; one thread keeps Ceres deterministic
+  options.logging_type = ceres::SILENT;
+  options.minimizer_progress_to_stdout = false;
+  return options;
+}
+
+Termination TerminationOf(ceres::TerminationType type) {
+  switch (type) {
+    case ceres::CONVERGENCE:
+      return Termination::kConverged;
+    case ceres::NO_CONVERGENCE:
+      return Termination::kMaxIterations;
+    default:
+      return Termination::kFailure;
+  }
+}
+
+}  // namespace
+
 SolverSummary CeresSolver::Solve(SystemView system, float* x_out) {
   const Stopwatch stopwatch;
   SolverSummary summary;
@@ -155,35 +211,9 @@ SolverSummary CeresSolver::Solve(SystemView system, float* x_out) {
   problem_options.enable_fast_removal = false;
   ceres::Problem problem(problem_options);
   std::unique_ptr<ceres::LossFunction> loss = MakeLoss(options_);
-  for (int64_t i = 0; i < n; ++i) problem.AddParameterBlock(&x[size_t(i)], 1);
-  std::array<int64_t, 5> cols;
-  std::array<float, 5> coeffs;
-  std::vector<double*> blocks;
-  blocks.reserve(5);
-  for (int64_t row = 0; row < op_->residuals(); ++row) {
-    const float w2 = system.w2[size_t(row)];
-    if (!(w2 > 0)) continue;
-    const int count = op_->RowEntries(row, &cols, &coeffs);
-    if (count == 0) continue;
-    blocks.clear();
-    for (int j = 0; j < count; ++j) blocks.push_back(&x[size_t(cols[j])]);
-    problem.AddResidualBlock(
-        new LinearRowCost(count, coeffs, std::sqrt(double(w2)), system.b[size_t(row)]),
-        loss.get(),
-        blocks);
-  }
+  AddRows(*op_, system, loss.get(), &x, &problem);
 
-  ceres::Solver::Options options;
-  options.linear_solver_type = options_.linear_solver == CeresLinearSolver::kCgnr
-                                   ? ceres::CGNR
-                                   : ceres::SPARSE_NORMAL_CHOLESKY;
-  options.max_num_iterations = options_.max_iterations;
-  options.function_tolerance = options_.function_tolerance;
-  options.gradient_tolerance = options_.gradient_tolerance;
-  options.parameter_tolerance = options_.parameter_tolerance;
-  options.num_threads = 1;  // channels run in parallel; one thread keeps Ceres deterministic
-  options.logging_type = ceres::SILENT;
-  options.minimizer_progress_to_stdout = false;
+  const ceres::Solver::Options options = SolverOptionsOf(options_);
   std::string error;
   if (!options.IsValid(&error)) {
     summary.termination = Termination::kFailure;
@@ -199,17 +229,7 @@ SolverSummary CeresSolver::Solve(SystemView system, float* x_out) {
   summary.objective = ceres_summary.final_cost;
   summary.message = ceres_summary.message;
   summary.full_report = ceres_summary.FullReport();
-  switch (ceres_summary.termination_type) {
-    case ceres::CONVERGENCE:
-      summary.termination = Termination::kConverged;
-      break;
-    case ceres::NO_CONVERGENCE:
-      summary.termination = Termination::kMaxIterations;
-      break;
-    default:
-      summary.termination = Termination::kFailure;
-      break;
-  }
+  summary.termination = TerminationOf(ceres_summary.termination_type);
   for (int64_t i = 0; i < n; ++i) x_out[i] = float(x[size_t(i)]);
   if (!internal::AllFinite(x_out, n)) {
     summary.termination = Termination::kFailure;
