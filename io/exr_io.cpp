@@ -325,7 +325,8 @@ Status ReadChannelList(const std::string& path,
 
 // The compression (into header->compression), and a file large enough for
 // the pixels the header claims and for its chunk offset table. Needs
-// header->file_bytes (CheckMagic) and header->channels (ReadChannelList).
+// header->file_bytes (CheckMagic), header->channels (ReadChannelList), and
+// the size and raw_bytes from the checks before it.
 Status CheckPayloadFits(const std::string& path,
                         exr_context_t ctxt,
                         int64_t width,
@@ -442,7 +443,7 @@ Status ReadFrame(const std::string& path,
 
 namespace {
 
-// The tgpt attributes of `m` (docs/format.md), into an output header; the
+// The header attributes of `m` (docs/format.md), into an output header; the
 // format version and the motion convention always, the rest where set.
 void InsertMetadata(const FrameMetadata& m, Imf::Header* out) {
   Imf::Header& header = *out;

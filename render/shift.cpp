@@ -15,7 +15,9 @@ double OffsetsAhead(std::span<const OffsetPath> offsets, const Vec3& weight) {
 
 namespace {
 
-// PlanShift's three rules; each leaves plan->kind kDie where the shift fails.
+// PlanShift's three cases. Each needs out->kind == kDie on entry and leaves
+// it so where the shift is refused (other fields may be partly written); a
+// reconnection whose edge is invalid (ok false) keeps kReconnect.
 
 // Reconnection of the offset's vertex u to the base's next vertex.
 void PlanReconnection(const Vertex& v,
@@ -65,9 +67,9 @@ void PlanEnvironment(const SceneDescription& d,
   plan.to = plan.from + wi_world * 1e30;
 }
 
-// A copy of the base's direction at u, of the same kind as v: in tangent
-// space between two Lambertian vertices, the same delta lobe, or the
-// half-vector copy; u's own ray follows it.
+// At u, of v's kind (and not v, u and next all rough), a copy of the base's
+// direction: in tangent space between two Lambertian vertices, the same
+// delta lobe, or the half-vector copy; u's own ray follows it.
 void PlanCopy(const Vertex& v, const BsdfSample& bs, const Vertex& u, ShiftPlan* out) {
   ShiftPlan& plan = *out;
   const Bsdf bsdf(*u.material, u.albedo);

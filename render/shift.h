@@ -98,7 +98,8 @@ struct ShiftPlan {
 /// Plans the shift of offset vertex u across the base's bounce from v along
 /// bs (wi_world) to `next` (the base's next vertex, or a miss). `next` is
 /// read only when v is rough. Writes *out in place (it is hot): the fields
-/// its kind does not use keep their old values.
+/// its kind does not use keep their old values (a refused shift, kDie, may
+/// still have overwritten some of them).
 void PlanShift(const SceneDescription& d,
                const PathOptions& options,
                const Vertex& v,
