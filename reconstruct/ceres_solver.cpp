@@ -172,6 +172,8 @@ void AddRows(const PoissonOperator& op,
   }
 }
 
+// Ceres' options for `o`: its linear solver and tolerances, silent, on one
+// thread.
 ceres::Solver::Options SolverOptionsOf(const CeresOptions& o) {
   ceres::Solver::Options options;
   options.linear_solver_type =
@@ -186,6 +188,8 @@ ceres::Solver::Options SolverOptionsOf(const CeresOptions& o) {
   return options;
 }
 
+// Ceres' termination as tgpt's: anything but CONVERGENCE and NO_CONVERGENCE
+// is a failure (tgpt sets no callback that could end in USER_SUCCESS).
 Termination TerminationOf(ceres::TerminationType type) {
   switch (type) {
     case ceres::CONVERGENCE:
