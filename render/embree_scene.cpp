@@ -1,6 +1,7 @@
 #include "render/embree_scene.h"
 
 #include <algorithm>
+#include <cstring>
 #include <limits>
 
 #include "io/check.h"
@@ -16,18 +17,44 @@ double TriangleArea(const Mesh& mesh, const std::vector<Vec3>& positions, size_t
   return 0.5 * Length(Cross(positions[tri[1]] - p0, positions[tri[2]] - p0));
 }
 
+// How many moved objects get a box each (EmbreeScene::moved_boxes_); more
+// share their union.
+constexpr size_t kMaxMovedBoxes = 4;
+
 }  // namespace
 
+// The box of world positions, widened by 1e-4 of its largest coordinate (at
+// least 1e-4): more than Embree's float rounding of the triangles and rays.
+EmbreeScene::Box EmbreeScene::BoundsOf(const std::vector<Vec3>& positions) {
+  const double inf = std::numeric_limits<double>::infinity();
+  Box b{{inf, inf, inf}, {-inf, -inf, -inf}};
+  double largest = 1;
+  for (const Vec3& p : positions) {
+    b.lo = {std::min(b.lo.x, p.x), std::min(b.lo.y, p.y), std::min(b.lo.z, p.z)};
+    b.hi = {std::max(b.hi.x, p.x), std::max(b.hi.y, p.y), std::max(b.hi.z, p.z)};
+    largest = std::max({largest, std::abs(p.x), std::abs(p.y), std::abs(p.z)});
+  }
+  const double margin = 1e-4 * largest;
+  b.lo = b.lo - Vec3(margin, margin, margin);
+  b.hi = b.hi + Vec3(margin, margin, margin);
+  return b;
+}
+
 EmbreeScene::~EmbreeScene() {
+  if (moved_ != nullptr) rtcReleaseScene(moved_);
   if (scene_ != nullptr) rtcReleaseScene(scene_);
   if (device_ != nullptr) rtcReleaseDevice(device_);
 }
 
-Status EmbreeScene::Build(const SceneDescription& scene, double time) {
+Status EmbreeScene::Build(const SceneDescription& scene, double time, const EmbreeScene* since) {
   if (device_ == nullptr) {
     device_ = rtcNewDevice(nullptr);
     if (device_ == nullptr) return Status::Error("embree: cannot create a device");
   }
+  if (moved_ != nullptr) rtcReleaseScene(moved_);
+  moved_ = nullptr;
+  unchanged_.clear();
+  lights_unchanged_ = false;
   if (scene_ != nullptr) rtcReleaseScene(scene_);
   scene_ = rtcNewScene(device_);
   description_ = &scene;
@@ -55,6 +82,46 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time) {
   rtcCommitScene(scene_);
   const RTCError error = rtcGetDeviceError(device_);
   if (error != RTC_ERROR_NONE) return Errorf("embree: scene build failed (error {})", int(error));
+  return since != nullptr ? BuildMoved(*since) : Status::Ok();
+}
+
+Status EmbreeScene::BuildMoved(const EmbreeScene& since) {
+  // A hit's uv footprint is seen from the camera, so hits are reused only
+  // under the same camera; and only between two builds of one description.
+  if (since.description_ != description_ || since.transforms_.size() != transforms_.size() ||
+      std::memcmp(&since.camera_position_, &camera_position_, sizeof(Vec3)) != 0 ||
+      std::memcmp(&since.pixel_angle_, &pixel_angle_, sizeof(double)) != 0) {
+    return Status::Ok();
+  }
+  unchanged_.assign(transforms_.size(), false);
+  moved_boxes_.clear();
+  lights_unchanged_ = since.light_cdf_ == light_cdf_;
+  for (size_t o = 0; o < transforms_.size(); ++o) {
+    // Bit for bit: equal transforms give bit-identical world meshes.
+    unchanged_[o] = std::memcmp(since.transforms_[o].m.data(),
+                                transforms_[o].m.data(),
+                                sizeof(double) * transforms_[o].m.size()) == 0;
+    if (unchanged_[o]) continue;
+    if (description_->objects[o].is_emissive()) lights_unchanged_ = false;
+    // The same geometry, in a second scene under the same ID (Embree lets a
+    // geometry belong to several), so that MakeHit reads its mesh.
+    if (moved_ == nullptr) moved_ = rtcNewScene(device_);
+    rtcAttachGeometryByID(moved_, rtcGetGeometry(scene_, unsigned(o)), unsigned(o));
+    moved_boxes_.push_back(BoundsOf(meshes_[o].positions));
+  }
+  if (moved_boxes_.size() > kMaxMovedBoxes) {
+    Box all = moved_boxes_[0];
+    for (const Box& b : moved_boxes_) {
+      all.lo = {std::min(all.lo.x, b.lo.x), std::min(all.lo.y, b.lo.y), std::min(all.lo.z, b.lo.z)};
+      all.hi = {std::max(all.hi.x, b.hi.x), std::max(all.hi.y, b.hi.y), std::max(all.hi.z, b.hi.z)};
+    }
+    moved_boxes_.assign(1, all);
+  }
+  if (moved_ != nullptr) rtcCommitScene(moved_);
+  const RTCError error = rtcGetDeviceError(device_);
+  if (error != RTC_ERROR_NONE) {
+    return Errorf("embree: the moved objects' build failed (error {})", int(error));
+  }
   return Status::Ok();
 }
 
@@ -216,6 +283,48 @@ SurfaceHit EmbreeScene::MakeHit(unsigned geom, unsigned prim, float uf, float vf
 }
 
 SurfaceHit EmbreeScene::Intersect(const Ray& ray, double t_max) const {
+  return IntersectIn(scene_, ray, t_max);
+}
+
+SurfaceHit EmbreeScene::IntersectMoved(const Ray& ray, double t_max) const {
+  if (moved_ == nullptr || MissesMovedBoxes(ray.origin, ray.direction, std::min(t_max, 1e30))) {
+    return SurfaceHit();
+  }
+  return IntersectIn(moved_, ray, t_max);
+}
+
+bool EmbreeScene::MissesMovedBoxes(const Vec3& origin, const Vec3& direction, double t_max) const {
+  // The slab test of each box against the ray's [0, t_max].
+  for (const Box& b : moved_boxes_) {
+    double t0 = 0, t1 = t_max;
+    const double o[3] = {origin.x, origin.y, origin.z},
+                 d[3] = {direction.x, direction.y, direction.z};
+    const double lo[3] = {b.lo.x, b.lo.y, b.lo.z}, hi[3] = {b.hi.x, b.hi.y, b.hi.z};
+    for (int k = 0; k < 3 && t0 <= t1; ++k) {
+      if (d[k] == 0) {
+        if (o[k] < lo[k] || o[k] > hi[k]) t0 = 1, t1 = 0;
+        continue;
+      }
+      const double inv = 1 / d[k];
+      double near = (lo[k] - o[k]) * inv, far = (hi[k] - o[k]) * inv;
+      if (near > far) std::swap(near, far);
+      t0 = std::max(t0, near);
+      t1 = std::min(t1, far);
+    }
+    if (t0 <= t1) return false;
+  }
+  return true;
+}
+
+bool EmbreeScene::Visible(const Vec3& from, const Vec3& to) const {
+  return VisibleIn(scene_, from, to);
+}
+
+bool EmbreeScene::VisibleAmongMoved(const Vec3& from, const Vec3& to) const {
+  return moved_ == nullptr || MissesMovedBoxes(from, to - from, 1.0) || VisibleIn(moved_, from, to);
+}
+
+SurfaceHit EmbreeScene::IntersectIn(RTCScene scene, const Ray& ray, double t_max) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   RTCRayHit rh;
@@ -230,11 +339,11 @@ SurfaceHit EmbreeScene::Intersect(const Ray& ray, double t_max) const {
   rh.ray.time = 0.0f;
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-  rtcIntersect1(scene_, &context, &rh);
+  rtcIntersect1(scene, &context, &rh);
   return MakeHit(rh.hit.geomID, rh.hit.primID, rh.hit.u, rh.hit.v, rh.ray.tfar);
 }
 
-bool EmbreeScene::Visible(const Vec3& from, const Vec3& to) const {
+bool EmbreeScene::VisibleIn(RTCScene scene, const Vec3& from, const Vec3& to) {
   const Vec3 d = to - from;
   const double dist = Length(d);
   if (!(dist > 0)) return true;
@@ -248,7 +357,7 @@ bool EmbreeScene::Visible(const Vec3& from, const Vec3& to) const {
   r.mask = ~0u;
   r.flags = 0;
   r.time = 0.0f;
-  rtcOccluded1(scene_, &context, &r);
+  rtcOccluded1(scene, &context, &r);
   return r.tfar >= 0.0f;
 }
 

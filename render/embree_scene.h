@@ -55,8 +55,13 @@ class EmbreeScene {
   EmbreeScene(const EmbreeScene&) = delete;
   EmbreeScene& operator=(const EmbreeScene&) = delete;
 
-  /// Builds the BVH of `scene` at `time`.
-  Status Build(const SceneDescription& scene, double time);
+  /// Builds the BVH of `scene` at `time`. With `since` (the same scene built
+  /// at another time, read here only) it also builds a second
+  /// BVH of the objects that moved since then (whose transforms differ in any
+  /// bit), for the queries among them below, when the camera is where it was
+  /// then (position and pixel angle, which a hit's uv footprint reads);
+  /// otherwise every object counts as moved.
+  Status Build(const SceneDescription& scene, double time, const EmbreeScene* since = nullptr);
 
   SurfaceHit Intersect(const Ray& ray, double t_max = 1e30) const;
   /// True when the segment from `from` to `to` is unoccluded.
@@ -73,6 +78,27 @@ class EmbreeScene {
                      std::span<const Vec3> to,
                      std::span<const bool> active,
                      std::span<bool> visible) const;
+
+  /// Whether object o is bit for bit where it was in Build's `since`, seen
+  /// from the same camera, so that a hit on it found there is the hit that
+  /// Intersect here would find along the same ray unless a moved object is
+  /// nearer (false without `since`).
+  bool unchanged(int object) const { return !unchanged_.empty() && unchanged_[size_t(object)]; }
+  /// Whether hits found in `since` can be reused at all (it was given and
+  /// the camera is unchanged): those of unchanged() objects, and misses.
+  bool reuses_hits() const { return !unchanged_.empty(); }
+  /// Whether any object moved since Build's `since` (false without it).
+  bool has_moved_objects() const { return moved_ != nullptr; }
+  /// Whether light sampling gives what it gave in `since` for the same
+  /// numbers: reuses_hits() and no emitter moved (the environment does not).
+  bool lights_unchanged() const { return lights_unchanged_; }
+  /// Intersect and Visible among the moved objects alone (a miss and true
+  /// when none moved). Where reuses_hits(), a ray that found hit h in
+  /// `since` on an unchanged object, or nothing, finds here the nearer of h
+  /// and IntersectMoved(ray, h.t); a segment unoccluded there is unoccluded
+  /// here when VisibleAmongMoved.
+  SurfaceHit IntersectMoved(const Ray& ray, double t_max) const;
+  bool VisibleAmongMoved(const Vec3& from, const Vec3& to) const;
 
   /// Whether there is anything for next-event estimation: emitters, or an
   /// environment map.
@@ -92,6 +118,8 @@ class EmbreeScene {
 
  private:
   SurfaceHit MakeHit(unsigned geom, unsigned prim, float u, float v, float t) const;
+  SurfaceHit IntersectIn(RTCScene scene, const Ray& ray, double t_max) const;
+  static bool VisibleIn(RTCScene scene, const Vec3& from, const Vec3& to);
   template <size_t N>
   void IntersectN(std::span<const Ray> rays,
                   std::span<const bool> active,
@@ -125,8 +153,26 @@ class EmbreeScene {
   void AddEmitter(size_t o, EmitterTriangles* emitters);
   void AddEnvironment();
 
+  // Build's last step with `since`: unchanged_ and moved_.
+  Status BuildMoved(const EmbreeScene& since);
+
   RTCDevice device_ = nullptr;
   RTCScene scene_ = nullptr;
+  // The objects that moved since Build's `since` (null when none did, or
+  // without it), and per object whether it is unchanged (empty when no hit
+  // can be reused).
+  RTCScene moved_ = nullptr;
+  std::vector<bool> unchanged_;
+  bool lights_unchanged_ = false;
+  // The moved objects' world boxes, each widened by a margin (one per object
+  // while there are few, else their union): a ray or segment that misses
+  // every box misses the moved objects, and skips Embree.
+  struct Box {
+    Vec3 lo, hi;
+  };
+  std::vector<Box> moved_boxes_;
+  static Box BoundsOf(const std::vector<Vec3>& positions);
+  bool MissesMovedBoxes(const Vec3& origin, const Vec3& direction, double t_max) const;
   std::vector<WorldMesh> meshes_;
   std::vector<Mat4> transforms_;
   const SceneDescription* description_ = nullptr;

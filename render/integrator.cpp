@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <array>
+#include <cstring>
+#include <vector>
 
 #include "render/bsdf.h"
 #include "render/shift.h"
@@ -79,10 +81,41 @@ static_assert(kLanes <= EmbreeScene::kMaxPacket);
 // rode in this bounce's packet of reconnection rays.
 struct EarlyLight {
   bool ready = false;
+  bool traced = false;      // whether its shadow ray was traced, from `from` to `to`
   bool unoccluded = false;  // false too when its ray was not traced
   LightConnection connection;
   Vertex vertex;
+  Vec3 from, to;
 };
+
+// What one vertex of a recorded base path saw (TraceGradientPaths'
+// `record`): the ray into it and its hit, its vertex once made, next-event
+// estimation's light connection there and its shadow ray when one was
+// traced, and the BSDF sample that left it. Each depends on the vertex and
+// the path's numbers alone (the light's also on the emitters), not on the
+// throughput, so a replay that reaches the same vertex takes them as they are.
+struct RecordedBounce {
+  Ray ray;
+  SurfaceHit hit;
+  Vertex vertex;
+  LightConnection light;
+  BsdfSample bs;
+  bool vertex_made = false, light_made = false, bs_made = false;
+  bool shadow_traced = false, shadow_unoccluded = false;
+  Vec3 shadow_from, shadow_to;
+};
+
+// A recorded base path: bounces[b] for b < count.
+struct PathRecord {
+  std::vector<RecordedBounce> bounces;
+  int count = 0;
+};
+
+// Bit for bit, so that a replayed ray is the very ray that was traced.
+bool SameBits(const Vec3& a, const Vec3& b) { return std::memcmp(&a, &b, sizeof(Vec3)) == 0; }
+bool SameRay(const Ray& a, const Ray& b) {
+  return SameBits(a.origin, b.origin) && SameBits(a.direction, b.direction);
+}
 
 }  // namespace
 
@@ -94,6 +127,7 @@ struct PathScratch::State {
   std::array<Vec3, kLanes> seg_from, seg_to;
   Vertex v;  // the base's vertex
   EarlyLight early;
+  PathRecord record;
 };
 
 PathScratch::PathScratch() : state_(std::make_unique<State>()) {}
@@ -134,7 +168,9 @@ class GradientWalk {
                const PathOptions& options,
                size_t offsets,
                PathScratch::State& s,
-               PathResult* result)
+               PathResult* result,
+               PathRecord* record,
+               const PathRecord* replay)
       : scene_(scene),
         d_(d),
         sampler_(sampler),
@@ -143,7 +179,13 @@ class GradientWalk {
         s_(s),
         off_(s.off),
         v_(s.v),
-        result_(*result) {}
+        result_(*result),
+        record_(record),
+        replay_(replay) {
+    if (record_ != nullptr && record_->bounces.size() < size_t(options.max_depth) + 1) {
+      record_->bounces.resize(size_t(options.max_depth) + 1);
+    }
+  }
 
   // Traces the camera rays at (px, py) and at (px, py) + offsets[j].
   void Start(const Camera& camera, double px, double py, std::span<const FilmOffset> offsets);
@@ -175,6 +217,14 @@ class GradientWalk {
                    bool last_dark);
   double OffsetsCarry(const Vec3& beta_next) const;
   void TraceShiftRays(int bounce, const Ray& next_ray, bool next_first, SurfaceHit* next);
+  SurfaceHit TraceBase(int vertex, const Ray& ray);
+  // In a replay whose current vertex is the recorded one (reused_), that
+  // vertex's record; else null.
+  const RecordedBounce* Recorded(int bounce) const {
+    return reused_ ? &replay_->bounces[size_t(bounce)] : nullptr;
+  }
+  bool ReplayVisible(int bounce, const Vec3& from, const Vec3& to);
+  void Record(int vertex, const Ray& ray, const SurfaceHit& hit);
 
   const EmbreeScene& scene_;
   const SceneDescription& d_;
@@ -185,6 +235,12 @@ class GradientWalk {
   std::array<OffsetPath, kMaxOffsets>& off_;
   Vertex& v_;  // the base's vertex
   PathResult& result_;
+  // Where the base path is recorded (null: it is not), and the recorded
+  // path this one replays (TraceReplay; null: none), and whether the current
+  // vertex's hit is the recorded one.
+  PathRecord* const record_;
+  const PathRecord* const replay_;
+  bool reused_ = false;
   // The base path: its ray into the current vertex, the hit, the
   // throughput, the pdf of the segment into the vertex (the camera's: 1),
   // whether next-event estimation ran at the previous vertex, and that vertex.
@@ -213,19 +269,84 @@ void GradientWalk::Start(const Camera& camera,
     active_[j] = true;
   }
   ray_ = s_.rays[kBase] = camera.GenerateRay(px, py);
-  active_[kBase] = true;
-  scene_.IntersectPacket(s_.rays, active_, s_.hits);
-  result_.rays = Count(active_);
-  hit_ = s_.hits[kBase];
-  for (size_t j = 0; j < n_; ++j) off_[j].hit = s_.hits[j];
+  if (replay_ != nullptr) {
+    hit_ = TraceBase(0, ray_);  // a replay has no offsets
+  } else {
+    active_[kBase] = true;
+    scene_.IntersectPacket(s_.rays, active_, s_.hits);
+    result_.rays = Count(active_);
+    hit_ = s_.hits[kBase];
+    for (size_t j = 0; j < n_; ++j) off_[j].hit = s_.hits[j];
+  }
+  Record(0, ray_, hit_);
   previous_ = ray_.origin;
+}
+
+// The base's closest hit along `ray`, into vertex number `vertex` of the
+// path. In a replay, where the ray is bit for bit the recorded one and that
+// found nothing or an unchanged object, the nearer of that hit and the
+// moved objects' (EmbreeScene::IntersectMoved): objects that did not move
+// are where they were and were not nearer then. Sets reused_.
+SurfaceHit GradientWalk::TraceBase(int vertex, const Ray& ray) {
+  reused_ = false;
+  if (replay_ != nullptr && vertex < replay_->count) {
+    const RecordedBounce& r = replay_->bounces[size_t(vertex)];
+    if (SameRay(r.ray, ray) && (!r.hit.hit || scene_.unchanged(r.hit.object))) {
+      if (scene_.has_moved_objects()) {
+        ++result_.rays;
+        const SurfaceHit moved = scene_.IntersectMoved(ray, r.hit.hit ? r.hit.t : 1e30);
+        if (moved.hit) return moved;
+      }
+      reused_ = true;
+      return r.hit;
+    }
+  }
+  ++result_.rays;
+  return scene_.Intersect(ray);
+}
+
+// Whether the segment is unoccluded, for the shadow ray of a replay at
+// vertex `bounce`: where it is the recorded one and was unoccluded, only a
+// moved object can block it now.
+bool GradientWalk::ReplayVisible(int bounce, const Vec3& from, const Vec3& to) {
+  if (bounce < replay_->count) {
+    const RecordedBounce& r = replay_->bounces[size_t(bounce)];
+    if (r.shadow_traced && r.shadow_unoccluded && SameBits(r.shadow_from, from) &&
+        SameBits(r.shadow_to, to)) {
+      if (!scene_.has_moved_objects()) return true;
+      ++result_.rays;
+      return scene_.VisibleAmongMoved(from, to);
+    }
+  }
+  ++result_.rays;
+  return scene_.Visible(from, to);
+}
+
+// Starts the record of vertex number `vertex` (reached along `ray`, at
+// `hit`), when the path is recorded.
+void GradientWalk::Record(int vertex, const Ray& ray, const SurfaceHit& hit) {
+  if (record_ == nullptr) return;
+  RecordedBounce& r = record_->bounces[size_t(vertex)];
+  r.ray = ray;
+  r.hit = hit;
+  r.vertex_made = r.light_made = r.bs_made = false;
+  r.shadow_traced = false;
+  record_->count = vertex + 1;
 }
 
 void GradientWalk::Run() {
   const double threshold = options_.shift_roughness;
   for (int bounce = 0; bounce < options_.max_depth; ++bounce) {
     if (hit_.hit) {
-      MakeVertex(hit_, -ray_.direction, d_, threshold, &v_);
+      if (const RecordedBounce* r = Recorded(bounce); r != nullptr && r->vertex_made) {
+        v_ = r->vertex;  // the same hit, seen along the same ray
+      } else {
+        MakeVertex(hit_, -ray_.direction, d_, threshold, &v_);
+      }
+      if (record_ != nullptr) {
+        record_->bounces[size_t(bounce)].vertex = v_;
+        record_->bounces[size_t(bounce)].vertex_made = true;
+      }
       if (bounce == 0) {
         result_.hit = true;
         result_.albedo = Bsdf(*v_.material, v_.albedo).Albedo();
@@ -239,11 +360,17 @@ void GradientWalk::Run() {
     // Next-event estimation, at rough vertices.
     const bool nee = v_.kind == VertexKind::kRough && scene_.has_lights();
     if (nee) NextEventEstimation(bounce, bsdf, any_offset);
-    // BSDF sampling.
-    const BsdfSample bs = bsdf.Sample(v_.wo,
-                                      sampler_.Get(BounceDimension(bounce, 3)),
-                                      sampler_.Get(BounceDimension(bounce, 4)),
-                                      sampler_.Get(BounceDimension(bounce, 5)));
+    // BSDF sampling (a replay at the recorded vertex takes the recorded sample).
+    const BsdfSample bs = Recorded(bounce) != nullptr && Recorded(bounce)->bs_made
+                              ? Recorded(bounce)->bs
+                              : bsdf.Sample(v_.wo,
+                                            sampler_.Get(BounceDimension(bounce, 3)),
+                                            sampler_.Get(BounceDimension(bounce, 4)),
+                                            sampler_.Get(BounceDimension(bounce, 5)));
+    if (record_ != nullptr) {
+      record_->bounces[size_t(bounce)].bs = bs;
+      record_->bounces[size_t(bounce)].bs_made = true;
+    }
     if (!bs.valid) break;
     const Vec3 wi_world = v_.frame.FromLocal(bs.wi);
     if (!SidesAgree(v_, bs.wi, wi_world)) break;
@@ -271,10 +398,7 @@ void GradientWalk::Run() {
     // depend on it, and the base's ray joins the packet of theirs.
     const bool next_first = v_.kind == VertexKind::kRough;
     SurfaceHit next;
-    if (next_first) {
-      next = scene_.Intersect(next_ray);
-      ++result_.rays;
-    }
+    if (next_first) next = TraceBase(bounce + 1, next_ray);
     // When the base's next vertex is the path's last and does not emit, a
     // reconnection to it adds nothing whether it is visible or not (its
     // emission is all the last vertex adds), so its test is not traced.
@@ -305,6 +429,7 @@ void GradientWalk::Run() {
     // weights may ignore it: they only need to sum to one over each pair.
     beta_ = roulette.Scale(beta_next);
     for (size_t j = 0; j < n_; ++j) off_[j].beta = roulette.Scale(off_[j].beta);
+    Record(bounce + 1, next_ray, next);
     previous_ = hit_.point;
     ray_ = next_ray;
     hit_ = next;
@@ -399,9 +524,18 @@ void GradientWalk::NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_of
   EarlyLight& early = s_.early;
   const bool was_early = early.ready;
   early.ready = false;
+  // A replay at the recorded vertex, under the same emitters, takes the
+  // recorded connection.
+  const RecordedBounce* r = Recorded(bounce);
   const LightConnection& c =
       was_early ? early.connection
-                : (early.connection = ConnectToLight(scene_, sampler_, bounce, v_));
+      : r != nullptr && r->light_made && scene_.lights_unchanged()
+          ? r->light
+          : (early.connection = ConnectToLight(scene_, sampler_, bounce, v_));
+  if (record_ != nullptr) {
+    record_->bounces[size_t(bounce)].light = c;
+    record_->bounces[size_t(bounce)].light_made = true;
+  }
   const LightSample& ls = c.ls;
   if (!(ls.pdf_area > 0)) return;
   // The base's shadow ray, and those of the apart offsets at rough
@@ -423,9 +557,21 @@ void GradientWalk::NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_of
     active_[j] = wi_y[j].z > 0 && Dot(u.ng, e) > 0;
     if (active_[j]) LightSegment(u.hit.point, u.ng, ls, &s_.seg_from[j], &s_.seg_to[j]);
   }
-  scene_.VisiblePacket(s_.seg_from, s_.seg_to, active_, unoccluded_);
-  result_.rays += Count(active_);
+  if (replay_ != nullptr) {  // no offsets: the base's lane alone
+    unoccluded_[kBase] =
+        active_[kBase] && ReplayVisible(bounce, s_.seg_from[kBase], s_.seg_to[kBase]);
+  } else {
+    scene_.VisiblePacket(s_.seg_from, s_.seg_to, active_, unoccluded_);
+    result_.rays += Count(active_);
+  }
   const bool visible = was_early ? early.unoccluded : active_[kBase] && unoccluded_[kBase];
+  if (record_ != nullptr) {
+    RecordedBounce& r = record_->bounces[size_t(bounce)];
+    r.shadow_traced = was_early ? early.traced : active_[kBase];
+    r.shadow_unoccluded = visible;
+    r.shadow_from = was_early ? early.from : s_.seg_from[kBase];
+    r.shadow_to = was_early ? early.to : s_.seg_to[kBase];
+  }
   AddLightToOffsets(c, bsdf, visible, wi_y);
 }
 
@@ -580,13 +726,20 @@ void GradientWalk::TraceShiftRays(int bounce,
         active_[kBase] = c.ls.pdf_area > 0 && c.above;
         if (active_[kBase]) {
           LightSegment(next->point, early.vertex.ng, c.ls, &s_.seg_from[kBase], &s_.seg_to[kBase]);
+          early.from = s_.seg_from[kBase];
+          early.to = s_.seg_to[kBase];
         }
       }
     }
     scene_.VisiblePacket(s_.seg_from, s_.seg_to, active_, unoccluded_);
     result_.rays += Count(active_);
+    early.traced = active_[kBase];
     early.unoccluded = unoccluded_[kBase];
     active_[kBase] = false;
+  }
+  if (!next_first && replay_ != nullptr) {  // no offsets: the base's ray alone
+    *next = TraceBase(bounce + 1, next_ray);
+    return;
   }
   if (!next_first) {
     s_.rays[kBase] = next_ray;
@@ -610,10 +763,13 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
                               const PathSampler& sampler,
                               const PathOptions& options,
                               std::span<PairEstimate> pairs,
-                              PathScratch& scratch) {
+                              PathScratch& scratch,
+                              bool record) {
   PathResult result;
   const size_t n = std::min(offsets.size(), size_t(kMaxOffsets));
-  GradientWalk walk(scene, d, sampler, options, n, scratch.state(), &result);
+  PathScratch::State& s = scratch.state();
+  GradientWalk walk(
+      scene, d, sampler, options, n, s, &result, record ? &s.record : nullptr, nullptr);
   walk.Start(camera, px, py, offsets);
   walk.Run();
   for (size_t j = 0; j < n; ++j) pairs[j] = walk.estimate(j);
@@ -642,6 +798,23 @@ PathResult TracePath(const EmbreeScene& scene,
                      const PathOptions& options,
                      PathScratch& scratch) {
   return TraceGradientPaths(scene, description, camera, px, py, {}, sampler, options, {}, scratch);
+}
+
+PathResult TraceReplay(const EmbreeScene& next,
+                       const SceneDescription& description,
+                       const Camera& camera,
+                       double px,
+                       double py,
+                       const PathSampler& sampler,
+                       const PathOptions& options,
+                       PathScratch& scratch) {
+  PathResult result;
+  PathScratch::State& s = scratch.state();
+  const PathRecord* replay = next.reuses_hits() ? &s.record : nullptr;
+  GradientWalk walk(next, description, sampler, options, 0, s, &result, nullptr, replay);
+  walk.Start(camera, px, py, {});
+  walk.Run();
+  return result;
 }
 
 }  // namespace tgpt

@@ -154,6 +154,8 @@ PathResult TracePath(const EmbreeScene& scene,
 /// With options.very_direct the paths of one segment (the directly seen
 /// emission, PathResult::emitted) are left out, as in the G-PT reference, so
 /// the gradients are those of radiance - emitted.
+/// With `record` the base path's rays, hits, vertices and shadow rays are
+/// kept in `scratch` for TraceReplay (until the next call with `record`).
 PathResult TraceGradientPaths(const EmbreeScene& scene,
                               const SceneDescription& description,
                               const Camera& camera,
@@ -163,6 +165,27 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
                               const PathSampler& sampler,
                               const PathOptions& options,
                               std::span<PairEstimate> pairs,
-                              PathScratch& scratch);
+                              PathScratch& scratch,
+                              bool record = false);
+
+/// TracePath in `next`, a scene built with EmbreeScene::Build's `since` the
+/// scene in which `scratch` last recorded a base path (TraceGradientPaths'
+/// `record`): the temporal offset of --dt offsets, which replays that
+/// path's numbers in the next frame. Static content is where it saves work.
+/// Where one of its rays is bit for bit a recorded ray whose hit was a miss
+/// or on an unchanged object (EmbreeScene::unchanged), its hit is the nearer
+/// of that one and IntersectMoved's, and that hit's vertex is the recorded
+/// one; where a shadow ray is a recorded one that was unoccluded, it is
+/// tested against the moved objects alone. Objects that did not move block
+/// and are hit as they were, so the answer is TracePath's, up to Embree's
+/// rounding of a ray traced in a packet rather than alone.
+PathResult TraceReplay(const EmbreeScene& next,
+                       const SceneDescription& description,
+                       const Camera& camera,
+                       double px,
+                       double py,
+                       const PathSampler& sampler,
+                       const PathOptions& options,
+                       PathScratch& scratch);
 
 }  // namespace tgpt

@@ -152,8 +152,8 @@ struct FrameScene {
         camera_next(scene.CameraAt(scene.Time(k + 1))),
         camera_prev(scene.CameraAt(scene.Time(k - 1))) {}
 
-  Status Build(const SceneDescription& scene) {
-    TGPT_RETURN_IF_ERROR(embree.Build(scene, scene.Time(frame)));
+  Status Build(const SceneDescription& scene, const EmbreeScene* since) {
+    TGPT_RETURN_IF_ERROR(embree.Build(scene, scene.Time(frame), since));
     to_next.resize(scene.objects.size());
     to_prev.resize(scene.objects.size());
     for (size_t o = 0; o < scene.objects.size(); ++o) {
@@ -170,10 +170,14 @@ struct FrameScene {
   std::vector<Mat4> to_next, to_prev;
 };
 
-// Builds the scene of frame k.
-Status BuildFrameScene(const SceneDescription& scene, int k, std::unique_ptr<FrameScene>* out) {
+// Builds the scene of frame k (with what moved since `since`, when given:
+// EmbreeScene::Build).
+Status BuildFrameScene(const SceneDescription& scene,
+                       int k,
+                       std::unique_ptr<FrameScene>* out,
+                       const EmbreeScene* since = nullptr) {
   auto s = std::make_unique<FrameScene>(scene, k);
-  TGPT_RETURN_IF_ERROR(s->Build(scene));
+  TGPT_RETURN_IF_ERROR(s->Build(scene, since));
   *out = std::move(s);
   return Status::Ok();
 }
@@ -596,7 +600,8 @@ double Jitter(double u, double shift) {
 
 // One sample of pixel (x, y) of `film`, traced in `s` with the numbers of
 // `sampler` at the film position (x, y) plus its jitter: the base path (and
-// in gpt mode its spatial offsets) into the film's accumulators. Returns the
+// in gpt mode its spatial offsets) into the film's accumulators, the base
+// path recorded in `scratch` for TraceReplay when `record`. Returns the
 // base path; adds the paths traced to *paths.
 PathResult TraceSample(const FrameScene& s,
                        const SceneDescription& scene,
@@ -605,6 +610,7 @@ PathResult TraceSample(const FrameScene& s,
                        int y,
                        const PathSampler& sampler,
                        const std::array<double, 2>& shift,
+                       bool record,
                        PathScratch& scratch,
                        Film* film,
                        int64_t* paths) {
@@ -622,7 +628,8 @@ PathResult TraceSample(const FrameScene& s,
                                           sampler,
                                           options.path,
                                           std::span(pairs.data(), so.n),
-                                          scratch);
+                                          scratch,
+                                          record);
   film->base(i).Add(film->mis_primal() && so.n > 0 ? OwnShare(pairs, so.n) : r.radiance);
   for (size_t j = 0; j < so.n; ++j) {
     so.moments[j]->Add(pairs[j].gradient * so.sign[j]);
@@ -664,8 +671,9 @@ struct Pass {
 };
 
 // --dt offsets: sample s's temporal offset path, its numbers replayed at the
-// film position (x, y) + jitter + forward(p) in frame k+1, and dt's sample
-// f(offset) - f(base), where dt is valid.
+// film position (x, y) + jitter + forward(p) in frame k+1 (TraceReplay, of
+// the base path just recorded in `scratch`), and dt's sample f(offset) -
+// f(base), where dt is valid.
 void TraceTemporalOffset(const Pass& pass,
                          int x,
                          int y,
@@ -677,14 +685,14 @@ void TraceTemporalOffset(const Pass& pass,
   const size_t i = size_t(y) * pass.scene.width + x;
   const PixelMotion& pm = pass.film->motion(i);
   if (!pm.dt_valid) return;
-  const PathResult r = TracePath(pass.next->embree,
-                                 pass.scene,
-                                 pass.next->camera,
-                                 x + sampler.Get(0) + pm.fu,
-                                 y + sampler.Get(1) + pm.fv,
-                                 sampler,
-                                 pass.options.path,
-                                 scratch);
+  const PathResult r = TraceReplay(pass.next->embree,
+                                   pass.scene,
+                                   pass.next->camera,
+                                   x + sampler.Get(0) + pm.fu,
+                                   y + sampler.Get(1) + pm.fv,
+                                   sampler,
+                                   pass.options.path,
+                                   scratch);
   pass.film->temporal(i).Add(DtValue(r, pass.options.path) - DtValue(base, pass.options.path));
   *paths += 1;
   *rays += r.rays;
@@ -703,13 +711,17 @@ void RenderPixel(const Pass& pass, int x, int y, PathScratch& scratch) {
   const int k = pass.cur.frame, w = scene.width;
   const size_t i = size_t(y) * w + x;
   int64_t paths = 0, rays = 0;
+  // With --dt offsets, where dt is valid, each sample's base path is
+  // recorded for its temporal offset (TraceTemporalOffset).
+  const bool offsets = pass.next && !o.Replays() && pass.film->motion(i).dt_valid;
   auto trace = [&](const FrameScene& s,
                    Film* film,
                    size_t pixel,
                    const PathSampler& sampler,
-                   const std::array<double, 2>& shift) {
+                   const std::array<double, 2>& shift,
+                   bool record = false) {
     const PathResult r = TraceSample(
-        s, scene, o, int(pixel % w), int(pixel / w), sampler, shift, scratch, film, &paths);
+        s, scene, o, int(pixel % w), int(pixel / w), sampler, shift, record, scratch, film, &paths);
     rays += r.rays;
     return r;
   };
@@ -728,7 +740,7 @@ void RenderPixel(const Pass& pass, int x, int y, PathScratch& scratch) {
   const int64_t t = pass.to_next.target.empty() ? -1 : pass.to_next.target[i];
   for (int s = 0; s < pass.buckets.own; ++s) {
     const PathSampler sampler(o.seed, uint64_t(k), i, uint64_t(s));
-    const PathResult b = trace(pass.cur, pass.film, i, sampler, {0.0, 0.0});
+    const PathResult b = trace(pass.cur, pass.film, i, sampler, {0.0, 0.0}, offsets);
     if (pass.next && !o.Replays()) {
       TraceTemporalOffset(pass, x, y, sampler, b, scratch, &paths, &rays);
     } else if (t >= 0 && s < pass.buckets.replayed) {
@@ -813,10 +825,11 @@ Status SequenceRenderer::SetUp(int frame,
                                bool pair_with_previous,
                                bool with_film,
                                std::span<int64_t> rays,
+                               const EmbreeScene* since,
                                std::unique_ptr<FrameState>* out) {
   const int w = scene_.width, h = scene_.height;
   auto f = std::make_unique<FrameState>();
-  TGPT_RETURN_IF_ERROR(BuildFrameScene(scene_, frame, &f->scene));
+  TGPT_RETURN_IF_ERROR(BuildFrameScene(scene_, frame, &f->scene, since));
   if (!with_film) {
     *out = std::move(f);
     return Status::Ok();
@@ -867,7 +880,7 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
   std::unique_ptr<FrameState> cur = std::move(next_);
   if (!carried) {
     cur.reset();  // a stale carried frame: not alive beside the new one
-    TGPT_RETURN_IF_ERROR(SetUp(frame, replays && frame > 0, true, {}, &cur));
+    TGPT_RETURN_IF_ERROR(SetUp(frame, replays && frame > 0, true, {}, nullptr, &cur));
   }
   Film* film = cur->film.get();
   // Frame k+1 (with --dt replay its film and its pairs with frame k), and
@@ -875,7 +888,9 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
   std::unique_ptr<FrameState> next;
   if (options_.mode == RenderMode::kGpt && options_.temporal_gradients &&
       frame + 1 < scene.frames) {
-    TGPT_RETURN_IF_ERROR(SetUp(frame + 1, false, replays, film->rays(), &next));
+    // --dt offsets replays frame k's paths in it: its BVH knows what moved.
+    const EmbreeScene* since = replays ? nullptr : &cur->scene->embree;
+    TGPT_RETURN_IF_ERROR(SetUp(frame + 1, false, replays, film->rays(), since, &next));
     if (replays) next->from_previous = PairFrames(film->motions(), next->film->motions(), w, h);
     tbb::parallel_for(0, h, [&](int y) {
       for (int x = 0; x < w; ++x) {

@@ -142,11 +142,14 @@ class SequenceRenderer {
   // and its pairs with the frame before it when `pair_with_previous`
   // (frame >= 1). The motion rays are
   // counted in `rays` (empty: the new film's own counts). The film is the
-  // spare one when there is one.
+  // spare one when there is one. With `since` (frame k's BVH, for frame
+  // k+1's of --dt offsets) the BVH also knows what moved since then
+  // (EmbreeScene::Build).
   Status SetUp(int frame,
                bool pair_with_previous,
                bool with_film,
                std::span<int64_t> rays,
+               const EmbreeScene* since,
                std::unique_ptr<FrameState>* out);
 
   const SceneDescription& scene_;  // unchanged between calls
