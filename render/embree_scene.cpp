@@ -54,6 +54,7 @@ Status EmbreeScene::Build(const SceneDescription& scene, double time, const Embr
   if (moved_ != nullptr) rtcReleaseScene(moved_);
   moved_ = nullptr;
   unchanged_.clear();
+  moved_boxes_.clear();
   lights_unchanged_ = false;
   if (scene_ != nullptr) rtcReleaseScene(scene_);
   scene_ = rtcNewScene(device_);
@@ -94,7 +95,6 @@ Status EmbreeScene::BuildMoved(const EmbreeScene& since) {
     return Status::Ok();
   }
   unchanged_.assign(transforms_.size(), false);
-  moved_boxes_.clear();
   lights_unchanged_ = since.light_cdf_ == light_cdf_;
   for (size_t o = 0; o < transforms_.size(); ++o) {
     // Bit for bit: equal transforms give bit-identical world meshes.
@@ -286,20 +286,27 @@ SurfaceHit EmbreeScene::Intersect(const Ray& ray, double t_max) const {
   return IntersectIn(scene_, ray, t_max);
 }
 
-SurfaceHit EmbreeScene::IntersectMoved(const Ray& ray, double t_max) const {
+SurfaceHit EmbreeScene::IntersectMoved(const Ray& ray, double t_max, int* queries) const {
   if (moved_ == nullptr || MissesMovedBoxes(ray.origin, ray.direction, std::min(t_max, 1e30))) {
     return SurfaceHit();
   }
+  ++*queries;
   return IntersectIn(moved_, ray, t_max);
 }
 
 bool EmbreeScene::MissesMovedBoxes(const Vec3& origin, const Vec3& direction, double t_max) const {
-  // The slab test of each box against the ray's [0, t_max].
+  // The slab test of each box against the ray's [0, t_max], each box widened
+  // further by 1e-4 of the origin's largest coordinate: Embree's float ray
+  // is off by about 6e-8 of |origin| + t, and where it meets a box t is at
+  // most the origin's distance plus the box's own coordinates, which
+  // BoundsOf's margin covers.
+  const double o[3] = {origin.x, origin.y, origin.z},
+               d[3] = {direction.x, direction.y, direction.z};
+  const double far = 1e-4 * std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])});
   for (const Box& b : moved_boxes_) {
     double t0 = 0, t1 = t_max;
-    const double o[3] = {origin.x, origin.y, origin.z},
-                 d[3] = {direction.x, direction.y, direction.z};
-    const double lo[3] = {b.lo.x, b.lo.y, b.lo.z}, hi[3] = {b.hi.x, b.hi.y, b.hi.z};
+    const double lo[3] = {b.lo.x - far, b.lo.y - far, b.lo.z - far},
+                 hi[3] = {b.hi.x + far, b.hi.y + far, b.hi.z + far};
     for (int k = 0; k < 3 && t0 <= t1; ++k) {
       if (d[k] == 0) {
         if (o[k] < lo[k] || o[k] > hi[k]) t0 = 1, t1 = 0;
@@ -320,8 +327,10 @@ bool EmbreeScene::Visible(const Vec3& from, const Vec3& to) const {
   return VisibleIn(scene_, from, to);
 }
 
-bool EmbreeScene::VisibleAmongMoved(const Vec3& from, const Vec3& to) const {
-  return moved_ == nullptr || MissesMovedBoxes(from, to - from, 1.0) || VisibleIn(moved_, from, to);
+bool EmbreeScene::VisibleAmongMoved(const Vec3& from, const Vec3& to, int* queries) const {
+  if (moved_ == nullptr || MissesMovedBoxes(from, to - from, 1.0)) return true;
+  ++*queries;
+  return VisibleIn(moved_, from, to);
 }
 
 SurfaceHit EmbreeScene::IntersectIn(RTCScene scene, const Ray& ray, double t_max) const {

@@ -60,7 +60,7 @@ class EmbreeScene {
   /// BVH of the objects that moved since then (whose transforms differ in any
   /// bit), for the queries among them below, when the camera is where it was
   /// then (position and pixel angle, which a hit's uv footprint reads);
-  /// otherwise every object counts as moved.
+  /// otherwise no hit can be reused (reuses_hits() is false).
   Status Build(const SceneDescription& scene, double time, const EmbreeScene* since = nullptr);
 
   SurfaceHit Intersect(const Ray& ray, double t_max = 1e30) const;
@@ -87,18 +87,20 @@ class EmbreeScene {
   /// Whether hits found in `since` can be reused at all (it was given and
   /// the camera is unchanged): those of unchanged() objects, and misses.
   bool reuses_hits() const { return !unchanged_.empty(); }
-  /// Whether any object moved since Build's `since` (false without it).
+  /// Whether any object moved since Build's `since` (false without it, and
+  /// where the camera moved).
   bool has_moved_objects() const { return moved_ != nullptr; }
   /// Whether light sampling gives what it gave in `since` for the same
   /// numbers: reuses_hits() and no emitter moved (the environment does not).
   bool lights_unchanged() const { return lights_unchanged_; }
   /// Intersect and Visible among the moved objects alone (a miss and true
-  /// when none moved). Where reuses_hits(), a ray that found hit h in
-  /// `since` on an unchanged object, or nothing, finds here the nearer of h
-  /// and IntersectMoved(ray, h.t); a segment unoccluded there is unoccluded
-  /// here when VisibleAmongMoved.
-  SurfaceHit IntersectMoved(const Ray& ray, double t_max) const;
-  bool VisibleAmongMoved(const Vec3& from, const Vec3& to) const;
+  /// when none moved), adding to *queries the Embree queries made (none
+  /// where the ray misses the moved objects' boxes). Where reuses_hits(), a
+  /// ray that found hit h in `since` on an unchanged object, or nothing,
+  /// finds here the nearer of h and IntersectMoved(ray, h.t); a segment
+  /// unoccluded there is unoccluded here when VisibleAmongMoved.
+  SurfaceHit IntersectMoved(const Ray& ray, double t_max, int* queries) const;
+  bool VisibleAmongMoved(const Vec3& from, const Vec3& to, int* queries) const;
 
   /// Whether there is anything for next-event estimation: emitters, or an
   /// environment map.

@@ -182,9 +182,9 @@ class GradientWalk {
         result_(*result),
         record_(record),
         replay_(replay) {
-    if (record_ != nullptr && record_->bounces.size() < size_t(options.max_depth) + 1) {
-      record_->bounces.resize(size_t(options.max_depth) + 1);
-    }
+    // Vertices 0 ... max_depth (resized once per scratch, not per path).
+    const size_t vertices = size_t(std::max(options.max_depth, 0)) + 1;
+    if (record_ != nullptr && record_->bounces.size() < vertices) record_->bounces.resize(vertices);
   }
 
   // Traces the camera rays at (px, py) and at (px, py) + offsets[j].
@@ -260,7 +260,8 @@ void GradientWalk::Start(const Camera& camera,
                          double py,
                          std::span<const FilmOffset> offsets) {
   // Every part of the scratch is written before it is read, except the
-  // offsets' accumulators and the early light connection, reset here.
+  // offsets' accumulators and the early light connection, reset here (a
+  // record's entries are started by Record, and read up to its count).
   s_.early.ready = false;
   s_.early.unoccluded = false;
   for (size_t j = 0; j < n_; ++j) {
@@ -292,11 +293,9 @@ SurfaceHit GradientWalk::TraceBase(int vertex, const Ray& ray) {
   if (replay_ != nullptr && vertex < replay_->count) {
     const RecordedBounce& r = replay_->bounces[size_t(vertex)];
     if (SameRay(r.ray, ray) && (!r.hit.hit || scene_.unchanged(r.hit.object))) {
-      if (scene_.has_moved_objects()) {
-        ++result_.rays;
-        const SurfaceHit moved = scene_.IntersectMoved(ray, r.hit.hit ? r.hit.t : 1e30);
-        if (moved.hit) return moved;
-      }
+      const SurfaceHit moved =
+          scene_.IntersectMoved(ray, r.hit.hit ? r.hit.t : 1e30, &result_.rays);
+      if (moved.hit) return moved;
       reused_ = true;
       return r.hit;
     }
@@ -313,9 +312,7 @@ bool GradientWalk::ReplayVisible(int bounce, const Vec3& from, const Vec3& to) {
     const RecordedBounce& r = replay_->bounces[size_t(bounce)];
     if (r.shadow_traced && r.shadow_unoccluded && SameBits(r.shadow_from, from) &&
         SameBits(r.shadow_to, to)) {
-      if (!scene_.has_moved_objects()) return true;
-      ++result_.rays;
-      return scene_.VisibleAmongMoved(from, to);
+      return scene_.VisibleAmongMoved(from, to, &result_.rays);
     }
   }
   ++result_.rays;

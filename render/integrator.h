@@ -82,7 +82,9 @@ struct PathResult {
   Vec3 albedo, normal;
   bool hit = false;
   // Embree queries traced for this path and its offsets (each lane of a
-  // packet counts as one): closest-hit and shadow rays.
+  // packet counts as one): closest-hit and shadow rays. A replay's rays
+  // that reuse a recorded hit or shadow ray (TraceReplay) count only the
+  // queries among the moved objects that they still make.
   int rays = 0;
 };
 
@@ -154,8 +156,9 @@ PathResult TracePath(const EmbreeScene& scene,
 /// With options.very_direct the paths of one segment (the directly seen
 /// emission, PathResult::emitted) are left out, as in the G-PT reference, so
 /// the gradients are those of radiance - emitted.
-/// With `record` the base path's rays, hits, vertices and shadow rays are
-/// kept in `scratch` for TraceReplay (until the next call with `record`).
+/// With `record` the base path's rays, hits, vertices, light connections,
+/// shadow rays and BSDF samples are kept in `scratch` for TraceReplay
+/// (until the next call with `record`).
 PathResult TraceGradientPaths(const EmbreeScene& scene,
                               const SceneDescription& description,
                               const Camera& camera,

@@ -711,9 +711,13 @@ void RenderPixel(const Pass& pass, int x, int y, PathScratch& scratch) {
   const int k = pass.cur.frame, w = scene.width;
   const size_t i = size_t(y) * w + x;
   int64_t paths = 0, rays = 0;
-  // With --dt offsets, where dt is valid, each sample's base path is
-  // recorded for its temporal offset (TraceTemporalOffset).
-  const bool offsets = pass.next && !o.Replays() && pass.film->motion(i).dt_valid;
+  // With --dt offsets, where dt is valid and frame k+1 can reuse what frame
+  // k's paths found (its camera is frame k's: EmbreeScene::reuses_hits), each
+  // sample's base path is recorded for its temporal offset
+  // (TraceTemporalOffset). Under a moving camera the record would cost and
+  // save nothing.
+  const bool record =
+      pass.next && !o.Replays() && pass.next->embree.reuses_hits() && pass.film->motion(i).dt_valid;
   auto trace = [&](const FrameScene& s,
                    Film* film,
                    size_t pixel,
@@ -740,7 +744,7 @@ void RenderPixel(const Pass& pass, int x, int y, PathScratch& scratch) {
   const int64_t t = pass.to_next.target.empty() ? -1 : pass.to_next.target[i];
   for (int s = 0; s < pass.buckets.own; ++s) {
     const PathSampler sampler(o.seed, uint64_t(k), i, uint64_t(s));
-    const PathResult b = trace(pass.cur, pass.film, i, sampler, {0.0, 0.0}, offsets);
+    const PathResult b = trace(pass.cur, pass.film, i, sampler, {0.0, 0.0}, record);
     if (pass.next && !o.Replays()) {
       TraceTemporalOffset(pass, x, y, sampler, b, scratch, &paths, &rays);
     } else if (t >= 0 && s < pass.buckets.replayed) {

@@ -91,6 +91,8 @@ TEST(TraceReplay, IsTracePathWhereObjectsMove) {
   const Totals t = CompareReplays(
       scene, cur, next, scene.CameraAt(scene.Time(k)), scene.CameraAt(scene.Time(k + 1)), k, 20000);
   EXPECT_EQ(t.paths, 20000);
+  // Reuse happened: rays that miss the moved objects' boxes query nothing.
+  EXPECT_LT(t.replayed_rays, t.traced_rays * 3 / 4);
 }
 
 TEST(TraceReplay, IsTracePathWhereTheLightMoves) {
@@ -110,8 +112,9 @@ TEST(TraceReplay, IsTracePathWhereTheLightMoves) {
   ASSERT_TRUE(next.Build(scene, scene.Time(k + 1), &cur).ok());
   ASSERT_TRUE(next.reuses_hits());
   ASSERT_FALSE(next.lights_unchanged());
-  CompareReplays(
+  const Totals t = CompareReplays(
       scene, cur, next, scene.CameraAt(scene.Time(k)), scene.CameraAt(scene.Time(k + 1)), k, 20000);
+  EXPECT_LT(t.replayed_rays, t.traced_rays * 3 / 4);  // hits are still reused
 }
 
 TEST(TraceReplay, SkipsEmbreeWhereNothingMoved) {
@@ -124,7 +127,7 @@ TEST(TraceReplay, SkipsEmbreeWhereNothingMoved) {
   EXPECT_FALSE(same.has_moved_objects());
   const Camera camera = scene.CameraAt(scene.Time(k));
   const Totals t = CompareReplays(scene, cur, same, camera, camera, k, 5000);
-  // Every ray of the replay is a recorded one, so it traces none... but
+  // Every ray of the replay is a recorded one, so it queries nothing, but
   // where the base's roulette ended the path and the replay's own goes on.
   EXPECT_LT(t.replayed_rays, t.traced_rays / 10);
 }
