@@ -299,24 +299,20 @@ bool EmbreeScene::MissesMovedBoxes(const Vec3& origin, const Vec3& direction, do
   // further by 1e-4 of the origin's largest coordinate: Embree's float ray
   // is off by about 6e-8 of |origin| + t, and where it meets a box t is at
   // most the origin's distance plus the box's own coordinates, which
-  // BoundsOf's margin covers.
-  const double o[3] = {origin.x, origin.y, origin.z},
-               d[3] = {direction.x, direction.y, direction.z};
-  const double far = 1e-4 * std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])});
+  // BoundsOf's margin covers. A zero direction component gives an infinite
+  // inverse: outside that slab both bounds are infinite of one sign (a
+  // miss), and a NaN from 0 * inf never wins std::max or std::min (the slab
+  // then constrains nothing, which errs towards a hit).
+  const double o[3] = {origin.x, origin.y, origin.z};
+  const double inv[3] = {1 / direction.x, 1 / direction.y, 1 / direction.z};
+  const double widen = 1e-4 * std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])});
   for (const Box& b : moved_boxes_) {
+    const double lo[3] = {b.lo.x, b.lo.y, b.lo.z}, hi[3] = {b.hi.x, b.hi.y, b.hi.z};
     double t0 = 0, t1 = t_max;
-    const double lo[3] = {b.lo.x - far, b.lo.y - far, b.lo.z - far},
-                 hi[3] = {b.hi.x + far, b.hi.y + far, b.hi.z + far};
-    for (int k = 0; k < 3 && t0 <= t1; ++k) {
-      if (d[k] == 0) {
-        if (o[k] < lo[k] || o[k] > hi[k]) t0 = 1, t1 = 0;
-        continue;
-      }
-      const double inv = 1 / d[k];
-      double near = (lo[k] - o[k]) * inv, far = (hi[k] - o[k]) * inv;
-      if (near > far) std::swap(near, far);
-      t0 = std::max(t0, near);
-      t1 = std::min(t1, far);
+    for (int k = 0; k < 3; ++k) {
+      const double a = (lo[k] - widen - o[k]) * inv[k], c = (hi[k] + widen - o[k]) * inv[k];
+      t0 = std::max(t0, std::min(a, c));
+      t1 = std::min(t1, std::max(a, c));
     }
     if (t0 <= t1) return false;
   }

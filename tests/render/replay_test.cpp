@@ -117,6 +117,55 @@ TEST(TraceReplay, IsTracePathWhereTheLightMoves) {
   EXPECT_LT(t.replayed_rays, t.traced_rays * 3 / 4);  // hits are still reused
 }
 
+// Where every object moved, the moved objects' BVH holds the whole scene,
+// so IntersectMoved and VisibleAmongMoved must answer as Intersect and
+// Visible do: their boxes may skip Embree only for rays that miss. Rays
+// from near and far (1e5 away), and along the axes, whose zero direction
+// components the box test divides by.
+TEST(TraceReplay, MovedObjectBoxesSkipOnlyMisses) {
+  SceneDescription scene = Load("cornell");
+  for (Object& o : scene.objects) {
+    TransformKey later = o.keys.back();
+    later.time = o.keys.size() > 1 ? later.time + 1 : 1;
+    later.translate.y += 0.05;
+    o.keys.push_back(later);
+  }
+  EmbreeScene cur, next;
+  ASSERT_TRUE(cur.Build(scene, scene.Time(5)).ok());
+  ASSERT_TRUE(next.Build(scene, scene.Time(6), &cur).ok());
+  ASSERT_TRUE(next.has_moved_objects());
+  for (size_t o = 0; o < scene.objects.size(); ++o) ASSERT_FALSE(next.unchanged(int(o)));
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-1, 1);
+  int hits = 0, skipped = 0, blocked = 0;
+  for (int i = 0; i < 40000; ++i) {
+    const double reach = i % 4 == 0 ? 1e5 : 2;
+    Vec3 origin{u(rng) * reach, 1 + u(rng) * reach, u(rng) * reach};
+    Vec3 d{u(rng), u(rng), u(rng)};
+    if (i % 3 == 0) d = {0, 0, 0}, (i % 2 ? d.x : d.z) = u(rng) > 0 ? 1 : -1;  // along an axis
+    if (i % 5 == 0) origin = {u(rng), 1 + u(rng), u(rng)};                     // inside the box
+    const Ray ray{origin, Normalize(d)};
+    int queries = 0;
+    const SurfaceHit a = next.IntersectMoved(ray, 1e30, &queries), b = next.Intersect(ray);
+    ASSERT_EQ(a.hit, b.hit) << "ray " << i;
+    if (b.hit) {
+      ++hits;
+      EXPECT_EQ(a.object, b.object) << "ray " << i;
+      EXPECT_EQ(a.triangle, b.triangle) << "ray " << i;
+    }
+    skipped += queries == 0;
+    const Vec3 to = origin + ray.direction * (reach * u(rng) + reach);
+    int segment_queries = 0;
+    const bool visible = next.Visible(origin, to);
+    ASSERT_EQ(next.VisibleAmongMoved(origin, to, &segment_queries), visible) << "segment " << i;
+    blocked += !visible;
+  }
+  // Both kinds of ray occur, and the boxes do skip some.
+  EXPECT_GT(hits, 5000);
+  EXPECT_GT(skipped, 5000);
+  EXPECT_GT(blocked, 5000);
+}
+
 TEST(TraceReplay, SkipsEmbreeWhereNothingMoved) {
   const SceneDescription scene = Load("cornell");
   const int k = 5;
