@@ -17,6 +17,9 @@ double TriangleArea(const Mesh& mesh, const std::vector<Vec3>& positions, size_t
   return 0.5 * Length(Cross(positions[tri[1]] - p0, positions[tri[2]] - p0));
 }
 
+// The largest |coordinate| of p.
+double MaxAbs(const Vec3& p) { return std::max({std::abs(p.x), std::abs(p.y), std::abs(p.z)}); }
+
 // How many moved objects get a box each (EmbreeScene::moved_boxes_); more
 // share their union.
 constexpr size_t kMaxMovedBoxes = 4;
@@ -32,7 +35,7 @@ EmbreeScene::Box EmbreeScene::BoundsOf(const std::vector<Vec3>& positions) {
   for (const Vec3& p : positions) {
     b.lo = {std::min(b.lo.x, p.x), std::min(b.lo.y, p.y), std::min(b.lo.z, p.z)};
     b.hi = {std::max(b.hi.x, p.x), std::max(b.hi.y, p.y), std::max(b.hi.z, p.z)};
-    largest = std::max({largest, std::abs(p.x), std::abs(p.y), std::abs(p.z)});
+    largest = std::max(largest, MaxAbs(p));
   }
   const double margin = 1e-4 * largest;
   b.lo = b.lo - Vec3(margin, margin, margin);
@@ -136,7 +139,7 @@ Status EmbreeScene::PlaceObject(size_t o) {
   wm.positions.resize(obj.mesh.positions.size());
   for (size_t v = 0; v < wm.positions.size(); ++v) {
     const Vec3 p = m.Point(obj.mesh.positions[v]);
-    if (!(std::max({std::abs(p.x), std::abs(p.y), std::abs(p.z)}) <= kMaxWorldCoordinate)) {
+    if (!(MaxAbs(p) <= kMaxWorldCoordinate)) {
       return Errorf(
           "{}: objects[{}] ('{}') has a vertex at ({}, {}, {}) at time {}, beyond ±{} "
           "(too large to trace in float)",
@@ -301,11 +304,14 @@ bool EmbreeScene::MissesMovedBoxes(const Vec3& origin, const Vec3& direction, do
   // most the origin's distance plus the box's own coordinates, which
   // BoundsOf's margin covers. A zero direction component gives an infinite
   // inverse: outside that slab both bounds are infinite of one sign (a
-  // miss), and a NaN from 0 * inf never wins std::max or std::min (the slab
-  // then constrains nothing, which errs towards a hit).
+  // miss). An origin exactly on a widened face gives one NaN bound (0 *
+  // inf); std::min and std::max then take the other bound, which is
+  // infinite, so the slab constrains nothing or reports a miss. A miss is
+  // right there: the ray runs in the face's plane, at least the margin
+  // away from the geometry inside.
   const double o[3] = {origin.x, origin.y, origin.z};
   const double inv[3] = {1 / direction.x, 1 / direction.y, 1 / direction.z};
-  const double widen = 1e-4 * std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])});
+  const double widen = 1e-4 * MaxAbs(origin);
   for (const Box& b : moved_boxes_) {
     const double lo[3] = {b.lo.x, b.lo.y, b.lo.z}, hi[3] = {b.hi.x, b.hi.y, b.hi.z};
     double t0 = 0, t1 = t_max;

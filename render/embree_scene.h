@@ -96,9 +96,10 @@ class EmbreeScene {
   /// Intersect and Visible among the moved objects alone (a miss and true
   /// when none moved), adding to *queries the Embree queries made (none
   /// where the ray misses the moved objects' boxes). Where reuses_hits(), a
-  /// ray that found hit h in `since` on an unchanged object, or nothing,
-  /// finds here the nearer of h and IntersectMoved(ray, h.t); a segment
-  /// unoccluded there is unoccluded here when VisibleAmongMoved.
+  /// ray that found hit h in `since` on an unchanged object finds here the
+  /// nearer of h and IntersectMoved(ray, h.t), and one that found nothing
+  /// IntersectMoved(ray, 1e30); a segment unoccluded there is unoccluded
+  /// here when VisibleAmongMoved.
   SurfaceHit IntersectMoved(const Ray& ray, double t_max, int* queries) const;
   bool VisibleAmongMoved(const Vec3& from, const Vec3& to, int* queries) const;
 

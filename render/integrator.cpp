@@ -182,8 +182,9 @@ class GradientWalk {
         result_(*result),
         record_(record),
         replay_(replay) {
-    // Vertices 0 ... max_depth (resized once per scratch, not per path).
-    const size_t vertices = size_t(std::max(options.max_depth, 0)) + 1;
+    // Vertices 0 ... max_depth - 1, and at least the camera's (resized once
+    // per scratch, not per path).
+    const size_t vertices = size_t(std::max(options.max_depth, 1));
     if (record_ != nullptr && record_->bounces.size() < vertices) record_->bounces.resize(vertices);
   }
 
@@ -222,6 +223,11 @@ class GradientWalk {
   // vertex's record; else null.
   const RecordedBounce* Recorded(int bounce) const {
     return reused_ ? &replay_->bounces[size_t(bounce)] : nullptr;
+  }
+  // Where the path is recorded, the record of vertex `bounce` (begun by
+  // Record); else null.
+  RecordedBounce* Recording(int bounce) const {
+    return record_ != nullptr ? &record_->bounces[size_t(bounce)] : nullptr;
   }
   bool ReplayVisible(int bounce, const Vec3& from, const Vec3& to);
   void Record(int vertex, const Ray& ray, const SurfaceHit& hit);
@@ -340,10 +346,7 @@ void GradientWalk::Run() {
       } else {
         MakeVertex(hit_, -ray_.direction, d_, threshold, &v_);
       }
-      if (record_ != nullptr) {
-        record_->bounces[size_t(bounce)].vertex = v_;
-        record_->bounces[size_t(bounce)].vertex_made = true;
-      }
+      if (RecordedBounce* r = Recording(bounce)) r->vertex = v_, r->vertex_made = true;
       if (bounce == 0) {
         result_.hit = true;
         result_.albedo = Bsdf(*v_.material, v_.albedo).Albedo();
@@ -358,16 +361,14 @@ void GradientWalk::Run() {
     const bool nee = v_.kind == VertexKind::kRough && scene_.has_lights();
     if (nee) NextEventEstimation(bounce, bsdf, any_offset);
     // BSDF sampling (a replay at the recorded vertex takes the recorded sample).
-    const BsdfSample bs = Recorded(bounce) != nullptr && Recorded(bounce)->bs_made
-                              ? Recorded(bounce)->bs
+    const RecordedBounce* recorded = Recorded(bounce);
+    const BsdfSample bs = recorded != nullptr && recorded->bs_made
+                              ? recorded->bs
                               : bsdf.Sample(v_.wo,
                                             sampler_.Get(BounceDimension(bounce, 3)),
                                             sampler_.Get(BounceDimension(bounce, 4)),
                                             sampler_.Get(BounceDimension(bounce, 5)));
-    if (record_ != nullptr) {
-      record_->bounces[size_t(bounce)].bs = bs;
-      record_->bounces[size_t(bounce)].bs_made = true;
-    }
+    if (RecordedBounce* r = Recording(bounce)) r->bs = bs, r->bs_made = true;
     if (!bs.valid) break;
     const Vec3 wi_world = v_.frame.FromLocal(bs.wi);
     if (!SidesAgree(v_, bs.wi, wi_world)) break;
@@ -523,16 +524,11 @@ void GradientWalk::NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_of
   early.ready = false;
   // A replay at the recorded vertex, under the same emitters, takes the
   // recorded connection.
-  const RecordedBounce* r = Recorded(bounce);
-  const LightConnection& c =
-      was_early ? early.connection
-      : r != nullptr && r->light_made && scene_.lights_unchanged()
-          ? r->light
-          : (early.connection = ConnectToLight(scene_, sampler_, bounce, v_));
-  if (record_ != nullptr) {
-    record_->bounces[size_t(bounce)].light = c;
-    record_->bounces[size_t(bounce)].light_made = true;
-  }
+  const RecordedBounce* recorded = Recorded(bounce);
+  const bool reuse = recorded != nullptr && recorded->light_made && scene_.lights_unchanged();
+  if (!was_early && !reuse) early.connection = ConnectToLight(scene_, sampler_, bounce, v_);
+  const LightConnection& c = reuse && !was_early ? recorded->light : early.connection;
+  if (RecordedBounce* r = Recording(bounce)) r->light = c, r->light_made = true;
   const LightSample& ls = c.ls;
   if (!(ls.pdf_area > 0)) return;
   // The base's shadow ray, and those of the apart offsets at rough
@@ -562,12 +558,11 @@ void GradientWalk::NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_of
     result_.rays += Count(active_);
   }
   const bool visible = was_early ? early.unoccluded : active_[kBase] && unoccluded_[kBase];
-  if (record_ != nullptr) {
-    RecordedBounce& r = record_->bounces[size_t(bounce)];
-    r.shadow_traced = was_early ? early.traced : active_[kBase];
-    r.shadow_unoccluded = visible;
-    r.shadow_from = was_early ? early.from : s_.seg_from[kBase];
-    r.shadow_to = was_early ? early.to : s_.seg_to[kBase];
+  if (RecordedBounce* r = Recording(bounce)) {
+    r->shadow_traced = was_early ? early.traced : active_[kBase];
+    r->shadow_unoccluded = visible;
+    r->shadow_from = was_early ? early.from : s_.seg_from[kBase];
+    r->shadow_to = was_early ? early.to : s_.seg_to[kBase];
   }
   AddLightToOffsets(c, bsdf, visible, wi_y);
 }

@@ -181,7 +181,9 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
 /// one; where a shadow ray is a recorded one that was unoccluded, it is
 /// tested against the moved objects alone. Objects that did not move block
 /// and are hit as they were, so the answer is TracePath's, up to Embree's
-/// rounding of a ray traced in a packet rather than alone.
+/// rounding of a ray traced in a packet rather than alone, and to which of
+/// two hits at exactly one distance is taken (the frames of the shipped
+/// scenes are the same bits).
 PathResult TraceReplay(const EmbreeScene& next,
                        const SceneDescription& description,
                        const Camera& camera,

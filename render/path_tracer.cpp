@@ -668,6 +668,10 @@ struct Pass {
   const FrameScene* next;
   Film* next_film;
   const DtPairing& to_next;
+  // --dt offsets under a camera that did not move: frame k's base paths are
+  // recorded, for their temporal offsets to reuse (TraceReplay). Under a
+  // moving camera no ray recurs, and the record would cost and save nothing.
+  bool record_base_paths;
 };
 
 // --dt offsets: sample s's temporal offset path, its numbers replayed at the
@@ -711,13 +715,9 @@ void RenderPixel(const Pass& pass, int x, int y, PathScratch& scratch) {
   const int k = pass.cur.frame, w = scene.width;
   const size_t i = size_t(y) * w + x;
   int64_t paths = 0, rays = 0;
-  // With --dt offsets, where dt is valid and frame k+1 can reuse what frame
-  // k's paths found (its camera is frame k's: EmbreeScene::reuses_hits), each
-  // sample's base path is recorded for its temporal offset
-  // (TraceTemporalOffset). Under a moving camera the record would cost and
-  // save nothing.
-  const bool record =
-      pass.next && !o.Replays() && pass.next->embree.reuses_hits() && pass.film->motion(i).dt_valid;
+  // Where dt is valid, with Pass::record_base_paths, each sample's base
+  // path is recorded for its temporal offset (TraceTemporalOffset).
+  const bool record = pass.record_base_paths && pass.film->motion(i).dt_valid;
   auto trace = [&](const FrameScene& s,
                    Film* film,
                    size_t pixel,
@@ -916,7 +916,9 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
                   !carried,
                   next ? next->scene.get() : nullptr,
                   next && replays ? next->film.get() : nullptr,
-                  next && replays ? next->from_previous : none};
+                  next && replays ? next->from_previous : none,
+                  next && !replays && next->scene->embree.reuses_hits() &&
+                      cur->scene->camera.SameBits(next->scene->camera)};
   const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
   tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {
     PathScratch scratch;

@@ -2,6 +2,7 @@
 
 #include <tiny_obj_loader.h>
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -456,6 +457,13 @@ Camera::Camera(const CameraKey& key, int width, int height)
   forward_ = Normalize(key.look_at - key.position);
   right_ = Normalize(Cross(forward_, key.up));
   up_ = Cross(right_, forward_);
+}
+
+bool Camera::SameBits(const Camera& o) const {
+  auto same = [](const auto& a, const auto& b) { return std::memcmp(&a, &b, sizeof(a)) == 0; };
+  return same(position_, o.position_) && same(right_, o.right_) && same(up_, o.up_) &&
+         same(forward_, o.forward_) && same(tan_half_fov_, o.tan_half_fov_) &&
+         same(aspect_, o.aspect_) && width_ == o.width_ && height_ == o.height_;
 }
 
 Ray Camera::GenerateRay(double px, double py) const {

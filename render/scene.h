@@ -88,6 +88,9 @@ class Camera {
   /// The film position of a direction (a point at infinity).
   bool ProjectDirection(const Vec3& direction, double* px, double* py) const;
   const Vec3& position() const { return position_; }
+  /// Whether `other` is this camera bit for bit, so that the same film
+  /// position gives the same ray.
+  bool SameBits(const Camera& other) const;
   Mat4 WorldToCamera() const;
   Mat4 WorldToNdc() const;
 

@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cstring>
 #include <random>
@@ -76,20 +77,34 @@ SceneDescription Load(const std::string& name) {
   return scene;
 }
 
+// Frame k's BVH and frame k_next's, built with what moved since frame k.
+struct Frames {
+  Frames(const SceneDescription& scene, int k, int k_next) : scene(scene), k(k), k_next(k_next) {
+    built =
+        cur.Build(scene, scene.Time(k)).ok() && next.Build(scene, scene.Time(k_next), &cur).ok();
+  }
+  // CompareReplays of n samples from frame k into frame k_next.
+  Totals Compare(int n) const {
+    return CompareReplays(
+        scene, cur, next, scene.CameraAt(scene.Time(k)), scene.CameraAt(scene.Time(k_next)), k, n);
+  }
+  const SceneDescription& scene;
+  int k, k_next;
+  EmbreeScene cur, next;
+  bool built = false;
+};
+
 TEST(TraceReplay, IsTracePathWhereObjectsMove) {
   const SceneDescription scene = Load("cornell");
-  const int k = 5;
-  EmbreeScene cur, next;
-  ASSERT_TRUE(cur.Build(scene, scene.Time(k)).ok());
-  ASSERT_TRUE(next.Build(scene, scene.Time(k + 1), &cur).ok());
-  ASSERT_TRUE(next.reuses_hits());
-  ASSERT_TRUE(next.has_moved_objects());
-  ASSERT_TRUE(next.lights_unchanged());
+  const Frames f(scene, 5, 6);
+  ASSERT_TRUE(f.built);
+  ASSERT_TRUE(f.next.reuses_hits());
+  ASSERT_TRUE(f.next.has_moved_objects());
+  ASSERT_TRUE(f.next.lights_unchanged());
   int moved = 0;
-  for (size_t o = 0; o < scene.objects.size(); ++o) moved += !next.unchanged(int(o));
+  for (size_t o = 0; o < scene.objects.size(); ++o) moved += !f.next.unchanged(int(o));
   EXPECT_EQ(moved, 2);  // the sphere and the box
-  const Totals t = CompareReplays(
-      scene, cur, next, scene.CameraAt(scene.Time(k)), scene.CameraAt(scene.Time(k + 1)), k, 20000);
+  const Totals t = f.Compare(20000);
   EXPECT_EQ(t.paths, 20000);
   // Reuse happened: rays that miss the moved objects' boxes query nothing.
   EXPECT_LT(t.replayed_rays, t.traced_rays * 3 / 4);
@@ -106,44 +121,64 @@ TEST(TraceReplay, IsTracePathWhereTheLightMoves) {
     later.translate.x += 0.3;
     o.keys.push_back(later);
   }
-  const int k = 5;
-  EmbreeScene cur, next;
-  ASSERT_TRUE(cur.Build(scene, scene.Time(k)).ok());
-  ASSERT_TRUE(next.Build(scene, scene.Time(k + 1), &cur).ok());
-  ASSERT_TRUE(next.reuses_hits());
-  ASSERT_FALSE(next.lights_unchanged());
-  const Totals t = CompareReplays(
-      scene, cur, next, scene.CameraAt(scene.Time(k)), scene.CameraAt(scene.Time(k + 1)), k, 20000);
+  const Frames f(scene, 5, 6);
+  ASSERT_TRUE(f.built);
+  ASSERT_TRUE(f.next.reuses_hits());
+  ASSERT_FALSE(f.next.lights_unchanged());
+  const Totals t = f.Compare(20000);
   EXPECT_LT(t.replayed_rays, t.traced_rays * 3 / 4);  // hits are still reused
 }
 
 // Where every object moved, the moved objects' BVH holds the whole scene,
 // so IntersectMoved and VisibleAmongMoved must answer as Intersect and
-// Visible do: their boxes may skip Embree only for rays that miss. Rays
-// from near and far (1e5 away), and along the axes, whose zero direction
-// components the box test divides by.
-TEST(TraceReplay, MovedObjectBoxesSkipOnlyMisses) {
+// Visible do: their boxes may skip Embree only for rays that miss. The
+// Cornell box's first `keep` objects are moved (4 or fewer get a box each,
+// more share one). A third of the rays are aimed at points of the meshes
+// (inside triangles, on their edges and at their corners, or from afar
+// just off them) from near and from 1e5 away, where the float ray's
+// rounding is largest; the rest are
+// random, a third of those along an axis (zero direction components).
+void CheckMovedQueries(size_t keep) {
   SceneDescription scene = Load("cornell");
+  scene.objects.resize(std::min(keep, scene.objects.size()));
   for (Object& o : scene.objects) {
     TransformKey later = o.keys.back();
     later.time = o.keys.size() > 1 ? later.time + 1 : 1;
     later.translate.y += 0.05;
     o.keys.push_back(later);
   }
-  EmbreeScene cur, next;
-  ASSERT_TRUE(cur.Build(scene, scene.Time(5)).ok());
-  ASSERT_TRUE(next.Build(scene, scene.Time(6), &cur).ok());
+  const double t = scene.Time(6);
+  const Frames f(scene, 5, 6);
+  const EmbreeScene& next = f.next;
+  ASSERT_TRUE(f.built);
   ASSERT_TRUE(next.has_moved_objects());
   for (size_t o = 0; o < scene.objects.size(); ++o) ASSERT_FALSE(next.unchanged(int(o)));
   std::mt19937 rng(3);
-  std::uniform_real_distribution<double> u(-1, 1);
+  std::uniform_real_distribution<double> u(-1, 1), unit(0, 1);
   int hits = 0, skipped = 0, blocked = 0;
   for (int i = 0; i < 40000; ++i) {
     const double reach = i % 4 == 0 ? 1e5 : 2;
-    Vec3 origin{u(rng) * reach, 1 + u(rng) * reach, u(rng) * reach};
-    Vec3 d{u(rng), u(rng), u(rng)};
-    if (i % 3 == 0) d = {0, 0, 0}, (i % 2 ? d.x : d.z) = u(rng) > 0 ? 1 : -1;  // along an axis
-    if (i % 5 == 0) origin = {u(rng), 1 + u(rng), u(rng)};                     // inside the box
+    Vec3 origin{u(rng) * reach, 1 + u(rng) * reach, u(rng) * reach}, d;
+    if (i % 3 == 0) {  // at a point of a mesh
+      const Object& o = scene.objects[size_t(unit(rng) * double(scene.objects.size()))];
+      const auto& tri = o.mesh.triangles[size_t(unit(rng) * double(o.mesh.triangles.size()))];
+      double b1 = unit(rng), b2 = unit(rng) * (1 - b1);
+      if (i % 4 == 1) b2 = 0;          // on an edge
+      if (i % 8 == 3) b1 = 1, b2 = 0;  // at a corner
+      const Mat4 m = o.TransformAt(t);
+      const Vec3 p = m.Point(o.mesh.positions[tri[0]]) * (1 - b1 - b2) +
+                     m.Point(o.mesh.positions[tri[1]]) * b1 +
+                     m.Point(o.mesh.positions[tri[2]]) * b2;
+      // From afar, half of them just off the point: the float ray strays
+      // by about 6e-8 of its length, so some of those still hit.
+      const double off = reach > 10 && i % 2 == 0 ? 1e-2 : 0;
+      d = p + Vec3(u(rng), u(rng), u(rng)) * off - origin;
+    } else {
+      d = {u(rng), u(rng), u(rng)};
+      if (i % 3 == 1)
+        d = {0, 0, 0}, (i % 9 == 1 ? d.x : i % 9 == 4 ? d.y : d.z) = u(rng) > 0 ? 1 : -1;
+      if (i % 5 == 0) origin = {u(rng), 1 + u(rng), u(rng)};  // inside the room
+    }
     const Ray ray{origin, Normalize(d)};
     int queries = 0;
     const SurfaceHit a = next.IntersectMoved(ray, 1e30, &queries), b = next.Intersect(ray);
@@ -166,16 +201,18 @@ TEST(TraceReplay, MovedObjectBoxesSkipOnlyMisses) {
   EXPECT_GT(blocked, 5000);
 }
 
+TEST(TraceReplay, MovedObjectBoxesSkipOnlyMisses) {
+  CheckMovedQueries(3);    // a box each
+  CheckMovedQueries(100);  // all eight, in one box
+}
+
 TEST(TraceReplay, SkipsEmbreeWhereNothingMoved) {
   const SceneDescription scene = Load("cornell");
-  const int k = 5;
-  EmbreeScene cur, same;
-  ASSERT_TRUE(cur.Build(scene, scene.Time(k)).ok());
-  ASSERT_TRUE(same.Build(scene, scene.Time(k), &cur).ok());
-  ASSERT_TRUE(same.reuses_hits());
-  EXPECT_FALSE(same.has_moved_objects());
-  const Camera camera = scene.CameraAt(scene.Time(k));
-  const Totals t = CompareReplays(scene, cur, same, camera, camera, k, 5000);
+  const Frames f(scene, 5, 5);
+  ASSERT_TRUE(f.built);
+  ASSERT_TRUE(f.next.reuses_hits());
+  EXPECT_FALSE(f.next.has_moved_objects());
+  const Totals t = f.Compare(5000);
   // Every ray of the replay is a recorded one, so it queries nothing, but
   // where the base's roulette ended the path and the replay's own goes on.
   EXPECT_LT(t.replayed_rays, t.traced_rays / 10);
@@ -183,13 +220,10 @@ TEST(TraceReplay, SkipsEmbreeWhereNothingMoved) {
 
 TEST(TraceReplay, ReusesNothingUnderAMovingCamera) {
   const SceneDescription scene = Load("indirect_room");
-  const int k = 5;
-  EmbreeScene cur, next;
-  ASSERT_TRUE(cur.Build(scene, scene.Time(k)).ok());
-  ASSERT_TRUE(next.Build(scene, scene.Time(k + 1), &cur).ok());
-  EXPECT_FALSE(next.reuses_hits());
-  const Totals t = CompareReplays(
-      scene, cur, next, scene.CameraAt(scene.Time(k)), scene.CameraAt(scene.Time(k + 1)), k, 2000);
+  const Frames f(scene, 5, 6);
+  ASSERT_TRUE(f.built);
+  EXPECT_FALSE(f.next.reuses_hits());
+  const Totals t = f.Compare(2000);
   EXPECT_EQ(t.replayed_rays, t.traced_rays);
 }
 
