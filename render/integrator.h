@@ -173,8 +173,10 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
 
 /// TracePath in `next`, a scene built with EmbreeScene::Build's `since` the
 /// scene in which `scratch` last recorded a base path (TraceGradientPaths'
-/// `record`): the temporal offset of --dt offsets, which replays that
-/// path's numbers in the next frame. Static content is where it saves work.
+/// `record`), with that path's numbers and options: the temporal offset of
+/// --dt offsets, which replays the path in the next frame. (The record's
+/// light connections and BSDF samples are of its own numbers: a record of
+/// another path must not be replayed.) Static content is where it saves work.
 /// Where one of its rays is bit for bit a recorded ray whose hit was a miss
 /// or on an unchanged object (EmbreeScene::unchanged), its hit is the nearer
 /// of that one and IntersectMoved's, and that hit's vertex is the recorded

@@ -675,9 +675,9 @@ struct Pass {
 };
 
 // --dt offsets: sample s's temporal offset path, its numbers replayed at the
-// film position (x, y) + jitter + forward(p) in frame k+1 (TraceReplay, of
-// the base path just recorded in `scratch`), and dt's sample f(offset) -
-// f(base), where dt is valid.
+// film position (x, y) + jitter + forward(p) in frame k+1 (with
+// Pass::record_base_paths by TraceReplay, of the base path just recorded in
+// `scratch`), and dt's sample f(offset) - f(base), where dt is valid.
 void TraceTemporalOffset(const Pass& pass,
                          int x,
                          int y,
@@ -689,14 +689,14 @@ void TraceTemporalOffset(const Pass& pass,
   const size_t i = size_t(y) * pass.scene.width + x;
   const PixelMotion& pm = pass.film->motion(i);
   if (!pm.dt_valid) return;
-  const PathResult r = TraceReplay(pass.next->embree,
-                                   pass.scene,
-                                   pass.next->camera,
-                                   x + sampler.Get(0) + pm.fu,
-                                   y + sampler.Get(1) + pm.fv,
-                                   sampler,
-                                   pass.options.path,
-                                   scratch);
+  const double px = x + sampler.Get(0) + pm.fu, py = y + sampler.Get(1) + pm.fv;
+  const Camera& camera = pass.next->camera;
+  const PathOptions& po = pass.options.path;
+  // TraceReplay reads the record, which only a recorded base path leaves.
+  const PathResult r =
+      pass.record_base_paths
+          ? TraceReplay(pass.next->embree, pass.scene, camera, px, py, sampler, po, scratch)
+          : TracePath(pass.next->embree, pass.scene, camera, px, py, sampler, po, scratch);
   pass.film->temporal(i).Add(DtValue(r, pass.options.path) - DtValue(base, pass.options.path));
   *paths += 1;
   *rays += r.rays;
