@@ -81,11 +81,10 @@ static_assert(kLanes <= EmbreeScene::kMaxPacket);
 // rode in this bounce's packet of reconnection rays.
 struct EarlyLight {
   bool ready = false;
-  bool traced = false;      // whether its shadow ray was traced, from `from` to `to`
   bool unoccluded = false;  // false too when its ray was not traced
   LightConnection connection;
   Vertex vertex;
-  Vec3 from, to;
+  Vec3 from, to;  // its shadow ray's segment, when traced
 };
 
 // What one vertex of a recorded base path saw (TraceGradientPaths'
@@ -101,7 +100,7 @@ struct RecordedBounce {
   LightConnection light;
   BsdfSample bs;
   bool vertex_made = false, light_made = false, bs_made = false;
-  bool shadow_traced = false, shadow_unoccluded = false;
+  bool shadow_unoccluded = false;  // a shadow ray was traced and found it so
   Vec3 shadow_from, shadow_to;
 };
 
@@ -316,8 +315,7 @@ SurfaceHit GradientWalk::TraceBase(int vertex, const Ray& ray) {
 bool GradientWalk::ReplayVisible(int bounce, const Vec3& from, const Vec3& to) {
   if (bounce < replay_->count) {
     const RecordedBounce& r = replay_->bounces[size_t(bounce)];
-    if (r.shadow_traced && r.shadow_unoccluded && SameBits(r.shadow_from, from) &&
-        SameBits(r.shadow_to, to)) {
+    if (r.shadow_unoccluded && SameBits(r.shadow_from, from) && SameBits(r.shadow_to, to)) {
       return scene_.VisibleAmongMoved(from, to, &result_.rays);
     }
   }
@@ -333,7 +331,7 @@ void GradientWalk::Record(int vertex, const Ray& ray, const SurfaceHit& hit) {
   r.ray = ray;
   r.hit = hit;
   r.vertex_made = r.light_made = r.bs_made = false;
-  r.shadow_traced = false;
+  r.shadow_unoccluded = false;
   record_->count = vertex + 1;
 }
 
@@ -559,7 +557,6 @@ void GradientWalk::NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_of
   }
   const bool visible = was_early ? early.unoccluded : active_[kBase] && unoccluded_[kBase];
   if (RecordedBounce* r = Recording(bounce)) {
-    r->shadow_traced = was_early ? early.traced : active_[kBase];
     r->shadow_unoccluded = visible;
     r->shadow_from = was_early ? early.from : s_.seg_from[kBase];
     r->shadow_to = was_early ? early.to : s_.seg_to[kBase];
@@ -725,7 +722,6 @@ void GradientWalk::TraceShiftRays(int bounce,
     }
     scene_.VisiblePacket(s_.seg_from, s_.seg_to, active_, unoccluded_);
     result_.rays += Count(active_);
-    early.traced = active_[kBase];
     early.unoccluded = unoccluded_[kBase];
     active_[kBase] = false;
   }
