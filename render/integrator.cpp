@@ -202,6 +202,9 @@ class GradientWalk {
       return o.link != Link::kDead;
     });
   }
+  void ShadeVertex(int bounce);
+  bool Bounce(int bounce);
+  BsdfSample SampleBsdf(int bounce, const Bsdf& bsdf);
   void AddEmission(int bounce);
   bool FoldOffsets();
   void NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_offset);
@@ -217,6 +220,7 @@ class GradientWalk {
                    bool last_dark);
   double OffsetsCarry(const Vec3& beta_next) const;
   void TraceShiftRays(int bounce, const Ray& next_ray, bool next_first, SurfaceHit* next);
+  void FinishShifts(const BsdfSample& bs, const SurfaceHit& next);
   SurfaceHit TraceBase(int vertex, const Ray& ray);
   // In a replay whose current vertex is the recorded one (reused_), that
   // vertex's record; else null.
@@ -336,102 +340,124 @@ void GradientWalk::Record(int vertex, const Ray& ray, const SurfaceHit& hit) {
 }
 
 void GradientWalk::Run() {
-  const double threshold = options_.shift_roughness;
   for (int bounce = 0; bounce < options_.max_depth; ++bounce) {
-    if (hit_.hit) {
-      if (const RecordedBounce* r = Recorded(bounce); r != nullptr && r->vertex_made) {
-        v_ = r->vertex;  // the same hit, seen along the same ray
-      } else {
-        MakeVertex(hit_, -ray_.direction, d_, threshold, &v_);
-      }
-      if (RecordedBounce* r = Recording(bounce)) r->vertex = v_, r->vertex_made = true;
-      if (bounce == 0) {
-        result_.hit = true;
-        result_.albedo = Bsdf(*v_.material, v_.albedo).Albedo();
-        result_.normal = hit_.shading_normal;
-      }
-    }
+    if (hit_.hit) ShadeVertex(bounce);
     AddEmission(bounce);
-    if (!hit_.hit || bounce + 1 >= options_.max_depth) break;
-    const bool any_offset = FoldOffsets();
-    const Bsdf bsdf(*v_.material, v_.albedo);
-    // Next-event estimation, at rough vertices.
-    const bool nee = v_.kind == VertexKind::kRough && scene_.has_lights();
-    if (nee) NextEventEstimation(bounce, bsdf, any_offset);
-    // BSDF sampling (a replay at the recorded vertex takes the recorded sample).
-    const RecordedBounce* recorded = Recorded(bounce);
-    const BsdfSample bs = recorded != nullptr && recorded->bs_made
-                              ? recorded->bs
-                              : bsdf.Sample(v_.wo,
-                                            sampler_.Get(BounceDimension(bounce, 3)),
-                                            sampler_.Get(BounceDimension(bounce, 4)),
-                                            sampler_.Get(BounceDimension(bounce, 5)));
-    if (RecordedBounce* r = Recording(bounce)) r->bs = bs, r->bs_made = true;
-    if (!bs.valid) break;
-    const Vec3 wi_world = v_.frame.FromLocal(bs.wi);
-    if (!SidesAgree(v_, bs.wi, wi_world)) break;
-    const Ray next_ray{RayOrigin(v_, wi_world), wi_world};
-    // A path whose base carries nothing on (from a black emitter, say) and
-    // whose offsets are all dead ends here: nothing further contributes.
-    const Vec3 beta_next = beta_ * bs.weight;
-    if (!(beta_next.MaxComponent() > 0) && !AnyOffsetAlive()) break;
-    // Russian roulette on the largest of what the base and its live offsets
-    // carry on (OffsetsAhead), so that an offset much brighter than its base
-    // is not cut at the base's small probability and then scaled up by it
-    // (a gradient firefly). When that is positive the decision comes before
-    // this bounce's rays: a path that ends here adds nothing further (every
-    // contribution of a vertex is added when the loop reaches it), and the
-    // rays it would discard are not traced. In pt mode it is the base's
-    // throughput alone.
-    const bool on = bounce + 1 >= options_.rr_depth;
-    Roulette roulette(on, on ? sampler_.Get(BounceDimension(bounce, 6)) : 0.0);
-    const double ahead =
-        std::max(beta_next.MaxComponent(), OffsetsAhead(std::span(off_.data(), n_), bs.weight));
-    const bool carries = ahead > 0;
-    if (carries && !roulette.Survives(ahead)) break;
-    // From a rough base vertex the offsets may reconnect to the base's next
-    // vertex, so that is found first; from the others their shifts do not
-    // depend on it, and the base's ray joins the packet of theirs.
-    const bool next_first = v_.kind == VertexKind::kRough;
-    SurfaceHit next;
-    if (next_first) next = TraceBase(bounce + 1, next_ray);
-    // When the base's next vertex is the path's last and does not emit, a
-    // reconnection to it adds nothing whether it is visible or not (its
-    // emission is all the last vertex adds), so its test is not traced.
-    const bool last_dark = next_first && next.hit && bounce + 2 >= options_.max_depth &&
-                           !d_.objects[size_t(next.object)].is_emissive();
-    PlanOffsets(bsdf, bs, wi_world, next, nee, last_dark);
-    // Where nothing carries on through the base's bounce weight (the base
-    // at a black emitter, say) the live offsets may still carry their pairs'
-    // contributions through their own shifts.
-    if (!carries) {
-      const double carried = OffsetsCarry(beta_next);
-      if (!(carried > 0) || !roulette.Survives(carried)) break;
-    }
-    TraceShiftRays(bounce, next_ray, next_first, &next);
-    for (size_t j = 0; j < n_; ++j) {
-      if (off_[j].link != Link::kApart) continue;
-      FinishShift(d_,
-                  options_,
-                  v_,
-                  bs,
-                  next,
-                  s_.plans[j],
-                  active_[j] && unoccluded_[j],
-                  s_.hits[j],
-                  &off_[j]);
-    }
-    // The path survived the roulette; the offsets follow the base. MIS
-    // weights may ignore it: they only need to sum to one over each pair.
-    beta_ = roulette.Scale(beta_next);
-    for (size_t j = 0; j < n_; ++j) off_[j].beta = roulette.Scale(off_[j].beta);
-    Record(bounce + 1, next_ray, next);
-    previous_ = hit_.point;
-    ray_ = next_ray;
-    hit_ = next;
-    seg_pdf_ = bs.pdf;
-    nee_before_ = nee;
+    if (!hit_.hit || bounce + 1 >= options_.max_depth || !Bounce(bounce)) break;
   }
+}
+
+// The base's vertex at the current hit (a replay at the recorded vertex takes
+// the recorded one), and at the first what the camera ray saw.
+void GradientWalk::ShadeVertex(int bounce) {
+  if (const RecordedBounce* r = Recorded(bounce); r != nullptr && r->vertex_made) {
+    v_ = r->vertex;  // the same hit, seen along the same ray
+  } else {
+    MakeVertex(hit_, -ray_.direction, d_, options_.shift_roughness, &v_);
+  }
+  if (RecordedBounce* r = Recording(bounce)) r->vertex = v_, r->vertex_made = true;
+  if (bounce == 0) {
+    result_.hit = true;
+    result_.albedo = Bsdf(*v_.material, v_.albedo).Albedo();
+    result_.normal = hit_.shading_normal;
+  }
+}
+
+// Applies the planned shifts of the apart offsets, given their rays' results
+// (TraceShiftRays).
+void GradientWalk::FinishShifts(const BsdfSample& bs, const SurfaceHit& next) {
+  for (size_t j = 0; j < n_; ++j) {
+    if (off_[j].link != Link::kApart) continue;
+    FinishShift(d_,
+                options_,
+                v_,
+                bs,
+                next,
+                s_.plans[j],
+                active_[j] && unoccluded_[j],
+                s_.hits[j],
+                &off_[j]);
+  }
+}
+
+// The base's BSDF sample at the current vertex (a replay at the recorded
+// vertex takes the recorded sample).
+BsdfSample GradientWalk::SampleBsdf(int bounce, const Bsdf& bsdf) {
+  const RecordedBounce* recorded = Recorded(bounce);
+  const BsdfSample bs = recorded != nullptr && recorded->bs_made
+                            ? recorded->bs
+                            : bsdf.Sample(v_.wo,
+                                          sampler_.Get(BounceDimension(bounce, 3)),
+                                          sampler_.Get(BounceDimension(bounce, 4)),
+                                          sampler_.Get(BounceDimension(bounce, 5)));
+  if (RecordedBounce* r = Recording(bounce)) r->bs = bs, r->bs_made = true;
+  return bs;
+}
+
+// One bounce from the current vertex: next-event estimation, the BSDF
+// sample, Russian roulette, the offsets' shifts and the rays they need, then
+// the step to the next vertex. Returns false where the path ends.
+bool GradientWalk::Bounce(int bounce) {
+  const bool any_offset = FoldOffsets();
+  const Bsdf bsdf(*v_.material, v_.albedo);
+  // Next-event estimation, at rough vertices.
+  const bool nee = v_.kind == VertexKind::kRough && scene_.has_lights();
+  if (nee) NextEventEstimation(bounce, bsdf, any_offset);
+  const BsdfSample bs = SampleBsdf(bounce, bsdf);
+  if (!bs.valid) return false;
+  const Vec3 wi_world = v_.frame.FromLocal(bs.wi);
+  if (!SidesAgree(v_, bs.wi, wi_world)) return false;
+  const Ray next_ray{RayOrigin(v_, wi_world), wi_world};
+  // A path whose base carries nothing on (from a black emitter, say) and
+  // whose offsets are all dead ends here: nothing further contributes.
+  const Vec3 beta_next = beta_ * bs.weight;
+  if (!(beta_next.MaxComponent() > 0) && !AnyOffsetAlive()) return false;
+  // Russian roulette on the largest of what the base and its live offsets
+  // carry on (OffsetsAhead), so that an offset much brighter than its base
+  // is not cut at the base's small probability and then scaled up by it
+  // (a gradient firefly). When that is positive the decision comes before
+  // this bounce's rays: a path that ends here adds nothing further (every
+  // contribution of a vertex is added when the loop reaches it), and the
+  // rays it would discard are not traced. In pt mode it is the base's
+  // throughput alone.
+  const bool on = bounce + 1 >= options_.rr_depth;
+  Roulette roulette(on, on ? sampler_.Get(BounceDimension(bounce, 6)) : 0.0);
+  const double ahead =
+      std::max(beta_next.MaxComponent(), OffsetsAhead(std::span(off_.data(), n_), bs.weight));
+  const bool carries = ahead > 0;
+  if (carries && !roulette.Survives(ahead)) return false;
+  // From a rough base vertex the offsets may reconnect to the base's next
+  // vertex, so that is found first; from the others their shifts do not
+  // depend on it, and the base's ray joins the packet of theirs.
+  const bool next_first = v_.kind == VertexKind::kRough;
+  SurfaceHit next;
+  if (next_first) next = TraceBase(bounce + 1, next_ray);
+  // When the base's next vertex is the path's last and does not emit, a
+  // reconnection to it adds nothing whether it is visible or not (its
+  // emission is all the last vertex adds), so its test is not traced.
+  const bool last_dark = next_first && next.hit && bounce + 2 >= options_.max_depth &&
+                         !d_.objects[size_t(next.object)].is_emissive();
+  PlanOffsets(bsdf, bs, wi_world, next, nee, last_dark);
+  // Where nothing carries on through the base's bounce weight (the base
+  // at a black emitter, say) the live offsets may still carry their pairs'
+  // contributions through their own shifts.
+  if (!carries) {
+    const double carried = OffsetsCarry(beta_next);
+    if (!(carried > 0) || !roulette.Survives(carried)) return false;
+  }
+  TraceShiftRays(bounce, next_ray, next_first, &next);
+  FinishShifts(bs, next);
+  // The path survived the roulette; the offsets follow the base. MIS
+  // weights may ignore it: they only need to sum to one over each pair.
+  beta_ = roulette.Scale(beta_next);
+  for (size_t j = 0; j < n_; ++j) off_[j].beta = roulette.Scale(off_[j].beta);
+  Record(bounce + 1, next_ray, next);
+  previous_ = hit_.point;
+  ray_ = next_ray;
+  hit_ = next;
+  seg_pdf_ = bs.pdf;
+  nee_before_ = nee;
+  return true;
 }
 
 // Emission at the vertex (or the environment), weighted against the
