@@ -146,172 +146,197 @@ std::string ReconstructFlags(const FarmArgs& a) {
   return f;
 }
 
-int RunFarm(const FarmArgs& given) {
-  // What the jobs run: the user's options, and with none of --solver,
-  // --temporal, --features the default configuration's choices, written
-  // into the scripts as explicit flags (below), so that no window job has to
-  // read a frame outside its own to choose them.
-  FarmArgs a = given;
-  // tgpt reconstruct's default configuration: no --solver, --temporal or
-  // --features.
-  const bool by_default = given.solver.solver.empty() && !given.temporal && !given.features;
-  // Check everything a task would refuse, here, before any job runs.
-  RenderOptions render;
-  render.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
-  if (a.mode != "pt" && a.mode != "gpt")
-    return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
+// The render options every render task runs with, checked as tgpt render
+// would check them (whether the farm renders or not: a wrong --mode is
+// wrong either way).
+Status MakeRenderOptions(const FarmArgs& a, RenderOptions* render) {
+  render->mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
+  if (a.mode != "pt" && a.mode != "gpt") return Errorf("--mode '{}': use pt or gpt", a.mode);
   if (a.primal != kPrimalMis && a.primal != kPrimalBase)
-    return ReportError(Errorf("--primal '{}': use mis or base", a.primal));
-  render.spp = a.spp;
-  render.aux_spp = a.aux_spp;
-  render.path.max_depth = a.max_depth;
-  render.path.shift_roughness = a.shift_roughness;
-  render.temporal_gradients = !a.no_dt;
-  if (Status s = ParseDtMode(a.dt, &render.dt); !s.ok()) return ReportError(s);
+    return Errorf("--primal '{}': use mis or base", a.primal);
+  render->spp = a.spp;
+  render->aux_spp = a.aux_spp;
+  render->path.max_depth = a.max_depth;
+  render->path.shift_roughness = a.shift_roughness;
+  render->temporal_gradients = !a.no_dt;
+  if (Status s = ParseDtMode(a.dt, &render->dt); !s.ok()) return s;
   for (const std::optional<int>* v : {&a.width, &a.height}) {
-    if (*v && (**v < 1 || **v > 16384)) {
-      return ReportError(
-          Errorf("--{} {}: must be in 1..16384", v == &a.width ? "width" : "height", **v));
-    }
+    if (*v && (**v < 1 || **v > 16384))
+      return Errorf("--{} {}: must be in 1..16384", v == &a.width ? "width" : "height", **v);
   }
-  if (a.variance_floor && !(*a.variance_floor > 0 && std::isfinite(*a.variance_floor))) {
-    return ReportError(Errorf("--variance-floor {}: must be > 0", *a.variance_floor));
-  }
-  if (a.beta && !(*a.beta >= 0 && std::isfinite(*a.beta))) {
-    return ReportError(Errorf("--beta {}: must be >= 0", *a.beta));
-  }
-  if (a.cpus_per_task && *a.cpus_per_task < 1) {
-    return ReportError(Errorf("--cpus-per-task {}: must be >= 1", *a.cpus_per_task));
-  }
+  return Status::Ok();
+}
+
+// The options that are neither tgpt render's nor the sequence's: the
+// reconstruction's numbers, Slurm's, the seed and the chunk.
+Status CheckJobOptions(const FarmArgs& a, const RenderOptions& render) {
+  if (a.variance_floor && !(*a.variance_floor > 0 && std::isfinite(*a.variance_floor)))
+    return Errorf("--variance-floor {}: must be > 0", *a.variance_floor);
+  if (a.beta && !(*a.beta >= 0 && std::isfinite(*a.beta)))
+    return Errorf("--beta {}: must be >= 0", *a.beta);
+  if (a.cpus_per_task && *a.cpus_per_task < 1)
+    return Errorf("--cpus-per-task {}: must be >= 1", *a.cpus_per_task);
   std::string memory_limit;
-  if (Status s = MemoryLimitOfMem(a.mem, &memory_limit); !s.ok()) return ReportError(s);
+  if (Status s = MemoryLimitOfMem(a.mem, &memory_limit); !s.ok()) return s;
   // The render options matter only where the farm renders (not with --in).
-  if (Status s = render.Validate(); !s.ok() && a.in.empty()) return ReportError(s);
+  if (Status s = render.Validate(); !s.ok() && a.in.empty()) return s;
   if (a.seed < 0 || a.seed > 0x7fffffff)
-    return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
-  if (a.chunk < 1) return ReportError(Errorf("--chunk {}: must be >= 1", a.chunk));
-  SequenceOptions seq;
+    return Errorf("--seed {}: must be in 0..2147483647", a.seed);
+  if (a.chunk < 1) return Errorf("--chunk {}: must be >= 1", a.chunk);
+  return Status::Ok();
+}
+
+// The reconstruction every window and the blend run, as tgpt reconstruct
+// would read the same options.
+Status MakeSequenceOptions(const FarmArgs& a, SequenceOptions* seq) {
   SolverSettings solver = a.solver;
   if (solver.solver.empty()) solver.solver = "irls";  // the default configuration's
-  if (Status s = MakeSolverOptions(solver, &seq.solver); !s.ok()) return ReportError(s);
-  if (Status s = ParseWeightMode(a.weights.value_or("uniform"), &seq.problem.weights); !s.ok())
-    return ReportError(s);
-  seq.problem.alpha = a.alpha;
-  seq.problem.variance_floor = a.variance_floor.value_or(ProblemOptions{}.variance_floor);
-  seq.problem.beta = a.beta.value_or(ProblemOptions{}.beta);
-  seq.problem.beta_zero = a.beta_zero;
-  seq.layers = a.layers;
-  if (a.features) seq.features = FeatureRegressionOptions{};
-  seq.problem.temporal = a.temporal;
-  seq.window = a.window;
-  seq.step = a.step;
-  if (Status s = seq.Validate(); !s.ok()) return ReportError(s);
-  if (a.scene.empty() == a.in.empty()) {
-    return ReportError(Status::Error("give a scene to render, or --in with an EXR sequence"));
-  }
-  const bool render_jobs = a.in.empty();
-  if (render_jobs && a.temporal && a.mode != "gpt")
-    return ReportError(Status::Error("--temporal needs --mode gpt (dt layers)"));
+  if (Status s = MakeSolverOptions(solver, &seq->solver); !s.ok()) return s;
+  if (Status s = ParseWeightMode(a.weights.value_or("uniform"), &seq->problem.weights); !s.ok())
+    return s;
+  seq->problem.alpha = a.alpha;
+  seq->problem.variance_floor = a.variance_floor.value_or(ProblemOptions{}.variance_floor);
+  seq->problem.beta = a.beta.value_or(ProblemOptions{}.beta);
+  seq->problem.beta_zero = a.beta_zero;
+  seq->layers = a.layers;
+  if (a.features) seq->features = FeatureRegressionOptions{};
+  seq->problem.temporal = a.temporal;
+  seq->window = a.window;
+  seq->step = a.step;
+  return seq->Validate();
+}
+
+// A checked farm job: what it renders (or reads) and how it reconstructs.
+struct FarmPlan {
+  // The user's options, with the default configuration's choices written
+  // in as explicit flags (ChooseDefaultConfiguration).
+  FarmArgs a;
+  RenderOptions render;
+  SequenceOptions seq;
+  bool render_jobs = false;  // a scene to render, not --in
   std::vector<int> frames;
-  SequencePattern in_pattern;
-  if (render_jobs) {
-    SceneDescription scene;
-    if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
-    if (Status s = SceneFrames(scene, a.frames, &frames); !s.ok()) return ReportError(s);
-  } else {
-    if (Status s = SequencePattern::Parse(a.in, &in_pattern); !s.ok()) return ReportError(s);
-    if (Status s = ResolveFrames(in_pattern, a.frames, &frames); !s.ok()) return ReportError(s);
-  }
-  // The default configuration, chosen as tgpt reconstruct chooses it from
-  // the first frame's layers: those the render tasks will write, or the
-  // input's. Every window and the blend then choose the same.
+  SequencePattern in_pattern;  // with --in
   std::string default_configuration;
-  if (by_default && !frames.empty()) {
-    FrameHeader header;
-    if (render_jobs) {
-      if (a.layers != "auto") {
-        return ReportError(
-            Errorf("--layers {}: the render tasks write tgpt's own layers; give --layers with "
-                   "--in, or --solver with a scene",
-                   a.layers));
-      }
-      for (Layer l : RenderedLayers(render)) {
-        for (std::string_view c : LayerChannels(l)) header.channels.emplace_back(c);
-      }
-      std::sort(header.channels.begin(), header.channels.end());
-    } else {
-      FrameSequence first;
-      if (Status s = FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, seq.layers);
-          !s.ok()) {
-        return ReportError(s);
-      }
-      header = first.header(0);
-    }
-    std::optional<WeightMode> weights;
-    if (a.weights) weights = seq.problem.weights;
-    default_configuration =
-        ApplyDefaultConfiguration(header,
-                                  {a.solver.max_iterations, a.beta, weights, a.variance_floor},
-                                  &seq,
-                                  ConsecutiveFrames(frames));
-    // The choices as flags: the same options, so the same fingerprint and
-    // bytes as one machine's tgpt reconstruct without flags.
-    a.solver.solver = "irls";
-    a.temporal = seq.problem.temporal;
-    a.features = seq.features.has_value();
-    if (a.features && !a.solver.max_iterations) a.solver.max_iterations = kDefaultOuterWithFeatures;
-    if (a.temporal) a.beta = seq.problem.beta;
-    a.weights = WeightModeName(seq.problem.weights);
-    if (seq.problem.weights == WeightMode::kVariance) a.variance_floor = seq.problem.variance_floor;
+  std::vector<FrameWindow> windows;
+};
+
+// The frames of the scene, or of the --in sequence.
+Status ResolveFarmFrames(FarmPlan* p) {
+  if (p->render_jobs) {
+    SceneDescription scene;
+    if (Status s = LoadScene(p->a.scene, &scene); !s.ok()) return s;
+    return SceneFrames(scene, p->a.frames, &p->frames);
   }
-  if (!render_jobs) {
+  if (Status s = SequencePattern::Parse(p->a.in, &p->in_pattern); !s.ok()) return s;
+  return ResolveFrames(p->in_pattern, p->a.frames, &p->frames);
+}
+
+// tgpt reconstruct's default configuration (no --solver, --temporal or
+// --features), chosen as it chooses it from the first frame's layers: those
+// the render tasks will write, or the input's. The choices become flags, so
+// that no window job has to read a frame outside its own to choose them,
+// and every window and the blend choose the same.
+Status ChooseDefaultConfiguration(FarmPlan* p) {
+  FarmArgs& a = p->a;
+  FrameHeader header;
+  if (p->render_jobs) {
+    if (a.layers != "auto") {
+      return Errorf(
+          "--layers {}: the render tasks write tgpt's own layers; give --layers with "
+          "--in, or --solver with a scene",
+          a.layers);
+    }
+    for (Layer l : RenderedLayers(p->render)) {
+      for (std::string_view c : LayerChannels(l)) header.channels.emplace_back(c);
+    }
+    std::sort(header.channels.begin(), header.channels.end());
+  } else {
+    FrameSequence first;
+    if (Status s =
+            FrameSequence::Open(p->in_pattern, {p->frames.front()}, {}, &first, p->seq.layers);
+        !s.ok()) {
+      return s;
+    }
+    header = first.header(0);
+  }
+  std::optional<WeightMode> weights;
+  if (a.weights) weights = p->seq.problem.weights;
+  p->default_configuration =
+      ApplyDefaultConfiguration(header,
+                                {a.solver.max_iterations, a.beta, weights, a.variance_floor},
+                                &p->seq,
+                                ConsecutiveFrames(p->frames));
+  // The choices as flags: the same options, so the same fingerprint and
+  // bytes as one machine's tgpt reconstruct without flags.
+  a.solver.solver = "irls";
+  a.temporal = p->seq.problem.temporal;
+  a.features = p->seq.features.has_value();
+  if (a.features && !a.solver.max_iterations) a.solver.max_iterations = kDefaultOuterWithFeatures;
+  if (a.temporal) a.beta = p->seq.problem.beta;
+  a.weights = WeightModeName(p->seq.problem.weights);
+  if (p->seq.problem.weights == WeightMode::kVariance)
+    a.variance_floor = p->seq.problem.variance_floor;
+  return Status::Ok();
+}
+
+// Checks everything a task would refuse, here, before any job runs, and
+// plans the windows.
+Status PlanFarm(const FarmArgs& given, FarmPlan* p) {
+  p->a = given;
+  const FarmArgs& a = p->a;
+  if (Status s = MakeRenderOptions(a, &p->render); !s.ok()) return s;
+  if (Status s = CheckJobOptions(a, p->render); !s.ok()) return s;
+  if (Status s = MakeSequenceOptions(a, &p->seq); !s.ok()) return s;
+  if (a.scene.empty() == a.in.empty())
+    return Status::Error("give a scene to render, or --in with an EXR sequence");
+  p->render_jobs = a.in.empty();
+  if (p->render_jobs && a.temporal && a.mode != "gpt")
+    return Status::Error("--temporal needs --mode gpt (dt layers)");
+  if (Status s = ResolveFarmFrames(p); !s.ok()) return s;
+  const bool by_default = given.solver.solver.empty() && !given.temporal && !given.features;
+  if (by_default && !p->frames.empty()) {
+    if (Status s = ChooseDefaultConfiguration(p); !s.ok()) return s;
+  }
+  if (!p->render_jobs) {
     // The sequence is checked now (every file, its layers), as a window would.
     SequenceReconstructor check;
-    if (Status s = SequenceReconstructor::Open(in_pattern, frames, seq, &check); !s.ok()) {
-      return ReportError(s);
-    }
+    if (Status s = SequenceReconstructor::Open(p->in_pattern, p->frames, p->seq, &check); !s.ok())
+      return s;
   }
-  if (given.temporal && a.window > int(frames.size())) {
-    return ReportError(
-        Errorf("--window {}: larger than the sequence's {} frames", a.window, frames.size()));
-  }
-  std::vector<FrameWindow> windows;
-  if (Status s = SequenceReconstructor::Plan(frames, seq, &windows); !s.ok()) return ReportError(s);
-  std::error_code ec;
-  fs::create_directories(fs::path(a.job) / "logs", ec);
-  if (ec || !fs::is_directory(a.job))
-    return ReportError(Errorf("--job '{}': cannot create the folder: {}", a.job, ec.message()));
-  const fs::path job = fs::absolute(a.job);
-  const std::string tgpt = fs::canonical("/proc/self/exe", ec).string();
-  const std::string scene_path = render_jobs ? fs::absolute(a.scene).string() : "";
-  const std::string in =
-      render_jobs ? (job / "frames" / "f.%04d.exr").string() : fs::absolute(a.in).string();
-  const std::string out = (job / "reconstructed" / "f.%04d.exr").string();
-  if (render_jobs) fs::create_directories(job / "frames", ec);
-  fs::create_directories(job / "reconstructed", ec);
-  fs::create_directories(job / "parts", ec);
+  if (given.temporal && a.window > int(p->frames.size()))
+    return Errorf("--window {}: larger than the sequence's {} frames", a.window, p->frames.size());
+  return SequenceReconstructor::Plan(p->frames, p->seq, &p->windows);
+}
 
-  // Render chunks: consecutive runs of --chunk frames.
-  std::vector<std::pair<int, int>> chunks;  // indices into `frames`, [begin, end)
-  for (int i = 0; i < int(frames.size()); i += a.chunk)
-    chunks.push_back({i, std::min(i + a.chunk, int(frames.size()))});
-  std::string render_script = SbatchHeader(a,
-                                           "tgpt-render",
-                                           (job / "logs" / "render-%A_%a.log").string(),
-                                           fmt::format("--array=0-{}", chunks.size() - 1));
-  render_script += "chunks=(";
+// Where the job's tasks find tgpt and their inputs and outputs (absolute).
+struct JobPaths {
+  fs::path job;
+  std::string tgpt, scene, in, out;
+};
+
+// render.sbatch: an array of render tasks, one per chunk of `chunks`
+// (indices into the plan's frames, [begin, end)).
+std::string RenderScript(const FarmPlan& p,
+                         const JobPaths& paths,
+                         const std::vector<std::pair<int, int>>& chunks) {
+  const FarmArgs& a = p.a;
+  std::string script = SbatchHeader(a,
+                                    "tgpt-render",
+                                    (paths.job / "logs" / "render-%A_%a.log").string(),
+                                    fmt::format("--array=0-{}", chunks.size() - 1));
+  script += "chunks=(";
   for (auto [b, e] : chunks) {
     std::string list;
-    for (int i = b; i < e; ++i) list += fmt::format("{}{}", i > b ? "," : "", frames[size_t(i)]);
-    render_script += " " + list;
+    for (int i = b; i < e; ++i) list += fmt::format("{}{}", i > b ? "," : "", p.frames[size_t(i)]);
+    script += " " + list;
   }
-  render_script += fmt::format(
+  script += fmt::format(
       " )\nexec {} render {} --out {} --frames \"${{chunks[$SLURM_ARRAY_TASK_ID]}}\" --mode {} "
       "--spp {} --aux-spp {} --seed {} "
       "--max-depth {} --shift-roughness {}{}{}{} --quiet\n",
-      Quote(tgpt),
-      Quote(scene_path),
-      Quote(in),
+      Quote(paths.tgpt),
+      Quote(paths.scene),
+      Quote(paths.in),
       a.mode,
       a.spp,
       a.aux_spp,
@@ -323,46 +348,39 @@ int RunFarm(const FarmArgs& given) {
       (a.width ? fmt::format(" --width {}", *a.width) : std::string()) +
           (a.height ? fmt::format(" --height {}", *a.height) : std::string()) +
           (a.cpus_per_task ? fmt::format(" --threads {}", *a.cpus_per_task) : std::string()));
+  return script;
+}
 
+// The reconstruct command line that window.sbatch and blend.sbatch share.
+std::string ReconstructCommand(const FarmPlan& p, const JobPaths& paths) {
   std::string frame_list;
-  for (size_t i = 0; i < frames.size(); ++i)
-    frame_list += fmt::format("{}{}", i ? "," : "", frames[i]);
-  const std::string common =
-      fmt::format("{} reconstruct --in {} --out {} --frames {}{} --parts {} --quiet",
-                  Quote(tgpt),
-                  Quote(in),
-                  Quote(out),
-                  frame_list,
-                  ReconstructFlags(a),
-                  Quote((job / "parts").string()));
-  std::string window_script =
-      SbatchHeader(a, "tgpt-window", (job / "logs" / "window-%j.log").string());
-  window_script += "exec " + common + " --solve-window \"$1\"\n";
-  std::string blend_script =
-      SbatchHeader(a, "tgpt-blend", (job / "logs" / "blend-%j.log").string());
-  blend_script += common + " --blend --json " + Quote((job / "reconstruct.json").string()) + "\n";
-  if (!a.video.empty()) {
-    blend_script += fmt::format("{} video --in {} --out {} --quiet\n",
-                                Quote(tgpt),
-                                Quote(out),
-                                Quote(fs::absolute(a.video).string()));
-  }
+  for (size_t i = 0; i < p.frames.size(); ++i)
+    frame_list += fmt::format("{}{}", i ? "," : "", p.frames[i]);
+  return fmt::format("{} reconstruct --in {} --out {} --frames {}{} --parts {} --quiet",
+                     Quote(paths.tgpt),
+                     Quote(paths.in),
+                     Quote(paths.out),
+                     frame_list,
+                     ReconstructFlags(p.a),
+                     Quote((paths.job / "parts").string()));
+}
 
-  // submit.sh: the dependency graph. A window waits for exactly the render
-  // tasks of its frames; the blend for every window.
+// submit.sh: the dependency graph. A window waits for exactly the render
+// tasks of its frames; the blend for every window.
+std::string SubmitScript(const FarmPlan& p, const std::vector<std::pair<int, int>>& chunks) {
   std::string submit =
       "#!/bin/bash\n# Submits the job graph; prints the job ids.\nset -euo pipefail\ncd "
       "\"$(dirname \"$0\")\"\n";
-  if (render_jobs) {
+  if (p.render_jobs) {
     submit +=
         "render=$(sbatch --parsable render.sbatch)\nrender=${render%%;*}\necho \"render "
         "$render\"\n";
   }
   submit += "windows=\"\"\n";
-  for (size_t w = 0; w < windows.size(); ++w) {
+  for (size_t w = 0; w < p.windows.size(); ++w) {
     std::string deps;
-    for (size_t c = 0; render_jobs && c < chunks.size(); ++c) {
-      if (chunks[c].first < windows[w].end && windows[w].begin < chunks[c].second) {
+    for (size_t c = 0; p.render_jobs && c < chunks.size(); ++c) {
+      if (chunks[c].first < p.windows[w].end && p.windows[w].begin < chunks[c].second) {
         deps += fmt::format(":${{render}}_{}", c);
       }
     }
@@ -377,29 +395,11 @@ int RunFarm(const FarmArgs& given) {
   submit +=
       "blend=$(sbatch --parsable --dependency=afterok$windows "
       "blend.sbatch)\nblend=${blend%%;*}\necho \"blend $blend\"\n";
+  return submit;
+}
 
-  for (const auto& [name, text] :
-       std::vector<std::pair<std::string, std::string>>{{"render.sbatch", render_script},
-                                                        {"window.sbatch", window_script},
-                                                        {"blend.sbatch", blend_script},
-                                                        {"submit.sh", submit}}) {
-    if (name == "render.sbatch" && !render_jobs) continue;
-    const std::string path = (job / name).string();
-    if (Status s = WriteTextFile(path, text); !s.ok()) return ReportError(s);
-    ::chmod(path.c_str(), 0755);
-  }
-  std::printf(
-      "tgpt farm: %s: %zu render tasks of up to %d frames, %zu windows, 1 blend; outputs in %s\n",
-      job.c_str(),
-      render_jobs ? chunks.size() : size_t(0),
-      a.chunk,
-      windows.size(),
-      out.c_str());
-  if (!default_configuration.empty()) {
-    std::printf("tgpt farm: default configuration: %s\n", default_configuration.c_str());
-  }
-  std::fflush(stdout);  // before submit.sh's own output
-  if (!a.submit) return 0;
+// Runs the job directory's submit.sh.
+int Submit(const fs::path& job) {
   if (std::system("command -v sbatch >/dev/null 2>&1") != 0) {
     return ReportError(
         Status::Error("--submit: sbatch is not on PATH (submit the job directory's submit.sh on a "
@@ -410,6 +410,140 @@ int RunFarm(const FarmArgs& given) {
     return ReportError(
         Errorf("{}: sbatch failed (exit status {})", (job / "submit.sh").string(), rc));
   return 0;
+}
+
+int RunFarm(const FarmArgs& given) {
+  FarmPlan p;
+  if (Status s = PlanFarm(given, &p); !s.ok()) return ReportError(s);
+  const FarmArgs& a = p.a;
+  std::error_code ec;
+  fs::create_directories(fs::path(a.job) / "logs", ec);
+  if (ec || !fs::is_directory(a.job))
+    return ReportError(Errorf("--job '{}': cannot create the folder: {}", a.job, ec.message()));
+  JobPaths paths;
+  paths.job = fs::absolute(a.job);
+  paths.tgpt = fs::canonical("/proc/self/exe", ec).string();
+  paths.scene = p.render_jobs ? fs::absolute(a.scene).string() : "";
+  paths.in =
+      p.render_jobs ? (paths.job / "frames" / "f.%04d.exr").string() : fs::absolute(a.in).string();
+  paths.out = (paths.job / "reconstructed" / "f.%04d.exr").string();
+  if (p.render_jobs) fs::create_directories(paths.job / "frames", ec);
+  fs::create_directories(paths.job / "reconstructed", ec);
+  fs::create_directories(paths.job / "parts", ec);
+
+  // Render chunks: consecutive runs of --chunk frames.
+  std::vector<std::pair<int, int>> chunks;  // indices into `frames`, [begin, end)
+  for (int i = 0; i < int(p.frames.size()); i += a.chunk)
+    chunks.push_back({i, std::min(i + a.chunk, int(p.frames.size()))});
+  const std::string common = ReconstructCommand(p, paths);
+  std::string window_script =
+      SbatchHeader(a, "tgpt-window", (paths.job / "logs" / "window-%j.log").string());
+  window_script += "exec " + common + " --solve-window \"$1\"\n";
+  std::string blend_script =
+      SbatchHeader(a, "tgpt-blend", (paths.job / "logs" / "blend-%j.log").string());
+  blend_script +=
+      common + " --blend --json " + Quote((paths.job / "reconstruct.json").string()) + "\n";
+  if (!a.video.empty()) {
+    blend_script += fmt::format("{} video --in {} --out {} --quiet\n",
+                                Quote(paths.tgpt),
+                                Quote(paths.out),
+                                Quote(fs::absolute(a.video).string()));
+  }
+  std::vector<std::pair<std::string, std::string>> files = {{"window.sbatch", window_script},
+                                                            {"blend.sbatch", blend_script},
+                                                            {"submit.sh", SubmitScript(p, chunks)}};
+  if (p.render_jobs) files.insert(files.begin(), {"render.sbatch", RenderScript(p, paths, chunks)});
+  for (const auto& [name, text] : files) {
+    const std::string path = (paths.job / name).string();
+    if (Status s = WriteTextFile(path, text); !s.ok()) return ReportError(s);
+    ::chmod(path.c_str(), 0755);
+  }
+  std::printf(
+      "tgpt farm: %s: %zu render tasks of up to %d frames, %zu windows, 1 blend; outputs in %s\n",
+      paths.job.c_str(),
+      p.render_jobs ? chunks.size() : size_t(0),
+      a.chunk,
+      p.windows.size(),
+      paths.out.c_str());
+  if (!p.default_configuration.empty()) {
+    std::printf("tgpt farm: default configuration: %s\n", p.default_configuration.c_str());
+  }
+  std::fflush(stdout);  // before submit.sh's own output
+  return a.submit ? Submit(paths.job) : 0;
+}
+
+// tgpt render's options, passed to every render task.
+void AddRenderOptions(CLI::App* cmd, FarmArgs& a) {
+  cmd->add_option("--mode", a.mode, "render: pt or gpt (default gpt)");
+  cmd->add_option("--spp", a.spp, "render: samples per pixel (default 16)");
+  cmd->add_option(
+      "--aux-spp",
+      a.aux_spp,
+      fmt::format("render: camera samples per pixel of albedo and N (default {})", a.aux_spp));
+  cmd->add_option("--seed", a.seed, "render: seed (default 1)");
+  cmd->add_option("--max-depth", a.max_depth, "render: longest path in segments (default 8)");
+  cmd->add_option("--shift-roughness",
+                  a.shift_roughness,
+                  "render: GGX alpha below which a vertex is not rough (default 0.001)");
+  cmd->add_option("--width", a.width, "render: override the scene's width");
+  cmd->add_option("--height", a.height, "render: override the scene's height");
+  cmd->add_flag("--no-dt", a.no_dt, "render: no temporal gradients");
+  cmd->add_option(
+      "--dt",
+      a.dt,
+      "render: offsets (default) or replay (tgpt render --dt; --mode gpt, not --no-dt)");
+  cmd->add_flag(
+      "--very-direct", a.very_direct, "render: leave light seen directly out of the gradients");
+  cmd->add_option("--primal", a.primal, "render: mis (default) or base");
+}
+
+// tgpt reconstruct's options, passed to every window and the blend.
+void AddReconstructOptions(CLI::App* cmd, FarmArgs& a) {
+  cmd->add_option(
+      "--solver",
+      a.solver.solver,
+      "reconstruct: " + SolverNameList() +
+          " (default irls; with none of --solver, --temporal and --features, tgpt reconstruct's "
+          "default configuration, chosen from the frames' layers)");
+  cmd->add_option("--preset", a.solver.preset, "reconstruct: irls preset");
+  cmd->add_option(
+      "--preconditioner", a.solver.preconditioner, "reconstruct: cg/irls/admm/pdhg preconditioner");
+  cmd->add_option("--loss", a.solver.loss, "reconstruct: ceres loss");
+  cmd->add_option("--tol", a.solver.tolerance, "reconstruct: tolerance");
+  cmd->add_option("--max-iter", a.solver.max_iterations, "reconstruct: iteration limit");
+  cmd->add_option("--p", a.solver.p, "reconstruct: irls exponent");
+  cmd->add_option("--linear-solver", a.solver.linear_solver, "reconstruct: ceres linear solver");
+  cmd->add_option("--weights", a.weights, "reconstruct: uniform or variance");
+  cmd->add_option("--variance-floor",
+                  a.variance_floor,
+                  "reconstruct: with --weights variance, the variance floor (default 1e-3; the "
+                  "default configuration's: 3)");
+  cmd->add_option("--alpha", a.alpha, "reconstruct: colour term weight (default 0.2)");
+  cmd->add_flag("--temporal",
+                a.temporal,
+                "reconstruct: temporal terms, windows of --window every --step frames");
+  cmd->add_option("--beta",
+                  a.beta,
+                  "reconstruct: temporal term weight (default 1; the default configuration's: 2)");
+  cmd->add_option("--beta-zero",
+                  a.beta_zero,
+                  fmt::format("reconstruct: target-0 temporal weight (default {})", a.beta_zero));
+  cmd->add_option("--layers", a.layers, "reconstruct: the input's channel names (default auto)");
+  cmd->add_option("--window", a.window, "reconstruct: frames per window (default 10)");
+  cmd->add_option("--step", a.step, "reconstruct: window step (default 5)");
+  cmd->add_flag("--features", a.features, "reconstruct: feature guidance (albedo, N, depth)");
+  cmd->add_flag("--sanitize", a.sanitize, "reconstruct: set NaN and Inf inputs to 0");
+}
+
+// Slurm's, written into the scripts as #SBATCH lines.
+void AddSlurmOptions(CLI::App* cmd, FarmArgs& a) {
+  cmd->add_option("--partition", a.partition, "Slurm: partition (#SBATCH --partition)");
+  cmd->add_option("--account", a.account, "Slurm: account");
+  cmd->add_option("--time", a.time, "Slurm: time limit per task");
+  cmd->add_option(
+      "--cpus-per-task", a.cpus_per_task, "Slurm: cores per task (also every task's --threads)");
+  cmd->add_option(
+      "--mem", a.mem, "Slurm: memory per task (e.g. 8G); the reconstruction's --memory-limit too");
 }
 
 }  // namespace
@@ -433,69 +567,9 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: the scene's)");
   cmd->add_option("--chunk", a->chunk, "Frames per render task (default 4)");
   cmd->add_flag("--submit", a->submit, "Run submit.sh (sbatch) and print the job ids");
-  cmd->add_option("--mode", a->mode, "render: pt or gpt (default gpt)");
-  cmd->add_option("--spp", a->spp, "render: samples per pixel (default 16)");
-  cmd->add_option(
-      "--aux-spp",
-      a->aux_spp,
-      fmt::format("render: camera samples per pixel of albedo and N (default {})", a->aux_spp));
-  cmd->add_option("--seed", a->seed, "render: seed (default 1)");
-  cmd->add_option("--max-depth", a->max_depth, "render: longest path in segments (default 8)");
-  cmd->add_option("--shift-roughness",
-                  a->shift_roughness,
-                  "render: GGX alpha below which a vertex is not rough (default 0.001)");
-  cmd->add_option("--width", a->width, "render: override the scene's width");
-  cmd->add_option("--height", a->height, "render: override the scene's height");
-  cmd->add_option("--variance-floor",
-                  a->variance_floor,
-                  "reconstruct: with --weights variance, the variance floor (default 1e-3; the "
-                  "default configuration's: 3)");
-  cmd->add_option("--linear-solver", a->solver.linear_solver, "reconstruct: ceres linear solver");
-  cmd->add_flag("--no-dt", a->no_dt, "render: no temporal gradients");
-  cmd->add_option(
-      "--dt",
-      a->dt,
-      "render: offsets (default) or replay (tgpt render --dt; --mode gpt, not --no-dt)");
-  cmd->add_flag(
-      "--very-direct", a->very_direct, "render: leave light seen directly out of the gradients");
-  cmd->add_option("--primal", a->primal, "render: mis (default) or base");
-  cmd->add_option(
-      "--solver",
-      a->solver.solver,
-      "reconstruct: " + SolverNameList() +
-          " (default irls; with none of --solver, --temporal and --features, tgpt reconstruct's "
-          "default configuration, chosen from the frames' layers)");
-  cmd->add_option("--preset", a->solver.preset, "reconstruct: irls preset");
-  cmd->add_option("--preconditioner",
-                  a->solver.preconditioner,
-                  "reconstruct: cg/irls/admm/pdhg preconditioner");
-  cmd->add_option("--loss", a->solver.loss, "reconstruct: ceres loss");
-  cmd->add_option("--tol", a->solver.tolerance, "reconstruct: tolerance");
-  cmd->add_option("--max-iter", a->solver.max_iterations, "reconstruct: iteration limit");
-  cmd->add_option("--p", a->solver.p, "reconstruct: irls exponent");
-  cmd->add_option("--weights", a->weights, "reconstruct: uniform or variance");
-  cmd->add_option("--alpha", a->alpha, "reconstruct: colour term weight (default 0.2)");
-  cmd->add_flag("--temporal",
-                a->temporal,
-                "reconstruct: temporal terms, windows of --window every --step frames");
-  cmd->add_option("--beta",
-                  a->beta,
-                  "reconstruct: temporal term weight (default 1; the default configuration's: 2)");
-  cmd->add_option("--beta-zero",
-                  a->beta_zero,
-                  fmt::format("reconstruct: target-0 temporal weight (default {})", a->beta_zero));
-  cmd->add_option("--layers", a->layers, "reconstruct: the input's channel names (default auto)");
-  cmd->add_option("--window", a->window, "reconstruct: frames per window (default 10)");
-  cmd->add_option("--step", a->step, "reconstruct: window step (default 5)");
-  cmd->add_flag("--features", a->features, "reconstruct: feature guidance (albedo, N, depth)");
-  cmd->add_flag("--sanitize", a->sanitize, "reconstruct: set NaN and Inf inputs to 0");
-  cmd->add_option("--partition", a->partition, "Slurm: partition (#SBATCH --partition)");
-  cmd->add_option("--account", a->account, "Slurm: account");
-  cmd->add_option("--time", a->time, "Slurm: time limit per task");
-  cmd->add_option(
-      "--cpus-per-task", a->cpus_per_task, "Slurm: cores per task (also every task's --threads)");
-  cmd->add_option(
-      "--mem", a->mem, "Slurm: memory per task (e.g. 8G); the reconstruction's --memory-limit too");
+  AddRenderOptions(cmd, *a);
+  AddReconstructOptions(cmd, *a);
+  AddSlurmOptions(cmd, *a);
   cmd->callback([a, run] { *run = [a] { return RunFarm(*a); }; });
 }
 
