@@ -85,92 +85,83 @@ std::string WindowPath(const std::string& dir, int index) {
   return (std::filesystem::path(dir) / fmt::format("window.{:04d}.exr", index)).string();
 }
 
-int RunReconstruct(const ReconstructArgs& args) {
-  const Stopwatch stopwatch;
-  SequenceOptions options;
-  // No --solver: the default configuration, chosen below from the frames' layers.
+// tgpt reconstruct's default configuration (no --solver, --temporal or
+// --features), chosen from the first frame's layers: into *options, and
+// described in *description (empty where it does not apply).
+Status ChooseDefaultConfiguration(const ReconstructArgs& args,
+                                  const SequencePattern& in_pattern,
+                                  const std::vector<int>& frames,
+                                  SequenceOptions* options,
+                                  std::string* description) {
+  description->clear();
   const bool by_default = args.solver.solver.empty() && !args.temporal && !args.features;
-  ReconstructArgs parsed = args;
-  if (parsed.solver.solver.empty()) parsed.solver.solver = "irls";
-  if (Status s = ParseOptions(parsed, &options); !s.ok()) return ReportError(s);
-  ThreadLimit threads;
-  if (Status s = threads.Set(args.threads); !s.ok()) return ReportError(s);
+  if (!by_default || frames.empty()) return Status::Ok();
+  FrameSequence first;  // its header with the layer map's names
+  TGPT_RETURN_IF_ERROR(
+      FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, options->layers));
+  const std::optional<WeightMode> weights =
+      args.weights ? std::optional(options->problem.weights) : std::nullopt;
+  *description = ApplyDefaultConfiguration(
+      first.header(0),
+      {args.solver.max_iterations, args.beta, weights, args.variance_floor},
+      options,
+      ConsecutiveFrames(frames));
+  return Status::Ok();
+}
 
-  SequencePattern in_pattern, out_pattern;
-  if (Status s = SequencePattern::Parse(args.in, &in_pattern); !s.ok()) return ReportError(s);
-  if (Status s = SequencePattern::Parse(args.out, &out_pattern); !s.ok()) return ReportError(s);
-  std::vector<int> frames;
-  if (Status s = ResolveFrames(in_pattern, args.frames, &frames); !s.ok()) return ReportError(s);
-  if (frames.size() > 1 && out_pattern.is_single_file()) {
-    return ReportError(
-        Errorf("--out '{}': {} frames need a pattern with %04d or ####", args.out, frames.size()));
-  }
-  if (args.solve_window && *args.solve_window < 0) {
-    return ReportError(Errorf("--solve-window {}: must be >= 0", *args.solve_window));
-  }
-  std::string default_configuration;
-  if (by_default && !frames.empty()) {
-    FrameSequence first;  // its header with the layer map's names
-    if (Status s = FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, options.layers);
-        !s.ok()) {
-      return ReportError(s);
-    }
-    const std::optional<WeightMode> weights =
-        args.weights ? std::optional(options.problem.weights) : std::nullopt;
-    default_configuration = ApplyDefaultConfiguration(
-        first.header(0),
-        {args.solver.max_iterations, args.beta, weights, args.variance_floor},
-        &options,
-        ConsecutiveFrames(frames));
-    if (!args.quiet) {
-      std::fprintf(stderr, "tgpt: default configuration: %s\n", default_configuration.c_str());
-    }
-  }
-  SequenceReconstructor reconstructor;
-  if (Status s = SequenceReconstructor::Open(
-          in_pattern, frames, options, &reconstructor, args.solve_window.value_or(-1));
-      !s.ok()) {
-    return ReportError(s);
-  }
+// The files a run reads and writes: the frames in and out, and the window
+// files of --parts (solved into, or blended from).
+struct ReconstructFiles {
+  std::vector<std::string> inputs, outputs, windows, written;
+};
+
+// Names the files, and checks that no output lands on an input, that the
+// --parts folder is there (a solve makes it), and that the output frames'
+// folder exists, before the solve rather than after it.
+Status PlanFiles(const ReconstructArgs& args,
+                 const SequenceOptions& options,
+                 const SequenceReconstructor& reconstructor,
+                 const SequencePattern& out_pattern,
+                 ReconstructFiles* f) {
   const FrameSequence& sequence = reconstructor.sequence();
-  const int window_count = int(reconstructor.windows().size());
   if (!args.parts.empty()) {
     std::error_code ec;
     if (!args.blend) std::filesystem::create_directories(args.parts, ec);
-    if (!std::filesystem::is_directory(args.parts, ec)) {
-      return ReportError(Errorf("--parts '{}': not a folder", args.parts));
-    }
+    if (!std::filesystem::is_directory(args.parts, ec))
+      return Errorf("--parts '{}': not a folder", args.parts);
   }
-  std::vector<std::string> inputs, outputs;
   for (int i = 0; i < sequence.size(); ++i) {
-    inputs.push_back(sequence.path(i));
-    outputs.push_back(out_pattern.Path(sequence.frame_number(i)));
+    f->inputs.push_back(sequence.path(i));
+    f->outputs.push_back(out_pattern.Path(sequence.frame_number(i)));
   }
   // The window files are outputs of a solve and inputs of a blend; either
   // way no frame may land on one.
-  std::vector<std::string> windows;
   if (!args.parts.empty()) {
-    for (int i = 0; i < window_count; ++i) windows.push_back(WindowPath(args.parts, i));
+    for (size_t i = 0; i < reconstructor.windows().size(); ++i)
+      f->windows.push_back(WindowPath(args.parts, int(i)));
   }
-  std::vector<std::string> written = outputs;
-  if (args.blend) {
-    inputs.insert(inputs.end(), windows.begin(), windows.end());
-  } else {
-    written.insert(written.end(), windows.begin(), windows.end());
-  }
-  if (IsLayerMapFile(options.layers)) inputs.push_back(options.layers);
-  if (Status s = CheckOutputsAreNotInputs(inputs, written); !s.ok()) return ReportError(s);
-  if (Status s = CheckOutputsAreNotInputs(windows, outputs); !s.ok()) return ReportError(s);
-  if (Status s = CheckJsonPath(args.json, inputs, written); !s.ok()) return ReportError(s);
-  if (!args.solve_window && !outputs.empty()) {  // before the solve, not after it
-    const std::filesystem::path folder = std::filesystem::path(outputs.front()).parent_path();
+  f->written = f->outputs;
+  auto& grows = args.blend ? f->inputs : f->written;
+  grows.insert(grows.end(), f->windows.begin(), f->windows.end());
+  if (IsLayerMapFile(options.layers)) f->inputs.push_back(options.layers);
+  TGPT_RETURN_IF_ERROR(CheckOutputsAreNotInputs(f->inputs, f->written));
+  TGPT_RETURN_IF_ERROR(CheckOutputsAreNotInputs(f->windows, f->outputs));
+  TGPT_RETURN_IF_ERROR(CheckJsonPath(args.json, f->inputs, f->written));
+  if (!args.solve_window && !f->outputs.empty()) {
+    const std::filesystem::path folder = std::filesystem::path(f->outputs.front()).parent_path();
     std::error_code ec;
-    if (!folder.empty() && !std::filesystem::is_directory(folder, ec)) {
-      return ReportError(
-          Errorf("{}: folder '{}' does not exist", outputs.front(), folder.string()));
-    }
+    if (!folder.empty() && !std::filesystem::is_directory(folder, ec))
+      return Errorf("{}: folder '{}' does not exist", f->outputs.front(), folder.string());
   }
+  return Status::Ok();
+}
 
+// The --json report's fields that the options decide; the windows, outputs,
+// time and memory are added as the run goes.
+nlohmann::json ReportHeader(const ReconstructArgs& args,
+                            const SequenceOptions& options,
+                            const FrameSequence& sequence,
+                            const std::string& default_configuration) {
   nlohmann::json report = {
       {"command", "reconstruct"},
       {"solver", options.solver.solver},
@@ -193,20 +184,60 @@ int RunReconstruct(const ReconstructArgs& args) {
     report["step"] = args.step;
   }
   if (!args.parts.empty()) report["parts"] = args.parts;
+  return report;
+}
+
+int RunReconstruct(const ReconstructArgs& args) {
+  const Stopwatch stopwatch;
+  SequenceOptions options;
+  ReconstructArgs parsed = args;
+  if (parsed.solver.solver.empty()) parsed.solver.solver = "irls";  // the default configuration's
+  if (Status s = ParseOptions(parsed, &options); !s.ok()) return ReportError(s);
+  ThreadLimit threads;
+  if (Status s = threads.Set(args.threads); !s.ok()) return ReportError(s);
+
+  SequencePattern in_pattern, out_pattern;
+  if (Status s = SequencePattern::Parse(args.in, &in_pattern); !s.ok()) return ReportError(s);
+  if (Status s = SequencePattern::Parse(args.out, &out_pattern); !s.ok()) return ReportError(s);
+  std::vector<int> frames;
+  if (Status s = ResolveFrames(in_pattern, args.frames, &frames); !s.ok()) return ReportError(s);
+  if (frames.size() > 1 && out_pattern.is_single_file()) {
+    return ReportError(
+        Errorf("--out '{}': {} frames need a pattern with %04d or ####", args.out, frames.size()));
+  }
+  if (args.solve_window && *args.solve_window < 0) {
+    return ReportError(Errorf("--solve-window {}: must be >= 0", *args.solve_window));
+  }
+  std::string default_configuration;
+  if (Status s =
+          ChooseDefaultConfiguration(args, in_pattern, frames, &options, &default_configuration);
+      !s.ok()) {
+    return ReportError(s);
+  }
+  if (!default_configuration.empty() && !args.quiet) {
+    std::fprintf(stderr, "tgpt: default configuration: %s\n", default_configuration.c_str());
+  }
+  SequenceReconstructor reconstructor;
+  if (Status s = SequenceReconstructor::Open(
+          in_pattern, frames, options, &reconstructor, args.solve_window.value_or(-1));
+      !s.ok()) {
+    return ReportError(s);
+  }
+  ReconstructFiles files;
+  if (Status s = PlanFiles(args, options, reconstructor, out_pattern, &files); !s.ok())
+    return ReportError(s);
+
+  const FrameSequence& sequence = reconstructor.sequence();
+  nlohmann::json report = ReportHeader(args, options, sequence, default_configuration);
   auto sink = [&](int index, FrameBuffers&& frame) {
-    TGPT_RETURN_IF_ERROR(WriteFrame(outputs[size_t(index)], frame));
+    TGPT_RETURN_IF_ERROR(WriteFrame(files.outputs[size_t(index)], frame));
     report["outputs"].push_back({{"frame", sequence.frame_number(index)},
-                                 {"input", inputs[size_t(index)]},
-                                 {"output", outputs[size_t(index)]}});
+                                 {"input", files.inputs[size_t(index)]},
+                                 {"output", files.outputs[size_t(index)]}});
     return Status::Ok();
   };
-  auto add_window = [&](const WindowSolution& w) {
-    if (!w.sanitized.empty() && !args.quiet) std::fprintf(stderr, "tgpt: %s", w.sanitized.c_str());
-    report["windows"].push_back(WindowJson(reconstructor, w));
-  };
-
   const int first = args.solve_window.value_or(0);
-  const int last = args.solve_window ? first + 1 : window_count;
+  const int last = args.solve_window ? first + 1 : int(reconstructor.windows().size());
   ProgressBar progress("reconstruct", last - first, args.quiet);
   for (int i = first; i < last; ++i) {
     WindowSolution solution;
@@ -217,7 +248,9 @@ int RunReconstruct(const ReconstructArgs& args) {
     }
     if (s.ok() && !args.solve_window) s = reconstructor.Blend(solution, sink);
     if (!s.ok()) return ReportError(s);
-    add_window(solution);
+    if (!solution.sanitized.empty() && !args.quiet)
+      std::fprintf(stderr, "tgpt: %s", solution.sanitized.c_str());
+    report["windows"].push_back(WindowJson(reconstructor, solution));
     progress.Update(i - first + 1);
   }
   progress.Finish();
@@ -241,6 +274,113 @@ std::string SolverHelp() {
   return help;
 }
 
+// Which solver, and its own settings.
+void AddSolverOptions(CLI::App* cmd, ReconstructArgs& a) {
+  cmd->add_option("--solver",
+                  a.solver.solver,
+                  SolverHelp() +
+                      ". Without --solver (nor --temporal or --features): irls, with --temporal "
+                      "and --features where the frames have their layers (the benchmark's best; "
+                      "the summary says which)");
+  std::string presets;
+  for (const std::string& name : IrlsPresetNames()) presets += (presets.empty() ? "" : ", ") + name;
+  cmd->add_option(
+      "--preset",
+      a.solver.preset,
+      "irls preset: " + presets +
+          " (default, converged: tgpt's; L1D, L1Q, L1L, L2D, L2Q: the G-PT reference's)");
+  cmd->add_option(
+      "--preconditioner",
+      a.solver.preconditioner,
+      "cg, irls, and with non-uniform weights admm's cg x-update and pdhg's cg L2 start: none, "
+      "jacobi, dct or multigrid "
+      "(defaults: cg dct, irls jacobi, admm and pdhg multigrid)");
+  cmd->add_option(
+      "--loss",
+      a.solver.loss,
+      "ceres: squared, huber, cauchy, soft_l1, arctan or tukey, with :scale (default huber:0.1)");
+  cmd->add_option(
+      "--linear-solver", a.solver.linear_solver, "ceres: cgnr (default) or sparse_normal_cholesky");
+  cmd->add_option("--p", a.solver.p, "irls: the norm's exponent in [1, 2] (default 1)");
+  cmd->add_option(
+      "--tol",
+      a.solver.tolerance,
+      "cg: relative residual (default 1e-4); irls: inner cg tolerance; ceres: function tolerance; "
+      "admm: relative tolerance (default 1e-3); pdhg: relative objective decrease per 10 "
+      "iterations (default 1e-4)");
+  cmd->add_option(
+      "--max-iter",
+      a.solver.max_iterations,
+      "cg: iterations (default 1000); irls: outer iterations; ceres, admm, pdhg: iterations (admm "
+      "default 200, pdhg 500)");
+}
+
+// The problem's terms and weights, and how the input is read.
+void AddProblemOptions(CLI::App* cmd, ReconstructArgs& a) {
+  cmd->add_option(
+      "--alpha", a.alpha, "Weight of the colour term (default 0.2, the G-PT reference's)");
+  cmd->add_option(
+      "--weights",
+      a.weights,
+      "uniform (default) or variance (inverse standard deviations; the default configuration's "
+      "on gpt frames with gradients, aux layers and every variance layer)");
+  cmd->add_option(
+      "--variance-floor",
+      a.variance_floor,
+      "With --weights variance: variance floor as a fraction of the layer's mean positive variance "
+      "(default 1e-3; the default configuration's: 3)");
+  cmd->add_option("--layers",
+                  a.layers,
+                  "How the input's channels are named: auto (default: tgpt, Blender/Cycles "
+                  "multilayer or Nuke, from the header), tgpt, blender, blender:VIEWLAYER, nuke, "
+                  "or a JSON layer map (docs/format.md)");
+  cmd->add_flag("--features",
+                a.features,
+                "Guide the answer by albedo, normal and depth: a local first-order regression "
+                "of the colour on them and on the solve's answer (docs/reconstruction.md)");
+  cmd->add_flag(
+      "--sanitize", a.sanitize, "Set NaN and Inf inputs to 0 (and report them) instead of failing");
+}
+
+// The temporal terms and their windows.
+void AddTemporalOptions(CLI::App* cmd, ReconstructArgs& a) {
+  cmd->add_flag("--temporal",
+                a.temporal,
+                "Add motion-compensated temporal terms (needs forward; dt and dt.valid where "
+                "present, else target 0 with a mask from backward motion and depth) and solve "
+                "windows of frames");
+  cmd->add_option(
+      "--beta",
+      a.beta,
+      "With --temporal: weight of the temporal term (default 1; the default configuration's: 2 "
+      "with --features on frames with dt)");
+  cmd->add_option("--beta-zero",
+                  a.beta_zero,
+                  fmt::format("With --temporal: weight of target-0 temporal terms, in frames "
+                              "without dt (default {})",
+                              a.beta_zero));
+  cmd->add_option("--window", a.window, "With --temporal: frames per window (default 10)");
+  cmd->add_option(
+      "--step",
+      a.step,
+      "With --temporal: first frames of consecutive windows are this far apart (default 5)");
+}
+
+// A run split into window solves and a blend (tgpt farm).
+void AddPartsOptions(CLI::App* cmd, ReconstructArgs& a) {
+  cmd->add_option("--parts",
+                  a.parts,
+                  "Also write each window's answer to DIR/window.NNNN.exr (for --solve-window "
+                  "and --blend)");
+  cmd->add_option("--solve-window",
+                  a.solve_window,
+                  "With --parts: solve only window K (0-based) and write its file, no frames");
+  cmd->add_flag("--blend",
+                a.blend,
+                "With --parts: solve nothing; blend the window files (from the same options) "
+                "into the frames, bit-identical to a single run");
+}
+
 }  // namespace
 
 void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
@@ -254,99 +394,10 @@ void AddReconstructCommand(CLI::App& app, CommandRunner* run) {
       ->required();
   cmd->add_option(
       "--frames", a->frames, "Frames to process: 1-10, 1-10x2, 3,5,7 (default: all on disk)");
-  cmd->add_option("--solver",
-                  a->solver.solver,
-                  SolverHelp() +
-                      ". Without --solver (nor --temporal or --features): irls, with --temporal "
-                      "and --features where the frames have their layers (the benchmark's best; "
-                      "the summary says which)");
-  std::string presets;
-  for (const std::string& name : IrlsPresetNames()) presets += (presets.empty() ? "" : ", ") + name;
-  cmd->add_option(
-      "--preset",
-      a->solver.preset,
-      "irls preset: " + presets +
-          " (default, converged: tgpt's; L1D, L1Q, L1L, L2D, L2Q: the G-PT reference's)");
-  cmd->add_option(
-      "--alpha", a->alpha, "Weight of the colour term (default 0.2, the G-PT reference's)");
-  cmd->add_option(
-      "--weights",
-      a->weights,
-      "uniform (default) or variance (inverse standard deviations; the default configuration's "
-      "on gpt frames with gradients, aux layers and every variance layer)");
-  cmd->add_option(
-      "--variance-floor",
-      a->variance_floor,
-      "With --weights variance: variance floor as a fraction of the layer's mean positive variance "
-      "(default 1e-3; the default configuration's: 3)");
-  cmd->add_option(
-      "--preconditioner",
-      a->solver.preconditioner,
-      "cg, irls, and with non-uniform weights admm's cg x-update and pdhg's cg L2 start: none, "
-      "jacobi, dct or multigrid "
-      "(defaults: cg dct, irls jacobi, admm and pdhg multigrid)");
-  cmd->add_option(
-      "--loss",
-      a->solver.loss,
-      "ceres: squared, huber, cauchy, soft_l1, arctan or tukey, with :scale (default huber:0.1)");
-  cmd->add_option("--linear-solver",
-                  a->solver.linear_solver,
-                  "ceres: cgnr (default) or sparse_normal_cholesky");
-  cmd->add_option("--p", a->solver.p, "irls: the norm's exponent in [1, 2] (default 1)");
-  cmd->add_option(
-      "--tol",
-      a->solver.tolerance,
-      "cg: relative residual (default 1e-4); irls: inner cg tolerance; ceres: function tolerance; "
-      "admm: relative tolerance (default 1e-3); pdhg: relative objective decrease per 10 "
-      "iterations (default 1e-4)");
-  cmd->add_option(
-      "--max-iter",
-      a->solver.max_iterations,
-      "cg: iterations (default 1000); irls: outer iterations; ceres, admm, pdhg: iterations (admm "
-      "default 200, pdhg 500)");
-  cmd->add_flag("--temporal",
-                a->temporal,
-                "Add motion-compensated temporal terms (needs forward; dt and dt.valid where "
-                "present, else target 0 with a mask from backward motion and depth) and solve "
-                "windows of frames");
-  cmd->add_option("--layers",
-                  a->layers,
-                  "How the input's channels are named: auto (default: tgpt, Blender/Cycles "
-                  "multilayer or Nuke, from the header), tgpt, blender, blender:VIEWLAYER, nuke, "
-                  "or a JSON layer map (docs/format.md)");
-  cmd->add_option(
-      "--beta",
-      a->beta,
-      "With --temporal: weight of the temporal term (default 1; the default configuration's: 2 "
-      "with --features on frames with dt)");
-  cmd->add_option("--beta-zero",
-                  a->beta_zero,
-                  fmt::format("With --temporal: weight of target-0 temporal terms, in frames "
-                              "without dt (default {})",
-                              a->beta_zero));
-  cmd->add_option("--window", a->window, "With --temporal: frames per window (default 10)");
-  cmd->add_option(
-      "--step",
-      a->step,
-      "With --temporal: first frames of consecutive windows are this far apart (default 5)");
-  cmd->add_option("--parts",
-                  a->parts,
-                  "Also write each window's answer to DIR/window.NNNN.exr (for --solve-window "
-                  "and --blend)");
-  cmd->add_option("--solve-window",
-                  a->solve_window,
-                  "With --parts: solve only window K (0-based) and write its file, no frames");
-  cmd->add_flag("--blend",
-                a->blend,
-                "With --parts: solve nothing; blend the window files (from the same options) "
-                "into the frames, bit-identical to a single run");
-  cmd->add_flag("--features",
-                a->features,
-                "Guide the answer by albedo, normal and depth: a local first-order regression "
-                "of the colour on them and on the solve's answer (docs/reconstruction.md)");
-  cmd->add_flag("--sanitize",
-                a->sanitize,
-                "Set NaN and Inf inputs to 0 (and report them) instead of failing");
+  AddSolverOptions(cmd, *a);
+  AddProblemOptions(cmd, *a);
+  AddTemporalOptions(cmd, *a);
+  AddPartsOptions(cmd, *a);
   cmd->add_option("--memory-limit",
                   a->memory_limit,
                   "Memory the solve may use, e.g. 8G (default: the machine's or the cgroup's "
