@@ -164,6 +164,7 @@ target_link_libraries(tgpt_metrics PUBLIC tgpt_io PRIVATE opencv_core opencv_img
 add_executable(tgpt
   apps/tgpt.cpp
   apps/cli_util.cpp
+  apps/render_settings.cpp
   apps/info_command.cpp
   apps/render_command.cpp
   apps/reconstruct_command.cpp

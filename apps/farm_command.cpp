@@ -21,6 +21,7 @@
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
+#include "apps/render_settings.h"
 #include "io/layer_map.h"
 #include "io/memory.h"
 #include "io/sequence.h"
@@ -39,17 +40,9 @@ struct FarmArgs {
   std::string video;  // the blend job also writes this video
   int chunk = 4;
   bool submit = false;
-  // tgpt render's options (passed to every render task).
-  std::string mode = "gpt";
-  int spp = 16;
-  int aux_spp = RenderOptions().aux_spp;
-  int64_t seed = 1;
-  int max_depth = 8;
-  double shift_roughness = 0.001;
-  std::optional<int> width, height;
-  bool no_dt = false, very_direct = false;
-  std::string dt = "offsets";
-  std::string primal = "mis";
+  // tgpt render's options, passed to every render task (the mode gpt unless
+  // given: AddFarmCommand).
+  RenderSettings render;
   // tgpt reconstruct's options (passed to every window and the blend). No
   // --solver, --temporal or --features: tgpt reconstruct's default
   // configuration, and then --weights, --beta and --variance-floor are
@@ -146,30 +139,9 @@ std::string ReconstructFlags(const FarmArgs& a) {
   return f;
 }
 
-// The render options every render task runs with, checked as tgpt render
-// would check them (whether the farm renders or not: a wrong --mode is
-// wrong either way).
-Status MakeRenderOptions(const FarmArgs& a, RenderOptions* render) {
-  render->mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
-  if (a.mode != "pt" && a.mode != "gpt") return Errorf("--mode '{}': use pt or gpt", a.mode);
-  if (a.primal != kPrimalMis && a.primal != kPrimalBase)
-    return Errorf("--primal '{}': use mis or base", a.primal);
-  render->spp = a.spp;
-  render->aux_spp = a.aux_spp;
-  render->path.max_depth = a.max_depth;
-  render->path.shift_roughness = a.shift_roughness;
-  render->temporal_gradients = !a.no_dt;
-  if (Status s = ParseDtMode(a.dt, &render->dt); !s.ok()) return s;
-  for (const std::optional<int>* v : {&a.width, &a.height}) {
-    if (*v && (**v < 1 || **v > 16384))
-      return Errorf("--{} {}: must be in 1..16384", v == &a.width ? "width" : "height", **v);
-  }
-  return Status::Ok();
-}
-
 // The options that are neither tgpt render's nor the sequence's: the
-// reconstruction's numbers, Slurm's, the seed and the chunk.
-Status CheckJobOptions(const FarmArgs& a, const RenderOptions& render) {
+// reconstruction's numbers, Slurm's and the chunk.
+Status CheckJobOptions(const FarmArgs& a) {
   if (a.variance_floor && !(*a.variance_floor > 0 && std::isfinite(*a.variance_floor)))
     return Errorf("--variance-floor {}: must be > 0", *a.variance_floor);
   if (a.beta && !(*a.beta >= 0 && std::isfinite(*a.beta)))
@@ -177,11 +149,7 @@ Status CheckJobOptions(const FarmArgs& a, const RenderOptions& render) {
   if (a.cpus_per_task && *a.cpus_per_task < 1)
     return Errorf("--cpus-per-task {}: must be >= 1", *a.cpus_per_task);
   std::string memory_limit;
-  if (Status s = MemoryLimitOfMem(a.mem, &memory_limit); !s.ok()) return s;
-  // The render options matter only where the farm renders (not with --in).
-  if (Status s = render.Validate(); !s.ok() && a.in.empty()) return s;
-  if (a.seed < 0 || a.seed > 0x7fffffff)
-    return Errorf("--seed {}: must be in 0..2147483647", a.seed);
+  TGPT_RETURN_IF_ERROR(MemoryLimitOfMem(a.mem, &memory_limit));
   if (a.chunk < 1) return Errorf("--chunk {}: must be >= 1", a.chunk);
   return Status::Ok();
 }
@@ -284,13 +252,14 @@ Status ChooseDefaultConfiguration(FarmPlan* p) {
 Status PlanFarm(const FarmArgs& given, FarmPlan* p) {
   p->a = given;
   const FarmArgs& a = p->a;
-  if (Status s = MakeRenderOptions(a, &p->render); !s.ok()) return s;
-  if (Status s = CheckJobOptions(a, p->render); !s.ok()) return s;
-  if (Status s = MakeSequenceOptions(a, &p->seq); !s.ok()) return s;
   if (a.scene.empty() == a.in.empty())
     return Status::Error("give a scene to render, or --in with an EXR sequence");
   p->render_jobs = a.in.empty();
-  if (p->render_jobs && a.temporal && a.mode != "gpt")
+  // The render options matter only where the farm renders (not with --in).
+  if (p->render_jobs) TGPT_RETURN_IF_ERROR(MakeRenderOptions(a.render, &p->render));
+  TGPT_RETURN_IF_ERROR(CheckJobOptions(a));
+  TGPT_RETURN_IF_ERROR(MakeSequenceOptions(a, &p->seq));
+  if (p->render_jobs && a.temporal && a.render.mode != "gpt")
     return Status::Error("--temporal needs --mode gpt (dt layers)");
   if (Status s = ResolveFarmFrames(p); !s.ok()) return s;
   const bool by_default = given.solver.solver.empty() && !given.temporal && !given.features;
@@ -331,23 +300,12 @@ std::string RenderScript(const FarmPlan& p,
     script += " " + list;
   }
   script += fmt::format(
-      " )\nexec {} render {} --out {} --frames \"${{chunks[$SLURM_ARRAY_TASK_ID]}}\" --mode {} "
-      "--spp {} --aux-spp {} --seed {} "
-      "--max-depth {} --shift-roughness {}{}{}{} --quiet\n",
+      " )\nexec {} render {} --out {} --frames \"${{chunks[$SLURM_ARRAY_TASK_ID]}}\"{}{} --quiet\n",
       Quote(paths.tgpt),
       Quote(paths.scene),
       Quote(paths.in),
-      a.mode,
-      a.spp,
-      a.aux_spp,
-      a.seed,
-      a.max_depth,
-      a.shift_roughness,
-      a.no_dt ? std::string(" --no-dt") : " --dt " + a.dt,
-      (a.very_direct ? std::string(" --very-direct") : std::string()) + " --primal " + a.primal,
-      (a.width ? fmt::format(" --width {}", *a.width) : std::string()) +
-          (a.height ? fmt::format(" --height {}", *a.height) : std::string()) +
-          (a.cpus_per_task ? fmt::format(" --threads {}", *a.cpus_per_task) : std::string()));
+      RenderFlags(a.render),
+      a.cpus_per_task ? fmt::format(" --threads {}", *a.cpus_per_task) : std::string());
   return script;
 }
 
@@ -473,7 +431,7 @@ int RunFarm(const FarmArgs& given) {
 }
 
 // tgpt render's options, passed to every render task.
-void AddRenderOptions(CLI::App* cmd, FarmArgs& a) {
+void AddRenderOptions(CLI::App* cmd, RenderSettings& a) {
   cmd->add_option("--mode", a.mode, "render: pt or gpt (default gpt)");
   cmd->add_option("--spp", a.spp, "render: samples per pixel (default 16)");
   cmd->add_option(
@@ -551,6 +509,7 @@ void AddSlurmOptions(CLI::App* cmd, FarmArgs& a) {
 void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   auto a = std::make_shared<FarmArgs>();
   a->solver.solver.clear();  // unset: the default configuration
+  a->render.mode = "gpt";    // a farm renders for a reconstruction
   CLI::App* cmd = app.add_subcommand(
       "farm",
       "Write (and with --submit, submit) Slurm jobs that render and reconstruct a sequence");
@@ -567,7 +526,7 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: the scene's)");
   cmd->add_option("--chunk", a->chunk, "Frames per render task (default 4)");
   cmd->add_flag("--submit", a->submit, "Run submit.sh (sbatch) and print the job ids");
-  AddRenderOptions(cmd, *a);
+  AddRenderOptions(cmd, a->render);
   AddReconstructOptions(cmd, *a);
   AddSlurmOptions(cmd, *a);
   cmd->callback([a, run] { *run = [a] { return RunFarm(*a); }; });

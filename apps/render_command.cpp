@@ -4,6 +4,7 @@
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
+#include "apps/render_settings.h"
 #include "io/exr_io.h"
 #include "io/sequence.h"
 #include "io/stopwatch.h"
@@ -13,56 +14,21 @@ namespace tgpt {
 namespace {
 
 struct RenderArgs {
-  std::string scene, frames, out, mode = "pt", json;
-  int spp = 16;
-  int aux_spp = RenderOptions().aux_spp;
-  int64_t seed = 1;
+  std::string scene, frames, out, json;
+  RenderSettings render;
   int threads = 0;
-  int max_depth = 8;
-  double shift_roughness = 0.001;
-  bool no_dt = false;
-  std::string dt = "offsets";
-  bool very_direct = false;
-  std::string primal = "mis";
-  std::optional<int> width, height;
   bool quiet = false;
 };
 
 int RunRender(const RenderArgs& a) {
   const Stopwatch start;
-  if (a.mode != "pt" && a.mode != "gpt")
-    return ReportError(Errorf("--mode '{}': use pt or gpt", a.mode));
-  if (a.seed < 0 || a.seed > 0x7fffffff)
-    return ReportError(Errorf("--seed {}: must be in 0..2147483647", a.seed));
   RenderOptions options;
-  options.mode = a.mode == "gpt" ? RenderMode::kGpt : RenderMode::kPt;
-  options.spp = a.spp;
-  options.aux_spp = a.aux_spp;
-  options.seed = uint32_t(a.seed);
-  options.path.max_depth = a.max_depth;
-  options.path.shift_roughness = a.shift_roughness;
-  options.temporal_gradients = !a.no_dt;
-  if (Status s = ParseDtMode(a.dt, &options.dt); !s.ok()) return ReportError(s);
-  options.path.very_direct = a.very_direct;
-  if (a.primal != kPrimalMis && a.primal != kPrimalBase) {
-    return ReportError(Errorf("--primal '{}': use mis or base", a.primal));
-  }
-  options.mis_primal = a.primal == kPrimalMis;
-  if (Status s = options.Validate(); !s.ok()) return ReportError(s);
+  if (Status s = MakeRenderOptions(a.render, &options); !s.ok()) return ReportError(s);
   ThreadLimit threads;
   if (Status s = threads.Set(a.threads); !s.ok()) return ReportError(s);
   SceneDescription scene;
   if (Status s = LoadScene(a.scene, &scene); !s.ok()) return ReportError(s);
-  if (a.width) {
-    if (*a.width < 1 || *a.width > 16384)
-      return ReportError(Errorf("--width {}: must be in 1..16384", *a.width));
-    scene.width = *a.width;
-  }
-  if (a.height) {
-    if (*a.height < 1 || *a.height > 16384)
-      return ReportError(Errorf("--height {}: must be in 1..16384", *a.height));
-    scene.height = *a.height;
-  }
+  ApplyFilmSize(a.render, &scene);
   SequencePattern out;
   if (Status s = SequencePattern::Parse(a.out, &out); !s.ok()) return ReportError(s);
   std::vector<int> frames;
@@ -77,10 +43,10 @@ int RunRender(const RenderArgs& a) {
   if (Status s = CheckJsonPath(a.json, scene.files, outputs); !s.ok()) return ReportError(s);
   nlohmann::json report = {{"command", "render"},
                            {"scene", a.scene},
-                           {"mode", a.mode},
-                           {"spp", a.spp},
-                           {"aux_spp", a.aux_spp},
-                           {"seed", a.seed},
+                           {"mode", a.render.mode},
+                           {"spp", a.render.spp},
+                           {"aux_spp", a.render.aux_spp},
+                           {"seed", a.render.seed},
                            // Where dt came from: offsets, replay, or none
                            // (pt, --no-dt).
                            {"dt",
@@ -90,7 +56,7 @@ int RunRender(const RenderArgs& a) {
                            {"width", scene.width},
                            {"height", scene.height},
                            {"frames", nlohmann::json::array()}};
-  if (options.mode == RenderMode::kGpt) report["primal"] = a.primal;
+  if (options.mode == RenderMode::kGpt) report["primal"] = a.render.primal;
   ProgressBar progress("render", int(frames.size()), a.quiet);
   double render_seconds = 0;
   int64_t paths = 0, rays = 0;
@@ -139,45 +105,45 @@ void AddRenderCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--out", a->out, "Output frames: 'DIR/name.%04d.exr'")->required();
   cmd->add_option(
       "--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: all frames of the scene)");
-  cmd->add_option("--spp", a->spp, "Samples per pixel (default 16)");
+  cmd->add_option("--spp", a->render.spp, "Samples per pixel (default 16)");
   cmd->add_option("--aux-spp",
-                  a->aux_spp,
+                  a->render.aux_spp,
                   fmt::format("Camera samples per pixel of albedo and N, first hits only, when "
                               "more than --spp (default {}; 0: the paths' own)",
-                              a->aux_spp));
+                              a->render.aux_spp));
   cmd->add_option(
       "--mode",
-      a->mode,
+      a->render.mode,
       "pt (path tracing) or gpt (gradient-domain: adds dx, dy, dt and their variances)");
-  cmd->add_option("--seed", a->seed, "Seed of the random streams (default 1)");
+  cmd->add_option("--seed", a->render.seed, "Seed of the random streams (default 1)");
   cmd->add_option("--threads",
                   a->threads,
                   "Worker threads (default: all cores); the output does not depend on it");
   cmd->add_option("--max-depth",
-                  a->max_depth,
+                  a->render.max_depth,
                   "Longest path, in segments from the camera: 1 sees emitters, 2 adds direct light "
                   "(default 8)");
   cmd->add_option("--shift-roughness",
-                  a->shift_roughness,
+                  a->render.shift_roughness,
                   "gpt: GGX alpha below which a glossy vertex is shifted by half-vector copy, "
                   "not reconnection (default 0.001)");
-  cmd->add_flag("--no-dt", a->no_dt, "gpt: no dt layers (for per-frame reconstruction)");
+  cmd->add_flag("--no-dt", a->render.no_dt, "gpt: no dt layers (for per-frame reconstruction)");
   cmd->add_option("--dt",
-                  a->dt,
+                  a->render.dt,
                   "gpt: dt from a temporal offset path per sample (offsets, the default) or "
                   "from replays of the previous frame's numbers, at no extra paths (replay; "
                   "--spp >= 2, not with --no-dt; docs/scenes.md)");
   cmd->add_flag("--very-direct",
-                a->very_direct,
+                a->render.very_direct,
                 "gpt: leave light seen directly (the emitted layer) out of dx, dy and dt, as the "
                 "G-PT reference does; reconstruction then solves for colour - emitted");
   cmd->add_option("--primal",
-                  a->primal,
+                  a->render.primal,
                   "gpt: the colour from the base paths and their neighbours' offsets, MIS-weighted "
                   "(mis, the default, as the G-PT reference does), or from the base paths alone "
                   "(base)");
-  cmd->add_option("--width", a->width, "Override the scene's width");
-  cmd->add_option("--height", a->height, "Override the scene's height");
+  cmd->add_option("--width", a->render.width, "Override the scene's width");
+  cmd->add_option("--height", a->render.height, "Override the scene's height");
   cmd->add_option("--json", a->json, "Write time, paths and paths/s as JSON ('-' for stdout)");
   cmd->add_flag("--quiet", a->quiet, "No progress bar");
   cmd->callback([a, run] { *run = [a] { return RunRender(*a); }; });
