@@ -254,6 +254,111 @@ Environment ReadEnvironment(const json& j, const std::filesystem::path& folder) 
   return e;
 }
 
+// One camera keyframe, camera[i] (`where`).
+CameraKey ReadCameraKey(const json& k, const std::string& where) {
+  CheckKeys(k, where, {"time", "position", "look_at", "up", "fov"});
+  CameraKey key;
+  if (k.contains("time")) key.time = ReadNumber(k["time"], where + ".time", -1e9, 1e9);
+  if (!k.contains("position")) throw ParseError{where + ".position", "missing"};
+  if (!k.contains("look_at")) throw ParseError{where + ".look_at", "missing"};
+  key.position = ReadVec3(k["position"], where + ".position");
+  key.look_at = ReadVec3(k["look_at"], where + ".look_at");
+  if (k.contains("up")) key.up = ReadVec3(k["up"], where + ".up");
+  if (k.contains("fov")) key.fov = ReadNumber(k["fov"], where + ".fov", 1, 170);
+  if (Length(key.look_at - key.position) == 0)
+    throw ParseError{where + ".look_at", "equals the position"};
+  if (Length(Cross(key.look_at - key.position, key.up)) < 1e-9)
+    throw ParseError{where + ".up", "is parallel to the view"};
+  return key;
+}
+
+// The mesh of object o (`where`): a built-in shape, or an OBJ file, which
+// joins `files`.
+Mesh ReadShape(const json& o,
+               const std::string& where,
+               const std::filesystem::path& folder,
+               std::vector<std::string>* files) {
+  if (!o.contains("shape") || !o["shape"].is_string())
+    throw ParseError{where + ".shape", "missing shape"};
+  const std::string shape = o["shape"];
+  if (shape == "quad") return MakeQuad();
+  if (shape == "box") return MakeBox();
+  if (shape == "sphere") {
+    return MakeSphere(o.contains("segments") ? ReadInt(o["segments"], where + ".segments", 4, 1024)
+                                             : 64);
+  }
+  if (shape == "mesh") {
+    if (!o.contains("file") || !o["file"].is_string())
+      throw ParseError{where + ".file", "missing mesh file"};
+    Mesh mesh = LoadObj(folder / o["file"].get<std::string>(), where + ".file");
+    files->push_back((folder / o["file"].get<std::string>()).string());
+    return mesh;
+  }
+  throw ParseError{where + ".shape",
+                   fmt::format("unknown shape '{}' (quad, box, sphere, mesh)", shape)};
+}
+
+// The transform keyframes of an object (`where`), at least one.
+std::vector<TransformKey> ReadTransformKeys(const json& o, const std::string& where) {
+  if (!o.contains("transform")) return {TransformKey()};
+  const json& t = o["transform"];
+  if (!t.is_array() || t.empty())
+    throw ParseError{where + ".transform", "expected a non-empty array of keyframes"};
+  std::vector<TransformKey> keys;
+  for (size_t k = 0; k < t.size(); ++k) {
+    const std::string kw = fmt::format("{}.transform[{}]", where, k);
+    CheckKeys(t[k], kw, {"time", "translate", "rotate", "scale"});
+    TransformKey key;
+    if (t[k].contains("time")) key.time = ReadNumber(t[k]["time"], kw + ".time", -1e9, 1e9);
+    if (t[k].contains("translate")) key.translate = ReadVec3(t[k]["translate"], kw + ".translate");
+    if (t[k].contains("rotate")) key.rotate = ReadVec3(t[k]["rotate"], kw + ".rotate");
+    if (t[k].contains("scale")) key.scale = ReadVec3(t[k]["scale"], kw + ".scale");
+    if (key.scale.x == 0 || key.scale.y == 0 || key.scale.z == 0)
+      throw ParseError{kw + ".scale", "must not be 0"};
+    keys.push_back(key);
+  }
+  CheckTimes(keys, where + ".transform");
+  return keys;
+}
+
+// objects[i] (`where`), of the scene's materials (read before it).
+Object ReadObject(const json& o,
+                  size_t i,
+                  const std::string& where,
+                  const std::filesystem::path& folder,
+                  SceneDescription* s) {
+  CheckKeys(o, where, {"name", "shape", "file", "segments", "material", "emission", "transform"});
+  Object obj;
+  obj.name = o.contains("name") && o["name"].is_string() ? o["name"].get<std::string>()
+                                                         : fmt::format("object{}", i);
+  obj.mesh = ReadShape(o, where, folder, &s->files);
+  if (!o.contains("material") || !o["material"].is_string())
+    throw ParseError{where + ".material", "missing"};
+  const std::string material = o["material"];
+  obj.material = -1;
+  for (size_t m = 0; m < s->materials.size(); ++m) {
+    if (s->materials[m].name == material) obj.material = int(m);
+  }
+  if (obj.material < 0)
+    throw ParseError{where + ".material", fmt::format("unknown material '{}'", material)};
+  if (s->materials[size_t(obj.material)].texture && obj.mesh.uvs.empty()) {
+    throw ParseError{where + ".material",
+                     fmt::format("material '{}' has a texture and the mesh has no texture "
+                                 "coordinates (vt on every face corner)",
+                                 material)};
+  }
+  if (o.contains("emission")) {
+    obj.emission = ReadRadiance(o["emission"], where + ".emission");
+    // Emitters are rough vertices for the gradient shifts (render/integrator.h).
+    if (obj.is_emissive() && s->materials[size_t(obj.material)].type != MaterialType::kDiffuse) {
+      throw ParseError{where + ".emission",
+                       fmt::format("an emitter needs a diffuse material, not '{}'", material)};
+    }
+  }
+  obj.keys = ReadTransformKeys(o, where);
+  return obj;
+}
+
 void Parse(const json& j, const std::filesystem::path& folder, SceneDescription* s) {
   CheckKeys(j,
             "",
@@ -280,24 +385,8 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
   if (!j.contains("camera") || !j["camera"].is_array() || j["camera"].empty()) {
     throw ParseError{"camera", "expected a non-empty array of camera keyframes"};
   }
-  for (size_t i = 0; i < j["camera"].size(); ++i) {
-    const std::string where = fmt::format("camera[{}]", i);
-    const json& k = j["camera"][i];
-    CheckKeys(k, where, {"time", "position", "look_at", "up", "fov"});
-    CameraKey key;
-    if (k.contains("time")) key.time = ReadNumber(k["time"], where + ".time", -1e9, 1e9);
-    if (!k.contains("position")) throw ParseError{where + ".position", "missing"};
-    if (!k.contains("look_at")) throw ParseError{where + ".look_at", "missing"};
-    key.position = ReadVec3(k["position"], where + ".position");
-    key.look_at = ReadVec3(k["look_at"], where + ".look_at");
-    if (k.contains("up")) key.up = ReadVec3(k["up"], where + ".up");
-    if (k.contains("fov")) key.fov = ReadNumber(k["fov"], where + ".fov", 1, 170);
-    if (Length(key.look_at - key.position) == 0)
-      throw ParseError{where + ".look_at", "equals the position"};
-    if (Length(Cross(key.look_at - key.position, key.up)) < 1e-9)
-      throw ParseError{where + ".up", "is parallel to the view"};
-    s->camera.push_back(key);
-  }
+  for (size_t i = 0; i < j["camera"].size(); ++i)
+    s->camera.push_back(ReadCameraKey(j["camera"][i], fmt::format("camera[{}]", i)));
   CheckTimes(s->camera, "camera");
   if (!j.contains("materials") || !j["materials"].is_object())
     throw ParseError{"materials", "expected an object"};
@@ -310,77 +399,7 @@ void Parse(const json& j, const std::filesystem::path& folder, SceneDescription*
     throw ParseError{"objects", "expected a non-empty array"};
   }
   for (size_t i = 0; i < j["objects"].size(); ++i) {
-    const std::string where = fmt::format("objects[{}]", i);
-    const json& o = j["objects"][i];
-    CheckKeys(o, where, {"name", "shape", "file", "segments", "material", "emission", "transform"});
-    Object obj;
-    obj.name = o.contains("name") && o["name"].is_string() ? o["name"].get<std::string>()
-                                                           : fmt::format("object{}", i);
-    if (!o.contains("shape") || !o["shape"].is_string())
-      throw ParseError{where + ".shape", "missing shape"};
-    const std::string shape = o["shape"];
-    if (shape == "quad") {
-      obj.mesh = MakeQuad();
-    } else if (shape == "box") {
-      obj.mesh = MakeBox();
-    } else if (shape == "sphere") {
-      const int segments =
-          o.contains("segments") ? ReadInt(o["segments"], where + ".segments", 4, 1024) : 64;
-      obj.mesh = MakeSphere(segments);
-    } else if (shape == "mesh") {
-      if (!o.contains("file") || !o["file"].is_string())
-        throw ParseError{where + ".file", "missing mesh file"};
-      obj.mesh = LoadObj(folder / o["file"].get<std::string>(), where + ".file");
-      s->files.push_back((folder / o["file"].get<std::string>()).string());
-    } else {
-      throw ParseError{where + ".shape",
-                       fmt::format("unknown shape '{}' (quad, box, sphere, mesh)", shape)};
-    }
-    if (!o.contains("material") || !o["material"].is_string())
-      throw ParseError{where + ".material", "missing"};
-    const std::string material = o["material"];
-    obj.material = -1;
-    for (size_t m = 0; m < s->materials.size(); ++m) {
-      if (s->materials[m].name == material) obj.material = int(m);
-    }
-    if (obj.material < 0)
-      throw ParseError{where + ".material", fmt::format("unknown material '{}'", material)};
-    if (s->materials[size_t(obj.material)].texture && obj.mesh.uvs.empty()) {
-      throw ParseError{where + ".material",
-                       fmt::format("material '{}' has a texture and the mesh has no texture "
-                                   "coordinates (vt on every face corner)",
-                                   material)};
-    }
-    if (o.contains("emission")) {
-      obj.emission = ReadRadiance(o["emission"], where + ".emission");
-      // Emitters are rough vertices for the gradient shifts (render/integrator.h).
-      if (obj.is_emissive() && s->materials[size_t(obj.material)].type != MaterialType::kDiffuse) {
-        throw ParseError{where + ".emission",
-                         fmt::format("an emitter needs a diffuse material, not '{}'", material)};
-      }
-    }
-    if (o.contains("transform")) {
-      const json& t = o["transform"];
-      if (!t.is_array() || t.empty())
-        throw ParseError{where + ".transform", "expected a non-empty array of keyframes"};
-      for (size_t k = 0; k < t.size(); ++k) {
-        const std::string kw = fmt::format("{}.transform[{}]", where, k);
-        CheckKeys(t[k], kw, {"time", "translate", "rotate", "scale"});
-        TransformKey key;
-        if (t[k].contains("time")) key.time = ReadNumber(t[k]["time"], kw + ".time", -1e9, 1e9);
-        if (t[k].contains("translate"))
-          key.translate = ReadVec3(t[k]["translate"], kw + ".translate");
-        if (t[k].contains("rotate")) key.rotate = ReadVec3(t[k]["rotate"], kw + ".rotate");
-        if (t[k].contains("scale")) key.scale = ReadVec3(t[k]["scale"], kw + ".scale");
-        if (key.scale.x == 0 || key.scale.y == 0 || key.scale.z == 0)
-          throw ParseError{kw + ".scale", "must not be 0"};
-        obj.keys.push_back(key);
-      }
-      CheckTimes(obj.keys, where + ".transform");
-    } else {
-      obj.keys.push_back(TransformKey());
-    }
-    s->objects.push_back(std::move(obj));
+    s->objects.push_back(ReadObject(j["objects"][i], i, fmt::format("objects[{}]", i), folder, s));
   }
 }
 
