@@ -1,5 +1,7 @@
 #include "reconstruct/admm_solver.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -16,6 +18,20 @@ using internal::DeterministicSums;
 using internal::kChunk;
 using internal::LaneSum;
 using internal::ParallelFor;
+
+std::string AdmmOptions::Fingerprint(std::string_view p) const {
+  return fmt::format(
+             " {0}max_iterations={1} {0}tolerances={2},{3} {0}relaxation={4} {0}rho={5} "
+             "{0}balancing={6}",
+             p,
+             max_iterations,
+             abs_tolerance,
+             rel_tolerance,
+             relaxation,
+             rho,
+             residual_balancing) +
+         x_update.Fingerprint(std::string(p) + "x_update.");
+}
 
 Status AdmmOptions::Validate() const {
   if (max_iterations < 1) return Errorf("admm max_iterations {} is not >= 1", max_iterations);

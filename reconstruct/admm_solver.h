@@ -39,6 +39,8 @@
 #pragma once
 
 #include <memory>
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include "io/status.h"
@@ -65,6 +67,9 @@ struct AdmmOptions {
 
   /// An error names the option at fault.
   Status Validate() const;
+  /// Every option that changes the answer, as " name=value" pairs whose
+  /// names start with `prefix` (SequenceOptions::Fingerprint).
+  std::string Fingerprint(std::string_view prefix) const;
 };
 
 }  // namespace tgpt

@@ -1,6 +1,7 @@
 #include "reconstruct/ceres_solver.h"
 
 #include <ceres/ceres.h>
+#include <fmt/format.h>
 
 #include <cmath>
 #include <memory>
@@ -127,6 +128,19 @@ bool ParseCeresLinearSolver(const std::string& name, CeresLinearSolver* solver) 
     }
   }
   return false;
+}
+
+std::string CeresOptions::Fingerprint(std::string_view p) const {
+  return fmt::format(
+      " {0}loss={1}:{2} {0}linear_solver={3} {0}max_iterations={4} {0}tolerances={5},{6},{7}",
+      p,
+      CeresLossName(loss),
+      loss_scale,
+      CeresLinearSolverName(linear_solver),
+      max_iterations,
+      function_tolerance,
+      gradient_tolerance,
+      parameter_tolerance);
 }
 
 Status CeresOptions::Validate() const {

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "reconstruct/poisson_operator.h"
@@ -36,6 +37,9 @@ struct CeresOptions {
 
   /// An error names the option at fault.
   Status Validate() const;
+  /// Every option that changes the answer, as " name=value" pairs whose
+  /// names start with `prefix` (SequenceOptions::Fingerprint).
+  std::string Fingerprint(std::string_view prefix) const;
 };
 
 /// Parses "huber:0.1", "cauchy", "squared", ... into loss and scale.

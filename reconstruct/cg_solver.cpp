@@ -1,5 +1,7 @@
 #include "reconstruct/cg_solver.h"
 
+#include <fmt/format.h>
+
 #include <cmath>
 
 #include "io/stopwatch.h"
@@ -12,6 +14,18 @@ using internal::DeterministicSum;
 using internal::Dot;
 using internal::kChunk;
 using internal::ParallelFor;
+
+std::string CgOptions::Fingerprint(std::string_view p) const {
+  return fmt::format(
+      " {0}tolerance={1} {0}max_iterations={2} {0}preconditioner={3} {0}warm_start={4} "
+      "{0}correct_level={5}",
+      p,
+      tolerance,
+      max_iterations,
+      PreconditionerName(preconditioner),
+      warm_start,
+      correct_level);
+}
 
 Status CgOptions::Validate() const {
   if (!(tolerance > 0 && tolerance < 1)) {

@@ -9,6 +9,7 @@
 
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "reconstruct/poisson_operator.h"
@@ -38,6 +39,9 @@ struct CgOptions {
 
   /// An error names the option at fault.
   Status Validate() const;
+  /// Every option that changes the answer, as " name=value" pairs whose
+  /// names start with `prefix` (SequenceOptions::Fingerprint).
+  std::string Fingerprint(std::string_view prefix) const;
 };
 
 /// The cg of another solver's inner L2 solves (admm's x-update, pdhg's

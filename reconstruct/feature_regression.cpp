@@ -1,5 +1,7 @@
 #include "reconstruct/feature_regression.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -869,6 +871,25 @@ void AppendEquations(const PackedWindow& w, int k, int px, int py, std::vector<d
 }
 
 }  // namespace
+
+std::string FeatureRegressionOptions::Fingerprint(std::string_view p) const {
+  return fmt::format(
+      " {0}radius={1},{2} {0}frames={3} {0}sigmas={4},{5},{6} {0}ridge={7} {0}outliers={8},{9} "
+      "{0}edge_ridge={10} {0}noise_ridge={11} {0}noise_clamp={12}",
+      p,
+      radius,
+      temporal_radius,
+      temporal_frames,
+      sigma_albedo,
+      sigma_normal,
+      sigma_depth,
+      ridge,
+      outlier_scale,
+      spread_radius,
+      edge_ridge,
+      noise_ridge,
+      noise_clamp);
+}
 
 Status FeatureRegressionOptions::Validate() const {
   if (radius < 0 || radius > 64) return Errorf("feature radius {}: must be in 0..64", radius);

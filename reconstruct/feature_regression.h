@@ -90,6 +90,8 @@
 #include <array>
 #include <cstdint>
 #include <span>
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include "io/status.h"
@@ -120,6 +122,9 @@ struct FeatureRegressionOptions {
   int spread_radius = 16;    // S
   /// An error names the option at fault.
   Status Validate() const;
+  /// Every option that changes the answer, as " name=value" pairs whose
+  /// names start with `prefix` (SequenceOptions::Fingerprint).
+  std::string Fingerprint(std::string_view prefix) const;
 };
 
 /// One frame's inputs; every plane has W H values.

@@ -1,5 +1,6 @@
 #include "reconstruct/irls_solver.h"
 
+#include <fmt/format.h>
 #include <oneapi/tbb/parallel_for.h>
 
 #include <algorithm>
@@ -16,6 +17,22 @@ namespace tgpt {
 using internal::DeterministicSum;
 using internal::kChunk;
 using internal::ParallelFor;
+
+std::string IrlsOptions::Fingerprint(std::string_view p) const {
+  return fmt::format(
+      " {0}p={1} {0}outer={2} {0}inner={3} {0}inner_tolerance={4} {0}reg={5}x{6}^k "
+      "{0}objective_tolerance={7} {0}preconditioner={8} {0}weighting={9}",
+      p,
+      this->p,
+      outer_iterations,
+      inner_iterations,
+      inner_tolerance,
+      reg_initial,
+      reg_decay,
+      objective_tolerance,
+      PreconditionerName(preconditioner),
+      weighting == IrlsWeighting::kReference ? "reference" : "tgpt");
+}
 
 Status IrlsOptions::Validate() const {
   if (!(p >= 1 && p <= 2)) return Errorf("irls p {} is not in [1, 2]", p);

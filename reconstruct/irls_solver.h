@@ -26,6 +26,7 @@
 
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "reconstruct/cg_solver.h"
@@ -60,6 +61,9 @@ struct IrlsOptions {
 
   /// An error names the option at fault.
   Status Validate() const;
+  /// Every option that changes the answer, as " name=value" pairs whose
+  /// names start with `prefix` (SequenceOptions::Fingerprint).
+  std::string Fingerprint(std::string_view prefix) const;
 };
 
 /// The named presets: tgpt's "default" (its L1 method, Jacobi-preconditioned)

@@ -26,6 +26,19 @@ using internal::LaneSum;
 using internal::ParallelFor;
 using internal::PdhgPlanes;
 
+std::string PdhgOptions::Fingerprint(std::string_view p) const {
+  return fmt::format(
+             " {0}max_iterations={1} {0}tolerance={2} {0}check_interval={3} "
+             "{0}relaxation={4} {0}step_balance={5}",
+             p,
+             max_iterations,
+             tolerance,
+             check_interval,
+             relaxation,
+             step_balance) +
+         l2_start.Fingerprint(std::string(p) + "l2_start.");
+}
+
 Status PdhgOptions::Validate() const {
   if (max_iterations < 1) return Errorf("pdhg max_iterations {} is not >= 1", max_iterations);
   if (!(tolerance >= 0) || !std::isfinite(tolerance)) {

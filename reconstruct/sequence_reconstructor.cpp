@@ -59,9 +59,10 @@ Status SequenceOptions::Validate() const {
 }
 
 std::string SequenceOptions::Fingerprint() const {
-  const SolverOptions& s = solver;
-  std::string text = fmt::format(
-      "solver={} alpha={} weights={}", s.solver, problem.alpha, WeightModeName(problem.weights));
+  std::string text = fmt::format("solver={} alpha={} weights={}",
+                                 solver.solver,
+                                 problem.alpha,
+                                 WeightModeName(problem.weights));
   if (problem.weights == WeightMode::kVariance) {
     text += fmt::format(" variance_floor={}", problem.variance_floor);
   }
@@ -72,81 +73,8 @@ std::string SequenceOptions::Fingerprint() const {
                         window,
                         step);
   }
-  if (s.solver == "cg" || s.solver == "irls") {
-    text += fmt::format(
-        " cg.tolerance={} cg.max_iterations={} cg.preconditioner={} cg.warm_start={} "
-        "cg.correct_level={}",
-        s.cg.tolerance,
-        s.cg.max_iterations,
-        PreconditionerName(s.cg.preconditioner),
-        s.cg.warm_start,
-        s.cg.correct_level);
-  }
-  if (s.solver == "irls") {
-    const IrlsOptions& i = s.irls;
-    text += fmt::format(
-        " irls.p={} irls.outer={} irls.inner={} irls.inner_tolerance={} irls.reg={}x{}^k "
-        "irls.objective_tolerance={} irls.preconditioner={} irls.weighting={}",
-        i.p,
-        i.outer_iterations,
-        i.inner_iterations,
-        i.inner_tolerance,
-        i.reg_initial,
-        i.reg_decay,
-        i.objective_tolerance,
-        PreconditionerName(i.preconditioner),
-        i.weighting == IrlsWeighting::kReference ? "reference" : "tgpt");
-  }
-  if (s.solver == "ceres") {
-    const CeresOptions& c = s.ceres;
-    text += fmt::format(
-        " ceres.loss={}:{} ceres.linear_solver={} ceres.max_iterations={} "
-        "ceres.tolerances={},{},{}",
-        CeresLossName(c.loss),
-        c.loss_scale,
-        CeresLinearSolverName(c.linear_solver),
-        c.max_iterations,
-        c.function_tolerance,
-        c.gradient_tolerance,
-        c.parameter_tolerance);
-    if (s.tile_memory > 0) text += fmt::format(" ceres.tile_memory={}", s.tile_memory);
-  }
-  if (s.solver == "admm") {
-    const AdmmOptions& a = s.admm;
-    text += fmt::format(
-        " admm.max_iterations={} admm.tolerances={},{} admm.relaxation={} admm.rho={} "
-        "admm.balancing={} admm.x_update={},{},{},{},{}",
-        a.max_iterations,
-        a.abs_tolerance,
-        a.rel_tolerance,
-        a.relaxation,
-        a.rho,
-        a.residual_balancing,
-        a.x_update.tolerance,
-        a.x_update.max_iterations,
-        PreconditionerName(a.x_update.preconditioner),
-        a.x_update.warm_start,
-        a.x_update.correct_level);
-  }
-  if (features) {
-    const FeatureRegressionOptions& f = *features;
-    text += fmt::format(
-        " features.radius={},{} features.frames={} features.sigmas={},{},{} features.ridge={} "
-        "features.outliers={},{} features.edge_ridge={} features.noise_ridge={} "
-        "features.noise_clamp={}",
-        f.radius,
-        f.temporal_radius,
-        f.temporal_frames,
-        f.sigma_albedo,
-        f.sigma_normal,
-        f.sigma_depth,
-        f.ridge,
-        f.outlier_scale,
-        f.spread_radius,
-        f.edge_ridge,
-        f.noise_ridge,
-        f.noise_clamp);
-  }
+  text += solver.Fingerprint();
+  if (features) text += features->Fingerprint("features.");
   if (sanitize) text += " sanitize";
   return text;
 }

@@ -141,6 +141,20 @@ Status SolverOptions::Validate() const {
   return Status::Ok();
 }
 
+std::string SolverOptions::Fingerprint() const {
+  // The families the chosen solver uses, as Validate checks them.
+  std::string text;
+  if (solver == "cg" || solver == "irls") text += cg.Fingerprint("cg.");
+  if (solver == "irls") text += irls.Fingerprint("irls.");
+  if (solver == "ceres") {
+    text += ceres.Fingerprint("ceres.");
+    if (tile_memory > 0) text += fmt::format(" ceres.tile_memory={}", tile_memory);
+  }
+  if (solver == "admm") text += admm.Fingerprint("admm.");
+  if (solver == "pdhg") text += pdhg.Fingerprint("pdhg.");
+  return text;
+}
+
 Status Solver::Create(const SolverOptions& options, std::unique_ptr<Solver>* solver) {
   TGPT_RETURN_IF_ERROR(options.Validate());
   *solver = FindSolver(options.solver)->create(options);

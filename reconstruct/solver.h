@@ -58,6 +58,9 @@ struct SolverOptions {
   int64_t tile_memory = 0;
   /// An error names the unknown solver or the option at fault.
   Status Validate() const;
+  /// The options of the families the chosen solver uses, as " name=value"
+  /// pairs (SequenceOptions::Fingerprint; the name itself is not in it).
+  std::string Fingerprint() const;
 };
 
 /// Solves the weighted least-squares systems of one operator, one per channel.

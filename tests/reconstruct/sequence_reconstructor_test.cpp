@@ -226,6 +226,37 @@ TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {
   for (size_t i = 0; i < regression.size(); ++i) {
     EXPECT_NE(regression[i].Fingerprint(), guided.Fingerprint()) << "regression " << i;
   }
+  // And every option of the solvers that run without cg or irls: admm (its
+  // x-update's cg too), pdhg (its L2 start's cg too) and ceres.
+  for (const char* name : {"admm", "pdhg", "ceres"}) {
+    SequenceOptions own = base;
+    own.solver.solver = name;
+    std::vector<SequenceOptions> v(6, own);
+    if (own.solver.solver == "admm") {
+      v[0].solver.admm.max_iterations = 77;
+      v[1].solver.admm.rel_tolerance = 2e-3;
+      v[2].solver.admm.relaxation = 1.5;
+      v[3].solver.admm.rho = 0.5;
+      v[4].solver.admm.x_update.max_iterations = 42;
+      v[5].solver.admm.x_update.preconditioner = PreconditionerType::kJacobi;
+    } else if (own.solver.solver == "pdhg") {
+      v[0].solver.pdhg.max_iterations = 77;
+      v[1].solver.pdhg.tolerance = 2e-4;
+      v[2].solver.pdhg.relaxation = 1.5;
+      v[3].solver.pdhg.step_balance = 0.5;
+      v[4].solver.pdhg.check_interval = 5;
+      v[5].solver.pdhg.l2_start.max_iterations = 42;
+    } else {
+      v[0].solver.ceres.max_iterations = 77;
+      v[1].solver.ceres.loss_scale = 0.2;
+      v[2].solver.ceres.function_tolerance = 1e-5;
+      v[3].solver.ceres.linear_solver = CeresLinearSolver::kSparseNormalCholesky;
+      v[4].solver.ceres.loss = CeresLoss::kCauchy;
+      v[5].solver.tile_memory = int64_t(1) << 30;
+    }
+    for (size_t i = 0; i < v.size(); ++i)
+      EXPECT_NE(v[i].Fingerprint(), own.Fingerprint()) << name << " " << i;
+  }
   // Numbers print to round-trip: 0.1 + 0.2 is not 0.3.
   SequenceOptions a = base, b = base;
   a.problem.alpha = 0.1 + 0.2;
