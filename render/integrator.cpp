@@ -127,6 +127,11 @@ struct PathScratch::State {
   Vertex v;  // the base's vertex
   EarlyLight early;
   PathRecord record;
+  // What the roulette of the last base path (TraceGradientPaths) followed at
+  // each bounce (`ahead` in GradientWalk::Bounce), the first roulette_count
+  // entries: the floor of its temporal offset's (TraceReplay).
+  std::vector<double> roulette;
+  int roulette_count = 0;
 };
 
 PathScratch::PathScratch() : state_(std::make_unique<State>()) {}
@@ -169,7 +174,8 @@ class GradientWalk {
                PathScratch::State& s,
                PathResult* result,
                PathRecord* record,
-               const PathRecord* replay)
+               const PathRecord* replay,
+               bool temporal)
       : scene_(scene),
         d_(d),
         sampler_(sampler),
@@ -180,11 +186,13 @@ class GradientWalk {
         v_(s.v),
         result_(*result),
         record_(record),
-        replay_(replay) {
+        replay_(replay),
+        temporal_(temporal) {
     // Vertices 0 ... max_depth - 1, and at least the camera's (resized once
     // per scratch, not per path).
     const size_t vertices = size_t(std::max(options.max_depth, 1));
     if (record_ != nullptr && record_->bounces.size() < vertices) record_->bounces.resize(vertices);
+    if (s_.roulette.size() < vertices) s_.roulette.resize(vertices);
   }
 
   // Traces the camera rays at (px, py) and at (px, py) + offsets[j].
@@ -250,6 +258,10 @@ class GradientWalk {
   PathRecord* const record_;
   const PathRecord* const replay_;
   bool reused_ = false;
+  // A temporal offset (TraceReplay): its roulette follows at least what its
+  // base path's did (PathScratch::State::roulette), which it leaves alone;
+  // a base path writes it.
+  const bool temporal_;
   // The base path: its ray into the current vertex, the hit, the
   // throughput, the pdf of the segment into the vertex (the camera's: 1),
   // whether next-event estimation ran at the previous vertex, and that vertex.
@@ -273,6 +285,7 @@ void GradientWalk::Start(const Camera& camera,
   // record's entries are started by Record, and read up to its count).
   s_.early.ready = false;
   s_.early.unoccluded = false;
+  if (!temporal_) s_.roulette_count = 0;
   for (size_t j = 0; j < n_; ++j) {
     s_.rays[j] = camera.GenerateRay(px + offsets[j].dx, py + offsets[j].dy);
     off_[j].Begin(s_.rays[j]);
@@ -422,8 +435,17 @@ bool GradientWalk::Bounce(int bounce) {
   // throughput alone.
   const bool on = bounce + 1 >= options_.rr_depth;
   Roulette roulette(on, on ? sampler_.Get(BounceDimension(bounce, 6)) : 0.0);
-  const double ahead =
+  double ahead =
       std::max(beta_next.MaxComponent(), OffsetsAhead(std::span(off_.data(), n_), bs.weight));
+  // A temporal offset is cut no harder than its base path was at this
+  // bounce, with the same number: where its path is the base's (unchanged
+  // content) so are its roulette and its weight, and its dt sample is 0.
+  if (temporal_) {
+    if (bounce < s_.roulette_count) ahead = std::max(ahead, s_.roulette[size_t(bounce)]);
+  } else {
+    s_.roulette[size_t(bounce)] = ahead;
+    s_.roulette_count = bounce + 1;
+  }
   const bool carries = ahead > 0;
   if (carries && !roulette.Survives(ahead)) return false;
   // From a rough base vertex the offsets may reconnect to the base's next
@@ -783,7 +805,7 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
   const size_t n = std::min(offsets.size(), size_t(kMaxOffsets));
   PathScratch::State& s = scratch.state();
   GradientWalk walk(
-      scene, d, sampler, options, n, s, &result, record ? &s.record : nullptr, nullptr);
+      scene, d, sampler, options, n, s, &result, record ? &s.record : nullptr, nullptr, false);
   walk.Start(camera, px, py, offsets);
   walk.Run();
   for (size_t j = 0; j < n; ++j) pairs[j] = walk.estimate(j);
@@ -821,11 +843,12 @@ PathResult TraceReplay(const EmbreeScene& next,
                        double py,
                        const PathSampler& sampler,
                        const PathOptions& options,
+                       bool recorded,
                        PathScratch& scratch) {
   PathResult result;
   PathScratch::State& s = scratch.state();
-  const PathRecord* replay = next.reuses_hits() ? &s.record : nullptr;
-  GradientWalk walk(next, description, sampler, options, 0, s, &result, nullptr, replay);
+  const PathRecord* replay = recorded && next.reuses_hits() ? &s.record : nullptr;
+  GradientWalk walk(next, description, sampler, options, 0, s, &result, nullptr, replay, true);
   walk.Start(camera, px, py, {});
   walk.Run();
   return result;

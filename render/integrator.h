@@ -158,7 +158,8 @@ PathResult TracePath(const EmbreeScene& scene,
 /// the gradients are those of radiance - emitted.
 /// With `record` the base path's rays, hits, vertices, light connections,
 /// shadow rays and BSDF samples are kept in `scratch` for TraceReplay
-/// (until the next call with `record`).
+/// (until the next call with `record`); its roulette's choices are kept
+/// there on every call, for its temporal offset's (TraceReplay).
 PathResult TraceGradientPaths(const EmbreeScene& scene,
                               const SceneDescription& description,
                               const Camera& camera,
@@ -171,18 +172,26 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
                               PathScratch& scratch,
                               bool record = false);
 
-/// TracePath in `next`, a scene built with EmbreeScene::Build's `since` the
-/// scene in which `scratch` last recorded a base path (TraceGradientPaths'
-/// `record`), with that path's numbers and options: the temporal offset of
-/// --dt offsets, which replays the path in the next frame. (The record's
-/// light connections and BSDF samples are of its own numbers: a record of
-/// another path must not be replayed.) Static content is where it saves work.
-/// Where one of its rays is bit for bit a recorded ray whose hit was a miss
-/// or on an unchanged object (EmbreeScene::unchanged), its hit is the nearer
-/// of that one and IntersectMoved's, and that hit's vertex is the recorded
-/// one; where a shadow ray is a recorded one that was unoccluded, it is
-/// tested against the moved objects alone. Objects that did not move block
-/// and are hit as they were, so the answer is TracePath's, up to Embree's
+/// The temporal offset of --dt offsets: the base path last traced in
+/// `scratch` (TraceGradientPaths), its numbers replayed in the next frame's
+/// scene `next`, as TracePath traces them but for Russian roulette, which
+/// follows at each bounce the larger of what this path carries on and what
+/// the base path's roulette followed there. That is any function of the
+/// numbers before the bounce's own, so the estimate stays unbiased; and
+/// where the path is the base path (unchanged content, the same camera), so
+/// are its roulette decisions and weights, and dt's sample is exactly 0
+/// rather than the difference of two roulettes.
+/// With `recorded` the base path was recorded (TraceGradientPaths' `record`,
+/// with `next` built with EmbreeScene::Build's `since` the scene it was
+/// traced in), and static content is where the replay saves work (the
+/// record's light connections and BSDF samples are of its own numbers: a
+/// record of another path must not be replayed). Where one of its rays is
+/// bit for bit a recorded ray whose hit was a miss or on an unchanged object
+/// (EmbreeScene::unchanged), its hit is the nearer of that one and
+/// IntersectMoved's, and that hit's vertex is the recorded one; where a
+/// shadow ray is a recorded one that was unoccluded, it is tested against
+/// the moved objects alone. Objects that did not move block and are hit as
+/// they were, so the answer is the one without `recorded`, up to Embree's
 /// rounding of a ray traced in a packet rather than alone, and to which of
 /// two hits at exactly one distance is taken (the frames of the shipped
 /// scenes are the same bits).
@@ -193,6 +202,7 @@ PathResult TraceReplay(const EmbreeScene& next,
                        double py,
                        const PathSampler& sampler,
                        const PathOptions& options,
+                       bool recorded,
                        PathScratch& scratch);
 
 }  // namespace tgpt

@@ -157,9 +157,17 @@ struct FrameScene {
     to_next.resize(scene.objects.size());
     to_prev.resize(scene.objects.size());
     for (size_t o = 0; o < scene.objects.size(); ++o) {
-      const Mat4 inv = embree.transform(int(o)).AffineInverse();
-      to_next[o] = scene.objects[o].TransformAt(scene.Time(frame + 1)) * inv;
-      to_prev[o] = scene.objects[o].TransformAt(scene.Time(frame - 1)) * inv;
+      const Mat4& here = embree.transform(int(o));
+      const Mat4 inv = here.AffineInverse();
+      // An object that did not move maps its points to themselves exactly
+      // (T inverse(T) is the identity only up to rounding), so that static
+      // content has motion exactly 0 (TraceMotion).
+      const auto to = [&](double time) {
+        const Mat4 there = scene.objects[o].TransformAt(time);
+        return there.m == here.m ? Mat4() : there * inv;
+      };
+      to_next[o] = to(scene.Time(frame + 1));
+      to_prev[o] = to(scene.Time(frame - 1));
     }
     return Status::Ok();
   }
@@ -675,9 +683,10 @@ struct Pass {
 };
 
 // --dt offsets: sample s's temporal offset path, its numbers replayed at the
-// film position (x, y) + jitter + forward(p) in frame k+1 (with
-// Pass::record_base_paths by TraceReplay, of the base path just recorded in
-// `scratch`), and dt's sample f(offset) - f(base), where dt is valid.
+// film position (x, y) + jitter + forward(p) in frame k+1 by TraceReplay
+// (of the base path just traced in `scratch`, which with
+// Pass::record_base_paths it recorded), and dt's sample f(offset) -
+// f(base), where dt is valid.
 void TraceTemporalOffset(const Pass& pass,
                          int x,
                          int y,
@@ -693,10 +702,8 @@ void TraceTemporalOffset(const Pass& pass,
   const Camera& camera = pass.next->camera;
   const PathOptions& po = pass.options.path;
   // TraceReplay reads the record, which only a recorded base path leaves.
-  const PathResult r =
-      pass.record_base_paths
-          ? TraceReplay(pass.next->embree, pass.scene, camera, px, py, sampler, po, scratch)
-          : TracePath(pass.next->embree, pass.scene, camera, px, py, sampler, po, scratch);
+  const PathResult r = TraceReplay(
+      pass.next->embree, pass.scene, camera, px, py, sampler, po, pass.record_base_paths, scratch);
   pass.film->temporal(i).Add(DtValue(r, pass.options.path) - DtValue(base, pass.options.path));
   *paths += 1;
   *rays += r.rays;

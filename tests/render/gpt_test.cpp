@@ -807,18 +807,23 @@ constexpr const char* kStillCamera =
 
 TEST(Gpt, TemporalGradientPairsWholePixelsUnderSubPixelTurningAndZoomingMotion) {
   testing::ScratchDir dir;
+  // `fractional`: the fewest pixels whose motion is not whole, so that the
+  // case tests what it names (static content's motion is exactly 0, so the
+  // turning box's case has only the box's pixels, about 30 of 400).
   struct Case {
     std::string what, camera, panel_shift, box_turn;
+    int fractional;
   };
   for (const Case& c :
-       std::vector<Case>{{"panels 0.3 px right", kStillCamera, "0.3", "10"},
-                         {"panels 0.7 px right", kStillCamera, "0.7", "10"},
-                         {"box turning 12 degrees", kStillCamera, "0", "22"},
+       std::vector<Case>{{"panels 0.3 px right", kStillCamera, "0.3", "10", kSize * kSize / 10},
+                         {"panels 0.7 px right", kStillCamera, "0.7", "10", kSize * kSize / 10},
+                         {"box turning 12 degrees", kStillCamera, "0", "22", kSize * kSize / 20},
                          {"camera zooming in",
                           R"([{"time": 0, "position": [0, 0, 4], "look_at": [0, 0, 0], "fov": 40},
                 {"time": 1, "position": [0, 0, 3.8], "look_at": [0, 0, 0], "fov": 38}])",
                           "0",
-                          "10"}}) {
+                          "10",
+                          kSize * kSize / 10}}) {
     const Renders r =
         Render(testing::LoadSceneText(dir, MovingContentScene(c.camera, c.panel_shift, c.box_turn)),
                128,
@@ -827,7 +832,7 @@ TEST(Gpt, TemporalGradientPairsWholePixelsUnderSubPixelTurningAndZoomingMotion) 
                false,
                true,
                DtMode::kReplay);
-    EXPECT_GT(CheckDtAtWholePixelPairs(r, c.what), kSize * kSize / 10) << c.what;
+    EXPECT_GT(CheckDtAtWholePixelPairs(r, c.what), c.fractional) << c.what;
   }
 }
 

@@ -319,6 +319,46 @@ TEST(PathTracer, InASequenceTemporalGradientsCostNoPaths) {
   EXPECT_EQ(offsets.paths, no_dt.paths + valid * o.spp);
 }
 
+// --dt offsets records frame k's base paths where the camera is the same in
+// frame k+1 (Pass::record_base_paths), and the temporal offsets replay them
+// (TraceReplay): with nothing moving, every ray of a replay is a recorded
+// one that no moved object can change, so the temporal offsets make no
+// Embree query at all, and every dt sample is exactly 0. Without the record
+// each temporal offset would trace its path again, about as many rays as
+// its base path.
+TEST(PathTracer, OffsetsUnderAStaticCameraReplayTheRecordedPaths) {
+  SceneDescription scene = SmallCornell(40, 32);
+  for (Object& object : scene.objects) object.keys.resize(1);  // nothing moves
+  RenderOptions o;
+  o.mode = RenderMode::kGpt;
+  o.spp = 4;
+  RenderStats with_dt, no_dt;
+  FrameBuffers f, g;
+  ASSERT_TRUE(RenderFrame(scene, 3, o, &f, &with_dt).ok());
+  o.temporal_gradients = false;
+  ASSERT_TRUE(RenderFrame(scene, 3, o, &g, &no_dt).ok());
+  int64_t valid = 0;
+  for (float v : f.Channel("dt.valid")) valid += v > 0;
+  ASSERT_GT(valid, f.width() * f.height() / 2);
+  for (int c = 0; c < 3; ++c) {
+    for (float v : f.Channel(std::string("dt.") + "RGB"[c])) ASSERT_EQ(v, 0.0f);
+  }
+  // The temporal offsets are traced (one per sample where dt is valid)...
+  EXPECT_EQ(with_dt.paths, no_dt.paths + valid * o.spp);
+  // ... and the rays beyond --no-dt's are the next frame's visibility tests
+  // of the motion pass, at most two per pixel (VisibleInNext), where a
+  // traced temporal offset would add about a base path's (a pt sample's) per
+  // sample.
+  const int64_t pixels = int64_t(f.width()) * f.height();
+  RenderStats pt;
+  o.mode = RenderMode::kPt;
+  ASSERT_TRUE(RenderFrame(scene, 3, o, &g, &pt).ok());
+  const double rays_per_path = double(pt.rays) / double(pt.paths);
+  ASSERT_GT(rays_per_path, 2);
+  EXPECT_LE(with_dt.rays - no_dt.rays, 2 * pixels)
+      << "a traced temporal offset adds about " << rays_per_path * valid * o.spp;
+}
+
 // The header says how dt pairs pixels only for --dt replay; with --dt
 // offsets one sample per pixel has no spread, so dt's variance is 0 there
 // as the other layers' is (with --dt replay one pair's is its square).

@@ -1,7 +1,9 @@
-// TraceReplay, --dt offsets' temporal offset, against its oracle: TracePath
-// with the same numbers in the next frame's scene. Where TraceReplay takes a
-// recorded hit, vertex, light connection or BSDF sample instead of finding
-// it again, the path must still be TracePath's, bit for bit: on the Cornell
+// TraceReplay, --dt offsets' temporal offset, against its oracle: the same
+// temporal offset without the record, which traces every ray anew in the
+// next frame's scene. Where TraceReplay takes a recorded hit, vertex, light
+// connection or BSDF sample instead of finding it again, the path must still
+// be the oracle's, bit for bit; where nothing changed it must be the base
+// path itself, roulette included (dt 0), without a query: on the Cornell
 // box, whose sphere and box move under a static camera (so recorded rays
 // recur, and some of them now meet a moved object first), with its light
 // moving too (light samples differ), with nothing moved (where the replay
@@ -26,11 +28,12 @@ bool SameBits(const Vec3& a, const Vec3& b) { return std::memcmp(&a, &b, sizeof(
 
 struct Totals {
   int paths = 0, replayed_rays = 0, traced_rays = 0;
+  int as_base = 0;  // replays whose radiance is the base path's, bit for bit
 };
 
 // Traces `n` samples at random film positions: a recorded base path with
-// four offsets in `cur`, then TraceReplay and TracePath of its numbers in
-// `next`, and expects the two to agree bit for bit.
+// four offsets in `cur`, then its temporal offset in `next` with and without
+// the record, and expects the two to agree bit for bit.
 Totals CompareReplays(const SceneDescription& scene,
                       const EmbreeScene& cur,
                       const EmbreeScene& next,
@@ -41,7 +44,7 @@ Totals CompareReplays(const SceneDescription& scene,
   const PathOptions options;
   const std::array<FilmOffset, 4> offsets = {{{1, 0}, {-1, 0}, {0, 1}, {0, -1}}};
   std::array<PairEstimate, 4> pairs;
-  PathScratch scratch, oracle_scratch;
+  PathScratch scratch;
   std::mt19937 rng(11);
   std::uniform_int_distribution<int> px(0, scene.width - 1), py(0, scene.height - 1);
   Totals totals;
@@ -49,12 +52,13 @@ Totals CompareReplays(const SceneDescription& scene,
     const int x = px(rng), y = py(rng);
     const PathSampler sampler(1, uint64_t(frame), uint64_t(y * scene.width + x), uint64_t(s));
     const double fx = x + sampler.Get(0), fy = y + sampler.Get(1);
-    TraceGradientPaths(
+    const PathResult base = TraceGradientPaths(
         cur, scene, camera_cur, fx, fy, offsets, sampler, options, pairs, scratch, true);
-    const PathResult replay =
-        TraceReplay(next, scene, camera_next, fx, fy, sampler, options, scratch);
+    // A temporal offset leaves the record and the base's roulette as they are.
     const PathResult oracle =
-        TracePath(next, scene, camera_next, fx, fy, sampler, options, oracle_scratch);
+        TraceReplay(next, scene, camera_next, fx, fy, sampler, options, false, scratch);
+    const PathResult replay =
+        TraceReplay(next, scene, camera_next, fx, fy, sampler, options, true, scratch);
     EXPECT_TRUE(SameBits(replay.radiance, oracle.radiance))
         << "sample " << s << " at (" << x << ", " << y << "): " << replay.radiance.x << " vs "
         << oracle.radiance.x;
@@ -64,6 +68,7 @@ Totals CompareReplays(const SceneDescription& scene,
     EXPECT_EQ(replay.hit, oracle.hit) << "sample " << s;
     EXPECT_LE(replay.rays, oracle.rays) << "sample " << s;
     ++totals.paths;
+    totals.as_base += SameBits(replay.radiance, base.radiance);
     totals.replayed_rays += replay.rays;
     totals.traced_rays += oracle.rays;
   }
@@ -94,7 +99,7 @@ struct Frames {
   bool built = false;
 };
 
-TEST(TraceReplay, IsTracePathWhereObjectsMove) {
+TEST(TraceReplay, ReusesTheRecordExactlyWhereObjectsMove) {
   const SceneDescription scene = Load("cornell");
   const Frames f(scene, 5, 6);
   ASSERT_TRUE(f.built);
@@ -110,7 +115,7 @@ TEST(TraceReplay, IsTracePathWhereObjectsMove) {
   EXPECT_LT(t.replayed_rays, t.traced_rays * 3 / 4);
 }
 
-TEST(TraceReplay, IsTracePathWhereTheLightMoves) {
+TEST(TraceReplay, ReusesTheRecordExactlyWhereTheLightMoves) {
   SceneDescription scene = Load("cornell");
   // The ceiling light slides along x over the second.
   for (Object& o : scene.objects) {
@@ -213,9 +218,12 @@ TEST(TraceReplay, SkipsEmbreeWhereNothingMoved) {
   ASSERT_TRUE(f.next.reuses_hits());
   EXPECT_FALSE(f.next.has_moved_objects());
   const Totals t = f.Compare(5000);
-  // Every ray of the replay is a recorded one, so it queries nothing, but
-  // where the base's roulette ended the path and the replay's own goes on.
+  // Every ray of the replay is a recorded one, so it queries nothing but
+  // the recorded shadow rays that were occluded (the record does not say by
+  // what, so they are traced again); and its roulette is its base path's: it
+  // is that path, bit for bit.
   EXPECT_LT(t.replayed_rays, t.traced_rays / 10);
+  EXPECT_EQ(t.as_base, t.paths);
 }
 
 TEST(TraceReplay, ReusesNothingUnderAMovingCamera) {
