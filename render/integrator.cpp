@@ -81,6 +81,7 @@ static_assert(kLanes <= EmbreeScene::kMaxPacket);
 // rode in this bounce's packet of reconnection rays.
 struct EarlyLight {
   bool ready = false;
+  bool traced = false;      // its shadow ray was traced (the light is above)
   bool unoccluded = false;  // false too when its ray was not traced
   LightConnection connection;
   Vertex vertex;
@@ -100,7 +101,8 @@ struct RecordedBounce {
   LightConnection light;
   BsdfSample bs;
   bool vertex_made = false, light_made = false, bs_made = false;
-  bool shadow_unoccluded = false;  // a shadow ray was traced and found it so
+  bool shadow_traced = false;      // a shadow ray was traced, along this segment
+  bool shadow_unoccluded = false;  // and found it unoccluded
   Vec3 shadow_from, shadow_to;
 };
 
@@ -327,13 +329,15 @@ SurfaceHit GradientWalk::TraceBase(int vertex, const Ray& ray) {
 }
 
 // Whether the segment is unoccluded, for the shadow ray of a replay at
-// vertex `bounce`: where it is the recorded one and was unoccluded, only a
-// moved object can block it now.
+// vertex `bounce`. Where it is the recorded one: if it was unoccluded, only
+// a moved object can block it now; if it was occluded, it still is where no
+// object moved (the record does not say which object blocked it).
 bool GradientWalk::ReplayVisible(int bounce, const Vec3& from, const Vec3& to) {
   if (bounce < replay_->count) {
     const RecordedBounce& r = replay_->bounces[size_t(bounce)];
-    if (r.shadow_unoccluded && SameBits(r.shadow_from, from) && SameBits(r.shadow_to, to)) {
-      return scene_.VisibleAmongMoved(from, to, &result_.rays);
+    if (r.shadow_traced && SameBits(r.shadow_from, from) && SameBits(r.shadow_to, to)) {
+      if (r.shadow_unoccluded) return scene_.VisibleAmongMoved(from, to, &result_.rays);
+      if (!scene_.has_moved_objects()) return false;
     }
   }
   ++result_.rays;
@@ -348,7 +352,7 @@ void GradientWalk::Record(int vertex, const Ray& ray, const SurfaceHit& hit) {
   r.ray = ray;
   r.hit = hit;
   r.vertex_made = r.light_made = r.bs_made = false;
-  r.shadow_unoccluded = false;
+  r.shadow_traced = r.shadow_unoccluded = false;
   record_->count = vertex + 1;
 }
 
@@ -605,6 +609,7 @@ void GradientWalk::NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_of
   }
   const bool visible = was_early ? early.unoccluded : active_[kBase] && unoccluded_[kBase];
   if (RecordedBounce* r = Recording(bounce)) {
+    r->shadow_traced = was_early ? early.traced : active_[kBase];
     r->shadow_unoccluded = visible;
     r->shadow_from = was_early ? early.from : s_.seg_from[kBase];
     r->shadow_to = was_early ? early.to : s_.seg_to[kBase];
@@ -760,7 +765,7 @@ void GradientWalk::TraceShiftRays(int bounce,
         early.ready = true;
         early.connection = ConnectToLight(scene_, sampler_, bounce + 1, early.vertex);
         const LightConnection& c = early.connection;
-        active_[kBase] = c.ls.pdf_area > 0 && c.above;
+        active_[kBase] = early.traced = c.ls.pdf_area > 0 && c.above;
         if (active_[kBase]) {
           LightSegment(next->point, early.vertex.ng, c.ls, &s_.seg_from[kBase], &s_.seg_to[kBase]);
           early.from = s_.seg_from[kBase];

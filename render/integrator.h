@@ -158,8 +158,9 @@ PathResult TracePath(const EmbreeScene& scene,
 /// the gradients are those of radiance - emitted.
 /// With `record` the base path's rays, hits, vertices, light connections,
 /// shadow rays and BSDF samples are kept in `scratch` for TraceReplay
-/// (until the next call with `record`); its roulette's choices are kept
-/// there on every call, for its temporal offset's (TraceReplay).
+/// (until the next call with `record`); on every call what its roulette
+/// followed at each bounce is kept there, for its temporal offset's
+/// (TraceReplay).
 PathResult TraceGradientPaths(const EmbreeScene& scene,
                               const SceneDescription& description,
                               const Camera& camera,
@@ -190,7 +191,8 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
 /// (EmbreeScene::unchanged), its hit is the nearer of that one and
 /// IntersectMoved's, and that hit's vertex is the recorded one; where a
 /// shadow ray is a recorded one that was unoccluded, it is tested against
-/// the moved objects alone. Objects that did not move block and are hit as
+/// the moved objects alone (one that was occluded still is where no object
+/// moved, and is traced again otherwise). Objects that did not move block and are hit as
 /// they were, so the answer is the one without `recorded`, up to Embree's
 /// rounding of a ray traced in a packet rather than alone, and to which of
 /// two hits at exactly one distance is taken (the frames of the shipped

@@ -231,14 +231,16 @@ TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {
   for (const char* name : {"admm", "pdhg", "ceres"}) {
     SequenceOptions own = base;
     own.solver.solver = name;
-    std::vector<SequenceOptions> v(6, own);
+    std::vector<SequenceOptions> v(11, own);
+    CgOptions* inner[5] = {};
     if (own.solver.solver == "admm") {
       v[0].solver.admm.max_iterations = 77;
       v[1].solver.admm.rel_tolerance = 2e-3;
       v[2].solver.admm.relaxation = 1.5;
       v[3].solver.admm.rho = 0.5;
-      v[4].solver.admm.x_update.max_iterations = 42;
-      v[5].solver.admm.x_update.preconditioner = PreconditionerType::kJacobi;
+      v[4].solver.admm.abs_tolerance = 1e-5;
+      v[5].solver.admm.residual_balancing = false;
+      for (int k = 0; k < 5; ++k) inner[k] = &v[size_t(6 + k)].solver.admm.x_update;
     } else if (own.solver.solver == "pdhg") {
       v[0].solver.pdhg.max_iterations = 77;
       v[1].solver.pdhg.tolerance = 2e-4;
@@ -246,6 +248,7 @@ TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {
       v[3].solver.pdhg.step_balance = 0.5;
       v[4].solver.pdhg.check_interval = 5;
       v[5].solver.pdhg.l2_start.max_iterations = 42;
+      for (int k = 0; k < 5; ++k) inner[k] = &v[size_t(6 + k)].solver.pdhg.l2_start;
     } else {
       v[0].solver.ceres.max_iterations = 77;
       v[1].solver.ceres.loss_scale = 0.2;
@@ -253,6 +256,17 @@ TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {
       v[3].solver.ceres.linear_solver = CeresLinearSolver::kSparseNormalCholesky;
       v[4].solver.ceres.loss = CeresLoss::kCauchy;
       v[5].solver.tile_memory = int64_t(1) << 30;
+      v[6].solver.ceres.gradient_tolerance = 1e-9;
+      v[7].solver.ceres.parameter_tolerance = 1e-7;
+      v.resize(8);
+    }
+    // The inner cg of admm's x-update and of pdhg's L2 start, each option.
+    if (inner[0] != nullptr) {
+      inner[0]->tolerance = 2e-4;
+      inner[1]->max_iterations = 33;
+      inner[2]->preconditioner = PreconditionerType::kJacobi;
+      inner[3]->warm_start = !inner[3]->warm_start;
+      inner[4]->correct_level = !inner[4]->correct_level;
     }
     for (size_t i = 0; i < v.size(); ++i)
       EXPECT_NE(v[i].Fingerprint(), own.Fingerprint()) << name << " " << i;

@@ -322,10 +322,10 @@ TEST(PathTracer, InASequenceTemporalGradientsCostNoPaths) {
 // --dt offsets records frame k's base paths where the camera is the same in
 // frame k+1 (Pass::record_base_paths), and the temporal offsets replay them
 // (TraceReplay): with nothing moving, every ray of a replay is a recorded
-// one that no moved object can change, so the temporal offsets make no
-// Embree query at all, and every dt sample is exactly 0. Without the record
-// each temporal offset would trace its path again, about as many rays as
-// its base path.
+// one whose answer no object can have changed, so the temporal offsets make
+// no Embree query at all, and their roulette is their base paths', so every
+// dt sample is exactly 0. Without the record each temporal offset would
+// trace its path again, about as many rays as its base path.
 TEST(PathTracer, OffsetsUnderAStaticCameraReplayTheRecordedPaths) {
   SceneDescription scene = SmallCornell(40, 32);
   for (Object& object : scene.objects) object.keys.resize(1);  // nothing moves
@@ -345,9 +345,9 @@ TEST(PathTracer, OffsetsUnderAStaticCameraReplayTheRecordedPaths) {
   }
   // The temporal offsets are traced (one per sample where dt is valid)...
   EXPECT_EQ(with_dt.paths, no_dt.paths + valid * o.spp);
-  // ... and the rays beyond --no-dt's are the next frame's visibility tests
-  // of the motion pass, at most two per pixel (VisibleInNext), where a
-  // traced temporal offset would add about a base path's (a pt sample's) per
+  // ... and the rays beyond --no-dt's are dt.valid's visibility tests in
+  // the next frame, at most one per pixel (VisibleInNext), where a traced
+  // temporal offset would add about a base path's (a pt sample's) per
   // sample.
   const int64_t pixels = int64_t(f.width()) * f.height();
   RenderStats pt;
@@ -355,7 +355,7 @@ TEST(PathTracer, OffsetsUnderAStaticCameraReplayTheRecordedPaths) {
   ASSERT_TRUE(RenderFrame(scene, 3, o, &g, &pt).ok());
   const double rays_per_path = double(pt.rays) / double(pt.paths);
   ASSERT_GT(rays_per_path, 2);
-  EXPECT_LE(with_dt.rays - no_dt.rays, 2 * pixels)
+  EXPECT_LE(with_dt.rays - no_dt.rays, pixels)
       << "a traced temporal offset adds about " << rays_per_path * valid * o.spp;
 }
 

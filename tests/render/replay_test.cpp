@@ -2,8 +2,9 @@
 // temporal offset without the record, which traces every ray anew in the
 // next frame's scene. Where TraceReplay takes a recorded hit, vertex, light
 // connection or BSDF sample instead of finding it again, the path must still
-// be the oracle's, bit for bit; where nothing changed it must be the base
-// path itself, roulette included (dt 0), without a query: on the Cornell
+// be the oracle's, bit for bit, and the same in a scratch that held no
+// earlier path; where nothing changed it must be the base path itself,
+// roulette included (dt 0), without a query: on the Cornell
 // box, whose sphere and box move under a static camera (so recorded rays
 // recur, and some of them now meet a moved object first), with its light
 // moving too (light samples differ), with nothing moved (where the replay
@@ -59,6 +60,14 @@ Totals CompareReplays(const SceneDescription& scene,
         TraceReplay(next, scene, camera_next, fx, fy, sampler, options, false, scratch);
     const PathResult replay =
         TraceReplay(next, scene, camera_next, fx, fy, sampler, options, true, scratch);
+    // Nothing of the paths before it in `scratch` may reach it (the record,
+    // the base's roulette).
+    PathScratch fresh;
+    TraceGradientPaths(
+        cur, scene, camera_cur, fx, fy, offsets, sampler, options, pairs, fresh, true);
+    const PathResult alone =
+        TraceReplay(next, scene, camera_next, fx, fy, sampler, options, true, fresh);
+    EXPECT_TRUE(SameBits(replay.radiance, alone.radiance)) << "sample " << s;
     EXPECT_TRUE(SameBits(replay.radiance, oracle.radiance))
         << "sample " << s << " at (" << x << ", " << y << "): " << replay.radiance.x << " vs "
         << oracle.radiance.x;
@@ -218,12 +227,67 @@ TEST(TraceReplay, SkipsEmbreeWhereNothingMoved) {
   ASSERT_TRUE(f.next.reuses_hits());
   EXPECT_FALSE(f.next.has_moved_objects());
   const Totals t = f.Compare(5000);
-  // Every ray of the replay is a recorded one, so it queries nothing but
-  // the recorded shadow rays that were occluded (the record does not say by
-  // what, so they are traced again); and its roulette is its base path's: it
-  // is that path, bit for bit.
-  EXPECT_LT(t.replayed_rays, t.traced_rays / 10);
+  // Every ray of the replay is a recorded one, so it queries nothing (a
+  // recorded shadow ray that was occluded still is, as nothing moved), and
+  // its roulette is its base path's: it is that path, bit for bit.
+  EXPECT_EQ(t.replayed_rays, 0);
+  EXPECT_GT(t.traced_rays, 5000);
   EXPECT_EQ(t.as_base, t.paths);
+}
+
+// A base path that ends before its first roulette leaves nothing of the
+// path before it for its temporal offset: on the Cornell box with the
+// sphere between the camera and the light in the next frame, a camera ray
+// at the light ends there in frame k (the light's material is black and
+// TracePath has no offsets to carry on), while its temporal offset hits
+// the sphere and goes on bouncing. Traced after a long path in one scratch,
+// it must be what it is in a scratch of its own (the roulette the path
+// before followed must not reach it).
+TEST(TraceReplay, TakesNothingFromAnEarlierPath) {
+  SceneDescription scene = Load("cornell");
+  const int k = 11, k_next = 12;
+  int light = -1;
+  for (size_t i = 0; i < scene.objects.size(); ++i) {
+    Object& o = scene.objects[i];
+    if (o.is_emissive()) light = int(i);
+    if (o.name != "sphere") continue;
+    ASSERT_EQ(o.keys.size(), 2u);
+    o.keys[0].time = scene.Time(k);
+    o.keys[1].time = scene.Time(k_next);
+    // A small sphere just above the line from the camera to the light, which
+    // reflects the ray into the box.
+    o.keys[1].translate = Vec3(0, 1.95, 0.5);
+    o.keys[1].scale = Vec3(0.12, 0.12, 0.12);
+  }
+  ASSERT_GE(light, 0);
+  const Frames f(scene, k, k_next);
+  ASSERT_TRUE(f.built);
+  const Camera camera = scene.CameraAt(scene.Time(k)), next = scene.CameraAt(scene.Time(k_next));
+  double lx = 0, ly = 0;
+  ASSERT_TRUE(camera.Project(
+      scene.objects[size_t(light)].TransformAt(scene.Time(k)).Point(Vec3()), &lx, &ly));
+  const PathOptions options;
+  PathScratch shared;
+  int ended = 0, bounced = 0, differs = 0;
+  for (int s = 0; s < 4000; ++s) {
+    // A long path through the middle of the box, then the one at the light.
+    const PathSampler before(1, uint64_t(k), 1, uint64_t(s));
+    TracePath(f.cur, scene, camera, scene.width / 2.0, scene.height / 2.0, before, options, shared);
+    const PathSampler sampler(1, uint64_t(k), 2, uint64_t(s));
+    const double px = lx + 0.2 * (sampler.Get(0) - 0.5), py = ly + 0.2 * (sampler.Get(1) - 0.5);
+    const PathResult base = TracePath(f.cur, scene, camera, px, py, sampler, options, shared);
+    const PathResult after =
+        TraceReplay(f.next, scene, next, px, py, sampler, options, false, shared);
+    PathScratch own;
+    TracePath(f.cur, scene, camera, px, py, sampler, options, own);
+    const PathResult alone = TraceReplay(f.next, scene, next, px, py, sampler, options, false, own);
+    ended += base.rays <= 2;  // the camera ray and its shadow ray at most
+    bounced += after.rays > 6;
+    differs += !SameBits(after.radiance, alone.radiance);
+  }
+  EXPECT_GT(ended, 3000);
+  EXPECT_GT(bounced, 400);
+  EXPECT_EQ(differs, 0);
 }
 
 TEST(TraceReplay, ReusesNothingUnderAMovingCamera) {
