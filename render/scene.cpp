@@ -141,6 +141,51 @@ Material ReadMaterial(const std::string& name,
   return m;
 }
 
+// An OBJ file's attributes, read through checks: every index in range, every
+// number finite, each failure a ParseError naming the file under `key`.
+class ObjAttributes {
+ public:
+  ObjAttributes(const tinyobj::attrib_t& a,
+                const std::filesystem::path& file,
+                const std::string& key)
+      : a_(a), file_(file.string()), key_(key) {}
+  size_t positions() const { return a_.vertices.size() / 3; }
+  size_t normals() const { return a_.normals.size() / 3; }
+  size_t texcoords() const { return a_.texcoords.size() / 2; }
+
+  uint32_t VertexIndex(int v) const {
+    if (v < 0 || size_t(v) >= positions()) Fail("has a bad vertex index");
+    return uint32_t(v);
+  }
+  Vec3 Position(int v) const {
+    const size_t k = 3 * size_t(VertexIndex(v));
+    return Vec3(a_.vertices[k], a_.vertices[k + 1], a_.vertices[k + 2]);
+  }
+  Vec3 Normal(int n) const {
+    if (n < 0 || size_t(n) >= normals()) Fail("has a bad normal index");
+    const size_t k = 3 * size_t(n);
+    const Vec3 v(a_.normals[k], a_.normals[k + 1], a_.normals[k + 2]);
+    if (!(Length(v) > 0)) Fail("has a zero normal");
+    return v;
+  }
+  // OBJ's v grows up the image; the mesh's grows down (render/texture.h),
+  // so v is flipped.
+  std::array<double, 2> Uv(int t) const {
+    if (t < 0 || size_t(t) >= texcoords()) Fail("has a bad texture coordinate index");
+    const double u = a_.texcoords[2 * size_t(t)], v = a_.texcoords[2 * size_t(t) + 1];
+    if (!std::isfinite(u) || !std::isfinite(v) || std::abs(u) > 1e6 || std::abs(v) > 1e6)
+      Fail("has a texture coordinate beyond ±1e6");
+    return {u, 1 - v};
+  }
+  [[noreturn]] void Fail(const std::string& what) const {
+    throw ParseError{key_, fmt::format("mesh '{}' {}", file_, what)};
+  }
+
+ private:
+  const tinyobj::attrib_t& a_;
+  const std::string file_, key_;
+};
+
 Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
   tinyobj::ObjReader reader;
   tinyobj::ObjReaderConfig config;
@@ -152,81 +197,44 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
     const std::string e = FirstLine(reader.Error());
     throw ParseError{key, fmt::format("cannot read mesh '{}': {}", file.string(), e)};
   }
-  const tinyobj::attrib_t& attrib = reader.GetAttrib();
-  const size_t n_positions = attrib.vertices.size() / 3, n_normals = attrib.normals.size() / 3,
-               n_texcoords = attrib.texcoords.size() / 2;
+  const ObjAttributes attrib(reader.GetAttrib(), file, key);
   // Vertex normals (vn) shade the mesh smoothly when every corner of every
   // face has one; a vertex is then a (position, normal) pair. Otherwise the
-  // mesh is shaded flat, by its faces.
-  // Texture coordinates (vt) likewise: when every corner has one, a vertex
-  // is a (position, normal, uv) triple. OBJ's v grows up the image; the
-  // mesh's grows down (render/texture.h), so v is flipped.
-  bool smooth = n_normals > 0, textured = n_texcoords > 0;
+  // mesh is shaded flat, by its faces. Texture coordinates (vt) likewise:
+  // when every corner has one, a vertex is a (position, normal, uv) triple.
+  bool smooth = attrib.normals() > 0, textured = attrib.texcoords() > 0;
   for (const tinyobj::shape_t& shape : reader.GetShapes()) {
     for (const tinyobj::index_t& i : shape.mesh.indices) {
       smooth = smooth && i.normal_index >= 0;
       textured = textured && i.texcoord_index >= 0;
     }
   }
-  auto uv = [&](int t) {
-    if (size_t(t) >= n_texcoords)
-      throw ParseError{key,
-                       fmt::format("mesh '{}' has a bad texture coordinate index", file.string())};
-    const double u = attrib.texcoords[2 * size_t(t)], v = attrib.texcoords[2 * size_t(t) + 1];
-    if (!std::isfinite(u) || !std::isfinite(v) || std::abs(u) > 1e6 || std::abs(v) > 1e6)
-      throw ParseError{
-          key, fmt::format("mesh '{}' has a texture coordinate beyond ±1e6", file.string())};
-    return std::array<double, 2>{u, 1 - v};
-  };
-  auto vertex_index = [&](int v) {
-    if (v < 0 || size_t(v) >= n_positions)
-      throw ParseError{key, fmt::format("mesh '{}' has a bad vertex index", file.string())};
-    return uint32_t(v);
-  };
-  auto position = [&](int v) {
-    const size_t k = 3 * size_t(vertex_index(v));
-    return Vec3(attrib.vertices[k], attrib.vertices[k + 1], attrib.vertices[k + 2]);
-  };
-  auto normal = [&](int n) {
-    if (size_t(n) >= n_normals)
-      throw ParseError{key, fmt::format("mesh '{}' has a bad normal index", file.string())};
-    const size_t k = 3 * size_t(n);
-    const Vec3 v(attrib.normals[k], attrib.normals[k + 1], attrib.normals[k + 2]);
-    if (!(Length(v) > 0))
-      throw ParseError{key, fmt::format("mesh '{}' has a zero normal", file.string())};
-    return v;
-  };
   Mesh mesh;
   const bool shared = !smooth && !textured;  // a vertex per position
   if (shared) {
-    for (size_t v = 0; v < n_positions; ++v) mesh.positions.push_back(position(int(v)));
+    for (size_t v = 0; v < attrib.positions(); ++v)
+      mesh.positions.push_back(attrib.Position(int(v)));
   }
   std::map<std::array<int, 3>, uint32_t> vertex_of;  // (position, normal, uv) -> vertex
+  // The mesh's vertex at one face corner.
+  auto corner = [&](const tinyobj::index_t& i) {
+    if (shared) return attrib.VertexIndex(i.vertex_index);
+    const auto [it, added] = vertex_of.try_emplace(
+        {i.vertex_index, smooth ? i.normal_index : -1, textured ? i.texcoord_index : -1},
+        uint32_t(mesh.positions.size()));
+    if (added) {
+      mesh.positions.push_back(attrib.Position(i.vertex_index));
+      if (smooth) mesh.normals.push_back(Normalize(attrib.Normal(i.normal_index)));
+      if (textured) mesh.uvs.push_back(attrib.Uv(i.texcoord_index));
+    }
+    return it->second;
+  };
   for (const tinyobj::shape_t& shape : reader.GetShapes()) {
     const auto& idx = shape.mesh.indices;
-    for (size_t f = 0; f + 2 < idx.size(); f += 3) {
-      std::array<uint32_t, 3> t;
-      for (int k = 0; k < 3; ++k) {
-        const tinyobj::index_t& i = idx[f + size_t(k)];
-        if (shared) {
-          t[size_t(k)] = vertex_index(i.vertex_index);
-          continue;
-        }
-        const auto [it, added] = vertex_of.try_emplace(
-            {i.vertex_index, smooth ? i.normal_index : -1, textured ? i.texcoord_index : -1},
-            uint32_t(mesh.positions.size()));
-        if (added) {
-          mesh.positions.push_back(position(i.vertex_index));
-          if (smooth) mesh.normals.push_back(Normalize(normal(i.normal_index)));
-          if (textured) mesh.uvs.push_back(uv(i.texcoord_index));
-        }
-        t[size_t(k)] = it->second;
-      }
-      mesh.triangles.push_back(t);
-    }
+    for (size_t f = 0; f + 2 < idx.size(); f += 3)
+      mesh.triangles.push_back({corner(idx[f]), corner(idx[f + 1]), corner(idx[f + 2])});
   }
-  if (mesh.triangles.empty())
-    throw ParseError{key, fmt::format("mesh '{}' has no triangles", file.string())};
+  if (mesh.triangles.empty()) attrib.Fail("has no triangles");
   return mesh;
 }
 
