@@ -799,6 +799,20 @@ void SetMetadata(const SceneDescription& scene,
   m->world_to_ndc = wn;
 }
 
+// Every pixel of the pass's frame, in tiles of kTile x kTile on oneTBB's
+// threads, each tile with its own scratch (the answer does not depend on
+// which thread takes which tile).
+void RenderPixels(const Pass& pass) {
+  const int w = pass.scene.width, h = pass.scene.height;
+  const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
+  tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {
+    PathScratch scratch;
+    const int x0 = (tile % tiles_x) * kTile, y0 = (tile / tiles_x) * kTile;
+    for (int y = y0; y < std::min(y0 + kTile, h); ++y) {
+      for (int x = x0; x < std::min(x0 + kTile, w); ++x) RenderPixel(pass, x, y, scratch);
+    }
+  });
+}
 }  // namespace
 
 std::vector<Layer> RenderedLayers(const RenderOptions& options) {
@@ -872,6 +886,26 @@ Status SequenceRenderer::SetUp(int frame,
   return Status::Ok();
 }
 
+Status SequenceRenderer::SetUpNext(FrameState& cur, std::unique_ptr<FrameState>* out) {
+  const int w = scene_.width, h = scene_.height;
+  const bool replays = options_.Replays();
+  Film* film = cur.film.get();
+  // --dt offsets replays frame k's paths in it: its BVH knows what moved.
+  const EmbreeScene* since = replays ? nullptr : &cur.scene->embree;
+  TGPT_RETURN_IF_ERROR(SetUp(cur.scene->frame + 1, false, replays, film->rays(), since, out));
+  FrameState& next = **out;
+  if (replays) next.from_previous = PairFrames(film->motions(), next.film->motions(), w, h);
+  tbb::parallel_for(0, h, [&](int y) {
+    for (int x = 0; x < w; ++x) {
+      const size_t i = size_t(y) * w + x;
+      PixelMotion& pm = film->motion(i);
+      pm.dt_valid = (!replays || next.from_previous.target[i] >= 0) &&
+                    VisibleInNext(*cur.scene, *next.scene, pm, x, y, w, h, &film->rays()[i]);
+    }
+  });
+  return Status::Ok();
+}
+
 Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats) {
   TGPT_RETURN_IF_ERROR(options_.Validate());
   const SceneDescription& scene = scene_;
@@ -883,7 +917,6 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
     return Errorf("render: frame {} is outside the scene's 0..{}", frame, scene.frames - 1);
   }
   const Stopwatch start;
-  const int w = scene.width, h = scene.height;
   const bool replays = options_.Replays();
   // Frame k: carried over from the call for frame k-1, its replays traced,
   // or set up here.
@@ -894,23 +927,10 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
     TGPT_RETURN_IF_ERROR(SetUp(frame, replays && frame > 0, true, {}, nullptr, &cur));
   }
   Film* film = cur->film.get();
-  // Frame k+1 (with --dt replay its film and its pairs with frame k), and
-  // where frame k's dt is valid.
   std::unique_ptr<FrameState> next;
   if (options_.mode == RenderMode::kGpt && options_.temporal_gradients &&
       frame + 1 < scene.frames) {
-    // --dt offsets replays frame k's paths in it: its BVH knows what moved.
-    const EmbreeScene* since = replays ? nullptr : &cur->scene->embree;
-    TGPT_RETURN_IF_ERROR(SetUp(frame + 1, false, replays, film->rays(), since, &next));
-    if (replays) next->from_previous = PairFrames(film->motions(), next->film->motions(), w, h);
-    tbb::parallel_for(0, h, [&](int y) {
-      for (int x = 0; x < w; ++x) {
-        const size_t i = size_t(y) * w + x;
-        PixelMotion& pm = film->motion(i);
-        pm.dt_valid = (!replays || next->from_previous.target[i] >= 0) &&
-                      VisibleInNext(*cur->scene, *next->scene, pm, x, y, w, h, &film->rays()[i]);
-      }
-    });
+    TGPT_RETURN_IF_ERROR(SetUpNext(*cur, &next));
   }
   const DtPairing none;
   const Pass pass{scene,
@@ -926,14 +946,7 @@ Status SequenceRenderer::Render(int frame, FrameBuffers* out, RenderStats* stats
                   next && replays ? next->from_previous : none,
                   next && !replays && next->scene->embree.reuses_hits() &&
                       cur->scene->camera.SameBits(next->scene->camera)};
-  const int tiles_x = (w + kTile - 1) / kTile, tiles_y = (h + kTile - 1) / kTile;
-  tbb::parallel_for(0, tiles_x * tiles_y, [&](int tile) {
-    PathScratch scratch;
-    const int x0 = (tile % tiles_x) * kTile, y0 = (tile / tiles_x) * kTile;
-    for (int y = y0; y < std::min(y0 + kTile, h); ++y) {
-      for (int x = x0; x < std::min(x0 + kTile, w); ++x) RenderPixel(pass, x, y, scratch);
-    }
-  });
+  RenderPixels(pass);
   FrameBuffers f = film->Resolve(&stats->paths, &stats->rays);
   SetMetadata(scene, options_, frame, cur->scene->camera, &f.metadata());
   // The spent film, for the next frame's SetUp (Film::Reset); its scene is freed.
