@@ -154,7 +154,7 @@ class SequenceRenderer {
   // Sets up frame k+1 for frame k (`cur`), whose dt it is (with --dt replay
   // its film and its pairs with frame k), and marks where frame k's dt is
   // valid.
-  Status SetUpNext(FrameState& cur, std::unique_ptr<FrameState>* next);
+  Status SetUpNext(FrameState& cur, std::unique_ptr<FrameState>* out);
 
   const SceneDescription& scene_;  // unchanged between calls
   RenderOptions options_;

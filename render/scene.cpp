@@ -141,8 +141,10 @@ Material ReadMaterial(const std::string& name,
   return m;
 }
 
-// An OBJ file's attributes, read through checks: every index in range, every
-// number finite, each failure a ParseError naming the file under `key`.
+// An OBJ file's attributes, read through checks: every index in range,
+// normals finite and not 0, texture coordinates within ±1e6, each failure a
+// ParseError naming the file under `key`. (Positions are checked once
+// transformed, by EmbreeScene::Build: kMaxWorldCoordinate.)
 class ObjAttributes {
  public:
   ObjAttributes(const tinyobj::attrib_t& a,
@@ -166,6 +168,7 @@ class ObjAttributes {
     const size_t k = 3 * size_t(n);
     const Vec3 v(a_.normals[k], a_.normals[k + 1], a_.normals[k + 2]);
     if (!(Length(v) > 0)) Fail("has a zero normal");
+    if (!std::isfinite(Length(v))) Fail("has a normal that is not finite");
     return v;
   }
   // OBJ's v grows up the image; the mesh's grows down (render/texture.h),

@@ -34,7 +34,9 @@ struct Totals {
 
 // Traces `n` samples at random film positions: a recorded base path with
 // four offsets in `cur`, then its temporal offset in `next` with and without
-// the record, and expects the two to agree bit for bit.
+// the record, and expects the two to agree bit for bit. (A reused shadow
+// result was traced in a packet and the oracle's alone: the test also
+// relies on Embree answering both alike, as it does on these scenes.)
 Totals CompareReplays(const SceneDescription& scene,
                       const EmbreeScene& cur,
                       const EmbreeScene& next,
@@ -254,8 +256,8 @@ TEST(TraceReplay, TakesNothingFromAnEarlierPath) {
     ASSERT_EQ(o.keys.size(), 2u);
     o.keys[0].time = scene.Time(k);
     o.keys[1].time = scene.Time(k_next);
-    // A small sphere just above the line from the camera to the light, which
-    // reflects the ray into the box.
+    // A small sphere whose lower half the line from the camera to the light
+    // crosses, so that it reflects the ray down into the box.
     o.keys[1].translate = Vec3(0, 1.95, 0.5);
     o.keys[1].scale = Vec3(0.12, 0.12, 0.12);
   }
@@ -285,7 +287,7 @@ TEST(TraceReplay, TakesNothingFromAnEarlierPath) {
     bounced += after.rays > 6;
     differs += !SameBits(after.radiance, alone.radiance);
   }
-  EXPECT_GT(ended, 3000);
+  EXPECT_EQ(ended, 4000);
   EXPECT_GT(bounced, 400);
   EXPECT_EQ(differs, 0);
 }

@@ -320,7 +320,9 @@ TEST(Scene, ObjWithABadIndexIsAnError) {
   for (const auto& [text, what] :
        {std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "bad vertex index"},
         std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//4\n", "bad normal index"},
-        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 0\nf 1//1 2//1 3//1\n", "zero normal"}}) {
+        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 0\nf 1//1 2//1 3//1\n", "zero normal"},
+        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1e999\nf 1//1 2//1 3//1\n",
+                  "normal that is not finite"}}) {
     std::ofstream(dir.File("bad.obj")) << text;
     std::ofstream(dir.File("scene.json")) << R"({"width": 4, "height": 4, "frames": 1,
       "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}],
