@@ -81,7 +81,6 @@ static_assert(kLanes <= EmbreeScene::kMaxPacket);
 // rode in this bounce's packet of reconnection rays.
 struct EarlyLight {
   bool ready = false;
-  bool traced = false;      // its shadow ray was traced (the light is above)
   bool unoccluded = false;  // false too when its ray was not traced
   LightConnection connection;
   Vertex vertex;
@@ -609,7 +608,9 @@ void GradientWalk::NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_of
   }
   const bool visible = was_early ? early.unoccluded : active_[kBase] && unoccluded_[kBase];
   if (RecordedBounce* r = Recording(bounce)) {
-    r->shadow_traced = was_early ? early.traced : active_[kBase];
+    // An early shadow ray was traced where its light point is above (its
+    // pdf is positive here).
+    r->shadow_traced = was_early ? c.above : active_[kBase];
     r->shadow_unoccluded = visible;
     r->shadow_from = was_early ? early.from : s_.seg_from[kBase];
     r->shadow_to = was_early ? early.to : s_.seg_to[kBase];
@@ -765,7 +766,7 @@ void GradientWalk::TraceShiftRays(int bounce,
         early.ready = true;
         early.connection = ConnectToLight(scene_, sampler_, bounce + 1, early.vertex);
         const LightConnection& c = early.connection;
-        active_[kBase] = early.traced = c.ls.pdf_area > 0 && c.above;
+        active_[kBase] = c.ls.pdf_area > 0 && c.above;
         if (active_[kBase]) {
           LightSegment(next->point, early.vertex.ng, c.ls, &s_.seg_from[kBase], &s_.seg_to[kBase]);
           early.from = s_.seg_from[kBase];
