@@ -103,6 +103,9 @@ struct RecordedBounce {
   bool shadow_traced = false;      // a shadow ray was traced, along this segment
   bool shadow_unoccluded = false;  // and found it unoccluded
   Vec3 shadow_from, shadow_to;
+  // The path's throughput across this bounce is positive, so that a path
+  // without offsets carries on from it too (GradientWalk::Bounce).
+  bool carries_on = false;
 };
 
 // A recorded base path: bounces[b] for b < count.
@@ -133,6 +136,14 @@ struct PathScratch::State {
   // entries: the floor of its temporal offset's (TraceReplay).
   std::vector<double> roulette;
   int roulette_count = 0;
+  // The answers of the queries Recurs made for the replay of `record`, in
+  // the order it made them: the moved objects' hit along recorded ray b for
+  // b < moved_count, and whether recorded shadow ray b is unoccluded (1,
+  // 0; -1: not asked) for b < shadow_count. Where the path diverges the
+  // replay takes them rather than ask again.
+  std::vector<SurfaceHit> moved_hits;
+  std::vector<signed char> shadow_visible;
+  int moved_count = 0, shadow_count = 0;
 };
 
 PathScratch::PathScratch() : state_(std::make_unique<State>()) {}
@@ -194,6 +205,10 @@ class GradientWalk {
     const size_t vertices = size_t(std::max(options.max_depth, 1));
     if (record_ != nullptr && record_->bounces.size() < vertices) record_->bounces.resize(vertices);
     if (s_.roulette.size() < vertices) s_.roulette.resize(vertices);
+    if (replay_ != nullptr && s_.moved_hits.size() < vertices) {
+      s_.moved_hits.resize(vertices);
+      s_.shadow_visible.resize(vertices);
+    }
   }
 
   // Traces the camera rays at (px, py) and at (px, py) + offsets[j].
@@ -317,7 +332,9 @@ SurfaceHit GradientWalk::TraceBase(int vertex, const Ray& ray) {
     const RecordedBounce& r = replay_->bounces[size_t(vertex)];
     if (SameRay(r.ray, ray) && (!r.hit.hit || scene_.unchanged(r.hit.object))) {
       const SurfaceHit moved =
-          scene_.IntersectMoved(ray, r.hit.hit ? r.hit.t : 1e30, &result_.rays);
+          vertex < s_.moved_count
+              ? s_.moved_hits[size_t(vertex)]
+              : scene_.IntersectMoved(ray, r.hit.hit ? r.hit.t : 1e30, &result_.rays);
       if (moved.hit) return moved;
       reused_ = true;
       return r.hit;
@@ -335,6 +352,9 @@ bool GradientWalk::ReplayVisible(int bounce, const Vec3& from, const Vec3& to) {
   if (bounce < replay_->count) {
     const RecordedBounce& r = replay_->bounces[size_t(bounce)];
     if (r.shadow_traced && SameBits(r.shadow_from, from) && SameBits(r.shadow_to, to)) {
+      if (bounce < s_.shadow_count && s_.shadow_visible[size_t(bounce)] >= 0) {
+        return s_.shadow_visible[size_t(bounce)] != 0;
+      }
       if (r.shadow_unoccluded) return scene_.VisibleAmongMoved(from, to, &result_.rays);
       if (!scene_.has_moved_objects()) return false;
     }
@@ -351,7 +371,7 @@ void GradientWalk::Record(int vertex, const Ray& ray, const SurfaceHit& hit) {
   r.ray = ray;
   r.hit = hit;
   r.vertex_made = r.light_made = r.bs_made = false;
-  r.shadow_traced = r.shadow_unoccluded = false;
+  r.shadow_traced = r.shadow_unoccluded = r.carries_on = false;
   record_->count = vertex + 1;
 }
 
@@ -427,6 +447,7 @@ bool GradientWalk::Bounce(int bounce) {
   // A path whose base carries nothing on (from a black emitter, say) and
   // whose offsets are all dead ends here: nothing further contributes.
   const Vec3 beta_next = beta_ * bs.weight;
+  if (RecordedBounce* r = Recording(bounce)) r->carries_on = beta_next.MaxComponent() > 0;
   if (!(beta_next.MaxComponent() > 0) && !AnyOffsetAlive()) return false;
   // Russian roulette on the largest of what the base and its live offsets
   // carry on (OffsetsAhead), so that an offset much brighter than its base
@@ -794,6 +815,57 @@ void GradientWalk::TraceShiftRays(int bounce,
   if (!next_first) *next = s_.hits[kBase];
 }
 
+// Whether the recorded path recurs in `next` (built since the scene it was
+// traced in) bit for bit when replayed from `camera_ray`: that ray is the
+// recorded camera ray, light sampling is unchanged, and every recorded ray
+// and shadow ray gets the answer it got, as GradientWalk::TraceBase and
+// ReplayVisible would find it (the hit,
+// on an unchanged object or none, with no moved object nearer; the shadow
+// ray unoccluded among the moved objects, or still occluded), up to the
+// first bounce across which the path carries nothing. A replay of it then
+// reaches the recorded vertices with the recorded throughputs, light
+// connections, BSDF samples and roulette (its roulette follows at least
+// the base's, which is its own), and ends where the base's throughput does,
+// so its result is the base path's: it need not shade them again. (The
+// base's shadow rays include those only its offsets needed; a change in
+// one of them sends the replay the long way, which gets the same answer.)
+// Keeps its answers in s (PathScratch::State::moved_hits) and adds the
+// queries made to *queries.
+bool Recurs(const EmbreeScene& next,
+            const PathRecord& record,
+            const Ray& camera_ray,
+            PathScratch::State& s,
+            int* queries) {
+  s.moved_count = s.shadow_count = 0;
+  if (record.count == 0 || !next.lights_unchanged() ||
+      !SameRay(record.bounces[0].ray, camera_ray)) {
+    return false;
+  }
+  for (int b = 0; b < record.count; ++b) {
+    const RecordedBounce& r = record.bounces[size_t(b)];
+    if (r.hit.hit && !next.unchanged(r.hit.object)) return false;
+    const SurfaceHit& moved = s.moved_hits[size_t(b)] =
+        next.IntersectMoved(r.ray, r.hit.hit ? r.hit.t : 1e30, queries);
+    s.moved_count = b + 1;
+    if (moved.hit) return false;
+    s.shadow_visible[size_t(b)] = -1;
+    s.shadow_count = b + 1;
+    if (r.shadow_traced) {
+      bool visible = false;
+      if (r.shadow_unoccluded) {
+        visible = next.VisibleAmongMoved(r.shadow_from, r.shadow_to, queries);
+      } else if (next.has_moved_objects()) {
+        ++*queries;
+        visible = next.Visible(r.shadow_from, r.shadow_to);
+      }
+      s.shadow_visible[size_t(b)] = visible ? 1 : 0;
+      if (visible != r.shadow_unoccluded) return false;
+    }
+    if (!r.carries_on) return true;
+  }
+  return true;
+}
+
 }  // namespace
 
 PathResult TraceGradientPaths(const EmbreeScene& scene,
@@ -849,12 +921,18 @@ PathResult TraceReplay(const EmbreeScene& next,
                        double py,
                        const PathSampler& sampler,
                        const PathOptions& options,
-                       bool recorded,
+                       const PathResult* recorded,
                        PathScratch& scratch) {
   PathResult result;
   PathScratch::State& s = scratch.state();
-  const PathRecord* replay = recorded && next.reuses_hits() ? &s.record : nullptr;
+  const PathRecord* replay = recorded != nullptr && next.reuses_hits() ? &s.record : nullptr;
   GradientWalk walk(next, description, sampler, options, 0, s, &result, nullptr, replay, true);
+  if (replay != nullptr && Recurs(next, *replay, camera.GenerateRay(px, py), s, &result.rays)) {
+    const int queries = result.rays;
+    result = *recorded;
+    result.rays = queries;
+    return result;
+  }
   walk.Start(camera, px, py, {});
   walk.Run();
   return result;

@@ -182,11 +182,15 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
 /// where the path is the base path (unchanged content, the same camera), so
 /// are its roulette decisions and weights, and dt's sample is exactly 0
 /// rather than the difference of two roulettes.
-/// With `recorded` the base path was recorded (TraceGradientPaths' `record`,
-/// with `next` built with EmbreeScene::Build's `since` the scene it was
-/// traced in), and static content is where the replay saves work (the
-/// record's light connections and BSDF samples are of its own numbers: a
-/// record of another path must not be replayed). Where one of its rays is
+/// With `recorded`, the base path's result, the base path was recorded
+/// (TraceGradientPaths' `record`, with `next` built with EmbreeScene::Build's
+/// `since` the scene it was traced in), and static content is where the
+/// replay saves work (the record's light connections and BSDF samples are of
+/// its own numbers: a record of another path must not be replayed). Where
+/// the whole path recurs (its camera ray is the recorded one, light sampling
+/// is unchanged, and each of its rays and shadow rays passes the tests
+/// below), the result is *recorded, with the queries the tests made, and no
+/// vertex is shaded again. Where one of its rays is
 /// bit for bit a recorded ray whose hit was a miss or on an unchanged object
 /// (EmbreeScene::unchanged), its hit is the nearer of that one and
 /// IntersectMoved's, and that hit's vertex is the recorded one; where a
@@ -204,7 +208,7 @@ PathResult TraceReplay(const EmbreeScene& next,
                        double py,
                        const PathSampler& sampler,
                        const PathOptions& options,
-                       bool recorded,
+                       const PathResult* recorded,
                        PathScratch& scratch);
 
 }  // namespace tgpt

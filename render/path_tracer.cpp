@@ -702,8 +702,15 @@ void TraceTemporalOffset(const Pass& pass,
   const Camera& camera = pass.next->camera;
   const PathOptions& po = pass.options.path;
   // TraceReplay reads the record, which only a recorded base path leaves.
-  const PathResult r = TraceReplay(
-      pass.next->embree, pass.scene, camera, px, py, sampler, po, pass.record_base_paths, scratch);
+  const PathResult r = TraceReplay(pass.next->embree,
+                                   pass.scene,
+                                   camera,
+                                   px,
+                                   py,
+                                   sampler,
+                                   po,
+                                   pass.record_base_paths ? &base : nullptr,
+                                   scratch);
   pass.film->temporal(i).Add(DtValue(r, pass.options.path) - DtValue(base, pass.options.path));
   *paths += 1;
   *rays += r.rays;

@@ -4,9 +4,11 @@
 // connection or BSDF sample instead of finding it again, the path must still
 // be the oracle's, bit for bit, and the same in a scratch that held no
 // earlier path; where nothing changed it must be the base path itself,
-// roulette included (dt 0), without a query: on the Cornell
+// roulette included (dt 0), without a query; and where a whole path recurs
+// TraceReplay takes the base's result without shading it: on the Cornell
 // box, whose sphere and box move under a static camera (so recorded rays
-// recur, and some of them now meet a moved object first), with its light
+// recur, and some of them now meet a moved object first; half of the
+// replays start a quarter pixel away, where none recurs), with its light
 // moving too (light samples differ), with nothing moved (where the replay
 // skips Embree), and on a scene whose camera moves (where nothing can be
 // reused).
@@ -34,7 +36,9 @@ struct Totals {
 
 // Traces `n` samples at random film positions: a recorded base path with
 // four offsets in `cur`, then its temporal offset in `next` with and without
-// the record, and expects the two to agree bit for bit. (A reused shadow
+// the record, and expects the two to agree bit for bit. Every other temporal
+// offset is `motion` pixels to the right of its base, as where the film
+// motion of its pixel is not 0 (then no recorded ray recurs). (A reused shadow
 // result was traced in a packet and the oracle's alone: the test also
 // relies on Embree answering both alike, as it does on these scenes.)
 Totals CompareReplays(const SceneDescription& scene,
@@ -43,7 +47,8 @@ Totals CompareReplays(const SceneDescription& scene,
                       const Camera& camera_cur,
                       const Camera& camera_next,
                       int frame,
-                      int n) {
+                      int n,
+                      double motion) {
   const PathOptions options;
   const std::array<FilmOffset, 4> offsets = {{{1, 0}, {-1, 0}, {0, 1}, {0, -1}}};
   std::array<PairEstimate, 4> pairs;
@@ -55,20 +60,21 @@ Totals CompareReplays(const SceneDescription& scene,
     const int x = px(rng), y = py(rng);
     const PathSampler sampler(1, uint64_t(frame), uint64_t(y * scene.width + x), uint64_t(s));
     const double fx = x + sampler.Get(0), fy = y + sampler.Get(1);
+    const double rx = fx + (s % 2 == 1 ? motion : 0.0);
     const PathResult base = TraceGradientPaths(
         cur, scene, camera_cur, fx, fy, offsets, sampler, options, pairs, scratch, true);
     // A temporal offset leaves the record and the base's roulette as they are.
     const PathResult oracle =
-        TraceReplay(next, scene, camera_next, fx, fy, sampler, options, false, scratch);
+        TraceReplay(next, scene, camera_next, rx, fy, sampler, options, nullptr, scratch);
     const PathResult replay =
-        TraceReplay(next, scene, camera_next, fx, fy, sampler, options, true, scratch);
+        TraceReplay(next, scene, camera_next, rx, fy, sampler, options, &base, scratch);
     // Nothing of the paths before it in `scratch` may reach it (the record,
     // the base's roulette).
     PathScratch fresh;
-    TraceGradientPaths(
+    const PathResult fresh_base = TraceGradientPaths(
         cur, scene, camera_cur, fx, fy, offsets, sampler, options, pairs, fresh, true);
     const PathResult alone =
-        TraceReplay(next, scene, camera_next, fx, fy, sampler, options, true, fresh);
+        TraceReplay(next, scene, camera_next, rx, fy, sampler, options, &fresh_base, fresh);
     EXPECT_TRUE(SameBits(replay.radiance, alone.radiance)) << "sample " << s;
     EXPECT_TRUE(SameBits(replay.radiance, oracle.radiance))
         << "sample " << s << " at (" << x << ", " << y << "): " << replay.radiance.x << " vs "
@@ -100,9 +106,15 @@ struct Frames {
         cur.Build(scene, scene.Time(k)).ok() && next.Build(scene, scene.Time(k_next), &cur).ok();
   }
   // CompareReplays of n samples from frame k into frame k_next.
-  Totals Compare(int n) const {
-    return CompareReplays(
-        scene, cur, next, scene.CameraAt(scene.Time(k)), scene.CameraAt(scene.Time(k_next)), k, n);
+  Totals Compare(int n, double motion = 0) const {
+    return CompareReplays(scene,
+                          cur,
+                          next,
+                          scene.CameraAt(scene.Time(k)),
+                          scene.CameraAt(scene.Time(k_next)),
+                          k,
+                          n,
+                          motion);
   }
   const SceneDescription& scene;
   int k, k_next;
@@ -120,7 +132,7 @@ TEST(TraceReplay, ReusesTheRecordExactlyWhereObjectsMove) {
   int moved = 0;
   for (size_t o = 0; o < scene.objects.size(); ++o) moved += !f.next.unchanged(int(o));
   EXPECT_EQ(moved, 2);  // the sphere and the box
-  const Totals t = f.Compare(20000);
+  const Totals t = f.Compare(20000, 0.25);
   EXPECT_EQ(t.paths, 20000);
   // Reuse happened: rays that miss the moved objects' boxes query nothing.
   EXPECT_LT(t.replayed_rays, t.traced_rays * 3 / 4);
@@ -279,10 +291,11 @@ TEST(TraceReplay, TakesNothingFromAnEarlierPath) {
     const double px = lx + 0.2 * (sampler.Get(0) - 0.5), py = ly + 0.2 * (sampler.Get(1) - 0.5);
     const PathResult base = TracePath(f.cur, scene, camera, px, py, sampler, options, shared);
     const PathResult after =
-        TraceReplay(f.next, scene, next, px, py, sampler, options, false, shared);
+        TraceReplay(f.next, scene, next, px, py, sampler, options, nullptr, shared);
     PathScratch own;
     TracePath(f.cur, scene, camera, px, py, sampler, options, own);
-    const PathResult alone = TraceReplay(f.next, scene, next, px, py, sampler, options, false, own);
+    const PathResult alone =
+        TraceReplay(f.next, scene, next, px, py, sampler, options, nullptr, own);
     ended += base.rays <= 2;  // the camera ray and its shadow ray at most
     bounced += after.rays > 6;
     differs += !SameBits(after.radiance, alone.radiance);
