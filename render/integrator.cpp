@@ -104,8 +104,9 @@ struct RecordedBounce {
   bool shadow_unoccluded = false;  // and found it unoccluded
   Vec3 shadow_from, shadow_to;
   // The path's throughput across this bounce is positive, so that a path
-  // without offsets carries on from it too (GradientWalk::Bounce).
-  bool carries_on = false;
+  // without offsets carries on from it too (GradientWalk::Bounce); or else
+  // it is exactly 0, so that what the base adds beyond is 0 too.
+  bool carries_on = false, dark = false;
 };
 
 // A recorded base path: bounces[b] for b < count.
@@ -371,7 +372,7 @@ void GradientWalk::Record(int vertex, const Ray& ray, const SurfaceHit& hit) {
   r.ray = ray;
   r.hit = hit;
   r.vertex_made = r.light_made = r.bs_made = false;
-  r.shadow_traced = r.shadow_unoccluded = r.carries_on = false;
+  r.shadow_traced = r.shadow_unoccluded = r.carries_on = r.dark = false;
   record_->count = vertex + 1;
 }
 
@@ -447,7 +448,10 @@ bool GradientWalk::Bounce(int bounce) {
   // A path whose base carries nothing on (from a black emitter, say) and
   // whose offsets are all dead ends here: nothing further contributes.
   const Vec3 beta_next = beta_ * bs.weight;
-  if (RecordedBounce* r = Recording(bounce)) r->carries_on = beta_next.MaxComponent() > 0;
+  if (RecordedBounce* r = Recording(bounce)) {
+    r->carries_on = beta_next.MaxComponent() > 0;
+    r->dark = beta_next.x == 0 && beta_next.y == 0 && beta_next.z == 0;
+  }
   if (!(beta_next.MaxComponent() > 0) && !AnyOffsetAlive()) return false;
   // Russian roulette on the largest of what the base and its live offsets
   // carry on (OffsetsAhead), so that an offset much brighter than its base
@@ -818,19 +822,20 @@ void GradientWalk::TraceShiftRays(int bounce,
 // Whether the recorded path recurs in `next` (built since the scene it was
 // traced in) bit for bit when replayed from `camera_ray`: that ray is the
 // recorded camera ray, light sampling is unchanged, and every recorded ray
-// and shadow ray gets the answer it got, as GradientWalk::TraceBase and
-// ReplayVisible would find it (the hit,
-// on an unchanged object or none, with no moved object nearer; the shadow
-// ray unoccluded among the moved objects, or still occluded), up to the
-// first bounce across which the path carries nothing. A replay of it then
-// reaches the recorded vertices with the recorded throughputs, light
-// connections, BSDF samples and roulette (its roulette follows at least
-// the base's, which is its own), and ends where the base's throughput does,
-// so its result is the base path's: it need not shade them again. (The
-// base's shadow rays include those only its offsets needed; a change in
-// one of them sends the replay the long way, which gets the same answer.)
-// Keeps its answers in s (PathScratch::State::moved_hits) and adds the
-// queries made to *queries.
+// and every recorded shadow ray that a path without offsets traces too
+// gets the answer it got, as GradientWalk::TraceBase and ReplayVisible
+// would find it (the hit, on an unchanged object or none, with no moved
+// object nearer; the shadow ray unoccluded among the moved objects, or
+// still occluded), up to the first bounce across which the path carries
+// nothing (where the base, kept going by its offsets, adds only zeros
+// beyond, or ends). A replay of it then reaches the recorded vertices with
+// the recorded throughputs, light connections, BSDF samples and roulette
+// (its roulette follows at least the base's, which is its own) and ends
+// there, so its result is the base path's: it need not shade them again.
+// (The base's other shadow rays, which only its offsets needed, have f cos
+// 0 for it and are not asked.) Keeps its answers in s
+// (PathScratch::State::moved_hits) and adds the queries made to *queries,
+// which are among those the replay would make.
 bool Recurs(const EmbreeScene& next,
             const PathRecord& record,
             const Ray& camera_ray,
@@ -850,7 +855,9 @@ bool Recurs(const EmbreeScene& next,
     if (moved.hit) return false;
     s.shadow_visible[size_t(b)] = -1;
     s.shadow_count = b + 1;
-    if (r.shadow_traced) {
+    // The replay's own condition for its shadow ray (NextEventEstimation).
+    const LightConnection& c = r.light;
+    if (r.shadow_traced && c.above && c.cos_z > 0 && c.f.MaxComponent() > 0) {
       bool visible = false;
       if (r.shadow_unoccluded) {
         visible = next.VisibleAmongMoved(r.shadow_from, r.shadow_to, queries);
@@ -861,7 +868,7 @@ bool Recurs(const EmbreeScene& next,
       s.shadow_visible[size_t(b)] = visible ? 1 : 0;
       if (visible != r.shadow_unoccluded) return false;
     }
-    if (!r.carries_on) return true;
+    if (!r.carries_on) return r.dark || b + 1 == record.count;
   }
   return true;
 }

@@ -188,9 +188,10 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
 /// replay saves work (the record's light connections and BSDF samples are of
 /// its own numbers: a record of another path must not be replayed). Where
 /// the whole path recurs (its camera ray is the recorded one, light sampling
-/// is unchanged, and each of its rays and shadow rays passes the tests
-/// below), the result is *recorded, with the queries the tests made, and no
-/// vertex is shaded again. Where one of its rays is
+/// is unchanged, and each recorded ray, and each recorded shadow ray that
+/// the replay traces too, passes the tests below), the result is *recorded,
+/// with the queries the tests made, and no vertex is shaded again. Where
+/// one of its rays is
 /// bit for bit a recorded ray whose hit was a miss or on an unchanged object
 /// (EmbreeScene::unchanged), its hit is the nearer of that one and
 /// IntersectMoved's, and that hit's vertex is the recorded one; where a

@@ -9,8 +9,10 @@
 // box, whose sphere and box move under a static camera (so recorded rays
 // recur, and some of them now meet a moved object first; half of the
 // replays start a quarter pixel away, where none recurs), with its light
-// moving too (light samples differ), with nothing moved (where the replay
-// skips Embree), and on a scene whose camera moves (where nothing can be
+// moving too (light samples differ), with the sphere across the shadow
+// rays only the offsets need (which the replay must not ask), with nothing
+// moved (where the replay skips Embree), under an environment map in the
+// textured scene, and on a scene whose camera moves (where nothing can be
 // reused).
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -19,8 +21,10 @@
 #include <array>
 #include <cstring>
 #include <random>
+#include <vector>
 
 #include "render/embree_scene.h"
+#include "render/environment.h"
 #include "render/integrator.h"
 #include "tests/test_util.h"
 
@@ -155,6 +159,51 @@ TEST(TraceReplay, ReusesTheRecordExactlyWhereTheLightMoves) {
   ASSERT_FALSE(f.next.lights_unchanged());
   const Totals t = f.Compare(20000);
   EXPECT_LT(t.replayed_rays, t.traced_rays * 3 / 4);  // hits are still reused
+}
+
+// The shadow rays that a base path traces only for its offsets (from the
+// ceiling beside the one-sided light, whose light points face away from
+// it: f cos is 0 for the base) are not asked again for its replay, which
+// does not trace them: with the sphere moving just below the ceiling
+// beside the light, across their way, no replay may make more queries than
+// tracing it anew does (CompareReplays), and the replays stay exact.
+TEST(TraceReplay, AsksOnlyWhatTheReplayTraces) {
+  SceneDescription scene = Load("cornell");
+  for (Object& o : scene.objects) {
+    if (o.name != "sphere") continue;
+    ASSERT_EQ(o.keys.size(), 2u);
+    o.keys[0].translate = Vec3(0.45, 1.8, 0);
+    o.keys[1].translate = Vec3(0.65, 1.8, 0.1);
+    o.keys[0].scale = o.keys[1].scale = Vec3(0.2, 0.2, 0.2);
+  }
+  const Frames f(scene, 5, 6);
+  ASSERT_TRUE(f.built);
+  ASSERT_TRUE(f.next.has_moved_objects());
+  const Totals t = f.Compare(20000);
+  EXPECT_EQ(t.paths, 20000);
+  EXPECT_LT(t.replayed_rays, t.traced_rays * 3 / 4);
+}
+
+// Under an environment map (next-event estimation's shadow rays to
+// infinity) in the textured scene (textures, an OBJ mesh), with its camera
+// held where it is at time 0 so that recorded rays recur: the replays are
+// exact, half of them a quarter pixel away.
+TEST(TraceReplay, ReusesTheRecordExactlyUnderAnEnvironmentMap) {
+  SceneDescription scene = Load("textured");
+  ASSERT_GE(scene.camera.size(), 2u);
+  scene.camera.resize(1);
+  // A dim sky with a bright patch, 16 x 8 texels.
+  std::vector<float> rgb(16 * 8 * 3, 0.2f);
+  for (int x = 3; x < 6; ++x) rgb[size_t(2 * 16 + x) * 3 + 0] = 40.0f;
+  ASSERT_TRUE(Environment::FromPixels(16, 8, rgb, Vec3(1, 1, 1), 0, &scene.environment).ok());
+  const Frames f(scene, 5, 6);
+  ASSERT_TRUE(f.built);
+  ASSERT_TRUE(f.next.reuses_hits());
+  ASSERT_TRUE(f.next.has_moved_objects());
+  ASSERT_TRUE(f.next.lights_unchanged());
+  const Totals t = f.Compare(20000, 0.25);
+  EXPECT_EQ(t.paths, 20000);
+  EXPECT_LT(t.replayed_rays, t.traced_rays * 3 / 4);
 }
 
 // Where every object moved, the moved objects' BVH holds the whole scene,
