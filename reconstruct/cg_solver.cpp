@@ -3,6 +3,8 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <string>
+#include <utility>
 
 #include "io/stopwatch.h"
 #include "reconstruct/parallel.h"
@@ -143,6 +145,33 @@ bool CgSolver::Iterate(
   return true;
 }
 
+namespace {
+
+// How a run that ended with finite values and relative residual `rel`
+// after `iterations` ended: converged, at the iteration limit, or with its
+// restarts exhausted at the float floor.
+std::pair<Termination, std::string> Verdict(double rel, int iterations, const CgOptions& o) {
+  const double tol = o.tolerance;
+  if (rel <= tol) {
+    return {Termination::kConverged,
+            fmt::format("Relative residual {:.3g} <= tolerance {:.3g}.", rel, tol)};
+  }
+  if (iterations >= o.max_iterations) {
+    return {
+        Termination::kMaxIterations,
+        fmt::format(
+            "Reached {} iterations with relative residual {:.3g} > {:.3g}.", iterations, rel, tol)};
+  }
+  // Restarts exhausted: float storage limits the residual.
+  return {Termination::kMaxIterations,
+          fmt::format("Stalled at relative residual {:.3g} > tolerance {:.3g}, the float "
+                      "precision floor of this problem.",
+                      rel,
+                      tol)};
+}
+
+}  // namespace
+
 SolverSummary CgSolver::Solve(SystemView system, float* x) {
   const Stopwatch stopwatch;
   SolverSummary summary;
@@ -201,22 +230,8 @@ SolverSummary CgSolver::Solve(SystemView system, float* x) {
   if (!internal::AllFinite(x, n)) {
     return finish(Termination::kFailure, "CG produced non-finite values.");
   }
-  if (rel <= tol) {
-    return finish(Termination::kConverged,
-                  fmt::format("Relative residual {:.3g} <= tolerance {:.3g}.", rel, tol));
-  }
-  if (iterations >= options_.max_iterations) {
-    return finish(
-        Termination::kMaxIterations,
-        fmt::format(
-            "Reached {} iterations with relative residual {:.3g} > {:.3g}.", iterations, rel, tol));
-  }
-  // Restarts exhausted: float storage limits the residual.
-  return finish(Termination::kMaxIterations,
-                fmt::format("Stalled at relative residual {:.3g} > tolerance {:.3g}, the float "
-                            "precision floor of this problem.",
-                            rel,
-                            tol));
+  auto [termination, message] = Verdict(rel, iterations, options_);
+  return finish(termination, std::move(message));
 }
 
 std::unique_ptr<Solver> NewCgSolver(const SolverOptions& options) {
