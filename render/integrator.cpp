@@ -832,8 +832,8 @@ void GradientWalk::TraceShiftRays(int bounce,
 // the recorded throughputs, light connections, BSDF samples and roulette
 // (its roulette follows at least the base's, which is its own) and ends
 // there, so its result is the base path's: it need not shade them again.
-// (The base's other shadow rays, which only its offsets needed, have f cos
-// 0 for it and are not asked.) Keeps its answers in s
+// (The base's other shadow rays, which only its offsets needed, have an f
+// cos that is not positive for it and are not asked.) Keeps its answers in s
 // (PathScratch::State::moved_hits) and adds the queries made to *queries,
 // which are among those the replay would make.
 bool Recurs(const EmbreeScene& next,

@@ -189,7 +189,8 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
 /// its own numbers: a record of another path must not be replayed). Where
 /// the whole path recurs (its camera ray is the recorded one, light sampling
 /// is unchanged, and each recorded ray, and each recorded shadow ray that
-/// the replay traces too, passes the tests below), the result is *recorded,
+/// the replay traces too, passes the tests below, up to the first bounce
+/// across which the path carries nothing), the result is *recorded,
 /// with the queries the tests made, and no vertex is shaded again. Where
 /// one of its rays is
 /// bit for bit a recorded ray whose hit was a miss or on an unchanged object

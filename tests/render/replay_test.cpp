@@ -163,7 +163,7 @@ TEST(TraceReplay, ReusesTheRecordExactlyWhereTheLightMoves) {
 
 // The shadow rays that a base path traces only for its offsets (from the
 // ceiling beside the one-sided light, whose light points face away from
-// it: f cos is 0 for the base) are not asked again for its replay, which
+// it: f cos is not positive for the base) are not asked again for its replay, which
 // does not trace them: with the sphere moving just below the ceiling
 // beside the light, across their way, no replay may make more queries than
 // tracing it anew does (CompareReplays), and the replays stay exact.
