@@ -187,22 +187,21 @@ PathResult TraceGradientPaths(const EmbreeScene& scene,
 /// `since` the scene it was traced in), and static content is where the
 /// replay saves work (the record's light connections and BSDF samples are of
 /// its own numbers: a record of another path must not be replayed). Where
-/// the whole path recurs (its camera ray is the recorded one, light sampling
-/// is unchanged, and each recorded ray, and each recorded shadow ray that
-/// the replay traces too, passes the tests below, up to the first bounce
-/// across which the path carries nothing), the result is *recorded,
-/// with the queries the tests made, and no vertex is shaded again. Where
-/// one of its rays is
-/// bit for bit a recorded ray whose hit was a miss or on an unchanged object
-/// (EmbreeScene::unchanged), its hit is the nearer of that one and
-/// IntersectMoved's, and that hit's vertex is the recorded one; where a
-/// shadow ray is a recorded one that was unoccluded, it is tested against
-/// the moved objects alone (one that was occluded still is where no object
-/// moved, and is traced again otherwise). Objects that did not move block and are hit as
-/// they were, so the answer is the one without `recorded`, up to Embree's
-/// rounding of a ray traced in a packet rather than alone, and to which of
-/// two hits at exactly one distance is taken (the frames of the shipped
-/// scenes are the same bits).
+/// one of its rays is bit for bit a recorded ray whose hit was a miss or on
+/// an unchanged object (EmbreeScene::unchanged), its hit is the nearer of
+/// that one and IntersectMoved's, and that hit's vertex is the recorded one;
+/// where a shadow ray is a recorded one that was unoccluded, it is tested
+/// against the moved objects alone (one that was occluded still is where no
+/// object moved, and is traced again otherwise). Objects that did not move
+/// block and are hit as they were, so the answer is the one without
+/// `recorded`, up to Embree's rounding of a ray traced in a packet rather
+/// than alone, and to which of two hits at exactly one distance is taken
+/// (the frames of the shipped scenes are the same bits). Where the whole
+/// path recurs (its camera ray is the recorded one, light sampling is
+/// unchanged, and each recorded ray, and each recorded shadow ray that the
+/// replay traces too, passes those tests, up to the first bounce across
+/// which the path carries nothing), the result is *recorded, with the
+/// queries the tests made, and no vertex is shaded again.
 PathResult TraceReplay(const EmbreeScene& next,
                        const SceneDescription& description,
                        const Camera& camera,
