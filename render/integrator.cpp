@@ -121,6 +121,28 @@ bool SameRay(const Ray& a, const Ray& b) {
   return SameBits(a.origin, b.origin) && SameBits(a.direction, b.direction);
 }
 
+// The questions a replay puts to the next frame's scene `next` (built since
+// the recorded one) about a recorded bounce r, where its ray or shadow ray
+// is the recorded one. Whether r's hit can stand there: it was a miss or on
+// an object that did not move.
+bool HitCanRecur(const EmbreeScene& next, const RecordedBounce& r) {
+  return !r.hit.hit || next.unchanged(r.hit.object);
+}
+// A moved object nearer than r's hit along r's ray (none: the hit recurs).
+SurfaceHit MovedHitBefore(const EmbreeScene& next, const RecordedBounce& r, int* queries) {
+  return next.IntersectMoved(r.ray, r.hit.hit ? r.hit.t : 1e30, queries);
+}
+// Whether r's shadow ray (traced) is unoccluded now: if it was, only a
+// moved object can block it; if it was not, it still is where no object
+// moved (the record does not say which object blocked it), and is traced
+// again otherwise.
+bool ShadowUnoccluded(const EmbreeScene& next, const RecordedBounce& r, int* queries) {
+  if (r.shadow_unoccluded) return next.VisibleAmongMoved(r.shadow_from, r.shadow_to, queries);
+  if (!next.has_moved_objects()) return false;
+  ++*queries;
+  return next.Visible(r.shadow_from, r.shadow_to);
+}
+
 }  // namespace
 
 struct PathScratch::State {
@@ -331,11 +353,9 @@ SurfaceHit GradientWalk::TraceBase(int vertex, const Ray& ray) {
   reused_ = false;
   if (replay_ != nullptr && vertex < replay_->count) {
     const RecordedBounce& r = replay_->bounces[size_t(vertex)];
-    if (SameRay(r.ray, ray) && (!r.hit.hit || scene_.unchanged(r.hit.object))) {
-      const SurfaceHit moved =
-          vertex < s_.moved_count
-              ? s_.moved_hits[size_t(vertex)]
-              : scene_.IntersectMoved(ray, r.hit.hit ? r.hit.t : 1e30, &result_.rays);
+    if (SameRay(r.ray, ray) && HitCanRecur(scene_, r)) {
+      const SurfaceHit moved = vertex < s_.moved_count ? s_.moved_hits[size_t(vertex)]
+                                                       : MovedHitBefore(scene_, r, &result_.rays);
       if (moved.hit) return moved;
       reused_ = true;
       return r.hit;
@@ -346,9 +366,8 @@ SurfaceHit GradientWalk::TraceBase(int vertex, const Ray& ray) {
 }
 
 // Whether the segment is unoccluded, for the shadow ray of a replay at
-// vertex `bounce`. Where it is the recorded one: if it was unoccluded, only
-// a moved object can block it now; if it was occluded, it still is where no
-// object moved (the record does not say which object blocked it).
+// vertex `bounce`: where it is the recorded one, ShadowUnoccluded's answer
+// (Recurs' where it asked).
 bool GradientWalk::ReplayVisible(int bounce, const Vec3& from, const Vec3& to) {
   if (bounce < replay_->count) {
     const RecordedBounce& r = replay_->bounces[size_t(bounce)];
@@ -356,8 +375,7 @@ bool GradientWalk::ReplayVisible(int bounce, const Vec3& from, const Vec3& to) {
       if (bounce < s_.shadow_count && s_.shadow_visible[size_t(bounce)] >= 0) {
         return s_.shadow_visible[size_t(bounce)] != 0;
       }
-      if (r.shadow_unoccluded) return scene_.VisibleAmongMoved(from, to, &result_.rays);
-      if (!scene_.has_moved_objects()) return false;
+      return ShadowUnoccluded(scene_, r, &result_.rays);
     }
   }
   ++result_.rays;
@@ -848,9 +866,8 @@ bool Recurs(const EmbreeScene& next,
   }
   for (int b = 0; b < record.count; ++b) {
     const RecordedBounce& r = record.bounces[size_t(b)];
-    if (r.hit.hit && !next.unchanged(r.hit.object)) return false;
-    const SurfaceHit& moved = s.moved_hits[size_t(b)] =
-        next.IntersectMoved(r.ray, r.hit.hit ? r.hit.t : 1e30, queries);
+    if (!HitCanRecur(next, r)) return false;
+    const SurfaceHit& moved = s.moved_hits[size_t(b)] = MovedHitBefore(next, r, queries);
     s.moved_count = b + 1;
     if (moved.hit) return false;
     s.shadow_visible[size_t(b)] = -1;
@@ -858,13 +875,7 @@ bool Recurs(const EmbreeScene& next,
     // The replay's own condition for its shadow ray (NextEventEstimation).
     const LightConnection& c = r.light;
     if (r.shadow_traced && c.above && c.cos_z > 0 && c.f.MaxComponent() > 0) {
-      bool visible = false;
-      if (r.shadow_unoccluded) {
-        visible = next.VisibleAmongMoved(r.shadow_from, r.shadow_to, queries);
-      } else if (next.has_moved_objects()) {
-        ++*queries;
-        visible = next.Visible(r.shadow_from, r.shadow_to);
-      }
+      const bool visible = ShadowUnoccluded(next, r, queries);
       s.shadow_visible[size_t(b)] = visible ? 1 : 0;
       if (visible != r.shadow_unoccluded) return false;
     }
