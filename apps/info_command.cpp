@@ -82,61 +82,68 @@ std::string Describe(const nlohmann::json& j) {
   return text;
 }
 
+// One file's report: its header, the layers tgpt reads under the layer
+// map's names, the channels they leave unread, attributes and value ranges.
+Status DescribeFile(const std::string& file, const InfoArgs& args, nlohmann::json* out) {
+  FrameHeader header;
+  FrameBuffers frame;
+  Status status = ReadFrameHeader(file, &header);
+  if (status.ok() && !args.no_stats) status = ReadFrame(file, &frame);
+  LayerMap map;
+  if (status.ok()) status = LayerMap::ForFile(file, header, args.layers, &map);
+  FrameHeader mapped = header;
+  if (status.ok()) status = map.MapHeader(file, &mapped);
+  if (!status.ok()) return status;
+  nlohmann::json& j = *out;
+  j["file"] = file;
+  j["width"] = header.width;
+  j["height"] = header.height;
+  j["compression"] = header.compression;
+  j["channels"] = header.channels;
+  j["layers"] = nlohmann::json::array();
+  std::vector<std::string> used;  // the file's channels that the layers read
+  for (Layer layer : mapped.Layers()) {
+    j["layers"].push_back(std::string(LayerName(layer)));
+    for (std::string_view c : LayerChannels(layer)) {
+      auto it = map.sources().find(c);
+      used.push_back(it == map.sources().end() ? std::string(c) : it->second.channel);
+    }
+  }
+  if (!map.is_identity()) {
+    j["read_as"] = map.description();
+    j["layer_map"] = map.DescribeLayers();
+  }
+  j["other_channels"] = nlohmann::json::array();
+  for (const std::string& c : header.channels) {
+    if (std::find(used.begin(), used.end(), c) == used.end()) j["other_channels"].push_back(c);
+  }
+  nlohmann::json attributes = MetadataJson(header.metadata);
+  for (const auto& [name, value] : header.other_attributes) attributes[name] = value;
+  j["attributes"] = attributes;
+  if (!args.no_stats) {
+    j["stats"] = nlohmann::json::array();
+    for (const ChannelStats& s : ComputeChannelStats(frame)) {
+      j["stats"].push_back({{"channel", s.channel},
+                            {"min", s.min},
+                            {"max", s.max},
+                            {"mean", s.mean},
+                            {"nan", s.nan_count},
+                            {"inf", s.inf_count}});
+    }
+  }
+  return Status::Ok();
+}
+
 int RunInfo(const InfoArgs& args) {
   if (Status s = CheckJsonPath(args.json, args.files, {}); !s.ok()) return ReportError(s);
   nlohmann::json all = nlohmann::json::array();
   int failures = 0;
   for (const std::string& file : args.files) {
-    FrameHeader header;
-    FrameBuffers frame;
-    Status status = ReadFrameHeader(file, &header);
-    if (status.ok() && !args.no_stats) status = ReadFrame(file, &frame);
-    // How tgpt reads the file: its layers under the layer map's names.
-    LayerMap map;
-    if (status.ok()) status = LayerMap::ForFile(file, header, args.layers, &map);
-    FrameHeader mapped = header;
-    if (status.ok()) status = map.MapHeader(file, &mapped);
-    if (!status.ok()) {
-      ReportError(status);
+    nlohmann::json j;
+    if (Status s = DescribeFile(file, args, &j); !s.ok()) {
+      ReportError(s);  // the other files are still described
       ++failures;
       continue;
-    }
-    nlohmann::json j;
-    j["file"] = file;
-    j["width"] = header.width;
-    j["height"] = header.height;
-    j["compression"] = header.compression;
-    j["channels"] = header.channels;
-    j["layers"] = nlohmann::json::array();
-    std::vector<std::string> used;  // the file's channels that the layers read
-    for (Layer layer : mapped.Layers()) {
-      j["layers"].push_back(std::string(LayerName(layer)));
-      for (std::string_view c : LayerChannels(layer)) {
-        auto it = map.sources().find(c);
-        used.push_back(it == map.sources().end() ? std::string(c) : it->second.channel);
-      }
-    }
-    if (!map.is_identity()) {
-      j["read_as"] = map.description();
-      j["layer_map"] = map.DescribeLayers();
-    }
-    j["other_channels"] = nlohmann::json::array();
-    for (const std::string& c : header.channels) {
-      if (std::find(used.begin(), used.end(), c) == used.end()) j["other_channels"].push_back(c);
-    }
-    nlohmann::json attributes = MetadataJson(header.metadata);
-    for (const auto& [name, value] : header.other_attributes) attributes[name] = value;
-    j["attributes"] = attributes;
-    if (!args.no_stats) {
-      j["stats"] = nlohmann::json::array();
-      for (const ChannelStats& s : ComputeChannelStats(frame)) {
-        j["stats"].push_back({{"channel", s.channel},
-                              {"min", s.min},
-                              {"max", s.max},
-                              {"mean", s.mean},
-                              {"nan", s.nan_count},
-                              {"inf", s.inf_count}});
-      }
     }
     if (args.json.empty()) std::cout << Describe(j);
     all.push_back(std::move(j));

@@ -28,6 +28,36 @@ std::vector<std::string> Split(const std::string& s) {
   return parts;
 }
 
+// Opens every pattern's colour for the frames of the first (--frames, or all
+// on disk), all of one size, since the panels are laid side by side.
+Status OpenInputs(const std::vector<std::string>& patterns,
+                  const std::string& frames_arg,
+                  std::vector<FrameSequence>* inputs,
+                  std::vector<int>* frames) {
+  inputs->clear();
+  inputs->resize(patterns.size());
+  for (size_t i = 0; i < patterns.size(); ++i) {
+    SequencePattern p;
+    if (Status s = SequencePattern::Parse(patterns[i], &p); !s.ok()) return s;
+    if (i == 0) {
+      if (Status s = ResolveFrames(p, frames_arg, frames); !s.ok()) return s;
+    }
+    FrameSequence& in = (*inputs)[i];
+    if (Status s = FrameSequence::Open(p, *frames, {Layer::kColor}, &in); !s.ok()) return s;
+    const FrameSequence& first = (*inputs)[0];
+    if (in.width() != first.width() || in.height() != first.height()) {
+      return Errorf("{}: size {}x{} differs from {}'s {}x{}",
+                    in.path(0),
+                    in.width(),
+                    in.height(),
+                    first.path(0),
+                    first.width(),
+                    first.height());
+    }
+  }
+  return Status::Ok();
+}
+
 int RunVideo(const VideoArgs& a) {
   Tonemap tonemap;
   if (!ParseTonemap(a.tonemap, &tonemap))
@@ -44,26 +74,9 @@ int RunVideo(const VideoArgs& a) {
     return ReportError(
         Errorf("--labels has {} labels for {} inputs", labels.size(), patterns.size()));
   }
-  std::vector<FrameSequence> inputs(patterns.size());
+  std::vector<FrameSequence> inputs;
   std::vector<int> frames;
-  for (size_t i = 0; i < patterns.size(); ++i) {
-    SequencePattern p;
-    if (Status s = SequencePattern::Parse(patterns[i], &p); !s.ok()) return ReportError(s);
-    if (i == 0) {
-      if (Status s = ResolveFrames(p, a.frames, &frames); !s.ok()) return ReportError(s);
-    }
-    if (Status s = FrameSequence::Open(p, frames, {Layer::kColor}, &inputs[i]); !s.ok())
-      return ReportError(s);
-    if (inputs[i].width() != inputs[0].width() || inputs[i].height() != inputs[0].height()) {
-      return ReportError(Errorf("{}: size {}x{} differs from {}'s {}x{}",
-                                inputs[i].path(0),
-                                inputs[i].width(),
-                                inputs[i].height(),
-                                inputs[0].path(0),
-                                inputs[0].width(),
-                                inputs[0].height()));
-    }
-  }
+  if (Status s = OpenInputs(patterns, a.frames, &inputs, &frames); !s.ok()) return ReportError(s);
   std::vector<std::string> read;
   for (const FrameSequence& s : inputs) read.insert(read.end(), s.paths().begin(), s.paths().end());
   if (Status s = CheckOutputsAreNotInputs(read, {a.out}); !s.ok()) return ReportError(s);

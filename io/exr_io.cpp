@@ -45,6 +45,34 @@ constexpr const char* kAttrGradients = "tgpt:gradients";
 constexpr const char* kAttrPrimal = "tgpt:primal";
 constexpr const char* kAttrDtMotion = "tgpt:dtMotion";
 
+// The typed integer and string attributes, each with the FrameMetadata field
+// it is read into and written from (TakeAttribute, InsertMetadata).
+struct IntField {
+  const char* name;
+  std::optional<int> FrameMetadata::*field;
+};
+struct StringField {
+  const char* name;
+  std::optional<std::string> FrameMetadata::*field;
+};
+constexpr IntField kIntFields[] = {
+    {kAttrFormatVersion, &FrameMetadata::format_version},
+    {kAttrFrame, &FrameMetadata::frame},
+    {kAttrSpp, &FrameMetadata::spp},
+    {kAttrAuxSpp, &FrameMetadata::aux_spp},
+    {kAttrSeed, &FrameMetadata::seed},
+    {kAttrWindow, &FrameMetadata::window},
+};
+constexpr StringField kStringFields[] = {
+    {kAttrScene, &FrameMetadata::scene},
+    {kAttrMode, &FrameMetadata::mode},
+    {kAttrMotionConvention, &FrameMetadata::motion_convention},
+    {kAttrReconstruction, &FrameMetadata::reconstruction},
+    {kAttrGradients, &FrameMetadata::gradients},
+    {kAttrPrimal, &FrameMetadata::primal},
+    {kAttrDtMotion, &FrameMetadata::dt_motion},
+};
+
 const char* CompressionName(exr_compression_t c) {
   switch (c) {
     case EXR_COMPRESSION_NONE:
@@ -160,40 +188,16 @@ void TakeAttribute(const exr_attribute_t& a, FrameHeader* header) {
   };
   bool typed = false;
   if (a.type == EXR_ATTR_INT) {
-    typed = true;
-    if (name == kAttrFormatVersion) {
-      m.format_version = a.i;
-    } else if (name == kAttrFrame) {
-      m.frame = a.i;
-    } else if (name == kAttrSpp) {
-      m.spp = a.i;
-    } else if (name == kAttrAuxSpp) {
-      m.aux_spp = a.i;
-    } else if (name == kAttrSeed) {
-      m.seed = a.i;
-    } else if (name == kAttrWindow) {
-      m.window = a.i;
-    } else {
-      typed = false;
+    for (const IntField& f : kIntFields) {
+      if (name != f.name) continue;
+      m.*f.field = a.i;
+      typed = true;
     }
   } else if (a.type == EXR_ATTR_STRING) {
-    typed = true;
-    if (name == kAttrScene) {
-      m.scene = Printable(a);
-    } else if (name == kAttrMode) {
-      m.mode = Printable(a);
-    } else if (name == kAttrMotionConvention) {
-      m.motion_convention = Printable(a);
-    } else if (name == kAttrReconstruction) {
-      m.reconstruction = Printable(a);
-    } else if (name == kAttrGradients) {
-      m.gradients = Printable(a);
-    } else if (name == kAttrPrimal) {
-      m.primal = Printable(a);
-    } else if (name == kAttrDtMotion) {
-      m.dt_motion = Printable(a);
-    } else {
-      typed = false;
+    for (const StringField& f : kStringFields) {
+      if (name != f.name) continue;
+      m.*f.field = Printable(a);
+      typed = true;
     }
   } else if (name == kAttrWorldToCamera) {
     typed = as_matrix(&m.world_to_camera);
@@ -447,21 +451,20 @@ namespace {
 // format version and the motion convention always, the rest where set.
 void InsertMetadata(const FrameMetadata& m, Imf::Header* out) {
   Imf::Header& header = *out;
-  header.insert(kAttrFormatVersion,
-                Imf::IntAttribute(m.format_version.value_or(FrameMetadata::kCurrentFormatVersion)));
-  if (m.frame) header.insert(kAttrFrame, Imf::IntAttribute(*m.frame));
-  if (m.spp) header.insert(kAttrSpp, Imf::IntAttribute(*m.spp));
-  if (m.aux_spp) header.insert(kAttrAuxSpp, Imf::IntAttribute(*m.aux_spp));
-  if (m.seed) header.insert(kAttrSeed, Imf::IntAttribute(*m.seed));
-  if (m.scene) header.insert(kAttrScene, Imf::StringAttribute(*m.scene));
-  if (m.mode) header.insert(kAttrMode, Imf::StringAttribute(*m.mode));
-  if (m.reconstruction) {
-    header.insert(kAttrReconstruction, Imf::StringAttribute(*m.reconstruction));
+  for (const IntField& f : kIntFields) {
+    if (const std::optional<int>& v = m.*f.field) header.insert(f.name, Imf::IntAttribute(*v));
   }
-  if (m.window) header.insert(kAttrWindow, Imf::IntAttribute(*m.window));
-  if (m.gradients) header.insert(kAttrGradients, Imf::StringAttribute(*m.gradients));
-  if (m.primal) header.insert(kAttrPrimal, Imf::StringAttribute(*m.primal));
-  if (m.dt_motion) header.insert(kAttrDtMotion, Imf::StringAttribute(*m.dt_motion));
+  for (const StringField& f : kStringFields) {
+    if (const std::optional<std::string>& v = m.*f.field) {
+      header.insert(f.name, Imf::StringAttribute(*v));
+    }
+  }
+  if (!m.format_version) {
+    header.insert(kAttrFormatVersion, Imf::IntAttribute(FrameMetadata::kCurrentFormatVersion));
+  }
+  if (!m.motion_convention) {
+    header.insert(kAttrMotionConvention, Imf::StringAttribute(std::string(kMotionConvention)));
+  }
   auto matrix = [](const std::array<float, 16>& v) {
     return Imf::M44fAttribute(Imath::M44f(v[0],
                                           v[1],
@@ -482,8 +485,6 @@ void InsertMetadata(const FrameMetadata& m, Imf::Header* out) {
   };
   if (m.world_to_camera) header.insert(kAttrWorldToCamera, matrix(*m.world_to_camera));
   if (m.world_to_ndc) header.insert(kAttrWorldToNdc, matrix(*m.world_to_ndc));
-  header.insert(kAttrMotionConvention,
-                Imf::StringAttribute(m.motion_convention.value_or(std::string(kMotionConvention))));
 }
 
 }  // namespace

@@ -582,11 +582,11 @@ py::list ListArg(py::handle value, const std::string& what) {
   return py::list(py::reinterpret_borrow<py::iterable>(value));
 }
 
-py::tuple SolvePy(py::handle frames_arg, py::handle metadata_arg, const py::kwargs& kwargs) {
+// solve's frames: each dict as a frame, with its metadata dict when given.
+std::vector<FrameBuffers> FramesArg(py::handle frames_arg, py::handle metadata_arg) {
   const py::list frames_in = ListArg(frames_arg, "frames");
   const std::optional<py::list> metadata =
       metadata_arg.is_none() ? std::nullopt : std::optional(ListArg(metadata_arg, "metadata"));
-  const Options opts = ParseKwargs(kwargs, {"window", "step", "sanitize", "layers"});
   std::vector<FrameBuffers> frames;
   for (size_t k = 0; k < frames_in.size(); ++k) {
     const std::string what = fmt::format("frame {}", k);
@@ -599,6 +599,56 @@ py::tuple SolvePy(py::handle frames_arg, py::handle metadata_arg, const py::kwar
   if (metadata && metadata->size() != frames.size()) {
     throw PyError{fmt::format("solve: {} frames, {} metadata", frames.size(), metadata->size())};
   }
+  return frames;
+}
+
+// The very-direct split: the solve is for C - E, and E is added back to its
+// answer, as the CLI does (tgpt:gradients = "radiance - emitted" in the
+// metadata). The emitted layer of each frame that splits; empty otherwise.
+std::vector<FrameBuffers> EmittedToAddBack(const std::vector<FrameBuffers>& frames) {
+  std::vector<FrameBuffers> kept(frames.size());
+  for (size_t k = 0; k < frames.size(); ++k) {
+    if (!SplitsEmitted(frames[k].metadata(), frames[k].HasLayer(Layer::kEmitted))) continue;
+    kept[k] = FrameBuffers(frames[k].width(), frames[k].height());
+    for (std::string_view c : LayerChannels(Layer::kEmitted)) {
+      std::span<const float> src = frames[k].Channel(c);
+      std::span<float> dst = kept[k].AddChannel(std::string(c));
+      std::copy(src.begin(), src.end(), dst.begin());
+    }
+  }
+  return kept;
+}
+
+// The answer's frames as [{R, G, B}] of (h, w) arrays, each plus its emitted
+// layer where the frame was split.
+py::list SolutionToPython(const ReconstructResult& result,
+                          const std::vector<FrameBuffers>& emitted,
+                          int w,
+                          int h) {
+  const size_t n = size_t(w) * h;
+  py::list out;
+  const char* names[3] = {"R", "G", "B"};
+  for (size_t k = 0; k < emitted.size(); ++k) {
+    py::dict d;
+    for (int c = 0; c < 3; ++c) {
+      py::array_t<float> a({h, w});
+      const float* src = result.channels[size_t(c)].data() + k * n;
+      std::copy(src, src + n, a.mutable_data());
+      if (emitted[k].HasLayer(Layer::kEmitted)) {
+        const float* e = emitted[k].LayerPlanes(Layer::kEmitted)[size_t(c)].data();
+        float* x = a.mutable_data();
+        for (size_t i = 0; i < n; ++i) x[i] += e[i];
+      }
+      d[names[c]] = a;
+    }
+    out.append(d);
+  }
+  return out;
+}
+
+py::tuple SolvePy(py::handle frames_arg, py::handle metadata_arg, const py::kwargs& kwargs) {
+  std::vector<FrameBuffers> frames = FramesArg(frames_arg, metadata_arg);
+  const Options opts = ParseKwargs(kwargs, {"window", "step", "sanitize", "layers"});
   SequenceOptions options = opts.Make();
   nlohmann::json report;
   if (opts.by_default()) {
@@ -611,49 +661,20 @@ py::tuple SolvePy(py::handle frames_arg, py::handle metadata_arg, const py::kwar
         "solve: several frames need temporal=True (one window); solve frames one by one "
         "otherwise"};
   }
-  // The very-direct split: the solve is for C - E; E is added back below,
-  // as the CLI does (tgpt:gradients = "radiance - emitted" in the metadata).
-  std::vector<FrameBuffers> kept_emitted(frames.size());
-  for (size_t k = 0; k < frames.size(); ++k) {
-    if (!SplitsEmitted(frames[k].metadata(), frames[k].HasLayer(Layer::kEmitted))) continue;
-    kept_emitted[k] = FrameBuffers(frames[k].width(), frames[k].height());
-    for (std::string_view c : LayerChannels(Layer::kEmitted)) {
-      std::span<const float> src = frames[k].Channel(c);
-      std::span<float> dst = kept_emitted[k].AddChannel(std::string(c));
-      std::copy(src.begin(), src.end(), dst.begin());
-    }
-  }
-  ReconstructResult result;
+  // One per frame, so it also counts the answer's frames: the solve may
+  // empty `frames`.
+  const std::vector<FrameBuffers> emitted = EmittedToAddBack(frames);
   const int w = frames[0].width(), h = frames[0].height();
-  const size_t n = size_t(w) * h;
-  // The solve releases the GIL and may empty `frames` (another thread may
-  // grow the caller's list meanwhile, but frames_in is a copy): the answer
-  // has count frames.
-  const size_t count = frames.size();
+  ReconstructResult result;
   {
+    // The GIL is released: another thread may grow the caller's list
+    // meanwhile, but `frames` is a copy of it.
     py::gil_scoped_release release;
     ThrowIfError(SequenceReconstructor::SolveFrames(options, &frames, &result));
   }
   report.update(ResultJson(result));
   report["configuration"] = options.Fingerprint();
-  py::list out;
-  const char* names[3] = {"R", "G", "B"};
-  for (size_t k = 0; k < count; ++k) {
-    py::dict d;
-    for (int c = 0; c < 3; ++c) {
-      py::array_t<float> a({h, w});
-      const float* src = result.channels[size_t(c)].data() + k * n;
-      std::copy(src, src + n, a.mutable_data());
-      if (kept_emitted[k].HasLayer(Layer::kEmitted)) {
-        const float* e = kept_emitted[k].LayerPlanes(Layer::kEmitted)[size_t(c)].data();
-        float* x = a.mutable_data();
-        for (size_t i = 0; i < n; ++i) x[i] += e[i];
-      }
-      d[names[c]] = a;
-    }
-    out.append(d);
-  }
-  return py::make_tuple(out, ToPython(report));
+  return py::make_tuple(SolutionToPython(result, emitted, w, h), ToPython(report));
 }
 
 // metrics(reference, test): one frame each (dicts), or equal-length lists
@@ -698,14 +719,8 @@ py::object MetricsPy(const py::object& reference, const py::object& test) {
   return ToPython(j);
 }
 
-}  // namespace
-}  // namespace tgpt
-
-PYBIND11_MODULE(tgpt, m) {
-  using namespace tgpt;
-  m.doc() =
-      "tgpt: temporal gradient-domain reconstruction. Frames are dicts of (H, W) float32 numpy "
-      "arrays keyed by channel name (docs/format.md); errors raise tgpt.Error.";
+// tgpt.Error, and the translator that raises it for a PyError.
+void RegisterError(py::module_& m) {
   static py::exception<PyError> error(m, "Error", PyExc_RuntimeError);
   g_error = error.ptr();
   py::register_exception_translator([](std::exception_ptr p) {
@@ -721,6 +736,17 @@ PYBIND11_MODULE(tgpt, m) {
       }
     }
   });
+}
+
+}  // namespace
+}  // namespace tgpt
+
+PYBIND11_MODULE(tgpt, m) {
+  using namespace tgpt;
+  m.doc() =
+      "tgpt: temporal gradient-domain reconstruction. Frames are dicts of (H, W) float32 numpy "
+      "arrays keyed by channel name (docs/format.md); errors raise tgpt.Error.";
+  RegisterError(m);
   m.def("read_frame",
         &ReadFramePy,
         py::arg("path"),

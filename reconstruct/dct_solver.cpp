@@ -319,59 +319,69 @@ void DctSolver::ApplyInverse(const float* rhs, float* x) {
   }
 }
 
+// The DC coefficient of the exact answer is sum(C) / sqrt(N) whatever the
+// data weight: the gradient part of the rhs sums to 0, so dividing its
+// rounding error by a tiny data weight would only add noise. With coupled
+// frames the same holds over the whole volume.
+namespace {
+double DcCoefficient(std::span<const float> b, int64_t begin, int64_t end) {
+  double s = 0;
+  for (int64_t i = begin; i < end; ++i) s += b[size_t(i)];
+  return s / std::sqrt(double(end - begin));
+}
+}  // namespace
+
+void DctSolver::SolveCoupled(std::span<const float> b, float* x) {
+  const int w = op_->width(), h = op_->height();
+  const int64_t n = op_->pixels_per_frame();
+  const int frames = op_->frames();
+  for (int k = 0; k < frames; ++k) {
+    LoadPlane(rhs_.data() + k * n, &scratch_planes_->work);
+    Transform(*scratch_planes_, scratch_planes_->work, false);
+    StorePlane(scratch_planes_->work, volume_.data() + k * n);
+  }
+  TransformFrames(&volume_, false);
+  for (int k = 0; k < frames; ++k) {
+    const double lt = dt_w2_ * (2.0 - 2.0 * std::cos(std::numbers::pi * k / frames));
+    for (int y = 0; y < h; ++y) {
+      for (int xx = 0; xx < w; ++xx) {
+        double& v = volume_[size_t(k * n + int64_t(y) * w + xx)];
+        const double ev = Eigen(xx, y) + lt;
+        v = ev > 0 ? v / ev : 0.0;
+      }
+    }
+  }
+  volume_[0] = DcCoefficient(b, 0, op_->unknowns());
+  TransformFrames(&volume_, true);
+  for (int k = 0; k < frames; ++k) {
+    LoadPlane(volume_.data() + k * n, &scratch_planes_->work);
+    Transform(*scratch_planes_, scratch_planes_->work, true);
+    StorePlane(scratch_planes_->work, x + k * n);
+  }
+}
+
+void DctSolver::SolveFrames(std::span<const float> b, float* x) {
+  const int64_t n = op_->pixels_per_frame();
+  for (int k = 0; k < op_->frames(); ++k) {
+    LoadPlane(rhs_.data() + k * n, &scratch_planes_->work);
+    Transform(*scratch_planes_, scratch_planes_->work, false);
+    DivideByEigenvalues<double>(lx_, ly_, 0.0, &scratch_planes_->work);
+    scratch_planes_->work.at<double>(0, 0) = DcCoefficient(b, k * n, (k + 1) * n);
+    Transform(*scratch_planes_, scratch_planes_->work, true);
+    StorePlane(scratch_planes_->work, x + k * n);
+  }
+}
+
 SolverSummary DctSolver::Solve(SystemView system, float* x) {
   const Stopwatch stopwatch;
   SolverSummary summary;
   summary.solver = "dct";
-  const int w = op_->width(), h = op_->height();
-  const int64_t n = op_->pixels_per_frame();
-  const int frames = op_->frames();
-  scratch_planes_->work.create(h, w, CV_64F);
+  scratch_planes_->work.create(op_->height(), op_->width(), CV_64F);
   NormalRhs(*op_, system, rhs_.data());
-  // The DC coefficient of the exact answer is sum(C) / sqrt(N) whatever the
-  // data weight: the gradient part of the rhs sums to 0, so dividing its
-  // rounding error by a tiny data weight would only add noise. With coupled
-  // frames the same holds over the whole volume.
-  auto sum_c = [&](int64_t begin, int64_t end) {
-    double s = 0;
-    for (int64_t i = begin; i < end; ++i) s += system.b[size_t(i)];
-    return s;
-  };
   if (dt_w2_ > 0) {
-    for (int k = 0; k < frames; ++k) {
-      LoadPlane(rhs_.data() + k * n, &scratch_planes_->work);
-      Transform(*scratch_planes_, scratch_planes_->work, false);
-      StorePlane(scratch_planes_->work, volume_.data() + k * n);
-    }
-    TransformFrames(&volume_, false);
-    for (int k = 0; k < frames; ++k) {
-      const double lt = dt_w2_ * (2.0 - 2.0 * std::cos(std::numbers::pi * k / frames));
-      for (int y = 0; y < h; ++y) {
-        for (int xx = 0; xx < w; ++xx) {
-          double& v = volume_[size_t(k * n + int64_t(y) * w + xx)];
-          const double ev = Eigen(xx, y) + lt;
-          v = ev > 0 ? v / ev : 0.0;
-        }
-      }
-    }
-    volume_[0] = sum_c(0, op_->unknowns()) / std::sqrt(double(op_->unknowns()));
-    TransformFrames(&volume_, true);
-    for (int k = 0; k < frames; ++k) {
-      LoadPlane(volume_.data() + k * n, &scratch_planes_->work);
-      Transform(*scratch_planes_, scratch_planes_->work, true);
-      float* out = x + k * n;
-      StorePlane(scratch_planes_->work, out);
-    }
+    SolveCoupled(system.b, x);
   } else {
-    for (int k = 0; k < frames; ++k) {
-      LoadPlane(rhs_.data() + k * n, &scratch_planes_->work);
-      Transform(*scratch_planes_, scratch_planes_->work, false);
-      DivideByEigenvalues<double>(lx_, ly_, 0.0, &scratch_planes_->work);
-      scratch_planes_->work.at<double>(0, 0) = sum_c(k * n, (k + 1) * n) / std::sqrt(double(n));
-      Transform(*scratch_planes_, scratch_planes_->work, true);
-      float* out = x + k * n;
-      StorePlane(scratch_planes_->work, out);
-    }
+    SolveFrames(system.b, x);
   }
   summary.iterations = 0;
   if (diagnostics_) {

@@ -16,6 +16,7 @@
 #pragma once
 
 #include <memory>
+#include <span>
 #include <vector>
 
 #include "reconstruct/poisson_operator.h"
@@ -76,6 +77,10 @@ class DctSolver {
  private:
   // The diagnostics' scratch (Solve's normal-equation residual and objective).
   void AllocateDiagnostics();
+  // Solve's two cases, from the normal rhs in rhs_ and the colours b (for the
+  // DC term): the 3D DCT of coupled frames, and each frame's own 2D DCT.
+  void SolveCoupled(std::span<const float> b, float* x);
+  void SolveFrames(std::span<const float> b, float* x);
   // The 1D DCT along the frame axis of K planes (in place), for the 3D solve.
   void TransformFrames(std::vector<double>* volume, bool inverse);
 

@@ -21,12 +21,12 @@ constexpr int kCoarsestSweeps = 30;
 }  // namespace
 
 void MultigridPreconditioner::Compute(const PoissonOperator& op, const float* w2) {
-  const int w = op.width();
-  const int h = op.height() * op.frames();  // frames stacked vertically
-  const int64_t kn = op.unknowns();
-  const int64_t n = op.pixels_per_frame();
-  const int fh = op.height();
-  // Level sizes.
+  AllocateLevels(op.width(), op.height() * op.frames());  // frames stacked vertically
+  FillFinest(op, w2);
+  for (size_t l = 1; l < levels_.size(); ++l) Coarsen(levels_[l - 1], &levels_[l]);
+}
+
+void MultigridPreconditioner::AllocateLevels(int w, int h) {
   std::vector<std::pair<int, int>> sizes = {{w, h}};
   while (int64_t(sizes.back().first) * sizes.back().second > kCoarsest &&
          (sizes.back().first > 1 || sizes.back().second > 1)) {
@@ -42,7 +42,13 @@ void MultigridPreconditioner::Compute(const PoissonOperator& op, const float* w2
       v->assign(cells, 0.0f);
     }
   }
-  // Finest level from the operator's blocks.
+}
+
+void MultigridPreconditioner::FillFinest(const PoissonOperator& op, const float* w2) {
+  const int w = op.width();
+  const int fh = op.height();
+  const int64_t kn = op.unknowns();
+  const int64_t n = op.pixels_per_frame();
   Level& fine = levels_[0];
   const float* wd = w2;
   const float* wx = w2 + kn;
@@ -63,35 +69,34 @@ void MultigridPreconditioner::Compute(const PoissonOperator& op, const float* w2
       fine.ey[size_t(i)] = yy + 1 < fh ? wy[i] : 0.0f;  // no edge between frames
     }
   });
-  // Galerkin coarsening with 2 x 2 aggregates.
-  for (size_t l = 1; l < levels_.size(); ++l) {
-    const Level& f = levels_[l - 1];
-    Level& c = levels_[l];
-    ParallelFor(c.h, 1, [&](int64_t b, int64_t e) {
-      for (int64_t cy = b; cy < e; ++cy) {
-        for (int cx = 0; cx < c.w; ++cx) {
-          float d = 0, ex = 0, ey = 0;
-          for (int dy = 0; dy < 2; ++dy) {
-            const int fy = int(2 * cy) + dy;
-            if (fy >= f.h) continue;
-            for (int dx = 0; dx < 2; ++dx) {
-              const int fx = 2 * cx + dx;
-              if (fx >= f.w) continue;
-              const size_t i = size_t(fy) * f.w + fx;
-              d += f.d[i];
-              // Fine edges leaving the aggregate to the right and below.
-              if (dx == 1 || fx + 1 == f.w) ex += (fx + 1 < f.w) ? f.ex[i] : 0.0f;
-              if (dy == 1 || fy + 1 == f.h) ey += (fy + 1 < f.h) ? f.ey[i] : 0.0f;
-            }
+}
+
+void MultigridPreconditioner::Coarsen(const Level& f, Level* coarse) {
+  Level& c = *coarse;
+  ParallelFor(c.h, 1, [&](int64_t b, int64_t e) {
+    for (int64_t cy = b; cy < e; ++cy) {
+      for (int cx = 0; cx < c.w; ++cx) {
+        float d = 0, ex = 0, ey = 0;
+        for (int dy = 0; dy < 2; ++dy) {
+          const int fy = int(2 * cy) + dy;
+          if (fy >= f.h) continue;
+          for (int dx = 0; dx < 2; ++dx) {
+            const int fx = 2 * cx + dx;
+            if (fx >= f.w) continue;
+            const size_t i = size_t(fy) * f.w + fx;
+            d += f.d[i];
+            // Fine edges leaving the aggregate to the right and below.
+            if (dx == 1 || fx + 1 == f.w) ex += (fx + 1 < f.w) ? f.ex[i] : 0.0f;
+            if (dy == 1 || fy + 1 == f.h) ey += (fy + 1 < f.h) ? f.ey[i] : 0.0f;
           }
-          const size_t ci = size_t(cy) * c.w + cx;
-          c.d[ci] = d;
-          c.ex[ci] = cx + 1 < c.w ? ex : 0.0f;
-          c.ey[ci] = cy + 1 < c.h ? ey : 0.0f;
         }
+        const size_t ci = size_t(cy) * c.w + cx;
+        c.d[ci] = d;
+        c.ex[ci] = cx + 1 < c.w ? ex : 0.0f;
+        c.ey[ci] = cy + 1 < c.h ? ey : 0.0f;
       }
-    });
-  }
+    }
+  });
 }
 
 // Red-black Gauss-Seidel sweeps; colour (x + y) % 2 == color_first goes first.
