@@ -83,7 +83,8 @@ std::string Describe(const nlohmann::json& j) {
 }
 
 // One file's report: its header, the layers tgpt reads under the layer
-// map's names, the channels they leave unread, attributes and value ranges.
+// map's names, the channels they leave unread, attributes, and value ranges
+// unless --no-stats.
 Status DescribeFile(const std::string& file, const InfoArgs& args, nlohmann::json* out) {
   FrameHeader header;
   FrameBuffers frame;

@@ -192,12 +192,14 @@ void TakeAttribute(const exr_attribute_t& a, FrameHeader* header) {
       if (name != f.name) continue;
       m.*f.field = a.i;
       typed = true;
+      break;
     }
   } else if (a.type == EXR_ATTR_STRING) {
     for (const StringField& f : kStringFields) {
       if (name != f.name) continue;
       m.*f.field = Printable(a);
       typed = true;
+      break;
     }
   } else if (name == kAttrWorldToCamera) {
     typed = as_matrix(&m.world_to_camera);

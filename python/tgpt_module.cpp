@@ -582,11 +582,11 @@ py::list ListArg(py::handle value, const std::string& what) {
   return py::list(py::reinterpret_borrow<py::iterable>(value));
 }
 
-// solve's frames: each dict as a frame, with its metadata dict when given.
-std::vector<FrameBuffers> FramesArg(py::handle frames_arg, py::handle metadata_arg) {
-  const py::list frames_in = ListArg(frames_arg, "frames");
-  const std::optional<py::list> metadata =
-      metadata_arg.is_none() ? std::nullopt : std::optional(ListArg(metadata_arg, "metadata"));
+// solve's frames: each dict of `frames_in` as a frame, with its dict of
+// `metadata` when given. Throws where there are none, or where the two
+// lists' lengths differ.
+std::vector<FrameBuffers> FramesArg(const py::list& frames_in,
+                                    const std::optional<py::list>& metadata) {
   std::vector<FrameBuffers> frames;
   for (size_t k = 0; k < frames_in.size(); ++k) {
     const std::string what = fmt::format("frame {}", k);
@@ -619,8 +619,9 @@ std::vector<FrameBuffers> EmittedToAddBack(const std::vector<FrameBuffers>& fram
   return kept;
 }
 
-// The answer's frames as [{R, G, B}] of (h, w) arrays, each plus its emitted
-// layer where the frame was split.
+// The answer's frames as [{R, G, B}] of (h, w) arrays, one per entry of
+// `emitted` (EmittedToAddBack), each plus its emitted layer where the frame
+// was split.
 py::list SolutionToPython(const ReconstructResult& result,
                           const std::vector<FrameBuffers>& emitted,
                           int w,
@@ -647,8 +648,13 @@ py::list SolutionToPython(const ReconstructResult& result,
 }
 
 py::tuple SolvePy(py::handle frames_arg, py::handle metadata_arg, const py::kwargs& kwargs) {
-  std::vector<FrameBuffers> frames = FramesArg(frames_arg, metadata_arg);
+  // The arguments' kinds and the keywords are checked before any frame is
+  // copied, so that a misspelt option is reported at once.
+  const py::list frames_in = ListArg(frames_arg, "frames");
+  const std::optional<py::list> metadata =
+      metadata_arg.is_none() ? std::nullopt : std::optional(ListArg(metadata_arg, "metadata"));
   const Options opts = ParseKwargs(kwargs, {"window", "step", "sanitize", "layers"});
+  std::vector<FrameBuffers> frames = FramesArg(frames_in, metadata);
   SequenceOptions options = opts.Make();
   nlohmann::json report;
   if (opts.by_default()) {
@@ -674,7 +680,8 @@ py::tuple SolvePy(py::handle frames_arg, py::handle metadata_arg, const py::kwar
   }
   report.update(ResultJson(result));
   report["configuration"] = options.Fingerprint();
-  return py::make_tuple(SolutionToPython(result, emitted, w, h), ToPython(report));
+  py::list out = SolutionToPython(result, emitted, w, h);
+  return py::make_tuple(out, ToPython(report));
 }
 
 // metrics(reference, test): one frame each (dicts), or equal-length lists

@@ -319,16 +319,18 @@ void DctSolver::ApplyInverse(const float* rhs, float* x) {
   }
 }
 
+namespace {
+
 // The DC coefficient of the exact answer is sum(C) / sqrt(N) whatever the
 // data weight: the gradient part of the rhs sums to 0, so dividing its
 // rounding error by a tiny data weight would only add noise. With coupled
 // frames the same holds over the whole volume.
-namespace {
 double DcCoefficient(std::span<const float> b, int64_t begin, int64_t end) {
   double s = 0;
   for (int64_t i = begin; i < end; ++i) s += b[size_t(i)];
   return s / std::sqrt(double(end - begin));
 }
+
 }  // namespace
 
 void DctSolver::SolveCoupled(std::span<const float> b, float* x) {

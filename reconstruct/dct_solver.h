@@ -77,8 +77,9 @@ class DctSolver {
  private:
   // The diagnostics' scratch (Solve's normal-equation residual and objective).
   void AllocateDiagnostics();
-  // Solve's two cases, from the normal rhs in rhs_ and the colours b (for the
-  // DC term): the 3D DCT of coupled frames, and each frame's own 2D DCT.
+  // Solve's two cases, once it has filled rhs_ with the normal equations'
+  // rhs and made scratch_planes_->work: the 3D DCT of coupled frames, and
+  // each frame's own 2D DCT. `b` is the data target C, for the DC term.
   void SolveCoupled(std::span<const float> b, float* x);
   void SolveFrames(std::span<const float> b, float* x);
   // The 1D DCT along the frame axis of K planes (in place), for the 3D solve.

@@ -33,11 +33,12 @@ class MultigridPreconditioner {
     std::vector<float> d, ex, ey;  // diagonal part, edge to the right, edge below
     std::vector<float> u, f, res;
   };
-  // Compute's steps: the levels' sizes and buffers (kept where they fit), the
-  // finest level's weights from the operator, and one Galerkin 2 x 2 step.
+  // Compute's steps: the levels' sizes and zeroed buffers (their capacity
+  // reused), the finest level's weights from the operator, and one Galerkin
+  // 2 x 2 step.
   void AllocateLevels(int w, int h);
   void FillFinest(const PoissonOperator& op, const float* w2);
-  static void Coarsen(const Level& fine, Level* coarse);
+  static void Coarsen(const Level& f, Level* coarse);
   void Smooth(Level& l, int color_first, int sweeps);
   void Cycle(int level);
 

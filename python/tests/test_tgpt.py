@@ -398,6 +398,12 @@ def test_options_and_arrays_are_taken_as_they_are_meant(gpt):
     bad["R"] = frame["R"] + 1j
     with pytest.raises(tgpt.Error, match=r"channel 'R' is complex"):
         tgpt.solve([bad], solver="cg")
+    # The keywords are checked before any frame is read, so that a misspelt
+    # option is what a call with two faults reports.
+    with pytest.raises(tgpt.Error, match=r"unknown option 'colour'"):
+        tgpt.solve([], colour=1)
+    with pytest.raises(tgpt.Error, match=r"unknown option 'colour'"):
+        tgpt.solve([bad], colour=1)
     ref = {c: np.zeros((4, 4), np.float32) for c in "RGB"}
     test = {c: np.full((4, 4), np.inf, np.float32) for c in "RGB"}
     m = tgpt.metrics(ref, test)
