@@ -187,6 +187,52 @@ nlohmann::json ReportHeader(const ReconstructArgs& args,
   return report;
 }
 
+// The input and output patterns, and the input frames to reconstruct.
+Status ParsePatterns(const ReconstructArgs& args,
+                     SequencePattern* in,
+                     SequencePattern* out,
+                     std::vector<int>* frames) {
+  TGPT_RETURN_IF_ERROR(SequencePattern::Parse(args.in, in));
+  TGPT_RETURN_IF_ERROR(SequencePattern::Parse(args.out, out));
+  TGPT_RETURN_IF_ERROR(ResolveFrames(*in, args.frames, frames));
+  if (frames->size() > 1 && out->is_single_file()) {
+    return Errorf(
+        "--out '{}': {} frames need a pattern with %04d or ####", args.out, frames->size());
+  }
+  if (args.solve_window && *args.solve_window < 0) {
+    return Errorf("--solve-window {}: must be >= 0", *args.solve_window);
+  }
+  return Status::Ok();
+}
+
+// Solves (or with --blend reads) each window of the plan, or the one of
+// --solve-window, writes it to --parts when asked, blends it into the frames
+// `sink` takes (not with --solve-window), and adds it to the report.
+Status RunWindows(const ReconstructArgs& args,
+                  const SequenceReconstructor::FrameSink& sink,
+                  SequenceReconstructor* reconstructor,
+                  nlohmann::json* report) {
+  const int first = args.solve_window.value_or(0);
+  const int last = args.solve_window ? first + 1 : int(reconstructor->windows().size());
+  ProgressBar progress("reconstruct", last - first, args.quiet);
+  for (int i = first; i < last; ++i) {
+    WindowSolution solution;
+    Status s = args.blend ? reconstructor->ReadWindow(WindowPath(args.parts, i), i, &solution)
+                          : reconstructor->SolveWindow(i, &solution);
+    if (s.ok() && !args.parts.empty() && !args.blend) {
+      s = reconstructor->WriteWindow(solution, WindowPath(args.parts, i));
+    }
+    if (s.ok() && !args.solve_window) s = reconstructor->Blend(solution, sink);
+    TGPT_RETURN_IF_ERROR(s);
+    if (!solution.sanitized.empty() && !args.quiet)
+      std::fprintf(stderr, "tgpt: %s", solution.sanitized.c_str());
+    (*report)["windows"].push_back(WindowJson(*reconstructor, solution));
+    progress.Update(i - first + 1);
+  }
+  progress.Finish();
+  return Status::Ok();
+}
+
 int RunReconstruct(const ReconstructArgs& args) {
   const Stopwatch stopwatch;
   SequenceOptions options;
@@ -197,17 +243,9 @@ int RunReconstruct(const ReconstructArgs& args) {
   if (Status s = threads.Set(args.threads); !s.ok()) return ReportError(s);
 
   SequencePattern in_pattern, out_pattern;
-  if (Status s = SequencePattern::Parse(args.in, &in_pattern); !s.ok()) return ReportError(s);
-  if (Status s = SequencePattern::Parse(args.out, &out_pattern); !s.ok()) return ReportError(s);
   std::vector<int> frames;
-  if (Status s = ResolveFrames(in_pattern, args.frames, &frames); !s.ok()) return ReportError(s);
-  if (frames.size() > 1 && out_pattern.is_single_file()) {
-    return ReportError(
-        Errorf("--out '{}': {} frames need a pattern with %04d or ####", args.out, frames.size()));
-  }
-  if (args.solve_window && *args.solve_window < 0) {
-    return ReportError(Errorf("--solve-window {}: must be >= 0", *args.solve_window));
-  }
+  if (Status s = ParsePatterns(args, &in_pattern, &out_pattern, &frames); !s.ok())
+    return ReportError(s);
   std::string default_configuration;
   if (Status s =
           ChooseDefaultConfiguration(args, in_pattern, frames, &options, &default_configuration);
@@ -236,24 +274,7 @@ int RunReconstruct(const ReconstructArgs& args) {
                                  {"output", files.outputs[size_t(index)]}});
     return Status::Ok();
   };
-  const int first = args.solve_window.value_or(0);
-  const int last = args.solve_window ? first + 1 : int(reconstructor.windows().size());
-  ProgressBar progress("reconstruct", last - first, args.quiet);
-  for (int i = first; i < last; ++i) {
-    WindowSolution solution;
-    Status s = args.blend ? reconstructor.ReadWindow(WindowPath(args.parts, i), i, &solution)
-                          : reconstructor.SolveWindow(i, &solution);
-    if (s.ok() && !args.parts.empty() && !args.blend) {
-      s = reconstructor.WriteWindow(solution, WindowPath(args.parts, i));
-    }
-    if (s.ok() && !args.solve_window) s = reconstructor.Blend(solution, sink);
-    if (!s.ok()) return ReportError(s);
-    if (!solution.sanitized.empty() && !args.quiet)
-      std::fprintf(stderr, "tgpt: %s", solution.sanitized.c_str());
-    report["windows"].push_back(WindowJson(reconstructor, solution));
-    progress.Update(i - first + 1);
-  }
-  progress.Finish();
+  if (Status s = RunWindows(args, sink, &reconstructor, &report); !s.ok()) return ReportError(s);
   report["seconds"] = stopwatch.Seconds();
   report["memory"] = {{"limit_bytes", options.solver.memory_limit},
                       {"window_estimate_bytes", reconstructor.window_memory_estimate()},

@@ -20,6 +20,41 @@ struct RenderArgs {
   bool quiet = false;
 };
 
+// The --json report's fields that the options decide; the frames and the
+// totals are added as the run goes.
+nlohmann::json ReportHeader(const RenderArgs& a,
+                            const RenderOptions& options,
+                            const SceneDescription& scene) {
+  nlohmann::json report = {{"command", "render"},
+                           {"scene", a.scene},
+                           {"mode", a.render.mode},
+                           {"spp", a.render.spp},
+                           {"aux_spp", a.render.aux_spp},
+                           {"seed", a.render.seed},
+                           // Where dt came from: offsets, replay, or none
+                           // (pt, --no-dt).
+                           {"dt",
+                            options.mode == RenderMode::kGpt && options.temporal_gradients
+                                ? std::string(DtModeName(options.dt))
+                                : std::string("none")},
+                           {"width", scene.width},
+                           {"height", scene.height},
+                           {"frames", nlohmann::json::array()}};
+  if (options.mode == RenderMode::kGpt) report["primal"] = a.render.primal;
+  return report;
+}
+
+// One frame's entry of the --json report.
+nlohmann::json FrameJson(int frame, const std::string& path, const RenderStats& stats) {
+  return {{"frame", frame},
+          {"output", path},
+          {"seconds", stats.seconds},
+          {"paths", stats.paths},
+          {"paths_per_second", stats.paths / std::max(stats.seconds, 1e-9)},
+          {"rays", stats.rays},
+          {"rays_per_second", stats.rays / std::max(stats.seconds, 1e-9)}};
+}
+
 int RunRender(const RenderArgs& a) {
   const Stopwatch start;
   RenderOptions options;
@@ -41,22 +76,7 @@ int RunRender(const RenderArgs& a) {
   for (int f : frames) outputs.push_back(out.Path(f));
   if (Status s = CheckOutputsAreNotInputs(scene.files, outputs); !s.ok()) return ReportError(s);
   if (Status s = CheckJsonPath(a.json, scene.files, outputs); !s.ok()) return ReportError(s);
-  nlohmann::json report = {{"command", "render"},
-                           {"scene", a.scene},
-                           {"mode", a.render.mode},
-                           {"spp", a.render.spp},
-                           {"aux_spp", a.render.aux_spp},
-                           {"seed", a.render.seed},
-                           // Where dt came from: offsets, replay, or none
-                           // (pt, --no-dt).
-                           {"dt",
-                            options.mode == RenderMode::kGpt && options.temporal_gradients
-                                ? std::string(DtModeName(options.dt))
-                                : std::string("none")},
-                           {"width", scene.width},
-                           {"height", scene.height},
-                           {"frames", nlohmann::json::array()}};
-  if (options.mode == RenderMode::kGpt) report["primal"] = a.render.primal;
+  nlohmann::json report = ReportHeader(a, options, scene);
   ProgressBar progress("render", int(frames.size()), a.quiet);
   double render_seconds = 0;
   int64_t paths = 0, rays = 0;
@@ -73,13 +93,7 @@ int RunRender(const RenderArgs& a) {
     render_seconds += stats.seconds;
     paths += stats.paths;
     rays += stats.rays;
-    report["frames"].push_back({{"frame", frames[i]},
-                                {"output", path},
-                                {"seconds", stats.seconds},
-                                {"paths", stats.paths},
-                                {"paths_per_second", stats.paths / std::max(stats.seconds, 1e-9)},
-                                {"rays", stats.rays},
-                                {"rays_per_second", stats.rays / std::max(stats.seconds, 1e-9)}});
+    report["frames"].push_back(FrameJson(frames[i], path, stats));
     progress.Update(int(i) + 1);
   }
   progress.Finish();

@@ -331,6 +331,14 @@ double DcCoefficient(std::span<const float> b, int64_t begin, int64_t end) {
   return s / std::sqrt(double(end - begin));
 }
 
+// A direct solve's verdict: exact, unless it made a NaN or an infinity.
+void Conclude(const float* x, int64_t n, const Stopwatch& stopwatch, SolverSummary* summary) {
+  const bool finite = internal::AllFinite(x, n);
+  summary->termination = finite ? Termination::kConverged : Termination::kFailure;
+  summary->message = finite ? "Exact DCT solve." : "The DCT solve produced non-finite values.";
+  summary->seconds = stopwatch.Seconds();
+}
+
 }  // namespace
 
 void DctSolver::SolveCoupled(std::span<const float> b, float* x) {
@@ -392,10 +400,7 @@ SolverSummary DctSolver::Solve(SystemView system, float* x) {
     summary.final_residual = RelativeNormalResidual(*op_, system, x, &rhs_, &r_, &scratch_);
     summary.objective = L2Objective(*op_, system, x, residuals_.data());
   }
-  const bool finite = internal::AllFinite(x, op_->unknowns());
-  summary.termination = finite ? Termination::kConverged : Termination::kFailure;
-  summary.message = finite ? "Exact DCT solve." : "The DCT solve produced non-finite values.";
-  summary.seconds = stopwatch.Seconds();
+  Conclude(x, op_->unknowns(), stopwatch, &summary);
   return summary;
 }
 
@@ -543,10 +548,7 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
         diagnostics[2] > 0 ? std::sqrt(diagnostics[1] / diagnostics[2]) : std::sqrt(diagnostics[1]);
     summary.objective = diagnostics[0];
   }
-  const bool finite = internal::AllFinite(x, op_->unknowns());
-  summary.termination = finite ? Termination::kConverged : Termination::kFailure;
-  summary.message = finite ? "Exact DCT solve." : "The DCT solve produced non-finite values.";
-  summary.seconds = stopwatch.Seconds();
+  Conclude(x, op_->unknowns(), stopwatch, &summary);
   return summary;
 }
 

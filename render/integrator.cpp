@@ -268,6 +268,15 @@ class GradientWalk {
   double OffsetsCarry(const Vec3& beta_next) const;
   void TraceShiftRays(int bounce, const Ray& next_ray, bool next_first, SurfaceHit* next);
   void FinishShifts(const BsdfSample& bs, const SurfaceHit& next);
+  // What the roulette at `bounce` follows: the largest of what the base
+  // (beta_next) and its live offsets carry on across the bounce weight
+  // `weight`; for a temporal offset, at least what its base path's followed.
+  // A base path keeps it for its temporal offset.
+  double RouletteFollows(int bounce, const Vec3& beta_next, const Vec3& weight);
+  // The base path's step to vertex number `vertex`, reached along `ray` at
+  // `hit` by a segment of pdf `seg_pdf`, after a bounce that ran next-event
+  // estimation or not (`nee_before`); recorded when the path is.
+  void MoveTo(int vertex, const Ray& ray, const SurfaceHit& hit, double seg_pdf, bool nee_before);
   SurfaceHit TraceBase(int vertex, const Ray& ray);
   // In a replay whose current vertex is the recorded one (reused_), that
   // vertex's record; else null.
@@ -481,17 +490,7 @@ bool GradientWalk::Bounce(int bounce) {
   // throughput alone.
   const bool on = bounce + 1 >= options_.rr_depth;
   Roulette roulette(on, on ? sampler_.Get(BounceDimension(bounce, 6)) : 0.0);
-  double ahead =
-      std::max(beta_next.MaxComponent(), OffsetsAhead(std::span(off_.data(), n_), bs.weight));
-  // A temporal offset is cut no harder than its base path was at this
-  // bounce, with the same number: where its path is the base's (unchanged
-  // content) so are its roulette and its weight, and its dt sample is 0.
-  if (temporal_) {
-    if (bounce < s_.roulette_count) ahead = std::max(ahead, s_.roulette[size_t(bounce)]);
-  } else {
-    s_.roulette[size_t(bounce)] = ahead;
-    s_.roulette_count = bounce + 1;
-  }
+  const double ahead = RouletteFollows(bounce, beta_next, bs.weight);
   const bool carries = ahead > 0;
   if (carries && !roulette.Survives(ahead)) return false;
   // From a rough base vertex the offsets may reconnect to the base's next
@@ -519,13 +518,33 @@ bool GradientWalk::Bounce(int bounce) {
   // weights may ignore it: they only need to sum to one over each pair.
   beta_ = roulette.Scale(beta_next);
   for (size_t j = 0; j < n_; ++j) off_[j].beta = roulette.Scale(off_[j].beta);
-  Record(bounce + 1, next_ray, next);
-  previous_ = hit_.point;
-  ray_ = next_ray;
-  hit_ = next;
-  seg_pdf_ = bs.pdf;
-  nee_before_ = nee;
+  MoveTo(bounce + 1, next_ray, next, bs.pdf, nee);
   return true;
+}
+
+double GradientWalk::RouletteFollows(int bounce, const Vec3& beta_next, const Vec3& weight) {
+  double ahead =
+      std::max(beta_next.MaxComponent(), OffsetsAhead(std::span(off_.data(), n_), weight));
+  // A temporal offset is cut no harder than its base path was at this
+  // bounce, with the same number: where its path is the base's (unchanged
+  // content) so are its roulette and its weight, and its dt sample is 0.
+  if (temporal_) {
+    if (bounce < s_.roulette_count) ahead = std::max(ahead, s_.roulette[size_t(bounce)]);
+  } else {
+    s_.roulette[size_t(bounce)] = ahead;
+    s_.roulette_count = bounce + 1;
+  }
+  return ahead;
+}
+
+void GradientWalk::MoveTo(
+    int vertex, const Ray& ray, const SurfaceHit& hit, double seg_pdf, bool nee_before) {
+  Record(vertex, ray, hit);
+  previous_ = hit_.point;
+  ray_ = ray;
+  hit_ = hit;
+  seg_pdf_ = seg_pdf;
+  nee_before_ = nee_before;
 }
 
 // Emission at the vertex (or the environment), weighted against the
