@@ -2,7 +2,7 @@
 """The renderer's speed: paths per second of pt and gpt, and the cost of one
 gpt sample in pt samples, on the shipped scenes.
 
-    python3 bench/render_cost.py BUILD_DIR OUT_DIR [--quick]
+    python3 bench/render_cost.py BUILD_DIR OUT_DIR [--quick] [--instructions]
 
 Each configuration renders frames 5 and 6 as one `tgpt render` process
 and times frame 6 (which has a next frame for dt), as a frame of a
@@ -14,6 +14,18 @@ and tracing; not the EXR write), the median of 5 runs taken round robin. The cos
 between two spp levels divided by the spp difference, so the per-frame
 fixed cost (the next frame's BVH build, the motion rays) is left out; the whole-frame
 ratio at the demo's 4 gpt spp is reported beside it.
+
+With --instructions it counts instructions instead of seconds: each
+configuration renders at 64x64 on one thread under valgrind's cachegrind
+(no cache simulation). Frame 6 within a run is the count of a run of frames
+5-6 less that of a run of frame 5 alone (so the first frame's extra work
+under --dt replay, which traces its own samples that a predecessor would
+have shared, stays out, as in the timing), and the cost of a sample is its
+marginal count from 4 to 12 spp. One run each, since the count is the same
+in every run.
+On a shared VM, whose speed drifts by 10-25% within minutes, this is the
+measure that repeats; it is a proxy, since an instruction of Embree's packet
+kernels and one of the shading code do not take the same time.
 """
 import json
 import os
@@ -21,8 +33,12 @@ import statistics
 import subprocess
 import sys
 
+import re
+import shutil
+
 build, out = sys.argv[1], sys.argv[2]
 quick = "--quick" in sys.argv
+instructions = "--instructions" in sys.argv
 tgpt = os.path.join(build, "tgpt")
 os.makedirs(out, exist_ok=True)
 scenes = ["cornell", "mirror_glass_pan", "thin_bars", "indirect_room", "textured"]
@@ -54,6 +70,52 @@ def pixels(scene):
         s = json.load(f)
     return s["width"] * s["height"]
 
+
+
+
+def instructions_once(scene, args, spp, frames):
+    # One thread: with two, the count would include TBB's waiting.
+    result = subprocess.run(
+        ["valgrind", "--tool=cachegrind", "--cache-sim=no", "--cachegrind-out-file=/dev/null",
+         tgpt, "render", f"data/scenes/{scene}.json", "--frames", frames, "--spp", str(spp),
+         "--width", "64", "--height", "64", "--threads", "1", "--aux-spp", "0",
+         "--out", os.path.join(out, "render_cost.%04d.exr"), "--quiet"] + args,
+        check=True, capture_output=True, text=True)
+    match = re.search(r"I\s+refs:\s+([\d,]+)", result.stderr)
+    if not match:
+        sys.exit(f"render_cost: cachegrind printed no instruction count for {scene} {args}")
+    return int(match.group(1).replace(",", ""))
+
+
+def instruction_table():
+    if shutil.which("valgrind") is None:
+        sys.exit("render_cost: --instructions needs valgrind (apt-get install valgrind)")
+    rows = []
+    low, high = 4, 12
+    for scene in scenes:
+        per_sample = {}
+        for label, args, _, _ in configs:
+            counts = [instructions_once(scene, args, spp, "5-6") - instructions_once(scene, args, spp, "5")
+                      for spp in (low, high)]
+            per_sample[label] = (counts[1] - counts[0]) / (high - low)
+            rows.append({"scene": scene, "config": label, "spp_low": low, "instructions_low": counts[0],
+                         "spp_high": high, "instructions_high": counts[1],
+                         "instructions_per_sample": per_sample[label]})
+        for row in rows:
+            if row["scene"] == scene:
+                row["pt_samples_per_sample"] = row["instructions_per_sample"] / per_sample["pt"]
+    with open(os.path.join(out, "render_instructions.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    print("| scene | render | instructions per sample (frame 6 at 64x64) | pt samples per sample |")
+    print("|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['scene']} | {r['config']} | {r['instructions_per_sample'] / 1e6:.1f} M | "
+              f"{r['pt_samples_per_sample']:.2f} |")
+
+
+if instructions:
+    instruction_table()
+    sys.exit(0)
 
 rows = []
 for scene in scenes:

@@ -47,15 +47,12 @@ constexpr const char* kAttrDtMotion = "tgpt:dtMotion";
 
 // The typed integer and string attributes, each with the FrameMetadata field
 // it is read into and written from (TakeAttribute, InsertMetadata).
-struct IntField {
+template <typename T>
+struct Field {
   const char* name;
-  std::optional<int> FrameMetadata::*field;
+  std::optional<T> FrameMetadata::*field;
 };
-struct StringField {
-  const char* name;
-  std::optional<std::string> FrameMetadata::*field;
-};
-constexpr IntField kIntFields[] = {
+constexpr Field<int> kIntFields[] = {
     {kAttrFormatVersion, &FrameMetadata::format_version},
     {kAttrFrame, &FrameMetadata::frame},
     {kAttrSpp, &FrameMetadata::spp},
@@ -63,7 +60,7 @@ constexpr IntField kIntFields[] = {
     {kAttrSeed, &FrameMetadata::seed},
     {kAttrWindow, &FrameMetadata::window},
 };
-constexpr StringField kStringFields[] = {
+constexpr Field<std::string> kStringFields[] = {
     {kAttrScene, &FrameMetadata::scene},
     {kAttrMode, &FrameMetadata::mode},
     {kAttrMotionConvention, &FrameMetadata::motion_convention},
@@ -188,14 +185,14 @@ void TakeAttribute(const exr_attribute_t& a, FrameHeader* header) {
   };
   bool typed = false;
   if (a.type == EXR_ATTR_INT) {
-    for (const IntField& f : kIntFields) {
+    for (const Field<int>& f : kIntFields) {
       if (name != f.name) continue;
       m.*f.field = a.i;
       typed = true;
       break;
     }
   } else if (a.type == EXR_ATTR_STRING) {
-    for (const StringField& f : kStringFields) {
+    for (const Field<std::string>& f : kStringFields) {
       if (name != f.name) continue;
       m.*f.field = Printable(a);
       typed = true;
@@ -453,10 +450,10 @@ namespace {
 // format version and the motion convention always, the rest where set.
 void InsertMetadata(const FrameMetadata& m, Imf::Header* out) {
   Imf::Header& header = *out;
-  for (const IntField& f : kIntFields) {
+  for (const Field<int>& f : kIntFields) {
     if (const std::optional<int>& v = m.*f.field) header.insert(f.name, Imf::IntAttribute(*v));
   }
-  for (const StringField& f : kStringFields) {
+  for (const Field<std::string>& f : kStringFields) {
     if (const std::optional<std::string>& v = m.*f.field) {
       header.insert(f.name, Imf::StringAttribute(*v));
     }

@@ -6,10 +6,12 @@
 # scene benchmark (every solver against pt at equal time and denoisers) and
 # the temporal L1 aim on its inputs (about 3 minutes), the
 # scaling runs, and the figures (out/bench/figures/, copied to docs/img/).
-# About 3 hours on 2 cores: the scene benchmark about 70 minutes (its
+# About 3.5 hours on 2 cores: the scene benchmark about 70 minutes (its
 # renders, each timed 3 times, and the slow presets), the scaling runs
 # about 60 (to 2048^2 and 32-frame windows), the 720p solver table about 25
-# (one run each of L1L and L1Q at 8 minutes), the renderer's cost about 7;
+# (one run each of L1L and L1Q at 8 minutes), the renderer's cost about 16
+# in seconds and 25 in instructions (cachegrind, the measure that repeats on
+# a shared VM);
 # BENCH_QUICK=1 runs a small subset in a few minutes.
 set -euo pipefail
 build=${1:-build}
@@ -26,6 +28,8 @@ py=python3
 # The PDHG iteration count of the L1 aim (numpy, through the Python module).
 $py bench/l1_first_order.py "$build" out/bench/l1_first_order | tee out/bench/l1_first_order.txt
 python3 bench/render_cost.py "$build" out/bench $quick | tee out/bench/render_cost.md
+python3 bench/render_cost.py "$build" out/bench/instructions --instructions $quick |
+  tee out/bench/render_instructions.md
 python3 bench/scene_bench.py "$build" out/bench/scenes $quick ${REF_FROM:+--ref-from "$REF_FROM"} | tee out/bench/scene_bench.txt
 python3 bench/temporal_l1.py "$build" out/bench/scenes $quick | tee out/bench/temporal_l1.md
 python3 bench/scaling.py "$build" out/bench/scaling $quick | tee out/bench/scaling.md

@@ -10,7 +10,7 @@ packages=(
   libeigen3-dev libceres-dev libopencv-dev libopencv-contrib-dev libembree-dev libtbb-dev
   libcli11-dev libfmt-dev nlohmann-json3-dev libtinyobjloader-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  ffmpeg python3-matplotlib
+  ffmpeg python3-matplotlib valgrind
   pybind11-dev python3-dev python3-numpy python3-pytest
   slurm-wlm munge
 )
