@@ -187,7 +187,8 @@ nlohmann::json ReportHeader(const ReconstructArgs& args,
   return report;
 }
 
-// The input and output patterns, and the input frames to reconstruct.
+// The input and output patterns, and the input frames to reconstruct; an
+// error for several frames into one file, or a negative --solve-window.
 Status ParsePatterns(const ReconstructArgs& args,
                      SequencePattern* in,
                      SequencePattern* out,
@@ -207,7 +208,8 @@ Status ParsePatterns(const ReconstructArgs& args,
 
 // Solves (or with --blend reads) each window of the plan, or the one of
 // --solve-window, writes it to --parts when asked, blends it into the frames
-// `sink` takes (not with --solve-window), and adds it to the report.
+// `sink` takes (not with --solve-window), and adds it to the report. Says
+// on stderr what --sanitize set to 0, unless --quiet.
 Status RunWindows(const ReconstructArgs& args,
                   const SequenceReconstructor::FrameSink& sink,
                   SequenceReconstructor* reconstructor,

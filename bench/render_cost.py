@@ -21,20 +21,20 @@ configuration renders at 64x64 on one thread under valgrind's cachegrind
 5-6 less that of a run of frame 5 alone (so the first frame's extra work
 under --dt replay, which traces its own samples that a predecessor would
 have shared, stays out, as in the timing), and the cost of a sample is its
-marginal count from 4 to 12 spp. One run each, since the count is the same
-in every run.
+marginal count from 4 to 12 spp (frame 6's EXR write is in the count, a
+small part). One run each: with one thread the count does not depend on
+the machine's load. --quick counts pt and gpt on the Cornell box.
 On a shared VM, whose speed drifts by 10-25% within minutes, this is the
 measure that repeats; it is a proxy, since an instruction of Embree's packet
 kernels and one of the shading code do not take the same time.
 """
 import json
 import os
+import re
+import shutil
 import statistics
 import subprocess
 import sys
-
-import re
-import shutil
 
 build, out = sys.argv[1], sys.argv[2]
 quick = "--quick" in sys.argv
@@ -71,8 +71,6 @@ def pixels(scene):
     return s["width"] * s["height"]
 
 
-
-
 def instructions_once(scene, args, spp, frames):
     # One thread: with two, the count would include TBB's waiting.
     result = subprocess.run(
@@ -92,14 +90,16 @@ def instruction_table():
         sys.exit("render_cost: --instructions needs valgrind (apt-get install valgrind)")
     rows = []
     low, high = 4, 12
+    counted = configs[:2] if quick else configs
     for scene in scenes:
         per_sample = {}
-        for label, args, _, _ in configs:
-            counts = [instructions_once(scene, args, spp, "5-6") - instructions_once(scene, args, spp, "5")
-                      for spp in (low, high)]
+        for label, args, _, _ in counted:
+            counts = [instructions_once(scene, args, spp, "5-6") -
+                      instructions_once(scene, args, spp, "5") for spp in (low, high)]
             per_sample[label] = (counts[1] - counts[0]) / (high - low)
-            rows.append({"scene": scene, "config": label, "spp_low": low, "instructions_low": counts[0],
-                         "spp_high": high, "instructions_high": counts[1],
+            rows.append({"scene": scene, "config": label, "spp_low": low,
+                         "instructions_low": counts[0], "spp_high": high,
+                         "instructions_high": counts[1],
                          "instructions_per_sample": per_sample[label]})
         for row in rows:
             if row["scene"] == scene:

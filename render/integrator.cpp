@@ -268,11 +268,11 @@ class GradientWalk {
   double OffsetsCarry(const Vec3& beta_next) const;
   void TraceShiftRays(int bounce, const Ray& next_ray, bool next_first, SurfaceHit* next);
   void FinishShifts(const BsdfSample& bs, const SurfaceHit& next);
-  // What the roulette at `bounce` follows: the largest of what the base
-  // (beta_next) and its live offsets carry on across the bounce weight
+  // Chooses what the roulette at `bounce` follows: the largest of what the
+  // base (beta_next) and its live offsets carry on across the bounce weight
   // `weight`; for a temporal offset, at least what its base path's followed.
-  // A base path keeps it for its temporal offset.
-  double RouletteFollows(int bounce, const Vec3& beta_next, const Vec3& weight);
+  // A base path keeps its choice for its temporal offset.
+  double ChooseRouletteAhead(int bounce, const Vec3& beta_next, const Vec3& weight);
   // The base path's step to vertex number `vertex`, reached along `ray` at
   // `hit` by a segment of pdf `seg_pdf`, after a bounce that ran next-event
   // estimation or not (`nee_before`); recorded when the path is.
@@ -490,7 +490,7 @@ bool GradientWalk::Bounce(int bounce) {
   // throughput alone.
   const bool on = bounce + 1 >= options_.rr_depth;
   Roulette roulette(on, on ? sampler_.Get(BounceDimension(bounce, 6)) : 0.0);
-  const double ahead = RouletteFollows(bounce, beta_next, bs.weight);
+  const double ahead = ChooseRouletteAhead(bounce, beta_next, bs.weight);
   const bool carries = ahead > 0;
   if (carries && !roulette.Survives(ahead)) return false;
   // From a rough base vertex the offsets may reconnect to the base's next
@@ -522,7 +522,7 @@ bool GradientWalk::Bounce(int bounce) {
   return true;
 }
 
-double GradientWalk::RouletteFollows(int bounce, const Vec3& beta_next, const Vec3& weight) {
+double GradientWalk::ChooseRouletteAhead(int bounce, const Vec3& beta_next, const Vec3& weight) {
   double ahead =
       std::max(beta_next.MaxComponent(), OffsetsAhead(std::span(off_.data(), n_), weight));
   // A temporal offset is cut no harder than its base path was at this

@@ -28,11 +28,13 @@ py=python3
 # The PDHG iteration count of the L1 aim (numpy, through the Python module).
 $py bench/l1_first_order.py "$build" out/bench/l1_first_order | tee out/bench/l1_first_order.txt
 python3 bench/render_cost.py "$build" out/bench $quick | tee out/bench/render_cost.md
-python3 bench/render_cost.py "$build" out/bench/instructions --instructions $quick |
-  tee out/bench/render_instructions.md
 python3 bench/scene_bench.py "$build" out/bench/scenes $quick ${REF_FROM:+--ref-from "$REF_FROM"} | tee out/bench/scene_bench.txt
 python3 bench/temporal_l1.py "$build" out/bench/scenes $quick | tee out/bench/temporal_l1.md
 python3 bench/scaling.py "$build" out/bench/scaling $quick | tee out/bench/scaling.md
 $py bench/plots.py out/bench/scenes out/bench/figures
 $py bench/plots.py out/bench/scaling out/bench/figures
 python3 bench/tables.py out/bench/scenes/results.json > out/bench/scene_tables.md
+# Last, so that a run of this script without valgrind (make bench installs
+# it) has done everything else.
+python3 bench/render_cost.py "$build" out/bench/instructions --instructions $quick |
+  tee out/bench/render_instructions.md
