@@ -24,6 +24,10 @@ struct LightConnection {
   Vec3 f;             // the BSDF value, 0 unless `above`
   double d2 = 0, cos_z = 0;
   bool above = false;  // on the side of wo's hemisphere, geometric and shading
+
+  // Whether the base path's own estimate needs this connection's shadow ray
+  // (its f cos is positive); offsets may need it where the base does not.
+  bool BaseNeedsShadowRay() const { return above && cos_z > 0 && f.MaxComponent() > 0; }
 };
 
 // The way from point p to a light sample: the unit direction, the squared
@@ -646,7 +650,7 @@ void GradientWalk::NextEventEstimation(int bounce, const Bsdf& bsdf, bool any_of
   // vertices (they reconnect to the light point), as one packet. (A shadow
   // ray traced early did not know whether offsets survive; if none does and
   // f cos_z is 0, its result multiplies 0.)
-  active_[kBase] = !was_early && c.above && (any_offset || (c.cos_z > 0 && c.f.MaxComponent() > 0));
+  active_[kBase] = !was_early && c.above && (any_offset || c.BaseNeedsShadowRay());
   if (active_[kBase]) {
     LightSegment(hit_.point, v_.ng, ls, &s_.seg_from[kBase], &s_.seg_to[kBase]);
   }
@@ -891,9 +895,8 @@ bool Recurs(const EmbreeScene& next,
     if (moved.hit) return false;
     s.shadow_visible[size_t(b)] = -1;
     s.shadow_count = b + 1;
-    // The replay's own condition for its shadow ray (NextEventEstimation).
-    const LightConnection& c = r.light;
-    if (r.shadow_traced && c.above && c.cos_z > 0 && c.f.MaxComponent() > 0) {
+    // The replay, which has no offsets, traces this one (NextEventEstimation).
+    if (r.shadow_traced && r.light.BaseNeedsShadowRay()) {
       const bool visible = ShadowUnoccluded(next, r, queries);
       s.shadow_visible[size_t(b)] = visible ? 1 : 0;
       if (visible != r.shadow_unoccluded) return false;
