@@ -23,6 +23,11 @@ int ReportError(const Status& status) {
   return 1;
 }
 
+int ReportError(const Status& status, ProgressBar* progress) {
+  progress->Finish();
+  return ReportError(status);
+}
+
 Status ThreadLimit::Set(int threads) {
   if (threads < 0) return Errorf("--threads {}: must be >= 0", threads);
   if (threads > 0) {
@@ -56,6 +61,11 @@ void ProgressBar::Update(int done) {
                total_,
                seconds);
   std::fflush(stderr);
+}
+
+void ProgressBar::Print(const std::string& text) {
+  if (enabled_ && !finished_) std::fprintf(stderr, "\r\033[K");
+  std::fputs(text.c_str(), stderr);
 }
 
 void ProgressBar::Finish() {

@@ -23,7 +23,11 @@ class ProgressBar {
   ~ProgressBar();
   /// Sets the number of finished items and redraws.
   void Update(int done);
-  /// Clears the line.
+  /// Writes `text` (whole lines) to stderr where the bar is: its line is
+  /// cleared first, so the two do not share a line, and the next Update
+  /// draws the bar again below.
+  void Print(const std::string& text);
+  /// Clears the line; the bar is not drawn again.
   void Finish();
 
  private:
@@ -33,6 +37,10 @@ class ProgressBar {
   bool finished_ = false;
   Stopwatch stopwatch_;
 };
+
+/// ReportError for a failure while `progress` is drawn: its line is cleared
+/// first, so the error is a line of its own.
+int ReportError(const Status& status, ProgressBar* progress);
 
 /// The --threads option: at most `threads` workers (0: one per core) for
 /// oneTBB while the object lives, and for OpenEXR's (de)compression from

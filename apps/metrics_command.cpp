@@ -120,18 +120,18 @@ int RunMetrics(const MetricsArgs& a) {
   ProgressBar progress("metrics", test.size(), a.quiet);
   for (int i = 0; i < test.size(); ++i) {
     FrameBuffers r, t;
-    if (Status s = ref.Read(i, &r, ref_channels); !s.ok()) return ReportError(s);
-    if (Status s = test.Read(i, &t, {"R", "G", "B"}); !s.ok()) return ReportError(s);
+    if (Status s = ref.Read(i, &r, ref_channels); !s.ok()) return ReportError(s, &progress);
+    if (Status s = test.Read(i, &t, {"R", "G", "B"}); !s.ok()) return ReportError(s, &progress);
     FrameMetrics m;
     if (Status s = CompareFrames(t, r, &m); !s.ok())
-      return ReportError(Errorf("{}: {}", test.path(i), s.message()));
+      return ReportError(Errorf("{}: {}", test.path(i), s.message()), &progress);
     nlohmann::json fj = {
         {"frame", test.frame_number(i)}, {"relMSE", m.rel_mse}, {"MSE", m.mse}, {"SSIM", m.ssim}};
     sums.AddFrame(m, &fj);
     if (i > 0 && test.frame_number(i) == test.frame_number(i - 1) + 1) {
       PairMetrics p;
       if (Status s = CompareFramePairs(prev_test, t, prev_ref, r, &p); !s.ok())
-        return ReportError(s);
+        return ReportError(s, &progress);
       sums.AddPair(p, &fj);
     }
     report["frames"].push_back(fj);

@@ -226,8 +226,7 @@ Status RunWindows(const ReconstructArgs& args,
     }
     if (s.ok() && !args.solve_window) s = reconstructor->Blend(solution, sink);
     TGPT_RETURN_IF_ERROR(s);
-    if (!solution.sanitized.empty() && !args.quiet)
-      std::fprintf(stderr, "tgpt: %s", solution.sanitized.c_str());
+    if (!solution.sanitized.empty() && !args.quiet) progress.Print("tgpt: " + solution.sanitized);
     (*report)["windows"].push_back(WindowJson(*reconstructor, solution));
     progress.Update(i - first + 1);
   }

@@ -86,10 +86,10 @@ int RunRender(const RenderArgs& a) {
     FrameBuffers frame;
     RenderStats stats;
     if (Status s = renderer.Render(frames[i], &frame, &stats); !s.ok()) {
-      return ReportError(Errorf("{}: frame {}: {}", a.scene, frames[i], s.message()));
+      return ReportError(Errorf("{}: frame {}: {}", a.scene, frames[i], s.message()), &progress);
     }
     const std::string path = out.Path(frames[i]);
-    if (Status s = WriteFrame(path, frame); !s.ok()) return ReportError(s);
+    if (Status s = WriteFrame(path, frame); !s.ok()) return ReportError(s, &progress);
     render_seconds += stats.seconds;
     paths += stats.paths;
     rays += stats.rays;

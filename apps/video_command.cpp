@@ -93,8 +93,9 @@ int RunVideo(const VideoArgs& a) {
   for (size_t f = 0; f < frames.size(); ++f) {
     for (size_t i = 0; i < inputs.size(); ++i) {
       FrameBuffers frame;
-      if (Status s = inputs[i].Read(int(f), &frame, rgb); !s.ok()) return ReportError(s);
-      if (Status s = ToDisplay(frame, a.exposure, tonemap, &panel); !s.ok()) return ReportError(s);
+      if (Status s = inputs[i].Read(int(f), &frame, rgb); !s.ok()) return ReportError(s, &progress);
+      if (Status s = ToDisplay(frame, a.exposure, tonemap, &panel); !s.ok())
+        return ReportError(s, &progress);
       if (!labels.empty()) BurnLabel(labels[i], &panel);
       for (int y = 0; y < h; ++y) {
         std::copy_n(panel.rgb.data() + size_t(y) * panel_w * 3,
@@ -102,7 +103,7 @@ int RunVideo(const VideoArgs& a) {
                     image.rgb.data() + (size_t(y) * w + size_t(i) * panel_w) * 3);
       }
     }
-    if (Status s = writer.Write(image); !s.ok()) return ReportError(s);
+    if (Status s = writer.Write(image); !s.ok()) return ReportError(s, &progress);
     progress.Update(int(f) + 1);
   }
   progress.Finish();

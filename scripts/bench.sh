@@ -6,8 +6,9 @@
 # scene benchmark (every solver against pt at equal time and denoisers) and
 # the temporal L1 aim on its inputs (about 3 minutes), the
 # scaling runs, and the figures (out/bench/figures/, copied to docs/img/).
-# About 3.5 hours on 2 cores: the scene benchmark about 70 minutes (its
-# renders, each timed 3 times, and the slow presets), the scaling runs
+# About 3.5 hours on 2 cores: the scene benchmark about 85 minutes (its
+# renders, each timed 3 times, and the slow presets; 66 measured before the
+# textured scene joined), the scaling runs
 # about 60 (to 2048^2 and 32-frame windows), the 720p solver table about 25
 # (one run each of L1L and L1Q at 8 minutes), the renderer's cost about 16
 # in seconds and 25 in instructions (cachegrind, the measure that repeats on

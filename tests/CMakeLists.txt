@@ -31,6 +31,7 @@ tgpt_add_test(tests/apps/scene_corpus_test.cpp tgpt_io nlohmann_json::nlohmann_j
 tgpt_add_test(tests/motion/warp_test.cpp tgpt_motion)
 tgpt_add_test(tests/metrics/metrics_test.cpp tgpt_metrics)
 tgpt_add_test(tests/apps/video_command_test.cpp tgpt_io)
+tgpt_add_test(tests/apps/cli_util_test.cpp tgpt_io)
 tgpt_add_test(tests/render/scene_test.cpp tgpt_render)
 tgpt_add_test(tests/render/path_tracer_test.cpp tgpt_render)
 tgpt_add_test(tests/render/texture_test.cpp tgpt_render OpenImageIO::OpenImageIO)

@@ -1,10 +1,12 @@
 #include "tests/test_util.h"
 
 #include <fmt/format.h>
+#include <pty.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <cstdlib>
 #include <fstream>
 #include <iterator>
@@ -92,6 +94,34 @@ CommandResult RunCommand(const std::string& command) {
 
 CommandResult RunTgpt(const std::string& arguments) {
   return RunCommand(fmt::format("'{}' {}", TGPT_BINARY, arguments));
+}
+
+CommandResult RunTgptOnTerminal(const std::string& arguments) {
+  const std::string command = fmt::format("exec '{}' {} </dev/null", TGPT_BINARY, arguments);
+  int master = -1;
+  const pid_t pid = ::forkpty(&master, nullptr, nullptr, nullptr);
+  TGPT_CHECK(pid >= 0) << "forkpty failed";
+  if (pid == 0) {
+    ::execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  CommandResult result;
+  char buffer[4096];
+  for (;;) {
+    const ssize_t n = ::read(master, buffer, sizeof(buffer));
+    if (n > 0) {
+      result.out.append(buffer, size_t(n));
+    } else if (n < 0 && errno == EINTR) {
+      continue;
+    } else {
+      break;  // EOF, or EIO once the child has closed its side
+    }
+  }
+  ::close(master);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  return result;
 }
 
 CommandResult RunTgptWithAddressLimit(int64_t bytes, const std::string& arguments) {

@@ -43,6 +43,11 @@ CommandResult RunCommand(const std::string& command);
 /// Runs the tgpt binary built with the tests, with `arguments` (shell syntax).
 CommandResult RunTgpt(const std::string& arguments);
 
+/// As RunTgpt, with stdout and stderr on a pseudo-terminal, as a user
+/// typing the command sees them: `out` holds both as the terminal received
+/// them (its line discipline turns "\n" into "\r\n"), `err` is empty.
+CommandResult RunTgptOnTerminal(const std::string& arguments);
+
 /// As RunTgpt, under an address-space limit of `bytes` (ulimit -v).
 CommandResult RunTgptWithAddressLimit(int64_t bytes, const std::string& arguments);
 
