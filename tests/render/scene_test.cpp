@@ -204,22 +204,27 @@ TEST(RenderCommand, WritesFramesAndRefusesBadInput) {
 
 TEST(RenderCommand, SameFilesWhateverTheThreadCount) {
   // Byte for byte: no timing or other run-dependent attribute in the files.
+  // --dt replay too, whose frames share samples across the sequence
+  // (render/path_tracer.h: SequenceRenderer).
   testing::ScratchDir dir;
   const std::string scene = std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json";
-  for (int threads : {1, 2}) {
-    auto r = testing::RunTgpt(fmt::format(
-        "render '{}' --mode gpt --frames 0-1 --spp 2 --width 20 --height 12 --threads {} "
-        "--out '{}' --quiet",
-        scene,
-        threads,
-        dir.File(fmt::format("t{}.%04d.exr", threads))));
-    ASSERT_EQ(r.exit_code, 0) << r.err;
-  }
-  auto bytes = testing::ReadFileBytes;
-  for (const char* frame : {"0000", "0001"}) {
-    const std::string a = bytes(dir.File(fmt::format("t1.{}.exr", frame)));
-    EXPECT_GT(a.size(), 1000u);
-    EXPECT_TRUE(a == bytes(dir.File(fmt::format("t2.{}.exr", frame)))) << frame;
+  for (const char* dt : {"offsets", "replay"}) {
+    for (int threads : {1, 2}) {
+      auto r = testing::RunTgpt(
+          fmt::format("render '{}' --mode gpt --dt {} --frames 0-2 --spp 2 --width 20 --height 12 "
+                      "--threads {} --out '{}' --quiet",
+                      scene,
+                      dt,
+                      threads,
+                      dir.File(fmt::format("{}{}.%04d.exr", dt, threads))));
+      ASSERT_EQ(r.exit_code, 0) << r.err;
+    }
+    auto bytes = testing::ReadFileBytes;
+    for (const char* frame : {"0000", "0001", "0002"}) {
+      const std::string a = bytes(dir.File(fmt::format("{}1.{}.exr", dt, frame)));
+      EXPECT_GT(a.size(), 1000u);
+      EXPECT_TRUE(a == bytes(dir.File(fmt::format("{}2.{}.exr", dt, frame)))) << dt << " " << frame;
+    }
   }
 }
 
