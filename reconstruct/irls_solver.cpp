@@ -245,6 +245,28 @@ void IrlsSolver::SolveChannels(std::span<std::vector<float>> x,
 
 namespace {
 
+// What the channel solves of the outer iterations so far add up to: their
+// inner iterations, the largest initial residual of the first and final
+// residual of the last, and whether one failed (with its message).
+struct InnerTally {
+  int iterations = 0;
+  double first_residual = -1, last_residual = -1;
+  bool failed = false;
+  std::string failure;
+  void Add(std::span<const SolverSummary> inner, bool first) {
+    last_residual = 0;
+    for (const SolverSummary& s : inner) {
+      if (first) first_residual = std::max(first_residual, s.initial_residual);
+      iterations += std::max(s.iterations, 0);
+      last_residual = std::max(last_residual, s.final_residual);
+      if (s.termination == Termination::kFailure) {
+        failed = true;
+        failure = s.message;
+      }
+    }
+  }
+};
+
 // Why the outer iterations stopped, into summary's termination and message.
 void SetTermination(const IrlsOptions& options,
                     bool failed,
@@ -285,28 +307,21 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
   double previous = objective;
   const double initial_objective = objective;
   int outer = 0;
-  int inner = 0;
+  InnerTally inner;
   bool failed = false;
   bool converged = false;
   std::string failure;
-  double last_residual = -1;
-  double first_residual = -1;
   std::vector<SolverSummary> inner_summaries(channels);
   std::vector<SystemView> weighted;
   weighted.reserve(channels);
   for (outer = 0; outer < options_.outer_iterations; ++outer) {
     SolveChannels(x, &weighted, inner_summaries);
-    last_residual = 0;
-    for (const SolverSummary& s : inner_summaries) {
-      if (outer == 0) first_residual = std::max(first_residual, s.initial_residual);
-      inner += std::max(s.iterations, 0);
-      last_residual = std::max(last_residual, s.final_residual);
-      if (s.termination == Termination::kFailure) {
-        failed = true;
-        failure = s.message;
-      }
+    inner.Add(inner_summaries, outer == 0);
+    if (inner.failed) {
+      failed = true;
+      failure = inner.failure;
+      break;
     }
-    if (failed) break;
     // The next solve's reg: reg_initial decay^(k - 1) for the reference's
     // solve k >= 1, reg_initial decay^k for tgpt's solve k.
     const double reg =
@@ -327,10 +342,10 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
     previous = objective;
   }
   summary.iterations = outer;
-  summary.inner_iterations = inner;
+  summary.inner_iterations = inner.iterations;
   summary.initial_objective = initial_objective;
-  summary.initial_residual = first_residual;
-  summary.final_residual = last_residual;
+  summary.initial_residual = inner.first_residual;
+  summary.final_residual = inner.last_residual;
   summary.objective = objective;
   SetTermination(options_, failed, failure, converged, outer, &summary);
   summary.seconds = stopwatch.Seconds();
