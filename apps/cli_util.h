@@ -16,16 +16,17 @@ namespace tgpt {
 /// Prints "tgpt: error: <message>" as one line on stderr and returns exit code 1.
 int ReportError(const Status& status);
 
-/// A one-line progress bar on stderr. Silent unless stderr is a TTY and not quiet.
+/// A one-line progress bar on stderr. Drawn only when stderr is a TTY and
+/// not quiet.
 class ProgressBar {
  public:
   ProgressBar(std::string label, int total, bool quiet);
   ~ProgressBar();
   /// Sets the number of finished items and redraws.
   void Update(int done);
-  /// Writes `text` (whole lines) to stderr where the bar is: its line is
-  /// cleared first, so the two do not share a line, and the next Update
-  /// draws the bar again below.
+  /// Writes `text` (whole lines) to stderr, quiet or not (the caller
+  /// decides): where the bar is drawn its line is cleared first, so the two
+  /// do not share a line, and the next Update draws the bar again below.
   void Print(const std::string& text);
   /// Clears the line; the bar is not drawn again.
   void Finish();
@@ -38,8 +39,8 @@ class ProgressBar {
   Stopwatch stopwatch_;
 };
 
-/// ReportError for a failure while `progress` is drawn: its line is cleared
-/// first, so the error is a line of its own.
+/// ReportError for a failure while `progress` is drawn: finishes it first
+/// (its line cleared, not drawn again), so the error is a line of its own.
 int ReportError(const Status& status, ProgressBar* progress);
 
 /// The --threads option: at most `threads` workers (0: one per core) for

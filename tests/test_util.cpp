@@ -1,13 +1,17 @@
 #include "tests/test_util.h"
 
 #include <fmt/format.h>
+#include <poll.h>
 #include <pty.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <cerrno>
+#include <chrono>
+#include <csignal>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <iterator>
 #include <random>
@@ -96,30 +100,55 @@ CommandResult RunTgpt(const std::string& arguments) {
   return RunCommand(fmt::format("'{}' {}", TGPT_BINARY, arguments));
 }
 
-CommandResult RunTgptOnTerminal(const std::string& arguments) {
+CommandResult RunTgptOnTerminal(const std::string& arguments, int timeout_seconds) {
   const std::string command = fmt::format("exec '{}' {} </dev/null", TGPT_BINARY, arguments);
+  CommandResult result;
   int master = -1;
   const pid_t pid = ::forkpty(&master, nullptr, nullptr, nullptr);
-  TGPT_CHECK(pid >= 0) << "forkpty failed";
+  if (pid < 0) {
+    result.err = fmt::format("forkpty: {}", std::strerror(errno));
+    return result;
+  }
   if (pid == 0) {
     ::execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
     ::_exit(127);
   }
-  CommandResult result;
+  // Until every holder of the terminal has closed it (EOF, or EIO on Linux),
+  // or the deadline, after which the command is killed: a hang fails the
+  // test instead of blocking it.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(timeout_seconds);
   char buffer[4096];
   for (;;) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        deadline - std::chrono::steady_clock::now());
+    pollfd p = {master, POLLIN, 0};
+    const int ready = left.count() > 0 ? ::poll(&p, 1, int(left.count())) : 0;
+    if (ready < 0 && errno == EINTR) continue;
+    if (ready <= 0) {
+      ::kill(pid, SIGKILL);
+      result.err = fmt::format("killed after {} s", timeout_seconds);
+      break;
+    }
     const ssize_t n = ::read(master, buffer, sizeof(buffer));
     if (n > 0) {
       result.out.append(buffer, size_t(n));
     } else if (n < 0 && errno == EINTR) {
       continue;
     } else {
-      break;  // EOF, or EIO once the child has closed its side
+      break;
     }
   }
   ::close(master);
   int status = 0;
-  ::waitpid(pid, &status, 0);
+  pid_t waited;
+  do {
+    waited = ::waitpid(pid, &status, 0);
+  } while (waited < 0 && errno == EINTR);
+  if (waited != pid) {
+    result.exit_code = -1;
+    result.err += " waitpid failed";
+    return result;
+  }
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   return result;
 }

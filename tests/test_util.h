@@ -45,8 +45,10 @@ CommandResult RunTgpt(const std::string& arguments);
 
 /// As RunTgpt, with stdout and stderr on a pseudo-terminal, as a user
 /// typing the command sees them: `out` holds both as the terminal received
-/// them (its line discipline turns "\n" into "\r\n"), `err` is empty.
-CommandResult RunTgptOnTerminal(const std::string& arguments);
+/// them (its line discipline turns "\n" into "\r\n"). The command is killed
+/// after `timeout_seconds` (`err` says so). Without a pseudo-terminal
+/// (forkpty fails), exit_code is -1 and `err` says why.
+CommandResult RunTgptOnTerminal(const std::string& arguments, int timeout_seconds = 120);
 
 /// As RunTgpt, under an address-space limit of `bytes` (ulimit -v).
 CommandResult RunTgptWithAddressLimit(int64_t bytes, const std::string& arguments);

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <string>
 
@@ -30,6 +31,11 @@ constexpr char kClear[] = "\r\033[K";
   return ::testing::AssertionSuccess();
 }
 
+// RunTgptOnTerminal, skipping the test where there is no pseudo-terminal.
+#define RUN_ON_TERMINAL(result, arguments)        \
+  result = testing::RunTgptOnTerminal(arguments); \
+  if (result.exit_code == -1) GTEST_SKIP() << result.err
+
 std::string Scene() { return fmt::format("{}/data/scenes/cornell.json", TGPT_SOURCE_DIR); }
 
 TEST(ProgressBar, DrawnAndClearedOnATerminalSilentWhenQuiet) {
@@ -39,14 +45,15 @@ TEST(ProgressBar, DrawnAndClearedOnATerminalSilentWhenQuiet) {
       "--out '{}'",
       Scene(),
       dir.File("f.%04d.exr"));
-  auto r = testing::RunTgptOnTerminal(args);
+  testing::CommandResult r;
+  RUN_ON_TERMINAL(r, args);
   ASSERT_EQ(r.exit_code, 0) << r.out;
   EXPECT_NE(r.out.find("render [###############...............] 1/2"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("] 2/2"), std::string::npos) << r.out;
   // Cleared at the end: nothing of the bar is left on the line.
   EXPECT_EQ(r.out.rfind(kClear), r.out.size() - 4) << ::testing::PrintToString(r.out);
 
-  r = testing::RunTgptOnTerminal(args + " --quiet");
+  RUN_ON_TERMINAL(r, args + " --quiet");
   ASSERT_EQ(r.exit_code, 0) << r.out;
   EXPECT_EQ(r.out, "");
   // Not a terminal: silent too.
@@ -58,10 +65,11 @@ TEST(ProgressBar, DrawnAndClearedOnATerminalSilentWhenQuiet) {
 TEST(ProgressBar, AnErrorWhileRenderingIsALineOfItsOwn) {
   testing::ScratchDir dir;
   // The folder is missing: the first frame's write fails, after the bar is drawn.
-  auto r = testing::RunTgptOnTerminal(
-      fmt::format("render '{}' --width 8 --height 8 --spp 1 --frames 0-1 --out '{}'",
-                  Scene(),
-                  dir.File("missing/f.%04d.exr")));
+  testing::CommandResult r;
+  RUN_ON_TERMINAL(r,
+                  fmt::format("render '{}' --width 8 --height 8 --spp 1 --frames 0-1 --out '{}'",
+                              Scene(),
+                              dir.File("missing/f.%04d.exr")));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.out.find("render ["), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("tgpt: error: "), std::string::npos) << r.out;
@@ -81,7 +89,7 @@ std::string WriteSequenceWithDamagedSecondFrame(const testing::ScratchDir& dir) 
   return dir.File("s.%04d.exr");
 }
 
-TEST(ProgressBar, AnErrorWhileScoringOrEncodingIsALineOfItsOwn) {
+TEST(ProgressBar, AnErrorWhileScoringIsALineOfItsOwn) {
   testing::ScratchDir dir;
   const std::string damaged = WriteSequenceWithDamagedSecondFrame(dir);
   for (int f = 0; f < 2; ++f) {
@@ -89,19 +97,24 @@ TEST(ProgressBar, AnErrorWhileScoringOrEncodingIsALineOfItsOwn) {
                            testing::RandomFrame(16, 12, uint32_t(20 + f)))
                     .ok());
   }
-  auto r = testing::RunTgptOnTerminal(
-      fmt::format("metrics --ref '{}' --test '{}'", dir.File("r.%04d.exr"), damaged));
+  testing::CommandResult r;
+  RUN_ON_TERMINAL(r,
+                  fmt::format("metrics --ref '{}' --test '{}'", dir.File("r.%04d.exr"), damaged));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.out.find("metrics ["), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("tgpt: error: "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("tgpt: error: " + dir.File("s.0001.exr")), std::string::npos) << r.out;
   EXPECT_TRUE(MessagesStartLines(r.out));
+}
 
+TEST(ProgressBar, AnErrorWhileEncodingIsALineOfItsOwn) {
   if (!testing::HaveProgram("ffmpeg")) GTEST_SKIP() << "ffmpeg is not on the PATH";
-  r = testing::RunTgptOnTerminal(
-      fmt::format("video --in '{}' --out '{}'", damaged, dir.File("v.mp4")));
+  testing::ScratchDir dir;
+  const std::string damaged = WriteSequenceWithDamagedSecondFrame(dir);
+  testing::CommandResult r;
+  RUN_ON_TERMINAL(r, fmt::format("video --in '{}' --out '{}'", damaged, dir.File("v.mp4")));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.out.find("video ["), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("tgpt: error: "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("tgpt: error: " + dir.File("s.0001.exr")), std::string::npos) << r.out;
   EXPECT_TRUE(MessagesStartLines(r.out));
   EXPECT_FALSE(std::filesystem::exists(dir.File("v.mp4")));
 }
@@ -113,16 +126,19 @@ TEST(ProgressBar, AMessageWhileReconstructingIsALineOfItsOwnAndTheBarReturns) {
     frame.Channel("G")[3] = std::nanf("");
     ASSERT_TRUE(WriteFrame(dir.File(fmt::format("n.{:04d}.exr", f)), frame).ok());
   }
-  auto r = testing::RunTgptOnTerminal(
-      fmt::format("reconstruct --in '{}' --out '{}' --solver dct --sanitize",
-                  dir.File("n.%04d.exr"),
-                  dir.File("o.%04d.exr")));
+  testing::CommandResult r;
+  RUN_ON_TERMINAL(r,
+                  fmt::format("reconstruct --in '{}' --out '{}' --solver dct --sanitize",
+                              dir.File("n.%04d.exr"),
+                              dir.File("o.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.out;
   const size_t message = r.out.find("set 1 non-finite values to 0");
   ASSERT_NE(message, std::string::npos) << r.out;
   EXPECT_TRUE(MessagesStartLines(r.out));
-  // Drawn again after the message.
-  EXPECT_NE(r.out.find("reconstruct [", message), std::string::npos) << r.out;
+  // The message ends its line, and the bar is drawn again after it.
+  const size_t redrawn = r.out.find("reconstruct [", message);
+  ASSERT_NE(redrawn, std::string::npos) << r.out;
+  EXPECT_NE(r.out.substr(message, redrawn - message).find('\n'), std::string::npos) << r.out;
 }
 
 }  // namespace
