@@ -226,7 +226,17 @@ Status RunWindows(const ReconstructArgs& args,
     }
     if (s.ok() && !args.solve_window) s = reconstructor->Blend(solution, sink);
     TGPT_RETURN_IF_ERROR(s);
-    if (!solution.sanitized.empty() && !args.quiet) progress.Print("tgpt: " + solution.sanitized);
+    if (!solution.sanitized.empty() && !args.quiet) {
+      // One line per frame the window read, each as tgpt's own.
+      std::string note;
+      for (size_t at = 0; at < solution.sanitized.size();) {
+        const size_t end = solution.sanitized.find('\n', at);
+        const size_t next = end == std::string::npos ? solution.sanitized.size() : end + 1;
+        note += "tgpt: " + solution.sanitized.substr(at, next - at);
+        at = next;
+      }
+      progress.Print(note);
+    }
     (*report)["windows"].push_back(WindowJson(*reconstructor, solution));
     progress.Update(i - first + 1);
   }

@@ -128,12 +128,16 @@ TEST(ProgressBar, AMessageWhileReconstructingIsALineOfItsOwnAndTheBarReturns) {
   }
   testing::CommandResult r;
   RUN_ON_TERMINAL(r,
-                  fmt::format("reconstruct --in '{}' --out '{}' --solver dct --sanitize",
+                  fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal --sanitize",
                               dir.File("n.%04d.exr"),
                               dir.File("o.%04d.exr")));
   ASSERT_EQ(r.exit_code, 0) << r.out;
-  const size_t message = r.out.find("set 1 non-finite values to 0");
+  // One window of both frames, whose note has a line for each.
+  const size_t message = r.out.find("tgpt: " + dir.File("n.0000.exr") + ": set 1 non-finite");
   ASSERT_NE(message, std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("tgpt: " + dir.File("n.0001.exr") + ": set 1 non-finite", message),
+            std::string::npos)
+      << r.out;
   EXPECT_TRUE(MessagesStartLines(r.out));
   // The message ends its line, and the bar is drawn again after it.
   const size_t redrawn = r.out.find("reconstruct [", message);
