@@ -276,7 +276,7 @@ void SetTermination(const IrlsOptions& options,
                     SolverSummary* summary) {
   if (failed) {
     summary->termination = Termination::kFailure;
-    summary->message = "Inner solve failed: " + failure;
+    summary->message = failure;
   } else if (converged) {
     summary->termination = Termination::kConverged;
     summary->message = fmt::format("Objective changed by less than {:.3g} (relative).",
@@ -319,7 +319,7 @@ SolverSummary IrlsSolver::Solve(std::span<std::vector<float>> x) {
     inner.Add(inner_summaries, outer == 0);
     if (inner.failed) {
       failed = true;
-      failure = inner.failure;
+      failure = "Inner solve failed: " + inner.failure;
       break;
     }
     // The next solve's reg: reg_initial decay^(k - 1) for the reference's

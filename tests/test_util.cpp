@@ -124,8 +124,11 @@ CommandResult RunTgptOnTerminal(const std::string& arguments, int timeout_second
     pollfd p = {master, POLLIN, 0};
     const int ready = left.count() > 0 ? ::poll(&p, 1, int(left.count())) : 0;
     if (ready < 0 && errno == EINTR) continue;
-    if (ready <= 0) {
-      ::kill(pid, SIGKILL);
+    TGPT_CHECK(ready >= 0) << "poll: " << std::strerror(errno);
+    if (ready == 0) {
+      // The child leads its own session and process group: kill it all
+      // (tgpt video's ffmpeg too).
+      ::kill(-pid, SIGKILL);
       result.err = fmt::format("killed after {} s", timeout_seconds);
       break;
     }
@@ -144,11 +147,7 @@ CommandResult RunTgptOnTerminal(const std::string& arguments, int timeout_second
   do {
     waited = ::waitpid(pid, &status, 0);
   } while (waited < 0 && errno == EINTR);
-  if (waited != pid) {
-    result.exit_code = -1;
-    result.err += " waitpid failed";
-    return result;
-  }
+  TGPT_CHECK(waited == pid) << "waitpid: " << std::strerror(errno);
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   return result;
 }

@@ -32,9 +32,11 @@ constexpr char kClear[] = "\r\033[K";
 }
 
 // RunTgptOnTerminal, skipping the test where there is no pseudo-terminal.
-#define RUN_ON_TERMINAL(result, arguments)        \
-  result = testing::RunTgptOnTerminal(arguments); \
-  if (result.exit_code == -1) GTEST_SKIP() << result.err
+#define RUN_ON_TERMINAL(result, arguments)                  \
+  do {                                                      \
+    result = testing::RunTgptOnTerminal(arguments);         \
+    if (result.exit_code == -1) GTEST_SKIP() << result.err; \
+  } while (0)
 
 std::string Scene() { return fmt::format("{}/data/scenes/cornell.json", TGPT_SOURCE_DIR); }
 
@@ -47,14 +49,15 @@ TEST(ProgressBar, DrawnAndClearedOnATerminalSilentWhenQuiet) {
       dir.File("f.%04d.exr"));
   testing::CommandResult r;
   RUN_ON_TERMINAL(r, args);
-  ASSERT_EQ(r.exit_code, 0) << r.out;
-  EXPECT_NE(r.out.find("render [###############...............] 1/2"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("] 2/2"), std::string::npos) << r.out;
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("render [###############...............] 1/2"), std::string::npos)
+      << r.out << r.err;
+  EXPECT_NE(r.out.find("] 2/2"), std::string::npos) << r.out << r.err;
   // Cleared at the end: nothing of the bar is left on the line.
   EXPECT_EQ(r.out.rfind(kClear), r.out.size() - 4) << ::testing::PrintToString(r.out);
 
   RUN_ON_TERMINAL(r, args + " --quiet");
-  ASSERT_EQ(r.exit_code, 0) << r.out;
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   EXPECT_EQ(r.out, "");
   // Not a terminal: silent too.
   r = testing::RunTgpt(args);
@@ -71,8 +74,8 @@ TEST(ProgressBar, AnErrorWhileRenderingIsALineOfItsOwn) {
                               Scene(),
                               dir.File("missing/f.%04d.exr")));
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.out.find("render ["), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("tgpt: error: "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("render ["), std::string::npos) << r.out << r.err;
+  EXPECT_NE(r.out.find("tgpt: error: "), std::string::npos) << r.out << r.err;
   EXPECT_TRUE(MessagesStartLines(r.out));
 }
 
@@ -101,8 +104,9 @@ TEST(ProgressBar, AnErrorWhileScoringIsALineOfItsOwn) {
   RUN_ON_TERMINAL(r,
                   fmt::format("metrics --ref '{}' --test '{}'", dir.File("r.%04d.exr"), damaged));
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.out.find("metrics ["), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("tgpt: error: " + dir.File("s.0001.exr")), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("metrics ["), std::string::npos) << r.out << r.err;
+  EXPECT_NE(r.out.find("tgpt: error: " + dir.File("s.0001.exr")), std::string::npos)
+      << r.out << r.err;
   EXPECT_TRUE(MessagesStartLines(r.out));
 }
 
@@ -113,8 +117,9 @@ TEST(ProgressBar, AnErrorWhileEncodingIsALineOfItsOwn) {
   testing::CommandResult r;
   RUN_ON_TERMINAL(r, fmt::format("video --in '{}' --out '{}'", damaged, dir.File("v.mp4")));
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.out.find("video ["), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("tgpt: error: " + dir.File("s.0001.exr")), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("video ["), std::string::npos) << r.out << r.err;
+  EXPECT_NE(r.out.find("tgpt: error: " + dir.File("s.0001.exr")), std::string::npos)
+      << r.out << r.err;
   EXPECT_TRUE(MessagesStartLines(r.out));
   EXPECT_FALSE(std::filesystem::exists(dir.File("v.mp4")));
 }
@@ -131,18 +136,19 @@ TEST(ProgressBar, AMessageWhileReconstructingIsALineOfItsOwnAndTheBarReturns) {
                   fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal --sanitize",
                               dir.File("n.%04d.exr"),
                               dir.File("o.%04d.exr")));
-  ASSERT_EQ(r.exit_code, 0) << r.out;
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   // One window of both frames, whose note has a line for each.
   const size_t message = r.out.find("tgpt: " + dir.File("n.0000.exr") + ": set 1 non-finite");
-  ASSERT_NE(message, std::string::npos) << r.out;
+  ASSERT_NE(message, std::string::npos) << r.out << r.err;
   EXPECT_NE(r.out.find("tgpt: " + dir.File("n.0001.exr") + ": set 1 non-finite", message),
             std::string::npos)
-      << r.out;
+      << r.out << r.err;
   EXPECT_TRUE(MessagesStartLines(r.out));
   // The message ends its line, and the bar is drawn again after it.
   const size_t redrawn = r.out.find("reconstruct [", message);
-  ASSERT_NE(redrawn, std::string::npos) << r.out;
-  EXPECT_NE(r.out.substr(message, redrawn - message).find('\n'), std::string::npos) << r.out;
+  ASSERT_NE(redrawn, std::string::npos) << r.out << r.err;
+  EXPECT_NE(r.out.substr(message, redrawn - message).find('\n'), std::string::npos)
+      << r.out << r.err;
 }
 
 }  // namespace
