@@ -70,8 +70,6 @@ class CgSolver {
   /// Solves for `x` (its input is the warm start when options.warm_start).
   SolverSummary Solve(SystemView system, float* x);
 
-  const CgOptions& options() const { return options_; }
-
  private:
   double TrueResidual(SystemView system, const float* x, double rhs_norm);
   // CG from the residual in r_ (the start, or a restart from the true

@@ -94,8 +94,6 @@ class IrlsSolver {
   /// Solves; `x` holds one vector per channel and is the starting point.
   SolverSummary Solve(std::span<std::vector<float>> x);
 
-  const IrlsOptions& options() const { return options_; }
-
   /// One reweighting pass at `x` with regulariser reg (the residuals of
   /// each channel in turn, summed into m^2 without being stored); returns
   /// the Lp objective at x. Solve calls it once per outer iteration; it is public

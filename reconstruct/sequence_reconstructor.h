@@ -167,7 +167,6 @@ class SequenceReconstructor {
   /// The frame number of index `index` of the whole frame list.
   int frame_number(int index) const { return frames_[size_t(index)]; }
   const std::vector<FrameWindow>& windows() const { return windows_; }
-  const SequenceOptions& options() const { return options_; }
   /// EstimateWindowMemory of the plan's largest window, from Open.
   int64_t window_memory_estimate() const { return window_memory_; }
   /// The address space the run needs (what ulimit -v must allow): what the

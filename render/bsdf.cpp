@@ -20,8 +20,7 @@ double FresnelDielectric(double cos_i, double eta) {
   return 0.5 * (rs * rs + rp * rp);
 }
 
-}  // namespace
-
+// The GGX normal distribution D(h) for alpha, with h.z = cos(theta_h).
 double GgxD(const Vec3& h, double alpha) {
   if (h.z <= 0) return 0;
   const double a2 = alpha * alpha;
@@ -30,12 +29,15 @@ double GgxD(const Vec3& h, double alpha) {
   return a2 / (std::numbers::pi * d * d);
 }
 
+// Smith's masking G1 for GGX.
 double GgxG1(const Vec3& v, double alpha) {
   const double c2 = v.z * v.z;
   if (c2 <= 0) return 0;
   const double tan2 = std::max(0.0, 1.0 - c2) / c2;
   return 2.0 / (1.0 + std::sqrt(1.0 + alpha * alpha * tan2));
 }
+
+}  // namespace
 
 Vec3 Bsdf::Eval(const Vec3& wo, const Vec3& wi) const {
   if (wo.z <= 0 || wi.z <= 0) return {};

@@ -19,9 +19,9 @@ struct BsdfSample {
 
 class Bsdf {
  public:
-  explicit Bsdf(const Material& m) : m_(m), albedo_(m.albedo) {}
   /// With the albedo (or reflectance) at the point: the material's times
-  /// its texture (SurfaceAlbedo).
+  /// its texture (SurfaceAlbedo). There is no constructor from the material
+  /// alone, which would drop the texture.
   Bsdf(const Material& m, const Vec3& albedo) : m_(m), albedo_(albedo) {}
   /// f(wo, wi) for non-delta materials.
   Vec3 Eval(const Vec3& wo, const Vec3& wi) const;
@@ -47,10 +47,5 @@ inline Vec3 SurfaceAlbedo(const Material& m, double u, double v, double uv_footp
   const double s = m.texture_scale;
   return m.albedo * m.texture->Lookup(u * s, v * s, uv_footprint * s);
 }
-
-/// The GGX normal distribution D(h) for alpha, with h.z = cos(theta_h).
-double GgxD(const Vec3& h, double alpha);
-/// Smith's masking G1 for GGX.
-double GgxG1(const Vec3& v, double alpha);
 
 }  // namespace tgpt

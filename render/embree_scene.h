@@ -117,7 +117,6 @@ class EmbreeScene {
   double LightPdfArea(int object, int triangle) const;
 
   const Mat4& transform(int object) const { return transforms_[size_t(object)]; }
-  double time() const { return time_; }
 
  private:
   SurfaceHit MakeHit(unsigned geom, unsigned prim, float u, float v, float t) const;

@@ -85,8 +85,6 @@ class Environment {
   /// centre of a pixel (tests, and the mapping's documentation).
   void PixelOf(const Vec3& d, int* column, int* row) const;
   Vec3 DirectionOf(double column, double row) const;
-  int width() const { return map_ ? map_->width : 0; }
-  int height() const { return map_ ? map_->height : 0; }
 
  private:
   struct Map {

@@ -56,8 +56,6 @@ class Texture {
 
   /// The filtered colour at (u, v) over a footprint of `width` uv units.
   Vec3 Lookup(double u, double v, double width) const;
-  int width() const { return levels_[0].width; }
-  int height() const { return levels_[0].height; }
   int levels() const { return int(levels_.size()); }
 
  private:

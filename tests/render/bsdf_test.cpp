@@ -59,7 +59,7 @@ const Case kCases[] = {{0.1, 0.0}, {0.2, 0.5}, {0.3, 1.1}, {0.5, 0.3}, {0.5, 1.3
 TEST(Bsdf, GlossySampleAgreesWithEvalAndPdf) {
   for (const Case& c : kCases) {
     const Material m = Glossy(c.alpha, 0.8);
-    const Bsdf bsdf(m);
+    const Bsdf bsdf(m, m.albedo);
     const Vec3 wo = Direction(c.theta_o, 0.3);
     int valid = 0;
     for (int s = 0; s < 20000; ++s) {
@@ -86,7 +86,7 @@ TEST(Bsdf, GlossySamplesAreDistributedAsPdf) {
   constexpr int kSamples = 200000, kThetaBins = 10, kPhiBins = 12;
   for (const Case& c : kCases) {
     const Material m = Glossy(c.alpha);
-    const Bsdf bsdf(m);
+    const Bsdf bsdf(m, m.albedo);
     const Vec3 wo = Direction(c.theta_o, 0.0);
     std::vector<double> observed(kThetaBins * kPhiBins + 1, 0.0);
     for (int s = 0; s < kSamples; ++s) {
@@ -145,7 +145,7 @@ TEST(Bsdf, GlossySamplesAreDistributedAsPdf) {
 TEST(Bsdf, GlossyAlbedoAgreesWithQuadratureAndConservesEnergy) {
   for (const Case& c : kCases) {
     const Material m = Glossy(c.alpha);
-    const Bsdf bsdf(m);
+    const Bsdf bsdf(m, m.albedo);
     const Vec3 wo = Direction(c.theta_o, 0.0);
     const double albedo = Hemisphere([&](const Vec3& wi) { return bsdf.Eval(wo, wi).x * wi.z; });
     double sum = 0, sum2 = 0;

@@ -68,7 +68,7 @@ class ShiftUnit : public ::testing::Test {
 BsdfSample Bounce(const Vertex& v, const Vec3& wi) {
   BsdfSample bs;
   bs.wi = Normalize(wi);
-  bs.pdf = Bsdf(*v.material).Pdf(v.wo, bs.wi);
+  bs.pdf = Bsdf(*v.material, v.albedo).Pdf(v.wo, bs.wi);
   bs.weight = Vec3(1, 1, 1);
   bs.valid = true;
   return bs;
@@ -200,7 +200,7 @@ TEST_F(ShiftUnit, HalfVectorJacobianIsTheRatioOfSolidAnglesAndTheShiftInvertsIts
   EXPECT_NEAR(plan.jacobian / numeric, 1, 1e-6) << plan.jacobian << " against " << numeric;
   EXPECT_GT(std::abs(plan.jacobian - 1), 0.05);
   // The pdf and value carry the Jacobian.
-  const Bsdf bsdf(*u.material);
+  const Bsdf bsdf(*u.material, u.albedo);
   EXPECT_NEAR(plan.pdf, bsdf.Pdf(u.wo, plan.wi) * plan.jacobian, 1e-12 * plan.pdf);
   // Round trip: the offset's direction shifted back is the base's, with the
   // inverse Jacobian.
@@ -215,7 +215,7 @@ TEST_F(ShiftUnit, DeltaAndLambertianCopiesHaveJacobianOne) {
   const Vertex v = At(d_, options_, Hit(3, {0, 2, 0}, {0, 1, 0}), {0.5, 1, 0.6});
   const Vertex u = At(d_, options_, Hit(3, {0.1, 2, 0.1}, {0, 1, 0}), {-0.2, 0.7, 0.9});
   const Vec3 reflected(-v.wo.x, -v.wo.y, v.wo.z);
-  BsdfSample bs = Bsdf(*v.material).DeltaLobe(v.wo, true);
+  BsdfSample bs = Bsdf(*v.material, v.albedo).DeltaLobe(v.wo, true);
   ASSERT_TRUE(bs.valid && bs.delta);
   ASSERT_NEAR(Length(bs.wi - reflected), 0, 1e-12);
   ShiftPlan plan;
@@ -237,7 +237,7 @@ TEST_F(ShiftUnit, DeltaAndLambertianCopiesHaveJacobianOne) {
 TEST_F(ShiftUnit, ShiftsBetweenKindsAreRefused) {
   const Vertex diffuse = FloorBase();
   const Vertex mirror = At(d_, options_, Hit(3, {0.1, 2, 0.1}, {0, 1, 0}), {-0.2, 0.7, 0.9});
-  const BsdfSample bs = Bsdf(*mirror.material).DeltaLobe(mirror.wo, true);
+  const BsdfSample bs = Bsdf(*mirror.material, mirror.albedo).DeltaLobe(mirror.wo, true);
   ShiftPlan plan;
   PlanShift(d_, options_, mirror, bs, mirror.frame.FromLocal(bs.wi), SurfaceHit{}, diffuse, &plan);
   EXPECT_EQ(plan.kind, ShiftPlan::Kind::kDie);
