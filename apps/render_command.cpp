@@ -44,15 +44,18 @@ nlohmann::json ReportHeader(const RenderArgs& a,
   return report;
 }
 
+// A count per second of `seconds`, finite for a time that rounds to 0.
+double PerSecond(int64_t count, double seconds) { return count / std::max(seconds, 1e-9); }
+
 // One frame's entry of the --json report.
 nlohmann::json FrameJson(int frame, const std::string& path, const RenderStats& stats) {
   return {{"frame", frame},
           {"output", path},
           {"seconds", stats.seconds},
           {"paths", stats.paths},
-          {"paths_per_second", stats.paths / std::max(stats.seconds, 1e-9)},
+          {"paths_per_second", PerSecond(stats.paths, stats.seconds)},
           {"rays", stats.rays},
-          {"rays_per_second", stats.rays / std::max(stats.seconds, 1e-9)}};
+          {"rays_per_second", PerSecond(stats.rays, stats.seconds)}};
 }
 
 int RunRender(const RenderArgs& a) {
@@ -99,9 +102,9 @@ int RunRender(const RenderArgs& a) {
   progress.Finish();
   report["render_seconds"] = render_seconds;
   report["paths"] = paths;
-  report["paths_per_second"] = paths / std::max(render_seconds, 1e-9);
+  report["paths_per_second"] = PerSecond(paths, render_seconds);
   report["rays"] = rays;
-  report["rays_per_second"] = rays / std::max(render_seconds, 1e-9);
+  report["rays_per_second"] = PerSecond(rays, render_seconds);
   report["seconds"] = start.Seconds();
   if (!a.json.empty()) {
     if (Status s = WriteJson(a.json, report); !s.ok()) return ReportError(s);
