@@ -172,6 +172,21 @@ std::pair<Termination, std::string> Verdict(double rel, int iterations, const Cg
 
 }  // namespace
 
+bool CgSolver::IterateWithRestarts(
+    SystemView system, float* x, double rhs_norm, double* rel, int* iterations, double* pq) {
+  constexpr int kMaxRestarts = 4;
+  const double tol = options_.tolerance;
+  for (int restart = 0;
+       restart <= kMaxRestarts && *rel > tol && *iterations < options_.max_iterations;
+       ++restart) {
+    if (!Iterate(system, x, rhs_norm, rel, iterations, pq)) return false;
+    // Verify a claimed convergence against the true residual; at the
+    // iteration limit the recursive residual is what is reported.
+    if (*rel <= tol) *rel = TrueResidual(system, x, rhs_norm);
+  }
+  return true;
+}
+
 SolverSummary CgSolver::Solve(SystemView system, float* x) {
   const Stopwatch stopwatch;
   SolverSummary summary;
@@ -201,24 +216,12 @@ SolverSummary CgSolver::Solve(SystemView system, float* x) {
   }
   double rel = TrueResidual(system, x, rhs_norm);
   summary.initial_residual = rel;
-  const double tol = options_.tolerance;
   int iterations = 0;
-  // Float storage lets the recursive residual drift from the true one; when
-  // the recursion says "converged" but the true residual disagrees, CG
-  // restarts from the true residual (residual replacement), a few times at most.
-  constexpr int kMaxRestarts = 4;
-  for (int restart = 0;
-       restart <= kMaxRestarts && rel > tol && iterations < options_.max_iterations;
-       ++restart) {
-    if (double pq = 0; !Iterate(system, x, rhs_norm, &rel, &iterations, &pq)) {
-      summary.iterations = iterations;
-      summary.final_residual = rel;
-      return finish(Termination::kFailure,
-                    fmt::format("CG broke down at iteration {}: p^T N p = {}.", iterations, pq));
-    }
-    // Verify a claimed convergence against the true residual; at the
-    // iteration limit the recursive residual is what is reported.
-    if (rel <= tol) rel = TrueResidual(system, x, rhs_norm);
+  if (double pq = 0; !IterateWithRestarts(system, x, rhs_norm, &rel, &iterations, &pq)) {
+    summary.iterations = iterations;
+    summary.final_residual = rel;
+    return finish(Termination::kFailure,
+                  fmt::format("CG broke down at iteration {}: p^T N p = {}.", iterations, pq));
   }
   // The level: every exact answer satisfies sum_i w_d,i (x_i - C_i) = 0 per
   // independent frame (the gradient and temporal rows of A annihilate

@@ -80,6 +80,13 @@ class CgSolver {
   // not finite, while *rel was above the tolerance.
   bool Iterate(
       SystemView system, float* x, double rhs_norm, double* rel, int* iterations, double* pq);
+  // Iterate until the true residual, not only the recursive one, reaches the
+  // tolerance: float storage lets the two drift apart, so where the
+  // recursion says "converged" and the true residual disagrees, CG restarts
+  // from the true residual (residual replacement), a few times at most.
+  // *rel is the relative residual on entry and on return. False as Iterate.
+  bool IterateWithRestarts(
+      SystemView system, float* x, double rhs_norm, double* rel, int* iterations, double* pq);
   // Sets the weighted mean of x to the data's, per independent frame.
   bool CorrectLevel(SystemView system, float* x);
 

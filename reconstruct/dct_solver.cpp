@@ -489,6 +489,46 @@ std::array<double, 3> SumPlaneDiagnostics(const PlaneTerms& t, const float* x) {
   });
 }
 
+// One frame's answer in m (W x H, float or double, T): the right-hand side,
+// its 2D DCT divided by the eigenvalues, the mean from the data as Solve
+// takes it, and the inverse DCT.
+template <typename T>
+void SolvePlaneAs(const PlaneTerms& t,
+                  const std::vector<double>& lx,
+                  const std::vector<double>& ly,
+                  DctScratch& scratch,
+                  cv::Mat& m) {
+  const int w = t.w;
+  const int64_t n = int64_t(t.w) * t.h;
+  T* plane = m.ptr<T>(0);
+  ForRowBlocks(t.h, [&](int begin, int end) {
+    for (int y = begin; y < end; ++y) {
+      for (int u = 0; u < w; ++u) plane[int64_t(y) * w + u] = T(t.Rhs(int64_t(y) * w + u, u, y));
+    }
+  });
+  Transform(scratch, m, false);
+  DivideByEigenvalues<T>(lx, ly, 0.0, &m);
+  const double sum_c = internal::DeterministicSum(n, [&](int64_t begin, int64_t end) {
+    double s = 0;
+    for (int64_t i = begin; i < end; ++i) s += t.c[i];
+    return s;
+  });
+  m.at<T>(0, 0) = T(sum_c / std::sqrt(double(n)));
+  Transform(scratch, m, true);
+}
+
+void SolvePlane(const PlaneTerms& t,
+                const std::vector<double>& lx,
+                const std::vector<double>& ly,
+                DctScratch& scratch,
+                cv::Mat& m) {
+  if (m.depth() == CV_64F) {
+    SolvePlaneAs<double>(t, lx, ly, scratch, m);
+  } else {
+    SolvePlaneAs<float>(t, lx, ly, scratch, m);
+  }
+}
+
 }  // namespace
 
 SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
@@ -511,31 +551,13 @@ SolverSummary DctSolver::SolvePlanes(const ChannelTerms& terms, float* x) {
     // In float, in place in x; in double (the work plane) when the problem is so
     // ill-conditioned that float rounding, divided by the smallest
     // eigenvalues, would show (see ComputePlanes).
-    auto solve = [&](auto* plane, cv::Mat m) {
-      using T = std::remove_pointer_t<decltype(plane)>;
-      ForRowBlocks(h, [&](int begin, int end) {
-        for (int y = begin; y < end; ++y) {
-          for (int u = 0; u < w; ++u)
-            plane[int64_t(y) * w + u] = T(t.Rhs(int64_t(y) * w + u, u, y));
-        }
-      });
-      Transform(*scratch_planes_, m, false);
-      DivideByEigenvalues<T>(lx_, ly_, 0.0, &m);
-      // The mean from the data, as Solve.
-      const double sum_c = internal::DeterministicSum(n, [&](int64_t begin, int64_t end) {
-        double s = 0;
-        for (int64_t i = begin; i < end; ++i) s += t.c[i];
-        return s;
-      });
-      m.at<T>(0, 0) = T(sum_c / std::sqrt(double(n)));
-      Transform(*scratch_planes_, m, true);
-    };
     if (planes_in_double_) {
       scratch_planes_->work.create(h, w, CV_64F);
-      solve(scratch_planes_->work.ptr<double>(0), scratch_planes_->work);
+      SolvePlane(t, lx_, ly_, *scratch_planes_, scratch_planes_->work);
       StorePlane(scratch_planes_->work, xk);
     } else {
-      solve(xk, cv::Mat(h, w, CV_32F, xk));
+      cv::Mat m(h, w, CV_32F, xk);
+      SolvePlane(t, lx_, ly_, *scratch_planes_, m);
     }
     if (!diagnostics_) continue;
     const std::array<double, 3> d = SumPlaneDiagnostics(t, xk);

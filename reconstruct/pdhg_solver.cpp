@@ -491,13 +491,64 @@ constexpr int kSweep = 10;
   }
 }
 
+// One block's squared norms of n pixels at `at` in row r (below: r has a row
+// under it; nh: the pixels with a dx residual): per pixel, summed over the
+// channels, the data residuals' (norms[0]) and the dx and dy residuals'
+// (norms[1], norms[2]), whose vectors are kept in `residuals`; with `start`
+// also the data's own, (W b) against 0 (data[0..2]).
+void BlockNorms(const PdhgPlanes& p,
+                size_t at,
+                int n,
+                int nh,
+                bool below,
+                bool start,
+                float (&norms)[3][kBlock],
+                float (&data)[3][kBlock],
+                float (&residuals)[kPdhgMaxChannels][2][kBlock]) {
+  static constexpr float kZeros[kBlock] = {};
+  const int w = p.width;
+  std::fill(&norms[0][0], &norms[0][0] + 3 * kBlock, 0.0f);
+  std::fill(&data[0][0], &data[0][0] + 3 * kBlock, 0.0f);
+  for (int c = 0; c < p.channels; ++c) {
+    const float* x = p.x[c] + at;
+    DataResiduals(n, p.alpha, x, p.color[c] + at, norms[0]);
+    // DualLoop with y = 0 and a unit step: g = K x - G, the same
+    // arithmetic (0 + a and 1 a are a).
+    DualLoop(n,
+             nh,
+             1.0f,
+             float(below),
+             x,
+             below ? x + w : x,
+             p.gx[c] + at,
+             p.gy[c] + at,
+             kZeros,
+             kZeros,
+             residuals[c][0],
+             residuals[c][1],
+             norms[1],
+             norms[2]);
+    if (start) {
+      DataLoop(n,
+               nh,
+               p.alpha,
+               float(below),
+               p.color[c] + at,
+               p.gx[c] + at,
+               p.gy[c] + at,
+               data[0],
+               data[1],
+               data[2]);
+    }
+  }
+}
+
 // Row r's terms at x, each summed over the row in a fixed order (float
 // residuals and norms, double sums): the objective's, sum ||.|| over the
 // channels of the data, dx and dy residuals r; with `start` also the data's
 // own size sum ||(W b)_i|| and the dx and dy rows' sum ||r_i||^2 (else 0),
 // and it sets the dual start y = r / ||r|| (0 where r is) and xb = 0.
 std::array<double, 3> RowTerms(const PdhgPlanes& p, int r, bool start) {
-  static constexpr float kZeros[kBlock] = {};
   const int w = p.width;
   const bool below = r + 1 < p.height;
   float norms[3][kBlock], data[3][kBlock], scratch[2 * kBlock];
@@ -508,40 +559,7 @@ std::array<double, 3> RowTerms(const PdhgPlanes& p, int r, bool start) {
     const int n = std::min(kBlock, w - b);
     const int nh = b + n == w ? n - 1 : n;
     const size_t at = row + size_t(b);
-    std::fill(&norms[0][0], &norms[0][0] + 3 * kBlock, 0.0f);
-    std::fill(&data[0][0], &data[0][0] + 3 * kBlock, 0.0f);
-    for (int c = 0; c < p.channels; ++c) {
-      const float* x = p.x[c] + at;
-      DataResiduals(n, p.alpha, x, p.color[c] + at, norms[0]);
-      // DualLoop with y = 0 and a unit step: g = K x - G, the same
-      // arithmetic (0 + a and 1 a are a).
-      DualLoop(n,
-               nh,
-               1.0f,
-               float(below),
-               x,
-               below ? x + w : x,
-               p.gx[c] + at,
-               p.gy[c] + at,
-               kZeros,
-               kZeros,
-               residuals[c][0],
-               residuals[c][1],
-               norms[1],
-               norms[2]);
-      if (start) {
-        DataLoop(n,
-                 nh,
-                 p.alpha,
-                 float(below),
-                 p.color[c] + at,
-                 p.gx[c] + at,
-                 p.gy[c] + at,
-                 data[0],
-                 data[1],
-                 data[2]);
-      }
-    }
+    BlockNorms(p, at, n, nh, below, start, norms, data, residuals);
     if (start) {
       sums[2] +=
           LaneSum(0, n, [&](int64_t i) { return double(norms[1][i]) + double(norms[2][i]); });
