@@ -188,11 +188,13 @@ Status DctSolver::Compute(const PoissonOperator& op, SystemView system) {
   double d = 0, gx = 0, gy = 0, gt = 0;
   if (!UniformWeights(op, system, &d, &gx, &gy, &gt)) {
     if (op.has_temporal()) {
-      return Status::Error(
-          "dct: temporal terms with motion, invalid rows or varying weights need the cg, "
-          "irls or ceres solver");
+      return Errorf(
+          "dct: temporal terms with motion, invalid rows or varying weights need another "
+          "solver: {}",
+          SolverNameList(&SolverInfo::handles_motion));
     }
-    return Status::Error("dct: needs uniform weights; use --solver cg for --weights variance");
+    return Errorf("dct: needs uniform weights; for --weights variance use {}",
+                  SolverNameList(&SolverInfo::handles_weights));
   }
   TGPT_RETURN_IF_ERROR(Compute(op, d, gx, gy));
   // Solve's buffers; the preconditioner (the other Compute) needs none.

@@ -156,6 +156,9 @@ TEST_P(SolverHarness, WeightedProblemMatchesOracleOrIsRefused) {
   if (!GetParam().handles_weights) {
     ASSERT_FALSE(s.ok());
     EXPECT_NE(s.message().find("uniform weights"), std::string::npos) << s.message();
+    // The refusal names the solvers that take the problem, from the table.
+    EXPECT_NE(s.message().find(SolverNameList(&SolverInfo::handles_weights)), std::string::npos)
+        << s.message();
     return;
   }
   ASSERT_TRUE(s.ok()) << s.message();
@@ -171,6 +174,8 @@ TEST_P(SolverHarness, TemporalProblemMatchesOracleOrIsRefused) {
   Status s = SolveProblem(p, GetParam().options, &r);
   if (!GetParam().handles_temporal) {
     ASSERT_FALSE(s.ok());
+    EXPECT_NE(s.message().find(SolverNameList(&SolverInfo::handles_motion)), std::string::npos)
+        << s.message();
     return;
   }
   ASSERT_TRUE(s.ok()) << s.message();
