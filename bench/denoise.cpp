@@ -136,6 +136,50 @@ void Bilateral(FrameBuffers* f) {
   }
 }
 
+// ffmpeg's deflicker over the frames (consecutive) of `in`, written to
+// `out` through 8-bit PNGs in a scratch folder beside them; *seconds: the
+// time from the first PNG written to the last read back.
+tgpt::Status Deflicker(const tgpt::SequencePattern& in,
+                       const tgpt::SequencePattern& out,
+                       const std::vector<int>& frames,
+                       double* seconds) {
+  for (size_t j = 1; j < frames.size(); ++j) {
+    if (frames[j] != frames[j - 1] + 1)
+      return tgpt::Status::Error("denoise: deflicker needs consecutive frames");
+  }
+  const std::filesystem::path tmp =
+      std::filesystem::path(out.Path(frames[0])).parent_path() / ".deflicker";
+  std::filesystem::create_directories(tmp);
+  std::vector<FrameBuffers> f(frames.size());
+  for (size_t j = 0; j < frames.size(); ++j) {
+    TGPT_RETURN_IF_ERROR(tgpt::ReadFrame(in.Path(frames[j]), &f[j]));
+  }
+  const tgpt::Stopwatch start;
+  char name[32];
+  for (size_t j = 0; j < frames.size(); ++j) {
+    std::snprintf(name, sizeof(name), "in.%04zu.png", j);
+    cv::imwrite((tmp / name).string(), ToneMapped(f[j]));
+  }
+  const std::string command = "ffmpeg -y -loglevel error -i '" + (tmp / "in.%04d.png").string() +
+                              "' -vf deflicker=size=5:mode=am '" + (tmp / "out.%04d.png").string() +
+                              "'";
+  if (std::system(command.c_str()) != 0)
+    return tgpt::Status::Error("denoise: ffmpeg failed: " + command);
+  for (size_t j = 0; j < frames.size(); ++j) {
+    std::snprintf(name, sizeof(name), "out.%04zu.png", j + 1);  // ffmpeg numbers from 1
+    const cv::Mat image = cv::imread((tmp / name).string(), cv::IMREAD_COLOR);
+    if (image.empty() || image.cols != f[j].width() || image.rows != f[j].height())
+      return tgpt::Status::Error("denoise: ffmpeg wrote no " + (tmp / name).string());
+    FromToneMapped(image, &f[j]);
+  }
+  *seconds = start.Seconds();
+  for (size_t j = 0; j < frames.size(); ++j) {
+    TGPT_RETURN_IF_ERROR(tgpt::WriteFrame(out.Path(frames[j]), f[j]));
+  }
+  std::filesystem::remove_all(tmp);
+  return tgpt::Status::Ok();
+}
+
 int Fail(const tgpt::Status& s) {
   std::fprintf(stderr, "tgpt: error: %s\n", s.message().c_str());
   return 1;
@@ -145,7 +189,8 @@ int Fail(const tgpt::Status& s) {
 
 int main(int argc, char** argv) {
   if (argc != 5) {
-    std::fprintf(stderr, "usage: denoise nlm|bilateral IN.%%04d.exr OUT.%%04d.exr FRAMES\n");
+    std::fprintf(stderr,
+                 "usage: denoise nlm|bilateral|deflicker IN.%%04d.exr OUT.%%04d.exr FRAMES\n");
     return 1;
   }
   const std::string method = argv[1];
@@ -162,40 +207,7 @@ int main(int argc, char** argv) {
   if (frames.empty()) return Fail(tgpt::Status::Error("denoise: no frames"));
   double seconds = 0;
   if (method == "deflicker") {
-    for (size_t j = 1; j < frames.size(); ++j) {
-      if (frames[j] != frames[j - 1] + 1)
-        return Fail(tgpt::Status::Error("denoise: deflicker needs consecutive frames"));
-    }
-    const std::filesystem::path tmp =
-        std::filesystem::path(out.Path(frames[0])).parent_path() / ".deflicker";
-    std::filesystem::create_directories(tmp);
-    std::vector<FrameBuffers> f(frames.size());
-    for (size_t j = 0; j < frames.size(); ++j) {
-      if (tgpt::Status s = tgpt::ReadFrame(in.Path(frames[j]), &f[j]); !s.ok()) return Fail(s);
-    }
-    const tgpt::Stopwatch start;
-    char name[32];
-    for (size_t j = 0; j < frames.size(); ++j) {
-      std::snprintf(name, sizeof(name), "in.%04zu.png", j);
-      cv::imwrite((tmp / name).string(), ToneMapped(f[j]));
-    }
-    const std::string command = "ffmpeg -y -loglevel error -i '" + (tmp / "in.%04d.png").string() +
-                                "' -vf deflicker=size=5:mode=am '" +
-                                (tmp / "out.%04d.png").string() + "'";
-    if (std::system(command.c_str()) != 0)
-      return Fail(tgpt::Status::Error("denoise: ffmpeg failed: " + command));
-    for (size_t j = 0; j < frames.size(); ++j) {
-      std::snprintf(name, sizeof(name), "out.%04zu.png", j + 1);  // ffmpeg numbers from 1
-      const cv::Mat image = cv::imread((tmp / name).string(), cv::IMREAD_COLOR);
-      if (image.empty() || image.cols != f[j].width() || image.rows != f[j].height())
-        return Fail(tgpt::Status::Error("denoise: ffmpeg wrote no " + (tmp / name).string()));
-      FromToneMapped(image, &f[j]);
-    }
-    seconds = start.Seconds();
-    for (size_t j = 0; j < frames.size(); ++j) {
-      if (tgpt::Status s = tgpt::WriteFrame(out.Path(frames[j]), f[j]); !s.ok()) return Fail(s);
-    }
-    std::filesystem::remove_all(tmp);
+    if (tgpt::Status s = Deflicker(in, out, frames, &seconds); !s.ok()) return Fail(s);
     std::printf("{\"method\": \"deflicker\", \"frames\": %zu, \"filter_seconds\": %.6f}\n",
                 frames.size(),
                 seconds);

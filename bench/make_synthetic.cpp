@@ -24,6 +24,85 @@ float Radiance(int c, double x, double y, double t) {
   return float(0.15 + 0.6 * disc + 0.2 * stripes * (1.0 - disc) + 0.1 * c * y);
 }
 
+// A noisy frame's layers (zero): colour, gradients, dt and their variances,
+// motion, and flat aux layers (one surface facing the camera, for
+// --features); dt.valid is 1 but in the last frame.
+tgpt::FrameBuffers NoisyLayout(int w, int h, bool has_next) {
+  tgpt::FrameBuffers noisy(w, h);
+  for (tgpt::Layer l : {tgpt::Layer::kColor,
+                        tgpt::Layer::kDx,
+                        tgpt::Layer::kDy,
+                        tgpt::Layer::kVariance,
+                        tgpt::Layer::kDxVariance,
+                        tgpt::Layer::kDyVariance,
+                        tgpt::Layer::kDt,
+                        tgpt::Layer::kDtValid,
+                        tgpt::Layer::kDtVariance,
+                        tgpt::Layer::kForward,
+                        tgpt::Layer::kBackward,
+                        tgpt::Layer::kAlbedo,
+                        tgpt::Layer::kNormal,
+                        tgpt::Layer::kDepth}) {
+    noisy.AddLayer(l);
+  }
+  for (const char* c : {"albedo.R", "albedo.G", "albedo.B"}) {
+    for (float& v : noisy.Channel(c)) v = 0.5f;
+  }
+  for (float& v : noisy.Channel("N.Z")) v = 1.0f;
+  for (float& v : noisy.Channel("depth.Z")) v = 1.0f;
+  for (float& v : noisy.Channel("dt.valid")) v = has_next ? 1.0f : 0.0f;
+  return noisy;
+}
+
+// Channel c of frame time t: the clean colour into `ref`, and its noisy
+// samples (colour, dx, dy, and dt where there is a next frame, with their
+// variances) into `noisy`, drawing from rng and g row by row (g is the
+// sequence's: it keeps the second of each pair of normals it draws).
+void SampleChannel(int c,
+                   double t,
+                   int spp,
+                   bool has_next,
+                   std::mt19937& rng,
+                   std::normal_distribution<float>& g,
+                   tgpt::FrameBuffers& noisy,
+                   tgpt::FrameBuffers& ref) {
+  const int w = noisy.width(), h = noisy.height();
+  auto color = noisy.LayerPlanes(tgpt::Layer::kColor)[c];
+  auto dx = noisy.LayerPlanes(tgpt::Layer::kDx)[c];
+  auto dy = noisy.LayerPlanes(tgpt::Layer::kDy)[c];
+  auto var = noisy.LayerPlanes(tgpt::Layer::kVariance)[c];
+  auto dxv = noisy.LayerPlanes(tgpt::Layer::kDxVariance)[c];
+  auto dyv = noisy.LayerPlanes(tgpt::Layer::kDyVariance)[c];
+  auto dt = noisy.LayerPlanes(tgpt::Layer::kDt)[c];
+  auto dtv = noisy.LayerPlanes(tgpt::Layer::kDtVariance)[c];
+  auto truth = ref.LayerPlanes(tgpt::Layer::kColor)[c];
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      truth[size_t(y) * w + x] = Radiance(c, (x + 0.5) / w, (y + 0.5) / h, t);
+    }
+  }
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const size_t i = size_t(y) * w + x;
+      // Per-sample standard deviations: colour noise ~ intensity, with
+      // rare fireflies; gradients of correlated paths are 4x less noisy.
+      const double sample_sigma = 0.6 * truth[i] + 0.05;
+      const double mean_var = sample_sigma * sample_sigma / spp;
+      const float firefly = (rng() % 20000 == 0) ? 30.0f / spp : 0.0f;
+      color[i] = truth[i] + float(std::sqrt(mean_var)) * g(rng) + firefly;
+      var[i] = float(mean_var);
+      dxv[i] = dyv[i] = float(mean_var / 16);
+      if (x + 1 < w) dx[i] = truth[i + 1] - truth[i] + float(std::sqrt(mean_var) / 4) * g(rng);
+      if (y + 1 < h) dy[i] = truth[i + w] - truth[i] + float(std::sqrt(mean_var) / 4) * g(rng);
+      if (has_next) {
+        const double next = Radiance(c, (x + 0.5) / w, (y + 0.5) / h, t + 0.1);
+        dt[i] = float(next - truth[i]) + float(std::sqrt(mean_var) / 4) * g(rng);
+        dtv[i] = float(mean_var / 16);
+      }
+    }
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -42,69 +121,10 @@ int main(int argc, char** argv) {
   std::mt19937 rng(7);
   std::normal_distribution<float> g(0.0f, 1.0f);
   for (int k = 0; k < frames; ++k) {
-    tgpt::FrameBuffers noisy(w, h), ref(w, h);
-    for (tgpt::Layer l : {tgpt::Layer::kColor,
-                          tgpt::Layer::kDx,
-                          tgpt::Layer::kDy,
-                          tgpt::Layer::kVariance,
-                          tgpt::Layer::kDxVariance,
-                          tgpt::Layer::kDyVariance,
-                          tgpt::Layer::kDt,
-                          tgpt::Layer::kDtValid,
-                          tgpt::Layer::kDtVariance,
-                          tgpt::Layer::kForward,
-                          tgpt::Layer::kBackward,
-                          tgpt::Layer::kAlbedo,
-                          tgpt::Layer::kNormal,
-                          tgpt::Layer::kDepth}) {
-      noisy.AddLayer(l);
-    }
-    // Flat aux layers (one surface facing the camera), for --features.
-    for (const char* c : {"albedo.R", "albedo.G", "albedo.B"}) {
-      for (float& v : noisy.Channel(c)) v = 0.5f;
-    }
-    for (float& v : noisy.Channel("N.Z")) v = 1.0f;
-    for (float& v : noisy.Channel("depth.Z")) v = 1.0f;
     const bool has_next = k + 1 < frames;
-    for (float& v : noisy.Channel("dt.valid")) v = has_next ? 1.0f : 0.0f;
+    tgpt::FrameBuffers noisy = NoisyLayout(w, h, has_next), ref(w, h);
     ref.AddLayer(tgpt::Layer::kColor);
-    const double t = 0.1 * k;
-    for (int c = 0; c < 3; ++c) {
-      auto color = noisy.LayerPlanes(tgpt::Layer::kColor)[c];
-      auto dx = noisy.LayerPlanes(tgpt::Layer::kDx)[c];
-      auto dy = noisy.LayerPlanes(tgpt::Layer::kDy)[c];
-      auto var = noisy.LayerPlanes(tgpt::Layer::kVariance)[c];
-      auto dxv = noisy.LayerPlanes(tgpt::Layer::kDxVariance)[c];
-      auto dyv = noisy.LayerPlanes(tgpt::Layer::kDyVariance)[c];
-      auto dt = noisy.LayerPlanes(tgpt::Layer::kDt)[c];
-      auto dtv = noisy.LayerPlanes(tgpt::Layer::kDtVariance)[c];
-      auto truth = ref.LayerPlanes(tgpt::Layer::kColor)[c];
-      for (int y = 0; y < h; ++y) {
-        for (int x = 0; x < w; ++x) {
-          truth[size_t(y) * w + x] = Radiance(c, (x + 0.5) / w, (y + 0.5) / h, t);
-        }
-      }
-      for (int y = 0; y < h; ++y) {
-        for (int x = 0; x < w; ++x) {
-          const size_t i = size_t(y) * w + x;
-          // Per-sample standard deviations: colour noise ~ intensity, with
-          // rare fireflies; gradients of correlated paths are 4x less noisy.
-          const double sample_sigma = 0.6 * truth[i] + 0.05;
-          const double mean_var = sample_sigma * sample_sigma / spp;
-          const float firefly = (rng() % 20000 == 0) ? 30.0f / spp : 0.0f;
-          color[i] = truth[i] + float(std::sqrt(mean_var)) * g(rng) + firefly;
-          var[i] = float(mean_var);
-          dxv[i] = dyv[i] = float(mean_var / 16);
-          if (x + 1 < w) dx[i] = truth[i + 1] - truth[i] + float(std::sqrt(mean_var) / 4) * g(rng);
-          if (y + 1 < h) dy[i] = truth[i + w] - truth[i] + float(std::sqrt(mean_var) / 4) * g(rng);
-          if (has_next) {
-            const double next = Radiance(c, (x + 0.5) / w, (y + 0.5) / h, t + 0.1);
-            dt[i] = float(next - truth[i]) + float(std::sqrt(mean_var) / 4) * g(rng);
-            dtv[i] = float(mean_var / 16);
-          }
-        }
-      }
-    }
+    for (int c = 0; c < 3; ++c) SampleChannel(c, 0.1 * k, spp, has_next, rng, g, noisy, ref);
     for (tgpt::FrameBuffers* f : {&noisy, &ref}) {
       f->metadata().frame = k;
       f->metadata().spp = f == &noisy ? spp : 0;
