@@ -80,11 +80,13 @@ class CgSolver {
   // not finite, while *rel was above the tolerance.
   bool Iterate(
       SystemView system, float* x, double rhs_norm, double* rel, int* iterations, double* pq);
-  // Iterate until the true residual, not only the recursive one, reaches the
-  // tolerance: float storage lets the two drift apart, so where the
-  // recursion says "converged" and the true residual disagrees, CG restarts
-  // from the true residual (residual replacement), a few times at most.
-  // *rel is the relative residual on entry and on return. False as Iterate.
+  // At most 1 + 4 passes of Iterate, each claim of convergence checked
+  // against the true residual: float storage lets the recursive residual
+  // drift from it, so where they disagree CG restarts from the true one
+  // (residual replacement). On entry r_ = rhs - N x and *rel = ||r_|| /
+  // rhs_norm, as TrueResidual leaves them; on return *rel is the true
+  // residual where it is within the tolerance, else the recursive one (at
+  // the iteration limit). False, with *pq, as Iterate.
   bool IterateWithRestarts(
       SystemView system, float* x, double rhs_norm, double* rel, int* iterations, double* pq);
   // Sets the weighted mean of x to the data's, per independent frame.

@@ -9,8 +9,8 @@
 #include <numbers>
 #include <opencv2/core.hpp>
 #include <optional>
-#include <type_traits>
 
+#include "io/check.h"
 #include "io/stopwatch.h"
 #include "reconstruct/parallel.h"
 #include "reconstruct/solver.h"
@@ -190,11 +190,13 @@ Status DctSolver::Compute(const PoissonOperator& op, SystemView system) {
     if (op.has_temporal()) {
       return Errorf(
           "dct: temporal terms with motion, invalid rows or varying weights need another "
-          "solver: {}",
+          "--solver: {}",
           SolverNameList(&SolverInfo::handles_motion));
     }
-    return Errorf("dct: needs uniform weights; for --weights variance use {}",
-                  SolverNameList(&SolverInfo::handles_weights));
+    return Errorf(
+        "dct: needs uniform weights; where they vary (--weights variance, or frames with and "
+        "without gradients) use --solver {}",
+        SolverNameList(&SolverInfo::handles_weights));
   }
   TGPT_RETURN_IF_ERROR(Compute(op, d, gx, gy));
   // Solve's buffers; the preconditioner (the other Compute) needs none.
@@ -491,9 +493,9 @@ std::array<double, 3> SumPlaneDiagnostics(const PlaneTerms& t, const float* x) {
   });
 }
 
-// One frame's answer in m (W x H, float or double, T): the right-hand side,
-// its 2D DCT divided by the eigenvalues, the mean from the data as Solve
-// takes it, and the inverse DCT.
+// One frame's answer in m (W x H, continuous, of T): the right-hand side,
+// its 2D DCT divided by the eigenvalues, the data's mean (Solve's, summed
+// here in DeterministicSum's fixed order), and the inverse DCT.
 template <typename T>
 void SolvePlaneAs(const PlaneTerms& t,
                   const std::vector<double>& lx,
@@ -519,11 +521,15 @@ void SolvePlaneAs(const PlaneTerms& t,
   Transform(scratch, m, true);
 }
 
+// SolvePlaneAs in m's type: float (in place in x) or double (the work
+// plane, for ill-conditioned problems).
 void SolvePlane(const PlaneTerms& t,
                 const std::vector<double>& lx,
                 const std::vector<double>& ly,
                 DctScratch& scratch,
                 cv::Mat& m) {
+  TGPT_CHECK(m.isContinuous() && m.rows == t.h && m.cols == t.w &&
+             (m.depth() == CV_32F || m.depth() == CV_64F));
   if (m.depth() == CV_64F) {
     SolvePlaneAs<double>(t, lx, ly, scratch, m);
   } else {

@@ -491,20 +491,20 @@ constexpr int kSweep = 10;
   }
 }
 
-// One block's squared norms of n pixels at `at` in row r (below: r has a row
-// under it; nh: the pixels with a dx residual): per pixel, summed over the
+// One block's squared norms of n pixels at `at` in the caller's row (below:
+// that row has one under it; nh: the pixels with a dx residual): per pixel, summed over the
 // channels, the data residuals' (norms[0]) and the dx and dy residuals'
 // (norms[1], norms[2]), whose vectors are kept in `residuals`; with `start`
 // also the data's own, (W b) against 0 (data[0..2]).
-void BlockNorms(const PdhgPlanes& p,
-                size_t at,
-                int n,
-                int nh,
-                bool below,
-                bool start,
-                float (&norms)[3][kBlock],
-                float (&data)[3][kBlock],
-                float (&residuals)[kPdhgMaxChannels][2][kBlock]) {
+void SumBlockNorms(const PdhgPlanes& p,
+                   size_t at,
+                   int n,
+                   int nh,
+                   bool below,
+                   bool start,
+                   float (&norms)[3][kBlock],
+                   float (&data)[3][kBlock],
+                   float (&residuals)[kPdhgMaxChannels][2][kBlock]) {
   static constexpr float kZeros[kBlock] = {};
   const int w = p.width;
   std::fill(&norms[0][0], &norms[0][0] + 3 * kBlock, 0.0f);
@@ -559,7 +559,7 @@ std::array<double, 3> RowTerms(const PdhgPlanes& p, int r, bool start) {
     const int n = std::min(kBlock, w - b);
     const int nh = b + n == w ? n - 1 : n;
     const size_t at = row + size_t(b);
-    BlockNorms(p, at, n, nh, below, start, norms, data, residuals);
+    SumBlockNorms(p, at, n, nh, below, start, norms, data, residuals);
     if (start) {
       sums[2] +=
           LaneSum(0, n, [&](int64_t i) { return double(norms[1][i]) + double(norms[2][i]); });

@@ -101,7 +101,10 @@ struct SolverInfo {
   std::string_view name;         // --solver NAME
   std::string_view description;  // one line, for --help and docs
   bool handles_weights;          // false: needs uniform weights (dct)
-  bool handles_motion;           // false: temporal rows must be static (dct)
+  // false: temporal rows must be static, all valid and uniformly weighted
+  // (dct). A solver that handles motion handles weights too (the table's
+  // rule, which dct's refusals rely on).
+  bool handles_motion;
   // true: each channel is solved on its own (PerChannelSolver), so the
   // channels can be solved one after another, each system built just before
   // its solve (SolveProblem), with one channel's memory at a time.

@@ -91,6 +91,13 @@ TEST(SolverTable, CapabilitiesAreTheHarnessCases) {
     EXPECT_EQ(info->handles_weights, c.handles_weights) << c.name;
     EXPECT_EQ(info->handles_motion, c.handles_temporal) << c.name;
   }
+  // dct's refusal of temporal rows that are not static, valid and uniform
+  // names the solvers that handle motion: they must take weights too.
+  for (const SolverInfo& info : Solvers()) {
+    EXPECT_TRUE(!info.handles_motion || info.handles_weights) << info.name;
+  }
+  EXPECT_EQ(SolverNameList(&SolverInfo::handles_motion), "cg, irls, ceres, admm or pdhg");
+  EXPECT_EQ(SolverNameList(&SolverInfo::handles_weights), "cg, irls, ceres, admm or pdhg");
 }
 
 class SolverHarness : public ::testing::TestWithParam<SolverCase> {
