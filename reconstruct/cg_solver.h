@@ -84,9 +84,11 @@ class CgSolver {
   // against the true residual: float storage lets the recursive residual
   // drift from it, so where they disagree CG restarts from the true one
   // (residual replacement). On entry r_ = rhs - N x and *rel = ||r_|| /
-  // rhs_norm, as TrueResidual leaves them; on return *rel is the true
-  // residual where it is within the tolerance, else the recursive one (at
-  // the iteration limit). False, with *pq, as Iterate.
+  // rhs_norm, as TrueResidual leaves them. On return *rel is the true
+  // residual where the last pass claimed convergence (within the
+  // tolerance, or above it once the restarts are spent: the float floor),
+  // else the recursive one (at the iteration limit). False, with *pq, as
+  // Iterate.
   bool IterateWithRestarts(
       SystemView system, float* x, double rhs_norm, double* rel, int* iterations, double* pq);
   // Sets the weighted mean of x to the data's, per independent frame.

@@ -529,7 +529,7 @@ void SolvePlane(const PlaneTerms& t,
                 DctScratch& scratch,
                 cv::Mat& m) {
   TGPT_CHECK(m.isContinuous() && m.rows == t.h && m.cols == t.w &&
-             (m.depth() == CV_32F || m.depth() == CV_64F));
+             (m.type() == CV_32FC1 || m.type() == CV_64FC1));
   if (m.depth() == CV_64F) {
     SolvePlaneAs<double>(t, lx, ly, scratch, m);
   } else {
