@@ -495,8 +495,8 @@ constexpr int kSweep = 10;
 // (below: that row has one under it; nh: the pixels with a dx residual):
 // per pixel, summed over the channels, the data residuals' (norms[0]) and
 // the dx and dy residuals' (norms[1], norms[2]), whose vectors are kept in
-// `residuals`; with `start`
-// also the data's own, (W b) against 0 (data[0..2]).
+// `residuals`; with `start` also the data's own, (W b) against 0
+// (data[0..2]).
 void SumBlockNorms(const PdhgPlanes& p,
                    size_t at,
                    int n,
