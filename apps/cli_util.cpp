@@ -1,6 +1,8 @@
 #include "apps/cli_util.h"
 
 #include <fmt/format.h>
+#include <oneapi/tbb/info.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -30,6 +32,10 @@ int ReportError(const Status& status, ProgressBar* progress) {
 
 Status ThreadLimit::Set(int threads) {
   if (threads < 0) return Errorf("--threads {}: must be >= 0", threads);
+  // Held to the cores oneTBB would use (its arena never runs more): OpenEXR
+  // starts every thread it is given, and the reconstruction's address-space
+  // budget counts a stack and a malloc arena for each.
+  threads = std::min(threads, tbb::info::default_concurrency());
   if (threads > 0) {
     control_ = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
                                                      size_t(threads));
@@ -75,6 +81,10 @@ void ProgressBar::Finish() {
   std::fflush(stderr);
 }
 
+std::string WindowPath(const std::string& dir, int index) {
+  return (std::filesystem::path(dir) / fmt::format("window.{:04d}.exr", index)).string();
+}
+
 Status WriteTextFile(const std::string& path, const std::string& text) {
   AtomicFile file(path);
   {
@@ -93,21 +103,40 @@ Status WriteJson(const std::string& path, const nlohmann::json& json) {
   const std::string text =
       json.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
   if (path == "-") {
-    std::cout << text;
+    std::cout << text << std::flush;
+    if (!std::cout) return Status::Error("--json -: cannot write to stdout");
     return Status::Ok();
   }
   return WriteTextFile(path, text);
 }
 
+namespace {
+
+// Whether `path` names the file or device that stdout writes to
+// (/dev/stdout, /proc/self/fd/1, or the file stdout is redirected to).
+bool IsStdout(const std::string& path) {
+  struct stat out, file;
+  return ::fstat(STDOUT_FILENO, &out) == 0 && ::stat(path.c_str(), &file) == 0 &&
+         out.st_dev == file.st_dev && out.st_ino == file.st_ino;
+}
+
+}  // namespace
+
 Status CheckJsonPath(const std::string& json,
                      const std::vector<std::string>& inputs,
                      const std::vector<std::string>& outputs) {
-  if (json.empty() || json == "-") return Status::Ok();
+  if (json.empty()) return Status::Ok();
+  if (json == "-") {
+    for (const std::string& out : outputs) {
+      if (IsStdout(out)) return Errorf("--json -: stdout is also the output '{}'", out);
+    }
+    return Status::Ok();
+  }
   TGPT_RETURN_IF_ERROR(CheckOutputsAreNotInputs(inputs, {json}));
   if (!CheckOutputsAreNotInputs(outputs, {json}).ok()) {
     return Errorf("--json '{}': also one of the command's outputs", json);
   }
-  return Status::Ok();
+  return CheckOutputFolder(json);
 }
 
 }  // namespace tgpt

@@ -43,9 +43,9 @@ class ProgressBar {
 /// (its line cleared, not drawn again), so the error is a line of its own.
 int ReportError(const Status& status, ProgressBar* progress);
 
-/// The --threads option: at most `threads` workers (0: one per core) for
-/// oneTBB while the object lives, and for OpenEXR's (de)compression from
-/// then on.
+/// The --threads option: at most `threads` workers (0, or more than the
+/// cores oneTBB would use: one per core) for oneTBB while the object lives,
+/// and for OpenEXR's (de)compression from then on.
 class ThreadLimit {
  public:
   /// An error when `threads` < 0.
@@ -55,6 +55,10 @@ class ThreadLimit {
   std::unique_ptr<tbb::global_control> control_;
 };
 
+/// The window files of reconstruct's --parts, which farm's tasks share:
+/// DIR/window.0007.exr.
+std::string WindowPath(const std::string& dir, int index);
+
 /// Writes `text` to `path` atomically (temporary file, then rename).
 Status WriteTextFile(const std::string& path, const std::string& text);
 
@@ -62,7 +66,9 @@ Status WriteTextFile(const std::string& path, const std::string& text);
 Status WriteJson(const std::string& path, const nlohmann::json& json);
 
 /// The --json path `json` (empty: none; "-": stdout) may be neither one of
-/// the command's `inputs` nor one of its other `outputs`; an error names it.
+/// the command's `inputs` nor one of its other `outputs`, and its folder
+/// must exist; with "-", no output may be stdout itself (/dev/stdout, or
+/// the file stdout is redirected to). An error names it.
 Status CheckJsonPath(const std::string& json,
                      const std::vector<std::string>& inputs,
                      const std::vector<std::string>& outputs);

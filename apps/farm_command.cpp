@@ -22,6 +22,7 @@
 #include "apps/cli_util.h"
 #include "apps/commands.h"
 #include "apps/render_settings.h"
+#include "io/atomic_file.h"
 #include "io/layer_map.h"
 #include "io/memory.h"
 #include "io/sequence.h"
@@ -139,6 +140,11 @@ std::string ReconstructFlags(const FarmArgs& a) {
   return f;
 }
 
+// Whether `s` has no spaces or control characters.
+bool OneWord(const std::string& s) {
+  return std::none_of(s.begin(), s.end(), [](unsigned char c) { return c <= ' ' || c == 0x7f; });
+}
+
 // The options that are neither tgpt render's nor the sequence's: the
 // reconstruction's numbers, Slurm's and the chunk.
 Status CheckJobOptions(const FarmArgs& a) {
@@ -151,6 +157,24 @@ Status CheckJobOptions(const FarmArgs& a) {
   std::string memory_limit;
   TGPT_RETURN_IF_ERROR(MemoryLimitOfMem(a.mem, &memory_limit));
   if (a.chunk < 1) return Errorf("--chunk {}: must be >= 1", a.chunk);
+  // Copied into the scripts' #SBATCH lines as they are: a newline would end
+  // the directive and start a line of shell.
+  for (const auto& [option, value] :
+       {std::pair{"--partition", &a.partition}, {"--account", &a.account}, {"--time", &a.time}}) {
+    if (!OneWord(*value)) {
+      return Errorf(
+          "{} '{}': must be one word, without spaces or control characters", option, *value);
+    }
+  }
+  // So are the logs' paths in the job folder, and sbatch ends a directive's
+  // value at a space and refuses an unmatched quote.
+  if (const std::string job = fs::absolute(a.job).string();
+      !OneWord(job) || job.find_first_of("'\"\\") != std::string::npos) {
+    return Errorf(
+        "--job '{}': the #SBATCH lines cannot carry a path with spaces, quotes or "
+        "control characters; choose a folder without them",
+        a.job);
+  }
   return Status::Ok();
 }
 
@@ -370,14 +394,47 @@ int Submit(const fs::path& job) {
   return 0;
 }
 
+// Refuses a job whose files (its scripts, report, frames, window parts and
+// video) would land on one of its inputs (the scene, the --in frames, the
+// --layers map), or whose video would land on one of its own files: the
+// tasks would overwrite it when they run, long after this command.
+Status CheckFarmOutputs(const FarmPlan& p, const JobPaths& paths) {
+  const FarmArgs& a = p.a;
+  std::vector<std::string> inputs, written;
+  if (p.render_jobs) inputs.push_back(paths.scene);
+  if (IsLayerMapFile(a.layers)) inputs.push_back(a.layers);
+  SequencePattern out_pattern, in_pattern;
+  TGPT_RETURN_IF_ERROR(SequencePattern::Parse(paths.out, &out_pattern));
+  TGPT_RETURN_IF_ERROR(SequencePattern::Parse(paths.in, &in_pattern));
+  for (int frame : p.frames) {
+    (p.render_jobs ? written : inputs).push_back(in_pattern.Path(frame));
+    written.push_back(out_pattern.Path(frame));
+  }
+  for (const char* name :
+       {"render.sbatch", "window.sbatch", "blend.sbatch", "submit.sh", "reconstruct.json"}) {
+    written.push_back((paths.job / name).string());
+  }
+  for (size_t w = 0; w < p.windows.size(); ++w) {
+    written.push_back(WindowPath((paths.job / "parts").string(), int(w)));
+  }
+  TGPT_RETURN_IF_ERROR(CheckOutputsAreNotInputs(inputs, written));
+  if (a.video.empty()) return Status::Ok();
+  TGPT_RETURN_IF_ERROR(CheckOutputsAreNotInputs(inputs, {a.video}));
+  if (!CheckOutputsAreNotInputs(written, {a.video}).ok()) {
+    return Errorf("--video '{}': also one of the job's own files", a.video);
+  }
+  // The job folder itself is made below.
+  std::error_code ec;
+  const fs::path folder = fs::weakly_canonical(fs::absolute(a.video).parent_path(), ec);
+  if (folder == fs::weakly_canonical(paths.job, ec)) return Status::Ok();
+  return CheckOutputFolder(a.video);
+}
+
 int RunFarm(const FarmArgs& given) {
   FarmPlan p;
   if (Status s = PlanFarm(given, &p); !s.ok()) return ReportError(s);
   const FarmArgs& a = p.a;
   std::error_code ec;
-  fs::create_directories(fs::path(a.job) / "logs", ec);
-  if (ec || !fs::is_directory(a.job))
-    return ReportError(Errorf("--job '{}': cannot create the folder: {}", a.job, ec.message()));
   JobPaths paths;
   paths.job = fs::absolute(a.job);
   paths.tgpt = fs::canonical("/proc/self/exe", ec).string();
@@ -385,6 +442,10 @@ int RunFarm(const FarmArgs& given) {
   paths.in =
       p.render_jobs ? (paths.job / "frames" / "f.%04d.exr").string() : fs::absolute(a.in).string();
   paths.out = (paths.job / "reconstructed" / "f.%04d.exr").string();
+  if (Status s = CheckFarmOutputs(p, paths); !s.ok()) return ReportError(s);
+  fs::create_directories(fs::path(a.job) / "logs", ec);
+  if (ec || !fs::is_directory(a.job))
+    return ReportError(Errorf("--job '{}': cannot create the folder: {}", a.job, ec.message()));
   if (p.render_jobs) fs::create_directories(paths.job / "frames", ec);
   fs::create_directories(paths.job / "reconstructed", ec);
   fs::create_directories(paths.job / "parts", ec);

@@ -136,7 +136,9 @@ Status DescribeFile(const std::string& file, const InfoArgs& args, nlohmann::jso
 }
 
 int RunInfo(const InfoArgs& args) {
-  if (Status s = CheckJsonPath(args.json, args.files, {}); !s.ok()) return ReportError(s);
+  std::vector<std::string> inputs = args.files;
+  if (IsLayerMapFile(args.layers)) inputs.push_back(args.layers);
+  if (Status s = CheckJsonPath(args.json, inputs, {}); !s.ok()) return ReportError(s);
   nlohmann::json all = nlohmann::json::array();
   int failures = 0;
   for (const std::string& file : args.files) {

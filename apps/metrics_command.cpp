@@ -4,6 +4,7 @@
 #include "apps/cli_util.h"
 #include "apps/commands.h"
 #include "io/sequence.h"
+#include "io/validate.h"
 #include "metrics/metrics.h"
 
 namespace tgpt {
@@ -122,6 +123,11 @@ int RunMetrics(const MetricsArgs& a) {
     FrameBuffers r, t;
     if (Status s = ref.Read(i, &r, ref_channels); !s.ok()) return ReportError(s, &progress);
     if (Status s = test.Read(i, &t, {"R", "G", "B"}); !s.ok()) return ReportError(s, &progress);
+    // A NaN or Inf would make every score NaN, and a reported NaN reads as
+    // a measurement.
+    Status finite = RequireFinite(ref.path(i), ref_channels, r);
+    if (finite.ok()) finite = RequireFinite(test.path(i), {"R", "G", "B"}, t);
+    if (!finite.ok()) return ReportError(finite, &progress);
     FrameMetrics m;
     if (Status s = CompareFrames(t, r, &m); !s.ok())
       return ReportError(Errorf("{}: {}", test.path(i), s.message()), &progress);

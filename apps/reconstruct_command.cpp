@@ -6,6 +6,7 @@
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
+#include "io/atomic_file.h"
 #include "io/layer_map.h"
 #include "io/memory.h"
 #include "io/sequence.h"
@@ -80,11 +81,6 @@ Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   return Status::Ok();
 }
 
-// The window files of --parts: DIR/window.0007.exr.
-std::string WindowPath(const std::string& dir, int index) {
-  return (std::filesystem::path(dir) / fmt::format("window.{:04d}.exr", index)).string();
-}
-
 // tgpt reconstruct's default configuration (no --solver, --temporal or
 // --features), chosen from the first frame's layers: into *options, and
 // described in *description (empty where it does not apply).
@@ -148,43 +144,9 @@ Status PlanFiles(const ReconstructArgs& args,
   TGPT_RETURN_IF_ERROR(CheckOutputsAreNotInputs(f->windows, f->outputs));
   TGPT_RETURN_IF_ERROR(CheckJsonPath(args.json, f->inputs, f->written));
   if (!args.solve_window && !f->outputs.empty()) {
-    const std::filesystem::path folder = std::filesystem::path(f->outputs.front()).parent_path();
-    std::error_code ec;
-    if (!folder.empty() && !std::filesystem::is_directory(folder, ec))
-      return Errorf("{}: folder '{}' does not exist", f->outputs.front(), folder.string());
+    TGPT_RETURN_IF_ERROR(CheckOutputFolder(f->outputs.front()));
   }
   return Status::Ok();
-}
-
-// The --json report's fields that the options decide; the windows, outputs,
-// time and memory are added as the run goes.
-nlohmann::json ReportHeader(const ReconstructArgs& args,
-                            const SequenceOptions& options,
-                            const FrameSequence& sequence,
-                            const std::string& default_configuration) {
-  nlohmann::json report = {
-      {"command", "reconstruct"},
-      {"solver", options.solver.solver},
-      {"preset",
-       options.solver.solver == "irls" && args.solver.preset.empty() ? "default"
-                                                                     : args.solver.preset},
-      {"alpha", options.problem.alpha},
-      {"weights", WeightModeName(options.problem.weights)},
-      {"temporal", options.problem.temporal},
-      {"features", options.features.has_value()},
-      {"layers", sequence.layer_map().description()},
-      {"configuration", options.Fingerprint()},
-      {"windows", nlohmann::json::array()},
-      {"outputs", nlohmann::json::array()}};
-  if (!default_configuration.empty()) report["default_configuration"] = default_configuration;
-  if (options.problem.temporal) {
-    report["beta"] = options.problem.beta;
-    report["beta_zero"] = options.problem.beta_zero;
-    report["window"] = args.window;
-    report["step"] = args.step;
-  }
-  if (!args.parts.empty()) report["parts"] = args.parts;
-  return report;
 }
 
 // The input and output patterns, and the input frames to reconstruct; an
@@ -263,9 +225,6 @@ int RunReconstruct(const ReconstructArgs& args) {
       !s.ok()) {
     return ReportError(s);
   }
-  if (!default_configuration.empty() && !args.quiet) {
-    std::fprintf(stderr, "tgpt: default configuration: %s\n", default_configuration.c_str());
-  }
   SequenceReconstructor reconstructor;
   if (Status s = SequenceReconstructor::Open(
           in_pattern, frames, options, &reconstructor, args.solve_window.value_or(-1));
@@ -275,9 +234,15 @@ int RunReconstruct(const ReconstructArgs& args) {
   ReconstructFiles files;
   if (Status s = PlanFiles(args, options, reconstructor, out_pattern, &files); !s.ok())
     return ReportError(s);
+  // Said once the run is checked, so that a refused run prints its error alone.
+  if (!default_configuration.empty() && !args.quiet) {
+    std::fprintf(stderr, "tgpt: default configuration: %s\n", default_configuration.c_str());
+  }
 
   const FrameSequence& sequence = reconstructor.sequence();
-  nlohmann::json report = ReportHeader(args, options, sequence, default_configuration);
+  nlohmann::json report =
+      SequenceReportHeader(options, sequence, args.solver.preset, default_configuration);
+  if (!args.parts.empty()) report["parts"] = args.parts;
   auto sink = [&](int index, FrameBuffers&& frame) {
     TGPT_RETURN_IF_ERROR(WriteFrame(files.outputs[size_t(index)], frame));
     report["outputs"].push_back({{"frame", sequence.frame_number(index)},
@@ -287,11 +252,7 @@ int RunReconstruct(const ReconstructArgs& args) {
   };
   if (Status s = RunWindows(args, sink, &reconstructor, &report); !s.ok()) return ReportError(s);
   report["seconds"] = stopwatch.Seconds();
-  report["memory"] = {{"limit_bytes", options.solver.memory_limit},
-                      {"window_estimate_bytes", reconstructor.window_memory_estimate()},
-                      {"address_space_needed_bytes", reconstructor.address_space_needed()},
-                      {"resident_at_open_bytes", reconstructor.resident_at_open()},
-                      {"peak_resident_bytes", PeakResidentBytes()}};
+  report["memory"] = MemoryJson(options, reconstructor);
   if (!args.json.empty()) {
     if (Status s = WriteJson(args.json, report); !s.ok()) return ReportError(s);
   }

@@ -16,6 +16,16 @@ namespace tgpt {
 
 namespace fs = std::filesystem;
 
+Status CheckOutputFolder(const std::string& path) {
+  const fs::path target(path);
+  const fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  std::error_code ec;
+  if (!fs::is_directory(folder, ec)) {
+    return Errorf("{}: folder '{}' does not exist", path, folder.string());
+  }
+  return Status::Ok();
+}
+
 AtomicFile::AtomicFile(std::string path) : path_(std::move(path)), target_(path_) {
   std::error_code ec;
   const fs::file_status followed = fs::status(path_, ec);

@@ -18,6 +18,12 @@
 
 namespace tgpt {
 
+/// The folder that `path` would be written in (its parent, or ".") exists;
+/// otherwise an error names the path and the folder. Checked before a
+/// command's work, so that a mistyped output folder fails at once rather
+/// than after it.
+Status CheckOutputFolder(const std::string& path);
+
 /// A temporary file that becomes `path` on Commit().
 class AtomicFile {
  public:

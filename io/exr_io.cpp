@@ -495,11 +495,7 @@ Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
   const std::vector<std::string> names = frame.ChannelNames();
   if (names.empty()) return Errorf("{}: cannot write a frame with no channels", path);
 
-  const fs::path target(path);
-  const fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  std::error_code ec;
-  if (!fs::is_directory(folder, ec))
-    return Errorf("{}: folder '{}' does not exist", path, folder.string());
+  TGPT_RETURN_IF_ERROR(CheckOutputFolder(path));
   AtomicFile file(path);
   try {
     Imf::Header header(frame.width(), frame.height());

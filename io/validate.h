@@ -38,4 +38,10 @@ Status CheckFinite(const std::string& path,
                    FrameBuffers* frame,
                    std::string* report);
 
+/// The same check for a reader that offers no --sanitize (tgpt metrics): an
+/// error with the counts where `channels` of `frame` hold NaN or Inf.
+Status RequireFinite(const std::string& path,
+                     const std::vector<std::string>& channels,
+                     const FrameBuffers& frame);
+
 }  // namespace tgpt

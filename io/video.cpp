@@ -112,12 +112,7 @@ std::string VideoWriter::FfmpegMessage() const {
 Status VideoWriter::Open(const std::string& path, int width, int height, double fps) {
   if (width < 1 || height < 1) return Errorf("{}: empty {}x{} video", path, width, height);
   if (!(fps > 0) || !std::isfinite(fps)) return Errorf("{}: fps {} must be > 0", path, fps);
-  namespace fs = std::filesystem;
-  const fs::path target(path);
-  const fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  std::error_code ec;
-  if (!fs::is_directory(folder, ec))
-    return Errorf("{}: folder '{}' does not exist", path, folder.string());
+  TGPT_RETURN_IF_ERROR(CheckOutputFolder(path));
   path_ = path;
   file_ = std::make_unique<AtomicFile>(path);
   width_ = width;

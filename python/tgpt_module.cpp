@@ -31,10 +31,12 @@
 #include <type_traits>
 #include <vector>
 
+#include "io/atomic_file.h"
 #include "io/exr_io.h"
 #include "io/layer_map.h"
 #include "io/sequence.h"
 #include "io/stopwatch.h"
+#include "io/validate.h"
 #include "metrics/metrics.h"
 #include "reconstruct/report.h"
 #include "reconstruct/sequence_reconstructor.h"
@@ -535,8 +537,8 @@ py::object ReconstructPy(py::handle in_arg,
     if (opts.by_default()) {
       FrameSequence first;
       ThrowIfError(FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, options.layers));
-      report["default_configuration"] =
-          ApplyDefaultConfiguration(first.header(0), opts.Given(), &options);
+      report["default_configuration"] = ApplyDefaultConfiguration(
+          first.header(0), opts.Given(), &options, ConsecutiveFrames(frames));
     }
     SequenceReconstructor r;
     ThrowIfError(SequenceReconstructor::Open(in_pattern, frames, options, &r));
@@ -547,19 +549,14 @@ py::object ReconstructPy(py::handle in_arg,
     }
     if (IsLayerMapFile(options.layers)) inputs.push_back(options.layers);
     ThrowIfError(CheckOutputsAreNotInputs(inputs, outputs));
-    const std::filesystem::path folder = std::filesystem::path(outputs.front()).parent_path();
-    std::error_code ec;
-    if (!folder.empty() && !std::filesystem::is_directory(folder, ec)) {
-      throw PyError{
-          fmt::format("{}: folder '{}' does not exist", outputs.front(), folder.string())};
-    }
-    report["solver"] = options.solver.solver;
-    report["temporal"] = options.problem.temporal;
-    report["features"] = options.features.has_value();
-    report["layers"] = r.sequence().layer_map().description();
-    report["configuration"] = options.Fingerprint();
-    report["windows"] = nlohmann::json::array();
-    report["outputs"] = nlohmann::json::array();
+    ThrowIfError(CheckOutputFolder(outputs.front()));
+    report.update(
+        SequenceReportHeader(options,
+                             r.sequence(),
+                             opts.solver.preset,
+                             report.is_object() && report.contains("default_configuration")
+                                 ? report["default_configuration"].get<std::string>()
+                                 : std::string()));
     auto sink = [&](int index, FrameBuffers&& frame) {
       TGPT_RETURN_IF_ERROR(WriteFrame(outputs[size_t(index)], frame));
       report["outputs"].push_back({{"frame", r.sequence().frame_number(index)},
@@ -572,6 +569,7 @@ py::object ReconstructPy(py::handle in_arg,
     };
     ThrowIfError(r.Run(sink, on_window));
     report["seconds"] = stopwatch.Seconds();
+    report["memory"] = MemoryJson(options, r);
   }
   return ToPython(report);
 }
@@ -660,12 +658,26 @@ py::tuple SolvePy(py::handle frames_arg, py::handle metadata_arg, const py::kwar
   if (opts.by_default()) {
     FrameHeader header;
     header.channels = frames[0].ChannelNames();
-    report["default_configuration"] = ApplyDefaultConfiguration(header, opts.Given(), &options);
+    // The list's frames are one window: consecutive.
+    report["default_configuration"] =
+        ApplyDefaultConfiguration(header, opts.Given(), &options, /*consecutive_frames=*/true);
   }
   if (frames.size() > 1 && !options.problem.temporal) {
     throw PyError{
         "solve: several frames need temporal=True (one window); solve frames one by one "
         "otherwise"};
+  }
+  // The channels the solve reads are checked as a file's are
+  // (SequenceReconstructor::SolveWindow), without sanitize: a NaN in a
+  // variance would pass into the weights unseen. A frame that lacks a layer
+  // is left to the solve's own error.
+  for (size_t k = 0; k < frames.size(); ++k) {
+    const bool mask_from_motion = k > 0 && !frames[k - 1].HasLayer(Layer::kDtValid);
+    std::vector<std::string> channels;
+    if (!SolveChannels(options, frames[k].Layers(), mask_from_motion, &channels).ok()) continue;
+    ThrowIfError(RequireFinite(fmt::format("frames[{}]", k),
+                               ChannelsToCheck(channels, options.problem.weights),
+                               frames[k]));
   }
   // One per frame, so it also counts the answer's frames: the solve may
   // empty `frames`.
@@ -701,6 +713,11 @@ py::object MetricsPy(const py::object& reference, const py::object& test) {
   if (ref.size() != tst.size()) {
     throw PyError{
         fmt::format("metrics: {} reference frames, {} test frames", ref.size(), tst.size())};
+  }
+  // As tgpt metrics: a NaN score would read as a measurement.
+  for (size_t k = 0; k < ref.size(); ++k) {
+    ThrowIfError(RequireFinite(fmt::format("reference[{}]", k), {"R", "G", "B"}, ref[k]));
+    ThrowIfError(RequireFinite(fmt::format("test[{}]", k), {"R", "G", "B"}, tst[k]));
   }
   nlohmann::json j;
   double rel = 0, mse = 0, ssim = 0, t = 0, tof = 0;

@@ -1,5 +1,7 @@
 #include "reconstruct/report.h"
 
+#include "io/memory.h"
+
 namespace tgpt {
 
 nlohmann::json SolverSummaryJson(const SolverSummary& s) {
@@ -55,6 +57,41 @@ nlohmann::json WindowJson(const SequenceReconstructor& r, const WindowSolution& 
   j.update(ResultJson(w.result));
   if (!w.sanitized.empty()) j["sanitized"] = w.sanitized;
   return j;
+}
+
+nlohmann::json SequenceReportHeader(const SequenceOptions& options,
+                                    const FrameSequence& sequence,
+                                    const std::string& preset,
+                                    const std::string& default_configuration) {
+  nlohmann::json report = {
+      {"command", "reconstruct"},
+      {"solver", options.solver.solver},
+      {"preset", options.solver.solver == "irls" && preset.empty() ? "default" : preset},
+      {"alpha", options.problem.alpha},
+      {"weights", WeightModeName(options.problem.weights)},
+      {"temporal", options.problem.temporal},
+      {"features", options.features.has_value()},
+      {"layers", sequence.layer_map().description()},
+      {"configuration", options.Fingerprint()},
+      {"windows", nlohmann::json::array()},
+      {"outputs", nlohmann::json::array()}};
+  if (!default_configuration.empty()) report["default_configuration"] = default_configuration;
+  if (options.problem.temporal) {
+    report["beta"] = options.problem.beta;
+    report["beta_zero"] = options.problem.beta_zero;
+    report["window"] = options.window;
+    report["step"] = options.step;
+  }
+  return report;
+}
+
+nlohmann::json MemoryJson(const SequenceOptions& options,
+                          const SequenceReconstructor& reconstructor) {
+  return {{"limit_bytes", options.solver.memory_limit},
+          {"window_estimate_bytes", reconstructor.window_memory_estimate()},
+          {"address_space_needed_bytes", reconstructor.address_space_needed()},
+          {"resident_at_open_bytes", reconstructor.resident_at_open()},
+          {"peak_resident_bytes", PeakResidentBytes()}};
 }
 
 }  // namespace tgpt

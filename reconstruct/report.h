@@ -25,4 +25,20 @@ nlohmann::json ResultJson(const ReconstructResult& result);
 /// what --sanitize set to 0.
 nlohmann::json WindowJson(const SequenceReconstructor& reconstructor, const WindowSolution& window);
 
+/// The fields of a sequence reconstruction's report that its options decide:
+/// command, solver, preset (`preset`, or "default" for irls without one),
+/// alpha, weights, temporal, features, layers, configuration, empty windows
+/// and outputs, default_configuration where `default_configuration` is not
+/// empty, and with temporal terms beta, beta_zero, window and step.
+nlohmann::json SequenceReportHeader(const SequenceOptions& options,
+                                    const FrameSequence& sequence,
+                                    const std::string& preset,
+                                    const std::string& default_configuration);
+
+/// The run's memory: limit_bytes (options.solver.memory_limit),
+/// window_estimate_bytes, address_space_needed_bytes, resident_at_open_bytes
+/// and peak_resident_bytes (so far).
+nlohmann::json MemoryJson(const SequenceOptions& options,
+                          const SequenceReconstructor& reconstructor);
+
 }  // namespace tgpt

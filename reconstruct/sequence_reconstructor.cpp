@@ -297,17 +297,47 @@ Status CheckTemporalRows(const FrameSequence& sequence, int longest) {
       kMaxTemporalRows / pixels + 1);
 }
 
-// The channels to read of frame i: its own terms' layers (gradients and dt
-// where it has them), the feature layers under --features, and the backward
-// motion that the mask of a link without dt.valid reads, in place of
-// *channels. An error names the file, what is missing and the options that
-// need it (`needed_by`).
+}  // namespace
+
+Status SolveChannels(const SequenceOptions& options,
+                     const std::vector<Layer>& present,
+                     bool mask_from_motion,
+                     std::vector<std::string>* channels) {
+  std::vector<Layer> layers;
+  TGPT_RETURN_IF_ERROR(FrameLayers(options.problem, present, &layers));
+  auto add = [&](Layer layer) {
+    if (std::find(layers.begin(), layers.end(), layer) == layers.end()) layers.push_back(layer);
+  };
+  const auto has = [&](Layer layer) {
+    return std::find(present.begin(), present.end(), layer) != present.end();
+  };
+  if (options.features) {
+    for (Layer layer : FeatureLayers(options.problem.temporal)) add(layer);
+    for (Layer layer : OptionalFeatureLayers()) {
+      if (has(layer)) add(layer);
+    }
+  }
+  if (options.problem.temporal && mask_from_motion) {
+    if (!has(Layer::kBackward)) return Status::Error("missing layer 'backward'");
+    add(Layer::kBackward);
+  }
+  channels->clear();
+  for (Layer layer : layers) {
+    for (std::string_view c : LayerChannels(layer)) channels->emplace_back(c);
+  }
+  return Status::Ok();
+}
+
+namespace {
+
+// The channels to read of frame i (SolveChannels), in place of *channels.
+// An error names the file, what is missing and the options that need it
+// (`needed_by`).
 Status FrameChannels(const SequenceOptions& options,
                      const FrameSequence& sequence,
                      int i,
                      const std::string& needed_by,
                      std::vector<std::string>* channels) {
-  const bool temporal = options.problem.temporal;
   const FrameHeader& header = sequence.header(i);
   const std::string& path = sequence.path(i);
   std::vector<Layer> layers;
@@ -317,29 +347,17 @@ Status FrameChannels(const SequenceOptions& options,
   if (Status s = CheckSomethingToSolve(options, header.HasLayer(Layer::kDx)); !s.ok()) {
     return Errorf("{}: {}; {})", path, s.message(), needed_by);
   }
-  auto add = [&](Layer layer) {
-    if (std::find(layers.begin(), layers.end(), layer) == layers.end()) layers.push_back(layer);
-  };
-  if (options.features) {
-    for (Layer layer : FeatureLayers(temporal)) add(layer);
-    for (Layer layer : OptionalFeatureLayers()) {
-      if (header.HasLayer(layer)) add(layer);
-    }
+  const bool mask_from_motion = i > 0 && !sequence.header(i - 1).HasLayer(Layer::kDtValid);
+  if (options.problem.temporal && mask_from_motion && !header.HasLayer(Layer::kBackward)) {
+    return Errorf(
+        "{}: missing layer 'backward' ({} has no dt.valid, so its temporal mask "
+        "comes from this frame's backward motion), {}",
+        path,
+        sequence.path(i - 1),
+        needed_by);
   }
-  if (temporal && i > 0 && !sequence.header(i - 1).HasLayer(Layer::kDtValid)) {
-    if (!header.HasLayer(Layer::kBackward)) {
-      return Errorf(
-          "{}: missing layer 'backward' ({} has no dt.valid, so its temporal mask "
-          "comes from this frame's backward motion), {}",
-          path,
-          sequence.path(i - 1),
-          needed_by);
-    }
-    add(Layer::kBackward);
-  }
-  channels->clear();
-  for (Layer layer : layers) {
-    for (std::string_view c : LayerChannels(layer)) channels->emplace_back(c);
+  if (Status s = SolveChannels(options, header.Layers(), mask_from_motion, channels); !s.ok()) {
+    return Errorf("{}: {}, {}", path, s.message(), needed_by);
   }
   return Status::Ok();
 }
@@ -413,11 +431,9 @@ const std::vector<std::string>& SequenceReconstructor::ChannelsToRead(int index)
   return channels_[size_t(index - offset_)];
 }
 
-std::vector<std::string> SequenceReconstructor::Checked(
-    const std::vector<std::string>& channels) const {
-  // The colour's variance read only for the regression's noise ridge, which
-  // skips non-finite values, need not be finite (with uniform weights).
-  if (options_.problem.weights != WeightMode::kUniform) return channels;
+std::vector<std::string> ChannelsToCheck(const std::vector<std::string>& channels,
+                                         WeightMode weights) {
+  if (weights != WeightMode::kUniform) return channels;
   const auto variance = LayerChannels(Layer::kVariance);
   std::vector<std::string> out;
   for (const std::string& c : channels) {
@@ -439,8 +455,11 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
     FrameBuffers& frame = buffers[size_t(j - window.begin)];
     const std::vector<std::string>& channels = ChannelsToRead(j);
     TGPT_RETURN_IF_ERROR(sequence_.Read(j - offset_, &frame, channels));
-    TGPT_RETURN_IF_ERROR(CheckFinite(
-        sequence_.path(j - offset_), Checked(channels), options_.sanitize, &frame, &w.sanitized));
+    TGPT_RETURN_IF_ERROR(CheckFinite(sequence_.path(j - offset_),
+                                     ChannelsToCheck(channels, options_.problem.weights),
+                                     options_.sanitize,
+                                     &frame,
+                                     &w.sanitized));
   }
   const std::string& first = sequence_.path(window.begin - offset_);
   if (Status s = SolveFrames(options_, &buffers, &w.result); !s.ok()) {
@@ -482,24 +501,6 @@ Status SequenceReconstructor::SolveFrames(const SequenceOptions& options,
       }
       for (const std::string& name : b.ChannelNames()) {
         if (std::find(keep.begin(), keep.end(), name) == keep.end()) b.RemoveChannel(name);
-      }
-    }
-    // BuildProblem validated the problem's own layers; frames read from
-    // files passed CheckFinite, but frames handed in from memory (Python's
-    // solve) reach here unchecked, and one NaN feature would spread over
-    // its boxes in the regression. The colour's variance may be
-    // non-finite: the noise ridge skips such values (Checked, above).
-    const auto variance = LayerChannels(Layer::kVariance);
-    for (size_t k = 0; k < buffers->size(); ++k) {
-      for (const std::string& name : (*buffers)[k].ChannelNames()) {
-        if (std::find(variance.begin(), variance.end(), name) != variance.end()) continue;
-        const std::span<const float> v = (*buffers)[k].Channel(name);
-        const auto bad =
-            std::count_if(v.begin(), v.end(), [](float x) { return !std::isfinite(x); });
-        if (bad > 0) {
-          return Errorf(
-              "--features: frame {}: channel '{}' has {} non-finite values", k, name, bad);
-        }
       }
     }
   }
@@ -624,15 +625,19 @@ Status SequenceReconstructor::Finish(int index, PendingFrame* p, const FrameSink
   out.metadata().dt_motion.reset();  // nor dt
   out.metadata().reconstruction = options_.Fingerprint();
   out.other_attributes().clear();
-  // The very-direct split: the solve was for C - E; E is added back here,
-  // checked (and with --sanitize cleaned) as the solve's copy was.
+  // With --sanitize the layers passed through are cleaned as the solve's
+  // copies were, so that the output holds no NaN or Inf the run said it set
+  // to 0 (SolveWindow reported those it read; the rest are cleaned
+  // silently). Without it, the very-direct split's E, which is added back
+  // here to the solve's C - E, is checked as the solve's copy was.
   const bool split = SplitsEmitted(header.metadata, out.HasLayer(Layer::kEmitted));
-  if (split) {
+  std::string unreported;
+  if (options_.sanitize) {
+    TGPT_RETURN_IF_ERROR(CheckFinite(sequence_.path(index), channels, true, &out, &unreported));
+  } else if (split) {
     std::vector<std::string> emitted;
     for (std::string_view c : LayerChannels(Layer::kEmitted)) emitted.emplace_back(c);
-    std::string report;  // SolveWindow reported what --sanitize set to 0
-    TGPT_RETURN_IF_ERROR(
-        CheckFinite(sequence_.path(index), emitted, options_.sanitize, &out, &report));
+    TGPT_RETURN_IF_ERROR(CheckFinite(sequence_.path(index), emitted, false, &out, &unreported));
   }
   for (int c = 0; c < 3; ++c) {
     std::span<float> plane = out.AddChannel(kRgb[c]);

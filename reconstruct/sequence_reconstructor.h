@@ -45,7 +45,8 @@ struct SequenceOptions {
   // first frames of consecutive windows (10 and 5, as in the T-GPT reference).
   int window = 10;
   int step = 5;
-  // Set NaN and Inf inputs to 0 (and report them) instead of failing.
+  // Set NaN and Inf inputs to 0 (and report them) instead of failing; the
+  // layers passed through to the output are cleaned too.
   bool sanitize = false;
   // Guide the answer by the aux features (reconstruct/feature_regression.h):
   // each window's answer is regressed on albedo, normal and depth (and, with
@@ -105,10 +106,28 @@ struct UserChoices {                     // what the user gave explicitly
 std::string ApplyDefaultConfiguration(const FrameHeader& header,
                                       const UserChoices& given,
                                       SequenceOptions* options,
-                                      bool consecutive_frames = true);
+                                      bool consecutive_frames);
 
 /// Whether each frame number follows the one before it.
 bool ConsecutiveFrames(const std::vector<int>& frames);
+
+/// The channels a solve with `options` reads of a frame with the layers
+/// `present`: its own terms' layers (FrameLayers: gradients and dt where it
+/// has them), the feature layers with --features, and the backward motion
+/// where `mask_from_motion` (temporal terms, and the frame before it lacks
+/// dt.valid, so the link's mask comes from this frame's motion). An error
+/// says what is missing.
+Status SolveChannels(const SequenceOptions& options,
+                     const std::vector<Layer>& present,
+                     bool mask_from_motion,
+                     std::vector<std::string>* channels);
+
+/// Those of a frame's `channels` that a solve with `weights` needs finite
+/// (CheckFinite): all but the colour's variance under uniform weights,
+/// which only the regression's noise ridge reads, and it skips non-finite
+/// values.
+std::vector<std::string> ChannelsToCheck(const std::vector<std::string>& channels,
+                                         WeightMode weights);
 
 /// One solved window.
 struct WindowSolution {
@@ -186,7 +205,8 @@ class SequenceReconstructor {
   /// with the feature layers under options.features), solves it, and guides
   /// the answer by the features. `frames` is emptied, or trimmed to the
   /// feature layers. For callers that hold frames in memory (the Python
-  /// module): one window, no blend.
+  /// module): one window, no blend. The caller checks that the channels
+  /// read (SolveChannels, ChannelsToCheck) are finite, as SolveWindow does.
   static Status SolveFrames(const SequenceOptions& options,
                             std::vector<FrameBuffers>* frames,
                             ReconstructResult* result);
@@ -219,8 +239,6 @@ class SequenceReconstructor {
   // The channels frame `index` of the plan is read with (FrameLayers, plus
   // the feature layers with --features).
   const std::vector<std::string>& ChannelsToRead(int index) const;
-  // Those of `channels` that must be finite (CheckFinite).
-  std::vector<std::string> Checked(const std::vector<std::string>& channels) const;
 
   SequenceOptions options_;
   std::vector<int> frames_;  // every frame number of the plan

@@ -140,6 +140,28 @@ def test_whole_pixel_dt_rows_follow_the_metadata_as_the_cli_does(tmp_path):
     assert not np.array_equal(other[0]["R"], result[0]["R"])
 
 
+def test_the_default_configuration_and_its_summary_are_the_clis(gpt, tmp_path):
+    """Without solver keywords reconstruct() chooses as tgpt reconstruct
+    does, also for a strided frame list (no temporal terms), and its
+    summary has the fields of the CLI's --json report."""
+    for frames in ("0-3", "0-3x2"):
+        mine = tgpt.reconstruct(str(gpt / "g.%04d.exr"), str(tmp_path / "p.%04d.exr"),
+                                frames=frames)
+        j = str(tmp_path / "c.json")
+        cli("reconstruct", "--in", str(gpt / "g.%04d.exr"), "--out", str(tmp_path / "c.%04d.exr"),
+            "--frames", frames, "--json", j, "--quiet")
+        theirs = json.load(open(j))
+        assert set(mine) == set(theirs), (frames, set(mine) ^ set(theirs))
+        for key in theirs:
+            if key not in ("seconds", "memory", "windows", "outputs"):
+                assert mine[key] == theirs[key], (frames, key)
+        assert set(mine["memory"]) == set(theirs["memory"])
+        assert mine["temporal"] == (frames == "0-3"), frames
+        for k in ([0, 1, 2, 3] if frames == "0-3" else [0, 2]):
+            assert (tmp_path / f"p.{k:04d}.exr").read_bytes() == \
+                (tmp_path / f"c.{k:04d}.exr").read_bytes(), (frames, k)
+
+
 def test_blender_frames_and_metrics_match_the_cli(tmp_path):
     noisy = os.path.join(BLENDER, "noisy", "frame_####.exr")
     out = str(tmp_path / "b.####.exr")
@@ -233,8 +255,17 @@ def test_bad_inputs_from_memory_are_refused_in_one_line(gpt, tmp_path):
     bad = dict(frame)
     bad["depth.Z"] = frame["depth.Z"].copy()
     bad["depth.Z"][3, 3] = np.nan
-    with pytest.raises(tgpt.Error, match=r"channel 'depth\.Z' has 1 non-finite values"):
+    with pytest.raises(tgpt.Error, match=r"frames\[0\]: 1 non-finite values \(depth\.Z 1 NaN"):
         tgpt.solve([bad], solver="cg", features=True)
+    # Without features depth is not read, so it is not checked (as the CLI).
+    tgpt.solve([bad], solver="cg")
+    # A variance the weights read, as tgpt reconstruct refuses it in a file.
+    var = dict(frame)
+    var["dxVariance.G"] = frame["dxVariance.G"].copy()
+    var["dxVariance.G"][2, 1] = np.inf
+    with pytest.raises(tgpt.Error, match=r"frames\[0\]: 1 non-finite values \(dxVariance\.G 0 NaN 1 Inf\)"):
+        tgpt.solve([var], solver="cg", weights="variance")
+    tgpt.solve([var], solver="cg")  # uniform weights do not read it
     # Sides beyond what a file may have (and beyond int).
     # The shape is checked before the (copying) conversion: 2^32 + 8 would
     # be truncated to 8 in int, and would take 16 GiB to convert.
@@ -406,8 +437,10 @@ def test_options_and_arrays_are_taken_as_they_are_meant(gpt):
         tgpt.solve([bad], colour=1)
     ref = {c: np.zeros((4, 4), np.float32) for c in "RGB"}
     test = {c: np.full((4, 4), np.inf, np.float32) for c in "RGB"}
-    m = tgpt.metrics(ref, test)
-    assert isinstance(m["MSE"], float) and np.isinf(m["MSE"]), m
+    # Scores of non-finite pixels would read as measurements; tgpt metrics
+    # refuses them too.
+    with pytest.raises(tgpt.Error, match=r"test\[0\]: 48 non-finite values \(R 0 NaN 16 Inf, G"):
+        tgpt.metrics(ref, test)
     nan = {c: np.full((4, 4), np.nan, np.float32) for c in "RGB"}
-    m = tgpt.metrics(ref, nan)
-    assert isinstance(m["MSE"], float) and np.isnan(m["MSE"]), m
+    with pytest.raises(tgpt.Error, match=r"reference\[1\]: 48 non-finite values"):
+        tgpt.metrics([ref, nan], [ref, ref])

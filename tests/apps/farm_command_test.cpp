@@ -306,6 +306,24 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
        "--dt 'replay; rm -rf x': use offsets or replay"},
       {fmt::format("farm '{}' --job '{}' --spp 2 --dt replay --no-dt", scene, dir.File("j")),
        "--dt replay: needs --mode gpt with dt layers (not --no-dt)"},
+      // Values copied into #SBATCH lines: a newline would start a line of shell.
+      {fmt::format(
+           "farm '{}' --job '{}' --time \"$(printf '1:00\\nrm -rf x')\"", scene, dir.File("j")),
+       "--time '1:00 rm -rf x': must be one word"},
+      {fmt::format("farm '{}' --job '{}' --partition 'a b'", scene, dir.File("j")),
+       "--partition 'a b': must be one word"},
+      {fmt::format("farm '{}' --job '{}' --account \"$(printf 'x\\n#SBATCH --uid=0')\"",
+                   scene,
+                   dir.File("j")),
+       "--account 'x #SBATCH --uid=0': must be one word"},
+      {fmt::format("farm '{}' --job '{}'", scene, dir.File("j k")),
+       "the #SBATCH lines cannot carry a path with spaces"},
+      {fmt::format("farm '{}' --job '{}'", scene, dir.File("j\"k")), "cannot carry a path"},
+      {fmt::format(
+           "farm '{}' --job '{}' --video '{}'", scene, dir.File("j"), dir.File("j/submit.sh")),
+       "also one of the job's own files"},
+      {fmt::format("farm '{}' --job '{}' --video '{}'", scene, dir.File("j"), dir.File("no/v.mp4")),
+       "v.mp4: folder '"},
   };
   for (const auto& [args, expected] : cases) {
     const auto r = RunTgpt(args);
@@ -313,6 +331,13 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
     EXPECT_NE(r.err.find(expected), std::string::npos) << args << ": " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
+  EXPECT_FALSE(fs::exists(dir.File("j")));  // nothing written for a refused job
+  // A video in the job folder, which farm makes, is fine.
+  const auto video = RunTgpt(fmt::format("farm '{}' --job '{}' --frames 0-1 --video '{}'",
+                                         scene,
+                                         dir.File("jv"),
+                                         dir.File("jv/v.mp4")));
+  EXPECT_EQ(video.exit_code, 0) << video.err;
   // Without dt one sample per pixel is enough, as for tgpt render.
   const auto one = RunTgpt(
       fmt::format("farm '{}' --job '{}' --frames 0-1 --spp 1 --no-dt", scene, dir.File("j1")));

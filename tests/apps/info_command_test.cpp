@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -108,8 +109,21 @@ TEST(Cli, NoCommandWritesItsJsonOrOutputsOverAnInput) {
   const std::string mesh_bytes = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
   std::ofstream(mesh, std::ios::binary) << mesh_bytes;
   const std::string pattern = dir.File("f.%04d.exr");
+  // A layer map is an input of the commands that read it.
+  const std::string map = dir.File("map.json");
+  const std::string map_text = R"({"color": ["R", "G", "B"]})";
+  std::ofstream(map) << map_text;
+  // A farm job's tasks would write its outputs long after farm returns.
+  std::filesystem::create_directories(dir.File("job/reconstructed"));
+  std::filesystem::copy_file(frame, dir.File("job/reconstructed/f.0000.exr"));
   const std::vector<std::string> commands = {
       fmt::format("info '{}' --json '{}'", frame, frame),
+      fmt::format("info '{}' --layers '{}' --json '{}'", frame, map, map),
+      fmt::format(
+          "farm --in '{}' --job '{}' --solver dct --video '{}'", pattern, dir.File("j1"), frame),
+      fmt::format("farm --in '{}' --job '{}' --solver dct",
+                  dir.File("job/reconstructed/f.%04d.exr"),
+                  dir.File("job")),
       fmt::format("metrics --ref '{}' --test '{}' --json '{}'", frame, frame, frame),
       fmt::format("video --in '{}' --out '{}'", pattern, frame),
       fmt::format("reconstruct --in '{}' --out '{}' --solver dct --json '{}'",
@@ -139,6 +153,8 @@ TEST(Cli, NoCommandWritesItsJsonOrOutputsOverAnInput) {
   EXPECT_EQ(testing::ReadFileBytes(frame), frame_bytes);
   EXPECT_EQ(testing::ReadFileBytes(scene), scene_bytes);
   EXPECT_EQ(testing::ReadFileBytes(mesh), mesh_bytes);
+  EXPECT_EQ(testing::ReadFileBytes(map), map_text);
+  EXPECT_FALSE(std::filesystem::exists(dir.File("j1")));
   // --json on one of the command's own outputs is refused too.
   auto r = RunTgpt(fmt::format("reconstruct --in '{}' --out '{}' --solver dct --json '{}'",
                                pattern,
@@ -146,6 +162,68 @@ TEST(Cli, NoCommandWritesItsJsonOrOutputsOverAnInput) {
                                dir.File("o.0000.exr")));
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("also one of the command's outputs"), std::string::npos) << r.err;
+}
+
+TEST(Cli, AReportThatCannotReachStdoutIsAnError) {
+  // A command whose stdout is full or closed did not deliver what it was
+  // asked for: exit 1 and one line, as when --json names a full file.
+  testing::ScratchDir dir;
+  const std::string frame = dir.File("f.0000.exr");
+  ASSERT_TRUE(WriteFrame(frame, testing::RandomFrame(8, 4, 1)).ok());
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {fmt::format("info '{}' --json - > /dev/full", frame), "--json -: cannot write to stdout"},
+      {fmt::format("info '{}' > /dev/full", frame), "stdout: cannot write"},
+      {fmt::format("info '{}' >&-", frame), "stdout: cannot write"},
+      {fmt::format("metrics --ref '{}' --test '{}' > /dev/full", frame, frame),
+       "stdout: cannot write"},
+      {"--help > /dev/full", "stdout: cannot write"},
+  };
+  for (const auto& [args, expected] : cases) {
+    // In a subshell, so that RunCommand's own redirections do not replace
+    // the case's.
+    const auto r = testing::RunCommand(fmt::format("( '{}' {} )", TGPT_BINARY, args));
+    EXPECT_EQ(r.exit_code, 1) << args;
+    EXPECT_NE(r.err.find("tgpt: error: " + expected), std::string::npos) << args << "\n" << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << "\n" << r.err;
+  }
+}
+
+TEST(Cli, MetricsRefuseNonFinitePixels) {
+  // A NaN score reads as a measurement; the file and the counts are named.
+  testing::ScratchDir dir;
+  FrameBuffers frame = testing::RandomFrame(8, 4, 1);
+  ASSERT_TRUE(WriteFrame(dir.File("r.0000.exr"), frame).ok());
+  frame.Channel("B")[3] = std::nanf("");
+  frame.Channel("R")[1] = -INFINITY;
+  ASSERT_TRUE(WriteFrame(dir.File("t.0000.exr"), frame).ok());
+  for (const auto& [ref, test] : {std::pair{"r", "t"}, {"t", "r"}}) {
+    const auto r = RunTgpt(fmt::format("metrics --ref '{}' --test '{}'",
+                                       dir.File(std::string(ref) + ".0000.exr"),
+                                       dir.File(std::string(test) + ".0000.exr")));
+    EXPECT_EQ(r.exit_code, 1);
+    // The damaged file, whether it is the reference or the test.
+    EXPECT_NE(r.err.find("t.0000.exr: 2 non-finite values (R 0 NaN 1 Inf, B 1 NaN 0 Inf)"),
+              std::string::npos)
+        << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_EQ(r.out, "");
+  }
+}
+
+TEST(Cli, ThreadsBeyondTheCoresAreHeldToThem) {
+  // OpenEXR starts every thread it is given: --threads 100000 would need
+  // far more address space for their stacks than this limit allows.
+  testing::ScratchDir dir;
+  ASSERT_TRUE(WriteFrame(dir.File("f.0000.exr"), testing::RandomFrame(8, 4, 1)).ok());
+  const std::string args = fmt::format("reconstruct --in '{}' --out '{}' --solver dct --quiet",
+                                       dir.File("f.%04d.exr"),
+                                       dir.File("o.%04d.exr"));
+  auto r = RunTgpt(args + " --json -");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  // What the run needs, and 1 GiB more: 100000 stacks would take far more.
+  const int64_t needed = nlohmann::json::parse(r.out)["memory"]["address_space_needed_bytes"];
+  r = testing::RunTgptWithAddressLimit(needed + (int64_t(1) << 30), args + " --threads 100000");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
 }
 
 TEST(Cli, HelpAndBadArguments) {

@@ -126,6 +126,26 @@ TEST(ReconstructCommand, NonFiniteInputIsRejectedUnlessSanitized) {
   FrameBuffers out;
   ASSERT_TRUE(ReadFrame(dir.File("o.0001.exr"), &out).ok());
   for (float v : out.Channel("G")) EXPECT_TRUE(std::isfinite(v));
+  // The layers passed through to the output are cleaned too, those the
+  // solve reads (albedo, with --features) and those it does not (depth):
+  // the output holds no NaN the run said it set to 0.
+  for (const char* c : {"albedo.R", "albedo.G", "albedo.B", "N.X", "N.Y", "N.Z", "depth.Z"}) {
+    std::span<float> plane = frame.AddChannel(c);
+    std::fill(plane.begin(), plane.end(), 0.5f);
+  }
+  frame.Channel("albedo.G")[2] = std::nanf("");
+  frame.Channel("depth.Z")[7] = INFINITY;
+  ASSERT_TRUE(WriteFrame(dir.File("n.0001.exr"), frame).ok());
+  for (const std::string& extra : {std::string(), std::string(" --features")}) {
+    r = RunTgpt(args + " --sanitize" + extra);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    ASSERT_TRUE(ReadFrame(dir.File("o.0001.exr"), &out).ok());
+    for (const std::string& c : out.ChannelNames()) {
+      for (float v : out.Channel(c)) EXPECT_TRUE(std::isfinite(v)) << c << extra;
+    }
+    EXPECT_EQ(out.Channel("albedo.G")[2], 0.0f);
+    EXPECT_EQ(out.Channel("depth.Z")[7], 0.0f);
+  }
 }
 
 TEST(ReconstructCommand, FeaturesNeedTheAuxLayersAndRejectNaNInThem) {
@@ -381,6 +401,17 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
            "--in '{}' --out '{}' --solver cg --memory-limit 8X", in, dir.File("o.%04d.exr")),
        "--memory-limit '8X': not a size"},
       {fmt::format("--in '{}' --solver dct", in), "--out"},
+      // Checked before any frame is written, not after the work.
+      {fmt::format("--in '{}' --out '{}' --solver dct --json '{}'",
+                   in,
+                   dir.File("o.%04d.exr"),
+                   dir.File("none/s.json")),
+       "s.json: folder '"},
+      {fmt::format("--in '{}' --out /dev/stdout --frames 1 --solver dct --json -", in),
+       "--json -: stdout is also the output '/dev/stdout'"},
+      // Without solver flags the default configuration is chosen, and its
+      // line is not printed before a refusal (one line in all).
+      {fmt::format("--in '{}' --out '{}'", in, in), "refusing to overwrite an input"},
   };
   for (const Case& c : cases) {
     auto r = RunTgpt("reconstruct " + c.args);
@@ -391,6 +422,7 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
   }
   std::ifstream kept(map);
   EXPECT_EQ(std::string(std::istreambuf_iterator<char>(kept), {}), map_text);
+  EXPECT_FALSE(std::filesystem::exists(dir.File("o.0001.exr")));
 }
 
 TEST(ReconstructCommand, AWindowOverTheMemoryLimitIsRefusedBeforeItStarts) {
