@@ -67,8 +67,9 @@ Status WriteJson(const std::string& path, const nlohmann::json& json);
 
 /// The --json path `json` (empty: none; "-": stdout) may be neither one of
 /// the command's `inputs` nor one of its other `outputs`, and its folder
-/// must exist; with "-", no output may be stdout itself (/dev/stdout, or
-/// the file stdout is redirected to). An error names it.
+/// must exist; with "-", no output may be the regular file or pipe stdout
+/// writes to (/dev/stdout, or the file stdout is redirected to). An error
+/// names it.
 Status CheckJsonPath(const std::string& json,
                      const std::vector<std::string>& inputs,
                      const std::vector<std::string>& outputs);

@@ -169,10 +169,10 @@ Status CheckJobOptions(const FarmArgs& a) {
   // So are the logs' paths in the job folder, and sbatch ends a directive's
   // value at a space and refuses an unmatched quote.
   if (const std::string job = fs::absolute(a.job).string();
-      !OneWord(job) || job.find_first_of("'\"\\") != std::string::npos) {
+      !OneWord(job) || job.find_first_of("'\"\\%") != std::string::npos) {
     return Errorf(
-        "--job '{}': the #SBATCH lines cannot carry a path with spaces, quotes or "
-        "control characters; choose a folder without them",
+        "--job '{}': the #SBATCH lines cannot carry a path with spaces, quotes, '%' "
+        "(Slurm's file patterns) or control characters; choose a folder without them",
         a.job);
   }
   return Status::Ok();
@@ -207,7 +207,8 @@ struct FarmPlan {
   SequenceOptions seq;
   bool render_jobs = false;  // a scene to render, not --in
   std::vector<int> frames;
-  SequencePattern in_pattern;  // with --in
+  SequencePattern in_pattern;            // with --in
+  std::vector<std::string> scene_files;  // with a scene: it and the files it reads
   std::string default_configuration;
   std::vector<FrameWindow> windows;
 };
@@ -217,6 +218,7 @@ Status ResolveFarmFrames(FarmPlan* p) {
   if (p->render_jobs) {
     SceneDescription scene;
     if (Status s = LoadScene(p->a.scene, &scene); !s.ok()) return s;
+    p->scene_files = scene.files;
     return SceneFrames(scene, p->a.frames, &p->frames);
   }
   if (Status s = SequencePattern::Parse(p->a.in, &p->in_pattern); !s.ok()) return s;
@@ -394,14 +396,23 @@ int Submit(const fs::path& job) {
   return 0;
 }
 
+// `path` absolute and normal, without a trailing separator, for comparing
+// folders.
+fs::path NormalFolder(const fs::path& path) {
+  std::error_code ec;
+  fs::path n = fs::weakly_canonical(fs::absolute(path), ec).lexically_normal();
+  return n.has_filename() || !n.has_parent_path() ? n : n.parent_path();
+}
+
 // Refuses a job whose files (its scripts, report, frames, window parts and
-// video) would land on one of its inputs (the scene, the --in frames, the
-// --layers map), or whose video would land on one of its own files: the
-// tasks would overwrite it when they run, long after this command.
+// video) would land on one of its inputs (the scene with the meshes,
+// textures and environment map it reads, the --in frames, the --layers
+// map), or whose video would land on one of its own files: the tasks would
+// overwrite it when they run, long after this command. The video's folder
+// must exist or be one that RunFarm makes.
 Status CheckFarmOutputs(const FarmPlan& p, const JobPaths& paths) {
   const FarmArgs& a = p.a;
-  std::vector<std::string> inputs, written;
-  if (p.render_jobs) inputs.push_back(paths.scene);
+  std::vector<std::string> inputs = p.scene_files, written;
   if (IsLayerMapFile(a.layers)) inputs.push_back(a.layers);
   SequencePattern out_pattern, in_pattern;
   TGPT_RETURN_IF_ERROR(SequencePattern::Parse(paths.out, &out_pattern));
@@ -423,10 +434,11 @@ Status CheckFarmOutputs(const FarmPlan& p, const JobPaths& paths) {
   if (!CheckOutputsAreNotInputs(written, {a.video}).ok()) {
     return Errorf("--video '{}': also one of the job's own files", a.video);
   }
-  // The job folder itself is made below.
-  std::error_code ec;
-  const fs::path folder = fs::weakly_canonical(fs::absolute(a.video).parent_path(), ec);
-  if (folder == fs::weakly_canonical(paths.job, ec)) return Status::Ok();
+  const fs::path folder = NormalFolder(fs::absolute(a.video).parent_path());
+  for (const char* made : {"", "logs", "frames", "reconstructed", "parts"}) {
+    if (made == std::string_view("frames") && !p.render_jobs) continue;
+    if (folder == NormalFolder(paths.job / made)) return Status::Ok();
+  }
   return CheckOutputFolder(a.video);
 }
 

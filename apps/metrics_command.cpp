@@ -125,7 +125,9 @@ int RunMetrics(const MetricsArgs& a) {
     if (Status s = test.Read(i, &t, {"R", "G", "B"}); !s.ok()) return ReportError(s, &progress);
     // A NaN or Inf would make every score NaN, and a reported NaN reads as
     // a measurement.
-    Status finite = RequireFinite(ref.path(i), ref_channels, r);
+    // (The reference's variance only sets the noise floor, which skips
+    // non-finite values.)
+    Status finite = RequireFinite(ref.path(i), {"R", "G", "B"}, r);
     if (finite.ok()) finite = RequireFinite(test.path(i), {"R", "G", "B"}, t);
     if (!finite.ok()) return ReportError(finite, &progress);
     FrameMetrics m;

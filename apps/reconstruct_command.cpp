@@ -331,8 +331,10 @@ void AddProblemOptions(CLI::App* cmd, ReconstructArgs& a) {
                 a.features,
                 "Guide the answer by albedo, normal and depth: a local first-order regression "
                 "of the colour on them and on the solve's answer (docs/reconstruction.md)");
-  cmd->add_flag(
-      "--sanitize", a.sanitize, "Set NaN and Inf inputs to 0 (and report them) instead of failing");
+  cmd->add_flag("--sanitize",
+                a.sanitize,
+                "Set NaN and Inf inputs to 0 instead of failing, and report those the solve reads "
+                "(the layers only passed through to the output are cleaned too)");
 }
 
 // The temporal terms and their windows.

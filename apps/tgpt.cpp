@@ -15,8 +15,9 @@
 namespace {
 
 // A command that succeeded but whose report to stdout was lost (a full
-// disk, a closed pipe or descriptor) failed: its caller did not get what it
-// asked for.
+// disk, a closed descriptor) failed: its caller did not get what it asked
+// for. (A pipe closed by its reader ends the process by SIGPIPE first, as
+// for any command-line tool.)
 int ExitCode(int code) {
   errno = 0;
   std::cout.flush();

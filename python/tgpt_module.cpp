@@ -522,6 +522,7 @@ py::object ReconstructPy(py::handle in_arg,
   const Options opts = ParseKwargs(kwargs);
   SequenceOptions options = opts.Make();
   nlohmann::json report;
+  std::string default_configuration;
   {
     py::gil_scoped_release release;
     const Stopwatch stopwatch;
@@ -537,7 +538,7 @@ py::object ReconstructPy(py::handle in_arg,
     if (opts.by_default()) {
       FrameSequence first;
       ThrowIfError(FrameSequence::Open(in_pattern, {frames.front()}, {}, &first, options.layers));
-      report["default_configuration"] = ApplyDefaultConfiguration(
+      default_configuration = ApplyDefaultConfiguration(
           first.header(0), opts.Given(), &options, ConsecutiveFrames(frames));
     }
     SequenceReconstructor r;
@@ -550,13 +551,7 @@ py::object ReconstructPy(py::handle in_arg,
     if (IsLayerMapFile(options.layers)) inputs.push_back(options.layers);
     ThrowIfError(CheckOutputsAreNotInputs(inputs, outputs));
     ThrowIfError(CheckOutputFolder(outputs.front()));
-    report.update(
-        SequenceReportHeader(options,
-                             r.sequence(),
-                             opts.solver.preset,
-                             report.is_object() && report.contains("default_configuration")
-                                 ? report["default_configuration"].get<std::string>()
-                                 : std::string()));
+    report = SequenceReportHeader(options, r.sequence(), opts.solver.preset, default_configuration);
     auto sink = [&](int index, FrameBuffers&& frame) {
       TGPT_RETURN_IF_ERROR(WriteFrame(outputs[size_t(index)], frame));
       report["outputs"].push_back({{"frame", r.sequence().frame_number(index)},
@@ -667,18 +662,9 @@ py::tuple SolvePy(py::handle frames_arg, py::handle metadata_arg, const py::kwar
         "solve: several frames need temporal=True (one window); solve frames one by one "
         "otherwise"};
   }
-  // The channels the solve reads are checked as a file's are
-  // (SequenceReconstructor::SolveWindow), without sanitize: a NaN in a
-  // variance would pass into the weights unseen. A frame that lacks a layer
-  // is left to the solve's own error.
-  for (size_t k = 0; k < frames.size(); ++k) {
-    const bool mask_from_motion = k > 0 && !frames[k - 1].HasLayer(Layer::kDtValid);
-    std::vector<std::string> channels;
-    if (!SolveChannels(options, frames[k].Layers(), mask_from_motion, &channels).ok()) continue;
-    ThrowIfError(RequireFinite(fmt::format("frames[{}]", k),
-                               ChannelsToCheck(channels, options.problem.weights),
-                               frames[k]));
-  }
+  // As a file's frames are checked: a NaN in a variance would pass into the
+  // weights unseen.
+  ThrowIfError(SequenceReconstructor::CheckFramesFinite(options, frames));
   // One per frame, so it also counts the answer's frames: the solve may
   // empty `frames`.
   const std::vector<FrameBuffers> emitted = EmittedToAddBack(frames);

@@ -469,6 +469,19 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
   return Status::Ok();
 }
 
+Status SequenceReconstructor::CheckFramesFinite(const SequenceOptions& options,
+                                                const std::vector<FrameBuffers>& frames) {
+  for (size_t k = 0; k < frames.size(); ++k) {
+    const bool mask_from_motion = k > 0 && !frames[k - 1].HasLayer(Layer::kDtValid);
+    std::vector<std::string> channels;
+    if (!SolveChannels(options, frames[k].Layers(), mask_from_motion, &channels).ok()) continue;
+    TGPT_RETURN_IF_ERROR(RequireFinite(fmt::format("frames[{}]", k),
+                                       ChannelsToCheck(channels, options.problem.weights),
+                                       frames[k]));
+  }
+  return Status::Ok();
+}
+
 Status SequenceReconstructor::SolveFrames(const SequenceOptions& options,
                                           std::vector<FrameBuffers>* buffers,
                                           ReconstructResult* result) {

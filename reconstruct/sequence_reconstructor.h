@@ -45,8 +45,9 @@ struct SequenceOptions {
   // first frames of consecutive windows (10 and 5, as in the T-GPT reference).
   int window = 10;
   int step = 5;
-  // Set NaN and Inf inputs to 0 (and report them) instead of failing; the
-  // layers passed through to the output are cleaned too.
+  // Set NaN and Inf inputs to 0 instead of failing, reporting those the
+  // solve reads (WindowSolution::sanitized); the layers only passed through
+  // to the output are cleaned too, without a report.
   bool sanitize = false;
   // Guide the answer by the aux features (reconstruct/feature_regression.h):
   // each window's answer is regressed on albedo, normal and depth (and, with
@@ -205,11 +206,18 @@ class SequenceReconstructor {
   /// with the feature layers under options.features), solves it, and guides
   /// the answer by the features. `frames` is emptied, or trimmed to the
   /// feature layers. For callers that hold frames in memory (the Python
-  /// module): one window, no blend. The caller checks that the channels
-  /// read (SolveChannels, ChannelsToCheck) are finite, as SolveWindow does.
+  /// module): one window, no blend. The caller checks the frames first
+  /// (CheckFramesFinite), as SolveWindow checks what it reads.
   static Status SolveFrames(const SequenceOptions& options,
                             std::vector<FrameBuffers>* frames,
                             ReconstructResult* result);
+
+  /// For SolveFrames' callers: an error, naming frames[k], where a channel
+  /// that a solve with `options` reads (SolveChannels, ChannelsToCheck) holds
+  /// NaN or Inf, as SolveWindow refuses it in a file (without --sanitize). A
+  /// frame that lacks a layer is left to SolveFrames' own error.
+  static Status CheckFramesFinite(const SequenceOptions& options,
+                                  const std::vector<FrameBuffers>& frames);
 
   /// Called with each final frame: its index in the sequence and its buffers.
   using FrameSink = std::function<Status(int index, FrameBuffers&& frame)>;
@@ -236,8 +244,7 @@ class SequenceReconstructor {
     double weight = 0;
   };
   Status Finish(int index, PendingFrame* pending, const FrameSink& sink) const;
-  // The channels frame `index` of the plan is read with (FrameLayers, plus
-  // the feature layers with --features).
+  // The channels frame `index` of the plan is read with (SolveChannels).
   const std::vector<std::string>& ChannelsToRead(int index) const;
 
   SequenceOptions options_;

@@ -319,6 +319,16 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
       {fmt::format("farm '{}' --job '{}'", scene, dir.File("j k")),
        "the #SBATCH lines cannot carry a path with spaces"},
       {fmt::format("farm '{}' --job '{}'", scene, dir.File("j\"k")), "cannot carry a path"},
+      // Slurm would expand %j in the log paths.
+      {fmt::format("farm '{}' --job '{}'", scene, dir.File("j%j")), "cannot carry a path"},
+      // The files the scene reads are inputs too: the blend would overwrite
+      // the mesh long after farm returned.
+      {fmt::format("farm '{}/data/scenes/textured.json' --job '{}' --video "
+                   "'{}/data/scenes/textured/torus.obj'",
+                   TGPT_SOURCE_DIR,
+                   dir.File("j"),
+                   TGPT_SOURCE_DIR),
+       "torus.obj: refusing to overwrite an input"},
       {fmt::format(
            "farm '{}' --job '{}' --video '{}'", scene, dir.File("j"), dir.File("j/submit.sh")),
        "also one of the job's own files"},
@@ -332,12 +342,14 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
   EXPECT_FALSE(fs::exists(dir.File("j")));  // nothing written for a refused job
-  // A video in the job folder, which farm makes, is fine.
-  const auto video = RunTgpt(fmt::format("farm '{}' --job '{}' --frames 0-1 --video '{}'",
-                                         scene,
-                                         dir.File("jv"),
-                                         dir.File("jv/v.mp4")));
-  EXPECT_EQ(video.exit_code, 0) << video.err;
+  // A video in the job folder or one of the folders farm makes is fine,
+  // however the job folder is written.
+  for (const auto& [job, video] :
+       {std::pair{"jv", "jv/v.mp4"}, {"jw/", "jw/v.mp4"}, {"jx/./", "jx/reconstructed/v.mp4"}}) {
+    const auto r = RunTgpt(fmt::format(
+        "farm '{}' --job '{}' --frames 0-1 --video '{}'", scene, dir.File(job), dir.File(video)));
+    EXPECT_EQ(r.exit_code, 0) << job << " " << video << ": " << r.err;
+  }
   // Without dt one sample per pixel is enough, as for tgpt render.
   const auto one = RunTgpt(
       fmt::format("farm '{}' --job '{}' --frames 0-1 --spp 1 --no-dt", scene, dir.File("j1")));

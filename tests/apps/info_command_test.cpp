@@ -208,6 +208,17 @@ TEST(Cli, MetricsRefuseNonFinitePixels) {
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
     EXPECT_EQ(r.out, "");
   }
+  // The reference's variance only sets the noise floor, which skips a NaN.
+  FrameBuffers ref = testing::RandomFrame(8, 4, 1);
+  for (const char* c : {"Variance.R", "Variance.G", "Variance.B"}) {
+    std::span<float> v = ref.AddChannel(c);
+    std::fill(v.begin(), v.end(), 0.01f);
+  }
+  ref.Channel("Variance.G")[5] = std::nanf("");
+  ASSERT_TRUE(WriteFrame(dir.File("v.0000.exr"), ref).ok());
+  const auto r = RunTgpt(fmt::format(
+      "metrics --ref '{}' --test '{}'", dir.File("v.0000.exr"), dir.File("r.0000.exr")));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
 }
 
 TEST(Cli, ThreadsBeyondTheCoresAreHeldToThem) {

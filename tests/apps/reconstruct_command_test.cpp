@@ -423,6 +423,22 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
   std::ifstream kept(map);
   EXPECT_EQ(std::string(std::istreambuf_iterator<char>(kept), {}), map_text);
   EXPECT_FALSE(std::filesystem::exists(dir.File("o.0001.exr")));
+  // --json - where stdout is redirected to the output file: the report and
+  // the frame would share it. To /dev/null both may go.
+  const std::string tgpt = TGPT_BINARY;
+  auto r = testing::RunCommand(
+      fmt::format("( '{}' reconstruct --in '{}' --out '{}' --solver dct --json - > '{}' )",
+                  tgpt,
+                  in,
+                  dir.File("same.%04d.exr"),
+                  dir.File("same.0001.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("--json -: stdout is also the output"), std::string::npos) << r.err;
+  r = testing::RunCommand(fmt::format(
+      "( '{}' reconstruct --in '{}' --out /dev/null --solver dct --json - > /dev/null )",
+      tgpt,
+      in));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
 }
 
 TEST(ReconstructCommand, AWindowOverTheMemoryLimitIsRefusedBeforeItStarts) {
