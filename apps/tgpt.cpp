@@ -10,6 +10,7 @@
 
 #include "apps/cli_util.h"
 #include "apps/commands.h"
+#include "io/atomic_file.h"
 #include "io/exr_io.h"
 
 namespace {
@@ -34,6 +35,7 @@ int ExitCode(int code) {
 int main(int argc, char** argv) {
   try {
     tgpt::SetExrThreads(0);  // every command reads or writes EXRs; --threads lowers it
+    tgpt::RemoveTemporaryFilesOnSignal();
     CLI::App app{"tgpt: temporal gradient-domain rendering and reconstruction"};
     app.require_subcommand(1);
     tgpt::CommandRunner run;

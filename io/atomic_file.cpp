@@ -1,6 +1,8 @@
 #include "io/atomic_file.h"
 
 #include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <array>
@@ -15,6 +17,78 @@
 namespace tgpt {
 
 namespace fs = std::filesystem;
+
+namespace {
+
+// RemovedOnSignal's table. An entry is claimed (kFilling) before its path or
+// pid is written and published (kFile, kChild) after, so that the handler
+// reads only whole entries; it reads them through lock-free atomics, which
+// a signal handler may.
+enum EntryState : int { kFree = 0, kFilling, kFile, kChild };
+struct Entry {
+  std::atomic<int> state{kFree};
+  pid_t pid = -1;
+  char path[4096] = {};
+};
+Entry g_entries[64];
+
+int Claim() {
+  for (int i = 0; i < int(std::size(g_entries)); ++i) {
+    int expected = kFree;
+    if (g_entries[i].state.compare_exchange_strong(expected, kFilling)) return i;
+  }
+  return -1;
+}
+
+extern "C" void RemoveOnSignal(int signal_number) {
+  for (Entry& e : g_entries) {
+    if (e.state.load(std::memory_order_acquire) == kChild) {
+      ::kill(e.pid, SIGKILL);
+      ::waitpid(e.pid, nullptr, 0);
+    }
+  }
+  for (Entry& e : g_entries) {
+    if (e.state.load(std::memory_order_acquire) == kFile) ::unlink(e.path);
+  }
+  // The handler was reset on entry (SA_RESETHAND): the signal, pending until
+  // this returns, now ends the process as it would have.
+  ::raise(signal_number);
+}
+
+}  // namespace
+
+void RemovedOnSignal::WatchFile(const std::string& path) {
+  Forget();
+  if (path.size() >= sizeof(Entry::path) || (entry_ = Claim()) < 0) return;
+  std::memcpy(g_entries[entry_].path, path.c_str(), path.size() + 1);
+  g_entries[entry_].state.store(kFile, std::memory_order_release);
+}
+
+void RemovedOnSignal::WatchChild(pid_t pid) {
+  Forget();
+  if ((entry_ = Claim()) < 0) return;
+  g_entries[entry_].pid = pid;
+  g_entries[entry_].state.store(kChild, std::memory_order_release);
+}
+
+void RemovedOnSignal::Forget() {
+  if (entry_ >= 0) g_entries[entry_].state.store(kFree, std::memory_order_release);
+  entry_ = -1;
+}
+
+void RemoveTemporaryFilesOnSignal() {
+  struct sigaction action = {};
+  action.sa_handler = RemoveOnSignal;
+  action.sa_flags = SA_RESETHAND;
+  sigemptyset(&action.sa_mask);
+  for (int s : {SIGINT, SIGTERM, SIGHUP}) {
+    // A signal ignored at start (SIGINT for a background job of a script,
+    // SIGHUP under nohup) stays ignored.
+    struct sigaction old = {};
+    if (::sigaction(s, nullptr, &old) == 0 && old.sa_handler == SIG_IGN) continue;
+    ::sigaction(s, &action, nullptr);
+  }
+}
 
 Status CheckOutputFolder(const std::string& path) {
   const fs::path target(path);
@@ -49,6 +123,7 @@ AtomicFile::AtomicFile(std::string path) : path_(std::move(path)), target_(path_
        fmt::format(
            ".{}.tmp{}-{}", fs::path(target_).filename().string(), ::getpid(), counter.fetch_add(1)))
           .string();
+  on_signal_.WatchFile(temp_);
 }
 
 AtomicFile::~AtomicFile() {
@@ -108,6 +183,7 @@ Status AtomicFile::Commit() {
     Discard();
     return Errorf("{}: cannot rename the temporary file into place: {}", path_, ec.message());
   }
+  on_signal_.Forget();
   done_ = true;
   return Status::Ok();
 }
@@ -115,6 +191,7 @@ Status AtomicFile::Commit() {
 void AtomicFile::Discard() {
   std::error_code ec;
   fs::remove(temp_, ec);
+  on_signal_.Forget();
   done_ = true;
 }
 

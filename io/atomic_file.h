@@ -12,11 +12,45 @@
 // redirected to a file) is followed: the file it names is replaced.
 #pragma once
 
+#include <sys/types.h>
+
 #include <string>
 
 #include "io/status.h"
 
 namespace tgpt {
+
+/// What an interrupted process leaves behind: while an object of this class
+/// watches a temporary file or a child process, SIGINT, SIGTERM and SIGHUP
+/// (once RemoveTemporaryFilesOnSignal has been called) kill and reap the
+/// child and remove the file, then end the process as the signal would
+/// have. AtomicFile watches its temporary file, VideoWriter its ffmpeg and
+/// ffmpeg's log. The table has 64 entries of paths up to 4095 bytes; what
+/// finds no entry is not cleaned up on a signal.
+class RemovedOnSignal {
+ public:
+  RemovedOnSignal() = default;
+  ~RemovedOnSignal() { Forget(); }
+  RemovedOnSignal(const RemovedOnSignal&) = delete;
+  RemovedOnSignal& operator=(const RemovedOnSignal&) = delete;
+
+  /// Watches `path` (which need not exist yet), in place of what was watched.
+  void WatchFile(const std::string& path);
+  /// Watches child process `pid`, killed and reaped before the files go
+  /// (so that it cannot make one again), in place of what was watched.
+  void WatchChild(pid_t pid);
+  /// Stops watching (the file was renamed or removed, the child reaped).
+  void Forget();
+
+ private:
+  int entry_ = -1;
+};
+
+/// Installs the handlers that RemovedOnSignal's entries need, for those of
+/// the three signals not ignored at start (a background job's SIGINT,
+/// nohup's SIGHUP). The tgpt CLI calls it once at start; the Python module
+/// does not, since the interpreter owns SIGINT.
+void RemoveTemporaryFilesOnSignal();
 
 /// The folder that `path` would be written in (its parent, or ".") exists;
 /// otherwise an error names the path and the folder. Checked before a
@@ -52,6 +86,7 @@ class AtomicFile {
   std::string temp_;
   bool device_ = false;  // path_ is a device or FIFO: Commit() copies into it
   bool done_ = false;
+  RemovedOnSignal on_signal_;  // temp_, until Commit() or Discard()
 };
 
 }  // namespace tgpt

@@ -90,6 +90,9 @@ VideoWriter::~VideoWriter() { Abort(); }
 void VideoWriter::Abort() {
   if (pipe_ >= 0) ::close(pipe_);
   pipe_ = -1;
+  // Forgotten before it is reaped: the handler must not kill a reused pid.
+  // By now ffmpeg has its output open, so removing the file is enough.
+  ffmpeg_on_signal_.Forget();
   if (pid_ > 0) {
     ::kill(pid_, SIGTERM);
     int status = 0;
@@ -100,6 +103,7 @@ void VideoWriter::Abort() {
   std::error_code ec;
   if (!log_.empty()) std::filesystem::remove(log_, ec);
   log_.clear();
+  log_on_signal_.Forget();
 }
 
 std::string VideoWriter::FfmpegMessage() const {
@@ -136,6 +140,7 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   posix_spawn_file_actions_addclose(&actions, fds[1]);
   // ffmpeg's messages go to a log beside the output; the first line is quoted in errors.
   log_ = file_->temp_path() + ".log";
+  log_on_signal_.WatchFile(log_);
   posix_spawn_file_actions_addopen(
       &actions, STDERR_FILENO, log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   pid_t pid = -1;
@@ -149,6 +154,7 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   }
   ::signal(SIGPIPE, SIG_IGN);  // a dying ffmpeg gives a write error, not a signal
   pid_ = pid;
+  ffmpeg_on_signal_.WatchChild(pid);
   pipe_ = fds[1];
   row_buffer_.assign(size_t(padded_width_) * padded_height_ * 3, 0);
   return Status::Ok();
@@ -183,6 +189,7 @@ Status VideoWriter::Finish() {
   ::close(pipe_);
   pipe_ = -1;
   int status = 0;
+  ffmpeg_on_signal_.Forget();  // before it is reaped, as in Abort
   ::waitpid(pid_, &status, 0);
   pid_ = -1;
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
@@ -201,6 +208,7 @@ Status VideoWriter::Finish() {
   std::error_code ec;
   std::filesystem::remove(log_, ec);
   log_.clear();
+  log_on_signal_.Forget();
   return Status::Ok();
 }
 

@@ -63,6 +63,7 @@ class VideoWriter {
   int width_ = 0, height_ = 0, padded_width_ = 0, padded_height_ = 0;
   int pipe_ = -1;
   int pid_ = -1;
+  RemovedOnSignal ffmpeg_on_signal_, log_on_signal_;  // pid_ and log_
   std::vector<uint8_t> row_buffer_;
 };
 

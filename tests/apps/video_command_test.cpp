@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <random>
 
 #include "io/exr_io.h"
 #include "io/video.h"
@@ -64,6 +65,38 @@ TEST(VideoCommand, FrameCountAndPaddedSizeAreRight) {
   for (const auto& e : std::filesystem::directory_iterator(dir.path()))
     files += e.path().extension() == ".mp4" ? 1 : 0;
   EXPECT_EQ(files, 2);
+}
+
+TEST(VideoCommand, AnInterruptedEncodeLeavesNoTemporaryFile) {
+  // Killed mid-encode (SIGTERM, as a batch system stops a job), tgpt video
+  // kills ffmpeg and removes the temporary MP4 and ffmpeg's log, then dies
+  // of the signal; nothing appears at --out.
+  if (!testing::HaveProgram("ffmpeg")) GTEST_SKIP() << "no ffmpeg";
+  testing::ScratchDir dir;
+  // Noise, which x264 encodes slowly: about a second of work or more.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(0, 1);
+  for (int f = 0; f < 60; ++f) {
+    FrameBuffers frame(256, 256);
+    for (const char* c : {"R", "G", "B"}) {
+      for (float& v : frame.AddChannel(c)) v = u(rng);
+    }
+    ASSERT_TRUE(WriteFrame(dir.File(fmt::format("n.{:04d}.exr", f)), frame).ok());
+  }
+  const auto r = testing::RunCommand(fmt::format(
+      "'{}' video --in '{}' --out '{}' --quiet & p=$!; i=0; "
+      "while [ $i -lt 500 ] && ! ls '{}'/.v.mp4.tmp*.log >/dev/null 2>&1; do sleep 0.01; "
+      "i=$((i+1)); done; sleep 0.2; kill $p; wait $p; echo \"rc=$?\"",
+      TGPT_BINARY,
+      dir.File("n.%04d.exr"),
+      dir.File("v.mp4"),
+      dir.File("")));
+  EXPECT_NE(r.out.find("rc=143"), std::string::npos) << r.out << r.err;  // 128 + SIGTERM
+  for (const auto& entry : std::filesystem::directory_iterator(dir.File(""))) {
+    const std::string name = entry.path().filename().string();
+    EXPECT_EQ(name.rfind(".v.mp4", 0), std::string::npos) << name;
+    EXPECT_NE(name, "v.mp4");
+  }
 }
 
 TEST(VideoCommand, BadArguments) {
