@@ -112,13 +112,14 @@ Status WriteJson(const std::string& path, const nlohmann::json& json) {
 
 namespace {
 
-// Whether `path` names the regular file or pipe that stdout writes to
+// Whether `path` names the regular file, pipe or socket that stdout writes to
 // (/dev/stdout, /proc/self/fd/1, or the file stdout is redirected to), where
 // the report and the output would be mixed. A device (/dev/null, a
 // terminal) takes both without harm.
 bool IsStdout(const std::string& path) {
   struct stat out, file;
-  return ::fstat(STDOUT_FILENO, &out) == 0 && (S_ISREG(out.st_mode) || S_ISFIFO(out.st_mode)) &&
+  return ::fstat(STDOUT_FILENO, &out) == 0 &&
+         (S_ISREG(out.st_mode) || S_ISFIFO(out.st_mode) || S_ISSOCK(out.st_mode)) &&
          ::stat(path.c_str(), &file) == 0 && out.st_dev == file.st_dev && out.st_ino == file.st_ino;
 }
 

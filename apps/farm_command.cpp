@@ -401,6 +401,7 @@ int Submit(const fs::path& job) {
 fs::path NormalFolder(const fs::path& path) {
   std::error_code ec;
   fs::path n = fs::weakly_canonical(fs::absolute(path), ec).lexically_normal();
+  if (ec) n = fs::absolute(path).lexically_normal();  // (an unreadable folder, say)
   return n.has_filename() || !n.has_parent_path() ? n : n.parent_path();
 }
 

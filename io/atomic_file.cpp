@@ -22,17 +22,28 @@ namespace {
 
 // RemovedOnSignal's table. An entry is claimed (kFilling) before its path or
 // pid is written and published (kFile, kChild) after, so that the handler
-// reads only whole entries; it reads them through lock-free atomics, which
-// a signal handler may.
-enum EntryState : int { kFree = 0, kFilling, kFile, kChild };
+// reads only whole entries. The handler takes each published entry
+// (kHandling) before it reads it, so that no thread frees and refills it
+// meanwhile: such a thread waits for the end (WaitForTheEnd), as does one
+// that would claim an entry once the handler has begun (g_dying). Lock-free
+// atomics, which a signal handler may use.
+enum EntryState : int { kFree = 0, kFilling, kFile, kChild, kHandling };
 struct Entry {
   std::atomic<int> state{kFree};
   pid_t pid = -1;
   char path[4096] = {};
 };
+static_assert(std::atomic<int>::is_always_lock_free && std::atomic<bool>::is_always_lock_free);
 Entry g_entries[64];
+std::atomic<bool> g_dying{false};
+
+// The handler is cleaning up and will end the process.
+[[noreturn]] void WaitForTheEnd() {
+  for (;;) ::pause();
+}
 
 int Claim() {
+  if (g_dying.load()) WaitForTheEnd();
   for (int i = 0; i < int(std::size(g_entries)); ++i) {
     int expected = kFree;
     if (g_entries[i].state.compare_exchange_strong(expected, kFilling)) return i;
@@ -41,17 +52,24 @@ int Claim() {
 }
 
 extern "C" void RemoveOnSignal(int signal_number) {
+  g_dying.store(true);
   for (Entry& e : g_entries) {
-    if (e.state.load(std::memory_order_acquire) == kChild) {
+    int child = kChild;
+    if (e.state.compare_exchange_strong(child, kHandling) && e.pid > 0) {
       ::kill(e.pid, SIGKILL);
       ::waitpid(e.pid, nullptr, 0);
     }
   }
   for (Entry& e : g_entries) {
-    if (e.state.load(std::memory_order_acquire) == kFile) ::unlink(e.path);
+    int file = kFile;
+    if (e.state.compare_exchange_strong(file, kHandling)) ::unlink(e.path);
   }
-  // The handler was reset on entry (SA_RESETHAND): the signal, pending until
-  // this returns, now ends the process as it would have.
+  // The three signals are blocked in the handler (sa_mask), so a second
+  // Ctrl-C waits; with the default action back, the signal raised here ends
+  // the process as it would have once the handler returns.
+  struct sigaction default_action = {};
+  default_action.sa_handler = SIG_DFL;
+  ::sigaction(signal_number, &default_action, nullptr);
   ::raise(signal_number);
 }
 
@@ -72,15 +90,20 @@ void RemovedOnSignal::WatchChild(pid_t pid) {
 }
 
 void RemovedOnSignal::Forget() {
-  if (entry_ >= 0) g_entries[entry_].state.store(kFree, std::memory_order_release);
+  if (entry_ < 0) return;
+  int state = g_entries[entry_].state.load();
+  while (state == kFile || state == kChild) {
+    if (g_entries[entry_].state.compare_exchange_weak(state, kFree)) break;
+  }
+  if (state == kHandling) WaitForTheEnd();
   entry_ = -1;
 }
 
 void RemoveTemporaryFilesOnSignal() {
   struct sigaction action = {};
   action.sa_handler = RemoveOnSignal;
-  action.sa_flags = SA_RESETHAND;
   sigemptyset(&action.sa_mask);
+  for (int s : {SIGINT, SIGTERM, SIGHUP}) sigaddset(&action.sa_mask, s);
   for (int s : {SIGINT, SIGTERM, SIGHUP}) {
     // A signal ignored at start (SIGINT for a background job of a script,
     // SIGHUP under nohup) stays ignored.

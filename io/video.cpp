@@ -1,11 +1,13 @@
 #include "io/video.h"
 
 #include <fcntl.h>
+#include <pthread.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -85,18 +87,33 @@ void BurnLabel(const std::string& label, Rgb8Image* image) {
               cv::LINE_AA);
 }
 
+namespace {
+
+// Waits for child `pid` to end, watched by `on_signal` meanwhile (x264's
+// flush may take seconds), and reaps it, returning its status. It is
+// forgotten while it is a zombie, whose pid cannot be reused, so the
+// handler never kills another process.
+int Reap(RemovedOnSignal* on_signal, pid_t pid) {
+  siginfo_t info;
+  while (::waitid(P_PID, id_t(pid), &info, WEXITED | WNOWAIT) != 0 && errno == EINTR) {
+  }
+  on_signal->Forget();
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  return status;
+}
+
+}  // namespace
+
 VideoWriter::~VideoWriter() { Abort(); }
 
 void VideoWriter::Abort() {
   if (pipe_ >= 0) ::close(pipe_);
   pipe_ = -1;
-  // Forgotten before it is reaped: the handler must not kill a reused pid.
-  // By now ffmpeg has its output open, so removing the file is enough.
-  ffmpeg_on_signal_.Forget();
   if (pid_ > 0) {
     ::kill(pid_, SIGTERM);
-    int status = 0;
-    ::waitpid(pid_, &status, 0);
+    Reap(&ffmpeg_on_signal_, pid_);
   }
   pid_ = -1;
   file_.reset();  // removes the temporary MP4
@@ -143,8 +160,22 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   log_on_signal_.WatchFile(log_);
   posix_spawn_file_actions_addopen(
       &actions, STDERR_FILENO, log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  // The interrupt signals wait from the spawn until ffmpeg is watched, so
+  // that none can leave it running; ffmpeg itself starts with the mask that
+  // was.
+  sigset_t interrupts, mask;
+  sigemptyset(&interrupts);
+  for (int s : {SIGINT, SIGTERM, SIGHUP}) sigaddset(&interrupts, s);
+  ::pthread_sigmask(SIG_BLOCK, &interrupts, &mask);
+  posix_spawnattr_t attributes;
+  posix_spawnattr_init(&attributes);
+  posix_spawnattr_setsigmask(&attributes, &mask);
+  posix_spawnattr_setflags(&attributes, POSIX_SPAWN_SETSIGMASK);
   pid_t pid = -1;
-  const int rc = posix_spawnp(&pid, "ffmpeg", &actions, nullptr, argv.data(), environ);
+  const int rc = posix_spawnp(&pid, "ffmpeg", &actions, &attributes, argv.data(), environ);
+  if (rc == 0) ffmpeg_on_signal_.WatchChild(pid);
+  ::pthread_sigmask(SIG_SETMASK, &mask, nullptr);
+  posix_spawnattr_destroy(&attributes);
   posix_spawn_file_actions_destroy(&actions);
   ::close(fds[0]);
   if (rc != 0) {
@@ -154,7 +185,6 @@ Status VideoWriter::Open(const std::string& path, int width, int height, double 
   }
   ::signal(SIGPIPE, SIG_IGN);  // a dying ffmpeg gives a write error, not a signal
   pid_ = pid;
-  ffmpeg_on_signal_.WatchChild(pid);
   pipe_ = fds[1];
   row_buffer_.assign(size_t(padded_width_) * padded_height_ * 3, 0);
   return Status::Ok();
@@ -188,9 +218,7 @@ Status VideoWriter::Finish() {
   if (pipe_ < 0) return Errorf("{}: video is not open", path_);
   ::close(pipe_);
   pipe_ = -1;
-  int status = 0;
-  ffmpeg_on_signal_.Forget();  // before it is reaped, as in Abort
-  ::waitpid(pid_, &status, 0);
+  const int status = Reap(&ffmpeg_on_signal_, pid_);
   pid_ = -1;
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
     const std::string message = FfmpegMessage();

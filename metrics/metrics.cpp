@@ -86,7 +86,7 @@ cv::Mat Farneback(const cv::Mat& a, const cv::Mat& b) {
 // term that is the reference's own noise, by quadrature over +-5 sigma. The
 // noisy r stands in for the true one.
 double NoiseShare(double r, double variance) {
-  if (!(variance > 0)) return 0;
+  if (!(variance > 0) || !std::isfinite(variance)) return 0;  // no usable variance
   constexpr int kNodes = 41;
   static const std::array<double, kNodes> weights = [] {
     std::array<double, kNodes> w;

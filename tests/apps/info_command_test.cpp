@@ -215,10 +215,13 @@ TEST(Cli, MetricsRefuseNonFinitePixels) {
     std::fill(v.begin(), v.end(), 0.01f);
   }
   ref.Channel("Variance.G")[5] = std::nanf("");
+  ref.Channel("Variance.B")[6] = INFINITY;
   ASSERT_TRUE(WriteFrame(dir.File("v.0000.exr"), ref).ok());
   const auto r = RunTgpt(fmt::format(
-      "metrics --ref '{}' --test '{}'", dir.File("v.0000.exr"), dir.File("r.0000.exr")));
-  EXPECT_EQ(r.exit_code, 0) << r.err;
+      "metrics --ref '{}' --test '{}' --json -", dir.File("v.0000.exr"), dir.File("r.0000.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  // (A NaN floor would be written as null.)
+  EXPECT_TRUE(nlohmann::json::parse(r.out)["mean"]["relMSE_reference_floor"].is_number()) << r.out;
 }
 
 TEST(Cli, ThreadsBeyondTheCoresAreHeldToThem) {

@@ -73,24 +73,29 @@ TEST(VideoCommand, AnInterruptedEncodeLeavesNoTemporaryFile) {
   // of the signal; nothing appears at --out.
   if (!testing::HaveProgram("ffmpeg")) GTEST_SKIP() << "no ffmpeg";
   testing::ScratchDir dir;
-  // Noise, which x264 encodes slowly: about a second of work or more.
+  // Noise, which x264 encodes slowly: several seconds of work.
   std::mt19937 rng(7);
   std::uniform_real_distribution<float> u(0, 1);
-  for (int f = 0; f < 60; ++f) {
+  for (int f = 0; f < 150; ++f) {
     FrameBuffers frame(256, 256);
     for (const char* c : {"R", "G", "B"}) {
       for (float& v : frame.AddChannel(c)) v = u(rng);
     }
     ASSERT_TRUE(WriteFrame(dir.File(fmt::format("n.{:04d}.exr", f)), frame).ok());
   }
+  // Killed once ffmpeg runs (its log exists) and while tgpt still does: the
+  // script says both, so that the test cannot pass without the handler.
   const auto r = testing::RunCommand(fmt::format(
-      "'{}' video --in '{}' --out '{}' --quiet & p=$!; i=0; "
-      "while [ $i -lt 500 ] && ! ls '{}'/.v.mp4.tmp*.log >/dev/null 2>&1; do sleep 0.01; "
-      "i=$((i+1)); done; sleep 0.2; kill $p; wait $p; echo \"rc=$?\"",
+      "( '{}' video --in '{}' --out '{}' --quiet & p=$!; i=0; "
+      "while [ $i -lt 3000 ] && ! ls '{}'/.v.mp4.tmp*.log >/dev/null 2>&1; do sleep 0.01; "
+      "i=$((i+1)); done; [ $i -lt 3000 ] && echo seen; sleep 0.2; kill $p && echo alive; "
+      "wait $p; echo \"rc=$?\" )",
       TGPT_BINARY,
       dir.File("n.%04d.exr"),
       dir.File("v.mp4"),
       dir.File("")));
+  EXPECT_NE(r.out.find("seen"), std::string::npos) << r.out << r.err;
+  EXPECT_NE(r.out.find("alive"), std::string::npos) << r.out << r.err;
   EXPECT_NE(r.out.find("rc=143"), std::string::npos) << r.out << r.err;  // 128 + SIGTERM
   for (const auto& entry : std::filesystem::directory_iterator(dir.File(""))) {
     const std::string name = entry.path().filename().string();
