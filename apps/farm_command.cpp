@@ -44,6 +44,7 @@ struct FarmArgs {
   // tgpt render's options, passed to every render task (the mode gpt unless
   // given: AddFarmCommand).
   RenderSettings render;
+  std::vector<std::string> render_options_given;  // their names, e.g. "--spp"
   // tgpt reconstruct's options (passed to every window and the blend). No
   // --solver, --temporal or --features: tgpt reconstruct's default
   // configuration, and then --weights, --beta and --variance-floor are
@@ -281,7 +282,11 @@ Status PlanFarm(const FarmArgs& given, FarmPlan* p) {
   if (a.scene.empty() == a.in.empty())
     return Status::Error("give a scene to render, or --in with an EXR sequence");
   p->render_jobs = a.in.empty();
-  // The render options matter only where the farm renders (not with --in).
+  // The render options matter only where the farm renders: with --in they
+  // would be ignored, so they are refused.
+  if (!p->render_jobs && !a.render_options_given.empty()) {
+    return Errorf("{}: a render option, and --in renders nothing", a.render_options_given[0]);
+  }
   if (p->render_jobs) TGPT_RETURN_IF_ERROR(MakeRenderOptions(a.render, &p->render));
   TGPT_RETURN_IF_ERROR(CheckJobOptions(a));
   TGPT_RETURN_IF_ERROR(MakeSequenceOptions(a, &p->seq));
@@ -410,7 +415,8 @@ fs::path NormalFolder(const fs::path& path) {
 // textures and environment map it reads, the --in frames, the --layers
 // map), or whose video would land on one of its own files: the tasks would
 // overwrite it when they run, long after this command. The video's folder
-// must exist or be one that RunFarm makes.
+// must exist or be one that RunFarm makes: the job folder, its missing
+// ancestors, or one of its subfolders.
 Status CheckFarmOutputs(const FarmPlan& p, const JobPaths& paths) {
   const FarmArgs& a = p.a;
   std::vector<std::string> inputs = p.scene_files, written;
@@ -436,7 +442,11 @@ Status CheckFarmOutputs(const FarmPlan& p, const JobPaths& paths) {
     return Errorf("--video '{}': also one of the job's own files", a.video);
   }
   const fs::path folder = NormalFolder(fs::absolute(a.video).parent_path());
-  for (const char* made : {"", "logs", "frames", "reconstructed", "parts"}) {
+  // The job folder's missing ancestors are made with it.
+  const fs::path job = NormalFolder(paths.job);
+  if (std::mismatch(folder.begin(), folder.end(), job.begin(), job.end()).first == folder.end())
+    return Status::Ok();
+  for (const char* made : {"logs", "frames", "reconstructed", "parts"}) {
     if (made == std::string_view("frames") && !p.render_jobs) continue;
     if (folder == NormalFolder(paths.job / made)) return Status::Ok();
   }
@@ -504,29 +514,30 @@ int RunFarm(const FarmArgs& given) {
   return a.submit ? Submit(paths.job) : 0;
 }
 
-// tgpt render's options, passed to every render task.
-void AddRenderOptions(CLI::App* cmd, RenderSettings& a) {
-  cmd->add_option("--mode", a.mode, "render: pt or gpt (default gpt)");
-  cmd->add_option("--spp", a.spp, "render: samples per pixel (default 16)");
-  cmd->add_option(
-      "--aux-spp",
-      a.aux_spp,
-      fmt::format("render: camera samples per pixel of albedo and N (default {})", a.aux_spp));
-  cmd->add_option("--seed", a.seed, "render: seed (default 1)");
-  cmd->add_option("--max-depth", a.max_depth, "render: longest path in segments (default 8)");
-  cmd->add_option("--shift-roughness",
-                  a.shift_roughness,
-                  "render: GGX alpha below which a vertex is not rough (default 0.001)");
-  cmd->add_option("--width", a.width, "render: override the scene's width");
-  cmd->add_option("--height", a.height, "render: override the scene's height");
-  cmd->add_flag("--no-dt", a.no_dt, "render: no temporal gradients");
-  cmd->add_option(
-      "--dt",
-      a.dt,
-      "render: offsets (default) or replay (tgpt render --dt; --mode gpt, not --no-dt)");
-  cmd->add_flag(
-      "--very-direct", a.very_direct, "render: leave light seen directly out of the gradients");
-  cmd->add_option("--primal", a.primal, "render: mis (default) or base");
+// tgpt render's options, passed to every render task; returns them.
+std::vector<CLI::Option*> AddRenderOptions(CLI::App* cmd, RenderSettings& a) {
+  return {
+      cmd->add_option("--mode", a.mode, "render: pt or gpt (default gpt)"),
+      cmd->add_option("--spp", a.spp, "render: samples per pixel (default 16)"),
+      cmd->add_option(
+          "--aux-spp",
+          a.aux_spp,
+          fmt::format("render: camera samples per pixel of albedo and N (default {})", a.aux_spp)),
+      cmd->add_option("--seed", a.seed, "render: seed (default 1)"),
+      cmd->add_option("--max-depth", a.max_depth, "render: longest path in segments (default 8)"),
+      cmd->add_option("--shift-roughness",
+                      a.shift_roughness,
+                      "render: GGX alpha below which a vertex is not rough (default 0.001)"),
+      cmd->add_option("--width", a.width, "render: override the scene's width"),
+      cmd->add_option("--height", a.height, "render: override the scene's height"),
+      cmd->add_flag("--no-dt", a.no_dt, "render: no temporal gradients"),
+      cmd->add_option(
+          "--dt",
+          a.dt,
+          "render: offsets (default) or replay (tgpt render --dt; --mode gpt, not --no-dt)"),
+      cmd->add_flag(
+          "--very-direct", a.very_direct, "render: leave light seen directly out of the gradients"),
+      cmd->add_option("--primal", a.primal, "render: mis (default) or base")};
 }
 
 // tgpt reconstruct's options, passed to every window and the blend.
@@ -600,10 +611,15 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
   cmd->add_option("--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: the scene's)");
   cmd->add_option("--chunk", a->chunk, "Frames per render task (default 4)");
   cmd->add_flag("--submit", a->submit, "Run submit.sh (sbatch) and print the job ids");
-  AddRenderOptions(cmd, a->render);
+  const std::vector<CLI::Option*> render_options = AddRenderOptions(cmd, a->render);
   AddReconstructOptions(cmd, *a);
   AddSlurmOptions(cmd, *a);
-  cmd->callback([a, run] { *run = [a] { return RunFarm(*a); }; });
+  cmd->callback([a, run, render_options] {
+    for (const CLI::Option* o : render_options) {
+      if (o->count() > 0) a->render_options_given.push_back(o->get_name());
+    }
+    *run = [a] { return RunFarm(*a); };
+  });
 }
 
 }  // namespace tgpt

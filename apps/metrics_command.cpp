@@ -77,6 +77,15 @@ Status OpenSequences(const MetricsArgs& a, FrameSequence* ref, FrameSequence* te
   SequencePattern ref_pattern, test_pattern;
   TGPT_RETURN_IF_ERROR(SequencePattern::Parse(a.ref, &ref_pattern));
   TGPT_RETURN_IF_ERROR(SequencePattern::Parse(a.test, &test_pattern));
+  // A single file takes no --frames, so it would be scored against the
+  // reference's frame 0, whichever frame it is. (A single reference against
+  // a sequence is a still, scored against every frame.)
+  if (test_pattern.is_single_file() && !ref_pattern.is_single_file()) {
+    return Errorf(
+        "{}: one file, and --ref '{}' is a sequence: give the reference's frame as a file",
+        a.test,
+        a.ref);
+  }
   std::vector<int> frames;
   TGPT_RETURN_IF_ERROR(ResolveFrames(test_pattern, a.frames, &frames));
   TGPT_RETURN_IF_ERROR(FrameSequence::Open(ref_pattern, frames, {Layer::kColor}, ref));

@@ -252,7 +252,7 @@ py::dict FrameToDict(const FrameBuffers& frame) {
   return d;
 }
 
-// A dict of 2-D arrays (any float dtype, cast to float32) as a frame.
+// A dict of 2-D arrays (of any float dtype, cast to float32) as a frame.
 FrameBuffers DictToFrame(const py::dict& d, const std::string& what) {
   int width = -1, height = -1;
   // What a file may hold (ReadLimits), checked on each array's shape before
@@ -270,6 +270,15 @@ FrameBuffers DictToFrame(const py::dict& d, const std::string& what) {
     if (raw.dtype().kind() == 'c') {
       // float32 would keep the real part alone, silently.
       throw PyError{fmt::format("{}: channel '{}' is complex", what, name)};
+    }
+    if (raw.dtype().kind() != 'f') {
+      // A frame holds linear values: 8-bit codes or a mask cast to float
+      // would be read as radiance 0..255 or 0..1, silently.
+      throw PyError{fmt::format("{}: channel '{}' is an array of {}, not of floats (convert it, "
+                                "e.g. a.astype(np.float32))",
+                                what,
+                                name,
+                                std::string(py::str(raw.dtype())))};
     }
     if (width < 0) {
       if (raw.shape(0) > limits.max_dimension || raw.shape(1) > limits.max_dimension) {

@@ -54,6 +54,14 @@ Status RenderOptions::Validate() const {
     // the option would be silently ignored.
     return Status::Error("--dt replay: needs --mode gpt with dt layers (not --no-dt)");
   }
+  // The gpt-only options, refused in pt mode rather than ignored.
+  if (mode != RenderMode::kGpt && path.very_direct) {
+    return Status::Error("--very-direct: needs --mode gpt (it leaves light out of the gradients)");
+  }
+  if (mode != RenderMode::kGpt && !mis_primal) {
+    return Status::Error(
+        "--primal base: needs --mode gpt (a pt frame's colour is its paths alone)");
+  }
   if (Replays() && spp < 2) {
     // Half of a frame's samples replay the previous frame's (Buckets).
     return Errorf("--spp {}: --dt replay needs >= 2", spp);

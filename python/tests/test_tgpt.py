@@ -429,6 +429,16 @@ def test_options_and_arrays_are_taken_as_they_are_meant(gpt):
     bad["R"] = frame["R"] + 1j
     with pytest.raises(tgpt.Error, match=r"channel 'R' is complex"):
         tgpt.solve([bad], solver="cg")
+    # Integer codes or a mask would be read as radiance; float16 and float64
+    # are floats, cast to float32.
+    for dtype in (np.uint8, np.int32, np.bool_):
+        bad["R"] = np.ones((frame["R"].shape), dtype)
+        with pytest.raises(tgpt.Error, match=r"channel 'R' is an array of (uint8|int32|bool), not of floats"):
+            tgpt.solve([bad], solver="cg")
+    for dtype in (np.float16, np.float64):
+        good = dict(frame)
+        good["R"] = frame["R"].astype(dtype)
+        tgpt.solve([good], solver="cg", max_iter=2)
     # The keywords are checked before any frame is read, so that a misspelt
     # option is what a call with two faults reports.
     with pytest.raises(tgpt.Error, match=r"unknown option 'colour'"):

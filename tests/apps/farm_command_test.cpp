@@ -284,6 +284,7 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
   testing::ScratchDir dir;
   const std::string scene = SmallScene(dir);
   std::ofstream(dir.File("file")) << "x";
+  const std::string in = dir.File("f.%04d.exr");
   const std::vector<std::pair<std::string, std::string>> cases = {
       {fmt::format("farm '{}' --job '{}'", dir.File("none.json"), dir.File("j")), "none.json"},
       {fmt::format("farm '{}' --job '{}' --frames 20-30", scene, dir.File("j")), "has frames 0-23"},
@@ -300,6 +301,13 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
       {fmt::format("farm --job '{}'", dir.File("j")), "give a scene to render, or --in"},
       {fmt::format("farm --in '{}' --job '{}'", dir.File("missing.%04d.exr"), dir.File("j")),
        "missing"},
+      // Render options with --in would be ignored.
+      {fmt::format("farm --in '{}' --job '{}' --spp 8", in, dir.File("j")),
+       "--spp: a render option, and --in renders nothing"},
+      {fmt::format("farm --in '{}' --job '{}' --very-direct", in, dir.File("j")),
+       "--very-direct: a render option"},
+      {fmt::format("farm '{}' --job '{}' --mode pt --very-direct", scene, dir.File("j")),
+       "--very-direct: needs --mode gpt"},
       {fmt::format("farm '{}' --job '{}' --spp 1 --dt replay", scene, dir.File("j")),
        "--spp 1: --dt replay needs >= 2"},
       {fmt::format("farm '{}' --job '{}' --dt 'replay; rm -rf x'", scene, dir.File("j")),
@@ -343,9 +351,12 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
   }
   EXPECT_FALSE(fs::exists(dir.File("j")));  // nothing written for a refused job
   // A video in the job folder or one of the folders farm makes is fine,
-  // however the job folder is written.
-  for (const auto& [job, video] :
-       {std::pair{"jv", "jv/v.mp4"}, {"jw/", "jw/v.mp4"}, {"jx/./", "jx/reconstructed/v.mp4"}}) {
+  // however the job folder is written; so is one in a missing folder that
+  // farm makes on the way to the job folder.
+  for (const auto& [job, video] : {std::pair{"jv", "jv/v.mp4"},
+                                   {"jw/", "jw/v.mp4"},
+                                   {"jx/./", "jx/reconstructed/v.mp4"},
+                                   {"up/jy", "up/v.mp4"}}) {
     const auto r = RunTgpt(fmt::format(
         "farm '{}' --job '{}' --frames 0-1 --video '{}'", scene, dir.File(job), dir.File(video)));
     EXPECT_EQ(r.exit_code, 0) << job << " " << video << ": " << r.err;

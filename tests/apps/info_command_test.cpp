@@ -224,6 +224,30 @@ TEST(Cli, MetricsRefuseNonFinitePixels) {
   EXPECT_TRUE(nlohmann::json::parse(r.out)["mean"]["relMSE_reference_floor"].is_number()) << r.out;
 }
 
+TEST(Cli, MetricsRefuseOneTestFileAgainstAReferenceSequence) {
+  // One file takes no --frames, so it would be scored against the
+  // reference's frame 0 whatever frame it is; a single reference is a still,
+  // scored against every test frame.
+  testing::ScratchDir dir;
+  for (int f : {0, 1}) {
+    ASSERT_TRUE(
+        WriteFrame(dir.File(fmt::format("r.{:04d}.exr", f)), testing::RandomFrame(8, 4, f)).ok());
+  }
+  auto r = RunTgpt(fmt::format(
+      "metrics --ref '{}' --test '{}'", dir.File("r.%04d.exr"), dir.File("r.0001.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("r.0001.exr: one file, and --ref '"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  r = RunTgpt(fmt::format("metrics --ref '{}' --test '{}' --json - --quiet",
+                          dir.File("r.0001.exr"),
+                          dir.File("r.%04d.exr")));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["frames"].size(), 2u);
+  EXPECT_GT(j["frames"][0]["relMSE"].get<double>(), 0);
+  EXPECT_EQ(j["frames"][1]["relMSE"].get<double>(), 0);  // the still itself
+}
+
 TEST(Cli, ThreadsBeyondTheCoresAreHeldToThem) {
   // OpenEXR starts every thread it is given: --threads 100000 would need
   // far more address space for their stacks than this limit allows.

@@ -403,6 +403,22 @@ TEST(PathTracer, ReplaysNeedTwoSamplesAndDtLayers) {
   EXPECT_TRUE(o.Validate().ok());
 }
 
+// The other gpt-only options are refused in pt mode too, not ignored.
+TEST(PathTracer, GptOnlyOptionsAreRefusedInPtMode) {
+  RenderOptions o;
+  o.path.very_direct = true;
+  EXPECT_EQ(o.Validate().message(),
+            "--very-direct: needs --mode gpt (it leaves light out of the gradients)");
+  o.mode = RenderMode::kGpt;
+  EXPECT_TRUE(o.Validate().ok());
+  o = RenderOptions{};
+  o.mis_primal = false;
+  EXPECT_EQ(o.Validate().message(),
+            "--primal base: needs --mode gpt (a pt frame's colour is its paths alone)");
+  o.mode = RenderMode::kGpt;
+  EXPECT_TRUE(o.Validate().ok());
+}
+
 // Camera at z = D looking down -z at a plane z = 0 that fills the view;
 // fov 60 degrees, 32 x 32 pixels: focal length f = 16 / tan(30 deg) pixels.
 constexpr double kD = 4.0;
