@@ -299,9 +299,14 @@ Status CheckTemporalRows(const FrameSequence& sequence, int longest) {
 
 }  // namespace
 
+bool MaskFromMotion(const std::vector<Layer>* previous) {
+  return previous != nullptr &&
+         std::find(previous->begin(), previous->end(), Layer::kDtValid) == previous->end();
+}
+
 Status SolveChannels(const SequenceOptions& options,
                      const std::vector<Layer>& present,
-                     bool mask_from_motion,
+                     const std::vector<Layer>* previous,
                      std::vector<std::string>* channels) {
   std::vector<Layer> layers;
   TGPT_RETURN_IF_ERROR(FrameLayers(options.problem, present, &layers));
@@ -317,7 +322,7 @@ Status SolveChannels(const SequenceOptions& options,
       if (has(layer)) add(layer);
     }
   }
-  if (options.problem.temporal && mask_from_motion) {
+  if (options.problem.temporal && MaskFromMotion(previous)) {
     if (!has(Layer::kBackward)) return Status::Error("missing layer 'backward'");
     add(Layer::kBackward);
   }
@@ -340,15 +345,11 @@ Status FrameChannels(const SequenceOptions& options,
                      std::vector<std::string>* channels) {
   const FrameHeader& header = sequence.header(i);
   const std::string& path = sequence.path(i);
-  std::vector<Layer> layers;
-  if (Status s = FrameLayers(options.problem, header.Layers(), &layers); !s.ok()) {
-    return Errorf("{}: {}, {}", path, s.message(), needed_by);
-  }
-  if (Status s = CheckSomethingToSolve(options, header.HasLayer(Layer::kDx)); !s.ok()) {
-    return Errorf("{}: {}; {})", path, s.message(), needed_by);
-  }
-  const bool mask_from_motion = i > 0 && !sequence.header(i - 1).HasLayer(Layer::kDtValid);
-  if (options.problem.temporal && mask_from_motion && !header.HasLayer(Layer::kBackward)) {
+  const std::vector<Layer> previous =
+      i > 0 ? sequence.header(i - 1).Layers() : std::vector<Layer>{};
+  const std::vector<Layer>* before = i > 0 ? &previous : nullptr;
+  // (SolveChannels' own error would not name the frame before.)
+  if (options.problem.temporal && MaskFromMotion(before) && !header.HasLayer(Layer::kBackward)) {
     return Errorf(
         "{}: missing layer 'backward' ({} has no dt.valid, so its temporal mask "
         "comes from this frame's backward motion), {}",
@@ -356,8 +357,11 @@ Status FrameChannels(const SequenceOptions& options,
         sequence.path(i - 1),
         needed_by);
   }
-  if (Status s = SolveChannels(options, header.Layers(), mask_from_motion, channels); !s.ok()) {
+  if (Status s = SolveChannels(options, header.Layers(), before, channels); !s.ok()) {
     return Errorf("{}: {}, {}", path, s.message(), needed_by);
+  }
+  if (Status s = CheckSomethingToSolve(options, header.HasLayer(Layer::kDx)); !s.ok()) {
+    return Errorf("{}: {}; {})", path, s.message(), needed_by);
   }
   return Status::Ok();
 }
@@ -472,9 +476,10 @@ Status SequenceReconstructor::SolveWindow(int index, WindowSolution* solution) c
 Status SequenceReconstructor::CheckFramesFinite(const SequenceOptions& options,
                                                 const std::vector<FrameBuffers>& frames) {
   for (size_t k = 0; k < frames.size(); ++k) {
-    const bool mask_from_motion = k > 0 && !frames[k - 1].HasLayer(Layer::kDtValid);
+    const std::vector<Layer> previous = k > 0 ? frames[k - 1].Layers() : std::vector<Layer>{};
     std::vector<std::string> channels;
-    if (!SolveChannels(options, frames[k].Layers(), mask_from_motion, &channels).ok()) continue;
+    if (!SolveChannels(options, frames[k].Layers(), k > 0 ? &previous : nullptr, &channels).ok())
+      continue;
     TGPT_RETURN_IF_ERROR(RequireFinite(fmt::format("frames[{}]", k),
                                        ChannelsToCheck(channels, options.problem.weights),
                                        frames[k]));

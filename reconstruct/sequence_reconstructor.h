@@ -112,15 +112,19 @@ std::string ApplyDefaultConfiguration(const FrameHeader& header,
 /// Whether each frame number follows the one before it.
 bool ConsecutiveFrames(const std::vector<int>& frames);
 
+/// Whether the temporal link into a frame takes its mask from that frame's
+/// backward motion: the frame before it, whose layers are `previous` (null
+/// for a first frame), has no dt.valid (AppendLink in problem.cpp).
+bool MaskFromMotion(const std::vector<Layer>* previous);
+
 /// The channels a solve with `options` reads of a frame with the layers
 /// `present`: its own terms' layers (FrameLayers: gradients and dt where it
 /// has them), the feature layers with --features, and the backward motion
-/// where `mask_from_motion` (temporal terms, and the frame before it lacks
-/// dt.valid, so the link's mask comes from this frame's motion). An error
-/// says what is missing.
+/// where the link into it takes its mask from it (temporal terms, and
+/// MaskFromMotion(previous)). An error says what is missing.
 Status SolveChannels(const SequenceOptions& options,
                      const std::vector<Layer>& present,
-                     bool mask_from_motion,
+                     const std::vector<Layer>* previous,
                      std::vector<std::string>* channels);
 
 /// Those of a frame's `channels` that a solve with `weights` needs finite

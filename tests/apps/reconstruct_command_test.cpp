@@ -660,6 +660,35 @@ TEST(ReconstructCommand, TemporalNeedsItsLayersAndConsecutiveFrames) {
                        "--temporal or --features"),
             std::string::npos)
       << r.err;
+  // A frame with dt after one without: the link between them takes its mask
+  // from the later frame's backward motion, which it lacks.
+  FrameBuffers plain(4, 4), with_dt(4, 4);
+  for (Layer l : {Layer::kColor, Layer::kDx, Layer::kDy, Layer::kForward, Layer::kBackward})
+    plain.AddLayer(l);
+  for (Layer l :
+       {Layer::kColor, Layer::kDx, Layer::kDy, Layer::kForward, Layer::kDt, Layer::kDtValid})
+    with_dt.AddLayer(l);
+  ASSERT_TRUE(WriteFrame(dir.File("mixed.0000.exr"), plain).ok());
+  ASSERT_TRUE(WriteFrame(dir.File("mixed.0001.exr"), with_dt).ok());
+  r = RunTgpt(
+      fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal --window 2 --step 1",
+                  dir.File("mixed.%04d.exr"),
+                  dir.File("o.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find(fmt::format("mixed.0001.exr: missing layer 'backward' ({} has no "
+                                   "dt.valid, so its temporal mask comes from this frame's "
+                                   "backward motion), needed by --solver cg --temporal",
+                                   dir.File("mixed.0000.exr"))),
+            std::string::npos)
+      << r.err;
+  // With it, the pair solves.
+  with_dt.AddLayer(Layer::kBackward);
+  ASSERT_TRUE(WriteFrame(dir.File("mixed.0001.exr"), with_dt).ok());
+  r = RunTgpt(
+      fmt::format("reconstruct --in '{}' --out '{}' --solver cg --temporal --window 2 --step 1",
+                  dir.File("mixed.%04d.exr"),
+                  dir.File("o.%04d.exr")));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
 }
 
 }  // namespace
