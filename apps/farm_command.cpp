@@ -44,7 +44,7 @@ struct FarmArgs {
   // tgpt render's options, passed to every render task (the mode gpt unless
   // given: AddFarmCommand).
   RenderSettings render;
-  std::vector<std::string> render_options_given;  // their names, e.g. "--spp"
+  std::vector<std::string> render_options_given;  // their names (and --chunk's), e.g. "--spp"
   // tgpt reconstruct's options (passed to every window and the blend). No
   // --solver, --temporal or --features: tgpt reconstruct's default
   // configuration, and then --weights, --beta and --variance-floor are
@@ -416,7 +416,8 @@ fs::path NormalFolder(const fs::path& path) {
 // map), or whose video would land on one of its own files: the tasks would
 // overwrite it when they run, long after this command. The video's folder
 // must exist or be one that RunFarm makes: the job folder, its missing
-// ancestors, or one of its subfolders.
+// ancestors, or its logs/, frames/ (when it renders), reconstructed/ or
+// parts/; the video may not be a folder itself.
 Status CheckFarmOutputs(const FarmPlan& p, const JobPaths& paths) {
   const FarmArgs& a = p.a;
   std::vector<std::string> inputs = p.scene_files, written;
@@ -441,15 +442,23 @@ Status CheckFarmOutputs(const FarmPlan& p, const JobPaths& paths) {
   if (!CheckOutputsAreNotInputs(written, {a.video}).ok()) {
     return Errorf("--video '{}': also one of the job's own files", a.video);
   }
-  const fs::path folder = NormalFolder(fs::absolute(a.video).parent_path());
-  // The job folder's missing ancestors are made with it.
+  // The folders RunFarm makes: the job folder with its missing ancestors
+  // (create_directories), and its subfolders.
   const fs::path job = NormalFolder(paths.job);
-  if (std::mismatch(folder.begin(), folder.end(), job.begin(), job.end()).first == folder.end())
-    return Status::Ok();
-  for (const char* made : {"logs", "frames", "reconstructed", "parts"}) {
-    if (made == std::string_view("frames") && !p.render_jobs) continue;
-    if (folder == NormalFolder(paths.job / made)) return Status::Ok();
+  const auto made_by_farm = [&](const fs::path& folder) {
+    if (std::mismatch(folder.begin(), folder.end(), job.begin(), job.end()).first == folder.end())
+      return true;
+    for (const char* made : {"logs", "frames", "reconstructed", "parts"}) {
+      if (made == std::string_view("frames") && !p.render_jobs) continue;
+      if (folder == NormalFolder(paths.job / made)) return true;
+    }
+    return false;
+  };
+  std::error_code ec;
+  if (made_by_farm(NormalFolder(a.video)) || fs::is_directory(a.video, ec)) {
+    return Errorf("--video '{}': a folder, not a file", a.video);
   }
+  if (made_by_farm(NormalFolder(fs::absolute(a.video).parent_path()))) return Status::Ok();
   return CheckOutputFolder(a.video);
 }
 
@@ -609,9 +618,10 @@ void AddFarmCommand(CLI::App& app, CommandRunner* run) {
                   "Job folder: sbatch scripts, submit.sh, frames/, parts/, reconstructed/, logs/")
       ->required();
   cmd->add_option("--frames", a->frames, "Frames: 0-23, 0-23x2, 3,5,7 (default: the scene's)");
-  cmd->add_option("--chunk", a->chunk, "Frames per render task (default 4)");
+  CLI::Option* chunk = cmd->add_option("--chunk", a->chunk, "Frames per render task (default 4)");
   cmd->add_flag("--submit", a->submit, "Run submit.sh (sbatch) and print the job ids");
-  const std::vector<CLI::Option*> render_options = AddRenderOptions(cmd, a->render);
+  std::vector<CLI::Option*> render_options = AddRenderOptions(cmd, a->render);
+  render_options.push_back(chunk);
   AddReconstructOptions(cmd, *a);
   AddSlurmOptions(cmd, *a);
   cmd->callback([a, run, render_options] {

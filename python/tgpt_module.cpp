@@ -272,8 +272,9 @@ FrameBuffers DictToFrame(const py::dict& d, const std::string& what) {
       throw PyError{fmt::format("{}: channel '{}' is complex", what, name)};
     }
     if (raw.dtype().kind() != 'f') {
-      // A frame holds linear values: 8-bit codes or a mask cast to float
-      // would be read as radiance 0..255 or 0..1, silently.
+      // A frame holds float values: 8-bit codes cast to float would be
+      // read as radiance 0..255, silently. (A mask is refused too: one rule
+      // for every channel, whatever a layer map names it.)
       throw PyError{fmt::format("{}: channel '{}' is an array of {}, not of floats (convert it, "
                                 "e.g. a.astype(np.float32))",
                                 what,
@@ -784,7 +785,7 @@ PYBIND11_MODULE(tgpt, m) {
         py::arg("path"),
         py::arg("frame"),
         py::arg("metadata") = py::none(),
-        "Writes {channel: 2-D array} as a tgpt frame (FLOAT, ZIP, atomically), with the tgpt "
+        "Writes {channel: 2-D float array} as a tgpt frame (FLOAT, ZIP, atomically), with the tgpt "
         "attributes of `metadata` (as read_metadata returns them; world_to_camera and world_to_ndc "
         "may also be 4 rows of 4, or a numpy array of shape (4, 4), in row order).");
   m.def("reconstruct",

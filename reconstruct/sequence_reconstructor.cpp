@@ -299,7 +299,7 @@ Status CheckTemporalRows(const FrameSequence& sequence, int longest) {
 
 }  // namespace
 
-bool MaskFromMotion(const std::vector<Layer>* previous) {
+bool TakesMaskFromMotion(const std::vector<Layer>* previous) {
   return previous != nullptr &&
          std::find(previous->begin(), previous->end(), Layer::kDtValid) == previous->end();
 }
@@ -322,7 +322,7 @@ Status SolveChannels(const SequenceOptions& options,
       if (has(layer)) add(layer);
     }
   }
-  if (options.problem.temporal && MaskFromMotion(previous)) {
+  if (options.problem.temporal && TakesMaskFromMotion(previous)) {
     if (!has(Layer::kBackward)) return Status::Error("missing layer 'backward'");
     add(Layer::kBackward);
   }
@@ -349,7 +349,8 @@ Status FrameChannels(const SequenceOptions& options,
       i > 0 ? sequence.header(i - 1).Layers() : std::vector<Layer>{};
   const std::vector<Layer>* before = i > 0 ? &previous : nullptr;
   // (SolveChannels' own error would not name the frame before.)
-  if (options.problem.temporal && MaskFromMotion(before) && !header.HasLayer(Layer::kBackward)) {
+  if (options.problem.temporal && TakesMaskFromMotion(before) &&
+      !header.HasLayer(Layer::kBackward)) {
     return Errorf(
         "{}: missing layer 'backward' ({} has no dt.valid, so its temporal mask "
         "comes from this frame's backward motion), {}",

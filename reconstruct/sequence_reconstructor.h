@@ -114,14 +114,16 @@ bool ConsecutiveFrames(const std::vector<int>& frames);
 
 /// Whether the temporal link into a frame takes its mask from that frame's
 /// backward motion: the frame before it, whose layers are `previous` (null
-/// for a first frame), has no dt.valid (AppendLink in problem.cpp).
-bool MaskFromMotion(const std::vector<Layer>* previous);
+/// for a first frame), has no dt.valid. (AppendLink in problem.cpp asks
+/// whether that frame has dt; FrameLayers requires dt and dt.valid
+/// together, so the two agree.)
+bool TakesMaskFromMotion(const std::vector<Layer>* previous);
 
 /// The channels a solve with `options` reads of a frame with the layers
 /// `present`: its own terms' layers (FrameLayers: gradients and dt where it
 /// has them), the feature layers with --features, and the backward motion
 /// where the link into it takes its mask from it (temporal terms, and
-/// MaskFromMotion(previous)). An error says what is missing.
+/// TakesMaskFromMotion(previous)). An error says what is missing.
 Status SolveChannels(const SequenceOptions& options,
                      const std::vector<Layer>& present,
                      const std::vector<Layer>* previous,

@@ -140,6 +140,20 @@ def test_whole_pixel_dt_rows_follow_the_metadata_as_the_cli_does(tmp_path):
     assert not np.array_equal(other[0]["R"], result[0]["R"])
 
 
+def test_a_link_whose_mask_comes_from_motion_checks_that_motion(gpt):
+    """The frame before has no dt.valid, so the link's mask comes from this
+    frame's backward motion, which the solve reads and so checks, as the CLI
+    would refuse such a file."""
+    frames = [tgpt.read_frame(str(gpt / "g.%04d.exr") % k) for k in range(2)]
+    frames[0] = {c: a for c, a in frames[0].items() if not c.startswith("dt")}
+    frames[1]["backward.u"] = frames[1]["backward.u"].copy()
+    frames[1]["backward.u"][3, 4] = np.nan
+    with pytest.raises(tgpt.Error, match=r"frames\[1\]: 1 non-finite value"):
+        tgpt.solve(frames, solver="cg", temporal=True, max_iter=5)
+    frames[1]["backward.u"][3, 4] = 0
+    tgpt.solve(frames, solver="cg", temporal=True, max_iter=5)
+
+
 def test_the_default_configuration_and_its_summary_are_the_clis(gpt, tmp_path):
     """Without solver keywords reconstruct() chooses as tgpt reconstruct
     does, also for a strided frame list (no temporal terms), and its

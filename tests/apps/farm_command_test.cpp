@@ -285,6 +285,7 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
   const std::string scene = SmallScene(dir);
   std::ofstream(dir.File("file")) << "x";
   const std::string in = dir.File("f.%04d.exr");
+  fs::create_directory(dir.File("d"));
   const std::vector<std::pair<std::string, std::string>> cases = {
       {fmt::format("farm '{}' --job '{}'", dir.File("none.json"), dir.File("j")), "none.json"},
       {fmt::format("farm '{}' --job '{}' --frames 20-30", scene, dir.File("j")), "has frames 0-23"},
@@ -306,6 +307,8 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
        "--spp: a render option, and --in renders nothing"},
       {fmt::format("farm --in '{}' --job '{}' --very-direct", in, dir.File("j")),
        "--very-direct: a render option"},
+      {fmt::format("farm --in '{}' --job '{}' --chunk 8", in, dir.File("j")),
+       "--chunk: a render option"},
       {fmt::format("farm '{}' --job '{}' --mode pt --very-direct", scene, dir.File("j")),
        "--very-direct: needs --mode gpt"},
       {fmt::format("farm '{}' --job '{}' --spp 1 --dt replay", scene, dir.File("j")),
@@ -342,6 +345,15 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
        "also one of the job's own files"},
       {fmt::format("farm '{}' --job '{}' --video '{}'", scene, dir.File("j"), dir.File("no/v.mp4")),
        "v.mp4: folder '"},
+      // A video that is a folder: the blend would fail long after submit.
+      {fmt::format("farm '{}' --job '{}' --video '{}'", scene, dir.File("j"), dir.File("j")),
+       "': a folder, not a file"},
+      {fmt::format("farm '{}' --job '{}' --video '{}'", scene, dir.File("j"), dir.File("j/logs/")),
+       "': a folder, not a file"},
+      {fmt::format("farm '{}' --job '{}' --video '{}'", scene, dir.File("j"), dir.path().string()),
+       "': a folder, not a file"},
+      {fmt::format("farm '{}' --job '{}' --video '{}'", scene, dir.File("j"), dir.File("d")),
+       "d': a folder, not a file"},
   };
   for (const auto& [args, expected] : cases) {
     const auto r = RunTgpt(args);
