@@ -2,7 +2,7 @@
 """The renderer's speed: paths per second of pt and gpt, and the cost of one
 gpt sample in pt samples, on the shipped scenes.
 
-    python3 bench/render_cost.py BUILD_DIR OUT_DIR [--quick] [--instructions]
+    python3 bench/render_cost.py BUILD_DIR OUT_DIR [--quick] [--instructions] [--repetitions N]
 
 Each configuration renders frames 5 and 6 as one `tgpt render` process
 and times frame 6 (which has a next frame for dt), as a frame of a
@@ -14,6 +14,14 @@ and tracing; not the EXR write), the median of 5 runs taken round robin. The cos
 between two spp levels divided by the spp difference, so the per-frame
 fixed cost (the next frame's BVH build, the motion rays) is left out; the whole-frame
 ratio at the demo's 4 gpt spp is reported beside it.
+
+A second table pairs the runs: each repetition's eight renders follow one
+another within a minute or two, so its own ratio (its gpt marginal over its
+pt marginal) shares that minute's machine speed, and the table gives the
+median of those ratios with their range. `--dt replay` and `--no-dt` trace
+the same paths per sample (to 0.02 pt samples in instructions), so the gap
+between their two ratios gauges the run's noise; the JSON keeps every run's
+seconds.
 
 With --instructions it counts instructions instead of seconds: each
 configuration renders at 64x64 on one thread under valgrind's cachegrind
@@ -45,6 +53,8 @@ scenes = ["cornell", "mirror_glass_pan", "thin_bars", "indirect_room", "textured
 if quick:
     scenes = scenes[:1]
 repetitions = 1 if quick else 5
+if "--repetitions" in sys.argv:
+    repetitions = int(sys.argv[sys.argv.index("--repetitions") + 1])
 # (label, mode arguments, low spp, high spp)
 configs = [
     ("pt", ["--mode", "pt"], 8, 88),
@@ -133,15 +143,25 @@ for scene in scenes:
         paths, rays_low, rays_high = (runs[(label, high)][0]["paths"], runs[(label, low)][0]["rays"],
                                       runs[(label, high)][0]["rays"])
         marginal = (t_high - t_low) / (high - low)
+        lows = [f["seconds"] for f in runs[(label, low)]]
+        highs = [f["seconds"] for f in runs[(label, high)]]
         rays_per_sample = (rays_high - rays_low) / (high - low) / pixels(scene)
         per_sample[label] = (marginal, rays_per_sample)
         rows.append({"scene": scene, "config": label, "spp_low": low, "seconds_low": t_low,
                      "spp_high": high, "seconds_high": t_high, "paths_high": paths,
                      "paths_per_second_high": paths / t_high, "seconds_per_sample": marginal,
-                     "rays_per_second_high": rays_high / t_high, "rays_per_pixel_sample": rays_per_sample})
+                     "rays_per_second_high": rays_high / t_high, "rays_per_pixel_sample": rays_per_sample,
+                     "seconds_low_runs": lows, "seconds_high_runs": highs})
     for row in rows:
         if row["scene"] == scene:
             row["pt_samples_per_sample"] = row["seconds_per_sample"] / per_sample["pt"][0]
+            pt_row = next(r for r in rows if r["scene"] == scene and r["config"] == "pt")
+            paired = [((h - l) / (row["spp_high"] - row["spp_low"])) /
+                      ((ph - pl) / (pt_row["spp_high"] - pt_row["spp_low"]))
+                      for l, h, pl, ph in zip(row["seconds_low_runs"], row["seconds_high_runs"],
+                                              pt_row["seconds_low_runs"], pt_row["seconds_high_runs"])]
+            row["pt_samples_per_sample_paired"] = statistics.median(paired)
+            row["pt_samples_per_sample_paired_runs"] = paired
             row["pt_rays_per_ray"] = row["rays_per_pixel_sample"] / per_sample["pt"][1]
             pt_low = next(r for r in rows if r["scene"] == scene and r["config"] == "pt")
             pt_per_sample_whole = pt_low["seconds_high"] / pt_low["spp_high"]
@@ -158,3 +178,19 @@ for r in rows:
           f"{r['paths_per_second_high'] / 1e6:.2f} M | {r['rays_per_second_high'] / 1e6:.2f} M | "
           f"{r['seconds_per_sample'] * 1e3:.1f} ms | {r['rays_per_pixel_sample']:.2f} | "
           f"{r['pt_samples_per_sample']:.2f} | {r['pt_rays_per_ray']:.2f} | {r['pt_samples_per_sample_whole_frame']:.2f} |")
+
+print()
+print("Paired: the median over repetitions of each repetition's own ratio, [its range]; "
+      "the last column is the gap between `--dt replay` and `--no-dt`, which trace the same paths.")
+print()
+labels = [c[0] for c in configs if c[0] != "pt"]
+print("| scene | " + " | ".join(labels) + " | replay vs no-dt |")
+print("|---|" + "---|" * len(labels) + "---|")
+for scene in scenes:
+    by = {r["config"]: r for r in rows if r["scene"] == scene}
+    cells = [f"{by[l]['pt_samples_per_sample_paired']:.2f} "
+             f"[{min(by[l]['pt_samples_per_sample_paired_runs']):.2f}–"
+             f"{max(by[l]['pt_samples_per_sample_paired_runs']):.2f}]" for l in labels]
+    gap = (by["gpt --dt replay"]["pt_samples_per_sample_paired"] /
+           by["gpt --no-dt"]["pt_samples_per_sample_paired"] - 1)
+    print(f"| {scene} | " + " | ".join(cells) + f" | {gap * 100:+.1f}% |")
