@@ -443,7 +443,8 @@ Status CheckFarmOutputs(const FarmPlan& p, const JobPaths& paths) {
     return Errorf("--video '{}': also one of the job's own files", a.video);
   }
   // The folders RunFarm makes: the job folder with its missing ancestors
-  // (create_directories), and its subfolders.
+  // (create_directories), and its logs/, frames/ (when it renders),
+  // reconstructed/ and parts/.
   const fs::path job = NormalFolder(paths.job);
   const auto made_by_farm = [&](const fs::path& folder) {
     if (std::mismatch(folder.begin(), folder.end(), job.begin(), job.end()).first == folder.end())

@@ -10,13 +10,14 @@ sequence is rendered: after its predecessor (with --dt replay that call
 traced frame 6's replays, and frame 6's call traces frame 7's;
 render/path_tracer.h). The
 time is the frame's render time from --json (BVH builds, the motion pass
-and tracing; not the EXR write), the median of 5 runs taken round robin. The cost of a sample is marginal: the time difference
+and tracing; not the EXR write), the median of --repetitions runs (5 by
+default, 1 with --quick) taken round robin. The cost of a sample is marginal: the time difference
 between two spp levels divided by the spp difference, so the per-frame
 fixed cost (the next frame's BVH build, the motion rays) is left out; the whole-frame
 ratio at the demo's 4 gpt spp is reported beside it.
 
 A second table pairs the runs: each repetition's eight renders follow one
-another within a minute or two, so its own ratio (its gpt marginal over its
+another, all within about a minute, so its own ratio (its gpt marginal over its
 pt marginal) shares that minute's machine speed, and the table gives the
 median of those ratios with their range. `--dt replay` and `--no-dt` trace
 the same paths per sample (to 0.02 pt samples in instructions), so the gap
@@ -54,7 +55,10 @@ if quick:
     scenes = scenes[:1]
 repetitions = 1 if quick else 5
 if "--repetitions" in sys.argv:
-    repetitions = int(sys.argv[sys.argv.index("--repetitions") + 1])
+    at = sys.argv.index("--repetitions") + 1
+    if at >= len(sys.argv) or not sys.argv[at].isdigit() or int(sys.argv[at]) < 1:
+        sys.exit("render_cost: --repetitions needs a count >= 1")
+    repetitions = int(sys.argv[at])
 # (label, mode arguments, low spp, high spp)
 configs = [
     ("pt", ["--mode", "pt"], 8, 88),
@@ -163,8 +167,7 @@ for scene in scenes:
             row["pt_samples_per_sample_paired"] = statistics.median(paired)
             row["pt_samples_per_sample_paired_runs"] = paired
             row["pt_rays_per_ray"] = row["rays_per_pixel_sample"] / per_sample["pt"][1]
-            pt_low = next(r for r in rows if r["scene"] == scene and r["config"] == "pt")
-            pt_per_sample_whole = pt_low["seconds_high"] / pt_low["spp_high"]
+            pt_per_sample_whole = pt_row["seconds_high"] / pt_row["spp_high"]
             row["pt_samples_per_sample_whole_frame"] = (
                 row["seconds_low"] / row["spp_low"] / pt_per_sample_whole)
 

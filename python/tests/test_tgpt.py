@@ -148,7 +148,7 @@ def test_a_link_whose_mask_comes_from_motion_checks_that_motion(gpt):
     frames[0] = {c: a for c, a in frames[0].items() if not c.startswith("dt")}
     frames[1]["backward.u"] = frames[1]["backward.u"].copy()
     frames[1]["backward.u"][3, 4] = np.nan
-    with pytest.raises(tgpt.Error, match=r"frames\[1\]: 1 non-finite value"):
+    with pytest.raises(tgpt.Error, match=r"frames\[1\]: 1 non-finite values? \(backward\.u 1 NaN"):
         tgpt.solve(frames, solver="cg", temporal=True, max_iter=5)
     frames[1]["backward.u"][3, 4] = 0
     tgpt.solve(frames, solver="cg", temporal=True, max_iter=5)
