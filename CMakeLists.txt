@@ -87,6 +87,7 @@ tgpt_add_library(tgpt_io
   io/layer_map.cpp
   io/memory.cpp
   io/sequence.cpp
+  io/text_file.cpp
   io/validate.cpp
   io/video.cpp)
 target_link_libraries(tgpt_io PUBLIC OpenEXR::OpenEXR OpenEXR::OpenEXRCore fmt::fmt TBB::tbb

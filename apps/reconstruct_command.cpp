@@ -178,6 +178,13 @@ Status RunWindows(const ReconstructArgs& args,
                   nlohmann::json* report) {
   const int first = args.solve_window.value_or(0);
   const int last = args.solve_window ? first + 1 : int(reconstructor->windows().size());
+  if (args.blend) {
+    // Every window file's header is checked before a frame is written, so
+    // that a blend refused for a missing or foreign window leaves no frames.
+    for (int i = first; i < last; ++i) {
+      TGPT_RETURN_IF_ERROR(reconstructor->CheckWindowFile(WindowPath(args.parts, i), i));
+    }
+  }
   ProgressBar progress("reconstruct", last - first, args.quiet);
   for (int i = first; i < last; ++i) {
     WindowSolution solution;

@@ -41,6 +41,7 @@ constexpr const char* kAttrWorldToNdc = "worldToNDC";
 constexpr const char* kAttrMotionConvention = "tgpt:motionConvention";
 constexpr const char* kAttrReconstruction = "tgpt:reconstruction";
 constexpr const char* kAttrWindow = "tgpt:window";
+constexpr const char* kAttrInputs = "tgpt:inputs";
 constexpr const char* kAttrGradients = "tgpt:gradients";
 constexpr const char* kAttrPrimal = "tgpt:primal";
 constexpr const char* kAttrDtMotion = "tgpt:dtMotion";
@@ -65,6 +66,7 @@ constexpr Field<std::string> kStringFields[] = {
     {kAttrMode, &FrameMetadata::mode},
     {kAttrMotionConvention, &FrameMetadata::motion_convention},
     {kAttrReconstruction, &FrameMetadata::reconstruction},
+    {kAttrInputs, &FrameMetadata::inputs},
     {kAttrGradients, &FrameMetadata::gradients},
     {kAttrPrimal, &FrameMetadata::primal},
     {kAttrDtMotion, &FrameMetadata::dt_motion},

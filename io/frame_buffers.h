@@ -69,8 +69,11 @@ struct FrameMetadata {
   // What made a reconstructed frame: the configuration text of
   // SequenceOptions::Fingerprint(), which a blend checks window files against.
   std::optional<std::string> reconstruction;  // tgpt:reconstruction
-  // A window solution file: the window's number in the plan.
-  std::optional<int> window;  // tgpt:window
+  // A window solution file: the window's number in the plan, and what
+  // identifies the input frames it was solved from (a hash of their files'
+  // resolved paths and sizes, SequenceReconstructor::WindowInputs).
+  std::optional<int> window;          // tgpt:window
+  std::optional<std::string> inputs;  // tgpt:inputs
   // What dx, dy and dt are differences of: kGradientsOfRadiance (the colour;
   // also assumed when absent) or kGradientsOfIndirect (colour - emitted,
   // the very-direct split of docs/format.md).

@@ -3,10 +3,11 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <utility>
+
+#include "io/text_file.h"
 
 namespace tgpt {
 namespace {
@@ -218,9 +219,9 @@ Status LayerMap::AddBlenderChannels(const std::string& path,
 }
 
 Status LayerMap::FromJsonFile(const std::string& path, LayerMap* map) {
-  std::ifstream in(path);
-  if (!in) return Errorf("{}: cannot open the layer map", path);
-  nlohmann::json j = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
+  std::string text;
+  TGPT_RETURN_IF_ERROR(ReadTextFile(path, "the layer map", &text));
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded()) return Errorf("{}: not valid JSON", path);
   if (!j.is_object()) return Errorf("{}: a layer map is a JSON object", path);
   float motion_v = 1.0f;

@@ -642,6 +642,7 @@ Status SequenceReconstructor::Finish(int index, PendingFrame* p, const FrameSink
   out.metadata().gradients.reset();  // the output has no gradient layers
   out.metadata().primal.reset();     // nor a primal estimate
   out.metadata().dt_motion.reset();  // nor dt
+  out.metadata().inputs.reset();
   out.metadata().reconstruction = options_.Fingerprint();
   out.other_attributes().clear();
   // With --sanitize the layers passed through are cleaned as the solve's
@@ -693,13 +694,32 @@ Status SequenceReconstructor::WriteWindow(const WindowSolution& solution,
     }
   }
   out.metadata().window = solution.index;
+  out.metadata().inputs = WindowInputs(solution.index);
   out.metadata().reconstruction = options_.Fingerprint();
   return WriteFrame(path, out);
 }
 
-Status SequenceReconstructor::ReadWindow(const std::string& path,
-                                         int index,
-                                         WindowSolution* solution) const {
+std::string SequenceReconstructor::WindowInputs(int index) const {
+  // FNV-1a, 64 bits: a record, not a defence against a forger.
+  uint64_t h = 14695981039346656037ull;
+  const auto add = [&h](std::string_view s) {
+    for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+    h = (h ^ 0xff) * 1099511628211ull;  // a separator no path holds
+  };
+  const FrameWindow& window = windows_[size_t(index)];
+  for (int j = window.begin; j < window.end; ++j) {
+    const std::string& path = sequence_.path(j - offset_);
+    std::error_code ec;
+    const std::filesystem::path resolved = std::filesystem::weakly_canonical(path, ec);
+    add(ec ? path : resolved.string());
+    const uintmax_t size = std::filesystem::file_size(path, ec);
+    add(ec ? "?" : std::to_string(size));
+  }
+  add(options_.layers);
+  return fmt::format("{:016x}", h);
+}
+
+Status SequenceReconstructor::CheckWindowFile(const std::string& path, int index) const {
   TGPT_CHECK(index >= 0 && index < int(windows_.size())) << "window " << index;
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
@@ -729,19 +749,45 @@ Status SequenceReconstructor::ReadWindow(const std::string& path,
                   sequence_.height());
   }
   const FrameWindow& window = windows_[size_t(index)];
+  std::vector<std::string> channels = WindowChannels(index);
+  bool same_frames = header.channels.size() == channels.size();
+  for (const std::string& c : channels) same_frames = same_frames && header.HasChannel(c);
+  if (!same_frames) {
+    return Errorf(
+        "{}: holds other frames than window {} (frames {}-{}): solved with another "
+        "--frames?",
+        path,
+        index,
+        frames_[size_t(window.begin)],
+        frames_[size_t(window.end - 1)]);
+  }
+  if (header.metadata.inputs != WindowInputs(index)) {
+    return Errorf(
+        "{}: solved from other input files than window {}'s (their paths or sizes "
+        "differ from those of frames {}-{} of this run)",
+        path,
+        index,
+        frames_[size_t(window.begin)],
+        frames_[size_t(window.end - 1)]);
+  }
+  return Status::Ok();
+}
+
+std::vector<std::string> SequenceReconstructor::WindowChannels(int index) const {
+  const FrameWindow& window = windows_[size_t(index)];
   std::vector<std::string> channels;
   for (int j = window.begin; j < window.end; ++j) {
     for (int c = 0; c < 3; ++c) channels.push_back(WindowChannel(frames_[size_t(j)], c));
   }
-  if (header.channels.size() != channels.size()) {
-    return Errorf("{}: {} channels, window {} needs {} (frames {}-{})",
-                  path,
-                  header.channels.size(),
-                  index,
-                  channels.size(),
-                  frames_[size_t(window.begin)],
-                  frames_[size_t(window.end - 1)]);
-  }
+  return channels;
+}
+
+Status SequenceReconstructor::ReadWindow(const std::string& path,
+                                         int index,
+                                         WindowSolution* solution) const {
+  TGPT_RETURN_IF_ERROR(CheckWindowFile(path, index));
+  const FrameWindow& window = windows_[size_t(index)];
+  const std::vector<std::string> channels = WindowChannels(index);
   FrameBuffers frame;
   TGPT_RETURN_IF_ERROR(ReadFrame(path, &frame, channels));
   WindowSolution w;

@@ -240,11 +240,24 @@ class SequenceReconstructor {
   /// channels "<frame>.R/G/B" for each frame number, with tgpt:window and
   /// tgpt:reconstruction. Atomic, like every frame write.
   Status WriteWindow(const WindowSolution& solution, const std::string& path) const;
-  /// Reads what WriteWindow wrote for window `index`; an error names `path`
-  /// when it is missing, damaged, of another window or another configuration.
+  /// Checks, from its header alone, that `path` holds window `index` as
+  /// WriteWindow wrote it for this run; an error names `path` when it is
+  /// missing, damaged, of another window, another configuration, other
+  /// frames or other input files (WindowInputs). A blend checks every
+  /// window so before it writes a frame.
+  Status CheckWindowFile(const std::string& path, int index) const;
+  /// Reads what WriteWindow wrote for window `index`, checked as
+  /// CheckWindowFile checks it.
   Status ReadWindow(const std::string& path, int index, WindowSolution* solution) const;
+  /// What identifies window `index`'s input: a hash of its frames' files
+  /// (each one's resolved path and size) and of the layer map, as 16 hex
+  /// digits, so that a blend refuses windows solved from other files.
+  std::string WindowInputs(int index) const;
 
  private:
+  // The channels of window `index`'s file: "<frame>.R/G/B" for its frames.
+  std::vector<std::string> WindowChannels(int index) const;
+
   struct PendingFrame {
     std::vector<float> rgb[3];
     double weight = 0;

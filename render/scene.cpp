@@ -4,11 +4,11 @@
 
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
 
 #include "io/sequence.h"
+#include "io/text_file.h"
 
 namespace tgpt {
 namespace {
@@ -196,6 +196,8 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
   std::error_code ec;
   if (!std::filesystem::exists(file, ec))
     throw ParseError{key, fmt::format("mesh '{}' does not exist", file.string())};
+  if (!std::filesystem::is_regular_file(file, ec))
+    throw ParseError{key, fmt::format("mesh '{}' is not a regular file", file.string())};
   if (!reader.ParseFromFile(file.string(), config)) {
     const std::string e = FirstLine(reader.Error());
     throw ParseError{key, fmt::format("cannot read mesh '{}': {}", file.string(), e)};
@@ -608,11 +610,11 @@ Mesh MakeSphere(int segments) {
 }
 
 Status LoadScene(const std::string& path, SceneDescription* scene) {
-  std::ifstream in(path);
-  if (!in) return Errorf("{}: cannot open the scene file", path);
+  std::string text;
+  TGPT_RETURN_IF_ERROR(ReadTextFile(path, "the scene file", &text));
   json j;
   try {
-    j = json::parse(in);
+    j = json::parse(text);
   } catch (const json::parse_error& e) {
     return Errorf("{}: not valid JSON (byte {})", path, e.byte);
   } catch (const json::out_of_range&) {

@@ -756,6 +756,15 @@ TEST(ReconstructCommand, WindowsSolvedInSeparateProcessesBlendToTheSameBytes) {
         fmt::format("{} --out '{}' --parts '{}' --blend", common, dir.File("y.%04d.exr"), parts));
     EXPECT_EQ(r.exit_code, 1);
     EXPECT_NE(r.err.find("window.0002.exr: missing"), std::string::npos) << r.err;
+    // Every window is checked before a frame is written.
+    EXPECT_FALSE(std::filesystem::exists(dir.File("y.0000.exr")));
+    // Windows solved from other --frames: named as such, not as a channel.
+    r = RunTgpt(fmt::format(
+        "{} --frames 1-11 --out '{}' --parts '{}' --blend", common, dir.File("z.%04d.exr"), parts));
+    EXPECT_EQ(r.exit_code, 1);
+    EXPECT_NE(r.err.find("window.0000.exr: holds other frames than window 0 (frames 1-6)"),
+              std::string::npos)
+        << r.err;
     std::filesystem::remove_all(parts);
   }
 }

@@ -231,6 +231,11 @@ TEST(LayerMap, WrongJsonMapsAreOneLineErrors) {
   }
   LayerMap map;
   EXPECT_FALSE(LayerMap::FromJsonFile(dir.File("missing.json"), &map).ok());
+  // A folder named like a map: one line naming it, not the stream
+  // buffer's exception.
+  std::filesystem::create_directory(dir.File("folder.json"));
+  EXPECT_EQ(LayerMap::FromJsonFile(dir.File("folder.json"), &map).message(),
+            dir.File("folder.json") + ": not a regular file");
 }
 
 TEST(LayerMap, SequenceNamesTheFileThatLacksAMappedChannel) {

@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <limits>
 #include <map>
 
@@ -184,6 +185,23 @@ TEST(SequenceReconstructor, WrongWindowFilesAreRefusedByName) {
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("another configuration"), std::string::npos) << s.message();
   EXPECT_NE(s.message().find("w0.exr"), std::string::npos) << s.message();
+
+  // The same options on other files (a copy of the sequence elsewhere, of
+  // the same sizes): the blend would have mixed two sequences silently.
+  testing::ScratchDir elsewhere;
+  WriteSequence(elsewhere, 6);
+  SequenceReconstructor r3;
+  ASSERT_TRUE(OpenAll(elsewhere, 6, options, &r3).ok());
+  s = r3.CheckWindowFile(dir.File("w0.exr"), 0);
+  EXPECT_EQ(s.message(),
+            dir.File("w0.exr") +
+                ": solved from other input files than window 0's (their paths "
+                "or sizes differ from those of frames 0-3 of this run)");
+  // And the files themselves: the window of a frame rewritten with another
+  // size (re-rendered at other settings, say) is refused too.
+  ASSERT_TRUE(r.CheckWindowFile(dir.File("w0.exr"), 0).ok());
+  std::ofstream(dir.File("in.0002.exr"), std::ios::app) << "tail";
+  EXPECT_FALSE(r.CheckWindowFile(dir.File("w0.exr"), 0).ok());
 
   // The blend takes windows in plan order only.
   Frames frames;

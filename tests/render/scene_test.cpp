@@ -100,6 +100,10 @@ TEST(Scene, BadScenesNameTheFileAndKey) {
       {"{" + good_camera + "," + materials +
            R"(, "objects": [{"shape": "mesh", "file": "nope.obj", "material": "m"}]})",
        "key 'objects[0].file': mesh"},
+      // (A folder of that name is made below.)
+      {"{" + good_camera + "," + materials +
+           R"(, "objects": [{"shape": "mesh", "file": "folder.obj", "material": "m"}]})",
+       "key 'objects[0].file': mesh '"},
       {"{" + good_camera + "," + materials +
            R"(, "objects": [{"shape": "quad", "material": "wood"}]})",
        "key 'objects[0].material': unknown material 'wood'"},
@@ -133,6 +137,7 @@ TEST(Scene, BadScenesNameTheFileAndKey) {
            R"(, "objects": [{"shape": "quad", "material": "m", "emission": [1e13, 0, 0]}]})",
        "key 'objects[0].emission': 1e+13 is outside"},
   };
+  std::filesystem::create_directory(dir.File("folder.obj"));
   for (const Case& c : cases) {
     const std::string path = dir.File("bad.json");
     std::ofstream(path) << c.json;
@@ -144,6 +149,11 @@ TEST(Scene, BadScenesNameTheFileAndKey) {
   }
   SceneDescription s;
   EXPECT_FALSE(LoadScene(dir.File("missing.json"), &s).ok());
+  // A folder opens as a stream, and its first read threw an error that
+  // named no file ("basic_filebuf::underflow").
+  std::filesystem::create_directory(dir.File("folder.json"));
+  const Status st = LoadScene(dir.File("folder.json"), &s);
+  EXPECT_EQ(st.message(), dir.File("folder.json") + ": not a regular file");
 }
 
 TEST(Scene, RenderingAnEmptyDescriptionIsAnError) {
