@@ -31,6 +31,7 @@ nlohmann::json MetadataJson(const FrameMetadata& m) {
   if (m.motion_convention) j["tgpt:motionConvention"] = *m.motion_convention;
   if (m.reconstruction) j["tgpt:reconstruction"] = *m.reconstruction;
   if (m.window) j["tgpt:window"] = *m.window;
+  if (m.inputs) j["tgpt:inputs"] = *m.inputs;
   if (m.gradients) j["tgpt:gradients"] = *m.gradients;
   if (m.primal) j["tgpt:primal"] = *m.primal;
   if (m.dt_motion) j["tgpt:dtMotion"] = *m.dt_motion;

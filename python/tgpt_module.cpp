@@ -275,11 +275,12 @@ FrameBuffers DictToFrame(const py::dict& d, const std::string& what) {
       // A frame holds float values: 8-bit codes cast to float would be
       // read as radiance 0..255, silently. (A mask is refused too: one rule
       // for every channel, whatever a layer map names it.)
-      throw PyError{fmt::format("{}: channel '{}' is an array of {}, not of floats (convert it, "
-                                "e.g. a.astype(np.float32))",
-                                what,
-                                name,
-                                std::string(py::str(raw.dtype())))};
+      throw PyError{
+          fmt::format("{}: channel '{}' is an array of {}, not of floats (convert it, "
+                      "e.g. a.astype(np.float32))",
+                      what,
+                      name,
+                      std::string(py::str(raw.dtype())))};
     }
     if (width < 0) {
       if (raw.shape(0) > limits.max_dimension || raw.shape(1) > limits.max_dimension) {
@@ -355,6 +356,7 @@ py::dict MetadataToDict(const FrameHeader& header, const LayerMap& map) {
   put("motion_convention", m.motion_convention);
   put("reconstruction", m.reconstruction);
   put("window", m.window);
+  put("inputs", m.inputs);
   put("gradients", m.gradients);
   put("primal", m.primal);
   put("dt_motion", m.dt_motion);
@@ -381,6 +383,7 @@ FrameMetadata DictToMetadata(const py::dict& d) {
   Get(d, "motion_convention", &m.motion_convention);
   Get(d, "reconstruction", &m.reconstruction);
   Get(d, "window", &m.window);
+  Get(d, "inputs", &m.inputs);
   Get(d, "gradients", &m.gradients);
   Get(d, "primal", &m.primal);
   Get(d, "dt_motion", &m.dt_motion);

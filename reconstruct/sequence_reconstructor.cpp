@@ -700,22 +700,30 @@ Status SequenceReconstructor::WriteWindow(const WindowSolution& solution,
 }
 
 std::string SequenceReconstructor::WindowInputs(int index) const {
-  // FNV-1a, 64 bits: a record, not a defence against a forger.
+  // FNV-1a, 64 bits, over length-prefixed fields: a record, not a defence
+  // against a forger.
   uint64_t h = 14695981039346656037ull;
   const auto add = [&h](std::string_view s) {
-    for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
-    h = (h ^ 0xff) * 1099511628211ull;  // a separator no path holds
+    for (unsigned char c : std::to_string(s.size()) + ":" + std::string(s))
+      h = (h ^ c) * 1099511628211ull;
   };
-  const FrameWindow& window = windows_[size_t(index)];
-  for (int j = window.begin; j < window.end; ++j) {
-    const std::string& path = sequence_.path(j - offset_);
+  // A file as its absolute, normal path (links not followed: the nodes of a
+  // cluster may mount one share under different real paths, but a farm's
+  // tasks name it alike) and its size.
+  const auto add_file = [&add](const std::string& path) {
     std::error_code ec;
-    const std::filesystem::path resolved = std::filesystem::weakly_canonical(path, ec);
-    add(ec ? path : resolved.string());
+    const std::filesystem::path absolute = std::filesystem::absolute(path, ec);
+    add(ec ? path : absolute.lexically_normal().string());
     const uintmax_t size = std::filesystem::file_size(path, ec);
     add(ec ? "?" : std::to_string(size));
+  };
+  const FrameWindow& window = windows_[size_t(index)];
+  for (int j = window.begin; j < window.end; ++j) add_file(sequence_.path(j - offset_));
+  if (IsLayerMapFile(options_.layers)) {
+    add_file(options_.layers);
+  } else {
+    add(options_.layers);
   }
-  add(options_.layers);
   return fmt::format("{:016x}", h);
 }
 
@@ -761,7 +769,11 @@ Status SequenceReconstructor::CheckWindowFile(const std::string& path, int index
         frames_[size_t(window.begin)],
         frames_[size_t(window.end - 1)]);
   }
-  if (header.metadata.inputs != WindowInputs(index)) {
+  if (!header.metadata.inputs) {
+    return Errorf(
+        "{}: has no tgpt:inputs (written by an older tgpt): solve window {} again", path, index);
+  }
+  if (*header.metadata.inputs != WindowInputs(index)) {
     return Errorf(
         "{}: solved from other input files than window {}'s (their paths or sizes "
         "differ from those of frames {}-{} of this run)",

@@ -237,8 +237,9 @@ class SequenceReconstructor {
   Status Run(const FrameSink& sink, const std::function<void(const WindowSolution&)>& on_window);
 
   /// Writes a window's answer (not its report) as a float EXR at `path`:
-  /// channels "<frame>.R/G/B" for each frame number, with tgpt:window and
-  /// tgpt:reconstruction. Atomic, like every frame write.
+  /// channels "<frame>.R/G/B" for each frame number, with tgpt:window,
+  /// tgpt:inputs (WindowInputs) and tgpt:reconstruction. Atomic, like every
+  /// frame write.
   Status WriteWindow(const WindowSolution& solution, const std::string& path) const;
   /// Checks, from its header alone, that `path` holds window `index` as
   /// WriteWindow wrote it for this run; an error names `path` when it is
@@ -250,8 +251,9 @@ class SequenceReconstructor {
   /// CheckWindowFile checks it.
   Status ReadWindow(const std::string& path, int index, WindowSolution* solution) const;
   /// What identifies window `index`'s input: a hash of its frames' files
-  /// (each one's resolved path and size) and of the layer map, as 16 hex
-  /// digits, so that a blend refuses windows solved from other files.
+  /// (each one's absolute, normal path and size) and of the layer map (its
+  /// file likewise, or its convention's name), as 16 hex digits, so that a
+  /// blend refuses windows solved from other files.
   std::string WindowInputs(int index) const;
 
  private:

@@ -197,11 +197,6 @@ TEST(SequenceReconstructor, WrongWindowFilesAreRefusedByName) {
             dir.File("w0.exr") +
                 ": solved from other input files than window 0's (their paths "
                 "or sizes differ from those of frames 0-3 of this run)");
-  // And the files themselves: the window of a frame rewritten with another
-  // size (re-rendered at other settings, say) is refused too.
-  ASSERT_TRUE(r.CheckWindowFile(dir.File("w0.exr"), 0).ok());
-  std::ofstream(dir.File("in.0002.exr"), std::ios::app) << "tail";
-  EXPECT_FALSE(r.CheckWindowFile(dir.File("w0.exr"), 0).ok());
 
   // The blend takes windows in plan order only.
   Frames frames;
@@ -210,6 +205,20 @@ TEST(SequenceReconstructor, WrongWindowFilesAreRefusedByName) {
   s = r.Blend(w1, Collect(&frames));
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("out of order"), std::string::npos) << s.message();
+
+  // A window file of a tgpt before tgpt:inputs says so.
+  FrameBuffers old;
+  ASSERT_TRUE(ReadFrame(dir.File("w0.exr"), &old).ok());
+  old.metadata().inputs.reset();
+  ASSERT_TRUE(WriteFrame(dir.File("w0old.exr"), old).ok());
+  EXPECT_EQ(r.CheckWindowFile(dir.File("w0old.exr"), 0).message(),
+            dir.File("w0old.exr") +
+                ": has no tgpt:inputs (written by an older tgpt): solve window 0 again");
+  // Last (it alters an input): the files themselves, as a frame rewritten with another
+  // size (re-rendered at other settings, say) is refused too.
+  ASSERT_TRUE(r.CheckWindowFile(dir.File("w0.exr"), 0).ok());
+  std::ofstream(dir.File("in.0002.exr"), std::ios::app) << "tail";
+  EXPECT_FALSE(r.CheckWindowFile(dir.File("w0.exr"), 0).ok());
 }
 
 TEST(SequenceReconstructor, FingerprintNamesEveryOptionThatChangesPixels) {

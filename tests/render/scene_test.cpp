@@ -103,7 +103,7 @@ TEST(Scene, BadScenesNameTheFileAndKey) {
       // (A folder of that name is made below.)
       {"{" + good_camera + "," + materials +
            R"(, "objects": [{"shape": "mesh", "file": "folder.obj", "material": "m"}]})",
-       "key 'objects[0].file': mesh '"},
+       "folder.obj' is not a regular file"},
       {"{" + good_camera + "," + materials +
            R"(, "objects": [{"shape": "quad", "material": "wood"}]})",
        "key 'objects[0].material': unknown material 'wood'"},
