@@ -53,6 +53,21 @@ def test_read_write_round_trip_is_byte_identical(gpt, tmp_path):
     assert np.array_equal(back["dx.R"], part["dx.R"])
 
 
+def test_a_window_file_round_trips_with_its_inputs(gpt, tmp_path):
+    """A window file's header, tgpt:inputs included, comes back as it was
+    written, so a copy made through Python still blends."""
+    parts = tmp_path / "parts"
+    common = ["reconstruct", "--in", str(gpt / "g.%04d.exr"), "--out", str(tmp_path / "o.%04d.exr"),
+              "--solver", "cg", "--temporal", "--window", "4", "--step", "4", "--parts", str(parts),
+              "--quiet"]
+    cli(*common, "--solve-window", "0")
+    src = str(parts / "window.0000.exr")
+    meta = tgpt.read_metadata(src)
+    assert meta["window"] == 0 and len(meta["inputs"]) == 16
+    tgpt.write_frame(src, tgpt.read_frame(src), meta)
+    cli(*common, "--blend")
+
+
 @pytest.mark.parametrize("solver", tgpt.solvers())
 def test_every_solver_gives_the_cli_pixels(gpt, tmp_path, solver):
     src = str(gpt / "g.0002.exr")
