@@ -757,17 +757,16 @@ Status SequenceReconstructor::CheckWindowFile(const std::string& path, int index
                   sequence_.height());
   }
   const FrameWindow& window = windows_[size_t(index)];
-  std::vector<std::string> channels = WindowChannels(index);
+  const std::string frames =
+      fmt::format("frames {}-{}", frames_[size_t(window.begin)], frames_[size_t(window.end - 1)]);
+  const std::vector<std::string> channels = WindowChannels(index);
   bool same_frames = header.channels.size() == channels.size();
   for (const std::string& c : channels) same_frames = same_frames && header.HasChannel(c);
   if (!same_frames) {
-    return Errorf(
-        "{}: holds other frames than window {} (frames {}-{}): solved with another "
-        "--frames?",
-        path,
-        index,
-        frames_[size_t(window.begin)],
-        frames_[size_t(window.end - 1)]);
+    return Errorf("{}: holds other frames than window {} ({}): solved with another --frames?",
+                  path,
+                  index,
+                  frames);
   }
   if (!header.metadata.inputs) {
     return Errorf(
@@ -775,12 +774,11 @@ Status SequenceReconstructor::CheckWindowFile(const std::string& path, int index
   }
   if (*header.metadata.inputs != WindowInputs(index)) {
     return Errorf(
-        "{}: solved from other input files than window {}'s (their paths or sizes "
-        "differ from those of frames {}-{} of this run)",
+        "{}: solved from other input files than window {}'s (their paths or sizes differ from "
+        "those of {} of this run)",
         path,
         index,
-        frames_[size_t(window.begin)],
-        frames_[size_t(window.end - 1)]);
+        frames);
   }
   return Status::Ok();
 }
