@@ -3,6 +3,7 @@
 
 #include <oneapi/tbb/global_control.h>
 
+#include <CLI/CLI.hpp>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -12,6 +13,13 @@
 #include "io/stopwatch.h"
 
 namespace tgpt {
+
+/// Refuses an option or argument of the chosen subcommand given an empty
+/// value (`--frames ''`, `--out ''`): each option's empty string means "not
+/// given" to its command (`--frames` all frames, `--json` no report), so an
+/// empty value, a script's unset variable most often, would silently do the
+/// default. The error names the option.
+Status CheckNoEmptyValues(const CLI::App& app);
 
 /// Prints "tgpt: error: <message>" as one line on stderr and returns exit code 1.
 int ReportError(const Status& status);

@@ -26,6 +26,7 @@
 #include "io/layer_map.h"
 #include "io/memory.h"
 #include "io/sequence.h"
+#include "io/video.h"
 #include "reconstruct/sequence_reconstructor.h"
 #include "render/path_tracer.h"
 #include "render/scene.h"
@@ -459,6 +460,7 @@ Status CheckFarmOutputs(const FarmPlan& p, const JobPaths& paths) {
   if (made_by_farm(NormalFolder(a.video)) || fs::is_directory(a.video, ec)) {
     return Errorf("--video '{}': a folder, not a file", a.video);
   }
+  TGPT_RETURN_IF_ERROR(CheckVideoName(a.video));
   if (made_by_farm(NormalFolder(fs::absolute(a.video).parent_path()))) return Status::Ok();
   return CheckOutputFolder(a.video);
 }

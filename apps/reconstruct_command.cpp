@@ -144,6 +144,7 @@ Status PlanFiles(const ReconstructArgs& args,
   TGPT_RETURN_IF_ERROR(CheckOutputsAreNotInputs(f->windows, f->outputs));
   TGPT_RETURN_IF_ERROR(CheckJsonPath(args.json, f->inputs, f->written));
   if (!args.solve_window && !f->outputs.empty()) {
+    TGPT_RETURN_IF_ERROR(CheckFrameName(f->outputs.front()));
     TGPT_RETURN_IF_ERROR(CheckOutputFolder(f->outputs.front()));
   }
   return Status::Ok();

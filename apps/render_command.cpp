@@ -78,6 +78,7 @@ int RunRender(const RenderArgs& a) {
   std::vector<std::string> outputs;
   for (int f : frames) outputs.push_back(out.Path(f));
   if (Status s = CheckOutputsAreNotInputs(scene.files, outputs); !s.ok()) return ReportError(s);
+  if (Status s = CheckFrameName(outputs.front()); !s.ok()) return ReportError(s);
   if (Status s = CheckJsonPath(a.json, scene.files, outputs); !s.ok()) return ReportError(s);
   nlohmann::json report = ReportHeader(a, options, scene);
   ProgressBar progress("render", int(frames.size()), a.quiet);

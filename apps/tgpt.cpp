@@ -57,6 +57,7 @@ int main(int argc, char** argv) {
       if (e.get_exit_code() == 0) return app.exit(e);
       return tgpt::ReportError(tgpt::Status::Error(e.what()));
     }
+    if (tgpt::Status s = tgpt::CheckNoEmptyValues(app); !s.ok()) return tgpt::ReportError(s);
     return ExitCode(run ? run() : 1);
   } catch (const std::bad_alloc&) {
     return tgpt::ReportError(tgpt::Status::Error("out of memory"));

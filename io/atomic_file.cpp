@@ -7,6 +7,7 @@
 
 #include <array>
 #include <atomic>
+#include <cctype>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -121,6 +122,23 @@ Status CheckOutputFolder(const std::string& path) {
     return Errorf("{}: folder '{}' does not exist", path, folder.string());
   }
   return Status::Ok();
+}
+
+Status CheckOutputExtension(const std::string& path,
+                            std::initializer_list<std::string_view> extensions,
+                            std::string_view format) {
+  std::error_code ec;
+  const fs::file_status status = fs::status(path, ec);
+  if (!ec && fs::exists(status) && !fs::is_regular_file(status) && !fs::is_directory(status))
+    return Status::Ok();
+  std::string name = fs::path(path).filename().string();
+  for (char& c : name) c = char(std::tolower(static_cast<unsigned char>(c)));
+  std::string list;
+  for (std::string_view extension : extensions) {
+    if (name.size() > extension.size() && name.ends_with(extension)) return Status::Ok();
+    list += (list.empty() ? "" : " or ") + std::string(extension);
+  }
+  return Errorf("{}: written as {}, so the name must end in {}", path, format, list);
 }
 
 AtomicFile::AtomicFile(std::string path) : path_(std::move(path)), target_(path_) {

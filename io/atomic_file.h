@@ -14,7 +14,9 @@
 
 #include <sys/types.h>
 
+#include <initializer_list>
 #include <string>
+#include <string_view>
 
 #include "io/status.h"
 
@@ -57,6 +59,15 @@ void RemoveTemporaryFilesOnSignal();
 /// command's work, so that a mistyped output folder fails at once rather
 /// than after it.
 Status CheckOutputFolder(const std::string& path);
+
+/// `path`'s name ends in one of `extensions` (".exr"; letter case aside),
+/// since what is written there is `format` and other tools go by the name;
+/// otherwise an error names the path, the format and the extensions. An
+/// existing device or FIFO (/dev/null, a pipe) has no format in its name
+/// and passes.
+Status CheckOutputExtension(const std::string& path,
+                            std::initializer_list<std::string_view> extensions,
+                            std::string_view format);
 
 /// A temporary file that becomes `path` on Commit().
 class AtomicFile {

@@ -490,7 +490,12 @@ void InsertMetadata(const FrameMetadata& m, Imf::Header* out) {
 
 }  // namespace
 
+Status CheckFrameName(const std::string& path) {
+  return CheckOutputExtension(path, {".exr"}, "OpenEXR");
+}
+
 Status WriteFrame(const std::string& path, const FrameBuffers& frame) {
+  TGPT_RETURN_IF_ERROR(CheckFrameName(path));
   if (frame.width() < 1 || frame.height() < 1) {
     return Errorf("{}: cannot write an empty {}x{} frame", path, frame.width(), frame.height());
   }

@@ -61,9 +61,14 @@ Status ReadFrame(const std::string& path,
                  const std::vector<std::string>& channels = {},
                  const ReadLimits& limits = ReadLimits());
 
+/// A frame may be written to `path`: its name ends in .exr (or `path` is
+/// an existing device). Checked by WriteFrame, and by the commands before
+/// their work, so that `--out x.%04d.jpg` fails at once.
+Status CheckFrameName(const std::string& path);
+
 /// Writes `frame` to `path` as a FLOAT, ZIP-compressed scanline EXR with the
-/// tgpt attributes. Atomic: writes a temporary file in the same folder and
-/// renames it, so a failed write never leaves a partial file at `path`.
+/// tgpt attributes; `path` passes CheckFrameName. Atomic: writes a temporary file in the same
+/// folder and renames it, so a failed write never leaves a partial file at `path`.
 Status WriteFrame(const std::string& path, const FrameBuffers& frame);
 
 /// Sets how many threads OpenEXR uses to decompress and compress a file's

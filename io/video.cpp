@@ -130,7 +130,12 @@ std::string VideoWriter::FfmpegMessage() const {
   return line.empty() ? "" : ": " + line;
 }
 
+Status CheckVideoName(const std::string& path) {
+  return CheckOutputExtension(path, {".mp4", ".m4v"}, "H.264 MP4");
+}
+
 Status VideoWriter::Open(const std::string& path, int width, int height, double fps) {
+  TGPT_RETURN_IF_ERROR(CheckVideoName(path));
   if (width < 1 || height < 1) return Errorf("{}: empty {}x{} video", path, width, height);
   if (!(fps > 0) || !std::isfinite(fps)) return Errorf("{}: fps {} must be > 0", path, fps);
   TGPT_RETURN_IF_ERROR(CheckOutputFolder(path));

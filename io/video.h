@@ -41,6 +41,11 @@ Status ToDisplay(const FrameBuffers& frame, double exposure, Tonemap tonemap, Rg
 /// Draws `label` in the top-left corner (white text on a dark box).
 void BurnLabel(const std::string& label, Rgb8Image* image);
 
+/// A video may be written to `path`: its name ends in .mp4 or .m4v (or
+/// `path` is an existing device), since VideoWriter writes MP4 whatever the
+/// name. Checked by Open, and by the commands before their work.
+Status CheckVideoName(const std::string& path);
+
 /// Writes frames to an H.264 MP4 with ffmpeg. The file appears at `path`
 /// only when Finish() succeeds (temporary file, then rename).
 class VideoWriter {
@@ -50,7 +55,8 @@ class VideoWriter {
   VideoWriter(const VideoWriter&) = delete;
   VideoWriter& operator=(const VideoWriter&) = delete;
 
-  /// Starts ffmpeg for frames of width x height (padded to even).
+  /// Starts ffmpeg for frames of width x height (padded to even); `path`
+  /// passes CheckVideoName.
   Status Open(const std::string& path, int width, int height, double fps);
   Status Write(const Rgb8Image& image);
   Status Finish();

@@ -22,10 +22,12 @@
 #include <pybind11/stl.h>
 
 #include <array>
+#include <cmath>
 #include <filesystem>
 #include <functional>
 #include <map>
 #include <optional>
+#include <set>
 #include <string>
 #include <string_view>
 #include <type_traits>
@@ -369,7 +371,37 @@ void Get(const py::dict& d, const char* key, std::optional<T>* out) {
     *out = Cast<T>(d[key], fmt::format("metadata '{}'", key));
 }
 
+// A read_metadata dict as the attributes to write. Its keys that describe
+// the frame rather than its attributes (width ... read_as) are not
+// written, since the arrays decide them; any other key must be an
+// attribute's, so that a misspelt one is not dropped unseen, and the counts
+// and matrices must be what a renderer could have written.
 FrameMetadata DictToMetadata(const py::dict& d) {
+  static const std::set<std::string> kKeys = {"width",
+                                              "height",
+                                              "channels",
+                                              "layers",
+                                              "read_as",
+                                              "format_version",
+                                              "frame",
+                                              "spp",
+                                              "aux_spp",
+                                              "seed",
+                                              "scene",
+                                              "mode",
+                                              "world_to_camera",
+                                              "world_to_ndc",
+                                              "motion_convention",
+                                              "reconstruction",
+                                              "window",
+                                              "inputs",
+                                              "gradients",
+                                              "primal",
+                                              "dt_motion"};
+  for (auto item : d) {
+    const std::string key = Cast<std::string>(item.first, "metadata: a key");
+    if (!kKeys.contains(key)) throw PyError{fmt::format("metadata: unknown key '{}'", key)};
+  }
   FrameMetadata m;
   Get(d, "format_version", &m.format_version);
   Get(d, "frame", &m.frame);
@@ -387,6 +419,21 @@ FrameMetadata DictToMetadata(const py::dict& d) {
   Get(d, "gradients", &m.gradients);
   Get(d, "primal", &m.primal);
   Get(d, "dt_motion", &m.dt_motion);
+  auto at_least = [](const std::optional<int>& value, int least, const char* key) {
+    if (value && *value < least)
+      throw PyError{fmt::format("metadata '{}': {} is below {}", key, *value, least)};
+  };
+  at_least(m.frame, 0, "frame");
+  at_least(m.spp, 1, "spp");
+  at_least(m.aux_spp, 0, "aux_spp");
+  at_least(m.window, 0, "window");
+  for (const auto& [matrix, key] : {std::pair{&m.world_to_camera, "world_to_camera"},
+                                    std::pair{&m.world_to_ndc, "world_to_ndc"}}) {
+    if (!*matrix) continue;
+    for (float v : **matrix) {
+      if (!std::isfinite(v)) throw PyError{fmt::format("metadata '{}': not finite", key)};
+    }
+  }
   return m;
 }
 
@@ -493,6 +540,9 @@ std::vector<std::string> NamesArg(py::handle value, const std::string& what) {
 py::dict ReadFramePy(py::handle path_arg, py::handle channels_arg, py::handle layers_arg) {
   const std::string path = PathArg(path_arg, "path");
   const std::vector<std::string> channels = NamesArg(channels_arg, "channels");
+  // ReadMappedFrame reads every channel for an empty list.
+  if (!channels_arg.is_none() && channels.empty())
+    throw PyError{"channels: an empty list (None reads every channel)"};
   const std::string layers = PathArg(layers_arg, "layers");
   FrameBuffers frame;
   {
@@ -708,6 +758,11 @@ py::object MetricsPy(const py::object& reference, const py::object& test) {
     if (v.empty()) throw PyError{fmt::format("metrics: no {} frames", what)};
     return v;
   };
+  if (py::isinstance<py::dict>(reference) != py::isinstance<py::dict>(test)) {
+    throw PyError{
+        "metrics: one frame (a dict) against a list of frames; give both as dicts or both as "
+        "lists"};
+  }
   const std::vector<FrameBuffers> ref = frames(reference, "reference"), tst = frames(test, "test");
   if (ref.size() != tst.size()) {
     throw PyError{

@@ -141,9 +141,8 @@ Status EmbreeScene::PlaceObject(size_t o) {
     const Vec3 p = m.Point(obj.mesh.positions[v]);
     if (!(MaxAbs(p) <= kMaxWorldCoordinate)) {
       return Errorf(
-          "{}: objects[{}] ('{}') has a vertex at ({}, {}, {}) at time {}, beyond ±{} "
+          "objects[{}] ('{}') has a vertex at ({}, {}, {}) at time {}, beyond ±{} "
           "(too large to trace in float)",
-          scene.path,
           o,
           obj.name,
           p.x,

@@ -2,8 +2,11 @@
 
 #include <tiny_obj_loader.h>
 
+#include <cctype>
+#include <charconv>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 
@@ -141,8 +144,9 @@ Material ReadMaterial(const std::string& name,
   return m;
 }
 
-// An OBJ file's attributes, read through checks: every index in range,
-// normals finite and not 0, texture coordinates within ±1e6, each failure a
+// An OBJ file's attributes, read through checks (after CheckObjNumbers:
+// every number finite in float): every index in range, normals not 0,
+// texture coordinates within ±1e6, each failure a
 // ParseError naming the file under `key`. (Positions are checked once
 // transformed, by EmbreeScene::Build: kMaxWorldCoordinate.)
 class ObjAttributes {
@@ -168,7 +172,6 @@ class ObjAttributes {
     const size_t k = 3 * size_t(n);
     const Vec3 v(a_.normals[k], a_.normals[k + 1], a_.normals[k + 2]);
     if (!(Length(v) > 0)) Fail("has a zero normal");
-    if (!std::isfinite(Length(v))) Fail("has a normal that is not finite");
     return v;
   }
   // OBJ's v grows up the image; the mesh's grows down (render/texture.h),
@@ -176,8 +179,7 @@ class ObjAttributes {
   std::array<double, 2> Uv(int t) const {
     if (t < 0 || size_t(t) >= texcoords()) Fail("has a bad texture coordinate index");
     const double u = a_.texcoords[2 * size_t(t)], v = a_.texcoords[2 * size_t(t) + 1];
-    if (!std::isfinite(u) || !std::isfinite(v) || std::abs(u) > 1e6 || std::abs(v) > 1e6)
-      Fail("has a texture coordinate beyond ±1e6");
+    if (std::abs(u) > 1e6 || std::abs(v) > 1e6) Fail("has a texture coordinate beyond ±1e6");
     return {u, 1 - v};
   }
   [[noreturn]] void Fail(const std::string& what) const {
@@ -189,6 +191,59 @@ class ObjAttributes {
   const std::string file_, key_;
 };
 
+// Every number of the OBJ text's v, vn and vt lines is one, finite in
+// float, and each line has the numbers it needs (v and vn 3, vt 1); a
+// ParseError names the file and the line otherwise. Why: tinyobj reads a
+// token that is not a number ("nan", "1,5", a missing z) as 0, and one past
+// float range as infinity, so a typo would move a vertex unseen.
+void CheckObjNumbers(std::string_view text, const std::string& file, const std::string& key) {
+  int line_number = 0;
+  for (size_t start = 0; start < text.size();) {
+    size_t end = text.find('\n', start);
+    if (end == std::string_view::npos) end = text.size();
+    const std::string_view line = text.substr(start, end - start);
+    start = end + 1;
+    ++line_number;
+    auto fail = [&](const std::string& what) {
+      throw ParseError{key, fmt::format("mesh '{}' line {}: {}", file, line_number, what)};
+    };
+    std::vector<std::string_view> tokens;
+    for (size_t i = 0; i < line.size();) {
+      if (std::isspace(static_cast<unsigned char>(line[i]))) {
+        ++i;
+        continue;
+      }
+      size_t j = i;
+      while (j < line.size() && !std::isspace(static_cast<unsigned char>(line[j]))) ++j;
+      tokens.push_back(line.substr(i, j - i));
+      i = j;
+    }
+    if (tokens.empty()) continue;
+    const std::string_view kind = tokens[0];
+    const size_t needed = kind == "v" || kind == "vn" ? 3 : kind == "vt" ? 1 : 0;
+    if (needed == 0) continue;
+    if (tokens.size() - 1 < needed) {
+      fail(fmt::format("'{}' needs {} numbers, has {}", kind, needed, tokens.size() - 1));
+    }
+    for (size_t t = 1; t < tokens.size(); ++t) {
+      std::string_view token = tokens[t];
+      if (token.size() > 1 && token[0] == '+') token.remove_prefix(1);  // from_chars takes no '+'
+      double value = 0;
+      const auto [next, error] = std::from_chars(token.data(), token.data() + token.size(), value);
+      if ((error != std::errc() && error != std::errc::result_out_of_range) ||
+          next != token.data() + token.size() || std::isnan(value)) {
+        fail(fmt::format("'{}' is not a number", tokens[t]));
+      }
+      // (Beyond double's range too, or below its smallest: 1e999, 1e-999;
+      // and infinities.)
+      if (error == std::errc::result_out_of_range ||
+          !(std::abs(value) <= std::numeric_limits<float>::max())) {
+        fail(fmt::format("'{}' is out of float's range", tokens[t]));
+      }
+    }
+  }
+}
+
 Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
   tinyobj::ObjReader reader;
   tinyobj::ObjReaderConfig config;
@@ -198,7 +253,12 @@ Mesh LoadObj(const std::filesystem::path& file, const std::string& key) {
     throw ParseError{key, fmt::format("mesh '{}' does not exist", file.string())};
   if (!std::filesystem::is_regular_file(file, ec))
     throw ParseError{key, fmt::format("mesh '{}' is not a regular file", file.string())};
-  if (!reader.ParseFromFile(file.string(), config)) {
+  std::string text;
+  if (Status s = ReadTextFile(file.string(), "the mesh", &text); !s.ok())
+    throw ParseError{key, s.message()};
+  CheckObjNumbers(text, file.string(), key);
+  // Materials come from the scene, so no .mtl file is read.
+  if (!reader.ParseFromString(text, "", config)) {
     const std::string e = FirstLine(reader.Error());
     throw ParseError{key, fmt::format("cannot read mesh '{}': {}", file.string(), e)};
   }

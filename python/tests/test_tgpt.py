@@ -483,3 +483,41 @@ def test_options_and_arrays_are_taken_as_they_are_meant(gpt):
     nan = {c: np.full((4, 4), np.nan, np.float32) for c in "RGB"}
     with pytest.raises(tgpt.Error, match=r"reference\[1\]: 48 non-finite values"):
         tgpt.metrics([ref, nan], [ref, ref])
+
+
+def test_what_a_call_names_is_what_it_does(gpt, tmp_path):
+    """Arguments that would be dropped or read as something else are refused:
+    a frame under another format's name, an empty channel list, a misspelt
+    or impossible metadata entry, one frame scored against a list."""
+    src = str(gpt / "g.0001.exr")
+    frame = tgpt.read_frame(src)
+    meta = tgpt.read_metadata(src)
+    # The file would be OpenEXR whatever its name (as the CLI's --out).
+    with pytest.raises(tgpt.Error, match=r"x\.png: written as OpenEXR, so the name must end in \.exr"):
+        tgpt.write_frame(str(tmp_path / "x.png"), frame, meta)
+    assert not os.path.exists(str(tmp_path / "x.png"))
+    tgpt.write_frame(str(tmp_path / "x.EXR"), frame, meta)
+    # An empty list would read every channel; None does that.
+    with pytest.raises(tgpt.Error, match=r"channels: an empty list \(None reads every channel\)"):
+        tgpt.read_frame(src, channels=[])
+    assert sorted(tgpt.read_frame(src, channels=None)) == sorted(frame)
+    # read_metadata's own keys go back in; a misspelt one would be dropped.
+    for bad, message in ((dict(meta, sample_count=4), r"metadata: unknown key 'sample_count'"),
+                         (dict(meta, spp=-5), r"metadata 'spp': -5 is below 1"),
+                         (dict(meta, aux_spp=-1), r"metadata 'aux_spp': -1 is below 0"),
+                         (dict(meta, frame=-2), r"metadata 'frame': -2 is below 0"),
+                         (dict(meta, window=-1), r"metadata 'window': -1 is below 0"),
+                         (dict(meta, world_to_ndc=np.full((4, 4), np.nan)),
+                          r"metadata 'world_to_ndc': not finite"),
+                         (dict(meta, world_to_camera=[[0.0] * 4] * 3 + [[0, 0, 0, np.inf]]),
+                          r"metadata 'world_to_camera': not finite")):
+        with pytest.raises(tgpt.Error, match=message):
+            tgpt.write_frame(str(tmp_path / "y.exr"), frame, bad)
+    assert not os.path.exists(str(tmp_path / "y.exr"))
+    tgpt.write_frame(str(tmp_path / "y.exr"), frame, dict(meta, spp=1, aux_spp=0, frame=0))
+    # One frame against a list: give both as dicts or both as lists.
+    rgb = {c: frame[c] for c in "RGB"}
+    for reference, test in ((rgb, [rgb]), ([rgb], rgb)):
+        with pytest.raises(tgpt.Error, match=r"metrics: one frame \(a dict\) against a list"):
+            tgpt.metrics(reference, test)
+    assert tgpt.metrics([rgb], [rgb]) == tgpt.metrics(rgb, rgb)

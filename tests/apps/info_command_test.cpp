@@ -164,6 +164,80 @@ TEST(Cli, NoCommandWritesItsJsonOrOutputsOverAnInput) {
   EXPECT_NE(r.err.find("also one of the command's outputs"), std::string::npos) << r.err;
 }
 
+TEST(Cli, AFileIsWrittenOnlyUnderItsFormatsName) {
+  // Frames are OpenEXR and videos MP4 whatever the name, so another name
+  // (x.%04d.jpg, o.txt) is refused before any work, in one line naming the
+  // file; the extension's case does not matter, and a device has none.
+  testing::ScratchDir dir;
+  ASSERT_TRUE(WriteFrame(dir.File("f.0000.exr"), testing::RandomFrame(8, 4, 1)).ok());
+  const std::string scene = std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json";
+  const std::string render =
+      fmt::format("render '{}' --frames 0 --spp 1 --width 8 --height 8 --out ", scene);
+  const std::string pattern = dir.File("f.%04d.exr");
+  const std::vector<std::pair<std::string, std::string>> refused = {
+      {render + dir.File("x.%04d.jpg"), dir.File("x.0000.jpg") + ": written as OpenEXR"},
+      {fmt::format("reconstruct --in '{}' --out '{}' --solver dct", pattern, dir.File("o.png")),
+       dir.File("o.png") + ": written as OpenEXR, so the name must end in .exr"},
+      {fmt::format("video --in '{}' --out '{}'", pattern, dir.File("v.txt")),
+       dir.File("v.txt") + ": written as H.264 MP4, so the name must end in .mp4 or .m4v"},
+      {fmt::format("farm --in '{}' --job '{}' --solver dct --video '{}'",
+                   pattern,
+                   dir.File("job"),
+                   dir.File("v.mkv")),
+       dir.File("v.mkv") + ": written as H.264 MP4"},
+  };
+  for (const auto& [command, expected] : refused) {
+    auto r = RunTgpt(command);
+    EXPECT_EQ(r.exit_code, 1) << command;
+    EXPECT_EQ(r.err.rfind("tgpt: error: " + expected, 0), 0u) << command << "\n" << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
+  for (const char* name : {"x.0000.jpg", "o.png", "v.txt", "job", "v.mkv"})
+    EXPECT_FALSE(std::filesystem::exists(dir.File(name))) << name;
+  for (const std::string& command :
+       {render + dir.File("X.%04d.EXR"),
+        render + "/dev/null",
+        fmt::format("video --in '{}' --out '{}' --quiet", pattern, dir.File("v.M4V"))}) {
+    auto r = RunTgpt(command);
+    EXPECT_EQ(r.exit_code, 0) << command << "\n" << r.err;
+  }
+  EXPECT_TRUE(std::filesystem::is_regular_file(dir.File("X.0000.EXR")));
+  EXPECT_TRUE(std::filesystem::is_regular_file(dir.File("v.M4V")));
+}
+
+TEST(Cli, AnEmptyValueIsRefusedByName) {
+  // An empty value means "not given" to the commands (--frames: all of
+  // them, --json: no report), so `--frames "$UNSET"` would silently do the
+  // default; it is refused, naming the option, and nothing is written.
+  testing::ScratchDir dir;
+  ASSERT_TRUE(WriteFrame(dir.File("f.0000.exr"), testing::RandomFrame(8, 4, 1)).ok());
+  const std::string scene = std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json";
+  const std::string pattern = dir.File("f.%04d.exr");
+  const std::vector<std::pair<std::string, std::string>> refused = {
+      {fmt::format("render '{}' --frames '' --spp 1 --width 8 --height 8 --out '{}'",
+                   scene,
+                   dir.File("r.%04d.exr")),
+       "--frames"},
+      {fmt::format("render '{}' --frames 0 --spp 1 --width 8 --height 8 --out '{}' --json ''",
+                   scene,
+                   dir.File("r.%04d.exr")),
+       "--json"},
+      {fmt::format("render '' --out '{}'", dir.File("r.%04d.exr")), "scene"},
+      {fmt::format("reconstruct --in '{}' --out '{}' --layers ''", pattern, dir.File("o.%04d.exr")),
+       "--layers"},
+      {fmt::format("video --in '{}' --out '{}' --labels ''", pattern, dir.File("v.mp4")),
+       "--labels"},
+  };
+  for (const auto& [command, option] : refused) {
+    auto r = RunTgpt(command);
+    EXPECT_EQ(r.exit_code, 1) << command;
+    EXPECT_EQ(r.err, "tgpt: error: " + option + ": empty value\n") << command;
+  }
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path()),
+                          std::filesystem::directory_iterator()),
+            1);  // f.0000.exr alone
+}
+
 TEST(Cli, AReportThatCannotReachStdoutIsAnError) {
   // A command whose stdout is full or closed did not deliver what it was
   // asked for: exit 1 and one line, as when --json names a full file.

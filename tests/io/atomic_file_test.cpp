@@ -117,5 +117,27 @@ TEST(AtomicFile, ALinkToAFileIsFollowedAndStaysALink) {
   EXPECT_EQ(FilesIn(dir.path() / "real"), 1);
 }
 
+TEST(CheckOutputExtension, GoesByTheNameInAnyCaseAndPassesDevices) {
+  testing::ScratchDir dir;
+  for (const std::string& name : {"a.exr", "a.0001.EXR", "b.Exr"})
+    EXPECT_TRUE(CheckOutputExtension(dir.File(name), {".exr"}, "OpenEXR").ok()) << name;
+  EXPECT_TRUE(CheckOutputExtension(dir.File("v.m4v"), {".mp4", ".m4v"}, "MP4").ok());
+  for (const std::string& name : {"a.jpg", "a.exr.bak", "exr", ".exr", "a.exr/"}) {
+    const Status s = CheckOutputExtension(dir.File(name), {".exr"}, "OpenEXR");
+    ASSERT_FALSE(s.ok()) << name;
+    EXPECT_EQ(s.message(), dir.File(name) + ": written as OpenEXR, so the name must end in .exr");
+  }
+  const Status s = CheckOutputExtension(dir.File("v.txt"), {".mp4", ".m4v"}, "H.264 MP4");
+  EXPECT_NE(s.message().find("must end in .mp4 or .m4v"), std::string::npos) << s.message();
+  // A FIFO (and so /dev/null, /dev/stdout) has no format in its name.
+  const std::string fifo = dir.File("pipe");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_TRUE(CheckOutputExtension(fifo, {".exr"}, "OpenEXR").ok());
+  EXPECT_TRUE(CheckOutputExtension("/dev/null", {".exr"}, "OpenEXR").ok());
+  // A folder is not a device.
+  fs::create_directories(dir.File("d.exr.d"));
+  EXPECT_FALSE(CheckOutputExtension(dir.File("d.exr.d"), {".exr"}, "OpenEXR").ok());
+}
+
 }  // namespace
 }  // namespace tgpt

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include "tests/test_util.h"
 
 namespace tgpt {
@@ -92,7 +94,8 @@ TEST(SequencePattern, ListsFramesOnDisk) {
   // Not frames of the pattern: another padding, another prefix, another suffix.
   ASSERT_TRUE(WriteFrame(dir.File("seq.05.exr"), RandomFrame(2, 2, 0)).ok());
   ASSERT_TRUE(WriteFrame(dir.File("other.0002.exr"), RandomFrame(2, 2, 0)).ok());
-  ASSERT_TRUE(WriteFrame(dir.File("seq.0004.exr.bak"), RandomFrame(2, 2, 0)).ok());
+  // (A frame is written only under an .exr name, so the backup is a copy.)
+  std::filesystem::copy_file(dir.File("seq.0001.exr"), dir.File("seq.0004.exr.bak"));
   SequencePattern p;
   ASSERT_TRUE(SequencePattern::Parse(dir.File("seq.####.exr"), &p).ok());
   std::vector<int> frames;

@@ -325,19 +325,36 @@ TEST(Scene, GeometryBeyondFloatRangeIsAnErrorNotAnAbort) {
   auto r = testing::RunTgpt(fmt::format(
       "render '{}' --out '{}' --spp 1 --quiet", dir.File("scene.json"), dir.File("f.%04d.exr")));
   EXPECT_EQ(r.exit_code, 1) << r.err;
-  EXPECT_NE(r.err.find("scene.json: objects[0] ('far') has a vertex at (1e+20"), std::string::npos)
+  // The scene is named once, with the frame.
+  EXPECT_NE(r.err.find("scene.json: frame 0: objects[0] ('far') has a vertex at (1e+20"),
+            std::string::npos)
       << r.err;
+  EXPECT_EQ(r.err.find("scene.json"), r.err.rfind("scene.json")) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
 }
 
-TEST(Scene, ObjWithABadIndexIsAnError) {
+TEST(Scene, ObjWithABadIndexOrNumberIsAnError) {
+  // tinyobj alone would read a token that is not a number as 0 and one
+  // beyond float as infinity.
   testing::ScratchDir dir;
   for (const auto& [text, what] :
        {std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "bad vertex index"},
         std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//4\n", "bad normal index"},
         std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 0\nf 1//1 2//1 3//1\n", "zero normal"},
         std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1e999\nf 1//1 2//1 3//1\n",
-                  "normal that is not finite"}}) {
+                  "line 4: '1e999' is out of float's range"},
+        std::pair{"v 0 0 0\nv 1e39 0 0\nv 0 1 0\nf 1 2 3\n",
+                  "line 2: '1e39' is out of float's range"},
+        std::pair{"v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n", "line 2: 'nan' is not a number"},
+        std::pair{"v 0 0 0\nv 1 0 -inf\nv 0 1 0\nf 1 2 3\n",
+                  "line 2: '-inf' is out of float's range"},
+        std::pair{"v 0 0 0\nv 1 0 0\n  v 0 1\nf 1 2 3\n", "line 3: 'v' needs 3 numbers, has 2"},
+        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0,5 1\nf 1/1 2/1 3/1\n",
+                  "line 4: '0,5' is not a number"},
+        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0\nf 1//1 2//1 3//1\n",
+                  "line 4: 'vn' needs 3 numbers, has 2"},
+        std::pair{"v 0 0 0\r\nv 1 0 0x1\r\nv 0 1 0\r\nf 1 2 3\r\n",
+                  "line 2: '0x1' is not a number"}}) {
     std::ofstream(dir.File("bad.obj")) << text;
     std::ofstream(dir.File("scene.json")) << R"({"width": 4, "height": 4, "frames": 1,
       "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}],
@@ -350,6 +367,19 @@ TEST(Scene, ObjWithABadIndexIsAnError) {
     EXPECT_NE(status.message().find("bad.obj"), std::string::npos) << status.message();
     EXPECT_NE(status.message().find(what), std::string::npos) << status.message();
   }
+  // Numbers as exporters write them, Windows line ends, a comment, a
+  // line that is not a vertex, and what follows the numbers a line needs.
+  std::ofstream(dir.File("bad.obj"))
+      << "# made here\r\nv +1.5 -.5 1E-3\r\nv 1 0 0 1\nv 0 1 0 0.5 0.5 0.5\nvt 0.5\n"
+         "o tri\nf 1 2 3\n";
+  SceneDescription s;
+  const Status status = LoadScene(dir.File("scene.json"), &s);
+  ASSERT_TRUE(status.ok()) << status.message();
+  const Vec3& p = s.objects[0].mesh.positions[0];
+  EXPECT_EQ(p.x, 1.5);
+  EXPECT_EQ(p.y, -0.5);
+  EXPECT_EQ(p.z, double(1e-3f));
+  EXPECT_EQ(s.objects[0].mesh.triangles.size(), 1u);
 }
 
 }  // namespace
