@@ -80,7 +80,6 @@ int RunVideo(const VideoArgs& a) {
   std::vector<std::string> read;
   for (const FrameSequence& s : inputs) read.insert(read.end(), s.paths().begin(), s.paths().end());
   if (Status s = CheckOutputsAreNotInputs(read, {a.out}); !s.ok()) return ReportError(s);
-  if (Status s = CheckVideoName(a.out); !s.ok()) return ReportError(s);
   const int panel_w = inputs[0].width(), h = inputs[0].height();
   const int w = panel_w * int(patterns.size());
   VideoWriter writer;

@@ -168,15 +168,30 @@ TEST(Cli, AFileIsWrittenOnlyUnderItsFormatsName) {
   // Frames are OpenEXR and videos MP4 whatever the name, so another name
   // (x.%04d.jpg, o.txt) is refused before any work, in one line naming the
   // file; the extension's case does not matter, and a device has none.
+  // The inputs of the refused commands would fail only in the work (a
+  // vertex beyond float once placed, a NaN once read), so the name's error
+  // shows that it came first.
   testing::ScratchDir dir;
   ASSERT_TRUE(WriteFrame(dir.File("f.0000.exr"), testing::RandomFrame(8, 4, 1)).ok());
+  FrameBuffers nan_frame = testing::RandomFrame(8, 4, 2);
+  nan_frame.Channel("R")[3] = std::nanf("");
+  ASSERT_TRUE(WriteFrame(dir.File("n.0000.exr"), nan_frame).ok());
+  std::ofstream(dir.File("far.obj")) << "v 1e10 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+  std::ofstream(dir.File("far.json")) << R"({"width": 4, "height": 4, "frames": 1,
+    "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}],
+    "materials": {"m": {"type": "diffuse"}},
+    "objects": [{"name": "far", "shape": "mesh", "file": "far.obj", "material": "m",
+                 "transform": [{"scale": [1e10, 1, 1]}]}]})";
   const std::string scene = std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json";
   const std::string render =
       fmt::format("render '{}' --frames 0 --spp 1 --width 8 --height 8 --out ", scene);
   const std::string pattern = dir.File("f.%04d.exr");
   const std::vector<std::pair<std::string, std::string>> refused = {
-      {render + dir.File("x.%04d.jpg"), dir.File("x.0000.jpg") + ": written as OpenEXR"},
-      {fmt::format("reconstruct --in '{}' --out '{}' --solver dct", pattern, dir.File("o.png")),
+      {fmt::format("render '{}' --spp 1 --out '{}'", dir.File("far.json"), dir.File("x.%04d.jpg")),
+       dir.File("x.0000.jpg") + ": written as OpenEXR"},
+      {fmt::format("reconstruct --in '{}' --out '{}' --solver dct",
+                   dir.File("n.%04d.exr"),
+                   dir.File("o.png")),
        dir.File("o.png") + ": written as OpenEXR, so the name must end in .exr"},
       {fmt::format("video --in '{}' --out '{}'", pattern, dir.File("v.txt")),
        dir.File("v.txt") + ": written as H.264 MP4, so the name must end in .mp4 or .m4v"},
