@@ -424,7 +424,7 @@ FrameMetadata DictToMetadata(const py::dict& d) {
       throw PyError{fmt::format("metadata '{}': {} is below {}", key, *value, least)};
   };
   at_least(m.frame, 0, "frame");
-  at_least(m.spp, 1, "spp");
+  at_least(m.spp, 0, "spp");  // 0: a reference made otherwise (bench/make_synthetic.cpp)
   at_least(m.aux_spp, 0, "aux_spp");
   at_least(m.window, 0, "window");
   for (const auto& [matrix, key] : {std::pair{&m.world_to_camera, "world_to_camera"},
@@ -613,6 +613,7 @@ py::object ReconstructPy(py::handle in_arg,
     }
     if (IsLayerMapFile(options.layers)) inputs.push_back(options.layers);
     ThrowIfError(CheckOutputsAreNotInputs(inputs, outputs));
+    ThrowIfError(CheckFrameName(outputs.front()));
     ThrowIfError(CheckOutputFolder(outputs.front()));
     report = SequenceReportHeader(options, r.sequence(), opts.solver.preset, default_configuration);
     auto sink = [&](int index, FrameBuffers&& frame) {
@@ -832,7 +833,7 @@ PYBIND11_MODULE(tgpt, m) {
         py::arg("layers") = "auto",
         "Reads an EXR frame as {channel: (H, W) float32}, under tgpt's channel names (layers: "
         "auto, tgpt, blender, blender:VIEWLAYER, nuke or a JSON layer map). channels: only "
-        "these. Paths here and below: str, bytes or os.PathLike.");
+        "these (not an empty list). Paths here and below: str, bytes or os.PathLike.");
   m.def("read_metadata",
         &ReadMetadataPy,
         py::arg("path"),
@@ -843,9 +844,10 @@ PYBIND11_MODULE(tgpt, m) {
         py::arg("path"),
         py::arg("frame"),
         py::arg("metadata") = py::none(),
-        "Writes {channel: 2-D float array} as a tgpt frame (FLOAT, ZIP, atomically), with the tgpt "
-        "attributes of `metadata` (as read_metadata returns them; world_to_camera and world_to_ndc "
-        "may also be 4 rows of 4, or a numpy array of shape (4, 4), in row order).");
+        "Writes {channel: 2-D float array} as a tgpt frame (FLOAT, ZIP, atomically) to a path "
+        "ending in .exr, with the tgpt attributes of `metadata` (read_metadata's keys and no "
+        "others; world_to_camera and world_to_ndc may also be 4 rows of 4, or a numpy array of "
+        "shape (4, 4), in row order, and must be finite; frame, spp, aux_spp and window >= 0).");
   m.def("reconstruct",
         &ReconstructPy,
         py::arg("input"),
@@ -872,7 +874,7 @@ PYBIND11_MODULE(tgpt, m) {
         py::arg("reference"),
         py::arg("test"),
         "relMSE, MSE and SSIM of test against reference (frame dicts), with the flicker metrics "
-        "(temporal_relMSE, tOF) when both are lists of frames.");
+        "(temporal_relMSE, tOF) when both are lists of frames (both dicts or both lists).");
   m.def(
       "solvers",
       [] {

@@ -132,6 +132,8 @@ class SequenceRenderer {
   SequenceRenderer& operator=(const SequenceRenderer&) = delete;
 
   /// Renders frame `frame`; an error outside 0 <= frame < scene.frames.
+  /// An error does not name the scene file (a vertex beyond float range
+  /// names the object and the time): the caller names it, with the frame.
   /// Stats count what this call traced. A failed call drops the carried
   /// frame (the next call sets it up itself).
   Status Render(int frame, FrameBuffers* out, RenderStats* stats);
@@ -164,7 +166,8 @@ class SequenceRenderer {
   std::unique_ptr<FrameState> spare_;
 };
 
-/// Renders frame `frame` of `scene` on its own (a SequenceRenderer's one call).
+/// Renders frame `frame` of `scene` on its own (a SequenceRenderer's one
+/// call; the caller names the scene in an error).
 Status RenderFrame(const SceneDescription& scene,
                    int frame,
                    const RenderOptions& options,

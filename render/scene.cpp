@@ -144,9 +144,9 @@ Material ReadMaterial(const std::string& name,
   return m;
 }
 
-// An OBJ file's attributes, read through checks (after CheckObjNumbers:
-// every number finite in float): every index in range, normals not 0,
-// texture coordinates within ±1e6, each failure a
+// An OBJ file's attributes, read through checks: every index in range,
+// positions finite, normals finite and not 0, texture coordinates within
+// ±1e6, each failure a
 // ParseError naming the file under `key`. (Positions are checked once
 // transformed, by EmbreeScene::Build: kMaxWorldCoordinate.)
 class ObjAttributes {
@@ -165,12 +165,16 @@ class ObjAttributes {
   }
   Vec3 Position(int v) const {
     const size_t k = 3 * size_t(VertexIndex(v));
-    return Vec3(a_.vertices[k], a_.vertices[k + 1], a_.vertices[k + 2]);
+    const Vec3 p(a_.vertices[k], a_.vertices[k + 1], a_.vertices[k + 2]);
+    if (!std::isfinite(p.x + p.y + p.z)) Fail("has a vertex that is not finite");
+    return p;
   }
   Vec3 Normal(int n) const {
     if (n < 0 || size_t(n) >= normals()) Fail("has a bad normal index");
     const size_t k = 3 * size_t(n);
     const Vec3 v(a_.normals[k], a_.normals[k + 1], a_.normals[k + 2]);
+    // (Finite numbers in the text can still parse to NaN in tinyobj: 0e500.)
+    if (!std::isfinite(Length(v))) Fail("has a normal that is not finite");
     if (!(Length(v) > 0)) Fail("has a zero normal");
     return v;
   }
@@ -179,7 +183,7 @@ class ObjAttributes {
   std::array<double, 2> Uv(int t) const {
     if (t < 0 || size_t(t) >= texcoords()) Fail("has a bad texture coordinate index");
     const double u = a_.texcoords[2 * size_t(t)], v = a_.texcoords[2 * size_t(t) + 1];
-    if (std::abs(u) > 1e6 || std::abs(v) > 1e6) Fail("has a texture coordinate beyond ±1e6");
+    if (!(std::abs(u) <= 1e6 && std::abs(v) <= 1e6)) Fail("has a texture coordinate beyond ±1e6");
     return {u, 1 - v};
   }
   [[noreturn]] void Fail(const std::string& what) const {
@@ -193,28 +197,33 @@ class ObjAttributes {
 
 // Every number of the OBJ text's v, vn and vt lines is one, finite in
 // float, and each line has the numbers it needs (v and vn 3, vt 1); a
-// ParseError names the file and the line otherwise. Why: tinyobj reads a
-// token that is not a number ("nan", "1,5", a missing z) as 0, and one past
-// float range as infinity, so a typo would move a vertex unseen.
+// ParseError names the file and the line otherwise. Lines end as tinyobj
+// ends them (at \n, \r\n or a lone \r), and a '#' starts a comment. Why:
+// tinyobj reads a token that is not a number as its leading digits or 0
+// ("1,5" as 1, "nan" as 0, a missing z as 0), and one past float range as
+// infinity, so a typo would move a vertex unseen.
 void CheckObjNumbers(std::string_view text, const std::string& file, const std::string& key) {
+  std::vector<std::string_view> tokens;
   int line_number = 0;
   for (size_t start = 0; start < text.size();) {
-    size_t end = text.find('\n', start);
+    size_t end = text.find_first_of("\r\n", start);
     if (end == std::string_view::npos) end = text.size();
     const std::string_view line = text.substr(start, end - start);
-    start = end + 1;
+    start = end + (text.compare(end, 2, "\r\n") == 0 ? 2 : 1);
     ++line_number;
     auto fail = [&](const std::string& what) {
       throw ParseError{key, fmt::format("mesh '{}' line {}: {}", file, line_number, what)};
     };
-    std::vector<std::string_view> tokens;
-    for (size_t i = 0; i < line.size();) {
+    tokens.clear();
+    for (size_t i = 0; i < line.size() && line[i] != '#';) {
       if (std::isspace(static_cast<unsigned char>(line[i]))) {
         ++i;
         continue;
       }
       size_t j = i;
-      while (j < line.size() && !std::isspace(static_cast<unsigned char>(line[j]))) ++j;
+      while (j < line.size() && !std::isspace(static_cast<unsigned char>(line[j])) &&
+             line[j] != '#')
+        ++j;
       tokens.push_back(line.substr(i, j - i));
       i = j;
     }
@@ -227,7 +236,10 @@ void CheckObjNumbers(std::string_view text, const std::string& file, const std::
     }
     for (size_t t = 1; t < tokens.size(); ++t) {
       std::string_view token = tokens[t];
-      if (token.size() > 1 && token[0] == '+') token.remove_prefix(1);  // from_chars takes no '+'
+      // from_chars takes no '+' (and "+-5" is no number).
+      if (token.size() > 1 && token[0] == '+' &&
+          (std::isdigit(static_cast<unsigned char>(token[1])) || token[1] == '.'))
+        token.remove_prefix(1);
       double value = 0;
       const auto [next, error] = std::from_chars(token.data(), token.data() + token.size(), value);
       if ((error != std::errc() && error != std::errc::result_out_of_range) ||

@@ -493,9 +493,21 @@ def test_what_a_call_names_is_what_it_does(gpt, tmp_path):
     frame = tgpt.read_frame(src)
     meta = tgpt.read_metadata(src)
     # The file would be OpenEXR whatever its name (as the CLI's --out).
-    with pytest.raises(tgpt.Error, match=r"x\.png: written as OpenEXR, so the name must end in \.exr"):
+    with pytest.raises(tgpt.Error,
+                       match=r"x\.png: written as OpenEXR, so the name must end in \.exr"):
         tgpt.write_frame(str(tmp_path / "x.png"), frame, meta)
     assert not os.path.exists(str(tmp_path / "x.png"))
+    # reconstruct() checks the name before it reads a pixel, as the CLI
+    # does: the NaN would be found only then.
+    nan = dict(frame)
+    nan["R"] = frame["R"].copy()
+    nan["R"][1, 1] = np.nan
+    tgpt.write_frame(str(tmp_path / "n.0001.exr"), nan, meta)
+    with pytest.raises(tgpt.Error, match=r"o\.0001\.png: written as OpenEXR"):
+        tgpt.reconstruct(str(tmp_path / "n.%04d.exr"), str(tmp_path / "o.%04d.png"), solver="cg")
+    with pytest.raises(tgpt.Error, match=r"non-finite"):
+        tgpt.reconstruct(str(tmp_path / "n.%04d.exr"), str(tmp_path / "o.%04d.exr"), solver="cg")
+    assert not os.path.exists(str(tmp_path / "o.0001.png"))
     tgpt.write_frame(str(tmp_path / "x.EXR"), frame, meta)
     # An empty list would read every channel; None does that.
     with pytest.raises(tgpt.Error, match=r"channels: an empty list \(None reads every channel\)"):
@@ -503,7 +515,7 @@ def test_what_a_call_names_is_what_it_does(gpt, tmp_path):
     assert sorted(tgpt.read_frame(src, channels=None)) == sorted(frame)
     # read_metadata's own keys go back in; a misspelt one would be dropped.
     for bad, message in ((dict(meta, sample_count=4), r"metadata: unknown key 'sample_count'"),
-                         (dict(meta, spp=-5), r"metadata 'spp': -5 is below 1"),
+                         (dict(meta, spp=-5), r"metadata 'spp': -5 is below 0"),
                          (dict(meta, aux_spp=-1), r"metadata 'aux_spp': -1 is below 0"),
                          (dict(meta, frame=-2), r"metadata 'frame': -2 is below 0"),
                          (dict(meta, window=-1), r"metadata 'window': -1 is below 0"),
@@ -514,7 +526,9 @@ def test_what_a_call_names_is_what_it_does(gpt, tmp_path):
         with pytest.raises(tgpt.Error, match=message):
             tgpt.write_frame(str(tmp_path / "y.exr"), frame, bad)
     assert not os.path.exists(str(tmp_path / "y.exr"))
-    tgpt.write_frame(str(tmp_path / "y.exr"), frame, dict(meta, spp=1, aux_spp=0, frame=0))
+    # spp 0: a reference made otherwise (bench/make_synthetic.cpp writes it).
+    tgpt.write_frame(str(tmp_path / "y.exr"), frame, dict(meta, spp=0, aux_spp=0, frame=0))
+    assert tgpt.read_metadata(str(tmp_path / "y.exr"))["spp"] == 0
     # One frame against a list: give both as dicts or both as lists.
     rgb = {c: frame[c] for c in "RGB"}
     for reference, test in ((rgb, [rgb]), ([rgb], rgb)):

@@ -193,6 +193,13 @@ TEST(Cli, AFileIsWrittenOnlyUnderItsFormatsName) {
                    dir.File("n.%04d.exr"),
                    dir.File("o.png")),
        dir.File("o.png") + ": written as OpenEXR, so the name must end in .exr"},
+      // A blend writes frames too (its window files, missing here, are
+      // read only after the check).
+      {fmt::format("reconstruct --in '{}' --out '{}' --solver dct --temporal --parts '{}' --blend",
+                   pattern,
+                   dir.File("b.%04d.EXR.png"),
+                   dir.path().string()),
+       dir.File("b.0000.EXR.png") + ": written as OpenEXR"},
       {fmt::format("video --in '{}' --out '{}'", pattern, dir.File("v.txt")),
        dir.File("v.txt") + ": written as H.264 MP4, so the name must end in .mp4 or .m4v"},
       {fmt::format("farm --in '{}' --job '{}' --solver dct --video '{}'",
@@ -242,6 +249,8 @@ TEST(Cli, AnEmptyValueIsRefusedByName) {
        "--layers"},
       {fmt::format("video --in '{}' --out '{}' --labels ''", pattern, dir.File("v.mp4")),
        "--labels"},
+      // One empty name among several.
+      {fmt::format("info '{}' ''", dir.File("f.0000.exr")), "files"},
   };
   for (const auto& [command, option] : refused) {
     auto r = RunTgpt(command);

@@ -348,6 +348,16 @@ TEST(Scene, ObjWithABadIndexOrNumberIsAnError) {
         std::pair{"v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n", "line 2: 'nan' is not a number"},
         std::pair{"v 0 0 0\nv 1 0 -inf\nv 0 1 0\nf 1 2 3\n",
                   "line 2: '-inf' is out of float's range"},
+        std::pair{"v 0 0 0\nv 1 0 +-5\nv 0 1 0\nf 1 2 3\n", "line 2: '+-5' is not a number"},
+        // Lines end at a lone \r too, as tinyobj ends them.
+        std::pair{"v 0 0 0\rv 1 0 nan\rv 0 1 0\rf 1 2 3\r", "line 2: 'nan' is not a number"},
+        std::pair{"# c\rv 0 0 0\r\nv 1 0 1,5\nv 0 1 0\nf 1 2 3\n", "line 3: '1,5' is not a number"},
+        // Numbers that are finite but that tinyobj reads as NaN.
+        std::pair{"v 0 0 0\nv 1 0 0e500\nv 0 1 0\nf 1 2 3\n", "vertex that is not finite"},
+        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0e500 1\nf 1//1 2//1 3//1\n",
+                  "normal that is not finite"},
+        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0e500 0\nf 1/1 2/1 3/1\n",
+                  "texture coordinate beyond"},
         std::pair{"v 0 0 0\nv 1 0 0\n  v 0 1\nf 1 2 3\n", "line 3: 'v' needs 3 numbers, has 2"},
         std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0,5 1\nf 1/1 2/1 3/1\n",
                   "line 4: '0,5' is not a number"},
@@ -370,7 +380,7 @@ TEST(Scene, ObjWithABadIndexOrNumberIsAnError) {
   // Numbers as exporters write them, Windows line ends, a comment, a
   // line that is not a vertex, and what follows the numbers a line needs.
   std::ofstream(dir.File("bad.obj"))
-      << "# made here\r\nv +1.5 -.5 1E-3\r\nv 1 0 0 1\nv 0 1 0 0.5 0.5 0.5\nvt 0.5\n"
+      << "# made here\r\nv +1.5 -.5 1E-3 # a comment\r\nv 1 0 0 1\nv 0 1 0 0.5 0.5 0.5\nvt 0.5\n"
          "o tri\nf 1 2 3\n";
   SceneDescription s;
   const Status status = LoadScene(dir.File("scene.json"), &s);
