@@ -19,7 +19,7 @@ namespace tgpt {
 Status CheckNoEmptyValues(const CLI::App& app) {
   for (const CLI::App* command : app.get_subcommands()) {
     for (const CLI::Option* option : command->get_options()) {
-      if (option->get_type_size_min() == 0) continue;  // a flag: it takes no value
+      // (A flag given as `--quiet=` holds "true": CLI11's get_flag_value.)
       for (const std::string& value : option->results()) {
         if (value.empty()) return Errorf("{}: empty value", option->get_name());
       }
