@@ -152,8 +152,7 @@ bool OneWord(const std::string& s) {
 Status CheckJobOptions(const FarmArgs& a) {
   if (a.variance_floor && !(*a.variance_floor > 0 && std::isfinite(*a.variance_floor)))
     return Errorf("--variance-floor {}: must be > 0", *a.variance_floor);
-  if (a.beta && !(*a.beta >= 0 && std::isfinite(*a.beta)))
-    return Errorf("--beta {}: must be >= 0", *a.beta);
+  if (a.beta) TGPT_RETURN_IF_ERROR(CheckTermWeight("--beta", *a.beta));
   if (a.cpus_per_task && *a.cpus_per_task < 1)
     return Errorf("--cpus-per-task {}: must be >= 1", *a.cpus_per_task);
   std::string memory_limit;

@@ -44,20 +44,16 @@ struct ReconstructArgs {
 
 Status ParseOptions(const ReconstructArgs& a, SequenceOptions* o) {
   TGPT_RETURN_IF_ERROR(MakeSolverOptions(a.solver, &o->solver));
-  if (!std::isfinite(a.alpha) || a.alpha < 0) return Errorf("--alpha {}: must be >= 0", a.alpha);
+  TGPT_RETURN_IF_ERROR(CheckTermWeight("--alpha", a.alpha));
   o->problem.alpha = a.alpha;
   TGPT_RETURN_IF_ERROR(ParseWeightMode(a.weights.value_or("uniform"), &o->problem.weights));
   o->problem.variance_floor = a.variance_floor.value_or(ProblemOptions{}.variance_floor);
   if (!(o->problem.variance_floor > 0) || !std::isfinite(o->problem.variance_floor)) {
     return Errorf("--variance-floor {}: must be > 0", o->problem.variance_floor);
   }
-  if (a.beta && (!std::isfinite(*a.beta) || *a.beta < 0)) {
-    return Errorf("--beta {}: must be >= 0", *a.beta);
-  }
+  if (a.beta) TGPT_RETURN_IF_ERROR(CheckTermWeight("--beta", *a.beta));
   o->problem.beta = a.beta.value_or(ProblemOptions{}.beta);
-  if (!std::isfinite(a.beta_zero) || a.beta_zero < 0) {
-    return Errorf("--beta-zero {}: must be >= 0", a.beta_zero);
-  }
+  TGPT_RETURN_IF_ERROR(CheckTermWeight("--beta-zero", a.beta_zero));
   o->problem.beta_zero = a.beta_zero;
   o->problem.temporal = a.temporal;
   o->window = a.window;
@@ -318,8 +314,9 @@ void AddSolverOptions(CLI::App* cmd, ReconstructArgs& a) {
 
 // The problem's terms and weights, and how the input is read.
 void AddProblemOptions(CLI::App* cmd, ReconstructArgs& a) {
-  cmd->add_option(
-      "--alpha", a.alpha, "Weight of the colour term (default 0.2, the G-PT reference's)");
+  cmd->add_option("--alpha",
+                  a.alpha,
+                  "Weight of the colour term, 0 to 1e6 (default 0.2, the G-PT reference's)");
   cmd->add_option(
       "--weights",
       a.weights,
@@ -352,11 +349,11 @@ void AddTemporalOptions(CLI::App* cmd, ReconstructArgs& a) {
                 "Add motion-compensated temporal terms (needs forward; dt and dt.valid where "
                 "present, else target 0 with a mask from backward motion and depth) and solve "
                 "windows of frames");
-  cmd->add_option(
-      "--beta",
-      a.beta,
-      "With --temporal: weight of the temporal term (default 1; the default configuration's: 2 "
-      "with --features on frames with dt)");
+  cmd->add_option("--beta",
+                  a.beta,
+                  "With --temporal: weight of the temporal term, 0 to 1e6 (default 1; the default "
+                  "configuration's: 2 "
+                  "with --features on frames with dt)");
   cmd->add_option("--beta-zero",
                   a.beta_zero,
                   fmt::format("With --temporal: weight of target-0 temporal terms, in frames "

@@ -51,12 +51,17 @@ void Append(std::vector<float>* dst, std::span<const float> src) {
 
 }  // namespace
 
+Status CheckTermWeight(std::string_view name, double value) {
+  if (value >= 0 && value <= kMaxTermWeight) return Status::Ok();
+  return Errorf("{} {}: must be in [0, {:g}]", name, value, kMaxTermWeight);
+}
+
 Status ScreenedPoissonProblem::Validate() const {
   if (width < 1 || height < 1 || frames < 1) {
     return Errorf("problem: empty size {}x{}x{}", width, height, frames);
   }
-  if (!std::isfinite(alpha) || alpha < 0) return Errorf("problem: alpha {} is not >= 0", alpha);
-  if (!std::isfinite(beta) || beta < 0) return Errorf("problem: beta {} is not >= 0", beta);
+  TGPT_RETURN_IF_ERROR(CheckTermWeight("problem: alpha", alpha));
+  TGPT_RETURN_IF_ERROR(CheckTermWeight("problem: beta", beta));
   if (channels.empty()) return Status::Error("problem: no channels");
   const int64_t n = unknowns();
   const int64_t nt = pixels_per_frame() * (frames - 1);

@@ -17,6 +17,7 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "io/frame_buffers.h"
@@ -68,6 +69,17 @@ struct ScreenedPoissonProblem {
   /// Checks sizes and values; an error names the field at fault.
   Status Validate() const;
 };
+
+/// The largest alpha, beta and beta_zero. A solver squares a term's weight
+/// times its per-pixel weight into float (alpha^2 w^2 overflows past about
+/// 1.8e19, sooner with variance weights), and past 1e6 the term already
+/// decides the answer to float precision.
+inline constexpr double kMaxTermWeight = 1e6;
+
+/// `value` (alpha, beta or beta_zero) is in [0, kMaxTermWeight]; otherwise
+/// an error "NAME VALUE: must be in [0, 1e+06]", NAME as the caller spells
+/// the option ("--alpha", "alpha", "problem: alpha").
+Status CheckTermWeight(std::string_view name, double value);
 
 /// How the per-pixel weights are chosen.
 enum class WeightMode {

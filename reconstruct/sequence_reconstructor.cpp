@@ -39,15 +39,9 @@ Status CheckSomethingToSolve(const SequenceOptions& options, bool has_gradients)
 }  // namespace
 
 Status SequenceOptions::Validate() const {
-  if (!std::isfinite(problem.alpha) || problem.alpha < 0) {
-    return Errorf("alpha {}: must be >= 0", problem.alpha);
-  }
-  if (!std::isfinite(problem.beta) || problem.beta < 0) {
-    return Errorf("beta {}: must be >= 0", problem.beta);
-  }
-  if (!std::isfinite(problem.beta_zero) || problem.beta_zero < 0) {
-    return Errorf("beta-zero {}: must be >= 0", problem.beta_zero);
-  }
+  TGPT_RETURN_IF_ERROR(CheckTermWeight("alpha", problem.alpha));
+  TGPT_RETURN_IF_ERROR(CheckTermWeight("beta", problem.beta));
+  TGPT_RETURN_IF_ERROR(CheckTermWeight("beta-zero", problem.beta_zero));
   if (!(problem.variance_floor > 0) || !std::isfinite(problem.variance_floor)) {
     return Errorf("variance floor {}: must be > 0", problem.variance_floor);
   }

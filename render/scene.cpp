@@ -2,8 +2,10 @@
 
 #include <tiny_obj_loader.h>
 
+#include <algorithm>
 #include <cctype>
 #include <charconv>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <limits>
@@ -183,7 +185,8 @@ class ObjAttributes {
   std::array<double, 2> Uv(int t) const {
     if (t < 0 || size_t(t) >= texcoords()) Fail("has a bad texture coordinate index");
     const double u = a_.texcoords[2 * size_t(t)], v = a_.texcoords[2 * size_t(t) + 1];
-    if (!(std::abs(u) <= 1e6 && std::abs(v) <= 1e6)) Fail("has a texture coordinate beyond ±1e6");
+    if (!(std::abs(u) <= 1e6 && std::abs(v) <= 1e6))
+      Fail("has a texture coordinate that is not finite or beyond ±1e6");
     return {u, 1 - v};
   }
   [[noreturn]] void Fail(const std::string& what) const {
@@ -197,10 +200,11 @@ class ObjAttributes {
 
 // Every number of the OBJ text's v, vn and vt lines is one, finite in
 // float, and each line has the numbers it needs (v and vn 3, vt 1); a
-// ParseError names the file and the line otherwise. Lines end as tinyobj
-// ends them (at \n, \r\n or a lone \r), and a '#' starts a comment. Why:
-// tinyobj reads a token that is not a number as its leading digits or 0
-// ("1,5" as 1, "nan" as 0, a missing z as 0), and one past float range as
+// ParseError names the file and the line otherwise. Lines and tokens are
+// split as tinyobj splits them: lines at \n, \r\n or a lone \r, tokens at
+// spaces and tabs; a token that starts with '#' ends the line (a comment).
+// Why: tinyobj reads a token that is not a number as its leading digits or
+// 0 ("1,5" as 1, "nan" as 0, a missing z as 0), and one past float range as
 // infinity, so a typo would move a vertex unseen.
 void CheckObjNumbers(std::string_view text, const std::string& file, const std::string& key) {
   std::vector<std::string_view> tokens;
@@ -215,15 +219,13 @@ void CheckObjNumbers(std::string_view text, const std::string& file, const std::
       throw ParseError{key, fmt::format("mesh '{}' line {}: {}", file, line_number, what)};
     };
     tokens.clear();
-    for (size_t i = 0; i < line.size() && line[i] != '#';) {
-      if (std::isspace(static_cast<unsigned char>(line[i]))) {
+    for (size_t i = 0; i < line.size();) {
+      if (line[i] == ' ' || line[i] == '\t') {
         ++i;
         continue;
       }
-      size_t j = i;
-      while (j < line.size() && !std::isspace(static_cast<unsigned char>(line[j])) &&
-             line[j] != '#')
-        ++j;
+      if (line[i] == '#') break;
+      const size_t j = std::min(line.find_first_of(" \t", i), line.size());
       tokens.push_back(line.substr(i, j - i));
       i = j;
     }
@@ -237,8 +239,7 @@ void CheckObjNumbers(std::string_view text, const std::string& file, const std::
     for (size_t t = 1; t < tokens.size(); ++t) {
       std::string_view token = tokens[t];
       // from_chars takes no '+' (and "+-5" is no number).
-      if (token.size() > 1 && token[0] == '+' &&
-          (std::isdigit(static_cast<unsigned char>(token[1])) || token[1] == '.'))
+      if (token.size() > 1 && token[0] == '+' && token[1] != '+' && token[1] != '-')
         token.remove_prefix(1);
       double value = 0;
       const auto [next, error] = std::from_chars(token.data(), token.data() + token.size(), value);
@@ -246,8 +247,11 @@ void CheckObjNumbers(std::string_view text, const std::string& file, const std::
           next != token.data() + token.size() || std::isnan(value)) {
         fail(fmt::format("'{}' is not a number", tokens[t]));
       }
-      // (Beyond double's range too, or below its smallest: 1e999, 1e-999;
-      // and infinities.)
+      // Beyond double's range (1e999; from_chars leaves `value` as it was)
+      // or below its smallest (1e-999, which tinyobj and a float read as 0).
+      if (error == std::errc::result_out_of_range &&
+          std::abs(std::strtod(std::string(token).c_str(), nullptr)) < 1)
+        continue;
       if (error == std::errc::result_out_of_range ||
           !(std::abs(value) <= std::numeric_limits<float>::max())) {
         fail(fmt::format("'{}' is out of float's range", tokens[t]));

@@ -257,6 +257,10 @@ TEST(Cli, AnEmptyValueIsRefusedByName) {
     EXPECT_EQ(r.exit_code, 1) << command;
     EXPECT_EQ(r.err, "tgpt: error: " + option + ": empty value\n") << command;
   }
+  // A flag given an empty value is the flag (CLI11 holds it as "true").
+  auto r = RunTgpt(fmt::format("info '{}' --no-stats=", dir.File("f.0000.exr")));
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out.find("channel "), std::string::npos) << r.out;  // no stats table
   EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path()),
                           std::filesystem::directory_iterator()),
             1);  // f.0000.exr alone

@@ -386,7 +386,18 @@ TEST(ReconstructCommand, BadArgumentsAndOverwritingInputs) {
       {fmt::format("--in '{}' --out '{}' --solver cg --tol 2", in, dir.File("o.%04d.exr")),
        "tolerance"},
       {fmt::format("--in '{}' --out '{}' --solver cg --alpha -1", in, dir.File("o.%04d.exr")),
-       "--alpha"},
+       "--alpha -1: must be in [0, 1e+06]"},
+      // A weight whose square (times a per-pixel weight) would overflow the
+      // solver's float: refused by name, not by the solver's preconditioner.
+      {fmt::format("--in '{}' --out '{}' --solver cg --alpha 1e150", in, dir.File("o.%04d.exr")),
+       "--alpha 1e+150: must be in [0, 1e+06]"},
+      {fmt::format(
+           "--in '{}' --out '{}' --solver cg --temporal --beta 2e6", in, dir.File("o.%04d.exr")),
+       "--beta 2000000: must be in [0, 1e+06]"},
+      {fmt::format("--in '{}' --out '{}' --solver cg --temporal --beta-zero inf",
+                   in,
+                   dir.File("o.%04d.exr")),
+       "--beta-zero inf: must be in [0, 1e+06]"},
       {fmt::format("--in '{}' --out '{}' --solver cg --frames 1-3", in, dir.File("o.%04d.exr")),
        // The whole line: "(needed by --solver cg)" ends a missing layer's
        // error, not a missing file's.

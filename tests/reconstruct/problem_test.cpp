@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "reconstruct/reconstruct_frame.h"
 #include "tests/reconstruct/problem_factory.h"
 #include "tests/test_util.h"
@@ -169,6 +171,24 @@ TEST(ScreenedPoissonProblem, MoreTemporalRowsThanAnOperatorIndexesIsAnError) {
   const Status s = p.Validate();
   EXPECT_FALSE(s.ok());
   EXPECT_NE(s.message().find("temporal rows"), std::string::npos) << s.message();
+}
+
+TEST(ScreenedPoissonProblem, TermWeightsStayWhereTheirSquaresFitAFloat) {
+  // alpha^2 w^2 is stored in float: 1e150 would be inf, which the DCT (a
+  // solver, or cg's preconditioner) used to report in its own words.
+  ScreenedPoissonProblem p = testing::ConsistentProblem(6, 5, 3);
+  testing::AddTemporal(&p, 2, 4, 0.5);
+  for (double ok : {0.0, 0.2, kMaxTermWeight}) {
+    p.alpha = p.beta = ok;
+    EXPECT_TRUE(p.Validate().ok()) << ok;
+  }
+  p.alpha = 1e150;
+  EXPECT_EQ(p.Validate().message(), "problem: alpha 1e+150: must be in [0, 1e+06]");
+  p.alpha = 0.2;
+  for (double bad : {-1e-9, 1.0000001e6, std::nan(""), HUGE_VAL}) {
+    p.beta = bad;
+    EXPECT_NE(p.Validate().message().find("problem: beta"), std::string::npos) << bad;
+  }
 }
 
 }  // namespace

@@ -357,7 +357,15 @@ TEST(Scene, ObjWithABadIndexOrNumberIsAnError) {
         std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0e500 1\nf 1//1 2//1 3//1\n",
                   "normal that is not finite"},
         std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0e500 0\nf 1/1 2/1 3/1\n",
-                  "texture coordinate beyond"},
+                  "texture coordinate that is not finite or beyond ±1e6"},
+        // Tokens split at spaces and tabs alone, and '#' is a comment only
+        // at a token's start, as in tinyobj (which reads "2\f3" as 2 and a
+        // missing z as 0).
+        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 2\f3\nf 1 2 3\n", "line 3: '2\f3' is not a number"},
+        std::pair{"v 0 0 0\nv 1 0 0#c\nv 0 1 0\nf 1 2 3\n", "line 2: '0#c' is not a number"},
+        std::pair{"v 0 0 0\nv 1 # 0 0\nv 0 1 0\nf 1 2 3\n", "line 2: 'v' needs 3 numbers, has 1"},
+        std::pair{"v 0 0 0\nv 1 0 +inf\nv 0 1 0\nf 1 2 3\n",
+                  "line 2: '+inf' is out of float's range"},
         std::pair{"v 0 0 0\nv 1 0 0\n  v 0 1\nf 1 2 3\n", "line 3: 'v' needs 3 numbers, has 2"},
         std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0,5 1\nf 1/1 2/1 3/1\n",
                   "line 4: '0,5' is not a number"},
@@ -380,7 +388,8 @@ TEST(Scene, ObjWithABadIndexOrNumberIsAnError) {
   // Numbers as exporters write them, Windows line ends, a comment, a
   // line that is not a vertex, and what follows the numbers a line needs.
   std::ofstream(dir.File("bad.obj"))
-      << "# made here\r\nv +1.5 -.5 1E-3 # a comment\r\nv 1 0 0 1\nv 0 1 0 0.5 0.5 0.5\nvt 0.5\n"
+      << "  # made here\r\nv +1.5 -.5 1E-3 # a comment\r\nv\t+.5 0 1e-330 1\n"
+         "v 0 1 0 0.5 0.5 0.5\nvt 0.5\n"
          "o tri\nf 1 2 3\n";
   SceneDescription s;
   const Status status = LoadScene(dir.File("scene.json"), &s);
@@ -389,6 +398,9 @@ TEST(Scene, ObjWithABadIndexOrNumberIsAnError) {
   EXPECT_EQ(p.x, 1.5);
   EXPECT_EQ(p.y, -0.5);
   EXPECT_EQ(p.z, double(1e-3f));
+  const Vec3& q = s.objects[0].mesh.positions[1];
+  EXPECT_EQ(q.x, 0.5);
+  EXPECT_EQ(q.z, 0.0);  // 1e-330 is below double's range, and read as 0
   EXPECT_EQ(s.objects[0].mesh.triangles.size(), 1u);
 }
 
