@@ -221,7 +221,9 @@ def test_errors_are_tgpt_errors_with_the_cli_messages(gpt, tmp_path):
         tgpt.solve([tgpt.read_frame(src)], colour=1)
     with pytest.raises(tgpt.Error, match=r"alpha -1: must be in \[0, 1e\+06\]"):
         tgpt.solve([tgpt.read_frame(src)], solver="cg", alpha=-1)
-    with pytest.raises(tgpt.Error, match=r"beta 1e\+150: must be in \[0, 1e\+06\]"):
+    # (As the options' check words it; the problem's own check would say
+    # "problem: beta".)
+    with pytest.raises(tgpt.Error, match=r"^beta 1e\+150: must be in \[0, 1e\+06\]"):
         tgpt.solve([tgpt.read_frame(src)], solver="cg", temporal=True, beta=1e150)
     tgpt.solve([tgpt.read_frame(src)], solver="cg", alpha=1e6, max_iter=5)
     with pytest.raises(tgpt.Error, match=r"option 'alpha': cannot use a str here"):

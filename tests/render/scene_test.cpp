@@ -362,6 +362,7 @@ TEST(Scene, ObjWithABadIndexOrNumberIsAnError) {
         // at a token's start, as in tinyobj (which reads "2\f3" as 2 and a
         // missing z as 0).
         std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 2\f3\nf 1 2 3\n", "line 3: '2\f3' is not a number"},
+        std::pair{"v 0 0 0\nv 1 0 0\nv 0 1 \f0\nf 1 2 3\n", "line 3: '\f0' is not a number"},
         std::pair{"v 0 0 0\nv 1 0 0#c\nv 0 1 0\nf 1 2 3\n", "line 2: '0#c' is not a number"},
         std::pair{"v 0 0 0\nv 1 # 0 0\nv 0 1 0\nf 1 2 3\n", "line 2: 'v' needs 3 numbers, has 1"},
         std::pair{"v 0 0 0\nv 1 0 +inf\nv 0 1 0\nf 1 2 3\n",
