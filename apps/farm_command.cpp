@@ -152,7 +152,9 @@ bool OneWord(const std::string& s) {
 Status CheckJobOptions(const FarmArgs& a) {
   if (a.variance_floor && !(*a.variance_floor > 0 && std::isfinite(*a.variance_floor)))
     return Errorf("--variance-floor {}: must be > 0", *a.variance_floor);
+  TGPT_RETURN_IF_ERROR(CheckTermWeight("--alpha", a.alpha));
   if (a.beta) TGPT_RETURN_IF_ERROR(CheckTermWeight("--beta", *a.beta));
+  TGPT_RETURN_IF_ERROR(CheckTermWeight("--beta-zero", a.beta_zero));
   if (a.cpus_per_task && *a.cpus_per_task < 1)
     return Errorf("--cpus-per-task {}: must be >= 1", *a.cpus_per_task);
   std::string memory_limit;
@@ -572,16 +574,18 @@ void AddReconstructOptions(CLI::App* cmd, FarmArgs& a) {
                   a.variance_floor,
                   "reconstruct: with --weights variance, the variance floor (default 1e-3; the "
                   "default configuration's: 3)");
-  cmd->add_option("--alpha", a.alpha, "reconstruct: colour term weight (default 0.2)");
+  cmd->add_option("--alpha", a.alpha, "reconstruct: colour term weight, 0 to 1e6 (default 0.2)");
   cmd->add_flag("--temporal",
                 a.temporal,
                 "reconstruct: temporal terms, windows of --window every --step frames");
   cmd->add_option("--beta",
                   a.beta,
-                  "reconstruct: temporal term weight (default 1; the default configuration's: 2)");
-  cmd->add_option("--beta-zero",
-                  a.beta_zero,
-                  fmt::format("reconstruct: target-0 temporal weight (default {})", a.beta_zero));
+                  "reconstruct: temporal term weight, 0 to 1e6 (default 1; the default "
+                  "configuration's: 2)");
+  cmd->add_option(
+      "--beta-zero",
+      a.beta_zero,
+      fmt::format("reconstruct: target-0 temporal weight, 0 to 1e6 (default {})", a.beta_zero));
   cmd->add_option("--layers", a.layers, "reconstruct: the input's channel names (default auto)");
   cmd->add_option("--window", a.window, "reconstruct: frames per window (default 10)");
   cmd->add_option("--step", a.step, "reconstruct: window step (default 5)");

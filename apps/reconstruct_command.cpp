@@ -357,7 +357,7 @@ void AddTemporalOptions(CLI::App* cmd, ReconstructArgs& a) {
   cmd->add_option("--beta-zero",
                   a.beta_zero,
                   fmt::format("With --temporal: weight of target-0 temporal terms, in frames "
-                              "without dt (default {})",
+                              "without dt, 0 to 1e6 (default {})",
                               a.beta_zero));
   cmd->add_option("--window", a.window, "With --temporal: frames per window (default 10)");
   cmd->add_option(

@@ -49,6 +49,11 @@ void Append(std::vector<float>* dst, std::span<const float> src) {
   dst->insert(dst->end(), src.begin(), src.end());
 }
 
+// The largest of `w` (1 when empty: uniform).
+double MaxWeight(const std::vector<float>& w) {
+  return w.empty() ? 1.0 : double(*std::max_element(w.begin(), w.end()));
+}
+
 }  // namespace
 
 Status CheckTermWeight(std::string_view name, double value) {
@@ -88,6 +93,25 @@ Status ScreenedPoissonProblem::Validate() const {
     if (has_temporal()) {
       TGPT_RETURN_IF_ERROR(CheckPlane(c.dt, nt, "dt", false));
       TGPT_RETURN_IF_ERROR(CheckWeights(c.w_dt, nt, "dt weight"));
+    }
+    // The solvers store each row's squared weight in float.
+    const std::pair<double, const char*> squares[] = {
+        {alpha * alpha * MaxWeight(c.w_color) * MaxWeight(c.w_color), "lower alpha or raise"},
+        {MaxWeight(c.w_gx) * MaxWeight(c.w_gx), "raise"},
+        {MaxWeight(c.w_gy) * MaxWeight(c.w_gy), "raise"},
+        {has_temporal() ? beta * beta * MaxWeight(c.w_dt) * MaxWeight(c.w_dt) : 0.0,
+         "lower beta (or beta_zero) or raise"}};
+    const char* terms[] = {"colour", "dx", "dy", "dt"};
+    for (size_t t = 0; t < 4; ++t) {
+      if (squares[t].first > kMaxSquaredWeight) {
+        return Errorf(
+            "problem: the {} term's largest squared weight, {:.3g}, is beyond {:g}, past which "
+            "the solvers' float arithmetic can overflow; {} the variance floor",
+            terms[t],
+            squares[t].first,
+            kMaxSquaredWeight,
+            squares[t].second);
+      }
     }
   }
   return Status::Ok();

@@ -66,15 +66,26 @@ struct ScreenedPoissonProblem {
   int64_t pixels_per_frame() const { return int64_t(width) * height; }
   int64_t unknowns() const { return pixels_per_frame() * frames; }
   bool has_temporal() const { return !dt_valid.empty(); }
-  /// Checks sizes and values; an error names the field at fault.
+  /// Checks sizes and values, and that no squared row weight exceeds
+  /// kMaxSquaredWeight; an error names the field or the term at fault.
   Status Validate() const;
 };
 
-/// The largest alpha, beta and beta_zero. A solver squares a term's weight
-/// times its per-pixel weight into float (alpha^2 w^2 overflows past about
-/// 1.8e19, sooner with variance weights), and past 1e6 the term already
-/// decides the answer to float precision.
+/// The largest alpha, beta and beta_zero: past 1e6 the term already
+/// decides the answer to float precision. (A solver squares a term's weight
+/// times its per-pixel weight into float; ScreenedPoissonProblem::Validate
+/// bounds that product, which variance weights can raise past float's
+/// range even with alpha <= 1e6: kMaxSquaredWeight.)
 inline constexpr double kMaxTermWeight = 1e6;
+
+/// The largest squared row weight, (alpha w)^2, w^2 or (beta w)^2, that a
+/// problem may have. The solvers store it in float (up to 3.4e38) and form
+/// its products with their own iterates there: on indirect_room with
+/// variance weights, admm's inner CG broke down at about 1e25 and pdhg's
+/// at 1e27, so 1e20 leaves five decades. Variance weights reach it only
+/// where a layer's variances are below about 1e-17 (1e-3 of their mean,
+/// the default floor, under 1e-20), far dimmer than any rendered radiance.
+inline constexpr double kMaxSquaredWeight = 1e20;
 
 /// `value` (alpha, beta or beta_zero) is in [0, kMaxTermWeight]; otherwise
 /// an error "NAME VALUE: must be in [0, 1e+06]", NAME as the caller spells

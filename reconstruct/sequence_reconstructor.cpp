@@ -41,7 +41,7 @@ Status CheckSomethingToSolve(const SequenceOptions& options, bool has_gradients)
 Status SequenceOptions::Validate() const {
   TGPT_RETURN_IF_ERROR(CheckTermWeight("alpha", problem.alpha));
   TGPT_RETURN_IF_ERROR(CheckTermWeight("beta", problem.beta));
-  TGPT_RETURN_IF_ERROR(CheckTermWeight("beta-zero", problem.beta_zero));
+  TGPT_RETURN_IF_ERROR(CheckTermWeight("beta_zero", problem.beta_zero));
   if (!(problem.variance_floor > 0) || !std::isfinite(problem.variance_floor)) {
     return Errorf("variance floor {}: must be > 0", problem.variance_floor);
   }

@@ -226,6 +226,13 @@ def test_errors_are_tgpt_errors_with_the_cli_messages(gpt, tmp_path):
     with pytest.raises(tgpt.Error, match=r"^beta 1e\+150: must be in \[0, 1e\+06\]"):
         tgpt.solve([tgpt.read_frame(src)], solver="cg", temporal=True, beta=1e150)
     tgpt.solve([tgpt.read_frame(src)], solver="cg", alpha=1e6, max_iter=5)
+    # With variance weights a valid alpha can still square past the float
+    # the solvers keep: under a low floor the colour's least variance here,
+    # about 3e-10, weighs 1/3e-10, times alpha^2 = 1e12.
+    with pytest.raises(tgpt.Error, match=r"the colour term's largest squared weight, .* is beyond 1e\+20"):
+        tgpt.solve([tgpt.read_frame(src)], solver="cg", weights="variance", variance_floor=1e-12,
+                   alpha=1e6)
+    tgpt.solve([tgpt.read_frame(src)], solver="cg", weights="variance", alpha=1e6, max_iter=5)
     with pytest.raises(tgpt.Error, match=r"option 'alpha': cannot use a str here"):
         tgpt.solve([tgpt.read_frame(src)], solver="cg", alpha="big")
     with pytest.raises(tgpt.Error, match=r"option 'window' is reconstruct\(\)'s"):

@@ -191,5 +191,48 @@ TEST(ScreenedPoissonProblem, TermWeightsStayWhereTheirSquaresFitAFloat) {
   }
 }
 
+TEST(ScreenedPoissonProblem, SquaredRowWeightsStayWellInsideFloat) {
+  // alpha <= 1e6 is not enough: variance weights of a tiny floor multiply
+  // it (admm's CG broke down near 1e25), so each term's largest squared
+  // weight is bounded by kMaxSquaredWeight, named by term.
+  ScreenedPoissonProblem p = testing::ConsistentProblem(6, 5, 3);
+  testing::AddTemporal(&p, 2, 4, 0.5);
+  testing::AddRandomWeights(&p, 5);
+  EXPECT_TRUE(p.Validate().ok());
+  ChannelTerms& c = p.channels[0];
+  const auto set_max = [](std::vector<float>* w, float value) {
+    if (w->empty()) w->assign(30 * 2, 1.0f);
+    (*w)[7] = value;
+  };
+  // Exactly at the bound passes: (1e6 * 1e4)^2 = 1e20.
+  p.alpha = 1e6;
+  set_max(&c.w_color, 1e4f);
+  EXPECT_TRUE(p.Validate().ok()) << p.Validate().message();
+  set_max(&c.w_color, 1.1e4f);
+  EXPECT_NE(p.Validate().message().find("the colour term's largest squared weight, 1.21e+20, is "
+                                        "beyond 1e+20"),
+            std::string::npos)
+      << p.Validate().message();
+  EXPECT_NE(p.Validate().message().find("lower alpha or raise the variance floor"),
+            std::string::npos);
+  p.alpha = 0.2;
+  EXPECT_TRUE(p.Validate().ok());
+  set_max(&c.w_gy, 1.1e10f);
+  EXPECT_NE(p.Validate().message().find("the dy term's"), std::string::npos)
+      << p.Validate().message();
+  set_max(&c.w_gy, 1.0f);
+  set_max(&c.w_gx, 1.1e10f);
+  EXPECT_NE(p.Validate().message().find("the dx term's"), std::string::npos);
+  set_max(&c.w_gx, 1.0f);
+  p.beta = 1e4;
+  c.w_dt.assign(30, 1.0f);
+  c.w_dt[3] = 1.1e6f;
+  EXPECT_NE(p.Validate().message().find("the dt term's"), std::string::npos)
+      << p.Validate().message();
+  EXPECT_NE(p.Validate().message().find("lower beta (or beta_zero)"), std::string::npos);
+  p.beta = 1;
+  EXPECT_TRUE(p.Validate().ok()) << p.Validate().message();
+}
+
 }  // namespace
 }  // namespace tgpt
