@@ -297,6 +297,13 @@ TEST(FarmCommand, BadInputIsAOneLineError) {
        "--mem 'lots': not a Slurm memory size"},
       {fmt::format("farm '{}' --job '{}' --mem 1.5G", scene, dir.File("j")), "--mem '1.5G'"},
       {fmt::format("farm '{}' --job '{}' --solver fft", scene, dir.File("j")), "--solver 'fft'"},
+      // The term weights, by the options' names.
+      {fmt::format("farm '{}' --job '{}' --alpha 2e6", scene, dir.File("j")),
+       "--alpha 2000000: must be in [0, 1e+06]"},
+      {fmt::format("farm '{}' --job '{}' --temporal --beta -1", scene, dir.File("j")),
+       "--beta -1: must be in [0, 1e+06]"},
+      {fmt::format("farm '{}' --job '{}' --temporal --beta-zero nan", scene, dir.File("j")),
+       "--beta-zero nan: must be in [0, 1e+06]"},
       {fmt::format("farm '{}' --job '{}' --primal 'mis; rm -rf x'", scene, dir.File("j")),
        "--primal 'mis; rm -rf x': use mis or base"},
       {fmt::format("farm --job '{}'", dir.File("j")), "give a scene to render, or --in"},
