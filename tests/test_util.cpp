@@ -59,6 +59,16 @@ FrameBuffers RandomFrame(int width, int height, uint32_t seed) {
   return frame;
 }
 
+std::string WriteFarScene(const ScratchDir& dir, const std::string& scene) {
+  std::ofstream(dir.File("far.obj")) << "v 1e10 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+  std::ofstream(dir.File(scene)) << R"({"width": 4, "height": 4, "frames": 1,
+    "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}],
+    "materials": {"m": {"type": "diffuse"}},
+    "objects": [{"name": "far", "shape": "mesh", "file": "far.obj", "material": "m",
+                 "transform": [{"scale": [1e10, 1, 1]}]}]})";
+  return dir.File(scene);
+}
+
 void WriteMovingSequence(
     const std::string& pattern, int count, int width, int height, uint32_t seed) {
   for (int f = 0; f < count; ++f) {

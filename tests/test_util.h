@@ -30,6 +30,12 @@ FrameBuffers RandomFrame(int width, int height, uint32_t seed);
 void WriteMovingSequence(
     const std::string& pattern, int count, int width, int height, uint32_t seed);
 
+/// Writes `dir`/far.obj and `dir`/`scene` (a JSON scene file): a mesh at
+/// 1e10 scaled by 1e10, each value allowed and their product beyond
+/// kMaxWorldCoordinate, so the scene loads and its render fails only once
+/// frame 0's geometry is placed. Returns the scene's path.
+std::string WriteFarScene(const ScratchDir& dir, const std::string& scene);
+
 /// The result of running a command.
 struct CommandResult {
   int exit_code = -1;

@@ -176,12 +176,7 @@ TEST(Cli, AFileIsWrittenOnlyUnderItsFormatsName) {
   FrameBuffers nan_frame = testing::RandomFrame(8, 4, 2);
   nan_frame.Channel("R")[3] = std::nanf("");
   ASSERT_TRUE(WriteFrame(dir.File("n.0000.exr"), nan_frame).ok());
-  std::ofstream(dir.File("far.obj")) << "v 1e10 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
-  std::ofstream(dir.File("far.json")) << R"({"width": 4, "height": 4, "frames": 1,
-    "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}],
-    "materials": {"m": {"type": "diffuse"}},
-    "objects": [{"name": "far", "shape": "mesh", "file": "far.obj", "material": "m",
-                 "transform": [{"scale": [1e10, 1, 1]}]}]})";
+  testing::WriteFarScene(dir, "far.json");
   const std::string scene = std::string(TGPT_SOURCE_DIR) + "/data/scenes/cornell.json";
   const std::string render =
       fmt::format("render '{}' --frames 0 --spp 1 --width 8 --height 8 --out ", scene);

@@ -314,12 +314,7 @@ TEST(Scene, ObjVertexNormalsShadeTheMesh) {
 TEST(Scene, GeometryBeyondFloatRangeIsAnErrorNotAnAbort) {
   // Each value is allowed, their product is not: a mesh at 1e10 scaled by 1e10.
   testing::ScratchDir dir;
-  std::ofstream(dir.File("far.obj")) << "v 1e10 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
-  std::ofstream(dir.File("scene.json")) << R"({"width": 4, "height": 4, "frames": 1,
-    "camera": [{"position": [0, 0, 3], "look_at": [0, 0, 0], "fov": 40}],
-    "materials": {"m": {"type": "diffuse"}},
-    "objects": [{"name": "far", "shape": "mesh", "file": "far.obj", "material": "m",
-                 "transform": [{"scale": [1e10, 1, 1]}]}]})";
+  testing::WriteFarScene(dir, "scene.json");
   SceneDescription s;
   ASSERT_TRUE(LoadScene(dir.File("scene.json"), &s).ok());
   auto r = testing::RunTgpt(fmt::format(
