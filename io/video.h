@@ -43,7 +43,7 @@ void BurnLabel(const std::string& label, Rgb8Image* image);
 
 /// A video may be written to `path`: its name ends in .mp4 or .m4v (or
 /// `path` is an existing device), since VideoWriter writes MP4 whatever the
-/// name. Checked by Open, and by the commands before their work.
+/// name. Checked by Open, before ffmpeg starts, and by farm for --video.
 Status CheckVideoName(const std::string& path);
 
 /// Writes frames to an H.264 MP4 with ffmpeg. The file appears at `path`

@@ -198,64 +198,72 @@ class ObjAttributes {
   const std::string file_, key_;
 };
 
+// The tokens of one OBJ line, split as tinyobj splits them: at spaces and
+// tabs, up to a token that starts with '#' (a comment).
+void ObjTokens(std::string_view line, std::vector<std::string_view>* tokens) {
+  tokens->clear();
+  for (size_t i = 0; i < line.size();) {
+    if (line[i] == ' ' || line[i] == '\t') {
+      ++i;
+      continue;
+    }
+    if (line[i] == '#') break;
+    const size_t j = std::min(line.find_first_of(" \t", i), line.size());
+    tokens->push_back(line.substr(i, j - i));
+    i = j;
+  }
+}
+
+// Why `token` is not a number finite in float, or empty when it is one. A
+// number below double's smallest (1e-999) is 0, as tinyobj and a float
+// read it.
+std::string_view ObjNumberFault(std::string_view token) {
+  // from_chars takes no '+' (and "+-5" is no number).
+  if (token.size() > 1 && token[0] == '+' && token[1] != '+' && token[1] != '-')
+    token.remove_prefix(1);
+  double value = 0;
+  const auto [next, error] = std::from_chars(token.data(), token.data() + token.size(), value);
+  const bool out_of_range = error == std::errc::result_out_of_range;
+  if ((error != std::errc() && !out_of_range) || next != token.data() + token.size() ||
+      std::isnan(value))
+    return "is not a number";
+  // (Out of range, from_chars leaves `value` as it was.)
+  if (out_of_range) {
+    return std::abs(std::strtod(std::string(token).c_str(), nullptr)) < 1
+               ? ""
+               : "is out of float's range";
+  }
+  return std::abs(value) <= std::numeric_limits<float>::max() ? "" : "is out of float's range";
+}
+
 // Every number of the OBJ text's v, vn and vt lines is one, finite in
 // float, and each line has the numbers it needs (v and vn 3, vt 1); a
-// ParseError names the file and the line otherwise. Lines and tokens are
-// split as tinyobj splits them: lines at \n, \r\n or a lone \r, tokens at
-// spaces and tabs; a token that starts with '#' ends the line (a comment).
-// Why: tinyobj reads a token that is not a number as its leading digits or
-// 0 ("1,5" as 1, "nan" as 0, a missing z as 0), and one past float range as
-// infinity, so a typo would move a vertex unseen.
+// ParseError names the file and the line otherwise. Lines end as tinyobj
+// ends them, at \n, \r\n or a lone \r. Why: tinyobj reads a token that is
+// not a number as its leading digits or 0 ("1,5" as 1, "nan" as 0, a
+// missing z as 0), and one past float range as infinity, so a typo would
+// move a vertex unseen.
 void CheckObjNumbers(std::string_view text, const std::string& file, const std::string& key) {
   std::vector<std::string_view> tokens;
   int line_number = 0;
   for (size_t start = 0; start < text.size();) {
     size_t end = text.find_first_of("\r\n", start);
     if (end == std::string_view::npos) end = text.size();
-    const std::string_view line = text.substr(start, end - start);
+    ObjTokens(text.substr(start, end - start), &tokens);
     start = end + (text.compare(end, 2, "\r\n") == 0 ? 2 : 1);
     ++line_number;
     auto fail = [&](const std::string& what) {
       throw ParseError{key, fmt::format("mesh '{}' line {}: {}", file, line_number, what)};
     };
-    tokens.clear();
-    for (size_t i = 0; i < line.size();) {
-      if (line[i] == ' ' || line[i] == '\t') {
-        ++i;
-        continue;
-      }
-      if (line[i] == '#') break;
-      const size_t j = std::min(line.find_first_of(" \t", i), line.size());
-      tokens.push_back(line.substr(i, j - i));
-      i = j;
-    }
-    if (tokens.empty()) continue;
-    const std::string_view kind = tokens[0];
+    const std::string_view kind = tokens.empty() ? "" : tokens[0];
     const size_t needed = kind == "v" || kind == "vn" ? 3 : kind == "vt" ? 1 : 0;
     if (needed == 0) continue;
     if (tokens.size() - 1 < needed) {
       fail(fmt::format("'{}' needs {} numbers, has {}", kind, needed, tokens.size() - 1));
     }
     for (size_t t = 1; t < tokens.size(); ++t) {
-      std::string_view token = tokens[t];
-      // from_chars takes no '+' (and "+-5" is no number).
-      if (token.size() > 1 && token[0] == '+' && token[1] != '+' && token[1] != '-')
-        token.remove_prefix(1);
-      double value = 0;
-      const auto [next, error] = std::from_chars(token.data(), token.data() + token.size(), value);
-      if ((error != std::errc() && error != std::errc::result_out_of_range) ||
-          next != token.data() + token.size() || std::isnan(value)) {
-        fail(fmt::format("'{}' is not a number", tokens[t]));
-      }
-      // Beyond double's range (1e999; from_chars leaves `value` as it was)
-      // or below its smallest (1e-999, which tinyobj and a float read as 0).
-      if (error == std::errc::result_out_of_range &&
-          std::abs(std::strtod(std::string(token).c_str(), nullptr)) < 1)
-        continue;
-      if (error == std::errc::result_out_of_range ||
-          !(std::abs(value) <= std::numeric_limits<float>::max())) {
-        fail(fmt::format("'{}' is out of float's range", tokens[t]));
-      }
+      if (const std::string_view fault = ObjNumberFault(tokens[t]); !fault.empty())
+        fail(fmt::format("'{}' {}", tokens[t], fault));
     }
   }
 }
