@@ -373,52 +373,36 @@ void Get(const py::dict& d, const char* key, std::optional<T>* out) {
 
 // A read_metadata dict as the attributes to write. Its keys that describe
 // the frame rather than its attributes (width ... read_as) are not
-// written, since the arrays decide them; any other key must be an
-// attribute's, so that a misspelt one is not dropped unseen, and the counts
+// written, since the arrays decide them; any other key must be one that is
+// read here, so that a misspelt one is not dropped unseen, and the counts
 // and matrices must be what a renderer could have written.
 FrameMetadata DictToMetadata(const py::dict& d) {
-  static const std::set<std::string> kKeys = {"width",
-                                              "height",
-                                              "channels",
-                                              "layers",
-                                              "read_as",
-                                              "format_version",
-                                              "frame",
-                                              "spp",
-                                              "aux_spp",
-                                              "seed",
-                                              "scene",
-                                              "mode",
-                                              "world_to_camera",
-                                              "world_to_ndc",
-                                              "motion_convention",
-                                              "reconstruction",
-                                              "window",
-                                              "inputs",
-                                              "gradients",
-                                              "primal",
-                                              "dt_motion"};
+  FrameMetadata m;
+  std::set<std::string> known = {"width", "height", "channels", "layers", "read_as"};
+  const auto get = [&](const char* key, auto* out) {
+    known.insert(key);
+    Get(d, key, out);
+  };
+  get("format_version", &m.format_version);
+  get("frame", &m.frame);
+  get("spp", &m.spp);
+  get("aux_spp", &m.aux_spp);
+  get("seed", &m.seed);
+  get("scene", &m.scene);
+  get("mode", &m.mode);
+  get("world_to_camera", &m.world_to_camera);
+  get("world_to_ndc", &m.world_to_ndc);
+  get("motion_convention", &m.motion_convention);
+  get("reconstruction", &m.reconstruction);
+  get("window", &m.window);
+  get("inputs", &m.inputs);
+  get("gradients", &m.gradients);
+  get("primal", &m.primal);
+  get("dt_motion", &m.dt_motion);
   for (auto item : d) {
     const std::string key = Cast<std::string>(item.first, "metadata: a key");
-    if (!kKeys.contains(key)) throw PyError{fmt::format("metadata: unknown key '{}'", key)};
+    if (!known.contains(key)) throw PyError{fmt::format("metadata: unknown key '{}'", key)};
   }
-  FrameMetadata m;
-  Get(d, "format_version", &m.format_version);
-  Get(d, "frame", &m.frame);
-  Get(d, "spp", &m.spp);
-  Get(d, "aux_spp", &m.aux_spp);
-  Get(d, "seed", &m.seed);
-  Get(d, "scene", &m.scene);
-  Get(d, "mode", &m.mode);
-  Get(d, "world_to_camera", &m.world_to_camera);
-  Get(d, "world_to_ndc", &m.world_to_ndc);
-  Get(d, "motion_convention", &m.motion_convention);
-  Get(d, "reconstruction", &m.reconstruction);
-  Get(d, "window", &m.window);
-  Get(d, "inputs", &m.inputs);
-  Get(d, "gradients", &m.gradients);
-  Get(d, "primal", &m.primal);
-  Get(d, "dt_motion", &m.dt_motion);
   auto at_least = [](const std::optional<int>& value, int least, const char* key) {
     if (value && *value < least)
       throw PyError{fmt::format("metadata '{}': {} is below {}", key, *value, least)};

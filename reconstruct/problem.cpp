@@ -54,6 +54,35 @@ double MaxWeight(const std::vector<float>& w) {
   return w.empty() ? 1.0 : double(*std::max_element(w.begin(), w.end()));
 }
 
+// Each term's largest squared row weight, (factor w)^2, which the solvers
+// store in float, is at most kMaxSquaredWeight (beta 0: no temporal term).
+Status CheckSquaredWeights(const ChannelTerms& c, double alpha, double beta) {
+  struct Term {
+    const char* name;
+    double factor;
+    const std::vector<float>& weights;
+    const char* remedy;
+  };
+  const Term terms[] = {{"colour", alpha, c.w_color, "lower alpha or raise"},
+                        {"dx", 1.0, c.w_gx, "raise"},
+                        {"dy", 1.0, c.w_gy, "raise"},
+                        {"dt", beta, c.w_dt, "lower beta (or beta_zero) or raise"}};
+  for (const Term& t : terms) {
+    const double largest = t.factor * MaxWeight(t.weights);
+    const double square = largest * largest;
+    if (square > kMaxSquaredWeight) {
+      return Errorf(
+          "problem: the {} term's largest squared weight, {:.3g}, is beyond {:g}, past which "
+          "the solvers' float arithmetic can overflow; {} the variance floor",
+          t.name,
+          square,
+          kMaxSquaredWeight,
+          t.remedy);
+    }
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 Status CheckTermWeight(std::string_view name, double value) {
@@ -94,25 +123,7 @@ Status ScreenedPoissonProblem::Validate() const {
       TGPT_RETURN_IF_ERROR(CheckPlane(c.dt, nt, "dt", false));
       TGPT_RETURN_IF_ERROR(CheckWeights(c.w_dt, nt, "dt weight"));
     }
-    // The solvers store each row's squared weight in float.
-    const std::pair<double, const char*> squares[] = {
-        {alpha * alpha * MaxWeight(c.w_color) * MaxWeight(c.w_color), "lower alpha or raise"},
-        {MaxWeight(c.w_gx) * MaxWeight(c.w_gx), "raise"},
-        {MaxWeight(c.w_gy) * MaxWeight(c.w_gy), "raise"},
-        {has_temporal() ? beta * beta * MaxWeight(c.w_dt) * MaxWeight(c.w_dt) : 0.0,
-         "lower beta (or beta_zero) or raise"}};
-    const char* terms[] = {"colour", "dx", "dy", "dt"};
-    for (size_t t = 0; t < 4; ++t) {
-      if (squares[t].first > kMaxSquaredWeight) {
-        return Errorf(
-            "problem: the {} term's largest squared weight, {:.3g}, is beyond {:g}, past which "
-            "the solvers' float arithmetic can overflow; {} the variance floor",
-            terms[t],
-            squares[t].first,
-            kMaxSquaredWeight,
-            squares[t].second);
-      }
-    }
+    TGPT_RETURN_IF_ERROR(CheckSquaredWeights(c, alpha, has_temporal() ? beta : 0.0));
   }
   return Status::Ok();
 }
